@@ -1,0 +1,267 @@
+//! Command-line arguments. Every value is range-checked here or in the core
+//! check pass, and every error is printed as one line naming the flag.
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "volshade",
+    version,
+    about = "Video-rate smooth shading of volume data (Doggett & Hellestrand)"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render a volume to a greyscale PNG.
+    Render(RenderArgs),
+    /// Write the integer gradient of every voxel as a NIfTI-1 vector image.
+    Gradient(GradientArgs),
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Estimator {
+    /// The grey-level gradient: six neighbours (section 4).
+    Central,
+    /// Cubic shading: differences of 3×3 side totals, 26 neighbours (section 5).
+    Cubic,
+}
+
+impl From<Estimator> for volshade_core::GradientEstimator {
+    fn from(e: Estimator) -> Self {
+        match e {
+            Estimator::Central => Self::Central,
+            Estimator::Cubic => Self::Cubic,
+        }
+    }
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Index {
+    /// The paper's index: the most significant bits of each component.
+    Msb,
+    /// Block floating point: a shared shift by the largest component's leading zeros first.
+    BlockFloat,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Specular {
+    /// (R·V)^n, R the reflected light direction.
+    Phong,
+    /// (N·H)^n, H the halfway vector.
+    Blinn,
+}
+
+/// Where the input volume and the thread count come from.
+#[derive(Args, Debug, Clone)]
+pub struct InputArgs {
+    /// A generated volume (sphere, ellipsoid, box, cylinder, torus, with
+    /// optional parameters: `sphere:size=64,radius=24,supersample=16`).
+    /// Default: the paper's sphere.
+    pub input: Option<String>,
+    /// Threads (processing elements), 1..=256; the output does not depend on it.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub threads: Option<u32>,
+}
+
+impl InputArgs {
+    pub fn threads(&self) -> usize {
+        self.threads
+            .map(|t| t as usize)
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// Output PNG file.
+    #[arg(short, long, value_name = "FILE.png")]
+    pub output: PathBuf,
+    /// Gradient estimator.
+    #[arg(long, value_enum, default_value = "cubic")]
+    pub estimator: Estimator,
+    /// Shading table size in index bits (9, 12, 15, 18, 21, 24), or `off` for
+    /// double precision with no table.
+    #[arg(long, value_parser = parse_lut, default_value = "21", conflicts_with = "lut_bits")]
+    pub lut: Option<u32>,
+    /// Shading table bits per gradient component, 3..=8 (instead of --lut).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(3..=8))]
+    pub lut_bits: Option<u32>,
+    /// Table index: the paper's most significant bits, or block floating point.
+    #[arg(long, value_enum, default_value = "block-float")]
+    pub index: Index,
+    /// Shade with the generated solid's exact normals (the paper's Figure 10) instead of gradients.
+    #[arg(long)]
+    pub exact_normals: bool,
+    /// Voxels with grey value >= T are opaque, 0..=255.
+    #[arg(long, value_name = "T", default_value_t = 128)]
+    pub threshold: u8,
+    /// Degrees about the volume's x, then y, then z axis.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_triple, allow_hyphen_values = true, default_value = "0,0,0")]
+    pub rotate: [f64; 3],
+    /// Pixels per voxel (of the finest spacing), 0.01..=64. Default: fit the image.
+    #[arg(long, value_name = "F", value_parser = parse_zoom)]
+    pub zoom: Option<f64>,
+    /// Image size in pixels, each edge 1..=16384.
+    #[arg(long, value_name = "WxH", value_parser = parse_size, default_value = "512x512")]
+    pub size: [usize; 2],
+    /// Direction toward the light in volume coordinates. Default: from the viewer's upper left.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_direction, allow_hyphen_values = true)]
+    pub light: Option<[f64; 3]>,
+    /// Ambient term ka·Ia, 0..=1.
+    #[arg(long, value_name = "A", value_parser = parse_unit, default_value_t = 0.1)]
+    pub ambient: f64,
+    /// Diffuse term kd·Ip, 0..=1.
+    #[arg(long, value_name = "D", value_parser = parse_unit, default_value_t = 0.75)]
+    pub diffuse: f64,
+    /// Specular term ks·Ip, 0..=1.
+    #[arg(long, value_name = "S", value_parser = parse_unit, default_value_t = 0.25)]
+    pub specular: f64,
+    /// Specular exponent n, 1..=1000.
+    #[arg(long, value_name = "N", value_parser = parse_shininess, default_value_t = 24.0)]
+    pub shininess: f64,
+    /// Specular model.
+    #[arg(long, value_enum, default_value = "blinn")]
+    pub specular_model: Specular,
+    /// Print one line of JSON: image size, pixels covered, milliseconds per stage.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct GradientArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// Output NIfTI-1 file (.nii or .nii.gz).
+    #[arg(short, long, value_name = "FILE.nii.gz")]
+    pub output: PathBuf,
+    /// Gradient estimator.
+    #[arg(long, value_enum, default_value = "cubic")]
+    pub estimator: Estimator,
+    /// Print one line of JSON: dimensions, component range, milliseconds.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Collapse clap's multi-line error into one line.
+pub fn one_line(rendered: &str) -> String {
+    let parts: Vec<&str> = rendered
+        .lines()
+        .map(str::trim)
+        .filter(|l| {
+            !l.is_empty() && !l.starts_with("For more information") && !l.starts_with("Usage:")
+        })
+        .collect();
+    parts.join("; ")
+}
+
+fn parse_lut(s: &str) -> Result<u32, String> {
+    const RANGE: &str = "9, 12, 15, 18, 21, 24 (index bits) or off";
+    if s == "off" {
+        return Ok(0);
+    }
+    match s.parse::<u32>() {
+        Ok(bits) if bits % 3 == 0 && (9..=24).contains(&bits) => Ok(bits),
+        _ => Err(format!("expected {RANGE}")),
+    }
+}
+
+fn parse_numbers<const N: usize>(s: &str, what: &str) -> Result<[f64; N], String> {
+    let values: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("expected {what}"))?;
+    let array: [f64; N] = values.try_into().map_err(|_| format!("expected {what}"))?;
+    if array.iter().any(|v| !v.is_finite()) {
+        return Err(format!("expected finite numbers {what}"));
+    }
+    Ok(array)
+}
+
+fn parse_triple(s: &str) -> Result<[f64; 3], String> {
+    parse_numbers::<3>(s, "three numbers X,Y,Z")
+}
+
+fn parse_direction(s: &str) -> Result<[f64; 3], String> {
+    let v = parse_numbers::<3>(s, "three numbers X,Y,Z, not all zero")?;
+    if v == [0.0; 3] {
+        return Err("expected three numbers X,Y,Z, not all zero".into());
+    }
+    Ok(v)
+}
+
+fn parse_in_range(s: &str, low: f64, high: f64, range: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (low..=high).contains(&v) => Ok(v),
+        _ => Err(format!("expected a number in {range}")),
+    }
+}
+
+fn parse_unit(s: &str) -> Result<f64, String> {
+    parse_in_range(s, 0.0, 1.0, "0..=1")
+}
+
+fn parse_shininess(s: &str) -> Result<f64, String> {
+    parse_in_range(s, 1.0, 1000.0, "1..=1000")
+}
+
+fn parse_zoom(s: &str) -> Result<f64, String> {
+    parse_in_range(s, 0.01, 64.0, "0.01..=64")
+}
+
+fn parse_size(s: &str) -> Result<[usize; 2], String> {
+    const WHAT: &str = "WxH with each edge in 1..=16384";
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("expected {WHAT}"))?;
+    let edge = |t: &str| match t.trim().parse::<usize>() {
+        Ok(v) if (1..=16384).contains(&v) => Ok(v),
+        _ => Err(format!("expected {WHAT}")),
+    };
+    Ok([edge(w)?, edge(h)?])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn value_parsers_accept_the_documented_forms() {
+        assert_eq!(parse_lut("off"), Ok(0));
+        assert_eq!(parse_lut("15"), Ok(15));
+        assert!(parse_lut("16").is_err() && parse_lut("27").is_err() && parse_lut("6").is_err());
+        assert_eq!(parse_triple("10,-20.5, 3"), Ok([10.0, -20.5, 3.0]));
+        assert!(parse_triple("1,2").is_err() && parse_triple("1,2,nan").is_err());
+        assert!(parse_direction("0,0,0").is_err());
+        assert_eq!(parse_size("640x480"), Ok([640, 480]));
+        assert!(
+            parse_size("0x10").is_err()
+                && parse_size("20000x10").is_err()
+                && parse_size("10").is_err()
+        );
+        assert!(
+            parse_unit("1.01").is_err()
+                && parse_zoom("0").is_err()
+                && parse_shininess("0.5").is_err()
+        );
+    }
+
+    #[test]
+    fn clap_errors_become_one_line() {
+        let e = Cli::try_parse_from(["volshade", "render", "-o", "x.png", "--estimator", "foo"])
+            .unwrap_err();
+        let line = one_line(&e.render().to_string());
+        assert!(!line.contains('\n'));
+        assert!(
+            line.contains("--estimator") && line.contains("central, cubic"),
+            "{line}"
+        );
+    }
+}

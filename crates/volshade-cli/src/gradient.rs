@@ -1,0 +1,39 @@
+//! `volshade gradient`.
+
+use crate::args::GradientArgs;
+use crate::input;
+use anyhow::{bail, Result};
+use std::time::Instant;
+use volshade_core::GradientField;
+
+pub fn run(args: GradientArgs) -> Result<()> {
+    if volshade_formats::nifti::compression_of(&args.output).is_none() {
+        bail!(
+            "-o {}: the file name must end in .nii or .nii.gz",
+            args.output.display()
+        );
+    }
+    let started = Instant::now();
+    let threads = args.input.threads();
+    let input = input::load(args.input.input.as_deref(), threads)?;
+    let field = GradientField::compute(&input.volume, args.estimator.into(), threads);
+    volshade_formats::nifti::write_gradient(&args.output, &field)?;
+    if args.json {
+        let range = |c: &[i16]| {
+            [
+                c.iter().min().copied().unwrap_or(0),
+                c.iter().max().copied().unwrap_or(0),
+            ]
+        };
+        let line = serde_json::json!({
+            "command": "gradient",
+            "output": args.output.display().to_string(),
+            "dims": field.dims,
+            "estimator": field.estimator.name(),
+            "range": [range(&field.components[0]), range(&field.components[1]), range(&field.components[2])],
+            "ms": started.elapsed().as_secs_f64() * 1e3,
+        });
+        println!("{line}");
+    }
+    Ok(())
+}

@@ -1,0 +1,96 @@
+//! `volshade render`.
+
+use crate::args::{Index, RenderArgs, Specular};
+use crate::input;
+use anyhow::{bail, Result};
+use std::time::Instant;
+use volshade_core::render::{render, RenderSettings, Shading};
+use volshade_core::{LightingModel, SpecularModel, TableIndex};
+use volshade_formats::output::PendingOutput;
+
+pub fn run(args: RenderArgs) -> Result<()> {
+    let started = Instant::now();
+    let threads = args.input.threads();
+    // Open the output first: an unwritable path fails before any work.
+    let mut output = PendingOutput::create(&args.output).map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+
+    let loaded_at = Instant::now();
+    let input = input::load(args.input.input.as_deref(), threads)?;
+    let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
+
+    let index = match args.index {
+        Index::Msb => TableIndex::MostSignificantBits,
+        Index::BlockFloat => TableIndex::BlockFloatingPoint,
+    };
+    let shading = if args.exact_normals {
+        match input.generated {
+            Some(g) => Shading::ExactNormals(g.shape),
+            None => bail!("--exact-normals: only a generated volume has exact normals"),
+        }
+    } else {
+        match (args.lut_bits, args.lut) {
+            (Some(bits), _) => Shading::Table { bits, index },
+            (None, Some(0)) => Shading::DoublePrecision,
+            (None, Some(index_bits)) => Shading::Table {
+                bits: index_bits / 3,
+                index,
+            },
+            (None, None) => Shading::DoublePrecision,
+        }
+    };
+    let settings = RenderSettings {
+        estimator: args.estimator.into(),
+        shading,
+        threshold: args.threshold,
+        rotation_degrees: args.rotate,
+        zoom: args.zoom,
+        image_size: args.size,
+        light: args.light,
+        lighting: LightingModel {
+            ambient: args.ambient,
+            diffuse: args.diffuse,
+            specular: args.specular,
+            shininess: args.shininess,
+            specular_model: match args.specular_model {
+                Specular::Phong => SpecularModel::Phong,
+                Specular::Blinn => SpecularModel::BlinnPhong,
+            },
+        },
+        threads,
+    };
+    let frame = render(&input.volume, &settings)?;
+
+    let encoded_at = Instant::now();
+    let image = &frame.image;
+    volshade_formats::png::encode_grey(&mut output, image.width, image.height, &image.pixels)?;
+    output.commit()?;
+    let encode_ms = encoded_at.elapsed().as_secs_f64() * 1e3;
+
+    if args.json {
+        let t = frame.timings;
+        let [bw, bh] = frame.plan.base_size;
+        let line = serde_json::json!({
+            "command": "render",
+            "output": args.output.display().to_string(),
+            "width": image.width,
+            "height": image.height,
+            "pixels_covered": frame.covered_pixels(),
+            "volume": input.volume.dims(),
+            "threads": threads,
+            "zoom": frame.plan.scale * input.volume.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
+            "base_image": [bw, bh],
+            "footprint": frame.plan.footprint,
+            "ms": {
+                "volume": volume_ms,
+                "shading_table": t.shading_table_ms,
+                "pipeline": t.pipeline_ms,
+                "merge": t.merge_ms,
+                "resampling": t.resampling_ms,
+                "encode": encode_ms,
+                "total": started.elapsed().as_secs_f64() * 1e3,
+            },
+        });
+        println!("{line}");
+    }
+    Ok(())
+}

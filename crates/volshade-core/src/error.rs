@@ -1,0 +1,73 @@
+//! The one error type of the core library.
+//!
+//! Every variant names the quantity that was wrong and the range it must lie
+//! in, so that a command line can print it as a one-line message.
+
+use std::fmt;
+
+/// Everything the core library can refuse. Constructors and the render check
+/// pass return these; the per-voxel loops never do.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Error {
+    /// A volume dimension was zero or larger than [`crate::volume::MAX_DIMENSION`].
+    Dimension {
+        axis: char,
+        value: usize,
+        max: usize,
+    },
+    /// The voxel count exceeds [`crate::volume::MAX_VOXELS`].
+    TooManyVoxels { count: u128, max: u64 },
+    /// The voxel buffer does not hold dims.x × dims.y × dims.z bytes.
+    DataLength { expected: usize, actual: usize },
+    /// A voxel spacing was not finite and positive.
+    Spacing { axis: char, value: f64 },
+    /// A named setting lies outside its valid range.
+    OutOfRange {
+        name: &'static str,
+        value: String,
+        range: &'static str,
+    },
+    /// A generated-volume specification such as `sphere:radius=20` was malformed.
+    ShapeSpec { spec: String, reason: String },
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Dimension { axis, value, max } => write!(
+                f,
+                "volume dimension {axis} is {value}; each dimension must be 1..={max}"
+            ),
+            Error::TooManyVoxels { count, max } => {
+                write!(f, "volume has {count} voxels; at most {max}")
+            }
+            Error::DataLength { expected, actual } => write!(
+                f,
+                "voxel buffer holds {actual} bytes; the dimensions need {expected}"
+            ),
+            Error::Spacing { axis, value } => write!(
+                f,
+                "voxel spacing {axis} is {value}; it must be finite and greater than 0"
+            ),
+            Error::OutOfRange { name, value, range } => {
+                write!(f, "{name} is {value}; valid range {range}")
+            }
+            Error::ShapeSpec { spec, reason } => write!(f, "volume '{spec}': {reason}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// Shorthand for an [`Error::OutOfRange`].
+pub(crate) fn out_of_range(
+    name: &'static str,
+    value: impl fmt::Display,
+    range: &'static str,
+) -> Error {
+    Error::OutOfRange {
+        name,
+        value: value.to_string(),
+        range,
+    }
+}

@@ -1,0 +1,386 @@
+//! The gradient calculator (sections 4 and 5.1): the cubic window and the two
+//! gradient estimators, in the integer arithmetic the hardware uses.
+//!
+//! The cubic window is the 3×3×3 neighbourhood of the centre voxel, read from
+//! the three planes of the plane buffer. Two estimators read it:
+//!
+//! * `Central` — the grey-level gradient of section 4, six neighbours:
+//!   `G_x = g(x+1) − g(x−1)` and likewise in y and z. Components lie in
+//!   −255..=255: 9-bit two's complement registers.
+//! * `Cubic` — the paper's cubic shading of section 5, all 26 neighbours: each
+//!   component is the difference of two *side totals*, the sums of the 3×3
+//!   sides of the window at +1 and −1 along that axis. Components lie in
+//!   −2295..=2295 (9 · 255): 13-bit registers. On the interior this is the
+//!   3-D Prewitt operator.
+//!
+//! Computed as the hardware does it: *column totals* (sums of three voxels
+//! along the scanline, x, the direction in which data moves through the
+//! window's columns) give the y and z side totals; the x component is the
+//! difference of the side entering the window and the side leaving it. In the
+//! paper's figure the window's z axis is this scanline direction; in volshade
+//! every name uses the volume's axes, so `G_x` is always the x+1 side minus the
+//! x−1 side. Integer addition is exact, so any order of summation gives the
+//! same bits; the hardware model reproduces the paper's exact order.
+//!
+//! Sign: the gradient points toward brighter voxels, i.e. into an object. The
+//! shading stage uses −G as the outward surface normal.
+
+use crate::plane_buffer::stream_slab;
+use crate::volume::Volume;
+
+/// How the surface normal is estimated from the cubic window.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum GradientEstimator {
+    /// The grey-level gradient: six neighbours (section 4).
+    Central,
+    /// Cubic shading: differences of side totals, 26 neighbours (section 5).
+    Cubic,
+}
+
+/// Const-generic identifiers, so the voxel loop is specialised per estimator.
+pub(crate) const CENTRAL: u8 = 0;
+pub(crate) const CUBIC: u8 = 1;
+
+impl GradientEstimator {
+    /// All estimators, for sweeps and help text.
+    pub const ALL: [GradientEstimator; 2] = [GradientEstimator::Central, GradientEstimator::Cubic];
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            GradientEstimator::Central => "central",
+            GradientEstimator::Cubic => "cubic",
+        }
+    }
+
+    /// Parse a command-line name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|e| e.name() == name)
+    }
+
+    /// The largest component magnitude the estimator can produce.
+    pub fn max_magnitude(self) -> i32 {
+        match self {
+            GradientEstimator::Central => 255,
+            GradientEstimator::Cubic => 9 * 255,
+        }
+    }
+
+    /// Width of each signed component register, in bits (9 or 13).
+    pub fn component_bits(self) -> u32 {
+        let m = self.max_magnitude() as u32;
+        // Smallest two's complement width holding −m..=m.
+        33 - m.leading_zeros()
+    }
+
+    pub(crate) fn id(self) -> u8 {
+        match self {
+            GradientEstimator::Central => CENTRAL,
+            GradientEstimator::Cubic => CUBIC,
+        }
+    }
+}
+
+/// The 3×3×3 window: three zero-bordered planes (below = z−1, centre = z,
+/// above = z+1) of `(nx+2)·(ny+2)` bytes each.
+#[derive(Clone, Copy, Debug)]
+pub struct CubicWindow<'a> {
+    below: &'a [u8],
+    centre: &'a [u8],
+    above: &'a [u8],
+    dims: [usize; 2],
+}
+
+impl<'a> CubicWindow<'a> {
+    pub(crate) fn new(
+        below: &'a [u8],
+        centre: &'a [u8],
+        above: &'a [u8],
+        dims: [usize; 2],
+    ) -> Self {
+        CubicWindow {
+            below,
+            centre,
+            above,
+            dims,
+        }
+    }
+
+    /// The plane's nx, ny.
+    pub fn dims(&self) -> [usize; 2] {
+        self.dims
+    }
+
+    /// Offset of voxel (x, y) of the centre plane in the padded planes.
+    #[inline(always)]
+    pub fn padded_index(&self, x: usize, y: usize) -> usize {
+        (x + 1) + (y + 1) * (self.dims[0] + 2)
+    }
+
+    /// The centre plane's padded scanline for row y: `nx` voxels.
+    #[inline(always)]
+    pub fn centre_row(&self, y: usize) -> &'a [u8] {
+        let start = self.padded_index(0, y);
+        &self.centre[start..start + self.dims[0]]
+    }
+
+    /// The voxel at offset (dx, dy, dz) ∈ −1..=1 from the window's centre,
+    /// which is voxel (0, 0) of the centre plane plus `[dx, dy, dz]` given as
+    /// absolute x, y and a plane offset. Used by tests and the viewer, not
+    /// the voxel loop.
+    pub fn voxel(&self, [x, y, dz]: [isize; 3]) -> u8 {
+        let i = (x + 1) as usize + (y + 1) as usize * (self.dims[0] + 2);
+        match dz {
+            -1 => self.below[i],
+            0 => self.centre[i],
+            _ => self.above[i],
+        }
+    }
+
+    /// The grey-level gradient at padded index i (section 4).
+    #[inline(always)]
+    pub fn central(&self, i: usize) -> [i32; 3] {
+        let w = self.dims[0] + 2;
+        let c = self.centre;
+        [
+            c[i + 1] as i32 - c[i - 1] as i32,
+            c[i + w] as i32 - c[i - w] as i32,
+            self.above[i] as i32 - self.below[i] as i32,
+        ]
+    }
+
+    /// The cubic gradient at padded index i (section 5): each component the
+    /// difference of two 3×3 side totals.
+    #[inline(always)]
+    pub fn cubic(&self, i: usize) -> [i32; 3] {
+        let w = self.dims[0] + 2;
+        // Column totals: three voxels along the scanline, for the nine
+        // scanlines (plane below/centre/above × row y−1/y/y+1).
+        let column = |p: &[u8], j: usize| p[j - 1] as i32 + p[j] as i32 + p[j + 1] as i32;
+        let planes = [self.below, self.centre, self.above];
+        let mut column_total = [[0i32; 3]; 3]; // [plane][row]
+        for (totals, p) in column_total.iter_mut().zip(planes) {
+            *totals = [column(p, i - w), column(p, i), column(p, i + w)];
+        }
+        // Side totals across y and z from the column totals.
+        let side_y_minus = column_total[0][0] + column_total[1][0] + column_total[2][0];
+        let side_y_plus = column_total[0][2] + column_total[1][2] + column_total[2][2];
+        let side_z_minus = column_total[0][0] + column_total[0][1] + column_total[0][2];
+        let side_z_plus = column_total[2][0] + column_total[2][1] + column_total[2][2];
+        // Side totals across x: the 3×3 side entering the window and leaving it.
+        let side = |offset: usize| {
+            planes
+                .iter()
+                .map(|p| p[offset - w] as i32 + p[offset] as i32 + p[offset + w] as i32)
+                .sum::<i32>()
+        };
+        let side_x_plus = side(i + 1);
+        let side_x_minus = side(i - 1);
+        [
+            side_x_plus - side_x_minus,
+            side_y_plus - side_y_minus,
+            side_z_plus - side_z_minus,
+        ]
+    }
+
+    /// The gradient by a const-generic estimator id, for specialised loops.
+    #[inline(always)]
+    pub(crate) fn gradient<const E: u8>(&self, i: usize) -> [i32; 3] {
+        match E {
+            CENTRAL => self.central(i),
+            _ => self.cubic(i),
+        }
+    }
+
+    /// The gradient by estimator, for callers outside the voxel loop.
+    pub fn gradient_by(&self, estimator: GradientEstimator, i: usize) -> [i32; 3] {
+        match estimator {
+            GradientEstimator::Central => self.central(i),
+            GradientEstimator::Cubic => self.cubic(i),
+        }
+    }
+}
+
+/// The integer gradient of every voxel, as three component volumes in stream
+/// order. Components fit in i16 for both estimators.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GradientField {
+    pub dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub estimator: GradientEstimator,
+    /// G_x, G_y, G_z, each `nx·ny·nz` values in stream order.
+    pub components: [Vec<i16>; 3],
+}
+
+impl GradientField {
+    /// Stream the whole volume through the plane buffer and cubic window, on
+    /// up to `threads` threads each owning a slab of planes.
+    pub fn compute(volume: &Volume, estimator: GradientEstimator, threads: usize) -> Self {
+        let [nx, ny, nz] = volume.dims();
+        let plane = nx * ny;
+        let mut components = [
+            vec![0i16; volume.voxel_count()],
+            vec![0i16; volume.voxel_count()],
+            vec![0i16; volume.voxel_count()],
+        ];
+        let threads = threads.clamp(1, nz);
+        let per_slab = nz.div_ceil(threads);
+        let [cx, cy, cz] = &mut components;
+        std::thread::scope(|scope| {
+            for (slab, ((gx, gy), gz)) in cx
+                .chunks_mut(per_slab * plane)
+                .zip(cy.chunks_mut(per_slab * plane))
+                .zip(cz.chunks_mut(per_slab * plane))
+                .enumerate()
+            {
+                scope.spawn(move || {
+                    let z0 = slab * per_slab;
+                    let z1 = (z0 + per_slab).min(nz);
+                    stream_slab(volume, z0..z1, |z, window| {
+                        let base = (z - z0) * plane;
+                        for y in 0..ny {
+                            for x in 0..nx {
+                                let g = window.gradient_by(estimator, window.padded_index(x, y));
+                                let o = base + x + nx * y;
+                                gx[o] = g[0] as i16;
+                                gy[o] = g[1] as i16;
+                                gz[o] = g[2] as i16;
+                            }
+                        }
+                    });
+                });
+            }
+        });
+        GradientField {
+            dims: volume.dims(),
+            spacing: volume.spacing(),
+            estimator,
+            components,
+        }
+    }
+
+    /// The gradient of voxel (x, y, z).
+    pub fn at(&self, x: usize, y: usize, z: usize) -> [i32; 3] {
+        let i = x + self.dims[0] * (y + self.dims[1] * z);
+        [
+            self.components[0][i] as i32,
+            self.components[1][i] as i32,
+            self.components[2][i] as i32,
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_support::random_volume;
+
+    /// The estimators' definitions, written directly from the paper's
+    /// equations with the zero border policy: no plane buffer, no window.
+    fn direct(v: &Volume, e: GradientEstimator, x: usize, y: usize, z: usize) -> [i32; 3] {
+        let g = |x: isize, y: isize, z: isize| -> i32 {
+            if x < 0 || y < 0 || z < 0 {
+                return 0;
+            }
+            v.get(x as usize, y as usize, z as usize)
+                .map_or(0, |g| g as i32)
+        };
+        let (x, y, z) = (x as isize, y as isize, z as isize);
+        match e {
+            GradientEstimator::Central => [
+                g(x + 1, y, z) - g(x - 1, y, z),
+                g(x, y + 1, z) - g(x, y - 1, z),
+                g(x, y, z + 1) - g(x, y, z - 1),
+            ],
+            GradientEstimator::Cubic => {
+                let mut s = [0i32; 3];
+                for a in -1..=1 {
+                    for b in -1..=1 {
+                        s[0] += g(x + 1, y + a, z + b) - g(x - 1, y + a, z + b);
+                        s[1] += g(x + a, y + 1, z + b) - g(x + a, y - 1, z + b);
+                        s[2] += g(x + a, y + b, z + 1) - g(x + a, y + b, z - 1);
+                    }
+                }
+                s
+            }
+        }
+    }
+
+    #[test]
+    fn both_estimators_equal_their_direct_definition_bit_for_bit() {
+        for (seed, dims) in [
+            (1, [7, 5, 3]),
+            (2, [1, 1, 1]),
+            (3, [9, 1, 4]),
+            (4, [3, 11, 13]),
+            (5, [1, 7, 1]),
+            (6, [15, 9, 5]),
+        ] {
+            let v = random_volume(dims, seed);
+            for e in GradientEstimator::ALL {
+                for threads in [1, 3] {
+                    let field = GradientField::compute(&v, e, threads);
+                    for z in 0..dims[2] {
+                        for y in 0..dims[1] {
+                            for x in 0..dims[0] {
+                                assert_eq!(
+                                    field.at(x, y, z),
+                                    direct(&v, e, x, y, z),
+                                    "{e:?} {dims:?} ({x},{y},{z})"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cubic_equals_separable_prewitt_on_the_interior() {
+        // 3-D Prewitt: derivative kernel [-1, 0, 1] along the axis, smoothing
+        // kernel [1, 1, 1] along the other two, applied as three separable
+        // 1-D convolutions in float.
+        let dims = [11, 9, 7];
+        let v = random_volume(dims, 42);
+        let field = GradientField::compute(&v, GradientEstimator::Cubic, 2);
+        let f = |x: usize, y: usize, z: usize| v.get(x, y, z).unwrap() as f64;
+        for axis in 0..3 {
+            for z in 1..dims[2] - 1 {
+                for y in 1..dims[1] - 1 {
+                    for x in 1..dims[0] - 1 {
+                        let mut acc = 0.0;
+                        for a in -1i32..=1 {
+                            for b in -1i32..=1 {
+                                for c in -1i32..=1 {
+                                    let kernel = [a, b, c];
+                                    let weight = kernel[axis] as f64; // derivative along axis, 1 elsewhere
+                                    acc += weight
+                                        * f(
+                                            (x as i32 + a) as usize,
+                                            (y as i32 + b) as usize,
+                                            (z as i32 + c) as usize,
+                                        );
+                                }
+                            }
+                        }
+                        assert_eq!(field.at(x, y, z)[axis] as f64, acc);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn extreme_values_fit_the_stated_register_widths() {
+        assert_eq!(GradientEstimator::Central.component_bits(), 9);
+        assert_eq!(GradientEstimator::Cubic.component_bits(), 13);
+        // A step from 0 to 255 across x gives the extreme cubic component.
+        let v =
+            Volume::from_fn([3, 3, 3], [1.0; 3], |x, _, _| if x == 2 { 255 } else { 0 }).unwrap();
+        let f = GradientField::compute(&v, GradientEstimator::Cubic, 1);
+        assert_eq!(f.at(1, 1, 1), [2295, 0, 0]);
+        let f = GradientField::compute(&v, GradientEstimator::Central, 1);
+        assert_eq!(f.at(1, 1, 1), [255, 0, 0]);
+    }
+}

@@ -1,0 +1,300 @@
+//! The lighting calculations of section 4.1: what one surface normal, one
+//! light at infinity and one viewer at infinity make of a voxel.
+//!
+//! ```text
+//! I = ka·Ia + Ip·[kd·(N·L) + ks·S]      clamped to 0..=1, stored as round(255·I)
+//! ```
+//!
+//! `ambient` is ka·Ia, `diffuse` is kd·Ip and `specular` is ks·Ip. The paper
+//! writes the specular term (R·H)ⁿ, which mixes two models; volshade offers
+//! both and says which it computes:
+//! * `Phong` — S = (R·V)ⁿ with R = 2(N·L)N − L, the mirror direction of the light;
+//! * `BlinnPhong` — S = (N·H)ⁿ with H = (L + V)/|L + V|, the halfway vector.
+//!
+//! Both are zero where N·L ≤ 0 (the surface faces away from the light). The
+//! paper's diffuse-only table is `ambient = specular = 0`.
+//!
+//! Directions live in the volume's *physical* frame (millimetres, not voxel
+//! indices). A gradient measured in index units is turned into a physical
+//! normal by dividing each component by the voxel spacing along its axis (a
+//! difference over a longer step is a smaller slope). N = −G/|G|: the
+//! gradient points into the object; the normal points out. A zero gradient
+//! has no direction and gets the ambient term alone.
+
+use crate::error::{out_of_range, Error};
+
+/// Which specular model the table stores.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SpecularModel {
+    /// (R·V)ⁿ, R the reflected light direction.
+    Phong,
+    /// (N·H)ⁿ, H the halfway vector between light and viewer.
+    BlinnPhong,
+}
+
+impl SpecularModel {
+    pub fn name(self) -> &'static str {
+        match self {
+            SpecularModel::Phong => "phong",
+            SpecularModel::BlinnPhong => "blinn",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        [SpecularModel::Phong, SpecularModel::BlinnPhong]
+            .into_iter()
+            .find(|m| m.name() == name)
+    }
+}
+
+/// The material and light coefficients, each 0..=1; shininess n 1..=1000.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightingModel {
+    pub ambient: f64,
+    pub diffuse: f64,
+    pub specular: f64,
+    pub shininess: f64,
+    pub specular_model: SpecularModel,
+}
+
+impl Default for LightingModel {
+    fn default() -> Self {
+        LightingModel {
+            ambient: 0.1,
+            diffuse: 0.75,
+            specular: 0.25,
+            shininess: 24.0,
+            specular_model: SpecularModel::BlinnPhong,
+        }
+    }
+}
+
+impl LightingModel {
+    /// The paper's first equation, I = Ip·kd·(G·L), with kd·Ip = 1.
+    pub fn diffuse_only() -> Self {
+        LightingModel {
+            ambient: 0.0,
+            diffuse: 1.0,
+            specular: 0.0,
+            ..Self::default()
+        }
+    }
+
+    /// Check every coefficient's range.
+    pub fn check(&self) -> Result<(), Error> {
+        for (name, v) in [
+            ("ambient", self.ambient),
+            ("diffuse", self.diffuse),
+            ("specular", self.specular),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(out_of_range(name, v, "0..=1"));
+            }
+        }
+        if !(1.0..=1000.0).contains(&self.shininess) {
+            return Err(out_of_range("shininess", self.shininess, "1..=1000"));
+        }
+        Ok(())
+    }
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// A unit vector, or an error naming `what` if v is zero or not finite.
+pub fn unit(v: [f64; 3], what: &'static str) -> Result<[f64; 3], Error> {
+    let l = dot(v, v).sqrt();
+    if !(l.is_finite() && l > 0.0) {
+        return Err(out_of_range(
+            what,
+            format!("{},{},{}", v[0], v[1], v[2]),
+            "any finite non-zero vector",
+        ));
+    }
+    Ok([v[0] / l, v[1] / l, v[2] / l])
+}
+
+/// A lighting model with its light and viewer directions fixed for one frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lighting {
+    model: LightingModel,
+    /// Unit vector toward the light, physical volume frame.
+    light: [f64; 3],
+    /// Unit vector toward the viewer, physical volume frame.
+    viewer: [f64; 3],
+    /// Unit halfway vector (L + V)/|L + V|, or V if L = −V.
+    halfway: [f64; 3],
+}
+
+impl Lighting {
+    /// Fix directions (any length; normalised here) for one frame.
+    pub fn new(model: LightingModel, light: [f64; 3], viewer: [f64; 3]) -> Result<Self, Error> {
+        model.check()?;
+        let light = unit(light, "light")?;
+        let viewer = unit(viewer, "viewer")?;
+        let halfway = unit(
+            [
+                light[0] + viewer[0],
+                light[1] + viewer[1],
+                light[2] + viewer[2],
+            ],
+            "halfway",
+        )
+        .unwrap_or(viewer);
+        Ok(Lighting {
+            model,
+            light,
+            viewer,
+            halfway,
+        })
+    }
+
+    pub fn model(&self) -> &LightingModel {
+        &self.model
+    }
+
+    pub fn light(&self) -> [f64; 3] {
+        self.light
+    }
+
+    pub fn viewer(&self) -> [f64; 3] {
+        self.viewer
+    }
+
+    /// The intensity 0..=1 for a unit outward normal n (physical frame).
+    pub fn intensity(&self, n: [f64; 3]) -> f64 {
+        let m = &self.model;
+        let n_dot_l = dot(n, self.light);
+        let mut i = m.ambient;
+        if n_dot_l > 0.0 {
+            i += m.diffuse * n_dot_l;
+            if m.specular > 0.0 {
+                let s = match m.specular_model {
+                    SpecularModel::Phong => {
+                        let r = [
+                            2.0 * n_dot_l * n[0] - self.light[0],
+                            2.0 * n_dot_l * n[1] - self.light[1],
+                            2.0 * n_dot_l * n[2] - self.light[2],
+                        ];
+                        dot(r, self.viewer)
+                    }
+                    SpecularModel::BlinnPhong => dot(n, self.halfway),
+                };
+                if s > 0.0 {
+                    i += m.specular * s.powf(m.shininess);
+                }
+            }
+        }
+        i.clamp(0.0, 1.0)
+    }
+
+    /// The 8-bit shade of a unit outward normal.
+    pub fn shade_normal(&self, n: [f64; 3]) -> u8 {
+        (self.intensity(n) * 255.0).round() as u8
+    }
+
+    /// The 8-bit shade of a gradient measured in voxel index units on a grid
+    /// with the given spacing: N = −(G/spacing)/|G/spacing|. Zero → ambient.
+    pub fn shade_gradient(&self, g: [f64; 3], spacing: [f64; 3]) -> u8 {
+        let p = [-g[0] / spacing[0], -g[1] / spacing[1], -g[2] / spacing[2]];
+        let l = dot(p, p).sqrt();
+        if l == 0.0 {
+            return (self.model.ambient.clamp(0.0, 1.0) * 255.0).round() as u8;
+        }
+        self.shade_normal([p[0] / l, p[1] / l, p[2] / l])
+    }
+
+    /// The 8-bit shade of an outward normal given in voxel index units (as
+    /// the voxeliser's exact normals are), on a grid with the given spacing.
+    pub fn shade_index_normal(&self, n: [f64; 3], spacing: [f64; 3]) -> u8 {
+        self.shade_gradient([-n[0], -n[1], -n[2]], spacing)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn diffuse_follows_the_cosine_law_and_faces_away_are_dark() {
+        let l = Lighting::new(
+            LightingModel::diffuse_only(),
+            [0.0, 0.0, -1.0],
+            [0.0, 0.0, -1.0],
+        )
+        .unwrap();
+        assert_eq!(l.shade_normal([0.0, 0.0, -1.0]), 255);
+        let c = (60f64).to_radians();
+        assert!((l.intensity([c.sin(), 0.0, -c.cos()]) - 0.5).abs() < 1e-12);
+        assert_eq!(l.shade_normal([0.0, 0.0, 1.0]), 0);
+        // The gradient points inward: a gradient along +z is a normal along −z.
+        assert_eq!(l.shade_gradient([0.0, 0.0, 100.0], [1.0; 3]), 255);
+    }
+
+    #[test]
+    fn phong_and_blinn_differ_off_the_mirror_direction_and_agree_on_it() {
+        let base = LightingModel {
+            ambient: 0.0,
+            diffuse: 0.0,
+            specular: 1.0,
+            shininess: 10.0,
+            specular_model: SpecularModel::Phong,
+        };
+        let light = [1.0, 0.0, -1.0];
+        let viewer = [-1.0, 0.0, -1.0];
+        let phong = Lighting::new(base, light, viewer).unwrap();
+        let blinn = Lighting::new(
+            LightingModel {
+                specular_model: SpecularModel::BlinnPhong,
+                ..base
+            },
+            light,
+            viewer,
+        )
+        .unwrap();
+        // N along −z is the mirror normal: both give the full highlight.
+        assert!((phong.intensity([0.0, 0.0, -1.0]) - 1.0).abs() < 1e-12);
+        assert!((blinn.intensity([0.0, 0.0, -1.0]) - 1.0).abs() < 1e-12);
+        // Tilted 10°: Phong's R·V falls with twice the angle, Blinn's N·H with the angle.
+        let t = 10f64.to_radians();
+        let n = [t.sin(), 0.0, -t.cos()];
+        assert!((phong.intensity(n) - (2.0 * t).cos().powf(10.0)).abs() < 1e-12);
+        assert!((blinn.intensity(n) - t.cos().powf(10.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn spacing_tilts_the_normal_of_an_anisotropic_gradient() {
+        let l = Lighting::new(
+            LightingModel::diffuse_only(),
+            [-1.0, 0.0, -1.0],
+            [0.0, 0.0, -1.0],
+        )
+        .unwrap();
+        // Equal index gradients in x and z: with 2 mm steps along z the
+        // physical slope along z halves, so the normal tips toward x.
+        let iso = l.intensity([-(0.5f64).sqrt(), 0.0, -(0.5f64).sqrt()]);
+        assert_eq!(
+            l.shade_gradient([1.0, 0.0, 1.0], [1.0; 3]),
+            (iso * 255.0).round() as u8
+        );
+        let n = unit([-1.0, 0.0, -0.5], "n").unwrap();
+        assert_eq!(
+            l.shade_gradient([1.0, 0.0, 1.0], [1.0, 1.0, 2.0]),
+            l.shade_normal(n)
+        );
+    }
+
+    #[test]
+    fn coefficients_out_of_range_are_refused() {
+        let bad = LightingModel {
+            ambient: 1.5,
+            ..LightingModel::default()
+        };
+        assert_eq!(
+            bad.check().unwrap_err().to_string(),
+            "ambient is 1.5; valid range 0..=1"
+        );
+        assert!(Lighting::new(LightingModel::default(), [0.0; 3], [0.0, 0.0, 1.0]).is_err());
+    }
+}

@@ -1,0 +1,360 @@
+//! The shading look-up table (sections 4.1 and 5.1): the quantised gradient as
+//! the address of a precomputed shade.
+//!
+//! # Index
+//! Each gradient component leaves the gradient calculator as a W-bit two's
+//! complement number (W = 9 for `central`, 13 for `cubic`). The table index is
+//! made of B bits of each component, B = 3..=8, so the table has 2^(3B)
+//! entries: 15 bits (B = 5, the paper's 32 KB table) or 21 bits (B = 7, its
+//! MRI figures), up to 24. Layout: `index = x_code << 2B | y_code << B | z_code`,
+//! each code the B-bit two's complement pattern.
+//!
+//! * `MostSignificantBits` — the paper's index: the top B bits of the W-bit
+//!   register, `code = G >> (W − B)`. Simple wiring, but a surface whose
+//!   gradient is small (a soft edge, a faint tissue boundary) uses only a few
+//!   codes near zero and its normals collapse onto a coarse grid.
+//! * `BlockFloatingPoint` — beyond the paper: all three components are first
+//!   shifted left by the same amount, the number of redundant sign bits of the
+//!   largest (a priority encoder on the OR of the three magnitudes, then three
+//!   barrel shifters), so the largest component always fills the register;
+//!   then the top B bits are taken. The common shift keeps the direction, so
+//!   the same table contents serve both indexes, and small gradients get the
+//!   full angular resolution.
+//!
+//! # Contents
+//! Code q (a signed B-bit integer) stands for the register values
+//! `q·2^(W−B) ..= (q+1)·2^(W−B) − 1`; the table stores the shade of the
+//! middle of that cell, `(q + ½)·2^(W−B) − ½`, computed in double precision by
+//! [`Lighting::shade_gradient`] with the volume's spacing. So anisotropic
+//! voxels are shaded with physically correct normals while the integer
+//! hardware stays unchanged: the spacing lives in the table's contents.
+//! The table is rebuilt once per frame whenever light, viewer or material
+//! change; this is the only per-frame floating-point work of the shading
+//! subsystem.
+
+use crate::error::{out_of_range, Error};
+use crate::gradient_calculator::GradientEstimator;
+use crate::lighting::Lighting;
+
+/// How the gradient is turned into a table index.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum TableIndex {
+    /// The paper's index: the B most significant bits of each register.
+    MostSignificantBits,
+    /// A shared left shift by the leading redundant sign bits, then B bits.
+    BlockFloatingPoint,
+}
+
+impl TableIndex {
+    pub fn name(self) -> &'static str {
+        match self {
+            TableIndex::MostSignificantBits => "msb",
+            TableIndex::BlockFloatingPoint => "block-float",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        [
+            TableIndex::MostSignificantBits,
+            TableIndex::BlockFloatingPoint,
+        ]
+        .into_iter()
+        .find(|i| i.name() == name)
+    }
+}
+
+/// Valid bits per component.
+pub const MIN_BITS: u32 = 3;
+pub const MAX_BITS: u32 = 8;
+
+/// The index arithmetic: register width, bits per component and index kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct IndexFormat {
+    /// B, bits taken from each component: 3..=8.
+    pub bits: u32,
+    /// W, the width of each component register: 9 or 13.
+    pub register_bits: u32,
+    pub index: TableIndex,
+}
+
+impl IndexFormat {
+    /// The format for an estimator's registers with B bits per component.
+    pub fn new(bits: u32, estimator: GradientEstimator, index: TableIndex) -> Result<Self, Error> {
+        if !(MIN_BITS..=MAX_BITS).contains(&bits) {
+            return Err(out_of_range("table bits per component", bits, "3..=8"));
+        }
+        Ok(IndexFormat {
+            bits,
+            register_bits: estimator.component_bits(),
+            index,
+        })
+    }
+
+    /// 3B, the width of the table index.
+    pub fn index_bits(&self) -> u32 {
+        3 * self.bits
+    }
+
+    /// 2^(3B), the number of entries.
+    pub fn entries(&self) -> usize {
+        1 << self.index_bits()
+    }
+
+    /// The index of a gradient whose components fit the register width.
+    #[inline(always)]
+    pub fn index_of(&self, g: [i32; 3]) -> usize {
+        match self.index {
+            TableIndex::MostSignificantBits => self.index_msb(g),
+            TableIndex::BlockFloatingPoint => self.index_block_float(g),
+        }
+    }
+
+    /// The paper's index: `G >> (W − B)` per component.
+    #[inline(always)]
+    pub fn index_msb(&self, g: [i32; 3]) -> usize {
+        let drop = self.register_bits - self.bits;
+        self.pack([g[0] >> drop, g[1] >> drop, g[2] >> drop])
+    }
+
+    /// The block-floating-point index: shift all three left by the redundant
+    /// sign bits of the largest, then take the top B bits.
+    #[inline(always)]
+    pub fn index_block_float(&self, g: [i32; 3]) -> usize {
+        let shift = self.block_shift(g);
+        let drop = self.register_bits - self.bits;
+        self.pack([
+            (g[0] << shift) >> drop,
+            (g[1] << shift) >> drop,
+            (g[2] << shift) >> drop,
+        ])
+    }
+
+    /// The common shift of the block-floating-point index: W − 1 minus the
+    /// bit length of the OR of the components' magnitudes (|g| for g ≥ 0,
+    /// |g| − 1 for g < 0, i.e. g XOR its sign: exactly the bits a two's
+    /// complement number needs beside its sign).
+    #[inline(always)]
+    pub fn block_shift(&self, g: [i32; 3]) -> u32 {
+        let magnitude = |v: i32| (v ^ (v >> 31)) as u32;
+        let combined = magnitude(g[0]) | magnitude(g[1]) | magnitude(g[2]);
+        let bit_length = 32 - combined.leading_zeros();
+        (self.register_bits - 1).saturating_sub(bit_length)
+    }
+
+    #[inline(always)]
+    fn pack(&self, code: [i32; 3]) -> usize {
+        let b = self.bits;
+        let mask = (1i32 << b) - 1;
+        (((code[0] & mask) << (2 * b)) | ((code[1] & mask) << b) | (code[2] & mask)) as usize
+    }
+
+    /// The signed codes (qx, qy, qz) of an index.
+    pub fn codes(&self, index: usize) -> [i32; 3] {
+        let b = self.bits;
+        let mask = (1usize << b) - 1;
+        let sign_extend = |u: usize| {
+            let u = u as i32;
+            if u >= 1 << (b - 1) {
+                u - (1 << b)
+            } else {
+                u
+            }
+        };
+        [
+            sign_extend((index >> (2 * b)) & mask),
+            sign_extend((index >> b) & mask),
+            sign_extend(index & mask),
+        ]
+    }
+
+    /// The gradient each index stands for: the middle of its cell, in
+    /// register units.
+    pub fn representative(&self, index: usize) -> [f64; 3] {
+        let cell = (1u32 << (self.register_bits - self.bits)) as f64;
+        self.codes(index).map(|q| (q as f64 + 0.5) * cell - 0.5)
+    }
+}
+
+/// The precomputed shades, one byte per index.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShadingTable {
+    format: IndexFormat,
+    shades: Vec<u8>,
+}
+
+impl ShadingTable {
+    /// Fill the table for one frame's lighting on a grid with `spacing`, on up
+    /// to `threads` threads (the contents do not depend on it).
+    pub fn build(
+        format: IndexFormat,
+        lighting: &Lighting,
+        spacing: [f64; 3],
+        threads: usize,
+    ) -> Self {
+        let entries = format.entries();
+        let mut shades = vec![0u8; entries];
+        let chunk = entries.div_ceil(threads.clamp(1, 64)).max(4096);
+        std::thread::scope(|scope| {
+            for (n, part) in shades.chunks_mut(chunk).enumerate() {
+                scope.spawn(move || {
+                    for (k, shade) in part.iter_mut().enumerate() {
+                        *shade =
+                            lighting.shade_gradient(format.representative(n * chunk + k), spacing);
+                    }
+                });
+            }
+        });
+        ShadingTable { format, shades }
+    }
+
+    pub fn format(&self) -> &IndexFormat {
+        &self.format
+    }
+
+    /// All shades, by index.
+    pub fn shades(&self) -> &[u8] {
+        &self.shades
+    }
+
+    /// The shade at an index. Precondition: `index < entries` (every index
+    /// made by [`IndexFormat::index_of`] is).
+    #[inline(always)]
+    pub fn shade(&self, index: usize) -> u8 {
+        self.shades[index]
+    }
+
+    /// Size in bytes (one byte per entry).
+    pub fn bytes(&self) -> usize {
+        self.shades.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lighting::LightingModel;
+
+    fn all_gradients(max: i32, step: i32) -> impl Iterator<Item = [i32; 3]> {
+        let r = move || (-max..=max).step_by(step as usize);
+        r().flat_map(move |x| r().flat_map(move |y| r().map(move |z| [x, y, z])))
+    }
+
+    #[test]
+    fn paper_sizes_are_15_and_21_bits() {
+        let f = IndexFormat::new(
+            5,
+            GradientEstimator::Central,
+            TableIndex::MostSignificantBits,
+        )
+        .unwrap();
+        assert_eq!((f.index_bits(), f.entries()), (15, 32 * 1024));
+        let f =
+            IndexFormat::new(7, GradientEstimator::Cubic, TableIndex::MostSignificantBits).unwrap();
+        assert_eq!(f.index_bits(), 21);
+        assert!(
+            IndexFormat::new(2, GradientEstimator::Cubic, TableIndex::MostSignificantBits).is_err()
+        );
+        assert!(
+            IndexFormat::new(9, GradientEstimator::Cubic, TableIndex::MostSignificantBits).is_err()
+        );
+    }
+
+    #[test]
+    fn every_gradient_falls_in_the_cell_its_index_names() {
+        for e in GradientEstimator::ALL {
+            for bits in MIN_BITS..=MAX_BITS {
+                let f = IndexFormat::new(bits, e, TableIndex::MostSignificantBits).unwrap();
+                let cell = 1i32 << (f.register_bits - bits);
+                for g in all_gradients(e.max_magnitude(), 37) {
+                    let index = f.index_of(g);
+                    assert!(index < f.entries());
+                    let q = f.codes(index);
+                    for k in 0..3 {
+                        assert!(
+                            q[k] * cell <= g[k] && g[k] < (q[k] + 1) * cell,
+                            "{e:?} B={bits} {g:?}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn block_float_shifts_the_largest_component_to_fill_the_register_and_keeps_direction() {
+        for e in GradientEstimator::ALL {
+            let w = e.component_bits();
+            let f = IndexFormat::new(5, e, TableIndex::BlockFloatingPoint).unwrap();
+            for g in all_gradients(e.max_magnitude(), 29) {
+                let s = f.block_shift(g);
+                let shifted = g.map(|v| v << s);
+                // Still fits W bits.
+                assert!(shifted
+                    .iter()
+                    .all(|&v| v >= -(1 << (w - 1)) && v < (1 << (w - 1))));
+                // And no further shift would fit: the largest fills the register.
+                if g != [0, 0, 0] {
+                    assert!(
+                        shifted
+                            .iter()
+                            .any(|&v| !(v << 1 >= -(1 << (w - 1)) && v << 1 < (1 << (w - 1)))),
+                        "{g:?}"
+                    );
+                }
+            }
+            // Scaling a gradient by a power of two leaves its index unchanged.
+            assert_eq!(f.index_of([3, -5, 1]), f.index_of([48, -80, 16]));
+            // A small gradient keeps its direction under block-float, not under msb.
+            let msb = IndexFormat {
+                index: TableIndex::MostSignificantBits,
+                ..f
+            };
+            assert_eq!(msb.index_of([3, -5, 1]), msb.index_of([1, -1, 1]));
+            assert_ne!(f.index_of([3, -5, 1]), f.index_of([1, -1, 1]));
+        }
+    }
+
+    #[test]
+    fn table_shades_stay_close_to_double_precision() {
+        // With B = 8 the cell is 2 (central) or 32 (cubic) register units:
+        // on gradients of the size a surface gives, the table is within a
+        // few grey levels of the exact shade.
+        let lighting = Lighting::new(
+            LightingModel::diffuse_only(),
+            [0.3, -0.5, -1.0],
+            [0.0, 0.0, -1.0],
+        )
+        .unwrap();
+        for e in GradientEstimator::ALL {
+            for index in [
+                TableIndex::MostSignificantBits,
+                TableIndex::BlockFloatingPoint,
+            ] {
+                let f = IndexFormat::new(8, e, index).unwrap();
+                let table = ShadingTable::build(f, &lighting, [1.0; 3], 2);
+                let mut worst = 0i32;
+                for g in all_gradients(e.max_magnitude(), e.max_magnitude() / 9) {
+                    let m = g.iter().map(|v| v.abs()).max().unwrap();
+                    if m < e.max_magnitude() / 2 {
+                        continue;
+                    }
+                    let exact = lighting.shade_gradient(g.map(|v| v as f64), [1.0; 3]) as i32;
+                    worst = worst.max((table.shade(f.index_of(g)) as i32 - exact).abs());
+                }
+                assert!(worst <= 4, "{e:?} {index:?}: {worst}");
+            }
+        }
+    }
+
+    #[test]
+    fn thread_count_does_not_change_the_table() {
+        let lighting =
+            Lighting::new(LightingModel::default(), [1.0, 2.0, -3.0], [0.0, 0.0, -1.0]).unwrap();
+        let f =
+            IndexFormat::new(6, GradientEstimator::Cubic, TableIndex::BlockFloatingPoint).unwrap();
+        assert_eq!(
+            ShadingTable::build(f, &lighting, [1.0, 1.0, 2.0], 1),
+            ShadingTable::build(f, &lighting, [1.0, 1.0, 2.0], 7)
+        );
+    }
+}

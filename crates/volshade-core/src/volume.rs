@@ -1,0 +1,203 @@
+//! The volume: a 3-D grid of 8-bit grey values with a voxel spacing.
+//!
+//! Voxels are stored as the paper streams them: plane by plane (z), each plane
+//! scanline by scanline (y), each scanline voxel by voxel (x fastest). The
+//! linear *stream index* of voxel (x, y, z) is `x + nx·(y + ny·z)`; the control
+//! unit uses it to break depth ties, so it is part of the image definition.
+//!
+//! Spacing is in millimetres (or any one length unit) per voxel along x, y, z.
+//! The rotation subsystem scales by it so anisotropic voxels keep their
+//! physical shape, and the shading table absorbs it so that the integer
+//! gradient hardware stays unchanged (see `shading_table`).
+
+use crate::error::Error;
+
+/// The largest extent along any axis: 16-bit dimension registers.
+pub const MAX_DIMENSION: usize = 65_535;
+/// The largest voxel count: the stream index is a 32-bit register.
+pub const MAX_VOXELS: u64 = 1 << 32;
+
+/// A checked triple of dimensions, in voxels.
+pub fn check_dimensions(dims: [usize; 3]) -> Result<usize, Error> {
+    for (axis, &value) in ['x', 'y', 'z'].iter().zip(dims.iter()) {
+        if value == 0 || value > MAX_DIMENSION {
+            return Err(Error::Dimension {
+                axis: *axis,
+                value,
+                max: MAX_DIMENSION,
+            });
+        }
+    }
+    let count = dims.iter().map(|&d| d as u128).product::<u128>();
+    if count > MAX_VOXELS as u128 {
+        return Err(Error::TooManyVoxels {
+            count,
+            max: MAX_VOXELS,
+        });
+    }
+    Ok(count as usize)
+}
+
+/// A checked voxel spacing.
+pub fn check_spacing(spacing: [f64; 3]) -> Result<(), Error> {
+    for (axis, &value) in ['x', 'y', 'z'].iter().zip(spacing.iter()) {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(Error::Spacing { axis: *axis, value });
+        }
+    }
+    Ok(())
+}
+
+/// A 3-D grid of 8-bit grey values. Construct with [`Volume::new`] or
+/// [`Volume::from_fn`]; both validate, so every `Volume` has 1..=65535 voxels
+/// per axis and a positive spacing.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Volume {
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    voxels: Vec<u8>,
+}
+
+impl Volume {
+    /// A volume from its voxels in stream order (x fastest, then y, then z).
+    pub fn new(dims: [usize; 3], spacing: [f64; 3], voxels: Vec<u8>) -> Result<Self, Error> {
+        let count = check_dimensions(dims)?;
+        check_spacing(spacing)?;
+        if voxels.len() != count {
+            return Err(Error::DataLength {
+                expected: count,
+                actual: voxels.len(),
+            });
+        }
+        Ok(Volume {
+            dims,
+            spacing,
+            voxels,
+        })
+    }
+
+    /// A volume whose voxel (x, y, z) is `f(x, y, z)`, filled in stream order.
+    pub fn from_fn(
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        mut f: impl FnMut(usize, usize, usize) -> u8,
+    ) -> Result<Self, Error> {
+        let count = check_dimensions(dims)?;
+        check_spacing(spacing)?;
+        let mut voxels = Vec::with_capacity(count);
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    voxels.push(f(x, y, z));
+                }
+            }
+        }
+        Ok(Volume {
+            dims,
+            spacing,
+            voxels,
+        })
+    }
+
+    /// Voxels along x, y, z.
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    /// Millimetres per voxel along x, y, z.
+    pub fn spacing(&self) -> [f64; 3] {
+        self.spacing
+    }
+
+    /// A copy with another spacing.
+    pub fn with_spacing(mut self, spacing: [f64; 3]) -> Result<Self, Error> {
+        check_spacing(spacing)?;
+        self.spacing = spacing;
+        Ok(self)
+    }
+
+    /// All voxels in stream order.
+    pub fn voxels(&self) -> &[u8] {
+        &self.voxels
+    }
+
+    /// Number of voxels.
+    pub fn voxel_count(&self) -> usize {
+        self.voxels.len()
+    }
+
+    /// Voxels in one scanline plane: `nx · ny` bytes, x fastest.
+    /// Precondition: `z < dims[2]`.
+    pub fn plane(&self, z: usize) -> &[u8] {
+        let n = self.dims[0] * self.dims[1];
+        &self.voxels[z * n..(z + 1) * n]
+    }
+
+    /// The grey value at (x, y, z), or `None` outside the grid.
+    pub fn get(&self, x: usize, y: usize, z: usize) -> Option<u8> {
+        let [nx, ny, nz] = self.dims;
+        (x < nx && y < ny && z < nz).then(|| self.voxels[x + nx * (y + ny * z)])
+    }
+
+    /// The stream index of (x, y, z).
+    pub fn stream_index(&self, x: usize, y: usize, z: usize) -> usize {
+        x + self.dims[0] * (y + self.dims[1] * z)
+    }
+
+    /// The physical size of the grid of voxel centres plus one voxel, in mm.
+    pub fn physical_extent(&self) -> [f64; 3] {
+        [
+            self.dims[0] as f64 * self.spacing[0],
+            self.dims[1] as f64 * self.spacing[1],
+            self.dims[2] as f64 * self.spacing[2],
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stream_order_is_x_fastest_then_y_then_z() {
+        let v =
+            Volume::from_fn([3, 2, 2], [1.0; 3], |x, y, z| (x + 10 * y + 100 * z) as u8).unwrap();
+        assert_eq!(&v.voxels()[..4], &[0, 1, 2, 10]);
+        assert_eq!(v.plane(1)[0], 100);
+        assert_eq!(v.get(2, 1, 1), Some(112));
+        assert_eq!(v.get(3, 0, 0), None);
+        assert_eq!(v.stream_index(2, 1, 1), 11);
+    }
+
+    #[test]
+    fn refuses_empty_huge_and_mismatched_volumes() {
+        assert!(matches!(
+            Volume::new([0, 4, 4], [1.0; 3], vec![]),
+            Err(Error::Dimension {
+                axis: 'x',
+                value: 0,
+                ..
+            })
+        ));
+        assert!(matches!(
+            check_dimensions([65_535, 65_535, 2]),
+            Err(Error::TooManyVoxels { .. })
+        ));
+        assert!(matches!(
+            Volume::new([2, 2, 2], [1.0; 3], vec![0; 7]),
+            Err(Error::DataLength {
+                expected: 8,
+                actual: 7
+            })
+        ));
+        assert!(matches!(
+            Volume::new([1, 1, 1], [1.0, -1.0, 1.0], vec![0]),
+            Err(Error::Spacing { axis: 'y', .. })
+        ));
+        let msg = check_dimensions([70_000, 1, 1]).unwrap_err().to_string();
+        assert_eq!(
+            msg,
+            "volume dimension x is 70000; each dimension must be 1..=65535"
+        );
+    }
+}

@@ -1,0 +1,644 @@
+//! The voxeliser (section 6 of the paper): analytic solids turned into grey
+//! volumes by partial-volume supersampling.
+//!
+//! Each voxel is divided into S×S×S sub-points placed at the centres of a
+//! regular sub-grid; the voxel's value is the number of sub-points inside the
+//! solid, reduced to 8 bits as `round(count · 255 / S³)`, so a voxel wholly
+//! inside is 255 and one wholly outside is 0. The paper's sphere is 64³ voxels
+//! with S = 16.
+//!
+//! Coordinates are in voxel index units: voxel (i, j, k) has its centre at
+//! (i, j, k) and covers the unit cube around it. The default centre of every
+//! solid is the centre of the grid, ((nx−1)/2, (ny−1)/2, (nz−1)/2).
+//!
+//! Only voxels the surface can pass through are supersampled: each solid has a
+//! 1-Lipschitz bound on its signed distance, and a voxel whose centre is
+//! farther than the voxel half-diagonal (√3/2) from the surface by that bound
+//! is wholly inside or wholly outside. This is exact, not an approximation:
+//! the sub-point count of such a voxel is 0 or S³ by construction.
+//!
+//! Every solid also knows its exact outward normal, so tests and the paper's
+//! Figure 10 can shade a voxel with the normal its surface really has.
+
+use crate::error::{out_of_range, Error};
+use crate::volume::{check_dimensions, Volume};
+
+/// An analytic solid in voxel index coordinates. Cylinders and tori have their
+/// axis along z; boxes are axis-aligned.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shape {
+    Sphere {
+        centre: [f64; 3],
+        radius: f64,
+    },
+    Ellipsoid {
+        centre: [f64; 3],
+        radii: [f64; 3],
+    },
+    Box {
+        centre: [f64; 3],
+        half_extents: [f64; 3],
+    },
+    Cylinder {
+        centre: [f64; 3],
+        radius: f64,
+        half_length: f64,
+    },
+    Torus {
+        centre: [f64; 3],
+        major_radius: f64,
+        minor_radius: f64,
+    },
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn length(a: [f64; 3]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+fn normalised(a: [f64; 3]) -> [f64; 3] {
+    let l = length(a);
+    if l > 0.0 {
+        [a[0] / l, a[1] / l, a[2] / l]
+    } else {
+        [0.0, 0.0, 0.0]
+    }
+}
+
+impl Shape {
+    /// The solid's centre.
+    pub fn centre(&self) -> [f64; 3] {
+        match *self {
+            Shape::Sphere { centre, .. }
+            | Shape::Ellipsoid { centre, .. }
+            | Shape::Box { centre, .. }
+            | Shape::Cylinder { centre, .. }
+            | Shape::Torus { centre, .. } => centre,
+        }
+    }
+
+    /// Whether the point p lies inside (the boundary counts as inside).
+    pub fn contains(&self, p: [f64; 3]) -> bool {
+        let d = sub(p, self.centre());
+        match *self {
+            Shape::Sphere { radius, .. } => {
+                d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= radius * radius
+            }
+            Shape::Ellipsoid { radii, .. } => {
+                let q = [d[0] / radii[0], d[1] / radii[1], d[2] / radii[2]];
+                q[0] * q[0] + q[1] * q[1] + q[2] * q[2] <= 1.0
+            }
+            Shape::Box { half_extents, .. } => {
+                d[0].abs() <= half_extents[0]
+                    && d[1].abs() <= half_extents[1]
+                    && d[2].abs() <= half_extents[2]
+            }
+            Shape::Cylinder {
+                radius,
+                half_length,
+                ..
+            } => d[0] * d[0] + d[1] * d[1] <= radius * radius && d[2].abs() <= half_length,
+            Shape::Torus {
+                major_radius,
+                minor_radius,
+                ..
+            } => {
+                let ring = (d[0] * d[0] + d[1] * d[1]).sqrt() - major_radius;
+                ring * ring + d[2] * d[2] <= minor_radius * minor_radius
+            }
+        }
+    }
+
+    /// A signed distance bound: negative inside, positive outside, and
+    /// 1-Lipschitz, so |bound(p)| never exceeds the true distance to the surface.
+    pub fn distance_bound(&self, p: [f64; 3]) -> f64 {
+        let d = sub(p, self.centre());
+        match *self {
+            Shape::Sphere { radius, .. } => length(d) - radius,
+            Shape::Ellipsoid { radii, .. } => {
+                // |d/r| has gradient at most 1/min(r): scaled by min(r) it is 1-Lipschitz.
+                let q = [d[0] / radii[0], d[1] / radii[1], d[2] / radii[2]];
+                let min_r = radii[0].min(radii[1]).min(radii[2]);
+                (length(q) - 1.0) * min_r
+            }
+            Shape::Box { half_extents, .. } => {
+                let q = [
+                    d[0].abs() - half_extents[0],
+                    d[1].abs() - half_extents[1],
+                    d[2].abs() - half_extents[2],
+                ];
+                let outside = length([q[0].max(0.0), q[1].max(0.0), q[2].max(0.0)]);
+                outside + q[0].max(q[1]).max(q[2]).min(0.0)
+            }
+            Shape::Cylinder {
+                radius,
+                half_length,
+                ..
+            } => {
+                let q = [
+                    (d[0] * d[0] + d[1] * d[1]).sqrt() - radius,
+                    d[2].abs() - half_length,
+                ];
+                let outside = (q[0].max(0.0).powi(2) + q[1].max(0.0).powi(2)).sqrt();
+                outside + q[0].max(q[1]).min(0.0)
+            }
+            Shape::Torus {
+                major_radius,
+                minor_radius,
+                ..
+            } => {
+                let ring = (d[0] * d[0] + d[1] * d[1]).sqrt() - major_radius;
+                (ring * ring + d[2] * d[2]).sqrt() - minor_radius
+            }
+        }
+    }
+
+    /// The exact outward unit normal of the surface point nearest p (for the
+    /// ellipsoid: the surface point on the ray from the centre through p). At
+    /// the centre of a sphere, or on the axis of a torus, the normal is
+    /// undefined and (0, 0, 0) is returned.
+    pub fn normal(&self, p: [f64; 3]) -> [f64; 3] {
+        let d = sub(p, self.centre());
+        match *self {
+            Shape::Sphere { .. } => normalised(d),
+            Shape::Ellipsoid { radii, .. } => {
+                let q = [d[0] / radii[0], d[1] / radii[1], d[2] / radii[2]];
+                let s = length(q);
+                if s == 0.0 {
+                    return [0.0; 3];
+                }
+                // On the surface point d/s the implicit gradient is (d/s)/r².
+                normalised([
+                    d[0] / (radii[0] * radii[0]),
+                    d[1] / (radii[1] * radii[1]),
+                    d[2] / (radii[2] * radii[2]),
+                ])
+            }
+            Shape::Box { half_extents, .. } => {
+                let q = [
+                    d[0].abs() - half_extents[0],
+                    d[1].abs() - half_extents[1],
+                    d[2].abs() - half_extents[2],
+                ];
+                let axis = if q[0] >= q[1] && q[0] >= q[2] {
+                    0
+                } else if q[1] >= q[2] {
+                    1
+                } else {
+                    2
+                };
+                let mut n = [0.0; 3];
+                n[axis] = if d[axis] < 0.0 { -1.0 } else { 1.0 };
+                n
+            }
+            Shape::Cylinder {
+                radius,
+                half_length,
+                ..
+            } => {
+                let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
+                if r - radius >= d[2].abs() - half_length && r > 0.0 {
+                    [d[0] / r, d[1] / r, 0.0]
+                } else {
+                    [0.0, 0.0, if d[2] < 0.0 { -1.0 } else { 1.0 }]
+                }
+            }
+            Shape::Torus { major_radius, .. } => {
+                let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
+                if r == 0.0 {
+                    return [0.0; 3];
+                }
+                let ring = [d[0] / r * major_radius, d[1] / r * major_radius, 0.0];
+                normalised(sub(d, ring))
+            }
+        }
+    }
+}
+
+/// A generated volume: a solid, the grid it is voxelised into and the
+/// supersampling factor. Named on the command line where a file would be,
+/// for example `sphere` or `sphere:size=64,radius=24,supersample=16`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GeneratedVolume {
+    pub shape: Shape,
+    pub dims: [usize; 3],
+    /// Sub-points per voxel edge, 1..=64.
+    pub supersample: u32,
+}
+
+/// The largest supersampling factor: 64³ sub-points per voxel.
+pub const MAX_SUPERSAMPLE: u32 = 64;
+/// The largest generated grid edge: generated volumes stay under 1 GiB.
+pub const MAX_GENERATED_DIMENSION: usize = 1024;
+
+/// Names accepted by [`GeneratedVolume::parse`].
+pub const SHAPE_NAMES: [&str; 5] = ["sphere", "ellipsoid", "box", "cylinder", "torus"];
+
+impl GeneratedVolume {
+    /// The paper's sphere: 64³ voxels, 16³ sub-points, radius 24, centred.
+    pub fn paper_sphere() -> Self {
+        GeneratedVolume::parse("sphere").expect("the default sphere specification is valid")
+    }
+
+    /// Whether `text` names a generated volume (as opposed to a file).
+    pub fn is_spec(text: &str) -> bool {
+        let name = text.split(':').next().unwrap_or("");
+        SHAPE_NAMES.contains(&name)
+    }
+
+    /// Parse `NAME[:key=value,...]`. Keys: `size` (N or X,Y,Z), `supersample`,
+    /// `centre` (X,Y,Z) and per solid `radius` (sphere, cylinder), `radii`
+    /// (ellipsoid, A,B,C), `half` (box half-extents, X,Y,Z), `length`
+    /// (cylinder, full length), `major` and `minor` (torus). A value with
+    /// commas simply continues until the next `key=`. Defaults scale with the
+    /// smallest dimension m: sphere radius 3m/8 (24 at 64), ellipsoid radii
+    /// 0.42m, 0.32m, 0.22m, box half-extents 0.3m, 0.22m, 0.15m, cylinder radius
+    /// 0.25m and length 0.7m, torus radii 0.28m and 0.11m.
+    pub fn parse(text: &str) -> Result<Self, Error> {
+        let fail = |reason: String| Error::ShapeSpec {
+            spec: text.to_string(),
+            reason,
+        };
+        let (name, rest) = match text.split_once(':') {
+            Some((n, r)) => (n, r),
+            None => (text, ""),
+        };
+        if !SHAPE_NAMES.contains(&name) {
+            return Err(fail(format!(
+                "unknown solid '{name}'; one of {}",
+                SHAPE_NAMES.join(", ")
+            )));
+        }
+        // Split into key=value pairs, letting bare tokens extend the last value.
+        let mut pairs: Vec<(String, Vec<f64>)> = Vec::new();
+        for token in rest.split(',').filter(|t| !t.is_empty()) {
+            let (key, value) = match token.split_once('=') {
+                Some((k, v)) => (Some(k.trim()), v.trim()),
+                None => (None, token.trim()),
+            };
+            let number: f64 = value
+                .parse()
+                .ok()
+                .filter(|v: &f64| v.is_finite())
+                .ok_or_else(|| fail(format!("'{value}' is not a finite number")))?;
+            match key {
+                Some(k) => pairs.push((k.to_string(), vec![number])),
+                None => match pairs.last_mut() {
+                    Some(last) => last.1.push(number),
+                    None => return Err(fail(format!("'{token}' has no key; write key=value"))),
+                },
+            }
+        }
+        let allowed: &[&str] = match name {
+            "sphere" => &["size", "supersample", "centre", "radius"],
+            "ellipsoid" => &["size", "supersample", "centre", "radii"],
+            "box" => &["size", "supersample", "centre", "half"],
+            "cylinder" => &["size", "supersample", "centre", "radius", "length"],
+            _ => &["size", "supersample", "centre", "major", "minor"],
+        };
+        for (key, _) in &pairs {
+            if !allowed.contains(&key.as_str()) {
+                return Err(fail(format!(
+                    "unknown key '{key}' for {name}; keys: {}",
+                    allowed.join(", ")
+                )));
+            }
+        }
+        let get = |key: &str| {
+            pairs
+                .iter()
+                .rev()
+                .find(|(k, _)| k == key)
+                .map(|(_, v)| v.clone())
+        };
+        let triple = |key: &str, values: Vec<f64>| -> Result<[f64; 3], Error> {
+            match values.as_slice() {
+                [v] => Ok([*v; 3]),
+                [a, b, c] => Ok([*a, *b, *c]),
+                _ => Err(fail(format!("{key} takes one or three numbers"))),
+            }
+        };
+        let scalar = |key: &str, values: Vec<f64>| -> Result<f64, Error> {
+            match values.as_slice() {
+                [v] => Ok(*v),
+                _ => Err(fail(format!("{key} takes one number"))),
+            }
+        };
+
+        let dims = match get("size") {
+            None => [64; 3],
+            Some(v) => {
+                let t = triple("size", v)?;
+                let mut dims = [0usize; 3];
+                for (d, s) in dims.iter_mut().zip(t) {
+                    if s.fract() != 0.0 || !(1.0..=MAX_GENERATED_DIMENSION as f64).contains(&s) {
+                        return Err(fail(format!(
+                            "size {s} is not a whole number in 1..={MAX_GENERATED_DIMENSION}"
+                        )));
+                    }
+                    *d = s as usize;
+                }
+                dims
+            }
+        };
+        check_dimensions(dims)?;
+        let supersample = match get("supersample") {
+            None => 16,
+            Some(v) => {
+                let s = scalar("supersample", v)?;
+                if s.fract() != 0.0 || !(1.0..=MAX_SUPERSAMPLE as f64).contains(&s) {
+                    return Err(fail(format!(
+                        "supersample {s} is not a whole number in 1..={MAX_SUPERSAMPLE}"
+                    )));
+                }
+                s as u32
+            }
+        };
+        let centre = match get("centre") {
+            None => dims.map(|d| (d as f64 - 1.0) / 2.0),
+            Some(v) => triple("centre", v)?,
+        };
+        let m = dims[0].min(dims[1]).min(dims[2]) as f64;
+        let positive = |key: &str, v: f64| -> Result<f64, Error> {
+            if v > 0.0 {
+                Ok(v)
+            } else {
+                Err(fail(format!("{key} is {v}; it must be greater than 0")))
+            }
+        };
+        let positive3 = |key: &str, v: [f64; 3]| -> Result<[f64; 3], Error> {
+            for x in v {
+                positive(key, x)?;
+            }
+            Ok(v)
+        };
+        let shape = match name {
+            "sphere" => Shape::Sphere {
+                centre,
+                radius: positive(
+                    "radius",
+                    get("radius").map_or(Ok(0.375 * m), |v| scalar("radius", v))?,
+                )?,
+            },
+            "ellipsoid" => Shape::Ellipsoid {
+                centre,
+                radii: positive3(
+                    "radii",
+                    get("radii")
+                        .map_or(Ok([0.42 * m, 0.32 * m, 0.22 * m]), |v| triple("radii", v))?,
+                )?,
+            },
+            "box" => Shape::Box {
+                centre,
+                half_extents: positive3(
+                    "half",
+                    get("half").map_or(Ok([0.3 * m, 0.22 * m, 0.15 * m]), |v| triple("half", v))?,
+                )?,
+            },
+            "cylinder" => Shape::Cylinder {
+                centre,
+                radius: positive(
+                    "radius",
+                    get("radius").map_or(Ok(0.25 * m), |v| scalar("radius", v))?,
+                )?,
+                half_length: positive(
+                    "length",
+                    get("length").map_or(Ok(0.7 * m), |v| scalar("length", v))?,
+                )? / 2.0,
+            },
+            _ => {
+                let major = positive(
+                    "major",
+                    get("major").map_or(Ok(0.28 * m), |v| scalar("major", v))?,
+                )?;
+                let minor = positive(
+                    "minor",
+                    get("minor").map_or(Ok(0.11 * m), |v| scalar("minor", v))?,
+                )?;
+                if minor >= major {
+                    return Err(fail(format!(
+                        "minor radius {minor} must be smaller than major radius {major}"
+                    )));
+                }
+                Shape::Torus {
+                    centre,
+                    major_radius: major,
+                    minor_radius: minor,
+                }
+            }
+        };
+        Ok(GeneratedVolume {
+            shape,
+            dims,
+            supersample,
+        })
+    }
+
+    /// Voxelise with up to `threads` threads (the result does not depend on it).
+    pub fn voxelise(&self, threads: usize) -> Result<Volume, Error> {
+        voxelise(&self.shape, self.dims, self.supersample, threads)
+    }
+}
+
+/// Voxelise `shape` into a grid of `dims` voxels with `supersample`³
+/// sub-points per voxel, on up to `threads` threads (each owns a slab of
+/// planes; the bytes do not depend on the thread count).
+pub fn voxelise(
+    shape: &Shape,
+    dims: [usize; 3],
+    supersample: u32,
+    threads: usize,
+) -> Result<Volume, Error> {
+    let count = check_dimensions(dims)?;
+    if !(1..=MAX_SUPERSAMPLE).contains(&supersample) {
+        return Err(out_of_range("supersample", supersample, "1..=64"));
+    }
+    let [nx, ny, nz] = dims;
+    let plane = nx * ny;
+    let mut voxels = vec![0u8; count];
+    let threads = threads.clamp(1, nz);
+    let planes_per_slab = nz.div_ceil(threads);
+    std::thread::scope(|scope| {
+        for (slab, chunk) in voxels.chunks_mut(planes_per_slab * plane).enumerate() {
+            let shape = *shape;
+            scope.spawn(move || {
+                let z0 = slab * planes_per_slab;
+                for (dz, plane_voxels) in chunk.chunks_mut(plane).enumerate() {
+                    voxelise_plane(&shape, [nx, ny], z0 + dz, supersample, plane_voxels);
+                }
+            });
+        }
+    });
+    Volume::new(dims, [1.0; 3], voxels)
+}
+
+fn voxelise_plane(shape: &Shape, [nx, ny]: [usize; 2], z: usize, supersample: u32, out: &mut [u8]) {
+    const HALF_DIAGONAL: f64 = 0.866_025_403_784_438_6 + 1e-9;
+    let s = supersample as usize;
+    let total = (s * s * s) as u64;
+    let offsets: Vec<f64> = (0..s).map(|i| (i as f64 + 0.5) / s as f64 - 0.5).collect();
+    for y in 0..ny {
+        for x in 0..nx {
+            let centre = [x as f64, y as f64, z as f64];
+            let bound = shape.distance_bound(centre);
+            out[x + nx * y] = if bound > HALF_DIAGONAL {
+                0
+            } else if bound < -HALF_DIAGONAL {
+                255
+            } else {
+                let mut inside = 0u64;
+                for &oz in &offsets {
+                    for &oy in &offsets {
+                        for &ox in &offsets {
+                            inside +=
+                                shape.contains([centre[0] + ox, centre[1] + oy, centre[2] + oz])
+                                    as u64;
+                        }
+                    }
+                }
+                ((inside * 255 + total / 2) / total) as u8
+            };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute_force(shape: &Shape, dims: [usize; 3], s: u32) -> Vec<u8> {
+        let total = (s * s * s) as u64;
+        let mut out = Vec::new();
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    let mut inside = 0u64;
+                    for k in 0..s {
+                        for j in 0..s {
+                            for i in 0..s {
+                                let o = |a: u32| (a as f64 + 0.5) / s as f64 - 0.5;
+                                let p = [x as f64 + o(i), y as f64 + o(j), z as f64 + o(k)];
+                                inside += shape.contains(p) as u64;
+                            }
+                        }
+                    }
+                    out.push(((inside * 255 + total / 2) / total) as u8);
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn uniform_voxel_shortcut_equals_supersampling_every_voxel() {
+        for spec in [
+            "sphere:size=20,radius=7.3,supersample=4",
+            "ellipsoid:size=19,18,17,radii=8,5,3.5,supersample=4",
+            "box:size=16,half=5.2,3.7,2.1,supersample=5",
+            "cylinder:size=18,radius=5.5,length=9,supersample=4",
+            "torus:size=21,major=6,minor=2.5,supersample=4",
+        ] {
+            let g = GeneratedVolume::parse(spec).unwrap();
+            let v = g.voxelise(3).unwrap();
+            assert_eq!(
+                v.voxels(),
+                brute_force(&g.shape, g.dims, g.supersample).as_slice(),
+                "{spec}"
+            );
+        }
+    }
+
+    #[test]
+    fn paper_sphere_defaults_and_volume_fraction() {
+        let g = GeneratedVolume::paper_sphere();
+        assert_eq!(g.dims, [64; 3]);
+        assert_eq!(g.supersample, 16);
+        assert_eq!(
+            g.shape,
+            Shape::Sphere {
+                centre: [31.5; 3],
+                radius: 24.0
+            }
+        );
+        let v = g.voxelise(2).unwrap();
+        // The sum of partial volumes approximates the sphere's volume.
+        let volume: f64 = v.voxels().iter().map(|&g| g as f64 / 255.0).sum();
+        let exact = 4.0 / 3.0 * std::f64::consts::PI * 24.0f64.powi(3);
+        assert!((volume / exact - 1.0).abs() < 2e-3, "{volume} vs {exact}");
+        assert_eq!(v.get(31, 31, 31), Some(255));
+        assert_eq!(v.get(0, 0, 0), Some(0));
+    }
+
+    #[test]
+    fn thread_count_does_not_change_bytes() {
+        let g = GeneratedVolume::parse("torus:size=24,20,16,supersample=3").unwrap();
+        assert_eq!(g.voxelise(1).unwrap(), g.voxelise(5).unwrap());
+    }
+
+    #[test]
+    fn spec_parsing_accepts_vectors_and_rejects_nonsense() {
+        let g = GeneratedVolume::parse("sphere:size=32,centre=10,11,12,radius=5").unwrap();
+        assert_eq!(
+            g.shape,
+            Shape::Sphere {
+                centre: [10.0, 11.0, 12.0],
+                radius: 5.0
+            }
+        );
+        assert_eq!(g.dims, [32; 3]);
+        for bad in [
+            "cube",
+            "sphere:size=0",
+            "sphere:size=2000",
+            "sphere:radius=-1",
+            "sphere:radius=abc",
+            "sphere:radii=1,2,3",
+            "sphere:supersample=100",
+            "torus:major=2,minor=3",
+            "sphere:size=4,5",
+            "sphere:1",
+        ] {
+            assert!(GeneratedVolume::parse(bad).is_err(), "{bad}");
+        }
+        assert!(GeneratedVolume::is_spec("torus:size=8"));
+        assert!(!GeneratedVolume::is_spec("head.nii.gz"));
+    }
+
+    #[test]
+    fn exact_normals_point_outward_and_are_unit() {
+        let shapes = [
+            Shape::Sphere {
+                centre: [0.0; 3],
+                radius: 5.0,
+            },
+            Shape::Ellipsoid {
+                centre: [0.0; 3],
+                radii: [6.0, 4.0, 2.0],
+            },
+            Shape::Torus {
+                centre: [0.0; 3],
+                major_radius: 6.0,
+                minor_radius: 2.0,
+            },
+        ];
+        for shape in shapes {
+            for p in [[5.0, 1.0, 0.5], [-3.0, 4.0, 1.0], [1.0, -6.5, -1.0]] {
+                let n = shape.normal(p);
+                assert!((length(n) - 1.0).abs() < 1e-12);
+                // Stepping along the normal leaves the solid (or stays outside).
+                let c = shape.distance_bound(p);
+                let q = [p[0] + 0.1 * n[0], p[1] + 0.1 * n[1], p[2] + 0.1 * n[2]];
+                assert!(shape.distance_bound(q) > c, "{shape:?} {p:?}");
+            }
+        }
+        let b = Shape::Box {
+            centre: [0.0; 3],
+            half_extents: [3.0, 2.0, 1.0],
+        };
+        assert_eq!(b.normal([0.5, 0.2, 1.1]), [0.0, 0.0, 1.0]);
+        assert_eq!(b.normal([-3.2, 0.2, 0.1]), [-1.0, 0.0, 0.0]);
+    }
+}

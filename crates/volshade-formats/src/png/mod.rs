@@ -1,0 +1,83 @@
+//! PNG output: 8-bit greyscale images.
+
+use crate::error::FormatError;
+use crate::output::PendingOutput;
+use std::path::Path;
+
+/// Encode a greyscale image into `out`, which is committed by the caller.
+pub fn encode_grey(
+    out: &mut PendingOutput,
+    width: usize,
+    height: usize,
+    pixels: &[u8],
+) -> Result<(), FormatError> {
+    let path = out.path().to_path_buf();
+    let unrepresentable = |reason: String| FormatError::Unrepresentable {
+        path: path.clone(),
+        reason,
+    };
+    if pixels.len() != width * height || width == 0 || height == 0 {
+        return Err(unrepresentable(format!(
+            "{width}×{height} image with {} pixels",
+            pixels.len()
+        )));
+    }
+    let mut encoder = png::Encoder::new(out.writer(), width as u32, height as u32);
+    encoder.set_color(png::ColorType::Grayscale);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder
+        .write_header()
+        .map_err(|e| unrepresentable(e.to_string()))?;
+    writer
+        .write_image_data(pixels)
+        .map_err(|e| unrepresentable(e.to_string()))?;
+    writer.finish().map_err(|e| unrepresentable(e.to_string()))
+}
+
+/// Write a greyscale PNG atomically.
+pub fn write_grey(
+    path: &Path,
+    width: usize,
+    height: usize,
+    pixels: &[u8],
+) -> Result<(), FormatError> {
+    let mut out = PendingOutput::create(path)?;
+    encode_grey(&mut out, width, height, pixels)?;
+    out.commit()
+}
+
+/// Decode a greyscale 8-bit PNG (as written here): width, height, pixels.
+pub fn read_grey(path: &Path) -> Result<(usize, usize, Vec<u8>), String> {
+    let file =
+        std::fs::File::open(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let decoder = png::Decoder::new(std::io::BufReader::new(file));
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| format!("{}: image too large", path.display()))?;
+    let mut buffer = vec![0; size];
+    let info = reader
+        .next_frame(&mut buffer)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
+        return Err(format!("{}: not an 8-bit greyscale PNG", path.display()));
+    }
+    buffer.truncate(info.buffer_size());
+    Ok((info.width as usize, info.height as usize, buffer))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip() {
+        let path = std::env::temp_dir().join(format!("volshade-png-{}.png", std::process::id()));
+        let pixels: Vec<u8> = (0..12).map(|i| i * 20).collect();
+        write_grey(&path, 4, 3, &pixels).unwrap();
+        assert_eq!(read_grey(&path).unwrap(), (4, 3, pixels));
+        std::fs::remove_file(&path).unwrap();
+    }
+}
