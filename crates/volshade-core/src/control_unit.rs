@@ -148,7 +148,7 @@ mod tests {
     fn merge_is_order_independent() {
         let mut a = DepthImage::new(3, 1);
         let mut b = DepthImage::new(3, 1);
-        a.offer(0, 0, visibility_key(1, 1), 1);
+        a.offer(0, 0, visibility_key(1 << 16, 1), 1);
         b.offer(0, 0, visibility_key(0, 2), 2);
         b.offer(2, 0, visibility_key(9, 3), 3);
         let mut ab = a.clone();

@@ -111,6 +111,7 @@ pub fn stream_slab(
         }
     };
     push(&mut buffer, planes.start as isize - 1);
+    push(&mut buffer, planes.start as isize);
     for z in planes {
         push(&mut buffer, z as isize + 1);
         each(z, &buffer.window());

@@ -1,1 +1,467 @@
 use super::*;
+use crate::axonometric_projection::rotation_from_degrees;
+use crate::test_support::SplitMix64;
+use crate::voxeliser::GeneratedVolume;
+
+fn solid(spec: &str) -> (Volume, Shape) {
+    let g = GeneratedVolume::parse(spec).unwrap();
+    (g.voxelise(2).unwrap(), g.shape)
+}
+
+fn settings(rotation: [f64; 3], zoom: Option<f64>, size: usize) -> RenderSettings {
+    RenderSettings {
+        rotation_degrees: rotation,
+        zoom,
+        image_size: [size, size],
+        ..RenderSettings::default()
+    }
+}
+
+#[test]
+fn same_bytes_for_one_thread_and_several() {
+    let (volume, _) = solid("torus:size=40,36,30,supersample=4");
+    for zoom in [Some(0.5), Some(1.0), None] {
+        for shading in [
+            Shading::DoublePrecision,
+            Shading::Table {
+                bits: 5,
+                index: TableIndex::MostSignificantBits,
+            },
+        ] {
+            let mut s = settings([30.0, -40.0, 10.0], zoom, 200);
+            s.shading = shading;
+            let one = render(&volume, &RenderSettings { threads: 1, ..s }).unwrap();
+            for threads in [2, 3, 8, 64] {
+                let many = render(&volume, &RenderSettings { threads, ..s }).unwrap();
+                assert_eq!(one.image, many.image, "threads {threads}, zoom {zoom:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn slabs_merged_in_any_order_equal_one_processing_element() {
+    let (volume, _) = solid("ellipsoid:size=33,29,31,supersample=3");
+    let s = settings([10.0, 70.0, -20.0], Some(1.0), 120);
+    let p = plan(&volume, &s).unwrap();
+    let [bw, bh] = p.base_size;
+    let table = ShadingTable::build(
+        IndexFormat::new(7, s.estimator, TableIndex::BlockFloatingPoint).unwrap(),
+        &p.lighting,
+        volume.spacing(),
+        1,
+    );
+    let mut whole = DepthImage::new(bw, bh);
+    render_slab(&volume, 0..31, &s, &p, Some(&table), &mut whole);
+    let cuts = [0, 1, 2, 9, 17, 18, 30, 31];
+    let mut merged = DepthImage::new(bw, bh);
+    for w in cuts.windows(2).rev() {
+        let mut part = DepthImage::new(bw, bh);
+        render_slab(&volume, w[0]..w[1], &s, &p, Some(&table), &mut part);
+        merged.merge(&part);
+    }
+    assert_eq!(whole, merged);
+    assert!(
+        whole
+            .keys()
+            .iter()
+            .filter(|&&k| k != crate::control_unit::EMPTY)
+            .count()
+            > 150
+    );
+}
+
+/// Andrew's monotone chain: the convex hull, counter-clockwise.
+fn convex_hull(mut points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+    points.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    points.dedup();
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::new();
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
+            Box::new(points.iter())
+        } else {
+            Box::new(points.iter().rev())
+        };
+        for &p in iter {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Signed distance of p inside a counter-clockwise convex polygon (positive inside).
+fn inside_distance(hull: &[[f64; 2]], p: [f64; 2]) -> f64 {
+    let mut d = f64::INFINITY;
+    for i in 0..hull.len() {
+        let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
+        let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+        let len = (ex * ex + ey * ey).sqrt();
+        d = d.min((ex * (p[1] - a[1]) - ey * (p[0] - a[0])) / len);
+    }
+    d
+}
+
+/// Where the projection puts the centre of voxel (x, y, z), in final pixels.
+fn final_position(volume: &Volume, s: &RenderSettings, p: &FramePlan, v: [usize; 3]) -> [f64; 2] {
+    let r = rotation_from_degrees(s.rotation_degrees);
+    let dims = volume.dims();
+    let spacing = volume.spacing();
+    let q: Vec<f64> = (0..3)
+        .map(|k| (v[k] as f64 - (dims[k] as f64 - 1.0) / 2.0) * spacing[k])
+        .collect();
+    let view = |row: usize| (0..3).map(|k| r[row][k] * q[k]).sum::<f64>();
+    [
+        s.image_size[0] as f64 / 2.0 + view(0) * p.scale,
+        s.image_size[1] as f64 / 2.0 + view(1) * p.scale,
+    ]
+}
+
+/// Render `volume` and check that every pixel inside the projected convex
+/// hull of its opaque voxel centres (less a margin) is covered, and that
+/// nothing is covered far outside it. Returns the number of holes.
+fn holes(volume: &Volume, s: &RenderSettings) -> usize {
+    let frame = render(volume, s).unwrap();
+    let p = &frame.plan;
+    let [nx, ny, nz] = volume.dims();
+    let mut centres = Vec::new();
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                if volume.get(x, y, z).unwrap() >= s.threshold {
+                    centres.push(final_position(volume, s, p, [x, y, z]));
+                }
+            }
+        }
+    }
+    let hull = convex_hull(centres);
+    let [w, h] = s.image_size;
+    // A base pixel spans `magnification` final pixels; coverage is decided
+    // per base pixel, so the covered edge may wander by one base pixel.
+    let margin_in = 0.75 + p.magnification;
+    let margin_out = 1.5 + p.magnification + p.scale * 0.87;
+    let mut count = 0;
+    for py in 0..h {
+        for px in 0..w {
+            let d = inside_distance(&hull, [px as f64 + 0.5, py as f64 + 0.5]);
+            let covered = frame.image.covered[px + w * py];
+            if d > margin_in && !covered {
+                count += 1;
+            }
+            assert!(
+                !(covered && d < -margin_out),
+                "covered pixel ({px},{py}) {d:.2} px outside the silhouette"
+            );
+        }
+    }
+    count
+}
+
+#[test]
+fn no_holes_in_solids_at_any_rotation_and_zoom() {
+    let mut rng = SplitMix64(2024);
+    let shapes = [
+        "sphere:size=24,supersample=4",
+        "box:size=24,20,16,supersample=4",
+        "ellipsoid:size=26,22,18,supersample=4",
+        "cylinder:size=22,supersample=4",
+    ];
+    let volumes: Vec<Volume> = shapes.iter().map(|s| solid(s).0).collect();
+    for case in 0..120 {
+        let volume = &volumes[case % volumes.len()];
+        let rotation = [
+            rng.next_f64() * 360.0,
+            rng.next_f64() * 360.0,
+            rng.next_f64() * 360.0,
+        ];
+        // Log-uniform zoom in 0.25..=8, plus the two ends exactly.
+        let zoom = match case {
+            0 => 0.25,
+            1 => 8.0,
+            _ => 0.25 * 32f64.powf(rng.next_f64()),
+        };
+        let size = (26.0 * 1.8 * zoom) as usize + 12;
+        let mut s = settings(rotation, Some(zoom), size);
+        s.estimator = if case % 2 == 0 {
+            GradientEstimator::Cubic
+        } else {
+            GradientEstimator::Central
+        };
+        let n = holes(volume, &s);
+        assert_eq!(
+            n,
+            0,
+            "{} at rotation {rotation:?} zoom {zoom}: {n} holes",
+            shapes[case % shapes.len()]
+        );
+    }
+}
+
+#[test]
+fn anisotropic_spacing_projects_at_physical_shape() {
+    // A cube of voxels with 1 × 1 × 3 mm spacing, seen from the side (turned
+    // about y by 90°), is three times as tall in z as it is wide.
+    let volume = Volume::from_fn([20, 20, 20], [1.0, 1.0, 3.0], |x, y, z| {
+        if (4..16).contains(&x) && (4..16).contains(&y) && (4..16).contains(&z) {
+            255
+        } else {
+            0
+        }
+    })
+    .unwrap();
+    let s = settings([0.0, 90.0, 0.0], Some(2.0), 160);
+    let frame = render(&volume, &s).unwrap();
+    let (mut xs, mut ys) = (Vec::new(), Vec::new());
+    for py in 0..160 {
+        for px in 0..160 {
+            if frame.image.covered[px + 160 * py] {
+                xs.push(px);
+                ys.push(py);
+            }
+        }
+    }
+    let width = (xs.iter().max().unwrap() - xs.iter().min().unwrap() + 1) as f64;
+    let height = (ys.iter().max().unwrap() - ys.iter().min().unwrap() + 1) as f64;
+    // Seen along x: the image's horizontal axis is z, its vertical axis y.
+    // The twelve voxel centres span 11 × 3 mm × 2 px = 66 px in z and
+    // 11 × 1 mm × 2 px = 22 px in y; each edge then grows by the footprint,
+    // one base pixel (`magnification` final pixels) each side at most.
+    let m = frame.plan.magnification;
+    assert!(
+        ((width - height) - 44.0).abs() <= 2.0 * m + 1.0,
+        "{width} × {height}, m {m}"
+    );
+    assert!(width > 2.0 * height, "{width} × {height}");
+}
+
+/// Mean absolute difference over pixels covered in both images.
+fn mean_abs_difference(a: &Frame, b: &Frame) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0usize;
+    for i in 0..a.image.pixels.len() {
+        if a.image.covered[i] && b.image.covered[i] {
+            sum += (a.image.pixels[i] as f64 - b.image.pixels[i] as f64).abs();
+            n += 1;
+        }
+    }
+    assert!(n > 100);
+    sum / n as f64
+}
+
+#[test]
+fn shading_from_gradients_agrees_with_exact_normals() {
+    // Mean |difference| in grey levels over all covered pixels, measured
+    // when this test was written (two views each): sphere cubic 7.2 / 6.8,
+    // central 14.5 / 12.3; ellipsoid cubic 7.0 / 6.6; box cubic 14.3 / 12.2
+    // (its edges and corners have no single normal). The paper's Table 1
+    // has root mean squares of 10 (cubic) and 16 (gradient). The bounds
+    // allow about 20% drift, not a broken stage: a wrong sign or axis swap
+    // costs tens of grey levels.
+    let cases = [
+        (
+            "sphere:size=64,supersample=8",
+            GradientEstimator::Cubic,
+            8.5,
+        ),
+        (
+            "sphere:size=64,supersample=8",
+            GradientEstimator::Central,
+            17.0,
+        ),
+        (
+            "ellipsoid:size=64,supersample=8",
+            GradientEstimator::Cubic,
+            8.5,
+        ),
+        ("box:size=48,supersample=8", GradientEstimator::Cubic, 17.0),
+    ];
+    for (spec, estimator, bound) in cases {
+        let (volume, shape) = solid(spec);
+        for rotation in [[0.0, 0.0, 0.0], [25.0, -35.0, 5.0]] {
+            let mut s = settings(rotation, Some(3.0), 256);
+            s.estimator = estimator;
+            s.lighting = LightingModel::diffuse_only();
+            s.light = Some([-0.3, -0.4, -1.0]);
+            s.shading = Shading::ExactNormals(shape);
+            let exact = render(&volume, &s).unwrap();
+            s.shading = Shading::DoublePrecision;
+            let estimated = render(&volume, &s).unwrap();
+            let error = mean_abs_difference(&exact, &estimated);
+            assert!(
+                error < bound,
+                "{spec} {estimator:?} {rotation:?}: {error:.2} ≥ {bound}"
+            );
+            // Identical visibility: only the shading differs.
+            assert_eq!(exact.image.covered, estimated.image.covered);
+        }
+    }
+}
+
+#[test]
+fn cubic_shading_is_closer_to_the_exact_sphere_than_grey_level_gradient_shading() {
+    let (volume, shape) = solid("sphere:size=64,supersample=8");
+    let mut s = settings([0.0; 3], Some(4.0), 300);
+    s.lighting = LightingModel::diffuse_only();
+    s.light = Some([0.0, 0.0, -1.0]);
+    s.shading = Shading::ExactNormals(shape);
+    let exact = render(&volume, &s).unwrap();
+    s.shading = Shading::DoublePrecision;
+    let errors: Vec<f64> = GradientEstimator::ALL
+        .iter()
+        .map(|&estimator| {
+            mean_abs_difference(
+                &exact,
+                &render(&volume, &RenderSettings { estimator, ..s }).unwrap(),
+            )
+        })
+        .collect();
+    assert!(
+        errors[1] < errors[0],
+        "cubic {} vs central {}",
+        errors[1],
+        errors[0]
+    );
+}
+
+#[test]
+fn table_shading_converges_to_double_precision_as_bits_grow() {
+    let (volume, _) = solid("torus:size=48,supersample=6");
+    let mut s = settings([40.0, 10.0, 0.0], Some(3.0), 200);
+    s.shading = Shading::DoublePrecision;
+    let reference = render(&volume, &s).unwrap();
+    for index in [
+        TableIndex::MostSignificantBits,
+        TableIndex::BlockFloatingPoint,
+    ] {
+        let error = |bits| {
+            let frame = render(
+                &volume,
+                &RenderSettings {
+                    shading: Shading::Table { bits, index },
+                    ..s
+                },
+            )
+            .unwrap();
+            mean_abs_difference(&reference, &frame)
+        };
+        let (e3, e5, e8) = (error(3), error(5), error(8));
+        assert!(e8 < e5 && e5 < e3, "{index:?}: {e3:.2} {e5:.2} {e8:.2}");
+        assert!(
+            e8 < 1.5,
+            "{index:?}: 24-bit table {e8:.2} grey levels from double precision"
+        );
+    }
+}
+
+#[test]
+fn block_float_index_beats_msb_at_the_paper_table_size() {
+    let (volume, _) = solid("sphere:size=64,supersample=8");
+    let mut s = settings([0.0; 3], Some(3.0), 256);
+    s.shading = Shading::DoublePrecision;
+    let reference = render(&volume, &s).unwrap();
+    for estimator in GradientEstimator::ALL {
+        let s = RenderSettings { estimator, ..s };
+        let reference = render(&volume, &s).unwrap();
+        let err = |index| {
+            mean_abs_difference(
+                &reference,
+                &render(
+                    &volume,
+                    &RenderSettings {
+                        shading: Shading::Table { bits: 5, index },
+                        ..s
+                    },
+                )
+                .unwrap(),
+            )
+        };
+        let (msb, block) = (
+            err(TableIndex::MostSignificantBits),
+            err(TableIndex::BlockFloatingPoint),
+        );
+        // Central gradients on a sharp surface already fill their 9-bit
+        // registers (shift 0), so there the two indexes coincide; cubic side
+        // totals rarely reach the top of their 13 bits.
+        match estimator {
+            GradientEstimator::Central => assert!(
+                block <= msb,
+                "central: block-float {block:.2} vs msb {msb:.2}"
+            ),
+            GradientEstimator::Cubic => assert!(
+                block < 0.7 * msb,
+                "cubic: block-float {block:.2} vs msb {msb:.2}"
+            ),
+        }
+    }
+    drop(reference);
+}
+
+#[test]
+fn check_pass_refuses_out_of_range_settings() {
+    let (volume, _) = solid("sphere:size=8,supersample=1");
+    let bad = [
+        RenderSettings {
+            image_size: [0, 10],
+            ..RenderSettings::default()
+        },
+        RenderSettings {
+            image_size: [10, 20_000],
+            ..RenderSettings::default()
+        },
+        RenderSettings {
+            zoom: Some(0.0),
+            ..RenderSettings::default()
+        },
+        RenderSettings {
+            zoom: Some(f64::NAN),
+            ..RenderSettings::default()
+        },
+        RenderSettings {
+            threads: 0,
+            ..RenderSettings::default()
+        },
+        RenderSettings {
+            light: Some([0.0; 3]),
+            ..RenderSettings::default()
+        },
+        RenderSettings {
+            shading: Shading::Table {
+                bits: 9,
+                index: TableIndex::MostSignificantBits,
+            },
+            ..RenderSettings::default()
+        },
+        RenderSettings {
+            rotation_degrees: [f64::INFINITY, 0.0, 0.0],
+            ..RenderSettings::default()
+        },
+        RenderSettings {
+            lighting: LightingModel {
+                shininess: 0.0,
+                ..LightingModel::default()
+            },
+            ..RenderSettings::default()
+        },
+    ];
+    for s in bad {
+        assert!(render(&volume, &s).is_err(), "{s:?}");
+    }
+    let e = render(
+        &volume,
+        &RenderSettings {
+            threads: 300,
+            ..RenderSettings::default()
+        },
+    )
+    .unwrap_err();
+    assert_eq!(e.to_string(), "threads is 300; valid range 1..=256");
+}
