@@ -100,13 +100,13 @@ pub struct RenderArgs {
     #[arg(long)]
     pub exact_normals: bool,
     /// Voxels with grey value >= T are opaque, 0..=255.
-    #[arg(long, value_name = "T", default_value_t = 128)]
+    #[arg(long, value_name = "T", value_parser = parse_threshold, allow_negative_numbers = true, default_value = "128")]
     pub threshold: u8,
     /// Degrees about the volume's x, then y, then z axis.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_triple, allow_hyphen_values = true, default_value = "0,0,0")]
     pub rotate: [f64; 3],
     /// Pixels per voxel (of the finest spacing), 0.01..=64. Default: fit the image.
-    #[arg(long, value_name = "F", value_parser = parse_zoom)]
+    #[arg(long, value_name = "F", allow_negative_numbers = true, value_parser = parse_zoom)]
     pub zoom: Option<f64>,
     /// Image size in pixels, each edge 1..=16384.
     #[arg(long, value_name = "WxH", value_parser = parse_size, default_value = "512x512")]
@@ -115,16 +115,16 @@ pub struct RenderArgs {
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_direction, allow_hyphen_values = true)]
     pub light: Option<[f64; 3]>,
     /// Ambient term ka·Ia, 0..=1.
-    #[arg(long, value_name = "A", value_parser = parse_unit, default_value_t = 0.1)]
+    #[arg(long, value_name = "A", allow_negative_numbers = true, value_parser = parse_unit, default_value_t = 0.1)]
     pub ambient: f64,
     /// Diffuse term kd·Ip, 0..=1.
-    #[arg(long, value_name = "D", value_parser = parse_unit, default_value_t = 0.75)]
+    #[arg(long, value_name = "D", allow_negative_numbers = true, value_parser = parse_unit, default_value_t = 0.75)]
     pub diffuse: f64,
     /// Specular term ks·Ip, 0..=1.
-    #[arg(long, value_name = "S", value_parser = parse_unit, default_value_t = 0.25)]
+    #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = parse_unit, default_value_t = 0.25)]
     pub specular: f64,
     /// Specular exponent n, 1..=1000.
-    #[arg(long, value_name = "N", value_parser = parse_shininess, default_value_t = 24.0)]
+    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = parse_shininess, default_value_t = 24.0)]
     pub shininess: f64,
     /// Specular model.
     #[arg(long, value_enum, default_value = "blinn")]
@@ -159,6 +159,11 @@ pub fn one_line(rendered: &str) -> String {
         })
         .collect();
     parts.join("; ")
+}
+
+fn parse_threshold(s: &str) -> Result<u8, String> {
+    s.parse::<u8>()
+        .map_err(|_| "expected an integer in 0..=255".to_string())
 }
 
 fn parse_lut(s: &str) -> Result<u32, String> {

@@ -1,0 +1,286 @@
+//! Integration tests: drive the real `volshade` binary.
+//!
+//! Golden images live in `tests/golden/`; regenerate them deliberately with
+//! `VOLSHADE_BLESS=1 cargo test -p volshade-cli --test cli golden`, then look
+//! at every changed PNG before committing it.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn volshade(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args(args)
+        .output()
+        .expect("the volshade binary runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("volshade-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn golden_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden")
+}
+
+/// (name, arguments) of each golden view. Small images keep the repository light.
+const GOLDEN: &[(&str, &[&str])] = &[
+    ("sphere_default", &["sphere", "--size", "160x160"]),
+    (
+        "sphere_central_lut15_msb",
+        &[
+            "sphere",
+            "--estimator",
+            "central",
+            "--lut",
+            "15",
+            "--index",
+            "msb",
+            "--size",
+            "160x160",
+        ],
+    ),
+    (
+        "sphere_cubic_lut15_msb",
+        &[
+            "sphere",
+            "--estimator",
+            "cubic",
+            "--lut",
+            "15",
+            "--index",
+            "msb",
+            "--size",
+            "160x160",
+        ],
+    ),
+    (
+        "torus_rotated",
+        &[
+            "torus:size=48,supersample=8",
+            "--rotate",
+            "60,20,0",
+            "--size",
+            "160x120",
+        ],
+    ),
+    (
+        "box_double_precision",
+        &[
+            "box:size=40,supersample=8",
+            "--rotate",
+            "30,-40,15",
+            "--lut",
+            "off",
+            "--specular",
+            "0.5",
+            "--specular-model",
+            "phong",
+            "--size",
+            "128x128",
+        ],
+    ),
+    (
+        "ellipsoid_zoom_quarter",
+        &[
+            "ellipsoid",
+            "--rotate",
+            "0,45,0",
+            "--zoom",
+            "0.25",
+            "--size",
+            "40x40",
+        ],
+    ),
+];
+
+#[test]
+fn golden_images() {
+    let bless = std::env::var_os("VOLSHADE_BLESS").is_some();
+    let mut failures = Vec::new();
+    for (name, args) in GOLDEN {
+        let out = scratch(&format!("{name}.png"));
+        let mut full: Vec<&str> = vec!["render"];
+        full.extend_from_slice(args);
+        let out_str = out.to_str().unwrap();
+        full.extend_from_slice(&["-o", out_str]);
+        let o = volshade(&full);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let golden = golden_dir().join(format!("{name}.png"));
+        if bless {
+            std::fs::copy(&out, &golden).unwrap();
+            continue;
+        }
+        let got = volshade_formats::png::read_grey(&out).unwrap();
+        let want = volshade_formats::png::read_grey(&golden)
+            .unwrap_or_else(|e| panic!("{e}; regenerate with VOLSHADE_BLESS=1"));
+        if got != want {
+            let differing = got.2.iter().zip(&want.2).filter(|(a, b)| a != b).count();
+            failures.push(format!(
+                "{name}: {differing} pixels differ (or size changed)"
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+#[test]
+fn default_command_renders_the_paper_sphere_and_reports_json() {
+    let out = scratch("default.png");
+    let o = volshade(&["render", "-o", out.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(line.lines().count(), 1);
+    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+    assert_eq!(v["width"], 512);
+    assert_eq!(v["height"], 512);
+    assert_eq!(v["volume"], serde_json::json!([64, 64, 64]));
+    // The default fit puts the 64³ box's diagonal in 90% of 512 pixels: the
+    // sphere of radius 24 is a disc of radius 24 × 4.157 ≈ 99.8 pixels. Voxel
+    // footprints widen a silhouette by at most one base pixel (0.87 voxel),
+    // here 3.6 pixels: measured 4% more area than the exact disc.
+    let covered = v["pixels_covered"].as_u64().unwrap() as f64;
+    let disc = std::f64::consts::PI * (24.0f64 * 0.9 * 512.0 / (64.0 * 3f64.sqrt())).powi(2);
+    assert!(
+        (0.98..1.08).contains(&(covered / disc)),
+        "{covered} vs {disc}"
+    );
+    for stage in [
+        "shading_table",
+        "pipeline",
+        "merge",
+        "resampling",
+        "encode",
+        "total",
+    ] {
+        assert!(v["ms"][stage].as_f64().unwrap() >= 0.0, "{stage}");
+    }
+    let (w, h, pixels) = volshade_formats::png::read_grey(&out).unwrap();
+    assert_eq!((w, h), (512, 512));
+    assert_eq!(pixels[0], 0, "background is black");
+    assert!(
+        pixels[256 * 512 + 230] > 100,
+        "the sphere's lit side is bright"
+    );
+}
+
+#[test]
+fn same_file_bytes_for_one_thread_and_two() {
+    let a = scratch("t1.png");
+    let b = scratch("t2.png");
+    for (path, threads) in [(&a, "1"), (&b, "2")] {
+        let o = volshade(&[
+            "render",
+            "torus",
+            "--rotate",
+            "10,20,30",
+            "--threads",
+            threads,
+            "-o",
+            path.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    assert_eq!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+}
+
+#[test]
+fn bad_input_gets_one_line_naming_the_flag_and_no_output_file() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["--estimator", "sobel"], "central, cubic"),
+        (&["--lut-bits", "9"], "--lut-bits"),
+        (&["--lut", "16"], "9, 12, 15, 18, 21, 24"),
+        (&["--threshold", "300"], "0..=255"),
+        (&["--threshold", "-1"], "--threshold"),
+        (&["--zoom", "100"], "0.01..=64"),
+        (&["--size", "0x5"], "1..=16384"),
+        (&["--ambient", "2"], "0..=1"),
+        (&["--rotate", "1,2"], "X,Y,Z"),
+        (&["--light", "0,0,0"], "not all zero"),
+        (&["--threads", "0"], "--threads"),
+        (&["sphere:size=0"], "1..=1024"),
+        (&["sphere:radius=-3"], "greater than 0"),
+        (&["cube"], "sphere, ellipsoid, box, cylinder, torus"),
+        (&["no-such-file.nii"], "no-such-file.nii"),
+        (&["sphere", "--lut", "15", "--lut-bits", "5"], "--lut"),
+    ];
+    for (args, needle) in cases {
+        let out = scratch("bad.png");
+        let _ = std::fs::remove_file(&out);
+        let mut full = vec!["render", "-o", out.to_str().unwrap()];
+        full.extend_from_slice(args);
+        let o = volshade(&full);
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
+        assert!(e.contains(needle), "{args:?}: '{e}' lacks '{needle}'");
+        assert!(!e.contains("panicked"), "{args:?}: {e}");
+        assert!(!out.exists(), "{args:?} left an output file");
+        let dir = out.parent().unwrap();
+        let partial = std::fs::read_dir(dir)
+            .unwrap()
+            .filter_map(|d| d.ok())
+            .any(|d| {
+                let name = d.file_name().to_string_lossy().into_owned();
+                name.starts_with(".bad.png") && name.ends_with(".partial")
+            });
+        assert!(!partial, "{args:?} left a partial file");
+    }
+    let o = volshade(&["render", "-o", "/nonexistent-dir/x.png"]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(
+        e.contains("-o") && e.contains("/nonexistent-dir/x.png"),
+        "{e}"
+    );
+}
+
+#[test]
+fn gradient_writes_a_nifti_vector_image_any_tool_can_read() {
+    use std::io::Read;
+    let out = scratch("g.nii.gz");
+    let o = volshade(&[
+        "gradient",
+        "sphere:size=12,10,8,radius=3.5,supersample=4",
+        "--estimator",
+        "central",
+        "-o",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["dims"], serde_json::json!([12, 10, 8]));
+    let mut bytes = Vec::new();
+    flate2::read::GzDecoder::new(std::fs::File::open(&out).unwrap())
+        .read_to_end(&mut bytes)
+        .unwrap();
+    let i16_at = |at: usize| i16::from_le_bytes([bytes[at], bytes[at + 1]]);
+    assert_eq!(
+        (0..8).map(|k| i16_at(40 + 2 * k)).collect::<Vec<_>>(),
+        vec![5, 12, 10, 8, 1, 3, 1, 1]
+    );
+    let n = 12 * 10 * 8;
+    assert_eq!(bytes.len(), 352 + 2 * 3 * n);
+    // The sphere's centre is (5.5, 4.5, 3.5): at voxel (2, 4, 3), left of it,
+    // G_x = g(3) − g(1) > 0 (brighter toward the centre), and by the
+    // sphere's symmetry G_y at (5, 2, 3) equals −G_y at (5, 7, 3).
+    let at =
+        |c: usize, x: usize, y: usize, z: usize| i16_at(352 + 2 * (c * n + x + 12 * (y + 10 * z)));
+    assert!(at(0, 2, 4, 3) > 0);
+    assert_eq!(at(1, 5, 2, 3), -at(1, 5, 7, 3));
+    let bad = volshade(&[
+        "gradient",
+        "sphere",
+        "-o",
+        scratch("g.nrrd").to_str().unwrap(),
+    ]);
+    assert!(!bad.status.success());
+    assert!(stderr(&bad).contains(".nii or .nii.gz"));
+}
