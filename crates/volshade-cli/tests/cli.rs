@@ -29,74 +29,13 @@ fn golden_dir() -> PathBuf {
 }
 
 /// (name, arguments) of each golden view. Small images keep the repository light.
-const GOLDEN: &[(&str, &[&str])] = &[
-    ("sphere_default", &["sphere", "--size", "160x160"]),
-    (
-        "sphere_central_lut15_msb",
-        &[
-            "sphere",
-            "--estimator",
-            "central",
-            "--lut",
-            "15",
-            "--index",
-            "msb",
-            "--size",
-            "160x160",
-        ],
-    ),
-    (
-        "sphere_cubic_lut15_msb",
-        &[
-            "sphere",
-            "--estimator",
-            "cubic",
-            "--lut",
-            "15",
-            "--index",
-            "msb",
-            "--size",
-            "160x160",
-        ],
-    ),
-    (
-        "torus_rotated",
-        &[
-            "torus:size=48,supersample=8",
-            "--rotate",
-            "60,20,0",
-            "--size",
-            "160x120",
-        ],
-    ),
-    (
-        "box_double_precision",
-        &[
-            "box:size=40,supersample=8",
-            "--rotate",
-            "30,-40,15",
-            "--lut",
-            "off",
-            "--specular",
-            "0.5",
-            "--specular-model",
-            "phong",
-            "--size",
-            "128x128",
-        ],
-    ),
-    (
-        "ellipsoid_zoom_quarter",
-        &[
-            "ellipsoid",
-            "--rotate",
-            "0,45,0",
-            "--zoom",
-            "0.25",
-            "--size",
-            "40x40",
-        ],
-    ),
+const GOLDEN: &[(&str, &str)] = &[
+    ("sphere_default", "sphere --size 160x160"),
+    ("sphere_central_lut15_msb", "sphere --estimator central --lut 15 --index msb --size 160x160"),
+    ("sphere_cubic_lut15_msb", "sphere --estimator cubic --lut 15 --index msb --size 160x160"),
+    ("torus_rotated", "torus:size=48,supersample=8 --rotate 60,20,0 --size 160x120"),
+    ("box_double_precision", "box:size=40,supersample=8 --rotate 30,-40,15 --lut off --specular 0.5 --specular-model phong --size 128x128"),
+    ("ellipsoid_zoom_quarter", "ellipsoid --rotate 0,45,0 --zoom 0.25 --size 40x40"),
 ];
 
 #[test]
@@ -106,7 +45,7 @@ fn golden_images() {
     for (name, args) in GOLDEN {
         let out = scratch(&format!("{name}.png"));
         let mut full: Vec<&str> = vec!["render"];
-        full.extend_from_slice(args);
+        full.extend(args.split_whitespace());
         let out_str = out.to_str().unwrap();
         full.extend_from_slice(&["-o", out_str]);
         let o = volshade(&full);
