@@ -21,6 +21,88 @@ pub enum Command {
     Render(RenderArgs),
     /// Write the integer gradient of every voxel as a NIfTI-1 vector image.
     Gradient(GradientArgs),
+    /// Describe a volume: dimensions, type, spacing, value range, orientation, time points.
+    Info(InfoArgs),
+    /// Convert a volume to NIfTI, NRRD, MetaImage, VolPack .den or raw.
+    Convert(ConvertArgs),
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RawType {
+    U8,
+    I16,
+    U16,
+    F32,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Endian {
+    Little,
+    Big,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Orient {
+    /// Turn oriented scans so that rotation 0 is an upright frontal view.
+    Auto,
+    /// Use the volume's index axes as they are stored.
+    None,
+}
+
+/// How a file is read: raw layout, time point, window, orientation.
+#[derive(Args, Debug, Clone)]
+pub struct FileArgs {
+    /// Time point of a 4-D volume, from 0.
+    #[arg(long, value_name = "T", default_value_t = 0)]
+    pub time: usize,
+    /// Window mapped onto grey values 0..=255: LO:HI in the file's physical
+    /// units, `auto` (u8 as is, others the 0.5-99.5th percentiles), or a CT
+    /// preset: bone (300:1500), skin (-200:200), soft (-160:240).
+    #[arg(long, value_name = "LO:HI|PRESET", value_parser = parse_window, allow_hyphen_values = true, default_value = "auto")]
+    pub window: volshade_formats::Window,
+    /// Orientation of scans that state one.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub orient: Orient,
+    /// Read INPUT as raw samples of these dimensions.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_dims)]
+    pub raw_dims: Option<[usize; 3]>,
+    /// Raw sample type.
+    #[arg(long, value_enum, default_value = "u8", requires = "raw_dims")]
+    pub raw_type: RawType,
+    /// Raw byte order.
+    #[arg(long, value_enum, default_value = "little", requires = "raw_dims")]
+    pub raw_endian: Endian,
+    /// Bytes to skip before the raw samples.
+    #[arg(long, value_name = "BYTES", default_value_t = 0, requires = "raw_dims")]
+    pub raw_skip: u64,
+    /// Raw voxel spacing in mm.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_spacing, default_value = "1,1,1", requires = "raw_dims")]
+    pub raw_spacing: [f64; 3],
+}
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// A volume file, DICOM directory or generated volume.
+    pub input: String,
+    #[command(flatten)]
+    pub file: FileArgs,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ConvertArgs {
+    /// A volume file, DICOM directory or generated volume.
+    pub input: String,
+    #[command(flatten)]
+    pub file: FileArgs,
+    /// Output: .nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha, .den or .raw.
+    #[arg(short, long, value_name = "FILE")]
+    pub output: PathBuf,
+    /// Write the windowed 8-bit grey values (one time point) instead of the stored samples.
+    #[arg(long)]
+    pub grey: bool,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -59,10 +141,13 @@ pub enum Specular {
 /// Where the input volume and the thread count come from.
 #[derive(Args, Debug, Clone)]
 pub struct InputArgs {
-    /// A generated volume (sphere, ellipsoid, box, cylinder, torus, with
-    /// optional parameters: `sphere:size=64,radius=24,supersample=16`).
-    /// Default: the paper's sphere.
+    /// A volume file (.nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha, .den, .dcm),
+    /// a DICOM directory, raw samples with --raw-dims, or a generated volume
+    /// (sphere, ellipsoid, box, cylinder, torus, with optional parameters:
+    /// `sphere:size=64,radius=24,supersample=16`). Default: the paper's sphere.
     pub input: Option<String>,
+    #[command(flatten)]
+    pub file: FileArgs,
     /// Threads (processing elements), 1..=256; the output does not depend on it.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
     pub threads: Option<u32>,
@@ -159,6 +244,28 @@ pub fn one_line(rendered: &str) -> String {
         })
         .collect();
     parts.join("; ")
+}
+
+fn parse_window(s: &str) -> Result<volshade_formats::Window, String> {
+    volshade_formats::Window::parse(s)
+}
+
+fn parse_dims(s: &str) -> Result<[usize; 3], String> {
+    const WHAT: &str = "three whole numbers X,Y,Z, each 1..=65535";
+    let v: Vec<usize> = s.split(',').map(|t| t.trim().parse::<usize>()).collect::<Result<_, _>>().map_err(|_| WHAT.to_string())?;
+    let d: [usize; 3] = v.try_into().map_err(|_| WHAT.to_string())?;
+    if d.iter().any(|&x| !(1..=65535).contains(&x)) {
+        return Err(WHAT.into());
+    }
+    Ok(d)
+}
+
+fn parse_spacing(s: &str) -> Result<[f64; 3], String> {
+    let v = parse_numbers::<3>(s, "three spacings X,Y,Z in mm, each > 0")?;
+    if v.iter().any(|&x| x <= 0.0) {
+        return Err("expected three spacings X,Y,Z in mm, each > 0".into());
+    }
+    Ok(v)
 }
 
 fn parse_threshold(s: &str) -> Result<u8, String> {

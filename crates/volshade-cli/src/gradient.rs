@@ -15,7 +15,7 @@ pub fn run(args: GradientArgs) -> Result<()> {
     }
     let started = Instant::now();
     let threads = args.input.threads();
-    let input = input::load(args.input.input.as_deref(), threads)?;
+    let input = input::load(args.input.input.as_deref(), &args.input.file, threads)?;
     let field = GradientField::compute(&input.volume, args.estimator.into(), threads);
     volshade_formats::nifti::write_gradient(&args.output, &field)?;
     if args.json {

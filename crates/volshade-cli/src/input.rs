@@ -1,35 +1,95 @@
 //! Turning the INPUT argument into a volume.
 
+use crate::args::{Endian, FileArgs, Orient, RawType};
 use anyhow::{bail, Context, Result};
+use std::path::Path;
+use volshade_core::axonometric_projection::{Rotation, IDENTITY};
 use volshade_core::voxeliser::SHAPE_NAMES;
 use volshade_core::{GeneratedVolume, Volume};
+use volshade_formats::raw::RawLayout;
+use volshade_formats::{ReadOptions, ScalarVolume, VoxelType};
 
-/// The volume an INPUT names, and the generated solid if it is one.
+/// The volume an INPUT names, ready for the pipeline.
 pub struct Input {
     pub volume: Volume,
+    /// The generated solid, if INPUT named one.
     pub generated: Option<GeneratedVolume>,
+    /// The renderer's orientation (identity unless a scan states one).
+    pub orientation: Rotation,
+    /// The window applied to a file's values.
+    pub window: Option<[f64; 2]>,
+}
+
+/// How to read a file, from the flags.
+pub fn read_options(file: &FileArgs) -> ReadOptions {
+    let raw = file.raw_dims.map(|dims| RawLayout {
+        dims,
+        voxel_type: match file.raw_type {
+            RawType::U8 => VoxelType::U8,
+            RawType::I16 => VoxelType::I16,
+            RawType::U16 => VoxelType::U16,
+            RawType::F32 => VoxelType::F32,
+        },
+        big_endian: file.raw_endian == Endian::Big,
+        skip: file.raw_skip,
+        spacing: file.raw_spacing,
+    });
+    ReadOptions { raw, ..ReadOptions::default() }
+}
+
+fn not_found(spec: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "INPUT {spec}: no such file or directory, and not a generated volume (one of {}, e.g. sphere:size=64,radius=24)",
+        SHAPE_NAMES.join(", ")
+    )
+}
+
+/// Read a file as stored (no windowing); generated volumes come back as u8.
+pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<ScalarVolume> {
+    if GeneratedVolume::is_spec(spec) && !Path::new(spec).exists() {
+        let generated = GeneratedVolume::parse(spec).context("INPUT")?;
+        let v = generated.voxelise(threads).context("INPUT")?;
+        return Ok(ScalarVolume {
+            dims: v.dims(),
+            time_points: 1,
+            spacing: v.spacing(),
+            voxel_type: VoxelType::U8,
+            data: v.voxels().to_vec(),
+            rescale: volshade_formats::Rescale::IDENTITY,
+            direction: volshade_formats::scalar_volume::IDENTITY_DIRECTION,
+            origin: [0.0; 3],
+            oriented: false,
+            format: volshade_formats::Format::Raw,
+        });
+    }
+    let path = Path::new(spec);
+    if !path.exists() {
+        return Err(not_found(spec));
+    }
+    Ok(volshade_formats::open(path, &read_options(file))?)
 }
 
 /// Resolve INPUT: nothing is the paper's sphere; a solid's name (with
-/// parameters) is voxelised.
-pub fn load(input: Option<&str>, threads: usize) -> Result<Input> {
+/// parameters) is voxelised; anything else is read as a file and windowed.
+pub fn load(input: Option<&str>, file: &FileArgs, threads: usize) -> Result<Input> {
     let spec = input.unwrap_or("sphere");
-    if !GeneratedVolume::is_spec(spec) {
-        if std::path::Path::new(spec).exists() {
-            bail!(
-                "INPUT {spec}: file readers are not built yet; give a generated volume ({})",
-                SHAPE_NAMES.join(", ")
-            );
+    if GeneratedVolume::is_spec(spec) && !Path::new(spec).exists() {
+        if file.raw_dims.is_some() {
+            bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
         }
-        bail!(
-            "INPUT {spec}: no such file, and not a generated volume (one of {}, e.g. sphere:size=64,radius=24)",
-            SHAPE_NAMES.join(", ")
-        );
+        let generated = GeneratedVolume::parse(spec).context("INPUT")?;
+        let volume = generated.voxelise(threads).context("INPUT")?;
+        return Ok(Input { volume, generated: Some(generated), orientation: IDENTITY, window: None });
     }
-    let generated = GeneratedVolume::parse(spec).with_context(|| "INPUT")?;
-    let volume = generated.voxelise(threads).context("INPUT")?;
-    Ok(Input {
-        volume,
-        generated: Some(generated),
-    })
+    let path = Path::new(spec);
+    if !path.exists() {
+        return Err(not_found(spec));
+    }
+    let scalar = volshade_formats::open(path, &read_options(file))?;
+    let (volume, window) = volshade_formats::window::to_grey(path, &scalar, file.time, file.window)?;
+    let orientation = match file.orient {
+        Orient::Auto => volshade_formats::window::display_orientation(&scalar),
+        Orient::None => IDENTITY,
+    };
+    Ok(Input { volume, generated: None, orientation, window: Some(window) })
 }

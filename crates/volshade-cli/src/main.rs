@@ -3,6 +3,8 @@
 #![forbid(unsafe_code)]
 
 mod args;
+mod convert;
+mod info;
 mod gradient;
 mod input;
 mod render;
@@ -31,6 +33,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render(a) => render::run(a),
         Command::Gradient(a) => gradient::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Convert(a) => convert::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

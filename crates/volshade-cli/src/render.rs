@@ -15,7 +15,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let mut output = PendingOutput::create(&args.output).map_err(|e| anyhow::anyhow!("-o: {e}"))?;
 
     let loaded_at = Instant::now();
-    let input = input::load(args.input.input.as_deref(), threads)?;
+    let input = input::load(args.input.input.as_deref(), &args.input.file, threads)?;
     let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
 
     let index = match args.index {
@@ -43,6 +43,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         shading,
         threshold: args.threshold,
         rotation_degrees: args.rotate,
+        orientation: input.orientation,
         zoom: args.zoom,
         image_size: args.size,
         light: args.light,
@@ -76,6 +77,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
             "height": image.height,
             "pixels_covered": frame.covered_pixels(),
             "volume": input.volume.dims(),
+            "spacing": input.volume.spacing(),
+            "window": input.window,
             "threads": threads,
             "zoom": frame.plan.scale * input.volume.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
             "base_image": [bw, bh],

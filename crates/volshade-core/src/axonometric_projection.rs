@@ -41,7 +41,11 @@ pub const ONE: i64 = 1 << FRACTION_BITS;
 /// A 3×3 rotation, row-major: `view = R · volume`.
 pub type Rotation = [[f64; 3]; 3];
 
-fn multiply(a: &Rotation, b: &Rotation) -> Rotation {
+/// The identity rotation.
+pub const IDENTITY: Rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// The product `a · b` (apply b first).
+pub fn multiply(a: &Rotation, b: &Rotation) -> Rotation {
     let mut m = [[0.0; 3]; 3];
     for (r, row) in m.iter_mut().enumerate() {
         for (c, value) in row.iter_mut().enumerate() {

@@ -21,7 +21,8 @@
 //! count (see `control_unit`).
 
 use crate::axonometric_projection::{
-    advance, rotation_from_degrees, to_volume_frame, AxonometricProjection, Rotation,
+    advance, multiply, rotation_from_degrees, to_volume_frame, AxonometricProjection, Rotation,
+    IDENTITY,
 };
 use crate::control_unit::DepthImage;
 use crate::error::{out_of_range, Error};
@@ -63,8 +64,13 @@ pub struct RenderSettings {
     pub shading: Shading,
     /// Voxels with grey value ≥ threshold are opaque.
     pub threshold: u8,
-    /// Degrees about the volume's x, then y, then z axis.
+    /// Degrees about the volume's x, then y, then z axis (after `orientation`).
     pub rotation_degrees: [f64; 3],
+    /// The rotation that takes the volume's physical frame to its display
+    /// frame before `rotation_degrees` applies: identity for generated and
+    /// unoriented data; for scans, the file's orientation turned so that
+    /// rotation 0 is an upright frontal view (see volshade-formats).
+    pub orientation: Rotation,
     /// Pixels per voxel of the finest spacing; `None` fits the volume's
     /// bounding box diagonal into 90% of the smaller image edge.
     pub zoom: Option<f64>,
@@ -88,6 +94,7 @@ impl Default for RenderSettings {
             },
             threshold: 128,
             rotation_degrees: [0.0; 3],
+            orientation: IDENTITY,
             zoom: None,
             image_size: [512, 512],
             light: None,
@@ -127,6 +134,19 @@ impl RenderSettings {
                 "finite degrees",
             ));
         }
+        let o = &self.orientation;
+        for i in 0..3 {
+            for j in 0..3 {
+                let dot: f64 = (0..3).map(|k| o[i][k] * o[j][k]).sum();
+                if (dot - if i == j { 1.0 } else { 0.0 }).abs() > 1e-6 {
+                    return Err(out_of_range(
+                        "orientation",
+                        format!("{o:?}"),
+                        "an orthonormal rotation",
+                    ));
+                }
+            }
+        }
         if let Some(l) = self.light {
             unit(l, "light")?;
         }
@@ -160,7 +180,10 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
     let dims = volume.dims();
     let spacing = volume.spacing();
     let [width, height] = settings.image_size;
-    let rotation = rotation_from_degrees(settings.rotation_degrees);
+    let rotation = multiply(
+        &rotation_from_degrees(settings.rotation_degrees),
+        &settings.orientation,
+    );
     let finest = spacing[0].min(spacing[1]).min(spacing[2]);
     let scale = match settings.zoom {
         Some(z) => z / finest,

@@ -1,15 +1,31 @@
 //! # volshade-formats
 //!
-//! Files in and out of volshade, one folder per format. Every writer goes
-//! through [`output::write_atomically`]: the bytes go to a temporary file
-//! beside the target, which is renamed over it only when complete, so a
-//! failure never leaves a partial output file.
+//! Files in and out of volshade, one folder per format: NIfTI-1, NRRD,
+//! MetaImage, DICOM, VolPack `.den`, raw; PNG images. Readers produce a
+//! [`ScalarVolume`] (typed samples and geometry), checked against
+//! [`Limits`] before anything large is allocated; [`window`] turns it into
+//! the 8-bit volume the pipeline shades. Every writer goes through
+//! [`output::write_atomically`]: bytes go to a temporary file beside the
+//! target, renamed over it only when complete, so a failure never leaves a
+//! partial output file.
 
 #![forbid(unsafe_code)]
 
+pub mod den;
+pub mod dicom;
 pub mod error;
+pub mod metaimage;
 pub mod nifti;
+pub mod nrrd;
 pub mod output;
 pub mod png;
+pub mod raw;
+pub mod read;
+pub mod samples;
+pub mod scalar_volume;
+pub mod window;
 
 pub use error::FormatError;
+pub use read::{open, save, ReadOptions};
+pub use scalar_volume::{Format, Limits, Rescale, ScalarVolume, VoxelType};
+pub use window::Window;

@@ -1,17 +1,33 @@
-//! NIfTI-1 output (single file, `.nii` or gzip-compressed `.nii.gz`).
+//! NIfTI-1, single file: `.nii` or gzip-compressed `.nii.gz`.
 //!
-//! Layout: the 348-byte header, 4 bytes of empty extension flag, then the
-//! voxels at `vox_offset` 352, little-endian, x fastest, then y, z, t and the
-//! fifth dimension. A gradient field is written as `dim = [5, nx, ny, nz, 1,
-//! 3, 1, 1]`, `int16`, intent `NIFTI_INTENT_VECTOR` (1007): the three
-//! components G_x, G_y, G_z one after the other, so nibabel, FSL or ITK read
-//! it as a vector image.
+//! Layout: a 348-byte header, 4 bytes of extension flag, the samples at
+//! `vox_offset` (352 when written here), x fastest, then y, z, t, and the
+//! fifth dimension. Byte order is detected from `sizeof_hdr`.
+//!
+//! Read: types u8, i8, u16, i16, u32, i32, f32, f64; `scl_slope` and
+//! `scl_inter` (a slope of 0 means none); voxel sizes from `pixdim`; the
+//! orientation from the sform when `sform_code > 0`, else from the qform
+//! quaternion when `qform_code > 0` (with `qfac` = pixdim[0]), else none. Up
+//! to 4-D; higher dimensions must be 1. NIfTI's world frame is RAS; it is
+//! turned into volshade's LPS on read and back on write. The two-file
+//! `.hdr`/`.img` form is refused with a message.
+//!
+//! Write: any [`ScalarVolume`], with sform and qform codes 1 when oriented,
+//! and the gradient field as a 5-D int16 vector image (intent 1007).
+//!
+//! Written by hand rather than with the `nifti` crate: the header is 348
+//! fixed bytes, the crate brings ndarray and nalgebra, and a reader of our
+//! own checks declared sizes against [`Limits`] and the file before it
+//! allocates, which the fuzz tests hold it to.
 
 use crate::error::FormatError;
 use crate::output::PendingOutput;
+use crate::samples::{read_block, to_little_endian, Compression};
+use crate::scalar_volume::{
+    check_spacing, flip_ras_lps, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION,
+};
 use flate2::write::GzEncoder;
-use flate2::Compression;
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::Path;
 use volshade_core::GradientField;
 
@@ -34,55 +50,255 @@ pub fn compression_of(path: &Path) -> Option<bool> {
     }
 }
 
-/// A NIfTI-1 header for int16 data of the given dimensions (dim[0] = count
-/// of `dims`) and voxel spacing.
-pub fn header_int16(dims: &[usize], spacing: [f64; 3], intent: i16, description: &str) -> Vec<u8> {
-    let mut h = vec![0u8; HEADER_BYTES];
-    let put_i16 =
-        |h: &mut Vec<u8>, at: usize, v: i16| h[at..at + 2].copy_from_slice(&v.to_le_bytes());
-    let put_i32 =
-        |h: &mut Vec<u8>, at: usize, v: i32| h[at..at + 4].copy_from_slice(&v.to_le_bytes());
-    let put_f32 =
-        |h: &mut Vec<u8>, at: usize, v: f32| h[at..at + 4].copy_from_slice(&v.to_le_bytes());
-    put_i32(&mut h, 0, HEADER_BYTES as i32); // sizeof_hdr
-    put_i16(&mut h, 40, dims.len() as i16); // dim[0]
-    for k in 0..7 {
-        let d = dims.get(k).copied().unwrap_or(1) as i16;
-        put_i16(&mut h, 42 + 2 * k, d);
+fn datatype_of(t: VoxelType) -> i16 {
+    match t {
+        VoxelType::U8 => 2,
+        VoxelType::I16 => 4,
+        VoxelType::I32 => 8,
+        VoxelType::F32 => 16,
+        VoxelType::F64 => 64,
+        VoxelType::I8 => 256,
+        VoxelType::U16 => 512,
+        VoxelType::U32 => 768,
     }
-    put_i16(&mut h, 68, intent); // intent_code
-    put_i16(&mut h, 70, DT_INT16); // datatype
-    put_i16(&mut h, 72, 16); // bitpix
-    put_f32(&mut h, 76, 1.0); // pixdim[0] = qfac
+}
+
+fn voxel_type_of(code: i16) -> Option<VoxelType> {
+    VoxelType::ALL.into_iter().find(|&t| datatype_of(t) == code)
+}
+
+/// A field reader over the header bytes in the file's byte order.
+struct Fields<'a> {
+    h: &'a [u8],
+    big: bool,
+}
+
+impl Fields<'_> {
+    fn i16(&self, at: usize) -> i16 {
+        let b = [self.h[at], self.h[at + 1]];
+        if self.big {
+            i16::from_be_bytes(b)
+        } else {
+            i16::from_le_bytes(b)
+        }
+    }
+    fn i32(&self, at: usize) -> i32 {
+        let b = [self.h[at], self.h[at + 1], self.h[at + 2], self.h[at + 3]];
+        if self.big {
+            i32::from_be_bytes(b)
+        } else {
+            i32::from_le_bytes(b)
+        }
+    }
+    fn f32(&self, at: usize) -> f64 {
+        f32::from_bits(self.i32(at) as u32) as f64
+    }
+}
+
+/// Read a NIfTI-1 file.
+pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
+    let compressed = compression_of(path).unwrap_or(false);
+    // The header, decompressed if need be (348 bytes at most are inflated).
+    let file = std::fs::File::open(path).map_err(|e| FormatError::read(path, e))?;
+    let mut header = Vec::with_capacity(HEADER_BYTES);
+    let source: Box<dyn Read> = if compressed {
+        Box::new(flate2::read::GzDecoder::new(file))
+    } else {
+        Box::new(file)
+    };
+    source
+        .take(HEADER_BYTES as u64)
+        .read_to_end(&mut header)
+        .map_err(|e| FormatError::header(path, "gzip stream", e.to_string()))?;
+    if header.len() < HEADER_BYTES {
+        return Err(FormatError::header(
+            path,
+            "sizeof_hdr",
+            format!("file holds {} bytes; a NIfTI-1 header needs 348", header.len()),
+        ));
+    }
+    let big = match (i32::from_le_bytes(header[0..4].try_into().unwrap()), i32::from_be_bytes(header[0..4].try_into().unwrap())) {
+        (348, _) => false,
+        (_, 348) => true,
+        (v, _) => return Err(FormatError::header(path, "sizeof_hdr", format!("is {v}; NIfTI-1 needs 348"))),
+    };
+    let f = Fields { h: &header, big };
+    match &header[344..348] {
+        b"n+1\0" => {}
+        b"ni1\0" => return Err(FormatError::unsupported(path, "two-file NIfTI (.hdr/.img); convert it to a single .nii")),
+        m => return Err(FormatError::header(path, "magic", format!("is {m:?}; expected \"n+1\\0\""))),
+    }
+    let ndim = f.i16(40);
+    if !(1..=7).contains(&ndim) {
+        return Err(FormatError::header(path, "dim[0]", format!("is {ndim}; valid range 1..=7")));
+    }
+    let mut dims = [1usize; 7];
+    for (k, d) in dims.iter_mut().enumerate().take(ndim as usize) {
+        let v = f.i16(42 + 2 * k);
+        if v < 1 {
+            return Err(FormatError::header(path, "dim", format!("dim[{}] is {v}; each must be at least 1", k + 1)));
+        }
+        *d = v as usize;
+    }
+    if dims[4..].iter().any(|&d| d != 1) {
+        return Err(FormatError::unsupported(path, format!("{ndim}-D data with dims {dims:?}: at most 4-D (x, y, z, t)")));
+    }
+    let code = f.i16(70);
+    let voxel_type =
+        voxel_type_of(code).ok_or_else(|| FormatError::unsupported(path, format!("datatype {code} (u8, i8, u16, i16, u32, i32, f32, f64 are read)")))?;
+    let bitpix = f.i16(72);
+    if bitpix as usize != 8 * voxel_type.bytes() {
+        return Err(FormatError::header(path, "bitpix", format!("is {bitpix}; datatype {code} needs {}", 8 * voxel_type.bytes())));
+    }
+    let bytes = limits.check(path, &dims[..4], voxel_type)?;
+    let pixdim: Vec<f64> = (0..8).map(|k| f.f32(76 + 4 * k)).collect();
+    let spacing = check_spacing(path, "pixdim", [pixdim[1].abs(), pixdim[2].abs(), pixdim[3].abs()])?;
+    let vox_offset = f.f32(108);
+    if !(vox_offset.is_finite() && vox_offset >= HEADER_BYTES as f64 && vox_offset.fract() == 0.0) {
+        return Err(FormatError::header(path, "vox_offset", format!("is {vox_offset}; a whole number ≥ 348")));
+    }
+    let (slope, intercept) = (f.f32(112), f.f32(116));
+    let rescale = if slope == 0.0 || !slope.is_finite() || !intercept.is_finite() {
+        Rescale::IDENTITY
+    } else {
+        Rescale { slope, intercept }
+    };
+
+    // Orientation: sform, else qform, else none.
+    let (qform_code, sform_code) = (f.i16(252), f.i16(254));
+    let mut oriented = true;
+    let (mut direction, mut origin) = if sform_code > 0 {
+        let mut scaled = [[0.0; 3]; 3];
+        let mut origin = [0.0; 3];
+        for (r, row) in scaled.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = f.f32(280 + 16 * r + 4 * c);
+            }
+            origin[r] = f.f32(280 + 16 * r + 12);
+        }
+        (split_direction(path, "srow", scaled)?.0, origin)
+    } else if qform_code > 0 {
+        let (b, c, d) = (f.f32(256), f.f32(260), f.f32(264));
+        let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
+        let qfac = if pixdim[0] < 0.0 { -1.0 } else { 1.0 };
+        let r = [
+            [a * a + b * b - c * c - d * d, 2.0 * (b * c - a * d), 2.0 * (b * d + a * c) * qfac],
+            [2.0 * (b * c + a * d), a * a + c * c - b * b - d * d, 2.0 * (c * d - a * b) * qfac],
+            [2.0 * (b * d - a * c), 2.0 * (c * d + a * b), (a * a + d * d - b * b - c * c) * qfac],
+        ];
+        (split_direction(path, "quatern", r)?.0, [f.f32(268), f.f32(272), f.f32(276)])
+    } else {
+        oriented = false;
+        (IDENTITY_DIRECTION, [0.0; 3])
+    };
+    if oriented {
+        flip_ras_lps(&mut direction, &mut origin);
+    }
+
+    let offset = vox_offset as u64;
+    let mut data = if compressed {
+        // Inflate from the start and skip to the samples.
+        let file = std::fs::File::open(path).map_err(|e| FormatError::read(path, e))?;
+        let mut gz = flate2::read::GzDecoder::new(file);
+        std::io::copy(&mut (&mut gz).take(offset), &mut std::io::sink()).map_err(|e| FormatError::header(path, "gzip stream", e.to_string()))?;
+        crate::samples::read_all(path, gz, bytes, Compression::None)?
+    } else {
+        read_block(path, offset, bytes, Compression::None)?
+    };
+    to_little_endian(&mut data, voxel_type.bytes(), big);
+    Ok(ScalarVolume {
+        dims: [dims[0], dims[1], dims[2]],
+        time_points: dims[3],
+        spacing,
+        voxel_type,
+        data,
+        rescale,
+        direction,
+        origin,
+        oriented,
+        format: Format::Nifti,
+    })
+}
+
+/// A little-endian NIfTI-1 header.
+struct HeaderSpec<'a> {
+    dims: &'a [usize],
+    voxel_type: VoxelType,
+    spacing: [f64; 3],
+    intent: i16,
+    rescale: Rescale,
+    /// RAS affine rows (spacing-scaled directions and origin), if oriented.
+    affine: Option<[[f64; 4]; 3]>,
+    description: &'a str,
+}
+
+fn header_bytes(spec: &HeaderSpec<'_>) -> Vec<u8> {
+    let mut h = vec![0u8; HEADER_BYTES];
+    let put_i16 = |h: &mut Vec<u8>, at: usize, v: i16| h[at..at + 2].copy_from_slice(&v.to_le_bytes());
+    let put_f32 = |h: &mut Vec<u8>, at: usize, v: f64| h[at..at + 4].copy_from_slice(&(v as f32).to_le_bytes());
+    h[0..4].copy_from_slice(&(HEADER_BYTES as i32).to_le_bytes());
+    put_i16(&mut h, 40, spec.dims.len() as i16);
+    for k in 0..7 {
+        put_i16(&mut h, 42 + 2 * k, spec.dims.get(k).copied().unwrap_or(1) as i16);
+    }
+    put_i16(&mut h, 68, spec.intent);
+    put_i16(&mut h, 70, datatype_of(spec.voxel_type));
+    put_i16(&mut h, 72, 8 * spec.voxel_type.bytes() as i16);
+    put_f32(&mut h, 76, 1.0);
     for k in 0..3 {
-        put_f32(&mut h, 80 + 4 * k, spacing[k] as f32);
+        put_f32(&mut h, 80 + 4 * k, spec.spacing[k]);
     }
     for k in 3..7 {
         put_f32(&mut h, 80 + 4 * k, 1.0);
     }
-    put_f32(&mut h, 108, VOX_OFFSET as f32); // vox_offset
-    put_f32(&mut h, 112, 1.0); // scl_slope
+    put_f32(&mut h, 108, VOX_OFFSET as f64);
+    if !spec.rescale.is_identity() {
+        put_f32(&mut h, 112, spec.rescale.slope);
+        put_f32(&mut h, 116, spec.rescale.intercept);
+    }
     h[123] = 2; // xyzt_units: millimetres
-    let text = description.as_bytes();
+    let text = spec.description.as_bytes();
     let n = text.len().min(79);
-    h[148..148 + n].copy_from_slice(&text[..n]); // descrip
-    put_i16(&mut h, 252, 0); // qform_code
-    put_i16(&mut h, 254, 1); // sform_code: scanner-less "aligned" affine
-                             // srow_x/y/z: a diagonal affine of the spacing.
-    put_f32(&mut h, 280, spacing[0] as f32);
-    put_f32(&mut h, 280 + 16 + 4, spacing[1] as f32);
-    put_f32(&mut h, 280 + 32 + 8, spacing[2] as f32);
+    h[148..148 + n].copy_from_slice(&text[..n]);
+    if let Some(affine) = spec.affine {
+        put_i16(&mut h, 254, 1); // sform_code: scanner anatomical
+        for (r, row) in affine.iter().enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                put_f32(&mut h, 280 + 16 * r + 4 * c, *v);
+            }
+        }
+    }
     h[344..348].copy_from_slice(b"n+1\0");
     h
 }
 
-/// Write the integer gradient field as a 5-D int16 NIfTI-1 vector image.
-pub fn write_gradient(path: &Path, field: &GradientField) -> Result<(), FormatError> {
+fn write_file(path: &Path, header: &[u8], body: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>) -> Result<(), FormatError> {
     let compressed = compression_of(path).ok_or_else(|| FormatError::Extension {
         path: path.to_path_buf(),
         expected: ".nii or .nii.gz",
     })?;
-    for (axis, &n) in field.dims.iter().enumerate() {
+    let mut out = PendingOutput::create(path)?;
+    let result = (|| -> std::io::Result<()> {
+        let mut all = |w: &mut dyn Write| -> std::io::Result<()> {
+            w.write_all(header)?;
+            w.write_all(&[0u8; VOX_OFFSET - HEADER_BYTES])?;
+            body(w)
+        };
+        if compressed {
+            let mut gz = GzEncoder::new(out.writer(), flate2::Compression::fast());
+            all(&mut gz)?;
+            gz.finish()?;
+            Ok(())
+        } else {
+            all(out.writer())
+        }
+    })();
+    result.map_err(|e| out.error(e))?;
+    out.commit()
+}
+
+fn check_nifti_dims(path: &Path, dims: &[usize]) -> Result<(), FormatError> {
+    for (axis, &n) in dims.iter().enumerate() {
         if n > i16::MAX as usize {
             return Err(FormatError::Unrepresentable {
                 path: path.to_path_buf(),
@@ -90,79 +306,96 @@ pub fn write_gradient(path: &Path, field: &GradientField) -> Result<(), FormatEr
             });
         }
     }
-    let [nx, ny, nz] = field.dims;
-    let header = header_int16(
-        &[nx, ny, nz, 1, 3],
-        field.spacing,
-        NIFTI_INTENT_VECTOR,
-        &format!("volshade {} gradient (Gx,Gy,Gz)", field.estimator.name()),
-    );
-    let mut out = PendingOutput::create(path)?;
-    let result = (|| -> std::io::Result<()> {
-        let body = |w: &mut dyn Write| -> std::io::Result<()> {
-            w.write_all(&header)?;
-            w.write_all(&[0u8; VOX_OFFSET - HEADER_BYTES])?;
-            let mut bytes = Vec::with_capacity(field.components[0].len() * 2);
-            for component in &field.components {
-                bytes.clear();
-                for v in component {
-                    bytes.extend_from_slice(&v.to_le_bytes());
-                }
-                w.write_all(&bytes)?;
+    Ok(())
+}
+
+/// Write any scalar volume (all its time points).
+pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
+    let mut dims = volume.dims.to_vec();
+    if volume.time_points > 1 {
+        dims.push(volume.time_points);
+    }
+    check_nifti_dims(path, &dims)?;
+    let affine = volume.oriented.then(|| {
+        let mut direction = volume.direction;
+        let mut origin = volume.origin;
+        flip_ras_lps(&mut direction, &mut origin);
+        let mut rows = [[0.0; 4]; 3];
+        for (r, row) in rows.iter_mut().enumerate() {
+            for c in 0..3 {
+                row[c] = direction[r][c] * volume.spacing[c];
             }
-            Ok(())
-        };
-        if compressed {
-            let mut gz = GzEncoder::new(out.writer(), Compression::fast());
-            body(&mut gz)?;
-            gz.finish()?;
-            Ok(())
-        } else {
-            body(out.writer())
+            row[3] = origin[r];
         }
-    })();
-    result.map_err(|e| out.error(e))?;
-    out.commit()
+        rows
+    });
+    let header = header_bytes(&HeaderSpec {
+        dims: &dims,
+        voxel_type: volume.voxel_type,
+        spacing: volume.spacing,
+        intent: 0,
+        rescale: volume.rescale,
+        affine,
+        description: "volshade convert",
+    });
+    write_file(path, &header, &mut |w| w.write_all(&volume.data))
+}
+
+/// Write the integer gradient field as a 5-D int16 NIfTI-1 vector image:
+/// `dim = [5, nx, ny, nz, 1, 3]`, G_x, G_y, G_z one after the other.
+pub fn write_gradient(path: &Path, field: &GradientField) -> Result<(), FormatError> {
+    let [nx, ny, nz] = field.dims;
+    let dims = [nx, ny, nz, 1, 3];
+    check_nifti_dims(path, &dims)?;
+    let header = header_bytes(&HeaderSpec {
+        dims: &dims,
+        voxel_type: VoxelType::I16,
+        spacing: field.spacing,
+        intent: NIFTI_INTENT_VECTOR,
+        rescale: Rescale::IDENTITY,
+        affine: None,
+        description: &format!("volshade {} gradient (Gx,Gy,Gz)", field.estimator.name()),
+    });
+    write_file(path, &header, &mut |w| {
+        let mut bytes = Vec::with_capacity(field.components[0].len() * 2);
+        for component in &field.components {
+            bytes.clear();
+            for v in component {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+            w.write_all(&bytes)?;
+        }
+        Ok(())
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use flate2::read::GzDecoder;
-    use std::io::Read;
     use volshade_core::{GeneratedVolume, GradientEstimator};
 
     #[test]
     fn gradient_file_has_the_stated_header_and_component_order() {
-        let v = GeneratedVolume::parse("sphere:size=9,7,5,radius=3,supersample=2")
-            .unwrap()
-            .voxelise(1)
-            .unwrap();
+        let v = GeneratedVolume::parse("sphere:size=9,7,5,radius=3,supersample=2").unwrap().voxelise(1).unwrap();
         let field = GradientField::compute(&v, GradientEstimator::Cubic, 1);
-        let path =
-            std::env::temp_dir().join(format!("volshade-grad-{}.nii.gz", std::process::id()));
+        let path = std::env::temp_dir().join(format!("volshade-grad-{}.nii.gz", std::process::id()));
         write_gradient(&path, &field).unwrap();
         let mut bytes = Vec::new();
-        GzDecoder::new(std::fs::File::open(&path).unwrap())
-            .read_to_end(&mut bytes)
-            .unwrap();
+        GzDecoder::new(std::fs::File::open(&path).unwrap()).read_to_end(&mut bytes).unwrap();
         std::fs::remove_file(&path).unwrap();
         let i16_at = |at: usize| i16::from_le_bytes([bytes[at], bytes[at + 1]]);
         assert_eq!(i32::from_le_bytes(bytes[0..4].try_into().unwrap()), 348);
-        assert_eq!(
-            (1..=7).map(|k| i16_at(40 + 2 * k)).collect::<Vec<_>>(),
-            vec![9, 7, 5, 1, 3, 1, 1]
-        );
+        assert_eq!((1..=7).map(|k| i16_at(40 + 2 * k)).collect::<Vec<_>>(), vec![9, 7, 5, 1, 3, 1, 1]);
         assert_eq!(i16_at(40), 5);
         assert_eq!(i16_at(70), DT_INT16);
         assert_eq!(&bytes[344..348], b"n+1\0");
         assert_eq!(bytes.len(), 352 + 9 * 7 * 5 * 3 * 2);
-        // Voxel (4, 3, 2)'s components sit one component volume apart.
         let n = 9 * 7 * 5;
         let i = 4 + 9 * (3 + 7 * 2);
         let g = field.at(4, 3, 2);
-        for c in 0..3 {
-            assert_eq!(i16_at(352 + 2 * (c * n + i)) as i32, g[c]);
+        for (c, gc) in g.iter().enumerate() {
+            assert_eq!(i16_at(352 + 2 * (c * n + i)) as i32, *gc);
         }
         assert!(write_gradient(Path::new("/tmp/x.nrrd"), &field).is_err());
     }

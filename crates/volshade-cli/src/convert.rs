@@ -1,0 +1,19 @@
+//! `volshade convert`.
+
+use crate::args::ConvertArgs;
+use crate::input;
+use anyhow::Result;
+use std::path::Path;
+use volshade_formats::{ScalarVolume, VoxelType};
+
+pub fn run(args: ConvertArgs) -> Result<()> {
+    let v = input::load_scalar(&args.input, &args.file, 1)?;
+    let out = if args.grey {
+        let (grey, _) = volshade_formats::window::to_grey(Path::new(&args.input), &v, args.file.time, args.file.window)?;
+        ScalarVolume { time_points: 1, voxel_type: VoxelType::U8, data: grey.voxels().to_vec(), rescale: volshade_formats::Rescale::IDENTITY, ..v }
+    } else {
+        v
+    };
+    volshade_formats::save(&args.output, &out)?;
+    Ok(())
+}

@@ -1,0 +1,46 @@
+//! Raw samples with the geometry given on the command line:
+//! `--raw-dims X,Y,Z --raw-type u8|i16|u16|f32 --raw-endian little|big
+//! --raw-skip BYTES --raw-spacing X,Y,Z`.
+
+use crate::error::FormatError;
+use crate::output::write_atomically;
+use crate::samples::{read_block, to_little_endian, Compression};
+use crate::scalar_volume::{check_spacing, Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION};
+use std::path::Path;
+
+/// What a raw file's header would have said.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RawLayout {
+    pub dims: [usize; 3],
+    pub voxel_type: VoxelType,
+    pub big_endian: bool,
+    /// Bytes to skip before the samples.
+    pub skip: u64,
+    pub spacing: [f64; 3],
+}
+
+/// Read a raw file laid out as `layout` says.
+pub fn read(path: &Path, layout: &RawLayout, limits: &Limits) -> Result<ScalarVolume, FormatError> {
+    let bytes = limits.check(path, &layout.dims, layout.voxel_type)?;
+    let spacing = check_spacing(path, "--raw-spacing", layout.spacing)?;
+    let mut data = read_block(path, layout.skip, bytes, Compression::None)?;
+    to_little_endian(&mut data, layout.voxel_type.bytes(), layout.big_endian);
+    Ok(ScalarVolume {
+        dims: layout.dims,
+        time_points: 1,
+        spacing,
+        voxel_type: layout.voxel_type,
+        data,
+        rescale: Rescale::IDENTITY,
+        direction: IDENTITY_DIRECTION,
+        origin: [0.0; 3],
+        oriented: false,
+        format: Format::Raw,
+    })
+}
+
+/// Write the samples alone, little endian (rescale baked in).
+pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
+    let volume = crate::window::bake_rescale(volume);
+    write_atomically(path, |w| w.write_all(&volume.data))
+}

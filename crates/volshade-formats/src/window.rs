@@ -1,0 +1,240 @@
+//! From stored values to the 8-bit grey values the pipeline shades, and to
+//! the display orientation.
+//!
+//! # Windowing
+//! A window LO:HI maps physical values (after the file's rescale) linearly
+//! onto 0..=255: LO and below to 0, HI and above to 255, rounding to nearest.
+//! Defaults, by stored type:
+//! * u8 with no rescale: as is (the window 0:255);
+//! * everything else: the 0.5th to the 99.5th percentile of the time point's
+//!   finite values (taken over at most 2²¹ evenly strided samples, so it is
+//!   deterministic and cheap).
+//!
+//! Named presets for CT in Hounsfield units: `bone` (300:1500), `skin`
+//! (−200:200), `soft` (−160:240). The render threshold (default 128) then
+//! selects the iso-value in the middle of the window: 900 HU, 0 HU and 40 HU.
+//!
+//! # Orientation
+//! [`display_orientation`] turns a file's direction matrix into the rotation
+//! that makes rotation 0 an upright frontal view: the viewer in front of the
+//! face, the patient's left on the image's right (as a person facing the
+//! patient sees it), superior up. In the renderer's view frame (x right, y
+//! down, depth away from the viewer) that is x → L, y → I, depth → P.
+
+use crate::error::FormatError;
+use crate::scalar_volume::{Rescale, ScalarVolume, VoxelType};
+use std::path::Path;
+use volshade_core::axonometric_projection::{Rotation, IDENTITY};
+use volshade_core::Volume;
+
+/// How stored values become grey values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Window {
+    /// The default for the type (see the module docs).
+    Auto,
+    /// Explicit physical values LO < HI.
+    Range { low: f64, high: f64 },
+}
+
+/// Named windows: (name, low, high).
+pub const PRESETS: [(&str, f64, f64); 3] = [("bone", 300.0, 1500.0), ("skin", -200.0, 200.0), ("soft", -160.0, 240.0)];
+
+impl Window {
+    /// Parse `LO:HI`, a preset name or `auto`.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        if text == "auto" {
+            return Ok(Window::Auto);
+        }
+        if let Some((_, low, high)) = PRESETS.iter().find(|(n, _, _)| *n == text) {
+            return Ok(Window::Range { low: *low, high: *high });
+        }
+        let names: Vec<&str> = PRESETS.iter().map(|p| p.0).collect();
+        let err = || format!("expected LO:HI with LO < HI, auto, or one of {}", names.join(", "));
+        let (l, h) = text.rsplit_once(':').ok_or_else(err)?;
+        let (low, high) = (l.trim().parse::<f64>().map_err(|_| err())?, h.trim().parse::<f64>().map_err(|_| err())?);
+        if !(low.is_finite() && high.is_finite() && low < high) {
+            return Err(err());
+        }
+        Ok(Window::Range { low, high })
+    }
+}
+
+/// The window `Auto` resolves to for time point t.
+pub fn auto_window(volume: &ScalarVolume, t: usize) -> [f64; 2] {
+    if volume.voxel_type == VoxelType::U8 && volume.rescale.is_identity() {
+        return [0.0, 255.0];
+    }
+    let n = volume.voxels_per_time_point();
+    let stride = n.div_ceil(1 << 21).max(1);
+    let mut values: Vec<f64> = volume.physical_values(t).step_by(stride).filter(|v| v.is_finite()).collect();
+    if values.is_empty() {
+        return [0.0, 1.0];
+    }
+    let mut pick = |q: f64| {
+        let k = ((values.len() - 1) as f64 * q).round() as usize;
+        *values.select_nth_unstable_by(k, f64::total_cmp).1
+    };
+    let (low, high) = (pick(0.005), pick(0.995));
+    if high > low {
+        [low, high]
+    } else {
+        [low, low + 1.0]
+    }
+}
+
+/// Time point t of `volume` windowed to 8 bits, with the window used.
+pub fn to_grey(path: &Path, volume: &ScalarVolume, t: usize, window: Window) -> Result<(Volume, [f64; 2]), FormatError> {
+    if t >= volume.time_points {
+        return Err(FormatError::header(
+            path,
+            "time points",
+            format!("--time {t} is out of range; the file has {} (0..={})", volume.time_points, volume.time_points - 1),
+        ));
+    }
+    let [low, high] = match window {
+        Window::Auto => auto_window(volume, t),
+        Window::Range { low, high } => [low, high],
+    };
+    let scale = 255.0 / (high - low);
+    let grey: Vec<u8> = volume
+        .physical_values(t)
+        .map(|v| if v.is_nan() { 0 } else { ((v - low) * scale).round().clamp(0.0, 255.0) as u8 })
+        .collect();
+    let v = Volume::new(volume.dims, volume.spacing, grey).map_err(|e| FormatError::header(path, "dimensions", e.to_string()))?;
+    Ok((v, [low, high]))
+}
+
+/// A copy whose rescale is baked into the samples (f32, or f64 for f64
+/// data), for formats that store no slope and intercept. Identity rescale:
+/// an unchanged copy.
+pub fn bake_rescale(volume: &ScalarVolume) -> std::borrow::Cow<'_, ScalarVolume> {
+    if volume.rescale.is_identity() {
+        return std::borrow::Cow::Borrowed(volume);
+    }
+    let wide = volume.voxel_type == VoxelType::F64;
+    let mut data = Vec::with_capacity(volume.data.len() * if wide { 1 } else { 4 / volume.voxel_type.bytes().min(4) });
+    for t in 0..volume.time_points {
+        for v in volume.physical_values(t) {
+            if wide {
+                data.extend_from_slice(&v.to_le_bytes());
+            } else {
+                data.extend_from_slice(&(v as f32).to_le_bytes());
+            }
+        }
+    }
+    std::borrow::Cow::Owned(ScalarVolume {
+        voxel_type: if wide { VoxelType::F64 } else { VoxelType::F32 },
+        data,
+        rescale: Rescale::IDENTITY,
+        ..volume.clone()
+    })
+}
+
+/// LPS → display frame (x → L, y → I, depth → P).
+const LPS_TO_DISPLAY: Rotation = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]];
+
+/// The renderer's `orientation` for this volume: identity if the file states
+/// none, else the display frame of its (re-orthonormalised) direction matrix.
+pub fn display_orientation(volume: &ScalarVolume) -> Rotation {
+    if !volume.oriented {
+        return IDENTITY;
+    }
+    // Gram–Schmidt on the columns, keeping the handedness the file states.
+    let d = volume.direction;
+    let mut columns = [[d[0][0], d[1][0], d[2][0]], [d[0][1], d[1][1], d[2][1]], [d[0][2], d[1][2], d[2][2]]];
+    for i in 0..3 {
+        for j in 0..i {
+            let dot: f64 = (0..3).map(|k| columns[i][k] * columns[j][k]).sum();
+            for k in 0..3 {
+                columns[i][k] -= dot * columns[j][k];
+            }
+        }
+        let l = columns[i].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if l < 1e-9 {
+            return IDENTITY;
+        }
+        for v in columns[i].iter_mut() {
+            *v /= l;
+        }
+    }
+    let mut m = [[0.0; 3]; 3];
+    for (r, row) in m.iter_mut().enumerate() {
+        for (c, value) in row.iter_mut().enumerate() {
+            *value = (0..3).map(|k| LPS_TO_DISPLAY[r][k] * columns[c][k]).sum();
+        }
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scalar_volume::{Format, IDENTITY_DIRECTION};
+
+    fn volume(voxel_type: VoxelType, values: &[f64]) -> ScalarVolume {
+        let data = values
+            .iter()
+            .flat_map(|&v| match voxel_type {
+                VoxelType::I16 => (v as i16).to_le_bytes().to_vec(),
+                VoxelType::U8 => vec![v as u8],
+                _ => (v as f32).to_le_bytes().to_vec(),
+            })
+            .collect();
+        ScalarVolume {
+            dims: [values.len(), 1, 1],
+            time_points: 1,
+            spacing: [1.0; 3],
+            voxel_type,
+            data,
+            rescale: Rescale::IDENTITY,
+            direction: IDENTITY_DIRECTION,
+            origin: [0.0; 3],
+            oriented: false,
+            format: Format::Raw,
+        }
+    }
+
+    #[test]
+    fn windows_map_linearly_and_clamp() {
+        let v = volume(VoxelType::I16, &[-1000.0, -200.0, 0.0, 200.0, 3000.0]);
+        let (g, w) = to_grey(Path::new("x"), &v, 0, Window::parse("skin").unwrap()).unwrap();
+        assert_eq!(w, [-200.0, 200.0]);
+        assert_eq!(g.voxels(), &[0, 0, 128, 255, 255]);
+        let u = volume(VoxelType::U8, &[0.0, 7.0, 255.0]);
+        assert_eq!(to_grey(Path::new("x"), &u, 0, Window::Auto).unwrap().0.voxels(), &[0, 7, 255]);
+        assert!(to_grey(Path::new("x"), &u, 1, Window::Auto).is_err());
+    }
+
+    #[test]
+    fn window_parsing() {
+        assert_eq!(Window::parse("-100:300"), Ok(Window::Range { low: -100.0, high: 300.0 }));
+        assert_eq!(Window::parse("auto"), Ok(Window::Auto));
+        for bad in ["5:5", "9:1", "x", "1:nan", "1"] {
+            assert!(Window::parse(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn auto_window_takes_percentiles_for_wide_types() {
+        let values: Vec<f64> = (0..1000).map(|i| i as f64).collect();
+        let v = volume(VoxelType::I16, &values);
+        let [low, high] = auto_window(&v, 0);
+        assert_eq!((low, high), (5.0, 994.0));
+    }
+
+    #[test]
+    fn frontal_orientation_puts_superior_up_and_left_right() {
+        // An axial RAS-stored NIfTI head: i → R... in LPS the columns are
+        // i → −L (right), j → −P (anterior), k → S.
+        let mut v = volume(VoxelType::U8, &[0.0]);
+        v.oriented = true;
+        v.direction = [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]];
+        let m = display_orientation(&v);
+        // Index axis k (superior) goes to view −y (up).
+        assert_eq!([m[0][2], m[1][2], m[2][2]], [0.0, -1.0, 0.0]);
+        // Index axis i (toward the patient's right) goes to view −x (left).
+        assert_eq!([m[0][0], m[1][0], m[2][0]], [-1.0, 0.0, 0.0]);
+        // Index axis j (anterior) comes toward the viewer: −depth.
+        assert_eq!([m[0][1], m[1][1], m[2][1]], [0.0, 0.0, -1.0]);
+    }
+}
