@@ -252,7 +252,11 @@ fn parse_window(s: &str) -> Result<volshade_formats::Window, String> {
 
 fn parse_dims(s: &str) -> Result<[usize; 3], String> {
     const WHAT: &str = "three whole numbers X,Y,Z, each 1..=65535";
-    let v: Vec<usize> = s.split(',').map(|t| t.trim().parse::<usize>()).collect::<Result<_, _>>().map_err(|_| WHAT.to_string())?;
+    let v: Vec<usize> = s
+        .split(',')
+        .map(|t| t.trim().parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| WHAT.to_string())?;
     let d: [usize; 3] = v.try_into().map_err(|_| WHAT.to_string())?;
     if d.iter().any(|&x| !(1..=65535).contains(&x)) {
         return Err(WHAT.into());

@@ -9,8 +9,19 @@ use volshade_formats::{ScalarVolume, VoxelType};
 pub fn run(args: ConvertArgs) -> Result<()> {
     let v = input::load_scalar(&args.input, &args.file, 1)?;
     let out = if args.grey {
-        let (grey, _) = volshade_formats::window::to_grey(Path::new(&args.input), &v, args.file.time, args.file.window)?;
-        ScalarVolume { time_points: 1, voxel_type: VoxelType::U8, data: grey.voxels().to_vec(), rescale: volshade_formats::Rescale::IDENTITY, ..v }
+        let (grey, _) = volshade_formats::window::to_grey(
+            Path::new(&args.input),
+            &v,
+            args.file.time,
+            args.file.window,
+        )?;
+        ScalarVolume {
+            time_points: 1,
+            voxel_type: VoxelType::U8,
+            data: grey.voxels().to_vec(),
+            rescale: volshade_formats::Rescale::IDENTITY,
+            ..v
+        }
     } else {
         v
     };

@@ -13,7 +13,10 @@ pub fn run(args: InfoArgs) -> Result<()> {
         for b in v.data.chunks_exact(size) {
             let x = v.voxel_type.decode_le(b);
             if x.is_finite() {
-                r = Some(match r { None => [x, x], Some([lo, hi]) => [lo.min(x), hi.max(x)] });
+                r = Some(match r {
+                    None => [x, x],
+                    Some([lo, hi]) => [lo.min(x), hi.max(x)],
+                });
             }
         }
         r
@@ -41,11 +44,21 @@ pub fn run(args: InfoArgs) -> Result<()> {
         let [sx, sy, sz] = v.spacing;
         println!("input        {}", args.input);
         println!("format       {}", v.format.name());
-        println!("dimensions   {nx} x {ny} x {nz}{}", if v.time_points > 1 { format!(" x {} time points", v.time_points) } else { String::new() });
+        println!(
+            "dimensions   {nx} x {ny} x {nz}{}",
+            if v.time_points > 1 {
+                format!(" x {} time points", v.time_points)
+            } else {
+                String::new()
+            }
+        );
         println!("type         {}", v.voxel_type.name());
         println!("spacing      {sx} x {sy} x {sz} mm");
         if !v.rescale.is_identity() {
-            println!("rescale      {} * stored + {}", v.rescale.slope, v.rescale.intercept);
+            println!(
+                "rescale      {} * stored + {}",
+                v.rescale.slope, v.rescale.intercept
+            );
         }
         if let Some([lo, hi]) = range {
             println!("values       {lo} .. {hi}");

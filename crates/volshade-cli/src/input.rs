@@ -34,7 +34,10 @@ pub fn read_options(file: &FileArgs) -> ReadOptions {
         skip: file.raw_skip,
         spacing: file.raw_spacing,
     });
-    ReadOptions { raw, ..ReadOptions::default() }
+    ReadOptions {
+        raw,
+        ..ReadOptions::default()
+    }
 }
 
 fn not_found(spec: &str) -> anyhow::Error {
@@ -79,17 +82,28 @@ pub fn load(input: Option<&str>, file: &FileArgs, threads: usize) -> Result<Inpu
         }
         let generated = GeneratedVolume::parse(spec).context("INPUT")?;
         let volume = generated.voxelise(threads).context("INPUT")?;
-        return Ok(Input { volume, generated: Some(generated), orientation: IDENTITY, window: None });
+        return Ok(Input {
+            volume,
+            generated: Some(generated),
+            orientation: IDENTITY,
+            window: None,
+        });
     }
     let path = Path::new(spec);
     if !path.exists() {
         return Err(not_found(spec));
     }
     let scalar = volshade_formats::open(path, &read_options(file))?;
-    let (volume, window) = volshade_formats::window::to_grey(path, &scalar, file.time, file.window)?;
+    let (volume, window) =
+        volshade_formats::window::to_grey(path, &scalar, file.time, file.window)?;
     let orientation = match file.orient {
         Orient::Auto => volshade_formats::window::display_orientation(&scalar),
         Orient::None => IDENTITY,
     };
-    Ok(Input { volume, generated: None, orientation, window: Some(window) })
+    Ok(Input {
+        volume,
+        generated: None,
+        orientation,
+        window: Some(window),
+    })
 }

@@ -4,8 +4,8 @@
 
 mod args;
 mod convert;
-mod info;
 mod gradient;
+mod info;
 mod input;
 mod render;
 

@@ -7,15 +7,32 @@ use std::path::{Path, PathBuf};
 #[derive(Debug)]
 pub enum FormatError {
     /// The file could not be opened or read.
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// The file could not be created, written or renamed into place.
-    Write { path: PathBuf, source: std::io::Error },
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// The output name does not say a format this writer produces.
-    Extension { path: PathBuf, expected: &'static str },
+    Extension {
+        path: PathBuf,
+        expected: &'static str,
+    },
     /// A header field is missing, malformed or out of range.
-    Header { path: PathBuf, field: &'static str, reason: String },
+    Header {
+        path: PathBuf,
+        field: &'static str,
+        reason: String,
+    },
     /// The file ends before the samples its header declares.
-    Truncated { path: PathBuf, expected: u64, found: u64 },
+    Truncated {
+        path: PathBuf,
+        expected: u64,
+        found: u64,
+    },
     /// A sample type, encoding or transfer syntax this reader does not handle.
     Unsupported { path: PathBuf, what: String },
     /// The data cannot be stored in the format (for example too large).

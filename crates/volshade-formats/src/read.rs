@@ -26,7 +26,10 @@ pub fn open(path: &Path, options: &ReadOptions) -> Result<ScalarVolume, FormatEr
     if metadata.is_dir() {
         return crate::dicom::read(path, &options.limits);
     }
-    let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
     let limits = &options.limits;
     if name.ends_with(".nii") || name.ends_with(".nii.gz") {
         crate::nifti::read(path, limits)
@@ -39,14 +42,20 @@ pub fn open(path: &Path, options: &ReadOptions) -> Result<ScalarVolume, FormatEr
     } else if name.ends_with(".dcm") || crate::dicom::is_dicom_file(path) {
         crate::dicom::read(path, limits)
     } else {
-        Err(FormatError::unsupported(path, format!("file type; volshade reads {FORMAT_NAMES}")))
+        Err(FormatError::unsupported(
+            path,
+            format!("file type; volshade reads {FORMAT_NAMES}"),
+        ))
     }
 }
 
 /// Write a volume in the format its name says: .nii(.gz), .nrrd/.nhdr,
 /// .mhd/.mha, .den or .raw.
 pub fn save(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
-    let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
     if name.ends_with(".nii") || name.ends_with(".nii.gz") {
         crate::nifti::write(path, volume)
     } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
@@ -58,6 +67,9 @@ pub fn save(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
     } else if name.ends_with(".raw") {
         crate::raw::write(path, volume)
     } else {
-        Err(FormatError::Extension { path: path.to_path_buf(), expected: ".nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha, .den or .raw" })
+        Err(FormatError::Extension {
+            path: path.to_path_buf(),
+            expected: ".nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha, .den or .raw",
+        })
     }
 }

@@ -19,9 +19,17 @@ pub enum Compression {
 /// Uncompressed: the file size is checked first, so a header that declares
 /// more than the file holds is refused before any allocation. Compressed:
 /// the buffer grows only as data actually decompresses, up to `expected`.
-pub fn read_block(path: &Path, offset: u64, expected: usize, compression: Compression) -> Result<Vec<u8>, FormatError> {
+pub fn read_block(
+    path: &Path,
+    offset: u64,
+    expected: usize,
+    compression: Compression,
+) -> Result<Vec<u8>, FormatError> {
     let mut file = File::open(path).map_err(|e| FormatError::read(path, e))?;
-    let length = file.metadata().map_err(|e| FormatError::read(path, e))?.len();
+    let length = file
+        .metadata()
+        .map_err(|e| FormatError::read(path, e))?
+        .len();
     if offset > length {
         return Err(FormatError::Truncated {
             path: path.to_path_buf(),
@@ -36,18 +44,49 @@ pub fn read_block(path: &Path, offset: u64, expected: usize, compression: Compre
             found: length - offset,
         });
     }
-    file.seek(SeekFrom::Start(offset)).map_err(|e| FormatError::read(path, e))?;
-    let limited = file.take(if compression == Compression::None { expected as u64 } else { length - offset });
+    file.seek(SeekFrom::Start(offset))
+        .map_err(|e| FormatError::read(path, e))?;
+    let limited = file.take(if compression == Compression::None {
+        expected as u64
+    } else {
+        length - offset
+    });
     read_all(path, limited, expected, compression)
 }
 
+/// Check that a detached data file named by `header`'s field exists.
+pub fn check_data_file(header: &Path, field: &'static str, data: &Path) -> Result<(), FormatError> {
+    match std::fs::metadata(data) {
+        Ok(m) if m.is_file() => Ok(()),
+        Ok(_) => Err(FormatError::header(
+            header,
+            field,
+            format!("{} is not a file", data.display()),
+        )),
+        Err(e) => Err(FormatError::header(
+            header,
+            field,
+            format!("cannot read {}: {e}", data.display()),
+        )),
+    }
+}
+
 /// Read `expected` bytes from an in-memory or streamed source.
-pub fn read_all(path: &Path, source: impl Read, expected: usize, compression: Compression) -> Result<Vec<u8>, FormatError> {
+pub fn read_all(
+    path: &Path,
+    source: impl Read,
+    expected: usize,
+    compression: Compression,
+) -> Result<Vec<u8>, FormatError> {
     let mut data = Vec::with_capacity(expected.min(64 << 20));
     let result = match compression {
         Compression::None => source.take(expected as u64).read_to_end(&mut data),
-        Compression::Gzip => GzDecoder::new(source).take(expected as u64).read_to_end(&mut data),
-        Compression::Zlib => ZlibDecoder::new(source).take(expected as u64).read_to_end(&mut data),
+        Compression::Gzip => GzDecoder::new(source)
+            .take(expected as u64)
+            .read_to_end(&mut data),
+        Compression::Zlib => ZlibDecoder::new(source)
+            .take(expected as u64)
+            .read_to_end(&mut data),
     };
     if let Err(e) = result {
         // A corrupt or cut compressed stream: report as truncated if nothing
@@ -90,5 +129,7 @@ pub fn numbers(text: &str) -> Option<Vec<f64>> {
 
 /// Parse exactly N whole numbers ≥ 0 as sizes.
 pub fn sizes(text: &str) -> Option<Vec<usize>> {
-    text.split_whitespace().map(|t| t.parse::<usize>().ok()).collect()
+    text.split_whitespace()
+        .map(|t| t.parse::<usize>().ok())
+        .collect()
 }

@@ -174,27 +174,44 @@ impl Default for Limits {
 
 impl Limits {
     /// Check declared dimensions and type; returns the byte count of the samples.
-    pub fn check(&self, path: &Path, dims: &[usize], voxel_type: VoxelType) -> Result<usize, FormatError> {
+    pub fn check(
+        &self,
+        path: &Path,
+        dims: &[usize],
+        voxel_type: VoxelType,
+    ) -> Result<usize, FormatError> {
         for (axis, &d) in dims.iter().enumerate() {
             if d == 0 {
-                return Err(FormatError::header(path, "dimensions", format!("dimension {axis} is 0; each must be at least 1")));
+                return Err(FormatError::header(
+                    path,
+                    "dimensions",
+                    format!("dimension {axis} is 0; each must be at least 1"),
+                ));
             }
             if d > volshade_core::volume::MAX_DIMENSION && axis < 3 {
                 return Err(FormatError::header(
                     path,
                     "dimensions",
-                    format!("dimension {axis} is {d}; at most {}", volshade_core::volume::MAX_DIMENSION),
+                    format!(
+                        "dimension {axis} is {d}; at most {}",
+                        volshade_core::volume::MAX_DIMENSION
+                    ),
                 ));
             }
         }
-        let voxels = dims.iter().try_fold(1u64, |acc, &d| acc.checked_mul(d as u64));
+        let voxels = dims
+            .iter()
+            .try_fold(1u64, |acc, &d| acc.checked_mul(d as u64));
         let voxels = match voxels {
             Some(v) if v <= self.max_voxels => v,
             _ => {
                 return Err(FormatError::header(
                     path,
                     "dimensions",
-                    format!("{dims:?} is more than the limit of {} voxels", self.max_voxels),
+                    format!(
+                        "{dims:?} is more than the limit of {} voxels",
+                        self.max_voxels
+                    ),
                 ))
             }
         };
@@ -203,7 +220,10 @@ impl Limits {
             return Err(FormatError::header(
                 path,
                 "dimensions",
-                format!("{bytes} bytes of samples is more than the limit of {}", self.max_bytes),
+                format!(
+                    "{bytes} bytes of samples is more than the limit of {}",
+                    self.max_bytes
+                ),
             ));
         }
         Ok(bytes as usize)
@@ -255,7 +275,11 @@ impl ScalarVolume {
         }
         (0..3)
             .map(|axis| {
-                let column = [self.direction[0][axis], self.direction[1][axis], self.direction[2][axis]];
+                let column = [
+                    self.direction[0][axis],
+                    self.direction[1][axis],
+                    self.direction[2][axis],
+                ];
                 let (k, v) = column
                     .iter()
                     .enumerate()
@@ -298,7 +322,11 @@ pub fn split_direction(
     for axis in 0..3 {
         let l = (0..3).map(|r| scaled[r][axis].powi(2)).sum::<f64>().sqrt();
         if !(l.is_finite() && l > 0.0) {
-            return Err(FormatError::header(path, field, format!("axis {axis} has no direction")));
+            return Err(FormatError::header(
+                path,
+                field,
+                format!("axis {axis} has no direction"),
+            ));
         }
         lengths[axis] = l;
         for r in 0..3 {
@@ -309,10 +337,18 @@ pub fn split_direction(
 }
 
 /// Check a spacing triple read from a file.
-pub fn check_spacing(path: &Path, field: &'static str, spacing: [f64; 3]) -> Result<[f64; 3], FormatError> {
+pub fn check_spacing(
+    path: &Path,
+    field: &'static str,
+    spacing: [f64; 3],
+) -> Result<[f64; 3], FormatError> {
     for (axis, s) in spacing.iter().enumerate() {
         if !(s.is_finite() && *s > 0.0) {
-            return Err(FormatError::header(path, field, format!("spacing {axis} is {s}; it must be finite and > 0")));
+            return Err(FormatError::header(
+                path,
+                field,
+                format!("spacing {axis} is {s}; it must be finite and > 0"),
+            ));
         }
     }
     Ok(spacing)

@@ -37,7 +37,11 @@ pub enum Window {
 }
 
 /// Named windows: (name, low, high).
-pub const PRESETS: [(&str, f64, f64); 3] = [("bone", 300.0, 1500.0), ("skin", -200.0, 200.0), ("soft", -160.0, 240.0)];
+pub const PRESETS: [(&str, f64, f64); 3] = [
+    ("bone", 300.0, 1500.0),
+    ("skin", -200.0, 200.0),
+    ("soft", -160.0, 240.0),
+];
 
 impl Window {
     /// Parse `LO:HI`, a preset name or `auto`.
@@ -46,12 +50,23 @@ impl Window {
             return Ok(Window::Auto);
         }
         if let Some((_, low, high)) = PRESETS.iter().find(|(n, _, _)| *n == text) {
-            return Ok(Window::Range { low: *low, high: *high });
+            return Ok(Window::Range {
+                low: *low,
+                high: *high,
+            });
         }
         let names: Vec<&str> = PRESETS.iter().map(|p| p.0).collect();
-        let err = || format!("expected LO:HI with LO < HI, auto, or one of {}", names.join(", "));
+        let err = || {
+            format!(
+                "expected LO:HI with LO < HI, auto, or one of {}",
+                names.join(", ")
+            )
+        };
         let (l, h) = text.rsplit_once(':').ok_or_else(err)?;
-        let (low, high) = (l.trim().parse::<f64>().map_err(|_| err())?, h.trim().parse::<f64>().map_err(|_| err())?);
+        let (low, high) = (
+            l.trim().parse::<f64>().map_err(|_| err())?,
+            h.trim().parse::<f64>().map_err(|_| err())?,
+        );
         if !(low.is_finite() && high.is_finite() && low < high) {
             return Err(err());
         }
@@ -66,7 +81,11 @@ pub fn auto_window(volume: &ScalarVolume, t: usize) -> [f64; 2] {
     }
     let n = volume.voxels_per_time_point();
     let stride = n.div_ceil(1 << 21).max(1);
-    let mut values: Vec<f64> = volume.physical_values(t).step_by(stride).filter(|v| v.is_finite()).collect();
+    let mut values: Vec<f64> = volume
+        .physical_values(t)
+        .step_by(stride)
+        .filter(|v| v.is_finite())
+        .collect();
     if values.is_empty() {
         return [0.0, 1.0];
     }
@@ -83,24 +102,40 @@ pub fn auto_window(volume: &ScalarVolume, t: usize) -> [f64; 2] {
 }
 
 /// Time point t of `volume` windowed to 8 bits, with the window used.
-pub fn to_grey(path: &Path, volume: &ScalarVolume, t: usize, window: Window) -> Result<(Volume, [f64; 2]), FormatError> {
+pub fn to_grey(
+    path: &Path,
+    volume: &ScalarVolume,
+    t: usize,
+    window: Window,
+) -> Result<(Volume, [f64; 2]), FormatError> {
     if t >= volume.time_points {
         return Err(FormatError::header(
             path,
             "time points",
-            format!("--time {t} is out of range; the file has {} (0..={})", volume.time_points, volume.time_points - 1),
+            format!(
+                "--time {t} is out of range; the file has {} (0..={})",
+                volume.time_points,
+                volume.time_points - 1
+            ),
         ));
     }
     let [low, high] = match window {
         Window::Auto => auto_window(volume, t),
         Window::Range { low, high } => [low, high],
     };
-    let scale = 255.0 / (high - low);
+    let width = high - low;
     let grey: Vec<u8> = volume
         .physical_values(t)
-        .map(|v| if v.is_nan() { 0 } else { ((v - low) * scale).round().clamp(0.0, 255.0) as u8 })
+        .map(|v| {
+            if v.is_nan() {
+                0
+            } else {
+                ((v - low) * 255.0 / width).round().clamp(0.0, 255.0) as u8
+            }
+        })
         .collect();
-    let v = Volume::new(volume.dims, volume.spacing, grey).map_err(|e| FormatError::header(path, "dimensions", e.to_string()))?;
+    let v = Volume::new(volume.dims, volume.spacing, grey)
+        .map_err(|e| FormatError::header(path, "dimensions", e.to_string()))?;
     Ok((v, [low, high]))
 }
 
@@ -112,7 +147,14 @@ pub fn bake_rescale(volume: &ScalarVolume) -> std::borrow::Cow<'_, ScalarVolume>
         return std::borrow::Cow::Borrowed(volume);
     }
     let wide = volume.voxel_type == VoxelType::F64;
-    let mut data = Vec::with_capacity(volume.data.len() * if wide { 1 } else { 4 / volume.voxel_type.bytes().min(4) });
+    let mut data = Vec::with_capacity(
+        volume.data.len()
+            * if wide {
+                1
+            } else {
+                4 / volume.voxel_type.bytes().min(4)
+            },
+    );
     for t in 0..volume.time_points {
         for v in volume.physical_values(t) {
             if wide {
@@ -141,7 +183,11 @@ pub fn display_orientation(volume: &ScalarVolume) -> Rotation {
     }
     // Gram–Schmidt on the columns, keeping the handedness the file states.
     let d = volume.direction;
-    let mut columns = [[d[0][0], d[1][0], d[2][0]], [d[0][1], d[1][1], d[2][1]], [d[0][2], d[1][2], d[2][2]]];
+    let mut columns = [
+        [d[0][0], d[1][0], d[2][0]],
+        [d[0][1], d[1][1], d[2][1]],
+        [d[0][2], d[1][2], d[2][2]],
+    ];
     for i in 0..3 {
         for j in 0..i {
             let dot: f64 = (0..3).map(|k| columns[i][k] * columns[j][k]).sum();
@@ -201,13 +247,25 @@ mod tests {
         assert_eq!(w, [-200.0, 200.0]);
         assert_eq!(g.voxels(), &[0, 0, 128, 255, 255]);
         let u = volume(VoxelType::U8, &[0.0, 7.0, 255.0]);
-        assert_eq!(to_grey(Path::new("x"), &u, 0, Window::Auto).unwrap().0.voxels(), &[0, 7, 255]);
+        assert_eq!(
+            to_grey(Path::new("x"), &u, 0, Window::Auto)
+                .unwrap()
+                .0
+                .voxels(),
+            &[0, 7, 255]
+        );
         assert!(to_grey(Path::new("x"), &u, 1, Window::Auto).is_err());
     }
 
     #[test]
     fn window_parsing() {
-        assert_eq!(Window::parse("-100:300"), Ok(Window::Range { low: -100.0, high: 300.0 }));
+        assert_eq!(
+            Window::parse("-100:300"),
+            Ok(Window::Range {
+                low: -100.0,
+                high: 300.0
+            })
+        );
         assert_eq!(Window::parse("auto"), Ok(Window::Auto));
         for bad in ["5:5", "9:1", "x", "1:nan", "1"] {
             assert!(Window::parse(bad).is_err(), "{bad}");

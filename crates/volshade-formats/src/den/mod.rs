@@ -32,17 +32,29 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         .read_to_end(&mut header)
         .map_err(|e| FormatError::read(path, e))?;
     if header.len() < HEADER_BYTES {
-        return Err(FormatError::header(path, "header", format!("file holds {} bytes; a .den header needs 62", header.len())));
+        return Err(FormatError::header(
+            path,
+            "header",
+            format!("file holds {} bytes; a .den header needs 62", header.len()),
+        ));
     }
     let short = |at: usize| u16::from_le_bytes([header[at], header[at + 1]]);
     if short(0) != 1 {
-        return Err(FormatError::header(path, "magic", format!("is {}; a .den file starts with 1", short(0))));
+        return Err(FormatError::header(
+            path,
+            "magic",
+            format!("is {}; a .den file starts with 1", short(0)),
+        ));
     }
     let dims = [short(50) as usize, short(52) as usize, short(54) as usize];
     let length = u32::from_le_bytes(header[58..62].try_into().expect("four bytes")) as u64;
     let bytes = limits.check(path, &dims, VoxelType::U8)?;
     if length != bytes as u64 {
-        return Err(FormatError::header(path, "map_length", format!("is {length}; map_len {dims:?} needs {bytes}")));
+        return Err(FormatError::header(
+            path,
+            "map_length",
+            format!("is {length}; map_len {dims:?} needs {bytes}"),
+        ));
     }
     let data = read_block(path, HEADER_BYTES as u64, bytes, Compression::None)?;
     Ok(ScalarVolume {
@@ -61,10 +73,15 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
 
 /// Write a `.den` file: u8 volumes of at most 65535 voxels per axis, one time point.
 pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
-    if volume.voxel_type != VoxelType::U8 || volume.time_points != 1 || !volume.rescale.is_identity() {
+    if volume.voxel_type != VoxelType::U8
+        || volume.time_points != 1
+        || !volume.rescale.is_identity()
+    {
         return Err(FormatError::Unrepresentable {
             path: path.to_path_buf(),
-            reason: "a .den file holds one u8 volume; window it first (--window) or pick another format".into(),
+            reason:
+                "a .den file holds one u8 volume; window it first (--window) or pick another format"
+                    .into(),
         });
     }
     let mut h = Vec::with_capacity(HEADER_BYTES);

@@ -14,7 +14,10 @@
 use crate::error::FormatError;
 use crate::output::write_atomically;
 use crate::samples::{numbers, read_block, sizes, to_little_endian, Compression};
-use crate::scalar_volume::{check_spacing, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION};
+use crate::scalar_volume::{
+    check_spacing, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
+    IDENTITY_DIRECTION,
+};
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
@@ -56,7 +59,9 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
     let mut line = String::new();
     loop {
         line.clear();
-        let n = reader.read_line(&mut line).map_err(|e| FormatError::header(path, "header", e.to_string()))?;
+        let n = reader
+            .read_line(&mut line)
+            .map_err(|e| FormatError::header(path, "header", e.to_string()))?;
         if n == 0 {
             break;
         }
@@ -65,9 +70,13 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         if text.is_empty() {
             continue;
         }
-        let (key, value) = text
-            .split_once('=')
-            .ok_or_else(|| FormatError::header(path, "header", format!("line '{text}' is not 'Key = Value'")))?;
+        let (key, value) = text.split_once('=').ok_or_else(|| {
+            FormatError::header(
+                path,
+                "header",
+                format!("line '{text}' is not 'Key = Value'"),
+            )
+        })?;
         let key = key.trim().to_string();
         let last = key == "ElementDataFile";
         fields.push((key, value.trim().to_string()));
@@ -75,21 +84,49 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
             break;
         }
     }
-    let get = |key: &str| fields.iter().rev().find(|(k, _)| k == key).map(|(_, v)| v.as_str());
-    let require = |key: &'static str| get(key).ok_or_else(|| FormatError::header(path, key, "is missing"));
-    if fields.is_empty() || !fields.iter().any(|(k, _)| k == "NDims" || k == "ObjectType") {
-        return Err(FormatError::header(path, "NDims", "is missing: not a MetaImage header"));
+    let get = |key: &str| {
+        fields
+            .iter()
+            .rev()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    };
+    let require =
+        |key: &'static str| get(key).ok_or_else(|| FormatError::header(path, key, "is missing"));
+    if fields.is_empty()
+        || !fields
+            .iter()
+            .any(|(k, _)| k == "NDims" || k == "ObjectType")
+    {
+        return Err(FormatError::header(
+            path,
+            "NDims",
+            "is missing: not a MetaImage header",
+        ));
     }
-    let ndims: usize = require("NDims")?.parse().map_err(|_| FormatError::header(path, "NDims", "is not a whole number"))?;
+    let ndims: usize = require("NDims")?
+        .parse()
+        .map_err(|_| FormatError::header(path, "NDims", "is not a whole number"))?;
     if !(2..=4).contains(&ndims) {
-        return Err(FormatError::unsupported(path, format!("NDims {ndims} (2, 3 or 4 are read)")));
+        return Err(FormatError::unsupported(
+            path,
+            format!("NDims {ndims} (2, 3 or 4 are read)"),
+        ));
     }
-    let sz = sizes(require("DimSize")?).filter(|s| s.len() == ndims).ok_or_else(|| FormatError::header(path, "DimSize", format!("needs {ndims} whole numbers")))?;
+    let sz = sizes(require("DimSize")?)
+        .filter(|s| s.len() == ndims)
+        .ok_or_else(|| {
+            FormatError::header(path, "DimSize", format!("needs {ndims} whole numbers"))
+        })?;
     let type_text = require("ElementType")?;
-    let voxel_type = voxel_type_of(type_text).ok_or_else(|| FormatError::unsupported(path, format!("ElementType {type_text}")))?;
+    let voxel_type = voxel_type_of(type_text)
+        .ok_or_else(|| FormatError::unsupported(path, format!("ElementType {type_text}")))?;
     if let Some(c) = get("ElementNumberOfChannels") {
         if c != "1" {
-            return Err(FormatError::unsupported(path, format!("ElementNumberOfChannels {c} (one channel is read)")));
+            return Err(FormatError::unsupported(
+                path,
+                format!("ElementNumberOfChannels {c} (one channel is read)"),
+            ));
         }
     }
     let bytes = limits.check(path, &sz, voxel_type)?;
@@ -97,7 +134,11 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
     let time_points = if ndims == 4 { sz[3] } else { 1 };
     let spacing = match get("ElementSpacing").or(get("ElementSize")) {
         Some(text) => {
-            let v = numbers(text).filter(|v| v.len() >= ndims.min(3)).ok_or_else(|| FormatError::header(path, "ElementSpacing", format!("needs {ndims} numbers")))?;
+            let v = numbers(text)
+                .filter(|v| v.len() >= ndims.min(3))
+                .ok_or_else(|| {
+                    FormatError::header(path, "ElementSpacing", format!("needs {ndims} numbers"))
+                })?;
             [v[0], v[1], if ndims > 2 { v[2] } else { 1.0 }]
         }
         None => [1.0; 3],
@@ -105,11 +146,23 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
     let spacing = check_spacing(path, "ElementSpacing", spacing)?;
     let truthy = |v: Option<&str>| matches!(v, Some("True") | Some("true") | Some("1"));
     let big_endian = truthy(get("BinaryDataByteOrderMSB")) || truthy(get("ElementByteOrderMSB"));
-    let compression = if truthy(get("CompressedData")) { Compression::Zlib } else { Compression::None };
+    let compression = if truthy(get("CompressedData")) {
+        Compression::Zlib
+    } else {
+        Compression::None
+    };
 
     let (mut direction, mut oriented) = (IDENTITY_DIRECTION, false);
     if let Some(text) = get("TransformMatrix") {
-        let v = numbers(text).filter(|v| v.len() == ndims * ndims).ok_or_else(|| FormatError::header(path, "TransformMatrix", format!("needs {} numbers", ndims * ndims)))?;
+        let v = numbers(text)
+            .filter(|v| v.len() == ndims * ndims)
+            .ok_or_else(|| {
+                FormatError::header(
+                    path,
+                    "TransformMatrix",
+                    format!("needs {} numbers", ndims * ndims),
+                )
+            })?;
         if ndims >= 3 {
             let mut m = [[0.0; 3]; 3];
             for axis in 0..3 {
@@ -123,7 +176,9 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
     }
     let mut origin = [0.0; 3];
     if let Some(text) = get("Offset").or(get("Position")).or(get("Origin")) {
-        let v = numbers(text).filter(|v| v.len() >= ndims.min(3)).ok_or_else(|| FormatError::header(path, "Offset", format!("needs {ndims} numbers")))?;
+        let v = numbers(text)
+            .filter(|v| v.len() >= ndims.min(3))
+            .ok_or_else(|| FormatError::header(path, "Offset", format!("needs {ndims} numbers")))?;
         origin = [v[0], v[1], if ndims > 2 { v[2] } else { 0.0 }];
     }
 
@@ -131,21 +186,47 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
     let (data_path, local) = if data_file == "LOCAL" {
         (path.to_path_buf(), true)
     } else if data_file.starts_with("LIST") || data_file.contains('%') {
-        return Err(FormatError::unsupported(path, format!("ElementDataFile '{data_file}' (one file or LOCAL)")));
+        return Err(FormatError::unsupported(
+            path,
+            format!("ElementDataFile '{data_file}' (one file or LOCAL)"),
+        ));
     } else {
         let p = PathBuf::from(data_file);
-        (if p.is_absolute() { p } else { path.parent().unwrap_or(Path::new(".")).join(p) }, false)
+        (
+            if p.is_absolute() {
+                p
+            } else {
+                path.parent().unwrap_or(Path::new(".")).join(p)
+            },
+            false,
+        )
     };
-    let header_size: i64 = get("HeaderSize").unwrap_or("0").parse().map_err(|_| FormatError::header(path, "HeaderSize", "is not a whole number"))?;
+    crate::samples::check_data_file(path, "ElementDataFile", &data_path)?;
+    let header_size: i64 = get("HeaderSize")
+        .unwrap_or("0")
+        .parse()
+        .map_err(|_| FormatError::header(path, "HeaderSize", "is not a whole number"))?;
     let offset = if local {
         header_bytes
     } else if header_size == -1 {
-        let length = std::fs::metadata(&data_path).map_err(|e| FormatError::read(&data_path, e))?.len();
-        length.checked_sub(bytes as u64).ok_or(FormatError::Truncated { path: data_path.clone(), expected: bytes as u64, found: length })?
+        let length = std::fs::metadata(&data_path)
+            .map_err(|e| FormatError::read(&data_path, e))?
+            .len();
+        length
+            .checked_sub(bytes as u64)
+            .ok_or(FormatError::Truncated {
+                path: data_path.clone(),
+                expected: bytes as u64,
+                found: length,
+            })?
     } else if header_size >= 0 {
         header_size as u64
     } else {
-        return Err(FormatError::header(path, "HeaderSize", format!("is {header_size}; −1 or ≥ 0")));
+        return Err(FormatError::header(
+            path,
+            "HeaderSize",
+            format!("is {header_size}; −1 or ≥ 0"),
+        ));
     };
     let mut data = read_block(&data_path, offset, bytes, compression)?;
     to_little_endian(&mut data, voxel_type.bytes(), big_endian);
@@ -165,13 +246,19 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
 
 /// Write `.mhd` + `.raw`, or `.mha`.
 pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
-    let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
     let local = if name.ends_with(".mha") {
         true
     } else if name.ends_with(".mhd") {
         false
     } else {
-        return Err(FormatError::Extension { path: path.to_path_buf(), expected: ".mhd or .mha" });
+        return Err(FormatError::Extension {
+            path: path.to_path_buf(),
+            expected: ".mhd or .mha",
+        });
     };
     let volume = crate::window::bake_rescale(volume);
     let four = volume.time_points > 1;
@@ -181,7 +268,13 @@ pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
     let mut m: Vec<String> = Vec::new();
     for axis in 0..nd {
         for r in 0..nd {
-            let v = if axis < 3 && r < 3 { d[r][axis] } else if axis == r { 1.0 } else { 0.0 };
+            let v = if axis < 3 && r < 3 {
+                d[r][axis]
+            } else if axis == r {
+                1.0
+            } else {
+                0.0
+            };
             m.push(format!("{v}"));
         }
     }
@@ -192,9 +285,19 @@ pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
         h += &format!("AnatomicalOrientation = {}\n", volume.orientation_code());
     }
     let [sx, sy, sz] = volume.spacing;
-    h += &format!("ElementSpacing = {sx} {sy} {sz}{}\n", if four { " 1" } else { "" });
+    h += &format!(
+        "ElementSpacing = {sx} {sy} {sz}{}\n",
+        if four { " 1" } else { "" }
+    );
     let [nx, ny, nz] = volume.dims;
-    h += &format!("DimSize = {nx} {ny} {nz}{}\n", if four { format!(" {}", volume.time_points) } else { String::new() });
+    h += &format!(
+        "DimSize = {nx} {ny} {nz}{}\n",
+        if four {
+            format!(" {}", volume.time_points)
+        } else {
+            String::new()
+        }
+    );
     h += &format!("ElementType = {}\n", type_name(volume.voxel_type));
     if local {
         h += "ElementDataFile = LOCAL\n";
@@ -204,7 +307,10 @@ pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
         })
     } else {
         let raw = path.with_extension("raw");
-        h += &format!("ElementDataFile = {}\n", raw.file_name().expect("has a name").to_string_lossy());
+        h += &format!(
+            "ElementDataFile = {}\n",
+            raw.file_name().expect("has a name").to_string_lossy()
+        );
         write_atomically(&raw, |w| w.write_all(&volume.data))?;
         write_atomically(path, |w| w.write_all(h.as_bytes()))
     }

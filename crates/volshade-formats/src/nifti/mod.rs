@@ -24,7 +24,8 @@ use crate::error::FormatError;
 use crate::output::PendingOutput;
 use crate::samples::{read_block, to_little_endian, Compression};
 use crate::scalar_volume::{
-    check_spacing, flip_ras_lps, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION,
+    check_spacing, flip_ras_lps, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
+    IDENTITY_DIRECTION,
 };
 use flate2::write::GzEncoder;
 use std::io::{Read, Write};
@@ -114,48 +115,101 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         return Err(FormatError::header(
             path,
             "sizeof_hdr",
-            format!("file holds {} bytes; a NIfTI-1 header needs 348", header.len()),
+            format!(
+                "file holds {} bytes; a NIfTI-1 header needs 348",
+                header.len()
+            ),
         ));
     }
-    let big = match (i32::from_le_bytes(header[0..4].try_into().unwrap()), i32::from_be_bytes(header[0..4].try_into().unwrap())) {
+    let big = match (
+        i32::from_le_bytes(header[0..4].try_into().unwrap()),
+        i32::from_be_bytes(header[0..4].try_into().unwrap()),
+    ) {
         (348, _) => false,
         (_, 348) => true,
-        (v, _) => return Err(FormatError::header(path, "sizeof_hdr", format!("is {v}; NIfTI-1 needs 348"))),
+        (v, _) => {
+            return Err(FormatError::header(
+                path,
+                "sizeof_hdr",
+                format!("is {v}; NIfTI-1 needs 348"),
+            ))
+        }
     };
     let f = Fields { h: &header, big };
     match &header[344..348] {
         b"n+1\0" => {}
-        b"ni1\0" => return Err(FormatError::unsupported(path, "two-file NIfTI (.hdr/.img); convert it to a single .nii")),
-        m => return Err(FormatError::header(path, "magic", format!("is {m:?}; expected \"n+1\\0\""))),
+        b"ni1\0" => {
+            return Err(FormatError::unsupported(
+                path,
+                "two-file NIfTI (.hdr/.img); convert it to a single .nii",
+            ))
+        }
+        m => {
+            return Err(FormatError::header(
+                path,
+                "magic",
+                format!("is {m:?}; expected \"n+1\\0\""),
+            ))
+        }
     }
     let ndim = f.i16(40);
     if !(1..=7).contains(&ndim) {
-        return Err(FormatError::header(path, "dim[0]", format!("is {ndim}; valid range 1..=7")));
+        return Err(FormatError::header(
+            path,
+            "dim[0]",
+            format!("is {ndim}; valid range 1..=7"),
+        ));
     }
     let mut dims = [1usize; 7];
     for (k, d) in dims.iter_mut().enumerate().take(ndim as usize) {
         let v = f.i16(42 + 2 * k);
         if v < 1 {
-            return Err(FormatError::header(path, "dim", format!("dim[{}] is {v}; each must be at least 1", k + 1)));
+            return Err(FormatError::header(
+                path,
+                "dim",
+                format!("dim[{}] is {v}; each must be at least 1", k + 1),
+            ));
         }
         *d = v as usize;
     }
     if dims[4..].iter().any(|&d| d != 1) {
-        return Err(FormatError::unsupported(path, format!("{ndim}-D data with dims {dims:?}: at most 4-D (x, y, z, t)")));
+        return Err(FormatError::unsupported(
+            path,
+            format!("{ndim}-D data with dims {dims:?}: at most 4-D (x, y, z, t)"),
+        ));
     }
     let code = f.i16(70);
-    let voxel_type =
-        voxel_type_of(code).ok_or_else(|| FormatError::unsupported(path, format!("datatype {code} (u8, i8, u16, i16, u32, i32, f32, f64 are read)")))?;
+    let voxel_type = voxel_type_of(code).ok_or_else(|| {
+        FormatError::unsupported(
+            path,
+            format!("datatype {code} (u8, i8, u16, i16, u32, i32, f32, f64 are read)"),
+        )
+    })?;
     let bitpix = f.i16(72);
     if bitpix as usize != 8 * voxel_type.bytes() {
-        return Err(FormatError::header(path, "bitpix", format!("is {bitpix}; datatype {code} needs {}", 8 * voxel_type.bytes())));
+        return Err(FormatError::header(
+            path,
+            "bitpix",
+            format!(
+                "is {bitpix}; datatype {code} needs {}",
+                8 * voxel_type.bytes()
+            ),
+        ));
     }
     let bytes = limits.check(path, &dims[..4], voxel_type)?;
     let pixdim: Vec<f64> = (0..8).map(|k| f.f32(76 + 4 * k)).collect();
-    let spacing = check_spacing(path, "pixdim", [pixdim[1].abs(), pixdim[2].abs(), pixdim[3].abs()])?;
+    let spacing = check_spacing(
+        path,
+        "pixdim",
+        [pixdim[1].abs(), pixdim[2].abs(), pixdim[3].abs()],
+    )?;
     let vox_offset = f.f32(108);
     if !(vox_offset.is_finite() && vox_offset >= HEADER_BYTES as f64 && vox_offset.fract() == 0.0) {
-        return Err(FormatError::header(path, "vox_offset", format!("is {vox_offset}; a whole number ≥ 348")));
+        return Err(FormatError::header(
+            path,
+            "vox_offset",
+            format!("is {vox_offset}; a whole number ≥ 348"),
+        ));
     }
     let (slope, intercept) = (f.f32(112), f.f32(116));
     let rescale = if slope == 0.0 || !slope.is_finite() || !intercept.is_finite() {
@@ -182,11 +236,26 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
         let qfac = if pixdim[0] < 0.0 { -1.0 } else { 1.0 };
         let r = [
-            [a * a + b * b - c * c - d * d, 2.0 * (b * c - a * d), 2.0 * (b * d + a * c) * qfac],
-            [2.0 * (b * c + a * d), a * a + c * c - b * b - d * d, 2.0 * (c * d - a * b) * qfac],
-            [2.0 * (b * d - a * c), 2.0 * (c * d + a * b), (a * a + d * d - b * b - c * c) * qfac],
+            [
+                a * a + b * b - c * c - d * d,
+                2.0 * (b * c - a * d),
+                2.0 * (b * d + a * c) * qfac,
+            ],
+            [
+                2.0 * (b * c + a * d),
+                a * a + c * c - b * b - d * d,
+                2.0 * (c * d - a * b) * qfac,
+            ],
+            [
+                2.0 * (b * d - a * c),
+                2.0 * (c * d + a * b),
+                (a * a + d * d - b * b - c * c) * qfac,
+            ],
         ];
-        (split_direction(path, "quatern", r)?.0, [f.f32(268), f.f32(272), f.f32(276)])
+        (
+            split_direction(path, "quatern", r)?.0,
+            [f.f32(268), f.f32(272), f.f32(276)],
+        )
     } else {
         oriented = false;
         (IDENTITY_DIRECTION, [0.0; 3])
@@ -200,7 +269,8 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         // Inflate from the start and skip to the samples.
         let file = std::fs::File::open(path).map_err(|e| FormatError::read(path, e))?;
         let mut gz = flate2::read::GzDecoder::new(file);
-        std::io::copy(&mut (&mut gz).take(offset), &mut std::io::sink()).map_err(|e| FormatError::header(path, "gzip stream", e.to_string()))?;
+        std::io::copy(&mut (&mut gz).take(offset), &mut std::io::sink())
+            .map_err(|e| FormatError::header(path, "gzip stream", e.to_string()))?;
         crate::samples::read_all(path, gz, bytes, Compression::None)?
     } else {
         read_block(path, offset, bytes, Compression::None)?
@@ -234,12 +304,19 @@ struct HeaderSpec<'a> {
 
 fn header_bytes(spec: &HeaderSpec<'_>) -> Vec<u8> {
     let mut h = vec![0u8; HEADER_BYTES];
-    let put_i16 = |h: &mut Vec<u8>, at: usize, v: i16| h[at..at + 2].copy_from_slice(&v.to_le_bytes());
-    let put_f32 = |h: &mut Vec<u8>, at: usize, v: f64| h[at..at + 4].copy_from_slice(&(v as f32).to_le_bytes());
+    let put_i16 =
+        |h: &mut Vec<u8>, at: usize, v: i16| h[at..at + 2].copy_from_slice(&v.to_le_bytes());
+    let put_f32 = |h: &mut Vec<u8>, at: usize, v: f64| {
+        h[at..at + 4].copy_from_slice(&(v as f32).to_le_bytes())
+    };
     h[0..4].copy_from_slice(&(HEADER_BYTES as i32).to_le_bytes());
     put_i16(&mut h, 40, spec.dims.len() as i16);
     for k in 0..7 {
-        put_i16(&mut h, 42 + 2 * k, spec.dims.get(k).copied().unwrap_or(1) as i16);
+        put_i16(
+            &mut h,
+            42 + 2 * k,
+            spec.dims.get(k).copied().unwrap_or(1) as i16,
+        );
     }
     put_i16(&mut h, 68, spec.intent);
     put_i16(&mut h, 70, datatype_of(spec.voxel_type));
@@ -272,7 +349,11 @@ fn header_bytes(spec: &HeaderSpec<'_>) -> Vec<u8> {
     h
 }
 
-fn write_file(path: &Path, header: &[u8], body: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>) -> Result<(), FormatError> {
+fn write_file(
+    path: &Path,
+    header: &[u8],
+    body: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), FormatError> {
     let compressed = compression_of(path).ok_or_else(|| FormatError::Extension {
         path: path.to_path_buf(),
         expected: ".nii or .nii.gz",
@@ -377,16 +458,25 @@ mod tests {
 
     #[test]
     fn gradient_file_has_the_stated_header_and_component_order() {
-        let v = GeneratedVolume::parse("sphere:size=9,7,5,radius=3,supersample=2").unwrap().voxelise(1).unwrap();
+        let v = GeneratedVolume::parse("sphere:size=9,7,5,radius=3,supersample=2")
+            .unwrap()
+            .voxelise(1)
+            .unwrap();
         let field = GradientField::compute(&v, GradientEstimator::Cubic, 1);
-        let path = std::env::temp_dir().join(format!("volshade-grad-{}.nii.gz", std::process::id()));
+        let path =
+            std::env::temp_dir().join(format!("volshade-grad-{}.nii.gz", std::process::id()));
         write_gradient(&path, &field).unwrap();
         let mut bytes = Vec::new();
-        GzDecoder::new(std::fs::File::open(&path).unwrap()).read_to_end(&mut bytes).unwrap();
+        GzDecoder::new(std::fs::File::open(&path).unwrap())
+            .read_to_end(&mut bytes)
+            .unwrap();
         std::fs::remove_file(&path).unwrap();
         let i16_at = |at: usize| i16::from_le_bytes([bytes[at], bytes[at + 1]]);
         assert_eq!(i32::from_le_bytes(bytes[0..4].try_into().unwrap()), 348);
-        assert_eq!((1..=7).map(|k| i16_at(40 + 2 * k)).collect::<Vec<_>>(), vec![9, 7, 5, 1, 3, 1, 1]);
+        assert_eq!(
+            (1..=7).map(|k| i16_at(40 + 2 * k)).collect::<Vec<_>>(),
+            vec![9, 7, 5, 1, 3, 1, 1]
+        );
         assert_eq!(i16_at(40), 5);
         assert_eq!(i16_at(70), DT_INT16);
         assert_eq!(&bytes[344..348], b"n+1\0");

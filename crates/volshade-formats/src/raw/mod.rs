@@ -5,7 +5,9 @@
 use crate::error::FormatError;
 use crate::output::write_atomically;
 use crate::samples::{read_block, to_little_endian, Compression};
-use crate::scalar_volume::{check_spacing, Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION};
+use crate::scalar_volume::{
+    check_spacing, Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION,
+};
 use std::path::Path;
 
 /// What a raw file's header would have said.

@@ -1,0 +1,527 @@
+//! Round trips, broken files and a mutation fuzz of every reader.
+
+mod support;
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::{Path, PathBuf};
+use support::*;
+use volshade_formats::raw::RawLayout;
+use volshade_formats::{
+    open, save, FormatError, Limits, ReadOptions, Rescale, ScalarVolume, VoxelType,
+};
+
+fn read(path: &Path) -> Result<ScalarVolume, FormatError> {
+    open(path, &ReadOptions::default())
+}
+
+fn assert_geometry(a: &ScalarVolume, b: &ScalarVolume, tolerance: f64, what: &str) {
+    assert_eq!(a.dims, b.dims, "{what}");
+    assert_eq!(a.time_points, b.time_points, "{what}");
+    assert_eq!(a.voxel_type, b.voxel_type, "{what}");
+    assert_eq!(a.oriented, b.oriented, "{what}");
+    for k in 0..3 {
+        assert!(
+            (a.spacing[k] - b.spacing[k]).abs() <= tolerance * a.spacing[k],
+            "{what}: spacing {:?} vs {:?}",
+            a.spacing,
+            b.spacing
+        );
+        assert!(
+            (a.origin[k] - b.origin[k]).abs() <= tolerance * 100.0,
+            "{what}: origin {:?} vs {:?}",
+            a.origin,
+            b.origin
+        );
+        for r in 0..3 {
+            assert!(
+                (a.direction[r][k] - b.direction[r][k]).abs() <= tolerance * 4.0,
+                "{what}: direction"
+            );
+        }
+    }
+}
+
+#[test]
+fn every_format_round_trips_every_type_exactly() {
+    let dir = scratch("round-trip");
+    for (n, voxel_type) in VoxelType::ALL.into_iter().enumerate() {
+        for time_points in [1, 3] {
+            let original = sample_volume(
+                voxel_type,
+                [5, 4, 3],
+                time_points,
+                n as u64 + 7 * time_points as u64,
+            );
+            // Samples are exact everywhere. NIfTI stores geometry as f32;
+            // NRRD and MetaImage as shortest round-trip decimals, so only the
+            // split of spacing-scaled directions into unit vector and length
+            // can cost an ulp.
+            for (name, tolerance) in [
+                ("v.nii", 1e-6),
+                ("v.nii.gz", 1e-6),
+                ("v.nrrd", 1e-14),
+                ("v.nhdr", 1e-14),
+                ("v.mhd", 1e-14),
+                ("v.mha", 1e-14),
+            ] {
+                let path = dir.join(name);
+                save(&path, &original).unwrap();
+                let back = read(&path).unwrap_or_else(|e| panic!("{name} {voxel_type:?}: {e}"));
+                let what = format!("{name} {voxel_type:?} t={time_points}");
+                assert_eq!(back.data, original.data, "{what}: samples differ");
+                assert_geometry(&original, &back, tolerance, &what);
+            }
+            // Unoriented volumes stay unoriented.
+            let plain = unoriented(original.clone());
+            for name in ["u.nii.gz", "u.nrrd", "u.mha"] {
+                let path = dir.join(name);
+                save(&path, &plain).unwrap();
+                let back = read(&path).unwrap();
+                assert!(!back.oriented, "{name}");
+                assert_eq!(back.data, plain.data);
+            }
+        }
+        // Raw: the samples alone, read back with the same layout.
+        let original = unoriented(sample_volume(voxel_type, [6, 5, 4], 1, 99));
+        let path = dir.join("v.raw");
+        save(&path, &original).unwrap();
+        if let Some(raw_type) = [
+            VoxelType::U8,
+            VoxelType::I16,
+            VoxelType::U16,
+            VoxelType::F32,
+        ]
+        .into_iter()
+        .find(|&t| t == voxel_type)
+        {
+            let layout = RawLayout {
+                dims: [6, 5, 4],
+                voxel_type: raw_type,
+                big_endian: false,
+                skip: 0,
+                spacing: [0.75, 1.25, 2.5],
+            };
+            let back = open(
+                &path,
+                &ReadOptions {
+                    raw: Some(layout),
+                    ..ReadOptions::default()
+                },
+            )
+            .unwrap();
+            assert_eq!(back.data, original.data, "raw {voxel_type:?}");
+        }
+    }
+    // VolPack .den: u8 only.
+    let original = unoriented(sample_volume(VoxelType::U8, [7, 6, 5], 1, 3));
+    let path = dir.join("v.den");
+    save(&path, &original).unwrap();
+    let back = read(&path).unwrap();
+    assert_eq!((back.dims, &back.data), (original.dims, &original.data));
+    assert!(save(&path, &sample_volume(VoxelType::I16, [2, 2, 2], 1, 1)).is_err());
+}
+
+#[test]
+fn nifti_keeps_rescale_and_other_formats_bake_it() {
+    let dir = scratch("rescale");
+    let mut v = unoriented(sample_volume(VoxelType::I16, [4, 3, 2], 1, 5));
+    v.rescale = Rescale {
+        slope: 0.5,
+        intercept: -1024.0,
+    };
+    save(&dir.join("r.nii"), &v).unwrap();
+    let back = read(&dir.join("r.nii")).unwrap();
+    assert_eq!(back.rescale, v.rescale);
+    assert_eq!(back.data, v.data);
+    save(&dir.join("r.nrrd"), &v).unwrap();
+    let baked = read(&dir.join("r.nrrd")).unwrap();
+    assert_eq!(baked.voxel_type, VoxelType::F32);
+    let a: Vec<f64> = v.physical_values(0).collect();
+    let b: Vec<f64> = baked.physical_values(0).collect();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn big_endian_samples_are_swapped() {
+    let dir = scratch("endian");
+    let values: [i16; 4] = [-2, 300, 7, -1024];
+    let be: Vec<u8> = values.iter().flat_map(|v| v.to_be_bytes()).collect();
+    let path = dir.join("be.nhdr");
+    std::fs::write(dir.join("be.raw"), &be).unwrap();
+    std::fs::write(&path, "NRRD0004\ntype: short\ndimension: 3\nsizes: 2 2 1\nspacings: 1 1 1\nendian: big\nencoding: raw\ndata file: be.raw\n").unwrap();
+    let v = read(&path).unwrap();
+    assert_eq!(
+        v.physical_values(0).collect::<Vec<_>>(),
+        vec![-2.0, 300.0, 7.0, -1024.0]
+    );
+    let mhd = dir.join("be.mhd");
+    std::fs::write(&mhd, "NDims = 3\nDimSize = 2 2 1\nElementType = MET_SHORT\nBinaryDataByteOrderMSB = True\nElementDataFile = be.raw\n").unwrap();
+    assert_eq!(
+        read(&mhd).unwrap().physical_values(0).collect::<Vec<_>>(),
+        vec![-2.0, 300.0, 7.0, -1024.0]
+    );
+    let layout = RawLayout {
+        dims: [2, 2, 1],
+        voxel_type: VoxelType::I16,
+        big_endian: true,
+        skip: 0,
+        spacing: [1.0; 3],
+    };
+    let raw = open(
+        &dir.join("be.raw"),
+        &ReadOptions {
+            raw: Some(layout),
+            ..ReadOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        raw.physical_values(0).collect::<Vec<_>>(),
+        vec![-2.0, 300.0, 7.0, -1024.0]
+    );
+}
+
+/// A broken file, and what its error must say.
+struct Broken {
+    name: &'static str,
+    bytes: Vec<u8>,
+    expect: &'static str,
+}
+
+fn valid_bytes(dir: &Path, name: &str, v: &ScalarVolume) -> Vec<u8> {
+    let path = dir.join(name);
+    save(&path, v).unwrap();
+    std::fs::read(path).unwrap()
+}
+
+fn set_i16(b: &mut [u8], at: usize, v: i16) {
+    b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+}
+
+#[test]
+fn broken_files_get_errors_that_name_the_file_and_the_field() {
+    let dir = scratch("broken");
+    let v = unoriented(sample_volume(VoxelType::I16, [8, 6, 4], 1, 11));
+    let nii = valid_bytes(&dir, "ok.nii", &v);
+    let nrrd = valid_bytes(&dir, "ok.nrrd", &v);
+    let mha = valid_bytes(&dir, "ok.mha", &v);
+    let den = valid_bytes(
+        &dir,
+        "ok.den",
+        &unoriented(sample_volume(VoxelType::U8, [8, 6, 4], 1, 2)),
+    );
+    let nrrd_text = String::from_utf8_lossy(&nrrd[..nrrd.len() - 8 * 6 * 4 * 2]).into_owned();
+    let with = |b: &[u8], f: &dyn Fn(&mut Vec<u8>)| {
+        let mut b = b.to_vec();
+        f(&mut b);
+        b
+    };
+    let cases = vec![
+        Broken { name: "truncated.nii", bytes: nii[..nii.len() - 10].to_vec(), expect: "truncated" },
+        Broken { name: "short-header.nii", bytes: nii[..100].to_vec(), expect: "sizeof_hdr" },
+        Broken { name: "magic.nii", bytes: with(&nii, &|b| b[344..348].copy_from_slice(b"xyz\0")), expect: "magic" },
+        Broken { name: "pair.nii", bytes: with(&nii, &|b| b[344..348].copy_from_slice(b"ni1\0")), expect: "two-file" },
+        Broken { name: "sizeof.nii", bytes: with(&nii, &|b| b[0..4].copy_from_slice(&999i32.to_le_bytes())), expect: "sizeof_hdr" },
+        Broken { name: "huge.nii", bytes: with(&nii, &|b| { set_i16(b, 42, 32767); set_i16(b, 44, 32767); set_i16(b, 46, 32767) }), expect: "limit" },
+        Broken { name: "zero-dim.nii", bytes: with(&nii, &|b| set_i16(b, 44, 0)), expect: "dim" },
+        Broken { name: "type.nii", bytes: with(&nii, &|b| set_i16(b, 70, 128)), expect: "datatype 128" },
+        Broken { name: "bitpix.nii", bytes: with(&nii, &|b| set_i16(b, 72, 8)), expect: "bitpix" },
+        Broken { name: "ndim.nii", bytes: with(&nii, &|b| set_i16(b, 40, 9)), expect: "dim[0]" },
+        Broken { name: "5d.nii", bytes: with(&nii, &|b| { set_i16(b, 40, 5); set_i16(b, 50, 2) }), expect: "at most 4-D" },
+        Broken { name: "spacing.nii", bytes: with(&nii, &|b| b[80..84].copy_from_slice(&0f32.to_le_bytes())), expect: "pixdim" },
+        Broken { name: "offset.nii", bytes: with(&nii, &|b| b[108..112].copy_from_slice(&10f32.to_le_bytes())), expect: "vox_offset" },
+        Broken { name: "gzip-garbage.nii.gz", bytes: vec![0x1f, 0x8b, 8, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9], expect: "gzip" },
+        Broken { name: "truncated.nrrd", bytes: nrrd[..nrrd.len() - 3].to_vec(), expect: "truncated" },
+        Broken { name: "magic.nrrd", bytes: with(&nrrd, &|b| b[0..4].copy_from_slice(b"NRRX")), expect: "magic" },
+        Broken { name: "huge.nrrd", bytes: nrrd_text.replace("sizes: 8 6 4", "sizes: 60000 60000 60000").into_bytes(), expect: "limit" },
+        Broken { name: "type.nrrd", bytes: nrrd_text.replace("type: int16", "type: block").into_bytes(), expect: "type 'block'" },
+        Broken { name: "encoding.nrrd", bytes: nrrd_text.replace("encoding: raw", "encoding: bzip2").into_bytes(), expect: "encoding 'bzip2'" },
+        Broken { name: "sizes.nrrd", bytes: nrrd_text.replace("sizes: 8 6 4", "sizes: 8 6").into_bytes(), expect: "sizes" },
+        Broken { name: "nosizes.nrrd", bytes: nrrd_text.replace("sizes: 8 6 4\n", "").into_bytes(), expect: "sizes: is missing" },
+        Broken { name: "spacing.nrrd", bytes: nrrd_text.replace("spacings: 0.75", "spacings: -1").into_bytes(), expect: "spacings" },
+        Broken { name: "missing.nhdr", bytes: b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: nowhere.raw\n".to_vec(), expect: "nowhere.raw" },
+        Broken { name: "truncated.mha", bytes: mha[..mha.len() - 1].to_vec(), expect: "truncated" },
+        Broken { name: "type.mha", bytes: String::from_utf8_lossy(&mha).replace("MET_SHORT", "MET_LONG_LONG").into_bytes(), expect: "ElementType MET_LONG_LONG" },
+        Broken { name: "huge.mha", bytes: String::from_utf8_lossy(&mha).replace("DimSize = 8 6 4", "DimSize = 65535 65535 65535").into_bytes(), expect: "limit" },
+        Broken { name: "notmeta.mha", bytes: b"hello = world\n".to_vec(), expect: "NDims" },
+        Broken { name: "truncated.den", bytes: den[..den.len() - 5].to_vec(), expect: "truncated" },
+        Broken { name: "magic.den", bytes: with(&den, &|b| b[0] = 7), expect: "magic" },
+        Broken { name: "length.den", bytes: with(&den, &|b| b[58] ^= 1), expect: "map_length" },
+        Broken { name: "short.den", bytes: den[..30].to_vec(), expect: "62" },
+        Broken { name: "empty.dcm", bytes: vec![], expect: "empty.dcm" },
+        Broken { name: "junk.dcm", bytes: vec![0x55; 400], expect: "DICOM data set" },
+        Broken { name: "unknown.xyz", bytes: vec![1, 2, 3], expect: "volshade reads" },
+    ];
+    for case in cases {
+        let path = dir.join(case.name);
+        std::fs::write(&path, &case.bytes).unwrap();
+        let e = match read(&path) {
+            Ok(_) => panic!("{} was accepted", case.name),
+            Err(e) => e.to_string(),
+        };
+        assert!(
+            e.contains(case.name),
+            "{}: '{e}' does not name the file",
+            case.name
+        );
+        assert!(
+            e.contains(case.expect),
+            "{}: '{e}' lacks '{}'",
+            case.name,
+            case.expect
+        );
+        assert!(!e.contains('\n'), "{}: multi-line error", case.name);
+    }
+    // A raw layout bigger than the file, and one over the limits.
+    let raw = dir.join("small.raw");
+    std::fs::write(&raw, vec![0u8; 100]).unwrap();
+    let layout = RawLayout {
+        dims: [10, 10, 2],
+        voxel_type: VoxelType::U8,
+        big_endian: false,
+        skip: 0,
+        spacing: [1.0; 3],
+    };
+    let e = open(
+        &raw,
+        &ReadOptions {
+            raw: Some(layout),
+            ..ReadOptions::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("truncated") && e.contains("200") && e.contains("100"),
+        "{e}"
+    );
+    let tight = ReadOptions {
+        raw: Some(RawLayout {
+            dims: [10, 10, 1],
+            ..layout
+        }),
+        limits: Limits {
+            max_voxels: 50,
+            max_bytes: 1 << 20,
+        },
+    };
+    assert!(open(&raw, &tight)
+        .unwrap_err()
+        .to_string()
+        .contains("limit"));
+}
+
+fn dicom(
+    position: Option<[f64; 3]>,
+    instance: Option<i32>,
+    value: i16,
+    syntax: &'static str,
+) -> Vec<u8> {
+    dicom_bytes(&DicomSlice {
+        rows: 3,
+        columns: 4,
+        position,
+        instance,
+        pixels: (0..12).map(|i| value * 100 + i).collect(),
+        transfer_syntax: syntax,
+        slope: 2.0,
+        intercept: -10.0,
+    })
+}
+
+const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
+
+#[test]
+fn dicom_series_sorts_by_position_then_instance_and_takes_spacing_from_positions() {
+    let dir = scratch("dicom-series");
+    // Files named in an order unrelated to position; z positions 10, 13, 16.
+    for (name, z, instance, value) in [
+        ("a.dcm", 16.0, 1, 3),
+        ("b.dcm", 10.0, 3, 1),
+        ("c.dcm", 13.0, 2, 2),
+    ] {
+        std::fs::write(
+            dir.join(name),
+            dicom(Some([0.0, 0.0, z]), Some(instance), value, EXPLICIT_LE),
+        )
+        .unwrap();
+    }
+    std::fs::write(dir.join("README.txt"), b"not dicom").unwrap();
+    let v = read(&dir).unwrap();
+    assert_eq!((v.dims, v.voxel_type), ([4, 3, 3], VoxelType::I16));
+    assert_eq!(v.spacing, [0.25, 0.5, 3.0]);
+    assert_eq!(
+        v.rescale,
+        Rescale {
+            slope: 2.0,
+            intercept: -10.0
+        }
+    );
+    let firsts: Vec<f64> = (0..3)
+        .map(|k| v.physical_values(0).nth(12 * k).unwrap())
+        .collect();
+    assert_eq!(
+        firsts,
+        vec![2.0 * 100.0 - 10.0, 2.0 * 200.0 - 10.0, 2.0 * 300.0 - 10.0]
+    );
+    assert_eq!(v.origin, [0.0, 0.0, 10.0]);
+    assert_eq!(v.orientation_code(), "LPS");
+
+    // Without positions: instance numbers order the slices.
+    let dir = scratch("dicom-instances");
+    for (name, instance, value) in [("x.dcm", 2, 2), ("y.dcm", 1, 1), ("z.dcm", 3, 3)] {
+        std::fs::write(
+            dir.join(name),
+            dicom(None, Some(instance), value, EXPLICIT_LE),
+        )
+        .unwrap();
+    }
+    let v = read(&dir).unwrap();
+    let firsts: Vec<f64> = (0..3)
+        .map(|k| v.physical_values(0).nth(12 * k).unwrap())
+        .collect();
+    assert_eq!(firsts, vec![190.0, 390.0, 590.0]);
+    assert_eq!(
+        v.spacing[2], 3.0,
+        "SliceThickness when positions are absent"
+    );
+
+    // Two slices at one position are refused.
+    let dir = scratch("dicom-duplicate");
+    for name in ["p.dcm", "q.dcm"] {
+        std::fs::write(
+            dir.join(name),
+            dicom(Some([0.0, 0.0, 5.0]), None, 1, EXPLICIT_LE),
+        )
+        .unwrap();
+    }
+    assert!(read(&dir)
+        .unwrap_err()
+        .to_string()
+        .contains("ImagePositionPatient"));
+    // A compressed transfer syntax is named.
+    let path = scratch("dicom-jpeg").join("j.dcm");
+    std::fs::write(&path, dicom(None, None, 1, "1.2.840.10008.1.2.4.50")).unwrap();
+    let e = read(&path).unwrap_err().to_string();
+    assert!(
+        e.contains("1.2.840.10008.1.2.4.50") && e.contains("JPEG baseline"),
+        "{e}"
+    );
+    // Truncated pixel data.
+    let mut bytes = dicom(None, None, 1, EXPLICIT_LE);
+    bytes.truncate(bytes.len() - 6);
+    std::fs::write(&path, &bytes).unwrap();
+    assert!(read(&path).is_err());
+    // An empty directory.
+    let e = read(&scratch("dicom-empty")).unwrap_err().to_string();
+    assert!(e.contains("no DICOM files"), "{e}");
+}
+
+/// Mutate valid files many times; every reader must return, never panic.
+/// This is the in-tree fuzz run (deterministic, so CI repeats it); the
+/// coverage-guided targets in `fuzz/` go further.
+#[test]
+fn readers_never_panic_on_mutated_files() {
+    let dir = scratch("mutations");
+    let v = unoriented(sample_volume(VoxelType::I16, [6, 5, 4], 1, 21));
+    let seeds: Vec<(&str, Vec<u8>)> = vec![
+        (
+            "m.nii",
+            valid_bytes(
+                &dir,
+                "seed.nii",
+                &sample_volume(VoxelType::I16, [6, 5, 4], 2, 3),
+            ),
+        ),
+        ("m.nii.gz", valid_bytes(&dir, "seed.nii.gz", &v)),
+        (
+            "m.nrrd",
+            valid_bytes(
+                &dir,
+                "seed.nrrd",
+                &sample_volume(VoxelType::F32, [6, 5, 4], 1, 4),
+            ),
+        ),
+        (
+            "m.mha",
+            valid_bytes(
+                &dir,
+                "seed.mha",
+                &sample_volume(VoxelType::U16, [6, 5, 4], 1, 5),
+            ),
+        ),
+        (
+            "m.den",
+            valid_bytes(
+                &dir,
+                "seed.den",
+                &unoriented(sample_volume(VoxelType::U8, [6, 5, 4], 1, 6)),
+            ),
+        ),
+        (
+            "m.dcm",
+            dicom(Some([1.0, 2.0, 3.0]), Some(4), 1, EXPLICIT_LE),
+        ),
+    ];
+    let mut rng = Rng(2025);
+    let mut outcomes = [0usize; 2];
+    for (name, seed) in &seeds {
+        let started = std::time::Instant::now();
+        let path: PathBuf = dir.join(name);
+        let rounds = if name.ends_with(".dcm") { 600 } else { 2000 };
+        for round in 0..rounds {
+            let mut bytes = seed.clone();
+            match round % 4 {
+                0 => {
+                    // Flip a few bytes, mostly in the header.
+                    for _ in 0..1 + rng.next() % 4 {
+                        let span = bytes.len().min(400);
+                        let at = (rng.next() as usize) % span;
+                        bytes[at] = rng.next() as u8;
+                    }
+                }
+                1 => bytes.truncate((rng.next() as usize) % bytes.len()),
+                2 => {
+                    let at = (rng.next() as usize) % bytes.len().min(400);
+                    bytes[at] = [0x00, 0xFF, 0x7F, 0x80][(rng.next() % 4) as usize];
+                    let at = (rng.next() as usize) % bytes.len().min(400);
+                    bytes[at] = [0x00, 0xFF, 0x7F, 0x80][(rng.next() % 4) as usize];
+                }
+                _ => {
+                    let at = (rng.next() as usize) % bytes.len();
+                    let junk: Vec<u8> =
+                        (0..1 + rng.next() % 16).map(|_| rng.next() as u8).collect();
+                    bytes.splice(at..at, junk);
+                }
+            }
+            std::fs::write(&path, &bytes).unwrap();
+            let limits = Limits {
+                max_voxels: 1 << 24,
+                max_bytes: 1 << 26,
+            };
+            let t0 = std::time::Instant::now();
+            let result = catch_unwind(AssertUnwindSafe(|| {
+                open(&path, &ReadOptions { raw: None, limits })
+            }));
+            // No mutation may make a reader allocate or spin: a tiny file
+            // is refused or read in well under a second.
+            assert!(
+                t0.elapsed().as_secs_f64() < 1.0,
+                "{name} round {round} took {:?}",
+                t0.elapsed()
+            );
+            match result {
+                Ok(r) => outcomes[r.is_ok() as usize] += 1,
+                Err(_) => panic!(
+                    "{name} panicked on mutation round {round}; bytes kept at {}",
+                    path.display()
+                ),
+            }
+        }
+        eprintln!("{name}: {rounds} mutations in {:?}", started.elapsed());
+    }
+    assert!(
+        outcomes[0] > 100,
+        "most mutations should be refused: {outcomes:?}"
+    );
+}

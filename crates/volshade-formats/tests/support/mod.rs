@@ -1,0 +1,187 @@
+//! Test helpers: scratch folders, sample volumes, and a tiny DICOM writer.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use volshade_formats::scalar_volume::IDENTITY_DIRECTION;
+use volshade_formats::{Format, Rescale, ScalarVolume, VoxelType};
+
+pub fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("volshade-formats-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// SplitMix64 for reproducible bytes.
+pub struct Rng(pub u64);
+impl Rng {
+    pub fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
+
+/// A volume of the given type with varied (finite) samples, oriented by a
+/// non-trivial rotation.
+pub fn sample_volume(
+    voxel_type: VoxelType,
+    dims: [usize; 3],
+    time_points: usize,
+    seed: u64,
+) -> ScalarVolume {
+    let mut rng = Rng(seed);
+    let n = dims.iter().product::<usize>() * time_points;
+    let mut data = Vec::with_capacity(n * voxel_type.bytes());
+    for _ in 0..n {
+        let r = rng.next();
+        match voxel_type {
+            VoxelType::F32 => {
+                data.extend_from_slice(&((r % 100_000) as f32 / 7.0 - 5000.0).to_le_bytes())
+            }
+            VoxelType::F64 => {
+                data.extend_from_slice(&((r % 1_000_000) as f64 / 13.0 - 30000.0).to_le_bytes())
+            }
+            _ => data.extend_from_slice(&r.to_le_bytes()[..voxel_type.bytes()]),
+        }
+    }
+    // A rotation about z by 30°, then a flip of k: an oblique, left-handed frame.
+    let (s, c) = (30f64.to_radians().sin(), 30f64.to_radians().cos());
+    ScalarVolume {
+        dims,
+        time_points,
+        spacing: [0.75, 1.25, 2.5],
+        voxel_type,
+        data,
+        rescale: Rescale::IDENTITY,
+        direction: [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, -1.0]],
+        origin: [-12.5, 30.25, 7.0],
+        oriented: true,
+        format: Format::Raw,
+    }
+}
+
+pub fn unoriented(mut v: ScalarVolume) -> ScalarVolume {
+    v.direction = IDENTITY_DIRECTION;
+    v.origin = [0.0; 3];
+    v.oriented = false;
+    v
+}
+
+/// One slice of a synthetic DICOM series.
+pub struct DicomSlice {
+    pub rows: u16,
+    pub columns: u16,
+    pub position: Option<[f64; 3]>,
+    pub instance: Option<i32>,
+    pub pixels: Vec<i16>,
+    pub transfer_syntax: &'static str,
+    pub slope: f64,
+    pub intercept: f64,
+}
+
+fn element(out: &mut Vec<u8>, group: u16, elem: u16, vr: &[u8; 2], value: &[u8]) {
+    let mut v = value.to_vec();
+    if v.len() % 2 == 1 {
+        v.push(if vr == b"UI" || vr == b"OB" { 0 } else { b' ' });
+    }
+    out.extend_from_slice(&group.to_le_bytes());
+    out.extend_from_slice(&elem.to_le_bytes());
+    out.extend_from_slice(vr);
+    if matches!(vr, b"OB" | b"OW" | b"SQ" | b"UN" | b"UT") {
+        out.extend_from_slice(&[0, 0]);
+        out.extend_from_slice(&(v.len() as u32).to_le_bytes());
+    } else {
+        out.extend_from_slice(&(v.len() as u16).to_le_bytes());
+    }
+    out.extend_from_slice(&v);
+}
+
+/// An explicit-VR-little-endian DICOM file (meta group always explicit LE).
+pub fn dicom_bytes(s: &DicomSlice) -> Vec<u8> {
+    let mut meta = Vec::new();
+    element(&mut meta, 0x0002, 0x0001, b"OB", &[0, 1]);
+    element(
+        &mut meta,
+        0x0002,
+        0x0002,
+        b"UI",
+        b"1.2.840.10008.5.1.4.1.1.4",
+    );
+    element(
+        &mut meta,
+        0x0002,
+        0x0003,
+        b"UI",
+        b"1.2.826.0.1.3680043.2.1125.1",
+    );
+    element(
+        &mut meta,
+        0x0002,
+        0x0010,
+        b"UI",
+        s.transfer_syntax.as_bytes(),
+    );
+    element(
+        &mut meta,
+        0x0002,
+        0x0012,
+        b"UI",
+        b"1.2.826.0.1.3680043.2.1125.2",
+    );
+    let mut out = vec![0u8; 128];
+    out.extend_from_slice(b"DICM");
+    element(
+        &mut out,
+        0x0002,
+        0x0000,
+        b"UL",
+        &(meta.len() as u32).to_le_bytes(),
+    );
+    out.extend_from_slice(&meta);
+    let ds = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x}"))
+            .collect::<Vec<_>>()
+            .join("\\")
+            .into_bytes()
+    };
+    element(
+        &mut out,
+        0x0008,
+        0x0016,
+        b"UI",
+        b"1.2.840.10008.5.1.4.1.1.4",
+    );
+    element(&mut out, 0x0008, 0x0060, b"CS", b"MR");
+    element(&mut out, 0x0018, 0x0050, b"DS", b"3");
+    if let Some(i) = s.instance {
+        element(&mut out, 0x0020, 0x0013, b"IS", i.to_string().as_bytes());
+    }
+    if let Some(p) = s.position {
+        element(&mut out, 0x0020, 0x0032, b"DS", &ds(&p));
+    }
+    element(
+        &mut out,
+        0x0020,
+        0x0037,
+        b"DS",
+        &ds(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+    );
+    element(&mut out, 0x0028, 0x0002, b"US", &1u16.to_le_bytes());
+    element(&mut out, 0x0028, 0x0004, b"CS", b"MONOCHROME2");
+    element(&mut out, 0x0028, 0x0010, b"US", &s.rows.to_le_bytes());
+    element(&mut out, 0x0028, 0x0011, b"US", &s.columns.to_le_bytes());
+    element(&mut out, 0x0028, 0x0030, b"DS", &ds(&[0.5, 0.25]));
+    element(&mut out, 0x0028, 0x0100, b"US", &16u16.to_le_bytes());
+    element(&mut out, 0x0028, 0x0101, b"US", &16u16.to_le_bytes());
+    element(&mut out, 0x0028, 0x0102, b"US", &15u16.to_le_bytes());
+    element(&mut out, 0x0028, 0x0103, b"US", &1u16.to_le_bytes());
+    element(&mut out, 0x0028, 0x1052, b"DS", &ds(&[s.intercept]));
+    element(&mut out, 0x0028, 0x1053, b"DS", &ds(&[s.slope]));
+    let pixels: Vec<u8> = s.pixels.iter().flat_map(|p| p.to_le_bytes()).collect();
+    element(&mut out, 0x7FE0, 0x0010, b"OW", &pixels);
+    out
+}
