@@ -184,9 +184,10 @@ pub struct RenderArgs {
     /// Shade with the generated solid's exact normals (the paper's Figure 10) instead of gradients.
     #[arg(long)]
     pub exact_normals: bool,
-    /// Voxels with grey value >= T are opaque, 0..=255.
-    #[arg(long, value_name = "T", value_parser = parse_threshold, allow_negative_numbers = true, default_value = "128")]
-    pub threshold: u8,
+    /// Voxels with grey value >= T are opaque, 0..=255, or `auto`: 128 for
+    /// generated volumes, Otsu's threshold of the windowed grey values for files.
+    #[arg(long, value_name = "T|auto", value_parser = parse_threshold, allow_negative_numbers = true, default_value = "auto")]
+    pub threshold: Threshold,
     /// Degrees about the volume's x, then y, then z axis.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_triple, allow_hyphen_values = true, default_value = "0,0,0")]
     pub rotate: [f64; 3],
@@ -272,9 +273,17 @@ fn parse_spacing(s: &str) -> Result<[f64; 3], String> {
     Ok(v)
 }
 
-fn parse_threshold(s: &str) -> Result<u8, String> {
+/// An opacity threshold, or `auto` (None).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Threshold(pub Option<u8>);
+
+fn parse_threshold(s: &str) -> Result<Threshold, String> {
+    if s == "auto" {
+        return Ok(Threshold(None));
+    }
     s.parse::<u8>()
-        .map_err(|_| "expected an integer in 0..=255".to_string())
+        .map(|t| Threshold(Some(t)))
+        .map_err(|_| "expected an integer in 0..=255 or auto".to_string())
 }
 
 fn parse_lut(s: &str) -> Result<u32, String> {

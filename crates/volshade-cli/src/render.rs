@@ -38,10 +38,15 @@ pub fn run(args: RenderArgs) -> Result<()> {
             (None, None) => Shading::DoublePrecision,
         }
     };
+    let threshold = match (args.threshold.0, input.generated) {
+        (Some(t), _) => t,
+        (None, Some(_)) => 128,
+        (None, None) => input.volume.otsu_threshold(),
+    };
     let settings = RenderSettings {
         estimator: args.estimator.into(),
         shading,
-        threshold: args.threshold,
+        threshold,
         rotation_degrees: args.rotate,
         orientation: input.orientation,
         zoom: args.zoom,
@@ -79,6 +84,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             "volume": input.volume.dims(),
             "spacing": input.volume.spacing(),
             "window": input.window,
+            "threshold": threshold,
             "threads": threads,
             "zoom": frame.plan.scale * input.volume.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
             "base_image": [bw, bh],

@@ -144,6 +144,46 @@ impl Volume {
         x + self.dims[0] * (y + self.dims[1] * z)
     }
 
+    /// How many voxels hold each grey value.
+    pub fn histogram(&self) -> [u64; 256] {
+        let mut h = [0u64; 256];
+        for &g in &self.voxels {
+            h[g as usize] += 1;
+        }
+        h
+    }
+
+    /// Otsu's threshold: the grey value T that best splits the histogram into
+    /// two classes (below T, and T and above) by maximising the between-class
+    /// variance. The default opacity threshold for scans, whose surfaces lie
+    /// wherever their tissue contrast puts them. A constant volume gives 128.
+    pub fn otsu_threshold(&self) -> u8 {
+        let h = self.histogram();
+        let total = self.voxels.len() as f64;
+        let sum_all: f64 = h
+            .iter()
+            .enumerate()
+            .map(|(g, &n)| g as f64 * n as f64)
+            .sum();
+        let (mut below, mut sum_below) = (0.0, 0.0);
+        let (mut best, mut best_t) = (0.0, 128u8);
+        for t in 1..256 {
+            below += h[t - 1] as f64;
+            sum_below += (t - 1) as f64 * h[t - 1] as f64;
+            let above = total - below;
+            if below == 0.0 || above == 0.0 {
+                continue;
+            }
+            let (m0, m1) = (sum_below / below, (sum_all - sum_below) / above);
+            let between = below * above * (m0 - m1) * (m0 - m1);
+            if between > best {
+                best = between;
+                best_t = t as u8;
+            }
+        }
+        best_t
+    }
+
     /// The physical size of the grid of voxel centres plus one voxel, in mm.
     pub fn physical_extent(&self) -> [f64; 3] {
         [
@@ -167,6 +207,23 @@ mod tests {
         assert_eq!(v.get(2, 1, 1), Some(112));
         assert_eq!(v.get(3, 0, 0), None);
         assert_eq!(v.stream_index(2, 1, 1), 11);
+    }
+
+    #[test]
+    fn otsu_splits_two_populations_between_them() {
+        let v = Volume::from_fn([10, 10, 1], [1.0; 3], |x, _, _| {
+            if x < 4 {
+                20 + x as u8
+            } else {
+                200 + x as u8
+            }
+        })
+        .unwrap();
+        let t = v.otsu_threshold();
+        assert!((24..=204).contains(&t), "{t}");
+        let flat = Volume::from_fn([3, 3, 3], [1.0; 3], |_, _, _| 7).unwrap();
+        assert_eq!(flat.otsu_threshold(), 128);
+        assert_eq!(v.histogram()[20], 10);
     }
 
     #[test]

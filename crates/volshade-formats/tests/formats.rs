@@ -467,6 +467,7 @@ fn readers_never_panic_on_mutated_files() {
     let mut outcomes = [0usize; 2];
     for (name, seed) in &seeds {
         let started = std::time::Instant::now();
+        let mut slowest = std::time::Duration::ZERO;
         let path: PathBuf = dir.join(name);
         let rounds = if name.ends_with(".dcm") { 600 } else { 2000 };
         for round in 0..rounds {
@@ -518,7 +519,10 @@ fn readers_never_panic_on_mutated_files() {
                 ),
             }
         }
-        eprintln!("{name}: {rounds} mutations in {:?}", started.elapsed());
+        eprintln!(
+            "{name}: {rounds} mutations in {:?}, slowest {slowest:?}",
+            started.elapsed()
+        );
     }
     assert!(
         outcomes[0] > 100,

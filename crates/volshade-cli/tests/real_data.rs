@@ -1,0 +1,244 @@
+//! The real program on the real scans in ../shared/data (through
+//! VOLSHADE_DATA, set by .ci/run; without it these tests say they skipped).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn data() -> Option<PathBuf> {
+    match std::env::var_os("VOLSHADE_DATA") {
+        None => {
+            eprintln!("skipped: VOLSHADE_DATA is not set");
+            None
+        }
+        Some(dir) => {
+            let dir = PathBuf::from(dir);
+            assert!(
+                dir.join("README.md").is_file(),
+                "VOLSHADE_DATA={} holds no data README",
+                dir.display()
+            );
+            Some(dir)
+        }
+    }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("volshade-real-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn volshade(args: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// Rendered image as rows of covered flags.
+fn silhouette(path: &Path) -> (usize, usize, Vec<bool>) {
+    let (w, h, pixels) = volshade_formats::png::read_grey(path).unwrap();
+    (w, h, pixels.iter().map(|&p| p > 0).collect())
+}
+
+/// Bounding box (x0, y0, x1, y1) of the non-background pixels.
+fn bounds(w: usize, h: usize, covered: &[bool]) -> Option<(usize, usize, usize, usize)> {
+    let mut b: Option<(usize, usize, usize, usize)> = None;
+    for y in 0..h {
+        for x in 0..w {
+            if covered[x + w * y] {
+                b = Some(match b {
+                    None => (x, y, x, y),
+                    Some((x0, y0, x1, y1)) => (x0.min(x), y0.min(y), x1.max(x), y1.max(y)),
+                });
+            }
+        }
+    }
+    b
+}
+
+/// (file, index extents in mm as rendered with --orient none at rotation 0: x and y).
+const FILES: &[(&str, [f64; 2])] = &[
+    ("mrbrain-small/brainsmall.den", [128.0, 128.0]),
+    ("mrbrain-small/mrbrain-small.mhd", [256.0, 256.0]),
+    ("ct-head/ct-head.nhdr", [245.0, 245.0]),
+    ("colin27/ch2.nii.gz", [181.0, 217.0]),
+    ("mr-dicom-series", [220.0, 220.0]),
+    ("fmri-4d/example4d.nii.gz", [256.0, 192.0]),
+    ("aniso-brain/aniso_vox.nii.gz", [232.0, 232.0]),
+    ("cardiac-cine/explicit_little.dcm", [256.0, 256.0]),
+];
+
+#[test]
+fn every_scan_renders_non_empty_at_its_physical_proportions() {
+    let Some(dir) = data() else { return };
+    for (file, [ex, ey]) in FILES {
+        let input = dir.join(file);
+        let input = input.to_str().unwrap();
+        let out = scratch("shape.png");
+        // Threshold 0: every voxel is opaque, so the silhouette is the grid's box.
+        volshade(&[
+            "render",
+            input,
+            "--orient",
+            "none",
+            "--threshold",
+            "0",
+            "--size",
+            "300x300",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        let (w, h, c) = silhouette(&out);
+        let (x0, y0, x1, y1) = bounds(w, h, &c).unwrap_or_else(|| panic!("{file}: empty"));
+        let ratio = (x1 - x0 + 1) as f64 / (y1 - y0 + 1) as f64;
+        assert!(
+            (ratio / (ex / ey) - 1.0).abs() < 0.05,
+            "{file}: aspect {ratio:.3}, expected {:.3}",
+            ex / ey
+        );
+        // The default render shows a surface.
+        let json = volshade(&[
+            "render",
+            input,
+            "--size",
+            "200x200",
+            "-o",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+        assert!(
+            v["pixels_covered"].as_u64().unwrap() > 1000,
+            "{file}: {json}"
+        );
+    }
+}
+
+#[test]
+fn a_side_view_of_the_ct_shows_its_thick_slices() {
+    let Some(dir) = data() else { return };
+    let input = dir.join("ct-head/ct-head.nhdr");
+    let out = scratch("ct-side.png");
+    volshade(&[
+        "render",
+        input.to_str().unwrap(),
+        "--threshold",
+        "0",
+        "--rotate",
+        "0,90,0",
+        "--size",
+        "300x300",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    let (w, h, c) = silhouette(&out);
+    let (x0, y0, x1, y1) = bounds(w, h, &c).unwrap();
+    // Seen along x: horizontal is z (108 × 1.5 = 162 mm), vertical y (245 mm).
+    let ratio = (x1 - x0 + 1) as f64 / (y1 - y0 + 1) as f64;
+    assert!((ratio / (162.0 / 245.0) - 1.0).abs() < 0.05, "{ratio}");
+}
+
+/// Width of the silhouette in the row `fraction` of the way down it.
+fn width_at(w: usize, h: usize, c: &[bool], fraction: f64) -> usize {
+    let (_, y0, _, y1) = bounds(w, h, c).unwrap();
+    let y = y0 + ((y1 - y0) as f64 * fraction) as usize;
+    let row: Vec<usize> = (0..w).filter(|&x| c[x + w * y]).collect();
+    row.last().unwrap() - row.first().unwrap() + 1
+}
+
+#[test]
+fn the_mri_and_ct_heads_stand_upright_in_a_frontal_view() {
+    let Some(dir) = data() else { return };
+    // Colin27 states its orientation: rotation 0 is frontal and upright.
+    // The CT's NRRD header states none: README gives its frontal rotation.
+    for (file, extra) in [
+        ("colin27/ch2.nii.gz", vec!["--threshold", "60"]),
+        (
+            "ct-head/ct-head.nhdr",
+            vec!["--window", "skin", "--rotate", "-90,0,180"],
+        ),
+    ] {
+        let out = scratch("front.png");
+        let input = dir.join(file);
+        let mut args = vec![
+            "render",
+            input.to_str().unwrap(),
+            "--size",
+            "300x300",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        volshade(&args);
+        let (w, h, c) = silhouette(&out);
+        // The crown of the head is a dome: narrow near the top of the
+        // silhouette, wide where the volume cuts the face or neck below.
+        let (top, bottom) = (width_at(w, h, &c, 0.04), width_at(w, h, &c, 0.96));
+        assert!(
+            (top as f64) < 0.85 * bottom as f64,
+            "{file}: width {top} near the top, {bottom} near the bottom: not upright"
+        );
+    }
+}
+
+#[test]
+fn convert_round_trips_real_scans_through_every_format() {
+    let Some(dir) = data() else { return };
+    for file in [
+        "ct-head/ct-head.nhdr",
+        "fmri-4d/example4d.nii.gz",
+        "mr-dicom-series",
+    ] {
+        let input = dir.join(file);
+        let reference = volshade_formats::open(&input, &Default::default()).unwrap();
+        for ext in ["nii.gz", "nrrd", "nhdr", "mha", "mhd"] {
+            let out = scratch(&format!("converted.{ext}"));
+            volshade(&[
+                "convert",
+                input.to_str().unwrap(),
+                "-o",
+                out.to_str().unwrap(),
+            ]);
+            let back = volshade_formats::open(&out, &Default::default()).unwrap();
+            assert_eq!(
+                (back.dims, back.time_points),
+                (reference.dims, reference.time_points),
+                "{file} → {ext}"
+            );
+            let a: Vec<f64> = reference
+                .physical_values(reference.time_points - 1)
+                .collect();
+            let b: Vec<f64> = back.physical_values(back.time_points - 1).collect();
+            assert_eq!(a, b, "{file} → {ext}: values differ");
+            for k in 0..3 {
+                assert!(
+                    (back.spacing[k] - reference.spacing[k]).abs() < 1e-5,
+                    "{file} → {ext}: spacing"
+                );
+            }
+            assert_eq!(
+                back.orientation_code(),
+                reference.orientation_code(),
+                "{file} → {ext}"
+            );
+        }
+    }
+    // info --json reports what the README table says.
+    let json = volshade(&[
+        "info",
+        dir.join("ct-head/ct-head.nhdr").to_str().unwrap(),
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["dims"], serde_json::json!([256, 256, 108]));
+    assert_eq!(v["type"], "i16");
+    assert_eq!(v["value_range"], serde_json::json!([-1024.0, 2986.0]));
+    assert_eq!(v["time_points"], 1);
+}
