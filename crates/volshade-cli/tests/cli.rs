@@ -223,3 +223,115 @@ fn gradient_writes_a_nifti_vector_image_any_tool_can_read() {
     assert!(!bad.status.success());
     assert!(stderr(&bad).contains(".nii or .nii.gz"));
 }
+
+#[test]
+fn files_round_trip_through_convert_and_render_like_the_generated_volume() {
+    // A generated sphere converted to each format renders to the same bytes
+    // as the sphere itself (same voxels, unit spacing, no orientation).
+    let reference = scratch("gen.png");
+    let o = volshade(&[
+        "render",
+        "sphere:size=32,supersample=4",
+        "--threshold",
+        "128",
+        "--size",
+        "96x96",
+        "-o",
+        reference.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let want = std::fs::read(&reference).unwrap();
+    for ext in ["nii", "nii.gz", "nrrd", "nhdr", "mhd", "mha", "den"] {
+        let file = scratch(&format!("gen.{ext}"));
+        let o = volshade(&[
+            "convert",
+            "sphere:size=32,supersample=4",
+            "-o",
+            file.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{ext}: {}", stderr(&o));
+        let out = scratch(&format!("gen-{ext}.png"));
+        let o = volshade(&[
+            "render",
+            file.to_str().unwrap(),
+            "--threshold",
+            "128",
+            "--size",
+            "96x96",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{ext}: {}", stderr(&o));
+        assert_eq!(std::fs::read(&out).unwrap(), want, "{ext}");
+    }
+    let raw = scratch("gen.raw");
+    assert!(volshade(&[
+        "convert",
+        "sphere:size=32,supersample=4",
+        "-o",
+        raw.to_str().unwrap()
+    ])
+    .status
+    .success());
+    let out = scratch("gen-raw.png");
+    let o = volshade(&[
+        "render",
+        raw.to_str().unwrap(),
+        "--raw-dims",
+        "32,32,32",
+        "--threshold",
+        "128",
+        "--size",
+        "96x96",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&out).unwrap(), want, "raw");
+    // info reads it back.
+    let o = volshade(&["info", scratch("gen.nii.gz").to_str().unwrap(), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (v["dims"].clone(), v["type"].clone()),
+        (serde_json::json!([32, 32, 32]), serde_json::json!("u8"))
+    );
+}
+
+#[test]
+fn bad_file_flags_get_one_line_errors() {
+    let nii = scratch("flags.nii");
+    assert!(volshade(&[
+        "convert",
+        "sphere:size=8,supersample=1",
+        "-o",
+        nii.to_str().unwrap()
+    ])
+    .status
+    .success());
+    let nii = nii.to_str().unwrap();
+    let cases: &[(&[&str], &str)] = &[
+        (&["render", nii, "--time", "3"], "--time 3"),
+        (&["render", nii, "--window", "9:1"], "LO < HI"),
+        (&["render", nii, "--window", "bones"], "bone, skin, soft"),
+        (&["render", nii, "--raw-dims", "0,1,1"], "1..=65535"),
+        (&["render", nii, "--raw-dims", "100,100,100"], "truncated"),
+        (&["render", nii, "--raw-type", "i16"], "--raw-dims"),
+        (&["info", "/no/such/file.nii"], "/no/such/file.nii"),
+        (
+            &["convert", nii, "-o", "/tmp/x.png"],
+            ".nii, .nii.gz, .nrrd",
+        ),
+    ];
+    for (args, needle) in cases {
+        let mut full: Vec<&str> = args.to_vec();
+        if full[0] == "render" {
+            full.extend(["-o", "/tmp/volshade-never-written.png"]);
+        }
+        let o = volshade(&full);
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
+        assert!(e.contains(needle), "{args:?}: '{e}' lacks '{needle}'");
+    }
+    assert!(!Path::new("/tmp/volshade-never-written.png").exists());
+}
