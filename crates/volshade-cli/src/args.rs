@@ -25,6 +25,38 @@ pub enum Command {
     Info(InfoArgs),
     /// Convert a volume to NIfTI, NRRD, MetaImage, VolPack .den or raw.
     Convert(ConvertArgs),
+    /// Run the cycle-accurate hardware model and check it against the library.
+    Hwsim(HwsimArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct HwsimArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// Gradient estimator.
+    #[arg(long, value_enum, default_value = "cubic")]
+    pub estimator: Estimator,
+    /// Clock period in ns (the paper's ripple-carry triple input adder: 8), 0.01..=1000.
+    #[arg(long, value_name = "F", value_parser = parse_clock, default_value_t = 8.0)]
+    pub clock_ns: f64,
+    /// Processing elements, each given an equal slab of planes, 1..=1024.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024), default_value_t = 1)]
+    pub pes: u32,
+    /// Table bits per gradient component, 3..=8 (5: the paper's 15-bit table).
+    #[arg(long, value_name = "B", value_parser = clap::value_parser!(u32).range(3..=8), default_value_t = 5)]
+    pub lut_bits: u32,
+    /// Table index.
+    #[arg(long, value_enum, default_value = "msb")]
+    pub index: Index,
+    /// Voxels with grey value >= T count as opaque, 0..=255 or auto.
+    #[arg(long, value_name = "T|auto", value_parser = parse_threshold, default_value = "auto")]
+    pub threshold: Threshold,
+    /// Write a VCD waveform (GTKWave) of the window, stage registers and outputs; volumes up to 32768 voxels.
+    #[arg(long, value_name = "FILE.vcd")]
+    pub vcd: Option<PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -335,6 +367,10 @@ fn parse_unit(s: &str) -> Result<f64, String> {
 
 fn parse_shininess(s: &str) -> Result<f64, String> {
     parse_in_range(s, 1.0, 1000.0, "1..=1000")
+}
+
+fn parse_clock(s: &str) -> Result<f64, String> {
+    parse_in_range(s, 0.01, 1000.0, "0.01..=1000")
 }
 
 fn parse_zoom(s: &str) -> Result<f64, String> {

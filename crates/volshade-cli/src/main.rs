@@ -5,6 +5,7 @@
 mod args;
 mod convert;
 mod gradient;
+mod hwsim;
 mod info;
 mod input;
 mod render;
@@ -35,6 +36,7 @@ fn main() -> ExitCode {
         Command::Gradient(a) => gradient::run(a),
         Command::Info(a) => info::run(a),
         Command::Convert(a) => convert::run(a),
+        Command::Hwsim(a) => hwsim::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -335,3 +335,54 @@ fn bad_file_flags_get_one_line_errors() {
     }
     assert!(!Path::new("/tmp/volshade-never-written.png").exists());
 }
+
+#[test]
+fn hwsim_reports_a_bit_exact_run_with_timing_resources_and_a_waveform() {
+    let vcd = scratch("pipeline.vcd");
+    let o = volshade(&[
+        "hwsim",
+        "sphere:size=12,10,8,supersample=2",
+        "--json",
+        "--pes",
+        "2",
+        "--clock-ns",
+        "8",
+        "--vcd",
+        vcd.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["voxels"], 960);
+    assert_eq!(v["mismatches"], 0);
+    assert_eq!(v["latency_cycles"], 1 + 12 + 120 + 5);
+    assert_eq!(v["cycles"], 960 + 1 + 12 + 120 + 5);
+    assert_eq!(v["stall_cycles"], 0);
+    assert_eq!(v["pes"], 2);
+    for key in ["clock_ns", "frame_ms", "fps"] {
+        assert!(v[key].as_f64().unwrap() > 0.0, "{key}");
+    }
+    for key in ["adders", "register_bits", "plane_buffer_bits", "lut_bits"] {
+        assert!(v["resources"][key].as_u64().unwrap() > 0, "{key}");
+    }
+    let text = std::fs::read_to_string(&vcd).unwrap();
+    assert!(text.starts_with("$date") && text.contains("$enddefinitions $end"));
+    // Too large for a waveform, and flags out of range: one line each, no file.
+    let big = scratch("big.vcd");
+    for (args, needle) in [
+        (
+            vec!["hwsim", "sphere", "--vcd", big.to_str().unwrap()],
+            "32768",
+        ),
+        (vec!["hwsim", "--clock-ns", "0"], "0.01..=1000"),
+        (vec!["hwsim", "--pes", "0"], "--pes"),
+        (vec!["hwsim", "--lut-bits", "2"], "--lut-bits"),
+    ] {
+        let o = volshade(&args);
+        let e = stderr(&o);
+        assert!(
+            !o.status.success() && e.trim_end().lines().count() == 1 && e.contains(needle),
+            "{args:?}: {e}"
+        );
+    }
+    assert!(!big.exists());
+}

@@ -242,3 +242,23 @@ fn convert_round_trips_real_scans_through_every_format() {
     assert_eq!(v["value_range"], serde_json::json!([-1024.0, 2986.0]));
     assert_eq!(v["time_points"], 1);
 }
+
+#[test]
+fn the_hardware_model_is_bit_exact_on_the_real_scans() {
+    let Some(dir) = data() else { return };
+    for (file, extra) in [
+        ("mrbrain-small/mrbrain-small.mhd", vec![]),
+        (
+            "ct-head/ct-head.nhdr",
+            vec!["--index", "block-float", "--lut-bits", "7"],
+        ),
+        ("mr-dicom-series", vec!["--estimator", "central"]),
+    ] {
+        let input = dir.join(file);
+        let mut args = vec!["hwsim", input.to_str().unwrap(), "--json"];
+        args.extend(extra);
+        let v: serde_json::Value = serde_json::from_str(&volshade(&args)).unwrap();
+        assert_eq!(v["mismatches"], 0, "{file}");
+        assert_eq!(v["stall_cycles"], 0, "{file}");
+    }
+}

@@ -124,6 +124,13 @@ fn locate_pixel_data(
     None
 }
 
+/// The value representations of DICOM PS3.5.
+const KNOWN_VRS: [&[u8; 2]; 34] = [
+    b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FL", b"FD", b"IS", b"LO", b"LT", b"OB",
+    b"OD", b"OF", b"OL", b"OV", b"OW", b"PN", b"SH", b"SL", b"SQ", b"SS", b"ST", b"SV", b"TM",
+    b"UC", b"UI", b"UL", b"UN", b"UR", b"US", b"UT", b"UV",
+];
+
 /// A pre-pass over the element structure before dicom-rs parses it: every
 /// declared length must fit in what remains of the file (recursing into
 /// sequences and items, at most 16 deep). dicom-rs allocates a value by its
@@ -198,13 +205,7 @@ fn check_lengths(bytes: &[u8]) -> Result<(), String> {
                         .b
                         .get(pos + 4..pos + 6)
                         .ok_or_else(|| bad("cut short"))?;
-                    const KNOWN: [&[u8; 2]; 34] = [
-                        b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FL", b"FD", b"IS",
-                        b"LO", b"LT", b"OB", b"OD", b"OF", b"OL", b"OV", b"OW", b"PN", b"SH",
-                        b"SL", b"SQ", b"SS", b"ST", b"SV", b"TM", b"UC", b"UI", b"UL", b"UN",
-                        b"UR", b"US", b"UT", b"UV",
-                    ];
-                    if !KNOWN.iter().any(|k| &k[..] == vr) {
+                    if !KNOWN_VRS.iter().any(|k| &k[..] == vr) {
                         return Err(bad(&format!("unknown value representation {vr:?}")));
                     }
                     if matches!(
@@ -275,6 +276,11 @@ fn check_lengths(bytes: &[u8]) -> Result<(), String> {
     while meta.u16(pos) == Some(0x0002) {
         let element = meta.u16(pos + 2).ok_or("meta group cut short")?;
         let vr = bytes.get(pos + 4..pos + 6).ok_or("meta group cut short")?;
+        if !KNOWN_VRS.iter().any(|k| &k[..] == vr) {
+            return Err(format!(
+                "meta element at byte {pos}: unknown value representation {vr:?}"
+            ));
+        }
         let (length, header) = if matches!(vr, b"OB" | b"OW" | b"UN" | b"UT" | b"SQ") {
             (
                 meta.u32(pos + 8).ok_or("meta group cut short")? as usize,

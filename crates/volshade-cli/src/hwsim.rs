@@ -1,0 +1,152 @@
+//! `volshade hwsim`: the hardware model on a volume, checked against the library.
+
+use crate::args::{HwsimArgs, Index};
+use crate::input;
+use anyhow::{bail, Result};
+use std::time::Instant;
+use volshade_core::axonometric_projection::AxonometricProjection;
+use volshade_core::render::{plan, RenderSettings};
+use volshade_core::{IndexFormat, ShadingTable, TableIndex};
+use volshade_formats::output::PendingOutput;
+use volshade_hw::{resources, timing, vcd, verify};
+
+pub fn run(args: HwsimArgs) -> Result<()> {
+    let threads = args.input.threads();
+    let mut vcd_out = match &args.vcd {
+        Some(path) => Some(PendingOutput::create(path).map_err(|e| anyhow::anyhow!("--vcd: {e}"))?),
+        None => None,
+    };
+    let input = input::load(args.input.input.as_deref(), &args.input.file, threads)?;
+    let volume = &input.volume;
+    let dims = volume.dims();
+    if vcd_out.is_some() && volume.voxel_count() > vcd::MAX_VCD_VOXELS {
+        bail!(
+            "--vcd: the volume has {} voxels; waveforms are written for at most {} (try sphere:size=16)",
+            volume.voxel_count(),
+            vcd::MAX_VCD_VOXELS
+        );
+    }
+    let estimator = args.estimator.into();
+    let index = match args.index {
+        Index::Msb => TableIndex::MostSignificantBits,
+        Index::BlockFloat => TableIndex::BlockFloatingPoint,
+    };
+    let threshold = match (args.threshold.0, input.generated) {
+        (Some(t), _) => t,
+        (None, Some(_)) => 128,
+        (None, None) => volume.otsu_threshold(),
+    };
+    // The frame the hardware would render: the default view, so its table
+    // and projection are the library's for the same settings.
+    let settings = RenderSettings {
+        estimator,
+        orientation: input.orientation,
+        threshold,
+        threads,
+        ..RenderSettings::default()
+    };
+    let frame_plan = plan(volume, &settings)?;
+    let format = IndexFormat::new(args.lut_bits, estimator, index)?;
+    let table = ShadingTable::build(format, &frame_plan.lighting, volume.spacing(), threads);
+    let projection: AxonometricProjection = frame_plan.projection;
+
+    let started = Instant::now();
+    let verification = verify(volume, estimator, &table, &projection, threads);
+    let seconds = started.elapsed().as_secs_f64();
+    let stats = &verification.stats;
+    let opaque = volume.voxels().iter().filter(|&&g| g >= threshold).count();
+
+    if let Some(out) = vcd_out.as_mut() {
+        let mut recorder = vcd::VcdRecorder::new(args.clock_ns);
+        let mut record = |p: &volshade_hw::Pipeline<'_>, v: u8| recorder.record(p, v);
+        volshade_hw::simulate(
+            volume,
+            estimator,
+            &table,
+            &projection,
+            |_| {},
+            Some(&mut record),
+        );
+        recorder.finish(out.writer()).map_err(|e| out.error(e))?;
+    }
+    if let Some(out) = vcd_out {
+        out.commit()?;
+    }
+
+    let t = timing::timing(dims, args.clock_ns, args.pes as usize);
+    let one = timing::timing(dims, args.clock_ns, 1);
+    let r = resources::resources(dims[0], dims[1], estimator, &format);
+    let clocks_per_second = stats.cycles as f64 / seconds;
+    if args.json {
+        let line = serde_json::json!({
+            "command": "hwsim",
+            "dims": dims,
+            "estimator": estimator.name(),
+            "index": index.name(),
+            "lut_index_bits": format.index_bits(),
+            "voxels": stats.voxels,
+            "opaque_voxels": opaque,
+            "cycles": stats.cycles,
+            "latency_cycles": stats.latency_cycles,
+            "stall_cycles": stats.stall_cycles,
+            "mismatches": verification.mismatches,
+            "first_mismatch": verification.first_mismatch,
+            "clock_ns": args.clock_ns,
+            "pes": t.processing_elements,
+            "cycles_per_pe": t.cycles,
+            "frame_ms": t.frame_ms,
+            "fps": t.fps,
+            "speedup": t.fps / one.fps,
+            "ns_per_voxel": t.ns_per_voxel,
+            "model_clocks_per_second": clocks_per_second,
+            "resources": {
+                "adders": r.triple_input_adders,
+                "subtractors": r.subtractors,
+                "rotation_adders": r.rotation_adders,
+                "shifters": r.shifters,
+                "register_bits": r.register_bits,
+                "plane_buffer_bits": r.plane_buffer_bits,
+                "lut_bits": r.lut_bits,
+            },
+        });
+        println!("{line}");
+    } else {
+        let [nx, ny, nz] = dims;
+        println!(
+            "volume          {nx} x {ny} x {nz} = {} voxels ({} estimator, {}-bit {} table)",
+            stats.voxels,
+            estimator.name(),
+            format.index_bits(),
+            index.name()
+        );
+        println!(
+            "bit-exact       {} mismatches against volshade-core",
+            verification.mismatches
+        );
+        println!(
+            "cycles          {} ({} latency, {} stalls)",
+            stats.cycles, stats.latency_cycles, stats.stall_cycles
+        );
+        println!(
+            "timing          {} PE at {} ns: {:.3} ms a frame, {:.2} fps ({:.2}x one PE)",
+            t.processing_elements,
+            args.clock_ns,
+            t.frame_ms,
+            t.fps,
+            t.fps / one.fps
+        );
+        println!("resources       {} triple input adders, {} subtractors, {} register bits, {} plane-buffer bits, {} table bits", r.triple_input_adders, r.subtractors, r.register_bits, r.plane_buffer_bits, r.lut_bits);
+        println!(
+            "model speed     {:.1} million clocks a second",
+            clocks_per_second / 1e6
+        );
+    }
+    if verification.mismatches > 0 {
+        bail!(
+            "the model differs from the library at {} voxels (first at stream index {:?})",
+            verification.mismatches,
+            verification.first_mismatch
+        );
+    }
+    Ok(())
+}
