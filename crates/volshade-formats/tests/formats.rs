@@ -530,3 +530,28 @@ fn readers_never_panic_on_mutated_files() {
         "most mutations should be refused: {outcomes:?}"
     );
 }
+
+/// Found by the dicom fuzz target (issue 3): a meta element whose group or
+/// value representation is corrupt made dicom-rs allocate gigabytes before
+/// failing. The length pre-check now refuses such files first.
+#[test]
+fn issue3_corrupt_meta_group_is_refused_before_dicom_rs_allocates() {
+    let dir = scratch("issue3-meta");
+    let valid = dicom(None, Some(1), 1, EXPLICIT_LE);
+    let mut wrong_group = valid.clone();
+    wrong_group[144..146].copy_from_slice(&0xF901u16.to_le_bytes());
+    let mut wrong_vr = valid.clone();
+    wrong_vr[148] = 0; // the VR of (0002,0001)
+    let mut long_group = valid.clone();
+    long_group[140..144].copy_from_slice(&0x7FFF_FFFFu32.to_le_bytes());
+    for (name, bytes, needle) in [
+        ("group.dcm", wrong_group, "group F901"),
+        ("vr.dcm", wrong_vr, "value representation"),
+        ("length.dcm", long_group, "longer than the file"),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, bytes).unwrap();
+        let e = read(&path).unwrap_err().to_string();
+        assert!(e.contains(needle), "{name}: {e}");
+    }
+}

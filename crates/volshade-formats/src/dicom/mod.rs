@@ -265,23 +265,58 @@ fn check_lengths(bytes: &[u8]) -> Result<(), String> {
     if bytes.len() < 132 || &bytes[128..132] != b"DICM" {
         return Err("no DICM preamble".into());
     }
-    // The file meta group: explicit VR little endian, group 0002.
+    // The file meta group: explicit VR little endian, group 0002, its
+    // extent given by the group length element (0002,0000) that opens it.
     let meta = Walk {
         b: bytes,
         explicit: true,
         big: false,
     };
-    let mut pos = 132;
+    if (meta.u16(132), meta.u16(134), bytes.get(136..138))
+        != (Some(0x0002), Some(0x0000), Some(&b"UL"[..]))
+        || meta.u16(138) != Some(4)
+    {
+        return Err("the file meta group does not open with its group length (0002,0000)".into());
+    }
+    let group_length = meta.u32(140).ok_or("meta group cut short")? as usize;
+    let meta_end = 144usize
+        .checked_add(group_length)
+        .filter(|&e| e <= bytes.len())
+        .ok_or("the meta group is longer than the file")?;
+    let mut pos = 144;
     let mut syntax = String::new();
-    while meta.u16(pos) == Some(0x0002) {
-        let element = meta.u16(pos + 2).ok_or("meta group cut short")?;
+    while pos < meta_end {
+        let (group, element) = (
+            meta.u16(pos).ok_or("meta group cut short")?,
+            meta.u16(pos + 2).ok_or("meta group cut short")?,
+        );
+        if group != 0x0002 {
+            return Err(format!(
+                "meta element at byte {pos} is in group {group:04X}, not 0002"
+            ));
+        }
         let vr = bytes.get(pos + 4..pos + 6).ok_or("meta group cut short")?;
         if !KNOWN_VRS.iter().any(|k| &k[..] == vr) {
             return Err(format!(
                 "meta element at byte {pos}: unknown value representation {vr:?}"
             ));
         }
-        let (length, header) = if matches!(vr, b"OB" | b"OW" | b"UN" | b"UT" | b"SQ") {
+        let (length, header) = if matches!(
+            vr,
+            b"OB"
+                | b"OW"
+                | b"UN"
+                | b"UT"
+                | b"SQ"
+                | b"UC"
+                | b"UR"
+                | b"OD"
+                | b"OF"
+                | b"OL"
+                | b"OV"
+                | b"SV"
+                | b"UV"
+        ) {
             (
                 meta.u32(pos + 8).ok_or("meta group cut short")? as usize,
                 12,
@@ -289,15 +324,16 @@ fn check_lengths(bytes: &[u8]) -> Result<(), String> {
         } else {
             (meta.u16(pos + 6).ok_or("meta group cut short")? as usize, 8)
         };
-        let value = bytes
-            .get(pos + header..pos + header + length)
-            .ok_or("a meta element is longer than the file")?;
+        let value_end = (pos + header)
+            .checked_add(length)
+            .filter(|&e| e <= meta_end)
+            .ok_or("a meta element is longer than the meta group")?;
         if element == 0x0010 {
-            syntax = String::from_utf8_lossy(value)
+            syntax = String::from_utf8_lossy(&bytes[pos + header..value_end])
                 .trim_end_matches(['\0', ' '])
                 .to_string();
         }
-        pos += header + length;
+        pos = value_end;
     }
     if syntax == "1.2.840.10008.1.2.1.99" {
         return Ok(()); // deflated: the data set is checked by dicom-rs as it inflates
