@@ -5,21 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn data() -> Option<PathBuf> {
-    match std::env::var_os("VOLSHADE_DATA") {
-        None => {
-            eprintln!("skipped: VOLSHADE_DATA is not set");
-            None
-        }
-        Some(dir) => {
-            let dir = PathBuf::from(dir);
-            assert!(
-                dir.join("README.md").is_file(),
-                "VOLSHADE_DATA={} holds no data README",
-                dir.display()
-            );
-            Some(dir)
-        }
-    }
+    volshade_formats::test_data_dir()
 }
 
 fn scratch(name: &str) -> PathBuf {

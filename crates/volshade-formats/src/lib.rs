@@ -26,6 +26,28 @@ pub mod scalar_volume;
 pub mod window;
 
 pub use error::FormatError;
+
+/// The real scans for tests: `VOLSHADE_DATA` if set (it must then hold the
+/// data README, or this panics), else `None` after printing that the
+/// caller skipped. For test binaries only.
+#[doc(hidden)]
+pub fn test_data_dir() -> Option<std::path::PathBuf> {
+    match std::env::var_os("VOLSHADE_DATA") {
+        None => {
+            eprintln!("skipped: VOLSHADE_DATA is not set");
+            None
+        }
+        Some(dir) => {
+            let dir = std::path::PathBuf::from(dir);
+            assert!(
+                dir.join("README.md").is_file(),
+                "VOLSHADE_DATA={} holds no data README",
+                dir.display()
+            );
+            Some(dir)
+        }
+    }
+}
 pub use read::{open, save, ReadOptions};
 pub use scalar_volume::{Format, Limits, Rescale, ScalarVolume, VoxelType};
 pub use window::Window;

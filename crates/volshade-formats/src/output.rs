@@ -86,6 +86,62 @@ pub fn write_atomically(
     out.commit()
 }
 
+/// The lower-case file name of a path ("" if it has none).
+pub fn lower_file_name(path: &Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default()
+}
+
+/// For a two-file format: `Ok(false)` if the name ends in `attached`,
+/// `Ok(true)` if in `detached`, else an error naming both.
+pub fn is_detached(
+    path: &Path,
+    attached: &str,
+    detached: &str,
+    expected: &'static str,
+) -> Result<bool, FormatError> {
+    let name = lower_file_name(path);
+    if name.ends_with(detached) {
+        Ok(true)
+    } else if name.ends_with(attached) {
+        Ok(false)
+    } else {
+        Err(FormatError::Extension {
+            path: path.to_path_buf(),
+            expected,
+        })
+    }
+}
+
+/// Write a text header and the samples: both in `path`, or (detached) the
+/// samples in a `.raw` file beside it, whose file name `data_line` turns
+/// into the header's last line.
+pub fn write_header_and_samples(
+    path: &Path,
+    mut header: String,
+    samples: &[u8],
+    detached: bool,
+    data_line: impl Fn(&str) -> String,
+) -> Result<(), FormatError> {
+    if detached {
+        let raw = path.with_extension("raw");
+        let raw_name = raw
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        header += &data_line(&raw_name);
+        write_atomically(&raw, |w| w.write_all(samples))?;
+        write_atomically(path, |w| w.write_all(header.as_bytes()))
+    } else {
+        header += &data_line("");
+        write_atomically(path, |w| {
+            w.write_all(header.as_bytes())?;
+            w.write_all(samples)
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -26,10 +26,7 @@ pub fn open(path: &Path, options: &ReadOptions) -> Result<ScalarVolume, FormatEr
     if metadata.is_dir() {
         return crate::dicom::read(path, &options.limits);
     }
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
+    let name = crate::output::lower_file_name(path);
     let limits = &options.limits;
     if name.ends_with(".nii") || name.ends_with(".nii.gz") {
         crate::nifti::read(path, limits)
@@ -52,10 +49,7 @@ pub fn open(path: &Path, options: &ReadOptions) -> Result<ScalarVolume, FormatEr
 /// Write a volume in the format its name says: .nii(.gz), .nrrd/.nhdr,
 /// .mhd/.mha, .den or .raw.
 pub fn save(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
+    let name = crate::output::lower_file_name(path);
     if name.ends_with(".nii") || name.ends_with(".nii.gz") {
         crate::nifti::write(path, volume)
     } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {

@@ -6,21 +6,7 @@ use std::path::PathBuf;
 use volshade_formats::{open, Format, ReadOptions, ScalarVolume, VoxelType};
 
 fn data() -> Option<PathBuf> {
-    match std::env::var_os("VOLSHADE_DATA") {
-        None => {
-            eprintln!("skipped: VOLSHADE_DATA is not set");
-            None
-        }
-        Some(dir) => {
-            let dir = PathBuf::from(dir);
-            assert!(
-                dir.join("README.md").is_file(),
-                "VOLSHADE_DATA={} holds no data README",
-                dir.display()
-            );
-            Some(dir)
-        }
-    }
+    volshade_formats::test_data_dir()
 }
 
 fn read(relative: &str) -> Option<ScalarVolume> {

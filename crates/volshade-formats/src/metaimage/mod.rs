@@ -12,7 +12,6 @@
 //! Write: `.mhd` + `.raw`, or `.mha`, little endian, uncompressed.
 
 use crate::error::FormatError;
-use crate::output::write_atomically;
 use crate::samples::{numbers, read_block, sizes, to_little_endian, Compression};
 use crate::scalar_volume::{
     check_spacing, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
@@ -246,20 +245,7 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
 
 /// Write `.mhd` + `.raw`, or `.mha`.
 pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
-    let local = if name.ends_with(".mha") {
-        true
-    } else if name.ends_with(".mhd") {
-        false
-    } else {
-        return Err(FormatError::Extension {
-            path: path.to_path_buf(),
-            expected: ".mhd or .mha",
-        });
-    };
+    let detached = crate::output::is_detached(path, ".mha", ".mhd", ".mhd or .mha")?;
     let volume = crate::window::bake_rescale(volume);
     let four = volume.time_points > 1;
     let nd = if four { 4 } else { 3 };
@@ -299,19 +285,10 @@ pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
         }
     );
     h += &format!("ElementType = {}\n", type_name(volume.voxel_type));
-    if local {
-        h += "ElementDataFile = LOCAL\n";
-        write_atomically(path, |w| {
-            w.write_all(h.as_bytes())?;
-            w.write_all(&volume.data)
-        })
-    } else {
-        let raw = path.with_extension("raw");
-        h += &format!(
+    crate::output::write_header_and_samples(path, h, &volume.data, detached, |raw| {
+        format!(
             "ElementDataFile = {}\n",
-            raw.file_name().expect("has a name").to_string_lossy()
-        );
-        write_atomically(&raw, |w| w.write_all(&volume.data))?;
-        write_atomically(path, |w| w.write_all(h.as_bytes()))
-    }
+            if raw.is_empty() { "LOCAL" } else { raw }
+        )
+    })
 }

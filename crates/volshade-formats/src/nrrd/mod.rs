@@ -17,7 +17,6 @@
 //! written in Rust's shortest round-trip form, so they read back exactly.
 
 use crate::error::FormatError;
-use crate::output::write_atomically;
 use crate::samples::{numbers, read_block, sizes, to_little_endian, Compression};
 use crate::scalar_volume::{
     check_spacing, flip_ras_lps, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
@@ -336,20 +335,7 @@ fn vector(v: [f64; 3]) -> String {
 
 /// Write `.nrrd` (attached) or `.nhdr` with a `.raw` beside it.
 pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
-    let detached = if name.ends_with(".nhdr") {
-        true
-    } else if name.ends_with(".nrrd") {
-        false
-    } else {
-        return Err(FormatError::Extension {
-            path: path.to_path_buf(),
-            expected: ".nrrd or .nhdr",
-        });
-    };
+    let detached = crate::output::is_detached(path, ".nrrd", ".nhdr", ".nrrd or .nhdr")?;
     let volume = crate::window::bake_rescale(volume);
     let four = volume.time_points > 1;
     let mut h = String::from("NRRD0004\n# written by volshade\n");
@@ -383,21 +369,11 @@ pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
         );
     }
     h += "endian: little\nencoding: raw\n";
-    if detached {
-        let raw = path.with_extension("raw");
-        let raw_name = raw
-            .file_name()
-            .expect("has a name")
-            .to_string_lossy()
-            .into_owned();
-        h += &format!("data file: {raw_name}\n\n");
-        write_atomically(&raw, |w| w.write_all(&volume.data))?;
-        write_atomically(path, |w| w.write_all(h.as_bytes()))
-    } else {
-        h += "\n";
-        write_atomically(path, |w| {
-            w.write_all(h.as_bytes())?;
-            w.write_all(&volume.data)
-        })
-    }
+    crate::output::write_header_and_samples(path, h, &volume.data, detached, |raw| {
+        if raw.is_empty() {
+            "\n".to_string()
+        } else {
+            format!("data file: {raw}\n\n")
+        }
+    })
 }
