@@ -542,6 +542,14 @@ fn issue3_corrupt_meta_group_is_refused_before_dicom_rs_allocates() {
     wrong_group[144..146].copy_from_slice(&0xF901u16.to_le_bytes());
     let mut wrong_vr = valid.clone();
     wrong_vr[148] = 0; // the VR of (0002,0001)
+                       // A tag after the pixel data's with a nonsense VR: dicom-rs decodes its
+                       // header before it stops reading.
+    let mut late_tag = valid.clone();
+    let at = valid
+        .windows(4)
+        .rposition(|w| w == [0xE0, 0x7F, 0x10, 0x00])
+        .unwrap();
+    late_tag[at..at + 6].copy_from_slice(&[0xFF; 6]);
     let mut long_group = valid.clone();
     long_group[140..144].copy_from_slice(&0x7FFF_FFFFu32.to_le_bytes());
     for (name, bytes, needle) in [

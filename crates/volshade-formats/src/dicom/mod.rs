@@ -177,9 +177,10 @@ fn check_lengths(bytes: &[u8]) -> Result<(), String> {
                 let bad = move |what: &str| format!("element at byte {start}: {what}");
                 let group = self.u16(pos).ok_or_else(|| bad("cut short"))?;
                 let element = self.u16(pos + 2).ok_or_else(|| bad("cut short"))?;
-                if top && (group, element) >= (0x7FE0, 0x0010) {
-                    return Ok(pos);
-                }
+                // dicom-rs stops reading at the pixel data (or any later
+                // tag), but only after decoding that element's header; so
+                // the header is checked like any other before stopping.
+                let stop_here = top && (group, element) >= (0x7FE0, 0x0010);
                 if group == 0xFFFE {
                     let length = self.u32(pos + 4).ok_or_else(|| bad("cut short"))?;
                     pos += 8;
@@ -240,6 +241,19 @@ fn check_lengths(bytes: &[u8]) -> Result<(), String> {
                     (self.u32(pos + 4).ok_or_else(|| bad("cut short"))?, 8, true)
                 };
                 pos += header;
+                if stop_here {
+                    let fits = length == u32::MAX
+                        || pos
+                            .checked_add(length as usize)
+                            .is_some_and(|end| end <= limit);
+                    return if fits {
+                        Ok(start)
+                    } else {
+                        Err(bad(&format!(
+                            "declares {length} bytes, more than the file holds"
+                        )))
+                    };
+                }
                 if length == u32::MAX {
                     if !sequence {
                         return Err(bad("undefined length outside a sequence"));
