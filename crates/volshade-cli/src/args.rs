@@ -143,6 +143,10 @@ pub enum Estimator {
     Central,
     /// Cubic shading: differences of 3×3 side totals, 26 neighbours (section 5).
     Cubic,
+    /// 3-D Sobel: sides weighted 1 2 1 / 2 4 2 / 1 2 1.
+    Sobel,
+    /// Zucker-Hummel: sides weighted by inverse distance from the axis.
+    ZuckerHummel,
 }
 
 impl From<Estimator> for volshade_core::GradientEstimator {
@@ -150,6 +154,8 @@ impl From<Estimator> for volshade_core::GradientEstimator {
         match e {
             Estimator::Central => Self::Central,
             Estimator::Cubic => Self::Cubic,
+            Estimator::Sobel => Self::Sobel,
+            Estimator::ZuckerHummel => Self::ZuckerHummel,
         }
     }
 }

@@ -8,7 +8,7 @@ use volshade_core::axonometric_projection::AxonometricProjection;
 use volshade_core::render::{plan, RenderSettings};
 use volshade_core::{IndexFormat, ShadingTable, TableIndex};
 use volshade_formats::output::PendingOutput;
-use volshade_hw::{resources, timing, vcd, verify};
+use volshade_hw::{resources, timing, try_verify, vcd};
 
 pub fn run(args: HwsimArgs) -> Result<()> {
     let threads = args.input.threads();
@@ -51,7 +51,8 @@ pub fn run(args: HwsimArgs) -> Result<()> {
     let projection: AxonometricProjection = frame_plan.projection;
 
     let started = Instant::now();
-    let verification = verify(volume, estimator, &table, &projection, threads);
+    let verification = try_verify(volume, estimator, &table, &projection, threads)
+        .map_err(|e| anyhow::anyhow!("--estimator: {e}"))?;
     let seconds = started.elapsed().as_secs_f64();
     let stats = &verification.stats;
     let opaque = volume.voxels().iter().filter(|&&g| g >= threshold).count();
@@ -59,14 +60,14 @@ pub fn run(args: HwsimArgs) -> Result<()> {
     if let Some(out) = vcd_out.as_mut() {
         let mut recorder = vcd::VcdRecorder::new(args.clock_ns);
         let mut record = |p: &volshade_hw::Pipeline<'_>, v: u8| recorder.record(p, v);
-        volshade_hw::simulate(
+        volshade_hw::try_simulate(
             volume,
             estimator,
             &table,
             &projection,
             |_| {},
             Some(&mut record),
-        );
+        )?;
         recorder.finish(out.writer()).map_err(|e| out.error(e))?;
     }
     if let Some(out) = vcd_out {
@@ -75,7 +76,7 @@ pub fn run(args: HwsimArgs) -> Result<()> {
 
     let t = timing::timing(dims, args.clock_ns, args.pes as usize);
     let one = timing::timing(dims, args.clock_ns, 1);
-    let r = resources::resources(dims[0], dims[1], estimator, &format);
+    let r = resources::resources(dims[0], dims[1], estimator, &format)?;
     let clocks_per_second = stats.cycles as f64 / seconds;
     if args.json {
         let line = serde_json::json!({

@@ -131,7 +131,10 @@ fn same_file_bytes_for_one_thread_and_two() {
 #[test]
 fn bad_input_gets_one_line_naming_the_flag_and_no_output_file() {
     let cases: &[(&[&str], &str)] = &[
-        (&["--estimator", "sobel"], "central, cubic"),
+        (
+            &["--estimator", "prewitt"],
+            "central, cubic, sobel, zucker-hummel",
+        ),
         (&["--lut-bits", "9"], "--lut-bits"),
         (&["--lut", "16"], "9, 12, 15, 18, 21, 24"),
         (&["--threshold", "300"], "0..=255"),

@@ -35,21 +35,46 @@ pub enum GradientEstimator {
     Central,
     /// Cubic shading: differences of side totals, 26 neighbours (section 5).
     Cubic,
+    /// Beyond the paper: the 3-D Sobel operator, each side weighted
+    /// 1 2 1 / 2 4 2 / 1 2 1 (centre heaviest). Components to ±4080: 13 bits.
+    Sobel,
+    /// Beyond the paper: Zucker and Hummel's operator, each side weighted by
+    /// the inverse distance of its voxel from the axis (1, 1/√2, 1/√3), here
+    /// in integers ×16: 16 on the axis, 11 on edges, 9 in corners.
+    /// Components to ±24480: 16 bits.
+    ZuckerHummel,
 }
 
 /// Const-generic identifiers, so the voxel loop is specialised per estimator.
 pub(crate) const CENTRAL: u8 = 0;
 pub(crate) const CUBIC: u8 = 1;
+pub(crate) const SOBEL: u8 = 2;
+pub(crate) const ZUCKER_HUMMEL: u8 = 3;
+
+/// Side weights `[row][column]` of the weighted 3×3 operators.
+const SOBEL_WEIGHTS: [[i32; 3]; 3] = [[1, 2, 1], [2, 4, 2], [1, 2, 1]];
+const ZUCKER_HUMMEL_WEIGHTS: [[i32; 3]; 3] = [[9, 11, 9], [11, 16, 11], [9, 11, 9]];
 
 impl GradientEstimator {
     /// All estimators, for sweeps and help text.
-    pub const ALL: [GradientEstimator; 2] = [GradientEstimator::Central, GradientEstimator::Cubic];
+    pub const ALL: [GradientEstimator; 4] = [
+        GradientEstimator::Central,
+        GradientEstimator::Cubic,
+        GradientEstimator::Sobel,
+        GradientEstimator::ZuckerHummel,
+    ];
+
+    /// The paper's two estimators, which the hardware model implements.
+    pub const PAPER: [GradientEstimator; 2] =
+        [GradientEstimator::Central, GradientEstimator::Cubic];
 
     /// The command-line name.
     pub fn name(self) -> &'static str {
         match self {
             GradientEstimator::Central => "central",
             GradientEstimator::Cubic => "cubic",
+            GradientEstimator::Sobel => "sobel",
+            GradientEstimator::ZuckerHummel => "zucker-hummel",
         }
     }
 
@@ -60,9 +85,12 @@ impl GradientEstimator {
 
     /// The largest component magnitude the estimator can produce.
     pub fn max_magnitude(self) -> i32 {
+        let sum = |w: &[[i32; 3]; 3]| w.iter().flatten().sum::<i32>();
         match self {
             GradientEstimator::Central => 255,
             GradientEstimator::Cubic => 9 * 255,
+            GradientEstimator::Sobel => sum(&SOBEL_WEIGHTS) * 255,
+            GradientEstimator::ZuckerHummel => sum(&ZUCKER_HUMMEL_WEIGHTS) * 255,
         }
     }
 
@@ -77,6 +105,8 @@ impl GradientEstimator {
         match self {
             GradientEstimator::Central => CENTRAL,
             GradientEstimator::Cubic => CUBIC,
+            GradientEstimator::Sobel => SOBEL,
+            GradientEstimator::ZuckerHummel => ZUCKER_HUMMEL,
         }
     }
 }
@@ -183,12 +213,49 @@ impl<'a> CubicWindow<'a> {
         ]
     }
 
+    /// A weighted side-difference operator at padded index i: each
+    /// component is Σ w[a][b]·(g(+1 side) − g(−1 side)) over the 3×3 sides,
+    /// a and b the other two axes' offsets (in x, y, z order).
+    #[inline(always)]
+    pub fn weighted(&self, i: usize, w: &[[i32; 3]; 3]) -> [i32; 3] {
+        let row = self.dims[0] + 2;
+        let planes = [self.below, self.centre, self.above];
+        let at = |dx: isize, dy: isize, dz: isize| -> i32 {
+            let j = (i as isize + dx + dy * row as isize) as usize;
+            planes[(dz + 1) as usize][j] as i32
+        };
+        let mut g = [0i32; 3];
+        for a in -1isize..=1 {
+            for b in -1isize..=1 {
+                let weight = w[(a + 1) as usize][(b + 1) as usize];
+                g[0] += weight * (at(1, a, b) - at(-1, a, b));
+                g[1] += weight * (at(a, 1, b) - at(a, -1, b));
+                g[2] += weight * (at(a, b, 1) - at(a, b, -1));
+            }
+        }
+        g
+    }
+
+    /// The 3-D Sobel gradient at padded index i.
+    #[inline(always)]
+    pub fn sobel(&self, i: usize) -> [i32; 3] {
+        self.weighted(i, &SOBEL_WEIGHTS)
+    }
+
+    /// The Zucker–Hummel gradient at padded index i.
+    #[inline(always)]
+    pub fn zucker_hummel(&self, i: usize) -> [i32; 3] {
+        self.weighted(i, &ZUCKER_HUMMEL_WEIGHTS)
+    }
+
     /// The gradient by a const-generic estimator id, for specialised loops.
     #[inline(always)]
     pub(crate) fn gradient<const E: u8>(&self, i: usize) -> [i32; 3] {
         match E {
             CENTRAL => self.central(i),
-            _ => self.cubic(i),
+            CUBIC => self.cubic(i),
+            SOBEL => self.sobel(i),
+            _ => self.zucker_hummel(i),
         }
     }
 
@@ -197,6 +264,8 @@ impl<'a> CubicWindow<'a> {
         match estimator {
             GradientEstimator::Central => self.central(i),
             GradientEstimator::Cubic => self.cubic(i),
+            GradientEstimator::Sobel => self.sobel(i),
+            GradientEstimator::ZuckerHummel => self.zucker_hummel(i),
         }
     }
 }
@@ -292,13 +361,26 @@ mod tests {
                 g(x, y + 1, z) - g(x, y - 1, z),
                 g(x, y, z + 1) - g(x, y, z - 1),
             ],
-            GradientEstimator::Cubic => {
+            GradientEstimator::Cubic
+            | GradientEstimator::Sobel
+            | GradientEstimator::ZuckerHummel => {
+                // Weight of a side voxel by how many of its two other
+                // offsets are non-zero: on the axis, on an edge, in a corner.
+                let weight = |a: isize, b: isize| {
+                    let off = (a != 0) as usize + (b != 0) as usize;
+                    match e {
+                        GradientEstimator::Cubic => 1,
+                        GradientEstimator::Sobel => [4, 2, 1][off],
+                        _ => [16, 11, 9][off],
+                    }
+                };
                 let mut s = [0i32; 3];
                 for a in -1..=1 {
                     for b in -1..=1 {
-                        s[0] += g(x + 1, y + a, z + b) - g(x - 1, y + a, z + b);
-                        s[1] += g(x + a, y + 1, z + b) - g(x + a, y - 1, z + b);
-                        s[2] += g(x + a, y + b, z + 1) - g(x + a, y + b, z - 1);
+                        let w = weight(a, b);
+                        s[0] += w * (g(x + 1, y + a, z + b) - g(x - 1, y + a, z + b));
+                        s[1] += w * (g(x + a, y + 1, z + b) - g(x + a, y - 1, z + b));
+                        s[2] += w * (g(x + a, y + b, z + 1) - g(x + a, y + b, z - 1));
                     }
                 }
                 s
@@ -375,6 +457,9 @@ mod tests {
     fn extreme_values_fit_the_stated_register_widths() {
         assert_eq!(GradientEstimator::Central.component_bits(), 9);
         assert_eq!(GradientEstimator::Cubic.component_bits(), 13);
+        assert_eq!(GradientEstimator::Sobel.component_bits(), 13);
+        assert_eq!(GradientEstimator::ZuckerHummel.component_bits(), 16);
+        assert_eq!(GradientEstimator::ZuckerHummel.max_magnitude(), 24_480);
         // A step from 0 to 255 across x gives the extreme cubic component.
         let v =
             Volume::from_fn([3, 3, 3], [1.0; 3], |x, _, _| if x == 2 { 255 } else { 0 }).unwrap();

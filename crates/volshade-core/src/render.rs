@@ -26,7 +26,7 @@ use crate::axonometric_projection::{
 };
 use crate::control_unit::DepthImage;
 use crate::error::{out_of_range, Error};
-use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC};
+use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL};
 use crate::image_resampling::{magnify, CoveredImage};
 use crate::lighting::{unit, Lighting, LightingModel};
 use crate::plane_buffer::stream_slab;
@@ -467,7 +467,11 @@ fn dispatch<S: ShadeStage>(
         (CENTRAL, 1) => voxel_loop::<CENTRAL, 1, S>(volume, planes, t, p, stage, image),
         (CENTRAL, _) => voxel_loop::<CENTRAL, 2, S>(volume, planes, t, p, stage, image),
         (CUBIC, 1) => voxel_loop::<CUBIC, 1, S>(volume, planes, t, p, stage, image),
-        _ => voxel_loop::<CUBIC, 2, S>(volume, planes, t, p, stage, image),
+        (CUBIC, _) => voxel_loop::<CUBIC, 2, S>(volume, planes, t, p, stage, image),
+        (SOBEL, 1) => voxel_loop::<SOBEL, 1, S>(volume, planes, t, p, stage, image),
+        (SOBEL, _) => voxel_loop::<SOBEL, 2, S>(volume, planes, t, p, stage, image),
+        (ZUCKER_HUMMEL, 1) => voxel_loop::<ZUCKER_HUMMEL, 1, S>(volume, planes, t, p, stage, image),
+        _ => voxel_loop::<ZUCKER_HUMMEL, 2, S>(volume, planes, t, p, stage, image),
     }
 }
 

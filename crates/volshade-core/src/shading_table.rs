@@ -265,7 +265,7 @@ mod tests {
             for bits in MIN_BITS..=MAX_BITS {
                 let f = IndexFormat::new(bits, e, TableIndex::MostSignificantBits).unwrap();
                 let cell = 1i32 << (f.register_bits - bits);
-                for g in all_gradients(e.max_magnitude(), 37) {
+                for g in all_gradients(e.max_magnitude(), e.max_magnitude() / 53) {
                     let index = f.index_of(g);
                     assert!(index < f.entries());
                     let q = f.codes(index);
@@ -285,7 +285,7 @@ mod tests {
         for e in GradientEstimator::ALL {
             let w = e.component_bits();
             let f = IndexFormat::new(5, e, TableIndex::BlockFloatingPoint).unwrap();
-            for g in all_gradients(e.max_magnitude(), 29) {
+            for g in all_gradients(e.max_magnitude(), e.max_magnitude() / 47) {
                 let s = f.block_shift(g);
                 let shifted = g.map(|v| v << s);
                 // Still fits W bits.

@@ -14,7 +14,7 @@
 //! | beside them | [`axonometric_projection`] | X, Y, D and their line and plane starts |
 //! | output | [`control_unit`] | [`PipelineOutput`] |
 //!
-//! [`simulate`] runs a volume through it and [`verify`] compares every
+//! [`try_simulate`] runs a volume through it and [`try_verify`] compares every
 //! output with the library: gradient, table index, shade and projected
 //! position. [`timing`] turns cycles into frame rates for a clock period and
 //! a number of processing elements; [`resources`] counts adders and bits;
@@ -37,6 +37,22 @@ use axonometric_projection::RotationSubsystem;
 use gradient_calculator::{GradientCalculator, Stage3, Tag};
 use volshade_core::axonometric_projection::AxonometricProjection;
 use volshade_core::{GradientEstimator, GradientField, IndexFormat, ShadingTable, Volume};
+
+/// The one error of the model: an estimator it does not implement.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UnsupportedEstimator(pub GradientEstimator);
+
+impl std::fmt::Display for UnsupportedEstimator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the hardware model implements the paper's central and cubic estimators, not {}",
+            self.0.name()
+        )
+    }
+}
+
+impl std::error::Error for UnsupportedEstimator {}
 
 /// Pipeline stages after the window: three gradient stages, index, table read.
 pub const STAGES_AFTER_WINDOW: usize = 5;
@@ -70,15 +86,19 @@ pub struct Pipeline<'a> {
 }
 
 impl<'a> Pipeline<'a> {
-    /// A pipeline for a volume of `dims`, its table and projection.
-    /// Precondition: the table's format was made for `estimator`.
+    /// A pipeline for a volume of `dims`, its table and projection, for the
+    /// paper's estimators (central or cubic). The table's format should be
+    /// made for `estimator`.
     pub fn new(
         dims: [usize; 3],
         estimator: GradientEstimator,
         table: &'a ShadingTable,
         projection: &AxonometricProjection,
-    ) -> Self {
-        Pipeline {
+    ) -> Result<Self, UnsupportedEstimator> {
+        if !GradientEstimator::PAPER.contains(&estimator) {
+            return Err(UnsupportedEstimator(estimator));
+        }
+        Ok(Pipeline {
             dims,
             voxels: dims.iter().product(),
             gradient: GradientCalculator::new(dims, estimator),
@@ -88,7 +108,7 @@ impl<'a> Pipeline<'a> {
             table,
             format: *table.format(),
             cycle: 0,
-        }
+        })
     }
 
     /// Clocks from the first voxel entering to the first shade leaving:
@@ -165,16 +185,16 @@ pub struct SimulationStats {
 
 /// Stream `volume` through the pipeline, calling `each` for every output
 /// and `trace` after every clock (for waveforms).
-pub fn simulate(
+pub fn try_simulate(
     volume: &Volume,
     estimator: GradientEstimator,
     table: &ShadingTable,
     projection: &AxonometricProjection,
     mut each: impl FnMut(&PipelineOutput),
     mut trace: Option<&mut dyn FnMut(&Pipeline<'_>, u8)>,
-) -> SimulationStats {
+) -> Result<SimulationStats, UnsupportedEstimator> {
     let dims = volume.dims();
-    let mut pipeline = Pipeline::new(dims, estimator, table, projection);
+    let mut pipeline = Pipeline::new(dims, estimator, table, projection)?;
     let voxels = volume.voxel_count() as u64;
     let total = Pipeline::cycles_per_volume(dims);
     let (mut first, mut last, mut outputs) = (None, 0u64, 0u64);
@@ -192,12 +212,12 @@ pub fn simulate(
         }
     }
     let latency = first.unwrap_or(0);
-    SimulationStats {
+    Ok(SimulationStats {
         voxels,
         cycles: last + 1,
         latency_cycles: latency,
         stall_cycles: (last + 1 - latency).saturating_sub(outputs),
-    }
+    })
 }
 
 /// The model against the library, voxel by voxel.
@@ -213,20 +233,20 @@ pub struct Verification {
 /// Run the model and compare every output with `volshade-core`: the
 /// streamed gradient field, the library's table index and shade, and the
 /// library's projection of the voxel.
-pub fn verify(
+pub fn try_verify(
     volume: &Volume,
     estimator: GradientEstimator,
     table: &ShadingTable,
     projection: &AxonometricProjection,
     threads: usize,
-) -> Verification {
+) -> Result<Verification, UnsupportedEstimator> {
     let field = GradientField::compute(volume, estimator, threads);
     let format = *table.format();
     let [nx, ny, _] = volume.dims();
     let mut seen = vec![false; volume.voxel_count()];
     let mut mismatches = 0u64;
     let mut first_mismatch = None;
-    let stats = simulate(
+    let stats = try_simulate(
         volume,
         estimator,
         table,
@@ -249,16 +269,16 @@ pub fn verify(
             }
         },
         None,
-    );
+    )?;
     let missing = seen.iter().filter(|&&s| !s).count() as u64;
     if missing > 0 && first_mismatch.is_none() {
         first_mismatch = seen.iter().position(|&s| !s).map(|i| i as u64);
     }
-    Verification {
+    Ok(Verification {
         stats,
         mismatches: mismatches + missing,
         first_mismatch,
-    }
+    })
 }
 
 #[cfg(test)]

@@ -36,7 +36,7 @@ pub fn resources(
     ny: usize,
     estimator: GradientEstimator,
     format: &IndexFormat,
-) -> Resources {
+) -> Result<Resources, crate::UnsupportedEstimator> {
     let window = 27 * widths::VOXEL as u64;
     let (tias, subtractors, stage_bits) = match estimator {
         GradientEstimator::Cubic => {
@@ -53,6 +53,7 @@ pub fn resources(
             let s = 6 * widths::VOXEL as u64;
             (0, 3, s + s + 3 * widths::CENTRAL_COMPONENT as u64)
         }
+        other => return Err(crate::UnsupportedEstimator(other)),
     };
     let index_bits = format.index_bits() as u64;
     let shade_bits = 8u64;
@@ -60,7 +61,7 @@ pub fn resources(
     // Each stage also carries the voxel's tag: grey value (8), stream index (32).
     let tag_bits = 5 * (8 + 32) as u64;
     let plane_buffer = PlaneBuffer::new(nx, ny).storage_voxels() as u64 * widths::VOXEL as u64;
-    Resources {
+    Ok(Resources {
         triple_input_adders: tias,
         subtractors,
         rotation_adders: 9,
@@ -72,7 +73,7 @@ pub fn resources(
         } else {
             0
         },
-    }
+    })
 }
 
 #[cfg(test)]
@@ -83,7 +84,7 @@ mod tests {
     fn paper_sized_element() {
         let f =
             IndexFormat::new(5, GradientEstimator::Cubic, TableIndex::MostSignificantBits).unwrap();
-        let r = resources(256, 256, GradientEstimator::Cubic, &f);
+        let r = resources(256, 256, GradientEstimator::Cubic, &f).unwrap();
         // "A 15 bit LUT would require 2^15 bytes or 32KB."
         assert_eq!(r.lut_bits, 32 * 1024 * 8);
         assert_eq!(r.triple_input_adders, 17);

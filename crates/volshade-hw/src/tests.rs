@@ -55,14 +55,14 @@ fn model_equals_the_library_bit_for_bit_on_volumes_of_many_shapes() {
     );
     volumes.push(Volume::from_fn([6, 5, 4], [1.0, 2.0, 3.0], |_, _, _| 255).unwrap());
     for volume in &volumes {
-        for estimator in GradientEstimator::ALL {
+        for estimator in GradientEstimator::PAPER {
             for (bits, index) in [
                 (5, TableIndex::MostSignificantBits),
                 (7, TableIndex::BlockFloatingPoint),
                 (3, TableIndex::BlockFloatingPoint),
             ] {
                 let (table, projection) = setup(volume, estimator, bits, index);
-                let v = verify(volume, estimator, &table, &projection, 2);
+                let v = try_verify(volume, estimator, &table, &projection, 2).unwrap();
                 assert_eq!(
                     v.mismatches,
                     0,
@@ -73,6 +73,16 @@ fn model_equals_the_library_bit_for_bit_on_volumes_of_many_shapes() {
                 assert_eq!(v.stats.voxels, volume.voxel_count() as u64);
             }
         }
+    }
+}
+
+#[test]
+fn estimators_beyond_the_paper_are_refused_not_modelled_wrongly() {
+    let volume = random_volume([3, 3, 3], 1);
+    for estimator in [GradientEstimator::Sobel, GradientEstimator::ZuckerHummel] {
+        let (table, projection) = setup(&volume, estimator, 5, TableIndex::MostSignificantBits);
+        assert!(Pipeline::new(volume.dims(), estimator, &table, &projection).is_err());
+        assert!(try_verify(&volume, estimator, &table, &projection, 1).is_err());
     }
 }
 
@@ -88,7 +98,7 @@ fn latency_is_the_cycle_the_first_gradient_leaves_and_the_pipeline_never_stalls(
         );
         let mut first_cycle = None;
         let mut count = 0;
-        let stats = simulate(
+        let stats = try_simulate(
             &volume,
             GradientEstimator::Cubic,
             &table,
@@ -100,7 +110,8 @@ fn latency_is_the_cycle_the_first_gradient_leaves_and_the_pipeline_never_stalls(
                 count += 1;
             },
             None,
-        );
+        )
+        .unwrap();
         assert_eq!(Some(stats.latency_cycles), first_cycle);
         assert_eq!(stats.latency_cycles, Pipeline::latency(dims));
         assert_eq!(
@@ -139,7 +150,7 @@ fn registers_never_overflow_their_widths_on_extreme_inputs() {
             TableIndex::BlockFloatingPoint,
         );
         let mut pipeline =
-            Pipeline::new(volume.dims(), GradientEstimator::Cubic, &table, &projection);
+            Pipeline::new(volume.dims(), GradientEstimator::Cubic, &table, &projection).unwrap();
         for t in 0..Pipeline::cycles_per_volume(volume.dims()) {
             let v = volume.voxels().get(t as usize).copied().unwrap_or(0);
             pipeline.clock(v);
@@ -189,14 +200,15 @@ fn vcd_waveform_has_a_header_and_one_rising_edge_per_clock() {
     );
     let mut recorder = vcd::VcdRecorder::new(8.0);
     let mut record = |p: &Pipeline<'_>, v: u8| recorder.record(p, v);
-    let stats = simulate(
+    let stats = try_simulate(
         &volume,
         GradientEstimator::Cubic,
         &table,
         &projection,
         |_| {},
         Some(&mut record),
-    );
+    )
+    .unwrap();
     let mut out = Vec::new();
     recorder.finish(&mut out).unwrap();
     let text = String::from_utf8(out).unwrap();

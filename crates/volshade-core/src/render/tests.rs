@@ -315,7 +315,7 @@ fn cubic_shading_is_closer_to_the_exact_sphere_than_grey_level_gradient_shading(
     s.shading = Shading::ExactNormals(shape);
     let exact = render(&volume, &s).unwrap();
     s.shading = Shading::DoublePrecision;
-    let errors: Vec<f64> = GradientEstimator::ALL
+    let errors: Vec<f64> = GradientEstimator::PAPER
         .iter()
         .map(|&estimator| {
             mean_abs_difference(
@@ -368,7 +368,7 @@ fn block_float_index_beats_msb_at_the_paper_table_size() {
     let mut s = settings([0.0; 3], Some(3.0), 256);
     s.shading = Shading::DoublePrecision;
     let reference = render(&volume, &s).unwrap();
-    for estimator in GradientEstimator::ALL {
+    for estimator in GradientEstimator::PAPER {
         let s = RenderSettings { estimator, ..s };
         let reference = render(&volume, &s).unwrap();
         let err = |index| {
@@ -392,7 +392,9 @@ fn block_float_index_beats_msb_at_the_paper_table_size() {
         // registers (shift 0), so there the two indexes coincide; cubic side
         // totals rarely reach the top of their 13 bits.
         match estimator {
-            GradientEstimator::Central => assert!(
+            GradientEstimator::Central
+            | GradientEstimator::Sobel
+            | GradientEstimator::ZuckerHummel => assert!(
                 block <= msb,
                 "central: block-float {block:.2} vs msb {msb:.2}"
             ),
