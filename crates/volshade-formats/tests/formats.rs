@@ -550,6 +550,14 @@ fn issue3_corrupt_meta_group_is_refused_before_dicom_rs_allocates() {
         .rposition(|w| w == [0xE0, 0x7F, 0x10, 0x00])
         .unwrap();
     late_tag[at..at + 6].copy_from_slice(&[0xFF; 6]);
+    // A binary value of odd length: dicom-rs reads it a byte short and then
+    // decodes a 2 GB length from the middle of the next element.
+    let mut odd = valid.clone();
+    let bits = valid
+        .windows(4)
+        .position(|w| w == [0x28, 0x00, 0x00, 0x01])
+        .unwrap();
+    odd[bits + 6..bits + 8].copy_from_slice(&3u16.to_le_bytes());
     let mut long_group = valid.clone();
     long_group[140..144].copy_from_slice(&0x7FFF_FFFFu32.to_le_bytes());
     for (name, bytes, needle) in [

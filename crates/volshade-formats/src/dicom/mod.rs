@@ -24,6 +24,7 @@ use crate::error::FormatError;
 use crate::scalar_volume::{Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION};
 use dicom_core::value::PrimitiveValue;
 use dicom_dictionary_std::tags;
+use dicom_object::file::OddLengthStrategy;
 use dicom_object::{DefaultDicomObject, OpenFileOptions};
 use std::path::{Path, PathBuf};
 
@@ -240,6 +241,11 @@ fn check_lengths(bytes: &[u8]) -> Result<(), String> {
                 } else {
                     (self.u32(pos + 4).ok_or_else(|| bad("cut short"))?, 8, true)
                 };
+                if length != u32::MAX && length % 2 == 1 {
+                    // DICOM lengths are even; dicom-rs would read an odd-length
+                    // binary value short by a byte and lose its place.
+                    return Err(bad(&format!("odd length {length}")));
+                }
                 pos += header;
                 if stop_here {
                     let fits = length == u32::MAX
@@ -381,6 +387,7 @@ fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
     let file = std::fs::read(path).map_err(|e| FormatError::read(path, e))?;
     check_lengths(&file).map_err(|reason| FormatError::header(path, "DICOM data set", reason))?;
     let probe: DefaultDicomObject = OpenFileOptions::new()
+        .odd_length_strategy(OddLengthStrategy::Fail)
         .read_until(tags::PIXEL_DATA)
         .open_file(path)
         .map_err(|e| FormatError::header(path, "DICOM data set", e.to_string()))?;
