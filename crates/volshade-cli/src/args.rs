@@ -27,6 +27,79 @@ pub enum Command {
     Convert(ConvertArgs),
     /// Run the cycle-accurate hardware model and check it against the library.
     Hwsim(HwsimArgs),
+    /// Reproduce the paper's results: `sphere` (Table 1, Figures 6 and 10) or `normals` (angular accuracy).
+    #[command(subcommand)]
+    Experiment(Experiment),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Experiment {
+    /// Section 6.1: the voxelised sphere, gradient and cubic shading with and without a table, against exact normals.
+    Sphere(SphereArgs),
+    /// Angular error of every estimator and table against exact normals, on a sphere, an ellipsoid and a torus.
+    Normals(NormalsArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct SphereArgs {
+    /// Voxels per edge, 8..=512.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(8..=512), default_value_t = 64)]
+    pub size: u32,
+    /// Sub-points per voxel edge, 1..=64.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64), default_value_t = 16)]
+    pub supersample: u32,
+    /// Sphere radius in voxels (default 3/8 of --size).
+    #[arg(long, value_parser = parse_radius)]
+    pub radius: Option<f64>,
+    /// Opacity threshold, 0..=255 (1: every voxel the surface passes through).
+    #[arg(long, value_parser = clap::value_parser!(u8), default_value_t = 1)]
+    pub threshold: u8,
+    /// Direction toward the light (default: toward the viewer, 0,0,-1).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_direction, allow_hyphen_values = true, default_value = "0,0,-1")]
+    pub light: [f64; 3],
+    /// Ambient term, 0..=1.
+    #[arg(long, value_parser = parse_unit, default_value_t = 0.0)]
+    pub ambient: f64,
+    /// Diffuse term, 0..=1.
+    #[arg(long, value_parser = parse_unit, default_value_t = 1.0)]
+    pub diffuse: f64,
+    /// Table bits per component, 3..=8 (5: the paper's 15-bit table).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(3..=8), default_value_t = 5)]
+    pub lut_bits: u32,
+    /// Table index.
+    #[arg(long, value_enum, default_value = "msb")]
+    pub index: Index,
+    /// Pixels per voxel, 0.25..=8 (1: one pixel per voxel, no 2-D resampling).
+    #[arg(long, value_parser = parse_experiment_zoom, default_value_t = 1.0)]
+    pub zoom: f64,
+    /// Write Figures 6 and 10 and the difference images here as PNG.
+    #[arg(long, value_name = "DIR")]
+    pub out_dir: Option<PathBuf>,
+    /// Print a JSON array of rows instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Threads; the numbers do not depend on it.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub threads: Option<u32>,
+}
+
+#[derive(Args, Debug)]
+pub struct NormalsArgs {
+    /// Voxels per edge of each solid, 8..=256.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(8..=256), default_value_t = 64)]
+    pub size: u32,
+    /// Sub-points per voxel edge, 1..=64.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64), default_value_t = 16)]
+    pub supersample: u32,
+    /// Opacity threshold, 0..=255.
+    #[arg(long, value_parser = clap::value_parser!(u8), default_value_t = 128)]
+    pub threshold: u8,
+    /// Print a JSON array of rows instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Threads; the numbers do not depend on it.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub threads: Option<u32>,
 }
 
 #[derive(Args, Debug)]
@@ -377,6 +450,14 @@ fn parse_shininess(s: &str) -> Result<f64, String> {
 
 fn parse_clock(s: &str) -> Result<f64, String> {
     parse_in_range(s, 0.01, 1000.0, "0.01..=1000")
+}
+
+fn parse_radius(s: &str) -> Result<f64, String> {
+    parse_in_range(s, 1.0, 1024.0, "1..=1024 voxels")
+}
+
+fn parse_experiment_zoom(s: &str) -> Result<f64, String> {
+    parse_in_range(s, 0.25, 8.0, "0.25..=8")
 }
 
 fn parse_zoom(s: &str) -> Result<f64, String> {

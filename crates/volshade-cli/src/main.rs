@@ -4,6 +4,7 @@
 
 mod args;
 mod convert;
+mod experiment;
 mod gradient;
 mod hwsim;
 mod info;
@@ -37,6 +38,8 @@ fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Convert(a) => convert::run(a),
         Command::Hwsim(a) => hwsim::run(a),
+        Command::Experiment(args::Experiment::Sphere(a)) => experiment::sphere(a),
+        Command::Experiment(args::Experiment::Normals(a)) => experiment::normals(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -389,3 +389,72 @@ fn hwsim_reports_a_bit_exact_run_with_timing_resources_and_a_waveform() {
     }
     assert!(!big.exists());
 }
+
+#[test]
+fn experiment_sphere_writes_the_table_figures_and_differences() {
+    let dir = scratch("experiment");
+    let o = volshade(&[
+        "experiment",
+        "sphere",
+        "--size",
+        "32",
+        "--supersample",
+        "4",
+        "--json",
+        "--out-dir",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 4);
+    let methods: Vec<(&str, Option<u64>)> = rows
+        .iter()
+        .map(|r| (r["method"].as_str().unwrap(), r["lut_bits"].as_u64()))
+        .collect();
+    assert_eq!(
+        methods,
+        vec![
+            ("gradient", None),
+            ("cubic", None),
+            ("gradient", Some(15)),
+            ("cubic", Some(15))
+        ]
+    );
+    for r in rows {
+        for key in ["mean", "variance", "mean_square"] {
+            assert!(r[key].is_f64(), "{key}");
+        }
+        assert!(r["pixels"].as_u64().unwrap() > 100);
+    }
+    for name in [
+        "figure10-exact-normals.png",
+        "figure6-gradient.png",
+        "figure6-cubic-lut15.png",
+        "difference-gradient.png",
+        "difference-cubic-lut15.png",
+    ] {
+        let (w, h, _) = volshade_formats::png::read_grey(&dir.join(name))
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(w > 32 && h > 32);
+    }
+    // The printed table names the paper's rows and values.
+    let o = volshade(&["experiment", "sphere", "--size", "32", "--supersample", "4"]);
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        text.contains("Cubic_Shaded_using_LUT") && text.contains("-7.6") && text.contains("237.2"),
+        "{text}"
+    );
+    let o = volshade(&[
+        "experiment",
+        "normals",
+        "--size",
+        "24",
+        "--supersample",
+        "2",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 3 * 4 * 6);
+}

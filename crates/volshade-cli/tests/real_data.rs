@@ -248,3 +248,61 @@ fn the_hardware_model_is_bit_exact_on_the_real_scans() {
         assert_eq!(v["stall_cycles"], 0, "{file}");
     }
 }
+
+/// Total variation per covered pixel: the mean absolute difference between
+/// neighbouring covered pixels. Lower is smoother.
+fn roughness(path: &Path) -> f64 {
+    let (w, h, p) = volshade_formats::png::read_grey(path).unwrap();
+    let (mut sum, mut n) = (0.0, 0usize);
+    for y in 0..h {
+        for x in 0..w {
+            let i = x + w * y;
+            if p[i] == 0 {
+                continue;
+            }
+            n += 1;
+            for j in [(x + 1 < w).then(|| i + 1), (y + 1 < h).then(|| i + w)]
+                .into_iter()
+                .flatten()
+            {
+                if p[j] > 0 {
+                    sum += (p[i] as f64 - p[j] as f64).abs();
+                }
+            }
+        }
+    }
+    sum / n as f64
+}
+
+#[test]
+fn figures_7_and_8_cubic_shading_is_smoother_on_the_mri_head() {
+    let Some(dir) = data() else { return };
+    let input = dir.join("mrbrain-small/mrbrain-small.mhd");
+    let mut r = Vec::new();
+    for (estimator, name) in [("central", "figure7.png"), ("cubic", "figure8.png")] {
+        let out = scratch(name);
+        volshade(&[
+            "render",
+            input.to_str().unwrap(),
+            "--estimator",
+            estimator,
+            "--lut",
+            "21",
+            "--index",
+            "msb",
+            "--specular",
+            "0",
+            "--zoom",
+            "3",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        r.push(roughness(&out));
+    }
+    assert!(
+        r[1] < 0.95 * r[0],
+        "cubic {:.2} vs gradient {:.2}",
+        r[1],
+        r[0]
+    );
+}

@@ -17,7 +17,8 @@
 //!    elements' slabs.
 //! 7. [`image_resampling`] — the final 2-D magnification.
 //!
-//! [`render`] runs them for one frame. No I/O lives here: files are
+//! [`render`] runs them for one frame; [`quantitative_analysis`] is the
+//! paper's section 6.1 (Table 1) and the angular accuracy of the normals. No I/O lives here: files are
 //! `volshade-formats`, the program is `volshade-cli`.
 
 #![forbid(unsafe_code)]
@@ -29,6 +30,7 @@ pub mod gradient_calculator;
 pub mod image_resampling;
 pub mod lighting;
 pub mod plane_buffer;
+pub mod quantitative_analysis;
 pub mod render;
 pub mod shading_table;
 pub mod volume;

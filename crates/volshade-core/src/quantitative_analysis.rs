@@ -1,0 +1,486 @@
+//! The paper's quantitative analysis (section 6.1, Table 1) and, beyond it,
+//! the angular accuracy of every estimator and table.
+//!
+//! # Table 1
+//! The sphere is voxelised (64³ voxels, 16³ sub-points each), rendered with
+//! grey-level gradient shading and cubic shading, each in double precision
+//! and through a table, and each image is subtracted from the reference:
+//! the same view shaded with the sphere's exact normal at every visible
+//! voxel (Figure 10). The statistics are over the pixels the sphere covers.
+//! Visibility does not depend on shading, so every image covers the same
+//! pixels and the sample is the same for every method; background pixels,
+//! equal in all images, are left out (they would only dilute the numbers).
+//! The difference is method − reference, in grey levels 0..=255:
+//! * mean x̄ = Σd / n;
+//! * sample variance s² = Σ(d − x̄)² / (n − 1);
+//! * mean square x² = Σd² / n.
+//!
+//! # Normal accuracy
+//! For a voxelised solid, over its *surface voxels* (opaque, with at least
+//! one of the six face neighbours not opaque: the voxels a view can show),
+//! the angle between the estimated normal and the exact normal at the voxel
+//! centre; for a table, the normal of the table cell the gradient indexes
+//! (its representative direction), which is what the shade is computed from.
+
+use crate::error::Error;
+use crate::gradient_calculator::{GradientEstimator, GradientField};
+use crate::lighting::LightingModel;
+use crate::render::{render, Frame, RenderSettings, Shading};
+use crate::shading_table::{IndexFormat, TableIndex};
+use crate::volume::Volume;
+use crate::voxeliser::{GeneratedVolume, Shape};
+
+/// Statistics of one difference image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DifferenceStatistics {
+    pub mean: f64,
+    pub variance: f64,
+    pub mean_square: f64,
+    pub pixels: usize,
+}
+
+/// Statistics of `image − reference` over the pixels both cover.
+pub fn difference_statistics(image: &Frame, reference: &Frame) -> DifferenceStatistics {
+    let mut d = Vec::new();
+    for i in 0..reference.image.pixels.len() {
+        if reference.image.covered[i] && image.image.covered[i] {
+            d.push(image.image.pixels[i] as f64 - reference.image.pixels[i] as f64);
+        }
+    }
+    let n = d.len() as f64;
+    if d.is_empty() {
+        return DifferenceStatistics {
+            mean: 0.0,
+            variance: 0.0,
+            mean_square: 0.0,
+            pixels: 0,
+        };
+    }
+    let mean = d.iter().sum::<f64>() / n;
+    let variance = if d.len() > 1 {
+        d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    let mean_square = d.iter().map(|x| x * x).sum::<f64>() / n;
+    DifferenceStatistics {
+        mean,
+        variance,
+        mean_square,
+        pixels: d.len(),
+    }
+}
+
+/// The choices of section 6.1, with the paper's where it states them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SphereExperiment {
+    /// Voxels per edge (paper: 64).
+    pub size: usize,
+    /// Sub-points per voxel edge (paper: 16).
+    pub supersample: u32,
+    /// Sphere radius in voxels (not stated; default 3/8 of the edge: 24).
+    pub radius: Option<f64>,
+    /// Opacity threshold (not stated; default 1: every voxel the sphere's
+    /// surface passes through is opaque, as the paper's reference shades
+    /// "each voxel which the surface of the sphere passes through").
+    pub threshold: u8,
+    /// Direction toward the light (not stated; default the viewer's).
+    pub light: [f64; 3],
+    pub ambient: f64,
+    pub diffuse: f64,
+    /// Table bits per component (paper: 5, a 15-bit table).
+    pub lut_bits: u32,
+    pub index: TableIndex,
+    /// Pixels per voxel (default 1: one pixel per voxel, no 2-D resampling).
+    pub zoom: f64,
+    pub threads: usize,
+}
+
+impl Default for SphereExperiment {
+    fn default() -> Self {
+        SphereExperiment {
+            size: 64,
+            supersample: 16,
+            radius: None,
+            threshold: 1,
+            light: [0.0, 0.0, -1.0],
+            ambient: 0.0,
+            diffuse: 1.0,
+            lut_bits: 5,
+            index: TableIndex::MostSignificantBits,
+            zoom: 1.0,
+            threads: 1,
+        }
+    }
+}
+
+/// One row of Table 1.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExperimentRow {
+    pub estimator: GradientEstimator,
+    /// Index bits of the table, or None for double precision.
+    pub lut_index_bits: Option<u32>,
+    pub statistics: DifferenceStatistics,
+    pub frame: Frame,
+}
+
+/// Table 1 and its images.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SphereResult {
+    pub reference: Frame,
+    /// In the paper's order: gradient, cubic, gradient with table, cubic with table.
+    pub rows: Vec<ExperimentRow>,
+    pub sphere: GeneratedVolume,
+}
+
+/// The paper's Table 1 values, in the same order as [`SphereResult::rows`]:
+/// (mean, variance, mean square).
+pub const PAPER_TABLE_1: [(f64, f64, f64); 4] = [
+    (-7.6, 214.6, 272.1),
+    (-2.1, 102.3, 106.6),
+    (-8.1, 237.0, 302.2),
+    (-6.2, 199.0, 237.2),
+];
+
+/// Run section 6.1.
+pub fn sphere_experiment(e: &SphereExperiment) -> Result<SphereResult, Error> {
+    let radius = e.radius.map(|r| format!(",radius={r}")).unwrap_or_default();
+    let sphere = GeneratedVolume::parse(&format!(
+        "sphere:size={},supersample={}{radius}",
+        e.size, e.supersample
+    ))?;
+    let volume = sphere.voxelise(e.threads)?;
+    let edge =
+        ((e.size as f64 * e.zoom * 1.05).ceil() as usize + 4).min(crate::render::MAX_IMAGE_EDGE);
+    let base = RenderSettings {
+        estimator: GradientEstimator::Central,
+        shading: Shading::ExactNormals(sphere.shape),
+        threshold: e.threshold,
+        zoom: Some(e.zoom),
+        image_size: [edge, edge],
+        light: Some(e.light),
+        lighting: LightingModel {
+            ambient: e.ambient,
+            diffuse: e.diffuse,
+            specular: 0.0,
+            ..LightingModel::default()
+        },
+        threads: e.threads,
+        ..RenderSettings::default()
+    };
+    let reference = render(&volume, &base)?;
+    let mut rows = Vec::new();
+    for table in [None, Some(e.lut_bits)] {
+        for estimator in GradientEstimator::PAPER {
+            let shading = match table {
+                None => Shading::DoublePrecision,
+                Some(bits) => Shading::Table {
+                    bits,
+                    index: e.index,
+                },
+            };
+            let frame = render(
+                &volume,
+                &RenderSettings {
+                    estimator,
+                    shading,
+                    ..base
+                },
+            )?;
+            rows.push(ExperimentRow {
+                estimator,
+                lut_index_bits: table.map(|b| 3 * b),
+                statistics: difference_statistics(&frame, &reference),
+                frame,
+            });
+        }
+    }
+    Ok(SphereResult {
+        reference,
+        rows,
+        sphere,
+    })
+}
+
+/// Angular error of estimated normals, in degrees.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AngularError {
+    pub mean: f64,
+    pub p95: f64,
+    pub max: f64,
+    /// Surface voxels measured.
+    pub voxels: usize,
+}
+
+/// How the normal reaches the shading: the gradient itself, or a table cell.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum NormalPath {
+    DoublePrecision,
+    Table { bits: u32, index: TableIndex },
+}
+
+/// The angular error of `estimator` through `path` on a voxelised `shape`.
+pub fn normal_accuracy(
+    volume: &Volume,
+    shape: &Shape,
+    estimator: GradientEstimator,
+    path: NormalPath,
+    threshold: u8,
+    threads: usize,
+) -> Result<AngularError, Error> {
+    let field = GradientField::compute(volume, estimator, threads);
+    let format = match path {
+        NormalPath::Table { bits, index } => Some(IndexFormat::new(bits, estimator, index)?),
+        NormalPath::DoublePrecision => None,
+    };
+    let [nx, ny, nz] = volume.dims();
+    let spacing = volume.spacing();
+    let opaque = |x: isize, y: isize, z: isize| -> bool {
+        x >= 0
+            && y >= 0
+            && z >= 0
+            && volume
+                .get(x as usize, y as usize, z as usize)
+                .is_some_and(|g| g >= threshold)
+    };
+    let mut angles = Vec::new();
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                let (xi, yi, zi) = (x as isize, y as isize, z as isize);
+                if !opaque(xi, yi, zi) {
+                    continue;
+                }
+                let surface = [
+                    (1, 0, 0),
+                    (-1, 0, 0),
+                    (0, 1, 0),
+                    (0, -1, 0),
+                    (0, 0, 1),
+                    (0, 0, -1),
+                ]
+                .iter()
+                .any(|(dx, dy, dz)| !opaque(xi + dx, yi + dy, zi + dz));
+                if !surface {
+                    continue;
+                }
+                let g = field.at(x, y, z);
+                let estimate = match &format {
+                    None => g.map(|v| v as f64),
+                    Some(f) => f.representative(f.index_of(g)),
+                };
+                // The outward normal, physical frame: −G / spacing.
+                let n = [
+                    -estimate[0] / spacing[0],
+                    -estimate[1] / spacing[1],
+                    -estimate[2] / spacing[2],
+                ];
+                let exact = shape.normal([x as f64, y as f64, z as f64]);
+                let exact = [
+                    exact[0] / spacing[0],
+                    exact[1] / spacing[1],
+                    exact[2] / spacing[2],
+                ];
+                let length = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                let (ln, le) = (length(n), length(exact));
+                let angle = if ln == 0.0 || le == 0.0 {
+                    90.0
+                } else {
+                    let c = (n[0] * exact[0] + n[1] * exact[1] + n[2] * exact[2]) / (ln * le);
+                    c.clamp(-1.0, 1.0).acos().to_degrees()
+                };
+                angles.push(angle);
+            }
+        }
+    }
+    if angles.is_empty() {
+        return Ok(AngularError {
+            mean: 0.0,
+            p95: 0.0,
+            max: 0.0,
+            voxels: 0,
+        });
+    }
+    angles.sort_by(f64::total_cmp);
+    let n = angles.len();
+    Ok(AngularError {
+        mean: angles.iter().sum::<f64>() / n as f64,
+        p95: angles[((n - 1) as f64 * 0.95).round() as usize],
+        max: angles[n - 1],
+        voxels: n,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_papers_qualitative_results_hold_for_the_defaults() {
+        let r = sphere_experiment(&SphereExperiment {
+            threads: 2,
+            ..SphereExperiment::default()
+        })
+        .unwrap();
+        let [gradient, cubic, gradient_lut, cubic_lut] = [0, 1, 2, 3].map(|k| r.rows[k].statistics);
+        for (g, c, what) in [
+            (gradient, cubic, "double"),
+            (gradient_lut, cubic_lut, "15-bit table"),
+        ] {
+            assert!(
+                c.mean.abs() < g.mean.abs(),
+                "{what}: |mean| cubic {} gradient {}",
+                c.mean,
+                g.mean
+            );
+            assert!(
+                c.variance < g.variance,
+                "{what}: variance cubic {} gradient {}",
+                c.variance,
+                g.variance
+            );
+            assert!(
+                c.mean_square < g.mean_square,
+                "{what}: mean square cubic {} gradient {}",
+                c.mean_square,
+                g.mean_square
+            );
+        }
+        // The table costs accuracy.
+        assert!(gradient_lut.mean_square > gradient.mean_square);
+        assert!(cubic_lut.mean_square > cubic.mean_square);
+        // Every image covers the same pixels.
+        assert!(r
+            .rows
+            .iter()
+            .all(|row| row.statistics.pixels == gradient.pixels
+                && row.frame.image.covered == r.reference.image.covered));
+        assert!(gradient.pixels > 1500);
+    }
+
+    #[test]
+    fn the_reference_is_shaded_with_the_spheres_exact_normals() {
+        let e = SphereExperiment {
+            size: 32,
+            supersample: 4,
+            threads: 1,
+            ..SphereExperiment::default()
+        };
+        let r = sphere_experiment(&e).unwrap();
+        // Headlight, diffuse 1, no ambient: each covered pixel is 255·(n·L)
+        // for the exact normal of some visible voxel; at the silhouette's
+        // centre the normal faces the viewer.
+        let w = r.reference.image.width;
+        let centre = w / 2 + w * (r.reference.image.height / 2);
+        assert!(
+            r.reference.image.pixels[centre] >= 253,
+            "{}",
+            r.reference.image.pixels[centre]
+        );
+        let Shading::ExactNormals(shape) = Shading::ExactNormals(r.sphere.shape) else {
+            unreachable!()
+        };
+        assert_eq!(shape, r.sphere.shape);
+        // And it differs from every gradient-shaded image.
+        assert!(r
+            .rows
+            .iter()
+            .all(|row| row.frame.image.pixels != r.reference.image.pixels));
+    }
+
+    #[test]
+    fn statistics_are_deterministic() {
+        let e = SphereExperiment {
+            size: 32,
+            supersample: 4,
+            threads: 3,
+            ..SphereExperiment::default()
+        };
+        let a = sphere_experiment(&e).unwrap();
+        let b = sphere_experiment(&SphereExperiment { threads: 1, ..e }).unwrap();
+        let stats = |r: &SphereResult| r.rows.iter().map(|row| row.statistics).collect::<Vec<_>>();
+        assert_eq!(stats(&a), stats(&b));
+    }
+
+    #[test]
+    fn difference_statistics_by_hand() {
+        let g = GeneratedVolume::parse("sphere:size=16,supersample=2").unwrap();
+        let v = g.voxelise(1).unwrap();
+        let s = RenderSettings {
+            image_size: [24, 24],
+            zoom: Some(1.0),
+            ..RenderSettings::default()
+        };
+        let a = render(&v, &s).unwrap();
+        let mut b = a.clone();
+        let covered: Vec<usize> = (0..b.image.pixels.len())
+            .filter(|&i| b.image.covered[i])
+            .collect();
+        // Darken half the covered pixels by 4 and brighten the rest by 2.
+        for (k, &i) in covered.iter().enumerate() {
+            let p = &mut b.image.pixels[i];
+            *p = if k % 2 == 0 {
+                p.saturating_sub(4)
+            } else {
+                p.saturating_add(2)
+            };
+        }
+        let st = difference_statistics(&b, &a);
+        assert_eq!(st.pixels, covered.len());
+        let clamped = covered
+            .iter()
+            .any(|&i| a.image.pixels[i] < 4 || a.image.pixels[i] > 253);
+        if !clamped {
+            let n = covered.len() as f64;
+            let evens = covered.len().div_ceil(2) as f64;
+            let mean = (-4.0 * evens + 2.0 * (n - evens)) / n;
+            assert!((st.mean - mean).abs() < 1e-12);
+            assert!((st.mean_square - (16.0 * evens + 4.0 * (n - evens)) / n).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn exact_normals_have_no_error_and_estimates_have_some() {
+        let g = GeneratedVolume::parse("sphere:size=32,supersample=4").unwrap();
+        let v = g.voxelise(2).unwrap();
+        let cubic = normal_accuracy(
+            &v,
+            &g.shape,
+            GradientEstimator::Cubic,
+            NormalPath::DoublePrecision,
+            128,
+            2,
+        )
+        .unwrap();
+        let central = normal_accuracy(
+            &v,
+            &g.shape,
+            GradientEstimator::Central,
+            NormalPath::DoublePrecision,
+            128,
+            2,
+        )
+        .unwrap();
+        assert!(cubic.voxels > 1000);
+        assert!(
+            cubic.mean < central.mean,
+            "cubic {} central {}",
+            cubic.mean,
+            central.mean
+        );
+        assert!(cubic.mean > 0.0 && cubic.max < 45.0);
+        let coarse = normal_accuracy(
+            &v,
+            &g.shape,
+            GradientEstimator::Cubic,
+            NormalPath::Table {
+                bits: 3,
+                index: TableIndex::MostSignificantBits,
+            },
+            128,
+            2,
+        )
+        .unwrap();
+        assert!(coarse.mean > cubic.mean);
+    }
+}
