@@ -531,11 +531,12 @@ fn readers_never_panic_on_mutated_files() {
     );
 }
 
-/// Found by the dicom fuzz target (issue 3): a meta element whose group or
-/// value representation is corrupt made dicom-rs allocate gigabytes before
-/// failing. The length pre-check now refuses such files first.
+/// Found by the dicom fuzz target (issue 3): on each of these small files
+/// dicom-rs allocated gigabytes by a declared length before failing, which
+/// is why DICOM is now parsed by our own bounded reader. Each must be refused
+/// with the field named.
 #[test]
-fn issue3_corrupt_meta_group_is_refused_before_dicom_rs_allocates() {
+fn issue3_fuzz_findings_are_refused_without_allocating() {
     let dir = scratch("issue3-meta");
     let valid = dicom(None, Some(1), 1, EXPLICIT_LE);
     let mut wrong_group = valid.clone();
@@ -561,7 +562,7 @@ fn issue3_corrupt_meta_group_is_refused_before_dicom_rs_allocates() {
     let mut long_group = valid.clone();
     long_group[140..144].copy_from_slice(&0x7FFF_FFFFu32.to_le_bytes());
     for (name, bytes, needle) in [
-        ("group.dcm", wrong_group, "group F901"),
+        ("group.dcm", wrong_group, "(F901,0001) is not in group 0002"),
         ("vr.dcm", wrong_vr, "value representation"),
         ("length.dcm", long_group, "longer than the file"),
     ] {

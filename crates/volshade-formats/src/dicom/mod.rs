@@ -1,8 +1,11 @@
 //! DICOM: a directory of single-slice files, a single file, or a multi-frame file.
 //!
-//! Parsing is dicom-rs (`dicom-object`): DICOM's value representations,
-//! sequences and transfer syntaxes are too many corners to own. volshade
-//! takes from each file: Rows, Columns, NumberOfFrames, BitsAllocated (8 or
+//! Parsing is our own bounded reader (`data_set`): the element structure is
+//! walked with every declared length checked against the bytes that remain,
+//! and values are views into the file, so a hostile header cannot make it
+//! allocate. (dicom-rs was used first; fuzzing found four files of under
+//! 8 KB on which it allocated gigabytes by declared length before failing.)
+//! volshade takes from each file: Rows, Columns, NumberOfFrames, BitsAllocated (8 or
 //! 16, or 32), PixelRepresentation, SamplesPerPixel (must be 1),
 //! RescaleSlope/RescaleIntercept, PixelSpacing, ImagePositionPatient,
 //! ImageOrientationPatient, InstanceNumber, SliceThickness,
@@ -20,23 +23,15 @@
 //! FrameTime is a time series of one slice (a cine); without one its frames
 //! are slices.
 
+mod data_set;
+
 use crate::error::FormatError;
 use crate::scalar_volume::{Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION};
-use dicom_core::value::PrimitiveValue;
-use dicom_dictionary_std::tags;
-use dicom_object::file::OddLengthStrategy;
-use dicom_object::{DefaultDicomObject, OpenFileOptions};
+use data_set::{
+    meta_group, numbers, text_values, top_level, unsigned_short, Element, PIXEL_DATA, READ_SYNTAXES,
+};
+use std::io::Read;
 use std::path::{Path, PathBuf};
-
-const READ_SYNTAXES: [(&str, &str); 4] = [
-    ("1.2.840.10008.1.2", "implicit VR little endian"),
-    ("1.2.840.10008.1.2.1", "explicit VR little endian"),
-    (
-        "1.2.840.10008.1.2.1.99",
-        "deflated explicit VR little endian",
-    ),
-    ("1.2.840.10008.1.2.2", "explicit VR big endian"),
-];
 
 fn syntax_name(uid: &str) -> &'static str {
     match uid {
@@ -52,7 +47,6 @@ fn syntax_name(uid: &str) -> &'static str {
 
 /// Whether a file starts like DICOM Part 10 (128-byte preamble, then "DICM").
 pub fn is_dicom_file(path: &Path) -> bool {
-    use std::io::Read;
     let mut head = [0u8; 132];
     std::fs::File::open(path)
         .and_then(|mut f| f.read_exact(&mut head))
@@ -79,298 +73,7 @@ struct Slice {
     pixels: Vec<u8>,
 }
 
-fn header_error(path: &Path, field: &'static str, e: impl std::fmt::Display) -> FormatError {
-    FormatError::header(path, field, e.to_string())
-}
-
-/// Find the native (uncompressed) pixel data element in the file's bytes:
-/// the tag (7FE0,0010), then for explicit VR "OB" or "OW", two reserved
-/// bytes and a 32-bit length, for implicit VR the length alone. The first
-/// match whose length covers `expected` bytes within the file wins.
-fn locate_pixel_data(
-    bytes: &[u8],
-    big_endian: bool,
-    explicit: bool,
-    expected: usize,
-) -> Option<&[u8]> {
-    let tag: [u8; 4] = if big_endian {
-        [0x7F, 0xE0, 0x00, 0x10]
-    } else {
-        [0xE0, 0x7F, 0x10, 0x00]
-    };
-    let mut start = 132;
-    while start + 12 <= bytes.len() {
-        let at = start + bytes[start..].windows(4).position(|w| w == tag)?;
-        let (length_at, data_at) = if explicit {
-            let vr = bytes.get(at + 4..at + 6)?;
-            if vr != b"OW" && vr != b"OB" {
-                start = at + 1;
-                continue;
-            }
-            (at + 8, at + 12)
-        } else {
-            (at + 4, at + 8)
-        };
-        let l: [u8; 4] = bytes.get(length_at..length_at + 4)?.try_into().ok()?;
-        let length = if big_endian {
-            u32::from_be_bytes(l)
-        } else {
-            u32::from_le_bytes(l)
-        } as usize;
-        if length != u32::MAX as usize && length >= expected && data_at + expected <= bytes.len() {
-            return Some(&bytes[data_at..data_at + expected]);
-        }
-        start = at + 1;
-    }
-    None
-}
-
-/// The value representations of DICOM PS3.5.
-const KNOWN_VRS: [&[u8; 2]; 34] = [
-    b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FL", b"FD", b"IS", b"LO", b"LT", b"OB",
-    b"OD", b"OF", b"OL", b"OV", b"OW", b"PN", b"SH", b"SL", b"SQ", b"SS", b"ST", b"SV", b"TM",
-    b"UC", b"UI", b"UL", b"UN", b"UR", b"US", b"UT", b"UV",
-];
-
-/// A pre-pass over the element structure before dicom-rs parses it: every
-/// declared length must fit in what remains of the file (recursing into
-/// sequences and items, at most 16 deep). dicom-rs allocates a value by its
-/// declared length, so a hostile 4 GB length in a 1 KB file would otherwise
-/// cost seconds and gigabytes before failing. Stops at the pixel data.
-fn check_lengths(bytes: &[u8]) -> Result<(), String> {
-    struct Walk<'a> {
-        b: &'a [u8],
-        explicit: bool,
-        big: bool,
-    }
-    impl Walk<'_> {
-        fn u16(&self, at: usize) -> Option<u16> {
-            let v: [u8; 2] = self.b.get(at..at + 2)?.try_into().ok()?;
-            Some(if self.big {
-                u16::from_be_bytes(v)
-            } else {
-                u16::from_le_bytes(v)
-            })
-        }
-        fn u32(&self, at: usize) -> Option<u32> {
-            let v: [u8; 4] = self.b.get(at..at + 4)?.try_into().ok()?;
-            Some(if self.big {
-                u32::from_be_bytes(v)
-            } else {
-                u32::from_le_bytes(v)
-            })
-        }
-        /// Walk elements from `pos` to `end` (or to a delimiter when `end`
-        /// is None); returns the position after the last one.
-        fn elements(
-            &self,
-            mut pos: usize,
-            end: Option<usize>,
-            depth: u32,
-            top: bool,
-        ) -> Result<usize, String> {
-            if depth > 16 {
-                return Err("sequences nested deeper than 16".into());
-            }
-            let limit = end.unwrap_or(self.b.len());
-            while pos < limit {
-                let start = pos;
-                let bad = move |what: &str| format!("element at byte {start}: {what}");
-                let group = self.u16(pos).ok_or_else(|| bad("cut short"))?;
-                let element = self.u16(pos + 2).ok_or_else(|| bad("cut short"))?;
-                // dicom-rs stops reading at the pixel data (or any later
-                // tag), but only after decoding that element's header; so
-                // the header is checked like any other before stopping.
-                let stop_here = top && (group, element) >= (0x7FE0, 0x0010);
-                if group == 0xFFFE {
-                    let length = self.u32(pos + 4).ok_or_else(|| bad("cut short"))?;
-                    pos += 8;
-                    match element {
-                        0xE00D | 0xE0DD if end.is_none() => return Ok(pos),
-                        0xE000 if length == u32::MAX => {
-                            pos = self.elements(pos, None, depth + 1, false)?
-                        }
-                        0xE000 => {
-                            let stop = pos
-                                .checked_add(length as usize)
-                                .filter(|&s| s <= limit)
-                                .ok_or_else(|| bad("item longer than the file"))?;
-                            self.elements(pos, Some(stop), depth + 1, false)?;
-                            pos = stop;
-                        }
-                        _ => return Err(bad("unexpected delimiter")),
-                    }
-                    continue;
-                }
-                let (length, header, sequence) = if self.explicit {
-                    let vr = self
-                        .b
-                        .get(pos + 4..pos + 6)
-                        .ok_or_else(|| bad("cut short"))?;
-                    if !KNOWN_VRS.iter().any(|k| &k[..] == vr) {
-                        return Err(bad(&format!("unknown value representation {vr:?}")));
-                    }
-                    if matches!(
-                        vr,
-                        b"OB"
-                            | b"OW"
-                            | b"OF"
-                            | b"OD"
-                            | b"OL"
-                            | b"OV"
-                            | b"SQ"
-                            | b"UC"
-                            | b"UR"
-                            | b"UT"
-                            | b"UN"
-                            | b"SV"
-                            | b"UV"
-                    ) {
-                        (
-                            self.u32(pos + 8).ok_or_else(|| bad("cut short"))?,
-                            12,
-                            vr == b"SQ" || vr == b"UN",
-                        )
-                    } else {
-                        (
-                            self.u16(pos + 6).ok_or_else(|| bad("cut short"))? as u32,
-                            8,
-                            false,
-                        )
-                    }
-                } else {
-                    (self.u32(pos + 4).ok_or_else(|| bad("cut short"))?, 8, true)
-                };
-                if length != u32::MAX && length % 2 == 1 {
-                    // DICOM lengths are even; dicom-rs would read an odd-length
-                    // binary value short by a byte and lose its place.
-                    return Err(bad(&format!("odd length {length}")));
-                }
-                pos += header;
-                if stop_here {
-                    let fits = length == u32::MAX
-                        || pos
-                            .checked_add(length as usize)
-                            .is_some_and(|end| end <= limit);
-                    return if fits {
-                        Ok(start)
-                    } else {
-                        Err(bad(&format!(
-                            "declares {length} bytes, more than the file holds"
-                        )))
-                    };
-                }
-                if length == u32::MAX {
-                    if !sequence {
-                        return Err(bad("undefined length outside a sequence"));
-                    }
-                    pos = self.elements(pos, None, depth + 1, false)?;
-                } else {
-                    pos = pos
-                        .checked_add(length as usize)
-                        .filter(|&p| p <= limit)
-                        .ok_or_else(|| {
-                            bad(&format!(
-                                "declares {length} bytes, more than the file holds"
-                            ))
-                        })?;
-                }
-            }
-            if end.is_none() && pos >= limit && !top {
-                return Err("a sequence has no delimiter".into());
-            }
-            Ok(pos)
-        }
-    }
-    if bytes.len() < 132 || &bytes[128..132] != b"DICM" {
-        return Err("no DICM preamble".into());
-    }
-    // The file meta group: explicit VR little endian, group 0002, its
-    // extent given by the group length element (0002,0000) that opens it.
-    let meta = Walk {
-        b: bytes,
-        explicit: true,
-        big: false,
-    };
-    if (meta.u16(132), meta.u16(134), bytes.get(136..138))
-        != (Some(0x0002), Some(0x0000), Some(&b"UL"[..]))
-        || meta.u16(138) != Some(4)
-    {
-        return Err("the file meta group does not open with its group length (0002,0000)".into());
-    }
-    let group_length = meta.u32(140).ok_or("meta group cut short")? as usize;
-    let meta_end = 144usize
-        .checked_add(group_length)
-        .filter(|&e| e <= bytes.len())
-        .ok_or("the meta group is longer than the file")?;
-    let mut pos = 144;
-    let mut syntax = String::new();
-    while pos < meta_end {
-        let (group, element) = (
-            meta.u16(pos).ok_or("meta group cut short")?,
-            meta.u16(pos + 2).ok_or("meta group cut short")?,
-        );
-        if group != 0x0002 {
-            return Err(format!(
-                "meta element at byte {pos} is in group {group:04X}, not 0002"
-            ));
-        }
-        let vr = bytes.get(pos + 4..pos + 6).ok_or("meta group cut short")?;
-        if !KNOWN_VRS.iter().any(|k| &k[..] == vr) {
-            return Err(format!(
-                "meta element at byte {pos}: unknown value representation {vr:?}"
-            ));
-        }
-        let (length, header) = if matches!(
-            vr,
-            b"OB"
-                | b"OW"
-                | b"UN"
-                | b"UT"
-                | b"SQ"
-                | b"UC"
-                | b"UR"
-                | b"OD"
-                | b"OF"
-                | b"OL"
-                | b"OV"
-                | b"SV"
-                | b"UV"
-        ) {
-            (
-                meta.u32(pos + 8).ok_or("meta group cut short")? as usize,
-                12,
-            )
-        } else {
-            (meta.u16(pos + 6).ok_or("meta group cut short")? as usize, 8)
-        };
-        let value_end = (pos + header)
-            .checked_add(length)
-            .filter(|&e| e <= meta_end)
-            .ok_or("a meta element is longer than the meta group")?;
-        if element == 0x0010 {
-            syntax = String::from_utf8_lossy(&bytes[pos + header..value_end])
-                .trim_end_matches(['\0', ' '])
-                .to_string();
-        }
-        pos = value_end;
-    }
-    if syntax == "1.2.840.10008.1.2.1.99" {
-        return Ok(()); // deflated: the data set is checked by dicom-rs as it inflates
-    }
-    let walk = Walk {
-        b: bytes,
-        explicit: syntax != "1.2.840.10008.1.2",
-        big: syntax == "1.2.840.10008.1.2.2",
-    };
-    walk.elements(pos, None, 0, true).map(|_| ())
-}
-
 fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
-    // Read the header up to the pixel data with dicom-rs; the pixel data is
-    // then taken from the file's bytes. This also reads files whose pixel
-    // data is followed by padding that is not a data element (seen in the
-    // wild: megabytes of zeros), which a full parse refuses.
     let size = std::fs::metadata(path)
         .map_err(|e| FormatError::read(path, e))?
         .len();
@@ -385,69 +88,81 @@ fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
         ));
     }
     let file = std::fs::read(path).map_err(|e| FormatError::read(path, e))?;
-    check_lengths(&file).map_err(|reason| FormatError::header(path, "DICOM data set", reason))?;
-    let probe: DefaultDicomObject = OpenFileOptions::new()
-        .odd_length_strategy(OddLengthStrategy::Fail)
-        .read_until(tags::PIXEL_DATA)
-        .open_file(path)
-        .map_err(|e| FormatError::header(path, "DICOM data set", e.to_string()))?;
-    let syntax = probe
-        .meta()
-        .transfer_syntax()
-        .trim_end_matches(['\0', ' '])
-        .to_string();
-    let deflated = syntax == "1.2.840.10008.1.2.1.99";
-    let obj = if deflated {
-        OpenFileOptions::new()
-            .open_file(path)
-            .map_err(|e| FormatError::header(path, "DICOM data set", e.to_string()))?
-    } else {
-        probe
-    };
-    if !READ_SYNTAXES.iter().any(|(uid, _)| *uid == syntax) {
+    let data_set_error = |reason: String| FormatError::header(path, "DICOM data set", reason);
+    let (syntax, start) = meta_group(&file).map_err(data_set_error)?;
+    let Some(&(_, _, encoding)) = READ_SYNTAXES.iter().find(|(uid, _, _)| *uid == syntax) else {
         return Err(FormatError::unsupported(
             path,
             format!(
                 "transfer syntax {syntax} ({}); volshade reads {}",
                 syntax_name(&syntax),
-                READ_SYNTAXES.map(|(_, n)| n).join(", ")
+                READ_SYNTAXES.map(|(_, name, _)| name).join(", ")
             ),
         ));
-    }
-    let element = |tag| obj.element_opt(tag).ok().flatten();
-    let int = |tag, field: &'static str| -> Result<Option<i64>, FormatError> {
-        match element(tag) {
+    };
+    let inflated;
+    let data: &[u8] = if encoding.deflated {
+        let mut out = Vec::new();
+        flate2::read::DeflateDecoder::new(&file[start..])
+            .take(limits.max_bytes + (64 << 20))
+            .read_to_end(&mut out)
+            .map_err(|e| data_set_error(format!("deflated data set: {e}")))?;
+        inflated = out;
+        &inflated
+    } else {
+        &file[start..]
+    };
+    let elements = top_level(data, encoding).map_err(data_set_error)?;
+    let find = |group: u16, element: u16| -> Option<&Element<'_>> {
+        elements.iter().find(|e| e.tag == (group, element))
+    };
+    let big = encoding.big_endian;
+    let us = |group, element, field: &'static str| -> Result<Option<u16>, FormatError> {
+        match find(group, element) {
             None => Ok(None),
-            Some(e) => e
-                .to_int::<i64>()
+            Some(e) => unsigned_short(e.value, big)
                 .map(Some)
-                .map_err(|err| header_error(path, field, err)),
+                .ok_or_else(|| FormatError::header(path, field, "is not a 16-bit value")),
         }
     };
-    let floats = |tag, field: &'static str| -> Result<Option<Vec<f64>>, FormatError> {
-        match element(tag) {
-            None => Ok(None),
-            Some(e) => e
-                .to_multi_float64()
-                .map(Some)
-                .map_err(|err| header_error(path, field, err)),
-        }
-    };
-    let require = |v: Option<i64>, field: &'static str| {
+    let num =
+        |group, element, n: usize, field: &'static str| -> Result<Option<Vec<f64>>, FormatError> {
+            match find(group, element) {
+                None => Ok(None),
+                Some(e) if e.value.is_empty() => Ok(None),
+                Some(e) => match numbers(e.value) {
+                    Some(v) if v.len() == n => Ok(Some(v)),
+                    _ => Err(FormatError::header(
+                        path,
+                        field,
+                        format!("'{}' is not {n} number(s)", text_values(e.value).join("\\")),
+                    )),
+                },
+            }
+        };
+    let require = |v: Option<u16>, field: &'static str| {
         v.ok_or_else(|| FormatError::header(path, field, "is missing"))
     };
-    let rows = require(int(tags::ROWS, "Rows")?, "Rows")?;
-    let columns = require(int(tags::COLUMNS, "Columns")?, "Columns")?;
-    let frames = int(tags::NUMBER_OF_FRAMES, "NumberOfFrames")?.unwrap_or(1);
-    let samples = int(tags::SAMPLES_PER_PIXEL, "SamplesPerPixel")?.unwrap_or(1);
+    let rows = require(us(0x0028, 0x0010, "Rows")?, "Rows")? as usize;
+    let columns = require(us(0x0028, 0x0011, "Columns")?, "Columns")? as usize;
+    let frames = num(0x0028, 0x0008, 1, "NumberOfFrames")?.map_or(1.0, |v| v[0]);
+    if !(1.0..=65535.0).contains(&frames) || frames.fract() != 0.0 {
+        return Err(FormatError::header(
+            path,
+            "NumberOfFrames",
+            format!("is {frames}; 1..=65535"),
+        ));
+    }
+    let frames = frames as usize;
+    let samples = us(0x0028, 0x0002, "SamplesPerPixel")?.unwrap_or(1);
     if samples != 1 {
         return Err(FormatError::unsupported(
             path,
             format!("SamplesPerPixel {samples} (greyscale images only)"),
         ));
     }
-    let bits = require(int(tags::BITS_ALLOCATED, "BitsAllocated")?, "BitsAllocated")?;
-    let signed = int(tags::PIXEL_REPRESENTATION, "PixelRepresentation")?.unwrap_or(0) == 1;
+    let bits = require(us(0x0028, 0x0100, "BitsAllocated")?, "BitsAllocated")?;
+    let signed = us(0x0028, 0x0103, "PixelRepresentation")?.unwrap_or(0) == 1;
     let voxel_type = match (bits, signed) {
         (8, false) => VoxelType::U8,
         (8, true) => VoxelType::I8,
@@ -462,11 +177,7 @@ fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
             ))
         }
     };
-    for (v, field) in [
-        (rows, "Rows"),
-        (columns, "Columns"),
-        (frames, "NumberOfFrames"),
-    ] {
+    for (v, field) in [(rows, "Rows"), (columns, "Columns")] {
         if v < 1 {
             return Err(FormatError::header(
                 path,
@@ -475,95 +186,35 @@ fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
             ));
         }
     }
-    let (rows, columns, frames) = (rows as usize, columns as usize, frames as usize);
     let bytes = limits.check(path, &[columns, rows, frames], voxel_type)?;
-    let mut pixels: Vec<u8> = if deflated {
-        let pixel_element = element(tags::PIXEL_DATA)
-            .ok_or_else(|| FormatError::header(path, "PixelData", "is missing"))?;
-        match pixel_element.value().primitive() {
-            Some(PrimitiveValue::U8(v)) => v.to_vec(),
-            Some(PrimitiveValue::U16(v)) => v.iter().flat_map(|s| s.to_le_bytes()).collect(),
-            Some(PrimitiveValue::I16(v)) => v.iter().flat_map(|s| s.to_le_bytes()).collect(),
-            Some(_) => pixel_element
-                .to_bytes()
-                .map_err(|e| header_error(path, "PixelData", e))?
-                .to_vec(),
-            None => {
-                return Err(FormatError::unsupported(
-                    path,
-                    "encapsulated (compressed) pixel data",
-                ))
-            }
-        }
-    } else {
-        let big_endian = syntax == "1.2.840.10008.1.2.2";
-        let explicit = syntax != "1.2.840.10008.1.2";
-        let mut found = locate_pixel_data(&file, big_endian, explicit, bytes)
-            .ok_or_else(|| FormatError::Truncated {
-                path: path.to_path_buf(),
-                expected: bytes as u64,
-                found: 0,
-            })?
-            .to_vec();
-        crate::samples::to_little_endian(&mut found, voxel_type.bytes(), big_endian);
-        found
-    };
-    if pixels.len() < bytes {
+    let pixel_data = elements
+        .iter()
+        .find(|e| e.tag == PIXEL_DATA)
+        .ok_or_else(|| FormatError::header(path, "PixelData", "is missing"))?;
+    if pixel_data.undefined_length {
+        return Err(FormatError::unsupported(
+            path,
+            "encapsulated (compressed) pixel data",
+        ));
+    }
+    if pixel_data.value.len() < bytes {
         return Err(FormatError::Truncated {
             path: path.to_path_buf(),
             expected: bytes as u64,
-            found: pixels.len() as u64,
+            found: pixel_data.value.len() as u64,
         });
     }
-    pixels.truncate(bytes);
-    let slope = floats(tags::RESCALE_SLOPE, "RescaleSlope")?
-        .and_then(|v| v.first().copied())
-        .unwrap_or(1.0);
-    let intercept = floats(tags::RESCALE_INTERCEPT, "RescaleIntercept")?
-        .and_then(|v| v.first().copied())
-        .unwrap_or(0.0);
-    let rescale = if slope == 0.0 || !slope.is_finite() || !intercept.is_finite() {
+    let mut pixels = pixel_data.value[..bytes].to_vec();
+    crate::samples::to_little_endian(&mut pixels, voxel_type.bytes(), big);
+    let slope = num(0x0028, 0x1053, 1, "RescaleSlope")?.map_or(1.0, |v| v[0]);
+    let intercept = num(0x0028, 0x1052, 1, "RescaleIntercept")?.map_or(0.0, |v| v[0]);
+    let rescale = if slope == 0.0 {
         Rescale::IDENTITY
     } else {
         Rescale { slope, intercept }
     };
-    let triple = |v: Option<Vec<f64>>,
-                  n: usize,
-                  field: &'static str|
-     -> Result<Option<Vec<f64>>, FormatError> {
-        match v {
-            Some(v) if v.len() == n && v.iter().all(|x| x.is_finite()) => Ok(Some(v)),
-            Some(_) => Err(FormatError::header(
-                path,
-                field,
-                format!("needs {n} numbers"),
-            )),
-            None => Ok(None),
-        }
-    };
-    let pixel_spacing = triple(
-        floats(tags::PIXEL_SPACING, "PixelSpacing")?,
-        2,
-        "PixelSpacing",
-    )?
-    .map(|v| [v[0], v[1]]);
-    let position = triple(
-        floats(tags::IMAGE_POSITION_PATIENT, "ImagePositionPatient")?,
-        3,
-        "ImagePositionPatient",
-    )?
-    .map(|v| [v[0], v[1], v[2]]);
-    let orientation = triple(
-        floats(tags::IMAGE_ORIENTATION_PATIENT, "ImageOrientationPatient")?,
-        6,
-        "ImageOrientationPatient",
-    )?
-    .map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]]);
-    let first = |tag, field| -> Result<Option<f64>, FormatError> {
-        Ok(floats(tag, field)?
-            .and_then(|v| v.first().copied())
-            .filter(|v| v.is_finite() && *v > 0.0))
-    };
+    let positive = |v: Option<Vec<f64>>| v.map(|v| v[0]).filter(|x| *x > 0.0);
+    let instance = num(0x0020, 0x0013, 1, "InstanceNumber")?.map(|v| v[0] as i64);
     Ok(Slice {
         path: path.to_path_buf(),
         rows,
@@ -571,13 +222,16 @@ fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
         frames,
         voxel_type,
         rescale,
-        pixel_spacing,
-        position,
-        orientation,
-        instance: int(tags::INSTANCE_NUMBER, "InstanceNumber")?,
-        slice_thickness: first(tags::SLICE_THICKNESS, "SliceThickness")?,
-        spacing_between: first(tags::SPACING_BETWEEN_SLICES, "SpacingBetweenSlices")?,
-        frame_time: first(tags::FRAME_TIME, "FrameTime")?,
+        pixel_spacing: num(0x0028, 0x0030, 2, "PixelSpacing")?
+            .map(|v| [v[0], v[1]])
+            .filter(|s| s[0] > 0.0 && s[1] > 0.0),
+        position: num(0x0020, 0x0032, 3, "ImagePositionPatient")?.map(|v| [v[0], v[1], v[2]]),
+        orientation: num(0x0020, 0x0037, 6, "ImageOrientationPatient")?
+            .map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]]),
+        instance,
+        slice_thickness: positive(num(0x0018, 0x0050, 1, "SliceThickness")?),
+        spacing_between: positive(num(0x0018, 0x0088, 1, "SpacingBetweenSlices")?),
+        frame_time: positive(num(0x0018, 0x1063, 1, "FrameTime")?),
         pixels,
     })
 }
