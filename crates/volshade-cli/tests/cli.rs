@@ -244,53 +244,38 @@ fn files_round_trip_through_convert_and_render_like_the_generated_volume() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let want = std::fs::read(&reference).unwrap();
-    for ext in ["nii", "nii.gz", "nrrd", "nhdr", "mhd", "mha", "den"] {
+    // Raw files carry no header: their layout comes as flags.
+    let formats: [(&str, &[&str]); 8] = [
+        ("nii", &[]),
+        ("nii.gz", &[]),
+        ("nrrd", &[]),
+        ("nhdr", &[]),
+        ("mhd", &[]),
+        ("mha", &[]),
+        ("den", &[]),
+        ("raw", &["--raw-dims", "32,32,32"]),
+    ];
+    for (ext, layout) in formats {
         let file = scratch(&format!("gen.{ext}"));
-        let o = volshade(&[
-            "convert",
-            "sphere:size=32,supersample=4",
-            "-o",
-            file.to_str().unwrap(),
-        ]);
+        let file = file.to_str().unwrap();
+        let o = volshade(&["convert", "sphere:size=32,supersample=4", "-o", file]);
         assert!(o.status.success(), "{ext}: {}", stderr(&o));
         let out = scratch(&format!("gen-{ext}.png"));
-        let o = volshade(&[
+        let mut args = vec![
             "render",
-            file.to_str().unwrap(),
+            file,
             "--threshold",
             "128",
             "--size",
             "96x96",
             "-o",
             out.to_str().unwrap(),
-        ]);
+        ];
+        args.extend_from_slice(layout);
+        let o = volshade(&args);
         assert!(o.status.success(), "{ext}: {}", stderr(&o));
         assert_eq!(std::fs::read(&out).unwrap(), want, "{ext}");
     }
-    let raw = scratch("gen.raw");
-    assert!(volshade(&[
-        "convert",
-        "sphere:size=32,supersample=4",
-        "-o",
-        raw.to_str().unwrap()
-    ])
-    .status
-    .success());
-    let out = scratch("gen-raw.png");
-    let o = volshade(&[
-        "render",
-        raw.to_str().unwrap(),
-        "--raw-dims",
-        "32,32,32",
-        "--threshold",
-        "128",
-        "--size",
-        "96x96",
-        "-o",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(std::fs::read(&out).unwrap(), want, "raw");
     // info reads it back.
     let o = volshade(&["info", scratch("gen.nii.gz").to_str().unwrap(), "--json"]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
