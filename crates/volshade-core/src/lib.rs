@@ -25,10 +25,12 @@
 
 pub mod axonometric_projection;
 pub mod control_unit;
+pub mod cut_away;
 pub mod error;
 pub mod gradient_calculator;
 pub mod image_resampling;
 pub mod lighting;
+pub mod lights_and_shadows;
 pub mod plane_buffer;
 pub mod quantitative_analysis;
 pub mod render;

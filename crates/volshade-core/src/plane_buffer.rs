@@ -19,6 +19,7 @@
 //! hardware model uses the same policy (zero planes, scanlines and voxels
 //! injected at the borders).
 
+use crate::cut_away::CutAway;
 use crate::error::Error;
 use crate::gradient_calculator::CubicWindow;
 use crate::volume::Volume;
@@ -95,6 +96,16 @@ impl PlaneBuffer {
 pub fn stream_slab(
     volume: &Volume,
     planes: Range<usize>,
+    each: impl FnMut(usize, &CubicWindow<'_>),
+) {
+    stream_slab_cut(volume, planes, None, each)
+}
+
+/// [`stream_slab`] with cut-away voxels read as zero as they enter the buffer.
+pub fn stream_slab_cut(
+    volume: &Volume,
+    planes: Range<usize>,
+    cut: Option<&CutAway>,
     mut each: impl FnMut(usize, &CubicWindow<'_>),
 ) {
     let [nx, ny, nz] = volume.dims();
@@ -102,10 +113,19 @@ pub fn stream_slab(
         return;
     }
     let mut buffer = PlaneBuffer::new(nx, ny);
-    let push = |buffer: &mut PlaneBuffer, z: isize| {
+    let cut = cut.filter(|c| c.is_active());
+    let mut scratch = Vec::new();
+    let mut push = |buffer: &mut PlaneBuffer, z: isize| {
         if z >= 0 && (z as usize) < nz {
+            let plane = volume.plane(z as usize);
             // The length always matches: the plane comes from the volume itself.
-            let _ = buffer.push_plane(volume.plane(z as usize));
+            let _ = match cut {
+                Some(c) => {
+                    c.cut_plane(plane, [nx, ny], z as usize, &mut scratch);
+                    buffer.push_plane(&scratch)
+                }
+                None => buffer.push_plane(plane),
+            };
         } else {
             buffer.push_zero_plane();
         }

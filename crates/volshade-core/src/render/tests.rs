@@ -467,3 +467,197 @@ fn check_pass_refuses_out_of_range_settings() {
     .unwrap_err();
     assert_eq!(e.to_string(), "threads is 300; valid range 1..=256");
 }
+
+mod lights_and_cuts {
+    use super::*;
+    use crate::cut_away::{Cut, CutAway, CutShows};
+    use crate::lights_and_shadows::AxisLights;
+
+    fn diffuse(ambient: f64) -> LightingModel {
+        LightingModel {
+            ambient,
+            diffuse: 1.0 - ambient,
+            specular: 0.0,
+            ..LightingModel::default()
+        }
+    }
+
+    #[test]
+    fn several_axis_lights_through_one_table_equal_each_light_on_its_own() {
+        let (volume, _) = solid("sphere:size=48,supersample=4");
+        for index in [
+            TableIndex::MostSignificantBits,
+            TableIndex::BlockFloatingPoint,
+        ] {
+            let mut s = settings([20.0, 30.0, 0.0], Some(3.0), 180);
+            s.shading = Shading::Table { bits: 6, index };
+            s.lighting = diffuse(0.0);
+            s.lighting.diffuse = 0.5;
+            let names = ["+x", "-z", "-y"];
+            s.axis_lights = AxisLights::parse(&names.join(","), false).unwrap();
+            let together = render(&volume, &s).unwrap();
+            // Each light alone, through a table filled for its own direction.
+            let mut sum = vec![0u32; together.image.pixels.len()];
+            for name in names {
+                let light = AxisLights::parse(name, false)
+                    .unwrap()
+                    .lights()
+                    .next()
+                    .unwrap();
+                let alone = RenderSettings {
+                    axis_lights: AxisLights::default(),
+                    light: Some(light.direction()),
+                    ..s
+                };
+                let frame = render(&volume, &alone).unwrap();
+                assert_eq!(frame.image.covered, together.image.covered);
+                for (acc, &p) in sum.iter_mut().zip(&frame.image.pixels) {
+                    *acc += p as u32;
+                }
+            }
+            let (mut worst, mut total, mut n) = (0i32, 0i64, 0i64);
+            for i in 0..sum.len() {
+                if together.image.covered[i] {
+                    let d = (together.image.pixels[i] as i32 - sum[i].min(255) as i32).abs();
+                    worst = worst.max(d);
+                    total += d as i64;
+                    n += 1;
+                }
+            }
+            let mean = total as f64 / n as f64;
+            // The rearranged index meets the cell boundaries from the other
+            // side when a component is negated: a few grey levels.
+            assert!(
+                mean < 1.5 && worst <= 12,
+                "{index:?}: mean {mean:.2}, worst {worst}"
+            );
+        }
+    }
+
+    #[test]
+    fn shadowed_voxels_keep_the_ambient_term() {
+        // A plate and a box over it, light from −z (the viewer's side), seen
+        // at an angle: the box's shadow on the plate is visible and is
+        // exactly the ambient shade.
+        let volume = Volume::from_fn([40, 40, 40], [1.0; 3], |x, y, z| {
+            let plate = (30..34).contains(&z) && (3..37).contains(&x) && (3..37).contains(&y);
+            let boxed = (10..16).contains(&z) && (12..20).contains(&x) && (15..27).contains(&y);
+            if plate || boxed {
+                255
+            } else {
+                0
+            }
+        })
+        .unwrap();
+        let mut s = settings([0.0, 35.0, 0.0], Some(3.0), 200);
+        s.shading = Shading::DoublePrecision;
+        s.lighting = diffuse(0.2);
+        s.axis_lights = AxisLights::parse("-z", true).unwrap();
+        let ambient = (0.2f64 * 255.0).round() as u8;
+        let shadowed = render(&volume, &s).unwrap();
+        let count = |f: &Frame| {
+            f.image
+                .pixels
+                .iter()
+                .zip(&f.image.covered)
+                .filter(|(&p, &c)| c && p == ambient)
+                .count()
+        };
+        let lit = render(
+            &volume,
+            &RenderSettings {
+                axis_lights: AxisLights {
+                    shadows: false,
+                    ..s.axis_lights
+                },
+                ..s
+            },
+        )
+        .unwrap();
+        assert!(
+            count(&shadowed) > count(&lit) + 200,
+            "{} vs {}",
+            count(&shadowed),
+            count(&lit)
+        );
+        // Determinism with shadows and several threads.
+        assert_eq!(
+            shadowed.image,
+            render(&volume, &RenderSettings { threads: 4, ..s })
+                .unwrap()
+                .image
+        );
+    }
+
+    #[test]
+    fn a_cut_through_the_sphere_shows_the_voxel_values_on_the_cut_face_exactly() {
+        // A sphere whose inside holds varied grey values.
+        let g = GeneratedVolume::parse("sphere:size=64,supersample=2").unwrap();
+        let sphere = g.voxelise(2).unwrap();
+        let mut rng = SplitMix64(7);
+        let volume = Volume::from_fn([64; 3], [1.0; 3], |x, y, z| {
+            let v = sphere.get(x, y, z).unwrap();
+            if v == 255 {
+                128 + (rng.next_u64() % 128) as u8
+            } else {
+                v
+            }
+        })
+        .unwrap();
+        // Remove z < 20 and look at the face z = 20 from the front, one
+        // pixel per 2×2 voxels so that each pixel shows one voxel.
+        let cut = CutAway::new(
+            &[Cut::parse("halfspace:0,0,-1,-20").unwrap()],
+            CutShows::Grey,
+        )
+        .unwrap();
+        let mut s = settings([0.0; 3], Some(0.5), 40);
+        s.cut_away = cut;
+        let frame = render(&volume, &s).unwrap();
+        assert_eq!(frame.plan.footprint, 1);
+        let (mut checked, w) = (Vec::new(), 40);
+        for q in 0..40usize {
+            for p in 0..40usize {
+                // Pixel p holds voxel centres x with floor(4.25 + x/2) = p;
+                // the first in the stream wins ties: x = 2(p − 4).
+                let (x, y) = (2 * p as isize - 8, 2 * q as isize - 8);
+                if !(0..63).contains(&x) || !(0..63).contains(&y) {
+                    continue;
+                }
+                let (x, y) = (x as usize, y as usize);
+                let block_inside =
+                    (0..2).all(|dy| (0..2).all(|dx| sphere.get(x + dx, y + dy, 20) == Some(255)));
+                if block_inside {
+                    assert_eq!(
+                        frame.image.pixels[p + w * q],
+                        volume.get(x, y, 20).unwrap(),
+                        "pixel ({p},{q})"
+                    );
+                    checked.push(p + w * q);
+                }
+            }
+        }
+        assert!(checked.len() > 150, "{}", checked.len());
+        // Showing the surface instead shades the face: the grey values are gone.
+        let surface = render(
+            &volume,
+            &RenderSettings {
+                cut_away: CutAway {
+                    shows: CutShows::Surface,
+                    ..cut
+                },
+                ..s
+            },
+        )
+        .unwrap();
+        let same = checked
+            .iter()
+            .filter(|&&i| surface.image.pixels[i] == frame.image.pixels[i])
+            .count();
+        assert!(
+            same * 10 < checked.len(),
+            "{same} of {} face pixels unchanged",
+            checked.len()
+        );
+    }
+}

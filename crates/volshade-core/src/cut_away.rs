@@ -1,0 +1,214 @@
+//! Cut-aways (section 6, Figure 9): regions of the volume made transparent,
+//! and the faces of those regions, where the original grey data passes
+//! through to the image instead of the shaded surface.
+//!
+//! A cut removes voxels by their centre, in voxel index coordinates:
+//! * `Box { min, max }` removes voxels with `min ≤ (x, y, z) ≤ max` on every axis;
+//! * `HalfSpace { normal, offset }` removes voxels with `normal · (x, y, z) > offset`.
+//!
+//! Removed voxels read as zero *before* the plane buffer, so the rest of
+//! the pipeline (gradients, shadows, visibility) sees the cut volume: with
+//! [`CutShows::Surface`] the cut face is a shaded surface like any other.
+//! With [`CutShows::Grey`], the voxels of the cut face — kept voxels with a
+//! removed face neighbour — whose grey value is at least `grey_floor` are
+//! drawn whatever the threshold, with their own grey value as the pixel: the
+//! scan itself, unshaded. (`grey_floor`, default 1, keeps the air around an
+//! object transparent on the face.)
+
+use crate::error::{out_of_range, Error};
+
+/// One cut, in voxel index coordinates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Cut {
+    Box { min: [f64; 3], max: [f64; 3] },
+    HalfSpace { normal: [f64; 3], offset: f64 },
+}
+
+impl Cut {
+    /// Whether the voxel centred at p is removed.
+    #[inline(always)]
+    pub fn removes(&self, p: [f64; 3]) -> bool {
+        match *self {
+            Cut::Box { min, max } => (0..3).all(|k| min[k] <= p[k] && p[k] <= max[k]),
+            Cut::HalfSpace { normal, offset } => {
+                normal[0] * p[0] + normal[1] * p[1] + normal[2] * p[2] > offset
+            }
+        }
+    }
+
+    /// Whether some voxel within one step (on any axis) of p can be removed:
+    /// a cheap test before the six neighbour tests.
+    #[inline(always)]
+    fn near(&self, p: [f64; 3]) -> bool {
+        match *self {
+            Cut::Box { min, max } => (0..3).all(|k| min[k] - 1.0 <= p[k] && p[k] <= max[k] + 1.0),
+            Cut::HalfSpace { normal, offset } => {
+                let reach = normal[0].abs().max(normal[1].abs()).max(normal[2].abs());
+                normal[0] * p[0] + normal[1] * p[1] + normal[2] * p[2] + reach > offset
+            }
+        }
+    }
+
+    /// Parse `box:X0,Y0,Z0,X1,Y1,Z1` or `halfspace:A,B,C,D`.
+    pub fn parse(text: &str) -> Result<Self, Error> {
+        let fail = |reason: &str| Error::ShapeSpec {
+            spec: text.to_string(),
+            reason: reason.to_string(),
+        };
+        let (kind, values) = text
+            .split_once(':')
+            .ok_or_else(|| fail("expected box:X0,Y0,Z0,X1,Y1,Z1 or halfspace:A,B,C,D"))?;
+        let v: Vec<f64> = values
+            .split(',')
+            .map(|t| t.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+            .collect::<Option<_>>()
+            .ok_or_else(|| fail("every value must be a finite number"))?;
+        match (kind, v.len()) {
+            ("box", 6) => {
+                let (min, max) = ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
+                if (0..3).any(|k| min[k] > max[k]) {
+                    return Err(fail(
+                        "box corners must satisfy X0 <= X1, Y0 <= Y1, Z0 <= Z1",
+                    ));
+                }
+                Ok(Cut::Box { min, max })
+            }
+            ("halfspace", 4) => {
+                if v[..3].iter().all(|&x| x == 0.0) {
+                    return Err(fail("the half-space normal A,B,C must not be zero"));
+                }
+                Ok(Cut::HalfSpace {
+                    normal: [v[0], v[1], v[2]],
+                    offset: v[3],
+                })
+            }
+            ("box", _) => Err(fail("box takes six numbers X0,Y0,Z0,X1,Y1,Z1")),
+            ("halfspace", _) => Err(fail(
+                "halfspace takes four numbers A,B,C,D (removes A·x+B·y+C·z > D)",
+            )),
+            _ => Err(fail(
+                "unknown cut; box:X0,Y0,Z0,X1,Y1,Z1 or halfspace:A,B,C,D",
+            )),
+        }
+    }
+}
+
+/// What a cut face shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CutShows {
+    /// The original grey values (the paper's Figure 9).
+    Grey,
+    /// The shaded surface of the cut volume.
+    Surface,
+}
+
+/// Most cuts in one frame.
+pub const MAX_CUTS: usize = 4;
+
+/// The cuts of one frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CutAway {
+    pub cuts: [Option<Cut>; MAX_CUTS],
+    pub shows: CutShows,
+    /// Face voxels below this grey value stay transparent (Grey mode).
+    pub grey_floor: u8,
+}
+
+impl Default for CutAway {
+    fn default() -> Self {
+        CutAway {
+            cuts: [None; MAX_CUTS],
+            shows: CutShows::Grey,
+            grey_floor: 1,
+        }
+    }
+}
+
+impl CutAway {
+    /// Cuts from a list (at most [`MAX_CUTS`]).
+    pub fn new(cuts: &[Cut], shows: CutShows) -> Result<Self, Error> {
+        if cuts.len() > MAX_CUTS {
+            return Err(out_of_range("cuts", cuts.len(), "0..=4"));
+        }
+        let mut c = CutAway {
+            shows,
+            ..CutAway::default()
+        };
+        for (slot, cut) in c.cuts.iter_mut().zip(cuts) {
+            *slot = Some(*cut);
+        }
+        Ok(c)
+    }
+
+    pub fn is_active(&self) -> bool {
+        self.cuts.iter().any(Option::is_some)
+    }
+
+    /// Whether voxel (x, y, z) is removed by any cut.
+    #[inline(always)]
+    pub fn removes(&self, x: usize, y: usize, z: usize) -> bool {
+        let p = [x as f64, y as f64, z as f64];
+        self.cuts.iter().flatten().any(|c| c.removes(p))
+    }
+
+    /// Whether voxel (x, y, z) is on a cut face: kept, with a removed face
+    /// neighbour inside the grid of `dims`.
+    #[inline(always)]
+    pub fn is_face(&self, x: usize, y: usize, z: usize, dims: [usize; 3]) -> bool {
+        let p = [x as f64, y as f64, z as f64];
+        if !self.cuts.iter().flatten().any(|c| c.near(p)) || self.removes(x, y, z) {
+            return false;
+        }
+        let [nx, ny, nz] = dims;
+        (x > 0 && self.removes(x - 1, y, z))
+            || (x + 1 < nx && self.removes(x + 1, y, z))
+            || (y > 0 && self.removes(x, y - 1, z))
+            || (y + 1 < ny && self.removes(x, y + 1, z))
+            || (z > 0 && self.removes(x, y, z - 1))
+            || (z + 1 < nz && self.removes(x, y, z + 1))
+    }
+
+    /// Plane z with removed voxels set to zero, into `out`.
+    pub fn cut_plane(&self, plane: &[u8], [nx, ny]: [usize; 2], z: usize, out: &mut Vec<u8>) {
+        out.clear();
+        out.extend_from_slice(plane);
+        for y in 0..ny {
+            for x in 0..nx {
+                if self.removes(x, y, z) {
+                    out[x + nx * y] = 0;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parsing_and_geometry() {
+        let b = Cut::parse("box:1,2,3,4,5,6").unwrap();
+        assert!(b.removes([1.0, 5.0, 3.0]) && !b.removes([0.0, 5.0, 3.0]));
+        let h = Cut::parse("halfspace:1,0,0,10").unwrap();
+        assert!(h.removes([11.0, 0.0, 0.0]) && !h.removes([10.0, 0.0, 0.0]));
+        for bad in [
+            "box:1,2,3",
+            "box:5,0,0,1,1,1",
+            "halfspace:0,0,0,1",
+            "ball:1,2",
+            "box:a,b,c,d,e,f",
+            "box",
+        ] {
+            assert!(Cut::parse(bad).is_err(), "{bad}");
+        }
+        let c = CutAway::new(&[h], CutShows::Grey).unwrap();
+        assert!(c.is_face(10, 3, 3, [20, 20, 20]));
+        assert!(!c.is_face(9, 3, 3, [20, 20, 20]));
+        assert!(!c.is_face(11, 3, 3, [20, 20, 20]));
+        let mut out = Vec::new();
+        c.cut_plane(&[7; 20 * 2], [20, 2], 0, &mut out);
+        assert_eq!(&out[9..13], &[7, 7, 0, 0]);
+        assert!(CutAway::new(&[h; 5], CutShows::Grey).is_err());
+    }
+}
