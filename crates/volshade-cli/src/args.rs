@@ -326,9 +326,32 @@ pub struct RenderArgs {
     /// Specular model.
     #[arg(long, value_enum, default_value = "blinn")]
     pub specular_model: Specular,
+    /// Lights at infinity on the axes (any of +x,-x,+y,-y,+z,-z; the direction toward each), instead of --light. Diffuse only.
+    #[arg(long, value_name = "LIST", allow_hyphen_values = true)]
+    pub axis_lights: Option<String>,
+    /// Axis lights cast shadows, computed as the volume streams.
+    #[arg(long, requires = "axis_lights")]
+    pub shadows: bool,
+    /// Make a region transparent: box:X0,Y0,Z0,X1,Y1,Z1 or halfspace:A,B,C,D (removes A·x+B·y+C·z > D), voxel indices; up to 4.
+    #[arg(long, value_name = "SPEC", allow_hyphen_values = true)]
+    pub cut: Vec<String>,
+    /// What cut faces show: the original grey data, or the shaded surface.
+    #[arg(long, value_enum, default_value = "grey")]
+    pub cut_shows: CutShowsArg,
+    /// Cut-face voxels below this grey value stay transparent, 0..=255.
+    #[arg(long, value_name = "G", default_value_t = 1)]
+    pub cut_floor: u8,
     /// Print one line of JSON: image size, pixels covered, milliseconds per stage.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CutShowsArg {
+    /// The original scan, unshaded (the paper's Figure 9).
+    Grey,
+    /// The shaded surface of the cut volume.
+    Surface,
 }
 
 #[derive(Args, Debug)]

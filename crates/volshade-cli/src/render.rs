@@ -1,9 +1,11 @@
 //! `volshade render`.
 
-use crate::args::{Index, RenderArgs, Specular};
+use crate::args::{CutShowsArg, Index, RenderArgs, Specular};
 use crate::input;
 use anyhow::{bail, Result};
 use std::time::Instant;
+use volshade_core::cut_away::{Cut, CutAway, CutShows, MAX_CUTS};
+use volshade_core::lights_and_shadows::AxisLights;
 use volshade_core::render::{render, RenderSettings, Shading};
 use volshade_core::{LightingModel, SpecularModel, TableIndex};
 use volshade_formats::output::PendingOutput;
@@ -43,6 +45,27 @@ pub fn run(args: RenderArgs) -> Result<()> {
         (None, Some(_)) => 128,
         (None, None) => input.volume.otsu_threshold(),
     };
+    let axis_lights = match &args.axis_lights {
+        Some(list) => AxisLights::parse(list, args.shadows)
+            .map_err(|e| anyhow::anyhow!("--axis-lights: {e}"))?,
+        None => AxisLights::default(),
+    };
+    if args.cut.len() > MAX_CUTS {
+        bail!("--cut: {} cuts given; at most {MAX_CUTS}", args.cut.len());
+    }
+    let cuts = args
+        .cut
+        .iter()
+        .map(|c| Cut::parse(c).map_err(|e| anyhow::anyhow!("--cut: {e}")))
+        .collect::<Result<Vec<_>>>()?;
+    let shows = match args.cut_shows {
+        CutShowsArg::Grey => CutShows::Grey,
+        CutShowsArg::Surface => CutShows::Surface,
+    };
+    let cut_away = CutAway {
+        grey_floor: args.cut_floor,
+        ..CutAway::new(&cuts, shows)?
+    };
     let settings = RenderSettings {
         estimator: args.estimator.into(),
         shading,
@@ -62,6 +85,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
                 Specular::Blinn => SpecularModel::BlinnPhong,
             },
         },
+        axis_lights,
+        cut_away,
         threads,
     };
     let frame = render(&input.volume, &settings)?;

@@ -443,3 +443,84 @@ fn experiment_sphere_writes_the_table_figures_and_differences() {
     let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(rows.as_array().unwrap().len(), 3 * 4 * 6);
 }
+
+#[test]
+fn axis_lights_shadows_and_cuts_from_the_command_line() {
+    let plain = scratch("plain.png");
+    let lit = scratch("lit.png");
+    let cut = scratch("cut.png");
+    let base = [
+        "render",
+        "box:size=40,supersample=2",
+        "--rotate",
+        "25,35,0",
+        "--size",
+        "120x120",
+    ];
+    for (out, extra) in [
+        (&plain, vec![]),
+        (&lit, vec!["--axis-lights", "+x,-y,-z", "--shadows"]),
+        (
+            &cut,
+            vec![
+                "--cut",
+                "halfspace:1,0,0,19.5",
+                "--cut",
+                "box:0,0,0,39,10,39",
+                "--cut-shows",
+                "grey",
+            ],
+        ),
+    ] {
+        let mut args: Vec<&str> = base.to_vec();
+        args.extend(extra);
+        args.extend(["-o", out.to_str().unwrap()]);
+        let o = volshade(&args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    }
+    let read = |p: &PathBuf| volshade_formats::png::read_grey(p).unwrap().2;
+    assert_ne!(read(&plain), read(&lit));
+    assert_ne!(read(&plain), read(&cut));
+    // A generated box is 255 inside: the grey cut faces show 255.
+    assert!(read(&cut).iter().filter(|&&p| p == 255).count() > 100);
+    for (args, needle) in [
+        (vec!["--axis-lights", "+w"], "+x, -x, +y, -y, +z or -z"),
+        (vec!["--axis-lights", "+x,+x"], "twice"),
+        (vec!["--shadows"], "--axis-lights"),
+        (
+            vec!["--cut", "ball:1,2,3"],
+            "box:X0,Y0,Z0,X1,Y1,Z1 or halfspace:A,B,C,D",
+        ),
+        (vec!["--cut", "box:1,2,3"], "six numbers"),
+        (
+            vec![
+                "--cut",
+                "halfspace:1,0,0,1",
+                "--cut",
+                "halfspace:1,0,0,2",
+                "--cut",
+                "halfspace:1,0,0,3",
+                "--cut",
+                "halfspace:1,0,0,4",
+                "--cut",
+                "halfspace:1,0,0,5",
+            ],
+            "at most 4",
+        ),
+        (vec!["--cut-floor", "300"], "--cut-floor"),
+    ] {
+        let mut full = vec![
+            "render",
+            "sphere:size=16,supersample=1",
+            "-o",
+            "/tmp/volshade-never.png",
+        ];
+        full.extend(args.iter().copied());
+        let o = volshade(&full);
+        let e = stderr(&o);
+        assert!(
+            !o.status.success() && e.trim_end().lines().count() == 1 && e.contains(needle),
+            "{args:?}: {e}"
+        );
+    }
+}

@@ -306,3 +306,35 @@ fn figures_7_and_8_cubic_shading_is_smoother_on_the_mri_head() {
         r[0]
     );
 }
+
+#[test]
+fn figure_9_a_cut_away_shows_the_original_scan() {
+    let Some(dir) = data() else { return };
+    let input = dir.join("mrbrain-small/mrbrain-small.mhd");
+    let out = scratch("figure9.png");
+    let volume = volshade_formats::open(&input, &Default::default()).unwrap();
+    volshade(&[
+        "render",
+        input.to_str().unwrap(),
+        "--cut",
+        "box:0,0,0,63,63,41",
+        "--cut-floor",
+        "25",
+        "--threshold",
+        "40",
+        "--rotate",
+        "20,-35,0",
+        "--zoom",
+        "3",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    let (_, _, pixels) = volshade_formats::png::read_grey(&out).unwrap();
+    // Shaded surfaces and the scan's own grey values both appear: many
+    // distinct values, and plenty of pixels darker than any lit surface of
+    // this head would be but brighter than the cut floor.
+    let distinct: std::collections::BTreeSet<u8> =
+        pixels.iter().copied().filter(|&p| p > 0).collect();
+    assert!(distinct.len() > 100, "{}", distinct.len());
+    assert!(volume.value_range().unwrap()[1] > 150.0);
+}

@@ -144,11 +144,14 @@ impl CutAway {
         self.cuts.iter().any(Option::is_some)
     }
 
-    /// Whether voxel (x, y, z) is removed by any cut.
+    /// Whether voxel (x, y, z) is removed by any cut. Decided by the same
+    /// scanline runs the pipeline uses, so the two never disagree at a
+    /// boundary by a rounding.
     #[inline(always)]
     pub fn removes(&self, x: usize, y: usize, z: usize) -> bool {
-        let p = [x as f64, y as f64, z as f64];
-        self.cuts.iter().flatten().any(|c| c.removes(p))
+        self.removed_runs(y, z, usize::MAX / 2)
+            .iter()
+            .any(|&(a, b)| a <= x && x < b)
     }
 
     /// Whether voxel (x, y, z) is on a cut face: kept, with a removed face
@@ -168,14 +171,98 @@ impl CutAway {
             || (z + 1 < nz && self.removes(x, y, z + 1))
     }
 
+    /// The removed voxels of scanline (y, z) as half-open x intervals
+    /// (at most one per cut; empty ones are `(0, 0)`): the cut decided once
+    /// per scanline, not per voxel. Agrees with [`Self::removes`].
+    pub fn removed_runs(&self, y: usize, z: usize, nx: usize) -> [(usize, usize); MAX_CUTS] {
+        let mut runs = [(0usize, 0usize); MAX_CUTS];
+        let (yf, zf, n) = (y as f64, z as f64, nx as f64);
+        let clamp = |v: f64| v.clamp(0.0, n) as usize;
+        for (run, cut) in runs.iter_mut().zip(self.cuts.iter()) {
+            *run = match cut {
+                None => (0, 0),
+                Some(Cut::Box { min, max }) => {
+                    if min[1] <= yf && yf <= max[1] && min[2] <= zf && zf <= max[2] {
+                        (clamp(min[0].ceil()), clamp(max[0].floor() + 1.0))
+                    } else {
+                        (0, 0)
+                    }
+                }
+                Some(Cut::HalfSpace { normal, offset }) => {
+                    // normal.x · x > offset − normal.y · y − normal.z · z =: r
+                    let r = offset - normal[1] * yf - normal[2] * zf;
+                    if normal[0] > 0.0 {
+                        (clamp((r / normal[0]).floor() + 1.0), nx)
+                    } else if normal[0] < 0.0 {
+                        (0, clamp((r / normal[0]).ceil()))
+                    } else if 0.0 > r {
+                        (0, nx)
+                    } else {
+                        (0, 0)
+                    }
+                }
+            };
+        }
+        runs
+    }
+
+    /// Mark the removed voxels of scanline (y, z) in `row` (nx entries).
+    fn mark_removed(&self, y: usize, z: usize, row: &mut [bool]) {
+        row.fill(false);
+        for (a, b) in self.removed_runs(y, z, row.len()) {
+            if a < b {
+                row[a..b].fill(true);
+            }
+        }
+    }
+
     /// Plane z with removed voxels set to zero, into `out`.
     pub fn cut_plane(&self, plane: &[u8], [nx, ny]: [usize; 2], z: usize, out: &mut Vec<u8>) {
         out.clear();
         out.extend_from_slice(plane);
         for y in 0..ny {
+            for (a, b) in self.removed_runs(y, z, nx) {
+                if a < b {
+                    out[nx * y + a..nx * y + b].fill(0);
+                }
+            }
+        }
+    }
+
+    /// The cut-face voxels of plane z (see [`Self::is_face`]) into `face`
+    /// (`nx·ny`, x fastest), from the removed runs of the plane and its
+    /// neighbours: once per plane, before its voxels are shaded.
+    pub fn face_plane(&self, z: usize, [nx, ny, nz]: [usize; 3], face: &mut Vec<bool>) {
+        face.clear();
+        face.resize(nx * ny, false);
+        let empty = |runs: &[(usize, usize); MAX_CUTS]| runs.iter().all(|&(a, b)| a >= b);
+        let mut here = vec![false; nx];
+        let mut other = vec![false; nx];
+        for y in 0..ny {
+            let neighbours = [
+                (y > 0).then(|| (y - 1, z)),
+                (y + 1 < ny).then(|| (y + 1, z)),
+                (z > 0).then(|| (y, z - 1)),
+                (z + 1 < nz).then(|| (y, z + 1)),
+            ];
+            let runs_here = self.removed_runs(y, z, nx);
+            let quiet = empty(&runs_here)
+                && neighbours
+                    .iter()
+                    .flatten()
+                    .all(|&(yy, zz)| empty(&self.removed_runs(yy, zz, nx)));
+            if quiet {
+                continue; // no cut reaches this scanline or its neighbours
+            }
+            self.mark_removed(y, z, &mut here);
+            let row = &mut face[nx * y..nx * (y + 1)];
             for x in 0..nx {
-                if self.removes(x, y, z) {
-                    out[x + nx * y] = 0;
+                row[x] = !here[x] && ((x > 0 && here[x - 1]) || (x + 1 < nx && here[x + 1]));
+            }
+            for (yy, zz) in neighbours.into_iter().flatten() {
+                self.mark_removed(yy, zz, &mut other);
+                for x in 0..nx {
+                    row[x] |= !here[x] && other[x];
                 }
             }
         }
@@ -210,5 +297,45 @@ mod tests {
         c.cut_plane(&[7; 20 * 2], [20, 2], 0, &mut out);
         assert_eq!(&out[9..13], &[7, 7, 0, 0]);
         assert!(CutAway::new(&[h; 5], CutShows::Grey).is_err());
+    }
+
+    #[test]
+    fn scanline_runs_and_face_planes_agree_with_the_per_voxel_definitions() {
+        let dims = [13, 11, 9];
+        let cuts = [
+            Cut::parse("box:2.5,1,0,8,7.2,4").unwrap(),
+            Cut::parse("halfspace:0.7,-0.3,0.2,3.1").unwrap(),
+            Cut::parse("halfspace:-1,0.5,0,-6").unwrap(),
+            Cut::parse("halfspace:0,1,-1,2").unwrap(),
+        ];
+        for n in 1..=cuts.len() {
+            let c = CutAway::new(&cuts[..n], CutShows::Grey).unwrap();
+            let mut face = Vec::new();
+            let mut plane = Vec::new();
+            for z in 0..dims[2] {
+                c.face_plane(z, dims, &mut face);
+                c.cut_plane(
+                    &vec![9; dims[0] * dims[1]],
+                    [dims[0], dims[1]],
+                    z,
+                    &mut plane,
+                );
+                for y in 0..dims[1] {
+                    for x in 0..dims[0] {
+                        let i = x + dims[0] * y;
+                        assert_eq!(
+                            face[i],
+                            c.is_face(x, y, z, dims),
+                            "{n} cuts, face ({x},{y},{z})"
+                        );
+                        assert_eq!(
+                            plane[i] == 0,
+                            c.removes(x, y, z),
+                            "{n} cuts, removed ({x},{y},{z})"
+                        );
+                    }
+                }
+            }
+        }
     }
 }

@@ -162,15 +162,32 @@ pub struct ColumnExtents {
 }
 
 impl ColumnExtents {
+    /// The extents of two sets of planes together.
+    pub fn merge(mut self, other: &ColumnExtents) -> Self {
+        for (a, b) in self.first.iter_mut().zip(&other.first) {
+            *a = (*a).min(*b);
+        }
+        for (a, b) in self.last.iter_mut().zip(&other.last) {
+            *a = (*a).max(*b);
+        }
+        self
+    }
+
     /// One pass over the volume: `opaque(x, y, z)` decides.
-    pub fn compute(
+    pub fn compute(dims: [usize; 3], opaque_plane: impl FnMut(usize, &mut [bool])) -> Self {
+        Self::compute_planes(dims, 0..dims[2], opaque_plane)
+    }
+
+    /// The extents over planes `planes` only (for a slab; merge the slabs).
+    pub fn compute_planes(
         [nx, ny, nz]: [usize; 3],
+        planes: std::ops::Range<usize>,
         mut opaque_plane: impl FnMut(usize, &mut [bool]),
     ) -> Self {
         let mut first = vec![nz as i32; nx * ny];
         let mut last = vec![-1i32; nx * ny];
         let mut row = vec![false; nx * ny];
-        for z in 0..nz {
+        for z in planes {
             opaque_plane(z, &mut row);
             for (i, &o) in row.iter().enumerate() {
                 if o {

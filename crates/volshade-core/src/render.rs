@@ -281,8 +281,9 @@ pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error
     let threads = settings.threads.min(volume.dims()[2]);
 
     let started = Instant::now();
+    // Axis lights use their own diffuse table (see LitFrame).
     let table = match settings.shading {
-        Shading::Table { bits, index } => {
+        Shading::Table { bits, index } if !settings.axis_lights.is_active() => {
             let format = IndexFormat::new(bits, settings.estimator, index)?;
             Some(ShadingTable::build(
                 format,
@@ -576,21 +577,38 @@ impl LitFrame {
             }
         }
         let needs_z = settings.axis_lights.shadows && lights[..count].iter().any(|l| l.axis == 2);
+        // The ±z extents: one pass, a slab per thread, merged.
         let columns = needs_z.then(|| {
-            let [nx, ny, _] = volume.dims();
-            let mut scratch = Vec::new();
+            let dims = volume.dims();
+            let [nx, ny, nz] = dims;
             let cut = &settings.cut_away;
-            ColumnExtents::compute(volume.dims(), |z, row| {
-                let plane: &[u8] = if cut.is_active() {
-                    cut.cut_plane(volume.plane(z), [nx, ny], z, &mut scratch);
-                    &scratch
-                } else {
-                    volume.plane(z)
-                };
-                for (o, &g) in row.iter_mut().zip(plane) {
-                    *o = g >= settings.threshold;
-                }
-            })
+            let slab = |planes: Range<usize>| {
+                let mut scratch = Vec::new();
+                ColumnExtents::compute_planes(dims, planes, |z, row| {
+                    let plane: &[u8] = if cut.is_active() {
+                        cut.cut_plane(volume.plane(z), [nx, ny], z, &mut scratch);
+                        &scratch
+                    } else {
+                        volume.plane(z)
+                    };
+                    for (o, &g) in row.iter_mut().zip(plane) {
+                        *o = g >= settings.threshold;
+                    }
+                })
+            };
+            let parts: Vec<ColumnExtents> = std::thread::scope(|scope| {
+                let handles: Vec<_> = slab_ranges(nz, settings.threads)
+                    .into_iter()
+                    .map(|r| scope.spawn(move || slab(r)))
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("a shadow pass panicked"))
+                    .collect()
+            });
+            let mut parts = parts.into_iter();
+            let first = parts.next().expect("at least one slab");
+            parts.fold(first, |acc, p| acc.merge(&p))
         });
         Ok(LitFrame {
             lights,
@@ -873,6 +891,7 @@ fn lit_voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, L: LitShader>(
     let columns = lit.columns.as_ref().unwrap_or(&empty_columns);
     let mut extents = PlaneExtents::default();
     let mut opaque = vec![false; nx * ny];
+    let mut faces = Vec::new();
     let [step_x, step_y, step_z] = projection.step;
     let mut plane_start = projection.at(0, 0, planes.start);
     stream_slab_cut(volume, planes, Some(cut), |z, window| {
@@ -884,6 +903,9 @@ fn lit_voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, L: LitShader>(
             }
             extents.compute(&opaque, [nx, ny]);
         }
+        if grey_faces {
+            cut.face_plane(z, dims, &mut faces);
+        }
         let mut line_start = plane_start;
         for y in 0..ny {
             let row = window.centre_row(y);
@@ -891,7 +913,7 @@ fn lit_voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, L: LitShader>(
             let stream_base = nx * (y + ny * z);
             let mut position = line_start;
             for (x, &grey) in row.iter().enumerate() {
-                let face = grey_faces && grey >= cut.grey_floor && cut.is_face(x, y, z, dims);
+                let face = grey_faces && grey >= cut.grey_floor && faces[x + nx * y];
                 if face || grey >= threshold {
                     let shade = if face {
                         grey
