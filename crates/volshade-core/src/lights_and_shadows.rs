@@ -7,12 +7,15 @@
 //! `+x` is a light far out along +x. A voxel is in shadow from a light when
 //! an opaque voxel lies between it and the light on the same axis line:
 //! for `+x`, an opaque voxel at a larger x on the same scanline; for `−z`,
-//! one in an earlier plane of the same (x, y) column. Shadowed voxels keep
-//! the ambient term.
+//! one in an earlier plane of the same (x, y) column. Opaque voxels of the
+//! voxel's own run (contiguous along that line) do not count: they are its
+//! own object, and counting them would shadow every surface that meets the
+//! light at a grazing angle by its own staircase. Shadowed voxels keep the
+//! ambient term.
 //!
 //! # When the occluder is known
-//! * `−z`: every earlier plane has already streamed past: one bit per (x, y)
-//!   column remembers whether an opaque voxel was seen (the paper's case).
+//! * `−z`: every earlier plane has already streamed past: a little state
+//!   per (x, y) column (in a run, first run ended) suffices (the paper's case).
 //! * `±x`, `±y`: the plane buffer holds the whole plane, so the first and
 //!   last opaque voxel of each scanline and of each column in the plane are
 //!   found before the plane's voxels are shaded.
@@ -153,91 +156,154 @@ impl AxisLights {
     }
 }
 
-/// Per-(x, y) column: the first and last plane holding an opaque voxel
-/// (`nz` and −1 when none), for the ±z shadows.
+/// The runs of opaque voxels along a line, as far as shadows need them:
+/// where the first run ends and where the last run starts. A voxel lit from
+/// the line's low end is shadowed when it lies beyond the first run; lit
+/// from the high end, when it lies before the last run. Voxels of the run a
+/// voxel belongs to are its own object, not occluders, so a surface is
+/// never shadowed by the staircase of its own voxels ("shadow acne").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Runs {
+    first_run_end: i32,
+    last_run_start: i32,
+    previous: bool,
+    first_closed: bool,
+}
+
+impl Runs {
+    fn new(length: usize) -> Self {
+        Runs {
+            first_run_end: length as i32,
+            last_run_start: -1,
+            previous: false,
+            first_closed: false,
+        }
+    }
+
+    /// The next element of the line, at position `at`.
+    #[inline(always)]
+    fn push(&mut self, at: usize, opaque: bool) {
+        if opaque && !self.previous {
+            self.last_run_start = at as i32;
+        }
+        if !opaque && self.previous && !self.first_closed {
+            self.first_run_end = at as i32;
+            self.first_closed = true;
+        }
+        self.previous = opaque;
+    }
+}
+
+/// Per-(x, y) column along z: where the first opaque run ends and the last
+/// begins, for the ±z shadows.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ColumnExtents {
-    pub first: Vec<i32>,
-    pub last: Vec<i32>,
+    pub first_run_end: Vec<i32>,
+    pub last_run_start: Vec<i32>,
 }
 
 impl ColumnExtents {
-    /// The extents of two sets of planes together.
-    pub fn merge(mut self, other: &ColumnExtents) -> Self {
-        for (a, b) in self.first.iter_mut().zip(&other.first) {
-            *a = (*a).min(*b);
-        }
-        for (a, b) in self.last.iter_mut().zip(&other.last) {
-            *a = (*a).max(*b);
-        }
-        self
-    }
-
-    /// One pass over the volume: `opaque(x, y, z)` decides.
-    pub fn compute(dims: [usize; 3], opaque_plane: impl FnMut(usize, &mut [bool])) -> Self {
-        Self::compute_planes(dims, 0..dims[2], opaque_plane)
-    }
-
-    /// The extents over planes `planes` only (for a slab; merge the slabs).
-    pub fn compute_planes(
+    /// One pass over the volume: `opaque_row(z, y, row)` classifies
+    /// scanline (y, z). The columns are split by scanline among `threads`
+    /// threads (each walks every plane, for its own rows), so no merge is
+    /// needed and the result does not depend on the thread count.
+    pub fn compute(
         [nx, ny, nz]: [usize; 3],
-        planes: std::ops::Range<usize>,
-        mut opaque_plane: impl FnMut(usize, &mut [bool]),
+        threads: usize,
+        opaque_row: impl Fn(usize, usize, &mut [bool]) + Sync,
     ) -> Self {
-        let mut first = vec![nz as i32; nx * ny];
-        let mut last = vec![-1i32; nx * ny];
-        let mut row = vec![false; nx * ny];
-        for z in planes {
-            opaque_plane(z, &mut row);
-            for (i, &o) in row.iter().enumerate() {
-                if o {
-                    if first[i] == nz as i32 {
-                        first[i] = z as i32;
-                    }
-                    last[i] = z as i32;
-                }
-            }
+        let parts: Vec<Vec<Runs>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = crate::render::slab_ranges(ny, threads)
+                .into_iter()
+                .map(|rows| {
+                    let opaque_row = &opaque_row;
+                    scope.spawn(move || {
+                        let mut runs = vec![Runs::new(nz); nx * rows.len()];
+                        let mut row = vec![false; nx];
+                        for z in 0..nz {
+                            for (k, y) in rows.clone().enumerate() {
+                                opaque_row(z, y, &mut row);
+                                for (r, &o) in runs[nx * k..nx * (k + 1)].iter_mut().zip(&row) {
+                                    r.push(z, o);
+                                }
+                            }
+                        }
+                        runs
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a shadow pass panicked"))
+                .collect()
+        });
+        let runs: Vec<Runs> = parts.into_iter().flatten().collect();
+        ColumnExtents {
+            first_run_end: runs.iter().map(|r| r.first_run_end).collect(),
+            last_run_start: runs.iter().map(|r| r.last_run_start).collect(),
         }
-        ColumnExtents { first, last }
     }
 }
 
-/// Within one plane: first and last opaque x of each scanline, first and
-/// last opaque y of each column (−1 / n when none).
+/// Within one plane, the same for each scanline (along x) and each column
+/// (along y).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PlaneExtents {
-    pub line_first: Vec<i32>,
-    pub line_last: Vec<i32>,
-    pub column_first: Vec<i32>,
-    pub column_last: Vec<i32>,
+    pub line_first_run_end: Vec<i32>,
+    pub line_last_run_start: Vec<i32>,
+    pub column_first_run_end: Vec<i32>,
+    pub column_last_run_start: Vec<i32>,
 }
 
 impl PlaneExtents {
-    /// Fill from a plane's opacity (`nx·ny`, x fastest).
-    pub fn compute(&mut self, opaque: &[bool], [nx, ny]: [usize; 2]) {
-        self.line_first.clear();
-        self.line_first.resize(ny, nx as i32);
-        self.line_last.clear();
-        self.line_last.resize(ny, -1);
-        self.column_first.clear();
-        self.column_first.resize(nx, ny as i32);
-        self.column_last.clear();
-        self.column_last.resize(nx, -1);
-        for y in 0..ny {
+    /// Fill from a plane: `row(y)` gives scanline y's grey values (nx of
+    /// them), opaque where ≥ `threshold`. The scanline runs if `lines` (for
+    /// ±x lights), the column runs if `columns` (±y). Each line is searched
+    /// from its ends for the run boundaries, so most voxels are never read.
+    pub fn compute<'r>(
+        &mut self,
+        row: impl Fn(usize) -> &'r [u8],
+        [nx, ny]: [usize; 2],
+        threshold: u8,
+        lines: bool,
+        columns: bool,
+    ) {
+        self.line_first_run_end.clear();
+        self.line_last_run_start.clear();
+        if lines {
+            for y in 0..ny {
+                let (first, last) = runs_of(nx, |x| row(y)[x] >= threshold);
+                self.line_first_run_end.push(first);
+                self.line_last_run_start.push(last);
+            }
+        }
+        if columns {
+            self.column_first_run_end.clear();
+            self.column_last_run_start.clear();
             for x in 0..nx {
-                if opaque[x + nx * y] {
-                    let (xi, yi) = (x as i32, y as i32);
-                    self.line_first[y] = self.line_first[y].min(xi);
-                    self.line_last[y] = self.line_last[y].max(xi);
-                    self.column_first[x] = self.column_first[x].min(yi);
-                    self.column_last[x] = self.column_last[x].max(yi);
-                }
+                let (first, last) = runs_of(ny, |y| row(y)[x] >= threshold);
+                self.column_first_run_end.push(first);
+                self.column_last_run_start.push(last);
             }
         }
     }
 }
 
-/// Whether voxel (x, y, z) is in shadow from `light`.
+/// (end of the first opaque run, start of the last) of a line of `n`
+/// elements; (n, −1) when none is opaque.
+#[inline(always)]
+fn runs_of(n: usize, opaque: impl Fn(usize) -> bool) -> (i32, i32) {
+    let Some(first) = (0..n).find(|&i| opaque(i)) else {
+        return (n as i32, -1);
+    };
+    let first_end = (first..n).find(|&i| !opaque(i)).unwrap_or(n);
+    let last = (0..n).rev().find(|&i| opaque(i)).unwrap_or(first);
+    let last_start = (0..=last).rev().find(|&i| !opaque(i)).map_or(0, |i| i + 1);
+    (first_end as i32, last_start as i32)
+}
+
+/// Whether the opaque voxel (x, y, z) is in shadow from `light`: an opaque
+/// voxel of another run lies between it and the light.
 #[inline(always)]
 pub fn in_shadow(
     light: AxisLight,
@@ -248,12 +314,12 @@ pub fn in_shadow(
 ) -> bool {
     let (xi, yi, zi) = (x as i32, y as i32, z as i32);
     match (light.axis, light.positive) {
-        (0, true) => plane.line_last[y] > xi,
-        (0, false) => plane.line_first[y] < xi,
-        (1, true) => plane.column_last[x] > yi,
-        (1, false) => plane.column_first[x] < yi,
-        (_, true) => columns.last[x + nx * y] > zi,
-        (_, false) => columns.first[x + nx * y] < zi,
+        (0, true) => xi < plane.line_last_run_start[y],
+        (0, false) => xi >= plane.line_first_run_end[y],
+        (1, true) => yi < plane.column_last_run_start[x],
+        (1, false) => yi >= plane.column_first_run_end[x],
+        (_, true) => zi < columns.last_run_start[x + nx * y],
+        (_, false) => zi >= columns.first_run_end[x + nx * y],
     }
 }
 
@@ -263,14 +329,12 @@ pub fn in_shadow(
 pub fn shadow_mask(
     dims: [usize; 3],
     light: AxisLight,
-    opaque: impl Fn(usize, usize, usize) -> bool,
+    opaque: impl Fn(usize, usize, usize) -> bool + Sync,
 ) -> Vec<bool> {
     let [nx, ny, nz] = dims;
-    let columns = ColumnExtents::compute(dims, |z, row| {
-        for y in 0..ny {
-            for x in 0..nx {
-                row[x + nx * y] = opaque(x, y, z);
-            }
+    let columns = ColumnExtents::compute(dims, 1, |z, y, row| {
+        for (x, o) in row.iter_mut().enumerate() {
+            *o = opaque(x, y, z);
         }
     });
     let mut mask = vec![false; nx * ny * nz];
@@ -282,7 +346,8 @@ pub fn shadow_mask(
                 plane[x + nx * y] = opaque(x, y, z);
             }
         }
-        extents.compute(&plane, [nx, ny]);
+        let grey: Vec<u8> = plane.iter().map(|&o| o as u8).collect();
+        extents.compute(|y| &grey[nx * y..nx * (y + 1)], [nx, ny], 1, true, true);
         for y in 0..ny {
             for x in 0..nx {
                 mask[x + nx * (y + ny * z)] = in_shadow(light, [x, y, z], nx, &extents, &columns);
@@ -371,6 +436,21 @@ mod tests {
             AxisLights::parse("+x,-x,+y,-y,+z,-z", true).unwrap().mask,
             0b11_1111
         );
+    }
+
+    #[test]
+    fn runs_are_found_from_the_line_ends() {
+        let line = |s: &str| s.bytes().map(|b| (b == b'#') as u8).collect::<Vec<u8>>();
+        for (text, want) in [
+            ("..##..#.##.", (4, 8)),
+            ("...........", (11, -1)),
+            ("###", (3, 0)),
+            ("#..#", (1, 3)),
+            (".#.", (2, 1)),
+        ] {
+            let l = line(text);
+            assert_eq!(runs_of(l.len(), |i| l[i] == 1), want, "{text}");
+        }
     }
 
     #[test]

@@ -577,38 +577,24 @@ impl LitFrame {
             }
         }
         let needs_z = settings.axis_lights.shadows && lights[..count].iter().any(|l| l.axis == 2);
-        // The ±z extents: one pass, a slab per thread, merged.
+        // The ±z runs: one pass over the (cut) volume before the frame.
         let columns = needs_z.then(|| {
-            let dims = volume.dims();
-            let [nx, ny, nz] = dims;
+            let nx = volume.dims()[0];
             let cut = &settings.cut_away;
-            let slab = |planes: Range<usize>| {
-                let mut scratch = Vec::new();
-                ColumnExtents::compute_planes(dims, planes, |z, row| {
-                    let plane: &[u8] = if cut.is_active() {
-                        cut.cut_plane(volume.plane(z), [nx, ny], z, &mut scratch);
-                        &scratch
-                    } else {
-                        volume.plane(z)
-                    };
-                    for (o, &g) in row.iter_mut().zip(plane) {
-                        *o = g >= settings.threshold;
+            let threshold = settings.threshold;
+            ColumnExtents::compute(volume.dims(), settings.threads, |z, y, row| {
+                let voxels = &volume.plane(z)[nx * y..nx * (y + 1)];
+                for (o, &g) in row.iter_mut().zip(voxels) {
+                    *o = g >= threshold;
+                }
+                if cut.is_active() {
+                    for (a, b) in cut.removed_runs(y, z, nx) {
+                        if a < b {
+                            row[a..b].fill(false);
+                        }
                     }
-                })
-            };
-            let parts: Vec<ColumnExtents> = std::thread::scope(|scope| {
-                let handles: Vec<_> = slab_ranges(nz, settings.threads)
-                    .into_iter()
-                    .map(|r| scope.spawn(move || slab(r)))
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| h.join().expect("a shadow pass panicked"))
-                    .collect()
-            });
-            let mut parts = parts.into_iter();
-            let first = parts.next().expect("at least one slab");
-            parts.fold(first, |acc, p| acc.merge(&p))
+                }
+            })
         });
         Ok(LitFrame {
             lights,
@@ -884,24 +870,27 @@ fn lit_voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, L: LitShader>(
     let cut = &settings.cut_away;
     let grey_faces = cut.is_active() && cut.shows == CutShows::Grey;
     let shadows = settings.axis_lights.shadows && lit.count > 0;
+    let lights = &lit.lights[..lit.count];
+    let need_lines = shadows && lights.iter().any(|l| l.axis == 0);
+    let need_columns = shadows && lights.iter().any(|l| l.axis == 1);
     let empty_columns = ColumnExtents {
-        first: Vec::new(),
-        last: Vec::new(),
+        first_run_end: Vec::new(),
+        last_run_start: Vec::new(),
     };
     let columns = lit.columns.as_ref().unwrap_or(&empty_columns);
     let mut extents = PlaneExtents::default();
-    let mut opaque = vec![false; nx * ny];
     let mut faces = Vec::new();
     let [step_x, step_y, step_z] = projection.step;
     let mut plane_start = projection.at(0, 0, planes.start);
     stream_slab_cut(volume, planes, Some(cut), |z, window| {
-        if shadows {
-            for y in 0..ny {
-                for (x, &g) in window.centre_row(y).iter().enumerate() {
-                    opaque[x + nx * y] = g >= threshold;
-                }
-            }
-            extents.compute(&opaque, [nx, ny]);
+        if need_lines || need_columns {
+            extents.compute(
+                |y| window.centre_row(y),
+                [nx, ny],
+                threshold,
+                need_lines,
+                need_columns,
+            );
         }
         if grey_faces {
             cut.face_plane(z, dims, &mut faces);
