@@ -10,7 +10,8 @@
 //! flows: the settings are checked ([`RenderSettings::check`]), the view is
 //! planned ([`plan`]: scale, base image, footprint, lighting), the shading
 //! table is filled, and one specialised voxel loop is picked by estimator,
-//! footprint and shading stage (const generics and a private trait used only
+//! footprint and shading stage (and the lit loop of `lit_path` when the
+//! frame has axis lights or cut-aways) (const generics and a private trait used only
 //! for static dispatch, never as a trait object). The voxel loop itself
 //! branches only on data (is this voxel opaque?).
 //!
