@@ -98,16 +98,19 @@ pub fn sphere(args: SphereArgs) -> Result<()> {
                 })
             })
             .collect();
-        println!("{}", serde_json::Value::Array(rows));
+        out!("{}", serde_json::Value::Array(rows));
     } else {
-        println!("Table 1: difference from the exact-normal sphere (ours / paper), over the {} pixels the sphere covers", r.rows[0].statistics.pixels);
-        println!(
+        out!("Table 1: difference from the exact-normal sphere (ours / paper), over the {} pixels the sphere covers", r.rows[0].statistics.pixels);
+        out!(
             "{:<28} {:>16} {:>18} {:>18}",
-            "Original image", "x̄", "s²", "x²"
+            "Original image",
+            "x̄",
+            "s²",
+            "x²"
         );
         for (row, paper) in r.rows.iter().zip(PAPER_TABLE_1) {
             let s = row.statistics;
-            println!(
+            out!(
                 "{:<28} {:>7.1} / {:>6.1} {:>8.1} / {:>7.1} {:>8.1} / {:>7.1}",
                 row_name(row.estimator, row.lut_index_bits.is_some()),
                 s.mean,
@@ -118,7 +121,7 @@ pub fn sphere(args: SphereArgs) -> Result<()> {
                 paper.2
             );
         }
-        println!("(table: {} bits, {} index)", 3 * e.lut_bits, e.index.name());
+        out!("(table: {} bits, {} index)", 3 * e.lut_bits, e.index.name());
     }
     Ok(())
 }
@@ -171,15 +174,21 @@ pub fn normals(args: NormalsArgs) -> Result<()> {
                     "mean_degrees": a.mean, "p95_degrees": a.p95, "max_degrees": a.max, "voxels": a.voxels})
             })
             .collect();
-        println!("{}", serde_json::Value::Array(out));
+        out!("{}", serde_json::Value::Array(out));
     } else {
-        println!("Angular error of the shading normal against the exact normal, over surface voxels (degrees)");
-        println!(
+        out!("Angular error of the shading normal against the exact normal, over surface voxels (degrees)");
+        out!(
             "{:<10} {:<14} {:<18} {:>7} {:>7} {:>7} {:>7}",
-            "solid", "estimator", "normal", "mean", "p95", "max", "voxels"
+            "solid",
+            "estimator",
+            "normal",
+            "mean",
+            "p95",
+            "max",
+            "voxels"
         );
         for (solid, estimator, name, _, a) in &rows {
-            println!(
+            out!(
                 "{:<10} {:<14} {:<18} {:>7.2} {:>7.2} {:>7.2} {:>7}",
                 solid,
                 estimator.name(),

@@ -33,7 +33,7 @@ pub fn run(args: GradientArgs) -> Result<()> {
             "range": [range(&field.components[0]), range(&field.components[1]), range(&field.components[2])],
             "ms": started.elapsed().as_secs_f64() * 1e3,
         });
-        println!("{line}");
+        out!("{line}");
     }
     Ok(())
 }

@@ -110,25 +110,27 @@ pub fn run(args: HwsimArgs) -> Result<()> {
                 "lut_bits": r.lut_bits,
             },
         });
-        println!("{line}");
+        out!("{line}");
     } else {
         let [nx, ny, nz] = dims;
-        println!(
+        out!(
             "volume          {nx} x {ny} x {nz} = {} voxels ({} estimator, {}-bit {} table)",
             stats.voxels,
             estimator.name(),
             format.index_bits(),
             index.name()
         );
-        println!(
+        out!(
             "bit-exact       {} mismatches against volshade-core",
             verification.mismatches
         );
-        println!(
+        out!(
             "cycles          {} ({} latency, {} stalls)",
-            stats.cycles, stats.latency_cycles, stats.stall_cycles
+            stats.cycles,
+            stats.latency_cycles,
+            stats.stall_cycles
         );
-        println!(
+        out!(
             "timing          {} PE at {} ns: {:.3} ms a frame, {:.2} fps ({:.2}x one PE)",
             t.processing_elements,
             args.clock_ns,
@@ -136,8 +138,8 @@ pub fn run(args: HwsimArgs) -> Result<()> {
             t.fps,
             t.fps / one.fps
         );
-        println!("resources       {} triple input adders, {} subtractors, {} register bits, {} plane-buffer bits, {} table bits", r.triple_input_adders, r.subtractors, r.register_bits, r.plane_buffer_bits, r.lut_bits);
-        println!(
+        out!("resources       {} triple input adders, {} subtractors, {} register bits, {} plane-buffer bits, {} table bits", r.triple_input_adders, r.subtractors, r.register_bits, r.plane_buffer_bits, r.lut_bits);
+        out!(
             "model speed     {:.1} million clocks a second",
             clocks_per_second / 1e6
         );

@@ -38,13 +38,13 @@ pub fn run(args: InfoArgs) -> Result<()> {
             "direction": v.direction,
             "origin": v.origin,
         });
-        println!("{line}");
+        out!("{line}");
     } else {
         let [nx, ny, nz] = v.dims;
         let [sx, sy, sz] = v.spacing;
-        println!("input        {}", args.input);
-        println!("format       {}", v.format.name());
-        println!(
+        out!("input        {}", args.input);
+        out!("format       {}", v.format.name());
+        out!(
             "dimensions   {nx} x {ny} x {nz}{}",
             if v.time_points > 1 {
                 format!(" x {} time points", v.time_points)
@@ -52,19 +52,20 @@ pub fn run(args: InfoArgs) -> Result<()> {
                 String::new()
             }
         );
-        println!("type         {}", v.voxel_type.name());
-        println!("spacing      {sx} x {sy} x {sz} mm");
+        out!("type         {}", v.voxel_type.name());
+        out!("spacing      {sx} x {sy} x {sz} mm");
         if !v.rescale.is_identity() {
-            println!(
+            out!(
                 "rescale      {} * stored + {}",
-                v.rescale.slope, v.rescale.intercept
+                v.rescale.slope,
+                v.rescale.intercept
             );
         }
         if let Some([lo, hi]) = range {
-            println!("values       {lo} .. {hi}");
+            out!("values       {lo} .. {hi}");
         }
-        println!("auto window  {}:{}", window[0], window[1]);
-        println!("orientation  {}", v.orientation_code());
+        out!("auto window  {}:{}", window[0], window[1]);
+        out!("orientation  {}", v.orientation_code());
     }
     Ok(())
 }

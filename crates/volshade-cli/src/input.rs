@@ -62,7 +62,7 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
             direction: volshade_formats::scalar_volume::IDENTITY_DIRECTION,
             origin: [0.0; 3],
             oriented: false,
-            format: volshade_formats::Format::Raw,
+            format: volshade_formats::Format::Generated,
         });
     }
     let path = Path::new(spec);

@@ -2,6 +2,15 @@
 
 #![forbid(unsafe_code)]
 
+/// Print a line on standard output; a closed pipe (`volshade info … | head`)
+/// ends the output quietly instead of panicking.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
 mod args;
 mod convert;
 mod experiment;

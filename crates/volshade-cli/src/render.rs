@@ -124,7 +124,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
                 "total": started.elapsed().as_secs_f64() * 1e3,
             },
         });
-        println!("{line}");
+        out!("{line}");
     }
     Ok(())
 }

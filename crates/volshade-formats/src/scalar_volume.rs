@@ -115,6 +115,8 @@ pub enum Format {
     Dicom,
     Raw,
     VolPackDen,
+    /// Made by volshade's voxeliser, not read from a file.
+    Generated,
 }
 
 impl Format {
@@ -126,6 +128,7 @@ impl Format {
             Format::Dicom => "dicom",
             Format::Raw => "raw",
             Format::VolPackDen => "volpack-den",
+            Format::Generated => "generated",
         }
     }
 }
