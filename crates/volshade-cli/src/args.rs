@@ -27,9 +27,31 @@ pub enum Command {
     Convert(ConvertArgs),
     /// Run the cycle-accurate hardware model and check it against the library.
     Hwsim(HwsimArgs),
+    /// Time the pipeline: ms per frame, frames per second and ns per voxel, with 1 thread and with all.
+    Bench(BenchArgs),
     /// Reproduce the paper's results: `sphere` (Table 1, Figures 6 and 10) or `normals` (angular accuracy).
     #[command(subcommand)]
     Experiment(Experiment),
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// A volume to time (file or generated); default: the built-in spheres of 64³, 128³ and 256³.
+    pub input: Option<String>,
+    #[command(flatten)]
+    pub file: FileArgs,
+    /// Frames timed per row (each from a new view), 1..=1000; the median is reported.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000), default_value_t = 9)]
+    pub frames: u32,
+    /// Image size in pixels.
+    #[arg(long, value_name = "WxH", value_parser = parse_size, default_value = "512x512")]
+    pub size: [usize; 2],
+    /// Shading table index bits (9..24 by 3) or off.
+    #[arg(long, value_parser = parse_lut, default_value = "15")]
+    pub lut: u32,
+    /// Print a JSON array of rows.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -420,7 +442,7 @@ fn parse_threshold(s: &str) -> Result<Threshold, String> {
         .map_err(|_| "expected an integer in 0..=255 or auto".to_string())
 }
 
-fn parse_lut(s: &str) -> Result<u32, String> {
+pub(crate) fn parse_lut(s: &str) -> Result<u32, String> {
     const RANGE: &str = "9, 12, 15, 18, 21, 24 (index bits) or off";
     if s == "off" {
         return Ok(0);

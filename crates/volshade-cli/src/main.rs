@@ -12,6 +12,7 @@ macro_rules! out {
 }
 
 mod args;
+mod bench;
 mod convert;
 mod experiment;
 mod gradient;
@@ -47,6 +48,7 @@ fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Convert(a) => convert::run(a),
         Command::Hwsim(a) => hwsim::run(a),
+        Command::Bench(a) => bench::run(a),
         Command::Experiment(args::Experiment::Sphere(a)) => experiment::sphere(a),
         Command::Experiment(args::Experiment::Normals(a)) => experiment::normals(a),
     };

@@ -546,3 +546,29 @@ fn a_closed_output_pipe_ends_quietly() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!e.contains("panicked"), "{e}");
 }
+
+#[test]
+fn bench_reports_rows_for_one_thread_and_all() {
+    let o = volshade(&[
+        "bench",
+        "sphere:size=24,supersample=1",
+        "--frames",
+        "2",
+        "--size",
+        "64x64",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert!(!rows.is_empty());
+    assert_eq!(rows[0]["threads"], 1);
+    for r in rows {
+        assert_eq!(r["mode"], "streaming");
+        assert_eq!(r["voxels"], 24 * 24 * 24);
+        assert_eq!(r["image"], serde_json::json!([64, 64]));
+        for key in ["ms_per_frame", "fps", "ns_per_voxel"] {
+            assert!(r[key].as_f64().unwrap() > 0.0, "{key}");
+        }
+    }
+}
