@@ -39,6 +39,24 @@ use crate::voxeliser::Shape;
 use std::ops::Range;
 use std::time::Instant;
 
+/// The one table of specialisations: call `$loop::<ESTIMATOR, FOOTPRINT, $shader>`
+/// for the frame's estimator and footprint, so that the voxel loop itself
+/// never branches on either. Both voxel loops (plain and lit) use it.
+macro_rules! specialised {
+    ($estimator:expr, $footprint:expr, $loop:ident::<$shader:ty>($($arg:expr),* $(,)?)) => {
+        match ($estimator, $footprint) {
+            (CENTRAL, 1) => $loop::<CENTRAL, 1, $shader>($($arg),*),
+            (CENTRAL, _) => $loop::<CENTRAL, 2, $shader>($($arg),*),
+            (CUBIC, 1) => $loop::<CUBIC, 1, $shader>($($arg),*),
+            (CUBIC, _) => $loop::<CUBIC, 2, $shader>($($arg),*),
+            (SOBEL, 1) => $loop::<SOBEL, 1, $shader>($($arg),*),
+            (SOBEL, _) => $loop::<SOBEL, 2, $shader>($($arg),*),
+            (ZUCKER_HUMMEL, 1) => $loop::<ZUCKER_HUMMEL, 1, $shader>($($arg),*),
+            _ => $loop::<ZUCKER_HUMMEL, 2, $shader>($($arg),*),
+        }
+    };
+}
+
 /// Where each visible voxel's shade comes from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Shading {
@@ -484,16 +502,11 @@ fn dispatch<S: ShadeStage>(
 ) {
     let t = settings.threshold;
     let p = &plan.projection;
-    match (settings.estimator.id(), plan.footprint) {
-        (CENTRAL, 1) => voxel_loop::<CENTRAL, 1, S>(volume, planes, t, p, stage, image),
-        (CENTRAL, _) => voxel_loop::<CENTRAL, 2, S>(volume, planes, t, p, stage, image),
-        (CUBIC, 1) => voxel_loop::<CUBIC, 1, S>(volume, planes, t, p, stage, image),
-        (CUBIC, _) => voxel_loop::<CUBIC, 2, S>(volume, planes, t, p, stage, image),
-        (SOBEL, 1) => voxel_loop::<SOBEL, 1, S>(volume, planes, t, p, stage, image),
-        (SOBEL, _) => voxel_loop::<SOBEL, 2, S>(volume, planes, t, p, stage, image),
-        (ZUCKER_HUMMEL, 1) => voxel_loop::<ZUCKER_HUMMEL, 1, S>(volume, planes, t, p, stage, image),
-        _ => voxel_loop::<ZUCKER_HUMMEL, 2, S>(volume, planes, t, p, stage, image),
-    }
+    specialised!(
+        settings.estimator.id(),
+        plan.footprint,
+        voxel_loop::<S>(volume, planes, t, p, stage, image)
+    )
 }
 
 /// The specialised voxel loop: for every opaque voxel of the slab, gradient,

@@ -476,23 +476,24 @@ fn readers_never_panic_on_mutated_files() {
             match round % 4 {
                 0 => {
                     // Flip a few bytes, mostly in the header.
-                    for _ in 0..1 + rng.next() % 4 {
+                    for _ in 0..1 + rng.next_u64() % 4 {
                         let span = bytes.len().min(400);
-                        let at = (rng.next() as usize) % span;
-                        bytes[at] = rng.next() as u8;
+                        let at = (rng.next_u64() as usize) % span;
+                        bytes[at] = rng.next_u64() as u8;
                     }
                 }
-                1 => bytes.truncate((rng.next() as usize) % bytes.len()),
+                1 => bytes.truncate((rng.next_u64() as usize) % bytes.len()),
                 2 => {
-                    let at = (rng.next() as usize) % bytes.len().min(400);
-                    bytes[at] = [0x00, 0xFF, 0x7F, 0x80][(rng.next() % 4) as usize];
-                    let at = (rng.next() as usize) % bytes.len().min(400);
-                    bytes[at] = [0x00, 0xFF, 0x7F, 0x80][(rng.next() % 4) as usize];
+                    let at = (rng.next_u64() as usize) % bytes.len().min(400);
+                    bytes[at] = [0x00, 0xFF, 0x7F, 0x80][(rng.next_u64() % 4) as usize];
+                    let at = (rng.next_u64() as usize) % bytes.len().min(400);
+                    bytes[at] = [0x00, 0xFF, 0x7F, 0x80][(rng.next_u64() % 4) as usize];
                 }
                 _ => {
-                    let at = (rng.next() as usize) % bytes.len();
-                    let junk: Vec<u8> =
-                        (0..1 + rng.next() % 16).map(|_| rng.next() as u8).collect();
+                    let at = (rng.next_u64() as usize) % bytes.len();
+                    let junk: Vec<u8> = (0..1 + rng.next_u64() % 16)
+                        .map(|_| rng.next_u64() as u8)
+                        .collect();
                     bytes.splice(at..at, junk);
                 }
             }

@@ -302,30 +302,11 @@ fn lit_dispatch<L: LitShader>(
     image: &mut DepthImage,
 ) {
     let p = &plan.projection;
-    match (settings.estimator.id(), plan.footprint) {
-        (CENTRAL, 1) => {
-            lit_voxel_loop::<CENTRAL, 1, L>(volume, planes, settings, p, lit, shader, image)
-        }
-        (CENTRAL, _) => {
-            lit_voxel_loop::<CENTRAL, 2, L>(volume, planes, settings, p, lit, shader, image)
-        }
-        (CUBIC, 1) => {
-            lit_voxel_loop::<CUBIC, 1, L>(volume, planes, settings, p, lit, shader, image)
-        }
-        (CUBIC, _) => {
-            lit_voxel_loop::<CUBIC, 2, L>(volume, planes, settings, p, lit, shader, image)
-        }
-        (SOBEL, 1) => {
-            lit_voxel_loop::<SOBEL, 1, L>(volume, planes, settings, p, lit, shader, image)
-        }
-        (SOBEL, _) => {
-            lit_voxel_loop::<SOBEL, 2, L>(volume, planes, settings, p, lit, shader, image)
-        }
-        (ZUCKER_HUMMEL, 1) => {
-            lit_voxel_loop::<ZUCKER_HUMMEL, 1, L>(volume, planes, settings, p, lit, shader, image)
-        }
-        _ => lit_voxel_loop::<ZUCKER_HUMMEL, 2, L>(volume, planes, settings, p, lit, shader, image),
-    }
+    specialised!(
+        settings.estimator.id(),
+        plan.footprint,
+        lit_voxel_loop::<L>(volume, planes, settings, p, lit, shader, image)
+    )
 }
 
 /// The lit voxel loop: the plain loop plus, per plane, the shadow extents

@@ -12,17 +12,7 @@ pub fn scratch(test: &str) -> PathBuf {
     dir
 }
 
-/// SplitMix64 for reproducible bytes.
-pub struct Rng(pub u64);
-impl Rng {
-    pub fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-}
+pub use volshade_core::test_support::SplitMix64 as Rng;
 
 /// A volume of the given type with varied (finite) samples, oriented by a
 /// non-trivial rotation.
@@ -36,7 +26,7 @@ pub fn sample_volume(
     let n = dims.iter().product::<usize>() * time_points;
     let mut data = Vec::with_capacity(n * voxel_type.bytes());
     for _ in 0..n {
-        let r = rng.next();
+        let r = rng.next_u64();
         match voxel_type {
             VoxelType::F32 => {
                 data.extend_from_slice(&((r % 100_000) as f32 / 7.0 - 5000.0).to_le_bytes())
