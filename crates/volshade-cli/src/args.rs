@@ -27,6 +27,10 @@ pub enum Command {
     Convert(ConvertArgs),
     /// Run the cycle-accurate hardware model and check it against the library.
     Hwsim(HwsimArgs),
+    /// Write an animation (APNG, GIF, or MP4 with ffmpeg): a turntable, or the time points of a 4-D volume.
+    Animate(AnimateArgs),
+    /// Open a window on a volume: drag to rotate, wheel to zoom, keys for everything else (h: help).
+    View(ViewArgs),
     /// Time the pipeline: ms per frame, frames per second and ns per voxel, with 1 thread and with all.
     Bench(BenchArgs),
     /// Reproduce the paper's results: `sphere` (Table 1, Figures 6 and 10) or `normals` (angular accuracy).
@@ -52,6 +56,48 @@ pub struct BenchArgs {
     /// Print a JSON array of rows.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct AnimateArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// Output: .png or .apng (animated PNG), .gif, or .mp4 (needs ffmpeg on PATH).
+    #[arg(short, long, value_name = "FILE")]
+    pub output: PathBuf,
+    /// Turn the volume this many degrees about the vertical axis over the
+    /// animation (-3600..=3600; 360 loops seamlessly: the last frame stops one step short).
+    #[arg(long, value_name = "DEGREES", allow_negative_numbers = true, value_parser = parse_turntable)]
+    pub turntable: Option<f64>,
+    /// Frames, 1..=3600. Default: 36 for a turntable; the time points from --time to the last for a 4-D volume.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=3600))]
+    pub frames: Option<u32>,
+    /// Frames per second of the animation, 1..=100.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=100), default_value_t = 25)]
+    pub fps: u32,
+    #[command(flatten)]
+    pub flags: RenderFlags,
+    /// Print one line of JSON: frames, size, milliseconds per frame.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ViewArgs {
+    #[command(flatten)]
+    pub input: InputArgs,
+    #[command(flatten)]
+    pub flags: RenderFlags,
+    /// Drive the viewer from a file of commands (drag DX DY, wheel N, key NAME,
+    /// resize W H, wait MS, screenshot FILE; one a line, # comments), then exit.
+    #[arg(long, value_name = "FILE")]
+    pub script: Option<PathBuf>,
+    /// After the script (or at the first frame without one), write the current rendering here as PNG and exit.
+    #[arg(long, value_name = "FILE.png")]
+    pub screenshot: Option<PathBuf>,
+    /// Frames per second of 4-D playback, 1..=100.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=100), default_value_t = 10)]
+    pub fps: u32,
 }
 
 #[derive(Subcommand, Debug)]
@@ -301,6 +347,16 @@ pub struct RenderArgs {
     /// Output PNG file.
     #[arg(short, long, value_name = "FILE.png")]
     pub output: PathBuf,
+    #[command(flatten)]
+    pub flags: RenderFlags,
+    /// Print one line of JSON: image size, pixels covered, milliseconds per stage.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Every flag that shapes a rendering: shared by `render`, `animate` and `view`.
+#[derive(Args, Debug, Clone)]
+pub struct RenderFlags {
     /// Gradient estimator.
     #[arg(long, value_enum, default_value = "cubic")]
     pub estimator: Estimator,
@@ -363,9 +419,6 @@ pub struct RenderArgs {
     /// Cut-face voxels below this grey value stay transparent, 0..=255.
     #[arg(long, value_name = "G", default_value_t = 1)]
     pub cut_floor: u8,
-    /// Print one line of JSON: image size, pixels covered, milliseconds per stage.
-    #[arg(long)]
-    pub json: bool,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -491,6 +544,13 @@ fn parse_unit(s: &str) -> Result<f64, String> {
 
 fn parse_shininess(s: &str) -> Result<f64, String> {
     parse_in_range(s, 1.0, 1000.0, "1..=1000")
+}
+
+fn parse_turntable(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v != 0.0 && (-3600.0..=3600.0).contains(&v) => Ok(v),
+        _ => Err("expected degrees in -3600..=3600, not 0".into()),
+    }
 }
 
 fn parse_clock(s: &str) -> Result<f64, String> {

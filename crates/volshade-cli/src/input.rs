@@ -75,35 +75,75 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
 /// Resolve INPUT: nothing is the paper's sphere; a solid's name (with
 /// parameters) is voxelised; anything else is read as a file and windowed.
 pub fn load(input: Option<&str>, file: &FileArgs, threads: usize) -> Result<Input> {
-    let spec = input.unwrap_or("sphere");
-    if GeneratedVolume::is_spec(spec) && !Path::new(spec).exists() {
-        if file.raw_dims.is_some() {
-            bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
+    Ok(Series::load(input, file, threads)?.first)
+}
+
+/// An INPUT with all of its time points: the first is loaded as [`Input`],
+/// the others are windowed on demand with the first one's window, so that
+/// grey values (and the automatic threshold) do not flicker over time.
+pub struct Series {
+    /// Time point 0 (or `--time`), as `load` gives it.
+    pub first: Input,
+    /// The stored samples of a 4-D file; `None` for a generated volume.
+    scalar: Option<(std::path::PathBuf, ScalarVolume)>,
+}
+
+impl Series {
+    /// Load INPUT, keeping every time point of a file.
+    pub fn load(input: Option<&str>, file: &FileArgs, threads: usize) -> Result<Series> {
+        let spec = input.unwrap_or("sphere");
+        if GeneratedVolume::is_spec(spec) && !Path::new(spec).exists() {
+            if file.raw_dims.is_some() {
+                bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
+            }
+            let generated = GeneratedVolume::parse(spec).context("INPUT")?;
+            let volume = generated.voxelise(threads).context("INPUT")?;
+            let first = Input {
+                volume,
+                generated: Some(generated),
+                orientation: IDENTITY,
+                window: None,
+            };
+            return Ok(Series {
+                first,
+                scalar: None,
+            });
         }
-        let generated = GeneratedVolume::parse(spec).context("INPUT")?;
-        let volume = generated.voxelise(threads).context("INPUT")?;
-        return Ok(Input {
-            volume,
-            generated: Some(generated),
-            orientation: IDENTITY,
-            window: None,
-        });
+        let path = Path::new(spec);
+        if !path.exists() {
+            return Err(not_found(spec));
+        }
+        let scalar = volshade_formats::open(path, &read_options(file))?;
+        let (volume, window) =
+            volshade_formats::window::to_grey(path, &scalar, file.time, file.window)?;
+        let orientation = match file.orient {
+            Orient::Auto => volshade_formats::window::display_orientation(&scalar),
+            Orient::None => IDENTITY,
+        };
+        Ok(Series {
+            first: Input {
+                volume,
+                generated: None,
+                orientation,
+                window: Some(window),
+            },
+            scalar: Some((path.to_path_buf(), scalar)),
+        })
     }
-    let path = Path::new(spec);
-    if !path.exists() {
-        return Err(not_found(spec));
+
+    /// Number of time points (1 for a 3-D volume).
+    pub fn time_points(&self) -> usize {
+        self.scalar.as_ref().map_or(1, |(_, s)| s.time_points)
     }
-    let scalar = volshade_formats::open(path, &read_options(file))?;
-    let (volume, window) =
-        volshade_formats::window::to_grey(path, &scalar, file.time, file.window)?;
-    let orientation = match file.orient {
-        Orient::Auto => volshade_formats::window::display_orientation(&scalar),
-        Orient::None => IDENTITY,
-    };
-    Ok(Input {
-        volume,
-        generated: None,
-        orientation,
-        window: Some(window),
-    })
+
+    /// Time point `t` (0..time_points) windowed like the first.
+    pub fn volume_at(&self, t: usize) -> Result<Volume> {
+        match (&self.scalar, self.first.window) {
+            (Some((path, scalar)), Some([low, high])) => {
+                let window = volshade_formats::Window::Range { low, high };
+                Ok(volshade_formats::window::to_grey(path, scalar, t, window)?.0)
+            }
+            _ => Ok(self.first.volume.clone()),
+        }
+    }
 }

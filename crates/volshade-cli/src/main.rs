@@ -11,6 +11,7 @@ macro_rules! out {
     }};
 }
 
+mod animate;
 mod args;
 mod bench;
 mod convert;
@@ -20,6 +21,7 @@ mod hwsim;
 mod info;
 mod input;
 mod render;
+mod view;
 
 use args::{Cli, Command};
 use clap::Parser;
@@ -48,6 +50,8 @@ fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Convert(a) => convert::run(a),
         Command::Hwsim(a) => hwsim::run(a),
+        Command::Animate(a) => animate::run(a),
+        Command::View(a) => view::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Experiment(args::Experiment::Sphere(a)) => experiment::sphere(a),
         Command::Experiment(args::Experiment::Normals(a)) => experiment::normals(a),

@@ -1,6 +1,6 @@
 //! `volshade render`.
 
-use crate::args::{CutShowsArg, Index, RenderArgs, Specular};
+use crate::args::{CutShowsArg, Index, RenderArgs, RenderFlags, Specular};
 use crate::input;
 use anyhow::{bail, Result};
 use std::time::Instant;
@@ -20,75 +20,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let input = input::load(args.input.input.as_deref(), &args.input.file, threads)?;
     let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
 
-    let index = match args.index {
-        Index::Msb => TableIndex::MostSignificantBits,
-        Index::BlockFloat => TableIndex::BlockFloatingPoint,
-    };
-    let shading = if args.exact_normals {
-        match input.generated {
-            Some(g) => Shading::ExactNormals(g.shape),
-            None => bail!("--exact-normals: only a generated volume has exact normals"),
-        }
-    } else {
-        match (args.lut_bits, args.lut) {
-            (Some(bits), _) => Shading::Table { bits, index },
-            (None, Some(0)) => Shading::DoublePrecision,
-            (None, Some(index_bits)) => Shading::Table {
-                bits: index_bits / 3,
-                index,
-            },
-            (None, None) => Shading::DoublePrecision,
-        }
-    };
-    let threshold = match (args.threshold.0, input.generated) {
-        (Some(t), _) => t,
-        (None, Some(_)) => 128,
-        (None, None) => input.volume.otsu_threshold(),
-    };
-    let axis_lights = match &args.axis_lights {
-        Some(list) => AxisLights::parse(list, args.shadows)
-            .map_err(|e| anyhow::anyhow!("--axis-lights: {e}"))?,
-        None => AxisLights::default(),
-    };
-    if args.cut.len() > MAX_CUTS {
-        bail!("--cut: {} cuts given; at most {MAX_CUTS}", args.cut.len());
-    }
-    let cuts = args
-        .cut
-        .iter()
-        .map(|c| Cut::parse(c).map_err(|e| anyhow::anyhow!("--cut: {e}")))
-        .collect::<Result<Vec<_>>>()?;
-    let shows = match args.cut_shows {
-        CutShowsArg::Grey => CutShows::Grey,
-        CutShowsArg::Surface => CutShows::Surface,
-    };
-    let cut_away = CutAway {
-        grey_floor: args.cut_floor,
-        ..CutAway::new(&cuts, shows)?
-    };
-    let settings = RenderSettings {
-        estimator: args.estimator.into(),
-        shading,
-        threshold,
-        rotation_degrees: args.rotate,
-        orientation: input.orientation,
-        zoom: args.zoom,
-        image_size: args.size,
-        light: args.light,
-        lighting: LightingModel {
-            ambient: args.ambient,
-            diffuse: args.diffuse,
-            specular: args.specular,
-            shininess: args.shininess,
-            specular_model: match args.specular_model {
-                Specular::Phong => SpecularModel::Phong,
-                Specular::Blinn => SpecularModel::BlinnPhong,
-            },
-        },
-        axis_lights,
-        cut_away,
-        threads,
-    };
+    let settings = settings(&args.flags, &input, threads)?;
+    let threshold = settings.threshold;
     let frame = render(&input.volume, &settings)?;
 
     let encoded_at = Instant::now();
@@ -127,4 +60,82 @@ pub fn run(args: RenderArgs) -> Result<()> {
         out!("{line}");
     }
     Ok(())
+}
+
+/// The frame settings the rendering flags describe, for this input.
+pub fn settings(
+    flags: &RenderFlags,
+    input: &input::Input,
+    threads: usize,
+) -> Result<RenderSettings> {
+    let index = match flags.index {
+        Index::Msb => TableIndex::MostSignificantBits,
+        Index::BlockFloat => TableIndex::BlockFloatingPoint,
+    };
+    let shading = if flags.exact_normals {
+        match input.generated {
+            Some(g) => Shading::ExactNormals(g.shape),
+            None => bail!("--exact-normals: only a generated volume has exact normals"),
+        }
+    } else {
+        match (flags.lut_bits, flags.lut) {
+            (Some(bits), _) => Shading::Table { bits, index },
+            (None, Some(0)) => Shading::DoublePrecision,
+            (None, Some(index_bits)) => Shading::Table {
+                bits: index_bits / 3,
+                index,
+            },
+            (None, None) => Shading::DoublePrecision,
+        }
+    };
+    let threshold = match (flags.threshold.0, input.generated) {
+        (Some(t), _) => t,
+        (None, Some(_)) => 128,
+        (None, None) => input.volume.otsu_threshold(),
+    };
+    let axis_lights = match &flags.axis_lights {
+        Some(list) => AxisLights::parse(list, flags.shadows)
+            .map_err(|e| anyhow::anyhow!("--axis-lights: {e}"))?,
+        None => AxisLights::default(),
+    };
+    if flags.cut.len() > MAX_CUTS {
+        bail!("--cut: {} cuts given; at most {MAX_CUTS}", flags.cut.len());
+    }
+    let cuts = flags
+        .cut
+        .iter()
+        .map(|c| Cut::parse(c).map_err(|e| anyhow::anyhow!("--cut: {e}")))
+        .collect::<Result<Vec<_>>>()?;
+    let shows = match flags.cut_shows {
+        CutShowsArg::Grey => CutShows::Grey,
+        CutShowsArg::Surface => CutShows::Surface,
+    };
+    let cut_away = CutAway {
+        grey_floor: flags.cut_floor,
+        ..CutAway::new(&cuts, shows)?
+    };
+    let settings = RenderSettings {
+        estimator: flags.estimator.into(),
+        shading,
+        threshold,
+        rotation_degrees: flags.rotate,
+        orientation: input.orientation,
+        zoom: flags.zoom,
+        image_size: flags.size,
+        light: flags.light,
+        lighting: LightingModel {
+            ambient: flags.ambient,
+            diffuse: flags.diffuse,
+            specular: flags.specular,
+            shininess: flags.shininess,
+            specular_model: match flags.specular_model {
+                Specular::Phong => SpecularModel::Phong,
+                Specular::Blinn => SpecularModel::BlinnPhong,
+            },
+        },
+        axis_lights,
+        cut_away,
+        threads,
+    };
+    Ok(settings)
 }

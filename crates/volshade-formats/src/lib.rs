@@ -11,6 +11,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod animation;
 pub mod den;
 pub mod dicom;
 pub mod error;

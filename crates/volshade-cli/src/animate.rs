@@ -1,0 +1,106 @@
+//! `volshade animate`: a turntable, or the time points of a 4-D volume, as
+//! one animated file. Frames are rendered one at a time with every flag of
+//! `render` and encoded as they come (see `volshade_formats::animation`).
+
+use crate::args::AnimateArgs;
+use crate::input::Series;
+use crate::render::settings;
+use anyhow::{bail, Result};
+use std::io::{IsTerminal, Write};
+use std::time::Instant;
+use volshade_formats::animation::{AnimationFormat, AnimationWriter};
+use volshade_formats::output::PendingOutput;
+
+/// Frames of a turntable when --frames is not given.
+const DEFAULT_TURNTABLE_FRAMES: u32 = 36;
+
+pub fn run(args: AnimateArgs) -> Result<()> {
+    let started = Instant::now();
+    let threads = args.input.threads();
+    let format =
+        AnimationFormat::from_path(&args.output).map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+    if format == AnimationFormat::Mp4 && !volshade_formats::animation::ffmpeg_available() {
+        bail!(
+            "-o {}: MP4 output needs ffmpeg on PATH; write .png (APNG) or .gif instead",
+            args.output.display()
+        );
+    }
+    let series = Series::load(args.input.input.as_deref(), &args.input.file, threads)?;
+    let time_points = series.time_points();
+    let first_time = args.input.file.time;
+    let frames = match (args.turntable, args.frames, time_points) {
+        (_, Some(n), _) => n,
+        (Some(_), None, _) => DEFAULT_TURNTABLE_FRAMES,
+        (None, None, t) if t > 1 => (t - first_time) as u32,
+        (None, None, _) => bail!(
+            "--turntable: nothing to animate: INPUT has one time point; give --turntable DEGREES (and --frames N)"
+        ),
+    };
+    let base = settings(&args.flags, &series.first, threads)?;
+    base.check()?;
+
+    // Open the output only now: bad flags above leave nothing behind.
+    let mut output = PendingOutput::create(&args.output).map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+    let mut writer = AnimationWriter::new(&mut output, format, base.image_size, frames, args.fps)?;
+    let progress = std::io::stderr().is_terminal();
+    let mut render_ms = 0.0;
+    for k in 0..frames {
+        let mut frame_settings = base;
+        if let Some(degrees) = args.turntable {
+            frame_settings.rotation_degrees[1] += degrees * k as f64 / frames as f64;
+        }
+        let t = (first_time + k as usize) % time_points;
+        let rendered_at = Instant::now();
+        let frame = if t == first_time {
+            volshade_core::render::render(&series.first.volume, &frame_settings)?
+        } else {
+            volshade_core::render::render(&series.volume_at(t)?, &frame_settings)?
+        };
+        render_ms += rendered_at.elapsed().as_secs_f64() * 1e3;
+        writer.push(&frame.image.pixels)?;
+        if progress {
+            progress_bar(k + 1, frames, started);
+        }
+    }
+    writer.finish()?;
+    output.commit()?;
+    if progress {
+        eprintln!();
+    }
+    if args.json {
+        let [w, h] = base.image_size;
+        out!(
+            "{}",
+            serde_json::json!({
+                "command": "animate",
+                "output": args.output.display().to_string(),
+                "format": format!("{format:?}").to_lowercase(),
+                "frames": frames,
+                "width": w,
+                "height": h,
+                "fps": args.fps,
+                "time_points": time_points,
+                "turntable_degrees": args.turntable,
+                "ms_per_frame": render_ms / frames as f64,
+                "ms_total": started.elapsed().as_secs_f64() * 1e3,
+            })
+        );
+    }
+    Ok(())
+}
+
+/// `frame 12/36 [=========>          ] 1.2 s` on one rewritten line.
+fn progress_bar(done: u32, total: u32, started: Instant) {
+    const WIDTH: usize = 30;
+    let filled = (done as usize * WIDTH) / total as usize;
+    let bar: String = (0..WIDTH)
+        .map(|i| if i < filled { '=' } else { ' ' })
+        .collect();
+    let mut err = std::io::stderr();
+    let _ = write!(
+        err,
+        "\rframe {done}/{total} [{bar}] {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
+    let _ = err.flush();
+}

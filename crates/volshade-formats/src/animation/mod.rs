@@ -1,0 +1,277 @@
+//! Animation output: a sequence of greyscale frames of one size, written as
+//! an animated PNG (APNG), a GIF, or (through an installed `ffmpeg`) an MP4.
+//!
+//! Frames are encoded as they arrive, so an animation never has to sit in
+//! memory whole. The format follows the file name: `.png` or `.apng` is APNG
+//! (8-bit grey, lossless, one `fcTL` + `IDAT`/`fdAT` per frame), `.gif` is a
+//! GIF89a with a global palette of the 256 greys (so each pixel's grey value
+//! is its palette index: lossless for 8-bit grey), `.mp4` is H.264 by
+//! `ffmpeg` reading raw grey frames on a pipe. All three are written to a
+//! temporary file beside the destination and renamed into place only when
+//! the last frame is in ([`crate::output::PendingOutput`]).
+
+use crate::error::FormatError;
+use crate::output::{lower_file_name, PendingOutput};
+use std::fs::File;
+use std::io::{BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+/// The container an animation is written in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AnimationFormat {
+    Apng,
+    Gif,
+    Mp4,
+}
+
+/// Frames per second an animation may state.
+pub const FPS_RANGE: std::ops::RangeInclusive<u32> = 1..=100;
+
+impl AnimationFormat {
+    /// The format a file name asks for.
+    pub fn from_path(path: &Path) -> Result<Self, FormatError> {
+        let name = lower_file_name(path);
+        if name.ends_with(".png") || name.ends_with(".apng") {
+            Ok(AnimationFormat::Apng)
+        } else if name.ends_with(".gif") {
+            Ok(AnimationFormat::Gif)
+        } else if name.ends_with(".mp4") {
+            Ok(AnimationFormat::Mp4)
+        } else {
+            Err(FormatError::Extension {
+                path: path.to_path_buf(),
+                expected: ".png (APNG), .apng, .gif or .mp4",
+            })
+        }
+    }
+}
+
+/// Whether `ffmpeg` can be started (MP4 output needs it).
+pub fn ffmpeg_available() -> bool {
+    Command::new("ffmpeg")
+        .arg("-version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+enum Encoder<'a> {
+    Apng(png::Writer<&'a mut BufWriter<File>>),
+    Gif(gif::Encoder<&'a mut BufWriter<File>>),
+    Mp4 {
+        ffmpeg: Ffmpeg,
+        out: &'a mut BufWriter<File>,
+    },
+}
+
+/// A running ffmpeg and the scratch file it writes; an abandoned one is
+/// killed and its scratch file removed.
+struct Ffmpeg {
+    child: Option<Child>,
+    /// ffmpeg writes here; the bytes are copied into the pending output at the end.
+    scratch: PathBuf,
+}
+
+impl Drop for Ffmpeg {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+        let _ = std::fs::remove_file(&self.scratch);
+    }
+}
+
+/// An animation being written: [`AnimationWriter::push`] each frame, then
+/// [`AnimationWriter::finish`], then commit the `PendingOutput`.
+pub struct AnimationWriter<'a> {
+    path: PathBuf,
+    width: usize,
+    height: usize,
+    frames: u32,
+    pushed: u32,
+    /// GIF frame delay in hundredths of a second.
+    gif_delay: u16,
+    encoder: Encoder<'a>,
+}
+
+impl<'a> AnimationWriter<'a> {
+    /// Start an animation of `frames` frames of `width`×`height` at `fps`
+    /// frames per second (1..=100), looping forever.
+    pub fn new(
+        out: &'a mut PendingOutput,
+        format: AnimationFormat,
+        [width, height]: [usize; 2],
+        frames: u32,
+        fps: u32,
+    ) -> Result<Self, FormatError> {
+        let path = out.path().to_path_buf();
+        let bad = |reason: String| FormatError::Unrepresentable {
+            path: path.clone(),
+            reason,
+        };
+        if width == 0 || height == 0 || frames == 0 {
+            return Err(bad(format!("{frames} frames of {width}×{height}")));
+        }
+        if !FPS_RANGE.contains(&fps) {
+            return Err(bad(format!("{fps} frames per second; 1..=100")));
+        }
+        let encoder = match format {
+            AnimationFormat::Apng => {
+                let mut e = png::Encoder::new(out.writer(), width as u32, height as u32);
+                e.set_color(png::ColorType::Grayscale);
+                e.set_depth(png::BitDepth::Eight);
+                e.set_animated(frames, 0).map_err(|e| bad(e.to_string()))?;
+                e.set_frame_delay(1, fps as u16)
+                    .map_err(|e| bad(e.to_string()))?;
+                Encoder::Apng(e.write_header().map_err(|e| bad(e.to_string()))?)
+            }
+            AnimationFormat::Gif => {
+                let (w, h) = match (u16::try_from(width), u16::try_from(height)) {
+                    (Ok(w), Ok(h)) => (w, h),
+                    _ => {
+                        return Err(bad(format!(
+                            "GIF frames are at most 65535 pixels a side, not {width}×{height}"
+                        )))
+                    }
+                };
+                let greys: Vec<u8> = (0..=255u8).flat_map(|g| [g, g, g]).collect();
+                let mut e = gif::Encoder::new(out.writer(), w, h, &greys)
+                    .map_err(|e| bad(e.to_string()))?;
+                e.set_repeat(gif::Repeat::Infinite)
+                    .map_err(|e| bad(e.to_string()))?;
+                Encoder::Gif(e)
+            }
+            AnimationFormat::Mp4 => {
+                let mut scratch_name = std::ffi::OsString::from(".");
+                scratch_name.push(path.file_name().unwrap_or_default());
+                scratch_name.push(format!(".{}.ffmpeg.mp4", std::process::id()));
+                let scratch = path.with_file_name(scratch_name);
+                // H.264 in 4:2:0 wants even edges: pad by one black row/column if odd.
+                let ffmpeg = Command::new("ffmpeg")
+                    .args([
+                        "-loglevel",
+                        "error",
+                        "-y",
+                        "-f",
+                        "rawvideo",
+                        "-pix_fmt",
+                        "gray",
+                    ])
+                    .args(["-s", &format!("{width}x{height}"), "-r", &fps.to_string()])
+                    .args(["-i", "-", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
+                    .args(["-c:v", "libx264", "-pix_fmt", "yuv420p", "-f", "mp4"])
+                    .arg(&scratch)
+                    .stdin(Stdio::piped())
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .map_err(|e| {
+                        bad(format!(
+                            "MP4 output needs ffmpeg on PATH ({e}); write .png or .gif instead"
+                        ))
+                    })?;
+                Encoder::Mp4 {
+                    ffmpeg: Ffmpeg {
+                        child: Some(ffmpeg),
+                        scratch,
+                    },
+                    out: out.writer(),
+                }
+            }
+        };
+        Ok(AnimationWriter {
+            path,
+            width,
+            height,
+            frames,
+            pushed: 0,
+            gif_delay: (100 / fps).max(1) as u16,
+            encoder,
+        })
+    }
+
+    fn error(&self, reason: impl Into<String>) -> FormatError {
+        FormatError::Unrepresentable {
+            path: self.path.clone(),
+            reason: reason.into(),
+        }
+    }
+
+    /// Append the next frame: `width × height` grey values, row by row.
+    pub fn push(&mut self, pixels: &[u8]) -> Result<(), FormatError> {
+        if pixels.len() != self.width * self.height {
+            return Err(self.error(format!(
+                "frame of {} pixels for a {}×{} animation",
+                pixels.len(),
+                self.width,
+                self.height
+            )));
+        }
+        if self.pushed == self.frames {
+            return Err(self.error(format!("more than the {} frames announced", self.frames)));
+        }
+        let result = match &mut self.encoder {
+            Encoder::Apng(w) => w.write_image_data(pixels).map_err(|e| e.to_string()),
+            Encoder::Gif(e) => {
+                let mut frame = gif::Frame::from_indexed_pixels(
+                    self.width as u16,
+                    self.height as u16,
+                    pixels,
+                    None,
+                );
+                frame.delay = self.gif_delay;
+                e.write_frame(&frame).map_err(|e| e.to_string())
+            }
+            Encoder::Mp4 { ffmpeg, .. } => {
+                match ffmpeg.child.as_mut().and_then(|c| c.stdin.as_mut()) {
+                    Some(stdin) => stdin.write_all(pixels).map_err(|e| format!("ffmpeg: {e}")),
+                    None => Err("ffmpeg's input is closed".into()),
+                }
+            }
+        };
+        result.map_err(|r| self.error(r))?;
+        self.pushed += 1;
+        Ok(())
+    }
+
+    /// End the animation; the caller then commits the output.
+    pub fn finish(self) -> Result<(), FormatError> {
+        if self.pushed != self.frames {
+            return Err(self.error(format!(
+                "{} of the {} frames announced were written",
+                self.pushed, self.frames
+            )));
+        }
+        let path = self.path;
+        let fail = |reason: String| FormatError::Unrepresentable {
+            path: path.clone(),
+            reason,
+        };
+        match self.encoder {
+            Encoder::Apng(w) => w.finish().map_err(|e| fail(e.to_string())),
+            Encoder::Gif(e) => e.into_inner().map(|_| ()).map_err(|e| fail(e.to_string())),
+            Encoder::Mp4 { mut ffmpeg, out } => {
+                let Some(mut child) = ffmpeg.child.take() else {
+                    return Err(fail("ffmpeg is gone".into()));
+                };
+                drop(child.stdin.take());
+                let mut stderr = String::new();
+                if let Some(mut s) = child.stderr.take() {
+                    let _ = s.read_to_string(&mut stderr);
+                }
+                let status = child.wait().map_err(|e| fail(format!("ffmpeg: {e}")))?;
+                if !status.success() {
+                    let first = stderr.lines().next().unwrap_or("no message");
+                    return Err(fail(format!("ffmpeg failed ({status}): {first}")));
+                }
+                File::open(&ffmpeg.scratch)
+                    .and_then(|mut f| std::io::copy(&mut f, out))
+                    .map(|_| ())
+                    .map_err(|e| fail(format!("ffmpeg's output: {e}")))
+            }
+        }
+    }
+}

@@ -1,0 +1,550 @@
+//! What the viewer shows: the knobs a user turns, and the one function that
+//! turns an [`Action`] (from the mouse, the keyboard or a script) into new
+//! knob values. Pure state, no window: tested without a display.
+//!
+//! A drag turns the volume like a turntable: horizontal motion adds to the
+//! rotation about the vertical axis (the y of `--rotate`), vertical motion
+//! to the rotation about x, [`DEGREES_PER_PIXEL`] per pixel, so any view
+//! the viewer reaches can be reproduced by `volshade render --rotate`.
+
+use volshade_core::cut_away::{Cut, CutAway, CutShows};
+use volshade_core::lights_and_shadows::AxisLight;
+use volshade_core::render::{RenderSettings, Shading};
+use volshade_core::{GradientEstimator, TableIndex};
+
+/// Degrees of rotation per pixel dragged.
+pub const DEGREES_PER_PIXEL: f64 = 0.5;
+/// Zoom factor per wheel notch.
+pub const ZOOM_PER_NOTCH: f64 = 1.1;
+/// Zoom range relative to the fitted view.
+pub const ZOOM_FACTOR_RANGE: (f64, f64) = (0.05, 40.0);
+/// Table sizes the `t` key cycles through, in bits per component; 0 is no table.
+pub const TABLE_CYCLE: [u32; 7] = [3, 4, 5, 6, 7, 8, 0];
+
+/// The keys of the viewer, by what they do. [`Command::ALL`] is the help
+/// overlay and the vocabulary of `key NAME` in scripts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Command {
+    NextEstimator,
+    NextTable,
+    NextIndex,
+    ThresholdUp,
+    ThresholdDown,
+    ThresholdUpFast,
+    ThresholdDownFast,
+    /// Toggle [`AxisLight::ALL`]`[k]`.
+    AxisLight(usize),
+    Shadows,
+    NextCut,
+    CutShows,
+    NextTime,
+    PreviousTime,
+    Play,
+    ZoomIn,
+    ZoomOut,
+    Reset,
+    Help,
+    Quit,
+}
+
+impl Command {
+    pub const ALL: [Command; 24] = [
+        Command::NextEstimator,
+        Command::NextTable,
+        Command::NextIndex,
+        Command::ThresholdUp,
+        Command::ThresholdDown,
+        Command::ThresholdUpFast,
+        Command::ThresholdDownFast,
+        Command::AxisLight(0),
+        Command::AxisLight(1),
+        Command::AxisLight(2),
+        Command::AxisLight(3),
+        Command::AxisLight(4),
+        Command::AxisLight(5),
+        Command::Shadows,
+        Command::NextCut,
+        Command::CutShows,
+        Command::NextTime,
+        Command::PreviousTime,
+        Command::Play,
+        Command::ZoomIn,
+        Command::ZoomOut,
+        Command::Reset,
+        Command::Help,
+        Command::Quit,
+    ];
+
+    /// The key's name: a character, or a named key (`up`, `space`, ...).
+    pub fn key(self) -> &'static str {
+        match self {
+            Command::NextEstimator => "e",
+            Command::NextTable => "t",
+            Command::NextIndex => "i",
+            Command::ThresholdUp => "up",
+            Command::ThresholdDown => "down",
+            Command::ThresholdUpFast => "pageup",
+            Command::ThresholdDownFast => "pagedown",
+            Command::AxisLight(k) => ["1", "2", "3", "4", "5", "6"][k.min(5)],
+            Command::Shadows => "s",
+            Command::NextCut => "c",
+            Command::CutShows => "g",
+            Command::NextTime => "right",
+            Command::PreviousTime => "left",
+            Command::Play => "space",
+            Command::ZoomIn => "+",
+            Command::ZoomOut => "-",
+            Command::Reset => "r",
+            Command::Help => "h",
+            Command::Quit => "q",
+        }
+    }
+
+    /// One line of help.
+    pub fn help(self) -> String {
+        match self {
+            Command::NextEstimator => {
+                "gradient estimator: central, cubic, sobel, zucker-hummel".into()
+            }
+            Command::NextTable => "shading table: 9..24 index bits, then no table".into(),
+            Command::NextIndex => "table index: msb / block-float".into(),
+            Command::ThresholdUp => "threshold +1".into(),
+            Command::ThresholdDown => "threshold -1".into(),
+            Command::ThresholdUpFast => "threshold +16".into(),
+            Command::ThresholdDownFast => "threshold -16".into(),
+            Command::AxisLight(k) => {
+                format!("axis light {} on/off", AxisLight::ALL[k.min(5)].name())
+            }
+            Command::Shadows => "shadows of axis lights on/off".into(),
+            Command::NextCut => "cut-away: none, corner, half x, half y, half z".into(),
+            Command::CutShows => "cut faces show grey data / shaded surface".into(),
+            Command::NextTime => "next time point".into(),
+            Command::PreviousTime => "previous time point".into(),
+            Command::Play => "play / pause the time series".into(),
+            Command::ZoomIn => "zoom in (also the wheel)".into(),
+            Command::ZoomOut => "zoom out".into(),
+            Command::Reset => "reset the view".into(),
+            Command::Help => "this help".into(),
+            Command::Quit => "quit (also Escape)".into(),
+        }
+    }
+
+    /// The command a key name stands for.
+    pub fn from_key(name: &str) -> Option<Command> {
+        let name = name.to_ascii_lowercase();
+        match name.as_str() {
+            "escape" => return Some(Command::Quit),
+            "=" => return Some(Command::ZoomIn),
+            _ => {}
+        }
+        Command::ALL.into_iter().find(|c| c.key() == name)
+    }
+}
+
+/// One thing the user (or a script) does.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Action {
+    /// Mouse moved this many pixels with the button held.
+    Drag {
+        dx: f64,
+        dy: f64,
+    },
+    /// Wheel turned this many notches (positive: zoom in).
+    Wheel(f64),
+    Key(Command),
+    /// The window's drawable area is now this size.
+    Resize([usize; 2]),
+}
+
+/// The cut-away presets of the `c` key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CutPreset {
+    None,
+    /// The octant of the volume at its origin corner.
+    Corner,
+    /// The half with x above the middle.
+    HalfX,
+    HalfY,
+    HalfZ,
+}
+
+impl CutPreset {
+    fn next(self) -> Self {
+        match self {
+            CutPreset::None => CutPreset::Corner,
+            CutPreset::Corner => CutPreset::HalfX,
+            CutPreset::HalfX => CutPreset::HalfY,
+            CutPreset::HalfY => CutPreset::HalfZ,
+            CutPreset::HalfZ => CutPreset::None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            CutPreset::None => "none",
+            CutPreset::Corner => "corner",
+            CutPreset::HalfX => "half x",
+            CutPreset::HalfY => "half y",
+            CutPreset::HalfZ => "half z",
+        }
+    }
+
+    /// The cut in voxel indices of a volume of `dims`.
+    pub fn cut(self, dims: [usize; 3]) -> Option<Cut> {
+        let mid = dims.map(|d| (d as f64 - 1.0) / 2.0);
+        let half = |axis: usize| {
+            let mut normal = [0.0; 3];
+            normal[axis] = 1.0;
+            Cut::HalfSpace {
+                normal,
+                offset: mid[axis],
+            }
+        };
+        match self {
+            CutPreset::None => None,
+            CutPreset::Corner => Some(Cut::Box {
+                min: [-1.0; 3],
+                max: mid,
+            }),
+            CutPreset::HalfX => Some(half(0)),
+            CutPreset::HalfY => Some(half(1)),
+            CutPreset::HalfZ => Some(half(2)),
+        }
+    }
+}
+
+/// Everything the viewer varies; the rest of the frame comes from the
+/// command line's settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ViewState {
+    /// The settings the viewer started from (`r` returns here).
+    pub initial: RenderSettings,
+    pub settings: RenderSettings,
+    /// Zoom relative to the fitted view, or to `--zoom` when given.
+    pub zoom_factor: f64,
+    pub cut: CutPreset,
+    pub time_point: usize,
+    pub time_points: usize,
+    pub playing: bool,
+    pub show_help: bool,
+    pub quit: bool,
+    dims: [usize; 3],
+}
+
+impl ViewState {
+    pub fn new(
+        initial: RenderSettings,
+        dims: [usize; 3],
+        time_point: usize,
+        time_points: usize,
+    ) -> Self {
+        ViewState {
+            initial,
+            settings: initial,
+            zoom_factor: 1.0,
+            cut: CutPreset::None,
+            time_point,
+            time_points: time_points.max(1),
+            playing: false,
+            show_help: false,
+            quit: false,
+            dims,
+        }
+    }
+
+    /// Apply one action. Returns whether the rendering changes (a new frame is needed).
+    pub fn apply(&mut self, action: Action) -> bool {
+        let s = &mut self.settings;
+        match action {
+            Action::Drag { dx, dy } => {
+                s.rotation_degrees[1] =
+                    wrap_degrees(s.rotation_degrees[1] + dx * DEGREES_PER_PIXEL);
+                s.rotation_degrees[0] =
+                    wrap_degrees(s.rotation_degrees[0] - dy * DEGREES_PER_PIXEL);
+                dx != 0.0 || dy != 0.0
+            }
+            Action::Wheel(notches) => self.zoom_by(ZOOM_PER_NOTCH.powf(notches)),
+            Action::Resize([w, h]) => {
+                let size = [
+                    w.clamp(1, volshade_core::render::MAX_IMAGE_EDGE),
+                    h.clamp(1, volshade_core::render::MAX_IMAGE_EDGE),
+                ];
+                let changed = s.image_size != size;
+                s.image_size = size;
+                changed
+            }
+            Action::Key(command) => self.command(command),
+        }
+    }
+
+    fn zoom_by(&mut self, factor: f64) -> bool {
+        let (low, high) = ZOOM_FACTOR_RANGE;
+        let z = (self.zoom_factor * factor).clamp(low, high);
+        let changed = z != self.zoom_factor;
+        self.zoom_factor = z;
+        changed
+    }
+
+    fn command(&mut self, command: Command) -> bool {
+        let index = self.index();
+        let s = &mut self.settings;
+        match command {
+            Command::NextEstimator => {
+                let all = GradientEstimator::ALL;
+                let k = all.iter().position(|&e| e == s.estimator).unwrap_or(0);
+                s.estimator = all[(k + 1) % all.len()];
+            }
+            Command::NextTable => {
+                let current = match s.shading {
+                    Shading::Table { bits, .. } => bits,
+                    _ => 0,
+                };
+                let k = TABLE_CYCLE.iter().position(|&b| b == current).unwrap_or(0);
+                let next = TABLE_CYCLE[(k + 1) % TABLE_CYCLE.len()];
+                s.shading = if next == 0 {
+                    Shading::DoublePrecision
+                } else {
+                    Shading::Table { bits: next, index }
+                };
+            }
+            Command::NextIndex => match &mut s.shading {
+                Shading::Table { index, .. } => {
+                    *index = match index {
+                        TableIndex::MostSignificantBits => TableIndex::BlockFloatingPoint,
+                        TableIndex::BlockFloatingPoint => TableIndex::MostSignificantBits,
+                    }
+                }
+                _ => return false,
+            },
+            Command::ThresholdUp => s.threshold = s.threshold.saturating_add(1),
+            Command::ThresholdDown => s.threshold = s.threshold.saturating_sub(1).max(1),
+            Command::ThresholdUpFast => s.threshold = s.threshold.saturating_add(16),
+            Command::ThresholdDownFast => s.threshold = s.threshold.saturating_sub(16).max(1),
+            Command::AxisLight(k) => {
+                s.axis_lights.mask ^= 1 << k.min(5);
+            }
+            Command::Shadows => s.axis_lights.shadows = !s.axis_lights.shadows,
+            Command::NextCut => {
+                self.cut = self.cut.next();
+                let shows = s.cut_away.shows;
+                let floor = s.cut_away.grey_floor;
+                s.cut_away = CutAway {
+                    grey_floor: floor,
+                    ..CutAway::new(self.cut.cut(self.dims).as_slice(), shows).unwrap_or_default()
+                };
+            }
+            Command::CutShows => {
+                s.cut_away.shows = match s.cut_away.shows {
+                    CutShows::Grey => CutShows::Surface,
+                    CutShows::Surface => CutShows::Grey,
+                };
+            }
+            Command::NextTime | Command::PreviousTime => {
+                if self.time_points < 2 {
+                    return false;
+                }
+                let n = self.time_points;
+                self.time_point = match command {
+                    Command::NextTime => (self.time_point + 1) % n,
+                    _ => (self.time_point + n - 1) % n,
+                };
+            }
+            Command::Play => {
+                self.playing = !self.playing && self.time_points > 1;
+                return false;
+            }
+            Command::ZoomIn => return self.zoom_by(ZOOM_PER_NOTCH),
+            Command::ZoomOut => return self.zoom_by(1.0 / ZOOM_PER_NOTCH),
+            Command::Reset => {
+                let size = s.image_size;
+                *s = self.initial;
+                s.image_size = size;
+                self.zoom_factor = 1.0;
+                self.cut = CutPreset::None;
+            }
+            Command::Help => {
+                self.show_help = !self.show_help;
+                return false;
+            }
+            Command::Quit => {
+                self.quit = true;
+                return false;
+            }
+        }
+        true
+    }
+
+    fn index(&self) -> TableIndex {
+        match (self.settings.shading, self.initial.shading) {
+            (Shading::Table { index, .. }, _) | (_, Shading::Table { index, .. }) => index,
+            _ => TableIndex::BlockFloatingPoint,
+        }
+    }
+
+    /// The settings line shown on screen and in the title.
+    pub fn summary(&self) -> String {
+        let s = &self.settings;
+        let table = match s.shading {
+            Shading::Table { bits, index } => format!("{}-bit {}", 3 * bits, index.name()),
+            Shading::DoublePrecision => "no table".into(),
+            Shading::ExactNormals(_) => "exact normals".into(),
+        };
+        let [rx, ry, rz] = s.rotation_degrees;
+        let mut line = format!(
+            "{} | {table} | threshold {} | rotate {rx:.0},{ry:.0},{rz:.0} | zoom x{:.2}",
+            s.estimator.name(),
+            s.threshold,
+            self.zoom_factor
+        );
+        if s.axis_lights.is_active() {
+            let names: Vec<&str> = s.axis_lights.lights().map(|l| l.name()).collect();
+            line += &format!(" | lights {}", names.join(","));
+            if s.axis_lights.shadows {
+                line += " shadows";
+            }
+        }
+        if self.cut != CutPreset::None {
+            let shows = match s.cut_away.shows {
+                CutShows::Grey => "grey",
+                CutShows::Surface => "surface",
+            };
+            line += &format!(" | cut {} ({shows})", self.cut.name());
+        }
+        if self.time_points > 1 {
+            line += &format!(" | t {}/{}", self.time_point, self.time_points - 1);
+            if self.playing {
+                line += " playing";
+            }
+        }
+        line
+    }
+}
+
+fn wrap_degrees(d: f64) -> f64 {
+    let w = d.rem_euclid(360.0);
+    if w > 180.0 {
+        w - 360.0
+    } else {
+        w
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state() -> ViewState {
+        ViewState::new(RenderSettings::default(), [64, 64, 64], 0, 3)
+    }
+
+    #[test]
+    fn a_drag_turns_by_half_a_degree_a_pixel() {
+        let mut v = state();
+        assert!(v.apply(Action::Drag {
+            dx: 100.0,
+            dy: -20.0
+        }));
+        assert_eq!(v.settings.rotation_degrees, [10.0, 50.0, 0.0]);
+        // Wrapped into -180..=180.
+        v.apply(Action::Drag { dx: 300.0, dy: 0.0 });
+        assert_eq!(v.settings.rotation_degrees[1], -160.0);
+        assert!(!v.apply(Action::Drag { dx: 0.0, dy: 0.0 }));
+    }
+
+    #[test]
+    fn every_key_has_a_name_that_maps_back() {
+        for c in Command::ALL {
+            assert_eq!(Command::from_key(c.key()), Some(c), "{c:?}");
+            assert!(!c.help().is_empty());
+        }
+        assert_eq!(Command::from_key("Escape"), Some(Command::Quit));
+        assert_eq!(Command::from_key("nonsense"), None);
+    }
+
+    #[test]
+    fn keys_cycle_estimator_table_index_and_wrap() {
+        let mut v = state();
+        let mut seen = vec![v.settings.estimator];
+        for _ in 0..4 {
+            v.apply(Action::Key(Command::NextEstimator));
+            seen.push(v.settings.estimator);
+        }
+        assert_eq!(
+            &seen[1..4],
+            &[
+                GradientEstimator::Sobel,
+                GradientEstimator::ZuckerHummel,
+                GradientEstimator::Central
+            ]
+        );
+        assert_eq!(seen[4], seen[0]);
+        // Default table 7 bits: next 8, then none, then 3.
+        v.apply(Action::Key(Command::NextTable));
+        assert!(matches!(v.settings.shading, Shading::Table { bits: 8, .. }));
+        v.apply(Action::Key(Command::NextTable));
+        assert_eq!(v.settings.shading, Shading::DoublePrecision);
+        assert!(
+            !v.apply(Action::Key(Command::NextIndex)),
+            "no index without a table"
+        );
+        v.apply(Action::Key(Command::NextTable));
+        assert_eq!(
+            v.settings.shading,
+            Shading::Table {
+                bits: 3,
+                index: TableIndex::BlockFloatingPoint
+            }
+        );
+        v.apply(Action::Key(Command::NextIndex));
+        assert_eq!(
+            v.settings.shading,
+            Shading::Table {
+                bits: 3,
+                index: TableIndex::MostSignificantBits
+            }
+        );
+    }
+
+    #[test]
+    fn threshold_lights_cuts_time_and_reset() {
+        let mut v = state();
+        v.apply(Action::Key(Command::ThresholdUpFast));
+        v.apply(Action::Key(Command::ThresholdDown));
+        assert_eq!(v.settings.threshold, 128 + 16 - 1);
+        for _ in 0..20 {
+            v.apply(Action::Key(Command::ThresholdDownFast));
+        }
+        assert_eq!(v.settings.threshold, 1, "never 0: everything opaque");
+        v.apply(Action::Key(Command::AxisLight(4)));
+        v.apply(Action::Key(Command::Shadows));
+        assert!(v.settings.axis_lights.is_active() && v.settings.axis_lights.shadows);
+        assert!(v.summary().contains("lights +z shadows"), "{}", v.summary());
+        v.apply(Action::Key(Command::NextCut));
+        assert!(v.settings.cut_away.is_active());
+        assert!(v.settings.cut_away.removes(0, 0, 0) && !v.settings.cut_away.removes(63, 63, 63));
+        v.apply(Action::Key(Command::PreviousTime));
+        assert_eq!(v.time_point, 2);
+        v.apply(Action::Key(Command::Play));
+        assert!(v.playing);
+        v.apply(Action::Wheel(2.0));
+        assert!((v.zoom_factor - 1.21).abs() < 1e-12);
+        v.apply(Action::Resize([300, 200]));
+        v.apply(Action::Key(Command::Reset));
+        assert_eq!(
+            v.settings,
+            RenderSettings {
+                image_size: [300, 200],
+                ..v.initial
+            }
+        );
+        assert_eq!((v.zoom_factor, v.cut), (1.0, CutPreset::None));
+    }
+
+    #[test]
+    fn zoom_is_bounded() {
+        let mut v = state();
+        v.apply(Action::Wheel(1000.0));
+        assert_eq!(v.zoom_factor, ZOOM_FACTOR_RANGE.1);
+        assert!(!v.apply(Action::Wheel(1.0)));
+    }
+}
