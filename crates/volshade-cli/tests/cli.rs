@@ -572,3 +572,327 @@ fn bench_reports_rows_for_one_thread_and_all() {
         }
     }
 }
+
+/// Every frame of an animated PNG: (width, height, frames).
+fn apng_frames(path: &Path) -> (u32, u32, Vec<Vec<u8>>) {
+    let file = std::fs::File::open(path).unwrap();
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    let info = reader.info();
+    let (w, h) = (info.width, info.height);
+    let announced = info.animation_control.expect("an acTL chunk").num_frames;
+    let mut frames = Vec::new();
+    let mut buffer = vec![0; reader.output_buffer_size().unwrap()];
+    for _ in 0..announced {
+        let frame = reader.next_frame(&mut buffer).unwrap();
+        assert_eq!((frame.width, frame.height), (w, h), "full-size frames");
+        frames.push(buffer[..frame.buffer_size()].to_vec());
+    }
+    (w, h, frames)
+}
+
+/// Every frame of a GIF as grey values (palette index = grey).
+fn gif_frames(path: &Path) -> (u16, u16, Vec<Vec<u8>>) {
+    let file = std::fs::File::open(path).unwrap();
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::Indexed);
+    let mut decoder = options.read_info(file).unwrap();
+    let (w, h) = (decoder.width(), decoder.height());
+    let palette = decoder.global_palette().unwrap().to_vec();
+    assert!(
+        palette
+            .chunks(3)
+            .enumerate()
+            .all(|(g, rgb)| rgb == [g as u8; 3]),
+        "grey palette"
+    );
+    let mut frames = Vec::new();
+    while let Some(frame) = decoder.read_next_frame().unwrap() {
+        frames.push(frame.buffer.to_vec());
+    }
+    (w, h, frames)
+}
+
+#[test]
+fn animate_writes_a_turntable_whose_frames_are_the_renders_of_each_view() {
+    let view = "box:size=32,supersample=4 --size 96x80 --threads 2";
+    let apng = scratch("turntable.png");
+    let gif = scratch("turntable.gif");
+    for out in [&apng, &gif] {
+        let mut args = vec!["animate"];
+        args.extend(view.split_whitespace());
+        args.extend([
+            "--rotate",
+            "20,0,0",
+            "--turntable",
+            "90",
+            "--frames",
+            "4",
+            "--fps",
+            "10",
+            "-o",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        let o = volshade(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(
+            (
+                v["frames"].as_u64(),
+                v["width"].as_u64(),
+                v["height"].as_u64()
+            ),
+            (Some(4), Some(96), Some(80))
+        );
+    }
+    let (w, h, frames) = apng_frames(&apng);
+    assert_eq!((w, h, frames.len()), (96, 80, 4));
+    // The turntable turns: every frame differs from the one before it.
+    for pair in frames.windows(2) {
+        let differing = pair[0].iter().zip(&pair[1]).filter(|(a, b)| a != b).count();
+        assert!(differing > 200, "{differing} pixels changed between frames");
+    }
+    // Frame k is exactly `render` at y rotation 90·k/4.
+    for (k, frame) in frames.iter().enumerate() {
+        let still = scratch(&format!("turntable-{k}.png"));
+        let rotate = format!("20,{},0", 22.5 * k as f64);
+        let mut args = vec!["render"];
+        args.extend(view.split_whitespace());
+        args.extend(["--rotate", &rotate, "-o", still.to_str().unwrap()]);
+        let o = volshade(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(
+            &volshade_formats::png::read_grey(&still).unwrap().2,
+            frame,
+            "frame {k}"
+        );
+    }
+    // The GIF holds the same frames (8-bit grey is lossless in a grey palette).
+    let (gw, gh, gframes) = gif_frames(&gif);
+    assert_eq!((gw, gh), (96, 80));
+    assert_eq!(gframes, frames);
+}
+
+#[test]
+fn animate_rejects_what_it_cannot_animate_and_leaves_no_file() {
+    let dir = scratch("animate-errors");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("a.png");
+    let out_s = out.to_str().unwrap();
+    let bmp = dir.join("a.bmp");
+    let cases: &[(&[&str], &str)] = &[
+        (&["animate", "-o", out_s], "--turntable"),
+        (
+            &["animate", "--turntable", "0", "-o", out_s],
+            "-3600..=3600",
+        ),
+        (
+            &["animate", "--turntable", "90", "--frames", "0", "-o", out_s],
+            "--frames",
+        ),
+        (
+            &["animate", "--turntable", "90", "--fps", "101", "-o", out_s],
+            "--fps",
+        ),
+        (
+            &["animate", "--turntable", "90", "-o", bmp.to_str().unwrap()],
+            ".gif",
+        ),
+        (
+            &[
+                "animate",
+                "--turntable",
+                "90",
+                "--size",
+                "70000x10",
+                "-o",
+                out_s,
+            ],
+            "--size",
+        ),
+    ];
+    for (args, needle) in cases {
+        let o = volshade(args);
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{args:?}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
+        assert!(e.contains(needle), "{args:?}: {e}");
+    }
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        0,
+        "no partial output"
+    );
+}
+
+#[test]
+fn animate_mp4_through_ffmpeg_when_it_is_installed() {
+    if !volshade_formats::animation::ffmpeg_available() {
+        eprintln!(
+            "skipped: ffmpeg is not on PATH (MP4 output needs it; APNG and GIF are tested above)"
+        );
+        return;
+    }
+    let out = scratch("turntable.mp4");
+    let o = volshade(&[
+        "animate",
+        "torus:size=32,supersample=4",
+        "--turntable",
+        "180",
+        "--frames",
+        "5",
+        "--size",
+        "63x47",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(&out).unwrap();
+    assert_eq!(&bytes[4..8], b"ftyp", "an MP4 file");
+}
+
+/// The X display for viewer tests: None (skipped) when there is none, a
+/// failure when VOLSHADE_REQUIRE_DISPLAY says CI provides one.
+fn display() -> Option<String> {
+    match std::env::var("DISPLAY") {
+        Ok(d) if !d.is_empty() => Some(d),
+        _ if std::env::var_os("VOLSHADE_REQUIRE_DISPLAY").is_some() => {
+            panic!("VOLSHADE_REQUIRE_DISPLAY is set but DISPLAY is not: start Xvfb first")
+        }
+        _ => None,
+    }
+}
+
+#[test]
+fn view_without_a_display_says_so_in_one_line() {
+    let o = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args(["view", "sphere:size=16"])
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(e.contains("no display") && e.contains("xvfb-run"), "{e}");
+}
+
+#[test]
+fn view_rejects_a_bad_script_line_before_opening_a_window() {
+    let script = scratch("bad.script");
+    std::fs::write(&script, "drag 10 0\nkey nonsense\n").unwrap();
+    let o = volshade(&[
+        "view",
+        "sphere:size=16",
+        "--script",
+        script.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(
+        e.contains("line 2") && e.contains("unknown key 'nonsense'"),
+        "{e}"
+    );
+}
+
+#[test]
+fn view_takes_a_scripted_drag_keys_and_wheel_and_its_screenshots_equal_render() {
+    let Some(display) = display() else {
+        eprintln!("skipped: no DISPLAY (CI runs this under Xvfb)");
+        return;
+    };
+    let (before, after, zoomed) = (
+        scratch("view-0.png"),
+        scratch("view-1.png"),
+        scratch("view-2.png"),
+    );
+    let script = scratch("view.script");
+    std::fs::write(
+        &script,
+        format!(
+            "screenshot {}\ndrag 60 -20\nkey e\nkey t\nkey i\nkey down\nscreenshot {}\nwheel 3\n",
+            before.display(),
+            after.display()
+        ),
+    )
+    .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args([
+            "view",
+            "torus:size=40,supersample=4",
+            "--size",
+            "200x150",
+            "--threshold",
+            "100",
+        ])
+        .args([
+            "--script",
+            script.to_str().unwrap(),
+            "--screenshot",
+            zoomed.to_str().unwrap(),
+        ])
+        .env("DISPLAY", display)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let shots: Vec<serde_json::Value> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(shots.len(), 3);
+    // After the drag: 30° about y, 10° about x; the next estimator, table and index; threshold 99.
+    let s = &shots[1];
+    assert_eq!(s["rotate"], serde_json::json!([10.0, 30.0, 0.0]));
+    assert_eq!(
+        (
+            s["estimator"].as_str(),
+            s["lut"].as_u64(),
+            s["index"].as_str()
+        ),
+        (Some("sobel"), Some(24), Some("msb"))
+    );
+    assert_eq!(s["threshold"], 99);
+    assert!(shots[2]["zoom_set"].as_bool().unwrap());
+    let grey = |p: &Path| volshade_formats::png::read_grey(p).unwrap();
+    assert_ne!(grey(&before).2, grey(&after).2, "the view changed");
+    let render = |extra: &[&str], name: &str| {
+        let out = scratch(name);
+        let mut args = vec![
+            "render",
+            "torus:size=40,supersample=4",
+            "--size",
+            "200x150",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = volshade(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        grey(&out)
+    };
+    assert_eq!(
+        grey(&before),
+        render(&["--threshold", "100"], "view-r0.png")
+    );
+    let settings = [
+        "--rotate",
+        "10,30,0",
+        "--estimator",
+        "sobel",
+        "--lut",
+        "24",
+        "--index",
+        "msb",
+        "--threshold",
+        "99",
+    ];
+    assert_eq!(grey(&after), render(&settings, "view-r1.png"));
+    let zoom = shots[2]["zoom"].as_f64().unwrap().to_string();
+    let mut with_zoom = settings.to_vec();
+    with_zoom.extend(["--zoom", &zoom]);
+    assert_eq!(grey(&zoomed), render(&with_zoom, "view-r2.png"));
+}

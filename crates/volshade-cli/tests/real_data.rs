@@ -338,3 +338,250 @@ fn figure_9_a_cut_away_shows_the_original_scan() {
     assert!(distinct.len() > 100, "{}", distinct.len());
     assert!(volume.value_range().unwrap()[1] > 150.0);
 }
+
+/// The X display for viewer tests (see the same helper in tests/cli.rs).
+fn display() -> Option<String> {
+    match std::env::var("DISPLAY") {
+        Ok(d) if !d.is_empty() => Some(d),
+        _ if std::env::var_os("VOLSHADE_REQUIRE_DISPLAY").is_some() => {
+            panic!("VOLSHADE_REQUIRE_DISPLAY is set but DISPLAY is not: start Xvfb first")
+        }
+        _ => {
+            eprintln!("skipped: no DISPLAY (CI runs this under Xvfb)");
+            None
+        }
+    }
+}
+
+/// Run `volshade view` with a script; the screenshot records it prints.
+fn view(display: &str, args: &[&str], script: &str, name: &str) -> Vec<serde_json::Value> {
+    let path = scratch(name);
+    std::fs::write(&path, script).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .arg("view")
+        .args(args)
+        .args(["--script", path.to_str().unwrap()])
+        .env("DISPLAY", display)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn the_viewer_on_the_largest_scan_follows_a_scripted_drag_and_keys_like_render() {
+    let (Some(dir), Some(display)) = (data(), display()) else {
+        return;
+    };
+    let input = dir.join("ct-head/ct-head.nhdr");
+    let input = input.to_str().unwrap();
+    let (start, turned) = (scratch("ct-view-0.png"), scratch("ct-view-1.png"));
+    let shots = view(
+        &display,
+        &[
+            input,
+            "--size",
+            "320x320",
+            "--rotate",
+            "-90,0,180",
+            "--window",
+            "bone",
+        ],
+        &format!(
+            "screenshot {}\ndrag -80 0\nkey 1\nkey 4\nkey s\nkey c\nscreenshot {}\n",
+            start.display(),
+            turned.display()
+        ),
+        "ct.script",
+    );
+    assert_eq!(shots.len(), 2);
+    let s = &shots[1];
+    assert_eq!(s["rotate"], serde_json::json!([-90.0, -40.0, 180.0]));
+    assert_eq!(s["axis_lights"], serde_json::json!(["+x", "-y"]));
+    assert!(s["shadows"].as_bool().unwrap() && s["cut_active"].as_bool().unwrap());
+    let grey = |p: &Path| volshade_formats::png::read_grey(p).unwrap();
+    let (a, b) = (grey(&start), grey(&turned));
+    let changed = a.2.iter().zip(&b.2).filter(|(x, y)| x != y).count();
+    assert!(changed > a.2.len() / 20, "{changed} pixels changed");
+    // The same frame from `render`: the corner cut of the `c` key is the
+    // octant at the origin, up to the middle voxel.
+    let dims = volshade_formats::open(Path::new(input), &Default::default())
+        .unwrap()
+        .dims;
+    let mid: Vec<String> = dims
+        .iter()
+        .map(|&d| format!("{}", (d as f64 - 1.0) / 2.0))
+        .collect();
+    let cut = format!("box:-1,-1,-1,{}", mid.join(","));
+    let out = scratch("ct-render-1.png");
+    let threshold = s["threshold"].to_string();
+    volshade(&[
+        "render",
+        input,
+        "--size",
+        "320x320",
+        "--window",
+        "bone",
+        "--rotate",
+        "-90,-40,180",
+        "--axis-lights",
+        "+x,-y",
+        "--shadows",
+        "--cut",
+        &cut,
+        "--threshold",
+        &threshold,
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(b, grey(&out));
+    let out0 = scratch("ct-render-0.png");
+    volshade(&[
+        "render",
+        input,
+        "--size",
+        "320x320",
+        "--window",
+        "bone",
+        "--rotate",
+        "-90,0,180",
+        "-o",
+        out0.to_str().unwrap(),
+    ]);
+    assert_eq!(a, grey(&out0));
+}
+
+#[test]
+fn the_viewer_plays_a_4d_series_each_time_point_through_the_pipeline() {
+    let (Some(dir), Some(display)) = (data(), display()) else {
+        return;
+    };
+    let input = dir.join("fmri-4d/example4d.nii.gz");
+    let input = input.to_str().unwrap();
+    let (t1, played) = (scratch("fmri-t1.png"), scratch("fmri-played.png"));
+    let shots = view(
+        &display,
+        &[
+            input, "--size", "256x192", "--window", "0:729", "--fps", "20",
+        ],
+        &format!(
+            "key right\nscreenshot {}\nkey space\nwait 400\nkey space\nscreenshot {}\n",
+            t1.display(),
+            played.display()
+        ),
+        "fmri.script",
+    );
+    assert_eq!(shots[0]["time"], 1);
+    let grey = |p: &Path| volshade_formats::png::read_grey(p).unwrap();
+    for (shot, path) in shots.iter().zip([&t1, &played]) {
+        let t = shot["time"].as_u64().unwrap();
+        assert!(t < 2);
+        let out = scratch(&format!("fmri-render-{t}.png"));
+        let threshold = shot["threshold"].to_string();
+        volshade(&[
+            "render",
+            input,
+            "--size",
+            "256x192",
+            "--window",
+            "0:729",
+            "--time",
+            &t.to_string(),
+            "--threshold",
+            &threshold,
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(grey(path), grey(&out), "time point {t}");
+    }
+    // Time point 1 is not time point 0 drawn again.
+    let t0 = scratch("fmri-t0.png");
+    let threshold = shots[0]["threshold"].to_string();
+    volshade(&[
+        "render",
+        input,
+        "--size",
+        "256x192",
+        "--window",
+        "0:729",
+        "--threshold",
+        &threshold,
+        "-o",
+        t0.to_str().unwrap(),
+    ]);
+    assert_ne!(grey(&t1).2, grey(&t0).2, "time points 0 and 1 differ");
+}
+
+#[test]
+fn animate_writes_the_time_points_of_a_4d_series() {
+    let Some(dir) = data() else { return };
+    let input = dir.join("fmri-4d/example4d.nii.gz");
+    let input = input.to_str().unwrap();
+    let out = scratch("fmri.png");
+    let line = volshade(&[
+        "animate",
+        input,
+        "--size",
+        "128x96",
+        "--window",
+        "0:729",
+        "-o",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+    assert_eq!(
+        (v["frames"].as_u64(), v["time_points"].as_u64()),
+        (Some(2), Some(2))
+    );
+    let file = std::fs::File::open(&out).unwrap();
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    assert_eq!(reader.info().animation_control.unwrap().num_frames, 2);
+    let mut buffer = vec![0; reader.output_buffer_size().unwrap()];
+    for t in 0..2 {
+        let info = reader.next_frame(&mut buffer).unwrap();
+        let still = scratch(&format!("fmri-still-{t}.png"));
+        volshade(&[
+            "render",
+            input,
+            "--size",
+            "128x96",
+            "--window",
+            "0:729",
+            "--time",
+            &t.to_string(),
+            "--threshold",
+            &v_threshold(input),
+            "-o",
+            still.to_str().unwrap(),
+        ]);
+        assert_eq!(
+            &buffer[..info.buffer_size()],
+            &volshade_formats::png::read_grey(&still).unwrap().2[..],
+            "time point {t}"
+        );
+    }
+}
+
+/// The automatic threshold of time point 0 (animations and the viewer keep it for every time point).
+fn v_threshold(input: &str) -> String {
+    let line = volshade(&[
+        "render",
+        input,
+        "--size",
+        "8x8",
+        "--window",
+        "0:729",
+        "-o",
+        scratch("threshold.png").to_str().unwrap(),
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+    v["threshold"].to_string()
+}
