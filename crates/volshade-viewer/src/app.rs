@@ -297,6 +297,22 @@ impl App {
     }
 }
 
+/// Break a ` | `-separated status line into lines of at most `columns`
+/// characters, at the separators.
+fn wrap(line: &str, columns: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for part in line.split(" | ") {
+        match lines.last_mut() {
+            Some(last) if last.len() + 3 + part.len() <= columns.max(1) => {
+                last.push_str(" | ");
+                last.push_str(part);
+            }
+            _ => lines.push(part.to_string()),
+        }
+    }
+    lines
+}
+
 /// The command a key stands for.
 fn command_for(key: &Key) -> Option<Command> {
     match key {
@@ -465,5 +481,15 @@ impl ApplicationHandler<Report> for App {
             Some(t) => ControlFlow::WaitUntil(t),
             None => ControlFlow::Wait,
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_status_line_wraps_at_its_separators() {
+        assert_eq!(super::wrap("a | bb | ccc", 80), vec!["a | bb | ccc"]);
+        assert_eq!(super::wrap("a | bb | ccc", 6), vec!["a | bb", "ccc"]);
+        assert_eq!(super::wrap("toolong | x", 3), vec!["toolong", "x"]);
     }
 }
