@@ -280,15 +280,12 @@ impl App {
                 canvas.text(8, 8, "rendering ...", TEXT);
             }
         }
-        let line_height = Canvas::panel_height(1);
-        canvas.panel(0, height.saturating_sub(line_height), &[status], TEXT);
+        let status = wrap(&status, width / crate::overlay::GLYPH);
+        let status_height = Canvas::panel_height(status.len());
+        canvas.panel(0, height.saturating_sub(status_height), &status, TEXT);
         if let Some(reason) = failure {
-            canvas.panel(
-                0,
-                height.saturating_sub(2 * line_height),
-                &[reason],
-                ERROR_TEXT,
-            );
+            let y = height.saturating_sub(status_height + Canvas::panel_height(1));
+            canvas.panel(0, y, &[reason], ERROR_TEXT);
         }
         if !help.is_empty() {
             canvas.panel(8, 8, &help, TEXT);
