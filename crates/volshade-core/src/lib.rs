@@ -21,7 +21,7 @@
 //! paper's section 6.1 (Table 1) and the angular accuracy of the normals. No I/O lives here: files are
 //! `volshade-formats`, the program is `volshade-cli`.
 
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
 pub mod axonometric_projection;
 pub mod control_unit;
@@ -35,6 +35,7 @@ pub mod plane_buffer;
 pub mod quantitative_analysis;
 pub mod render;
 pub mod shading_table;
+pub mod simd;
 pub mod volume;
 pub mod voxeliser;
 

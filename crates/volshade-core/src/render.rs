@@ -57,6 +57,40 @@ macro_rules! specialised {
     };
 }
 
+/// Bind `$stage` to the frame's shading stage (table with msb or
+/// block-float index, double precision, exact normals) and evaluate `$body`
+/// with it: the one place the stage is chosen, for both pipeline orders.
+macro_rules! with_shade_stage {
+    ($settings:expr, $plan:expr, $table:expr, $volume:expr, |$stage:ident| $body:expr) => {{
+        let spacing = $volume.spacing();
+        let lighting = $plan.lighting;
+        match ($settings.shading, $table) {
+            (Shading::Table { index, .. }, Some(table)) => match index {
+                TableIndex::MostSignificantBits => {
+                    let $stage = &TableStage::<false>(table);
+                    $body
+                }
+                TableIndex::BlockFloatingPoint => {
+                    let $stage = &TableStage::<true>(table);
+                    $body
+                }
+            },
+            (Shading::ExactNormals(shape), _) => {
+                let $stage = &ExactNormalStage {
+                    lighting,
+                    spacing,
+                    shape,
+                };
+                $body
+            }
+            _ => {
+                let $stage = &DoublePrecisionStage { lighting, spacing };
+                $body
+            }
+        }
+    }};
+}
+
 /// Where each visible voxel's shade comes from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Shading {
@@ -274,6 +308,8 @@ pub struct StageTimings {
     pub pipeline_ms: f64,
     /// Merging the processing elements' depth images.
     pub merge_ms: f64,
+    /// Visibility-first order: gradient and shade of each pixel's winner.
+    pub shading_ms: f64,
     /// The final 2-D magnification.
     pub resampling_ms: f64,
 }
@@ -293,8 +329,28 @@ impl Frame {
     }
 }
 
-/// Render one frame of `volume`.
+/// The order in which a frame's opaque voxels are shaded and tested. Both
+/// give the same bytes (see `deferred_shading`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PipelineOrder {
+    /// The paper's: every opaque voxel is shaded as it streams, then depth tested.
+    ShadeEveryVoxel,
+    /// Depth test every opaque voxel first, then shade only each pixel's winner.
+    VisibilityFirst,
+}
+
+/// Render one frame of `volume` (visibility first, the fast order).
 pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error> {
+    render_in_order(volume, settings, PipelineOrder::VisibilityFirst)
+}
+
+/// Render one frame in the given order. Frames with axis lights or
+/// cut-aways always take the per-voxel lit path.
+pub fn render_in_order(
+    volume: &Volume,
+    settings: &RenderSettings,
+    order: PipelineOrder,
+) -> Result<Frame, Error> {
     let plan = plan(volume, settings)?;
     let mut timings = StageTimings::default();
     let threads = settings.threads.min(volume.dims()[2]);
@@ -320,15 +376,127 @@ pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error
     };
     timings.shading_table_ms = ms(started);
 
-    let started = Instant::now();
     let slabs = slab_ranges(volume.dims()[2], threads);
+    let base = if lit.is_none() && order == PipelineOrder::VisibilityFirst {
+        visibility_first(
+            volume,
+            settings,
+            &plan,
+            table.as_ref(),
+            &slabs,
+            &mut timings,
+        )
+    } else {
+        shade_every_voxel(
+            volume,
+            settings,
+            &plan,
+            table.as_ref(),
+            lit.as_ref(),
+            &slabs,
+            &mut timings,
+        )
+    };
+
+    let started = Instant::now();
+    let [width, height] = settings.image_size;
+    let image = if plan.base_size == settings.image_size {
+        base
+    } else {
+        magnify(&base, width, height, plan.magnification)
+    };
+    timings.resampling_ms = ms(started);
+    Ok(Frame {
+        image,
+        plan,
+        timings,
+    })
+}
+
+/// The visibility-first order: keys per slab, merged, then one shade per covered pixel.
+fn visibility_first(
+    volume: &Volume,
+    settings: &RenderSettings,
+    plan: &FramePlan,
+    table: Option<&ShadingTable>,
+    slabs: &[Range<usize>],
+    timings: &mut StageTimings,
+) -> CoveredImage {
+    use deferred_shading::{merge_keys, shading_pass, visibility_pass};
+    let started = Instant::now();
+    let level = crate::simd::CpuLevel::current();
+    let [bw, bh] = plan.base_size;
+    let key_images: Vec<Vec<u64>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = slabs
+            .iter()
+            .map(|planes| {
+                let planes = planes.clone();
+                scope.spawn(move || {
+                    visibility_pass(
+                        volume,
+                        planes,
+                        settings.threshold,
+                        &plan.projection,
+                        plan.footprint,
+                        plan.base_size,
+                        level,
+                    )
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a processing element panicked"))
+            .collect()
+    });
+    timings.pipeline_ms = ms(started);
+
+    let started = Instant::now();
+    let keys = merge_keys(key_images);
+    timings.merge_ms = ms(started);
+
+    let started = Instant::now();
+    let mut shades = vec![0u8; bw * bh];
+    let band = (bh.div_ceil(slabs.len().max(1)) * bw).max(1);
+    let estimator = settings.estimator.id();
+    std::thread::scope(|scope| {
+        for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
+            scope.spawn(move || {
+                with_shade_stage!(settings, plan, table, volume, |stage| shading_pass(
+                    volume, estimator, stage, keys, shades
+                ))
+            });
+        }
+    });
+    timings.shading_ms = ms(started);
+    CoveredImage {
+        width: bw,
+        height: bh,
+        covered: keys
+            .iter()
+            .map(|&k| k != crate::control_unit::EMPTY)
+            .collect(),
+        pixels: shades,
+    }
+}
+
+/// The paper's order: every opaque voxel shaded as it streams, depth images merged.
+fn shade_every_voxel(
+    volume: &Volume,
+    settings: &RenderSettings,
+    plan: &FramePlan,
+    table: Option<&ShadingTable>,
+    lit: Option<&LitFrame>,
+    slabs: &[Range<usize>],
+    timings: &mut StageTimings,
+) -> CoveredImage {
+    let started = Instant::now();
     let [bw, bh] = plan.base_size;
     let images: Vec<DepthImage> = std::thread::scope(|scope| {
         let handles: Vec<_> = slabs
             .iter()
             .map(|planes| {
                 let planes = planes.clone();
-                let (plan, table, lit) = (&plan, table.as_ref(), lit.as_ref());
                 scope.spawn(move || {
                     let mut image = DepthImage::new(bw, bh);
                     match lit {
@@ -361,20 +529,7 @@ pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error
         pixels: merged.shades().to_vec(),
     };
     timings.merge_ms = ms(started);
-
-    let started = Instant::now();
-    let [width, height] = settings.image_size;
-    let image = if plan.base_size == settings.image_size {
-        base
-    } else {
-        magnify(&base, width, height, plan.magnification)
-    };
-    timings.resampling_ms = ms(started);
-    Ok(Frame {
-        image,
-        plan,
-        timings,
-    })
+    base
 }
 
 fn ms(since: Instant) -> f64 {
@@ -399,48 +554,9 @@ pub fn render_slab(
     table: Option<&ShadingTable>,
     image: &mut DepthImage,
 ) {
-    let spacing = volume.spacing();
-    let lighting = plan.lighting;
-    match (settings.shading, table) {
-        (Shading::Table { index, .. }, Some(table)) => match index {
-            TableIndex::MostSignificantBits => dispatch(
-                volume,
-                planes,
-                settings,
-                plan,
-                &TableStage::<false>(table),
-                image,
-            ),
-            TableIndex::BlockFloatingPoint => dispatch(
-                volume,
-                planes,
-                settings,
-                plan,
-                &TableStage::<true>(table),
-                image,
-            ),
-        },
-        (Shading::ExactNormals(shape), _) => dispatch(
-            volume,
-            planes,
-            settings,
-            plan,
-            &ExactNormalStage {
-                lighting,
-                spacing,
-                shape,
-            },
-            image,
-        ),
-        _ => dispatch(
-            volume,
-            planes,
-            settings,
-            plan,
-            &DoublePrecisionStage { lighting, spacing },
-            image,
-        ),
-    }
+    with_shade_stage!(settings, plan, table, volume, |stage| dispatch(
+        volume, planes, settings, plan, stage, image
+    ))
 }
 
 /// The shading stage's per-voxel work, chosen once per frame. A private
@@ -544,6 +660,7 @@ fn voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, S: ShadeStage>(
     });
 }
 
+mod deferred_shading;
 mod lit_path;
 pub use lit_path::{render_slab_lit, LitFrame};
 

@@ -661,3 +661,56 @@ mod lights_and_cuts {
         );
     }
 }
+
+/// The two pipeline orders give the same frame: every estimator, footprint,
+/// shading stage, CPU level and thread count, on solids and random grey
+/// volumes (whose many ties and borders stress the keys and the zero border).
+#[test]
+fn visibility_first_equals_the_papers_order_bit_for_bit() {
+    let (torus, shape) = solid("torus:size=36,30,26,supersample=2");
+    let mut rng = SplitMix64(11);
+    let random = crate::test_support::random_volume([23, 17, 13], 5);
+    let volumes = [(torus, Some(shape)), (random, None)];
+    let mut frames = 0;
+    for (volume, shape) in &volumes {
+        for estimator in GradientEstimator::ALL {
+            for zoom in [Some(0.4), Some(1.0), Some(3.0), None] {
+                let shadings = [
+                    Shading::Table {
+                        bits: 5,
+                        index: TableIndex::MostSignificantBits,
+                    },
+                    Shading::Table {
+                        bits: 7,
+                        index: TableIndex::BlockFloatingPoint,
+                    },
+                    Shading::DoublePrecision,
+                ];
+                for shading in shadings.into_iter().chain(shape.map(Shading::ExactNormals)) {
+                    let rotation = [
+                        360.0 * rng.next_f64(),
+                        360.0 * rng.next_f64(),
+                        360.0 * rng.next_f64(),
+                    ];
+                    let s = RenderSettings {
+                        estimator,
+                        shading,
+                        threshold: if shape.is_some() { 128 } else { 100 },
+                        threads: 1 + (rng.next_u64() % 4) as usize,
+                        ..settings(rotation, zoom, 96)
+                    };
+                    let reference =
+                        render_in_order(volume, &s, PipelineOrder::ShadeEveryVoxel).unwrap();
+                    let fast = render_in_order(volume, &s, PipelineOrder::VisibilityFirst).unwrap();
+                    assert_eq!(reference.plan.footprint, fast.plan.footprint);
+                    assert_eq!(
+                        reference.image, fast.image,
+                        "{estimator:?} {shading:?} zoom {zoom:?} rotation {rotation:?}"
+                    );
+                    frames += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(frames, 4 * 4 * 4 + 4 * 4 * 3);
+}
