@@ -703,9 +703,13 @@ fn visibility_first_equals_the_papers_order_bit_for_bit() {
                         render_in_order(volume, &s, PipelineOrder::ShadeEveryVoxel).unwrap();
                     let fast = render_in_order(volume, &s, PipelineOrder::VisibilityFirst).unwrap();
                     assert_eq!(reference.plan.footprint, fast.plan.footprint);
+                    let differing = (reference.image.pixels.iter().zip(&fast.image.pixels))
+                        .zip(reference.image.covered.iter().zip(&fast.image.covered))
+                        .filter(|((a, b), (c, d))| a != b || c != d)
+                        .count();
                     assert_eq!(
-                        reference.image, fast.image,
-                        "{estimator:?} {shading:?} zoom {zoom:?} rotation {rotation:?}"
+                        differing, 0,
+                        "{estimator:?} {shading:?} zoom {zoom:?} rotation {rotation:?}: pixels differ"
                     );
                     frames += 1;
                 }
@@ -713,4 +717,62 @@ fn visibility_first_equals_the_papers_order_bit_for_bit() {
         }
     }
     assert_eq!(frames, 4 * 4 * 4 + 4 * 4 * 3);
+}
+
+/// Skipping voxels inside opaque blocks leaves every frame as the paper's
+/// order draws it: solids at many views and zooms (both footprints), and
+/// random volumes, whose thin walls and pockets are the hard case.
+#[test]
+fn skipping_occluded_voxels_changes_no_pixel() {
+    let mut rng = SplitMix64(99);
+    let mut cases: Vec<(Volume, u8)> = [
+        "sphere:size=40,supersample=2",
+        "box:size=36,supersample=2",
+        "torus:size=40,supersample=2",
+        "cylinder:size=36,supersample=2",
+    ]
+    .iter()
+    .map(|spec| (solid(spec).0, 128))
+    .collect();
+    for threshold in [60u8, 128, 200] {
+        cases.push((
+            crate::test_support::random_volume([26, 22, 20], threshold as u64),
+            threshold,
+        ));
+    }
+    let mut radii = [0; 1 + super::deferred_shading::MAX_OCCLUSION_RADIUS];
+    for (volume, threshold) in &cases {
+        for k in 0..14 {
+            let zoom = [0.3, 0.5, 0.6, 0.8, 1.0, 1.1, 2.0][k % 7];
+            let rotation = [
+                360.0 * rng.next_f64(),
+                360.0 * rng.next_f64(),
+                360.0 * rng.next_f64(),
+            ];
+            let s = RenderSettings {
+                threshold: *threshold,
+                threads: 1 + k % 3,
+                ..settings(rotation, Some(zoom), 96)
+            };
+            let p = plan(volume, &s).unwrap();
+            radii[super::deferred_shading::occlusion_radius(&p.projection, p.footprint)
+                .unwrap_or(0)] += 1;
+            let a = render_in_order(volume, &s, PipelineOrder::ShadeEveryVoxel).unwrap();
+            let b = render_in_order(volume, &s, PipelineOrder::VisibilityFirst).unwrap();
+            let differing = a
+                .image
+                .pixels
+                .iter()
+                .zip(&b.image.pixels)
+                .filter(|(x, y)| x != y)
+                .count();
+            assert_eq!(
+                differing, 0,
+                "threshold {threshold} zoom {zoom} rotation {rotation:?}"
+            );
+            assert_eq!(a.image.covered, b.image.covered);
+        }
+    }
+    // The skip was in force for these frames (else the test proves nothing).
+    assert!(radii[0] < radii[1] + radii[2], "radius counts {radii:?}");
 }
