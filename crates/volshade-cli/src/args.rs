@@ -53,9 +53,28 @@ pub struct BenchArgs {
     /// Shading table index bits (9..24 by 3) or off.
     #[arg(long, value_parser = parse_lut, default_value = "15")]
     pub lut: u32,
+    /// Which modes to time: streaming (a new volume every frame), static (precomputed once), or both.
+    #[arg(long, value_enum, default_value = "both")]
+    pub mode: BenchMode,
+    /// Voxels with grey value >= T are opaque, 0..=255, or auto (128 for generated volumes, Otsu for files).
+    #[arg(long, value_name = "T|auto", value_parser = parse_threshold, default_value = "auto")]
+    pub threshold: Threshold,
+    /// Gradient estimator.
+    #[arg(long, value_enum, default_value = "cubic")]
+    pub estimator: Estimator,
+    /// Also time the paper's order (every opaque voxel shaded as it streams) as a baseline row.
+    #[arg(long)]
+    pub paper_order: bool,
     /// Print a JSON array of rows.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchMode {
+    Streaming,
+    Static,
+    Both,
 }
 
 #[derive(Args, Debug)]

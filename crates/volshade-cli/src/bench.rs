@@ -1,23 +1,62 @@
-//! `volshade bench`: time the streaming pipeline (a new view every frame,
-//! everything from raw voxels: gradient, table shading, projection,
-//! visibility, resampling) and report the median of several frames.
+//! `volshade bench`: frames per second, ns per voxel and per-stage times of
+//! the two modes, with 1 thread and with all.
 //!
-//! This measures the paper's own case. A static mode with precomputation
-//! (issue 7) is not built yet.
+//! - **streaming**: a new volume every frame (the paper's case: a scanner
+//!   delivering volumes): classification, gradient, table shading,
+//!   projection and visibility all from raw voxels, nothing kept between
+//!   frames but the code.
+//! - **static**: the same volume from a new view every frame; the volume is
+//!   classified once (`ClassifiedVolume::prepare`, timed on its own) and
+//!   each frame draws from its surface list.
+//! - **paper order** (`--paper-order`): streaming with every opaque voxel
+//!   shaded as it streams, the order of the paper's hardware: the baseline
+//!   the visibility-first order is measured against.
+//!
+//! Every frame is from a new view: frame k turns (17 + 7k, 29 + 11k, 3k)
+//! degrees about x, y, z, the sequence `bench/peers/volpack_peer.c` uses.
+//! Each row reports the median frame; rows of one input are timed
+//! interleaved (one frame of each row in turn) so machine noise falls on
+//! all of them alike.
 
-use crate::args::BenchArgs;
+use crate::args::{BenchArgs, BenchMode};
 use crate::input;
 use anyhow::Result;
 use std::time::Instant;
-use volshade_core::render::{render, RenderSettings, Shading};
+use volshade_core::render::{
+    render_in_order, ClassifiedVolume, PipelineOrder, RenderSettings, Shading, StageTimings,
+};
 use volshade_core::{TableIndex, Volume};
 
+/// The view of frame k, in degrees about x, y, z.
+pub fn view(k: u32) -> [f64; 3] {
+    let k = k as f64;
+    [17.0 + 7.0 * k, 29.0 + 11.0 * k, 3.0 * k]
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Mode {
+    Streaming,
+    Static,
+    PaperOrder,
+}
+
+impl Mode {
+    fn name(self) -> &'static str {
+        match self {
+            Mode::Streaming => "streaming",
+            Mode::Static => "static",
+            Mode::PaperOrder => "paper-order",
+        }
+    }
+}
+
 struct Row {
-    name: String,
+    input: String,
+    mode: Mode,
     voxels: usize,
     threads: usize,
-    ms: f64,
-    stages: [f64; 4],
+    frames_ms: Vec<f64>,
+    stages: Vec<StageTimings>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -25,12 +64,37 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-fn time(
-    volume: &Volume,
-    orientation: volshade_core::axonometric_projection::Rotation,
-    args: &BenchArgs,
-    threads: usize,
-) -> Result<(f64, [f64; 4])> {
+impl Row {
+    fn ms(&self) -> f64 {
+        median(self.frames_ms.clone())
+    }
+
+    fn stage(&self, f: impl Fn(&StageTimings) -> f64) -> f64 {
+        median(self.stages.iter().map(f).collect())
+    }
+}
+
+pub fn run(args: BenchArgs) -> Result<()> {
+    let all = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let inputs: Vec<String> = match &args.input {
+        Some(i) => vec![i.clone()],
+        None => [64, 128, 256, 512]
+            .iter()
+            .map(|n| format!("sphere:size={n},supersample=1"))
+            .collect(),
+    };
+    let mut modes = match args.mode {
+        BenchMode::Streaming => vec![Mode::Streaming],
+        BenchMode::Static => vec![Mode::Static],
+        BenchMode::Both => vec![Mode::Streaming, Mode::Static],
+    };
+    if args.paper_order {
+        modes.insert(0, Mode::PaperOrder);
+    }
+    let mut thread_counts = vec![1];
+    if all > 1 {
+        thread_counts.push(all);
+    }
     let shading = if args.lut == 0 {
         Shading::DoublePrecision
     } else {
@@ -39,110 +103,152 @@ fn time(
             index: TableIndex::BlockFloatingPoint,
         }
     };
-    let mut totals = Vec::new();
-    let mut stages = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
-    for frame in 0..args.frames {
-        let settings = RenderSettings {
-            shading,
-            threshold: volume.otsu_threshold(),
-            rotation_degrees: [
-                17.0 + 7.0 * frame as f64,
-                29.0 + 11.0 * frame as f64,
-                3.0 * frame as f64,
-            ],
-            orientation,
-            image_size: args.size,
-            threads,
-            ..RenderSettings::default()
-        };
-        let started = Instant::now();
-        let f = render(volume, &settings)?;
-        totals.push(started.elapsed().as_secs_f64() * 1e3);
-        let t = f.timings;
-        for (s, v) in stages.iter_mut().zip([
-            t.shading_table_ms,
-            t.pipeline_ms,
-            t.merge_ms,
-            t.resampling_ms,
-        ]) {
-            s.push(v);
-        }
-    }
-    Ok((median(totals), stages.map(median)))
-}
 
-pub fn run(args: BenchArgs) -> Result<()> {
-    let all = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let inputs: Vec<String> = match &args.input {
-        Some(i) => vec![i.clone()],
-        None => vec![
-            "sphere:size=64,supersample=4".into(),
-            "sphere:size=128,supersample=2".into(),
-            "sphere:size=256,supersample=1".into(),
-        ],
-    };
-    let mut rows = Vec::new();
+    let mut rows: Vec<Row> = Vec::new();
+    let mut prepared: Vec<serde_json::Value> = Vec::new();
     for spec in &inputs {
         let loaded = input::load(Some(spec), &args.file, all)?;
-        let mut counts = vec![1];
-        if all > 1 {
-            counts.push(all);
+        let volume: &Volume = &loaded.volume;
+        let threshold = match (args.threshold.0, loaded.generated) {
+            (Some(t), _) => t,
+            (None, Some(_)) => 128,
+            (None, None) => volume.otsu_threshold(),
+        };
+        let estimator = args.estimator.into();
+        let classified = if modes.contains(&Mode::Static) {
+            let started = Instant::now();
+            let c = ClassifiedVolume::prepare(volume, threshold, estimator, all);
+            let prepare_ms = started.elapsed().as_secs_f64() * 1e3;
+            prepared.push(serde_json::json!({
+                "volume": spec, "threshold": threshold, "prepare_ms": prepare_ms,
+                "surface_voxels": c.surface_voxels(), "opaque_voxels": c.opaque_voxels(),
+            }));
+            Some(c)
+        } else {
+            None
+        };
+        let first = rows.len();
+        for &mode in &modes {
+            for &threads in &thread_counts {
+                rows.push(Row {
+                    input: spec.clone(),
+                    mode,
+                    voxels: volume.voxel_count(),
+                    threads,
+                    frames_ms: Vec::new(),
+                    stages: Vec::new(),
+                });
+            }
         }
-        for threads in counts {
-            let (ms, stages) = time(&loaded.volume, loaded.orientation, &args, threads)?;
-            rows.push(Row {
-                name: spec.clone(),
-                voxels: loaded.volume.voxel_count(),
-                threads,
-                ms,
-                stages,
-            });
+        // One warm-up frame per row, then the timed frames interleaved.
+        for frame in 0..=args.frames {
+            for row in &mut rows[first..] {
+                let settings = RenderSettings {
+                    estimator,
+                    shading,
+                    threshold,
+                    rotation_degrees: view(frame.saturating_sub(1)),
+                    orientation: loaded.orientation,
+                    image_size: args.size,
+                    threads: row.threads,
+                    ..RenderSettings::default()
+                };
+                let started = Instant::now();
+                let f = match (row.mode, &classified) {
+                    (Mode::Static, Some(c)) => c.render(&settings)?,
+                    (Mode::PaperOrder, _) => {
+                        render_in_order(volume, &settings, PipelineOrder::ShadeEveryVoxel)?
+                    }
+                    _ => render_in_order(volume, &settings, PipelineOrder::VisibilityFirst)?,
+                };
+                let elapsed = started.elapsed().as_secs_f64() * 1e3;
+                if frame > 0 {
+                    row.frames_ms.push(elapsed);
+                    row.stages.push(f.timings);
+                }
+            }
         }
     }
+
     let [w, h] = args.size;
     if args.json {
         let out: Vec<serde_json::Value> = rows
             .iter()
             .map(|r| {
+                let ms = r.ms();
                 serde_json::json!({
-                    "mode": "streaming",
-                    "volume": r.name,
+                    "mode": r.mode.name(),
+                    "volume": r.input,
                     "voxels": r.voxels,
                     "image": [w, h],
                     "threads": r.threads,
-                    "ms_per_frame": r.ms,
-                    "fps": 1e3 / r.ms,
-                    "ns_per_voxel": r.ms * 1e6 / r.voxels as f64,
-                    "stages_ms": {"shading_table": r.stages[0], "pipeline": r.stages[1], "merge": r.stages[2], "resampling": r.stages[3]},
+                    "frames": r.frames_ms.len(),
+                    "ms_per_frame": ms,
+                    "fps": 1e3 / ms,
+                    "ns_per_voxel": ms * 1e6 / r.voxels as f64,
+                    "stages_ms": {
+                        "shading_table": r.stage(|t| t.shading_table_ms),
+                        "visibility": r.stage(|t| t.pipeline_ms),
+                        "merge": r.stage(|t| t.merge_ms),
+                        "shading": r.stage(|t| t.shading_ms),
+                        "resampling": r.stage(|t| t.resampling_ms),
+                    },
+                    "cpu": volshade_core::simd::CpuLevel::current().name(),
                 })
             })
             .collect();
-        out!("{}", serde_json::Value::Array(out));
-    } else {
         out!(
-            "streaming mode, {w}x{h}, median of {} frames each from a new view",
-            args.frames
+            "{}",
+            serde_json::json!({ "rows": out, "prepared": prepared })
         );
+        return Ok(());
+    }
+    out!(
+        "{w}x{h}, median of {} frames each from a new view; SIMD level {}",
+        args.frames,
+        volshade_core::simd::CpuLevel::current().name()
+    );
+    out!(
+        "{:<32} {:<11} {:>10} {:>3} {:>9} {:>7} {:>7}  {:>6} {:>6} {:>6} {:>6} {:>6}",
+        "volume",
+        "mode",
+        "voxels",
+        "thr",
+        "ms/frame",
+        "fps",
+        "ns/vox",
+        "table",
+        "visib",
+        "merge",
+        "shade",
+        "resmp"
+    );
+    for r in &rows {
+        let ms = r.ms();
         out!(
-            "{:<34} {:>10} {:>8} {:>10} {:>8} {:>8}",
-            "volume",
-            "voxels",
-            "threads",
-            "ms/frame",
-            "fps",
-            "ns/vox"
+            "{:<32} {:<11} {:>10} {:>3} {:>9.2} {:>7.1} {:>7.3}  {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2}",
+            r.input,
+            r.mode.name(),
+            r.voxels,
+            r.threads,
+            ms,
+            1e3 / ms,
+            ms * 1e6 / r.voxels as f64,
+            r.stage(|t| t.shading_table_ms),
+            r.stage(|t| t.pipeline_ms),
+            r.stage(|t| t.merge_ms),
+            r.stage(|t| t.shading_ms),
+            r.stage(|t| t.resampling_ms),
         );
-        for r in &rows {
-            out!(
-                "{:<34} {:>10} {:>8} {:>10.2} {:>8.1} {:>8.2}",
-                r.name,
-                r.voxels,
-                r.threads,
-                r.ms,
-                1e3 / r.ms,
-                r.ms * 1e6 / r.voxels as f64
-            );
-        }
+    }
+    for p in &prepared {
+        out!(
+            "static mode, {}: prepared in {:.1} ms; surface list {} of {} opaque voxels",
+            p["volume"].as_str().unwrap_or(""),
+            p["prepare_ms"].as_f64().unwrap_or(0.0),
+            p["surface_voxels"],
+            p["opaque_voxels"]
+        );
     }
     Ok(())
 }

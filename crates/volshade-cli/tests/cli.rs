@@ -556,21 +556,30 @@ fn bench_reports_rows_for_one_thread_and_all() {
         "2",
         "--size",
         "64x64",
+        "--paper-order",
         "--json",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let rows = rows.as_array().unwrap();
-    assert!(!rows.is_empty());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    let modes: Vec<&str> = rows.iter().map(|r| r["mode"].as_str().unwrap()).collect();
+    for mode in ["paper-order", "streaming", "static"] {
+        assert!(modes.contains(&mode), "{modes:?}");
+    }
     assert_eq!(rows[0]["threads"], 1);
     for r in rows {
-        assert_eq!(r["mode"], "streaming");
         assert_eq!(r["voxels"], 24 * 24 * 24);
         assert_eq!(r["image"], serde_json::json!([64, 64]));
+        assert_eq!(r["frames"], 2);
         for key in ["ms_per_frame", "fps", "ns_per_voxel"] {
             assert!(r[key].as_f64().unwrap() > 0.0, "{key}");
         }
+        assert!(r["stages_ms"]["visibility"].as_f64().is_some());
     }
+    let prepared = &v["prepared"][0];
+    assert!(
+        prepared["surface_voxels"].as_u64().unwrap() < prepared["opaque_voxels"].as_u64().unwrap()
+    );
 }
 
 /// Every frame of an animated PNG: (width, height, frames).

@@ -182,7 +182,14 @@ impl Lighting {
                     SpecularModel::BlinnPhong => dot(n, self.halfway),
                 };
                 if s > 0.0 {
-                    i += m.specular * s.powf(m.shininess);
+                    // Whole exponents (the usual case) by repeated squaring:
+                    // several times faster than powf, within an ulp of it.
+                    let power = if m.shininess.fract() == 0.0 {
+                        s.powi(m.shininess as i32)
+                    } else {
+                        s.powf(m.shininess)
+                    };
+                    i += m.specular * power;
                 }
             }
         }

@@ -33,7 +33,7 @@ use crate::image_resampling::{magnify, CoveredImage};
 use crate::lighting::{unit, Lighting, LightingModel};
 use crate::lights_and_shadows::{in_shadow, AxisLight, AxisLights, ColumnExtents, PlaneExtents};
 use crate::plane_buffer::{stream_slab, stream_slab_cut};
-use crate::shading_table::{IndexFormat, ShadingTable, TableIndex};
+use crate::shading_table::{IndexFormat, LazyShadingTable, ShadingTable, TableIndex};
 use crate::volume::Volume;
 use crate::voxeliser::Shape;
 use std::ops::Range;
@@ -84,6 +84,46 @@ macro_rules! with_shade_stage {
                 $body
             }
             _ => {
+                let $stage = &DoublePrecisionStage { lighting, spacing };
+                $body
+            }
+        }
+    }};
+}
+
+/// As [`with_shade_stage!`], with the table filled on demand
+/// ([`LazyShadingTable`]): the stage of the visibility-first order, which
+/// reads the table only for each pixel's winner. One stage per thread.
+macro_rules! with_lazy_shade_stage {
+    ($settings:expr, $plan:expr, $volume:expr, |$stage:ident| $body:expr) => {{
+        let spacing = $volume.spacing();
+        let lighting = $plan.lighting;
+        match $settings.shading {
+            Shading::Table { bits, index } => {
+                let format = IndexFormat::new(bits, $settings.estimator, index)
+                    .expect("the check pass accepted the table size");
+                let table =
+                    std::cell::RefCell::new(LazyShadingTable::new(format, &lighting, spacing));
+                match index {
+                    TableIndex::MostSignificantBits => {
+                        let $stage = &LazyTableStage::<false>(table);
+                        $body
+                    }
+                    TableIndex::BlockFloatingPoint => {
+                        let $stage = &LazyTableStage::<true>(table);
+                        $body
+                    }
+                }
+            }
+            Shading::ExactNormals(shape) => {
+                let $stage = &ExactNormalStage {
+                    lighting,
+                    spacing,
+                    shape,
+                };
+                $body
+            }
+            Shading::DoublePrecision => {
                 let $stage = &DoublePrecisionStage { lighting, spacing };
                 $body
             }
@@ -357,8 +397,13 @@ pub fn render_in_order(
 
     let started = Instant::now();
     // Axis lights use their own diffuse table (see LitFrame).
+    let visibility_first_order = order == PipelineOrder::VisibilityFirst
+        && !settings.axis_lights.is_active()
+        && !settings.cut_away.is_active();
     let table = match settings.shading {
-        Shading::Table { bits, index } if !settings.axis_lights.is_active() => {
+        Shading::Table { bits, index }
+            if !settings.axis_lights.is_active() && !visibility_first_order =>
+        {
             let format = IndexFormat::new(bits, settings.estimator, index)?;
             Some(ShadingTable::build(
                 format,
@@ -377,15 +422,8 @@ pub fn render_in_order(
     timings.shading_table_ms = ms(started);
 
     let slabs = slab_ranges(volume.dims()[2], threads);
-    let base = if lit.is_none() && order == PipelineOrder::VisibilityFirst {
-        visibility_first(
-            volume,
-            settings,
-            &plan,
-            table.as_ref(),
-            &slabs,
-            &mut timings,
-        )
+    let base = if visibility_first_order {
+        visibility_first(volume, settings, &plan, &slabs, &mut timings)
     } else {
         shade_every_voxel(
             volume,
@@ -418,7 +456,6 @@ fn visibility_first(
     volume: &Volume,
     settings: &RenderSettings,
     plan: &FramePlan,
-    table: Option<&ShadingTable>,
     slabs: &[Range<usize>],
     timings: &mut StageTimings,
 ) -> CoveredImage {
@@ -462,7 +499,7 @@ fn visibility_first(
     std::thread::scope(|scope| {
         for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
             scope.spawn(move || {
-                with_shade_stage!(settings, plan, table, volume, |stage| shading_pass(
+                with_lazy_shade_stage!(settings, plan, volume, |stage| shading_pass(
                     volume, estimator, stage, keys, shades
                 ))
             });
@@ -581,6 +618,23 @@ impl<const BLOCK_FLOAT: bool> ShadeStage for TableStage<'_, BLOCK_FLOAT> {
     }
 }
 
+/// The table stage with the table filled on demand (visibility-first order).
+struct LazyTableStage<'a, const BLOCK_FLOAT: bool>(std::cell::RefCell<LazyShadingTable<'a>>);
+
+impl<const BLOCK_FLOAT: bool> ShadeStage for LazyTableStage<'_, BLOCK_FLOAT> {
+    #[inline(always)]
+    fn shade(&self, g: [i32; 3], _: [usize; 3]) -> u8 {
+        let mut table = self.0.borrow_mut();
+        let format = table.format();
+        let index = if BLOCK_FLOAT {
+            format.index_block_float(g)
+        } else {
+            format.index_msb(g)
+        };
+        table.shade(index)
+    }
+}
+
 struct DoublePrecisionStage {
     lighting: Lighting,
     spacing: [f64; 3],
@@ -660,8 +714,10 @@ fn voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, S: ShadeStage>(
     });
 }
 
+mod classified_volume;
 mod deferred_shading;
 mod lit_path;
+pub use classified_volume::ClassifiedVolume;
 pub use lit_path::{render_slab_lit, LitFrame};
 
 #[cfg(test)]

@@ -229,10 +229,90 @@ impl ShadingTable {
     }
 }
 
+/// The same table filled on demand: an entry is computed the first time an
+/// index is read, by the same equation as [`ShadingTable::build`], so every
+/// shade read is the byte the full table holds. The visibility-first order
+/// reads the table once per covered pixel, a few thousand distinct indices a
+/// frame, so filling only those is far cheaper than filling 2¹⁵..2²⁴
+/// entries per view. The pages of an untouched table are never written
+/// (the allocator hands out zeroed pages), so its size costs nothing.
+#[derive(Clone, Debug)]
+pub struct LazyShadingTable<'a> {
+    format: IndexFormat,
+    lighting: &'a Lighting,
+    spacing: [f64; 3],
+    shades: Vec<u8>,
+    /// Bit i set: entry i is filled.
+    filled: Vec<u64>,
+    computed: usize,
+}
+
+impl<'a> LazyShadingTable<'a> {
+    pub fn new(format: IndexFormat, lighting: &'a Lighting, spacing: [f64; 3]) -> Self {
+        let entries = format.entries();
+        LazyShadingTable {
+            format,
+            lighting,
+            spacing,
+            shades: vec![0; entries],
+            filled: vec![0; entries.div_ceil(64)],
+            computed: 0,
+        }
+    }
+
+    pub fn format(&self) -> &IndexFormat {
+        &self.format
+    }
+
+    /// The shade at an index, computing it on first use. Precondition: `index < entries`.
+    #[inline]
+    pub fn shade(&mut self, index: usize) -> u8 {
+        let (word, bit) = (index / 64, 1u64 << (index % 64));
+        if self.filled[word] & bit == 0 {
+            self.shades[index] = self
+                .lighting
+                .shade_gradient(self.format.representative(index), self.spacing);
+            self.filled[word] |= bit;
+            self.computed += 1;
+        }
+        self.shades[index]
+    }
+
+    /// Entries computed so far.
+    pub fn computed(&self) -> usize {
+        self.computed
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::lighting::LightingModel;
+
+    #[test]
+    fn the_lazy_table_reads_as_the_full_table() {
+        let lighting = Lighting::new(
+            LightingModel::default(),
+            [-0.4, -0.5, -1.0],
+            [0.1, 0.2, -1.0],
+        )
+        .unwrap();
+        for (bits, index) in [
+            (4, TableIndex::MostSignificantBits),
+            (6, TableIndex::BlockFloatingPoint),
+        ] {
+            let format = IndexFormat::new(bits, GradientEstimator::Cubic, index).unwrap();
+            let full = ShadingTable::build(format, &lighting, [1.0, 1.0, 2.0], 2);
+            let mut lazy = LazyShadingTable::new(format, &lighting, [1.0, 1.0, 2.0]);
+            // Every entry, in a scrambled order and twice over.
+            let n = format.entries();
+            for k in 0..2 * n {
+                let i = (k * 7919) % n;
+                assert_eq!(lazy.shade(i), full.shade(i), "entry {i}");
+            }
+            assert_eq!(lazy.computed(), n);
+        }
+    }
 
     fn all_gradients(max: i32, step: i32) -> impl Iterator<Item = [i32; 3]> {
         let r = move || (-max..=max).step_by(step as usize);

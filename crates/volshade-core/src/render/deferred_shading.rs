@@ -60,10 +60,10 @@ pub(crate) fn visibility_pass(
     keys
 }
 
-struct KeyImage<'a> {
-    keys: &'a mut [u64],
-    width: usize,
-    height: usize,
+pub(crate) struct KeyImage<'a> {
+    pub(crate) keys: &'a mut [u64],
+    pub(crate) width: usize,
+    pub(crate) height: usize,
 }
 
 impl KeyImage<'_> {
@@ -80,7 +80,7 @@ impl KeyImage<'_> {
 
     /// The footprints of `DepthImage::splat`, keys only.
     #[inline(always)]
-    fn splat<const FOOTPRINT: usize>(&mut self, x: i64, y: i64, key: u64) {
+    pub(crate) fn splat<const FOOTPRINT: usize>(&mut self, x: i64, y: i64, key: u64) {
         if FOOTPRINT == 1 {
             self.offer(x >> FRACTION_BITS, y >> FRACTION_BITS, key);
         } else {
@@ -177,7 +177,7 @@ pub(crate) fn occlusion_radius(
     (1..=MAX_OCCLUSION_RADIUS).find(|&r| every_footprint_pixel_is_covered(projection, footprint, r))
 }
 
-fn every_footprint_pixel_is_covered(
+pub(crate) fn every_footprint_pixel_is_covered(
     projection: &AxonometricProjection,
     footprint: usize,
     radius: usize,
@@ -244,7 +244,7 @@ fn every_footprint_pixel_is_covered(
 /// masks of voxels whose whole (2r+1)³ block is opaque, computed by
 /// separable erosion (along x by shifts, then y, then z) of the opaque
 /// masks. Outside the grid reads transparent, as in the plane buffer.
-struct InteriorMasks<'a> {
+pub(crate) struct InteriorMasks<'a> {
     volume: &'a Volume,
     threshold: u8,
     radius: Option<usize>,
@@ -260,7 +260,7 @@ struct InteriorMasks<'a> {
 }
 
 impl<'a> InteriorMasks<'a> {
-    fn new(
+    pub(crate) fn new(
         volume: &'a Volume,
         threshold: u8,
         radius: Option<usize>,
@@ -348,7 +348,7 @@ impl<'a> InteriorMasks<'a> {
     }
 
     /// Make plane z the current one (z increases by one each call).
-    fn advance_to(&mut self, z: usize) {
+    pub(crate) fn advance_to(&mut self, z: usize) {
         let z = z as isize;
         let mut opaque = std::mem::take(&mut self.opaque);
         self.opaque_plane(z, &mut opaque);
@@ -378,7 +378,7 @@ impl<'a> InteriorMasks<'a> {
     }
 
     /// Scanline y of the current plane: (opaque masks, interior masks).
-    fn row(&self, y: usize) -> (&[u64], &[u64]) {
+    pub(crate) fn row(&self, y: usize) -> (&[u64], &[u64]) {
         let w = self.words;
         (&self.opaque[y * w..][..w], &self.interior[y * w..][..w])
     }
@@ -432,20 +432,27 @@ fn shade_pixels<const ESTIMATOR: u8, S: ShadeStage>(
             _ => {
                 let i = index as usize;
                 let voxel = [i % nx, (i / nx) % ny, i / (nx * ny)];
-                let neighbourhood = neighbourhood(volume, voxel);
-                let window = CubicWindow::new(
-                    &neighbourhood[0..9],
-                    &neighbourhood[9..18],
-                    &neighbourhood[18..27],
-                    [1, 1],
-                );
-                // The centre of a 1×1 padded plane is at padded index 4.
-                let s = stage.shade(window.gradient::<ESTIMATOR>(4), voxel);
+                let s = stage.shade(gradient_at::<ESTIMATOR>(volume, voxel), voxel);
                 last = Some((index, s));
                 s
             }
         };
     }
+}
+
+/// The gradient of one voxel by the cubic window's own arithmetic, on a
+/// window of one voxel's plane read straight from the volume.
+#[inline]
+pub(crate) fn gradient_at<const ESTIMATOR: u8>(volume: &Volume, voxel: [usize; 3]) -> [i32; 3] {
+    let neighbourhood = neighbourhood(volume, voxel);
+    let window = CubicWindow::new(
+        &neighbourhood[0..9],
+        &neighbourhood[9..18],
+        &neighbourhood[18..27],
+        [1, 1],
+    );
+    // The centre of a 1×1 padded plane is at padded index 4.
+    window.gradient::<ESTIMATOR>(4)
 }
 
 /// The 27 voxels around `voxel` as three zero-bordered 3×3 planes (below,

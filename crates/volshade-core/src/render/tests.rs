@@ -776,3 +776,85 @@ fn skipping_occluded_voxels_changes_no_pixel() {
     // The skip was in force for these frames (else the test proves nothing).
     assert!(radii[0] < radii[1] + radii[2], "radius counts {radii:?}");
 }
+
+/// Static mode draws every frame as streaming mode does, for every shading
+/// stage and estimator, including the frames it hands back to streaming.
+#[test]
+fn static_mode_equals_streaming_mode() {
+    let mut rng = SplitMix64(3);
+    let (torus, shape) = solid("torus:size=40,34,30,supersample=2");
+    let random = crate::test_support::random_volume([24, 20, 18], 8);
+    for (volume, threshold, exact) in [(&torus, 128u8, Some(shape)), (&random, 90, None)] {
+        for estimator in GradientEstimator::ALL {
+            let classified = ClassifiedVolume::prepare(volume, threshold, estimator, 2);
+            assert!(classified.surface_voxels() <= classified.opaque_voxels());
+            if exact.is_some() {
+                assert!(
+                    classified.surface_voxels() < classified.opaque_voxels(),
+                    "{} of {}",
+                    classified.surface_voxels(),
+                    classified.opaque_voxels()
+                );
+            }
+            for k in 0..6 {
+                let shading = match k % 3 {
+                    0 => Shading::Table {
+                        bits: 5,
+                        index: TableIndex::MostSignificantBits,
+                    },
+                    1 => Shading::Table {
+                        bits: 7,
+                        index: TableIndex::BlockFloatingPoint,
+                    },
+                    _ => exact.map_or(Shading::DoublePrecision, Shading::ExactNormals),
+                };
+                let zoom = [Some(0.4), Some(1.0), None, Some(2.5)][k % 4];
+                let rotation = [
+                    360.0 * rng.next_f64(),
+                    360.0 * rng.next_f64(),
+                    360.0 * rng.next_f64(),
+                ];
+                let s = RenderSettings {
+                    estimator,
+                    shading,
+                    threshold,
+                    threads: 1 + k % 3,
+                    ..settings(rotation, zoom, 90)
+                };
+                let streamed = render(volume, &s).unwrap();
+                let from_list = classified.render(&s).unwrap();
+                assert_eq!(
+                    streamed.image.covered, from_list.image.covered,
+                    "{estimator:?} {shading:?} {zoom:?}"
+                );
+                let differing = streamed
+                    .image
+                    .pixels
+                    .iter()
+                    .zip(&from_list.image.pixels)
+                    .filter(|(a, b)| a != b)
+                    .count();
+                assert_eq!(
+                    differing, 0,
+                    "{estimator:?} {shading:?} {zoom:?} {rotation:?}"
+                );
+            }
+        }
+    }
+    // Settings the list was not made for are streamed, with the same result.
+    let classified = ClassifiedVolume::prepare(&torus, 128, GradientEstimator::Cubic, 1);
+    let mut other = settings([10.0, 20.0, 30.0], None, 64);
+    other.threshold = 100;
+    assert!(!classified.serves(&other).unwrap());
+    assert_eq!(
+        classified.render(&other).unwrap().image,
+        render(&torus, &other).unwrap().image
+    );
+    other.threshold = 128;
+    other.axis_lights = crate::lights_and_shadows::AxisLights::parse("+x", true).unwrap();
+    assert!(!classified.serves(&other).unwrap());
+    assert_eq!(
+        classified.render(&other).unwrap().image,
+        render(&torus, &other).unwrap().image
+    );
+}

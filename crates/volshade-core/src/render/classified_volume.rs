@@ -1,0 +1,252 @@
+//! Static mode: the same volume seen from a new view every frame.
+//!
+//! When the volume does not change between frames, the work that depends
+//! only on the volume is done once, as VolPack does with its pre-classified
+//! volume: classification (which voxels are opaque), the occlusion test of
+//! `deferred_shading` at radius 1 (which opaque voxels have a fully opaque
+//! 3×3×3 block), and the gradient of every voxel that is left. What remains
+//! is the *surface list*: the opaque voxels with a transparent voxel among
+//! their 26 neighbours, in stream order, each with its gradient. A frame then
+//! costs the shading table, one projection and key per listed voxel, and one
+//! shade per covered pixel: it grows with the surface, not with the volume.
+//!
+//! The keys carry the voxel's place in the list instead of its stream index;
+//! the list is in stream order, so every comparison of keys, and so every
+//! pixel, comes out as in streaming mode. A frame whose view the occlusion
+//! check cannot prove at radius 1 (or that has axis lights or cut-aways,
+//! which change opacity per frame) is rendered by streaming the volume
+//! instead, so the bytes never differ: tests hold the two modes equal.
+
+use super::deferred_shading::{
+    every_footprint_pixel_is_covered, gradient_at, InteriorMasks, KeyImage,
+};
+use super::{
+    ms, plan, render, slab_ranges, CoveredImage, Frame, RenderSettings, Shading, StageTimings,
+    CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL,
+};
+use super::{DoublePrecisionStage, ExactNormalStage, LazyTableStage, ShadeStage};
+use crate::control_unit::{visibility_key, EMPTY};
+use crate::error::Error;
+use crate::gradient_calculator::GradientEstimator;
+use crate::image_resampling::magnify;
+use crate::shading_table::{IndexFormat, LazyShadingTable, TableIndex};
+use crate::simd::CpuLevel;
+use crate::volume::Volume;
+use std::time::Instant;
+
+/// A volume prepared for static mode at one threshold and estimator.
+#[derive(Clone, Debug)]
+pub struct ClassifiedVolume {
+    volume: Volume,
+    threshold: u8,
+    estimator: GradientEstimator,
+    /// The surface list: (x, y, z) of each listed voxel, in stream order.
+    voxels: Vec<[u32; 3]>,
+    /// The integer gradient of each listed voxel.
+    gradients: Vec<[i32; 3]>,
+    /// Opaque voxels in the volume (listed or not).
+    opaque: usize,
+}
+
+impl ClassifiedVolume {
+    /// Classify `volume` at `threshold` and compute the surface list's
+    /// gradients with `estimator`, on `threads` threads.
+    pub fn prepare(
+        volume: &Volume,
+        threshold: u8,
+        estimator: GradientEstimator,
+        threads: usize,
+    ) -> Self {
+        let [nx, ny, nz] = volume.dims();
+        let level = CpuLevel::current();
+        let slabs = slab_ranges(nz, threads.clamp(1, super::MAX_THREADS));
+        let parts: Vec<(Vec<[u32; 3]>, Vec<[i32; 3]>, usize)> = std::thread::scope(|scope| {
+            let handles: Vec<_> = slabs
+                .iter()
+                .map(|planes| {
+                    let planes = planes.clone();
+                    scope.spawn(move || {
+                        let mut masks =
+                            InteriorMasks::new(volume, threshold, Some(1), level, planes.start);
+                        let (mut voxels, mut gradients, mut opaque) = (Vec::new(), Vec::new(), 0);
+                        for z in planes {
+                            masks.advance_to(z);
+                            for y in 0..ny {
+                                let (o, inside) = masks.row(y);
+                                for (word, (&o, &i)) in o.iter().zip(inside).enumerate() {
+                                    opaque += o.count_ones() as usize;
+                                    let mut bits = o & !i;
+                                    while bits != 0 {
+                                        let x = word * 64 + bits.trailing_zeros() as usize;
+                                        bits &= bits - 1;
+                                        let voxel = [x, y, z];
+                                        voxels.push([x as u32, y as u32, z as u32]);
+                                        gradients.push(match estimator.id() {
+                                            CENTRAL => gradient_at::<CENTRAL>(volume, voxel),
+                                            CUBIC => gradient_at::<CUBIC>(volume, voxel),
+                                            SOBEL => gradient_at::<SOBEL>(volume, voxel),
+                                            _ => gradient_at::<ZUCKER_HUMMEL>(volume, voxel),
+                                        });
+                                    }
+                                }
+                            }
+                        }
+                        (voxels, gradients, opaque)
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a preparing thread panicked"))
+                .collect()
+        });
+        let _ = nx;
+        let mut c = ClassifiedVolume {
+            volume: volume.clone(),
+            threshold,
+            estimator,
+            voxels: Vec::new(),
+            gradients: Vec::new(),
+            opaque: 0,
+        };
+        for (v, g, o) in parts {
+            c.voxels.extend(v);
+            c.gradients.extend(g);
+            c.opaque += o;
+        }
+        c
+    }
+
+    /// Voxels in the surface list.
+    pub fn surface_voxels(&self) -> usize {
+        self.voxels.len()
+    }
+
+    /// Opaque voxels in the volume.
+    pub fn opaque_voxels(&self) -> usize {
+        self.opaque
+    }
+
+    pub fn volume(&self) -> &Volume {
+        &self.volume
+    }
+
+    /// Whether `settings` can be drawn from the surface list (else a frame streams the volume).
+    pub fn serves(&self, settings: &RenderSettings) -> Result<bool, Error> {
+        let p = plan(&self.volume, settings)?;
+        Ok(settings.threshold == self.threshold
+            && settings.estimator == self.estimator
+            && !settings.axis_lights.is_active()
+            && !settings.cut_away.is_active()
+            && every_footprint_pixel_is_covered(&p.projection, p.footprint, 1))
+    }
+
+    /// Render one frame: the same bytes as [`render`] of the volume.
+    pub fn render(&self, settings: &RenderSettings) -> Result<Frame, Error> {
+        if !self.serves(settings)? {
+            return render(&self.volume, settings);
+        }
+        let plan = plan(&self.volume, settings)?;
+        let mut timings = StageTimings::default();
+        let threads = settings.threads.clamp(1, super::MAX_THREADS);
+
+        // Visibility: each thread keys a contiguous run of the list.
+        let started = Instant::now();
+        let [bw, bh] = plan.base_size;
+        let n = self.voxels.len();
+        let parts = threads.min(n.max(1));
+        let key_images: Vec<Vec<u64>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..parts)
+                .map(|t| {
+                    let range = (t * n / parts)..((t + 1) * n / parts);
+                    let (voxels, plan) = (&self.voxels[range.clone()], &plan);
+                    scope.spawn(move || {
+                        let mut keys = vec![EMPTY; bw * bh];
+                        let mut image = KeyImage {
+                            keys: &mut keys,
+                            width: bw,
+                            height: bh,
+                        };
+                        let p = &plan.projection;
+                        for (k, &[x, y, z]) in voxels.iter().enumerate() {
+                            let at = p.at(x as usize, y as usize, z as usize);
+                            let key = visibility_key(at[2], range.start + k);
+                            if plan.footprint == 1 {
+                                image.splat::<1>(at[0], at[1], key);
+                            } else {
+                                image.splat::<2>(at[0], at[1], key);
+                            }
+                        }
+                        keys
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a processing element panicked"))
+                .collect()
+        });
+        timings.pipeline_ms = ms(started);
+
+        let started = Instant::now();
+        let keys = super::deferred_shading::merge_keys(key_images);
+        timings.merge_ms = ms(started);
+
+        let started = Instant::now();
+        let mut shades = vec![0u8; bw * bh];
+        let band = (bh.div_ceil(threads) * bw).max(1);
+        let volume = &self.volume;
+        std::thread::scope(|scope| {
+            for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
+                scope.spawn(move || {
+                    with_lazy_shade_stage!(settings, plan, volume, |stage| self
+                        .shade_band(stage, keys, shades))
+                });
+            }
+        });
+        timings.shading_ms = ms(started);
+        let base = CoveredImage {
+            width: bw,
+            height: bh,
+            covered: keys.iter().map(|&k| k != EMPTY).collect(),
+            pixels: shades,
+        };
+
+        let started = Instant::now();
+        let [width, height] = settings.image_size;
+        let image = if plan.base_size == settings.image_size {
+            base
+        } else {
+            magnify(&base, width, height, plan.magnification)
+        };
+        timings.resampling_ms = ms(started);
+        Ok(Frame {
+            image,
+            plan,
+            timings,
+        })
+    }
+
+    fn shade_band<S: ShadeStage>(&self, stage: &S, keys: &[u64], shades: &mut [u8]) {
+        let mut last: Option<(u64, u8)> = None;
+        for (shade, &key) in shades.iter_mut().zip(keys) {
+            if key == EMPTY {
+                *shade = 0;
+                continue;
+            }
+            let k = key & 0xFFFF_FFFF;
+            *shade = match last {
+                Some((i, s)) if i == k => s,
+                _ => {
+                    let [x, y, z] = self.voxels[k as usize];
+                    let s = stage.shade(
+                        self.gradients[k as usize],
+                        [x as usize, y as usize, z as usize],
+                    );
+                    last = Some((k, s));
+                    s
+                }
+            };
+        }
+    }
+}
