@@ -17,9 +17,7 @@
 //! which change opacity per frame) is rendered by streaming the volume
 //! instead, so the bytes never differ: tests hold the two modes equal.
 
-use super::deferred_shading::{
-    every_footprint_pixel_is_covered, gradient_at, InteriorMasks, KeyImage,
-};
+use super::deferred_shading::{gradient_at, neighbourhood, KeyImage, Occlusion, OpaquePlanes};
 use super::{
     ms, plan, render, slab_ranges, CoveredImage, Frame, RenderSettings, Shading, StageTimings,
     CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL,
@@ -34,6 +32,15 @@ use crate::simd::CpuLevel;
 use crate::volume::Volume;
 use std::time::Instant;
 
+/// One preparing thread's share of the surface list.
+#[derive(Default)]
+struct Part {
+    voxels: Vec<[u32; 3]>,
+    gradients: Vec<[i32; 3]>,
+    neighbours: Vec<u32>,
+    opaque: usize,
+}
+
 /// A volume prepared for static mode at one threshold and estimator.
 #[derive(Clone, Debug)]
 pub struct ClassifiedVolume {
@@ -44,6 +51,9 @@ pub struct ClassifiedVolume {
     voxels: Vec<[u32; 3]>,
     /// The integer gradient of each listed voxel.
     gradients: Vec<[i32; 3]>,
+    /// Which of each listed voxel's 27-voxel neighbourhood is opaque (bit
+    /// (dz+1)·9 + (dy+1)·3 + (dx+1)), for the per-frame occlusion test.
+    neighbours: Vec<u32>,
     /// Opaque voxels in the volume (listed or not).
     opaque: usize,
 }
@@ -60,28 +70,35 @@ impl ClassifiedVolume {
         let [nx, ny, nz] = volume.dims();
         let level = CpuLevel::current();
         let slabs = slab_ranges(nz, threads.clamp(1, super::MAX_THREADS));
-        let parts: Vec<(Vec<[u32; 3]>, Vec<[i32; 3]>, usize)> = std::thread::scope(|scope| {
+        let parts: Vec<Part> = std::thread::scope(|scope| {
             let handles: Vec<_> = slabs
                 .iter()
                 .map(|planes| {
                     let planes = planes.clone();
                     scope.spawn(move || {
-                        let mut masks =
-                            InteriorMasks::new(volume, threshold, Some(1), level, planes.start);
-                        let (mut voxels, mut gradients, mut opaque) = (Vec::new(), Vec::new(), 0);
+                        let mut masks = OpaquePlanes::new(volume, threshold, level, planes.start);
+                        let mut inside = vec![0u64; crate::simd::mask_words(nx)];
+                        let mut part = Part::default();
                         for z in planes {
                             masks.advance_to(z);
                             for y in 0..ny {
-                                let (o, inside) = masks.row(y);
-                                for (word, (&o, &i)) in o.iter().zip(inside).enumerate() {
-                                    opaque += o.count_ones() as usize;
+                                masks.inside_block(y, &mut inside);
+                                for (word, (&o, &i)) in masks.row(y).iter().zip(&inside).enumerate()
+                                {
+                                    part.opaque += o.count_ones() as usize;
                                     let mut bits = o & !i;
                                     while bits != 0 {
                                         let x = word * 64 + bits.trailing_zeros() as usize;
                                         bits &= bits - 1;
                                         let voxel = [x, y, z];
-                                        voxels.push([x as u32, y as u32, z as u32]);
-                                        gradients.push(match estimator.id() {
+                                        part.voxels.push([x as u32, y as u32, z as u32]);
+                                        let n = neighbourhood(volume, voxel);
+                                        part.neighbours.push(
+                                            n.iter().enumerate().fold(0, |m, (k, &g)| {
+                                                m | ((g >= threshold) as u32) << k
+                                            }),
+                                        );
+                                        part.gradients.push(match estimator.id() {
                                             CENTRAL => gradient_at::<CENTRAL>(volume, voxel),
                                             CUBIC => gradient_at::<CUBIC>(volume, voxel),
                                             SOBEL => gradient_at::<SOBEL>(volume, voxel),
@@ -91,7 +108,7 @@ impl ClassifiedVolume {
                                 }
                             }
                         }
-                        (voxels, gradients, opaque)
+                        part
                     })
                 })
                 .collect();
@@ -107,12 +124,14 @@ impl ClassifiedVolume {
             estimator,
             voxels: Vec::new(),
             gradients: Vec::new(),
+            neighbours: Vec::new(),
             opaque: 0,
         };
-        for (v, g, o) in parts {
-            c.voxels.extend(v);
-            c.gradients.extend(g);
-            c.opaque += o;
+        for part in parts {
+            c.voxels.extend(part.voxels);
+            c.gradients.extend(part.gradients);
+            c.neighbours.extend(part.neighbours);
+            c.opaque += part.opaque;
         }
         c
     }
@@ -138,7 +157,7 @@ impl ClassifiedVolume {
             && settings.estimator == self.estimator
             && !settings.axis_lights.is_active()
             && !settings.cut_away.is_active()
-            && every_footprint_pixel_is_covered(&p.projection, p.footprint, 1))
+            && Occlusion::of(&p.projection, p.footprint).is_some())
     }
 
     /// Render one frame: the same bytes as [`render`] of the volume.
@@ -154,12 +173,15 @@ impl ClassifiedVolume {
         let started = Instant::now();
         let [bw, bh] = plan.base_size;
         let n = self.voxels.len();
+        let hidden_by =
+            Occlusion::of(&plan.projection, plan.footprint).map_or(u32::MAX, |o| o.mask());
         let parts = threads.min(n.max(1));
         let key_images: Vec<Vec<u64>> = std::thread::scope(|scope| {
             let handles: Vec<_> = (0..parts)
                 .map(|t| {
                     let range = (t * n / parts)..((t + 1) * n / parts);
                     let (voxels, plan) = (&self.voxels[range.clone()], &plan);
+                    let neighbours = &self.neighbours[range.clone()];
                     scope.spawn(move || {
                         let mut keys = vec![EMPTY; bw * bh];
                         let mut image = KeyImage {
@@ -168,7 +190,10 @@ impl ClassifiedVolume {
                             height: bh,
                         };
                         let p = &plan.projection;
-                        for (k, &[x, y, z]) in voxels.iter().enumerate() {
+                        for (k, (&[x, y, z], &n)) in voxels.iter().zip(neighbours).enumerate() {
+                            if n & hidden_by == hidden_by {
+                                continue; // its nearer neighbours are all opaque
+                            }
                             let at = p.at(x as usize, y as usize, z as usize);
                             let key = visibility_key(at[2], range.start + k);
                             if plan.footprint == 1 {

@@ -118,22 +118,25 @@ fn visibility_loop<const FOOTPRINT: usize>(
     let [nx, ny, _] = volume.dims();
     let [step_x, _, _] = projection.step;
     let words = mask_words(nx);
-    let radius = occlusion_radius(projection, FOOTPRINT);
-    let mut interior = InteriorMasks::new(volume, threshold, radius, level, planes.start);
-    let mut visible = vec![0u64; words];
+    // With the frame's proof, a voxel inside an opaque 3×3×3 block is hidden
+    // (its nearer neighbours are among the 26). Streaming tests the whole
+    // block, which separable masks make cheap; static mode, with the
+    // neighbourhoods precomputed, tests just the nearer ones.
+    let proven = Occlusion::of(projection, FOOTPRINT).is_some();
+    let mut masks = OpaquePlanes::new(volume, threshold, level, planes.start);
+    let mut hidden = vec![0u64; words];
     for z in planes {
-        interior.advance_to(z);
+        masks.advance_to(z);
         for y in 0..ny {
             let stream_base = nx * (y + ny * z);
-            let (opaque, inside) = interior.row(y);
-            for ((v, &o), &i) in visible.iter_mut().zip(opaque).zip(inside) {
-                *v = o & !i;
+            if proven {
+                masks.inside_block(y, &mut hidden);
             }
             // The incremental projection's position of voxel (0, y, z): the
             // adders' running sums are exact integers, so this equals them.
             let line_start = projection.at(0, y, z);
-            for (word, &bits) in visible.iter().enumerate() {
-                let mut bits = bits;
+            for (word, (&opaque, &hidden)) in masks.row(y).iter().zip(&hidden).enumerate() {
+                let mut bits = opaque & !hidden;
                 while bits != 0 {
                     let x = word * 64 + bits.trailing_zeros() as usize;
                     bits &= bits - 1;
@@ -150,75 +153,105 @@ fn visibility_loop<const FOOTPRINT: usize>(
     }
 }
 
-/// Largest block radius tried by [`occlusion_radius`].
-pub(crate) const MAX_OCCLUSION_RADIUS: usize = 2;
-
-/// The smallest radius r (1 or 2) for which this frame lets the visibility
-/// pass skip every voxel whose whole (2r+1)³ block is opaque, or `None`.
-///
-/// # Why skipping such a voxel cannot change a pixel
-/// Let v be such a voxel and p a pixel of its footprint. Suppose some voxel
-/// u = v + a of the block (a ≠ 0) is nearer by at least one step of the
-/// key's depth (ΔD(a) ≤ −256 in 16-bit fixed point) and also has p in its
-/// footprint. u is opaque (the block is), so either u offers p a smaller key
-/// than v's, or u is skipped too, and the same holds for u with a strictly
-/// smaller key: by induction some voxel that is not skipped offers p a key
-/// below v's, and v never wins p. Whether such a u exists depends only on
-/// the fixed-point steps ΔX(a), ΔY(a) of the frame and on the fraction of
-/// v's position within a pixel (f ∈ [0, 2¹⁶) per axis), because the pixel
-/// of u is v's plus ⌊(f + ΔX) / 2¹⁶⌋. So the check sweeps every interval of
-/// f between the break points −ΔX(a) mod 2¹⁶ on each axis, and every pixel
-/// of the footprint, and asks for such an a: a few thousand operations a
-/// frame, exact, with no rounding anywhere.
-pub(crate) fn occlusion_radius(
-    projection: &AxonometricProjection,
-    footprint: usize,
-) -> Option<usize> {
-    (1..=MAX_OCCLUSION_RADIUS).find(|&r| every_footprint_pixel_is_covered(projection, footprint, r))
+/// An offset (dx, dy, dz) ∈ {−1, 0, 1}³ to a neighbour, and its bit in a
+/// 27-bit neighbourhood mask: (dz+1)·9 + (dy+1)·3 + (dx+1).
+pub(crate) fn neighbour_bit([dx, dy, dz]: [i64; 3]) -> u32 {
+    ((dz + 1) * 9 + (dy + 1) * 3 + (dx + 1)) as u32
 }
 
-pub(crate) fn every_footprint_pixel_is_covered(
-    projection: &AxonometricProjection,
-    footprint: usize,
-    radius: usize,
-) -> bool {
-    const ONE: i64 = 1 << FRACTION_BITS;
-    let r = radius as i64;
-    let [sx, sy, sz] = projection.step;
-    // (ΔX, ΔY) of each block offset at least one key depth step nearer.
-    let mut nearer = Vec::new();
-    for a in -r..=r {
-        for b in -r..=r {
-            for c in -r..=r {
-                let d = a * sx[2] + b * sy[2] + c * sz[2];
-                if d <= -(1 << (FRACTION_BITS - 8)) {
-                    nearer.push([
-                        a * sx[0] + b * sy[0] + c * sz[0],
-                        a * sx[1] + b * sy[1] + c * sz[1],
-                    ]);
+/// The 26 neighbours of a voxel.
+pub(crate) fn all_neighbours() -> Vec<[i64; 3]> {
+    let mut v = Vec::with_capacity(26);
+    for dz in -1..=1 {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                if [dx, dy, dz] != [0, 0, 0] {
+                    v.push([dx, dy, dz]);
                 }
             }
         }
     }
-    if nearer.is_empty() || nearer.len() > 128 {
-        return false;
+    v
+}
+
+/// A frame's proof that a voxel is hidden when a fixed set of its
+/// neighbours, those nearer the viewer, are all opaque.
+///
+/// # Why such a voxel cannot change a pixel
+/// Let v be an opaque voxel whose *nearer* neighbours are all opaque: the
+/// u = v + a (a ∈ {−1, 0, 1}³) at least one step of the key's depth nearer
+/// (ΔD(a) ≤ −256 in 16-bit fixed point, so u's key is smaller whatever the
+/// stream indices). Take any pixel p of v's footprint. If some nearer u has
+/// p in its footprint too, then u (opaque) offers p a smaller key than v's —
+/// or u is skipped for the same reason, and the argument repeats for u with
+/// a strictly smaller key, until a voxel that is not skipped offers p a key
+/// below v's. So v never wins p. Whether such a u exists depends only on the
+/// frame's fixed-point steps ΔX(a), ΔY(a) and on where v's position falls
+/// within its pixel (a fraction f ∈ [0, 2¹⁶) per axis), because u's pixel is
+/// v's plus ⌊(f + ΔX) / 2¹⁶⌋. [`Occlusion::of`] sweeps every interval of f
+/// between the break points −ΔX(a) mod 2¹⁶ on each axis and every pixel of
+/// the footprint: a few thousand integer operations a frame, no rounding.
+/// When the sweep fails, the frame skips nothing.
+///
+/// The classic special case: a voxel inside an opaque 3×3×3 block is hidden
+/// from every view the sweep proves. With only the nearer half needed, the
+/// back-facing side of a surface is skipped as well.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Occlusion {
+    nearer: Vec<[i64; 3]>,
+}
+
+impl Occlusion {
+    /// The proof for this frame's projection and footprint, if it holds.
+    pub(crate) fn of(projection: &AxonometricProjection, footprint: usize) -> Option<Occlusion> {
+        let [sx, sy, sz] = projection.step;
+        let nearer: Vec<[i64; 3]> = all_neighbours()
+            .into_iter()
+            .filter(|&[a, b, c]| a * sx[2] + b * sy[2] + c * sz[2] <= -(1 << (FRACTION_BITS - 8)))
+            .collect();
+        let shifts: Vec<[i64; 2]> = nearer
+            .iter()
+            .map(|&[a, b, c]| {
+                [
+                    a * sx[0] + b * sy[0] + c * sz[0],
+                    a * sx[1] + b * sy[1] + c * sz[1],
+                ]
+            })
+            .collect();
+        (!shifts.is_empty() && every_footprint_pixel_is_covered(&shifts, footprint))
+            .then_some(Occlusion { nearer })
     }
-    // For each axis: per interval of the fraction f, the set of offsets whose
-    // pixel shift ⌊(f + Δ)/2¹⁶⌋ covers each footprint pixel k (0 or 0..=1).
-    let shifts_covering = |axis: usize| -> Vec<[u128; 2]> {
+
+    /// The nearer neighbours as a 27-bit neighbourhood mask.
+    pub(crate) fn mask(&self) -> u32 {
+        self.nearer
+            .iter()
+            .fold(0, |m, &a| m | 1 << neighbour_bit(a))
+    }
+}
+
+/// Whether, for every fraction of a voxel's position within its pixel and
+/// every pixel of its footprint, one of the (ΔX, ΔY) `shifts` moves the
+/// footprint onto that pixel too.
+fn every_footprint_pixel_is_covered(shifts: &[[i64; 2]], footprint: usize) -> bool {
+    const ONE: i64 = 1 << FRACTION_BITS;
+    debug_assert!(shifts.len() <= 26);
+    // Per axis and interval of the fraction f: which shifts cover footprint pixel k.
+    let covering = |axis: usize| -> Vec<[u32; 2]> {
         let mut starts: Vec<i64> = std::iter::once(0)
-            .chain(nearer.iter().map(|d| (-d[axis]).rem_euclid(ONE)))
+            .chain(shifts.iter().map(|d| (-d[axis]).rem_euclid(ONE)))
             .collect();
         starts.sort_unstable();
         starts.dedup();
         starts
             .iter()
             .map(|&f| {
-                let mut covers = [0u128; 2];
-                for (bit, d) in nearer.iter().enumerate() {
+                let mut covers = [0u32; 2];
+                for (bit, d) in shifts.iter().enumerate() {
                     let shift = (f + d[axis]).div_euclid(ONE);
                     for (k, cover) in covers.iter_mut().enumerate().take(footprint) {
-                        // A footprint of 2 covers pixels shift and shift + 1.
+                        // A footprint of 2 covers pixels shift and shift + 1;
+                        // of 1, pixel shift.
                         let covered = if footprint == 1 {
                             shift == 0
                         } else {
@@ -233,56 +266,75 @@ pub(crate) fn every_footprint_pixel_is_covered(
             })
             .collect()
     };
-    let (xs, ys) = (shifts_covering(0), shifts_covering(1));
+    let (xs, ys) = (covering(0), covering(1));
     xs.iter().all(|x| {
         ys.iter()
             .all(|y| (0..footprint).all(|i| (0..footprint).all(|j| x[i] & y[j] != 0)))
     })
 }
 
-/// For the planes of a slab, the opaque masks of each scanline and the
-/// masks of voxels whose whole (2r+1)³ block is opaque, computed by
-/// separable erosion (along x by shifts, then y, then z) of the opaque
-/// masks. Outside the grid reads transparent, as in the plane buffer.
-pub(crate) struct InteriorMasks<'a> {
+/// The opaque masks of planes z − 1, z, z + 1 (outside the grid: all
+/// transparent, as in the plane buffer), and per scanline the voxels whose
+/// given neighbours are all opaque, 64 voxels a word.
+pub(crate) struct OpaquePlanes<'a> {
     volume: &'a Volume,
     threshold: u8,
-    radius: Option<usize>,
     level: CpuLevel,
     words: usize,
-    /// Opaque masks of plane `centre`.
-    opaque: Vec<u64>,
-    /// x- and y-eroded masks of planes centre − r ..= centre + r, oldest first.
-    eroded: std::collections::VecDeque<(isize, Vec<u64>)>,
-    /// The z-eroded (interior) masks of plane `centre`.
-    interior: Vec<u64>,
+    /// Planes z − 1, z, z + 1.
+    planes: [Vec<u64>; 3],
+    /// The same planes with each voxel kept only if its x − 1 and x + 1
+    /// neighbours are opaque too: the first step of the separable block test.
+    triples: [Vec<u64>; 3],
     centre: isize,
 }
 
-impl<'a> InteriorMasks<'a> {
-    pub(crate) fn new(
-        volume: &'a Volume,
-        threshold: u8,
-        radius: Option<usize>,
-        level: CpuLevel,
-        first: usize,
-    ) -> Self {
+impl<'a> OpaquePlanes<'a> {
+    pub(crate) fn new(volume: &'a Volume, threshold: u8, level: CpuLevel, first: usize) -> Self {
         let [nx, ny, _] = volume.dims();
         let words = mask_words(nx);
-        InteriorMasks {
+        let mut p = OpaquePlanes {
             volume,
             threshold,
-            radius,
             level,
             words,
-            opaque: vec![0; words * ny],
-            eroded: std::collections::VecDeque::new(),
-            interior: vec![0; words * ny],
+            planes: [
+                vec![0; words * ny],
+                vec![0; words * ny],
+                vec![0; words * ny],
+            ],
+            triples: [
+                vec![0; words * ny],
+                vec![0; words * ny],
+                vec![0; words * ny],
+            ],
             centre: first as isize - 1,
-        }
+        };
+        p.load(1, first as isize - 1);
+        p.load(2, first as isize);
+        p
     }
 
-    fn opaque_plane(&self, z: isize, out: &mut [u64]) {
+    /// Fill slot `slot` with plane z and its triples.
+    fn load(&mut self, slot: usize, z: isize) {
+        let mut plane = std::mem::take(&mut self.planes[slot]);
+        self.fill(z, &mut plane);
+        let words = self.words;
+        let triples = &mut self.triples[slot];
+        for (t, row) in triples
+            .chunks_exact_mut(words)
+            .zip(plane.chunks_exact(words))
+        {
+            for w in 0..words {
+                let left = (row[w] << 1) | if w > 0 { row[w - 1] >> 63 } else { 0 };
+                let right = (row[w] >> 1) | if w + 1 < words { row[w + 1] << 63 } else { 0 };
+                t[w] = row[w] & left & right;
+            }
+        }
+        self.planes[slot] = plane;
+    }
+
+    fn fill(&self, z: isize, out: &mut [u64]) {
         let [nx, ny, nz] = self.volume.dims();
         if z < 0 || z as usize >= nz {
             out.fill(0);
@@ -291,96 +343,72 @@ impl<'a> InteriorMasks<'a> {
         let voxels = self.volume.voxels();
         for y in 0..ny {
             let start = nx * (y + ny * z as usize);
-            opaque_mask(
-                self.level,
-                &voxels[start..start + nx],
-                self.threshold,
-                &mut out[y * self.words..][..self.words],
-            );
+            let row = &mut out[y * self.words..][..self.words];
+            opaque_mask(self.level, &voxels[start..start + nx], self.threshold, row);
         }
     }
 
-    /// The plane's opaque masks eroded along x and y by `r`.
-    fn eroded_plane(&self, z: isize, r: usize) -> Vec<u64> {
-        let [_, ny, _] = self.volume.dims();
-        let words = self.words;
-        let mut opaque = vec![0u64; words * ny];
-        self.opaque_plane(z, &mut opaque);
-        let mut along_x = vec![0u64; words * ny];
-        for (out, row) in along_x
-            .chunks_exact_mut(words)
-            .zip(opaque.chunks_exact(words))
-        {
-            for w in 0..words {
-                let mut m = row[w];
-                for k in 1..=r {
-                    // Voxel x is kept if x − k and x + k are opaque too.
-                    let left = (row[w] << k) | if w > 0 { row[w - 1] >> (64 - k) } else { 0 };
-                    let right = (row[w] >> k)
-                        | if w + 1 < words {
-                            row[w + 1] << (64 - k)
-                        } else {
-                            0
-                        };
-                    m &= left & right;
-                }
-                out[w] = m;
-            }
-        }
-        let mut eroded = vec![0u64; words * ny];
-        for y in 0..ny {
-            let out = &mut eroded[y * words..][..words];
-            if y < r || y + r >= ny {
-                continue; // a neighbour row lies outside the grid
-            }
-            out.copy_from_slice(&along_x[y * words..][..words]);
-            for dy in 1..=r {
-                let (above, below) = (
-                    &along_x[(y - dy) * words..][..words],
-                    &along_x[(y + dy) * words..][..words],
-                );
-                for ((o, &a), &b) in out.iter_mut().zip(above).zip(below) {
-                    *o &= a & b;
-                }
-            }
-        }
-        eroded
-    }
-
-    /// Make plane z the current one (z increases by one each call).
+    /// Make plane z the centre (z increases by one each call, from `first`).
     pub(crate) fn advance_to(&mut self, z: usize) {
-        let z = z as isize;
-        let mut opaque = std::mem::take(&mut self.opaque);
-        self.opaque_plane(z, &mut opaque);
-        self.opaque = opaque;
-        self.centre = z;
-        let Some(r) = self.radius else { return };
-        let r_i = r as isize;
-        while self.eroded.front().is_some_and(|(pz, _)| *pz < z - r_i) {
-            self.eroded.pop_front();
-        }
-        let next = self.eroded.back().map_or(z - r_i, |(pz, _)| pz + 1);
-        for pz in next..=z + r_i {
-            let plane = self.eroded_plane(pz, r);
-            self.eroded.push_back((pz, plane));
-        }
-        let nz = self.volume.dims()[2] as isize;
-        if z < r_i || z + r_i >= nz {
-            self.interior.fill(0);
+        debug_assert_eq!(z as isize, self.centre + 1);
+        self.planes.rotate_left(1);
+        self.triples.rotate_left(1);
+        self.load(2, z as isize + 1);
+        self.centre = z as isize;
+    }
+
+    /// Into `out`: for scanline y of the centre plane, the voxels whose whole
+    /// 3×3×3 block is opaque (nine ANDs of precomputed triples per word).
+    pub(crate) fn inside_block(&self, y: usize, out: &mut [u64]) {
+        let (words, ny) = (self.words, self.volume.dims()[1]);
+        if y == 0 || y + 1 >= ny {
+            out.fill(0);
             return;
         }
-        self.interior.fill(u64::MAX);
-        for (_, plane) in &self.eroded {
-            for (i, &e) in self.interior.iter_mut().zip(plane) {
-                *i &= e;
+        out.fill(u64::MAX);
+        for plane in &self.triples {
+            for row_y in y - 1..=y + 1 {
+                for (o, &t) in out.iter_mut().zip(&plane[row_y * words..][..words]) {
+                    *o &= t;
+                }
             }
         }
     }
 
-    /// Scanline y of the current plane: (opaque masks, interior masks).
-    pub(crate) fn row(&self, y: usize) -> (&[u64], &[u64]) {
-        let w = self.words;
-        (&self.opaque[y * w..][..w], &self.interior[y * w..][..w])
+    /// Opaque masks of scanline y of the centre plane.
+    pub(crate) fn row(&self, y: usize) -> &[u64] {
+        &self.planes[1][y * self.words..][..self.words]
+    }
+
+    /// Into `out`: for scanline y of the centre plane, the voxels whose
+    /// neighbours at all of `offsets` are opaque (all 0 for no offsets).
+    /// The direct form of [`OpaquePlanes::inside_block`], for tests.
+    #[cfg(test)]
+    pub(crate) fn all_opaque(&self, y: usize, offsets: &[[i64; 3]], out: &mut [u64]) {
+        let words = self.words;
+        let ny = self.volume.dims()[1] as i64;
+        if offsets.is_empty() {
+            out.fill(0);
+            return;
+        }
+        out.fill(u64::MAX);
+        for &[dx, dy, dz] in offsets {
+            let row_y = y as i64 + dy;
+            if row_y < 0 || row_y >= ny {
+                out.fill(0);
+                return;
+            }
+            let row = &self.planes[(dz + 1) as usize][row_y as usize * words..][..words];
+            for (w, o) in out.iter_mut().enumerate() {
+                // Bit x of the result is bit x + dx of the row.
+                let m = match dx {
+                    0 => row[w],
+                    1 => (row[w] >> 1) | if w + 1 < words { row[w + 1] << 63 } else { 0 },
+                    _ => (row[w] << 1) | if w > 0 { row[w - 1] >> 63 } else { 0 },
+                };
+                *o &= m;
+            }
+        }
     }
 }
 
@@ -458,7 +486,7 @@ pub(crate) fn gradient_at<const ESTIMATOR: u8>(volume: &Volume, voxel: [usize; 3
 /// The 27 voxels around `voxel` as three zero-bordered 3×3 planes (below,
 /// centre, above), x fastest: the cubic window of a one-voxel plane.
 #[inline]
-fn neighbourhood(volume: &Volume, [x, y, z]: [usize; 3]) -> [u8; 27] {
+pub(crate) fn neighbourhood(volume: &Volume, [x, y, z]: [usize; 3]) -> [u8; 27] {
     let [nx, ny, nz] = volume.dims();
     let voxels = volume.voxels();
     let mut n = [0u8; 27];
@@ -491,40 +519,55 @@ mod tests {
     use crate::test_support::random_volume;
 
     #[test]
-    fn interior_masks_equal_a_direct_test_of_every_block() {
+    fn neighbour_masks_equal_a_direct_test_of_the_neighbours() {
+        let offsets_sets = [
+            all_neighbours(),
+            vec![[1, 0, 0]],
+            vec![[-1, 1, -1], [0, -1, 1]],
+            Vec::new(),
+        ];
         for (dims, threshold) in [([70, 9, 8], 40u8), ([130, 7, 9], 30), ([5, 5, 5], 0)] {
             let volume = random_volume(dims, threshold as u64 + 3);
             let [nx, ny, nz] = dims;
-            for radius in [1usize, 2] {
-                let mut masks =
-                    InteriorMasks::new(&volume, threshold, Some(radius), CpuLevel::current(), 0);
+            for offsets in &offsets_sets {
+                let mut planes = OpaquePlanes::new(&volume, threshold, CpuLevel::current(), 0);
+                let mut out = vec![0u64; mask_words(nx)];
                 for z in 0..nz {
-                    masks.advance_to(z);
+                    planes.advance_to(z);
                     for y in 0..ny {
-                        let (opaque, inside) = masks.row(y);
+                        planes.all_opaque(y, offsets, &mut out);
                         for x in 0..nx {
-                            let r = radius as isize;
-                            let expected = (-r..=r).all(|c| {
-                                (-r..=r).all(|b| {
-                                    (-r..=r).all(|a| {
-                                        let (px, py, pz) =
-                                            (x as isize + a, y as isize + b, z as isize + c);
-                                        px >= 0
-                                            && py >= 0
-                                            && pz >= 0
-                                            && volume
-                                                .get(px as usize, py as usize, pz as usize)
-                                                .is_some_and(|g| g >= threshold)
-                                    })
-                                })
-                            });
+                            let opaque = |[dx, dy, dz]: [i64; 3]| {
+                                let (px, py, pz) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
+                                px >= 0
+                                    && py >= 0
+                                    && pz >= 0
+                                    && volume
+                                        .get(px as usize, py as usize, pz as usize)
+                                        .is_some_and(|g| g >= threshold)
+                            };
+                            let expected =
+                                !offsets.is_empty() && offsets.iter().all(|&a| opaque(a));
                             assert_eq!(
-                                inside[x / 64] >> (x % 64) & 1 == 1,
+                                out[x / 64] >> (x % 64) & 1 == 1,
                                 expected,
-                                "{dims:?} r{radius} voxel {x},{y},{z}"
+                                "{dims:?} {offsets:?} voxel {x},{y},{z}"
                             );
-                            let opaque_here = volume.get(x, y, z).unwrap() >= threshold;
-                            assert_eq!(opaque[x / 64] >> (x % 64) & 1 == 1, opaque_here);
+                            assert_eq!(
+                                planes.row(y)[x / 64] >> (x % 64) & 1 == 1,
+                                opaque([0, 0, 0])
+                            );
+                        }
+                        if offsets.len() == 26 {
+                            let mut block = vec![0u64; mask_words(nx)];
+                            planes.inside_block(y, &mut block);
+                            // The block includes the voxel itself.
+                            let with_centre: Vec<u64> =
+                                out.iter().zip(planes.row(y)).map(|(a, b)| a & b).collect();
+                            assert_eq!(
+                                block, with_centre,
+                                "separable block test, row {y} plane {z}"
+                            );
                         }
                     }
                 }
@@ -544,13 +587,16 @@ mod tests {
         const ONE: i64 = 1 << FRACTION_BITS;
         // Looking straight down z: the voxel in front has the same footprint.
         let straight = projection([ONE, 0, 0], [0, ONE, 0], [0, 0, ONE]);
-        assert_eq!(occlusion_radius(&straight, 1), Some(1));
-        assert_eq!(occlusion_radius(&straight, 2), Some(1));
+        let o = Occlusion::of(&straight, 2).unwrap();
+        assert_eq!(o.nearer.len(), 9, "the plane in front");
+        assert!(o.nearer.iter().all(|a| a[2] == -1));
+        assert_eq!(o.mask(), 0b111_111_111, "bits 0..9: the plane dz = -1");
+        assert!(Occlusion::of(&straight, 1).is_some());
         // Nothing is ever nearer: no proof, no skipping.
         let flat = projection([ONE, 0, 0], [0, ONE, 0], [0, 0, 0]);
-        assert_eq!(occlusion_radius(&flat, 2), None);
-        // Only voxels two pixels to the right are nearer: they never cover v's pixel.
+        assert_eq!(Occlusion::of(&flat, 2), None);
+        // Only voxels two pixels to the side are nearer: they never cover v's pixel.
         let sheared = projection([2 * ONE, 0, -ONE], [0, ONE, 0], [0, 0, 0]);
-        assert_eq!(occlusion_radius(&sheared, 1), None);
+        assert_eq!(Occlusion::of(&sheared, 1), None);
     }
 }

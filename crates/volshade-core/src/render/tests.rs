@@ -740,7 +740,7 @@ fn skipping_occluded_voxels_changes_no_pixel() {
             threshold,
         ));
     }
-    let mut radii = [0; 1 + super::deferred_shading::MAX_OCCLUSION_RADIUS];
+    let mut proven = [0; 2];
     for (volume, threshold) in &cases {
         for k in 0..14 {
             let zoom = [0.3, 0.5, 0.6, 0.8, 1.0, 1.1, 2.0][k % 7];
@@ -755,8 +755,8 @@ fn skipping_occluded_voxels_changes_no_pixel() {
                 ..settings(rotation, Some(zoom), 96)
             };
             let p = plan(volume, &s).unwrap();
-            radii[super::deferred_shading::occlusion_radius(&p.projection, p.footprint)
-                .unwrap_or(0)] += 1;
+            proven[super::deferred_shading::Occlusion::of(&p.projection, p.footprint).is_some()
+                as usize] += 1;
             let a = render_in_order(volume, &s, PipelineOrder::ShadeEveryVoxel).unwrap();
             let b = render_in_order(volume, &s, PipelineOrder::VisibilityFirst).unwrap();
             let differing = a
@@ -774,7 +774,10 @@ fn skipping_occluded_voxels_changes_no_pixel() {
         }
     }
     // The skip was in force for these frames (else the test proves nothing).
-    assert!(radii[0] < radii[1] + radii[2], "radius counts {radii:?}");
+    assert!(
+        proven[0] < proven[1],
+        "frames without, with a proof: {proven:?}"
+    );
 }
 
 /// Static mode draws every frame as streaming mode does, for every shading
