@@ -27,43 +27,59 @@ pub struct CoveredImage {
 /// (fx + ½, fy + ½) samples base position
 /// `(base_centre + (f + ½ − final_centre) / factor)` in base pixel units.
 pub fn magnify(base: &CoveredImage, width: usize, height: usize, factor: f64) -> CoveredImage {
+    magnify_on(base, width, height, factor, 1)
+}
+
+/// [`magnify`] with the rows shared among `threads` threads: the same bytes.
+pub fn magnify_on(
+    base: &CoveredImage,
+    width: usize,
+    height: usize,
+    factor: f64,
+    threads: usize,
+) -> CoveredImage {
     let mut pixels = vec![0u8; width * height];
     let mut covered = vec![false; width * height];
     let (bw, bh) = (base.width as f64, base.height as f64);
     let sample = |coordinate: f64, base_size: f64, final_size: f64| {
         base_size / 2.0 + (coordinate + 0.5 - final_size / 2.0) / factor - 0.5
     };
-    for fy in 0..height {
-        let sy = sample(fy as f64, bh, height as f64);
-        let y0 = sy.floor();
-        let ty = sy - y0;
-        for fx in 0..width {
+    // Each column's base x and weight, once: sx depends on fx alone.
+    let columns: Vec<(f64, f64)> = (0..width)
+        .map(|fx| {
             let sx = sample(fx as f64, bw, width as f64);
             let x0 = sx.floor();
-            let tx = sx - x0;
-            let mut weight = 0.0;
-            let mut sum = 0.0;
-            for (dy, wy) in [(0, 1.0 - ty), (1, ty)] {
-                for (dx, wx) in [(0, 1.0 - tx), (1, tx)] {
-                    let (x, y) = (x0 as i64 + dx, y0 as i64 + dy);
-                    if x < 0 || y < 0 || x >= base.width as i64 || y >= base.height as i64 {
-                        continue;
-                    }
-                    let i = x as usize + base.width * y as usize;
-                    if base.covered[i] {
-                        let w = wx * wy;
-                        weight += w;
-                        sum += w * base.pixels[i] as f64;
-                    }
+            (x0, sx - x0)
+        })
+        .collect();
+    let rows_per_band = height.div_ceil(threads.clamp(1, 64)).max(16);
+    std::thread::scope(|scope| {
+        for (band, (pixels, covered)) in pixels
+            .chunks_mut(rows_per_band * width)
+            .zip(covered.chunks_mut(rows_per_band * width))
+            .enumerate()
+        {
+            let columns = &columns;
+            let first_row = band * rows_per_band;
+            let mut work = move || {
+                for (r, (pixels, covered)) in pixels
+                    .chunks_mut(width)
+                    .zip(covered.chunks_mut(width))
+                    .enumerate()
+                {
+                    let sy = sample((first_row + r) as f64, bh, height as f64);
+                    let y0 = sy.floor();
+                    let ty = sy - y0;
+                    magnify_row(base, columns, y0 as i64, ty, pixels, covered);
                 }
-            }
-            if weight >= 0.5 {
-                let o = fx + width * fy;
-                covered[o] = true;
-                pixels[o] = (sum / weight).round() as u8;
+            };
+            if threads <= 1 {
+                work();
+            } else {
+                scope.spawn(work);
             }
         }
-    }
+    });
     CoveredImage {
         width,
         height,
@@ -72,9 +88,72 @@ pub fn magnify(base: &CoveredImage, width: usize, height: usize, factor: f64) ->
     }
 }
 
+/// One output row: for each column, the covered-weighted bilinear mean of
+/// the four base pixels around its sample position.
+fn magnify_row(
+    base: &CoveredImage,
+    columns: &[(f64, f64)],
+    y0: i64,
+    ty: f64,
+    pixels: &mut [u8],
+    covered: &mut [bool],
+) {
+    let row_covered = |y: i64| -> Option<&[bool]> {
+        (y >= 0 && y < base.height as i64)
+            .then(|| &base.covered[y as usize * base.width..][..base.width])
+    };
+    let (above, below) = (row_covered(y0), row_covered(y0 + 1));
+    if above.is_none_or(|r| !r.contains(&true)) && below.is_none_or(|r| !r.contains(&true)) {
+        return; // nothing covered in either base row: the output row stays background
+    }
+    for (fx, &(x0, tx)) in columns.iter().enumerate() {
+        let mut weight = 0.0;
+        let mut sum = 0.0;
+        for (dy, wy) in [(0, 1.0 - ty), (1, ty)] {
+            for (dx, wx) in [(0, 1.0 - tx), (1, tx)] {
+                let (x, y) = (x0 as i64 + dx, y0 + dy);
+                if x < 0 || y < 0 || x >= base.width as i64 || y >= base.height as i64 {
+                    continue;
+                }
+                let i = x as usize + base.width * y as usize;
+                if base.covered[i] {
+                    let w = wx * wy;
+                    weight += w;
+                    sum += w * base.pixels[i] as f64;
+                }
+            }
+        }
+        if weight >= 0.5 {
+            covered[fx] = true;
+            pixels[fx] = (sum / weight).round() as u8;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn threads_do_not_change_a_byte() {
+        let mut rng = crate::test_support::SplitMix64(4);
+        let (w, h) = (37, 23);
+        let base = CoveredImage {
+            width: w,
+            height: h,
+            pixels: (0..w * h).map(|_| rng.next_u64() as u8).collect(),
+            covered: (0..w * h).map(|i| (i / 7) % 3 != 0 && i > 60).collect(),
+        };
+        let one = magnify_on(&base, 150, 97, 3.7, 1);
+        for threads in [2, 3, 8] {
+            assert_eq!(
+                magnify_on(&base, 150, 97, 3.7, threads),
+                one,
+                "{threads} threads"
+            );
+        }
+        assert_eq!(magnify(&base, 150, 97, 3.7), one);
+    }
 
     #[test]
     fn a_fully_covered_base_magnifies_without_holes_and_interpolates() {

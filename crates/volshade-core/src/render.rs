@@ -29,7 +29,7 @@ use crate::control_unit::DepthImage;
 use crate::cut_away::{CutAway, CutShows};
 use crate::error::{out_of_range, Error};
 use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL};
-use crate::image_resampling::{magnify, CoveredImage};
+use crate::image_resampling::{magnify_on, CoveredImage};
 use crate::lighting::{unit, Lighting, LightingModel};
 use crate::lights_and_shadows::{in_shadow, AxisLight, AxisLights, ColumnExtents, PlaneExtents};
 use crate::plane_buffer::{stream_slab, stream_slab_cut};
@@ -441,7 +441,7 @@ pub fn render_in_order(
     let image = if plan.base_size == settings.image_size {
         base
     } else {
-        magnify(&base, width, height, plan.magnification)
+        magnify_on(&base, width, height, plan.magnification, settings.threads)
     };
     timings.resampling_ms = ms(started);
     Ok(Frame {

@@ -26,7 +26,7 @@ use super::{DoublePrecisionStage, ExactNormalStage, LazyTableStage, ShadeStage};
 use crate::control_unit::{visibility_key, EMPTY};
 use crate::error::Error;
 use crate::gradient_calculator::GradientEstimator;
-use crate::image_resampling::magnify;
+use crate::image_resampling::magnify_on;
 use crate::shading_table::{IndexFormat, LazyShadingTable, TableIndex};
 use crate::simd::CpuLevel;
 use crate::volume::Volume;
@@ -242,7 +242,7 @@ impl ClassifiedVolume {
         let image = if plan.base_size == settings.image_size {
             base
         } else {
-            magnify(&base, width, height, plan.magnification)
+            magnify_on(&base, width, height, plan.magnification, threads)
         };
         timings.resampling_ms = ms(started);
         Ok(Frame {

@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# volshade against VolPack (shear-warp, vpRenderClassifiedVolume) on the same
+# 8-bit data, the same views and the same image sizes, alternating in one run.
+#
+#   bash bench/peers/run.sh [ROUNDS] [FRAMES]
+#
+# Installs libvolpack1-dev with apt-get when its header is missing, builds
+# volpack_peer.c and volshade (release), converts each scan to 8-bit raw with
+# `volshade convert --grey` so both programs read identical voxels, and then,
+# ROUNDS times (default 5), runs volshade's static mode (1 thread and all)
+# and VolPack back to back. Prints each round's times and the medians with
+# the ratios. Nothing of VolPack is part of volshade.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+ROUNDS="${1:-5}"
+FRAMES="${2:-30}"
+DATA="${VOLSHADE_DATA:-$PWD/../shared/data}"
+OUT="target/peers"
+mkdir -p "$OUT"
+
+if [ ! -f /usr/include/volpack.h ]; then
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get install -y libvolpack1-dev >/dev/null || { apt-get update >/dev/null && apt-get install -y libvolpack1-dev >/dev/null; }
+fi
+gcc -O2 -o "$OUT/volpack_peer" bench/peers/volpack_peer.c -lvolpack -lm
+cargo build --release --locked -p volshade-cli >/dev/null 2>&1
+VOLSHADE=target/release/volshade
+
+# name, file, extra convert flags, image size
+CASES=(
+  "mrbrain-small|$DATA/mrbrain-small/brainsmall.den||256x256"
+  "ct-head|$DATA/ct-head/ct-head.nhdr|--window bone|512x512"
+)
+
+field() { sed -n "s/.*\"$1\": *\([0-9.e-]*\).*/\1/p" | head -1; }
+ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.3f", a / b }'; }
+median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
+
+printf '%-18s %-9s %6s %10s %10s %10s %8s %8s\n' case image round vs1_ms vs2_ms volpack_ms "vp/vs1" "vp/vs2"
+SUMMARY=()
+for c in "${CASES[@]}"; do
+  IFS='|' read -r name file flags size <<<"$c"
+  raw="$OUT/$name.raw"
+  # shellcheck disable=SC2086
+  $VOLSHADE convert "$file" $flags --grey -o "$raw" >/dev/null
+  dims=$($VOLSHADE info "$file" --json | sed -n 's/.*"dims": *\[\([0-9]*\), *\([0-9]*\), *\([0-9]*\).*/\1,\2,\3/p')
+  IFS=',' read -r nx ny nz <<<"$dims"
+  threshold=$($VOLSHADE render "$raw" --raw-dims "$dims" --size 8x8 -o "$OUT/t.png" --json | field threshold)
+  w=${size%x*}; h=${size#*x}
+  vs1=(); vs2=(); vp=()
+  for r in $(seq "$ROUNDS"); do
+    json=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode static --frames "$FRAMES" --threshold "$threshold" --json)
+    rows=$(echo "$json" | sed 's/{"cpu"/\n{"cpu"/g')
+    a=$(echo "$rows" | grep '"threads":1,' | field ms_per_frame)
+    b=$(echo "$rows" | grep '"threads":2,' | field ms_per_frame)
+    p=$("$OUT/volpack_peer" "$raw" "$nx" "$ny" "$nz" "$w" "$h" "$FRAMES" "$threshold" | field ms_per_frame)
+    vs1+=("$a"); vs2+=("${b:-$a}"); vp+=("$p")
+    printf '%-18s %-9s %6s %10.3f %10.3f %10.3f %8.2f %8.2f\n' "$name" "$size" "$r" "$a" "${b:-$a}" "$p" \
+      "$(ratio "$p" "$a")" "$(ratio "$p" "${b:-$a}")"
+  done
+  m1=$(printf '%s\n' "${vs1[@]}" | median); m2=$(printf '%s\n' "${vs2[@]}" | median); mp=$(printf '%s\n' "${vp[@]}" | median)
+  SUMMARY+=("$(printf '%-18s %-9s %-6s %10.3f %10.3f %10.3f %8.2f %8.2f' "$name" "$size" median "$m1" "$m2" "$mp" "$(ratio "$mp" "$m1")" "$(ratio "$mp" "$m2")")")
+done
+echo
+echo "medians of $ROUNDS rounds, $FRAMES frames each (ms per frame; ratio > 1: volshade faster)"
+printf '%-18s %-9s %-6s %10s %10s %10s %8s %8s\n' case image "" volshade1 volshade2 volpack "vp/vs1" "vp/vs2"
+printf '%s\n' "${SUMMARY[@]}"
