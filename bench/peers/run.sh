@@ -30,6 +30,7 @@ VOLSHADE=target/release/volshade
 CASES=(
   "mrbrain-small|$DATA/mrbrain-small/brainsmall.den||256x256"
   "ct-head|$DATA/ct-head/ct-head.nhdr|--window bone|512x512"
+  "sphere-256|sphere:size=256,supersample=1||512x512"
 )
 
 field() { sed -n "s/.*\"$1\": *\([0-9.e-]*\).*/\1/p" | head -1; }
@@ -43,7 +44,7 @@ for c in "${CASES[@]}"; do
   raw="$OUT/$name.raw"
   # shellcheck disable=SC2086
   $VOLSHADE convert "$file" $flags --grey -o "$raw" >/dev/null
-  dims=$($VOLSHADE info "$file" --json | sed -n 's/.*"dims": *\[\([0-9]*\), *\([0-9]*\), *\([0-9]*\).*/\1,\2,\3/p')
+  dims=$($VOLSHADE info "$file" $flags --json | sed -n 's/.*"dims": *\[\([0-9]*\), *\([0-9]*\), *\([0-9]*\).*/\1,\2,\3/p')
   IFS=',' read -r nx ny nz <<<"$dims"
   threshold=$($VOLSHADE render "$raw" --raw-dims "$dims" --size 8x8 -o "$OUT/t.png" --json | field threshold)
   w=${size%x*}; h=${size#*x}

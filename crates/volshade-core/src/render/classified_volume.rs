@@ -175,6 +175,7 @@ impl ClassifiedVolume {
         let n = self.voxels.len();
         let hidden_by =
             Occlusion::of(&plan.projection, plan.footprint).map_or(u32::MAX, |o| o.mask());
+        let dims = self.volume.dims();
         let parts = threads.min(n.max(1));
         let key_images: Vec<Vec<u64>> = std::thread::scope(|scope| {
             let handles: Vec<_> = (0..parts)
@@ -189,14 +190,24 @@ impl ClassifiedVolume {
                             width: bw,
                             height: bh,
                         };
+                        // The projection as three per-axis tables: each
+                        // position is a sum of three table entries, the
+                        // adders' exact integers without a multiply.
                         let p = &plan.projection;
+                        let [nx, ny, nz] = dims;
+                        let axis = |a: usize, n: usize| -> Vec<[i64; 3]> {
+                            (0..n as i64).map(|i| p.step[a].map(|s| s * i)).collect()
+                        };
+                        let (ax, ay, az) = (axis(0, nx), axis(1, ny), axis(2, nz));
+                        let fp = plan.footprint;
                         for (k, (&[x, y, z], &n)) in voxels.iter().zip(neighbours).enumerate() {
                             if n & hidden_by == hidden_by {
                                 continue; // its nearer neighbours are all opaque
                             }
-                            let at = p.at(x as usize, y as usize, z as usize);
+                            let (px, py, pz) = (ax[x as usize], ay[y as usize], az[z as usize]);
+                            let at = [0, 1, 2].map(|i| p.origin[i] + px[i] + py[i] + pz[i]);
                             let key = visibility_key(at[2], range.start + k);
-                            if plan.footprint == 1 {
+                            if fp == 1 {
                                 image.splat::<1>(at[0], at[1], key);
                             } else {
                                 image.splat::<2>(at[0], at[1], key);
