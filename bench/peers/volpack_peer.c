@@ -93,7 +93,11 @@ int main(int argc, char **argv) {
     float density_ramp[256];
     int ramp_x[4] = {0, threshold - 1, threshold, 255};
     float ramp_y[4] = {0.0f, 0.0f, 1.0f, 1.0f};
-    vpRamp(density_ramp, sizeof(float), 4, ramp_x, ramp_y);
+    if (threshold == 1) /* the ramp's points must increase: 0 → 0, 1.. → 1 */
+        vpRamp(density_ramp, sizeof(float), 3, ramp_x + 1, ramp_y + 1);
+    else
+        vpRamp(density_ramp, sizeof(float), 4, ramp_x, ramp_y);
+    density_ramp[0] = 0.0f;
     check(vpc, vpSetClassifierTable(vpc, 0, DENSITY_FIELD, density_ramp, sizeof(density_ramp)), "classifier");
     check(vpc, vpSetd(vpc, VP_MIN_VOXEL_OPACITY, 0.05), "min opacity");
 
@@ -107,7 +111,8 @@ int main(int argc, char **argv) {
     vpSetMaterial(vpc, VP_MATERIAL0, VP_DIFFUSE, VP_BOTH_SIDES, 0.75, 0.75, 0.75);
     vpSetMaterial(vpc, VP_MATERIAL0, VP_SPECULAR, VP_BOTH_SIDES, 0.25, 0.25, 0.25);
     vpSetMaterial(vpc, VP_MATERIAL0, VP_SHINYNESS, VP_BOTH_SIDES, 24.0, 0.0, 0.0);
-    vpSetLight(vpc, VP_LIGHT0, VP_DIRECTION, -0.4, -0.5, -1.0);
+    /* VolPack looks along +z with y up: the viewer's upper left, as volshade's default light. */
+    vpSetLight(vpc, VP_LIGHT0, VP_DIRECTION, -0.4, 0.5, 1.0);
     vpSetLight(vpc, VP_LIGHT0, VP_COLOR, 1.0, 1.0, 1.0);
     vpEnable(vpc, VP_LIGHT0, 1);
 

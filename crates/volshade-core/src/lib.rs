@@ -17,7 +17,11 @@
 //!    elements' slabs.
 //! 7. [`image_resampling`] — the final 2-D magnification.
 //!
-//! [`render`] runs them for one frame; [`quantitative_analysis`] is the
+//! [`render`] runs them for one frame (visibility first, then one shade per
+//! covered pixel: the same bytes as the paper's order, see
+//! `render::deferred_shading`), and [`render::ClassifiedVolume`] is static
+//! mode, the volume classified once for many views; [`simd`] holds the
+//! run-time chosen vector kernels; [`quantitative_analysis`] is the
 //! paper's section 6.1 (Table 1) and the angular accuracy of the normals. No I/O lives here: files are
 //! `volshade-formats`, the program is `volshade-cli`.
 

@@ -13,6 +13,8 @@
 //! This crate is not the pipeline (that is `volshade-core`) and reads no
 //! files but scripts; the command line hands it a volume and settings.
 
+#![forbid(unsafe_code)]
+
 pub mod overlay;
 pub mod render_thread;
 pub mod script;
