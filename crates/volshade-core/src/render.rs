@@ -500,7 +500,7 @@ fn visibility_first(
         for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
             scope.spawn(move || {
                 with_lazy_shade_stage!(settings, plan, volume, |stage| shading_pass(
-                    volume, estimator, stage, keys, shades
+                    volume, estimator, stage, keys, shades, bw
                 ))
             });
         }

@@ -17,7 +17,9 @@
 //! which change opacity per frame) is rendered by streaming the volume
 //! instead, so the bytes never differ: tests hold the two modes equal.
 
-use super::deferred_shading::{gradient_at, neighbourhood, KeyImage, Occlusion, OpaquePlanes};
+use super::deferred_shading::{
+    gradient_at, neighbourhood, shade_winners, KeyImage, Occlusion, OpaquePlanes,
+};
 use super::{
     ms, plan, render, slab_ranges, CoveredImage, Frame, RenderSettings, Shading, StageTimings,
     CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL,
@@ -236,7 +238,7 @@ impl ClassifiedVolume {
             for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
                 scope.spawn(move || {
                     with_lazy_shade_stage!(settings, plan, volume, |stage| self
-                        .shade_band(stage, keys, shades))
+                        .shade_band(stage, keys, shades, bw))
                 });
             }
         });
@@ -263,26 +265,13 @@ impl ClassifiedVolume {
         })
     }
 
-    fn shade_band<S: ShadeStage>(&self, stage: &S, keys: &[u64], shades: &mut [u8]) {
-        let mut last: Option<(u64, u8)> = None;
-        for (shade, &key) in shades.iter_mut().zip(keys) {
-            if key == EMPTY {
-                *shade = 0;
-                continue;
-            }
-            let k = key & 0xFFFF_FFFF;
-            *shade = match last {
-                Some((i, s)) if i == k => s,
-                _ => {
-                    let [x, y, z] = self.voxels[k as usize];
-                    let s = stage.shade(
-                        self.gradients[k as usize],
-                        [x as usize, y as usize, z as usize],
-                    );
-                    last = Some((k, s));
-                    s
-                }
-            };
-        }
+    fn shade_band<S: ShadeStage>(&self, stage: &S, keys: &[u64], shades: &mut [u8], width: usize) {
+        shade_winners(keys, shades, Some(width), |k| {
+            let [x, y, z] = self.voxels[k as usize];
+            stage.shade(
+                self.gradients[k as usize],
+                [x as usize, y as usize, z as usize],
+            )
+        });
     }
 }

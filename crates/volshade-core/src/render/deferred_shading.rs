@@ -432,12 +432,13 @@ pub(crate) fn shading_pass<S: ShadeStage>(
     stage: &S,
     keys: &[u64],
     shades: &mut [u8],
+    width: usize,
 ) {
     match estimator {
-        CENTRAL => shade_pixels::<CENTRAL, S>(volume, stage, keys, shades),
-        CUBIC => shade_pixels::<CUBIC, S>(volume, stage, keys, shades),
-        SOBEL => shade_pixels::<SOBEL, S>(volume, stage, keys, shades),
-        _ => shade_pixels::<ZUCKER_HUMMEL, S>(volume, stage, keys, shades),
+        CENTRAL => shade_pixels::<CENTRAL, S>(volume, stage, keys, shades, width),
+        CUBIC => shade_pixels::<CUBIC, S>(volume, stage, keys, shades, width),
+        SOBEL => shade_pixels::<SOBEL, S>(volume, stage, keys, shades, width),
+        _ => shade_pixels::<ZUCKER_HUMMEL, S>(volume, stage, keys, shades, width),
     }
 }
 
@@ -446,25 +447,42 @@ fn shade_pixels<const ESTIMATOR: u8, S: ShadeStage>(
     stage: &S,
     keys: &[u64],
     shades: &mut [u8],
+    width: usize,
 ) {
     let [nx, ny, _] = volume.dims();
+    shade_winners(keys, shades, Some(width), |index| {
+        let i = index as usize;
+        let voxel = [i % nx, (i / nx) % ny, i / (nx * ny)];
+        stage.shade(gradient_at::<ESTIMATOR>(volume, voxel), voxel)
+    });
+}
+
+/// Fill `shades` with `shade(winner)` for each covered key of a band of
+/// whole image rows (`width` wide, when known), computing each winner once
+/// per run of equal neighbours: a voxel's footprint covers up to 2×2 pixels,
+/// so the pixel to the left or above usually holds the same winner.
+#[inline]
+pub(crate) fn shade_winners(
+    keys: &[u64],
+    shades: &mut [u8],
+    width: Option<usize>,
+    mut shade: impl FnMut(u64) -> u8,
+) {
     let mut last: Option<(u64, u8)> = None;
-    for (shade, &key) in shades.iter_mut().zip(keys) {
+    for i in 0..keys.len() {
+        let key = keys[i];
         if key == EMPTY {
-            *shade = 0;
+            shades[i] = 0;
             continue;
         }
         let index = key & 0xFFFF_FFFF;
-        *shade = match last {
-            Some((i, s)) if i == index => s,
-            _ => {
-                let i = index as usize;
-                let voxel = [i % nx, (i / nx) % ny, i / (nx * ny)];
-                let s = stage.shade(gradient_at::<ESTIMATOR>(volume, voxel), voxel);
-                last = Some((index, s));
-                s
-            }
+        let s = match (last, width) {
+            (Some((j, s)), _) if j == index => s,
+            (_, Some(w)) if i >= w && keys[i - w] == key => shades[i - w],
+            _ => shade(index),
         };
+        last = Some((index, s));
+        shades[i] = s;
     }
 }
 
