@@ -65,6 +65,9 @@ pub struct BenchArgs {
     /// Also time the paper's order (every opaque voxel shaded as it streams) as a baseline row.
     #[arg(long)]
     pub paper_order: bool,
+    /// Also time streaming with three shadowed axis lights (+x, -y, -z) and a corner cut-away (the lit path).
+    #[arg(long)]
+    pub lit: bool,
     /// Print a JSON array of rows.
     #[arg(long)]
     pub json: bool,

@@ -11,6 +11,8 @@
 //! - **paper order** (`--paper-order`): streaming with every opaque voxel
 //!   shaded as it streams, the order of the paper's hardware: the baseline
 //!   the visibility-first order is measured against.
+//! - **lit** (`--lit`): streaming with three shadowed axis lights and a
+//!   corner cut-away, which take the per-voxel lit path.
 //!
 //! Every frame is from a new view: frame k turns (17 + 7k, 29 + 11k, 3k)
 //! degrees about x, y, z, the sequence `bench/peers/volpack_peer.c` uses.
@@ -22,6 +24,8 @@ use crate::args::{BenchArgs, BenchMode};
 use crate::input;
 use anyhow::Result;
 use std::time::Instant;
+use volshade_core::cut_away::{Cut, CutAway, CutShows};
+use volshade_core::lights_and_shadows::AxisLights;
 use volshade_core::render::{
     render_in_order, ClassifiedVolume, PipelineOrder, RenderSettings, Shading, StageTimings,
 };
@@ -38,6 +42,8 @@ enum Mode {
     Streaming,
     Static,
     PaperOrder,
+    /// Streaming with shadowed axis lights and a cut-away (the per-voxel lit path).
+    Lit,
 }
 
 impl Mode {
@@ -46,6 +52,7 @@ impl Mode {
             Mode::Streaming => "streaming",
             Mode::Static => "static",
             Mode::PaperOrder => "paper-order",
+            Mode::Lit => "lit",
         }
     }
 }
@@ -90,6 +97,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
     };
     if args.paper_order {
         modes.insert(0, Mode::PaperOrder);
+    }
+    if args.lit {
+        modes.push(Mode::Lit);
     }
     let mut thread_counts = vec![1];
     if all > 1 {
@@ -143,7 +153,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         // One warm-up frame per row, then the timed frames interleaved.
         for frame in 0..=args.frames {
             for row in &mut rows[first..] {
-                let settings = RenderSettings {
+                let mut settings = RenderSettings {
                     estimator,
                     shading,
                     threshold,
@@ -153,6 +163,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     threads: row.threads,
                     ..RenderSettings::default()
                 };
+                if row.mode == Mode::Lit {
+                    let [nx, ny, nz] = volume.dims().map(|d| d as f64);
+                    settings.axis_lights = AxisLights::parse("+x,-y,-z", true)?;
+                    let corner = Cut::Box {
+                        min: [-1.0; 3],
+                        max: [nx / 2.0, ny / 2.0, nz / 2.0],
+                    };
+                    settings.cut_away = CutAway::new(&[corner], CutShows::Grey)?;
+                }
                 let started = Instant::now();
                 let f = match (row.mode, &classified) {
                     (Mode::Static, Some(c)) => c.render(&settings)?,
