@@ -463,28 +463,16 @@ fn visibility_first(
     let started = Instant::now();
     let level = crate::simd::CpuLevel::current();
     let [bw, bh] = plan.base_size;
-    let key_images: Vec<Vec<u64>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = slabs
-            .iter()
-            .map(|planes| {
-                let planes = planes.clone();
-                scope.spawn(move || {
-                    visibility_pass(
-                        volume,
-                        planes,
-                        settings.threshold,
-                        &plan.projection,
-                        plan.footprint,
-                        plan.base_size,
-                        level,
-                    )
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("a processing element panicked"))
-            .collect()
+    let key_images: Vec<Vec<u64>> = on_processing_elements(slabs, |planes| {
+        visibility_pass(
+            volume,
+            planes,
+            settings.threshold,
+            &plan.projection,
+            plan.footprint,
+            plan.base_size,
+            level,
+        )
     });
     timings.pipeline_ms = ms(started);
 
@@ -529,27 +517,13 @@ fn shade_every_voxel(
 ) -> CoveredImage {
     let started = Instant::now();
     let [bw, bh] = plan.base_size;
-    let images: Vec<DepthImage> = std::thread::scope(|scope| {
-        let handles: Vec<_> = slabs
-            .iter()
-            .map(|planes| {
-                let planes = planes.clone();
-                scope.spawn(move || {
-                    let mut image = DepthImage::new(bw, bh);
-                    match lit {
-                        Some(lit) => {
-                            render_slab_lit(volume, planes, settings, plan, table, lit, &mut image)
-                        }
-                        None => render_slab(volume, planes, settings, plan, table, &mut image),
-                    }
-                    image
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("a processing element panicked"))
-            .collect()
+    let images: Vec<DepthImage> = on_processing_elements(slabs, |planes| {
+        let mut image = DepthImage::new(bw, bh);
+        match lit {
+            Some(lit) => render_slab_lit(volume, planes, settings, plan, table, lit, &mut image),
+            None => render_slab(volume, planes, settings, plan, table, &mut image),
+        }
+        image
     });
     timings.pipeline_ms = ms(started);
 
@@ -571,6 +545,31 @@ fn shade_every_voxel(
 
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
+}
+
+/// Run `element` once per range, each on its own thread (the paper's
+/// processing elements; one range runs on the calling thread), and return
+/// the results in range order.
+pub(crate) fn on_processing_elements<R: Send>(
+    ranges: &[Range<usize>],
+    element: impl Fn(Range<usize>) -> R + Sync,
+) -> Vec<R> {
+    if let [only] = ranges {
+        return vec![element(only.clone())];
+    }
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = ranges
+            .iter()
+            .map(|range| {
+                let (range, element) = (range.clone(), &element);
+                scope.spawn(move || element(range))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a processing element panicked"))
+            .collect()
+    })
 }
 
 /// Cut `planes` planes into `slabs` contiguous ranges of near-equal size.

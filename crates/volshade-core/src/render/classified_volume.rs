@@ -21,8 +21,8 @@ use super::deferred_shading::{
     gradient_at, neighbourhood, shade_winners, KeyImage, Occlusion, OpaquePlanes,
 };
 use super::{
-    ms, plan, render, slab_ranges, CoveredImage, Frame, RenderSettings, Shading, StageTimings,
-    CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL,
+    ms, on_processing_elements, plan, render, slab_ranges, CoveredImage, Frame, RenderSettings,
+    Shading, StageTimings, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL,
 };
 use super::{DoublePrecisionStage, ExactNormalStage, LazyTableStage, ShadeStage};
 use crate::control_unit::{visibility_key, EMPTY};
@@ -72,52 +72,39 @@ impl ClassifiedVolume {
         let [nx, ny, nz] = volume.dims();
         let level = CpuLevel::current();
         let slabs = slab_ranges(nz, threads.clamp(1, super::MAX_THREADS));
-        let parts: Vec<Part> = std::thread::scope(|scope| {
-            let handles: Vec<_> = slabs
-                .iter()
-                .map(|planes| {
-                    let planes = planes.clone();
-                    scope.spawn(move || {
-                        let mut masks = OpaquePlanes::new(volume, threshold, level, planes.start);
-                        let mut inside = vec![0u64; crate::simd::mask_words(nx)];
-                        let mut part = Part::default();
-                        for z in planes {
-                            masks.advance_to(z);
-                            for y in 0..ny {
-                                masks.inside_block(y, &mut inside);
-                                for (word, (&o, &i)) in masks.row(y).iter().zip(&inside).enumerate()
-                                {
-                                    part.opaque += o.count_ones() as usize;
-                                    let mut bits = o & !i;
-                                    while bits != 0 {
-                                        let x = word * 64 + bits.trailing_zeros() as usize;
-                                        bits &= bits - 1;
-                                        let voxel = [x, y, z];
-                                        part.voxels.push([x as u32, y as u32, z as u32]);
-                                        let n = neighbourhood(volume, voxel);
-                                        part.neighbours.push(
-                                            n.iter().enumerate().fold(0, |m, (k, &g)| {
-                                                m | ((g >= threshold) as u32) << k
-                                            }),
-                                        );
-                                        part.gradients.push(match estimator.id() {
-                                            CENTRAL => gradient_at::<CENTRAL>(volume, voxel),
-                                            CUBIC => gradient_at::<CUBIC>(volume, voxel),
-                                            SOBEL => gradient_at::<SOBEL>(volume, voxel),
-                                            _ => gradient_at::<ZUCKER_HUMMEL>(volume, voxel),
-                                        });
-                                    }
-                                }
-                            }
+        let parts: Vec<Part> = on_processing_elements(&slabs, |planes| {
+            let mut masks = OpaquePlanes::new(volume, threshold, level, planes.start);
+            let mut inside = vec![0u64; crate::simd::mask_words(nx)];
+            let mut part = Part::default();
+            for z in planes {
+                masks.advance_to(z);
+                for y in 0..ny {
+                    masks.inside_block(y, &mut inside);
+                    for (word, (&o, &i)) in masks.row(y).iter().zip(&inside).enumerate() {
+                        part.opaque += o.count_ones() as usize;
+                        let mut bits = o & !i;
+                        while bits != 0 {
+                            let x = word * 64 + bits.trailing_zeros() as usize;
+                            bits &= bits - 1;
+                            let voxel = [x, y, z];
+                            part.voxels.push([x as u32, y as u32, z as u32]);
+                            let n = neighbourhood(volume, voxel);
+                            part.neighbours.push(
+                                n.iter()
+                                    .enumerate()
+                                    .fold(0, |m, (k, &g)| m | ((g >= threshold) as u32) << k),
+                            );
+                            part.gradients.push(match estimator.id() {
+                                CENTRAL => gradient_at::<CENTRAL>(volume, voxel),
+                                CUBIC => gradient_at::<CUBIC>(volume, voxel),
+                                SOBEL => gradient_at::<SOBEL>(volume, voxel),
+                                _ => gradient_at::<ZUCKER_HUMMEL>(volume, voxel),
+                            });
                         }
-                        part
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("a preparing thread panicked"))
-                .collect()
+                    }
+                }
+            }
+            part
         });
         let _ = nx;
         let mut c = ClassifiedVolume {
@@ -179,50 +166,42 @@ impl ClassifiedVolume {
             Occlusion::of(&plan.projection, plan.footprint).map_or(u32::MAX, |o| o.mask());
         let dims = self.volume.dims();
         let parts = threads.min(n.max(1));
-        let key_images: Vec<Vec<u64>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = (0..parts)
-                .map(|t| {
-                    let range = (t * n / parts)..((t + 1) * n / parts);
-                    let (voxels, plan) = (&self.voxels[range.clone()], &plan);
-                    let neighbours = &self.neighbours[range.clone()];
-                    scope.spawn(move || {
-                        let mut keys = vec![EMPTY; bw * bh];
-                        let mut image = KeyImage {
-                            keys: &mut keys,
-                            width: bw,
-                            height: bh,
-                        };
-                        // The projection as three per-axis tables: each
-                        // position is a sum of three table entries, the
-                        // adders' exact integers without a multiply.
-                        let p = &plan.projection;
-                        let [nx, ny, nz] = dims;
-                        let axis = |a: usize, n: usize| -> Vec<[i64; 3]> {
-                            (0..n as i64).map(|i| p.step[a].map(|s| s * i)).collect()
-                        };
-                        let (ax, ay, az) = (axis(0, nx), axis(1, ny), axis(2, nz));
-                        let fp = plan.footprint;
-                        for (k, (&[x, y, z], &n)) in voxels.iter().zip(neighbours).enumerate() {
-                            if n & hidden_by == hidden_by {
-                                continue; // its nearer neighbours are all opaque
-                            }
-                            let (px, py, pz) = (ax[x as usize], ay[y as usize], az[z as usize]);
-                            let at = [0, 1, 2].map(|i| p.origin[i] + px[i] + py[i] + pz[i]);
-                            let key = visibility_key(at[2], range.start + k);
-                            if fp == 1 {
-                                image.splat::<1>(at[0], at[1], key);
-                            } else {
-                                image.splat::<2>(at[0], at[1], key);
-                            }
-                        }
-                        keys
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("a processing element panicked"))
-                .collect()
+        let runs: Vec<std::ops::Range<usize>> = (0..parts)
+            .map(|t| (t * n / parts)..((t + 1) * n / parts))
+            .collect();
+        let key_images: Vec<Vec<u64>> = on_processing_elements(&runs, |range| {
+            let (voxels, plan) = (&self.voxels[range.clone()], &plan);
+            let neighbours = &self.neighbours[range.clone()];
+            let mut keys = vec![EMPTY; bw * bh];
+            let mut image = KeyImage {
+                keys: &mut keys,
+                width: bw,
+                height: bh,
+            };
+            // The projection as three per-axis tables: each
+            // position is a sum of three table entries, the
+            // adders' exact integers without a multiply.
+            let p = &plan.projection;
+            let [nx, ny, nz] = dims;
+            let axis = |a: usize, n: usize| -> Vec<[i64; 3]> {
+                (0..n as i64).map(|i| p.step[a].map(|s| s * i)).collect()
+            };
+            let (ax, ay, az) = (axis(0, nx), axis(1, ny), axis(2, nz));
+            let fp = plan.footprint;
+            for (k, (&[x, y, z], &n)) in voxels.iter().zip(neighbours).enumerate() {
+                if n & hidden_by == hidden_by {
+                    continue; // its nearer neighbours are all opaque
+                }
+                let (px, py, pz) = (ax[x as usize], ay[y as usize], az[z as usize]);
+                let at = [0, 1, 2].map(|i| p.origin[i] + px[i] + py[i] + pz[i]);
+                let key = visibility_key(at[2], range.start + k);
+                if fp == 1 {
+                    image.splat::<1>(at[0], at[1], key);
+                } else {
+                    image.splat::<2>(at[0], at[1], key);
+                }
+            }
+            keys
         });
         timings.pipeline_ms = ms(started);
 

@@ -8,6 +8,15 @@ fn solid(spec: &str) -> (Volume, Shape) {
     (g.voxelise(2).unwrap(), g.shape)
 }
 
+/// Pixels whose shade or coverage differ between two frames of one size.
+fn differing_pixels(a: &CoveredImage, b: &CoveredImage) -> usize {
+    assert_eq!((a.width, a.height), (b.width, b.height));
+    (a.pixels.iter().zip(&b.pixels))
+        .zip(a.covered.iter().zip(&b.covered))
+        .filter(|((p, q), (c, d))| p != q || c != d)
+        .count()
+}
+
 fn settings(rotation: [f64; 3], zoom: Option<f64>, size: usize) -> RenderSettings {
     RenderSettings {
         rotation_degrees: rotation,
@@ -703,10 +712,7 @@ fn visibility_first_equals_the_papers_order_bit_for_bit() {
                         render_in_order(volume, &s, PipelineOrder::ShadeEveryVoxel).unwrap();
                     let fast = render_in_order(volume, &s, PipelineOrder::VisibilityFirst).unwrap();
                     assert_eq!(reference.plan.footprint, fast.plan.footprint);
-                    let differing = (reference.image.pixels.iter().zip(&fast.image.pixels))
-                        .zip(reference.image.covered.iter().zip(&fast.image.covered))
-                        .filter(|((a, b), (c, d))| a != b || c != d)
-                        .count();
+                    let differing = differing_pixels(&reference.image, &fast.image);
                     assert_eq!(
                         differing, 0,
                         "{estimator:?} {shading:?} zoom {zoom:?} rotation {rotation:?}: pixels differ"
@@ -759,13 +765,7 @@ fn skipping_occluded_voxels_changes_no_pixel() {
                 as usize] += 1;
             let a = render_in_order(volume, &s, PipelineOrder::ShadeEveryVoxel).unwrap();
             let b = render_in_order(volume, &s, PipelineOrder::VisibilityFirst).unwrap();
-            let differing = a
-                .image
-                .pixels
-                .iter()
-                .zip(&b.image.pixels)
-                .filter(|(x, y)| x != y)
-                .count();
+            let differing = differing_pixels(&a.image, &b.image);
             assert_eq!(
                 differing, 0,
                 "threshold {threshold} zoom {zoom} rotation {rotation:?}"
@@ -830,13 +830,7 @@ fn static_mode_equals_streaming_mode() {
                     streamed.image.covered, from_list.image.covered,
                     "{estimator:?} {shading:?} {zoom:?}"
                 );
-                let differing = streamed
-                    .image
-                    .pixels
-                    .iter()
-                    .zip(&from_list.image.pixels)
-                    .filter(|(a, b)| a != b)
-                    .count();
+                let differing = differing_pixels(&streamed.image, &from_list.image);
                 assert_eq!(
                     differing, 0,
                     "{estimator:?} {shading:?} {zoom:?} {rotation:?}"
