@@ -397,12 +397,13 @@ pub fn render_in_order(
 
     let started = Instant::now();
     // Axis lights use their own diffuse table (see LitFrame).
-    let visibility_first_order = order == PipelineOrder::VisibilityFirst
-        && !settings.axis_lights.is_active()
-        && !settings.cut_away.is_active();
+    let lit_frame = settings.axis_lights.is_active() || settings.cut_away.is_active();
+    let visibility_first_order = order == PipelineOrder::VisibilityFirst;
+    // The full table: the per-voxel orders read it for every voxel; the
+    // visibility-first plain path fills its own on demand.
     let table = match settings.shading {
         Shading::Table { bits, index }
-            if !settings.axis_lights.is_active() && !visibility_first_order =>
+            if !settings.axis_lights.is_active() && (!visibility_first_order || lit_frame) =>
         {
             let format = IndexFormat::new(bits, settings.estimator, index)?;
             Some(ShadingTable::build(
@@ -422,7 +423,17 @@ pub fn render_in_order(
     timings.shading_table_ms = ms(started);
 
     let slabs = slab_ranges(volume.dims()[2], threads);
-    let base = if visibility_first_order {
+    let base = if let (true, Some(lit)) = (visibility_first_order, lit.as_ref()) {
+        lit_path::lit_visibility_first(
+            volume,
+            settings,
+            &plan,
+            table.as_ref(),
+            lit,
+            &slabs,
+            &mut timings,
+        )
+    } else if visibility_first_order {
         visibility_first(volume, settings, &plan, &slabs, &mut timings)
     } else {
         shade_every_voxel(

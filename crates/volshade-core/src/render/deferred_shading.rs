@@ -278,6 +278,8 @@ fn every_footprint_pixel_is_covered(shifts: &[[i64; 2]], footprint: usize) -> bo
 /// given neighbours are all opaque, 64 voxels a word.
 pub(crate) struct OpaquePlanes<'a> {
     volume: &'a Volume,
+    /// Cut-away voxels read as transparent, as in `stream_slab_cut`.
+    cut: Option<&'a crate::cut_away::CutAway>,
     threshold: u8,
     level: CpuLevel,
     words: usize,
@@ -295,6 +297,7 @@ impl<'a> OpaquePlanes<'a> {
         let words = mask_words(nx);
         let mut p = OpaquePlanes {
             volume,
+            cut: None,
             threshold,
             level,
             words,
@@ -312,6 +315,23 @@ impl<'a> OpaquePlanes<'a> {
         };
         p.load(1, first as isize - 1);
         p.load(2, first as isize);
+        p
+    }
+
+    /// The same with the voxels an active cut-away removes read as transparent.
+    pub(crate) fn with_cut(
+        volume: &'a Volume,
+        threshold: u8,
+        level: CpuLevel,
+        first: usize,
+        cut: &'a crate::cut_away::CutAway,
+    ) -> Self {
+        let mut p = OpaquePlanes::new(volume, threshold, level, first);
+        if cut.is_active() {
+            p.cut = Some(cut);
+            p.load(1, first as isize - 1);
+            p.load(2, first as isize);
+        }
         p
     }
 
@@ -345,6 +365,13 @@ impl<'a> OpaquePlanes<'a> {
             let start = nx * (y + ny * z as usize);
             let row = &mut out[y * self.words..][..self.words];
             opaque_mask(self.level, &voxels[start..start + nx], self.threshold, row);
+            if let Some(cut) = self.cut {
+                for (a, b) in cut.removed_runs(y, z as usize, nx) {
+                    for x in a..b.min(nx) {
+                        row[x / 64] &= !(1u64 << (x % 64));
+                    }
+                }
+            }
         }
     }
 

@@ -166,6 +166,89 @@ impl LitShader for AxisDoubleShader<'_> {
     }
 }
 
+/// Bind `$shader` to the lit path's shader for the frame (axis lights
+/// through the table or in double precision, or the single light's stage)
+/// and evaluate `$body`: the one place it is chosen, for both orders.
+macro_rules! with_lit_shader {
+    ($volume:expr, $settings:expr, $plan:expr, $table:expr, $lit:expr, |$shader:ident| $body:expr) => {{
+        let spacing = $volume.spacing();
+        let lighting = $plan.lighting;
+        let m = &$settings.lighting;
+        let axis = $lit.count > 0;
+        let exact = match $settings.shading {
+            Shading::ExactNormals(shape) => Some(shape),
+            _ => None,
+        };
+        match (axis, $settings.shading, $table) {
+            (
+                true,
+                Shading::Table {
+                    index: TableIndex::MostSignificantBits,
+                    ..
+                },
+                _,
+            ) => {
+                let $shader = &AxisTableShader::<false> {
+                    lit: $lit,
+                    ambient: ambient8(m),
+                };
+                $body
+            }
+            (
+                true,
+                Shading::Table {
+                    index: TableIndex::BlockFloatingPoint,
+                    ..
+                },
+                _,
+            ) => {
+                let $shader = &AxisTableShader::<true> {
+                    lit: $lit,
+                    ambient: ambient8(m),
+                };
+                $body
+            }
+            (true, _, _) => {
+                let $shader = &AxisDoubleShader {
+                    lit: $lit,
+                    ambient: m.ambient,
+                    diffuse: m.diffuse,
+                    spacing,
+                    exact,
+                };
+                $body
+            }
+            (
+                false,
+                Shading::Table {
+                    index: TableIndex::MostSignificantBits,
+                    ..
+                },
+                Some(table),
+            ) => {
+                let $shader = &SingleLight(&TableStage::<false>(table));
+                $body
+            }
+            (false, Shading::Table { .. }, Some(table)) => {
+                let $shader = &SingleLight(&TableStage::<true>(table));
+                $body
+            }
+            (false, Shading::ExactNormals(shape), _) => {
+                let $shader = &SingleLight(&ExactNormalStage {
+                    lighting,
+                    spacing,
+                    shape,
+                });
+                $body
+            }
+            (false, _, _) => {
+                let $shader = &SingleLight(&DoublePrecisionStage { lighting, spacing });
+                $body
+            }
+        }
+    }};
+}
+
 /// One processing element on the lit path (axis lights, shadows, cuts).
 pub fn render_slab_lit(
     volume: &Volume,
@@ -176,116 +259,9 @@ pub fn render_slab_lit(
     lit: &LitFrame,
     image: &mut DepthImage,
 ) {
-    let spacing = volume.spacing();
-    let lighting = plan.lighting;
-    let m = &settings.lighting;
-    let axis = lit.count > 0;
-    let exact = match settings.shading {
-        Shading::ExactNormals(shape) => Some(shape),
-        _ => None,
-    };
-    match (axis, settings.shading, table) {
-        (
-            true,
-            Shading::Table {
-                index: TableIndex::MostSignificantBits,
-                ..
-            },
-            _,
-        ) => lit_dispatch(
-            volume,
-            planes,
-            settings,
-            plan,
-            lit,
-            &AxisTableShader::<false> {
-                lit,
-                ambient: ambient8(m),
-            },
-            image,
-        ),
-        (
-            true,
-            Shading::Table {
-                index: TableIndex::BlockFloatingPoint,
-                ..
-            },
-            _,
-        ) => lit_dispatch(
-            volume,
-            planes,
-            settings,
-            plan,
-            lit,
-            &AxisTableShader::<true> {
-                lit,
-                ambient: ambient8(m),
-            },
-            image,
-        ),
-        (true, _, _) => lit_dispatch(
-            volume,
-            planes,
-            settings,
-            plan,
-            lit,
-            &AxisDoubleShader {
-                lit,
-                ambient: m.ambient,
-                diffuse: m.diffuse,
-                spacing,
-                exact,
-            },
-            image,
-        ),
-        (
-            false,
-            Shading::Table {
-                index: TableIndex::MostSignificantBits,
-                ..
-            },
-            Some(table),
-        ) => lit_dispatch(
-            volume,
-            planes,
-            settings,
-            plan,
-            lit,
-            &SingleLight(&TableStage::<false>(table)),
-            image,
-        ),
-        (false, Shading::Table { .. }, Some(table)) => lit_dispatch(
-            volume,
-            planes,
-            settings,
-            plan,
-            lit,
-            &SingleLight(&TableStage::<true>(table)),
-            image,
-        ),
-        (false, Shading::ExactNormals(shape), _) => lit_dispatch(
-            volume,
-            planes,
-            settings,
-            plan,
-            lit,
-            &SingleLight(&ExactNormalStage {
-                lighting,
-                spacing,
-                shape,
-            }),
-            image,
-        ),
-        (false, _, _) => lit_dispatch(
-            volume,
-            planes,
-            settings,
-            plan,
-            lit,
-            &SingleLight(&DoublePrecisionStage { lighting, spacing }),
-            image,
-        ),
-    }
+    with_lit_shader!(volume, settings, plan, table, lit, |shader| lit_dispatch(
+        volume, planes, settings, plan, lit, shader, image
+    ))
 }
 
 fn ambient8(m: &LightingModel) -> u32 {
@@ -383,4 +359,221 @@ fn lit_voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, L: LitShader>(
         }
         advance(&mut plane_start, &step_z);
     });
+}
+
+/// The lit path in the visibility-first order (see `deferred_shading`):
+/// the visibility pass classifies the cut volume (removed voxels
+/// transparent, cut-face voxels drawn when grey mode shows them), keeps
+/// each plane's shadow extents, and keys the drawn voxels; the shading pass
+/// gives each pixel's winner what the per-voxel lit loop would: its grey
+/// value on a cut face, else the lit shader of its gradient (read from the
+/// cut volume) and shadow bits. Tests hold the two orders equal.
+pub(crate) fn lit_visibility_first(
+    volume: &Volume,
+    settings: &RenderSettings,
+    plan: &FramePlan,
+    table: Option<&ShadingTable>,
+    lit: &LitFrame,
+    slabs: &[Range<usize>],
+    timings: &mut StageTimings,
+) -> CoveredImage {
+    use super::deferred_shading::{
+        gradient_at, merge_keys, neighbourhood, shade_winners, KeyImage, Occlusion, OpaquePlanes,
+    };
+    let started = Instant::now();
+    let dims = volume.dims();
+    let [nx, ny, _] = dims;
+    let [bw, bh] = plan.base_size;
+    let threshold = settings.threshold;
+    let cut = &settings.cut_away;
+    let grey_faces = cut.is_active() && cut.shows == CutShows::Grey;
+    let shadows = settings.axis_lights.shadows && lit.count > 0;
+    let lights = &lit.lights[..lit.count];
+    let need_lines = shadows && lights.iter().any(|l| l.axis == 0);
+    let need_columns = shadows && lights.iter().any(|l| l.axis == 1);
+    let level = crate::simd::CpuLevel::current();
+    let proven = Occlusion::of(&plan.projection, plan.footprint).is_some();
+    let projection = &plan.projection;
+    let step_x = projection.step[0];
+
+    let slab_results: Vec<(Vec<u64>, Vec<PlaneExtents>)> =
+        on_processing_elements(slabs, |planes| {
+            let mut keys = vec![crate::control_unit::EMPTY; bw * bh];
+            let mut image = KeyImage {
+                keys: &mut keys,
+                width: bw,
+                height: bh,
+            };
+            let mut extents = Vec::with_capacity(planes.len());
+            let mut masks = OpaquePlanes::with_cut(volume, threshold, level, planes.start, cut);
+            let words = crate::simd::mask_words(nx);
+            let (mut hidden, mut drawn) = (vec![0u64; words], vec![0u64; words]);
+            let (mut scratch, mut faces) = (Vec::new(), Vec::new());
+            for z in planes {
+                masks.advance_to(z);
+                let plane: &[u8] = if cut.is_active() {
+                    cut.cut_plane(volume.plane(z), [nx, ny], z, &mut scratch);
+                    &scratch
+                } else {
+                    volume.plane(z)
+                };
+                let mut e = PlaneExtents::default();
+                if need_lines || need_columns {
+                    e.compute(
+                        |y| &plane[nx * y..nx * (y + 1)],
+                        [nx, ny],
+                        threshold,
+                        need_lines,
+                        need_columns,
+                    );
+                }
+                extents.push(e);
+                if grey_faces {
+                    cut.face_plane(z, dims, &mut faces);
+                }
+                for y in 0..ny {
+                    if proven {
+                        masks.inside_block(y, &mut hidden);
+                    }
+                    for ((d, &o), &h) in drawn.iter_mut().zip(masks.row(y)).zip(&hidden) {
+                        *d = o & !h;
+                    }
+                    if grey_faces {
+                        for x in 0..nx {
+                            if faces[x + nx * y] && plane[x + nx * y] >= cut.grey_floor {
+                                drawn[x / 64] |= 1 << (x % 64);
+                            }
+                        }
+                    }
+                    let stream_base = nx * (y + ny * z);
+                    let line_start = projection.at(0, y, z);
+                    for (word, &bits) in drawn.iter().enumerate() {
+                        let mut bits = bits;
+                        while bits != 0 {
+                            let x = word * 64 + bits.trailing_zeros() as usize;
+                            bits &= bits - 1;
+                            let xi = x as i64;
+                            let key = crate::control_unit::visibility_key(
+                                line_start[2] + step_x[2] * xi,
+                                stream_base + x,
+                            );
+                            if plan.footprint == 1 {
+                                image.splat::<1>(
+                                    line_start[0] + step_x[0] * xi,
+                                    line_start[1] + step_x[1] * xi,
+                                    key,
+                                );
+                            } else {
+                                image.splat::<2>(
+                                    line_start[0] + step_x[0] * xi,
+                                    line_start[1] + step_x[1] * xi,
+                                    key,
+                                );
+                            }
+                        }
+                    }
+                }
+                hidden.fill(0);
+            }
+            (keys, extents)
+        });
+    timings.pipeline_ms = ms(started);
+
+    let started = Instant::now();
+    let (key_images, extents): (Vec<Vec<u64>>, Vec<Vec<PlaneExtents>>) =
+        slab_results.into_iter().unzip();
+    let keys = merge_keys(key_images);
+    // Slabs are contiguous from plane 0, so their extents concatenate into one per plane.
+    let extents: Vec<PlaneExtents> = extents.into_iter().flatten().collect();
+    timings.merge_ms = ms(started);
+
+    let started = Instant::now();
+    let empty_columns = ColumnExtents {
+        first_run_end: Vec::new(),
+        last_run_start: Vec::new(),
+    };
+    let columns = lit.columns.as_ref().unwrap_or(&empty_columns);
+    let mut shades = vec![0u8; bw * bh];
+    let band = (bh.div_ceil(slabs.len().max(1)) * bw).max(1);
+    let estimator = settings.estimator.id();
+    let extents = &extents;
+    std::thread::scope(|scope| {
+        for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
+            scope.spawn(move || {
+                with_lit_shader!(volume, settings, plan, table, lit, |shader| {
+                    shade_winners(keys, shades, Some(bw), |index| {
+                        let i = index as usize;
+                        let voxel = [i % nx, (i / nx) % ny, i / (nx * ny)];
+                        let [x, y, z] = voxel;
+                        let grey = volume.voxels()[i];
+                        if grey_faces && grey >= cut.grey_floor && cut.is_face(x, y, z, dims) {
+                            return grey;
+                        }
+                        let gradient = if cut.is_active() {
+                            cut_gradient(volume, cut, voxel, estimator)
+                        } else {
+                            match estimator {
+                                CENTRAL => gradient_at::<CENTRAL>(volume, voxel),
+                                CUBIC => gradient_at::<CUBIC>(volume, voxel),
+                                SOBEL => gradient_at::<SOBEL>(volume, voxel),
+                                _ => gradient_at::<ZUCKER_HUMMEL>(volume, voxel),
+                            }
+                        };
+                        let mut shadowed = 0u8;
+                        if shadows {
+                            for (k, &light) in lights.iter().enumerate() {
+                                if in_shadow(light, voxel, nx, &extents[z], columns) {
+                                    shadowed |= 1 << k;
+                                }
+                            }
+                        }
+                        shader.shade(gradient, voxel, shadowed)
+                    })
+                })
+            });
+        }
+    });
+    timings.shading_ms = ms(started);
+    let _ = neighbourhood;
+    CoveredImage {
+        width: bw,
+        height: bh,
+        covered: keys
+            .iter()
+            .map(|&k| k != crate::control_unit::EMPTY)
+            .collect(),
+        pixels: shades,
+    }
+}
+
+/// The gradient of a voxel with the cut-away's removed voxels read as 0,
+/// as the plane buffer sees them when the cut volume streams.
+fn cut_gradient(volume: &Volume, cut: &CutAway, [x, y, z]: [usize; 3], estimator: u8) -> [i32; 3] {
+    let mut n = super::deferred_shading::neighbourhood(volume, [x, y, z]);
+    let [nx, ny, nz] = volume.dims();
+    for dz in 0..3 {
+        for dy in 0..3 {
+            for dx in 0..3 {
+                let (vx, vy, vz) = (x + dx, y + dy, z + dz);
+                if (1..=nx).contains(&vx)
+                    && (1..=ny).contains(&vy)
+                    && (1..=nz).contains(&vz)
+                    && cut.removes(vx - 1, vy - 1, vz - 1)
+                {
+                    n[9 * dz + 3 * dy + dx] = 0;
+                }
+            }
+        }
+    }
+    let window =
+        crate::gradient_calculator::CubicWindow::new(&n[0..9], &n[9..18], &n[18..27], [1, 1]);
+    window.gradient_by(
+        match estimator {
+            CENTRAL => GradientEstimator::Central,
+            CUBIC => GradientEstimator::Cubic,
+            SOBEL => GradientEstimator::Sobel,
+            _ => GradientEstimator::ZuckerHummel,
+        },
+        4,
+    )
 }

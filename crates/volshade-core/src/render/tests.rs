@@ -855,3 +855,88 @@ fn static_mode_equals_streaming_mode() {
         render(&torus, &other).unwrap().image
     );
 }
+
+/// Lights, shadows and cut-aways in the visibility-first order draw every
+/// frame as the per-voxel lit loop does.
+#[test]
+fn lit_frames_are_the_same_in_both_orders() {
+    use crate::cut_away::{Cut, CutAway, CutShows};
+    use crate::lights_and_shadows::AxisLights;
+    let mut rng = SplitMix64(21);
+    let (torus, shape) = solid("torus:size=36,30,28,supersample=2");
+    let aniso = solid("sphere:size=30,supersample=2")
+        .0
+        .with_spacing([1.0, 1.0, 2.5])
+        .unwrap();
+    let random = crate::test_support::random_volume([22, 19, 17], 13);
+    let lights = ["+x", "-y", "+z,-x", "+x,-x,+y,-y,+z,-z", "-z,+y"];
+    let mut frames = 0;
+    for (volume, threshold, exact) in [
+        (&torus, 128u8, Some(shape)),
+        (&aniso, 128, None),
+        (&random, 110, None),
+    ] {
+        let [nx, ny, nz] = volume.dims().map(|d| d as f64);
+        for k in 0..16 {
+            let axis_lights = if k % 4 == 3 {
+                AxisLights::default()
+            } else {
+                AxisLights::parse(lights[k % lights.len()], k % 2 == 0).unwrap()
+            };
+            let cuts = match k % 3 {
+                0 => vec![],
+                1 => vec![Cut::Box {
+                    min: [-1.0; 3],
+                    max: [nx / 2.0, ny / 2.0, nz / 2.0],
+                }],
+                _ => vec![Cut::HalfSpace {
+                    normal: [1.0, 0.5, -0.25],
+                    offset: nx / 2.0,
+                }],
+            };
+            let shows = if k % 5 < 3 {
+                CutShows::Grey
+            } else {
+                CutShows::Surface
+            };
+            let cut_away = CutAway {
+                grey_floor: [1, 40, 0][k % 3],
+                ..CutAway::new(&cuts, shows).unwrap()
+            };
+            if !axis_lights.is_active() && !cut_away.is_active() {
+                continue;
+            }
+            let shading = match k % 4 {
+                0 => Shading::Table {
+                    bits: 5,
+                    index: TableIndex::MostSignificantBits,
+                },
+                1 => Shading::Table {
+                    bits: 6,
+                    index: TableIndex::BlockFloatingPoint,
+                },
+                2 => exact.map_or(Shading::DoublePrecision, Shading::ExactNormals),
+                _ => Shading::DoublePrecision,
+            };
+            let rotation = [
+                360.0 * rng.next_f64(),
+                360.0 * rng.next_f64(),
+                360.0 * rng.next_f64(),
+            ];
+            let s = RenderSettings {
+                estimator: GradientEstimator::ALL[k % 4],
+                shading,
+                threshold,
+                axis_lights,
+                cut_away,
+                threads: 1 + k % 3,
+                ..settings(rotation, [Some(0.5), Some(1.0), None, Some(2.0)][k % 4], 80)
+            };
+            let a = render_in_order(volume, &s, PipelineOrder::ShadeEveryVoxel).unwrap();
+            let b = render_in_order(volume, &s, PipelineOrder::VisibilityFirst).unwrap();
+            assert_eq!(differing_pixels(&a.image, &b.image), 0, "frame {k}: {s:?}");
+            frames += 1;
+        }
+    }
+    assert!(frames >= 30, "{frames}");
+}
