@@ -245,6 +245,74 @@ impl ColumnExtents {
     }
 }
 
+impl ColumnExtents {
+    /// [`ColumnExtents::compute`] from opaque bit masks: `opaque_row(z, y,
+    /// words)` fills scanline (y, z) as words of 64 voxels (0 past the end).
+    /// Each thread owns a band of scanlines and advances the run states of
+    /// 64 columns per word operation, plane by plane; the same result.
+    pub fn compute_from_masks(
+        [nx, ny, nz]: [usize; 3],
+        threads: usize,
+        opaque_row: impl Fn(usize, usize, &mut [u64]) + Sync,
+    ) -> Self {
+        let words = nx.div_ceil(64);
+        let bands = crate::render::slab_ranges(ny, threads);
+        let parts: Vec<(Vec<i32>, Vec<i32>)> = std::thread::scope(|scope| {
+            let handles: Vec<_> = bands
+                .into_iter()
+                .map(|rows| {
+                    let opaque_row = &opaque_row;
+                    scope.spawn(move || {
+                        let n = nx * rows.len();
+                        let (mut first_end, mut last_start) = (vec![nz as i32; n], vec![-1i32; n]);
+                        let mut previous = vec![0u64; words * rows.len()];
+                        let mut closed = vec![0u64; words * rows.len()];
+                        let mut row = vec![0u64; words];
+                        for z in 0..nz {
+                            for (k, y) in rows.clone().enumerate() {
+                                opaque_row(z, y, &mut row);
+                                for (w, &r) in row.iter().enumerate() {
+                                    let s = k * words + w;
+                                    let mut starts = r & !previous[s];
+                                    while starts != 0 {
+                                        last_start
+                                            [nx * k + 64 * w + starts.trailing_zeros() as usize] =
+                                            z as i32;
+                                        starts &= starts - 1;
+                                    }
+                                    let mut ends = previous[s] & !r & !closed[s];
+                                    closed[s] |= ends;
+                                    while ends != 0 {
+                                        first_end
+                                            [nx * k + 64 * w + ends.trailing_zeros() as usize] =
+                                            z as i32;
+                                        ends &= ends - 1;
+                                    }
+                                    previous[s] = r;
+                                }
+                            }
+                        }
+                        (first_end, last_start)
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a shadow pass panicked"))
+                .collect()
+        });
+        let mut c = ColumnExtents {
+            first_run_end: Vec::with_capacity(nx * ny),
+            last_run_start: Vec::with_capacity(nx * ny),
+        };
+        for (f, l) in parts {
+            c.first_run_end.extend(f);
+            c.last_run_start.extend(l);
+        }
+        c
+    }
+}
+
 /// Within one plane, the same for each scanline (along x) and each column
 /// (along y).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -287,6 +355,109 @@ impl PlaneExtents {
             }
         }
     }
+}
+
+impl PlaneExtents {
+    /// The same extents from the plane's opacity as bit masks: `row(y)`
+    /// gives scanline y as words of 64 voxels (bit x % 64 of word x / 64, as
+    /// `simd::opaque_mask` makes them, 0 past the end). Lines are searched
+    /// a word at a time; columns advance all their run states a word of 64
+    /// columns at a time, row by row, touching only the run boundaries.
+    pub fn compute_from_masks<'r>(
+        &mut self,
+        row: impl Fn(usize) -> &'r [u64],
+        [nx, ny]: [usize; 2],
+        lines: bool,
+        columns: bool,
+    ) {
+        self.line_first_run_end.clear();
+        self.line_last_run_start.clear();
+        if lines {
+            for y in 0..ny {
+                let (first, last) = runs_of_mask(row(y), nx);
+                self.line_first_run_end.push(first);
+                self.line_last_run_start.push(last);
+            }
+        }
+        if columns {
+            self.column_first_run_end.clear();
+            self.column_first_run_end.resize(nx, ny as i32);
+            self.column_last_run_start.clear();
+            self.column_last_run_start.resize(nx, -1);
+            let words = nx.div_ceil(64);
+            let (mut previous, mut closed) = (vec![0u64; words], vec![0u64; words]);
+            for y in 0..ny {
+                for (w, &r) in row(y).iter().enumerate().take(words) {
+                    let mut starts = r & !previous[w];
+                    while starts != 0 {
+                        self.column_last_run_start[64 * w + starts.trailing_zeros() as usize] =
+                            y as i32;
+                        starts &= starts - 1;
+                    }
+                    let mut ends = previous[w] & !r & !closed[w];
+                    closed[w] |= ends;
+                    while ends != 0 {
+                        self.column_first_run_end[64 * w + ends.trailing_zeros() as usize] =
+                            y as i32;
+                        ends &= ends - 1;
+                    }
+                    previous[w] = r;
+                }
+            }
+        }
+    }
+}
+
+/// [`runs_of`] for a line given as opaque bit masks of `n` voxels.
+fn runs_of_mask(words: &[u64], n: usize) -> (i32, i32) {
+    let bit = |x: usize| words[x / 64] >> (x % 64) & 1 == 1;
+    let Some(first) = first_set(words, 0, false) else {
+        return (n as i32, -1);
+    };
+    let first_end = first_set(words, first, true).unwrap_or(n).min(n);
+    let last = (0..words.len())
+        .rev()
+        .find(|&w| words[w] != 0)
+        .map(|w| 64 * w + 63 - words[w].leading_zeros() as usize)
+        .unwrap_or(first);
+    // The last transparent voxel at or before `last`, word by word from the top.
+    let mut last_start = 0;
+    let mut x = last;
+    loop {
+        let w = x / 64;
+        let below = if x % 64 == 63 {
+            u64::MAX
+        } else {
+            (1u64 << (x % 64 + 1)) - 1
+        };
+        let clear = !words[w] & below;
+        if clear != 0 {
+            last_start = 64 * w + 63 - clear.leading_zeros() as usize + 1;
+            break;
+        }
+        if w == 0 {
+            break;
+        }
+        x = 64 * w - 1;
+    }
+    debug_assert!(bit(last) && (last_start == 0 || !bit(last_start - 1)));
+    (first_end as i32, last_start as i32)
+}
+
+/// The first voxel at or after `from` that is opaque (`transparent`
+/// false) or transparent (true), within the words.
+fn first_set(words: &[u64], from: usize, transparent: bool) -> Option<usize> {
+    let mut w = from / 64;
+    let mut mask = u64::MAX << (from % 64);
+    while w < words.len() {
+        let v = if transparent { !words[w] } else { words[w] } & mask;
+        if v != 0 {
+            return Some(64 * w + v.trailing_zeros() as usize);
+        }
+        w += 1;
+        mask = u64::MAX;
+    }
+    None
 }
 
 /// (end of the first opaque run, start of the last) of a line of `n`
@@ -355,6 +526,76 @@ pub fn shadow_mask(
         }
     }
     mask
+}
+
+#[cfg(test)]
+mod mask_tests {
+    use super::*;
+    use crate::test_support::SplitMix64;
+
+    #[test]
+    fn extents_from_masks_equal_extents_from_grey_values() {
+        let mut rng = SplitMix64(17);
+        for (nx, ny) in [
+            (1usize, 1usize),
+            (5, 3),
+            (64, 7),
+            (65, 9),
+            (130, 33),
+            (200, 2),
+        ] {
+            for density in [0u64, 3, 6, 9] {
+                let plane: Vec<u8> = (0..nx * ny)
+                    .map(|_| {
+                        if rng.next_u64() % 10 < density {
+                            200
+                        } else {
+                            0
+                        }
+                    })
+                    .collect();
+                let words = nx.div_ceil(64);
+                let mut masks = vec![0u64; words * ny];
+                for (i, &g) in plane.iter().enumerate() {
+                    if g >= 100 {
+                        let (x, y) = (i % nx, i / nx);
+                        masks[y * words + x / 64] |= 1 << (x % 64);
+                    }
+                }
+                let mut a = PlaneExtents::default();
+                a.compute(|y| &plane[nx * y..nx * (y + 1)], [nx, ny], 100, true, true);
+                let mut b = PlaneExtents::default();
+                b.compute_from_masks(|y| &masks[y * words..(y + 1) * words], [nx, ny], true, true);
+                assert_eq!(a, b, "{nx}x{ny}, density {density}");
+                // The same plane as a column volume of depth ny (z = y here).
+                let dims = [nx, 2, ny];
+                let grey = |x: usize, y: usize, z: usize| {
+                    if y == 0 {
+                        plane[x + nx * z]
+                    } else {
+                        plane[(nx - 1 - x) + nx * z]
+                    }
+                };
+                let columns = ColumnExtents::compute(dims, 2, |z, y, row| {
+                    for (x, o) in row.iter_mut().enumerate() {
+                        *o = grey(x, y, z) >= 100;
+                    }
+                });
+                let from_masks = ColumnExtents::compute_from_masks(dims, 3, |z, y, row| {
+                    row.fill(0);
+                    for x in 0..nx {
+                        if grey(x, y, z) >= 100 {
+                            row[x / 64] |= 1 << (x % 64);
+                        }
+                    }
+                });
+                assert_eq!(
+                    columns, from_masks,
+                    "{nx}x{ny} as columns, density {density}"
+                );
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -57,15 +57,14 @@ impl LitFrame {
             let nx = volume.dims()[0];
             let cut = &settings.cut_away;
             let threshold = settings.threshold;
-            ColumnExtents::compute(volume.dims(), settings.threads, |z, y, row| {
+            let level = crate::simd::CpuLevel::current();
+            ColumnExtents::compute_from_masks(volume.dims(), settings.threads, |z, y, row| {
                 let voxels = &volume.plane(z)[nx * y..nx * (y + 1)];
-                for (o, &g) in row.iter_mut().zip(voxels) {
-                    *o = g >= threshold;
-                }
+                crate::simd::opaque_mask(level, voxels, threshold, row);
                 if cut.is_active() {
                     for (a, b) in cut.removed_runs(y, z, nx) {
-                        if a < b {
-                            row[a..b].fill(false);
+                        for x in a..b.min(nx) {
+                            row[x / 64] &= !(1u64 << (x % 64));
                         }
                     }
                 }
@@ -419,13 +418,8 @@ pub(crate) fn lit_visibility_first(
                 };
                 let mut e = PlaneExtents::default();
                 if need_lines || need_columns {
-                    e.compute(
-                        |y| &plane[nx * y..nx * (y + 1)],
-                        [nx, ny],
-                        threshold,
-                        need_lines,
-                        need_columns,
-                    );
+                    // From the cut plane's opaque masks: the same extents as the grey values give.
+                    e.compute_from_masks(|y| masks.row(y), [nx, ny], need_lines, need_columns);
                 }
                 extents.push(e);
                 if grey_faces {
