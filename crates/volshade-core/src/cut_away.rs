@@ -49,6 +49,18 @@ impl Cut {
         }
     }
 
+    /// Whether some voxel of the 3×3×3 block around p can be removed.
+    #[inline(always)]
+    fn near_block(&self, p: [f64; 3]) -> bool {
+        match *self {
+            Cut::Box { .. } => self.near(p),
+            Cut::HalfSpace { normal, offset } => {
+                let reach = normal[0].abs() + normal[1].abs() + normal[2].abs();
+                normal[0] * p[0] + normal[1] * p[1] + normal[2] * p[2] + reach > offset
+            }
+        }
+    }
+
     /// Parse `box:X0,Y0,Z0,X1,Y1,Z1` or `halfspace:A,B,C,D`.
     pub fn parse(text: &str) -> Result<Self, Error> {
         let fail = |reason: &str| Error::ShapeSpec {
@@ -206,6 +218,71 @@ impl CutAway {
         runs
     }
 
+    /// Whether some cut can remove a voxel of the 3×3×3 block around
+    /// (x, y, z): when not, the cubic window there is untouched by the cut.
+    pub fn near_block(&self, x: usize, y: usize, z: usize) -> bool {
+        let p = [x as f64, y as f64, z as f64];
+        self.cuts.iter().flatten().any(|c| c.near_block(p))
+    }
+
+    /// The removed voxels of scanline (y, z) as bit masks (bit x % 64 of
+    /// word x / 64), into `row`.
+    pub fn removed_mask(&self, y: usize, z: usize, nx: usize, row: &mut [u64]) {
+        row.fill(0);
+        for (a, b) in self.removed_runs(y, z, nx) {
+            for x in a..b.min(nx) {
+                row[x / 64] |= 1 << (x % 64);
+            }
+        }
+    }
+
+    /// [`Self::face_plane`] as bit masks, a row of `nx.div_ceil(64)` words
+    /// per scanline: the same faces, 64 voxels per word operation.
+    pub fn face_masks(&self, z: usize, [nx, ny, nz]: [usize; 3], face: &mut Vec<u64>) {
+        let words = nx.div_ceil(64);
+        face.clear();
+        face.resize(words * ny, 0);
+        let empty = |runs: &[(usize, usize); MAX_CUTS]| runs.iter().all(|&(a, b)| a >= b);
+        let mut here = vec![0u64; words];
+        let mut other = vec![0u64; words];
+        for y in 0..ny {
+            let neighbours = [
+                (y > 0).then(|| (y - 1, z)),
+                (y + 1 < ny).then(|| (y + 1, z)),
+                (z > 0).then(|| (y, z - 1)),
+                (z + 1 < nz).then(|| (y, z + 1)),
+            ];
+            let quiet = empty(&self.removed_runs(y, z, nx))
+                && neighbours
+                    .iter()
+                    .flatten()
+                    .all(|&(yy, zz)| empty(&self.removed_runs(yy, zz, nx)));
+            if quiet {
+                continue;
+            }
+            self.removed_mask(y, z, nx, &mut here);
+            let row = &mut face[words * y..words * (y + 1)];
+            for w in 0..words {
+                let left = (here[w] << 1) | if w > 0 { here[w - 1] >> 63 } else { 0 };
+                let right = (here[w] >> 1) | if w + 1 < words { here[w + 1] << 63 } else { 0 };
+                row[w] = left | right;
+            }
+            for (yy, zz) in neighbours.into_iter().flatten() {
+                self.removed_mask(yy, zz, nx, &mut other);
+                for (r, &o) in row.iter_mut().zip(&other) {
+                    *r |= o;
+                }
+            }
+            // Faces are not removed themselves; nothing past the row's end.
+            for (w, r) in row.iter_mut().enumerate() {
+                *r &= !here[w];
+                if 64 * (w + 1) > nx {
+                    *r &= (1u64 << (nx - 64 * w)) - 1;
+                }
+            }
+        }
+    }
+
     /// Mark the removed voxels of scanline (y, z) in `row` (nx entries).
     fn mark_removed(&self, y: usize, z: usize, row: &mut [bool]) {
         row.fill(false);
@@ -263,6 +340,55 @@ impl CutAway {
                 self.mark_removed(yy, zz, &mut other);
                 for x in 0..nx {
                     row[x] |= !here[x] && other[x];
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod mask_tests {
+    use super::*;
+
+    #[test]
+    fn face_masks_equal_the_face_plane() {
+        let dims = [70, 11, 9];
+        let cuts = [
+            Cut::Box {
+                min: [3.0, -1.0, 2.0],
+                max: [66.5, 6.0, 5.0],
+            },
+            Cut::HalfSpace {
+                normal: [-1.0, 0.5, 0.25],
+                offset: -20.0,
+            },
+        ];
+        let cut = CutAway::new(&cuts, CutShows::Grey).unwrap();
+        let (mut faces, mut masks) = (Vec::new(), Vec::new());
+        let words = 2;
+        for z in 0..dims[2] {
+            cut.face_plane(z, dims, &mut faces);
+            cut.face_masks(z, dims, &mut masks);
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    let bit = masks[words * y + x / 64] >> (x % 64) & 1 == 1;
+                    assert_eq!(bit, faces[x + dims[0] * y], "voxel {x},{y},{z}");
+                    assert_eq!(bit, cut.is_face(x, y, z, dims));
+                }
+                assert_eq!(
+                    masks[words * y + 1] >> (dims[0] - 64),
+                    0,
+                    "no bits past the row"
+                );
+            }
+        }
+        // near_block is never false where the 3×3×3 block holds a removed voxel.
+        for z in 1..dims[2] - 1 {
+            for y in 1..dims[1] - 1 {
+                for x in 1..dims[0] - 1 {
+                    let touched = (0..27)
+                        .any(|k| cut.removes(x + k % 3 - 1, y + k / 3 % 3 - 1, z + k / 9 - 1));
+                    assert!(!touched || cut.near_block(x, y, z), "voxel {x},{y},{z}");
                 }
             }
         }

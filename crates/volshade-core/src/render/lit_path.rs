@@ -407,6 +407,7 @@ pub(crate) fn lit_visibility_first(
             let mut masks = OpaquePlanes::with_cut(volume, threshold, level, planes.start, cut);
             let words = crate::simd::mask_words(nx);
             let (mut hidden, mut drawn) = (vec![0u64; words], vec![0u64; words]);
+            let mut floor = vec![0u64; words];
             let (mut scratch, mut faces) = (Vec::new(), Vec::new());
             for z in planes {
                 masks.advance_to(z);
@@ -423,7 +424,7 @@ pub(crate) fn lit_visibility_first(
                 }
                 extents.push(e);
                 if grey_faces {
-                    cut.face_plane(z, dims, &mut faces);
+                    cut.face_masks(z, dims, &mut faces);
                 }
                 for y in 0..ny {
                     if proven {
@@ -433,9 +434,13 @@ pub(crate) fn lit_visibility_first(
                         *d = o & !h;
                     }
                     if grey_faces {
-                        for x in 0..nx {
-                            if faces[x + nx * y] && plane[x + nx * y] >= cut.grey_floor {
-                                drawn[x / 64] |= 1 << (x % 64);
+                        let face = &faces[words * y..words * (y + 1)];
+                        if face.iter().any(|&f| f != 0) {
+                            // Faces whose grey value reaches the floor are drawn.
+                            let row = &plane[nx * y..nx * (y + 1)];
+                            crate::simd::opaque_mask(level, row, cut.grey_floor, &mut floor);
+                            for ((d, &f), &g) in drawn.iter_mut().zip(face).zip(&floor) {
+                                *d |= f & g;
                             }
                         }
                     }
@@ -503,7 +508,7 @@ pub(crate) fn lit_visibility_first(
                         if grey_faces && grey >= cut.grey_floor && cut.is_face(x, y, z, dims) {
                             return grey;
                         }
-                        let gradient = if cut.is_active() {
+                        let gradient = if cut.is_active() && cut.near_block(x, y, z) {
                             cut_gradient(volume, cut, voxel, estimator)
                         } else {
                             match estimator {
