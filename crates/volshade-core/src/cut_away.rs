@@ -117,6 +117,23 @@ pub enum CutShows {
 /// Most cuts in one frame.
 pub const MAX_CUTS: usize = 4;
 
+/// Apply `f(word, bits)` to each word of `row` holding bits a..b (bit x %
+/// 64 of word x / 64), with the bits of the range in that word.
+fn bit_range(row: &mut [u64], a: usize, b: usize, mut f: impl FnMut(&mut u64, u64)) {
+    let mut x = a;
+    while x < b {
+        let w = x / 64;
+        let (lo, hi) = (x % 64, (b - 64 * w).min(64));
+        let bits = if hi - lo == 64 {
+            u64::MAX
+        } else {
+            ((1u64 << (hi - lo)) - 1) << lo
+        };
+        f(&mut row[w], bits);
+        x = 64 * w + hi;
+    }
+}
+
 /// The cuts of one frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CutAway {
@@ -230,9 +247,14 @@ impl CutAway {
     pub fn removed_mask(&self, y: usize, z: usize, nx: usize, row: &mut [u64]) {
         row.fill(0);
         for (a, b) in self.removed_runs(y, z, nx) {
-            for x in a..b.min(nx) {
-                row[x / 64] |= 1 << (x % 64);
-            }
+            bit_range(row, a, b.min(nx), |w, m| *w |= m);
+        }
+    }
+
+    /// Clear the removed voxels of scanline (y, z) from opaque masks `row`.
+    pub fn clear_removed(&self, y: usize, z: usize, nx: usize, row: &mut [u64]) {
+        for (a, b) in self.removed_runs(y, z, nx) {
+            bit_range(row, a, b.min(nx), |w, m| *w &= !m);
         }
     }
 

@@ -366,11 +366,7 @@ impl<'a> OpaquePlanes<'a> {
             let row = &mut out[y * self.words..][..self.words];
             opaque_mask(self.level, &voxels[start..start + nx], self.threshold, row);
             if let Some(cut) = self.cut {
-                for (a, b) in cut.removed_runs(y, z as usize, nx) {
-                    for x in a..b.min(nx) {
-                        row[x / 64] &= !(1u64 << (x % 64));
-                    }
-                }
+                cut.clear_removed(y, z as usize, nx, row);
             }
         }
     }

@@ -62,11 +62,7 @@ impl LitFrame {
                 let voxels = &volume.plane(z)[nx * y..nx * (y + 1)];
                 crate::simd::opaque_mask(level, voxels, threshold, row);
                 if cut.is_active() {
-                    for (a, b) in cut.removed_runs(y, z, nx) {
-                        for x in a..b.min(nx) {
-                            row[x / 64] &= !(1u64 << (x % 64));
-                        }
-                    }
+                    cut.clear_removed(y, z, nx, row);
                 }
             })
         });
