@@ -258,8 +258,10 @@ impl CutAway {
         }
     }
 
-    /// [`Self::face_plane`] as bit masks, a row of `nx.div_ceil(64)` words
-    /// per scanline: the same faces, 64 voxels per word operation.
+    /// The cut-face voxels of plane z (see [`Self::is_face`]) as bit masks,
+    /// a row of `nx.div_ceil(64)` words per scanline (bit x % 64 of word
+    /// x / 64), from the removed runs of the plane and its neighbours: once
+    /// per plane, 64 voxels per word operation.
     pub fn face_masks(&self, z: usize, [nx, ny, nz]: [usize; 3], face: &mut Vec<u64>) {
         let words = nx.div_ceil(64);
         face.clear();
@@ -305,16 +307,6 @@ impl CutAway {
         }
     }
 
-    /// Mark the removed voxels of scanline (y, z) in `row` (nx entries).
-    fn mark_removed(&self, y: usize, z: usize, row: &mut [bool]) {
-        row.fill(false);
-        for (a, b) in self.removed_runs(y, z, row.len()) {
-            if a < b {
-                row[a..b].fill(true);
-            }
-        }
-    }
-
     /// Plane z with removed voxels set to zero, into `out`.
     pub fn cut_plane(&self, plane: &[u8], [nx, ny]: [usize; 2], z: usize, out: &mut Vec<u8>) {
         out.clear();
@@ -327,45 +319,6 @@ impl CutAway {
             }
         }
     }
-
-    /// The cut-face voxels of plane z (see [`Self::is_face`]) into `face`
-    /// (`nx·ny`, x fastest), from the removed runs of the plane and its
-    /// neighbours: once per plane, before its voxels are shaded.
-    pub fn face_plane(&self, z: usize, [nx, ny, nz]: [usize; 3], face: &mut Vec<bool>) {
-        face.clear();
-        face.resize(nx * ny, false);
-        let empty = |runs: &[(usize, usize); MAX_CUTS]| runs.iter().all(|&(a, b)| a >= b);
-        let mut here = vec![false; nx];
-        let mut other = vec![false; nx];
-        for y in 0..ny {
-            let neighbours = [
-                (y > 0).then(|| (y - 1, z)),
-                (y + 1 < ny).then(|| (y + 1, z)),
-                (z > 0).then(|| (y, z - 1)),
-                (z + 1 < nz).then(|| (y, z + 1)),
-            ];
-            let runs_here = self.removed_runs(y, z, nx);
-            let quiet = empty(&runs_here)
-                && neighbours
-                    .iter()
-                    .flatten()
-                    .all(|&(yy, zz)| empty(&self.removed_runs(yy, zz, nx)));
-            if quiet {
-                continue; // no cut reaches this scanline or its neighbours
-            }
-            self.mark_removed(y, z, &mut here);
-            let row = &mut face[nx * y..nx * (y + 1)];
-            for x in 0..nx {
-                row[x] = !here[x] && ((x > 0 && here[x - 1]) || (x + 1 < nx && here[x + 1]));
-            }
-            for (yy, zz) in neighbours.into_iter().flatten() {
-                self.mark_removed(yy, zz, &mut other);
-                for x in 0..nx {
-                    row[x] |= !here[x] && other[x];
-                }
-            }
-        }
-    }
 }
 
 #[cfg(test)]
@@ -373,7 +326,7 @@ mod mask_tests {
     use super::*;
 
     #[test]
-    fn face_masks_equal_the_face_plane() {
+    fn face_masks_mark_exactly_the_cut_faces() {
         let dims = [70, 11, 9];
         let cuts = [
             Cut::Box {
@@ -386,16 +339,14 @@ mod mask_tests {
             },
         ];
         let cut = CutAway::new(&cuts, CutShows::Grey).unwrap();
-        let (mut faces, mut masks) = (Vec::new(), Vec::new());
+        let mut masks = Vec::new();
         let words = 2;
         for z in 0..dims[2] {
-            cut.face_plane(z, dims, &mut faces);
             cut.face_masks(z, dims, &mut masks);
             for y in 0..dims[1] {
                 for x in 0..dims[0] {
                     let bit = masks[words * y + x / 64] >> (x % 64) & 1 == 1;
-                    assert_eq!(bit, faces[x + dims[0] * y], "voxel {x},{y},{z}");
-                    assert_eq!(bit, cut.is_face(x, y, z, dims));
+                    assert_eq!(bit, cut.is_face(x, y, z, dims), "voxel {x},{y},{z}");
                 }
                 assert_eq!(
                     masks[words * y + 1] >> (dims[0] - 64),
@@ -461,7 +412,7 @@ mod tests {
             let mut face = Vec::new();
             let mut plane = Vec::new();
             for z in 0..dims[2] {
-                c.face_plane(z, dims, &mut face);
+                c.face_masks(z, dims, &mut face);
                 c.cut_plane(
                     &vec![9; dims[0] * dims[1]],
                     [dims[0], dims[1]],
@@ -472,7 +423,7 @@ mod tests {
                     for x in 0..dims[0] {
                         let i = x + dims[0] * y;
                         assert_eq!(
-                            face[i],
+                            face[y * dims[0].div_ceil(64) + x / 64] >> (x % 64) & 1 == 1,
                             c.is_face(x, y, z, dims),
                             "{n} cuts, face ({x},{y},{z})"
                         );

@@ -195,8 +195,8 @@ impl Runs {
 }
 
 /// Per-(x, y) column along z: where the first opaque run ends and the last
-/// begins, for the ±z shadows.
-#[derive(Clone, Debug, PartialEq)]
+/// begins, for the ±z shadows. The default (empty) serves frames without them.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct ColumnExtents {
     pub first_run_end: Vec<i32>,
     pub last_run_start: Vec<i32>,
@@ -271,25 +271,16 @@ impl ColumnExtents {
                         for z in 0..nz {
                             for (k, y) in rows.clone().enumerate() {
                                 opaque_row(z, y, &mut row);
-                                for (w, &r) in row.iter().enumerate() {
-                                    let s = k * words + w;
-                                    let mut starts = r & !previous[s];
-                                    while starts != 0 {
-                                        last_start
-                                            [nx * k + 64 * w + starts.trailing_zeros() as usize] =
-                                            z as i32;
-                                        starts &= starts - 1;
-                                    }
-                                    let mut ends = previous[s] & !r & !closed[s];
-                                    closed[s] |= ends;
-                                    while ends != 0 {
-                                        first_end
-                                            [nx * k + 64 * w + ends.trailing_zeros() as usize] =
-                                            z as i32;
-                                        ends &= ends - 1;
-                                    }
-                                    previous[s] = r;
-                                }
+                                let states = k * words..(k + 1) * words;
+                                let lines = nx * k..nx * (k + 1);
+                                push_words(
+                                    &row,
+                                    &mut previous[states.clone()],
+                                    &mut closed[states],
+                                    z as i32,
+                                    &mut first_end[lines.clone()],
+                                    &mut last_start[lines],
+                                );
                             }
                         }
                         (first_end, last_start)
@@ -387,24 +378,46 @@ impl PlaneExtents {
             let words = nx.div_ceil(64);
             let (mut previous, mut closed) = (vec![0u64; words], vec![0u64; words]);
             for y in 0..ny {
-                for (w, &r) in row(y).iter().enumerate().take(words) {
-                    let mut starts = r & !previous[w];
-                    while starts != 0 {
-                        self.column_last_run_start[64 * w + starts.trailing_zeros() as usize] =
-                            y as i32;
-                        starts &= starts - 1;
-                    }
-                    let mut ends = previous[w] & !r & !closed[w];
-                    closed[w] |= ends;
-                    while ends != 0 {
-                        self.column_first_run_end[64 * w + ends.trailing_zeros() as usize] =
-                            y as i32;
-                        ends &= ends - 1;
-                    }
-                    previous[w] = r;
-                }
+                push_words(
+                    &row(y)[..words],
+                    &mut previous,
+                    &mut closed,
+                    y as i32,
+                    &mut self.column_first_run_end,
+                    &mut self.column_last_run_start,
+                );
             }
         }
+    }
+}
+
+/// Advance the run states of 64 lines per word by one element, at position
+/// `at`: `row` holds the lines' opacity there (bit b of word w is line 64w +
+/// b), `previous` and `closed` the states (the opacity one step back, and
+/// whether the first run has ended), `first_end` and `last_start` the
+/// extents, indexed by line. The word form of `Runs::push`.
+#[inline]
+fn push_words(
+    row: &[u64],
+    previous: &mut [u64],
+    closed: &mut [u64],
+    at: i32,
+    first_end: &mut [i32],
+    last_start: &mut [i32],
+) {
+    for (w, &r) in row.iter().enumerate() {
+        let mut starts = r & !previous[w];
+        while starts != 0 {
+            last_start[64 * w + starts.trailing_zeros() as usize] = at;
+            starts &= starts - 1;
+        }
+        let mut ends = previous[w] & !r & !closed[w];
+        closed[w] |= ends;
+        while ends != 0 {
+            first_end[64 * w + ends.trailing_zeros() as usize] = at;
+            ends &= ends - 1;
+        }
+        previous[w] = r;
     }
 }
 

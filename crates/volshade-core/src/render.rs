@@ -473,7 +473,7 @@ fn visibility_first(
     use deferred_shading::{merge_keys, shading_pass, visibility_pass};
     let started = Instant::now();
     let level = crate::simd::CpuLevel::current();
-    let [bw, bh] = plan.base_size;
+    let bw = plan.base_size[0];
     let key_images: Vec<Vec<u64>> = on_processing_elements(slabs, |planes| {
         visibility_pass(
             volume,
@@ -492,28 +492,14 @@ fn visibility_first(
     timings.merge_ms = ms(started);
 
     let started = Instant::now();
-    let mut shades = vec![0u8; bw * bh];
-    let band = (bh.div_ceil(slabs.len().max(1)) * bw).max(1);
     let estimator = settings.estimator.id();
-    std::thread::scope(|scope| {
-        for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
-            scope.spawn(move || {
-                with_lazy_shade_stage!(settings, plan, volume, |stage| shading_pass(
-                    volume, estimator, stage, keys, shades, bw
-                ))
-            });
-        }
+    let image = shade_in_bands(&keys, plan.base_size, slabs.len(), |keys, shades| {
+        with_lazy_shade_stage!(settings, plan, volume, |stage| shading_pass(
+            volume, estimator, stage, keys, shades, bw
+        ))
     });
     timings.shading_ms = ms(started);
-    CoveredImage {
-        width: bw,
-        height: bh,
-        covered: keys
-            .iter()
-            .map(|&k| k != crate::control_unit::EMPTY)
-            .collect(),
-        pixels: shades,
-    }
+    image
 }
 
 /// The paper's order: every opaque voxel shaded as it streams, depth images merged.
@@ -581,6 +567,34 @@ pub(crate) fn on_processing_elements<R: Send>(
             .map(|h| h.join().expect("a processing element panicked"))
             .collect()
     })
+}
+
+/// The shading pass's frame: the base image of `keys` (`width × height`),
+/// its rows cut into one band per thread, `shade_band(keys, shades)` run on
+/// each band on its own thread, coverage read from the keys.
+pub(crate) fn shade_in_bands(
+    keys: &[u64],
+    [width, height]: [usize; 2],
+    threads: usize,
+    shade_band: impl Fn(&[u64], &mut [u8]) + Sync,
+) -> CoveredImage {
+    let mut shades = vec![0u8; width * height];
+    let band = (height.div_ceil(threads.max(1)) * width).max(1);
+    std::thread::scope(|scope| {
+        for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
+            let shade_band = &shade_band;
+            scope.spawn(move || shade_band(keys, shades));
+        }
+    });
+    CoveredImage {
+        width,
+        height,
+        covered: keys
+            .iter()
+            .map(|&k| k != crate::control_unit::EMPTY)
+            .collect(),
+        pixels: shades,
+    }
 }
 
 /// Cut `planes` planes into `slabs` contiguous ranges of near-equal size.

@@ -21,7 +21,7 @@ use super::deferred_shading::{
     gradient_at, neighbourhood, shade_winners, KeyImage, Occlusion, OpaquePlanes,
 };
 use super::{
-    ms, on_processing_elements, plan, render, slab_ranges, CoveredImage, Frame, RenderSettings,
+    ms, on_processing_elements, plan, render, shade_in_bands, slab_ranges, Frame, RenderSettings,
     Shading, StageTimings, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL,
 };
 use super::{DoublePrecisionStage, ExactNormalStage, LazyTableStage, ShadeStage};
@@ -210,24 +210,12 @@ impl ClassifiedVolume {
         timings.merge_ms = ms(started);
 
         let started = Instant::now();
-        let mut shades = vec![0u8; bw * bh];
-        let band = (bh.div_ceil(threads) * bw).max(1);
         let volume = &self.volume;
-        std::thread::scope(|scope| {
-            for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
-                scope.spawn(move || {
-                    with_lazy_shade_stage!(settings, plan, volume, |stage| self
-                        .shade_band(stage, keys, shades, bw))
-                });
-            }
+        let base = shade_in_bands(&keys, plan.base_size, threads, |keys, shades| {
+            with_lazy_shade_stage!(settings, plan, volume, |stage| self
+                .shade_band(stage, keys, shades, bw))
         });
         timings.shading_ms = ms(started);
-        let base = CoveredImage {
-            width: bw,
-            height: bh,
-            covered: keys.iter().map(|&k| k != EMPTY).collect(),
-            pixels: shades,
-        };
 
         let started = Instant::now();
         let [width, height] = settings.image_size;

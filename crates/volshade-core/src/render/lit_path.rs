@@ -300,13 +300,11 @@ fn lit_voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, L: LitShader>(
     let lights = &lit.lights[..lit.count];
     let need_lines = shadows && lights.iter().any(|l| l.axis == 0);
     let need_columns = shadows && lights.iter().any(|l| l.axis == 1);
-    let empty_columns = ColumnExtents {
-        first_run_end: Vec::new(),
-        last_run_start: Vec::new(),
-    };
+    let empty_columns = ColumnExtents::default();
     let columns = lit.columns.as_ref().unwrap_or(&empty_columns);
     let mut extents = PlaneExtents::default();
     let mut faces = Vec::new();
+    let face_words = nx.div_ceil(64);
     let [step_x, step_y, step_z] = projection.step;
     let mut plane_start = projection.at(0, 0, planes.start);
     stream_slab_cut(volume, planes, Some(cut), |z, window| {
@@ -320,7 +318,7 @@ fn lit_voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, L: LitShader>(
             );
         }
         if grey_faces {
-            cut.face_plane(z, dims, &mut faces);
+            cut.face_masks(z, dims, &mut faces);
         }
         let mut line_start = plane_start;
         for y in 0..ny {
@@ -329,7 +327,9 @@ fn lit_voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, L: LitShader>(
             let stream_base = nx * (y + ny * z);
             let mut position = line_start;
             for (x, &grey) in row.iter().enumerate() {
-                let face = grey_faces && grey >= cut.grey_floor && faces[x + nx * y];
+                let face = grey_faces
+                    && grey >= cut.grey_floor
+                    && faces[face_words * y + x / 64] >> (x % 64) & 1 == 1;
                 if face || grey >= threshold {
                     let shade = if face {
                         grey
@@ -373,7 +373,7 @@ pub(crate) fn lit_visibility_first(
     timings: &mut StageTimings,
 ) -> CoveredImage {
     use super::deferred_shading::{
-        gradient_at, merge_keys, neighbourhood, shade_winners, KeyImage, Occlusion, OpaquePlanes,
+        gradient_at, merge_keys, shade_winners, KeyImage, Occlusion, OpaquePlanes,
     };
     let started = Instant::now();
     let dims = volume.dims();
@@ -483,62 +483,44 @@ pub(crate) fn lit_visibility_first(
     timings.merge_ms = ms(started);
 
     let started = Instant::now();
-    let empty_columns = ColumnExtents {
-        first_run_end: Vec::new(),
-        last_run_start: Vec::new(),
-    };
+    let empty_columns = ColumnExtents::default();
     let columns = lit.columns.as_ref().unwrap_or(&empty_columns);
-    let mut shades = vec![0u8; bw * bh];
-    let band = (bh.div_ceil(slabs.len().max(1)) * bw).max(1);
     let estimator = settings.estimator.id();
     let extents = &extents;
-    std::thread::scope(|scope| {
-        for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
-            scope.spawn(move || {
-                with_lit_shader!(volume, settings, plan, table, lit, |shader| {
-                    shade_winners(keys, shades, Some(bw), |index| {
-                        let i = index as usize;
-                        let voxel = [i % nx, (i / nx) % ny, i / (nx * ny)];
-                        let [x, y, z] = voxel;
-                        let grey = volume.voxels()[i];
-                        if grey_faces && grey >= cut.grey_floor && cut.is_face(x, y, z, dims) {
-                            return grey;
+    let image = shade_in_bands(&keys, plan.base_size, slabs.len(), |keys, shades| {
+        with_lit_shader!(volume, settings, plan, table, lit, |shader| {
+            shade_winners(keys, shades, Some(bw), |index| {
+                let i = index as usize;
+                let voxel = [i % nx, (i / nx) % ny, i / (nx * ny)];
+                let [x, y, z] = voxel;
+                let grey = volume.voxels()[i];
+                if grey_faces && grey >= cut.grey_floor && cut.is_face(x, y, z, dims) {
+                    return grey;
+                }
+                let gradient = if cut.is_active() && cut.near_block(x, y, z) {
+                    cut_gradient(volume, cut, voxel, estimator)
+                } else {
+                    match estimator {
+                        CENTRAL => gradient_at::<CENTRAL>(volume, voxel),
+                        CUBIC => gradient_at::<CUBIC>(volume, voxel),
+                        SOBEL => gradient_at::<SOBEL>(volume, voxel),
+                        _ => gradient_at::<ZUCKER_HUMMEL>(volume, voxel),
+                    }
+                };
+                let mut shadowed = 0u8;
+                if shadows {
+                    for (k, &light) in lights.iter().enumerate() {
+                        if in_shadow(light, voxel, nx, &extents[z], columns) {
+                            shadowed |= 1 << k;
                         }
-                        let gradient = if cut.is_active() && cut.near_block(x, y, z) {
-                            cut_gradient(volume, cut, voxel, estimator)
-                        } else {
-                            match estimator {
-                                CENTRAL => gradient_at::<CENTRAL>(volume, voxel),
-                                CUBIC => gradient_at::<CUBIC>(volume, voxel),
-                                SOBEL => gradient_at::<SOBEL>(volume, voxel),
-                                _ => gradient_at::<ZUCKER_HUMMEL>(volume, voxel),
-                            }
-                        };
-                        let mut shadowed = 0u8;
-                        if shadows {
-                            for (k, &light) in lights.iter().enumerate() {
-                                if in_shadow(light, voxel, nx, &extents[z], columns) {
-                                    shadowed |= 1 << k;
-                                }
-                            }
-                        }
-                        shader.shade(gradient, voxel, shadowed)
-                    })
-                })
-            });
-        }
+                    }
+                }
+                shader.shade(gradient, voxel, shadowed)
+            })
+        })
     });
     timings.shading_ms = ms(started);
-    let _ = neighbourhood;
-    CoveredImage {
-        width: bw,
-        height: bh,
-        covered: keys
-            .iter()
-            .map(|&k| k != crate::control_unit::EMPTY)
-            .collect(),
-        pixels: shades,
-    }
+    image
 }
 
 /// The gradient of a voxel with the cut-away's removed voxels read as 0,
