@@ -12,7 +12,7 @@
 //!   shaded as it streams, the order of the paper's hardware: the baseline
 //!   the visibility-first order is measured against.
 //! - **lit** (`--lit`): streaming with three shadowed axis lights and a
-//!   corner cut-away, which take the per-voxel lit path.
+//!   corner cut-away (the lit path, visibility first).
 //!
 //! Every frame is from a new view: frame k turns (17 + 7k, 29 + 11k, 3k)
 //! degrees about x, y, z, the sequence `bench/peers/volpack_peer.c` uses.
@@ -42,7 +42,7 @@ enum Mode {
     Streaming,
     Static,
     PaperOrder,
-    /// Streaming with shadowed axis lights and a cut-away (the per-voxel lit path).
+    /// Streaming with shadowed axis lights and a cut-away (the lit path).
     Lit,
 }
 

@@ -8,12 +8,17 @@
 //!
 //! Everything configurable is decided here, once per frame, before a voxel
 //! flows: the settings are checked ([`RenderSettings::check`]), the view is
-//! planned ([`plan`]: scale, base image, footprint, lighting), the shading
-//! table is filled, and one specialised voxel loop is picked by estimator,
-//! footprint and shading stage (and the lit loop of `lit_path` when the
-//! frame has axis lights or cut-aways) (const generics and a private trait used only
-//! for static dispatch, never as a trait object). The voxel loop itself
-//! branches only on data (is this voxel opaque?).
+//! planned ([`plan`]: scale, base image, footprint, lighting), and one
+//! specialised loop is picked by estimator, footprint and shading stage
+//! (const generics and a private trait used only for static dispatch, never
+//! as a trait object). The loops branch only on data (is this voxel opaque?).
+//!
+//! Two orders give the same bytes ([`PipelineOrder`]): the paper's, every
+//! opaque voxel shaded as it streams (`render_slab`, `render_slab_lit`, the
+//! reference), and the default, visibility first (`deferred_shading`): keys
+//! for the opaque voxels a per-frame proof cannot rule out, then one shade
+//! per covered pixel from a shading table filled on demand. Frames with axis
+//! lights or cut-aways use `lit_path`'s version of either order.
 //!
 //! Threads are the paper's processing elements: the planes are cut into as
 //! many slabs as threads, each slab is streamed through its own plane buffer
@@ -384,8 +389,8 @@ pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error
     render_in_order(volume, settings, PipelineOrder::VisibilityFirst)
 }
 
-/// Render one frame in the given order. Frames with axis lights or
-/// cut-aways always take the per-voxel lit path.
+/// Render one frame in the given order (the same bytes either way). Frames
+/// with axis lights or cut-aways take the lit path's version of the order.
 pub fn render_in_order(
     volume: &Volume,
     settings: &RenderSettings,

@@ -24,8 +24,9 @@
 //! which voxels went before it, so the two orders agree pixel for pixel;
 //! tests hold them equal for every estimator, footprint, shading stage and
 //! thread count. The per-voxel order stays as the reference
-//! ([`super::render_slab`]) and as the order the lit path (axis lights,
-//! shadows, cut-aways) still uses.
+//! ([`super::render_slab`], [`super::render_slab_lit`]); frames with axis
+//! lights, shadows or cut-aways take the same two passes in
+//! `lit_path::lit_visibility_first`.
 
 use super::{ShadeStage, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL};
 use crate::axonometric_projection::{AxonometricProjection, FRACTION_BITS};

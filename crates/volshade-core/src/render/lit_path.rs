@@ -1,7 +1,8 @@
-//! The lit path: the voxel loop for frames with axis lights, shadows or
-//! cut-aways (see `lights_and_shadows` and `cut_away`). Chosen once per
-//! frame in [`super::render`]; the plain loop in the parent module is the
-//! one-light path, untouched by any of this.
+//! The lit path: frames with axis lights, shadows or cut-aways (see
+//! `lights_and_shadows` and `cut_away`), in both orders: the per-voxel lit
+//! loop (the paper's order, the reference) and `lit_visibility_first`.
+//! Chosen once per frame in [`super::render`]; the plain passes in the
+//! parent module are the one-light path, untouched by any of this.
 
 use super::*;
 
