@@ -585,12 +585,16 @@ pub(crate) fn shade_in_bands(
 ) -> CoveredImage {
     let mut shades = vec![0u8; width * height];
     let band = (height.div_ceil(threads.max(1)) * width).max(1);
-    std::thread::scope(|scope| {
-        for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
-            let shade_band = &shade_band;
-            scope.spawn(move || shade_band(keys, shades));
-        }
-    });
+    if threads <= 1 {
+        shade_band(keys, &mut shades);
+    } else {
+        std::thread::scope(|scope| {
+            for (shades, keys) in shades.chunks_mut(band).zip(keys.chunks(band)) {
+                let shade_band = &shade_band;
+                scope.spawn(move || shade_band(keys, shades));
+            }
+        });
+    }
     CoveredImage {
         width,
         height,

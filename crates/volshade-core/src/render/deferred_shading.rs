@@ -294,11 +294,38 @@ pub(crate) struct OpaquePlanes<'a> {
 
 impl<'a> OpaquePlanes<'a> {
     pub(crate) fn new(volume: &'a Volume, threshold: u8, level: CpuLevel, first: usize) -> Self {
+        Self::build(volume, None, threshold, level, first)
+    }
+
+    /// The same with the voxels an active cut-away removes read as transparent.
+    pub(crate) fn with_cut(
+        volume: &'a Volume,
+        threshold: u8,
+        level: CpuLevel,
+        first: usize,
+        cut: &'a crate::cut_away::CutAway,
+    ) -> Self {
+        Self::build(
+            volume,
+            Some(cut).filter(|c| c.is_active()),
+            threshold,
+            level,
+            first,
+        )
+    }
+
+    fn build(
+        volume: &'a Volume,
+        cut: Option<&'a crate::cut_away::CutAway>,
+        threshold: u8,
+        level: CpuLevel,
+        first: usize,
+    ) -> Self {
         let [nx, ny, _] = volume.dims();
         let words = mask_words(nx);
         let mut p = OpaquePlanes {
             volume,
-            cut: None,
+            cut,
             threshold,
             level,
             words,
@@ -316,23 +343,6 @@ impl<'a> OpaquePlanes<'a> {
         };
         p.load(1, first as isize - 1);
         p.load(2, first as isize);
-        p
-    }
-
-    /// The same with the voxels an active cut-away removes read as transparent.
-    pub(crate) fn with_cut(
-        volume: &'a Volume,
-        threshold: u8,
-        level: CpuLevel,
-        first: usize,
-        cut: &'a crate::cut_away::CutAway,
-    ) -> Self {
-        let mut p = OpaquePlanes::new(volume, threshold, level, first);
-        if cut.is_active() {
-            p.cut = Some(cut);
-            p.load(1, first as isize - 1);
-            p.load(2, first as isize);
-        }
         p
     }
 
