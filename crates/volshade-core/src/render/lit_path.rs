@@ -16,6 +16,13 @@ pub struct LitFrame {
     tables: Vec<ShadingTable>,
     shared_table: bool,
     columns: Option<ColumnExtents>,
+    /// Decided once for the frame, for both orders: cut faces drawn with
+    /// their grey values; shadows on; ±x (lines) or ±y (columns) shadow
+    /// extents needed within each plane.
+    grey_faces: bool,
+    shadows: bool,
+    need_lines: bool,
+    need_columns: bool,
 }
 
 impl LitFrame {
@@ -67,12 +74,19 @@ impl LitFrame {
                 }
             })
         });
+        let cut = &settings.cut_away;
+        let shadows = settings.axis_lights.shadows && count > 0;
+        let on_axis = |axis| shadows && lights[..count].iter().any(|l| l.axis == axis);
         Ok(LitFrame {
             lights,
             count,
             tables,
             shared_table,
             columns,
+            grey_faces: cut.is_active() && cut.shows == CutShows::Grey,
+            shadows,
+            need_lines: on_axis(0),
+            need_columns: on_axis(1),
         })
     }
 }
@@ -296,11 +310,8 @@ fn lit_voxel_loop<const ESTIMATOR: u8, const FOOTPRINT: usize, L: LitShader>(
     let [nx, ny, _] = dims;
     let threshold = settings.threshold;
     let cut = &settings.cut_away;
-    let grey_faces = cut.is_active() && cut.shows == CutShows::Grey;
-    let shadows = settings.axis_lights.shadows && lit.count > 0;
-    let lights = &lit.lights[..lit.count];
-    let need_lines = shadows && lights.iter().any(|l| l.axis == 0);
-    let need_columns = shadows && lights.iter().any(|l| l.axis == 1);
+    let (grey_faces, shadows) = (lit.grey_faces, lit.shadows);
+    let (need_lines, need_columns) = (lit.need_lines, lit.need_columns);
     let empty_columns = ColumnExtents::default();
     let columns = lit.columns.as_ref().unwrap_or(&empty_columns);
     let mut extents = PlaneExtents::default();
@@ -382,11 +393,9 @@ pub(crate) fn lit_visibility_first(
     let [bw, bh] = plan.base_size;
     let threshold = settings.threshold;
     let cut = &settings.cut_away;
-    let grey_faces = cut.is_active() && cut.shows == CutShows::Grey;
-    let shadows = settings.axis_lights.shadows && lit.count > 0;
+    let (grey_faces, shadows) = (lit.grey_faces, lit.shadows);
+    let (need_lines, need_columns) = (lit.need_lines, lit.need_columns);
     let lights = &lit.lights[..lit.count];
-    let need_lines = shadows && lights.iter().any(|l| l.axis == 0);
-    let need_columns = shadows && lights.iter().any(|l| l.axis == 1);
     let level = crate::simd::CpuLevel::current();
     let proven = Occlusion::of(&plan.projection, plan.footprint).is_some();
     let projection = &plan.projection;
