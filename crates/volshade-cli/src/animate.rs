@@ -4,21 +4,27 @@
 
 use crate::args::AnimateArgs;
 use crate::input::Series;
-use crate::render::settings;
+use crate::render::{check_flags, settings};
 use anyhow::{bail, Result};
 use std::io::{IsTerminal, Write};
 use std::time::Instant;
 use volshade_formats::animation::{AnimationFormat, AnimationWriter};
 use volshade_formats::output::PendingOutput;
+use volshade_formats::OutputPolicy;
 
 /// Frames of a turntable when --frames is not given.
 const DEFAULT_TURNTABLE_FRAMES: u32 = 36;
 
-pub fn run(args: AnimateArgs) -> Result<()> {
+pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
     let started = Instant::now();
     let threads = args.input.threads();
-    let format =
-        AnimationFormat::from_path(&args.output).map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+    let to_stdout = args.output == std::path::Path::new("-");
+    let format = if to_stdout {
+        AnimationFormat::Apng
+    } else {
+        AnimationFormat::from_path(&args.output).map_err(|e| anyhow::anyhow!("-o: {e}"))?
+    };
+    check_flags(&args.flags)?;
     if format == AnimationFormat::Mp4 && !volshade_formats::animation::ffmpeg_available() {
         bail!(
             "-o {}: MP4 output needs ffmpeg on PATH; write .png (APNG) or .gif instead",
@@ -40,7 +46,11 @@ pub fn run(args: AnimateArgs) -> Result<()> {
     base.check()?;
 
     // Open the output only now: bad flags above leave nothing behind.
-    let mut output = PendingOutput::create(&args.output).map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+    let mut output = PendingOutput::create_or_stdout(&args.output, policy)
+        .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+    output
+        .refuse_inputs(&series.first.sources)
+        .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
     let mut writer = AnimationWriter::new(&mut output, format, base.image_size, frames, args.fps)?;
     let progress = std::io::stderr().is_terminal();
     let mut render_ms = 0.0;

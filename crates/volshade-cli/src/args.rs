@@ -13,6 +13,11 @@ use std::path::PathBuf;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// An output that is a symbolic link: write the regular file it leads
+    /// to (the link stays). Without it a link is refused, as are devices,
+    /// FIFOs, directories and the inputs themselves.
+    #[arg(long, global = true)]
+    pub follow_symlinks: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -84,7 +89,7 @@ pub enum BenchMode {
 pub struct AnimateArgs {
     #[command(flatten)]
     pub input: InputArgs,
-    /// Output: .png or .apng (animated PNG), .gif, or .mp4 (needs ffmpeg on PATH).
+    /// Output: .png or .apng (animated PNG), .gif, or .mp4 (needs ffmpeg on PATH); - writes APNG to standard output.
     #[arg(short, long, value_name = "FILE")]
     pub output: PathBuf,
     /// Turn the volume this many degrees about the vertical axis over the
@@ -270,9 +275,13 @@ pub struct FileArgs {
     /// Bytes to skip before the raw samples.
     #[arg(long, value_name = "BYTES", default_value_t = 0, requires = "raw_dims")]
     pub raw_skip: u64,
-    /// Raw voxel spacing in mm.
+    /// Raw voxel spacing in mm, each 1e-6..=1e6.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_spacing, default_value = "1,1,1", requires = "raw_dims")]
     pub raw_spacing: [f64; 3],
+    /// Which series of a DICOM directory that holds several: its number as
+    /// listed (1, 2, ...) or its SeriesInstanceUID.
+    #[arg(long, value_name = "N|UID", value_parser = parse_series)]
+    pub series: Option<volshade_formats::SeriesChoice>,
 }
 
 #[derive(Args, Debug)]
@@ -292,7 +301,7 @@ pub struct ConvertArgs {
     pub input: String,
     #[command(flatten)]
     pub file: FileArgs,
-    /// Output: .nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha, .den or .raw.
+    /// Output: .nii, .nii.gz, .nrrd, .nhdr (+ NAME.nhdr.raw), .mhd (+ NAME.mhd.raw), .mha, .den or .raw; - writes raw samples to standard output.
     #[arg(short, long, value_name = "FILE")]
     pub output: PathBuf,
     /// Write the windowed 8-bit grey values (one time point) instead of the stored samples.
@@ -366,7 +375,7 @@ impl InputArgs {
 pub struct RenderArgs {
     #[command(flatten)]
     pub input: InputArgs,
-    /// Output PNG file.
+    /// Output PNG file, or - for standard output.
     #[arg(short, long, value_name = "FILE.png")]
     pub output: PathBuf,
     #[command(flatten)]
@@ -497,11 +506,18 @@ fn parse_dims(s: &str) -> Result<[usize; 3], String> {
 }
 
 fn parse_spacing(s: &str) -> Result<[f64; 3], String> {
-    let v = parse_numbers::<3>(s, "three spacings X,Y,Z in mm, each > 0")?;
-    if v.iter().any(|&x| x <= 0.0) {
-        return Err("expected three spacings X,Y,Z in mm, each > 0".into());
+    const WHAT: &str = "three spacings X,Y,Z in mm, each 1e-6..=1e6";
+    let v = parse_numbers::<3>(s, WHAT)?;
+    if v.iter()
+        .any(|x| !volshade_core::volume::SPACING_RANGE.contains(x))
+    {
+        return Err(format!("expected {WHAT}"));
     }
     Ok(v)
+}
+
+fn parse_series(s: &str) -> Result<volshade_formats::SeriesChoice, String> {
+    volshade_formats::SeriesChoice::parse(s)
 }
 
 /// An opacity threshold, or `auto` (None).
@@ -545,12 +561,12 @@ fn parse_triple(s: &str) -> Result<[f64; 3], String> {
     parse_numbers::<3>(s, "three numbers X,Y,Z")
 }
 
+/// A direction: three finite numbers, not all zero, returned as a unit
+/// vector (scaled by the largest first, so 1e308,1e308,1e308 is (1,1,1)/√3).
 fn parse_direction(s: &str) -> Result<[f64; 3], String> {
-    let v = parse_numbers::<3>(s, "three numbers X,Y,Z, not all zero")?;
-    if v == [0.0; 3] {
-        return Err("expected three numbers X,Y,Z, not all zero".into());
-    }
-    Ok(v)
+    const WHAT: &str = "three finite numbers X,Y,Z, not all zero";
+    let v = parse_numbers::<3>(s, WHAT)?;
+    volshade_core::lighting::unit(v, "direction").map_err(|_| format!("expected {WHAT}"))
 }
 
 fn parse_in_range(s: &str, low: f64, high: f64, range: &str) -> Result<f64, String> {
@@ -615,6 +631,13 @@ mod tests {
         assert_eq!(parse_triple("10,-20.5, 3"), Ok([10.0, -20.5, 3.0]));
         assert!(parse_triple("1,2").is_err() && parse_triple("1,2,nan").is_err());
         assert!(parse_direction("0,0,0").is_err());
+        // Issue 13 (12): huge but finite directions are directions.
+        let d = parse_direction("1e308,1e308,1e308").unwrap();
+        assert!(
+            d.iter().all(|c| (c - 1.0 / 3f64.sqrt()).abs() < 1e-12),
+            "{d:?}"
+        );
+        assert!(parse_spacing("1e-200,1,1").is_err() && parse_spacing("1,1e300,1").is_err());
         assert_eq!(parse_size("640x480"), Ok([640, 480]));
         assert!(
             parse_size("0x10").is_err()

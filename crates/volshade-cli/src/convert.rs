@@ -6,8 +6,11 @@ use anyhow::Result;
 use std::path::Path;
 use volshade_formats::{ScalarVolume, VoxelType};
 
-pub fn run(args: ConvertArgs) -> Result<()> {
+pub fn run(args: ConvertArgs, policy: &volshade_formats::OutputPolicy) -> Result<()> {
+    volshade_formats::read::check_save_name(&args.output)
+        .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
     let v = input::load_scalar(&args.input, &args.file, 1)?;
+    let policy = policy.with_inputs(&v.sources);
     let out = if args.grey {
         let (grey, _) = volshade_formats::window::to_grey(
             Path::new(&args.input),
@@ -25,6 +28,6 @@ pub fn run(args: ConvertArgs) -> Result<()> {
     } else {
         v
     };
-    volshade_formats::save(&args.output, &out)?;
+    volshade_formats::save(&args.output, &out, &policy).map_err(|e| anyhow::anyhow!("-o: {e}"))?;
     Ok(())
 }

@@ -29,7 +29,7 @@ fn row_name(estimator: GradientEstimator, table: bool) -> &'static str {
     }
 }
 
-pub fn sphere(args: SphereArgs) -> Result<()> {
+pub fn sphere(args: SphereArgs, policy: &volshade_formats::OutputPolicy) -> Result<()> {
     let e = SphereExperiment {
         size: args.size as usize,
         supersample: args.supersample,
@@ -50,7 +50,14 @@ pub fn sphere(args: SphereArgs) -> Result<()> {
     if let Some(dir) = &args.out_dir {
         let write = |name: &str, pixels: &[u8]| -> Result<()> {
             let img = &r.reference.image;
-            volshade_formats::png::write_grey(&dir.join(name), img.width, img.height, pixels)?;
+            volshade_formats::png::write_grey(
+                &dir.join(name),
+                policy,
+                img.width,
+                img.height,
+                pixels,
+            )
+            .with_context(|| format!("--out-dir {}", dir.display()))?;
             Ok(())
         };
         write("figure10-exact-normals.png", &r.reference.image.pixels)?;

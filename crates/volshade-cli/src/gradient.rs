@@ -6,7 +6,7 @@ use anyhow::{bail, Result};
 use std::time::Instant;
 use volshade_core::GradientField;
 
-pub fn run(args: GradientArgs) -> Result<()> {
+pub fn run(args: GradientArgs, policy: &volshade_formats::OutputPolicy) -> Result<()> {
     if volshade_formats::nifti::compression_of(&args.output).is_none() {
         bail!(
             "-o {}: the file name must end in .nii or .nii.gz",
@@ -17,7 +17,12 @@ pub fn run(args: GradientArgs) -> Result<()> {
     let threads = args.input.threads();
     let input = input::load(args.input.input.as_deref(), &args.input.file, threads)?;
     let field = GradientField::compute(&input.volume, args.estimator.into(), threads);
-    volshade_formats::nifti::write_gradient(&args.output, &field)?;
+    volshade_formats::nifti::write_gradient(
+        &args.output,
+        &field,
+        &policy.with_inputs(&input.sources),
+    )
+    .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
     if args.json {
         let range = |c: &[i16]| {
             [

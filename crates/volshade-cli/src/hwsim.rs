@@ -10,13 +10,21 @@ use volshade_core::{IndexFormat, ShadingTable, TableIndex};
 use volshade_formats::output::PendingOutput;
 use volshade_hw::{resources, timing, try_verify, vcd};
 
-pub fn run(args: HwsimArgs) -> Result<()> {
+pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<()> {
     let threads = args.input.threads();
     let mut vcd_out = match &args.vcd {
-        Some(path) => Some(PendingOutput::create(path).map_err(|e| anyhow::anyhow!("--vcd: {e}"))?),
+        Some(path) => {
+            volshade_formats::output::check_extension(path, &[".vcd"], ".vcd")
+                .map_err(|e| anyhow::anyhow!("--vcd: {e}"))?;
+            Some(PendingOutput::create(path, policy).map_err(|e| anyhow::anyhow!("--vcd: {e}"))?)
+        }
         None => None,
     };
     let input = input::load(args.input.input.as_deref(), &args.input.file, threads)?;
+    if let Some(out) = &vcd_out {
+        out.refuse_inputs(&input.sources)
+            .map_err(|e| anyhow::anyhow!("--vcd: {e}"))?;
+    }
     let volume = &input.volume;
     let dims = volume.dims();
     if vcd_out.is_some() && volume.voxel_count() > vcd::MAX_VCD_VOXELS {

@@ -18,6 +18,9 @@ pub struct Input {
     pub orientation: Rotation,
     /// The window applied to a file's values.
     pub window: Option<[f64; 2]>,
+    /// The files read (header, data file, DICOM slices): no output may
+    /// replace them. Empty for a generated volume.
+    pub sources: Vec<std::path::PathBuf>,
 }
 
 /// How to read a file, from the flags.
@@ -36,6 +39,7 @@ pub fn read_options(file: &FileArgs) -> ReadOptions {
     });
     ReadOptions {
         raw,
+        series: file.series.clone(),
         ..ReadOptions::default()
     }
 }
@@ -63,6 +67,7 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
             origin: [0.0; 3],
             oriented: false,
             format: volshade_formats::Format::Generated,
+            sources: Vec::new(),
         });
     }
     let path = Path::new(spec);
@@ -103,6 +108,7 @@ impl Series {
                 generated: Some(generated),
                 orientation: IDENTITY,
                 window: None,
+                sources: Vec::new(),
             };
             return Ok(Series {
                 first,
@@ -126,6 +132,7 @@ impl Series {
                 generated: None,
                 orientation,
                 window: Some(window),
+                sources: scalar.sources.clone(),
             },
             scalar: Some((path.to_path_buf(), scalar)),
         })

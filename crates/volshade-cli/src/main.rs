@@ -26,6 +26,23 @@ mod view;
 use args::{Cli, Command};
 use clap::Parser;
 use std::process::ExitCode;
+use volshade_formats::OutputPolicy;
+
+/// On SIGINT, SIGTERM or SIGHUP: remove every output still being written
+/// (their temporaries), then exit as the signal would (128 + its number).
+/// Outputs already renamed into place are complete and stay.
+fn remove_partial_outputs_on_signals() {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            volshade_formats::output::remove_pending();
+            std::process::exit(128 + signal);
+        }
+    });
+}
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -44,16 +61,21 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    remove_partial_outputs_on_signals();
+    let policy = OutputPolicy {
+        follow_symlinks: cli.follow_symlinks,
+        inputs: Vec::new(),
+    };
     let result = match cli.command {
-        Command::Render(a) => render::run(a),
-        Command::Gradient(a) => gradient::run(a),
+        Command::Render(a) => render::run(a, &policy),
+        Command::Gradient(a) => gradient::run(a, &policy),
         Command::Info(a) => info::run(a),
-        Command::Convert(a) => convert::run(a),
-        Command::Hwsim(a) => hwsim::run(a),
-        Command::Animate(a) => animate::run(a),
-        Command::View(a) => view::run(a),
+        Command::Convert(a) => convert::run(a, &policy),
+        Command::Hwsim(a) => hwsim::run(a, &policy),
+        Command::Animate(a) => animate::run(a, &policy),
+        Command::View(a) => view::run(a, &policy),
         Command::Bench(a) => bench::run(a),
-        Command::Experiment(args::Experiment::Sphere(a)) => experiment::sphere(a),
+        Command::Experiment(args::Experiment::Sphere(a)) => experiment::sphere(a, &policy),
         Command::Experiment(args::Experiment::Normals(a)) => experiment::normals(a),
     };
     match result {

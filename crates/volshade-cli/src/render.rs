@@ -8,16 +8,36 @@ use volshade_core::cut_away::{Cut, CutAway, CutShows, MAX_CUTS};
 use volshade_core::lights_and_shadows::AxisLights;
 use volshade_core::render::{render, RenderSettings, Shading};
 use volshade_core::{LightingModel, SpecularModel, TableIndex};
-use volshade_formats::output::PendingOutput;
+use volshade_formats::output::{check_extension, PendingOutput};
+use volshade_formats::OutputPolicy;
 
-pub fn run(args: RenderArgs) -> Result<()> {
+/// Check the output's name and open it before any work: a wrong name or an
+/// unusable destination fails at once, and nothing is read first.
+pub fn open_png_output(path: &std::path::Path, policy: &OutputPolicy) -> Result<PendingOutput> {
+    if path != std::path::Path::new("-") {
+        check_extension(
+            path,
+            &[".png"],
+            ".png (render writes PNG images; - is standard output)",
+        )
+        .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+    }
+    PendingOutput::create_or_stdout(path, policy).map_err(|e| anyhow::anyhow!("-o: {e}"))
+}
+
+pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
     let started = Instant::now();
     let threads = args.input.threads();
-    // Open the output first: an unwritable path fails before any work.
-    let mut output = PendingOutput::create(&args.output).map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+    // Flags first, then the output, then the input: nothing is read before
+    // every flag is known to be good.
+    check_flags(&args.flags)?;
+    let mut output = open_png_output(&args.output, policy)?;
 
     let loaded_at = Instant::now();
     let input = input::load(args.input.input.as_deref(), &args.input.file, threads)?;
+    output
+        .refuse_inputs(&input.sources)
+        .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
     let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
 
     let settings = settings(&args.flags, &input, threads)?;
@@ -62,6 +82,38 @@ pub fn run(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
+/// Check every rendering flag that needs more than its own value parser
+/// (axis lights with shadows, cuts), before any file is read.
+pub fn check_flags(flags: &RenderFlags) -> Result<()> {
+    lights_and_cuts(flags).map(|_| ())
+}
+
+/// The axis lights and the cut-away the flags describe.
+fn lights_and_cuts(flags: &RenderFlags) -> Result<(AxisLights, CutAway)> {
+    let axis_lights = match &flags.axis_lights {
+        Some(list) => AxisLights::parse(list, flags.shadows)
+            .map_err(|e| anyhow::anyhow!("--axis-lights: {e}"))?,
+        None => AxisLights::default(),
+    };
+    if flags.cut.len() > MAX_CUTS {
+        bail!("--cut: {} cuts given; at most {MAX_CUTS}", flags.cut.len());
+    }
+    let cuts = flags
+        .cut
+        .iter()
+        .map(|c| Cut::parse(c).map_err(|e| anyhow::anyhow!("--cut: {e}")))
+        .collect::<Result<Vec<_>>>()?;
+    let shows = match flags.cut_shows {
+        CutShowsArg::Grey => CutShows::Grey,
+        CutShowsArg::Surface => CutShows::Surface,
+    };
+    let cut_away = CutAway {
+        grey_floor: flags.cut_floor,
+        ..CutAway::new(&cuts, shows).map_err(|e| anyhow::anyhow!("--cut: {e}"))?
+    };
+    Ok((axis_lights, cut_away))
+}
+
 /// The frame settings the rendering flags describe, for this input.
 pub fn settings(
     flags: &RenderFlags,
@@ -93,27 +145,7 @@ pub fn settings(
         (None, Some(_)) => 128,
         (None, None) => input.volume.otsu_threshold(),
     };
-    let axis_lights = match &flags.axis_lights {
-        Some(list) => AxisLights::parse(list, flags.shadows)
-            .map_err(|e| anyhow::anyhow!("--axis-lights: {e}"))?,
-        None => AxisLights::default(),
-    };
-    if flags.cut.len() > MAX_CUTS {
-        bail!("--cut: {} cuts given; at most {MAX_CUTS}", flags.cut.len());
-    }
-    let cuts = flags
-        .cut
-        .iter()
-        .map(|c| Cut::parse(c).map_err(|e| anyhow::anyhow!("--cut: {e}")))
-        .collect::<Result<Vec<_>>>()?;
-    let shows = match flags.cut_shows {
-        CutShowsArg::Grey => CutShows::Grey,
-        CutShowsArg::Surface => CutShows::Surface,
-    };
-    let cut_away = CutAway {
-        grey_floor: flags.cut_floor,
-        ..CutAway::new(&cuts, shows)?
-    };
+    let (axis_lights, cut_away) = lights_and_cuts(flags)?;
     let settings = RenderSettings {
         estimator: flags.estimator.into(),
         shading,

@@ -8,8 +8,13 @@ use std::sync::Arc;
 use volshade_core::render::Shading;
 use volshade_viewer::{script, ViewerConfig};
 
-pub fn run(args: ViewArgs) -> Result<()> {
+pub fn run(args: ViewArgs, policy: &volshade_formats::OutputPolicy) -> Result<()> {
     let threads = args.input.threads();
+    crate::render::check_flags(&args.flags)?;
+    if let Some(path) = &args.screenshot {
+        volshade_formats::output::check_extension(path, &[".png"], ".png")
+            .map_err(|e| anyhow::anyhow!("--screenshot: {e}"))?;
+    }
     // The script is read first: a bad line fails before any loading.
     let steps = match &args.script {
         Some(path) => Some(script::read(path)?),
@@ -36,6 +41,7 @@ pub fn run(args: ViewArgs) -> Result<()> {
         script: steps,
         screenshot: args.screenshot.clone(),
         playback_fps: args.fps,
+        output_policy: policy.with_inputs(&series.first.sources),
     };
     for shot in volshade_viewer::run(config)? {
         let s = &shot.frame.settings;

@@ -302,7 +302,10 @@ fn bad_file_flags_get_one_line_errors() {
         (&["render", nii, "--window", "9:1"], "LO < HI"),
         (&["render", nii, "--window", "bones"], "bone, skin, soft"),
         (&["render", nii, "--raw-dims", "0,1,1"], "1..=65535"),
-        (&["render", nii, "--raw-dims", "100,100,100"], "truncated"),
+        (
+            &["render", nii, "--raw-dims", "100,100,100"],
+            "header of its own",
+        ),
         (&["render", nii, "--raw-type", "i16"], "--raw-dims"),
         (&["info", "/no/such/file.nii"], "/no/such/file.nii"),
         (

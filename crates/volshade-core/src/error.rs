@@ -47,7 +47,7 @@ impl fmt::Display for Error {
             ),
             Error::Spacing { axis, value } => write!(
                 f,
-                "voxel spacing {axis} is {value}; it must be finite and greater than 0"
+                "voxel spacing {axis} is {value:e} mm; valid range 1e-6..=1e6 mm"
             ),
             Error::OutOfRange { name, value, range } => {
                 write!(f, "{name} is {value}; valid range {range}")

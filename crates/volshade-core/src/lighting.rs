@@ -104,15 +104,19 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 
 /// A unit vector, or an error naming `what` if v is zero or not finite.
 pub fn unit(v: [f64; 3], what: &'static str) -> Result<[f64; 3], Error> {
-    let l = dot(v, v).sqrt();
-    if !(l.is_finite() && l > 0.0) {
+    // Scaled by the largest component first, so that huge (1e308) and tiny
+    // (1e-308) finite vectors normalise without overflow or underflow.
+    let m = v.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+    if !(m.is_finite() && m > 0.0) {
         return Err(out_of_range(
             what,
-            format!("{},{},{}", v[0], v[1], v[2]),
+            format!("{:e},{:e},{:e}", v[0], v[1], v[2]),
             "any finite non-zero vector",
         ));
     }
-    Ok([v[0] / l, v[1] / l, v[2] / l])
+    let s = [v[0] / m, v[1] / m, v[2] / m];
+    let l = dot(s, s).sqrt();
+    Ok([s[0] / l, s[1] / l, s[2] / l])
 }
 
 /// A lighting model with its light and viewer directions fixed for one frame.

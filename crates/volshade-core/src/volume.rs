@@ -38,10 +38,15 @@ pub fn check_dimensions(dims: [usize; 3]) -> Result<usize, Error> {
     Ok(count as usize)
 }
 
-/// A checked voxel spacing.
+/// The voxel spacings, in mm, a volume may have: a nanometre to a
+/// kilometre. Outside it a spacing is a broken header, not a scan, and the
+/// projection's fixed-point scale would underflow or overflow.
+pub const SPACING_RANGE: std::ops::RangeInclusive<f64> = 1e-6..=1e6;
+
+/// A checked voxel spacing: each in [`SPACING_RANGE`].
 pub fn check_spacing(spacing: [f64; 3]) -> Result<(), Error> {
     for (axis, &value) in ['x', 'y', 'z'].iter().zip(spacing.iter()) {
-        if !(value.is_finite() && value > 0.0) {
+        if !SPACING_RANGE.contains(&value) {
             return Err(Error::Spacing { axis: *axis, value });
         }
     }

@@ -16,6 +16,10 @@ pub enum FormatError {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// An output that would replace something other than the intended
+    /// regular file (a link, device, FIFO, directory, an input), or an input
+    /// that is not a regular file.
+    Refused { path: PathBuf, reason: String },
     /// The output name does not say a format this writer produces.
     Extension {
         path: PathBuf,
@@ -68,6 +72,7 @@ impl fmt::Display for FormatError {
         match self {
             FormatError::Read { path, source } => write!(f, "cannot read {}: {source}", path.display()),
             FormatError::Write { path, source } => write!(f, "cannot write {}: {source}", path.display()),
+            FormatError::Refused { path, reason } => write!(f, "{}: {reason}", path.display()),
             FormatError::Extension { path, expected } => {
                 write!(f, "{}: the file name must end in {expected}", path.display())
             }

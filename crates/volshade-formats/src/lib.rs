@@ -4,10 +4,12 @@
 //! MetaImage, DICOM, VolPack `.den`, raw; PNG images. Readers produce a
 //! [`ScalarVolume`] (typed samples and geometry), checked against
 //! [`Limits`] before anything large is allocated; [`window`] turns it into
-//! the 8-bit volume the pipeline shades. Every writer goes through
-//! [`output::write_atomically`]: bytes go to a temporary file beside the
-//! target, renamed over it only when complete, so a failure never leaves a
-//! partial output file.
+//! the 8-bit volume the pipeline shades. Readers take their bytes from a
+//! [`source::Store`] (the file system, or buffers in memory for fuzzing and
+//! bindings) and read only regular files, each bounded by its length. Every
+//! writer goes through [`output::PendingOutput`]: only a regular file (or a
+//! new name) is ever replaced, never an input, and only by a complete file
+//! renamed over it.
 
 #![forbid(unsafe_code)]
 
@@ -24,6 +26,7 @@ pub mod raw;
 pub mod read;
 pub mod samples;
 pub mod scalar_volume;
+pub mod source;
 pub mod window;
 
 pub use error::FormatError;
@@ -49,6 +52,8 @@ pub fn test_data_dir() -> Option<std::path::PathBuf> {
         }
     }
 }
-pub use read::{open, save, ReadOptions};
+pub use dicom::SeriesChoice;
+pub use output::OutputPolicy;
+pub use read::{open, open_bytes, save, ReadOptions};
 pub use scalar_volume::{Format, Limits, Rescale, ScalarVolume, VoxelType};
 pub use window::Window;

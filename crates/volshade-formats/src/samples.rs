@@ -2,9 +2,9 @@
 //! byte order to little-endian. Shared by every reader.
 
 use crate::error::FormatError;
-use flate2::read::{GzDecoder, ZlibDecoder};
-use std::fs::File;
-use std::io::{Read, Seek, SeekFrom};
+use crate::source::Source;
+use flate2::read::{MultiGzDecoder, ZlibDecoder};
+use std::io::{BufRead, Read};
 use std::path::Path;
 
 /// How the sample block is stored.
@@ -15,21 +15,34 @@ pub enum Compression {
     Zlib,
 }
 
-/// Read `expected` bytes of samples from `path` starting at `offset`.
-/// Uncompressed: the file size is checked first, so a header that declares
-/// more than the file holds is refused before any allocation. Compressed:
-/// the buffer grows only as data actually decompresses, up to `expected`.
+/// Most decompressed bytes accepted after the declared samples: a stream
+/// may carry a little padding, but not a second volume's worth.
+pub const MAX_TRAILING_BYTES: u64 = 1 << 20;
+
+/// Read `expected` bytes of samples from `source` starting at `offset`.
+/// Uncompressed: the file's length is checked first, so a header that
+/// declares more than the file holds is refused before any allocation.
+/// Compressed: the buffer grows only as data actually decompresses, never
+/// past `expected`, and the stream is then read to its end (bounded by
+/// [`MAX_TRAILING_BYTES`]) so that its checksums and lengths are checked.
 pub fn read_block(
-    path: &Path,
+    source: &Source<'_>,
     offset: u64,
     expected: usize,
     compression: Compression,
 ) -> Result<Vec<u8>, FormatError> {
-    let mut file = File::open(path).map_err(|e| FormatError::read(path, e))?;
-    let length = file
-        .metadata()
-        .map_err(|e| FormatError::read(path, e))?
-        .len();
+    let path = source.path();
+    let length = source.len();
+    if compression == Compression::None {
+        if offset > length || length - offset < expected as u64 {
+            return Err(FormatError::Truncated {
+                path: path.to_path_buf(),
+                expected: expected as u64,
+                found: length.saturating_sub(offset),
+            });
+        }
+        return source.read_exact_at(offset, expected);
+    }
     if offset > length {
         return Err(FormatError::Truncated {
             path: path.to_path_buf(),
@@ -37,68 +50,92 @@ pub fn read_block(
             found: 0,
         });
     }
-    if compression == Compression::None && length - offset < expected as u64 {
-        return Err(FormatError::Truncated {
-            path: path.to_path_buf(),
-            expected: expected as u64,
-            found: length - offset,
-        });
-    }
-    file.seek(SeekFrom::Start(offset))
-        .map_err(|e| FormatError::read(path, e))?;
-    let limited = file.take(if compression == Compression::None {
-        expected as u64
-    } else {
-        length - offset
-    });
-    read_all(path, limited, expected, compression)
+    read_all(path, source.reader_at(offset)?, expected, compression)
 }
 
-/// Check that a detached data file named by `header`'s field exists.
-pub fn check_data_file(header: &Path, field: &'static str, data: &Path) -> Result<(), FormatError> {
-    match std::fs::metadata(data) {
-        Ok(m) if m.is_file() => Ok(()),
-        Ok(_) => Err(FormatError::header(
+/// Check that a detached data file named by `header`'s field is a regular file.
+pub fn open_data_file<'a>(
+    store: &crate::source::Store<'a>,
+    header: &Path,
+    field: &'static str,
+    data: &Path,
+) -> Result<Source<'a>, FormatError> {
+    store.open(data).map_err(|e| match e {
+        FormatError::Refused { reason, .. } => {
+            FormatError::header(header, field, format!("{} {reason}", data.display()))
+        }
+        FormatError::Read { source, .. } => FormatError::header(
             header,
             field,
-            format!("{} is not a file", data.display()),
-        )),
-        Err(e) => Err(FormatError::header(
-            header,
-            field,
-            format!("cannot read {}: {e}", data.display()),
-        )),
-    }
+            format!("cannot read {}: {source}", data.display()),
+        ),
+        other => other,
+    })
 }
 
-/// Read `expected` bytes from an in-memory or streamed source.
+/// Read exactly `expected` decompressed bytes of the stream, then check
+/// that the stream ends properly: every gzip member (or the zlib stream) is
+/// read to its trailer, whose CRC and length are verified, and at most
+/// [`MAX_TRAILING_BYTES`] more follow the declared samples.
 pub fn read_all(
     path: &Path,
     source: impl Read,
     expected: usize,
     compression: Compression,
 ) -> Result<Vec<u8>, FormatError> {
+    match compression {
+        Compression::None => read_counted(path, source, expected, false),
+        Compression::Gzip => read_counted(path, MultiGzDecoder::new(source), expected, true),
+        Compression::Zlib => read_counted(path, ZlibDecoder::new(source), expected, true),
+    }
+}
+
+/// [`read_all`] for a stream the caller has already wrapped in its
+/// decoder (and perhaps read from): `expected` bytes, then its end checked.
+pub fn read_decompressed(
+    path: &Path,
+    decoded: impl Read,
+    expected: usize,
+) -> Result<Vec<u8>, FormatError> {
+    read_counted(path, decoded, expected, true)
+}
+
+/// Skip `n` bytes of a decompressed stream without keeping them.
+pub fn skip_decompressed(path: &Path, source: &mut impl Read, n: u64) -> Result<(), FormatError> {
+    let skipped = std::io::copy(&mut source.by_ref().take(n), &mut std::io::sink())
+        .map_err(|e| stream_error(path, e, 0, n as usize))?;
+    if skipped < n {
+        return Err(FormatError::Truncated {
+            path: path.to_path_buf(),
+            expected: n,
+            found: skipped,
+        });
+    }
+    Ok(())
+}
+
+fn stream_error(path: &Path, e: std::io::Error, got: usize, expected: usize) -> FormatError {
+    FormatError::Header {
+        path: path.to_path_buf(),
+        field: "compressed data",
+        reason: format!("{e} after {got} of {expected} bytes"),
+    }
+}
+
+fn read_counted(
+    path: &Path,
+    mut source: impl Read,
+    expected: usize,
+    compressed: bool,
+) -> Result<Vec<u8>, FormatError> {
     let mut data = Vec::with_capacity(expected.min(64 << 20));
-    let result = match compression {
-        Compression::None => source.take(expected as u64).read_to_end(&mut data),
-        Compression::Gzip => GzDecoder::new(source)
-            .take(expected as u64)
-            .read_to_end(&mut data),
-        Compression::Zlib => ZlibDecoder::new(source)
-            .take(expected as u64)
-            .read_to_end(&mut data),
-    };
+    let result = source.by_ref().take(expected as u64).read_to_end(&mut data);
     if let Err(e) = result {
-        // A corrupt or cut compressed stream: report as truncated if nothing
-        // else explains it.
-        if data.len() < expected && compression != Compression::None {
-            return Err(FormatError::Header {
-                path: path.to_path_buf(),
-                field: "compressed data",
-                reason: format!("{e} after {} of {expected} bytes", data.len()),
-            });
-        }
-        return Err(FormatError::read(path, e));
+        return Err(if compressed {
+            stream_error(path, e, data.len(), expected)
+        } else {
+            FormatError::read(path, e)
+        });
     }
     if data.len() < expected {
         return Err(FormatError::Truncated {
@@ -107,7 +144,68 @@ pub fn read_all(
             found: data.len() as u64,
         });
     }
+    if compressed {
+        // Read to the end of the stream: the trailers are checked only there.
+        let trailing = std::io::copy(
+            &mut source.by_ref().take(MAX_TRAILING_BYTES + 1),
+            &mut std::io::sink(),
+        )
+        .map_err(|e| stream_error(path, e, expected, expected))?;
+        if trailing > MAX_TRAILING_BYTES {
+            return Err(FormatError::Header {
+                path: path.to_path_buf(),
+                field: "compressed data",
+                reason: format!(
+                    "the stream holds more than {MAX_TRAILING_BYTES} bytes past the {expected} the header declares"
+                ),
+            });
+        }
+    }
     Ok(data)
+}
+
+/// Skip `lines` lines from `offset` of a file, keeping nothing: the offset
+/// of the byte after the last one skipped. A file that ends first is an
+/// error naming `field`.
+pub fn skip_lines(
+    source: &Source<'_>,
+    header: &Path,
+    field: &'static str,
+    offset: u64,
+    lines: u64,
+) -> Result<u64, FormatError> {
+    let mut reader = std::io::BufReader::new(source.reader_at(offset)?);
+    let mut position = offset;
+    for done in 0..lines {
+        loop {
+            let buf = reader
+                .fill_buf()
+                .map_err(|e| FormatError::read(source.path(), e))?;
+            if buf.is_empty() {
+                return Err(FormatError::header(
+                    header,
+                    field,
+                    format!(
+                        "is {lines}, but {} ends after {done} lines",
+                        source.path().display()
+                    ),
+                ));
+            }
+            match buf.iter().position(|&b| b == b'\n') {
+                Some(k) => {
+                    reader.consume(k + 1);
+                    position += k as u64 + 1;
+                    break;
+                }
+                None => {
+                    let n = buf.len();
+                    reader.consume(n);
+                    position += n as u64;
+                }
+            }
+        }
+    }
+    Ok(position)
 }
 
 /// Swap big-endian samples of `size` bytes in place to little-endian.

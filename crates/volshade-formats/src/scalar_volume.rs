@@ -12,7 +12,7 @@
 //! and back on write.
 
 use crate::error::FormatError;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// A stored sample type.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -151,6 +151,9 @@ pub struct ScalarVolume {
     /// Whether the file stated an orientation (else `direction` is identity).
     pub oriented: bool,
     pub format: Format,
+    /// The files it was read from (header, detached data file, DICOM
+    /// slices), which no output may replace; empty if generated.
+    pub sources: Vec<PathBuf>,
 }
 
 /// The identity direction matrix.
@@ -339,20 +342,65 @@ pub fn split_direction(
     Ok((direction, lengths))
 }
 
-/// Check a spacing triple read from a file.
+/// Check a spacing triple read from a file: each finite and within
+/// [`volshade_core::volume::SPACING_RANGE`] (mm).
 pub fn check_spacing(
     path: &Path,
     field: &'static str,
     spacing: [f64; 3],
 ) -> Result<[f64; 3], FormatError> {
+    let range = volshade_core::volume::SPACING_RANGE;
     for (axis, s) in spacing.iter().enumerate() {
-        if !(s.is_finite() && *s > 0.0) {
+        if !range.contains(s) {
             return Err(FormatError::header(
                 path,
                 field,
-                format!("spacing {axis} is {s}; it must be finite and > 0"),
+                format!(
+                    "spacing {axis} is {s:e} mm; valid range {:e}..={:e} mm",
+                    range.start(),
+                    range.end()
+                ),
             ));
         }
     }
     Ok(spacing)
+}
+
+impl ScalarVolume {
+    /// The geometry check every reader's volume passes before it is used:
+    /// spacings in range, axis directions finite unit vectors that span
+    /// space (|det| ≥ 1e-3, so no two are parallel), origin finite.
+    pub fn check_geometry(&self, path: &Path) -> Result<(), FormatError> {
+        check_spacing(path, "spacing", self.spacing)?;
+        let d = &self.direction;
+        for axis in 0..3 {
+            let column = [d[0][axis], d[1][axis], d[2][axis]];
+            let length = column.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if !(length.is_finite() && (length - 1.0).abs() < 1e-3) {
+                return Err(FormatError::header(
+                    path,
+                    "orientation",
+                    format!("axis {axis} has no direction (length {length})"),
+                ));
+            }
+        }
+        let det = d[0][0] * (d[1][1] * d[2][2] - d[1][2] * d[2][1])
+            - d[0][1] * (d[1][0] * d[2][2] - d[1][2] * d[2][0])
+            + d[0][2] * (d[1][0] * d[2][1] - d[1][1] * d[2][0]);
+        if det.abs() < 1e-3 {
+            return Err(FormatError::header(
+                path,
+                "orientation",
+                format!("the axis directions are degenerate (determinant {det:.3e}): two axes point the same way"),
+            ));
+        }
+        if self.origin.iter().any(|o| !o.is_finite()) {
+            return Err(FormatError::header(
+                path,
+                "origin",
+                format!("{:?} is not finite", self.origin),
+            ));
+        }
+        Ok(())
+    }
 }

@@ -58,7 +58,7 @@ impl Window {
         let names: Vec<&str> = PRESETS.iter().map(|p| p.0).collect();
         let err = || {
             format!(
-                "expected LO:HI with LO < HI, auto, or one of {}",
+                "expected LO:HI with LO < HI (finite, with a finite width HI-LO), auto, or one of {}",
                 names.join(", ")
             )
         };
@@ -67,7 +67,10 @@ impl Window {
             l.trim().parse::<f64>().map_err(|_| err())?,
             h.trim().parse::<f64>().map_err(|_| err())?,
         );
-        if !(low.is_finite() && high.is_finite() && low < high) {
+        let width = high - low;
+        if !(low.is_finite() && high.is_finite() && width > 0.0 && width.is_finite())
+            || !(255.0 / width).is_finite()
+        {
             return Err(err());
         }
         Ok(Window::Range { low, high })
@@ -124,6 +127,15 @@ pub fn to_grey(
         Window::Range { low, high } => [low, high],
     };
     let width = high - low;
+    if !(width > 0.0 && width.is_finite() && (255.0 / width).is_finite()) {
+        return Err(FormatError::header(
+            path,
+            "window",
+            format!(
+                "{low:e}:{high:e} has no usable width; give --window LO:HI with a finite HI-LO > 0"
+            ),
+        ));
+    }
     let grey: Vec<u8> = volume
         .physical_values(t)
         .map(|v| {
@@ -237,6 +249,7 @@ mod tests {
             origin: [0.0; 3],
             oriented: false,
             format: Format::Raw,
+            sources: Vec::new(),
         }
     }
 

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use support::*;
 use volshade_formats::raw::RawLayout;
 use volshade_formats::{
-    open, save, FormatError, Limits, ReadOptions, Rescale, ScalarVolume, VoxelType,
+    open, save, FormatError, Limits, OutputPolicy, ReadOptions, Rescale, ScalarVolume, VoxelType,
 };
 
 fn read(path: &Path) -> Result<ScalarVolume, FormatError> {
@@ -65,7 +65,7 @@ fn every_format_round_trips_every_type_exactly() {
                 ("v.mha", 1e-14),
             ] {
                 let path = dir.join(name);
-                save(&path, &original).unwrap();
+                save(&path, &original, &OutputPolicy::default()).unwrap();
                 let back = read(&path).unwrap_or_else(|e| panic!("{name} {voxel_type:?}: {e}"));
                 let what = format!("{name} {voxel_type:?} t={time_points}");
                 assert_eq!(back.data, original.data, "{what}: samples differ");
@@ -75,7 +75,7 @@ fn every_format_round_trips_every_type_exactly() {
             let plain = unoriented(original.clone());
             for name in ["u.nii.gz", "u.nrrd", "u.mha"] {
                 let path = dir.join(name);
-                save(&path, &plain).unwrap();
+                save(&path, &plain, &OutputPolicy::default()).unwrap();
                 let back = read(&path).unwrap();
                 assert!(!back.oriented, "{name}");
                 assert_eq!(back.data, plain.data);
@@ -84,7 +84,7 @@ fn every_format_round_trips_every_type_exactly() {
         // Raw: the samples alone, read back with the same layout.
         let original = unoriented(sample_volume(voxel_type, [6, 5, 4], 1, 99));
         let path = dir.join("v.raw");
-        save(&path, &original).unwrap();
+        save(&path, &original, &OutputPolicy::default()).unwrap();
         if let Some(raw_type) = [
             VoxelType::U8,
             VoxelType::I16,
@@ -115,10 +115,15 @@ fn every_format_round_trips_every_type_exactly() {
     // VolPack .den: u8 only.
     let original = unoriented(sample_volume(VoxelType::U8, [7, 6, 5], 1, 3));
     let path = dir.join("v.den");
-    save(&path, &original).unwrap();
+    save(&path, &original, &OutputPolicy::default()).unwrap();
     let back = read(&path).unwrap();
     assert_eq!((back.dims, &back.data), (original.dims, &original.data));
-    assert!(save(&path, &sample_volume(VoxelType::I16, [2, 2, 2], 1, 1)).is_err());
+    assert!(save(
+        &path,
+        &sample_volume(VoxelType::I16, [2, 2, 2], 1, 1),
+        &OutputPolicy::default()
+    )
+    .is_err());
 }
 
 #[test]
@@ -129,11 +134,11 @@ fn nifti_keeps_rescale_and_other_formats_bake_it() {
         slope: 0.5,
         intercept: -1024.0,
     };
-    save(&dir.join("r.nii"), &v).unwrap();
+    save(&dir.join("r.nii"), &v, &OutputPolicy::default()).unwrap();
     let back = read(&dir.join("r.nii")).unwrap();
     assert_eq!(back.rescale, v.rescale);
     assert_eq!(back.data, v.data);
-    save(&dir.join("r.nrrd"), &v).unwrap();
+    save(&dir.join("r.nrrd"), &v, &OutputPolicy::default()).unwrap();
     let baked = read(&dir.join("r.nrrd")).unwrap();
     assert_eq!(baked.voxel_type, VoxelType::F32);
     let a: Vec<f64> = v.physical_values(0).collect();
@@ -190,7 +195,7 @@ struct Broken {
 
 fn valid_bytes(dir: &Path, name: &str, v: &ScalarVolume) -> Vec<u8> {
     let path = dir.join(name);
-    save(&path, v).unwrap();
+    save(&path, v, &OutputPolicy::default()).unwrap();
     std::fs::read(path).unwrap()
 }
 
@@ -304,6 +309,7 @@ fn broken_files_get_errors_that_name_the_file_and_the_field() {
             max_voxels: 50,
             max_bytes: 1 << 20,
         },
+        series: None,
     };
     assert!(open(&raw, &tight)
         .unwrap_err()
@@ -504,7 +510,13 @@ fn readers_never_panic_on_mutated_files() {
             };
             let t0 = std::time::Instant::now();
             let result = catch_unwind(AssertUnwindSafe(|| {
-                open(&path, &ReadOptions { raw: None, limits })
+                open(
+                    &path,
+                    &ReadOptions {
+                        limits,
+                        ..ReadOptions::default()
+                    },
+                )
             }));
             // The slowest mutation is reported, not asserted (timing belongs
             // to benchmarks); a reader that allocates by a hostile length

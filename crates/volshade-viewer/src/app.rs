@@ -55,6 +55,7 @@ pub fn run(config: ViewerConfig) -> Result<Vec<Screenshot>, ViewerError> {
         script,
         screenshot,
         playback_fps,
+        output_policy,
     } = config;
     let state = ViewState::new(settings, first.dims(), first_time_point, time_points);
     let (mailbox, render_thread) =
@@ -79,6 +80,7 @@ pub fn run(config: ViewerConfig) -> Result<Vec<Screenshot>, ViewerError> {
         playback: Duration::from_secs_f64(1.0 / playback_fps.max(1) as f64),
         screenshot,
         screenshots: Vec::new(),
+        output_policy,
         error: None,
     };
     let ran = event_loop.run_app(&mut app);
@@ -119,6 +121,8 @@ struct App {
     playback: Duration,
     screenshot: Option<PathBuf>,
     screenshots: Vec<Screenshot>,
+    /// How screenshots may be written.
+    output_policy: volshade_formats::OutputPolicy,
     /// A fatal error, returned from `run`.
     error: Option<ViewerError>,
 }
@@ -161,8 +165,14 @@ impl App {
             .frame
             .clone()
             .ok_or_else(|| ViewerError::Render("no frame to take a screenshot of".into()))?;
-        volshade_formats::png::write_grey(path, frame.width, frame.height, &frame.pixels)
-            .map_err(ViewerError::Screenshot)?;
+        volshade_formats::png::write_grey(
+            path,
+            &self.output_policy,
+            frame.width,
+            frame.height,
+            &frame.pixels,
+        )
+        .map_err(ViewerError::Screenshot)?;
         self.screenshots.push(Screenshot {
             path: path.to_path_buf(),
             frame,

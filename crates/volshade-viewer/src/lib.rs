@@ -49,6 +49,9 @@ pub struct ViewerConfig {
     pub screenshot: Option<PathBuf>,
     /// Frames per second of 4-D playback.
     pub playback_fps: u32,
+    /// How screenshots may be written (links followed or not; the inputs
+    /// they must not replace).
+    pub output_policy: volshade_formats::OutputPolicy,
 }
 
 /// A screenshot the viewer wrote, with the frame's exact settings.

@@ -117,7 +117,10 @@ fn parse_step(line: &str) -> Result<Step, String> {
         }
         "screenshot" => {
             want(1, "screenshot FILE.png")?;
-            Ok(Step::Screenshot(PathBuf::from(args[0])))
+            let path = PathBuf::from(args[0]);
+            volshade_formats::output::check_extension(&path, &[".png"], ".png")
+                .map_err(|e| e.to_string())?;
+            Ok(Step::Screenshot(path))
         }
         _ => Err(format!(
             "unknown step '{verb}'; one of drag, wheel, key, resize, wait, screenshot"

@@ -11,9 +11,9 @@
 //! the last frame is in ([`crate::output::PendingOutput`]).
 
 use crate::error::FormatError;
-use crate::output::{lower_file_name, PendingOutput};
+use crate::output::{lower_file_name, OutputWriter, PendingOutput, ScratchDir};
 use std::fs::File;
-use std::io::{BufWriter, Read, Write};
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
@@ -58,11 +58,11 @@ pub fn ffmpeg_available() -> bool {
 }
 
 enum Encoder<'a> {
-    Apng(png::Writer<&'a mut BufWriter<File>>),
-    Gif(gif::Encoder<&'a mut BufWriter<File>>),
+    Apng(png::Writer<&'a mut OutputWriter>),
+    Gif(gif::Encoder<&'a mut OutputWriter>),
     Mp4 {
         ffmpeg: Ffmpeg,
-        out: &'a mut BufWriter<File>,
+        out: &'a mut OutputWriter,
     },
 }
 
@@ -70,8 +70,10 @@ enum Encoder<'a> {
 /// killed and its scratch file removed.
 struct Ffmpeg {
     child: Option<Child>,
-    /// ffmpeg writes here; the bytes are copied into the pending output at the end.
+    /// ffmpeg writes here, inside a private folder; the bytes are copied
+    /// into the pending output at the end.
     scratch: PathBuf,
+    _folder: ScratchDir,
 }
 
 impl Drop for Ffmpeg {
@@ -80,7 +82,6 @@ impl Drop for Ffmpeg {
             let _ = child.kill();
             let _ = child.wait();
         }
-        let _ = std::fs::remove_file(&self.scratch);
     }
 }
 
@@ -145,10 +146,10 @@ impl<'a> AnimationWriter<'a> {
                 Encoder::Gif(e)
             }
             AnimationFormat::Mp4 => {
-                let mut scratch_name = std::ffi::OsString::from(".");
-                scratch_name.push(path.file_name().unwrap_or_default());
-                scratch_name.push(format!(".{}.ffmpeg.mp4", std::process::id()));
-                let scratch = path.with_file_name(scratch_name);
+                // ffmpeg opens its output by name: give it a name inside a
+                // folder only this process can write, beside the output.
+                let folder = ScratchDir::beside(&path)?;
+                let scratch = folder.path().join("frames.mp4");
                 // H.264 in 4:2:0 wants even edges: pad by one black row/column if odd.
                 let ffmpeg = Command::new("ffmpeg")
                     .args([
@@ -177,6 +178,7 @@ impl<'a> AnimationWriter<'a> {
                     ffmpeg: Ffmpeg {
                         child: Some(ffmpeg),
                         scratch,
+                        _folder: folder,
                     },
                     out: out.writer(),
                 }

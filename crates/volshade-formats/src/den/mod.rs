@@ -15,22 +15,18 @@
 //! The format stores no spacing; volumes read as 1 mm isotropic.
 
 use crate::error::FormatError;
-use crate::output::write_atomically;
+use crate::output::{write_atomically, OutputPolicy};
 use crate::samples::{read_block, Compression};
 use crate::scalar_volume::{Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION};
-use std::io::Read;
+use crate::source::Store;
 use std::path::Path;
 
 const HEADER_BYTES: usize = 62;
 
 /// Read a `.den` file.
-pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
-    let mut header = Vec::with_capacity(HEADER_BYTES);
-    std::fs::File::open(path)
-        .map_err(|e| FormatError::read(path, e))?
-        .take(HEADER_BYTES as u64)
-        .read_to_end(&mut header)
-        .map_err(|e| FormatError::read(path, e))?;
+pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
+    let source = store.open(path)?;
+    let header = source.prefix(HEADER_BYTES as u64)?;
     if header.len() < HEADER_BYTES {
         return Err(FormatError::header(
             path,
@@ -56,7 +52,7 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
             format!("is {length}; map_len {dims:?} needs {bytes}"),
         ));
     }
-    let data = read_block(path, HEADER_BYTES as u64, bytes, Compression::None)?;
+    let data = read_block(&source, HEADER_BYTES as u64, bytes, Compression::None)?;
     Ok(ScalarVolume {
         dims,
         time_points: 1,
@@ -68,11 +64,12 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         origin: [0.0; 3],
         oriented: false,
         format: Format::VolPackDen,
+        sources: vec![path.to_path_buf()],
     })
 }
 
 /// Write a `.den` file: u8 volumes of at most 65535 voxels per axis, one time point.
-pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
+pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Result<(), FormatError> {
     if volume.voxel_type != VoxelType::U8
         || volume.time_points != 1
         || !volume.rescale.is_identity()
@@ -100,7 +97,7 @@ pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
     }
     h.extend_from_slice(&3u16.to_le_bytes());
     h.extend_from_slice(&(volume.data.len() as u32).to_le_bytes());
-    write_atomically(path, |w| {
+    write_atomically(path, policy, |w| {
         w.write_all(&h)?;
         w.write_all(&volume.data)
     })

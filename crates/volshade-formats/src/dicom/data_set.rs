@@ -89,8 +89,14 @@ fn long_header(vr: &[u8]) -> bool {
 pub struct Element<'a> {
     pub tag: (u16, u16),
     /// The value bytes; empty for an undefined-length (encapsulated) value.
+    /// For the pixel data, only the part inside the bytes parsed (see
+    /// `offset` and `length`).
     pub value: &'a [u8],
     pub undefined_length: bool,
+    /// Where the value starts in the data set's bytes.
+    pub offset: usize,
+    /// The value's declared length (0 if undefined).
+    pub length: u32,
 }
 
 /// The pixel data tag.
@@ -100,6 +106,9 @@ struct Reader<'a> {
     b: &'a [u8],
     explicit: bool,
     big: bool,
+    /// The bytes are a prefix of the data set: the top-level pixel data's
+    /// value may end past them.
+    open_ended: bool,
 }
 
 impl<'a> Reader<'a> {
@@ -198,6 +207,8 @@ impl<'a> Reader<'a> {
                             tag: (group, element),
                             value: &[],
                             undefined_length: true,
+                            offset: pos,
+                            length: 0,
                         });
                     }
                     return Ok(pos);
@@ -207,6 +218,21 @@ impl<'a> Reader<'a> {
             }
             if length % 2 == 1 {
                 return Err(bad(&format!("odd length {length}")));
+            }
+            if is_pixel_data && self.open_ended {
+                // The pixel data may go on past the bytes parsed: the caller
+                // checks its length against the file and reads what it needs.
+                if let Some(o) = out.as_mut() {
+                    let end = pos.saturating_add(length as usize).min(limit);
+                    o.push(Element {
+                        tag: (group, element),
+                        value: &self.b[pos.min(limit)..end],
+                        undefined_length: false,
+                        offset: pos,
+                        length,
+                    });
+                    return Ok(end);
+                }
             }
             let value_end = pos
                 .checked_add(length as usize)
@@ -221,6 +247,8 @@ impl<'a> Reader<'a> {
                     tag: (group, element),
                     value: &self.b[pos..value_end],
                     undefined_length: false,
+                    offset: pos,
+                    length,
                 });
                 if (group, element) >= PIXEL_DATA {
                     return Ok(value_end);
@@ -244,6 +272,7 @@ pub fn meta_group(bytes: &[u8]) -> Result<(String, usize), String> {
         b: bytes,
         explicit: true,
         big: false,
+        open_ended: false,
     };
     if (
         meta.u16(132),
@@ -264,6 +293,7 @@ pub fn meta_group(bytes: &[u8]) -> Result<(String, usize), String> {
         b: &bytes[..meta_end],
         explicit: true,
         big: false,
+        open_ended: false,
     };
     sub.elements(144, Some(meta_end), 0, Some(&mut elements))?;
     let mut syntax = None;
@@ -288,12 +318,16 @@ pub fn meta_group(bytes: &[u8]) -> Result<(String, usize), String> {
     ))
 }
 
-/// The top-level elements of a data set, up to and including the pixel data.
+/// The top-level elements of a data set, up to and including the pixel
+/// data. `data_set` may be a prefix of the data set: the pixel data's value
+/// may then end past it (its `offset` and `length` say where), while every
+/// other element must lie inside it.
 pub fn top_level(data_set: &[u8], encoding: Encoding) -> Result<Vec<Element<'_>>, String> {
     let r = Reader {
         b: data_set,
         explicit: encoding.explicit_vr,
         big: encoding.big_endian,
+        open_ended: true,
     };
     let mut out = Vec::new();
     r.elements(0, Some(data_set.len()), 0, Some(&mut out))?;

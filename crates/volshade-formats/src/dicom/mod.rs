@@ -9,24 +9,42 @@
 //! 16, or 32), PixelRepresentation, SamplesPerPixel (must be 1),
 //! RescaleSlope/RescaleIntercept, PixelSpacing, ImagePositionPatient,
 //! ImageOrientationPatient, InstanceNumber, SliceThickness,
-//! SpacingBetweenSlices, FrameTime and the pixel data.
+//! SpacingBetweenSlices, FrameTime, SeriesInstanceUID, SeriesNumber,
+//! SeriesDescription and the pixel data.
+//!
+//! **Bounded reading.** A file is never read whole. At most
+//! [`MAX_METADATA_BYTES`] of it (or, deflated, of its inflated data set) are
+//! parsed for the elements before the pixel data; the pixel data's declared
+//! length is checked against the file, and only the samples the image needs
+//! (Rows × Columns × frames, checked against the limits first) are read or
+//! inflated. Padding after them is never touched, and a deflate bomb stops
+//! at the metadata bound or at the image's size.
 //!
 //! Transfer syntaxes read: implicit VR little endian, explicit VR little
 //! endian, deflated explicit VR little endian and explicit VR big endian.
 //! Compressed pixel data (JPEG, JPEG-LS, JPEG 2000, RLE) is refused with the
 //! syntax named.
 //!
+//! **Series.** A directory may hold several series (SeriesInstanceUID): one
+//! is read per volume. With several and no choice, the error lists them
+//! (number, UID, description, size) and `--series N|UID` picks one.
+//!
 //! A series is sorted by the position of each slice along the slice normal
 //! (row direction × column direction), falling back to InstanceNumber; the
 //! slice spacing is the median gap between positions, else
-//! SpacingBetweenSlices, else SliceThickness. A multi-frame file with a
-//! FrameTime is a time series of one slice (a cine); without one its frames
-//! are slices.
+//! SpacingBetweenSlices, else SliceThickness. **Irregular gaps are refused**
+//! with the gap named (a gap more than 5 % or 0.2 mm from the median: a
+//! missing slice, or two stacks in one series; positions rounded to 0.1 mm
+//! stay within it), rather than silently given
+//! the median spacing; resampling onto a regular grid is left to tools made
+//! for it. A multi-frame file with a FrameTime is a time series of one slice
+//! (a cine); without one its frames are slices.
 
 mod data_set;
 
 use crate::error::FormatError;
 use crate::scalar_volume::{Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION};
+use crate::source::{Source, SourceReader, Store};
 use data_set::{
     meta_group, numbers, text_values, top_level, unsigned_short, Element, PIXEL_DATA, READ_SYNTAXES,
 };
@@ -45,13 +63,44 @@ fn syntax_name(uid: &str) -> &'static str {
     }
 }
 
+/// Most bytes of a data set (inflated, if deflated) parsed for the
+/// elements before the pixel data.
+pub const MAX_METADATA_BYTES: u64 = 64 << 20;
+
 /// Whether a file starts like DICOM Part 10 (128-byte preamble, then "DICM").
-pub fn is_dicom_file(path: &Path) -> bool {
-    let mut head = [0u8; 132];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut head))
-        .is_ok()
-        && &head[128..132] == b"DICM"
+pub fn is_dicom(source: &Source<'_>) -> bool {
+    source
+        .prefix(132)
+        .is_ok_and(|head| head.len() == 132 && &head[128..132] == b"DICM")
+}
+
+/// Which series of a directory to read.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SeriesChoice {
+    /// The N-th series as listed (1-based, in order of SeriesNumber, then UID).
+    Number(usize),
+    /// The series with this SeriesInstanceUID.
+    Uid(String),
+}
+
+impl SeriesChoice {
+    /// Parse `N` (1-based) or a UID.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let text = text.trim();
+        if text.is_empty() {
+            return Err("expected a series number N (1, 2, ...) or a SeriesInstanceUID".into());
+        }
+        match text.parse::<usize>() {
+            Ok(0) => Err("series numbers start at 1".into()),
+            Ok(n) => Ok(SeriesChoice::Number(n)),
+            Err(_) if text.chars().all(|c| c.is_ascii_digit() || c == '.') => {
+                Ok(SeriesChoice::Uid(text.to_string()))
+            }
+            Err(_) => Err(format!(
+                "'{text}' is neither a series number nor a UID (digits and dots)"
+            )),
+        }
+    }
 }
 
 /// One file's image.
@@ -69,27 +118,55 @@ struct Slice {
     slice_thickness: Option<f64>,
     spacing_between: Option<f64>,
     frame_time: Option<f64>,
+    series_uid: String,
+    series_number: Option<i64>,
+    series_description: String,
     /// Little-endian samples, all frames.
     pixels: Vec<u8>,
 }
 
-fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
-    let size = std::fs::metadata(path)
-        .map_err(|e| FormatError::read(path, e))?
-        .len();
-    if size > limits.max_bytes + (64 << 20) {
-        return Err(FormatError::header(
-            path,
-            "file size",
-            format!(
-                "{size} bytes is more than the limit of {}",
-                limits.max_bytes
-            ),
-        ));
+/// The header fields of one file, and where its pixel data is.
+struct SliceHeader {
+    slice: Slice,
+    /// Bytes of samples the image needs.
+    bytes: usize,
+    /// Where the pixel data's value starts in the data set.
+    pixel_offset: usize,
+}
+
+/// A deflated data set, inflated only as far as it is needed.
+struct Inflating<'s> {
+    decoder: flate2::read::DeflateDecoder<SourceReader<'s>>,
+    bytes: Vec<u8>,
+    ended: bool,
+}
+
+impl Inflating<'_> {
+    /// Inflate until `n` bytes are held or the stream ends.
+    fn fill_to(&mut self, path: &Path, n: usize) -> Result<(), FormatError> {
+        if self.bytes.len() >= n || self.ended {
+            return Ok(());
+        }
+        let want = (n - self.bytes.len()) as u64;
+        let got = (&mut self.decoder)
+            .take(want)
+            .read_to_end(&mut self.bytes)
+            .map_err(|e| {
+                FormatError::header(path, "DICOM data set", format!("deflated data set: {e}"))
+            })?;
+        if (got as u64) < want {
+            self.ended = true;
+        }
+        Ok(())
     }
-    let file = std::fs::read(path).map_err(|e| FormatError::read(path, e))?;
+}
+
+fn read_slice(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
+    let source = store.open(path)?;
     let data_set_error = |reason: String| FormatError::header(path, "DICOM data set", reason);
-    let (syntax, start) = meta_group(&file).map_err(data_set_error)?;
+    let prefix = source.prefix(MAX_METADATA_BYTES)?;
+    let cut = (prefix.len() as u64) < source.len();
+    let (syntax, start) = meta_group(&prefix).map_err(data_set_error)?;
     let Some(&(_, _, encoding)) = READ_SYNTAXES.iter().find(|(uid, _, _)| *uid == syntax) else {
         return Err(FormatError::unsupported(
             path,
@@ -100,19 +177,87 @@ fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
             ),
         ));
     };
-    let inflated;
-    let data: &[u8] = if encoding.deflated {
-        let mut out = Vec::new();
-        flate2::read::DeflateDecoder::new(&file[start..])
-            .take(limits.max_bytes + (64 << 20))
-            .read_to_end(&mut out)
-            .map_err(|e| data_set_error(format!("deflated data set: {e}")))?;
-        inflated = out;
-        &inflated
-    } else {
-        &file[start..]
+    let metadata_error = |e: String, cut: bool| {
+        if cut {
+            data_set_error(format!(
+                "{e} (only the first {MAX_METADATA_BYTES} bytes are read for the elements before the pixel data)"
+            ))
+        } else {
+            data_set_error(e)
+        }
     };
-    let elements = top_level(data, encoding).map_err(data_set_error)?;
+    if !encoding.deflated {
+        let data_set = &prefix[start..];
+        let elements = top_level(data_set, encoding).map_err(|e| metadata_error(e, cut))?;
+        let header = slice_header(path, &elements, encoding, limits)?;
+        drop(elements);
+        let at = header.pixel_offset;
+        let mut slice = header.slice;
+        slice.pixels = if at + header.bytes <= data_set.len() {
+            data_set[at..at + header.bytes].to_vec()
+        } else {
+            source.read_exact_at((start + at) as u64, header.bytes)?
+        };
+        crate::samples::to_little_endian(
+            &mut slice.pixels,
+            slice.voxel_type.bytes(),
+            encoding.big_endian,
+        );
+        return Ok(slice);
+    }
+    // Deflated: inflate in doubling steps until the elements up to the
+    // pixel data parse, then just the samples.
+    let mut inflating = Inflating {
+        decoder: flate2::read::DeflateDecoder::new(source.reader_at(start as u64)?),
+        bytes: Vec::new(),
+        ended: false,
+    };
+    let mut step = 1usize << 16;
+    let header = loop {
+        inflating.fill_to(path, step)?;
+        match top_level(&inflating.bytes, encoding) {
+            Ok(elements) if elements.iter().any(|e| e.tag == PIXEL_DATA) => {
+                break slice_header(path, &elements, encoding, limits)?
+            }
+            result => {
+                if inflating.ended || step as u64 >= MAX_METADATA_BYTES {
+                    let e = match result {
+                        Err(e) => e,
+                        Ok(_) => "no pixel data".into(),
+                    };
+                    return Err(metadata_error(e, !inflating.ended));
+                }
+                step = (step * 2).min(MAX_METADATA_BYTES as usize);
+            }
+        }
+    };
+    let end = header.pixel_offset + header.bytes;
+    inflating.fill_to(path, end)?;
+    if inflating.bytes.len() < end {
+        return Err(FormatError::Truncated {
+            path: path.to_path_buf(),
+            expected: header.bytes as u64,
+            found: inflating.bytes.len().saturating_sub(header.pixel_offset) as u64,
+        });
+    }
+    let mut slice = header.slice;
+    slice.pixels = inflating.bytes[header.pixel_offset..end].to_vec();
+    crate::samples::to_little_endian(
+        &mut slice.pixels,
+        slice.voxel_type.bytes(),
+        encoding.big_endian,
+    );
+    Ok(slice)
+}
+
+/// The fields volshade takes from a file's elements; the pixels are read
+/// by the caller.
+fn slice_header(
+    path: &Path,
+    elements: &[Element<'_>],
+    encoding: data_set::Encoding,
+    limits: &Limits,
+) -> Result<SliceHeader, FormatError> {
     let find = |group: u16, element: u16| -> Option<&Element<'_>> {
         elements.iter().find(|e| e.tag == (group, element))
     };
@@ -140,6 +285,11 @@ fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
                 },
             }
         };
+    let text = |group, element| -> String {
+        find(group, element)
+            .map(|e| text_values(e.value).join("\\"))
+            .unwrap_or_default()
+    };
     let require = |v: Option<u16>, field: &'static str| {
         v.ok_or_else(|| FormatError::header(path, field, "is missing"))
     };
@@ -197,15 +347,13 @@ fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
             "encapsulated (compressed) pixel data",
         ));
     }
-    if pixel_data.value.len() < bytes {
+    if (pixel_data.length as usize) < bytes {
         return Err(FormatError::Truncated {
             path: path.to_path_buf(),
             expected: bytes as u64,
-            found: pixel_data.value.len() as u64,
+            found: pixel_data.length as u64,
         });
     }
-    let mut pixels = pixel_data.value[..bytes].to_vec();
-    crate::samples::to_little_endian(&mut pixels, voxel_type.bytes(), big);
     let slope = num(0x0028, 0x1053, 1, "RescaleSlope")?.map_or(1.0, |v| v[0]);
     let intercept = num(0x0028, 0x1052, 1, "RescaleIntercept")?.map_or(0.0, |v| v[0]);
     let rescale = if slope == 0.0 {
@@ -215,25 +363,147 @@ fn read_slice(path: &Path, limits: &Limits) -> Result<Slice, FormatError> {
     };
     let positive = |v: Option<Vec<f64>>| v.map(|v| v[0]).filter(|x| *x > 0.0);
     let instance = num(0x0020, 0x0013, 1, "InstanceNumber")?.map(|v| v[0] as i64);
-    Ok(Slice {
-        path: path.to_path_buf(),
-        rows,
-        columns,
-        frames,
-        voxel_type,
-        rescale,
-        pixel_spacing: num(0x0028, 0x0030, 2, "PixelSpacing")?
-            .map(|v| [v[0], v[1]])
-            .filter(|s| s[0] > 0.0 && s[1] > 0.0),
-        position: num(0x0020, 0x0032, 3, "ImagePositionPatient")?.map(|v| [v[0], v[1], v[2]]),
-        orientation: num(0x0020, 0x0037, 6, "ImageOrientationPatient")?
-            .map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]]),
-        instance,
-        slice_thickness: positive(num(0x0018, 0x0050, 1, "SliceThickness")?),
-        spacing_between: positive(num(0x0018, 0x0088, 1, "SpacingBetweenSlices")?),
-        frame_time: positive(num(0x0018, 0x1063, 1, "FrameTime")?),
-        pixels,
+    let orientation = match num(0x0020, 0x0037, 6, "ImageOrientationPatient")? {
+        None => None,
+        Some(v) => Some(unit_orientation(
+            path,
+            [v[0], v[1], v[2], v[3], v[4], v[5]],
+        )?),
+    };
+    Ok(SliceHeader {
+        slice: Slice {
+            path: path.to_path_buf(),
+            rows,
+            columns,
+            frames,
+            voxel_type,
+            rescale,
+            pixel_spacing: num(0x0028, 0x0030, 2, "PixelSpacing")?
+                .map(|v| [v[0], v[1]])
+                .filter(|s| s[0] > 0.0 && s[1] > 0.0),
+            position: num(0x0020, 0x0032, 3, "ImagePositionPatient")?.map(|v| [v[0], v[1], v[2]]),
+            orientation,
+            instance,
+            slice_thickness: positive(num(0x0018, 0x0050, 1, "SliceThickness")?),
+            spacing_between: positive(num(0x0018, 0x0088, 1, "SpacingBetweenSlices")?),
+            frame_time: positive(num(0x0018, 0x1063, 1, "FrameTime")?),
+            series_uid: text(0x0020, 0x000E),
+            series_number: num(0x0020, 0x0011, 1, "SeriesNumber")
+                .ok()
+                .flatten()
+                .map(|v| v[0] as i64),
+            series_description: text(0x0008, 0x103E),
+            pixels: Vec::new(),
+        },
+        bytes,
+        pixel_offset: pixel_data.offset,
     })
+}
+
+/// ImageOrientationPatient as two unit vectors at (nearly) right angles.
+fn unit_orientation(path: &Path, o: [f64; 6]) -> Result<[f64; 6], FormatError> {
+    let bad = |why: &str| {
+        FormatError::header(
+            path,
+            "ImageOrientationPatient",
+            format!(
+                "{}\\{}\\{}\\{}\\{}\\{} {why}",
+                o[0], o[1], o[2], o[3], o[4], o[5]
+            ),
+        )
+    };
+    let mut out = o;
+    for half in [0, 3] {
+        let l = (o[half].powi(2) + o[half + 1].powi(2) + o[half + 2].powi(2)).sqrt();
+        if !(l.is_finite() && l > 1e-6) {
+            return Err(bad("has a zero direction; it must be two unit vectors"));
+        }
+        for k in 0..3 {
+            out[half + k] = o[half + k] / l;
+        }
+    }
+    let n = cross([out[0], out[1], out[2]], [out[3], out[4], out[5]]);
+    if (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() < 1e-3 {
+        return Err(bad("has parallel row and column directions"));
+    }
+    Ok(out)
+}
+
+/// One series of a directory's slices: the only one, or the one chosen.
+fn pick_series(
+    dir: &Path,
+    slices: Vec<Slice>,
+    choice: Option<&SeriesChoice>,
+) -> Result<Vec<Slice>, FormatError> {
+    // Series in a stable order: SeriesNumber, then UID.
+    let mut series: Vec<(Option<i64>, String)> = Vec::new();
+    for s in &slices {
+        let key = (s.series_number, s.series_uid.clone());
+        if !series.iter().any(|k| k.1 == key.1) {
+            series.push(key);
+        }
+    }
+    series.sort_by(|a, b| (a.0.unwrap_or(i64::MAX), &a.1).cmp(&(b.0.unwrap_or(i64::MAX), &b.1)));
+    let listing = || {
+        series
+            .iter()
+            .enumerate()
+            .map(|(k, (number, uid))| {
+                let members: Vec<&Slice> = slices.iter().filter(|s| &s.series_uid == uid).collect();
+                let first = members[0];
+                format!(
+                    "{}) series {} UID {} '{}' {}×{}×{}",
+                    k + 1,
+                    number.map_or("?".to_string(), |n| n.to_string()),
+                    if uid.is_empty() { "(none)" } else { uid },
+                    first.series_description,
+                    first.columns,
+                    first.rows,
+                    members.iter().map(|s| s.frames).sum::<usize>()
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    let uid = match choice {
+        None if series.len() == 1 => series[0].1.clone(),
+        None => {
+            return Err(FormatError::header(
+                dir,
+                "series",
+                format!(
+                    "the directory holds {} series; pick one with --series N or --series UID: {}",
+                    series.len(),
+                    listing()
+                ),
+            ))
+        }
+        Some(SeriesChoice::Number(n)) => match series.get(n - 1) {
+            Some(s) => s.1.clone(),
+            None => {
+                return Err(FormatError::header(
+                    dir,
+                    "series",
+                    format!(
+                        "--series {n}: the directory holds {} series: {}",
+                        series.len(),
+                        listing()
+                    ),
+                ))
+            }
+        },
+        Some(SeriesChoice::Uid(u)) => match series.iter().find(|s| &s.1 == u) {
+            Some(s) => s.1.clone(),
+            None => {
+                return Err(FormatError::header(
+                    dir,
+                    "series",
+                    format!("--series {u}: no series has that UID: {}", listing()),
+                ))
+            }
+        },
+    };
+    Ok(slices.into_iter().filter(|s| s.series_uid == uid).collect())
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -245,14 +515,21 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 }
 
 /// Read a DICOM file or a directory holding one series.
-pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
-    let mut slices = if path.is_dir() {
-        let mut files: Vec<PathBuf> = std::fs::read_dir(path)
-            .map_err(|e| FormatError::read(path, e))?
-            .filter_map(|entry| entry.ok().map(|e| e.path()))
-            .filter(|p| p.is_file() && is_dicom_file(p))
-            .collect();
-        files.sort();
+/// Read a DICOM file, or one series of a directory (`series` picks it
+/// when there are several).
+pub fn read(
+    store: &Store<'_>,
+    path: &Path,
+    limits: &Limits,
+    series: Option<&SeriesChoice>,
+) -> Result<ScalarVolume, FormatError> {
+    let mut slices = if store.is_dir(path) {
+        let mut files = Vec::new();
+        for file in store.list_dir(path)? {
+            if store.open(&file).is_ok_and(|s| is_dicom(&s)) {
+                files.push(file);
+            }
+        }
         if files.is_empty() {
             return Err(FormatError::header(
                 path,
@@ -263,7 +540,7 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         let mut slices = Vec::with_capacity(files.len());
         let mut total = 0u64;
         for file in &files {
-            let slice = read_slice(file, limits)?;
+            let slice = read_slice(store, file, limits)?;
             total += slice.pixels.len() as u64;
             if total > limits.max_bytes {
                 return Err(FormatError::header(
@@ -274,9 +551,9 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
             }
             slices.push(slice);
         }
-        slices
+        pick_series(path, slices, series)?
     } else {
-        vec![read_slice(path, limits)?]
+        vec![read_slice(store, path, limits)?]
     };
     let (rows, columns, voxel_type) = (slices[0].rows, slices[0].columns, slices[0].voxel_type);
     for s in &slices {
@@ -350,7 +627,23 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
     let sz = if !gaps.is_empty() {
         let mut g = gaps.clone();
         g.sort_by(f64::total_cmp);
-        g[g.len() / 2]
+        let median = g[g.len() / 2];
+        // Positions are often stored rounded to 0.1 mm: jitter of that
+        // order is not a gap.
+        let tolerance = (0.05 * median).max(0.2);
+        if let Some(k) = gaps.iter().position(|gap| (gap - median).abs() > tolerance) {
+            return Err(FormatError::header(
+                &slices[k + 1].path,
+                "ImagePositionPatient",
+                format!(
+                    "the gap from {} is {:.4} mm, the series' others {:.4} mm: the slices are not evenly spaced (a missing slice?); volshade reads regular grids only",
+                    slices[k].path.display(),
+                    gaps[k],
+                    median
+                ),
+            ));
+        }
+        median
     } else {
         first
             .spacing_between
@@ -398,5 +691,6 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         origin: slices[0].position.unwrap_or([0.0; 3]),
         oriented,
         format: Format::Dicom,
+        sources: slices.iter().map(|s| s.path.clone()).collect(),
     })
 }

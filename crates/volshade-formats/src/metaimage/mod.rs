@@ -9,14 +9,16 @@
 //! axes, LPS, as ITK writes them) and `Offset`/`Position`/`Origin`. One
 //! channel only. Written by hand: a page of `Key = Value` text.
 //!
-//! Write: `.mhd` + `.raw`, or `.mha`, little endian, uncompressed.
+//! Write: `.mhd` + `NAME.mhd.raw`, or `.mha`, little endian, uncompressed.
 
 use crate::error::FormatError;
+use crate::output::OutputPolicy;
 use crate::samples::{numbers, read_block, sizes, to_little_endian, Compression};
 use crate::scalar_volume::{
     check_spacing, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
     IDENTITY_DIRECTION,
 };
+use crate::source::Store;
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
@@ -50,9 +52,9 @@ fn type_name(t: VoxelType) -> &'static str {
 }
 
 /// Read a MetaImage file.
-pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
-    let file = std::fs::File::open(path).map_err(|e| FormatError::read(path, e))?;
-    let mut reader = BufReader::new(file.take(MAX_HEADER_BYTES));
+pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
+    let source = store.open(path)?;
+    let mut reader = BufReader::new(source.reader_at(0)?.take(MAX_HEADER_BYTES));
     let mut fields: Vec<(String, String)> = Vec::new();
     let mut header_bytes = 0u64;
     let mut line = String::new();
@@ -182,8 +184,9 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
     }
 
     let data_file = require("ElementDataFile")?;
-    let (data_path, local) = if data_file == "LOCAL" {
-        (path.to_path_buf(), true)
+    let detached_source;
+    let samples_file = if data_file == "LOCAL" {
+        &source
     } else if data_file.starts_with("LIST") || data_file.contains('%') {
         return Err(FormatError::unsupported(
             path,
@@ -191,16 +194,15 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         ));
     } else {
         let p = PathBuf::from(data_file);
-        (
-            if p.is_absolute() {
-                p
-            } else {
-                path.parent().unwrap_or(Path::new(".")).join(p)
-            },
-            false,
-        )
+        let p = if p.is_absolute() {
+            p
+        } else {
+            path.parent().unwrap_or(Path::new(".")).join(p)
+        };
+        detached_source = crate::samples::open_data_file(store, path, "ElementDataFile", &p)?;
+        &detached_source
     };
-    crate::samples::check_data_file(path, "ElementDataFile", &data_path)?;
+    let local = data_file == "LOCAL";
     let header_size: i64 = get("HeaderSize")
         .unwrap_or("0")
         .parse()
@@ -208,15 +210,13 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
     let offset = if local {
         header_bytes
     } else if header_size == -1 {
-        let length = std::fs::metadata(&data_path)
-            .map_err(|e| FormatError::read(&data_path, e))?
-            .len();
-        length
+        samples_file
+            .len()
             .checked_sub(bytes as u64)
             .ok_or(FormatError::Truncated {
-                path: data_path.clone(),
+                path: samples_file.path().to_path_buf(),
                 expected: bytes as u64,
-                found: length,
+                found: samples_file.len(),
             })?
     } else if header_size >= 0 {
         header_size as u64
@@ -227,7 +227,12 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
             format!("is {header_size}; −1 or ≥ 0"),
         ));
     };
-    let mut data = read_block(&data_path, offset, bytes, compression)?;
+    let mut data = read_block(samples_file, offset, bytes, compression)?;
+    let sources = if local {
+        vec![path.to_path_buf()]
+    } else {
+        vec![path.to_path_buf(), samples_file.path().to_path_buf()]
+    };
     to_little_endian(&mut data, voxel_type.bytes(), big_endian);
     Ok(ScalarVolume {
         dims,
@@ -240,11 +245,12 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         origin,
         oriented,
         format: Format::MetaImage,
+        sources,
     })
 }
 
 /// Write `.mhd` + `.raw`, or `.mha`.
-pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
+pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Result<(), FormatError> {
     let detached = crate::output::is_detached(path, ".mha", ".mhd", ".mhd or .mha")?;
     let volume = crate::window::bake_rescale(volume);
     let four = volume.time_points > 1;
@@ -285,7 +291,7 @@ pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
         }
     );
     h += &format!("ElementType = {}\n", type_name(volume.voxel_type));
-    crate::output::write_header_and_samples(path, h, &volume.data, detached, |raw| {
+    crate::output::write_header_and_samples(path, policy, h, &volume.data, detached, |raw| {
         format!(
             "ElementDataFile = {}\n",
             if raw.is_empty() { "LOCAL" } else { raw }

@@ -21,12 +21,15 @@
 //! allocates, which the fuzz tests hold it to.
 
 use crate::error::FormatError;
+use crate::output::OutputPolicy;
 use crate::output::PendingOutput;
 use crate::samples::{read_block, to_little_endian, Compression};
 use crate::scalar_volume::{
     check_spacing, flip_ras_lps, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
     IDENTITY_DIRECTION,
 };
+use crate::source::Store;
+use flate2::read::MultiGzDecoder;
 use flate2::write::GzEncoder;
 use std::io::{Read, Write};
 use std::path::Path;
@@ -38,6 +41,8 @@ pub const DT_INT16: i16 = 4;
 pub const NIFTI_INTENT_VECTOR: i16 = 1007;
 const HEADER_BYTES: usize = 348;
 const VOX_OFFSET: usize = 352;
+/// Most bytes of header and extensions before the samples of a `.nii.gz`.
+const MAX_EXTENSION_BYTES: u64 = 64 << 20;
 
 /// Whether a path ends in `.nii.gz` (compressed) or `.nii`; `None` otherwise.
 pub fn compression_of(path: &Path) -> Option<bool> {
@@ -97,20 +102,22 @@ impl Fields<'_> {
 }
 
 /// Read a NIfTI-1 file.
-pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
+pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
     let compressed = compression_of(path).unwrap_or(false);
+    let source = store.open(path)?;
     // The header, decompressed if need be (348 bytes at most are inflated).
-    let file = std::fs::File::open(path).map_err(|e| FormatError::read(path, e))?;
     let mut header = Vec::with_capacity(HEADER_BYTES);
-    let source: Box<dyn Read> = if compressed {
-        Box::new(flate2::read::GzDecoder::new(file))
+    let result = if compressed {
+        MultiGzDecoder::new(source.reader_at(0)?)
+            .take(HEADER_BYTES as u64)
+            .read_to_end(&mut header)
     } else {
-        Box::new(file)
+        source
+            .reader_at(0)?
+            .take(HEADER_BYTES as u64)
+            .read_to_end(&mut header)
     };
-    source
-        .take(HEADER_BYTES as u64)
-        .read_to_end(&mut header)
-        .map_err(|e| FormatError::header(path, "gzip stream", e.to_string()))?;
+    result.map_err(|e| FormatError::header(path, "gzip stream", e.to_string()))?;
     if header.len() < HEADER_BYTES {
         return Err(FormatError::header(
             path,
@@ -266,14 +273,21 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
 
     let offset = vox_offset as u64;
     let mut data = if compressed {
-        // Inflate from the start and skip to the samples.
-        let file = std::fs::File::open(path).map_err(|e| FormatError::read(path, e))?;
-        let mut gz = flate2::read::GzDecoder::new(file);
-        std::io::copy(&mut (&mut gz).take(offset), &mut std::io::sink())
-            .map_err(|e| FormatError::header(path, "gzip stream", e.to_string()))?;
-        crate::samples::read_all(path, gz, bytes, Compression::None)?
+        // Inflate from the start, skip to the samples (extensions at most
+        // the file's length: vox_offset is a float, not a licence to inflate
+        // gigabytes of padding), read them and check the stream's end.
+        if offset > MAX_EXTENSION_BYTES {
+            return Err(FormatError::header(
+                path,
+                "vox_offset",
+                format!("is {offset}; at most {MAX_EXTENSION_BYTES} bytes of header and extensions are read"),
+            ));
+        }
+        let mut gz = MultiGzDecoder::new(source.reader_at(0)?);
+        crate::samples::skip_decompressed(path, &mut gz, offset)?;
+        crate::samples::read_decompressed(path, gz, bytes)?
     } else {
-        read_block(path, offset, bytes, Compression::None)?
+        read_block(&source, offset, bytes, Compression::None)?
     };
     to_little_endian(&mut data, voxel_type.bytes(), big);
     Ok(ScalarVolume {
@@ -287,6 +301,7 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         origin,
         oriented,
         format: Format::Nifti,
+        sources: vec![path.to_path_buf()],
     })
 }
 
@@ -351,6 +366,7 @@ fn header_bytes(spec: &HeaderSpec<'_>) -> Vec<u8> {
 
 fn write_file(
     path: &Path,
+    policy: &OutputPolicy,
     header: &[u8],
     body: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), FormatError> {
@@ -358,7 +374,7 @@ fn write_file(
         path: path.to_path_buf(),
         expected: ".nii or .nii.gz",
     })?;
-    let mut out = PendingOutput::create(path)?;
+    let mut out = PendingOutput::create(path, policy)?;
     let result = (|| -> std::io::Result<()> {
         let mut all = |w: &mut dyn Write| -> std::io::Result<()> {
             w.write_all(header)?;
@@ -391,7 +407,7 @@ fn check_nifti_dims(path: &Path, dims: &[usize]) -> Result<(), FormatError> {
 }
 
 /// Write any scalar volume (all its time points).
-pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
+pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Result<(), FormatError> {
     let mut dims = volume.dims.to_vec();
     if volume.time_points > 1 {
         dims.push(volume.time_points);
@@ -419,12 +435,16 @@ pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
         affine,
         description: "volshade convert",
     });
-    write_file(path, &header, &mut |w| w.write_all(&volume.data))
+    write_file(path, policy, &header, &mut |w| w.write_all(&volume.data))
 }
 
 /// Write the integer gradient field as a 5-D int16 NIfTI-1 vector image:
 /// `dim = [5, nx, ny, nz, 1, 3]`, G_x, G_y, G_z one after the other.
-pub fn write_gradient(path: &Path, field: &GradientField) -> Result<(), FormatError> {
+pub fn write_gradient(
+    path: &Path,
+    field: &GradientField,
+    policy: &OutputPolicy,
+) -> Result<(), FormatError> {
     let [nx, ny, nz] = field.dims;
     let dims = [nx, ny, nz, 1, 3];
     check_nifti_dims(path, &dims)?;
@@ -437,7 +457,7 @@ pub fn write_gradient(path: &Path, field: &GradientField) -> Result<(), FormatEr
         affine: None,
         description: &format!("volshade {} gradient (Gx,Gy,Gz)", field.estimator.name()),
     });
-    write_file(path, &header, &mut |w| {
+    write_file(path, policy, &header, &mut |w| {
         let mut bytes = Vec::with_capacity(field.components[0].len() * 2);
         for component in &field.components {
             bytes.clear();
@@ -465,7 +485,7 @@ mod tests {
         let field = GradientField::compute(&v, GradientEstimator::Cubic, 1);
         let path =
             std::env::temp_dir().join(format!("volshade-grad-{}.nii.gz", std::process::id()));
-        write_gradient(&path, &field).unwrap();
+        write_gradient(&path, &field, &OutputPolicy::default()).unwrap();
         let mut bytes = Vec::new();
         GzDecoder::new(std::fs::File::open(&path).unwrap())
             .read_to_end(&mut bytes)
@@ -487,6 +507,8 @@ mod tests {
         for (c, gc) in g.iter().enumerate() {
             assert_eq!(i16_at(352 + 2 * (c * n + i)) as i32, *gc);
         }
-        assert!(write_gradient(Path::new("/tmp/x.nrrd"), &field).is_err());
+        assert!(
+            write_gradient(Path::new("/tmp/x.nrrd"), &field, &OutputPolicy::default()).is_err()
+        );
     }
 }

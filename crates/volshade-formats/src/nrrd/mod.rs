@@ -6,22 +6,27 @@
 //! (the three spatial axes first, a fourth axis read as time points),
 //! `sizes`, `spacings` or `space directions` with `space` (RAS or LPS) and
 //! `space origin`, `endian`, `encoding` raw or gzip, `data file` (relative to
-//! the header's folder), `byte skip` and `line skip`. Other encodings
-//! (ascii, bzip2, hex), data-file lists and `byte skip: -1` are refused by
-//! name. Written by hand: there is no maintained NRRD crate, and the format
-//! is a page of text.
+//! the header's folder; a name may hold spaces), `byte skip` (−1 with raw
+//! encoding: the samples are the file's last bytes; with gzip it counts
+//! decompressed bytes, at most the sample limit) and `line skip` (lines of
+//! the data file, which must have them). Every offset is checked
+//! arithmetic. Other encodings (ascii, bzip2, hex) and data-file lists are
+//! refused by name. Written by hand: there is no maintained NRRD crate, and
+//! the format is a page of text.
 //!
-//! Write: `.nrrd` (attached, raw) or `.nhdr` + `.raw` beside it, little
+//! Write: `.nrrd` (attached, raw) or `.nhdr` + `NAME.nhdr.raw` beside it, little
 //! endian, geometry as `space: left-posterior-superior` with `space
 //! directions` and `space origin` when oriented, else `spacings`. Numbers are
 //! written in Rust's shortest round-trip form, so they read back exactly.
 
 use crate::error::FormatError;
+use crate::output::OutputPolicy;
 use crate::samples::{numbers, read_block, sizes, to_little_endian, Compression};
 use crate::scalar_volume::{
     check_spacing, flip_ras_lps, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
     IDENTITY_DIRECTION,
 };
+use crate::source::{SourceReader, Store};
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
@@ -79,12 +84,12 @@ fn vectors(text: &str) -> Option<Vec<Option<Vec<f64>>>> {
 }
 
 /// Read a NRRD file (attached or detached header).
-pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
-    let file = std::fs::File::open(path).map_err(|e| FormatError::read(path, e))?;
-    let mut reader = BufReader::new(file.take(MAX_HEADER_BYTES));
+pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
+    let source = store.open(path)?;
+    let mut reader = BufReader::new(source.reader_at(0)?.take(MAX_HEADER_BYTES));
     let mut line = String::new();
     let mut header_bytes = 0u64;
-    let mut next_line = |reader: &mut BufReader<std::io::Take<std::fs::File>>,
+    let mut next_line = |reader: &mut BufReader<std::io::Take<SourceReader<'_>>>,
                          line: &mut String|
      -> Result<bool, FormatError> {
         line.clear();
@@ -249,10 +254,14 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
     let spacing = check_spacing(path, "spacings", spacing)?;
 
     // Where the samples are.
-    let (data_path, offset) = match get("data file").or(get("datafile")) {
+    let data_source;
+    let (samples_file, offset) = match get("data file").or(get("datafile")) {
         Some(name) => {
-            if name.starts_with("LIST") || name.split_whitespace().count() > 1 {
-                return Err(FormatError::unsupported(path, "data file lists"));
+            if is_file_list(name) {
+                return Err(FormatError::unsupported(
+                    path,
+                    format!("data file lists ('{name}'); one data file is read"),
+                ));
             }
             let detached = PathBuf::from(name);
             let detached = if detached.is_absolute() {
@@ -260,7 +269,8 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
             } else {
                 path.parent().unwrap_or(Path::new(".")).join(detached)
             };
-            (detached, 0u64)
+            data_source = crate::samples::open_data_file(store, path, "data file", &detached)?;
+            (&data_source, 0u64)
         }
         None => {
             if !ended {
@@ -270,45 +280,78 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
                     "has no blank line before the data",
                 ));
             }
-            (path.to_path_buf(), header_bytes)
+            (&source, header_bytes)
         }
     };
-    crate::samples::check_data_file(path, "data file", &data_path)?;
     let skip_lines: u64 = get("line skip")
         .unwrap_or("0")
         .parse()
-        .map_err(|_| FormatError::header(path, "line skip", "is not a whole number"))?;
-    let byte_skip = get("byte skip").unwrap_or("0");
-    if byte_skip == "-1" {
-        return Err(FormatError::unsupported(path, "byte skip -1"));
-    }
-    let byte_skip: u64 = byte_skip
-        .parse()
-        .map_err(|_| FormatError::header(path, "byte skip", "is not a whole number"))?;
-    let mut offset = offset;
-    if skip_lines > 0 {
-        let mut f = BufReader::new(
-            std::fs::File::open(&data_path).map_err(|e| FormatError::read(&data_path, e))?,
-        );
-        let mut skipped = Vec::new();
-        std::io::Read::by_ref(&mut f)
-            .take(offset)
-            .read_to_end(&mut skipped)
-            .map_err(|e| FormatError::read(&data_path, e))?;
-        for _ in 0..skip_lines {
-            skipped.clear();
-            let n = f
-                .read_until(b'\n', &mut skipped)
-                .map_err(|e| FormatError::read(&data_path, e))?;
-            offset += n as u64;
+        .map_err(|_| FormatError::header(path, "line skip", "is not a whole number ≥ 0"))?;
+    let byte_skip = match get("byte skip").unwrap_or("0") {
+        "-1" if compression == Compression::None => None,
+        "-1" => {
+            return Err(FormatError::header(
+                path,
+                "byte skip",
+                "is -1, which NRRD allows only with raw encoding",
+            ))
         }
-    }
-    let mut data = if compression == Compression::None {
-        read_block(&data_path, offset + byte_skip, bytes, compression)?
+        text => Some(text.parse::<u64>().map_err(|_| {
+            FormatError::header(path, "byte skip", "is not a whole number ≥ 0 (or -1)")
+        })?),
+    };
+    let offset = if skip_lines > 0 {
+        crate::samples::skip_lines(samples_file, path, "line skip", offset, skip_lines)?
     } else {
-        // byte skip applies after decompression for gzip.
-        let all = read_block(&data_path, offset, bytes + byte_skip as usize, compression)?;
-        all[byte_skip as usize..].to_vec()
+        offset
+    };
+    let mut data = match (compression, byte_skip) {
+        (Compression::None, None) => {
+            // -1: the samples are the file's last bytes.
+            let start =
+                samples_file
+                    .len()
+                    .checked_sub(bytes as u64)
+                    .ok_or(FormatError::Truncated {
+                        path: samples_file.path().to_path_buf(),
+                        expected: bytes as u64,
+                        found: samples_file.len(),
+                    })?;
+            read_block(samples_file, start.max(offset), bytes, compression)?
+        }
+        (Compression::None, Some(skip)) => {
+            let start = offset.checked_add(skip).ok_or_else(|| {
+                FormatError::header(path, "byte skip", format!("{skip} is past any file's end"))
+            })?;
+            read_block(samples_file, start, bytes, compression)?
+        }
+        (_, skip) => {
+            // Byte skip counts decompressed bytes; inflating them is bounded
+            // by the limit on sample bytes.
+            let skip = skip.unwrap_or(0);
+            if skip > limits.max_bytes {
+                return Err(FormatError::header(
+                    path,
+                    "byte skip",
+                    format!("is {skip}; at most {} with gzip encoding", limits.max_bytes),
+                ));
+            }
+            if offset > samples_file.len() {
+                return Err(FormatError::Truncated {
+                    path: samples_file.path().to_path_buf(),
+                    expected: bytes as u64,
+                    found: 0,
+                });
+            }
+            let mut gz = flate2::read::MultiGzDecoder::new(samples_file.reader_at(offset)?);
+            crate::samples::skip_decompressed(samples_file.path(), &mut gz, skip)?;
+            crate::samples::read_decompressed(samples_file.path(), gz, bytes)?
+        }
+    };
+    let sources = if samples_file.path() == path {
+        vec![path.to_path_buf()]
+    } else {
+        vec![path.to_path_buf(), samples_file.path().to_path_buf()]
     };
     to_little_endian(&mut data, voxel_type.bytes(), big_endian);
     Ok(ScalarVolume {
@@ -322,7 +365,21 @@ pub fn read(path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
         origin,
         oriented,
         format: Format::Nrrd,
+        sources,
     })
+}
+
+/// Whether a `data file` value is one of NRRD's multi-file forms: `LIST`,
+/// or `<format> <min> <max> <step> [<subdim>]` with a printf pattern. Any
+/// other value, spaces included, is one file name.
+fn is_file_list(value: &str) -> bool {
+    if value == "LIST" || value.starts_with("LIST ") {
+        return true;
+    }
+    let words: Vec<&str> = value.split_whitespace().collect();
+    words.len() >= 4
+        && words[0].contains('%')
+        && words[1..].iter().all(|w| w.parse::<i64>().is_ok())
 }
 
 fn dims_spatial(dimension: usize) -> usize {
@@ -333,8 +390,9 @@ fn vector(v: [f64; 3]) -> String {
     format!("({},{},{})", v[0], v[1], v[2])
 }
 
-/// Write `.nrrd` (attached) or `.nhdr` with a `.raw` beside it.
-pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
+/// Write `.nrrd` (attached) or `.nhdr` with its data file beside it
+/// ([`crate::output::detached_data_path`]).
+pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Result<(), FormatError> {
     let detached = crate::output::is_detached(path, ".nrrd", ".nhdr", ".nrrd or .nhdr")?;
     let volume = crate::window::bake_rescale(volume);
     let four = volume.time_points > 1;
@@ -369,7 +427,7 @@ pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
         );
     }
     h += "endian: little\nencoding: raw\n";
-    crate::output::write_header_and_samples(path, h, &volume.data, detached, |raw| {
+    crate::output::write_header_and_samples(path, policy, h, &volume.data, detached, |raw| {
         if raw.is_empty() {
             "\n".to_string()
         } else {

@@ -1,7 +1,7 @@
 //! PNG output: 8-bit greyscale images.
 
 use crate::error::FormatError;
-use crate::output::PendingOutput;
+use crate::output::{OutputPolicy, PendingOutput};
 use std::path::Path;
 
 /// Encode a greyscale image into `out`, which is committed by the caller.
@@ -34,14 +34,15 @@ pub fn encode_grey(
     writer.finish().map_err(|e| unrepresentable(e.to_string()))
 }
 
-/// Write a greyscale PNG atomically.
+/// Write a greyscale PNG file atomically.
 pub fn write_grey(
     path: &Path,
+    policy: &OutputPolicy,
     width: usize,
     height: usize,
     pixels: &[u8],
 ) -> Result<(), FormatError> {
-    let mut out = PendingOutput::create(path)?;
+    let mut out = PendingOutput::create(path, policy)?;
     encode_grey(&mut out, width, height, pixels)?;
     out.commit()
 }
@@ -76,7 +77,7 @@ mod tests {
     fn round_trip() {
         let path = std::env::temp_dir().join(format!("volshade-png-{}.png", std::process::id()));
         let pixels: Vec<u8> = (0..12).map(|i| i * 20).collect();
-        write_grey(&path, 4, 3, &pixels).unwrap();
+        write_grey(&path, &OutputPolicy::default(), 4, 3, &pixels).unwrap();
         assert_eq!(read_grey(&path).unwrap(), (4, 3, pixels));
         std::fs::remove_file(&path).unwrap();
     }

@@ -3,11 +3,12 @@
 //! --raw-skip BYTES --raw-spacing X,Y,Z`.
 
 use crate::error::FormatError;
-use crate::output::write_atomically;
+use crate::output::{OutputPolicy, PendingOutput};
 use crate::samples::{read_block, to_little_endian, Compression};
 use crate::scalar_volume::{
     check_spacing, Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION,
 };
+use crate::source::Store;
 use std::path::Path;
 
 /// What a raw file's header would have said.
@@ -22,10 +23,16 @@ pub struct RawLayout {
 }
 
 /// Read a raw file laid out as `layout` says.
-pub fn read(path: &Path, layout: &RawLayout, limits: &Limits) -> Result<ScalarVolume, FormatError> {
+pub fn read(
+    store: &Store<'_>,
+    path: &Path,
+    layout: &RawLayout,
+    limits: &Limits,
+) -> Result<ScalarVolume, FormatError> {
     let bytes = limits.check(path, &layout.dims, layout.voxel_type)?;
     let spacing = check_spacing(path, "--raw-spacing", layout.spacing)?;
-    let mut data = read_block(path, layout.skip, bytes, Compression::None)?;
+    let source = store.open(path)?;
+    let mut data = read_block(&source, layout.skip, bytes, Compression::None)?;
     to_little_endian(&mut data, layout.voxel_type.bytes(), layout.big_endian);
     Ok(ScalarVolume {
         dims: layout.dims,
@@ -38,11 +45,15 @@ pub fn read(path: &Path, layout: &RawLayout, limits: &Limits) -> Result<ScalarVo
         origin: [0.0; 3],
         oriented: false,
         format: Format::Raw,
+        sources: vec![path.to_path_buf()],
     })
 }
 
-/// Write the samples alone, little endian (rescale baked in).
-pub fn write(path: &Path, volume: &ScalarVolume) -> Result<(), FormatError> {
+/// Write the samples alone, little endian (rescale baked in); `-` is
+/// standard output.
+pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Result<(), FormatError> {
     let volume = crate::window::bake_rescale(volume);
-    write_atomically(path, |w| w.write_all(&volume.data))
+    let mut out = PendingOutput::create_or_stdout(path, policy)?;
+    std::io::Write::write_all(out.writer(), &volume.data).map_err(|e| out.error(e))?;
+    out.commit()
 }

@@ -50,6 +50,7 @@ pub fn sample_volume(
         origin: [-12.5, 30.25, 7.0],
         oriented: true,
         format: Format::Raw,
+        sources: Vec::new(),
     }
 }
 
