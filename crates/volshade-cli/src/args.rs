@@ -278,6 +278,10 @@ pub struct FileArgs {
     /// Raw voxel spacing in mm, each 1e-6..=1e6.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_spacing, default_value = "1,1,1", requires = "raw_dims")]
     pub raw_spacing: [f64; 3],
+    /// Most bytes of samples a file may declare or inflate to (all time
+    /// points), checked before anything is allocated; 1..=1099511627776.
+    #[arg(long, value_name = "BYTES", default_value_t = 8 << 30, value_parser = clap::value_parser!(u64).range(1..=1 << 40))]
+    pub max_input_bytes: u64,
     /// Which series of a DICOM directory that holds several: its number as
     /// listed (1, 2, ...) or its SeriesInstanceUID.
     #[arg(long, value_name = "N|UID", value_parser = parse_series)]

@@ -37,10 +37,14 @@ pub fn read_options(file: &FileArgs) -> ReadOptions {
         skip: file.raw_skip,
         spacing: file.raw_spacing,
     });
+    let defaults = volshade_formats::Limits::default();
     ReadOptions {
         raw,
         series: file.series.clone(),
-        ..ReadOptions::default()
+        limits: volshade_formats::Limits {
+            max_bytes: file.max_input_bytes,
+            max_voxels: defaults.max_voxels.min(file.max_input_bytes),
+        },
     }
 }
 

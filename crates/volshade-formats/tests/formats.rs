@@ -332,6 +332,7 @@ fn dicom(
         transfer_syntax: syntax,
         slope: 2.0,
         intercept: -10.0,
+        ..DicomSlice::default()
     })
 }
 

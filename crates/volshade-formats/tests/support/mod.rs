@@ -71,7 +71,32 @@ pub struct DicomSlice {
     pub transfer_syntax: &'static str,
     pub slope: f64,
     pub intercept: f64,
+    pub series_uid: &'static str,
+    pub orientation: [f64; 6],
+    /// Zero bytes of a private OB element just before the pixel data.
+    pub private_padding: usize,
 }
+
+impl Default for DicomSlice {
+    fn default() -> Self {
+        DicomSlice {
+            rows: 3,
+            columns: 4,
+            position: None,
+            instance: None,
+            pixels: (0..12).collect(),
+            transfer_syntax: "1.2.840.10008.1.2.1",
+            slope: 1.0,
+            intercept: 0.0,
+            series_uid: "1.2.3.4",
+            orientation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            private_padding: 0,
+        }
+    }
+}
+
+/// The deflated explicit VR little endian transfer syntax.
+pub const DEFLATED: &str = "1.2.840.10008.1.2.1.99";
 
 fn element(out: &mut Vec<u8>, group: u16, elem: u16, vr: &[u8; 2], value: &[u8]) {
     let mut v = value.to_vec();
@@ -122,8 +147,9 @@ pub fn dicom_bytes(s: &DicomSlice) -> Vec<u8> {
         b"UI",
         b"1.2.826.0.1.3680043.2.1125.2",
     );
-    let mut out = vec![0u8; 128];
-    out.extend_from_slice(b"DICM");
+    let mut head = vec![0u8; 128];
+    head.extend_from_slice(b"DICM");
+    let mut out = head;
     element(
         &mut out,
         0x0002,
@@ -132,6 +158,7 @@ pub fn dicom_bytes(s: &DicomSlice) -> Vec<u8> {
         &(meta.len() as u32).to_le_bytes(),
     );
     out.extend_from_slice(&meta);
+    let meta_end = out.len();
     let ds = |v: &[f64]| {
         v.iter()
             .map(|x| format!("{x}"))
@@ -148,19 +175,14 @@ pub fn dicom_bytes(s: &DicomSlice) -> Vec<u8> {
     );
     element(&mut out, 0x0008, 0x0060, b"CS", b"MR");
     element(&mut out, 0x0018, 0x0050, b"DS", b"3");
+    element(&mut out, 0x0020, 0x000E, b"UI", s.series_uid.as_bytes());
     if let Some(i) = s.instance {
         element(&mut out, 0x0020, 0x0013, b"IS", i.to_string().as_bytes());
     }
     if let Some(p) = s.position {
         element(&mut out, 0x0020, 0x0032, b"DS", &ds(&p));
     }
-    element(
-        &mut out,
-        0x0020,
-        0x0037,
-        b"DS",
-        &ds(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
-    );
+    element(&mut out, 0x0020, 0x0037, b"DS", &ds(&s.orientation));
     element(&mut out, 0x0028, 0x0002, b"US", &1u16.to_le_bytes());
     element(&mut out, 0x0028, 0x0004, b"CS", b"MONOCHROME2");
     element(&mut out, 0x0028, 0x0010, b"US", &s.rows.to_le_bytes());
@@ -172,7 +194,25 @@ pub fn dicom_bytes(s: &DicomSlice) -> Vec<u8> {
     element(&mut out, 0x0028, 0x0103, b"US", &1u16.to_le_bytes());
     element(&mut out, 0x0028, 0x1052, b"DS", &ds(&[s.intercept]));
     element(&mut out, 0x0028, 0x1053, b"DS", &ds(&[s.slope]));
+    if s.private_padding > 0 {
+        element(&mut out, 0x0029, 0x0010, b"LO", b"VOLSHADE TEST");
+        element(
+            &mut out,
+            0x0029,
+            0x1000,
+            b"OB",
+            &vec![0u8; s.private_padding],
+        );
+    }
     let pixels: Vec<u8> = s.pixels.iter().flat_map(|p| p.to_le_bytes()).collect();
     element(&mut out, 0x7FE0, 0x0010, b"OW", &pixels);
+    if s.transfer_syntax == DEFLATED {
+        use std::io::Write;
+        let mut e = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::best());
+        e.write_all(&out[meta_end..]).unwrap();
+        let deflated = e.finish().unwrap();
+        out.truncate(meta_end);
+        out.extend_from_slice(&deflated);
+    }
     out
 }
