@@ -708,6 +708,29 @@ mod tests {
         fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// Issue 13 (2): the temporary was `.NAME.PID.partial`, opened with
+    /// `File::create`, so a link planted at that name made volshade write
+    /// through it into any file the user could write.
+    #[test]
+    fn issue13_2_a_link_planted_at_a_predictable_temporary_name_is_not_followed() {
+        let dir = scratch("planted");
+        let victim = dir.join("victim.txt");
+        fs::write(&victim, b"not yours").unwrap();
+        let planted = dir.join(format!(".x.png.{}.partial", std::process::id()));
+        std::os::unix::fs::symlink(&victim, &planted).unwrap();
+        write_atomically(&dir.join("x.png"), &OutputPolicy::default(), |w| {
+            w.write_all(b"image")
+        })
+        .unwrap();
+        assert_eq!(fs::read(&victim).unwrap(), b"not yours");
+        assert_eq!(fs::read(dir.join("x.png")).unwrap(), b"image");
+        assert!(fs::symlink_metadata(&planted)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn a_failed_commit_removes_its_temporary() {
         let dir = scratch("commit");
