@@ -532,12 +532,15 @@ fn issue13_5_a_signal_removes_the_output_being_written() {
             std::thread::sleep(Duration::from_millis(20));
         };
         std::thread::sleep(Duration::from_millis(300));
-        let killed = Command::new("kill")
-            .arg(format!("-{signal}"))
-            .arg(child.id().to_string())
-            .status()
-            .unwrap();
-        assert!(killed.success());
+        let number = if signal == "TERM" {
+            libc::SIGTERM
+        } else {
+            libc::SIGINT
+        };
+        // SAFETY: kill(2) with the pid of a child this test spawned and has
+        // not yet waited for, so the pid cannot have been reused.
+        let sent = unsafe { libc::kill(child.id() as libc::pid_t, number) };
+        assert_eq!(sent, 0);
         let status = child.wait().unwrap();
         assert_eq!(status.code(), Some(code), "SIG{signal}: {status:?}");
         let left: Vec<_> = std::fs::read_dir(&dir)

@@ -210,13 +210,12 @@ impl CutAway {
         for (run, cut) in runs.iter_mut().zip(self.cuts.iter()) {
             *run = match cut {
                 None => (0, 0),
-                Some(Cut::Box { min, max }) => {
-                    if min[1] <= yf && yf <= max[1] && min[2] <= zf && zf <= max[2] {
-                        (clamp(min[0].ceil()), clamp(max[0].floor() + 1.0))
-                    } else {
-                        (0, 0)
-                    }
+                Some(Cut::Box { min, max })
+                    if min[1] <= yf && yf <= max[1] && min[2] <= zf && zf <= max[2] =>
+                {
+                    (clamp(min[0].ceil()), clamp(max[0].floor() + 1.0))
                 }
+                Some(Cut::Box { .. }) => (0, 0),
                 Some(Cut::HalfSpace { normal, offset }) => {
                     // normal.x · x > offset − normal.y · y − normal.z · z =: r
                     let r = offset - normal[1] * yf - normal[2] * zf;

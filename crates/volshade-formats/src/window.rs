@@ -68,9 +68,12 @@ impl Window {
             h.trim().parse::<f64>().map_err(|_| err())?,
         );
         let width = high - low;
-        if !(low.is_finite() && high.is_finite() && width > 0.0 && width.is_finite())
-            || !(255.0 / width).is_finite()
-        {
+        let usable = low.is_finite()
+            && high.is_finite()
+            && width > 0.0
+            && width.is_finite()
+            && (255.0 / width).is_finite();
+        if !usable {
             return Err(err());
         }
         Ok(Window::Range { low, high })

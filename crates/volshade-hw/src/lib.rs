@@ -183,6 +183,10 @@ pub struct SimulationStats {
     pub stall_cycles: u64,
 }
 
+/// What `try_simulate` calls after every clock: the pipeline's registers
+/// and the voxel that entered.
+pub type ClockTrace<'t> = dyn FnMut(&Pipeline<'_>, u8) + 't;
+
 /// Stream `volume` through the pipeline, calling `each` for every output
 /// and `trace` after every clock (for waveforms).
 pub fn try_simulate(
@@ -191,7 +195,7 @@ pub fn try_simulate(
     table: &ShadingTable,
     projection: &AxonometricProjection,
     mut each: impl FnMut(&PipelineOutput),
-    mut trace: Option<&mut dyn FnMut(&Pipeline<'_>, u8)>,
+    mut trace: Option<&mut ClockTrace<'_>>,
 ) -> Result<SimulationStats, UnsupportedEstimator> {
     let dims = volume.dims();
     let mut pipeline = Pipeline::new(dims, estimator, table, projection)?;

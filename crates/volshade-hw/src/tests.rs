@@ -186,7 +186,12 @@ fn registers_never_overflow_their_widths_on_extreme_inputs() {
     }
     // The bounds are reached, so the widths are tight, not just sufficient.
     assert_eq!(extremes, [765, 2295, 2295]);
-    assert_eq!(765 < 1 << 10 && 765 >= 1 << 9, true);
+    // ...and each register is exactly as wide as its largest value needs
+    // (unsigned column totals; sides and components signed).
+    let bits = |v: i32| 32 - (v as u32).leading_zeros();
+    assert_eq!(bits(extremes[0]), widths::COLUMN_TOTAL);
+    assert_eq!(bits(extremes[1]), widths::SIDE_TOTAL);
+    assert_eq!(bits(extremes[2]) + 1, widths::CUBIC_COMPONENT);
 }
 
 #[test]

@@ -403,7 +403,7 @@ impl ApplicationHandler<Report> for App {
                 if frame.generation == self.generation {
                     self.failure = None;
                 }
-                self.frame = Some(frame);
+                self.frame = Some(*frame);
             }
             Report::Failed { generation, reason } => {
                 if generation == self.generation {

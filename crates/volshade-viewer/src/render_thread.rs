@@ -55,12 +55,10 @@ pub struct Rendered {
 /// What the render thread reports.
 #[derive(Clone, Debug)]
 pub enum Report {
-    Frame(Rendered),
+    /// Boxed: a frame's settings are large beside a failure.
+    Frame(Box<Rendered>),
     /// The request could not be rendered (for example a time point that does not load).
-    Failed {
-        generation: u64,
-        reason: String,
-    },
+    Failed { generation: u64, reason: String },
 }
 
 #[derive(Default)]
@@ -130,7 +128,7 @@ pub fn spawn(
                 render_request(&current.1, &request).map_err(|e| e.to_string())
             })();
             deliver(match report {
-                Ok(frame) => Report::Frame(frame),
+                Ok(frame) => Report::Frame(Box::new(frame)),
                 Err(reason) => Report::Failed {
                     generation: request.generation,
                     reason,
@@ -212,7 +210,7 @@ mod tests {
         let mut last = None;
         while last.as_ref().is_none_or(|f: &Rendered| f.generation != 3) {
             match reports.recv().unwrap() {
-                Report::Frame(f) => last = Some(f),
+                Report::Frame(f) => last = Some(*f),
                 Report::Failed { reason, .. } => panic!("{reason}"),
             }
         }
