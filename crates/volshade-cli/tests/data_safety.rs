@@ -492,6 +492,34 @@ fn issue13_5_a_full_disk_leaves_no_partial_file() {
     assert!(failures.is_empty(), "{failures:?}");
 }
 
+/// The experiment's figures go through the same path: a planted link or
+/// FIFO among them is refused, and nothing else in the folder is written.
+#[test]
+fn issue13_1_experiment_figures_are_never_written_through_links_or_fifos() {
+    let dir = scratch("figures");
+    let precious = dir.join("precious.txt");
+    std::fs::write(&precious, b"keep").unwrap();
+    let figure = dir.join("figure10-exact-normals.png");
+    std::os::unix::fs::symlink(&precious, &figure).unwrap();
+    let before = snapshot(&dir);
+    let o = volshade_in(
+        &dir,
+        &["experiment", "sphere", "--size", "32", "--out-dir", "."],
+    );
+    refused(&o, "experiment → a link", "symbolic link");
+    assert_eq!(snapshot(&dir), before);
+    std::fs::remove_file(&figure).unwrap();
+    if mkfifo(&figure) {
+        let before = snapshot(&dir);
+        let o = volshade_in(
+            &dir,
+            &["experiment", "sphere", "--size", "32", "--out-dir", "."],
+        );
+        refused(&o, "experiment → a FIFO", "a FIFO");
+        assert_eq!(snapshot(&dir), before);
+    }
+}
+
 /// Item 5: SIGTERM and SIGINT while an output is being written remove it.
 #[test]
 fn issue13_5_a_signal_removes_the_output_being_written() {
