@@ -27,6 +27,7 @@ pub mod control_unit;
 pub mod gradient_calculator;
 pub mod plane_buffer;
 pub mod resources;
+pub mod rtl;
 pub mod shading_table;
 pub mod timing;
 pub mod vcd;
@@ -38,21 +39,43 @@ use gradient_calculator::{GradientCalculator, Stage3, Tag};
 use volshade_core::axonometric_projection::AxonometricProjection;
 use volshade_core::{GradientEstimator, GradientField, IndexFormat, ShadingTable, Volume};
 
-/// The one error of the model: an estimator it does not implement.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct UnsupportedEstimator(pub GradientEstimator);
+/// The one error type of the hardware crate.
+#[derive(Debug)]
+pub enum HwError {
+    /// An estimator the model (and the RTL) does not implement.
+    UnsupportedEstimator(GradientEstimator),
+    /// A tool the RTL flow needs is not installed.
+    MissingTool {
+        tool: &'static str,
+        install: &'static str,
+    },
+    /// Building or running the RTL simulator failed.
+    Rtl { stage: &'static str, reason: String },
+    /// A file of the RTL flow could not be written or read.
+    Io {
+        what: String,
+        source: std::io::Error,
+    },
+}
 
-impl std::fmt::Display for UnsupportedEstimator {
+impl std::fmt::Display for HwError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "the hardware model implements the paper's central and cubic estimators, not {}",
-            self.0.name()
-        )
+        match self {
+            HwError::UnsupportedEstimator(e) => write!(
+                f,
+                "the hardware model implements the paper's central and cubic estimators, not {}",
+                e.name()
+            ),
+            HwError::MissingTool { tool, install } => {
+                write!(f, "{tool} is not installed (on Debian: {install})")
+            }
+            HwError::Rtl { stage, reason } => write!(f, "{stage}: {reason}"),
+            HwError::Io { what, source } => write!(f, "{what}: {source}"),
+        }
     }
 }
 
-impl std::error::Error for UnsupportedEstimator {}
+impl std::error::Error for HwError {}
 
 /// Pipeline stages after the window: three gradient stages, index, table read.
 pub const STAGES_AFTER_WINDOW: usize = 5;
@@ -94,9 +117,9 @@ impl<'a> Pipeline<'a> {
         estimator: GradientEstimator,
         table: &'a ShadingTable,
         projection: &AxonometricProjection,
-    ) -> Result<Self, UnsupportedEstimator> {
+    ) -> Result<Self, HwError> {
         if !GradientEstimator::PAPER.contains(&estimator) {
-            return Err(UnsupportedEstimator(estimator));
+            return Err(HwError::UnsupportedEstimator(estimator));
         }
         Ok(Pipeline {
             dims,
@@ -196,7 +219,7 @@ pub fn try_simulate(
     projection: &AxonometricProjection,
     mut each: impl FnMut(&PipelineOutput),
     mut trace: Option<&mut ClockTrace<'_>>,
-) -> Result<SimulationStats, UnsupportedEstimator> {
+) -> Result<SimulationStats, HwError> {
     let dims = volume.dims();
     let mut pipeline = Pipeline::new(dims, estimator, table, projection)?;
     let voxels = volume.voxel_count() as u64;
@@ -243,7 +266,7 @@ pub fn try_verify(
     table: &ShadingTable,
     projection: &AxonometricProjection,
     threads: usize,
-) -> Result<Verification, UnsupportedEstimator> {
+) -> Result<Verification, HwError> {
     let field = GradientField::compute(volume, estimator, threads);
     let format = *table.format();
     let [nx, ny, _] = volume.dims();

@@ -36,7 +36,7 @@ pub fn resources(
     ny: usize,
     estimator: GradientEstimator,
     format: &IndexFormat,
-) -> Result<Resources, crate::UnsupportedEstimator> {
+) -> Result<Resources, crate::HwError> {
     let window = 27 * widths::VOXEL as u64;
     let (tias, subtractors, stage_bits) = match estimator {
         GradientEstimator::Cubic => {
@@ -53,7 +53,7 @@ pub fn resources(
             let s = 6 * widths::VOXEL as u64;
             (0, 3, s + s + 3 * widths::CENTRAL_COMPONENT as u64)
         }
-        other => return Err(crate::UnsupportedEstimator(other)),
+        other => return Err(crate::HwError::UnsupportedEstimator(other)),
     };
     let index_bits = format.index_bits() as u64;
     let shade_bits = 8u64;

@@ -1,0 +1,492 @@
+//! The synthesisable Verilog of the pipeline, and its co-simulation against
+//! this model, clock by clock.
+//!
+//! The RTL is written by hand and lives beside this crate, in `rtl/`: one
+//! Verilog-2005 module per model module, same names (`plane_buffer`,
+//! `gradient_calculator`, `shading_table`, `axonometric_projection`,
+//! `control_unit`, and `volshade_pe`, the element). The table is a ROM read
+//! from a hex file that [`write_table_hex`] writes from the same
+//! `ShadingTable` the library builds. By hand rather than generated: the
+//! modules are small, a designer reads and synthesises them as they are, and
+//! a generator would be a second program to trust. Volume dimensions, the
+//! estimator, the index format, the view and the threshold are input ports
+//! (constant through a frame), so one simulator build serves every volume up
+//! to `max_nx × max_ny` planes; only the table size B and the RAM sizes are
+//! parameters.
+//!
+//! [`cosimulate`] builds the simulator with Verilator (cached by a hash of
+//! the sources and parameters), streams a volume through it and through the
+//! model in lockstep, and compares every output on every clock — valid,
+//! stream index, grey value, gradient components, table index, shade,
+//! projected X, Y, D, and the control unit's opaque flag, visibility key and
+//! depth-compare decision — reporting the first mismatch with its clock and
+//! signal.
+
+use crate::{HwError, Pipeline};
+use std::io::{BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use volshade_core::axonometric_projection::AxonometricProjection;
+use volshade_core::control_unit::visibility_key;
+use volshade_core::{GradientEstimator, ShadingTable, TableIndex, Volume};
+
+/// The RTL sources, embedded so that an installed `volshade` can build them.
+pub const SOURCES: [(&str, &str); 7] = [
+    ("plane_buffer.v", include_str!("../rtl/plane_buffer.v")),
+    (
+        "gradient_calculator.v",
+        include_str!("../rtl/gradient_calculator.v"),
+    ),
+    ("shading_table.v", include_str!("../rtl/shading_table.v")),
+    (
+        "axonometric_projection.v",
+        include_str!("../rtl/axonometric_projection.v"),
+    ),
+    ("control_unit.v", include_str!("../rtl/control_unit.v")),
+    ("volshade_pe.v", include_str!("../rtl/volshade_pe.v")),
+    ("volshade_tb.cpp", include_str!("../rtl/tb/volshade_tb.cpp")),
+];
+
+/// Bytes of one clock's record from the testbench.
+const RECORD: usize = 56;
+
+/// The simulator's build parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RtlBuild {
+    /// Largest plane the plane buffer holds (powers of two).
+    pub max_nx: usize,
+    pub max_ny: usize,
+    /// Table bits per component.
+    pub bits: u32,
+}
+
+impl RtlBuild {
+    /// The smallest power-of-two plane that holds `dims`' planes, at least
+    /// 256 × 256 (so that one build serves every volume up to that size).
+    pub fn for_volume(dims: [usize; 3], bits: u32) -> Self {
+        let up = |n: usize| n.max(256).next_power_of_two();
+        RtlBuild {
+            max_nx: up(dims[0]),
+            max_ny: up(dims[1]),
+            bits,
+        }
+    }
+}
+
+/// A signal that differed.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Mismatch {
+    pub cycle: u64,
+    pub signal: &'static str,
+    pub model: String,
+    pub rtl: String,
+}
+
+impl std::fmt::Display for Mismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "clock {}: {} is {} in the model, {} in the RTL",
+            self.cycle, self.signal, self.model, self.rtl
+        )
+    }
+}
+
+/// What a co-simulation found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Cosimulation {
+    pub cycles: u64,
+    /// Clocks on which a voxel left stage 5 (all its fields compared).
+    pub outputs: u64,
+    /// Clocks on which any signal differed.
+    pub mismatches: u64,
+    pub first_mismatch: Option<Mismatch>,
+    /// Seconds spent building the simulator (0 when cached).
+    pub build_seconds: f64,
+    /// Seconds of simulation and comparison.
+    pub run_seconds: f64,
+}
+
+fn missing(tool: &'static str) -> HwError {
+    HwError::MissingTool {
+        tool,
+        install: "apt-get install verilator",
+    }
+}
+
+fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> HwError {
+    let what = what.into();
+    move |source| HwError::Io { what, source }
+}
+
+/// Where simulators are cached: `VOLSHADE_RTL_CACHE`, else a folder in the
+/// system's temporary directory.
+fn cache_root() -> PathBuf {
+    std::env::var_os("VOLSHADE_RTL_CACHE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| std::env::temp_dir().join("volshade-rtl-cache"))
+}
+
+/// FNV-1a, for the cache key.
+fn fnv(bytes: &[u8], mut h: u64) -> u64 {
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100_0000_01b3);
+    }
+    h
+}
+
+/// The sources as files: (name, text).
+pub type Sources<'s> = [(&'s str, &'s str)];
+
+/// Build (or find cached) the Verilator simulator of `sources` (normally
+/// [`SOURCES`]); returns its path and the seconds the build took (0 if
+/// cached).
+pub fn build(config: RtlBuild, sources: &Sources<'_>) -> Result<(PathBuf, f64), HwError> {
+    let version = Command::new("verilator")
+        .arg("--version")
+        .output()
+        .map_err(|_| missing("verilator"))?;
+    let mut h = fnv(&version.stdout, 0xcbf2_9ce4_8422_2325);
+    for (name, text) in sources {
+        h = fnv(name.as_bytes(), h);
+        h = fnv(text.as_bytes(), h);
+    }
+    h = fnv(format!("{config:?}").as_bytes(), h);
+    let root = cache_root();
+    let dir = root.join(format!("{h:016x}"));
+    let binary = dir.join("obj").join("volshade_rtl_sim");
+    if binary.is_file() {
+        return Ok((binary, 0.0));
+    }
+    let started = std::time::Instant::now();
+    // Build in a private folder, then rename it into place: concurrent
+    // builds of one configuration cannot see each other's half-built files.
+    std::fs::create_dir_all(&root).map_err(io(format!("creating {}", root.display())))?;
+    let work = root.join(format!("{h:016x}.{}.building", std::process::id()));
+    let _ = std::fs::remove_dir_all(&work);
+    std::fs::create_dir_all(&work).map_err(io(format!("creating {}", work.display())))?;
+    for (name, text) in sources {
+        std::fs::write(work.join(name), text).map_err(io(format!("writing {name}")))?;
+    }
+    let mut verilator = Command::new("verilator");
+    verilator
+        .current_dir(&work)
+        .args([
+            "--cc",
+            "--exe",
+            "--build",
+            "-j",
+            "2",
+            "-O3",
+            "--x-assign",
+            "fast",
+        ])
+        .args([
+            "--x-initial",
+            "fast",
+            "-Wno-fatal",
+            "-Wno-lint",
+            "-DVOLSHADE_SIM",
+        ])
+        .args([
+            "--top-module",
+            "volshade_pe",
+            "--Mdir",
+            "obj",
+            "-o",
+            "volshade_rtl_sim",
+        ])
+        .arg(format!("-GMAX_NX={}", config.max_nx))
+        .arg(format!("-GMAX_NY={}", config.max_ny))
+        .arg(format!("-GB={}", config.bits))
+        .arg("-CFLAGS")
+        .arg("-O2")
+        .args(sources.iter().map(|(name, _)| *name));
+    let out = verilator.output().map_err(|_| missing("verilator"))?;
+    if !out.status.success() {
+        let text = String::from_utf8_lossy(&out.stderr);
+        let first = text
+            .lines()
+            .find(|l| l.contains("%Error") || l.contains("error"))
+            .unwrap_or("no message");
+        return Err(HwError::Rtl {
+            stage: "verilator build",
+            reason: first.trim().to_string(),
+        });
+    }
+    match std::fs::rename(&work, &dir) {
+        Ok(()) => {}
+        // Another process finished the same build first.
+        Err(_) if binary.is_file() => {
+            let _ = std::fs::remove_dir_all(&work);
+        }
+        Err(e) => return Err(io(format!("moving the build to {}", dir.display()))(e)),
+    }
+    Ok((binary, started.elapsed().as_secs_f64()))
+}
+
+/// Write the table as `$readmemh` reads it: one two-digit hex byte a line.
+pub fn write_table_hex(table: &ShadingTable, path: &Path) -> Result<(), HwError> {
+    let mut text = String::with_capacity(table.shades().len() * 3);
+    for s in table.shades() {
+        text.push_str(&format!("{s:02x}\n"));
+    }
+    std::fs::write(path, text).map_err(io(format!("writing {}", path.display())))
+}
+
+/// The testbench's configuration record.
+fn config_bytes(
+    dims: [usize; 3],
+    estimator: GradientEstimator,
+    index: TableIndex,
+    threshold: u8,
+    projection: &AxonometricProjection,
+    cycles: u64,
+) -> Vec<u8> {
+    let mut c = Vec::with_capacity(120);
+    for d in dims {
+        c.extend_from_slice(&(d as u16).to_le_bytes());
+    }
+    c.extend_from_slice(&[0, 0]);
+    c.extend_from_slice(&((dims[0] * dims[1]) as u32).to_le_bytes());
+    c.push((estimator == GradientEstimator::Cubic) as u8);
+    c.push((index == TableIndex::BlockFloatingPoint) as u8);
+    c.push(threshold);
+    c.push(0);
+    for axis in projection.step {
+        for v in axis {
+            c.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    for v in projection.origin {
+        c.extend_from_slice(&v.to_le_bytes());
+    }
+    c.extend_from_slice(&cycles.to_le_bytes());
+    c
+}
+
+/// One clock of the RTL's outputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct RtlOutputs {
+    valid: bool,
+    grey: u8,
+    shade: u8,
+    opaque: bool,
+    write: bool,
+    index: u32,
+    gradient: [i16; 3],
+    table_index: u32,
+    position: [i64; 3],
+    key: u64,
+}
+
+fn parse(r: &[u8; RECORD]) -> RtlOutputs {
+    let i16_at = |at: usize| i16::from_le_bytes([r[at], r[at + 1]]);
+    let u32_at = |at: usize| u32::from_le_bytes(r[at..at + 4].try_into().expect("4 bytes"));
+    let i64_at = |at: usize| i64::from_le_bytes(r[at..at + 8].try_into().expect("8 bytes"));
+    RtlOutputs {
+        valid: r[0] != 0,
+        grey: r[1],
+        shade: r[2],
+        opaque: r[3] & 1 != 0,
+        write: r[3] & 2 != 0,
+        index: u32_at(4),
+        gradient: [i16_at(8), i16_at(10), i16_at(12)],
+        table_index: u32_at(16),
+        position: [i64_at(20), i64_at(28), i64_at(36)],
+        key: i64_at(44) as u64,
+    }
+}
+
+/// Stream `volume` through the RTL and the model together and compare
+/// every output on every clock. `threshold` classifies voxels for the
+/// control unit's compare.
+pub fn cosimulate(
+    volume: &Volume,
+    estimator: GradientEstimator,
+    table: &ShadingTable,
+    projection: &AxonometricProjection,
+    threshold: u8,
+) -> Result<Cosimulation, HwError> {
+    cosimulate_sources(&SOURCES, volume, estimator, table, projection, threshold)
+}
+
+/// [`cosimulate`] with other sources: a mutated RTL, to show that the
+/// comparison catches it.
+pub fn cosimulate_sources(
+    sources: &Sources<'_>,
+    volume: &Volume,
+    estimator: GradientEstimator,
+    table: &ShadingTable,
+    projection: &AxonometricProjection,
+    threshold: u8,
+) -> Result<Cosimulation, HwError> {
+    let dims = volume.dims();
+    if dims[0] > u16::MAX as usize || dims[1] > u16::MAX as usize || dims[2] > u16::MAX as usize {
+        return Err(HwError::Rtl {
+            stage: "co-simulation",
+            reason: format!("{dims:?} voxels; the RTL's counters hold at most 65535 per axis"),
+        });
+    }
+    let mut pipeline = Pipeline::new(dims, estimator, table, projection)?;
+    let format = *table.format();
+    let (binary, build_seconds) = build(RtlBuild::for_volume(dims, format.bits), sources)?;
+    let started = std::time::Instant::now();
+    static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let run = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let work = cache_root().join(format!("run-{}-{run}", std::process::id()));
+    std::fs::create_dir_all(&work).map_err(io(format!("creating {}", work.display())))?;
+    let cycles = Pipeline::cycles_per_volume(dims);
+    let config = work.join("config.bin");
+    let voxels = work.join("voxels.bin");
+    let lut = work.join("lut.hex");
+    let result = (|| {
+        std::fs::write(
+            &config,
+            config_bytes(dims, estimator, format.index, threshold, projection, cycles),
+        )
+        .map_err(io("writing the testbench configuration"))?;
+        std::fs::write(&voxels, volume.voxels()).map_err(io("writing the voxel stream"))?;
+        write_table_hex(table, &lut)?;
+        let mut child = Command::new(&binary)
+            .arg(&config)
+            .arg(&voxels)
+            .arg(format!("+lut={}", lut.display()))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(io(format!("starting {}", binary.display())))?;
+        let mut reader = BufReader::with_capacity(1 << 20, child.stdout.take().expect("piped"));
+        let mut record = [0u8; RECORD];
+        let stream = volume.voxels();
+        let (mut outputs, mut mismatches) = (0u64, 0u64);
+        let mut first: Option<Mismatch> = None;
+        let mut last_key = u64::MAX;
+        for t in 0..cycles {
+            let voxel = stream.get(t as usize).copied().unwrap_or(0);
+            let model = pipeline.clock(voxel);
+            reader.read_exact(&mut record).map_err(|e| HwError::Rtl {
+                stage: "co-simulation",
+                reason: format!("the simulator stopped after {t} of {cycles} clocks ({e})"),
+            })?;
+            let rtl = parse(&record);
+            let differ = compare(t, model.as_ref(), &rtl, threshold, &mut last_key);
+            if let Some(m) = differ {
+                mismatches += 1;
+                first.get_or_insert(m);
+            }
+            outputs += model.is_some() as u64;
+        }
+        let status = child.wait().map_err(io("waiting for the simulator"))?;
+        if !status.success() {
+            let mut text = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                let _ = e.read_to_string(&mut text);
+            }
+            return Err(HwError::Rtl {
+                stage: "co-simulation",
+                reason: format!(
+                    "the simulator failed ({status}): {}",
+                    text.lines().next().unwrap_or("")
+                ),
+            });
+        }
+        Ok(Cosimulation {
+            cycles,
+            outputs,
+            mismatches,
+            first_mismatch: first,
+            build_seconds,
+            run_seconds: started.elapsed().as_secs_f64(),
+        })
+    })();
+    let _ = std::fs::remove_dir_all(&work);
+    result
+}
+
+/// The first signal of one clock that differs between model and RTL.
+fn compare(
+    cycle: u64,
+    model: Option<&crate::PipelineOutput>,
+    rtl: &RtlOutputs,
+    threshold: u8,
+    last_key: &mut u64,
+) -> Option<Mismatch> {
+    let differ = |signal: &'static str, m: String, r: String| {
+        (m != r).then_some(Mismatch {
+            cycle,
+            signal,
+            model: m,
+            rtl: r,
+        })
+    };
+    let Some(m) = model else {
+        return differ("out_valid", "0".into(), (rtl.valid as u8).to_string());
+    };
+    let key = visibility_key(m.position[2], m.stream_index as usize);
+    let opaque = m.grey >= threshold;
+    let write = opaque && key < *last_key;
+    *last_key = key;
+    let checks = [
+        ("out_valid", "1".to_string(), (rtl.valid as u8).to_string()),
+        (
+            "out_index",
+            m.stream_index.to_string(),
+            rtl.index.to_string(),
+        ),
+        ("out_grey", m.grey.to_string(), rtl.grey.to_string()),
+        (
+            "out_gx",
+            m.gradient[0].to_string(),
+            rtl.gradient[0].to_string(),
+        ),
+        (
+            "out_gy",
+            m.gradient[1].to_string(),
+            rtl.gradient[1].to_string(),
+        ),
+        (
+            "out_gz",
+            m.gradient[2].to_string(),
+            rtl.gradient[2].to_string(),
+        ),
+        (
+            "out_table_index",
+            m.table_index.to_string(),
+            rtl.table_index.to_string(),
+        ),
+        ("out_shade", m.shade.to_string(), rtl.shade.to_string()),
+        (
+            "out_x",
+            m.position[0].to_string(),
+            rtl.position[0].to_string(),
+        ),
+        (
+            "out_y",
+            m.position[1].to_string(),
+            rtl.position[1].to_string(),
+        ),
+        (
+            "out_d",
+            m.position[2].to_string(),
+            rtl.position[2].to_string(),
+        ),
+        (
+            "out_opaque",
+            (opaque as u8).to_string(),
+            (rtl.opaque as u8).to_string(),
+        ),
+        (
+            "out_key",
+            format!("{key:#018x}"),
+            format!("{:#018x}", rtl.key),
+        ),
+        (
+            "out_write",
+            (write as u8).to_string(),
+            (rtl.write as u8).to_string(),
+        ),
+    ];
+    checks.into_iter().find_map(|(s, m, r)| differ(s, m, r))
+}

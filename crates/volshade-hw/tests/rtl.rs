@@ -1,0 +1,181 @@
+//! The Verilog against the model, clock by clock (Verilator). Without
+//! Verilator these tests say they skipped; with VOLSHADE_REQUIRE_RTL set
+//! (as .ci/run sets it, after installing Verilator) a missing tool fails.
+
+use volshade_core::axonometric_projection::{rotation_from_degrees, AxonometricProjection};
+use volshade_core::lighting::{Lighting, LightingModel};
+use volshade_core::test_support::random_volume;
+use volshade_core::{
+    GeneratedVolume, GradientEstimator, IndexFormat, ShadingTable, TableIndex, Volume,
+};
+use volshade_hw::rtl::cosimulate;
+use volshade_hw::HwError;
+
+fn verilator() -> bool {
+    let found = std::process::Command::new("verilator")
+        .arg("--version")
+        .output()
+        .is_ok();
+    if !found {
+        assert!(
+            std::env::var_os("VOLSHADE_REQUIRE_RTL").is_none(),
+            "VOLSHADE_REQUIRE_RTL is set but verilator is not installed"
+        );
+        eprintln!("skipped: verilator is not installed (apt-get install verilator)");
+    }
+    found
+}
+
+fn setup(
+    volume: &Volume,
+    estimator: GradientEstimator,
+    bits: u32,
+    index: TableIndex,
+    view: [f64; 3],
+) -> (ShadingTable, AxonometricProjection) {
+    let lighting = Lighting::new(
+        LightingModel::default(),
+        [0.3, -0.5, -1.0],
+        [0.0, 0.0, -1.0],
+    )
+    .unwrap();
+    let format = IndexFormat::new(bits, estimator, index).unwrap();
+    let table = ShadingTable::build(format, &lighting, volume.spacing(), 1);
+    let dims = volume.dims();
+    let projection = AxonometricProjection::new(
+        &rotation_from_degrees(view),
+        volume.spacing(),
+        1.7,
+        dims.map(|n| (n as f64 - 1.0) / 2.0),
+        [100.0, 80.0],
+    );
+    (table, projection)
+}
+
+fn check(
+    volume: &Volume,
+    estimator: GradientEstimator,
+    bits: u32,
+    index: TableIndex,
+    view: [f64; 3],
+) -> u64 {
+    let (table, projection) = setup(volume, estimator, bits, index, view);
+    let c = cosimulate(volume, estimator, &table, &projection, 100).unwrap();
+    assert_eq!(
+        c.mismatches,
+        0,
+        "{:?} {estimator:?} B={bits} {index:?}: {}",
+        volume.dims(),
+        c.first_mismatch.map(|m| m.to_string()).unwrap_or_default()
+    );
+    assert_eq!(c.outputs, volume.voxel_count() as u64);
+    c.cycles
+}
+
+#[test]
+fn the_rtl_equals_the_model_on_every_clock_for_many_shapes_estimators_and_tables() {
+    if !verilator() {
+        return;
+    }
+    let mut volumes: Vec<Volume> = [
+        [1, 1, 1],
+        [2, 1, 1],
+        [1, 3, 1],
+        [1, 1, 4],
+        [3, 3, 3],
+        [7, 5, 3],
+        [4, 9, 2],
+        [16, 3, 11],
+        [13, 17, 6],
+    ]
+    .iter()
+    .enumerate()
+    .map(|(n, &d)| random_volume(d, n as u64 + 1))
+    .collect();
+    volumes.push(
+        GeneratedVolume::parse("torus:size=24,20,14,supersample=2")
+            .unwrap()
+            .voxelise(1)
+            .unwrap(),
+    );
+    volumes.push(Volume::from_fn([6, 5, 4], [1.0, 2.0, 3.0], |_, _, _| 255).unwrap());
+    let mut cycles = 0;
+    for volume in &volumes {
+        for estimator in GradientEstimator::PAPER {
+            for (bits, index) in [
+                (5, TableIndex::MostSignificantBits),
+                (5, TableIndex::BlockFloatingPoint),
+                (4, TableIndex::BlockFloatingPoint),
+                (4, TableIndex::MostSignificantBits),
+            ] {
+                cycles += check(volume, estimator, bits, index, [20.0, -35.0, 10.0]);
+            }
+        }
+    }
+    eprintln!("{} volumes, {cycles} clocks compared", volumes.len());
+}
+
+#[test]
+fn one_bit_of_one_adder_changed_is_caught_at_its_clock_and_signal() {
+    if !verilator() {
+        return;
+    }
+    // The z−1 side total's triple input adder with its lowest sum bit flipped.
+    let good = "side_z_minus <= {2'b0, col[2]} + {2'b0, col[5]} + {2'b0, col[8]};";
+    let bad = "side_z_minus <= ({2'b0, col[2]} + {2'b0, col[5]} + {2'b0, col[8]}) ^ 12'd1;";
+    let mutated: Vec<(&str, String)> = volshade_hw::rtl::SOURCES
+        .iter()
+        .map(|(name, text)| {
+            assert!(
+                *name != "gradient_calculator.v" || text.contains(good),
+                "the adder to break moved"
+            );
+            (
+                *name,
+                if *name == "gradient_calculator.v" {
+                    text.replace(good, bad)
+                } else {
+                    text.to_string()
+                },
+            )
+        })
+        .collect();
+    let sources: Vec<(&str, &str)> = mutated.iter().map(|(n, t)| (*n, t.as_str())).collect();
+    let volume = GeneratedVolume::parse("torus:size=20,16,12,supersample=2")
+        .unwrap()
+        .voxelise(1)
+        .unwrap();
+    let (table, projection) = setup(
+        &volume,
+        GradientEstimator::Cubic,
+        5,
+        TableIndex::BlockFloatingPoint,
+        [0.0, 30.0, 0.0],
+    );
+    let c = volshade_hw::rtl::cosimulate_sources(
+        &sources,
+        &volume,
+        GradientEstimator::Cubic,
+        &table,
+        &projection,
+        100,
+    )
+    .unwrap();
+    let first = c.first_mismatch.expect("the broken adder is caught");
+    eprintln!(
+        "broken adder: {} clocks of {} differ; first {first}",
+        c.mismatches, c.cycles
+    );
+    assert_eq!(first.signal, "out_gz");
+    // The first voxel leaves at the latency; the break shows on it already.
+    assert_eq!(first.cycle, volshade_hw::Pipeline::latency(volume.dims()));
+    // And the unbroken RTL on the same run is clean.
+    assert_eq!(
+        cosimulate(&volume, GradientEstimator::Cubic, &table, &projection, 100)
+            .unwrap()
+            .mismatches,
+        0
+    );
+    let e = cosimulate(&volume, GradientEstimator::Sobel, &table, &projection, 100).unwrap_err();
+    assert!(matches!(e, HwError::UnsupportedEstimator(_)), "{e}");
+}
