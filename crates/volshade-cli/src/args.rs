@@ -219,6 +219,12 @@ pub struct HwsimArgs {
     /// Voxels with grey value >= T count as opaque, 0..=255 or auto.
     #[arg(long, value_name = "T|auto", value_parser = parse_threshold, default_value = "auto")]
     pub threshold: Threshold,
+    /// Write the shading table as the RTL's ROM reads it ($readmemh: a hex byte a line).
+    #[arg(long, value_name = "FILE.hex")]
+    pub write_table: Option<PathBuf>,
+    /// Also run the Verilog (crates/volshade-hw/rtl) under Verilator and compare its outputs with the model on every clock.
+    #[arg(long)]
+    pub rtl: bool,
     /// Write a VCD waveform (GTKWave) of the window, stage registers and outputs; volumes up to 32768 voxels.
     #[arg(long, value_name = "FILE.vcd")]
     pub vcd: Option<PathBuf>,

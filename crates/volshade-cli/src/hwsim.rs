@@ -20,6 +20,17 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
         }
         None => None,
     };
+    let mut table_out = match &args.write_table {
+        Some(path) => {
+            volshade_formats::output::check_extension(path, &[".hex"], ".hex")
+                .map_err(|e| anyhow::anyhow!("--write-table: {e}"))?;
+            Some(
+                PendingOutput::create(path, policy)
+                    .map_err(|e| anyhow::anyhow!("--write-table: {e}"))?,
+            )
+        }
+        None => None,
+    };
     let input = input::load(args.input.input.as_deref(), &args.input.file, threads)?;
     if let Some(out) = &vcd_out {
         out.refuse_inputs(&input.sources)
@@ -57,6 +68,15 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
     let format = IndexFormat::new(args.lut_bits, estimator, index)?;
     let table = ShadingTable::build(format, &frame_plan.lighting, volume.spacing(), threads);
     let projection: AxonometricProjection = frame_plan.projection;
+    if let Some(mut out) = table_out.take() {
+        out.refuse_inputs(&input.sources)
+            .map_err(|e| anyhow::anyhow!("--write-table: {e}"))?;
+        use std::io::Write as _;
+        out.writer()
+            .write_all(volshade_hw::rtl::table_hex(&table).as_bytes())
+            .map_err(|e| out.error(e))?;
+        out.commit()?;
+    }
 
     let started = Instant::now();
     let verification = try_verify(volume, estimator, &table, &projection, threads)
@@ -81,6 +101,16 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
     if let Some(out) = vcd_out {
         out.commit()?;
     }
+
+    // The Verilog against the model, clock by clock.
+    let rtl = if args.rtl {
+        Some(
+            volshade_hw::rtl::cosimulate(volume, estimator, &table, &projection, threshold)
+                .map_err(|e| anyhow::anyhow!("--rtl: {e}"))?,
+        )
+    } else {
+        None
+    };
 
     let t = timing::timing(dims, args.clock_ns, args.pes as usize);
     let one = timing::timing(dims, args.clock_ns, 1);
@@ -108,6 +138,12 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
             "speedup": t.fps / one.fps,
             "ns_per_voxel": t.ns_per_voxel,
             "model_clocks_per_second": clocks_per_second,
+            "rtl": rtl.is_some(),
+            "rtl_mismatches": rtl.as_ref().map(|c| c.mismatches),
+            "rtl_first_mismatch": rtl.as_ref().and_then(|c| c.first_mismatch.as_ref().map(|m| m.to_string())),
+            "rtl_outputs_compared": rtl.as_ref().map(|c| c.outputs),
+            "rtl_build_seconds": rtl.as_ref().map(|c| c.build_seconds),
+            "rtl_clocks_per_second": rtl.as_ref().map(|c| c.cycles as f64 / c.run_seconds),
             "resources": {
                 "adders": r.triple_input_adders,
                 "subtractors": r.subtractors,
@@ -151,6 +187,20 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
             "model speed     {:.1} million clocks a second",
             clocks_per_second / 1e6
         );
+        if let Some(c) = &rtl {
+            out!(
+                "RTL             {} mismatches over {} clocks ({} outputs; Verilator, {:.1} million clocks a second, build {:.1} s){}",
+                c.mismatches,
+                c.cycles,
+                c.outputs,
+                c.cycles as f64 / c.run_seconds / 1e6,
+                c.build_seconds,
+                c.first_mismatch.as_ref().map(|m| format!("; first at {m}")).unwrap_or_default()
+            );
+        }
+    }
+    if let Some(m) = rtl.as_ref().and_then(|c| c.first_mismatch.as_ref()) {
+        bail!("--rtl: the RTL differs from the model: {m}");
     }
     if verification.mismatches > 0 {
         bail!(

@@ -328,6 +328,22 @@ fn bad_file_flags_get_one_line_errors() {
 }
 
 #[test]
+fn hwsim_rtl_without_verilator_names_the_tool() {
+    let o = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args(["hwsim", "sphere:size=8", "--rtl"])
+        .env("PATH", "/nonexistent")
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert!(!o.status.success());
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(
+        e.contains("--rtl") && e.contains("verilator is not installed"),
+        "{e}"
+    );
+}
+
+#[test]
 fn hwsim_reports_a_bit_exact_run_with_timing_resources_and_a_waveform() {
     let vcd = scratch("pipeline.vcd");
     let o = volshade(&[

@@ -249,6 +249,39 @@ fn the_hardware_model_is_bit_exact_on_the_real_scans() {
     }
 }
 
+/// The Verilog on a real scan: the MRI head through the RTL under Verilator,
+/// every output compared with the model on every clock.
+#[test]
+fn the_rtl_equals_the_model_on_a_real_scan() {
+    let Some(dir) = data() else { return };
+    if Command::new("verilator").arg("--version").output().is_err() {
+        assert!(
+            std::env::var_os("VOLSHADE_REQUIRE_RTL").is_none(),
+            "VOLSHADE_REQUIRE_RTL is set but verilator is not installed"
+        );
+        eprintln!("skipped: verilator is not installed");
+        return;
+    }
+    for (file, extra) in [
+        (
+            "mrbrain-small/mrbrain-small.mhd",
+            vec!["--index", "block-float"],
+        ),
+        ("mr-dicom-series", vec!["--estimator", "central"]),
+    ] {
+        let input = dir.join(file);
+        let mut args = vec!["hwsim", input.to_str().unwrap(), "--rtl", "--json"];
+        args.extend(extra);
+        let v: serde_json::Value = serde_json::from_str(&volshade(&args)).unwrap();
+        assert_eq!(
+            v["rtl_mismatches"], 0,
+            "{file}: {}",
+            v["rtl_first_mismatch"]
+        );
+        assert_eq!(v["rtl_outputs_compared"], v["voxels"], "{file}");
+    }
+}
+
 /// Total variation per covered pixel: the mean absolute difference between
 /// neighbouring covered pixels. Lower is smoother.
 fn roughness(path: &Path) -> f64 {

@@ -25,30 +25,33 @@ module delay_line #(
     input  wire          rst,
     input  wire [AW:0]   delay,  // 1..MAX_DELAY
     input  wire [W-1:0]  d,
-    output reg  [W-1:0]  q       // d delayed by `delay` clocks
+    output wire [W-1:0]  q       // d delayed by `delay` clocks
 );
     reg [W-1:0] mem [0:MAX_DELAY-1];
+    reg [W-1:0] read, last;
     reg [AW-1:0] ptr;
+    wire short = delay <= 1;
     integer i;
     initial begin
         for (i = 0; i < MAX_DELAY; i = i + 1) mem[i] = {W{1'b0}};
         ptr = {AW{1'b0}};
-        q = {W{1'b0}};
+        read = {W{1'b0}};
+        last = {W{1'b0}};
     end
-    // Reading and writing the same slot: the RAM holds delay-1 voxels and
-    // the output register the last.
+    // One slot read and written each clock (read before write): the RAM
+    // holds delay-1 voxels and its output register the last. The read is
+    // unconditional, so the RAM's own output register is the delay's last
+    // stage and it maps to block RAM; a delay of 1 is one register.
     always @(posedge clk) begin
-        if (delay <= 1) begin
-            q <= d;
-        end else begin
-            q <= mem[ptr];
-            mem[ptr] <= d;
-        end
-        if (rst || delay <= 1 || {1'b0, ptr} == delay - 2)
+        read <= mem[ptr];
+        if (!short) mem[ptr] <= d;
+        last <= d;
+        if (rst || short || {1'b0, ptr} == delay - 2)
             ptr <= {AW{1'b0}};
         else
             ptr <= ptr + 1'b1;
     end
+    assign q = short ? last : read;
 endmodule
 
 module plane_buffer #(

@@ -5,7 +5,7 @@
 //! Verilog-2005 module per model module, same names (`plane_buffer`,
 //! `gradient_calculator`, `shading_table`, `axonometric_projection`,
 //! `control_unit`, and `volshade_pe`, the element). The table is a ROM read
-//! from a hex file that [`write_table_hex`] writes from the same
+//! from a hex file that [`table_hex`] makes from the same
 //! `ShadingTable` the library builds. By hand rather than generated: the
 //! modules are small, a designer reads and synthesises them as they are, and
 //! a generator would be a second program to trust. Volume dimensions, the
@@ -226,13 +226,18 @@ pub fn build(config: RtlBuild, sources: &Sources<'_>) -> Result<(PathBuf, f64), 
     Ok((binary, started.elapsed().as_secs_f64()))
 }
 
-/// Write the table as `$readmemh` reads it: one two-digit hex byte a line.
-pub fn write_table_hex(table: &ShadingTable, path: &Path) -> Result<(), HwError> {
+/// The table as `$readmemh` reads it: one two-digit hex byte a line.
+pub fn table_hex(table: &ShadingTable) -> String {
     let mut text = String::with_capacity(table.shades().len() * 3);
     for s in table.shades() {
         text.push_str(&format!("{s:02x}\n"));
     }
-    std::fs::write(path, text).map_err(io(format!("writing {}", path.display())))
+    text
+}
+
+/// Write [`table_hex`] into the co-simulation's private work folder.
+fn write_table_hex(table: &ShadingTable, path: &Path) -> Result<(), HwError> {
+    std::fs::write(path, table_hex(table)).map_err(io(format!("writing {}", path.display())))
 }
 
 /// The testbench's configuration record.
@@ -406,6 +411,7 @@ pub fn cosimulate_sources(
 }
 
 /// The first signal of one clock that differs between model and RTL.
+/// Values are compared as numbers; only a mismatch is formatted.
 fn compare(
     cycle: u64,
     model: Option<&crate::PipelineOutput>,
@@ -413,80 +419,49 @@ fn compare(
     threshold: u8,
     last_key: &mut u64,
 ) -> Option<Mismatch> {
-    let differ = |signal: &'static str, m: String, r: String| {
-        (m != r).then_some(Mismatch {
-            cycle,
-            signal,
-            model: m,
-            rtl: r,
-        })
+    let mismatch = |signal: &'static str, m: i128, r: i128| Mismatch {
+        cycle,
+        signal,
+        model: if signal == "out_key" {
+            format!("{m:#018x}")
+        } else {
+            m.to_string()
+        },
+        rtl: if signal == "out_key" {
+            format!("{r:#018x}")
+        } else {
+            r.to_string()
+        },
     };
     let Some(m) = model else {
-        return differ("out_valid", "0".into(), (rtl.valid as u8).to_string());
+        return rtl.valid.then(|| mismatch("out_valid", 0, 1));
     };
     let key = visibility_key(m.position[2], m.stream_index as usize);
     let opaque = m.grey >= threshold;
     let write = opaque && key < *last_key;
     *last_key = key;
-    let checks = [
-        ("out_valid", "1".to_string(), (rtl.valid as u8).to_string()),
-        (
-            "out_index",
-            m.stream_index.to_string(),
-            rtl.index.to_string(),
-        ),
-        ("out_grey", m.grey.to_string(), rtl.grey.to_string()),
-        (
-            "out_gx",
-            m.gradient[0].to_string(),
-            rtl.gradient[0].to_string(),
-        ),
-        (
-            "out_gy",
-            m.gradient[1].to_string(),
-            rtl.gradient[1].to_string(),
-        ),
-        (
-            "out_gz",
-            m.gradient[2].to_string(),
-            rtl.gradient[2].to_string(),
-        ),
+    let checks: [(&'static str, i128, i128); 14] = [
+        ("out_valid", 1, rtl.valid as i128),
+        ("out_index", m.stream_index as i128, rtl.index as i128),
+        ("out_grey", m.grey as i128, rtl.grey as i128),
+        ("out_gx", m.gradient[0] as i128, rtl.gradient[0] as i128),
+        ("out_gy", m.gradient[1] as i128, rtl.gradient[1] as i128),
+        ("out_gz", m.gradient[2] as i128, rtl.gradient[2] as i128),
         (
             "out_table_index",
-            m.table_index.to_string(),
-            rtl.table_index.to_string(),
+            m.table_index as i128,
+            rtl.table_index as i128,
         ),
-        ("out_shade", m.shade.to_string(), rtl.shade.to_string()),
-        (
-            "out_x",
-            m.position[0].to_string(),
-            rtl.position[0].to_string(),
-        ),
-        (
-            "out_y",
-            m.position[1].to_string(),
-            rtl.position[1].to_string(),
-        ),
-        (
-            "out_d",
-            m.position[2].to_string(),
-            rtl.position[2].to_string(),
-        ),
-        (
-            "out_opaque",
-            (opaque as u8).to_string(),
-            (rtl.opaque as u8).to_string(),
-        ),
-        (
-            "out_key",
-            format!("{key:#018x}"),
-            format!("{:#018x}", rtl.key),
-        ),
-        (
-            "out_write",
-            (write as u8).to_string(),
-            (rtl.write as u8).to_string(),
-        ),
+        ("out_shade", m.shade as i128, rtl.shade as i128),
+        ("out_x", m.position[0] as i128, rtl.position[0] as i128),
+        ("out_y", m.position[1] as i128, rtl.position[1] as i128),
+        ("out_d", m.position[2] as i128, rtl.position[2] as i128),
+        ("out_opaque", opaque as i128, rtl.opaque as i128),
+        ("out_key", key as i128, rtl.key as i128),
+        ("out_write", write as i128, rtl.write as i128),
     ];
-    checks.into_iter().find_map(|(s, m, r)| differ(s, m, r))
+    checks
+        .iter()
+        .find(|(_, m, r)| m != r)
+        .map(|&(s, m, r)| mismatch(s, m, r))
 }

@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# Synthesis and timing of the RTL with yosys and nextpnr-ice40.
+#
+#   bash crates/volshade-hw/rtl/synth/synth.sh [OUT_DIR] [--no-pnr] [--ice40-only]
+#
+# 1. iCE40 HX8K: volshade_fpga_top with 64 x 64 planes and a 12-bit table
+#    (synth_ice40), then place and route with nextpnr-ice40 at a 125 MHz
+#    target (the paper's 8 ns): LUTs, flip-flops, RAM blocks, carry cells,
+#    Fmax and the critical path.
+# 2. Generic: volshade_pe with 256 x 256 planes and a 15-bit table, yosys
+#    `synth` (memories kept as memories): cells by type and the longest
+#    path in generic gates (ltp).
+# The table ROM is the one volshade builds (hwsim --write-table). Reports go
+# to OUT_DIR (default target/rtl-synth); a summary is printed at the end.
+# Any yosys error fails the script (CI runs it with --no-pnr).
+set -euo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd)
+root=$(cd "$here/../../.." && pwd)
+out=$root/target/rtl-synth
+pnr=1
+generic=1
+for arg in "$@"; do
+  case "$arg" in
+    --no-pnr) pnr=0 ;;
+    --ice40-only) generic=0 ;;
+    -*) echo "synth.sh: unknown option $arg (--no-pnr, --ice40-only)" >&2; exit 2 ;;
+    *) out=$arg ;;
+  esac
+done
+mkdir -p "$out"
+out=$(cd "$out" && pwd)
+command -v yosys >/dev/null || { echo "synth.sh: yosys is not installed (apt-get install yosys)" >&2; exit 1; }
+bin=$root/target/release/volshade
+[ -x "$bin" ] || (cd "$root" && cargo build --release -p volshade-cli >/dev/null)
+sources="$here/plane_buffer.v $here/gradient_calculator.v $here/shading_table.v $here/axonometric_projection.v $here/control_unit.v $here/volshade_pe.v"
+
+# The tables: 12-bit for the iCE40, 15-bit for the generic netlist.
+"$bin" hwsim sphere:size=64 --lut-bits 4 --index block-float --write-table "$out/lut12.hex" >/dev/null
+"$bin" hwsim sphere:size=64 --lut-bits 5 --index block-float --write-table "$out/lut15.hex" >/dev/null
+
+echo "== iCE40 HX8K, 64 x 64 planes, 12-bit table"
+start=$(date +%s)
+# The ROM reads lut.hex (LUT_FILE's default) from yosys's working folder.
+cp "$out/lut12.hex" "$out/lut.hex"
+(cd "$out" && yosys -q -l "$out/ice40.log" -p "read_verilog -defer $sources $here/fpga_top.v;
+  hierarchy -top volshade_fpga_top -chparam MAX_NX 64 -chparam MAX_NY 64 -chparam B 4;
+  synth_ice40 -top volshade_fpga_top -json $out/ice40.json; tee -o $out/ice40-stat.txt stat")
+echo "yosys synth_ice40: $(( $(date +%s) - start )) s"
+grep -E "Number of cells|SB_LUT4|SB_DFF|SB_RAM40|SB_CARRY" "$out/ice40-stat.txt" | sed 's/^ */  /'
+
+if [ $pnr = 1 ] && command -v nextpnr-ice40 >/dev/null; then
+  start=$(date +%s)
+  nextpnr-ice40 --hx8k --package ct256 --json "$out/ice40.json" --freq 125 \
+    --pcf-allow-unconstrained --asc "$out/ice40.asc" --log "$out/nextpnr.log" --seed 1 >/dev/null 2>&1 || true
+  echo "nextpnr-ice40: $(( $(date +%s) - start )) s"
+  grep -E "Max frequency for clock|ICESTORM_LC|ICESTORM_RAM|SB_IO" "$out/nextpnr.log" | tail -5 | sed 's/^Info: */  /'
+  # The critical path: its first and last lines.
+  awk '/Critical path report for clock/{p=1} p&&/Info: *[0-9.]+ +[0-9.]+ +(Source|Sink)/{print "  " $0} /^Info: *$/{if(p)c++} c>2{exit}' "$out/nextpnr.log" | sed 's/Info: *//' | head -4
+elif [ $pnr = 1 ]; then
+  echo "nextpnr-ice40 is not installed: no place and route (apt-get install nextpnr-ice40 fpga-icestorm)"
+fi
+
+[ $generic = 1 ] || exit 0
+echo "== generic, 256 x 256 planes, 15-bit table"
+start=$(date +%s)
+cp "$out/lut15.hex" "$out/lut.hex"
+(cd "$out" && yosys -q -l "$out/generic.log" -p "read_verilog -defer $sources;
+  hierarchy -top volshade_pe -chparam MAX_NX 256 -chparam MAX_NY 256 -chparam B 5;
+  synth -top volshade_pe -run begin:fine; opt -fast; tee -o $out/generic-stat.txt stat;
+  flatten; opt_clean; tee -o $out/generic-ltp.txt ltp -noff")
+echo "yosys synth: $(( $(date +%s) - start )) s"
+grep -E "Number of cells|\\\$mem|Number of wire bits" "$out/generic-stat.txt" | head -6 | sed 's/^ */  /'
+grep -E "Longest topological path" "$out/generic-ltp.txt" | sed 's/^ */  /'
