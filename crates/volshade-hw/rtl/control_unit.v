@@ -7,26 +7,36 @@
 // smaller key is nearer, so a depth tie goes to the voxel earlier in the
 // stream and the merge of any slabs in any order gives the same image. The
 // depth image itself (a RAM of keys and shades per pixel) sits outside this
-// unit: it is given the stored key and says whether to write.
+// unit: it is given the stored key and says whether to write. Its registers
+// are one clock behind stage 5 (volshade-hw's control_unit::DepthCompare).
 
 module control_unit #(
     parameter POS_W = 41
 ) (
-    input  wire                     valid,
+    input  wire                     clk,
+    input  wire                     rst,
+    input  wire                     valid,        // stage 5 holds a voxel
     input  wire [7:0]               grey,
     input  wire [7:0]               threshold,
     input  wire signed [POS_W-1:0]  depth,        // fixed point, 16 fraction bits
     input  wire [31:0]              stream_index,
     input  wire [63:0]              stored_key,   // the pixel's key so far
-    output wire                     opaque,
-    output wire [63:0]              key,
+    output reg                      key_valid,    // the registers below hold a voxel
+    output reg                      opaque,
+    output reg  [63:0]              key,
     output wire                     write         // nearer than the stored key
 );
+    // One register stage: the key is formed (bias add and clamp) in the clock
+    // after stage 5 and compared in the next, so neither carry chain follows
+    // the table read in the same clock.
     wire signed [POS_W:0] bias = 42'sd2147483648;   // 2^31
     wire signed [POS_W:0] coarse = ($signed({depth[POS_W-1], depth}) >>> 8) + bias;
     wire [31:0] clamped = coarse < 0 ? 32'd0
                         : (coarse > $signed({{(POS_W-31){1'b0}}, 32'hFFFFFFFF}) ? 32'hFFFFFFFF : coarse[31:0]);
-    assign opaque = valid && grey >= threshold;
-    assign key = {clamped, stream_index};
-    assign write = opaque && key < stored_key;
+    always @(posedge clk) begin
+        key_valid <= valid && !rst;
+        opaque <= valid && grey >= threshold;
+        key <= {clamped, stream_index};
+    end
+    assign write = key_valid && opaque && key < stored_key;
 endmodule

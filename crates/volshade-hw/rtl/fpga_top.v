@@ -58,7 +58,7 @@ module volshade_fpga_top #(
         .stored_key(stored_key), .voxel_in(voxel_in),
         .out_valid(out_valid), .out_index(), .out_grey(), .out_gx(), .out_gy(), .out_gz(),
         .out_table_index(), .out_shade(out_shade), .out_x(x), .out_y(y), .out_d(),
-        .out_opaque(), .out_key(key), .out_write(out_write));
+        .out_key_valid(), .out_opaque(), .out_key(key), .out_write(out_write));
     always @(posedge clk) if (rst) stored_key <= 64'hFFFFFFFFFFFFFFFF; else if (out_write) stored_key <= key;
     assign out_x = x[27:16];
     assign out_y = y[27:16];

@@ -3,7 +3,8 @@
 // synchronised for the control unit), as volshade-hw's Pipeline models it.
 // One voxel enters per clock; after the plane buffer and the window's centre
 // delay (1 + nx + nx*ny clocks) each voxel leaves stage 5 five clocks later
-// with its gradient, table index, shade, position and visibility key.
+// with its gradient, table index, shade and position; its visibility key and
+// the depth compare follow one clock later.
 //
 //   voxel_in -> plane_buffer -> gradient_calculator (window, border unit,
 //   stages 1-3) -> shading_table (stage 4 index, stage 5 table read)
@@ -41,6 +42,8 @@ module volshade_pe #(
     output reg  [3*B-1:0]          out_table_index,
     output wire [7:0]              out_shade,
     output reg  signed [POS_W-1:0] out_x, out_y, out_d,
+    // The control unit, one clock behind the stage-5 outputs.
+    output wire                    out_key_valid,
     output wire                    out_opaque,
     output wire [63:0]             out_key,
     output wire                    out_write
@@ -97,7 +100,8 @@ module volshade_pe #(
     assign out_shade = out_valid ? s5_table : 8'd0;
 
     control_unit #(.POS_W(POS_W)) control (
+        .clk(clk), .rst(rst),
         .valid(out_valid), .grey(out_grey), .threshold(threshold), .depth(out_d),
         .stream_index(out_index), .stored_key(stored_key),
-        .opaque(out_opaque), .key(out_key), .write(out_write));
+        .key_valid(out_key_valid), .opaque(out_opaque), .key(out_key), .write(out_write));
 endmodule

@@ -22,12 +22,12 @@
 //! depth-compare decision — reporting the first mismatch with its clock and
 //! signal.
 
+use crate::control_unit::DepthCompare;
 use crate::{HwError, Pipeline};
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use volshade_core::axonometric_projection::AxonometricProjection;
-use volshade_core::control_unit::visibility_key;
 use volshade_core::{GradientEstimator, ShadingTable, TableIndex, Volume};
 
 /// The RTL sources, embedded so that an installed `volshade` can build them.
@@ -277,6 +277,7 @@ struct RtlOutputs {
     valid: bool,
     grey: u8,
     shade: u8,
+    key_valid: bool,
     opaque: bool,
     write: bool,
     index: u32,
@@ -296,6 +297,7 @@ fn parse(r: &[u8; RECORD]) -> RtlOutputs {
         shade: r[2],
         opaque: r[3] & 1 != 0,
         write: r[3] & 2 != 0,
+        key_valid: r[3] & 4 != 0,
         index: u32_at(4),
         gradient: [i16_at(8), i16_at(10), i16_at(12)],
         table_index: u32_at(16),
@@ -367,16 +369,24 @@ pub fn cosimulate_sources(
         let stream = volume.voxels();
         let (mut outputs, mut mismatches) = (0u64, 0u64);
         let mut first: Option<Mismatch> = None;
-        let mut last_key = u64::MAX;
+        let mut depth = DepthCompare::default();
+        let mut stored_key = u64::MAX;
+        let mut previous: Option<crate::PipelineOutput> = None;
         for t in 0..cycles {
             let voxel = stream.get(t as usize).copied().unwrap_or(0);
             let model = pipeline.clock(voxel);
+            // The control unit takes the stage-5 voxel of the clock before.
+            depth.clock(previous.as_ref(), threshold);
+            previous = model;
             reader.read_exact(&mut record).map_err(|e| HwError::Rtl {
                 stage: "co-simulation",
                 reason: format!("the simulator stopped after {t} of {cycles} clocks ({e})"),
             })?;
             let rtl = parse(&record);
-            let differ = compare(t, model.as_ref(), &rtl, threshold, &mut last_key);
+            let differ = compare(t, model.as_ref(), &depth, stored_key, &rtl);
+            if depth.key_valid {
+                stored_key = depth.key;
+            }
             if let Some(m) = differ {
                 mismatches += 1;
                 first.get_or_insert(m);
@@ -410,14 +420,16 @@ pub fn cosimulate_sources(
     result
 }
 
-/// The first signal of one clock that differs between model and RTL.
-/// Values are compared as numbers; only a mismatch is formatted.
+/// The first signal of one clock that differs between model and RTL:
+/// stage 5's outputs against the model's stage 5, the control unit's
+/// against the model's [`DepthCompare`] (one clock behind). Values are
+/// compared as numbers; only a mismatch is formatted.
 fn compare(
     cycle: u64,
     model: Option<&crate::PipelineOutput>,
+    depth: &DepthCompare,
+    stored_key: u64,
     rtl: &RtlOutputs,
-    threshold: u8,
-    last_key: &mut u64,
 ) -> Option<Mismatch> {
     let mismatch = |signal: &'static str, m: i128, r: i128| Mismatch {
         cycle,
@@ -433,33 +445,42 @@ fn compare(
             r.to_string()
         },
     };
-    let Some(m) = model else {
-        return rtl.valid.then(|| mismatch("out_valid", 0, 1));
-    };
-    let key = visibility_key(m.position[2], m.stream_index as usize);
-    let opaque = m.grey >= threshold;
-    let write = opaque && key < *last_key;
-    *last_key = key;
-    let checks: [(&'static str, i128, i128); 14] = [
-        ("out_valid", 1, rtl.valid as i128),
-        ("out_index", m.stream_index as i128, rtl.index as i128),
-        ("out_grey", m.grey as i128, rtl.grey as i128),
-        ("out_gx", m.gradient[0] as i128, rtl.gradient[0] as i128),
-        ("out_gy", m.gradient[1] as i128, rtl.gradient[1] as i128),
-        ("out_gz", m.gradient[2] as i128, rtl.gradient[2] as i128),
-        (
-            "out_table_index",
-            m.table_index as i128,
-            rtl.table_index as i128,
-        ),
-        ("out_shade", m.shade as i128, rtl.shade as i128),
-        ("out_x", m.position[0] as i128, rtl.position[0] as i128),
-        ("out_y", m.position[1] as i128, rtl.position[1] as i128),
-        ("out_d", m.position[2] as i128, rtl.position[2] as i128),
-        ("out_opaque", opaque as i128, rtl.opaque as i128),
-        ("out_key", key as i128, rtl.key as i128),
-        ("out_write", write as i128, rtl.write as i128),
-    ];
+    let mut checks: Vec<(&'static str, i128, i128)> = Vec::with_capacity(16);
+    checks.push(("out_valid", model.is_some() as i128, rtl.valid as i128));
+    if let Some(m) = model {
+        checks.extend([
+            ("out_index", m.stream_index as i128, rtl.index as i128),
+            ("out_grey", m.grey as i128, rtl.grey as i128),
+            ("out_gx", m.gradient[0] as i128, rtl.gradient[0] as i128),
+            ("out_gy", m.gradient[1] as i128, rtl.gradient[1] as i128),
+            ("out_gz", m.gradient[2] as i128, rtl.gradient[2] as i128),
+            (
+                "out_table_index",
+                m.table_index as i128,
+                rtl.table_index as i128,
+            ),
+            ("out_shade", m.shade as i128, rtl.shade as i128),
+            ("out_x", m.position[0] as i128, rtl.position[0] as i128),
+            ("out_y", m.position[1] as i128, rtl.position[1] as i128),
+            ("out_d", m.position[2] as i128, rtl.position[2] as i128),
+        ]);
+    }
+    checks.push((
+        "out_key_valid",
+        depth.key_valid as i128,
+        rtl.key_valid as i128,
+    ));
+    if depth.key_valid {
+        checks.extend([
+            ("out_opaque", depth.opaque as i128, rtl.opaque as i128),
+            ("out_key", depth.key as i128, rtl.key as i128),
+            (
+                "out_write",
+                depth.write(stored_key) as i128,
+                rtl.write as i128,
+            ),
+        ]);
+    }
     checks
         .iter()
         .find(|(_, m, r)| m != r)

@@ -51,7 +51,7 @@ grep -E "Number of cells|SB_LUT4|SB_DFF|SB_RAM40|SB_CARRY" "$out/ice40-stat.txt"
 if [ $pnr = 1 ] && command -v nextpnr-ice40 >/dev/null; then
   start=$(date +%s)
   nextpnr-ice40 --hx8k --package ct256 --json "$out/ice40.json" --freq 125 \
-    --pcf-allow-unconstrained --asc "$out/ice40.asc" --log "$out/nextpnr.log" --seed 1 >/dev/null 2>&1 || true
+    --pcf-allow-unconstrained --timing-allow-fail --asc "$out/ice40.asc" --log "$out/nextpnr.log" --seed 1 >/dev/null 2>&1 || true
   echo "nextpnr-ice40: $(( $(date +%s) - start )) s"
   grep -E "Max frequency for clock|ICESTORM_LC|ICESTORM_RAM|SB_IO" "$out/nextpnr.log" | tail -5 | sed 's/^Info: */  /'
   # The critical path: its first and last lines.

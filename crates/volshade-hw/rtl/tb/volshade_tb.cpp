@@ -8,10 +8,11 @@
 //   i64 origin[3]; u64 cycles.
 // VOXELS: the stream, nx*ny*nz bytes; zeros are clocked in after it.
 // Output per clock after reset, 56 bytes: u8 valid, grey, shade,
-//   flags (bit 0 opaque, bit 1 write); u32 stream index; i16 gx, gy, gz, pad;
+//   flags (bit 0 opaque, bit 1 write, bit 2 key valid: the control unit's
+//   registers, one clock behind the rest); u32 stream index; i16 gx, gy, gz, pad;
 //   u32 table index; i64 X, Y, D; u64 key.
-// stored_key is driven with the key of the last valid output (all ones
-// before the first), so the control unit's compare is exercised too.
+// stored_key is driven with the key of the last voxel the control unit
+// held (all ones before the first), so its compare is exercised too.
 
 #include "Vvolshade_pe.h"
 #include "verilated.h"
@@ -83,14 +84,13 @@ int main(int argc, char** argv) {
     uint64_t last_key = ~uint64_t(0);
     for (uint64_t t = 0; t < cycles; t++) {
         top->voxel_in = t < voxels.size() ? voxels[t] : 0;
-        top->stored_key = last_key;
         top->clk = 1; top->eval();
         top->clk = 0; top->eval();
         unsigned char r[56] = {0};
         r[0] = top->out_valid;
         r[1] = top->out_grey;
         r[2] = top->out_shade;
-        r[3] = (top->out_opaque ? 1 : 0) | (top->out_write ? 2 : 0);
+        r[3] = (top->out_opaque ? 1 : 0) | (top->out_write ? 2 : 0) | (top->out_key_valid ? 4 : 0);
         uint32_t index = top->out_index;
         int16_t g[3] = {int16_t(sext(top->out_gx, 13)), int16_t(sext(top->out_gy, 13)),
                         int16_t(sext(top->out_gz, 13))};
@@ -102,8 +102,11 @@ int main(int argc, char** argv) {
         std::memcpy(r + 16, &table_index, 4);
         std::memcpy(r + 20, p, 24);
         std::memcpy(r + 44, &key, 8);
-        if (top->out_valid) last_key = key;
         out.insert(out.end(), r, r + 56);
+        // The next clock's compare is against the key held now.
+        if (top->out_key_valid) last_key = key;
+        top->stored_key = last_key;
+        top->eval();
         if (out.size() >= (56u << 14)) {
             if (std::fwrite(out.data(), 1, out.size(), stdout) != out.size()) return 3;
             out.clear();
