@@ -61,36 +61,14 @@ module gradient_calculator #(
 
     // ---- the border unit ----
     // Stream positions: index < 0 before the volume; x, y, z follow it from 0.
-    reg signed [39:0] c_index, e_index;
-    reg [15:0] cx, cy, cz, ex, ey, ez;
+    wire signed [39:0] c_index, e_index;
+    wire [15:0] cx, cy, cz, ex, ey, ez;
     wire signed [39:0] delay = 40'sd1 + $signed({24'd0, nx}) + $signed({8'd0, plane});
-    wire signed [39:0] c_next = c_index + 40'sd1;
-    wire signed [39:0] e_next = e_index + 40'sd1;
-    always @(posedge clk) begin
-        if (rst) begin
-            // After clock edge t the centre is stream position t - delay.
-            c_index <= -delay - 40'sd1;
-            e_index <= -delay;
-            {cx, cy, cz, ex, ey, ez} <= 96'd0;
-        end else begin
-            c_index <= c_next;
-            e_index <= e_next;
-            if (c_next > 0) begin
-                if (cx + 16'd1 == nx) begin
-                    cx <= 16'd0;
-                    if (cy + 16'd1 == ny) begin cy <= 16'd0; cz <= cz + 16'd1; end
-                    else cy <= cy + 16'd1;
-                end else cx <= cx + 16'd1;
-            end
-            if (e_next > 0) begin
-                if (ex + 16'd1 == nx) begin
-                    ex <= 16'd0;
-                    if (ey + 16'd1 == ny) begin ey <= 16'd0; ez <= ez + 16'd1; end
-                    else ey <= ey + 16'd1;
-                end else ex <= ex + 16'd1;
-            end
-        end
-    end
+    // After clock edge t the centre is stream position t - delay.
+    stream_position centre (.clk(clk), .rst(rst), .start(-delay - 40'sd1), .nx(nx), .ny(ny),
+        .index(c_index), .x(cx), .y(cy), .z(cz));
+    stream_position entering (.clk(clk), .rst(rst), .start(-delay), .nx(nx), .ny(ny),
+        .index(e_index), .x(ex), .y(ey), .z(ez));
     // Neighbour flags of the centre and of the entering column.
     wire cx_minus = cx != 16'd0,  cx_plus = (cx + 16'd1) < nx;
     wire cy_minus = cy != 16'd0,  cy_plus = (cy + 16'd1) < ny;
@@ -195,5 +173,35 @@ module gradient_calculator #(
         s3_gx <= $signed({1'b0, plus}) - $signed({1'b0, minus});
         s3_gy <= $signed({1'b0, side_y_plus}) - $signed({1'b0, side_y_minus});
         s3_gz <= $signed({1'b0, side_z_plus}) - $signed({1'b0, side_z_minus});
+    end
+endmodule
+
+// stream_position: a counter that follows one stream position through the
+// volume (the border unit's counters; volshade-hw's StreamPosition): the
+// index counts every clock from `start`; once it is past 0, x, y and z follow
+// it, x fastest.
+module stream_position (
+    input  wire               clk,
+    input  wire               rst,
+    input  wire signed [39:0] start,
+    input  wire [15:0]        nx, ny,
+    output reg  signed [39:0] index,
+    output reg  [15:0]        x, y, z
+);
+    always @(posedge clk) begin
+        if (rst) begin
+            index <= start;
+            {x, y, z} <= 48'd0;
+        end else begin
+            index <= index + 40'sd1;
+            // index + 1 > 0 is index >= 0: the sign bit, not a second carry chain.
+            if (!index[39]) begin
+                if (x + 16'd1 == nx) begin
+                    x <= 16'd0;
+                    if (y + 16'd1 == ny) begin y <= 16'd0; z <= z + 16'd1; end
+                    else y <= y + 16'd1;
+                end else x <= x + 16'd1;
+            end
+        end
     end
 endmodule

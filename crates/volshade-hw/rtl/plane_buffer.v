@@ -31,13 +31,8 @@ module delay_line #(
     reg [W-1:0] read, last;
     reg [AW-1:0] ptr;
     wire short = delay <= 1;
-    integer i;
-    initial begin
-        for (i = 0; i < MAX_DELAY; i = i + 1) mem[i] = {W{1'b0}};
-        ptr = {AW{1'b0}};
-        read = {W{1'b0}};
-        last = {W{1'b0}};
-    end
+    // No initial contents: a RAM has none, and none are needed (the border
+    // unit gates every neighbour that is not this volume's voxel).
     // One slot read and written each clock (read before write): the RAM
     // holds delay-1 voxels and its output register the last. The read is
     // unconditional, so the RAM's own output register is the delay's last

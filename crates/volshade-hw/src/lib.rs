@@ -29,6 +29,8 @@ pub mod plane_buffer;
 pub mod resources;
 pub mod rtl;
 pub mod shading_table;
+#[doc(hidden)]
+pub mod test_support;
 pub mod timing;
 pub mod vcd;
 

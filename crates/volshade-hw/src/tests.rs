@@ -1,8 +1,6 @@
 use super::*;
-use volshade_core::axonometric_projection::rotation_from_degrees;
-use volshade_core::lighting::{Lighting, LightingModel};
 use volshade_core::test_support::random_volume;
-use volshade_core::{GeneratedVolume, TableIndex};
+use volshade_core::TableIndex;
 
 fn setup(
     volume: &Volume,
@@ -10,50 +8,12 @@ fn setup(
     bits: u32,
     index: TableIndex,
 ) -> (ShadingTable, AxonometricProjection) {
-    let lighting = Lighting::new(
-        LightingModel::default(),
-        [0.3, -0.5, -1.0],
-        [0.0, 0.0, -1.0],
-    )
-    .unwrap();
-    let format = IndexFormat::new(bits, estimator, index).unwrap();
-    let table = ShadingTable::build(format, &lighting, volume.spacing(), 1);
-    let r = rotation_from_degrees([20.0, -35.0, 10.0]);
-    let dims = volume.dims();
-    let projection = AxonometricProjection::new(
-        &r,
-        volume.spacing(),
-        1.7,
-        dims.map(|n| (n as f64 - 1.0) / 2.0),
-        [100.0, 80.0],
-    );
-    (table, projection)
+    crate::test_support::frame(volume, estimator, bits, index, [20.0, -35.0, 10.0])
 }
 
 #[test]
 fn model_equals_the_library_bit_for_bit_on_volumes_of_many_shapes() {
-    let mut volumes: Vec<Volume> = [
-        [1, 1, 1],
-        [2, 1, 1],
-        [1, 3, 1],
-        [1, 1, 4],
-        [3, 3, 3],
-        [7, 5, 3],
-        [4, 9, 2],
-        [16, 3, 11],
-        [13, 17, 6],
-    ]
-    .iter()
-    .enumerate()
-    .map(|(n, &d)| random_volume(d, n as u64 + 1))
-    .collect();
-    volumes.push(
-        GeneratedVolume::parse("torus:size=24,20,14,supersample=2")
-            .unwrap()
-            .voxelise(1)
-            .unwrap(),
-    );
-    volumes.push(Volume::from_fn([6, 5, 4], [1.0, 2.0, 3.0], |_, _, _| 255).unwrap());
+    let volumes = crate::test_support::volumes_of_many_shapes();
     for volume in &volumes {
         for estimator in GradientEstimator::PAPER {
             for (bits, index) in [

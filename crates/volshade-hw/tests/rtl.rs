@@ -2,12 +2,8 @@
 //! Verilator these tests say they skipped; with VOLSHADE_REQUIRE_RTL set
 //! (as .ci/run sets it, after installing Verilator) a missing tool fails.
 
-use volshade_core::axonometric_projection::{rotation_from_degrees, AxonometricProjection};
-use volshade_core::lighting::{Lighting, LightingModel};
-use volshade_core::test_support::random_volume;
-use volshade_core::{
-    GeneratedVolume, GradientEstimator, IndexFormat, ShadingTable, TableIndex, Volume,
-};
+use volshade_core::axonometric_projection::AxonometricProjection;
+use volshade_core::{GeneratedVolume, GradientEstimator, ShadingTable, TableIndex, Volume};
 use volshade_hw::rtl::cosimulate;
 use volshade_hw::HwError;
 
@@ -33,23 +29,7 @@ fn setup(
     index: TableIndex,
     view: [f64; 3],
 ) -> (ShadingTable, AxonometricProjection) {
-    let lighting = Lighting::new(
-        LightingModel::default(),
-        [0.3, -0.5, -1.0],
-        [0.0, 0.0, -1.0],
-    )
-    .unwrap();
-    let format = IndexFormat::new(bits, estimator, index).unwrap();
-    let table = ShadingTable::build(format, &lighting, volume.spacing(), 1);
-    let dims = volume.dims();
-    let projection = AxonometricProjection::new(
-        &rotation_from_degrees(view),
-        volume.spacing(),
-        1.7,
-        dims.map(|n| (n as f64 - 1.0) / 2.0),
-        [100.0, 80.0],
-    );
-    (table, projection)
+    volshade_hw::test_support::frame(volume, estimator, bits, index, view)
 }
 
 fn check(
@@ -77,28 +57,7 @@ fn the_rtl_equals_the_model_on_every_clock_for_many_shapes_estimators_and_tables
     if !verilator() {
         return;
     }
-    let mut volumes: Vec<Volume> = [
-        [1, 1, 1],
-        [2, 1, 1],
-        [1, 3, 1],
-        [1, 1, 4],
-        [3, 3, 3],
-        [7, 5, 3],
-        [4, 9, 2],
-        [16, 3, 11],
-        [13, 17, 6],
-    ]
-    .iter()
-    .enumerate()
-    .map(|(n, &d)| random_volume(d, n as u64 + 1))
-    .collect();
-    volumes.push(
-        GeneratedVolume::parse("torus:size=24,20,14,supersample=2")
-            .unwrap()
-            .voxelise(1)
-            .unwrap(),
-    );
-    volumes.push(Volume::from_fn([6, 5, 4], [1.0, 2.0, 3.0], |_, _, _| 255).unwrap());
+    let volumes = volshade_hw::test_support::volumes_of_many_shapes();
     let mut cycles = 0;
     for volume in &volumes {
         for estimator in GradientEstimator::PAPER {
