@@ -8,8 +8,8 @@
 #    target (the paper's 8 ns): LUTs, flip-flops, RAM blocks, carry cells,
 #    Fmax and the critical path.
 # 2. Generic: volshade_pe with 256 x 256 planes and a 15-bit table, yosys
-#    `synth` (memories kept as memories): cells by type and the longest
-#    path in generic gates (ltp).
+#    `synth` mapped to two-input gates by abc (memories kept as memories):
+#    cells by type and the longest path in gates (ltp).
 # The table ROM is the one volshade builds (hwsim --write-table). Reports go
 # to OUT_DIR (default target/rtl-synth); a summary is printed at the end.
 # Any yosys error fails the script (CI runs it with --no-pnr).
@@ -66,8 +66,9 @@ start=$(date +%s)
 cp "$out/lut15.hex" "$out/lut.hex"
 (cd "$out" && yosys -q -l "$out/generic.log" -p "read_verilog -defer $sources;
   hierarchy -top volshade_pe -chparam MAX_NX 256 -chparam MAX_NY 256 -chparam B 5;
-  synth -top volshade_pe -run begin:fine; opt -fast; tee -o $out/generic-stat.txt stat;
-  flatten; opt_clean; tee -o $out/generic-ltp.txt ltp -noff")
-echo "yosys synth: $(( $(date +%s) - start )) s"
-grep -E "Number of cells|\\\$mem|Number of wire bits" "$out/generic-stat.txt" | head -6 | sed 's/^ */  /'
+  synth -flatten -top volshade_pe -run begin:fine; opt -fast; techmap; opt -fast;
+  abc -g AND,NAND,OR,NOR,XOR,XNOR,ANDNOT,ORNOT,MUX; opt_clean;
+  tee -o $out/generic-stat.txt stat; tee -o $out/generic-ltp.txt ltp -noff")
+echo "yosys synth (generic gates, memories kept): $(( $(date +%s) - start )) s"
+grep -E "Number of cells|\\\$_|mem_v2" "$out/generic-stat.txt" | sed 's/^ */  /'
 grep -E "Longest topological path" "$out/generic-ltp.txt" | sed 's/^ */  /'
