@@ -177,6 +177,18 @@ impl<'a> Source<'a> {
         self.len == 0
     }
 
+    /// Where the file's last `n` bytes start (NRRD `byte skip: -1`,
+    /// MetaImage `HeaderSize = -1`); a file shorter than `n` is truncated.
+    pub fn offset_of_last(&self, n: usize) -> Result<u64, FormatError> {
+        self.len
+            .checked_sub(n as u64)
+            .ok_or(FormatError::Truncated {
+                path: self.path.clone(),
+                expected: n as u64,
+                found: self.len,
+            })
+    }
+
     /// A reader from `offset` to the end of the file (as it was opened).
     pub fn reader_at(&self, offset: u64) -> Result<SourceReader<'_>, FormatError> {
         let offset = offset.min(self.len);

@@ -2,8 +2,7 @@
 //! Verilator these tests say they skipped; with VOLSHADE_REQUIRE_RTL set
 //! (as .ci/run sets it, after installing Verilator) a missing tool fails.
 
-use volshade_core::axonometric_projection::AxonometricProjection;
-use volshade_core::{GeneratedVolume, GradientEstimator, ShadingTable, TableIndex, Volume};
+use volshade_core::{GeneratedVolume, GradientEstimator, TableIndex, Volume};
 use volshade_hw::rtl::cosimulate;
 use volshade_hw::HwError;
 
@@ -22,16 +21,6 @@ fn verilator() -> bool {
     found
 }
 
-fn setup(
-    volume: &Volume,
-    estimator: GradientEstimator,
-    bits: u32,
-    index: TableIndex,
-    view: [f64; 3],
-) -> (ShadingTable, AxonometricProjection) {
-    volshade_hw::test_support::frame(volume, estimator, bits, index, view)
-}
-
 fn check(
     volume: &Volume,
     estimator: GradientEstimator,
@@ -39,7 +28,8 @@ fn check(
     index: TableIndex,
     view: [f64; 3],
 ) -> u64 {
-    let (table, projection) = setup(volume, estimator, bits, index, view);
+    let (table, projection) =
+        volshade_hw::test_support::frame(volume, estimator, bits, index, view);
     let c = cosimulate(volume, estimator, &table, &projection, 100).unwrap();
     assert_eq!(
         c.mismatches,
@@ -104,7 +94,7 @@ fn one_bit_of_one_adder_changed_is_caught_at_its_clock_and_signal() {
         .unwrap()
         .voxelise(1)
         .unwrap();
-    let (table, projection) = setup(
+    let (table, projection) = volshade_hw::test_support::frame(
         &volume,
         GradientEstimator::Cubic,
         5,

@@ -210,14 +210,7 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
     let offset = if local {
         header_bytes
     } else if header_size == -1 {
-        samples_file
-            .len()
-            .checked_sub(bytes as u64)
-            .ok_or(FormatError::Truncated {
-                path: samples_file.path().to_path_buf(),
-                expected: bytes as u64,
-                found: samples_file.len(),
-            })?
+        samples_file.offset_of_last(bytes)?
     } else if header_size >= 0 {
         header_size as u64
     } else {

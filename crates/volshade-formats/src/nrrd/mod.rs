@@ -308,15 +308,7 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
     let mut data = match (compression, byte_skip) {
         (Compression::None, None) => {
             // -1: the samples are the file's last bytes.
-            let start =
-                samples_file
-                    .len()
-                    .checked_sub(bytes as u64)
-                    .ok_or(FormatError::Truncated {
-                        path: samples_file.path().to_path_buf(),
-                        expected: bytes as u64,
-                        found: samples_file.len(),
-                    })?;
+            let start = samples_file.offset_of_last(bytes)?;
             read_block(samples_file, start.max(offset), bytes, compression)?
         }
         (Compression::None, Some(skip)) => {
