@@ -4,7 +4,8 @@
 //
 // Three position registers (X, Y, D) plus a line-start and a plane-start copy
 // of each, fixed point (16 fraction bits) as volshade_core's projection.
-// Each clock whose window centre is a voxel, exactly one addition happens per
+// Each clock after one whose window centre was a voxel (the subsystem runs
+// one clock behind the centre, see gradient_calculator), one addition happens per
 // register: along the scanline the position adds the x step; at the start of
 // a scanline the line start adds the y step and is copied into the position;
 // at the start of a plane the plane start adds the z step and is copied into

@@ -23,8 +23,10 @@
 // and 2 carry the six neighbours, stage 3 takes three differences.
 //
 // The tag beside the data: valid, stream index, the centre's grey value, its
-// projected position (from the rotation subsystem, advanced here when the
-// centre is a voxel) and its border flags.
+// border flags, and from stage 2 on its projected position (the rotation
+// subsystem advances one clock behind the window centre, so that its select
+// and its 41-bit adds have a clock of their own; the outputs are on the same
+// clocks as volshade-hw's model, which advances it at the centre).
 
 module gradient_calculator #(
     parameter POS_W = 41
@@ -35,7 +37,8 @@ module gradient_calculator #(
     input  wire [15:0] nx, ny, nz,
     input  wire [31:0] plane,        // nx * ny
     input  wire [71:0] taps,         // from the plane buffer
-    // The rotation subsystem's next position, for the tag.
+    // The rotation subsystem's position of the voxel now in stage 1 (it runs
+    // one clock behind the window centre), for the tag at stage 2.
     input  wire signed [POS_W-1:0] pos_x, pos_y, pos_d,
     // The centre's stream position, for the rotation subsystem.
     output wire        centre_inside,
@@ -95,7 +98,6 @@ module gradient_calculator #(
     reg                     s1_valid;
     reg  [31:0]             s1_index;
     reg  [7:0]              s1_grey;
-    reg  signed [POS_W-1:0] s1_x, s1_y, s1_d;
     reg  [5:0]              s1_flags;   // {z-, z+, y-, y+, x-, x+}
     reg  [9:0]              col [0:8];  // [3*j + k]
     reg  [9:0]              row [0:2];  // [k]
@@ -104,7 +106,6 @@ module gradient_calculator #(
         s1_valid <= centre_inside && !rst;
         s1_index <= c_index[31:0];
         s1_grey  <= w[13];
-        s1_x <= pos_x; s1_y <= pos_y; s1_d <= pos_d;
         s1_flags <= {cz_minus, cz_plus, cy_minus, cy_plus, cx_minus, cx_plus};
         for (j = 0; j < 3; j = j + 1)
             for (k = 0; k < 3; k = k + 1)
@@ -144,7 +145,7 @@ module gradient_calculator #(
     reg  [11:0]             entering_side, entering_buffer0, entering_buffer1;
     always @(posedge clk) begin
         s2_valid <= s1_valid; s2_index <= s1_index; s2_grey <= s1_grey;
-        s2_x <= s1_x; s2_y <= s1_y; s2_d <= s1_d; s2_flags <= s1_flags;
+        s2_x <= pos_x; s2_y <= pos_y; s2_d <= pos_d; s2_flags <= s1_flags;
         if (cubic) begin
             side_y_plus  <= {2'b0, col[0]} + {2'b0, col[1]} + {2'b0, col[2]};
             side_y_minus <= {2'b0, col[6]} + {2'b0, col[7]} + {2'b0, col[8]};

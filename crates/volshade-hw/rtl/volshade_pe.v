@@ -55,8 +55,16 @@ module volshade_pe #(
     wire centre_inside;
     wire [15:0] centre_x, centre_y;
     wire signed [POS_W-1:0] next_x, next_y, next_d;
+    // The rotation subsystem runs one clock behind the window centre.
+    reg rotation_advance;
+    reg [15:0] rotation_x, rotation_y;
+    always @(posedge clk) begin
+        rotation_advance <= centre_inside && !rst;
+        rotation_x <= centre_x;
+        rotation_y <= centre_y;
+    end
     axonometric_projection #(.POS_W(POS_W)) rotation (
-        .clk(clk), .rst(rst), .advance(centre_inside && !rst), .x(centre_x), .y(centre_y),
+        .clk(clk), .rst(rst), .advance(rotation_advance && !rst), .x(rotation_x), .y(rotation_y),
         .step_xx(step_xx), .step_xy(step_xy), .step_xd(step_xd),
         .step_yx(step_yx), .step_yy(step_yy), .step_yd(step_yd),
         .step_zx(step_zx), .step_zy(step_zy), .step_zd(step_zd),
