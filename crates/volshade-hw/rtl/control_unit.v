@@ -7,8 +7,9 @@
 // smaller key is nearer, so a depth tie goes to the voxel earlier in the
 // stream and the merge of any slabs in any order gives the same image. The
 // depth image itself (a RAM of keys and shades per pixel) sits outside this
-// unit: it is given the stored key and says whether to write. Its registers
-// are one clock behind stage 5 (volshade-hw's control_unit::DepthCompare).
+// unit: it is given the stored key and says whether to write. The key is
+// registered one clock behind stage 5, the decision two (volshade-hw's
+// control_unit::DepthCompare).
 
 module control_unit #(
     parameter POS_W = 41
@@ -20,15 +21,13 @@ module control_unit #(
     input  wire [7:0]               threshold,
     input  wire signed [POS_W-1:0]  depth,        // fixed point, 16 fraction bits
     input  wire [31:0]              stream_index,
-    input  wire [63:0]              stored_key,   // the pixel's key so far
+    input  wire [63:0]              stored_key,   // the depth image's key for the voxel in `key`
     output reg                      key_valid,    // the registers below hold a voxel
     output reg                      opaque,
     output reg  [63:0]              key,
-    output wire                     write         // nearer than the stored key
+    output wire                     write         // the voxel of the clock before is nearer
 );
-    // One register stage: the key is formed (bias add and clamp) in the clock
-    // after stage 5 and compared in the next, so neither carry chain follows
-    // the table read in the same clock.
+    // Clock 1 after stage 5: the key (bias add and clamp) and opaque.
     wire signed [POS_W:0] bias = 42'sd2147483648;   // 2^31
     wire signed [POS_W:0] coarse = ($signed({depth[POS_W-1], depth}) >>> 8) + bias;
     wire [31:0] clamped = coarse < 0 ? 32'd0
@@ -38,5 +37,18 @@ module control_unit #(
         opaque <= valid && grey >= threshold;
         key <= {clamped, stream_index};
     end
-    assign write = key_valid && opaque && key < stored_key;
+    // Clock 2: the 64-bit compare as four 16-bit compares (short carry
+    // chains), registered, then combined: less in the highest differing part.
+    reg [3:0] less, equal;
+    reg candidate;
+    integer p;
+    always @(posedge clk) begin
+        candidate <= key_valid && opaque && !rst;
+        for (p = 0; p < 4; p = p + 1) begin
+            less[p] <= key[16*p +: 16] < stored_key[16*p +: 16];
+            equal[p] <= key[16*p +: 16] == stored_key[16*p +: 16];
+        end
+    end
+    assign write = candidate && (less[3] || (equal[3] && (less[2] || (equal[2]
+                   && (less[1] || (equal[1] && less[0]))))));
 endmodule

@@ -33,7 +33,7 @@ module volshade_pe #(
     input  wire signed [POS_W-1:0] step_yx, step_yy, step_yd,
     input  wire signed [POS_W-1:0] step_zx, step_zy, step_zd,
     input  wire signed [POS_W-1:0] origin_x, origin_y, origin_d,
-    input  wire [63:0] stored_key,   // the depth image's key at this voxel's pixel
+    input  wire [63:0] stored_key,   // the depth image's key at the pixel of the voxel in out_key
     input  wire [7:0]  voxel_in,
     output reg                     out_valid,
     output reg  [31:0]             out_index,
@@ -42,7 +42,8 @@ module volshade_pe #(
     output reg  [3*B-1:0]          out_table_index,
     output wire [7:0]              out_shade,
     output reg  signed [POS_W-1:0] out_x, out_y, out_d,
-    // The control unit, one clock behind the stage-5 outputs.
+    // The control unit: the key one clock behind the stage-5 outputs, the
+    // depth compare's decision (against stored_key, given with the key) two.
     output wire                    out_key_valid,
     output wire                    out_opaque,
     output wire [63:0]             out_key,

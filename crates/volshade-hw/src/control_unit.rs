@@ -25,32 +25,36 @@ pub struct PipelineOutput {
     pub position: [i64; 3],
 }
 
-/// The control unit's registers, one clock behind stage 5.
+/// The control unit's registers: the key one clock behind stage 5, the
+/// depth compare's decision one clock after that.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct DepthCompare {
-    /// The registers hold a voxel.
+    /// The key registers hold a voxel.
     pub key_valid: bool,
     /// Its grey value is at least the threshold.
     pub opaque: bool,
     pub key: u64,
+    /// The decision for the voxel the key registers held a clock before:
+    /// opaque and nearer than the depth image's key given with it.
+    pub write: bool,
 }
 
 impl DepthCompare {
-    /// One clock: take stage 5's voxel, if any.
-    pub fn clock(&mut self, stage5: Option<&PipelineOutput>, threshold: u8) {
+    /// One clock: decide on the voxel held (against `stored_key`, the depth
+    /// image's key at its pixel), and take stage 5's voxel, if any.
+    pub fn clock(&mut self, stage5: Option<&PipelineOutput>, threshold: u8, stored_key: u64) {
+        let write = self.key_valid && self.opaque && self.key < stored_key;
         *self = match stage5 {
             Some(o) => DepthCompare {
                 key_valid: true,
                 opaque: o.grey >= threshold,
                 key: visibility_key(o.position[2], o.stream_index as usize),
+                write,
             },
-            None => DepthCompare::default(),
+            None => DepthCompare {
+                write,
+                ..DepthCompare::default()
+            },
         };
-    }
-
-    /// Whether the voxel held is nearer than `stored_key`, the depth image's
-    /// key at its pixel (so the image takes it).
-    pub fn write(&self, stored_key: u64) -> bool {
-        self.key_valid && self.opaque && self.key < stored_key
     }
 }

@@ -98,6 +98,9 @@ pub struct Cosimulation {
     pub cycles: u64,
     /// Clocks on which a voxel left stage 5 (all its fields compared).
     pub outputs: u64,
+    /// Clocks on which the control unit decided to write the depth image
+    /// (so that its compare was exercised both ways).
+    pub depth_writes: u64,
     /// Clocks on which any signal differed.
     pub mismatches: u64,
     pub first_mismatch: Option<Mismatch>,
@@ -367,25 +370,29 @@ pub fn cosimulate_sources(
         let mut reader = BufReader::with_capacity(1 << 20, child.stdout.take().expect("piped"));
         let mut record = [0u8; RECORD];
         let stream = volume.voxels();
-        let (mut outputs, mut mismatches) = (0u64, 0u64);
+        let (mut outputs, mut mismatches, mut depth_writes) = (0u64, 0u64, 0u64);
         let mut first: Option<Mismatch> = None;
         let mut depth = DepthCompare::default();
-        let mut stored_key = u64::MAX;
+        // The depth image's key given with the key held (as the testbench
+        // drives it: the key held before), and the last key held.
+        let (mut stored_key, mut last_key) = (u64::MAX, u64::MAX);
         let mut previous: Option<crate::PipelineOutput> = None;
         for t in 0..cycles {
             let voxel = stream.get(t as usize).copied().unwrap_or(0);
             let model = pipeline.clock(voxel);
             // The control unit takes the stage-5 voxel of the clock before.
-            depth.clock(previous.as_ref(), threshold);
+            depth.clock(previous.as_ref(), threshold, stored_key);
             previous = model;
             reader.read_exact(&mut record).map_err(|e| HwError::Rtl {
                 stage: "co-simulation",
                 reason: format!("the simulator stopped after {t} of {cycles} clocks ({e})"),
             })?;
             let rtl = parse(&record);
-            let differ = compare(t, model.as_ref(), &depth, stored_key, &rtl);
+            let differ = compare(t, model.as_ref(), &depth, &rtl);
+            depth_writes += depth.write as u64;
             if depth.key_valid {
-                stored_key = depth.key;
+                stored_key = last_key;
+                last_key = depth.key;
             }
             if let Some(m) = differ {
                 mismatches += 1;
@@ -410,6 +417,7 @@ pub fn cosimulate_sources(
         Ok(Cosimulation {
             cycles,
             outputs,
+            depth_writes,
             mismatches,
             first_mismatch: first,
             build_seconds,
@@ -422,13 +430,12 @@ pub fn cosimulate_sources(
 
 /// The first signal of one clock that differs between model and RTL:
 /// stage 5's outputs against the model's stage 5, the control unit's
-/// against the model's [`DepthCompare`] (one clock behind). Values are
+/// against the model's [`DepthCompare`] (one and two clocks behind). Values are
 /// compared as numbers; only a mismatch is formatted.
 fn compare(
     cycle: u64,
     model: Option<&crate::PipelineOutput>,
     depth: &DepthCompare,
-    stored_key: u64,
     rtl: &RtlOutputs,
 ) -> Option<Mismatch> {
     let mismatch = |signal: &'static str, m: i128, r: i128| Mismatch {
@@ -474,13 +481,9 @@ fn compare(
         checks.extend([
             ("out_opaque", depth.opaque as i128, rtl.opaque as i128),
             ("out_key", depth.key as i128, rtl.key as i128),
-            (
-                "out_write",
-                depth.write(stored_key) as i128,
-                rtl.write as i128,
-            ),
         ]);
     }
+    checks.push(("out_write", depth.write as i128, rtl.write as i128));
     checks
         .iter()
         .find(|(_, m, r)| m != r)

@@ -21,13 +21,14 @@ fn verilator() -> bool {
     found
 }
 
+/// Clocks, depth-image writes and outputs of one clean run.
 fn check(
     volume: &Volume,
     estimator: GradientEstimator,
     bits: u32,
     index: TableIndex,
     view: [f64; 3],
-) -> u64 {
+) -> (u64, u64, u64) {
     let (table, projection) =
         volshade_hw::test_support::frame(volume, estimator, bits, index, view);
     let c = cosimulate(volume, estimator, &table, &projection, 100).unwrap();
@@ -39,7 +40,7 @@ fn check(
         c.first_mismatch.map(|m| m.to_string()).unwrap_or_default()
     );
     assert_eq!(c.outputs, volume.voxel_count() as u64);
-    c.cycles
+    (c.cycles, c.depth_writes, c.outputs)
 }
 
 #[test]
@@ -48,7 +49,7 @@ fn the_rtl_equals_the_model_on_every_clock_for_many_shapes_estimators_and_tables
         return;
     }
     let volumes = volshade_hw::test_support::volumes_of_many_shapes();
-    let mut cycles = 0;
+    let (mut cycles, mut writes, mut outputs) = (0, 0, 0);
     for volume in &volumes {
         for estimator in GradientEstimator::PAPER {
             for (bits, index) in [
@@ -57,11 +58,22 @@ fn the_rtl_equals_the_model_on_every_clock_for_many_shapes_estimators_and_tables
                 (4, TableIndex::BlockFloatingPoint),
                 (4, TableIndex::MostSignificantBits),
             ] {
-                cycles += check(volume, estimator, bits, index, [20.0, -35.0, 10.0]);
+                let (c, w, o) = check(volume, estimator, bits, index, [20.0, -35.0, 10.0]);
+                cycles += c;
+                writes += w;
+                outputs += o;
             }
         }
     }
-    eprintln!("{} volumes, {cycles} clocks compared", volumes.len());
+    eprintln!(
+        "{} volumes, {cycles} clocks compared, {writes} depth writes of {outputs} voxels",
+        volumes.len()
+    );
+    // The control unit's compare went both ways.
+    assert!(
+        writes > 100 && writes < outputs,
+        "{writes} writes of {outputs}"
+    );
 }
 
 #[test]

@@ -11,8 +11,9 @@
 //   flags (bit 0 opaque, bit 1 write, bit 2 key valid: the control unit's
 //   registers, one clock behind the rest); u32 stream index; i16 gx, gy, gz, pad;
 //   u32 table index; i64 X, Y, D; u64 key.
-// stored_key is driven with the key of the last voxel the control unit
-// held (all ones before the first), so its compare is exercised too.
+// stored_key is driven, while the control unit holds a voxel's key, with the
+// key of the voxel it held before (all ones before the first), so its
+// compare is exercised too; the decision appears a clock later.
 
 #include "Vvolshade_pe.h"
 #include "verilated.h"
@@ -103,9 +104,11 @@ int main(int argc, char** argv) {
         std::memcpy(r + 20, p, 24);
         std::memcpy(r + 44, &key, 8);
         out.insert(out.end(), r, r + 56);
-        // The next clock's compare is against the key held now.
-        if (top->out_key_valid) last_key = key;
-        top->stored_key = last_key;
+        // The key held now is compared with the one held before it.
+        if (top->out_key_valid) {
+            top->stored_key = last_key;
+            last_key = key;
+        }
         top->eval();
         if (out.size() >= (56u << 14)) {
             if (std::fwrite(out.data(), 1, out.size(), stdout) != out.size()) return 3;
