@@ -66,18 +66,18 @@ module gradient_calculator #(
     // Stream positions: index < 0 before the volume; x, y, z follow it from 0.
     wire signed [39:0] c_index, e_index;
     wire [15:0] cx, cy, cz, ex, ey, ez;
-    wire cx_minus, cx_plus, cy_minus, cy_plus, cz_minus, cz_plus;
-    wire ex_minus, ex_plus, ey_minus, ey_plus, ez_minus, ez_plus;
     wire signed [39:0] delay = 40'sd1 + $signed({24'd0, nx}) + $signed({8'd0, plane});
     // After clock edge t the centre is stream position t - delay.
     stream_position centre (.clk(clk), .rst(rst), .start(-delay - 40'sd1), .nx(nx), .ny(ny),
-        .nz(nz), .index(c_index), .x(cx), .y(cy), .z(cz),
-        .x_minus(cx_minus), .x_plus(cx_plus), .y_minus(cy_minus), .y_plus(cy_plus),
-        .z_minus(cz_minus), .z_plus(cz_plus));
+        .index(c_index), .x(cx), .y(cy), .z(cz));
     stream_position entering (.clk(clk), .rst(rst), .start(-delay), .nx(nx), .ny(ny),
-        .nz(nz), .index(e_index), .x(ex), .y(ey), .z(ez),
-        .x_minus(ex_minus), .x_plus(ex_plus), .y_minus(ey_minus), .y_plus(ey_plus),
-        .z_minus(ez_minus), .z_plus(ez_plus));
+        .index(e_index), .x(ex), .y(ey), .z(ez));
+    // Neighbour flags of the centre and of the entering column.
+    wire cx_minus = cx != 16'd0,  cx_plus = (cx + 16'd1) < nx;
+    wire cy_minus = cy != 16'd0,  cy_plus = (cy + 16'd1) < ny;
+    wire cz_minus = cz != 16'd0,  cz_plus = (cz + 16'd1) < nz;
+    wire ey_minus = ey != 16'd0,  ey_plus = (ey + 16'd1) < ny;
+    wire ez_minus = ez != 16'd0,  ez_plus = (ez + 16'd1) < nz;
     assign centre_inside = (c_index >= 0) && (cz < nz);
     assign centre_x = cx;
     assign centre_y = cy;
@@ -180,36 +180,29 @@ endmodule
 // stream_position: a counter that follows one stream position through the
 // volume (the border unit's counters; volshade-hw's StreamPosition): the
 // index counts every clock from `start`; once it is past 0, x, y and z follow
-// it, x fastest. The comparators' flags (is there a neighbour at x-1, x+1,
-// ...) are registered with the position they belong to, computed from the
-// next x, y, z, so that the window's gating and the column adders that
-// follow have a clock of their own.
+// it, x fastest.
 module stream_position (
     input  wire               clk,
     input  wire               rst,
     input  wire signed [39:0] start,
-    input  wire [15:0]        nx, ny, nz,
+    input  wire [15:0]        nx, ny,
     output reg  signed [39:0] index,
-    output reg  [15:0]        x, y, z,
-    output reg                x_minus, x_plus, y_minus, y_plus, z_minus, z_plus
+    output reg  [15:0]        x, y, z
 );
-    // index + 1 > 0 is index >= 0: the sign bit, not a second carry chain.
-    wire moving = !rst && !index[39];
-    wire x_wraps = x + 16'd1 == nx;
-    wire y_wraps = y + 16'd1 == ny;
-    wire [15:0] x_next = rst ? 16'd0 : !moving ? x : x_wraps ? 16'd0 : x + 16'd1;
-    wire [15:0] y_next = rst ? 16'd0 : !moving || !x_wraps ? y : y_wraps ? 16'd0 : y + 16'd1;
-    wire [15:0] z_next = rst ? 16'd0 : !moving || !x_wraps || !y_wraps ? z : z + 16'd1;
     always @(posedge clk) begin
-        index <= rst ? start : index + 40'sd1;
-        x <= x_next;
-        y <= y_next;
-        z <= z_next;
-        x_minus <= x_next != 16'd0;
-        x_plus <= (x_next + 16'd1) < nx;
-        y_minus <= y_next != 16'd0;
-        y_plus <= (y_next + 16'd1) < ny;
-        z_minus <= z_next != 16'd0;
-        z_plus <= (z_next + 16'd1) < nz;
+        if (rst) begin
+            index <= start;
+            {x, y, z} <= 48'd0;
+        end else begin
+            index <= index + 40'sd1;
+            // index + 1 > 0 is index >= 0: the sign bit, not a second carry chain.
+            if (!index[39]) begin
+                if (x + 16'd1 == nx) begin
+                    x <= 16'd0;
+                    if (y + 16'd1 == ny) begin y <= 16'd0; z <= z + 16'd1; end
+                    else y <= y + 16'd1;
+                end else x <= x + 16'd1;
+            end
+        end
     end
 endmodule
