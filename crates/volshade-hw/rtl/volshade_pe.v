@@ -3,8 +3,8 @@
 // synchronised for the control unit), as volshade-hw's Pipeline models it.
 // One voxel enters per clock; after the plane buffer and the window's centre
 // delay (1 + nx + nx*ny clocks) each voxel leaves stage 5 five clocks later
-// with its gradient, table index, shade and position; its visibility key and
-// the depth compare follow one clock later.
+// with its gradient, table index, shade and position; its visibility key
+// follows one clock later, the depth compare's decision two.
 //
 //   voxel_in -> plane_buffer -> gradient_calculator (window, border unit,
 //   stages 1-3) -> shading_table (stage 4 index, stage 5 table read)

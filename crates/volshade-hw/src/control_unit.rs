@@ -5,8 +5,8 @@
 //! stream index ([`PipelineOutput`]). The control unit (RTL
 //! `control_unit.v`) registers, one clock later, whether it is opaque and its
 //! visibility key (the library's `volshade_core::control_unit::visibility_key`),
-//! and compares that key with the depth image's key at its pixel
-//! ([`DepthCompare`]). The depth image itself, and the merge of slabs, are
+//! and a clock after that whether the key is nearer than the depth image's
+//! key at its pixel ([`DepthCompare`]). The depth image itself, and the merge of slabs, are
 //! `volshade_core::control_unit`.
 
 use volshade_core::control_unit::visibility_key;

@@ -8,8 +8,9 @@
 //   i64 origin[3]; u64 cycles.
 // VOXELS: the stream, nx*ny*nz bytes; zeros are clocked in after it.
 // Output per clock after reset, 56 bytes: u8 valid, grey, shade,
-//   flags (bit 0 opaque, bit 1 write, bit 2 key valid: the control unit's
-//   registers, one clock behind the rest); u32 stream index; i16 gx, gy, gz, pad;
+//   flags (bit 0 opaque, bit 2 key valid: the control unit's key registers,
+//   one clock behind the rest; bit 1 write, two clocks behind); u32 stream
+//   index; i16 gx, gy, gz, pad;
 //   u32 table index; i64 X, Y, D; u64 key.
 // stored_key is driven, while the control unit holds a voxel's key, with the
 // key of the voxel it held before (all ones before the first), so its
