@@ -134,12 +134,6 @@ pub fn remove_pending() {
     }
 }
 
-/// How many temporaries are pending (for tests).
-#[doc(hidden)]
-pub fn pending_count() -> usize {
-    PENDING.lock().map_or(0, |p| p.len())
-}
-
 fn refused(path: &Path, reason: impl Into<String>) -> FormatError {
     FormatError::Refused {
         path: path.to_path_buf(),

@@ -43,14 +43,46 @@ pub fn read_block(
         }
         return source.read_exact_at(offset, expected);
     }
-    if offset > length {
+    read_decompressed_block(source, offset, 0, expected, compression)
+}
+
+/// Decompress the stream that starts at `offset`, skip its first `skip`
+/// decompressed bytes without keeping them (a `.nii.gz`'s header and
+/// extensions, NRRD's byte skip under gzip), then read `expected` bytes and
+/// check the stream's end, as [`read_block`] does.
+pub fn read_decompressed_block(
+    source: &Source<'_>,
+    offset: u64,
+    skip: u64,
+    expected: usize,
+    compression: Compression,
+) -> Result<Vec<u8>, FormatError> {
+    let path = source.path();
+    if offset > source.len() {
         return Err(FormatError::Truncated {
             path: path.to_path_buf(),
             expected: expected as u64,
             found: 0,
         });
     }
-    read_all(path, source.reader_at(offset)?, expected, compression)
+    let raw = source.reader_at(offset)?;
+    match compression {
+        Compression::None => {
+            let mut r = raw;
+            skip_decompressed(path, &mut r, skip)?;
+            read_counted(path, r, expected, false)
+        }
+        Compression::Gzip => {
+            let mut r = MultiGzDecoder::new(raw);
+            skip_decompressed(path, &mut r, skip)?;
+            read_counted(path, r, expected, true)
+        }
+        Compression::Zlib => {
+            let mut r = ZlibDecoder::new(raw);
+            skip_decompressed(path, &mut r, skip)?;
+            read_counted(path, r, expected, true)
+        }
+    }
 }
 
 /// Check that a detached data file named by `header`'s field is a regular file.
@@ -73,35 +105,8 @@ pub fn open_data_file<'a>(
     })
 }
 
-/// Read exactly `expected` decompressed bytes of the stream, then check
-/// that the stream ends properly: every gzip member (or the zlib stream) is
-/// read to its trailer, whose CRC and length are verified, and at most
-/// [`MAX_TRAILING_BYTES`] more follow the declared samples.
-pub fn read_all(
-    path: &Path,
-    source: impl Read,
-    expected: usize,
-    compression: Compression,
-) -> Result<Vec<u8>, FormatError> {
-    match compression {
-        Compression::None => read_counted(path, source, expected, false),
-        Compression::Gzip => read_counted(path, MultiGzDecoder::new(source), expected, true),
-        Compression::Zlib => read_counted(path, ZlibDecoder::new(source), expected, true),
-    }
-}
-
-/// [`read_all`] for a stream the caller has already wrapped in its
-/// decoder (and perhaps read from): `expected` bytes, then its end checked.
-pub fn read_decompressed(
-    path: &Path,
-    decoded: impl Read,
-    expected: usize,
-) -> Result<Vec<u8>, FormatError> {
-    read_counted(path, decoded, expected, true)
-}
-
 /// Skip `n` bytes of a decompressed stream without keeping them.
-pub fn skip_decompressed(path: &Path, source: &mut impl Read, n: u64) -> Result<(), FormatError> {
+fn skip_decompressed(path: &Path, source: &mut impl Read, n: u64) -> Result<(), FormatError> {
     let skipped = std::io::copy(&mut source.by_ref().take(n), &mut std::io::sink())
         .map_err(|e| stream_error(path, e, 0, n as usize))?;
     if skipped < n {
@@ -122,6 +127,10 @@ fn stream_error(path: &Path, e: std::io::Error, got: usize, expected: usize) -> 
     }
 }
 
+/// Read exactly `expected` bytes of the stream; compressed, then check that
+/// it ends properly: every gzip member (or the zlib stream) is read to its
+/// trailer, whose CRC and length are verified, and at most
+/// [`MAX_TRAILING_BYTES`] more follow the declared samples.
 fn read_counted(
     path: &Path,
     mut source: impl Read,

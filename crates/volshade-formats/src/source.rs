@@ -136,14 +136,6 @@ impl<'a> Store<'a> {
         }
     }
 
-    /// Whether `path` exists at all.
-    pub fn exists(&self, path: &Path) -> bool {
-        match self {
-            Store::Disk => std::fs::symlink_metadata(path).is_ok(),
-            Store::Memory(entries) => entries.iter().any(|(p, _)| p == path) || self.is_dir(path),
-        }
-    }
-
     /// The regular files directly inside `dir`, sorted by name.
     pub fn list_dir(&self, dir: &Path) -> Result<Vec<PathBuf>, FormatError> {
         let mut files: Vec<PathBuf> = match self {

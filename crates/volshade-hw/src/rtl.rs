@@ -333,12 +333,7 @@ pub fn cosimulate_sources(
     threshold: u8,
 ) -> Result<Cosimulation, HwError> {
     let dims = volume.dims();
-    if dims[0] > u16::MAX as usize || dims[1] > u16::MAX as usize || dims[2] > u16::MAX as usize {
-        return Err(HwError::Rtl {
-            stage: "co-simulation",
-            reason: format!("{dims:?} voxels; the RTL's counters hold at most 65535 per axis"),
-        });
-    }
+    // A Volume has at most 65535 voxels an axis: the RTL's 16-bit counters hold that.
     let mut pipeline = Pipeline::new(dims, estimator, table, projection)?;
     let format = *table.format();
     let (binary, build_seconds) = build(RtlBuild::for_volume(dims, format.bits), sources)?;

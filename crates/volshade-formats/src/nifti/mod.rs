@@ -283,9 +283,7 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
                 format!("is {offset}; at most {MAX_EXTENSION_BYTES} bytes of header and extensions are read"),
             ));
         }
-        let mut gz = MultiGzDecoder::new(source.reader_at(0)?);
-        crate::samples::skip_decompressed(path, &mut gz, offset)?;
-        crate::samples::read_decompressed(path, gz, bytes)?
+        crate::samples::read_decompressed_block(&source, 0, offset, bytes, Compression::Gzip)?
     } else {
         read_block(&source, offset, bytes, Compression::None)?
     };

@@ -328,16 +328,7 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
                     format!("is {skip}; at most {} with gzip encoding", limits.max_bytes),
                 ));
             }
-            if offset > samples_file.len() {
-                return Err(FormatError::Truncated {
-                    path: samples_file.path().to_path_buf(),
-                    expected: bytes as u64,
-                    found: 0,
-                });
-            }
-            let mut gz = flate2::read::MultiGzDecoder::new(samples_file.reader_at(offset)?);
-            crate::samples::skip_decompressed(samples_file.path(), &mut gz, skip)?;
-            crate::samples::read_decompressed(samples_file.path(), gz, bytes)?
+            crate::samples::read_decompressed_block(samples_file, offset, skip, bytes, compression)?
         }
     };
     let sources = if samples_file.path() == path {
