@@ -8,9 +8,12 @@
 //! - **static**: the same volume from a new view every frame; the volume is
 //!   classified once (`ClassifiedVolume::prepare`, timed on its own) and
 //!   each frame draws from its surface list.
-//! - **paper order** (`--paper-order`): streaming with every opaque voxel
-//!   shaded as it streams, the order of the paper's hardware: the baseline
-//!   the visibility-first order is measured against.
+//! - **paper order** (`--paper-order`): `volshade_core::reference`, every
+//!   opaque voxel shaded as it streams, the order of the paper's hardware:
+//!   the baseline the pipeline's visibility-first order is measured against.
+//! - **read pass** (always): one plain read of every voxel on the same
+//!   threads, the memory limit of a streaming frame. Each row's `×read` is
+//!   its time over the read pass's at the same thread count.
 //! - **lit** (`--lit`): streaming with three shadowed axis lights and a
 //!   corner cut-away (the lit path, visibility first).
 //!
@@ -26,10 +29,8 @@ use anyhow::Result;
 use std::time::Instant;
 use volshade_core::cut_away::{Cut, CutAway, CutShows};
 use volshade_core::lights_and_shadows::AxisLights;
-use volshade_core::render::{
-    render_in_order, ClassifiedVolume, PipelineOrder, RenderSettings, Shading, StageTimings,
-};
-use volshade_core::{TableIndex, Volume};
+use volshade_core::render::{render, RenderSettings, Shading, StageTimings};
+use volshade_core::{ClassifiedVolume, TableIndex, Volume};
 
 /// The view of frame k, in degrees about x, y, z.
 pub fn view(k: u32) -> [f64; 3] {
@@ -39,6 +40,8 @@ pub fn view(k: u32) -> [f64; 3] {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Mode {
+    /// One plain read of the volume: the baseline of the other modes.
+    ReadPass,
     Streaming,
     Static,
     PaperOrder,
@@ -49,6 +52,7 @@ enum Mode {
 impl Mode {
     fn name(self) -> &'static str {
         match self {
+            Mode::ReadPass => "read-pass",
             Mode::Streaming => "streaming",
             Mode::Static => "static",
             Mode::PaperOrder => "paper-order",
@@ -98,6 +102,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     if args.paper_order {
         modes.insert(0, Mode::PaperOrder);
     }
+    modes.insert(0, Mode::ReadPass);
     if args.lit {
         modes.push(Mode::Lit);
     }
@@ -173,22 +178,31 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     settings.cut_away = CutAway::new(&[corner], CutShows::Grey)?;
                 }
                 let started = Instant::now();
-                let f = match (row.mode, &classified) {
-                    (Mode::Static, Some(c)) => c.render(&settings)?,
-                    (Mode::PaperOrder, _) => {
-                        render_in_order(volume, &settings, PipelineOrder::ShadeEveryVoxel)?
+                let timings = match (row.mode, &classified) {
+                    (Mode::ReadPass, _) => {
+                        std::hint::black_box(volume.read_pass(row.threads));
+                        StageTimings::default()
                     }
-                    _ => render_in_order(volume, &settings, PipelineOrder::VisibilityFirst)?,
+                    (Mode::Static, Some(c)) => c.render(&settings)?.timings,
+                    (Mode::PaperOrder, _) => {
+                        volshade_core::reference::render(volume, &settings)?.timings
+                    }
+                    _ => render(volume, &settings)?.timings,
                 };
                 let elapsed = started.elapsed().as_secs_f64() * 1e3;
                 if frame > 0 {
                     row.frames_ms.push(elapsed);
-                    row.stages.push(f.timings);
+                    row.stages.push(timings);
                 }
             }
         }
     }
 
+    let read_ms = |r: &Row| {
+        rows.iter()
+            .find(|q| q.input == r.input && q.threads == r.threads && q.mode == Mode::ReadPass)
+            .map_or(f64::NAN, Row::ms)
+    };
     let [w, h] = args.size;
     if args.json {
         let out: Vec<serde_json::Value> = rows
@@ -205,9 +219,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     "ms_per_frame": ms,
                     "fps": 1e3 / ms,
                     "ns_per_voxel": ms * 1e6 / r.voxels as f64,
+                    "read_pass_ratio": ms / read_ms(r),
                     "stages_ms": {
-                        "shading_table": r.stage(|t| t.shading_table_ms),
-                        "visibility": r.stage(|t| t.pipeline_ms),
+                        "preparation": r.stage(|t| t.preparation_ms),
+                        "visibility": r.stage(|t| t.visibility_ms),
                         "merge": r.stage(|t| t.merge_ms),
                         "shading": r.stage(|t| t.shading_ms),
                         "resampling": r.stage(|t| t.resampling_ms),
@@ -228,7 +243,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         volshade_core::simd::CpuLevel::current().name()
     );
     out!(
-        "{:<32} {:<11} {:>10} {:>3} {:>9} {:>7} {:>7}  {:>6} {:>6} {:>6} {:>6} {:>6}",
+        "{:<32} {:<11} {:>10} {:>3} {:>9} {:>7} {:>7} {:>6}  {:>6} {:>6} {:>6} {:>6} {:>6}",
         "volume",
         "mode",
         "voxels",
@@ -236,7 +251,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
         "ms/frame",
         "fps",
         "ns/vox",
-        "table",
+        "×read",
+        "prep",
         "visib",
         "merge",
         "shade",
@@ -245,7 +261,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     for r in &rows {
         let ms = r.ms();
         out!(
-            "{:<32} {:<11} {:>10} {:>3} {:>9.2} {:>7.1} {:>7.3}  {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2}",
+            "{:<32} {:<11} {:>10} {:>3} {:>9.2} {:>7.1} {:>7.3} {:>6.2}  {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2}",
             r.input,
             r.mode.name(),
             r.voxels,
@@ -253,8 +269,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
             ms,
             1e3 / ms,
             ms * 1e6 / r.voxels as f64,
-            r.stage(|t| t.shading_table_ms),
-            r.stage(|t| t.pipeline_ms),
+            ms / read_ms(r),
+            r.stage(|t| t.preparation_ms),
+            r.stage(|t| t.visibility_ms),
             r.stage(|t| t.merge_ms),
             r.stage(|t| t.shading_ms),
             r.stage(|t| t.resampling_ms),

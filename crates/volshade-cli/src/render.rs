@@ -66,12 +66,13 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "threads": threads,
             "zoom": frame.plan.scale * input.volume.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
             "base_image": [bw, bh],
-            "footprint": frame.plan.footprint,
+            "footprint": frame.plan.footprint.pixels(),
             "ms": {
                 "volume": volume_ms,
-                "shading_table": t.shading_table_ms,
-                "pipeline": t.pipeline_ms,
+                "preparation": t.preparation_ms,
+                "visibility": t.visibility_ms,
                 "merge": t.merge_ms,
+                "shading": t.shading_ms,
                 "resampling": t.resampling_ms,
                 "encode": encode_ms,
                 "total": started.elapsed().as_secs_f64() * 1e3,
@@ -168,6 +169,7 @@ pub fn settings(
         axis_lights,
         cut_away,
         threads,
+        cpu: None,
     };
     Ok(settings)
 }

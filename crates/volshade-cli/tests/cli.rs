@@ -90,9 +90,10 @@ fn default_command_renders_the_paper_sphere_and_reports_json() {
         "{covered} vs {disc}"
     );
     for stage in [
-        "shading_table",
-        "pipeline",
+        "preparation",
+        "visibility",
         "merge",
+        "shading",
         "resampling",
         "encode",
         "total",

@@ -38,6 +38,87 @@ pub fn visibility_key(depth: i64, index: usize) -> u64 {
     (coarse << 32) | (index as u64 & 0xFFFF_FFFF)
 }
 
+/// The pixels a voxel projected at fixed-point (X, Y) offers itself to,
+/// as indices into a `width × height` image (pixels outside it are left
+/// out): `FOOTPRINT` 1 is the pixel containing the centre, 2 the 2×2 pixels
+/// whose centres lie within one pixel of it on each axis. The one footprint
+/// of the library: the depth image, the key image and the reference all
+/// splat through it.
+#[inline(always)]
+pub fn footprint<const FOOTPRINT: usize>(
+    x: i64,
+    y: i64,
+    width: usize,
+    height: usize,
+    mut pixel: impl FnMut(usize),
+) {
+    let inside = |px: i64, py: i64| px >= 0 && py >= 0 && px < width as i64 && py < height as i64;
+    if FOOTPRINT == 1 {
+        let (px, py) = (x >> FRACTION_BITS, y >> FRACTION_BITS);
+        if inside(px, py) {
+            pixel(px as usize + width * py as usize);
+        }
+    } else {
+        let half = 1i64 << (FRACTION_BITS - 1);
+        let px = (x - half) >> FRACTION_BITS;
+        let py = (y - half) >> FRACTION_BITS;
+        if px >= 0 && py >= 0 && px + 1 < width as i64 && py + 1 < height as i64 {
+            // The whole 2×2 footprint is inside: no per-pixel checks.
+            let i = px as usize + width * py as usize;
+            for j in [i, i + 1, i + width, i + width + 1] {
+                pixel(j);
+            }
+        } else {
+            for (qx, qy) in [(px, py), (px + 1, py), (px, py + 1), (px + 1, py + 1)] {
+                if inside(qx, qy) {
+                    pixel(qx as usize + width * qy as usize);
+                }
+            }
+        }
+    }
+}
+
+/// The visibility pass's image: for each pixel the smallest key offered so
+/// far, no shade (the shading pass shades each pixel's winner afterwards).
+pub(crate) struct KeyImage {
+    pub(crate) keys: Vec<u64>,
+    pub(crate) width: usize,
+    pub(crate) height: usize,
+}
+
+impl KeyImage {
+    pub(crate) fn new([width, height]: [usize; 2]) -> Self {
+        KeyImage {
+            keys: vec![EMPTY; width * height],
+            width,
+            height,
+        }
+    }
+
+    #[inline(always)]
+    pub(crate) fn splat<const FOOTPRINT: usize>(&mut self, x: i64, y: i64, key: u64) {
+        let keys = &mut self.keys;
+        footprint::<FOOTPRINT>(x, y, self.width, self.height, |i| {
+            if key < keys[i] {
+                keys[i] = key;
+            }
+        });
+    }
+}
+
+/// Merge the processing elements' key images by minimum (the same for any
+/// order of images). Precondition: equal sizes.
+pub(crate) fn merge_keys(images: Vec<Vec<u64>>) -> Vec<u64> {
+    let mut images = images.into_iter();
+    let mut merged = images.next().unwrap_or_default();
+    for image in images {
+        for (m, k) in merged.iter_mut().zip(image) {
+            *m = (*m).min(k);
+        }
+    }
+    merged
+}
+
 /// A depth image: for each pixel the key and shade of the nearest voxel so far.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DepthImage {
@@ -85,28 +166,23 @@ impl DepthImage {
         if px < 0 || py < 0 || px >= self.width as i64 || py >= self.height as i64 {
             return;
         }
-        let i = px as usize + self.width * py as usize;
+        self.offer_at(px as usize + self.width * py as usize, key, shade);
+    }
+
+    #[inline(always)]
+    fn offer_at(&mut self, i: usize, key: u64, shade: u8) {
         if key < self.keys[i] {
             self.keys[i] = key;
             self.shades[i] = shade;
         }
     }
 
-    /// Offer a voxel projected at fixed-point (X, Y) to its footprint:
-    /// `FOOTPRINT` 1 (the pixel containing it) or 2 (the 2×2 pixels around it).
+    /// Offer a voxel projected at fixed-point (X, Y) to its [`footprint`].
     #[inline(always)]
     pub fn splat<const FOOTPRINT: usize>(&mut self, x: i64, y: i64, key: u64, shade: u8) {
-        if FOOTPRINT == 1 {
-            self.offer(x >> FRACTION_BITS, y >> FRACTION_BITS, key, shade);
-        } else {
-            let half = 1i64 << (FRACTION_BITS - 1);
-            let px = (x - half) >> FRACTION_BITS;
-            let py = (y - half) >> FRACTION_BITS;
-            self.offer(px, py, key, shade);
-            self.offer(px + 1, py, key, shade);
-            self.offer(px, py + 1, key, shade);
-            self.offer(px + 1, py + 1, key, shade);
-        }
+        footprint::<FOOTPRINT>(x, y, self.width, self.height, |i| {
+            self.offer_at(i, key, shade)
+        });
     }
 
     /// Merge another processing element's image (same size) by depth.

@@ -25,6 +25,8 @@
 //! Sign: the gradient points toward brighter voxels, i.e. into an object. The
 //! shading stage uses −G as the outward surface normal.
 
+use crate::cubic_window::CubicWindow;
+use crate::cut_away::CutAway;
 use crate::plane_buffer::stream_slab;
 use crate::volume::Volume;
 
@@ -111,62 +113,7 @@ impl GradientEstimator {
     }
 }
 
-/// The 3×3×3 window: three zero-bordered planes (below = z−1, centre = z,
-/// above = z+1) of `(nx+2)·(ny+2)` bytes each.
-#[derive(Clone, Copy, Debug)]
-pub struct CubicWindow<'a> {
-    below: &'a [u8],
-    centre: &'a [u8],
-    above: &'a [u8],
-    dims: [usize; 2],
-}
-
-impl<'a> CubicWindow<'a> {
-    pub(crate) fn new(
-        below: &'a [u8],
-        centre: &'a [u8],
-        above: &'a [u8],
-        dims: [usize; 2],
-    ) -> Self {
-        CubicWindow {
-            below,
-            centre,
-            above,
-            dims,
-        }
-    }
-
-    /// The plane's nx, ny.
-    pub fn dims(&self) -> [usize; 2] {
-        self.dims
-    }
-
-    /// Offset of voxel (x, y) of the centre plane in the padded planes.
-    #[inline(always)]
-    pub fn padded_index(&self, x: usize, y: usize) -> usize {
-        (x + 1) + (y + 1) * (self.dims[0] + 2)
-    }
-
-    /// The centre plane's padded scanline for row y: `nx` voxels.
-    #[inline(always)]
-    pub fn centre_row(&self, y: usize) -> &'a [u8] {
-        let start = self.padded_index(0, y);
-        &self.centre[start..start + self.dims[0]]
-    }
-
-    /// The voxel at offset (dx, dy, dz) ∈ −1..=1 from the window's centre,
-    /// which is voxel (0, 0) of the centre plane plus `[dx, dy, dz]` given as
-    /// absolute x, y and a plane offset. Used by tests and the viewer, not
-    /// the voxel loop.
-    pub fn voxel(&self, [x, y, dz]: [isize; 3]) -> u8 {
-        let i = (x + 1) as usize + (y + 1) as usize * (self.dims[0] + 2);
-        match dz {
-            -1 => self.below[i],
-            0 => self.centre[i],
-            _ => self.above[i],
-        }
-    }
-
+impl CubicWindow<'_> {
     /// The grey-level gradient at padded index i (section 4).
     #[inline(always)]
     pub fn central(&self, i: usize) -> [i32; 3] {
@@ -295,30 +242,27 @@ impl GradientField {
         let threads = threads.clamp(1, nz);
         let per_slab = nz.div_ceil(threads);
         let [cx, cy, cz] = &mut components;
-        std::thread::scope(|scope| {
-            for (slab, ((gx, gy), gz)) in cx
-                .chunks_mut(per_slab * plane)
-                .zip(cy.chunks_mut(per_slab * plane))
-                .zip(cz.chunks_mut(per_slab * plane))
-                .enumerate()
-            {
-                scope.spawn(move || {
-                    let z0 = slab * per_slab;
-                    let z1 = (z0 + per_slab).min(nz);
-                    stream_slab(volume, z0..z1, |z, window| {
-                        let base = (z - z0) * plane;
-                        for y in 0..ny {
-                            for x in 0..nx {
-                                let g = window.gradient_by(estimator, window.padded_index(x, y));
-                                let o = base + x + nx * y;
-                                gx[o] = g[0] as i16;
-                                gy[o] = g[1] as i16;
-                                gz[o] = g[2] as i16;
-                            }
-                        }
-                    });
-                });
-            }
+        let slabs: Vec<_> = cx
+            .chunks_mut(per_slab * plane)
+            .zip(cy.chunks_mut(per_slab * plane))
+            .zip(cz.chunks_mut(per_slab * plane))
+            .enumerate()
+            .collect();
+        crate::processing_elements::for_each(threads, slabs, |(slab, ((gx, gy), gz))| {
+            let z0 = slab * per_slab;
+            let z1 = (z0 + per_slab).min(nz);
+            stream_slab(volume, z0..z1, |z, window| {
+                let base = (z - z0) * plane;
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let g = window.gradient_by(estimator, window.padded_index(x, y));
+                        let o = base + x + nx * y;
+                        gx[o] = g[0] as i16;
+                        gy[o] = g[1] as i16;
+                        gz[o] = g[2] as i16;
+                    }
+                }
+            });
         });
         GradientField {
             dims: volume.dims(),
@@ -337,6 +281,76 @@ impl GradientField {
             self.components[2][i] as i32,
         ]
     }
+}
+
+/// The gradient of one voxel by the cubic window's own arithmetic, on a
+/// window of one voxel's plane read straight from the volume.
+#[inline]
+pub(crate) fn gradient_at<const ESTIMATOR: u8>(volume: &Volume, voxel: [usize; 3]) -> [i32; 3] {
+    gradient_of::<ESTIMATOR>(&neighbourhood(volume, voxel))
+}
+
+#[inline(always)]
+pub(crate) fn gradient_of<const ESTIMATOR: u8>(n: &[u8; 27]) -> [i32; 3] {
+    let window = CubicWindow::new(&n[0..9], &n[9..18], &n[18..27], [1, 1]);
+    // The centre of a 1×1 padded plane is at padded index 4.
+    window.gradient::<ESTIMATOR>(4)
+}
+
+/// The gradient of a voxel with the cut-away's removed voxels read as 0,
+/// as the plane buffer sees them when the cut volume streams.
+pub(crate) fn cut_gradient<const ESTIMATOR: u8>(
+    volume: &Volume,
+    cut: &CutAway,
+    [x, y, z]: [usize; 3],
+) -> [i32; 3] {
+    let mut n = neighbourhood(volume, [x, y, z]);
+    let [nx, ny, nz] = volume.dims();
+    for dz in 0..3 {
+        for dy in 0..3 {
+            for dx in 0..3 {
+                let (vx, vy, vz) = (x + dx, y + dy, z + dz);
+                if (1..=nx).contains(&vx)
+                    && (1..=ny).contains(&vy)
+                    && (1..=nz).contains(&vz)
+                    && cut.removes(vx - 1, vy - 1, vz - 1)
+                {
+                    n[9 * dz + 3 * dy + dx] = 0;
+                }
+            }
+        }
+    }
+    gradient_of::<ESTIMATOR>(&n)
+}
+
+/// The 27 voxels around `voxel` as three zero-bordered 3×3 planes (below,
+/// centre, above), x fastest: the cubic window of a one-voxel plane.
+#[inline]
+pub(crate) fn neighbourhood(volume: &Volume, [x, y, z]: [usize; 3]) -> [u8; 27] {
+    let [nx, ny, nz] = volume.dims();
+    let voxels = volume.voxels();
+    let mut n = [0u8; 27];
+    if x > 0 && y > 0 && z > 0 && x + 1 < nx && y + 1 < ny && z + 1 < nz {
+        for dz in 0..3 {
+            for dy in 0..3 {
+                let start = (x - 1) + nx * ((y + dy - 1) + ny * (z + dz - 1));
+                n[9 * dz + 3 * dy..][..3].copy_from_slice(&voxels[start..start + 3]);
+            }
+        }
+    } else {
+        for dz in 0..3 {
+            for dy in 0..3 {
+                for dx in 0..3 {
+                    let (vx, vy, vz) = (x + dx, y + dy, z + dz);
+                    if (1..=nx).contains(&vx) && (1..=ny).contains(&vy) && (1..=nz).contains(&vz) {
+                        n[9 * dz + 3 * dy + dx] =
+                            voxels[(vx - 1) + nx * ((vy - 1) + ny * (vz - 1))];
+                    }
+                }
+            }
+        }
+    }
+    n
 }
 
 #[cfg(test)]

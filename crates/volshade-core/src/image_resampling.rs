@@ -53,31 +53,22 @@ pub fn magnify_on(
         })
         .collect();
     let rows_per_band = height.div_ceil(threads.clamp(1, 64)).max(16);
-    std::thread::scope(|scope| {
-        for (band, (pixels, covered)) in pixels
-            .chunks_mut(rows_per_band * width)
-            .zip(covered.chunks_mut(rows_per_band * width))
+    let bands: Vec<_> = pixels
+        .chunks_mut(rows_per_band * width)
+        .zip(covered.chunks_mut(rows_per_band * width))
+        .enumerate()
+        .collect();
+    crate::processing_elements::for_each(threads, bands, |(band, (pixels, covered))| {
+        let first_row = band * rows_per_band;
+        for (r, (pixels, covered)) in pixels
+            .chunks_mut(width)
+            .zip(covered.chunks_mut(width))
             .enumerate()
         {
-            let columns = &columns;
-            let first_row = band * rows_per_band;
-            let mut work = move || {
-                for (r, (pixels, covered)) in pixels
-                    .chunks_mut(width)
-                    .zip(covered.chunks_mut(width))
-                    .enumerate()
-                {
-                    let sy = sample((first_row + r) as f64, bh, height as f64);
-                    let y0 = sy.floor();
-                    let ty = sy - y0;
-                    magnify_row(base, columns, y0 as i64, ty, pixels, covered);
-                }
-            };
-            if threads <= 1 {
-                work();
-            } else {
-                scope.spawn(work);
-            }
+            let sy = sample((first_row + r) as f64, bh, height as f64);
+            let y0 = sy.floor();
+            let ty = sy - y0;
+            magnify_row(base, &columns, y0 as i64, ty, pixels, covered);
         }
     });
     CoveredImage {

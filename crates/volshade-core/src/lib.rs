@@ -1,55 +1,86 @@
 //! # volshade-core
 //!
 //! The shading and rotation subsystems of Doggett and Hellestrand, "A
-//! hardware architecture for video rate smooth shading of volume data", in
-//! the order the voxels flow through them:
+//! hardware architecture for video rate smooth shading of volume data", as
+//! one frame pipeline, its modules in the order the data flows:
 //!
 //! 1. [`volume`] — the grey-level grid, streamed plane by plane, x fastest;
 //!    [`voxeliser`] makes the paper's supersampled sphere and other solids.
-//! 2. [`plane_buffer`] — the planes that feed the 3×3×3 cubic window.
-//! 3. [`gradient_calculator`] — the cubic window and the `central` and
-//!    `cubic` gradient estimators, in integer arithmetic.
-//! 4. [`shading_table`] — the quantised gradient as a table index, and the
-//!    table filled by the [`lighting`] equations.
-//! 5. [`axonometric_projection`] — the rotation subsystem's incremental
+//! 2. [`frame_plan`] — the settings checked and every decision of a frame
+//!    made once: estimator, footprint, shading stage, lights and shadows,
+//!    cut-aways, occlusion proof, CPU level ([`occlusion`] is the proof).
+//! 3. [`plane_buffer`] and [`cubic_window`] — the planes that feed the
+//!    3×3×3 window; [`cut_away`] clears the removed voxels as they enter.
+//! 4. [`gradient_calculator`] — the `central`, `cubic`, Sobel and
+//!    Zucker–Hummel estimators on the window, in integer arithmetic.
+//! 5. [`classification`] — opacity as bit masks ([`simd`] holds the
+//!    run-time chosen vector kernels); static mode's surface list.
+//! 6. [`axonometric_projection`] — the rotation subsystem's incremental
 //!    fixed-point projection.
-//! 6. [`control_unit`] — visibility by depth and the merge of processing
-//!    elements' slabs.
-//! 7. [`image_resampling`] — the final 2-D magnification.
+//! 7. [`visibility`] — each pixel's nearest voxel as a visibility key, per
+//!    processing element; [`control_unit`] merges the keys.
+//! 8. [`shading`] — each pixel's winner shaded: [`shading_table`] (filled by
+//!    the [`lighting`] equations) or double precision; axis lights and
+//!    shadows from [`lights_and_shadows`].
+//! 9. [`image_resampling`] — the final 2-D magnification.
 //!
-//! [`render`] runs them for one frame (visibility first, then one shade per
-//! covered pixel: the same bytes as the paper's order, see
-//! `render::deferred_shading`), and [`render::ClassifiedVolume`] is static
-//! mode, the volume classified once for many views; [`simd`] holds the
-//! run-time chosen vector kernels; [`quantitative_analysis`] is the
-//! paper's section 6.1 (Table 1) and the angular accuracy of the normals. No I/O lives here: files are
-//! `volshade-formats`, the program is `volshade-cli`.
+//! [`render`] runs them for one frame, streaming; [`classified_volume`] is
+//! static mode, the same pipeline reading a volume classified once.
+//! [`processing_elements`] owns every thread. [`reference`] is the paper's
+//! own order (every opaque voxel shaded as it streams), which the tests
+//! hold the pipeline equal to byte for byte. [`quantitative_analysis`] is
+//! the paper's section 6.1 (Table 1) and the angular accuracy of the
+//! normals. No I/O lives here: files are `volshade-formats`, the program
+//! is `volshade-cli`.
 
 #![deny(unsafe_code)]
 
-pub mod axonometric_projection;
-pub mod control_unit;
-pub mod cut_away;
-pub mod error;
-pub mod gradient_calculator;
-pub mod image_resampling;
-pub mod lighting;
-pub mod lights_and_shadows;
-pub mod plane_buffer;
-pub mod quantitative_analysis;
-pub mod render;
-pub mod shading_table;
-pub mod simd;
 pub mod volume;
 pub mod voxeliser;
 
+pub mod frame_plan;
+pub mod occlusion;
+
+pub mod cubic_window;
+pub mod cut_away;
+pub mod plane_buffer;
+
+pub mod gradient_calculator;
+
+pub mod classification;
+pub mod simd;
+
+pub mod axonometric_projection;
+
+pub mod control_unit;
+pub mod visibility;
+
+pub mod lighting;
+pub mod lights_and_shadows;
+pub mod shading;
+pub mod shading_table;
+
+pub mod image_resampling;
+
+pub mod classified_volume;
+pub mod render;
+
+pub mod processing_elements;
+pub mod reference;
+
+pub mod error;
+pub mod quantitative_analysis;
+
+#[cfg(any(test, feature = "test-support"))]
 #[doc(hidden)]
 pub mod test_support;
 
+pub use classified_volume::ClassifiedVolume;
 pub use error::Error;
+pub use frame_plan::{FramePlan, RenderSettings, Shading};
 pub use gradient_calculator::{GradientEstimator, GradientField};
 pub use lighting::{Lighting, LightingModel, SpecularModel};
-pub use render::{render, Frame, RenderSettings, Shading};
+pub use render::{render, Frame};
 pub use shading_table::{IndexFormat, ShadingTable, TableIndex};
 pub use volume::Volume;
 pub use voxeliser::{GeneratedVolume, Shape};

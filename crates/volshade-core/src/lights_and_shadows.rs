@@ -212,30 +212,19 @@ impl ColumnExtents {
         threads: usize,
         opaque_row: impl Fn(usize, usize, &mut [bool]) + Sync,
     ) -> Self {
-        let parts: Vec<Vec<Runs>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = crate::render::slab_ranges(ny, threads)
-                .into_iter()
-                .map(|rows| {
-                    let opaque_row = &opaque_row;
-                    scope.spawn(move || {
-                        let mut runs = vec![Runs::new(nz); nx * rows.len()];
-                        let mut row = vec![false; nx];
-                        for z in 0..nz {
-                            for (k, y) in rows.clone().enumerate() {
-                                opaque_row(z, y, &mut row);
-                                for (r, &o) in runs[nx * k..nx * (k + 1)].iter_mut().zip(&row) {
-                                    r.push(z, o);
-                                }
-                            }
-                        }
-                        runs
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("a shadow pass panicked"))
-                .collect()
+        let bands = crate::processing_elements::slab_ranges(ny, threads);
+        let parts: Vec<Vec<Runs>> = crate::processing_elements::map(threads, &bands, |rows| {
+            let mut runs = vec![Runs::new(nz); nx * rows.len()];
+            let mut row = vec![false; nx];
+            for z in 0..nz {
+                for (k, y) in rows.clone().enumerate() {
+                    opaque_row(z, y, &mut row);
+                    for (r, &o) in runs[nx * k..nx * (k + 1)].iter_mut().zip(&row) {
+                        r.push(z, o);
+                    }
+                }
+            }
+            runs
         });
         let runs: Vec<Runs> = parts.into_iter().flatten().collect();
         ColumnExtents {
@@ -256,42 +245,31 @@ impl ColumnExtents {
         opaque_row: impl Fn(usize, usize, &mut [u64]) + Sync,
     ) -> Self {
         let words = nx.div_ceil(64);
-        let bands = crate::render::slab_ranges(ny, threads);
-        let parts: Vec<(Vec<i32>, Vec<i32>)> = std::thread::scope(|scope| {
-            let handles: Vec<_> = bands
-                .into_iter()
-                .map(|rows| {
-                    let opaque_row = &opaque_row;
-                    scope.spawn(move || {
-                        let n = nx * rows.len();
-                        let (mut first_end, mut last_start) = (vec![nz as i32; n], vec![-1i32; n]);
-                        let mut previous = vec![0u64; words * rows.len()];
-                        let mut closed = vec![0u64; words * rows.len()];
-                        let mut row = vec![0u64; words];
-                        for z in 0..nz {
-                            for (k, y) in rows.clone().enumerate() {
-                                opaque_row(z, y, &mut row);
-                                let states = k * words..(k + 1) * words;
-                                let lines = nx * k..nx * (k + 1);
-                                push_words(
-                                    &row,
-                                    &mut previous[states.clone()],
-                                    &mut closed[states],
-                                    z as i32,
-                                    &mut first_end[lines.clone()],
-                                    &mut last_start[lines],
-                                );
-                            }
-                        }
-                        (first_end, last_start)
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("a shadow pass panicked"))
-                .collect()
-        });
+        let bands = crate::processing_elements::slab_ranges(ny, threads);
+        let parts: Vec<(Vec<i32>, Vec<i32>)> =
+            crate::processing_elements::map(threads, &bands, |rows| {
+                let n = nx * rows.len();
+                let (mut first_end, mut last_start) = (vec![nz as i32; n], vec![-1i32; n]);
+                let mut previous = vec![0u64; words * rows.len()];
+                let mut closed = vec![0u64; words * rows.len()];
+                let mut row = vec![0u64; words];
+                for z in 0..nz {
+                    for (k, y) in rows.clone().enumerate() {
+                        opaque_row(z, y, &mut row);
+                        let states = k * words..(k + 1) * words;
+                        let lines = nx * k..nx * (k + 1);
+                        push_words(
+                            &row,
+                            &mut previous[states.clone()],
+                            &mut closed[states],
+                            z as i32,
+                            &mut first_end[lines.clone()],
+                            &mut last_start[lines],
+                        );
+                    }
+                }
+                (first_end, last_start)
+            });
         let mut c = ColumnExtents {
             first_run_end: Vec::with_capacity(nx * ny),
             last_run_start: Vec::with_capacity(nx * ny),

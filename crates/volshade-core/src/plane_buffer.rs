@@ -19,9 +19,9 @@
 //! hardware model uses the same policy (zero planes, scanlines and voxels
 //! injected at the borders).
 
+use crate::cubic_window::CubicWindow;
 use crate::cut_away::CutAway;
 use crate::error::Error;
-use crate::gradient_calculator::CubicWindow;
 use crate::volume::Volume;
 use std::ops::Range;
 

@@ -194,14 +194,10 @@ impl ShadingTable {
         let entries = format.entries();
         let mut shades = vec![0u8; entries];
         let chunk = entries.div_ceil(threads.clamp(1, 64)).max(4096);
-        std::thread::scope(|scope| {
-            for (n, part) in shades.chunks_mut(chunk).enumerate() {
-                scope.spawn(move || {
-                    for (k, shade) in part.iter_mut().enumerate() {
-                        *shade =
-                            lighting.shade_gradient(format.representative(n * chunk + k), spacing);
-                    }
-                });
+        let parts: Vec<(usize, &mut [u8])> = shades.chunks_mut(chunk).enumerate().collect();
+        crate::processing_elements::for_each(threads, parts, |(n, part)| {
+            for (k, shade) in part.iter_mut().enumerate() {
+                *shade = lighting.shade_gradient(format.representative(n * chunk + k), spacing);
             }
         });
         ShadingTable { format, shades }

@@ -26,3 +26,85 @@ pub fn random_volume(dims: [usize; 3], seed: u64) -> Volume {
     Volume::from_fn(dims, [1.0; 3], |_, _, _| rng.next_u64() as u8)
         .expect("test dimensions are valid")
 }
+
+/// The rows of a pairwise test matrix over factors with `levels[f]` levels
+/// each: every pair of levels of every two factors meets in some row, and
+/// no two choices are always coupled. Greedy (each row the best of 64
+/// random candidates built around a pair not yet covered), deterministic
+/// for a seed.
+pub fn pairwise(levels: &[usize], seed: u64) -> Vec<Vec<usize>> {
+    use std::collections::BTreeSet;
+    /// Factors i < j at levels a, b.
+    type Pair = (usize, usize, usize, usize);
+    let n = levels.len();
+    let mut uncovered = BTreeSet::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            for a in 0..levels[i] {
+                for b in 0..levels[j] {
+                    uncovered.insert((i, j, a, b));
+                }
+            }
+        }
+    }
+    let covers = |row: &[usize], set: &BTreeSet<Pair>| {
+        let mut c = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                if set.contains(&(i, j, row[i], row[j])) {
+                    c.push((i, j, row[i], row[j]));
+                }
+            }
+        }
+        c
+    };
+    let mut rng = SplitMix64(seed);
+    let mut rows = Vec::new();
+    while let Some(&(i, j, a, b)) = uncovered.iter().next() {
+        let mut best: Option<(Vec<usize>, Vec<Pair>)> = None;
+        for _ in 0..64 {
+            let mut row: Vec<usize> = levels
+                .iter()
+                .map(|&l| (rng.next_u64() % l as u64) as usize)
+                .collect();
+            row[i] = a;
+            row[j] = b;
+            let c = covers(&row, &uncovered);
+            if best.as_ref().is_none_or(|(_, bc)| c.len() > bc.len()) {
+                best = Some((row, c));
+            }
+        }
+        let (row, c) = best.expect("64 candidates");
+        for p in c {
+            uncovered.remove(&p);
+        }
+        rows.push(row);
+    }
+    rows
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pairwise_rows_cover_every_pair_of_levels() {
+        let levels = [3, 4, 6, 2, 5];
+        let rows = pairwise(&levels, 1);
+        for i in 0..levels.len() {
+            for j in i + 1..levels.len() {
+                for a in 0..levels[i] {
+                    for b in 0..levels[j] {
+                        assert!(
+                            rows.iter().any(|r| r[i] == a && r[j] == b),
+                            "factors {i},{j} levels {a},{b}"
+                        );
+                    }
+                }
+            }
+        }
+        // Far fewer rows than the full product (720), at least the largest pair (30).
+        assert!((30..=60).contains(&rows.len()), "{} rows", rows.len());
+        assert_eq!(rows, pairwise(&levels, 1), "deterministic");
+    }
+}

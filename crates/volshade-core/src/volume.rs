@@ -131,6 +131,29 @@ impl Volume {
         self.voxels.len()
     }
 
+    /// One plain read of every voxel, a slab of planes per processing
+    /// element (the sum of the grey values): the memory limit a streaming
+    /// frame, which must read every voxel too, is measured against.
+    pub fn read_pass(&self, threads: usize) -> u64 {
+        let [nx, ny, nz] = self.dims;
+        let slabs = crate::processing_elements::slab_ranges(nz, threads);
+        crate::processing_elements::map(threads, &slabs, |planes| {
+            let bytes = &self.voxels[planes.start * nx * ny..planes.end * nx * ny];
+            // Eight lanes of 64 bits: sums the compiler keeps in vector registers.
+            let mut lanes = [0u64; 8];
+            let chunks = bytes.chunks_exact(8);
+            let tail: u64 = chunks.remainder().iter().map(|&b| b as u64).sum();
+            for c in chunks {
+                for (l, &b) in lanes.iter_mut().zip(c) {
+                    *l += b as u64;
+                }
+            }
+            tail + lanes.iter().sum::<u64>()
+        })
+        .into_iter()
+        .sum()
+    }
+
     /// Voxels in one scanline plane: `nx · ny` bytes, x fastest.
     /// Precondition: `z < dims[2]`.
     pub fn plane(&self, z: usize) -> &[u8] {

@@ -461,15 +461,14 @@ pub fn voxelise(
     let mut voxels = vec![0u8; count];
     let threads = threads.clamp(1, nz);
     let planes_per_slab = nz.div_ceil(threads);
-    std::thread::scope(|scope| {
-        for (slab, chunk) in voxels.chunks_mut(planes_per_slab * plane).enumerate() {
-            let shape = *shape;
-            scope.spawn(move || {
-                let z0 = slab * planes_per_slab;
-                for (dz, plane_voxels) in chunk.chunks_mut(plane).enumerate() {
-                    voxelise_plane(&shape, [nx, ny], z0 + dz, supersample, plane_voxels);
-                }
-            });
+    let slabs: Vec<(usize, &mut [u8])> = voxels
+        .chunks_mut(planes_per_slab * plane)
+        .enumerate()
+        .collect();
+    crate::processing_elements::for_each(threads, slabs, |(slab, chunk)| {
+        let z0 = slab * planes_per_slab;
+        for (dz, plane_voxels) in chunk.chunks_mut(plane).enumerate() {
+            voxelise_plane(shape, [nx, ny], z0 + dz, supersample, plane_voxels);
         }
     });
     Volume::new(dims, [1.0; 3], voxels)

@@ -30,6 +30,7 @@ pub mod resources;
 pub mod rtl;
 pub mod shading_table;
 #[doc(hidden)]
+#[cfg(feature = "test-support")]
 pub mod test_support;
 pub mod timing;
 pub mod vcd;

@@ -12,7 +12,7 @@
 //! finish it. The frame time is that of the slowest element.
 
 use crate::STAGES_AFTER_WINDOW;
-use volshade_core::render::slab_ranges;
+use volshade_core::processing_elements::slab_ranges;
 
 /// Timing of one configuration.
 #[derive(Clone, Debug, PartialEq)]

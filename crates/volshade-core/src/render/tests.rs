@@ -1,7 +1,13 @@
 use super::*;
 use crate::axonometric_projection::rotation_from_degrees;
+use crate::classified_volume::ClassifiedVolume;
+use crate::control_unit::DepthImage;
+use crate::gradient_calculator::GradientEstimator;
+use crate::lighting::LightingModel;
+use crate::shading_table::TableIndex;
 use crate::test_support::SplitMix64;
 use crate::voxeliser::GeneratedVolume;
+use crate::voxeliser::Shape;
 
 fn solid(spec: &str) -> (Volume, Shape) {
     let g = GeneratedVolume::parse(spec).unwrap();
@@ -54,20 +60,12 @@ fn slabs_merged_in_any_order_equal_one_processing_element() {
     let s = settings([10.0, 70.0, -20.0], Some(1.0), 120);
     let p = plan(&volume, &s).unwrap();
     let [bw, bh] = p.base_size;
-    let table = ShadingTable::build(
-        IndexFormat::new(7, s.estimator, TableIndex::BlockFloatingPoint).unwrap(),
-        &p.lighting,
-        volume.spacing(),
-        1,
-    );
-    let mut whole = DepthImage::new(bw, bh);
-    render_slab(&volume, 0..31, &s, &p, Some(&table), &mut whole);
+    let none = crate::lights_and_shadows::ColumnExtents::default();
+    let whole = crate::reference::element(&volume, &p, 0..31, &none);
     let cuts = [0, 1, 2, 9, 17, 18, 30, 31];
     let mut merged = DepthImage::new(bw, bh);
     for w in cuts.windows(2).rev() {
-        let mut part = DepthImage::new(bw, bh);
-        render_slab(&volume, w[0]..w[1], &s, &p, Some(&table), &mut part);
-        merged.merge(&part);
+        merged.merge(&crate::reference::element(&volume, &p, w[0]..w[1], &none));
     }
     assert_eq!(whole, merged);
     assert!(
@@ -623,7 +621,7 @@ mod lights_and_cuts {
         let mut s = settings([0.0; 3], Some(0.5), 40);
         s.cut_away = cut;
         let frame = render(&volume, &s).unwrap();
-        assert_eq!(frame.plan.footprint, 1);
+        assert_eq!(frame.plan.footprint, crate::frame_plan::Footprint::One);
         let (mut checked, w) = (Vec::new(), 40);
         for q in 0..40usize {
             for p in 0..40usize {
@@ -708,9 +706,8 @@ fn visibility_first_equals_the_papers_order_bit_for_bit() {
                         threads: 1 + (rng.next_u64() % 4) as usize,
                         ..settings(rotation, zoom, 96)
                     };
-                    let reference =
-                        render_in_order(volume, &s, PipelineOrder::ShadeEveryVoxel).unwrap();
-                    let fast = render_in_order(volume, &s, PipelineOrder::VisibilityFirst).unwrap();
+                    let reference = crate::reference::render(volume, &s).unwrap();
+                    let fast = render(volume, &s).unwrap();
                     assert_eq!(reference.plan.footprint, fast.plan.footprint);
                     let differing = differing_pixels(&reference.image, &fast.image);
                     assert_eq!(
@@ -761,10 +758,9 @@ fn skipping_occluded_voxels_changes_no_pixel() {
                 ..settings(rotation, Some(zoom), 96)
             };
             let p = plan(volume, &s).unwrap();
-            proven[super::deferred_shading::Occlusion::of(&p.projection, p.footprint).is_some()
-                as usize] += 1;
-            let a = render_in_order(volume, &s, PipelineOrder::ShadeEveryVoxel).unwrap();
-            let b = render_in_order(volume, &s, PipelineOrder::VisibilityFirst).unwrap();
+            proven[p.occlusion.is_some() as usize] += 1;
+            let a = crate::reference::render(volume, &s).unwrap();
+            let b = render(volume, &s).unwrap();
             let differing = differing_pixels(&a.image, &b.image);
             assert_eq!(
                 differing, 0,
@@ -932,8 +928,8 @@ fn lit_frames_are_the_same_in_both_orders() {
                 threads: 1 + k % 3,
                 ..settings(rotation, [Some(0.5), Some(1.0), None, Some(2.0)][k % 4], 80)
             };
-            let a = render_in_order(volume, &s, PipelineOrder::ShadeEveryVoxel).unwrap();
-            let b = render_in_order(volume, &s, PipelineOrder::VisibilityFirst).unwrap();
+            let a = crate::reference::render(volume, &s).unwrap();
+            let b = render(volume, &s).unwrap();
             assert_eq!(differing_pixels(&a.image, &b.image), 0, "frame {k}: {s:?}");
             frames += 1;
         }

@@ -1,0 +1,418 @@
+//! The frame plan: the one place the settings are read.
+//!
+//! [`plan`] checks a frame's [`RenderSettings`] and turns them, with the
+//! volume's dimensions and spacing, into a [`FramePlan`]: the view (scale,
+//! base image, incremental projection), and every choice the stages below
+//! will make, each as a closed enum — estimator, [`Footprint`],
+//! [`ShadingStage`], [`Lights`] (with shadows), [`Cuts`], the occlusion
+//! proof and the [`CpuLevel`]. Nothing downstream looks at the settings
+//! again: the visibility and shading passes match on the plan once per
+//! frame (or once per band) and then run a loop that branches only on data.
+
+use crate::axonometric_projection::{
+    multiply, rotation_from_degrees, to_volume_frame, AxonometricProjection, Rotation, IDENTITY,
+};
+use crate::cut_away::{CutAway, CutShows};
+use crate::error::{out_of_range, Error};
+use crate::gradient_calculator::GradientEstimator;
+use crate::lighting::{unit, Lighting, LightingModel};
+use crate::lights_and_shadows::{AxisLight, AxisLights};
+use crate::occlusion::Occlusion;
+use crate::shading_table::{IndexFormat, TableIndex};
+use crate::simd::CpuLevel;
+use crate::volume::Volume;
+use crate::voxeliser::Shape;
+
+/// Where each visible voxel's shade comes from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shading {
+    /// The hardware path: the quantised gradient indexes a precomputed table.
+    Table { bits: u32, index: TableIndex },
+    /// The paper's floating-point reference: the integer gradient normalised
+    /// and lit in double precision, no table.
+    DoublePrecision,
+    /// The paper's Figure 10: the solid's exact normal at the voxel centre,
+    /// lit in double precision. Only meaningful for a voxelised solid.
+    ExactNormals(Shape),
+}
+
+/// Largest image edge, in pixels.
+pub const MAX_IMAGE_EDGE: usize = 16_384;
+/// Most threads (processing elements) a frame may use.
+pub const MAX_THREADS: usize = 256;
+/// Zoom range, pixels per voxel of the finest spacing.
+pub const MIN_ZOOM: f64 = 0.01;
+pub const MAX_ZOOM: f64 = 64.0;
+
+/// Everything that defines one frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderSettings {
+    pub estimator: GradientEstimator,
+    pub shading: Shading,
+    /// Voxels with grey value ≥ threshold are opaque.
+    pub threshold: u8,
+    /// Degrees about the volume's x, then y, then z axis (after `orientation`).
+    pub rotation_degrees: [f64; 3],
+    /// The rotation that takes the volume's physical frame to its display
+    /// frame before `rotation_degrees` applies: identity for generated and
+    /// unoriented data; for scans, the file's orientation turned so that
+    /// rotation 0 is an upright frontal view (see volshade-formats).
+    pub orientation: Rotation,
+    /// Pixels per voxel of the finest spacing; `None` fits the volume's
+    /// bounding box diagonal into 90% of the smaller image edge.
+    pub zoom: Option<f64>,
+    /// Image width and height in pixels, 1..=16384 each.
+    pub image_size: [usize; 2],
+    /// Direction toward the light in the volume's frame; `None` is a light
+    /// from the viewer's upper left that turns with the view.
+    pub light: Option<[f64; 3]>,
+    pub lighting: LightingModel,
+    /// Lights at infinity on the axes, with or without shadows (section
+    /// 3.3). When any is on, they replace `light` and are diffuse only.
+    pub axis_lights: AxisLights,
+    /// Transparent regions and what their faces show (Figure 9).
+    pub cut_away: CutAway,
+    /// Processing elements (threads), 1..=256. Does not change the image.
+    pub threads: usize,
+    /// The vector instructions for this frame; `None` is the best this CPU
+    /// runs ([`CpuLevel::current`]). Does not change the image.
+    pub cpu: Option<CpuLevel>,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            estimator: GradientEstimator::Cubic,
+            shading: Shading::Table {
+                bits: 7,
+                index: TableIndex::BlockFloatingPoint,
+            },
+            threshold: 128,
+            rotation_degrees: [0.0; 3],
+            orientation: IDENTITY,
+            zoom: None,
+            image_size: [512, 512],
+            light: None,
+            lighting: LightingModel::default(),
+            axis_lights: AxisLights::default(),
+            cut_away: CutAway::default(),
+            threads: 1,
+            cpu: None,
+        }
+    }
+}
+
+/// The default light, in the view frame: from the upper left, toward the viewer.
+pub const DEFAULT_VIEW_LIGHT: [f64; 3] = [-0.4, -0.5, -1.0];
+
+impl RenderSettings {
+    /// The check pass: every setting in range, before any voxel work.
+    pub fn check(&self) -> Result<(), Error> {
+        for (name, edge) in [
+            ("image width", self.image_size[0]),
+            ("image height", self.image_size[1]),
+        ] {
+            if !(1..=MAX_IMAGE_EDGE).contains(&edge) {
+                return Err(out_of_range(name, edge, "1..=16384"));
+            }
+        }
+        if let Some(z) = self.zoom {
+            if !(z.is_finite() && (MIN_ZOOM..=MAX_ZOOM).contains(&z)) {
+                return Err(out_of_range("zoom", z, "0.01..=64"));
+            }
+        }
+        if !(1..=MAX_THREADS).contains(&self.threads) {
+            return Err(out_of_range("threads", self.threads, "1..=256"));
+        }
+        if self.rotation_degrees.iter().any(|a| !a.is_finite()) {
+            let r = self.rotation_degrees;
+            return Err(out_of_range(
+                "rotate",
+                format!("{},{},{}", r[0], r[1], r[2]),
+                "finite degrees",
+            ));
+        }
+        let o = &self.orientation;
+        for i in 0..3 {
+            for j in 0..3 {
+                let dot: f64 = (0..3).map(|k| o[i][k] * o[j][k]).sum();
+                if (dot - if i == j { 1.0 } else { 0.0 }).abs() > 1e-6 {
+                    return Err(out_of_range(
+                        "orientation",
+                        format!("{o:?}"),
+                        "an orthonormal rotation",
+                    ));
+                }
+            }
+        }
+        if let Some(l) = self.light {
+            unit(l, "light")?;
+        }
+        if let Shading::Table { bits, index } = self.shading {
+            IndexFormat::new(bits, self.estimator, index)?;
+        }
+        if let Some(level) = self.cpu {
+            if level > CpuLevel::detect() {
+                let valid = match CpuLevel::detect() {
+                    CpuLevel::Scalar => "scalar (this CPU's only level)",
+                    CpuLevel::Sse2 => "scalar, sse2 (this CPU's levels)",
+                    CpuLevel::Avx2 => "scalar, sse2, avx2 (this CPU's levels)",
+                    CpuLevel::Avx512 => "scalar, sse2, avx2, avx512",
+                };
+                return Err(out_of_range("cpu", level.name(), valid));
+            }
+        }
+        self.lighting.check()
+    }
+}
+
+/// How many base-image pixels a voxel offers itself to (section 3.2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Footprint {
+    /// The pixel its centre falls in: cells project to at most one pixel.
+    One,
+    /// The 2×2 pixels around its centre: cells up to two pixels across.
+    Two,
+}
+
+impl Footprint {
+    /// Pixels per side.
+    pub fn pixels(self) -> usize {
+        match self {
+            Footprint::One => 1,
+            Footprint::Two => 2,
+        }
+    }
+}
+
+/// Where the shade of each visible voxel comes from, with the table's format resolved.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ShadingStage {
+    /// The quantised gradient indexes a table (section 4.1, 5.1).
+    Table(IndexFormat),
+    /// The integer gradient normalised and lit in double precision.
+    DoublePrecision,
+    /// The solid's exact normal at the voxel centre (Figure 10).
+    ExactNormals(Shape),
+}
+
+/// The frame's lights.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Lights {
+    /// One light at infinity with the whole lighting model (section 4.1).
+    One(Lighting),
+    /// Lights at infinity on the axes, diffuse only, summed over the ambient
+    /// term, each blocked where the frame casts shadows (section 3.3).
+    Axis(AxisLighting),
+}
+
+/// The axis lights of a frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisLighting {
+    pub lights: Vec<AxisLight>,
+    pub shadows: bool,
+    pub ambient: f64,
+    pub diffuse: f64,
+    /// Isotropic voxels: one table serves every light, read at the light's
+    /// rearranged gradient; otherwise one table per light.
+    pub shared_table: bool,
+    /// The lighting of each table (one, or one per light): diffuse only.
+    pub tables: Vec<Lighting>,
+}
+
+impl AxisLighting {
+    /// Whether some shadowing light lies on `axis`.
+    pub fn shadows_on(&self, axis: usize) -> bool {
+        self.shadows && self.lights.iter().any(|l| l.axis == axis)
+    }
+}
+
+/// The frame's cut-aways (Figure 9). One per frame, so the size of the
+/// active variant costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Cuts {
+    None,
+    /// Voxels in the cut regions are transparent; `grey_faces` draws the
+    /// cut faces with their grey values.
+    Active {
+        cut: CutAway,
+        grey_faces: bool,
+    },
+}
+
+/// Every decision of one frame, made once before a voxel flows.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FramePlan {
+    pub dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub rotation: Rotation,
+    /// Final scale, pixels per millimetre.
+    pub scale: f64,
+    /// Scale of the base image the voxels are projected into.
+    pub base_scale: f64,
+    pub base_size: [usize; 2],
+    pub image_size: [usize; 2],
+    pub footprint: Footprint,
+    /// Base-to-final magnification (1 when the base image is the final one).
+    pub magnification: f64,
+    pub projection: AxonometricProjection,
+    /// The view's light (with `Lights::One`, the light that shades).
+    pub lighting: Lighting,
+    pub threshold: u8,
+    pub estimator: GradientEstimator,
+    pub shading: ShadingStage,
+    pub lights: Lights,
+    pub cuts: Cuts,
+    /// The proof that voxels with their nearer neighbours all opaque are
+    /// hidden, if it holds for this view and footprint.
+    pub occlusion: Option<Occlusion>,
+    pub cpu: CpuLevel,
+    pub threads: usize,
+}
+
+impl FramePlan {
+    /// Whether the frame changes opacity or shading per voxel beyond the
+    /// threshold and one light: axis lights, shadows or cut-aways.
+    pub fn is_lit(&self) -> bool {
+        matches!(self.lights, Lights::Axis(_)) || self.cuts != Cuts::None
+    }
+
+    /// The cut-away, when one is active.
+    pub fn cut(&self) -> Option<&CutAway> {
+        match &self.cuts {
+            Cuts::Active { cut, .. } => Some(cut),
+            Cuts::None => None,
+        }
+    }
+}
+
+/// Check the settings and plan a frame of `volume`.
+pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Error> {
+    settings.check()?;
+    let dims = volume.dims();
+    let spacing = volume.spacing();
+    let [width, height] = settings.image_size;
+    let rotation = multiply(
+        &rotation_from_degrees(settings.rotation_degrees),
+        &settings.orientation,
+    );
+    let finest = spacing[0].min(spacing[1]).min(spacing[2]);
+    let scale = match settings.zoom {
+        Some(z) => z / finest,
+        None => {
+            let e = volume.physical_extent();
+            let diagonal = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+            0.9 * width.min(height) as f64 / diagonal
+        }
+    };
+    // The projected radius of a voxel cell is at most its half-diagonal.
+    let half_diagonal = 0.5 * (spacing[0].powi(2) + spacing[1].powi(2) + spacing[2].powi(2)).sqrt();
+    let cell_radius = half_diagonal * scale;
+    let (footprint, base_scale, base_size) = if cell_radius <= 0.5 {
+        (Footprint::One, scale, [width, height])
+    } else if cell_radius <= 1.0 {
+        (Footprint::Two, scale, [width, height])
+    } else {
+        let base_scale = 1.0 / half_diagonal;
+        let m = scale / base_scale;
+        (
+            Footprint::Two,
+            base_scale,
+            [
+                (width as f64 / m).ceil() as usize + 4,
+                (height as f64 / m).ceil() as usize + 4,
+            ],
+        )
+    };
+    let pivot = dims.map(|n| (n as f64 - 1.0) / 2.0);
+    let projection = AxonometricProjection::new(
+        &rotation,
+        spacing,
+        base_scale,
+        pivot,
+        [base_size[0] as f64 / 2.0, base_size[1] as f64 / 2.0],
+    );
+    let light = settings
+        .light
+        .unwrap_or_else(|| to_volume_frame(&rotation, DEFAULT_VIEW_LIGHT));
+    let viewer = to_volume_frame(&rotation, [0.0, 0.0, -1.0]);
+    let lighting = Lighting::new(settings.lighting, light, viewer)?;
+    let shading = match settings.shading {
+        Shading::Table { bits, index } => {
+            ShadingStage::Table(IndexFormat::new(bits, settings.estimator, index)?)
+        }
+        Shading::DoublePrecision => ShadingStage::DoublePrecision,
+        Shading::ExactNormals(shape) => ShadingStage::ExactNormals(shape),
+    };
+    let lights = if settings.axis_lights.is_active() {
+        Lights::Axis(axis_lighting(
+            &settings.axis_lights,
+            settings.lighting,
+            spacing,
+        )?)
+    } else {
+        Lights::One(lighting)
+    };
+    let cut = settings.cut_away;
+    let cuts = if cut.is_active() {
+        Cuts::Active {
+            cut,
+            grey_faces: cut.shows == CutShows::Grey,
+        }
+    } else {
+        Cuts::None
+    };
+    Ok(FramePlan {
+        dims,
+        spacing,
+        rotation,
+        scale,
+        base_scale,
+        base_size,
+        image_size: settings.image_size,
+        footprint,
+        magnification: scale / base_scale,
+        occlusion: Occlusion::of(&projection, footprint.pixels()),
+        projection,
+        lighting,
+        threshold: settings.threshold,
+        estimator: settings.estimator,
+        shading,
+        lights,
+        cuts,
+        cpu: settings.cpu.unwrap_or_else(CpuLevel::current),
+        threads: settings.threads,
+    })
+}
+
+fn axis_lighting(
+    axis: &AxisLights,
+    model: LightingModel,
+    spacing: [f64; 3],
+) -> Result<AxisLighting, Error> {
+    let lights: Vec<AxisLight> = axis.lights().collect();
+    let shared_table = spacing[0] == spacing[1] && spacing[1] == spacing[2];
+    let diffuse_only = LightingModel {
+        ambient: 0.0,
+        specular: 0.0,
+        ..model
+    };
+    let directions: Vec<[f64; 3]> = if shared_table {
+        vec![[0.0, 0.0, -1.0]]
+    } else {
+        lights.iter().map(|l| l.direction()).collect()
+    };
+    let tables = directions
+        .into_iter()
+        .map(|d| Lighting::new(diffuse_only, d, d))
+        .collect::<Result<_, _>>()?;
+    Ok(AxisLighting {
+        shadows: axis.shadows,
+        lights,
+        ambient: model.ambient,
+        diffuse: model.diffuse,
+        shared_table,
+        tables,
+    })
+}

@@ -1,0 +1,280 @@
+//! The one test matrix: every decision of the frame plan crossed pairwise
+//! with every other — volume, estimator, shading stage (table sizes, msb
+//! and block-float index, double precision, exact normals), footprint and
+//! zoom, lights (the view's, a fixed one, axis lights), shadows, cuts,
+//! lighting model, threads and CPU level — and for each frame of it: the
+//! pipeline equals the paper's order ([`crate::reference`]) byte for byte,
+//! static mode equals streaming, and the frame equals itself on one
+//! thread at the scalar CPU level.
+
+use super::*;
+use crate::classified_volume::ClassifiedVolume;
+use crate::cut_away::{Cut, CutAway, CutShows};
+use crate::gradient_calculator::GradientEstimator;
+use crate::lighting::{LightingModel, SpecularModel};
+use crate::lights_and_shadows::AxisLights;
+use crate::shading_table::TableIndex;
+use crate::simd::CpuLevel;
+use crate::test_support::{pairwise, SplitMix64};
+use crate::voxeliser::{GeneratedVolume, Shape};
+
+/// One frame of the matrix, and the volume it is of.
+pub(crate) struct Case {
+    pub(crate) volume: usize,
+    pub(crate) settings: RenderSettings,
+}
+
+/// The matrix's volumes: a voxelised torus, random grey values (ties,
+/// thin walls and pockets everywhere), an anisotropic ellipsoid.
+pub(crate) fn volumes() -> Vec<(Volume, Shape, u8)> {
+    let solid = |spec: &str| {
+        let g = GeneratedVolume::parse(spec).unwrap();
+        (g.voxelise(2).unwrap(), g.shape)
+    };
+    let (torus, torus_shape) = solid("torus:size=34,30,26,supersample=2");
+    let (sphere, sphere_shape) = solid("ellipsoid:size=28,26,22,supersample=2");
+    vec![
+        (torus, torus_shape, 128),
+        (
+            crate::test_support::random_volume([23, 19, 17], 7),
+            sphere_shape,
+            110,
+        ),
+        (
+            sphere.with_spacing([0.8, 1.0, 2.5]).unwrap(),
+            sphere_shape,
+            128,
+        ),
+    ]
+}
+
+/// The frames of the pairwise matrix.
+pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
+    let levels = CpuLevel::available();
+    let shadings = |shape: Shape| {
+        let table = |bits, index| Shading::Table { bits, index };
+        [
+            table(5, TableIndex::MostSignificantBits),
+            table(7, TableIndex::BlockFloatingPoint),
+            table(8, TableIndex::MostSignificantBits),
+            table(4, TableIndex::BlockFloatingPoint),
+            Shading::DoublePrecision,
+            Shading::ExactNormals(shape),
+        ]
+    };
+    let zooms = [Some(0.4), Some(1.0), Some(2.5), None];
+    // The view's light and a fixed light twice as often as each set of
+    // axis lights, and no cut as often as the three cuts together, so that
+    // a fair share of frames is plain (static mode serves only those).
+    let lights = [
+        None,
+        Some("fixed"),
+        None,
+        Some("+x"),
+        Some("+x,-y,-z"),
+        Some("+x,-x,+y,-y,+z,-z"),
+    ];
+    let threads = [1, 2, 3, 5];
+    let factors = [
+        volumes.len(),
+        GradientEstimator::ALL.len(),
+        6,
+        zooms.len(),
+        lights.len(),
+        2, // shadows
+        6, // cuts: none three times, then three cuts
+        2, // lighting model
+        threads.len(),
+        levels.len(),
+    ];
+    let mut rng = SplitMix64(2026);
+    pairwise(&factors, 12)
+        .into_iter()
+        .map(|row| {
+            let (volume, shape, threshold) = &volumes[row[0]];
+            let [nx, ny, nz] = volume.dims().map(|d| d as f64);
+            let (light, axis_lights) = match lights[row[4]] {
+                None => (None, AxisLights::default()),
+                Some("fixed") => (Some([1.0, -1.0, 0.5]), AxisLights::default()),
+                Some(axes) => (None, AxisLights::parse(axes, row[5] == 1).unwrap()),
+            };
+            let cut_away = match row[6] {
+                0..=2 => CutAway::default(),
+                3 => {
+                    let corner = Cut::Box {
+                        min: [-1.0; 3],
+                        max: [nx / 2.0, ny / 2.0, nz / 2.0],
+                    };
+                    CutAway {
+                        grey_floor: 1,
+                        ..CutAway::new(&[corner], CutShows::Grey).unwrap()
+                    }
+                }
+                4 => {
+                    let half = Cut::HalfSpace {
+                        normal: [1.0, 0.5, -0.25],
+                        offset: nx / 2.0,
+                    };
+                    CutAway::new(&[half], CutShows::Surface).unwrap()
+                }
+                _ => {
+                    let slab = Cut::Box {
+                        min: [-1.0, ny / 3.0, -1.0],
+                        max: [nx, ny / 2.0, nz],
+                    };
+                    CutAway {
+                        grey_floor: 40,
+                        ..CutAway::new(&[slab], CutShows::Grey).unwrap()
+                    }
+                }
+            };
+            let lighting = if row[7] == 0 {
+                LightingModel::default()
+            } else {
+                LightingModel {
+                    ambient: 0.05,
+                    diffuse: 0.6,
+                    specular: 0.5,
+                    shininess: 40.0,
+                    specular_model: SpecularModel::BlinnPhong,
+                }
+            };
+            let rotation_degrees = [0, 1, 2].map(|_| 360.0 * rng.next_f64());
+            Case {
+                volume: row[0],
+                settings: RenderSettings {
+                    estimator: GradientEstimator::ALL[row[1]],
+                    shading: shadings(*shape)[row[2]],
+                    threshold: *threshold,
+                    rotation_degrees,
+                    zoom: zooms[row[3]],
+                    image_size: [88, 72],
+                    light,
+                    lighting,
+                    axis_lights,
+                    cut_away,
+                    threads: threads[row[8]],
+                    cpu: Some(levels[row[9]]),
+                    ..RenderSettings::default()
+                },
+            }
+        })
+        .collect()
+}
+
+fn same(a: &Frame, b: &Frame) -> bool {
+    a.image == b.image
+}
+
+#[test]
+fn the_pipeline_equals_the_papers_order_on_every_frame_of_the_matrix() {
+    let volumes = volumes();
+    let cases = cases(&volumes);
+    assert!(cases.len() >= 30, "{} frames", cases.len());
+    let (mut lit, mut covered) = (0, 0);
+    for (k, case) in cases.iter().enumerate() {
+        let volume = &volumes[case.volume].0;
+        let s = &case.settings;
+        let pipeline = render(volume, s).unwrap();
+        let reference = crate::reference::render(volume, s).unwrap();
+        assert!(same(&pipeline, &reference), "frame {k}: {s:?}");
+        lit += pipeline.plan.is_lit() as usize;
+        covered += (pipeline.covered_pixels() > 20) as usize;
+    }
+    // The matrix drew something, and lit frames as well as plain ones.
+    assert!(
+        covered * 10 >= cases.len() * 9,
+        "{covered} of {} frames drew",
+        cases.len()
+    );
+    assert!(
+        lit > 5 && lit + 5 < cases.len(),
+        "{lit} lit of {}",
+        cases.len()
+    );
+}
+
+#[test]
+fn static_mode_equals_streaming_on_every_frame_of_the_matrix() {
+    let volumes = volumes();
+    let cases = cases(&volumes);
+    let (mut served, mut plain) = (0, 0);
+    for (k, case) in cases.iter().enumerate() {
+        let volume = &volumes[case.volume].0;
+        let classified = ClassifiedVolume::prepare(
+            volume,
+            case.settings.threshold,
+            case.settings.estimator,
+            case.settings.threads,
+        );
+        // The frame itself (lit frames stream back), and the same frame
+        // without axis lights and cuts, which the list can serve.
+        let without = RenderSettings {
+            axis_lights: AxisLights::default(),
+            cut_away: CutAway::default(),
+            ..case.settings
+        };
+        for s in [&case.settings, &without] {
+            let serves = classified.serves(s).unwrap();
+            served += serves as usize;
+            plain += (!render(volume, s).unwrap().plan.is_lit()) as usize;
+            assert!(
+                same(&classified.render(s).unwrap(), &render(volume, s).unwrap()),
+                "frame {k} (served from the list: {serves}): {s:?}"
+            );
+        }
+    }
+    // Static mode drew most plain frames from its list, not by streaming.
+    assert!(
+        served * 3 >= plain * 2,
+        "{served} of {plain} plain frames served"
+    );
+}
+
+#[test]
+fn threads_and_cpu_level_change_no_byte_on_the_matrix() {
+    let volumes = volumes();
+    for (k, case) in cases(&volumes).iter().enumerate() {
+        let volume = &volumes[case.volume].0;
+        let s = &case.settings;
+        let one_scalar = RenderSettings {
+            threads: 1,
+            cpu: Some(CpuLevel::Scalar),
+            ..*s
+        };
+        assert!(
+            same(
+                &render(volume, s).unwrap(),
+                &render(volume, &one_scalar).unwrap()
+            ),
+            "frame {k}: {s:?}"
+        );
+    }
+}
+
+#[test]
+fn a_cpu_level_this_machine_lacks_is_refused_by_name() {
+    let volume = &volumes()[0].0;
+    let best = CpuLevel::detect();
+    match CpuLevel::ALL.into_iter().find(|&l| l > best) {
+        Some(beyond) => {
+            let s = RenderSettings {
+                cpu: Some(beyond),
+                ..RenderSettings::default()
+            };
+            let e = render(volume, &s).unwrap_err().to_string();
+            assert!(e.contains("cpu") && e.contains(beyond.name()), "{e}");
+        }
+        None => {
+            // This CPU runs every level: each is accepted.
+            for level in CpuLevel::ALL {
+                let s = RenderSettings {
+                    cpu: Some(level),
+                    image_size: [32, 32],
+                    ..RenderSettings::default()
+                };
+                assert!(render(volume, &s).is_ok());
+            }
+        }
+    }
+}

@@ -1,0 +1,181 @@
+//! Visibility: which opaque voxel each base-image pixel sees.
+//!
+//! The paper's processing element shades every opaque voxel as it streams
+//! past, because in hardware the gradient, the table read and the depth
+//! test run side by side in one clock whether or not the voxel will be
+//! seen. On a CPU each costs time, and of the opaque voxels of a solid only
+//! those on its visible surface survive the depth test. So the frame's
+//! first pass finds, per processing element, the visibility key of the
+//! nearest voxel of each pixel, and only the shading pass (`shading`)
+//! shades, once per covered pixel. The key (depth, stream index) is the
+//! control unit's, so each pixel's winner is the voxel the paper's order
+//! (`reference`) leaves there, and the two give the same bytes.
+//!
+//! The pass classifies each scanline with one vector compare per 64 voxels
+//! ([`crate::simd`], at the plan's CPU level), drops the voxels the frame's
+//! [`Occlusion`] proof hides (those inside an opaque 3×3×3 block), and for
+//! the rest only projects and offers its key to its footprint. A lit frame
+//! reads the cut volume (removed voxels transparent), adds the cut-face
+//! voxels grey mode draws, and keeps each plane's shadow extents for the
+//! shading pass. Static mode's surface list has a pass of its own
+//! ([`list_pass`]): its voxels are listed in stream order with their
+//! neighbourhoods, so the per-voxel work is the same projection and key.
+
+use crate::classification::{OpaquePlanes, SurfaceList};
+use crate::control_unit::{visibility_key, KeyImage};
+use crate::frame_plan::{Cuts, Footprint, FramePlan, Lights};
+use crate::lights_and_shadows::PlaneExtents;
+use crate::simd::{mask_words, opaque_mask};
+use crate::volume::Volume;
+use std::ops::Range;
+
+/// One processing element's result: its key image, and for a lit frame
+/// the shadow extents of each of its planes (empty otherwise).
+pub(crate) struct SlabVisibility {
+    pub(crate) keys: Vec<u64>,
+    pub(crate) extents: Vec<PlaneExtents>,
+}
+
+/// The visibility pass over the planes of one slab of a streamed volume.
+pub(crate) fn stream_pass(
+    volume: &Volume,
+    plan: &FramePlan,
+    planes: Range<usize>,
+) -> SlabVisibility {
+    match (plan.footprint, plan.is_lit()) {
+        (Footprint::One, false) => stream::<1, false>(volume, plan, planes),
+        (Footprint::Two, false) => stream::<2, false>(volume, plan, planes),
+        (Footprint::One, true) => stream::<1, true>(volume, plan, planes),
+        (Footprint::Two, true) => stream::<2, true>(volume, plan, planes),
+    }
+}
+
+/// The streaming visibility loop, specialised on the footprint and on
+/// whether the frame is lit (cut volume, cut faces, shadow extents).
+fn stream<const FOOTPRINT: usize, const LIT: bool>(
+    volume: &Volume,
+    plan: &FramePlan,
+    planes: Range<usize>,
+) -> SlabVisibility {
+    let dims = volume.dims();
+    let [nx, ny, _] = dims;
+    let projection = &plan.projection;
+    let step_x = projection.step[0];
+    let words = mask_words(nx);
+    let (cut, grey_faces) = match (LIT, &plan.cuts) {
+        (true, Cuts::Active { cut, grey_faces }) => (Some(cut), *grey_faces),
+        _ => (None, false),
+    };
+    let (need_lines, need_columns) = match (LIT, &plan.lights) {
+        (true, Lights::Axis(a)) => (a.shadows_on(0), a.shadows_on(1)),
+        _ => (false, false),
+    };
+    let proven = plan.occlusion.is_some();
+    let mut image = KeyImage::new(plan.base_size);
+    let mut extents = Vec::new();
+    let mut masks = OpaquePlanes::build(volume, cut, plan.threshold, plan.cpu, planes.start);
+    let mut hidden = vec![0u64; words];
+    // Grey mode: the cut-face voxels of the row whose grey value reaches the floor.
+    let (mut faces, mut face_row, mut floor, mut scratch) =
+        (Vec::new(), vec![0u64; words], vec![0u64; words], Vec::new());
+    for z in planes {
+        masks.advance_to(z);
+        if LIT {
+            if need_lines || need_columns {
+                // From the cut plane's opaque masks: the extents its grey values give.
+                let mut e = PlaneExtents::default();
+                e.compute_from_masks(|y| masks.row(y), [nx, ny], need_lines, need_columns);
+                extents.push(e);
+            }
+            if let (true, Some(cut)) = (grey_faces, cut) {
+                cut.face_masks(z, dims, &mut faces);
+                cut.cut_plane(volume.plane(z), [nx, ny], z, &mut scratch);
+            }
+        }
+        for y in 0..ny {
+            let stream_base = nx * (y + ny * z);
+            if proven {
+                masks.inside_block(y, &mut hidden);
+            }
+            let mut with_faces = false;
+            if let (true, true, Some(cut)) = (LIT, grey_faces, cut) {
+                let face = &faces[words * y..words * (y + 1)];
+                if face.iter().any(|&f| f != 0) {
+                    opaque_mask(
+                        plan.cpu,
+                        &scratch[nx * y..nx * (y + 1)],
+                        cut.grey_floor,
+                        &mut floor,
+                    );
+                    for ((d, &f), &g) in face_row.iter_mut().zip(face).zip(&floor) {
+                        *d = f & g;
+                    }
+                    with_faces = true;
+                }
+            }
+            // The incremental projection's position of voxel (0, y, z): the
+            // adders' running sums are exact integers, so this equals them.
+            let line_start = projection.at(0, y, z);
+            for (word, (&opaque, &hidden)) in masks.row(y).iter().zip(&hidden).enumerate() {
+                let mut bits = opaque & !hidden;
+                if LIT && with_faces {
+                    bits |= face_row[word];
+                }
+                while bits != 0 {
+                    let x = word * 64 + bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    let xi = x as i64;
+                    let key = visibility_key(line_start[2] + step_x[2] * xi, stream_base + x);
+                    image.splat::<FOOTPRINT>(
+                        line_start[0] + step_x[0] * xi,
+                        line_start[1] + step_x[1] * xi,
+                        key,
+                    );
+                }
+            }
+        }
+    }
+    SlabVisibility {
+        keys: image.keys,
+        extents,
+    }
+}
+
+/// The visibility pass over a run of static mode's surface list: the same
+/// keys as streaming, with the list position in place of the stream index
+/// (the list is in stream order, so every comparison comes out the same).
+/// The proof is tested on the listed nearer neighbours directly.
+pub(crate) fn list_pass(list: &SurfaceList, plan: &FramePlan, run: Range<usize>) -> Vec<u64> {
+    match plan.footprint {
+        Footprint::One => listed::<1>(list, plan, run),
+        Footprint::Two => listed::<2>(list, plan, run),
+    }
+}
+
+fn listed<const FOOTPRINT: usize>(
+    list: &SurfaceList,
+    plan: &FramePlan,
+    run: Range<usize>,
+) -> Vec<u64> {
+    let mut image = KeyImage::new(plan.base_size);
+    let hidden_by = plan.occlusion.as_ref().map_or(u32::MAX, |o| o.mask());
+    let p = &plan.projection;
+    // The projection as three per-axis tables, a cache of the adders: each
+    // position is the sum of three entries, the adders' exact integers.
+    let [nx, ny, nz] = plan.dims;
+    let axis = |a: usize, n: usize| -> Vec<[i64; 3]> {
+        (0..n as i64).map(|i| p.step[a].map(|s| s * i)).collect()
+    };
+    let (ax, ay, az) = (axis(0, nx), axis(1, ny), axis(2, nz));
+    let voxels = &list.voxels[run.clone()];
+    let neighbours = &list.neighbours[run.clone()];
+    for (k, (&[x, y, z], &n)) in voxels.iter().zip(neighbours).enumerate() {
+        if n & hidden_by == hidden_by {
+            continue; // its nearer neighbours are all opaque
+        }
+        let (px, py, pz) = (ax[x as usize], ay[y as usize], az[z as usize]);
+        let at = [0, 1, 2].map(|i| p.origin[i] + px[i] + py[i] + pz[i]);
+        image.splat::<FOOTPRINT>(at[0], at[1], visibility_key(at[2], run.start + k));
+    }
+    image.keys
+}
