@@ -3,6 +3,11 @@
 # 8-bit data, the same views and the same image sizes, alternating in one run.
 #
 #   bash bench/peers/run.sh [ROUNDS] [FRAMES]
+#   VOLSHADE_BASELINE=/path/to/older/volshade bash bench/peers/run.sh ...
+#
+# With VOLSHADE_BASELINE set, an older build's static mode (2 threads) runs
+# in the same rounds too (column base2), so a change is measured against
+# its predecessor in one run.
 #
 # Installs libvolpack1-dev with apt-get when its header is missing, builds
 # volpack_peer.c and volshade (release), converts each scan to 8-bit raw with
@@ -26,43 +31,51 @@ gcc -O2 -o "$OUT/volpack_peer" bench/peers/volpack_peer.c -lvolpack -lm
 cargo build --release --locked -p volshade-cli >/dev/null 2>&1
 VOLSHADE=target/release/volshade
 
-# name, file, extra convert flags, image size
+# name, file, extra convert flags, image size, threshold (empty: Otsu's)
 CASES=(
-  "mrbrain-small|$DATA/mrbrain-small/brainsmall.den||256x256"
-  "ct-head|$DATA/ct-head/ct-head.nhdr|--window bone|512x512"
-  "sphere-256|sphere:size=256,supersample=1||512x512"
+  "mrbrain-small|$DATA/mrbrain-small/brainsmall.den||256x256|"
+  "ct-head|$DATA/ct-head/ct-head.nhdr|--window bone|512x512|"
+  "phantom-256|phantom:size=256||512x512|128"
+  "sphere-256|sphere:size=256,supersample=1||512x512|128"
 )
+BASELINE="${VOLSHADE_BASELINE:-}"
 
 field() { sed -n "s/.*\"$1\": *\([0-9.e-]*\).*/\1/p" | head -1; }
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.3f", a / b }'; }
 median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
 
-printf '%-18s %-9s %6s %10s %10s %10s %8s %8s\n' case image round vs1_ms vs2_ms volpack_ms "vp/vs1" "vp/vs2"
+printf '%-18s %-9s %6s %10s %10s %10s %10s %8s %8s %8s\n' case image round vs1_ms vs2_ms base2_ms volpack_ms "vp/vs1" "vp/vs2" "base/vs2"
 SUMMARY=()
 for c in "${CASES[@]}"; do
-  IFS='|' read -r name file flags size <<<"$c"
+  IFS='|' read -r name file flags size fixed <<<"$c"
   raw="$OUT/$name.raw"
   # shellcheck disable=SC2086
   $VOLSHADE convert "$file" $flags --grey -o "$raw" >/dev/null
   dims=$($VOLSHADE info "$file" $flags --json | sed -n 's/.*"dims": *\[\([0-9]*\), *\([0-9]*\), *\([0-9]*\).*/\1,\2,\3/p')
   IFS=',' read -r nx ny nz <<<"$dims"
-  threshold=$($VOLSHADE render "$raw" --raw-dims "$dims" --size 8x8 -o "$OUT/t.png" --json | field threshold)
+  threshold=${fixed:-$($VOLSHADE render "$raw" --raw-dims "$dims" --size 8x8 -o "$OUT/t.png" --json | field threshold)}
   w=${size%x*}; h=${size#*x}
-  vs1=(); vs2=(); vp=()
+  vs1=(); vs2=(); vp=(); base=()
   for r in $(seq "$ROUNDS"); do
     json=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode static --frames "$FRAMES" --threshold "$threshold" --json)
     rows=$(echo "$json" | sed 's/{"cpu"/\n{"cpu"/g')
-    a=$(echo "$rows" | grep '"threads":1,' | field ms_per_frame)
-    b=$(echo "$rows" | grep '"threads":2,' | field ms_per_frame)
+    a=$(echo "$rows" | grep '"mode":"static"' | grep '"threads":1,' | field ms_per_frame)
+    b=$(echo "$rows" | grep '"mode":"static"' | grep '"threads":2,' | field ms_per_frame)
     p=$("$OUT/volpack_peer" "$raw" "$nx" "$ny" "$nz" "$w" "$h" "$FRAMES" "$threshold" | field ms_per_frame)
-    vs1+=("$a"); vs2+=("${b:-$a}"); vp+=("$p")
-    printf '%-18s %-9s %6s %10.3f %10.3f %10.3f %8.2f %8.2f\n' "$name" "$size" "$r" "$a" "${b:-$a}" "$p" \
-      "$(ratio "$p" "$a")" "$(ratio "$p" "${b:-$a}")"
+    q=nan
+    if [ -n "$BASELINE" ]; then
+      q=$("$BASELINE" bench "$raw" --raw-dims "$dims" --size "$size" --mode static --frames "$FRAMES" --threshold "$threshold" --json \
+        | sed 's/{"cpu"/\n{"cpu"/g' | grep '"mode":"static"' | grep '"threads":2,' | field ms_per_frame)
+    fi
+    vs1+=("$a"); vs2+=("${b:-$a}"); vp+=("$p"); base+=("${q:-nan}")
+    printf '%-18s %-9s %6s %10.3f %10.3f %10.3f %10.3f %8.2f %8.2f %8.2f\n' "$name" "$size" "$r" "$a" "${b:-$a}" "${q:-nan}" "$p" \
+      "$(ratio "$p" "$a")" "$(ratio "$p" "${b:-$a}")" "$(ratio "${q:-nan}" "${b:-$a}")"
   done
   m1=$(printf '%s\n' "${vs1[@]}" | median); m2=$(printf '%s\n' "${vs2[@]}" | median); mp=$(printf '%s\n' "${vp[@]}" | median)
-  SUMMARY+=("$(printf '%-18s %-9s %-6s %10.3f %10.3f %10.3f %8.2f %8.2f' "$name" "$size" median "$m1" "$m2" "$mp" "$(ratio "$mp" "$m1")" "$(ratio "$mp" "$m2")")")
+  mb=$(printf '%s\n' "${base[@]}" | median)
+  SUMMARY+=("$(printf '%-18s %-9s %-6s %10.3f %10.3f %10.3f %10.3f %8.2f %8.2f %8.2f' "$name" "$size" median "$m1" "$m2" "$mb" "$mp" "$(ratio "$mp" "$m1")" "$(ratio "$mp" "$m2")" "$(ratio "$mb" "$m2")")")
 done
 echo
 echo "medians of $ROUNDS rounds, $FRAMES frames each (ms per frame; ratio > 1: volshade faster)"
-printf '%-18s %-9s %-6s %10s %10s %10s %8s %8s\n' case image "" volshade1 volshade2 volpack "vp/vs1" "vp/vs2"
+printf '%-18s %-9s %-6s %10s %10s %10s %10s %8s %8s %8s\n' case image "" volshade1 volshade2 baseline2 volpack "vp/vs1" "vp/vs2" "base/vs2"
 printf '%s\n' "${SUMMARY[@]}"

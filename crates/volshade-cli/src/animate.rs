@@ -54,6 +54,20 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
     let mut writer = AnimationWriter::new(&mut output, format, base.image_size, frames, args.fps)?;
     let progress = std::io::stderr().is_terminal();
     let mut render_ms = 0.0;
+    // A turntable of one volume is static mode's case: the volume is
+    // classified once and every frame drawn from its surface list (the
+    // same bytes as streaming it). Other time points stream.
+    let first_frames = (0..frames)
+        .filter(|&k| (first_time + k as usize) % time_points == first_time)
+        .count();
+    let classified = (first_frames > 1).then(|| {
+        volshade_core::ClassifiedVolume::prepare(
+            &series.first.volume,
+            base.threshold,
+            base.estimator,
+            threads,
+        )
+    });
     for k in 0..frames {
         let mut frame_settings = base;
         if let Some(degrees) = args.turntable {
@@ -61,7 +75,9 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
         }
         let t = (first_time + k as usize) % time_points;
         let rendered_at = Instant::now();
-        let frame = if t == first_time {
+        let frame = if let (true, Some(c)) = (t == first_time, &classified) {
+            c.render(&frame_settings)?
+        } else if t == first_time {
             volshade_core::render::render(&series.first.volume, &frame_settings)?
         } else {
             volshade_core::render::render(&series.volume_at(t)?, &frame_settings)?

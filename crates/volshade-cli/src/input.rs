@@ -50,16 +50,76 @@ pub fn read_options(file: &FileArgs) -> ReadOptions {
 
 fn not_found(spec: &str) -> anyhow::Error {
     anyhow::anyhow!(
-        "INPUT {spec}: no such file or directory, and not a generated volume (one of {}, e.g. sphere:size=64,radius=24)",
+        "INPUT {spec}: no such file or directory, and not a generated volume (one of {}, phantom, e.g. sphere:size=64,radius=24)",
         SHAPE_NAMES.join(", ")
     )
 }
 
+/// `phantom[:size=N|X,Y,Z][,seed=S]`, the noisy head phantom
+/// (`voxeliser::noisy_phantom`; default 256³, seed 1), if INPUT names it
+/// and no such file exists.
+fn phantom(spec: &str, threads: usize) -> Option<Result<Volume>> {
+    let rest = match spec.split_once(':') {
+        Some(("phantom", rest)) => rest,
+        None if spec == "phantom" => "",
+        _ => return None,
+    };
+    if Path::new(spec).exists() {
+        return None;
+    }
+    let parse = || -> Result<Volume> {
+        let (mut dims, mut seed) = ([256usize; 3], 1u64);
+        let mut key = "";
+        let mut sizes = Vec::new();
+        for token in rest.split(',').filter(|t| !t.is_empty()) {
+            let value = match token.split_once('=') {
+                Some((k, v)) => {
+                    key = k.trim();
+                    v
+                }
+                None => token,
+            };
+            let bad = || {
+                anyhow::anyhow!(
+                    "INPUT {spec}: '{token}' is not size=N (1..=1024, one or three) or seed=N"
+                )
+            };
+            match key {
+                "size" => sizes.push(value.trim().parse::<usize>().map_err(|_| bad())?),
+                "seed" => seed = value.trim().parse().map_err(|_| bad())?,
+                _ => return Err(bad()),
+            }
+        }
+        match sizes.as_slice() {
+            [] => {}
+            [n] => dims = [*n; 3],
+            [x, y, z] => dims = [*x, *y, *z],
+            _ => bail!("INPUT {spec}: size takes one or three numbers"),
+        }
+        let max = volshade_core::voxeliser::MAX_GENERATED_DIMENSION;
+        if dims.iter().any(|&n| !(1..=max).contains(&n)) {
+            bail!("INPUT {spec}: size must be 1..={max} voxels on each axis");
+        }
+        Ok(volshade_core::voxeliser::noisy_phantom(
+            dims, seed, threads,
+        )?)
+    };
+    Some(parse())
+}
+
 /// Read a file as stored (no windowing); generated volumes come back as u8.
 pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<ScalarVolume> {
-    if GeneratedVolume::is_spec(spec) && !Path::new(spec).exists() {
-        let generated = GeneratedVolume::parse(spec).context("INPUT")?;
-        let v = generated.voxelise(threads).context("INPUT")?;
+    let generated = match phantom(spec, threads) {
+        Some(v) => Some(v?),
+        None if GeneratedVolume::is_spec(spec) && !Path::new(spec).exists() => Some(
+            GeneratedVolume::parse(spec)
+                .context("INPUT")?
+                .voxelise(threads)
+                .context("INPUT")?,
+        ),
+        None => None,
+    };
+    if let Some(v) = generated {
         return Ok(ScalarVolume {
             dims: v.dims(),
             time_points: 1,
@@ -101,6 +161,22 @@ impl Series {
     /// Load INPUT, keeping every time point of a file.
     pub fn load(input: Option<&str>, file: &FileArgs, threads: usize) -> Result<Series> {
         let spec = input.unwrap_or("sphere");
+        if let Some(volume) = phantom(spec, threads) {
+            if file.raw_dims.is_some() {
+                bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
+            }
+            let first = Input {
+                volume: volume?,
+                generated: None,
+                orientation: IDENTITY,
+                window: None,
+                sources: Vec::new(),
+            };
+            return Ok(Series {
+                first,
+                scalar: None,
+            });
+        }
         if GeneratedVolume::is_spec(spec) && !Path::new(spec).exists() {
             if file.raw_dims.is_some() {
                 bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");

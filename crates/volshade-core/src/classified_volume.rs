@@ -45,7 +45,9 @@ impl ClassifiedVolume {
             volume: volume.clone(),
             threshold,
             estimator,
-            list: SurfaceList::classify(volume, threshold, estimator, CpuLevel::current(), threads),
+            list: crate::processing_elements::on_pool(threads, || {
+                SurfaceList::classify(volume, threshold, estimator, CpuLevel::current(), threads)
+            }),
         }
     }
 

@@ -67,19 +67,43 @@ pub fn map<R: Send>(
         .collect()
 }
 
+/// Run `whole` — a frame, a preparation — on the pool of `threads`
+/// elements, so that its parallel stages fan out from a worker of that pool
+/// and its serial stages (merges) run on one: no thread sits blocked while
+/// the pool's idle workers compete with it for the cores.
+pub fn on_pool<R: Send>(threads: usize, whole: impl FnOnce() -> R + Send) -> R {
+    match (threads > 1).then(|| pool(threads)).flatten() {
+        Some(pool) if !in_pool_of(threads) => pool.install(whole),
+        _ => whole(),
+    }
+}
+
+/// Whether the calling thread is a worker of a pool of `threads` elements.
+fn in_pool_of(threads: usize) -> bool {
+    rayon_core::current_thread_index().is_some() && rayon_core::current_num_threads() == threads
+}
+
 /// Run `job(item)` for every item on up to `threads` processing elements.
 /// A panic in a job is raised again on the caller.
 pub fn for_each<T: Send>(threads: usize, items: Vec<T>, job: impl Fn(T) + Sync) {
-    let threads = threads.min(items.len());
-    let pool = if threads > 1 { pool(threads) } else { None };
+    let pool = match threads.min(items.len()) {
+        0 | 1 => None,
+        _ if in_pool_of(threads) => return rayon_core::scope(|s| spawn_all(s, items, &job)),
+        _ => pool(threads),
+    };
     match pool {
+        Some(pool) => pool.scope(|s| spawn_all(s, items, &job)),
         None => items.into_iter().for_each(job),
-        Some(pool) => pool.scope(|scope| {
-            let job = &job;
-            for item in items {
-                scope.spawn(move |_| job(item));
-            }
-        }),
+    }
+}
+
+fn spawn_all<'s, T: Send + 's, F: Fn(T) + Sync>(
+    scope: &rayon_core::Scope<'s>,
+    items: Vec<T>,
+    job: &'s F,
+) {
+    for item in items {
+        scope.spawn(move |_| job(item));
     }
 }
 

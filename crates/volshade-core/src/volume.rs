@@ -132,26 +132,32 @@ impl Volume {
     }
 
     /// One plain read of every voxel, a slab of planes per processing
-    /// element (the sum of the grey values): the memory limit a streaming
-    /// frame, which must read every voxel too, is measured against.
+    /// element (the XOR of the volume's 64-bit words): the memory limit
+    /// that a streaming frame, which must read every voxel too, is
+    /// measured against.
     pub fn read_pass(&self, threads: usize) -> u64 {
         let [nx, ny, nz] = self.dims;
         let slabs = crate::processing_elements::slab_ranges(nz, threads);
-        crate::processing_elements::map(threads, &slabs, |planes| {
-            let bytes = &self.voxels[planes.start * nx * ny..planes.end * nx * ny];
-            // Eight lanes of 64 bits: sums the compiler keeps in vector registers.
-            let mut lanes = [0u64; 8];
-            let chunks = bytes.chunks_exact(8);
-            let tail: u64 = chunks.remainder().iter().map(|&b| b as u64).sum();
-            for c in chunks {
-                for (l, &b) in lanes.iter_mut().zip(c) {
-                    *l += b as u64;
+        crate::processing_elements::on_pool(threads, || {
+            crate::processing_elements::map(threads, &slabs, |planes| {
+                let bytes = &self.voxels[planes.start * nx * ny..planes.end * nx * ny];
+                let words = bytes.chunks_exact(32);
+                let mut tail = [0u8; 8];
+                for (i, &b) in words.remainder().iter().enumerate() {
+                    tail[i % 8] ^= b;
                 }
-            }
-            tail + lanes.iter().sum::<u64>()
+                // Four independent lanes: loads, not a dependency chain, set the pace.
+                let lanes = words.fold([0u64; 4], |mut lanes, c| {
+                    for (l, w) in lanes.iter_mut().zip(c.chunks_exact(8)) {
+                        *l ^= u64::from_le_bytes(w.try_into().expect("8 bytes"));
+                    }
+                    lanes
+                });
+                lanes.iter().fold(u64::from_le_bytes(tail), |a, &l| a ^ l)
+            })
         })
         .into_iter()
-        .sum()
+        .fold(0, |a, l| a ^ l)
     }
 
     /// Voxels in one scanline plane: `nx · ny` bytes, x fastest.

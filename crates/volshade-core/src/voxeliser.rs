@@ -474,6 +474,87 @@ pub fn voxelise(
     Volume::new(dims, [1.0; 3], voxels)
 }
 
+/// A noisy head phantom, the hard case for a surface renderer: soft tissue
+/// whose grey values stay below 128 but vary smoothly (value noise, 8-voxel
+/// cells) with fine noise on top, a thin bright shell around it (a skull,
+/// two to three voxels thick), 48 small bright spheres inside, and faint
+/// noise in the air. At threshold 128 the shell and the spheres are the
+/// surface; every voxel is a function of its position and `seed` alone, so
+/// the bytes do not depend on the thread count.
+pub fn noisy_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volume, Error> {
+    let count = check_dimensions(dims)?;
+    let [nx, ny, nz] = dims;
+    let hash = |x: i64, y: i64, z: i64, k: u64| -> f64 {
+        let mut h = seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        for c in [x, y, z] {
+            h = (h ^ c as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            h ^= h >> 31;
+        }
+        (h >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let half = [nx, ny, nz].map(|n| n as f64 / 2.0);
+    let radii = [0.85, 0.75, 0.9];
+    let shell = 2.5 / half[0].min(half[1]).min(half[2]);
+    let spheres: Vec<([f64; 3], f64, f64)> = (0..48)
+        .map(|k| {
+            let u = [0, 1, 2].map(|a| hash(k, a, -1, 7) * 2.0 - 1.0);
+            let centre = [0, 1, 2].map(|a| half[a] + 0.55 * radii[a] * u[a] * half[a]);
+            (
+                centre,
+                2.0 + 5.0 * hash(k, 3, -1, 7),
+                150.0 + 100.0 * hash(k, 4, -1, 7),
+            )
+        })
+        .collect();
+    let smooth = |x: f64, y: f64, z: f64| -> f64 {
+        let cell = 8.0;
+        let (gx, gy, gz) = (x / cell, y / cell, z / cell);
+        let (ix, iy, iz) = (gx.floor(), gy.floor(), gz.floor());
+        let f = |t: f64| t * t * (3.0 - 2.0 * t);
+        let (tx, ty, tz) = (f(gx - ix), f(gy - iy), f(gz - iz));
+        let mut v = 0.0;
+        for (dz, wz) in [(0, 1.0 - tz), (1, tz)] {
+            for (dy, wy) in [(0, 1.0 - ty), (1, ty)] {
+                for (dx, wx) in [(0, 1.0 - tx), (1, tx)] {
+                    let h = hash(ix as i64 + dx, iy as i64 + dy, iz as i64 + dz, 1);
+                    v += wx * wy * wz * h;
+                }
+            }
+        }
+        v
+    };
+    let mut voxels = vec![0u8; count];
+    let planes: Vec<(usize, &mut [u8])> = voxels.chunks_mut(nx * ny).enumerate().collect();
+    crate::processing_elements::for_each(threads, planes, |(z, plane)| {
+        for y in 0..ny {
+            for x in 0..nx {
+                let (xf, yf, zf) = (x as f64, y as f64, z as f64);
+                let p = [xf, yf, zf];
+                let r = (0..3)
+                    .map(|a| ((p[a] - half[a]) / (radii[a] * half[a])).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                let fine = hash(x as i64, y as i64, z as i64, 2);
+                let value = if r < 1.0 - shell {
+                    let inside = spheres.iter().find(|(c, radius, _)| {
+                        (0..3).map(|a| (p[a] - c[a]).powi(2)).sum::<f64>() < radius * radius
+                    });
+                    match inside {
+                        Some((_, _, grey)) => grey - 20.0 * fine,
+                        None => 40.0 + 60.0 * smooth(xf, yf, zf) + 15.0 * fine,
+                    }
+                } else if r < 1.0 {
+                    190.0 + 40.0 * smooth(xf + 100.0, yf, zf) + 20.0 * fine
+                } else {
+                    12.0 * fine
+                };
+                plane[x + nx * y] = value.clamp(0.0, 255.0) as u8;
+            }
+        }
+    });
+    Volume::new(dims, [1.0; 3], voxels)
+}
+
 fn voxelise_plane(shape: &Shape, [nx, ny]: [usize; 2], z: usize, supersample: u32, out: &mut [u8]) {
     const HALF_DIAGONAL: f64 = 0.866_025_403_784_438_6 + 1e-9;
     let s = supersample as usize;
@@ -575,6 +656,39 @@ mod tests {
     fn thread_count_does_not_change_bytes() {
         let g = GeneratedVolume::parse("torus:size=24,20,16,supersample=3").unwrap();
         assert_eq!(g.voxelise(1).unwrap(), g.voxelise(5).unwrap());
+        let p = noisy_phantom([40, 36, 30], 3, 1).unwrap();
+        assert_eq!(p, noisy_phantom([40, 36, 30], 3, 4).unwrap());
+        assert_ne!(
+            p,
+            noisy_phantom([40, 36, 30], 4, 1).unwrap(),
+            "the seed matters"
+        );
+    }
+
+    #[test]
+    fn the_phantom_has_soft_tissue_below_the_threshold_a_shell_and_spheres() {
+        let p = noisy_phantom([96, 96, 96], 1, 2).unwrap();
+        let centre = p.get(48, 48, 48).unwrap();
+        let count = |f: &dyn Fn(u8) -> bool| p.voxels().iter().filter(|&&g| f(g)).count();
+        let soft = count(&|g| (30..128).contains(&g));
+        let opaque = count(&|g| g >= 128);
+        let total = p.voxel_count();
+        // Mostly soft tissue and air, a thin opaque surface.
+        assert!(soft * 5 > total, "soft tissue {soft} of {total}");
+        assert!(
+            opaque * 8 < total && opaque * 50 > total,
+            "opaque {opaque} of {total}"
+        );
+        // The shell: on the x axis through the centre, the last opaque run
+        // before the air is two or three voxels thick.
+        let row: Vec<bool> = (0..96).map(|x| p.get(x, 48, 48).unwrap() >= 128).collect();
+        let last = row.iter().rposition(|&o| o).unwrap();
+        let start = (0..=last).rev().find(|&x| !row[x]).unwrap() + 1;
+        assert!(
+            (2..=4).contains(&(last + 1 - start)),
+            "shell {start}..={last}"
+        );
+        assert!(centre < 255);
     }
 
     #[test]

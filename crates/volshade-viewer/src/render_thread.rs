@@ -10,8 +10,8 @@
 use crate::view_state::ViewState;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
-use volshade_core::render::{plan, render, RenderSettings};
-use volshade_core::Volume;
+use volshade_core::render::{plan, RenderSettings};
+use volshade_core::{ClassifiedVolume, GradientEstimator, Volume};
 
 /// Loads time point t of a 4-D input (windowed to grey values).
 pub type TimePointLoader = Box<dyn Fn(usize) -> Result<Volume, String> + Send>;
@@ -120,12 +120,15 @@ pub fn spawn(
     let inbox = mailbox.clone();
     let handle = std::thread::spawn(move || {
         let mut current = (first_time_point, first);
+        let mut still = StillVolume::default();
         while let Some(request) = inbox.take() {
             let report = (|| {
                 if request.time_point != current.0 {
                     current = (request.time_point, load(request.time_point)?);
                 }
-                render_request(&current.1, &request).map_err(|e| e.to_string())
+                still
+                    .render(&current.1, &request)
+                    .map_err(|e| e.to_string())
             })();
             deliver(match report {
                 Ok(frame) => Report::Frame(Box::new(frame)),
@@ -139,11 +142,56 @@ pub fn spawn(
     (mailbox, handle)
 }
 
+/// Static mode for the viewer: while the volume, threshold and estimator
+/// stay the same from one frame to the next (turning, zooming, lights),
+/// frames come from a `ClassifiedVolume`, prepared on the second frame of
+/// an unchanged volume (a single frame at a new threshold, or a time point
+/// played past, streams: preparing would cost more than it saves). The
+/// bytes are those of streaming either way.
+#[derive(Default)]
+pub struct StillVolume {
+    /// Time point, threshold, estimator of the last frame, and how many frames in a row had them.
+    last: Option<((usize, u8, GradientEstimator), u32)>,
+    classified: Option<ClassifiedVolume>,
+}
+
+impl StillVolume {
+    /// Render `request` of `volume` (time point `request.time_point`).
+    pub fn render(
+        &mut self,
+        volume: &Volume,
+        request: &Request,
+    ) -> Result<Rendered, volshade_core::Error> {
+        let s = &request.settings;
+        let key = (request.time_point, s.threshold, s.estimator);
+        let run = match self.last {
+            Some((k, n)) if k == key => n + 1,
+            _ => 1,
+        };
+        self.last = Some((key, run));
+        let fresh = self.classified.as_ref().is_some_and(|c| {
+            c.threshold() == s.threshold && c.estimator() == s.estimator && run > 1
+        });
+        if !fresh {
+            self.classified = (run > 1)
+                .then(|| ClassifiedVolume::prepare(volume, s.threshold, s.estimator, s.threads));
+        }
+        render_request(volume, request, self.classified.as_ref())
+    }
+
+    /// Whether the last frame came from a classified volume.
+    pub fn is_static(&self) -> bool {
+        self.classified.is_some()
+    }
+}
+
 /// Render one request: resolve the zoom factor against the fitted (or
-/// given) zoom, then run the pipeline.
+/// given) zoom, then run the pipeline (static mode when `classified`, a
+/// classification of `volume`, is given).
 pub fn render_request(
     volume: &Volume,
     request: &Request,
+    classified: Option<&ClassifiedVolume>,
 ) -> Result<Rendered, volshade_core::Error> {
     let started = Instant::now();
     let mut settings = request.settings;
@@ -160,7 +208,10 @@ pub fn render_request(
     if request.zoom_factor != 1.0 {
         settings.zoom = Some(zoom);
     }
-    let frame = render(volume, &settings)?;
+    let frame = match classified {
+        Some(c) => c.render(&settings)?,
+        None => volshade_core::render(volume, &settings)?,
+    };
     Ok(Rendered {
         generation: request.generation,
         width: frame.image.width,
@@ -217,7 +268,7 @@ mod tests {
         mailbox.close();
         handle.join().unwrap();
         let frame = last.unwrap();
-        let expected = render(&sphere(), &frame.settings).unwrap();
+        let expected = volshade_core::render(&sphere(), &frame.settings).unwrap();
         assert_eq!(frame.settings.rotation_degrees[1], 30.0);
         assert_eq!((frame.width, frame.height), (64, 48));
         assert_eq!(frame.pixels, expected.image.pixels);
@@ -269,6 +320,7 @@ mod tests {
                 zoom_factor: 1.0,
                 time_point: 0,
             },
+            None,
         )
         .unwrap();
         let doubled = render_request(
@@ -279,6 +331,7 @@ mod tests {
                 zoom_factor: 2.0,
                 time_point: 0,
             },
+            None,
         )
         .unwrap();
         assert!((doubled.zoom / fitted.zoom - 2.0).abs() < 1e-12);
@@ -290,5 +343,32 @@ mod tests {
             covered(&doubled),
             covered(&fitted)
         );
+    }
+
+    #[test]
+    fn a_still_volume_turns_in_static_mode_with_the_bytes_of_streaming() {
+        let volume = sphere();
+        let mut still = StillVolume::default();
+        let mut modes = Vec::new();
+        for (k, threshold) in [128u8, 128, 128, 100, 100, 100].into_iter().enumerate() {
+            let request = Request {
+                generation: k as u64,
+                settings: RenderSettings {
+                    image_size: [72, 60],
+                    threshold,
+                    rotation_degrees: [10.0 * k as f64, 25.0 + 7.0 * k as f64, 3.0],
+                    threads: 2,
+                    ..RenderSettings::default()
+                },
+                zoom_factor: 1.0,
+                time_point: 0,
+            };
+            let from_still = still.render(&volume, &request).unwrap();
+            modes.push(still.is_static());
+            let streamed = render_request(&volume, &request, None).unwrap();
+            assert_eq!(from_still.pixels, streamed.pixels, "frame {k}");
+        }
+        // A new threshold streams once, then turns in static mode again.
+        assert_eq!(modes, [false, true, true, false, true, true]);
     }
 }
