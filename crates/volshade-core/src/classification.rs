@@ -19,17 +19,31 @@ use crate::simd::{mask_words, opaque_mask, CpuLevel};
 use crate::volume::Volume;
 
 /// Static mode's classification of a volume at one threshold and estimator.
+///
+/// Laid out for the two passes that read it: the visibility pass streams
+/// `scanlines` and `packed` (8 bytes a voxel, in order), the shading pass
+/// reads one `Listed` (12 bytes) per pixel's winner.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SurfaceList {
-    /// (x, y, z) of each listed voxel, in stream order.
-    pub(crate) voxels: Vec<[u32; 3]>,
-    /// The integer gradient of each listed voxel.
-    pub(crate) gradients: Vec<[i32; 3]>,
-    /// Which of each listed voxel's 27-voxel neighbourhood is opaque (bit
-    /// (dz+1)·9 + (dy+1)·3 + (dx+1)), for the per-frame occlusion test.
-    pub(crate) neighbours: Vec<u32>,
+    /// The scanlines that hold listed voxels, in stream order: y, z, and
+    /// the list place one past the scanline's last voxel.
+    pub(crate) scanlines: Vec<[u32; 3]>,
+    /// Per listed voxel: x in the low 32 bits; above them, which of its
+    /// 27-voxel neighbourhood is opaque (bit (dz+1)·9 + (dy+1)·3 + (dx+1)),
+    /// for the per-frame occlusion test.
+    pub(crate) packed: Vec<u64>,
+    /// Per listed voxel: its place and integer gradient.
+    pub(crate) listed: Vec<Listed>,
     /// Opaque voxels in the volume (listed or not).
     pub(crate) opaque: usize,
+}
+
+/// A listed voxel as the shading pass reads it (dimensions are at most
+/// 65 535 and gradient components fit in 16 bits).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Listed {
+    pub(crate) voxel: [u16; 3],
+    pub(crate) gradient: [i16; 3],
 }
 
 impl SurfaceList {
@@ -52,6 +66,7 @@ impl SurfaceList {
                 masks.advance_to(z);
                 for y in 0..ny {
                     masks.inside_block(y, &mut inside);
+                    let before = part.packed.len();
                     for (word, (&o, &i)) in masks.row(y).iter().zip(&inside).enumerate() {
                         part.opaque += o.count_ones() as usize;
                         let mut bits = o & !i;
@@ -59,20 +74,26 @@ impl SurfaceList {
                             let x = word * 64 + bits.trailing_zeros() as usize;
                             bits &= bits - 1;
                             let voxel = [x, y, z];
-                            part.voxels.push([x as u32, y as u32, z as u32]);
                             let n = neighbourhood(volume, voxel);
-                            part.neighbours.push(
-                                n.iter()
-                                    .enumerate()
-                                    .fold(0, |m, (k, &g)| m | ((g >= threshold) as u32) << k),
-                            );
-                            part.gradients.push(match estimator.id() {
+                            let mask = n
+                                .iter()
+                                .enumerate()
+                                .fold(0u64, |m, (k, &g)| m | ((g >= threshold) as u64) << k);
+                            part.packed.push(x as u64 | mask << 32);
+                            let gradient = match estimator.id() {
                                 CENTRAL => gradient_at::<CENTRAL>(volume, voxel),
                                 CUBIC => gradient_at::<CUBIC>(volume, voxel),
                                 SOBEL => gradient_at::<SOBEL>(volume, voxel),
                                 _ => gradient_at::<ZUCKER_HUMMEL>(volume, voxel),
+                            };
+                            part.listed.push(Listed {
+                                voxel: voxel.map(|v| v as u16),
+                                gradient: gradient.map(|g| g as i16),
                             });
                         }
+                    }
+                    if part.packed.len() > before {
+                        part.scanlines.push([y as u32, z as u32, part.packed.len() as u32]);
                     }
                 }
             }
@@ -80,9 +101,11 @@ impl SurfaceList {
         });
         let mut list = SurfaceList::default();
         for part in parts {
-            list.voxels.extend(part.voxels);
-            list.gradients.extend(part.gradients);
-            list.neighbours.extend(part.neighbours);
+            let offset = list.packed.len() as u32;
+            list.scanlines
+                .extend(part.scanlines.iter().map(|&[y, z, end]| [y, z, end + offset]));
+            list.packed.extend(part.packed);
+            list.listed.extend(part.listed);
             list.opaque += part.opaque;
         }
         list
@@ -90,11 +113,11 @@ impl SurfaceList {
 
     /// Voxels on the list.
     pub fn len(&self) -> usize {
-        self.voxels.len()
+        self.packed.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.voxels.is_empty()
+        self.packed.is_empty()
     }
 
     /// Opaque voxels in the volume.

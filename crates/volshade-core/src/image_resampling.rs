@@ -44,12 +44,20 @@ pub fn magnify_on(
     let sample = |coordinate: f64, base_size: f64, final_size: f64| {
         base_size / 2.0 + (coordinate + 0.5 - final_size / 2.0) / factor - 0.5
     };
-    // Each column's base x and weight, once: sx depends on fx alone.
-    let columns: Vec<(f64, f64)> = (0..width)
+    // Each column's base x, weights and which of its two base columns lie
+    // inside the base image, once: they depend on fx alone.
+    let columns: Vec<Column> = (0..width)
         .map(|fx| {
             let sx = sample(fx as f64, bw, width as f64);
             let x0 = sx.floor();
-            (x0, sx - x0)
+            let tx = sx - x0;
+            let inside = |x: f64| x >= 0.0 && x < bw;
+            Column {
+                x0: x0.max(0.0) as usize,
+                weights: [1.0 - tx, tx],
+                inside: [inside(x0), inside(x0 + 1.0)],
+                first_outside: x0 < 0.0,
+            }
         })
         .collect();
     let rows_per_band = height.div_ceil(threads.clamp(1, 64)).max(16);
@@ -79,38 +87,60 @@ pub fn magnify_on(
     }
 }
 
+/// A column of the output: its base columns x0 and x0 + 1, their bilinear
+/// weights, and whether each lies inside the base image.
+struct Column {
+    /// The first base column inside the image (x0, or 0 when x0 is −1).
+    x0: usize,
+    weights: [f64; 2],
+    inside: [bool; 2],
+    /// x0 is −1: only x0 + 1 (stored in `x0`) can be read.
+    first_outside: bool,
+}
+
 /// One output row: for each column, the covered-weighted bilinear mean of
-/// the four base pixels around its sample position.
+/// the four base pixels around its sample position (weights multiplied
+/// and summed in the same order for every pixel, so the bytes are those of
+/// the direct formula).
 fn magnify_row(
     base: &CoveredImage,
-    columns: &[(f64, f64)],
+    columns: &[Column],
     y0: i64,
     ty: f64,
     pixels: &mut [u8],
     covered: &mut [bool],
 ) {
-    let row_covered = |y: i64| -> Option<&[bool]> {
-        (y >= 0 && y < base.height as i64)
-            .then(|| &base.covered[y as usize * base.width..][..base.width])
+    let row = |y: i64| -> Option<(&[bool], &[u8])> {
+        (y >= 0 && y < base.height as i64).then(|| {
+            let start = y as usize * base.width;
+            (
+                &base.covered[start..][..base.width],
+                &base.pixels[start..][..base.width],
+            )
+        })
     };
-    let (above, below) = (row_covered(y0), row_covered(y0 + 1));
-    if above.is_none_or(|r| !r.contains(&true)) && below.is_none_or(|r| !r.contains(&true)) {
+    let rows = [row(y0), row(y0 + 1)]
+        .map(|r| r.filter(|(covered, _)| covered.contains(&true)));
+    if rows.iter().all(Option::is_none) {
         return; // nothing covered in either base row: the output row stays background
     }
-    for (fx, &(x0, tx)) in columns.iter().enumerate() {
+    let row_weights = [1.0 - ty, ty];
+    for (fx, c) in columns.iter().enumerate() {
         let mut weight = 0.0;
         let mut sum = 0.0;
-        for (dy, wy) in [(0, 1.0 - ty), (1, ty)] {
-            for (dx, wx) in [(0, 1.0 - tx), (1, tx)] {
-                let (x, y) = (x0 as i64 + dx, y0 + dy);
-                if x < 0 || y < 0 || x >= base.width as i64 || y >= base.height as i64 {
+        for (r, &wy) in rows.iter().zip(&row_weights) {
+            let Some((row_covered, row_pixels)) = r else {
+                continue;
+            };
+            for dx in 0..2 {
+                if !c.inside[dx] {
                     continue;
                 }
-                let i = x as usize + base.width * y as usize;
-                if base.covered[i] {
-                    let w = wx * wy;
+                let x = if c.first_outside { c.x0 } else { c.x0 + dx };
+                if row_covered[x] {
+                    let w = c.weights[dx] * wy;
                     weight += w;
-                    sum += w * base.pixels[i] as f64;
+                    sum += w * row_pixels[x] as f64;
                 }
             }
         }

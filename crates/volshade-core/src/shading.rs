@@ -299,11 +299,10 @@ impl<const E: u8, const LIT: bool> Resolve for Streamed<'_, E, LIT> {
 impl Resolve for SurfaceList {
     #[inline(always)]
     fn resolve(&self, index: u64) -> Winner {
-        let k = index as usize;
-        let [x, y, z] = self.voxels[k];
+        let listed = self.listed[index as usize];
         Winner::Shaded {
-            gradient: self.gradients[k],
-            voxel: [x as usize, y as usize, z as usize],
+            gradient: listed.gradient.map(i32::from),
+            voxel: listed.voxel.map(usize::from),
             shadowed: 0,
         }
     }

@@ -229,29 +229,32 @@ impl ShadingTable {
 /// index is read, by the same equation as [`ShadingTable::build`], so every
 /// shade read is the byte the full table holds. The visibility-first order
 /// reads the table once per covered pixel, a few thousand distinct indices a
-/// frame, so filling only those is far cheaper than filling 2¹⁵..2²⁴
-/// entries per view. The pages of an untouched table are never written
-/// (the allocator hands out zeroed pages), so its size costs nothing.
+/// frame, so computing only those is far cheaper than filling 2¹⁵..2²⁴
+/// entries per view. The entries live in a direct-mapped cache of
+/// [`LazyShadingTable::SLOTS`] slots (40 KiB, in the first-level cache): an
+/// index that meets another in its slot is computed again, never read wrong.
 #[derive(Clone, Debug)]
 pub struct LazyShadingTable<'a> {
     format: IndexFormat,
     lighting: &'a Lighting,
     spacing: [f64; 3],
+    /// Per slot: the index held, plus one (0: empty).
+    tags: Vec<u32>,
     shades: Vec<u8>,
-    /// Bit i set: entry i is filled.
-    filled: Vec<u64>,
     computed: usize,
 }
 
 impl<'a> LazyShadingTable<'a> {
+    /// Slots of the cache.
+    pub const SLOTS: usize = 1 << 13;
+
     pub fn new(format: IndexFormat, lighting: &'a Lighting, spacing: [f64; 3]) -> Self {
-        let entries = format.entries();
         LazyShadingTable {
             format,
             lighting,
             spacing,
-            shades: vec![0; entries],
-            filled: vec![0; entries.div_ceil(64)],
+            tags: vec![0; Self::SLOTS],
+            shades: vec![0; Self::SLOTS],
             computed: 0,
         }
     }
@@ -263,18 +266,20 @@ impl<'a> LazyShadingTable<'a> {
     /// The shade at an index, computing it on first use. Precondition: `index < entries`.
     #[inline]
     pub fn shade(&mut self, index: usize) -> u8 {
-        let (word, bit) = (index / 64, 1u64 << (index % 64));
-        if self.filled[word] & bit == 0 {
-            self.shades[index] = self
+        // Indices have at most 24 bits: the tag (index + 1) fits in u32.
+        let tag = index as u32 + 1;
+        let slot = (tag.wrapping_mul(0x9E37_79B1) >> (32 - 13)) as usize;
+        if self.tags[slot] != tag {
+            self.shades[slot] = self
                 .lighting
                 .shade_gradient(self.format.representative(index), self.spacing);
-            self.filled[word] |= bit;
+            self.tags[slot] = tag;
             self.computed += 1;
         }
-        self.shades[index]
+        self.shades[slot]
     }
 
-    /// Entries computed so far.
+    /// Entries computed so far (an index evicted and read again counts twice).
     pub fn computed(&self) -> usize {
         self.computed
     }
@@ -306,7 +311,13 @@ mod tests {
                 let i = (k * 7919) % n;
                 assert_eq!(lazy.shade(i), full.shade(i), "entry {i}");
             }
-            assert_eq!(lazy.computed(), n);
+            // A table that fits the cache is computed once an entry; a larger
+            // one at most once per read.
+            if n <= LazyShadingTable::SLOTS {
+                assert_eq!(lazy.computed(), n);
+            } else {
+                assert!((n..=2 * n).contains(&lazy.computed()));
+            }
         }
     }
 

@@ -160,22 +160,28 @@ fn listed<const FOOTPRINT: usize>(
     let mut image = KeyImage::new(plan.base_size);
     let hidden_by = plan.occlusion.as_ref().map_or(u32::MAX, |o| o.mask());
     let p = &plan.projection;
-    // The projection as three per-axis tables, a cache of the adders: each
-    // position is the sum of three entries, the adders' exact integers.
-    let [nx, ny, nz] = plan.dims;
-    let axis = |a: usize, n: usize| -> Vec<[i64; 3]> {
-        (0..n as i64).map(|i| p.step[a].map(|s| s * i)).collect()
-    };
-    let (ax, ay, az) = (axis(0, nx), axis(1, ny), axis(2, nz));
-    let voxels = &list.voxels[run.clone()];
-    let neighbours = &list.neighbours[run.clone()];
-    for (k, (&[x, y, z], &n)) in voxels.iter().zip(neighbours).enumerate() {
-        if n & hidden_by == hidden_by {
-            continue; // its nearer neighbours are all opaque
+    let [step_x, step_y, step_z] = p.step;
+    // The list is in stream order, scanline by scanline: the position of
+    // each scanline's voxel 0 is computed once, and each voxel's is that
+    // plus x steps of x — the adders' exact integers, as
+    // `AxonometricProjection::at` gives them.
+    let mut line = list.scanlines.partition_point(|s| s[2] as usize <= run.start);
+    let mut k = run.start;
+    while k < run.end {
+        let [y, z, end] = list.scanlines[line];
+        let end = (end as usize).min(run.end);
+        let (y, z) = (y as i64, z as i64);
+        let line_start = [0, 1, 2].map(|i| p.origin[i] + step_y[i] * y + step_z[i] * z);
+        for (place, &entry) in (k..end).zip(&list.packed[k..end]) {
+            if (entry >> 32) as u32 & hidden_by == hidden_by {
+                continue; // its nearer neighbours are all opaque
+            }
+            let x = (entry & 0xFFFF_FFFF) as i64;
+            let at = [0, 1, 2].map(|i| line_start[i] + step_x[i] * x);
+            image.splat::<FOOTPRINT>(at[0], at[1], visibility_key(at[2], place));
         }
-        let (px, py, pz) = (ax[x as usize], ay[y as usize], az[z as usize]);
-        let at = [0, 1, 2].map(|i| p.origin[i] + px[i] + py[i] + pz[i]);
-        image.splat::<FOOTPRINT>(at[0], at[1], visibility_key(at[2], run.start + k));
+        k = end;
+        line += 1;
     }
     image.keys
 }
