@@ -98,11 +98,28 @@ impl KeyImage {
     #[inline(always)]
     pub(crate) fn splat<const FOOTPRINT: usize>(&mut self, x: i64, y: i64, key: u64) {
         let keys = &mut self.keys;
-        footprint::<FOOTPRINT>(x, y, self.width, self.height, |i| {
-            if key < keys[i] {
-                keys[i] = key;
-            }
-        });
+        footprint::<FOOTPRINT>(x, y, self.width, self.height, |i| keys[i] = keys[i].min(key));
+    }
+}
+
+/// A band of rows of a key image, owned by one processing element: offers
+/// to pixels outside its rows are dropped, so elements that share one image
+/// by rows need no merge.
+pub(crate) struct KeyBand<'a> {
+    pub(crate) keys: &'a mut [u64],
+    pub(crate) width: usize,
+    /// The band's first row in the whole image.
+    pub(crate) first_row: usize,
+}
+
+impl KeyBand<'_> {
+    #[inline(always)]
+    pub(crate) fn splat<const FOOTPRINT: usize>(&mut self, x: i64, y: i64, key: u64) {
+        let rows = self.keys.len() / self.width.max(1);
+        let y = y - ((self.first_row as i64) << FRACTION_BITS);
+        let keys = &mut *self.keys;
+        // Branch-free: whether a key wins is data the predictor cannot learn.
+        footprint::<FOOTPRINT>(x, y, self.width, rows, |i| keys[i] = keys[i].min(key));
     }
 }
 

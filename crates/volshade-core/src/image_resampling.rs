@@ -12,6 +12,12 @@
 //! is the weighted mean of those covered base pixels alone, so silhouettes are
 //! smooth curves and the background never darkens an edge. Inside a solid's
 //! silhouette every base pixel is covered, so no final pixel there is empty.
+//!
+//! The weights are fixed point, 16 fraction bits per axis, so a pixel's
+//! four products sum to exactly 2³² when all four taps are covered and its
+//! shade is a shift, not a division; only silhouette pixels divide. The
+//! direct formula in floating point is kept in the tests, which hold this
+//! within one grey level of it.
 
 /// A shaded image with a coverage flag per pixel.
 #[derive(Clone, Debug, PartialEq)]
@@ -44,21 +50,10 @@ pub fn magnify_on(
     let sample = |coordinate: f64, base_size: f64, final_size: f64| {
         base_size / 2.0 + (coordinate + 0.5 - final_size / 2.0) / factor - 0.5
     };
-    // Each column's base x, weights and which of its two base columns lie
-    // inside the base image, once: they depend on fx alone.
-    let columns: Vec<Column> = (0..width)
-        .map(|fx| {
-            let sx = sample(fx as f64, bw, width as f64);
-            let x0 = sx.floor();
-            let tx = sx - x0;
-            let inside = |x: f64| x >= 0.0 && x < bw;
-            Column {
-                x0: x0.max(0.0) as usize,
-                weights: [1.0 - tx, tx],
-                inside: [inside(x0), inside(x0 + 1.0)],
-                first_outside: x0 < 0.0,
-            }
-        })
+    // Each column's two base columns (clamped into the image) and their
+    // weights (0 for a column outside it), once: they depend on fx alone.
+    let columns: Vec<Taps> = (0..width)
+        .map(|fx| Taps::new(sample(fx as f64, bw, width as f64), base.width))
         .collect();
     let rows_per_band = height.div_ceil(threads.clamp(1, 64)).max(16);
     let bands: Vec<_> = pixels
@@ -73,10 +68,8 @@ pub fn magnify_on(
             .zip(covered.chunks_mut(width))
             .enumerate()
         {
-            let sy = sample((first_row + r) as f64, bh, height as f64);
-            let y0 = sy.floor();
-            let ty = sy - y0;
-            magnify_row(base, &columns, y0 as i64, ty, pixels, covered);
+            let rows = Taps::new(sample((first_row + r) as f64, bh, height as f64), base.height);
+            magnify_row(base, &columns, &rows, pixels, covered);
         }
     });
     CoveredImage {
@@ -87,73 +80,141 @@ pub fn magnify_on(
     }
 }
 
-/// A column of the output: its base columns x0 and x0 + 1, their bilinear
-/// weights, and whether each lies inside the base image.
-struct Column {
-    /// The first base column inside the image (x0, or 0 when x0 is −1).
-    x0: usize,
-    weights: [f64; 2],
-    inside: [bool; 2],
-    /// x0 is −1: only x0 + 1 (stored in `x0`) can be read.
-    first_outside: bool,
+/// One output coordinate's two base samples along an axis: indices (clamped
+/// into the base image) and fixed-point weights summing to 2¹⁶ (a sample
+/// outside the base image weighs 0).
+struct Taps {
+    index: [usize; 2],
+    weight: [u64; 2],
+}
+
+impl Taps {
+    const ONE: u64 = 1 << 16;
+
+    fn new(position: f64, size: usize) -> Taps {
+        let p0 = position.floor();
+        let t = ((position - p0) * Self::ONE as f64).round() as u64;
+        let weight = [Self::ONE - t, t];
+        let mut taps = Taps {
+            index: [0; 2],
+            weight: [0; 2],
+        };
+        for k in 0..2 {
+            let p = p0 + k as f64;
+            if p >= 0.0 && p < size as f64 {
+                taps.index[k] = p as usize;
+                taps.weight[k] = weight[k];
+            }
+        }
+        taps
+    }
 }
 
 /// One output row: for each column, the covered-weighted bilinear mean of
-/// the four base pixels around its sample position (weights multiplied
-/// and summed in the same order for every pixel, so the bytes are those of
-/// the direct formula).
-fn magnify_row(
-    base: &CoveredImage,
-    columns: &[Column],
-    y0: i64,
-    ty: f64,
-    pixels: &mut [u8],
-    covered: &mut [bool],
-) {
-    let row = |y: i64| -> Option<(&[bool], &[u8])> {
-        (y >= 0 && y < base.height as i64).then(|| {
-            let start = y as usize * base.width;
-            (
-                &base.covered[start..][..base.width],
-                &base.pixels[start..][..base.width],
-            )
-        })
+/// the four base pixels around its sample position.
+fn magnify_row(base: &CoveredImage, columns: &[Taps], rows: &Taps, pixels: &mut [u8], covered: &mut [bool]) {
+    let w = base.width;
+    let row = |k: usize| {
+        let start = rows.index[k] * w;
+        (&base.covered[start..start + w], &base.pixels[start..start + w], rows.weight[k])
     };
-    let rows = [row(y0), row(y0 + 1)]
-        .map(|r| r.filter(|(covered, _)| covered.contains(&true)));
-    if rows.iter().all(Option::is_none) {
+    let (c0, p0, wy0) = row(0);
+    let (c1, p1, wy1) = row(1);
+    let live = |c: &[bool], wy: u64| wy > 0 && c.contains(&true);
+    if !live(c0, wy0) && !live(c1, wy1) {
         return; // nothing covered in either base row: the output row stays background
     }
-    let row_weights = [1.0 - ty, ty];
-    for (fx, c) in columns.iter().enumerate() {
-        let mut weight = 0.0;
-        let mut sum = 0.0;
-        for (r, &wy) in rows.iter().zip(&row_weights) {
-            let Some((row_covered, row_pixels)) = r else {
-                continue;
-            };
-            for dx in 0..2 {
-                if !c.inside[dx] {
-                    continue;
-                }
-                let x = if c.first_outside { c.x0 } else { c.x0 + dx };
-                if row_covered[x] {
-                    let w = c.weights[dx] * wy;
-                    weight += w;
-                    sum += w * row_pixels[x] as f64;
-                }
-            }
+    const ALL: u64 = 1 << 32;
+    for (fx, t) in columns.iter().enumerate() {
+        let [xa, xb] = t.index;
+        let [wa, wb] = t.weight;
+        // Each tap's weight, 0 where it is uncovered.
+        let taps = [
+            (wa * wy0 * c0[xa] as u64, p0[xa]),
+            (wb * wy0 * c0[xb] as u64, p0[xb]),
+            (wa * wy1 * c1[xa] as u64, p1[xa]),
+            (wb * wy1 * c1[xb] as u64, p1[xb]),
+        ];
+        let weight: u64 = taps.iter().map(|t| t.0).sum();
+        if weight < ALL / 2 {
+            continue;
         }
-        if weight >= 0.5 {
-            covered[fx] = true;
-            pixels[fx] = (sum / weight).round() as u8;
-        }
+        let sum: u64 = taps.iter().map(|&(w, p)| w * p as u64).sum();
+        covered[fx] = true;
+        pixels[fx] = if weight == ALL {
+            ((sum + ALL / 2) >> 32) as u8
+        } else {
+            ((sum + weight / 2) / weight) as u8
+        };
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The direct formula in floating point: the definition.
+    fn magnify_direct(base: &CoveredImage, width: usize, height: usize, factor: f64) -> CoveredImage {
+        let mut out = CoveredImage {
+            width,
+            height,
+            pixels: vec![0; width * height],
+            covered: vec![false; width * height],
+        };
+        let sample = |c: f64, b: usize, f: usize| b as f64 / 2.0 + (c + 0.5 - f as f64 / 2.0) / factor - 0.5;
+        for fy in 0..height {
+            for fx in 0..width {
+                let (sx, sy) = (sample(fx as f64, base.width, width), sample(fy as f64, base.height, height));
+                let (x0, y0) = (sx.floor(), sy.floor());
+                let (tx, ty) = (sx - x0, sy - y0);
+                let (mut weight, mut sum) = (0.0, 0.0);
+                for (dy, wy) in [(0.0, 1.0 - ty), (1.0, ty)] {
+                    for (dx, wx) in [(0.0, 1.0 - tx), (1.0, tx)] {
+                        let (x, y) = (x0 + dx, y0 + dy);
+                        if x < 0.0 || y < 0.0 || x >= base.width as f64 || y >= base.height as f64 {
+                            continue;
+                        }
+                        let i = x as usize + base.width * y as usize;
+                        if base.covered[i] {
+                            weight += wx * wy;
+                            sum += wx * wy * base.pixels[i] as f64;
+                        }
+                    }
+                }
+                if weight >= 0.5 {
+                    out.covered[fx + width * fy] = true;
+                    out.pixels[fx + width * fy] = (sum / weight).round() as u8;
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn fixed_point_weights_stay_within_one_grey_level_of_the_direct_formula() {
+        let mut rng = crate::test_support::SplitMix64(9);
+        for (bw, bh, factor) in [(40, 31, 1.05), (17, 23, 3.7), (64, 64, 1.5), (9, 5, 7.3)] {
+            let base = CoveredImage {
+                width: bw,
+                height: bh,
+                pixels: (0..bw * bh).map(|_| rng.next_u64() as u8).collect(),
+                covered: (0..bw * bh).map(|_| rng.next_u64() % 5 != 0).collect(),
+            };
+            let (w, h) = ((bw as f64 * factor) as usize, (bh as f64 * factor) as usize);
+            let fast = magnify(&base, w, h, factor);
+            let direct = magnify_direct(&base, w, h, factor);
+            let mut coverage_differs = 0;
+            for i in 0..w * h {
+                if fast.covered[i] != direct.covered[i] {
+                    coverage_differs += 1; // a weight within 2⁻¹⁶ of ½
+                } else if fast.covered[i] {
+                    let d = (fast.pixels[i] as i32 - direct.pixels[i] as i32).abs();
+                    assert!(d <= 1, "{bw}x{bh} ×{factor}: pixel {i} {} vs {}", fast.pixels[i], direct.pixels[i]);
+                }
+            }
+            assert!(coverage_differs * 1000 <= w * h, "{coverage_differs} of {}", w * h);
+        }
+    }
 
     #[test]
     fn threads_do_not_change_a_byte() {

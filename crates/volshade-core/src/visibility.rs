@@ -21,8 +21,9 @@
 //! ([`list_pass`]): its voxels are listed in stream order with their
 //! neighbourhoods, so the per-voxel work is the same projection and key.
 
+use crate::axonometric_projection::FRACTION_BITS;
 use crate::classification::{OpaquePlanes, SurfaceList};
-use crate::control_unit::{visibility_key, KeyImage};
+use crate::control_unit::{visibility_key, KeyBand, KeyImage};
 use crate::frame_plan::{Cuts, Footprint, FramePlan, Lights};
 use crate::lights_and_shadows::PlaneExtents;
 use crate::simd::{mask_words, opaque_mask};
@@ -141,47 +142,71 @@ fn stream<const FOOTPRINT: usize, const LIT: bool>(
     }
 }
 
-/// The visibility pass over a run of static mode's surface list: the same
-/// keys as streaming, with the list position in place of the stream index
-/// (the list is in stream order, so every comparison comes out the same).
-/// The proof is tested on the listed nearer neighbours directly.
-pub(crate) fn list_pass(list: &SurfaceList, plan: &FramePlan, run: Range<usize>) -> Vec<u64> {
+/// The visibility pass over static mode's surface list for one band of
+/// image rows (`keys`, whole rows from `first_row`): every listed voxel
+/// whose footprint meets the band offers its key there. The same keys as
+/// streaming, with the list place in place of the stream index (the list is
+/// in stream order, so every comparison comes out the same). The proof is
+/// tested on the listed nearer neighbours directly.
+pub(crate) fn list_pass(list: &SurfaceList, plan: &FramePlan, first_row: usize, keys: &mut [u64]) {
+    let band = KeyBand {
+        keys,
+        width: plan.base_size[0],
+        first_row,
+    };
     match plan.footprint {
-        Footprint::One => listed::<1>(list, plan, run),
-        Footprint::Two => listed::<2>(list, plan, run),
+        Footprint::One => listed::<1>(list, plan, band),
+        Footprint::Two => listed::<2>(list, plan, band),
     }
 }
 
-fn listed<const FOOTPRINT: usize>(
-    list: &SurfaceList,
-    plan: &FramePlan,
-    run: Range<usize>,
-) -> Vec<u64> {
-    let mut image = KeyImage::new(plan.base_size);
+fn listed<const FOOTPRINT: usize>(list: &SurfaceList, plan: &FramePlan, mut band: KeyBand<'_>) {
     let hidden_by = plan.occlusion.as_ref().map_or(u32::MAX, |o| o.mask());
     let p = &plan.projection;
     let [step_x, step_y, step_z] = p.step;
+    // The fixed-point Y a voxel may have and still reach the band (one
+    // pixel of margin each side covers either footprint).
+    let rows = (band.keys.len() / band.width.max(1)) as i64;
+    let low = (band.first_row as i64 - 1) << FRACTION_BITS;
+    let high = (band.first_row as i64 + rows + 1) << FRACTION_BITS;
     // The list is in stream order, scanline by scanline: the position of
     // each scanline's voxel 0 is computed once, and each voxel's is that
     // plus x steps of x — the adders' exact integers, as
     // `AxonometricProjection::at` gives them.
-    let mut line = list.scanlines.partition_point(|s| s[2] as usize <= run.start);
-    let mut k = run.start;
-    while k < run.end {
-        let [y, z, end] = list.scanlines[line];
-        let end = (end as usize).min(run.end);
+    let mut k = 0;
+    for &[y, z, end] in &list.scanlines {
+        let (start, end) = (k, end as usize);
+        k = end;
         let (y, z) = (y as i64, z as i64);
         let line_start = [0, 1, 2].map(|i| p.origin[i] + step_y[i] * y + step_z[i] * z);
-        for (place, &entry) in (k..end).zip(&list.packed[k..end]) {
+        // Along a scanline Y is linear in x: only the voxels of an interval
+        // of x can reach the band; the entries are in x order.
+        let Some((x_min, x_max)) = band_interval(line_start[1], step_x[1], low, high) else {
+            continue;
+        };
+        let entries = &list.packed[start..end];
+        let x_of = |e: &u64| (e & 0xFFFF_FFFF) as i64;
+        let first = entries.partition_point(|e| x_of(e) < x_min);
+        let last = entries.partition_point(|e| x_of(e) <= x_max);
+        for (place, &entry) in (start + first..).zip(&entries[first..last.max(first)]) {
             if (entry >> 32) as u32 & hidden_by == hidden_by {
                 continue; // its nearer neighbours are all opaque
             }
-            let x = (entry & 0xFFFF_FFFF) as i64;
+            let x = x_of(&entry);
             let at = [0, 1, 2].map(|i| line_start[i] + step_x[i] * x);
-            image.splat::<FOOTPRINT>(at[0], at[1], visibility_key(at[2], place));
+            band.splat::<FOOTPRINT>(at[0], at[1], visibility_key(at[2], place));
         }
-        k = end;
-        line += 1;
     }
-    image.keys
+}
+
+/// The x (a superset, never fewer) for which `start + step · x` lies in
+/// `low..high`, or `None` if no x does.
+fn band_interval(start: i64, step: i64, low: i64, high: i64) -> Option<(i64, i64)> {
+    if step == 0 {
+        return (low..high).contains(&start).then_some((i64::MIN, i64::MAX));
+    }
+    // start + step·x ∈ [low, high)  ⇔  x between (low − start)/step and (high − start)/step.
+    let (a, b) = ((low - start).div_euclid(step), (high - start).div_euclid(step));
+    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+    Some((lo - 1, hi + 1))
 }
