@@ -93,7 +93,8 @@ impl SurfaceList {
                         }
                     }
                     if part.packed.len() > before {
-                        part.scanlines.push([y as u32, z as u32, part.packed.len() as u32]);
+                        part.scanlines
+                            .push([y as u32, z as u32, part.packed.len() as u32]);
                     }
                 }
             }
@@ -102,8 +103,11 @@ impl SurfaceList {
         let mut list = SurfaceList::default();
         for part in parts {
             let offset = list.packed.len() as u32;
-            list.scanlines
-                .extend(part.scanlines.iter().map(|&[y, z, end]| [y, z, end + offset]));
+            list.scanlines.extend(
+                part.scanlines
+                    .iter()
+                    .map(|&[y, z, end]| [y, z, end + offset]),
+            );
             list.packed.extend(part.packed);
             list.listed.extend(part.listed);
             list.opaque += part.opaque;

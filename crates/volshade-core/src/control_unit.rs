@@ -98,7 +98,9 @@ impl KeyImage {
     #[inline(always)]
     pub(crate) fn splat<const FOOTPRINT: usize>(&mut self, x: i64, y: i64, key: u64) {
         let keys = &mut self.keys;
-        footprint::<FOOTPRINT>(x, y, self.width, self.height, |i| keys[i] = keys[i].min(key));
+        footprint::<FOOTPRINT>(x, y, self.width, self.height, |i| {
+            keys[i] = keys[i].min(key)
+        });
     }
 }
 

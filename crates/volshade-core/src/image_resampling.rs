@@ -68,7 +68,10 @@ pub fn magnify_on(
             .zip(covered.chunks_mut(width))
             .enumerate()
         {
-            let rows = Taps::new(sample((first_row + r) as f64, bh, height as f64), base.height);
+            let rows = Taps::new(
+                sample((first_row + r) as f64, bh, height as f64),
+                base.height,
+            );
             magnify_row(base, &columns, &rows, pixels, covered);
         }
     });
@@ -112,11 +115,21 @@ impl Taps {
 
 /// One output row: for each column, the covered-weighted bilinear mean of
 /// the four base pixels around its sample position.
-fn magnify_row(base: &CoveredImage, columns: &[Taps], rows: &Taps, pixels: &mut [u8], covered: &mut [bool]) {
+fn magnify_row(
+    base: &CoveredImage,
+    columns: &[Taps],
+    rows: &Taps,
+    pixels: &mut [u8],
+    covered: &mut [bool],
+) {
     let w = base.width;
     let row = |k: usize| {
         let start = rows.index[k] * w;
-        (&base.covered[start..start + w], &base.pixels[start..start + w], rows.weight[k])
+        (
+            &base.covered[start..start + w],
+            &base.pixels[start..start + w],
+            rows.weight[k],
+        )
     };
     let (c0, p0, wy0) = row(0);
     let (c1, p1, wy1) = row(1);
@@ -154,17 +167,26 @@ mod tests {
     use super::*;
 
     /// The direct formula in floating point: the definition.
-    fn magnify_direct(base: &CoveredImage, width: usize, height: usize, factor: f64) -> CoveredImage {
+    fn magnify_direct(
+        base: &CoveredImage,
+        width: usize,
+        height: usize,
+        factor: f64,
+    ) -> CoveredImage {
         let mut out = CoveredImage {
             width,
             height,
             pixels: vec![0; width * height],
             covered: vec![false; width * height],
         };
-        let sample = |c: f64, b: usize, f: usize| b as f64 / 2.0 + (c + 0.5 - f as f64 / 2.0) / factor - 0.5;
+        let sample =
+            |c: f64, b: usize, f: usize| b as f64 / 2.0 + (c + 0.5 - f as f64 / 2.0) / factor - 0.5;
         for fy in 0..height {
             for fx in 0..width {
-                let (sx, sy) = (sample(fx as f64, base.width, width), sample(fy as f64, base.height, height));
+                let (sx, sy) = (
+                    sample(fx as f64, base.width, width),
+                    sample(fy as f64, base.height, height),
+                );
                 let (x0, y0) = (sx.floor(), sy.floor());
                 let (tx, ty) = (sx - x0, sy - y0);
                 let (mut weight, mut sum) = (0.0, 0.0);
@@ -209,10 +231,19 @@ mod tests {
                     coverage_differs += 1; // a weight within 2⁻¹⁶ of ½
                 } else if fast.covered[i] {
                     let d = (fast.pixels[i] as i32 - direct.pixels[i] as i32).abs();
-                    assert!(d <= 1, "{bw}x{bh} ×{factor}: pixel {i} {} vs {}", fast.pixels[i], direct.pixels[i]);
+                    assert!(
+                        d <= 1,
+                        "{bw}x{bh} ×{factor}: pixel {i} {} vs {}",
+                        fast.pixels[i],
+                        direct.pixels[i]
+                    );
                 }
             }
-            assert!(coverage_differs * 1000 <= w * h, "{coverage_differs} of {}", w * h);
+            assert!(
+                coverage_differs * 1000 <= w * h,
+                "{coverage_differs} of {}",
+                w * h
+            );
         }
     }
 

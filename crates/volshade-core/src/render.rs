@@ -119,9 +119,12 @@ fn stages(plan: &FramePlan, source: Source<'_>) -> Frame {
         Source::List(list) => {
             // One key image shared by rows: each element keys its band.
             let mut keys = vec![crate::control_unit::EMPTY; plan.base_size[0] * plan.base_size[1]];
-            processing_elements::for_each_band(threads, &mut keys, plan.base_size[0], |row, band| {
-                list_pass(list, plan, row, band)
-            });
+            processing_elements::for_each_band(
+                threads,
+                &mut keys,
+                plan.base_size[0],
+                |row, band| list_pass(list, plan, row, band),
+            );
             (vec![keys], Vec::new())
         }
     };

@@ -206,7 +206,33 @@ fn band_interval(start: i64, step: i64, low: i64, high: i64) -> Option<(i64, i64
         return (low..high).contains(&start).then_some((i64::MIN, i64::MAX));
     }
     // start + step·x ∈ [low, high)  ⇔  x between (low − start)/step and (high − start)/step.
-    let (a, b) = ((low - start).div_euclid(step), (high - start).div_euclid(step));
+    let (a, b) = (
+        (low - start).div_euclid(step),
+        (high - start).div_euclid(step),
+    );
     let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
     Some((lo - 1, hi + 1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_band_interval_holds_every_x_that_reaches_the_band() {
+        let (low, high) = (-100, 900);
+        for (start, step) in [(0i64, 3i64), (1000, -7), (-500, 11), (42, 0), (5, 1 << 16)] {
+            let interval = band_interval(start, step, low, high);
+            for x in -2000..2000 {
+                if (low..high).contains(&(start + step * x)) {
+                    let (a, b) = interval.expect("an x reaches the band");
+                    assert!(a <= x && x <= b, "{start} {step}: x {x} outside {a}..={b}");
+                }
+            }
+        }
+        assert_eq!(band_interval(5000, 0, 0, 10), None);
+        // A steep scanline reaches a narrow band over few x.
+        let (a, b) = band_interval(0, 1 << 16, 10 << 16, 12 << 16).unwrap();
+        assert!(b - a <= 4, "{a}..={b}");
+    }
 }
