@@ -220,7 +220,9 @@ mod tests {
                 width: bw,
                 height: bh,
                 pixels: (0..bw * bh).map(|_| rng.next_u64() as u8).collect(),
-                covered: (0..bw * bh).map(|_| rng.next_u64() % 5 != 0).collect(),
+                covered: (0..bw * bh)
+                    .map(|_| !rng.next_u64().is_multiple_of(5))
+                    .collect(),
             };
             let (w, h) = ((bw as f64 * factor) as usize, (bh as f64 * factor) as usize);
             let fast = magnify(&base, w, h, factor);
