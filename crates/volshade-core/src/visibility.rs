@@ -186,8 +186,21 @@ fn listed<const FOOTPRINT: usize>(list: &SurfaceList, plan: &FramePlan, mut band
         };
         let entries = &list.packed[start..end];
         let x_of = |e: &u64| (e & 0xFFFF_FFFF) as i64;
-        let first = entries.partition_point(|e| x_of(e) < x_min);
-        let last = entries.partition_point(|e| x_of(e) <= x_max);
+        let (Some(head), Some(tail)) = (entries.first(), entries.last()) else {
+            continue;
+        };
+        if x_of(tail) < x_min || x_of(head) > x_max {
+            continue; // the whole scanline misses the band
+        }
+        // Most scanlines lie wholly in one band: search only the others.
+        let first = match x_of(head) >= x_min {
+            true => 0,
+            false => entries.partition_point(|e| x_of(e) < x_min),
+        };
+        let last = match x_of(tail) <= x_max {
+            true => entries.len(),
+            false => entries.partition_point(|e| x_of(e) <= x_max),
+        };
         for (place, &entry) in (start + first..).zip(&entries[first..last.max(first)]) {
             if (entry >> 32) as u32 & hidden_by == hidden_by {
                 continue; // its nearer neighbours are all opaque
