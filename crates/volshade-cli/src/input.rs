@@ -107,18 +107,23 @@ fn phantom(spec: &str, threads: usize) -> Option<Result<Volume>> {
     Some(parse())
 }
 
+/// A generated volume INPUT names (a solid, with the solid, or the
+/// phantom), if it names one and no such file exists.
+fn generated(spec: &str, threads: usize) -> Result<Option<(Volume, Option<GeneratedVolume>)>> {
+    if let Some(volume) = phantom(spec, threads) {
+        return Ok(Some((volume?, None)));
+    }
+    if !GeneratedVolume::is_spec(spec) || Path::new(spec).exists() {
+        return Ok(None);
+    }
+    let solid = GeneratedVolume::parse(spec).context("INPUT")?;
+    let volume = solid.voxelise(threads).context("INPUT")?;
+    Ok(Some((volume, Some(solid))))
+}
+
 /// Read a file as stored (no windowing); generated volumes come back as u8.
 pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<ScalarVolume> {
-    let generated = match phantom(spec, threads) {
-        Some(v) => Some(v?),
-        None if GeneratedVolume::is_spec(spec) && !Path::new(spec).exists() => Some(
-            GeneratedVolume::parse(spec)
-                .context("INPUT")?
-                .voxelise(threads)
-                .context("INPUT")?,
-        ),
-        None => None,
-    };
+    let generated = generated(spec, threads)?.map(|(volume, _)| volume);
     if let Some(v) = generated {
         return Ok(ScalarVolume {
             dims: v.dims(),
@@ -161,31 +166,13 @@ impl Series {
     /// Load INPUT, keeping every time point of a file.
     pub fn load(input: Option<&str>, file: &FileArgs, threads: usize) -> Result<Series> {
         let spec = input.unwrap_or("sphere");
-        if let Some(volume) = phantom(spec, threads) {
+        if let Some((volume, generated)) = generated(spec, threads)? {
             if file.raw_dims.is_some() {
                 bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
             }
-            let first = Input {
-                volume: volume?,
-                generated: None,
-                orientation: IDENTITY,
-                window: None,
-                sources: Vec::new(),
-            };
-            return Ok(Series {
-                first,
-                scalar: None,
-            });
-        }
-        if GeneratedVolume::is_spec(spec) && !Path::new(spec).exists() {
-            if file.raw_dims.is_some() {
-                bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
-            }
-            let generated = GeneratedVolume::parse(spec).context("INPUT")?;
-            let volume = generated.voxelise(threads).context("INPUT")?;
             let first = Input {
                 volume,
-                generated: Some(generated),
+                generated,
                 orientation: IDENTITY,
                 window: None,
                 sources: Vec::new(),
