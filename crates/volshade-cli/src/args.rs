@@ -460,6 +460,31 @@ pub struct RenderFlags {
     /// Cut-face voxels below this grey value stay transparent, 0..=255.
     #[arg(long, value_name = "G", default_value_t = 1)]
     pub cut_floor: u8,
+    /// Vector instructions for this frame: scalar, sse2, avx2, avx512 (at
+    /// most what this CPU runs); default: the best it runs, capped by
+    /// VOLSHADE_CPU. The image does not depend on it.
+    #[arg(long, value_enum)]
+    pub cpu: Option<CpuArg>,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CpuArg {
+    Scalar,
+    Sse2,
+    Avx2,
+    Avx512,
+}
+
+impl From<CpuArg> for volshade_core::simd::CpuLevel {
+    fn from(c: CpuArg) -> Self {
+        use volshade_core::simd::CpuLevel;
+        match c {
+            CpuArg::Scalar => CpuLevel::Scalar,
+            CpuArg::Sse2 => CpuLevel::Sse2,
+            CpuArg::Avx2 => CpuLevel::Avx2,
+            CpuArg::Avx512 => CpuLevel::Avx512,
+        }
+    }
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]

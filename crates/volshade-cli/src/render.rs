@@ -169,7 +169,7 @@ pub fn settings(
         axis_lights,
         cut_away,
         threads,
-        cpu: None,
+        cpu: flags.cpu.map(Into::into),
     };
     Ok(settings)
 }

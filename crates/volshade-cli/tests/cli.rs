@@ -925,3 +925,47 @@ fn view_takes_a_scripted_drag_keys_and_wheel_and_its_screenshots_equal_render() 
     with_zoom.extend(["--zoom", &zoom]);
     assert_eq!(grey(&zoomed), render(&with_zoom, "view-r2.png"));
 }
+
+#[test]
+fn every_cpu_level_renders_the_same_bytes_and_a_level_beyond_the_cpu_is_refused() {
+    let default = scratch("cpu-default.png");
+    let o = volshade(&[
+        "render",
+        "torus:size=40",
+        "--size",
+        "96x80",
+        "--rotate",
+        "20,30,0",
+        "-o",
+        default.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let want = std::fs::read(&default).unwrap();
+    let best = volshade_core::simd::CpuLevel::detect();
+    for level in volshade_core::simd::CpuLevel::ALL {
+        let out = scratch(&format!("cpu-{}.png", level.name()));
+        let o = volshade(&[
+            "render",
+            "torus:size=40",
+            "--size",
+            "96x80",
+            "--rotate",
+            "20,30,0",
+            "--cpu",
+            level.name(),
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        if level <= best {
+            assert!(o.status.success(), "{}: {}", level.name(), stderr(&o));
+            assert_eq!(std::fs::read(&out).unwrap(), want, "{}", level.name());
+        } else {
+            let e = stderr(&o);
+            assert!(
+                !o.status.success() && e.contains("cpu") && e.lines().count() == 1,
+                "{e}"
+            );
+            assert!(!out.exists(), "no output on a refused level");
+        }
+    }
+}
