@@ -125,16 +125,24 @@ impl KeyBand<'_> {
     }
 }
 
-/// Merge the processing elements' key images by minimum (the same for any
-/// order of images). Precondition: equal sizes.
-pub(crate) fn merge_keys(images: Vec<Vec<u64>>) -> Vec<u64> {
+/// Merge the processing elements' key images (`width` wide) by minimum,
+/// in bands of rows on `threads` elements: the same for any order of
+/// images and any split. Precondition: equal sizes.
+pub(crate) fn merge_keys(images: Vec<Vec<u64>>, width: usize, threads: usize) -> Vec<u64> {
     let mut images = images.into_iter();
     let mut merged = images.next().unwrap_or_default();
-    for image in images {
-        for (m, k) in merged.iter_mut().zip(image) {
-            *m = (*m).min(k);
-        }
+    let others: Vec<Vec<u64>> = images.collect();
+    if others.is_empty() {
+        return merged;
     }
+    crate::processing_elements::for_each_band(threads, &mut merged, width, |row, band| {
+        let rows = row * width..row * width + band.len();
+        for other in &others {
+            for (m, &k) in band.iter_mut().zip(&other[rows.clone()]) {
+                *m = (*m).min(k);
+            }
+        }
+    });
     merged
 }
 

@@ -131,7 +131,7 @@ fn stages(plan: &FramePlan, source: Source<'_>) -> Frame {
     timings.visibility_ms = ms(started);
 
     let started = Instant::now();
-    let keys = merge_keys(key_images);
+    let keys = merge_keys(key_images, plan.base_size[0], threads);
     timings.merge_ms = ms(started);
 
     let started = Instant::now();
