@@ -202,16 +202,22 @@ impl Lighting {
 
     /// The 8-bit shade of a unit outward normal.
     pub fn shade_normal(&self, n: [f64; 3]) -> u8 {
-        (self.intensity(n) * 255.0).round() as u8
+        to_byte(self.intensity(n))
     }
 
     /// The 8-bit shade of a gradient measured in voxel index units on a grid
     /// with the given spacing: N = −(G/spacing)/|G/spacing|. Zero → ambient.
     pub fn shade_gradient(&self, g: [f64; 3], spacing: [f64; 3]) -> u8 {
-        let p = [-g[0] / spacing[0], -g[1] / spacing[1], -g[2] / spacing[2]];
+        // Dividing by a spacing of exactly 1 is the identity: skipping it
+        // changes no bit and saves the divider a third of its work.
+        let p = if spacing == [1.0; 3] {
+            g.map(|v| -v)
+        } else {
+            [-g[0] / spacing[0], -g[1] / spacing[1], -g[2] / spacing[2]]
+        };
         let l = dot(p, p).sqrt();
         if l == 0.0 {
-            return (self.model.ambient.clamp(0.0, 1.0) * 255.0).round() as u8;
+            return to_byte(self.model.ambient.clamp(0.0, 1.0));
         }
         self.shade_normal([p[0] / l, p[1] / l, p[2] / l])
     }
@@ -223,9 +229,37 @@ impl Lighting {
     }
 }
 
+/// `(i · 255).round()` for an intensity i in 0..=1, as a byte: the same
+/// value as `f64::round` (half away from zero), without its library call.
+#[inline]
+fn to_byte(i: f64) -> u8 {
+    let x = i * 255.0;
+    let whole = x as u32 as f64; // x ≥ 0: truncation, exact
+    (if x - whole >= 0.5 { whole + 1.0 } else { whole }) as u8
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn to_byte_rounds_exactly_as_f64_round() {
+        let mut rng = crate::test_support::SplitMix64(17);
+        let mut values: Vec<f64> = (0..200_000).map(|_| rng.next_f64()).collect();
+        // Halves, and the neighbours of halves, in 255ths.
+        for k in 0..=510 {
+            let x = k as f64 / 510.0;
+            values.extend([
+                x,
+                f64::from_bits(x.to_bits() + 1),
+                f64::from_bits(x.to_bits().saturating_sub(1)),
+            ]);
+        }
+        values.extend([0.0, 1.0, 0.5 / 255.0, 0.49999999999999994 / 255.0]);
+        for i in values.into_iter().filter(|i| (0.0..=1.0).contains(i)) {
+            assert_eq!(to_byte(i), (i * 255.0).round() as u8, "{i:e}");
+        }
+    }
 
     #[test]
     fn diffuse_follows_the_cosine_law_and_faces_away_are_dark() {
