@@ -45,9 +45,7 @@ impl ClassifiedVolume {
             volume: volume.clone(),
             threshold,
             estimator,
-            list: crate::processing_elements::on_pool(threads, || {
-                SurfaceList::classify(volume, threshold, estimator, CpuLevel::current(), threads)
-            }),
+            list: SurfaceList::classify(volume, threshold, estimator, CpuLevel::current(), threads),
         }
     }
 

@@ -2,11 +2,14 @@
 //!
 //! The paper gives each processing element a slab of the volume's planes,
 //! streams every slab through its own plane buffer at once, and merges the
-//! elements' images in the control unit. Here the elements are the threads
-//! of one persistent pool per thread count (rayon-core's `ThreadPool`,
-//! started the first time a frame asks for that many threads and kept for
-//! the life of the process), so a frame costs no thread start. Work comes in
-//! two shapes, and every stage of the library uses one of them:
+//! elements' images in the control unit. Here the elements are scoped
+//! threads: a fan-out cuts its work into as many contiguous groups as
+//! threads, runs one group on the calling thread and one on each thread it
+//! starts, and joins them before it returns. (A persistent pool was built
+//! and measured first — rayon-core's, one per thread count, whole frames
+//! run on it — and was slower on this kind of 2-core machine in every mode,
+//! 1 thread and 2, interleaved in one run: ARCHITECTURE.md has the table.)
+//! Work comes in two shapes, and every stage of the library uses one:
 //!
 //! - [`map`]: one job per range (slabs of planes, runs of a list), results
 //!   returned in range order, so a merge that depends on order is still
@@ -17,9 +20,7 @@
 //! No other module starts a thread. Whatever the thread count, every job
 //! computes the same bytes: the split changes only who computes them.
 
-use rayon_core::{ThreadPool, ThreadPoolBuilder};
 use std::ops::Range;
-use std::sync::{Arc, Mutex};
 
 /// Cut `items` into `parts` contiguous ranges of near-equal size (at least
 /// one, at most `items`; one empty range for no items).
@@ -28,25 +29,6 @@ pub fn slab_ranges(items: usize, parts: usize) -> Vec<Range<usize>> {
     (0..parts)
         .map(|s| (s * items / parts)..((s + 1) * items / parts))
         .collect()
-}
-
-/// The pool of `threads` processing elements, made on first use. `None` if
-/// the system refuses the threads: the work then runs on the caller.
-fn pool(threads: usize) -> Option<Arc<ThreadPool>> {
-    static POOLS: Mutex<Vec<(usize, Arc<ThreadPool>)>> = Mutex::new(Vec::new());
-    let mut pools = POOLS.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some((_, p)) = pools.iter().find(|(n, _)| *n == threads) {
-        return Some(p.clone());
-    }
-    let p = Arc::new(
-        ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|i| format!("volshade-pe-{i}"))
-            .build()
-            .ok()?,
-    );
-    pools.push((threads, p.clone()));
-    Some(p)
 }
 
 /// Run `element(range)` for every range on up to `threads` processing
@@ -67,44 +49,29 @@ pub fn map<R: Send>(
         .collect()
 }
 
-/// Run `whole` — a frame, a preparation — on the pool of `threads`
-/// elements, so that its parallel stages fan out from a worker of that pool
-/// and its serial stages (merges) run on one: no thread sits blocked while
-/// the pool's idle workers compete with it for the cores.
-pub fn on_pool<R: Send>(threads: usize, whole: impl FnOnce() -> R + Send) -> R {
-    match (threads > 1).then(|| pool(threads)).flatten() {
-        Some(pool) if !in_pool_of(threads) => pool.install(whole),
-        _ => whole(),
-    }
-}
-
-/// Whether the calling thread is a worker of a pool of `threads` elements.
-fn in_pool_of(threads: usize) -> bool {
-    rayon_core::current_thread_index().is_some() && rayon_core::current_num_threads() == threads
-}
-
-/// Run `job(item)` for every item on up to `threads` processing elements.
-/// A panic in a job is raised again on the caller.
+/// Run `job(item)` for every item on up to `threads` processing elements:
+/// the items in contiguous groups, one group on the calling thread. A panic
+/// in a job is raised again on the caller.
 pub fn for_each<T: Send>(threads: usize, items: Vec<T>, job: impl Fn(T) + Sync) {
-    let pool = match threads.min(items.len()) {
-        0 | 1 => None,
-        _ if in_pool_of(threads) => return rayon_core::scope(|s| spawn_all(s, items, &job)),
-        _ => pool(threads),
-    };
-    match pool {
-        Some(pool) => pool.scope(|s| spawn_all(s, items, &job)),
-        None => items.into_iter().for_each(job),
+    let threads = threads.min(items.len());
+    if threads <= 1 {
+        return items.into_iter().for_each(job);
     }
-}
-
-fn spawn_all<'s, T: Send + 's, F: Fn(T) + Sync>(
-    scope: &rayon_core::Scope<'s>,
-    items: Vec<T>,
-    job: &'s F,
-) {
-    for item in items {
-        scope.spawn(move |_| job(item));
-    }
+    let per_group = items.len().div_ceil(threads);
+    let mut items = items.into_iter();
+    let groups: Vec<Vec<T>> = (0..threads)
+        .map(|_| items.by_ref().take(per_group).collect())
+        .filter(|g: &Vec<T>| !g.is_empty())
+        .collect();
+    let job = &job;
+    std::thread::scope(|scope| {
+        let mut groups = groups.into_iter();
+        let own = groups.next();
+        for group in groups {
+            scope.spawn(move || group.into_iter().for_each(job));
+        }
+        own.into_iter().flatten().for_each(job);
+    });
 }
 
 /// `for_each` over bands of `rows` rows of `width` items of `out`: `job(first_row, band)`.
@@ -161,12 +128,5 @@ mod tests {
             });
             assert_eq!(out, (1..=13 * 7).collect::<Vec<_>>());
         }
-    }
-
-    #[test]
-    fn the_pool_is_kept_between_calls() {
-        let a = pool(3).unwrap();
-        let b = pool(3).unwrap();
-        assert!(Arc::ptr_eq(&a, &b));
     }
 }

@@ -82,12 +82,8 @@ pub(crate) enum Source<'a> {
     List(&'a SurfaceList),
 }
 
-/// The pipeline for one planned frame, on the plan's processing elements.
+/// The pipeline for one planned frame.
 pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
-    processing_elements::on_pool(plan.threads, || stages(plan, source))
-}
-
-fn stages(plan: &FramePlan, source: Source<'_>) -> Frame {
     let mut timings = StageTimings::default();
     let threads = plan.threads;
 

@@ -132,32 +132,29 @@ impl Volume {
     }
 
     /// One plain read of every voxel, a slab of planes per processing
-    /// element (the XOR of the volume's 64-bit words): the memory limit
-    /// that a streaming frame, which must read every voxel too, is
-    /// measured against.
+    /// element, returning the sum of the grey values (the same for any
+    /// thread count): the memory limit that a streaming frame, which must
+    /// read every voxel too, is measured against.
     pub fn read_pass(&self, threads: usize) -> u64 {
         let [nx, ny, nz] = self.dims;
         let slabs = crate::processing_elements::slab_ranges(nz, threads);
-        crate::processing_elements::on_pool(threads, || {
-            crate::processing_elements::map(threads, &slabs, |planes| {
-                let bytes = &self.voxels[planes.start * nx * ny..planes.end * nx * ny];
-                let words = bytes.chunks_exact(32);
-                let mut tail = [0u8; 8];
-                for (i, &b) in words.remainder().iter().enumerate() {
-                    tail[i % 8] ^= b;
-                }
-                // Four independent lanes: loads, not a dependency chain, set the pace.
-                let lanes = words.fold([0u64; 4], |mut lanes, c| {
-                    for (l, w) in lanes.iter_mut().zip(c.chunks_exact(8)) {
-                        *l ^= u64::from_le_bytes(w.try_into().expect("8 bytes"));
-                    }
-                    lanes
+        crate::processing_elements::map(threads, &slabs, |planes| {
+            let bytes = &self.voxels[planes.start * nx * ny..planes.end * nx * ny];
+            // Bytes summed in 16-bit lanes of 64-bit words, 128 words at a
+            // time (at most 128 · 2 · 255 < 2¹⁶ a lane), then into the total.
+            const LANES: u64 = 0x00FF_00FF_00FF_00FF;
+            let blocks = bytes.chunks_exact(8 * 128);
+            let tail: u64 = blocks.remainder().iter().map(|&b| b as u64).sum();
+            blocks.fold(tail, |total, block| {
+                let lanes = block.chunks_exact(8).fold(0u64, |lanes, w| {
+                    let w = u64::from_le_bytes(w.try_into().expect("8 bytes"));
+                    lanes + (w & LANES) + ((w >> 8) & LANES)
                 });
-                lanes.iter().fold(u64::from_le_bytes(tail), |a, &l| a ^ l)
+                total + (0..4).map(|k| (lanes >> (16 * k)) & 0xFFFF).sum::<u64>()
             })
         })
         .into_iter()
-        .fold(0, |a, l| a ^ l)
+        .sum()
     }
 
     /// Voxels in one scanline plane: `nx · ny` bytes, x fastest.
@@ -231,6 +228,17 @@ impl Volume {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_read_pass_sums_every_voxel_for_any_thread_count() {
+        for dims in [[1, 1, 1], [7, 5, 3], [64, 33, 17], [300, 7, 9]] {
+            let v = crate::test_support::random_volume(dims, 4);
+            let sum: u64 = v.voxels().iter().map(|&b| b as u64).sum();
+            for threads in [1, 2, 3, 8] {
+                assert_eq!(v.read_pass(threads), sum, "{dims:?} on {threads}");
+            }
+        }
+    }
 
     #[test]
     fn stream_order_is_x_fastest_then_y_then_z() {
