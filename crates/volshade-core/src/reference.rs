@@ -27,22 +27,26 @@ use crate::frame_plan::{plan, Cuts, Footprint, FramePlan, Lights, RenderSettings
 use crate::image_resampling::CoveredImage;
 use crate::lights_and_shadows::{in_shadow, ColumnExtents, PlaneExtents};
 use crate::plane_buffer::stream_slab_cut;
-use crate::processing_elements::slab_ranges;
+use crate::processing_elements::{self, slab_ranges};
 use crate::render::{finish, Frame, StageTimings};
 use crate::shading_table::ShadingTable;
 use crate::volume::Volume;
 use std::ops::Range;
 
-/// Render one frame in the paper's order: the slabs of `settings.threads`
-/// processing elements, one after another, merged by depth.
+/// Render one frame in the paper's order: a slab per processing element,
+/// each into its own depth image, merged by depth.
 pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error> {
     let started = std::time::Instant::now();
     let plan = plan(volume, settings)?;
     let columns = column_extents(volume, &plan);
     let [bw, bh] = plan.base_size;
+    let slabs = slab_ranges(plan.dims[2], plan.threads);
+    let images = processing_elements::map(plan.threads, &slabs, |planes| {
+        element(volume, &plan, planes, &columns)
+    });
     let mut merged = DepthImage::new(bw, bh);
-    for planes in slab_ranges(plan.dims[2], plan.threads) {
-        merged.merge(&element(volume, &plan, planes, &columns));
+    for image in &images {
+        merged.merge(image);
     }
     let base = CoveredImage {
         width: bw,
