@@ -928,34 +928,27 @@ fn view_takes_a_scripted_drag_keys_and_wheel_and_its_screenshots_equal_render() 
 
 #[test]
 fn every_cpu_level_renders_the_same_bytes_and_a_level_beyond_the_cpu_is_refused() {
-    let default = scratch("cpu-default.png");
-    let o = volshade(&[
-        "render",
-        "torus:size=40",
-        "--size",
-        "96x80",
-        "--rotate",
-        "20,30,0",
-        "-o",
-        default.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let want = std::fs::read(&default).unwrap();
-    let best = volshade_core::simd::CpuLevel::detect();
-    for level in volshade_core::simd::CpuLevel::ALL {
-        let out = scratch(&format!("cpu-{}.png", level.name()));
-        let o = volshade(&[
+    // The same frame at the default level and at each --cpu LEVEL.
+    let frame = |cpu: Option<&str>| {
+        let out = scratch(&format!("cpu-{}.png", cpu.unwrap_or("default")));
+        let mut args = vec![
             "render",
             "torus:size=40",
             "--size",
             "96x80",
             "--rotate",
             "20,30,0",
-            "--cpu",
-            level.name(),
-            "-o",
-            out.to_str().unwrap(),
-        ]);
+        ];
+        args.extend(cpu.map(|level| ["--cpu", level]).into_iter().flatten());
+        args.extend(["-o", out.to_str().unwrap()]);
+        (volshade(&args), out)
+    };
+    let (o, default) = frame(None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let want = std::fs::read(&default).unwrap();
+    let best = volshade_core::simd::CpuLevel::detect();
+    for level in volshade_core::simd::CpuLevel::ALL {
+        let (o, out) = frame(Some(level.name()));
         if level <= best {
             assert!(o.status.success(), "{}: {}", level.name(), stderr(&o));
             assert_eq!(std::fs::read(&out).unwrap(), want, "{}", level.name());

@@ -310,13 +310,9 @@ mod tests {
                         planes.all_opaque(y, offsets, &mut out);
                         for x in 0..nx {
                             let opaque = |[dx, dy, dz]: [i64; 3]| {
-                                let (px, py, pz) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
-                                px >= 0
-                                    && py >= 0
-                                    && pz >= 0
-                                    && volume
-                                        .get(px as usize, py as usize, pz as usize)
-                                        .is_some_and(|g| g >= threshold)
+                                volume
+                                    .get_signed(x as i64 + dx, y as i64 + dy, z as i64 + dz)
+                                    .is_some_and(|g| g >= threshold)
                             };
                             let expected =
                                 !offsets.is_empty() && offsets.iter().all(|&a| opaque(a));

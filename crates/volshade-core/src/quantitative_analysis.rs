@@ -236,12 +236,9 @@ pub fn normal_accuracy(
     let [nx, ny, nz] = volume.dims();
     let spacing = volume.spacing();
     let opaque = |x: isize, y: isize, z: isize| -> bool {
-        x >= 0
-            && y >= 0
-            && z >= 0
-            && volume
-                .get(x as usize, y as usize, z as usize)
-                .is_some_and(|g| g >= threshold)
+        volume
+            .get_signed(x as i64, y as i64, z as i64)
+            .is_some_and(|g| g >= threshold)
     };
     let mut angles = Vec::new();
     for z in 0..nz {

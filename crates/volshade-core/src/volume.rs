@@ -170,6 +170,13 @@ impl Volume {
         (x < nx && y < ny && z < nz).then(|| self.voxels[x + nx * (y + ny * z)])
     }
 
+    /// The voxel at a signed position: `None` outside the grid (the sea of
+    /// zeros the window reads there, as an option).
+    pub fn get_signed(&self, x: i64, y: i64, z: i64) -> Option<u8> {
+        let index = |v: i64| usize::try_from(v).ok();
+        self.get(index(x)?, index(y)?, index(z)?)
+    }
+
     /// The stream index of (x, y, z).
     pub fn stream_index(&self, x: usize, y: usize, z: usize) -> usize {
         x + self.dims[0] * (y + self.dims[1] * z)
