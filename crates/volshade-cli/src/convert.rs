@@ -9,6 +9,11 @@ use volshade_formats::{ScalarVolume, VoxelType};
 pub fn run(args: ConvertArgs, policy: &volshade_formats::OutputPolicy) -> Result<()> {
     volshade_formats::read::check_save_name(&args.output)
         .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+    if !args.grey && matches!(args.file.window, volshade_formats::Window::Range { .. }) {
+        anyhow::bail!(
+            "--window: convert writes the stored samples unless --grey is given; add --grey to write the windowed 8-bit values"
+        );
+    }
     let v = input::load_scalar(&args.input, &args.file, 1)?;
     let policy = policy.with_inputs(&v.sources);
     let out = if args.grey {

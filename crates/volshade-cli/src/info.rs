@@ -53,7 +53,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
             }
         );
         out!("type         {}", v.voxel_type.name());
-        out!("spacing      {sx} x {sy} x {sz} mm");
+        out!("spacing      {} x {} x {} mm", mm(sx), mm(sy), mm(sz));
         if !v.rescale.is_identity() {
             out!(
                 "rescale      {} * stored + {}",
@@ -65,7 +65,38 @@ pub fn run(args: InfoArgs) -> Result<()> {
             out!("values       {lo} .. {hi}");
         }
         out!("auto window  {}:{}", window[0], window[1]);
-        out!("orientation  {}", v.orientation_code());
+        if v.oriented {
+            out!(
+                "orientation  {} (each index axis increases toward)",
+                v.orientation_code()
+            );
+        } else {
+            out!("orientation  none: the file states none (stored axes x, y, z)");
+        }
     }
     Ok(())
+}
+
+/// A length in millimetres as people write it: at most six decimals, no
+/// trailing zeros (6.971781999999998 is 6.971782; 1 is 1).
+fn mm(v: f64) -> String {
+    let s = format!("{v:.6}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn spacings_print_rounded_without_trailing_zeros() {
+        assert_eq!(super::mm(6.971781999999998), "6.971782");
+        assert_eq!(super::mm(1.0), "1");
+        assert_eq!(super::mm(0.859375), "0.859375");
+        assert_eq!(super::mm(2.5), "2.5");
+        assert_eq!(super::mm(1e-7), "0");
+    }
 }

@@ -962,3 +962,49 @@ fn every_cpu_level_renders_the_same_bytes_and_a_level_beyond_the_cpu_is_refused(
         }
     }
 }
+
+#[test]
+fn convert_refuses_a_window_without_grey_and_info_prints_rounded_spacings() {
+    let out = scratch("window-no-grey.nii");
+    let o = volshade(&[
+        "convert",
+        "sphere:size=16",
+        "--window",
+        "0:100",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    let e = stderr(&o);
+    assert!(
+        !o.status.success() && e.contains("--window") && e.contains("--grey"),
+        "{e}"
+    );
+    assert_eq!(e.lines().count(), 1, "{e}");
+    assert!(!out.exists(), "no output");
+    // With --grey the window applies.
+    let o = volshade(&[
+        "convert",
+        "sphere:size=16",
+        "--window",
+        "0:100",
+        "--grey",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // A raw file with a long spacing prints it rounded, and says it has no orientation.
+    let raw = scratch("spacing.raw");
+    std::fs::write(&raw, vec![0u8; 8]).unwrap();
+    let o = volshade(&[
+        "info",
+        raw.to_str().unwrap(),
+        "--raw-dims",
+        "2,2,2",
+        "--raw-spacing",
+        "1,1,6.971781999999998",
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(text.contains("1 x 1 x 6.971782 mm"), "{text}");
+    assert!(text.contains("orientation  none"), "{text}");
+}
