@@ -60,14 +60,16 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
     let first_frames = (0..frames)
         .filter(|&k| (first_time + k as usize) % time_points == first_time)
         .count();
-    let classified = (first_frames > 1).then(|| {
-        volshade_core::ClassifiedVolume::prepare(
+    let classified = match first_frames > 1 {
+        true => Some(volshade_core::ClassifiedVolume::prepare(
             &series.first.volume,
             base.threshold,
             base.estimator,
+            base.interpolation,
             threads,
-        )
-    });
+        )?),
+        false => None,
+    };
     for k in 0..frames {
         let mut frame_settings = base;
         if let Some(degrees) = args.turntable {

@@ -132,7 +132,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let estimator = args.estimator.into();
         let classified = if modes.contains(&Mode::Static) {
             let started = Instant::now();
-            let c = ClassifiedVolume::prepare(volume, threshold, estimator, all);
+            let c =
+                ClassifiedVolume::prepare(volume, threshold, estimator, Default::default(), all)?;
             let prepare_ms = started.elapsed().as_secs_f64() * 1e3;
             prepared.push(serde_json::json!({
                 "volume": spec, "threshold": threshold, "prepare_ms": prepare_ms,

@@ -57,11 +57,13 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
     };
     // The frame the hardware would render: the default view, so its table
     // and projection are the library's for the same settings.
+    // The model streams the stored grid: no planes are inserted.
     let settings = RenderSettings {
         estimator,
         orientation: input.orientation,
         threshold,
         threads,
+        interpolation: volshade_core::plane_interpolator::Interpolation::None,
         ..RenderSettings::default()
     };
     let frame_plan = plan(volume, &settings)?;

@@ -1,11 +1,12 @@
 //! `volshade render`.
 
-use crate::args::{CutShowsArg, Index, RenderArgs, RenderFlags, Specular};
+use crate::args::{CutShowsArg, Index, InterpolateArg, RenderArgs, RenderFlags, Specular};
 use crate::input;
 use anyhow::{bail, Result};
 use std::time::Instant;
 use volshade_core::cut_away::{Cut, CutAway, CutShows, MAX_CUTS};
 use volshade_core::lights_and_shadows::AxisLights;
+use volshade_core::plane_interpolator::Interpolation;
 use volshade_core::render::{render, RenderSettings, Shading};
 use volshade_core::{LightingModel, SpecularModel, TableIndex};
 use volshade_formats::output::{check_extension, PendingOutput};
@@ -67,8 +68,12 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "zoom": frame.plan.scale * input.volume.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
             "base_image": [bw, bh],
             "footprint": frame.plan.footprint.pixels(),
+            "interpolated": frame.plan.resample.map(|r| serde_json::json!({
+                "axis": (["x", "y", "z"][r.axis]), "planes_per_slice": r.factor, "grid": frame.plan.dims,
+            })),
             "ms": {
                 "volume": volume_ms,
+                "interpolation": t.interpolation_ms,
                 "preparation": t.preparation_ms,
                 "visibility": t.visibility_ms,
                 "merge": t.merge_ms,
@@ -170,6 +175,10 @@ pub fn settings(
         cut_away,
         threads,
         cpu: flags.cpu.map(Into::into),
+        interpolation: match flags.interpolate {
+            InterpolateArg::None => Interpolation::None,
+            InterpolateArg::Linear => Interpolation::Linear,
+        },
     };
     Ok(settings)
 }

@@ -618,3 +618,36 @@ fn v_threshold(input: &str) -> String {
     let v: serde_json::Value = serde_json::from_str(&line).unwrap();
     v["threshold"].to_string()
 }
+
+/// The thick-slice DICOM series (0.86 × 0.86 × 7 mm) is drawn at its
+/// in-plane resolution: planes are inserted along z (8 a slice), so the
+/// base image is more than four times as wide as the stored grid allows.
+#[test]
+fn the_thick_slice_dicom_series_renders_at_its_in_plane_resolution() {
+    let Some(dir) = data() else { return };
+    let input = dir.join("mr-dicom-series");
+    let frame = |interpolate: &str| -> serde_json::Value {
+        let out = scratch(&format!("dicom-{interpolate}.png"));
+        let args = [
+            "render",
+            input.to_str().unwrap(),
+            "--interpolate",
+            interpolate,
+            "--json",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        serde_json::from_str(volshade(&args).trim()).unwrap()
+    };
+    let (linear, none) = (frame("linear"), frame("none"));
+    let width = |v: &serde_json::Value| v["base_image"][0].as_u64().unwrap();
+    assert!(
+        width(&linear) >= 4 * width(&none),
+        "{} against {}",
+        width(&linear),
+        width(&none)
+    );
+    assert_eq!(linear["interpolated"]["axis"], "z");
+    assert_eq!(linear["interpolated"]["planes_per_slice"], 8);
+    assert!(none["interpolated"].is_null());
+}

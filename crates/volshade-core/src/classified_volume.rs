@@ -18,6 +18,7 @@ use crate::classification::SurfaceList;
 use crate::error::Error;
 use crate::frame_plan::{plan, FramePlan, RenderSettings};
 use crate::gradient_calculator::GradientEstimator;
+use crate::plane_interpolator::{Interpolation, Resample};
 use crate::render::{run, Frame, Source};
 use crate::simd::CpuLevel;
 use crate::volume::Volume;
@@ -28,25 +29,45 @@ pub struct ClassifiedVolume {
     volume: Volume,
     threshold: u8,
     estimator: GradientEstimator,
+    interpolation: Interpolation,
+    /// The planes inserted before classifying (a thick-slice scan's).
+    resample: Option<Resample>,
     list: SurfaceList,
 }
 
 impl ClassifiedVolume {
-    /// Classify `volume` at `threshold` and compute the surface list's
-    /// gradients with `estimator`, on `threads` processing elements.
+    /// Classify `volume` at `threshold` (with the planes `interpolation`
+    /// inserts, as a frame with those settings would) and compute the
+    /// surface list's gradients with `estimator`, on `threads` processing
+    /// elements.
     pub fn prepare(
         volume: &Volume,
         threshold: u8,
         estimator: GradientEstimator,
+        interpolation: Interpolation,
         threads: usize,
-    ) -> Self {
+    ) -> Result<Self, Error> {
         let threads = threads.clamp(1, crate::frame_plan::MAX_THREADS);
-        ClassifiedVolume {
+        let resample = Resample::decide(interpolation, volume.dims(), volume.spacing());
+        let grid = match resample {
+            Some(r) => Some(r.apply(volume, threads)?),
+            None => None,
+        };
+        let level = CpuLevel::current();
+        Ok(ClassifiedVolume {
             volume: volume.clone(),
             threshold,
             estimator,
-            list: SurfaceList::classify(volume, threshold, estimator, CpuLevel::current(), threads),
-        }
+            interpolation,
+            resample,
+            list: SurfaceList::classify(
+                grid.as_ref().unwrap_or(volume),
+                threshold,
+                estimator,
+                level,
+                threads,
+            ),
+        })
     }
 
     /// Voxels in the surface list.
@@ -71,6 +92,12 @@ impl ClassifiedVolume {
         self.estimator
     }
 
+    /// The interpolation it was classified for (whether planes were
+    /// inserted depends on the spacing too).
+    pub fn interpolation(&self) -> Interpolation {
+        self.interpolation
+    }
+
     /// Whether `settings` can be drawn from the surface list (else a frame streams the volume).
     pub fn serves(&self, settings: &RenderSettings) -> Result<bool, Error> {
         Ok(self.serves_plan(&plan(&self.volume, settings)?))
@@ -79,6 +106,7 @@ impl ClassifiedVolume {
     fn serves_plan(&self, plan: &FramePlan) -> bool {
         plan.threshold == self.threshold
             && plan.estimator == self.estimator
+            && plan.resample == self.resample
             && !plan.is_lit()
             && plan.occlusion.is_some()
     }
@@ -86,10 +114,10 @@ impl ClassifiedVolume {
     /// Render one frame: the same bytes as [`crate::render::render`] of the volume.
     pub fn render(&self, settings: &RenderSettings) -> Result<Frame, Error> {
         let plan = plan(&self.volume, settings)?;
-        Ok(if self.serves_plan(&plan) {
-            run(&plan, Source::List(&self.list))
+        if self.serves_plan(&plan) {
+            Ok(run(&plan, Source::List(&self.list)))
         } else {
-            run(&plan, Source::Stream(&self.volume))
-        })
+            crate::render::render(&self.volume, settings)
+        }
     }
 }

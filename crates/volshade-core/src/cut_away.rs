@@ -25,6 +25,26 @@ pub enum Cut {
 }
 
 impl Cut {
+    /// The same region on a grid `factor` times finer along `axis` (the
+    /// plane interpolator's): index coordinates there are `factor` times
+    /// larger.
+    pub fn scaled(&self, axis: usize, factor: f64) -> Cut {
+        match *self {
+            Cut::Box { mut min, mut max } => {
+                // An edge at stored index e is at e · factor on the finer
+                // grid: the stored planes keep their fate, and the inserted
+                // planes between them follow the same box.
+                min[axis] *= factor;
+                max[axis] *= factor;
+                Cut::Box { min, max }
+            }
+            Cut::HalfSpace { mut normal, offset } => {
+                normal[axis] /= factor;
+                Cut::HalfSpace { normal, offset }
+            }
+        }
+    }
+
     /// Whether the voxel centred at p is removed.
     #[inline(always)]
     pub fn removes(&self, p: [f64; 3]) -> bool {
@@ -171,6 +191,14 @@ impl CutAway {
 
     pub fn is_active(&self) -> bool {
         self.cuts.iter().any(Option::is_some)
+    }
+
+    /// The cut-away on a grid `factor` times finer along `axis`.
+    pub fn scaled(&self, axis: usize, factor: f64) -> CutAway {
+        CutAway {
+            cuts: self.cuts.map(|c| c.map(|c| c.scaled(axis, factor))),
+            ..*self
+        }
     }
 
     /// Whether voxel (x, y, z) is removed by any cut. Decided by the same

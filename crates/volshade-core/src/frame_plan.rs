@@ -18,6 +18,7 @@ use crate::gradient_calculator::GradientEstimator;
 use crate::lighting::{unit, Lighting, LightingModel};
 use crate::lights_and_shadows::{AxisLight, AxisLights};
 use crate::occlusion::Occlusion;
+use crate::plane_interpolator::{Interpolation, Resample};
 use crate::shading_table::{IndexFormat, TableIndex};
 use crate::simd::CpuLevel;
 use crate::volume::Volume;
@@ -77,6 +78,9 @@ pub struct RenderSettings {
     /// The vector instructions for this frame; `None` is the best this CPU
     /// runs ([`CpuLevel::current`]). Does not change the image.
     pub cpu: Option<CpuLevel>,
+    /// Planes inserted along a coarse axis (thick slices); see
+    /// `plane_interpolator`. Cut-aways stay in the stored grid's indices.
+    pub interpolation: Interpolation,
 }
 
 impl Default for RenderSettings {
@@ -98,6 +102,7 @@ impl Default for RenderSettings {
             cut_away: CutAway::default(),
             threads: 1,
             cpu: None,
+            interpolation: Interpolation::Linear,
         }
     }
 }
@@ -244,6 +249,9 @@ pub enum Cuts {
 /// Every decision of one frame, made once before a voxel flows.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FramePlan {
+    /// The planes inserted before the stream, if any; `dims` and `spacing`
+    /// are those of the grid that then streams.
+    pub resample: Option<Resample>,
     pub dims: [usize; 3],
     pub spacing: [f64; 3],
     pub rotation: Rotation,
@@ -290,14 +298,27 @@ impl FramePlan {
 /// Check the settings and plan a frame of `volume`.
 pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Error> {
     settings.check()?;
-    let dims = volume.dims();
-    let spacing = volume.spacing();
+    // Exact normals are the solid's at the stored voxel centres: no planes
+    // are inserted for them.
+    let interpolation = match settings.shading {
+        Shading::ExactNormals(_) => Interpolation::None,
+        _ => settings.interpolation,
+    };
+    let resample = Resample::decide(interpolation, volume.dims(), volume.spacing());
+    let stored_spacing = volume.spacing();
+    let (dims, spacing) = match resample {
+        Some(r) => (r.dims(volume.dims()), r.spacing(stored_spacing)),
+        None => (volume.dims(), stored_spacing),
+    };
     let [width, height] = settings.image_size;
     let rotation = multiply(
         &rotation_from_degrees(settings.rotation_degrees),
         &settings.orientation,
     );
-    let finest = spacing[0].min(spacing[1]).min(spacing[2]);
+    // Zoom is in pixels per stored voxel of the finest spacing.
+    let finest = stored_spacing[0]
+        .min(stored_spacing[1])
+        .min(stored_spacing[2]);
     let scale = match settings.zoom {
         Some(z) => z / finest,
         None => {
@@ -354,7 +375,10 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
     } else {
         Lights::One(lighting)
     };
-    let cut = settings.cut_away;
+    let cut = match resample {
+        Some(r) => settings.cut_away.scaled(r.axis, r.factor as f64),
+        None => settings.cut_away,
+    };
     let cuts = if cut.is_active() {
         Cuts::Active {
             cut,
@@ -364,6 +388,7 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         Cuts::None
     };
     Ok(FramePlan {
+        resample,
         dims,
         spacing,
         rotation,

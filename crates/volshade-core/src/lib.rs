@@ -9,8 +9,10 @@
 //! 2. [`frame_plan`] — the settings checked and every decision of a frame
 //!    made once: estimator, footprint, shading stage, lights and shadows,
 //!    cut-aways, occlusion proof, CPU level ([`occlusion`] is the proof).
-//! 3. [`plane_buffer`] and [`cubic_window`] — the planes that feed the
-//!    3×3×3 window; [`cut_away`] clears the removed voxels as they enter.
+//! 3. [`plane_interpolator`] — planes inserted along a coarse axis, so a
+//!    thick-slice scan streams at its in-plane resolution; [`plane_buffer`]
+//!    and [`cubic_window`] — the planes that feed the 3×3×3 window;
+//!    [`cut_away`] clears the removed voxels as they enter.
 //! 4. [`gradient_calculator`] — the `central`, `cubic`, Sobel and
 //!    Zucker–Hummel estimators on the window, in integer arithmetic.
 //! 5. [`classification`] — opacity as bit masks ([`simd`] holds the
@@ -44,6 +46,7 @@ pub mod occlusion;
 pub mod cubic_window;
 pub mod cut_away;
 pub mod plane_buffer;
+pub mod plane_interpolator;
 
 pub mod gradient_calculator;
 

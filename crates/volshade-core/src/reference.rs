@@ -38,6 +38,12 @@ use std::ops::Range;
 pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error> {
     let started = std::time::Instant::now();
     let plan = plan(volume, settings)?;
+    // The paper's order on the stream the plane interpolator delivers.
+    let grid = match plan.resample {
+        Some(r) => Some(r.apply(volume, plan.threads)?),
+        None => None,
+    };
+    let volume = grid.as_ref().unwrap_or(volume);
     let columns = column_extents(volume, &plan);
     let [bw, bh] = plan.base_size;
     let slabs = slab_ranges(plan.dims[2], plan.threads);

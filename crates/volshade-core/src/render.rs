@@ -41,6 +41,8 @@ pub use crate::frame_plan::{
 /// Wall-clock milliseconds spent in each stage of one frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StageTimings {
+    /// The plane interpolator: planes inserted along a coarse axis.
+    pub interpolation_ms: f64,
     /// Before the voxels flow: the ±z shadow extents of a lit frame.
     pub preparation_ms: f64,
     /// The visibility pass, all processing elements.
@@ -68,10 +70,19 @@ impl Frame {
     }
 }
 
-/// Render one frame of `volume`, streaming it.
+/// Render one frame of `volume`, streaming it (with the planes the plan
+/// inserts, if any).
 pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error> {
     let plan = plan(volume, settings)?;
-    Ok(run(&plan, Source::Stream(volume)))
+    let started = Instant::now();
+    let Some(resample) = plan.resample else {
+        return Ok(run(&plan, Source::Stream(volume)));
+    };
+    let grid = resample.apply(volume, plan.threads)?;
+    let interpolation_ms = ms(started);
+    let mut frame = run(&plan, Source::Stream(&grid));
+    frame.timings.interpolation_ms = interpolation_ms;
+    Ok(frame)
 }
 
 /// Where the visibility pass reads the frame's voxels.

@@ -10,6 +10,7 @@
 use crate::view_state::ViewState;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
+use volshade_core::plane_interpolator::Interpolation;
 use volshade_core::render::{plan, RenderSettings};
 use volshade_core::{ClassifiedVolume, GradientEstimator, Volume};
 
@@ -151,7 +152,7 @@ pub fn spawn(
 #[derive(Default)]
 pub struct StillVolume {
     /// Time point, threshold, estimator of the last frame, and how many frames in a row had them.
-    last: Option<((usize, u8, GradientEstimator), u32)>,
+    last: Option<((usize, u8, GradientEstimator, Interpolation), u32)>,
     classified: Option<ClassifiedVolume>,
 }
 
@@ -163,18 +164,34 @@ impl StillVolume {
         request: &Request,
     ) -> Result<Rendered, volshade_core::Error> {
         let s = &request.settings;
-        let key = (request.time_point, s.threshold, s.estimator);
+        let key = (
+            request.time_point,
+            s.threshold,
+            s.estimator,
+            s.interpolation,
+        );
         let run = match self.last {
             Some((k, n)) if k == key => n + 1,
             _ => 1,
         };
         self.last = Some((key, run));
         let fresh = self.classified.as_ref().is_some_and(|c| {
-            c.threshold() == s.threshold && c.estimator() == s.estimator && run > 1
+            c.threshold() == s.threshold
+                && c.estimator() == s.estimator
+                && c.interpolation() == s.interpolation
+                && run > 1
         });
         if !fresh {
-            self.classified = (run > 1)
-                .then(|| ClassifiedVolume::prepare(volume, s.threshold, s.estimator, s.threads));
+            self.classified = match run > 1 {
+                true => Some(ClassifiedVolume::prepare(
+                    volume,
+                    s.threshold,
+                    s.estimator,
+                    s.interpolation,
+                    s.threads,
+                )?),
+                false => None,
+            };
         }
         render_request(volume, request, self.classified.as_ref())
     }

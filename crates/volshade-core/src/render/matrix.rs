@@ -2,7 +2,8 @@
 //! with every other — volume, estimator, shading stage (table sizes, msb
 //! and block-float index, double precision, exact normals), footprint and
 //! zoom, lights (the view's, a fixed one, axis lights), shadows, cuts,
-//! lighting model, threads and CPU level — and for each frame of it: the
+//! lighting model, threads, CPU level and plane interpolation — and for
+//! each frame of it: the
 //! pipeline equals the paper's order ([`crate::reference`]) byte for byte,
 //! static mode equals streaming, and the frame equals itself on one
 //! thread at the scalar CPU level.
@@ -13,6 +14,7 @@ use crate::cut_away::{Cut, CutAway, CutShows};
 use crate::gradient_calculator::GradientEstimator;
 use crate::lighting::{LightingModel, SpecularModel};
 use crate::lights_and_shadows::AxisLights;
+use crate::plane_interpolator::Interpolation;
 use crate::shading_table::TableIndex;
 use crate::simd::CpuLevel;
 use crate::test_support::{pairwise, SplitMix64};
@@ -86,6 +88,7 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
         2, // lighting model
         threads.len(),
         levels.len(),
+        2, // interpolation: linear (planes inserted into the anisotropic volume), none
     ];
     let mut rng = SplitMix64(2026);
     pairwise(&factors, 12)
@@ -155,6 +158,7 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
                     cut_away,
                     threads: threads[row[8]],
                     cpu: Some(levels[row[9]]),
+                    interpolation: [Interpolation::Linear, Interpolation::None][row[10]],
                     ..RenderSettings::default()
                 },
             }
@@ -171,7 +175,7 @@ fn the_pipeline_equals_the_papers_order_on_every_frame_of_the_matrix() {
     let volumes = volumes();
     let cases = cases(&volumes);
     assert!(cases.len() >= 30, "{} frames", cases.len());
-    let (mut lit, mut covered) = (0, 0);
+    let (mut lit, mut covered, mut interpolated) = (0, 0, 0);
     for (k, case) in cases.iter().enumerate() {
         let volume = &volumes[case.volume].0;
         let s = &case.settings;
@@ -179,6 +183,7 @@ fn the_pipeline_equals_the_papers_order_on_every_frame_of_the_matrix() {
         let reference = crate::reference::render(volume, s).unwrap();
         assert!(same(&pipeline, &reference), "frame {k}: {s:?}");
         lit += pipeline.plan.is_lit() as usize;
+        interpolated += pipeline.plan.resample.is_some() as usize;
         covered += (pipeline.covered_pixels() > 20) as usize;
     }
     // The matrix drew something, and lit frames as well as plain ones.
@@ -191,6 +196,10 @@ fn the_pipeline_equals_the_papers_order_on_every_frame_of_the_matrix() {
         lit > 5 && lit + 5 < cases.len(),
         "{lit} lit of {}",
         cases.len()
+    );
+    assert!(
+        interpolated >= 3,
+        "{interpolated} frames with planes inserted"
     );
 }
 
@@ -205,8 +214,10 @@ fn static_mode_equals_streaming_on_every_frame_of_the_matrix() {
             volume,
             case.settings.threshold,
             case.settings.estimator,
+            case.settings.interpolation,
             case.settings.threads,
-        );
+        )
+        .unwrap();
         // The frame itself (lit frames stream back), and the same frame
         // without axis lights and cuts, which the list can serve.
         let without = RenderSettings {

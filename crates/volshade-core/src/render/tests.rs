@@ -785,7 +785,9 @@ fn static_mode_equals_streaming_mode() {
     let random = crate::test_support::random_volume([24, 20, 18], 8);
     for (volume, threshold, exact) in [(&torus, 128u8, Some(shape)), (&random, 90, None)] {
         for estimator in GradientEstimator::ALL {
-            let classified = ClassifiedVolume::prepare(volume, threshold, estimator, 2);
+            let classified =
+                ClassifiedVolume::prepare(volume, threshold, estimator, Default::default(), 2)
+                    .unwrap();
             assert!(classified.surface_voxels() <= classified.opaque_voxels());
             if exact.is_some() {
                 assert!(
@@ -835,7 +837,9 @@ fn static_mode_equals_streaming_mode() {
         }
     }
     // Settings the list was not made for are streamed, with the same result.
-    let classified = ClassifiedVolume::prepare(&torus, 128, GradientEstimator::Cubic, 1);
+    let classified =
+        ClassifiedVolume::prepare(&torus, 128, GradientEstimator::Cubic, Default::default(), 1)
+            .unwrap();
     let mut other = settings([10.0, 20.0, 30.0], None, 64);
     other.threshold = 100;
     assert!(!classified.serves(&other).unwrap());
@@ -935,4 +939,107 @@ fn lit_frames_are_the_same_in_both_orders() {
         }
     }
     assert!(frames >= 30, "{frames}");
+}
+
+/// A thick-slice scan made by averaging an isotropic volume four planes at
+/// a time renders, with planes interpolated, like the isotropic volume:
+/// silhouettes (intersection over union of the covered pixels) and shading
+/// (correlation over the pixels both cover) from three views, each better
+/// than the stored thick grid, and the base image at the in-plane size.
+#[test]
+fn a_thick_slice_volume_renders_like_the_isotropic_one_it_was_averaged_from() {
+    use crate::plane_interpolator::Interpolation;
+    let (iso, _) = solid("ellipsoid:size=64,supersample=4");
+    let [nx, ny, nz] = iso.dims();
+    let thick = Volume::from_fn([nx, ny, nz / 4], [1.0, 1.0, 4.0], |x, y, z| {
+        let sum: u32 = (0..4)
+            .map(|d| iso.get(x, y, 4 * z + d).unwrap() as u32)
+            .sum();
+        ((sum + 2) / 4) as u8
+    })
+    .unwrap();
+    let iou = |a: &CoveredImage, b: &CoveredImage| {
+        let both = a
+            .covered
+            .iter()
+            .zip(&b.covered)
+            .filter(|(p, q)| **p && **q)
+            .count();
+        let either = a
+            .covered
+            .iter()
+            .zip(&b.covered)
+            .filter(|(p, q)| **p || **q)
+            .count();
+        both as f64 / either as f64
+    };
+    let correlation = |a: &CoveredImage, b: &CoveredImage| {
+        let pairs: Vec<(f64, f64)> = (0..a.pixels.len())
+            .filter(|&i| a.covered[i] && b.covered[i])
+            .map(|i| (a.pixels[i] as f64, b.pixels[i] as f64))
+            .collect();
+        let n = pairs.len() as f64;
+        let (ma, mb) = (
+            pairs.iter().map(|p| p.0).sum::<f64>() / n,
+            pairs.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let cov: f64 = pairs.iter().map(|p| (p.0 - ma) * (p.1 - mb)).sum();
+        let va: f64 = pairs.iter().map(|p| (p.0 - ma).powi(2)).sum();
+        let vb: f64 = pairs.iter().map(|p| (p.1 - mb).powi(2)).sum();
+        cov / (va * vb).sqrt()
+    };
+    for rotation in [[0.0, 0.0, 0.0], [30.0, 40.0, 0.0], [-70.0, 20.0, 10.0]] {
+        let s = RenderSettings {
+            threads: 2,
+            ..settings(rotation, None, 160)
+        };
+        let want = render(&iso, &s).unwrap();
+        let linear = render(&thick, &s).unwrap();
+        let stored = render(
+            &thick,
+            &RenderSettings {
+                interpolation: Interpolation::None,
+                ..s
+            },
+        )
+        .unwrap();
+        let (iou_linear, iou_stored) = (
+            iou(&want.image, &linear.image),
+            iou(&want.image, &stored.image),
+        );
+        let (r_linear, r_stored) = (
+            correlation(&want.image, &linear.image),
+            correlation(&want.image, &stored.image),
+        );
+        eprintln!("{rotation:?}: IoU {iou_linear:.4} vs {iou_stored:.4}, r {r_linear:.3} vs {r_stored:.3}, base {:?} vs {:?}", linear.plan.base_size, stored.plan.base_size);
+        // The same thick volume resampled outside the pipeline, in floating
+        // point, and rendered as an isotropic volume: what a user would do.
+        let copy = Volume::from_fn([nx, ny, (nz / 4 - 1) * 4 + 1], [1.0; 3], |x, y, z| {
+            let (t, f) = (z / 4, (z % 4) as f64 / 4.0);
+            let a = thick.get(x, y, t).unwrap() as f64;
+            let b = thick.get(x, y, (t + 1).min(nz / 4 - 1)).unwrap() as f64;
+            (a + (b - a) * f).round() as u8
+        })
+        .unwrap();
+        let copied = render(&copy, &s).unwrap();
+        let r_copy = correlation(&want.image, &copied.image);
+        eprintln!(
+            "  copy: IoU {:.4} r {r_copy:.3}",
+            iou(&want.image, &copied.image)
+        );
+        assert!(iou_linear >= 0.97, "{rotation:?}: IoU {iou_linear}");
+        assert!(
+            iou_linear > iou_stored,
+            "{rotation:?}: {iou_linear} against {iou_stored}"
+        );
+        assert!(
+            r_linear >= r_copy - 0.005,
+            "{rotation:?}: r {r_linear} against the copy's {r_copy}"
+        );
+        assert_eq!(
+            linear.plan.base_size, want.plan.base_size,
+            "in-plane resolution"
+        );
+        assert!(stored.plan.base_size[0] * 2 < want.plan.base_size[0]);
+    }
 }

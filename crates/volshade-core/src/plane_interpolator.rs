@@ -1,0 +1,231 @@
+//! The plane interpolator: planes inserted between the stored ones along a
+//! coarse axis, so that a thick-slice scan is rendered at its in-plane
+//! resolution.
+//!
+//! The base image's pixel follows the voxel cell's longest diagonal (a
+//! footprint must cover the cell), so a 0.86 × 0.86 × 7 mm series would
+//! otherwise be drawn on a grid of 7 mm pixels in every direction. With
+//! `k − 1` planes inserted between each stored pair along the coarse axis,
+//! the cell is `k` times thinner there, and every later stage — the plane
+//! buffer, the estimators, the table, the projection — works on the finer
+//! grid unchanged: it is the stream the paper's element would see if the
+//! scanner had delivered thinner slices.
+//!
+//! Linear interpolation in integers: inserted plane j of k between stored
+//! grey values a and b holds ⌊(a·(k − j) + b·j + ⌊k/2⌋) / k⌋, a function
+//! of the two planes alone, so the bytes do not depend on how the planes
+//! are shared among the processing elements. The stored planes pass
+//! unchanged (j = 0). In hardware the interpolator is a plane of delay
+//! ahead of the plane buffer, an adder and a multiplier per voxel of
+//! bandwidth, and a divider by k (a multiplier by a constant reciprocal
+//! when k is fixed for a frame): see ARCHITECTURE.md.
+
+use crate::error::Error;
+use crate::processing_elements;
+use crate::volume::{check_dimensions, Volume};
+
+/// Whether planes are inserted along a coarse axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Interpolation {
+    /// Render the stored grid as it is.
+    None,
+    /// Insert linearly interpolated planes along the coarsest axis when its
+    /// spacing exceeds 1.5 × the finest (the default).
+    #[default]
+    Linear,
+}
+
+impl Interpolation {
+    pub fn name(self) -> &'static str {
+        match self {
+            Interpolation::None => "none",
+            Interpolation::Linear => "linear",
+        }
+    }
+}
+
+/// A spacing ratio up to this renders the stored grid.
+pub const MIN_RATIO: f64 = 1.5;
+/// At most this many planes per stored plane.
+pub const MAX_FACTOR: usize = 16;
+
+/// The planes a frame inserts: along `axis`, `factor` planes per stored
+/// step (factor − 1 of them new).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Resample {
+    pub axis: usize,
+    pub factor: usize,
+}
+
+impl Resample {
+    /// The resampling `interpolation` asks of a grid of `dims` and
+    /// `spacing`, if any: the coarsest axis, a whole factor near its ratio
+    /// to the finest spacing, cut so the grid stays within the volume limits.
+    pub fn decide(
+        interpolation: Interpolation,
+        dims: [usize; 3],
+        spacing: [f64; 3],
+    ) -> Option<Resample> {
+        if interpolation == Interpolation::None {
+            return None;
+        }
+        let finest = spacing.iter().cloned().fold(f64::INFINITY, f64::min);
+        let axis = (0..3).max_by(|&a, &b| spacing[a].total_cmp(&spacing[b]))?;
+        let ratio = spacing[axis] / finest;
+        if ratio <= MIN_RATIO || dims[axis] < 2 {
+            return None;
+        }
+        let mut factor = (ratio.round() as usize).clamp(2, MAX_FACTOR);
+        while factor > 1 && check_dimensions(Resample { axis, factor }.dims(dims)).is_err() {
+            factor -= 1;
+        }
+        (factor > 1).then_some(Resample { axis, factor })
+    }
+
+    /// The dimensions of the resampled grid.
+    pub fn dims(&self, mut dims: [usize; 3]) -> [usize; 3] {
+        dims[self.axis] = (dims[self.axis] - 1) * self.factor + 1;
+        dims
+    }
+
+    /// The spacing of the resampled grid.
+    pub fn spacing(&self, mut spacing: [f64; 3]) -> [f64; 3] {
+        spacing[self.axis] /= self.factor as f64;
+        spacing
+    }
+
+    /// A coordinate along the axis on the resampled grid, from the stored one.
+    pub fn scale(&self, p: [f64; 3]) -> [f64; 3] {
+        let mut p = p;
+        p[self.axis] *= self.factor as f64;
+        p
+    }
+
+    /// The resampled volume: stored planes kept, planes between them
+    /// interpolated, on `threads` processing elements.
+    pub fn apply(&self, volume: &Volume, threads: usize) -> Result<Volume, Error> {
+        let dims = volume.dims();
+        let out_dims = self.dims(dims);
+        check_dimensions(out_dims)?;
+        let k = self.factor;
+        // Strides of the stored volume: x fastest.
+        let stride = [1, dims[0], dims[0] * dims[1]];
+        let (axis, step) = (self.axis, stride[self.axis]);
+        let src = volume.voxels();
+        let mut out = vec![0u8; out_dims.iter().product()];
+        let plane = out_dims[0] * out_dims[1];
+        // n / k for every blend n (at most 255 · k + k / 2): a table, so the
+        // loops below are a multiply-add and a load a voxel.
+        let quotient: Vec<u8> = (0..=255 * k + k / 2).map(|n| (n / k) as u8).collect();
+        let blend =
+            |a: u8, b: u8, j: usize| quotient[a as usize * (k - j) + b as usize * j + k / 2];
+        let planes: Vec<(usize, &mut [u8])> = out.chunks_mut(plane).enumerate().collect();
+        processing_elements::for_each(threads, planes, |(z, plane)| {
+            if axis == 2 {
+                // Thick slices: whole planes, copied or blended.
+                let (stored, j) = (z / k, z % k);
+                let a = volume.plane(stored);
+                if j == 0 {
+                    plane.copy_from_slice(a);
+                } else {
+                    let b = volume.plane(stored + 1);
+                    for ((o, &a), &b) in plane.iter_mut().zip(a).zip(b) {
+                        *o = blend(a, b, j);
+                    }
+                }
+                return;
+            }
+            for y in 0..out_dims[1] {
+                for x in 0..out_dims[0] {
+                    let q = [x, y, z];
+                    let (stored, j) = (q[axis] / k, q[axis] % k);
+                    let mut p = q;
+                    p[axis] = stored;
+                    let i = p[0] + stride[1] * p[1] + stride[2] * p[2];
+                    plane[x + out_dims[0] * y] = if j == 0 {
+                        src[i]
+                    } else {
+                        blend(src[i], src[i + step], j)
+                    };
+                }
+            }
+        });
+        Volume::new(out_dims, self.spacing(volume.spacing()), out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_a_coarse_axis_is_resampled_and_by_a_whole_factor() {
+        let d = [256, 256, 20];
+        assert_eq!(
+            Resample::decide(Interpolation::Linear, d, [0.86, 0.86, 6.97]),
+            Some(Resample { axis: 2, factor: 8 })
+        );
+        assert_eq!(
+            Resample::decide(Interpolation::Linear, d, [1.0, 1.0, 1.4]),
+            None
+        );
+        assert_eq!(
+            Resample::decide(Interpolation::None, d, [0.86, 0.86, 6.97]),
+            None
+        );
+        assert_eq!(
+            Resample::decide(Interpolation::Linear, [30, 40, 50], [3.0, 1.0, 1.0]),
+            Some(Resample { axis: 0, factor: 3 })
+        );
+        // Never more than 16 planes a step, and never past the voxel limit.
+        assert_eq!(
+            Resample::decide(Interpolation::Linear, d, [1.0, 1.0, 100.0])
+                .unwrap()
+                .factor,
+            16
+        );
+        let huge =
+            Resample::decide(Interpolation::Linear, [2048, 2048, 200], [1.0, 1.0, 8.0]).unwrap();
+        assert!(check_dimensions(huge.dims([2048, 2048, 200])).is_ok());
+        assert!((2..8).contains(&huge.factor), "{huge:?}");
+        // No factor fits: the stored grid.
+        assert_eq!(
+            Resample::decide(Interpolation::Linear, [4096, 4096, 200], [1.0, 1.0, 8.0]),
+            None
+        );
+    }
+
+    #[test]
+    fn stored_planes_pass_and_inserted_ones_are_the_integer_blend() {
+        let v = crate::test_support::random_volume([5, 4, 3], 9)
+            .with_spacing([1.0, 1.0, 3.0])
+            .unwrap();
+        let r = Resample { axis: 2, factor: 3 };
+        let out = r.apply(&v, 1).unwrap();
+        assert_eq!(out.dims(), [5, 4, 7]);
+        assert_eq!(out.spacing(), [1.0, 1.0, 1.0]);
+        for z in 0..7 {
+            for y in 0..4 {
+                for x in 0..5 {
+                    let (s, j) = (z / 3, z % 3);
+                    let a = v.get(x, y, s).unwrap() as usize;
+                    let want = if j == 0 {
+                        a
+                    } else {
+                        let b = v.get(x, y, s + 1).unwrap() as usize;
+                        (a * (3 - j) + b * j + 1) / 3
+                    };
+                    assert_eq!(out.get(x, y, z).unwrap() as usize, want, "{x},{y},{z}");
+                }
+            }
+        }
+        // Along x too, and the same bytes on any number of threads.
+        let vx = v.with_spacing([4.0, 1.0, 1.0]).unwrap();
+        let rx = Resample::decide(Interpolation::Linear, vx.dims(), vx.spacing()).unwrap();
+        assert_eq!(rx, Resample { axis: 0, factor: 4 });
+        let one = rx.apply(&vx, 1).unwrap();
+        assert_eq!(one.dims(), [17, 4, 3]);
+        assert_eq!(one, rx.apply(&vx, 5).unwrap());
+        assert_eq!(one.get(4, 2, 1), vx.get(1, 2, 1));
+    }
+}
