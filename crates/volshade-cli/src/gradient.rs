@@ -15,11 +15,14 @@ pub fn run(args: GradientArgs, policy: &volshade_formats::OutputPolicy) -> Resul
     }
     let started = Instant::now();
     let threads = args.input.threads();
-    let input = input::load(args.input.input.as_deref(), &args.input.file, threads)?;
+    let series = input::Series::load(args.input.input.as_deref(), &args.input.file, threads)?;
+    let input = &series.first;
     let field = GradientField::compute(&input.volume, args.estimator.into(), threads);
+    // The scan's geometry, so the field overlays it voxel for voxel.
     volshade_formats::nifti::write_gradient(
         &args.output,
         &field,
+        series.geometry(),
         &policy.with_inputs(&input.sources),
     )
     .map_err(|e| anyhow::anyhow!("-o: {e}"))?;

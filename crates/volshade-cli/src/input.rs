@@ -210,6 +210,12 @@ impl Series {
         self.scalar.as_ref().map_or(1, |(_, s)| s.time_points)
     }
 
+    /// The file's stated orientation (LPS direction columns and origin), if any.
+    pub fn geometry(&self) -> Option<([[f64; 3]; 3], [f64; 3])> {
+        let (_, s) = self.scalar.as_ref()?;
+        s.oriented.then_some((s.direction, s.origin))
+    }
+
     /// Time point `t` (0..time_points) windowed like the first.
     pub fn volume_at(&self, t: usize) -> Result<Volume> {
         match (&self.scalar, self.first.window) {

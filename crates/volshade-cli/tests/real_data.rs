@@ -651,3 +651,58 @@ fn the_thick_slice_dicom_series_renders_at_its_in_plane_resolution() {
     assert_eq!(linear["interpolated"]["planes_per_slice"], 8);
     assert!(none["interpolated"].is_null());
 }
+
+/// The sform rows (srow_x, srow_y, srow_z) and sform_code of a NIfTI-1 file.
+fn sform(path: &Path) -> ([f32; 12], i16) {
+    let mut bytes = std::fs::read(path).unwrap();
+    if path.extension().is_some_and(|e| e == "gz") {
+        let mut inflated = Vec::new();
+        use std::io::Read as _;
+        flate2::read::GzDecoder::new(&bytes[..])
+            .read_to_end(&mut inflated)
+            .unwrap();
+        bytes = inflated;
+    }
+    let f = |at: usize| f32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
+    let rows = std::array::from_fn(|k| f(280 + 4 * k));
+    (rows, i16::from_le_bytes([bytes[254], bytes[255]]))
+}
+
+/// `gradient` of an oriented scan overlays the scan: its sform is the
+/// scan's (colin27's own header; the DICOM series' as `convert` writes it).
+#[test]
+fn the_gradient_of_an_oriented_scan_keeps_its_geometry() {
+    let Some(dir) = data() else { return };
+    let close = |a: [f32; 12], b: [f32; 12]| a.iter().zip(&b).all(|(p, q)| (p - q).abs() <= 1e-4);
+    let colin = dir.join("colin27/ch2.nii.gz");
+    let g = scratch("colin-gradient.nii");
+    volshade(&[
+        "gradient",
+        colin.to_str().unwrap(),
+        "-o",
+        g.to_str().unwrap(),
+    ]);
+    let ((got, code), (want, _)) = (sform(&g), sform(&colin));
+    assert!(code > 0 && close(got, want), "{got:?} against {want:?}");
+    let dicom = dir.join("mr-dicom-series");
+    let (g, c) = (scratch("dicom-gradient.nii"), scratch("dicom.nii"));
+    volshade(&[
+        "gradient",
+        dicom.to_str().unwrap(),
+        "-o",
+        g.to_str().unwrap(),
+    ]);
+    volshade(&[
+        "convert",
+        dicom.to_str().unwrap(),
+        "-o",
+        c.to_str().unwrap(),
+    ]);
+    let ((got, code), (want, _)) = (sform(&g), sform(&c));
+    assert!(code > 0 && close(got, want), "{got:?} against {want:?}");
+    // An unoriented scan stays unoriented.
+    let ct = dir.join("ct-head/ct-head.nhdr");
+    let g = scratch("ct-gradient.nii");
+    volshade(&["gradient", ct.to_str().unwrap(), "-o", g.to_str().unwrap()]);
+    assert_eq!(sform(&g).1, 0);
+}

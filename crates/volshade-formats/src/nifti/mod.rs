@@ -404,6 +404,24 @@ fn check_nifti_dims(path: &Path, dims: &[usize]) -> Result<(), FormatError> {
     Ok(())
 }
 
+/// The sform rows (RAS, spacing-scaled directions and origin) of an LPS
+/// direction matrix and origin.
+fn ras_affine(
+    mut direction: [[f64; 3]; 3],
+    mut origin: [f64; 3],
+    spacing: [f64; 3],
+) -> [[f64; 4]; 3] {
+    flip_ras_lps(&mut direction, &mut origin);
+    let mut rows = [[0.0; 4]; 3];
+    for (r, row) in rows.iter_mut().enumerate() {
+        for c in 0..3 {
+            row[c] = direction[r][c] * spacing[c];
+        }
+        row[3] = origin[r];
+    }
+    rows
+}
+
 /// Write any scalar volume (all its time points).
 pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Result<(), FormatError> {
     let mut dims = volume.dims.to_vec();
@@ -411,19 +429,9 @@ pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Resul
         dims.push(volume.time_points);
     }
     check_nifti_dims(path, &dims)?;
-    let affine = volume.oriented.then(|| {
-        let mut direction = volume.direction;
-        let mut origin = volume.origin;
-        flip_ras_lps(&mut direction, &mut origin);
-        let mut rows = [[0.0; 4]; 3];
-        for (r, row) in rows.iter_mut().enumerate() {
-            for c in 0..3 {
-                row[c] = direction[r][c] * volume.spacing[c];
-            }
-            row[3] = origin[r];
-        }
-        rows
-    });
+    let affine = volume
+        .oriented
+        .then(|| ras_affine(volume.direction, volume.origin, volume.spacing));
     let header = header_bytes(&HeaderSpec {
         dims: &dims,
         voxel_type: volume.voxel_type,
@@ -441,6 +449,7 @@ pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Resul
 pub fn write_gradient(
     path: &Path,
     field: &GradientField,
+    geometry: Option<([[f64; 3]; 3], [f64; 3])>,
     policy: &OutputPolicy,
 ) -> Result<(), FormatError> {
     let [nx, ny, nz] = field.dims;
@@ -452,7 +461,7 @@ pub fn write_gradient(
         spacing: field.spacing,
         intent: NIFTI_INTENT_VECTOR,
         rescale: Rescale::IDENTITY,
-        affine: None,
+        affine: geometry.map(|(direction, origin)| ras_affine(direction, origin, field.spacing)),
         description: &format!("volshade {} gradient (Gx,Gy,Gz)", field.estimator.name()),
     });
     write_file(path, policy, &header, &mut |w| {
@@ -483,7 +492,7 @@ mod tests {
         let field = GradientField::compute(&v, GradientEstimator::Cubic, 1);
         let path =
             std::env::temp_dir().join(format!("volshade-grad-{}.nii.gz", std::process::id()));
-        write_gradient(&path, &field, &OutputPolicy::default()).unwrap();
+        write_gradient(&path, &field, None, &OutputPolicy::default()).unwrap();
         let mut bytes = Vec::new();
         GzDecoder::new(std::fs::File::open(&path).unwrap())
             .read_to_end(&mut bytes)
@@ -505,8 +514,12 @@ mod tests {
         for (c, gc) in g.iter().enumerate() {
             assert_eq!(i16_at(352 + 2 * (c * n + i)) as i32, *gc);
         }
-        assert!(
-            write_gradient(Path::new("/tmp/x.nrrd"), &field, &OutputPolicy::default()).is_err()
-        );
+        assert!(write_gradient(
+            Path::new("/tmp/x.nrrd"),
+            &field,
+            None,
+            &OutputPolicy::default()
+        )
+        .is_err());
     }
 }
