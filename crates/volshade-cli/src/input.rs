@@ -137,6 +137,7 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
             oriented: false,
             format: volshade_formats::Format::Generated,
             sources: Vec::new(),
+            nifti_codes: None,
         });
     }
     let path = Path::new(spec);
@@ -210,10 +211,17 @@ impl Series {
         self.scalar.as_ref().map_or(1, |(_, s)| s.time_points)
     }
 
-    /// The file's stated orientation (LPS direction columns and origin), if any.
-    pub fn geometry(&self) -> Option<([[f64; 3]; 3], [f64; 3])> {
+    /// The file's stated orientation (LPS direction columns, origin, and
+    /// the NIfTI sform_code that says what they mean), if any.
+    pub fn geometry(&self) -> Option<([[f64; 3]; 3], [f64; 3], i16)> {
         let (_, s) = self.scalar.as_ref()?;
-        s.oriented.then_some((s.direction, s.origin))
+        s.oriented.then(|| {
+            (
+                s.direction,
+                s.origin,
+                volshade_formats::nifti::sform_code_of(s),
+            )
+        })
     }
 
     /// Time point `t` (0..time_points) windowed like the first.

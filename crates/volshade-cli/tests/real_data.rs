@@ -668,8 +668,9 @@ fn sform(path: &Path) -> ([f32; 12], i16) {
     (rows, i16::from_le_bytes([bytes[254], bytes[255]]))
 }
 
-/// `gradient` of an oriented scan overlays the scan: its sform is the
-/// scan's (colin27's own header; the DICOM series' as `convert` writes it).
+/// `gradient` and `convert` of an oriented scan overlay the scan: the sform
+/// is the scan's, with its code (colin27's own header; the DICOM series'
+/// as `convert` writes it).
 #[test]
 fn the_gradient_of_an_oriented_scan_keeps_its_geometry() {
     let Some(dir) = data() else { return };
@@ -682,8 +683,20 @@ fn the_gradient_of_an_oriented_scan_keeps_its_geometry() {
         "-o",
         g.to_str().unwrap(),
     ]);
-    let ((got, code), (want, _)) = (sform(&g), sform(&colin));
-    assert!(code > 0 && close(got, want), "{got:?} against {want:?}");
+    let ((got, code), (want, colin_code)) = (sform(&g), sform(&colin));
+    assert!(close(got, want), "{got:?} against {want:?}");
+    // Colin27's coordinates are MNI-152 (sform_code 4): convert and
+    // gradient say so too, rather than "scanner" (1).
+    assert_eq!((colin_code, code), (4, 4));
+    let c = scratch("colin.nii");
+    volshade(&[
+        "convert",
+        colin.to_str().unwrap(),
+        "-o",
+        c.to_str().unwrap(),
+    ]);
+    assert_eq!(sform(&c).1, 4);
+    assert!(close(sform(&c).0, want));
     let dicom = dir.join("mr-dicom-series");
     let (g, c) = (scratch("dicom-gradient.nii"), scratch("dicom.nii"));
     volshade(&[

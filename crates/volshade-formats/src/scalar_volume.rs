@@ -154,6 +154,10 @@ pub struct ScalarVolume {
     /// The files it was read from (header, detached data file, DICOM
     /// slices), which no output may replace; empty if generated.
     pub sources: Vec<PathBuf>,
+    /// A NIfTI source's (qform_code, sform_code): what its coordinates
+    /// meant (1 scanner, 2 aligned, 3 Talairach, 4 MNI-152), kept by a
+    /// NIfTI writer. `None` for other formats.
+    pub nifti_codes: Option<[i16; 2]>,
 }
 
 /// The identity direction matrix.

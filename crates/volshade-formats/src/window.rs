@@ -253,6 +253,7 @@ mod tests {
             oriented: false,
             format: Format::Raw,
             sources: Vec::new(),
+            nifti_codes: None,
         }
     }
 

@@ -692,5 +692,6 @@ pub fn read(
         oriented,
         format: Format::Dicom,
         sources: slices.iter().map(|s| s.path.clone()).collect(),
+        nifti_codes: None,
     })
 }

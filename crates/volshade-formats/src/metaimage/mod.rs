@@ -239,6 +239,7 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
         oriented,
         format: Format::MetaImage,
         sources,
+        nifti_codes: None,
     })
 }
 

@@ -300,6 +300,7 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
         oriented,
         format: Format::Nifti,
         sources: vec![path.to_path_buf()],
+        nifti_codes: Some([qform_code, sform_code]),
     })
 }
 
@@ -310,8 +311,9 @@ struct HeaderSpec<'a> {
     spacing: [f64; 3],
     intent: i16,
     rescale: Rescale,
-    /// RAS affine rows (spacing-scaled directions and origin), if oriented.
-    affine: Option<[[f64; 4]; 3]>,
+    /// RAS affine rows (spacing-scaled directions and origin), if
+    /// oriented, and the sform_code to write with them.
+    affine: Option<([[f64; 4]; 3], i16)>,
     description: &'a str,
 }
 
@@ -350,8 +352,8 @@ fn header_bytes(spec: &HeaderSpec<'_>) -> Vec<u8> {
     let text = spec.description.as_bytes();
     let n = text.len().min(79);
     h[148..148 + n].copy_from_slice(&text[..n]);
-    if let Some(affine) = spec.affine {
-        put_i16(&mut h, 254, 1); // sform_code: scanner anatomical
+    if let Some((affine, code)) = spec.affine {
+        put_i16(&mut h, 254, code);
         for (r, row) in affine.iter().enumerate() {
             for (c, v) in row.iter().enumerate() {
                 put_f32(&mut h, 280 + 16 * r + 4 * c, *v);
@@ -404,6 +406,16 @@ fn check_nifti_dims(path: &Path, dims: &[usize]) -> Result<(), FormatError> {
     Ok(())
 }
 
+/// The sform_code to write for an oriented volume: a NIfTI source's own
+/// (its sform's, else its qform's), else 1 (scanner anatomical).
+pub fn sform_code_of(volume: &ScalarVolume) -> i16 {
+    match volume.nifti_codes {
+        Some([_, sform]) if sform > 0 => sform,
+        Some([qform, _]) if qform > 0 => qform,
+        _ => 1,
+    }
+}
+
 /// The sform rows (RAS, spacing-scaled directions and origin) of an LPS
 /// direction matrix and origin.
 fn ras_affine(
@@ -429,9 +441,10 @@ pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Resul
         dims.push(volume.time_points);
     }
     check_nifti_dims(path, &dims)?;
-    let affine = volume
-        .oriented
-        .then(|| ras_affine(volume.direction, volume.origin, volume.spacing));
+    let affine = volume.oriented.then(|| {
+        let affine = ras_affine(volume.direction, volume.origin, volume.spacing);
+        (affine, sform_code_of(volume))
+    });
     let header = header_bytes(&HeaderSpec {
         dims: &dims,
         voxel_type: volume.voxel_type,
@@ -449,7 +462,7 @@ pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Resul
 pub fn write_gradient(
     path: &Path,
     field: &GradientField,
-    geometry: Option<([[f64; 3]; 3], [f64; 3])>,
+    geometry: Option<([[f64; 3]; 3], [f64; 3], i16)>,
     policy: &OutputPolicy,
 ) -> Result<(), FormatError> {
     let [nx, ny, nz] = field.dims;
@@ -461,7 +474,8 @@ pub fn write_gradient(
         spacing: field.spacing,
         intent: NIFTI_INTENT_VECTOR,
         rescale: Rescale::IDENTITY,
-        affine: geometry.map(|(direction, origin)| ras_affine(direction, origin, field.spacing)),
+        affine: geometry
+            .map(|(direction, origin, code)| (ras_affine(direction, origin, field.spacing), code)),
         description: &format!("volshade {} gradient (Gx,Gy,Gz)", field.estimator.name()),
     });
     write_file(path, policy, &header, &mut |w| {

@@ -349,6 +349,7 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
         oriented,
         format: Format::Nrrd,
         sources,
+        nifti_codes: None,
     })
 }
 

@@ -46,6 +46,7 @@ pub fn read(
         oriented: false,
         format: Format::Raw,
         sources: vec![path.to_path_buf()],
+        nifti_codes: None,
     })
 }
 

@@ -51,6 +51,7 @@ pub fn sample_volume(
         oriented: true,
         format: Format::Raw,
         sources: Vec::new(),
+        nifti_codes: None,
     }
 }
 
