@@ -210,11 +210,16 @@ pub struct HwsimArgs {
     /// Processing elements, each given an equal slab of planes, 1..=1024.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024), default_value_t = 1)]
     pub pes: u32,
-    /// Table bits per gradient component, 3..=8 (5: the paper's 15-bit table).
-    #[arg(long, value_name = "B", value_parser = clap::value_parser!(u32).range(3..=8), default_value_t = 5)]
-    pub lut_bits: u32,
+    /// Shading table size in index bits (9, 12, 15, 18, 21, 24), as for
+    /// `render` and with its default (21, block-float); 15 with `--index
+    /// msb` is the paper's table.
+    #[arg(long, value_parser = parse_lut, default_value = "21", conflicts_with = "lut_bits")]
+    pub lut: Option<u32>,
+    /// Table bits per gradient component, 3..=8 (instead of --lut).
+    #[arg(long, value_name = "B", value_parser = clap::value_parser!(u32).range(3..=8))]
+    pub lut_bits: Option<u32>,
     /// Table index.
-    #[arg(long, value_enum, default_value = "msb")]
+    #[arg(long, value_enum, default_value = "block-float")]
     pub index: Index,
     /// Voxels with grey value >= T count as opaque, 0..=255 or auto.
     #[arg(long, value_name = "T|auto", value_parser = parse_threshold, default_value = "auto")]

@@ -67,7 +67,13 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
         ..RenderSettings::default()
     };
     let frame_plan = plan(volume, &settings)?;
-    let format = IndexFormat::new(args.lut_bits, estimator, index)?;
+    let bits = match (args.lut_bits, args.lut) {
+        (Some(b), _) => b,
+        (None, Some(0)) => bail!("--lut off: the hardware reads a shading table; give 9..=24 index bits (off is for render)"),
+        (None, Some(n)) => n / 3,
+        (None, None) => 7,
+    };
+    let format = IndexFormat::new(bits, estimator, index)?;
     let table = ShadingTable::build(format, &frame_plan.lighting, volume.spacing(), threads);
     let projection: AxonometricProjection = frame_plan.projection;
     if let Some(mut out) = table_out.take() {

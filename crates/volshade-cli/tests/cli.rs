@@ -1008,3 +1008,40 @@ fn convert_refuses_a_window_without_grey_and_info_prints_rounded_spacings() {
     assert!(text.contains("1 x 1 x 6.971782 mm"), "{text}");
     assert!(text.contains("orientation  none"), "{text}");
 }
+
+#[test]
+fn hwsim_takes_the_table_flags_of_render_with_its_default() {
+    let json = |args: &[&str]| -> serde_json::Value {
+        let o = volshade(args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let default = json(&["hwsim", "sphere:size=12", "--json"]);
+    assert_eq!(
+        (
+            default["lut_index_bits"].as_u64(),
+            default["index"].as_str()
+        ),
+        (Some(21), Some("block-float"))
+    );
+    assert_eq!(default["mismatches"], 0);
+    let paper = json(&[
+        "hwsim",
+        "sphere:size=12",
+        "--lut",
+        "15",
+        "--index",
+        "msb",
+        "--json",
+    ]);
+    assert_eq!(
+        (paper["lut_index_bits"].as_u64(), paper["index"].as_str()),
+        (Some(15), Some("msb"))
+    );
+    let o = volshade(&["hwsim", "sphere:size=12", "--lut", "off"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("--lut off"),
+        "{}",
+        stderr(&o)
+    );
+}
