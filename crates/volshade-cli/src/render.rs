@@ -68,6 +68,7 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "zoom": frame.plan.scale * input.volume.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
             "base_image": [bw, bh],
             "footprint": frame.plan.footprint.pixels(),
+            "interpolation": settings.interpolation.name(),
             "interpolated": frame.plan.resample.map(|r| serde_json::json!({
                 "axis": (["x", "y", "z"][r.axis]), "planes_per_slice": r.factor, "grid": frame.plan.dims,
             })),

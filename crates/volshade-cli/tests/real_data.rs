@@ -647,6 +647,10 @@ fn the_thick_slice_dicom_series_renders_at_its_in_plane_resolution() {
         width(&linear),
         width(&none)
     );
+    assert_eq!(
+        (&linear["interpolation"], &none["interpolation"]),
+        (&"linear".into(), &"none".into())
+    );
     assert_eq!(linear["interpolated"]["axis"], "z");
     assert_eq!(linear["interpolated"]["planes_per_slice"], 8);
     assert!(none["interpolated"].is_null());
