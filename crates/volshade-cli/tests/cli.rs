@@ -1045,3 +1045,34 @@ fn hwsim_takes_the_table_flags_of_render_with_its_default() {
         stderr(&o)
     );
 }
+
+/// The README's shadow example casts a shadow: the same frame without
+/// `--shadows` differs on the torus's lower inner ring.
+#[test]
+fn the_readmes_shadow_example_shows_a_shadow() {
+    let frame = |shadows: bool| {
+        let out = scratch(&format!("shadow-{shadows}.png"));
+        let mut args = vec![
+            "render",
+            "torus:size=64",
+            "--axis-lights",
+            "-y",
+            "--rotate",
+            "50,20,0",
+            "--size",
+            "256x256",
+        ];
+        if shadows {
+            args.push("--shadows");
+        }
+        args.extend(["-o", out.to_str().unwrap()]);
+        let o = volshade(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        volshade_formats::png::read_grey(&out).unwrap().2
+    };
+    let (with, without) = (frame(true), frame(false));
+    let darker = with.iter().zip(&without).filter(|(a, b)| a < b).count();
+    let brighter = with.iter().zip(&without).filter(|(a, b)| a > b).count();
+    assert!(darker > 500, "{darker} pixels darker in shadow");
+    assert_eq!(brighter, 0, "a shadow only darkens");
+}
