@@ -1043,3 +1043,31 @@ fn a_thick_slice_volume_renders_like_the_isotropic_one_it_was_averaged_from() {
         assert!(stored.plan.base_size[0] * 2 < want.plan.base_size[0]);
     }
 }
+
+/// The sign conventions the README gives for `--rotate`: on screen X is
+/// right, Y down, and a smaller depth is nearer the viewer.
+#[test]
+fn rotate_signs_are_as_the_readme_says() {
+    let (volume, _) = solid("box:size=16");
+    let steps = |rotation: [f64; 3]| {
+        let p = plan(&volume, &settings(rotation, Some(1.0), 64)).unwrap();
+        p.projection.step.map(|s| s.map(|c| c.signum()))
+    };
+    let [_, y, _] = steps([90.0, 0.0, 0.0]);
+    assert_eq!(
+        y[2], 1,
+        "+X: going down the volume goes away, so its top comes toward the viewer"
+    );
+    let [x, _, z] = steps([0.0, 90.0, 0.0]);
+    assert_eq!(x[2], -1, "+Y: the right side comes toward the viewer");
+    assert_eq!(
+        z[0], 1,
+        "+Y: the front face turns to the left (the back lies to the right)"
+    );
+    let [x, y, _] = steps([0.0, 0.0, 90.0]);
+    assert_eq!(
+        (x[1], y[0]),
+        (1, -1),
+        "+Z: right turns to down, down to left: clockwise"
+    );
+}
