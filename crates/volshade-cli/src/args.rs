@@ -423,9 +423,16 @@ pub struct RenderFlags {
     /// generated volumes, Otsu's threshold of the windowed grey values for files.
     #[arg(long, value_name = "T|auto", value_parser = parse_threshold, allow_negative_numbers = true, default_value = "auto")]
     pub threshold: Threshold,
-    /// Degrees about the volume's x, then y, then z axis.
+    /// Degrees about the volume's x, then y, then z axis (+X: the top toward
+    /// the viewer; +Y: the right side toward the viewer; +Z: clockwise).
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_triple, allow_hyphen_values = true, default_value = "0,0,0")]
     pub rotate: [f64; 3],
+    /// A named view instead of --rotate: anterior, posterior, left, right,
+    /// superior, inferior, anterior-left, anterior-right, posterior-left,
+    /// posterior-right, superior-anterior, inferior-anterior (in the
+    /// patient's terms for an oriented scan; see the README for the angles).
+    #[arg(long, value_name = "NAME", value_parser = parse_view, conflicts_with = "rotate")]
+    pub view: Option<[f64; 3]>,
     /// Pixels per voxel (of the finest spacing), 0.01..=64. Default: fit the image.
     #[arg(long, value_name = "F", allow_negative_numbers = true, value_parser = parse_zoom)]
     pub zoom: Option<f64>,
@@ -582,6 +589,33 @@ fn parse_threshold(s: &str) -> Result<Threshold, String> {
     s.parse::<u8>()
         .map(|t| Threshold(Some(t)))
         .map_err(|_| "expected an integer in 0..=255 or auto".to_string())
+}
+
+/// The named views and the `--rotate` angles they stand for.
+pub const VIEWS: [(&str, [f64; 3]); 12] = [
+    ("anterior", [0.0, 0.0, 0.0]),
+    ("posterior", [0.0, 180.0, 0.0]),
+    ("left", [0.0, 90.0, 0.0]),
+    ("right", [0.0, -90.0, 0.0]),
+    ("superior", [90.0, 0.0, 0.0]),
+    ("inferior", [-90.0, 0.0, 0.0]),
+    ("anterior-left", [0.0, 45.0, 0.0]),
+    ("anterior-right", [0.0, -45.0, 0.0]),
+    ("posterior-left", [0.0, 135.0, 0.0]),
+    ("posterior-right", [0.0, -135.0, 0.0]),
+    ("superior-anterior", [45.0, 0.0, 0.0]),
+    ("inferior-anterior", [-45.0, 0.0, 0.0]),
+];
+
+fn parse_view(s: &str) -> Result<[f64; 3], String> {
+    VIEWS
+        .iter()
+        .find(|(name, _)| *name == s)
+        .map(|(_, r)| *r)
+        .ok_or_else(|| {
+            let names: Vec<&str> = VIEWS.iter().map(|(n, _)| *n).collect();
+            format!("expected one of {}", names.join(", "))
+        })
 }
 
 pub(crate) fn parse_lut(s: &str) -> Result<u32, String> {

@@ -157,7 +157,7 @@ pub fn settings(
         estimator: flags.estimator.into(),
         shading,
         threshold,
-        rotation_degrees: flags.rotate,
+        rotation_degrees: flags.view.unwrap_or(flags.rotate),
         orientation: input.orientation,
         zoom: flags.zoom,
         image_size: flags.size,

@@ -1076,3 +1076,46 @@ fn the_readmes_shadow_example_shows_a_shadow() {
     assert!(darker > 500, "{darker} pixels darker in shadow");
     assert_eq!(brighter, 0, "a shadow only darkens");
 }
+
+#[test]
+fn named_views_are_the_documented_rotations() {
+    let frame = |view_or_rotate: [&str; 2], name: &str| {
+        let out = scratch(&format!("view-{name}.png"));
+        let [flag, value] = view_or_rotate;
+        let args = [
+            "render",
+            "torus:size=32",
+            "--size",
+            "48x48",
+            flag,
+            value,
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        let o = volshade(&args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        std::fs::read(&out).unwrap()
+    };
+    for (view, rotate) in [
+        ("left", "0,90,0"),
+        ("superior", "90,0,0"),
+        ("posterior-right", "0,-135,0"),
+    ] {
+        assert_eq!(
+            frame(["--view", view], view),
+            frame(["--rotate", rotate], &format!("{view}-r")),
+            "{view}"
+        );
+    }
+    assert_ne!(
+        frame(["--view", "left"], "l"),
+        frame(["--view", "right"], "r")
+    );
+    let o = volshade(&[
+        "render", "--view", "left", "--rotate", "1,2,3", "-o", "x.png",
+    ]);
+    assert!(
+        !o.status.success(),
+        "--view and --rotate together are refused"
+    );
+}
