@@ -78,50 +78,41 @@ pub fn footprint<const FOOTPRINT: usize>(
     }
 }
 
-/// The visibility pass's image: for each pixel the smallest key offered so
-/// far, no shade (the shading pass shades each pixel's winner afterwards).
-pub(crate) struct KeyImage {
-    pub(crate) keys: Vec<u64>,
+/// The visibility pass's image, or a band of its rows owned by one
+/// processing element: for each pixel the smallest key offered so far, no
+/// shade (the shading pass shades each pixel's winner afterwards). Offers
+/// to pixels outside the band are dropped, so elements that share one
+/// image by rows need no merge.
+pub(crate) struct KeyBand<'a> {
+    pub(crate) keys: &'a mut [u64],
     pub(crate) width: usize,
-    pub(crate) height: usize,
+    /// The band's first row in the whole image, and its number of rows.
+    pub(crate) first_row: usize,
+    pub(crate) rows: usize,
+    /// The first row's fixed-point Y.
+    y_offset: i64,
 }
 
-impl KeyImage {
-    pub(crate) fn new([width, height]: [usize; 2]) -> Self {
-        KeyImage {
-            keys: vec![EMPTY; width * height],
+impl<'a> KeyBand<'a> {
+    /// Rows `first_row..` of an image `width` wide: as many as `keys` holds.
+    pub(crate) fn new(keys: &'a mut [u64], width: usize, first_row: usize) -> Self {
+        let rows = keys.len() / width.max(1);
+        KeyBand {
+            keys,
             width,
-            height,
+            first_row,
+            rows,
+            y_offset: (first_row as i64) << FRACTION_BITS,
         }
     }
 
     #[inline(always)]
     pub(crate) fn splat<const FOOTPRINT: usize>(&mut self, x: i64, y: i64, key: u64) {
-        let keys = &mut self.keys;
-        footprint::<FOOTPRINT>(x, y, self.width, self.height, |i| {
-            keys[i] = keys[i].min(key)
-        });
-    }
-}
-
-/// A band of rows of a key image, owned by one processing element: offers
-/// to pixels outside its rows are dropped, so elements that share one image
-/// by rows need no merge.
-pub(crate) struct KeyBand<'a> {
-    pub(crate) keys: &'a mut [u64],
-    pub(crate) width: usize,
-    /// The band's first row in the whole image.
-    pub(crate) first_row: usize,
-}
-
-impl KeyBand<'_> {
-    #[inline(always)]
-    pub(crate) fn splat<const FOOTPRINT: usize>(&mut self, x: i64, y: i64, key: u64) {
-        let rows = self.keys.len() / self.width.max(1);
-        let y = y - ((self.first_row as i64) << FRACTION_BITS);
         let keys = &mut *self.keys;
         // Branch-free: whether a key wins is data the predictor cannot learn.
-        footprint::<FOOTPRINT>(x, y, self.width, rows, |i| keys[i] = keys[i].min(key));
+        footprint::<FOOTPRINT>(x, y - self.y_offset, self.width, self.rows, |i| {
+            keys[i] = keys[i].min(key)
+        });
     }
 }
 

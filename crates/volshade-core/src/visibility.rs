@@ -23,7 +23,7 @@
 
 use crate::axonometric_projection::FRACTION_BITS;
 use crate::classification::{OpaquePlanes, SurfaceList};
-use crate::control_unit::{visibility_key, KeyBand, KeyImage};
+use crate::control_unit::{visibility_key, KeyBand, EMPTY};
 use crate::frame_plan::{Cuts, Footprint, FramePlan, Lights};
 use crate::lights_and_shadows::PlaneExtents;
 use crate::simd::{mask_words, opaque_mask};
@@ -72,7 +72,9 @@ fn stream<const FOOTPRINT: usize, const LIT: bool>(
         _ => (false, false),
     };
     let proven = plan.occlusion.is_some();
-    let mut image = KeyImage::new(plan.base_size);
+    let [width, height] = plan.base_size;
+    let mut keys = vec![EMPTY; width * height];
+    let mut image = KeyBand::new(&mut keys, width, 0);
     let mut extents = Vec::new();
     let mut masks = OpaquePlanes::build(volume, cut, plan.threshold, plan.cpu, planes.start);
     let mut hidden = vec![0u64; words];
@@ -136,10 +138,7 @@ fn stream<const FOOTPRINT: usize, const LIT: bool>(
             }
         }
     }
-    SlabVisibility {
-        keys: image.keys,
-        extents,
-    }
+    SlabVisibility { keys, extents }
 }
 
 /// The visibility pass over static mode's surface list for one band of
@@ -149,11 +148,7 @@ fn stream<const FOOTPRINT: usize, const LIT: bool>(
 /// in stream order, so every comparison comes out the same). The proof is
 /// tested on the listed nearer neighbours directly.
 pub(crate) fn list_pass(list: &SurfaceList, plan: &FramePlan, first_row: usize, keys: &mut [u64]) {
-    let band = KeyBand {
-        keys,
-        width: plan.base_size[0],
-        first_row,
-    };
+    let band = KeyBand::new(keys, plan.base_size[0], first_row);
     match plan.footprint {
         Footprint::One => listed::<1>(list, plan, band),
         Footprint::Two => listed::<2>(list, plan, band),
@@ -166,9 +161,8 @@ fn listed<const FOOTPRINT: usize>(list: &SurfaceList, plan: &FramePlan, mut band
     let [step_x, step_y, step_z] = p.step;
     // The fixed-point Y a voxel may have and still reach the band (one
     // pixel of margin each side covers either footprint).
-    let rows = (band.keys.len() / band.width.max(1)) as i64;
     let low = (band.first_row as i64 - 1) << FRACTION_BITS;
-    let high = (band.first_row as i64 + rows + 1) << FRACTION_BITS;
+    let high = (band.first_row + band.rows + 1) as i64 * (1 << FRACTION_BITS);
     // The list is in stream order, scanline by scanline: the position of
     // each scanline's voxel 0 is computed once, and each voxel's is that
     // plus x steps of x — the adders' exact integers, as
