@@ -42,7 +42,11 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
             "--turntable: nothing to animate: INPUT has one time point; give --turntable DEGREES (and --frames N)"
         ),
     };
-    let base = settings(&args.flags, &series.first, threads)?;
+    let mut base = settings(&args.flags, &series.first, threads)?;
+    // One scale for every frame: the framed region's diagonal.
+    if args.flags.fit.is_none() {
+        base.framing.fit = volshade_core::render::Fit::EveryView;
+    }
     base.check()?;
 
     // Open the output only now: bad flags above leave nothing behind.

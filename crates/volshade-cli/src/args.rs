@@ -433,15 +433,35 @@ pub struct RenderFlags {
     /// patient's terms for an oriented scan; see the README for the angles).
     #[arg(long, value_name = "NAME", value_parser = parse_view, conflicts_with = "rotate")]
     pub view: Option<[f64; 3]>,
-    /// Pixels per voxel (of the finest spacing), 0.01..=64. Default: fit the image.
+    /// Pixels per voxel (of the finest spacing), 0.01..=64. Default: fit
+    /// the framed region (--framing) into 90 % of the image.
     #[arg(long, value_name = "F", allow_negative_numbers = true, value_parser = parse_zoom)]
     pub zoom: Option<f64>,
+    /// What the view centres on and fits: `opaque`, the box of the opaque
+    /// voxels; `volume`, the whole grid; or X0,Y0,Z0,X1,Y1,Z1, a box of
+    /// stored voxel indices (as the viewer's screenshots name it).
+    #[arg(long, value_name = "opaque|volume|X0,Y0,Z0,X1,Y1,Z1", value_parser = parse_framing, allow_hyphen_values = true, default_value = "opaque")]
+    pub framing: FramingArg,
+    /// How the framed box sets the scale without --zoom: `this-view`, its
+    /// projection at this view into 90 % of the image (render's default),
+    /// or `every-view`, its diagonal into 90 % of the smaller edge, the same
+    /// at any rotation (animate's and view's default: no pulsing as it turns).
+    #[arg(long, value_enum)]
+    pub fit: Option<FitArg>,
+    /// Move the picture X pixels right and Y pixels down, each within ±65536.
+    #[arg(long, value_name = "X,Y", value_parser = parse_pan, allow_hyphen_values = true, default_value = "0,0")]
+    pub pan: [f64; 2],
     /// Image size in pixels, each edge 1..=16384.
     #[arg(long, value_name = "WxH", value_parser = parse_size, default_value = "512x512")]
     pub size: [usize; 2],
-    /// Direction toward the light in volume coordinates. Default: from the viewer's upper left.
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_direction, allow_hyphen_values = true)]
-    pub light: Option<[f64; 3]>,
+    /// Direction toward the light: X,Y,Z in the patient's RAS frame (x
+    /// toward the patient's right, y anterior, z superior; a file without
+    /// an orientation, or --orient none, has its stored axes), a name
+    /// (anterior, left, superior-left, …), or view:X,Y,Z in the picture's
+    /// terms (x right, y up, z toward the viewer), which turns with the
+    /// view. Default: from the viewer's upper left, view:-0.4,0.5,1.
+    #[arg(long, value_name = "X,Y,Z|NAME|view:X,Y,Z", value_parser = parse_light, allow_hyphen_values = true)]
+    pub light: Option<LightArg>,
     /// Ambient term ka·Ia, 0..=1.
     #[arg(long, value_name = "A", allow_negative_numbers = true, value_parser = parse_unit, default_value_t = 0.1)]
     pub ambient: f64,
@@ -457,15 +477,24 @@ pub struct RenderFlags {
     /// Specular model.
     #[arg(long, value_enum, default_value = "blinn")]
     pub specular_model: Specular,
-    /// Lights at infinity on the axes (any of +x,-x,+y,-y,+z,-z; the direction toward each), instead of --light. Diffuse only.
+    /// Lights at infinity on the stored axes, instead of --light: any of
+    /// +x,-x,+y,-y,+z,-z, or anterior, posterior, left, right, superior,
+    /// inferior (each on the stored axis nearest that direction). Diffuse
+    /// only; several are normalised so that their sum never saturates
+    /// (each gives diffuse/√m, m the number of axes lit).
     #[arg(long, value_name = "LIST", allow_hyphen_values = true)]
     pub axis_lights: Option<String>,
     /// Axis lights cast shadows, computed as the volume streams.
     #[arg(long, requires = "axis_lights")]
     pub shadows: bool,
-    /// Make a region transparent: box:X0,Y0,Z0,X1,Y1,Z1 or halfspace:A,B,C,D (removes A·x+B·y+C·z > D), voxel indices; up to 4.
+    /// Make a region transparent: box:X0,Y0,Z0,X1,Y1,Z1 or halfspace:A,B,C,D (removes A·x+B·y+C·z > D), in --cut-units; up to 4.
     #[arg(long, value_name = "SPEC", allow_hyphen_values = true)]
     pub cut: Vec<String>,
+    /// Units of --cut: `voxels` (stored voxel indices) or `mm` (the
+    /// patient's RAS frame, as `info` prints the extent; a box needs a scan
+    /// whose axes lie along the patient's).
+    #[arg(long, value_enum, default_value = "voxels")]
+    pub cut_units: CutUnits,
     /// What cut faces show: the original grey data, or the shaded surface.
     #[arg(long, value_enum, default_value = "grey")]
     pub cut_shows: CutShowsArg,
@@ -482,6 +511,34 @@ pub struct RenderFlags {
     /// drawn at its in-plane resolution) or `none` (the stored grid).
     #[arg(long, value_enum, default_value = "linear")]
     pub interpolate: InterpolateArg,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FramingArg {
+    Opaque,
+    Volume,
+    Box([[f64; 3]; 2]),
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FitArg {
+    ThisView,
+    EveryView,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CutUnits {
+    Voxels,
+    Mm,
+}
+
+/// A `--light` direction, unit length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LightArg {
+    /// In the patient's RAS frame (or the stored axes).
+    Patient([f64; 3]),
+    /// In the renderer's view frame (x right, y down, depth away).
+    View([f64; 3]),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -654,6 +711,51 @@ fn parse_direction(s: &str) -> Result<[f64; 3], String> {
     volshade_core::lighting::unit(v, "direction").map_err(|_| format!("expected {WHAT}"))
 }
 
+fn parse_light(s: &str) -> Result<LightArg, String> {
+    const WHAT: &str = "X,Y,Z (not all zero), a direction name (anterior, posterior, left, right, superior, inferior, or several joined by -), or view:X,Y,Z";
+    if let Some(rest) = s.strip_prefix("view:") {
+        parse_direction(rest).map_err(|_| format!("expected {WHAT}"))?;
+        // As given (the pipeline normalises it), so a viewer screenshot's
+        // light reads back to the same bits. The user's up and toward the
+        // viewer are the renderer's -y and -depth.
+        let [x, y, z] = parse_numbers::<3>(rest, WHAT)?;
+        return Ok(LightArg::View([x, -y, -z]));
+    }
+    if s.starts_with(|c: char| c.is_ascii_alphabetic()) {
+        return volshade_formats::patient_frame::named_direction(s)
+            .map(LightArg::Patient)
+            .ok_or_else(|| format!("expected {WHAT}"));
+    }
+    parse_direction(s)
+        .map(LightArg::Patient)
+        .map_err(|_| format!("expected {WHAT}"))
+}
+
+fn parse_framing(s: &str) -> Result<FramingArg, String> {
+    const WHAT: &str =
+        "opaque, volume, or a box X0,Y0,Z0,X1,Y1,Z1 of voxel indices with X0 <= X1, Y0 <= Y1, Z0 <= Z1";
+    match s {
+        "opaque" => return Ok(FramingArg::Opaque),
+        "volume" => return Ok(FramingArg::Volume),
+        _ => {}
+    }
+    let v = parse_numbers::<6>(s, WHAT)?;
+    let (low, high) = ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
+    if (0..3).any(|k| low[k] > high[k]) {
+        return Err(format!("expected {WHAT}"));
+    }
+    Ok(FramingArg::Box([low, high]))
+}
+
+fn parse_pan(s: &str) -> Result<[f64; 2], String> {
+    const WHAT: &str = "X,Y pixels, each within ±65536";
+    let v = parse_numbers::<2>(s, WHAT)?;
+    if v.iter().any(|p| p.abs() > 65536.0) {
+        return Err(format!("expected {WHAT}"));
+    }
+    Ok(v)
+}
+
 fn parse_in_range(s: &str, low: f64, high: f64, range: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() && (low..=high).contains(&v) => Ok(v),
@@ -716,6 +818,24 @@ mod tests {
         assert_eq!(parse_triple("10,-20.5, 3"), Ok([10.0, -20.5, 3.0]));
         assert!(parse_triple("1,2").is_err() && parse_triple("1,2,nan").is_err());
         assert!(parse_direction("0,0,0").is_err());
+        assert_eq!(parse_light("0,0,2"), Ok(LightArg::Patient([0.0, 0.0, 1.0])));
+        assert_eq!(
+            parse_light("anterior"),
+            Ok(LightArg::Patient([0.0, 1.0, 0.0]))
+        );
+        assert_eq!(
+            parse_light("view:0,2,0"),
+            Ok(LightArg::View([0.0, -2.0, 0.0]))
+        );
+        assert!(parse_light("sideways").is_err() && parse_light("view:0,0,0").is_err());
+        assert_eq!(parse_pan("-3,4.5"), Ok([-3.0, 4.5]));
+        assert_eq!(parse_framing("opaque"), Ok(FramingArg::Opaque));
+        assert_eq!(
+            parse_framing("1,2,3,4,5,6"),
+            Ok(FramingArg::Box([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]))
+        );
+        assert!(parse_framing("4,2,3,1,5,6").is_err() && parse_framing("box").is_err());
+        assert!(parse_pan("1e9,0").is_err() && parse_pan("1").is_err());
         // Issue 13 (12): huge but finite directions are directions.
         let d = parse_direction("1e308,1e308,1e308").unwrap();
         assert!(

@@ -3,6 +3,7 @@
 use crate::args::InfoArgs;
 use crate::input;
 use anyhow::Result;
+use volshade_formats::patient_frame::PatientFrame;
 
 pub fn run(args: InfoArgs) -> Result<()> {
     let v = input::load_scalar(&args.input, &args.file, 1)?;
@@ -22,6 +23,13 @@ pub fn run(args: InfoArgs) -> Result<()> {
         r
     };
     let window = volshade_formats::window::auto_window(&v, 0);
+    // Where the voxel centres lie in the patient's RAS frame, as --cut
+    // --cut-units mm and --light take positions and directions.
+    let frame = match args.file.orient {
+        crate::args::Orient::Auto => PatientFrame::of(&v),
+        crate::args::Orient::None => PatientFrame::stored(v.dims, v.spacing),
+    };
+    let extent = ras_extent(&frame, v.dims);
     if args.json {
         let line = serde_json::json!({
             "input": args.input,
@@ -37,6 +45,12 @@ pub fn run(args: InfoArgs) -> Result<()> {
             "orientation": v.orientation_code(),
             "direction": v.direction,
             "origin": v.origin,
+            "patient_frame": {
+                "stated": frame.stated,
+                "axes": frame.axes,
+                "origin": frame.origin,
+                "extent": extent,
+            },
         });
         out!("{line}");
     } else {
@@ -71,10 +85,40 @@ pub fn run(args: InfoArgs) -> Result<()> {
                 v.orientation_code()
             );
         } else {
-            out!("orientation  none: the file states none (stored axes x, y, z)");
+            out!("orientation  none stated: taken as RAS (x right, y anterior, z superior)");
         }
+        let [low, high] = extent;
+        out!(
+            "extent       x {}..{}, y {}..{}, z {}..{} mm (RAS, voxel centres)",
+            mm(low[0]),
+            mm(high[0]),
+            mm(low[1]),
+            mm(high[1]),
+            mm(low[2]),
+            mm(high[2])
+        );
     }
     Ok(())
+}
+
+/// The RAS box of the voxel centres: the corners' positions, lowest and highest.
+fn ras_extent(frame: &PatientFrame, dims: [usize; 3]) -> [[f64; 3]; 2] {
+    let mut extent = [[f64::INFINITY; 3], [f64::NEG_INFINITY; 3]];
+    for corner in 0..8 {
+        let index = [0, 1, 2].map(|k| {
+            if corner >> k & 1 == 1 {
+                dims[k] as f64 - 1.0
+            } else {
+                0.0
+            }
+        });
+        let p = frame.position_of(index);
+        for k in 0..3 {
+            extent[0][k] = extent[0][k].min(p[k]);
+            extent[1][k] = extent[1][k].max(p[k]);
+        }
+    }
+    extent
 }
 
 /// A length in millimetres as people write it: at most six decimals, no

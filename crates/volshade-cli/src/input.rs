@@ -6,6 +6,7 @@ use std::path::Path;
 use volshade_core::axonometric_projection::{Rotation, IDENTITY};
 use volshade_core::voxeliser::SHAPE_NAMES;
 use volshade_core::{GeneratedVolume, Volume};
+use volshade_formats::patient_frame::PatientFrame;
 use volshade_formats::raw::RawLayout;
 use volshade_formats::{ReadOptions, ScalarVolume, VoxelType};
 
@@ -14,8 +15,12 @@ pub struct Input {
     pub volume: Volume,
     /// The generated solid, if INPUT named one.
     pub generated: Option<GeneratedVolume>,
-    /// The renderer's orientation (identity unless a scan states one).
+    /// The renderer's orientation: the patient frame's upright frontal
+    /// view, or identity (generated volumes, `--orient none`).
     pub orientation: Rotation,
+    /// Where the voxels lie in the patient's RAS frame: lights, axis lights
+    /// and cuts in mm are given there.
+    pub frame: PatientFrame,
     /// The window applied to a file's values.
     pub window: Option<[f64; 2]>,
     /// The files read (header, data file, DICOM slices): no output may
@@ -172,6 +177,7 @@ impl Series {
                 bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
             }
             let first = Input {
+                frame: PatientFrame::stored(volume.dims(), volume.spacing()),
                 volume,
                 generated,
                 orientation: IDENTITY,
@@ -190,15 +196,19 @@ impl Series {
         let scalar = volshade_formats::open(path, &read_options(file))?;
         let (volume, window) =
             volshade_formats::window::to_grey(path, &scalar, file.time, file.window)?;
-        let orientation = match file.orient {
-            Orient::Auto => volshade_formats::window::display_orientation(&scalar),
-            Orient::None => IDENTITY,
+        let (frame, orientation) = match file.orient {
+            Orient::Auto => {
+                let frame = PatientFrame::of(&scalar);
+                (frame, frame.display())
+            }
+            Orient::None => (PatientFrame::stored(scalar.dims, scalar.spacing), IDENTITY),
         };
         Ok(Series {
             first: Input {
                 volume,
                 generated: None,
                 orientation,
+                frame,
                 window: Some(window),
                 sources: scalar.sources.clone(),
             },
@@ -226,7 +236,13 @@ impl Series {
 
     /// Time point `t` (0..time_points) windowed like the first.
     pub fn volume_at(&self, t: usize) -> Result<Volume> {
-        match (&self.scalar, self.first.window) {
+        self.volume_at_window(t, self.first.window)
+    }
+
+    /// Time point `t` windowed with `window` (LO:HI in the file's units;
+    /// a generated volume has none and comes back as it is).
+    pub fn volume_at_window(&self, t: usize, window: Option<[f64; 2]>) -> Result<Volume> {
+        match (&self.scalar, window) {
             (Some((path, scalar)), Some([low, high])) => {
                 let window = volshade_formats::Window::Range { low, high };
                 Ok(volshade_formats::window::to_grey(path, scalar, t, window)?.0)

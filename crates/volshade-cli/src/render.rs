@@ -1,15 +1,19 @@
 //! `volshade render`.
 
-use crate::args::{CutShowsArg, Index, InterpolateArg, RenderArgs, RenderFlags, Specular};
+use crate::args::{
+    CutShowsArg, CutUnits, FitArg, FramingArg, Index, InterpolateArg, LightArg, RenderArgs,
+    RenderFlags, Specular,
+};
 use crate::input;
 use anyhow::{bail, Result};
 use std::time::Instant;
 use volshade_core::cut_away::{Cut, CutAway, CutShows, MAX_CUTS};
 use volshade_core::lights_and_shadows::AxisLights;
 use volshade_core::plane_interpolator::Interpolation;
-use volshade_core::render::{render, RenderSettings, Shading};
+use volshade_core::render::{render, Fit, Framing, Light, RenderSettings, Shading};
 use volshade_core::{LightingModel, SpecularModel, TableIndex};
 use volshade_formats::output::{check_extension, PendingOutput};
+use volshade_formats::patient_frame::{PatientFrame, DIRECTION_NAMES};
 use volshade_formats::OutputPolicy;
 
 /// Check the output's name and open it before any work: a wrong name or an
@@ -67,6 +71,14 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "threads": threads,
             "zoom": frame.plan.scale * input.volume.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
             "base_image": [bw, bh],
+            "framing": {
+                "region": settings.framing.region,
+                "fit": match settings.framing.fit {
+                    volshade_core::render::Fit::ThisView => "this-view",
+                    volshade_core::render::Fit::EveryView => "every-view",
+                },
+                "pan": settings.pan,
+            },
             "footprint": frame.plan.footprint.pixels(),
             "interpolation": settings.interpolation.name(),
             "interpolated": frame.plan.resample.map(|r| serde_json::json!({
@@ -92,14 +104,73 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
 /// Check every rendering flag that needs more than its own value parser
 /// (axis lights with shadows, cuts), before any file is read.
 pub fn check_flags(flags: &RenderFlags) -> Result<()> {
-    lights_and_cuts(flags).map(|_| ())
+    let stored = PatientFrame::stored([1; 3], [1.0; 3]);
+    let (lights, _) = lights_and_cuts(flags, &stored)?;
+    if lights.is_active() && flags.light.is_some() {
+        bail!("--light: axis lights (--axis-lights) replace the one light; give one or the other");
+    }
+    Ok(())
 }
 
-/// The axis lights and the cut-away the flags describe.
-fn lights_and_cuts(flags: &RenderFlags) -> Result<(AxisLights, CutAway)> {
+/// `--axis-lights` with every direction name turned into the stored axis
+/// nearest it (`anterior` on an LPS scan is `-y`).
+fn axis_light_names(list: &str, frame: &PatientFrame) -> String {
+    list.split(',')
+        .map(|name| {
+            let name = name.trim();
+            match DIRECTION_NAMES.iter().find(|(n, _)| *n == name) {
+                Some((_, ras)) => {
+                    let (axis, positive) = frame.nearest_axis(*ras);
+                    format!(
+                        "{}{}",
+                        if positive { '+' } else { '-' },
+                        ["x", "y", "z"][axis]
+                    )
+                }
+                None => name.to_string(),
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// A cut given in the patient's RAS millimetres, in voxel indices.
+fn cut_in_voxels(cut: Cut, spec: &str, frame: &PatientFrame) -> Result<Cut> {
+    match cut {
+        Cut::Box { min, max } => {
+            if !frame.is_axis_aligned() {
+                bail!(
+                    "--cut {spec}: a box in mm needs a scan whose axes lie along the patient's; this one is oblique (use halfspace cuts, or --cut-units voxels)"
+                );
+            }
+            let (a, b) = (frame.index_of(min), frame.index_of(max));
+            Ok(Cut::Box {
+                min: [0, 1, 2].map(|k| a[k].min(b[k])),
+                max: [0, 1, 2].map(|k| a[k].max(b[k])),
+            })
+        }
+        Cut::HalfSpace { normal, offset } => {
+            // A·p > D with p = origin + Σ axis_c · spacing_c · i_c.
+            let dot = |u: [f64; 3], v: [f64; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+            Ok(Cut::HalfSpace {
+                normal: [0, 1, 2].map(|c| dot(normal, frame.axes[c]) * frame.spacing[c]),
+                offset: offset - dot(normal, frame.origin),
+            })
+        }
+    }
+}
+
+/// The axis lights and the cut-away the flags describe, in the stored
+/// axes of a volume placed by `frame`.
+fn lights_and_cuts(flags: &RenderFlags, frame: &PatientFrame) -> Result<(AxisLights, CutAway)> {
     let axis_lights = match &flags.axis_lights {
-        Some(list) => AxisLights::parse(list, flags.shadows)
-            .map_err(|e| anyhow::anyhow!("--axis-lights: {e}"))?,
+        Some(list) => {
+            AxisLights::parse(&axis_light_names(list, frame), flags.shadows).map_err(|e| {
+                anyhow::anyhow!(
+                    "--axis-lights: {e} (or anterior, posterior, left, right, superior, inferior)"
+                )
+            })?
+        }
         None => AxisLights::default(),
     };
     if flags.cut.len() > MAX_CUTS {
@@ -108,7 +179,13 @@ fn lights_and_cuts(flags: &RenderFlags) -> Result<(AxisLights, CutAway)> {
     let cuts = flags
         .cut
         .iter()
-        .map(|c| Cut::parse(c).map_err(|e| anyhow::anyhow!("--cut: {e}")))
+        .map(|c| {
+            let cut = Cut::parse(c).map_err(|e| anyhow::anyhow!("--cut: {e}"))?;
+            match flags.cut_units {
+                CutUnits::Voxels => Ok(cut),
+                CutUnits::Mm => cut_in_voxels(cut, c, frame),
+            }
+        })
         .collect::<Result<Vec<_>>>()?;
     let shows = match flags.cut_shows {
         CutShowsArg::Grey => CutShows::Grey,
@@ -152,7 +229,34 @@ pub fn settings(
         (None, Some(_)) => 128,
         (None, None) => input.volume.otsu_threshold(),
     };
-    let (axis_lights, cut_away) = lights_and_cuts(flags)?;
+    let (axis_lights, cut_away) = lights_and_cuts(flags, &input.frame)?;
+    let framing = match flags.framing {
+        FramingArg::Volume => Framing::default(),
+        FramingArg::Box(region) => Framing {
+            region: Some(region),
+            fit: Fit::ThisView,
+        },
+        FramingArg::Opaque => Framing {
+            region: input
+                .volume
+                .opaque_bounds(threshold)
+                .map(|[low, high]| [low.map(|v| v as f64), high.map(|v| v as f64)]),
+            fit: Fit::ThisView,
+        },
+    };
+    let framing = Framing {
+        fit: match flags.fit {
+            Some(FitArg::ThisView) => Fit::ThisView,
+            Some(FitArg::EveryView) => Fit::EveryView,
+            None => framing.fit,
+        },
+        ..framing
+    };
+    let light = match flags.light {
+        None => Light::default(),
+        Some(LightArg::View(v)) => Light::View(v),
+        Some(LightArg::Patient(ras)) => Light::Volume(input.frame.direction_in_volume(ras)),
+    };
     let settings = RenderSettings {
         estimator: flags.estimator.into(),
         shading,
@@ -160,8 +264,10 @@ pub fn settings(
         rotation_degrees: flags.view.unwrap_or(flags.rotate),
         orientation: input.orientation,
         zoom: flags.zoom,
+        framing,
+        pan: flags.pan,
         image_size: flags.size,
-        light: flags.light,
+        light,
         lighting: LightingModel {
             ambient: flags.ambient,
             diffuse: flags.diffuse,

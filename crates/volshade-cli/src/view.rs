@@ -5,7 +5,8 @@ use crate::input::Series;
 use crate::render::settings;
 use anyhow::Result;
 use std::sync::Arc;
-use volshade_core::render::Shading;
+use volshade_core::cut_away::CutShows;
+use volshade_core::render::{Fit, Light, Shading};
 use volshade_viewer::{script, ViewerConfig};
 
 pub fn run(args: ViewArgs, policy: &volshade_formats::OutputPolicy) -> Result<()> {
@@ -25,10 +26,18 @@ pub fn run(args: ViewArgs, policy: &volshade_formats::OutputPolicy) -> Result<()
         &args.input.file,
         threads,
     )?);
-    let settings = settings(&args.flags, &series.first, threads)?;
+    let mut settings = settings(&args.flags, &series.first, threads)?;
+    // One scale as the view turns: the framed region's diagonal.
+    if args.flags.fit.is_none() {
+        settings.framing.fit = volshade_core::render::Fit::EveryView;
+    }
     let loader = {
         let series = Arc::clone(&series);
-        Box::new(move |t: usize| series.volume_at(t).map_err(|e| format!("{e:#}")))
+        Box::new(move |t: usize, window: Option<[f64; 2]>| {
+            series
+                .volume_at_window(t, window.or(series.first.window))
+                .map_err(|e| format!("{e:#}"))
+        })
     };
     let title = args.input.input.clone().unwrap_or_else(|| "sphere".into());
     let config = ViewerConfig {
@@ -36,7 +45,8 @@ pub fn run(args: ViewArgs, policy: &volshade_formats::OutputPolicy) -> Result<()
         first: series.first.volume.clone(),
         first_time_point: args.input.file.time,
         time_points: series.time_points(),
-        load_time_point: loader,
+        window: series.first.window,
+        load: loader,
         settings,
         script: steps,
         screenshot: args.screenshot.clone(),
@@ -66,9 +76,115 @@ pub fn run(args: ViewArgs, policy: &volshade_formats::OutputPolicy) -> Result<()
                 "axis_lights": s.axis_lights.lights().map(|l| l.name()).collect::<Vec<_>>(),
                 "shadows": s.axis_lights.shadows,
                 "cut_active": s.cut_away.is_active(),
+                "cuts": s.cut_away.cuts.iter().flatten().map(|c| c.to_string()).collect::<Vec<_>>(),
+                "window": shot.frame.window,
+                "light": light_flag(s.light),
+                "framing": s.framing.region,
+                "pan": s.pan,
+                "render_args": render_args(&shot.frame),
                 "ms": shot.frame.milliseconds,
             })
         );
     }
     Ok(())
+}
+
+/// `--light` for a light in the picture's terms (the viewer's light keys
+/// make one); `None` for a light fixed to the volume, which came from the
+/// command line as it is.
+fn light_flag(light: Light) -> Option<String> {
+    match light {
+        // The renderer's view frame has y down and depth away; the flag's y is up, z toward the viewer.
+        Light::View(v) => Some(format!("view:{},{},{}", v[0], -v[1], -v[2])),
+        Light::Volume(_) => None,
+    }
+}
+
+/// The `volshade render` flags that reproduce a screenshot, added to the
+/// `view` command's INPUT and its lighting flags: everything the viewer
+/// can change, and the framing it fixed when it started.
+fn render_args(frame: &volshade_viewer::Rendered) -> Vec<String> {
+    let s = &frame.settings;
+    let mut args: Vec<String> = Vec::new();
+    let mut flag = |name: &str, value: String| {
+        args.push(name.to_string());
+        args.push(value);
+    };
+    let [w, h] = s.image_size;
+    flag("--size", format!("{w}x{h}"));
+    let [rx, ry, rz] = s.rotation_degrees;
+    flag("--rotate", format!("{rx},{ry},{rz}"));
+    if s.zoom.is_some() {
+        flag("--zoom", frame.zoom.to_string());
+    }
+    flag("--estimator", s.estimator.name().to_string());
+    match s.shading {
+        Shading::Table { bits, index } => {
+            flag("--lut", (3 * bits).to_string());
+            flag("--index", index.name().to_string());
+        }
+        Shading::DoublePrecision => flag("--lut", "off".into()),
+        Shading::ExactNormals(_) => {}
+    }
+    flag("--threshold", s.threshold.to_string());
+    if let Some([low, high]) = frame.window {
+        flag("--window", format!("{low}:{high}"));
+    }
+    flag("--time", frame.time_point.to_string());
+    match s.framing.region {
+        Some([l, h]) => flag(
+            "--framing",
+            format!("{},{},{},{},{},{}", l[0], l[1], l[2], h[0], h[1], h[2]),
+        ),
+        None => flag("--framing", "volume".into()),
+    }
+    flag(
+        "--fit",
+        match s.framing.fit {
+            Fit::ThisView => "this-view",
+            Fit::EveryView => "every-view",
+        }
+        .into(),
+    );
+    if s.pan != [0.0; 2] {
+        flag("--pan", format!("{},{}", s.pan[0], s.pan[1]));
+    }
+    // Axis lights replace the one light; the default needs no flag.
+    if !s.axis_lights.is_active() && s.light != Light::default() {
+        if let Some(light) = light_flag(s.light) {
+            flag("--light", light);
+        }
+    }
+    if s.axis_lights.is_active() {
+        let names: Vec<&str> = s.axis_lights.lights().map(|l| l.name()).collect();
+        flag("--axis-lights", names.join(","));
+    }
+    if s.axis_lights.is_active() && s.axis_lights.shadows {
+        args.push("--shadows".into());
+    }
+    let cuts: Vec<String> = s
+        .cut_away
+        .cuts
+        .iter()
+        .flatten()
+        .map(|c| c.to_string())
+        .collect();
+    if !cuts.is_empty() {
+        for cut in cuts {
+            args.push("--cut".into());
+            args.push(cut);
+        }
+        args.extend([
+            "--cut-units".into(),
+            "voxels".into(),
+            "--cut-shows".into(),
+            match s.cut_away.shows {
+                CutShows::Grey => "grey".into(),
+                CutShows::Surface => "surface".into(),
+            },
+            "--cut-floor".into(),
+            s.cut_away.grey_floor.to_string(),
+        ]);
+    }
+    args
 }

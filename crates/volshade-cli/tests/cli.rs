@@ -79,12 +79,19 @@ fn default_command_renders_the_paper_sphere_and_reports_json() {
     assert_eq!(v["width"], 512);
     assert_eq!(v["height"], 512);
     assert_eq!(v["volume"], serde_json::json!([64, 64, 64]));
-    // The default fit puts the 64³ box's diagonal in 90% of 512 pixels: the
-    // sphere of radius 24 is a disc of radius 24 × 4.157 ≈ 99.8 pixels. Voxel
-    // footprints widen a silhouette by at most one base pixel (0.87 voxel),
-    // here 3.6 pixels: measured 4% more area than the exact disc.
+    // The default framing fits the opaque voxels' box, as this view shows
+    // it, into 90% of 512 pixels: the box of the sphere of radius 24 is 48
+    // voxels wide, so the zoom is 0.9 · 512 / 48 = 9.6 and the sphere a disc
+    // of radius 24 × 9.6 pixels. Voxel footprints widen a silhouette by at
+    // most one base pixel (0.87 voxel).
+    let region = &v["framing"]["region"];
+    let width = region[1][0].as_f64().unwrap() - region[0][0].as_f64().unwrap() + 1.0;
+    assert_eq!(width, 48.0, "{region}");
+    assert_eq!(v["framing"]["fit"], "this-view");
+    let zoom = v["zoom"].as_f64().unwrap();
+    assert!((zoom - 0.9 * 512.0 / width).abs() < 1e-9, "{zoom}");
     let covered = v["pixels_covered"].as_u64().unwrap() as f64;
-    let disc = std::f64::consts::PI * (24.0f64 * 0.9 * 512.0 / (64.0 * 3f64.sqrt())).powi(2);
+    let disc = std::f64::consts::PI * (24.0 * zoom).powi(2);
     assert!(
         (0.98..1.08).contains(&(covered / disc)),
         "{covered} vs {disc}"
@@ -231,7 +238,8 @@ fn gradient_writes_a_nifti_vector_image_any_tool_can_read() {
 #[test]
 fn files_round_trip_through_convert_and_render_like_the_generated_volume() {
     // A generated sphere converted to each format renders to the same bytes
-    // as the sphere itself (same voxels, unit spacing, no orientation).
+    // as the sphere itself (same voxels, unit spacing, no orientation),
+    // shown in its stored axes as a generated volume is.
     let reference = scratch("gen.png");
     let o = volshade(&[
         "render",
@@ -269,6 +277,8 @@ fn files_round_trip_through_convert_and_render_like_the_generated_volume() {
             "128",
             "--size",
             "96x96",
+            "--orient",
+            "none",
             "-o",
             out.to_str().unwrap(),
         ];
@@ -645,7 +655,7 @@ fn gif_frames(path: &Path) -> (u16, u16, Vec<Vec<u8>>) {
 
 #[test]
 fn animate_writes_a_turntable_whose_frames_are_the_renders_of_each_view() {
-    let view = "box:size=32,supersample=4 --size 96x80 --threads 2";
+    let view = "box:size=32,supersample=4 --size 96x80 --threads 2 --fit every-view";
     let apng = scratch("turntable.png");
     let gif = scratch("turntable.gif");
     for out in [&apng, &gif] {
@@ -903,10 +913,22 @@ fn view_takes_a_scripted_drag_keys_and_wheel_and_its_screenshots_equal_render() 
         assert!(o.status.success(), "{}", stderr(&o));
         grey(&out)
     };
+    // The viewer fits the opaque box at every view (no pulsing as it turns).
     assert_eq!(
         grey(&before),
-        render(&["--threshold", "100"], "view-r0.png")
+        render(
+            &["--threshold", "100", "--fit", "every-view"],
+            "view-r0.png"
+        )
     );
+    // The box stays the one of the starting threshold; the screenshot names it.
+    let region: Vec<String> = s["framing"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|corner| corner.as_array().unwrap().iter().map(|v| v.to_string()))
+        .collect();
+    let region = region.join(",");
     let settings = [
         "--rotate",
         "10,30,0",
@@ -918,12 +940,32 @@ fn view_takes_a_scripted_drag_keys_and_wheel_and_its_screenshots_equal_render() 
         "msb",
         "--threshold",
         "99",
+        "--framing",
+        &region,
+        "--fit",
+        "every-view",
     ];
     assert_eq!(grey(&after), render(&settings, "view-r1.png"));
     let zoom = shots[2]["zoom"].as_f64().unwrap().to_string();
     let mut with_zoom = settings.to_vec();
     with_zoom.extend(["--zoom", &zoom]);
     assert_eq!(grey(&zoomed), render(&with_zoom, "view-r2.png"));
+    // Each screenshot's render_args reproduce it.
+    for (shot, path) in shots.iter().zip([&before, &after, &zoomed]) {
+        let args: Vec<&str> = shot["render_args"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a.as_str().unwrap())
+            .collect();
+        let out = scratch("view-args.png");
+        let mut command = vec!["render", "torus:size=40,supersample=4"];
+        command.extend(args.iter().copied());
+        command.extend(["-o", out.to_str().unwrap()]);
+        let o = volshade(&command);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(grey(path), grey(&out), "{args:?}");
+    }
 }
 
 #[test]

@@ -117,6 +117,8 @@ fn a_side_view_of_the_ct_shows_its_thick_slices() {
         input.to_str().unwrap(),
         "--threshold",
         "0",
+        "--orient",
+        "none",
         "--rotate",
         "0,90,0",
         "--size",
@@ -143,13 +145,11 @@ fn width_at(w: usize, h: usize, c: &[bool], fraction: f64) -> usize {
 fn the_mri_and_ct_heads_stand_upright_in_a_frontal_view() {
     let Some(dir) = data() else { return };
     // Colin27 states its orientation: rotation 0 is frontal and upright.
-    // The CT's NRRD header states none: README gives its frontal rotation.
+    // The CT's NRRD header states none: it is taken as RAS, which shows its
+    // broad side, the face, upright with no flags.
     for (file, extra) in [
         ("colin27/ch2.nii.gz", vec!["--threshold", "60"]),
-        (
-            "ct-head/ct-head.nhdr",
-            vec!["--window", "skin", "--rotate", "-90,0,180"],
-        ),
+        ("ct-head/ct-head.nhdr", vec!["--window", "skin"]),
     ] {
         let out = scratch("front.png");
         let input = dir.join(file);
@@ -405,6 +405,42 @@ fn view(display: &str, args: &[&str], script: &str, name: &str) -> Vec<serde_jso
         .collect()
 }
 
+/// `volshade render INPUT` with a screenshot's `render_args`, read back;
+/// `replace` holds flag-value pairs that take the place of the same flags
+/// there.
+fn render_like(
+    input: &str,
+    shot: &serde_json::Value,
+    replace: &[&str],
+    name: &str,
+) -> (usize, usize, Vec<u8>) {
+    let out = scratch(name);
+    let mut args: Vec<String> = vec!["render".into(), input.into()];
+    args.extend(replace.iter().map(|a| a.to_string()));
+    let given: Vec<String> = shot["render_args"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap().to_string())
+        .collect();
+    let mut k = 0;
+    while k < given.len() {
+        // Flags with a value come in pairs; --shadows stands alone.
+        let pair = given[k] != "--shadows";
+        if !replace.contains(&given[k].as_str()) {
+            args.push(given[k].clone());
+            if pair {
+                args.push(given[k + 1].clone());
+            }
+        }
+        k += if pair { 2 } else { 1 };
+    }
+    args.extend(["-o".into(), out.to_str().unwrap().into()]);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    volshade(&args);
+    volshade_formats::png::read_grey(&out).unwrap()
+}
+
 #[test]
 fn the_viewer_on_the_largest_scan_follows_a_scripted_drag_and_keys_like_render() {
     let (Some(dir), Some(display)) = (data(), display()) else {
@@ -415,17 +451,9 @@ fn the_viewer_on_the_largest_scan_follows_a_scripted_drag_and_keys_like_render()
     let (start, turned) = (scratch("ct-view-0.png"), scratch("ct-view-1.png"));
     let shots = view(
         &display,
-        &[
-            input,
-            "--size",
-            "320x320",
-            "--rotate",
-            "-90,0,180",
-            "--window",
-            "bone",
-        ],
+        &[input, "--size", "320x320", "--window", "bone"],
         &format!(
-            "screenshot {}\ndrag -80 0\nkey 1\nkey 4\nkey s\nkey c\nscreenshot {}\n",
+            "screenshot {}\ndrag -80 0\nkey 1\nkey 4\nkey s\nkey c\nkey ]\nkey .\nscreenshot {}\n",
             start.display(),
             turned.display()
         ),
@@ -433,15 +461,13 @@ fn the_viewer_on_the_largest_scan_follows_a_scripted_drag_and_keys_like_render()
     );
     assert_eq!(shots.len(), 2);
     let s = &shots[1];
-    assert_eq!(s["rotate"], serde_json::json!([-90.0, -40.0, 180.0]));
+    assert_eq!(s["rotate"], serde_json::json!([0.0, -40.0, 0.0]));
     assert_eq!(s["axis_lights"], serde_json::json!(["+x", "-y"]));
     assert!(s["shadows"].as_bool().unwrap() && s["cut_active"].as_bool().unwrap());
-    let grey = |p: &Path| volshade_formats::png::read_grey(p).unwrap();
-    let (a, b) = (grey(&start), grey(&turned));
-    let changed = a.2.iter().zip(&b.2).filter(|(x, y)| x != y).count();
-    assert!(changed > a.2.len() / 20, "{changed} pixels changed");
-    // The same frame from `render`: the corner cut of the `c` key is the
-    // octant at the origin, up to the middle voxel.
+    // bone is 300:1500; wider is 1500 wide about 900, then up by 5 % of that.
+    assert_eq!(s["window"], serde_json::json!([225.0, 1725.0]));
+    // The corner cut of the `c` key is the octant at the origin, up to the
+    // middle voxel, named so that render can draw it.
     let dims = volshade_formats::open(Path::new(input), &Default::default())
         .unwrap()
         .dims;
@@ -449,9 +475,19 @@ fn the_viewer_on_the_largest_scan_follows_a_scripted_drag_and_keys_like_render()
         .iter()
         .map(|&d| format!("{}", (d as f64 - 1.0) / 2.0))
         .collect();
-    let cut = format!("box:-1,-1,-1,{}", mid.join(","));
-    let out = scratch("ct-render-1.png");
-    let threshold = s["threshold"].to_string();
+    assert_eq!(
+        s["cuts"],
+        serde_json::json!([format!("box:-1,-1,-1,{}", mid.join(","))])
+    );
+    let grey = |p: &Path| volshade_formats::png::read_grey(p).unwrap();
+    let (a, b) = (grey(&start), grey(&turned));
+    let changed = a.2.iter().zip(&b.2).filter(|(x, y)| x != y).count();
+    assert!(changed > a.2.len() / 20, "{changed} pixels changed");
+    // Both screenshots are `render` with the flags they name.
+    assert_eq!(b, render_like(input, s, &[], "ct-render-1.png"));
+    assert_eq!(a, render_like(input, &shots[0], &[], "ct-render-0.png"));
+    // And the first is render's defaults but for the viewer's fit.
+    let out0 = scratch("ct-render-0-plain.png");
     volshade(&[
         "render",
         input,
@@ -459,29 +495,8 @@ fn the_viewer_on_the_largest_scan_follows_a_scripted_drag_and_keys_like_render()
         "320x320",
         "--window",
         "bone",
-        "--rotate",
-        "-90,-40,180",
-        "--axis-lights",
-        "+x,-y",
-        "--shadows",
-        "--cut",
-        &cut,
-        "--threshold",
-        &threshold,
-        "-o",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(b, grey(&out));
-    let out0 = scratch("ct-render-0.png");
-    volshade(&[
-        "render",
-        input,
-        "--size",
-        "320x320",
-        "--window",
-        "bone",
-        "--rotate",
-        "-90,0,180",
+        "--fit",
+        "every-view",
         "-o",
         out0.to_str().unwrap(),
     ]);
@@ -502,51 +517,32 @@ fn the_viewer_plays_a_4d_series_each_time_point_through_the_pipeline() {
             input, "--size", "256x192", "--window", "0:729", "--fps", "20",
         ],
         &format!(
-            "key right\nscreenshot {}\nkey space\nwait 400\nkey space\nscreenshot {}\n",
+            "key right\nkey a\nkey w\nscreenshot {}\nkey space\nwait 400\nkey space\nscreenshot {}\n",
             t1.display(),
             played.display()
         ),
         "fmri.script",
     );
     assert_eq!(shots[0]["time"], 1);
+    // The light keys made a light in the picture's terms, named as a flag.
+    assert!(
+        shots[0]["light"].as_str().unwrap().starts_with("view:"),
+        "{}",
+        shots[0]["light"]
+    );
     let grey = |p: &Path| volshade_formats::png::read_grey(p).unwrap();
-    for (shot, path) in shots.iter().zip([&t1, &played]) {
+    for (k, (shot, path)) in shots.iter().zip([&t1, &played]).enumerate() {
         let t = shot["time"].as_u64().unwrap();
         assert!(t < 2);
-        let out = scratch(&format!("fmri-render-{t}.png"));
-        let threshold = shot["threshold"].to_string();
-        volshade(&[
-            "render",
-            input,
-            "--size",
-            "256x192",
-            "--window",
-            "0:729",
-            "--time",
-            &t.to_string(),
-            "--threshold",
-            &threshold,
-            "-o",
-            out.to_str().unwrap(),
-        ]);
-        assert_eq!(grey(path), grey(&out), "time point {t}");
+        assert_eq!(
+            grey(path),
+            render_like(input, shot, &[], &format!("fmri-render-{k}.png")),
+            "time point {t}"
+        );
     }
     // Time point 1 is not time point 0 drawn again.
-    let t0 = scratch("fmri-t0.png");
-    let threshold = shots[0]["threshold"].to_string();
-    volshade(&[
-        "render",
-        input,
-        "--size",
-        "256x192",
-        "--window",
-        "0:729",
-        "--threshold",
-        &threshold,
-        "-o",
-        t0.to_str().unwrap(),
-    ]);
-    assert_ne!(grey(&t1).2, grey(&t0).2, "time points 0 and 1 differ");
+    let t0 = render_like(input, &shots[0], &["--time", "0"], "fmri-t0.png");
+    assert_ne!(grey(&t1).2, t0.2, "time points 0 and 1 differ");
 }
 
 #[test]
@@ -562,6 +558,8 @@ fn animate_writes_the_time_points_of_a_4d_series() {
         "128x96",
         "--window",
         "0:729",
+        "--framing",
+        "volume",
         "-o",
         out.to_str().unwrap(),
         "--json",
@@ -591,6 +589,12 @@ fn animate_writes_the_time_points_of_a_4d_series() {
             &t.to_string(),
             "--threshold",
             &v_threshold(input),
+            // A turntable's framing: the first time point's box, every view's
+            // scale. The box of time point 0 and 1 differ, so frame the volume.
+            "--framing",
+            "volume",
+            "--fit",
+            "every-view",
             "-o",
             still.to_str().unwrap(),
         ]);
@@ -722,4 +726,138 @@ fn the_gradient_of_an_oriented_scan_keeps_its_geometry() {
     let g = scratch("ct-gradient.nii");
     volshade(&["gradient", ct.to_str().unwrap(), "-o", g.to_str().unwrap()]);
     assert_eq!(sform(&g).1, 0);
+}
+
+/// Mean grey value of the covered pixels of a render.
+fn mean_shade(path: &Path) -> f64 {
+    let (_, _, pixels) = volshade_formats::png::read_grey(path).unwrap();
+    let lit: Vec<f64> = pixels
+        .iter()
+        .filter(|&&p| p > 0)
+        .map(|&p| p as f64)
+        .collect();
+    lit.iter().sum::<f64>() / lit.len() as f64
+}
+
+#[test]
+fn axis_lights_named_in_patient_terms_light_the_face_not_the_back() {
+    let Some(dir) = data() else { return };
+    // colin27 is stored RAS (anterior is +y); the DICOM series is stored
+    // LPS with a tilt (anterior is nearest -y); the CT states nothing and
+    // is taken as RAS. Lit from the front, the face is bright and the back
+    // of the head, seen from behind, has only the ambient term.
+    for (file, extra) in [
+        ("colin27/ch2.nii.gz", vec!["--threshold", "60"]),
+        ("mr-dicom-series", vec![]),
+        ("ct-head/ct-head.nhdr", vec!["--window", "skin"]),
+    ] {
+        let input = dir.join(file);
+        let shade = |view: &str| {
+            let out = scratch(&format!("lit-{view}.png"));
+            let mut args = vec![
+                "render",
+                input.to_str().unwrap(),
+                "--size",
+                "200x200",
+                "--axis-lights",
+                "anterior",
+                "--view",
+                view,
+                "-o",
+                out.to_str().unwrap(),
+            ];
+            args.extend(extra.iter().copied());
+            volshade(&args);
+            mean_shade(&out)
+        };
+        let (face, back) = (shade("anterior"), shade("posterior"));
+        assert!(
+            face > back + 60.0,
+            "{file}: face {face:.1} against the back of the head {back:.1}"
+        );
+    }
+}
+
+#[test]
+fn a_cut_in_mm_equals_the_same_cut_in_voxels() {
+    let Some(dir) = data() else { return };
+    let render = |input: &Path, cut: &str, units: &str, name: &str| {
+        let out = scratch(name);
+        volshade(&[
+            "render",
+            input.to_str().unwrap(),
+            "--size",
+            "160x160",
+            "--view",
+            "anterior-left",
+            "--cut",
+            cut,
+            "--cut-units",
+            units,
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        volshade_formats::png::read_grey(&out).unwrap()
+    };
+    // colin27: RAS, voxel (0,0,0) at (-90,-125,-71) mm, 1 mm voxels. The
+    // box of voxels 0..=90, 0..=125, 0..=71 is the box of mm up to 0,0,0.
+    let colin = dir.join("colin27/ch2.nii.gz");
+    let in_voxels = render(&colin, "box:-1,-1,-1,90,125,71", "voxels", "cut-v.png");
+    let in_mm = render(&colin, "box:-91,-126,-72,0,0,0", "mm", "cut-mm.png");
+    assert_eq!(in_voxels, in_mm);
+    let uncut = {
+        let out = scratch("uncut.png");
+        volshade(&[
+            "render",
+            colin.to_str().unwrap(),
+            "--size",
+            "160x160",
+            "--view",
+            "anterior-left",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        volshade_formats::png::read_grey(&out).unwrap()
+    };
+    assert_ne!(uncut.2, in_mm.2, "the cut removes something");
+    // The DICOM series is tilted: a box in mm is refused, a half-space is
+    // exact. The plane at z = 9.3 across the stored z axis (between the
+    // planes the interpolator inserts, eight a slice), in mm:
+    // normal the RAS direction of z, offset its position there.
+    let dicom = dir.join("mr-dicom-series");
+    let info: serde_json::Value =
+        serde_json::from_str(&volshade(&["info", dicom.to_str().unwrap(), "--json"])).unwrap();
+    let frame = &info["patient_frame"];
+    let z: Vec<f64> = (0..3)
+        .map(|k| frame["axes"][2][k].as_f64().unwrap())
+        .collect();
+    let origin: Vec<f64> = (0..3)
+        .map(|k| frame["origin"][k].as_f64().unwrap())
+        .collect();
+    let dz = info["spacing"][2].as_f64().unwrap();
+    let offset: f64 = (0..3).map(|k| z[k] * origin[k]).sum::<f64>() + 9.3 * dz;
+    let half_mm = format!("halfspace:{},{},{},{offset}", z[0], z[1], z[2]);
+    assert_eq!(
+        render(&dicom, "halfspace:0,0,1,9.3", "voxels", "dicom-cut-v.png"),
+        render(&dicom, &half_mm, "mm", "dicom-cut-mm.png")
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args([
+            "render",
+            dicom.to_str().unwrap(),
+            "--cut",
+            "box:0,0,0,10,10,10",
+            "--cut-units",
+            "mm",
+            "-o",
+        ])
+        .arg(scratch("refused.png"))
+        .output()
+        .unwrap();
+    let message = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && message.contains("oblique") && message.lines().count() == 1,
+        "{message}"
+    );
+    assert!(!scratch("refused.png").exists(), "no partial output");
 }

@@ -24,6 +24,25 @@ pub enum Cut {
     HalfSpace { normal: [f64; 3], offset: f64 },
 }
 
+/// The form [`Cut::parse`] reads, with each number as Rust prints it (the
+/// shortest that reads back to the same value).
+impl std::fmt::Display for Cut {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Cut::Box { min, max } => write!(
+                f,
+                "box:{},{},{},{},{},{}",
+                min[0], min[1], min[2], max[0], max[1], max[2]
+            ),
+            Cut::HalfSpace { normal, offset } => write!(
+                f,
+                "halfspace:{},{},{},{offset}",
+                normal[0], normal[1], normal[2]
+            ),
+        }
+    }
+}
+
 impl Cut {
     /// The same region on a grid `factor` times finer along `axis` (the
     /// plane interpolator's): index coordinates there are `factor` times
@@ -398,6 +417,20 @@ mod mask_tests {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cut_prints_as_it_parses() {
+        for text in ["box:-1,0.5,2,3,4.25,5", "halfspace:1,-0.5,0.333,12.5"] {
+            let cut = Cut::parse(text).unwrap();
+            assert_eq!(cut.to_string(), text);
+            assert_eq!(Cut::parse(&cut.to_string()).unwrap(), cut);
+        }
+        let third = Cut::HalfSpace {
+            normal: [1.0 / 3.0, 0.0, 1.0],
+            offset: 2.0 / 3.0,
+        };
+        assert_eq!(Cut::parse(&third.to_string()).unwrap(), third);
+    }
 
     #[test]
     fn parsing_and_geometry() {

@@ -59,14 +59,17 @@ pub struct RenderSettings {
     /// unoriented data; for scans, the file's orientation turned so that
     /// rotation 0 is an upright frontal view (see volshade-formats).
     pub orientation: Rotation,
-    /// Pixels per voxel of the finest spacing; `None` fits the volume's
-    /// bounding box diagonal into 90% of the smaller image edge.
+    /// Pixels per voxel of the finest spacing; `None` fits the framed
+    /// region into 90% of the image (see [`Framing`]).
     pub zoom: Option<f64>,
+    /// What the view centres on and, without `zoom`, fits.
+    pub framing: Framing,
+    /// The picture moved this many pixels right and down (after framing).
+    pub pan: [f64; 2],
     /// Image width and height in pixels, 1..=16384 each.
     pub image_size: [usize; 2],
-    /// Direction toward the light in the volume's frame; `None` is a light
-    /// from the viewer's upper left that turns with the view.
-    pub light: Option<[f64; 3]>,
+    /// Direction toward the light.
+    pub light: Light,
     pub lighting: LightingModel,
     /// Lights at infinity on the axes, with or without shadows (section
     /// 3.3). When any is on, they replace `light` and are diffuse only.
@@ -95,8 +98,10 @@ impl Default for RenderSettings {
             rotation_degrees: [0.0; 3],
             orientation: IDENTITY,
             zoom: None,
+            framing: Framing::default(),
+            pan: [0.0; 2],
             image_size: [512, 512],
-            light: None,
+            light: Light::default(),
             lighting: LightingModel::default(),
             axis_lights: AxisLights::default(),
             cut_away: CutAway::default(),
@@ -107,8 +112,64 @@ impl Default for RenderSettings {
     }
 }
 
+/// What a frame centres on and fits into 90 % of the image.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Framing {
+    /// A box of stored voxel indices, `[low, high]` inclusive (the opaque
+    /// voxels' bounds, [`Volume::opaque_bounds`]); `None` is the whole
+    /// volume. Its cells are what is fitted, its centre what the view turns
+    /// about.
+    pub region: Option<[[f64; 3]; 2]>,
+    pub fit: Fit,
+}
+
+/// How the framed region's size sets the scale when no zoom is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Fit {
+    /// The region's diagonal into 90 % of the smaller image edge: the same
+    /// scale at every rotation, so a turntable or a drag does not pulse
+    /// (the default).
+    #[default]
+    EveryView,
+    /// The region's box as this view projects it into 90 % of the image's
+    /// width and height: the tightest framing of a still.
+    ThisView,
+}
+
+impl Framing {
+    /// The region's cell box in stored index coordinates, `[low, high]`
+    /// (voxel centres ± ½), clamped to the volume.
+    fn cells(&self, dims: [usize; 3]) -> [[f64; 3]; 2] {
+        let whole = [[-0.5; 3], dims.map(|n| n as f64 - 0.5)];
+        match self.region {
+            None => whole,
+            Some([low, high]) => [
+                [0, 1, 2].map(|k| (low[k] - 0.5).max(whole[0][k])),
+                [0, 1, 2].map(|k| (high[k] + 0.5).min(whole[1][k]).max(whole[0][k] + 1.0)),
+            ],
+        }
+    }
+}
+
 /// The default light, in the view frame: from the upper left, toward the viewer.
 pub const DEFAULT_VIEW_LIGHT: [f64; 3] = [-0.4, -0.5, -1.0];
+
+/// The direction toward the one light at infinity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Light {
+    /// In the view frame (x right, y down, depth away from the viewer): the
+    /// light turns with the view. The default is [`DEFAULT_VIEW_LIGHT`].
+    View([f64; 3]),
+    /// In the volume's physical frame (along the stored axes): the light
+    /// stays with the volume as it turns.
+    Volume([f64; 3]),
+}
+
+impl Default for Light {
+    fn default() -> Self {
+        Light::View(DEFAULT_VIEW_LIGHT)
+    }
+}
 
 impl RenderSettings {
     /// The check pass: every setting in range, before any voxel work.
@@ -124,6 +185,27 @@ impl RenderSettings {
         if let Some(z) = self.zoom {
             if !(z.is_finite() && (MIN_ZOOM..=MAX_ZOOM).contains(&z)) {
                 return Err(out_of_range("zoom", z, "0.01..=64"));
+            }
+        }
+        if self
+            .pan
+            .iter()
+            .any(|p| !(p.is_finite() && p.abs() <= 4.0 * MAX_IMAGE_EDGE as f64))
+        {
+            let p = self.pan;
+            return Err(out_of_range(
+                "pan",
+                format!("{},{}", p[0], p[1]),
+                "pixels within ±65536",
+            ));
+        }
+        if let Some([low, high]) = self.framing.region {
+            if (0..3).any(|k| !(low[k].is_finite() && high[k].is_finite() && low[k] <= high[k])) {
+                return Err(out_of_range(
+                    "framing region",
+                    format!("{low:?}..{high:?}"),
+                    "finite voxel indices, low <= high",
+                ));
             }
         }
         if !(1..=MAX_THREADS).contains(&self.threads) {
@@ -150,9 +232,9 @@ impl RenderSettings {
                 }
             }
         }
-        if let Some(l) = self.light {
-            unit(l, "light")?;
-        }
+        match self.light {
+            Light::View(l) | Light::Volume(l) => unit(l, "light")?,
+        };
         if let Shading::Table { bits, index } = self.shading {
             IndexFormat::new(bits, self.estimator, index)?;
         }
@@ -319,12 +401,23 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
     let finest = stored_spacing[0]
         .min(stored_spacing[1])
         .min(stored_spacing[2]);
-    let scale = match settings.zoom {
-        Some(z) => z / finest,
-        None => {
-            let e = volume.physical_extent();
+    let [cells_low, cells_high] = settings.framing.cells(volume.dims());
+    let edges = [0, 1, 2].map(|k| (cells_high[k] - cells_low[k]) * stored_spacing[k]);
+    let scale = match (settings.zoom, settings.framing.fit) {
+        (Some(z), _) => z / finest,
+        (None, Fit::EveryView) => {
+            let e = edges;
             let diagonal = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
             0.9 * width.min(height) as f64 / diagonal
+        }
+        (None, Fit::ThisView) => {
+            // The half-widths of the box's projection: |R| times the half edges.
+            let half = [0, 1].map(|out| {
+                (0..3)
+                    .map(|k| rotation[out][k].abs() * edges[k] / 2.0)
+                    .sum::<f64>()
+            });
+            (0.9 * width as f64 / (2.0 * half[0])).min(0.9 * height as f64 / (2.0 * half[1]))
         }
     };
     // The projected radius of a voxel cell is at most its half-diagonal.
@@ -346,17 +439,27 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
             ],
         )
     };
-    let pivot = dims.map(|n| (n as f64 - 1.0) / 2.0);
+    // The view turns about the framed region's centre, on the streamed grid.
+    let centre = [0, 1, 2].map(|k| (cells_low[k] + cells_high[k]) / 2.0);
+    let pivot = match resample {
+        Some(r) => r.scale(centre),
+        None => centre,
+    };
+    let magnification = scale / base_scale;
     let projection = AxonometricProjection::new(
         &rotation,
         spacing,
         base_scale,
         pivot,
-        [base_size[0] as f64 / 2.0, base_size[1] as f64 / 2.0],
+        [
+            base_size[0] as f64 / 2.0 + settings.pan[0] / magnification,
+            base_size[1] as f64 / 2.0 + settings.pan[1] / magnification,
+        ],
     );
-    let light = settings
-        .light
-        .unwrap_or_else(|| to_volume_frame(&rotation, DEFAULT_VIEW_LIGHT));
+    let light = match settings.light {
+        Light::View(l) => to_volume_frame(&rotation, l),
+        Light::Volume(l) => l,
+    };
     let viewer = to_volume_frame(&rotation, [0.0, 0.0, -1.0]);
     let lighting = Lighting::new(settings.lighting, light, viewer)?;
     let shading = match settings.shading {
@@ -397,7 +500,7 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         base_size,
         image_size: settings.image_size,
         footprint,
-        magnification: scale / base_scale,
+        magnification,
         occlusion: Occlusion::of(&projection, footprint.pixels()),
         projection,
         lighting,
@@ -418,9 +521,20 @@ fn axis_lighting(
 ) -> Result<AxisLighting, Error> {
     let lights: Vec<AxisLight> = axis.lights().collect();
     let shared_table = spacing[0] == spacing[1] && spacing[1] == spacing[2];
+    // Normalised so the lights' sum never exceeds one light's: a unit
+    // normal n meets at most one of the two lights on an axis, and the
+    // lit terms sum to Σ|n_axis| ≤ √m over the m axes that carry a light,
+    // so each light gives diffuse / √m (one light, or two opposed ones, is
+    // unchanged).
+    let axes = (0..3)
+        .filter(|&a| lights.iter().any(|l| l.axis == a))
+        .count()
+        .max(1);
+    let diffuse = model.diffuse / (axes as f64).sqrt();
     let diffuse_only = LightingModel {
         ambient: 0.0,
         specular: 0.0,
+        diffuse,
         ..model
     };
     let directions: Vec<[f64; 3]> = if shared_table {
@@ -436,7 +550,7 @@ fn axis_lighting(
         shadows: axis.shadows,
         lights,
         ambient: model.ambient,
-        diffuse: model.diffuse,
+        diffuse,
         shared_table,
         tables,
     })

@@ -80,7 +80,7 @@ pub mod test_support;
 
 pub use classified_volume::ClassifiedVolume;
 pub use error::Error;
-pub use frame_plan::{FramePlan, RenderSettings, Shading};
+pub use frame_plan::{Fit, FramePlan, Framing, Light, RenderSettings, Shading};
 pub use gradient_calculator::{GradientEstimator, GradientField};
 pub use lighting::{Lighting, LightingModel, SpecularModel};
 pub use render::{render, Frame};

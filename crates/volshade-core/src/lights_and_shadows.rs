@@ -32,7 +32,11 @@
 //! `g' = (g_b, g_c, ∓g_a)` (b, c the other two axes): N·L for the real light
 //! equals N'·(−z) for the rearranged gradient. Contributions of the lit
 //! lights add to the ambient term, saturating at 255, as an 8-bit adder
-//! would. Specular needs the viewer's direction, which a rearrangement does
+//! would. The diffuse term is first divided by √m, m the number of axes
+//! that carry a light: a unit normal meets at most one light of an axis,
+//! and its lit terms then sum to at most √m, so several lights together
+//! never give more than one light at full strength (ambient + diffuse ≤ 1
+//! never saturates). Specular needs the viewer's direction, which a rearrangement does
 //! not preserve, so axis lights are diffuse. The rearrangement also mixes
 //! axes, so it is exact for isotropic voxels; for anisotropic spacing one
 //! table per light axis is filled instead (the same index, no

@@ -158,7 +158,7 @@ pub fn sphere_experiment(e: &SphereExperiment) -> Result<SphereResult, Error> {
         threshold: e.threshold,
         zoom: Some(e.zoom),
         image_size: [edge, edge],
-        light: Some(e.light),
+        light: crate::frame_plan::Light::Volume(e.light),
         lighting: LightingModel {
             ambient: e.ambient,
             diffuse: e.diffuse,

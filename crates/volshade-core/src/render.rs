@@ -34,8 +34,8 @@ use crate::volume::Volume;
 use std::time::Instant;
 
 pub use crate::frame_plan::{
-    plan, FramePlan, RenderSettings, Shading, DEFAULT_VIEW_LIGHT, MAX_IMAGE_EDGE, MAX_THREADS,
-    MAX_ZOOM, MIN_ZOOM,
+    plan, Fit, FramePlan, Framing, Light, RenderSettings, Shading, DEFAULT_VIEW_LIGHT,
+    MAX_IMAGE_EDGE, MAX_THREADS, MAX_ZOOM, MIN_ZOOM,
 };
 
 /// Wall-clock milliseconds spent in each stage of one frame.

@@ -223,6 +223,27 @@ impl Volume {
     }
 
     /// The physical size of the grid of voxel centres plus one voxel, in mm.
+    /// The smallest box of voxel indices, `[low, high]` inclusive, holding
+    /// every voxel with grey value ≥ `threshold`; `None` if none is. One
+    /// pass, each row cut short once its ends are known.
+    pub fn opaque_bounds(&self, threshold: u8) -> Option<[[usize; 3]; 2]> {
+        let [nx, ny, nz] = self.dims;
+        let mut low = [usize::MAX; 3];
+        let mut high = [0usize; 3];
+        for z in 0..nz {
+            for y in 0..ny {
+                let row = &self.voxels[(z * ny + y) * nx..][..nx];
+                let Some(first) = row.iter().position(|&v| v >= threshold) else {
+                    continue;
+                };
+                let last = row.iter().rposition(|&v| v >= threshold).unwrap_or(first);
+                low = [low[0].min(first), low[1].min(y), low[2].min(z)];
+                high = [high[0].max(last), high[1].max(y), high[2].max(z)];
+            }
+        }
+        (low[0] != usize::MAX).then_some([low, high])
+    }
+
     pub fn physical_extent(&self) -> [f64; 3] {
         [
             self.dims[0] as f64 * self.spacing[0],
@@ -244,6 +265,39 @@ mod tests {
             for threads in [1, 2, 3, 8] {
                 assert_eq!(v.read_pass(threads), sum, "{dims:?} on {threads}");
             }
+        }
+    }
+
+    #[test]
+    fn opaque_bounds_are_the_smallest_box_of_every_opaque_voxel() {
+        let v = Volume::from_fn([9, 7, 5], [1.0; 3], |x, y, z| match (x, y, z) {
+            (2, 3, 1) | (6, 1, 3) => 200,
+            (4, 5, 2) => 130,
+            _ => 40,
+        })
+        .unwrap();
+        assert_eq!(v.opaque_bounds(128), Some([[2, 1, 1], [6, 5, 3]]));
+        assert_eq!(v.opaque_bounds(150), Some([[2, 1, 1], [6, 3, 3]]));
+        assert_eq!(v.opaque_bounds(0), Some([[0, 0, 0], [8, 6, 4]]));
+        assert_eq!(v.opaque_bounds(201), None);
+        // The same as the brute force on a random volume.
+        let r = crate::test_support::random_volume([17, 11, 13], 9);
+        for t in [0u8, 100, 250, 255] {
+            let mut want: Option<[[usize; 3]; 2]> = None;
+            for z in 0..13 {
+                for y in 0..11 {
+                    for x in 0..17 {
+                        if r.get(x, y, z).unwrap() >= t {
+                            let b = want.get_or_insert([[x, y, z], [x, y, z]]);
+                            for (k, c) in [x, y, z].into_iter().enumerate() {
+                                b[0][k] = b[0][k].min(c);
+                                b[1][k] = b[1][k].max(c);
+                            }
+                        }
+                    }
+                }
+            }
+            assert_eq!(r.opaque_bounds(t), want, "threshold {t}");
         }
     }
 

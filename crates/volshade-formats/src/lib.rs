@@ -21,6 +21,7 @@ pub mod metaimage;
 pub mod nifti;
 pub mod nrrd;
 pub mod output;
+pub mod patient_frame;
 pub mod png;
 pub mod raw;
 pub mod read;

@@ -18,13 +18,13 @@
 //! [`display_orientation`] turns a file's direction matrix into the rotation
 //! that makes rotation 0 an upright frontal view: the viewer in front of the
 //! face, the patient's left on the image's right (as a person facing the
-//! patient sees it), superior up. In the renderer's view frame (x right, y
-//! down, depth away from the viewer) that is x → L, y → I, depth → P.
+//! patient sees it), superior up; [`crate::patient_frame`] says how, and
+//! how a file without an orientation is placed.
 
 use crate::error::FormatError;
 use crate::scalar_volume::{Rescale, ScalarVolume, VoxelType};
 use std::path::Path;
-use volshade_core::axonometric_projection::{Rotation, IDENTITY};
+use volshade_core::axonometric_projection::Rotation;
 use volshade_core::Volume;
 
 /// How stored values become grey values.
@@ -187,44 +187,10 @@ pub fn bake_rescale(volume: &ScalarVolume) -> std::borrow::Cow<'_, ScalarVolume>
     })
 }
 
-/// LPS → display frame (x → L, y → I, depth → P).
-const LPS_TO_DISPLAY: Rotation = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]];
-
-/// The renderer's `orientation` for this volume: identity if the file states
-/// none, else the display frame of its (re-orthonormalised) direction matrix.
+/// The renderer's `orientation` for this volume: the upright frontal view
+/// of its patient frame (see [`crate::patient_frame`]).
 pub fn display_orientation(volume: &ScalarVolume) -> Rotation {
-    if !volume.oriented {
-        return IDENTITY;
-    }
-    // Gram–Schmidt on the columns, keeping the handedness the file states.
-    let d = volume.direction;
-    let mut columns = [
-        [d[0][0], d[1][0], d[2][0]],
-        [d[0][1], d[1][1], d[2][1]],
-        [d[0][2], d[1][2], d[2][2]],
-    ];
-    for i in 0..3 {
-        for j in 0..i {
-            let dot: f64 = (0..3).map(|k| columns[i][k] * columns[j][k]).sum();
-            for k in 0..3 {
-                columns[i][k] -= dot * columns[j][k];
-            }
-        }
-        let l = columns[i].iter().map(|v| v * v).sum::<f64>().sqrt();
-        if l < 1e-9 {
-            return IDENTITY;
-        }
-        for v in columns[i].iter_mut() {
-            *v /= l;
-        }
-    }
-    let mut m = [[0.0; 3]; 3];
-    for (r, row) in m.iter_mut().enumerate() {
-        for (c, value) in row.iter_mut().enumerate() {
-            *value = (0..3).map(|k| LPS_TO_DISPLAY[r][k] * columns[c][k]).sum();
-        }
-    }
-    m
+    crate::patient_frame::PatientFrame::of(volume).display()
 }
 
 #[cfg(test)]

@@ -50,16 +50,19 @@ pub fn run(config: ViewerConfig) -> Result<Vec<Screenshot>, ViewerError> {
         first,
         first_time_point,
         time_points,
-        load_time_point,
+        window,
+        load,
         settings,
         script,
         screenshot,
         playback_fps,
         output_policy,
     } = config;
-    let state = ViewState::new(settings, first.dims(), first_time_point, time_points);
+    let mut state = ViewState::new(settings, first.dims(), first_time_point, time_points);
+    state.window = window;
+    state.initial_window = window;
     let (mailbox, render_thread) =
-        render_thread::spawn(first, first_time_point, load_time_point, move |r| {
+        render_thread::spawn(first, first_time_point, window, load, move |r| {
             let _ = proxy.send_event(r);
         });
     let mut app = App {

@@ -27,7 +27,7 @@ use volshade_core::render::RenderSettings;
 use volshade_core::Volume;
 
 pub use app::run;
-pub use render_thread::{Rendered, TimePointLoader};
+pub use render_thread::{Rendered, VolumeLoader};
 
 /// Everything the viewer needs from the command line.
 pub struct ViewerConfig {
@@ -38,8 +38,11 @@ pub struct ViewerConfig {
     pub first_time_point: usize,
     /// Time points of the input (1 for a 3-D volume).
     pub time_points: usize,
-    /// Loads any other time point.
-    pub load_time_point: TimePointLoader,
+    /// The window `first` was read with, in the file's units (`None` for
+    /// a generated volume: the window keys then do nothing).
+    pub window: Option<[f64; 2]>,
+    /// Loads any time point with any window.
+    pub load: VolumeLoader,
     /// The starting frame (its image size is the window's first size).
     pub settings: RenderSettings,
     /// Steps to run, then exit; `None` for an interactive session.

@@ -14,8 +14,9 @@ use volshade_core::plane_interpolator::Interpolation;
 use volshade_core::render::{plan, RenderSettings};
 use volshade_core::{ClassifiedVolume, GradientEstimator, Volume};
 
-/// Loads time point t of a 4-D input (windowed to grey values).
-pub type TimePointLoader = Box<dyn Fn(usize) -> Result<Volume, String> + Send>;
+/// Loads time point t of the input, windowed to grey values with the
+/// window LO:HI in the file's units (`None`: the input's own window).
+pub type VolumeLoader = Box<dyn Fn(usize, Option<[f64; 2]>) -> Result<Volume, String> + Send>;
 
 /// What to render.
 #[derive(Clone, Debug)]
@@ -24,6 +25,8 @@ pub struct Request {
     pub settings: RenderSettings,
     pub zoom_factor: f64,
     pub time_point: usize,
+    /// The window the volume is read with (`None`: the input's own).
+    pub window: Option<[f64; 2]>,
 }
 
 impl Request {
@@ -33,6 +36,7 @@ impl Request {
             settings: state.settings,
             zoom_factor: state.zoom_factor,
             time_point: state.time_point,
+            window: state.window,
         }
     }
 }
@@ -50,6 +54,7 @@ pub struct Rendered {
     /// Pixels per voxel of the finest spacing, as `--zoom` takes it.
     pub zoom: f64,
     pub time_point: usize,
+    pub window: Option<[f64; 2]>,
     pub milliseconds: f64,
 }
 
@@ -112,7 +117,8 @@ impl Mailbox {
 pub fn spawn(
     first: Volume,
     first_time_point: usize,
-    load: TimePointLoader,
+    first_window: Option<[f64; 2]>,
+    load: VolumeLoader,
     deliver: impl Fn(Report) + Send + 'static,
 ) -> (Mailbox, std::thread::JoinHandle<()>) {
     let mailbox = Mailbox {
@@ -120,12 +126,13 @@ pub fn spawn(
     };
     let inbox = mailbox.clone();
     let handle = std::thread::spawn(move || {
-        let mut current = (first_time_point, first);
+        let mut current = ((first_time_point, first_window), first);
         let mut still = StillVolume::default();
         while let Some(request) = inbox.take() {
             let report = (|| {
-                if request.time_point != current.0 {
-                    current = (request.time_point, load(request.time_point)?);
+                let wanted = (request.time_point, request.window);
+                if wanted != current.0 {
+                    current = (wanted, load(request.time_point, request.window)?);
                 }
                 still
                     .render(&current.1, &request)
@@ -149,10 +156,18 @@ pub fn spawn(
 /// an unchanged volume (a single frame at a new threshold, or a time point
 /// played past, streams: preparing would cost more than it saves). The
 /// bytes are those of streaming either way.
+type StillKey = (
+    (usize, Option<[f64; 2]>),
+    u8,
+    GradientEstimator,
+    Interpolation,
+);
+
 #[derive(Default)]
 pub struct StillVolume {
-    /// Time point, threshold, estimator of the last frame, and how many frames in a row had them.
-    last: Option<((usize, u8, GradientEstimator, Interpolation), u32)>,
+    /// Volume (time point, window), threshold, estimator of the last
+    /// frame, and how many frames in a row had them.
+    last: Option<(StillKey, u32)>,
     classified: Option<ClassifiedVolume>,
 }
 
@@ -165,7 +180,7 @@ impl StillVolume {
     ) -> Result<Rendered, volshade_core::Error> {
         let s = &request.settings;
         let key = (
-            request.time_point,
+            (request.time_point, request.window),
             s.threshold,
             s.estimator,
             s.interpolation,
@@ -237,6 +252,7 @@ pub fn render_request(
         settings,
         zoom,
         time_point: request.time_point,
+        window: request.window,
         milliseconds: started.elapsed().as_secs_f64() * 1e3,
     })
 }
@@ -256,7 +272,7 @@ mod tests {
     #[test]
     fn frames_match_the_library_and_stale_requests_are_dropped() {
         let (sender, reports) = mpsc::channel();
-        let (mailbox, handle) = spawn(sphere(), 0, Box::new(|_| Ok(sphere())), move |r| {
+        let (mailbox, handle) = spawn(sphere(), 0, None, Box::new(|_, _| Ok(sphere())), move |r| {
             let _ = sender.send(r);
         });
         let base = RenderSettings {
@@ -273,6 +289,7 @@ mod tests {
                 settings,
                 zoom_factor: 1.0,
                 time_point: 0,
+                window: None,
             });
         }
         let mut last = None;
@@ -297,7 +314,8 @@ mod tests {
         let (mailbox, handle) = spawn(
             sphere(),
             0,
-            Box::new(|t| Err(format!("time point {t} unreadable"))),
+            None,
+            Box::new(|t, _| Err(format!("time point {t} unreadable"))),
             move |r| {
                 let _ = sender.send(r);
             },
@@ -310,6 +328,7 @@ mod tests {
             },
             zoom_factor: 2.0,
             time_point: 1,
+            window: None,
         });
         match reports.recv().unwrap() {
             Report::Failed { generation, reason } => {
@@ -336,6 +355,7 @@ mod tests {
                 settings,
                 zoom_factor: 1.0,
                 time_point: 0,
+                window: None,
             },
             None,
         )
@@ -347,6 +367,7 @@ mod tests {
                 settings,
                 zoom_factor: 2.0,
                 time_point: 0,
+                window: None,
             },
             None,
         )
@@ -379,6 +400,7 @@ mod tests {
                 },
                 zoom_factor: 1.0,
                 time_point: 0,
+                window: None,
             };
             let from_still = still.render(&volume, &request).unwrap();
             modes.push(still.is_static());

@@ -9,7 +9,7 @@
 
 use volshade_core::cut_away::{Cut, CutAway, CutShows};
 use volshade_core::lights_and_shadows::AxisLight;
-use volshade_core::render::{RenderSettings, Shading};
+use volshade_core::render::{Light, RenderSettings, Shading, DEFAULT_VIEW_LIGHT};
 use volshade_core::{GradientEstimator, TableIndex};
 
 /// Degrees of rotation per pixel dragged.
@@ -18,6 +18,11 @@ pub const DEGREES_PER_PIXEL: f64 = 0.5;
 pub const ZOOM_PER_NOTCH: f64 = 1.1;
 /// Zoom range relative to the fitted view.
 pub const ZOOM_FACTOR_RANGE: (f64, f64) = (0.05, 40.0);
+/// Degrees the light keys turn the light by.
+pub const LIGHT_STEP_DEGREES: f64 = 15.0;
+/// Factor the window keys narrow the window by (widen: its inverse).
+pub const WINDOW_STEP: f64 = 0.8;
+
 /// Table sizes the `t` key cycles through, in bits per component; 0 is no table.
 pub const TABLE_CYCLE: [u32; 7] = [3, 4, 5, 6, 7, 8, 0];
 
@@ -40,6 +45,16 @@ pub enum Command {
     NextTime,
     PreviousTime,
     Play,
+    /// The window (LO:HI of the file's values): narrower, wider, lower, higher.
+    WindowNarrower,
+    WindowWider,
+    LevelDown,
+    LevelUp,
+    /// The light (in the picture's terms) toward the left, right, up, down.
+    LightLeft,
+    LightRight,
+    LightUp,
+    LightDown,
     ZoomIn,
     ZoomOut,
     Reset,
@@ -48,7 +63,7 @@ pub enum Command {
 }
 
 impl Command {
-    pub const ALL: [Command; 24] = [
+    pub const ALL: [Command; 32] = [
         Command::NextEstimator,
         Command::NextTable,
         Command::NextIndex,
@@ -68,6 +83,14 @@ impl Command {
         Command::NextTime,
         Command::PreviousTime,
         Command::Play,
+        Command::WindowNarrower,
+        Command::WindowWider,
+        Command::LevelDown,
+        Command::LevelUp,
+        Command::LightLeft,
+        Command::LightRight,
+        Command::LightUp,
+        Command::LightDown,
         Command::ZoomIn,
         Command::ZoomOut,
         Command::Reset,
@@ -92,6 +115,14 @@ impl Command {
             Command::NextTime => "right",
             Command::PreviousTime => "left",
             Command::Play => "space",
+            Command::WindowNarrower => "[",
+            Command::WindowWider => "]",
+            Command::LevelDown => ",",
+            Command::LevelUp => ".",
+            Command::LightLeft => "a",
+            Command::LightRight => "d",
+            Command::LightUp => "w",
+            Command::LightDown => "x",
             Command::ZoomIn => "+",
             Command::ZoomOut => "-",
             Command::Reset => "r",
@@ -121,6 +152,14 @@ impl Command {
             Command::NextTime => "next time point".into(),
             Command::PreviousTime => "previous time point".into(),
             Command::Play => "play / pause the time series".into(),
+            Command::WindowNarrower => "window narrower (x0.8 about its centre)".into(),
+            Command::WindowWider => "window wider (x1.25)".into(),
+            Command::LevelDown => "window level down (5% of its width)".into(),
+            Command::LevelUp => "window level up".into(),
+            Command::LightLeft => format!("light {LIGHT_STEP_DEGREES} degrees to the left"),
+            Command::LightRight => format!("light {LIGHT_STEP_DEGREES} degrees to the right"),
+            Command::LightUp => format!("light {LIGHT_STEP_DEGREES} degrees up"),
+            Command::LightDown => format!("light {LIGHT_STEP_DEGREES} degrees down"),
             Command::ZoomIn => "zoom in (also the wheel)".into(),
             Command::ZoomOut => "zoom out".into(),
             Command::Reset => "reset the view".into(),
@@ -228,6 +267,13 @@ pub struct ViewState {
     pub playing: bool,
     pub show_help: bool,
     pub quit: bool,
+    /// The window LO:HI the volume is read with, in the file's units
+    /// (`None`: a generated volume, no window to move).
+    pub window: Option<[f64; 2]>,
+    pub initial_window: Option<[f64; 2]>,
+    /// The light's azimuth (positive: right) and elevation (positive: up)
+    /// in degrees, in the picture's terms, once a light key was pressed.
+    pub light_angles: Option<[f64; 2]>,
     dims: [usize; 3],
 }
 
@@ -248,6 +294,9 @@ impl ViewState {
             playing: false,
             show_help: false,
             quit: false,
+            window: None,
+            initial_window: None,
+            light_angles: None,
             dims,
         }
     }
@@ -353,6 +402,40 @@ impl ViewState {
                 self.playing = !self.playing && self.time_points > 1;
                 return false;
             }
+            Command::WindowNarrower
+            | Command::WindowWider
+            | Command::LevelDown
+            | Command::LevelUp => {
+                let Some([low, high]) = self.window else {
+                    return false;
+                };
+                let (centre, width) = ((low + high) / 2.0, high - low);
+                let (centre, width) = match command {
+                    Command::WindowNarrower => (centre, width * WINDOW_STEP),
+                    Command::WindowWider => (centre, width / WINDOW_STEP),
+                    Command::LevelDown => (centre - 0.05 * width, width),
+                    _ => (centre + 0.05 * width, width),
+                };
+                let window = [centre - width / 2.0, centre + width / 2.0];
+                if !(window[0].is_finite() && window[1].is_finite() && window[1] > window[0]) {
+                    return false;
+                }
+                self.window = Some(window);
+            }
+            Command::LightLeft | Command::LightRight | Command::LightUp | Command::LightDown => {
+                let [azimuth, elevation] = self
+                    .light_angles
+                    .unwrap_or_else(|| light_angles(self.initial.light));
+                let step = LIGHT_STEP_DEGREES;
+                let angles = match command {
+                    Command::LightLeft => [wrap_degrees(azimuth - step), elevation],
+                    Command::LightRight => [wrap_degrees(azimuth + step), elevation],
+                    Command::LightUp => [azimuth, (elevation + step).min(90.0)],
+                    _ => [azimuth, (elevation - step).max(-90.0)],
+                };
+                self.light_angles = Some(angles);
+                s.light = Light::View(light_from_angles(angles));
+            }
             Command::ZoomIn => return self.zoom_by(ZOOM_PER_NOTCH),
             Command::ZoomOut => return self.zoom_by(1.0 / ZOOM_PER_NOTCH),
             Command::Reset => {
@@ -361,6 +444,8 @@ impl ViewState {
                 s.image_size = size;
                 self.zoom_factor = 1.0;
                 self.cut = CutPreset::None;
+                self.window = self.initial_window;
+                self.light_angles = None;
             }
             Command::Help => {
                 self.show_help = !self.show_help;
@@ -396,6 +481,12 @@ impl ViewState {
             s.threshold,
             self.zoom_factor
         );
+        if let Some([low, high]) = self.window {
+            line += &format!(" | window {low:.0}:{high:.0}");
+        }
+        if let Some([azimuth, elevation]) = self.light_angles {
+            line += &format!(" | light {azimuth:.0},{elevation:.0}");
+        }
         if s.axis_lights.is_active() {
             let names: Vec<&str> = s.axis_lights.lights().map(|l| l.name()).collect();
             line += &format!(" | lights {}", names.join(","));
@@ -418,6 +509,25 @@ impl ViewState {
         }
         line
     }
+}
+
+/// Azimuth and elevation (degrees, picture's terms) of a view light; the
+/// default light's for a light fixed to the volume.
+fn light_angles(light: Light) -> [f64; 2] {
+    let v = match light {
+        Light::View(v) => v,
+        Light::Volume(_) => DEFAULT_VIEW_LIGHT,
+    };
+    // View frame: x right, y down, depth away; the light is toward -depth.
+    let azimuth = v[0].atan2(-v[2]).to_degrees();
+    let elevation = (-v[1]).atan2(v[0].hypot(v[2])).to_degrees();
+    [azimuth, elevation]
+}
+
+/// The view-frame direction toward a light at these angles.
+pub fn light_from_angles([azimuth, elevation]: [f64; 2]) -> [f64; 3] {
+    let (a, e) = (azimuth.to_radians(), elevation.to_radians());
+    [a.sin() * e.cos(), -e.sin(), -a.cos() * e.cos()]
 }
 
 fn wrap_degrees(d: f64) -> f64 {
@@ -449,6 +559,58 @@ mod tests {
         v.apply(Action::Drag { dx: 300.0, dy: 0.0 });
         assert_eq!(v.settings.rotation_degrees[1], -160.0);
         assert!(!v.apply(Action::Drag { dx: 0.0, dy: 0.0 }));
+    }
+
+    #[test]
+    fn window_keys_narrow_widen_and_move_the_window_and_reset_restores_it() {
+        let mut v = state();
+        assert!(
+            !v.apply(Action::Key(Command::WindowNarrower)),
+            "no window on a generated volume"
+        );
+        v.window = Some([-200.0, 200.0]);
+        v.initial_window = v.window;
+        assert!(v.apply(Action::Key(Command::WindowNarrower)));
+        assert_eq!(v.window, Some([-160.0, 160.0]));
+        v.apply(Action::Key(Command::WindowWider));
+        let [low, high] = v.window.unwrap();
+        assert!((low + 200.0).abs() < 1e-9 && (high - 200.0).abs() < 1e-9);
+        v.apply(Action::Key(Command::LevelUp));
+        let [low, high] = v.window.unwrap();
+        assert!((low + 180.0).abs() < 1e-9 && (high - 220.0).abs() < 1e-9);
+        assert!(v.summary().contains("window -180:220"), "{}", v.summary());
+        v.apply(Action::Key(Command::Reset));
+        assert_eq!(v.window, Some([-200.0, 200.0]));
+    }
+
+    #[test]
+    fn light_keys_turn_the_view_light_from_the_default() {
+        let mut v = state();
+        // The default light, as angles: left of and above the viewer.
+        let [azimuth, elevation] = light_angles(v.settings.light);
+        assert!(azimuth < -20.0 && elevation > 20.0, "{azimuth} {elevation}");
+        let back = light_from_angles([azimuth, elevation]);
+        let d = DEFAULT_VIEW_LIGHT;
+        let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        assert!((0..3).all(|k| (back[k] - d[k] / length).abs() < 1e-12));
+        assert!(v.apply(Action::Key(Command::LightRight)));
+        assert!(v.apply(Action::Key(Command::LightRight)));
+        assert!(v.apply(Action::Key(Command::LightDown)));
+        let [a, e] = v.light_angles.unwrap();
+        assert!((a - (azimuth + 30.0)).abs() < 1e-9 && (e - (elevation - 15.0)).abs() < 1e-9);
+        match v.settings.light {
+            Light::View(l) => {
+                assert!(l[0] > 0.0 && l[2] < 0.0, "now right of the viewer: {l:?}")
+            }
+            other => panic!("{other:?}"),
+        }
+        for _ in 0..10 {
+            v.apply(Action::Key(Command::LightUp));
+        }
+        assert_eq!(v.light_angles.unwrap()[1], 90.0, "elevation stops overhead");
+        v.apply(Action::Key(Command::Reset));
+        assert_eq!(v.settings.light, Light::default());
+        assert_eq!(v.light_angles, None);
     }
 
     #[test]

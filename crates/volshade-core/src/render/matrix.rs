@@ -89,6 +89,7 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
         threads.len(),
         levels.len(),
         2, // interpolation: linear (planes inserted into the anisotropic volume), none
+        3, // framing: the volume; the opaque bounds at this view; the bounds at every view, panned
     ];
     let mut rng = SplitMix64(2026);
     pairwise(&factors, 12)
@@ -97,9 +98,12 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
             let (volume, shape, threshold) = &volumes[row[0]];
             let [nx, ny, nz] = volume.dims().map(|d| d as f64);
             let (light, axis_lights) = match lights[row[4]] {
-                None => (None, AxisLights::default()),
-                Some("fixed") => (Some([1.0, -1.0, 0.5]), AxisLights::default()),
-                Some(axes) => (None, AxisLights::parse(axes, row[5] == 1).unwrap()),
+                None => (Light::default(), AxisLights::default()),
+                Some("fixed") => (Light::Volume([1.0, -1.0, 0.5]), AxisLights::default()),
+                Some(axes) => (
+                    Light::default(),
+                    AxisLights::parse(axes, row[5] == 1).unwrap(),
+                ),
             };
             let cut_away = match row[6] {
                 0..=2 => CutAway::default(),
@@ -143,6 +147,26 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
                 }
             };
             let rotation_degrees = [0, 1, 2].map(|_| 360.0 * rng.next_f64());
+            let bounds = volume
+                .opaque_bounds(*threshold)
+                .map(|[low, high]| [low.map(|v| v as f64), high.map(|v| v as f64)]);
+            let (framing, pan) = match row[11] {
+                0 => (Framing::default(), [0.0; 2]),
+                1 => (
+                    Framing {
+                        region: bounds,
+                        fit: Fit::ThisView,
+                    },
+                    [0.0; 2],
+                ),
+                _ => (
+                    Framing {
+                        region: bounds,
+                        fit: Fit::EveryView,
+                    },
+                    [7.5, -11.0],
+                ),
+            };
             Case {
                 volume: row[0],
                 settings: RenderSettings {
@@ -159,6 +183,8 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
                     threads: threads[row[8]],
                     cpu: Some(levels[row[9]]),
                     interpolation: [Interpolation::Linear, Interpolation::None][row[10]],
+                    framing,
+                    pan,
                     ..RenderSettings::default()
                 },
             }

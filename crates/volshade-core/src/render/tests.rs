@@ -297,7 +297,7 @@ fn shading_from_gradients_agrees_with_exact_normals() {
             let mut s = settings(rotation, Some(3.0), 256);
             s.estimator = estimator;
             s.lighting = LightingModel::diffuse_only();
-            s.light = Some([-0.3, -0.4, -1.0]);
+            s.light = Light::Volume([-0.3, -0.4, -1.0]);
             s.shading = Shading::ExactNormals(shape);
             let exact = render(&volume, &s).unwrap();
             s.shading = Shading::DoublePrecision;
@@ -318,7 +318,7 @@ fn cubic_shading_is_closer_to_the_exact_sphere_than_grey_level_gradient_shading(
     let (volume, shape) = solid("sphere:size=64,supersample=8");
     let mut s = settings([0.0; 3], Some(4.0), 300);
     s.lighting = LightingModel::diffuse_only();
-    s.light = Some([0.0, 0.0, -1.0]);
+    s.light = Light::Volume([0.0, 0.0, -1.0]);
     s.shading = Shading::ExactNormals(shape);
     let exact = render(&volume, &s).unwrap();
     s.shading = Shading::DoublePrecision;
@@ -439,7 +439,7 @@ fn check_pass_refuses_out_of_range_settings() {
             ..RenderSettings::default()
         },
         RenderSettings {
-            light: Some([0.0; 3]),
+            light: Light::Volume([0.0; 3]),
             ..RenderSettings::default()
         },
         RenderSettings {
@@ -503,7 +503,8 @@ mod lights_and_cuts {
             let names = ["+x", "-z", "-y"];
             s.axis_lights = AxisLights::parse(&names.join(","), false).unwrap();
             let together = render(&volume, &s).unwrap();
-            // Each light alone, through a table filled for its own direction.
+            // Each light alone, through a table filled for its own direction
+            // with the normalised diffuse term: three axes lit, diffuse/√3.
             let mut sum = vec![0u32; together.image.pixels.len()];
             for name in names {
                 let light = AxisLights::parse(name, false)
@@ -511,11 +512,12 @@ mod lights_and_cuts {
                     .lights()
                     .next()
                     .unwrap();
-                let alone = RenderSettings {
+                let mut alone = RenderSettings {
                     axis_lights: AxisLights::default(),
-                    light: Some(light.direction()),
+                    light: Light::Volume(light.direction()),
                     ..s
                 };
+                alone.lighting.diffuse = 0.5 / 3f64.sqrt();
                 let frame = render(&volume, &alone).unwrap();
                 assert_eq!(frame.image.covered, together.image.covered);
                 for (acc, &p) in sum.iter_mut().zip(&frame.image.pixels) {
@@ -1070,4 +1072,145 @@ fn rotate_signs_are_as_the_readme_says() {
         (1, -1),
         "+Z: right turns to down, down to left: clockwise"
     );
+}
+
+/// The bounding box of the covered pixels: [x0, y0, x1, y1] inclusive.
+fn covered_box(frame: &Frame) -> [usize; 4] {
+    let w = frame.image.width;
+    let mut b = [usize::MAX, usize::MAX, 0, 0];
+    for (i, _) in frame.image.covered.iter().enumerate().filter(|(_, &c)| c) {
+        let (x, y) = (i % w, i / w);
+        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+    }
+    b
+}
+
+#[test]
+fn framing_fits_the_opaque_bounds_into_ninety_percent_of_the_image() {
+    // A small off-centre box in a large empty volume.
+    let volume = Volume::from_fn([96, 64, 48], [1.0, 1.0, 2.0], |x, y, z| {
+        if (60..80).contains(&x) && (10..30).contains(&y) && (5..15).contains(&z) {
+            200
+        } else {
+            0
+        }
+    })
+    .unwrap();
+    let [low, high] = volume.opaque_bounds(128).unwrap();
+    assert_eq!([low, high], [[60, 10, 5], [79, 29, 14]]);
+    let region = Some([low.map(|v| v as f64), high.map(|v| v as f64)]);
+    let base = RenderSettings {
+        image_size: [320, 200],
+        ..RenderSettings::default()
+    };
+    let whole = render(&volume, &base).unwrap();
+    for rotation in [[0.0, 0.0, 0.0], [20.0, 30.0, 0.0], [0.0, 90.0, 0.0]] {
+        let s = RenderSettings {
+            rotation_degrees: rotation,
+            framing: Framing {
+                region,
+                fit: Fit::ThisView,
+            },
+            ..base
+        };
+        let frame = render(&volume, &s).unwrap();
+        let [x0, y0, x1, y1] = covered_box(&frame);
+        let (w, h) = ((x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64);
+        // The limiting edge is filled to 90 % (within the voxel staircase),
+        // the other no more, and the picture is centred.
+        let fill = (w / 320.0).max(h / 200.0);
+        assert!(
+            (0.86..=0.96).contains(&fill),
+            "{rotation:?}: fill {fill:.3}"
+        );
+        let centre = [(x0 + x1 + 1) as f64 / 2.0, (y0 + y1 + 1) as f64 / 2.0];
+        assert!(
+            (centre[0] - 160.0).abs() < 4.0 && (centre[1] - 100.0).abs() < 4.0,
+            "{rotation:?}: centre {centre:?}"
+        );
+    }
+    // The whole volume's diagonal leaves the box small.
+    let [x0, _, x1, _] = covered_box(&whole);
+    assert!(((x1 - x0 + 1) as f64) < 0.3 * 320.0);
+}
+
+#[test]
+fn pan_moves_the_picture_by_whole_pixels() {
+    let (volume, _) = solid("torus:size=48");
+    let base = RenderSettings {
+        rotation_degrees: [30.0, 20.0, 0.0],
+        // Footprint two, no magnification: base pixels are final pixels.
+        zoom: Some(1.0),
+        image_size: [128, 112],
+        ..RenderSettings::default()
+    };
+    let still = render(&volume, &base).unwrap();
+    let (dx, dy) = (9usize, 5usize);
+    let panned = render(
+        &volume,
+        &RenderSettings {
+            pan: [dx as f64, -(dy as f64)],
+            ..base
+        },
+    )
+    .unwrap();
+    assert!(still.covered_pixels() > 500, "{}", still.covered_pixels());
+    assert_eq!(still.covered_pixels(), panned.covered_pixels());
+    for y in dy..112 {
+        for x in 0..128 - dx {
+            assert_eq!(
+                still.image.pixels[y * 128 + x],
+                panned.image.pixels[(y - dy) * 128 + x + dx],
+                "({x}, {y})"
+            );
+        }
+    }
+    assert!(RenderSettings {
+        pan: [f64::NAN, 0.0],
+        ..base
+    }
+    .check()
+    .is_err());
+}
+
+#[test]
+fn six_axis_lights_never_saturate() {
+    // Every axis lit from both sides: the normalised sum of a unit
+    // normal's lit terms is at most one light's, so nothing clips (without
+    // the normalisation the brightest would be √3 · 0.8 + 0.1, clipped).
+    let (volume, _) = solid("sphere:size=48,supersample=4");
+    for shading in [
+        Shading::DoublePrecision,
+        Shading::Table {
+            bits: 7,
+            index: TableIndex::BlockFloatingPoint,
+        },
+    ] {
+        let s = RenderSettings {
+            rotation_degrees: [20.0, 30.0, 0.0],
+            shading,
+            lighting: LightingModel {
+                ambient: 0.1,
+                diffuse: 0.8,
+                ..LightingModel::default()
+            },
+            axis_lights: crate::lights_and_shadows::AxisLights::parse("+x,-x,+y,-y,+z,-z", false)
+                .unwrap(),
+            ..RenderSettings::default()
+        };
+        let frame = render(&volume, &s).unwrap();
+        let lit: Vec<u8> = (0..frame.image.pixels.len())
+            .filter(|&i| frame.image.covered[i])
+            .map(|i| frame.image.pixels[i])
+            .collect();
+        // At most (ambient + diffuse) · 255 = 229.5, and close to it where
+        // the normal points between three lights.
+        let over = lit.iter().filter(|&&p| p > 230).count();
+        let brightest = *lit.iter().max().unwrap();
+        assert!(
+            over == 0 && brightest >= 215,
+            "{shading:?}: {over} of {} over one light's most, brightest {brightest}",
+            lit.len()
+        );
+    }
 }
