@@ -506,9 +506,10 @@ pub struct RenderFlags {
     /// VOLSHADE_CPU. The image does not depend on it.
     #[arg(long, value_enum)]
     pub cpu: Option<CpuArg>,
-    /// Planes inserted along the coarsest axis of a thick-slice scan:
-    /// `linear` (when its spacing is over 1.5 × the finest: the scan is then
-    /// drawn at its in-plane resolution) or `none` (the stored grid).
+    /// Planes inserted along the coarsest axis of a thick-slice scan (when
+    /// its spacing is over 1.5 × the finest: the scan is then drawn at its
+    /// in-plane resolution): `linear`, `cubic` (Catmull–Rom over four
+    /// slices) or `none` (the stored grid).
     #[arg(long, value_enum, default_value = "linear")]
     pub interpolate: InterpolateArg,
 }
@@ -545,6 +546,7 @@ pub enum LightArg {
 pub enum InterpolateArg {
     None,
     Linear,
+    Cubic,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]

@@ -71,6 +71,7 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "threads": threads,
             "zoom": frame.plan.scale * input.volume.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
             "base_image": [bw, bh],
+            "base_pixel_mm": 1.0 / frame.plan.base_scale,
             "framing": {
                 "region": settings.framing.region,
                 "fit": match settings.framing.fit {
@@ -285,6 +286,7 @@ pub fn settings(
         interpolation: match flags.interpolate {
             InterpolateArg::None => Interpolation::None,
             InterpolateArg::Linear => Interpolation::Linear,
+            InterpolateArg::Cubic => Interpolation::Cubic,
         },
     };
     Ok(settings)

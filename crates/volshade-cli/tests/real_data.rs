@@ -355,6 +355,8 @@ fn figure_9_a_cut_away_shows_the_original_scan() {
         "25",
         "--threshold",
         "40",
+        "--orient",
+        "none",
         "--rotate",
         "20,-35,0",
         "--zoom",

@@ -33,6 +33,10 @@ pub enum Interpolation {
     /// spacing exceeds 1.5 × the finest (the default).
     #[default]
     Linear,
+    /// The same planes by Catmull–Rom cubic convolution of four stored
+    /// planes: smoother curvature across the slices, at three more planes
+    /// of buffering.
+    Cubic,
 }
 
 impl Interpolation {
@@ -40,8 +44,19 @@ impl Interpolation {
         match self {
             Interpolation::None => "none",
             Interpolation::Linear => "linear",
+            Interpolation::Cubic => "cubic",
         }
     }
+}
+
+/// How an inserted plane is made from the stored ones.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    /// From the two stored planes around it.
+    Linear,
+    /// From the four nearest stored planes (Catmull–Rom; the first and last
+    /// stored planes repeat beyond the volume's ends).
+    Cubic,
 }
 
 /// A spacing ratio up to this renders the stored grid.
@@ -55,6 +70,7 @@ pub const MAX_FACTOR: usize = 16;
 pub struct Resample {
     pub axis: usize,
     pub factor: usize,
+    pub kernel: Kernel,
 }
 
 impl Resample {
@@ -66,9 +82,11 @@ impl Resample {
         dims: [usize; 3],
         spacing: [f64; 3],
     ) -> Option<Resample> {
-        if interpolation == Interpolation::None {
-            return None;
-        }
+        let kernel = match interpolation {
+            Interpolation::None => return None,
+            Interpolation::Linear => Kernel::Linear,
+            Interpolation::Cubic => Kernel::Cubic,
+        };
         let finest = spacing.iter().cloned().fold(f64::INFINITY, f64::min);
         let axis = (0..3).max_by(|&a, &b| spacing[a].total_cmp(&spacing[b]))?;
         let ratio = spacing[axis] / finest;
@@ -76,10 +94,24 @@ impl Resample {
             return None;
         }
         let mut factor = (ratio.round() as usize).clamp(2, MAX_FACTOR);
-        while factor > 1 && check_dimensions(Resample { axis, factor }.dims(dims)).is_err() {
+        while factor > 1
+            && check_dimensions(
+                Resample {
+                    axis,
+                    factor,
+                    kernel,
+                }
+                .dims(dims),
+            )
+            .is_err()
+        {
             factor -= 1;
         }
-        (factor > 1).then_some(Resample { axis, factor })
+        (factor > 1).then_some(Resample {
+            axis,
+            factor,
+            kernel,
+        })
     }
 
     /// The dimensions of the resampled grid.
@@ -107,6 +139,9 @@ impl Resample {
         let dims = volume.dims();
         let out_dims = self.dims(dims);
         check_dimensions(out_dims)?;
+        if self.kernel == Kernel::Cubic {
+            return self.apply_cubic(volume, out_dims, threads);
+        }
         let k = self.factor;
         // Strides of the stored volume: x fastest.
         let stride = [1, dims[0], dims[0] * dims[1]];
@@ -152,6 +187,92 @@ impl Resample {
         });
         Volume::new(out_dims, self.spacing(volume.spacing()), out)
     }
+
+    /// Catmull–Rom in integers. At t = j/k the weights of the stored planes
+    /// s − 1, s, s + 1, s + 2, times 2k³, are
+    /// −j³ + 2j²k − jk², 3j³ − 5j²k + 2k³, −3j³ + 4j²k + jk², j³ − j²k
+    /// (they sum to 2k³); the value is the weighted sum divided by 2k³,
+    /// rounded half up and clamped to 0..=255. Stored planes pass as they are.
+    fn apply_cubic(
+        &self,
+        volume: &Volume,
+        out_dims: [usize; 3],
+        threads: usize,
+    ) -> Result<Volume, Error> {
+        let dims = volume.dims();
+        let k = self.factor as i64;
+        let (k2, k3) = (k * k, k * k * k);
+        let weights: Vec<[i64; 4]> = (0..k)
+            .map(|j| {
+                let (j2, j3) = (j * j, j * j * j);
+                [
+                    -j3 + 2 * j2 * k - j * k2,
+                    3 * j3 - 5 * j2 * k + 2 * k3,
+                    -3 * j3 + 4 * j2 * k + j * k2,
+                    j3 - j2 * k,
+                ]
+            })
+            .collect();
+        let denominator = 2 * k3;
+        let last = dims[self.axis] - 1;
+        let stride = [1, dims[0], dims[0] * dims[1]];
+        let (axis, factor) = (self.axis, self.factor);
+        let src = volume.voxels();
+        let mut out = vec![0u8; out_dims.iter().product()];
+        let plane = out_dims[0] * out_dims[1];
+        let planes: Vec<(usize, &mut [u8])> = out.chunks_mut(plane).enumerate().collect();
+        let blend = |w: &[i64; 4], p: [u8; 4]| {
+            let sum: i64 = (0..4).map(|t| w[t] * p[t] as i64).sum();
+            (sum + k3).div_euclid(denominator).clamp(0, 255) as u8
+        };
+        processing_elements::for_each(threads, planes, |(z, plane)| {
+            if axis == 2 {
+                // Thick slices: whole planes, copied or blended from four.
+                let (stored, j) = (z / factor, z % factor);
+                if j == 0 {
+                    plane.copy_from_slice(volume.plane(stored));
+                    return;
+                }
+                let [a, b, c, d] = [
+                    stored.saturating_sub(1),
+                    stored,
+                    (stored + 1).min(last),
+                    (stored + 2).min(last),
+                ]
+                .map(|t| volume.plane(t));
+                let w = &weights[j];
+                for (i, o) in plane.iter_mut().enumerate() {
+                    *o = blend(w, [a[i], b[i], c[i], d[i]]);
+                }
+                return;
+            }
+            for y in 0..out_dims[1] {
+                for x in 0..out_dims[0] {
+                    let q = [x, y, z];
+                    let (stored, j) = (q[axis] / factor, q[axis] % factor);
+                    let mut p = q;
+                    p[axis] = stored;
+                    let at = |c: usize| {
+                        let mut p = p;
+                        p[axis] = c;
+                        src[p[0] + stride[1] * p[1] + stride[2] * p[2]]
+                    };
+                    plane[x + out_dims[0] * y] = if j == 0 {
+                        at(stored)
+                    } else {
+                        let taps = [
+                            stored.saturating_sub(1),
+                            stored,
+                            (stored + 1).min(last),
+                            (stored + 2).min(last),
+                        ];
+                        blend(&weights[j], taps.map(at))
+                    };
+                }
+            }
+        });
+        Volume::new(out_dims, self.spacing(volume.spacing()), out)
+    }
 }
 
 #[cfg(test)]
@@ -163,7 +284,11 @@ mod tests {
         let d = [256, 256, 20];
         assert_eq!(
             Resample::decide(Interpolation::Linear, d, [0.86, 0.86, 6.97]),
-            Some(Resample { axis: 2, factor: 8 })
+            Some(Resample {
+                axis: 2,
+                factor: 8,
+                kernel: Kernel::Linear
+            })
         );
         assert_eq!(
             Resample::decide(Interpolation::Linear, d, [1.0, 1.0, 1.4]),
@@ -175,7 +300,11 @@ mod tests {
         );
         assert_eq!(
             Resample::decide(Interpolation::Linear, [30, 40, 50], [3.0, 1.0, 1.0]),
-            Some(Resample { axis: 0, factor: 3 })
+            Some(Resample {
+                axis: 0,
+                factor: 3,
+                kernel: Kernel::Linear
+            })
         );
         // Never more than 16 planes a step, and never past the voxel limit.
         assert_eq!(
@@ -200,7 +329,11 @@ mod tests {
         let v = crate::test_support::random_volume([5, 4, 3], 9)
             .with_spacing([1.0, 1.0, 3.0])
             .unwrap();
-        let r = Resample { axis: 2, factor: 3 };
+        let r = Resample {
+            axis: 2,
+            factor: 3,
+            kernel: Kernel::Linear,
+        };
         let out = r.apply(&v, 1).unwrap();
         assert_eq!(out.dims(), [5, 4, 7]);
         assert_eq!(out.spacing(), [1.0, 1.0, 1.0]);
@@ -222,10 +355,62 @@ mod tests {
         // Along x too, and the same bytes on any number of threads.
         let vx = v.with_spacing([4.0, 1.0, 1.0]).unwrap();
         let rx = Resample::decide(Interpolation::Linear, vx.dims(), vx.spacing()).unwrap();
-        assert_eq!(rx, Resample { axis: 0, factor: 4 });
+        assert_eq!(
+            rx,
+            Resample {
+                axis: 0,
+                factor: 4,
+                kernel: Kernel::Linear
+            }
+        );
         let one = rx.apply(&vx, 1).unwrap();
         assert_eq!(one.dims(), [17, 4, 3]);
         assert_eq!(one, rx.apply(&vx, 5).unwrap());
         assert_eq!(one.get(4, 2, 1), vx.get(1, 2, 1));
+    }
+
+    #[test]
+    fn cubic_planes_are_catmull_rom_and_keep_the_stored_planes() {
+        let v = crate::test_support::random_volume([6, 5, 5], 3)
+            .with_spacing([1.0, 1.0, 4.0])
+            .unwrap();
+        let r = Resample::decide(Interpolation::Cubic, v.dims(), v.spacing()).unwrap();
+        assert_eq!((r.axis, r.factor, r.kernel), (2, 4, Kernel::Cubic));
+        let out = r.apply(&v, 1).unwrap();
+        assert_eq!(out.dims(), [6, 5, 17]);
+        // Double-precision Catmull–Rom, ends repeated.
+        let cr = |p: [f64; 4], t: f64| {
+            0.5 * (2.0 * p[1]
+                + (-p[0] + p[2]) * t
+                + (2.0 * p[0] - 5.0 * p[1] + 4.0 * p[2] - p[3]) * t * t
+                + (-p[0] + 3.0 * p[1] - 3.0 * p[2] + p[3]) * t * t * t)
+        };
+        for z in 0..17 {
+            for y in 0..5 {
+                for x in 0..6 {
+                    let (s, j) = (z / 4, z % 4);
+                    let got = out.get(x, y, z).unwrap() as f64;
+                    let g = |c: i64| v.get(x, y, c.clamp(0, 4) as usize).unwrap() as f64;
+                    let s = s as i64;
+                    let want = if j == 0 {
+                        g(s)
+                    } else {
+                        cr([g(s - 1), g(s), g(s + 1), g(s + 2)], j as f64 / 4.0).clamp(0.0, 255.0)
+                    };
+                    assert!(
+                        (got - want).abs() <= 0.5 + 1e-9,
+                        "{x},{y},{z}: {got} vs {want}"
+                    );
+                }
+            }
+        }
+        // A straight ramp stays straight; threads change no byte.
+        let ramp = Volume::from_fn([2, 2, 6], [1.0, 1.0, 3.0], |_, _, z| 30 * z as u8).unwrap();
+        let rr = Resample::decide(Interpolation::Cubic, ramp.dims(), ramp.spacing()).unwrap();
+        let line = rr.apply(&ramp, 3).unwrap();
+        for z in 3..13 {
+            assert_eq!(line.get(0, 0, z).unwrap(), 10 * z as u8, "z {z}");
+        }
+        assert_eq!(out, r.apply(&v, 4).unwrap());
     }
 }

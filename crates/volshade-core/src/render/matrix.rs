@@ -88,7 +88,7 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
         2, // lighting model
         threads.len(),
         levels.len(),
-        2, // interpolation: linear (planes inserted into the anisotropic volume), none
+        3, // interpolation: linear (planes inserted into the anisotropic volume), none, cubic
         3, // framing: the volume; the opaque bounds at this view; the bounds at every view, panned
     ];
     let mut rng = SplitMix64(2026);
@@ -182,7 +182,11 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
                     cut_away,
                     threads: threads[row[8]],
                     cpu: Some(levels[row[9]]),
-                    interpolation: [Interpolation::Linear, Interpolation::None][row[10]],
+                    interpolation: [
+                        Interpolation::Linear,
+                        Interpolation::None,
+                        Interpolation::Cubic,
+                    ][row[10]],
                     framing,
                     pan,
                     ..RenderSettings::default()

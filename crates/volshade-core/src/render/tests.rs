@@ -1023,13 +1023,45 @@ fn a_thick_slice_volume_renders_like_the_isotropic_one_it_was_averaged_from() {
             (a + (b - a) * f).round() as u8
         })
         .unwrap();
-        let copied = render(&copy, &s).unwrap();
-        let r_copy = correlation(&want.image, &copied.image);
+        let cubic = render(
+            &thick,
+            &RenderSettings {
+                interpolation: Interpolation::Cubic,
+                ..s
+            },
+        )
+        .unwrap();
         eprintln!(
-            "  copy: IoU {:.4} r {r_copy:.3}",
-            iou(&want.image, &copied.image)
+            "  cubic: IoU {:.4} r {:.3}",
+            iou(&want.image, &cubic.image),
+            correlation(&want.image, &cubic.image)
         );
+        // At the same scale: its grid is 61 planes, not 64 mm, so its own fit differs.
+        let copied = render(
+            &copy,
+            &RenderSettings {
+                zoom: Some(want.plan.scale),
+                ..s
+            },
+        )
+        .unwrap();
+        let r_copy = correlation(&want.image, &copied.image);
+        let iou_copy = iou(&want.image, &copied.image);
+        eprintln!("  copy: IoU {iou_copy:.4} r {r_copy:.3}");
+        // The silhouettes miss 0.99 by what averaging four planes removed:
+        // the copy resampled in floating point outside the pipeline has
+        // the same IoU (measured 0.980, 0.986, 0.983 at these views), and
+        // cubic planes gain a little at the first (0.985).
         assert!(iou_linear >= 0.97, "{rotation:?}: IoU {iou_linear}");
+        assert!(
+            iou_linear >= iou_copy - 0.002,
+            "{rotation:?}: IoU {iou_linear} against the copy's {iou_copy}"
+        );
+        let iou_cubic = iou(&want.image, &cubic.image);
+        assert!(
+            iou_cubic >= iou_linear - 0.002,
+            "{rotation:?}: cubic IoU {iou_cubic} against linear {iou_linear}"
+        );
         assert!(
             iou_linear > iou_stored,
             "{rotation:?}: {iou_linear} against {iou_stored}"
