@@ -660,6 +660,38 @@ fn the_thick_slice_dicom_series_renders_at_its_in_plane_resolution() {
     assert_eq!(linear["interpolated"]["axis"], "z");
     assert_eq!(linear["interpolated"]["planes_per_slice"], 8);
     assert!(none["interpolated"].is_null());
+    let pixel = |v: &serde_json::Value| v["base_pixel_mm"].as_f64().unwrap();
+    assert!(
+        pixel(&none) >= 4.0 * pixel(&linear),
+        "{} mm against {} mm",
+        pixel(&none),
+        pixel(&linear)
+    );
+    // A golden render: the series as the README shows it, small. Bless a
+    // deliberate change with VOLSHADE_BLESS=1 and look at the picture.
+    let out = scratch("dicom-golden.png");
+    volshade(&[
+        "render",
+        input.to_str().unwrap(),
+        "--size",
+        "128x128",
+        "--threads",
+        "3",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/dicom_series.png");
+    if std::env::var_os("VOLSHADE_BLESS").is_some() {
+        std::fs::copy(&out, &golden).unwrap();
+    }
+    let want = volshade_formats::png::read_grey(&golden)
+        .unwrap_or_else(|e| panic!("{e}; regenerate with VOLSHADE_BLESS=1"));
+    let got = volshade_formats::png::read_grey(&out).unwrap();
+    let differing = got.2.iter().zip(&want.2).filter(|(a, b)| a != b).count();
+    assert!(
+        got == want,
+        "{differing} pixels differ from the golden render"
+    );
 }
 
 /// The sform rows (srow_x, srow_y, srow_z) and sform_code of a NIfTI-1 file.
@@ -862,4 +894,94 @@ fn a_cut_in_mm_equals_the_same_cut_in_voxels() {
         "{message}"
     );
     assert!(!scratch("refused.png").exists(), "no partial output");
+}
+
+#[test]
+fn named_views_on_an_oriented_scan_are_the_documented_rotations() {
+    let Some(dir) = data() else { return };
+    let input = dir.join("colin27/ch2.nii.gz");
+    let frame = |flag: &str, value: &str, name: &str| {
+        let out = scratch(&format!("colin-{name}.png"));
+        volshade(&[
+            "render",
+            input.to_str().unwrap(),
+            "--size",
+            "96x96",
+            "--threads",
+            "2",
+            flag,
+            value,
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        volshade_formats::png::read_grey(&out).unwrap()
+    };
+    // The table in the README.
+    for (view, rotate) in [
+        ("anterior", "0,0,0"),
+        ("posterior", "0,180,0"),
+        ("left", "0,90,0"),
+        ("right", "0,-90,0"),
+        ("superior", "90,0,0"),
+        ("inferior", "-90,0,0"),
+        ("anterior-left", "0,45,0"),
+        ("posterior-right", "0,-135,0"),
+        ("superior-anterior", "45,0,0"),
+    ] {
+        assert_eq!(
+            frame("--view", view, view),
+            frame("--rotate", rotate, &format!("{view}-rotate")),
+            "{view}"
+        );
+    }
+    // Seen from the patient's left the face is on the image's left; from
+    // the right, on its right: the silhouettes are nearly mirror images,
+    // and the face side (the nose) reaches further than the back of the head.
+    let (w, _, left) = frame("--view", "left", "left");
+    let (_, _, right) = frame("--view", "right", "right");
+    let covered = |p: &[u8], x: usize, y: usize| p[x + w * y] > 0;
+    let (mut both, mut either) = (0, 0);
+    for y in 0..w {
+        for x in 0..w {
+            let (a, b) = (covered(&left, x, y), covered(&right, w - 1 - x, y));
+            both += (a && b) as usize;
+            either += (a || b) as usize;
+        }
+    }
+    assert!(
+        both as f64 / either as f64 > 0.9,
+        "mirror IoU {}",
+        both as f64 / either as f64
+    );
+    // Lit from anterior, the side of the picture that faces the light is
+    // the face: the image's left from the patient's left.
+    let lit = {
+        let out = scratch("colin-left-lit.png");
+        volshade(&[
+            "render",
+            input.to_str().unwrap(),
+            "--size",
+            "96x96",
+            "--view",
+            "left",
+            "--axis-lights",
+            "anterior",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        volshade_formats::png::read_grey(&out).unwrap().2
+    };
+    let mean = |xs: std::ops::Range<usize>| {
+        let v: Vec<f64> = (0..w)
+            .flat_map(|y| xs.clone().map(move |x| x + w * y))
+            .filter(|&i| lit[i] > 0)
+            .map(|i| lit[i] as f64)
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let (face_side, back_side) = (mean(0..w / 3), mean(2 * w / 3..w));
+    assert!(
+        face_side > back_side + 40.0,
+        "image left {face_side:.1}, right {back_side:.1}"
+    );
 }
