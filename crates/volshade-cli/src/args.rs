@@ -512,6 +512,46 @@ pub struct RenderFlags {
     /// slices) or `none` (the stored grid).
     #[arg(long, value_enum, default_value = "linear")]
     pub interpolate: InterpolateArg,
+    /// How the voxels along a ray become a pixel: `surface` (the first
+    /// voxel at or above the threshold, shaded: the paper's), `composite`
+    /// (front-to-back "over" through --opacity and --colour, shaded),
+    /// `mip` or `minip` (largest or smallest grey value, through --colour).
+    /// Default: surface, or composite with --preset.
+    #[arg(long, value_enum)]
+    pub blend: Option<BlendArg>,
+    /// Opacity by windowed grey value for composite: V:A,... (V 0..=255, A
+    /// 0..=1, the opacity of a 1 mm layer), piecewise linear. Default
+    /// 64:0,255:0.5, or the preset's.
+    #[arg(long, value_name = "V:A,...")]
+    pub opacity: Option<String>,
+    /// Colour by windowed grey value: grey, bone, hot, viridis, or
+    /// V:#RRGGBB,... stops (linear in sRGB between them). Default: grey, or
+    /// the preset's. A map that is not grey writes an RGB image.
+    #[arg(long, alias = "color", value_name = "NAME|V:#RRGGBB,...")]
+    pub colour: Option<String>,
+    /// Opacity factor by gradient magnitude (grey levels per mm) for
+    /// composite: G:F,... (F 0..=1): boundaries inside translucent tissue.
+    #[arg(long, value_name = "G:F,...")]
+    pub opacity_gradient: Option<String>,
+    /// A named transfer function for composite: ct-bone, ct-skin-over-bone,
+    /// ct-angio, mr-brain (see the README for each one's window).
+    #[arg(long, value_name = "NAME")]
+    pub preset: Option<String>,
+    /// A composited pixel takes no more samples once its opacity reaches
+    /// this, 0.5..=1 (1: never).
+    #[arg(long, value_name = "A", value_parser = parse_termination, default_value_t = 0.99)]
+    pub termination: f32,
+    /// What shows through a translucent frame: #RRGGBB or a grey value 0..=255.
+    #[arg(long, value_name = "#RRGGBB|G", value_parser = parse_background, default_value = "0")]
+    pub background: [u8; 3],
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BlendArg {
+    Surface,
+    Composite,
+    Mip,
+    Minip,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -749,6 +789,30 @@ fn parse_framing(s: &str) -> Result<FramingArg, String> {
     Ok(FramingArg::Box([low, high]))
 }
 
+fn parse_termination(s: &str) -> Result<f32, String> {
+    parse_in_range(s, 0.5, 1.0, "0.5..=1").map(|v| v as f32)
+}
+
+fn parse_background(s: &str) -> Result<[u8; 3], String> {
+    const WHAT: &str = "#RRGGBB or a grey value 0..=255";
+    if let Some(hex) = s.strip_prefix('#') {
+        if hex.len() == 6 {
+            let c: Option<Vec<u8>> = [0, 2, 4]
+                .iter()
+                .map(|&k| u8::from_str_radix(&hex[k..k + 2], 16).ok())
+                .collect();
+            if let Some(c) = c {
+                return Ok([c[0], c[1], c[2]]);
+            }
+        }
+        return Err(format!("expected {WHAT}"));
+    }
+    s.trim()
+        .parse::<u8>()
+        .map(|g| [g; 3])
+        .map_err(|_| format!("expected {WHAT}"))
+}
+
 fn parse_pan(s: &str) -> Result<[f64; 2], String> {
     const WHAT: &str = "X,Y pixels, each within ±65536";
     let v = parse_numbers::<2>(s, WHAT)?;
@@ -831,6 +895,10 @@ mod tests {
         );
         assert!(parse_light("sideways").is_err() && parse_light("view:0,0,0").is_err());
         assert_eq!(parse_pan("-3,4.5"), Ok([-3.0, 4.5]));
+        assert_eq!(parse_background("#ff8000"), Ok([255, 128, 0]));
+        assert_eq!(parse_background("30"), Ok([30; 3]));
+        assert!(parse_background("#ff80").is_err() && parse_background("300").is_err());
+        assert!(parse_termination("0.4").is_err() && parse_termination("1").is_ok());
         assert_eq!(parse_framing("opaque"), Ok(FramingArg::Opaque));
         assert_eq!(
             parse_framing("1,2,3,4,5,6"),

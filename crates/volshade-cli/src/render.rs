@@ -1,8 +1,8 @@
 //! `volshade render`.
 
 use crate::args::{
-    CutShowsArg, CutUnits, FitArg, FramingArg, Index, InterpolateArg, LightArg, RenderArgs,
-    RenderFlags, Specular,
+    BlendArg, CutShowsArg, CutUnits, FitArg, FramingArg, Index, InterpolateArg, LightArg,
+    RenderArgs, RenderFlags, Specular,
 };
 use crate::input;
 use anyhow::{bail, Result};
@@ -10,7 +10,10 @@ use std::time::Instant;
 use volshade_core::cut_away::{Cut, CutAway, CutShows, MAX_CUTS};
 use volshade_core::lights_and_shadows::AxisLights;
 use volshade_core::plane_interpolator::Interpolation;
-use volshade_core::render::{render, Fit, Framing, Light, RenderSettings, Shading};
+use volshade_core::render::{
+    render, Blend, Compositing, Fit, Framing, Light, RenderSettings, Shading,
+};
+use volshade_core::transfer_function::{ColourMap, TransferFunction};
 use volshade_core::{LightingModel, SpecularModel, TableIndex};
 use volshade_formats::output::{check_extension, PendingOutput};
 use volshade_formats::patient_frame::{PatientFrame, DIRECTION_NAMES};
@@ -51,7 +54,17 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
 
     let encoded_at = Instant::now();
     let image = &frame.image;
-    volshade_formats::png::encode_grey(&mut output, image.width, image.height, &image.pixels)?;
+    match &frame.colour {
+        Some(rgb) => {
+            volshade_formats::png::encode_rgb(&mut output, image.width, image.height, rgb)?
+        }
+        None => volshade_formats::png::encode_grey(
+            &mut output,
+            image.width,
+            image.height,
+            &image.pixels,
+        )?,
+    }
     output.commit()?;
     let encode_ms = encoded_at.elapsed().as_secs_f64() * 1e3;
 
@@ -82,6 +95,8 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             },
             "footprint": frame.plan.footprint.pixels(),
             "interpolation": settings.interpolation.name(),
+            "blend": settings.blend.name(),
+            "colour": settings.blend.colour().map(|c| c.describe()),
             "interpolated": frame.plan.resample.map(|r| serde_json::json!({
                 "axis": (["x", "y", "z"][r.axis]), "planes_per_slice": r.factor, "grid": frame.plan.dims,
             })),
@@ -105,6 +120,7 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
 /// Check every rendering flag that needs more than its own value parser
 /// (axis lights with shadows, cuts), before any file is read.
 pub fn check_flags(flags: &RenderFlags) -> Result<()> {
+    blend(flags)?;
     let stored = PatientFrame::stored([1; 3], [1.0; 3]);
     let (lights, _) = lights_and_cuts(flags, &stored)?;
     if lights.is_active() && flags.light.is_some() {
@@ -199,6 +215,80 @@ fn lights_and_cuts(flags: &RenderFlags, frame: &PatientFrame) -> Result<(AxisLig
     Ok((axis_lights, cut_away))
 }
 
+/// The blend the flags describe: composite with the preset's (or the
+/// default) transfer function and any flags over it, or a projection.
+pub fn blend(flags: &RenderFlags) -> Result<Blend> {
+    let chosen = flags.blend.unwrap_or(match flags.preset {
+        Some(_) => BlendArg::Composite,
+        None => BlendArg::Surface,
+    });
+    let colour = || -> Result<Option<ColourMap>> {
+        flags
+            .colour
+            .as_deref()
+            .map(|c| ColourMap::parse(c).map_err(|e| anyhow::anyhow!("--colour: {e}")))
+            .transpose()
+    };
+    let composite_only = [
+        ("--opacity", flags.opacity.is_some()),
+        ("--opacity-gradient", flags.opacity_gradient.is_some()),
+        ("--preset", flags.preset.is_some()),
+    ];
+    if chosen != BlendArg::Composite {
+        if let Some((flag, _)) = composite_only.iter().find(|(_, given)| *given) {
+            bail!(
+                "{flag}: only with --blend composite (the blend is {})",
+                blend_name(chosen)
+            );
+        }
+    }
+    Ok(match chosen {
+        BlendArg::Surface => {
+            if flags.colour.is_some() {
+                bail!("--colour: only with --blend composite, mip or minip");
+            }
+            Blend::Surface
+        }
+        BlendArg::Mip => Blend::Maximum(colour()?.unwrap_or_default()),
+        BlendArg::Minip => Blend::Minimum(colour()?.unwrap_or_default()),
+        BlendArg::Composite => {
+            let mut transfer = match &flags.preset {
+                Some(name) => {
+                    TransferFunction::preset(name).map_err(|e| anyhow::anyhow!("--preset: {e}"))?
+                }
+                None => TransferFunction::default(),
+            };
+            if let Some(text) = &flags.opacity {
+                transfer.opacity = TransferFunction::parse_opacity(text)
+                    .map_err(|e| anyhow::anyhow!("--opacity: {e}"))?;
+            }
+            if let Some(text) = &flags.opacity_gradient {
+                transfer.gradient = Some(
+                    TransferFunction::parse_gradient(text)
+                        .map_err(|e| anyhow::anyhow!("--opacity-gradient: {e}"))?,
+                );
+            }
+            if let Some(map) = colour()? {
+                transfer.colour = map;
+            }
+            Blend::Composite(Compositing {
+                transfer,
+                termination: flags.termination,
+                background: flags.background,
+            })
+        }
+    })
+}
+
+fn blend_name(b: BlendArg) -> &'static str {
+    match b {
+        BlendArg::Surface => "surface",
+        BlendArg::Composite => "composite",
+        BlendArg::Mip => "mip",
+        BlendArg::Minip => "minip",
+    }
+}
+
 /// The frame settings the rendering flags describe, for this input.
 pub fn settings(
     flags: &RenderFlags,
@@ -258,6 +348,7 @@ pub fn settings(
         Some(LightArg::View(v)) => Light::View(v),
         Some(LightArg::Patient(ras)) => Light::Volume(input.frame.direction_in_volume(ras)),
     };
+    let blend = blend(flags)?;
     let settings = RenderSettings {
         estimator: flags.estimator.into(),
         shading,
@@ -288,6 +379,7 @@ pub fn settings(
             InterpolateArg::Linear => Interpolation::Linear,
             InterpolateArg::Cubic => Interpolation::Cubic,
         },
+        blend,
     };
     Ok(settings)
 }

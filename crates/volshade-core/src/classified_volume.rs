@@ -109,6 +109,7 @@ impl ClassifiedVolume {
             && plan.resample == self.resample
             && !plan.is_lit()
             && plan.occlusion.is_some()
+            && plan.blend == crate::frame_plan::BlendStage::Surface
     }
 
     /// Render one frame: the same bytes as [`crate::render::render`] of the volume.

@@ -21,6 +21,7 @@ use crate::occlusion::Occlusion;
 use crate::plane_interpolator::{Interpolation, Resample};
 use crate::shading_table::{IndexFormat, TableIndex};
 use crate::simd::CpuLevel;
+use crate::transfer_function::{ColourMap, TransferFunction};
 use crate::volume::Volume;
 use crate::voxeliser::Shape;
 
@@ -84,6 +85,68 @@ pub struct RenderSettings {
     /// Planes inserted along a coarse axis (thick slices); see
     /// `plane_interpolator`. Cut-aways stay in the stored grid's indices.
     pub interpolation: Interpolation,
+    /// How the samples along a ray become a pixel: the first opaque voxel
+    /// (the paper's), or compositing, maximum or minimum intensity.
+    pub blend: Blend,
+}
+
+/// How the voxels along each ray become a pixel. One per frame, part of
+/// the `Copy` settings: the variants' sizes cost nothing worth a box.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Blend {
+    /// The nearest voxel at or above the threshold, shaded (the paper's
+    /// pipeline; the default).
+    #[default]
+    Surface,
+    /// Front-to-back "over" of classified, shaded samples (see `compositing`).
+    Composite(Compositing),
+    /// The largest grey value along the ray, through a colour map.
+    Maximum(ColourMap),
+    /// The smallest grey value along the ray, through a colour map.
+    Minimum(ColourMap),
+}
+
+/// A composited frame's settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Compositing {
+    pub transfer: TransferFunction,
+    /// A pixel stops taking samples once its opacity reaches this, 0.5..=1
+    /// (1: never; the default 0.99 changes no pixel by more than 1 % of
+    /// full scale, about 2.6 grey levels).
+    pub termination: f32,
+    /// What shows through where the rays are not opaque, sRGB.
+    pub background: [u8; 3],
+}
+
+impl Default for Compositing {
+    fn default() -> Self {
+        Compositing {
+            transfer: TransferFunction::default(),
+            termination: 0.99,
+            background: [0; 3],
+        }
+    }
+}
+
+impl Blend {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Blend::Surface => "surface",
+            Blend::Composite(_) => "composite",
+            Blend::Maximum(_) => "mip",
+            Blend::Minimum(_) => "minip",
+        }
+    }
+
+    /// The colour map of a translucent or projection frame.
+    pub fn colour(&self) -> Option<&ColourMap> {
+        match self {
+            Blend::Surface => None,
+            Blend::Composite(c) => Some(&c.transfer.colour),
+            Blend::Maximum(c) | Blend::Minimum(c) => Some(c),
+        }
+    }
 }
 
 impl Default for RenderSettings {
@@ -108,6 +171,7 @@ impl Default for RenderSettings {
             threads: 1,
             cpu: None,
             interpolation: Interpolation::Linear,
+            blend: Blend::Surface,
         }
     }
 }
@@ -238,6 +302,27 @@ impl RenderSettings {
         if let Shading::Table { bits, index } = self.shading {
             IndexFormat::new(bits, self.estimator, index)?;
         }
+        if self.blend != Blend::Surface {
+            if self.axis_lights.is_active() {
+                return Err(out_of_range(
+                    "axis lights",
+                    "on",
+                    "off with blend composite, mip or minip (one light shades translucent frames)",
+                ));
+            }
+            if matches!(self.shading, Shading::ExactNormals(_)) {
+                return Err(out_of_range(
+                    "exact normals",
+                    "on",
+                    "off with blend composite, mip or minip",
+                ));
+            }
+        }
+        if let Blend::Composite(c) = &self.blend {
+            if !(c.termination.is_finite() && (0.5..=1.0).contains(&c.termination)) {
+                return Err(out_of_range("termination", c.termination, "0.5..=1"));
+            }
+        }
         if let Some(level) = self.cpu {
             if level > CpuLevel::detect() {
                 let valid = match CpuLevel::detect() {
@@ -359,6 +444,22 @@ pub struct FramePlan {
     pub occlusion: Option<Occlusion>,
     pub cpu: CpuLevel,
     pub threads: usize,
+    /// The volume point (streamed grid's indices) the view turns about,
+    /// and where it lands in the final image (pan included).
+    pub pivot: [f64; 3],
+    pub image_centre: [f64; 2],
+    /// How rays become pixels; for the translucent and projection blends,
+    /// the shear-warp geometry and the frame's tables.
+    pub blend: BlendStage,
+}
+
+/// The blend of a frame, with everything its stage needs decided.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BlendStage {
+    Surface,
+    Composite(Box<crate::compositing::CompositePlan>),
+    Maximum(Box<crate::compositing::ProjectionPlan>),
+    Minimum(Box<crate::compositing::ProjectionPlan>),
 }
 
 impl FramePlan {
@@ -456,6 +557,10 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
             base_size[1] as f64 / 2.0 + settings.pan[1] / magnification,
         ],
     );
+    let image_centre = [
+        width as f64 / 2.0 + settings.pan[0],
+        height as f64 / 2.0 + settings.pan[1],
+    ];
     let light = match settings.light {
         Light::View(l) => to_volume_frame(&rotation, l),
         Light::Volume(l) => l,
@@ -511,6 +616,18 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         cuts,
         cpu: settings.cpu.unwrap_or_else(CpuLevel::current),
         threads: settings.threads,
+        blend: crate::compositing::plan_blend(
+            &settings.blend,
+            &rotation,
+            dims,
+            spacing,
+            scale,
+            pivot,
+            image_centre,
+            settings.estimator,
+        ),
+        pivot,
+        image_centre,
     })
 }
 

@@ -62,7 +62,9 @@ pub mod lighting;
 pub mod lights_and_shadows;
 pub mod shading;
 pub mod shading_table;
+pub mod transfer_function;
 
+pub mod compositing;
 pub mod image_resampling;
 
 pub mod classified_volume;

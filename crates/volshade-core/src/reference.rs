@@ -67,6 +67,7 @@ pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error
     };
     Ok(Frame {
         image,
+        colour: None,
         plan,
         timings,
     })

@@ -24,7 +24,7 @@
 use crate::classification::SurfaceList;
 use crate::control_unit::merge_keys;
 use crate::error::Error;
-use crate::frame_plan::Lights;
+use crate::frame_plan::{BlendStage, Lights};
 use crate::image_resampling::{magnify_on, CoveredImage};
 use crate::lights_and_shadows::{ColumnExtents, PlaneExtents};
 use crate::processing_elements::{self, slab_ranges};
@@ -34,8 +34,8 @@ use crate::volume::Volume;
 use std::time::Instant;
 
 pub use crate::frame_plan::{
-    plan, Fit, FramePlan, Framing, Light, RenderSettings, Shading, DEFAULT_VIEW_LIGHT,
-    MAX_IMAGE_EDGE, MAX_THREADS, MAX_ZOOM, MIN_ZOOM,
+    plan, Blend, Compositing, Fit, FramePlan, Framing, Light, RenderSettings, Shading,
+    DEFAULT_VIEW_LIGHT, MAX_IMAGE_EDGE, MAX_THREADS, MAX_ZOOM, MIN_ZOOM,
 };
 
 /// Wall-clock milliseconds spent in each stage of one frame.
@@ -58,7 +58,12 @@ pub struct StageTimings {
 /// One rendered frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Frame {
+    /// The grey image (a colour frame's luminance) and which pixels some
+    /// voxel reached.
     pub image: CoveredImage,
+    /// A colour frame's RGB (composite, MIP or MinIP through a colour map
+    /// that is not grey), row by row, the background already under it.
+    pub colour: Option<Vec<[u8; 3]>>,
     pub plan: FramePlan,
     pub timings: StageTimings,
 }
@@ -75,12 +80,16 @@ impl Frame {
 pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error> {
     let plan = plan(volume, settings)?;
     let started = Instant::now();
+    let stages = |grid: &Volume| match plan.blend {
+        BlendStage::Surface => run(&plan, Source::Stream(grid)),
+        _ => crate::compositing::run(&plan, grid),
+    };
     let Some(resample) = plan.resample else {
-        return Ok(run(&plan, Source::Stream(volume)));
+        return Ok(stages(volume));
     };
     let grid = resample.apply(volume, plan.threads)?;
     let interpolation_ms = ms(started);
-    let mut frame = run(&plan, Source::Stream(&grid));
+    let mut frame = stages(&grid);
     frame.timings.interpolation_ms = interpolation_ms;
     Ok(frame)
 }
@@ -158,6 +167,7 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
     timings.resampling_ms = ms(started);
     Frame {
         image,
+        colour: None,
         plan: plan.clone(),
         timings,
     }

@@ -1,4 +1,4 @@
-//! PNG output: 8-bit greyscale images.
+//! PNG output: 8-bit greyscale and RGB images.
 
 use crate::error::FormatError;
 use crate::output::{OutputPolicy, PendingOutput};
@@ -11,19 +11,44 @@ pub fn encode_grey(
     height: usize,
     pixels: &[u8],
 ) -> Result<(), FormatError> {
+    encode(out, width, height, pixels, png::ColorType::Grayscale)
+}
+
+/// Encode an RGB image (three bytes a pixel, row by row) into `out`.
+pub fn encode_rgb(
+    out: &mut PendingOutput,
+    width: usize,
+    height: usize,
+    rgb: &[[u8; 3]],
+) -> Result<(), FormatError> {
+    let bytes: Vec<u8> = rgb.iter().flatten().copied().collect();
+    encode(out, width, height, &bytes, png::ColorType::Rgb)
+}
+
+fn encode(
+    out: &mut PendingOutput,
+    width: usize,
+    height: usize,
+    pixels: &[u8],
+    colour: png::ColorType,
+) -> Result<(), FormatError> {
+    let channels = match colour {
+        png::ColorType::Rgb => 3,
+        _ => 1,
+    };
     let path = out.path().to_path_buf();
     let unrepresentable = |reason: String| FormatError::Unrepresentable {
         path: path.clone(),
         reason,
     };
-    if pixels.len() != width * height || width == 0 || height == 0 {
+    if pixels.len() != width * height * channels || width == 0 || height == 0 {
         return Err(unrepresentable(format!(
-            "{width}×{height} image with {} pixels",
+            "{width}×{height} image with {} samples",
             pixels.len()
         )));
     }
     let mut encoder = png::Encoder::new(out.writer(), width as u32, height as u32);
-    encoder.set_color(png::ColorType::Grayscale);
+    encoder.set_color(colour);
     encoder.set_depth(png::BitDepth::Eight);
     let mut writer = encoder
         .write_header()
@@ -45,6 +70,45 @@ pub fn write_grey(
     let mut out = PendingOutput::create(path, policy)?;
     encode_grey(&mut out, width, height, pixels)?;
     out.commit()
+}
+
+/// Decode an 8-bit RGB PNG (as written here): width, height, pixels.
+pub fn read_rgb(path: &Path) -> Result<(usize, usize, Vec<[u8; 3]>), String> {
+    let (w, h, colour, bytes) = read(path)?;
+    if colour != png::ColorType::Rgb {
+        return Err(format!("{}: not an 8-bit RGB PNG", path.display()));
+    }
+    Ok((
+        w,
+        h,
+        bytes.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+    ))
+}
+
+fn read(path: &Path) -> Result<(usize, usize, png::ColorType, Vec<u8>), String> {
+    let file =
+        std::fs::File::open(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let decoder = png::Decoder::new(std::io::BufReader::new(file));
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| format!("{}: image too large", path.display()))?;
+    let mut buffer = vec![0; size];
+    let info = reader
+        .next_frame(&mut buffer)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    if info.bit_depth != png::BitDepth::Eight {
+        return Err(format!("{}: not an 8-bit PNG", path.display()));
+    }
+    buffer.truncate(info.buffer_size());
+    Ok((
+        info.width as usize,
+        info.height as usize,
+        info.color_type,
+        buffer,
+    ))
 }
 
 /// Decode a greyscale 8-bit PNG (as written here): width, height, pixels.

@@ -1,0 +1,811 @@
+//! Compositing (the paper's future work, "translucency by compositing"),
+//! and maximum and minimum intensity projection: the blends beside the
+//! paper's first opaque voxel, as stages of the same frame.
+//!
+//! ```text
+//! Volume ─(slabs: plane buffer, cubic window)─▶ classification ─▶ compositing ─▶ warp ─▶ Frame
+//!          gradient_calculator, shading table     (opacity, shade   (row bands of the   (2-D affine,
+//!          as for surfaces                         per voxel)        intermediate image) bilinear)
+//! ```
+//!
+//! **Order.** Samples are taken plane by plane along the volume's principal
+//! axis for the view — the stored axis most nearly along the ray, in voxel
+//! units — nearest plane first, so every ray meets the planes front to
+//! back and each plane once. This is the shear-warp factorisation (Lacroute
+//! and Levoy, as VolPack renders): the planes are sheared onto an
+//! intermediate image with one pixel per voxel of the plane, where ray
+//! (u, v) meets plane k at in-plane voxel coordinates
+//! `(u − offset_a(k), v − offset_b(k))`, `offset(k) = offset(0) − shear·k`.
+//! The fractional part of the offset is the same for the whole plane, so
+//! each plane is resampled with four bilinear weights fixed for the plane.
+//! The intermediate image is then warped (a 2-D affine map, bilinear) to
+//! the final one. At rotation 0 the principal axis is z, the shear is zero
+//! and ray (x, y) takes exactly the voxels of column (x, y).
+//!
+//! **Classification** (per voxel, before resampling, as VolPack does): the
+//! opacity of the grey value through the transfer function, times the
+//! gradient-magnitude factor if one is given, corrected for the frame's
+//! sample distance Δ (the distance between planes along the ray,
+//! `spacing_p / |cos θ_p|`, in mm) against the transfer function's unit
+//! of 1 mm: `α' = 1 − (1 − α)^Δ` (a transfer function's opacity is that of
+//! a 1 mm layer, so a finer grid or a slanted view gives the same picture); and the shade I of the voxel's gradient
+//! through the same shading table (or double-precision lighting) as
+//! surface mode, so the colour of a sample is `colour(grey) · I / 255`.
+//! `--ambient 1 --diffuse 0 --specular 0` is I = 255: unshaded compositing.
+//!
+//! **Over.** Premultiplied, front to back, in f32: C += (1 − A)·α·c,
+//! A += (1 − A)·α; a pixel takes no more samples once A reaches the
+//! termination threshold (default 0.99: what it would still gain is at
+//! most 1 − A of the full scale, 1 %). The background shows through the
+//! rest: `C + (1 − A)·background`.
+//!
+//! **Processing elements** own bands of intermediate-image rows and take
+//! every plane for their rows, in the same front-to-back order; each pixel
+//! is composited by one element in one order, so the bytes do not depend
+//! on the thread count (tests hold 1, 2 and 7 threads equal). The
+//! classification pass runs on slabs of planes, each voxel a pure function
+//! of its neighbourhood.
+//!
+//! **MIP and MinIP** take the largest or smallest resampled grey value
+//! along the ray (no classification, no shading), through the colour map.
+
+use crate::cut_away::CutAway;
+use crate::frame_plan::{Blend, BlendStage, FramePlan};
+use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL};
+use crate::image_resampling::CoveredImage;
+use crate::plane_buffer::stream_slab_cut;
+use crate::processing_elements::{self, slab_ranges};
+use crate::render::{Frame, StageTimings};
+use crate::shading::{Shade, Shader};
+use crate::transfer_function::Ramp;
+use crate::volume::Volume;
+use std::time::Instant;
+
+/// The shear-warp geometry of one frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShearWarp {
+    /// The principal axis p (planes along it) and the in-plane axes a, b.
+    pub principal: usize,
+    pub a: usize,
+    pub b: usize,
+    /// Plane 0 is nearest the viewer (else the last plane is).
+    pub forward: bool,
+    /// In-plane voxels per plane along the ray: (d_a / d_p, d_b / d_p).
+    pub shear: [f64; 2],
+    /// Offset of plane 0 on the intermediate image.
+    pub offset: [f64; 2],
+    /// Intermediate image width (along a) and height (along b).
+    pub size: [usize; 2],
+    /// Final pixel position → intermediate (u, v): u = m[0]·(X, Y, 1), v = m[1]·(X, Y, 1).
+    pub to_intermediate: [[f64; 3]; 2],
+    /// Distance between successive samples along a ray, mm.
+    pub sample_mm: f64,
+}
+
+impl ShearWarp {
+    /// The factorisation for a rotation (view = R · physical), the
+    /// streamed grid's dims and spacing, the final scale (pixels per mm),
+    /// the pivot (voxel indices) and where it lands (final pixels).
+    pub fn new(
+        rotation: &[[f64; 3]; 3],
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        scale: f64,
+        pivot: [f64; 3],
+        image_centre: [f64; 2],
+    ) -> Self {
+        // The ray's direction in voxel index units (away from the viewer).
+        let d = [0, 1, 2].map(|c| rotation[2][c] / spacing[c]);
+        let principal = (0..3)
+            .max_by(|&x, &y| d[x].abs().total_cmp(&d[y].abs()))
+            .unwrap_or(2);
+        let (a, b) = match principal {
+            0 => (1, 2),
+            1 => (0, 2),
+            _ => (0, 1),
+        };
+        let p = principal;
+        let shear = [d[a] / d[p], d[b] / d[p]];
+        let last = dims[p] as f64 - 1.0;
+        // u = a − shear_a·k + offset_a stays ≥ 0 for every plane.
+        let offset = [0, 1].map(|i| (shear[i] * last).max(0.0));
+        let size = [
+            (dims[a] as f64 + (shear[0] * last).abs()).ceil() as usize + 1,
+            (dims[b] as f64 + (shear[1] * last).abs()).ceil() as usize + 1,
+        ];
+        // Image position of intermediate (u, v): plane 0's voxel (u − off_a, v − off_b).
+        let row = |r: usize| {
+            let ku = scale * rotation[r][a] * spacing[a];
+            let kv = scale * rotation[r][b] * spacing[b];
+            let constant = image_centre[r]
+                - ku * (offset[0] + pivot[a])
+                - kv * (offset[1] + pivot[b])
+                - scale * rotation[r][p] * spacing[p] * pivot[p];
+            (ku, kv, constant)
+        };
+        let (xu, xv, xc) = row(0);
+        let (yu, yv, yc) = row(1);
+        let det = xu * yv - xv * yu;
+        let to_intermediate = [
+            [yv / det, -xv / det, (xv * yc - yv * xc) / det],
+            [-yu / det, xu / det, (yu * xc - xu * yc) / det],
+        ];
+        ShearWarp {
+            principal,
+            a,
+            b,
+            forward: d[p] > 0.0,
+            shear,
+            offset,
+            size,
+            to_intermediate,
+            sample_mm: 1.0 / d[p].abs(),
+        }
+    }
+
+    /// The planes front to back.
+    pub fn planes(&self, n: usize) -> impl Iterator<Item = usize> {
+        let forward = self.forward;
+        (0..n).map(move |i| if forward { i } else { n - 1 - i })
+    }
+
+    /// Plane k's offset on the intermediate image: (whole pixels, fraction).
+    pub fn plane_offset(&self, k: usize) -> [(isize, f32); 2] {
+        [0, 1].map(|i| {
+            let o = self.offset[i] - self.shear[i] * k as f64;
+            let whole = o.floor();
+            (whole as isize, (o - whole) as f32)
+        })
+    }
+}
+
+/// A composited frame's stage, decided once.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CompositePlan {
+    pub shear_warp: ShearWarp,
+    /// Opacity by grey value, of a 1 mm layer.
+    pub opacity: [f32; 256],
+    /// Δ in mm: the exponent of the sample-distance correction.
+    pub correction: f32,
+    pub colour: [[u8; 3]; 256],
+    pub grey: bool,
+    pub gradient: Option<Ramp>,
+    /// Per axis, the estimator's gain on a unit ramp times the spacing:
+    /// the integer gradient over it is grey levels per mm.
+    pub gradient_scale: [f64; 3],
+    pub termination: f32,
+    pub background: [u8; 3],
+}
+
+/// A maximum or minimum intensity projection's stage.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ProjectionPlan {
+    pub shear_warp: ShearWarp,
+    pub colour: [[u8; 3]; 256],
+    pub grey: bool,
+}
+
+/// The blend stage for a frame's settings.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn plan_blend(
+    blend: &Blend,
+    rotation: &[[f64; 3]; 3],
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    scale: f64,
+    pivot: [f64; 3],
+    image_centre: [f64; 2],
+    estimator: GradientEstimator,
+) -> BlendStage {
+    let geometry = || ShearWarp::new(rotation, dims, spacing, scale, pivot, image_centre);
+    let projection = |colour: &crate::transfer_function::ColourMap| ProjectionPlan {
+        shear_warp: geometry(),
+        colour: colour.table(),
+        grey: colour.is_grey(),
+    };
+    match blend {
+        Blend::Surface => BlendStage::Surface,
+        Blend::Maximum(c) => BlendStage::Maximum(Box::new(projection(c))),
+        Blend::Minimum(c) => BlendStage::Minimum(Box::new(projection(c))),
+        Blend::Composite(c) => {
+            let shear_warp = geometry();
+            let gain = 2.0 * estimator.max_magnitude() as f64 / 255.0;
+            BlendStage::Composite(Box::new(CompositePlan {
+                shear_warp,
+                opacity: c.transfer.opacity_table(),
+                correction: shear_warp.sample_mm as f32,
+                colour: c.transfer.colour.table(),
+                grey: c.transfer.colour.is_grey(),
+                gradient: c.transfer.gradient,
+                gradient_scale: spacing.map(|s| gain * s),
+                termination: c.termination,
+                background: c.background,
+            }))
+        }
+    }
+}
+
+/// Each voxel's corrected opacity (×65535) and shade, and for each row of
+/// each plane (principal-axis order) the first and last voxel with any opacity.
+struct Classified {
+    alpha: Vec<u16>,
+    shade: Vec<u8>,
+    /// `extents[k * n_b + b]`: (first, last + 1) along a; (0, 0) if none.
+    extents: Vec<(u32, u32)>,
+}
+
+/// Run a translucent or projection frame on `volume` (the streamed grid).
+pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
+    let mut timings = StageTimings::default();
+    let (image, colour) = match &plan.blend {
+        BlendStage::Surface => unreachable!("surface frames run the visibility pipeline"),
+        BlendStage::Composite(c) => {
+            let started = Instant::now();
+            let classified = classify(plan, c, volume);
+            timings.preparation_ms = ms(started);
+            let started = Instant::now();
+            let intermediate = composite(plan, c, volume, &classified);
+            timings.visibility_ms = ms(started);
+            let started = Instant::now();
+            let out = warp_composite(plan, c, &intermediate);
+            timings.resampling_ms = ms(started);
+            out
+        }
+        BlendStage::Maximum(p) | BlendStage::Minimum(p) => {
+            let maximum = matches!(plan.blend, BlendStage::Maximum(_));
+            let started = Instant::now();
+            let intermediate = project(plan, p, volume, maximum);
+            timings.visibility_ms = ms(started);
+            let started = Instant::now();
+            let out = warp_projection(plan, p, &intermediate);
+            timings.resampling_ms = ms(started);
+            out
+        }
+    };
+    Frame {
+        image,
+        colour,
+        plan: plan.clone(),
+        timings,
+    }
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
+
+/// Strides of stored axes a, b, p.
+fn strides(plan: &FramePlan, sw: &ShearWarp) -> [usize; 3] {
+    let [nx, ny, _] = plan.dims;
+    let stride = [1, nx, nx * ny];
+    [stride[sw.a], stride[sw.b], stride[sw.principal]]
+}
+
+/// The classification pass: slabs of z planes on the processing elements,
+/// each through its plane buffer and cubic window.
+fn classify(plan: &FramePlan, c: &CompositePlan, volume: &Volume) -> Classified {
+    let [nx, ny, nz] = plan.dims;
+    let mut alpha = vec![0u16; nx * ny * nz];
+    let mut shade = vec![0u8; nx * ny * nz];
+    let cut = plan.cut();
+    let needs_gradient = c.gradient.is_some() || {
+        let m = plan.lighting.model();
+        m.diffuse > 0.0 || m.specular > 0.0
+    };
+    // Each processing element takes whole planes: disjoint chunks.
+    let plane = nx * ny;
+    let slabs = slab_ranges(nz, plan.threads);
+    let mut jobs = Vec::new();
+    let (mut a_rest, mut s_rest) = (&mut alpha[..], &mut shade[..]);
+    for range in &slabs {
+        let (a, a_tail) = a_rest.split_at_mut(range.len() * plane);
+        let (s, s_tail) = s_rest.split_at_mut(range.len() * plane);
+        jobs.push((range.clone(), a, s));
+        a_rest = a_tail;
+        s_rest = s_tail;
+    }
+    processing_elements::for_each(plan.threads, jobs, |(range, a, s)| {
+        match plan.estimator.id() {
+            CENTRAL => classify_slab::<CENTRAL>(plan, c, volume, cut, needs_gradient, range, a, s),
+            CUBIC => classify_slab::<CUBIC>(plan, c, volume, cut, needs_gradient, range, a, s),
+            SOBEL => classify_slab::<SOBEL>(plan, c, volume, cut, needs_gradient, range, a, s),
+            _ => classify_slab::<ZUCKER_HUMMEL>(plan, c, volume, cut, needs_gradient, range, a, s),
+        }
+    });
+    let sw = &c.shear_warp;
+    let extents = row_extents(plan, sw, &alpha);
+    Classified {
+        alpha,
+        shade,
+        extents,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn classify_slab<const E: u8>(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    cut: Option<&CutAway>,
+    needs_gradient: bool,
+    planes: std::ops::Range<usize>,
+    alpha: &mut [u16],
+    shade: &mut [u8],
+) {
+    match Shader::new(plan) {
+        Shader::OneTableMsb(mut s) => classify_with::<E, _>(
+            plan,
+            c,
+            volume,
+            cut,
+            needs_gradient,
+            planes,
+            alpha,
+            shade,
+            &mut s,
+        ),
+        Shader::OneTableBlockFloat(mut s) => classify_with::<E, _>(
+            plan,
+            c,
+            volume,
+            cut,
+            needs_gradient,
+            planes,
+            alpha,
+            shade,
+            &mut s,
+        ),
+        Shader::OneDouble(mut s) => classify_with::<E, _>(
+            plan,
+            c,
+            volume,
+            cut,
+            needs_gradient,
+            planes,
+            alpha,
+            shade,
+            &mut s,
+        ),
+        // The check pass refuses axis lights and exact normals with a
+        // translucent blend; these arms are never planned.
+        Shader::OneExact(mut s) => classify_with::<E, _>(
+            plan,
+            c,
+            volume,
+            cut,
+            needs_gradient,
+            planes,
+            alpha,
+            shade,
+            &mut s,
+        ),
+        Shader::AxisTableMsb(mut s) => classify_with::<E, _>(
+            plan,
+            c,
+            volume,
+            cut,
+            needs_gradient,
+            planes,
+            alpha,
+            shade,
+            &mut s,
+        ),
+        Shader::AxisTableBlockFloat(mut s) => classify_with::<E, _>(
+            plan,
+            c,
+            volume,
+            cut,
+            needs_gradient,
+            planes,
+            alpha,
+            shade,
+            &mut s,
+        ),
+        Shader::AxisDouble(mut s) => classify_with::<E, _>(
+            plan,
+            c,
+            volume,
+            cut,
+            needs_gradient,
+            planes,
+            alpha,
+            shade,
+            &mut s,
+        ),
+    }
+}
+
+/// The opacity of a sample Δ mm long from that of a 1 mm layer:
+/// `1 − (1 − α)^Δ`, exactly α when Δ = 1.
+#[inline(always)]
+fn corrected(alpha: f32, correction: f32) -> f32 {
+    if correction == 1.0 || alpha >= 1.0 {
+        alpha
+    } else {
+        1.0 - (1.0 - alpha).powf(correction)
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn classify_with<const E: u8, S: Shade>(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    cut: Option<&CutAway>,
+    needs_gradient: bool,
+    planes: std::ops::Range<usize>,
+    alpha: &mut [u16],
+    shade: &mut [u8],
+    shader: &mut S,
+) {
+    let [nx, ny, _] = plan.dims;
+    let first = planes.start;
+    // Without diffuse or specular light the shade is the ambient term alone.
+    let flat = (!needs_gradient).then(|| shader.shade([0, 0, 0], [0, 0, 0], 0));
+    stream_slab_cut(volume, planes, cut, |z, window| {
+        let base = (z - first) * nx * ny;
+        for y in 0..ny {
+            let row = window.centre_row(y);
+            for (x, &grey) in row.iter().enumerate() {
+                let a0 = c.opacity[grey as usize];
+                if a0 <= 0.0 {
+                    continue;
+                }
+                let i = base + y * nx + x;
+                let (factor, intensity) = match flat {
+                    Some(intensity) => (1.0, intensity),
+                    None => {
+                        let g = window.gradient::<E>(window.padded_index(x, y));
+                        let factor = match &c.gradient {
+                            Some(ramp) => {
+                                let m: f64 = (0..3)
+                                    .map(|k| (g[k] as f64 / c.gradient_scale[k]).powi(2))
+                                    .sum::<f64>()
+                                    .sqrt();
+                                ramp.at(m as f32).clamp(0.0, 1.0)
+                            }
+                            None => 1.0,
+                        };
+                        (factor, shader.shade(g, [x, y, z], 0))
+                    }
+                };
+                let a = corrected(a0 * factor, c.correction);
+                alpha[i] = (a * 65535.0).round() as u16;
+                shade[i] = intensity;
+            }
+        }
+    });
+}
+
+/// For each plane (principal axis) and row b, the span along a of the
+/// voxels with any opacity.
+fn row_extents(plan: &FramePlan, sw: &ShearWarp, alpha: &[u16]) -> Vec<(u32, u32)> {
+    let (np, nb, na) = (plan.dims[sw.principal], plan.dims[sw.b], plan.dims[sw.a]);
+    let [sa, sb, sp] = strides(plan, sw);
+    let mut extents = vec![(0u32, 0u32); np * nb];
+    let planes: Vec<(usize, &mut [(u32, u32)])> = extents.chunks_mut(nb).enumerate().collect();
+    processing_elements::for_each(plan.threads, planes, |(k, rows)| {
+        for (b, e) in rows.iter_mut().enumerate() {
+            let start = k * sp + b * sb;
+            let at = |a: usize| alpha[start + a * sa];
+            if let Some(first) = (0..na).find(|&a| at(a) != 0) {
+                let last = (first..na).rev().find(|&a| at(a) != 0).unwrap_or(first);
+                *e = (first as u32, last as u32 + 1);
+            }
+        }
+    });
+    extents
+}
+
+/// One intermediate pixel: premultiplied colour (grey in [0]) and opacity.
+type Accumulator = [f32; 4];
+
+/// The compositing pass: bands of intermediate rows, every plane front to
+/// back for each.
+fn composite(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    classified: &Classified,
+) -> Vec<Accumulator> {
+    let sw = &c.shear_warp;
+    let [width, height] = sw.size;
+    let mut image = vec![[0f32; 4]; width * height];
+    let threads = plan.threads;
+    processing_elements::for_each_band(threads, &mut image, width, |first_row, band| {
+        if c.grey {
+            composite_band::<true>(plan, c, volume, classified, first_row, band)
+        } else {
+            composite_band::<false>(plan, c, volume, classified, first_row, band)
+        }
+    });
+    image
+}
+
+fn composite_band<const GREY: bool>(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    classified: &Classified,
+    first_row: usize,
+    band: &mut [Accumulator],
+) {
+    let sw = &c.shear_warp;
+    let width = sw.size[0];
+    let rows = band.len() / width;
+    let (np, na, nb) = (plan.dims[sw.principal], plan.dims[sw.a], plan.dims[sw.b]);
+    let [sa, sb, sp] = strides(plan, sw);
+    let voxels = volume.voxels();
+    // colour · I / 255 per channel, premultiplied by α below.
+    let colour: Vec<[f32; 3]> = c
+        .colour
+        .iter()
+        .map(|rgb| rgb.map(|v| v as f32 / 255.0))
+        .collect();
+    let termination = c.termination;
+    for k in sw.planes(np) {
+        let [(ia, fa), (ib, fb)] = sw.plane_offset(k);
+        for r in 0..rows {
+            let v = (first_row + r) as isize;
+            // Slice rows b1 = v − ib (weight 1 − fb) and b0 = b1 − 1 (weight fb).
+            let b1 = v - ib;
+            let b0 = b1 - 1;
+            let row_ok = |b: isize| (0..nb as isize).contains(&b);
+            let (ok0, ok1) = (row_ok(b0) && fb > 0.0, row_ok(b1));
+            if !ok0 && !ok1 {
+                continue;
+            }
+            // The span of u where some tap has opacity.
+            let mut span: Option<(isize, isize)> = None;
+            for (ok, b) in [(ok0, b0), (ok1, b1)] {
+                if ok {
+                    let (first, end) = classified.extents[k * nb + b as usize];
+                    if end > first {
+                        let s = (first as isize + ia, end as isize + ia + 1);
+                        span = Some(match span {
+                            None => s,
+                            Some((x, y)) => (x.min(s.0), y.max(s.1)),
+                        });
+                    }
+                }
+            }
+            let Some((u0, u1)) = span else { continue };
+            let row = &mut band[r * width..(r + 1) * width];
+            let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
+            for u in u0..u1 {
+                let acc = &mut row[u];
+                if acc[3] >= termination {
+                    continue;
+                }
+                let a1 = u as isize - ia;
+                let a0 = a1 - 1;
+                let mut sample = [0f32; 4];
+                let mut tap = |a: isize, b: isize, w: f32| {
+                    if w == 0.0 || !(0..na as isize).contains(&a) || !(0..nb as isize).contains(&b)
+                    {
+                        return;
+                    }
+                    let i = k * sp + b as usize * sb + a as usize * sa;
+                    let alpha = classified.alpha[i];
+                    if alpha == 0 {
+                        return;
+                    }
+                    let wa = w * (alpha as f32 / 65535.0);
+                    let lit = wa * (classified.shade[i] as f32 / 255.0);
+                    let rgb = &colour[voxels[i] as usize];
+                    sample[0] += lit * rgb[0];
+                    if !GREY {
+                        sample[1] += lit * rgb[1];
+                        sample[2] += lit * rgb[2];
+                    }
+                    sample[3] += wa;
+                };
+                tap(a0, b0, fa * fb);
+                tap(a1, b0, (1.0 - fa) * fb);
+                tap(a0, b1, fa * (1.0 - fb));
+                tap(a1, b1, (1.0 - fa) * (1.0 - fb));
+                if sample[3] == 0.0 {
+                    continue;
+                }
+                let t = 1.0 - acc[3];
+                acc[0] += t * sample[0];
+                if !GREY {
+                    acc[1] += t * sample[1];
+                    acc[2] += t * sample[2];
+                }
+                acc[3] += t * sample[3];
+            }
+        }
+    }
+}
+
+/// The projection pass: the largest (or smallest) resampled grey value of
+/// each ray, and whether the ray met the volume.
+fn project(
+    plan: &FramePlan,
+    p: &ProjectionPlan,
+    volume: &Volume,
+    maximum: bool,
+) -> Vec<(f32, bool)> {
+    let sw = &p.shear_warp;
+    let [width, height] = sw.size;
+    let start = if maximum {
+        f32::NEG_INFINITY
+    } else {
+        f32::INFINITY
+    };
+    let mut image = vec![(start, false); width * height];
+    let (np, na, nb) = (plan.dims[sw.principal], plan.dims[sw.a], plan.dims[sw.b]);
+    let [sa, sb, sp] = strides(plan, sw);
+    let voxels = volume.voxels();
+    processing_elements::for_each_band(plan.threads, &mut image, width, |first_row, band| {
+        let rows = band.len() / width;
+        for k in sw.planes(np) {
+            let [(ia, fa), (ib, fb)] = sw.plane_offset(k);
+            for r in 0..rows {
+                let b1 = (first_row + r) as isize - ib;
+                let b0 = b1 - 1;
+                if b0 >= nb as isize || b1 < 0 {
+                    continue;
+                }
+                let row = &mut band[r * width..(r + 1) * width];
+                let u0 = ia.max(0) as usize;
+                let u1 = ((ia + na as isize + 1).max(0) as usize).min(width);
+                for (u, out) in row.iter_mut().enumerate().take(u1).skip(u0) {
+                    let a1 = u as isize - ia;
+                    let a0 = a1 - 1;
+                    let (mut sum, mut weight) = (0f32, 0f32);
+                    for (a, b, w) in [
+                        (a0, b0, fa * fb),
+                        (a1, b0, (1.0 - fa) * fb),
+                        (a0, b1, fa * (1.0 - fb)),
+                        (a1, b1, (1.0 - fa) * (1.0 - fb)),
+                    ] {
+                        if w > 0.0 && (0..na as isize).contains(&a) && (0..nb as isize).contains(&b)
+                        {
+                            sum += w * voxels[k * sp + b as usize * sb + a as usize * sa] as f32;
+                            weight += w;
+                        }
+                    }
+                    // A sample more than half outside the plane is no sample.
+                    if weight < 0.5 {
+                        continue;
+                    }
+                    let value = if weight == 1.0 { sum } else { sum / weight };
+                    let better = if maximum {
+                        value > out.0
+                    } else {
+                        value < out.0
+                    };
+                    if better || !out.1 {
+                        *out = (value, true);
+                    }
+                }
+            }
+        }
+    });
+    image
+}
+
+/// Final pixel (x, y)'s centre on the intermediate image: the four
+/// intermediate pixels around it and their bilinear weights.
+#[inline(always)]
+fn taps(sw: &ShearWarp, x: usize, y: usize) -> [(isize, isize, f32); 4] {
+    let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+    let m = &sw.to_intermediate;
+    let u = m[0][0] * px + m[0][1] * py + m[0][2];
+    let v = m[1][0] * px + m[1][1] * py + m[1][2];
+    let (u0, v0) = (u.floor(), v.floor());
+    let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
+    let (u0, v0) = (u0 as isize, v0 as isize);
+    [
+        (u0, v0, (1.0 - fu) * (1.0 - fv)),
+        (u0 + 1, v0, fu * (1.0 - fv)),
+        (u0, v0 + 1, (1.0 - fu) * fv),
+        (u0 + 1, v0 + 1, fu * fv),
+    ]
+}
+
+/// The warp of a composited intermediate image: premultiplied colour and
+/// opacity resampled, the background under the rest.
+fn warp_composite(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    intermediate: &[Accumulator],
+) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
+    let sw = &c.shear_warp;
+    let [width, height] = plan.image_size;
+    let [iw, ih] = sw.size;
+    let mut out = vec![([0u8; 3], false); width * height];
+    let background = c.background.map(|v| v as f32 / 255.0);
+    processing_elements::for_each_band(plan.threads, &mut out, width, |first_row, band| {
+        for (i, pixel) in band.iter_mut().enumerate() {
+            let (x, y) = (i % width, first_row + i / width);
+            let mut acc = [0f32; 4];
+            for (u, v, w) in taps(sw, x, y) {
+                if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v) {
+                    let s = &intermediate[v as usize * iw + u as usize];
+                    for ch in 0..4 {
+                        acc[ch] += w * s[ch];
+                    }
+                }
+            }
+            let rest = 1.0 - acc[3];
+            let to_byte = |v: f32| (v * 255.0).round().clamp(0.0, 255.0) as u8;
+            let rgb = if c.grey {
+                [to_byte(acc[0] + rest * background[0]); 3]
+            } else {
+                [0, 1, 2].map(|ch| to_byte(acc[ch] + rest * background[ch]))
+            };
+            *pixel = (rgb, acc[3] > 0.0);
+        }
+    });
+    finish_colour(width, height, &out, c.grey)
+}
+
+/// The warp of a projection: values resampled where the rays met the
+/// volume (weighted by coverage), then the colour map.
+fn warp_projection(
+    plan: &FramePlan,
+    p: &ProjectionPlan,
+    intermediate: &[(f32, bool)],
+) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
+    let sw = &p.shear_warp;
+    let [width, height] = plan.image_size;
+    let [iw, ih] = sw.size;
+    let mut out = vec![([0u8; 3], false); width * height];
+    processing_elements::for_each_band(plan.threads, &mut out, width, |first_row, band| {
+        for (i, pixel) in band.iter_mut().enumerate() {
+            let (x, y) = (i % width, first_row + i / width);
+            let (mut sum, mut weight) = (0f32, 0f32);
+            for (u, v, w) in taps(sw, x, y) {
+                if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v) {
+                    let (value, met) = intermediate[v as usize * iw + u as usize];
+                    if met {
+                        sum += w * value;
+                        weight += w;
+                    }
+                }
+            }
+            *pixel = if weight >= 0.5 {
+                let value = if weight == 1.0 { sum } else { sum / weight };
+                (p.colour[value.round().clamp(0.0, 255.0) as usize], true)
+            } else {
+                ([0; 3], false)
+            };
+        }
+    });
+    finish_colour(width, height, &out, p.grey)
+}
+
+/// The frame's grey image (the colour's luminance, Rec. 709 weights, for a
+/// colour frame) and, for a colour frame, its RGB.
+fn finish_colour(
+    width: usize,
+    height: usize,
+    out: &[([u8; 3], bool)],
+    grey: bool,
+) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
+    let pixels = out
+        .iter()
+        .map(|(rgb, _)| {
+            if grey {
+                rgb[0]
+            } else {
+                (0.2126 * rgb[0] as f32 + 0.7152 * rgb[1] as f32 + 0.0722 * rgb[2] as f32).round()
+                    as u8
+            }
+        })
+        .collect();
+    let image = CoveredImage {
+        width,
+        height,
+        pixels,
+        covered: out.iter().map(|p| p.1).collect(),
+    };
+    let colour = (!grey).then(|| out.iter().map(|p| p.0).collect());
+    (image, colour)
+}
+
+#[cfg(test)]
+mod tests;

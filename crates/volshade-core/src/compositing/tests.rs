@@ -1,0 +1,418 @@
+use super::*;
+use crate::frame_plan::{Blend, Compositing, RenderSettings, Shading};
+use crate::lighting::LightingModel;
+use crate::plane_interpolator::Interpolation;
+use crate::render::render;
+use crate::test_support::SplitMix64;
+use crate::transfer_function::{ColourMap, TransferFunction};
+
+/// Smooth random values: a few random blobs summed, 0..=255.
+fn smooth_volume(dims: [usize; 3], spacing: [f64; 3], seed: u64) -> Volume {
+    let mut rng = SplitMix64(seed);
+    let blobs: Vec<([f64; 3], f64, f64)> = (0..6)
+        .map(|_| {
+            let c = [0, 1, 2].map(|k| rng.next_f64() * dims[k] as f64);
+            (c, 3.0 + 6.0 * rng.next_f64(), 80.0 + 120.0 * rng.next_f64())
+        })
+        .collect();
+    Volume::from_fn(dims, spacing, |x, y, z| {
+        let p = [x as f64, y as f64, z as f64];
+        let v: f64 = blobs
+            .iter()
+            .map(|(c, r, h)| {
+                let d2: f64 = (0..3).map(|k| (p[k] - c[k]).powi(2)).sum();
+                h * (-d2 / (2.0 * r * r)).exp()
+            })
+            .sum();
+        v.round().clamp(0.0, 255.0) as u8
+    })
+    .unwrap()
+}
+
+fn unshaded() -> LightingModel {
+    LightingModel {
+        ambient: 1.0,
+        diffuse: 0.0,
+        specular: 0.0,
+        ..LightingModel::default()
+    }
+}
+
+fn composite_settings(transfer: TransferFunction, termination: f32) -> RenderSettings {
+    RenderSettings {
+        blend: Blend::Composite(Compositing {
+            transfer,
+            termination,
+            background: [0; 3],
+        }),
+        lighting: unshaded(),
+        interpolation: Interpolation::None,
+        ..RenderSettings::default()
+    }
+}
+
+fn ramp(text: &str) -> TransferFunction {
+    TransferFunction {
+        opacity: TransferFunction::parse_opacity(text).unwrap(),
+        ..TransferFunction::default()
+    }
+}
+
+#[test]
+fn at_rotation_zero_unshaded_composite_is_each_columns_front_to_back_over() {
+    let dims = [40, 32, 24];
+    let volume = smooth_volume(dims, [1.0; 3], 7);
+    let transfer = ramp("20:0,120:0.3,255:0.9");
+    let s = RenderSettings {
+        image_size: [40, 32],
+        zoom: Some(1.0),
+        ..composite_settings(transfer, 1.0)
+    };
+    let frame = render(&volume, &s).unwrap();
+    assert!(frame.colour.is_none(), "grey stays grey");
+    let mut worst = 0i32;
+    let mut lit = 0;
+    for y in 0..32 {
+        for x in 0..40 {
+            // Double precision, nearest plane (z = 0) first.
+            let (mut c, mut a) = (0f64, 0f64);
+            for z in 0..24 {
+                let v = volume.get(x, y, z).unwrap() as f64;
+                let alpha = transfer.opacity.at(v as f32) as f64;
+                c += (1.0 - a) * alpha * v / 255.0;
+                a += (1.0 - a) * alpha;
+            }
+            let want = (c * 255.0).round() as i32;
+            let got = frame.image.pixels[y * 40 + x] as i32;
+            worst = worst.max((got - want).abs());
+            lit += (want > 20) as usize;
+        }
+    }
+    assert!(worst <= 2, "worst {worst} grey levels");
+    assert!(lit > 100, "the volume shows: {lit} pixels");
+}
+
+#[test]
+fn at_rotation_zero_mip_is_the_column_maximum_and_minip_the_minimum() {
+    let dims = [36, 30, 20];
+    let volume = smooth_volume(dims, [1.0; 3], 11);
+    for (blend, pick) in [
+        (Blend::Maximum(ColourMap::default()), true),
+        (Blend::Minimum(ColourMap::default()), false),
+    ] {
+        let s = RenderSettings {
+            image_size: [36, 30],
+            zoom: Some(1.0),
+            blend,
+            ..RenderSettings::default()
+        };
+        let frame = render(&volume, &s).unwrap();
+        for y in 0..30 {
+            for x in 0..36 {
+                let column = (0..20).map(|z| volume.get(x, y, z).unwrap());
+                let want = if pick { column.max() } else { column.min() }.unwrap();
+                assert_eq!(frame.image.pixels[y * 36 + x], want, "({x}, {y}) {blend:?}");
+                assert!(frame.image.covered[y * 36 + x]);
+            }
+        }
+    }
+}
+
+/// An independent reading of the module's definitions in double
+/// precision: each intermediate ray takes plane k at in-plane position
+/// (u − offset_a(k), v − offset_b(k)), four taps, front to back, from the
+/// transfer function itself; then the warp.
+fn reference_composite(volume: &Volume, s: &RenderSettings) -> Vec<u8> {
+    let plan = crate::frame_plan::plan(volume, s).unwrap();
+    let BlendStage::Composite(c) = &plan.blend else {
+        panic!("a composite plan")
+    };
+    let sw = c.shear_warp;
+    let Blend::Composite(settings) = s.blend else {
+        unreachable!()
+    };
+    let tf = settings.transfer;
+    let dims = volume.dims();
+    let (np, na, nb) = (dims[sw.principal], dims[sw.a], dims[sw.b]);
+    let [iw, ih] = sw.size;
+    let exponent = sw.sample_mm;
+    let voxel = |a: isize, b: isize, k: usize| -> Option<f64> {
+        if a < 0 || b < 0 || a >= na as isize || b >= nb as isize {
+            return None;
+        }
+        let mut p = [0usize; 3];
+        p[sw.a] = a as usize;
+        p[sw.b] = b as usize;
+        p[sw.principal] = k;
+        Some(volume.get(p[0], p[1], p[2]).unwrap() as f64)
+    };
+    let mut intermediate = vec![[0f64; 2]; iw * ih];
+    for v in 0..ih {
+        for u in 0..iw {
+            let (mut c, mut a) = (0f64, 0f64);
+            let order: Vec<usize> = if sw.forward {
+                (0..np).collect()
+            } else {
+                (0..np).rev().collect()
+            };
+            for k in order {
+                let oa = sw.offset[0] - sw.shear[0] * k as f64;
+                let ob = sw.offset[1] - sw.shear[1] * k as f64;
+                let (pa, pb) = (u as f64 - oa, v as f64 - ob);
+                let (a0, b0) = (pa.floor(), pb.floor());
+                let (fa, fb) = (pa - a0, pb - b0);
+                let (mut sc, mut sa) = (0f64, 0f64);
+                for (da, db, w) in [
+                    (0, 0, (1.0 - fa) * (1.0 - fb)),
+                    (1, 0, fa * (1.0 - fb)),
+                    (0, 1, (1.0 - fa) * fb),
+                    (1, 1, fa * fb),
+                ] {
+                    if let Some(g) = voxel(a0 as isize + da, b0 as isize + db, k) {
+                        let alpha0 = tf.opacity.at(g as f32) as f64;
+                        let alpha = 1.0 - (1.0 - alpha0).powf(exponent);
+                        sc += w * alpha * g / 255.0;
+                        sa += w * alpha;
+                    }
+                }
+                c += (1.0 - a) * sc;
+                a += (1.0 - a) * sa;
+            }
+            intermediate[v * iw + u] = [c, a];
+        }
+    }
+    let [w, h] = s.image_size;
+    let m = sw.to_intermediate;
+    let mut out = vec![0u8; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+            let u = m[0][0] * px + m[0][1] * py + m[0][2];
+            let v = m[1][0] * px + m[1][1] * py + m[1][2];
+            let (u0, v0) = (u.floor(), v.floor());
+            let (fu, fv) = (u - u0, v - v0);
+            let mut c = 0.0;
+            for (du, dv, wt) in [
+                (0, 0, (1.0 - fu) * (1.0 - fv)),
+                (1, 0, fu * (1.0 - fv)),
+                (0, 1, (1.0 - fu) * fv),
+                (1, 1, fu * fv),
+            ] {
+                let (uu, vv) = (u0 as isize + du, v0 as isize + dv);
+                if uu >= 0 && vv >= 0 && (uu as usize) < iw && (vv as usize) < ih {
+                    c += wt * intermediate[vv as usize * iw + uu as usize][0];
+                }
+            }
+            out[y * w + x] = (c * 255.0).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    out
+}
+
+#[test]
+fn rotated_composites_equal_a_double_precision_reading_of_the_same_samples() {
+    let volume = smooth_volume([30, 26, 22], [1.0, 1.2, 1.5], 3);
+    for rotation in [
+        [20.0, 35.0, 0.0],
+        [-60.0, 10.0, 30.0],
+        [90.0, 0.0, 0.0],
+        [10.0, 100.0, -20.0],
+    ] {
+        let s = RenderSettings {
+            rotation_degrees: rotation,
+            image_size: [64, 56],
+            ..composite_settings(ramp("30:0,150:0.25,255:0.8"), 1.0)
+        };
+        let frame = render(&volume, &s).unwrap();
+        let want = reference_composite(&volume, &s);
+        let worst = frame
+            .image
+            .pixels
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (*a as i32 - *b as i32).abs())
+            .max()
+            .unwrap();
+        assert!(worst <= 2, "{rotation:?}: worst {worst}");
+        assert!(
+            want.iter().filter(|&&p| p > 10).count() > 200,
+            "{rotation:?}: something shows"
+        );
+    }
+}
+
+#[test]
+fn the_warp_maps_each_voxel_centre_to_its_projected_pixel() {
+    // Geometry, independently: a voxel's image position by the projection
+    // equations, taken to the intermediate image, is the in-plane position
+    // of that voxel shifted by its plane's offset.
+    let mut rng = SplitMix64(5);
+    for _ in 0..20 {
+        let rotation_degrees = [0, 1, 2].map(|_| 360.0 * rng.next_f64() - 180.0);
+        let s = RenderSettings {
+            rotation_degrees,
+            image_size: [100, 80],
+            ..composite_settings(TransferFunction::default(), 1.0)
+        };
+        let volume = Volume::from_fn([12, 9, 7], [1.0, 0.8, 2.0], |_, _, _| 0).unwrap();
+        let plan = crate::frame_plan::plan(&volume, &s).unwrap();
+        let BlendStage::Composite(c) = &plan.blend else {
+            unreachable!()
+        };
+        let sw = c.shear_warp;
+        let r = plan.rotation;
+        for _ in 0..10 {
+            let p = [12.0, 9.0, 7.0].map(|n: f64| (rng.next_f64() * (n - 1.0)).round());
+            let image = [0, 1].map(|row| {
+                plan.image_centre[row]
+                    + plan.scale
+                        * (0..3)
+                            .map(|k| r[row][k] * plan.spacing[k] * (p[k] - plan.pivot[k]))
+                            .sum::<f64>()
+            });
+            let m = sw.to_intermediate;
+            let u = m[0][0] * image[0] + m[0][1] * image[1] + m[0][2];
+            let v = m[1][0] * image[0] + m[1][1] * image[1] + m[1][2];
+            let k = p[sw.principal];
+            let want_u = p[sw.a] + sw.offset[0] - sw.shear[0] * k;
+            let want_v = p[sw.b] + sw.offset[1] - sw.shear[1] * k;
+            assert!(
+                (u - want_u).abs() < 1e-9 && (v - want_v).abs() < 1e-9,
+                "{rotation_degrees:?} {p:?}: ({u}, {v}) against ({want_u}, {want_v})"
+            );
+            assert!(u >= 0.0 && v >= 0.0 && u < sw.size[0] as f64 && v < sw.size[1] as f64);
+        }
+    }
+}
+
+#[test]
+fn composite_and_projections_are_the_same_bytes_on_any_thread_count() {
+    let volume = smooth_volume([48, 40, 36], [1.0, 1.0, 1.3], 21);
+    let tf = TransferFunction {
+        opacity: TransferFunction::parse_opacity("30:0,140:0.2,255:0.7").unwrap(),
+        colour: ColourMap::parse("viridis").unwrap(),
+        gradient: Some(TransferFunction::parse_gradient("0:0.2,15:1").unwrap()),
+    };
+    let shaded = RenderSettings {
+        rotation_degrees: [25.0, -40.0, 10.0],
+        image_size: [90, 70],
+        lighting: LightingModel::default(),
+        shading: Shading::Table {
+            bits: 7,
+            index: crate::shading_table::TableIndex::BlockFloatingPoint,
+        },
+        interpolation: Interpolation::Linear,
+        ..composite_settings(tf, 0.99)
+    };
+    let mip = RenderSettings {
+        blend: Blend::Maximum(ColourMap::parse("hot").unwrap()),
+        ..shaded
+    };
+    for s in [shaded, mip] {
+        let one = render(&volume, &RenderSettings { threads: 1, ..s }).unwrap();
+        assert!(one.colour.is_some(), "a colour map gives colour");
+        for threads in [2, 7] {
+            let many = render(&volume, &RenderSettings { threads, ..s }).unwrap();
+            assert_eq!(one.image, many.image, "{threads} threads");
+            assert_eq!(one.colour, many.colour, "{threads} threads");
+        }
+    }
+}
+
+#[test]
+fn early_termination_changes_no_pixel_by_more_than_its_bound() {
+    let volume = smooth_volume([40, 40, 40], [1.0; 3], 9);
+    let tf = ramp("10:0,100:0.6,255:1");
+    for rotation in [[0.0, 0.0, 0.0], [30.0, 50.0, 0.0]] {
+        let full = RenderSettings {
+            rotation_degrees: rotation,
+            image_size: [80, 80],
+            lighting: LightingModel::default(),
+            ..composite_settings(tf, 1.0)
+        };
+        let exact = render(&volume, &full).unwrap();
+        let early = render(
+            &volume,
+            &RenderSettings {
+                blend: Blend::Composite(Compositing {
+                    transfer: tf,
+                    termination: 0.99,
+                    background: [0; 3],
+                }),
+                ..full
+            },
+        )
+        .unwrap();
+        let worst = exact
+            .image
+            .pixels
+            .iter()
+            .zip(&early.image.pixels)
+            .map(|(a, b)| (*a as i32 - *b as i32).abs())
+            .max()
+            .unwrap();
+        // What a terminated pixel still lacks is at most (1 − 0.99) of full
+        // scale, 2.55 grey levels, plus rounding.
+        assert!(worst <= 3, "{rotation:?}: {worst}");
+        // And termination does stop rays: at 0.5 many pixels lose much more.
+        let half = render(
+            &volume,
+            &RenderSettings {
+                blend: Blend::Composite(Compositing {
+                    transfer: tf,
+                    termination: 0.5,
+                    background: [0; 3],
+                }),
+                ..full
+            },
+        )
+        .unwrap();
+        let changed = exact
+            .image
+            .pixels
+            .iter()
+            .zip(&half.image.pixels)
+            .filter(|(a, b)| (**a as i32 - **b as i32).abs() > 3)
+            .count();
+        assert!(
+            changed > 100,
+            "{rotation:?}: {changed} pixels stopped early"
+        );
+    }
+}
+
+#[test]
+fn opacity_is_corrected_for_the_sample_distance() {
+    // The same slab sampled on planes 1 mm and 0.5 mm apart composites to
+    // nearly the same opacity: each finer sample is corrected down.
+    let coarse = Volume::from_fn([24, 24, 12], [1.0; 3], |_, _, z| {
+        if (3..9).contains(&z) {
+            150
+        } else {
+            0
+        }
+    })
+    .unwrap();
+    let fine = Volume::from_fn([24, 24, 24], [1.0, 1.0, 0.5], |_, _, z| {
+        if (6..18).contains(&z) {
+            150
+        } else {
+            0
+        }
+    })
+    .unwrap();
+    let tf = ramp("100:0,150:0.2,255:0.2");
+    let s = RenderSettings {
+        image_size: [24, 24],
+        zoom: Some(1.0),
+        ..composite_settings(tf, 1.0)
+    };
+    let a = render(&coarse, &s).unwrap().image.pixels[12 * 24 + 12] as i32;
+    let b = render(&fine, &s).unwrap().image.pixels[12 * 24 + 12] as i32;
+    // Six samples of 0.2 against twelve corrected ones: 1 − 0.8⁶ of 150.
+    let want = (150.0 * (1.0 - 0.8f64.powi(6))).round() as i32;
+    assert!(
+        (a - want).abs() <= 1 && (b - want).abs() <= 2,
+        "{a} {b} against {want}"
+    );
+}

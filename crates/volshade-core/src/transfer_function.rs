@@ -1,0 +1,422 @@
+//! Transfer functions: what a windowed grey value (0..=255) contributes to
+//! a translucent frame — its opacity and its colour — and how the gradient's
+//! magnitude modulates the opacity (which makes the boundaries inside
+//! translucent tissue visible, as VolumePro and VTK do).
+//!
+//! Each is piecewise linear through at most [`MAX_POINTS`] control points,
+//! kept as points in the settings (small, `Copy`, printable) and sampled
+//! into tables once per frame by the plan:
+//! * opacity `V:A,...`: A in 0..=1 at grey value V, linear between, the end
+//!   values held beyond the ends;
+//! * colour: a name ([`COLOUR_MAPS`]) or `V:#RRGGBB,...`, interpolated
+//!   linearly in the sRGB-encoded values (the colour space the stops are
+//!   written in; the named maps are sampled finely enough that this is
+//!   their published curve);
+//! * gradient `G:F,...`: a factor F in 0..=1 by the gradient magnitude G in
+//!   grey levels per millimetre (the estimator's integer gradient divided by
+//!   its gain on a unit ramp and by the spacing).
+//!
+//! An opacity A is the opacity of a 1 mm layer; the compositing stage
+//! corrects it for the frame's real sample distance.
+
+use crate::error::Error;
+
+/// Most control points of one function.
+pub const MAX_POINTS: usize = 16;
+
+/// A piecewise-linear function of one variable through up to
+/// [`MAX_POINTS`] points, x increasing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ramp {
+    len: u8,
+    points: [(f32, f32); MAX_POINTS],
+}
+
+impl Ramp {
+    /// From points sorted by x (equal x allowed: a step).
+    pub fn new(points: &[(f32, f32)]) -> Result<Self, String> {
+        if points.is_empty() || points.len() > MAX_POINTS {
+            return Err(format!("1..={MAX_POINTS} points"));
+        }
+        if points.windows(2).any(|w| w[1].0 < w[0].0) {
+            return Err("the values must not decrease from one point to the next".into());
+        }
+        if points.iter().any(|p| !(p.0.is_finite() && p.1.is_finite())) {
+            return Err("finite numbers".into());
+        }
+        let mut fixed = [(0.0, 0.0); MAX_POINTS];
+        fixed[..points.len()].copy_from_slice(points);
+        Ok(Ramp {
+            len: points.len() as u8,
+            points: fixed,
+        })
+    }
+
+    pub fn points(&self) -> &[(f32, f32)] {
+        &self.points[..self.len as usize]
+    }
+
+    /// The function at x.
+    pub fn at(&self, x: f32) -> f32 {
+        piecewise(self.points(), x)
+    }
+
+    /// Parse `X:Y,X:Y,...` with Y in `range` (inclusive).
+    fn parse(text: &str, x_range: (f32, f32), y_range: (f32, f32)) -> Result<Self, String> {
+        let mut points = Vec::new();
+        for part in text.split(',') {
+            let (x, y) = part
+                .split_once(':')
+                .ok_or_else(|| format!("'{part}' is not X:Y"))?;
+            let (x, y) = (
+                x.trim()
+                    .parse::<f32>()
+                    .map_err(|_| format!("'{x}' is not a number"))?,
+                y.trim()
+                    .parse::<f32>()
+                    .map_err(|_| format!("'{y}' is not a number"))?,
+            );
+            if !(x >= x_range.0 && x <= x_range.1) {
+                return Err(format!("{x} is outside {}..={}", x_range.0, x_range.1));
+            }
+            if !(y >= y_range.0 && y <= y_range.1) {
+                return Err(format!("{y} is outside {}..={}", y_range.0, y_range.1));
+            }
+            points.push((x, y));
+        }
+        Ramp::new(&points)
+    }
+}
+
+/// Colour stops: a named map or up to [`MAX_POINTS`] `V:#RRGGBB` stops.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ColourMap {
+    Named(NamedMap),
+    Stops {
+        len: u8,
+        stops: [(f32, [u8; 3]); MAX_POINTS],
+    },
+}
+
+/// The built-in colour maps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NamedMap {
+    /// Black to white.
+    Grey,
+    /// Grey with a blue tint in the darks and a warm one in the lights (MATLAB's `bone`).
+    Bone,
+    /// Black, red, yellow, white (MATLAB's `hot`).
+    Hot,
+    /// Matplotlib's perceptually uniform viridis.
+    Viridis,
+}
+
+/// The named maps by name.
+pub const COLOUR_MAPS: [(&str, NamedMap); 4] = [
+    ("grey", NamedMap::Grey),
+    ("bone", NamedMap::Bone),
+    ("hot", NamedMap::Hot),
+    ("viridis", NamedMap::Viridis),
+];
+
+/// Viridis at 17 evenly spaced stops (matplotlib's table at 0, 1/16, …, 1).
+const VIRIDIS: [[u8; 3]; 17] = [
+    [68, 1, 84],
+    [72, 21, 104],
+    [72, 38, 119],
+    [69, 55, 129],
+    [63, 71, 136],
+    [57, 85, 140],
+    [50, 100, 142],
+    [45, 113, 142],
+    [39, 127, 142],
+    [33, 141, 141],
+    [31, 154, 138],
+    [41, 167, 132],
+    [64, 180, 119],
+    [94, 191, 102],
+    [131, 202, 81],
+    [174, 210, 57],
+    [253, 231, 37],
+];
+
+impl Default for ColourMap {
+    fn default() -> Self {
+        ColourMap::Named(NamedMap::Grey)
+    }
+}
+
+impl ColourMap {
+    /// Parse a name or `V:#RRGGBB,...`.
+    pub fn parse(text: &str) -> Result<Self, Error> {
+        let fail = |reason: String| Error::ShapeSpec {
+            spec: text.to_string(),
+            reason,
+        };
+        if let Some((_, map)) = COLOUR_MAPS.iter().find(|(n, _)| *n == text) {
+            return Ok(ColourMap::Named(*map));
+        }
+        let mut stops = [(0.0, [0u8; 3]); MAX_POINTS];
+        let mut len = 0;
+        for part in text.split(',') {
+            let (v, hex) = part.split_once(':').ok_or_else(|| {
+                fail("expected grey, bone, hot, viridis or V:#RRGGBB,... stops".into())
+            })?;
+            let v: f32 = v
+                .trim()
+                .parse()
+                .ok()
+                .filter(|v: &f32| (0.0..=255.0).contains(v))
+                .ok_or_else(|| fail(format!("'{v}' is not a grey value 0..=255")))?;
+            let hex = hex.trim().strip_prefix('#').unwrap_or(hex.trim());
+            let rgb = (hex.len() == 6)
+                .then(|| [0, 2, 4].map(|k| u8::from_str_radix(&hex[k..k + 2], 16).ok()))
+                .and_then(|c| Some([c[0]?, c[1]?, c[2]?]))
+                .ok_or_else(|| fail(format!("'{hex}' is not #RRGGBB")))?;
+            if len == MAX_POINTS {
+                return Err(fail(format!("at most {MAX_POINTS} stops")));
+            }
+            if len > 0 && v < stops[len - 1].0 {
+                return Err(fail("the grey values must not decrease".into()));
+            }
+            stops[len] = (v, rgb);
+            len += 1;
+        }
+        Ok(ColourMap::Stops {
+            len: len as u8,
+            stops,
+        })
+    }
+
+    /// Whether every grey value maps to a grey colour (the frame is then grey).
+    pub fn is_grey(&self) -> bool {
+        match self {
+            ColourMap::Named(NamedMap::Grey) => true,
+            ColourMap::Named(_) => false,
+            ColourMap::Stops { len, stops } => stops[..*len as usize]
+                .iter()
+                .all(|(_, c)| c[0] == c[1] && c[1] == c[2]),
+        }
+    }
+
+    /// The name or the stops, as `parse` reads them.
+    pub fn describe(&self) -> String {
+        match self {
+            ColourMap::Named(map) => COLOUR_MAPS
+                .iter()
+                .find(|(_, m)| m == map)
+                .map(|(n, _)| n.to_string())
+                .unwrap_or_default(),
+            ColourMap::Stops { len, stops } => stops[..*len as usize]
+                .iter()
+                .map(|(v, c)| format!("{v}:#{:02x}{:02x}{:02x}", c[0], c[1], c[2]))
+                .collect::<Vec<_>>()
+                .join(","),
+        }
+    }
+
+    /// The colour of every grey value.
+    pub fn table(&self) -> [[u8; 3]; 256] {
+        let stops: Vec<(f32, [f32; 3])> = match self {
+            ColourMap::Named(NamedMap::Grey) => vec![(0.0, [0.0; 3]), (255.0, [255.0; 3])],
+            ColourMap::Named(NamedMap::Bone) => vec![
+                (0.0, [0.0, 0.0, 0.0]),
+                (0.375 * 255.0, [81.0, 81.0, 113.0]),
+                (0.75 * 255.0, [166.0, 198.0, 198.0]),
+                (255.0, [255.0, 255.0, 255.0]),
+            ],
+            ColourMap::Named(NamedMap::Hot) => vec![
+                (0.0, [10.0, 0.0, 0.0]),
+                (0.375 * 255.0, [255.0, 0.0, 0.0]),
+                (0.75 * 255.0, [255.0, 255.0, 0.0]),
+                (255.0, [255.0, 255.0, 255.0]),
+            ],
+            ColourMap::Named(NamedMap::Viridis) => VIRIDIS
+                .iter()
+                .enumerate()
+                .map(|(k, c)| (k as f32 * 255.0 / 16.0, c.map(f32::from)))
+                .collect(),
+            ColourMap::Stops { len, stops } => stops[..*len as usize]
+                .iter()
+                .map(|(v, c)| (*v, c.map(f32::from)))
+                .collect(),
+        };
+        let mut table = [[0u8; 3]; 256];
+        for (g, entry) in table.iter_mut().enumerate() {
+            *entry = [0, 1, 2].map(|c| {
+                let channel: Vec<(f32, f32)> = stops.iter().map(|(v, rgb)| (*v, rgb[c])).collect();
+                piecewise(&channel, g as f32).round().clamp(0.0, 255.0) as u8
+            });
+        }
+        table
+    }
+}
+
+/// The piecewise-linear function through `points` (x not decreasing) at x,
+/// its end values held beyond the ends; at a step, the first point's value.
+fn piecewise(p: &[(f32, f32)], x: f32) -> f32 {
+    if x <= p[0].0 {
+        return p[0].1;
+    }
+    for w in p.windows(2) {
+        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+        if x <= x1 {
+            if x1 == x0 {
+                return y1;
+            }
+            return y0 + (y1 - y0) * (x - x0) / (x1 - x0);
+        }
+    }
+    p[p.len() - 1].1
+}
+
+/// What a translucent frame does with each voxel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TransferFunction {
+    /// Opacity by grey value.
+    pub opacity: Ramp,
+    /// Colour by grey value.
+    pub colour: ColourMap,
+    /// Opacity factor by gradient magnitude (grey levels per mm), if any.
+    pub gradient: Option<Ramp>,
+}
+
+impl Default for TransferFunction {
+    /// A ramp from transparent at grey 64 to 0.5 at 255, grey.
+    fn default() -> Self {
+        TransferFunction {
+            opacity: Ramp::new(&[(64.0, 0.0), (255.0, 0.5)]).expect("valid"),
+            colour: ColourMap::default(),
+            gradient: None,
+        }
+    }
+}
+
+impl TransferFunction {
+    /// Parse `--opacity V:A,...` (V in 0..=255, A in 0..=1).
+    pub fn parse_opacity(text: &str) -> Result<Ramp, Error> {
+        Ramp::parse(text, (0.0, 255.0), (0.0, 1.0)).map_err(|reason| Error::ShapeSpec {
+            spec: text.to_string(),
+            reason: format!("expected V:A,... with V in 0..=255 and A in 0..=1: {reason}"),
+        })
+    }
+
+    /// Parse `--opacity-gradient G:F,...` (G ≥ 0 grey levels per mm, F in 0..=1).
+    pub fn parse_gradient(text: &str) -> Result<Ramp, Error> {
+        Ramp::parse(text, (0.0, 1e6), (0.0, 1.0)).map_err(|reason| Error::ShapeSpec {
+            spec: text.to_string(),
+            reason: format!(
+                "expected G:F,... with G in 0..=1e6 grey levels per mm and F in 0..=1: {reason}"
+            ),
+        })
+    }
+
+    /// Opacity by grey value, of a 1 mm layer.
+    pub fn opacity_table(&self) -> [f32; 256] {
+        std::array::from_fn(|g| self.opacity.at(g as f32).clamp(0.0, 1.0))
+    }
+}
+
+/// The named presets: (name, opacity, colour, gradient, what for).
+pub const PRESETS: [(&str, &str, &str, Option<&str>, &str); 4] = [
+    (
+        "ct-bone",
+        "0:0,140:0,180:0.6,255:0.9",
+        "bone",
+        None,
+        "CT with --window bone: bone nearly opaque, soft tissue clear",
+    ),
+    (
+        "ct-skin-over-bone",
+        "0:0,100:0,120:0.04,170:0.04,200:0.8,255:0.9",
+        "0:#000000,120:#c98c6b,175:#e0b090,205:#f4f0e8,255:#ffffff",
+        Some("0:0.2,20:1"),
+        "CT with --window -400:1200: skin a faint veil, the skull seen through it",
+    ),
+    (
+        "ct-angio",
+        "0:0,150:0,200:0.5,255:0.9",
+        "hot",
+        None,
+        "CT angiogram (contrast-filled vessels bright): vessels opaque, tissue clear",
+    ),
+    (
+        "mr-brain",
+        "0:0,40:0,90:0.05,160:0.3,255:0.6",
+        "grey",
+        Some("0:0.3,10:1"),
+        "T1 MRI: scalp translucent, brain boundaries by their gradient",
+    ),
+];
+
+impl TransferFunction {
+    /// A named preset.
+    pub fn preset(name: &str) -> Result<Self, Error> {
+        let (_, opacity, colour, gradient, _) =
+            PRESETS
+                .iter()
+                .find(|p| p.0 == name)
+                .ok_or_else(|| Error::ShapeSpec {
+                    spec: name.to_string(),
+                    reason: format!("not a preset; one of {}", PRESETS.map(|p| p.0).join(", ")),
+                })?;
+        Ok(TransferFunction {
+            opacity: Self::parse_opacity(opacity)?,
+            colour: ColourMap::parse(colour)?,
+            gradient: gradient.map(Self::parse_gradient).transpose()?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ramps_are_piecewise_linear_and_hold_their_ends() {
+        let r = TransferFunction::parse_opacity("50:0,100:0.5,100:0.8,200:1").unwrap();
+        assert_eq!(r.at(0.0), 0.0);
+        assert_eq!(r.at(75.0), 0.25);
+        assert_eq!(r.at(100.0), 0.5, "the first of equal points at the step");
+        assert!((r.at(150.0) - 0.9).abs() < 1e-6);
+        assert_eq!(r.at(255.0), 1.0);
+        for bad in [
+            "",
+            "50",
+            "50:2",
+            "300:0.5",
+            "100:0,50:1",
+            "a:b",
+            "1:0,2:0,3:0,4:0,5:0,6:0,7:0,8:0,9:0,10:0,11:0,12:0,13:0,14:0,15:0,16:0,17:0",
+        ] {
+            assert!(TransferFunction::parse_opacity(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn colour_maps_by_name_and_by_stops() {
+        let grey = ColourMap::parse("grey").unwrap().table();
+        assert!((0..256).all(|g| grey[g] == [g as u8; 3]));
+        let v = ColourMap::parse("viridis").unwrap().table();
+        assert_eq!((v[0], v[255]), ([68, 1, 84], [253, 231, 37]));
+        let hot = ColourMap::parse("hot").unwrap().table();
+        assert_eq!(hot[255], [255, 255, 255]);
+        assert!(hot[100][0] == 255 && hot[100][2] == 0);
+        let custom = ColourMap::parse("0:#000000,255:#ff8000").unwrap();
+        assert!(!custom.is_grey());
+        let t = custom.table();
+        assert_eq!(t[255], [255, 128, 0]);
+        assert_eq!(t[51], [51, 26, 0]);
+        assert_eq!(ColourMap::parse(&custom.describe()).unwrap(), custom);
+        assert!(ColourMap::parse("0:#00000g").is_err() && ColourMap::parse("purple").is_err());
+        assert!(ColourMap::parse("0:#101010,255:#fefefe").unwrap().is_grey());
+    }
+
+    #[test]
+    fn every_preset_parses() {
+        for p in PRESETS {
+            TransferFunction::preset(p.0).unwrap();
+        }
+        assert!(TransferFunction::preset("ct-lungs").is_err());
+    }
+}
