@@ -55,18 +55,19 @@ pub fn read_options(file: &FileArgs) -> ReadOptions {
 
 fn not_found(spec: &str) -> anyhow::Error {
     anyhow::anyhow!(
-        "INPUT {spec}: no such file or directory, and not a generated volume (one of {}, phantom, e.g. sphere:size=64,radius=24)",
+        "INPUT {spec}: no such file or directory, and not a generated volume (one of {}, phantom, vessels, e.g. sphere:size=64,radius=24)",
         SHAPE_NAMES.join(", ")
     )
 }
 
 /// `phantom[:size=N|X,Y,Z][,seed=S]`, the noisy head phantom
-/// (`voxeliser::noisy_phantom`; default 256³, seed 1), if INPUT names it
-/// and no such file exists.
+/// (`voxeliser::noisy_phantom`; default 256³, seed 1), or `vessels[:…]`, the
+/// CT-angiogram-like vessel phantom (`voxeliser::vessel_phantom`), if INPUT
+/// names it and no such file exists.
 fn phantom(spec: &str, threads: usize) -> Option<Result<Volume>> {
-    let rest = match spec.split_once(':') {
-        Some(("phantom", rest)) => rest,
-        None if spec == "phantom" => "",
+    let (kind, rest) = match spec.split_once(':') {
+        Some((kind @ ("phantom" | "vessels"), rest)) => (kind, rest),
+        None if spec == "phantom" || spec == "vessels" => (spec, ""),
         _ => return None,
     };
     if Path::new(spec).exists() {
@@ -105,9 +106,10 @@ fn phantom(spec: &str, threads: usize) -> Option<Result<Volume>> {
         if dims.iter().any(|&n| !(1..=max).contains(&n)) {
             bail!("INPUT {spec}: size must be 1..={max} voxels on each axis");
         }
-        Ok(volshade_core::voxeliser::noisy_phantom(
-            dims, seed, threads,
-        )?)
+        Ok(match kind {
+            "vessels" => volshade_core::voxeliser::vessel_phantom(dims, seed, threads)?,
+            _ => volshade_core::voxeliser::noisy_phantom(dims, seed, threads)?,
+        })
     };
     Some(parse())
 }

@@ -280,6 +280,19 @@ pub fn blend(flags: &RenderFlags) -> Result<Blend> {
     })
 }
 
+/// The grey value from which voxels count for framing: the surface's
+/// threshold, the first grey value a composite gives any opacity, or any
+/// non-zero voxel for a projection.
+fn framed_from(blend: &Blend, threshold: u8) -> u8 {
+    match blend {
+        Blend::Surface => threshold,
+        Blend::Composite(c) => (1..=255u8)
+            .find(|&v| c.transfer.opacity.at(v as f32) > 0.0)
+            .unwrap_or(255),
+        Blend::Maximum(_) | Blend::Minimum(_) => 1,
+    }
+}
+
 fn blend_name(b: BlendArg) -> &'static str {
     match b {
         BlendArg::Surface => "surface",
@@ -321,6 +334,7 @@ pub fn settings(
         (None, None) => input.volume.otsu_threshold(),
     };
     let (axis_lights, cut_away) = lights_and_cuts(flags, &input.frame)?;
+    let blend = blend(flags)?;
     let framing = match flags.framing {
         FramingArg::Volume => Framing::default(),
         FramingArg::Box(region) => Framing {
@@ -330,7 +344,7 @@ pub fn settings(
         FramingArg::Opaque => Framing {
             region: input
                 .volume
-                .opaque_bounds(threshold)
+                .opaque_bounds(framed_from(&blend, threshold))
                 .map(|[low, high]| [low.map(|v| v as f64), high.map(|v| v as f64)]),
             fit: Fit::ThisView,
         },
@@ -348,7 +362,6 @@ pub fn settings(
         Some(LightArg::View(v)) => Light::View(v),
         Some(LightArg::Patient(ras)) => Light::Volume(input.frame.direction_in_volume(ras)),
     };
-    let blend = blend(flags)?;
     let settings = RenderSettings {
         estimator: flags.estimator.into(),
         shading,

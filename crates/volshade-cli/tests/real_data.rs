@@ -985,3 +985,94 @@ fn named_views_on_an_oriented_scan_are_the_documented_rotations() {
         "image left {face_side:.1}, right {back_side:.1}"
     );
 }
+
+#[test]
+fn the_skull_shows_through_the_skin_in_a_composite_of_the_ct() {
+    let Some(dir) = data() else { return };
+    let input = dir.join("ct-head/ct-head.nhdr");
+    let render = |extra: &[&str], name: &str| {
+        let out = scratch(name);
+        let mut args = vec![
+            "render",
+            input.to_str().unwrap(),
+            "--size",
+            "200x200",
+            "--framing",
+            "volume",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        volshade(&args);
+        out
+    };
+    let luminance = |path: &Path| -> Vec<f64> {
+        match volshade_formats::png::read_rgb(path) {
+            Ok((_, _, rgb)) => rgb
+                .iter()
+                .map(|c| 0.2126 * c[0] as f64 + 0.7152 * c[1] as f64 + 0.0722 * c[2] as f64)
+                .collect(),
+            Err(_) => volshade_formats::png::read_grey(path)
+                .unwrap()
+                .2
+                .iter()
+                .map(|&v| v as f64)
+                .collect(),
+        }
+    };
+    let window = ["--window", "-400:1200"];
+    let veil = render(
+        &[&window[..], &["--preset", "ct-skin-over-bone"]].concat(),
+        "veil.png",
+    );
+    assert!(
+        volshade_formats::png::read_rgb(&veil).is_ok(),
+        "a colour preset writes RGB"
+    );
+    // The same transfer function with the skin opaque.
+    let opaque = render(
+        &[
+            &window[..],
+            &[
+                "--preset",
+                "ct-skin-over-bone",
+                "--opacity",
+                "0:0,50:0,64:1,255:1",
+                "--opacity-gradient",
+                "0:1,1:1",
+            ],
+        ]
+        .concat(),
+        "opaque-skin.png",
+    );
+    let bone = render(&["--window", "bone"], "bone.png");
+    let (veil, opaque, bone) = (luminance(&veil), luminance(&opaque), luminance(&bone));
+    let region: Vec<usize> = (0..bone.len())
+        .filter(|&i| bone[i] > 0.0 && opaque[i] > 0.0)
+        .collect();
+    let correlation = |a: &[f64]| {
+        let n = region.len() as f64;
+        let (ma, mb) = (
+            region.iter().map(|&i| a[i]).sum::<f64>() / n,
+            region.iter().map(|&i| bone[i]).sum::<f64>() / n,
+        );
+        let cov: f64 = region.iter().map(|&i| (a[i] - ma) * (bone[i] - mb)).sum();
+        let va: f64 = region.iter().map(|&i| (a[i] - ma).powi(2)).sum();
+        let vb: f64 = region.iter().map(|&i| (bone[i] - mb).powi(2)).sum();
+        cov / (va * vb).sqrt()
+    };
+    // Measured: the veil's picture follows the skull's (r 0.8) and the
+    // opaque skin's does not (r 0.4); the bone region differs on average.
+    let (r_veil, r_opaque) = (correlation(&veil), correlation(&opaque));
+    let mean = |a: &[f64]| region.iter().map(|&i| a[i]).sum::<f64>() / region.len() as f64;
+    let (m_veil, m_opaque) = (mean(&veil), mean(&opaque));
+    eprintln!("r {r_veil:.3} against {r_opaque:.3}; mean {m_veil:.1} against {m_opaque:.1}");
+    assert!(
+        r_veil > r_opaque + 0.2,
+        "r {r_veil:.3} against {r_opaque:.3}"
+    );
+    assert!(
+        (m_veil - m_opaque).abs() > 10.0,
+        "mean {m_veil:.1} against {m_opaque:.1}"
+    );
+}

@@ -317,35 +317,36 @@ impl TransferFunction {
     }
 }
 
-/// The named presets: (name, opacity, colour, gradient, what for).
+/// The named presets: (name, opacity, colour, gradient, what for). The
+/// grey values assume the window named beside each.
 pub const PRESETS: [(&str, &str, &str, Option<&str>, &str); 4] = [
     (
         "ct-bone",
-        "0:0,140:0,180:0.6,255:0.9",
+        "0:0,15:0,60:0.5,150:0.9,255:0.95",
         "bone",
         None,
-        "CT with --window bone: bone nearly opaque, soft tissue clear",
+        "CT with --window bone (300:1500 HU): bone, soft tissue clear",
     ),
     (
         "ct-skin-over-bone",
-        "0:0,100:0,120:0.04,170:0.04,200:0.8,255:0.9",
-        "0:#000000,120:#c98c6b,175:#e0b090,205:#f4f0e8,255:#ffffff",
-        Some("0:0.2,20:1"),
-        "CT with --window -400:1200: skin a faint veil, the skull seen through it",
+        "0:0,50:0,64:0.3,90:0.3,100:0,112:0.3,150:0.8,255:0.9",
+        "0:#000000,60:#b07050,90:#e8b090,110:#f0e0d0,160:#ffffff,255:#ffffff",
+        Some("0:0,8:0,40:1"),
+        "CT with --window -400:1200: the skin a veil (its boundary, by the gradient), the skull through it",
     ),
     (
         "ct-angio",
-        "0:0,150:0,200:0.5,255:0.9",
+        "0:0,150:0,185:0.6,255:0.9",
         "hot",
         None,
-        "CT angiogram (contrast-filled vessels bright): vessels opaque, tissue clear",
+        "CT angiogram with a window that puts contrast (300-600 HU) above grey 170, e.g. --window -100:600",
     ),
     (
         "mr-brain",
-        "0:0,40:0,90:0.05,160:0.3,255:0.6",
+        "0:0,40:0,70:0.1,150:0.4,255:0.6",
         "grey",
-        Some("0:0.3,10:1"),
-        "T1 MRI: scalp translucent, brain boundaries by their gradient",
+        Some("0:0,3:0,15:1"),
+        "T1 MRI: the scalp a veil, the brain's boundaries by their gradient",
     ),
 ];
 

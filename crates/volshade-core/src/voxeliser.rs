@@ -555,6 +555,92 @@ pub fn noisy_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volu
     Volume::new(dims, [1.0; 3], voxels)
 }
 
+/// A CT-angiogram-like test volume: a soft-tissue cylinder (grey about
+/// 90, with smooth and fine noise) holding contrast-filled vessels — a
+/// trunk along z and branches winding around it, each a tube of radius 1.5
+/// to 4 voxels at grey 200 to 240 — and one denser, larger but dimmer
+/// "bone" block (grey 150) that is bright to a surface but not the
+/// brightest along any ray. In a maximum intensity projection the vessels
+/// are the brightest pixels; as a surface at a soft-tissue threshold they
+/// are hidden. Every voxel is a function of its position and `seed`.
+pub fn vessel_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volume, Error> {
+    let count = check_dimensions(dims)?;
+    let [nx, ny, nz] = dims;
+    let hash = |x: i64, y: i64, z: i64, k: u64| -> f64 {
+        let mut h = seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        for c in [x, y, z] {
+            h = (h ^ c as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            h ^= h >> 31;
+        }
+        (h >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (cx, cy) = (nx as f64 / 2.0, ny as f64 / 2.0);
+    let body = 0.45 * nx.min(ny) as f64;
+    // Vessels as polylines of points along z: (x(z), y(z), radius, grey).
+    let vessels: Vec<(Vec<[f64; 2]>, f64, f64)> = (0..7)
+        .map(|k| {
+            let (phase, turns, reach) = (
+                hash(k, 0, -3, 9) * std::f64::consts::TAU,
+                0.5 + 1.5 * hash(k, 1, -3, 9),
+                if k == 0 {
+                    0.0
+                } else {
+                    0.25 + 0.5 * hash(k, 2, -3, 9)
+                },
+            );
+            let path = (0..nz)
+                .map(|z| {
+                    let t = z as f64 / nz.max(2) as f64;
+                    let angle = phase + turns * std::f64::consts::TAU * t;
+                    [
+                        cx + reach * body * angle.cos(),
+                        cy + reach * body * angle.sin(),
+                    ]
+                })
+                .collect();
+            let radius = if k == 0 {
+                4.0
+            } else {
+                1.5 + 1.5 * hash(k, 3, -3, 9)
+            };
+            (path, radius, 200.0 + 40.0 * hash(k, 4, -3, 9))
+        })
+        .collect();
+    let bone = (
+        [cx + 0.55 * body, cy - 0.2 * body, nz as f64 * 0.5],
+        [0.12 * body, 0.3 * body, nz as f64 * 0.3],
+    );
+    let mut voxels = vec![0u8; count];
+    let planes: Vec<(usize, &mut [u8])> = voxels.chunks_mut(nx * ny).enumerate().collect();
+    crate::processing_elements::for_each(threads, planes, |(z, plane)| {
+        for y in 0..ny {
+            for x in 0..nx {
+                let (xf, yf, zf) = (x as f64, y as f64, z as f64);
+                let fine = hash(x as i64, y as i64, z as i64, 2);
+                let r = ((xf - cx).powi(2) + (yf - cy).powi(2)).sqrt();
+                let mut value = if r < body {
+                    80.0 + 15.0 * (0.15 * xf + 0.11 * yf + 0.07 * zf).sin() + 10.0 * fine
+                } else {
+                    8.0 * fine
+                };
+                let (bc, bh) = bone;
+                if (0..3).all(|a| ([xf, yf, zf][a] - bc[a]).abs() < bh[a]) {
+                    value = 150.0 + 10.0 * fine;
+                }
+                for (path, radius, grey) in &vessels {
+                    let [vx, vy] = path[z];
+                    let d = ((xf - vx).powi(2) + (yf - vy).powi(2)).sqrt();
+                    if d < *radius {
+                        value = grey - 10.0 * fine;
+                    }
+                }
+                plane[x + nx * y] = value.clamp(0.0, 255.0) as u8;
+            }
+        }
+    });
+    Volume::new(dims, [1.0; 3], voxels)
+}
+
 fn voxelise_plane(shape: &Shape, [nx, ny]: [usize; 2], z: usize, supersample: u32, out: &mut [u8]) {
     const HALF_DIAGONAL: f64 = 0.866_025_403_784_438_6 + 1e-9;
     let s = supersample as usize;

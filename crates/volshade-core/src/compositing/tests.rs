@@ -416,3 +416,83 @@ fn opacity_is_corrected_for_the_sample_distance() {
         "{a} {b} against {want}"
     );
 }
+
+#[test]
+fn in_a_mip_of_the_vessel_phantom_the_vessels_are_the_brightest_pixels() {
+    let phantom = crate::voxeliser::vessel_phantom([96, 96, 80], 4, 2).unwrap();
+    // The vessels in tissue alone: the phantom with its bone block (and
+    // anything else below vessel grey) no brighter than tissue (≤ 105).
+    let vessels_only = Volume::from_fn([96, 96, 80], [1.0; 3], |x, y, z| {
+        let v = phantom.get(x, y, z).unwrap();
+        if v >= 185 {
+            v
+        } else {
+            v.min(105)
+        }
+    })
+    .unwrap();
+    for rotation in [[0.0, 90.0, 0.0], [30.0, 60.0, 0.0]] {
+        let s = RenderSettings {
+            rotation_degrees: rotation,
+            image_size: [128, 128],
+            blend: Blend::Maximum(ColourMap::default()),
+            threads: 2,
+            ..RenderSettings::default()
+        };
+        let mip = render(&phantom, &s).unwrap().image.pixels;
+        let mask = render(&vessels_only, &s).unwrap().image.pixels;
+        let on_vessel = |i: usize| mask[i] >= 185;
+        let vessel_pixels = (0..mip.len()).filter(|&i| on_vessel(i)).count();
+        assert!(
+            vessel_pixels > 300,
+            "{rotation:?}: {vessel_pixels} vessel pixels"
+        );
+        // Every pixel as bright as a vessel lies on a vessel's projection
+        // (or next to one, where a vessel's edge blends with the bone
+        // block), and nearly every vessel pixel is that bright.
+        let near_vessel = |i: usize| {
+            let (x, y) = ((i % 128) as isize, (i / 128) as isize);
+            (-1..=1).any(|dy| {
+                (-1..=1).any(|dx| {
+                    let (u, v) = (x + dx, y + dy);
+                    (0..128).contains(&u)
+                        && (0..128).contains(&v)
+                        && on_vessel((v * 128 + u) as usize)
+                })
+            })
+        };
+        let bright_off_vessel = (0..mip.len())
+            .filter(|&i| mip[i] >= 185 && !near_vessel(i))
+            .count();
+        let dim_on_vessel = (0..mip.len())
+            .filter(|&i| on_vessel(i) && mip[i] < 185)
+            .count();
+        assert!(
+            bright_off_vessel <= vessel_pixels / 50,
+            "{rotation:?}: {bright_off_vessel} bright pixels off the vessels"
+        );
+        assert!(
+            dim_on_vessel <= vessel_pixels / 50,
+            "{rotation:?}: {dim_on_vessel} vessel pixels dim"
+        );
+        // The tissue and the "bone" block stay below the vessels.
+        let off: Vec<u8> = (0..mip.len())
+            .filter(|&i| !on_vessel(i))
+            .map(|i| mip[i])
+            .collect();
+        assert!(off.iter().any(|&v| v >= 140), "the bone block shows");
+        // As a surface at a tissue threshold the vessels are hidden inside.
+        let surface = render(
+            &phantom,
+            &RenderSettings {
+                blend: Blend::Surface,
+                threshold: 60,
+                ..s
+            },
+        )
+        .unwrap()
+        .image
+        .pixels;
+        assert_ne!(surface, mip);
+    }
+}
