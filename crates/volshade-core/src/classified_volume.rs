@@ -13,6 +13,14 @@
 //! lights or cut-aways (they change opacity or shading per frame), or a view
 //! the occlusion proof does not hold for — streams the volume instead, so
 //! the bytes never differ from streaming; tests hold the two equal.
+//!
+//! [`TranslucentVolume`] is static mode for composited frames: every voxel
+//! the transfer function gives any opacity is classified once — its
+//! opacity before the view and its gradient — with each principal axis's
+//! row extents; a frame corrects the opacities for its sample distance,
+//! shades the gradients with its light and runs the same compositing and
+//! warp as streaming. A frame with another transfer function, estimator,
+//! planes or cut streams instead. VolPack's `vpClassifyVolume` is the peer.
 
 use crate::classification::SurfaceList;
 use crate::error::Error;
@@ -117,6 +125,100 @@ impl ClassifiedVolume {
         let plan = plan(&self.volume, settings)?;
         if self.serves_plan(&plan) {
             Ok(run(&plan, Source::List(&self.list)))
+        } else {
+            crate::render::render(&self.volume, settings)
+        }
+    }
+}
+
+/// A volume classified once for composited frames (see the module docs).
+#[derive(Clone, Debug)]
+pub struct TranslucentVolume {
+    volume: Volume,
+    /// The streamed grid (the volume, or it with planes inserted).
+    grid: Volume,
+    key: TranslucentKey,
+    entries: Vec<crate::compositing::Entry>,
+    extents: [Vec<(u32, u32)>; 3],
+}
+
+/// What the classification depends on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct TranslucentKey {
+    opacity: crate::transfer_function::Ramp,
+    gradient: Option<crate::transfer_function::Ramp>,
+    estimator: GradientEstimator,
+    resample: Option<Resample>,
+    cuts: crate::frame_plan::Cuts,
+}
+
+impl TranslucentVolume {
+    /// Classify `volume` for frames like `settings` (whose blend must be
+    /// composite): the opacity of every voxel and its gradient.
+    pub fn prepare(volume: &Volume, settings: &RenderSettings) -> Result<Self, Error> {
+        let plan = plan(volume, settings)?;
+        let Some(key) = Self::key_of(&plan, settings) else {
+            return Err(crate::error::out_of_range(
+                "blend",
+                settings.blend.name(),
+                "composite (static translucent mode)",
+            ));
+        };
+        let grid = match plan.resample {
+            Some(r) => r.apply(volume, plan.threads)?,
+            None => volume.clone(),
+        };
+        let crate::frame_plan::BlendStage::Composite(c) = &plan.blend else {
+            unreachable!("key_of took a composite plan")
+        };
+        let (entries, extents) = crate::compositing::classify_once(&plan, c, &grid);
+        Ok(TranslucentVolume {
+            volume: volume.clone(),
+            grid,
+            key,
+            entries,
+            extents,
+        })
+    }
+
+    fn key_of(plan: &FramePlan, settings: &RenderSettings) -> Option<TranslucentKey> {
+        match &settings.blend {
+            crate::frame_plan::Blend::Composite(c) => Some(TranslucentKey {
+                opacity: c.transfer.opacity,
+                gradient: c.transfer.gradient,
+                estimator: plan.estimator,
+                resample: plan.resample,
+                cuts: plan.cuts,
+            }),
+            _ => None,
+        }
+    }
+
+    /// Voxels with any opacity.
+    pub fn translucent_voxels(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn volume(&self) -> &Volume {
+        &self.volume
+    }
+
+    /// Whether `settings` can be drawn from this classification (else a frame streams).
+    pub fn serves(&self, settings: &RenderSettings) -> Result<bool, Error> {
+        let plan = plan(&self.volume, settings)?;
+        Ok(Self::key_of(&plan, settings) == Some(self.key))
+    }
+
+    /// Render one frame: the same bytes as [`crate::render::render`] of the volume.
+    pub fn render(&self, settings: &RenderSettings) -> Result<Frame, Error> {
+        let plan = plan(&self.volume, settings)?;
+        if Self::key_of(&plan, settings) == Some(self.key) {
+            Ok(crate::compositing::run_classified(
+                &plan,
+                &self.grid,
+                &self.entries,
+                &self.extents,
+            ))
         } else {
             crate::render::render(&self.volume, settings)
         }

@@ -49,9 +49,8 @@
 //! **MIP and MinIP** take the largest or smallest resampled grey value
 //! along the ray (no classification, no shading), through the colour map.
 
-use crate::cut_away::CutAway;
 use crate::frame_plan::{Blend, BlendStage, FramePlan};
-use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL};
+use crate::gradient_calculator::GradientEstimator;
 use crate::image_resampling::CoveredImage;
 use crate::plane_buffer::stream_slab_cut;
 use crate::processing_elements::{self, slab_ranges};
@@ -225,15 +224,6 @@ pub(crate) fn plan_blend(
     }
 }
 
-/// Each voxel's corrected opacity (×65535) and shade, and for each row of
-/// each plane (principal-axis order) the first and last voxel with any opacity.
-struct Classified {
-    alpha: Vec<u16>,
-    shade: Vec<u8>,
-    /// `extents[k * n_b + b]`: (first, last + 1) along a; (0, 0) if none.
-    extents: Vec<(u32, u32)>,
-}
-
 /// Run a translucent or projection frame on `volume` (the streamed grid).
 pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
     let mut timings = StageTimings::default();
@@ -242,14 +232,11 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
         BlendStage::Composite(c) => {
             let started = Instant::now();
             let classified = classify(plan, c, volume);
+            let sw = &c.shear_warp;
+            let axes = [sw.a, sw.b, sw.principal];
+            let extents = row_extents(plan.dims, axes, plan.threads, &classified.alpha);
             timings.preparation_ms = ms(started);
-            let started = Instant::now();
-            let intermediate = composite(plan, c, volume, &classified);
-            timings.visibility_ms = ms(started);
-            let started = Instant::now();
-            let out = warp_composite(plan, c, &intermediate);
-            timings.resampling_ms = ms(started);
-            out
+            return finish_composite(plan, c, volume, &classified, &extents, timings);
         }
         BlendStage::Maximum(p) | BlendStage::Minimum(p) => {
             let maximum = matches!(plan.blend, BlendStage::Maximum(_));
@@ -281,210 +268,250 @@ fn strides(plan: &FramePlan, sw: &ShearWarp) -> [usize; 3] {
     [stride[sw.a], stride[sw.b], stride[sw.principal]]
 }
 
-/// The classification pass: slabs of z planes on the processing elements,
-/// each through its plane buffer and cubic window.
+/// Each voxel's corrected opacity (×65535) and shade, for one frame.
+struct Classified {
+    alpha: Vec<u16>,
+    shade: Vec<u8>,
+}
+
+/// A voxel of a volume classified once (static mode): its stream index,
+/// its opacity before the view (×65535, a 1 mm layer's, gradient factor
+/// in) and its gradient.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Entry {
+    pub index: u32,
+    pub base: u16,
+    pub gradient: [i16; 3],
+}
+
+/// Entries of the sample-distance correction table: base opacities are
+/// corrected at 12 bits (1/4096; the image moves by far less than a grey
+/// level), so streaming and static mode share one table a frame.
+const CORRECTION_STEPS: usize = 4096;
+
+/// `table[i]` = the opacity ×65535 of a sample Δ mm long whose 1 mm
+/// opacity is i / 4096: `1 − (1 − α)^Δ`.
+fn correction_table(correction: f32) -> Vec<u16> {
+    (0..=CORRECTION_STEPS)
+        .map(|i| {
+            let alpha = i as f32 / CORRECTION_STEPS as f32;
+            let a = if correction == 1.0 || alpha >= 1.0 {
+                alpha
+            } else {
+                1.0 - (1.0 - alpha).powf(correction)
+            };
+            (a * 65535.0).round() as u16
+        })
+        .collect()
+}
+
+/// A base opacity through the frame's correction table.
+#[inline(always)]
+fn correct(base: u16, table: &[u16]) -> u16 {
+    table[(base as usize * CORRECTION_STEPS + 32767) / 65535]
+}
+
+/// A voxel's opacity before the view (×65535): the grey value's, times the
+/// gradient factor when the transfer function has one.
+#[inline(always)]
+fn base_alpha(c: &CompositePlan, grey: u8, gradient: Option<[i32; 3]>) -> u16 {
+    let a0 = c.opacity[grey as usize];
+    let factor = match (&c.gradient, gradient) {
+        (Some(ramp), Some(g)) => {
+            let m: f64 = (0..3)
+                .map(|k| (g[k] as f64 / c.gradient_scale[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            ramp.at(m as f32).clamp(0.0, 1.0)
+        }
+        _ => 1.0,
+    };
+    ((a0 * factor).clamp(0.0, 1.0) * 65535.0).round() as u16
+}
+
+/// Whether the frame's shading or its transfer function reads gradients.
+fn needs_gradient(plan: &FramePlan, c: &CompositePlan) -> bool {
+    let m = plan.lighting.model();
+    c.gradient.is_some() || m.diffuse > 0.0 || m.specular > 0.0
+}
+
+/// Run `each` with the frame's shader as a function of the gradient (the
+/// check pass refuses axis lights and exact normals with a translucent
+/// blend, so only the one-light shaders are planned; one dispatch per
+/// processing element, outside the voxel loop).
+fn with_shader<R>(plan: &FramePlan, each: impl FnOnce(&mut dyn FnMut([i32; 3]) -> u8) -> R) -> R {
+    match Shader::new(plan) {
+        Shader::OneTableMsb(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
+        Shader::OneTableBlockFloat(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
+        Shader::OneDouble(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
+        Shader::OneExact(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
+        Shader::AxisTableMsb(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
+        Shader::AxisTableBlockFloat(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
+        Shader::AxisDouble(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
+    }
+}
+
+/// Split two arrays of `plane`-sized planes into the slabs' chunks.
+type SlabJob<'a, A, B> = (std::ops::Range<usize>, &'a mut [A], &'a mut [B]);
+
+fn slab_chunks<'a, A, B>(
+    slabs: &[std::ops::Range<usize>],
+    plane: usize,
+    mut a: &'a mut [A],
+    mut b: &'a mut [B],
+) -> Vec<SlabJob<'a, A, B>> {
+    let mut jobs = Vec::new();
+    for range in slabs {
+        let (x, a_tail) = a.split_at_mut(range.len() * plane);
+        let (y, b_tail) = b.split_at_mut(range.len() * plane);
+        jobs.push((range.clone(), x, y));
+        a = a_tail;
+        b = b_tail;
+    }
+    jobs
+}
+
+/// Streaming classification: slabs of z planes on the processing
+/// elements, each through its plane buffer and cubic window.
 fn classify(plan: &FramePlan, c: &CompositePlan, volume: &Volume) -> Classified {
     let [nx, ny, nz] = plan.dims;
     let mut alpha = vec![0u16; nx * ny * nz];
     let mut shade = vec![0u8; nx * ny * nz];
     let cut = plan.cut();
-    let needs_gradient = c.gradient.is_some() || {
-        let m = plan.lighting.model();
-        m.diffuse > 0.0 || m.specular > 0.0
-    };
-    // Each processing element takes whole planes: disjoint chunks.
-    let plane = nx * ny;
+    let gradients = needs_gradient(plan, c);
+    let table = correction_table(c.correction);
     let slabs = slab_ranges(nz, plan.threads);
-    let mut jobs = Vec::new();
-    let (mut a_rest, mut s_rest) = (&mut alpha[..], &mut shade[..]);
-    for range in &slabs {
-        let (a, a_tail) = a_rest.split_at_mut(range.len() * plane);
-        let (s, s_tail) = s_rest.split_at_mut(range.len() * plane);
-        jobs.push((range.clone(), a, s));
-        a_rest = a_tail;
-        s_rest = s_tail;
-    }
-    processing_elements::for_each(plan.threads, jobs, |(range, a, s)| {
-        match plan.estimator.id() {
-            CENTRAL => classify_slab::<CENTRAL>(plan, c, volume, cut, needs_gradient, range, a, s),
-            CUBIC => classify_slab::<CUBIC>(plan, c, volume, cut, needs_gradient, range, a, s),
-            SOBEL => classify_slab::<SOBEL>(plan, c, volume, cut, needs_gradient, range, a, s),
-            _ => classify_slab::<ZUCKER_HUMMEL>(plan, c, volume, cut, needs_gradient, range, a, s),
-        }
-    });
-    let sw = &c.shear_warp;
-    let extents = row_extents(plan, sw, &alpha);
-    Classified {
-        alpha,
-        shade,
-        extents,
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn classify_slab<const E: u8>(
-    plan: &FramePlan,
-    c: &CompositePlan,
-    volume: &Volume,
-    cut: Option<&CutAway>,
-    needs_gradient: bool,
-    planes: std::ops::Range<usize>,
-    alpha: &mut [u16],
-    shade: &mut [u8],
-) {
-    match Shader::new(plan) {
-        Shader::OneTableMsb(mut s) => classify_with::<E, _>(
-            plan,
-            c,
-            volume,
-            cut,
-            needs_gradient,
-            planes,
-            alpha,
-            shade,
-            &mut s,
-        ),
-        Shader::OneTableBlockFloat(mut s) => classify_with::<E, _>(
-            plan,
-            c,
-            volume,
-            cut,
-            needs_gradient,
-            planes,
-            alpha,
-            shade,
-            &mut s,
-        ),
-        Shader::OneDouble(mut s) => classify_with::<E, _>(
-            plan,
-            c,
-            volume,
-            cut,
-            needs_gradient,
-            planes,
-            alpha,
-            shade,
-            &mut s,
-        ),
-        // The check pass refuses axis lights and exact normals with a
-        // translucent blend; these arms are never planned.
-        Shader::OneExact(mut s) => classify_with::<E, _>(
-            plan,
-            c,
-            volume,
-            cut,
-            needs_gradient,
-            planes,
-            alpha,
-            shade,
-            &mut s,
-        ),
-        Shader::AxisTableMsb(mut s) => classify_with::<E, _>(
-            plan,
-            c,
-            volume,
-            cut,
-            needs_gradient,
-            planes,
-            alpha,
-            shade,
-            &mut s,
-        ),
-        Shader::AxisTableBlockFloat(mut s) => classify_with::<E, _>(
-            plan,
-            c,
-            volume,
-            cut,
-            needs_gradient,
-            planes,
-            alpha,
-            shade,
-            &mut s,
-        ),
-        Shader::AxisDouble(mut s) => classify_with::<E, _>(
-            plan,
-            c,
-            volume,
-            cut,
-            needs_gradient,
-            planes,
-            alpha,
-            shade,
-            &mut s,
-        ),
-    }
-}
-
-/// The opacity of a sample Δ mm long from that of a 1 mm layer:
-/// `1 − (1 − α)^Δ`, exactly α when Δ = 1.
-#[inline(always)]
-fn corrected(alpha: f32, correction: f32) -> f32 {
-    if correction == 1.0 || alpha >= 1.0 {
-        alpha
-    } else {
-        1.0 - (1.0 - alpha).powf(correction)
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn classify_with<const E: u8, S: Shade>(
-    plan: &FramePlan,
-    c: &CompositePlan,
-    volume: &Volume,
-    cut: Option<&CutAway>,
-    needs_gradient: bool,
-    planes: std::ops::Range<usize>,
-    alpha: &mut [u16],
-    shade: &mut [u8],
-    shader: &mut S,
-) {
-    let [nx, ny, _] = plan.dims;
-    let first = planes.start;
-    // Without diffuse or specular light the shade is the ambient term alone.
-    let flat = (!needs_gradient).then(|| shader.shade([0, 0, 0], [0, 0, 0], 0));
-    stream_slab_cut(volume, planes, cut, |z, window| {
-        let base = (z - first) * nx * ny;
-        for y in 0..ny {
-            let row = window.centre_row(y);
-            for (x, &grey) in row.iter().enumerate() {
-                let a0 = c.opacity[grey as usize];
-                if a0 <= 0.0 {
-                    continue;
-                }
-                let i = base + y * nx + x;
-                let (factor, intensity) = match flat {
-                    Some(intensity) => (1.0, intensity),
-                    None => {
-                        let g = window.gradient::<E>(window.padded_index(x, y));
-                        let factor = match &c.gradient {
-                            Some(ramp) => {
-                                let m: f64 = (0..3)
-                                    .map(|k| (g[k] as f64 / c.gradient_scale[k]).powi(2))
-                                    .sum::<f64>()
-                                    .sqrt();
-                                ramp.at(m as f32).clamp(0.0, 1.0)
-                            }
-                            None => 1.0,
+    let jobs = slab_chunks(&slabs, nx * ny, &mut alpha, &mut shade);
+    processing_elements::for_each(plan.threads, jobs, |(planes, alpha, shade)| {
+        with_shader(plan, |shader| {
+            let flat = (!gradients).then(|| shader([0, 0, 0]));
+            let first = planes.start;
+            stream_slab_cut(volume, planes, cut, |z, window| {
+                let base = (z - first) * nx * ny;
+                for y in 0..ny {
+                    for (x, &grey) in window.centre_row(y).iter().enumerate() {
+                        if c.opacity[grey as usize] <= 0.0 {
+                            continue;
+                        }
+                        let g = gradients
+                            .then(|| window.gradient_by(plan.estimator, window.padded_index(x, y)));
+                        let b = base_alpha(c, grey, g);
+                        if b == 0 {
+                            continue;
+                        }
+                        let i = base + y * nx + x;
+                        alpha[i] = correct(b, &table);
+                        shade[i] = match (flat, g) {
+                            (Some(f), _) => f,
+                            (None, Some(g)) => shader(g),
+                            (None, None) => unreachable!("gradients are read when not flat"),
                         };
-                        (factor, shader.shade(g, [x, y, z], 0))
                     }
-                };
-                let a = corrected(a0 * factor, c.correction);
-                alpha[i] = (a * 65535.0).round() as u16;
-                shade[i] = intensity;
-            }
-        }
+                }
+            });
+        })
     });
+    Classified { alpha, shade }
 }
 
-/// For each plane (principal axis) and row b, the span along a of the
-/// voxels with any opacity.
-fn row_extents(plan: &FramePlan, sw: &ShearWarp, alpha: &[u16]) -> Vec<(u32, u32)> {
-    let (np, nb, na) = (plan.dims[sw.principal], plan.dims[sw.b], plan.dims[sw.a]);
-    let [sa, sb, sp] = strides(plan, sw);
+/// Static mode's classification, once: every voxel with any opacity, in
+/// stream order, with its gradient; and each principal axis's row extents.
+pub(crate) fn classify_once(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    grid: &Volume,
+) -> (Vec<Entry>, [Vec<(u32, u32)>; 3]) {
+    let [nx, ny, nz] = plan.dims;
+    let cut = plan.cut();
+    let slabs = slab_ranges(nz, plan.threads);
+    let mut base = vec![0u16; nx * ny * nz];
+    let mut parts: Vec<Vec<Entry>> = slabs.iter().map(|_| Vec::new()).collect();
+    let mut jobs = Vec::new();
+    let mut rest = &mut base[..];
+    for (range, part) in slabs.iter().zip(parts.iter_mut()) {
+        let (chunk, tail) = rest.split_at_mut(range.len() * nx * ny);
+        jobs.push((range.clone(), chunk, part));
+        rest = tail;
+    }
+    processing_elements::for_each(plan.threads, jobs, |(planes, base, entries)| {
+        let first = planes.start;
+        stream_slab_cut(grid, planes, cut, |z, window| {
+            let offset = (z - first) * nx * ny;
+            for y in 0..ny {
+                for (x, &grey) in window.centre_row(y).iter().enumerate() {
+                    if c.opacity[grey as usize] <= 0.0 {
+                        continue;
+                    }
+                    let g = window.gradient_by(plan.estimator, window.padded_index(x, y));
+                    let b = base_alpha(c, grey, Some(g));
+                    if b == 0 {
+                        continue;
+                    }
+                    base[offset + y * nx + x] = b;
+                    entries.push(Entry {
+                        index: (z * nx * ny + y * nx + x) as u32,
+                        base: b,
+                        gradient: g.map(|v| v as i16),
+                    });
+                }
+            }
+        });
+    });
+    let extents = [0, 1, 2].map(|p| {
+        let (a, b) = match p {
+            0 => (1, 2),
+            1 => (0, 2),
+            _ => (0, 1),
+        };
+        row_extents(plan.dims, [a, b, p], plan.threads, &base)
+    });
+    (parts.concat(), extents)
+}
+
+/// A static frame's classification from the entries: the view's
+/// correction and shade of each.
+fn classify_entries(plan: &FramePlan, c: &CompositePlan, entries: &[Entry]) -> Classified {
+    let [nx, ny, nz] = plan.dims;
+    let mut alpha = vec![0u16; nx * ny * nz];
+    let mut shade = vec![0u8; nx * ny * nz];
+    let gradients = needs_gradient(plan, c);
+    let table = correction_table(c.correction);
+    let slabs = slab_ranges(nz, plan.threads);
+    let jobs = slab_chunks(&slabs, nx * ny, &mut alpha, &mut shade);
+    processing_elements::for_each(plan.threads, jobs, |(planes, alpha, shade)| {
+        let (start, end) = (
+            (planes.start * nx * ny) as u32,
+            (planes.end * nx * ny) as u32,
+        );
+        let from = entries.partition_point(|e| e.index < start);
+        let to = entries.partition_point(|e| e.index < end);
+        with_shader(plan, |shader| {
+            let flat = (!gradients).then(|| shader([0, 0, 0]));
+            for e in &entries[from..to] {
+                let i = (e.index - start) as usize;
+                alpha[i] = correct(e.base, &table);
+                shade[i] = flat.unwrap_or_else(|| shader(e.gradient.map(i32::from)));
+            }
+        })
+    });
+    Classified { alpha, shade }
+}
+
+/// For each plane along `axes[2]` and row along `axes[1]`, the span along
+/// `axes[0]` of the voxels with any opacity: (first, last + 1), (0, 0) if none.
+fn row_extents(
+    dims: [usize; 3],
+    axes: [usize; 3],
+    threads: usize,
+    alpha: &[u16],
+) -> Vec<(u32, u32)> {
+    let [a, b, p] = axes;
+    let (np, nb, na) = (dims[p], dims[b], dims[a]);
+    let stride = [1, dims[0], dims[0] * dims[1]];
+    let (sa, sb, sp) = (stride[a], stride[b], stride[p]);
     let mut extents = vec![(0u32, 0u32); np * nb];
     let planes: Vec<(usize, &mut [(u32, u32)])> = extents.chunks_mut(nb).enumerate().collect();
-    processing_elements::for_each(plan.threads, planes, |(k, rows)| {
+    processing_elements::for_each(threads, planes, |(k, rows)| {
         for (b, e) in rows.iter_mut().enumerate() {
             let start = k * sp + b * sb;
             let at = |a: usize| alpha[start + a * sa];
@@ -497,6 +524,48 @@ fn row_extents(plan: &FramePlan, sw: &ShearWarp, alpha: &[u16]) -> Vec<(u32, u32
     extents
 }
 
+/// The stages after classification: composite, warp, the frame.
+fn finish_composite(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    grid: &Volume,
+    classified: &Classified,
+    extents: &[(u32, u32)],
+    mut timings: StageTimings,
+) -> Frame {
+    let started = Instant::now();
+    let intermediate = composite(plan, c, grid, classified, extents);
+    timings.visibility_ms = ms(started);
+    let started = Instant::now();
+    let (image, colour) = warp_composite(plan, c, &intermediate);
+    timings.resampling_ms = ms(started);
+    Frame {
+        image,
+        colour,
+        plan: plan.clone(),
+        timings,
+    }
+}
+
+/// A static composite frame: the entries classified once, this view's
+/// correction and shade, then the same stages as streaming.
+pub(crate) fn run_classified(
+    plan: &FramePlan,
+    grid: &Volume,
+    entries: &[Entry],
+    extents: &[Vec<(u32, u32)>; 3],
+) -> Frame {
+    let BlendStage::Composite(c) = &plan.blend else {
+        unreachable!("static translucent frames are composite")
+    };
+    let mut timings = StageTimings::default();
+    let started = Instant::now();
+    let classified = classify_entries(plan, c, entries);
+    timings.preparation_ms = ms(started);
+    let extents = &extents[c.shear_warp.principal];
+    finish_composite(plan, c, grid, &classified, extents, timings)
+}
+
 /// One intermediate pixel: premultiplied colour (grey in [0]) and opacity.
 type Accumulator = [f32; 4];
 
@@ -507,6 +576,7 @@ fn composite(
     c: &CompositePlan,
     volume: &Volume,
     classified: &Classified,
+    extents: &[(u32, u32)],
 ) -> Vec<Accumulator> {
     let sw = &c.shear_warp;
     let [width, height] = sw.size;
@@ -514,9 +584,9 @@ fn composite(
     let threads = plan.threads;
     processing_elements::for_each_band(threads, &mut image, width, |first_row, band| {
         if c.grey {
-            composite_band::<true>(plan, c, volume, classified, first_row, band)
+            composite_band::<true>(plan, c, volume, classified, extents, first_row, band)
         } else {
-            composite_band::<false>(plan, c, volume, classified, first_row, band)
+            composite_band::<false>(plan, c, volume, classified, extents, first_row, band)
         }
     });
     image
@@ -527,6 +597,7 @@ fn composite_band<const GREY: bool>(
     c: &CompositePlan,
     volume: &Volume,
     classified: &Classified,
+    extents: &[(u32, u32)],
     first_row: usize,
     band: &mut [Accumulator],
 ) {
@@ -559,7 +630,7 @@ fn composite_band<const GREY: bool>(
             let mut span: Option<(isize, isize)> = None;
             for (ok, b) in [(ok0, b0), (ok1, b1)] {
                 if ok {
-                    let (first, end) = classified.extents[k * nb + b as usize];
+                    let (first, end) = extents[k * nb + b as usize];
                     if end > first {
                         let s = (first as isize + ia, end as isize + ia + 1);
                         span = Some(match span {

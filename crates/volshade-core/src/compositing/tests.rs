@@ -496,3 +496,75 @@ fn in_a_mip_of_the_vessel_phantom_the_vessels_are_the_brightest_pixels() {
         assert_ne!(surface, mip);
     }
 }
+
+#[test]
+fn static_translucent_frames_are_the_bytes_of_streaming_ones() {
+    use crate::classified_volume::TranslucentVolume;
+    use crate::cut_away::{Cut, CutAway, CutShows};
+    let volume = smooth_volume([44, 38, 30], [1.0, 1.0, 2.0], 13);
+    let tf = TransferFunction {
+        opacity: TransferFunction::parse_opacity("25:0,130:0.15,255:0.6").unwrap(),
+        colour: ColourMap::parse("bone").unwrap(),
+        gradient: Some(TransferFunction::parse_gradient("0:0.3,12:1").unwrap()),
+    };
+    let corner = Cut::Box {
+        min: [-1.0; 3],
+        max: [20.0, 18.0, 14.0],
+    };
+    for (shading, cut, interpolation) in [
+        (
+            Shading::DoublePrecision,
+            CutAway::default(),
+            Interpolation::None,
+        ),
+        (
+            Shading::Table {
+                bits: 6,
+                index: crate::shading_table::TableIndex::MostSignificantBits,
+            },
+            CutAway::new(&[corner], CutShows::Surface).unwrap(),
+            Interpolation::Linear,
+        ),
+    ] {
+        let base = RenderSettings {
+            image_size: [80, 72],
+            lighting: LightingModel::default(),
+            shading,
+            cut_away: cut,
+            interpolation,
+            threads: 2,
+            ..composite_settings(tf, 0.99)
+        };
+        let still = TranslucentVolume::prepare(&volume, &base).unwrap();
+        assert!(still.translucent_voxels() > 1000);
+        for rotation in [
+            [0.0, 0.0, 0.0],
+            [35.0, -20.0, 5.0],
+            [80.0, 10.0, 0.0],
+            [0.0, 95.0, 30.0],
+        ] {
+            let s = RenderSettings {
+                rotation_degrees: rotation,
+                ..base
+            };
+            assert!(still.serves(&s).unwrap());
+            let a = still.render(&s).unwrap();
+            let b = render(&volume, &s).unwrap();
+            assert_eq!(a.image, b.image, "{rotation:?} {shading:?}");
+            assert_eq!(a.colour, b.colour, "{rotation:?} {shading:?}");
+        }
+        // Another transfer function is not served, and streams: the same bytes still.
+        let other = RenderSettings {
+            blend: Blend::Composite(Compositing {
+                transfer: ramp("0:0,255:0.3"),
+                ..Compositing::default()
+            }),
+            ..base
+        };
+        assert!(!still.serves(&other).unwrap());
+        assert_eq!(
+            still.render(&other).unwrap().image,
+            render(&volume, &other).unwrap().image
+        );
+    }
+}
