@@ -11,7 +11,13 @@
  * is fitted as volshade fits it: its bounding-box diagonal spans 90% of the
  * image's smaller edge.
  *
- * usage: volpack_peer RAW NX NY NZ WIDTH HEIGHT FRAMES THRESHOLD [OUT.pgm]
+ * usage: volpack_peer RAW NX NY NZ WIDTH HEIGHT FRAMES THRESHOLD|ramp:LO:HI:A [OUT.pgm]
+ *
+ * With ramp:LO:HI:A the classification is translucent instead: opacity 0
+ * up to grey LO, rising linearly to A at HI and held to 255 (volshade's
+ * `--opacity LO:0,HI:A,255:A`), every voxel with any opacity kept
+ * (VP_MIN_VOXEL_OPACITY 0.001) and rays stopped at opacity 0.99, as
+ * volshade's default termination.
  * prints one JSON object: prepare_ms, ms_per_frame (median), fps.
  *
  * Nothing of VolPack ships with volshade; this program is built only by
@@ -61,7 +67,14 @@ int main(int argc, char **argv) {
     }
     int nx = atoi(argv[2]), ny = atoi(argv[3]), nz = atoi(argv[4]);
     int width = atoi(argv[5]), height = atoi(argv[6]), frames = atoi(argv[7]);
-    int threshold = atoi(argv[8]);
+    int ramp_lo = 0, ramp_hi = 0;
+    double ramp_a = 0.0;
+    int translucent = sscanf(argv[8], "ramp:%d:%d:%lf", &ramp_lo, &ramp_hi, &ramp_a) == 3;
+    int threshold = translucent ? 1 : atoi(argv[8]);
+    if (translucent && !(0 <= ramp_lo && ramp_lo < ramp_hi && ramp_hi <= 255 && ramp_a > 0.0 && ramp_a <= 1.0)) {
+        fprintf(stderr, "volpack_peer: ramp:LO:HI:A needs 0 <= LO < HI <= 255 and 0 < A <= 1\n");
+        return 2;
+    }
     if (nx < 1 || ny < 1 || nz < 1 || width < 1 || height < 1 || frames < 1 || threshold < 1 || threshold > 255) {
         fprintf(stderr, "volpack_peer: dimensions, image, frames must be positive; threshold 1..=255\n");
         return 2;
@@ -98,8 +111,14 @@ int main(int argc, char **argv) {
     else
         vpRamp(density_ramp, sizeof(float), 4, ramp_x, ramp_y);
     density_ramp[0] = 0.0f;
+    if (translucent) {
+        for (int v = 0; v < 256; v++)
+            density_ramp[v] = v <= ramp_lo ? 0.0f
+                            : v >= ramp_hi ? (float)ramp_a
+                            : (float)(ramp_a * (v - ramp_lo) / (double)(ramp_hi - ramp_lo));
+    }
     check(vpc, vpSetClassifierTable(vpc, 0, DENSITY_FIELD, density_ramp, sizeof(density_ramp)), "classifier");
-    check(vpc, vpSetd(vpc, VP_MIN_VOXEL_OPACITY, 0.05), "min opacity");
+    check(vpc, vpSetd(vpc, VP_MIN_VOXEL_OPACITY, translucent ? 0.001 : 0.05), "min opacity");
 
     double started = now_ms();
     check(vpc, vpClassifyScalars(vpc, density, count, DENSITY_FIELD, GRADIENT_FIELD, NORMAL_FIELD), "vpClassifyScalars");
@@ -130,7 +149,7 @@ int main(int argc, char **argv) {
 
     unsigned char *image = malloc((size_t)width * height);
     check(vpc, vpSetImage(vpc, image, width, height, width, VP_LUMINANCE), "vpSetImage");
-    check(vpc, vpSetd(vpc, VP_MAX_RAY_OPACITY, 0.95), "max ray opacity");
+    check(vpc, vpSetd(vpc, VP_MAX_RAY_OPACITY, translucent ? 0.99 : 0.95), "max ray opacity");
 
     double *times = malloc(sizeof(double) * frames);
     for (int frame = 0; frame <= frames; frame++) {

@@ -73,6 +73,10 @@ pub struct BenchArgs {
     /// Also time streaming with three shadowed axis lights (+x, -y, -z) and a corner cut-away (the lit path).
     #[arg(long)]
     pub lit: bool,
+    /// A blend other than surface times its streaming and static modes
+    /// (static: `TranslucentVolume` for composite; projections stream).
+    #[command(flatten)]
+    pub blend: BlendFlags,
     /// Print a JSON array of rows.
     #[arg(long)]
     pub json: bool,
@@ -512,6 +516,13 @@ pub struct RenderFlags {
     /// slices) or `none` (the stored grid).
     #[arg(long, value_enum, default_value = "linear")]
     pub interpolate: InterpolateArg,
+    #[command(flatten)]
+    pub blend: BlendFlags,
+}
+
+/// The blend and its transfer function: shared by render, animate, view and bench.
+#[derive(Args, Debug, Clone)]
+pub struct BlendFlags {
     /// How the voxels along a ray become a pixel: `surface` (the first
     /// voxel at or above the threshold, shaded: the paper's), `composite`
     /// (front-to-back "over" through --opacity and --colour, shaded),

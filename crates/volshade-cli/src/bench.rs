@@ -29,8 +29,8 @@ use anyhow::Result;
 use std::time::Instant;
 use volshade_core::cut_away::{Cut, CutAway, CutShows};
 use volshade_core::lights_and_shadows::AxisLights;
-use volshade_core::render::{render, RenderSettings, Shading, StageTimings};
-use volshade_core::{ClassifiedVolume, TableIndex, Volume};
+use volshade_core::render::{render, Blend, RenderSettings, Shading, StageTimings};
+use volshade_core::{ClassifiedVolume, TableIndex, TranslucentVolume, Volume};
 
 /// The view of frame k, in degrees about x, y, z.
 pub fn view(k: u32) -> [f64; 3] {
@@ -130,7 +130,31 @@ pub fn run(args: BenchArgs) -> Result<()> {
             (None, None) => volume.otsu_threshold(),
         };
         let estimator = args.estimator.into();
-        let classified = if modes.contains(&Mode::Static) {
+        let blend = crate::render::blend(&args.blend)?;
+        let plain = RenderSettings {
+            estimator,
+            shading,
+            threshold,
+            orientation: loaded.orientation,
+            image_size: args.size,
+            threads: all,
+            blend,
+            ..RenderSettings::default()
+        };
+        let translucent = match (blend, modes.contains(&Mode::Static)) {
+            (Blend::Composite(_), true) => {
+                let started = Instant::now();
+                let t = TranslucentVolume::prepare(volume, &plain)?;
+                let prepare_ms = started.elapsed().as_secs_f64() * 1e3;
+                prepared.push(serde_json::json!({
+                    "volume": spec, "blend": "composite", "prepare_ms": prepare_ms,
+                    "translucent_voxels": t.translucent_voxels(),
+                }));
+                Some(t)
+            }
+            _ => None,
+        };
+        let classified = if modes.contains(&Mode::Static) && blend == Blend::Surface {
             let started = Instant::now();
             let c =
                 ClassifiedVolume::prepare(volume, threshold, estimator, Default::default(), all)?;
@@ -160,14 +184,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
         for frame in 0..=args.frames {
             for row in &mut rows[first..] {
                 let mut settings = RenderSettings {
-                    estimator,
-                    shading,
-                    threshold,
                     rotation_degrees: view(frame.saturating_sub(1)),
-                    orientation: loaded.orientation,
-                    image_size: args.size,
                     threads: row.threads,
-                    ..RenderSettings::default()
+                    ..plain
                 };
                 if row.mode == Mode::Lit {
                     let [nx, ny, nz] = volume.dims().map(|d| d as f64);
@@ -185,6 +204,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
                         StageTimings::default()
                     }
                     (Mode::Static, Some(c)) => c.render(&settings)?.timings,
+                    (Mode::Static, None) if translucent.is_some() => translucent
+                        .as_ref()
+                        .map(|t| t.render(&settings))
+                        .transpose()?
+                        .map(|f| f.timings)
+                        .unwrap_or_default(),
                     (Mode::PaperOrder, _) => {
                         volshade_core::reference::render(volume, &settings)?.timings
                     }
@@ -199,6 +224,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
     }
 
+    let blend_name = crate::render::blend(&args.blend)?.name();
     let read_ms = |r: &Row| {
         rows.iter()
             .find(|q| q.input == r.input && q.threads == r.threads && q.mode == Mode::ReadPass)
@@ -229,6 +255,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
                         "resampling": r.stage(|t| t.resampling_ms),
                     },
                     "cpu": volshade_core::simd::CpuLevel::current().name(),
+                    "blend": blend_name,
                 })
             })
             .collect();
@@ -239,7 +266,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         return Ok(());
     }
     out!(
-        "{w}x{h}, median of {} frames each from a new view; SIMD level {}",
+        "{w}x{h}, blend {blend_name}, median of {} frames each from a new view; SIMD level {}",
         args.frames,
         volshade_core::simd::CpuLevel::current().name()
     );
@@ -279,6 +306,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
         );
     }
     for p in &prepared {
+        if p["blend"] == "composite" {
+            out!(
+                "static composite, {}: classified in {:.1} ms; {} translucent voxels",
+                p["volume"].as_str().unwrap_or(""),
+                p["prepare_ms"].as_f64().unwrap_or(0.0),
+                p["translucent_voxels"]
+            );
+            continue;
+        }
         out!(
             "static mode, {}: prepared in {:.1} ms; surface list {} of {} opaque voxels",
             p["volume"].as_str().unwrap_or(""),

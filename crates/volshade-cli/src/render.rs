@@ -1,8 +1,8 @@
 //! `volshade render`.
 
 use crate::args::{
-    BlendArg, CutShowsArg, CutUnits, FitArg, FramingArg, Index, InterpolateArg, LightArg,
-    RenderArgs, RenderFlags, Specular,
+    BlendArg, BlendFlags, CutShowsArg, CutUnits, FitArg, FramingArg, Index, InterpolateArg,
+    LightArg, RenderArgs, RenderFlags, Specular,
 };
 use crate::input;
 use anyhow::{bail, Result};
@@ -120,7 +120,7 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
 /// Check every rendering flag that needs more than its own value parser
 /// (axis lights with shadows, cuts), before any file is read.
 pub fn check_flags(flags: &RenderFlags) -> Result<()> {
-    blend(flags)?;
+    blend(&flags.blend)?;
     let stored = PatientFrame::stored([1; 3], [1.0; 3]);
     let (lights, _) = lights_and_cuts(flags, &stored)?;
     if lights.is_active() && flags.light.is_some() {
@@ -217,7 +217,7 @@ fn lights_and_cuts(flags: &RenderFlags, frame: &PatientFrame) -> Result<(AxisLig
 
 /// The blend the flags describe: composite with the preset's (or the
 /// default) transfer function and any flags over it, or a projection.
-pub fn blend(flags: &RenderFlags) -> Result<Blend> {
+pub fn blend(flags: &BlendFlags) -> Result<Blend> {
     let chosen = flags.blend.unwrap_or(match flags.preset {
         Some(_) => BlendArg::Composite,
         None => BlendArg::Surface,
@@ -334,7 +334,7 @@ pub fn settings(
         (None, None) => input.volume.otsu_threshold(),
     };
     let (axis_lights, cut_away) = lights_and_cuts(flags, &input.frame)?;
-    let blend = blend(flags)?;
+    let blend = blend(&flags.blend)?;
     let framing = match flags.framing {
         FramingArg::Volume => Framing::default(),
         FramingArg::Box(region) => Framing {

@@ -132,38 +132,50 @@ impl ClassifiedVolume {
 }
 
 /// A volume classified once for composited frames (see the module docs).
-#[derive(Clone, Debug)]
 pub struct TranslucentVolume {
     volume: Volume,
     /// The streamed grid (the volume, or it with planes inserted).
     grid: Volume,
     key: TranslucentKey,
-    entries: Vec<crate::compositing::Entry>,
+    classified: crate::compositing::Classified,
     extents: [Vec<(u32, u32)>; 3],
+    translucent: usize,
+}
+
+impl std::fmt::Debug for TranslucentVolume {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TranslucentVolume")
+            .field("dims", &self.grid.dims())
+            .field("key", &self.key)
+            .field("translucent", &self.translucent)
+            .finish()
+    }
 }
 
 /// What the classification depends on.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 struct TranslucentKey {
     opacity: crate::transfer_function::Ramp,
     gradient: Option<crate::transfer_function::Ramp>,
     estimator: GradientEstimator,
     resample: Option<Resample>,
     cuts: crate::frame_plan::Cuts,
+    normals: crate::compositing::Normals,
 }
 
 impl TranslucentVolume {
     /// Classify `volume` for frames like `settings` (whose blend must be
-    /// composite): the opacity of every voxel and its gradient.
+    /// composite, shaded through a table or unshaded): the opacity of every
+    /// voxel and its gradient's table index.
     pub fn prepare(volume: &Volume, settings: &RenderSettings) -> Result<Self, Error> {
         let plan = plan(volume, settings)?;
-        let Some(key) = Self::key_of(&plan, settings) else {
-            return Err(crate::error::out_of_range(
+        let key = Self::key_of(&plan, settings).ok_or_else(|| {
+            crate::error::out_of_range(
                 "blend",
                 settings.blend.name(),
-                "composite (static translucent mode)",
-            ));
-        };
+                "composite through a shading table (static translucent mode)",
+            )
+        })?;
         let grid = match plan.resample {
             Some(r) => r.apply(volume, plan.threads)?,
             None => volume.clone(),
@@ -171,32 +183,39 @@ impl TranslucentVolume {
         let crate::frame_plan::BlendStage::Composite(c) = &plan.blend else {
             unreachable!("key_of took a composite plan")
         };
-        let (entries, extents) = crate::compositing::classify_once(&plan, c, &grid);
+        let classified = crate::compositing::classify(&plan, c, &grid, &key.normals);
+        let extents = crate::compositing::all_extents(&plan, &classified);
+        let translucent = classified.base.iter().filter(|&&b| b != 0).count();
         Ok(TranslucentVolume {
             volume: volume.clone(),
             grid,
             key,
-            entries,
+            classified,
             extents,
+            translucent,
         })
     }
 
     fn key_of(plan: &FramePlan, settings: &RenderSettings) -> Option<TranslucentKey> {
-        match &settings.blend {
-            crate::frame_plan::Blend::Composite(c) => Some(TranslucentKey {
-                opacity: c.transfer.opacity,
-                gradient: c.transfer.gradient,
-                estimator: plan.estimator,
-                resample: plan.resample,
-                cuts: plan.cuts,
-            }),
+        let normals = crate::compositing::Normals::of(plan);
+        match (&settings.blend, &normals) {
+            (crate::frame_plan::Blend::Composite(c), crate::compositing::Normals::Table(_)) => {
+                Some(TranslucentKey {
+                    opacity: c.transfer.opacity,
+                    gradient: c.transfer.gradient,
+                    estimator: plan.estimator,
+                    resample: plan.resample,
+                    cuts: plan.cuts,
+                    normals,
+                })
+            }
             _ => None,
         }
     }
 
     /// Voxels with any opacity.
     pub fn translucent_voxels(&self) -> usize {
-        self.entries.len()
+        self.translucent
     }
 
     pub fn volume(&self) -> &Volume {
@@ -206,18 +225,20 @@ impl TranslucentVolume {
     /// Whether `settings` can be drawn from this classification (else a frame streams).
     pub fn serves(&self, settings: &RenderSettings) -> Result<bool, Error> {
         let plan = plan(&self.volume, settings)?;
-        Ok(Self::key_of(&plan, settings) == Some(self.key))
+        Ok(Self::key_of(&plan, settings).as_ref() == Some(&self.key))
     }
 
     /// Render one frame: the same bytes as [`crate::render::render`] of the volume.
     pub fn render(&self, settings: &RenderSettings) -> Result<Frame, Error> {
         let plan = plan(&self.volume, settings)?;
-        if Self::key_of(&plan, settings) == Some(self.key) {
-            Ok(crate::compositing::run_classified(
+        if Self::key_of(&plan, settings).as_ref() == Some(&self.key) {
+            Ok(crate::compositing::finish_composite(
                 &plan,
                 &self.grid,
-                &self.entries,
+                &self.classified,
+                &self.key.normals,
                 &self.extents,
+                Default::default(),
             ))
         } else {
             crate::render::render(&self.volume, settings)

@@ -49,13 +49,14 @@
 //! **MIP and MinIP** take the largest or smallest resampled grey value
 //! along the ray (no classification, no shading), through the colour map.
 
+use crate::frame_plan::ShadingStage;
 use crate::frame_plan::{Blend, BlendStage, FramePlan};
 use crate::gradient_calculator::GradientEstimator;
 use crate::image_resampling::CoveredImage;
 use crate::plane_buffer::stream_slab_cut;
 use crate::processing_elements::{self, slab_ranges};
 use crate::render::{Frame, StageTimings};
-use crate::shading::{Shade, Shader};
+use crate::shading_table::{IndexFormat, ShadingTable};
 use crate::transfer_function::Ramp;
 use crate::volume::Volume;
 use std::time::Instant;
@@ -231,12 +232,18 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
         BlendStage::Surface => unreachable!("surface frames run the visibility pipeline"),
         BlendStage::Composite(c) => {
             let started = Instant::now();
-            let classified = classify(plan, c, volume);
+            let normals = Normals::of(plan);
+            let classified = classify(plan, c, volume, &normals);
             let sw = &c.shear_warp;
-            let axes = [sw.a, sw.b, sw.principal];
-            let extents = row_extents(plan.dims, axes, plan.threads, &classified.alpha);
+            let mut extents: [Vec<(u32, u32)>; 3] = Default::default();
+            extents[sw.principal] = row_extents(
+                plan.dims,
+                [sw.a, sw.b, sw.principal],
+                plan.threads,
+                &classified.base,
+            );
             timings.preparation_ms = ms(started);
-            return finish_composite(plan, c, volume, &classified, &extents, timings);
+            return finish_composite(plan, volume, &classified, &normals, &extents, timings);
         }
         BlendStage::Maximum(p) | BlendStage::Minimum(p) => {
             let maximum = matches!(plan.blend, BlendStage::Maximum(_));
@@ -268,51 +275,44 @@ fn strides(plan: &FramePlan, sw: &ShearWarp) -> [usize; 3] {
     [stride[sw.a], stride[sw.b], stride[sw.principal]]
 }
 
-/// Each voxel's corrected opacity (×65535) and shade, for one frame.
-struct Classified {
-    alpha: Vec<u16>,
-    shade: Vec<u8>,
-}
-
-/// A voxel of a volume classified once (static mode): its stream index,
-/// its opacity before the view (×65535, a 1 mm layer's, gradient factor
-/// in) and its gradient.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Entry {
-    pub index: u32,
-    pub base: u16,
-    pub gradient: [i16; 3],
+/// A frame's classified voxels, dense in stream order: each voxel's
+/// opacity before the view (in 4096ths, a 1 mm layer's, gradient factor
+/// in; 0 transparent) and its shade's index into the frame's [`FrameShades`].
+/// The view's correction and shade are read only where a sample is taken,
+/// so static mode keeps these from one frame to the next.
+pub(crate) struct Classified {
+    pub base: Vec<u16>,
+    pub normal: Vec<u16>,
 }
 
 /// Entries of the sample-distance correction table: base opacities are
 /// corrected at 12 bits (1/4096; the image moves by far less than a grey
-/// level), so streaming and static mode share one table a frame.
+/// level).
 const CORRECTION_STEPS: usize = 4096;
 
-/// `table[i]` = the opacity ×65535 of a sample Δ mm long whose 1 mm
-/// opacity is i / 4096: `1 − (1 − α)^Δ`.
-fn correction_table(correction: f32) -> Vec<u16> {
+/// `table[i]` = the opacity of a sample Δ mm long whose 1 mm opacity is
+/// i / 4096: `1 − (1 − α)^Δ`.
+fn correction_table(correction: f32) -> Vec<f32> {
     (0..=CORRECTION_STEPS)
         .map(|i| {
             let alpha = i as f32 / CORRECTION_STEPS as f32;
-            let a = if correction == 1.0 || alpha >= 1.0 {
+            if correction == 1.0 || alpha >= 1.0 {
                 alpha
             } else {
                 1.0 - (1.0 - alpha).powf(correction)
-            };
-            (a * 65535.0).round() as u16
+            }
         })
         .collect()
 }
 
-/// A base opacity through the frame's correction table.
+/// A base opacity's corrected opacity through the frame's table.
 #[inline(always)]
-fn correct(base: u16, table: &[u16]) -> u16 {
-    table[(base as usize * CORRECTION_STEPS + 32767) / 65535]
+fn correct(base: u16, table: &[f32]) -> f32 {
+    table[base as usize]
 }
 
-/// A voxel's opacity before the view (×65535): the grey value's, times the
-/// gradient factor when the transfer function has one.
+/// A voxel's opacity before the view (in 4096ths): the grey value's, times
+/// the gradient factor when the transfer function has one.
 #[inline(always)]
 fn base_alpha(c: &CompositePlan, grey: u8, gradient: Option<[i32; 3]>) -> u16 {
     let a0 = c.opacity[grey as usize];
@@ -326,28 +326,74 @@ fn base_alpha(c: &CompositePlan, grey: u8, gradient: Option<[i32; 3]>) -> u16 {
         }
         _ => 1.0,
     };
-    ((a0 * factor).clamp(0.0, 1.0) * 65535.0).round() as u16
+    ((a0 * factor).clamp(0.0, 1.0) * CORRECTION_STEPS as f32).round() as u16
 }
 
-/// Whether the frame's shading or its transfer function reads gradients.
+/// Whether the classification reads gradients (for the transfer function,
+/// or for shading).
 fn needs_gradient(plan: &FramePlan, c: &CompositePlan) -> bool {
     let m = plan.lighting.model();
     c.gradient.is_some() || m.diffuse > 0.0 || m.specular > 0.0
 }
 
-/// Run `each` with the frame's shader as a function of the gradient (the
-/// check pass refuses axis lights and exact normals with a translucent
-/// blend, so only the one-light shaders are planned; one dispatch per
-/// processing element, outside the voxel loop).
-fn with_shader<R>(plan: &FramePlan, each: impl FnOnce(&mut dyn FnMut([i32; 3]) -> u8) -> R) -> R {
-    match Shader::new(plan) {
-        Shader::OneTableMsb(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
-        Shader::OneTableBlockFloat(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
-        Shader::OneDouble(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
-        Shader::OneExact(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
-        Shader::AxisTableMsb(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
-        Shader::AxisTableBlockFloat(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
-        Shader::AxisDouble(mut s) => each(&mut |g| s.shade(g, [0; 3], 0)),
+/// Most bits per gradient component a translucent frame's table takes:
+/// 15-bit indices, the paper's table. A composited frame shades millions of
+/// voxels, not one a pixel, so its table is built whole every frame (32768
+/// entries, under a millisecond) rather than filled on demand; a 21-bit
+/// table would cost 64 times that.
+pub const TRANSLUCENT_TABLE_BITS: u32 = 5;
+
+/// How a translucent frame's voxels get their shade, decided once a frame:
+/// the index each voxel stores, and the shades it indexes.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum Normals {
+    /// A gradient index of this format (the shades: the frame's table, or
+    /// the ambient shade in every entry when there is no diffuse or specular term).
+    Table(IndexFormat),
+    /// The shade itself, lit in double precision (streaming only).
+    Double,
+}
+
+impl Normals {
+    pub(crate) fn of(plan: &FramePlan) -> Self {
+        match plan.shading {
+            ShadingStage::Table(format) => {
+                let bits = format.bits.min(TRANSLUCENT_TABLE_BITS);
+                Normals::Table(
+                    IndexFormat::new(bits, plan.estimator, format.index).unwrap_or(format),
+                )
+            }
+            _ => Normals::Double,
+        }
+    }
+
+    /// The value a voxel with gradient `g` stores.
+    #[inline(always)]
+    fn index(&self, plan: &FramePlan, g: [i32; 3]) -> u16 {
+        match self {
+            Normals::Table(format) => format.index_of(g) as u16,
+            Normals::Double => {
+                plan.lighting
+                    .shade_gradient(g.map(|v| v as f64), plan.spacing) as u16
+            }
+        }
+    }
+}
+
+/// The frame's shades by stored index.
+fn frame_shades(plan: &FramePlan, normals: &Normals) -> Vec<u8> {
+    let m = plan.lighting.model();
+    let flat = !(m.diffuse > 0.0 || m.specular > 0.0);
+    match normals {
+        Normals::Table(format) if flat => {
+            vec![plan.lighting.shade_gradient([1.0, 0.0, 0.0], plan.spacing); format.entries()]
+        }
+        Normals::Table(format) => {
+            ShadingTable::build(*format, &plan.lighting, plan.spacing, plan.threads)
+                .shades()
+                .to_vec()
+        }
+        Normals::Double => (0..=255).collect(),
     }
 }
 
@@ -371,130 +417,60 @@ fn slab_chunks<'a, A, B>(
     jobs
 }
 
-/// Streaming classification: slabs of z planes on the processing
-/// elements, each through its plane buffer and cubic window.
-fn classify(plan: &FramePlan, c: &CompositePlan, volume: &Volume) -> Classified {
-    let [nx, ny, nz] = plan.dims;
-    let mut alpha = vec![0u16; nx * ny * nz];
-    let mut shade = vec![0u8; nx * ny * nz];
-    let cut = plan.cut();
-    let gradients = needs_gradient(plan, c);
-    let table = correction_table(c.correction);
-    let slabs = slab_ranges(nz, plan.threads);
-    let jobs = slab_chunks(&slabs, nx * ny, &mut alpha, &mut shade);
-    processing_elements::for_each(plan.threads, jobs, |(planes, alpha, shade)| {
-        with_shader(plan, |shader| {
-            let flat = (!gradients).then(|| shader([0, 0, 0]));
-            let first = planes.start;
-            stream_slab_cut(volume, planes, cut, |z, window| {
-                let base = (z - first) * nx * ny;
-                for y in 0..ny {
-                    for (x, &grey) in window.centre_row(y).iter().enumerate() {
-                        if c.opacity[grey as usize] <= 0.0 {
-                            continue;
-                        }
-                        let g = gradients
-                            .then(|| window.gradient_by(plan.estimator, window.padded_index(x, y)));
-                        let b = base_alpha(c, grey, g);
-                        if b == 0 {
-                            continue;
-                        }
-                        let i = base + y * nx + x;
-                        alpha[i] = correct(b, &table);
-                        shade[i] = match (flat, g) {
-                            (Some(f), _) => f,
-                            (None, Some(g)) => shader(g),
-                            (None, None) => unreachable!("gradients are read when not flat"),
-                        };
-                    }
-                }
-            });
-        })
-    });
-    Classified { alpha, shade }
-}
-
-/// Static mode's classification, once: every voxel with any opacity, in
-/// stream order, with its gradient; and each principal axis's row extents.
-pub(crate) fn classify_once(
+/// The classification pass: slabs of z planes on the processing elements,
+/// each through its plane buffer and cubic window. Streaming runs it every
+/// frame; static mode once (with `normals` a table format).
+pub(crate) fn classify(
     plan: &FramePlan,
     c: &CompositePlan,
-    grid: &Volume,
-) -> (Vec<Entry>, [Vec<(u32, u32)>; 3]) {
+    volume: &Volume,
+    normals: &Normals,
+) -> Classified {
     let [nx, ny, nz] = plan.dims;
-    let cut = plan.cut();
-    let slabs = slab_ranges(nz, plan.threads);
     let mut base = vec![0u16; nx * ny * nz];
-    let mut parts: Vec<Vec<Entry>> = slabs.iter().map(|_| Vec::new()).collect();
-    let mut jobs = Vec::new();
-    let mut rest = &mut base[..];
-    for (range, part) in slabs.iter().zip(parts.iter_mut()) {
-        let (chunk, tail) = rest.split_at_mut(range.len() * nx * ny);
-        jobs.push((range.clone(), chunk, part));
-        rest = tail;
-    }
-    processing_elements::for_each(plan.threads, jobs, |(planes, base, entries)| {
+    let mut normal = vec![0u16; nx * ny * nz];
+    let cut = plan.cut();
+    let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
+    let slabs = slab_ranges(nz, plan.threads);
+    let jobs = slab_chunks(&slabs, nx * ny, &mut base, &mut normal);
+    processing_elements::for_each(plan.threads, jobs, |(planes, base, normal)| {
         let first = planes.start;
-        stream_slab_cut(grid, planes, cut, |z, window| {
+        stream_slab_cut(volume, planes, cut, |z, window| {
             let offset = (z - first) * nx * ny;
             for y in 0..ny {
                 for (x, &grey) in window.centre_row(y).iter().enumerate() {
                     if c.opacity[grey as usize] <= 0.0 {
                         continue;
                     }
-                    let g = window.gradient_by(plan.estimator, window.padded_index(x, y));
-                    let b = base_alpha(c, grey, Some(g));
+                    let g = if gradients {
+                        window.gradient_by(plan.estimator, window.padded_index(x, y))
+                    } else {
+                        [0; 3]
+                    };
+                    let b = base_alpha(c, grey, gradients.then_some(g));
                     if b == 0 {
                         continue;
                     }
-                    base[offset + y * nx + x] = b;
-                    entries.push(Entry {
-                        index: (z * nx * ny + y * nx + x) as u32,
-                        base: b,
-                        gradient: g.map(|v| v as i16),
-                    });
+                    let i = offset + y * nx + x;
+                    base[i] = b;
+                    normal[i] = normals.index(plan, g);
                 }
             }
         });
     });
-    let extents = [0, 1, 2].map(|p| {
+    Classified { base, normal }
+}
+
+/// Each principal axis's row extents of a classification.
+pub(crate) fn all_extents(plan: &FramePlan, classified: &Classified) -> [Vec<(u32, u32)>; 3] {
+    [0, 1, 2].map(|p| {
         let (a, b) = match p {
             0 => (1, 2),
             1 => (0, 2),
             _ => (0, 1),
         };
-        row_extents(plan.dims, [a, b, p], plan.threads, &base)
-    });
-    (parts.concat(), extents)
-}
-
-/// A static frame's classification from the entries: the view's
-/// correction and shade of each.
-fn classify_entries(plan: &FramePlan, c: &CompositePlan, entries: &[Entry]) -> Classified {
-    let [nx, ny, nz] = plan.dims;
-    let mut alpha = vec![0u16; nx * ny * nz];
-    let mut shade = vec![0u8; nx * ny * nz];
-    let gradients = needs_gradient(plan, c);
-    let table = correction_table(c.correction);
-    let slabs = slab_ranges(nz, plan.threads);
-    let jobs = slab_chunks(&slabs, nx * ny, &mut alpha, &mut shade);
-    processing_elements::for_each(plan.threads, jobs, |(planes, alpha, shade)| {
-        let (start, end) = (
-            (planes.start * nx * ny) as u32,
-            (planes.end * nx * ny) as u32,
-        );
-        let from = entries.partition_point(|e| e.index < start);
-        let to = entries.partition_point(|e| e.index < end);
-        with_shader(plan, |shader| {
-            let flat = (!gradients).then(|| shader([0, 0, 0]));
-            for e in &entries[from..to] {
-                let i = (e.index - start) as usize;
-                alpha[i] = correct(e.base, &table);
-                shade[i] = flat.unwrap_or_else(|| shader(e.gradient.map(i32::from)));
-            }
-        })
-    });
-    Classified { alpha, shade }
+        row_extents(plan.dims, [a, b, p], plan.threads, &classified.base)
+    })
 }
 
 /// For each plane along `axes[2]` and row along `axes[1]`, the span along
@@ -524,17 +500,36 @@ fn row_extents(
     extents
 }
 
+/// The view's tables: correction by base opacity, shade by stored index.
+struct FrameShades {
+    correction: Vec<f32>,
+    shades: Vec<f32>,
+}
+
 /// The stages after classification: composite, warp, the frame.
-fn finish_composite(
+pub(crate) fn finish_composite(
     plan: &FramePlan,
-    c: &CompositePlan,
     grid: &Volume,
     classified: &Classified,
-    extents: &[(u32, u32)],
+    normals: &Normals,
+    extents: &[Vec<(u32, u32)>; 3],
     mut timings: StageTimings,
 ) -> Frame {
+    let BlendStage::Composite(c) = &plan.blend else {
+        unreachable!("composite frames only")
+    };
     let started = Instant::now();
-    let intermediate = composite(plan, c, grid, classified, extents);
+    let tables = FrameShades {
+        correction: correction_table(c.correction),
+        shades: frame_shades(plan, normals)
+            .iter()
+            .map(|&s| s as f32 / 255.0)
+            .collect(),
+    };
+    timings.shading_ms = ms(started);
+    let started = Instant::now();
+    let extents = &extents[c.shear_warp.principal];
+    let intermediate = composite(plan, c, grid, classified, &tables, extents);
     timings.visibility_ms = ms(started);
     let started = Instant::now();
     let (image, colour) = warp_composite(plan, c, &intermediate);
@@ -547,25 +542,6 @@ fn finish_composite(
     }
 }
 
-/// A static composite frame: the entries classified once, this view's
-/// correction and shade, then the same stages as streaming.
-pub(crate) fn run_classified(
-    plan: &FramePlan,
-    grid: &Volume,
-    entries: &[Entry],
-    extents: &[Vec<(u32, u32)>; 3],
-) -> Frame {
-    let BlendStage::Composite(c) = &plan.blend else {
-        unreachable!("static translucent frames are composite")
-    };
-    let mut timings = StageTimings::default();
-    let started = Instant::now();
-    let classified = classify_entries(plan, c, entries);
-    timings.preparation_ms = ms(started);
-    let extents = &extents[c.shear_warp.principal];
-    finish_composite(plan, c, grid, &classified, extents, timings)
-}
-
 /// One intermediate pixel: premultiplied colour (grey in [0]) and opacity.
 type Accumulator = [f32; 4];
 
@@ -576,6 +552,7 @@ fn composite(
     c: &CompositePlan,
     volume: &Volume,
     classified: &Classified,
+    tables: &FrameShades,
     extents: &[(u32, u32)],
 ) -> Vec<Accumulator> {
     let sw = &c.shear_warp;
@@ -584,19 +561,25 @@ fn composite(
     let threads = plan.threads;
     processing_elements::for_each_band(threads, &mut image, width, |first_row, band| {
         if c.grey {
-            composite_band::<true>(plan, c, volume, classified, extents, first_row, band)
+            composite_band::<true>(
+                plan, c, volume, classified, tables, extents, first_row, band,
+            )
         } else {
-            composite_band::<false>(plan, c, volume, classified, extents, first_row, band)
+            composite_band::<false>(
+                plan, c, volume, classified, tables, extents, first_row, band,
+            )
         }
     });
     image
 }
 
+#[allow(clippy::too_many_arguments)]
 fn composite_band<const GREY: bool>(
     plan: &FramePlan,
     c: &CompositePlan,
     volume: &Volume,
     classified: &Classified,
+    tables: &FrameShades,
     extents: &[(u32, u32)],
     first_row: usize,
     band: &mut [Accumulator],
@@ -614,6 +597,9 @@ fn composite_band<const GREY: bool>(
         .map(|rgb| rgb.map(|v| v as f32 / 255.0))
         .collect();
     let termination = c.termination;
+    // Per row, a bit for each pixel whose opacity reached the termination.
+    let words = width.div_ceil(64);
+    let mut done = vec![0u64; rows * words];
     for k in sw.planes(np) {
         let [(ia, fa), (ib, fb)] = sw.plane_offset(k);
         for r in 0..rows {
@@ -642,27 +628,35 @@ fn composite_band<const GREY: bool>(
             }
             let Some((u0, u1)) = span else { continue };
             let row = &mut band[r * width..(r + 1) * width];
+            let row_done = &mut done[r * words..(r + 1) * words];
             let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
-            for u in u0..u1 {
-                let acc = &mut row[u];
-                if acc[3] >= termination {
+            let mut u = u0;
+            while u < u1 {
+                // Skip the pixels that have stopped, 64 at a time.
+                let open = !row_done[u / 64] >> (u % 64);
+                if open == 0 {
+                    u = (u / 64 + 1) * 64;
                     continue;
                 }
+                u += open.trailing_zeros() as usize;
+                if u >= u1 {
+                    break;
+                }
+                let acc = &mut row[u];
                 let a1 = u as isize - ia;
                 let a0 = a1 - 1;
                 let mut sample = [0f32; 4];
-                let mut tap = |a: isize, b: isize, w: f32| {
-                    if w == 0.0 || !(0..na as isize).contains(&a) || !(0..nb as isize).contains(&b)
-                    {
+                let mut tap = |a: isize, row_ok: bool, b: isize, w: f32| {
+                    if !row_ok || w == 0.0 || !(0..na as isize).contains(&a) {
                         return;
                     }
                     let i = k * sp + b as usize * sb + a as usize * sa;
-                    let alpha = classified.alpha[i];
-                    if alpha == 0 {
+                    let base = classified.base[i];
+                    if base == 0 {
                         return;
                     }
-                    let wa = w * (alpha as f32 / 65535.0);
-                    let lit = wa * (classified.shade[i] as f32 / 255.0);
+                    let wa = w * correct(base, &tables.correction);
+                    let lit = wa * tables.shades[classified.normal[i] as usize];
                     let rgb = &colour[voxels[i] as usize];
                     sample[0] += lit * rgb[0];
                     if !GREY {
@@ -671,20 +665,23 @@ fn composite_band<const GREY: bool>(
                     }
                     sample[3] += wa;
                 };
-                tap(a0, b0, fa * fb);
-                tap(a1, b0, (1.0 - fa) * fb);
-                tap(a0, b1, fa * (1.0 - fb));
-                tap(a1, b1, (1.0 - fa) * (1.0 - fb));
-                if sample[3] == 0.0 {
-                    continue;
+                tap(a0, ok0, b0, fa * fb);
+                tap(a1, ok0, b0, (1.0 - fa) * fb);
+                tap(a0, ok1, b1, fa * (1.0 - fb));
+                tap(a1, ok1, b1, (1.0 - fa) * (1.0 - fb));
+                if sample[3] != 0.0 {
+                    let t = 1.0 - acc[3];
+                    acc[0] += t * sample[0];
+                    if !GREY {
+                        acc[1] += t * sample[1];
+                        acc[2] += t * sample[2];
+                    }
+                    acc[3] += t * sample[3];
+                    if acc[3] >= termination {
+                        row_done[u / 64] |= 1 << (u % 64);
+                    }
                 }
-                let t = 1.0 - acc[3];
-                acc[0] += t * sample[0];
-                if !GREY {
-                    acc[1] += t * sample[1];
-                    acc[2] += t * sample[2];
-                }
-                acc[3] += t * sample[3];
+                u += 1;
             }
         }
     }

@@ -511,9 +511,19 @@ fn static_translucent_frames_are_the_bytes_of_streaming_ones() {
         min: [-1.0; 3],
         max: [20.0, 18.0, 14.0],
     };
+    // Double precision is streaming's alone: static mode indexes a table.
+    let double = RenderSettings {
+        shading: Shading::DoublePrecision,
+        lighting: LightingModel::default(),
+        ..composite_settings(tf, 0.99)
+    };
+    assert!(TranslucentVolume::prepare(&volume, &double).is_err());
     for (shading, cut, interpolation) in [
         (
-            Shading::DoublePrecision,
+            Shading::Table {
+                bits: 8,
+                index: crate::shading_table::TableIndex::BlockFloatingPoint,
+            },
             CutAway::default(),
             Interpolation::None,
         ),
