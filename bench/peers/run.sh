@@ -3,6 +3,7 @@
 # 8-bit data, the same views and the same image sizes, alternating in one run.
 #
 #   bash bench/peers/run.sh [ROUNDS] [FRAMES]
+#   PEER_SURFACE=0 bash bench/peers/run.sh ...   # only the translucent cases
 #   VOLSHADE_BASELINE=/path/to/older/volshade bash bench/peers/run.sh ...
 #
 # With VOLSHADE_BASELINE set, an older build's static mode (2 threads) runs
@@ -46,6 +47,7 @@ median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
 
 printf '%-18s %-9s %6s %10s %10s %10s %10s %8s %8s %8s\n' case image round vs1_ms vs2_ms base2_ms volpack_ms "vp/vs1" "vp/vs2" "base/vs2"
 SUMMARY=()
+[ "${PEER_SURFACE:-1}" = 0 ] && CASES=()
 for c in "${CASES[@]}"; do
   IFS='|' read -r name file flags size fixed <<<"$c"
   raw="$OUT/$name.raw"
@@ -79,3 +81,51 @@ echo
 echo "medians of $ROUNDS rounds, $FRAMES frames each (ms per frame; ratio > 1: volshade faster)"
 printf '%-18s %-9s %-6s %10s %10s %10s %10s %8s %8s %8s\n' case image "" volshade1 volshade2 baseline2 volpack "vp/vs1" "vp/vs2" "base/vs2"
 printf '%s\n' "${SUMMARY[@]}"
+
+# Translucent: volshade's composite (static: classified once, TranslucentVolume;
+# streaming: everything every frame) against VolPack's vpRenderClassifiedVolume
+# with the same opacity ramp (0 up to LO, linear to A at HI, held), and
+# volshade's MIP beside its streaming composite. Classification times are
+# printed beside each other once.
+# name, file, extra convert flags, image size, LO, HI, A
+TCASES=(
+  "ct-head|$DATA/ct-head/ct-head.nhdr|--window bone|512x512|10|255|0.3"
+  "phantom-256|phantom:size=256||512x512|60|255|0.3"
+)
+echo
+echo "translucent (ms per frame; vs_static/vs_stream: volshade composite at 2 threads; mip: volshade MIP streaming, 2 threads)"
+printf '%-14s %6s %10s %10s %10s %10s %9s %9s %9s\n' case round vs_static vs_stream mip volpack "vp/stat" "vp/strm" "strm/mip"
+TSUMMARY=()
+for c in "${TCASES[@]}"; do
+  IFS='|' read -r name file flags size lo hi a <<<"$c"
+  raw="$OUT/$name.raw"
+  # shellcheck disable=SC2086
+  $VOLSHADE convert "$file" $flags --grey -o "$raw" >/dev/null
+  dims=$($VOLSHADE info "$file" $flags --json | sed -n 's/.*"dims": *\[\([0-9]*\), *\([0-9]*\), *\([0-9]*\).*/\1,\2,\3/p')
+  IFS=',' read -r nx ny nz <<<"$dims"
+  w=${size%x*}; h=${size#*x}
+  st=(); sm=(); mp=(); vp=()
+  for r in $(seq "$ROUNDS"); do
+    json=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode both --frames "$FRAMES" \
+      --blend composite --opacity "$lo:0,$hi:$a" --json)
+    rows=$(echo "$json" | sed 's/{"blend"/\n{"blend"/g; s/{"cpu"/\n{"cpu"/g')
+    s2=$(echo "$rows" | grep '"mode":"static"' | grep '"threads":2,' | field ms_per_frame)
+    t2=$(echo "$rows" | grep '"mode":"streaming"' | grep '"threads":2,' | field ms_per_frame)
+    prep=$(echo "$json" | sed -n 's/.*"prepare_ms": *\([0-9.e-]*\).*/\1/p' | head -1)
+    m2=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode streaming --frames "$FRAMES" --blend mip --json \
+      | sed 's/{"blend"/\n{"blend"/g; s/{"cpu"/\n{"cpu"/g' | grep '"mode":"streaming"' | grep '"threads":2,' | field ms_per_frame)
+    pj=$("$OUT/volpack_peer" "$raw" "$nx" "$ny" "$nz" "$w" "$h" "$FRAMES" "ramp:$lo:$hi:$a")
+    p=$(echo "$pj" | field ms_per_frame)
+    pprep=$(echo "$pj" | field prepare_ms)
+    st+=("${s2:-nan}"); sm+=("${t2:-nan}"); mp+=("${m2:-nan}"); vp+=("$p")
+    printf '%-14s %6s %10.3f %10.3f %10.3f %10.3f %9.2f %9.2f %9.2f\n' "$name" "$r" "${s2:-nan}" "${t2:-nan}" "${m2:-nan}" "$p" \
+      "$(ratio "$p" "${s2:-nan}")" "$(ratio "$p" "${t2:-nan}")" "$(ratio "${t2:-nan}" "${m2:-nan}")"
+  done
+  a1=$(printf '%s\n' "${st[@]}" | median); a2=$(printf '%s\n' "${sm[@]}" | median)
+  a3=$(printf '%s\n' "${mp[@]}" | median); a4=$(printf '%s\n' "${vp[@]}" | median)
+  TSUMMARY+=("$(printf '%-14s %-6s %10.3f %10.3f %10.3f %10.3f %9.2f %9.2f %9.2f   classify: volshade %s ms, volpack %s ms' "$name" median "$a1" "$a2" "$a3" "$a4" \
+    "$(ratio "$a4" "$a1")" "$(ratio "$a4" "$a2")" "$(ratio "$a2" "$a3")" "${prep:-nan}" "${pprep:-nan}")")
+done
+echo
+echo "translucent medians of $ROUNDS rounds, $FRAMES frames each (vp/…: > 1 means volshade faster)"
+printf '%s\n' "${TSUMMARY[@]}"

@@ -6,7 +6,7 @@ use crate::render::settings;
 use anyhow::Result;
 use std::sync::Arc;
 use volshade_core::cut_away::CutShows;
-use volshade_core::render::{Fit, Light, Shading};
+use volshade_core::render::{Blend, Fit, Light, Shading};
 use volshade_viewer::{script, ViewerConfig};
 
 pub fn run(args: ViewArgs, policy: &volshade_formats::OutputPolicy) -> Result<()> {
@@ -81,12 +81,22 @@ pub fn run(args: ViewArgs, policy: &volshade_formats::OutputPolicy) -> Result<()
                 "light": light_flag(s.light),
                 "framing": s.framing.region,
                 "pan": s.pan,
+                "blend": s.blend.name(),
                 "render_args": render_args(&shot.frame),
                 "ms": shot.frame.milliseconds,
             })
         );
     }
     Ok(())
+}
+
+/// A ramp as `--opacity` and `--opacity-gradient` read it.
+fn ramp_flag(ramp: &volshade_core::transfer_function::Ramp) -> String {
+    ramp.points()
+        .iter()
+        .map(|(x, y)| format!("{x}:{y}"))
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 /// `--light` for a light in the picture's terms (the viewer's light keys
@@ -161,6 +171,32 @@ fn render_args(frame: &volshade_viewer::Rendered) -> Vec<String> {
     }
     if s.axis_lights.is_active() && s.axis_lights.shadows {
         args.push("--shadows".into());
+    }
+    match &s.blend {
+        Blend::Surface => {}
+        Blend::Maximum(colour) | Blend::Minimum(colour) => {
+            args.push("--blend".into());
+            args.push(s.blend.name().into());
+            args.push("--colour".into());
+            args.push(colour.describe());
+        }
+        Blend::Composite(c) => {
+            args.push("--blend".into());
+            args.push("composite".into());
+            args.push("--opacity".into());
+            args.push(ramp_flag(&c.transfer.opacity));
+            args.push("--colour".into());
+            args.push(c.transfer.colour.describe());
+            if let Some(g) = &c.transfer.gradient {
+                args.push("--opacity-gradient".into());
+                args.push(ramp_flag(g));
+            }
+            args.push("--termination".into());
+            args.push(c.termination.to_string());
+            let [r, g, b] = c.background;
+            args.push("--background".into());
+            args.push(format!("#{r:02x}{g:02x}{b:02x}"));
+        }
     }
     let cuts: Vec<String> = s
         .cut_away

@@ -1161,3 +1161,63 @@ fn named_views_are_the_documented_rotations() {
         "--view and --rotate together are refused"
     );
 }
+
+#[test]
+fn the_viewer_composites_and_its_screenshots_name_the_transfer_function() {
+    let Some(display) = display() else {
+        eprintln!("skipped: no DISPLAY (CI runs this under Xvfb)");
+        return;
+    };
+    let shots: Vec<PathBuf> = (0..3).map(|k| scratch(&format!("blend-{k}.png"))).collect();
+    let script = scratch("blend.script");
+    std::fs::write(
+        &script,
+        format!(
+            "key b\nkey l\nkey n\nscreenshot {}\nkey p\ndrag 30 10\nscreenshot {}\nkey b\nscreenshot {}\n",
+            shots[0].display(),
+            shots[1].display(),
+            shots[2].display()
+        ),
+    )
+    .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args(["view", "phantom:size=48", "--size", "120x100", "--script"])
+        .arg(&script)
+        .env("DISPLAY", display)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<serde_json::Value> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    assert_eq!(
+        lines
+            .iter()
+            .map(|l| l["blend"].as_str().unwrap())
+            .collect::<Vec<_>>(),
+        ["composite", "composite", "mip"]
+    );
+    // A screenshot is `render` with its render_args, grey or colour alike.
+    for (line, path) in lines.iter().zip(&shots) {
+        let args: Vec<String> = line["render_args"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a.as_str().unwrap().to_string())
+            .collect();
+        let out = scratch("blend-render.png");
+        let mut command: Vec<&str> = vec!["render", "phantom:size=48"];
+        command.extend(args.iter().map(String::as_str));
+        command.extend(["-o", out.to_str().unwrap()]);
+        let o = volshade(&command);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        let want = std::fs::read(path).unwrap();
+        assert_eq!(std::fs::read(&out).unwrap(), want, "{args:?}");
+    }
+    // The preset (ct-bone: the bone colour map) makes a colour image.
+    assert!(volshade_formats::png::read_rgb(&shots[1]).is_ok());
+    assert!(volshade_formats::png::read_grey(&shots[0]).is_ok());
+}

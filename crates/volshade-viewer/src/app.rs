@@ -168,13 +168,22 @@ impl App {
             .frame
             .clone()
             .ok_or_else(|| ViewerError::Render("no frame to take a screenshot of".into()))?;
-        volshade_formats::png::write_grey(
-            path,
-            &self.output_policy,
-            frame.width,
-            frame.height,
-            &frame.pixels,
-        )
+        match &frame.colour {
+            Some(rgb) => volshade_formats::png::write_rgb(
+                path,
+                &self.output_policy,
+                frame.width,
+                frame.height,
+                rgb,
+            ),
+            None => volshade_formats::png::write_grey(
+                path,
+                &self.output_policy,
+                frame.width,
+                frame.height,
+                &frame.pixels,
+            ),
+        }
         .map_err(ViewerError::Screenshot)?;
         self.screenshots.push(Screenshot {
             path: path.to_path_buf(),
@@ -287,7 +296,10 @@ impl App {
             height,
         };
         match &self.frame {
-            Some(f) => canvas.blit_grey(&f.pixels, f.width, f.height),
+            Some(f) => match &f.colour {
+                Some(rgb) => canvas.blit_rgb(rgb, f.width, f.height),
+                None => canvas.blit_grey(&f.pixels, f.width, f.height),
+            },
             None => {
                 canvas.pixels.fill(0);
                 canvas.text(8, 8, "rendering ...", TEXT);

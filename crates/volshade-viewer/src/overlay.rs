@@ -36,6 +36,22 @@ impl Canvas<'_> {
         }
     }
 
+    /// Copy a colour frame into the canvas at the top left, black elsewhere.
+    pub fn blit_rgb(&mut self, rgb: &[[u8; 3]], width: usize, height: usize) {
+        for (y, row) in self.pixels.chunks_exact_mut(self.width).enumerate() {
+            if y >= height {
+                row.fill(0);
+                continue;
+            }
+            let source = &rgb[y * width..][..width];
+            for (x, p) in row.iter_mut().enumerate() {
+                *p = source.get(x).map_or(0, |c| {
+                    ((c[0] as u32) << 16) | ((c[1] as u32) << 8) | c[2] as u32
+                });
+            }
+        }
+    }
+
     /// Halve the brightness of a rectangle (clipped to the canvas).
     fn darken(&mut self, x0: usize, y0: usize, w: usize, h: usize) {
         for y in y0..(y0 + h).min(self.height) {

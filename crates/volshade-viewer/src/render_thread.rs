@@ -11,8 +11,10 @@ use crate::view_state::ViewState;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 use volshade_core::plane_interpolator::Interpolation;
+use volshade_core::render::Blend;
 use volshade_core::render::{plan, RenderSettings};
-use volshade_core::{ClassifiedVolume, GradientEstimator, Volume};
+use volshade_core::transfer_function::Ramp;
+use volshade_core::{ClassifiedVolume, GradientEstimator, TranslucentVolume, Volume};
 
 /// Loads time point t of the input, windowed to grey values with the
 /// window LO:HI in the file's units (`None`: the input's own window).
@@ -47,8 +49,10 @@ pub struct Rendered {
     pub generation: u64,
     pub width: usize,
     pub height: usize,
-    /// Grey values, row by row.
+    /// Grey values, row by row (a colour frame's luminance).
     pub pixels: Vec<u8>,
+    /// A colour frame's RGB, row by row.
+    pub colour: Option<Vec<[u8; 3]>>,
     /// The settings exactly as rendered (zoom resolved), for `volshade render`.
     pub settings: RenderSettings,
     /// Pixels per voxel of the finest spacing, as `--zoom` takes it.
@@ -161,6 +165,7 @@ type StillKey = (
     u8,
     GradientEstimator,
     Interpolation,
+    Option<(Ramp, Option<Ramp>)>,
 );
 
 #[derive(Default)]
@@ -169,6 +174,15 @@ pub struct StillVolume {
     /// frame, and how many frames in a row had them.
     last: Option<(StillKey, u32)>,
     classified: Option<ClassifiedVolume>,
+    /// A composited frame's classification (rebuilt when its transfer
+    /// function, estimator or planes change).
+    translucent: Option<TranslucentVolume>,
+}
+
+/// The classification a frame is drawn from in static mode.
+pub enum Classification<'a> {
+    Surface(&'a ClassifiedVolume),
+    Translucent(&'a TranslucentVolume),
 }
 
 impl StillVolume {
@@ -179,17 +193,39 @@ impl StillVolume {
         request: &Request,
     ) -> Result<Rendered, volshade_core::Error> {
         let s = &request.settings;
+        let ramps = match &s.blend {
+            Blend::Composite(c) => Some((c.transfer.opacity, c.transfer.gradient)),
+            _ => None,
+        };
         let key = (
             (request.time_point, request.window),
             s.threshold,
             s.estimator,
             s.interpolation,
+            ramps,
         );
         let run = match self.last {
             Some((k, n)) if k == key => n + 1,
             _ => 1,
         };
         self.last = Some((key, run));
+        if ramps.is_some() {
+            self.classified = None;
+            let fresh = match &self.translucent {
+                Some(t) => run > 1 && t.serves(s)?,
+                None => false,
+            };
+            if !fresh {
+                // Double-precision frames stream: static mode indexes a table.
+                self.translucent = match run > 1 {
+                    true => TranslucentVolume::prepare(volume, s).ok(),
+                    false => None,
+                };
+            }
+            let still = self.translucent.as_ref().map(Classification::Translucent);
+            return render_request(volume, request, still);
+        }
+        self.translucent = None;
         let fresh = self.classified.as_ref().is_some_and(|c| {
             c.threshold() == s.threshold
                 && c.estimator() == s.estimator
@@ -208,12 +244,16 @@ impl StillVolume {
                 false => None,
             };
         }
-        render_request(volume, request, self.classified.as_ref())
+        render_request(
+            volume,
+            request,
+            self.classified.as_ref().map(Classification::Surface),
+        )
     }
 
     /// Whether the last frame came from a classified volume.
     pub fn is_static(&self) -> bool {
-        self.classified.is_some()
+        self.classified.is_some() || self.translucent.is_some()
     }
 }
 
@@ -223,7 +263,7 @@ impl StillVolume {
 pub fn render_request(
     volume: &Volume,
     request: &Request,
-    classified: Option<&ClassifiedVolume>,
+    classified: Option<Classification<'_>>,
 ) -> Result<Rendered, volshade_core::Error> {
     let started = Instant::now();
     let mut settings = request.settings;
@@ -241,7 +281,8 @@ pub fn render_request(
         settings.zoom = Some(zoom);
     }
     let frame = match classified {
-        Some(c) => c.render(&settings)?,
+        Some(Classification::Surface(c)) => c.render(&settings)?,
+        Some(Classification::Translucent(t)) => t.render(&settings)?,
         None => volshade_core::render(volume, &settings)?,
     };
     Ok(Rendered {
@@ -249,6 +290,7 @@ pub fn render_request(
         width: frame.image.width,
         height: frame.image.height,
         pixels: frame.image.pixels,
+        colour: frame.colour,
         settings,
         zoom,
         time_point: request.time_point,

@@ -9,7 +9,10 @@
 
 use volshade_core::cut_away::{Cut, CutAway, CutShows};
 use volshade_core::lights_and_shadows::AxisLight;
-use volshade_core::render::{Light, RenderSettings, Shading, DEFAULT_VIEW_LIGHT};
+use volshade_core::render::{
+    Blend, Compositing, Light, RenderSettings, Shading, DEFAULT_VIEW_LIGHT,
+};
+use volshade_core::transfer_function::{Ramp, TransferFunction, PRESETS};
 use volshade_core::{GradientEstimator, TableIndex};
 
 /// Degrees of rotation per pixel dragged.
@@ -22,6 +25,9 @@ pub const ZOOM_FACTOR_RANGE: (f64, f64) = (0.05, 40.0);
 pub const LIGHT_STEP_DEGREES: f64 = 15.0;
 /// Factor the window keys narrow the window by (widen: its inverse).
 pub const WINDOW_STEP: f64 = 0.8;
+
+/// Grey levels the ramp keys move the opacity ramp by.
+pub const RAMP_STEP: f32 = 10.0;
 
 /// Table sizes the `t` key cycles through, in bits per component; 0 is no table.
 pub const TABLE_CYCLE: [u32; 7] = [3, 4, 5, 6, 7, 8, 0];
@@ -55,6 +61,15 @@ pub enum Command {
     LightRight,
     LightUp,
     LightDown,
+    /// Blend: surface, composite, MIP, MinIP.
+    NextBlend,
+    /// The next transfer-function preset (composite).
+    NextPreset,
+    /// The opacity ramp moved down or up the grey values, narrower or wider.
+    RampDown,
+    RampUp,
+    RampNarrower,
+    RampWider,
     ZoomIn,
     ZoomOut,
     Reset,
@@ -63,7 +78,7 @@ pub enum Command {
 }
 
 impl Command {
-    pub const ALL: [Command; 32] = [
+    pub const ALL: [Command; 38] = [
         Command::NextEstimator,
         Command::NextTable,
         Command::NextIndex,
@@ -91,6 +106,12 @@ impl Command {
         Command::LightRight,
         Command::LightUp,
         Command::LightDown,
+        Command::NextBlend,
+        Command::NextPreset,
+        Command::RampDown,
+        Command::RampUp,
+        Command::RampNarrower,
+        Command::RampWider,
         Command::ZoomIn,
         Command::ZoomOut,
         Command::Reset,
@@ -123,6 +144,12 @@ impl Command {
             Command::LightRight => "d",
             Command::LightUp => "w",
             Command::LightDown => "x",
+            Command::NextBlend => "b",
+            Command::NextPreset => "p",
+            Command::RampDown => "j",
+            Command::RampUp => "l",
+            Command::RampNarrower => "n",
+            Command::RampWider => "m",
             Command::ZoomIn => "+",
             Command::ZoomOut => "-",
             Command::Reset => "r",
@@ -160,6 +187,12 @@ impl Command {
             Command::LightRight => format!("light {LIGHT_STEP_DEGREES} degrees to the right"),
             Command::LightUp => format!("light {LIGHT_STEP_DEGREES} degrees up"),
             Command::LightDown => format!("light {LIGHT_STEP_DEGREES} degrees down"),
+            Command::NextBlend => "blend: surface, composite, mip, minip".into(),
+            Command::NextPreset => "transfer function: the next preset (composite)".into(),
+            Command::RampDown => format!("opacity ramp {RAMP_STEP} grey levels down"),
+            Command::RampUp => format!("opacity ramp {RAMP_STEP} grey levels up"),
+            Command::RampNarrower => "opacity ramp narrower (x0.8 about its middle)".into(),
+            Command::RampWider => "opacity ramp wider (x1.25)".into(),
             Command::ZoomIn => "zoom in (also the wheel)".into(),
             Command::ZoomOut => "zoom out".into(),
             Command::Reset => "reset the view".into(),
@@ -274,6 +307,10 @@ pub struct ViewState {
     /// The light's azimuth (positive: right) and elevation (positive: up)
     /// in degrees, in the picture's terms, once a light key was pressed.
     pub light_angles: Option<[f64; 2]>,
+    /// The transfer function composite frames use (kept while the blend
+    /// is another), and the preset it came from, if any.
+    pub compositing: Compositing,
+    pub preset: Option<usize>,
     dims: [usize; 3],
 }
 
@@ -297,6 +334,11 @@ impl ViewState {
             window: None,
             initial_window: None,
             light_angles: None,
+            compositing: match initial.blend {
+                Blend::Composite(c) => c,
+                _ => Compositing::default(),
+            },
+            preset: None,
             dims,
         }
     }
@@ -436,6 +478,52 @@ impl ViewState {
                 self.light_angles = Some(angles);
                 s.light = Light::View(light_from_angles(angles));
             }
+            Command::NextBlend => {
+                let colour = s.blend.colour().copied().unwrap_or_default();
+                s.blend = match s.blend {
+                    Blend::Surface => Blend::Composite(self.compositing),
+                    Blend::Composite(c) => Blend::Maximum(c.transfer.colour),
+                    Blend::Maximum(_) => Blend::Minimum(colour),
+                    Blend::Minimum(_) => Blend::Surface,
+                };
+            }
+            Command::NextPreset => {
+                let k = self.preset.map_or(0, |k| (k + 1) % PRESETS.len());
+                let Ok(transfer) = TransferFunction::preset(PRESETS[k].0) else {
+                    return false;
+                };
+                self.preset = Some(k);
+                self.compositing.transfer = transfer;
+                s.blend = Blend::Composite(self.compositing);
+            }
+            Command::RampDown | Command::RampUp | Command::RampNarrower | Command::RampWider => {
+                let Blend::Composite(c) = &mut s.blend else {
+                    return false;
+                };
+                let points = c.transfer.opacity.points();
+                let (first, last) = (points[0].0, points[points.len() - 1].0);
+                let middle = (first + last) / 2.0;
+                let moved: Vec<(f32, f32)> = points
+                    .iter()
+                    .map(|&(x, a)| {
+                        let x = match command {
+                            Command::RampDown => x - RAMP_STEP,
+                            Command::RampUp => x + RAMP_STEP,
+                            Command::RampNarrower => middle + (x - middle) * 0.8,
+                            _ => middle + (x - middle) * 1.25,
+                        };
+                        (x.clamp(0.0, 255.0), a)
+                    })
+                    .collect();
+                let Ok(ramp) = Ramp::new(&moved) else {
+                    return false;
+                };
+                if ramp == c.transfer.opacity {
+                    return false;
+                }
+                c.transfer.opacity = ramp;
+                self.compositing = *c;
+            }
             Command::ZoomIn => return self.zoom_by(ZOOM_PER_NOTCH),
             Command::ZoomOut => return self.zoom_by(1.0 / ZOOM_PER_NOTCH),
             Command::Reset => {
@@ -446,6 +534,11 @@ impl ViewState {
                 self.cut = CutPreset::None;
                 self.window = self.initial_window;
                 self.light_angles = None;
+                self.compositing = match self.initial.blend {
+                    Blend::Composite(c) => c,
+                    _ => Compositing::default(),
+                };
+                self.preset = None;
             }
             Command::Help => {
                 self.show_help = !self.show_help;
@@ -481,6 +574,12 @@ impl ViewState {
             s.threshold,
             self.zoom_factor
         );
+        if s.blend != Blend::Surface {
+            line += &format!(" | {}", s.blend.name());
+            if let Some(k) = self.preset {
+                line += &format!(" {}", PRESETS[k].0);
+            }
+        }
         if let Some([low, high]) = self.window {
             line += &format!(" | window {low:.0}:{high:.0}");
         }
@@ -611,6 +710,55 @@ mod tests {
         v.apply(Action::Key(Command::Reset));
         assert_eq!(v.settings.light, Light::default());
         assert_eq!(v.light_angles, None);
+    }
+
+    #[test]
+    fn blend_preset_and_ramp_keys() {
+        let mut v = state();
+        assert!(
+            !v.apply(Action::Key(Command::RampUp)),
+            "no ramp on a surface"
+        );
+        assert!(v.apply(Action::Key(Command::NextBlend)));
+        assert_eq!(v.settings.blend.name(), "composite");
+        let before = match v.settings.blend {
+            Blend::Composite(c) => c.transfer.opacity,
+            _ => unreachable!(),
+        };
+        assert!(v.apply(Action::Key(Command::RampUp)));
+        let Blend::Composite(c) = v.settings.blend else {
+            unreachable!()
+        };
+        let moved: Vec<f32> = c.transfer.opacity.points().iter().map(|p| p.0).collect();
+        let was: Vec<f32> = before.points().iter().map(|p| p.0).collect();
+        assert_eq!(
+            moved,
+            was.iter()
+                .map(|x| (x + RAMP_STEP).min(255.0))
+                .collect::<Vec<_>>()
+        );
+        v.apply(Action::Key(Command::RampNarrower));
+        assert!(v.summary().contains("composite"), "{}", v.summary());
+        v.apply(Action::Key(Command::NextBlend));
+        assert_eq!(v.settings.blend.name(), "mip");
+        v.apply(Action::Key(Command::NextBlend));
+        assert_eq!(v.settings.blend.name(), "minip");
+        v.apply(Action::Key(Command::NextBlend));
+        assert_eq!(v.settings.blend, Blend::Surface);
+        // Back to composite: the moved ramp is kept.
+        v.apply(Action::Key(Command::NextBlend));
+        let Blend::Composite(again) = v.settings.blend else {
+            unreachable!()
+        };
+        assert_eq!(again.transfer.opacity, v.compositing.transfer.opacity);
+        assert!(v.apply(Action::Key(Command::NextPreset)));
+        let Blend::Composite(p) = v.settings.blend else {
+            unreachable!()
+        };
+        assert_eq!(p.transfer, TransferFunction::preset(PRESETS[0].0).unwrap());
+        assert!(v.summary().contains(PRESETS[0].0));
+        v.apply(Action::Key(Command::Reset));
+        assert_eq!(v.settings.blend, Blend::Surface);
     }
 
     #[test]

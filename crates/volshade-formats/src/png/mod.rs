@@ -72,6 +72,19 @@ pub fn write_grey(
     out.commit()
 }
 
+/// Write an RGB PNG file atomically.
+pub fn write_rgb(
+    path: &Path,
+    policy: &OutputPolicy,
+    width: usize,
+    height: usize,
+    rgb: &[[u8; 3]],
+) -> Result<(), FormatError> {
+    let mut out = PendingOutput::create(path, policy)?;
+    encode_rgb(&mut out, width, height, rgb)?;
+    out.commit()
+}
+
 /// Decode an 8-bit RGB PNG (as written here): width, height, pixels.
 pub fn read_rgb(path: &Path) -> Result<(usize, usize, Vec<[u8; 3]>), String> {
     let (w, h, colour, bytes) = read(path)?;
