@@ -55,7 +55,15 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
     output
         .refuse_inputs(&series.first.sources)
         .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
-    let mut writer = AnimationWriter::new(&mut output, format, base.image_size, frames, args.fps)?;
+    let colour = base.blend.colour().is_some_and(|c| !c.is_grey());
+    let mut writer = AnimationWriter::new(
+        &mut output,
+        format,
+        base.image_size,
+        frames,
+        args.fps,
+        colour,
+    )?;
     let progress = std::io::stderr().is_terminal();
     let mut render_ms = 0.0;
     // A turntable of one volume is static mode's case: the volume is
@@ -64,15 +72,24 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
     let first_frames = (0..frames)
         .filter(|&k| (first_time + k as usize) % time_points == first_time)
         .count();
-    let classified = match first_frames > 1 {
-        true => Some(volshade_core::ClassifiedVolume::prepare(
-            &series.first.volume,
-            base.threshold,
-            base.estimator,
-            base.interpolation,
-            threads,
-        )?),
-        false => None,
+    let classified = match (first_frames > 1, base.blend) {
+        (true, volshade_core::render::Blend::Surface) => {
+            Some(volshade_core::ClassifiedVolume::prepare(
+                &series.first.volume,
+                base.threshold,
+                base.estimator,
+                base.interpolation,
+                threads,
+            )?)
+        }
+        _ => None,
+    };
+    // A composited turntable: classified once too (double precision streams).
+    let translucent = match (first_frames > 1, base.blend) {
+        (true, volshade_core::render::Blend::Composite(_)) => {
+            volshade_core::TranslucentVolume::prepare(&series.first.volume, &base).ok()
+        }
+        _ => None,
     };
     for k in 0..frames {
         let mut frame_settings = base;
@@ -83,13 +100,18 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
         let rendered_at = Instant::now();
         let frame = if let (true, Some(c)) = (t == first_time, &classified) {
             c.render(&frame_settings)?
+        } else if let (true, Some(c)) = (t == first_time, &translucent) {
+            c.render(&frame_settings)?
         } else if t == first_time {
             volshade_core::render::render(&series.first.volume, &frame_settings)?
         } else {
             volshade_core::render::render(&series.volume_at(t)?, &frame_settings)?
         };
         render_ms += rendered_at.elapsed().as_secs_f64() * 1e3;
-        writer.push(&frame.image.pixels)?;
+        match &frame.colour {
+            Some(rgb) if colour => writer.push(rgb.as_flattened())?,
+            _ => writer.push(&frame.image.pixels)?,
+        }
         if progress {
             progress_bar(k + 1, frames, started);
         }

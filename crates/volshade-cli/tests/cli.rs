@@ -1221,3 +1221,49 @@ fn the_viewer_composites_and_its_screenshots_name_the_transfer_function() {
     assert!(volshade_formats::png::read_rgb(&shots[1]).is_ok());
     assert!(volshade_formats::png::read_grey(&shots[0]).is_ok());
 }
+
+#[test]
+fn a_colour_turntable_is_the_colour_renders_of_each_view() {
+    let view = "vessels:size=40 --preset ct-angio --size 56x48 --threads 2 --fit every-view";
+    let apng = scratch("colour-turntable.png");
+    let mut args = vec!["animate"];
+    args.extend(view.split_whitespace());
+    args.extend([
+        "--turntable",
+        "90",
+        "--frames",
+        "3",
+        "-o",
+        apng.to_str().unwrap(),
+    ]);
+    let o = volshade(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (w, h, frames) = apng_frames(&apng);
+    assert_eq!((w, h, frames.len()), (56, 48, 3));
+    for (k, frame) in frames.iter().enumerate() {
+        assert_eq!(frame.len(), 56 * 48 * 3, "RGB frames");
+        let still = scratch(&format!("colour-still-{k}.png"));
+        let rotate = format!("0,{},0", 30.0 * k as f64);
+        let mut args = vec!["render"];
+        args.extend(view.split_whitespace());
+        args.extend(["--rotate", &rotate, "-o", still.to_str().unwrap()]);
+        let o = volshade(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let (_, _, rgb) = volshade_formats::png::read_rgb(&still).unwrap();
+        assert_eq!(rgb.as_flattened(), &frame[..], "frame {k}");
+    }
+    // A GIF of it quantises each frame to its own palette: it writes.
+    let gif = scratch("colour-turntable.gif");
+    let mut args = vec!["animate"];
+    args.extend(view.split_whitespace());
+    args.extend([
+        "--turntable",
+        "90",
+        "--frames",
+        "3",
+        "-o",
+        gif.to_str().unwrap(),
+    ]);
+    assert!(volshade(&args).status.success());
+    assert!(std::fs::metadata(&gif).unwrap().len() > 100);
+}

@@ -95,18 +95,23 @@ pub struct AnimationWriter<'a> {
     pushed: u32,
     /// GIF frame delay in hundredths of a second.
     gif_delay: u16,
+    /// RGB frames (three bytes a pixel) instead of grey.
+    colour: bool,
     encoder: Encoder<'a>,
 }
 
 impl<'a> AnimationWriter<'a> {
     /// Start an animation of `frames` frames of `width`×`height` at `fps`
-    /// frames per second (1..=100), looping forever.
+    /// frames per second (1..=100), looping forever; grey frames, or RGB
+    /// with `colour` (a GIF then quantises each frame to its own 256-colour
+    /// palette; APNG and MP4 keep every colour).
     pub fn new(
         out: &'a mut PendingOutput,
         format: AnimationFormat,
         [width, height]: [usize; 2],
         frames: u32,
         fps: u32,
+        colour: bool,
     ) -> Result<Self, FormatError> {
         let path = out.path().to_path_buf();
         let bad = |reason: String| FormatError::Unrepresentable {
@@ -122,7 +127,11 @@ impl<'a> AnimationWriter<'a> {
         let encoder = match format {
             AnimationFormat::Apng => {
                 let mut e = png::Encoder::new(out.writer(), width as u32, height as u32);
-                e.set_color(png::ColorType::Grayscale);
+                e.set_color(if colour {
+                    png::ColorType::Rgb
+                } else {
+                    png::ColorType::Grayscale
+                });
                 e.set_depth(png::BitDepth::Eight);
                 e.set_animated(frames, 0).map_err(|e| bad(e.to_string()))?;
                 e.set_frame_delay(1, fps as u16)
@@ -159,7 +168,7 @@ impl<'a> AnimationWriter<'a> {
                         "-f",
                         "rawvideo",
                         "-pix_fmt",
-                        "gray",
+                        if colour { "rgb24" } else { "gray" },
                     ])
                     .args(["-s", &format!("{width}x{height}"), "-r", &fps.to_string()])
                     .args(["-i", "-", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
@@ -191,6 +200,7 @@ impl<'a> AnimationWriter<'a> {
             frames,
             pushed: 0,
             gif_delay: (100 / fps).max(1) as u16,
+            colour,
             encoder,
         })
     }
@@ -202,9 +212,11 @@ impl<'a> AnimationWriter<'a> {
         }
     }
 
-    /// Append the next frame: `width × height` grey values, row by row.
+    /// Append the next frame: `width × height` grey values (or RGB
+    /// triples for a colour animation), row by row.
     pub fn push(&mut self, pixels: &[u8]) -> Result<(), FormatError> {
-        if pixels.len() != self.width * self.height {
+        let channels = if self.colour { 3 } else { 1 };
+        if pixels.len() != self.width * self.height * channels {
             return Err(self.error(format!(
                 "frame of {} pixels for a {}×{} animation",
                 pixels.len(),
@@ -218,12 +230,16 @@ impl<'a> AnimationWriter<'a> {
         let result = match &mut self.encoder {
             Encoder::Apng(w) => w.write_image_data(pixels).map_err(|e| e.to_string()),
             Encoder::Gif(e) => {
-                let mut frame = gif::Frame::from_indexed_pixels(
-                    self.width as u16,
-                    self.height as u16,
-                    pixels,
-                    None,
-                );
+                let mut frame = if self.colour {
+                    gif::Frame::from_rgb_speed(self.width as u16, self.height as u16, pixels, 10)
+                } else {
+                    gif::Frame::from_indexed_pixels(
+                        self.width as u16,
+                        self.height as u16,
+                        pixels,
+                        None,
+                    )
+                };
                 frame.delay = self.gif_delay;
                 e.write_frame(&frame).map_err(|e| e.to_string())
             }
