@@ -138,7 +138,7 @@ pub struct TranslucentVolume {
     grid: Volume,
     key: TranslucentKey,
     classified: crate::compositing::Classified,
-    extents: [Vec<(u32, u32)>; 3],
+    extents: [crate::compositing::Occupancy; 3],
     translucent: usize,
 }
 

@@ -235,7 +235,7 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
             let normals = Normals::of(plan);
             let classified = classify(plan, c, volume, &normals);
             let sw = &c.shear_warp;
-            let mut extents: [Vec<(u32, u32)>; 3] = Default::default();
+            let mut extents: [Occupancy; 3] = Default::default();
             extents[sw.principal] = row_extents(
                 plan.dims,
                 [sw.a, sw.b, sw.principal],
@@ -462,7 +462,7 @@ pub(crate) fn classify(
 }
 
 /// Each principal axis's row extents of a classification.
-pub(crate) fn all_extents(plan: &FramePlan, classified: &Classified) -> [Vec<(u32, u32)>; 3] {
+pub(crate) fn all_extents(plan: &FramePlan, classified: &Classified) -> [Occupancy; 3] {
     [0, 1, 2].map(|p| {
         let (a, b) = match p {
             0 => (1, 2),
@@ -473,31 +473,74 @@ pub(crate) fn all_extents(plan: &FramePlan, classified: &Classified) -> [Vec<(u3
     })
 }
 
-/// For each plane along `axes[2]` and row along `axes[1]`, the span along
-/// `axes[0]` of the voxels with any opacity: (first, last + 1), (0, 0) if none.
-fn row_extents(
-    dims: [usize; 3],
-    axes: [usize; 3],
-    threads: usize,
-    alpha: &[u16],
-) -> Vec<(u32, u32)> {
+/// Which voxels of each row have any opacity, for one principal axis:
+/// per plane along it and row b, the span along a (first, last + 1; (0, 0)
+/// if none) and a bit per voxel, so the compositing pass skips the
+/// transparent runs inside a row 64 voxels at a time.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Occupancy {
+    extents: Vec<(u32, u32)>,
+    words: usize,
+    bits: Vec<u64>,
+}
+
+impl Occupancy {
+    /// 64 occupancy bits of row `row` from voxel `start` on (bit j: voxel
+    /// start + j), zero beyond the row's ends.
+    #[inline(always)]
+    fn bits_from(&self, row: usize, start: isize) -> u64 {
+        let words = &self.bits[row * self.words..(row + 1) * self.words];
+        let word = |w: isize| -> u64 {
+            if w < 0 || w as usize >= words.len() {
+                0
+            } else {
+                words[w as usize]
+            }
+        };
+        let (w, o) = (start.div_euclid(64), start.rem_euclid(64) as u32);
+        if o == 0 {
+            word(w)
+        } else {
+            (word(w) >> o) | (word(w + 1) << (64 - o))
+        }
+    }
+}
+
+fn row_extents(dims: [usize; 3], axes: [usize; 3], threads: usize, alpha: &[u16]) -> Occupancy {
     let [a, b, p] = axes;
     let (np, nb, na) = (dims[p], dims[b], dims[a]);
     let stride = [1, dims[0], dims[0] * dims[1]];
     let (sa, sb, sp) = (stride[a], stride[b], stride[p]);
+    let words = na.div_ceil(64);
     let mut extents = vec![(0u32, 0u32); np * nb];
-    let planes: Vec<(usize, &mut [(u32, u32)])> = extents.chunks_mut(nb).enumerate().collect();
-    processing_elements::for_each(threads, planes, |(k, rows)| {
+    let mut bits = vec![0u64; np * nb * words];
+    let planes: Vec<(usize, (&mut [(u32, u32)], &mut [u64]))> = extents
+        .chunks_mut(nb)
+        .zip(bits.chunks_mut(nb * words))
+        .enumerate()
+        .collect();
+    processing_elements::for_each(threads, planes, |(k, (rows, masks))| {
         for (b, e) in rows.iter_mut().enumerate() {
             let start = k * sp + b * sb;
-            let at = |a: usize| alpha[start + a * sa];
-            if let Some(first) = (0..na).find(|&a| at(a) != 0) {
-                let last = (first..na).rev().find(|&a| at(a) != 0).unwrap_or(first);
+            let mask = &mut masks[b * words..(b + 1) * words];
+            let (mut first, mut last) = (usize::MAX, 0);
+            for a in 0..na {
+                if alpha[start + a * sa] != 0 {
+                    mask[a / 64] |= 1 << (a % 64);
+                    first = first.min(a);
+                    last = a;
+                }
+            }
+            if first != usize::MAX {
                 *e = (first as u32, last as u32 + 1);
             }
         }
     });
-    extents
+    Occupancy {
+        extents,
+        words,
+        bits,
+    }
 }
 
 /// The view's tables: correction by base opacity, shade by stored index.
@@ -512,7 +555,7 @@ pub(crate) fn finish_composite(
     grid: &Volume,
     classified: &Classified,
     normals: &Normals,
-    extents: &[Vec<(u32, u32)>; 3],
+    extents: &[Occupancy; 3],
     mut timings: StageTimings,
 ) -> Frame {
     let BlendStage::Composite(c) = &plan.blend else {
@@ -553,7 +596,7 @@ fn composite(
     volume: &Volume,
     classified: &Classified,
     tables: &FrameShades,
-    extents: &[(u32, u32)],
+    extents: &Occupancy,
 ) -> Vec<Accumulator> {
     let sw = &c.shear_warp;
     let [width, height] = sw.size;
@@ -580,7 +623,7 @@ fn composite_band<const GREY: bool>(
     volume: &Volume,
     classified: &Classified,
     tables: &FrameShades,
-    extents: &[(u32, u32)],
+    extents: &Occupancy,
     first_row: usize,
     band: &mut [Accumulator],
 ) {
@@ -616,7 +659,7 @@ fn composite_band<const GREY: bool>(
             let mut span: Option<(isize, isize)> = None;
             for (ok, b) in [(ok0, b0), (ok1, b1)] {
                 if ok {
-                    let (first, end) = extents[k * nb + b as usize];
+                    let (first, end) = extents.extents[k * nb + b as usize];
                     if end > first {
                         let s = (first as isize + ia, end as isize + ia + 1);
                         span = Some(match span {
@@ -631,11 +674,28 @@ fn composite_band<const GREY: bool>(
             let row_done = &mut done[r * words..(r + 1) * words];
             let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
             let mut u = u0;
+            let mut block = usize::MAX;
+            let mut wanted = 0u64;
             while u < u1 {
-                // Skip the pixels that have stopped, 64 at a time.
-                let open = !row_done[u / 64] >> (u % 64);
+                // For each 64 pixels: those some tap of which has opacity
+                // (the occupancy of both rows at a − 1 and a, a = u − ia)
+                // and that have not stopped.
+                if u / 64 != block {
+                    block = u / 64;
+                    let first_a = (block * 64) as isize - ia;
+                    let mut any = 0u64;
+                    for (ok, b) in [(ok0, b0), (ok1, b1)] {
+                        if ok {
+                            let row_index = k * nb + b as usize;
+                            any |= extents.bits_from(row_index, first_a)
+                                | extents.bits_from(row_index, first_a - 1);
+                        }
+                    }
+                    wanted = any & !row_done[block];
+                }
+                let open = wanted >> (u % 64);
                 if open == 0 {
-                    u = (u / 64 + 1) * 64;
+                    u = (block + 1) * 64;
                     continue;
                 }
                 u += open.trailing_zeros() as usize;
