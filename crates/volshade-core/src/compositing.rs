@@ -514,7 +514,8 @@ fn row_extents(dims: [usize; 3], axes: [usize; 3], threads: usize, alpha: &[u16]
     let words = na.div_ceil(64);
     let mut extents = vec![(0u32, 0u32); np * nb];
     let mut bits = vec![0u64; np * nb * words];
-    let planes: Vec<(usize, (&mut [(u32, u32)], &mut [u64]))> = extents
+    type PlaneRows<'a> = (usize, (&'a mut [(u32, u32)], &'a mut [u64]));
+    let planes: Vec<PlaneRows<'_>> = extents
         .chunks_mut(nb)
         .zip(bits.chunks_mut(nb * words))
         .enumerate()
