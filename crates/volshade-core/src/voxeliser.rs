@@ -474,6 +474,17 @@ pub fn voxelise(
     Volume::new(dims, [1.0; 3], voxels)
 }
 
+/// A uniform number in 0..1 from a seed, a position and a stream k: the
+/// phantoms' noise, a function of these alone (so of no thread count).
+fn position_hash(seed: u64, position: [i64; 3], k: u64) -> f64 {
+    let mut h = seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    for c in position {
+        h = (h ^ c as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h ^= h >> 31;
+    }
+    (h >> 11) as f64 / (1u64 << 53) as f64
+}
+
 /// A noisy head phantom, the hard case for a surface renderer: soft tissue
 /// whose grey values stay below 128 but vary smoothly (value noise, 8-voxel
 /// cells) with fine noise on top, a thin bright shell around it (a skull,
@@ -484,14 +495,7 @@ pub fn voxelise(
 pub fn noisy_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volume, Error> {
     let count = check_dimensions(dims)?;
     let [nx, ny, nz] = dims;
-    let hash = |x: i64, y: i64, z: i64, k: u64| -> f64 {
-        let mut h = seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        for c in [x, y, z] {
-            h = (h ^ c as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            h ^= h >> 31;
-        }
-        (h >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let hash = |x: i64, y: i64, z: i64, k: u64| position_hash(seed, [x, y, z], k);
     let half = [nx, ny, nz].map(|n| n as f64 / 2.0);
     let radii = [0.85, 0.75, 0.9];
     let shell = 2.5 / half[0].min(half[1]).min(half[2]);
@@ -566,14 +570,7 @@ pub fn noisy_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volu
 pub fn vessel_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volume, Error> {
     let count = check_dimensions(dims)?;
     let [nx, ny, nz] = dims;
-    let hash = |x: i64, y: i64, z: i64, k: u64| -> f64 {
-        let mut h = seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        for c in [x, y, z] {
-            h = (h ^ c as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            h ^= h >> 31;
-        }
-        (h >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let hash = |x: i64, y: i64, z: i64, k: u64| position_hash(seed, [x, y, z], k);
     let (cx, cy) = (nx as f64 / 2.0, ny as f64 / 2.0);
     let body = 0.45 * nx.min(ny) as f64;
     // Vessels as polylines of points along z: (x(z), y(z), radius, grey).

@@ -126,24 +126,11 @@ fn read(path: &Path) -> Result<(usize, usize, png::ColorType, Vec<u8>), String> 
 
 /// Decode a greyscale 8-bit PNG (as written here): width, height, pixels.
 pub fn read_grey(path: &Path) -> Result<(usize, usize, Vec<u8>), String> {
-    let file =
-        std::fs::File::open(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let decoder = png::Decoder::new(std::io::BufReader::new(file));
-    let mut reader = decoder
-        .read_info()
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    let size = reader
-        .output_buffer_size()
-        .ok_or_else(|| format!("{}: image too large", path.display()))?;
-    let mut buffer = vec![0; size];
-    let info = reader
-        .next_frame(&mut buffer)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
+    let (w, h, colour, bytes) = read(path)?;
+    if colour != png::ColorType::Grayscale {
         return Err(format!("{}: not an 8-bit greyscale PNG", path.display()));
     }
-    buffer.truncate(info.buffer_size());
-    Ok((info.width as usize, info.height as usize, buffer))
+    Ok((w, h, bytes))
 }
 
 #[cfg(test)]
