@@ -631,10 +631,10 @@ fn composite_band<const GREY: bool>(
     let sw = &c.shear_warp;
     let width = sw.size[0];
     let rows = band.len() / width;
-    let (np, na, nb) = (plan.dims[sw.principal], plan.dims[sw.a], plan.dims[sw.b]);
+    let (np, nb) = (plan.dims[sw.principal], plan.dims[sw.b]);
     let [sa, sb, sp] = strides(plan, sw);
     let voxels = volume.voxels();
-    // colour · I / 255 per channel, premultiplied by α below.
+    // colour / 255 per channel, premultiplied by the sample's α·I below.
     let colour: Vec<[f32; 3]> = c
         .colour
         .iter()
@@ -644,8 +644,87 @@ fn composite_band<const GREY: bool>(
     // Per row, a bit for each pixel whose opacity reached the termination.
     let words = width.div_ceil(64);
     let mut done = vec![0u64; rows * words];
+    // A slice row resampled along a for this plane: premultiplied colour
+    // and opacity at intermediate pixels start..end (0 outside). Each
+    // serves the two intermediate rows it lies between.
+    struct Resampled {
+        row: isize,
+        start: usize,
+        values: Vec<Accumulator>,
+    }
+    let resample = |k: usize, b: isize, ia: isize, fa: f32, out: &mut Resampled| {
+        out.row = b;
+        out.values.clear();
+        let (first, end) = extents.extents[k * nb + b as usize];
+        if end <= first {
+            out.start = 0;
+            return;
+        }
+        // Voxel a lands on pixels a + ia (weight 1 − fa) and a + ia + 1 (fa).
+        let lo = first as isize + ia;
+        out.start = lo.max(0) as usize;
+        let hi = (end as isize + ia + 1).min(width as isize);
+        if hi <= lo.max(0) {
+            return;
+        }
+        out.values.resize((hi - lo.max(0)) as usize, [0.0; 4]);
+        let offset = out.start as isize;
+        let row_base = k * sp + b as usize * sb;
+        let row_index = k * nb + b as usize;
+        let occupied = &extents.bits[row_index * extents.words..(row_index + 1) * extents.words];
+        // Only the voxels with opacity: the row's occupancy bits, set bit by set bit.
+        let voxels_with_opacity = occupied.iter().enumerate().flat_map(|(w, &word)| {
+            let mut m = word;
+            std::iter::from_fn(move || {
+                (m != 0).then(|| {
+                    let a = w * 64 + m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    a
+                })
+            })
+        });
+        for a in voxels_with_opacity {
+            let i = row_base + a * sa;
+            let base = classified.base[i];
+            let alpha = correct(base, &tables.correction);
+            let lit = alpha * tables.shades[classified.normal[i] as usize];
+            let rgb = &colour[voxels[i] as usize];
+            let p = if GREY {
+                [lit * rgb[0], 0.0, 0.0, alpha]
+            } else {
+                [lit * rgb[0], lit * rgb[1], lit * rgb[2], alpha]
+            };
+            for (u, w) in [(a as isize + ia, 1.0 - fa), (a as isize + ia + 1, fa)] {
+                let j = u - offset;
+                if w > 0.0 && j >= 0 && (j as usize) < out.values.len() {
+                    let v = &mut out.values[j as usize];
+                    for ch in 0..4 {
+                        v[ch] += w * p[ch];
+                    }
+                }
+            }
+        }
+    };
+    let mut upper = Resampled {
+        row: isize::MIN,
+        start: 0,
+        values: Vec::new(),
+    };
+    let mut lower = Resampled {
+        row: isize::MIN,
+        start: 0,
+        values: Vec::new(),
+    };
+    let at = |r: &Resampled, u: usize| -> Accumulator {
+        match u.checked_sub(r.start) {
+            Some(j) if j < r.values.len() => r.values[j],
+            _ => [0.0; 4],
+        }
+    };
     for k in sw.planes(np) {
         let [(ia, fa), (ib, fb)] = sw.plane_offset(k);
+        upper.row = isize::MIN;
+        lower.row = isize::MIN;
         for r in 0..rows {
             let v = (first_row + r) as isize;
             // Slice rows b1 = v − ib (weight 1 − fb) and b0 = b1 − 1 (weight fb).
@@ -671,9 +750,25 @@ fn composite_band<const GREY: bool>(
                 }
             }
             let Some((u0, u1)) = span else { continue };
+            let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
+            // A row whose pixels there have all stopped takes nothing more.
+            let row_done = &done[r * words..(r + 1) * words];
+            if u0 >= u1 || (u0 / 64..=(u1 - 1) / 64).all(|w| row_done[w] == u64::MAX) {
+                continue;
+            }
+            // The resampled rows: the last row's lower one is this row's upper.
+            if ok0 && upper.row != b0 {
+                if lower.row == b0 {
+                    std::mem::swap(&mut upper, &mut lower);
+                } else {
+                    resample(k, b0, ia, fa, &mut upper);
+                }
+            }
+            if ok1 && lower.row != b1 {
+                resample(k, b1, ia, fa, &mut lower);
+            }
             let row = &mut band[r * width..(r + 1) * width];
             let row_done = &mut done[r * words..(r + 1) * words];
-            let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
             let mut u = u0;
             let mut block = usize::MAX;
             let mut wanted = 0u64;
@@ -703,34 +798,13 @@ fn composite_band<const GREY: bool>(
                 if u >= u1 {
                     break;
                 }
-                let acc = &mut row[u];
-                let a1 = u as isize - ia;
-                let a0 = a1 - 1;
-                let mut sample = [0f32; 4];
-                let mut tap = |a: isize, row_ok: bool, b: isize, w: f32| {
-                    if !row_ok || w == 0.0 || !(0..na as isize).contains(&a) {
-                        return;
-                    }
-                    let i = k * sp + b as usize * sb + a as usize * sa;
-                    let base = classified.base[i];
-                    if base == 0 {
-                        return;
-                    }
-                    let wa = w * correct(base, &tables.correction);
-                    let lit = wa * tables.shades[classified.normal[i] as usize];
-                    let rgb = &colour[voxels[i] as usize];
-                    sample[0] += lit * rgb[0];
-                    if !GREY {
-                        sample[1] += lit * rgb[1];
-                        sample[2] += lit * rgb[2];
-                    }
-                    sample[3] += wa;
-                };
-                tap(a0, ok0, b0, fa * fb);
-                tap(a1, ok0, b0, (1.0 - fa) * fb);
-                tap(a0, ok1, b1, fa * (1.0 - fb));
-                tap(a1, ok1, b1, (1.0 - fa) * (1.0 - fb));
+                let (h0, h1) = (
+                    if ok0 { at(&upper, u) } else { [0.0; 4] },
+                    if ok1 { at(&lower, u) } else { [0.0; 4] },
+                );
+                let sample = [0, 1, 2, 3].map(|ch| fb * h0[ch] + (1.0 - fb) * h1[ch]);
                 if sample[3] != 0.0 {
+                    let acc = &mut row[u];
                     let t = 1.0 - acc[3];
                     acc[0] += t * sample[0];
                     if !GREY {
