@@ -877,11 +877,7 @@ fn view_takes_a_scripted_drag_keys_and_wheel_and_its_screenshots_equal_render() 
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    let shots: Vec<serde_json::Value> = String::from_utf8(o.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let shots = json_lines(&o.stdout);
     assert_eq!(shots.len(), 3);
     // After the drag: 30° about y, 10° about x; the next estimator, table and index; threshold 99.
     let s = &shots[1];
@@ -1187,11 +1183,7 @@ fn the_viewer_composites_and_its_screenshots_name_the_transfer_function() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    let lines: Vec<serde_json::Value> = String::from_utf8(o.stdout)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let lines = json_lines(&o.stdout);
     assert_eq!(lines.len(), 3);
     assert_eq!(
         lines
@@ -1266,4 +1258,13 @@ fn a_colour_turntable_is_the_colour_renders_of_each_view() {
     ]);
     assert!(volshade(&args).status.success());
     assert!(std::fs::metadata(&gif).unwrap().len() > 100);
+}
+
+/// One JSON value a line of a command's standard output.
+fn json_lines(stdout: &[u8]) -> Vec<serde_json::Value> {
+    String::from_utf8(stdout.to_vec())
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
 }

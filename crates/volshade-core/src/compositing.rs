@@ -51,7 +51,7 @@
 
 use crate::frame_plan::ShadingStage;
 use crate::frame_plan::{Blend, BlendStage, FramePlan};
-use crate::gradient_calculator::GradientEstimator;
+use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL};
 use crate::image_resampling::CoveredImage;
 use crate::plane_buffer::stream_slab_cut;
 use crate::processing_elements::{self, slab_ranges};
@@ -429,36 +429,56 @@ pub(crate) fn classify(
     let [nx, ny, nz] = plan.dims;
     let mut base = vec![0u16; nx * ny * nz];
     let mut normal = vec![0u16; nx * ny * nz];
-    let cut = plan.cut();
-    let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
     let slabs = slab_ranges(nz, plan.threads);
     let jobs = slab_chunks(&slabs, nx * ny, &mut base, &mut normal);
+    // One dispatch on the estimator per slab; the voxel loop is specialised.
     processing_elements::for_each(plan.threads, jobs, |(planes, base, normal)| {
-        let first = planes.start;
-        stream_slab_cut(volume, planes, cut, |z, window| {
-            let offset = (z - first) * nx * ny;
-            for y in 0..ny {
-                for (x, &grey) in window.centre_row(y).iter().enumerate() {
-                    if c.opacity[grey as usize] <= 0.0 {
-                        continue;
-                    }
-                    let g = if gradients {
-                        window.gradient_by(plan.estimator, window.padded_index(x, y))
-                    } else {
-                        [0; 3]
-                    };
-                    let b = base_alpha(c, grey, gradients.then_some(g));
-                    if b == 0 {
-                        continue;
-                    }
-                    let i = offset + y * nx + x;
-                    base[i] = b;
-                    normal[i] = normals.index(plan, g);
-                }
-            }
-        });
+        match plan.estimator.id() {
+            CENTRAL => classify_slab::<CENTRAL>(plan, c, volume, normals, planes, base, normal),
+            CUBIC => classify_slab::<CUBIC>(plan, c, volume, normals, planes, base, normal),
+            SOBEL => classify_slab::<SOBEL>(plan, c, volume, normals, planes, base, normal),
+            _ => classify_slab::<ZUCKER_HUMMEL>(plan, c, volume, normals, planes, base, normal),
+        }
     });
     Classified { base, normal }
+}
+
+/// One processing element's slab of the classification pass.
+#[allow(clippy::too_many_arguments)]
+fn classify_slab<const E: u8>(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    normals: &Normals,
+    planes: std::ops::Range<usize>,
+    base: &mut [u16],
+    normal: &mut [u16],
+) {
+    let [nx, ny, _] = plan.dims;
+    let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
+    let first = planes.start;
+    stream_slab_cut(volume, planes, plan.cut(), |z, window| {
+        let offset = (z - first) * nx * ny;
+        for y in 0..ny {
+            for (x, &grey) in window.centre_row(y).iter().enumerate() {
+                if c.opacity[grey as usize] <= 0.0 {
+                    continue;
+                }
+                let g = if gradients {
+                    window.gradient::<E>(window.padded_index(x, y))
+                } else {
+                    [0; 3]
+                };
+                let b = base_alpha(c, grey, gradients.then_some(g));
+                if b == 0 {
+                    continue;
+                }
+                let i = offset + y * nx + x;
+                base[i] = b;
+                normal[i] = normals.index(plan, g);
+            }
+        }
+    });
 }
 
 /// Each principal axis's row extents of a classification.
