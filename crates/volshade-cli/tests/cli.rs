@@ -1268,3 +1268,34 @@ fn json_lines(stdout: &[u8]) -> Vec<serde_json::Value> {
         .map(|l| serde_json::from_str(l).unwrap())
         .collect()
 }
+
+#[test]
+fn bad_blend_flags_get_one_line_errors_and_write_nothing() {
+    let out = scratch("never-blend.png");
+    let cases: &[(&[&str], &str)] = &[
+        (&["--opacity", "300:1"], "--opacity"),
+        (&["--blend", "composite", "--opacity", "10:2"], "0..=1"),
+        (&["--blend", "composite", "--opacity", "100:0,50:1"], "must not decrease"),
+        (&["--opacity", "0:0,255:1"], "only with --blend composite"),
+        (&["--blend", "mip", "--preset", "ct-bone"], "only with --blend composite"),
+        (&["--blend", "mip", "--colour", "purple"], "--colour"),
+        (&["--colour", "hot"], "--colour: only with"),
+        (&["--preset", "ct-lungs"], "ct-bone, ct-skin-over-bone"),
+        (&["--blend", "composite", "--termination", "0.2"], "0.5..=1"),
+        (&["--blend", "composite", "--background", "#12345"], "#RRGGBB"),
+        (&["--blend", "composite", "--opacity-gradient", "5:3"], "--opacity-gradient"),
+        (&["--blend", "composite", "--axis-lights", "+x"], "axis lights"),
+    ];
+    for (flags, needle) in cases {
+        let mut args = vec!["render", "sphere:size=16", "-o", out.to_str().unwrap()];
+        args.extend_from_slice(flags);
+        let o = volshade(&args);
+        let message = stderr(&o);
+        assert!(!o.status.success(), "{flags:?} succeeded");
+        assert!(
+            message.trim().lines().count() == 1 && message.contains(needle),
+            "{flags:?}: {message}"
+        );
+        assert!(!out.exists(), "{flags:?} left an output");
+    }
+}
