@@ -552,6 +552,10 @@ pub struct BlendFlags {
     /// this, 0.5..=1 (1: never).
     #[arg(long, value_name = "A", value_parser = parse_termination, default_value_t = 0.99)]
     pub termination: f32,
+    /// MIP's depth cue, 0..=1: each sample's value scaled by 1 − D·t, t from
+    /// 0 at the nearest plane to 1 at the farthest (0: plain MIP).
+    #[arg(long, value_name = "D", value_parser = parse_depth_cue, default_value_t = 0.0)]
+    pub depth_cue: f32,
     /// What shows through a translucent frame: #RRGGBB or a grey value 0..=255.
     #[arg(long, value_name = "#RRGGBB|G", value_parser = parse_background, default_value = "0")]
     pub background: [u8; 3],
@@ -798,6 +802,10 @@ fn parse_framing(s: &str) -> Result<FramingArg, String> {
         return Err(format!("expected {WHAT}"));
     }
     Ok(FramingArg::Box([low, high]))
+}
+
+fn parse_depth_cue(s: &str) -> Result<f32, String> {
+    parse_in_range(s, 0.0, 1.0, "0..=1").map(|v| v as f32)
 }
 
 fn parse_termination(s: &str) -> Result<f32, String> {

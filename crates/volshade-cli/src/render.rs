@@ -234,6 +234,12 @@ pub fn blend(flags: &BlendFlags) -> Result<Blend> {
         ("--opacity-gradient", flags.opacity_gradient.is_some()),
         ("--preset", flags.preset.is_some()),
     ];
+    if flags.depth_cue != 0.0 && chosen != BlendArg::Mip {
+        bail!(
+            "--depth-cue: only with --blend mip (the blend is {})",
+            blend_name(chosen)
+        );
+    }
     if chosen != BlendArg::Composite {
         if let Some((flag, _)) = composite_only.iter().find(|(_, given)| *given) {
             bail!(
@@ -393,6 +399,7 @@ pub fn settings(
             InterpolateArg::Cubic => Interpolation::Cubic,
         },
         blend,
+        depth_cue: flags.blend.depth_cue,
     };
     Ok(settings)
 }

@@ -179,6 +179,10 @@ fn render_args(frame: &volshade_viewer::Rendered) -> Vec<String> {
             args.push(s.blend.name().into());
             args.push("--colour".into());
             args.push(colour.describe());
+            if s.depth_cue != 0.0 && matches!(s.blend, Blend::Maximum(_)) {
+                args.push("--depth-cue".into());
+                args.push(s.depth_cue.to_string());
+            }
         }
         Blend::Composite(c) => {
             args.push("--blend".into());

@@ -1275,16 +1275,36 @@ fn bad_blend_flags_get_one_line_errors_and_write_nothing() {
     let cases: &[(&[&str], &str)] = &[
         (&["--opacity", "300:1"], "--opacity"),
         (&["--blend", "composite", "--opacity", "10:2"], "0..=1"),
-        (&["--blend", "composite", "--opacity", "100:0,50:1"], "must not decrease"),
+        (
+            &["--blend", "composite", "--opacity", "100:0,50:1"],
+            "must not decrease",
+        ),
         (&["--opacity", "0:0,255:1"], "only with --blend composite"),
-        (&["--blend", "mip", "--preset", "ct-bone"], "only with --blend composite"),
+        (
+            &["--blend", "mip", "--preset", "ct-bone"],
+            "only with --blend composite",
+        ),
         (&["--blend", "mip", "--colour", "purple"], "--colour"),
         (&["--colour", "hot"], "--colour: only with"),
         (&["--preset", "ct-lungs"], "ct-bone, ct-skin-over-bone"),
         (&["--blend", "composite", "--termination", "0.2"], "0.5..=1"),
-        (&["--blend", "composite", "--background", "#12345"], "#RRGGBB"),
-        (&["--blend", "composite", "--opacity-gradient", "5:3"], "--opacity-gradient"),
-        (&["--blend", "composite", "--axis-lights", "+x"], "axis lights"),
+        (
+            &["--blend", "composite", "--background", "#12345"],
+            "#RRGGBB",
+        ),
+        (
+            &["--blend", "composite", "--opacity-gradient", "5:3"],
+            "--opacity-gradient",
+        ),
+        (
+            &["--blend", "composite", "--axis-lights", "+x"],
+            "axis lights",
+        ),
+        (
+            &["--depth-cue", "0.5"],
+            "--depth-cue: only with --blend mip",
+        ),
+        (&["--blend", "mip", "--depth-cue", "2"], "0..=1"),
     ];
     for (flags, needle) in cases {
         let mut args = vec!["render", "sphere:size=16", "-o", out.to_str().unwrap()];

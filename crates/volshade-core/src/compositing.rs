@@ -183,6 +183,8 @@ pub struct ProjectionPlan {
     pub shear_warp: ShearWarp,
     pub colour: [[u8; 3]; 256],
     pub grey: bool,
+    /// MIP's depth cue (0: none): sample values scaled by 1 − cue · t.
+    pub depth_cue: f32,
 }
 
 /// The blend stage for a frame's settings.
@@ -196,17 +198,20 @@ pub(crate) fn plan_blend(
     pivot: [f64; 3],
     image_centre: [f64; 2],
     estimator: GradientEstimator,
+    depth_cue: f32,
 ) -> BlendStage {
     let geometry = || ShearWarp::new(rotation, dims, spacing, scale, pivot, image_centre);
-    let projection = |colour: &crate::transfer_function::ColourMap| ProjectionPlan {
-        shear_warp: geometry(),
-        colour: colour.table(),
-        grey: colour.is_grey(),
-    };
+    let projection =
+        |colour: &crate::transfer_function::ColourMap, depth_cue: f32| ProjectionPlan {
+            shear_warp: geometry(),
+            colour: colour.table(),
+            grey: colour.is_grey(),
+            depth_cue,
+        };
     match blend {
         Blend::Surface => BlendStage::Surface,
-        Blend::Maximum(c) => BlendStage::Maximum(Box::new(projection(c))),
-        Blend::Minimum(c) => BlendStage::Minimum(Box::new(projection(c))),
+        Blend::Maximum(c) => BlendStage::Maximum(Box::new(projection(c, depth_cue))),
+        Blend::Minimum(c) => BlendStage::Minimum(Box::new(projection(c, 0.0))),
         Blend::Composite(c) => {
             let shear_warp = geometry();
             let gain = 2.0 * estimator.max_magnitude() as f64 / 255.0;
@@ -861,9 +866,11 @@ fn project(
     let (np, na, nb) = (plan.dims[sw.principal], plan.dims[sw.a], plan.dims[sw.b]);
     let [sa, sb, sp] = strides(plan, sw);
     let voxels = volume.voxels();
+    let far = (np.max(2) - 1) as f32;
     processing_elements::for_each_band(plan.threads, &mut image, width, |first_row, band| {
         let rows = band.len() / width;
-        for k in sw.planes(np) {
+        for (order, k) in sw.planes(np).enumerate() {
+            let cue = 1.0 - p.depth_cue * order as f32 / far;
             let [(ia, fa), (ib, fb)] = sw.plane_offset(k);
             for r in 0..rows {
                 let b1 = (first_row + r) as isize - ib;
@@ -894,7 +901,7 @@ fn project(
                     if weight < 0.5 {
                         continue;
                     }
-                    let value = if weight == 1.0 { sum } else { sum / weight };
+                    let value = cue * if weight == 1.0 { sum } else { sum / weight };
                     let better = if maximum {
                         value > out.0
                     } else {

@@ -88,6 +88,10 @@ pub struct RenderSettings {
     /// How the samples along a ray become a pixel: the first opaque voxel
     /// (the paper's), or compositing, maximum or minimum intensity.
     pub blend: Blend,
+    /// With `Blend::Maximum`: each sample's value is scaled by 1 − cue · t,
+    /// t from 0 at the nearest plane to 1 at the farthest, so nearer
+    /// structures win and read brighter; 0..=1, 0 is plain MIP.
+    pub depth_cue: f32,
 }
 
 /// How the voxels along each ray become a pixel. One per frame, part of
@@ -172,6 +176,7 @@ impl Default for RenderSettings {
             cpu: None,
             interpolation: Interpolation::Linear,
             blend: Blend::Surface,
+            depth_cue: 0.0,
         }
     }
 }
@@ -317,6 +322,9 @@ impl RenderSettings {
                     "off with blend composite, mip or minip",
                 ));
             }
+        }
+        if !(self.depth_cue.is_finite() && (0.0..=1.0).contains(&self.depth_cue)) {
+            return Err(out_of_range("depth cue", self.depth_cue, "0..=1"));
         }
         if let Blend::Composite(c) = &self.blend {
             if !(c.termination.is_finite() && (0.5..=1.0).contains(&c.termination)) {
@@ -625,6 +633,7 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
             pivot,
             image_centre,
             settings.estimator,
+            settings.depth_cue,
         ),
         pivot,
         image_centre,

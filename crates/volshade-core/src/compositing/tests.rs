@@ -578,3 +578,39 @@ fn static_translucent_frames_are_the_bytes_of_streaming_ones() {
         );
     }
 }
+
+#[test]
+fn the_depth_cue_dims_far_samples_and_zero_is_plain_mip() {
+    // Two equally bright voxels, one near the front plane, one near the back.
+    let volume = Volume::from_fn([8, 4, 20], [1.0; 3], |x, y, z| match (x, y, z) {
+        (1, 1, 2) | (6, 2, 17) => 200,
+        _ => 10,
+    })
+    .unwrap();
+    let mip = |cue: f32| {
+        render(
+            &volume,
+            &RenderSettings {
+                image_size: [8, 4],
+                zoom: Some(1.0),
+                blend: Blend::Maximum(ColourMap::default()),
+                depth_cue: cue,
+                ..RenderSettings::default()
+            },
+        )
+        .unwrap()
+        .image
+        .pixels
+    };
+    let (plain, cued) = (mip(0.0), mip(0.5));
+    assert_eq!((plain[8 + 1], plain[2 * 8 + 6]), (200, 200));
+    // Plane 2 of 20 at 1 − 0.5·2/19, plane 17 at 1 − 0.5·17/19.
+    let want = |k: f32| (200.0 * (1.0 - 0.5 * k / 19.0)).round() as u8;
+    assert_eq!((cued[8 + 1], cued[2 * 8 + 6]), (want(2.0), want(17.0)));
+    assert!(RenderSettings {
+        depth_cue: 1.5,
+        ..RenderSettings::default()
+    }
+    .check()
+    .is_err());
+}
