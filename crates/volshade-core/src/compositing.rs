@@ -187,20 +187,15 @@ pub struct ProjectionPlan {
     pub depth_cue: f32,
 }
 
-/// The blend stage for a frame's settings.
-#[allow(clippy::too_many_arguments)]
+/// The blend stage for a frame's settings; `geometry` makes the frame's
+/// shear-warp factorisation (only a translucent or projection blend asks).
 pub(crate) fn plan_blend(
     blend: &Blend,
-    rotation: &[[f64; 3]; 3],
-    dims: [usize; 3],
+    geometry: impl Fn() -> ShearWarp,
     spacing: [f64; 3],
-    scale: f64,
-    pivot: [f64; 3],
-    image_centre: [f64; 2],
     estimator: GradientEstimator,
     depth_cue: f32,
 ) -> BlendStage {
-    let geometry = || ShearWarp::new(rotation, dims, spacing, scale, pivot, image_centre);
     let projection =
         |colour: &crate::transfer_function::ColourMap, depth_cue: f32| ProjectionPlan {
             shear_warp: geometry(),

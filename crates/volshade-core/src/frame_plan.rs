@@ -626,12 +626,17 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         threads: settings.threads,
         blend: crate::compositing::plan_blend(
             &settings.blend,
-            &rotation,
-            dims,
+            || {
+                crate::compositing::ShearWarp::new(
+                    &rotation,
+                    dims,
+                    spacing,
+                    scale,
+                    pivot,
+                    image_centre,
+                )
+            },
             spacing,
-            scale,
-            pivot,
-            image_centre,
             settings.estimator,
             settings.depth_cue,
         ),

@@ -474,6 +474,27 @@ pub fn voxelise(
     Volume::new(dims, [1.0; 3], voxels)
 }
 
+/// A generated volume of unit spacing, every voxel `value(x, y, z)`,
+/// planes on `threads` processing elements (the bytes do not depend on it).
+fn voxel_field(
+    dims: [usize; 3],
+    threads: usize,
+    value: impl Fn(usize, usize, usize) -> u8 + Sync,
+) -> Result<Volume, Error> {
+    let count = check_dimensions(dims)?;
+    let [nx, ny, _] = dims;
+    let mut voxels = vec![0u8; count];
+    let planes: Vec<(usize, &mut [u8])> = voxels.chunks_mut(nx * ny).enumerate().collect();
+    crate::processing_elements::for_each(threads, planes, |(z, plane)| {
+        for y in 0..ny {
+            for x in 0..nx {
+                plane[x + nx * y] = value(x, y, z);
+            }
+        }
+    });
+    Volume::new(dims, [1.0; 3], voxels)
+}
+
 /// A uniform number in 0..1 from a seed, a position and a stream k: the
 /// phantoms' noise, a function of these alone (so of no thread count).
 fn position_hash(seed: u64, position: [i64; 3], k: u64) -> f64 {
@@ -493,7 +514,7 @@ fn position_hash(seed: u64, position: [i64; 3], k: u64) -> f64 {
 /// surface; every voxel is a function of its position and `seed` alone, so
 /// the bytes do not depend on the thread count.
 pub fn noisy_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volume, Error> {
-    let count = check_dimensions(dims)?;
+    check_dimensions(dims)?;
     let [nx, ny, nz] = dims;
     let hash = |x: i64, y: i64, z: i64, k: u64| position_hash(seed, [x, y, z], k);
     let half = [nx, ny, nz].map(|n| n as f64 / 2.0);
@@ -527,36 +548,29 @@ pub fn noisy_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volu
         }
         v
     };
-    let mut voxels = vec![0u8; count];
-    let planes: Vec<(usize, &mut [u8])> = voxels.chunks_mut(nx * ny).enumerate().collect();
-    crate::processing_elements::for_each(threads, planes, |(z, plane)| {
-        for y in 0..ny {
-            for x in 0..nx {
-                let (xf, yf, zf) = (x as f64, y as f64, z as f64);
-                let p = [xf, yf, zf];
-                let r = (0..3)
-                    .map(|a| ((p[a] - half[a]) / (radii[a] * half[a])).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                let fine = hash(x as i64, y as i64, z as i64, 2);
-                let value = if r < 1.0 - shell {
-                    let inside = spheres.iter().find(|(c, radius, _)| {
-                        (0..3).map(|a| (p[a] - c[a]).powi(2)).sum::<f64>() < radius * radius
-                    });
-                    match inside {
-                        Some((_, _, grey)) => grey - 20.0 * fine,
-                        None => 40.0 + 60.0 * smooth(xf, yf, zf) + 15.0 * fine,
-                    }
-                } else if r < 1.0 {
-                    190.0 + 40.0 * smooth(xf + 100.0, yf, zf) + 20.0 * fine
-                } else {
-                    12.0 * fine
-                };
-                plane[x + nx * y] = value.clamp(0.0, 255.0) as u8;
+    voxel_field(dims, threads, |x, y, z| {
+        let (xf, yf, zf) = (x as f64, y as f64, z as f64);
+        let p = [xf, yf, zf];
+        let r = (0..3)
+            .map(|a| ((p[a] - half[a]) / (radii[a] * half[a])).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let fine = hash(x as i64, y as i64, z as i64, 2);
+        let value = if r < 1.0 - shell {
+            let inside = spheres.iter().find(|(c, radius, _)| {
+                (0..3).map(|a| (p[a] - c[a]).powi(2)).sum::<f64>() < radius * radius
+            });
+            match inside {
+                Some((_, _, grey)) => grey - 20.0 * fine,
+                None => 40.0 + 60.0 * smooth(xf, yf, zf) + 15.0 * fine,
             }
-        }
-    });
-    Volume::new(dims, [1.0; 3], voxels)
+        } else if r < 1.0 {
+            190.0 + 40.0 * smooth(xf + 100.0, yf, zf) + 20.0 * fine
+        } else {
+            12.0 * fine
+        };
+        value.clamp(0.0, 255.0) as u8
+    })
 }
 
 /// A CT-angiogram-like test volume: a soft-tissue cylinder (grey about
@@ -568,7 +582,7 @@ pub fn noisy_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volu
 /// are the brightest pixels; as a surface at a soft-tissue threshold they
 /// are hidden. Every voxel is a function of its position and `seed`.
 pub fn vessel_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volume, Error> {
-    let count = check_dimensions(dims)?;
+    check_dimensions(dims)?;
     let [nx, ny, nz] = dims;
     let hash = |x: i64, y: i64, z: i64, k: u64| position_hash(seed, [x, y, z], k);
     let (cx, cy) = (nx as f64 / 2.0, ny as f64 / 2.0);
@@ -607,35 +621,28 @@ pub fn vessel_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Vol
         [cx + 0.55 * body, cy - 0.2 * body, nz as f64 * 0.5],
         [0.12 * body, 0.3 * body, nz as f64 * 0.3],
     );
-    let mut voxels = vec![0u8; count];
-    let planes: Vec<(usize, &mut [u8])> = voxels.chunks_mut(nx * ny).enumerate().collect();
-    crate::processing_elements::for_each(threads, planes, |(z, plane)| {
-        for y in 0..ny {
-            for x in 0..nx {
-                let (xf, yf, zf) = (x as f64, y as f64, z as f64);
-                let fine = hash(x as i64, y as i64, z as i64, 2);
-                let r = ((xf - cx).powi(2) + (yf - cy).powi(2)).sqrt();
-                let mut value = if r < body {
-                    80.0 + 15.0 * (0.15 * xf + 0.11 * yf + 0.07 * zf).sin() + 10.0 * fine
-                } else {
-                    8.0 * fine
-                };
-                let (bc, bh) = bone;
-                if (0..3).all(|a| ([xf, yf, zf][a] - bc[a]).abs() < bh[a]) {
-                    value = 150.0 + 10.0 * fine;
-                }
-                for (path, radius, grey) in &vessels {
-                    let [vx, vy] = path[z];
-                    let d = ((xf - vx).powi(2) + (yf - vy).powi(2)).sqrt();
-                    if d < *radius {
-                        value = grey - 10.0 * fine;
-                    }
-                }
-                plane[x + nx * y] = value.clamp(0.0, 255.0) as u8;
+    voxel_field(dims, threads, |x, y, z| {
+        let (xf, yf, zf) = (x as f64, y as f64, z as f64);
+        let fine = hash(x as i64, y as i64, z as i64, 2);
+        let r = ((xf - cx).powi(2) + (yf - cy).powi(2)).sqrt();
+        let mut value = if r < body {
+            80.0 + 15.0 * (0.15 * xf + 0.11 * yf + 0.07 * zf).sin() + 10.0 * fine
+        } else {
+            8.0 * fine
+        };
+        let (bc, bh) = bone;
+        if (0..3).all(|a| ([xf, yf, zf][a] - bc[a]).abs() < bh[a]) {
+            value = 150.0 + 10.0 * fine;
+        }
+        for (path, radius, grey) in &vessels {
+            let [vx, vy] = path[z];
+            let d = ((xf - vx).powi(2) + (yf - vy).powi(2)).sqrt();
+            if d < *radius {
+                value = grey - 10.0 * fine;
             }
         }
-    });
-    Volume::new(dims, [1.0; 3], voxels)
+        value.clamp(0.0, 255.0) as u8
+    })
 }
 
 fn voxelise_plane(shape: &Shape, [nx, ny]: [usize; 2], z: usize, supersample: u32, out: &mut [u8]) {

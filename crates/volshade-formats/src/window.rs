@@ -15,8 +15,8 @@
 //! selects the iso-value in the middle of the window: 900 HU, 0 HU and 40 HU.
 //!
 //! # Orientation
-//! [`display_orientation`] turns a file's direction matrix into the rotation
-//! that makes rotation 0 an upright frontal view: the viewer in front of the
+//! `patient_frame::PatientFrame::display` turns a file's direction matrix
+//! into the rotation that makes rotation 0 an upright frontal view: the viewer in front of the
 //! face, the patient's left on the image's right (as a person facing the
 //! patient sees it), superior up; [`crate::patient_frame`] says how, and
 //! how a file without an orientation is placed.
@@ -24,7 +24,6 @@
 use crate::error::FormatError;
 use crate::scalar_volume::{Rescale, ScalarVolume, VoxelType};
 use std::path::Path;
-use volshade_core::axonometric_projection::Rotation;
 use volshade_core::Volume;
 
 /// How stored values become grey values.
@@ -187,12 +186,6 @@ pub fn bake_rescale(volume: &ScalarVolume) -> std::borrow::Cow<'_, ScalarVolume>
     })
 }
 
-/// The renderer's `orientation` for this volume: the upright frontal view
-/// of its patient frame (see [`crate::patient_frame`]).
-pub fn display_orientation(volume: &ScalarVolume) -> Rotation {
-    crate::patient_frame::PatientFrame::of(volume).display()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -270,7 +263,7 @@ mod tests {
         let mut v = volume(VoxelType::U8, &[0.0]);
         v.oriented = true;
         v.direction = [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]];
-        let m = display_orientation(&v);
+        let m = crate::patient_frame::PatientFrame::of(&v).display();
         // Index axis k (superior) goes to view −y (up).
         assert_eq!([m[0][2], m[1][2], m[2][2]], [0.0, -1.0, 0.0]);
         // Index axis i (toward the patient's right) goes to view −x (left).
