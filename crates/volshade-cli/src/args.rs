@@ -3,6 +3,7 @@
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
+use volshade_core::GradientEstimator;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -64,9 +65,9 @@ pub struct BenchArgs {
     /// Voxels with grey value >= T are opaque, 0..=255, or auto (128 for generated volumes, Otsu for files).
     #[arg(long, value_name = "T|auto", value_parser = parse_threshold, default_value = "auto")]
     pub threshold: Threshold,
-    /// Gradient estimator.
-    #[arg(long, value_enum, default_value = "cubic")]
-    pub estimator: Estimator,
+    /// Gradient estimator: central, cubic (prewitt), sobel, scharr, zucker-hummel, weights:A,E,C (3×3×3 side weights on the axis, edges and corners, each 0..=255), binomial5, farid5 or gaussian5[:SIGMA] (5×5×5, SIGMA 0.5..=2).
+    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "cubic")]
+    pub estimator: GradientEstimator,
     /// Also time the paper's order (every opaque voxel shaded as it streams) as a baseline row.
     #[arg(long)]
     pub paper_order: bool,
@@ -135,7 +136,7 @@ pub struct ViewArgs {
 pub enum Experiment {
     /// Section 6.1: the voxelised sphere, gradient and cubic shading with and without a table, against exact normals.
     Sphere(SphereArgs),
-    /// Angular error of every estimator and table against exact normals, on a sphere, an ellipsoid and a torus.
+    /// Angular error of every estimator and table against exact normals, on box-edged (partial-volume) and Gaussian-blurred spheres of several radii and centres.
     Normals(NormalsArgs),
 }
 
@@ -184,30 +185,43 @@ pub struct SphereArgs {
 
 #[derive(Args, Debug)]
 pub struct NormalsArgs {
-    /// Voxels per edge of each solid, 8..=256.
-    #[arg(long, value_parser = clap::value_parser!(u32).range(8..=256), default_value_t = 64)]
-    pub size: u32,
-    /// Sub-points per voxel edge, 1..=64.
+    /// Sub-points per voxel edge of the box-edged spheres, 1..=64.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64), default_value_t = 16)]
     pub supersample: u32,
+    /// Standard deviation of the blurred edge in voxels, 0.25..=4.
+    #[arg(long, value_name = "SIGMA", value_parser = parse_edge_sigma, default_value_t = 1.0)]
+    pub edge_sigma: f64,
     /// Opacity threshold, 0..=255.
     #[arg(long, value_parser = clap::value_parser!(u8), default_value_t = 128)]
     pub threshold: u8,
+    /// Estimators to measure (repeat the flag); every named one when absent.
+    #[arg(long = "estimator", value_name = "NAME", value_parser = parse_estimator)]
+    pub estimators: Vec<GradientEstimator>,
+    /// Also time each estimator's gradient field (ns per voxel, one thread, 128³): not deterministic.
+    #[arg(long)]
+    pub cost: bool,
     /// Print a JSON array of rows instead of the table.
     #[arg(long)]
     pub json: bool,
-    /// Threads; the numbers do not depend on it.
+    /// Threads; the angles do not depend on it.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
     pub threads: Option<u32>,
+}
+
+fn parse_edge_sigma(s: &str) -> Result<f64, String> {
+    s.parse::<f64>()
+        .ok()
+        .filter(|v| (0.25..=4.0).contains(v))
+        .ok_or_else(|| "expected a number in 0.25..=4".to_string())
 }
 
 #[derive(Args, Debug)]
 pub struct HwsimArgs {
     #[command(flatten)]
     pub input: InputArgs,
-    /// Gradient estimator.
-    #[arg(long, value_enum, default_value = "cubic")]
-    pub estimator: Estimator,
+    /// Gradient estimator: central, cubic (prewitt), sobel, scharr, zucker-hummel, weights:A,E,C (3×3×3 side weights on the axis, edges and corners, each 0..=255), binomial5, farid5 or gaussian5[:SIGMA] (5×5×5, SIGMA 0.5..=2).
+    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "cubic")]
+    pub estimator: GradientEstimator,
     /// Clock period in ns (the paper's ripple-carry triple input adder: 8), 0.01..=1000.
     #[arg(long, value_name = "F", value_parser = parse_clock, default_value_t = 8.0)]
     pub clock_ns: f64,
@@ -328,27 +342,8 @@ pub struct ConvertArgs {
     pub grey: bool,
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Estimator {
-    /// The grey-level gradient: six neighbours (section 4).
-    Central,
-    /// Cubic shading: differences of 3×3 side totals, 26 neighbours (section 5).
-    Cubic,
-    /// 3-D Sobel: sides weighted 1 2 1 / 2 4 2 / 1 2 1.
-    Sobel,
-    /// Zucker-Hummel: sides weighted by inverse distance from the axis.
-    ZuckerHummel,
-}
-
-impl From<Estimator> for volshade_core::GradientEstimator {
-    fn from(e: Estimator) -> Self {
-        match e {
-            Estimator::Central => Self::Central,
-            Estimator::Cubic => Self::Cubic,
-            Estimator::Sobel => Self::Sobel,
-            Estimator::ZuckerHummel => Self::ZuckerHummel,
-        }
-    }
+fn parse_estimator(s: &str) -> Result<GradientEstimator, String> {
+    GradientEstimator::parse(s).map_err(|e| e.to_string())
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -407,9 +402,9 @@ pub struct RenderArgs {
 /// Every flag that shapes a rendering: shared by `render`, `animate` and `view`.
 #[derive(Args, Debug, Clone)]
 pub struct RenderFlags {
-    /// Gradient estimator.
-    #[arg(long, value_enum, default_value = "cubic")]
-    pub estimator: Estimator,
+    /// Gradient estimator: central, cubic (prewitt), sobel, scharr, zucker-hummel, weights:A,E,C (3×3×3 side weights on the axis, edges and corners, each 0..=255), binomial5, farid5 or gaussian5[:SIGMA] (5×5×5, SIGMA 0.5..=2).
+    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "cubic")]
+    pub estimator: GradientEstimator,
     /// Shading table size in index bits (9, 12, 15, 18, 21, 24), or `off` for
     /// double precision with no table.
     #[arg(long, value_parser = parse_lut, default_value = "21", conflicts_with = "lut_bits")]
@@ -639,9 +634,9 @@ pub struct GradientArgs {
     /// Output NIfTI-1 file (.nii or .nii.gz).
     #[arg(short, long, value_name = "FILE.nii.gz")]
     pub output: PathBuf,
-    /// Gradient estimator.
-    #[arg(long, value_enum, default_value = "cubic")]
-    pub estimator: Estimator,
+    /// Gradient estimator: central, cubic (prewitt), sobel, scharr, zucker-hummel, weights:A,E,C (3×3×3 side weights on the axis, edges and corners, each 0..=255), binomial5, farid5 or gaussian5[:SIGMA] (5×5×5, SIGMA 0.5..=2).
+    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "cubic")]
+    pub estimator: GradientEstimator,
     /// Print one line of JSON: dimensions, component range, milliseconds.
     #[arg(long)]
     pub json: bool,

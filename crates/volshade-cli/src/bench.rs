@@ -129,7 +129,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             (None, Some(_)) => 128,
             (None, None) => volume.otsu_threshold(),
         };
-        let estimator = args.estimator.into();
+        let estimator = args.estimator;
         let blend = crate::render::blend(&args.blend)?;
         let plain = RenderSettings {
             estimator,

@@ -3,9 +3,9 @@
 use crate::args::{Index, NormalsArgs, SphereArgs};
 use anyhow::{Context, Result};
 use volshade_core::quantitative_analysis::{
-    normal_accuracy, sphere_experiment, NormalPath, SphereExperiment, PAPER_TABLE_1,
+    normal_study, sphere_experiment, Edge, NormalPath, SphereExperiment, PAPER_TABLE_1,
 };
-use volshade_core::{GeneratedVolume, GradientEstimator, TableIndex};
+use volshade_core::{GradientEstimator, GradientField, TableIndex};
 
 fn threads(t: Option<u32>) -> usize {
     t.map(|t| t as usize)
@@ -133,79 +133,129 @@ pub fn sphere(args: SphereArgs, policy: &volshade_formats::OutputPolicy) -> Resu
     Ok(())
 }
 
+/// The normal study's paths: double precision, then the tables.
+fn study_paths() -> Vec<(String, NormalPath)> {
+    std::iter::once(("double".to_string(), NormalPath::DoublePrecision))
+        .chain(
+            [
+                (5, TableIndex::MostSignificantBits),
+                (7, TableIndex::MostSignificantBits),
+                (5, TableIndex::BlockFloatingPoint),
+                (7, TableIndex::BlockFloatingPoint),
+                (8, TableIndex::BlockFloatingPoint),
+            ]
+            .into_iter()
+            .map(|(bits, index)| {
+                (
+                    format!("{}-bit {}", 3 * bits, index.name()),
+                    NormalPath::Table { bits, index },
+                )
+            }),
+        )
+        .collect()
+}
+
+/// Nanoseconds per voxel of an estimator's gradient field on one thread,
+/// the median of three runs on a 128³ noisy phantom.
+fn cost_per_voxel(estimator: GradientEstimator) -> Result<f64> {
+    let volume = volshade_core::voxeliser::noisy_phantom([128; 3], 1, 2)?;
+    let mut runs: Vec<f64> = (0..3)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            let field = GradientField::compute(&volume, estimator, 1);
+            std::hint::black_box(&field);
+            t.elapsed().as_secs_f64() * 1e9 / volume.voxel_count() as f64
+        })
+        .collect();
+    runs.sort_by(f64::total_cmp);
+    Ok(runs[1])
+}
+
 pub fn normals(args: NormalsArgs) -> Result<()> {
     let threads = threads(args.threads);
-    let paths: Vec<(String, NormalPath)> =
-        std::iter::once(("double".to_string(), NormalPath::DoublePrecision))
-            .chain(
-                [
-                    (5, TableIndex::MostSignificantBits),
-                    (7, TableIndex::MostSignificantBits),
-                    (5, TableIndex::BlockFloatingPoint),
-                    (7, TableIndex::BlockFloatingPoint),
-                    (8, TableIndex::BlockFloatingPoint),
-                ]
-                .into_iter()
-                .map(|(bits, index)| {
-                    (
-                        format!("{}-bit {}", 3 * bits, index.name()),
-                        NormalPath::Table { bits, index },
-                    )
-                }),
-            )
-            .collect();
-    let mut rows = Vec::new();
-    for solid in ["sphere", "ellipsoid", "torus"] {
-        let g = GeneratedVolume::parse(&format!(
-            "{solid}:size={},supersample={}",
-            args.size, args.supersample
-        ))?;
-        let volume = g.voxelise(threads)?;
-        for estimator in GradientEstimator::ALL {
-            for (name, path) in &paths {
-                let a =
-                    normal_accuracy(&volume, &g.shape, estimator, *path, args.threshold, threads)?;
-                rows.push((solid, estimator, name.clone(), *path, a));
-            }
-        }
-    }
+    let paths = study_paths();
+    let estimators = match args.estimators.is_empty() {
+        true => GradientEstimator::ALL.to_vec(),
+        false => args.estimators.clone(),
+    };
+    let edges = [
+        Edge::Box {
+            supersample: args.supersample,
+        },
+        Edge::Gaussian {
+            sigma: args.edge_sigma,
+        },
+    ];
+    let path_list: Vec<NormalPath> = paths.iter().map(|p| p.1).collect();
+    let rows = normal_study(&edges, &estimators, &path_list, args.threshold, threads)?;
+    let costs = match args.cost {
+        true => Some(
+            estimators
+                .iter()
+                .map(|&e| Ok((e, cost_per_voxel(e)?)))
+                .collect::<Result<Vec<_>>>()?,
+        ),
+        false => None,
+    };
+    let cost_of = |e: GradientEstimator| {
+        costs
+            .as_ref()
+            .and_then(|c| c.iter().find(|(k, _)| *k == e).map(|c| c.1))
+    };
+    let path_name = |p: NormalPath| paths.iter().find(|q| q.1 == p).map_or("", |q| &q.0[..]);
     if args.json {
         let out: Vec<serde_json::Value> = rows
             .iter()
-            .map(|(solid, estimator, _, path, a)| {
-                let (bits, index) = match path {
+            .map(|r| {
+                let (bits, index) = match r.path {
                     NormalPath::DoublePrecision => (None, None),
                     NormalPath::Table { bits, index } => (Some(3 * bits), Some(index.name())),
                 };
-                serde_json::json!({"solid": solid, "estimator": estimator.name(), "lut_bits": bits, "index": index,
-                    "mean_degrees": a.mean, "p95_degrees": a.p95, "max_degrees": a.max, "voxels": a.voxels})
+                let a = r.error;
+                serde_json::json!({"edge": r.edge.name(), "estimator": r.estimator.name(),
+                    "window": r.estimator.window_size(), "register_bits": r.estimator.component_bits(),
+                    "lut_bits": bits, "index": index,
+                    "mean_degrees": a.mean, "p95_degrees": a.p95, "max_degrees": a.max, "voxels": a.voxels,
+                    "table_mean_degrees": r.table_error.map(|t| t.mean),
+                    "table_max_degrees": r.table_error.map(|t| t.max),
+                    "ns_per_voxel": cost_of(r.estimator)})
             })
             .collect();
         out!("{}", serde_json::Value::Array(out));
-    } else {
-        out!("Angular error of the shading normal against the exact normal, over surface voxels (degrees)");
+        return Ok(());
+    }
+    out!("Angular error of the shading normal against the exact normal, over surface voxels (degrees),");
+    out!(
+        "pooled over spheres of radius 8, 14.5 and 24 voxels, centred on the grid and off it by (0.3, 0.1, 0.7);"
+    );
+    out!("'table' is the table cell's normal against the same estimator in double precision.");
+    out!(
+        "{:<16} {:<16} {:>6} {:<14} {:>6} {:>6} {:>6} {:>11} {:>7}",
+        "edge",
+        "estimator",
+        "window",
+        "normal",
+        "mean",
+        "p95",
+        "max",
+        "table mean",
+        "ns/voxel"
+    );
+    for r in &rows {
+        let a = r.error;
         out!(
-            "{:<10} {:<14} {:<18} {:>7} {:>7} {:>7} {:>7}",
-            "solid",
-            "estimator",
-            "normal",
-            "mean",
-            "p95",
-            "max",
-            "voxels"
+            "{:<16} {:<16} {:>6} {:<14} {:>6.2} {:>6.2} {:>6.2} {:>11} {:>7}",
+            r.edge.name(),
+            r.estimator.name(),
+            format!("{0}³", r.estimator.window_size()),
+            path_name(r.path),
+            a.mean,
+            a.p95,
+            a.max,
+            r.table_error
+                .map_or("".to_string(), |t| format!("{:.3}", t.mean)),
+            cost_of(r.estimator).map_or("".to_string(), |c| format!("{c:.1}")),
         );
-        for (solid, estimator, name, _, a) in &rows {
-            out!(
-                "{:<10} {:<14} {:<18} {:>7.2} {:>7.2} {:>7.2} {:>7}",
-                solid,
-                estimator.name(),
-                name,
-                a.mean,
-                a.p95,
-                a.max,
-                a.voxels
-            );
-        }
     }
     Ok(())
 }

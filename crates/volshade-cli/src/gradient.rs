@@ -17,7 +17,7 @@ pub fn run(args: GradientArgs, policy: &volshade_formats::OutputPolicy) -> Resul
     let threads = args.input.threads();
     let series = input::Series::load(args.input.input.as_deref(), &args.input.file, threads)?;
     let input = &series.first;
-    let field = GradientField::compute(&input.volume, args.estimator.into(), threads);
+    let field = GradientField::compute(&input.volume, args.estimator, threads);
     // The scan's geometry, so the field overlays it voxel for voxel.
     volshade_formats::nifti::write_gradient(
         &args.output,

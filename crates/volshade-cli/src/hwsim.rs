@@ -45,7 +45,7 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
             vcd::MAX_VCD_VOXELS
         );
     }
-    let estimator = args.estimator.into();
+    let estimator = args.estimator;
     let index = match args.index {
         Index::Msb => TableIndex::MostSignificantBits,
         Index::BlockFloat => TableIndex::BlockFloatingPoint,

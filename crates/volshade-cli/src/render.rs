@@ -369,7 +369,7 @@ pub fn settings(
         Some(LightArg::Patient(ras)) => Light::Volume(input.frame.direction_in_volume(ras)),
     };
     let settings = RenderSettings {
-        estimator: flags.estimator.into(),
+        estimator: flags.estimator,
         shading,
         threshold,
         rotation_degrees: flags.view.unwrap_or(flags.rotate),

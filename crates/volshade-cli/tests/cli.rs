@@ -140,8 +140,8 @@ fn same_file_bytes_for_one_thread_and_two() {
 fn bad_input_gets_one_line_naming_the_flag_and_no_output_file() {
     let cases: &[(&[&str], &str)] = &[
         (
-            &["--estimator", "prewitt"],
-            "central, cubic, sobel, zucker-hummel",
+            &["--estimator", "gaussian5:9"],
+            "gaussian5 sigma is 9; valid range 0.5..=2",
         ),
         (&["--lut-bits", "9"], "--lut-bits"),
         (&["--lut", "16"], "9, 12, 15, 18, 21, 24"),
@@ -463,15 +463,43 @@ fn experiment_sphere_writes_the_table_figures_and_differences() {
     let o = volshade(&[
         "experiment",
         "normals",
-        "--size",
-        "24",
         "--supersample",
         "2",
+        "--estimator",
+        "sobel",
+        "--estimator",
+        "farid5",
+        "--cost",
         "--json",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(rows.as_array().unwrap().len(), 3 * 4 * 6);
+    let rows = rows.as_array().unwrap();
+    // Two edges × two estimators × six normal paths.
+    assert_eq!(rows.len(), 2 * 2 * 6);
+    let mean = |edge: &str, e: &str, lut: Option<u64>| {
+        rows.iter()
+            .find(|r| {
+                r["edge"].as_str().unwrap().starts_with(edge)
+                    && r["estimator"] == e
+                    && r["lut_bits"].as_u64() == lut
+            })
+            .unwrap()["mean_degrees"]
+            .as_f64()
+            .unwrap()
+    };
+    // The 5×5×5 beats the 3×3×3 on both edges, in double and through the 24-bit table.
+    for edge in ["box", "gaussian"] {
+        for lut in [None, Some(24)] {
+            assert!(
+                mean(edge, "farid5", lut) < mean(edge, "sobel", lut),
+                "{edge} {lut:?}"
+            );
+        }
+    }
+    assert!(rows
+        .iter()
+        .all(|r| r["ns_per_voxel"].as_f64().unwrap() > 0.0));
 }
 
 #[test]

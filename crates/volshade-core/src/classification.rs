@@ -12,7 +12,7 @@
 
 use crate::cut_away::CutAway;
 use crate::gradient_calculator::{
-    gradient_at, neighbourhood, GradientEstimator, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL,
+    gradient_at, neighbourhood, GradientEstimator, CENTRAL, CUBIC, SEPARABLE, SIDES,
 };
 use crate::processing_elements::{self, slab_ranges};
 use crate::simd::{mask_words, opaque_mask, CpuLevel};
@@ -57,6 +57,7 @@ impl SurfaceList {
         threads: usize,
     ) -> Self {
         let [nx, ny, nz] = volume.dims();
+        let kernel = estimator.kernel();
         let slabs = slab_ranges(nz, threads);
         let parts = processing_elements::map(threads, &slabs, |planes| {
             let mut masks = OpaquePlanes::build(volume, None, threshold, level, planes.start);
@@ -81,10 +82,10 @@ impl SurfaceList {
                                 .fold(0u64, |m, (k, &g)| m | ((g >= threshold) as u64) << k);
                             part.packed.push(x as u64 | mask << 32);
                             let gradient = match estimator.id() {
-                                CENTRAL => gradient_at::<CENTRAL>(volume, voxel),
-                                CUBIC => gradient_at::<CUBIC>(volume, voxel),
-                                SOBEL => gradient_at::<SOBEL>(volume, voxel),
-                                _ => gradient_at::<ZUCKER_HUMMEL>(volume, voxel),
+                                CENTRAL => gradient_at::<CENTRAL>(volume, &kernel, voxel),
+                                CUBIC => gradient_at::<CUBIC>(volume, &kernel, voxel),
+                                SIDES => gradient_at::<SIDES>(volume, &kernel, voxel),
+                                _ => gradient_at::<SEPARABLE>(volume, &kernel, voxel),
                             };
                             part.listed.push(Listed {
                                 voxel: voxel.map(|v| v as u16),

@@ -51,7 +51,7 @@
 
 use crate::frame_plan::ShadingStage;
 use crate::frame_plan::{Blend, BlendStage, FramePlan};
-use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL};
+use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SIDES};
 use crate::image_resampling::CoveredImage;
 use crate::plane_buffer::stream_slab_cut;
 use crate::processing_elements::{self, slab_ranges};
@@ -59,6 +59,7 @@ use crate::render::{Frame, StageTimings};
 use crate::shading_table::{IndexFormat, ShadingTable};
 use crate::transfer_function::Ramp;
 use crate::volume::Volume;
+use crate::wide_window::stream_slab_wide;
 use std::time::Instant;
 
 /// The shear-warp geometry of one frame.
@@ -436,14 +437,15 @@ pub(crate) fn classify(
         match plan.estimator.id() {
             CENTRAL => classify_slab::<CENTRAL>(plan, c, volume, normals, planes, base, normal),
             CUBIC => classify_slab::<CUBIC>(plan, c, volume, normals, planes, base, normal),
-            SOBEL => classify_slab::<SOBEL>(plan, c, volume, normals, planes, base, normal),
-            _ => classify_slab::<ZUCKER_HUMMEL>(plan, c, volume, normals, planes, base, normal),
+            SIDES => classify_slab::<SIDES>(plan, c, volume, normals, planes, base, normal),
+            _ => classify_wide_slab(plan, c, volume, normals, planes, base, normal),
         }
     });
     Classified { base, normal }
 }
 
-/// One processing element's slab of the classification pass.
+/// One processing element's slab of the classification pass, through the
+/// plane buffer and cubic window (`E`: central, cubic or weighted sides).
 #[allow(clippy::too_many_arguments)]
 fn classify_slab<const E: u8>(
     plan: &FramePlan,
@@ -458,27 +460,79 @@ fn classify_slab<const E: u8>(
     let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
     let first = planes.start;
     stream_slab_cut(volume, planes, plan.cut(), |z, window| {
-        let offset = (z - first) * nx * ny;
         for y in 0..ny {
-            for (x, &grey) in window.centre_row(y).iter().enumerate() {
-                if c.opacity[grey as usize] <= 0.0 {
-                    continue;
-                }
-                let g = if gradients {
-                    window.gradient::<E>(window.padded_index(x, y))
-                } else {
-                    [0; 3]
-                };
-                let b = base_alpha(c, grey, gradients.then_some(g));
-                if b == 0 {
-                    continue;
-                }
-                let i = offset + y * nx + x;
-                base[i] = b;
-                normal[i] = normals.index(plan, g);
-            }
+            let at = (z - first) * nx * ny + y * nx;
+            let gradient = |x: usize| window.gradient::<E>(window.padded_index(x, y), &plan.kernel);
+            let rows = (&mut base[at..at + nx], &mut normal[at..at + nx]);
+            classify_row(
+                plan,
+                c,
+                normals,
+                gradients,
+                window.centre_row(y),
+                gradient,
+                rows,
+            );
         }
     });
+}
+
+/// [`classify_slab`] through the wide plane buffer and the 5×5×5 window.
+#[allow(clippy::too_many_arguments)]
+fn classify_wide_slab(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    normals: &Normals,
+    planes: std::ops::Range<usize>,
+    base: &mut [u16],
+    normal: &mut [u16],
+) {
+    let [nx, ny, _] = plan.dims;
+    let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
+    let first = planes.start;
+    stream_slab_wide(volume, planes, plan.cut(), |z, window| {
+        for y in 0..ny {
+            let at = (z - first) * nx * ny + y * nx;
+            let gradient = |x: usize| window.separable(window.padded_index(x, y), &plan.kernel);
+            let rows = (&mut base[at..at + nx], &mut normal[at..at + nx]);
+            classify_row(
+                plan,
+                c,
+                normals,
+                gradients,
+                window.centre_row(y),
+                gradient,
+                rows,
+            );
+        }
+    });
+}
+
+/// One scanline's base opacities and normal indices: the voxels the
+/// opacity table leaves transparent are skipped before their gradient.
+#[inline(always)]
+fn classify_row(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    normals: &Normals,
+    gradients: bool,
+    row: &[u8],
+    gradient: impl Fn(usize) -> [i32; 3],
+    (base, normal): (&mut [u16], &mut [u16]),
+) {
+    for (x, &grey) in row.iter().enumerate() {
+        if c.opacity[grey as usize] <= 0.0 {
+            continue;
+        }
+        let g = if gradients { gradient(x) } else { [0; 3] };
+        let b = base_alpha(c, grey, gradients.then_some(g));
+        if b == 0 {
+            continue;
+        }
+        base[x] = b;
+        normal[x] = normals.index(plan, g);
+    }
 }
 
 /// Each principal axis's row extents of a classification.

@@ -88,13 +88,17 @@ impl Cut {
         }
     }
 
-    /// Whether some voxel of the 3×3×3 block around p can be removed.
+    /// Whether some voxel of the block of voxels within `radius` steps on
+    /// every axis of p (the 3×3×3 block at radius 1, the 5×5×5 at 2) can be
+    /// removed.
     #[inline(always)]
-    fn near_block(&self, p: [f64; 3]) -> bool {
+    fn near_block(&self, p: [f64; 3], radius: f64) -> bool {
         match *self {
-            Cut::Box { .. } => self.near(p),
+            Cut::Box { min, max } => {
+                (0..3).all(|k| min[k] - radius <= p[k] && p[k] <= max[k] + radius)
+            }
             Cut::HalfSpace { normal, offset } => {
-                let reach = normal[0].abs() + normal[1].abs() + normal[2].abs();
+                let reach = radius * (normal[0].abs() + normal[1].abs() + normal[2].abs());
                 normal[0] * p[0] + normal[1] * p[1] + normal[2] * p[2] + reach > offset
             }
         }
@@ -284,8 +288,18 @@ impl CutAway {
     /// Whether some cut can remove a voxel of the 3×3×3 block around
     /// (x, y, z): when not, the cubic window there is untouched by the cut.
     pub fn near_block(&self, x: usize, y: usize, z: usize) -> bool {
+        self.near_block_within(x, y, z, 1)
+    }
+
+    /// Whether some cut can remove a voxel within `radius` steps on every
+    /// axis of (x, y, z): when not, the estimator's window (3×3×3 at radius
+    /// 1, 5×5×5 at 2) is untouched by the cut.
+    pub fn near_block_within(&self, x: usize, y: usize, z: usize, radius: usize) -> bool {
         let p = [x as f64, y as f64, z as f64];
-        self.cuts.iter().flatten().any(|c| c.near_block(p))
+        self.cuts
+            .iter()
+            .flatten()
+            .any(|c| c.near_block(p, radius as f64))
     }
 
     /// The removed voxels of scanline (y, z) as bit masks (bit x % 64 of

@@ -29,6 +29,12 @@ pub enum Error {
     },
     /// A generated-volume specification such as `sphere:radius=20` was malformed.
     ShapeSpec { spec: String, reason: String },
+    /// A name that is not one of the valid ones.
+    UnknownName {
+        what: &'static str,
+        value: String,
+        valid: &'static str,
+    },
 }
 
 impl fmt::Display for Error {
@@ -53,6 +59,9 @@ impl fmt::Display for Error {
                 write!(f, "{name} is {value}; valid range {range}")
             }
             Error::ShapeSpec { spec, reason } => write!(f, "volume '{spec}': {reason}"),
+            Error::UnknownName { what, value, valid } => {
+                write!(f, "{what} '{value}' is not known; valid: {valid}")
+            }
         }
     }
 }

@@ -14,7 +14,7 @@ use crate::axonometric_projection::{
 };
 use crate::cut_away::{CutAway, CutShows};
 use crate::error::{out_of_range, Error};
-use crate::gradient_calculator::GradientEstimator;
+use crate::gradient_calculator::{GradientEstimator, Kernel};
 use crate::lighting::{unit, Lighting, LightingModel};
 use crate::lights_and_shadows::{AxisLight, AxisLights};
 use crate::occlusion::Occlusion;
@@ -444,6 +444,8 @@ pub struct FramePlan {
     pub lighting: Lighting,
     pub threshold: u8,
     pub estimator: GradientEstimator,
+    /// The estimator's weights and output shift, for the voxel loops.
+    pub kernel: Kernel,
     pub shading: ShadingStage,
     pub lights: Lights,
     pub cuts: Cuts,
@@ -619,6 +621,7 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         lighting,
         threshold: settings.threshold,
         estimator: settings.estimator,
+        kernel: settings.estimator.kernel(),
         shading,
         lights,
         cuts,

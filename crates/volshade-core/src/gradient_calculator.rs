@@ -1,8 +1,8 @@
-//! The gradient calculator (sections 4 and 5.1): the cubic window and the two
+//! The gradient calculator (sections 4 and 5.1): the cubic window and the
 //! gradient estimators, in the integer arithmetic the hardware uses.
 //!
 //! The cubic window is the 3×3×3 neighbourhood of the centre voxel, read from
-//! the three planes of the plane buffer. Two estimators read it:
+//! the three planes of the plane buffer. The paper's two estimators read it:
 //!
 //! * `Central` — the grey-level gradient of section 4, six neighbours:
 //!   `G_x = g(x+1) − g(x−1)` and likewise in y and z. Components lie in
@@ -12,6 +12,34 @@
 //!   sides of the window at +1 and −1 along that axis. Components lie in
 //!   −2295..=2295 (9 · 255): 13-bit registers. On the interior this is the
 //!   3-D Prewitt operator.
+//!
+//! Beyond the paper, two families:
+//!
+//! * Weighted sides on the same window ([`SideWeights`]): each side voxel
+//!   weighted by its place on the 3×3 side — on the axis, on an edge, in a
+//!   corner. Sobel is 4, 2, 1; Scharr 100, 30, 9 (the outer product of its
+//!   1-D smoothing 3, 10, 3); Zucker–Hummel 16, 11, 9; `weights:A,E,C` any.
+//!   A separable 1-D smoothing (s₁, s₀, s₁) is the weights s₀², s₀s₁, s₁².
+//! * Separable 5×5×5 estimators on the wide window (`wide_window`: a plane
+//!   buffer of four planes and the arriving one): `G_x = Σ d(i) s(j) s(k)
+//!   g(x+i, y+j, z+k)` over i, j, k in −2..=2, with an antisymmetric
+//!   derivative d and a symmetric smoothing s, in integers: the
+//!   multiplier-free binomial d = (−1, −2, 0, 2, 1), s = (1, 4, 6, 4, 1);
+//!   Farid and Simoncelli's rotation-optimised 5-tap pair scaled to 32
+//!   (d = (−13, −32, 0, 32, 13), s = (3, 19, 32, 19, 3)); and a derivative of
+//!   Gaussian of standard deviation σ, its taps rounded at the same scale:
+//!   s(i) = round(32·e^(−i²/2σ²)), d(i) = round(32·i·e^(−i²/2σ²) / max_j
+//!   j·e^(−j²/2σ²)).
+//!
+//! **Bit growth and the output register.** The exact sum of a component lies
+//! within ±255·W, W the sum of the positive weights (`exact_magnitude`): 9
+//! bits for central, 13 for cubic and Sobel, 16 for Zucker–Hummel, 17 for
+//! Scharr, 19 for the binomial, 27 for Farid's. Every estimator's output
+//! register is at most 16 bits (i16, what the gradient field, the surface
+//! list and the shading table's index take): a wider sum is rounded to 16
+//! bits by a right shift with rounding half away from zero, symmetric so a
+//! mirrored volume gets mirrored normals (`output_shift`). The shading
+//! table's index width follows from the output register (`component_bits`).
 //!
 //! Computed as the hardware does it: *column totals* (sums of three voxels
 //! along the scanline, x, the direction in which data moves through the
@@ -27,89 +55,350 @@
 
 use crate::cubic_window::CubicWindow;
 use crate::cut_away::CutAway;
-use crate::plane_buffer::stream_slab;
+use crate::error::{out_of_range, Error};
 use crate::volume::Volume;
+use crate::wide_window::{stream_slab_wide, WideWindow};
 
-/// How the surface normal is estimated from the cubic window.
+/// Weights of a 3×3×3 side-difference operator by a side voxel's place on
+/// its 3×3 side: on the axis (the centre of the side), on an edge, in a
+/// corner. Each 0..=255, not all zero.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct SideWeights {
+    pub axis: u16,
+    pub edge: u16,
+    pub corner: u16,
+}
+
+impl SideWeights {
+    /// The weights as a 3×3 side, `[row][column]`.
+    pub fn side(self) -> [[i32; 3]; 3] {
+        let (a, e, c) = (self.axis as i32, self.edge as i32, self.corner as i32);
+        [[c, e, c], [e, a, e], [c, e, c]]
+    }
+}
+
+/// How the surface normal is estimated from the voxels around it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum GradientEstimator {
     /// The grey-level gradient: six neighbours (section 4).
     Central,
-    /// Cubic shading: differences of side totals, 26 neighbours (section 5).
+    /// Cubic shading: differences of side totals, 26 neighbours (section 5);
+    /// the 3-D Prewitt operator.
     Cubic,
     /// Beyond the paper: the 3-D Sobel operator, each side weighted
     /// 1 2 1 / 2 4 2 / 1 2 1 (centre heaviest). Components to ±4080: 13 bits.
     Sobel,
+    /// Beyond the paper: Scharr's smoothing 3, 10, 3 in both side axes
+    /// (weights 100, 30, 9). Exact sums to ±65280, rounded to 16 bits.
+    Scharr,
     /// Beyond the paper: Zucker and Hummel's operator, each side weighted by
     /// the inverse distance of its voxel from the axis (1, 1/√2, 1/√3), here
     /// in integers ×16: 16 on the axis, 11 on edges, 9 in corners.
     /// Components to ±24480: 16 bits.
     ZuckerHummel,
+    /// Any side weights on the cubic window (`weights:A,E,C`).
+    Weights(SideWeights),
+    /// 5×5×5, multiplier-free: derivative (−1, −2, 0, 2, 1), smoothing
+    /// (1, 4, 6, 4, 1) in the two other axes.
+    Binomial5,
+    /// 5×5×5: Farid and Simoncelli's rotation-optimised 5-tap derivative and
+    /// smoothing, scaled to 32 and rounded.
+    Farid5,
+    /// 5×5×5: a derivative of Gaussian, σ in hundredths of a voxel (50..=200).
+    Gaussian5 { sigma_hundredths: u16 },
 }
 
-/// Const-generic identifiers, so the voxel loop is specialised per estimator.
+/// Const-generic identifiers of the window arithmetic, so the voxel loop is
+/// specialised per kind of estimator; the weights are the frame's data.
 pub(crate) const CENTRAL: u8 = 0;
 pub(crate) const CUBIC: u8 = 1;
-pub(crate) const SOBEL: u8 = 2;
-pub(crate) const ZUCKER_HUMMEL: u8 = 3;
+pub(crate) const SIDES: u8 = 2;
+pub(crate) const SEPARABLE: u8 = 3;
 
-/// Side weights `[row][column]` of the weighted 3×3 operators.
-const SOBEL_WEIGHTS: [[i32; 3]; 3] = [[1, 2, 1], [2, 4, 2], [1, 2, 1]];
-const ZUCKER_HUMMEL_WEIGHTS: [[i32; 3]; 3] = [[9, 11, 9], [11, 16, 11], [9, 11, 9]];
+/// Side weights `[row][column]` of the named weighted 3×3 operators.
+const SOBEL: SideWeights = SideWeights {
+    axis: 4,
+    edge: 2,
+    corner: 1,
+};
+const SCHARR: SideWeights = SideWeights {
+    axis: 100,
+    edge: 30,
+    corner: 9,
+};
+const ZUCKER_HUMMEL: SideWeights = SideWeights {
+    axis: 16,
+    edge: 11,
+    corner: 9,
+};
+
+/// The σ range of the derivative of Gaussian, in hundredths.
+pub const GAUSSIAN_SIGMA_RANGE: std::ops::RangeInclusive<u16> = 50..=200;
+/// The default σ of `gaussian5`, in hundredths.
+pub const GAUSSIAN_DEFAULT_SIGMA: u16 = 100;
+
+/// The widest output register: every estimator's components fit i16.
+pub const OUTPUT_BITS: u32 = 16;
+
+/// An estimator's arithmetic, decided once per frame: the weights the
+/// voxel loop multiplies by and the output shift.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Kernel {
+    /// The 3×3 side weights (`SIDES`).
+    pub side: [[i32; 3]; 3],
+    /// The 5-tap derivative, antisymmetric (`SEPARABLE`).
+    pub derivative: [i32; 5],
+    /// The 5-tap smoothing, symmetric (`SEPARABLE`).
+    pub smoothing: [i32; 5],
+    /// Right shift, rounding half away from zero, to the output register.
+    pub shift: u32,
+}
+
+impl Kernel {
+    /// The exact sum rounded to the output register.
+    #[inline(always)]
+    pub fn round(&self, g: [i32; 3]) -> [i32; 3] {
+        if self.shift == 0 {
+            return g;
+        }
+        let half = 1 << (self.shift - 1);
+        g.map(|v| {
+            let m = (v.abs() + half) >> self.shift;
+            if v < 0 {
+                -m
+            } else {
+                m
+            }
+        })
+    }
+}
 
 impl GradientEstimator {
-    /// All estimators, for sweeps and help text.
-    pub const ALL: [GradientEstimator; 4] = [
+    /// The named estimators, for sweeps and help text.
+    pub const ALL: [GradientEstimator; 8] = [
         GradientEstimator::Central,
         GradientEstimator::Cubic,
         GradientEstimator::Sobel,
+        GradientEstimator::Scharr,
         GradientEstimator::ZuckerHummel,
+        GradientEstimator::Binomial5,
+        GradientEstimator::Farid5,
+        GradientEstimator::Gaussian5 {
+            sigma_hundredths: GAUSSIAN_DEFAULT_SIGMA,
+        },
     ];
 
     /// The paper's two estimators, which the hardware model implements.
     pub const PAPER: [GradientEstimator; 2] =
         [GradientEstimator::Central, GradientEstimator::Cubic];
 
-    /// The command-line name.
-    pub fn name(self) -> &'static str {
+    /// The valid names, for error messages.
+    pub const NAMES: &'static str = "central, cubic (prewitt), sobel, scharr, zucker-hummel, \
+         weights:A,E,C (each 0..=255), binomial5, farid5, gaussian5[:SIGMA] (SIGMA 0.5..=2)";
+
+    /// The command-line name (parsed back by [`Self::from_name`]).
+    pub fn name(self) -> String {
         match self {
-            GradientEstimator::Central => "central",
-            GradientEstimator::Cubic => "cubic",
-            GradientEstimator::Sobel => "sobel",
-            GradientEstimator::ZuckerHummel => "zucker-hummel",
+            GradientEstimator::Central => "central".into(),
+            GradientEstimator::Cubic => "cubic".into(),
+            GradientEstimator::Sobel => "sobel".into(),
+            GradientEstimator::Scharr => "scharr".into(),
+            GradientEstimator::ZuckerHummel => "zucker-hummel".into(),
+            GradientEstimator::Weights(w) => format!("weights:{},{},{}", w.axis, w.edge, w.corner),
+            GradientEstimator::Binomial5 => "binomial5".into(),
+            GradientEstimator::Farid5 => "farid5".into(),
+            GradientEstimator::Gaussian5 { sigma_hundredths } => {
+                format!("gaussian5:{}", sigma_hundredths as f64 / 100.0)
+            }
         }
     }
 
-    /// Parse a command-line name.
+    /// Parse a command-line name: a named estimator, `weights:A,E,C` or
+    /// `gaussian5:SIGMA`.
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|e| e.name() == name)
+        Self::parse(name).ok()
     }
 
-    /// The largest component magnitude the estimator can produce.
-    pub fn max_magnitude(self) -> i32 {
-        let sum = |w: &[[i32; 3]; 3]| w.iter().flatten().sum::<i32>();
+    /// Parse a command-line name, with an error naming the valid range.
+    pub fn parse(text: &str) -> Result<Self, Error> {
+        let bad = || Error::UnknownName {
+            what: "estimator",
+            value: text.to_string(),
+            valid: Self::NAMES,
+        };
+        let (kind, value) = match text.split_once(':') {
+            Some((k, v)) => (k, Some(v)),
+            None => (text, None),
+        };
+        match (kind, value) {
+            ("prewitt", None) => Ok(GradientEstimator::Cubic),
+            ("gaussian5", None) => Ok(GradientEstimator::Gaussian5 {
+                sigma_hundredths: GAUSSIAN_DEFAULT_SIGMA,
+            }),
+            ("gaussian5", Some(v)) => {
+                let sigma: f64 = v.trim().parse().map_err(|_| bad())?;
+                let h = (sigma * 100.0).round();
+                if !(sigma.is_finite() && (50.0..=200.0).contains(&h)) {
+                    return Err(out_of_range("gaussian5 sigma", v, "0.5..=2"));
+                }
+                Ok(GradientEstimator::Gaussian5 {
+                    sigma_hundredths: h as u16,
+                })
+            }
+            ("weights", Some(v)) => {
+                let w: Vec<u16> = v
+                    .split(',')
+                    .map(|t| t.trim().parse::<u16>().ok().filter(|&w| w <= 255))
+                    .collect::<Option<_>>()
+                    .ok_or_else(|| out_of_range("estimator weights", v, "three of 0..=255"))?;
+                match w[..] {
+                    [axis, edge, corner] if axis + edge + corner > 0 => {
+                        Ok(GradientEstimator::Weights(SideWeights {
+                            axis,
+                            edge,
+                            corner,
+                        }))
+                    }
+                    _ => Err(out_of_range(
+                        "estimator weights",
+                        v,
+                        "three of 0..=255, not all 0",
+                    )),
+                }
+            }
+            (_, None) => Self::ALL
+                .into_iter()
+                .find(|e| e.name() == kind)
+                .ok_or_else(bad),
+            _ => Err(bad()),
+        }
+    }
+
+    /// Half the window's width: 1 for the cubic window, 2 for the 5×5×5.
+    pub fn radius(self) -> usize {
+        match self.id() {
+            SEPARABLE => 2,
+            _ => 1,
+        }
+    }
+
+    /// The window's edge in voxels: 3 or 5.
+    pub fn window_size(self) -> usize {
+        2 * self.radius() + 1
+    }
+
+    /// The side weights of a weighted 3×3×3 operator.
+    fn side_weights(self) -> Option<SideWeights> {
+        match self {
+            GradientEstimator::Sobel => Some(SOBEL),
+            GradientEstimator::Scharr => Some(SCHARR),
+            GradientEstimator::ZuckerHummel => Some(ZUCKER_HUMMEL),
+            GradientEstimator::Weights(w) => Some(w),
+            _ => None,
+        }
+    }
+
+    /// The 5-tap derivative and smoothing of a separable 5×5×5 estimator.
+    pub fn taps(self) -> Option<([i32; 5], [i32; 5])> {
+        let full = |d: [i32; 2], s: [i32; 3]| {
+            (
+                [-d[1], -d[0], 0, d[0], d[1]],
+                [s[2], s[1], s[0], s[1], s[2]],
+            )
+        };
+        match self {
+            GradientEstimator::Binomial5 => Some(full([2, 1], [6, 4, 1])),
+            GradientEstimator::Farid5 => Some(full([32, 13], [32, 19, 3])),
+            GradientEstimator::Gaussian5 { sigma_hundredths } => {
+                let sigma = sigma_hundredths as f64 / 100.0;
+                let g = |i: f64| (-i * i / (2.0 * sigma * sigma)).exp();
+                let scale = 32.0;
+                let peak = (1.0 * g(1.0)).max(2.0 * g(2.0));
+                let d = [1.0, 2.0].map(|i| (scale * i * g(i) / peak).round() as i32);
+                let s = [0.0, 1.0, 2.0].map(|i| (scale * g(i)).round() as i32);
+                Some(full(d, s))
+            }
+            _ => None,
+        }
+    }
+
+    /// The largest magnitude of a component's exact sum, before the output
+    /// register: 255 times the sum of the positive weights.
+    pub fn exact_magnitude(self) -> i64 {
+        if let Some(w) = self.side_weights() {
+            return 255 * w.side().iter().flatten().map(|&v| v as i64).sum::<i64>();
+        }
+        if let Some((d, s)) = self.taps() {
+            let s: i64 = s.iter().map(|&v| v as i64).sum();
+            return 255 * (d[3] + d[4]) as i64 * s * s;
+        }
         match self {
             GradientEstimator::Central => 255,
-            GradientEstimator::Cubic => 9 * 255,
-            GradientEstimator::Sobel => sum(&SOBEL_WEIGHTS) * 255,
-            GradientEstimator::ZuckerHummel => sum(&ZUCKER_HUMMEL_WEIGHTS) * 255,
+            _ => 9 * 255,
         }
     }
 
-    /// Width of each signed component register, in bits (9 or 13).
+    /// The right shift that rounds the exact sum into the 16-bit output
+    /// register: 0 for the paper's estimators, Sobel and Zucker–Hummel.
+    pub fn output_shift(self) -> u32 {
+        let m = self.exact_magnitude();
+        (0..40)
+            .find(|&s| {
+                let half = if s == 0 { 0 } else { 1i64 << (s - 1) };
+                (m + half) >> s < 1 << (OUTPUT_BITS - 1)
+            })
+            .unwrap_or(40)
+    }
+
+    /// The largest component magnitude the estimator can produce (after the
+    /// output register's rounding).
+    pub fn max_magnitude(self) -> i32 {
+        let s = self.output_shift();
+        let half = if s == 0 { 0 } else { 1i64 << (s - 1) };
+        ((self.exact_magnitude() + half) >> s) as i32
+    }
+
+    /// Width of each signed component register, in bits (9 to 16).
     pub fn component_bits(self) -> u32 {
         let m = self.max_magnitude() as u32;
         // Smallest two's complement width holding −m..=m.
         33 - m.leading_zeros()
     }
 
+    /// Bits of the exact sum before the output register.
+    pub fn exact_bits(self) -> u32 {
+        65 - (self.exact_magnitude() as u64).leading_zeros()
+    }
+
+    /// The frame's arithmetic: weights and output shift.
+    pub fn kernel(self) -> Kernel {
+        let (derivative, smoothing) = self.taps().unwrap_or(([0; 5], [0; 5]));
+        Kernel {
+            side: self.side_weights().map_or([[0; 3]; 3], SideWeights::side),
+            derivative,
+            smoothing,
+            shift: self.output_shift(),
+        }
+    }
+
     pub(crate) fn id(self) -> u8 {
         match self {
             GradientEstimator::Central => CENTRAL,
             GradientEstimator::Cubic => CUBIC,
-            GradientEstimator::Sobel => SOBEL,
-            GradientEstimator::ZuckerHummel => ZUCKER_HUMMEL,
+            GradientEstimator::Sobel
+            | GradientEstimator::Scharr
+            | GradientEstimator::ZuckerHummel
+            | GradientEstimator::Weights(_) => SIDES,
+            GradientEstimator::Binomial5
+            | GradientEstimator::Farid5
+            | GradientEstimator::Gaussian5 { .. } => SEPARABLE,
         }
+    }
+}
+
+impl std::fmt::Display for GradientEstimator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.name())
     }
 }
 
@@ -162,7 +451,8 @@ impl CubicWindow<'_> {
 
     /// A weighted side-difference operator at padded index i: each
     /// component is Σ w[a][b]·(g(+1 side) − g(−1 side)) over the 3×3 sides,
-    /// a and b the other two axes' offsets (in x, y, z order).
+    /// a and b the other two axes' offsets (in x, y, z order): the exact sum,
+    /// before the output register.
     #[inline(always)]
     pub fn weighted(&self, i: usize, w: &[[i32; 3]; 3]) -> [i32; 3] {
         let row = self.dims[0] + 2;
@@ -183,42 +473,108 @@ impl CubicWindow<'_> {
         g
     }
 
-    /// The 3-D Sobel gradient at padded index i.
+    /// The gradient by a const-generic estimator kind (`CENTRAL`, `CUBIC`
+    /// or `SIDES`), for specialised loops; `kernel` holds the frame's weights.
     #[inline(always)]
-    pub fn sobel(&self, i: usize) -> [i32; 3] {
-        self.weighted(i, &SOBEL_WEIGHTS)
-    }
-
-    /// The Zucker–Hummel gradient at padded index i.
-    #[inline(always)]
-    pub fn zucker_hummel(&self, i: usize) -> [i32; 3] {
-        self.weighted(i, &ZUCKER_HUMMEL_WEIGHTS)
-    }
-
-    /// The gradient by a const-generic estimator id, for specialised loops.
-    #[inline(always)]
-    pub(crate) fn gradient<const E: u8>(&self, i: usize) -> [i32; 3] {
+    pub(crate) fn gradient<const E: u8>(&self, i: usize, kernel: &Kernel) -> [i32; 3] {
         match E {
             CENTRAL => self.central(i),
             CUBIC => self.cubic(i),
-            SOBEL => self.sobel(i),
-            _ => self.zucker_hummel(i),
-        }
-    }
-
-    /// The gradient by estimator, for callers outside the voxel loop.
-    pub fn gradient_by(&self, estimator: GradientEstimator, i: usize) -> [i32; 3] {
-        match estimator {
-            GradientEstimator::Central => self.central(i),
-            GradientEstimator::Cubic => self.cubic(i),
-            GradientEstimator::Sobel => self.sobel(i),
-            GradientEstimator::ZuckerHummel => self.zucker_hummel(i),
+            _ => kernel.round(self.weighted(i, &kernel.side)),
         }
     }
 }
 
+impl WideWindow<'_> {
+    /// A separable 5×5×5 estimator at padded index i: along each scanline
+    /// (x) the derivative and the smoothing of five voxels, then across the
+    /// five rows (y) of each plane, then across the five planes (z), in
+    /// integers, rounded to the output register.
+    #[inline(always)]
+    pub fn separable(&self, i: usize, kernel: &Kernel) -> [i32; 3] {
+        let w = self.padded_width();
+        let (d, s) = (&kernel.derivative, &kernel.smoothing);
+        let mut g = [0i32; 3];
+        for (k, plane) in self.planes.iter().enumerate() {
+            // Per plane: Σ_j s_j·Dx(row j), Σ_j d_j·Sx(row j), Σ_j s_j·Sx(row j).
+            let (mut dx_sy, mut sx_dy, mut sx_sy) = (0i32, 0i32, 0i32);
+            for j in 0..5 {
+                let r = &plane[i + j * w - 2 * w - 2..][..5];
+                let v = |t: usize| r[t] as i32;
+                let dx = d[3] * (v(3) - v(1)) + d[4] * (v(4) - v(0));
+                let sx = s[2] * v(2) + s[1] * (v(1) + v(3)) + s[0] * (v(0) + v(4));
+                dx_sy += s[j] * dx;
+                sx_dy += d[j] * sx;
+                sx_sy += s[j] * sx;
+            }
+            g[0] += s[k] * dx_sy;
+            g[1] += s[k] * sx_dy;
+            g[2] += d[k] * sx_sy;
+        }
+        kernel.round(g)
+    }
+}
+
+/// The window an estimator reads: the cubic window or the 5×5×5, for
+/// callers outside the product's voxel loops (the gradient field, the
+/// reference), which match on it per voxel.
+#[derive(Clone, Copy, Debug)]
+pub enum Window<'a> {
+    Cubic(CubicWindow<'a>),
+    Wide(WideWindow<'a>),
+}
+
+impl<'a> Window<'a> {
+    /// The centre plane's scanline y.
+    pub fn centre_row(&self, y: usize) -> &'a [u8] {
+        match self {
+            Window::Cubic(w) => w.centre_row(y),
+            Window::Wide(w) => w.centre_row(y),
+        }
+    }
+
+    /// The gradient of voxel (x, y) of the centre plane.
+    pub fn gradient(
+        &self,
+        estimator: GradientEstimator,
+        kernel: &Kernel,
+        x: usize,
+        y: usize,
+    ) -> [i32; 3] {
+        match self {
+            Window::Cubic(w) => {
+                let i = w.padded_index(x, y);
+                match estimator.id() {
+                    CENTRAL => w.central(i),
+                    CUBIC => w.cubic(i),
+                    _ => kernel.round(w.weighted(i, &kernel.side)),
+                }
+            }
+            Window::Wide(w) => w.separable(w.padded_index(x, y), kernel),
+        }
+    }
+}
+
+/// Stream planes of `volume` through the estimator's window (the plane
+/// buffer and cubic window, or the wide buffer and 5×5×5 window), cut-away
+/// voxels read as zero, calling `each(z, window)` per centre plane in order.
+pub fn stream_slab_for(
+    estimator: GradientEstimator,
+    volume: &Volume,
+    planes: std::ops::Range<usize>,
+    cut: Option<&CutAway>,
+    mut each: impl FnMut(usize, &Window<'_>),
+) {
+    match estimator.radius() {
+        1 => crate::plane_buffer::stream_slab_cut(volume, planes, cut, |z, w| {
+            each(z, &Window::Cubic(*w))
+        }),
+        _ => stream_slab_wide(volume, planes, cut, |z, w| each(z, &Window::Wide(*w))),
+    }
+}
+
 /// The integer gradient of every voxel, as three component volumes in stream
-/// order. Components fit in i16 for both estimators.
+/// order. Components fit in i16 for every estimator (the output register).
 #[derive(Clone, Debug, PartialEq)]
 pub struct GradientField {
     pub dims: [usize; 3],
@@ -229,11 +585,12 @@ pub struct GradientField {
 }
 
 impl GradientField {
-    /// Stream the whole volume through the plane buffer and cubic window, on
-    /// up to `threads` threads each owning a slab of planes.
+    /// Stream the whole volume through the estimator's window, on up to
+    /// `threads` threads each owning a slab of planes.
     pub fn compute(volume: &Volume, estimator: GradientEstimator, threads: usize) -> Self {
         let [nx, ny, nz] = volume.dims();
         let plane = nx * ny;
+        let kernel = estimator.kernel();
         let mut components = [
             vec![0i16; volume.voxel_count()],
             vec![0i16; volume.voxel_count()],
@@ -251,11 +608,11 @@ impl GradientField {
         crate::processing_elements::for_each(threads, slabs, |(slab, ((gx, gy), gz))| {
             let z0 = slab * per_slab;
             let z1 = (z0 + per_slab).min(nz);
-            stream_slab(volume, z0..z1, |z, window| {
+            stream_slab_for(estimator, volume, z0..z1, None, |z, window| {
                 let base = (z - z0) * plane;
                 for y in 0..ny {
                     for x in 0..nx {
-                        let g = window.gradient_by(estimator, window.padded_index(x, y));
+                        let g = window.gradient(estimator, &kernel, x, y);
                         let o = base + x + nx * y;
                         gx[o] = g[0] as i16;
                         gy[o] = g[1] as i16;
@@ -283,44 +640,76 @@ impl GradientField {
     }
 }
 
-/// The gradient of one voxel by the cubic window's own arithmetic, on a
-/// window of one voxel's plane read straight from the volume.
+/// The gradient of one voxel by the window's own arithmetic, on a window of
+/// one voxel's plane read straight from the volume: the 3×3×3 or 5×5×5
+/// neighbourhood, zero outside the grid.
 #[inline]
-pub(crate) fn gradient_at<const ESTIMATOR: u8>(volume: &Volume, voxel: [usize; 3]) -> [i32; 3] {
-    gradient_of::<ESTIMATOR>(&neighbourhood(volume, voxel))
+pub(crate) fn gradient_at<const E: u8>(
+    volume: &Volume,
+    kernel: &Kernel,
+    voxel: [usize; 3],
+) -> [i32; 3] {
+    if E == SEPARABLE {
+        separable_of(&neighbourhood_wide(volume, voxel), kernel)
+    } else {
+        gradient_of::<E>(&neighbourhood(volume, voxel), kernel)
+    }
 }
 
 #[inline(always)]
-pub(crate) fn gradient_of<const ESTIMATOR: u8>(n: &[u8; 27]) -> [i32; 3] {
+pub(crate) fn gradient_of<const E: u8>(n: &[u8; 27], kernel: &Kernel) -> [i32; 3] {
     let window = CubicWindow::new(&n[0..9], &n[9..18], &n[18..27], [1, 1]);
     // The centre of a 1×1 padded plane is at padded index 4.
-    window.gradient::<ESTIMATOR>(4)
+    window.gradient::<E>(4, kernel)
+}
+
+#[inline(always)]
+fn separable_of(n: &[u8; 125], kernel: &Kernel) -> [i32; 3] {
+    let window = WideWindow::new(std::array::from_fn(|k| &n[25 * k..25 * k + 25]), [1, 1]);
+    // The centre of a 1×1 plane padded by two is at index 2 + 2·5.
+    window.separable(12, kernel)
 }
 
 /// The gradient of a voxel with the cut-away's removed voxels read as 0,
 /// as the plane buffer sees them when the cut volume streams.
-pub(crate) fn cut_gradient<const ESTIMATOR: u8>(
+pub(crate) fn cut_gradient<const E: u8>(
     volume: &Volume,
+    kernel: &Kernel,
     cut: &CutAway,
     [x, y, z]: [usize; 3],
 ) -> [i32; 3] {
-    let mut n = neighbourhood(volume, [x, y, z]);
     let [nx, ny, nz] = volume.dims();
+    let removed = |dx: usize, dy: usize, dz: usize, r: usize| {
+        let (vx, vy, vz) = (x + dx, y + dy, z + dz);
+        (r..nx + r).contains(&vx)
+            && (r..ny + r).contains(&vy)
+            && (r..nz + r).contains(&vz)
+            && cut.removes(vx - r, vy - r, vz - r)
+    };
+    if E == SEPARABLE {
+        let mut n = neighbourhood_wide(volume, [x, y, z]);
+        for dz in 0..5 {
+            for dy in 0..5 {
+                for dx in 0..5 {
+                    if removed(dx, dy, dz, 2) {
+                        n[25 * dz + 5 * dy + dx] = 0;
+                    }
+                }
+            }
+        }
+        return separable_of(&n, kernel);
+    }
+    let mut n = neighbourhood(volume, [x, y, z]);
     for dz in 0..3 {
         for dy in 0..3 {
             for dx in 0..3 {
-                let (vx, vy, vz) = (x + dx, y + dy, z + dz);
-                if (1..=nx).contains(&vx)
-                    && (1..=ny).contains(&vy)
-                    && (1..=nz).contains(&vz)
-                    && cut.removes(vx - 1, vy - 1, vz - 1)
-                {
+                if removed(dx, dy, dz, 1) {
                     n[9 * dz + 3 * dy + dx] = 0;
                 }
             }
         }
     }
-    gradient_of::<ESTIMATOR>(&n)
+    gradient_of::<E>(&n, kernel)
 }
 
 /// The 27 voxels around `voxel` as three zero-bordered 3×3 planes (below,
@@ -353,57 +742,137 @@ pub(crate) fn neighbourhood(volume: &Volume, [x, y, z]: [usize; 3]) -> [u8; 27] 
     n
 }
 
+/// The 125 voxels around `voxel` as five zero-bordered 5×5 planes, x
+/// fastest: the 5×5×5 window of a one-voxel plane.
+#[inline]
+pub(crate) fn neighbourhood_wide(volume: &Volume, [x, y, z]: [usize; 3]) -> [u8; 125] {
+    let [nx, ny, nz] = volume.dims();
+    let voxels = volume.voxels();
+    let mut n = [0u8; 125];
+    if x > 1 && y > 1 && z > 1 && x + 2 < nx && y + 2 < ny && z + 2 < nz {
+        for dz in 0..5 {
+            for dy in 0..5 {
+                let start = (x - 2) + nx * ((y + dy - 2) + ny * (z + dz - 2));
+                n[25 * dz + 5 * dy..][..5].copy_from_slice(&voxels[start..start + 5]);
+            }
+        }
+    } else {
+        for dz in 0..5 {
+            for dy in 0..5 {
+                for dx in 0..5 {
+                    let (vx, vy, vz) = (x + dx, y + dy, z + dz);
+                    if (2..nx + 2).contains(&vx)
+                        && (2..ny + 2).contains(&vy)
+                        && (2..nz + 2).contains(&vz)
+                    {
+                        n[25 * dz + 5 * dy + dx] =
+                            voxels[(vx - 2) + nx * ((vy - 2) + ny * (vz - 2))];
+                    }
+                }
+            }
+        }
+    }
+    n
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::test_support::random_volume;
 
-    /// The estimators' definitions, written directly from the paper's
-    /// equations with the zero border policy: no plane buffer, no window.
+    /// Rounding half away from zero by a right shift, written out.
+    fn rounded(v: i64, shift: u32) -> i32 {
+        if shift == 0 {
+            return v as i32;
+        }
+        let q = (v.abs() as f64 / (1u64 << shift) as f64 + 0.5).floor() as i64;
+        (v.signum() * q) as i32
+    }
+
+    /// The estimators' definitions, written directly (sum of weights ×
+    /// voxels) with the zero border policy: no plane buffer, no window.
     fn direct(v: &Volume, e: GradientEstimator, x: usize, y: usize, z: usize) -> [i32; 3] {
-        let g = |x: isize, y: isize, z: isize| -> i32 {
-            if x < 0 || y < 0 || z < 0 {
-                return 0;
-            }
-            v.get(x as usize, y as usize, z as usize)
-                .map_or(0, |g| g as i32)
+        let g = |x: isize, y: isize, z: isize| -> i64 {
+            v.get_signed(x as i64, y as i64, z as i64)
+                .map_or(0, |g| g as i64)
         };
         let (x, y, z) = (x as isize, y as isize, z as isize);
-        match e {
-            GradientEstimator::Central => [
+        // The separable estimators' taps, as the module's documentation states them.
+        let taps: Option<([i64; 5], [i64; 5])> = match e {
+            GradientEstimator::Binomial5 => Some(([-1, -2, 0, 2, 1], [1, 4, 6, 4, 1])),
+            GradientEstimator::Farid5 => Some(([-13, -32, 0, 32, 13], [3, 19, 32, 19, 3])),
+            GradientEstimator::Gaussian5 { sigma_hundredths } => {
+                let sigma = sigma_hundredths as f64 / 100.0;
+                let gauss = |i: f64| (-i * i / (2.0 * sigma * sigma)).exp();
+                let peak = gauss(1.0).max(2.0 * gauss(2.0));
+                let d =
+                    |i: f64| (32.0 * i.abs() * gauss(i) / peak).round() as i64 * i.signum() as i64;
+                let s = |i: f64| (32.0 * gauss(i)).round() as i64;
+                Some((
+                    [-2.0, -1.0, 0.0, 1.0, 2.0].map(d),
+                    [-2.0, -1.0, 0.0, 1.0, 2.0].map(s),
+                ))
+            }
+            _ => None,
+        };
+        if let Some((d, s)) = taps {
+            let mut sum = [0i64; 3];
+            for i in -2..=2isize {
+                for j in -2..=2isize {
+                    for k in -2..=2isize {
+                        let (a, b, c) = ((i + 2) as usize, (j + 2) as usize, (k + 2) as usize);
+                        sum[0] += d[a] * s[b] * s[c] * g(x + i, y + j, z + k);
+                        sum[1] += s[a] * d[b] * s[c] * g(x + i, y + j, z + k);
+                        sum[2] += s[a] * s[b] * d[c] * g(x + i, y + j, z + k);
+                    }
+                }
+            }
+            return sum.map(|v| rounded(v, e.output_shift()));
+        }
+        if e == GradientEstimator::Central {
+            return [
                 g(x + 1, y, z) - g(x - 1, y, z),
                 g(x, y + 1, z) - g(x, y - 1, z),
                 g(x, y, z + 1) - g(x, y, z - 1),
-            ],
-            GradientEstimator::Cubic
-            | GradientEstimator::Sobel
-            | GradientEstimator::ZuckerHummel => {
-                // Weight of a side voxel by how many of its two other
-                // offsets are non-zero: on the axis, on an edge, in a corner.
-                let weight = |a: isize, b: isize| {
-                    let off = (a != 0) as usize + (b != 0) as usize;
-                    match e {
-                        GradientEstimator::Cubic => 1,
-                        GradientEstimator::Sobel => [4, 2, 1][off],
-                        _ => [16, 11, 9][off],
-                    }
-                };
-                let mut s = [0i32; 3];
-                for a in -1..=1 {
-                    for b in -1..=1 {
-                        let w = weight(a, b);
-                        s[0] += w * (g(x + 1, y + a, z + b) - g(x - 1, y + a, z + b));
-                        s[1] += w * (g(x + a, y + 1, z + b) - g(x + a, y - 1, z + b));
-                        s[2] += w * (g(x + a, y + b, z + 1) - g(x + a, y + b, z - 1));
-                    }
-                }
-                s
+            ]
+            .map(|v| v as i32);
+        }
+        // Weight of a side voxel by how many of its two other offsets are
+        // non-zero: on the axis, on an edge, in a corner.
+        let class: [i64; 3] = match e {
+            GradientEstimator::Cubic => [1, 1, 1],
+            GradientEstimator::Sobel => [4, 2, 1],
+            GradientEstimator::Scharr => [100, 30, 9],
+            GradientEstimator::ZuckerHummel => [16, 11, 9],
+            GradientEstimator::Weights(w) => [w.axis, w.edge, w.corner].map(i64::from),
+            _ => unreachable!(),
+        };
+        let mut s = [0i64; 3];
+        for a in -1..=1 {
+            for b in -1..=1 {
+                let w = class[(a != 0) as usize + (b != 0) as usize];
+                s[0] += w * (g(x + 1, y + a, z + b) - g(x - 1, y + a, z + b));
+                s[1] += w * (g(x + a, y + 1, z + b) - g(x + a, y - 1, z + b));
+                s[2] += w * (g(x + a, y + b, z + 1) - g(x + a, y + b, z - 1));
             }
         }
+        s.map(|v| rounded(v, e.output_shift()))
+    }
+
+    fn every_estimator() -> Vec<GradientEstimator> {
+        let mut all = GradientEstimator::ALL.to_vec();
+        all.extend([
+            GradientEstimator::parse("weights:7,0,255").unwrap(),
+            GradientEstimator::parse("weights:1,0,0").unwrap(),
+            GradientEstimator::parse("gaussian5:0.5").unwrap(),
+            GradientEstimator::parse("gaussian5:2").unwrap(),
+            GradientEstimator::parse("gaussian5:1.37").unwrap(),
+        ]);
+        all
     }
 
     #[test]
-    fn both_estimators_equal_their_direct_definition_bit_for_bit() {
+    fn every_estimator_equals_its_direct_definition_bit_for_bit() {
         for (seed, dims) in [
             (1, [7, 5, 3]),
             (2, [1, 1, 1]),
@@ -411,20 +880,63 @@ mod tests {
             (4, [3, 11, 13]),
             (5, [1, 7, 1]),
             (6, [15, 9, 5]),
+            (7, [2, 6, 2]),
         ] {
             let v = random_volume(dims, seed);
-            for e in GradientEstimator::ALL {
+            for e in every_estimator() {
+                let kernel = e.kernel();
                 for threads in [1, 3] {
                     let field = GradientField::compute(&v, e, threads);
                     for z in 0..dims[2] {
                         for y in 0..dims[1] {
                             for x in 0..dims[0] {
-                                assert_eq!(
-                                    field.at(x, y, z),
-                                    direct(&v, e, x, y, z),
-                                    "{e:?} {dims:?} ({x},{y},{z})"
-                                );
+                                let want = direct(&v, e, x, y, z);
+                                assert_eq!(field.at(x, y, z), want, "{e} {dims:?} ({x},{y},{z})");
+                                // The one-voxel window the shading pass reads.
+                                let at = match e.id() {
+                                    CENTRAL => gradient_at::<CENTRAL>(&v, &kernel, [x, y, z]),
+                                    CUBIC => gradient_at::<CUBIC>(&v, &kernel, [x, y, z]),
+                                    SIDES => gradient_at::<SIDES>(&v, &kernel, [x, y, z]),
+                                    _ => gradient_at::<SEPARABLE>(&v, &kernel, [x, y, z]),
+                                };
+                                assert_eq!(at, want, "{e} {dims:?} ({x},{y},{z}) one voxel");
                             }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_cut_reads_as_zero_in_both_windows() {
+        let v = random_volume([9, 8, 7], 11);
+        let cuts = [
+            crate::cut_away::Cut::parse("box:2,2,2,5,4,3").unwrap(),
+            crate::cut_away::Cut::parse("halfspace:1,1,0,13").unwrap(),
+        ];
+        let cut = CutAway::new(&cuts, crate::cut_away::CutShows::Surface).unwrap();
+        let cut_volume = Volume::from_fn(v.dims(), [1.0; 3], |x, y, z| {
+            if cut.removes(x, y, z) {
+                0
+            } else {
+                v.get(x, y, z).unwrap()
+            }
+        })
+        .unwrap();
+        for e in [GradientEstimator::Sobel, GradientEstimator::Farid5] {
+            let k = e.kernel();
+            for z in 0..7 {
+                for y in 0..8 {
+                    for x in 0..9 {
+                        let got = match e.id() {
+                            SIDES => cut_gradient::<SIDES>(&v, &k, &cut, [x, y, z]),
+                            _ => cut_gradient::<SEPARABLE>(&v, &k, &cut, [x, y, z]),
+                        };
+                        assert_eq!(got, direct(&cut_volume, e, x, y, z), "{e} ({x},{y},{z})");
+                        let near = cut.near_block_within(x, y, z, e.radius());
+                        if !near {
+                            assert_eq!(got, direct(&v, e, x, y, z), "{e} ({x},{y},{z}) far");
                         }
                     }
                 }
@@ -469,17 +981,82 @@ mod tests {
 
     #[test]
     fn extreme_values_fit_the_stated_register_widths() {
-        assert_eq!(GradientEstimator::Central.component_bits(), 9);
-        assert_eq!(GradientEstimator::Cubic.component_bits(), 13);
-        assert_eq!(GradientEstimator::Sobel.component_bits(), 13);
-        assert_eq!(GradientEstimator::ZuckerHummel.component_bits(), 16);
+        let bits = |e: GradientEstimator| (e.exact_bits(), e.output_shift(), e.component_bits());
+        assert_eq!(bits(GradientEstimator::Central), (9, 0, 9));
+        assert_eq!(bits(GradientEstimator::Cubic), (13, 0, 13));
+        assert_eq!(bits(GradientEstimator::Sobel), (13, 0, 13));
+        assert_eq!(bits(GradientEstimator::ZuckerHummel), (16, 0, 16));
+        assert_eq!(bits(GradientEstimator::Scharr), (17, 1, 16));
+        assert_eq!(bits(GradientEstimator::Binomial5), (19, 3, 16));
+        assert_eq!(bits(GradientEstimator::Farid5), (27, 11, 16));
         assert_eq!(GradientEstimator::ZuckerHummel.max_magnitude(), 24_480);
-        // A step from 0 to 255 across x gives the extreme cubic component.
-        let v =
-            Volume::from_fn([3, 3, 3], [1.0; 3], |x, _, _| if x == 2 { 255 } else { 0 }).unwrap();
-        let f = GradientField::compute(&v, GradientEstimator::Cubic, 1);
-        assert_eq!(f.at(1, 1, 1), [2295, 0, 0]);
-        let f = GradientField::compute(&v, GradientEstimator::Central, 1);
-        assert_eq!(f.at(1, 1, 1), [255, 0, 0]);
+        assert_eq!(
+            GradientEstimator::Binomial5.exact_magnitude(),
+            255 * 3 * 256
+        );
+        // Every estimator's extreme (a step from 0 to 255 across x, all of
+        // the positive side bright) reaches its stated magnitude and fits.
+        for e in every_estimator() {
+            let r = e.radius();
+            let n = 2 * r + 1;
+            let v = Volume::from_fn([n, n, n], [1.0; 3], |x, _, _| if x > r { 255 } else { 0 })
+                .unwrap();
+            let f = GradientField::compute(&v, e, 1);
+            assert_eq!(f.at(r, r, r), [e.max_magnitude(), 0, 0], "{e}");
+            assert!(
+                e.max_magnitude() <= i16::MAX as i32 && e.component_bits() <= 16,
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
+    fn names_round_trip_and_bad_names_say_what_is_valid() {
+        for e in every_estimator() {
+            assert_eq!(GradientEstimator::parse(&e.name()), Ok(e));
+        }
+        assert_eq!(
+            GradientEstimator::parse("prewitt"),
+            Ok(GradientEstimator::Cubic)
+        );
+        assert_eq!(
+            GradientEstimator::parse("gaussian5"),
+            Ok(GradientEstimator::Gaussian5 {
+                sigma_hundredths: 100
+            })
+        );
+        for bad in [
+            "foo",
+            "weights:1,2",
+            "weights:0,0,0",
+            "weights:256,1,1",
+            "gaussian5:3",
+            "gaussian5:x",
+            "sobel:2",
+        ] {
+            let e = GradientEstimator::parse(bad).unwrap_err().to_string();
+            assert!(!e.contains('\n') && (e.contains("valid")), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_rounding_keeps_mirrored_volumes_mirrored() {
+        let v = random_volume([9, 9, 9], 5);
+        let m =
+            Volume::from_fn([9, 9, 9], [1.0; 3], |x, y, z| v.get(8 - x, y, z).unwrap()).unwrap();
+        for e in [GradientEstimator::Farid5, GradientEstimator::Scharr] {
+            let (a, b) = (
+                GradientField::compute(&v, e, 1),
+                GradientField::compute(&m, e, 1),
+            );
+            for z in 0..9 {
+                for y in 0..9 {
+                    for x in 0..9 {
+                        let (g, h) = (a.at(x, y, z), b.at(8 - x, y, z));
+                        assert_eq!([g[0], g[1], g[2]], [-h[0], h[1], h[2]], "{e}");
+                    }
+                }
+            }
+        }
     }
 }

@@ -47,6 +47,7 @@ pub mod cubic_window;
 pub mod cut_away;
 pub mod plane_buffer;
 pub mod plane_interpolator;
+pub mod wide_window;
 
 pub mod gradient_calculator;
 

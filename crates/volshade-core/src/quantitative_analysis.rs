@@ -228,11 +228,70 @@ pub fn normal_accuracy(
     threshold: u8,
     threads: usize,
 ) -> Result<AngularError, Error> {
+    let angles = surface_angles(volume, shape, estimator, &[path], threshold, threads)?;
+    Ok(AngularError::of(angles.against_exact[0].clone()))
+}
+
+impl AngularError {
+    /// Mean, 95th percentile and maximum of a sample of angles.
+    pub fn of(mut angles: Vec<f64>) -> Self {
+        if angles.is_empty() {
+            return AngularError {
+                mean: 0.0,
+                p95: 0.0,
+                max: 0.0,
+                voxels: 0,
+            };
+        }
+        angles.sort_by(f64::total_cmp);
+        let n = angles.len();
+        AngularError {
+            mean: angles.iter().sum::<f64>() / n as f64,
+            p95: angles[((n - 1) as f64 * 0.95).round() as usize],
+            max: angles[n - 1],
+            voxels: n,
+        }
+    }
+}
+
+/// Per surface voxel, the angles of each normal path: against the exact
+/// normal, and (tables only) against the same estimator in double precision
+/// — the table's own contribution.
+#[derive(Clone, Debug, Default)]
+pub struct SurfaceAngles {
+    pub against_exact: Vec<Vec<f64>>,
+    pub against_double: Vec<Vec<f64>>,
+}
+
+/// The angle between two vectors in degrees (90 if either is zero).
+fn angle(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let length = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let (la, lb) = (length(a), length(b));
+    if la == 0.0 || lb == 0.0 {
+        return 90.0;
+    }
+    let c = (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) / (la * lb);
+    c.clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+/// The angles of every path at every surface voxel of `volume`, the
+/// gradient field computed once.
+pub fn surface_angles(
+    volume: &Volume,
+    shape: &Shape,
+    estimator: GradientEstimator,
+    paths: &[NormalPath],
+    threshold: u8,
+    threads: usize,
+) -> Result<SurfaceAngles, Error> {
     let field = GradientField::compute(volume, estimator, threads);
-    let format = match path {
-        NormalPath::Table { bits, index } => Some(IndexFormat::new(bits, estimator, index)?),
-        NormalPath::DoublePrecision => None,
-    };
+    let formats = paths
+        .iter()
+        .map(|path| match *path {
+            NormalPath::Table { bits, index } => IndexFormat::new(bits, estimator, index).map(Some),
+            NormalPath::DoublePrecision => Ok(None),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     let [nx, ny, nz] = volume.dims();
     let spacing = volume.spacing();
     let opaque = |x: isize, y: isize, z: isize| -> bool {
@@ -240,7 +299,12 @@ pub fn normal_accuracy(
             .get_signed(x as i64, y as i64, z as i64)
             .is_some_and(|g| g >= threshold)
     };
-    let mut angles = Vec::new();
+    let mut out = SurfaceAngles {
+        against_exact: vec![Vec::new(); paths.len()],
+        against_double: vec![Vec::new(); paths.len()],
+    };
+    // The outward normal in the physical frame: −G / spacing.
+    let physical = |g: [f64; 3]| [0, 1, 2].map(|k| -g[k] / spacing[k]);
     for z in 0..nz {
         for y in 0..ny {
             for x in 0..nx {
@@ -262,50 +326,153 @@ pub fn normal_accuracy(
                     continue;
                 }
                 let g = field.at(x, y, z);
-                let estimate = match &format {
-                    None => g.map(|v| v as f64),
-                    Some(f) => f.representative(f.index_of(g)),
-                };
-                // The outward normal, physical frame: −G / spacing.
-                let n = [
-                    -estimate[0] / spacing[0],
-                    -estimate[1] / spacing[1],
-                    -estimate[2] / spacing[2],
-                ];
+                let double = physical(g.map(|v| v as f64));
                 let exact = shape.normal([x as f64, y as f64, z as f64]);
-                let exact = [
-                    exact[0] / spacing[0],
-                    exact[1] / spacing[1],
-                    exact[2] / spacing[2],
-                ];
-                let length = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-                let (ln, le) = (length(n), length(exact));
-                let angle = if ln == 0.0 || le == 0.0 {
-                    90.0
-                } else {
-                    let c = (n[0] * exact[0] + n[1] * exact[1] + n[2] * exact[2]) / (ln * le);
-                    c.clamp(-1.0, 1.0).acos().to_degrees()
-                };
-                angles.push(angle);
+                let exact = [0, 1, 2].map(|k| exact[k] / spacing[k]);
+                for (k, format) in formats.iter().enumerate() {
+                    match format {
+                        None => out.against_exact[k].push(angle(double, exact)),
+                        Some(f) => {
+                            let n = physical(f.representative(f.index_of(g)));
+                            out.against_exact[k].push(angle(n, exact));
+                            out.against_double[k].push(angle(n, double));
+                        }
+                    }
+                }
             }
         }
     }
-    if angles.is_empty() {
-        return Ok(AngularError {
-            mean: 0.0,
-            p95: 0.0,
-            max: 0.0,
-            voxels: 0,
-        });
+    Ok(out)
+}
+
+/// How a test sphere's edge is made.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Edge {
+    /// Partial volume: the fraction of S³ sub-points inside (the paper's).
+    Box { supersample: u32 },
+    /// A Gaussian-blurred edge, as a CT's: 255·½·erfc((r − R) / (σ√2)),
+    /// rounded, r the distance of the voxel centre from the sphere's centre.
+    Gaussian { sigma: f64 },
+}
+
+impl Edge {
+    /// The edge's name in tables.
+    pub fn name(&self) -> String {
+        match self {
+            Edge::Box { supersample } => format!("box (S={supersample})"),
+            Edge::Gaussian { sigma } => format!("gaussian (σ={sigma})"),
+        }
     }
-    angles.sort_by(f64::total_cmp);
-    let n = angles.len();
-    Ok(AngularError {
-        mean: angles.iter().sum::<f64>() / n as f64,
-        p95: angles[((n - 1) as f64 * 0.95).round() as usize],
-        max: angles[n - 1],
-        voxels: n,
-    })
+}
+
+/// The normal study's spheres: radii 8, 14.5 and 24 voxels (the paper's),
+/// each centred on a voxel corner's grid ((n−1)/2) and off it by
+/// (0.3, 0.1, 0.7) voxels.
+pub const STUDY_SPHERES: [(f64, [f64; 3]); 6] = [
+    (8.0, [0.0; 3]),
+    (8.0, [0.3, 0.1, 0.7]),
+    (14.5, [0.0; 3]),
+    (14.5, [0.3, 0.1, 0.7]),
+    (24.0, [0.0; 3]),
+    (24.0, [0.3, 0.1, 0.7]),
+];
+
+/// A sphere of `radius` with its centre `offset` from the grid's centre,
+/// in a grid with at least five voxels of margin, with the given edge.
+pub fn study_sphere(
+    edge: Edge,
+    radius: f64,
+    offset: [f64; 3],
+    threads: usize,
+) -> Result<(Volume, Shape), Error> {
+    let n = (2.0 * radius).ceil() as usize + 12;
+    let centre = offset.map(|o| (n as f64 - 1.0) / 2.0 + o);
+    let shape = Shape::Sphere { centre, radius };
+    let volume = match edge {
+        Edge::Box { supersample } => {
+            crate::voxeliser::voxelise(&shape, [n; 3], supersample, threads)?
+        }
+        Edge::Gaussian { sigma } => Volume::from_fn([n; 3], [1.0; 3], |x, y, z| {
+            let p = [x, y, z];
+            let r = (0..3)
+                .map(|k| (p[k] as f64 - centre[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            (255.0 * 0.5 * erfc((r - radius) / (sigma * std::f64::consts::SQRT_2))).round() as u8
+        })?,
+    };
+    Ok((volume, shape))
+}
+
+/// The complementary error function (Abramowitz and Stegun 7.1.26, error
+/// under 1.5·10⁻⁷: far below half a grey level).
+pub fn erfc(x: f64) -> f64 {
+    let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let e = poly * (-x * x).exp();
+    if x >= 0.0 {
+        e
+    } else {
+        2.0 - e
+    }
+}
+
+/// One row of the normal study: an edge, an estimator and a normal path,
+/// pooled over the study's spheres.
+#[derive(Clone, Debug)]
+pub struct StudyRow {
+    pub edge: Edge,
+    pub estimator: GradientEstimator,
+    pub path: NormalPath,
+    /// Against the exact normal.
+    pub error: AngularError,
+    /// Tables only: against the same estimator in double precision.
+    pub table_error: Option<AngularError>,
+}
+
+/// The normal study: every estimator × path on both edge kinds, pooled over
+/// [`STUDY_SPHERES`].
+pub fn normal_study(
+    edges: &[Edge],
+    estimators: &[GradientEstimator],
+    paths: &[NormalPath],
+    threshold: u8,
+    threads: usize,
+) -> Result<Vec<StudyRow>, Error> {
+    let mut rows = Vec::new();
+    for &edge in edges {
+        let spheres = STUDY_SPHERES
+            .iter()
+            .map(|&(r, o)| study_sphere(edge, r, o, threads))
+            .collect::<Result<Vec<_>, _>>()?;
+        for &estimator in estimators {
+            let mut pooled = SurfaceAngles {
+                against_exact: vec![Vec::new(); paths.len()],
+                against_double: vec![Vec::new(); paths.len()],
+            };
+            for (volume, shape) in &spheres {
+                let a = surface_angles(volume, shape, estimator, paths, threshold, threads)?;
+                for k in 0..paths.len() {
+                    pooled.against_exact[k].extend(&a.against_exact[k]);
+                    pooled.against_double[k].extend(&a.against_double[k]);
+                }
+            }
+            for (k, &path) in paths.iter().enumerate() {
+                rows.push(StudyRow {
+                    edge,
+                    estimator,
+                    path,
+                    error: AngularError::of(std::mem::take(&mut pooled.against_exact[k])),
+                    table_error: matches!(path, NormalPath::Table { .. })
+                        .then(|| AngularError::of(std::mem::take(&mut pooled.against_double[k]))),
+                });
+            }
+        }
+    }
+    Ok(rows)
 }
 
 #[cfg(test)]

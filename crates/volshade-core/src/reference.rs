@@ -24,9 +24,9 @@ use crate::control_unit::DepthImage;
 use crate::error::Error;
 use crate::frame_plan::ShadingStage;
 use crate::frame_plan::{plan, Cuts, Footprint, FramePlan, Lights, RenderSettings};
+use crate::gradient_calculator::stream_slab_for;
 use crate::image_resampling::CoveredImage;
 use crate::lights_and_shadows::{in_shadow, ColumnExtents, PlaneExtents};
-use crate::plane_buffer::stream_slab_cut;
 use crate::processing_elements::{self, slab_ranges};
 use crate::render::{finish, Frame, StageTimings};
 use crate::shading_table::ShadingTable;
@@ -98,7 +98,7 @@ pub fn element(
     let mut faces = Vec::new();
     let [step_x, step_y, step_z] = plan.projection.step;
     let mut plane_start = plan.projection.at(0, 0, planes.start);
-    stream_slab_cut(volume, planes, cut, |z, window| {
+    stream_slab_for(plan.estimator, volume, planes, cut, |z, window| {
         extents.compute(
             |y| window.centre_row(y),
             [nx, ny],
@@ -122,8 +122,7 @@ pub fn element(
                     let shade = if face {
                         grey
                     } else {
-                        let gradient =
-                            window.gradient_by(plan.estimator, window.padded_index(x, y));
+                        let gradient = window.gradient(plan.estimator, &plan.kernel, x, y);
                         let mut shadowed = 0u8;
                         for (k, &light) in lights.iter().enumerate() {
                             if in_shadow(light, [x, y, z], nx, &extents, columns) {

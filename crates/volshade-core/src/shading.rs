@@ -24,7 +24,9 @@ use crate::classification::SurfaceList;
 use crate::control_unit::EMPTY;
 use crate::cut_away::CutAway;
 use crate::frame_plan::{AxisLighting, Cuts, FramePlan, Lights, ShadingStage};
-use crate::gradient_calculator::{cut_gradient, gradient_at, CENTRAL, CUBIC, SOBEL, ZUCKER_HUMMEL};
+use crate::gradient_calculator::{
+    cut_gradient, gradient_at, Kernel, CENTRAL, CUBIC, SEPARABLE, SIDES,
+};
 use crate::image_resampling::CoveredImage;
 use crate::lighting::Lighting;
 use crate::lights_and_shadows::{in_shadow, AxisLight, ColumnExtents, PlaneExtents};
@@ -245,6 +247,8 @@ trait Resolve {
 /// faces, the cut volume's gradient and shadow bits.
 struct Streamed<'a, const E: u8, const LIT: bool> {
     volume: &'a Volume,
+    kernel: &'a Kernel,
+    radius: usize,
     cut: Option<&'a CutAway>,
     grey_faces: bool,
     lights: &'a [AxisLight],
@@ -263,7 +267,7 @@ impl<const E: u8, const LIT: bool> Resolve for Streamed<'_, E, LIT> {
         let voxel = [i % nx, (i / nx) % ny, i / (nx * ny)];
         if !LIT {
             return Winner::Shaded {
-                gradient: gradient_at::<E>(volume, voxel),
+                gradient: gradient_at::<E>(volume, self.kernel, voxel),
                 voxel,
                 shadowed: 0,
             };
@@ -275,8 +279,8 @@ impl<const E: u8, const LIT: bool> Resolve for Streamed<'_, E, LIT> {
             if self.grey_faces && grey >= cut.grey_floor && cut.is_face(x, y, z, volume.dims()) {
                 return Winner::Grey(grey);
             }
-            if cut.near_block(x, y, z) {
-                gradient = Some(cut_gradient::<E>(volume, cut, voxel));
+            if cut.near_block_within(x, y, z, self.radius) {
+                gradient = Some(cut_gradient::<E>(volume, self.kernel, cut, voxel));
             }
         }
         let mut shadowed = 0u8;
@@ -289,7 +293,7 @@ impl<const E: u8, const LIT: bool> Resolve for Streamed<'_, E, LIT> {
             }
         }
         Winner::Shaded {
-            gradient: gradient.unwrap_or_else(|| gradient_at::<E>(volume, voxel)),
+            gradient: gradient.unwrap_or_else(|| gradient_at::<E>(volume, self.kernel, voxel)),
             voxel,
             shadowed,
         }
@@ -364,6 +368,8 @@ fn by_winners<S: Shade>(
                 shader,
                 &Streamed::<{ $e }, { $lit }> {
                     volume,
+                    kernel: &plan.kernel,
+                    radius: plan.estimator.radius(),
                     cut,
                     grey_faces,
                     lights,
@@ -381,12 +387,12 @@ fn by_winners<S: Shade>(
     match (plan.estimator.id(), plan.is_lit()) {
         (CENTRAL, false) => streamed!(CENTRAL, false),
         (CUBIC, false) => streamed!(CUBIC, false),
-        (SOBEL, false) => streamed!(SOBEL, false),
-        (_, false) => streamed!(ZUCKER_HUMMEL, false),
+        (SIDES, false) => streamed!(SIDES, false),
+        (_, false) => streamed!(SEPARABLE, false),
         (CENTRAL, true) => streamed!(CENTRAL, true),
         (CUBIC, true) => streamed!(CUBIC, true),
-        (SOBEL, true) => streamed!(SOBEL, true),
-        (_, true) => streamed!(ZUCKER_HUMMEL, true),
+        (SIDES, true) => streamed!(SIDES, true),
+        (_, true) => streamed!(SEPARABLE, true),
     }
 }
 

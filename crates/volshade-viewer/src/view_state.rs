@@ -775,7 +775,8 @@ mod tests {
     fn keys_cycle_estimator_table_index_and_wrap() {
         let mut v = state();
         let mut seen = vec![v.settings.estimator];
-        for _ in 0..4 {
+        let all = GradientEstimator::ALL.len();
+        for _ in 0..all {
             v.apply(Action::Key(Command::NextEstimator));
             seen.push(v.settings.estimator);
         }
@@ -783,11 +784,12 @@ mod tests {
             &seen[1..4],
             &[
                 GradientEstimator::Sobel,
+                GradientEstimator::Scharr,
                 GradientEstimator::ZuckerHummel,
-                GradientEstimator::Central
             ]
         );
-        assert_eq!(seen[4], seen[0]);
+        assert!(seen.contains(&GradientEstimator::Farid5));
+        assert_eq!(seen[all], seen[0]);
         // Default table 7 bits: next 8, then none, then 3.
         v.apply(Action::Key(Command::NextTable));
         assert!(matches!(v.settings.shading, Shading::Table { bits: 8, .. }));

@@ -399,15 +399,13 @@ fn block_float_index_beats_msb_at_the_paper_table_size() {
         // registers (shift 0), so there the two indexes coincide; cubic side
         // totals rarely reach the top of their 13 bits.
         match estimator {
-            GradientEstimator::Central
-            | GradientEstimator::Sobel
-            | GradientEstimator::ZuckerHummel => assert!(
-                block <= msb,
-                "central: block-float {block:.2} vs msb {msb:.2}"
-            ),
             GradientEstimator::Cubic => assert!(
                 block < 0.7 * msb,
                 "cubic: block-float {block:.2} vs msb {msb:.2}"
+            ),
+            _ => assert!(
+                block <= msb,
+                "central: block-float {block:.2} vs msb {msb:.2}"
             ),
         }
     }
@@ -721,7 +719,8 @@ fn visibility_first_equals_the_papers_order_bit_for_bit() {
             }
         }
     }
-    assert_eq!(frames, 4 * 4 * 4 + 4 * 4 * 3);
+    let estimators = GradientEstimator::ALL.len();
+    assert_eq!(frames, estimators * 4 * 4 + estimators * 4 * 3);
 }
 
 /// Skipping voxels inside opaque blocks leaves every frame as the paper's
