@@ -50,6 +50,9 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
         Index::Msb => TableIndex::MostSignificantBits,
         Index::BlockFloat => TableIndex::BlockFloatingPoint,
     };
+    if estimator.radius() == 2 {
+        return wide(&args, volume, index);
+    }
     let threshold = match (args.threshold.0, input.generated) {
         (Some(t), _) => t,
         (None, Some(_)) => 128,
@@ -217,5 +220,103 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
             verification.first_mismatch
         );
     }
+    Ok(())
+}
+
+/// The 5×5×5 gradient calculator on a volume: its gradients against the
+/// library's, its clocks, and its resources beside the cubic window's.
+fn wide(args: &HwsimArgs, volume: &volshade_core::Volume, index: TableIndex) -> Result<()> {
+    use volshade_hw::wide_gradient_calculator::{verify_wide, WideWidths};
+    let estimator = args.estimator;
+    for (given, flag) in [
+        (args.rtl, "--rtl"),
+        (args.vcd.is_some(), "--vcd"),
+        (args.write_table.is_some(), "--write-table"),
+    ] {
+        if given {
+            bail!("{flag}: the 5×5×5 gradient calculator ({estimator}) is modelled, not yet written in Verilog; use a 3×3×3 estimator (central, cubic)");
+        }
+    }
+    let threads = args.input.threads();
+    let dims = volume.dims();
+    let bits = match (args.lut_bits, args.lut) {
+        (Some(b), _) => b,
+        (None, Some(0)) => bail!("--lut off: the hardware reads a shading table; give 9..=24 index bits (off is for render)"),
+        (None, Some(n)) => n / 3,
+        (None, None) => 7,
+    };
+    let format = IndexFormat::new(bits, estimator, index)?;
+    let started = Instant::now();
+    let v =
+        verify_wide(volume, estimator, threads).map_err(|e| anyhow::anyhow!("--estimator: {e}"))?;
+    let seconds = started.elapsed().as_secs_f64();
+    let r = resources::wide_resources(dims[0], dims[1], estimator, &format)?;
+    let cubic = volshade_core::GradientEstimator::Cubic;
+    let c = resources::resources(
+        dims[0],
+        dims[1],
+        cubic,
+        &IndexFormat::new(bits, cubic, index)?,
+    )?;
+    let w = WideWidths::of(estimator).expect("a separable estimator");
+    // One gradient a clock, then the table index and the shade (two stages).
+    let cycles = v.cycles + 2;
+    let pes = args.pes as u64;
+    let frame_ms = (v.voxels.div_ceil(pes) + v.latency_cycles + 2) as f64 * args.clock_ns * 1e-6;
+    if args.json {
+        out!(
+            "{}",
+            serde_json::json!({
+                "command": "hwsim", "dims": dims, "estimator": estimator.name(), "window": 5,
+                "index": index.name(), "lut_index_bits": format.index_bits(),
+                "voxels": v.voxels, "cycles": cycles, "latency_cycles": v.latency_cycles + 2,
+                "mismatches": v.mismatches, "first_mismatch": v.first_mismatch,
+                "clock_ns": args.clock_ns, "pes": pes, "frame_ms": frame_ms, "fps": 1e3 / frame_ms,
+                "widths": {"sz": w.sz, "dz": w.dz, "sz_sy": w.sz_sy, "dz_sy": w.dz_sy, "sz_dy": w.sz_dy, "exact": w.exact, "output": w.output},
+                "resources": {
+                    "adders": r.adders, "constant_multipliers": r.constant_multipliers,
+                    "multiplier_adders": r.multiplier_adders, "shifters": r.shifters,
+                    "register_bits": r.register_bits, "plane_buffer_bits": r.plane_buffer_bits, "lut_bits": r.lut_bits,
+                },
+                "cubic_resources": {
+                    "adders": c.triple_input_adders, "subtractors": c.subtractors,
+                    "register_bits": c.register_bits, "plane_buffer_bits": c.plane_buffer_bits,
+                },
+                "model_clocks_per_second": cycles as f64 / seconds,
+            })
+        );
+        return Ok(());
+    }
+    let [nx, ny, nz] = dims;
+    out!("volume          {nx} x {ny} x {nz} = {} voxels ({estimator} estimator, 5x5x5 window, {}-bit {} table)", v.voxels, format.index_bits(), index.name());
+    out!(
+        "bit-exact       {} mismatches against volshade-core (gradients)",
+        v.mismatches
+    );
+    out!(
+        "cycles          {cycles} ({} latency, 0 stalls)",
+        v.latency_cycles + 2
+    );
+    out!(
+        "timing          {pes} PE at {} ns: {frame_ms:.3} ms a frame, {:.2} fps",
+        args.clock_ns,
+        1e3 / frame_ms
+    );
+    out!(
+        "widths          Sz {} / Dz {} / SzSy {} / DzSy {} / SzDy {} / exact {} -> output {} bits",
+        w.sz,
+        w.dz,
+        w.sz_sy,
+        w.dz_sy,
+        w.sz_dy,
+        w.exact,
+        w.output
+    );
+    out!("resources       {} adders, {} constant multipliers ({} adders inside), {} register bits, {} plane-buffer bits, {} table bits", r.adders, r.constant_multipliers, r.multiplier_adders, r.register_bits, r.plane_buffer_bits, r.lut_bits);
+    out!("cubic (3x3x3)   {} triple input adders, {} subtractors, {} register bits, {} plane-buffer bits", c.triple_input_adders, c.subtractors, c.register_bits, c.plane_buffer_bits);
+    out!(
+        "model speed     {:.1} million clocks a second",
+        cycles as f64 / seconds / 1e6
+    );
     Ok(())
 }

@@ -603,6 +603,60 @@ mod tests {
         }
     }
 
+    /// The normal study's table, as measured (box edge S = 16, blurred
+    /// edge σ = 1, pooled over the six spheres), held with margins.
+    #[test]
+    fn the_normal_studys_claims_hold_with_their_margins() {
+        let block_float = NormalPath::Table {
+            bits: 8,
+            index: TableIndex::BlockFloatingPoint,
+        };
+        let paths = [NormalPath::DoublePrecision, block_float];
+        let estimators = [
+            GradientEstimator::Sobel,
+            GradientEstimator::Scharr,
+            GradientEstimator::Binomial5,
+            GradientEstimator::Farid5,
+            GradientEstimator::Gaussian5 {
+                sigma_hundredths: 100,
+            },
+        ];
+        let edges = [Edge::Box { supersample: 16 }, Edge::Gaussian { sigma: 1.0 }];
+        let rows = normal_study(&edges, &estimators, &paths, 128, 2).unwrap();
+        let row = |edge: usize, e: GradientEstimator, path: NormalPath| {
+            rows.iter()
+                .find(|r| r.edge == edges[edge] && r.estimator == e && r.path == path)
+                .unwrap()
+        };
+        let mean = |edge, e, path| row(edge, e, path).error.mean;
+        let (double, table) = (NormalPath::DoublePrecision, block_float);
+        use GradientEstimator::*;
+        let gaussian = Gaussian5 {
+            sigma_hundredths: 100,
+        };
+        // The goals: box edge under 0.5° (measured 0.43), blurred under 0.3° (0.25), 24-bit table.
+        assert!(mean(0, Farid5, table) < 0.5, "{}", mean(0, Farid5, table));
+        assert!(mean(1, Farid5, table) < 0.3, "{}", mean(1, Farid5, table));
+        // In double precision (measured 0.37 and 0.08).
+        assert!(mean(0, Farid5, double) < 0.42 && mean(1, Farid5, double) < 0.12);
+        // Every 5×5×5 beats Sobel, the best 3×3×3 on the box edge (1.60; 0.84 binomial, 0.54 DoG).
+        for e in [Binomial5, Farid5, gaussian] {
+            assert!(mean(0, e, double) < 0.9 && mean(0, e, double) < 0.6 * mean(0, Sobel, double));
+        }
+        // On the blurred edge Scharr's weights beat Sobel's five to one (0.12 against 0.61)...
+        assert!(mean(1, Scharr, double) < 0.2 * mean(1, Sobel, double));
+        // ...and on the box edge Sobel's beat Scharr's (1.60 against 1.97).
+        assert!(mean(0, Sobel, double) < 0.9 * mean(0, Scharr, double));
+        // The 24-bit block-float table's own error: 0.17-0.24° mean (the 0.1° goal is missed).
+        for e in estimators {
+            for edge in 0..2 {
+                let t = row(edge, e, table).table_error.unwrap();
+                assert!((0.1..0.26).contains(&t.mean), "{e} {edge}: {}", t.mean);
+                assert!(t.max < 1.0, "{e} {edge}: max {}", t.max);
+            }
+        }
+    }
+
     #[test]
     fn exact_normals_have_no_error_and_estimates_have_some() {
         let g = GeneratedVolume::parse("sphere:size=32,supersample=4").unwrap();

@@ -34,6 +34,7 @@ pub mod shading_table;
 pub mod test_support;
 pub mod timing;
 pub mod vcd;
+pub mod wide_gradient_calculator;
 
 pub use control_unit::PipelineOutput;
 

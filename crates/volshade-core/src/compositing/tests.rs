@@ -308,7 +308,16 @@ fn composite_and_projections_are_the_same_bytes_on_any_thread_count() {
         blend: Blend::Maximum(ColourMap::parse("hot").unwrap()),
         ..shaded
     };
-    for s in [shaded, mip] {
+    // The 5×5×5 window's slabs need two border planes each side.
+    let wide = RenderSettings {
+        estimator: crate::GradientEstimator::Farid5,
+        ..shaded
+    };
+    let sides = RenderSettings {
+        estimator: crate::GradientEstimator::Scharr,
+        ..shaded
+    };
+    for s in [shaded, mip, wide, sides] {
         let one = render(&volume, &RenderSettings { threads: 1, ..s }).unwrap();
         assert!(one.colour.is_some(), "a colour map gives colour");
         for threads in [2, 7] {
@@ -317,6 +326,11 @@ fn composite_and_projections_are_the_same_bytes_on_any_thread_count() {
             assert_eq!(one.colour, many.colour, "{threads} threads");
         }
     }
+    let (a, b) = (
+        render(&volume, &shaded).unwrap(),
+        render(&volume, &wide).unwrap(),
+    );
+    assert_ne!(a.image, b.image, "the estimator shades the composite");
 }
 
 #[test]
@@ -518,7 +532,7 @@ fn static_translucent_frames_are_the_bytes_of_streaming_ones() {
         ..composite_settings(tf, 0.99)
     };
     assert!(TranslucentVolume::prepare(&volume, &double).is_err());
-    for (shading, cut, interpolation) in [
+    for (shading, cut, interpolation, estimator) in [
         (
             Shading::Table {
                 bits: 8,
@@ -526,6 +540,7 @@ fn static_translucent_frames_are_the_bytes_of_streaming_ones() {
             },
             CutAway::default(),
             Interpolation::None,
+            crate::GradientEstimator::Cubic,
         ),
         (
             Shading::Table {
@@ -534,9 +549,22 @@ fn static_translucent_frames_are_the_bytes_of_streaming_ones() {
             },
             CutAway::new(&[corner], CutShows::Surface).unwrap(),
             Interpolation::Linear,
+            crate::GradientEstimator::Cubic,
+        ),
+        (
+            Shading::Table {
+                bits: 8,
+                index: crate::shading_table::TableIndex::BlockFloatingPoint,
+            },
+            CutAway::new(&[corner], CutShows::Surface).unwrap(),
+            Interpolation::None,
+            crate::GradientEstimator::Gaussian5 {
+                sigma_hundredths: 120,
+            },
         ),
     ] {
         let base = RenderSettings {
+            estimator,
             image_size: [80, 72],
             lighting: LightingModel::default(),
             shading,
