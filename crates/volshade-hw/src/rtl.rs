@@ -146,6 +146,22 @@ pub type Sources<'s> = [(&'s str, &'s str)];
 /// [`SOURCES`]); returns its path and the seconds the build took (0 if
 /// cached).
 pub fn build(config: RtlBuild, sources: &Sources<'_>) -> Result<(PathBuf, f64), HwError> {
+    let parameters = [
+        format!("-GMAX_NX={}", config.max_nx),
+        format!("-GMAX_NY={}", config.max_ny),
+        format!("-GB={}", config.bits),
+    ];
+    build_top("volshade_pe", "volshade_rtl_sim", &parameters, sources)
+}
+
+/// Build (or find cached) a Verilator simulator of module `top` with
+/// parameters given as `-GNAME=VALUE`.
+fn build_top(
+    top: &str,
+    binary_name: &str,
+    parameters: &[String],
+    sources: &Sources<'_>,
+) -> Result<(PathBuf, f64), HwError> {
     let version = Command::new("verilator")
         .arg("--version")
         .output()
@@ -155,10 +171,13 @@ pub fn build(config: RtlBuild, sources: &Sources<'_>) -> Result<(PathBuf, f64), 
         h = fnv(name.as_bytes(), h);
         h = fnv(text.as_bytes(), h);
     }
-    h = fnv(format!("{config:?}").as_bytes(), h);
+    h = fnv(top.as_bytes(), h);
+    for p in parameters {
+        h = fnv(p.as_bytes(), h);
+    }
     let root = cache_root();
     let dir = root.join(format!("{h:016x}"));
-    let binary = dir.join("obj").join("volshade_rtl_sim");
+    let binary = dir.join("obj").join(binary_name);
     if binary.is_file() {
         return Ok((binary, 0.0));
     }
@@ -192,17 +211,8 @@ pub fn build(config: RtlBuild, sources: &Sources<'_>) -> Result<(PathBuf, f64), 
             "-Wno-lint",
             "-DVOLSHADE_SIM",
         ])
-        .args([
-            "--top-module",
-            "volshade_pe",
-            "--Mdir",
-            "obj",
-            "-o",
-            "volshade_rtl_sim",
-        ])
-        .arg(format!("-GMAX_NX={}", config.max_nx))
-        .arg(format!("-GMAX_NY={}", config.max_ny))
-        .arg(format!("-GB={}", config.bits))
+        .args(["--top-module", top, "--Mdir", "obj", "-o", binary_name])
+        .args(parameters)
         .arg("-CFLAGS")
         .arg("-O2")
         .args(sources.iter().map(|(name, _)| *name));
@@ -483,4 +493,148 @@ fn compare(
         .iter()
         .find(|(_, m, r)| m != r)
         .map(|&(s, m, r)| mismatch(s, m, r))
+}
+
+/// The 5×5×5 gradient calculator's RTL sources (the delay lines and the
+/// stream counter come from the cubic window's files).
+pub const WIDE_SOURCES: [(&str, &str); 4] = [
+    ("plane_buffer.v", include_str!("../rtl/plane_buffer.v")),
+    (
+        "gradient_calculator.v",
+        include_str!("../rtl/gradient_calculator.v"),
+    ),
+    (
+        "wide_gradient_calculator.v",
+        include_str!("../rtl/wide_gradient_calculator.v"),
+    ),
+    ("wide_tb.cpp", include_str!("../rtl/tb/wide_tb.cpp")),
+];
+
+/// Bytes of one clock's record from the wide testbench.
+const WIDE_RECORD: usize = 16;
+
+/// The Verilog parameters of a separable estimator: its weights and shift.
+pub fn wide_parameters(estimator: GradientEstimator) -> Result<Vec<String>, HwError> {
+    let (d, s) = estimator
+        .taps()
+        .ok_or(HwError::UnsupportedEstimator(estimator))?;
+    Ok(vec![
+        format!("-GD1={}", d[3]),
+        format!("-GD2={}", d[4]),
+        format!("-GS0={}", s[2]),
+        format!("-GS1={}", s[3]),
+        format!("-GS2={}", s[4]),
+        format!("-GSHIFT={}", estimator.output_shift()),
+    ])
+}
+
+/// Stream `volume` through the 5×5×5 RTL and the model together and
+/// compare the valid flag, stream index and gradient on every clock.
+pub fn cosimulate_wide(
+    volume: &Volume,
+    estimator: GradientEstimator,
+) -> Result<Cosimulation, HwError> {
+    cosimulate_wide_sources(&WIDE_SOURCES, volume, estimator)
+}
+
+/// [`cosimulate_wide`] with other sources (a mutated RTL).
+pub fn cosimulate_wide_sources(
+    sources: &Sources<'_>,
+    volume: &Volume,
+    estimator: GradientEstimator,
+) -> Result<Cosimulation, HwError> {
+    use crate::wide_gradient_calculator::WideGradientCalculator;
+    let dims = volume.dims();
+    let mut model = WideGradientCalculator::new(dims, estimator)?;
+    let up = RtlBuild::for_volume(dims, 0);
+    let mut parameters = vec![
+        format!("-GMAX_NX={}", up.max_nx),
+        format!("-GMAX_NY={}", up.max_ny),
+    ];
+    parameters.extend(wide_parameters(estimator)?);
+    let (binary, build_seconds) = build_top(
+        "wide_gradient_calculator",
+        "volshade_wide_sim",
+        &parameters,
+        sources,
+    )?;
+    let started = std::time::Instant::now();
+    static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let run = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let work = cache_root().join(format!("wide-run-{}-{run}", std::process::id()));
+    std::fs::create_dir_all(&work).map_err(io(format!("creating {}", work.display())))?;
+    let cycles = volume.voxel_count() as u64 + WideGradientCalculator::latency(dims);
+    let config = work.join("config.bin");
+    let voxels = work.join("voxels.bin");
+    let result = (|| {
+        let mut c = Vec::with_capacity(24);
+        for d in dims {
+            c.extend_from_slice(&(d as u16).to_le_bytes());
+        }
+        c.extend_from_slice(&[0, 0]);
+        c.extend_from_slice(&((dims[0] * dims[1]) as u32).to_le_bytes());
+        c.extend_from_slice(&[0; 4]);
+        c.extend_from_slice(&cycles.to_le_bytes());
+        std::fs::write(&config, c).map_err(io("writing the testbench configuration"))?;
+        std::fs::write(&voxels, volume.voxels()).map_err(io("writing the voxel stream"))?;
+        let mut child = Command::new(&binary)
+            .arg(&config)
+            .arg(&voxels)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(io(format!("starting {}", binary.display())))?;
+        let mut reader = BufReader::with_capacity(1 << 20, child.stdout.take().expect("piped"));
+        let mut record = [0u8; WIDE_RECORD];
+        let stream = volume.voxels();
+        let (mut outputs, mut mismatches) = (0u64, 0u64);
+        let mut first: Option<Mismatch> = None;
+        for t in 0..cycles {
+            let voxel = stream.get(t as usize).copied().unwrap_or(0);
+            let out = model.clock(voxel);
+            reader.read_exact(&mut record).map_err(|e| HwError::Rtl {
+                stage: "co-simulation",
+                reason: format!("the simulator stopped after {t} of {cycles} clocks ({e})"),
+            })?;
+            let i16_at = |at: usize| i16::from_le_bytes([record[at], record[at + 1]]) as i128;
+            let index = u32::from_le_bytes(record[4..8].try_into().expect("4 bytes")) as i128;
+            let mut checks = vec![("out_valid", out.is_some() as i128, (record[0] != 0) as i128)];
+            if let Some((i, g)) = out {
+                checks.extend([
+                    ("out_index", i as i128, index),
+                    ("out_gx", g[0] as i128, i16_at(8)),
+                    ("out_gy", g[1] as i128, i16_at(10)),
+                    ("out_gz", g[2] as i128, i16_at(12)),
+                ]);
+            }
+            if let Some(&(signal, m, r)) = checks.iter().find(|(_, m, r)| m != r) {
+                mismatches += 1;
+                first.get_or_insert(Mismatch {
+                    cycle: t,
+                    signal,
+                    model: m.to_string(),
+                    rtl: r.to_string(),
+                });
+            }
+            outputs += out.is_some() as u64;
+        }
+        let status = child.wait().map_err(io("waiting for the simulator"))?;
+        if !status.success() {
+            return Err(HwError::Rtl {
+                stage: "co-simulation",
+                reason: format!("the simulator failed ({status})"),
+            });
+        }
+        Ok(Cosimulation {
+            cycles,
+            outputs,
+            depth_writes: 0,
+            mismatches,
+            first_mismatch: first,
+            build_seconds,
+            run_seconds: started.elapsed().as_secs_f64(),
+        })
+    })();
+    let _ = std::fs::remove_dir_all(&work);
+    result
 }

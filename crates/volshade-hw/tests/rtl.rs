@@ -140,3 +140,55 @@ fn one_bit_of_one_adder_changed_is_caught_at_its_clock_and_signal() {
     let e = cosimulate(&volume, GradientEstimator::Sobel, &table, &projection, 100).unwrap_err();
     assert!(matches!(e, HwError::UnsupportedEstimator(_)), "{e}");
 }
+
+#[test]
+fn the_wide_rtl_equals_the_model_on_every_clock_for_many_shapes_and_kernels() {
+    if !verilator() {
+        return;
+    }
+    let estimators = [
+        GradientEstimator::Binomial5,
+        GradientEstimator::Farid5,
+        GradientEstimator::Gaussian5 {
+            sigma_hundredths: 200,
+        },
+    ];
+    let mut cycles = 0;
+    for volume in volshade_hw::test_support::volumes_of_many_shapes() {
+        for estimator in estimators {
+            let c = volshade_hw::rtl::cosimulate_wide(&volume, estimator).unwrap();
+            assert_eq!(
+                c.mismatches,
+                0,
+                "{:?} {estimator}: {}",
+                volume.dims(),
+                c.first_mismatch.map(|m| m.to_string()).unwrap_or_default()
+            );
+            assert_eq!(c.outputs, volume.voxel_count() as u64);
+            cycles += c.cycles;
+        }
+    }
+    eprintln!("5×5×5: {cycles} clocks compared");
+    // A broken weight (the smoothing's centre tap across rows, off by one) is caught.
+    let good = "sz_sy <= S2 * (sz[0] + sz[4]) + S1 * (sz[1] + sz[3]) + S0 * sz[2];";
+    let bad = "sz_sy <= S2 * (sz[0] + sz[4]) + S1 * (sz[1] + sz[3]) + (S0 + 1) * sz[2];";
+    let mutated: Vec<(&str, String)> = volshade_hw::rtl::WIDE_SOURCES
+        .iter()
+        .map(|(name, text)| {
+            assert!(
+                *name != "wide_gradient_calculator.v" || text.contains(good),
+                "the sum to break moved"
+            );
+            (*name, text.replace(good, bad))
+        })
+        .collect();
+    let sources: Vec<(&str, &str)> = mutated.iter().map(|(n, t)| (*n, t.as_str())).collect();
+    let volume = GeneratedVolume::parse("torus:size=20,16,12,supersample=2")
+        .unwrap()
+        .voxelise(1)
+        .unwrap();
+    let c = volshade_hw::rtl::cosimulate_wide_sources(&sources, &volume, GradientEstimator::Farid5)
+        .unwrap();
+    let first = c.first_mismatch.expect("the broken weight is caught");
+    assert_eq!(first.signal, "out_gx", "{first}");
+}

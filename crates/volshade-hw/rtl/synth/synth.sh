@@ -7,9 +7,13 @@
 #    (synth_ice40), then place and route with nextpnr-ice40 at a 125 MHz
 #    target (the paper's 8 ns): LUTs, flip-flops, RAM blocks, carry cells,
 #    Fmax and the critical path.
-# 2. Generic: volshade_pe with 256 x 256 planes and a 15-bit table, yosys
-#    `synth` mapped to two-input gates by abc (memories kept as memories):
-#    cells by type and the longest path in gates (ltp).
+# 2. iCE40 HX8K: the 5x5x5 gradient calculator alone (binomial5 weights,
+#    32 x 32 planes: four planes of delay line fill the RAM blocks), with
+#    place and route.
+# 3. Generic: volshade_pe with 256 x 256 planes and a 15-bit table, and the
+#    5x5x5 gradient calculator (binomial5 and farid5 weights) with 256 x 256
+#    planes, yosys `synth` mapped to two-input gates by abc (memories kept
+#    as memories): cells by type and the longest path in gates (ltp).
 # The table ROM is the one volshade builds (hwsim --write-table). Reports go
 # to OUT_DIR (default target/rtl-synth); a summary is printed at the end.
 # Any yosys error fails the script (CI runs it with --no-pnr).
@@ -60,6 +64,20 @@ elif [ $pnr = 1 ]; then
   echo "nextpnr-ice40 is not installed: no place and route (apt-get install nextpnr-ice40 fpga-icestorm)"
 fi
 
+wide_sources="$here/plane_buffer.v $here/gradient_calculator.v $here/wide_gradient_calculator.v"
+echo "== iCE40 HX8K, the 5x5x5 gradient calculator (binomial5), 32 x 32 planes"
+start=$(date +%s)
+(cd "$out" && yosys -q -l "$out/wide-ice40.log" -p "read_verilog -defer $wide_sources;
+  hierarchy -top wide_gradient_calculator -chparam MAX_NX 32 -chparam MAX_NY 32;
+  synth_ice40 -top wide_gradient_calculator -json $out/wide-ice40.json; tee -o $out/wide-ice40-stat.txt stat")
+echo "yosys synth_ice40: $(( $(date +%s) - start )) s"
+grep -E "Number of cells|SB_LUT4|SB_DFF|SB_RAM40|SB_CARRY" "$out/wide-ice40-stat.txt" | sed 's/^ */  /'
+if [ $pnr = 1 ] && command -v nextpnr-ice40 >/dev/null; then
+  nextpnr-ice40 --hx8k --package ct256 --json "$out/wide-ice40.json" --freq 125 \
+    --pcf-allow-unconstrained --timing-allow-fail --log "$out/wide-nextpnr.log" --seed 1 >/dev/null 2>&1 || true
+  grep -E "Max frequency for clock|ICESTORM_LC|ICESTORM_RAM" "$out/wide-nextpnr.log" | tail -3 | sed 's/^Info: */  /'
+fi
+
 [ $generic = 1 ] || exit 0
 echo "== generic, 256 x 256 planes, 15-bit table"
 start=$(date +%s)
@@ -72,3 +90,20 @@ cp "$out/lut15.hex" "$out/lut.hex"
 echo "yosys synth (generic gates, memories kept): $(( $(date +%s) - start )) s"
 grep -E "Number of cells|\\\$_|mem_v2" "$out/generic-stat.txt" | sed 's/^ */  /'
 grep -E "Longest topological path" "$out/generic-ltp.txt" | sed 's/^ */  /'
+
+for weights in "binomial5 D1=2 D2=1 S0=6 S1=4 S2=1 SHIFT=3" "farid5 D1=32 D2=13 S0=32 S1=19 S2=3 SHIFT=11"; do
+  set -- $weights
+  name=$1; shift
+  chparams=""
+  for a in "$@"; do chparams="$chparams -chparam ${a%=*} ${a#*=}"; done
+  echo "== generic, the 5x5x5 gradient calculator ($name), 256 x 256 planes"
+  start=$(date +%s)
+  (cd "$out" && yosys -q -l "$out/wide-$name.log" -p "read_verilog -defer $wide_sources;
+    hierarchy -top wide_gradient_calculator $chparams;
+    synth -flatten -top wide_gradient_calculator -run begin:fine; opt -fast; techmap; opt -fast;
+    abc -g AND,NAND,OR,NOR,XOR,XNOR,ANDNOT,ORNOT,MUX; opt_clean;
+    tee -o $out/wide-$name-stat.txt stat; tee -o $out/wide-$name-ltp.txt ltp -noff")
+  echo "yosys synth (generic gates, memories kept): $(( $(date +%s) - start )) s"
+  grep -E "Number of cells|mem_v2" "$out/wide-$name-stat.txt" | sed 's/^ */  /'
+  grep -E "Longest topological path" "$out/wide-$name-ltp.txt" | sed 's/^ */  /'
+done
