@@ -66,7 +66,7 @@ pub struct BenchArgs {
     #[arg(long, value_name = "T|auto", value_parser = parse_threshold, default_value = "auto")]
     pub threshold: Threshold,
     /// Gradient estimator: central, cubic (prewitt), sobel, scharr, zucker-hummel, weights:A,E,C (3×3×3 side weights on the axis, edges and corners, each 0..=255), binomial5, farid5 or gaussian5[:SIGMA] (5×5×5, SIGMA 0.5..=2).
-    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "cubic")]
+    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "farid5")]
     pub estimator: GradientEstimator,
     /// Also time the paper's order (every opaque voxel shaded as it streams) as a baseline row.
     #[arg(long)]
@@ -403,7 +403,7 @@ pub struct RenderArgs {
 #[derive(Args, Debug, Clone)]
 pub struct RenderFlags {
     /// Gradient estimator: central, cubic (prewitt), sobel, scharr, zucker-hummel, weights:A,E,C (3×3×3 side weights on the axis, edges and corners, each 0..=255), binomial5, farid5 or gaussian5[:SIGMA] (5×5×5, SIGMA 0.5..=2).
-    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "cubic")]
+    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "farid5")]
     pub estimator: GradientEstimator,
     /// Shading table size in index bits (9, 12, 15, 18, 21, 24), or `off` for
     /// double precision with no table.
@@ -635,7 +635,7 @@ pub struct GradientArgs {
     #[arg(short, long, value_name = "FILE.nii.gz")]
     pub output: PathBuf,
     /// Gradient estimator: central, cubic (prewitt), sobel, scharr, zucker-hummel, weights:A,E,C (3×3×3 side weights on the axis, edges and corners, each 0..=255), binomial5, farid5 or gaussian5[:SIGMA] (5×5×5, SIGMA 0.5..=2).
-    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "cubic")]
+    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "farid5")]
     pub estimator: GradientEstimator,
     /// Print one line of JSON: dimensions, component range, milliseconds.
     #[arg(long)]

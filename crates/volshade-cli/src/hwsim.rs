@@ -229,12 +229,11 @@ fn wide(args: &HwsimArgs, volume: &volshade_core::Volume, index: TableIndex) -> 
     use volshade_hw::wide_gradient_calculator::{verify_wide, WideWidths};
     let estimator = args.estimator;
     for (given, flag) in [
-        (args.rtl, "--rtl"),
         (args.vcd.is_some(), "--vcd"),
         (args.write_table.is_some(), "--write-table"),
     ] {
         if given {
-            bail!("{flag}: the 5×5×5 gradient calculator ({estimator}) is modelled, not yet written in Verilog; use a 3×3×3 estimator (central, cubic)");
+            bail!("{flag}: the 5×5×5 gradient calculator ({estimator}) is a unit of its own, not yet inside the whole element's RTL (volshade_pe); use a 3×3×3 estimator (central, cubic)");
         }
     }
     let threads = args.input.threads();
@@ -250,6 +249,15 @@ fn wide(args: &HwsimArgs, volume: &volshade_core::Volume, index: TableIndex) -> 
     let v =
         verify_wide(volume, estimator, threads).map_err(|e| anyhow::anyhow!("--estimator: {e}"))?;
     let seconds = started.elapsed().as_secs_f64();
+    // The Verilog of the 5×5×5 calculator against the model, clock by clock.
+    let rtl = if args.rtl {
+        Some(
+            volshade_hw::rtl::cosimulate_wide(volume, estimator)
+                .map_err(|e| anyhow::anyhow!("--rtl: {e}"))?,
+        )
+    } else {
+        None
+    };
     let r = resources::wide_resources(dims[0], dims[1], estimator, &format)?;
     let cubic = volshade_core::GradientEstimator::Cubic;
     let c = resources::resources(
@@ -283,9 +291,13 @@ fn wide(args: &HwsimArgs, volume: &volshade_core::Volume, index: TableIndex) -> 
                     "register_bits": c.register_bits, "plane_buffer_bits": c.plane_buffer_bits,
                 },
                 "model_clocks_per_second": cycles as f64 / seconds,
+                "rtl": rtl.is_some(),
+                "rtl_mismatches": rtl.as_ref().map(|c| c.mismatches),
+                "rtl_first_mismatch": rtl.as_ref().and_then(|c| c.first_mismatch.as_ref().map(|m| m.to_string())),
+                "rtl_outputs_compared": rtl.as_ref().map(|c| c.outputs),
             })
         );
-        return Ok(());
+        return wide_verdict(v.mismatches, rtl.as_ref());
     }
     let [nx, ny, nz] = dims;
     out!("volume          {nx} x {ny} x {nz} = {} voxels ({estimator} estimator, 5x5x5 window, {}-bit {} table)", v.voxels, format.index_bits(), index.name());
@@ -318,5 +330,25 @@ fn wide(args: &HwsimArgs, volume: &volshade_core::Volume, index: TableIndex) -> 
         "model speed     {:.1} million clocks a second",
         cycles as f64 / seconds / 1e6
     );
+    if let Some(c) = &rtl {
+        out!(
+            "RTL             {} mismatches over {} clocks ({} gradients; Verilator, build {:.1} s)",
+            c.mismatches,
+            c.cycles,
+            c.outputs,
+            c.build_seconds
+        );
+    }
+    wide_verdict(v.mismatches, rtl.as_ref())
+}
+
+/// A mismatch of the model or the RTL is a failure, with its first place.
+fn wide_verdict(mismatches: u64, rtl: Option<&volshade_hw::rtl::Cosimulation>) -> Result<()> {
+    if mismatches > 0 {
+        bail!("the 5×5×5 model differs from volshade-core at {mismatches} voxels");
+    }
+    if let Some(m) = rtl.and_then(|c| c.first_mismatch.as_ref()) {
+        bail!("--rtl: the RTL differs from the model: {m}");
+    }
     Ok(())
 }

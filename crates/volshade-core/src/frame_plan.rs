@@ -156,7 +156,7 @@ impl Blend {
 impl Default for RenderSettings {
     fn default() -> Self {
         RenderSettings {
-            estimator: GradientEstimator::Cubic,
+            estimator: GradientEstimator::Farid5,
             shading: Shading::Table {
                 bits: 7,
                 index: TableIndex::BlockFloatingPoint,

@@ -162,7 +162,7 @@ impl Command {
     pub fn help(self) -> String {
         match self {
             Command::NextEstimator => {
-                "gradient estimator: central, cubic, sobel, zucker-hummel".into()
+                "gradient estimator: central, cubic, sobel, scharr, zucker-hummel, binomial5, farid5, gaussian5".into()
             }
             Command::NextTable => "shading table: 9..24 index bits, then no table".into(),
             Command::NextIndex => "table index: msb / block-float".into(),
@@ -780,15 +780,22 @@ mod tests {
             v.apply(Action::Key(Command::NextEstimator));
             seen.push(v.settings.estimator);
         }
+        // From the default (farid5) through every named estimator and back.
+        assert_eq!(seen[0], GradientEstimator::Farid5);
         assert_eq!(
             &seen[1..4],
             &[
-                GradientEstimator::Sobel,
-                GradientEstimator::Scharr,
-                GradientEstimator::ZuckerHummel,
+                GradientEstimator::Gaussian5 {
+                    sigma_hundredths: 100
+                },
+                GradientEstimator::Central,
+                GradientEstimator::Cubic,
             ]
         );
-        assert!(seen.contains(&GradientEstimator::Farid5));
+        let mut distinct = seen[..all].to_vec();
+        distinct.sort_by_key(|e| e.name());
+        distinct.dedup();
+        assert_eq!(distinct.len(), all);
         assert_eq!(seen[all], seen[0]);
         // Default table 7 bits: next 8, then none, then 3.
         v.apply(Action::Key(Command::NextTable));

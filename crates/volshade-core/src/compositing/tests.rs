@@ -294,6 +294,7 @@ fn composite_and_projections_are_the_same_bytes_on_any_thread_count() {
         gradient: Some(TransferFunction::parse_gradient("0:0.2,15:1").unwrap()),
     };
     let shaded = RenderSettings {
+        estimator: crate::GradientEstimator::Cubic,
         rotation_degrees: [25.0, -40.0, 10.0],
         image_size: [90, 70],
         lighting: LightingModel::default(),
