@@ -352,6 +352,8 @@ pub enum Index {
     Msb,
     /// Block floating point: a shared shift by the largest component's leading zeros first.
     BlockFloat,
+    /// Cube map: the largest component's face and the two others over it (a divider; not in the hardware model).
+    Cube,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]

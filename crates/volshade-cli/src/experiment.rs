@@ -16,6 +16,7 @@ fn table_index(i: Index) -> TableIndex {
     match i {
         Index::Msb => TableIndex::MostSignificantBits,
         Index::BlockFloat => TableIndex::BlockFloatingPoint,
+        Index::Cube => TableIndex::CubeMap,
     }
 }
 
@@ -143,6 +144,8 @@ fn study_paths() -> Vec<(String, NormalPath)> {
                 (5, TableIndex::BlockFloatingPoint),
                 (7, TableIndex::BlockFloatingPoint),
                 (8, TableIndex::BlockFloatingPoint),
+                (5, TableIndex::CubeMap),
+                (8, TableIndex::CubeMap),
             ]
             .into_iter()
             .map(|(bits, index)| {

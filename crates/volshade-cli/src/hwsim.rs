@@ -49,6 +49,7 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
     let index = match args.index {
         Index::Msb => TableIndex::MostSignificantBits,
         Index::BlockFloat => TableIndex::BlockFloatingPoint,
+        Index::Cube => TableIndex::CubeMap,
     };
     if estimator.radius() == 2 {
         return wide(&args, volume, index);

@@ -317,6 +317,7 @@ pub fn settings(
     let index = match flags.index {
         Index::Msb => TableIndex::MostSignificantBits,
         Index::BlockFloat => TableIndex::BlockFloatingPoint,
+        Index::Cube => TableIndex::CubeMap,
     };
     let shading = if flags.exact_normals {
         match input.generated {

@@ -475,8 +475,8 @@ fn experiment_sphere_writes_the_table_figures_and_differences() {
     assert!(o.status.success(), "{}", stderr(&o));
     let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rows = rows.as_array().unwrap();
-    // Two edges × two estimators × six normal paths.
-    assert_eq!(rows.len(), 2 * 2 * 6);
+    // Two edges × two estimators × eight normal paths.
+    assert_eq!(rows.len(), 2 * 2 * 8);
     let mean = |edge: &str, e: &str, lut: Option<u64>| {
         rows.iter()
             .find(|r| {

@@ -59,7 +59,7 @@ use crate::render::{Frame, StageTimings};
 use crate::shading_table::{IndexFormat, ShadingTable};
 use crate::transfer_function::Ramp;
 use crate::volume::Volume;
-use crate::wide_window::stream_slab_wide;
+use crate::wide_window::{stream_slab_filtered, stream_slab_wide};
 use std::time::Instant;
 
 /// The shear-warp geometry of one frame.
@@ -477,7 +477,9 @@ fn classify_slab<const E: u8>(
     });
 }
 
-/// [`classify_slab`] through the wide plane buffer and the 5×5×5 window.
+/// [`classify_slab`] through the wide plane buffer and the 5×5×5 window;
+/// the gradients from the planes filtered as they arrive (the separable
+/// sums, computed once a plane), or none when the frame needs none.
 #[allow(clippy::too_many_arguments)]
 fn classify_wide_slab(
     plan: &FramePlan,
@@ -491,22 +493,38 @@ fn classify_wide_slab(
     let [nx, ny, _] = plan.dims;
     let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
     let first = planes.start;
-    stream_slab_wide(volume, planes, plan.cut(), |z, window| {
-        for y in 0..ny {
-            let at = (z - first) * nx * ny + y * nx;
-            let gradient = |x: usize| window.separable(window.padded_index(x, y), &plan.kernel);
-            let rows = (&mut base[at..at + nx], &mut normal[at..at + nx]);
-            classify_row(
-                plan,
-                c,
-                normals,
-                gradients,
-                window.centre_row(y),
-                gradient,
-                rows,
-            );
-        }
-    });
+    if !gradients {
+        stream_slab_wide(volume, planes, plan.cut(), |z, window| {
+            for y in 0..ny {
+                let at = (z - first) * nx * ny + y * nx;
+                let rows = (&mut base[at..at + nx], &mut normal[at..at + nx]);
+                classify_row(
+                    plan,
+                    c,
+                    normals,
+                    false,
+                    window.centre_row(y),
+                    |_| [0; 3],
+                    rows,
+                );
+            }
+        });
+        return;
+    }
+    stream_slab_filtered(
+        volume,
+        planes,
+        plan.cut(),
+        plan.kernel,
+        |z, window, filtered| {
+            for y in 0..ny {
+                let at = (z - first) * nx * ny + y * nx;
+                let gradient = |x: usize| filtered.gradient(y * nx + x);
+                let rows = (&mut base[at..at + nx], &mut normal[at..at + nx]);
+                classify_row(plan, c, normals, true, window.centre_row(y), gradient, rows);
+            }
+        },
+    );
 }
 
 /// One scanline's base opacities and normal indices: the voxels the

@@ -608,15 +608,31 @@ impl GradientField {
         crate::processing_elements::for_each(threads, slabs, |(slab, ((gx, gy), gz))| {
             let z0 = slab * per_slab;
             let z1 = (z0 + per_slab).min(nz);
+            let mut store = |z: usize, i: usize, g: [i32; 3]| {
+                let o = (z - z0) * plane + i;
+                gx[o] = g[0] as i16;
+                gy[o] = g[1] as i16;
+                gz[o] = g[2] as i16;
+            };
+            if estimator.id() == SEPARABLE {
+                // The separable sums plane by plane (`wide_window::FilteredPlanes`).
+                crate::wide_window::stream_slab_filtered(
+                    volume,
+                    z0..z1,
+                    None,
+                    kernel,
+                    |z, _, f| {
+                        for i in 0..plane {
+                            store(z, i, f.gradient(i));
+                        }
+                    },
+                );
+                return;
+            }
             stream_slab_for(estimator, volume, z0..z1, None, |z, window| {
-                let base = (z - z0) * plane;
                 for y in 0..ny {
                     for x in 0..nx {
-                        let g = window.gradient(estimator, &kernel, x, y);
-                        let o = base + x + nx * y;
-                        gx[o] = g[0] as i16;
-                        gy[o] = g[1] as i16;
-                        gz[o] = g[2] as i16;
+                        store(z, x + nx * y, window.gradient(estimator, &kernel, x, y));
                     }
                 }
             });

@@ -45,12 +45,14 @@ pub(crate) trait Shade {
 /// The frame's shading stage, made from the plan for one band (each band
 /// owns its tables, filled on demand).
 pub(crate) enum Shader<'a> {
-    OneTableMsb(OneTable<'a, false>),
-    OneTableBlockFloat(OneTable<'a, true>),
+    OneTableMsb(OneTable<'a, MSB>),
+    OneTableBlockFloat(OneTable<'a, BLOCK_FLOAT>),
+    OneTableCube(OneTable<'a, CUBE>),
     OneDouble(OneDouble<'a>),
     OneExact(OneExact<'a>),
-    AxisTableMsb(AxisTable<'a, false>),
-    AxisTableBlockFloat(AxisTable<'a, true>),
+    AxisTableMsb(AxisTable<'a, MSB>),
+    AxisTableBlockFloat(AxisTable<'a, BLOCK_FLOAT>),
+    AxisTableCube(AxisTable<'a, CUBE>),
     AxisDouble(AxisDouble<'a>),
 }
 
@@ -63,6 +65,7 @@ impl<'a> Shader<'a> {
                 match format.index {
                     TableIndex::MostSignificantBits => Shader::OneTableMsb(OneTable(table)),
                     TableIndex::BlockFloatingPoint => Shader::OneTableBlockFloat(OneTable(table)),
+                    TableIndex::CubeMap => Shader::OneTableCube(OneTable(table)),
                 }
             }
             (Lights::One(lighting), ShadingStage::DoublePrecision) => {
@@ -94,6 +97,11 @@ impl<'a> Shader<'a> {
                         axis,
                         ambient,
                     }),
+                    TableIndex::CubeMap => Shader::AxisTableCube(AxisTable {
+                        tables: tables(),
+                        axis,
+                        ambient,
+                    }),
                 }
             }
             (Lights::Axis(axis), stage) => Shader::AxisDouble(AxisDouble {
@@ -108,22 +116,28 @@ impl<'a> Shader<'a> {
     }
 }
 
+/// Const-generic identifiers of the table index, so each shading loop is
+/// specialised.
+const MSB: u8 = 0;
+const BLOCK_FLOAT: u8 = 1;
+const CUBE: u8 = 2;
+
 #[inline(always)]
-fn table_index<const BLOCK_FLOAT: bool>(table: &LazyShadingTable<'_>, g: [i32; 3]) -> usize {
-    if BLOCK_FLOAT {
-        table.format().index_block_float(g)
-    } else {
-        table.format().index_msb(g)
+fn table_index<const INDEX: u8>(table: &LazyShadingTable<'_>, g: [i32; 3]) -> usize {
+    match INDEX {
+        BLOCK_FLOAT => table.format().index_block_float(g),
+        CUBE => table.format().index_cube(g),
+        _ => table.format().index_msb(g),
     }
 }
 
 /// One light through the table (the hardware path).
-pub(crate) struct OneTable<'a, const BLOCK_FLOAT: bool>(LazyShadingTable<'a>);
+pub(crate) struct OneTable<'a, const INDEX: u8>(LazyShadingTable<'a>);
 
-impl<const BLOCK_FLOAT: bool> Shade for OneTable<'_, BLOCK_FLOAT> {
+impl<const INDEX: u8> Shade for OneTable<'_, INDEX> {
     #[inline(always)]
     fn shade(&mut self, g: [i32; 3], _: [usize; 3], _: u8) -> u8 {
-        let index = table_index::<BLOCK_FLOAT>(&self.0, g);
+        let index = table_index::<INDEX>(&self.0, g);
         self.0.shade(index)
     }
 }
@@ -158,13 +172,13 @@ impl Shade for OneExact<'_> {
 }
 
 /// Axis lights through diffuse tables, summed over the ambient term (section 3.3).
-pub(crate) struct AxisTable<'a, const BLOCK_FLOAT: bool> {
+pub(crate) struct AxisTable<'a, const INDEX: u8> {
     tables: Vec<LazyShadingTable<'a>>,
     axis: &'a AxisLighting,
     ambient: u32,
 }
 
-impl<const BLOCK_FLOAT: bool> Shade for AxisTable<'_, BLOCK_FLOAT> {
+impl<const INDEX: u8> Shade for AxisTable<'_, INDEX> {
     #[inline(always)]
     fn shade(&mut self, g: [i32; 3], _: [usize; 3], shadowed: u8) -> u8 {
         let mut sum = self.ambient;
@@ -177,7 +191,7 @@ impl<const BLOCK_FLOAT: bool> Shade for AxisTable<'_, BLOCK_FLOAT> {
             } else {
                 (&mut self.tables[k], g)
             };
-            let index = table_index::<BLOCK_FLOAT>(table, g);
+            let index = table_index::<INDEX>(table, g);
             sum += table.shade(index) as u32;
         }
         sum.min(255) as u8
@@ -322,10 +336,12 @@ pub(crate) fn shading_pass(plan: &FramePlan, winners: &Winners<'_>, keys: &[u64]
         match Shader::new(plan) {
             Shader::OneTableMsb(mut s) => by_winners(&mut s, plan, winners, keys, shades),
             Shader::OneTableBlockFloat(mut s) => by_winners(&mut s, plan, winners, keys, shades),
+            Shader::OneTableCube(mut s) => by_winners(&mut s, plan, winners, keys, shades),
             Shader::OneDouble(mut s) => by_winners(&mut s, plan, winners, keys, shades),
             Shader::OneExact(mut s) => by_winners(&mut s, plan, winners, keys, shades),
             Shader::AxisTableMsb(mut s) => by_winners(&mut s, plan, winners, keys, shades),
             Shader::AxisTableBlockFloat(mut s) => by_winners(&mut s, plan, winners, keys, shades),
+            Shader::AxisTableCube(mut s) => by_winners(&mut s, plan, winners, keys, shades),
             Shader::AxisDouble(mut s) => by_winners(&mut s, plan, winners, keys, shades),
         }
     });

@@ -11,6 +11,7 @@
 //! first and after the last).
 
 use crate::cut_away::CutAway;
+use crate::gradient_calculator::Kernel;
 use crate::volume::Volume;
 use std::ops::Range;
 
@@ -159,6 +160,147 @@ pub fn stream_slab_wide(
     }
 }
 
+/// The separable estimators plane by plane, for streams that need every
+/// voxel's gradient (the compositing pass's classification, the gradient
+/// field): as each plane arrives, its scanline pass (the derivative and the
+/// smoothing of five voxels along x) and its row pass (across five rows)
+/// are computed once, giving three filtered planes — `DxSy`, `SxDy`,
+/// `SxSy`; the ring keeps five of them, and a voxel's gradient is the
+/// five-tap sums across planes: G_x = Σ s(k)·DxSy, G_y = Σ s(k)·SxDy, G_z =
+/// Σ d(k)·SxSy. About 40 multiply-adds a voxel instead of the 5×5×5
+/// window's 350, and the same integers (addition is exact), which the tests
+/// hold equal to [`WideWindow::separable`].
+#[derive(Clone, Debug)]
+pub struct FilteredPlanes {
+    nx: usize,
+    ny: usize,
+    kernel: Kernel,
+    /// Per slot: DxSy, SxDy, SxSy, each `nx·ny`.
+    filtered: [[Vec<i32>; 3]; PLANES],
+    /// The scanline pass of the arriving plane: Dx and Sx over `ny + 4` rows.
+    dx: Vec<i32>,
+    sx: Vec<i32>,
+    oldest: usize,
+}
+
+impl FilteredPlanes {
+    pub fn new(nx: usize, ny: usize, kernel: Kernel) -> Self {
+        let plane = nx * ny;
+        FilteredPlanes {
+            nx,
+            ny,
+            kernel,
+            filtered: std::array::from_fn(|_| std::array::from_fn(|_| vec![0; plane])),
+            dx: vec![0; nx * (ny + 2 * BORDER)],
+            sx: vec![0; nx * (ny + 2 * BORDER)],
+            oldest: 0,
+        }
+    }
+
+    /// Filter the next plane, given zero-bordered (`nx + 4` by `ny + 4`).
+    pub fn push_padded(&mut self, padded: &[u8]) {
+        let (nx, ny) = (self.nx, self.ny);
+        let w = nx + 2 * BORDER;
+        let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
+        // The scanline pass over every padded row.
+        for r in 0..ny + 2 * BORDER {
+            let row = &padded[r * w..(r + 1) * w];
+            let (dx, sx) = (&mut self.dx[r * nx..][..nx], &mut self.sx[r * nx..][..nx]);
+            for x in 0..nx {
+                let v = |t: usize| row[x + t] as i32;
+                dx[x] = d[3] * (v(3) - v(1)) + d[4] * (v(4) - v(0));
+                sx[x] = s[2] * v(2) + s[1] * (v(1) + v(3)) + s[0] * (v(0) + v(4));
+            }
+        }
+        // The row pass into the oldest slot.
+        let (dxs, sxs) = (&self.dx, &self.sx);
+        let [dx_sy, sx_dy, sx_sy] = &mut self.filtered[self.oldest];
+        fn rows(a: &[i32], y: usize, nx: usize) -> [&[i32]; 5] {
+            std::array::from_fn(|j| &a[(y + j) * nx..][..nx])
+        }
+        for y in 0..ny {
+            let [d0, d1, d2, d3, d4] = rows(dxs, y, nx);
+            let [s0, s1, s2, s3, s4] = rows(sxs, y, nx);
+            let out = y * nx;
+            for x in 0..nx {
+                dx_sy[out + x] = s[2] * d2[x] + s[1] * (d1[x] + d3[x]) + s[0] * (d0[x] + d4[x]);
+                sx_dy[out + x] = d[3] * (s3[x] - s1[x]) + d[4] * (s4[x] - s0[x]);
+                sx_sy[out + x] = s[2] * s2[x] + s[1] * (s1[x] + s3[x]) + s[0] * (s0[x] + s4[x]);
+            }
+        }
+        self.oldest = (self.oldest + 1) % PLANES;
+    }
+
+    /// A plane of zeros (beyond the grid): all its sums are zero.
+    pub fn push_zero(&mut self) {
+        for f in &mut self.filtered[self.oldest] {
+            f.fill(0);
+        }
+        self.oldest = (self.oldest + 1) % PLANES;
+    }
+
+    /// The gradient of voxel i (`x + nx·y`) of the centre plane (the plane
+    /// pushed two pushes earlier), rounded to the output register.
+    #[inline(always)]
+    pub fn gradient(&self, i: usize) -> [i32; 3] {
+        let (d, s) = (&self.kernel.derivative, &self.kernel.smoothing);
+        let slot = |k: usize| &self.filtered[(self.oldest + k) % PLANES];
+        let mut g = [0i32; 3];
+        for k in 0..PLANES {
+            let [a, b, c] = slot(k);
+            g[0] += s[k] * a[i];
+            g[1] += s[k] * b[i];
+            g[2] += d[k] * c[i];
+        }
+        self.kernel.round(g)
+    }
+}
+
+/// [`stream_slab_wide`] with the plane-by-plane separable sums: `each(z,
+/// window, filtered)`, the window for the grey values and `filtered` for
+/// every voxel's gradient.
+pub fn stream_slab_filtered(
+    volume: &Volume,
+    planes: Range<usize>,
+    cut: Option<&CutAway>,
+    kernel: Kernel,
+    mut each: impl FnMut(usize, &WideWindow<'_>, &FilteredPlanes),
+) {
+    let [nx, ny, nz] = volume.dims();
+    if planes.is_empty() {
+        return;
+    }
+    let mut buffer = WidePlaneBuffer::new(nx, ny);
+    let mut filtered = FilteredPlanes::new(nx, ny, kernel);
+    let cut = cut.filter(|c| c.is_active());
+    let mut scratch = Vec::new();
+    let mut push = |buffer: &mut WidePlaneBuffer, filtered: &mut FilteredPlanes, z: isize| {
+        if z >= 0 && (z as usize) < nz {
+            let plane = volume.plane(z as usize);
+            match cut {
+                Some(c) => {
+                    c.cut_plane(plane, [nx, ny], z as usize, &mut scratch);
+                    buffer.push_plane(&scratch)
+                }
+                None => buffer.push_plane(plane),
+            }
+            // The plane just pushed is the newest of the window's five.
+            filtered.push_padded(buffer.window().planes[PLANES - 1]);
+        } else {
+            buffer.push_zero_plane();
+            filtered.push_zero();
+        }
+    };
+    let first = planes.start as isize;
+    for z in first - 2..first + 2 {
+        push(&mut buffer, &mut filtered, z);
+    }
+    for z in planes {
+        push(&mut buffer, &mut filtered, z as isize + 2);
+        each(z, &buffer.window(), &filtered);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -181,5 +323,70 @@ mod tests {
             seen.push(z);
         });
         assert_eq!(seen, vec![1, 2, 3, 4]);
+    }
+
+    #[test]
+    fn the_filtered_planes_give_the_windows_gradients_bit_for_bit() {
+        use crate::cut_away::{Cut, CutShows};
+        use crate::GradientEstimator;
+        let cut = CutAway::new(
+            &[Cut::parse("halfspace:1,-1,1,6").unwrap()],
+            CutShows::Surface,
+        )
+        .unwrap();
+        for (seed, dims) in [
+            (1, [9, 7, 8]),
+            (2, [1, 1, 1]),
+            (3, [3, 12, 2]),
+            (4, [17, 2, 5]),
+        ] {
+            let v = crate::test_support::random_volume(dims, seed);
+            for e in [
+                GradientEstimator::Binomial5,
+                GradientEstimator::Farid5,
+                GradientEstimator::Gaussian5 {
+                    sigma_hundredths: 200,
+                },
+            ] {
+                let k = e.kernel();
+                for cut in [None, Some(&cut)] {
+                    let mut windows = Vec::new();
+                    stream_slab_wide(&v, 0..dims[2], cut, |z, w| {
+                        for y in 0..dims[1] {
+                            for x in 0..dims[0] {
+                                windows.push((z, w.separable(w.padded_index(x, y), &k)));
+                            }
+                        }
+                    });
+                    let mut filtered = Vec::new();
+                    for start in [0, dims[2] / 2] {
+                        stream_slab_filtered(&v, start..dims[2], cut, k, |z, w, f| {
+                            assert_eq!(
+                                w.centre_row(0),
+                                &v.plane(z)[..dims[0]]
+                                    .iter()
+                                    .enumerate()
+                                    .map(|(x, &g)| if cut.is_some_and(|c| c.removes(x, 0, z)) {
+                                        0
+                                    } else {
+                                        g
+                                    })
+                                    .collect::<Vec<_>>()[..]
+                            );
+                            for i in 0..dims[0] * dims[1] {
+                                filtered.push((z, f.gradient(i)));
+                            }
+                        });
+                    }
+                    let n = windows.len();
+                    assert_eq!(&filtered[..n], &windows[..], "{e} {dims:?}");
+                    assert_eq!(
+                        &filtered[n..],
+                        &windows[n - filtered[n..].len()..],
+                        "{e} {dims:?} second slab"
+                    );
+                }
+            }
+        }
     }
 }

@@ -41,13 +41,17 @@ pub use control_unit::PipelineOutput;
 use axonometric_projection::RotationSubsystem;
 use gradient_calculator::{GradientCalculator, Stage3, Tag};
 use volshade_core::axonometric_projection::AxonometricProjection;
-use volshade_core::{GradientEstimator, GradientField, IndexFormat, ShadingTable, Volume};
+use volshade_core::{
+    GradientEstimator, GradientField, IndexFormat, ShadingTable, TableIndex, Volume,
+};
 
 /// The one error type of the hardware crate.
 #[derive(Debug)]
 pub enum HwError {
     /// An estimator the model (and the RTL) does not implement.
     UnsupportedEstimator(GradientEstimator),
+    /// A table index the model (and the RTL) does not implement.
+    UnsupportedIndex(TableIndex),
     /// A tool the RTL flow needs is not installed.
     MissingTool {
         tool: &'static str,
@@ -69,6 +73,11 @@ impl std::fmt::Display for HwError {
                 f,
                 "the hardware model implements the paper's central and cubic estimators, not {}",
                 e.name()
+            ),
+            HwError::UnsupportedIndex(i) => write!(
+                f,
+                "the hardware model implements the msb and block-float table indexes, not {} (it needs a divider)",
+                i.name()
             ),
             HwError::MissingTool { tool, install } => {
                 write!(f, "{tool} is not installed (on Debian: {install})")
@@ -124,6 +133,9 @@ impl<'a> Pipeline<'a> {
     ) -> Result<Self, HwError> {
         if !GradientEstimator::PAPER.contains(&estimator) {
             return Err(HwError::UnsupportedEstimator(estimator));
+        }
+        if table.format().index == TableIndex::CubeMap {
+            return Err(HwError::UnsupportedIndex(TableIndex::CubeMap));
         }
         Ok(Pipeline {
             dims,

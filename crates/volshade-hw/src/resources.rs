@@ -37,6 +37,9 @@ pub fn resources(
     estimator: GradientEstimator,
     format: &IndexFormat,
 ) -> Result<Resources, crate::HwError> {
+    if format.index == TableIndex::CubeMap {
+        return Err(crate::HwError::UnsupportedIndex(format.index));
+    }
     let window = 27 * widths::VOXEL as u64;
     let (tias, subtractors, stage_bits) = match estimator {
         GradientEstimator::Cubic => {
@@ -121,6 +124,9 @@ pub fn wide_resources(
     format: &IndexFormat,
 ) -> Result<WideResources, crate::HwError> {
     use crate::wide_gradient_calculator::{WidePlaneBuffer, WideWidths};
+    if format.index == TableIndex::CubeMap {
+        return Err(crate::HwError::UnsupportedIndex(format.index));
+    }
     let (d, s) = estimator
         .taps()
         .ok_or(crate::HwError::UnsupportedEstimator(estimator))?;

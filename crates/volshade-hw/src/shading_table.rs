@@ -27,13 +27,15 @@ pub fn priority_encoder(m: u32) -> u32 {
     bit
 }
 
-/// Stage 4: the index of a gradient.
+/// Stage 4: the index of a gradient, for the paper's and the block-float
+/// index (the cube map needs a divider: [`crate::Pipeline::new`] refuses it,
+/// and here it reads as the paper's index).
 #[inline(always)]
 pub fn table_index(format: &IndexFormat, g: [i16; 3]) -> u32 {
     let w = format.register_bits;
     let b = format.bits;
     let shift = match format.index {
-        TableIndex::MostSignificantBits => 0,
+        TableIndex::MostSignificantBits | TableIndex::CubeMap => 0,
         TableIndex::BlockFloatingPoint => {
             let magnitude = |v: i16| (v ^ (v >> 15)) as u16 as u32;
             let m = magnitude(g[0]) | magnitude(g[1]) | magnitude(g[2]);

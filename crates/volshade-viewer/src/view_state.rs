@@ -165,7 +165,7 @@ impl Command {
                 "gradient estimator: central, cubic, sobel, scharr, zucker-hummel, binomial5, farid5, gaussian5".into()
             }
             Command::NextTable => "shading table: 9..24 index bits, then no table".into(),
-            Command::NextIndex => "table index: msb / block-float".into(),
+            Command::NextIndex => "table index: msb / block-float / cube".into(),
             Command::ThresholdUp => "threshold +1".into(),
             Command::ThresholdDown => "threshold -1".into(),
             Command::ThresholdUpFast => "threshold +16".into(),
@@ -402,7 +402,8 @@ impl ViewState {
                 Shading::Table { index, .. } => {
                     *index = match index {
                         TableIndex::MostSignificantBits => TableIndex::BlockFloatingPoint,
-                        TableIndex::BlockFloatingPoint => TableIndex::MostSignificantBits,
+                        TableIndex::BlockFloatingPoint => TableIndex::CubeMap,
+                        TableIndex::CubeMap => TableIndex::MostSignificantBits,
                     }
                 }
                 _ => return false,
@@ -812,6 +813,14 @@ mod tests {
             Shading::Table {
                 bits: 3,
                 index: TableIndex::BlockFloatingPoint
+            }
+        );
+        v.apply(Action::Key(Command::NextIndex));
+        assert_eq!(
+            v.settings.shading,
+            Shading::Table {
+                bits: 3,
+                index: TableIndex::CubeMap
             }
         );
         v.apply(Action::Key(Command::NextIndex));
