@@ -414,8 +414,8 @@ pub struct RenderFlags {
     /// Shading table bits per gradient component, 3..=8 (instead of --lut).
     #[arg(long, value_parser = clap::value_parser!(u32).range(3..=8))]
     pub lut_bits: Option<u32>,
-    /// Table index: the paper's most significant bits, or block floating point.
-    #[arg(long, value_enum, default_value = "block-float")]
+    /// Table index: the paper's most significant bits, block floating point (both as the hardware builds them), or the cube map (the default: the finest at any size).
+    #[arg(long, value_enum, default_value = "cube")]
     pub index: Index,
     /// Shade with the generated solid's exact normals (the paper's Figure 10) instead of gradients.
     #[arg(long)]

@@ -159,7 +159,7 @@ impl Default for RenderSettings {
             estimator: GradientEstimator::Farid5,
             shading: Shading::Table {
                 bits: 7,
-                index: TableIndex::BlockFloatingPoint,
+                index: TableIndex::CubeMap,
             },
             threshold: 128,
             rotation_degrees: [0.0; 3],

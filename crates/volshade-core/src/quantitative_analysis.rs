@@ -611,7 +611,11 @@ mod tests {
             bits: 8,
             index: TableIndex::BlockFloatingPoint,
         };
-        let paths = [NormalPath::DoublePrecision, block_float];
+        let cube = NormalPath::Table {
+            bits: 8,
+            index: TableIndex::CubeMap,
+        };
+        let paths = [NormalPath::DoublePrecision, block_float, cube];
         let estimators = [
             GradientEstimator::Sobel,
             GradientEstimator::Scharr,
@@ -647,14 +651,19 @@ mod tests {
         assert!(mean(1, Scharr, double) < 0.2 * mean(1, Sobel, double));
         // ...and on the box edge Sobel's beat Scharr's (1.60 against 1.97).
         assert!(mean(0, Sobel, double) < 0.9 * mean(0, Scharr, double));
-        // The 24-bit block-float table's own error: 0.17-0.24° mean (the 0.1° goal is missed).
+        // The 24-bit block-float table's own error: 0.17-0.24° mean, above
+        // the 0.1° goal; the cube map's at 24 bits: 0.034° (its max under 0.1°).
         for e in estimators {
             for edge in 0..2 {
                 let t = row(edge, e, table).table_error.unwrap();
                 assert!((0.1..0.26).contains(&t.mean), "{e} {edge}: {}", t.mean);
                 assert!(t.max < 1.0, "{e} {edge}: max {}", t.max);
+                let c = row(edge, e, cube).table_error.unwrap();
+                assert!(c.mean < 0.04 && c.max < 0.1, "{e} {edge}: cube {c:?}");
             }
         }
+        // Through the cube map every goal holds: 0.38° and 0.09° measured.
+        assert!(mean(0, Farid5, cube) < 0.4 && mean(1, Farid5, cube) < 0.12);
     }
 
     #[test]

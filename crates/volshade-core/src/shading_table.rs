@@ -351,6 +351,57 @@ mod tests {
     use crate::lighting::LightingModel;
 
     #[test]
+    fn the_cube_map_puts_every_gradient_in_the_cell_about_its_direction() {
+        let mut rng = crate::test_support::SplitMix64(7);
+        for bits in [3, 5, 7, 8] {
+            let f = IndexFormat::new(bits, GradientEstimator::Farid5, TableIndex::CubeMap).unwrap();
+            let k = f.cube_bits();
+            assert_eq!(f.entries(), 6 << (2 * k));
+            assert!(f.entries() <= 1 << f.index_bits());
+            // The largest angle between a direction and its cell's middle:
+            // half the cell's diagonal at the face's centre, where cells are widest.
+            let half_cell = 1.0 / (1u64 << k) as f64;
+            let bound = (2f64.sqrt() * half_cell).atan().to_degrees() * 1.001;
+            let (mut worst, mut sum, mut n) = (0.0f64, 0.0, 0);
+            let mut faces = [false; 6];
+            for _ in 0..20_000 {
+                let g = [0; 3].map(|_| (rng.next_u64() % 65_535) as i32 - 32_767);
+                let index = f.index_of(g);
+                assert!(index < f.entries(), "{g:?}");
+                faces[index >> (2 * k)] = true;
+                let r = f.representative(index);
+                let dot = (0..3).map(|a| g[a] as f64 * r[a]).sum::<f64>();
+                let length = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                let angle = (dot / (length(g.map(|v| v as f64)) * length(r)))
+                    .clamp(-1.0, 1.0)
+                    .acos()
+                    .to_degrees();
+                assert!(angle <= bound, "B={bits} {g:?}: {angle} > {bound}");
+                worst = worst.max(angle);
+                sum += angle;
+                n += 1;
+            }
+            assert!(faces.iter().all(|&f| f), "every face is used");
+            assert!(
+                worst > 0.5 * bound,
+                "the bound is tight: {worst} of {bound}"
+            );
+            if bits == 8 {
+                assert!(sum / (n as f64) < 0.05, "mean {}", sum / n as f64);
+            }
+            // Axis directions land on their faces' middle cells; zero on index 0.
+            assert_eq!(f.index_of([0, 0, 0]), 0);
+            for (axis, sign) in [(0, 1), (0, -1), (1, 1), (2, -1)] {
+                let mut g = [0; 3];
+                g[axis] = 1000 * sign;
+                let face = 2 * axis + (sign < 0) as usize;
+                let middle = 1usize << (k - 1);
+                assert_eq!(f.index_of(g), face << (2 * k) | middle << k | middle);
+            }
+        }
+    }
+
+    #[test]
     fn the_lazy_table_reads_as_the_full_table() {
         let lighting = Lighting::new(
             LightingModel::default(),

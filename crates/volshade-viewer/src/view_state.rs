@@ -808,29 +808,17 @@ mod tests {
             "no index without a table"
         );
         v.apply(Action::Key(Command::NextTable));
-        assert_eq!(
-            v.settings.shading,
-            Shading::Table {
-                bits: 3,
-                index: TableIndex::BlockFloatingPoint
-            }
-        );
-        v.apply(Action::Key(Command::NextIndex));
-        assert_eq!(
-            v.settings.shading,
-            Shading::Table {
-                bits: 3,
-                index: TableIndex::CubeMap
-            }
-        );
-        v.apply(Action::Key(Command::NextIndex));
-        assert_eq!(
-            v.settings.shading,
-            Shading::Table {
-                bits: 3,
-                index: TableIndex::MostSignificantBits
-            }
-        );
+        // The table comes back with the default index, the cube map; then
+        // the paper's, then block-float.
+        for index in [
+            TableIndex::CubeMap,
+            TableIndex::MostSignificantBits,
+            TableIndex::BlockFloatingPoint,
+            TableIndex::CubeMap,
+        ] {
+            assert_eq!(v.settings.shading, Shading::Table { bits: 3, index });
+            v.apply(Action::Key(Command::NextIndex));
+        }
     }
 
     #[test]

@@ -60,6 +60,7 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
             table(7, TableIndex::BlockFloatingPoint),
             table(8, TableIndex::MostSignificantBits),
             table(4, TableIndex::BlockFloatingPoint),
+            table(7, TableIndex::CubeMap),
             Shading::DoublePrecision,
             Shading::ExactNormals(shape),
         ]
@@ -80,7 +81,7 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
     let factors = [
         volumes.len(),
         GradientEstimator::ALL.len(),
-        6,
+        7, // shading stages
         zooms.len(),
         lights.len(),
         2, // shadows

@@ -691,6 +691,10 @@ fn visibility_first_equals_the_papers_order_bit_for_bit() {
                         bits: 7,
                         index: TableIndex::BlockFloatingPoint,
                     },
+                    Shading::Table {
+                        bits: 6,
+                        index: TableIndex::CubeMap,
+                    },
                     Shading::DoublePrecision,
                 ];
                 for shading in shadings.into_iter().chain(shape.map(Shading::ExactNormals)) {
@@ -720,7 +724,7 @@ fn visibility_first_equals_the_papers_order_bit_for_bit() {
         }
     }
     let estimators = GradientEstimator::ALL.len();
-    assert_eq!(frames, estimators * 4 * 4 + estimators * 4 * 3);
+    assert_eq!(frames, estimators * 4 * 5 + estimators * 4 * 4);
 }
 
 /// Skipping voxels inside opaque blocks leaves every frame as the paper's
