@@ -253,3 +253,64 @@ impl Series {
         }
     }
 }
+
+/// Samples held in memory (the Python binding's arrays), x fastest.
+pub enum Samples {
+    /// 8-bit grey values with the automatic window: rendered as they are
+    /// (a u8 file's automatic window maps each value to itself), with no copy.
+    Grey(Volume),
+    /// Typed samples, little-endian, windowed as a file's would be.
+    Typed {
+        voxel_type: VoxelType,
+        data: Vec<u8>,
+    },
+}
+
+/// An in-memory volume as `load` would give it had it been read from an
+/// unoriented file named `name`: the same window (`window`, for typed
+/// samples), the same patient frame (taken as RAS, shown from the front,
+/// or stored axes with `Orient::None`).
+pub fn from_memory(
+    name: &str,
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    samples: Samples,
+    window: volshade_formats::Window,
+    orient: Orient,
+) -> Result<Input> {
+    volshade_core::volume::check_dimensions(dims)?;
+    volshade_core::volume::check_spacing(spacing)?;
+    let frame = PatientFrame::stored(dims, spacing);
+    let orientation = match orient {
+        Orient::Auto => frame.display(),
+        Orient::None => IDENTITY,
+    };
+    let (volume, window) = match samples {
+        Samples::Grey(volume) => (volume, [0.0, 255.0]),
+        Samples::Typed { voxel_type, data } => {
+            let scalar = ScalarVolume {
+                dims,
+                time_points: 1,
+                spacing,
+                voxel_type,
+                data,
+                rescale: volshade_formats::Rescale::IDENTITY,
+                direction: volshade_formats::scalar_volume::IDENTITY_DIRECTION,
+                origin: [0.0; 3],
+                oriented: false,
+                format: volshade_formats::Format::Raw,
+                sources: Vec::new(),
+                nifti_codes: None,
+            };
+            volshade_formats::window::to_grey(Path::new(name), &scalar, 0, window)?
+        }
+    };
+    Ok(Input {
+        volume,
+        generated: None,
+        orientation,
+        frame,
+        window: Some(window),
+        sources: Vec::new(),
+    })
+}

@@ -2,30 +2,10 @@
 
 #![forbid(unsafe_code)]
 
-/// Print a line on standard output; a closed pipe (`volshade info … | head`)
-/// ends the output quietly instead of panicking.
-macro_rules! out {
-    ($($t:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($t)*);
-    }};
-}
-
-mod animate;
-mod args;
-mod bench;
-mod convert;
-mod experiment;
-mod gradient;
-mod hwsim;
-mod info;
-mod input;
-mod render;
-mod view;
-
-use args::{Cli, Command};
 use clap::Parser;
 use std::process::ExitCode;
+use volshade_cli::args::{self, Cli, Command};
+use volshade_cli::{animate, bench, convert, experiment, gradient, hwsim, info, render, view};
 use volshade_formats::OutputPolicy;
 
 /// On SIGINT, SIGTERM or SIGHUP: remove every output still being written

@@ -907,7 +907,7 @@ fn view_takes_a_scripted_drag_keys_and_wheel_and_its_screenshots_equal_render() 
     assert!(o.status.success(), "{}", stderr(&o));
     let shots = json_lines(&o.stdout);
     assert_eq!(shots.len(), 3);
-    // After the drag: 30° about y, 10° about x; the next estimator, table and index; threshold 99.
+    // After the drag: 30° about y, 10° about x; the next estimator (after the default farid5), table and index (after the default cube); threshold 99.
     let s = &shots[1];
     assert_eq!(s["rotate"], serde_json::json!([10.0, 30.0, 0.0]));
     assert_eq!(
@@ -916,7 +916,7 @@ fn view_takes_a_scripted_drag_keys_and_wheel_and_its_screenshots_equal_render() 
             s["lut"].as_u64(),
             s["index"].as_str()
         ),
-        (Some("sobel"), Some(24), Some("msb"))
+        (Some("gaussian5:1"), Some(24), Some("msb"))
     );
     assert_eq!(s["threshold"], 99);
     assert!(shots[2]["zoom_set"].as_bool().unwrap());
@@ -957,7 +957,7 @@ fn view_takes_a_scripted_drag_keys_and_wheel_and_its_screenshots_equal_render() 
         "--rotate",
         "10,30,0",
         "--estimator",
-        "sobel",
+        "gaussian5:1",
         "--lut",
         "24",
         "--index",

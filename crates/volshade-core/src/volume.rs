@@ -56,11 +56,51 @@ pub fn check_spacing(spacing: [f64; 3]) -> Result<(), Error> {
 /// A 3-D grid of 8-bit grey values. Construct with [`Volume::new`] or
 /// [`Volume::from_fn`]; both validate, so every `Volume` has 1..=65535 voxels
 /// per axis and a positive spacing.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone)]
 pub struct Volume {
     dims: [usize; 3],
     spacing: [f64; 3],
-    voxels: Vec<u8>,
+    voxels: Voxels,
+}
+
+/// Voxel bytes owned by a holder outside the library and shared read-only
+/// for as long as any volume refers to them (the Python binding's numpy
+/// array, rendered without a copy). The bytes must not change meanwhile.
+pub trait SharedVoxels: Send + Sync {
+    fn bytes(&self) -> &[u8];
+}
+
+/// Where a volume's bytes live.
+#[derive(Clone)]
+enum Voxels {
+    Owned(std::sync::Arc<Vec<u8>>),
+    Shared(std::sync::Arc<dyn SharedVoxels>),
+}
+
+impl Voxels {
+    #[inline(always)]
+    fn bytes(&self) -> &[u8] {
+        match self {
+            Voxels::Owned(v) => v,
+            Voxels::Shared(s) => s.bytes(),
+        }
+    }
+}
+
+impl PartialEq for Volume {
+    fn eq(&self, other: &Self) -> bool {
+        self.dims == other.dims && self.spacing == other.spacing && self.voxels() == other.voxels()
+    }
+}
+
+impl std::fmt::Debug for Volume {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Volume")
+            .field("dims", &self.dims)
+            .field("spacing", &self.spacing)
+            .field("voxels", &self.voxel_count())
+            .finish()
+    }
 }
 
 impl Volume {
@@ -77,7 +117,29 @@ impl Volume {
         Ok(Volume {
             dims,
             spacing,
-            voxels,
+            voxels: Voxels::Owned(std::sync::Arc::new(voxels)),
+        })
+    }
+
+    /// A volume over bytes held elsewhere (see [`SharedVoxels`]), checked
+    /// as [`Volume::new`] checks an owned buffer; nothing is copied.
+    pub fn shared(
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        voxels: std::sync::Arc<dyn SharedVoxels>,
+    ) -> Result<Self, Error> {
+        let count = check_dimensions(dims)?;
+        check_spacing(spacing)?;
+        if voxels.bytes().len() != count {
+            return Err(Error::DataLength {
+                expected: count,
+                actual: voxels.bytes().len(),
+            });
+        }
+        Ok(Volume {
+            dims,
+            spacing,
+            voxels: Voxels::Shared(voxels),
         })
     }
 
@@ -100,7 +162,7 @@ impl Volume {
         Ok(Volume {
             dims,
             spacing,
-            voxels,
+            voxels: Voxels::Owned(std::sync::Arc::new(voxels)),
         })
     }
 
@@ -122,13 +184,14 @@ impl Volume {
     }
 
     /// All voxels in stream order.
+    #[inline(always)]
     pub fn voxels(&self) -> &[u8] {
-        &self.voxels
+        self.voxels.bytes()
     }
 
     /// Number of voxels.
     pub fn voxel_count(&self) -> usize {
-        self.voxels.len()
+        self.voxels().len()
     }
 
     /// One plain read of every voxel, a slab of planes per processing
@@ -139,7 +202,7 @@ impl Volume {
         let [nx, ny, nz] = self.dims;
         let slabs = crate::processing_elements::slab_ranges(nz, threads);
         crate::processing_elements::map(threads, &slabs, |planes| {
-            let bytes = &self.voxels[planes.start * nx * ny..planes.end * nx * ny];
+            let bytes = &self.voxels()[planes.start * nx * ny..planes.end * nx * ny];
             // Bytes summed in 16-bit lanes of 64-bit words, 128 words at a
             // time (at most 128 · 2 · 255 < 2¹⁶ a lane), then into the total.
             const LANES: u64 = 0x00FF_00FF_00FF_00FF;
@@ -161,13 +224,13 @@ impl Volume {
     /// Precondition: `z < dims[2]`.
     pub fn plane(&self, z: usize) -> &[u8] {
         let n = self.dims[0] * self.dims[1];
-        &self.voxels[z * n..(z + 1) * n]
+        &self.voxels()[z * n..(z + 1) * n]
     }
 
     /// The grey value at (x, y, z), or `None` outside the grid.
     pub fn get(&self, x: usize, y: usize, z: usize) -> Option<u8> {
         let [nx, ny, nz] = self.dims;
-        (x < nx && y < ny && z < nz).then(|| self.voxels[x + nx * (y + ny * z)])
+        (x < nx && y < ny && z < nz).then(|| self.voxels()[x + nx * (y + ny * z)])
     }
 
     /// The voxel at a signed position: `None` outside the grid (the sea of
@@ -185,7 +248,7 @@ impl Volume {
     /// How many voxels hold each grey value.
     pub fn histogram(&self) -> [u64; 256] {
         let mut h = [0u64; 256];
-        for &g in &self.voxels {
+        for &g in self.voxels() {
             h[g as usize] += 1;
         }
         h
@@ -197,7 +260,7 @@ impl Volume {
     /// wherever their tissue contrast puts them. A constant volume gives 128.
     pub fn otsu_threshold(&self) -> u8 {
         let h = self.histogram();
-        let total = self.voxels.len() as f64;
+        let total = self.voxels().len() as f64;
         let sum_all: f64 = h
             .iter()
             .enumerate()
@@ -232,7 +295,7 @@ impl Volume {
         let mut high = [0usize; 3];
         for z in 0..nz {
             for y in 0..ny {
-                let row = &self.voxels[(z * ny + y) * nx..][..nx];
+                let row = &self.voxels()[(z * ny + y) * nx..][..nx];
                 let Some(first) = row.iter().position(|&v| v >= threshold) else {
                     continue;
                 };
@@ -256,6 +319,34 @@ impl Volume {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    struct Held(Vec<u8>);
+    impl SharedVoxels for Held {
+        fn bytes(&self) -> &[u8] {
+            &self.0
+        }
+    }
+
+    #[test]
+    fn a_shared_volume_is_the_owned_volume_of_the_same_bytes() {
+        let owned = crate::test_support::random_volume([9, 7, 5], 3);
+        let held = std::sync::Arc::new(Held(owned.voxels().to_vec()));
+        let shared = Volume::shared(owned.dims(), owned.spacing(), held.clone()).unwrap();
+        assert_eq!(shared, owned);
+        assert_eq!(shared.voxels().as_ptr(), held.0.as_ptr(), "no copy");
+        let s = crate::render::RenderSettings {
+            image_size: [64, 48],
+            threshold: 100,
+            ..Default::default()
+        };
+        let (a, b) = (
+            crate::render::render(&owned, &s).unwrap(),
+            crate::render::render(&shared, &s).unwrap(),
+        );
+        assert_eq!(a.image, b.image);
+        let short = std::sync::Arc::new(Held(vec![0; 10]));
+        assert!(Volume::shared([3, 3, 3], [1.0; 3], short).is_err());
+    }
 
     #[test]
     fn the_read_pass_sums_every_voxel_for_any_thread_count() {
