@@ -248,6 +248,9 @@ struct Renderer {
     flags: Vec<String>,
     settings: RenderSettings,
     prepared: Prepared,
+    /// The last frame's milliseconds inside the library (f64 bits), so a
+    /// benchmark can tell the binding's own time from the frame's.
+    last_ms: std::sync::atomic::AtomicU64,
 }
 
 #[pymethods]
@@ -293,6 +296,7 @@ impl Renderer {
             flags,
             settings,
             prepared,
+            last_ms: std::sync::atomic::AtomicU64::new(0),
         })
     }
 
@@ -317,6 +321,7 @@ impl Renderer {
             let threads = parsed.threads();
             volshade_cli::render::settings(&parsed.render, &self.input, threads).map_err(error)?
         };
+        let started = std::time::Instant::now();
         let frame = py
             .detach(|| match &self.prepared {
                 Prepared::Surface(c) => c.render(&settings),
@@ -324,7 +329,16 @@ impl Renderer {
                 Prepared::Streaming => render_frame(&self.input.volume, &settings),
             })
             .map_err(core_error)?;
+        let ms = started.elapsed().as_secs_f64() * 1e3;
+        self.last_ms
+            .store(ms.to_bits(), std::sync::atomic::Ordering::Relaxed);
         image(py, frame)
+    }
+
+    /// Milliseconds the last frame took inside the library (GIL released).
+    #[getter]
+    fn last_frame_ms(&self) -> f64 {
+        f64::from_bits(self.last_ms.load(std::sync::atomic::Ordering::Relaxed))
     }
 
     /// Whether frames are drawn from a prepared structure (static mode).
