@@ -71,12 +71,7 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
         ..RenderSettings::default()
     };
     let frame_plan = plan(volume, &settings)?;
-    let bits = match (args.lut_bits, args.lut) {
-        (Some(b), _) => b,
-        (None, Some(0)) => bail!("--lut off: the hardware reads a shading table; give 9..=24 index bits (off is for render)"),
-        (None, Some(n)) => n / 3,
-        (None, None) => 7,
-    };
+    let bits = table_bits(&args)?;
     let format = IndexFormat::new(bits, estimator, index)?;
     let table = ShadingTable::build(format, &frame_plan.lighting, volume.spacing(), threads);
     let projection: AxonometricProjection = frame_plan.projection;
@@ -239,12 +234,7 @@ fn wide(args: &HwsimArgs, volume: &volshade_core::Volume, index: TableIndex) -> 
     }
     let threads = args.input.threads();
     let dims = volume.dims();
-    let bits = match (args.lut_bits, args.lut) {
-        (Some(b), _) => b,
-        (None, Some(0)) => bail!("--lut off: the hardware reads a shading table; give 9..=24 index bits (off is for render)"),
-        (None, Some(n)) => n / 3,
-        (None, None) => 7,
-    };
+    let bits = table_bits(args)?;
     let format = IndexFormat::new(bits, estimator, index)?;
     let started = Instant::now();
     let v =
@@ -352,4 +342,15 @@ fn wide_verdict(mismatches: u64, rtl: Option<&volshade_hw::rtl::Cosimulation>) -
         bail!("--rtl: the RTL differs from the model: {m}");
     }
     Ok(())
+}
+
+/// Bits per component of the table the hardware reads: `--lut-bits`, or
+/// `--lut` index bits / 3, or 7 (a 21-bit table); `--lut off` is refused.
+fn table_bits(args: &HwsimArgs) -> Result<u32> {
+    Ok(match (args.lut_bits, args.lut) {
+        (Some(b), _) => b,
+        (None, Some(0)) => bail!("--lut off: the hardware reads a shading table; give 9..=24 index bits (off is for render)"),
+        (None, Some(n)) => n / 3,
+        (None, None) => 7,
+    })
 }

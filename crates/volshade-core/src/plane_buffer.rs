@@ -108,34 +108,50 @@ pub fn stream_slab_cut(
     cut: Option<&CutAway>,
     mut each: impl FnMut(usize, &CubicWindow<'_>),
 ) {
-    let [nx, ny, nz] = volume.dims();
+    let [nx, ny, _] = volume.dims();
     if planes.is_empty() {
         return;
     }
     let mut buffer = PlaneBuffer::new(nx, ny);
     let cut = cut.filter(|c| c.is_active());
     let mut scratch = Vec::new();
-    let mut push = |buffer: &mut PlaneBuffer, z: isize| {
-        if z >= 0 && (z as usize) < nz {
-            let plane = volume.plane(z as usize);
+    let mut push =
+        |buffer: &mut PlaneBuffer, z: isize| match streamed_plane(volume, cut, z, &mut scratch) {
             // The length always matches: the plane comes from the volume itself.
-            let _ = match cut {
-                Some(c) => {
-                    c.cut_plane(plane, [nx, ny], z as usize, &mut scratch);
-                    buffer.push_plane(&scratch)
-                }
-                None => buffer.push_plane(plane),
-            };
-        } else {
-            buffer.push_zero_plane();
-        }
-    };
+            Some(plane) => {
+                let _ = buffer.push_plane(plane);
+            }
+            None => buffer.push_zero_plane(),
+        };
     push(&mut buffer, planes.start as isize - 1);
     push(&mut buffer, planes.start as isize);
     for z in planes {
         push(&mut buffer, z as isize + 1);
         each(z, &buffer.window());
     }
+}
+
+/// Plane z of the stream as a plane buffer takes it: the volume's plane,
+/// with the cut-away's removed voxels as zeros (in `scratch`), or `None`
+/// outside the grid (a zero plane of the border).
+pub(crate) fn streamed_plane<'a>(
+    volume: &'a Volume,
+    cut: Option<&CutAway>,
+    z: isize,
+    scratch: &'a mut Vec<u8>,
+) -> Option<&'a [u8]> {
+    let [nx, ny, nz] = volume.dims();
+    if z < 0 || z as usize >= nz {
+        return None;
+    }
+    let plane = volume.plane(z as usize);
+    Some(match cut {
+        Some(c) => {
+            c.cut_plane(plane, [nx, ny], z as usize, scratch);
+            scratch
+        }
+        None => plane,
+    })
 }
 
 #[cfg(test)]

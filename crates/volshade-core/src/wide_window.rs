@@ -12,6 +12,7 @@
 
 use crate::cut_away::CutAway;
 use crate::gradient_calculator::Kernel;
+use crate::plane_buffer::streamed_plane;
 use crate::volume::Volume;
 use std::ops::Range;
 
@@ -129,27 +130,19 @@ pub fn stream_slab_wide(
     cut: Option<&CutAway>,
     mut each: impl FnMut(usize, &WideWindow<'_>),
 ) {
-    let [nx, ny, nz] = volume.dims();
+    let [nx, ny, _] = volume.dims();
     if planes.is_empty() {
         return;
     }
     let mut buffer = WidePlaneBuffer::new(nx, ny);
     let cut = cut.filter(|c| c.is_active());
     let mut scratch = Vec::new();
-    let mut push = |buffer: &mut WidePlaneBuffer, z: isize| {
-        if z >= 0 && (z as usize) < nz {
-            let plane = volume.plane(z as usize);
-            match cut {
-                Some(c) => {
-                    c.cut_plane(plane, [nx, ny], z as usize, &mut scratch);
-                    buffer.push_plane(&scratch)
-                }
-                None => buffer.push_plane(plane),
-            }
-        } else {
-            buffer.push_zero_plane();
-        }
-    };
+    let mut push =
+        |buffer: &mut WidePlaneBuffer, z: isize| match streamed_plane(volume, cut, z, &mut scratch)
+        {
+            Some(plane) => buffer.push_plane(plane),
+            None => buffer.push_zero_plane(),
+        };
     let first = planes.start as isize;
     for z in first - 2..first + 2 {
         push(&mut buffer, z);
@@ -266,7 +259,7 @@ pub fn stream_slab_filtered(
     kernel: Kernel,
     mut each: impl FnMut(usize, &WideWindow<'_>, &FilteredPlanes),
 ) {
-    let [nx, ny, nz] = volume.dims();
+    let [nx, ny, _] = volume.dims();
     if planes.is_empty() {
         return;
     }
@@ -275,20 +268,16 @@ pub fn stream_slab_filtered(
     let cut = cut.filter(|c| c.is_active());
     let mut scratch = Vec::new();
     let mut push = |buffer: &mut WidePlaneBuffer, filtered: &mut FilteredPlanes, z: isize| {
-        if z >= 0 && (z as usize) < nz {
-            let plane = volume.plane(z as usize);
-            match cut {
-                Some(c) => {
-                    c.cut_plane(plane, [nx, ny], z as usize, &mut scratch);
-                    buffer.push_plane(&scratch)
-                }
-                None => buffer.push_plane(plane),
+        match streamed_plane(volume, cut, z, &mut scratch) {
+            Some(plane) => {
+                buffer.push_plane(plane);
+                // The plane just pushed is the newest of the window's five.
+                filtered.push_padded(buffer.window().planes[PLANES - 1]);
             }
-            // The plane just pushed is the newest of the window's five.
-            filtered.push_padded(buffer.window().planes[PLANES - 1]);
-        } else {
-            buffer.push_zero_plane();
-            filtered.push_zero();
+            None => {
+                buffer.push_zero_plane();
+                filtered.push_zero();
+            }
         }
     };
     let first = planes.start as isize;

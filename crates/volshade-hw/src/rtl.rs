@@ -31,7 +31,7 @@ use volshade_core::axonometric_projection::AxonometricProjection;
 use volshade_core::{GradientEstimator, ShadingTable, TableIndex, Volume};
 
 /// The RTL sources, embedded so that an installed `volshade` can build them.
-pub const SOURCES: [(&str, &str); 7] = [
+pub const SOURCES: [(&str, &str); 8] = [
     ("plane_buffer.v", include_str!("../rtl/plane_buffer.v")),
     (
         "gradient_calculator.v",
@@ -45,6 +45,7 @@ pub const SOURCES: [(&str, &str); 7] = [
     ("control_unit.v", include_str!("../rtl/control_unit.v")),
     ("volshade_pe.v", include_str!("../rtl/volshade_pe.v")),
     ("volshade_tb.cpp", include_str!("../rtl/tb/volshade_tb.cpp")),
+    ("tb_io.h", include_str!("../rtl/tb/tb_io.h")),
 ];
 
 /// Bytes of one clock's record from the testbench.
@@ -215,7 +216,13 @@ fn build_top(
         .args(parameters)
         .arg("-CFLAGS")
         .arg("-O2")
-        .args(sources.iter().map(|(name, _)| *name));
+        // Headers are written beside the sources and included, not compiled.
+        .args(
+            sources
+                .iter()
+                .map(|(name, _)| *name)
+                .filter(|name| !name.ends_with(".h")),
+        );
     let out = verilator.output().map_err(|_| missing("verilator"))?;
     if !out.status.success() {
         let text = String::from_utf8_lossy(&out.stderr);
@@ -497,7 +504,7 @@ fn compare(
 
 /// The 5×5×5 gradient calculator's RTL sources (the delay lines and the
 /// stream counter come from the cubic window's files).
-pub const WIDE_SOURCES: [(&str, &str); 4] = [
+pub const WIDE_SOURCES: [(&str, &str); 5] = [
     ("plane_buffer.v", include_str!("../rtl/plane_buffer.v")),
     (
         "gradient_calculator.v",
@@ -508,6 +515,7 @@ pub const WIDE_SOURCES: [(&str, &str); 4] = [
         include_str!("../rtl/wide_gradient_calculator.v"),
     ),
     ("wide_tb.cpp", include_str!("../rtl/tb/wide_tb.cpp")),
+    ("tb_io.h", include_str!("../rtl/tb/tb_io.h")),
 ];
 
 /// Bytes of one clock's record from the wide testbench.
