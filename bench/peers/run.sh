@@ -60,14 +60,14 @@ for c in "${CASES[@]}"; do
   vs1=(); vs2=(); vp=(); base=()
   for r in $(seq "$ROUNDS"); do
     json=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode static --frames "$FRAMES" --threshold "$threshold" --json)
-    rows=$(echo "$json" | sed 's/{"cpu"/\n{"cpu"/g')
+    rows=$(echo "$json" | sed 's/},{/}\n{/g')
     a=$(echo "$rows" | grep '"mode":"static"' | grep '"threads":1,' | field ms_per_frame)
     b=$(echo "$rows" | grep '"mode":"static"' | grep '"threads":2,' | field ms_per_frame)
     p=$("$OUT/volpack_peer" "$raw" "$nx" "$ny" "$nz" "$w" "$h" "$FRAMES" "$threshold" | field ms_per_frame)
     q=nan
     if [ -n "$BASELINE" ]; then
       q=$("$BASELINE" bench "$raw" --raw-dims "$dims" --size "$size" --mode static --frames "$FRAMES" --threshold "$threshold" --json \
-        | sed 's/{"cpu"/\n{"cpu"/g' | grep '"mode":"static"' | grep '"threads":2,' | field ms_per_frame)
+        | sed 's/},{/}\n{/g' | grep '"mode":"static"' | grep '"threads":2,' | field ms_per_frame)
     fi
     vs1+=("$a"); vs2+=("${b:-$a}"); vp+=("$p"); base+=("${q:-nan}")
     printf '%-18s %-9s %6s %10.3f %10.3f %10.3f %10.3f %8.2f %8.2f %8.2f\n' "$name" "$size" "$r" "$a" "${b:-$a}" "${q:-nan}" "$p" \
