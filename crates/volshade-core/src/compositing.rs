@@ -59,7 +59,7 @@ use crate::render::{Frame, StageTimings};
 use crate::shading_table::{IndexFormat, ShadingTable};
 use crate::transfer_function::Ramp;
 use crate::volume::Volume;
-use crate::wide_window::{stream_slab_filtered, stream_slab_wide};
+use crate::wide_window::stream_slab_filtered;
 use std::time::Instant;
 
 /// The shear-warp geometry of one frame.
@@ -492,25 +492,11 @@ fn classify_wide_slab(
 ) {
     let [nx, ny, _] = plan.dims;
     let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
-    let first = planes.start;
     if !gradients {
-        stream_slab_wide(volume, planes, plan.cut(), |z, window| {
-            for y in 0..ny {
-                let at = (z - first) * nx * ny + y * nx;
-                let rows = (&mut base[at..at + nx], &mut normal[at..at + nx]);
-                classify_row(
-                    plan,
-                    c,
-                    normals,
-                    false,
-                    window.centre_row(y),
-                    |_| [0; 3],
-                    rows,
-                );
-            }
-        });
-        return;
+        // No gradient read: the cubic window's stream gives the same bytes.
+        return classify_slab::<CENTRAL>(plan, c, volume, normals, planes, base, normal);
     }
+    let first = planes.start;
     stream_slab_filtered(
         volume,
         planes,

@@ -355,15 +355,11 @@ pub fn cosimulate_sources(
     let format = *table.format();
     let (binary, build_seconds) = build(RtlBuild::for_volume(dims, format.bits), sources)?;
     let started = std::time::Instant::now();
-    static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let run = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let work = cache_root().join(format!("run-{}-{run}", std::process::id()));
-    std::fs::create_dir_all(&work).map_err(io(format!("creating {}", work.display())))?;
     let cycles = Pipeline::cycles_per_volume(dims);
-    let config = work.join("config.bin");
-    let voxels = work.join("voxels.bin");
-    let lut = work.join("lut.hex");
-    let result = (|| {
+    in_work_dir(|work| {
+        let config = work.join("config.bin");
+        let voxels = work.join("voxels.bin");
+        let lut = work.join("lut.hex");
         std::fs::write(
             &config,
             config_bytes(dims, estimator, format.index, threshold, projection, cycles),
@@ -412,20 +408,7 @@ pub fn cosimulate_sources(
             }
             outputs += model.is_some() as u64;
         }
-        let status = child.wait().map_err(io("waiting for the simulator"))?;
-        if !status.success() {
-            let mut text = String::new();
-            if let Some(mut e) = child.stderr.take() {
-                let _ = e.read_to_string(&mut text);
-            }
-            return Err(HwError::Rtl {
-                stage: "co-simulation",
-                reason: format!(
-                    "the simulator failed ({status}): {}",
-                    text.lines().next().unwrap_or("")
-                ),
-            });
-        }
+        finish(child)?;
         Ok(Cosimulation {
             cycles,
             outputs,
@@ -435,9 +418,39 @@ pub fn cosimulate_sources(
             build_seconds,
             run_seconds: started.elapsed().as_secs_f64(),
         })
-    })();
+    })
+}
+
+/// Run `f` in a fresh private folder under the cache (its inputs for the
+/// simulator), removed afterwards whatever `f` returned.
+fn in_work_dir<T>(f: impl FnOnce(&Path) -> Result<T, HwError>) -> Result<T, HwError> {
+    static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let run = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let work = cache_root().join(format!("run-{}-{run}", std::process::id()));
+    std::fs::create_dir_all(&work).map_err(io(format!("creating {}", work.display())))?;
+    let result = f(&work);
     let _ = std::fs::remove_dir_all(&work);
     result
+}
+
+/// Wait for the simulator; a failure is reported with its first line of
+/// standard error.
+fn finish(mut child: std::process::Child) -> Result<(), HwError> {
+    let status = child.wait().map_err(io("waiting for the simulator"))?;
+    if status.success() {
+        return Ok(());
+    }
+    let mut text = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut text);
+    }
+    Err(HwError::Rtl {
+        stage: "co-simulation",
+        reason: format!(
+            "the simulator failed ({status}): {}",
+            text.lines().next().unwrap_or("")
+        ),
+    })
 }
 
 /// The first signal of one clock that differs between model and RTL:
@@ -567,14 +580,10 @@ pub fn cosimulate_wide_sources(
         sources,
     )?;
     let started = std::time::Instant::now();
-    static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let run = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let work = cache_root().join(format!("wide-run-{}-{run}", std::process::id()));
-    std::fs::create_dir_all(&work).map_err(io(format!("creating {}", work.display())))?;
     let cycles = volume.voxel_count() as u64 + WideGradientCalculator::latency(dims);
-    let config = work.join("config.bin");
-    let voxels = work.join("voxels.bin");
-    let result = (|| {
+    in_work_dir(|work| {
+        let config = work.join("config.bin");
+        let voxels = work.join("voxels.bin");
         let mut c = Vec::with_capacity(24);
         for d in dims {
             c.extend_from_slice(&(d as u16).to_le_bytes());
@@ -626,13 +635,7 @@ pub fn cosimulate_wide_sources(
             }
             outputs += out.is_some() as u64;
         }
-        let status = child.wait().map_err(io("waiting for the simulator"))?;
-        if !status.success() {
-            return Err(HwError::Rtl {
-                stage: "co-simulation",
-                reason: format!("the simulator failed ({status})"),
-            });
-        }
+        finish(child)?;
         Ok(Cosimulation {
             cycles,
             outputs,
@@ -642,7 +645,5 @@ pub fn cosimulate_wide_sources(
             build_seconds,
             run_seconds: started.elapsed().as_secs_f64(),
         })
-    })();
-    let _ = std::fs::remove_dir_all(&work);
-    result
+    })
 }
