@@ -285,12 +285,6 @@ impl CutAway {
         runs
     }
 
-    /// Whether some cut can remove a voxel of the 3×3×3 block around
-    /// (x, y, z): when not, the cubic window there is untouched by the cut.
-    pub fn near_block(&self, x: usize, y: usize, z: usize) -> bool {
-        self.near_block_within(x, y, z, 1)
-    }
-
     /// Whether some cut can remove a voxel within `radius` steps on every
     /// axis of (x, y, z): when not, the estimator's window (3×3×3 at radius
     /// 1, 5×5×5 at 2) is untouched by the cut.
@@ -415,13 +409,16 @@ mod mask_tests {
                 );
             }
         }
-        // near_block is never false where the 3×3×3 block holds a removed voxel.
+        // near_block_within(.., 1) is never false where the 3×3×3 block holds a removed voxel.
         for z in 1..dims[2] - 1 {
             for y in 1..dims[1] - 1 {
                 for x in 1..dims[0] - 1 {
                     let touched = (0..27)
                         .any(|k| cut.removes(x + k % 3 - 1, y + k / 3 % 3 - 1, z + k / 9 - 1));
-                    assert!(!touched || cut.near_block(x, y, z), "voxel {x},{y},{z}");
+                    assert!(
+                        !touched || cut.near_block_within(x, y, z, 1),
+                        "voxel {x},{y},{z}"
+                    );
                 }
             }
         }

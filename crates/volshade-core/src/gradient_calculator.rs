@@ -196,7 +196,7 @@ impl GradientEstimator {
     pub const NAMES: &'static str = "central, cubic (prewitt), sobel, scharr, zucker-hummel, \
          weights:A,E,C (each 0..=255), binomial5, farid5, gaussian5[:SIGMA] (SIGMA 0.5..=2)";
 
-    /// The command-line name (parsed back by [`Self::from_name`]).
+    /// The command-line name (parsed back by [`Self::parse`]).
     pub fn name(self) -> String {
         match self {
             GradientEstimator::Central => "central".into(),
@@ -213,13 +213,8 @@ impl GradientEstimator {
         }
     }
 
-    /// Parse a command-line name: a named estimator, `weights:A,E,C` or
-    /// `gaussian5:SIGMA`.
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::parse(name).ok()
-    }
-
-    /// Parse a command-line name, with an error naming the valid range.
+    /// Parse a command-line name (a named estimator, `weights:A,E,C` or
+    /// `gaussian5:SIGMA`), with an error naming the valid range.
     pub fn parse(text: &str) -> Result<Self, Error> {
         let bad = || Error::UnknownName {
             what: "estimator",

@@ -103,22 +103,36 @@ impl SharedVoxels for NumpyVoxels {
     }
 }
 
+/// numpy's name of each sample type the readers take.
+const NUMPY_NAMES: [(VoxelType, &str); 8] = [
+    (VoxelType::U8, "uint8"),
+    (VoxelType::I8, "int8"),
+    (VoxelType::U16, "uint16"),
+    (VoxelType::I16, "int16"),
+    (VoxelType::U32, "uint32"),
+    (VoxelType::I32, "int32"),
+    (VoxelType::F32, "float32"),
+    (VoxelType::F64, "float64"),
+];
+
 fn voxel_type(name: &str) -> PyResult<VoxelType> {
-    Ok(match name {
-        "uint8" => VoxelType::U8,
-        "int8" => VoxelType::I8,
-        "uint16" => VoxelType::U16,
-        "int16" => VoxelType::I16,
-        "uint32" => VoxelType::U32,
-        "int32" => VoxelType::I32,
-        "float32" => VoxelType::F32,
-        "float64" => VoxelType::F64,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "volume: dtype {other} is not supported; valid: uint8, int8, uint16, int16, uint32, int32, float32, float64"
-            )))
-        }
-    })
+    NUMPY_NAMES
+        .iter()
+        .find(|(_, n)| *n == name)
+        .map(|(t, _)| *t)
+        .ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "volume: dtype {name} is not supported; valid: uint8, int8, uint16, int16, uint32, int32, float32, float64"
+            ))
+        })
+}
+
+fn numpy_name(t: VoxelType) -> &'static str {
+    NUMPY_NAMES
+        .iter()
+        .find(|(k, _)| *k == t)
+        .map(|(_, n)| *n)
+        .expect("every sample type has a numpy name")
 }
 
 /// The little-endian bytes of a C-contiguous array of a supported dtype.
@@ -427,19 +441,6 @@ fn read<'py>(py: Python<'py>, path: &str, flags: Vec<String>) -> PyResult<Bound<
     out.set_item("format", scalar.format.name())?;
     out.set_item("data", pyo3::types::PyBytes::new(py, &scalar.data))?;
     Ok(out)
-}
-
-fn numpy_name(t: VoxelType) -> &'static str {
-    match t {
-        VoxelType::U8 => "uint8",
-        VoxelType::I8 => "int8",
-        VoxelType::U16 => "uint16",
-        VoxelType::I16 => "int16",
-        VoxelType::U32 => "uint32",
-        VoxelType::I32 => "int32",
-        VoxelType::F32 => "float32",
-        VoxelType::F64 => "float64",
-    }
 }
 
 /// Table 1: the paper's sphere experiment, one dict a row.
