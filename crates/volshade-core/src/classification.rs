@@ -209,11 +209,15 @@ impl<'a> OpaquePlanes<'a> {
             out.fill(0);
             return;
         }
-        let voxels = self.volume.voxels();
+        let plane = self.volume.plane(z as usize);
         for y in 0..ny {
-            let start = nx * (y + ny * z as usize);
             let row = &mut out[y * self.words..][..self.words];
-            opaque_mask(self.level, &voxels[start..start + nx], self.threshold, row);
+            opaque_mask(
+                self.level,
+                &plane[nx * y..nx * (y + 1)],
+                self.threshold,
+                row,
+            );
             if let Some(cut) = self.cut {
                 cut.clear_removed(y, z as usize, nx, row);
             }

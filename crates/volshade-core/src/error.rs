@@ -19,6 +19,11 @@ pub enum Error {
     TooManyVoxels { count: u128, max: u64 },
     /// The voxel buffer does not hold dims.x × dims.y × dims.z bytes.
     DataLength { expected: usize, actual: usize },
+    /// A slab's planes are empty or reach past the grid's `nz` planes.
+    Planes {
+        planes: std::ops::Range<usize>,
+        nz: usize,
+    },
     /// A voxel spacing was not finite and positive.
     Spacing { axis: char, value: f64 },
     /// A named setting lies outside its valid range.
@@ -50,6 +55,11 @@ impl fmt::Display for Error {
             Error::DataLength { expected, actual } => write!(
                 f,
                 "voxel buffer holds {actual} bytes; the dimensions need {expected}"
+            ),
+            Error::Planes { planes, nz } => write!(
+                f,
+                "slab planes {}..{} are not a non-empty part of the volume's 0..{nz}",
+                planes.start, planes.end
             ),
             Error::Spacing { axis, value } => write!(
                 f,

@@ -728,12 +728,14 @@ pub(crate) fn cut_gradient<const E: u8>(
 #[inline]
 pub(crate) fn neighbourhood(volume: &Volume, [x, y, z]: [usize; 3]) -> [u8; 27] {
     let [nx, ny, nz] = volume.dims();
+    // A slab's voxels start at its first plane: ghost planes hold z ± 1.
     let voxels = volume.voxels();
+    let o = volume.held_offset();
     let mut n = [0u8; 27];
     if x > 0 && y > 0 && z > 0 && x + 1 < nx && y + 1 < ny && z + 1 < nz {
         for dz in 0..3 {
             for dy in 0..3 {
-                let start = (x - 1) + nx * ((y + dy - 1) + ny * (z + dz - 1));
+                let start = (x - 1) + nx * ((y + dy - 1) + ny * (z + dz - 1)) - o;
                 n[9 * dz + 3 * dy..][..3].copy_from_slice(&voxels[start..start + 3]);
             }
         }
@@ -744,7 +746,7 @@ pub(crate) fn neighbourhood(volume: &Volume, [x, y, z]: [usize; 3]) -> [u8; 27] 
                     let (vx, vy, vz) = (x + dx, y + dy, z + dz);
                     if (1..=nx).contains(&vx) && (1..=ny).contains(&vy) && (1..=nz).contains(&vz) {
                         n[9 * dz + 3 * dy + dx] =
-                            voxels[(vx - 1) + nx * ((vy - 1) + ny * (vz - 1))];
+                            voxels[(vx - 1) + nx * ((vy - 1) + ny * (vz - 1)) - o];
                     }
                 }
             }
@@ -759,11 +761,12 @@ pub(crate) fn neighbourhood(volume: &Volume, [x, y, z]: [usize; 3]) -> [u8; 27] 
 pub(crate) fn neighbourhood_wide(volume: &Volume, [x, y, z]: [usize; 3]) -> [u8; 125] {
     let [nx, ny, nz] = volume.dims();
     let voxels = volume.voxels();
+    let o = volume.held_offset();
     let mut n = [0u8; 125];
     if x > 1 && y > 1 && z > 1 && x + 2 < nx && y + 2 < ny && z + 2 < nz {
         for dz in 0..5 {
             for dy in 0..5 {
-                let start = (x - 2) + nx * ((y + dy - 2) + ny * (z + dz - 2));
+                let start = (x - 2) + nx * ((y + dy - 2) + ny * (z + dz - 2)) - o;
                 n[25 * dz + 5 * dy..][..5].copy_from_slice(&voxels[start..start + 5]);
             }
         }
@@ -777,7 +780,7 @@ pub(crate) fn neighbourhood_wide(volume: &Volume, [x, y, z]: [usize; 3]) -> [u8;
                         && (2..nz + 2).contains(&vz)
                     {
                         n[25 * dz + 5 * dy + dx] =
-                            voxels[(vx - 2) + nx * ((vy - 2) + ny * (vz - 2))];
+                            voxels[(vx - 2) + nx * ((vy - 2) + ny * (vz - 2)) - o];
                     }
                 }
             }

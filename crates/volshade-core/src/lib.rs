@@ -73,6 +73,7 @@ pub mod render;
 
 pub mod processing_elements;
 pub mod reference;
+pub mod sort_last;
 
 pub mod error;
 pub mod quantitative_analysis;

@@ -27,9 +27,9 @@ use crate::error::Error;
 use crate::frame_plan::{BlendStage, Lights};
 use crate::image_resampling::{magnify_on, CoveredImage};
 use crate::lights_and_shadows::{ColumnExtents, PlaneExtents};
-use crate::processing_elements::{self, slab_ranges};
+use crate::processing_elements;
 use crate::shading::{shading_pass, Winners};
-use crate::visibility::{list_pass, stream_pass, SlabVisibility};
+use crate::visibility::list_pass;
 use crate::volume::Volume;
 use std::time::Instant;
 
@@ -116,22 +116,7 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
 
     let started = Instant::now();
     let (key_images, extents): (Vec<Vec<u64>>, Vec<PlaneExtents>) = match source {
-        Source::Stream(volume) => {
-            let slabs = slab_ranges(plan.dims[2], threads);
-            let slabs: Vec<SlabVisibility> = processing_elements::map(threads, &slabs, |planes| {
-                stream_pass(volume, plan, planes)
-            });
-            let mut extents = Vec::new();
-            let keys = slabs
-                .into_iter()
-                .map(|s| {
-                    // Slabs are contiguous from plane 0: their extents concatenate, one per plane.
-                    extents.extend(s.extents);
-                    s.keys
-                })
-                .collect();
-            (keys, extents)
-        }
+        Source::Stream(volume) => crate::sort_last::stream_keys(volume, plan, 0..plan.dims[2]),
         Source::List(list) => {
             // One key image shared by rows: each element keys its band.
             let mut keys = vec![crate::control_unit::EMPTY; plan.base_size[0] * plan.base_size[1]];
@@ -174,7 +159,7 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
 }
 
 /// The final 2-D step: the base image magnified to the image size, if it differs.
-pub(crate) fn finish(plan: &FramePlan, base: CoveredImage) -> CoveredImage {
+pub fn finish(plan: &FramePlan, base: CoveredImage) -> CoveredImage {
     let [width, height] = plan.image_size;
     if plan.base_size == plan.image_size {
         base

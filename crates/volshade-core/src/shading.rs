@@ -289,7 +289,7 @@ impl<const E: u8, const LIT: bool> Resolve for Streamed<'_, E, LIT> {
         let [x, y, z] = voxel;
         let mut gradient = None;
         if let Some(cut) = self.cut {
-            let grey = volume.voxels()[i];
+            let grey = volume.voxels()[i - volume.held_offset()];
             if self.grey_faces && grey >= cut.grey_floor && cut.is_face(x, y, z, volume.dims()) {
                 return Winner::Grey(grey);
             }

@@ -61,6 +61,9 @@ pub struct Volume {
     dims: [usize; 3],
     spacing: [f64; 3],
     voxels: Voxels,
+    /// The first plane held: 0 for a whole volume; a slab's first plane
+    /// (see [`Volume::slab`]).
+    first_plane: usize,
 }
 
 /// Voxel bytes owned by a holder outside the library and shared read-only
@@ -89,7 +92,10 @@ impl Voxels {
 
 impl PartialEq for Volume {
     fn eq(&self, other: &Self) -> bool {
-        self.dims == other.dims && self.spacing == other.spacing && self.voxels() == other.voxels()
+        self.dims == other.dims
+            && self.spacing == other.spacing
+            && self.first_plane == other.first_plane
+            && self.voxels() == other.voxels()
     }
 }
 
@@ -99,6 +105,7 @@ impl std::fmt::Debug for Volume {
             .field("dims", &self.dims)
             .field("spacing", &self.spacing)
             .field("voxels", &self.voxel_count())
+            .field("planes", &self.held_planes())
             .finish()
     }
 }
@@ -118,7 +125,54 @@ impl Volume {
             dims,
             spacing,
             voxels: Voxels::Owned(std::sync::Arc::new(voxels)),
+            first_plane: 0,
         })
+    }
+
+    /// A slab of a volume: planes `planes` of a grid of `dims` voxels, the
+    /// voxels of those planes in stream order. A processing element in
+    /// another process (an MPI rank) holds its share of a volume larger
+    /// than one memory this way, with the ghost planes its gradient window
+    /// reads beyond it. Positions, stream indices and [`Volume::plane`]
+    /// stay the whole grid's; reading a plane it does not hold panics.
+    pub fn slab(
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        planes: std::ops::Range<usize>,
+        voxels: Vec<u8>,
+    ) -> Result<Self, Error> {
+        check_dimensions(dims)?;
+        check_spacing(spacing)?;
+        if planes.start >= planes.end || planes.end > dims[2] {
+            return Err(Error::Planes {
+                planes,
+                nz: dims[2],
+            });
+        }
+        let count = dims[0] * dims[1] * planes.len();
+        if voxels.len() != count {
+            return Err(Error::DataLength {
+                expected: count,
+                actual: voxels.len(),
+            });
+        }
+        Ok(Volume {
+            dims,
+            spacing,
+            voxels: Voxels::Owned(std::sync::Arc::new(voxels)),
+            first_plane: planes.start,
+        })
+    }
+
+    /// The planes this volume holds: all of them, or a slab's.
+    pub fn held_planes(&self) -> std::ops::Range<usize> {
+        let n = (self.dims[0] * self.dims[1]).max(1);
+        self.first_plane..self.first_plane + self.voxels().len() / n
+    }
+
+    /// Whether every plane is held (not a [`Volume::slab`] of part of them).
+    pub fn is_whole(&self) -> bool {
+        self.held_planes() == (0..self.dims[2])
     }
 
     /// A volume over bytes held elsewhere (see [`SharedVoxels`]), checked
@@ -140,6 +194,7 @@ impl Volume {
             dims,
             spacing,
             voxels: Voxels::Shared(voxels),
+            first_plane: 0,
         })
     }
 
@@ -163,6 +218,7 @@ impl Volume {
             dims,
             spacing,
             voxels: Voxels::Owned(std::sync::Arc::new(voxels)),
+            first_plane: 0,
         })
     }
 
@@ -183,7 +239,8 @@ impl Volume {
         Ok(self)
     }
 
-    /// All voxels in stream order.
+    /// The held voxels in stream order: all of them, or a slab's planes
+    /// (from stream index [`Volume::held_offset`]).
     #[inline(always)]
     pub fn voxels(&self) -> &[u8] {
         self.voxels.bytes()
@@ -199,8 +256,8 @@ impl Volume {
     /// thread count): the memory limit that a streaming frame, which must
     /// read every voxel too, is measured against.
     pub fn read_pass(&self, threads: usize) -> u64 {
-        let [nx, ny, nz] = self.dims;
-        let slabs = crate::processing_elements::slab_ranges(nz, threads);
+        let [nx, ny, _] = self.dims;
+        let slabs = crate::processing_elements::slab_ranges(self.held_planes().len(), threads);
         crate::processing_elements::map(threads, &slabs, |planes| {
             let bytes = &self.voxels()[planes.start * nx * ny..planes.end * nx * ny];
             // Bytes summed in 16-bit lanes of 64-bit words, 128 words at a
@@ -224,13 +281,22 @@ impl Volume {
     /// Precondition: `z < dims[2]`.
     pub fn plane(&self, z: usize) -> &[u8] {
         let n = self.dims[0] * self.dims[1];
+        let z = z - self.first_plane;
         &self.voxels()[z * n..(z + 1) * n]
+    }
+
+    /// Where the held voxels start in the stream: `voxels()[i - offset]`
+    /// is the voxel of stream index `i` (0 for a whole volume).
+    #[inline(always)]
+    pub fn held_offset(&self) -> usize {
+        self.first_plane * self.dims[0] * self.dims[1]
     }
 
     /// The grey value at (x, y, z), or `None` outside the grid.
     pub fn get(&self, x: usize, y: usize, z: usize) -> Option<u8> {
         let [nx, ny, nz] = self.dims;
-        (x < nx && y < ny && z < nz).then(|| self.voxels()[x + nx * (y + ny * z)])
+        (x < nx && y < ny && z < nz)
+            .then(|| self.voxels()[x + nx * (y + ny * z) - self.held_offset()])
     }
 
     /// The voxel at a signed position: `None` outside the grid (the sea of
@@ -247,9 +313,17 @@ impl Volume {
 
     /// How many voxels hold each grey value.
     pub fn histogram(&self) -> [u64; 256] {
+        self.histogram_of(self.held_planes())
+    }
+
+    /// [`Volume::histogram`] of some held planes (a processing element's
+    /// own planes, without its ghosts).
+    pub fn histogram_of(&self, planes: std::ops::Range<usize>) -> [u64; 256] {
         let mut h = [0u64; 256];
-        for &g in self.voxels() {
-            h[g as usize] += 1;
+        for z in planes {
+            for &g in self.plane(z) {
+                h[g as usize] += 1;
+            }
         }
         h
     }
@@ -259,43 +333,29 @@ impl Volume {
     /// variance. The default opacity threshold for scans, whose surfaces lie
     /// wherever their tissue contrast puts them. A constant volume gives 128.
     pub fn otsu_threshold(&self) -> u8 {
-        let h = self.histogram();
-        let total = self.voxels().len() as f64;
-        let sum_all: f64 = h
-            .iter()
-            .enumerate()
-            .map(|(g, &n)| g as f64 * n as f64)
-            .sum();
-        let (mut below, mut sum_below) = (0.0, 0.0);
-        let (mut best, mut best_t) = (0.0, 128u8);
-        for t in 1..256 {
-            below += h[t - 1] as f64;
-            sum_below += (t - 1) as f64 * h[t - 1] as f64;
-            let above = total - below;
-            if below == 0.0 || above == 0.0 {
-                continue;
-            }
-            let (m0, m1) = (sum_below / below, (sum_all - sum_below) / above);
-            let between = below * above * (m0 - m1) * (m0 - m1);
-            if between > best {
-                best = between;
-                best_t = t as u8;
-            }
-        }
-        best_t
+        otsu_threshold(&self.histogram())
     }
 
-    /// The physical size of the grid of voxel centres plus one voxel, in mm.
     /// The smallest box of voxel indices, `[low, high]` inclusive, holding
     /// every voxel with grey value ≥ `threshold`; `None` if none is. One
     /// pass, each row cut short once its ends are known.
     pub fn opaque_bounds(&self, threshold: u8) -> Option<[[usize; 3]; 2]> {
-        let [nx, ny, nz] = self.dims;
+        self.opaque_bounds_of(threshold, self.held_planes())
+    }
+
+    /// [`Volume::opaque_bounds`] within some held planes.
+    pub fn opaque_bounds_of(
+        &self,
+        threshold: u8,
+        planes: std::ops::Range<usize>,
+    ) -> Option<[[usize; 3]; 2]> {
+        let [nx, ny, _] = self.dims;
         let mut low = [usize::MAX; 3];
         let mut high = [0usize; 3];
-        for z in 0..nz {
+        for z in planes {
+            let plane = self.plane(z);
             for y in 0..ny {
-                let row = &self.voxels()[(z * ny + y) * nx..][..nx];
+                let row = &plane[y * nx..][..nx];
                 let Some(first) = row.iter().position(|&v| v >= threshold) else {
                     continue;
                 };
@@ -307,6 +367,7 @@ impl Volume {
         (low[0] != usize::MAX).then_some([low, high])
     }
 
+    /// The physical size of the grid of voxel centres plus one voxel, in mm.
     pub fn physical_extent(&self) -> [f64; 3] {
         [
             self.dims[0] as f64 * self.spacing[0],
@@ -314,6 +375,34 @@ impl Volume {
             self.dims[2] as f64 * self.spacing[2],
         ]
     }
+}
+
+/// Otsu's threshold of a histogram (see [`Volume::otsu_threshold`]): a
+/// histogram summed over processing elements gives the whole volume's.
+pub fn otsu_threshold(h: &[u64; 256]) -> u8 {
+    let total: f64 = h.iter().map(|&n| n as f64).sum();
+    let sum_all: f64 = h
+        .iter()
+        .enumerate()
+        .map(|(g, &n)| g as f64 * n as f64)
+        .sum();
+    let (mut below, mut sum_below) = (0.0, 0.0);
+    let (mut best, mut best_t) = (0.0, 128u8);
+    for t in 1..256 {
+        below += h[t - 1] as f64;
+        sum_below += (t - 1) as f64 * h[t - 1] as f64;
+        let above = total - below;
+        if below == 0.0 || above == 0.0 {
+            continue;
+        }
+        let (m0, m1) = (sum_below / below, (sum_all - sum_below) / above);
+        let between = below * above * (m0 - m1) * (m0 - m1);
+        if between > best {
+            best = between;
+            best_t = t as u8;
+        }
+    }
+    best_t
 }
 
 #[cfg(test)]

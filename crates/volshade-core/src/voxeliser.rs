@@ -22,6 +22,7 @@
 
 use crate::error::{out_of_range, Error};
 use crate::volume::{check_dimensions, Volume};
+use std::ops::Range;
 
 /// An analytic solid in voxel index coordinates. Cylinders and tori have their
 /// axis along z; boxes are axis-aligned.
@@ -441,6 +442,14 @@ impl GeneratedVolume {
     pub fn voxelise(&self, threads: usize) -> Result<Volume, Error> {
         voxelise(&self.shape, self.dims, self.supersample, threads)
     }
+
+    /// Voxelise planes `planes` only: a [`Volume::slab`] equal to those
+    /// planes of [`GeneratedVolume::voxelise`] (each plane is a function of
+    /// its position alone), so processing elements in other processes make
+    /// their own shares of a volume none of them could hold whole.
+    pub fn voxelise_planes(&self, planes: Range<usize>, threads: usize) -> Result<Volume, Error> {
+        voxelise_planes(&self.shape, self.dims, self.supersample, planes, threads)
+    }
 }
 
 /// Voxelise `shape` into a grid of `dims` voxels with `supersample`³
@@ -452,47 +461,74 @@ pub fn voxelise(
     supersample: u32,
     threads: usize,
 ) -> Result<Volume, Error> {
-    let count = check_dimensions(dims)?;
+    voxelise_planes(shape, dims, supersample, 0..dims[2], threads)
+}
+
+/// [`voxelise`] of planes `planes` alone, as a [`Volume::slab`] (the whole
+/// volume when `planes` is all of them).
+pub fn voxelise_planes(
+    shape: &Shape,
+    dims: [usize; 3],
+    supersample: u32,
+    planes: Range<usize>,
+    threads: usize,
+) -> Result<Volume, Error> {
+    check_dimensions(dims)?;
     if !(1..=MAX_SUPERSAMPLE).contains(&supersample) {
         return Err(out_of_range("supersample", supersample, "1..=64"));
     }
-    let [nx, ny, nz] = dims;
-    let plane = nx * ny;
-    let mut voxels = vec![0u8; count];
-    let threads = threads.clamp(1, nz);
-    let planes_per_slab = nz.div_ceil(threads);
-    let slabs: Vec<(usize, &mut [u8])> = voxels
-        .chunks_mut(planes_per_slab * plane)
+    let [nx, ny, _] = dims;
+    planes_of(dims, planes, threads, |z, plane_voxels| {
+        voxelise_plane(shape, [nx, ny], z, supersample, plane_voxels)
+    })
+}
+
+/// A volume (or a slab of one: `planes`) whose plane z is `fill(z, plane)`,
+/// planes on `threads` processing elements.
+fn planes_of(
+    dims: [usize; 3],
+    planes: Range<usize>,
+    threads: usize,
+    fill: impl Fn(usize, &mut [u8]) + Sync,
+) -> Result<Volume, Error> {
+    check_dimensions(dims)?;
+    if planes.start >= planes.end || planes.end > dims[2] {
+        return Err(Error::Planes {
+            planes,
+            nz: dims[2],
+        });
+    }
+    let [nx, ny, _] = dims;
+    let mut voxels = vec![0u8; nx * ny * planes.len()];
+    let jobs: Vec<(usize, &mut [u8])> = voxels
+        .chunks_mut(nx * ny)
         .enumerate()
+        .map(|(k, plane)| (planes.start + k, plane))
         .collect();
-    crate::processing_elements::for_each(threads, slabs, |(slab, chunk)| {
-        let z0 = slab * planes_per_slab;
-        for (dz, plane_voxels) in chunk.chunks_mut(plane).enumerate() {
-            voxelise_plane(shape, [nx, ny], z0 + dz, supersample, plane_voxels);
-        }
-    });
-    Volume::new(dims, [1.0; 3], voxels)
+    crate::processing_elements::for_each(threads, jobs, |(z, plane)| fill(z, plane));
+    if planes == (0..dims[2]) {
+        Volume::new(dims, [1.0; 3], voxels)
+    } else {
+        Volume::slab(dims, [1.0; 3], planes, voxels)
+    }
 }
 
 /// A generated volume of unit spacing, every voxel `value(x, y, z)`,
 /// planes on `threads` processing elements (the bytes do not depend on it).
 fn voxel_field(
     dims: [usize; 3],
+    planes: Range<usize>,
     threads: usize,
     value: impl Fn(usize, usize, usize) -> u8 + Sync,
 ) -> Result<Volume, Error> {
-    let count = check_dimensions(dims)?;
     let [nx, ny, _] = dims;
-    let mut voxels = vec![0u8; count];
-    let planes: Vec<(usize, &mut [u8])> = voxels.chunks_mut(nx * ny).enumerate().collect();
-    crate::processing_elements::for_each(threads, planes, |(z, plane)| {
+    planes_of(dims, planes, threads, |z, plane| {
         for y in 0..ny {
             for x in 0..nx {
                 plane[x + nx * y] = value(x, y, z);
             }
         }
-    });
-    Volume::new(dims, [1.0; 3], voxels)
+    })
 }
 
 /// A uniform number in 0..1 from a seed, a position and a stream k: the
@@ -514,6 +550,16 @@ fn position_hash(seed: u64, position: [i64; 3], k: u64) -> f64 {
 /// surface; every voxel is a function of its position and `seed` alone, so
 /// the bytes do not depend on the thread count.
 pub fn noisy_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volume, Error> {
+    noisy_phantom_planes(dims, seed, 0..dims[2], threads)
+}
+
+/// Planes `planes` of [`noisy_phantom`], as a [`Volume::slab`].
+pub fn noisy_phantom_planes(
+    dims: [usize; 3],
+    seed: u64,
+    planes: Range<usize>,
+    threads: usize,
+) -> Result<Volume, Error> {
     check_dimensions(dims)?;
     let [nx, ny, nz] = dims;
     let hash = |x: i64, y: i64, z: i64, k: u64| position_hash(seed, [x, y, z], k);
@@ -548,7 +594,7 @@ pub fn noisy_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volu
         }
         v
     };
-    voxel_field(dims, threads, |x, y, z| {
+    voxel_field(dims, planes, threads, |x, y, z| {
         let (xf, yf, zf) = (x as f64, y as f64, z as f64);
         let p = [xf, yf, zf];
         let r = (0..3)
@@ -582,6 +628,16 @@ pub fn noisy_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volu
 /// are the brightest pixels; as a surface at a soft-tissue threshold they
 /// are hidden. Every voxel is a function of its position and `seed`.
 pub fn vessel_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Volume, Error> {
+    vessel_phantom_planes(dims, seed, 0..dims[2], threads)
+}
+
+/// Planes `planes` of [`vessel_phantom`], as a [`Volume::slab`].
+pub fn vessel_phantom_planes(
+    dims: [usize; 3],
+    seed: u64,
+    planes: Range<usize>,
+    threads: usize,
+) -> Result<Volume, Error> {
     check_dimensions(dims)?;
     let [nx, ny, nz] = dims;
     let hash = |x: i64, y: i64, z: i64, k: u64| position_hash(seed, [x, y, z], k);
@@ -621,7 +677,7 @@ pub fn vessel_phantom(dims: [usize; 3], seed: u64, threads: usize) -> Result<Vol
         [cx + 0.55 * body, cy - 0.2 * body, nz as f64 * 0.5],
         [0.12 * body, 0.3 * body, nz as f64 * 0.3],
     );
-    voxel_field(dims, threads, |x, y, z| {
+    voxel_field(dims, planes, threads, |x, y, z| {
         let (xf, yf, zf) = (x as f64, y as f64, z as f64);
         let fine = hash(x as i64, y as i64, z as i64, 2);
         let r = ((xf - cx).powi(2) + (yf - cy).powi(2)).sqrt();

@@ -1,0 +1,371 @@
+//! Sort-last: the paper's processing elements in processes of their own.
+//!
+//! The paper gives each processing element a slab of planes and merges the
+//! elements' images in the control unit. Within one process the elements
+//! are threads (`processing_elements`) that share the volume; here each is
+//! a process (an MPI rank, in `volshade-mpi`) that holds only its slab, as
+//! a [`Volume::slab`] with the ghost planes its gradient window reads
+//! beyond it, so that together they render volumes no one memory holds.
+//!
+//! ```text
+//! element k: Volume::slab(own planes ± radius)
+//!    ├─ column_segment ──(all elements' segments, in plane order)─▶ ColumnSegment::combine ─▶ ColumnExtents (±z shadows)
+//!    └─ render_element: visibility (own planes) ─▶ merge ─▶ shading (own winners, with the columns) ─▶ ElementImage
+//! ElementImage of every element ──merge_into (minimum key, its shade)──▶ finish ─▶ Frame
+//! ```
+//!
+//! The stages are the frame pipeline's own (`visibility::stream_pass`,
+//! `control_unit::merge_keys`, `shading::shading_pass`,
+//! `render::finish`); what differs is where the merge falls. One process
+//! merges the keys, then shades each pixel's winner once; separate
+//! elements each shade their own winners and merge (key, shade) pairs by
+//! the key. A pixel's shade is a function of its winner alone — the
+//! winner's neighbourhood (held: the ghost planes), its plane's shadow
+//! extents (held: a plane is never split) and its column's ±z extents,
+//! which [`ColumnSegment::combine`] makes exact from every element's
+//! summary — so the merged image is byte for byte the one-process frame,
+//! for any number of elements and any split.
+//!
+//! Surface frames only: compositing's shear-warp runs along whichever
+//! axis is principal for the view, across slabs, so its elements would
+//! need another decomposition; refused by name.
+
+use crate::control_unit::{merge_keys, EMPTY};
+use crate::error::Error;
+use crate::frame_plan::{BlendStage, FramePlan, Lights};
+use crate::image_resampling::CoveredImage;
+use crate::lights_and_shadows::{ColumnExtents, PlaneExtents};
+use crate::processing_elements::{self, slab_ranges};
+use crate::render::{finish, Frame, StageTimings};
+use crate::shading::{shading_pass, Winners};
+use crate::visibility::stream_pass;
+use crate::volume::Volume;
+use std::ops::Range;
+use std::time::Instant;
+
+/// The planes beyond its own an element must hold: the gradient window's
+/// radius (and the occlusion proof's one plane).
+pub fn ghost_planes(plan: &FramePlan) -> usize {
+    plan.estimator.radius().max(1)
+}
+
+/// The planes element `rank` of `elements` owns, and the planes it must
+/// hold (its own with their ghosts, clamped to the volume), for a volume
+/// of `nz` planes rendered with `ghosts` ghost planes. Contiguous, in
+/// plane order, near-equal.
+pub fn element_planes(
+    nz: usize,
+    elements: usize,
+    rank: usize,
+    ghosts: usize,
+) -> (Range<usize>, Range<usize>) {
+    let own = slab_ranges(nz, elements)
+        .get(rank)
+        .cloned()
+        .unwrap_or(nz..nz);
+    let held = own.start.saturating_sub(ghosts)..(own.end + ghosts).min(nz);
+    (own, held)
+}
+
+/// What an element may render: a surface frame of planes it holds with
+/// their ghosts.
+fn check(volume: &Volume, plan: &FramePlan, own: &Range<usize>) -> Result<(), Error> {
+    if plan.blend != BlendStage::Surface {
+        return Err(Error::OutOfRange {
+            name: "blend",
+            value: match plan.blend {
+                BlendStage::Composite(_) => "composite",
+                BlendStage::Maximum(_) => "mip",
+                _ => "minip",
+            }
+            .into(),
+            range: "surface (separate processing elements render surface frames only)",
+        });
+    }
+    if plan.resample.is_some() {
+        return Err(Error::OutOfRange {
+            name: "interpolation",
+            value: "inserting planes".into(),
+            range: "none (separate processing elements render the stored planes)",
+        });
+    }
+    let held = volume.held_planes();
+    let need = own.start.saturating_sub(ghost_planes(plan))
+        ..(own.end + ghost_planes(plan)).min(plan.dims[2]);
+    if own.is_empty() || need.start < held.start || need.end > held.end {
+        return Err(Error::Planes {
+            planes: need,
+            nz: plan.dims[2],
+        });
+    }
+    Ok(())
+}
+
+/// One element's part of the ±z shadow extents: per (x, y) column of its
+/// own planes, the first opaque run's end and the last run's start within
+/// them, and whether the column is opaque at their two ends (which decides
+/// whether those runs continue into the neighbours' planes).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ColumnSegment {
+    pub planes: Range<usize>,
+    /// The first opaque-to-transparent step inside the planes (a plane
+    /// index), or `planes.end` for none.
+    pub first_fall: Vec<i32>,
+    /// The last transparent-to-opaque step, counting an opaque first plane
+    /// as one (a plane index), or -1 for none.
+    pub last_rise: Vec<i32>,
+    /// Bit 0: the column's voxel in the first plane is opaque; bit 1: in the last.
+    pub ends: Vec<u8>,
+}
+
+/// Whether a frame needs the ±z column extents (an axis light with shadows on z).
+pub fn needs_columns(plan: &FramePlan) -> bool {
+    matches!(&plan.lights, Lights::Axis(a) if a.shadows_on(2))
+}
+
+/// The element's [`ColumnSegment`] of its own planes `own`, `None` when
+/// the frame has no ±z shadows.
+pub fn column_segment(
+    volume: &Volume,
+    plan: &FramePlan,
+    own: Range<usize>,
+) -> Option<ColumnSegment> {
+    if !needs_columns(plan) {
+        return None;
+    }
+    let [nx, ny, _] = plan.dims;
+    let cut = plan.cut();
+    let classify = |z: usize, y: usize, row: &mut [u64]| {
+        let voxels = &volume.plane(z)[nx * y..nx * (y + 1)];
+        crate::simd::opaque_mask(plan.cpu, voxels, plan.threshold, row);
+        if let Some(cut) = cut {
+            cut.clear_removed(y, z, nx, row);
+        }
+    };
+    let local =
+        ColumnExtents::compute_from_masks([nx, ny, own.len()], plan.threads, |z, y, row| {
+            classify(own.start + z, y, row)
+        });
+    let start = own.start as i32;
+    let mut ends = vec![0u8; nx * ny];
+    let words = nx.div_ceil(64);
+    let mut row = vec![0u64; words];
+    for (bit, z) in [(1u8, own.start), (2u8, own.end - 1)] {
+        for y in 0..ny {
+            classify(z, y, &mut row);
+            for x in 0..nx {
+                if row[x / 64] >> (x % 64) & 1 == 1 {
+                    ends[x + nx * y] |= bit;
+                }
+            }
+        }
+    }
+    Some(ColumnSegment {
+        first_fall: local.first_run_end.iter().map(|&f| f + start).collect(),
+        last_rise: local
+            .last_run_start
+            .iter()
+            .map(|&l| if l < 0 { -1 } else { l + start })
+            .collect(),
+        ends,
+        planes: own,
+    })
+}
+
+impl ColumnSegment {
+    /// The whole volume's column extents from every element's segment, in
+    /// plane order (they must tile `0..nz`): exactly what one pass over the
+    /// whole volume gives. A step at a boundary between two segments is
+    /// decided by the lower segment's last voxel and the upper's first.
+    pub fn combine(segments: &[ColumnSegment], nz: usize) -> Result<ColumnExtents, Error> {
+        let tiled = segments.first().is_some_and(|s| s.planes.start == 0)
+            && segments.last().is_some_and(|s| s.planes.end == nz)
+            && segments
+                .windows(2)
+                .all(|w| w[0].planes.end == w[1].planes.start);
+        let columns = segments.first().map_or(0, |s| s.ends.len());
+        if !tiled
+            || segments.iter().any(|s| {
+                s.planes.is_empty()
+                    || [s.first_fall.len(), s.last_rise.len(), s.ends.len()] != [columns; 3]
+            })
+        {
+            return Err(Error::Planes {
+                planes: segments.first().map_or(0, |s| s.planes.start)
+                    ..segments.last().map_or(0, |s| s.planes.end),
+                nz,
+            });
+        }
+        let mut first_run_end = vec![nz as i32; columns];
+        let mut last_run_start = vec![-1i32; columns];
+        for c in 0..columns {
+            let (mut previous_opaque, mut fall) = (false, None::<i32>);
+            let mut rise = -1i32;
+            for s in segments {
+                let start = s.planes.start as i32;
+                let first_opaque = s.ends[c] & 1 != 0;
+                if first_opaque && !previous_opaque {
+                    rise = start;
+                }
+                if !first_opaque && previous_opaque {
+                    fall = fall.or(Some(start));
+                }
+                if s.last_rise[c] > start {
+                    rise = s.last_rise[c];
+                }
+                if s.first_fall[c] < s.planes.end as i32 {
+                    fall = fall.or(Some(s.first_fall[c]));
+                }
+                previous_opaque = s.ends[c] & 2 != 0;
+            }
+            first_run_end[c] = fall.unwrap_or(nz as i32);
+            last_run_start[c] = rise;
+        }
+        Ok(ColumnExtents {
+            first_run_end,
+            last_run_start,
+        })
+    }
+}
+
+/// One element's base image: each pixel's smallest key among its own
+/// voxels and that winner's shade ([`EMPTY`] and 0 where none reached).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ElementImage {
+    pub width: usize,
+    pub height: usize,
+    pub keys: Vec<u64>,
+    pub shades: Vec<u8>,
+    pub timings: StageTimings,
+}
+
+/// Render element `own`'s share of a surface frame: the visibility pass
+/// over its own planes (on the plan's threads, slabs of them), the merge of
+/// their keys, and the shade of each winner, with the whole volume's ±z
+/// column extents when the frame has those shadows.
+pub fn render_element(
+    volume: &Volume,
+    plan: &FramePlan,
+    own: Range<usize>,
+    columns: Option<&ColumnExtents>,
+) -> Result<ElementImage, Error> {
+    check(volume, plan, &own)?;
+    if needs_columns(plan) && columns.is_none() {
+        return Err(Error::OutOfRange {
+            name: "columns",
+            value: "none".into(),
+            range: "the combined column extents of a frame with ±z shadows",
+        });
+    }
+    let mut timings = StageTimings::default();
+    let started = Instant::now();
+    let (key_images, own_extents) = stream_keys(volume, plan, own.clone());
+    timings.visibility_ms = ms(started);
+    let started = Instant::now();
+    let keys = merge_keys(key_images, plan.base_size[0], plan.threads);
+    timings.merge_ms = ms(started);
+    let started = Instant::now();
+    // The shading pass finds a plane's extents by its index.
+    let extents: Vec<PlaneExtents> = if own_extents.is_empty() {
+        Vec::new()
+    } else {
+        (0..own.start)
+            .map(|_| PlaneExtents::default())
+            .chain(own_extents)
+            .collect()
+    };
+    let winners = Winners::Stream {
+        volume,
+        extents: &extents,
+        columns,
+    };
+    let shaded = shading_pass(plan, &winners, &keys);
+    timings.shading_ms = ms(started);
+    let [width, height] = plan.base_size;
+    Ok(ElementImage {
+        width,
+        height,
+        keys,
+        shades: shaded.pixels,
+        timings,
+    })
+}
+
+/// The visibility pass over `planes` of a streamed volume, a slab of them
+/// per thread: each slab's key image, and the planes' shadow extents in
+/// plane order (empty for a frame without x or y shadows).
+pub(crate) fn stream_keys(
+    volume: &Volume,
+    plan: &FramePlan,
+    planes: Range<usize>,
+) -> (Vec<Vec<u64>>, Vec<PlaneExtents>) {
+    let slabs: Vec<Range<usize>> = slab_ranges(planes.len(), plan.threads)
+        .into_iter()
+        .map(|r| planes.start + r.start..planes.start + r.end)
+        .collect();
+    let slabs = processing_elements::map(plan.threads, &slabs, |planes| {
+        stream_pass(volume, plan, planes)
+    });
+    let mut extents = Vec::new();
+    let keys = slabs
+        .into_iter()
+        .map(|s| {
+            // Slabs are contiguous: their extents concatenate, one per plane.
+            extents.extend(s.extents);
+            s.keys
+        })
+        .collect();
+    (keys, extents)
+}
+
+/// Merge `other` into `into` (rows of one band of the same image): each
+/// pixel keeps the smaller key and that key's shade. Keys are unique per
+/// voxel, so the result does not depend on the order of merging.
+pub fn merge_into(into_keys: &mut [u64], into_shades: &mut [u8], keys: &[u64], shades: &[u8]) {
+    for (((k, s), &key), &shade) in into_keys
+        .iter_mut()
+        .zip(into_shades.iter_mut())
+        .zip(keys)
+        .zip(shades)
+    {
+        if key < *k {
+            *k = key;
+            *s = shade;
+        }
+    }
+}
+
+/// The frame of the merged base image: coverage from the keys, then the
+/// pipeline's final magnification.
+pub fn finish_frame(
+    plan: &FramePlan,
+    keys: &[u64],
+    shades: Vec<u8>,
+    timings: StageTimings,
+) -> Frame {
+    let [width, height] = plan.base_size;
+    let base = CoveredImage {
+        width,
+        height,
+        covered: keys.iter().map(|&k| k != EMPTY).collect(),
+        pixels: shades,
+    };
+    let started = Instant::now();
+    let image = finish(plan, base);
+    Frame {
+        image,
+        colour: None,
+        plan: plan.clone(),
+        timings: StageTimings {
+            resampling_ms: ms(started),
+            ..timings
+        },
+    }
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,235 @@
+use super::*;
+use crate::cut_away::{Cut, CutAway, CutShows};
+use crate::gradient_calculator::GradientEstimator;
+use crate::lights_and_shadows::AxisLights;
+use crate::render::{plan, render, RenderSettings};
+use crate::test_support::{random_volume, SplitMix64};
+use crate::voxeliser::GeneratedVolume;
+
+/// The slab element `rank` of `elements` holds: its planes with their ghosts.
+fn slab_of(
+    volume: &Volume,
+    plan: &FramePlan,
+    elements: usize,
+    rank: usize,
+) -> (Range<usize>, Volume) {
+    let [nx, ny, nz] = volume.dims();
+    let (own, held) = element_planes(nz, elements, rank, ghost_planes(plan));
+    let voxels = volume.voxels()[held.start * nx * ny..held.end * nx * ny].to_vec();
+    (
+        own,
+        Volume::slab(volume.dims(), volume.spacing(), held, voxels).unwrap(),
+    )
+}
+
+/// Render `volume` as `elements` separate elements, each holding only its
+/// slab, their segments combined and images merged in `order`.
+fn sort_last_frame(
+    volume: &Volume,
+    settings: &RenderSettings,
+    elements: usize,
+    order: &[usize],
+) -> Frame {
+    let plan = plan(volume, settings).unwrap();
+    let nz = volume.dims()[2];
+    let slabs: Vec<(Range<usize>, Volume)> = (0..elements)
+        .map(|r| slab_of(volume, &plan, elements, r))
+        .collect();
+    let segments: Option<Vec<ColumnSegment>> = slabs
+        .iter()
+        .map(|(own, slab)| column_segment(slab, &plan, own.clone()))
+        .collect();
+    let columns = segments.map(|s| ColumnSegment::combine(&s, nz).unwrap());
+    let images: Vec<ElementImage> = slabs
+        .iter()
+        .map(|(own, slab)| render_element(slab, &plan, own.clone(), columns.as_ref()).unwrap())
+        .collect();
+    let [w, h] = plan.base_size;
+    let (mut keys, mut shades) = (vec![EMPTY; w * h], vec![0u8; w * h]);
+    for &r in order {
+        merge_into(&mut keys, &mut shades, &images[r].keys, &images[r].shades);
+    }
+    finish_frame(&plan, &keys, shades, StageTimings::default())
+}
+
+#[test]
+fn column_segments_combine_to_the_whole_volumes_extents() {
+    let mut rng = SplitMix64(7);
+    for case in 0..40 {
+        let nz = 1 + (rng.next_u64() % 23) as usize;
+        let dims = [1 + (rng.next_u64() % 70) as usize, 3, nz];
+        // Sparse, dense and striped columns: runs of every length.
+        let density = rng.next_f64();
+        let volume = Volume::from_fn(dims, [1.0; 3], |x, y, z| {
+            let h = (x * 31 + y * 17 + z * 7 + case * 13) % 11;
+            if (h as f64) < density * 11.0 {
+                200
+            } else {
+                10
+            }
+        })
+        .unwrap();
+        let mut s = RenderSettings {
+            threshold: 128,
+            image_size: [32, 32],
+            ..RenderSettings::default()
+        };
+        s.axis_lights = AxisLights::parse("+z,-z", true).unwrap();
+        let p = plan(&volume, &s).unwrap();
+        let whole = ColumnExtents::compute([dims[0], dims[1], nz], 1, |z, y, row| {
+            for (x, o) in row.iter_mut().enumerate() {
+                *o = volume.get(x, y, z).unwrap() >= 128;
+            }
+        });
+        for elements in [1, 2, 3, 5, nz].map(|e| e.min(nz)) {
+            let segments: Vec<ColumnSegment> = (0..elements)
+                .map(|r| {
+                    let (own, _) = element_planes(nz, elements, r, 0);
+                    column_segment(&volume, &p, own).unwrap()
+                })
+                .collect();
+            assert_eq!(
+                ColumnSegment::combine(&segments, nz).unwrap(),
+                whole,
+                "case {case}, dims {dims:?}, {elements} elements"
+            );
+        }
+    }
+}
+
+#[test]
+fn segments_that_do_not_tile_the_volume_are_refused() {
+    let volume = random_volume([8, 8, 8], 3);
+    let s = RenderSettings {
+        axis_lights: AxisLights::parse("+z", true).unwrap(),
+        ..RenderSettings::default()
+    };
+    let p = plan(&volume, &s).unwrap();
+    let a = column_segment(&volume, &p, 0..3).unwrap();
+    let b = column_segment(&volume, &p, 4..8).unwrap();
+    assert!(
+        ColumnSegment::combine(&[a.clone(), b.clone()], 8).is_err(),
+        "a gap"
+    );
+    assert!(ColumnSegment::combine(&[b, a], 8).is_err(), "out of order");
+}
+
+#[test]
+fn separate_elements_merged_sort_last_equal_one_process() {
+    let ellipsoid = GeneratedVolume::parse("ellipsoid:size=41,37,35,supersample=2")
+        .unwrap()
+        .voxelise(2)
+        .unwrap();
+    let noisy = random_volume([30, 26, 33], 11);
+    let cut = CutAway::new(&[Cut::parse("box:0,0,0,20,18,16").unwrap()], CutShows::Grey).unwrap();
+    let surface_cut = CutAway::new(
+        &[Cut::parse("halfspace:1,0.5,0,18").unwrap()],
+        CutShows::Surface,
+    )
+    .unwrap();
+    let mut cases = Vec::new();
+    for (name, volume, threshold) in [("ellipsoid", &ellipsoid, 128u8), ("noise", &noisy, 140)] {
+        for (estimator, rotate, zoom, lights, cut) in [
+            ("cubic", [0.0, 0.0, 0.0], Some(1.0), "", None),
+            ("central", [30.0, -40.0, 10.0], Some(2.5), "+z", Some(&cut)),
+            ("farid5", [100.0, 20.0, -60.0], None, "-z,+x", None),
+            (
+                "sobel",
+                [-170.0, 75.0, 5.0],
+                Some(0.7),
+                "+z,-z,-y",
+                Some(&surface_cut),
+            ),
+            (
+                "binomial5",
+                [45.0, 45.0, 45.0],
+                Some(1.3),
+                "-x,+y,-z",
+                Some(&cut),
+            ),
+        ] {
+            let mut s = RenderSettings {
+                estimator: GradientEstimator::parse(estimator).unwrap(),
+                rotation_degrees: rotate,
+                zoom,
+                threshold,
+                image_size: [96, 80],
+                threads: 2,
+                ..RenderSettings::default()
+            };
+            if !lights.is_empty() {
+                s.axis_lights = AxisLights::parse(lights, true).unwrap();
+            }
+            if let Some(c) = cut {
+                s.cut_away = *c;
+            }
+            cases.push((name, volume, s));
+        }
+    }
+    for (name, volume, s) in &cases {
+        let one = render(volume, s).unwrap();
+        assert!(
+            one.covered_pixels() > 50,
+            "{name}, {:?}: the case draws something ({} pixels)",
+            s.estimator,
+            one.covered_pixels()
+        );
+        for elements in [1, 2, 3, 4, 7] {
+            let order: Vec<usize> = (0..elements).rev().collect();
+            let merged = sort_last_frame(volume, s, elements, &order);
+            assert_eq!(
+                merged.image, one.image,
+                "{name}, {:?}, {elements} elements",
+                s.estimator
+            );
+        }
+    }
+}
+
+#[test]
+fn an_element_without_its_ghost_planes_or_with_another_blend_is_refused() {
+    let volume = random_volume([16, 16, 16], 5);
+    let s = RenderSettings::default();
+    let p = plan(&volume, &s).unwrap();
+    // Planes 4..8 without the ghosts the 5×5×5 default needs.
+    let voxels = volume.voxels()[4 * 256..8 * 256].to_vec();
+    let bare = Volume::slab([16; 3], [1.0; 3], 4..8, voxels).unwrap();
+    let e = render_element(&bare, &p, 4..8, None).unwrap_err();
+    assert!(e.to_string().contains("slab planes 2..10"), "{e}");
+    let mip = RenderSettings {
+        blend: crate::render::Blend::Maximum(Default::default()),
+        ..s
+    };
+    let p = plan(&volume, &mip).unwrap();
+    let e = render_element(&volume, &p, 0..16, None).unwrap_err();
+    assert!(e.to_string().contains("blend is mip"), "{e}");
+}
+
+#[test]
+fn a_slab_reads_its_own_planes_by_their_whole_volume_positions() {
+    let volume = random_volume([5, 4, 9], 2);
+    let slab = Volume::slab([5, 4, 9], [1.0; 3], 3..6, volume.voxels()[60..120].to_vec()).unwrap();
+    assert_eq!(slab.held_planes(), 3..6);
+    assert!(!slab.is_whole() && volume.is_whole());
+    assert_eq!(slab.plane(4), volume.plane(4));
+    assert_eq!(slab.get(2, 3, 5), volume.get(2, 3, 5));
+    assert_eq!(slab.histogram_of(3..6), volume.histogram_of(3..6));
+    assert!(Volume::slab([5, 4, 9], [1.0; 3], 6..6, Vec::new()).is_err());
+    assert!(Volume::slab([5, 4, 9], [1.0; 3], 8..10, vec![0; 40]).is_err());
+    assert!(Volume::slab([5, 4, 9], [1.0; 3], 3..6, vec![0; 59]).is_err());
+}
+
+#[test]
+fn generated_planes_equal_those_planes_of_the_whole_volume() {
+    let g = GeneratedVolume::parse("torus:size=30,28,26").unwrap();
+    let whole = g.voxelise(1).unwrap();
+    let part = g.voxelise_planes(7..19, 2).unwrap();
+    assert_eq!(part.held_planes(), 7..19);
+    assert_eq!(part.voxels(), &whole.voxels()[7 * 840..19 * 840]);
+    let phantom = crate::voxeliser::noisy_phantom([20, 18, 16], 3, 1).unwrap();
+    let part = crate::voxeliser::noisy_phantom_planes([20, 18, 16], 3, 5..16, 2).unwrap();
+    assert_eq!(part.voxels(), &phantom.voxels()[5 * 360..]);
+    let vessels = crate::voxeliser::vessel_phantom([20, 18, 16], 3, 1).unwrap();
+    let part = crate::voxeliser::vessel_phantom_planes([20, 18, 16], 3, 0..4, 2).unwrap();
+    assert_eq!(part.voxels(), &vessels.voxels()[..4 * 360]);
+}
