@@ -44,6 +44,7 @@ pub fn read_options(file: &FileArgs) -> ReadOptions {
     });
     let defaults = volshade_formats::Limits::default();
     ReadOptions {
+        slab: None,
         raw,
         series: file.series.clone(),
         limits: volshade_formats::Limits {
@@ -145,6 +146,7 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
             format: volshade_formats::Format::Generated,
             sources: Vec::new(),
             nifti_codes: None,
+            part: None,
         });
     }
     let path = Path::new(spec);
@@ -301,6 +303,7 @@ pub fn from_memory(
                 format: volshade_formats::Format::Raw,
                 sources: Vec::new(),
                 nifti_codes: None,
+                part: None,
             };
             volshade_formats::window::to_grey(Path::new(name), &scalar, 0, window)?
         }

@@ -27,6 +27,7 @@ pub mod raw;
 pub mod read;
 pub mod samples;
 pub mod scalar_volume;
+pub mod slab;
 pub mod source;
 pub mod window;
 

@@ -204,6 +204,7 @@ mod tests {
             format: Format::Nifti,
             sources: Vec::new(),
             nifti_codes: None,
+            part: None,
         }
     }
 

@@ -7,6 +7,7 @@ use crate::error::FormatError;
 use crate::output::OutputPolicy;
 use crate::raw::RawLayout;
 use crate::scalar_volume::{Limits, ScalarVolume};
+use crate::slab::{SlabChoice, STREAMED};
 use crate::source::Store;
 use std::path::{Path, PathBuf};
 
@@ -19,6 +20,8 @@ pub struct ReadOptions {
     pub limits: Limits,
     /// Which series of a DICOM directory holding several.
     pub series: Option<SeriesChoice>,
+    /// Read one slab of the planes, not the whole volume (see `slab`).
+    pub slab: Option<SlabChoice>,
 }
 
 /// The formats `open` recognises by file name, for messages.
@@ -55,6 +58,7 @@ pub fn open_in(
 ) -> Result<ScalarVolume, FormatError> {
     let name = crate::output::lower_file_name(path);
     let limits = &options.limits;
+    let slab = options.slab.as_ref();
     let volume = if let Some(layout) = &options.raw {
         if let Some(ext) = HEADED.iter().find(|e| name.ends_with(*e)) {
             return Err(FormatError::Refused {
@@ -64,15 +68,25 @@ pub fn open_in(
                 ),
             });
         }
-        crate::raw::read(store, path, layout, limits)?
+        crate::raw::read(store, path, layout, limits, slab)?
+    } else if let (Some(_), false) = (
+        slab,
+        [".nii", ".nrrd", ".nhdr", ".mhd", ".mha"]
+            .iter()
+            .any(|e| name.ends_with(e)),
+    ) {
+        return Err(FormatError::unsupported(
+            path,
+            format!("file for a slab read; planes are read a slab at a time from {STREAMED}"),
+        ));
     } else if store.is_dir(path) {
         crate::dicom::read(store, path, limits, options.series.as_ref())?
     } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
-        crate::nifti::read(store, path, limits)?
+        crate::nifti::read(store, path, limits, slab)?
     } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
-        crate::nrrd::read(store, path, limits)?
+        crate::nrrd::read(store, path, limits, slab)?
     } else if name.ends_with(".mhd") || name.ends_with(".mha") {
-        crate::metaimage::read(store, path, limits)?
+        crate::metaimage::read(store, path, limits, slab)?
     } else if name.ends_with(".den") {
         crate::den::read(store, path, limits)?
     } else if name.ends_with(".dcm") || crate::dicom::is_dicom(&store.open(path)?) {

@@ -240,3 +240,18 @@ pub fn sizes(text: &str) -> Option<Vec<usize>> {
         .map(|t| t.parse::<usize>().ok())
         .collect()
 }
+
+/// Refuse a file too short for `whole` bytes of samples from `offset`: a
+/// slab read checks the whole file's length, so that every processing
+/// element refuses a truncated file alike, whichever planes it reads.
+pub fn check_whole(source: &Source<'_>, offset: u64, whole: usize) -> Result<(), FormatError> {
+    let length = source.len();
+    if offset > length || length - offset < whole as u64 {
+        return Err(FormatError::Truncated {
+            path: source.path().to_path_buf(),
+            expected: whole as u64,
+            found: length.saturating_sub(offset),
+        });
+    }
+    Ok(())
+}

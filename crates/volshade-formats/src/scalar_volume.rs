@@ -158,6 +158,9 @@ pub struct ScalarVolume {
     /// meant (1 scanner, 2 aligned, 3 Talairach, 4 MNI-152), kept by a
     /// NIfTI writer. `None` for other formats.
     pub nifti_codes: Option<[i16; 2]>,
+    /// Set when only a slab of the planes was read
+    /// ([`ReadOptions::slab`](crate::ReadOptions)): which, of what.
+    pub part: Option<crate::slab::Part>,
 }
 
 /// The identity direction matrix.

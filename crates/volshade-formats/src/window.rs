@@ -213,6 +213,7 @@ mod tests {
             format: Format::Raw,
             sources: Vec::new(),
             nifti_codes: None,
+            part: None,
         }
     }
 

@@ -66,6 +66,7 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
         format: Format::VolPackDen,
         sources: vec![path.to_path_buf()],
         nifti_codes: None,
+        part: None,
     })
 }
 

@@ -693,5 +693,6 @@ pub fn read(
         format: Format::Dicom,
         sources: slices.iter().map(|s| s.path.clone()).collect(),
         nifti_codes: None,
+        part: None,
     })
 }

@@ -13,11 +13,12 @@
 
 use crate::error::FormatError;
 use crate::output::OutputPolicy;
-use crate::samples::{numbers, read_block, sizes, to_little_endian, Compression};
+use crate::samples::{check_whole, numbers, read_block, sizes, to_little_endian, Compression};
 use crate::scalar_volume::{
     check_spacing, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
     IDENTITY_DIRECTION,
 };
+use crate::slab::{as_part, samples_to_read, SlabChoice};
 use crate::source::Store;
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -52,7 +53,12 @@ fn type_name(t: VoxelType) -> &'static str {
 }
 
 /// Read a MetaImage file.
-pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
+pub fn read(
+    store: &Store<'_>,
+    path: &Path,
+    limits: &Limits,
+    slab: Option<&SlabChoice>,
+) -> Result<ScalarVolume, FormatError> {
     let source = store.open(path)?;
     let mut reader = BufReader::new(source.reader_at(0)?.take(MAX_HEADER_BYTES));
     let mut fields: Vec<(String, String)> = Vec::new();
@@ -130,7 +136,6 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
             ));
         }
     }
-    let bytes = limits.check(path, &sz, voxel_type)?;
     let dims = [sz[0], sz[1], if ndims > 2 { sz[2] } else { 1 }];
     let time_points = if ndims == 4 { sz[3] } else { 1 };
     let spacing = match get("ElementSpacing").or(get("ElementSize")) {
@@ -152,6 +157,8 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
     } else {
         Compression::None
     };
+    let (skip, bytes, whole, part) =
+        samples_to_read(path, limits, slab, &sz, voxel_type, compression)?;
 
     let (mut direction, mut oriented) = (IDENTITY_DIRECTION, false);
     if let Some(text) = get("TransformMatrix") {
@@ -210,7 +217,7 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
     let offset = if local {
         header_bytes
     } else if header_size == -1 {
-        samples_file.offset_of_last(bytes)?
+        samples_file.offset_of_last(whole)?
     } else if header_size >= 0 {
         header_size as u64
     } else {
@@ -220,27 +227,34 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
             format!("is {header_size}; −1 or ≥ 0"),
         ));
     };
-    let mut data = read_block(samples_file, offset, bytes, compression)?;
+    if part.is_some() {
+        check_whole(samples_file, offset, whole)?;
+    }
+    let mut data = read_block(samples_file, offset + skip, bytes, compression)?;
     let sources = if local {
         vec![path.to_path_buf()]
     } else {
         vec![path.to_path_buf(), samples_file.path().to_path_buf()]
     };
     to_little_endian(&mut data, voxel_type.bytes(), big_endian);
-    Ok(ScalarVolume {
-        dims,
-        time_points,
-        spacing,
-        voxel_type,
-        data,
-        rescale: Rescale::IDENTITY,
-        direction,
-        origin,
-        oriented,
-        format: Format::MetaImage,
-        sources,
-        nifti_codes: None,
-    })
+    Ok(as_part(
+        ScalarVolume {
+            dims,
+            time_points,
+            spacing,
+            voxel_type,
+            data,
+            rescale: Rescale::IDENTITY,
+            direction,
+            origin,
+            oriented,
+            format: Format::MetaImage,
+            sources,
+            nifti_codes: None,
+            part: None,
+        },
+        part,
+    ))
 }
 
 /// Write `.mhd` + `.raw`, or `.mha`.

@@ -23,11 +23,12 @@
 use crate::error::FormatError;
 use crate::output::OutputPolicy;
 use crate::output::PendingOutput;
-use crate::samples::{read_block, to_little_endian, Compression};
+use crate::samples::{check_whole, read_block, to_little_endian, Compression};
 use crate::scalar_volume::{
     check_spacing, flip_ras_lps, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
     IDENTITY_DIRECTION,
 };
+use crate::slab::{as_part, samples_to_read, SlabChoice};
 use crate::source::Store;
 use flate2::read::MultiGzDecoder;
 use flate2::write::GzEncoder;
@@ -102,7 +103,12 @@ impl Fields<'_> {
 }
 
 /// Read a NIfTI-1 file.
-pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
+pub fn read(
+    store: &Store<'_>,
+    path: &Path,
+    limits: &Limits,
+    slab: Option<&SlabChoice>,
+) -> Result<ScalarVolume, FormatError> {
     let compressed = compression_of(path).unwrap_or(false);
     let source = store.open(path)?;
     // The header, decompressed if need be (348 bytes at most are inflated).
@@ -203,7 +209,18 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
             ),
         ));
     }
-    let bytes = limits.check(path, &dims[..4], voxel_type)?;
+    let (skip, bytes, whole, part) = samples_to_read(
+        path,
+        limits,
+        slab,
+        &dims[..4],
+        voxel_type,
+        if compressed {
+            Compression::Gzip
+        } else {
+            Compression::None
+        },
+    )?;
     let pixdim: Vec<f64> = (0..8).map(|k| f.f32(76 + 4 * k)).collect();
     let spacing = check_spacing(
         path,
@@ -285,23 +302,28 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
         }
         crate::samples::read_decompressed_block(&source, 0, offset, bytes, Compression::Gzip)?
     } else {
-        read_block(&source, offset, bytes, Compression::None)?
+        check_whole(&source, offset, whole)?;
+        read_block(&source, offset + skip, bytes, Compression::None)?
     };
     to_little_endian(&mut data, voxel_type.bytes(), big);
-    Ok(ScalarVolume {
-        dims: [dims[0], dims[1], dims[2]],
-        time_points: dims[3],
-        spacing,
-        voxel_type,
-        data,
-        rescale,
-        direction,
-        origin,
-        oriented,
-        format: Format::Nifti,
-        sources: vec![path.to_path_buf()],
-        nifti_codes: Some([qform_code, sform_code]),
-    })
+    Ok(as_part(
+        ScalarVolume {
+            dims: [dims[0], dims[1], dims[2]],
+            time_points: dims[3],
+            spacing,
+            voxel_type,
+            data,
+            rescale,
+            direction,
+            origin,
+            oriented,
+            format: Format::Nifti,
+            sources: vec![path.to_path_buf()],
+            nifti_codes: Some([qform_code, sform_code]),
+            part: None,
+        },
+        part,
+    ))
 }
 
 /// A little-endian NIfTI-1 header.

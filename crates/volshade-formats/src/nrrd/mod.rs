@@ -21,11 +21,12 @@
 
 use crate::error::FormatError;
 use crate::output::OutputPolicy;
-use crate::samples::{numbers, read_block, sizes, to_little_endian, Compression};
+use crate::samples::{check_whole, numbers, read_block, sizes, to_little_endian, Compression};
 use crate::scalar_volume::{
     check_spacing, flip_ras_lps, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
     IDENTITY_DIRECTION,
 };
+use crate::slab::{as_part, samples_to_read, SlabChoice};
 use crate::source::{SourceReader, Store};
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -84,7 +85,12 @@ fn vectors(text: &str) -> Option<Vec<Option<Vec<f64>>>> {
 }
 
 /// Read a NRRD file (attached or detached header).
-pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVolume, FormatError> {
+pub fn read(
+    store: &Store<'_>,
+    path: &Path,
+    limits: &Limits,
+    slab: Option<&SlabChoice>,
+) -> Result<ScalarVolume, FormatError> {
     let source = store.open(path)?;
     let mut reader = BufReader::new(source.reader_at(0)?.take(MAX_HEADER_BYTES));
     let mut line = String::new();
@@ -157,7 +163,6 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
             format!("has {} entries; dimension is {dimension}", sz.len()),
         ));
     }
-    let bytes = limits.check(path, &sz, voxel_type)?;
     let dims = [sz[0], sz[1], if dimension > 2 { sz[2] } else { 1 }];
     let time_points = if dimension == 4 { sz[3] } else { 1 };
 
@@ -172,6 +177,8 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
             ))
         }
     };
+    let (part_skip, bytes, whole, part) =
+        samples_to_read(path, limits, slab, &sz, voxel_type, compression)?;
     let big_endian = match get("endian") {
         Some("big") => true,
         Some("little") | None => false,
@@ -308,14 +315,20 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
     let mut data = match (compression, byte_skip) {
         (Compression::None, None) => {
             // -1: the samples are the file's last bytes.
-            let start = samples_file.offset_of_last(bytes)?;
-            read_block(samples_file, start.max(offset), bytes, compression)?
+            let start = samples_file.offset_of_last(whole)?.max(offset);
+            if part.is_some() {
+                check_whole(samples_file, start, whole)?;
+            }
+            read_block(samples_file, start + part_skip, bytes, compression)?
         }
         (Compression::None, Some(skip)) => {
             let start = offset.checked_add(skip).ok_or_else(|| {
                 FormatError::header(path, "byte skip", format!("{skip} is past any file's end"))
             })?;
-            read_block(samples_file, start, bytes, compression)?
+            if part.is_some() {
+                check_whole(samples_file, start, whole)?;
+            }
+            read_block(samples_file, start + part_skip, bytes, compression)?
         }
         (_, skip) => {
             // Byte skip counts decompressed bytes; inflating them is bounded
@@ -337,20 +350,24 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
         vec![path.to_path_buf(), samples_file.path().to_path_buf()]
     };
     to_little_endian(&mut data, voxel_type.bytes(), big_endian);
-    Ok(ScalarVolume {
-        dims,
-        time_points,
-        spacing,
-        voxel_type,
-        data,
-        rescale: Rescale::IDENTITY,
-        direction,
-        origin,
-        oriented,
-        format: Format::Nrrd,
-        sources,
-        nifti_codes: None,
-    })
+    Ok(as_part(
+        ScalarVolume {
+            dims,
+            time_points,
+            spacing,
+            voxel_type,
+            data,
+            rescale: Rescale::IDENTITY,
+            direction,
+            origin,
+            oriented,
+            format: Format::Nrrd,
+            sources,
+            nifti_codes: None,
+            part: None,
+        },
+        part,
+    ))
 }
 
 /// Whether a `data file` value is one of NRRD's multi-file forms: `LIST`,

@@ -4,10 +4,11 @@
 
 use crate::error::FormatError;
 use crate::output::{OutputPolicy, PendingOutput};
-use crate::samples::{read_block, to_little_endian, Compression};
+use crate::samples::{check_whole, read_block, to_little_endian, Compression};
 use crate::scalar_volume::{
     check_spacing, Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION,
 };
+use crate::slab::{as_part, samples_to_read, SlabChoice};
 use crate::source::Store;
 use std::path::Path;
 
@@ -28,26 +29,39 @@ pub fn read(
     path: &Path,
     layout: &RawLayout,
     limits: &Limits,
+    slab: Option<&SlabChoice>,
 ) -> Result<ScalarVolume, FormatError> {
-    let bytes = limits.check(path, &layout.dims, layout.voxel_type)?;
+    let (skip, bytes, whole, part) = samples_to_read(
+        path,
+        limits,
+        slab,
+        &layout.dims,
+        layout.voxel_type,
+        Compression::None,
+    )?;
     let spacing = check_spacing(path, "--raw-spacing", layout.spacing)?;
     let source = store.open(path)?;
-    let mut data = read_block(&source, layout.skip, bytes, Compression::None)?;
+    check_whole(&source, layout.skip, whole)?;
+    let mut data = read_block(&source, layout.skip + skip, bytes, Compression::None)?;
     to_little_endian(&mut data, layout.voxel_type.bytes(), layout.big_endian);
-    Ok(ScalarVolume {
-        dims: layout.dims,
-        time_points: 1,
-        spacing,
-        voxel_type: layout.voxel_type,
-        data,
-        rescale: Rescale::IDENTITY,
-        direction: IDENTITY_DIRECTION,
-        origin: [0.0; 3],
-        oriented: false,
-        format: Format::Raw,
-        sources: vec![path.to_path_buf()],
-        nifti_codes: None,
-    })
+    Ok(as_part(
+        ScalarVolume {
+            dims: layout.dims,
+            time_points: 1,
+            spacing,
+            voxel_type: layout.voxel_type,
+            data,
+            rescale: Rescale::IDENTITY,
+            direction: IDENTITY_DIRECTION,
+            origin: [0.0; 3],
+            oriented: false,
+            format: Format::Raw,
+            sources: vec![path.to_path_buf()],
+            nifti_codes: None,
+            part: None,
+        },
+        part,
+    ))
 }
 
 /// Write the samples alone, little endian (rescale baked in); `-` is

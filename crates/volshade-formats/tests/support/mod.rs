@@ -52,6 +52,7 @@ pub fn sample_volume(
         format: Format::Raw,
         sources: Vec::new(),
         nifti_codes: None,
+        part: None,
     }
 }
 

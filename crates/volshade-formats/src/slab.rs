@@ -1,0 +1,105 @@
+//! Reading one slab of a volume's planes: a processing element in a
+//! process of its own (an MPI rank of `volshade-mpi`) reads only its own
+//! planes and the ghost planes its gradient window needs, so that a volume
+//! larger than any one memory renders.
+//!
+//! Formats whose samples lie uncompressed at a known offset stream this
+//! way: raw, `.nii`, NRRD (`.nrrd`, `.nhdr`) and MetaImage (`.mha`,
+//! `.mhd`) with raw encoding. Compressed samples (`.nii.gz`, gzip
+//! encodings), `.den` and DICOM are refused by name (`STREAMED`), and the
+//! caller reads them whole once and scatters the planes.
+
+use crate::error::FormatError;
+use crate::samples::Compression;
+use crate::scalar_volume::{Limits, ScalarVolume, VoxelType};
+use std::ops::Range;
+use std::path::Path;
+
+/// The formats a slab can be read from, for messages.
+pub const STREAMED: &str = "raw, .nii, and .nrrd/.nhdr/.mha/.mhd with raw (uncompressed) samples";
+
+/// Which slab to read: processing element `rank` of `elements`, with
+/// `ghosts` planes beyond its own on each side (clamped to the volume).
+/// The planes are `volshade_core::sort_last::element_planes`'.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SlabChoice {
+    pub elements: usize,
+    pub rank: usize,
+    pub ghosts: usize,
+}
+
+/// What a slab read holds: planes `held` (its own, `own`, and the ghosts)
+/// of a volume of `dims` voxels. The `ScalarVolume` read is those planes
+/// alone (its `dims[2]` is `held.len()`, one time point: the first), with
+/// the whole volume's spacing, direction and origin (voxel (0, 0, 0) of
+/// the whole).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Part {
+    pub dims: [usize; 3],
+    pub held: Range<usize>,
+    pub own: Range<usize>,
+}
+
+/// The samples a reader reads of samples of `sizes` (its header's
+/// dimensions, time last): `(bytes to skip from the samples' start, bytes
+/// to read, bytes of every sample, the part)`. Whole: every sample, checked
+/// against `limits`. A slab: its planes of time point 0, those alone
+/// checked against `limits` (the whole only for its dimensions), from
+/// uncompressed samples only.
+pub(crate) fn samples_to_read(
+    path: &Path,
+    limits: &Limits,
+    slab: Option<&SlabChoice>,
+    sizes: &[usize],
+    voxel_type: VoxelType,
+    compression: Compression,
+) -> Result<(u64, usize, usize, Option<Part>), FormatError> {
+    let Some(choice) = slab else {
+        let bytes = limits.check(path, sizes, voxel_type)?;
+        return Ok((0, bytes, bytes, None));
+    };
+    let uncapped = Limits {
+        max_voxels: u64::MAX,
+        max_bytes: u64::MAX,
+    };
+    let whole = uncapped.check(path, sizes, voxel_type)?;
+    if compression != Compression::None {
+        return Err(FormatError::unsupported(
+            path,
+            format!(
+                "compressed samples for a slab read; planes are read a slab at a time from {STREAMED}"
+            ),
+        ));
+    }
+    let dims = [
+        sizes[0],
+        sizes.get(1).copied().unwrap_or(1),
+        sizes.get(2).copied().unwrap_or(1),
+    ];
+    let nz = dims[2];
+    if choice.elements == 0 || choice.elements > nz || choice.rank >= choice.elements {
+        return Err(FormatError::header(
+            path,
+            "dimensions",
+            format!(
+                "{} planes cannot be split among {} processing elements (at most one per plane)",
+                nz, choice.elements
+            ),
+        ));
+    }
+    let (own, held) =
+        volshade_core::sort_last::element_planes(nz, choice.elements, choice.rank, choice.ghosts);
+    let bytes = limits.check(path, &[dims[0], dims[1], held.len()], voxel_type)?;
+    let skip = (held.start * dims[0] * dims[1] * voxel_type.bytes()) as u64;
+    Ok((skip, bytes, whole, Some(Part { dims, held, own })))
+}
+
+/// A reader's volume as the part it read: the held planes, one time point.
+pub(crate) fn as_part(mut volume: ScalarVolume, part: Option<Part>) -> ScalarVolume {
+    if let Some(p) = &part {
+        volume.dims = [p.dims[0], p.dims[1], p.held.len()];
+        volume.time_points = 1;
+    }
+    volume.part = part;
+    volume
+}

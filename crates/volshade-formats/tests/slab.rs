@@ -1,0 +1,134 @@
+//! Slab reads: each processing element reads only its planes (with ghosts),
+//! and they are exactly those planes of the whole file.
+
+mod support;
+
+use support::{sample_volume, scratch};
+use volshade_formats::raw::RawLayout;
+use volshade_formats::slab::SlabChoice;
+use volshade_formats::{open, save, Limits, OutputPolicy, ReadOptions, VoxelType};
+
+fn with_slab(base: &ReadOptions, elements: usize, rank: usize, ghosts: usize) -> ReadOptions {
+    ReadOptions {
+        slab: Some(SlabChoice {
+            elements,
+            rank,
+            ghosts,
+        }),
+        ..base.clone()
+    }
+}
+
+#[test]
+fn every_streamed_format_reads_exactly_its_planes() {
+    let dir = scratch("slab-formats");
+    let dims = [7, 5, 11];
+    for voxel_type in [VoxelType::U8, VoxelType::I16, VoxelType::F32] {
+        let original = sample_volume(voxel_type, dims, 1, 3);
+        let plane = dims[0] * dims[1] * voxel_type.bytes();
+        let raw_layout = RawLayout {
+            dims,
+            voxel_type,
+            big_endian: false,
+            skip: 0,
+            spacing: original.spacing,
+        };
+        for name in ["v.nii", "v.nrrd", "v.nhdr", "v.mha", "v.mhd", "v.raw"] {
+            let path = dir.join(format!("{voxel_type:?}-{name}"));
+            save(&path, &original, &OutputPolicy::default()).unwrap();
+            let base = ReadOptions {
+                raw: name.ends_with(".raw").then_some(raw_layout),
+                ..ReadOptions::default()
+            };
+            let whole = open(&path, &base).unwrap();
+            assert!(whole.part.is_none());
+            for elements in [1, 2, 3, 11] {
+                for rank in 0..elements {
+                    for ghosts in [0, 2] {
+                        let slab = open(&path, &with_slab(&base, elements, rank, ghosts))
+                            .unwrap_or_else(|e| panic!("{name}: {e}"));
+                        let part = slab.part.clone().expect("a slab says which planes");
+                        assert_eq!(part.dims, dims, "{name}");
+                        assert!(part.held.start <= part.own.start && part.own.end <= part.held.end);
+                        assert_eq!(part.held.start, part.own.start.saturating_sub(ghosts));
+                        assert_eq!(slab.dims, [7, 5, part.held.len()]);
+                        assert_eq!(
+                            slab.data,
+                            whole.data[part.held.start * plane..part.held.end * plane],
+                            "{name} {voxel_type:?}, element {rank} of {elements}"
+                        );
+                        assert_eq!(
+                            (slab.spacing, slab.direction, slab.origin),
+                            (whole.spacing, whole.direction, whole.origin),
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_memory_limit_applies_to_the_slab_not_the_whole() {
+    let dir = scratch("slab-limit");
+    let original = sample_volume(VoxelType::U8, [10, 10, 40], 1, 5);
+    let path = dir.join("v.nii");
+    save(&path, &original, &OutputPolicy::default()).unwrap();
+    let tight = ReadOptions {
+        limits: Limits {
+            max_voxels: 1500,
+            max_bytes: 1500,
+        },
+        ..ReadOptions::default()
+    };
+    let e = open(&path, &tight).unwrap_err().to_string();
+    assert!(e.contains("v.nii"), "{e}");
+    // Four elements of ten planes plus one ghost each side fit 1500 bytes.
+    for rank in 0..4 {
+        let slab = open(&path, &with_slab(&tight, 4, rank, 1)).unwrap();
+        assert!(slab.data.len() <= 1500);
+    }
+    // Two elements' twenty-one planes do not.
+    assert!(open(&path, &with_slab(&tight, 2, 0, 1)).is_err());
+}
+
+#[test]
+fn compressed_truncated_and_unstreamed_files_are_refused_by_name() {
+    let dir = scratch("slab-refused");
+    let original = sample_volume(VoxelType::I16, [6, 6, 8], 1, 9);
+    let choice = |o: &ReadOptions| with_slab(o, 2, 1, 1);
+    let gz = dir.join("v.nii.gz");
+    save(&gz, &original, &OutputPolicy::default()).unwrap();
+    let e = open(&gz, &choice(&ReadOptions::default()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("v.nii.gz") && e.contains("a slab at a time"),
+        "{e}"
+    );
+    let den = dir.join("v.den");
+    let u8s = sample_volume(VoxelType::U8, [6, 6, 8], 1, 9);
+    save(&den, &u8s, &OutputPolicy::default()).unwrap();
+    let e = open(&den, &choice(&ReadOptions::default()))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("v.den") && e.contains("raw, .nii"), "{e}");
+    // Truncated: the element whose planes are all there refuses it too.
+    let nii = dir.join("t.nii");
+    save(&nii, &original, &OutputPolicy::default()).unwrap();
+    let bytes = std::fs::read(&nii).unwrap();
+    std::fs::write(&nii, &bytes[..bytes.len() - 10]).unwrap();
+    for rank in 0..2 {
+        let e = open(&nii, &with_slab(&ReadOptions::default(), 2, rank, 1))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("t.nii") && e.contains("truncated"), "{e}");
+    }
+    // More elements than planes.
+    let nii = dir.join("v.nii");
+    save(&nii, &original, &OutputPolicy::default()).unwrap();
+    let e = open(&nii, &with_slab(&ReadOptions::default(), 9, 0, 1))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("8 planes cannot be split among 9"), "{e}");
+}
