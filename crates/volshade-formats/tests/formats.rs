@@ -310,6 +310,7 @@ fn broken_files_get_errors_that_name_the_file_and_the_field() {
             max_bytes: 1 << 20,
         },
         series: None,
+        slab: None,
     };
     assert!(open(&raw, &tight)
         .unwrap_err()
