@@ -61,11 +61,77 @@ fn not_found(spec: &str) -> anyhow::Error {
     )
 }
 
+/// A volume INPUT generates instead of reading: a solid, the noisy head
+/// phantom or the vessel phantom. Every plane is a function of its
+/// position alone, so a slab of planes can be made on its own.
+#[derive(Clone, Copy, Debug)]
+pub enum Generator {
+    Solid(GeneratedVolume),
+    /// `voxeliser::noisy_phantom`.
+    Phantom {
+        dims: [usize; 3],
+        seed: u64,
+    },
+    /// `voxeliser::vessel_phantom`.
+    Vessels {
+        dims: [usize; 3],
+        seed: u64,
+    },
+}
+
+impl Generator {
+    /// The generator INPUT names, if it names one and no such file exists.
+    pub fn of(spec: &str) -> Result<Option<Generator>> {
+        if let Some(g) = phantom(spec) {
+            return g.map(Some);
+        }
+        if !GeneratedVolume::is_spec(spec) || Path::new(spec).exists() {
+            return Ok(None);
+        }
+        Ok(Some(Generator::Solid(
+            GeneratedVolume::parse(spec).context("INPUT")?,
+        )))
+    }
+
+    /// Voxels along x, y, z.
+    pub fn dims(&self) -> [usize; 3] {
+        match self {
+            Generator::Solid(g) => g.dims,
+            Generator::Phantom { dims, .. } | Generator::Vessels { dims, .. } => *dims,
+        }
+    }
+
+    /// The solid, for exact normals.
+    pub fn solid(&self) -> Option<GeneratedVolume> {
+        match self {
+            Generator::Solid(g) => Some(*g),
+            _ => None,
+        }
+    }
+
+    /// Planes `planes` of the volume (all of them: the whole volume), on
+    /// up to `threads` threads.
+    pub fn planes(&self, planes: std::ops::Range<usize>, threads: usize) -> Result<Volume> {
+        use volshade_core::voxeliser::{noisy_phantom_planes, vessel_phantom_planes};
+        match *self {
+            Generator::Solid(g) => g.voxelise_planes(planes, threads),
+            Generator::Phantom { dims, seed } => noisy_phantom_planes(dims, seed, planes, threads),
+            Generator::Vessels { dims, seed } => vessel_phantom_planes(dims, seed, planes, threads),
+        }
+        .context("INPUT")
+    }
+
+    /// The whole volume.
+    pub fn volume(&self, threads: usize) -> Result<Volume> {
+        self.planes(0..self.dims()[2], threads)
+    }
+}
+
 /// `phantom[:size=N|X,Y,Z][,seed=S]`, the noisy head phantom
 /// (`voxeliser::noisy_phantom`; default 256³, seed 1), or `vessels[:…]`, the
 /// CT-angiogram-like vessel phantom (`voxeliser::vessel_phantom`), if INPUT
 /// names it and no such file exists.
-fn phantom(spec: &str, threads: usize) -> Option<Result<Volume>> {
+fn phantom(spec: &str) -> Option<Result<Generator>> {
     let (kind, rest) = match spec.split_once(':') {
         Some((kind @ ("phantom" | "vessels"), rest)) => (kind, rest),
         None if spec == "phantom" || spec == "vessels" => (spec, ""),
@@ -74,7 +140,7 @@ fn phantom(spec: &str, threads: usize) -> Option<Result<Volume>> {
     if Path::new(spec).exists() {
         return None;
     }
-    let parse = || -> Result<Volume> {
+    let parse = || -> Result<Generator> {
         let (mut dims, mut seed) = ([256usize; 3], 1u64);
         let mut key = "";
         let mut sizes = Vec::new();
@@ -108,8 +174,8 @@ fn phantom(spec: &str, threads: usize) -> Option<Result<Volume>> {
             bail!("INPUT {spec}: size must be 1..={max} voxels on each axis");
         }
         Ok(match kind {
-            "vessels" => volshade_core::voxeliser::vessel_phantom(dims, seed, threads)?,
-            _ => volshade_core::voxeliser::noisy_phantom(dims, seed, threads)?,
+            "vessels" => Generator::Vessels { dims, seed },
+            _ => Generator::Phantom { dims, seed },
         })
     };
     Some(parse())
@@ -118,15 +184,10 @@ fn phantom(spec: &str, threads: usize) -> Option<Result<Volume>> {
 /// A generated volume INPUT names (a solid, with the solid, or the
 /// phantom), if it names one and no such file exists.
 fn generated(spec: &str, threads: usize) -> Result<Option<(Volume, Option<GeneratedVolume>)>> {
-    if let Some(volume) = phantom(spec, threads) {
-        return Ok(Some((volume?, None)));
+    match Generator::of(spec)? {
+        Some(g) => Ok(Some((g.volume(threads)?, g.solid()))),
+        None => Ok(None),
     }
-    if !GeneratedVolume::is_spec(spec) || Path::new(spec).exists() {
-        return Ok(None);
-    }
-    let solid = GeneratedVolume::parse(spec).context("INPUT")?;
-    let volume = solid.voxelise(threads).context("INPUT")?;
-    Ok(Some((volume, Some(solid))))
 }
 
 /// Read a file as stored (no windowing); generated volumes come back as u8.

@@ -314,6 +314,39 @@ pub fn settings(
     input: &input::Input,
     threads: usize,
 ) -> Result<RenderSettings> {
+    let placed = Placement {
+        generated: input.generated,
+        frame: &input.frame,
+        orientation: input.orientation,
+    };
+    settings_from(
+        flags,
+        &placed,
+        threads,
+        || input.volume.otsu_threshold(),
+        |t| input.volume.opaque_bounds(t),
+    )
+}
+
+/// What the settings take from an input besides its voxels.
+pub struct Placement<'a> {
+    /// The generated solid, if the input is one.
+    pub generated: Option<volshade_core::GeneratedVolume>,
+    pub frame: &'a PatientFrame,
+    pub orientation: volshade_core::axonometric_projection::Rotation,
+}
+
+/// [`settings`] with the two facts it needs of the voxels given as
+/// functions: Otsu's threshold (asked only when `--threshold auto` on a
+/// file) and the opaque bounds at a grey value (asked only for `--framing
+/// opaque`). A volume split among processes reduces both over them.
+pub fn settings_from(
+    flags: &RenderFlags,
+    input: &Placement<'_>,
+    threads: usize,
+    otsu: impl FnOnce() -> u8,
+    opaque_bounds: impl FnOnce(u8) -> Option<[[usize; 3]; 2]>,
+) -> Result<RenderSettings> {
     let index = match flags.index {
         Index::Msb => TableIndex::MostSignificantBits,
         Index::BlockFloat => TableIndex::BlockFloatingPoint,
@@ -338,7 +371,7 @@ pub fn settings(
     let threshold = match (flags.threshold.0, input.generated) {
         (Some(t), _) => t,
         (None, Some(_)) => 128,
-        (None, None) => input.volume.otsu_threshold(),
+        (None, None) => otsu(),
     };
     let (axis_lights, cut_away) = lights_and_cuts(flags, &input.frame)?;
     let blend = blend(&flags.blend)?;
@@ -349,9 +382,7 @@ pub fn settings(
             fit: Fit::ThisView,
         },
         FramingArg::Opaque => Framing {
-            region: input
-                .volume
-                .opaque_bounds(framed_from(&blend, threshold))
+            region: opaque_bounds(framed_from(&blend, threshold))
                 .map(|[low, high]| [low.map(|v| v as f64), high.map(|v| v as f64)]),
             fit: Fit::ThisView,
         },

@@ -136,25 +136,66 @@ impl Resample {
     /// The resampled volume: stored planes kept, planes between them
     /// interpolated, on `threads` processing elements.
     pub fn apply(&self, volume: &Volume, threads: usize) -> Result<Volume, Error> {
+        let planes = 0..self.dims(volume.dims())[2];
+        self.apply_planes(volume, planes, threads)
+    }
+
+    /// Planes `planes` of the resampled grid alone, as a [`Volume::slab`]
+    /// (all of them: the whole grid), from a volume or a slab holding the
+    /// stored planes they blend (a processing element in a process of its
+    /// own: see `sort_last`).
+    pub fn apply_planes(
+        &self,
+        volume: &Volume,
+        planes: std::ops::Range<usize>,
+        threads: usize,
+    ) -> Result<Volume, Error> {
         let dims = volume.dims();
         let out_dims = self.dims(dims);
         check_dimensions(out_dims)?;
-        if self.kernel == Kernel::Cubic {
-            return self.apply_cubic(volume, out_dims, threads);
+        if planes.start >= planes.end || planes.end > out_dims[2] {
+            return Err(Error::Planes {
+                planes,
+                nz: out_dims[2],
+            });
         }
+        let out = if self.kernel == Kernel::Cubic {
+            self.apply_cubic(volume, out_dims, planes.clone(), threads)
+        } else {
+            self.apply_linear(volume, out_dims, planes.clone(), threads)
+        };
+        if planes == (0..out_dims[2]) {
+            Volume::new(out_dims, self.spacing(volume.spacing()), out)
+        } else {
+            Volume::slab(out_dims, self.spacing(volume.spacing()), planes, out)
+        }
+    }
+
+    /// Linear blends, in integers.
+    fn apply_linear(
+        &self,
+        volume: &Volume,
+        out_dims: [usize; 3],
+        out_planes: std::ops::Range<usize>,
+        threads: usize,
+    ) -> Vec<u8> {
+        let dims = volume.dims();
         let k = self.factor;
         // Strides of the stored volume: x fastest.
         let stride = [1, dims[0], dims[0] * dims[1]];
         let (axis, step) = (self.axis, stride[self.axis]);
-        let src = volume.voxels();
-        let mut out = vec![0u8; out_dims.iter().product()];
         let plane = out_dims[0] * out_dims[1];
+        let mut out = vec![0u8; plane * out_planes.len()];
         // n / k for every blend n (at most 255 · k + k / 2): a table, so the
         // loops below are a multiply-add and a load a voxel.
         let quotient: Vec<u8> = (0..=255 * k + k / 2).map(|n| (n / k) as u8).collect();
         let blend =
             |a: u8, b: u8, j: usize| quotient[a as usize * (k - j) + b as usize * j + k / 2];
-        let planes: Vec<(usize, &mut [u8])> = out.chunks_mut(plane).enumerate().collect();
+        let planes: Vec<(usize, &mut [u8])> = out
+            .chunks_mut(plane)
+            .enumerate()
+            .map(|(k, p)| (out_planes.start + k, p))
+            .collect();
         processing_elements::for_each(threads, planes, |(z, plane)| {
             if axis == 2 {
                 // Thick slices: whole planes, copied or blended.
@@ -170,13 +211,15 @@ impl Resample {
                 }
                 return;
             }
+            // Along x or y: within the plane.
+            let src = volume.plane(z);
             for y in 0..out_dims[1] {
                 for x in 0..out_dims[0] {
                     let q = [x, y, z];
                     let (stored, j) = (q[axis] / k, q[axis] % k);
                     let mut p = q;
                     p[axis] = stored;
-                    let i = p[0] + stride[1] * p[1] + stride[2] * p[2];
+                    let i = p[0] + stride[1] * p[1];
                     plane[x + out_dims[0] * y] = if j == 0 {
                         src[i]
                     } else {
@@ -185,7 +228,7 @@ impl Resample {
                 }
             }
         });
-        Volume::new(out_dims, self.spacing(volume.spacing()), out)
+        out
     }
 
     /// Catmull–Rom in integers. At t = j/k the weights of the stored planes
@@ -197,8 +240,9 @@ impl Resample {
         &self,
         volume: &Volume,
         out_dims: [usize; 3],
+        out_planes: std::ops::Range<usize>,
         threads: usize,
-    ) -> Result<Volume, Error> {
+    ) -> Vec<u8> {
         let dims = volume.dims();
         let k = self.factor as i64;
         let (k2, k3) = (k * k, k * k * k);
@@ -217,10 +261,13 @@ impl Resample {
         let last = dims[self.axis] - 1;
         let stride = [1, dims[0], dims[0] * dims[1]];
         let (axis, factor) = (self.axis, self.factor);
-        let src = volume.voxels();
-        let mut out = vec![0u8; out_dims.iter().product()];
         let plane = out_dims[0] * out_dims[1];
-        let planes: Vec<(usize, &mut [u8])> = out.chunks_mut(plane).enumerate().collect();
+        let mut out = vec![0u8; plane * out_planes.len()];
+        let planes: Vec<(usize, &mut [u8])> = out
+            .chunks_mut(plane)
+            .enumerate()
+            .map(|(k, p)| (out_planes.start + k, p))
+            .collect();
         let blend = |w: &[i64; 4], p: [u8; 4]| {
             let sum: i64 = (0..4).map(|t| w[t] * p[t] as i64).sum();
             (sum + k3).div_euclid(denominator).clamp(0, 255) as u8
@@ -246,6 +293,8 @@ impl Resample {
                 }
                 return;
             }
+            // Along x or y: within the plane.
+            let src = volume.plane(z);
             for y in 0..out_dims[1] {
                 for x in 0..out_dims[0] {
                     let q = [x, y, z];
@@ -255,7 +304,7 @@ impl Resample {
                     let at = |c: usize| {
                         let mut p = p;
                         p[axis] = c;
-                        src[p[0] + stride[1] * p[1] + stride[2] * p[2]]
+                        src[p[0] + stride[1] * p[1]]
                     };
                     plane[x + out_dims[0] * y] = if j == 0 {
                         at(stored)
@@ -271,7 +320,7 @@ impl Resample {
                 }
             }
         });
-        Volume::new(out_dims, self.spacing(volume.spacing()), out)
+        out
     }
 }
 

@@ -8,7 +8,7 @@
 //! beyond it, so that together they render volumes no one memory holds.
 //!
 //! ```text
-//! element k: Volume::slab(own planes ± radius)
+//! element k: Volume::slab(own planes ± ghosts) ─▶ prepare_element (planes inserted, if the plan does)
 //!    ├─ column_segment ──(all elements' segments, in plane order)─▶ ColumnSegment::combine ─▶ ColumnExtents (±z shadows)
 //!    └─ render_element: visibility (own planes) ─▶ merge ─▶ shading (own winners, with the columns) ─▶ ElementImage
 //! ElementImage of every element ──merge_into (minimum key, its shade)──▶ finish ─▶ Frame
@@ -49,6 +49,58 @@ pub fn ghost_planes(plan: &FramePlan) -> usize {
     plan.estimator.radius().max(1)
 }
 
+/// The stored planes beyond its own an element reads, before the frame is
+/// planned: the window's ghosts, and two more for the Catmull–Rom blends
+/// of inserted planes (see [`prepare_element`]).
+pub fn ghosts_to_read(estimator: &crate::gradient_calculator::GradientEstimator) -> usize {
+    estimator.radius().max(1) + 2
+}
+
+/// An element's planes of the grid the frame renders: the stored planes
+/// it owns (`own`, of a slab holding them with [`ghosts_to_read`] ghosts)
+/// and, when the plan inserts planes along z, the planes of the finer
+/// grid they stand for (a stored plane and the inserted ones after it; the
+/// last stored plane alone), blended from the stored planes it holds.
+/// Returns the grid slab and the element's own grid planes.
+pub fn prepare_element(
+    slab: &Volume,
+    plan: &FramePlan,
+    own: Range<usize>,
+) -> Result<(Volume, Range<usize>), Error> {
+    let Some(resample) = plan.resample else {
+        return Ok((slab.clone(), own));
+    };
+    let stored_nz = slab.dims()[2];
+    let grid_nz = plan.dims[2];
+    let grid_own = if resample.axis == 2 {
+        let f = resample.factor;
+        own.start * f..if own.end == stored_nz {
+            grid_nz
+        } else {
+            own.end * f
+        }
+    } else {
+        own.clone()
+    };
+    let ghosts = ghost_planes(plan);
+    let grid_held = grid_own.start.saturating_sub(ghosts)..(grid_own.end + ghosts).min(grid_nz);
+    let need = if resample.axis == 2 {
+        let f = resample.factor;
+        (grid_held.start / f).saturating_sub(1)..((grid_held.end - 1) / f + 3).min(stored_nz)
+    } else {
+        grid_held.clone()
+    };
+    let held = slab.held_planes();
+    if need.start < held.start || need.end > held.end {
+        return Err(Error::Planes {
+            planes: need,
+            nz: stored_nz,
+        });
+    }
+    let grid = resample.apply_planes(slab, grid_held, plan.threads)?;
+    Ok((grid, grid_own))
+}
+
 /// The planes element `rank` of `elements` owns, and the planes it must
 /// hold (its own with their ghosts, clamped to the volume), for a volume
 /// of `nz` planes rendered with `ghosts` ghost planes. Contiguous, in
@@ -67,8 +119,8 @@ pub fn element_planes(
     (own, held)
 }
 
-/// What an element may render: a surface frame of planes it holds with
-/// their ghosts.
+/// What an element may render: a surface frame of planes of the frame's
+/// grid (after [`prepare_element`]) it holds with their ghosts.
 fn check(volume: &Volume, plan: &FramePlan, own: &Range<usize>) -> Result<(), Error> {
     if plan.blend != BlendStage::Surface {
         return Err(Error::OutOfRange {
@@ -82,14 +134,13 @@ fn check(volume: &Volume, plan: &FramePlan, own: &Range<usize>) -> Result<(), Er
             range: "surface (separate processing elements render surface frames only)",
         });
     }
-    if plan.resample.is_some() {
-        return Err(Error::OutOfRange {
-            name: "interpolation",
-            value: "inserting planes".into(),
-            range: "none (separate processing elements render the stored planes)",
+    let held = volume.held_planes();
+    if volume.dims() != plan.dims {
+        return Err(Error::Planes {
+            planes: held,
+            nz: plan.dims[2],
         });
     }
-    let held = volume.held_planes();
     let need = own.start.saturating_sub(ghost_planes(plan))
         ..(own.end + ghost_planes(plan)).min(plan.dims[2]);
     if own.is_empty() || need.start < held.start || need.end > held.end {

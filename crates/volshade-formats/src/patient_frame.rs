@@ -69,7 +69,9 @@ impl PatientFrame {
     /// The frame a file states, or RAS if it states none (or if its
     /// direction matrix is degenerate).
     pub fn of(volume: &ScalarVolume) -> Self {
-        let stored = Self::stored(volume.dims, volume.spacing);
+        // A slab read (`part`) is placed by the whole volume it is part of.
+        let dims = volume.part.as_ref().map_or(volume.dims, |p| p.dims);
+        let stored = Self::stored(dims, volume.spacing);
         if !volume.oriented {
             return stored;
         }

@@ -81,16 +81,31 @@ impl Window {
 
 /// The window `Auto` resolves to for time point t.
 pub fn auto_window(volume: &ScalarVolume, t: usize) -> [f64; 2] {
-    if volume.voxel_type == VoxelType::U8 && volume.rescale.is_identity() {
+    if is_identity_u8(volume) {
         return [0.0, 255.0];
     }
-    let n = volume.voxels_per_time_point();
-    let stride = n.div_ceil(1 << 21).max(1);
-    let mut values: Vec<f64> = volume
-        .physical_values(t)
-        .step_by(stride)
-        .filter(|v| v.is_finite())
-        .collect();
+    let stride = auto_window_stride(volume.voxels_per_time_point());
+    auto_window_of(volume.physical_values(t).step_by(stride).collect())
+}
+
+/// Whether the automatic window maps each value to itself (8-bit samples
+/// with no rescale).
+pub fn is_identity_u8(volume: &ScalarVolume) -> bool {
+    volume.voxel_type == VoxelType::U8 && volume.rescale.is_identity()
+}
+
+/// The automatic window samples every `stride`-th value (by stream index)
+/// of a time point of `voxels` values: about two million of them.
+pub fn auto_window_stride(voxels: usize) -> usize {
+    voxels.div_ceil(1 << 21).max(1)
+}
+
+/// The automatic window of the sampled values: their 0.5th and 99.5th
+/// percentiles (non-finite values left out). The order of the values does
+/// not matter, so processing elements that each sampled their own planes
+/// at the whole volume's stride and pooled the samples get the one window.
+pub fn auto_window_of(values: Vec<f64>) -> [f64; 2] {
+    let mut values: Vec<f64> = values.into_iter().filter(|v| v.is_finite()).collect();
     if values.is_empty() {
         return [0.0, 1.0];
     }

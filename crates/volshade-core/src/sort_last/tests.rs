@@ -2,6 +2,7 @@ use super::*;
 use crate::cut_away::{Cut, CutAway, CutShows};
 use crate::gradient_calculator::GradientEstimator;
 use crate::lights_and_shadows::AxisLights;
+use crate::plane_interpolator::Interpolation;
 use crate::render::{plan, render, RenderSettings};
 use crate::test_support::{random_volume, SplitMix64};
 use crate::voxeliser::GeneratedVolume;
@@ -14,7 +15,7 @@ fn slab_of(
     rank: usize,
 ) -> (Range<usize>, Volume) {
     let [nx, ny, nz] = volume.dims();
-    let (own, held) = element_planes(nz, elements, rank, ghost_planes(plan));
+    let (own, held) = element_planes(nz, elements, rank, ghosts_to_read(&plan.estimator));
     let voxels = volume.voxels()[held.start * nx * ny..held.end * nx * ny].to_vec();
     (
         own,
@@ -31,15 +32,18 @@ fn sort_last_frame(
     order: &[usize],
 ) -> Frame {
     let plan = plan(volume, settings).unwrap();
-    let nz = volume.dims()[2];
     let slabs: Vec<(Range<usize>, Volume)> = (0..elements)
-        .map(|r| slab_of(volume, &plan, elements, r))
+        .map(|r| {
+            let (own, slab) = slab_of(volume, &plan, elements, r);
+            let (grid, grid_own) = prepare_element(&slab, &plan, own).unwrap();
+            (grid_own, grid)
+        })
         .collect();
     let segments: Option<Vec<ColumnSegment>> = slabs
         .iter()
         .map(|(own, slab)| column_segment(slab, &plan, own.clone()))
         .collect();
-    let columns = segments.map(|s| ColumnSegment::combine(&s, nz).unwrap());
+    let columns = segments.map(|s| ColumnSegment::combine(&s, plan.dims[2]).unwrap());
     let images: Vec<ElementImage> = slabs
         .iter()
         .map(|(own, slab)| render_element(slab, &plan, own.clone(), columns.as_ref()).unwrap())
@@ -165,6 +169,34 @@ fn separate_elements_merged_sort_last_equal_one_process() {
             }
             cases.push((name, volume, s));
         }
+    }
+    // Thick slices: planes inserted along z (linear, cubic) and along x.
+    let thick = random_volume([24, 22, 13], 4)
+        .with_spacing([0.8, 0.8, 3.1])
+        .unwrap();
+    let thick_x = random_volume([9, 20, 18], 6)
+        .with_spacing([2.9, 1.0, 1.0])
+        .unwrap();
+    for (name, volume, interpolation, lights) in [
+        ("thick linear", &thick, Interpolation::Linear, "+z"),
+        ("thick cubic", &thick, Interpolation::Cubic, "-z,+x"),
+        ("thick along x", &thick_x, Interpolation::Cubic, "+z,-y"),
+    ] {
+        let s = RenderSettings {
+            estimator: GradientEstimator::parse("farid5").unwrap(),
+            rotation_degrees: [20.0, 35.0, -10.0],
+            interpolation,
+            threshold: 140,
+            image_size: [90, 90],
+            axis_lights: AxisLights::parse(lights, true).unwrap(),
+            threads: 2,
+            ..RenderSettings::default()
+        };
+        assert!(
+            plan(volume, &s).unwrap().resample.is_some(),
+            "{name} inserts planes"
+        );
+        cases.push((name, volume, s));
     }
     for (name, volume, s) in &cases {
         let one = render(volume, s).unwrap();
