@@ -373,7 +373,7 @@ pub fn settings_from(
         (None, Some(_)) => 128,
         (None, None) => otsu(),
     };
-    let (axis_lights, cut_away) = lights_and_cuts(flags, &input.frame)?;
+    let (axis_lights, cut_away) = lights_and_cuts(flags, input.frame)?;
     let blend = blend(&flags.blend)?;
     let framing = match flags.framing {
         FramingArg::Volume => Framing::default(),
