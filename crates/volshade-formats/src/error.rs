@@ -39,6 +39,9 @@ pub enum FormatError {
     },
     /// A sample type, encoding or transfer syntax this reader does not handle.
     Unsupported { path: PathBuf, what: String },
+    /// A slab of planes was asked of a file whose samples cannot be read a
+    /// slab at a time (compressed, or a format that does not stream).
+    NotStreamed { path: PathBuf, reason: String },
     /// The data cannot be stored in the format (for example too large).
     Unrepresentable { path: PathBuf, reason: String },
 }
@@ -73,6 +76,7 @@ impl fmt::Display for FormatError {
             FormatError::Read { path, source } => write!(f, "cannot read {}: {source}", path.display()),
             FormatError::Write { path, source } => write!(f, "cannot write {}: {source}", path.display()),
             FormatError::Refused { path, reason } => write!(f, "{}: {reason}", path.display()),
+            FormatError::NotStreamed { path, reason } => write!(f, "{}: {reason}", path.display()),
             FormatError::Extension { path, expected } => {
                 write!(f, "{}: the file name must end in {expected}", path.display())
             }

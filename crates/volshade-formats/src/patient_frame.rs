@@ -55,6 +55,32 @@ pub struct PatientFrame {
 }
 
 impl PatientFrame {
+    /// The frame as 21 numbers, for a process that read the file to send
+    /// to those that did not ([`PatientFrame::from_numbers`] undoes it).
+    pub fn to_numbers(&self) -> [f64; 21] {
+        let mut n = [0.0; 21];
+        for c in 0..3 {
+            n[3 * c..3 * c + 3].copy_from_slice(&self.axes[c]);
+        }
+        n[9..12].copy_from_slice(&self.origin);
+        n[12..15].copy_from_slice(&self.spacing);
+        n[15] = self.stated as u8 as f64;
+        n[16] = self.slab_axis.map_or(-1.0, |a| a as f64);
+        n
+    }
+
+    /// The frame [`PatientFrame::to_numbers`] gave.
+    pub fn from_numbers(n: &[f64; 21]) -> Self {
+        let v = |k: usize| [n[k], n[k + 1], n[k + 2]];
+        PatientFrame {
+            axes: [v(0), v(3), v(6)],
+            origin: v(9),
+            spacing: v(12),
+            stated: n[15] != 0.0,
+            slab_axis: (0.0..3.0).contains(&n[16]).then_some(n[16] as usize),
+        }
+    }
+
     /// The stored axes taken as RAS, voxel (0, 0, 0) at the origin.
     pub fn stored(dims: [usize; 3], spacing: [f64; 3]) -> Self {
         PatientFrame {

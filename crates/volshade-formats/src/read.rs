@@ -75,10 +75,12 @@ pub fn open_in(
             .iter()
             .any(|e| name.ends_with(e)),
     ) {
-        return Err(FormatError::unsupported(
-            path,
-            format!("file for a slab read; planes are read a slab at a time from {STREAMED}"),
-        ));
+        return Err(FormatError::NotStreamed {
+            path: path.to_path_buf(),
+            reason: format!(
+                "this format cannot be read a slab at a time; planes stream from {STREAMED}"
+            ),
+        });
     } else if store.is_dir(path) {
         crate::dicom::read(store, path, limits, options.series.as_ref())?
     } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {

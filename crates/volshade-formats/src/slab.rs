@@ -6,8 +6,8 @@
 //! Formats whose samples lie uncompressed at a known offset stream this
 //! way: raw, `.nii`, NRRD (`.nrrd`, `.nhdr`) and MetaImage (`.mha`,
 //! `.mhd`) with raw encoding. Compressed samples (`.nii.gz`, gzip
-//! encodings), `.den` and DICOM are refused by name (`STREAMED`), and the
-//! caller reads them whole once and scatters the planes.
+//! encodings), `.den` and DICOM are refused (`FormatError::NotStreamed`),
+//! and the caller reads them whole once and scatters the planes.
 
 use crate::error::FormatError;
 use crate::samples::Compression;
@@ -19,18 +19,20 @@ use std::path::Path;
 pub const STREAMED: &str = "raw, .nii, and .nrrd/.nhdr/.mha/.mhd with raw (uncompressed) samples";
 
 /// Which slab to read: processing element `rank` of `elements`, with
-/// `ghosts` planes beyond its own on each side (clamped to the volume).
-/// The planes are `volshade_core::sort_last::element_planes`'.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// `ghosts` planes beyond its own on each side (clamped to the volume),
+/// of time point `time`. The planes are
+/// `volshade_core::sort_last::element_planes`'.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SlabChoice {
     pub elements: usize,
     pub rank: usize,
     pub ghosts: usize,
+    pub time: usize,
 }
 
 /// What a slab read holds: planes `held` (its own, `own`, and the ghosts)
 /// of a volume of `dims` voxels. The `ScalarVolume` read is those planes
-/// alone (its `dims[2]` is `held.len()`, one time point: the first), with
+/// alone (its `dims[2]` is `held.len()`, one time point: the chosen one), with
 /// the whole volume's spacing, direction and origin (voxel (0, 0, 0) of
 /// the whole).
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -64,12 +66,12 @@ pub(crate) fn samples_to_read(
     };
     let whole = uncapped.check(path, sizes, voxel_type)?;
     if compression != Compression::None {
-        return Err(FormatError::unsupported(
-            path,
-            format!(
-                "compressed samples for a slab read; planes are read a slab at a time from {STREAMED}"
+        return Err(FormatError::NotStreamed {
+            path: path.to_path_buf(),
+            reason: format!(
+                "compressed samples cannot be read a slab at a time; planes stream from {STREAMED}"
             ),
-        ));
+        });
     }
     let dims = [
         sizes[0],
@@ -87,10 +89,23 @@ pub(crate) fn samples_to_read(
             ),
         ));
     }
+    let time_points = sizes.get(3).copied().unwrap_or(1);
+    if choice.time >= time_points {
+        return Err(FormatError::header(
+            path,
+            "time points",
+            format!(
+                "--time {} is out of range; the file has {time_points} (0..={})",
+                choice.time,
+                time_points - 1
+            ),
+        ));
+    }
     let (own, held) =
         volshade_core::sort_last::element_planes(nz, choice.elements, choice.rank, choice.ghosts);
     let bytes = limits.check(path, &[dims[0], dims[1], held.len()], voxel_type)?;
-    let skip = (held.start * dims[0] * dims[1] * voxel_type.bytes()) as u64;
+    let plane = dims[0] * dims[1] * voxel_type.bytes();
+    let skip = (choice.time * plane * nz + held.start * plane) as u64;
     Ok((skip, bytes, whole, Some(Part { dims, held, own })))
 }
 

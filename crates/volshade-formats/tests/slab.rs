@@ -14,6 +14,7 @@ fn with_slab(base: &ReadOptions, elements: usize, rank: usize, ghosts: usize) ->
             elements,
             rank,
             ghosts,
+            time: 0,
         }),
         ..base.clone()
     }
@@ -131,4 +132,45 @@ fn compressed_truncated_and_unstreamed_files_are_refused_by_name() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("8 planes cannot be split among 9"), "{e}");
+}
+
+#[test]
+fn a_slab_of_a_later_time_point_is_that_time_points_planes() {
+    let dir = scratch("slab-time");
+    let original = sample_volume(VoxelType::U16, [4, 3, 6], 3, 2);
+    let path = dir.join("v.nii");
+    save(&path, &original, &OutputPolicy::default()).unwrap();
+    let whole = open(&path, &ReadOptions::default()).unwrap();
+    let per_time = 4 * 3 * 6 * 2;
+    for time in 0..3 {
+        let options = ReadOptions {
+            slab: Some(SlabChoice {
+                elements: 2,
+                rank: 1,
+                ghosts: 1,
+                time,
+            }),
+            ..ReadOptions::default()
+        };
+        let slab = open(&path, &options).unwrap();
+        let held = slab.part.clone().unwrap().held;
+        assert_eq!(held, 2..6);
+        let start = time * per_time + held.start * 24;
+        assert_eq!(slab.data, whole.data[start..start + held.len() * 24]);
+    }
+    let e = open(
+        &path,
+        &ReadOptions {
+            slab: Some(SlabChoice {
+                elements: 2,
+                rank: 0,
+                ghosts: 1,
+                time: 3,
+            }),
+            ..ReadOptions::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("--time 3 is out of range"), "{e}");
 }
