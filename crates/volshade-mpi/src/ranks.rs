@@ -1,0 +1,255 @@
+//! The ranks: every message that crosses between processes, and nothing else.
+//!
+//! The frame pipeline (`volshade_core::sort_last`) decides what each
+//! processing element computes; this module moves the results between
+//! them: the failures every rank must agree on, the sums and extremes a
+//! volume's automatic settings need, the column summaries of ±z shadows,
+//! the planes rank 0 scatters when a file cannot be read a slab at a time,
+//! and the sort-last compositing of the elements' images (direct-send,
+//! then a gather on rank 0; ARCHITECTURE.md has the choice and its cost).
+
+use mpi::collective::SystemOperation;
+use mpi::datatype::{Partition, PartitionMut};
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use mpi::Count;
+use std::time::Instant;
+use volshade_core::control_unit::EMPTY;
+use volshade_core::processing_elements::slab_ranges;
+use volshade_core::sort_last::merge_into;
+
+/// A run ended by a failure on some rank: the first failing rank and its
+/// one-line message, known to every rank.
+#[derive(Debug)]
+pub struct Failed {
+    pub rank: usize,
+    pub message: String,
+}
+
+/// The world's ranks, as the processing elements of one frame.
+pub struct Ranks {
+    world: SimpleCommunicator,
+    pub rank: usize,
+    pub size: usize,
+}
+
+/// Where a composited frame's time went, on one rank.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CompositeTimes {
+    /// The direct-send exchange of image bands.
+    pub exchange_ms: f64,
+    /// Merging the bands this rank owns.
+    pub merge_ms: f64,
+    /// Gathering the merged bands on rank 0.
+    pub gather_ms: f64,
+    /// Bytes this rank sent.
+    pub bytes_sent: u64,
+}
+
+/// Largest message: MPI counts are 32-bit.
+const CHUNK: usize = 1 << 30;
+
+impl Ranks {
+    pub fn new(world: SimpleCommunicator) -> Self {
+        let (rank, size) = (world.rank() as usize, world.size() as usize);
+        Ranks { world, rank, size }
+    }
+
+    /// Every rank's `result`, agreed: `Ok` on every rank only if it is `Ok`
+    /// on every rank; otherwise every rank returns the first failing
+    /// rank's error. A collective: every rank calls it at the same step.
+    pub fn agree<T>(&self, result: anyhow::Result<T>) -> Result<T, Failed> {
+        let mine = result.is_err() as i32;
+        let mut all = vec![0i32; self.size];
+        self.world.all_gather_into(&mine, &mut all[..]);
+        let Some(first) = all.iter().position(|&s| s != 0) else {
+            return result.map_err(|_| unreachable_failure());
+        };
+        let mut text = match &result {
+            Err(e) if self.rank == first => format!("{e:#}").replace('\n', " ").into_bytes(),
+            _ => Vec::new(),
+        };
+        let root = self.world.process_at_rank(first as i32);
+        let mut length = text.len() as u64;
+        root.broadcast_into(&mut length);
+        text.resize(length as usize, 0);
+        root.broadcast_into(&mut text[..]);
+        Err(Failed {
+            rank: first,
+            message: String::from_utf8_lossy(&text).into_owned(),
+        })
+    }
+
+    /// The element-wise sum over ranks.
+    pub fn sum(&self, values: &[u64]) -> Vec<u64> {
+        let mut total = vec![0u64; values.len()];
+        self.world
+            .all_reduce_into(values, &mut total[..], SystemOperation::sum());
+        total
+    }
+
+    /// The element-wise minimum over ranks.
+    pub fn min(&self, values: &[i64]) -> Vec<i64> {
+        let mut out = vec![0i64; values.len()];
+        self.world
+            .all_reduce_into(values, &mut out[..], SystemOperation::min());
+        out
+    }
+
+    /// The element-wise maximum over ranks.
+    pub fn max(&self, values: &[i64]) -> Vec<i64> {
+        let mut out = vec![0i64; values.len()];
+        self.world
+            .all_reduce_into(values, &mut out[..], SystemOperation::max());
+        out
+    }
+
+    /// Every rank's values, one after another in rank order, on every rank.
+    pub fn gather_all<T: Equivalence + Default + Clone>(&self, values: &[T]) -> Vec<T> {
+        let count = values.len() as Count;
+        let mut counts = vec![0 as Count; self.size];
+        self.world.all_gather_into(&count, &mut counts[..]);
+        let displs = offsets(&counts);
+        let total = counts.iter().map(|&c| c as usize).sum();
+        let mut out = vec![T::default(); total];
+        {
+            let mut partition = PartitionMut::new(&mut out[..], &counts[..], &displs[..]);
+            self.world.all_gather_varcount_into(values, &mut partition);
+        }
+        out
+    }
+
+    /// `values` of rank `root` on every rank (the same length everywhere).
+    pub fn broadcast<T: Equivalence>(&self, root: usize, values: &mut [T]) {
+        self.world
+            .process_at_rank(root as i32)
+            .broadcast_into(values);
+    }
+
+    /// Send `bytes` to rank `to`, in messages MPI's counts can hold.
+    pub fn send_bytes(&self, to: usize, bytes: &[u8]) {
+        let process = self.world.process_at_rank(to as i32);
+        for chunk in bytes.chunks(CHUNK) {
+            process.send(chunk);
+        }
+    }
+
+    /// Receive `length` bytes that rank `from` sends with `send_bytes`.
+    pub fn receive_bytes(&self, from: usize, length: usize) -> Vec<u8> {
+        let process = self.world.process_at_rank(from as i32);
+        let mut bytes = vec![0u8; length];
+        for chunk in bytes.chunks_mut(CHUNK) {
+            process.receive_into(chunk);
+        }
+        bytes
+    }
+
+    /// Sort-last compositing of the elements' base images (`keys` and
+    /// `shades`, `width × height`, rows in order): direct-send — the image
+    /// is cut into one band of rows per rank, each rank sends every other
+    /// rank that rank's band and merges the bands it receives by the key
+    /// (the smaller wins, with its shade) — then rank 0 gathers the merged
+    /// bands. Rank 0 gets the merged image; the others `None`.
+    pub fn composite(
+        &self,
+        keys: &[u64],
+        shades: &[u8],
+        width: usize,
+        height: usize,
+    ) -> (Option<(Vec<u64>, Vec<u8>)>, CompositeTimes) {
+        let mut times = CompositeTimes::default();
+        let bands = slab_ranges(height, self.size);
+        // A rank beyond the image's rows owns an empty band.
+        let band_of = |r: usize| bands.get(r).cloned().unwrap_or(height..height);
+        let counts: Vec<Count> = (0..self.size)
+            .map(|r| (band_of(r).len() * width) as Count)
+            .collect();
+        let displs: Vec<Count> = (0..self.size)
+            .map(|r| (band_of(r).start * width) as Count)
+            .collect();
+        let mine = band_of(self.rank).len() * width;
+        let receive_counts = vec![mine as Count; self.size];
+        let receive_displs: Vec<Count> = (0..self.size).map(|r| (r * mine) as Count).collect();
+
+        let started = Instant::now();
+        let mut band_keys = vec![EMPTY; mine * self.size];
+        let mut band_shades = vec![0u8; mine * self.size];
+        {
+            let send = Partition::new(keys, &counts[..], &displs[..]);
+            let mut receive =
+                PartitionMut::new(&mut band_keys[..], &receive_counts[..], &receive_displs[..]);
+            self.world.all_to_all_varcount_into(&send, &mut receive);
+        }
+        {
+            let send = Partition::new(shades, &counts[..], &displs[..]);
+            let mut receive = PartitionMut::new(
+                &mut band_shades[..],
+                &receive_counts[..],
+                &receive_displs[..],
+            );
+            self.world.all_to_all_varcount_into(&send, &mut receive);
+        }
+        times.exchange_ms = ms(started);
+        times.bytes_sent = (width * height - mine) as u64 * 9;
+
+        let started = Instant::now();
+        let (mut merged_keys, mut merged_shades) = (vec![EMPTY; mine], vec![0u8; mine]);
+        for r in 0..self.size {
+            merge_into(
+                &mut merged_keys,
+                &mut merged_shades,
+                &band_keys[r * mine..(r + 1) * mine],
+                &band_shades[r * mine..(r + 1) * mine],
+            );
+        }
+        times.merge_ms = ms(started);
+
+        let started = Instant::now();
+        let root = self.world.process_at_rank(0);
+        let result = if self.rank == 0 {
+            let (mut all_keys, mut all_shades) =
+                (vec![EMPTY; width * height], vec![0u8; width * height]);
+            {
+                let mut partition = PartitionMut::new(&mut all_keys[..], &counts[..], &displs[..]);
+                root.gather_varcount_into_root(&merged_keys[..], &mut partition);
+            }
+            {
+                let mut partition =
+                    PartitionMut::new(&mut all_shades[..], &counts[..], &displs[..]);
+                root.gather_varcount_into_root(&merged_shades[..], &mut partition);
+            }
+            Some((all_keys, all_shades))
+        } else {
+            root.gather_varcount_into(&merged_keys[..]);
+            root.gather_varcount_into(&merged_shades[..]);
+            times.bytes_sent += mine as u64 * 9;
+            None
+        };
+        times.gather_ms = ms(started);
+        (result, times)
+    }
+}
+
+/// `agree` found no failing rank but this rank's result is an error: not
+/// possible, as this rank reported it.
+fn unreachable_failure() -> Failed {
+    Failed {
+        rank: usize::MAX,
+        message: "internal error: ranks disagree on a failure".into(),
+    }
+}
+
+fn offsets(counts: &[Count]) -> Vec<Count> {
+    counts
+        .iter()
+        .scan(0, |sum, &c| {
+            let at = *sum;
+            *sum += c;
+            Some(at)
+        })
+        .collect()
+}
+
+pub fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
