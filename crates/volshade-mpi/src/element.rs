@@ -112,6 +112,9 @@ pub fn load(
     }
     let path = PathBuf::from(&spec);
     let mut options = read_options(file);
+    // The rank's memory limit caps the samples it reads, checked before
+    // they are allocated.
+    let capped = memory_limit < options.limits.max_bytes;
     options.limits.max_bytes = options.limits.max_bytes.min(memory_limit);
     options.slab = Some(SlabChoice {
         elements: ranks.size,
@@ -125,6 +128,9 @@ pub fn load(
         Ok(()) => match volshade_formats::open(&path, &options) {
             Ok(scalar) => Ok(Some(scalar)),
             Err(FormatError::NotStreamed { .. }) => Ok(None),
+            Err(e) if capped => Err(anyhow::Error::from(e).context(format!(
+                "--memory-limit {memory_limit} (this rank's planes with their ghosts); run on more ranks"
+            ))),
             Err(e) => Err(e.into()),
         },
     })?;
@@ -185,7 +191,7 @@ fn streamed(
                 .enumerate()
                 .skip(skip)
                 .take(part.own.len() * plane)
-                .filter(|(i, _)| (first + i - skip) % stride == 0)
+                .filter(|(i, _)| (first + i - skip).is_multiple_of(stride))
                 .map(|(_, v)| v)
                 .collect();
             auto_window_of(ranks.gather_all(&mine))

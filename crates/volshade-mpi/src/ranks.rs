@@ -46,6 +46,9 @@ pub struct CompositeTimes {
     pub bytes_sent: u64,
 }
 
+/// A merged base image: each pixel's key and shade.
+pub type MergedImage = (Vec<u64>, Vec<u8>);
+
 /// Largest message: MPI counts are 32-bit.
 const CHUNK: usize = 1 << 30;
 
@@ -156,7 +159,7 @@ impl Ranks {
         shades: &[u8],
         width: usize,
         height: usize,
-    ) -> (Option<(Vec<u64>, Vec<u8>)>, CompositeTimes) {
+    ) -> (Option<MergedImage>, CompositeTimes) {
         let mut times = CompositeTimes::default();
         let bands = slab_ranges(height, self.size);
         // A rank beyond the image's rows owns an empty band.
