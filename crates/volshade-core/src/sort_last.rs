@@ -386,11 +386,16 @@ pub fn merge_into(into_keys: &mut [u64], into_shades: &mut [u8], keys: &[u64], s
     }
 }
 
-/// The frame of the merged base image: coverage from the keys, then the
-/// pipeline's final magnification.
+/// Which pixels of a merged key image some voxel reached.
+pub fn coverage(keys: &[u64]) -> Vec<bool> {
+    keys.iter().map(|&k| k != EMPTY).collect()
+}
+
+/// The frame of the merged base image (its coverage, see [`coverage`], and
+/// shades), magnified as the pipeline's final step does.
 pub fn finish_frame(
     plan: &FramePlan,
-    keys: &[u64],
+    covered: Vec<bool>,
     shades: Vec<u8>,
     timings: StageTimings,
 ) -> Frame {
@@ -398,7 +403,7 @@ pub fn finish_frame(
     let base = CoveredImage {
         width,
         height,
-        covered: keys.iter().map(|&k| k != EMPTY).collect(),
+        covered,
         pixels: shades,
     };
     let started = Instant::now();

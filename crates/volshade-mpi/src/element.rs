@@ -436,7 +436,7 @@ pub fn frame(
         ranks.composite(&image.keys, &image.shades, image.width, image.height);
     times.composite = composite;
     let started = Instant::now();
-    let frame = merged.map(|(keys, shades)| finish_frame(&plan, &keys, shades, image.timings));
+    let frame = merged.map(|(covered, shades)| finish_frame(&plan, covered, shades, image.timings));
     times.finish_ms = ms(started);
     Ok((frame, times))
 }

@@ -16,7 +16,7 @@ use mpi::Count;
 use std::time::Instant;
 use volshade_core::control_unit::EMPTY;
 use volshade_core::processing_elements::slab_ranges;
-use volshade_core::sort_last::merge_into;
+use volshade_core::sort_last::{coverage, merge_into};
 
 /// A run ended by a failure on some rank: the first failing rank and its
 /// one-line message, known to every rank.
@@ -46,8 +46,8 @@ pub struct CompositeTimes {
     pub bytes_sent: u64,
 }
 
-/// A merged base image: each pixel's key and shade.
-pub type MergedImage = (Vec<u64>, Vec<u8>);
+/// A merged base image: which pixels are covered, and their shades.
+pub type MergedImage = (Vec<bool>, Vec<u8>);
 
 /// Largest message: MPI counts are 32-bit.
 const CHUNK: usize = 1 << 30;
@@ -152,7 +152,9 @@ impl Ranks {
     /// is cut into one band of rows per rank, each rank sends every other
     /// rank that rank's band and merges the bands it receives by the key
     /// (the smaller wins, with its shade) — then rank 0 gathers the merged
-    /// bands. Rank 0 gets the merged image; the others `None`.
+    /// bands' shades and coverage (2 bytes a pixel; the keys have done
+    /// their work). Rank 0 gets the merged image; the others `None`. One
+    /// rank has nothing to exchange.
     pub fn composite(
         &self,
         keys: &[u64],
@@ -161,6 +163,9 @@ impl Ranks {
         height: usize,
     ) -> (Option<MergedImage>, CompositeTimes) {
         let mut times = CompositeTimes::default();
+        if self.size == 1 {
+            return (Some((coverage(keys), shades.to_vec())), times);
+        }
         let bands = slab_ranges(height, self.size);
         // A rank beyond the image's rows owns an empty band.
         let band_of = |r: usize| bands.get(r).cloned().unwrap_or(height..height);
@@ -209,23 +214,22 @@ impl Ranks {
 
         let started = Instant::now();
         let root = self.world.process_at_rank(0);
+        let covered: Vec<u8> = merged_keys.iter().map(|&k| (k != EMPTY) as u8).collect();
         let result = if self.rank == 0 {
-            let (mut all_keys, mut all_shades) =
-                (vec![EMPTY; width * height], vec![0u8; width * height]);
-            {
-                let mut partition = PartitionMut::new(&mut all_keys[..], &counts[..], &displs[..]);
-                root.gather_varcount_into_root(&merged_keys[..], &mut partition);
+            let (mut all_covered, mut all_shades) =
+                (vec![0u8; width * height], vec![0u8; width * height]);
+            for (mine, all) in [
+                (&covered, &mut all_covered),
+                (&merged_shades, &mut all_shades),
+            ] {
+                let mut partition = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
+                root.gather_varcount_into_root(&mine[..], &mut partition);
             }
-            {
-                let mut partition =
-                    PartitionMut::new(&mut all_shades[..], &counts[..], &displs[..]);
-                root.gather_varcount_into_root(&merged_shades[..], &mut partition);
-            }
-            Some((all_keys, all_shades))
+            Some((all_covered.iter().map(|&c| c != 0).collect(), all_shades))
         } else {
-            root.gather_varcount_into(&merged_keys[..]);
+            root.gather_varcount_into(&covered[..]);
             root.gather_varcount_into(&merged_shades[..]);
-            times.bytes_sent += mine as u64 * 9;
+            times.bytes_sent += mine as u64 * 2;
             None
         };
         times.gather_ms = ms(started);

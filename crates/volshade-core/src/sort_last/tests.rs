@@ -53,7 +53,7 @@ fn sort_last_frame(
     for &r in order {
         merge_into(&mut keys, &mut shades, &images[r].keys, &images[r].shades);
     }
-    finish_frame(&plan, &keys, shades, StageTimings::default())
+    finish_frame(&plan, coverage(&keys), shades, StageTimings::default())
 }
 
 #[test]
