@@ -10,9 +10,14 @@
 //! ```text
 //! element k: Volume::slab(own planes ± ghosts) ─▶ prepare_element (planes inserted, if the plan does)
 //!    ├─ column_segment ──(all elements' segments, in plane order)─▶ ColumnSegment::combine ─▶ ColumnExtents (±z shadows)
-//!    └─ render_element: visibility (own planes) ─▶ merge ─▶ shading (own winners, with the columns) ─▶ ElementImage
-//! ElementImage of every element ──merge_into (minimum key, its shade)──▶ finish ─▶ Frame
+//!    └─ element_keys: visibility (own planes) ─▶ merge ─▶ ElementKeys
+//! ElementKeys of every element ──minimum key──▶ which element won each pixel
+//!    ─▶ shade_won (each element its won pixels, with the columns) ─▶ shades ─▶ finish_frame ─▶ Frame
 //! ```
+//!
+//! (`render_element` shades every pixel an element keyed, and `merge_into`
+//! merges such images by key: the same frame, with each element shading
+//! winners that another's nearer voxel hides.)
 //!
 //! The stages are the frame pipeline's own (`visibility::stream_pass`,
 //! `control_unit::merge_keys`, `shading::shading_pass`,
@@ -279,8 +284,20 @@ impl ColumnSegment {
     }
 }
 
-/// One element's base image: each pixel's smallest key among its own
-/// voxels and that winner's shade ([`EMPTY`] and 0 where none reached).
+/// One element's key image: each base pixel's smallest key among its own
+/// voxels ([`EMPTY`] where none reached), and what shading its winners
+/// needs of the visibility pass (its planes' shadow extents).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ElementKeys {
+    pub width: usize,
+    pub height: usize,
+    pub keys: Vec<u64>,
+    /// Shadow extents by plane index (defaults below the element's planes).
+    extents: Vec<PlaneExtents>,
+    pub timings: StageTimings,
+}
+
+/// One element's base image: its keys and each winner's shade.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ElementImage {
     pub width: usize,
@@ -290,24 +307,14 @@ pub struct ElementImage {
     pub timings: StageTimings,
 }
 
-/// Render element `own`'s share of a surface frame: the visibility pass
-/// over its own planes (on the plan's threads, slabs of them), the merge of
-/// their keys, and the shade of each winner, with the whole volume's ±z
-/// column extents when the frame has those shadows.
-pub fn render_element(
+/// The visibility pass of element `own`'s share of a surface frame (on the
+/// plan's threads, slabs of its planes) and the merge of their keys.
+pub fn element_keys(
     volume: &Volume,
     plan: &FramePlan,
     own: Range<usize>,
-    columns: Option<&ColumnExtents>,
-) -> Result<ElementImage, Error> {
+) -> Result<ElementKeys, Error> {
     check(volume, plan, &own)?;
-    if needs_columns(plan) && columns.is_none() {
-        return Err(Error::OutOfRange {
-            name: "columns",
-            value: "none".into(),
-            range: "the combined column extents of a frame with ±z shadows",
-        });
-    }
     let mut timings = StageTimings::default();
     let started = Instant::now();
     let (key_images, own_extents) = stream_keys(volume, plan, own.clone());
@@ -315,7 +322,6 @@ pub fn render_element(
     let started = Instant::now();
     let keys = merge_keys(key_images, plan.base_size[0], plan.threads);
     timings.merge_ms = ms(started);
-    let started = Instant::now();
     // The shading pass finds a plane's extents by its index.
     let extents: Vec<PlaneExtents> = if own_extents.is_empty() {
         Vec::new()
@@ -325,19 +331,70 @@ pub fn render_element(
             .chain(own_extents)
             .collect()
     };
-    let winners = Winners::Stream {
-        volume,
-        extents: &extents,
-        columns,
-    };
-    let shaded = shading_pass(plan, &winners, &keys);
-    timings.shading_ms = ms(started);
     let [width, height] = plan.base_size;
-    Ok(ElementImage {
+    Ok(ElementKeys {
         width,
         height,
         keys,
-        shades: shaded.pixels,
+        extents,
+        timings,
+    })
+}
+
+/// The shades of the element's winners that `won` marks (every covered
+/// pixel the element keyed, when `won` is all true), 0 elsewhere, with the
+/// whole volume's ±z column extents when the frame has those shadows. Sort-
+/// last with deferred shading marks only the pixels whose merged winner is
+/// this element's, so each pixel is shaded once whatever the rank count.
+pub fn shade_won(
+    volume: &Volume,
+    plan: &FramePlan,
+    element: &ElementKeys,
+    won: &[bool],
+    columns: Option<&ColumnExtents>,
+) -> Result<Vec<u8>, Error> {
+    if needs_columns(plan) && columns.is_none() {
+        return Err(Error::OutOfRange {
+            name: "columns",
+            value: "none".into(),
+            range: "the combined column extents of a frame with ±z shadows",
+        });
+    }
+    let keys: Vec<u64> = element
+        .keys
+        .iter()
+        .zip(won)
+        .map(|(&k, &w)| if w { k } else { EMPTY })
+        .collect();
+    let winners = Winners::Stream {
+        volume,
+        extents: &element.extents,
+        columns,
+    };
+    Ok(shading_pass(plan, &winners, &keys).pixels)
+}
+
+/// Render element `own`'s share of a surface frame: [`element_keys`], then
+/// the shade of every one of its winners ([`shade_won`]).
+pub fn render_element(
+    volume: &Volume,
+    plan: &FramePlan,
+    own: Range<usize>,
+    columns: Option<&ColumnExtents>,
+) -> Result<ElementImage, Error> {
+    let element = element_keys(volume, plan, own)?;
+    let started = Instant::now();
+    let all = vec![true; element.keys.len()];
+    let shades = shade_won(volume, plan, &element, &all, columns)?;
+    let timings = StageTimings {
+        shading_ms: ms(started),
+        ..element.timings
+    };
+    Ok(ElementImage {
+        width: element.width,
+        height: element.height,
+        keys: element.keys,
+        shades,
         timings,
     })
 }

@@ -56,6 +56,52 @@ fn sort_last_frame(
     finish_frame(&plan, coverage(&keys), shades, StageTimings::default())
 }
 
+/// The same with deferred shading: keys merged first, then each element
+/// shades only the pixels it won.
+fn deferred_frame(volume: &Volume, settings: &RenderSettings, elements: usize) -> Frame {
+    let plan = plan(volume, settings).unwrap();
+    let slabs: Vec<(Range<usize>, Volume)> = (0..elements)
+        .map(|r| {
+            let (own, slab) = slab_of(volume, &plan, elements, r);
+            let (grid, grid_own) = prepare_element(&slab, &plan, own).unwrap();
+            (grid_own, grid)
+        })
+        .collect();
+    let segments: Option<Vec<ColumnSegment>> = slabs
+        .iter()
+        .map(|(own, slab)| column_segment(slab, &plan, own.clone()))
+        .collect();
+    let columns = segments.map(|s| ColumnSegment::combine(&s, plan.dims[2]).unwrap());
+    let keys: Vec<ElementKeys> = slabs
+        .iter()
+        .map(|(own, slab)| element_keys(slab, &plan, own.clone()).unwrap())
+        .collect();
+    let n = keys[0].keys.len();
+    let winner: Vec<Option<usize>> = (0..n)
+        .map(|i| {
+            (0..elements)
+                .min_by_key(|&r| keys[r].keys[i])
+                .filter(|&r| keys[r].keys[i] != EMPTY)
+        })
+        .collect();
+    let mut shades = vec![0u8; n];
+    for (r, (_, slab)) in slabs.iter().enumerate() {
+        let won: Vec<bool> = winner.iter().map(|&w| w == Some(r)).collect();
+        let mine = shade_won(slab, &plan, &keys[r], &won, columns.as_ref()).unwrap();
+        for i in 0..n {
+            if won[i] {
+                shades[i] = mine[i];
+            }
+        }
+    }
+    finish_frame(
+        &plan,
+        winner.iter().map(Option::is_some).collect(),
+        shades,
+        StageTimings::default(),
+    )
+}
+
 #[test]
 fn column_segments_combine_to_the_whole_volumes_extents() {
     let mut rng = SplitMix64(7);
@@ -212,6 +258,12 @@ fn separate_elements_merged_sort_last_equal_one_process() {
             assert_eq!(
                 merged.image, one.image,
                 "{name}, {:?}, {elements} elements",
+                s.estimator
+            );
+            let deferred = deferred_frame(volume, s, elements);
+            assert_eq!(
+                deferred.image, one.image,
+                "{name}, {:?}, {elements} elements, deferred shading",
                 s.estimator
             );
         }
