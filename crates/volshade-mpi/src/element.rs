@@ -24,8 +24,8 @@ use volshade_cli::render::{settings_from, Placement};
 use volshade_core::axonometric_projection::{Rotation, IDENTITY};
 use volshade_core::render::{plan, Frame, RenderSettings};
 use volshade_core::sort_last::{
-    column_segment, element_planes, finish_frame, ghosts_to_read, prepare_element, render_element,
-    ColumnSegment,
+    column_segment, element_keys, element_planes, finish_frame, ghosts_to_read, prepare_element,
+    shade_won, ColumnSegment,
 };
 use volshade_core::{GeneratedVolume, Volume};
 use volshade_formats::patient_frame::PatientFrame;
@@ -55,6 +55,9 @@ pub struct Element {
 pub struct FrameTimes {
     /// Plan, inserted planes, column extents and the element's image.
     pub element_ms: f64,
+    /// Of which the visibility pass over its planes, and the shading of its winners.
+    pub visibility_ms: f64,
+    pub shading_ms: f64,
     pub composite: CompositeTimes,
     /// Rank 0: coverage and magnification of the merged image.
     pub finish_ms: f64,
@@ -428,15 +431,17 @@ pub fn frame(
             )?)
         }
     };
-    let image = ranks.agree(
-        render_element(&grid, &plan, grid_own, columns.as_ref()).map_err(anyhow::Error::from),
-    )?;
+    let keys = ranks.agree(element_keys(&grid, &plan, grid_own).map_err(anyhow::Error::from))?;
     times.element_ms = ms(started);
-    let (merged, composite) =
-        ranks.composite(&image.keys, &image.shades, image.width, image.height);
+    times.visibility_ms = keys.timings.visibility_ms;
+    let (merged, composite) = ranks.composite(&keys.keys, keys.width, keys.height, |won| {
+        shade_won(&grid, &plan, &keys, won, columns.as_ref())
+            .expect("a frame with ±z shadows has its columns, combined above")
+    });
+    times.shading_ms = composite.shade_ms;
     times.composite = composite;
     let started = Instant::now();
-    let frame = merged.map(|(covered, shades)| finish_frame(&plan, covered, shades, image.timings));
+    let frame = merged.map(|(covered, shades)| finish_frame(&plan, covered, shades, keys.timings));
     times.finish_ms = ms(started);
     Ok((frame, times))
 }

@@ -398,6 +398,8 @@ fn bench(ranks: &Ranks, args: MpiBench) -> Result<(), Failed> {
     };
     let frame_ms = extremes(ranks, median(&|r| r.0))[1];
     let element_ms = extremes(ranks, median(&|r| r.1.element_ms));
+    let visibility_ms = extremes(ranks, median(&|r| r.1.visibility_ms))[1];
+    let shading_ms = extremes(ranks, median(&|r| r.1.shading_ms))[1];
     let exchange_ms = extremes(ranks, median(&|r| r.1.composite.exchange_ms))[1];
     let merge_ms = extremes(ranks, median(&|r| r.1.composite.merge_ms))[1];
     let gather_ms = extremes(ranks, median(&|r| r.1.composite.gather_ms))[1];
@@ -420,6 +422,8 @@ fn bench(ranks: &Ranks, args: MpiBench) -> Result<(), Failed> {
                 "frame_ms": frame_ms,
                 "element_ms_max": element_ms[1],
                 "element_ms_min": element_ms[0],
+                "visibility_ms_max": visibility_ms,
+                "shading_ms_max": shading_ms,
                 "exchange_ms": exchange_ms,
                 "merge_ms": merge_ms,
                 "gather_ms": gather_ms,

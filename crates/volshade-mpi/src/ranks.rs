@@ -16,7 +16,7 @@ use mpi::Count;
 use std::time::Instant;
 use volshade_core::control_unit::EMPTY;
 use volshade_core::processing_elements::slab_ranges;
-use volshade_core::sort_last::{coverage, merge_into};
+use volshade_core::sort_last::coverage;
 
 /// A run ended by a failure on some rank: the first failing rank and its
 /// one-line message, known to every rank.
@@ -36,10 +36,12 @@ pub struct Ranks {
 /// Where a composited frame's time went, on one rank.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct CompositeTimes {
-    /// The direct-send exchange of image bands.
+    /// The direct-send exchanges of image bands (keys, masks, shades).
     pub exchange_ms: f64,
     /// Merging the bands this rank owns.
     pub merge_ms: f64,
+    /// Shading the pixels this rank's voxels won.
+    pub shade_ms: f64,
     /// Gathering the merged bands on rank 0.
     pub gather_ms: f64,
     /// Bytes this rank sent.
@@ -147,83 +149,134 @@ impl Ranks {
         bytes
     }
 
-    /// Sort-last compositing of the elements' base images (`keys` and
-    /// `shades`, `width × height`, rows in order): direct-send — the image
-    /// is cut into one band of rows per rank, each rank sends every other
-    /// rank that rank's band and merges the bands it receives by the key
-    /// (the smaller wins, with its shade) — then rank 0 gathers the merged
-    /// bands' shades and coverage (2 bytes a pixel; the keys have done
-    /// their work). Rank 0 gets the merged image; the others `None`. One
-    /// rank has nothing to exchange.
+    /// Sort-last compositing with deferred shading of the elements' key
+    /// images (`keys`, `width × height`, rows in order), by direct-send:
+    ///
+    /// 1. the image is cut into one band of rows per rank; each rank sends
+    ///    every other rank that rank's band of its keys (8 bytes a pixel);
+    /// 2. each rank merges the bands it received by key and sends every
+    ///    rank a mask of the band's pixels that rank won (1 byte a pixel);
+    /// 3. each rank shades the pixels it won (`shade`, given the mask over
+    ///    the whole image) and sends each band's shades to its owner;
+    /// 4. the owners take each pixel's shade from its winner, and rank 0
+    ///    gathers the bands' shades and coverage (2 bytes a pixel).
+    ///
+    /// Each pixel is shaded once, by the rank that holds its winner. Rank 0
+    /// gets the merged image; the others `None`. One rank exchanges nothing.
     pub fn composite(
         &self,
         keys: &[u64],
-        shades: &[u8],
         width: usize,
         height: usize,
+        shade: impl FnOnce(&[bool]) -> Vec<u8>,
     ) -> (Option<MergedImage>, CompositeTimes) {
         let mut times = CompositeTimes::default();
         if self.size == 1 {
-            return (Some((coverage(keys), shades.to_vec())), times);
+            let covered = coverage(keys);
+            let started = Instant::now();
+            let shades = shade(&covered);
+            times.shade_ms = ms(started);
+            return (Some((covered, shades)), times);
         }
-        let bands = slab_ranges(height, self.size);
+        let n = self.size;
+        let bands = slab_ranges(height, n);
         // A rank beyond the image's rows owns an empty band.
         let band_of = |r: usize| bands.get(r).cloned().unwrap_or(height..height);
-        let counts: Vec<Count> = (0..self.size)
+        let counts: Vec<Count> = (0..n)
             .map(|r| (band_of(r).len() * width) as Count)
             .collect();
-        let displs: Vec<Count> = (0..self.size)
+        let displs: Vec<Count> = (0..n)
             .map(|r| (band_of(r).start * width) as Count)
             .collect();
         let mine = band_of(self.rank).len() * width;
-        let receive_counts = vec![mine as Count; self.size];
-        let receive_displs: Vec<Count> = (0..self.size).map(|r| (r * mine) as Count).collect();
+        let band_counts = vec![mine as Count; n];
+        let band_displs: Vec<Count> = (0..n).map(|r| (r * mine) as Count).collect();
+        // Image-wide arrays out by band, bands of every rank in.
+        let scatter = |to_bands: bool| {
+            if to_bands {
+                ((&counts, &displs), (&band_counts, &band_displs))
+            } else {
+                ((&band_counts, &band_displs), (&counts, &displs))
+            }
+        };
 
+        // 1. Keys to the bands' owners.
         let started = Instant::now();
-        let mut band_keys = vec![EMPTY; mine * self.size];
-        let mut band_shades = vec![0u8; mine * self.size];
+        let mut band_keys = vec![EMPTY; mine * n];
         {
-            let send = Partition::new(keys, &counts[..], &displs[..]);
-            let mut receive =
-                PartitionMut::new(&mut band_keys[..], &receive_counts[..], &receive_displs[..]);
-            self.world.all_to_all_varcount_into(&send, &mut receive);
-        }
-        {
-            let send = Partition::new(shades, &counts[..], &displs[..]);
-            let mut receive = PartitionMut::new(
-                &mut band_shades[..],
-                &receive_counts[..],
-                &receive_displs[..],
-            );
+            let ((sc, sd), (rc, rd)) = scatter(true);
+            let send = Partition::new(keys, &sc[..], &sd[..]);
+            let mut receive = PartitionMut::new(&mut band_keys[..], &rc[..], &rd[..]);
             self.world.all_to_all_varcount_into(&send, &mut receive);
         }
         times.exchange_ms = ms(started);
-        times.bytes_sent = (width * height - mine) as u64 * 9;
 
+        // 2. Merge: each pixel's smallest key and the rank that sent it.
         let started = Instant::now();
-        let (mut merged_keys, mut merged_shades) = (vec![EMPTY; mine], vec![0u8; mine]);
-        for r in 0..self.size {
-            merge_into(
-                &mut merged_keys,
-                &mut merged_shades,
-                &band_keys[r * mine..(r + 1) * mine],
-                &band_shades[r * mine..(r + 1) * mine],
-            );
+        let mut best = vec![EMPTY; mine];
+        let mut winner = vec![u32::MAX; mine];
+        for r in 0..n {
+            for ((b, w), &k) in best
+                .iter_mut()
+                .zip(&mut winner)
+                .zip(&band_keys[r * mine..(r + 1) * mine])
+            {
+                if k < *b {
+                    *b = k;
+                    *w = r as u32;
+                }
+            }
         }
+        let masks: Vec<u8> = (0..n)
+            .flat_map(|r| winner.iter().map(move |&w| (w == r as u32) as u8))
+            .collect();
         times.merge_ms = ms(started);
 
         let started = Instant::now();
+        let mut won = vec![0u8; width * height];
+        {
+            let ((sc, sd), (rc, rd)) = scatter(false);
+            let send = Partition::new(&masks[..], &sc[..], &sd[..]);
+            let mut receive = PartitionMut::new(&mut won[..], &rc[..], &rd[..]);
+            self.world.all_to_all_varcount_into(&send, &mut receive);
+        }
+        times.exchange_ms += ms(started);
+
+        // 3. Shade the won pixels; their shades to the bands' owners.
+        let started = Instant::now();
+        let won: Vec<bool> = won.iter().map(|&w| w != 0).collect();
+        let shades = shade(&won);
+        times.shade_ms = ms(started);
+        let started = Instant::now();
+        let mut band_shades = vec![0u8; mine * n];
+        {
+            let ((sc, sd), (rc, rd)) = scatter(true);
+            let send = Partition::new(&shades[..], &sc[..], &sd[..]);
+            let mut receive = PartitionMut::new(&mut band_shades[..], &rc[..], &rd[..]);
+            self.world.all_to_all_varcount_into(&send, &mut receive);
+        }
+        times.exchange_ms += ms(started);
+        times.bytes_sent = (width * height - mine) as u64 * 9 + (mine * (n - 1)) as u64;
+
+        // 4. Each pixel's shade from its winner; rank 0 gathers.
+        let started = Instant::now();
+        let merged_shades: Vec<u8> = (0..mine)
+            .map(|i| match winner[i] {
+                u32::MAX => 0,
+                r => band_shades[r as usize * mine + i],
+            })
+            .collect();
+        let covered: Vec<u8> = winner.iter().map(|&w| (w != u32::MAX) as u8).collect();
         let root = self.world.process_at_rank(0);
-        let covered: Vec<u8> = merged_keys.iter().map(|&k| (k != EMPTY) as u8).collect();
         let result = if self.rank == 0 {
             let (mut all_covered, mut all_shades) =
                 (vec![0u8; width * height], vec![0u8; width * height]);
-            for (mine, all) in [
+            for (part, all) in [
                 (&covered, &mut all_covered),
                 (&merged_shades, &mut all_shades),
             ] {
                 let mut partition = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
-                root.gather_varcount_into_root(&mine[..], &mut partition);
+                root.gather_varcount_into_root(&part[..], &mut partition);
             }
             Some((all_covered.iter().map(|&c| c != 0).collect(), all_shades))
         } else {
