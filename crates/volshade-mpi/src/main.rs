@@ -383,13 +383,22 @@ fn bench(ranks: &Ranks, args: MpiBench) -> Result<(), Failed> {
     let load_ms = extremes(ranks, ranks::ms(loaded_at))[1];
     let base = element::settings(ranks, &element, &args.flags, threads)?;
     let mut rows: Vec<(f64, FrameTimes)> = Vec::new();
+    let mut covered = Vec::new();
     for k in 0..args.frames {
         let mut settings = base;
         settings.rotation_degrees[1] += 360.0 * k as f64 / args.frames as f64;
         let at = Instant::now();
-        let (_, times) = element::frame(ranks, &element, &settings, limit)?;
+        let (frame, times) = element::frame(ranks, &element, &settings, limit)?;
         rows.push((ranks::ms(at), times));
+        if let Some(f) = frame {
+            let [w, h] = f.plan.base_size;
+            covered.push((f.image.covered.iter().filter(|&&c| c).count(), w * h));
+        }
     }
+    // The exchange alone, on an image's worth of bytes (10 a base pixel).
+    let base_pixels = covered.first().map_or(0, |c| c.1) as u64;
+    let base_pixels = ranks.max(&[base_pixels as i64])[0] as usize;
+    let (all_to_all_ms, barrier_ms) = ranks.exchange_calibration(10 * base_pixels, 7);
     // Medians over frames of each rank's times, then the slowest rank's.
     let median = |f: &dyn Fn(&(f64, FrameTimes)) -> f64| {
         let mut v: Vec<f64> = rows.iter().map(f).collect();
@@ -407,6 +416,9 @@ fn bench(ranks: &Ranks, args: MpiBench) -> Result<(), Failed> {
     let bytes = ranks.sum(&[rows[0].1.composite.bytes_sent])[0];
     if ranks.rank == 0 {
         let dims = element.slab.dims();
+        let mut counts: Vec<usize> = covered.iter().map(|c| c.0).collect();
+        counts.sort_unstable();
+        let covered_median = counts[counts.len() / 2];
         println!(
             "{}",
             serde_json::json!({
@@ -429,6 +441,10 @@ fn bench(ranks: &Ranks, args: MpiBench) -> Result<(), Failed> {
                 "gather_ms": gather_ms,
                 "finish_ms": finish_ms,
                 "bytes_sent_per_frame": bytes,
+                "base_pixels": base_pixels,
+                "pixels_covered_median": covered_median,
+                "all_to_all_ms": all_to_all_ms,
+                "barrier_ms": barrier_ms,
             })
         );
     }

@@ -290,6 +290,34 @@ impl Ranks {
     }
 }
 
+impl Ranks {
+    /// The machine's exchange alone, for the scaling model: after a
+    /// barrier, the median time of `rounds` all-to-alls of `bytes` bytes a
+    /// rank (cut evenly among the ranks), and of `rounds` barriers.
+    pub fn exchange_calibration(&self, bytes: usize, rounds: usize) -> (f64, f64) {
+        let n = self.size;
+        let per = bytes / n;
+        let send = vec![1u8; per * n];
+        let mut receive = vec![0u8; per * n];
+        let mut all_to_all = Vec::new();
+        let mut barrier = Vec::new();
+        for _ in 0..rounds {
+            self.world.barrier();
+            let started = Instant::now();
+            self.world.all_to_all_into(&send[..], &mut receive[..]);
+            all_to_all.push(ms(started));
+            let started = Instant::now();
+            self.world.barrier();
+            barrier.push(ms(started));
+        }
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        (median(all_to_all), median(barrier))
+    }
+}
+
 /// `agree` found no failing rank but this rank's result is an error: not
 /// possible, as this rank reported it.
 fn unreachable_failure() -> Failed {

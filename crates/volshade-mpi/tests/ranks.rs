@@ -496,3 +496,38 @@ fn bench_reports_each_stage() {
     }
     assert!(v["bytes_sent_per_frame"].as_u64().unwrap() > 0);
 }
+
+#[test]
+fn a_1024_cubed_sphere_made_per_rank_renders_under_a_quarter_of_its_size_a_rank() {
+    if !mpi_available() {
+        return;
+    }
+    // 1 GiB of voxels; each of four ranks makes and holds 256 planes and
+    // its ghosts (under 300 MB), and the frame is volshade render's.
+    let dir = scratch("sphere1024");
+    let flags = [
+        "--size",
+        "256x256",
+        "--rotate",
+        "30,20,0",
+        "--axis-lights",
+        "+x,-z",
+        "--shadows",
+    ];
+    let four = dir.join("four.png");
+    let mut args = vec![
+        "render",
+        "sphere:size=1024",
+        "-o",
+        four.to_str().unwrap(),
+        "--memory-limit",
+        "300000000",
+    ];
+    args.extend_from_slice(&flags);
+    ok(&mpi(4, &args), "four ranks");
+    let one = dir.join("one.png");
+    let mut args = vec!["render", "sphere:size=1024", "-o", one.to_str().unwrap()];
+    args.extend_from_slice(&flags);
+    ok(&single(&args), "volshade render");
+    assert!(std::fs::read(&four).unwrap() == std::fs::read(&one).unwrap());
+}
