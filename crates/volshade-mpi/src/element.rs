@@ -18,7 +18,7 @@ use anyhow::{bail, Result};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use volshade_cli::args::{FileArgs, Orient, RenderFlags};
+use volshade_cli::args::{FileArgs, InputArgs, Orient, RenderFlags};
 use volshade_cli::input::{read_options, Generator};
 use volshade_cli::render::{settings_from, Placement};
 use volshade_core::axonometric_projection::{Rotation, IDENTITY};
@@ -78,13 +78,12 @@ fn check_memory(what: &str, bytes: usize, limit: u64, planes: &Range<usize>) -> 
 /// Load this rank's share of INPUT (a collective).
 pub fn load(
     ranks: &Ranks,
-    input: Option<&str>,
-    file: &FileArgs,
+    input: &InputArgs,
     flags: &RenderFlags,
-    threads: usize,
     memory_limit: u64,
 ) -> Result<Element, Failed> {
-    let spec = input.unwrap_or("sphere").to_string();
+    let (file, threads) = (&input.file, input.threads());
+    let spec = input.input.as_deref().unwrap_or("sphere").to_string();
     let ghosts = ghosts_to_read(&flags.estimator);
     let generator = ranks.agree(Generator::of(&spec))?;
     if let Some(g) = generator {
@@ -93,13 +92,7 @@ pub fn load(
                 bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
             }
             let dims = g.dims();
-            let (own, held) = planes_of(ranks, dims, ghosts, &spec)?;
-            check_memory(
-                &format!("INPUT {spec}"),
-                dims[0] * dims[1] * held.len(),
-                memory_limit,
-                &held,
-            )?;
+            let (own, held) = planes_of(ranks, dims, ghosts, &spec, memory_limit)?;
             Ok(Element {
                 slab: g.planes(held, threads)?,
                 own,
@@ -153,12 +146,14 @@ fn existing(path: &Path, spec: &str) -> Result<()> {
     Ok(())
 }
 
-/// This rank's own planes and held planes of a volume of `dims`.
+/// This rank's own planes and held planes of a volume of `dims`, the
+/// held ones within its memory limit.
 fn planes_of(
     ranks: &Ranks,
     dims: [usize; 3],
     ghosts: usize,
     spec: &str,
+    memory_limit: u64,
 ) -> Result<(Range<usize>, Range<usize>)> {
     if ranks.size > dims[2] {
         bail!(
@@ -167,7 +162,14 @@ fn planes_of(
             ranks.size
         );
     }
-    Ok(element_planes(dims[2], ranks.size, ranks.rank, ghosts))
+    let (own, held) = element_planes(dims[2], ranks.size, ranks.rank, ghosts);
+    check_memory(
+        &format!("INPUT {spec}"),
+        dims[0] * dims[1] * held.len(),
+        memory_limit,
+        &held,
+    )?;
+    Ok((own, held))
 }
 
 /// A slab each rank read itself: windowed with a window every rank agrees on.
@@ -292,16 +294,7 @@ fn scattered(
     let orientation = [0, 1, 2].map(|r| [0, 1, 2].map(|c| header[21 + 3 * r + c]));
     let dims = [32, 33, 34].map(|k| header[k] as usize);
     let spacing = [header[35], header[36], header[37]];
-    let planes = ranks.agree((|| {
-        let (own, held) = planes_of(ranks, dims, ghosts, spec)?;
-        check_memory(
-            &format!("INPUT {spec}"),
-            dims[0] * dims[1] * held.len(),
-            memory_limit,
-            &held,
-        )?;
-        Ok((own, held))
-    })())?;
+    let planes = ranks.agree(planes_of(ranks, dims, ghosts, spec, memory_limit))?;
     let (own, held) = planes;
     let plane = dims[0] * dims[1];
     let voxels = match &whole {

@@ -216,14 +216,7 @@ fn render(ranks: &Ranks, args: MpiRender, policy: &OutputPolicy) -> Result<(), F
     ranks.agree(check_flags(&a.flags))?;
     let mut output = open_on_rank0(ranks, || open_png_output(&a.output, policy))?;
     let loaded_at = Instant::now();
-    let element = element::load(
-        ranks,
-        a.input.input.as_deref(),
-        &a.input.file,
-        &a.flags,
-        threads,
-        limit,
-    )?;
+    let element = element::load(ranks, &a.input, &a.flags, limit)?;
     refuse_inputs(ranks, &mut output, &element)?;
     let load_ms = ranks::ms(loaded_at);
     let settings = element::settings(ranks, &element, &a.flags, threads)?;
@@ -304,14 +297,7 @@ fn animate(ranks: &Ranks, args: MpiAnimate, policy: &OutputPolicy) -> Result<(),
     let mut output = open_on_rank0(ranks, || {
         PendingOutput::create(&args.output, policy).map_err(|e| anyhow!("-o: {e}"))
     })?;
-    let element = element::load(
-        ranks,
-        args.input.input.as_deref(),
-        &args.input.file,
-        &args.flags,
-        threads,
-        limit,
-    )?;
+    let element = element::load(ranks, &args.input, &args.flags, limit)?;
     refuse_inputs(ranks, &mut output, &element)?;
     let mut base = element::settings(ranks, &element, &args.flags, threads)?;
     if args.flags.fit.is_none() {
@@ -372,14 +358,7 @@ fn bench(ranks: &Ranks, args: MpiBench) -> Result<(), Failed> {
     let threads = args.input.threads();
     ranks.agree(check_flags(&args.flags))?;
     let loaded_at = Instant::now();
-    let element = element::load(
-        ranks,
-        args.input.input.as_deref(),
-        &args.input.file,
-        &args.flags,
-        threads,
-        limit,
-    )?;
+    let element = element::load(ranks, &args.input, &args.flags, limit)?;
     let load_ms = extremes(ranks, ranks::ms(loaded_at))[1];
     let base = element::settings(ranks, &element, &args.flags, threads)?;
     let mut rows: Vec<(f64, FrameTimes)> = Vec::new();

@@ -23,14 +23,15 @@ fn slab_of(
     )
 }
 
-/// Render `volume` as `elements` separate elements, each holding only its
-/// slab, their segments combined and images merged in `order`.
-fn sort_last_frame(
+/// Each element's own grid planes and its grid slab.
+type Slabs = Vec<(Range<usize>, Volume)>;
+
+/// The plan, each element's prepared slab and the combined column extents.
+fn elements_of(
     volume: &Volume,
     settings: &RenderSettings,
     elements: usize,
-    order: &[usize],
-) -> Frame {
+) -> (FramePlan, Slabs, Option<ColumnExtents>) {
     let plan = plan(volume, settings).unwrap();
     let slabs: Vec<(Range<usize>, Volume)> = (0..elements)
         .map(|r| {
@@ -44,6 +45,18 @@ fn sort_last_frame(
         .map(|(own, slab)| column_segment(slab, &plan, own.clone()))
         .collect();
     let columns = segments.map(|s| ColumnSegment::combine(&s, plan.dims[2]).unwrap());
+    (plan, slabs, columns)
+}
+
+/// Render `volume` as `elements` separate elements, each holding only its
+/// slab, their segments combined and images merged in `order`.
+fn sort_last_frame(
+    volume: &Volume,
+    settings: &RenderSettings,
+    elements: usize,
+    order: &[usize],
+) -> Frame {
+    let (plan, slabs, columns) = elements_of(volume, settings, elements);
     let images: Vec<ElementImage> = slabs
         .iter()
         .map(|(own, slab)| render_element(slab, &plan, own.clone(), columns.as_ref()).unwrap())
@@ -59,19 +72,7 @@ fn sort_last_frame(
 /// The same with deferred shading: keys merged first, then each element
 /// shades only the pixels it won.
 fn deferred_frame(volume: &Volume, settings: &RenderSettings, elements: usize) -> Frame {
-    let plan = plan(volume, settings).unwrap();
-    let slabs: Vec<(Range<usize>, Volume)> = (0..elements)
-        .map(|r| {
-            let (own, slab) = slab_of(volume, &plan, elements, r);
-            let (grid, grid_own) = prepare_element(&slab, &plan, own).unwrap();
-            (grid_own, grid)
-        })
-        .collect();
-    let segments: Option<Vec<ColumnSegment>> = slabs
-        .iter()
-        .map(|(own, slab)| column_segment(slab, &plan, own.clone()))
-        .collect();
-    let columns = segments.map(|s| ColumnSegment::combine(&s, plan.dims[2]).unwrap());
+    let (plan, slabs, columns) = elements_of(volume, settings, elements);
     let keys: Vec<ElementKeys> = slabs
         .iter()
         .map(|(own, slab)| element_keys(slab, &plan, own.clone()).unwrap())
