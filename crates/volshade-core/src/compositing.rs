@@ -249,7 +249,7 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
         BlendStage::Maximum(p) | BlendStage::Minimum(p) => {
             let maximum = matches!(plan.blend, BlendStage::Maximum(_));
             let started = Instant::now();
-            let intermediate = project(plan, p, volume, maximum);
+            let intermediate = project(plan, p, volume, maximum, 0..plan.dims[2]);
             timings.visibility_ms = ms(started);
             let started = Instant::now();
             let out = warp_projection(plan, p, &intermediate);
@@ -901,12 +901,20 @@ fn composite_band<const GREY: bool>(
 }
 
 /// The projection pass: the largest (or smallest) resampled grey value of
-/// each ray, and whether the ray met the volume.
-fn project(
+/// each ray, and whether the ray met the volume — of the samples a
+/// processing element owning the stored planes `own` (along z) takes. Each
+/// sample is a bilinear blend within one plane along the principal axis:
+/// when that axis is z, the element takes its own planes' samples; else
+/// each sample whose upper z tap (clamped to the volume) is one of its own
+/// planes, reading the tap below from its ghost plane. Every sample is
+/// taken by exactly one element, so the elements' images merged by maximum
+/// (minimum) and "met" by or are the whole volume's (`sort_last`).
+pub(crate) fn project(
     plan: &FramePlan,
     p: &ProjectionPlan,
     volume: &Volume,
     maximum: bool,
+    own: std::ops::Range<usize>,
 ) -> Vec<(f32, bool)> {
     let sw = &p.shear_warp;
     let [width, height] = sw.size;
@@ -918,17 +926,23 @@ fn project(
     let mut image = vec![(start, false); width * height];
     let (np, na, nb) = (plan.dims[sw.principal], plan.dims[sw.a], plan.dims[sw.b]);
     let [sa, sb, sp] = strides(plan, sw);
-    let voxels = volume.voxels();
+    // A slab's voxels start at its first held plane.
+    let (voxels, held) = (volume.voxels(), volume.held_offset());
     let far = (np.max(2) - 1) as f32;
+    let nz = plan.dims[2] as isize;
+    let owns = |z1: isize| own.contains(&(z1.clamp(0, nz - 1) as usize));
     processing_elements::for_each_band(plan.threads, &mut image, width, |first_row, band| {
         let rows = band.len() / width;
         for (order, k) in sw.planes(np).enumerate() {
+            if sw.principal == 2 && !own.contains(&k) {
+                continue;
+            }
             let cue = 1.0 - p.depth_cue * order as f32 / far;
             let [(ia, fa), (ib, fb)] = sw.plane_offset(k);
             for r in 0..rows {
                 let b1 = (first_row + r) as isize - ib;
                 let b0 = b1 - 1;
-                if b0 >= nb as isize || b1 < 0 {
+                if b0 >= nb as isize || b1 < 0 || (sw.b == 2 && !owns(b1)) {
                     continue;
                 }
                 let row = &mut band[r * width..(r + 1) * width];
@@ -937,6 +951,9 @@ fn project(
                 for (u, out) in row.iter_mut().enumerate().take(u1).skip(u0) {
                     let a1 = u as isize - ia;
                     let a0 = a1 - 1;
+                    if sw.a == 2 && !owns(a1) {
+                        continue;
+                    }
                     let (mut sum, mut weight) = (0f32, 0f32);
                     for (a, b, w) in [
                         (a0, b0, fa * fb),
@@ -946,7 +963,8 @@ fn project(
                     ] {
                         if w > 0.0 && (0..na as isize).contains(&a) && (0..nb as isize).contains(&b)
                         {
-                            sum += w * voxels[k * sp + b as usize * sb + a as usize * sa] as f32;
+                            sum += w * voxels[k * sp + b as usize * sb + a as usize * sa - held]
+                                as f32;
                             weight += w;
                         }
                     }
@@ -1028,7 +1046,7 @@ fn warp_composite(
 
 /// The warp of a projection: values resampled where the rays met the
 /// volume (weighted by coverage), then the colour map.
-fn warp_projection(
+pub(crate) fn warp_projection(
     plan: &FramePlan,
     p: &ProjectionPlan,
     intermediate: &[(f32, bool)],

@@ -31,9 +31,15 @@
 //! summary — so the merged image is byte for byte the one-process frame,
 //! for any number of elements and any split.
 //!
-//! Surface frames only: compositing's shear-warp runs along whichever
-//! axis is principal for the view, across slabs, so its elements would
-//! need another decomposition; refused by name.
+//! Intensity projections (MIP, MinIP) merge the same way: each sample of
+//! the shear-warp is a blend within one plane along the view's principal
+//! axis, taken by exactly one element (its own planes along z, or, when z
+//! lies within the planes, the samples whose upper z tap is its own), so
+//! the elements' images merged by maximum (minimum) are the whole frame's
+//! before its warp (`project_element`, `merge_projection`,
+//! `finish_projection`). Compositing is not split: its "over" of f32
+//! colours in ray order would not give one process's bytes when regrouped,
+//! and is refused by name.
 
 use crate::control_unit::{merge_keys, EMPTY};
 use crate::error::Error;
@@ -128,17 +134,28 @@ pub fn element_planes(
 /// grid (after [`prepare_element`]) it holds with their ghosts.
 fn check(volume: &Volume, plan: &FramePlan, own: &Range<usize>) -> Result<(), Error> {
     if plan.blend != BlendStage::Surface {
-        return Err(Error::OutOfRange {
-            name: "blend",
-            value: match plan.blend {
-                BlendStage::Composite(_) => "composite",
-                BlendStage::Maximum(_) => "mip",
-                _ => "minip",
-            }
-            .into(),
-            range: "surface (separate processing elements render surface frames only)",
-        });
+        return Err(blend_refused(plan));
     }
+    check_planes(volume, plan, own)
+}
+
+/// The blend an element does not render.
+fn blend_refused(plan: &FramePlan) -> Error {
+    Error::OutOfRange {
+        name: "blend",
+        value: match plan.blend {
+            BlendStage::Composite(_) => "composite",
+            BlendStage::Maximum(_) => "mip",
+            BlendStage::Minimum(_) => "minip",
+            BlendStage::Surface => "surface",
+        }
+        .into(),
+        range: "surface, mip or minip (separate processing elements do not composite)",
+    }
+}
+
+/// An element holds the planes it renders with their ghosts, of the plan's grid.
+fn check_planes(volume: &Volume, plan: &FramePlan, own: &Range<usize>) -> Result<(), Error> {
     let held = volume.held_planes();
     if volume.dims() != plan.dims {
         return Err(Error::Planes {
@@ -441,6 +458,55 @@ pub fn merge_into(into_keys: &mut [u64], into_shades: &mut [u8], keys: &[u64], s
             *s = shade;
         }
     }
+}
+
+/// A projection frame's (MIP's or MinIP's) intermediate image of the
+/// samples element `own` takes (see `compositing::project`): per pixel of
+/// the shear-warp's intermediate image, the largest (smallest) sample and
+/// whether any was taken.
+pub fn project_element(
+    volume: &Volume,
+    plan: &FramePlan,
+    own: Range<usize>,
+) -> Result<Vec<(f32, bool)>, Error> {
+    let (p, maximum) = match &plan.blend {
+        BlendStage::Maximum(p) => (p, true),
+        BlendStage::Minimum(p) => (p, false),
+        _ => return Err(blend_refused(plan)),
+    };
+    check_planes(volume, plan, &own)?;
+    Ok(crate::compositing::project(plan, p, volume, maximum, own))
+}
+
+/// Merge another element's projection image into `into`: the larger
+/// (smaller, for MinIP) of two taken samples; a pixel either took. The
+/// order of merging does not matter.
+pub fn merge_projection(plan: &FramePlan, into: &mut [(f32, bool)], other: &[(f32, bool)]) {
+    let maximum = matches!(plan.blend, BlendStage::Maximum(_));
+    for (a, &b) in into.iter_mut().zip(other) {
+        if b.1 && (!a.1 || if maximum { b.0 > a.0 } else { b.0 < a.0 }) {
+            *a = b;
+        }
+    }
+}
+
+/// The frame of a merged projection image: the pipeline's warp, and colour.
+pub fn finish_projection(plan: &FramePlan, intermediate: &[(f32, bool)]) -> Result<Frame, Error> {
+    let p = match &plan.blend {
+        BlendStage::Maximum(p) | BlendStage::Minimum(p) => p,
+        _ => return Err(blend_refused(plan)),
+    };
+    let started = Instant::now();
+    let (image, colour) = crate::compositing::warp_projection(plan, p, intermediate);
+    Ok(Frame {
+        image,
+        colour,
+        plan: plan.clone(),
+        timings: StageTimings {
+            resampling_ms: ms(started),
+            ..StageTimings::default()
+        },
+    })
 }
 
 /// Which pixels of a merged key image some voxel reached.

@@ -22,10 +22,11 @@ use volshade_cli::args::{FileArgs, InputArgs, Orient, RenderFlags};
 use volshade_cli::input::{read_options, Generator};
 use volshade_cli::render::{settings_from, Placement};
 use volshade_core::axonometric_projection::{Rotation, IDENTITY};
+use volshade_core::frame_plan::BlendStage;
 use volshade_core::render::{plan, Frame, RenderSettings};
 use volshade_core::sort_last::{
-    column_segment, element_keys, element_planes, finish_frame, ghosts_to_read, prepare_element,
-    shade_won, ColumnSegment,
+    column_segment, element_keys, element_planes, finish_frame, finish_projection, ghosts_to_read,
+    prepare_element, project_element, shade_won, ColumnSegment,
 };
 use volshade_core::{GeneratedVolume, Volume};
 use volshade_formats::patient_frame::PatientFrame;
@@ -402,6 +403,25 @@ pub fn frame(
         Ok((plan, grid, grid_own))
     })())?;
     let (plan, grid, grid_own) = prepared;
+    if let BlendStage::Maximum(_) | BlendStage::Minimum(_) = plan.blend {
+        // Projections: each rank's samples, merged by maximum (minimum).
+        let image =
+            ranks.agree(project_element(&grid, &plan, grid_own).map_err(anyhow::Error::from))?;
+        times.element_ms = ms(started);
+        times.visibility_ms = times.element_ms;
+        let maximum = matches!(plan.blend, BlendStage::Maximum(_));
+        let (merged, reduce_ms) = ranks.reduce_projection(&image, maximum);
+        times.composite.exchange_ms = reduce_ms;
+        let started = Instant::now();
+        let frame = ranks.agree(match merged {
+            Some(m) => finish_projection(&plan, &m)
+                .map(Some)
+                .map_err(anyhow::Error::from),
+            None => Ok(None),
+        })?;
+        times.finish_ms = ms(started);
+        return Ok((frame, times));
+    }
     let columns = match column_segment(&grid, &plan, grid_own.clone()) {
         None => None,
         Some(segment) => {

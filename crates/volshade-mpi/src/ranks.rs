@@ -291,6 +291,40 @@ impl Ranks {
 }
 
 impl Ranks {
+    /// A projection frame's intermediate images merged on rank 0: the
+    /// largest (smallest, for `maximum` false) of every rank's value and
+    /// whether any rank took a sample, per pixel. Rank 0 gets the merged
+    /// image; the others `None`.
+    pub fn reduce_projection(
+        &self,
+        image: &[(f32, bool)],
+        maximum: bool,
+    ) -> (Option<Vec<(f32, bool)>>, f64) {
+        let started = Instant::now();
+        let values: Vec<f32> = image.iter().map(|p| p.0).collect();
+        let met: Vec<u8> = image.iter().map(|p| p.1 as u8).collect();
+        let root = self.world.process_at_rank(0);
+        let result = if self.rank == 0 {
+            let (mut v, mut m) = (vec![0f32; values.len()], vec![0u8; met.len()]);
+            if maximum {
+                root.reduce_into_root(&values[..], &mut v[..], SystemOperation::max());
+            } else {
+                root.reduce_into_root(&values[..], &mut v[..], SystemOperation::min());
+            }
+            root.reduce_into_root(&met[..], &mut m[..], SystemOperation::max());
+            Some(v.into_iter().zip(m).map(|(v, m)| (v, m != 0)).collect())
+        } else {
+            if maximum {
+                root.reduce_into(&values[..], SystemOperation::max());
+            } else {
+                root.reduce_into(&values[..], SystemOperation::min());
+            }
+            root.reduce_into(&met[..], SystemOperation::max());
+            None
+        };
+        (result, ms(started))
+    }
+
     /// The machine's exchange alone, for the scaling model: after a
     /// barrier, the median time of `rounds` all-to-alls of `bytes` bytes a
     /// rank (cut evenly among the ranks), and of `rounds` barriers.

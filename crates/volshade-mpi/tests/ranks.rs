@@ -126,7 +126,25 @@ fn generated_volumes_give_one_process_bytes_on_one_to_four_ranks() {
         return;
     }
     let dir = scratch("generated");
-    let cases: [(&str, &[&str]); 5] = [
+    let cases: [(&str, &[&str]); 8] = [
+        ("vessels:size=80", &["--blend", "mip"]),
+        (
+            "vessels:size=72,64,90",
+            &[
+                "--blend",
+                "mip",
+                "--colour",
+                "hot",
+                "--depth-cue",
+                "0.3",
+                "--rotate",
+                "0,80,10",
+            ],
+        ),
+        (
+            "phantom:size=64",
+            &["--blend", "minip", "--rotate", "75,0,20"],
+        ),
         ("sphere", &[]),
         (
             "torus:size=96,80,72",
@@ -236,6 +254,15 @@ fn real_scans_give_one_process_bytes_on_several_ranks() {
         &[4],
     );
     same_bytes(&dir, colin, &["--rotate", "20,30,0"], &[2, 3]);
+    same_bytes(&dir, ct, &["--blend", "mip", "--view", "left"], &[3]);
+    same_bytes(
+        &dir,
+        colin,
+        &[
+            "--blend", "minip", "--rotate", "75,0,20", "--colour", "viridis",
+        ],
+        &[2],
+    );
     same_bytes(
         &dir,
         dicom,
@@ -418,7 +445,7 @@ fn bad_flags_give_one_line_and_no_output() {
             "-o",
             out.to_str().unwrap(),
             "--blend",
-            "mip",
+            "composite",
         ],
     ] {
         let run = mpi(2, &args);

@@ -318,3 +318,72 @@ fn generated_planes_equal_those_planes_of_the_whole_volume() {
     let part = crate::voxeliser::vessel_phantom_planes([20, 18, 16], 3, 0..4, 2).unwrap();
     assert_eq!(part.voxels(), &vessels.voxels()[..4 * 360]);
 }
+
+#[test]
+fn projections_of_separate_elements_merged_equal_one_process() {
+    use crate::render::Blend;
+    use crate::transfer_function::ColourMap;
+    let vessels = crate::voxeliser::vessel_phantom([36, 30, 40], 2, 2).unwrap();
+    let thick = random_volume([20, 18, 11], 8)
+        .with_spacing([0.9, 0.9, 2.8])
+        .unwrap();
+    // Views whose principal axis is z, x and y (the a or b axis is then z).
+    let views = [
+        [10.0, 5.0, 0.0],
+        [0.0, 80.0, 10.0],
+        [75.0, 0.0, 20.0],
+        [30.0, 130.0, -40.0],
+    ];
+    let mut checked = 0;
+    for (volume, interpolation) in [
+        (&vessels, Interpolation::None),
+        (&thick, Interpolation::Linear),
+    ] {
+        for (v, rotation) in views.iter().enumerate() {
+            for (blend, depth_cue) in [
+                (Blend::Maximum(ColourMap::default()), 0.0),
+                (Blend::Maximum(ColourMap::parse("hot").unwrap()), 0.4),
+                (Blend::Minimum(ColourMap::default()), 0.0),
+            ] {
+                let s = RenderSettings {
+                    rotation_degrees: *rotation,
+                    blend,
+                    depth_cue,
+                    interpolation,
+                    image_size: [70, 60],
+                    threads: 1 + v % 2,
+                    ..RenderSettings::default()
+                };
+                let one = render(volume, &s).unwrap();
+                let p = plan(volume, &s).unwrap();
+                for elements in [1, 2, 3, 5] {
+                    let mut merged: Option<Vec<(f32, bool)>> = None;
+                    for r in (0..elements).rev() {
+                        let (own, slab) = slab_of(volume, &p, elements, r);
+                        let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
+                        let image = project_element(&grid, &p, grid_own).unwrap();
+                        match merged.as_mut() {
+                            None => merged = Some(image),
+                            Some(m) => merge_projection(&p, m, &image),
+                        }
+                    }
+                    let frame = finish_projection(&p, &merged.unwrap()).unwrap();
+                    assert_eq!(
+                        (frame.image, frame.colour),
+                        (one.image.clone(), one.colour.clone()),
+                        "view {rotation:?}, {elements} elements, cue {depth_cue}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(checked, 2 * 4 * 3 * 4);
+    let composite = RenderSettings {
+        blend: Blend::Composite(Default::default()),
+        ..RenderSettings::default()
+    };
+    let p = plan(&vessels, &composite).unwrap();
+    let e = project_element(&vessels, &p, 0..40).unwrap_err();
+    assert!(e.to_string().contains("blend is composite"), "{e}");
+}
