@@ -241,7 +241,7 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
                 plan.dims,
                 [sw.a, sw.b, sw.principal],
                 plan.threads,
-                &classified.base,
+                &classified,
             );
             timings.preparation_ms = ms(started);
             return finish_composite(plan, volume, &classified, &normals, &extents, timings);
@@ -284,6 +284,11 @@ fn strides(plan: &FramePlan, sw: &ShearWarp) -> [usize; 3] {
 pub(crate) struct Classified {
     pub base: Vec<u16>,
     pub normal: Vec<u16>,
+    /// The z planes held (all of them, or a processing element's slab):
+    /// `base[i - first]` is voxel i's, `first` the held planes' first
+    /// stream index.
+    pub held: std::ops::Range<usize>,
+    pub first: usize,
 }
 
 /// Entries of the sample-distance correction table: base opacities are
@@ -427,11 +432,29 @@ pub(crate) fn classify(
     volume: &Volume,
     normals: &Normals,
 ) -> Classified {
-    let [nx, ny, nz] = plan.dims;
-    let mut base = vec![0u16; nx * ny * nz];
-    let mut normal = vec![0u16; nx * ny * nz];
-    let slabs = slab_ranges(nz, plan.threads);
-    let jobs = slab_chunks(&slabs, nx * ny, &mut base, &mut normal);
+    classify_planes(plan, c, volume, normals, 0..plan.dims[2])
+}
+
+/// [`classify`] of planes `planes` of a volume or slab, into arrays of its
+/// held planes (the others left transparent): a processing element's own
+/// planes and the one plane either side its samples blend with.
+pub(crate) fn classify_planes(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    normals: &Normals,
+    planes: std::ops::Range<usize>,
+) -> Classified {
+    let [nx, ny, _] = plan.dims;
+    let held = volume.held_planes();
+    let mut base = vec![0u16; nx * ny * held.len()];
+    let mut normal = vec![0u16; nx * ny * held.len()];
+    let skip = (planes.start - held.start) * nx * ny;
+    let slabs: Vec<std::ops::Range<usize>> = slab_ranges(planes.len(), plan.threads)
+        .into_iter()
+        .map(|r| planes.start + r.start..planes.start + r.end)
+        .collect();
+    let jobs = slab_chunks(&slabs, nx * ny, &mut base[skip..], &mut normal[skip..]);
     // One dispatch on the estimator per slab; the voxel loop is specialised.
     processing_elements::for_each(plan.threads, jobs, |(planes, base, normal)| {
         match plan.estimator.id() {
@@ -441,7 +464,12 @@ pub(crate) fn classify(
             _ => classify_wide_slab(plan, c, volume, normals, planes, base, normal),
         }
     });
-    Classified { base, normal }
+    Classified {
+        base,
+        normal,
+        first: held.start * nx * ny,
+        held,
+    }
 }
 
 /// One processing element's slab of the classification pass, through the
@@ -547,7 +575,7 @@ pub(crate) fn all_extents(plan: &FramePlan, classified: &Classified) -> [Occupan
             1 => (0, 2),
             _ => (0, 1),
         };
-        row_extents(plan.dims, [a, b, p], plan.threads, &classified.base)
+        row_extents(plan.dims, [a, b, p], plan.threads, classified)
     })
 }
 
@@ -584,7 +612,13 @@ impl Occupancy {
     }
 }
 
-fn row_extents(dims: [usize; 3], axes: [usize; 3], threads: usize, alpha: &[u16]) -> Occupancy {
+fn row_extents(
+    dims: [usize; 3],
+    axes: [usize; 3],
+    threads: usize,
+    classified: &Classified,
+) -> Occupancy {
+    let (alpha, first, held) = (&classified.base, classified.first, &classified.held);
     let [a, b, p] = axes;
     let (np, nb, na) = (dims[p], dims[b], dims[a]);
     let stride = [1, dims[0], dims[0] * dims[1]];
@@ -599,19 +633,26 @@ fn row_extents(dims: [usize; 3], axes: [usize; 3], threads: usize, alpha: &[u16]
         .enumerate()
         .collect();
     processing_elements::for_each(threads, planes, |(k, (rows, masks))| {
-        for (b, e) in rows.iter_mut().enumerate() {
-            let start = k * sp + b * sb;
-            let mask = &mut masks[b * words..(b + 1) * words];
-            let (mut first, mut last) = (usize::MAX, 0);
-            for a in 0..na {
-                if alpha[start + a * sa] != 0 {
+        for (row, e) in rows.iter_mut().enumerate() {
+            // Only the held planes (z is the principal axis, b or a).
+            let along_a = match (p, b) {
+                (2, _) if !held.contains(&k) => continue,
+                (_, 2) if !held.contains(&row) => continue,
+                (2, _) | (_, 2) => 0..na,
+                _ => held.clone(),
+            };
+            let start = k * sp + row * sb;
+            let mask = &mut masks[row * words..(row + 1) * words];
+            let (mut low, mut last) = (usize::MAX, 0);
+            for a in along_a {
+                if alpha[start + a * sa - first] != 0 {
                     mask[a / 64] |= 1 << (a % 64);
-                    first = first.min(a);
+                    low = low.min(a);
                     last = a;
                 }
             }
-            if first != usize::MAX {
-                *e = (first as u32, last as u32 + 1);
+            if low != usize::MAX {
+                *e = (low as u32, last as u32 + 1);
             }
         }
     });
@@ -623,7 +664,7 @@ fn row_extents(dims: [usize; 3], axes: [usize; 3], threads: usize, alpha: &[u16]
 }
 
 /// The view's tables: correction by base opacity, shade by stored index.
-struct FrameShades {
+pub(crate) struct FrameShades {
     correction: Vec<f32>,
     shades: Vec<f32>,
 }
@@ -651,7 +692,17 @@ pub(crate) fn finish_composite(
     timings.shading_ms = ms(started);
     let started = Instant::now();
     let extents = &extents[c.shear_warp.principal];
-    let intermediate = composite(plan, c, grid, classified, &tables, extents);
+    let start = vec![[0f32; 4]; c.shear_warp.size[0] * c.shear_warp.size[1]];
+    let intermediate = composite(
+        plan,
+        c,
+        grid,
+        classified,
+        &tables,
+        extents,
+        start,
+        0..plan.dims[2],
+    );
     timings.visibility_ms = ms(started);
     let started = Instant::now();
     let (image, colour) = warp_composite(plan, c, &intermediate);
@@ -665,10 +716,88 @@ pub(crate) fn finish_composite(
 }
 
 /// One intermediate pixel: premultiplied colour (grey in [0]) and opacity.
-type Accumulator = [f32; 4];
+pub type Accumulator = [f32; 4];
+
+/// A processing element's part of a composite frame before its turn
+/// along the rays: its planes classified (its own and one either side, the
+/// samples' other taps), their occupancy, the view's tables.
+pub struct ElementClassification {
+    classified: Classified,
+    extents: Occupancy,
+    tables: FrameShades,
+}
+
+/// Classify an element's planes for a composite frame (`own`, of a volume
+/// or slab holding them with the estimator's ghosts and one more).
+pub(crate) fn classify_element(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    own: std::ops::Range<usize>,
+) -> ElementClassification {
+    let normals = Normals::of(plan);
+    let nz = plan.dims[2];
+    let planes = own.start.saturating_sub(1)..(own.end + 1).min(nz);
+    let classified = classify_planes(plan, c, volume, &normals, planes);
+    let sw = &c.shear_warp;
+    let extents = row_extents(
+        plan.dims,
+        [sw.a, sw.b, sw.principal],
+        plan.threads,
+        &classified,
+    );
+    let tables = FrameShades {
+        correction: correction_table(c.correction),
+        shades: frame_shades(plan, &normals)
+            .iter()
+            .map(|&s| s as f32 / 255.0)
+            .collect(),
+    };
+    ElementClassification {
+        classified,
+        extents,
+        tables,
+    }
+}
+
+/// The element's turn: its samples composited over the accumulators the
+/// elements before it along the rays left.
+pub(crate) fn composite_element(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    element: &ElementClassification,
+    start: Vec<Accumulator>,
+    own: std::ops::Range<usize>,
+) -> Vec<Accumulator> {
+    composite(
+        plan,
+        c,
+        volume,
+        &element.classified,
+        &element.tables,
+        &element.extents,
+        start,
+        own,
+    )
+}
+
+/// The warp of composited accumulators into the frame.
+pub(crate) fn warp_accumulators(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    intermediate: &[Accumulator],
+) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
+    warp_composite(plan, c, intermediate)
+}
 
 /// The compositing pass: bands of intermediate rows, every plane front to
-/// back for each.
+/// back for each, over the accumulators `image` holds (zero for a whole
+/// frame) — of the samples a processing element owning the stored planes
+/// `own` (along z) takes, as `project` takes them. The elements compositing
+/// in turn along the rays, each over the accumulators the one before it
+/// left, give the whole frame's accumulators (`sort_last`).
+#[allow(clippy::too_many_arguments)]
 fn composite(
     plan: &FramePlan,
     c: &CompositePlan,
@@ -676,19 +805,20 @@ fn composite(
     classified: &Classified,
     tables: &FrameShades,
     extents: &Occupancy,
+    mut image: Vec<Accumulator>,
+    own: std::ops::Range<usize>,
 ) -> Vec<Accumulator> {
-    let sw = &c.shear_warp;
-    let [width, height] = sw.size;
-    let mut image = vec![[0f32; 4]; width * height];
+    let width = c.shear_warp.size[0];
     let threads = plan.threads;
+    let own = &own;
     processing_elements::for_each_band(threads, &mut image, width, |first_row, band| {
         if c.grey {
             composite_band::<true>(
-                plan, c, volume, classified, tables, extents, first_row, band,
+                plan, c, volume, classified, tables, extents, first_row, band, own,
             )
         } else {
             composite_band::<false>(
-                plan, c, volume, classified, tables, extents, first_row, band,
+                plan, c, volume, classified, tables, extents, first_row, band, own,
             )
         }
     });
@@ -705,6 +835,7 @@ fn composite_band<const GREY: bool>(
     extents: &Occupancy,
     first_row: usize,
     band: &mut [Accumulator],
+    own: &std::ops::Range<usize>,
 ) {
     let sw = &c.shear_warp;
     let width = sw.size[0];
@@ -712,6 +843,8 @@ fn composite_band<const GREY: bool>(
     let (np, nb) = (plan.dims[sw.principal], plan.dims[sw.b]);
     let [sa, sb, sp] = strides(plan, sw);
     let voxels = volume.voxels();
+    let nz = plan.dims[2] as isize;
+    let owns = |z1: isize| own.contains(&(z1.clamp(0, nz - 1) as usize));
     // colour / 255 per channel, premultiplied by the sample's α·I below.
     let colour: Vec<[f32; 3]> = c
         .colour
@@ -722,6 +855,12 @@ fn composite_band<const GREY: bool>(
     // Per row, a bit for each pixel whose opacity reached the termination.
     let words = width.div_ceil(64);
     let mut done = vec![0u64; rows * words];
+    // Accumulators another element left: those past the termination stay.
+    for (i, acc) in band.iter().enumerate() {
+        if acc[3] >= termination {
+            done[(i / width) * words + (i % width) / 64] |= 1 << ((i % width) % 64);
+        }
+    }
     // A slice row resampled along a for this plane: premultiplied colour
     // and opacity at intermediate pixels start..end (0 outside). Each
     // serves the two intermediate rows it lies between.
@@ -762,7 +901,7 @@ fn composite_band<const GREY: bool>(
             })
         });
         for a in voxels_with_opacity {
-            let i = row_base + a * sa;
+            let i = row_base + a * sa - classified.first;
             let base = classified.base[i];
             let alpha = correct(base, &tables.correction);
             let lit = alpha * tables.shades[classified.normal[i] as usize];
@@ -800,14 +939,37 @@ fn composite_band<const GREY: bool>(
         }
     };
     for k in sw.planes(np) {
+        if sw.principal == 2 && !own.contains(&k) {
+            continue;
+        }
         let [(ia, fa), (ib, fb)] = sw.plane_offset(k);
         upper.row = isize::MIN;
         lower.row = isize::MIN;
+        // With z along a: the pixels whose upper tap a1 = u − ia is owned.
+        let (own_u0, own_u1) = if sw.a == 2 {
+            (
+                if own.start == 0 {
+                    isize::MIN
+                } else {
+                    own.start as isize + ia
+                },
+                if own.end as isize == nz {
+                    isize::MAX
+                } else {
+                    own.end as isize + ia
+                },
+            )
+        } else {
+            (isize::MIN, isize::MAX)
+        };
         for r in 0..rows {
             let v = (first_row + r) as isize;
             // Slice rows b1 = v − ib (weight 1 − fb) and b0 = b1 − 1 (weight fb).
             let b1 = v - ib;
             let b0 = b1 - 1;
+            if sw.b == 2 && !owns(b1) {
+                continue;
+            }
             let row_ok = |b: isize| (0..nb as isize).contains(&b);
             let (ok0, ok1) = (row_ok(b0) && fb > 0.0, row_ok(b1));
             if !ok0 && !ok1 {
@@ -828,6 +990,7 @@ fn composite_band<const GREY: bool>(
                 }
             }
             let Some((u0, u1)) = span else { continue };
+            let (u0, u1) = (u0.max(own_u0), u1.min(own_u1));
             let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
             // A row whose pixels there have all stopped takes nothing more.
             let row_done = &done[r * words..(r + 1) * words];

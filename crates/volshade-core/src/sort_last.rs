@@ -55,9 +55,15 @@ use std::ops::Range;
 use std::time::Instant;
 
 /// The planes beyond its own an element must hold: the gradient window's
-/// radius (and the occlusion proof's one plane).
+/// radius (and the occlusion proof's one plane); for compositing one more,
+/// since its samples blend its own planes with the one either side, which
+/// it classifies through the window too.
 pub fn ghost_planes(plan: &FramePlan) -> usize {
-    plan.estimator.radius().max(1)
+    let window = plan.estimator.radius().max(1);
+    match plan.blend {
+        BlendStage::Composite(_) => window + 1,
+        _ => window,
+    }
 }
 
 /// The stored planes beyond its own an element reads, before the frame is
@@ -498,6 +504,106 @@ pub fn finish_projection(plan: &FramePlan, intermediate: &[(f32, bool)]) -> Resu
     };
     let started = Instant::now();
     let (image, colour) = crate::compositing::warp_projection(plan, p, intermediate);
+    Ok(Frame {
+        image,
+        colour,
+        plan: plan.clone(),
+        timings: StageTimings {
+            resampling_ms: ms(started),
+            ..StageTimings::default()
+        },
+    })
+}
+
+/// The order in which elements of `elements` (slabs of z planes in rank
+/// order) composite along the rays of this frame: the slab nearest the
+/// viewer first. Every ray meets the slabs' samples in this order, since a
+/// sample's owner follows its upper z tap, which moves monotonically along
+/// the ray (not at all when the shear along z is zero).
+pub fn composite_order(plan: &FramePlan, elements: usize) -> Result<Vec<usize>, Error> {
+    let BlendStage::Composite(c) = &plan.blend else {
+        return Err(blend_refused(plan));
+    };
+    let sw = &c.shear_warp;
+    let ascending = if sw.principal == 2 {
+        sw.forward
+    } else {
+        let shear = if sw.a == 2 { sw.shear[0] } else { sw.shear[1] };
+        shear == 0.0 || (shear > 0.0) == sw.forward
+    };
+    Ok(if ascending {
+        (0..elements).collect()
+    } else {
+        (0..elements).rev().collect()
+    })
+}
+
+/// Classify element `own`'s planes for a composite frame (on a slab
+/// holding them with the window's ghosts, after [`prepare_element`]):
+/// what its turn along the rays composites.
+pub fn classify_composite(
+    volume: &Volume,
+    plan: &FramePlan,
+    own: Range<usize>,
+) -> Result<crate::compositing::ElementClassification, Error> {
+    let BlendStage::Composite(c) = &plan.blend else {
+        return Err(blend_refused(plan));
+    };
+    check_planes(volume, plan, &own)?;
+    Ok(crate::compositing::classify_element(plan, c, volume, own))
+}
+
+/// Element `own`'s turn along the rays: its samples composited front to
+/// back over `accumulators` — zeros for the first element of
+/// [`composite_order`], else what the element before it returned. The
+/// last element's accumulators are the whole frame's, byte for byte: each
+/// ray's samples are composited once, in the one process's order.
+pub fn composite_turn(
+    volume: &Volume,
+    plan: &FramePlan,
+    element: &crate::compositing::ElementClassification,
+    own: Range<usize>,
+    accumulators: Vec<crate::compositing::Accumulator>,
+) -> Result<Vec<crate::compositing::Accumulator>, Error> {
+    let BlendStage::Composite(c) = &plan.blend else {
+        return Err(blend_refused(plan));
+    };
+    let [w, h] = c.shear_warp.size;
+    if accumulators.len() != w * h {
+        return Err(Error::DataLength {
+            expected: w * h,
+            actual: accumulators.len(),
+        });
+    }
+    Ok(crate::compositing::composite_element(
+        plan,
+        c,
+        volume,
+        element,
+        accumulators,
+        own,
+    ))
+}
+
+/// The accumulators a composite frame starts from (all zero).
+pub fn composite_start(plan: &FramePlan) -> Result<Vec<crate::compositing::Accumulator>, Error> {
+    let BlendStage::Composite(c) = &plan.blend else {
+        return Err(blend_refused(plan));
+    };
+    let [w, h] = c.shear_warp.size;
+    Ok(vec![[0.0; 4]; w * h])
+}
+
+/// The frame of the last element's accumulators: the pipeline's warp.
+pub fn finish_composite_frame(
+    plan: &FramePlan,
+    accumulators: &[crate::compositing::Accumulator],
+) -> Result<Frame, Error> {
+    let BlendStage::Composite(c) = &plan.blend else {
+        return Err(blend_refused(plan));
+    };
+    let started = Instant::now();
+    let (image, colour) = crate::compositing::warp_accumulators(plan, c, accumulators);
     Ok(Frame {
         image,
         colour,

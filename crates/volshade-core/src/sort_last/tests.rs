@@ -387,3 +387,81 @@ fn projections_of_separate_elements_merged_equal_one_process() {
     let e = project_element(&vessels, &p, 0..40).unwrap_err();
     assert!(e.to_string().contains("blend is composite"), "{e}");
 }
+
+#[test]
+fn composites_of_elements_in_turn_along_the_rays_equal_one_process() {
+    use crate::render::{Blend, Compositing};
+    use crate::transfer_function::{ColourMap, TransferFunction};
+    let vessels = crate::voxeliser::vessel_phantom([34, 30, 38], 3, 2).unwrap();
+    let thick = random_volume([20, 18, 11], 9)
+        .with_spacing([0.9, 0.9, 2.8])
+        .unwrap();
+    let views = [
+        [10.0, 5.0, 0.0],
+        [170.0, -10.0, 5.0],
+        [0.0, 80.0, 10.0],
+        [0.0, -100.0, -10.0],
+        [75.0, 0.0, 20.0],
+        [-110.0, 5.0, -20.0],
+        [30.0, 130.0, -40.0],
+    ];
+    let ramp = |text: &str| TransferFunction::parse_opacity(text).unwrap();
+    let mut checked = 0;
+    for (volume, interpolation) in [
+        (&vessels, Interpolation::None),
+        (&thick, Interpolation::Linear),
+    ] {
+        for (v, rotation) in views.iter().enumerate() {
+            for (transfer, termination) in [
+                (
+                    TransferFunction {
+                        opacity: ramp("60:0,160:0.4,255:0.9"),
+                        ..TransferFunction::default()
+                    },
+                    0.99,
+                ),
+                (
+                    TransferFunction {
+                        opacity: ramp("40:0,120:1"),
+                        colour: ColourMap::parse("hot").unwrap(),
+                        gradient: Some(TransferFunction::parse_gradient("0:0.2,40:1").unwrap()),
+                    },
+                    0.9,
+                ),
+            ] {
+                let s = RenderSettings {
+                    rotation_degrees: *rotation,
+                    blend: Blend::Composite(Compositing {
+                        transfer,
+                        termination,
+                        ..Compositing::default()
+                    }),
+                    interpolation,
+                    image_size: [64, 56],
+                    threads: 1 + v % 2,
+                    ..RenderSettings::default()
+                };
+                let one = render(volume, &s).unwrap();
+                let p = plan(volume, &s).unwrap();
+                for elements in [1, 2, 3, 4] {
+                    let order = composite_order(&p, elements).unwrap();
+                    let mut acc = composite_start(&p).unwrap();
+                    for &r in &order {
+                        let (own, slab) = slab_of(volume, &p, elements, r);
+                        let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
+                        let element = classify_composite(&grid, &p, grid_own.clone()).unwrap();
+                        acc = composite_turn(&grid, &p, &element, grid_own, acc).unwrap();
+                    }
+                    let frame = finish_composite_frame(&p, &acc).unwrap();
+                    assert_eq!(
+                        (frame.image, frame.colour),
+                        (one.image.clone(), one.colour.clone()),
+                        "view {rotation:?}, {elements} elements, termination {termination}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(checked, 2 * 7 * 2 * 4);
+}
