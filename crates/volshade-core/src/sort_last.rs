@@ -37,9 +37,12 @@
 //! lies within the planes, the samples whose upper z tap is its own), so
 //! the elements' images merged by maximum (minimum) are the whole frame's
 //! before its warp (`project_element`, `merge_projection`,
-//! `finish_projection`). Compositing is not split: its "over" of f32
-//! colours in ray order would not give one process's bytes when regrouped,
-//! and is refused by name.
+//! `finish_projection`). Compositing's "over" of f32 colours would not
+//! give one process's bytes if regrouped, so its elements take turns
+//! along the rays instead: each classifies its planes (at once), then
+//! composites its samples over the accumulators the element before it left
+//! (`composite_order`, `classify_composite`, `composite_turn`,
+//! `finish_composite_frame`).
 
 use crate::control_unit::{merge_keys, EMPTY};
 use crate::error::Error;

@@ -25,8 +25,9 @@ use volshade_core::axonometric_projection::{Rotation, IDENTITY};
 use volshade_core::frame_plan::BlendStage;
 use volshade_core::render::{plan, Frame, RenderSettings};
 use volshade_core::sort_last::{
-    column_segment, element_keys, element_planes, finish_frame, finish_projection, ghosts_to_read,
-    prepare_element, project_element, shade_won, ColumnSegment,
+    classify_composite, column_segment, composite_order, composite_start, composite_turn,
+    element_keys, element_planes, finish_composite_frame, finish_frame, finish_projection,
+    ghosts_to_read, prepare_element, project_element, shade_won, ColumnSegment,
 };
 use volshade_core::{GeneratedVolume, Volume};
 use volshade_formats::patient_frame::PatientFrame;
@@ -303,11 +304,11 @@ fn scattered(
             for r in 1..ranks.size {
                 let (_, theirs) = element_planes(dims[2], ranks.size, r, ghosts);
                 let bytes = &input.volume.voxels()[theirs.start * plane..theirs.end * plane];
-                ranks.send_bytes(r, bytes);
+                ranks.send_values(r, bytes);
             }
             input.volume.voxels()[held.start * plane..held.end * plane].to_vec()
         }
-        None => ranks.receive_bytes(0, held.len() * plane),
+        None => ranks.receive_values(0, held.len() * plane),
     };
     let sources = whole
         .as_ref()
@@ -403,6 +404,9 @@ pub fn frame(
         Ok((plan, grid, grid_own))
     })())?;
     let (plan, grid, grid_own) = prepared;
+    if let BlendStage::Composite(_) = plan.blend {
+        return composite_frame(ranks, &plan, &grid, grid_own, started);
+    }
     if let BlendStage::Maximum(_) | BlendStage::Minimum(_) = plan.blend {
         // Projections: each rank's samples, merged by maximum (minimum).
         let image =
@@ -456,6 +460,76 @@ pub fn frame(
     let started = Instant::now();
     let frame = merged.map(|(covered, shades)| finish_frame(&plan, covered, shades, keys.timings));
     times.finish_ms = ms(started);
+    Ok((frame, times))
+}
+
+/// A composite frame: every rank classifies its planes at once, then the
+/// ranks composite in turn along the rays (the slab nearest the viewer
+/// first), each over the accumulators the one before it sent; rank 0
+/// warps the last one's. Each ray's samples are composited once, in one
+/// process's order, so the bytes are `volshade render`'s.
+fn composite_frame(
+    ranks: &Ranks,
+    plan: &volshade_core::render::FramePlan,
+    grid: &Volume,
+    own: Range<usize>,
+    started: Instant,
+) -> Result<(Option<Frame>, FrameTimes), Failed> {
+    let mut times = FrameTimes::default();
+    let classified =
+        ranks.agree(classify_composite(grid, plan, own.clone()).map_err(anyhow::Error::from))?;
+    let order = ranks.agree(composite_order(plan, ranks.size).map_err(anyhow::Error::from))?;
+    times.element_ms = ms(started);
+    times.visibility_ms = times.element_ms;
+    let chained = Instant::now();
+    let start = ranks.agree(composite_start(plan).map_err(anyhow::Error::from))?;
+    let length = start.len();
+    let turn = order
+        .iter()
+        .position(|&r| r == ranks.rank)
+        .expect("every rank has a turn");
+    let accumulators = if turn == 0 {
+        start
+    } else {
+        let flat: Vec<f32> = ranks.receive_values(order[turn - 1], 4 * length);
+        flat.chunks_exact(4)
+            .map(|c| [c[0], c[1], c[2], c[3]])
+            .collect()
+    };
+    let accumulators = composite_turn(grid, plan, &classified, own, accumulators)
+        .expect("the accumulators are the plan's intermediate image");
+    let flat = |a: &[[f32; 4]]| -> Vec<f32> { a.iter().flatten().copied().collect() };
+    let last = *order.last().expect("at least one rank");
+    let mine = if turn + 1 < order.len() {
+        ranks.send_values(order[turn + 1], &flat(&accumulators));
+        None
+    } else if ranks.rank != 0 {
+        ranks.send_values(0, &flat(&accumulators));
+        None
+    } else {
+        Some(accumulators)
+    };
+    let merged = match (ranks.rank, mine) {
+        (0, Some(a)) => Some(a),
+        (0, None) => {
+            let flat: Vec<f32> = ranks.receive_values(last, 4 * length);
+            Some(
+                flat.chunks_exact(4)
+                    .map(|c| [c[0], c[1], c[2], c[3]])
+                    .collect(),
+            )
+        }
+        _ => None,
+    };
+    times.composite.exchange_ms = ms(chained);
+    let finished = Instant::now();
+    let frame = ranks.agree(match merged {
+        Some(a) => finish_composite_frame(plan, &a)
+            .map(Some)
+            .map_err(anyhow::Error::from),
+        None => Ok(None),
+    })?;
+    times.finish_ms = ms(finished);
     Ok((frame, times))
 }
 

@@ -131,22 +131,26 @@ impl Ranks {
             .broadcast_into(values);
     }
 
-    /// Send `bytes` to rank `to`, in messages MPI's counts can hold.
-    pub fn send_bytes(&self, to: usize, bytes: &[u8]) {
+    /// Send `values` to rank `to`, in messages MPI's counts can hold.
+    pub fn send_values<T: Equivalence>(&self, to: usize, values: &[T]) {
         let process = self.world.process_at_rank(to as i32);
-        for chunk in bytes.chunks(CHUNK) {
+        for chunk in values.chunks(CHUNK) {
             process.send(chunk);
         }
     }
 
-    /// Receive `length` bytes that rank `from` sends with `send_bytes`.
-    pub fn receive_bytes(&self, from: usize, length: usize) -> Vec<u8> {
+    /// Receive `length` values that rank `from` sends with `send_values`.
+    pub fn receive_values<T: Equivalence + Default + Clone>(
+        &self,
+        from: usize,
+        length: usize,
+    ) -> Vec<T> {
         let process = self.world.process_at_rank(from as i32);
-        let mut bytes = vec![0u8; length];
-        for chunk in bytes.chunks_mut(CHUNK) {
+        let mut values = vec![T::default(); length];
+        for chunk in values.chunks_mut(CHUNK) {
             process.receive_into(chunk);
         }
-        bytes
+        values
     }
 
     /// Sort-last compositing with deferred shading of the elements' key

@@ -126,7 +126,22 @@ fn generated_volumes_give_one_process_bytes_on_one_to_four_ranks() {
         return;
     }
     let dir = scratch("generated");
-    let cases: [(&str, &[&str]); 8] = [
+    let cases: [(&str, &[&str]); 10] = [
+        (
+            "phantom:size=72",
+            &["--blend", "composite", "--rotate", "20,-30,0"],
+        ),
+        (
+            "vessels:size=64,72,80",
+            &[
+                "--preset",
+                "ct-angio",
+                "--rotate",
+                "0,80,10",
+                "--termination",
+                "0.9",
+            ],
+        ),
         ("vessels:size=80", &["--blend", "mip"]),
         (
             "vessels:size=72,64,90",
@@ -255,6 +270,18 @@ fn real_scans_give_one_process_bytes_on_several_ranks() {
     );
     same_bytes(&dir, colin, &["--rotate", "20,30,0"], &[2, 3]);
     same_bytes(&dir, ct, &["--blend", "mip", "--view", "left"], &[3]);
+    same_bytes(
+        &dir,
+        ct,
+        &["--preset", "ct-skin-over-bone", "--view", "left"],
+        &[2, 4],
+    );
+    same_bytes(
+        &dir,
+        dicom,
+        &["--blend", "composite", "--colour", "viridis"],
+        &[3],
+    );
     same_bytes(
         &dir,
         colin,
@@ -444,8 +471,8 @@ fn bad_flags_give_one_line_and_no_output() {
             "sphere",
             "-o",
             out.to_str().unwrap(),
-            "--blend",
-            "composite",
+            "--depth-cue",
+            "0.5",
         ],
     ] {
         let run = mpi(2, &args);
