@@ -1109,14 +1109,20 @@ pub(crate) fn project(
                     continue;
                 }
                 let row = &mut band[r * width..(r + 1) * width];
-                let u0 = ia.max(0) as usize;
-                let u1 = ((ia + na as isize + 1).max(0) as usize).min(width);
+                let (mut u0, mut u1) = (ia, ia + na as isize + 1);
+                if sw.a == 2 {
+                    // The pixels whose upper tap a1 = u − ia is owned.
+                    if own.start > 0 {
+                        u0 = u0.max(own.start as isize + ia);
+                    }
+                    if (own.end as isize) < nz {
+                        u1 = u1.min(own.end as isize + ia);
+                    }
+                }
+                let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
                 for (u, out) in row.iter_mut().enumerate().take(u1).skip(u0) {
                     let a1 = u as isize - ia;
                     let a0 = a1 - 1;
-                    if sw.a == 2 && !owns(a1) {
-                        continue;
-                    }
                     let (mut sum, mut weight) = (0f32, 0f32);
                     for (a, b, w) in [
                         (a0, b0, fa * fb),
