@@ -191,11 +191,7 @@ impl Resample {
         let quotient: Vec<u8> = (0..=255 * k + k / 2).map(|n| (n / k) as u8).collect();
         let blend =
             |a: u8, b: u8, j: usize| quotient[a as usize * (k - j) + b as usize * j + k / 2];
-        let planes: Vec<(usize, &mut [u8])> = out
-            .chunks_mut(plane)
-            .enumerate()
-            .map(|(k, p)| (out_planes.start + k, p))
-            .collect();
+        let planes = numbered_planes(&mut out, plane, out_planes.start);
         processing_elements::for_each(threads, planes, |(z, plane)| {
             if axis == 2 {
                 // Thick slices: whole planes, copied or blended.
@@ -263,11 +259,7 @@ impl Resample {
         let (axis, factor) = (self.axis, self.factor);
         let plane = out_dims[0] * out_dims[1];
         let mut out = vec![0u8; plane * out_planes.len()];
-        let planes: Vec<(usize, &mut [u8])> = out
-            .chunks_mut(plane)
-            .enumerate()
-            .map(|(k, p)| (out_planes.start + k, p))
-            .collect();
+        let planes = numbered_planes(&mut out, plane, out_planes.start);
         let blend = |w: &[i64; 4], p: [u8; 4]| {
             let sum: i64 = (0..4).map(|t| w[t] * p[t] as i64).sum();
             (sum + k3).div_euclid(denominator).clamp(0, 255) as u8
@@ -322,6 +314,14 @@ impl Resample {
         });
         out
     }
+}
+
+/// The planes of `out` (`plane` bytes each) with their grid indices from `first`.
+fn numbered_planes(out: &mut [u8], plane: usize, first: usize) -> Vec<(usize, &mut [u8])> {
+    out.chunks_mut(plane)
+        .enumerate()
+        .map(|(k, p)| (first + k, p))
+        .collect()
 }
 
 #[cfg(test)]

@@ -506,8 +506,17 @@ pub fn finish_projection(plan: &FramePlan, intermediate: &[(f32, bool)]) -> Resu
         _ => return Err(blend_refused(plan)),
     };
     let started = Instant::now();
-    let (image, colour) = crate::compositing::warp_projection(plan, p, intermediate);
-    Ok(Frame {
+    let warped = crate::compositing::warp_projection(plan, p, intermediate);
+    Ok(warped_frame(plan, warped, started))
+}
+
+/// A frame of a warped intermediate image (grey and colour), timed from `started`.
+fn warped_frame(
+    plan: &FramePlan,
+    (image, colour): (CoveredImage, Option<Vec<[u8; 3]>>),
+    started: Instant,
+) -> Frame {
+    Frame {
         image,
         colour,
         plan: plan.clone(),
@@ -515,7 +524,7 @@ pub fn finish_projection(plan: &FramePlan, intermediate: &[(f32, bool)]) -> Resu
             resampling_ms: ms(started),
             ..StageTimings::default()
         },
-    })
+    }
 }
 
 /// The order in which elements of `elements` (slabs of z planes in rank
@@ -606,16 +615,8 @@ pub fn finish_composite_frame(
         return Err(blend_refused(plan));
     };
     let started = Instant::now();
-    let (image, colour) = crate::compositing::warp_accumulators(plan, c, accumulators);
-    Ok(Frame {
-        image,
-        colour,
-        plan: plan.clone(),
-        timings: StageTimings {
-            resampling_ms: ms(started),
-            ..StageTimings::default()
-        },
-    })
+    let warped = crate::compositing::warp_accumulators(plan, c, accumulators);
+    Ok(warped_frame(plan, warped, started))
 }
 
 /// Which pixels of a merged key image some voxel reached.
