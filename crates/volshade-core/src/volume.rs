@@ -113,20 +113,8 @@ impl std::fmt::Debug for Volume {
 impl Volume {
     /// A volume from its voxels in stream order (x fastest, then y, then z).
     pub fn new(dims: [usize; 3], spacing: [f64; 3], voxels: Vec<u8>) -> Result<Self, Error> {
-        let count = check_dimensions(dims)?;
-        check_spacing(spacing)?;
-        if voxels.len() != count {
-            return Err(Error::DataLength {
-                expected: count,
-                actual: voxels.len(),
-            });
-        }
-        Ok(Volume {
-            dims,
-            spacing,
-            voxels: Voxels::Owned(std::sync::Arc::new(voxels)),
-            first_plane: 0,
-        })
+        check_dimensions(dims)?;
+        Self::slab(dims, spacing, 0..dims[2], voxels)
     }
 
     /// A slab of a volume: planes `planes` of a grid of `dims` voxels, the

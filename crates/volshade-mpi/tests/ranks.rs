@@ -585,3 +585,36 @@ fn a_1024_cubed_sphere_made_per_rank_renders_under_a_quarter_of_its_size_a_rank(
     ok(&single(&args), "volshade render");
     assert!(std::fs::read(&four).unwrap() == std::fs::read(&one).unwrap());
 }
+
+#[test]
+fn a_run_past_its_timeout_ends_with_one_line() {
+    if !mpi_available() {
+        return;
+    }
+    // A benchmark far longer than two seconds: every rank's watchdog ends it.
+    let started = Instant::now();
+    let run = mpi(
+        2,
+        &[
+            "bench",
+            "phantom:size=160",
+            "--frames",
+            "1000",
+            "--timeout",
+            "2",
+        ],
+    );
+    assert!(!run.status.success());
+    assert!(
+        started.elapsed() < Duration::from_secs(60),
+        "{:?}",
+        started.elapsed()
+    );
+    let e = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        e.lines()
+            .any(|l| l.starts_with("volshade-mpi: rank ")
+                && l.contains("no result after --timeout 2 s")),
+        "{e}"
+    );
+}
