@@ -266,7 +266,21 @@ fn scattered(
     // Rank 0's whole volume, and what every rank needs to know of it.
     let whole = ranks.agree(if ranks.rank == 0 {
         (|| {
-            let input = volshade_cli::input::load(Some(spec), file, threads)?;
+            // The memory limit caps the samples rank 0 reads, before they are allocated.
+            let capped = FileArgs {
+                max_input_bytes: file.max_input_bytes.min(memory_limit),
+                ..file.clone()
+            };
+            let input = volshade_cli::input::load(Some(spec), &capped, threads).map_err(|e| {
+                if memory_limit < file.max_input_bytes {
+                    e.context(format!(
+                        "--memory-limit {memory_limit} (rank 0 reads {} whole); convert it to .nii or .nrrd (volshade convert) to stream it",
+                        volume_kind(spec)
+                    ))
+                } else {
+                    e
+                }
+            })?;
             let [nx, ny, nz] = input.volume.dims();
             if (nx * ny * nz) as u64 > memory_limit {
                 bail!(

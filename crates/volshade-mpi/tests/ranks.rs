@@ -364,6 +364,48 @@ fn a_volume_over_one_ranks_memory_limit_renders_on_four() {
 }
 
 #[test]
+fn a_compressed_file_over_the_limit_says_how_to_stream_it() {
+    if !mpi_available() {
+        return;
+    }
+    let dir = scratch("gz-limit");
+    let gz = dir.join("phantom.nii.gz");
+    ok(
+        &single(&["convert", "phantom:size=160", "-o", gz.to_str().unwrap()]),
+        "convert",
+    );
+    let out = dir.join("out.png");
+    let run = mpi(
+        4,
+        &[
+            "render",
+            gz.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--memory-limit",
+            "2000000",
+        ],
+    );
+    assert!(!run.status.success());
+    let e = String::from_utf8_lossy(&run.stderr);
+    let ours: Vec<&str> = e
+        .lines()
+        .filter(|l| l.starts_with("volshade-mpi:"))
+        .collect();
+    assert_eq!(ours.len(), 1, "{e}");
+    assert!(
+        ours[0].contains("rank 0:")
+            && ours[0].contains("--memory-limit 2000000")
+            && ours[0].contains("volshade convert"),
+        "{}",
+        ours[0]
+    );
+    assert!(!out.exists());
+    // Under a limit that holds it, rank 0 scatters it: volshade render's bytes.
+    same_bytes(&dir, gz.to_str().unwrap(), &["--rotate", "10,20,0"], &[3]);
+}
+
+#[test]
 fn a_file_only_one_rank_cannot_hold_ends_every_rank_naming_it() {
     if !mpi_available() {
         return;
