@@ -692,15 +692,16 @@ pub(crate) fn finish_composite(
     timings.shading_ms = ms(started);
     let started = Instant::now();
     let extents = &extents[c.shear_warp.principal];
-    let start = vec![[0f32; 4]; c.shear_warp.size[0] * c.shear_warp.size[1]];
-    let intermediate = composite(
+    let mut intermediate = vec![[0f32; 4]; c.shear_warp.size[0] * c.shear_warp.size[1]];
+    composite(
         plan,
         c,
         grid,
         classified,
         &tables,
         extents,
-        start,
+        &mut intermediate,
+        0,
         0..plan.dims[2],
     );
     timings.visibility_ms = ms(started);
@@ -760,16 +761,18 @@ pub(crate) fn classify_element(
     }
 }
 
-/// The element's turn: its samples composited over the accumulators the
-/// elements before it along the rays left.
+/// The element's turn on some rows: its samples composited over the
+/// accumulators the elements before it along the rays left (`rows`: whole
+/// intermediate rows from `first_row`).
 pub(crate) fn composite_element(
     plan: &FramePlan,
     c: &CompositePlan,
     volume: &Volume,
     element: &ElementClassification,
-    start: Vec<Accumulator>,
+    rows: &mut [Accumulator],
+    first_row: usize,
     own: std::ops::Range<usize>,
-) -> Vec<Accumulator> {
+) {
     composite(
         plan,
         c,
@@ -777,7 +780,8 @@ pub(crate) fn composite_element(
         &element.classified,
         &element.tables,
         &element.extents,
-        start,
+        rows,
+        first_row,
         own,
     )
 }
@@ -792,8 +796,8 @@ pub(crate) fn warp_accumulators(
 }
 
 /// The compositing pass: bands of intermediate rows, every plane front to
-/// back for each, over the accumulators `image` holds (zero for a whole
-/// frame) — of the samples a processing element owning the stored planes
+/// back for each, over the accumulators `image` holds (rows from
+/// `first_row`; zero for a whole frame) — of the samples a processing element owning the stored planes
 /// `own` (along z) takes, as `project` takes them. The elements compositing
 /// in turn along the rays, each over the accumulators the one before it
 /// left, give the whole frame's accumulators (`sort_last`).
@@ -805,13 +809,15 @@ fn composite(
     classified: &Classified,
     tables: &FrameShades,
     extents: &Occupancy,
-    mut image: Vec<Accumulator>,
+    image: &mut [Accumulator],
+    first_row: usize,
     own: std::ops::Range<usize>,
-) -> Vec<Accumulator> {
+) {
     let width = c.shear_warp.size[0];
     let threads = plan.threads;
     let own = &own;
-    processing_elements::for_each_band(threads, &mut image, width, |first_row, band| {
+    processing_elements::for_each_band(threads, image, width, |band_row, band| {
+        let first_row = first_row + band_row;
         if c.grey {
             composite_band::<true>(
                 plan, c, volume, classified, tables, extents, first_row, band, own,
@@ -822,7 +828,6 @@ fn composite(
             )
         }
     });
-    image
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -565,45 +565,42 @@ pub fn classify_composite(
     Ok(crate::compositing::classify_element(plan, c, volume, own))
 }
 
-/// Element `own`'s turn along the rays: its samples composited front to
-/// back over `accumulators` — zeros for the first element of
-/// [`composite_order`], else what the element before it returned. The
-/// last element's accumulators are the whole frame's, byte for byte: each
-/// ray's samples are composited once, in the one process's order.
+/// Element `own`'s turn along the rays on intermediate rows `rows`: its
+/// samples composited front to back over `accumulators` (those rows, whole)
+/// — zeros for the first element of [`composite_order`], else what the
+/// element before it left. The last element's accumulators are the whole
+/// frame's, byte for byte: each ray's samples are composited once, in the
+/// one process's order. Rows are independent, so the turns can be
+/// pipelined a band of rows at a time.
 pub fn composite_turn(
     volume: &Volume,
     plan: &FramePlan,
     element: &crate::compositing::ElementClassification,
     own: Range<usize>,
-    accumulators: Vec<crate::compositing::Accumulator>,
-) -> Result<Vec<crate::compositing::Accumulator>, Error> {
+    rows: Range<usize>,
+    accumulators: &mut [crate::compositing::Accumulator],
+) -> Result<(), Error> {
     let BlendStage::Composite(c) = &plan.blend else {
         return Err(blend_refused(plan));
     };
     let [w, h] = c.shear_warp.size;
-    if accumulators.len() != w * h {
+    if rows.end > h || accumulators.len() != w * rows.len() {
         return Err(Error::DataLength {
-            expected: w * h,
+            expected: w * rows.len().min(h),
             actual: accumulators.len(),
         });
     }
-    Ok(crate::compositing::composite_element(
-        plan,
-        c,
-        volume,
-        element,
-        accumulators,
-        own,
-    ))
+    crate::compositing::composite_element(plan, c, volume, element, accumulators, rows.start, own);
+    Ok(())
 }
 
-/// The accumulators a composite frame starts from (all zero).
-pub fn composite_start(plan: &FramePlan) -> Result<Vec<crate::compositing::Accumulator>, Error> {
+/// The intermediate image of a composite frame, `[width, height]`; its
+/// accumulators start at zero.
+pub fn composite_size(plan: &FramePlan) -> Result<[usize; 2], Error> {
     let BlendStage::Composite(c) = &plan.blend else {
         return Err(blend_refused(plan));
     };
-    let [w, h] = c.shear_warp.size;
-    Ok(vec![[0.0; 4]; w * h])
+    Ok(c.shear_warp.size)
 }
 
 /// The frame of the last element's accumulators: the pipeline's warp.

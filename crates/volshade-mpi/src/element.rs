@@ -23,9 +23,10 @@ use volshade_cli::input::{read_options, Generator};
 use volshade_cli::render::{settings_from, Placement};
 use volshade_core::axonometric_projection::{Rotation, IDENTITY};
 use volshade_core::frame_plan::BlendStage;
+use volshade_core::processing_elements::slab_ranges;
 use volshade_core::render::{plan, Frame, RenderSettings};
 use volshade_core::sort_last::{
-    classify_composite, column_segment, composite_order, composite_start, composite_turn,
+    classify_composite, column_segment, composite_order, composite_size, composite_turn,
     element_keys, element_planes, finish_composite_frame, finish_frame, finish_projection,
     ghosts_to_read, prepare_element, project_element, shade_won, ColumnSegment,
 };
@@ -496,44 +497,37 @@ fn composite_frame(
     times.element_ms = ms(started);
     times.visibility_ms = times.element_ms;
     let chained = Instant::now();
-    let start = ranks.agree(composite_start(plan).map_err(anyhow::Error::from))?;
-    let length = start.len();
+    let [width, height] = ranks.agree(composite_size(plan).map_err(anyhow::Error::from))?;
     let turn = order
         .iter()
         .position(|&r| r == ranks.rank)
         .expect("every rank has a turn");
-    let accumulators = if turn == 0 {
-        start
-    } else {
-        let flat: Vec<f32> = ranks.receive_values(order[turn - 1], 4 * length);
-        flat.chunks_exact(4)
-            .map(|c| [c[0], c[1], c[2], c[3]])
-            .collect()
-    };
-    let accumulators = composite_turn(grid, plan, &classified, own, accumulators)
-        .expect("the accumulators are the plan's intermediate image");
-    let flat = |a: &[[f32; 4]]| -> Vec<f32> { a.iter().flatten().copied().collect() };
     let last = *order.last().expect("at least one rank");
-    let mine = if turn + 1 < order.len() {
-        ranks.send_values(order[turn + 1], &flat(&accumulators));
-        None
-    } else if ranks.rank != 0 {
-        ranks.send_values(0, &flat(&accumulators));
-        None
-    } else {
-        Some(accumulators)
-    };
-    let merged = match (ranks.rank, mine) {
-        (0, Some(a)) => Some(a),
-        (0, None) => {
-            let flat: Vec<f32> = ranks.receive_values(last, 4 * length);
-            Some(
-                flat.chunks_exact(4)
-                    .map(|c| [c[0], c[1], c[2], c[3]])
-                    .collect(),
-            )
+    // Pipelined a band of rows at a time: the next rank starts on a band
+    // as soon as this one has composited it.
+    let mut accumulators = vec![[0f32; 4]; width * height];
+    for rows in slab_ranges(height, 4 * ranks.size) {
+        let band = &mut accumulators[rows.start * width..rows.end * width];
+        if turn > 0 {
+            ranks.receive_into(order[turn - 1], band.as_flattened_mut());
         }
-        _ => None,
+        composite_turn(grid, plan, &classified, own.clone(), rows, band)
+            .expect("the bands are the plan's intermediate rows");
+        if turn + 1 < order.len() {
+            ranks.send_values(order[turn + 1], band.as_flattened());
+        }
+    }
+    // The last turn's accumulators to rank 0, once every turn is done.
+    let merged = if last == 0 {
+        (ranks.rank == 0).then_some(accumulators)
+    } else if ranks.rank == last {
+        ranks.send_values(0, accumulators.as_flattened());
+        None
+    } else if ranks.rank == 0 {
+        ranks.receive_into(last, accumulators.as_flattened_mut());
+        Some(accumulators)
+    } else {
+        None
     };
     times.composite.exchange_ms = ms(chained);
     let finished = Instant::now();

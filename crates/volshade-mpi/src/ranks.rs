@@ -145,12 +145,17 @@ impl Ranks {
         from: usize,
         length: usize,
     ) -> Vec<T> {
-        let process = self.world.process_at_rank(from as i32);
         let mut values = vec![T::default(); length];
+        self.receive_into(from, &mut values);
+        values
+    }
+
+    /// Receive into `values` what rank `from` sends with `send_values`.
+    pub fn receive_into<T: Equivalence>(&self, from: usize, values: &mut [T]) {
+        let process = self.world.process_at_rank(from as i32);
         for chunk in values.chunks_mut(CHUNK) {
             process.receive_into(chunk);
         }
-        values
     }
 
     /// Sort-last compositing with deferred shading of the elements' key

@@ -445,12 +445,18 @@ fn composites_of_elements_in_turn_along_the_rays_equal_one_process() {
                 let p = plan(volume, &s).unwrap();
                 for elements in [1, 2, 3, 4] {
                     let order = composite_order(&p, elements).unwrap();
-                    let mut acc = composite_start(&p).unwrap();
+                    let [w, h] = composite_size(&p).unwrap();
+                    let mut acc = vec![[0f32; 4]; w * h];
                     for &r in &order {
                         let (own, slab) = slab_of(volume, &p, elements, r);
                         let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
                         let element = classify_composite(&grid, &p, grid_own.clone()).unwrap();
-                        acc = composite_turn(&grid, &p, &element, grid_own, acc).unwrap();
+                        // Turns a band of rows at a time (as the ranks pipeline them).
+                        for rows in crate::processing_elements::slab_ranges(h, elements + 1) {
+                            let band = &mut acc[rows.start * w..rows.end * w];
+                            composite_turn(&grid, &p, &element, grid_own.clone(), rows, band)
+                                .unwrap();
+                        }
                     }
                     let frame = finish_composite_frame(&p, &acc).unwrap();
                     assert_eq!(
