@@ -14,10 +14,7 @@
 //! ElementKeys of every element ──minimum key──▶ which element won each pixel
 //!    ─▶ shade_won (each element its won pixels, with the columns) ─▶ shades ─▶ finish_frame ─▶ Frame
 //! ```
-//!
-//! (`render_element` shades every pixel an element keyed, and `merge_into`
-//! merges such images by key: the same frame, with each element shading
-//! winners that another's nearer voxel hides.)
+
 //!
 //! The stages are the frame pipeline's own (`visibility::stream_pass`,
 //! `control_unit::merge_keys`, `shading::shading_pass`,
@@ -323,16 +320,6 @@ pub struct ElementKeys {
     pub timings: StageTimings,
 }
 
-/// One element's base image: its keys and each winner's shade.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ElementImage {
-    pub width: usize,
-    pub height: usize,
-    pub keys: Vec<u64>,
-    pub shades: Vec<u8>,
-    pub timings: StageTimings,
-}
-
 /// The visibility pass of element `own`'s share of a surface frame (on the
 /// plan's threads, slabs of its planes) and the merge of their keys.
 pub fn element_keys(
@@ -367,8 +354,7 @@ pub fn element_keys(
     })
 }
 
-/// The shades of the element's winners that `won` marks (every covered
-/// pixel the element keyed, when `won` is all true), 0 elsewhere, with the
+/// The shades of the element's winners that `won` marks, 0 elsewhere, with the
 /// whole volume's ±z column extents when the frame has those shadows. Sort-
 /// last with deferred shading marks only the pixels whose merged winner is
 /// this element's, so each pixel is shaded once whatever the rank count.
@@ -400,31 +386,6 @@ pub fn shade_won(
     Ok(shading_pass(plan, &winners, &keys).pixels)
 }
 
-/// Render element `own`'s share of a surface frame: [`element_keys`], then
-/// the shade of every one of its winners ([`shade_won`]).
-pub fn render_element(
-    volume: &Volume,
-    plan: &FramePlan,
-    own: Range<usize>,
-    columns: Option<&ColumnExtents>,
-) -> Result<ElementImage, Error> {
-    let element = element_keys(volume, plan, own)?;
-    let started = Instant::now();
-    let all = vec![true; element.keys.len()];
-    let shades = shade_won(volume, plan, &element, &all, columns)?;
-    let timings = StageTimings {
-        shading_ms: ms(started),
-        ..element.timings
-    };
-    Ok(ElementImage {
-        width: element.width,
-        height: element.height,
-        keys: element.keys,
-        shades,
-        timings,
-    })
-}
-
 /// The visibility pass over `planes` of a streamed volume, a slab of them
 /// per thread: each slab's key image, and the planes' shadow extents in
 /// plane order (empty for a frame without x or y shadows).
@@ -450,23 +411,6 @@ pub(crate) fn stream_keys(
         })
         .collect();
     (keys, extents)
-}
-
-/// Merge `other` into `into` (rows of one band of the same image): each
-/// pixel keeps the smaller key and that key's shade. Keys are unique per
-/// voxel, so the result does not depend on the order of merging.
-pub fn merge_into(into_keys: &mut [u64], into_shades: &mut [u8], keys: &[u64], shades: &[u8]) {
-    for (((k, s), &key), &shade) in into_keys
-        .iter_mut()
-        .zip(into_shades.iter_mut())
-        .zip(keys)
-        .zip(shades)
-    {
-        if key < *k {
-            *k = key;
-            *s = shade;
-        }
-    }
 }
 
 /// A projection frame's (MIP's or MinIP's) intermediate image of the

@@ -6,7 +6,7 @@
 //!        ├─ raw, .nii, NRRD/MetaImage with raw samples: each rank reads its own planes (ReadOptions::slab)
 //!        └─ anything else: rank 0 reads and windows it whole, then sends each rank its planes
 //! automatic window: samples pooled over ranks · Otsu: histograms summed · framing: bounds reduced
-//! frame: plan ─▶ prepare_element ─▶ column segments gathered, combined ─▶ render_element ─▶ composite ─▶ rank 0: finish_frame
+//! frame: plan ─▶ prepare_element ─▶ column segments gathered, combined ─▶ element_keys ─▶ composite (shade_won in it) ─▶ rank 0: finish_frame
 //! ```
 //!
 //! Every step that can fail on one rank is agreed (`Ranks::agree`) before

@@ -88,6 +88,19 @@ fn single(args: &[&str]) -> Output {
     run_within(c, Duration::from_secs(300)).0
 }
 
+/// A failed run's one line of its own on standard error (mpirun adds its
+/// notice around it), checked to be the only one.
+fn failure_line(run: &Output, what: &str) -> String {
+    assert!(!run.status.success(), "{what}: the run failed");
+    let e = String::from_utf8_lossy(&run.stderr);
+    let ours: Vec<&str> = e
+        .lines()
+        .filter(|l| l.starts_with("volshade-mpi:"))
+        .collect();
+    assert_eq!(ours.len(), 1, "{what}: one line of ours: {e}");
+    ours[0].to_string()
+}
+
 fn ok(output: &Output, what: &str) {
     assert!(
         output.status.success(),
@@ -324,13 +337,10 @@ fn a_volume_over_one_ranks_memory_limit_renders_on_four() {
                 limit,
             ],
         );
-        assert!(!one.status.success(), "{input}: one rank holds it all");
-        let e = String::from_utf8_lossy(&one.stderr);
+        let line = failure_line(&one, &format!("{input}: one rank holds it all"));
         assert!(
-            e.lines().filter(|l| l.starts_with("volshade-mpi:")).count() == 1
-                && e.contains("rank 0:")
-                && e.contains("--memory-limit 2000000"),
-            "{e}"
+            line.contains("rank 0:") && line.contains("--memory-limit 2000000"),
+            "{line}"
         );
         assert!(!dir.join("one.png").exists(), "no output after a failure");
         same_bytes(
@@ -386,19 +396,13 @@ fn a_compressed_file_over_the_limit_says_how_to_stream_it() {
             "2000000",
         ],
     );
-    assert!(!run.status.success());
-    let e = String::from_utf8_lossy(&run.stderr);
-    let ours: Vec<&str> = e
-        .lines()
-        .filter(|l| l.starts_with("volshade-mpi:"))
-        .collect();
-    assert_eq!(ours.len(), 1, "{e}");
+    let line = failure_line(&run, "the run");
     assert!(
-        ours[0].contains("rank 0:")
-            && ours[0].contains("--memory-limit 2000000")
-            && ours[0].contains("volshade convert"),
+        line.contains("rank 0:")
+            && line.contains("--memory-limit 2000000")
+            && line.contains("volshade convert"),
         "{}",
-        ours[0]
+        line
     );
     assert!(!out.exists());
     // Under a limit that holds it, rank 0 scatters it: volshade render's bytes.
@@ -439,17 +443,11 @@ fn a_file_only_one_rank_cannot_hold_ends_every_rank_naming_it() {
         ],
     );
     assert!(started.elapsed() < Duration::from_secs(60));
-    assert!(!run.status.success());
-    let e = String::from_utf8_lossy(&run.stderr);
-    let ours: Vec<&str> = e
-        .lines()
-        .filter(|l| l.starts_with("volshade-mpi:"))
-        .collect();
-    assert_eq!(ours.len(), 1, "{e}");
+    let line = failure_line(&run, "the run");
     assert!(
-        ours[0].contains("rank 1:") && ours[0].contains("v.nii"),
+        line.contains("rank 1:") && line.contains("v.nii"),
         "{}",
-        ours[0]
+        line
     );
     assert!(!out.exists());
 }
@@ -517,14 +515,7 @@ fn bad_flags_give_one_line_and_no_output() {
             "0.5",
         ],
     ] {
-        let run = mpi(2, &args);
-        assert!(!run.status.success(), "{args:?}");
-        let e = String::from_utf8_lossy(&run.stderr);
-        let ours: Vec<&str> = e
-            .lines()
-            .filter(|l| l.starts_with("volshade-mpi:"))
-            .collect();
-        assert_eq!(ours.len(), 1, "{args:?}: {e}");
+        failure_line(&mpi(2, &args), &format!("{args:?}"));
         assert!(!out.exists());
     }
     // More ranks than planes.

@@ -49,28 +49,7 @@ fn elements_of(
 }
 
 /// Render `volume` as `elements` separate elements, each holding only its
-/// slab, their segments combined and images merged in `order`.
-fn sort_last_frame(
-    volume: &Volume,
-    settings: &RenderSettings,
-    elements: usize,
-    order: &[usize],
-) -> Frame {
-    let (plan, slabs, columns) = elements_of(volume, settings, elements);
-    let images: Vec<ElementImage> = slabs
-        .iter()
-        .map(|(own, slab)| render_element(slab, &plan, own.clone(), columns.as_ref()).unwrap())
-        .collect();
-    let [w, h] = plan.base_size;
-    let (mut keys, mut shades) = (vec![EMPTY; w * h], vec![0u8; w * h]);
-    for &r in order {
-        merge_into(&mut keys, &mut shades, &images[r].keys, &images[r].shades);
-    }
-    finish_frame(&plan, coverage(&keys), shades, StageTimings::default())
-}
-
-/// The same with deferred shading: keys merged first, then each element
-/// shades only the pixels it won.
+/// slab: keys merged first, then each element shades only the pixels it won.
 fn deferred_frame(volume: &Volume, settings: &RenderSettings, elements: usize) -> Frame {
     let (plan, slabs, columns) = elements_of(volume, settings, elements);
     let keys: Vec<ElementKeys> = slabs
@@ -254,13 +233,6 @@ fn separate_elements_merged_sort_last_equal_one_process() {
             one.covered_pixels()
         );
         for elements in [1, 2, 3, 4, 7] {
-            let order: Vec<usize> = (0..elements).rev().collect();
-            let merged = sort_last_frame(volume, s, elements, &order);
-            assert_eq!(
-                merged.image, one.image,
-                "{name}, {:?}, {elements} elements",
-                s.estimator
-            );
             let deferred = deferred_frame(volume, s, elements);
             assert_eq!(
                 deferred.image, one.image,
@@ -279,14 +251,14 @@ fn an_element_without_its_ghost_planes_or_with_another_blend_is_refused() {
     // Planes 4..8 without the ghosts the 5×5×5 default needs.
     let voxels = volume.voxels()[4 * 256..8 * 256].to_vec();
     let bare = Volume::slab([16; 3], [1.0; 3], 4..8, voxels).unwrap();
-    let e = render_element(&bare, &p, 4..8, None).unwrap_err();
+    let e = element_keys(&bare, &p, 4..8).unwrap_err();
     assert!(e.to_string().contains("slab planes 2..10"), "{e}");
     let mip = RenderSettings {
         blend: crate::render::Blend::Maximum(Default::default()),
         ..s
     };
     let p = plan(&volume, &mip).unwrap();
-    let e = render_element(&volume, &p, 0..16, None).unwrap_err();
+    let e = element_keys(&volume, &p, 0..16).unwrap_err();
     assert!(e.to_string().contains("blend is mip"), "{e}");
 }
 
