@@ -34,7 +34,10 @@ def view(k):
 
 def cli_ms(spec):
     out = subprocess.run(
-        [BIN, "bench", spec, "--size", f"{SIZE[0]}x{SIZE[1]}", "--mode", "static", "--frames", str(FRAMES), "--json"],
+        # bench's own table is 15-bit; render's (and so the binding's) is
+        # 21-bit: the same table on both sides, or the frames differ.
+        [BIN, "bench", spec, "--size", f"{SIZE[0]}x{SIZE[1]}", "--mode", "static", "--frames", str(FRAMES),
+         "--lut", "21", "--estimator", "farid5", "--json"],
         check=True, capture_output=True, text=True,
     ).stdout
     rows = json.loads(out)["rows"]
@@ -77,7 +80,7 @@ data = os.environ.get("VOLSHADE_DATA")
 if data:
     cases.append(str(Path(data) / "ct-head" / "ct-head.nhdr"))
 print(f"{ROUNDS} rounds of {FRAMES} frames, {SIZE[0]}x{SIZE[1]}, {THREADS} threads (ms per frame)")
-print(f"{'volume':<24} {'cli static':>10} {'python':>10} {'python/cli':>10}")
+print(f"{'volume':<24} {'cli static':>10} {'python':>10} {'python/cli':>10} {'paired':>10}")
 for spec in cases:
     # bench's settings: the whole volume framed, block-float table, its threshold.
     cli, py = [], []
@@ -90,4 +93,7 @@ for spec in cases:
             py.append(python_ms(spec))
             cli.append(cli_ms(spec))
     c, p = statistics.median(cli), statistics.median(py)
-    print(f"{Path(spec).name:<24} {c:>10.2f} {p:>10.2f} {p / c:>10.2f}")
+    # Each round's pair ran back to back; their ratio is less exposed to the
+    # machine's drift over the run than the ratio of the medians.
+    paired = statistics.median(b / a for a, b in zip(cli, py))
+    print(f"{Path(spec).name:<24} {c:>10.2f} {p:>10.2f} {p / c:>10.2f} {paired:>10.2f}")

@@ -176,6 +176,15 @@ def test_renderer_frames_equal_render_frames():
     # Another option than the rotation overrides the prepared one.
     r = volshade.Renderer(v, size=(64, 64))
     assert np.array_equal(r.render(view="left", zoom=1.5), volshade.render(v, size=(64, 64), view="left", zoom=1.5))
+    # The thread count alone keeps the prepared settings: the same bytes for
+    # any count; a count out of range is the CLI's one-line error.
+    for threads in (1, 2, 7):
+        assert np.array_equal(r.render(rotate=(10, 20, 30), threads=threads),
+                              volshade.render(v, size=(64, 64), rotate=(10, 20, 30), threads=1))
+    for bad in (0, 257, True, 2**70):
+        with pytest.raises(ValueError, match="threads") as e:
+            r.render(threads=bad)
+        assert "\n" not in str(e.value)
     mip = volshade.Renderer(v, blend="mip", size=(64, 64))
     assert mip.prepared == "streaming"
     assert np.array_equal(mip.render(rotate=(0, 90, 0)), volshade.render(v, blend="mip", size=(64, 64), rotate=(0, 90, 0)))

@@ -220,10 +220,17 @@ class Renderer:
         return self._native.prepared
 
     def render(self, *, rotate: Optional[Sequence[float]] = None, **options: Any) -> np.ndarray:
-        """One frame; ``rotate`` alone reuses the prepared settings, turned."""
-        if not options:
+        """One frame; ``rotate`` and ``threads`` alone reuse the prepared
+        settings, turned and on that many threads (no flags parsed, nothing
+        recomputed); any other keyword re-derives the settings as
+        :func:`render` does."""
+        threads = options.get("threads")
+        fast_threads = threads is None or (
+            isinstance(threads, int) and not isinstance(threads, bool) and 1 <= threads <= 256
+        )
+        if set(options) <= {"threads"} and fast_threads:
             rotation = None if rotate is None else [float(r) for r in rotate]
-            return self._native.render([], rotation)
+            return self._native.render([], rotation, threads)
         if rotate is not None:
             options["rotate"] = rotate
         return self._native.render(_flags(options), None)

@@ -315,18 +315,29 @@ impl Renderer {
     }
 
     /// One frame: the prepared flags, then `flags` (later ones win). With
-    /// `rotation` alone (degrees), the prepared settings are reused as
-    /// they are, only turned.
-    #[pyo3(signature = (flags, rotation=None))]
+    /// no flags, only `rotation` (degrees) and `threads`, the prepared
+    /// settings are reused as they are, turned and on that many threads.
+    #[pyo3(signature = (flags, rotation=None, threads=None))]
     fn render<'py>(
         &self,
         py: Python<'py>,
         flags: Vec<String>,
         rotation: Option<[f64; 3]>,
+        threads: Option<i64>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let settings = if flags.is_empty() {
+            let threads = match threads {
+                None => self.settings.threads,
+                Some(t @ 1..=256) => t as usize,
+                Some(t) => {
+                    return Err(PyValueError::new_err(format!(
+                        "--threads: {t} is not in 1..=256"
+                    )))
+                }
+            };
             RenderSettings {
                 rotation_degrees: rotation.unwrap_or(self.settings.rotation_degrees),
+                threads,
                 ..self.settings
             }
         } else {
