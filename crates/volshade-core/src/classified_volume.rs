@@ -134,18 +134,18 @@ impl ClassifiedVolume {
 /// A volume classified once for composited frames (see the module docs).
 pub struct TranslucentVolume {
     volume: Volume,
-    /// The streamed grid (the volume, or it with planes inserted).
-    grid: Volume,
+    /// The streamed grid's dims (the volume's, or with planes inserted).
+    grid_dims: [usize; 3],
     key: TranslucentKey,
-    classified: crate::compositing::Classified,
-    extents: [crate::compositing::Occupancy; 3],
+    /// The voxels with any opacity in the slice rows of each principal axis.
+    runs: [crate::compositing::Runs; 3],
     translucent: usize,
 }
 
 impl std::fmt::Debug for TranslucentVolume {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("TranslucentVolume")
-            .field("dims", &self.grid.dims())
+            .field("dims", &self.grid_dims)
             .field("key", &self.key)
             .field("translucent", &self.translucent)
             .finish()
@@ -184,15 +184,15 @@ impl TranslucentVolume {
             unreachable!("key_of took a composite plan")
         };
         let classified = crate::compositing::classify(&plan, c, &grid, &key.normals);
-        let extents = crate::compositing::all_extents(&plan, &classified);
-        let translucent = classified.base.iter().filter(|&&b| b != 0).count();
+        let runs = [0, 1, 2].map(|principal| {
+            crate::compositing::Runs::of(&classified, &grid, principal, plan.threads)
+        });
         Ok(TranslucentVolume {
             volume: volume.clone(),
-            grid,
+            grid_dims: grid.dims(),
             key,
-            classified,
-            extents,
-            translucent,
+            translucent: runs[0].len(),
+            runs,
         })
     }
 
@@ -232,12 +232,14 @@ impl TranslucentVolume {
     pub fn render(&self, settings: &RenderSettings) -> Result<Frame, Error> {
         let plan = plan(&self.volume, settings)?;
         if Self::key_of(&plan, settings).as_ref() == Some(&self.key) {
+            let crate::frame_plan::BlendStage::Composite(c) = &plan.blend else {
+                unreachable!("key_of took a composite plan")
+            };
+            let principal = c.shear_warp.principal;
             Ok(crate::compositing::finish_composite(
                 &plan,
-                &self.grid,
-                &self.classified,
+                &self.runs[principal],
                 &self.key.normals,
-                &self.extents,
                 Default::default(),
             ))
         } else {

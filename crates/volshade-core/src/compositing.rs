@@ -235,16 +235,10 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
             let started = Instant::now();
             let normals = Normals::of(plan);
             let classified = classify(plan, c, volume, &normals);
-            let sw = &c.shear_warp;
-            let mut extents: [Occupancy; 3] = Default::default();
-            extents[sw.principal] = row_extents(
-                plan.dims,
-                [sw.a, sw.b, sw.principal],
-                plan.threads,
-                &classified,
-            );
+            let runs = Runs::of(&classified, volume, c.shear_warp.principal, plan.threads);
+            drop(classified);
             timings.preparation_ms = ms(started);
-            return finish_composite(plan, volume, &classified, &normals, &extents, timings);
+            return finish_composite(plan, &runs, &normals, timings);
         }
         BlendStage::Maximum(p) | BlendStage::Minimum(p) => {
             let maximum = matches!(plan.blend, BlendStage::Maximum(_));
@@ -280,15 +274,241 @@ fn strides(plan: &FramePlan, sw: &ShearWarp) -> [usize; 3] {
 /// opacity before the view (in 4096ths, a 1 mm layer's, gradient factor
 /// in; 0 transparent) and its shade's index into the frame's [`FrameShades`].
 /// The view's correction and shade are read only where a sample is taken,
-/// so static mode keeps these from one frame to the next.
+/// so static mode keeps these (compacted into [`Runs`]) from one frame to
+/// the next.
 pub(crate) struct Classified {
     pub base: Vec<u16>,
     pub normal: Vec<u16>,
     /// The z planes held (all of them, or a processing element's slab):
-    /// `base[i - first]` is voxel i's, `first` the held planes' first
-    /// stream index.
+    /// `base[i]` is the voxel i places after the held planes' first.
     pub held: std::ops::Range<usize>,
-    pub first: usize,
+}
+
+/// A classified voxel with any opacity in its row's run: where it lies
+/// along the row, its base opacity, shade index and grey value (for the
+/// colour) — eight bytes, read in row order by the compositing pass.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
+pub(crate) struct RunVoxel {
+    pub a: u16,
+    pub base: u16,
+    pub normal: u16,
+    pub grey: u8,
+}
+
+/// A classification's voxels with any opacity, compacted into the slice
+/// rows of one principal axis, in the order the compositing pass visits
+/// them — plane by plane along the axis, row by row — as VolPack keeps a
+/// run-length copy of its classified volume per axis: each slice row is
+/// resampled from its run read in order, and the frame's reads stream
+/// through memory instead of striding across the dense classification.
+/// Beside each row, a bit per voxel along it (the row's occupancy), so the
+/// pass skips transparent pixels 64 at a time.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Runs {
+    principal: usize,
+    /// The held z planes (a processing element's slab, or all).
+    held: std::ops::Range<usize>,
+    /// Rows per plane along the principal axis: dims[b] for z, else the
+    /// held planes (b is z).
+    per_plane: usize,
+    /// Row r's voxels are `voxels[starts[r]..starts[r + 1]]`.
+    starts: Vec<usize>,
+    voxels: Vec<RunVoxel>,
+    /// 64-bit words of occupancy a row.
+    words: usize,
+    bits: Vec<u64>,
+}
+
+/// The in-plane axes (a, b) of a principal axis.
+fn in_plane(principal: usize) -> (usize, usize) {
+    match principal {
+        0 => (1, 2),
+        1 => (0, 2),
+        _ => (0, 1),
+    }
+}
+
+impl Runs {
+    /// Compact `classified` (of `grid`, the volume or slab it classifies)
+    /// into the slice rows of `principal`, on the processing elements (each
+    /// a range of planes along it; a row's voxels arrive in order along it,
+    /// as the stream runs).
+    pub(crate) fn of(
+        classified: &Classified,
+        grid: &Volume,
+        principal: usize,
+        threads: usize,
+    ) -> Runs {
+        let dims = grid.dims();
+        let [nx, ny, _] = dims;
+        let (a_axis, b_axis) = in_plane(principal);
+        let held = classified.held.clone();
+        let per_plane = if principal == 2 {
+            dims[b_axis]
+        } else {
+            held.len()
+        };
+        // The planes along the principal axis that hold rows.
+        let planes = if principal == 2 {
+            held.clone()
+        } else {
+            0..dims[principal]
+        };
+        let words = dims[a_axis].div_ceil(64);
+        let rows = planes.len() * per_plane;
+        let jobs: Vec<std::ops::Range<usize>> = slab_ranges(planes.len(), threads)
+            .into_iter()
+            .map(|r| planes.start + r.start..planes.start + r.end)
+            .collect();
+        let row0 = |k: usize| (k - planes.start) * per_plane;
+        // Every held voxel of planes `ks` along the principal axis, in
+        // stream order: its stream index within the held planes, its row
+        // and its place along the row.
+        let visit = |ks: &std::ops::Range<usize>, f: &mut dyn FnMut(usize, usize, usize)| {
+            let (zs, ys, xs) = match principal {
+                2 => (ks.clone(), 0..ny, 0..nx),
+                1 => (held.clone(), ks.clone(), 0..nx),
+                _ => (held.clone(), 0..ny, ks.clone()),
+            };
+            for z in zs {
+                let zr = z - held.start;
+                for y in ys.clone() {
+                    let at = zr * nx * ny + y * nx;
+                    let base = &classified.base[at + xs.start..at + xs.end];
+                    for (x, &b) in xs.clone().zip(base) {
+                        if b != 0 {
+                            let (row, a) = match principal {
+                                2 => (row0(z) + y, x),
+                                1 => (row0(y) + zr, x),
+                                _ => (row0(x) + zr, y),
+                            };
+                            f(at + x, row, a);
+                        }
+                    }
+                }
+            }
+        };
+        // Counts per row, then starts.
+        let mut starts = vec![0usize; rows + 1];
+        {
+            let mut rest = &mut starts[1..];
+            let mut parts = Vec::with_capacity(jobs.len());
+            for ks in &jobs {
+                let (mine, tail) = rest.split_at_mut(ks.len() * per_plane);
+                parts.push((ks.clone(), mine));
+                rest = tail;
+            }
+            processing_elements::for_each(threads, parts, |(ks, counts)| {
+                let first = row0(ks.start);
+                visit(&ks, &mut |_, row, _| counts[row - first] += 1);
+            });
+        }
+        for r in 1..starts.len() {
+            starts[r] += starts[r - 1];
+        }
+        // The voxels and occupancy, each job's rows contiguous.
+        let voxels_in = grid.voxels();
+        let mut voxels = vec![RunVoxel::default(); starts[rows]];
+        let mut bits = vec![0u64; rows * words];
+        {
+            let (mut rest, mut rest_bits) = (&mut voxels[..], &mut bits[..]);
+            let mut parts = Vec::with_capacity(jobs.len());
+            for ks in &jobs {
+                let (r0, r1) = (row0(ks.start), row0(ks.end));
+                let (mine, tail) = rest.split_at_mut(starts[r1] - starts[r0]);
+                let (mine_bits, tail_bits) = rest_bits.split_at_mut((r1 - r0) * words);
+                parts.push((ks.clone(), mine, mine_bits));
+                rest = tail;
+                rest_bits = tail_bits;
+            }
+            let starts = &starts;
+            processing_elements::for_each(threads, parts, |(ks, out, out_bits)| {
+                let first = row0(ks.start);
+                let from = starts[first];
+                let mut cursor: Vec<usize> = starts[first..row0(ks.end)]
+                    .iter()
+                    .map(|&s| s - from)
+                    .collect();
+                visit(&ks, &mut |i, row, a| {
+                    let r = row - first;
+                    out[cursor[r]] = RunVoxel {
+                        a: a as u16,
+                        base: classified.base[i],
+                        normal: classified.normal[i],
+                        grey: voxels_in[i],
+                    };
+                    cursor[r] += 1;
+                    out_bits[r * words + a / 64] |= 1 << (a % 64);
+                });
+            });
+        }
+        Runs {
+            principal,
+            held,
+            per_plane,
+            starts,
+            voxels,
+            words,
+            bits,
+        }
+    }
+
+    /// The row index of slice row b of plane k (none if its z plane is not held).
+    #[inline(always)]
+    fn row_index(&self, k: usize, b: usize) -> Option<usize> {
+        let h = &self.held;
+        if self.principal == 2 {
+            h.contains(&k).then(|| (k - h.start) * self.per_plane + b)
+        } else {
+            h.contains(&b).then(|| k * self.per_plane + (b - h.start))
+        }
+    }
+
+    /// Slice row b of plane k: its voxels with any opacity, in order along it.
+    #[inline(always)]
+    pub(crate) fn row(&self, k: usize, b: usize) -> &[RunVoxel] {
+        match self.row_index(k, b) {
+            Some(r) => &self.voxels[self.starts[r]..self.starts[r + 1]],
+            None => &[],
+        }
+    }
+
+    /// The span of slice row b of plane k along a: (first, last + 1) of
+    /// its voxels with any opacity; none if it has none.
+    #[inline(always)]
+    fn span(&self, k: usize, b: usize) -> Option<(usize, usize)> {
+        let row = self.row(k, b);
+        Some((row.first()?.a as usize, row.last()?.a as usize + 1))
+    }
+
+    /// 64 occupancy bits of slice row b of plane k from voxel `start` on
+    /// (bit j: voxel start + j), zero beyond the row's ends.
+    #[inline(always)]
+    fn bits_from(&self, k: usize, b: usize, start: isize) -> u64 {
+        let Some(r) = self.row_index(k, b) else {
+            return 0;
+        };
+        let words = &self.bits[r * self.words..(r + 1) * self.words];
+        let word = |w: isize| -> u64 {
+            if w < 0 || w as usize >= words.len() {
+                0
+            } else {
+                words[w as usize]
+            }
+        };
+        let (w, o) = (start.div_euclid(64), start.rem_euclid(64) as u32);
+        if o == 0 {
+            word(w)
+        } else {
+            (word(w) >> o) | (word(w + 1) << (64 - o))
+        }
+    }
+
+    /// Voxels with any opacity.
+    pub(crate) fn len(&self) -> usize {
+        self.voxels.len()
+    }
 }
 
 /// Entries of the sample-distance correction table: base opacities are
@@ -309,12 +529,6 @@ fn correction_table(correction: f32) -> Vec<f32> {
             }
         })
         .collect()
-}
-
-/// A base opacity's corrected opacity through the frame's table.
-#[inline(always)]
-fn correct(base: u16, table: &[f32]) -> f32 {
-    table[base as usize]
 }
 
 /// A voxel's opacity before the view (in 4096ths): the grey value's, times
@@ -464,12 +678,7 @@ pub(crate) fn classify_planes(
             _ => classify_wide_slab(plan, c, volume, normals, planes, base, normal),
         }
     });
-    Classified {
-        base,
-        normal,
-        first: held.start * nx * ny,
-        held,
-    }
+    Classified { base, normal, held }
 }
 
 /// One processing element's slab of the classification pass, through the
@@ -567,139 +776,60 @@ fn classify_row(
     }
 }
 
-/// Each principal axis's row extents of a classification.
-pub(crate) fn all_extents(plan: &FramePlan, classified: &Classified) -> [Occupancy; 3] {
-    [0, 1, 2].map(|p| {
-        let (a, b) = match p {
-            0 => (1, 2),
-            1 => (0, 2),
-            _ => (0, 1),
-        };
-        row_extents(plan.dims, [a, b, p], plan.threads, classified)
-    })
-}
-
-/// Which voxels of each row have any opacity, for one principal axis:
-/// per plane along it and row b, the span along a (first, last + 1; (0, 0)
-/// if none) and a bit per voxel, so the compositing pass skips the
-/// transparent runs inside a row 64 voxels at a time.
-#[derive(Clone, Debug, Default)]
-pub(crate) struct Occupancy {
-    extents: Vec<(u32, u32)>,
-    words: usize,
-    bits: Vec<u64>,
-}
-
-impl Occupancy {
-    /// 64 occupancy bits of row `row` from voxel `start` on (bit j: voxel
-    /// start + j), zero beyond the row's ends.
-    #[inline(always)]
-    fn bits_from(&self, row: usize, start: isize) -> u64 {
-        let words = &self.bits[row * self.words..(row + 1) * self.words];
-        let word = |w: isize| -> u64 {
-            if w < 0 || w as usize >= words.len() {
-                0
-            } else {
-                words[w as usize]
-            }
-        };
-        let (w, o) = (start.div_euclid(64), start.rem_euclid(64) as u32);
-        if o == 0 {
-            word(w)
-        } else {
-            (word(w) >> o) | (word(w + 1) << (64 - o))
-        }
-    }
-}
-
-fn row_extents(
-    dims: [usize; 3],
-    axes: [usize; 3],
-    threads: usize,
-    classified: &Classified,
-) -> Occupancy {
-    let (alpha, first, held) = (&classified.base, classified.first, &classified.held);
-    let [a, b, p] = axes;
-    let (np, nb, na) = (dims[p], dims[b], dims[a]);
-    let stride = [1, dims[0], dims[0] * dims[1]];
-    let (sa, sb, sp) = (stride[a], stride[b], stride[p]);
-    let words = na.div_ceil(64);
-    let mut extents = vec![(0u32, 0u32); np * nb];
-    let mut bits = vec![0u64; np * nb * words];
-    type PlaneRows<'a> = (usize, (&'a mut [(u32, u32)], &'a mut [u64]));
-    let planes: Vec<PlaneRows<'_>> = extents
-        .chunks_mut(nb)
-        .zip(bits.chunks_mut(nb * words))
-        .enumerate()
-        .collect();
-    processing_elements::for_each(threads, planes, |(k, (rows, masks))| {
-        for (row, e) in rows.iter_mut().enumerate() {
-            // Only the held planes (z is the principal axis, b or a).
-            let along_a = match (p, b) {
-                (2, _) if !held.contains(&k) => continue,
-                (_, 2) if !held.contains(&row) => continue,
-                (2, _) | (_, 2) => 0..na,
-                _ => held.clone(),
-            };
-            let start = k * sp + row * sb;
-            let mask = &mut masks[row * words..(row + 1) * words];
-            let (mut low, mut last) = (usize::MAX, 0);
-            for a in along_a {
-                if alpha[start + a * sa - first] != 0 {
-                    mask[a / 64] |= 1 << (a % 64);
-                    low = low.min(a);
-                    last = a;
-                }
-            }
-            if low != usize::MAX {
-                *e = (low as u32, last as u32 + 1);
-            }
-        }
-    });
-    Occupancy {
-        extents,
-        words,
-        bits,
-    }
-}
-
 /// The view's tables: correction by base opacity, shade by stored index.
+/// Both are indexed by a stored u16 (a base opacity, a shade index), so
+/// they hold an entry for every u16 and the compositing pass reads them
+/// with no bounds check; the entries past the correction's 4097 and the
+/// format's shades are never stored in a voxel.
 pub(crate) struct FrameShades {
-    correction: Vec<f32>,
-    shades: Vec<f32>,
+    correction: Box<[f32; 1 << 16]>,
+    shades: Box<[f32; 1 << 16]>,
 }
 
-/// The stages after classification: composite, warp, the frame.
+impl FrameShades {
+    fn of(plan: &FramePlan, c: &CompositePlan, normals: &Normals) -> FrameShades {
+        let table = |values: &mut dyn Iterator<Item = f32>| -> Box<[f32; 1 << 16]> {
+            let mut t: Box<[f32; 1 << 16]> = vec![0f32; 1 << 16]
+                .into_boxed_slice()
+                .try_into()
+                .expect("65536 entries");
+            for (entry, v) in t.iter_mut().zip(values) {
+                *entry = v;
+            }
+            t
+        };
+        FrameShades {
+            correction: table(&mut correction_table(c.correction).into_iter()),
+            shades: table(
+                &mut frame_shades(plan, normals)
+                    .into_iter()
+                    .map(|s| s as f32 / 255.0),
+            ),
+        }
+    }
+}
+
+/// The stages after classification: composite, warp, the frame (`runs`
+/// those of the frame's principal axis).
 pub(crate) fn finish_composite(
     plan: &FramePlan,
-    grid: &Volume,
-    classified: &Classified,
+    runs: &Runs,
     normals: &Normals,
-    extents: &[Occupancy; 3],
     mut timings: StageTimings,
 ) -> Frame {
     let BlendStage::Composite(c) = &plan.blend else {
         unreachable!("composite frames only")
     };
     let started = Instant::now();
-    let tables = FrameShades {
-        correction: correction_table(c.correction),
-        shades: frame_shades(plan, normals)
-            .iter()
-            .map(|&s| s as f32 / 255.0)
-            .collect(),
-    };
+    let tables = FrameShades::of(plan, c, normals);
     timings.shading_ms = ms(started);
     let started = Instant::now();
-    let extents = &extents[c.shear_warp.principal];
     let mut intermediate = vec![[0f32; 4]; c.shear_warp.size[0] * c.shear_warp.size[1]];
     composite(
         plan,
         c,
-        grid,
-        classified,
+        runs,
         &tables,
-        extents,
         &mut intermediate,
         0,
         0..plan.dims[2],
@@ -723,8 +853,7 @@ pub type Accumulator = [f32; 4];
 /// along the rays: its planes classified (its own and one either side, the
 /// samples' other taps), their occupancy, the view's tables.
 pub struct ElementClassification {
-    classified: Classified,
-    extents: Occupancy,
+    runs: Runs,
     tables: FrameShades,
 }
 
@@ -740,25 +869,10 @@ pub(crate) fn classify_element(
     let nz = plan.dims[2];
     let planes = own.start.saturating_sub(1)..(own.end + 1).min(nz);
     let classified = classify_planes(plan, c, volume, &normals, planes);
-    let sw = &c.shear_warp;
-    let extents = row_extents(
-        plan.dims,
-        [sw.a, sw.b, sw.principal],
-        plan.threads,
-        &classified,
-    );
-    let tables = FrameShades {
-        correction: correction_table(c.correction),
-        shades: frame_shades(plan, &normals)
-            .iter()
-            .map(|&s| s as f32 / 255.0)
-            .collect(),
-    };
-    ElementClassification {
-        classified,
-        extents,
-        tables,
-    }
+    let runs = Runs::of(&classified, volume, c.shear_warp.principal, plan.threads);
+    drop(classified);
+    let tables = FrameShades::of(plan, c, &normals);
+    ElementClassification { runs, tables }
 }
 
 /// The element's turn on some rows: its samples composited over the
@@ -767,7 +881,6 @@ pub(crate) fn classify_element(
 pub(crate) fn composite_element(
     plan: &FramePlan,
     c: &CompositePlan,
-    volume: &Volume,
     element: &ElementClassification,
     rows: &mut [Accumulator],
     first_row: usize,
@@ -776,10 +889,8 @@ pub(crate) fn composite_element(
     composite(
         plan,
         c,
-        volume,
-        &element.classified,
+        &element.runs,
         &element.tables,
-        &element.extents,
         rows,
         first_row,
         own,
@@ -805,10 +916,8 @@ pub(crate) fn warp_accumulators(
 fn composite(
     plan: &FramePlan,
     c: &CompositePlan,
-    volume: &Volume,
-    classified: &Classified,
+    runs: &Runs,
     tables: &FrameShades,
-    extents: &Occupancy,
     image: &mut [Accumulator],
     first_row: usize,
     own: std::ops::Range<usize>,
@@ -819,13 +928,9 @@ fn composite(
     processing_elements::for_each_band(threads, image, width, |band_row, band| {
         let first_row = first_row + band_row;
         if c.grey {
-            composite_band::<true>(
-                plan, c, volume, classified, tables, extents, first_row, band, own,
-            )
+            composite_band::<true>(plan, c, runs, tables, first_row, band, own)
         } else {
-            composite_band::<false>(
-                plan, c, volume, classified, tables, extents, first_row, band, own,
-            )
+            composite_band::<false>(plan, c, runs, tables, first_row, band, own)
         }
     });
 }
@@ -834,10 +939,8 @@ fn composite(
 fn composite_band<const GREY: bool>(
     plan: &FramePlan,
     c: &CompositePlan,
-    volume: &Volume,
-    classified: &Classified,
+    runs: &Runs,
     tables: &FrameShades,
-    extents: &Occupancy,
     first_row: usize,
     band: &mut [Accumulator],
     own: &std::ops::Range<usize>,
@@ -846,16 +949,10 @@ fn composite_band<const GREY: bool>(
     let width = sw.size[0];
     let rows = band.len() / width;
     let (np, nb) = (plan.dims[sw.principal], plan.dims[sw.b]);
-    let [sa, sb, sp] = strides(plan, sw);
-    let voxels = volume.voxels();
     let nz = plan.dims[2] as isize;
     let owns = |z1: isize| own.contains(&(z1.clamp(0, nz - 1) as usize));
     // colour / 255 per channel, premultiplied by the sample's α·I below.
-    let colour: Vec<[f32; 3]> = c
-        .colour
-        .iter()
-        .map(|rgb| rgb.map(|v| v as f32 / 255.0))
-        .collect();
+    let colour: [[f32; 3]; 256] = c.colour.map(|rgb| rgb.map(|v| v as f32 / 255.0));
     let termination = c.termination;
     // Per row, a bit for each pixel whose opacity reached the termination.
     let words = width.div_ceil(64);
@@ -867,82 +964,84 @@ fn composite_band<const GREY: bool>(
         }
     }
     // A slice row resampled along a for this plane: premultiplied colour
-    // and opacity at intermediate pixels start..end (0 outside). Each
-    // serves the two intermediate rows it lies between.
+    // and opacity at intermediate pixels start..start + len (0 outside),
+    // from the row's run of voxels with opacity, written in one pass along
+    // it. Each serves the two intermediate rows it lies between.
     struct Resampled {
         row: isize,
-        start: usize,
+        start: isize,
+        len: usize,
         values: Vec<Accumulator>,
     }
     let resample = |k: usize, b: isize, ia: isize, fa: f32, out: &mut Resampled| {
         out.row = b;
-        out.values.clear();
-        let (first, end) = extents.extents[k * nb + b as usize];
-        if end <= first {
-            out.start = 0;
+        out.len = 0;
+        let run = runs.row(k, b as usize);
+        let Some(first) = run.first() else {
             return;
-        }
-        // Voxel a lands on pixels a + ia (weight 1 − fa) and a + ia + 1 (fa).
-        let lo = first as isize + ia;
-        out.start = lo.max(0) as usize;
-        let hi = (end as isize + ia + 1).min(width as isize);
-        if hi <= lo.max(0) {
-            return;
-        }
-        out.values.resize((hi - lo.max(0)) as usize, [0.0; 4]);
-        let offset = out.start as isize;
-        let row_base = k * sp + b as usize * sb;
-        let row_index = k * nb + b as usize;
-        let occupied = &extents.bits[row_index * extents.words..(row_index + 1) * extents.words];
-        // Only the voxels with opacity: the row's occupancy bits, set bit by set bit.
-        let voxels_with_opacity = occupied.iter().enumerate().flat_map(|(w, &word)| {
-            let mut m = word;
-            std::iter::from_fn(move || {
-                (m != 0).then(|| {
-                    let a = w * 64 + m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    a
-                })
-            })
-        });
-        for a in voxels_with_opacity {
-            let i = row_base + a * sa - classified.first;
-            let base = classified.base[i];
-            let alpha = correct(base, &tables.correction);
-            let lit = alpha * tables.shades[classified.normal[i] as usize];
-            let rgb = &colour[voxels[i] as usize];
+        };
+        // Voxel a lands on pixels a + ia (weight 1 − fa) and a + ia + 1
+        // (fa): pixel j takes fa of voxel j − 1, then 1 − fa of voxel j.
+        let first = first.a as usize;
+        out.start = first as isize + ia;
+        let (w0, w1) = (1.0 - fa, fa);
+        let values = &mut out.values;
+        // The first pixel not yet written, and what it has of the voxel before it.
+        let (mut next, mut carry) = (0usize, [0f32; 4]);
+        for v in run {
+            let alpha = tables.correction[v.base as usize];
+            let lit = alpha * tables.shades[v.normal as usize];
+            let rgb = &colour[v.grey as usize];
             let p = if GREY {
                 [lit * rgb[0], 0.0, 0.0, alpha]
             } else {
                 [lit * rgb[0], lit * rgb[1], lit * rgb[2], alpha]
             };
-            for (u, w) in [(a as isize + ia, 1.0 - fa), (a as isize + ia + 1, fa)] {
-                let j = u - offset;
-                if w > 0.0 && j >= 0 && (j as usize) < out.values.len() {
-                    let v = &mut out.values[j as usize];
-                    for ch in 0..4 {
-                        v[ch] += w * p[ch];
-                    }
-                }
+            let j = v.a as usize - first;
+            if j > next {
+                // A gap in the run: the pixel after the last voxel, then zeros.
+                values[next] = carry;
+                values[next + 1..j].fill([0.0; 4]);
+                carry = [0.0; 4];
             }
+            values[j] = [
+                carry[0] + w0 * p[0],
+                carry[1] + w0 * p[1],
+                carry[2] + w0 * p[2],
+                carry[3] + w0 * p[3],
+            ];
+            carry = [w1 * p[0], w1 * p[1], w1 * p[2], w1 * p[3]];
+            next = j + 1;
         }
+        values[next] = carry;
+        out.len = next + 1;
     };
+    // A row's run spans at most the plane's width along a, plus one pixel.
+    let span = plan.dims[sw.a] + 1;
     let mut upper = Resampled {
         row: isize::MIN,
         start: 0,
-        values: Vec::new(),
+        len: 0,
+        values: vec![[0.0; 4]; span],
     };
     let mut lower = Resampled {
         row: isize::MIN,
         start: 0,
-        values: Vec::new(),
+        len: 0,
+        values: vec![[0.0; 4]; span],
     };
-    let at = |r: &Resampled, u: usize| -> Accumulator {
-        match u.checked_sub(r.start) {
-            Some(j) if j < r.values.len() => r.values[j],
-            _ => [0.0; 4],
+    impl Resampled {
+        /// The resampled row at intermediate pixel u (0 outside its run).
+        #[inline(always)]
+        fn at(&self, u: usize) -> Accumulator {
+            let j = u as isize - self.start;
+            if j >= 0 && (j as usize) < self.len {
+                self.values[j as usize]
+            } else {
+                [0.0; 4]
+            }
         }
-    };
+    }
     for k in sw.planes(np) {
         if sw.principal == 2 && !own.contains(&k) {
             continue;
@@ -984,8 +1083,7 @@ fn composite_band<const GREY: bool>(
             let mut span: Option<(isize, isize)> = None;
             for (ok, b) in [(ok0, b0), (ok1, b1)] {
                 if ok {
-                    let (first, end) = extents.extents[k * nb + b as usize];
-                    if end > first {
+                    if let Some((first, end)) = runs.span(k, b as usize) {
                         let s = (first as isize + ia, end as isize + ia + 1);
                         span = Some(match span {
                             None => s,
@@ -1015,41 +1113,44 @@ fn composite_band<const GREY: bool>(
             }
             let row = &mut band[r * width..(r + 1) * width];
             let row_done = &mut done[r * words..(r + 1) * words];
-            let mut u = u0;
-            let mut block = usize::MAX;
-            let mut wanted = 0u64;
-            while u < u1 {
-                // For each 64 pixels: those some tap of which has opacity
-                // (the occupancy of both rows at a − 1 and a, a = u − ia)
-                // and that have not stopped.
-                if u / 64 != block {
-                    block = u / 64;
-                    let first_a = (block * 64) as isize - ia;
-                    let mut any = 0u64;
-                    for (ok, b) in [(ok0, b0), (ok1, b1)] {
-                        if ok {
-                            let row_index = k * nb + b as usize;
-                            any |= extents.bits_from(row_index, first_a)
-                                | extents.bits_from(row_index, first_a - 1);
-                        }
+            let gb = 1.0 - fb;
+            for block in u0 / 64..=(u1 - 1) / 64 {
+                // These 64 pixels: those some tap of which has opacity (the
+                // occupancy of both rows at a − 1 and a, a = u − ia), within
+                // u0..u1, that have not stopped.
+                let lo = block * 64;
+                let first_a = lo as isize - ia;
+                let mut wanted = 0u64;
+                for (ok, b) in [(ok0, b0), (ok1, b1)] {
+                    if ok {
+                        wanted |= runs.bits_from(k, b as usize, first_a)
+                            | runs.bits_from(k, b as usize, first_a - 1);
                     }
-                    wanted = any & !row_done[block];
                 }
-                let open = wanted >> (u % 64);
-                if open == 0 {
-                    u = (block + 1) * 64;
-                    continue;
+                wanted &= !row_done[block];
+                if lo < u0 {
+                    wanted &= u64::MAX << (u0 - lo);
                 }
-                u += open.trailing_zeros() as usize;
-                if u >= u1 {
-                    break;
+                if u1 - lo < 64 {
+                    wanted &= (1u64 << (u1 - lo)) - 1;
                 }
-                let (h0, h1) = (
-                    if ok0 { at(&upper, u) } else { [0.0; 4] },
-                    if ok1 { at(&lower, u) } else { [0.0; 4] },
-                );
-                let sample = [0, 1, 2, 3].map(|ch| fb * h0[ch] + (1.0 - fb) * h1[ch]);
-                if sample[3] != 0.0 {
+                let mut stopped = 0u64;
+                while wanted != 0 {
+                    let bit = wanted.trailing_zeros();
+                    wanted &= wanted - 1;
+                    let u = lo + bit as usize;
+                    let (h0, h1) = (
+                        if ok0 { upper.at(u) } else { [0.0; 4] },
+                        if ok1 { lower.at(u) } else { [0.0; 4] },
+                    );
+                    let sample = [
+                        fb * h0[0] + gb * h1[0],
+                        fb * h0[1] + gb * h1[1],
+                        fb * h0[2] + gb * h1[2],
+                        fb * h0[3] + gb * h1[3],
+                    ];
+                    // A sample of no opacity has no colour (premultiplied):
+                    // adding it changes nothing, so no branch on it.
                     let acc = &mut row[u];
                     let t = 1.0 - acc[3];
                     acc[0] += t * sample[0];
@@ -1059,10 +1160,10 @@ fn composite_band<const GREY: bool>(
                     }
                     acc[3] += t * sample[3];
                     if acc[3] >= termination {
-                        row_done[u / 64] |= 1 << (u % 64);
+                        stopped |= 1 << bit;
                     }
                 }
-                u += 1;
+                row_done[block] |= stopped;
             }
         }
     }

@@ -517,7 +517,6 @@ pub fn classify_composite(
 /// one process's order. Rows are independent, so the turns can be
 /// pipelined a band of rows at a time.
 pub fn composite_turn(
-    volume: &Volume,
     plan: &FramePlan,
     element: &crate::compositing::ElementClassification,
     own: Range<usize>,
@@ -534,7 +533,7 @@ pub fn composite_turn(
             actual: accumulators.len(),
         });
     }
-    crate::compositing::composite_element(plan, c, volume, element, accumulators, rows.start, own);
+    crate::compositing::composite_element(plan, c, element, accumulators, rows.start, own);
     Ok(())
 }
 

@@ -511,7 +511,7 @@ fn composite_frame(
         if turn > 0 {
             ranks.receive_into(order[turn - 1], band.as_flattened_mut());
         }
-        composite_turn(grid, plan, &classified, own.clone(), rows, band)
+        composite_turn(plan, &classified, own.clone(), rows, band)
             .expect("the bands are the plan's intermediate rows");
         if turn + 1 < order.len() {
             ranks.send_values(order[turn + 1], band.as_flattened());

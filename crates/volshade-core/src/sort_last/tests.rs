@@ -426,8 +426,7 @@ fn composites_of_elements_in_turn_along_the_rays_equal_one_process() {
                         // Turns a band of rows at a time (as the ranks pipeline them).
                         for rows in crate::processing_elements::slab_ranges(h, elements + 1) {
                             let band = &mut acc[rows.start * w..rows.end * w];
-                            composite_turn(&grid, &p, &element, grid_own.clone(), rows, band)
-                                .unwrap();
+                            composite_turn(&p, &element, grid_own.clone(), rows, band).unwrap();
                         }
                     }
                     let frame = finish_composite_frame(&p, &acc).unwrap();
