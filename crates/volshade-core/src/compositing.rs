@@ -924,15 +924,64 @@ fn composite(
 ) {
     let width = c.shear_warp.size[0];
     let threads = plan.threads;
+    let weights = if threads > 1 {
+        row_weights(plan, c, runs, first_row, image.len() / width.max(1), &own)
+    } else {
+        Vec::new()
+    };
     let own = &own;
-    processing_elements::for_each_band(threads, image, width, |band_row, band| {
-        let first_row = first_row + band_row;
-        if c.grey {
-            composite_band::<true>(plan, c, runs, tables, first_row, band, own)
-        } else {
-            composite_band::<false>(plan, c, runs, tables, first_row, band, own)
+    processing_elements::for_each_weighted_band(
+        threads,
+        image,
+        width,
+        &weights,
+        |band_row, band| {
+            let first_row = first_row + band_row;
+            if c.grey {
+                composite_band::<true>(plan, c, runs, tables, first_row, band, own)
+            } else {
+                composite_band::<false>(plan, c, runs, tables, first_row, band, own)
+            }
+        },
+    );
+}
+
+/// The work each intermediate row of `rows` from `first_row` takes: the
+/// voxels with opacity of the slice rows it samples, over the planes
+/// (each slice row feeds the two intermediate rows it lies between), and
+/// one for each plane's visit — so the processing elements' bands of rows
+/// balance the work, not the row count.
+fn row_weights(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    runs: &Runs,
+    first_row: usize,
+    rows: usize,
+    own: &std::ops::Range<usize>,
+) -> Vec<u64> {
+    let sw = &c.shear_warp;
+    let (np, nb) = (plan.dims[sw.principal], plan.dims[sw.b]);
+    let mut weights = vec![np as u64; rows];
+    for k in 0..np {
+        if sw.principal == 2 && !own.contains(&k) {
+            continue;
         }
-    });
+        let [_, (ib, _)] = sw.plane_offset(k);
+        for b in 0..nb {
+            let n = runs.row(k, b).len() as u64;
+            if n == 0 {
+                continue;
+            }
+            // Slice row b is row b1 of v = b + ib and row b0 of v + 1.
+            for v in [b as isize + ib, b as isize + ib + 1] {
+                let r = v - first_row as isize;
+                if (0..rows as isize).contains(&r) {
+                    weights[r as usize] += n;
+                }
+            }
+        }
+    }
+    weights
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -1263,6 +1312,38 @@ pub(crate) fn project(
     image
 }
 
+/// `x.floor()` for |x| < 2⁶³, inline: the baseline x86-64 target has no
+/// rounding instruction, and `floor` there is a call into libm.
+#[inline(always)]
+fn floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+/// `(v · 255).round().clamp(0, 255) as u8`, inline (see [`floor`]).
+#[inline(always)]
+fn to_byte(v: f32) -> u8 {
+    round_to_byte(v * 255.0)
+}
+
+/// `y.round().clamp(0, 255) as u8`, inline (see [`floor`]): for
+/// 0 < y < 255 the sum y + 0.5 is exact in f64, so its truncation is y
+/// rounded half away from zero.
+#[inline(always)]
+fn round_to_byte(y: f32) -> u8 {
+    if !(y > 0.0) {
+        0
+    } else if y >= 255.0 {
+        255
+    } else {
+        (y as f64 + 0.5) as u8
+    }
+}
+
 /// Final pixel (x, y)'s centre on the intermediate image: the four
 /// intermediate pixels around it and their bilinear weights.
 #[inline(always)]
@@ -1271,7 +1352,7 @@ fn taps(sw: &ShearWarp, x: usize, y: usize) -> [(isize, isize, f32); 4] {
     let m = &sw.to_intermediate;
     let u = m[0][0] * px + m[0][1] * py + m[0][2];
     let v = m[1][0] * px + m[1][1] * py + m[1][2];
-    let (u0, v0) = (u.floor(), v.floor());
+    let (u0, v0) = (floor(u), floor(v));
     let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
     let (u0, v0) = (u0 as isize, v0 as isize);
     [
@@ -1298,16 +1379,28 @@ fn warp_composite(
         for (i, pixel) in band.iter_mut().enumerate() {
             let (x, y) = (i % width, first_row + i / width);
             let mut acc = [0f32; 4];
-            for (u, v, w) in taps(sw, x, y) {
-                if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v) {
+            let taps = taps(sw, x, y);
+            let (u0, v0) = (taps[0].0, taps[0].1);
+            if u0 >= 0 && v0 >= 0 && u0 + 1 < iw as isize && v0 + 1 < ih as isize {
+                // All four taps inside. A tap of weight 0 adds 0 to a
+                // finite sum: the same bytes as skipping it.
+                for (u, v, w) in taps {
                     let s = &intermediate[v as usize * iw + u as usize];
                     for ch in 0..4 {
                         acc[ch] += w * s[ch];
                     }
                 }
+            } else {
+                for (u, v, w) in taps {
+                    if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v) {
+                        let s = &intermediate[v as usize * iw + u as usize];
+                        for ch in 0..4 {
+                            acc[ch] += w * s[ch];
+                        }
+                    }
+                }
             }
             let rest = 1.0 - acc[3];
-            let to_byte = |v: f32| (v * 255.0).round().clamp(0.0, 255.0) as u8;
             let rgb = if c.grey {
                 [to_byte(acc[0] + rest * background[0]); 3]
             } else {
@@ -1345,7 +1438,7 @@ pub(crate) fn warp_projection(
             }
             *pixel = if weight >= 0.5 {
                 let value = if weight == 1.0 { sum } else { sum / weight };
-                (p.colour[value.round().clamp(0.0, 255.0) as usize], true)
+                (p.colour[round_to_byte(value) as usize], true)
             } else {
                 ([0; 3], false)
             };

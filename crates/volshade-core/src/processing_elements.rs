@@ -91,6 +91,47 @@ pub fn for_each_band<T: Send>(
     for_each(threads, bands, |(first, band)| job(first, band));
 }
 
+/// `for_each_band` with the bands cut where the rows' `weights` (the work
+/// each row is expected to take) balance: up to `threads` contiguous bands
+/// of near-equal total weight. Where the cuts fall changes only who
+/// computes a row, never its bytes.
+pub fn for_each_weighted_band<T: Send>(
+    threads: usize,
+    out: &mut [T],
+    width: usize,
+    weights: &[u64],
+    job: impl Fn(usize, &mut [T]) + Sync,
+) {
+    let rows = out.len() / width.max(1);
+    let threads = threads.clamp(1, rows.max(1));
+    let total: u64 = weights.iter().take(rows).sum();
+    // Row cuts: band t ends at the first row where the running weight
+    // reaches t/threads of the total.
+    let mut cuts = Vec::with_capacity(threads + 1);
+    cuts.push(0);
+    let mut running = 0u64;
+    let mut row = 0;
+    for t in 1..threads {
+        let goal = (total as u128 * t as u128 / threads as u128) as u64;
+        while row < rows && running < goal {
+            running += weights.get(row).copied().unwrap_or(0);
+            row += 1;
+        }
+        cuts.push(row);
+    }
+    cuts.push(rows);
+    let mut bands = Vec::with_capacity(threads);
+    let mut rest = out;
+    for pair in cuts.windows(2) {
+        let (band, tail) = rest.split_at_mut((pair[1] - pair[0]) * width.max(1));
+        if !band.is_empty() {
+            bands.push((pair[0], band));
+        }
+        rest = tail;
+    }
+    for_each(threads, bands, |(first, band)| job(first, band));
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -114,6 +155,37 @@ mod tests {
         let expected: Vec<usize> = ranges.iter().map(|r| r.clone().sum()).collect();
         for threads in [1, 2, 3, 7, 16] {
             assert_eq!(map(threads, &ranges, |r| r.sum::<usize>()), expected);
+        }
+    }
+
+    #[test]
+    fn weighted_bands_fill_every_row_once_and_balance_the_weight() {
+        for threads in [1, 2, 3, 8] {
+            // Work only in the last rows: the cuts follow it.
+            let weights: Vec<u64> = (0..40).map(|r| if r >= 30 { 10 } else { 0 }).collect();
+            let mut out = vec![0usize; 40 * 3];
+            let firsts = std::sync::Mutex::new(Vec::new());
+            for_each_weighted_band(threads, &mut out, 3, &weights, |first, band| {
+                firsts.lock().unwrap().push((first, band.len() / 3));
+                for (i, v) in band.iter_mut().enumerate() {
+                    *v = first * 3 + i + 1;
+                }
+            });
+            assert_eq!(out, (1..=40 * 3).collect::<Vec<_>>());
+            let mut bands = firsts.into_inner().unwrap();
+            bands.sort();
+            assert_eq!(bands.len(), threads.min(40));
+            if threads > 1 {
+                // Every band but the first holds some of the weighted rows.
+                let weight = |(first, rows): (usize, usize)| -> u64 {
+                    weights[first..first + rows].iter().sum()
+                };
+                let per = 100 / threads as u64;
+                assert!(
+                    bands.iter().all(|&b| weight(b).abs_diff(per) <= 10),
+                    "{bands:?}"
+                );
+            }
         }
     }
 

@@ -643,3 +643,46 @@ fn the_depth_cue_dims_far_samples_and_zero_is_plain_mip() {
     .check()
     .is_err());
 }
+
+#[test]
+fn the_inline_floor_and_roundings_equal_the_standard_ones() {
+    // Halves, values a step either side of them, negatives, the clamp's edges.
+    let mut values: Vec<f32> = vec![0.0, -0.0, 0.5, 1.5, 254.5, 255.0, 255.5, -0.5, 1e9, -1e9];
+    values.extend((0..=2600).map(|i| i as f32 / 10.0 - 2.0));
+    for i in 0..=510 {
+        let half = i as f32 / 2.0;
+        values.extend([
+            half,
+            f32::from_bits(half.to_bits() + 1),
+            f32::from_bits(half.to_bits().saturating_sub(1)),
+        ]);
+    }
+    values.push(0.49999997);
+    values.push(f32::NAN);
+    for &y in &values {
+        assert_eq!(round_to_byte(y), y.round().clamp(0.0, 255.0) as u8, "{y}");
+        let v = y / 255.0;
+        assert_eq!(
+            to_byte(v),
+            (v * 255.0).round().clamp(0.0, 255.0) as u8,
+            "{v}"
+        );
+        let x = y as f64 * 1.37 - 3.1;
+        if x.is_finite() {
+            assert_eq!(floor(x), x.floor(), "{x}");
+        }
+    }
+    for x in [
+        -1.0,
+        -0.0,
+        0.0,
+        -1e-300,
+        1e-300,
+        -2.5,
+        2.5,
+        4503599627370495.5,
+        -4503599627370495.5,
+    ] {
+        assert_eq!(floor(x), x.floor(), "{x}");
+    }
+}
