@@ -1335,12 +1335,13 @@ fn to_byte(v: f32) -> u8 {
 /// rounded half away from zero.
 #[inline(always)]
 fn round_to_byte(y: f32) -> u8 {
-    if !(y > 0.0) {
-        0
+    if y > 0.0 && y < 255.0 {
+        (y as f64 + 0.5) as u8
     } else if y >= 255.0 {
         255
     } else {
-        (y as f64 + 0.5) as u8
+        // Not above 0, or NaN.
+        0
     }
 }
 
