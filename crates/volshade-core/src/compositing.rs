@@ -1013,30 +1013,37 @@ fn composite_band<const GREY: bool>(
         }
     }
     // A slice row resampled along a for this plane: premultiplied colour
-    // and opacity at intermediate pixels start..start + len (0 outside),
+    // and opacity at every intermediate pixel u of the row, `values[u]`,
     // from the row's run of voxels with opacity, written in one pass along
-    // it. Each serves the two intermediate rows it lies between.
+    // it; zero outside `written`, which holds the run's pixels (the
+    // plane's offset keeps them within the row: ia ≥ 0, and a + ia + 1 <
+    // width). Each serves the two intermediate rows it lies between.
     struct Resampled {
         row: isize,
-        start: isize,
-        len: usize,
+        written: std::ops::Range<usize>,
         values: Vec<Accumulator>,
     }
     let resample = |k: usize, b: isize, ia: isize, fa: f32, out: &mut Resampled| {
         out.row = b;
-        out.len = 0;
         let run = runs.row(k, b as usize);
-        let Some(first) = run.first() else {
+        let (Some(first), Some(last)) = (run.first(), run.last()) else {
+            out.values[out.written.clone()].fill([0.0; 4]);
+            out.written = 0..0;
             return;
         };
         // Voxel a lands on pixels a + ia (weight 1 − fa) and a + ia + 1
-        // (fa): pixel j takes fa of voxel j − 1, then 1 − fa of voxel j.
-        let first = first.a as usize;
-        out.start = first as isize + ia;
+        // (fa): pixel u takes fa of voxel u − ia − 1, then 1 − fa of voxel u − ia.
+        let ia = ia as usize;
+        let (start, end) = (first.a as usize + ia, last.a as usize + ia + 2);
+        // Only the last row's pixels this one does not overwrite are cleared.
+        let old = out.written.clone();
+        out.values[old.start..old.end.min(start).max(old.start)].fill([0.0; 4]);
+        out.values[old.start.max(end).min(old.end)..old.end].fill([0.0; 4]);
+        out.written = start..end;
         let (w0, w1) = (1.0 - fa, fa);
         let values = &mut out.values;
         // The first pixel not yet written, and what it has of the voxel before it.
-        let (mut next, mut carry) = (0usize, [0f32; 4]);
+        let (mut next, mut carry) = (start, [0f32; 4]);
         for v in run {
             let alpha = tables.correction[v.base as usize];
             let lit = alpha * tables.shades[v.normal as usize];
@@ -1046,51 +1053,34 @@ fn composite_band<const GREY: bool>(
             } else {
                 [lit * rgb[0], lit * rgb[1], lit * rgb[2], alpha]
             };
-            let j = v.a as usize - first;
-            if j > next {
+            let u = v.a as usize + ia;
+            if u > next {
                 // A gap in the run: the pixel after the last voxel, then zeros.
                 values[next] = carry;
-                values[next + 1..j].fill([0.0; 4]);
+                values[next + 1..u].fill([0.0; 4]);
                 carry = [0.0; 4];
             }
-            values[j] = [
+            values[u] = [
                 carry[0] + w0 * p[0],
                 carry[1] + w0 * p[1],
                 carry[2] + w0 * p[2],
                 carry[3] + w0 * p[3],
             ];
             carry = [w1 * p[0], w1 * p[1], w1 * p[2], w1 * p[3]];
-            next = j + 1;
+            next = u + 1;
         }
         values[next] = carry;
-        out.len = next + 1;
     };
-    // A row's run spans at most the plane's width along a, plus one pixel.
-    let span = plan.dims[sw.a] + 1;
     let mut upper = Resampled {
         row: isize::MIN,
-        start: 0,
-        len: 0,
-        values: vec![[0.0; 4]; span],
+        written: 0..0,
+        values: vec![[0.0; 4]; width],
     };
     let mut lower = Resampled {
         row: isize::MIN,
-        start: 0,
-        len: 0,
-        values: vec![[0.0; 4]; span],
+        written: 0..0,
+        values: vec![[0.0; 4]; width],
     };
-    impl Resampled {
-        /// The resampled row at intermediate pixel u (0 outside its run).
-        #[inline(always)]
-        fn at(&self, u: usize) -> Accumulator {
-            let j = u as isize - self.start;
-            if j >= 0 && (j as usize) < self.len {
-                self.values[j as usize]
-            } else {
-                [0.0; 4]
-            }
-        }
-    }
     for k in sw.planes(np) {
         if sw.principal == 2 && !own.contains(&k) {
             continue;
@@ -1189,8 +1179,8 @@ fn composite_band<const GREY: bool>(
                     wanted &= wanted - 1;
                     let u = lo + bit as usize;
                     let (h0, h1) = (
-                        if ok0 { upper.at(u) } else { [0.0; 4] },
-                        if ok1 { lower.at(u) } else { [0.0; 4] },
+                        if ok0 { upper.values[u] } else { [0.0; 4] },
+                        if ok1 { lower.values[u] } else { [0.0; 4] },
                     );
                     let sample = [
                         fb * h0[0] + gb * h1[0],
@@ -1374,43 +1364,87 @@ fn warp_composite(
     let sw = &c.shear_warp;
     let [width, height] = plan.image_size;
     let [iw, ih] = sw.size;
-    let mut out = vec![([0u8; 3], false); width * height];
     let background = c.background.map(|v| v as f32 / 255.0);
+    // A pixel no tap of which is inside: nothing over the background.
+    let empty = (
+        if c.grey {
+            [to_byte(background[0]); 3]
+        } else {
+            background.map(to_byte)
+        },
+        false,
+    );
+    let mut out = vec![empty; width * height];
     processing_elements::for_each_band(plan.threads, &mut out, width, |first_row, band| {
-        for (i, pixel) in band.iter_mut().enumerate() {
-            let (x, y) = (i % width, first_row + i / width);
-            let mut acc = [0f32; 4];
-            let taps = taps(sw, x, y);
-            let (u0, v0) = (taps[0].0, taps[0].1);
-            if u0 >= 0 && v0 >= 0 && u0 + 1 < iw as isize && v0 + 1 < ih as isize {
-                // All four taps inside. A tap of weight 0 adds 0 to a
-                // finite sum: the same bytes as skipping it.
-                for (u, v, w) in taps {
-                    let s = &intermediate[v as usize * iw + u as usize];
-                    for ch in 0..4 {
-                        acc[ch] += w * s[ch];
-                    }
-                }
-            } else {
-                for (u, v, w) in taps {
-                    if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v) {
+        for (r, row) in band.chunks_mut(width).enumerate() {
+            let y = first_row + r;
+            let xs = tapped_span(sw, y, width);
+            for (x, pixel) in row.iter_mut().enumerate().take(xs.end).skip(xs.start) {
+                let mut acc = [0f32; 4];
+                let taps = taps(sw, x, y);
+                let (u0, v0) = (taps[0].0, taps[0].1);
+                if u0 >= 0 && v0 >= 0 && u0 + 1 < iw as isize && v0 + 1 < ih as isize {
+                    // All four taps inside. A tap of weight 0 adds 0 to a
+                    // finite sum: the same bytes as skipping it.
+                    for (u, v, w) in taps {
                         let s = &intermediate[v as usize * iw + u as usize];
                         for ch in 0..4 {
                             acc[ch] += w * s[ch];
                         }
                     }
+                } else {
+                    for (u, v, w) in taps {
+                        if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v)
+                        {
+                            let s = &intermediate[v as usize * iw + u as usize];
+                            for ch in 0..4 {
+                                acc[ch] += w * s[ch];
+                            }
+                        }
+                    }
                 }
+                let rest = 1.0 - acc[3];
+                let rgb = if c.grey {
+                    [to_byte(acc[0] + rest * background[0]); 3]
+                } else {
+                    [0, 1, 2].map(|ch| to_byte(acc[ch] + rest * background[ch]))
+                };
+                *pixel = (rgb, acc[3] > 0.0);
             }
-            let rest = 1.0 - acc[3];
-            let rgb = if c.grey {
-                [to_byte(acc[0] + rest * background[0]); 3]
-            } else {
-                [0, 1, 2].map(|ch| to_byte(acc[ch] + rest * background[ch]))
-            };
-            *pixel = (rgb, acc[3] > 0.0);
         }
     });
     finish_colour(width, height, &out, c.grey)
+}
+
+/// The pixels of final row y some tap of which may lie on the
+/// intermediate image (u in −1..width, v in −1..height): outside them,
+/// every tap is outside. Solved along the row from the linear map and
+/// widened by two pixels, so rounding never drops a pixel.
+fn tapped_span(sw: &ShearWarp, y: usize, width: usize) -> std::ops::Range<usize> {
+    let py = y as f64 + 0.5;
+    let mut lo = f64::NEG_INFINITY;
+    let mut hi = f64::INFINITY;
+    for (m, extent) in sw.to_intermediate.iter().zip(sw.size) {
+        // u(px) = m[0]·px + (m[1]·py + m[2]), wanted in [−1, extent).
+        let (slope, at0) = (m[0], m[1] * py + m[2]);
+        let (a, b) = (-1.0 - at0, extent as f64 - at0);
+        if slope.abs() < 1e-12 {
+            if a > 1e-6 || b < -1e-6 {
+                return 0..0;
+            }
+            continue;
+        }
+        let (p0, p1) = (a / slope, b / slope);
+        lo = lo.max(p0.min(p1));
+        hi = hi.min(p0.max(p1));
+    }
+    if lo.is_nan() || hi.is_nan() || lo > hi {
+        return 0..0;
+    }
+    // px = x + 0.5.
+    let start = (lo - 0.5 - 2.0).floor().max(0.0).min(width as f64) as usize;
+    let end = (hi - 0.5 + 3.0).ceil().max(0.0).min(width as f64) as usize;
+    start..end.max(start)
 }
 
 /// The warp of a projection: values resampled where the rays met the
@@ -1425,24 +1459,28 @@ pub(crate) fn warp_projection(
     let [iw, ih] = sw.size;
     let mut out = vec![([0u8; 3], false); width * height];
     processing_elements::for_each_band(plan.threads, &mut out, width, |first_row, band| {
-        for (i, pixel) in band.iter_mut().enumerate() {
-            let (x, y) = (i % width, first_row + i / width);
-            let (mut sum, mut weight) = (0f32, 0f32);
-            for (u, v, w) in taps(sw, x, y) {
-                if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v) {
-                    let (value, met) = intermediate[v as usize * iw + u as usize];
-                    if met {
-                        sum += w * value;
-                        weight += w;
+        for (r, row) in band.chunks_mut(width).enumerate() {
+            let y = first_row + r;
+            // Outside the span no tap is inside: no sample.
+            let xs = tapped_span(sw, y, width);
+            for (x, pixel) in row.iter_mut().enumerate().take(xs.end).skip(xs.start) {
+                let (mut sum, mut weight) = (0f32, 0f32);
+                for (u, v, w) in taps(sw, x, y) {
+                    if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v) {
+                        let (value, met) = intermediate[v as usize * iw + u as usize];
+                        if met {
+                            sum += w * value;
+                            weight += w;
+                        }
                     }
                 }
+                *pixel = if weight >= 0.5 {
+                    let value = if weight == 1.0 { sum } else { sum / weight };
+                    (p.colour[round_to_byte(value) as usize], true)
+                } else {
+                    ([0; 3], false)
+                };
             }
-            *pixel = if weight >= 0.5 {
-                let value = if weight == 1.0 { sum } else { sum / weight };
-                (p.colour[round_to_byte(value) as usize], true)
-            } else {
-                ([0; 3], false)
-            };
         }
     });
     finish_colour(width, height, &out, p.grey)
