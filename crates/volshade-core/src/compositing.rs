@@ -318,6 +318,9 @@ pub(crate) struct Runs {
     /// 64-bit words of occupancy a row.
     words: usize,
     bits: Vec<u64>,
+    /// Per plane along the principal axis, its first and last slice rows
+    /// (b) with any voxel; none if it has none.
+    occupied: Vec<Option<(usize, usize)>>,
 }
 
 /// The in-plane axes (a, b) of a principal axis.
@@ -443,6 +446,19 @@ impl Runs {
                 });
             });
         }
+        let occupied = (0..dims[principal])
+            .map(|k| {
+                if !planes.contains(&k) {
+                    return None;
+                }
+                let r0 = row0(k);
+                let full = |i: &usize| starts[r0 + i + 1] > starts[r0 + i];
+                let first = (0..per_plane).find(full)?;
+                let last = (0..per_plane).rev().find(full)?;
+                let b0 = if principal == 2 { 0 } else { held.start };
+                Some((b0 + first, b0 + last))
+            })
+            .collect();
         Runs {
             principal,
             held,
@@ -451,7 +467,14 @@ impl Runs {
             voxels,
             words,
             bits,
+            occupied,
         }
+    }
+
+    /// Plane k's first and last slice rows with any voxel.
+    #[inline(always)]
+    fn occupied_rows(&self, k: usize) -> Option<(usize, usize)> {
+        self.occupied.get(k).copied().flatten()
     }
 
     /// The row index of slice row b of plane k (none if its z plane is not held).
@@ -1105,7 +1128,15 @@ fn composite_band<const GREY: bool>(
         } else {
             (isize::MIN, isize::MAX)
         };
-        for r in 0..rows {
+        // Only the intermediate rows v that sample an occupied slice row
+        // (b1 = v − ib or b0 = v − ib − 1).
+        let Some((b_first, b_last)) = runs.occupied_rows(k) else {
+            continue;
+        };
+        let r_first = (b_first as isize + ib - first_row as isize).max(0) as usize;
+        let r_end =
+            (b_last as isize + ib + 2 - first_row as isize).clamp(0, rows as isize) as usize;
+        for r in r_first..r_end {
             let v = (first_row + r) as isize;
             // Slice rows b1 = v − ib (weight 1 − fb) and b0 = b1 − 1 (weight fb).
             let b1 = v - ib;
