@@ -569,7 +569,13 @@ fn base_alpha(c: &CompositePlan, grey: u8, gradient: Option<[i32; 3]>) -> u16 {
         }
         _ => 1.0,
     };
-    ((a0 * factor).clamp(0.0, 1.0) * CORRECTION_STEPS as f32).round() as u16
+    round_base((a0 * factor).clamp(0.0, 1.0) * CORRECTION_STEPS as f32)
+}
+
+/// `x.round() as u16` for x in 0..=4096 (NaN: 0), inline (see [`round_to_byte`]).
+#[inline(always)]
+fn round_base(x: f32) -> u16 {
+    (x as f64 + 0.5) as u16
 }
 
 /// Whether the classification reads gradients (for the transfer function,
@@ -1531,8 +1537,9 @@ fn finish_colour(
             if grey {
                 rgb[0]
             } else {
-                (0.2126 * rgb[0] as f32 + 0.7152 * rgb[1] as f32 + 0.0722 * rgb[2] as f32).round()
-                    as u8
+                round_to_byte(
+                    0.2126 * rgb[0] as f32 + 0.7152 * rgb[1] as f32 + 0.0722 * rgb[2] as f32,
+                )
             }
         })
         .collect();

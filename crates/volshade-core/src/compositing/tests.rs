@@ -685,4 +685,18 @@ fn the_inline_floor_and_roundings_equal_the_standard_ones() {
     ] {
         assert_eq!(floor(x), x.floor(), "{x}");
     }
+    // The base opacity's rounding: every multiple of 1/8 up
+    // to 4096 and the values a step either side.
+    for i in 0..=4096 * 8 {
+        let x = i as f32 / 8.0;
+        for x in [
+            x,
+            f32::from_bits(x.to_bits() + 1),
+            f32::from_bits(x.to_bits().saturating_sub(1)),
+        ] {
+            if x <= 4096.0 {
+                assert_eq!(round_base(x), x.round() as u16, "{x}");
+            }
+        }
+    }
 }
