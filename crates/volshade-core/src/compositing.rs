@@ -318,9 +318,17 @@ pub(crate) struct Runs {
     /// 64-bit words of occupancy a row.
     words: usize,
     bits: Vec<u64>,
-    /// Per plane along the principal axis, its first and last slice rows
-    /// (b) with any voxel; none if it has none.
-    occupied: Vec<Option<(usize, usize)>>,
+    /// Per plane along the principal axis, the box of its voxels: first
+    /// and last slice rows (b) and first and last voxels along a; none if
+    /// it has none.
+    occupied: Vec<Option<PlaneBox>>,
+}
+
+/// The box of one plane's voxels with any opacity (inclusive bounds).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct PlaneBox {
+    rows: (usize, usize),
+    along: (usize, usize),
 }
 
 /// The in-plane axes (a, b) of a principal axis.
@@ -452,11 +460,17 @@ impl Runs {
                     return None;
                 }
                 let r0 = row0(k);
-                let full = |i: &usize| starts[r0 + i + 1] > starts[r0 + i];
-                let first = (0..per_plane).find(full)?;
-                let last = (0..per_plane).rev().find(full)?;
+                let run = |i: usize| &voxels[starts[r0 + i]..starts[r0 + i + 1]];
+                let first = (0..per_plane).find(|&i| !run(i).is_empty())?;
+                let last = (0..per_plane).rev().find(|&i| !run(i).is_empty())?;
+                let along = (first..=last)
+                    .filter_map(|i| Some((run(i).first()?.a as usize, run(i).last()?.a as usize)));
+                let along = along.fold((usize::MAX, 0), |(lo, hi), (f, l)| (lo.min(f), hi.max(l)));
                 let b0 = if principal == 2 { 0 } else { held.start };
-                Some((b0 + first, b0 + last))
+                Some(PlaneBox {
+                    rows: (b0 + first, b0 + last),
+                    along,
+                })
             })
             .collect();
         Runs {
@@ -474,7 +488,29 @@ impl Runs {
     /// Plane k's first and last slice rows with any voxel.
     #[inline(always)]
     fn occupied_rows(&self, k: usize) -> Option<(usize, usize)> {
-        self.occupied.get(k).copied().flatten()
+        Some(self.occupied.get(k).copied().flatten()?.rows)
+    }
+
+    /// The intermediate pixels a frame's samples can reach, (u, v) from
+    /// (inclusive) to (exclusive): each plane's box shifted by its offset,
+    /// one pixel more each way for the bilinear taps. Outside it every
+    /// accumulator stays zero.
+    fn reach(&self, sw: &ShearWarp) -> ([usize; 2], [usize; 2]) {
+        let (mut low, mut high) = ([usize::MAX; 2], [0usize; 2]);
+        for (k, planebox) in self.occupied.iter().enumerate() {
+            let Some(pb) = planebox else { continue };
+            let [(ia, _), (ib, _)] = sw.plane_offset(k);
+            // Voxel a lands on pixels a + ia and a + ia + 1; slice row b
+            // feeds intermediate rows b + ib and b + ib + 1.
+            let (ia, ib) = (ia.max(0) as usize, ib.max(0) as usize);
+            low = [low[0].min(pb.along.0 + ia), low[1].min(pb.rows.0 + ib)];
+            high = [
+                high[0].max(pb.along.1 + ia + 2),
+                high[1].max(pb.rows.1 + ib + 2),
+            ];
+        }
+        let high = [high[0].min(sw.size[0]), high[1].min(sw.size[1])];
+        (low, high)
     }
 
     /// The row index of slice row b of plane k (none if its z plane is not held).
@@ -865,7 +901,7 @@ pub(crate) fn finish_composite(
     );
     timings.visibility_ms = ms(started);
     let started = Instant::now();
-    let (image, colour) = warp_composite(plan, c, &intermediate);
+    let (image, colour) = warp_composite(plan, c, &intermediate, runs.reach(&c.shear_warp));
     timings.resampling_ms = ms(started);
     Frame {
         image,
@@ -932,7 +968,8 @@ pub(crate) fn warp_accumulators(
     c: &CompositePlan,
     intermediate: &[Accumulator],
 ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
-    warp_composite(plan, c, intermediate)
+    // Every element's samples are in them: the whole intermediate image.
+    warp_composite(plan, c, intermediate, ([0, 0], c.shear_warp.size))
 }
 
 /// The compositing pass: bands of intermediate rows, every plane front to
@@ -1397,6 +1434,7 @@ fn warp_composite(
     plan: &FramePlan,
     c: &CompositePlan,
     intermediate: &[Accumulator],
+    reach: ([usize; 2], [usize; 2]),
 ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
     let sw = &c.shear_warp;
     let [width, height] = plan.image_size;
@@ -1415,7 +1453,7 @@ fn warp_composite(
     processing_elements::for_each_band(plan.threads, &mut out, width, |first_row, band| {
         for (r, row) in band.chunks_mut(width).enumerate() {
             let y = first_row + r;
-            let xs = tapped_span(sw, y, width);
+            let xs = tapped_span(sw, y, width, reach);
             for (x, pixel) in row.iter_mut().enumerate().take(xs.end).skip(xs.start) {
                 let mut acc = [0f32; 4];
                 let taps = taps(sw, x, y);
@@ -1453,18 +1491,27 @@ fn warp_composite(
     finish_colour(width, height, &out, c.grey)
 }
 
-/// The pixels of final row y some tap of which may lie on the
-/// intermediate image (u in −1..width, v in −1..height): outside them,
-/// every tap is outside. Solved along the row from the linear map and
-/// widened by two pixels, so rounding never drops a pixel.
-fn tapped_span(sw: &ShearWarp, y: usize, width: usize) -> std::ops::Range<usize> {
+/// The pixels of final row y some tap of which may lie in the
+/// intermediate pixels `reach` ((u, v) from, to; the image, or the part
+/// the samples reached: u in from − 1..to, v alike): outside them, every
+/// tap is outside. Solved along the row from the linear map and widened
+/// by two pixels, so rounding never drops a pixel.
+fn tapped_span(
+    sw: &ShearWarp,
+    y: usize,
+    width: usize,
+    (from, to): ([usize; 2], [usize; 2]),
+) -> std::ops::Range<usize> {
     let py = y as f64 + 0.5;
     let mut lo = f64::NEG_INFINITY;
     let mut hi = f64::INFINITY;
-    for (m, extent) in sw.to_intermediate.iter().zip(sw.size) {
-        // u(px) = m[0]·px + (m[1]·py + m[2]), wanted in [−1, extent).
+    if (0..2).any(|i| from[i] >= to[i]) {
+        return 0..0;
+    }
+    for (i, m) in sw.to_intermediate.iter().enumerate() {
+        // u(px) = m[0]·px + (m[1]·py + m[2]), wanted in [from − 1, to).
         let (slope, at0) = (m[0], m[1] * py + m[2]);
-        let (a, b) = (-1.0 - at0, extent as f64 - at0);
+        let (a, b) = (from[i] as f64 - 1.0 - at0, to[i] as f64 - at0);
         if slope.abs() < 1e-12 {
             if a > 1e-6 || b < -1e-6 {
                 return 0..0;
@@ -1499,7 +1546,7 @@ pub(crate) fn warp_projection(
         for (r, row) in band.chunks_mut(width).enumerate() {
             let y = first_row + r;
             // Outside the span no tap is inside: no sample.
-            let xs = tapped_span(sw, y, width);
+            let xs = tapped_span(sw, y, width, ([0, 0], sw.size));
             for (x, pixel) in row.iter_mut().enumerate().take(xs.end).skip(xs.start) {
                 let (mut sum, mut weight) = (0f32, 0f32);
                 for (u, v, w) in taps(sw, x, y) {
