@@ -15,7 +15,9 @@
 //!   returned in range order, so a merge that depends on order is still
 //!   deterministic;
 //! - [`for_each`]: one job per item of owned work, typically disjoint
-//!   `&mut` bands of an output (image rows, table entries, volume planes).
+//!   `&mut` bands of an output (image rows, table entries, volume planes);
+//!   [`for_each_band`] cuts an image into bands of equal rows,
+//!   [`for_each_weighted_band`] into bands of equal expected work.
 //!
 //! No other module starts a thread. Whatever the thread count, every job
 //! computes the same bytes: the split changes only who computes them.
