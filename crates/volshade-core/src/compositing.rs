@@ -1450,44 +1450,57 @@ fn warp_composite(
         false,
     );
     let mut out = vec![empty; width * height];
-    processing_elements::for_each_band(plan.threads, &mut out, width, |first_row, band| {
-        for (r, row) in band.chunks_mut(width).enumerate() {
-            let y = first_row + r;
-            let xs = tapped_span(sw, y, width, reach);
-            for (x, pixel) in row.iter_mut().enumerate().take(xs.end).skip(xs.start) {
-                let mut acc = [0f32; 4];
-                let taps = taps(sw, x, y);
-                let (u0, v0) = (taps[0].0, taps[0].1);
-                if u0 >= 0 && v0 >= 0 && u0 + 1 < iw as isize && v0 + 1 < ih as isize {
-                    // All four taps inside. A tap of weight 0 adds 0 to a
-                    // finite sum: the same bytes as skipping it.
-                    for (u, v, w) in taps {
-                        let s = &intermediate[v as usize * iw + u as usize];
-                        for ch in 0..4 {
-                            acc[ch] += w * s[ch];
-                        }
-                    }
-                } else {
-                    for (u, v, w) in taps {
-                        if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v)
-                        {
+    // Each row's work is its tapped span: the bands balance those.
+    let spans: Vec<std::ops::Range<usize>> = (0..height)
+        .map(|y| tapped_span(sw, y, width, reach))
+        .collect();
+    let weights: Vec<u64> = spans.iter().map(|xs| xs.len() as u64 + 1).collect();
+    processing_elements::for_each_weighted_band(
+        plan.threads,
+        &mut out,
+        width,
+        &weights,
+        |first_row, band| {
+            for (r, row) in band.chunks_mut(width).enumerate() {
+                let y = first_row + r;
+                let xs = spans[y].clone();
+                for (x, pixel) in row.iter_mut().enumerate().take(xs.end).skip(xs.start) {
+                    let mut acc = [0f32; 4];
+                    let taps = taps(sw, x, y);
+                    let (u0, v0) = (taps[0].0, taps[0].1);
+                    if u0 >= 0 && v0 >= 0 && u0 + 1 < iw as isize && v0 + 1 < ih as isize {
+                        // All four taps inside. A tap of weight 0 adds 0 to a
+                        // finite sum: the same bytes as skipping it.
+                        for (u, v, w) in taps {
                             let s = &intermediate[v as usize * iw + u as usize];
                             for ch in 0..4 {
                                 acc[ch] += w * s[ch];
                             }
                         }
+                    } else {
+                        for (u, v, w) in taps {
+                            if w > 0.0
+                                && (0..iw as isize).contains(&u)
+                                && (0..ih as isize).contains(&v)
+                            {
+                                let s = &intermediate[v as usize * iw + u as usize];
+                                for ch in 0..4 {
+                                    acc[ch] += w * s[ch];
+                                }
+                            }
+                        }
                     }
+                    let rest = 1.0 - acc[3];
+                    let rgb = if c.grey {
+                        [to_byte(acc[0] + rest * background[0]); 3]
+                    } else {
+                        [0, 1, 2].map(|ch| to_byte(acc[ch] + rest * background[ch]))
+                    };
+                    *pixel = (rgb, acc[3] > 0.0);
                 }
-                let rest = 1.0 - acc[3];
-                let rgb = if c.grey {
-                    [to_byte(acc[0] + rest * background[0]); 3]
-                } else {
-                    [0, 1, 2].map(|ch| to_byte(acc[ch] + rest * background[ch]))
-                };
-                *pixel = (rgb, acc[3] > 0.0);
             }
-        }
-    });
+        },
+    );
     finish_colour(width, height, &out, c.grey)
 }
 
