@@ -524,6 +524,17 @@ impl Runs {
         }
     }
 
+    /// Plane k's row starts (its rows' voxels lie between successive
+    /// entries) and the slice row its first row is; none if the plane holds no rows.
+    fn plane_starts(&self, k: usize) -> Option<(usize, &[usize])> {
+        let (first_b, r0) = if self.principal == 2 {
+            (0, self.row_index(k, 0)?)
+        } else {
+            (self.held.start, self.row_index(k, self.held.start)?)
+        };
+        Some((first_b, &self.starts[r0..r0 + self.per_plane + 1]))
+    }
+
     /// Slice row b of plane k: its voxels with any opacity, in order along it.
     #[inline(always)]
     pub(crate) fn row(&self, k: usize, b: usize) -> &[RunVoxel] {
@@ -1032,18 +1043,19 @@ fn row_weights(
         if sw.principal == 2 && !own.contains(&k) {
             continue;
         }
+        let Some((b_first, starts)) = runs.plane_starts(k) else {
+            continue;
+        };
         let [_, (ib, _)] = sw.plane_offset(k);
-        for b in 0..nb {
-            let n = runs.row(k, b).len() as u64;
-            if n == 0 {
-                continue;
-            }
+        for (b, pair) in (b_first..nb).zip(starts.windows(2)) {
+            let n = (pair[1] - pair[0]) as u64;
             // Slice row b is row b1 of v = b + ib and row b0 of v + 1.
-            for v in [b as isize + ib, b as isize + ib + 1] {
-                let r = v - first_row as isize;
-                if (0..rows as isize).contains(&r) {
-                    weights[r as usize] += n;
-                }
+            let r = b as isize + ib - first_row as isize;
+            if (0..rows as isize).contains(&r) {
+                weights[r as usize] += n;
+            }
+            if (-1..rows as isize - 1).contains(&r) {
+                weights[(r + 1) as usize] += n;
             }
         }
     }
