@@ -340,6 +340,64 @@ fn in_plane(principal: usize) -> (usize, usize) {
     }
 }
 
+/// Where a held voxel goes in the runs of one principal axis.
+struct Placement {
+    principal: usize,
+    held: std::ops::Range<usize>,
+    /// The first plane along the principal axis that holds rows.
+    planes: usize,
+    per_plane: usize,
+    nx: usize,
+    ny: usize,
+}
+
+impl Placement {
+    /// Every held voxel with any opacity of planes `ks` along the principal
+    /// axis, in stream order: `f(its index in the held planes, its row, its
+    /// place along the row)`. One dispatch on the axis; the voxel loop is
+    /// specialised.
+    fn visit(&self, ks: &std::ops::Range<usize>, base: &[u16], f: impl FnMut(usize, usize, usize)) {
+        match self.principal {
+            2 => self.visit_along::<2>(ks, base, f),
+            1 => self.visit_along::<1>(ks, base, f),
+            _ => self.visit_along::<0>(ks, base, f),
+        }
+    }
+
+    #[inline(always)]
+    fn visit_along<const P: usize>(
+        &self,
+        ks: &std::ops::Range<usize>,
+        base: &[u16],
+        mut f: impl FnMut(usize, usize, usize),
+    ) {
+        let (nx, ny, held) = (self.nx, self.ny, &self.held);
+        let row0 = |k: usize| (k - self.planes) * self.per_plane;
+        let (zs, ys, xs) = match P {
+            2 => (ks.clone(), 0..ny, 0..nx),
+            1 => (held.clone(), ks.clone(), 0..nx),
+            _ => (held.clone(), 0..ny, ks.clone()),
+        };
+        for z in zs {
+            let zr = z - held.start;
+            for y in ys.clone() {
+                let at = zr * nx * ny + y * nx;
+                let row = &base[at + xs.start..at + xs.end];
+                for (x, &b) in xs.clone().zip(row) {
+                    if b != 0 {
+                        let (row, a) = match P {
+                            2 => (row0(z) + y, x),
+                            1 => (row0(y) + zr, x),
+                            _ => (row0(x) + zr, y),
+                        };
+                        f(at + x, row, a);
+                    }
+                }
+            }
+        }
+    }
+}
+
 impl Runs {
     /// Compact `classified` (of `grid`, the volume or slab it classifies)
     /// into the slice rows of `principal`, on the processing elements (each
@@ -376,30 +434,15 @@ impl Runs {
         // Every held voxel of planes `ks` along the principal axis, in
         // stream order: its stream index within the held planes, its row
         // and its place along the row.
-        let visit = |ks: &std::ops::Range<usize>, f: &mut dyn FnMut(usize, usize, usize)| {
-            let (zs, ys, xs) = match principal {
-                2 => (ks.clone(), 0..ny, 0..nx),
-                1 => (held.clone(), ks.clone(), 0..nx),
-                _ => (held.clone(), 0..ny, ks.clone()),
-            };
-            for z in zs {
-                let zr = z - held.start;
-                for y in ys.clone() {
-                    let at = zr * nx * ny + y * nx;
-                    let base = &classified.base[at + xs.start..at + xs.end];
-                    for (x, &b) in xs.clone().zip(base) {
-                        if b != 0 {
-                            let (row, a) = match principal {
-                                2 => (row0(z) + y, x),
-                                1 => (row0(y) + zr, x),
-                                _ => (row0(x) + zr, y),
-                            };
-                            f(at + x, row, a);
-                        }
-                    }
-                }
-            }
+        let place = Placement {
+            principal,
+            held: held.clone(),
+            planes: planes.start,
+            per_plane,
+            nx,
+            ny,
         };
+        let base = &classified.base;
         // Counts per row, then starts.
         let mut starts = vec![0usize; rows + 1];
         {
@@ -412,7 +455,7 @@ impl Runs {
             }
             processing_elements::for_each(threads, parts, |(ks, counts)| {
                 let first = row0(ks.start);
-                visit(&ks, &mut |_, row, _| counts[row - first] += 1);
+                place.visit(&ks, base, |_, row, _| counts[row - first] += 1);
             });
         }
         for r in 1..starts.len() {
@@ -441,7 +484,7 @@ impl Runs {
                     .iter()
                     .map(|&s| s - from)
                     .collect();
-                visit(&ks, &mut |i, row, a| {
+                place.visit(&ks, base, |i, row, a| {
                     let r = row - first;
                     out[cursor[r]] = RunVoxel {
                         a: a as u16,
