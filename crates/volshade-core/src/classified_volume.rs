@@ -139,7 +139,6 @@ pub struct TranslucentVolume {
     key: TranslucentKey,
     /// The voxels with any opacity in the slice rows of each principal axis.
     runs: [crate::compositing::Runs; 3],
-    translucent: usize,
 }
 
 impl std::fmt::Debug for TranslucentVolume {
@@ -147,7 +146,7 @@ impl std::fmt::Debug for TranslucentVolume {
         f.debug_struct("TranslucentVolume")
             .field("dims", &self.grid_dims)
             .field("key", &self.key)
-            .field("translucent", &self.translucent)
+            .field("translucent", &self.translucent_voxels())
             .finish()
     }
 }
@@ -191,7 +190,6 @@ impl TranslucentVolume {
             volume: volume.clone(),
             grid_dims: grid.dims(),
             key,
-            translucent: runs[0].len(),
             runs,
         })
     }
@@ -215,7 +213,8 @@ impl TranslucentVolume {
 
     /// Voxels with any opacity.
     pub fn translucent_voxels(&self) -> usize {
-        self.translucent
+        // Every copy holds them all.
+        self.runs[0].len()
     }
 
     pub fn volume(&self) -> &Volume {

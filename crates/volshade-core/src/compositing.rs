@@ -280,7 +280,7 @@ pub(crate) struct Classified {
     pub base: Vec<u16>,
     pub normal: Vec<u16>,
     /// The z planes held (all of them, or a processing element's slab):
-    /// `base[i]` is the voxel i places after the held planes' first.
+    /// `base[i]` is the held planes' i-th voxel in stream order.
     pub held: std::ops::Range<usize>,
 }
 
@@ -1032,7 +1032,6 @@ pub(crate) fn warp_accumulators(
 /// `own` (along z) takes, as `project` takes them. The elements compositing
 /// in turn along the rays, each over the accumulators the one before it
 /// left, give the whole frame's accumulators (`sort_last`).
-#[allow(clippy::too_many_arguments)]
 fn composite(
     plan: &FramePlan,
     c: &CompositePlan,
@@ -1105,7 +1104,6 @@ fn row_weights(
     weights
 }
 
-#[allow(clippy::too_many_arguments)]
 fn composite_band<const GREY: bool>(
     plan: &FramePlan,
     c: &CompositePlan,
