@@ -183,9 +183,8 @@ impl TranslucentVolume {
             unreachable!("key_of took a composite plan")
         };
         let classified = crate::compositing::classify(&plan, c, &grid, &key.normals);
-        let runs = [0, 1, 2].map(|principal| {
-            crate::compositing::Runs::of(&classified, &grid, principal, plan.threads)
-        });
+        let runs = [0, 1, 2]
+            .map(|principal| crate::compositing::Runs::of(&classified, principal, plan.threads));
         Ok(TranslucentVolume {
             volume: volume.clone(),
             grid_dims: grid.dims(),

@@ -57,6 +57,7 @@ use crate::plane_buffer::stream_slab_cut;
 use crate::processing_elements::{self, slab_ranges};
 use crate::render::{Frame, StageTimings};
 use crate::shading_table::{IndexFormat, ShadingTable};
+use crate::simd::{mask_words, opaque_mask, CpuLevel};
 use crate::transfer_function::Ramp;
 use crate::volume::Volume;
 use crate::wide_window::stream_slab_filtered;
@@ -166,6 +167,14 @@ pub struct CompositePlan {
     pub shear_warp: ShearWarp,
     /// Opacity by grey value, of a 1 mm layer.
     pub opacity: [f32; 256],
+    /// The least grey value with any opacity (none: every voxel is
+    /// transparent): every voxel with opacity is at least this grey, so the
+    /// classification searches a scanline for them 64 voxels at a time.
+    pub least_translucent: Option<u8>,
+    /// Each grey value's opacity before the view in 4096ths (its base
+    /// opacity without a gradient factor; 0: transparent, whatever the
+    /// gradient, as the factor is at most 1).
+    pub base: [u16; 256],
     /// Δ in mm: the exponent of the sample-distance correction.
     pub correction: f32,
     pub colour: [[u8; 3]; 256],
@@ -210,10 +219,15 @@ pub(crate) fn plan_blend(
         Blend::Minimum(c) => BlendStage::Minimum(Box::new(projection(c, 0.0))),
         Blend::Composite(c) => {
             let shear_warp = geometry();
+            let opacity = c.transfer.opacity_table();
             let gain = 2.0 * estimator.max_magnitude() as f64 / 255.0;
             BlendStage::Composite(Box::new(CompositePlan {
                 shear_warp,
-                opacity: c.transfer.opacity_table(),
+                opacity,
+                least_translucent: (0..=255u8).find(|&g| opacity[g as usize] > 0.0),
+                base: std::array::from_fn(|g| {
+                    round_base(opacity[g].clamp(0.0, 1.0) * CORRECTION_STEPS as f32)
+                }),
                 correction: shear_warp.sample_mm as f32,
                 colour: c.transfer.colour.table(),
                 grey: c.transfer.colour.is_grey(),
@@ -235,7 +249,7 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
             let started = Instant::now();
             let normals = Normals::of(plan);
             let classified = classify(plan, c, volume, &normals);
-            let runs = Runs::of(&classified, volume, c.shear_warp.principal, plan.threads);
+            let runs = Runs::of(&classified, c.shear_warp.principal, plan.threads);
             drop(classified);
             timings.preparation_ms = ms(started);
             return finish_composite(plan, &runs, &normals, timings);
@@ -270,18 +284,51 @@ fn strides(plan: &FramePlan, sw: &ShearWarp) -> [usize; 3] {
     [stride[sw.a], stride[sw.b], stride[sw.principal]]
 }
 
-/// A frame's classified voxels, dense in stream order: each voxel's
-/// opacity before the view (in 4096ths, a 1 mm layer's, gradient factor
-/// in; 0 transparent) and its shade's index into the frame's [`FrameShades`].
-/// The view's correction and shade are read only where a sample is taken,
-/// so static mode keeps these (compacted into [`Runs`]) from one frame to
-/// the next.
+/// A frame's classification, compacted as the stream produces it: each
+/// classified z plane's scanlines, only their voxels with any opacity
+/// (opacity before the view, in 4096ths, a 1 mm layer's, gradient factor
+/// in; the shade's index into the frame's [`FrameShades`]; the grey
+/// value). Each processing element's slab is one part, in plane order.
+/// These are the slice rows of principal axis z already; the other axes'
+/// rows are the same voxels regrouped ([`Runs::of`]). Nothing dense is
+/// allocated: a frame touches memory in proportion to its translucent
+/// voxels, not to the volume.
 pub(crate) struct Classified {
-    pub base: Vec<u16>,
-    pub normal: Vec<u16>,
+    /// The volume's or slab's dims (all z planes of the grid).
+    dims: [usize; 3],
     /// The z planes held (all of them, or a processing element's slab):
-    /// `base[i]` is the held planes' i-th voxel in stream order.
-    pub held: std::ops::Range<usize>,
+    /// the runs have rows for these, empty where a plane was not classified.
+    held: std::ops::Range<usize>,
+    parts: Vec<ClassifiedSlab>,
+}
+
+/// One processing element's slab of [`Classified`].
+struct ClassifiedSlab {
+    planes: std::ops::Range<usize>,
+    /// Scanline r = (z − planes.start)·ny + y is `voxels[starts[r]..starts[r + 1]]`.
+    starts: Vec<usize>,
+    /// In scanline order, each in order along x (`a` is x).
+    voxels: Vec<RunVoxel>,
+}
+
+impl Classified {
+    /// Scanline y of every held plane z, by z: the part's starts and
+    /// voxels, or none where z was not classified.
+    fn plane(&self, z: usize) -> Option<(&[usize], &[RunVoxel])> {
+        let ny = self.dims[1];
+        let part = self.parts.iter().find(|p| p.planes.contains(&z))?;
+        let r0 = (z - part.planes.start) * ny;
+        Some((&part.starts[r0..r0 + ny + 1], &part.voxels[..]))
+    }
+}
+
+/// The voxels of scanline y of a plane from [`Classified::plane`].
+#[inline(always)]
+fn scanline<'a>(plane: Option<(&[usize], &'a [RunVoxel])>, y: usize) -> &'a [RunVoxel] {
+    match plane {
+        Some((starts, voxels)) => &voxels[starts[y]..starts[y + 1]],
+        None => &[],
+    }
 }
 
 /// A classified voxel with any opacity in its row's run: where it lies
@@ -340,77 +387,15 @@ fn in_plane(principal: usize) -> (usize, usize) {
     }
 }
 
-/// Where a held voxel goes in the runs of one principal axis.
-struct Placement {
-    principal: usize,
-    held: std::ops::Range<usize>,
-    /// The first plane along the principal axis that holds rows.
-    planes: usize,
-    per_plane: usize,
-    nx: usize,
-    ny: usize,
-}
-
-impl Placement {
-    /// Every held voxel with any opacity of planes `ks` along the principal
-    /// axis, in stream order: `f(its index in the held planes, its row, its
-    /// place along the row)`. One dispatch on the axis; the voxel loop is
-    /// specialised.
-    fn visit(&self, ks: &std::ops::Range<usize>, base: &[u16], f: impl FnMut(usize, usize, usize)) {
-        match self.principal {
-            2 => self.visit_along::<2>(ks, base, f),
-            1 => self.visit_along::<1>(ks, base, f),
-            _ => self.visit_along::<0>(ks, base, f),
-        }
-    }
-
-    #[inline(always)]
-    fn visit_along<const P: usize>(
-        &self,
-        ks: &std::ops::Range<usize>,
-        base: &[u16],
-        mut f: impl FnMut(usize, usize, usize),
-    ) {
-        let (nx, ny, held) = (self.nx, self.ny, &self.held);
-        let row0 = |k: usize| (k - self.planes) * self.per_plane;
-        let (zs, ys, xs) = match P {
-            2 => (ks.clone(), 0..ny, 0..nx),
-            1 => (held.clone(), ks.clone(), 0..nx),
-            _ => (held.clone(), 0..ny, ks.clone()),
-        };
-        for z in zs {
-            let zr = z - held.start;
-            for y in ys.clone() {
-                let at = zr * nx * ny + y * nx;
-                let row = &base[at + xs.start..at + xs.end];
-                for (x, &b) in xs.clone().zip(row) {
-                    if b != 0 {
-                        let (row, a) = match P {
-                            2 => (row0(z) + y, x),
-                            1 => (row0(y) + zr, x),
-                            _ => (row0(x) + zr, y),
-                        };
-                        f(at + x, row, a);
-                    }
-                }
-            }
-        }
-    }
-}
-
 impl Runs {
-    /// Compact `classified` (of `grid`, the volume or slab it classifies)
-    /// into the slice rows of `principal`, on the processing elements (each
-    /// a range of planes along it; a row's voxels arrive in order along it,
-    /// as the stream runs).
-    pub(crate) fn of(
-        classified: &Classified,
-        grid: &Volume,
-        principal: usize,
-        threads: usize,
-    ) -> Runs {
-        let dims = grid.dims();
-        let [nx, ny, _] = dims;
+    /// Regroup `classified` into the slice rows of `principal`, on the
+    /// processing elements (each a range of planes along it). Along z the
+    /// rows are the classification's scanlines as they are; along y, the
+    /// same scanlines ordered plane (y) by plane; along x, each z plane's
+    /// voxels transposed (a row is a column x of the plane, in order of y).
+    pub(crate) fn of(classified: &Classified, principal: usize, threads: usize) -> Runs {
+        let dims = classified.dims;
+        let ny = dims[1];
         let (a_axis, b_axis) = in_plane(principal);
         let held = classified.held.clone();
         let per_plane = if principal == 2 {
@@ -431,18 +416,14 @@ impl Runs {
             .map(|r| planes.start + r.start..planes.start + r.end)
             .collect();
         let row0 = |k: usize| (k - planes.start) * per_plane;
-        // Every held voxel of planes `ks` along the principal axis, in
-        // stream order: its stream index within the held planes, its row
-        // and its place along the row.
-        let place = Placement {
-            principal,
-            held: held.clone(),
-            planes: planes.start,
-            per_plane,
-            nx,
-            ny,
+        let by_z: Vec<_> = held.clone().map(|z| classified.plane(z)).collect();
+        // The voxels of column range `xs` of scanline y of held plane zr.
+        let columns = |zr: usize, y: usize, xs: &std::ops::Range<usize>| -> &[RunVoxel] {
+            let line = scanline(by_z[zr], y);
+            let lo = line.partition_point(|v| (v.a as usize) < xs.start);
+            let hi = lo + line[lo..].partition_point(|v| (v.a as usize) < xs.end);
+            &line[lo..hi]
         };
-        let base = &classified.base;
         // Counts per row, then starts.
         let mut starts = vec![0usize; rows + 1];
         {
@@ -453,16 +434,33 @@ impl Runs {
                 parts.push((ks.clone(), mine));
                 rest = tail;
             }
-            processing_elements::for_each(threads, parts, |(ks, counts)| {
-                let first = row0(ks.start);
-                place.visit(&ks, base, |_, row, _| counts[row - first] += 1);
+            processing_elements::for_each(threads, parts, |(ks, counts)| match principal {
+                2 => {
+                    for (r, count) in counts.iter_mut().enumerate() {
+                        let z = ks.start + r / ny;
+                        *count = scanline(by_z[z - held.start], r % ny).len();
+                    }
+                }
+                1 => {
+                    for (r, count) in counts.iter_mut().enumerate() {
+                        *count = scanline(by_z[r % per_plane], ks.start + r / per_plane).len();
+                    }
+                }
+                _ => {
+                    for zr in 0..per_plane {
+                        for y in 0..ny {
+                            for v in columns(zr, y, &ks) {
+                                counts[(v.a as usize - ks.start) * per_plane + zr] += 1;
+                            }
+                        }
+                    }
+                }
             });
         }
         for r in 1..starts.len() {
             starts[r] += starts[r - 1];
         }
         // The voxels and occupancy, each job's rows contiguous.
-        let voxels_in = grid.voxels();
         let mut voxels = vec![RunVoxel::default(); starts[rows]];
         let mut bits = vec![0u64; rows * words];
         {
@@ -480,21 +478,39 @@ impl Runs {
             processing_elements::for_each(threads, parts, |(ks, out, out_bits)| {
                 let first = row0(ks.start);
                 let from = starts[first];
-                let mut cursor: Vec<usize> = starts[first..row0(ks.end)]
-                    .iter()
-                    .map(|&s| s - from)
-                    .collect();
-                place.visit(&ks, base, |i, row, a| {
-                    let r = row - first;
-                    out[cursor[r]] = RunVoxel {
-                        a: a as u16,
-                        base: classified.base[i],
-                        normal: classified.normal[i],
-                        grey: voxels_in[i],
+                let set = |bits: &mut [u64], a: usize| bits[a / 64] |= 1 << (a % 64);
+                if principal == 0 {
+                    // Transposed: voxel (x, y) of plane zr to row (x, zr) at y.
+                    let mut cursor: Vec<usize> = starts[first..row0(ks.end)]
+                        .iter()
+                        .map(|&s| s - from)
+                        .collect();
+                    for zr in 0..per_plane {
+                        for y in 0..ny {
+                            for v in columns(zr, y, &ks) {
+                                let r = (v.a as usize - ks.start) * per_plane + zr;
+                                out[cursor[r]] = RunVoxel { a: y as u16, ..*v };
+                                cursor[r] += 1;
+                                set(&mut out_bits[r * words..], y);
+                            }
+                        }
+                    }
+                    return;
+                }
+                // Whole scanlines, in the rows' order.
+                for r in 0..row0(ks.end) - first {
+                    let line = if principal == 2 {
+                        let z = ks.start + r / ny;
+                        scanline(by_z[z - held.start], r % ny)
+                    } else {
+                        scanline(by_z[r % per_plane], ks.start + r / per_plane)
                     };
-                    cursor[r] += 1;
-                    out_bits[r * words + a / 64] |= 1 << (a % 64);
-                });
+                    let at = starts[first + r] - from;
+                    out[at..at + line.len()].copy_from_slice(line);
+                    for v in line {
+                        set(&mut out_bits[r * words..], v.a as usize);
+                    }
+                }
             });
         }
         let occupied = (0..dims[principal])
@@ -736,26 +752,6 @@ fn frame_shades(plan: &FramePlan, normals: &Normals) -> Vec<u8> {
     }
 }
 
-/// Split two arrays of `plane`-sized planes into the slabs' chunks.
-type SlabJob<'a, A, B> = (std::ops::Range<usize>, &'a mut [A], &'a mut [B]);
-
-fn slab_chunks<'a, A, B>(
-    slabs: &[std::ops::Range<usize>],
-    plane: usize,
-    mut a: &'a mut [A],
-    mut b: &'a mut [B],
-) -> Vec<SlabJob<'a, A, B>> {
-    let mut jobs = Vec::new();
-    for range in slabs {
-        let (x, a_tail) = a.split_at_mut(range.len() * plane);
-        let (y, b_tail) = b.split_at_mut(range.len() * plane);
-        jobs.push((range.clone(), x, y));
-        a = a_tail;
-        b = b_tail;
-    }
-    jobs
-}
-
 /// The classification pass: slabs of z planes on the processing elements,
 /// each through its plane buffer and cubic window. Streaming runs it every
 /// frame; static mode once (with `normals` a table format).
@@ -768,9 +764,9 @@ pub(crate) fn classify(
     classify_planes(plan, c, volume, normals, 0..plan.dims[2])
 }
 
-/// [`classify`] of planes `planes` of a volume or slab, into arrays of its
-/// held planes (the others left transparent): a processing element's own
-/// planes and the one plane either side its samples blend with.
+/// [`classify`] of planes `planes` of a volume or slab, its other held
+/// planes left transparent: a processing element's own planes and the one
+/// plane either side its samples blend with.
 pub(crate) fn classify_planes(
     plan: &FramePlan,
     c: &CompositePlan,
@@ -778,56 +774,59 @@ pub(crate) fn classify_planes(
     normals: &Normals,
     planes: std::ops::Range<usize>,
 ) -> Classified {
-    let [nx, ny, _] = plan.dims;
-    let held = volume.held_planes();
-    let mut base = vec![0u16; nx * ny * held.len()];
-    let mut normal = vec![0u16; nx * ny * held.len()];
-    let skip = (planes.start - held.start) * nx * ny;
     let slabs: Vec<std::ops::Range<usize>> = slab_ranges(planes.len(), plan.threads)
         .into_iter()
         .map(|r| planes.start + r.start..planes.start + r.end)
         .collect();
-    let jobs = slab_chunks(&slabs, nx * ny, &mut base[skip..], &mut normal[skip..]);
     // One dispatch on the estimator per slab; the voxel loop is specialised.
-    processing_elements::for_each(plan.threads, jobs, |(planes, base, normal)| {
+    let parts = processing_elements::map(plan.threads, &slabs, |planes| {
+        let mut slab = ClassifiedSlab {
+            starts: Vec::with_capacity(planes.len() * plan.dims[1] + 1),
+            voxels: Vec::new(),
+            planes: planes.clone(),
+        };
+        slab.starts.push(0);
         match plan.estimator.id() {
-            CENTRAL => classify_slab::<CENTRAL>(plan, c, volume, normals, planes, base, normal),
-            CUBIC => classify_slab::<CUBIC>(plan, c, volume, normals, planes, base, normal),
-            SIDES => classify_slab::<SIDES>(plan, c, volume, normals, planes, base, normal),
-            _ => classify_wide_slab(plan, c, volume, normals, planes, base, normal),
+            CENTRAL => classify_slab::<CENTRAL>(plan, c, volume, normals, planes, &mut slab),
+            CUBIC => classify_slab::<CUBIC>(plan, c, volume, normals, planes, &mut slab),
+            SIDES => classify_slab::<SIDES>(plan, c, volume, normals, planes, &mut slab),
+            _ => classify_wide_slab(plan, c, volume, normals, planes, &mut slab),
         }
+        slab
     });
-    Classified { base, normal, held }
+    Classified {
+        dims: plan.dims,
+        held: volume.held_planes(),
+        parts,
+    }
 }
 
 /// One processing element's slab of the classification pass, through the
 /// plane buffer and cubic window (`E`: central, cubic or weighted sides).
-#[allow(clippy::too_many_arguments)]
 fn classify_slab<const E: u8>(
     plan: &FramePlan,
     c: &CompositePlan,
     volume: &Volume,
     normals: &Normals,
     planes: std::ops::Range<usize>,
-    base: &mut [u16],
-    normal: &mut [u16],
+    slab: &mut ClassifiedSlab,
 ) {
     let [nx, ny, _] = plan.dims;
     let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
-    let first = planes.start;
-    stream_slab_cut(volume, planes, plan.cut(), |z, window| {
+    let mut scratch = RowScratch::new(nx);
+    stream_slab_cut(volume, planes, plan.cut(), |_, window| {
         for y in 0..ny {
-            let at = (z - first) * nx * ny + y * nx;
             let gradient = |x: usize| window.gradient::<E>(window.padded_index(x, y), &plan.kernel);
-            let rows = (&mut base[at..at + nx], &mut normal[at..at + nx]);
+            let row = window.centre_row(y);
             classify_row(
                 plan,
                 c,
                 normals,
                 gradients,
-                window.centre_row(y),
+                row,
                 gradient,
-                rows,
+                &mut scratch,
+                slab,
             );
         }
     });
@@ -836,42 +835,42 @@ fn classify_slab<const E: u8>(
 /// [`classify_slab`] through the wide plane buffer and the 5×5×5 window;
 /// the gradients from the planes filtered as they arrive (the separable
 /// sums, computed once a plane), or none when the frame needs none.
-#[allow(clippy::too_many_arguments)]
 fn classify_wide_slab(
     plan: &FramePlan,
     c: &CompositePlan,
     volume: &Volume,
     normals: &Normals,
     planes: std::ops::Range<usize>,
-    base: &mut [u16],
-    normal: &mut [u16],
+    slab: &mut ClassifiedSlab,
 ) {
     let [nx, ny, _] = plan.dims;
     let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
     if !gradients {
         // No gradient read: the cubic window's stream gives the same bytes.
-        return classify_slab::<CENTRAL>(plan, c, volume, normals, planes, base, normal);
+        return classify_slab::<CENTRAL>(plan, c, volume, normals, planes, slab);
     }
-    let first = planes.start;
+    let mut scratch = RowScratch::new(nx);
     stream_slab_filtered(
         volume,
         planes,
         plan.cut(),
         plan.kernel,
-        |z, window, filtered| {
+        |_, window, filtered| {
             for y in 0..ny {
-                let at = (z - first) * nx * ny + y * nx;
                 let gradient = |x: usize| filtered.gradient(y * nx + x);
-                let rows = (&mut base[at..at + nx], &mut normal[at..at + nx]);
-                classify_row(plan, c, normals, true, window.centre_row(y), gradient, rows);
+                let row = window.centre_row(y);
+                classify_row(plan, c, normals, true, row, gradient, &mut scratch, slab);
             }
         },
     );
 }
 
-/// One scanline's base opacities and normal indices: the voxels the
-/// opacity table leaves transparent are skipped before their gradient.
+/// One scanline's voxels with any opacity, appended to the slab with their
+/// base opacities and normal indices: the voxels below the least grey
+/// value with opacity are skipped a word of 64 at a time (`masks`, the
+/// scanline's scratch words), the other transparent ones before their gradient.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn classify_row(
     plan: &FramePlan,
     c: &CompositePlan,
@@ -879,19 +878,57 @@ fn classify_row(
     gradients: bool,
     row: &[u8],
     gradient: impl Fn(usize) -> [i32; 3],
-    (base, normal): (&mut [u16], &mut [u16]),
+    scratch: &mut RowScratch,
+    slab: &mut ClassifiedSlab,
 ) {
-    for (x, &grey) in row.iter().enumerate() {
-        if c.opacity[grey as usize] <= 0.0 {
-            continue;
+    if let Some(least) = c.least_translucent {
+        let RowScratch { masks, line } = scratch;
+        opaque_mask(CpuLevel::current(), row, least, masks);
+        let mut n = 0;
+        for (w, &word) in masks.iter().enumerate() {
+            let mut bits = word;
+            while bits != 0 {
+                let x = w * 64 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let grey = row[x];
+                let mut base = c.base[grey as usize];
+                if base == 0 {
+                    continue;
+                }
+                let g = if gradients { gradient(x) } else { [0; 3] };
+                if c.gradient.is_some() {
+                    base = base_alpha(c, grey, gradients.then_some(g));
+                    if base == 0 {
+                        continue;
+                    }
+                }
+                line[n] = RunVoxel {
+                    a: x as u16,
+                    base,
+                    normal: normals.index(plan, g),
+                    grey,
+                };
+                n += 1;
+            }
         }
-        let g = if gradients { gradient(x) } else { [0; 3] };
-        let b = base_alpha(c, grey, gradients.then_some(g));
-        if b == 0 {
-            continue;
+        slab.voxels.extend_from_slice(&line[..n]);
+    }
+    slab.starts.push(slab.voxels.len());
+}
+
+/// A processing element's scratch for one scanline: its words of
+/// candidate voxels and its voxels with any opacity before they are appended.
+struct RowScratch {
+    masks: Vec<u64>,
+    line: Vec<RunVoxel>,
+}
+
+impl RowScratch {
+    fn new(nx: usize) -> Self {
+        RowScratch {
+            masks: vec![0; mask_words(nx)],
+            line: vec![RunVoxel::default(); nx],
         }
-        base[x] = b;
-        normal[x] = normals.index(plan, g);
     }
 }
 
@@ -988,7 +1025,7 @@ pub(crate) fn classify_element(
     let nz = plan.dims[2];
     let planes = own.start.saturating_sub(1)..(own.end + 1).min(nz);
     let classified = classify_planes(plan, c, volume, &normals, planes);
-    let runs = Runs::of(&classified, volume, c.shear_warp.principal, plan.threads);
+    let runs = Runs::of(&classified, c.shear_warp.principal, plan.threads);
     drop(classified);
     let tables = FrameShades::of(plan, c, &normals);
     ElementClassification { runs, tables }

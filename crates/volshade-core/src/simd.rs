@@ -77,6 +77,27 @@ impl CpuLevel {
     }
 }
 
+/// Run `kernel` compiled for `level`'s instruction set (at most what the
+/// CPU runs; a higher one runs the best available): plain Rust written so
+/// that the compiler vectorises it, here given the wider lanes. Every level
+/// must compute the same bytes — integer kernels whose sums are exact —
+/// and the kernel's tests hold each level equal to its baseline build.
+#[inline]
+pub fn vectorised<R>(level: CpuLevel, kernel: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        match level.min(CpuLevel::detect()) {
+            // SAFETY: the level is at most what the CPU was detected to run.
+            CpuLevel::Avx512 => return unsafe { x86::with_avx512(kernel) },
+            // SAFETY: as above.
+            CpuLevel::Avx2 => return unsafe { x86::with_avx2(kernel) },
+            CpuLevel::Sse2 | CpuLevel::Scalar => {}
+        }
+    }
+    let _ = level;
+    kernel()
+}
+
 /// Words of opaque bits for a scanline of `n` voxels.
 pub fn mask_words(n: usize) -> usize {
     n.div_ceil(64)
@@ -138,6 +159,20 @@ mod x86 {
         } else {
             (1u64 << len) - 1
         }
+    }
+
+    /// `kernel` inlined into a function built for AVX-512 (F, BW).
+    #[target_feature(enable = "avx512f,avx512bw")]
+    #[inline]
+    pub unsafe fn with_avx512<R>(kernel: impl FnOnce() -> R) -> R {
+        kernel()
+    }
+
+    /// `kernel` inlined into a function built for AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn with_avx2<R>(kernel: impl FnOnce() -> R) -> R {
+        kernel()
     }
 
     #[target_feature(enable = "avx512f,avx512bw")]

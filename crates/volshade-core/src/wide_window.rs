@@ -13,6 +13,7 @@
 use crate::cut_away::CutAway;
 use crate::gradient_calculator::Kernel;
 use crate::plane_buffer::streamed_plane;
+use crate::simd::CpuLevel;
 use crate::volume::Volume;
 use std::ops::Range;
 
@@ -190,19 +191,44 @@ impl FilteredPlanes {
         }
     }
 
-    /// Filter the next plane, given zero-bordered (`nx + 4` by `ny + 4`).
+    /// Filter the next plane, given zero-bordered (`nx + 4` by `ny + 4`),
+    /// at the renderer's vector level ([`CpuLevel::current`]).
     pub fn push_padded(&mut self, padded: &[u8]) {
+        self.push_padded_at(CpuLevel::current(), padded);
+    }
+
+    /// [`FilteredPlanes::push_padded`] at `level` (at most what the CPU
+    /// runs; a higher one runs the best available). Every level computes
+    /// the same integers: the sums are exact, only the width of the lanes
+    /// differs.
+    pub fn push_padded_at(&mut self, level: CpuLevel, padded: &[u8]) {
+        crate::simd::vectorised(
+            level,
+            #[inline(always)]
+            || self.filter(padded),
+        );
+        self.oldest = (self.oldest + 1) % PLANES;
+    }
+
+    /// The two passes into the oldest slot, written as zips of equal
+    /// slices so that each target feature's build vectorises them over x.
+    #[inline(always)]
+    fn filter(&mut self, padded: &[u8]) {
         let (nx, ny) = (self.nx, self.ny);
         let w = nx + 2 * BORDER;
         let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
         // The scanline pass over every padded row.
-        for r in 0..ny + 2 * BORDER {
-            let row = &padded[r * w..(r + 1) * w];
-            let (dx, sx) = (&mut self.dx[r * nx..][..nx], &mut self.sx[r * nx..][..nx]);
-            for x in 0..nx {
-                let v = |t: usize| row[x + t] as i32;
-                dx[x] = d[3] * (v(3) - v(1)) + d[4] * (v(4) - v(0));
-                sx[x] = s[2] * v(2) + s[1] * (v(1) + v(3)) + s[0] * (v(0) + v(4));
+        for ((row, dx), sx) in padded
+            .chunks_exact(w)
+            .take(ny + 2 * BORDER)
+            .zip(self.dx.chunks_exact_mut(nx))
+            .zip(self.sx.chunks_exact_mut(nx))
+        {
+            let v: [&[u8]; 5] = std::array::from_fn(|t| &row[t..t + nx]);
+            for (x, (dx, sx)) in dx.iter_mut().zip(sx.iter_mut()).enumerate() {
+                let v = |t: usize| v[t][x] as i32;
+                *dx = d[3] * (v(3) - v(1)) + d[4] * (v(4) - v(0));
+                *sx = s[2] * v(2) + s[1] * (v(1) + v(3)) + s[0] * (v(0) + v(4));
             }
         }
         // The row pass into the oldest slot.
@@ -211,17 +237,21 @@ impl FilteredPlanes {
         fn rows(a: &[i32], y: usize, nx: usize) -> [&[i32]; 5] {
             std::array::from_fn(|j| &a[(y + j) * nx..][..nx])
         }
-        for y in 0..ny {
+        for (y, ((a, b), c)) in dx_sy
+            .chunks_exact_mut(nx)
+            .zip(sx_dy.chunks_exact_mut(nx))
+            .zip(sx_sy.chunks_exact_mut(nx))
+            .take(ny)
+            .enumerate()
+        {
             let [d0, d1, d2, d3, d4] = rows(dxs, y, nx);
             let [s0, s1, s2, s3, s4] = rows(sxs, y, nx);
-            let out = y * nx;
             for x in 0..nx {
-                dx_sy[out + x] = s[2] * d2[x] + s[1] * (d1[x] + d3[x]) + s[0] * (d0[x] + d4[x]);
-                sx_dy[out + x] = d[3] * (s3[x] - s1[x]) + d[4] * (s4[x] - s0[x]);
-                sx_sy[out + x] = s[2] * s2[x] + s[1] * (s1[x] + s3[x]) + s[0] * (s0[x] + s4[x]);
+                a[x] = s[2] * d2[x] + s[1] * (d1[x] + d3[x]) + s[0] * (d0[x] + d4[x]);
+                b[x] = d[3] * (s3[x] - s1[x]) + d[4] * (s4[x] - s0[x]);
+                c[x] = s[2] * s2[x] + s[1] * (s1[x] + s3[x]) + s[0] * (s0[x] + s4[x]);
             }
         }
-        self.oldest = (self.oldest + 1) % PLANES;
     }
 
     /// A plane of zeros (beyond the grid): all its sums are zero.
@@ -312,6 +342,45 @@ mod tests {
             seen.push(z);
         });
         assert_eq!(seen, vec![1, 2, 3, 4]);
+    }
+
+    #[test]
+    fn every_vector_level_filters_the_same_integers() {
+        use crate::GradientEstimator;
+        // Widths around the lane counts (4, 8, 16 i32s) and their tails.
+        for (seed, [nx, ny]) in [
+            (1, [1, 1]),
+            (2, [7, 3]),
+            (3, [16, 5]),
+            (4, [33, 9]),
+            (5, [70, 4]),
+        ] {
+            let v = crate::test_support::random_volume([nx + 4, ny + 4, 1], seed);
+            let padded = v.plane(0);
+            for e in [GradientEstimator::Farid5, GradientEstimator::Binomial5] {
+                let mut reference = FilteredPlanes::new(nx, ny, e.kernel());
+                reference.push_padded_at(CpuLevel::Scalar, padded);
+                for level in CpuLevel::available() {
+                    let mut f = FilteredPlanes::new(nx, ny, e.kernel());
+                    f.push_padded_at(level, padded);
+                    assert_eq!(f.filtered, reference.filtered, "{level:?} {e} {nx}x{ny}");
+                    assert!(f.filtered[0].iter().all(|p| p.len() == nx * ny));
+                }
+                // And the reference is the direct sum: voxel (x, y)'s DxSy.
+                let (d, s) = (e.kernel().derivative, e.kernel().smoothing);
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let mut want = 0;
+                        for j in 0..5 {
+                            for t in 0..5 {
+                                want += s[j] * d[t] * padded[(y + j) * (nx + 4) + x + t] as i32;
+                            }
+                        }
+                        assert_eq!(reference.filtered[0][0][y * nx + x], want, "{e} ({x}, {y})");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
