@@ -183,8 +183,9 @@ impl TranslucentVolume {
             unreachable!("key_of took a composite plan")
         };
         let classified = crate::compositing::classify(&plan, c, &grid, &key.normals);
-        let runs = [0, 1, 2]
-            .map(|principal| crate::compositing::Runs::of(&classified, principal, plan.threads));
+        let along_x = crate::compositing::Runs::of(&classified, 0, plan.threads);
+        let along_y = crate::compositing::Runs::of(&classified, 1, plan.threads);
+        let runs = [along_x, along_y, classified.into_runs(2, plan.threads)];
         Ok(TranslucentVolume {
             volume: volume.clone(),
             grid_dims: grid.dims(),

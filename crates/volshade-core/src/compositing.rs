@@ -249,8 +249,15 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
             let started = Instant::now();
             let normals = Normals::of(plan);
             let classified = classify(plan, c, volume, &normals);
-            let runs = Runs::of(&classified, c.shear_warp.principal, plan.threads);
-            drop(classified);
+            let t_c = ms(started);
+            let runs = classified.into_runs(c.shear_warp.principal, plan.threads);
+            if std::env::var_os("VS_T").is_some() {
+                eprintln!(
+                    "TMP classify {t_c:.1} runs {:.1} p {}",
+                    ms(started) - t_c,
+                    c.shear_warp.principal
+                );
+            }
             timings.preparation_ms = ms(started);
             return finish_composite(plan, &runs, &normals, timings);
         }
@@ -288,8 +295,9 @@ fn strides(plan: &FramePlan, sw: &ShearWarp) -> [usize; 3] {
 /// classified z plane's scanlines, only their voxels with any opacity
 /// (opacity before the view, in 4096ths, a 1 mm layer's, gradient factor
 /// in; the shade's index into the frame's [`FrameShades`]; the grey
-/// value). Each processing element's slab is one part, in plane order.
-/// These are the slice rows of principal axis z already; the other axes'
+/// value), with their occupancy bits. Each processing element's slab is
+/// one part, in plane order. These are the slice rows of principal axis z
+/// already, so a frame along z takes them as they are; the other axes'
 /// rows are the same voxels regrouped ([`Runs::of`]). Nothing dense is
 /// allocated: a frame touches memory in proportion to its translucent
 /// voxels, not to the volume.
@@ -299,26 +307,28 @@ pub(crate) struct Classified {
     /// The z planes held (all of them, or a processing element's slab):
     /// the runs have rows for these, empty where a plane was not classified.
     held: std::ops::Range<usize>,
-    parts: Vec<ClassifiedSlab>,
-}
-
-/// One processing element's slab of [`Classified`].
-struct ClassifiedSlab {
-    planes: std::ops::Range<usize>,
-    /// Scanline r = (z − planes.start)·ny + y is `voxels[starts[r]..starts[r + 1]]`.
-    starts: Vec<usize>,
-    /// In scanline order, each in order along x (`a` is x).
-    voxels: Vec<RunVoxel>,
+    /// Runs along z, a segment per slab of classified planes.
+    parts: Vec<Segment>,
 }
 
 impl Classified {
-    /// Scanline y of every held plane z, by z: the part's starts and
-    /// voxels, or none where z was not classified.
+    /// Plane z's scanline starts and the voxels they index; none where z
+    /// was not classified.
     fn plane(&self, z: usize) -> Option<(&[usize], &[RunVoxel])> {
         let ny = self.dims[1];
         let part = self.parts.iter().find(|p| p.planes.contains(&z))?;
         let r0 = (z - part.planes.start) * ny;
         Some((&part.starts[r0..r0 + ny + 1], &part.voxels[..]))
+    }
+
+    /// The runs of `principal`: along z the classification's own segments
+    /// (nothing copied), along x or y the voxels regrouped.
+    pub(crate) fn into_runs(self, principal: usize, threads: usize) -> Runs {
+        if principal == 2 {
+            Runs::assemble(2, self.dims, self.held, self.parts)
+        } else {
+            Runs::of(&self, principal, threads)
+        }
     }
 }
 
@@ -350,8 +360,10 @@ pub(crate) struct RunVoxel {
 /// resampled from its run read in order, and the frame's reads stream
 /// through memory instead of striding across the dense classification.
 /// Beside each row, a bit per voxel along it (the row's occupancy), so the
-/// pass skips transparent pixels 64 at a time.
-#[derive(Clone, Debug, Default)]
+/// pass skips transparent pixels 64 at a time. The rows are held in
+/// segments, one per processing element that built them (a range of
+/// planes each), so no element waits for another's memory.
+#[derive(Clone, Debug)]
 pub(crate) struct Runs {
     principal: usize,
     /// The held z planes (a processing element's slab, or all).
@@ -359,16 +371,31 @@ pub(crate) struct Runs {
     /// Rows per plane along the principal axis: dims[b] for z, else the
     /// held planes (b is z).
     per_plane: usize,
-    /// Row r's voxels are `voxels[starts[r]..starts[r + 1]]`.
-    starts: Vec<usize>,
-    voxels: Vec<RunVoxel>,
     /// 64-bit words of occupancy a row.
     words: usize,
-    bits: Vec<u64>,
+    segments: Vec<Segment>,
+    /// Per plane along the principal axis, its segment (`NO_SEGMENT`: none).
+    segment_of: Vec<usize>,
     /// Per plane along the principal axis, the box of its voxels: first
     /// and last slice rows (b) and first and last voxels along a; none if
     /// it has none.
     occupied: Vec<Option<PlaneBox>>,
+}
+
+const NO_SEGMENT: usize = usize::MAX;
+
+/// The runs of a range of planes along a principal axis, as one processing
+/// element built them.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Segment {
+    /// The planes along the principal axis.
+    planes: std::ops::Range<usize>,
+    /// Row r (plane `planes.start + r / per_plane`, its (r % per_plane)-th
+    /// slice row) is `voxels[starts[r]..starts[r + 1]]`.
+    starts: Vec<usize>,
+    voxels: Vec<RunVoxel>,
+    /// `words` words of occupancy a row.
+    bits: Vec<u64>,
 }
 
 /// The box of one plane's voxels with any opacity (inclusive bounds).
@@ -387,145 +414,138 @@ fn in_plane(principal: usize) -> (usize, usize) {
     }
 }
 
+/// Set bit a of a row's occupancy words.
+#[inline(always)]
+fn occupy(words: &mut [u64], a: usize) {
+    words[a / 64] |= 1 << (a % 64);
+}
+
 impl Runs {
-    /// Regroup `classified` into the slice rows of `principal`, on the
-    /// processing elements (each a range of planes along it). Along z the
-    /// rows are the classification's scanlines as they are; along y, the
-    /// same scanlines ordered plane (y) by plane; along x, each z plane's
-    /// voxels transposed (a row is a column x of the plane, in order of y).
+    /// Regroup `classified` into the slice rows of principal axis x or y,
+    /// on the processing elements (each a range of planes along it): along
+    /// y the classification's scanlines ordered plane (y) by plane; along
+    /// x each z plane's voxels transposed (a row is a column x of the
+    /// plane, in order of y).
     pub(crate) fn of(classified: &Classified, principal: usize, threads: usize) -> Runs {
+        debug_assert!(principal < 2, "runs along z are the classification's");
         let dims = classified.dims;
         let ny = dims[1];
-        let (a_axis, b_axis) = in_plane(principal);
+        let (a_axis, _) = in_plane(principal);
         let held = classified.held.clone();
+        let per_plane = held.len();
+        let words = dims[a_axis].div_ceil(64);
+        let jobs = slab_ranges(dims[principal], threads);
+        let by_z: Vec<_> = held.clone().map(|z| classified.plane(z)).collect();
+        let segments = processing_elements::map(threads, &jobs, |ks| {
+            let rows = ks.len() * per_plane;
+            let mut bits = vec![0u64; rows * words];
+            if principal == 1 {
+                // Row (y, zr) is scanline y of held plane zr, as it is.
+                let line = |r: usize| scanline(by_z[r % per_plane], ks.start + r / per_plane);
+                let mut starts = Vec::with_capacity(rows + 1);
+                starts.push(0);
+                for r in 0..rows {
+                    starts.push(starts[r] + line(r).len());
+                }
+                let mut voxels = Vec::with_capacity(starts[rows]);
+                for r in 0..rows {
+                    voxels.extend_from_slice(line(r));
+                    for v in line(r) {
+                        occupy(&mut bits[r * words..], v.a as usize);
+                    }
+                }
+                return Segment {
+                    planes: ks,
+                    starts,
+                    voxels,
+                    bits,
+                };
+            }
+            // Along x, a plane at a time: the counts of plane zr's columns
+            // (row (x, zr) is column x), then its voxels in those columns
+            // sorted by column (a counting sort in cache; within a column
+            // they arrive in order of y), each column copied out as its row.
+            let column_of = |a: u16| (a as usize).wrapping_sub(ks.start);
+            let mut counts = vec![0usize; rows];
+            for (zr, plane) in by_z.iter().enumerate() {
+                for y in 0..ny {
+                    for v in scanline(*plane, y) {
+                        if let Some(n) = counts.get_mut(column_of(v.a) * per_plane + zr) {
+                            *n += 1;
+                        }
+                    }
+                }
+            }
+            let mut starts = Vec::with_capacity(rows + 1);
+            starts.push(0);
+            for r in 0..rows {
+                starts.push(starts[r] + counts[r]);
+            }
+            let mut voxels = vec![RunVoxel::default(); starts[rows]];
+            let (mut sorted, mut at) = (Vec::new(), vec![0usize; ks.len() + 1]);
+            for (zr, plane) in by_z.iter().enumerate() {
+                let row = |x: usize| x * per_plane + zr;
+                for x in 0..ks.len() {
+                    at[x + 1] = at[x] + counts[row(x)];
+                }
+                sorted.resize(at[ks.len()], RunVoxel::default());
+                let mut cursor = at.clone();
+                for y in 0..ny {
+                    for v in scanline(*plane, y) {
+                        let x = column_of(v.a);
+                        if x < ks.len() {
+                            sorted[cursor[x]] = RunVoxel { a: y as u16, ..*v };
+                            cursor[x] += 1;
+                        }
+                    }
+                }
+                for x in 0..ks.len() {
+                    let (r, column) = (row(x), &sorted[at[x]..at[x + 1]]);
+                    voxels[starts[r]..starts[r + 1]].copy_from_slice(column);
+                    for v in column {
+                        occupy(&mut bits[r * words..], v.a as usize);
+                    }
+                }
+            }
+            Segment {
+                planes: ks,
+                starts,
+                voxels,
+                bits,
+            }
+        });
+        Runs::assemble(principal, dims, held, segments)
+    }
+
+    /// The runs of `principal` from its segments (of the grid of `dims`,
+    /// holding z planes `held`): each plane's segment and box.
+    fn assemble(
+        principal: usize,
+        dims: [usize; 3],
+        held: std::ops::Range<usize>,
+        segments: Vec<Segment>,
+    ) -> Runs {
+        let (a_axis, b_axis) = in_plane(principal);
         let per_plane = if principal == 2 {
             dims[b_axis]
         } else {
             held.len()
         };
-        // The planes along the principal axis that hold rows.
-        let planes = if principal == 2 {
-            held.clone()
-        } else {
-            0..dims[principal]
-        };
-        let words = dims[a_axis].div_ceil(64);
-        let rows = planes.len() * per_plane;
-        let jobs: Vec<std::ops::Range<usize>> = slab_ranges(planes.len(), threads)
-            .into_iter()
-            .map(|r| planes.start + r.start..planes.start + r.end)
-            .collect();
-        let row0 = |k: usize| (k - planes.start) * per_plane;
-        let by_z: Vec<_> = held.clone().map(|z| classified.plane(z)).collect();
-        // The voxels of column range `xs` of scanline y of held plane zr.
-        let columns = |zr: usize, y: usize, xs: &std::ops::Range<usize>| -> &[RunVoxel] {
-            let line = scanline(by_z[zr], y);
-            let lo = line.partition_point(|v| (v.a as usize) < xs.start);
-            let hi = lo + line[lo..].partition_point(|v| (v.a as usize) < xs.end);
-            &line[lo..hi]
-        };
-        // Counts per row, then starts.
-        let mut starts = vec![0usize; rows + 1];
-        {
-            let mut rest = &mut starts[1..];
-            let mut parts = Vec::with_capacity(jobs.len());
-            for ks in &jobs {
-                let (mine, tail) = rest.split_at_mut(ks.len() * per_plane);
-                parts.push((ks.clone(), mine));
-                rest = tail;
-            }
-            processing_elements::for_each(threads, parts, |(ks, counts)| match principal {
-                2 => {
-                    for (r, count) in counts.iter_mut().enumerate() {
-                        let z = ks.start + r / ny;
-                        *count = scanline(by_z[z - held.start], r % ny).len();
-                    }
-                }
-                1 => {
-                    for (r, count) in counts.iter_mut().enumerate() {
-                        *count = scanline(by_z[r % per_plane], ks.start + r / per_plane).len();
-                    }
-                }
-                _ => {
-                    for zr in 0..per_plane {
-                        for y in 0..ny {
-                            for v in columns(zr, y, &ks) {
-                                counts[(v.a as usize - ks.start) * per_plane + zr] += 1;
-                            }
-                        }
-                    }
-                }
-            });
+        let mut segment_of = vec![NO_SEGMENT; dims[principal]];
+        for (i, s) in segments.iter().enumerate() {
+            segment_of[s.planes.clone()].fill(i);
         }
-        for r in 1..starts.len() {
-            starts[r] += starts[r - 1];
-        }
-        // The voxels and occupancy, each job's rows contiguous.
-        let mut voxels = vec![RunVoxel::default(); starts[rows]];
-        let mut bits = vec![0u64; rows * words];
-        {
-            let (mut rest, mut rest_bits) = (&mut voxels[..], &mut bits[..]);
-            let mut parts = Vec::with_capacity(jobs.len());
-            for ks in &jobs {
-                let (r0, r1) = (row0(ks.start), row0(ks.end));
-                let (mine, tail) = rest.split_at_mut(starts[r1] - starts[r0]);
-                let (mine_bits, tail_bits) = rest_bits.split_at_mut((r1 - r0) * words);
-                parts.push((ks.clone(), mine, mine_bits));
-                rest = tail;
-                rest_bits = tail_bits;
-            }
-            let starts = &starts;
-            processing_elements::for_each(threads, parts, |(ks, out, out_bits)| {
-                let first = row0(ks.start);
-                let from = starts[first];
-                let set = |bits: &mut [u64], a: usize| bits[a / 64] |= 1 << (a % 64);
-                if principal == 0 {
-                    // Transposed: voxel (x, y) of plane zr to row (x, zr) at y.
-                    let mut cursor: Vec<usize> = starts[first..row0(ks.end)]
-                        .iter()
-                        .map(|&s| s - from)
-                        .collect();
-                    for zr in 0..per_plane {
-                        for y in 0..ny {
-                            for v in columns(zr, y, &ks) {
-                                let r = (v.a as usize - ks.start) * per_plane + zr;
-                                out[cursor[r]] = RunVoxel { a: y as u16, ..*v };
-                                cursor[r] += 1;
-                                set(&mut out_bits[r * words..], y);
-                            }
-                        }
-                    }
-                    return;
-                }
-                // Whole scanlines, in the rows' order.
-                for r in 0..row0(ks.end) - first {
-                    let line = if principal == 2 {
-                        let z = ks.start + r / ny;
-                        scanline(by_z[z - held.start], r % ny)
-                    } else {
-                        scanline(by_z[r % per_plane], ks.start + r / per_plane)
-                    };
-                    let at = starts[first + r] - from;
-                    out[at..at + line.len()].copy_from_slice(line);
-                    for v in line {
-                        set(&mut out_bits[r * words..], v.a as usize);
-                    }
-                }
-            });
-        }
+        let b0 = if principal == 2 { 0 } else { held.start };
         let occupied = (0..dims[principal])
             .map(|k| {
-                if !planes.contains(&k) {
-                    return None;
-                }
-                let r0 = row0(k);
-                let run = |i: usize| &voxels[starts[r0 + i]..starts[r0 + i + 1]];
+                let s = segments.get(segment_of[k])?;
+                let r0 = (k - s.planes.start) * per_plane;
+                let run = |i: usize| &s.voxels[s.starts[r0 + i]..s.starts[r0 + i + 1]];
                 let first = (0..per_plane).find(|&i| !run(i).is_empty())?;
                 let last = (0..per_plane).rev().find(|&i| !run(i).is_empty())?;
                 let along = (first..=last)
                     .filter_map(|i| Some((run(i).first()?.a as usize, run(i).last()?.a as usize)));
                 let along = along.fold((usize::MAX, 0), |(lo, hi), (f, l)| (lo.min(f), hi.max(l)));
-                let b0 = if principal == 2 { 0 } else { held.start };
                 Some(PlaneBox {
                     rows: (b0 + first, b0 + last),
                     along,
@@ -536,10 +556,9 @@ impl Runs {
             principal,
             held,
             per_plane,
-            starts,
-            voxels,
-            words,
-            bits,
+            words: dims[a_axis].div_ceil(64),
+            segments,
+            segment_of,
             occupied,
         }
     }
@@ -572,33 +591,37 @@ impl Runs {
         (low, high)
     }
 
-    /// The row index of slice row b of plane k (none if its z plane is not held).
+    /// The segment holding slice row b of plane k and the row's index in
+    /// it (none if plane k has no segment or its z plane is not held).
     #[inline(always)]
-    fn row_index(&self, k: usize, b: usize) -> Option<usize> {
-        let h = &self.held;
-        if self.principal == 2 {
-            h.contains(&k).then(|| (k - h.start) * self.per_plane + b)
+    fn row_index(&self, k: usize, b: usize) -> Option<(&Segment, usize)> {
+        let s = self.segments.get(*self.segment_of.get(k)?)?;
+        let rb = if self.principal == 2 {
+            b
         } else {
-            h.contains(&b).then(|| k * self.per_plane + (b - h.start))
-        }
+            b.checked_sub(self.held.start)
+                .filter(|&r| r < self.per_plane)?
+        };
+        Some((s, (k - s.planes.start) * self.per_plane + rb))
     }
 
     /// Plane k's row starts (its rows' voxels lie between successive
     /// entries) and the slice row its first row is; none if the plane holds no rows.
     fn plane_starts(&self, k: usize) -> Option<(usize, &[usize])> {
-        let (first_b, r0) = if self.principal == 2 {
-            (0, self.row_index(k, 0)?)
+        let first_b = if self.principal == 2 {
+            0
         } else {
-            (self.held.start, self.row_index(k, self.held.start)?)
+            self.held.start
         };
-        Some((first_b, &self.starts[r0..r0 + self.per_plane + 1]))
+        let (s, r0) = self.row_index(k, first_b)?;
+        Some((first_b, &s.starts[r0..r0 + self.per_plane + 1]))
     }
 
     /// Slice row b of plane k: its voxels with any opacity, in order along it.
     #[inline(always)]
     pub(crate) fn row(&self, k: usize, b: usize) -> &[RunVoxel] {
         match self.row_index(k, b) {
-            Some(r) => &self.voxels[self.starts[r]..self.starts[r + 1]],
+            Some((s, r)) => &s.voxels[s.starts[r]..s.starts[r + 1]],
             None => &[],
         }
     }
@@ -615,10 +638,10 @@ impl Runs {
     /// (bit j: voxel start + j), zero beyond the row's ends.
     #[inline(always)]
     fn bits_from(&self, k: usize, b: usize, start: isize) -> u64 {
-        let Some(r) = self.row_index(k, b) else {
+        let Some((s, r)) = self.row_index(k, b) else {
             return 0;
         };
-        let words = &self.bits[r * self.words..(r + 1) * self.words];
+        let words = &s.bits[r * self.words..(r + 1) * self.words];
         let word = |w: isize| -> u64 {
             if w < 0 || w as usize >= words.len() {
                 0
@@ -636,7 +659,7 @@ impl Runs {
 
     /// Voxels with any opacity.
     pub(crate) fn len(&self) -> usize {
-        self.voxels.len()
+        self.segments.iter().map(|s| s.voxels.len()).sum()
     }
 }
 
@@ -779,10 +802,13 @@ pub(crate) fn classify_planes(
         .map(|r| planes.start + r.start..planes.start + r.end)
         .collect();
     // One dispatch on the estimator per slab; the voxel loop is specialised.
+    let words = plan.dims[0].div_ceil(64);
     let parts = processing_elements::map(plan.threads, &slabs, |planes| {
-        let mut slab = ClassifiedSlab {
-            starts: Vec::with_capacity(planes.len() * plan.dims[1] + 1),
+        let scanlines = planes.len() * plan.dims[1];
+        let mut slab = Segment {
+            starts: Vec::with_capacity(scanlines + 1),
             voxels: Vec::new(),
+            bits: vec![0; scanlines * words],
             planes: planes.clone(),
         };
         slab.starts.push(0);
@@ -809,7 +835,7 @@ fn classify_slab<const E: u8>(
     volume: &Volume,
     normals: &Normals,
     planes: std::ops::Range<usize>,
-    slab: &mut ClassifiedSlab,
+    slab: &mut Segment,
 ) {
     let [nx, ny, _] = plan.dims;
     let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
@@ -841,7 +867,7 @@ fn classify_wide_slab(
     volume: &Volume,
     normals: &Normals,
     planes: std::ops::Range<usize>,
-    slab: &mut ClassifiedSlab,
+    slab: &mut Segment,
 ) {
     let [nx, ny, _] = plan.dims;
     let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
@@ -850,6 +876,7 @@ fn classify_wide_slab(
         return classify_slab::<CENTRAL>(plan, c, volume, normals, planes, slab);
     }
     let mut scratch = RowScratch::new(nx);
+    let level = CpuLevel::current();
     stream_slab_filtered(
         volume,
         planes,
@@ -857,9 +884,16 @@ fn classify_wide_slab(
         plan.kernel,
         |_, window, filtered| {
             for y in 0..ny {
-                let gradient = |x: usize| filtered.gradient(y * nx + x);
                 let row = window.centre_row(y);
-                classify_row(plan, c, normals, true, row, gradient, &mut scratch, slab);
+                if let Some(span) = scratch.candidates(c, row) {
+                    // The span's gradients a vector at a time, then its candidates.
+                    let mut grads = std::mem::take(&mut scratch.gradients);
+                    filtered.gradient_row(level, window, y, span.clone(), &mut grads);
+                    let gradient = |x: usize| grads[x - span.start];
+                    classify_candidates(plan, c, normals, true, row, gradient, &mut scratch, slab);
+                    scratch.gradients = grads;
+                }
+                slab.starts.push(slab.voxels.len());
             }
         },
     );
@@ -879,47 +913,69 @@ fn classify_row(
     row: &[u8],
     gradient: impl Fn(usize) -> [i32; 3],
     scratch: &mut RowScratch,
-    slab: &mut ClassifiedSlab,
+    slab: &mut Segment,
 ) {
-    if let Some(least) = c.least_translucent {
-        let RowScratch { masks, line } = scratch;
-        opaque_mask(CpuLevel::current(), row, least, masks);
-        let mut n = 0;
-        for (w, &word) in masks.iter().enumerate() {
-            let mut bits = word;
-            while bits != 0 {
-                let x = w * 64 + bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                let grey = row[x];
-                let mut base = c.base[grey as usize];
-                if base == 0 {
-                    continue;
-                }
-                let g = if gradients { gradient(x) } else { [0; 3] };
-                if c.gradient.is_some() {
-                    base = base_alpha(c, grey, gradients.then_some(g));
-                    if base == 0 {
-                        continue;
-                    }
-                }
-                line[n] = RunVoxel {
-                    a: x as u16,
-                    base,
-                    normal: normals.index(plan, g),
-                    grey,
-                };
-                n += 1;
-            }
-        }
-        slab.voxels.extend_from_slice(&line[..n]);
+    if scratch.candidates(c, row).is_some() {
+        classify_candidates(plan, c, normals, gradients, row, gradient, scratch, slab);
     }
     slab.starts.push(slab.voxels.len());
 }
 
+/// The scanline's candidates (`scratch.masks`, from
+/// [`RowScratch::candidates`]) classified and appended to the slab.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn classify_candidates(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    normals: &Normals,
+    gradients: bool,
+    row: &[u8],
+    gradient: impl Fn(usize) -> [i32; 3],
+    scratch: &mut RowScratch,
+    slab: &mut Segment,
+) {
+    let RowScratch { masks, line, .. } = scratch;
+    let mut n = 0;
+    for (w, &word) in masks.iter().enumerate() {
+        let mut bits = word;
+        while bits != 0 {
+            let x = w * 64 + bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            let grey = row[x];
+            let mut base = c.base[grey as usize];
+            if base == 0 {
+                continue;
+            }
+            let g = if gradients { gradient(x) } else { [0; 3] };
+            if c.gradient.is_some() {
+                base = base_alpha(c, grey, gradients.then_some(g));
+                if base == 0 {
+                    continue;
+                }
+            }
+            line[n] = RunVoxel {
+                a: x as u16,
+                base,
+                normal: normals.index(plan, g),
+                grey,
+            };
+            n += 1;
+        }
+    }
+    let r = slab.starts.len() - 1;
+    for v in &line[..n] {
+        occupy(&mut slab.bits[r * masks.len()..], v.a as usize);
+    }
+    slab.voxels.extend_from_slice(&line[..n]);
+}
+
 /// A processing element's scratch for one scanline: its words of
-/// candidate voxels and its voxels with any opacity before they are appended.
+/// candidate voxels, the candidates' gradients (the 5×5×5 estimators'
+/// scanline sums) and its voxels with any opacity before they are appended.
 struct RowScratch {
     masks: Vec<u64>,
+    gradients: Vec<[i32; 3]>,
     line: Vec<RunVoxel>,
 }
 
@@ -927,8 +983,23 @@ impl RowScratch {
     fn new(nx: usize) -> Self {
         RowScratch {
             masks: vec![0; mask_words(nx)],
+            gradients: vec![[0; 3]; nx],
             line: vec![RunVoxel::default(); nx],
         }
+    }
+
+    /// Mark the scanline's voxels at least the least translucent grey (the
+    /// only ones that can have opacity) and return the span from the first
+    /// to the last; none if there are none.
+    #[inline(always)]
+    fn candidates(&mut self, c: &CompositePlan, row: &[u8]) -> Option<std::ops::Range<usize>> {
+        let least = c.least_translucent?;
+        opaque_mask(CpuLevel::current(), row, least, &mut self.masks);
+        let first = self.masks.iter().position(|&w| w != 0)?;
+        let last = self.masks.iter().rposition(|&w| w != 0)?;
+        let lo = first * 64 + self.masks[first].trailing_zeros() as usize;
+        let hi = last * 64 + 64 - self.masks[last].leading_zeros() as usize;
+        Some(lo..hi)
     }
 }
 
@@ -1025,8 +1096,7 @@ pub(crate) fn classify_element(
     let nz = plan.dims[2];
     let planes = own.start.saturating_sub(1)..(own.end + 1).min(nz);
     let classified = classify_planes(plan, c, volume, &normals, planes);
-    let runs = Runs::of(&classified, c.shear_warp.principal, plan.threads);
-    drop(classified);
+    let runs = classified.into_runs(c.shear_warp.principal, plan.threads);
     let tables = FrameShades::of(plan, c, &normals);
     ElementClassification { runs, tables }
 }

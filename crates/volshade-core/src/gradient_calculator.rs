@@ -616,9 +616,14 @@ impl GradientField {
                     z0..z1,
                     None,
                     kernel,
-                    |z, _, f| {
-                        for i in 0..plane {
-                            store(z, i, f.gradient(i));
+                    |z, window, f| {
+                        let mut row = vec![[0; 3]; nx];
+                        let level = crate::simd::CpuLevel::current();
+                        for y in 0..ny {
+                            f.gradient_row(level, window, y, 0..nx, &mut row);
+                            for (x, &g) in row.iter().enumerate() {
+                                store(z, x + nx * y, g);
+                            }
                         }
                     },
                 );

@@ -154,170 +154,153 @@ pub fn stream_slab_wide(
     }
 }
 
-/// The separable estimators plane by plane, for streams that need every
-/// voxel's gradient (the compositing pass's classification, the gradient
-/// field): as each plane arrives, its scanline pass (the derivative and the
-/// smoothing of five voxels along x) and its row pass (across five rows)
-/// are computed once, giving three filtered planes — `DxSy`, `SxDy`,
-/// `SxSy`; the ring keeps five of them, and a voxel's gradient is the
-/// five-tap sums across planes: G_x = Σ s(k)·DxSy, G_y = Σ s(k)·SxDy, G_z =
-/// Σ d(k)·SxSy. About 40 multiply-adds a voxel instead of the 5×5×5
-/// window's 350, and the same integers (addition is exact), which the tests
-/// hold equal to [`WideWindow::separable`].
+/// The separable estimators plane by plane, for streams that need the
+/// gradients of many voxels (the compositing pass's classification, the
+/// gradient field), z first: for the window's centre plane, the sums
+/// across its five planes (`Sz`, `Dz`: the smoothing and the derivative
+/// of five voxels along z, over the zero-bordered plane), then across five
+/// rows (`SySz`, `DySz`, `SyDz`), then along five voxels of the scanline:
+/// G_x = Dx·SySz, G_y = Sx·DySz, G_z = Sx·SyDz. About 40 multiply-adds a
+/// voxel instead of the 5×5×5 window's 350, and the same integers (the
+/// sums are exact), which the tests hold equal to
+/// [`WideWindow::separable`]. Everything is computed only where asked: a
+/// scanline's three row sums when its gradients are, each bordered row's
+/// z sums the first time a scanline needs it — so a plane with few voxels
+/// of interest costs little — and in the CPU's vector lanes along x.
 #[derive(Clone, Debug)]
 pub struct FilteredPlanes {
     nx: usize,
     ny: usize,
     kernel: Kernel,
-    /// Per slot: DxSy, SxDy, SxSy, each `nx·ny`.
-    filtered: [[Vec<i32>; 3]; PLANES],
-    /// The scanline pass of the arriving plane: Dx and Sx over `ny + 4` rows.
-    dx: Vec<i32>,
-    sx: Vec<i32>,
-    oldest: usize,
+    /// The centre plane's z sums `Sz` and `Dz`, `(nx + 4)·(ny + 4)` each
+    /// (bordered rows and columns), valid for the rows marked in `summed`.
+    sz: Vec<i32>,
+    dz: Vec<i32>,
+    summed: Vec<bool>,
+    /// One scanline's row sums `SySz`, `DySz`, `SyDz` over bordered columns.
+    rows: [Vec<i32>; 3],
 }
 
 impl FilteredPlanes {
     pub fn new(nx: usize, ny: usize, kernel: Kernel) -> Self {
-        let plane = nx * ny;
+        let (w, h) = (nx + 2 * BORDER, ny + 2 * BORDER);
         FilteredPlanes {
             nx,
             ny,
             kernel,
-            filtered: std::array::from_fn(|_| std::array::from_fn(|_| vec![0; plane])),
-            dx: vec![0; nx * (ny + 2 * BORDER)],
-            sx: vec![0; nx * (ny + 2 * BORDER)],
-            oldest: 0,
+            sz: vec![0; w * h],
+            dz: vec![0; w * h],
+            summed: vec![false; h],
+            rows: std::array::from_fn(|_| vec![0; w]),
         }
     }
 
-    /// Filter the next plane, given zero-bordered (`nx + 4` by `ny + 4`),
-    /// at the renderer's vector level ([`CpuLevel::current`]).
-    pub fn push_padded(&mut self, padded: &[u8]) {
-        self.push_padded_at(CpuLevel::current(), padded);
+    /// A new centre plane: forget the last one's sums.
+    pub fn next_plane(&mut self) {
+        self.summed.fill(false);
     }
 
-    /// [`FilteredPlanes::push_padded`] at `level` (at most what the CPU
-    /// runs; a higher one runs the best available). Every level computes
-    /// the same integers: the sums are exact, only the width of the lanes
-    /// differs.
-    pub fn push_padded_at(&mut self, level: CpuLevel, padded: &[u8]) {
+    /// The gradients of voxels `xs` of scanline y of `window`'s centre
+    /// plane, each as [`WideWindow::separable`] gives it, into `out` (one
+    /// per voxel of `xs`), at the vector level `level` (at most what the
+    /// CPU runs; the same integers at every level). Call
+    /// [`FilteredPlanes::next_plane`] when the window moves.
+    pub fn gradient_row(
+        &mut self,
+        level: CpuLevel,
+        window: &WideWindow<'_>,
+        y: usize,
+        xs: Range<usize>,
+        out: &mut [[i32; 3]],
+    ) {
+        debug_assert_eq!(window.dims(), [self.nx, self.ny], "window of another grid");
         crate::simd::vectorised(
             level,
             #[inline(always)]
-            || self.filter(padded),
-        );
-        self.oldest = (self.oldest + 1) % PLANES;
+            || self.sums(window, y, xs, out),
+        )
     }
 
-    /// The two passes into the oldest slot, written as zips of equal
+    /// The three passes for one scanline's span, written as zips of equal
     /// slices so that each target feature's build vectorises them over x.
     #[inline(always)]
-    fn filter(&mut self, padded: &[u8]) {
-        let (nx, ny) = (self.nx, self.ny);
-        let w = nx + 2 * BORDER;
+    fn sums(&mut self, window: &WideWindow<'_>, y: usize, xs: Range<usize>, out: &mut [[i32; 3]]) {
+        let w = self.nx + 2 * BORDER;
         let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
-        // The scanline pass over every padded row.
-        for ((row, dx), sx) in padded
-            .chunks_exact(w)
-            .take(ny + 2 * BORDER)
-            .zip(self.dx.chunks_exact_mut(nx))
-            .zip(self.sx.chunks_exact_mut(nx))
-        {
-            let v: [&[u8]; 5] = std::array::from_fn(|t| &row[t..t + nx]);
-            for (x, (dx, sx)) in dx.iter_mut().zip(sx.iter_mut()).enumerate() {
-                let v = |t: usize| v[t][x] as i32;
-                *dx = d[3] * (v(3) - v(1)) + d[4] * (v(4) - v(0));
-                *sx = s[2] * v(2) + s[1] * (v(1) + v(3)) + s[0] * (v(0) + v(4));
+        // Across the planes: bordered rows y .. y + 4 (scanlines y − 2 ..= y + 2).
+        for r in y..y + 5 {
+            if self.summed[r] {
+                continue;
             }
+            let p: [&[u8]; 5] = std::array::from_fn(|k| &window.planes[k][r * w..][..w]);
+            let (sz, dz) = (&mut self.sz[r * w..][..w], &mut self.dz[r * w..][..w]);
+            for (i, (sz, dz)) in sz.iter_mut().zip(dz.iter_mut()).enumerate() {
+                let v = |k: usize| p[k][i] as i32;
+                *sz = s[2] * v(2) + s[1] * (v(1) + v(3)) + s[0] * (v(0) + v(4));
+                *dz = d[3] * (v(3) - v(1)) + d[4] * (v(4) - v(0));
+            }
+            self.summed[r] = true;
         }
-        // The row pass into the oldest slot.
-        let (dxs, sxs) = (&self.dx, &self.sx);
-        let [dx_sy, sx_dy, sx_sy] = &mut self.filtered[self.oldest];
-        fn rows(a: &[i32], y: usize, nx: usize) -> [&[i32]; 5] {
-            std::array::from_fn(|j| &a[(y + j) * nx..][..nx])
-        }
-        for (y, ((a, b), c)) in dx_sy
-            .chunks_exact_mut(nx)
-            .zip(sx_dy.chunks_exact_mut(nx))
-            .zip(sx_sy.chunks_exact_mut(nx))
-            .take(ny)
+        // Across the rows, over the span's bordered columns.
+        let cols = xs.start..xs.end + 2 * BORDER;
+        let sz: [&[i32]; 5] = std::array::from_fn(|j| &self.sz[(y + j) * w..][cols.clone()]);
+        let dz: [&[i32]; 5] = std::array::from_fn(|j| &self.dz[(y + j) * w..][cols.clone()]);
+        let [sy_sz, dy_sz, sy_dz] = &mut self.rows;
+        let n = cols.len();
+        for (i, ((a, b), c)) in sy_sz[..n]
+            .iter_mut()
+            .zip(dy_sz[..n].iter_mut())
+            .zip(sy_dz[..n].iter_mut())
             .enumerate()
         {
-            let [d0, d1, d2, d3, d4] = rows(dxs, y, nx);
-            let [s0, s1, s2, s3, s4] = rows(sxs, y, nx);
-            for x in 0..nx {
-                a[x] = s[2] * d2[x] + s[1] * (d1[x] + d3[x]) + s[0] * (d0[x] + d4[x]);
-                b[x] = d[3] * (s3[x] - s1[x]) + d[4] * (s4[x] - s0[x]);
-                c[x] = s[2] * s2[x] + s[1] * (s1[x] + s3[x]) + s[0] * (s0[x] + s4[x]);
+            let (t, u) = (|j: usize| sz[j][i], |j: usize| dz[j][i]);
+            *a = s[2] * t(2) + s[1] * (t(1) + t(3)) + s[0] * (t(0) + t(4));
+            *b = d[3] * (t(3) - t(1)) + d[4] * (t(4) - t(0));
+            *c = s[2] * u(2) + s[1] * (u(1) + u(3)) + s[0] * (u(0) + u(4));
+        }
+        // Along the scanline, rounded to the output register (half away
+        // from zero, as `Kernel::round`: the magnitude rounded, the sign kept).
+        let (shift, half) = (self.kernel.shift, (1i32 << self.kernel.shift) >> 1);
+        let round = |v: i32| {
+            let m = (v.abs() + half) >> shift;
+            if v < 0 {
+                -m
+            } else {
+                m
             }
+        };
+        let m = xs.len();
+        fn taps(a: &[i32], m: usize) -> [&[i32]; 5] {
+            std::array::from_fn(|t| &a[t..t + m])
         }
-    }
-
-    /// A plane of zeros (beyond the grid): all its sums are zero.
-    pub fn push_zero(&mut self) {
-        for f in &mut self.filtered[self.oldest] {
-            f.fill(0);
+        let [a0, a1, _, a3, a4] = taps(&sy_sz[..n], m);
+        let [b0, b1, b2, b3, b4] = taps(&dy_sz[..n], m);
+        let [c0, c1, c2, c3, c4] = taps(&sy_dz[..n], m);
+        for (i, g) in out[..m].iter_mut().enumerate() {
+            let gx = d[3] * (a3[i] - a1[i]) + d[4] * (a4[i] - a0[i]);
+            let gy = s[2] * b2[i] + s[1] * (b1[i] + b3[i]) + s[0] * (b0[i] + b4[i]);
+            let gz = s[2] * c2[i] + s[1] * (c1[i] + c3[i]) + s[0] * (c0[i] + c4[i]);
+            *g = [round(gx), round(gy), round(gz)];
         }
-        self.oldest = (self.oldest + 1) % PLANES;
-    }
-
-    /// The gradient of voxel i (`x + nx·y`) of the centre plane (the plane
-    /// pushed two pushes earlier), rounded to the output register.
-    #[inline(always)]
-    pub fn gradient(&self, i: usize) -> [i32; 3] {
-        let (d, s) = (&self.kernel.derivative, &self.kernel.smoothing);
-        let slot = |k: usize| &self.filtered[(self.oldest + k) % PLANES];
-        let mut g = [0i32; 3];
-        for k in 0..PLANES {
-            let [a, b, c] = slot(k);
-            g[0] += s[k] * a[i];
-            g[1] += s[k] * b[i];
-            g[2] += d[k] * c[i];
-        }
-        self.kernel.round(g)
     }
 }
 
-/// [`stream_slab_wide`] with the plane-by-plane separable sums: `each(z,
-/// window, filtered)`, the window for the grey values and `filtered` for
-/// every voxel's gradient.
+/// [`stream_slab_wide`] with the separable sums: `each(z, window,
+/// filtered)`, the window for the grey values and `filtered` for the
+/// gradients of its centre plane's voxels ([`FilteredPlanes::gradient_row`]).
 pub fn stream_slab_filtered(
     volume: &Volume,
     planes: Range<usize>,
     cut: Option<&CutAway>,
     kernel: Kernel,
-    mut each: impl FnMut(usize, &WideWindow<'_>, &FilteredPlanes),
+    mut each: impl FnMut(usize, &WideWindow<'_>, &mut FilteredPlanes),
 ) {
     let [nx, ny, _] = volume.dims();
-    if planes.is_empty() {
-        return;
-    }
-    let mut buffer = WidePlaneBuffer::new(nx, ny);
     let mut filtered = FilteredPlanes::new(nx, ny, kernel);
-    let cut = cut.filter(|c| c.is_active());
-    let mut scratch = Vec::new();
-    let mut push = |buffer: &mut WidePlaneBuffer, filtered: &mut FilteredPlanes, z: isize| {
-        match streamed_plane(volume, cut, z, &mut scratch) {
-            Some(plane) => {
-                buffer.push_plane(plane);
-                // The plane just pushed is the newest of the window's five.
-                filtered.push_padded(buffer.window().planes[PLANES - 1]);
-            }
-            None => {
-                buffer.push_zero_plane();
-                filtered.push_zero();
-            }
-        }
-    };
-    let first = planes.start as isize;
-    for z in first - 2..first + 2 {
-        push(&mut buffer, &mut filtered, z);
-    }
-    for z in planes {
-        push(&mut buffer, &mut filtered, z as isize + 2);
-        each(z, &buffer.window(), &filtered);
-    }
+    stream_slab_wide(volume, planes, cut, |z, window| {
+        filtered.next_plane();
+        each(z, window, &mut filtered);
+    });
 }
 
 #[cfg(test)]
@@ -345,40 +328,46 @@ mod tests {
     }
 
     #[test]
-    fn every_vector_level_filters_the_same_integers() {
+    fn every_vector_level_and_span_gives_the_windows_gradients() {
         use crate::GradientEstimator;
-        // Widths around the lane counts (4, 8, 16 i32s) and their tails.
-        for (seed, [nx, ny]) in [
-            (1, [1, 1]),
-            (2, [7, 3]),
-            (3, [16, 5]),
-            (4, [33, 9]),
-            (5, [70, 4]),
+        // Widths around the lane counts (4, 8, 16 i32s) and their tails;
+        // spans of every start and length on the narrow ones.
+        for (seed, dims) in [
+            (1, [1, 1, 1]),
+            (2, [7, 3, 4]),
+            (3, [16, 5, 5]),
+            (4, [33, 9, 3]),
+            (5, [70, 4, 6]),
         ] {
-            let v = crate::test_support::random_volume([nx + 4, ny + 4, 1], seed);
-            let padded = v.plane(0);
+            let v = crate::test_support::random_volume(dims, seed);
             for e in [GradientEstimator::Farid5, GradientEstimator::Binomial5] {
-                let mut reference = FilteredPlanes::new(nx, ny, e.kernel());
-                reference.push_padded_at(CpuLevel::Scalar, padded);
-                for level in CpuLevel::available() {
-                    let mut f = FilteredPlanes::new(nx, ny, e.kernel());
-                    f.push_padded_at(level, padded);
-                    assert_eq!(f.filtered, reference.filtered, "{level:?} {e} {nx}x{ny}");
-                    assert!(f.filtered[0].iter().all(|p| p.len() == nx * ny));
-                }
-                // And the reference is the direct sum: voxel (x, y)'s DxSy.
-                let (d, s) = (e.kernel().derivative, e.kernel().smoothing);
-                for y in 0..ny {
-                    for x in 0..nx {
-                        let mut want = 0;
-                        for j in 0..5 {
-                            for t in 0..5 {
-                                want += s[j] * d[t] * padded[(y + j) * (nx + 4) + x + t] as i32;
+                let k = e.kernel();
+                let mut filtered = FilteredPlanes::new(dims[0], dims[1], k);
+                let mut out = vec![[0; 3]; dims[0]];
+                stream_slab_wide(&v, 0..dims[2], None, |z, w| {
+                    for level in CpuLevel::available() {
+                        filtered.next_plane();
+                        for y in (0..dims[1]).rev() {
+                            let spans: Vec<Range<usize>> = if dims[0] <= 16 {
+                                (0..dims[0])
+                                    .flat_map(|a| (a + 1..=dims[0]).map(move |b| a..b))
+                                    .collect()
+                            } else {
+                                vec![0..dims[0], 3..dims[0] - 5]
+                            };
+                            for xs in spans {
+                                filtered.gradient_row(level, w, y, xs.clone(), &mut out);
+                                for (i, x) in xs.clone().enumerate() {
+                                    let want = w.separable(w.padded_index(x, y), &k);
+                                    assert_eq!(
+                                        out[i], want,
+                                        "{level:?} {e} {dims:?} ({x}, {y}, {z}) of {xs:?}"
+                                    );
+                                }
                             }
                         }
-                        assert_eq!(reference.filtered[0][0][y * nx + x], want, "{e} ({x}, {y})");
                     }
-                }
+                });
             }
         }
     }
@@ -431,8 +420,10 @@ mod tests {
                                     })
                                     .collect::<Vec<_>>()[..]
                             );
-                            for i in 0..dims[0] * dims[1] {
-                                filtered.push((z, f.gradient(i)));
+                            let mut row = vec![[0; 3]; dims[0]];
+                            for y in 0..dims[1] {
+                                f.gradient_row(CpuLevel::current(), w, y, 0..dims[0], &mut row);
+                                filtered.extend(row.iter().map(|&g| (z, g)));
                             }
                         });
                     }
