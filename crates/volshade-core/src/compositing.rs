@@ -314,11 +314,16 @@ pub(crate) struct Classified {
 impl Classified {
     /// Plane z's scanline starts and the voxels they index; none where z
     /// was not classified.
-    fn plane(&self, z: usize) -> Option<(&[usize], &[RunVoxel])> {
+    fn plane(&self, z: usize) -> Option<ClassifiedPlane<'_>> {
         let ny = self.dims[1];
+        let words = self.dims[0].div_ceil(64);
         let part = self.parts.iter().find(|p| p.planes.contains(&z))?;
         let r0 = (z - part.planes.start) * ny;
-        Some((&part.starts[r0..r0 + ny + 1], &part.voxels[..]))
+        Some((
+            &part.starts[r0..r0 + ny + 1],
+            &part.voxels[..],
+            &part.bits[r0 * words..(r0 + ny) * words],
+        ))
     }
 
     /// The runs of `principal`: along z the classification's own segments
@@ -332,11 +337,15 @@ impl Classified {
     }
 }
 
+/// A classified z plane: its scanlines' starts, the voxels they index and
+/// the scanlines' occupancy words.
+type ClassifiedPlane<'a> = (&'a [usize], &'a [RunVoxel], &'a [u64]);
+
 /// The voxels of scanline y of a plane from [`Classified::plane`].
 #[inline(always)]
-fn scanline<'a>(plane: Option<(&[usize], &'a [RunVoxel])>, y: usize) -> &'a [RunVoxel] {
+fn scanline<'a>(plane: Option<ClassifiedPlane<'a>>, y: usize) -> &'a [RunVoxel] {
     match plane {
-        Some((starts, voxels)) => &voxels[starts[y]..starts[y + 1]],
+        Some((starts, voxels, _)) => &voxels[starts[y]..starts[y + 1]],
         None => &[],
     }
 }
@@ -426,7 +435,7 @@ impl Runs {
     /// y the classification's scanlines ordered plane (y) by plane; along
     /// x each z plane's voxels transposed (a row is a column x of the
     /// plane, in order of y).
-    pub(crate) fn of(classified: &Classified, principal: usize, threads: usize) -> Runs {
+    pub(crate) fn of<'a>(classified: &'a Classified, principal: usize, threads: usize) -> Runs {
         debug_assert!(principal < 2, "runs along z are the classification's");
         let dims = classified.dims;
         let ny = dims[1];
@@ -440,7 +449,8 @@ impl Runs {
             let rows = ks.len() * per_plane;
             let mut bits = vec![0u64; rows * words];
             if principal == 1 {
-                // Row (y, zr) is scanline y of held plane zr, as it is.
+                // Row (y, zr) is scanline y of held plane zr as it is,
+                // occupancy and all (a is x in both).
                 let line = |r: usize| scanline(by_z[r % per_plane], ks.start + r / per_plane);
                 let mut starts = Vec::with_capacity(rows + 1);
                 starts.push(0);
@@ -450,8 +460,10 @@ impl Runs {
                 let mut voxels = Vec::with_capacity(starts[rows]);
                 for r in 0..rows {
                     voxels.extend_from_slice(line(r));
-                    for v in line(r) {
-                        occupy(&mut bits[r * words..], v.a as usize);
+                    if let Some((_, _, occupancy)) = by_z[r % per_plane] {
+                        let y = ks.start + r / per_plane;
+                        bits[r * words..(r + 1) * words]
+                            .copy_from_slice(&occupancy[y * words..(y + 1) * words]);
                     }
                 }
                 return Segment {
@@ -464,16 +476,39 @@ impl Runs {
             // Along x, a plane at a time: the counts of plane zr's columns
             // (row (x, zr) is column x), then its voxels in those columns
             // sorted by column (a counting sort in cache; within a column
-            // they arrive in order of y), each column copied out as its row.
-            let column_of = |a: u16| (a as usize).wrapping_sub(ks.start);
+            // they arrive in order of y), each column copied out as its
+            // row with its occupancy words.
+            // A scanline's voxels in this element's columns (it is in order of x).
+            // The first and last elements find their end by walking only
+            // their own voxels; one between searches for its start.
+            let columns = |line: &'a [RunVoxel]| -> &'a [RunVoxel] {
+                let lo = if ks.start == 0 {
+                    0
+                } else if ks.end == dims[0] {
+                    let inside = line.iter().rev().take_while(|v| v.a as usize >= ks.start);
+                    line.len() - inside.count()
+                } else {
+                    line.partition_point(|v| (v.a as usize) < ks.start)
+                };
+                let rest = &line[lo..];
+                let n = if ks.end == dims[0] {
+                    rest.len()
+                } else {
+                    rest.iter().take_while(|v| (v.a as usize) < ks.end).count()
+                };
+                &rest[..n]
+            };
             let mut counts = vec![0usize; rows];
+            let mut column = vec![0usize; ks.len()];
             for (zr, plane) in by_z.iter().enumerate() {
+                column.fill(0);
                 for y in 0..ny {
-                    for v in scanline(*plane, y) {
-                        if let Some(n) = counts.get_mut(column_of(v.a) * per_plane + zr) {
-                            *n += 1;
-                        }
+                    for v in columns(scanline(*plane, y)) {
+                        column[v.a as usize - ks.start] += 1;
                     }
+                }
+                for (x, &n) in column.iter().enumerate() {
+                    counts[x * per_plane + zr] = n;
                 }
             }
             let mut starts = Vec::with_capacity(rows + 1);
@@ -483,6 +518,7 @@ impl Runs {
             }
             let mut voxels = vec![RunVoxel::default(); starts[rows]];
             let (mut sorted, mut at) = (Vec::new(), vec![0usize; ks.len() + 1]);
+            let mut occupancy = vec![0u64; words];
             for (zr, plane) in by_z.iter().enumerate() {
                 let row = |x: usize| x * per_plane + zr;
                 for x in 0..ks.len() {
@@ -491,20 +527,23 @@ impl Runs {
                 sorted.resize(at[ks.len()], RunVoxel::default());
                 let mut cursor = at.clone();
                 for y in 0..ny {
-                    for v in scanline(*plane, y) {
-                        let x = column_of(v.a);
-                        if x < ks.len() {
-                            sorted[cursor[x]] = RunVoxel { a: y as u16, ..*v };
-                            cursor[x] += 1;
-                        }
+                    for v in columns(scanline(*plane, y)) {
+                        let x = v.a as usize - ks.start;
+                        sorted[cursor[x]] = RunVoxel { a: y as u16, ..*v };
+                        cursor[x] += 1;
                     }
                 }
                 for x in 0..ks.len() {
                     let (r, column) = (row(x), &sorted[at[x]..at[x + 1]]);
-                    voxels[starts[r]..starts[r + 1]].copy_from_slice(column);
-                    for v in column {
-                        occupy(&mut bits[r * words..], v.a as usize);
+                    if column.is_empty() {
+                        continue;
                     }
+                    voxels[starts[r]..starts[r + 1]].copy_from_slice(column);
+                    occupancy.fill(0);
+                    for v in column {
+                        occupy(&mut occupancy, v.a as usize);
+                    }
+                    bits[r * words..(r + 1) * words].copy_from_slice(&occupancy);
                 }
             }
             Segment {
