@@ -249,15 +249,7 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
             let started = Instant::now();
             let normals = Normals::of(plan);
             let classified = classify(plan, c, volume, &normals);
-            let t_c = ms(started);
             let runs = classified.into_runs(c.shear_warp.principal, plan.threads);
-            if std::env::var_os("VS_T").is_some() {
-                eprintln!(
-                    "TMP classify {t_c:.1} runs {:.1} p {}",
-                    ms(started) - t_c,
-                    c.shear_warp.principal
-                );
-            }
             timings.preparation_ms = ms(started);
             return finish_composite(plan, &runs, &normals, timings);
         }
