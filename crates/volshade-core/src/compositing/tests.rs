@@ -700,3 +700,96 @@ fn the_inline_floor_and_roundings_equal_the_standard_ones() {
         }
     }
 }
+
+#[test]
+fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
+    // A shaded frame (gradients and normal indices), a cut, 1–3 elements,
+    // and a processing element's slab of planes (classify_planes).
+    let v = smooth_volume([70, 9, 7], [1.0; 3], 5);
+    let mut s = composite_settings(ramp("40:0,255:0.6"), 0.99);
+    s.lighting = LightingModel::default();
+    s.cut_away = crate::cut_away::CutAway::new(
+        &[crate::cut_away::Cut::Box {
+            min: [-1.0; 3],
+            max: [20.0, 4.0, 3.0],
+        }],
+        crate::cut_away::CutShows::Surface,
+    )
+    .unwrap();
+    for threads in [1, 2, 3] {
+        s.threads = threads;
+        let plan = crate::frame_plan::plan(&v, &s).unwrap();
+        let BlendStage::Composite(c) = &plan.blend else {
+            panic!("a composite plan")
+        };
+        let normals = Normals::of(&plan);
+        for planes in [0..7, 2..5] {
+            // Dense, from the classification's own scanlines: (x, y, z) → voxel.
+            let mut dense = std::collections::HashMap::new();
+            let classified = classify_planes(&plan, c, &v, &normals, planes.clone());
+            for z in 0..7 {
+                for y in 0..9 {
+                    for voxel in scanline(classified.plane(z), y) {
+                        assert!(planes.contains(&z), "plane {z} was not classified");
+                        assert!(c.base[voxel.grey as usize] > 0 && voxel.base > 0);
+                        dense.insert([voxel.a as usize, y, z], *voxel);
+                    }
+                }
+            }
+            assert!(dense.len() > 100, "{} voxels with opacity", dense.len());
+            let mut runs: Vec<Runs> = (0..2).map(|p| Runs::of(&classified, p, threads)).collect();
+            runs.push(classified.into_runs(2, threads));
+            for (principal, runs) in runs.iter().enumerate() {
+                assert_eq!(runs.len(), dense.len(), "principal {principal}");
+                let (a, b) = in_plane(principal);
+                let dims = [70, 9, 7];
+                for k in 0..dims[principal] {
+                    let mut rows = None::<(usize, usize)>;
+                    for row in 0..dims[b] {
+                        let run = runs.row(k, row);
+                        let mut p = [0; 3];
+                        p[principal] = k;
+                        p[b] = row;
+                        let want: Vec<(usize, RunVoxel)> = (0..dims[a])
+                            .filter_map(|i| {
+                                p[a] = i;
+                                dense.get(&p).map(|&voxel| {
+                                    (
+                                        i,
+                                        RunVoxel {
+                                            a: i as u16,
+                                            ..voxel
+                                        },
+                                    )
+                                })
+                            })
+                            .collect();
+                        let got: Vec<(usize, RunVoxel)> =
+                            run.iter().map(|v| (v.a as usize, *v)).collect();
+                        assert_eq!(got, want, "principal {principal}, plane {k}, row {row}");
+                        for start in [-1isize, 0, 5, 63, 64] {
+                            let bits = runs.bits_from(k, row, start);
+                            for j in 0..64 {
+                                let at = start + j;
+                                let set = at >= 0 && want.iter().any(|&(i, _)| i as isize == at);
+                                assert_eq!(
+                                    bits >> j & 1 == 1,
+                                    set,
+                                    "bit {at} of {principal}/{k}/{row}"
+                                );
+                            }
+                        }
+                        if !want.is_empty() {
+                            rows = Some(rows.map_or((row, row), |(f, _)| (f, row)));
+                        }
+                    }
+                    assert_eq!(
+                        runs.occupied_rows(k),
+                        rows,
+                        "principal {principal}, plane {k}"
+                    );
+                }
+            }
+        }
+    }
+}
