@@ -1504,67 +1504,184 @@ pub(crate) fn project(
     let far = (np.max(2) - 1) as f32;
     let nz = plan.dims[2] as isize;
     let owns = |z1: isize| own.contains(&(z1.clamp(0, nz - 1) as usize));
+    // Each plane's place along the rays, offset and fixed weights.
+    let planes: Vec<ProjectedPlane> = sw
+        .planes(np)
+        .enumerate()
+        .filter(|&(_, k)| sw.principal != 2 || own.contains(&k))
+        .map(|(order, k)| {
+            let [(ia, fa), (ib, fb)] = sw.plane_offset(k);
+            ProjectedPlane {
+                k,
+                ia,
+                ib,
+                weights: [
+                    fa * fb,
+                    (1.0 - fa) * fb,
+                    fa * (1.0 - fb),
+                    (1.0 - fa) * (1.0 - fb),
+                ],
+                cue: 1.0 - p.depth_cue * order as f32 / far,
+            }
+        })
+        .collect();
     processing_elements::for_each_band(plan.threads, &mut image, width, |first_row, band| {
         let rows = band.len() / width;
-        for (order, k) in sw.planes(np).enumerate() {
-            if sw.principal == 2 && !own.contains(&k) {
-                continue;
+        // The pixels of intermediate row `r` of the band that plane `pp`'s
+        // slice rows b0 and b1 = b0 + 1 (`source`: their voxels along a,
+        // none outside the plane) can sample.
+        let mut take = |pp: &ProjectedPlane, r: usize, source: [Option<&[u8]>; 2]| {
+            let row = &mut band[r * width..(r + 1) * width];
+            let (mut u0, mut u1) = (pp.ia, pp.ia + na as isize + 1);
+            if sw.a == 2 {
+                // The pixels whose upper tap a1 = u − ia is owned.
+                if own.start > 0 {
+                    u0 = u0.max(own.start as isize + pp.ia);
+                }
+                if (own.end as isize) < nz {
+                    u1 = u1.min(own.end as isize + pp.ia);
+                }
             }
-            let cue = 1.0 - p.depth_cue * order as f32 / far;
-            let [(ia, fa), (ib, fb)] = sw.plane_offset(k);
+            let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
+            project_row(
+                &mut row[u0..u1],
+                u0 as isize - pp.ia,
+                pp,
+                source,
+                na,
+                maximum,
+            );
+        };
+        if sw.principal == 0 {
+            // Along x a slice row (x, ·, z) runs across the stream with a
+            // stride of a scanline. A projection takes its planes in any
+            // order (the largest or smallest sample is the same whichever
+            // comes first), so this takes the z planes in turn — each is
+            // in the cache while every x plane's column of it is gathered.
+            let (mut c0, mut c1) = (vec![0u8; na], vec![0u8; na]);
+            let gather = |column: &mut [u8], k: usize, b: isize| -> bool {
+                if !(0..nb as isize).contains(&b) {
+                    return false;
+                }
+                let base = k * sp + b as usize * sb - held;
+                for (a, out) in column.iter_mut().enumerate() {
+                    *out = voxels[base + a * sa];
+                }
+                true
+            };
+            for b1 in 0..=nb as isize {
+                if sw.b == 2 && !owns(b1) {
+                    continue;
+                }
+                for pp in &planes {
+                    // Intermediate row v takes slice rows b1 = v − ib and b1 − 1.
+                    let r = b1 + pp.ib - first_row as isize;
+                    if !(0..rows as isize).contains(&r) {
+                        continue;
+                    }
+                    let has0 = gather(&mut c0, pp.k, b1 - 1);
+                    let has1 = gather(&mut c1, pp.k, b1);
+                    let source = [has0.then_some(&c0[..]), has1.then_some(&c1[..])];
+                    take(pp, r as usize, source);
+                }
+            }
+            return;
+        }
+        for pp in &planes {
             for r in 0..rows {
-                let b1 = (first_row + r) as isize - ib;
+                let b1 = (first_row + r) as isize - pp.ib;
                 let b0 = b1 - 1;
                 if b0 >= nb as isize || b1 < 0 || (sw.b == 2 && !owns(b1)) {
                     continue;
                 }
-                let row = &mut band[r * width..(r + 1) * width];
-                let (mut u0, mut u1) = (ia, ia + na as isize + 1);
-                if sw.a == 2 {
-                    // The pixels whose upper tap a1 = u − ia is owned.
-                    if own.start > 0 {
-                        u0 = u0.max(own.start as isize + ia);
-                    }
-                    if (own.end as isize) < nz {
-                        u1 = u1.min(own.end as isize + ia);
-                    }
-                }
-                let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
-                for (u, out) in row.iter_mut().enumerate().take(u1).skip(u0) {
-                    let a1 = u as isize - ia;
-                    let a0 = a1 - 1;
-                    let (mut sum, mut weight) = (0f32, 0f32);
-                    for (a, b, w) in [
-                        (a0, b0, fa * fb),
-                        (a1, b0, (1.0 - fa) * fb),
-                        (a0, b1, fa * (1.0 - fb)),
-                        (a1, b1, (1.0 - fa) * (1.0 - fb)),
-                    ] {
-                        if w > 0.0 && (0..na as isize).contains(&a) && (0..nb as isize).contains(&b)
-                        {
-                            sum += w * voxels[k * sp + b as usize * sb + a as usize * sa - held]
-                                as f32;
-                            weight += w;
-                        }
-                    }
-                    // A sample more than half outside the plane is no sample.
-                    if weight < 0.5 {
-                        continue;
-                    }
-                    let value = cue * if weight == 1.0 { sum } else { sum / weight };
-                    let better = if maximum {
-                        value > out.0
-                    } else {
-                        value < out.0
-                    };
-                    if better || !out.1 {
-                        *out = (value, true);
-                    }
-                }
+                // Along z or y a slice row is contiguous in the stream.
+                let slice = |b: isize| {
+                    (0..nb as isize).contains(&b).then(|| {
+                        let base = pp.k * sp + b as usize * sb - held;
+                        &voxels[base..base + na]
+                    })
+                };
+                take(pp, r, [slice(b0), slice(b1)]);
             }
         }
     });
     image
+}
+
+/// One plane of a projection: the plane along the principal axis, its
+/// whole offsets on the intermediate image, its bilinear weights (taps a0
+/// b0, a1 b0, a0 b1, a1 b1) and its depth cue.
+struct ProjectedPlane {
+    k: usize,
+    ia: isize,
+    ib: isize,
+    weights: [f32; 4],
+    cue: f32,
+}
+
+/// One intermediate row's pixels from a plane's two slice rows (`source`,
+/// b0 and b1: the voxels along a, none outside the plane): pixel i of
+/// `row` has taps a1 = `a_first` + i and a0 = a1 − 1, each tap's weight
+/// summed only where it lies inside. Where all four taps are inside, the
+/// sums need no test (a tap of weight 0 adds 0 to a non-negative sum: the
+/// same bytes as skipping it).
+#[inline(always)]
+fn project_row(
+    row: &mut [(f32, bool)],
+    a_first: isize,
+    pp: &ProjectedPlane,
+    source: [Option<&[u8]>; 2],
+    na: usize,
+    maximum: bool,
+) {
+    let [w00, w10, w01, w11] = pp.weights;
+    let full = pp
+        .weights
+        .iter()
+        .filter(|&&w| w > 0.0)
+        .fold(0f32, |s, &w| s + w);
+    let put = |out: &mut (f32, bool), sum: f32, weight: f32| {
+        // A sample more than half outside the plane is no sample.
+        if weight < 0.5 {
+            return;
+        }
+        let value = pp.cue * if weight == 1.0 { sum } else { sum / weight };
+        let better = if maximum {
+            value > out.0
+        } else {
+            value < out.0
+        };
+        if better || !out.1 {
+            *out = (value, true);
+        }
+    };
+    for (i, out) in row.iter_mut().enumerate() {
+        let a1 = a_first + i as isize;
+        let a0 = a1 - 1;
+        if let ([Some(r0), Some(r1)], true) = (source, a0 >= 0 && (a1 as usize) < na) {
+            let (a0, a1) = (a0 as usize, a1 as usize);
+            let sum = 0f32
+                + w00 * r0[a0] as f32
+                + w10 * r0[a1] as f32
+                + w01 * r1[a0] as f32
+                + w11 * r1[a1] as f32;
+            put(out, sum, full);
+            continue;
+        }
+        let (mut sum, mut weight) = (0f32, 0f32);
+        for (a, source, w) in [
+            (a0, source[0], w00),
+            (a1, source[0], w10),
+            (a0, source[1], w01),
+            (a1, source[1], w11),
+        ] {
+            if let (true, Some(r)) = (w > 0.0 && (0..na as isize).contains(&a), source) {
+                sum += w * r[a as usize] as f32;
+                weight += w;
+            }
+        }
+        put(out, sum, weight);
+    }
 }
 
 /// `x.floor()` for |x| < 2⁶³, inline: the baseline x86-64 target has no
