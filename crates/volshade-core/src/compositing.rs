@@ -1757,59 +1757,84 @@ fn warp_composite(
         },
         false,
     );
-    let mut out = vec![empty; width * height];
-    // Each row's work is its tapped span: the bands balance those.
+    // Each row's work is its tapped span: the bands balance those. Each
+    // element builds its band's rows of the frame's grey pixels, coverage
+    // and (for colour) RGB, joined in band order.
     let spans: Vec<std::ops::Range<usize>> = (0..height)
         .map(|y| tapped_span(sw, y, width, reach))
         .collect();
     let weights: Vec<u64> = spans.iter().map(|xs| xs.len() as u64 + 1).collect();
-    processing_elements::for_each_weighted_band(
-        plan.threads,
-        &mut out,
-        width,
-        &weights,
-        |first_row, band| {
-            for (r, row) in band.chunks_mut(width).enumerate() {
-                let y = first_row + r;
-                let xs = spans[y].clone();
-                for (x, pixel) in row.iter_mut().enumerate().take(xs.end).skip(xs.start) {
-                    let mut acc = [0f32; 4];
-                    let taps = taps(sw, x, y);
-                    let (u0, v0) = (taps[0].0, taps[0].1);
-                    if u0 >= 0 && v0 >= 0 && u0 + 1 < iw as isize && v0 + 1 < ih as isize {
-                        // All four taps inside. A tap of weight 0 adds 0 to a
-                        // finite sum: the same bytes as skipping it.
-                        for (u, v, w) in taps {
+    let bands = processing_elements::weighted_bands(plan.threads, height, &weights);
+    let parts = processing_elements::map(plan.threads, &bands, |rows| {
+        let n = rows.len() * width;
+        let grey_of = |rgb: [u8; 3]| {
+            if c.grey {
+                rgb[0]
+            } else {
+                round_to_byte(
+                    0.2126 * rgb[0] as f32 + 0.7152 * rgb[1] as f32 + 0.0722 * rgb[2] as f32,
+                )
+            }
+        };
+        let mut pixels = vec![grey_of(empty.0); n];
+        let mut covered = vec![false; n];
+        let mut colour = (!c.grey).then(|| vec![empty.0; n]);
+        for (r, y) in rows.enumerate() {
+            for x in spans[y].clone() {
+                let mut acc = [0f32; 4];
+                let taps = taps(sw, x, y);
+                let (u0, v0) = (taps[0].0, taps[0].1);
+                if u0 >= 0 && v0 >= 0 && u0 + 1 < iw as isize && v0 + 1 < ih as isize {
+                    // All four taps inside. A tap of weight 0 adds 0 to a
+                    // finite sum: the same bytes as skipping it.
+                    for (u, v, w) in taps {
+                        let s = &intermediate[v as usize * iw + u as usize];
+                        for ch in 0..4 {
+                            acc[ch] += w * s[ch];
+                        }
+                    }
+                } else {
+                    for (u, v, w) in taps {
+                        if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v)
+                        {
                             let s = &intermediate[v as usize * iw + u as usize];
                             for ch in 0..4 {
                                 acc[ch] += w * s[ch];
                             }
                         }
-                    } else {
-                        for (u, v, w) in taps {
-                            if w > 0.0
-                                && (0..iw as isize).contains(&u)
-                                && (0..ih as isize).contains(&v)
-                            {
-                                let s = &intermediate[v as usize * iw + u as usize];
-                                for ch in 0..4 {
-                                    acc[ch] += w * s[ch];
-                                }
-                            }
-                        }
                     }
-                    let rest = 1.0 - acc[3];
-                    let rgb = if c.grey {
-                        [to_byte(acc[0] + rest * background[0]); 3]
-                    } else {
-                        [0, 1, 2].map(|ch| to_byte(acc[ch] + rest * background[ch]))
-                    };
-                    *pixel = (rgb, acc[3] > 0.0);
+                }
+                let rest = 1.0 - acc[3];
+                let rgb = if c.grey {
+                    [to_byte(acc[0] + rest * background[0]); 3]
+                } else {
+                    [0, 1, 2].map(|ch| to_byte(acc[ch] + rest * background[ch]))
+                };
+                let i = r * width + x;
+                pixels[i] = grey_of(rgb);
+                covered[i] = acc[3] > 0.0;
+                if let Some(colour) = &mut colour {
+                    colour[i] = rgb;
                 }
             }
-        },
-    );
-    finish_colour(width, height, &out, c.grey)
+        }
+        (pixels, covered, colour)
+    });
+    let mut image = CoveredImage {
+        width,
+        height,
+        pixels: Vec::with_capacity(width * height),
+        covered: Vec::with_capacity(width * height),
+    };
+    let mut colour = (!c.grey).then(|| Vec::with_capacity(width * height));
+    for (pixels, covered, rgb) in parts {
+        image.pixels.extend_from_slice(&pixels);
+        image.covered.extend_from_slice(&covered);
+        if let (Some(all), Some(rgb)) = (&mut colour, rgb) {
+            all.extend_from_slice(&rgb);
+        }
+    }
+    (image, colour)
 }
 
 /// The pixels of final row y some tap of which may lie in the

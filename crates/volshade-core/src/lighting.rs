@@ -222,6 +222,115 @@ impl Lighting {
         self.shade_normal([p[0] / l, p[1] / l, p[2] / l])
     }
 
+    /// [`Lighting::shade_gradient`] of every gradient of `gradients` into
+    /// `out`, eight at a time in the vector lanes of `level` (at most what
+    /// the CPU runs): the same operations in the same order on each lane —
+    /// the square root and divisions are correctly rounded at every width,
+    /// a whole shininess is raised by the same multiplications as `powi` —
+    /// so every byte is the one-at-a-time shade (the tests hold them equal).
+    pub fn shade_gradients(
+        &self,
+        level: crate::simd::CpuLevel,
+        gradients: &[[f64; 3]],
+        spacing: [f64; 3],
+        out: &mut [u8],
+    ) {
+        crate::simd::vectorised(
+            level,
+            #[inline(always)]
+            || self.shade_lanes(gradients, spacing, out),
+        )
+    }
+
+    #[inline(always)]
+    fn shade_lanes(&self, gradients: &[[f64; 3]], spacing: [f64; 3], out: &mut [u8]) {
+        const LANES: usize = 8;
+        let m = &self.model;
+        let unit_spacing = spacing == [1.0; 3];
+        // powi's multiplications: on each set bit of the exponent, squaring between.
+        let whole = m.shininess.fract() == 0.0 && m.shininess >= 0.0;
+        let exponent = m.shininess as i32;
+        let (light, viewer, halfway) = (self.light, self.viewer, self.halfway);
+        for (g, out) in gradients.chunks(LANES).zip(out.chunks_mut(LANES)) {
+            if g.len() < LANES || (m.specular > 0.0 && !whole) {
+                for (g, out) in g.iter().zip(out.iter_mut()) {
+                    *out = self.shade_gradient(*g, spacing);
+                }
+                continue;
+            }
+            let lanes = |f: &dyn Fn(usize) -> f64| -> [f64; LANES] { std::array::from_fn(f) };
+            let p: [[f64; LANES]; 3] = std::array::from_fn(|c| {
+                lanes(&|l| {
+                    if unit_spacing {
+                        -g[l][c]
+                    } else {
+                        -g[l][c] / spacing[c]
+                    }
+                })
+            });
+            let mut length = [0f64; LANES];
+            for l in 0..LANES {
+                length[l] = (p[0][l] * p[0][l] + p[1][l] * p[1][l] + p[2][l] * p[2][l]).sqrt();
+            }
+            let mut n = [[0f64; LANES]; 3];
+            for c in 0..3 {
+                for l in 0..LANES {
+                    n[c][l] = p[c][l] / length[l];
+                }
+            }
+            let mut n_dot_l = [0f64; LANES];
+            let mut i = [m.ambient; LANES];
+            for l in 0..LANES {
+                n_dot_l[l] = n[0][l] * light[0] + n[1][l] * light[1] + n[2][l] * light[2];
+                if n_dot_l[l] > 0.0 {
+                    i[l] += m.diffuse * n_dot_l[l];
+                }
+            }
+            if m.specular > 0.0 {
+                let mut s = [0f64; LANES];
+                for l in 0..LANES {
+                    s[l] = match m.specular_model {
+                        SpecularModel::Phong => {
+                            let r = [0, 1, 2].map(|c| 2.0 * n_dot_l[l] * n[c][l] - light[c]);
+                            r[0] * viewer[0] + r[1] * viewer[1] + r[2] * viewer[2]
+                        }
+                        SpecularModel::BlinnPhong => {
+                            n[0][l] * halfway[0] + n[1][l] * halfway[1] + n[2][l] * halfway[2]
+                        }
+                    };
+                }
+                let (mut a, mut power, mut bits) = (s, [1f64; LANES], exponent as u32);
+                loop {
+                    if bits & 1 != 0 {
+                        for l in 0..LANES {
+                            power[l] *= a[l];
+                        }
+                    }
+                    bits >>= 1;
+                    if bits == 0 {
+                        break;
+                    }
+                    for l in 0..LANES {
+                        a[l] *= a[l];
+                    }
+                }
+                for l in 0..LANES {
+                    if n_dot_l[l] > 0.0 && s[l] > 0.0 {
+                        i[l] += m.specular * power[l];
+                    }
+                }
+            }
+            let flat = to_byte(m.ambient.clamp(0.0, 1.0));
+            for l in 0..LANES {
+                out[l] = if length[l] == 0.0 {
+                    flat
+                } else {
+                    to_byte(i[l].clamp(0.0, 1.0))
+                };
+            }
+        }
+    }
+
     /// The 8-bit shade of an outward normal given in voxel index units (as
     /// the voxeliser's exact normals are), on a grid with the given spacing.
     pub fn shade_index_normal(&self, n: [f64; 3], spacing: [f64; 3]) -> u8 {
@@ -241,6 +350,60 @@ fn to_byte(i: f64) -> u8 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn shades_in_vector_lanes_are_the_one_at_a_time_shades() {
+        let mut rng = crate::test_support::SplitMix64(23);
+        let mut gradients: Vec<[f64; 3]> = (0..1000)
+            .map(|_| [0; 3].map(|_| (rng.next_f64() - 0.5) * 2000.0))
+            .collect();
+        // Zero (the ambient shade), axis-aligned, small and half-integer ones.
+        gradients.extend([
+            [0.0; 3],
+            [1.0, 0.0, 0.0],
+            [0.0, -3.0, 0.0],
+            [0.5, 0.5, -0.5],
+            [1e-9, 0.0, 0.0],
+        ]);
+        gradients.extend((0..40).map(|k| [k as f64 - 20.0, 7.0, -(k as f64)]));
+        for (specular, shininess, model) in [
+            (0.0, 24.0, SpecularModel::Phong),
+            (0.6, 24.0, SpecularModel::Phong),
+            (0.6, 1.0, SpecularModel::BlinnPhong),
+            (1.0, 1000.0, SpecularModel::Phong),
+            (0.4, 7.5, SpecularModel::BlinnPhong),
+        ] {
+            let m = LightingModel {
+                ambient: 0.15,
+                diffuse: 0.7,
+                specular,
+                shininess,
+                specular_model: model,
+                ..LightingModel::default()
+            };
+            for (light, viewer) in [
+                ([0.3, -0.2, 1.0], [0.0, 0.0, 1.0]),
+                ([-1.0, 0.4, 0.1], [0.2, 0.9, -0.3]),
+            ] {
+                let lighting = Lighting::new(m, light, viewer).unwrap();
+                for spacing in [[1.0; 3], [0.5, 0.9, 2.5]] {
+                    let want: Vec<u8> = gradients
+                        .iter()
+                        .map(|&g| lighting.shade_gradient(g, spacing))
+                        .collect();
+                    assert!(want.iter().any(|&v| v != want[0]), "shades vary");
+                    for level in crate::simd::CpuLevel::available() {
+                        let mut got = vec![0u8; gradients.len()];
+                        lighting.shade_gradients(level, &gradients, spacing, &mut got);
+                        assert_eq!(
+                            got, want,
+                            "{level:?} {specular} {shininess} {model:?} {spacing:?}"
+                        );
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn to_byte_rounds_exactly_as_f64_round() {

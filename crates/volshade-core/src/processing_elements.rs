@@ -105,6 +105,23 @@ pub fn for_each_weighted_band<T: Send>(
     job: impl Fn(usize, &mut [T]) + Sync,
 ) {
     let rows = out.len() / width.max(1);
+    let cuts = weighted_bands(threads, rows, weights);
+    let mut bands = Vec::with_capacity(cuts.len());
+    let mut rest = out;
+    for band_rows in cuts {
+        let (band, tail) = rest.split_at_mut(band_rows.len() * width.max(1));
+        if !band.is_empty() {
+            bands.push((band_rows.start, band));
+        }
+        rest = tail;
+    }
+    for_each(threads, bands, |(first, band)| job(first, band));
+}
+
+/// The bands of [`for_each_weighted_band`]: up to `threads` contiguous
+/// ranges of `rows` of near-equal total weight (for a [`map`] whose jobs
+/// build their band's rows themselves).
+pub fn weighted_bands(threads: usize, rows: usize, weights: &[u64]) -> Vec<Range<usize>> {
     let threads = threads.clamp(1, rows.max(1));
     let total: u64 = weights.iter().take(rows).sum();
     // Row cuts: band t ends at the first row where the running weight
@@ -122,16 +139,7 @@ pub fn for_each_weighted_band<T: Send>(
         cuts.push(row);
     }
     cuts.push(rows);
-    let mut bands = Vec::with_capacity(threads);
-    let mut rest = out;
-    for pair in cuts.windows(2) {
-        let (band, tail) = rest.split_at_mut((pair[1] - pair[0]) * width.max(1));
-        if !band.is_empty() {
-            bands.push((pair[0], band));
-        }
-        rest = tail;
-    }
-    for_each(threads, bands, |(first, band)| job(first, band));
+    cuts.windows(2).map(|pair| pair[0]..pair[1]).collect()
 }
 
 #[cfg(test)]

@@ -255,10 +255,12 @@ impl ShadingTable {
         let mut shades = vec![0u8; entries];
         let chunk = entries.div_ceil(threads.clamp(1, 64)).max(4096);
         let parts: Vec<(usize, &mut [u8])> = shades.chunks_mut(chunk).enumerate().collect();
+        let level = crate::simd::CpuLevel::current();
         crate::processing_elements::for_each(threads, parts, |(n, part)| {
-            for (k, shade) in part.iter_mut().enumerate() {
-                *shade = lighting.shade_gradient(format.representative(n * chunk + k), spacing);
-            }
+            let gradients: Vec<[f64; 3]> = (0..part.len())
+                .map(|k| format.representative(n * chunk + k))
+                .collect();
+            lighting.shade_gradients(level, &gradients, spacing, part);
         });
         ShadingTable { format, shades }
     }
