@@ -379,7 +379,6 @@ mod tests {
                 specular,
                 shininess,
                 specular_model: model,
-                ..LightingModel::default()
             };
             for (light, viewer) in [
                 ([0.3, -0.2, 1.0], [0.0, 0.0, 1.0]),
