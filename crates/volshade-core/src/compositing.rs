@@ -301,6 +301,8 @@ pub(crate) struct Classified {
     held: std::ops::Range<usize>,
     /// Runs along z, a segment per slab of classified planes.
     parts: Vec<Segment>,
+    /// Per part, its planes' column counts ([`SlabClassification`]).
+    columns: Vec<Vec<u32>>,
 }
 
 impl Classified {
@@ -316,6 +318,17 @@ impl Classified {
             &part.voxels[..],
             &part.bits[r0 * words..(r0 + ny) * words],
         ))
+    }
+
+    /// Plane z's voxel counts by column x; none where z was not classified.
+    fn columns(&self, z: usize) -> Option<&[u32]> {
+        let nx = self.dims[0];
+        let (part, counts) = self
+            .parts
+            .iter()
+            .zip(&self.columns)
+            .find(|(p, _)| p.planes.contains(&z))?;
+        Some(&counts[(z - part.planes.start) * nx..][..nx])
     }
 
     /// The runs of `principal`: along z the classification's own segments
@@ -399,6 +412,18 @@ pub(crate) struct Segment {
     bits: Vec<u64>,
 }
 
+/// One processing element's slab of a classification: its scanlines' runs
+/// (a segment of runs along z) and, per plane, how many of its voxels lie
+/// in each column x — the lengths of the rows along x, counted as the
+/// voxels are appended, so regrouping along x needs no counting pass.
+struct SlabClassification {
+    runs: Segment,
+    /// Plane z's column x: `columns[(z − planes.start)·nx + x]`.
+    columns: Vec<u32>,
+    /// Scanlines a plane (ny).
+    ny: usize,
+}
+
 /// The box of one plane's voxels with any opacity (inclusive bounds).
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct PlaneBox {
@@ -465,11 +490,12 @@ impl Runs {
                     bits,
                 };
             }
-            // Along x, a plane at a time: the counts of plane zr's columns
-            // (row (x, zr) is column x), then its voxels in those columns
-            // sorted by column (a counting sort in cache; within a column
-            // they arrive in order of y), each column copied out as its
-            // row with its occupancy words.
+            // Along x, a plane at a time: row (x, zr) is column x of plane
+            // zr, whose length the classification counted; the plane's
+            // voxels in this element's columns sorted by column (a counting
+            // sort in cache; within a column they arrive in order of y),
+            // each column copied out as its row with its occupancy words.
+            //
             // A scanline's voxels in this element's columns (it is in order of x).
             // The first and last elements find their end by walking only
             // their own voxels; one between searches for its start.
@@ -491,16 +517,11 @@ impl Runs {
                 &rest[..n]
             };
             let mut counts = vec![0usize; rows];
-            let mut column = vec![0usize; ks.len()];
-            for (zr, plane) in by_z.iter().enumerate() {
-                column.fill(0);
-                for y in 0..ny {
-                    for v in columns(scanline(*plane, y)) {
-                        column[v.a as usize - ks.start] += 1;
+            for (zr, z) in held.clone().enumerate() {
+                if let Some(column) = classified.columns(z) {
+                    for (x, &n) in column[ks.clone()].iter().enumerate() {
+                        counts[x * per_plane + zr] = n as usize;
                     }
-                }
-                for (x, &n) in column.iter().enumerate() {
-                    counts[x * per_plane + zr] = n;
                 }
             }
             let mut starts = Vec::with_capacity(rows + 1);
@@ -834,15 +855,19 @@ pub(crate) fn classify_planes(
         .collect();
     // One dispatch on the estimator per slab; the voxel loop is specialised.
     let words = plan.dims[0].div_ceil(64);
-    let parts = processing_elements::map(plan.threads, &slabs, |planes| {
+    let slabs = processing_elements::map(plan.threads, &slabs, |planes| {
         let scanlines = planes.len() * plan.dims[1];
-        let mut slab = Segment {
-            starts: Vec::with_capacity(scanlines + 1),
-            voxels: Vec::new(),
-            bits: vec![0; scanlines * words],
-            planes: planes.clone(),
+        let mut slab = SlabClassification {
+            runs: Segment {
+                starts: Vec::with_capacity(scanlines + 1),
+                voxels: Vec::new(),
+                bits: vec![0; scanlines * words],
+                planes: planes.clone(),
+            },
+            columns: vec![0; planes.len() * plan.dims[0]],
+            ny: plan.dims[1],
         };
-        slab.starts.push(0);
+        slab.runs.starts.push(0);
         match plan.estimator.id() {
             CENTRAL => classify_slab::<CENTRAL>(plan, c, volume, normals, planes, &mut slab),
             CUBIC => classify_slab::<CUBIC>(plan, c, volume, normals, planes, &mut slab),
@@ -851,10 +876,12 @@ pub(crate) fn classify_planes(
         }
         slab
     });
+    let (parts, columns) = slabs.into_iter().map(|s| (s.runs, s.columns)).unzip();
     Classified {
         dims: plan.dims,
         held: volume.held_planes(),
         parts,
+        columns,
     }
 }
 
@@ -866,7 +893,7 @@ fn classify_slab<const E: u8>(
     volume: &Volume,
     normals: &Normals,
     planes: std::ops::Range<usize>,
-    slab: &mut Segment,
+    slab: &mut SlabClassification,
 ) {
     let [nx, ny, _] = plan.dims;
     let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
@@ -898,7 +925,7 @@ fn classify_wide_slab(
     volume: &Volume,
     normals: &Normals,
     planes: std::ops::Range<usize>,
-    slab: &mut Segment,
+    slab: &mut SlabClassification,
 ) {
     let [nx, ny, _] = plan.dims;
     let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
@@ -924,7 +951,7 @@ fn classify_wide_slab(
                     classify_candidates(plan, c, normals, true, row, gradient, &mut scratch, slab);
                     scratch.gradients = grads;
                 }
-                slab.starts.push(slab.voxels.len());
+                slab.runs.starts.push(slab.runs.voxels.len());
             }
         },
     );
@@ -944,12 +971,12 @@ fn classify_row(
     row: &[u8],
     gradient: impl Fn(usize) -> [i32; 3],
     scratch: &mut RowScratch,
-    slab: &mut Segment,
+    slab: &mut SlabClassification,
 ) {
     if scratch.candidates(c, row).is_some() {
         classify_candidates(plan, c, normals, gradients, row, gradient, scratch, slab);
     }
-    slab.starts.push(slab.voxels.len());
+    slab.runs.starts.push(slab.runs.voxels.len());
 }
 
 /// The scanline's candidates (`scratch.masks`, from
@@ -964,7 +991,7 @@ fn classify_candidates(
     row: &[u8],
     gradient: impl Fn(usize) -> [i32; 3],
     scratch: &mut RowScratch,
-    slab: &mut Segment,
+    slab: &mut SlabClassification,
 ) {
     let RowScratch { masks, line, .. } = scratch;
     let mut n = 0;
@@ -994,11 +1021,14 @@ fn classify_candidates(
             n += 1;
         }
     }
-    let r = slab.starts.len() - 1;
+    let r = slab.runs.starts.len() - 1;
+    let nx = row.len();
+    let columns = &mut slab.columns[r / slab.ny * nx..][..nx];
     for v in &line[..n] {
-        occupy(&mut slab.bits[r * masks.len()..], v.a as usize);
+        occupy(&mut slab.runs.bits[r * masks.len()..], v.a as usize);
+        columns[v.a as usize] += 1;
     }
-    slab.voxels.extend_from_slice(&line[..n]);
+    slab.runs.voxels.extend_from_slice(&line[..n]);
 }
 
 /// A processing element's scratch for one scanline: its words of
