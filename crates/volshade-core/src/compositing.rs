@@ -1776,7 +1776,6 @@ fn warp_composite(
 ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
     let sw = &c.shear_warp;
     let [width, height] = plan.image_size;
-    let [iw, ih] = sw.size;
     let background = c.background.map(|v| v as f32 / 255.0);
     // A pixel no tap of which is inside: nothing over the background.
     let empty = (
@@ -1811,29 +1810,11 @@ fn warp_composite(
         let mut colour = (!c.grey).then(|| vec![empty.0; n]);
         for (r, y) in rows.enumerate() {
             for x in spans[y].clone() {
-                let mut acc = [0f32; 4];
-                let taps = taps(sw, x, y);
-                let (u0, v0) = (taps[0].0, taps[0].1);
-                if u0 >= 0 && v0 >= 0 && u0 + 1 < iw as isize && v0 + 1 < ih as isize {
-                    // All four taps inside. A tap of weight 0 adds 0 to a
-                    // finite sum: the same bytes as skipping it.
-                    for (u, v, w) in taps {
-                        let s = &intermediate[v as usize * iw + u as usize];
-                        for ch in 0..4 {
-                            acc[ch] += w * s[ch];
-                        }
-                    }
+                let acc = if c.grey {
+                    warp_taps::<true>(sw, intermediate, x, y)
                 } else {
-                    for (u, v, w) in taps {
-                        if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v)
-                        {
-                            let s = &intermediate[v as usize * iw + u as usize];
-                            for ch in 0..4 {
-                                acc[ch] += w * s[ch];
-                            }
-                        }
-                    }
-                }
+                    warp_taps::<false>(sw, intermediate, x, y)
+                };
                 let rest = 1.0 - acc[3];
                 let rgb = if c.grey {
                     [to_byte(acc[0] + rest * background[0]); 3]
@@ -1865,6 +1846,43 @@ fn warp_composite(
         }
     }
     (image, colour)
+}
+
+/// Final pixel (x, y)'s bilinear sum of the intermediate accumulators
+/// (`GREY`: only the grey and opacity channels, the others left 0; each
+/// channel summed as for colour, so the same bytes).
+#[inline(always)]
+fn warp_taps<const GREY: bool>(
+    sw: &ShearWarp,
+    intermediate: &[Accumulator],
+    x: usize,
+    y: usize,
+) -> [f32; 4] {
+    let [iw, ih] = sw.size;
+    let channels: &[usize] = if GREY { &[0, 3] } else { &[0, 1, 2, 3] };
+    let mut acc = [0f32; 4];
+    let taps = taps(sw, x, y);
+    let (u0, v0) = (taps[0].0, taps[0].1);
+    if u0 >= 0 && v0 >= 0 && u0 + 1 < iw as isize && v0 + 1 < ih as isize {
+        // All four taps inside. A tap of weight 0 adds 0 to a finite sum:
+        // the same bytes as skipping it.
+        for (u, v, w) in taps {
+            let s = &intermediate[v as usize * iw + u as usize];
+            for &ch in channels {
+                acc[ch] += w * s[ch];
+            }
+        }
+    } else {
+        for (u, v, w) in taps {
+            if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v) {
+                let s = &intermediate[v as usize * iw + u as usize];
+                for &ch in channels {
+                    acc[ch] += w * s[ch];
+                }
+            }
+        }
+    }
+    acc
 }
 
 /// The pixels of final row y some tap of which may lie in the
