@@ -424,6 +424,13 @@ struct SlabClassification {
     ny: usize,
 }
 
+impl SlabClassification {
+    /// Close the scanline just classified: the next one's voxels start here.
+    fn end_scanline(&mut self) {
+        self.runs.starts.push(self.runs.voxels.len());
+    }
+}
+
 /// The box of one plane's voxels with any opacity (inclusive bounds).
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct PlaneBox {
@@ -902,16 +909,19 @@ fn classify_slab<const E: u8>(
         for y in 0..ny {
             let gradient = |x: usize| window.gradient::<E>(window.padded_index(x, y), &plan.kernel);
             let row = window.centre_row(y);
-            classify_row(
-                plan,
-                c,
-                normals,
-                gradients,
-                row,
-                gradient,
-                &mut scratch,
-                slab,
-            );
+            if scratch.candidates(c, row).is_some() {
+                classify_candidates(
+                    plan,
+                    c,
+                    normals,
+                    gradients,
+                    row,
+                    gradient,
+                    &mut scratch,
+                    slab,
+                );
+            }
+            slab.end_scanline();
         }
     });
 }
@@ -951,36 +961,17 @@ fn classify_wide_slab(
                     classify_candidates(plan, c, normals, true, row, gradient, &mut scratch, slab);
                     scratch.gradients = grads;
                 }
-                slab.runs.starts.push(slab.runs.voxels.len());
+                slab.end_scanline();
             }
         },
     );
 }
 
-/// One scanline's voxels with any opacity, appended to the slab with their
-/// base opacities and normal indices: the voxels below the least grey
-/// value with opacity are skipped a word of 64 at a time (`masks`, the
-/// scanline's scratch words), the other transparent ones before their gradient.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn classify_row(
-    plan: &FramePlan,
-    c: &CompositePlan,
-    normals: &Normals,
-    gradients: bool,
-    row: &[u8],
-    gradient: impl Fn(usize) -> [i32; 3],
-    scratch: &mut RowScratch,
-    slab: &mut SlabClassification,
-) {
-    if scratch.candidates(c, row).is_some() {
-        classify_candidates(plan, c, normals, gradients, row, gradient, scratch, slab);
-    }
-    slab.runs.starts.push(slab.runs.voxels.len());
-}
-
-/// The scanline's candidates (`scratch.masks`, from
-/// [`RowScratch::candidates`]) classified and appended to the slab.
+/// One scanline's candidates (`scratch.masks`, from
+/// [`RowScratch::candidates`]: the voxels at least the least grey value
+/// with opacity, found a word of 64 at a time) classified — the other
+/// transparent ones skipped before their gradient — and appended to the
+/// slab with their base opacities and normal indices.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn classify_candidates(
