@@ -909,7 +909,7 @@ fn classify_slab<const E: u8>(
         for y in 0..ny {
             let gradient = |x: usize| window.gradient::<E>(window.padded_index(x, y), &plan.kernel);
             let row = window.centre_row(y);
-            if scratch.candidates(c, row).is_some() {
+            if scratch.candidates(c, row) {
                 classify_candidates(
                     plan,
                     c,
@@ -953,11 +953,14 @@ fn classify_wide_slab(
         |_, window, filtered| {
             for y in 0..ny {
                 let row = window.centre_row(y);
-                if let Some(span) = scratch.candidates(c, row) {
-                    // The span's gradients a vector at a time, then its candidates.
+                if scratch.candidates(c, row) {
+                    // The gradients of the candidates' clusters a vector at
+                    // a time (not of the gaps between them), then the candidates.
                     let mut grads = std::mem::take(&mut scratch.gradients);
-                    filtered.gradient_row(level, window, y, span.clone(), &mut grads);
-                    let gradient = |x: usize| grads[x - span.start];
+                    for_each_cluster(&scratch.masks, |xs| {
+                        filtered.gradient_row(level, window, y, xs.clone(), &mut grads[xs]);
+                    });
+                    let gradient = |x: usize| grads[x];
                     classify_candidates(plan, c, normals, true, row, gradient, &mut scratch, slab);
                     scratch.gradients = grads;
                 }
@@ -965,6 +968,36 @@ fn classify_wide_slab(
             }
         },
     );
+}
+
+/// Candidates closer than this along a scanline share one gradient call
+/// (the voxels between them computed too); farther apart, the gap is skipped.
+const CLUSTER_GAP: usize = 16;
+
+/// The clusters of a scanline's marked voxels (`masks`, a bit a voxel):
+/// each run of them, runs less than [`CLUSTER_GAP`] apart joined, in order.
+fn for_each_cluster(masks: &[u64], mut each: impl FnMut(std::ops::Range<usize>)) {
+    let mut current: Option<std::ops::Range<usize>> = None;
+    for (w, &word) in masks.iter().enumerate() {
+        let mut bits = word;
+        while bits != 0 {
+            let first = bits.trailing_zeros();
+            let end = first + (bits >> first).trailing_ones();
+            bits = if end == 64 { 0 } else { bits & (!0u64 << end) };
+            let run = w * 64 + first as usize..w * 64 + end as usize;
+            match &mut current {
+                Some(c) if run.start - c.end < CLUSTER_GAP => c.end = run.end,
+                _ => {
+                    if let Some(c) = current.replace(run) {
+                        each(c);
+                    }
+                }
+            }
+        }
+    }
+    if let Some(c) = current {
+        each(c);
+    }
 }
 
 /// One scanline's candidates (`scratch.masks`, from
@@ -1041,17 +1074,14 @@ impl RowScratch {
     }
 
     /// Mark the scanline's voxels at least the least translucent grey (the
-    /// only ones that can have opacity) and return the span from the first
-    /// to the last; none if there are none.
+    /// only ones that can have opacity); whether there are any.
     #[inline(always)]
-    fn candidates(&mut self, c: &CompositePlan, row: &[u8]) -> Option<std::ops::Range<usize>> {
-        let least = c.least_translucent?;
+    fn candidates(&mut self, c: &CompositePlan, row: &[u8]) -> bool {
+        let Some(least) = c.least_translucent else {
+            return false;
+        };
         opaque_mask(CpuLevel::current(), row, least, &mut self.masks);
-        let first = self.masks.iter().position(|&w| w != 0)?;
-        let last = self.masks.iter().rposition(|&w| w != 0)?;
-        let lo = first * 64 + self.masks[first].trailing_zeros() as usize;
-        let hi = last * 64 + 64 - self.masks[last].leading_zeros() as usize;
-        Some(lo..hi)
+        self.masks.iter().any(|&w| w != 0)
     }
 }
 

@@ -22,6 +22,12 @@ pub const PLANES: usize = 5;
 /// Zero border around each padded plane.
 pub const BORDER: usize = 2;
 
+/// The columns [`FilteredPlanes`]' passes take at a time: 16 i32 lanes,
+/// one AVX-512 vector or two AVX2 ones. A row's z sums are computed a block
+/// of these bordered columns at a time, the first time a span needs one of
+/// them, so a short span costs little more than its own columns.
+const LANES: usize = 16;
+
 /// The 5×5×5 window: five zero-bordered planes, z−2 ..= z+2, of
 /// `(nx+4)·(ny+4)` bytes each.
 #[derive(Clone, Copy, Debug)]
@@ -172,13 +178,17 @@ pub struct FilteredPlanes {
     nx: usize,
     ny: usize,
     kernel: Kernel,
-    /// The centre plane's z sums `Sz` and `Dz`, `(nx + 4)·(ny + 4)` each
-    /// (bordered rows and columns), valid for the rows marked in `summed`.
+    /// The centre plane's z sums `Sz` and `Dz`, `ny + 4` bordered rows of
+    /// `stride` (the `nx + 4` bordered columns in whole blocks of
+    /// [`LANES`]), valid for the blocks of each row marked in `summed`.
+    stride: usize,
     sz: Vec<i32>,
     dz: Vec<i32>,
     summed: Vec<bool>,
     /// One scanline's row sums `SySz`, `DySz`, `SyDz` over bordered columns.
     rows: [Vec<i32>; 3],
+    /// One span's gradients, in whole chunks of [`LANES`].
+    gradients: Vec<[i32; 3]>,
 }
 
 impl FilteredPlanes {
@@ -188,10 +198,13 @@ impl FilteredPlanes {
             nx,
             ny,
             kernel,
-            sz: vec![0; w * h],
-            dz: vec![0; w * h],
-            summed: vec![false; h],
-            rows: std::array::from_fn(|_| vec![0; w]),
+            // Each padded by two chunks: a span's last chunk reads past its row.
+            stride: w.next_multiple_of(LANES),
+            sz: vec![0; w.next_multiple_of(LANES) * h + 2 * LANES],
+            dz: vec![0; w.next_multiple_of(LANES) * h + 2 * LANES],
+            summed: vec![false; h * w.div_ceil(LANES)],
+            rows: std::array::from_fn(|_| vec![0; w + 2 * LANES]),
+            gradients: vec![[0; 3]; nx + LANES],
         }
     }
 
@@ -227,39 +240,77 @@ impl FilteredPlanes {
     fn sums(&mut self, window: &WideWindow<'_>, y: usize, xs: Range<usize>, out: &mut [[i32; 3]]) {
         let w = self.nx + 2 * BORDER;
         let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
-        // Across the planes: bordered rows y .. y + 4 (scanlines y − 2 ..= y + 2).
-        for r in y..y + 5 {
-            if self.summed[r] {
-                continue;
-            }
-            let p: [&[u8]; 5] = std::array::from_fn(|k| &window.planes[k][r * w..][..w]);
-            let (sz, dz) = (&mut self.sz[r * w..][..w], &mut self.dz[r * w..][..w]);
-            for (i, (sz, dz)) in sz.iter_mut().zip(dz.iter_mut()).enumerate() {
-                let v = |k: usize| p[k][i] as i32;
-                *sz = s[2] * v(2) + s[1] * (v(1) + v(3)) + s[0] * (v(0) + v(4));
-                *dz = d[3] * (v(3) - v(1)) + d[4] * (v(4) - v(0));
-            }
-            self.summed[r] = true;
-        }
-        // Across the rows, over the span's bordered columns.
+        // Across the planes: bordered rows y .. y + 4 (scanlines y − 2 ..=
+        // y + 2), the blocks of the span's bordered columns not yet summed,
+        // each run of them in one pass.
         let cols = xs.start..xs.end + 2 * BORDER;
-        let sz: [&[i32]; 5] = std::array::from_fn(|j| &self.sz[(y + j) * w..][cols.clone()]);
-        let dz: [&[i32]; 5] = std::array::from_fn(|j| &self.dz[(y + j) * w..][cols.clone()]);
-        let [sy_sz, dy_sz, sy_dz] = &mut self.rows;
-        let n = cols.len();
-        for (i, ((a, b), c)) in sy_sz[..n]
-            .iter_mut()
-            .zip(dy_sz[..n].iter_mut())
-            .zip(sy_dz[..n].iter_mut())
-            .enumerate()
-        {
-            let (t, u) = (|j: usize| sz[j][i], |j: usize| dz[j][i]);
-            *a = s[2] * t(2) + s[1] * (t(1) + t(3)) + s[0] * (t(0) + t(4));
-            *b = d[3] * (t(3) - t(1)) + d[4] * (t(4) - t(0));
-            *c = s[2] * u(2) + s[1] * (u(1) + u(3)) + s[0] * (u(0) + u(4));
+        let (blocks, ws) = (w.div_ceil(LANES), self.stride);
+        let wanted = cols.start / LANES..cols.end.div_ceil(LANES);
+        for r in y..y + 5 {
+            let summed = &mut self.summed[r * blocks..][..blocks];
+            for b in wanted.clone() {
+                if std::mem::replace(&mut summed[b], true) {
+                    continue;
+                }
+                // A block's bytes of the five planes (past the last row's
+                // end, zeros), then its sums into the row's padded stride.
+                let at = r * w + b * LANES;
+                let load = |k: usize| {
+                    let plane = window.planes[k];
+                    let mut v = [0i32; LANES];
+                    match plane.get(at..at + LANES) {
+                        Some(bytes) => {
+                            for (v, &b) in v.iter_mut().zip(bytes) {
+                                *v = b as i32;
+                            }
+                        }
+                        None => {
+                            for (v, &b) in v.iter_mut().zip(&plane[at..]) {
+                                *v = b as i32;
+                            }
+                        }
+                    }
+                    v
+                };
+                let (v0, v1, v2, v3, v4) = (load(0), load(1), load(2), load(3), load(4));
+                let sz = lanes_mut(&mut self.sz, r * ws + b * LANES);
+                for l in 0..LANES {
+                    sz[l] = s[2] * v2[l] + s[1] * (v1[l] + v3[l]) + s[0] * (v0[l] + v4[l]);
+                }
+                let dz = lanes_mut(&mut self.dz, r * ws + b * LANES);
+                for l in 0..LANES {
+                    dz[l] = d[3] * (v3[l] - v1[l]) + d[4] * (v4[l] - v0[l]);
+                }
+            }
         }
-        // Along the scanline, rounded to the output register (half away
-        // from zero, as `Kernel::round`: the magnitude rounded, the sign kept).
+        // Across the rows, over the span's bordered columns, and along the
+        // scanline: both in whole chunks of LANES (a short span is then
+        // still a vector at a time, not the compiler's scalar remainder).
+        // The last chunk's lanes past the span compute from z sums beyond
+        // it — stale or zero, bounded like any sums — and are not returned.
+        let chunks = xs.len().div_ceil(LANES);
+        let [sy_sz, dy_sz, sy_dz] = &mut self.rows;
+        for o in (0..(chunks + 1) * LANES).step_by(LANES) {
+            // Copied out, so the compiler knows the stores below touch none of them.
+            let [t0, t1, t2, t3, t4] =
+                std::array::from_fn(|j| *lanes(&self.sz, (y + j) * ws + cols.start + o));
+            let [u0, u1, u2, u3, u4] =
+                std::array::from_fn(|j| *lanes(&self.dz, (y + j) * ws + cols.start + o));
+            let a = lanes_mut(sy_sz, o);
+            for l in 0..LANES {
+                a[l] = s[2] * t2[l] + s[1] * (t1[l] + t3[l]) + s[0] * (t0[l] + t4[l]);
+            }
+            let b = lanes_mut(dy_sz, o);
+            for l in 0..LANES {
+                b[l] = d[3] * (t3[l] - t1[l]) + d[4] * (t4[l] - t0[l]);
+            }
+            let c = lanes_mut(sy_dz, o);
+            for l in 0..LANES {
+                c[l] = s[2] * u2[l] + s[1] * (u1[l] + u3[l]) + s[0] * (u0[l] + u4[l]);
+            }
+        }
+        // Rounded to the output register (half away from zero, as
+        // `Kernel::round`: the magnitude rounded, the sign kept).
         let (shift, half) = (self.kernel.shift, (1i32 << self.kernel.shift) >> 1);
         let round = |v: i32| {
             let m = (v.abs() + half) >> shift;
@@ -269,20 +320,33 @@ impl FilteredPlanes {
                 m
             }
         };
-        let m = xs.len();
-        fn taps(a: &[i32], m: usize) -> [&[i32]; 5] {
-            std::array::from_fn(|t| &a[t..t + m])
+        for o in (0..chunks * LANES).step_by(LANES) {
+            let a: [&[i32; LANES]; 5] = std::array::from_fn(|k| lanes(sy_sz, o + k));
+            let b: [&[i32; LANES]; 5] = std::array::from_fn(|k| lanes(dy_sz, o + k));
+            let c: [&[i32; LANES]; 5] = std::array::from_fn(|k| lanes(sy_dz, o + k));
+            let g: &mut [[i32; 3]; LANES] = (&mut self.gradients[o..o + LANES])
+                .try_into()
+                .expect("a chunk");
+            for l in 0..LANES {
+                let gx = d[3] * (a[3][l] - a[1][l]) + d[4] * (a[4][l] - a[0][l]);
+                let gy = s[2] * b[2][l] + s[1] * (b[1][l] + b[3][l]) + s[0] * (b[0][l] + b[4][l]);
+                let gz = s[2] * c[2][l] + s[1] * (c[1][l] + c[3][l]) + s[0] * (c[0][l] + c[4][l]);
+                g[l] = [round(gx), round(gy), round(gz)];
+            }
         }
-        let [a0, a1, _, a3, a4] = taps(&sy_sz[..n], m);
-        let [b0, b1, b2, b3, b4] = taps(&dy_sz[..n], m);
-        let [c0, c1, c2, c3, c4] = taps(&sy_dz[..n], m);
-        for (i, g) in out[..m].iter_mut().enumerate() {
-            let gx = d[3] * (a3[i] - a1[i]) + d[4] * (a4[i] - a0[i]);
-            let gy = s[2] * b2[i] + s[1] * (b1[i] + b3[i]) + s[0] * (b0[i] + b4[i]);
-            let gz = s[2] * c2[i] + s[1] * (c1[i] + c3[i]) + s[0] * (c0[i] + c4[i]);
-            *g = [round(gx), round(gy), round(gz)];
-        }
+        out[..xs.len()].copy_from_slice(&self.gradients[..xs.len()]);
     }
+}
+
+/// The i32 lanes of one chunk of [`FilteredPlanes`]' sums from `at`.
+#[inline(always)]
+fn lanes(a: &[i32], at: usize) -> &[i32; LANES] {
+    a[at..at + LANES].try_into().expect("a chunk")
+}
+
+#[inline(always)]
+fn lanes_mut(a: &mut [i32], at: usize) -> &mut [i32; LANES] {
+    (&mut a[at..at + LANES]).try_into().expect("a chunk")
 }
 
 /// [`stream_slab_wide`] with the separable sums: `each(z, window,
@@ -330,7 +394,7 @@ mod tests {
     #[test]
     fn every_vector_level_and_span_gives_the_windows_gradients() {
         use crate::GradientEstimator;
-        // Widths around the lane counts (4, 8, 16 i32s) and their tails;
+        // Widths around the lane counts (4, 8, 16 i32s) and their blocks;
         // spans of every start and length on the narrow ones.
         for (seed, dims) in [
             (1, [1, 1, 1]),
@@ -353,7 +417,10 @@ mod tests {
                                     .flat_map(|a| (a + 1..=dims[0]).map(move |b| a..b))
                                     .collect()
                             } else {
-                                vec![0..dims[0], 3..dims[0] - 5]
+                                // Short spans first, so each row's z sums are
+                                // computed a block at a time, out of order.
+                                let n = dims[0];
+                                vec![n / 2..n / 2 + 3, n - 1..n, 3..10, 0..n, 3..n - 5]
                             };
                             for xs in spans {
                                 filtered.gradient_row(level, w, y, xs.clone(), &mut out);

@@ -702,6 +702,48 @@ fn the_inline_floor_and_roundings_equal_the_standard_ones() {
 }
 
 #[test]
+fn clusters_cover_every_marked_voxel_and_skip_only_wide_gaps() {
+    let mut rng = SplitMix64(11);
+    for n in [1usize, 63, 64, 65, 130, 300] {
+        for density in [1u64, 4, 16, 60] {
+            let marked: Vec<bool> = (0..n).map(|_| rng.next_u64() % 64 < density).collect();
+            let mut masks = vec![0u64; n.div_ceil(64)];
+            for (x, _) in marked.iter().enumerate().filter(|(_, &m)| m) {
+                masks[x / 64] |= 1 << (x % 64);
+            }
+            let mut clusters: Vec<std::ops::Range<usize>> = Vec::new();
+            for_each_cluster(&masks, |xs| clusters.push(xs));
+            let covered = |x: usize| clusters.iter().any(|c| c.contains(&x));
+            for x in 0..n {
+                assert!(
+                    !marked[x] || covered(x),
+                    "{n} {density}: voxel {x} outside {clusters:?}"
+                );
+            }
+            for c in &clusters {
+                assert!(
+                    marked[c.start] && marked[c.end - 1],
+                    "{c:?} not from marked to marked"
+                );
+            }
+            for pair in clusters.windows(2) {
+                let gap = pair[1].start - pair[0].end;
+                assert!(gap >= CLUSTER_GAP, "{pair:?}: a gap of {gap} not joined");
+                assert!((pair[0].end..pair[1].start).all(|x| !marked[x]), "{pair:?}");
+            }
+            for c in &clusters {
+                // Within a cluster no gap of unmarked voxels is as wide as CLUSTER_GAP.
+                let mut run = 0;
+                for x in c.clone() {
+                    run = if marked[x] { 0 } else { run + 1 };
+                    assert!(run < CLUSTER_GAP, "{c:?} spans a gap to {x}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
     // A shaded frame (gradients and normal indices), a cut, 1–3 elements,
     // and a processing element's slab of planes (classify_planes).
