@@ -258,16 +258,17 @@ impl Lighting {
                 }
                 continue;
             }
-            let lanes = |f: &dyn Fn(usize) -> f64| -> [f64; LANES] { std::array::from_fn(f) };
-            let p: [[f64; LANES]; 3] = std::array::from_fn(|c| {
-                lanes(&|l| {
-                    if unit_spacing {
+            let g: &[[f64; 3]; LANES] = g.try_into().expect("a whole chunk");
+            let mut p = [[0f64; LANES]; 3];
+            for (c, p) in p.iter_mut().enumerate() {
+                for l in 0..LANES {
+                    p[l] = if unit_spacing {
                         -g[l][c]
                     } else {
                         -g[l][c] / spacing[c]
-                    }
-                })
-            });
+                    };
+                }
+            }
             let mut length = [0f64; LANES];
             for l in 0..LANES {
                 length[l] = (p[0][l] * p[0][l] + p[1][l] * p[1][l] + p[2][l] * p[2][l]).sqrt();
@@ -282,22 +283,29 @@ impl Lighting {
             let mut i = [m.ambient; LANES];
             for l in 0..LANES {
                 n_dot_l[l] = n[0][l] * light[0] + n[1][l] * light[1] + n[2][l] * light[2];
-                if n_dot_l[l] > 0.0 {
-                    i[l] += m.diffuse * n_dot_l[l];
-                }
+                // i ≥ 0 is never −0, so adding 0 leaves its bits: the
+                // scalar equation's branch, as a select the lanes can take.
+                i[l] += if n_dot_l[l] > 0.0 {
+                    m.diffuse * n_dot_l[l]
+                } else {
+                    0.0
+                };
             }
             if m.specular > 0.0 {
                 let mut s = [0f64; LANES];
-                for l in 0..LANES {
-                    s[l] = match m.specular_model {
-                        SpecularModel::Phong => {
+                match m.specular_model {
+                    SpecularModel::Phong => {
+                        for l in 0..LANES {
                             let r = [0, 1, 2].map(|c| 2.0 * n_dot_l[l] * n[c][l] - light[c]);
-                            r[0] * viewer[0] + r[1] * viewer[1] + r[2] * viewer[2]
+                            s[l] = r[0] * viewer[0] + r[1] * viewer[1] + r[2] * viewer[2];
                         }
-                        SpecularModel::BlinnPhong => {
-                            n[0][l] * halfway[0] + n[1][l] * halfway[1] + n[2][l] * halfway[2]
+                    }
+                    SpecularModel::BlinnPhong => {
+                        for l in 0..LANES {
+                            s[l] =
+                                n[0][l] * halfway[0] + n[1][l] * halfway[1] + n[2][l] * halfway[2];
                         }
-                    };
+                    }
                 }
                 let (mut a, mut power, mut bits) = (s, [1f64; LANES], exponent as u32);
                 loop {
@@ -315,18 +323,27 @@ impl Lighting {
                     }
                 }
                 for l in 0..LANES {
-                    if n_dot_l[l] > 0.0 && s[l] > 0.0 {
-                        i[l] += m.specular * power[l];
-                    }
+                    i[l] += if n_dot_l[l] > 0.0 && s[l] > 0.0 {
+                        m.specular * power[l]
+                    } else {
+                        0.0
+                    };
                 }
             }
-            let flat = to_byte(m.ambient.clamp(0.0, 1.0));
+            // `to_byte` lane by lane, kept in f64 until the last step.
+            let flat = m.ambient.clamp(0.0, 1.0);
+            let mut rounded = [0f64; LANES];
             for l in 0..LANES {
-                out[l] = if length[l] == 0.0 {
+                let x = if length[l] == 0.0 {
                     flat
                 } else {
-                    to_byte(i[l].clamp(0.0, 1.0))
-                };
+                    i[l].clamp(0.0, 1.0)
+                } * 255.0;
+                let whole = x as u32 as f64;
+                rounded[l] = if x - whole >= 0.5 { whole + 1.0 } else { whole };
+            }
+            for l in 0..LANES {
+                out[l] = rounded[l] as u8;
             }
         }
     }

@@ -257,10 +257,17 @@ impl ShadingTable {
         let parts: Vec<(usize, &mut [u8])> = shades.chunks_mut(chunk).enumerate().collect();
         let level = crate::simd::CpuLevel::current();
         crate::processing_elements::for_each(threads, parts, |(n, part)| {
-            let gradients: Vec<[f64; 3]> = (0..part.len())
-                .map(|k| format.representative(n * chunk + k))
-                .collect();
-            lighting.shade_gradients(level, &gradients, spacing, part);
+            // The representatives a block at a time, in the cache (and no
+            // allocation): then the block's shades in vector lanes.
+            const BLOCK: usize = 256;
+            let mut gradients = [[0f64; 3]; BLOCK];
+            for (b, out) in part.chunks_mut(BLOCK).enumerate() {
+                let first = n * chunk + b * BLOCK;
+                for (k, g) in gradients[..out.len()].iter_mut().enumerate() {
+                    *g = format.representative(first + k);
+                }
+                lighting.shade_gradients(level, &gradients[..out.len()], spacing, out);
+            }
         });
         ShadingTable { format, shades }
     }
