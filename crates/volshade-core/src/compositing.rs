@@ -398,6 +398,73 @@ pub(crate) struct Runs {
 
 const NO_SEGMENT: usize = usize::MAX;
 
+/// One plane's slice rows, as [`Runs::plane`] finds them once for all the
+/// rows a frame takes from it.
+#[derive(Clone, Copy)]
+struct PlaneRows<'a> {
+    /// The slice row the first row is (the first held z plane along x or y).
+    first_b: usize,
+    /// Row r is `voxels[starts[r]..starts[r + 1]]`.
+    starts: &'a [usize],
+    voxels: &'a [RunVoxel],
+    /// `words` words of occupancy a row.
+    bits: &'a [u64],
+    words: usize,
+}
+
+impl<'a> PlaneRows<'a> {
+    #[inline(always)]
+    fn index(&self, b: usize) -> Option<usize> {
+        let r = b.wrapping_sub(self.first_b);
+        (r + 1 < self.starts.len()).then_some(r)
+    }
+
+    /// Slice row b: its voxels with any opacity, in order along it.
+    #[inline(always)]
+    fn row(&self, b: usize) -> &'a [RunVoxel] {
+        match self.index(b) {
+            Some(r) => &self.voxels[self.starts[r]..self.starts[r + 1]],
+            None => &[],
+        }
+    }
+
+    /// The span of slice row b along a: (first, last + 1) of its voxels
+    /// with any opacity; none if it has none.
+    #[inline(always)]
+    fn span(&self, b: usize) -> Option<(usize, usize)> {
+        let row = self.row(b);
+        Some((row.first()?.a as usize, row.last()?.a as usize + 1))
+    }
+
+    /// Slice row b's occupancy words (none if the row is not held).
+    #[inline(always)]
+    fn bits(&self, b: usize) -> &'a [u64] {
+        match self.index(b) {
+            Some(r) => &self.bits[r * self.words..(r + 1) * self.words],
+            None => &[],
+        }
+    }
+}
+
+/// 64 occupancy bits of a row's `words` from voxel `start` on (bit j:
+/// voxel start + j), zero beyond the row's ends.
+#[inline(always)]
+fn bits_from(words: &[u64], start: isize) -> u64 {
+    let word = |w: isize| -> u64 {
+        if w < 0 || w as usize >= words.len() {
+            0
+        } else {
+            words[w as usize]
+        }
+    };
+    let (w, o) = (start.div_euclid(64), start.rem_euclid(64) as u32);
+    if o == 0 {
+        word(w)
+    } else {
+        (word(w) >> o) | (word(w + 1) << (64 - o))
+    }
+}
+
 /// The runs of a range of planes along a principal axis, as one processing
 /// element built them.
 #[derive(Clone, Debug, Default)]
@@ -650,70 +717,41 @@ impl Runs {
         (low, high)
     }
 
-    /// The segment holding slice row b of plane k and the row's index in
-    /// it (none if plane k has no segment or its z plane is not held).
+    /// Plane k's rows (none if plane k has no segment).
     #[inline(always)]
-    fn row_index(&self, k: usize, b: usize) -> Option<(&Segment, usize)> {
+    fn plane(&self, k: usize) -> Option<PlaneRows<'_>> {
         let s = self.segments.get(*self.segment_of.get(k)?)?;
-        let rb = if self.principal == 2 {
-            b
-        } else {
-            b.checked_sub(self.held.start)
-                .filter(|&r| r < self.per_plane)?
-        };
-        Some((s, (k - s.planes.start) * self.per_plane + rb))
+        let r0 = (k - s.planes.start) * self.per_plane;
+        Some(PlaneRows {
+            first_b: if self.principal == 2 {
+                0
+            } else {
+                self.held.start
+            },
+            starts: &s.starts[r0..r0 + self.per_plane + 1],
+            voxels: &s.voxels,
+            bits: &s.bits[r0 * self.words..(r0 + self.per_plane) * self.words],
+            words: self.words,
+        })
     }
 
     /// Plane k's row starts (its rows' voxels lie between successive
     /// entries) and the slice row its first row is; none if the plane holds no rows.
     fn plane_starts(&self, k: usize) -> Option<(usize, &[usize])> {
-        let first_b = if self.principal == 2 {
-            0
-        } else {
-            self.held.start
-        };
-        let (s, r0) = self.row_index(k, first_b)?;
-        Some((first_b, &s.starts[r0..r0 + self.per_plane + 1]))
+        self.plane(k).map(|p| (p.first_b, p.starts))
     }
 
     /// Slice row b of plane k: its voxels with any opacity, in order along it.
-    #[inline(always)]
+    #[cfg(test)]
     pub(crate) fn row(&self, k: usize, b: usize) -> &[RunVoxel] {
-        match self.row_index(k, b) {
-            Some((s, r)) => &s.voxels[s.starts[r]..s.starts[r + 1]],
-            None => &[],
-        }
-    }
-
-    /// The span of slice row b of plane k along a: (first, last + 1) of
-    /// its voxels with any opacity; none if it has none.
-    #[inline(always)]
-    fn span(&self, k: usize, b: usize) -> Option<(usize, usize)> {
-        let row = self.row(k, b);
-        Some((row.first()?.a as usize, row.last()?.a as usize + 1))
+        self.plane(k).map_or(&[], |p| p.row(b))
     }
 
     /// 64 occupancy bits of slice row b of plane k from voxel `start` on
     /// (bit j: voxel start + j), zero beyond the row's ends.
-    #[inline(always)]
+    #[cfg(test)]
     fn bits_from(&self, k: usize, b: usize, start: isize) -> u64 {
-        let Some((s, r)) = self.row_index(k, b) else {
-            return 0;
-        };
-        let words = &s.bits[r * self.words..(r + 1) * self.words];
-        let word = |w: isize| -> u64 {
-            if w < 0 || w as usize >= words.len() {
-                0
-            } else {
-                words[w as usize]
-            }
-        };
-        let (w, o) = (start.div_euclid(64), start.rem_euclid(64) as u32);
-        if o == 0 {
-            word(w)
-        } else {
-            (word(w) >> o) | (word(w + 1) << (64 - o))
-        }
+        bits_from(self.plane(k).map_or(&[], |p| p.bits(b)), start)
     }
 
     /// Voxels with any opacity.
@@ -1331,54 +1369,55 @@ fn composite_band<const GREY: bool>(
         written: std::ops::Range<usize>,
         values: Vec<Accumulator>,
     }
-    let resample = |k: usize, b: isize, ia: isize, fa: f32, out: &mut Resampled| {
-        out.row = b;
-        let run = runs.row(k, b as usize);
-        let (Some(first), Some(last)) = (run.first(), run.last()) else {
-            out.values[out.written.clone()].fill([0.0; 4]);
-            out.written = 0..0;
-            return;
-        };
-        // Voxel a lands on pixels a + ia (weight 1 − fa) and a + ia + 1
-        // (fa): pixel u takes fa of voxel u − ia − 1, then 1 − fa of voxel u − ia.
-        let ia = ia as usize;
-        let (start, end) = (first.a as usize + ia, last.a as usize + ia + 2);
-        // Only the last row's pixels this one does not overwrite are cleared.
-        let old = out.written.clone();
-        out.values[old.start..old.end.min(start).max(old.start)].fill([0.0; 4]);
-        out.values[old.start.max(end).min(old.end)..old.end].fill([0.0; 4]);
-        out.written = start..end;
-        let (w0, w1) = (1.0 - fa, fa);
-        let values = &mut out.values;
-        // The first pixel not yet written, and what it has of the voxel before it.
-        let (mut next, mut carry) = (start, [0f32; 4]);
-        for v in run {
-            let alpha = tables.correction[v.base as usize];
-            let lit = alpha * tables.shades[v.normal as usize];
-            let rgb = &colour[v.grey as usize];
-            let p = if GREY {
-                [lit * rgb[0], 0.0, 0.0, alpha]
-            } else {
-                [lit * rgb[0], lit * rgb[1], lit * rgb[2], alpha]
+    let resample =
+        |plane: Option<PlaneRows<'_>>, b: isize, ia: isize, fa: f32, out: &mut Resampled| {
+            out.row = b;
+            let run = plane.map_or(&[][..], |p| p.row(b as usize));
+            let (Some(first), Some(last)) = (run.first(), run.last()) else {
+                out.values[out.written.clone()].fill([0.0; 4]);
+                out.written = 0..0;
+                return;
             };
-            let u = v.a as usize + ia;
-            if u > next {
-                // A gap in the run: the pixel after the last voxel, then zeros.
-                values[next] = carry;
-                values[next + 1..u].fill([0.0; 4]);
-                carry = [0.0; 4];
+            // Voxel a lands on pixels a + ia (weight 1 − fa) and a + ia + 1
+            // (fa): pixel u takes fa of voxel u − ia − 1, then 1 − fa of voxel u − ia.
+            let ia = ia as usize;
+            let (start, end) = (first.a as usize + ia, last.a as usize + ia + 2);
+            // Only the last row's pixels this one does not overwrite are cleared.
+            let old = out.written.clone();
+            out.values[old.start..old.end.min(start).max(old.start)].fill([0.0; 4]);
+            out.values[old.start.max(end).min(old.end)..old.end].fill([0.0; 4]);
+            out.written = start..end;
+            let (w0, w1) = (1.0 - fa, fa);
+            let values = &mut out.values;
+            // The first pixel not yet written, and what it has of the voxel before it.
+            let (mut next, mut carry) = (start, [0f32; 4]);
+            for v in run {
+                let alpha = tables.correction[v.base as usize];
+                let lit = alpha * tables.shades[v.normal as usize];
+                let rgb = &colour[v.grey as usize];
+                let p = if GREY {
+                    [lit * rgb[0], 0.0, 0.0, alpha]
+                } else {
+                    [lit * rgb[0], lit * rgb[1], lit * rgb[2], alpha]
+                };
+                let u = v.a as usize + ia;
+                if u > next {
+                    // A gap in the run: the pixel after the last voxel, then zeros.
+                    values[next] = carry;
+                    values[next + 1..u].fill([0.0; 4]);
+                    carry = [0.0; 4];
+                }
+                values[u] = [
+                    carry[0] + w0 * p[0],
+                    carry[1] + w0 * p[1],
+                    carry[2] + w0 * p[2],
+                    carry[3] + w0 * p[3],
+                ];
+                carry = [w1 * p[0], w1 * p[1], w1 * p[2], w1 * p[3]];
+                next = u + 1;
             }
-            values[u] = [
-                carry[0] + w0 * p[0],
-                carry[1] + w0 * p[1],
-                carry[2] + w0 * p[2],
-                carry[3] + w0 * p[3],
-            ];
-            carry = [w1 * p[0], w1 * p[1], w1 * p[2], w1 * p[3]];
-            next = u + 1;
-        }
-        values[next] = carry;
-    };
+            values[next] = carry;
+        };
     let mut upper = Resampled {
         row: isize::MIN,
         written: 0..0,
@@ -1418,6 +1457,7 @@ fn composite_band<const GREY: bool>(
         let Some((b_first, b_last)) = runs.occupied_rows(k) else {
             continue;
         };
+        let plane = runs.plane(k);
         let r_first = (b_first as isize + ib - first_row as isize).max(0) as usize;
         let r_end =
             (b_last as isize + ib + 2 - first_row as isize).clamp(0, rows as isize) as usize;
@@ -1438,7 +1478,7 @@ fn composite_band<const GREY: bool>(
             let mut span: Option<(isize, isize)> = None;
             for (ok, b) in [(ok0, b0), (ok1, b1)] {
                 if ok {
-                    if let Some((first, end)) = runs.span(k, b as usize) {
+                    if let Some((first, end)) = plane.and_then(|p| p.span(b as usize)) {
                         let s = (first as isize + ia, end as isize + ia + 1);
                         span = Some(match span {
                             None => s,
@@ -1460,14 +1500,20 @@ fn composite_band<const GREY: bool>(
                 if lower.row == b0 {
                     std::mem::swap(&mut upper, &mut lower);
                 } else {
-                    resample(k, b0, ia, fa, &mut upper);
+                    resample(plane, b0, ia, fa, &mut upper);
                 }
             }
             if ok1 && lower.row != b1 {
-                resample(k, b1, ia, fa, &mut lower);
+                resample(plane, b1, ia, fa, &mut lower);
             }
             let row = &mut band[r * width..(r + 1) * width];
             let row_done = &mut done[r * words..(r + 1) * words];
+            // The two slice rows' occupancy (none where a tap is not taken).
+            let occupancy = |ok: bool, b: isize| match (ok, plane) {
+                (true, Some(p)) => p.bits(b as usize),
+                _ => &[],
+            };
+            let (bits0, bits1) = (occupancy(ok0, b0), occupancy(ok1, b1));
             let gb = 1.0 - fb;
             for block in u0 / 64..=(u1 - 1) / 64 {
                 // These 64 pixels: those some tap of which has opacity (the
@@ -1476,11 +1522,8 @@ fn composite_band<const GREY: bool>(
                 let lo = block * 64;
                 let first_a = lo as isize - ia;
                 let mut wanted = 0u64;
-                for (ok, b) in [(ok0, b0), (ok1, b1)] {
-                    if ok {
-                        wanted |= runs.bits_from(k, b as usize, first_a)
-                            | runs.bits_from(k, b as usize, first_a - 1);
-                    }
+                for bits in [bits0, bits1] {
+                    wanted |= bits_from(bits, first_a) | bits_from(bits, first_a - 1);
                 }
                 wanted &= !row_done[block];
                 if lo < u0 {
