@@ -1170,21 +1170,29 @@ pub(crate) fn finish_composite(
     let started = Instant::now();
     let tables = FrameShades::of(plan, c, normals);
     timings.shading_ms = ms(started);
-    let started = Instant::now();
-    let mut intermediate = vec![[0f32; 4]; c.shear_warp.size[0] * c.shear_warp.size[1]];
-    composite(
-        plan,
-        c,
-        runs,
-        &tables,
-        &mut intermediate,
-        0,
-        0..plan.dims[2],
-    );
-    timings.visibility_ms = ms(started);
-    let started = Instant::now();
-    let (image, colour) = warp_composite(plan, c, &intermediate, runs.reach(&c.shear_warp));
-    timings.resampling_ms = ms(started);
+    // A grey frame's accumulators hold grey and opacity only: half the
+    // bytes of colour's for every pixel composited and warped.
+    fn passes<const C: usize>(
+        plan: &FramePlan,
+        c: &CompositePlan,
+        runs: &Runs,
+        tables: &FrameShades,
+        timings: &mut StageTimings,
+    ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
+        let started = Instant::now();
+        let mut intermediate = vec![[0f32; C]; c.shear_warp.size[0] * c.shear_warp.size[1]];
+        composite(plan, c, runs, tables, &mut intermediate, 0, 0..plan.dims[2]);
+        timings.visibility_ms = ms(started);
+        let started = Instant::now();
+        let out = warp_composite(plan, c, &intermediate, runs.reach(&c.shear_warp));
+        timings.resampling_ms = ms(started);
+        out
+    }
+    let (image, colour) = if c.grey {
+        passes::<2>(plan, c, runs, &tables, &mut timings)
+    } else {
+        passes::<4>(plan, c, runs, &tables, &mut timings)
+    };
     Frame {
         image,
         colour,
@@ -1259,12 +1267,12 @@ pub(crate) fn warp_accumulators(
 /// `own` (along z) takes, as `project` takes them. The elements compositing
 /// in turn along the rays, each over the accumulators the one before it
 /// left, give the whole frame's accumulators (`sort_last`).
-fn composite(
+fn composite<const C: usize>(
     plan: &FramePlan,
     c: &CompositePlan,
     runs: &Runs,
     tables: &FrameShades,
-    image: &mut [Accumulator],
+    image: &mut [[f32; C]],
     first_row: usize,
     own: std::ops::Range<usize>,
 ) {
@@ -1283,11 +1291,7 @@ fn composite(
         &weights,
         |band_row, band| {
             let first_row = first_row + band_row;
-            if c.grey {
-                composite_band::<true>(plan, c, runs, tables, first_row, band, own)
-            } else {
-                composite_band::<false>(plan, c, runs, tables, first_row, band, own)
-            }
+            composite_band(plan, c, runs, tables, first_row, band, own)
         },
     );
 }
@@ -1331,15 +1335,19 @@ fn row_weights(
     weights
 }
 
-fn composite_band<const GREY: bool>(
+/// [`composite`]'s work on one band of rows, its accumulators of `C`
+/// channels: premultiplied grey and opacity (2), or colour and opacity (4).
+fn composite_band<const C: usize>(
     plan: &FramePlan,
     c: &CompositePlan,
     runs: &Runs,
     tables: &FrameShades,
     first_row: usize,
-    band: &mut [Accumulator],
+    band: &mut [[f32; C]],
     own: &std::ops::Range<usize>,
 ) {
+    const { assert!(C == 2 || C == 4) };
+    let opacity = C - 1;
     let sw = &c.shear_warp;
     let width = sw.size[0];
     let rows = band.len() / width;
@@ -1354,7 +1362,7 @@ fn composite_band<const GREY: bool>(
     let mut done = vec![0u64; rows * words];
     // Accumulators another element left: those past the termination stay.
     for (i, acc) in band.iter().enumerate() {
-        if acc[3] >= termination {
+        if acc[opacity] >= termination {
             done[(i / width) * words + (i % width) / 64] |= 1 << ((i % width) % 64);
         }
     }
@@ -1364,17 +1372,17 @@ fn composite_band<const GREY: bool>(
     // it; zero outside `written`, which holds the run's pixels (the
     // plane's offset keeps them within the row: ia ≥ 0, and a + ia + 1 <
     // width). Each serves the two intermediate rows it lies between.
-    struct Resampled {
+    struct Resampled<const C: usize> {
         row: isize,
         written: std::ops::Range<usize>,
-        values: Vec<Accumulator>,
+        values: Vec<[f32; C]>,
     }
     let resample =
-        |plane: Option<PlaneRows<'_>>, b: isize, ia: isize, fa: f32, out: &mut Resampled| {
+        |plane: Option<PlaneRows<'_>>, b: isize, ia: isize, fa: f32, out: &mut Resampled<C>| {
             out.row = b;
             let run = plane.map_or(&[][..], |p| p.row(b as usize));
             let (Some(first), Some(last)) = (run.first(), run.last()) else {
-                out.values[out.written.clone()].fill([0.0; 4]);
+                out.values[out.written.clone()].fill([0.0; C]);
                 out.written = 0..0;
                 return;
             };
@@ -1384,36 +1392,31 @@ fn composite_band<const GREY: bool>(
             let (start, end) = (first.a as usize + ia, last.a as usize + ia + 2);
             // Only the last row's pixels this one does not overwrite are cleared.
             let old = out.written.clone();
-            out.values[old.start..old.end.min(start).max(old.start)].fill([0.0; 4]);
-            out.values[old.start.max(end).min(old.end)..old.end].fill([0.0; 4]);
+            out.values[old.start..old.end.min(start).max(old.start)].fill([0.0; C]);
+            out.values[old.start.max(end).min(old.end)..old.end].fill([0.0; C]);
             out.written = start..end;
             let (w0, w1) = (1.0 - fa, fa);
             let values = &mut out.values;
             // The first pixel not yet written, and what it has of the voxel before it.
-            let (mut next, mut carry) = (start, [0f32; 4]);
+            let (mut next, mut carry) = (start, [0f32; C]);
             for v in run {
                 let alpha = tables.correction[v.base as usize];
                 let lit = alpha * tables.shades[v.normal as usize];
                 let rgb = &colour[v.grey as usize];
-                let p = if GREY {
-                    [lit * rgb[0], 0.0, 0.0, alpha]
-                } else {
-                    [lit * rgb[0], lit * rgb[1], lit * rgb[2], alpha]
-                };
+                // Grey (or red, green, blue), then opacity.
+                let mut p = [alpha; C];
+                for (p, &rgb) in p[..opacity].iter_mut().zip(rgb) {
+                    *p = lit * rgb;
+                }
                 let u = v.a as usize + ia;
                 if u > next {
                     // A gap in the run: the pixel after the last voxel, then zeros.
                     values[next] = carry;
-                    values[next + 1..u].fill([0.0; 4]);
-                    carry = [0.0; 4];
+                    values[next + 1..u].fill([0.0; C]);
+                    carry = [0.0; C];
                 }
-                values[u] = [
-                    carry[0] + w0 * p[0],
-                    carry[1] + w0 * p[1],
-                    carry[2] + w0 * p[2],
-                    carry[3] + w0 * p[3],
-                ];
-                carry = [w1 * p[0], w1 * p[1], w1 * p[2], w1 * p[3]];
+                values[u] = std::array::from_fn(|ch| carry[ch] + w0 * p[ch]);
+                carry = p.map(|p| w1 * p);
                 next = u + 1;
             }
             values[next] = carry;
@@ -1421,12 +1424,12 @@ fn composite_band<const GREY: bool>(
     let mut upper = Resampled {
         row: isize::MIN,
         written: 0..0,
-        values: vec![[0.0; 4]; width],
+        values: vec![[0.0; C]; width],
     };
     let mut lower = Resampled {
         row: isize::MIN,
         written: 0..0,
-        values: vec![[0.0; 4]; width],
+        values: vec![[0.0; C]; width],
     };
     for k in sw.planes(np) {
         if sw.principal == 2 && !own.contains(&k) {
@@ -1538,26 +1541,17 @@ fn composite_band<const GREY: bool>(
                     wanted &= wanted - 1;
                     let u = lo + bit as usize;
                     let (h0, h1) = (
-                        if ok0 { upper.values[u] } else { [0.0; 4] },
-                        if ok1 { lower.values[u] } else { [0.0; 4] },
+                        if ok0 { upper.values[u] } else { [0.0; C] },
+                        if ok1 { lower.values[u] } else { [0.0; C] },
                     );
-                    let sample = [
-                        fb * h0[0] + gb * h1[0],
-                        fb * h0[1] + gb * h1[1],
-                        fb * h0[2] + gb * h1[2],
-                        fb * h0[3] + gb * h1[3],
-                    ];
                     // A sample of no opacity has no colour (premultiplied):
                     // adding it changes nothing, so no branch on it.
                     let acc = &mut row[u];
-                    let t = 1.0 - acc[3];
-                    acc[0] += t * sample[0];
-                    if !GREY {
-                        acc[1] += t * sample[1];
-                        acc[2] += t * sample[2];
+                    let t = 1.0 - acc[opacity];
+                    for ch in 0..C {
+                        acc[ch] += t * (fb * h0[ch] + gb * h1[ch]);
                     }
-                    acc[3] += t * sample[3];
-                    if acc[3] >= termination {
+                    if acc[opacity] >= termination {
                         stopped |= 1 << bit;
                     }
                 }
@@ -1832,12 +1826,16 @@ fn taps(sw: &ShearWarp, x: usize, y: usize) -> [(isize, isize, f32); 4] {
 
 /// The warp of a composited intermediate image: premultiplied colour and
 /// opacity resampled, the background under the rest.
-fn warp_composite(
+fn warp_composite<const C: usize>(
     plan: &FramePlan,
     c: &CompositePlan,
-    intermediate: &[Accumulator],
+    intermediate: &[[f32; C]],
     reach: ([usize; 2], [usize; 2]),
 ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
+    assert!(
+        c.grey || C == 4,
+        "a colour frame's accumulators hold colour"
+    );
     let sw = &c.shear_warp;
     let [width, height] = plan.image_size;
     let background = c.background.map(|v| v as f32 / 255.0);
@@ -1874,12 +1872,8 @@ fn warp_composite(
         let mut colour = (!c.grey).then(|| vec![empty.0; n]);
         for (r, y) in rows.enumerate() {
             for x in spans[y].clone() {
-                let acc = if c.grey {
-                    warp_taps::<true>(sw, intermediate, x, y)
-                } else {
-                    warp_taps::<false>(sw, intermediate, x, y)
-                };
-                let rest = 1.0 - acc[3];
+                let acc = warp_taps(sw, intermediate, x, y);
+                let rest = 1.0 - acc[C - 1];
                 let rgb = if c.grey {
                     [to_byte(acc[0] + rest * background[0]); 3]
                 } else {
@@ -1887,7 +1881,7 @@ fn warp_composite(
                 };
                 let i = r * width + x;
                 pixels[i] = grey_of(rgb);
-                covered[i] = acc[3] > 0.0;
+                covered[i] = acc[C - 1] > 0.0;
                 if let Some(colour) = &mut colour {
                     colour[i] = rgb;
                 }
@@ -1912,19 +1906,18 @@ fn warp_composite(
     (image, colour)
 }
 
-/// Final pixel (x, y)'s bilinear sum of the intermediate accumulators
-/// (`GREY`: only the grey and opacity channels, the others left 0; each
-/// channel summed as for colour, so the same bytes).
+/// Final pixel (x, y)'s bilinear sum of the intermediate accumulators, of
+/// `C` channels (grey or colour, then opacity; each channel summed alike,
+/// so a grey frame's bytes do not depend on which it is stored in).
 #[inline(always)]
-fn warp_taps<const GREY: bool>(
+fn warp_taps<const C: usize>(
     sw: &ShearWarp,
-    intermediate: &[Accumulator],
+    intermediate: &[[f32; C]],
     x: usize,
     y: usize,
-) -> [f32; 4] {
+) -> [f32; C] {
     let [iw, ih] = sw.size;
-    let channels: &[usize] = if GREY { &[0, 3] } else { &[0, 1, 2, 3] };
-    let mut acc = [0f32; 4];
+    let mut acc = [0f32; C];
     let taps = taps(sw, x, y);
     let (u0, v0) = (taps[0].0, taps[0].1);
     if u0 >= 0 && v0 >= 0 && u0 + 1 < iw as isize && v0 + 1 < ih as isize {
@@ -1932,7 +1925,7 @@ fn warp_taps<const GREY: bool>(
         // the same bytes as skipping it.
         for (u, v, w) in taps {
             let s = &intermediate[v as usize * iw + u as usize];
-            for &ch in channels {
+            for ch in 0..C {
                 acc[ch] += w * s[ch];
             }
         }
@@ -1940,7 +1933,7 @@ fn warp_taps<const GREY: bool>(
         for (u, v, w) in taps {
             if w > 0.0 && (0..iw as isize).contains(&u) && (0..ih as isize).contains(&v) {
                 let s = &intermediate[v as usize * iw + u as usize];
-                for &ch in channels {
+                for ch in 0..C {
                     acc[ch] += w * s[ch];
                 }
             }
