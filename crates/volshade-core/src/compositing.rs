@@ -49,6 +49,7 @@
 //! **MIP and MinIP** take the largest or smallest resampled grey value
 //! along the ray (no classification, no shading), through the colour map.
 
+use crate::buffer_pool::BufferPool;
 use crate::frame_plan::ShadingStage;
 use crate::frame_plan::{Blend, BlendStage, FramePlan};
 use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SIDES};
@@ -466,7 +467,8 @@ fn bits_from(words: &[u64], start: isize) -> u64 {
 }
 
 /// The runs of a range of planes along a principal axis, as one processing
-/// element built them.
+/// element built them. Its buffers go back to the pools when it is dropped,
+/// for the next frame's segments ([`crate::buffer_pool`]).
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Segment {
     /// The planes along the principal axis.
@@ -477,6 +479,25 @@ pub(crate) struct Segment {
     voxels: Vec<RunVoxel>,
     /// `words` words of occupancy a row.
     bits: Vec<u64>,
+}
+
+static RUN_VOXELS: BufferPool<RunVoxel> = BufferPool::new();
+static OCCUPANCY: BufferPool<u64> = BufferPool::new();
+static ROW_STARTS: BufferPool<usize> = BufferPool::new();
+
+/// `n` zero words of occupancy, in a kept buffer.
+fn occupancy_words(n: usize) -> Vec<u64> {
+    let mut bits = OCCUPANCY.take(n);
+    bits.resize(n, 0);
+    bits
+}
+
+impl Drop for Segment {
+    fn drop(&mut self) {
+        RUN_VOXELS.give(std::mem::take(&mut self.voxels));
+        OCCUPANCY.give(std::mem::take(&mut self.bits));
+        ROW_STARTS.give(std::mem::take(&mut self.starts));
+    }
 }
 
 /// One processing element's slab of a classification: its scanlines' runs
@@ -538,17 +559,17 @@ impl Runs {
         let by_z: Vec<_> = held.clone().map(|z| classified.plane(z)).collect();
         let segments = processing_elements::map(threads, &jobs, |ks| {
             let rows = ks.len() * per_plane;
-            let mut bits = vec![0u64; rows * words];
+            let mut bits = occupancy_words(rows * words);
             if principal == 1 {
                 // Row (y, zr) is scanline y of held plane zr as it is,
                 // occupancy and all (a is x in both).
                 let line = |r: usize| scanline(by_z[r % per_plane], ks.start + r / per_plane);
-                let mut starts = Vec::with_capacity(rows + 1);
+                let mut starts = ROW_STARTS.take(rows + 1);
                 starts.push(0);
                 for r in 0..rows {
                     starts.push(starts[r] + line(r).len());
                 }
-                let mut voxels = Vec::with_capacity(starts[rows]);
+                let mut voxels = RUN_VOXELS.take(starts[rows]);
                 for r in 0..rows {
                     voxels.extend_from_slice(line(r));
                     if let Some((_, _, occupancy)) = by_z[r % per_plane] {
@@ -598,12 +619,13 @@ impl Runs {
                     }
                 }
             }
-            let mut starts = Vec::with_capacity(rows + 1);
+            let mut starts = ROW_STARTS.take(rows + 1);
             starts.push(0);
             for r in 0..rows {
                 starts.push(starts[r] + counts[r]);
             }
-            let mut voxels = vec![RunVoxel::default(); starts[rows]];
+            let mut voxels = RUN_VOXELS.take(starts[rows]);
+            voxels.resize(starts[rows], RunVoxel::default());
             let (mut sorted, mut at) = (Vec::new(), vec![0usize; ks.len() + 1]);
             let mut occupancy = vec![0u64; words];
             for (zr, plane) in by_z.iter().enumerate() {
@@ -904,9 +926,9 @@ pub(crate) fn classify_planes(
         let scanlines = planes.len() * plan.dims[1];
         let mut slab = SlabClassification {
             runs: Segment {
-                starts: Vec::with_capacity(scanlines + 1),
-                voxels: Vec::new(),
-                bits: vec![0; scanlines * words],
+                starts: ROW_STARTS.take(scanlines + 1),
+                voxels: RUN_VOXELS.take_largest(),
+                bits: occupancy_words(scanlines * words),
                 planes: planes.clone(),
             },
             columns: vec![0; planes.len() * plan.dims[0]],

@@ -71,6 +71,7 @@ pub mod image_resampling;
 pub mod classified_volume;
 pub mod render;
 
+pub mod buffer_pool;
 pub mod processing_elements;
 pub mod reference;
 pub mod sort_last;
