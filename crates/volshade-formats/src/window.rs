@@ -153,19 +153,44 @@ pub fn to_grey(
             ),
         ));
     }
-    let grey: Vec<u8> = volume
-        .physical_values(t)
-        .map(|v| {
-            if v.is_nan() {
-                0
-            } else {
-                ((v - low) * 255.0 / width).round().clamp(0.0, 255.0) as u8
-            }
-        })
-        .collect();
+    let grey = grey_values(volume, t, low, width);
     let v = Volume::new(volume.dims, volume.spacing, grey)
         .map_err(|e| FormatError::header(path, "dimensions", e.to_string()))?;
     Ok((v, [low, high]))
+}
+
+/// The grey value of each sample of time point t, the window from `low`
+/// `width` wide. 8- and 16-bit samples go through a table of every stored
+/// value's grey value, made by the same arithmetic (so the same bytes),
+/// instead of converting each voxel through f64.
+fn grey_values(volume: &ScalarVolume, t: usize, low: f64, width: f64) -> Vec<u8> {
+    let grey = |v: f64| {
+        if v.is_nan() {
+            0
+        } else {
+            ((v - low) * 255.0 / width).round().clamp(0.0, 255.0) as u8
+        }
+    };
+    let Rescale { slope, intercept } = volume.rescale;
+    let vt = volume.voxel_type;
+    let physical = |stored: &[u8]| slope * vt.decode_le(stored) + intercept;
+    let bytes = volume.time_point_bytes(t);
+    match vt.bytes() {
+        1 if bytes.len() > 256 => {
+            let table: Vec<u8> = (0..=255u8).map(|b| grey(physical(&[b]))).collect();
+            bytes.iter().map(|&b| table[b as usize]).collect()
+        }
+        2 if bytes.len() > 2 << 16 => {
+            let table: Vec<u8> = (0..=u16::MAX)
+                .map(|w| grey(physical(&w.to_le_bytes())))
+                .collect();
+            bytes
+                .chunks_exact(2)
+                .map(|b| table[u16::from_le_bytes([b[0], b[1]]) as usize])
+                .collect()
+        }
+        _ => volume.physical_values(t).map(grey).collect(),
+    }
 }
 
 /// A copy whose rescale is baked into the samples (f32, or f64 for f64
@@ -247,6 +272,40 @@ mod tests {
             &[0, 7, 255]
         );
         assert!(to_grey(Path::new("x"), &u, 1, Window::Auto).is_err());
+    }
+
+    #[test]
+    fn the_tables_of_8_and_16_bit_samples_give_each_voxels_own_grey_value() {
+        // Enough voxels for the table paths, every stored value of the
+        // 8-bit types and a spread of the 16-bit ones, under a rescale.
+        let mut rng = 0x9E37_79B9_7F4A_7C15u64;
+        for vt in [VoxelType::U8, VoxelType::I8, VoxelType::U16, VoxelType::I16] {
+            let n = 200_000;
+            let data: Vec<u8> = (0..n * vt.bytes())
+                .map(|_| {
+                    rng ^= rng << 13;
+                    rng ^= rng >> 7;
+                    rng ^= rng << 17;
+                    rng as u8
+                })
+                .collect();
+            let mut v = volume(VoxelType::U8, &[0.0]);
+            (v.dims, v.voxel_type, v.data) = ([500, n / 500, 1], vt, data);
+            v.rescale = Rescale {
+                slope: 0.73,
+                intercept: -41.5,
+            };
+            for (low, high) in [(-300.0, 900.0), (0.0, 255.0), (10.25, 11.0)] {
+                let window = Window::Range { low, high };
+                let (g, _) = to_grey(Path::new("x"), &v, 0, window).unwrap();
+                let width = high - low;
+                let want: Vec<u8> = v
+                    .physical_values(0)
+                    .map(|p| ((p - low) * 255.0 / width).round().clamp(0.0, 255.0) as u8)
+                    .collect();
+                assert!(g.voxels() == &want[..], "{vt:?} {low}:{high}");
+            }
+        }
     }
 
     #[test]
