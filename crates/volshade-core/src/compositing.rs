@@ -1078,11 +1078,17 @@ fn classify_candidates(
     slab: &mut SlabClassification,
 ) {
     let RowScratch { masks, line, .. } = scratch;
+    let r = slab.runs.starts.len() - 1;
+    let nx = row.len();
+    let columns = &mut slab.columns[r / slab.ny * nx..][..nx];
+    let occupancy = &mut slab.runs.bits[r * masks.len()..][..masks.len()];
     let mut n = 0;
-    for (w, &word) in masks.iter().enumerate() {
-        let mut bits = word;
+    for (w, (&word, occupied)) in masks.iter().zip(occupancy.iter_mut()).enumerate() {
+        // The word's voxels kept, in a register: one store a word.
+        let (mut bits, mut kept) = (word, 0u64);
         while bits != 0 {
-            let x = w * 64 + bits.trailing_zeros() as usize;
+            let bit = bits.trailing_zeros();
+            let x = w * 64 + bit as usize;
             bits &= bits - 1;
             let grey = row[x];
             let mut base = c.base[grey as usize];
@@ -1103,14 +1109,10 @@ fn classify_candidates(
                 grey,
             };
             n += 1;
+            kept |= 1 << bit;
+            columns[x] += 1;
         }
-    }
-    let r = slab.runs.starts.len() - 1;
-    let nx = row.len();
-    let columns = &mut slab.columns[r / slab.ny * nx..][..nx];
-    for v in &line[..n] {
-        occupy(&mut slab.runs.bits[r * masks.len()..], v.a as usize);
-        columns[v.a as usize] += 1;
+        *occupied = kept;
     }
     slab.runs.voxels.extend_from_slice(&line[..n]);
 }
