@@ -591,25 +591,37 @@ impl Runs {
             // sort in cache; within a column they arrive in order of y),
             // each column copied out as its row with its occupancy words.
             //
-            // A scanline's voxels in this element's columns (it is in order of x).
-            // The first and last elements find their end by walking only
-            // their own voxels; one between searches for its start.
-            let columns = |line: &'a [RunVoxel]| -> &'a [RunVoxel] {
+            // A scanline's voxels in this element's columns (it is in
+            // order of x): where they start and end counted from its
+            // occupancy words, not by walking its voxels.
+            let x_words = dims[0].div_ceil(64);
+            let before = |occupancy: &[u64], x: usize| -> usize {
+                let (w, b) = (x / 64, x % 64);
+                let whole: u32 = occupancy[..w].iter().map(|v| v.count_ones()).sum();
+                let part = if b == 0 {
+                    0
+                } else {
+                    (occupancy[w] & ((1u64 << b) - 1)).count_ones()
+                };
+                (whole + part) as usize
+            };
+            let columns = |plane: Option<ClassifiedPlane<'a>>, y: usize| -> &'a [RunVoxel] {
+                let line = scanline(plane, y);
+                let Some((_, _, occupancy)) = plane else {
+                    return line;
+                };
+                let occupancy = &occupancy[y * x_words..(y + 1) * x_words];
                 let lo = if ks.start == 0 {
                     0
-                } else if ks.end == dims[0] {
-                    let inside = line.iter().rev().take_while(|v| v.a as usize >= ks.start);
-                    line.len() - inside.count()
                 } else {
-                    line.partition_point(|v| (v.a as usize) < ks.start)
+                    before(occupancy, ks.start)
                 };
-                let rest = &line[lo..];
-                let n = if ks.end == dims[0] {
-                    rest.len()
+                let hi = if ks.end == dims[0] {
+                    line.len()
                 } else {
-                    rest.iter().take_while(|v| (v.a as usize) < ks.end).count()
+                    before(occupancy, ks.end)
                 };
-                &rest[..n]
+                &line[lo..hi]
             };
             let mut counts = vec![0usize; rows];
             for (zr, z) in held.clone().enumerate() {
@@ -636,7 +648,7 @@ impl Runs {
                 sorted.resize(at[ks.len()], RunVoxel::default());
                 let mut cursor = at.clone();
                 for y in 0..ny {
-                    for v in columns(scanline(*plane, y)) {
+                    for v in columns(*plane, y) {
                         let x = v.a as usize - ks.start;
                         sorted[cursor[x]] = RunVoxel { a: y as u16, ..*v };
                         cursor[x] += 1;
