@@ -982,16 +982,8 @@ fn classify_slab<const E: u8>(
             let gradient = |x: usize| window.gradient::<E>(window.padded_index(x, y), &plan.kernel);
             let row = window.centre_row(y);
             if scratch.candidates(c, row) {
-                classify_candidates(
-                    plan,
-                    c,
-                    normals,
-                    gradients,
-                    row,
-                    gradient,
-                    &mut scratch,
-                    slab,
-                );
+                let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
+                classify_candidates(c, gradients, row, gradient, normal, &mut scratch, slab);
             }
             slab.end_scanline();
         }
@@ -1017,24 +1009,38 @@ fn classify_wide_slab(
     }
     let mut scratch = RowScratch::new(nx);
     let level = CpuLevel::current();
+    let format = match normals {
+        Normals::Table(format) => Some(*format),
+        Normals::Double => None,
+    };
     stream_slab_filtered(
         volume,
         planes,
         plan.cut(),
         plan.kernel,
+        format,
         |_, window, filtered| {
             for y in 0..ny {
                 let row = window.centre_row(y);
                 if scratch.candidates(c, row) {
                     // The gradients of the candidates' clusters a vector at
-                    // a time (not of the gaps between them), then the candidates.
+                    // a time (not of the gaps between them), with their
+                    // table indices, then the candidates.
                     let mut grads = std::mem::take(&mut scratch.gradients);
+                    let mut indices = std::mem::take(&mut scratch.indices);
                     for_each_cluster(&scratch.masks, |xs| {
-                        filtered.gradient_row(level, window, y, xs.clone(), &mut grads[xs]);
+                        filtered.gradient_row(level, window, y, xs.clone(), &mut grads[xs.clone()]);
+                        if format.is_some() {
+                            indices[xs.clone()].copy_from_slice(filtered.indices(xs.len()));
+                        }
                     });
                     let gradient = |x: usize| grads[x];
-                    classify_candidates(plan, c, normals, true, row, gradient, &mut scratch, slab);
-                    scratch.gradients = grads;
+                    let normal = |x: usize, g: [i32; 3]| match format {
+                        Some(_) => indices[x],
+                        None => normals.index(plan, g),
+                    };
+                    classify_candidates(c, true, row, gradient, normal, &mut scratch, slab);
+                    (scratch.gradients, scratch.indices) = (grads, indices);
                 }
                 slab.end_scanline();
             }
@@ -1078,14 +1084,12 @@ fn for_each_cluster(masks: &[u64], mut each: impl FnMut(std::ops::Range<usize>))
 /// transparent ones skipped before their gradient — and appended to the
 /// slab with their base opacities and normal indices.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn classify_candidates(
-    plan: &FramePlan,
     c: &CompositePlan,
-    normals: &Normals,
     gradients: bool,
     row: &[u8],
     gradient: impl Fn(usize) -> [i32; 3],
+    normal: impl Fn(usize, [i32; 3]) -> u16,
     scratch: &mut RowScratch,
     slab: &mut SlabClassification,
 ) {
@@ -1117,7 +1121,7 @@ fn classify_candidates(
             line[n] = RunVoxel {
                 a: x as u16,
                 base,
-                normal: normals.index(plan, g),
+                normal: normal(x, g),
                 grey,
             };
             n += 1;
@@ -1131,10 +1135,12 @@ fn classify_candidates(
 
 /// A processing element's scratch for one scanline: its words of
 /// candidate voxels, the candidates' gradients (the 5×5×5 estimators'
-/// scanline sums) and its voxels with any opacity before they are appended.
+/// scanline sums) and their table indices, and its voxels with any opacity
+/// before they are appended.
 struct RowScratch {
     masks: Vec<u64>,
     gradients: Vec<[i32; 3]>,
+    indices: Vec<u16>,
     line: Vec<RunVoxel>,
 }
 
@@ -1143,6 +1149,7 @@ impl RowScratch {
         RowScratch {
             masks: vec![0; mask_words(nx)],
             gradients: vec![[0; 3]; nx],
+            indices: vec![0; nx],
             line: vec![RunVoxel::default(); nx],
         }
     }

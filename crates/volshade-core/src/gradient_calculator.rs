@@ -616,6 +616,7 @@ impl GradientField {
                     z0..z1,
                     None,
                     kernel,
+                    None,
                     |z, window, f| {
                         let mut row = vec![[0; 3]; nx];
                         let level = crate::simd::CpuLevel::current();

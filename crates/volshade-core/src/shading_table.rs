@@ -131,6 +131,41 @@ impl IndexFormat {
         }
     }
 
+    /// The indices of 16 gradients given as their three components' lanes,
+    /// each as [`IndexFormat::index_of`] gives it (the most significant
+    /// bits and block floating point in vector lanes, when inlined into a
+    /// vector level's build; the cube map one at a time).
+    #[inline(always)]
+    pub fn index_lanes(&self, c: &[[i32; 16]; 3]) -> [u16; 16] {
+        let mut index = [0u16; 16];
+        if self.index == TableIndex::CubeMap {
+            for (l, index) in index.iter_mut().enumerate() {
+                *index = self.index_cube([c[0][l], c[1][l], c[2][l]]) as u16;
+            }
+            return index;
+        }
+        let (b, drop, top) = (
+            self.bits,
+            self.register_bits - self.bits,
+            self.register_bits - 1,
+        );
+        let mask = (1i32 << b) - 1;
+        let mut shift = [0u32; 16];
+        if self.index == TableIndex::BlockFloatingPoint {
+            // `block_shift`, lane by lane.
+            for l in 0..16 {
+                let magnitude = |v: i32| (v ^ (v >> 31)) as u32;
+                let combined = magnitude(c[0][l]) | magnitude(c[1][l]) | magnitude(c[2][l]);
+                shift[l] = top.saturating_sub(32 - combined.leading_zeros());
+            }
+        }
+        for l in 0..16 {
+            let code = |k: usize| ((c[k][l] << shift[l]) >> drop) & mask;
+            index[l] = ((code(0) << (2 * b)) | (code(1) << b) | code(2)) as u16;
+        }
+        index
+    }
+
     /// The cube-map index: the face of the largest component (ties to the
     /// lower axis), then the other two components (in axis order after it,
     /// cyclically) over its magnitude, each `((c + m)·2^k) / 2m` clamped to
@@ -464,6 +499,48 @@ mod tests {
         assert!(
             IndexFormat::new(9, GradientEstimator::Cubic, TableIndex::MostSignificantBits).is_err()
         );
+    }
+
+    #[test]
+    fn indices_in_vector_lanes_are_the_one_at_a_time_indices() {
+        let mut rng = crate::test_support::SplitMix64(31);
+        let mut formats = 0;
+        for estimator in [GradientEstimator::Farid5, GradientEstimator::Central] {
+            for index in [
+                TableIndex::MostSignificantBits,
+                TableIndex::BlockFloatingPoint,
+                TableIndex::CubeMap,
+            ] {
+                for bits in [3, 4, 5] {
+                    let Ok(f) = IndexFormat::new(bits, estimator, index) else {
+                        continue;
+                    };
+                    formats += 1;
+                    let limit = 1i64 << (f.register_bits - 1);
+                    for chunk in 0..64 {
+                        // Across the register, small ones, zero and the extremes.
+                        let range = if chunk % 3 == 0 { 9 } else { 2 * limit as u64 };
+                        let mut c = [[0i32; 16]; 3];
+                        for lanes in c.iter_mut() {
+                            for v in lanes.iter_mut() {
+                                *v = ((rng.next_u64() % range) as i64 - range as i64 / 2) as i32;
+                            }
+                        }
+                        if chunk == 0 {
+                            (c[0][0], c[1][0], c[2][0]) = (0, 0, 0);
+                            (c[0][1], c[1][1], c[2][1]) = (limit as i32 - 1, -(limit as i32), 0);
+                            (c[0][2], c[1][2], c[2][2]) = (-1, -1, -1);
+                        }
+                        let index = f.index_lanes(&c);
+                        for l in 0..16 {
+                            let g = [c[0][l], c[1][l], c[2][l]];
+                            assert_eq!(index[l] as usize, f.index_of(g), "{f:?} {g:?}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(formats >= 12, "only {formats} formats tried");
     }
 
     #[test]

@@ -13,6 +13,7 @@
 use crate::cut_away::CutAway;
 use crate::gradient_calculator::Kernel;
 use crate::plane_buffer::streamed_plane;
+use crate::shading_table::IndexFormat;
 use crate::simd::CpuLevel;
 use crate::volume::Volume;
 use std::ops::Range;
@@ -189,6 +190,10 @@ pub struct FilteredPlanes {
     rows: [Vec<i32>; 3],
     /// One span's gradients, in whole chunks of [`LANES`].
     gradients: Vec<[i32; 3]>,
+    /// With a table format, the last span's gradients' indices into it
+    /// ([`FilteredPlanes::indices`]).
+    index: Option<IndexFormat>,
+    indices: Vec<u16>,
 }
 
 impl FilteredPlanes {
@@ -205,7 +210,23 @@ impl FilteredPlanes {
             summed: vec![false; h * w.div_ceil(LANES)],
             rows: std::array::from_fn(|_| vec![0; w + 2 * LANES]),
             gradients: vec![[0; 3]; nx + LANES],
+            index: None,
+            indices: Vec::new(),
         }
+    }
+
+    /// Planes that also give each gradient's index in `format`'s table
+    /// ([`IndexFormat::index_of`]), computed in the same vector lanes.
+    pub fn with_index(mut self, format: IndexFormat) -> Self {
+        self.indices = vec![0; self.nx + LANES];
+        self.index = Some(format);
+        self
+    }
+
+    /// The table indices of the last [`FilteredPlanes::gradient_row`]'s
+    /// gradients, one per voxel of its span (empty without a format).
+    pub fn indices(&self, n: usize) -> &[u16] {
+        &self.indices[..n.min(self.indices.len())]
     }
 
     /// A new centre plane: forget the last one's sums.
@@ -327,11 +348,18 @@ impl FilteredPlanes {
             let g: &mut [[i32; 3]; LANES] = (&mut self.gradients[o..o + LANES])
                 .try_into()
                 .expect("a chunk");
+            let mut r = [[0i32; LANES]; 3];
             for l in 0..LANES {
                 let gx = d[3] * (a[3][l] - a[1][l]) + d[4] * (a[4][l] - a[0][l]);
                 let gy = s[2] * b[2][l] + s[1] * (b[1][l] + b[3][l]) + s[0] * (b[0][l] + b[4][l]);
                 let gz = s[2] * c[2][l] + s[1] * (c[1][l] + c[3][l]) + s[0] * (c[0][l] + c[4][l]);
-                g[l] = [round(gx), round(gy), round(gz)];
+                (r[0][l], r[1][l], r[2][l]) = (round(gx), round(gy), round(gz));
+                g[l] = [r[0][l], r[1][l], r[2][l]];
+            }
+            // The table indices of the chunk's gradients, while in registers.
+            if let Some(format) = &self.index {
+                let index = format.index_lanes(&r);
+                self.indices[o..o + LANES].copy_from_slice(&index);
             }
         }
         out[..xs.len()].copy_from_slice(&self.gradients[..xs.len()]);
@@ -351,16 +379,21 @@ fn lanes_mut(a: &mut [i32], at: usize) -> &mut [i32; LANES] {
 
 /// [`stream_slab_wide`] with the separable sums: `each(z, window,
 /// filtered)`, the window for the grey values and `filtered` for the
-/// gradients of its centre plane's voxels ([`FilteredPlanes::gradient_row`]).
+/// gradients of its centre plane's voxels ([`FilteredPlanes::gradient_row`]),
+/// and with `index` their indices in that table format too.
 pub fn stream_slab_filtered(
     volume: &Volume,
     planes: Range<usize>,
     cut: Option<&CutAway>,
     kernel: Kernel,
+    index: Option<IndexFormat>,
     mut each: impl FnMut(usize, &WideWindow<'_>, &mut FilteredPlanes),
 ) {
     let [nx, ny, _] = volume.dims();
     let mut filtered = FilteredPlanes::new(nx, ny, kernel);
+    if let Some(format) = index {
+        filtered = filtered.with_index(format);
+    }
     stream_slab_wide(volume, planes, cut, |z, window| {
         filtered.next_plane();
         each(z, window, &mut filtered);
@@ -474,7 +507,7 @@ mod tests {
                     });
                     let mut filtered = Vec::new();
                     for start in [0, dims[2] / 2] {
-                        stream_slab_filtered(&v, start..dims[2], cut, k, |z, w, f| {
+                        stream_slab_filtered(&v, start..dims[2], cut, k, None, |z, w, f| {
                             assert_eq!(
                                 w.centre_row(0),
                                 &v.plane(z)[..dims[0]]
