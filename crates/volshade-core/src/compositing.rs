@@ -535,12 +535,6 @@ fn in_plane(principal: usize) -> (usize, usize) {
     }
 }
 
-/// Set bit a of a row's occupancy words.
-#[inline(always)]
-fn occupy(words: &mut [u64], a: usize) {
-    words[a / 64] |= 1 << (a % 64);
-}
-
 impl Runs {
     /// Regroup `classified` into the slice rows of principal axis x or y,
     /// on the processing elements (each a range of planes along it): along
@@ -639,7 +633,8 @@ impl Runs {
             let mut voxels = RUN_VOXELS.take(starts[rows]);
             voxels.resize(starts[rows], RunVoxel::default());
             let (mut sorted, mut at) = (Vec::new(), vec![0usize; ks.len() + 1]);
-            let mut occupancy = vec![0u64; words];
+            // Each column's occupancy word for the rows of y in turn.
+            let mut word = vec![0u64; ks.len()];
             for (zr, plane) in by_z.iter().enumerate() {
                 let row = |x: usize| x * per_plane + zr;
                 for x in 0..ks.len() {
@@ -652,19 +647,20 @@ impl Runs {
                         let x = v.a as usize - ks.start;
                         sorted[cursor[x]] = RunVoxel { a: y as u16, ..*v };
                         cursor[x] += 1;
+                        word[x] |= 1 << (y % 64);
+                    }
+                    // Each column's word of occupancy, stored once it is whole.
+                    if y % 64 == 63 || y + 1 == ny {
+                        for (x, word) in word.iter_mut().enumerate() {
+                            if *word != 0 {
+                                bits[row(x) * words + y / 64] = std::mem::take(word);
+                            }
+                        }
                     }
                 }
                 for x in 0..ks.len() {
                     let (r, column) = (row(x), &sorted[at[x]..at[x + 1]]);
-                    if column.is_empty() {
-                        continue;
-                    }
                     voxels[starts[r]..starts[r + 1]].copy_from_slice(column);
-                    occupancy.fill(0);
-                    for v in column {
-                        occupy(&mut occupancy, v.a as usize);
-                    }
-                    bits[r * words..(r + 1) * words].copy_from_slice(&occupancy);
                 }
             }
             Segment {
