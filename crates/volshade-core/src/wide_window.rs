@@ -255,8 +255,9 @@ impl FilteredPlanes {
         )
     }
 
-    /// The three passes for one scanline's span, written as zips of equal
-    /// slices so that each target feature's build vectorises them over x.
+    /// The three passes for one scanline's span, written over fixed chunks
+    /// of [`LANES`] with their inputs copied out, so that each target
+    /// feature's build vectorises them over x.
     #[inline(always)]
     fn sums(&mut self, window: &WideWindow<'_>, y: usize, xs: Range<usize>, out: &mut [[i32; 3]]) {
         let w = self.nx + 2 * BORDER;
