@@ -263,8 +263,7 @@ impl FilteredPlanes {
         let w = self.nx + 2 * BORDER;
         let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
         // Across the planes: bordered rows y .. y + 4 (scanlines y − 2 ..=
-        // y + 2), the blocks of the span's bordered columns not yet summed,
-        // each run of them in one pass.
+        // y + 2), each block of the span's bordered columns not yet summed.
         let cols = xs.start..xs.end + 2 * BORDER;
         let (blocks, ws) = (w.div_ceil(LANES), self.stride);
         let wanted = cols.start / LANES..cols.end.div_ceil(LANES);
@@ -440,7 +439,14 @@ mod tests {
             let v = crate::test_support::random_volume(dims, seed);
             for e in [GradientEstimator::Farid5, GradientEstimator::Binomial5] {
                 let k = e.kernel();
-                let mut filtered = FilteredPlanes::new(dims[0], dims[1], k);
+                // With a table format, so each gradient's index is checked too.
+                let format = crate::IndexFormat::new(
+                    5,
+                    e,
+                    crate::shading_table::TableIndex::BlockFloatingPoint,
+                )
+                .unwrap();
+                let mut filtered = FilteredPlanes::new(dims[0], dims[1], k).with_index(format);
                 let mut out = vec![[0; 3]; dims[0]];
                 stream_slab_wide(&v, 0..dims[2], None, |z, w| {
                     for level in CpuLevel::available() {
@@ -458,12 +464,15 @@ mod tests {
                             };
                             for xs in spans {
                                 filtered.gradient_row(level, w, y, xs.clone(), &mut out);
+                                let indices = filtered.indices(xs.len());
+                                assert_eq!(indices.len(), xs.len());
                                 for (i, x) in xs.clone().enumerate() {
                                     let want = w.separable(w.padded_index(x, y), &k);
                                     assert_eq!(
                                         out[i], want,
                                         "{level:?} {e} {dims:?} ({x}, {y}, {z}) of {xs:?}"
                                     );
+                                    assert_eq!(indices[i] as usize, format.index_of(want));
                                 }
                             }
                         }
