@@ -198,25 +198,34 @@ def test_renders_on_two_python_threads_are_correct_and_run_at_once():
     def work(k):
         results[k] = volshade.render(spec, size=(384, 384), threads=1, rotate=(0, 0, 0))
 
-    def timed(parallel):
-        start = time.perf_counter()
-        if parallel:
-            threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
-            for t in threads:
-                t.start()
-            for t in threads:
-                t.join()
-        else:
-            work(0)
-            work(1)
-        return time.perf_counter() - start
-
-    best_serial = min(timed(False) for _ in range(3))
-    best_parallel = min(timed(True) for _ in range(3))
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
     assert all(np.array_equal(results[k], one) for k in range(2))
-    # The GIL is released while a frame renders: two frames on two cores
-    # take less than the two one after the other (best of three each).
-    assert best_parallel < 0.85 * best_serial, (best_parallel, best_serial)
+
+    # The GIL is released while a frame renders: this thread keeps running
+    # Python through the middle of another thread's render. (Held, it could
+    # run only at the render's edges, within one switch interval.) No
+    # timing ratio: the order of events is what is asserted.
+    span = {}
+
+    def timed_render():
+        span["start"] = time.perf_counter()
+        volshade.render(spec, size=(384, 384), threads=1)
+        span["end"] = time.perf_counter()
+
+    ticks = []
+    worker = threading.Thread(target=timed_render)
+    worker.start()
+    while worker.is_alive():
+        ticks.append(time.perf_counter())
+    worker.join()
+    start, end = span["start"], span["end"]
+    middle = (start + 0.3 * (end - start), end - 0.3 * (end - start))
+    inside = [t for t in ticks if middle[0] < t < middle[1]]
+    assert len(inside) > 100, (len(inside), len(ticks), end - start)
 
 
 @pytest.mark.parametrize(
