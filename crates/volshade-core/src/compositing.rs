@@ -1396,6 +1396,7 @@ fn composite_band<const C: usize>(
     // colour / 255 per channel, premultiplied by the sample's α·I below.
     let colour: [[f32; 3]; 256] = c.colour.map(|rgb| rgb.map(|v| v as f32 / 255.0));
     let termination = c.termination;
+    let level = CpuLevel::current();
     // Per row, a bit for each pixel whose opacity reached the termination.
     let words = width.div_ceil(64);
     let mut done = vec![0u64; rows * words];
@@ -1575,6 +1576,23 @@ fn composite_band<const C: usize>(
                     wanted &= (1u64 << (u1 - lo)) - 1;
                 }
                 let mut stopped = 0u64;
+                if row_done[block] == 0 && wanted.count_ones() >= DENSE_PIXELS {
+                    // Most of the block: every pixel of it within u0..u1
+                    // in one pass (the others add an exact 0).
+                    let (from, to) = (lo.max(u0), (lo + 64).min(u1));
+                    let taps = (
+                        ok0.then(|| &upper.values[from..to]),
+                        ok1.then(|| &lower.values[from..to]),
+                    );
+                    let accs = &mut row[from..to];
+                    let stopped = crate::simd::vectorised(
+                        level,
+                        #[inline(always)]
+                        || over_span(accs, taps, fb, gb, termination),
+                    );
+                    row_done[block] |= stopped << (from - lo);
+                    continue;
+                }
                 while wanted != 0 {
                     let bit = wanted.trailing_zeros();
                     wanted &= wanted - 1;
@@ -1598,6 +1616,63 @@ fn composite_band<const C: usize>(
             }
         }
     }
+}
+
+/// Set bits of a block of 64 pixels past which the over loop takes every
+/// pixel of the block's span, not only those a tap of which has opacity.
+const DENSE_PIXELS: u32 = 16;
+
+/// The two resampled rows a row of samples blends (none: a row not taken).
+type SampleRows<'a, const C: usize> = (Option<&'a [[f32; C]]>, Option<&'a [[f32; C]]>);
+
+/// Samples blended from two resampled rows' taps (`fb` of the upper, `gb`
+/// of the lower; a row not taken adds nothing) composited under the
+/// accumulators `accs`, as the over loop composites each pixel — in one
+/// pass that vectorises. The bits of the pixels whose opacity reached
+/// `termination`.
+#[inline(always)]
+fn over_span<const C: usize>(
+    accs: &mut [[f32; C]],
+    (upper, lower): SampleRows<'_, C>,
+    fb: f32,
+    gb: f32,
+    termination: f32,
+) -> u64 {
+    let opacity = C - 1;
+    let zero = [0f32; C];
+    let n = accs.len();
+    match (upper, lower) {
+        (Some(h0), Some(h1)) => {
+            for ((acc, h0), h1) in accs.iter_mut().zip(&h0[..n]).zip(&h1[..n]) {
+                let t = 1.0 - acc[opacity];
+                for ch in 0..C {
+                    acc[ch] += t * (fb * h0[ch] + gb * h1[ch]);
+                }
+            }
+        }
+        (Some(h0), None) => {
+            for (acc, h0) in accs.iter_mut().zip(&h0[..n]) {
+                let t = 1.0 - acc[opacity];
+                for ch in 0..C {
+                    acc[ch] += t * (fb * h0[ch] + gb * zero[ch]);
+                }
+            }
+        }
+        (None, Some(h1)) => {
+            for (acc, h1) in accs.iter_mut().zip(&h1[..n]) {
+                let t = 1.0 - acc[opacity];
+                for ch in 0..C {
+                    acc[ch] += t * (fb * zero[ch] + gb * h1[ch]);
+                }
+            }
+        }
+        (None, None) => {}
+    }
+    let mut stopped = 0u64;
+    for (i, acc) in accs.iter().enumerate() {
+        stopped |= ((acc[opacity] >= termination) as u64) << i;
+    }
+    stopped
 }
 
 /// The projection pass: the largest (or smallest) resampled grey value of

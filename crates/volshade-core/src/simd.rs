@@ -80,8 +80,9 @@ impl CpuLevel {
 /// Run `kernel` compiled for `level`'s instruction set (at most what the
 /// CPU runs; a higher one runs the best available): plain Rust written so
 /// that the compiler vectorises it, here given the wider lanes. Every level
-/// must compute the same bytes — integer kernels whose sums are exact —
-/// and the kernel's tests hold each level equal to its baseline build.
+/// must compute the same bytes — integer kernels whose sums are exact, or
+/// float ones, whose operations Rust neither fuses nor reorders — and the
+/// kernel's tests hold each level equal to its baseline build.
 #[inline]
 pub fn vectorised<R>(level: CpuLevel, kernel: impl FnOnce() -> R) -> R {
     #[cfg(target_arch = "x86_64")]

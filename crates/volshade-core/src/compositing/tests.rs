@@ -835,3 +835,78 @@ fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
         }
     }
 }
+
+#[test]
+fn the_dense_over_pass_is_the_per_pixel_over_at_every_vector_level() {
+    // Random accumulators (some past the termination) under random taps,
+    // with zero taps among them, either row missing, spans of any length:
+    // `over_span` at each level equals the over loop's per-pixel blend.
+    fn per_pixel<const C: usize>(
+        accs: &mut [[f32; C]],
+        (upper, lower): SampleRows<'_, C>,
+        fb: f32,
+        gb: f32,
+        termination: f32,
+    ) -> u64 {
+        let mut stopped = 0;
+        for (u, acc) in accs.iter_mut().enumerate() {
+            let h0 = upper.map_or([0.0; C], |h| h[u]);
+            let h1 = lower.map_or([0.0; C], |h| h[u]);
+            let t = 1.0 - acc[C - 1];
+            for ch in 0..C {
+                acc[ch] += t * (fb * h0[ch] + gb * h1[ch]);
+            }
+            if acc[C - 1] >= termination {
+                stopped |= 1 << u;
+            }
+        }
+        stopped
+    }
+    fn check<const C: usize>(rng: &mut SplitMix64) {
+        fn sample<const C: usize>(rng: &mut SplitMix64, zero_one_in: u64) -> [f32; C] {
+            if rng.next_u64().is_multiple_of(zero_one_in) {
+                return [0.0; C];
+            }
+            let alpha = rng.next_f64() as f32;
+            let mut s = [alpha; C];
+            for v in &mut s[..C - 1] {
+                *v = alpha * rng.next_f64() as f32;
+            }
+            s
+        }
+        for n in [1usize, 7, 16, 33, 64] {
+            for rows in 0..4 {
+                let accs: Vec<[f32; C]> = (0..n).map(|_| sample(rng, 5)).collect();
+                let upper: Vec<[f32; C]> = (0..n).map(|_| sample(rng, 3)).collect();
+                let lower: Vec<[f32; C]> = (0..n).map(|_| sample(rng, 3)).collect();
+                let taps = (
+                    (rows & 1 == 1).then_some(&upper[..]),
+                    (rows & 2 == 2).then_some(&lower[..]),
+                );
+                let fb = rng.next_f64() as f32;
+                let mut want = accs.clone();
+                let stopped = per_pixel(&mut want, taps, fb, 1.0 - fb, 0.95);
+                for level in crate::simd::CpuLevel::available() {
+                    let mut got = accs.clone();
+                    let s = crate::simd::vectorised(level, || {
+                        over_span(&mut got, taps, fb, 1.0 - fb, 0.95)
+                    });
+                    assert_eq!(s, stopped, "{level:?} C={C} n={n} rows={rows}");
+                    for (g, w) in got.iter().zip(&want) {
+                        assert_eq!(
+                            g.map(f32::to_bits),
+                            w.map(f32::to_bits),
+                            "{level:?} C={C} n={n}"
+                        );
+                    }
+                }
+                if rows == 3 {
+                    assert_ne!(want, accs, "the taps changed nothing: a vacuous case");
+                }
+            }
+        }
+    }
+    let mut rng = SplitMix64(19);
+    check::<2>(&mut rng);
+    check::<4>(&mut rng);
+}
