@@ -182,9 +182,15 @@ impl TranslucentVolume {
         let crate::frame_plan::BlendStage::Composite(c) = &plan.blend else {
             unreachable!("key_of took a composite plan")
         };
+        // Classified twice: in columns for the runs along x, in scanlines
+        // for those along y and z.
+        use crate::compositing::{classify_planes, RowOrder, Runs};
+        let planes = 0..plan.dims[2];
+        let columns = classify_planes(&plan, c, &grid, &key.normals, planes, RowOrder::Columns);
+        let along_x = Runs::of(&columns, 0, plan.threads);
+        drop(columns);
         let classified = crate::compositing::classify(&plan, c, &grid, &key.normals);
-        let along_x = crate::compositing::Runs::of(&classified, 0, plan.threads);
-        let along_y = crate::compositing::Runs::of(&classified, 1, plan.threads);
+        let along_y = Runs::of(&classified, 1, plan.threads);
         let runs = [along_x, along_y, classified.into_runs(2, plan.threads)];
         Ok(TranslucentVolume {
             volume: volume.clone(),

@@ -249,8 +249,13 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
         BlendStage::Composite(c) => {
             let started = Instant::now();
             let normals = Normals::of(plan);
-            let classified = classify(plan, c, volume, &normals);
-            let runs = classified.into_runs(c.shear_warp.principal, plan.threads);
+            // The frame's own axis only: along x each plane's voxels sorted
+            // into its columns as it is classified, in cache, and the rows
+            // of x and y read where the classification left them.
+            let principal = c.shear_warp.principal;
+            let order = RowOrder::of(principal);
+            let classified = classify_planes(plan, c, volume, &normals, 0..plan.dims[2], order);
+            let runs = classified.into_runs(principal, plan.threads);
             timings.preparation_ms = ms(started);
             return finish_composite(plan, &runs, &normals, timings);
         }
@@ -302,13 +307,33 @@ pub(crate) struct Classified {
     held: std::ops::Range<usize>,
     /// Runs along z, a segment per slab of classified planes.
     parts: Vec<Segment>,
-    /// Per part, its planes' column counts ([`SlabClassification`]).
-    columns: Vec<Vec<u32>>,
+    /// How each plane's voxels lie in the parts.
+    order: RowOrder,
+}
+
+/// The order of each classified plane's voxels in its part: by scanline
+/// (rows of z, and of y), or by column x in order of y (rows of x, the
+/// voxel's `a` its y).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum RowOrder {
+    Scanlines,
+    Columns,
+}
+
+impl RowOrder {
+    /// The order the runs of principal axis `principal` are regrouped from.
+    pub(crate) fn of(principal: usize) -> RowOrder {
+        match principal {
+            0 => RowOrder::Columns,
+            _ => RowOrder::Scanlines,
+        }
+    }
 }
 
 impl Classified {
     /// Plane z's scanline starts and the voxels they index; none where z
-    /// was not classified.
+    /// was not classified (in [`RowOrder::Scanlines`]; for tests).
+    #[cfg(test)]
     fn plane(&self, z: usize) -> Option<ClassifiedPlane<'_>> {
         let ny = self.dims[1];
         let words = self.dims[0].div_ceil(64);
@@ -321,21 +346,11 @@ impl Classified {
         ))
     }
 
-    /// Plane z's voxel counts by column x; none where z was not classified.
-    fn columns(&self, z: usize) -> Option<&[u32]> {
-        let nx = self.dims[0];
-        let (part, counts) = self
-            .parts
-            .iter()
-            .zip(&self.columns)
-            .find(|(p, _)| p.planes.contains(&z))?;
-        Some(&counts[(z - part.planes.start) * nx..][..nx])
-    }
-
     /// The runs of `principal`: along z the classification's own segments
-    /// (nothing copied), along x or y the voxels regrouped.
+    /// (nothing copied), along x or y the voxels regrouped into plane order.
     pub(crate) fn into_runs(self, principal: usize, threads: usize) -> Runs {
         if principal == 2 {
+            debug_assert_eq!(self.order, RowOrder::Scanlines);
             Runs::assemble(2, self.dims, self.held, self.parts)
         } else {
             Runs::of(&self, principal, threads)
@@ -345,10 +360,11 @@ impl Classified {
 
 /// A classified z plane: its scanlines' starts, the voxels they index and
 /// the scanlines' occupancy words.
+#[cfg(test)]
 type ClassifiedPlane<'a> = (&'a [usize], &'a [RunVoxel], &'a [u64]);
 
 /// The voxels of scanline y of a plane from [`Classified::plane`].
-#[inline(always)]
+#[cfg(test)]
 fn scanline<'a>(plane: Option<ClassifiedPlane<'a>>, y: usize) -> &'a [RunVoxel] {
     match plane {
         Some((starts, voxels, _)) => &voxels[starts[y]..starts[y + 1]],
@@ -405,26 +421,73 @@ const NO_SEGMENT: usize = usize::MAX;
 struct PlaneRows<'a> {
     /// The slice row the first row is (the first held z plane along x or y).
     first_b: usize,
-    /// Row r is `voxels[starts[r]..starts[r + 1]]`.
-    starts: &'a [usize],
-    voxels: &'a [RunVoxel],
+    /// Rows of the plane.
+    rows: usize,
     /// `words` words of occupancy a row.
-    bits: &'a [u64],
     words: usize,
+    rows_of: RowsOf<'a>,
+}
+
+/// Where a plane's rows lie: in [`Runs`]' plane order, or where the
+/// classification left them (the source [`Runs::of`] copies).
+#[derive(Clone, Copy)]
+enum RowsOf<'a> {
+    /// Row r is `voxels[starts[r]..starts[r + 1]]`, its bits `bits[r·words..]`.
+    Packed {
+        starts: &'a [usize],
+        voxels: &'a [RunVoxel],
+        bits: &'a [u64],
+    },
+    /// Row r is row `(first_b + r − part start)·stride + k` of its z
+    /// plane's part `segment_of[r]`.
+    InPlace {
+        segments: &'a [Segment],
+        segment_of: &'a [usize],
+        stride: usize,
+        k: usize,
+    },
 }
 
 impl<'a> PlaneRows<'a> {
     #[inline(always)]
     fn index(&self, b: usize) -> Option<usize> {
         let r = b.wrapping_sub(self.first_b);
-        (r + 1 < self.starts.len()).then_some(r)
+        (r < self.rows).then_some(r)
+    }
+
+    /// Row r's voxels and occupancy words (r below `rows`).
+    #[inline(always)]
+    fn nth(&self, r: usize) -> (&'a [RunVoxel], &'a [u64]) {
+        let w = self.words;
+        match self.rows_of {
+            RowsOf::Packed {
+                starts,
+                voxels,
+                bits,
+            } => (&voxels[starts[r]..starts[r + 1]], &bits[r * w..(r + 1) * w]),
+            RowsOf::InPlace {
+                segments,
+                segment_of,
+                stride,
+                k,
+            } => match segments.get(segment_of[r]) {
+                Some(s) => {
+                    let i = (self.first_b + r - s.planes.start) * stride + k;
+                    (
+                        &s.voxels[s.starts[i]..s.starts[i + 1]],
+                        &s.bits[i * w..(i + 1) * w],
+                    )
+                }
+                None => (&[], &[]),
+            },
+        }
     }
 
     /// Slice row b: its voxels with any opacity, in order along it.
     #[inline(always)]
     fn row(&self, b: usize) -> &'a [RunVoxel] {
         match self.index(b) {
-            Some(r) => &self.voxels[self.starts[r]..self.starts[r + 1]],
+            Some(r) => self.nth(r).0,
             None => &[],
         }
     }
@@ -441,7 +504,7 @@ impl<'a> PlaneRows<'a> {
     #[inline(always)]
     fn bits(&self, b: usize) -> &'a [u64] {
         match self.index(b) {
-            Some(r) => &self.bits[r * self.words..(r + 1) * self.words],
+            Some(r) => self.nth(r).1,
             None => &[],
         }
     }
@@ -510,12 +573,91 @@ struct SlabClassification {
     columns: Vec<u32>,
     /// Scanlines a plane (ny).
     ny: usize,
+    /// In [`RowOrder::Columns`], the columns' starts and occupancy as each
+    /// plane's voxels are sorted into them.
+    along_x: Option<ColumnOrder>,
 }
 
 impl SlabClassification {
-    /// Close the scanline just classified: the next one's voxels start here.
+    /// Close the scanline just classified: the next one's voxels start
+    /// here. In column order, a plane's last scanline sorts the plane.
     fn end_scanline(&mut self) {
         self.runs.starts.push(self.runs.voxels.len());
+        let scanlines = self.runs.starts.len() - 1;
+        if let Some(order) = &mut self.along_x {
+            if scanlines.is_multiple_of(self.ny) {
+                let z = scanlines / self.ny - 1;
+                order.sort_plane(z, &self.runs.starts, &mut self.runs.voxels, &self.columns);
+            }
+        }
+    }
+
+    /// The slab classified: in column order, its rows are the columns.
+    fn finish(&mut self) {
+        if let Some(mut order) = self.along_x.take() {
+            order.starts.push(self.runs.voxels.len());
+            ROW_STARTS.give(std::mem::replace(&mut self.runs.starts, order.starts));
+            OCCUPANCY.give(std::mem::replace(&mut self.runs.bits, order.bits));
+        }
+    }
+}
+
+/// A slab's planes in column order ([`RowOrder::Columns`]): each plane's
+/// voxels, as its last scanline is classified, sorted by column x (a
+/// counting sort in cache, the counts the classification kept; within a
+/// column in order of y, a voxel's `a` its y) and copied back over the
+/// plane's scanlines, each column's occupancy words over y set as it goes.
+struct ColumnOrder {
+    nx: usize,
+    ny: usize,
+    /// Column x of the slab's plane z is row `z·nx + x`.
+    starts: Vec<usize>,
+    /// `words` words of occupancy a column.
+    bits: Vec<u64>,
+    words: usize,
+    cursor: Vec<usize>,
+    sorted: Vec<RunVoxel>,
+}
+
+impl ColumnOrder {
+    fn new([nx, ny, _]: [usize; 3], planes: usize) -> Self {
+        let words = ny.div_ceil(64);
+        ColumnOrder {
+            nx,
+            ny,
+            starts: ROW_STARTS.take(planes * nx + 1),
+            bits: occupancy_words(planes * nx * words),
+            words,
+            cursor: vec![0; nx],
+            sorted: Vec::new(),
+        }
+    }
+
+    /// Sort the slab's plane z (its scanline `starts`, the `voxels`,
+    /// its `columns`' counts) into its columns.
+    fn sort_plane(&mut self, z: usize, starts: &[usize], voxels: &mut [RunVoxel], columns: &[u32]) {
+        let (nx, ny, words) = (self.nx, self.ny, self.words);
+        let scanlines = &starts[z * ny..=(z + 1) * ny];
+        let (base, end) = (scanlines[0], scanlines[ny]);
+        let mut at = base;
+        for (x, &n) in columns[z * nx..(z + 1) * nx].iter().enumerate() {
+            self.starts.push(at);
+            self.cursor[x] = at - base;
+            at += n as usize;
+        }
+        debug_assert_eq!(at, end, "the columns' counts are the plane's voxels");
+        self.sorted.clear();
+        self.sorted.resize(end - base, RunVoxel::default());
+        let bits = &mut self.bits[z * nx * words..(z + 1) * nx * words];
+        for (y, pair) in scanlines.windows(2).enumerate() {
+            for v in &voxels[pair[0]..pair[1]] {
+                let x = v.a as usize;
+                self.sorted[self.cursor[x]] = RunVoxel { a: y as u16, ..*v };
+                self.cursor[x] += 1;
+                bits[x * words + y / 64] |= 1 << (y % 64);
+            }
+        }
+        voxels[base..end].copy_from_slice(&self.sorted);
     }
 }
 
@@ -537,130 +679,61 @@ fn in_plane(principal: usize) -> (usize, usize) {
 
 impl Runs {
     /// Regroup `classified` into the slice rows of principal axis x or y,
-    /// on the processing elements (each a range of planes along it): along
-    /// y the classification's scanlines ordered plane (y) by plane; along
-    /// x each z plane's voxels transposed (a row is a column x of the
-    /// plane, in order of y).
-    pub(crate) fn of<'a>(classified: &'a Classified, principal: usize, threads: usize) -> Runs {
+    /// in plane order, on the processing elements (each a range of planes
+    /// along it): row z of plane k is scanline k of z plane z (along y,
+    /// the classification in [`RowOrder::Scanlines`]) or its column k
+    /// (along x, in [`RowOrder::Columns`]), copied in turn. Each row is
+    /// whole where the classification left it, so the copies append.
+    pub(crate) fn of(classified: &Classified, principal: usize, threads: usize) -> Runs {
         debug_assert!(principal < 2, "runs along z are the classification's");
+        let want = [RowOrder::Columns, RowOrder::Scanlines][principal];
+        assert_eq!(
+            classified.order, want,
+            "runs along {principal} from the wrong order"
+        );
         let dims = classified.dims;
-        let ny = dims[1];
-        let (a_axis, _) = in_plane(principal);
         let held = classified.held.clone();
         let per_plane = held.len();
-        let words = dims[a_axis].div_ceil(64);
+        let words = dims[in_plane(principal).0].div_ceil(64);
+        let segment_of: Vec<usize> = held
+            .clone()
+            .map(|z| {
+                let parts = &classified.parts;
+                parts
+                    .iter()
+                    .position(|s| s.planes.contains(&z))
+                    .unwrap_or(NO_SEGMENT)
+            })
+            .collect();
+        let source = |k: usize| PlaneRows {
+            first_b: held.start,
+            rows: per_plane,
+            words,
+            rows_of: RowsOf::InPlace {
+                segments: &classified.parts,
+                segment_of: &segment_of,
+                stride: dims[principal],
+                k,
+            },
+        };
         let jobs = slab_ranges(dims[principal], threads);
-        let by_z: Vec<_> = held.clone().map(|z| classified.plane(z)).collect();
         let segments = processing_elements::map(threads, &jobs, |ks| {
             let rows = ks.len() * per_plane;
-            let mut bits = occupancy_words(rows * words);
-            if principal == 1 {
-                // Row (y, zr) is scanline y of held plane zr as it is,
-                // occupancy and all (a is x in both).
-                let line = |r: usize| scanline(by_z[r % per_plane], ks.start + r / per_plane);
-                let mut starts = ROW_STARTS.take(rows + 1);
-                starts.push(0);
-                for r in 0..rows {
-                    starts.push(starts[r] + line(r).len());
-                }
-                let mut voxels = RUN_VOXELS.take(starts[rows]);
-                for r in 0..rows {
-                    voxels.extend_from_slice(line(r));
-                    if let Some((_, _, occupancy)) = by_z[r % per_plane] {
-                        let y = ks.start + r / per_plane;
-                        bits[r * words..(r + 1) * words]
-                            .copy_from_slice(&occupancy[y * words..(y + 1) * words]);
-                    }
-                }
-                return Segment {
-                    planes: ks,
-                    starts,
-                    voxels,
-                    bits,
-                };
-            }
-            // Along x, a plane at a time: row (x, zr) is column x of plane
-            // zr, whose length the classification counted; the plane's
-            // voxels in this element's columns sorted by column (a counting
-            // sort in cache; within a column they arrive in order of y),
-            // each column copied out as its row with its occupancy words.
-            //
-            // A scanline's voxels in this element's columns (it is in
-            // order of x): where they start and end counted from its
-            // occupancy words, not by walking its voxels.
-            let x_words = dims[0].div_ceil(64);
-            let before = |occupancy: &[u64], x: usize| -> usize {
-                let (w, b) = (x / 64, x % 64);
-                let whole: u32 = occupancy[..w].iter().map(|v| v.count_ones()).sum();
-                let part = if b == 0 {
-                    0
-                } else {
-                    (occupancy[w] & ((1u64 << b) - 1)).count_ones()
-                };
-                (whole + part) as usize
-            };
-            let columns = |plane: Option<ClassifiedPlane<'a>>, y: usize| -> &'a [RunVoxel] {
-                let line = scanline(plane, y);
-                let Some((_, _, occupancy)) = plane else {
-                    return line;
-                };
-                let occupancy = &occupancy[y * x_words..(y + 1) * x_words];
-                let lo = if ks.start == 0 {
-                    0
-                } else {
-                    before(occupancy, ks.start)
-                };
-                let hi = if ks.end == dims[0] {
-                    line.len()
-                } else {
-                    before(occupancy, ks.end)
-                };
-                &line[lo..hi]
-            };
-            let mut counts = vec![0usize; rows];
-            for (zr, z) in held.clone().enumerate() {
-                if let Some(column) = classified.columns(z) {
-                    for (x, &n) in column[ks.clone()].iter().enumerate() {
-                        counts[x * per_plane + zr] = n as usize;
-                    }
-                }
-            }
+            let planes: Vec<PlaneRows<'_>> = ks.clone().map(source).collect();
+            let row = |r: usize| planes[r / per_plane].nth(r % per_plane);
             let mut starts = ROW_STARTS.take(rows + 1);
             starts.push(0);
             for r in 0..rows {
-                starts.push(starts[r] + counts[r]);
+                starts.push(starts[r] + row(r).0.len());
             }
             let mut voxels = RUN_VOXELS.take(starts[rows]);
-            voxels.resize(starts[rows], RunVoxel::default());
-            let (mut sorted, mut at) = (Vec::new(), vec![0usize; ks.len() + 1]);
-            // Each column's occupancy word for the rows of y in turn.
-            let mut word = vec![0u64; ks.len()];
-            for (zr, plane) in by_z.iter().enumerate() {
-                let row = |x: usize| x * per_plane + zr;
-                for x in 0..ks.len() {
-                    at[x + 1] = at[x] + counts[row(x)];
-                }
-                sorted.resize(at[ks.len()], RunVoxel::default());
-                let mut cursor = at.clone();
-                for y in 0..ny {
-                    for v in columns(*plane, y) {
-                        let x = v.a as usize - ks.start;
-                        sorted[cursor[x]] = RunVoxel { a: y as u16, ..*v };
-                        cursor[x] += 1;
-                        word[x] |= 1 << (y % 64);
-                    }
-                    // Each column's word of occupancy, stored once it is whole.
-                    if y % 64 == 63 || y + 1 == ny {
-                        for (x, word) in word.iter_mut().enumerate() {
-                            if *word != 0 {
-                                bits[row(x) * words + y / 64] = std::mem::take(word);
-                            }
-                        }
-                    }
-                }
-                for x in 0..ks.len() {
-                    let (r, column) = (row(x), &sorted[at[x]..at[x + 1]]);
-                    voxels[starts[r]..starts[r + 1]].copy_from_slice(column);
+            let mut bits = OCCUPANCY.take(rows * words);
+            for r in 0..rows {
+                let (run, occupancy) = row(r);
+                voxels.extend_from_slice(run);
+                match occupancy.len() {
+                    0 => bits.resize(bits.len() + words, 0),
+                    _ => bits.extend_from_slice(occupancy),
                 }
             }
             Segment {
@@ -691,32 +764,31 @@ impl Runs {
         for (i, s) in segments.iter().enumerate() {
             segment_of[s.planes.clone()].fill(i);
         }
-        let b0 = if principal == 2 { 0 } else { held.start };
-        let occupied = (0..dims[principal])
-            .map(|k| {
-                let s = segments.get(segment_of[k])?;
-                let r0 = (k - s.planes.start) * per_plane;
-                let run = |i: usize| &s.voxels[s.starts[r0 + i]..s.starts[r0 + i + 1]];
-                let first = (0..per_plane).find(|&i| !run(i).is_empty())?;
-                let last = (0..per_plane).rev().find(|&i| !run(i).is_empty())?;
-                let along = (first..=last)
-                    .filter_map(|i| Some((run(i).first()?.a as usize, run(i).last()?.a as usize)));
-                let along = along.fold((usize::MAX, 0), |(lo, hi), (f, l)| (lo.min(f), hi.max(l)));
-                Some(PlaneBox {
-                    rows: (b0 + first, b0 + last),
-                    along,
-                })
-            })
-            .collect();
-        Runs {
+        let mut runs = Runs {
             principal,
             held,
             per_plane,
             words: dims[a_axis].div_ceil(64),
             segments,
             segment_of,
-            occupied,
-        }
+            occupied: Vec::new(),
+        };
+        runs.occupied = (0..dims[principal])
+            .map(|k| {
+                let plane = runs.plane(k)?;
+                let run = |i: usize| plane.nth(i).0;
+                let first = (0..per_plane).find(|&i| !run(i).is_empty())?;
+                let last = (0..per_plane).rev().find(|&i| !run(i).is_empty())?;
+                let along = (first..=last)
+                    .filter_map(|i| Some((run(i).first()?.a as usize, run(i).last()?.a as usize)));
+                let along = along.fold((usize::MAX, 0), |(lo, hi), (f, l)| (lo.min(f), hi.max(l)));
+                Some(PlaneBox {
+                    rows: (plane.first_b + first, plane.first_b + last),
+                    along,
+                })
+            })
+            .collect();
+        runs
     }
 
     /// Plane k's first and last slice rows with any voxel.
@@ -750,25 +822,24 @@ impl Runs {
     /// Plane k's rows (none if plane k has no segment).
     #[inline(always)]
     fn plane(&self, k: usize) -> Option<PlaneRows<'_>> {
+        let first_b = if self.principal == 2 {
+            0
+        } else {
+            self.held.start
+        };
         let s = self.segments.get(*self.segment_of.get(k)?)?;
         let r0 = (k - s.planes.start) * self.per_plane;
-        Some(PlaneRows {
-            first_b: if self.principal == 2 {
-                0
-            } else {
-                self.held.start
-            },
+        let rows_of = RowsOf::Packed {
             starts: &s.starts[r0..r0 + self.per_plane + 1],
             voxels: &s.voxels,
             bits: &s.bits[r0 * self.words..(r0 + self.per_plane) * self.words],
+        };
+        Some(PlaneRows {
+            first_b,
+            rows: self.per_plane,
             words: self.words,
+            rows_of,
         })
-    }
-
-    /// Plane k's row starts (its rows' voxels lie between successive
-    /// entries) and the slice row its first row is; none if the plane holds no rows.
-    fn plane_starts(&self, k: usize) -> Option<(usize, &[usize])> {
-        self.plane(k).map(|p| (p.first_b, p.starts))
     }
 
     /// Slice row b of plane k: its voxels with any opacity, in order along it.
@@ -911,18 +982,26 @@ pub(crate) fn classify(
     volume: &Volume,
     normals: &Normals,
 ) -> Classified {
-    classify_planes(plan, c, volume, normals, 0..plan.dims[2])
+    classify_planes(
+        plan,
+        c,
+        volume,
+        normals,
+        0..plan.dims[2],
+        RowOrder::Scanlines,
+    )
 }
 
 /// [`classify`] of planes `planes` of a volume or slab, its other held
 /// planes left transparent: a processing element's own planes and the one
-/// plane either side its samples blend with.
+/// plane either side its samples blend with; each plane's voxels in `order`.
 pub(crate) fn classify_planes(
     plan: &FramePlan,
     c: &CompositePlan,
     volume: &Volume,
     normals: &Normals,
     planes: std::ops::Range<usize>,
+    order: RowOrder,
 ) -> Classified {
     let slabs: Vec<std::ops::Range<usize>> = slab_ranges(planes.len(), plan.threads)
         .into_iter()
@@ -941,6 +1020,8 @@ pub(crate) fn classify_planes(
             },
             columns: vec![0; planes.len() * plan.dims[0]],
             ny: plan.dims[1],
+            along_x: (order == RowOrder::Columns)
+                .then(|| ColumnOrder::new(plan.dims, planes.len())),
         };
         slab.runs.starts.push(0);
         match plan.estimator.id() {
@@ -949,14 +1030,14 @@ pub(crate) fn classify_planes(
             SIDES => classify_slab::<SIDES>(plan, c, volume, normals, planes, &mut slab),
             _ => classify_wide_slab(plan, c, volume, normals, planes, &mut slab),
         }
+        slab.finish();
         slab
     });
-    let (parts, columns) = slabs.into_iter().map(|s| (s.runs, s.columns)).unzip();
     Classified {
         dims: plan.dims,
         held: volume.held_planes(),
-        parts,
-        columns,
+        parts: slabs.into_iter().map(|s| s.runs).collect(),
+        order,
     }
 }
 
@@ -1262,8 +1343,10 @@ pub(crate) fn classify_element(
     let normals = Normals::of(plan);
     let nz = plan.dims[2];
     let planes = own.start.saturating_sub(1)..(own.end + 1).min(nz);
-    let classified = classify_planes(plan, c, volume, &normals, planes);
-    let runs = classified.into_runs(c.shear_warp.principal, plan.threads);
+    let principal = c.shear_warp.principal;
+    let order = RowOrder::of(principal);
+    let classified = classify_planes(plan, c, volume, &normals, planes, order);
+    let runs = classified.into_runs(principal, plan.threads);
     let tables = FrameShades::of(plan, c, &normals);
     ElementClassification { runs, tables }
 }
@@ -1355,12 +1438,12 @@ fn row_weights(
         if sw.principal == 2 && !own.contains(&k) {
             continue;
         }
-        let Some((b_first, starts)) = runs.plane_starts(k) else {
+        let Some(plane) = runs.plane(k) else {
             continue;
         };
         let [_, (ib, _)] = sw.plane_offset(k);
-        for (b, pair) in (b_first..nb).zip(starts.windows(2)) {
-            let n = (pair[1] - pair[0]) as u64;
+        for (b, r) in (plane.first_b..nb).zip(0..plane.rows) {
+            let n = plane.nth(r).0.len() as u64;
             // Slice row b is row b1 of v = b + ib and row b0 of v + 1.
             let r = b as isize + ib - first_row as isize;
             if (0..rows as isize).contains(&r) {

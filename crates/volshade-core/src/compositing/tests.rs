@@ -768,7 +768,8 @@ fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
         for planes in [0..7, 2..5] {
             // Dense, from the classification's own scanlines: (x, y, z) → voxel.
             let mut dense = std::collections::HashMap::new();
-            let classified = classify_planes(&plan, c, &v, &normals, planes.clone());
+            let classified =
+                classify_planes(&plan, c, &v, &normals, planes.clone(), RowOrder::Scanlines);
             for z in 0..7 {
                 for y in 0..9 {
                     for voxel in scanline(classified.plane(z), y) {
@@ -779,7 +780,13 @@ fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
                 }
             }
             assert!(dense.len() > 100, "{} voxels with opacity", dense.len());
-            let mut runs: Vec<Runs> = (0..2).map(|p| Runs::of(&classified, p, threads)).collect();
+            // Along x from the classification in columns, along y and z in scanlines.
+            let columns =
+                classify_planes(&plan, c, &v, &normals, planes.clone(), RowOrder::Columns);
+            let mut runs = vec![
+                Runs::of(&columns, 0, threads),
+                Runs::of(&classified, 1, threads),
+            ];
             runs.push(classified.into_runs(2, threads));
             for (principal, runs) in runs.iter().enumerate() {
                 assert_eq!(runs.len(), dense.len(), "principal {principal}");
