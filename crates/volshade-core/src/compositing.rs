@@ -1789,6 +1789,7 @@ pub(crate) fn project(
     let far = (np.max(2) - 1) as f32;
     let nz = plan.dims[2] as isize;
     let owns = |z1: isize| own.contains(&(z1.clamp(0, nz - 1) as usize));
+    let level = CpuLevel::current();
     // Each plane's place along the rays, offset and fixed weights.
     let planes: Vec<ProjectedPlane> = sw
         .planes(np)
@@ -1828,13 +1829,11 @@ pub(crate) fn project(
                 }
             }
             let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
-            project_row(
-                &mut row[u0..u1],
-                u0 as isize - pp.ia,
-                pp,
-                source,
-                na,
-                maximum,
+            let row = &mut row[u0..u1];
+            crate::simd::vectorised(
+                level,
+                #[inline(always)]
+                || project_row(row, u0 as isize - pp.ia, pp, source, na, maximum),
             );
         };
         if sw.principal == 0 {
@@ -1940,19 +1939,36 @@ fn project_row(
             *out = (value, true);
         }
     };
+    // The pixels all four taps of which are inside (a0 ≥ 0, a1 < na), in
+    // one pass over the two rows' voxels that vectorises.
+    let n = row.len();
+    let lo = ((1 - a_first).max(0) as usize).min(n);
+    let hi = ((na as isize - a_first).max(0) as usize).clamp(lo, n);
+    let interior = match source {
+        [Some(r0), Some(r1)] if lo < hi => {
+            let a0 = (a_first + lo as isize - 1) as usize;
+            let m = hi - lo;
+            let (r0a, r0b) = (&r0[a0..a0 + m], &r0[a0 + 1..a0 + 1 + m]);
+            let (r1a, r1b) = (&r1[a0..a0 + m], &r1[a0 + 1..a0 + 1 + m]);
+            let outs = &mut row[lo..hi];
+            for (i, out) in outs.iter_mut().enumerate() {
+                let sum = 0f32
+                    + w00 * r0a[i] as f32
+                    + w10 * r0b[i] as f32
+                    + w01 * r1a[i] as f32
+                    + w11 * r1b[i] as f32;
+                put(out, sum, full);
+            }
+            lo..hi
+        }
+        _ => 0..0,
+    };
     for (i, out) in row.iter_mut().enumerate() {
-        let a1 = a_first + i as isize;
-        let a0 = a1 - 1;
-        if let ([Some(r0), Some(r1)], true) = (source, a0 >= 0 && (a1 as usize) < na) {
-            let (a0, a1) = (a0 as usize, a1 as usize);
-            let sum = 0f32
-                + w00 * r0[a0] as f32
-                + w10 * r0[a1] as f32
-                + w01 * r1[a0] as f32
-                + w11 * r1[a1] as f32;
-            put(out, sum, full);
+        if interior.contains(&i) {
             continue;
         }
+        let a1 = a_first + i as isize;
+        let a0 = a1 - 1;
         let (mut sum, mut weight) = (0f32, 0f32);
         for (a, source, w) in [
             (a0, source[0], w00),

@@ -917,3 +917,87 @@ fn the_dense_over_pass_is_the_per_pixel_over_at_every_vector_level() {
     check::<2>(&mut rng);
     check::<4>(&mut rng);
 }
+
+#[test]
+fn a_projection_row_is_each_pixels_own_taps_at_every_vector_level() {
+    // The interior pass (all four taps inside) against each pixel's taps
+    // summed one at a time, inside only: rows that start before, within
+    // and past the plane, either slice row missing, MIP and MinIP.
+    let mut rng = SplitMix64(23);
+    let na = 40;
+    let r0: Vec<u8> = (0..na).map(|_| rng.next_u64() as u8).collect();
+    let r1: Vec<u8> = (0..na).map(|_| rng.next_u64() as u8).collect();
+    let mut interior = 0;
+    for case in 0..48 {
+        let (fa, fb) = (rng.next_f64() as f32, rng.next_f64() as f32);
+        let pp = ProjectedPlane {
+            k: 0,
+            ia: 0,
+            ib: 0,
+            weights: [
+                fa * fb,
+                (1.0 - fa) * fb,
+                fa * (1.0 - fb),
+                (1.0 - fa) * (1.0 - fb),
+            ],
+            cue: 1.0 - 0.5 * rng.next_f64() as f32,
+        };
+        let a_first = (rng.next_u64() % 60) as isize - 10;
+        let n = (rng.next_u64() % 50) as usize;
+        let source = [
+            (case % 4 != 1).then_some(&r0[..]),
+            (case % 4 != 2).then_some(&r1[..]),
+        ];
+        let maximum = case % 2 == 0;
+        let start: Vec<(f32, bool)> = (0..n)
+            .map(|i| {
+                if i % 3 == 0 {
+                    (0.0, false)
+                } else {
+                    (rng.next_f64() as f32 * 255.0, true)
+                }
+            })
+            .collect();
+        let mut want = start.clone();
+        for (i, out) in want.iter_mut().enumerate() {
+            let a1 = a_first + i as isize;
+            let (mut sum, mut weight) = (0f32, 0f32);
+            for (a, row, w) in [
+                (a1 - 1, source[0], pp.weights[0]),
+                (a1, source[0], pp.weights[1]),
+                (a1 - 1, source[1], pp.weights[2]),
+                (a1, source[1], pp.weights[3]),
+            ] {
+                if let (true, Some(r)) = (w > 0.0 && (0..na as isize).contains(&a), row) {
+                    sum += w * r[a as usize] as f32;
+                    weight += w;
+                }
+            }
+            if weight >= 0.5 {
+                let value = pp.cue * if weight == 1.0 { sum } else { sum / weight };
+                if !out.1 || (maximum && value > out.0) || (!maximum && value < out.0) {
+                    *out = (value, true);
+                }
+            }
+            interior +=
+                (a1 >= 1 && a1 < na as isize && source.iter().all(|s| s.is_some())) as usize;
+        }
+        for level in crate::simd::CpuLevel::available() {
+            let mut got = start.clone();
+            crate::simd::vectorised(level, || {
+                project_row(&mut got, a_first, &pp, source, na, maximum)
+            });
+            let bits =
+                |v: &[(f32, bool)]| v.iter().map(|p| (p.0.to_bits(), p.1)).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&got),
+                bits(&want),
+                "{level:?} case {case}: a from {a_first}, {n} pixels"
+            );
+        }
+    }
+    assert!(
+        interior > 300,
+        "only {interior} pixels with all four taps inside"
+    );
+}
