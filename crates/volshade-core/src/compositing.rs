@@ -2083,9 +2083,41 @@ fn warp_composite<const C: usize>(
         let mut pixels = vec![grey_of(empty.0); n];
         let mut covered = vec![false; n];
         let mut colour = (!c.grey).then(|| vec![empty.0; n]);
+        let (mut accs, mut inside) = (vec![[0f32; C]; width], vec![false; width]);
+        let level = CpuLevel::current();
         for (r, y) in rows.enumerate() {
-            for x in spans[y].clone() {
-                let acc = warp_taps(sw, intermediate, x, y);
+            let xs = spans[y].clone();
+            let (accs, inside) = (&mut accs[..xs.len()], &mut inside[..xs.len()]);
+            crate::simd::vectorised(
+                level,
+                #[inline(always)]
+                || warp_row(sw, intermediate, y, xs.start, accs, inside),
+            );
+            for ((x, acc), &inside) in xs.clone().zip(accs.iter_mut()).zip(inside.iter()) {
+                if !inside {
+                    *acc = warp_taps(sw, intermediate, x, y);
+                }
+            }
+            if c.grey {
+                // Grey over the background, in one pass that vectorises.
+                let at = r * width + xs.start;
+                let pixels = &mut pixels[at..at + xs.len()];
+                let covered = &mut covered[at..at + xs.len()];
+                let accs = &*accs;
+                crate::simd::vectorised(
+                    level,
+                    #[inline(always)]
+                    || {
+                        for ((p, cov), acc) in pixels.iter_mut().zip(covered).zip(accs) {
+                            *p = to_byte(acc[0] + (1.0 - acc[C - 1]) * background[0]);
+                            *cov = acc[C - 1] > 0.0;
+                        }
+                    },
+                );
+                continue;
+            }
+            for (x, acc) in xs.zip(accs.iter()) {
+                let acc = *acc;
                 let rest = 1.0 - acc[C - 1];
                 let rgb = if c.grey {
                     [to_byte(acc[0] + rest * background[0]); 3]
@@ -2117,6 +2149,53 @@ fn warp_composite<const C: usize>(
         }
     }
     (image, colour)
+}
+
+/// [`warp_taps`] of final row y's pixels from `x0` on, one per entry of
+/// `accs`, for those all four taps of which are inside (`inside`): in one
+/// pass that vectorises, each tap's index clamped so that every pixel's
+/// reads are in the image (the others' sums are not used).
+#[inline(always)]
+fn warp_row<const C: usize>(
+    sw: &ShearWarp,
+    intermediate: &[[f32; C]],
+    y: usize,
+    x0: usize,
+    accs: &mut [[f32; C]],
+    inside: &mut [bool],
+) {
+    let [iw, ih] = sw.size;
+    if iw < 2 || ih < 2 {
+        return inside.fill(false);
+    }
+    let (last_u, last_v) = (iw as isize - 2, ih as isize - 2);
+    let m = &sw.to_intermediate;
+    let py = y as f64 + 0.5;
+    for (j, (acc, inside)) in accs.iter_mut().zip(inside.iter_mut()).enumerate() {
+        // As `taps`: the same products and sums.
+        let px = (x0 + j) as f64 + 0.5;
+        let u = m[0][0] * px + m[0][1] * py + m[0][2];
+        let v = m[1][0] * px + m[1][1] * py + m[1][2];
+        let (u0, v0) = (floor(u), floor(v));
+        let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
+        let (u0, v0) = (u0 as isize, v0 as isize);
+        *inside = u0 >= 0 && v0 >= 0 && u0 <= last_u && v0 <= last_v;
+        let at = v0.clamp(0, last_v) as usize * iw + u0.clamp(0, last_u) as usize;
+        let weights = [
+            (1.0 - fu) * (1.0 - fv),
+            fu * (1.0 - fv),
+            (1.0 - fu) * fv,
+            fu * fv,
+        ];
+        let mut sum = [0f32; C];
+        for (w, i) in weights.into_iter().zip([at, at + 1, at + iw, at + iw + 1]) {
+            let s = &intermediate[i];
+            for ch in 0..C {
+                sum[ch] += w * s[ch];
+            }
+        }
+        *acc = sum;
+    }
 }
 
 /// Final pixel (x, y)'s bilinear sum of the intermediate accumulators, of

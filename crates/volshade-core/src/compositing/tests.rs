@@ -1001,3 +1001,54 @@ fn a_projection_row_is_each_pixels_own_taps_at_every_vector_level() {
         "only {interior} pixels with all four taps inside"
     );
 }
+
+#[test]
+fn a_warped_row_is_each_pixels_own_taps_at_every_vector_level() {
+    // The vector pass's pixels it marks inside sum their four taps as
+    // `warp_taps` does, to the bit; the ones it leaves have a tap outside.
+    let mut rng = SplitMix64(29);
+    let mut inside_pixels = 0;
+    for _ in 0..8 {
+        let rotation_degrees = [0, 1, 2].map(|_| 360.0 * rng.next_f64() - 180.0);
+        let s = RenderSettings {
+            rotation_degrees,
+            image_size: [90, 70],
+            ..composite_settings(TransferFunction::default(), 1.0)
+        };
+        let volume = Volume::from_fn([12, 9, 7], [1.0, 0.8, 2.0], |_, _, _| 0).unwrap();
+        let plan = crate::frame_plan::plan(&volume, &s).unwrap();
+        let BlendStage::Composite(c) = &plan.blend else {
+            unreachable!()
+        };
+        let sw = c.shear_warp;
+        let n = sw.size[0] * sw.size[1];
+        let intermediate: Vec<[f32; 2]> = (0..n)
+            .map(|_| [rng.next_f64() as f32, rng.next_f64() as f32])
+            .collect();
+        let [width, height] = plan.image_size;
+        for y in 0..height {
+            let want: Vec<[f32; 2]> = (0..width)
+                .map(|x| warp_taps(&sw, &intermediate, x, y))
+                .collect();
+            for level in crate::simd::CpuLevel::available() {
+                let (mut accs, mut inside) = (vec![[0f32; 2]; width], vec![false; width]);
+                crate::simd::vectorised(level, || {
+                    warp_row(&sw, &intermediate, y, 0, &mut accs, &mut inside)
+                });
+                for x in 0..width {
+                    let (u0, v0) = (taps(&sw, x, y)[0].0, taps(&sw, x, y)[0].1);
+                    let all_in = u0 >= 0
+                        && v0 >= 0
+                        && u0 + 1 < sw.size[0] as isize
+                        && v0 + 1 < sw.size[1] as isize;
+                    assert_eq!(inside[x], all_in, "{level:?} ({x}, {y})");
+                    if inside[x] {
+                        assert_eq!(accs[x].map(f32::to_bits), want[x].map(f32::to_bits));
+                        inside_pixels += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(inside_pixels > 1000, "only {inside_pixels} pixels inside");
+}
