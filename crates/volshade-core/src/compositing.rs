@@ -1500,7 +1500,8 @@ fn composite_band<const C: usize>(
         written: std::ops::Range<usize>,
         values: Vec<[f32; C]>,
     }
-    let resample =
+    let mut dense = vec![[0f32; C]; width + 1];
+    let mut resample =
         |plane: Option<PlaneRows<'_>>, b: isize, ia: isize, fa: f32, out: &mut Resampled<C>| {
             out.row = b;
             let run = plane.map_or(&[][..], |p| p.row(b as usize));
@@ -1519,9 +1520,13 @@ fn composite_band<const C: usize>(
             out.values[old.start.max(end).min(old.end)..old.end].fill([0.0; C]);
             out.written = start..end;
             let (w0, w1) = (1.0 - fa, fa);
-            let values = &mut out.values;
-            // The first pixel not yet written, and what it has of the voxel before it.
-            let (mut next, mut carry) = (start, [0f32; C]);
+            // The run's samples at their pixels (`dense[u + 1]`, zeros
+            // between), then each pixel u the blend w1·sample(u − 1) +
+            // w0·sample(u) in one pass that vectorises: where a pixel has
+            // no voxel its sample is an exact 0, so each sum is the one
+            // voxel by voxel.
+            let dense = &mut dense[start..end + 1];
+            dense.fill([0.0; C]);
             for v in run {
                 let alpha = tables.correction[v.base as usize];
                 let lit = alpha * tables.shades[v.normal as usize];
@@ -1531,18 +1536,14 @@ fn composite_band<const C: usize>(
                 for (p, &rgb) in p[..opacity].iter_mut().zip(rgb) {
                     *p = lit * rgb;
                 }
-                let u = v.a as usize + ia;
-                if u > next {
-                    // A gap in the run: the pixel after the last voxel, then zeros.
-                    values[next] = carry;
-                    values[next + 1..u].fill([0.0; C]);
-                    carry = [0.0; C];
-                }
-                values[u] = std::array::from_fn(|ch| carry[ch] + w0 * p[ch]);
-                carry = p.map(|p| w1 * p);
-                next = u + 1;
+                dense[v.a as usize + ia + 1 - start] = p;
             }
-            values[next] = carry;
+            let values = &mut out.values[start..end];
+            crate::simd::vectorised(
+                level,
+                #[inline(always)]
+                || blend_samples(values, dense, w0, w1),
+            );
         };
     let mut upper = Resampled {
         row: isize::MIN,
@@ -1698,6 +1699,17 @@ fn composite_band<const C: usize>(
                 row_done[block] |= stopped;
             }
         }
+    }
+}
+
+/// A resampled row's pixels from its samples at their pixels (`dense`,
+/// one more than `values`: `dense[u + 1]` the sample at pixel u, an exact
+/// 0 where no voxel lands): pixel u takes `w1` of the sample before it and
+/// `w0` of its own.
+#[inline(always)]
+fn blend_samples<const C: usize>(values: &mut [[f32; C]], dense: &[[f32; C]], w0: f32, w1: f32) {
+    for (value, pair) in values.iter_mut().zip(dense.windows(2)) {
+        *value = std::array::from_fn(|ch| w1 * pair[0][ch] + w0 * pair[1][ch]);
     }
 }
 

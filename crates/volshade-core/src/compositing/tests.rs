@@ -1052,3 +1052,53 @@ fn a_warped_row_is_each_pixels_own_taps_at_every_vector_level() {
     }
     assert!(inside_pixels > 1000, "only {inside_pixels} pixels inside");
 }
+
+#[test]
+fn resampled_rows_from_dense_samples_are_the_voxel_by_voxel_blend() {
+    // Runs with gaps: each pixel the carry of the voxel before it plus its
+    // own share, written voxel by voxel (as the pass was), against the
+    // samples laid at their pixels and blended in one pass, every level.
+    let mut rng = SplitMix64(37);
+    for case in 0..40 {
+        let n = 1 + (rng.next_u64() % 70) as usize;
+        let fa = if case == 0 {
+            0.0
+        } else {
+            rng.next_f64() as f32
+        };
+        let (w0, w1) = (1.0 - fa, fa);
+        let mut voxels: Vec<(usize, [f32; 2])> = Vec::new();
+        for u in 0..n {
+            if !rng.next_u64().is_multiple_of(3) {
+                let alpha = rng.next_f64() as f32;
+                voxels.push((u, [alpha * rng.next_f64() as f32, alpha]));
+            }
+        }
+        let Some(&(first, _)) = voxels.first() else {
+            continue;
+        };
+        let end = voxels.last().unwrap().0 + 2;
+        let mut want = vec![[0f32; 2]; end];
+        let (mut next, mut carry) = (first, [0f32; 2]);
+        for &(u, p) in &voxels {
+            if u > next {
+                want[next] = carry;
+                carry = [0.0; 2];
+            }
+            want[u] = std::array::from_fn(|ch| carry[ch] + w0 * p[ch]);
+            carry = p.map(|p| w1 * p);
+            next = u + 1;
+        }
+        want[next] = carry;
+        let mut dense = vec![[0f32; 2]; end + 1 - first];
+        for &(u, p) in &voxels {
+            dense[u + 1 - first] = p;
+        }
+        for level in crate::simd::CpuLevel::available() {
+            let mut got = vec![[0f32; 2]; end];
+            crate::simd::vectorised(level, || blend_samples(&mut got[first..], &dense, w0, w1));
+            let bits = |v: &[[f32; 2]]| v.iter().map(|p| p.map(f32::to_bits)).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "{level:?} case {case}");
+        }
+    }
+}
