@@ -293,10 +293,11 @@ fn strides(plan: &FramePlan, sw: &ShearWarp) -> [usize; 3] {
 /// classified z plane's scanlines, only their voxels with any opacity
 /// (opacity before the view, in 4096ths, a 1 mm layer's, gradient factor
 /// in; the shade's index into the frame's [`FrameShades`]; the grey
-/// value), with their occupancy bits. Each processing element's slab is
-/// one part, in plane order. These are the slice rows of principal axis z
-/// already, so a frame along z takes them as they are; the other axes'
-/// rows are the same voxels regrouped ([`Runs::of`]). Nothing dense is
+/// value), with their occupancy bits — or, in [`RowOrder::Columns`], each
+/// plane's columns. Each processing element's slab is one part, in plane
+/// order. The scanlines are the slice rows of principal axis z already,
+/// so a frame along z takes them as they are; the other axes' rows are
+/// the scanlines or columns copied into plane order ([`Runs::of`]). Nothing dense is
 /// allocated: a frame touches memory in proportion to its translucent
 /// voxels, not to the volume.
 pub(crate) struct Classified {
@@ -566,7 +567,8 @@ impl Drop for Segment {
 /// One processing element's slab of a classification: its scanlines' runs
 /// (a segment of runs along z) and, per plane, how many of its voxels lie
 /// in each column x — the lengths of the rows along x, counted as the
-/// voxels are appended, so regrouping along x needs no counting pass.
+/// voxels are appended, so sorting a plane into its columns needs no
+/// counting pass.
 struct SlabClassification {
     runs: Segment,
     /// Plane z's column x: `columns[(z − planes.start)·nx + x]`.
