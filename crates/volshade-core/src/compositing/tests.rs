@@ -241,6 +241,23 @@ fn rotated_composites_equal_a_double_precision_reading_of_the_same_samples() {
     }
 }
 
+/// A composite frame's plan of a 12×9×7 anisotropic grid at a random
+/// view, and its shear-warp.
+fn random_view(rng: &mut SplitMix64, image_size: [usize; 2]) -> (crate::FramePlan, ShearWarp) {
+    let s = RenderSettings {
+        rotation_degrees: [0, 1, 2].map(|_| 360.0 * rng.next_f64() - 180.0),
+        image_size,
+        ..composite_settings(TransferFunction::default(), 1.0)
+    };
+    let volume = Volume::from_fn([12, 9, 7], [1.0, 0.8, 2.0], |_, _, _| 0).unwrap();
+    let plan = crate::frame_plan::plan(&volume, &s).unwrap();
+    let BlendStage::Composite(c) = &plan.blend else {
+        unreachable!("a composite plan")
+    };
+    let sw = c.shear_warp;
+    (plan, sw)
+}
+
 #[test]
 fn the_warp_maps_each_voxel_centre_to_its_projected_pixel() {
     // Geometry, independently: a voxel's image position by the projection
@@ -248,18 +265,7 @@ fn the_warp_maps_each_voxel_centre_to_its_projected_pixel() {
     // of that voxel shifted by its plane's offset.
     let mut rng = SplitMix64(5);
     for _ in 0..20 {
-        let rotation_degrees = [0, 1, 2].map(|_| 360.0 * rng.next_f64() - 180.0);
-        let s = RenderSettings {
-            rotation_degrees,
-            image_size: [100, 80],
-            ..composite_settings(TransferFunction::default(), 1.0)
-        };
-        let volume = Volume::from_fn([12, 9, 7], [1.0, 0.8, 2.0], |_, _, _| 0).unwrap();
-        let plan = crate::frame_plan::plan(&volume, &s).unwrap();
-        let BlendStage::Composite(c) = &plan.blend else {
-            unreachable!()
-        };
-        let sw = c.shear_warp;
+        let (plan, sw) = random_view(&mut rng, [100, 80]);
         let r = plan.rotation;
         for _ in 0..10 {
             let p = [12.0, 9.0, 7.0].map(|n: f64| (rng.next_f64() * (n - 1.0)).round());
@@ -278,7 +284,7 @@ fn the_warp_maps_each_voxel_centre_to_its_projected_pixel() {
             let want_v = p[sw.b] + sw.offset[1] - sw.shear[1] * k;
             assert!(
                 (u - want_u).abs() < 1e-9 && (v - want_v).abs() < 1e-9,
-                "{rotation_degrees:?} {p:?}: ({u}, {v}) against ({want_u}, {want_v})"
+                "rotation {r:?} {p:?}: ({u}, {v}) against ({want_u}, {want_v})"
             );
             assert!(u >= 0.0 && v >= 0.0 && u < sw.size[0] as f64 && v < sw.size[1] as f64);
         }
@@ -1009,18 +1015,7 @@ fn a_warped_row_is_each_pixels_own_taps_at_every_vector_level() {
     let mut rng = SplitMix64(29);
     let mut inside_pixels = 0;
     for _ in 0..8 {
-        let rotation_degrees = [0, 1, 2].map(|_| 360.0 * rng.next_f64() - 180.0);
-        let s = RenderSettings {
-            rotation_degrees,
-            image_size: [90, 70],
-            ..composite_settings(TransferFunction::default(), 1.0)
-        };
-        let volume = Volume::from_fn([12, 9, 7], [1.0, 0.8, 2.0], |_, _, _| 0).unwrap();
-        let plan = crate::frame_plan::plan(&volume, &s).unwrap();
-        let BlendStage::Composite(c) = &plan.blend else {
-            unreachable!()
-        };
-        let sw = c.shear_warp;
+        let (plan, sw) = random_view(&mut rng, [90, 70]);
         let n = sw.size[0] * sw.size[1];
         let intermediate: Vec<[f32; 2]> = (0..n)
             .map(|_| [rng.next_f64() as f32, rng.next_f64() as f32])
