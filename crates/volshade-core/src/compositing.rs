@@ -2183,26 +2183,13 @@ fn warp_row<const C: usize>(
         return inside.fill(false);
     }
     let (last_u, last_v) = (iw as isize - 2, ih as isize - 2);
-    let m = &sw.to_intermediate;
-    let py = y as f64 + 0.5;
     for (j, (acc, inside)) in accs.iter_mut().zip(inside.iter_mut()).enumerate() {
-        // As `taps`: the same products and sums.
-        let px = (x0 + j) as f64 + 0.5;
-        let u = m[0][0] * px + m[0][1] * py + m[0][2];
-        let v = m[1][0] * px + m[1][1] * py + m[1][2];
-        let (u0, v0) = (floor(u), floor(v));
-        let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
-        let (u0, v0) = (u0 as isize, v0 as isize);
+        let taps = taps(sw, x0 + j, y);
+        let (u0, v0) = (taps[0].0, taps[0].1);
         *inside = u0 >= 0 && v0 >= 0 && u0 <= last_u && v0 <= last_v;
         let at = v0.clamp(0, last_v) as usize * iw + u0.clamp(0, last_u) as usize;
-        let weights = [
-            (1.0 - fu) * (1.0 - fv),
-            fu * (1.0 - fv),
-            (1.0 - fu) * fv,
-            fu * fv,
-        ];
         let mut sum = [0f32; C];
-        for (w, i) in weights.into_iter().zip([at, at + 1, at + iw, at + iw + 1]) {
+        for ((_, _, w), i) in taps.into_iter().zip([at, at + 1, at + iw, at + iw + 1]) {
             let s = &intermediate[i];
             for ch in 0..C {
                 sum[ch] += w * s[ch];
