@@ -2,13 +2,18 @@
 //!
 //! The paper gives each processing element a slab of the volume's planes,
 //! streams every slab through its own plane buffer at once, and merges the
-//! elements' images in the control unit. Here the elements are scoped
-//! threads: a fan-out cuts its work into as many contiguous groups as
-//! threads, runs one group on the calling thread and one on each thread it
-//! starts, and joins them before it returns. (A persistent pool was built
-//! and measured first — rayon-core's, one per thread count, whole frames
-//! run on it — and was slower on this kind of 2-core machine in every mode,
-//! 1 thread and 2, interleaved in one run: ARCHITECTURE.md has the table.)
+//! elements' images in the control unit. Here a fan-out cuts its work into
+//! as many contiguous groups as threads, runs one group on the calling
+//! thread and lends each other group to one of the pool's workers, and
+//! waits for them before it returns. The workers are started when first
+//! needed and kept: an idle one spins for 50 µs, then sleeps on its own
+//! condition variable, so it costs nothing between frames and takes no
+//! work it was not lent (no stealing, no global queue). A fan-out that
+//! finds no idle worker — from inside another's job, or from several
+//! callers at once — starts one, so none ever waits for another's.
+//! (Scoped threads, started by every fan-out, came before, and before them
+//! rayon-core's pool, whose idle workers kept competing with the serial
+//! steps: ARCHITECTURE.md has both measurements.)
 //! Work comes in two shapes, and every stage of the library uses one:
 //!
 //! - [`map`]: one job per range (slabs of planes, runs of a list), results
@@ -20,7 +25,9 @@
 //!   [`for_each_weighted_band`] into bands of equal expected work.
 //!
 //! No other module starts a thread. Whatever the thread count, every job
-//! computes the same bytes: the split changes only who computes them.
+//! computes the same bytes: the split changes only who computes them. A
+//! panic in any group is raised again on the caller, with its own message,
+//! once every group has finished.
 
 use std::ops::Range;
 
@@ -52,8 +59,9 @@ pub fn map<R: Send>(
 }
 
 /// Run `job(item)` for every item on up to `threads` processing elements:
-/// the items in contiguous groups, one group on the calling thread. A panic
-/// in a job is raised again on the caller.
+/// the items in contiguous groups, one group on the calling thread and the
+/// others on the pool's workers. A panic in a job is raised again on the
+/// caller, after every group has finished.
 pub fn for_each<T: Send>(threads: usize, items: Vec<T>, job: impl Fn(T) + Sync) {
     let threads = threads.min(items.len());
     if threads <= 1 {
@@ -61,19 +69,208 @@ pub fn for_each<T: Send>(threads: usize, items: Vec<T>, job: impl Fn(T) + Sync) 
     }
     let per_group = items.len().div_ceil(threads);
     let mut items = items.into_iter();
-    let groups: Vec<Vec<T>> = (0..threads)
-        .map(|_| items.by_ref().take(per_group).collect())
-        .filter(|g: &Vec<T>| !g.is_empty())
+    let groups: Vec<std::sync::Mutex<Option<Vec<T>>>> = (0..threads)
+        .map(|_| items.by_ref().take(per_group).collect::<Vec<T>>())
+        .filter(|g| !g.is_empty())
+        .map(|g| std::sync::Mutex::new(Some(g)))
         .collect();
-    let job = &job;
-    std::thread::scope(|scope| {
-        let mut groups = groups.into_iter();
-        let own = groups.next();
-        for group in groups {
-            scope.spawn(move || group.into_iter().for_each(job));
+    let group = |k: usize| {
+        let items = groups[k]
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .take();
+        items.into_iter().flatten().for_each(&job);
+    };
+    pool::run(groups.len(), &group);
+}
+
+/// The processing elements' threads, started once and kept: a fan-out lends
+/// each of its groups but the caller's to an idle worker (starting one only
+/// when none is idle) and waits for them. Starting a thread took 60–250 µs
+/// on this kind of virtual machine, several times a wake-up; a frame fans
+/// out four to six times.
+mod pool {
+    #![allow(unsafe_code)]
+
+    use std::any::Any;
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+    use std::time::{Duration, Instant};
+
+    /// How long a worker, and a caller waiting for its workers, spins
+    /// before it sleeps: a frame's next fan-out usually comes sooner.
+    const SPIN: Duration = Duration::from_micros(50);
+
+    /// Idle workers kept; one finishing with this many idle ends.
+    const KEPT: usize = 64;
+
+    fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+        m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+
+    /// Spin on `ready` for [`SPIN`], then sleep on `cv` under `m` until it.
+    fn wait_for<'a, T>(
+        m: &'a Mutex<T>,
+        cv: &Condvar,
+        ready: impl Fn(&T) -> bool,
+        quick: impl Fn() -> bool,
+    ) -> MutexGuard<'a, T> {
+        let started = Instant::now();
+        while !quick() && started.elapsed() < SPIN {
+            std::hint::spin_loop();
         }
-        own.into_iter().flatten().for_each(job);
-    });
+        let mut guard = lock(m);
+        while !ready(&guard) {
+            guard = cv
+                .wait(guard)
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+        }
+        guard
+    }
+
+    /// One fan-out's count of lent groups not yet done, and the first panic.
+    struct Latch {
+        remaining: AtomicUsize,
+        panic: Mutex<Option<Box<dyn Any + Send>>>,
+        lock: Mutex<()>,
+        done: Condvar,
+    }
+
+    impl Latch {
+        fn count_down(&self) {
+            if self.remaining.fetch_sub(1, Ordering::AcqRel) == 1 {
+                let _guard = lock(&self.lock);
+                self.done.notify_all();
+            }
+        }
+
+        fn wait(&self) {
+            let quick = || self.remaining.load(Ordering::Acquire) == 0;
+            drop(wait_for(&self.lock, &self.done, |_| quick(), quick));
+        }
+    }
+
+    /// A group lent to a worker: `job(group)`, then the latch counted down.
+    struct Lent {
+        job: &'static (dyn Fn(usize) + Sync),
+        group: usize,
+        latch: Arc<Latch>,
+    }
+
+    impl Lent {
+        fn run(self) {
+            let result =
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| (self.job)(self.group)));
+            if let Err(payload) = result {
+                lock(&self.latch.panic).get_or_insert(payload);
+            }
+            // The job is not touched after this: its caller may return.
+            self.latch.count_down();
+        }
+    }
+
+    struct Worker {
+        task: Mutex<Option<Lent>>,
+        posted: AtomicBool,
+        arrived: Condvar,
+    }
+
+    static IDLE: Mutex<Vec<Arc<Worker>>> = Mutex::new(Vec::new());
+
+    impl Worker {
+        fn post(&self, task: Lent) {
+            *lock(&self.task) = Some(task);
+            self.posted.store(true, Ordering::Release);
+            self.arrived.notify_one();
+        }
+
+        fn work(self: Arc<Self>, mut task: Lent) {
+            loop {
+                task.run();
+                {
+                    let mut idle = lock(&IDLE);
+                    if idle.len() >= KEPT {
+                        return;
+                    }
+                    idle.push(self.clone());
+                }
+                let quick = || self.posted.load(Ordering::Acquire);
+                let mut slot = wait_for(&self.task, &self.arrived, |t| t.is_some(), quick);
+                self.posted.store(false, Ordering::Relaxed);
+                task = slot.take().expect("a posted task");
+            }
+        }
+    }
+
+    /// Give `task` to an idle worker, or a new one; if no thread can be
+    /// started, run it here.
+    fn lend(task: Lent) {
+        let idle = lock(&IDLE).pop();
+        if let Some(worker) = idle {
+            return worker.post(task);
+        }
+        let worker = Arc::new(Worker {
+            task: Mutex::new(None),
+            posted: AtomicBool::new(false),
+            arrived: Condvar::new(),
+        });
+        let first = Arc::new(Mutex::new(Some(task)));
+        let handed = first.clone();
+        let started = std::thread::Builder::new()
+            .name("volshade-pe".into())
+            .spawn(move || {
+                let task = lock(&handed).take();
+                if let Some(task) = task {
+                    worker.work(task);
+                }
+            });
+        if started.is_err() {
+            if let Some(task) = lock(&first).take() {
+                task.run();
+            }
+        }
+    }
+
+    /// Waits for a fan-out's lent groups when dropped, on return or unwind.
+    struct Join(Arc<Latch>);
+
+    impl Drop for Join {
+        fn drop(&mut self) {
+            self.0.wait();
+        }
+    }
+
+    /// `job(k)` for k in 0..groups: 0 on the caller, the others lent; back
+    /// when all are done, with the first lent group's panic raised again.
+    pub(super) fn run(groups: usize, job: &(dyn Fn(usize) + Sync)) {
+        let latch = Arc::new(Latch {
+            remaining: AtomicUsize::new(groups.saturating_sub(1)),
+            panic: Mutex::new(None),
+            lock: Mutex::new(()),
+            done: Condvar::new(),
+        });
+        let join = Join(latch.clone());
+        // SAFETY: only the lifetime is erased. Every copy of this reference
+        // is in a `Lent` that calls it, then counts the latch down, and
+        // never touches it again; `join` waits, on return and on unwind
+        // alike, until the count is zero, so no call outlives `job`'s borrow.
+        let lent: &'static (dyn Fn(usize) + Sync) = unsafe { std::mem::transmute(job) };
+        for group in 1..groups {
+            lend(Lent {
+                job: lent,
+                group,
+                latch: latch.clone(),
+            });
+        }
+        if groups > 0 {
+            job(0);
+        }
+        drop(join);
+        let panic = lock(&latch.panic).take();
+        if let Some(payload) = panic {
+            std::panic::resume_unwind(payload);
+        }
+    }
 }
 
 /// `for_each` over bands of `rows` rows of `width` items of `out`: `job(first_row, band)`.
@@ -197,6 +394,66 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_panic_in_any_group_is_raised_on_the_caller_after_every_group_ran() {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        for panicking in [0, 3, 6] {
+            let ran = AtomicUsize::new(0);
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                for_each(7, (0..7).collect(), |k: usize| {
+                    std::thread::sleep(std::time::Duration::from_millis(2));
+                    ran.fetch_add(1, Ordering::SeqCst);
+                    assert_ne!(k, panicking, "group {k} fails");
+                });
+            }));
+            let message = result.expect_err("the panic reaches the caller");
+            let text = message
+                .downcast_ref::<String>()
+                .cloned()
+                .unwrap_or_default();
+            assert!(text.contains(&format!("group {panicking} fails")), "{text}");
+            // Every group had finished (none still borrowing `ran`).
+            assert_eq!(ran.load(Ordering::SeqCst), 7);
+        }
+        // The pool still works after the panics.
+        assert_eq!(map(3, &slab_ranges(9, 3), |r| r.len()), vec![3, 3, 3]);
+    }
+
+    #[test]
+    fn fan_outs_from_many_threads_and_from_inside_jobs_all_complete() {
+        let expected: Vec<usize> = (0..6).map(|k| (k * 100..(k + 1) * 100).sum()).collect();
+        std::thread::scope(|scope| {
+            for _ in 0..4 {
+                scope.spawn(|| {
+                    for _ in 0..25 {
+                        // A fan-out whose jobs fan out again.
+                        let sums = map(3, &slab_ranges(600, 6), |r| {
+                            map(2, &slab_ranges(r.len(), 2), |s| {
+                                (r.start + s.start..r.start + s.end).sum::<usize>()
+                            })
+                            .into_iter()
+                            .sum::<usize>()
+                        });
+                        assert_eq!(sums, expected);
+                    }
+                });
+            }
+        });
+    }
+
+    #[test]
+    fn the_workers_are_kept_for_the_next_fan_out() {
+        use std::collections::HashSet;
+        let (caller, mut workers) = (std::thread::current().id(), HashSet::new());
+        for _ in 0..20 {
+            let ids = map(2, &slab_ranges(2, 2), |_| std::thread::current().id());
+            assert_eq!(ids[0], caller, "the first group runs on the caller");
+            assert_ne!(ids[1], caller);
+            workers.insert(ids[1]);
+        }
+        assert!(workers.len() < 20, "a new thread for every fan-out");
     }
 
     #[test]
