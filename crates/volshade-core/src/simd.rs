@@ -46,7 +46,12 @@ impl CpuLevel {
     pub fn detect() -> CpuLevel {
         #[cfg(target_arch = "x86_64")]
         {
-            if is_x86_feature_detected!("avx512bw") && is_x86_feature_detected!("avx512f") {
+            if is_x86_feature_detected!("avx512f")
+                && is_x86_feature_detected!("avx512bw")
+                && is_x86_feature_detected!("avx512cd")
+                && is_x86_feature_detected!("avx512dq")
+                && is_x86_feature_detected!("avx512vl")
+            {
                 return CpuLevel::Avx512;
             }
             if is_x86_feature_detected!("avx2") {
@@ -162,8 +167,10 @@ mod x86 {
         }
     }
 
-    /// `kernel` inlined into a function built for AVX-512 (F, BW).
-    #[target_feature(enable = "avx512f,avx512bw")]
+    /// `kernel` inlined into a function built for AVX-512 (F, BW, and CD,
+    /// DQ, VL: lane-wise leading zeros, 64-bit lanes, masked 256-bit ops —
+    /// every AVX-512 CPU since Skylake has all five).
+    #[target_feature(enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
     #[inline]
     pub unsafe fn with_avx512<R>(kernel: impl FnOnce() -> R) -> R {
         kernel()
