@@ -1092,6 +1092,9 @@ fn classify_wide_slab(
         Normals::Table(format) => Some(*format),
         Normals::Double => None,
     };
+    // A table's index is all a voxel keeps of its gradient, unless the
+    // transfer function reads its magnitude.
+    let read_gradients = format.is_none() || c.gradient.is_some();
     stream_slab_filtered(
         volume,
         planes,
@@ -1108,7 +1111,12 @@ fn classify_wide_slab(
                     let mut grads = std::mem::take(&mut scratch.gradients);
                     let mut indices = std::mem::take(&mut scratch.indices);
                     for_each_cluster(&scratch.masks, |xs| {
-                        filtered.gradient_row(level, window, y, xs.clone(), &mut grads[xs.clone()]);
+                        if read_gradients {
+                            let out = &mut grads[xs.clone()];
+                            filtered.gradient_row(level, window, y, xs.clone(), out);
+                        } else {
+                            filtered.index_row(level, window, y, xs.clone());
+                        }
                         if format.is_some() {
                             indices[xs.clone()].copy_from_slice(filtered.indices(xs.len()));
                         }
@@ -1118,7 +1126,15 @@ fn classify_wide_slab(
                         Some(_) => indices[x],
                         None => normals.index(plan, g),
                     };
-                    classify_candidates(c, true, row, gradient, normal, &mut scratch, slab);
+                    classify_candidates(
+                        c,
+                        read_gradients,
+                        row,
+                        gradient,
+                        normal,
+                        &mut scratch,
+                        slab,
+                    );
                     (scratch.gradients, scratch.indices) = (grads, indices);
                 }
                 slab.end_scanline();

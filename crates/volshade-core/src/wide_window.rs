@@ -251,7 +251,26 @@ impl FilteredPlanes {
         crate::simd::vectorised(
             level,
             #[inline(always)]
-            || self.sums(window, y, xs, out),
+            || self.sums::<true>(window, y, xs, out),
+        )
+    }
+
+    /// [`FilteredPlanes::gradient_row`]'s table indices only (planes made
+    /// [`FilteredPlanes::with_index`]), read by [`FilteredPlanes::indices`]:
+    /// the gradients stay in registers.
+    pub fn index_row(
+        &mut self,
+        level: CpuLevel,
+        window: &WideWindow<'_>,
+        y: usize,
+        xs: Range<usize>,
+    ) {
+        debug_assert_eq!(window.dims(), [self.nx, self.ny], "window of another grid");
+        debug_assert!(self.index.is_some(), "planes without a table format");
+        crate::simd::vectorised(
+            level,
+            #[inline(always)]
+            || self.sums::<false>(window, y, xs, &mut []),
         )
     }
 
@@ -259,7 +278,13 @@ impl FilteredPlanes {
     /// of [`LANES`] with their inputs copied out, so that each target
     /// feature's build vectorises them over x.
     #[inline(always)]
-    fn sums(&mut self, window: &WideWindow<'_>, y: usize, xs: Range<usize>, out: &mut [[i32; 3]]) {
+    fn sums<const GRADIENTS: bool>(
+        &mut self,
+        window: &WideWindow<'_>,
+        y: usize,
+        xs: Range<usize>,
+        out: &mut [[i32; 3]],
+    ) {
         let w = self.nx + 2 * BORDER;
         let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
         // Across the planes: bordered rows y .. y + 4 (scanlines y − 2 ..=
@@ -354,7 +379,9 @@ impl FilteredPlanes {
                 let gy = s[2] * b[2][l] + s[1] * (b[1][l] + b[3][l]) + s[0] * (b[0][l] + b[4][l]);
                 let gz = s[2] * c[2][l] + s[1] * (c[1][l] + c[3][l]) + s[0] * (c[0][l] + c[4][l]);
                 (r[0][l], r[1][l], r[2][l]) = (round(gx), round(gy), round(gz));
-                g[l] = [r[0][l], r[1][l], r[2][l]];
+                if GRADIENTS {
+                    g[l] = [r[0][l], r[1][l], r[2][l]];
+                }
             }
             // The table indices of the chunk's gradients, while in registers.
             if let Some(format) = &self.index {
@@ -362,7 +389,9 @@ impl FilteredPlanes {
                 self.indices[o..o + LANES].copy_from_slice(&index);
             }
         }
-        out[..xs.len()].copy_from_slice(&self.gradients[..xs.len()]);
+        if GRADIENTS {
+            out[..xs.len()].copy_from_slice(&self.gradients[..xs.len()]);
+        }
     }
 }
 
@@ -463,9 +492,14 @@ mod tests {
                                 vec![n / 2..n / 2 + 3, n - 1..n, 3..10, 0..n, 3..n - 5]
                             };
                             for xs in spans {
+                                // The indices alone first (the z sums then
+                                // computed by it), then with the gradients.
+                                filtered.index_row(level, w, y, xs.clone());
+                                let alone = filtered.indices(xs.len()).to_vec();
                                 filtered.gradient_row(level, w, y, xs.clone(), &mut out);
                                 let indices = filtered.indices(xs.len());
                                 assert_eq!(indices.len(), xs.len());
+                                assert_eq!(alone, indices, "{level:?} {e} {dims:?} {xs:?}");
                                 for (i, x) in xs.clone().enumerate() {
                                     let want = w.separable(w.padded_index(x, y), &k);
                                     assert_eq!(
