@@ -1883,20 +1883,33 @@ pub(crate) fn project(
                 }
                 true
             };
+            // Each plane's last column, kept for the next row's other tap:
+            // every column gathered once.
+            let mut last: Vec<(isize, bool, Vec<u8>)> = planes
+                .iter()
+                .map(|_| (isize::MIN, false, vec![0u8; na]))
+                .collect();
             for b1 in 0..=nb as isize {
                 if sw.b == 2 && !owns(b1) {
                     continue;
                 }
-                for pp in &planes {
+                for (pp, (kept_b, kept, column)) in planes.iter().zip(&mut last) {
                     // Intermediate row v takes slice rows b1 = v − ib and b1 − 1.
                     let r = b1 + pp.ib - first_row as isize;
                     if !(0..rows as isize).contains(&r) {
                         continue;
                     }
-                    let has0 = gather(&mut c0, pp.k, b1 - 1);
+                    let has0 = if *kept_b == b1 - 1 {
+                        std::mem::swap(&mut c0, column);
+                        *kept
+                    } else {
+                        gather(&mut c0, pp.k, b1 - 1)
+                    };
                     let has1 = gather(&mut c1, pp.k, b1);
                     let source = [has0.then_some(&c0[..]), has1.then_some(&c1[..])];
                     take(pp, r as usize, source);
+                    std::mem::swap(&mut c1, column);
+                    (*kept_b, *kept) = (b1, has1);
                 }
             }
             return;

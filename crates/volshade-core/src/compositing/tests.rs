@@ -241,6 +241,144 @@ fn rotated_composites_equal_a_double_precision_reading_of_the_same_samples() {
     }
 }
 
+/// An independent reading of a projection in double precision: each
+/// intermediate ray takes plane k's bilinear sample at (u − offset_a(k),
+/// v − offset_b(k)) — its inside taps' weighted mean, none if they weigh
+/// under one half — and keeps the largest (or smallest); then the warp's
+/// bilinear mean of the intermediate samples met, under the same rule.
+fn reference_projection(volume: &Volume, s: &RenderSettings, maximum: bool) -> Vec<Option<u8>> {
+    let plan = crate::frame_plan::plan(volume, s).unwrap();
+    let (BlendStage::Maximum(p) | BlendStage::Minimum(p)) = &plan.blend else {
+        panic!("a projection plan")
+    };
+    let sw = p.shear_warp;
+    let dims = volume.dims();
+    let (np, na, nb) = (dims[sw.principal], dims[sw.a], dims[sw.b]);
+    let [iw, ih] = sw.size;
+    // The weighted mean of the taps inside, if they weigh at least a half.
+    let mean = |taps: &mut dyn Iterator<Item = (Option<f64>, f64)>| -> Option<f64> {
+        let (mut sum, mut weight) = (0.0, 0.0);
+        for (value, w) in taps {
+            if let (Some(value), true) = (value, w > 0.0) {
+                sum += w * value;
+                weight += w;
+            }
+        }
+        (weight >= 0.5).then(|| sum / weight)
+    };
+    let bilinear = |pa: f64, pb: f64, at: &dyn Fn(isize, isize) -> Option<f64>| {
+        let (a0, b0) = (pa.floor(), pb.floor());
+        let (fa, fb) = (pa - a0, pb - b0);
+        let (a0, b0) = (a0 as isize, b0 as isize);
+        mean(
+            &mut [
+                (at(a0, b0), (1.0 - fa) * (1.0 - fb)),
+                (at(a0 + 1, b0), fa * (1.0 - fb)),
+                (at(a0, b0 + 1), (1.0 - fa) * fb),
+                (at(a0 + 1, b0 + 1), fa * fb),
+            ]
+            .into_iter(),
+        )
+    };
+    let mut intermediate = vec![None::<f64>; iw * ih];
+    for v in 0..ih {
+        for u in 0..iw {
+            for k in 0..np {
+                let voxel = |a: isize, b: isize| -> Option<f64> {
+                    if a < 0 || b < 0 || a >= na as isize || b >= nb as isize {
+                        return None;
+                    }
+                    let mut q = [0usize; 3];
+                    (q[sw.a], q[sw.b], q[sw.principal]) = (a as usize, b as usize, k);
+                    Some(volume.get(q[0], q[1], q[2]).unwrap() as f64)
+                };
+                let pa = u as f64 - (sw.offset[0] - sw.shear[0] * k as f64);
+                let pb = v as f64 - (sw.offset[1] - sw.shear[1] * k as f64);
+                if let Some(sample) = bilinear(pa, pb, &voxel) {
+                    let best = &mut intermediate[v * iw + u];
+                    let better = best.is_none_or(|b| if maximum { sample > b } else { sample < b });
+                    if better {
+                        *best = Some(sample);
+                    }
+                }
+            }
+        }
+    }
+    let [w, h] = s.image_size;
+    let m = sw.to_intermediate;
+    let mut out = vec![None; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+            let u = m[0][0] * px + m[0][1] * py + m[0][2];
+            let v = m[1][0] * px + m[1][1] * py + m[1][2];
+            let at = |u: isize, v: isize| -> Option<f64> {
+                if u < 0 || v < 0 || u >= iw as isize || v >= ih as isize {
+                    return None;
+                }
+                intermediate[v as usize * iw + u as usize]
+            };
+            out[y * w + x] = bilinear(u, v, &at).map(|g| g.round().clamp(0.0, 255.0) as u8);
+        }
+    }
+    out
+}
+
+#[test]
+fn rotated_projections_equal_a_double_precision_reading_of_the_same_samples() {
+    let volume = smooth_volume([30, 26, 22], [1.0, 1.2, 1.5], 8);
+    let mut principals = std::collections::BTreeSet::new();
+    for rotation in [
+        [20.0, 35.0, 0.0],
+        [-60.0, 10.0, 30.0],
+        [90.0, 0.0, 0.0],
+        [10.0, 100.0, -20.0],
+        [-15.0, -80.0, 40.0],
+        [10.0, -15.0, 5.0],
+    ] {
+        for (blend, maximum) in [
+            (Blend::Maximum(ColourMap::default()), true),
+            (Blend::Minimum(ColourMap::default()), false),
+        ] {
+            for threads in [1, 2] {
+                let s = RenderSettings {
+                    rotation_degrees: rotation,
+                    image_size: [64, 56],
+                    blend,
+                    threads,
+                    ..RenderSettings::default()
+                };
+                let plan = crate::frame_plan::plan(&volume, &s).unwrap();
+                let (BlendStage::Maximum(p) | BlendStage::Minimum(p)) = &plan.blend else {
+                    panic!("a projection plan")
+                };
+                principals.insert(p.shear_warp.principal);
+                let frame = render(&volume, &s).unwrap();
+                let want = reference_projection(&volume, &s, maximum);
+                // f32 against f64: a grey level apart at most, but where a
+                // tap's weight sum sits on the one-half rule's edge.
+                let (mut far, mut shown) = (0, 0);
+                for (i, want) in want.iter().enumerate() {
+                    let got = frame.image.covered[i].then_some(frame.image.pixels[i]);
+                    shown += want.is_some_and(|g| g > 10) as usize;
+                    match (got, want) {
+                        (Some(a), Some(b)) if a.abs_diff(*b) <= 1 => {}
+                        (None, None) => {}
+                        _ => far += 1,
+                    }
+                }
+                assert!(far <= 6, "{rotation:?} {blend:?}: {far} pixels apart");
+                assert!(shown > 500, "{rotation:?}: {shown} pixels show");
+            }
+        }
+    }
+    assert_eq!(
+        principals.len(),
+        3,
+        "views along every axis: {principals:?}"
+    );
+}
+
 /// A composite frame's plan of a 12×9×7 anisotropic grid at a random
 /// view, and its shear-warp.
 fn random_view(rng: &mut SplitMix64, image_size: [usize; 2]) -> (crate::FramePlan, ShearWarp) {
