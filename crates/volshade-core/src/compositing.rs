@@ -385,6 +385,19 @@ pub(crate) struct RunVoxel {
     pub grey: u8,
 }
 
+impl RunVoxel {
+    /// The voxel [`crate::simd::pack_voxel`] packed.
+    #[inline(always)]
+    fn unpack(p: u64) -> RunVoxel {
+        RunVoxel {
+            a: p as u16,
+            base: (p >> 16) as u16,
+            normal: (p >> 32) as u16,
+            grey: (p >> 48) as u8,
+        }
+    }
+}
+
 /// A classification's voxels with any opacity, compacted into the slice
 /// rows of one principal axis, in the order the compositing pass visits
 /// them — plane by plane along the axis, row by row — as VolPack keeps a
@@ -1095,6 +1108,7 @@ fn classify_wide_slab(
     // A table's index is all a voxel keeps of its gradient, unless the
     // transfer function reads its magnitude.
     let read_gradients = format.is_none() || c.gradient.is_some();
+    let base: [u32; 256] = c.base.map(u32::from);
     stream_slab_filtered(
         volume,
         planes,
@@ -1121,26 +1135,52 @@ fn classify_wide_slab(
                             indices[xs.clone()].copy_from_slice(filtered.indices(xs.len()));
                         }
                     });
-                    let gradient = |x: usize| grads[x];
-                    let normal = |x: usize, g: [i32; 3]| match format {
-                        Some(_) => indices[x],
-                        None => normals.index(plan, g),
-                    };
-                    classify_candidates(
-                        c,
-                        read_gradients,
-                        row,
-                        gradient,
-                        normal,
-                        &mut scratch,
-                        slab,
-                    );
+                    if read_gradients {
+                        let gradient = |x: usize| grads[x];
+                        let normal = |x: usize, g: [i32; 3]| match format {
+                            Some(_) => indices[x],
+                            None => normals.index(plan, g),
+                        };
+                        classify_candidates(c, true, row, gradient, normal, &mut scratch, slab);
+                    } else {
+                        keep_indexed_candidates(level, row, &base, &indices, &mut scratch, slab);
+                    }
                     (scratch.gradients, scratch.indices) = (grads, indices);
                 }
                 slab.end_scanline();
             }
         },
     );
+}
+
+/// [`classify_candidates`] where a voxel keeps a table index and its
+/// opacity does not depend on its gradient: the candidates with a base
+/// opacity kept by [`simd::keep_candidates`] (sixteen at a time on
+/// AVX-512), packed, and appended to the slab.
+#[inline(always)]
+fn keep_indexed_candidates(
+    level: CpuLevel,
+    row: &[u8],
+    base: &[u32; 256],
+    indices: &[u16],
+    scratch: &mut RowScratch,
+    slab: &mut SlabClassification,
+) {
+    let r = slab.runs.starts.len() - 1;
+    let (nx, words) = (row.len(), scratch.masks.len());
+    let occupancy = &mut slab.runs.bits[r * words..][..words];
+    let packed = &mut scratch.packed;
+    let n =
+        crate::simd::keep_candidates(level, row, &scratch.masks, base, indices, packed, occupancy);
+    slab.runs
+        .voxels
+        .extend(packed[..n].iter().map(|&p| RunVoxel::unpack(p)));
+    if slab.along_x.is_some() {
+        let columns = &mut slab.columns[r / slab.ny * nx..][..nx];
+        for v in &slab.runs.voxels[slab.runs.voxels.len() - n..] {
+            columns[v.a as usize] += 1;
+        }
+    }
 }
 
 /// Candidates closer than this along a scanline share one gradient call
@@ -1237,6 +1277,8 @@ struct RowScratch {
     gradients: Vec<[i32; 3]>,
     indices: Vec<u16>,
     line: Vec<RunVoxel>,
+    /// [`keep_indexed_candidates`]' voxels, packed.
+    packed: Vec<u64>,
 }
 
 impl RowScratch {
@@ -1246,6 +1288,7 @@ impl RowScratch {
             gradients: vec![[0; 3]; nx],
             indices: vec![0; nx],
             line: vec![RunVoxel::default(); nx],
+            packed: vec![0; nx],
         }
     }
 
