@@ -1849,12 +1849,14 @@ pub(crate) fn project(
 ) -> Vec<(f32, bool)> {
     let sw = &p.shear_warp;
     let [width, height] = sw.size;
+    // No sample yet: below (above) every sample, which is finite, so the
+    // passes keep the largest (smallest) by `max` (`min`) alone.
     let start = if maximum {
         f32::NEG_INFINITY
     } else {
         f32::INFINITY
     };
-    let mut image = vec![(start, false); width * height];
+    let mut image = vec![start; width * height];
     let (np, na, nb) = (plan.dims[sw.principal], plan.dims[sw.a], plan.dims[sw.b]);
     let [sa, sb, sp] = strides(plan, sw);
     // A slab's voxels start at its first held plane.
@@ -1975,7 +1977,7 @@ pub(crate) fn project(
             }
         }
     });
-    image
+    image.into_iter().map(|v| (v, v != start)).collect()
 }
 
 /// One plane of a projection: the plane along the principal axis, its
@@ -1994,10 +1996,11 @@ struct ProjectedPlane {
 /// `row` has taps a1 = `a_first` + i and a0 = a1 − 1, each tap's weight
 /// summed only where it lies inside. Where all four taps are inside, the
 /// sums need no test (a tap of weight 0 adds 0 to a non-negative sum: the
-/// same bytes as skipping it).
+/// same bytes as skipping it). A pixel with no sample yet holds −∞ (MIP)
+/// or +∞ (MinIP); every sample is finite.
 #[inline(always)]
 fn project_row(
-    row: &mut [(f32, bool)],
+    row: &mut [f32],
     a_first: isize,
     pp: &ProjectedPlane,
     source: [Option<&[u8]>; 2],
@@ -2010,20 +2013,17 @@ fn project_row(
         .iter()
         .filter(|&&w| w > 0.0)
         .fold(0f32, |s, &w| s + w);
-    let put = |out: &mut (f32, bool), sum: f32, weight: f32| {
+    let put = |out: &mut f32, sum: f32, weight: f32| {
         // A sample more than half outside the plane is no sample.
         if weight < 0.5 {
             return;
         }
         let value = pp.cue * if weight == 1.0 { sum } else { sum / weight };
-        let better = if maximum {
-            value > out.0
+        *out = if maximum {
+            out.max(value)
         } else {
-            value < out.0
+            out.min(value)
         };
-        if better || !out.1 {
-            *out = (value, true);
-        }
     };
     // The pixels all four taps of which are inside (a0 ≥ 0, a1 < na), in
     // one pass over the two rows' voxels that vectorises.

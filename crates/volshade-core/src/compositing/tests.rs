@@ -1126,13 +1126,26 @@ fn a_projection_row_is_each_pixels_own_taps_at_every_vector_level() {
             interior +=
                 (a1 >= 1 && a1 < na as isize && source.iter().all(|s| s.is_some())) as usize;
         }
+        // The pass's row: no sample yet is −∞ (MIP) or +∞ (MinIP).
+        let none = if maximum {
+            f32::NEG_INFINITY
+        } else {
+            f32::INFINITY
+        };
+        let bits = |v: &[(f32, bool)]| {
+            v.iter()
+                .map(|p| p.1.then_some(p.0.to_bits()))
+                .collect::<Vec<_>>()
+        };
         for level in crate::simd::CpuLevel::available() {
-            let mut got = start.clone();
+            let mut got: Vec<f32> = start
+                .iter()
+                .map(|&(v, met)| if met { v } else { none })
+                .collect();
             crate::simd::vectorised(level, || {
                 project_row(&mut got, a_first, &pp, source, na, maximum)
             });
-            let bits =
-                |v: &[(f32, bool)]| v.iter().map(|p| (p.0.to_bits(), p.1)).collect::<Vec<_>>();
+            let got: Vec<(f32, bool)> = got.iter().map(|&v| (v, v != none)).collect();
             assert_eq!(
                 bits(&got),
                 bits(&want),
