@@ -1155,7 +1155,7 @@ fn classify_wide_slab(
 
 /// [`classify_candidates`] where a voxel keeps a table index and its
 /// opacity does not depend on its gradient: the candidates with a base
-/// opacity kept by [`simd::keep_candidates`] (sixteen at a time on
+/// opacity kept by [`crate::simd::keep_candidates`] (sixteen at a time on
 /// AVX-512), packed, and appended to the slab.
 #[inline(always)]
 fn keep_indexed_candidates(
