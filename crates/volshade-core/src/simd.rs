@@ -162,7 +162,8 @@ pub fn pack_voxel(a: u16, base: u16, normal: u16, grey: u8) -> u64 {
 /// bits of `masks`, [`mask_words`]`(row.len())` words), the voxels whose
 /// grey value has a base opacity (`base[grey] > 0`) packed into `out` in
 /// order of x ([`pack_voxel`], with shade index `normals[x]`), their bits
-/// into `kept`; how many. `out` and `normals` hold at least `row.len()`.
+/// into `kept`; how many. `out` and `normals` hold at least `row.len()`;
+/// bits past the row's end are ignored.
 /// On AVX-512 sixteen candidates at a time: their greys, a gather of their
 /// base opacities, and a compressing store of the kept ones.
 #[inline]
@@ -184,9 +185,6 @@ pub fn keep_candidates(
         normals.len() >= row.len() && out.len() >= row.len(),
         "room for every voxel"
     );
-    debug_assert!(masks[..words]
-        .last()
-        .is_none_or(|&w| row.len().is_multiple_of(64) || w >> (row.len() % 64) == 0));
     #[cfg(target_arch = "x86_64")]
     if level.min(CpuLevel::detect()) == CpuLevel::Avx512 {
         // SAFETY: AVX-512 was detected; the lengths are as asserted above.
@@ -221,7 +219,7 @@ pub fn keep_candidates_scalar(
             let bit = bits.trailing_zeros();
             bits &= bits - 1;
             let x = w * 64 + bit as usize;
-            let grey = row[x];
+            let Some(&grey) = row.get(x) else { break };
             let b = base[grey as usize];
             if b == 0 {
                 continue;
@@ -314,14 +312,17 @@ mod x86 {
         for (w, (&word, kept)) in masks.iter().zip(kept.iter_mut()).enumerate() {
             let mut keep_word = 0u64;
             for j in 0..4 {
-                let m = (word >> (16 * j)) as u16;
+                let x0 = w * 64 + 16 * j;
+                if x0 >= nx {
+                    break;
+                }
+                let len = (nx - x0).min(16);
+                let inside: __mmask16 = if len == 16 { 0xFFFF } else { (1u16 << len) - 1 };
+                // Only candidates within the row.
+                let m = (word >> (16 * j)) as u16 & inside;
                 if m == 0 {
                     continue;
                 }
-                let x0 = w * 64 + 16 * j;
-                // Candidate bits lie within the row, so x0 < nx here.
-                let len = (nx - x0).min(16);
-                let inside: __mmask16 = if len == 16 { 0xFFFF } else { (1u16 << len) - 1 };
                 // SAFETY: the masked loads read only the row's `len`
                 // voxels from x0 (and `normals` holds at least nx).
                 let (greys, shades) = unsafe {
@@ -458,6 +459,10 @@ mod tests {
                         masks[x / 64] |= 1 << (x % 64);
                     }
                 }
+                // Stray bits past the row's end are ignored at every level.
+                if len % 64 != 0 && density == 2 {
+                    *masks.last_mut().unwrap() |= u64::MAX << (len % 64);
+                }
                 let (mut want, mut want_kept) = (vec![7u64; len], vec![3u64; masks.len()]);
                 let n = keep_candidates_scalar(
                     &row,
@@ -467,7 +472,8 @@ mod tests {
                     &mut want,
                     &mut want_kept,
                 );
-                // The reference, independently: each candidate with a base opacity.
+                // The reference, independently: each candidate in the row
+                // with a base opacity.
                 let expect: Vec<u64> = (0..len)
                     .filter(|&x| masks[x / 64] >> (x % 64) & 1 == 1 && base[row[x] as usize] > 0)
                     .map(|x| pack_voxel(x as u16, base[row[x] as usize] as u16, normals[x], row[x]))
