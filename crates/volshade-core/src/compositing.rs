@@ -1520,10 +1520,10 @@ fn row_weights(
 
 /// [`composite`]'s work on one band of rows, its accumulators of `C`
 /// channels: premultiplied grey and opacity (2), or colour and opacity (4).
-fn composite_band<const C: usize>(
+fn composite_band<'r, const C: usize>(
     plan: &FramePlan,
     c: &CompositePlan,
-    runs: &Runs,
+    runs: &'r Runs,
     tables: &FrameShades,
     first_row: usize,
     band: &mut [[f32; C]],
@@ -1550,72 +1550,27 @@ fn composite_band<const C: usize>(
             done[(i / width) * words + (i % width) / 64] |= 1 << ((i % width) % 64);
         }
     }
-    // A slice row resampled along a for this plane: premultiplied colour
-    // and opacity at every intermediate pixel u of the row, `values[u]`,
-    // from the row's run of voxels with opacity, written in one pass along
-    // it; zero outside `written`, which holds the run's pixels (the
-    // plane's offset keeps them within the row: ia ≥ 0, and a + ia + 1 <
-    // width). Each serves the two intermediate rows it lies between.
-    struct Resampled<const C: usize> {
-        row: isize,
-        written: std::ops::Range<usize>,
-        values: Vec<[f32; C]>,
-    }
     let mut dense = vec![[0f32; C]; width + 1];
+    // A voxel's premultiplied grey (or red, green, blue), then opacity.
+    let sample = |v: &RunVoxel| {
+        let alpha = tables.correction[v.base as usize];
+        let lit = alpha * tables.shades[v.normal as usize];
+        let rgb = &colour[v.grey as usize];
+        let mut p = [alpha; C];
+        for (p, &rgb) in p[..opacity].iter_mut().zip(rgb) {
+            *p = lit * rgb;
+        }
+        p
+    };
     let mut resample =
-        |plane: Option<PlaneRows<'_>>, b: isize, ia: isize, fa: f32, out: &mut Resampled<C>| {
+        |plane: Option<PlaneRows<'r>>, b: isize, ia: isize, fa: f32, out: &mut Resampled<'r, C>| {
             out.row = b;
             let run = plane.map_or(&[][..], |p| p.row(b as usize));
-            let (Some(first), Some(last)) = (run.first(), run.last()) else {
-                out.values[out.written.clone()].fill([0.0; C]);
-                out.written = 0..0;
-                return;
-            };
-            // Voxel a lands on pixels a + ia (weight 1 − fa) and a + ia + 1
-            // (fa): pixel u takes fa of voxel u − ia − 1, then 1 − fa of voxel u − ia.
-            let ia = ia as usize;
-            let (start, end) = (first.a as usize + ia, last.a as usize + ia + 2);
-            // Only the last row's pixels this one does not overwrite are cleared.
-            let old = out.written.clone();
-            out.values[old.start..old.end.min(start).max(old.start)].fill([0.0; C]);
-            out.values[old.start.max(end).min(old.end)..old.end].fill([0.0; C]);
-            out.written = start..end;
-            let (w0, w1) = (1.0 - fa, fa);
-            // The run's samples at their pixels (`dense[u + 1]`, zeros
-            // between), then each pixel u the blend w1·sample(u − 1) +
-            // w0·sample(u) in one pass that vectorises: where a pixel has
-            // no voxel its sample is an exact 0, so each sum is the one
-            // voxel by voxel.
-            let dense = &mut dense[start..end + 1];
-            dense.fill([0.0; C]);
-            for v in run {
-                let alpha = tables.correction[v.base as usize];
-                let lit = alpha * tables.shades[v.normal as usize];
-                let rgb = &colour[v.grey as usize];
-                // Grey (or red, green, blue), then opacity.
-                let mut p = [alpha; C];
-                for (p, &rgb) in p[..opacity].iter_mut().zip(rgb) {
-                    *p = lit * rgb;
-                }
-                dense[v.a as usize + ia + 1 - start] = p;
-            }
-            let values = &mut out.values[start..end];
-            crate::simd::vectorised(
-                level,
-                #[inline(always)]
-                || blend_samples(values, dense, w0, w1),
-            );
+            let by_voxel = Resampled::<C>::by_voxel(run);
+            out.write(run, (ia, fa), by_voxel, &mut dense, level, sample);
         };
-    let mut upper = Resampled {
-        row: isize::MIN,
-        written: 0..0,
-        values: vec![[0.0; C]; width],
-    };
-    let mut lower = Resampled {
-        row: isize::MIN,
-        written: 0..0,
-        values: vec![[0.0; C]; width],
-    };
+    let mut upper = Resampled::new(width);
+    let mut lower = Resampled::new(width);
     for k in sw.planes(np) {
         if sw.principal == 2 && !own.contains(&k) {
             continue;
@@ -1763,6 +1718,103 @@ fn composite_band<const C: usize>(
     }
 }
 
+/// A slice row resampled along a for one plane: premultiplied colour and
+/// opacity at every intermediate pixel u of the row, `values[u]`, from the
+/// row's run of voxels with opacity; zero outside `written`, which holds
+/// the run's pixels (the plane's offset keeps them within the row: ia ≥ 0,
+/// and a + ia + 1 < width). Each serves the two intermediate rows it lies
+/// between.
+struct Resampled<'r, const C: usize> {
+    /// The slice row b it holds (`isize::MIN`: none yet this plane).
+    row: isize,
+    written: std::ops::Range<usize>,
+    /// When the row was written voxel by voxel: its run and offset ia,
+    /// whose two pixels per voxel are all it wrote within `written`.
+    sparse: Option<(&'r [RunVoxel], usize)>,
+    values: Vec<[f32; C]>,
+}
+
+impl<'r, const C: usize> Resampled<'r, C> {
+    fn new(width: usize) -> Self {
+        Resampled {
+            row: isize::MIN,
+            written: 0..0,
+            sparse: None,
+            values: vec![[0.0; C]; width],
+        }
+    }
+
+    /// Whether a run is resampled voxel by voxel: fewer than one voxel in
+    /// [`SPARSE_SPAN`] along its span.
+    fn by_voxel(run: &[RunVoxel]) -> bool {
+        match (run.first(), run.last()) {
+            (Some(first), Some(last)) => run.len() * SPARSE_SPAN < (last.a - first.a) as usize + 2,
+            _ => false,
+        }
+    }
+
+    /// The row resampled from `run`, whose voxel a lands on pixels a + ia
+    /// (weight 1 − fa) and a + ia + 1 (fa): pixel u takes fa of voxel
+    /// u − ia − 1, then 1 − fa of voxel u − ia. `by_voxel` or along the
+    /// span through `dense` (`width + 1` samples), the same sums either way.
+    fn write(
+        &mut self,
+        run: &'r [RunVoxel],
+        (ia, fa): (isize, f32),
+        by_voxel: bool,
+        dense: &mut [[f32; C]],
+        level: CpuLevel,
+        sample: impl Fn(&RunVoxel) -> [f32; C],
+    ) {
+        let old = std::mem::replace(&mut self.written, 0..0);
+        let old_sparse = self.sparse.take();
+        let (Some(first), Some(last)) = (run.first(), run.last()) else {
+            clear(&mut self.values, old, old_sparse, 0..0);
+            return;
+        };
+        let ia = ia as usize;
+        let (start, end) = (first.a as usize + ia, last.a as usize + ia + 2);
+        self.written = start..end;
+        let (w0, w1) = (1.0 - fa, fa);
+        if by_voxel {
+            // Each voxel's two pixels: a pixel with one voxel takes its one
+            // product, with two w1·before + w0·own — the pass's sums below.
+            clear(&mut self.values, old, old_sparse, 0..0);
+            self.sparse = Some((run, ia));
+            let values = &mut self.values;
+            let mut before: Option<(usize, [f32; C])> = None;
+            for v in run {
+                let p = sample(v);
+                let u = v.a as usize + ia;
+                values[u] = match before {
+                    Some((b, q)) if b + 1 == u => std::array::from_fn(|ch| w1 * q[ch] + w0 * p[ch]),
+                    _ => p.map(|x| w0 * x),
+                };
+                values[u + 1] = p.map(|x| w1 * x);
+                before = Some((u, p));
+            }
+            return;
+        }
+        // Only the last row's pixels this one does not overwrite are cleared.
+        clear(&mut self.values, old, old_sparse, start..end);
+        // The run's samples at their pixels (`dense[u + 1]`, zeros
+        // between), then each pixel u the blend w1·sample(u − 1) +
+        // w0·sample(u) in one pass that vectorises: where a pixel has no
+        // voxel its sample is an exact 0, so each sum is the one voxel by voxel.
+        let dense = &mut dense[start..end + 1];
+        dense.fill([0.0; C]);
+        for v in run {
+            dense[v.a as usize + ia + 1 - start] = sample(v);
+        }
+        let values = &mut self.values[start..end];
+        crate::simd::vectorised(
+            level,
+            #[inline(always)]
+            || blend_samples(values, dense, w0, w1),
+        );
+    }
+}
+
 /// A resampled row's pixels from its samples at their pixels (`dense`,
 /// one more than `values`: `dense[u + 1]` the sample at pixel u, an exact
 /// 0 where no voxel lands): pixel u takes `w1` of the sample before it and
@@ -1771,6 +1823,35 @@ fn composite_band<const C: usize>(
 fn blend_samples<const C: usize>(values: &mut [[f32; C]], dense: &[[f32; C]], w0: f32, w1: f32) {
     for (value, pair) in values.iter_mut().zip(dense.windows(2)) {
         *value = std::array::from_fn(|ch| w1 * pair[0][ch] + w0 * pair[1][ch]);
+    }
+}
+
+/// Voxels along a slice row's span fewer than one in this many: the row is
+/// resampled voxel by voxel ([`Resampled::write`]), not along its whole span.
+const SPARSE_SPAN: usize = 4;
+
+/// A resampled row's pixels zeroed where its last writing left values
+/// (`old`, or only its voxels' pixels when it was written voxel by voxel),
+/// except those in `keep`, which the next writing overwrites.
+#[inline(always)]
+fn clear<const C: usize>(
+    values: &mut [[f32; C]],
+    old: std::ops::Range<usize>,
+    sparse: Option<(&[RunVoxel], usize)>,
+    keep: std::ops::Range<usize>,
+) {
+    match sparse {
+        Some((run, ia)) => {
+            for v in run {
+                let u = v.a as usize + ia;
+                values[u] = [0.0; C];
+                values[u + 1] = [0.0; C];
+            }
+        }
+        None => {
+            values[old.start..old.end.min(keep.start).max(old.start)].fill([0.0; C]);
+            values[old.start.max(keep.end).min(old.end)..old.end].fill([0.0; C]);
+        }
     }
 }
 

@@ -1248,3 +1248,76 @@ fn resampled_rows_from_dense_samples_are_the_voxel_by_voxel_blend() {
         }
     }
 }
+
+#[test]
+fn a_row_resampled_voxel_by_voxel_is_the_same_as_along_its_span() {
+    // One after another into the same two rows, so each writing also clears
+    // what the last (of either kind) left: runs dense and sparse, short and
+    // long, at random offsets; every value bit for bit, zero off the run.
+    let width = 150;
+    let sample = |v: &RunVoxel| {
+        let alpha = v.base as f32 / 4096.0;
+        [alpha * v.grey as f32 / 255.0, alpha]
+    };
+    let mut rng = SplitMix64(41);
+    let mut runs: Vec<Vec<RunVoxel>> = Vec::new();
+    for case in 0..60 {
+        let n = (rng.next_u64() % 100) as usize;
+        let keep = 1 + rng.next_u64() % 8;
+        let mut run = Vec::new();
+        for a in 0..n {
+            if rng.next_u64().is_multiple_of(keep) {
+                run.push(RunVoxel {
+                    a: a as u16,
+                    base: 1 + (rng.next_u64() % 4096) as u16,
+                    normal: 0,
+                    grey: rng.next_u64() as u8,
+                });
+            }
+        }
+        runs.push(run);
+        if case % 7 == 0 {
+            runs.push(Vec::new());
+        }
+    }
+    let mut dense = vec![[0f32; 2]; width + 1];
+    let (mut by_voxel, mut along) = (Resampled::<2>::new(width), Resampled::<2>::new(width));
+    let (mut voxel_rows, mut span_rows) = (0, 0);
+    for (case, run) in runs.iter().enumerate() {
+        let ia = (rng.next_u64() % 48) as isize;
+        let fa = if case == 1 {
+            0.0
+        } else {
+            rng.next_f64() as f32
+        };
+        if Resampled::<2>::by_voxel(run) {
+            voxel_rows += 1;
+        } else if !run.is_empty() {
+            span_rows += 1;
+        }
+        let level = crate::simd::CpuLevel::current();
+        by_voxel.write(run, (ia, fa), true, &mut dense, level, sample);
+        along.write(run, (ia, fa), false, &mut dense, level, sample);
+        let bits = |r: &Resampled<2>| {
+            r.values
+                .iter()
+                .map(|p| p.map(f32::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&by_voxel), bits(&along), "case {case}");
+        let on_run = |u: usize| {
+            run.iter()
+                .any(|v| u == v.a as usize + ia as usize || u == v.a as usize + ia as usize + 1)
+        };
+        for (u, p) in by_voxel.values.iter().enumerate() {
+            assert!(
+                on_run(u) || *p == [0.0; 2],
+                "case {case}: pixel {u} left {p:?}"
+            );
+        }
+    }
+    assert!(
+        voxel_rows > 10 && span_rows > 10,
+        "{voxel_rows} rows by voxel, {span_rows} along"
+    );
+}
