@@ -90,6 +90,17 @@ pub struct IndexFormat {
     pub index: TableIndex,
 }
 
+/// `32 − x.leading_zeros()` for x < 2³¹, by the exponent of x converted to
+/// f32, which vectorises on every level: x's top bit is kept and every bit
+/// that has a set bit just above it cleared, so the conversion cannot round
+/// up to the next power of two (what is left is below 4/3 of the top bit).
+#[inline(always)]
+pub(crate) fn bit_length(x: u32) -> u32 {
+    let kept = (x & !(x >> 1)) as i32;
+    let exponent = ((kept as f32).to_bits() >> 23) as i32;
+    (exponent - 126).max(0) as u32
+}
+
 impl IndexFormat {
     /// The format for an estimator's registers with B bits per component.
     pub fn new(bits: u32, estimator: GradientEstimator, index: TableIndex) -> Result<Self, Error> {
@@ -139,10 +150,7 @@ impl IndexFormat {
     pub fn index_lanes(&self, c: &[[i32; 16]; 3]) -> [u16; 16] {
         let mut index = [0u16; 16];
         if self.index == TableIndex::CubeMap {
-            for (l, index) in index.iter_mut().enumerate() {
-                *index = self.index_cube([c[0][l], c[1][l], c[2][l]]) as u16;
-            }
-            return index;
+            return self.index_cube_lanes(c);
         }
         let (b, drop, top) = (
             self.bits,
@@ -152,11 +160,12 @@ impl IndexFormat {
         let mask = (1i32 << b) - 1;
         let mut shift = [0u32; 16];
         if self.index == TableIndex::BlockFloatingPoint {
-            // `block_shift`, lane by lane.
+            // `block_shift`, lane by lane, the bit length from a float's
+            // exponent (no vector leading-zero count before AVX-512 CD).
             for l in 0..16 {
                 let magnitude = |v: i32| (v ^ (v >> 31)) as u32;
                 let combined = magnitude(c[0][l]) | magnitude(c[1][l]) | magnitude(c[2][l]);
-                shift[l] = top.saturating_sub(32 - combined.leading_zeros());
+                shift[l] = (top as i32 - bit_length(combined) as i32).max(0) as u32;
             }
         }
         for l in 0..16 {
@@ -164,6 +173,69 @@ impl IndexFormat {
             index[l] = ((code(0) << (2 * b)) | (code(1) << b) | code(2)) as u16;
         }
         index
+    }
+
+    /// [`IndexFormat::index_cube`] of 16 gradients in vector lanes: the
+    /// face by lane selects, each ratio ⌊(c + m)·2^k / 2m⌋ as an f32
+    /// quotient truncated. That is exact while the numerator stays below
+    /// 2²⁴: both operands are then exact, and a quotient that is not a
+    /// whole number lies at least 1/2m below the next one, farther than
+    /// its rounding can move it. A chunk with a larger component (beyond
+    /// the register widths translucent frames index) takes the scalar
+    /// division instead.
+    #[inline(always)]
+    fn index_cube_lanes(&self, c: &[[i32; 16]; 3]) -> [u16; 16] {
+        let k = self.cube_bits();
+        let magnitude = |v: i32| v.unsigned_abs();
+        let largest = (0..16).fold(0u32, |m, l| {
+            m.max(magnitude(c[0][l]) | magnitude(c[1][l]) | magnitude(c[2][l]))
+        });
+        if k > 22 || largest >= 1 << (23 - k) {
+            return std::array::from_fn(|l| self.index_cube([c[0][l], c[1][l], c[2][l]]) as u16);
+        }
+        let top = (1i32 << k) - 1;
+        let (mut m, mut face, mut num, mut den) =
+            ([0i32; 16], [0i32; 16], [[0f32; 16]; 2], [0f32; 16]);
+        for l in 0..16 {
+            let (x, y, z) = (c[0][l], c[1][l], c[2][l]);
+            let (ax, ay, az) = (x.abs(), y.abs(), z.abs());
+            // The largest component's axis, ties to the lower one.
+            let on_x = ax >= ay && ax >= az;
+            let on_y = !on_x && ay >= az;
+            let pick = |a: i32, b: i32, c: i32| {
+                if on_x {
+                    a
+                } else if on_y {
+                    b
+                } else {
+                    c
+                }
+            };
+            m[l] = pick(ax, ay, az);
+            face[l] = pick(0, 2, 4) + (pick(x, y, z) < 0) as i32;
+            // The other two in axis order after it, cyclically (a zero
+            // gradient divides by 1, its index set below).
+            num[0][l] = ((pick(y, z, x) + m[l]) << k) as f32;
+            num[1][l] = ((pick(z, x, y) + m[l]) << k) as f32;
+            den[l] = (2 * m[l]).max(1) as f32;
+        }
+        // The whole quotient (below 2^23) read from the mantissa of 2^23
+        // plus it: a float-to-integer conversion without the saturating
+        // checks that keep `as` out of vector lanes.
+        const TWO_23: f32 = 8_388_608.0;
+        let mut code = [[0i32; 16]; 2];
+        for (code, num) in code.iter_mut().zip(&num) {
+            for l in 0..16 {
+                let whole = (num[l] / den[l]).floor() + TWO_23;
+                code[l] = (whole.to_bits() as i32 - TWO_23.to_bits() as i32).min(top);
+            }
+        }
+        let mut index = [0i32; 16];
+        for l in 0..16 {
+            let i = (face[l] << (2 * k)) | (code[0][l] << k) | code[1][l];
+            index[l] = if m[l] == 0 { 0 } else { i };
+        }
+        index.map(|i| i as u16)
     }
 
     /// The cube-map index: the face of the largest component (ties to the
@@ -395,6 +467,28 @@ mod tests {
     use crate::lighting::LightingModel;
 
     #[test]
+    fn the_float_bit_length_is_the_leading_zero_count_s() {
+        // Every power of two and its neighbours, runs of ones (which round
+        // up when converted whole), and random values below 2^31.
+        let mut xs: Vec<u32> = vec![0, 1, 2, 3, 0x7FFF_FFFF, 0x5555_5555, 0x2AAA_AAAA];
+        for k in 0..31 {
+            let p = 1u32 << k;
+            xs.extend([
+                p - 1,
+                p,
+                p + 1,
+                (p - 1) | (p >> 1),
+                p | (p - 1) & 0x7FFF_FFFF,
+            ]);
+        }
+        let mut rng = crate::test_support::SplitMix64(3);
+        xs.extend((0..100_000).map(|_| (rng.next_u64() >> (33 + rng.next_u64() % 31)) as u32));
+        for x in xs.into_iter().filter(|&x| x < 1 << 31) {
+            assert_eq!(bit_length(x), 32 - x.leading_zeros(), "{x:#x}");
+        }
+    }
+
+    #[test]
     fn the_cube_map_puts_every_gradient_in_the_cell_about_its_direction() {
         let mut rng = crate::test_support::SplitMix64(7);
         for bits in [3, 5, 7, 8] {
@@ -531,10 +625,26 @@ mod tests {
                             (c[0][1], c[1][1], c[2][1]) = (limit as i32 - 1, -(limit as i32), 0);
                             (c[0][2], c[1][2], c[2][2]) = (-1, -1, -1);
                         }
-                        let index = f.index_lanes(&c);
-                        for l in 0..16 {
-                            let g = [c[0][l], c[1][l], c[2][l]];
-                            assert_eq!(index[l] as usize, f.index_of(g), "{f:?} {g:?}");
+                        if chunk == 1 {
+                            // Beyond any register: the cube map's exact fallback.
+                            (c[0][3], c[1][4], c[2][5]) = (i32::MIN, 1 << 28, i32::MAX);
+                        }
+                        for level in crate::simd::CpuLevel::available() {
+                            let index = crate::simd::vectorised(level, || f.index_lanes(&c));
+                            for l in 0..16 {
+                                let g = [c[0][l], c[1][l], c[2][l]];
+                                if chunk == 1
+                                    && f.index != TableIndex::CubeMap
+                                    && (3..6).contains(&l)
+                                {
+                                    continue;
+                                }
+                                assert_eq!(
+                                    index[l] as usize,
+                                    f.index_of(g),
+                                    "{level:?} {f:?} {g:?}"
+                                );
+                            }
                         }
                     }
                 }

@@ -29,6 +29,10 @@ pub const BORDER: usize = 2;
 /// them, so a short span costs little more than its own columns.
 const LANES: usize = 16;
 
+/// Bordered rows of z sums [`FilteredPlanes`] keeps: the five a scanline
+/// reads, rounded up to a power of two.
+const RING: usize = 8;
+
 /// The 5×5×5 window: five zero-bordered planes, z−2 ..= z+2, of
 /// `(nx+4)·(ny+4)` bytes each.
 #[derive(Clone, Copy, Debug)]
@@ -179,13 +183,18 @@ pub struct FilteredPlanes {
     nx: usize,
     ny: usize,
     kernel: Kernel,
-    /// The centre plane's z sums `Sz` and `Dz`, `ny + 4` bordered rows of
+    /// The centre plane's z sums `Sz` and `Dz` of the last [`RING`]
+    /// bordered rows a span needed, bordered row r in slot `r % RING` of
     /// `stride` (the `nx + 4` bordered columns in whole blocks of
-    /// [`LANES`]), valid for the blocks of each row marked in `summed`.
+    /// [`LANES`]), its blocks valid where marked in `summed`; `ring` the row
+    /// each slot holds. A scanline's span reads five consecutive rows, so
+    /// scanlines in order keep the z sums a few kilobytes in cache, not a
+    /// whole plane's.
     stride: usize,
     sz: Vec<i32>,
     dz: Vec<i32>,
     summed: Vec<bool>,
+    ring: [usize; RING],
     /// One scanline's row sums `SySz`, `DySz`, `SyDz` over bordered columns.
     rows: [Vec<i32>; 3],
     /// One span's gradients, in whole chunks of [`LANES`].
@@ -198,16 +207,17 @@ pub struct FilteredPlanes {
 
 impl FilteredPlanes {
     pub fn new(nx: usize, ny: usize, kernel: Kernel) -> Self {
-        let (w, h) = (nx + 2 * BORDER, ny + 2 * BORDER);
+        let w = nx + 2 * BORDER;
         FilteredPlanes {
             nx,
             ny,
             kernel,
             // Each padded by two chunks: a span's last chunk reads past its row.
             stride: w.next_multiple_of(LANES),
-            sz: vec![0; w.next_multiple_of(LANES) * h + 2 * LANES],
-            dz: vec![0; w.next_multiple_of(LANES) * h + 2 * LANES],
-            summed: vec![false; h * w.div_ceil(LANES)],
+            sz: vec![0; w.next_multiple_of(LANES) * RING + 2 * LANES],
+            dz: vec![0; w.next_multiple_of(LANES) * RING + 2 * LANES],
+            summed: vec![false; RING * w.div_ceil(LANES)],
+            ring: [usize::MAX; RING],
             rows: std::array::from_fn(|_| vec![0; w + 2 * LANES]),
             gradients: vec![[0; 3]; nx + LANES],
             index: None,
@@ -231,7 +241,7 @@ impl FilteredPlanes {
 
     /// A new centre plane: forget the last one's sums.
     pub fn next_plane(&mut self) {
-        self.summed.fill(false);
+        self.ring = [usize::MAX; RING];
     }
 
     /// The gradients of voxels `xs` of scanline y of `window`'s centre
@@ -293,7 +303,11 @@ impl FilteredPlanes {
         let (blocks, ws) = (w.div_ceil(LANES), self.stride);
         let wanted = cols.start / LANES..cols.end.div_ceil(LANES);
         for r in y..y + 5 {
-            let summed = &mut self.summed[r * blocks..][..blocks];
+            let slot = r % RING;
+            let summed = &mut self.summed[slot * blocks..][..blocks];
+            if std::mem::replace(&mut self.ring[slot], r) != r {
+                summed.fill(false);
+            }
             for b in wanted.clone() {
                 if std::mem::replace(&mut summed[b], true) {
                     continue;
@@ -301,32 +315,30 @@ impl FilteredPlanes {
                 // A block's bytes of the five planes (past the last row's
                 // end, zeros), then its sums into the row's padded stride.
                 let at = r * w + b * LANES;
-                let load = |k: usize| {
+                let load = |k: usize| -> [i32; LANES] {
                     let plane = window.planes[k];
-                    let mut v = [0i32; LANES];
                     match plane.get(at..at + LANES) {
                         Some(bytes) => {
-                            for (v, &b) in v.iter_mut().zip(bytes) {
-                                *v = b as i32;
-                            }
+                            let bytes: &[u8; LANES] = bytes.try_into().expect("a block");
+                            bytes.map(i32::from)
                         }
                         None => {
+                            let mut v = [0i32; LANES];
                             for (v, &b) in v.iter_mut().zip(&plane[at..]) {
                                 *v = b as i32;
                             }
+                            v
                         }
                     }
-                    v
                 };
                 let (v0, v1, v2, v3, v4) = (load(0), load(1), load(2), load(3), load(4));
-                let sz = lanes_mut(&mut self.sz, r * ws + b * LANES);
+                let (mut zs, mut zd) = ([0i32; LANES], [0i32; LANES]);
                 for l in 0..LANES {
-                    sz[l] = s[2] * v2[l] + s[1] * (v1[l] + v3[l]) + s[0] * (v0[l] + v4[l]);
+                    zs[l] = s[2] * v2[l] + s[1] * (v1[l] + v3[l]) + s[0] * (v0[l] + v4[l]);
+                    zd[l] = d[3] * (v3[l] - v1[l]) + d[4] * (v4[l] - v0[l]);
                 }
-                let dz = lanes_mut(&mut self.dz, r * ws + b * LANES);
-                for l in 0..LANES {
-                    dz[l] = d[3] * (v3[l] - v1[l]) + d[4] * (v4[l] - v0[l]);
-                }
+                *lanes_mut(&mut self.sz, slot * ws + b * LANES) = zs;
+                *lanes_mut(&mut self.dz, slot * ws + b * LANES) = zd;
             }
         }
         // Across the rows, over the span's bordered columns, and along the
@@ -339,9 +351,9 @@ impl FilteredPlanes {
         for o in (0..(chunks + 1) * LANES).step_by(LANES) {
             // Copied out, so the compiler knows the stores below touch none of them.
             let [t0, t1, t2, t3, t4] =
-                std::array::from_fn(|j| *lanes(&self.sz, (y + j) * ws + cols.start + o));
+                std::array::from_fn(|j| *lanes(&self.sz, (y + j) % RING * ws + cols.start + o));
             let [u0, u1, u2, u3, u4] =
-                std::array::from_fn(|j| *lanes(&self.dz, (y + j) * ws + cols.start + o));
+                std::array::from_fn(|j| *lanes(&self.dz, (y + j) % RING * ws + cols.start + o));
             let a = lanes_mut(sy_sz, o);
             for l in 0..LANES {
                 a[l] = s[2] * t2[l] + s[1] * (t1[l] + t3[l]) + s[0] * (t0[l] + t4[l]);
