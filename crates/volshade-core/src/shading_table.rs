@@ -186,11 +186,14 @@ impl IndexFormat {
     #[inline(always)]
     fn index_cube_lanes(&self, c: &[[i32; 16]; 3]) -> [u16; 16] {
         let k = self.cube_bits();
-        let magnitude = |v: i32| v.unsigned_abs();
-        let largest = (0..16).fold(0u32, |m, l| {
-            m.max(magnitude(c[0][l]) | magnitude(c[1][l]) | magnitude(c[2][l]))
-        });
-        if k > 22 || largest >= 1 << (23 - k) {
+        // Every magnitude or-ed: at least a power of two when one is.
+        let mut bits = 0u32;
+        for lanes in c {
+            for &v in lanes {
+                bits |= v.unsigned_abs();
+            }
+        }
+        if k > 22 || bits >= 1 << (23 - k) {
             return std::array::from_fn(|l| self.index_cube([c[0][l], c[1][l], c[2][l]]) as u16);
         }
         let top = (1i32 << k) - 1;

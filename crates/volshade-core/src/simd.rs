@@ -13,7 +13,8 @@
 //! candidates, the voxels with a base opacity, packed with their shade
 //! indices ([`keep_candidates`]): on AVX-512 a gather and a compressing
 //! store sixteen voxels at a time (the 256³ phantom's streaming
-//! preparation 68 → 60 ms on one thread); elsewhere its scalar reference.
+//! preparation 68 → 60 ms on one thread); on AVX2 a gather and a
+//! table-driven permutation eight at a time; elsewhere its scalar reference.
 //!
 //! `VOLSHADE_CPU=scalar|sse2|avx2|avx512` caps the level (for tests and
 //! benchmarks); the default is the best the CPU has.
@@ -199,6 +200,13 @@ pub fn keep_candidates(
             )
         };
     }
+    #[cfg(target_arch = "x86_64")]
+    if level.min(CpuLevel::detect()) == CpuLevel::Avx2 {
+        // SAFETY: AVX2 was detected; the lengths are as asserted above.
+        return unsafe {
+            x86::keep_candidates_avx2(row, &masks[..words], base, normals, out, &mut kept[..words])
+        };
+    }
     let _ = level;
     keep_candidates_scalar(row, &masks[..words], base, normals, out, &mut kept[..words])
 }
@@ -362,6 +370,138 @@ mod x86 {
                     n += k1.count_ones() as usize;
                 }
                 keep_word |= (keep as u64) << (16 * j);
+            }
+            *kept = keep_word;
+        }
+        n
+    }
+
+    /// For each of 16 four-bit masks, the `vpermd` indices that move the
+    /// masked 64-bit lanes of a 256-bit vector to its front, in order.
+    const COMPRESS_PAIRS: [[i32; 8]; 16] = {
+        let mut table = [[0i32; 8]; 16];
+        let mut m = 0;
+        while m < 16 {
+            let (mut lane, mut to) = (0, 0);
+            while lane < 4 {
+                if m >> lane & 1 == 1 {
+                    table[m][2 * to] = 2 * lane as i32;
+                    table[m][2 * to + 1] = 2 * lane as i32 + 1;
+                    to += 1;
+                }
+                lane += 1;
+            }
+            m += 1;
+        }
+        table
+    };
+
+    /// [`super::keep_candidates`] on AVX2: per 8 voxels with any candidate
+    /// (a byte of the mask), their greys and shade indices loaded and
+    /// widened, a masked gather of base opacities, and each half's kept
+    /// voxels, packed, moved to the front by a `vpermd` from a table of
+    /// sixteen and stored whole (the lanes past the kept ones are scratch
+    /// the next store overwrites). A row's last voxels short of 8 go one
+    /// at a time, as the reference.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn keep_candidates_avx2(
+        row: &[u8],
+        masks: &[u64],
+        base: &[u32; 256],
+        normals: &[u16],
+        out: &mut [u64],
+        kept: &mut [u64],
+    ) -> usize {
+        let nx = row.len();
+        let zero = _mm256_setzero_si256();
+        let iota = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
+        let lane_bits = _mm256_set_epi32(128, 64, 32, 16, 8, 4, 2, 1);
+        let mut n = 0usize;
+        for (w, (&word, kept)) in masks.iter().zip(kept.iter_mut()).enumerate() {
+            let mut keep_word = 0u64;
+            for j in 0..8 {
+                let x0 = w * 64 + 8 * j;
+                if x0 >= nx {
+                    break;
+                }
+                let m = (word >> (8 * j)) as u8;
+                if m == 0 {
+                    continue;
+                }
+                if x0 + 8 > nx {
+                    // The row's last few voxels, one at a time.
+                    let mut keep = 0u8;
+                    for bit in 0..(nx - x0) {
+                        let x = x0 + bit;
+                        let b = base[row[x] as usize];
+                        if m >> bit & 1 == 1 && b != 0 {
+                            out[n] = super::pack_voxel(x as u16, b as u16, normals[x], row[x]);
+                            n += 1;
+                            keep |= 1 << bit;
+                        }
+                    }
+                    keep_word |= (keep as u64) << (8 * j);
+                    continue;
+                }
+                // SAFETY: x0 + 8 ≤ nx: the loads read the row's 8 voxels
+                // from x0 and `normals`' 8 indices (it holds at least nx).
+                let (greys, shades) = unsafe {
+                    (
+                        _mm256_cvtepu8_epi32(_mm_loadl_epi64(row.as_ptr().add(x0) as *const _)),
+                        _mm256_cvtepu16_epi32(
+                            _mm_loadu_si128(normals.as_ptr().add(x0) as *const _),
+                        ),
+                    )
+                };
+                let wanted = _mm256_cmpeq_epi32(
+                    _mm256_and_si256(_mm256_set1_epi32(m as i32), lane_bits),
+                    lane_bits,
+                );
+                // SAFETY: greys are 0..=255, each an index into `base`.
+                let b = unsafe {
+                    _mm256_mask_i32gather_epi32::<4>(
+                        zero,
+                        base.as_ptr() as *const i32,
+                        greys,
+                        wanted,
+                    )
+                };
+                let taken = _mm256_andnot_si256(_mm256_cmpeq_epi32(b, zero), wanted);
+                let keep = _mm256_movemask_ps(_mm256_castsi256_ps(taken)) as u8;
+                if keep == 0 {
+                    continue;
+                }
+                let a = _mm256_add_epi32(_mm256_set1_epi32(x0 as i32), iota);
+                let low = _mm256_or_si256(a, _mm256_slli_epi32::<16>(b));
+                let high = _mm256_or_si256(shades, _mm256_slli_epi32::<16>(greys));
+                // Voxels 0, 1 | 4, 5 and 2, 3 | 6, 7 as (low, high) pairs,
+                // then voxels 0..4 and 4..8.
+                let (p, q) = (
+                    _mm256_unpacklo_epi32(low, high),
+                    _mm256_unpackhi_epi32(low, high),
+                );
+                let halves = [
+                    _mm256_permute2x128_si256::<0x20>(p, q),
+                    _mm256_permute2x128_si256::<0x31>(p, q),
+                ];
+                for (h, v) in halves.into_iter().enumerate() {
+                    let k = (keep >> (4 * h)) & 0xF;
+                    // SAFETY: the table entry is 8 i32s.
+                    let order = unsafe {
+                        _mm256_loadu_si256(COMPRESS_PAIRS[k as usize].as_ptr() as *const _)
+                    };
+                    // SAFETY: out[n..n + 4] lies within `out`: n counts the
+                    // voxels kept before x0 + 4h, at most x0 + 4h, and
+                    // x0 + 8 ≤ nx ≤ out.len().
+                    unsafe {
+                        _mm256_storeu_si256(
+                            out.as_mut_ptr().add(n) as *mut _,
+                            _mm256_permutevar8x32_epi32(v, order),
+                        );
+                    }
+                    n += k.count_ones() as usize;
+                }
+                keep_word |= (keep as u64) << (8 * j);
             }
             *kept = keep_word;
         }
