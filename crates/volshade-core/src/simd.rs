@@ -382,11 +382,11 @@ mod x86 {
         let mut table = [[0i32; 8]; 16];
         let mut m = 0;
         while m < 16 {
-            let (mut lane, mut to) = (0, 0);
+            let (mut lane, mut to) = (0i32, 0usize);
             while lane < 4 {
                 if m >> lane & 1 == 1 {
-                    table[m][2 * to] = 2 * lane as i32;
-                    table[m][2 * to + 1] = 2 * lane as i32 + 1;
+                    table[m][2 * to] = 2 * lane;
+                    table[m][2 * to + 1] = 2 * lane + 1;
                     to += 1;
                 }
                 lane += 1;
