@@ -376,6 +376,10 @@ mod x86 {
         n
     }
 
+    /// Fewer candidates than this in a byte of the mask are kept one at a
+    /// time: the vector path's gather and two stores cost more.
+    const SPARSE_BYTE: u32 = 3;
+
     /// For each of 16 four-bit masks, the `vpermd` indices that move the
     /// masked 64-bit lanes of a 256-bit vector to its front, in order.
     const COMPRESS_PAIRS: [[i32; 8]; 16] = {
@@ -401,8 +405,9 @@ mod x86 {
     /// widened, a masked gather of base opacities, and each half's kept
     /// voxels, packed, moved to the front by a `vpermd` from a table of
     /// sixteen and stored whole (the lanes past the kept ones are scratch
-    /// the next store overwrites). A row's last voxels short of 8 go one
-    /// at a time, as the reference.
+    /// the next store overwrites). A row's last voxels short of 8, and a
+    /// byte with fewer than [`SPARSE_BYTE`] candidates, go one at a time,
+    /// as the reference.
     #[target_feature(enable = "avx2")]
     pub unsafe fn keep_candidates_avx2(
         row: &[u8],
@@ -428,13 +433,19 @@ mod x86 {
                 if m == 0 {
                     continue;
                 }
-                if x0 + 8 > nx {
-                    // The row's last few voxels, one at a time.
-                    let mut keep = 0u8;
-                    for bit in 0..(nx - x0) {
+                if x0 + 8 > nx || m.count_ones() < SPARSE_BYTE {
+                    // The row's last few voxels, or a byte of only one or
+                    // two candidates (a CT's bone edge), one at a time.
+                    let (mut bits, mut keep) = (m, 0u8);
+                    while bits != 0 {
+                        let bit = bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
                         let x = x0 + bit;
+                        if x >= nx {
+                            break;
+                        }
                         let b = base[row[x] as usize];
-                        if m >> bit & 1 == 1 && b != 0 {
+                        if b != 0 {
                             out[n] = super::pack_voxel(x as u16, b as u16, normals[x], row[x]);
                             n += 1;
                             keep |= 1 << bit;

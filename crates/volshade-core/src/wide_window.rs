@@ -347,8 +347,10 @@ impl FilteredPlanes {
         // The last chunk's lanes past the span compute from z sums beyond
         // it — stale or zero, bounded like any sums — and are not returned.
         let chunks = xs.len().div_ceil(LANES);
+        // The row sums the span's taps read: its bordered columns' chunks.
+        let row_chunks = (xs.len() + 2 * BORDER).div_ceil(LANES);
         let [sy_sz, dy_sz, sy_dz] = &mut self.rows;
-        for o in (0..(chunks + 1) * LANES).step_by(LANES) {
+        for o in (0..row_chunks * LANES).step_by(LANES) {
             // Copied out, so the compiler knows the stores below touch none of them.
             let [t0, t1, t2, t3, t4] =
                 std::array::from_fn(|j| *lanes(&self.sz, (y + j) % RING * ws + cols.start + o));
