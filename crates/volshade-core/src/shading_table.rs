@@ -44,6 +44,7 @@
 use crate::error::{out_of_range, Error};
 use crate::gradient_calculator::GradientEstimator;
 use crate::lighting::Lighting;
+use crate::simd::CpuLevel;
 
 /// How the gradient is turned into a table index.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -147,10 +148,10 @@ impl IndexFormat {
     /// bits and block floating point in vector lanes, when inlined into a
     /// vector level's build; the cube map one at a time).
     #[inline(always)]
-    pub fn index_lanes(&self, c: &[[i32; 16]; 3]) -> [u16; 16] {
+    pub fn index_lanes(&self, level: CpuLevel, c: &[[i32; 16]; 3]) -> [u16; 16] {
         let mut index = [0u16; 16];
         if self.index == TableIndex::CubeMap {
-            return self.index_cube_lanes(c);
+            return self.index_cube_lanes(level, c);
         }
         let (b, drop, top) = (
             self.bits,
@@ -184,7 +185,7 @@ impl IndexFormat {
     /// the register widths translucent frames index) takes the scalar
     /// division instead.
     #[inline(always)]
-    fn index_cube_lanes(&self, c: &[[i32; 16]; 3]) -> [u16; 16] {
+    fn index_cube_lanes(&self, level: CpuLevel, c: &[[i32; 16]; 3]) -> [u16; 16] {
         let k = self.cube_bits();
         // Every magnitude or-ed: at least a power of two when one is.
         let mut bits = 0u32;
@@ -195,6 +196,9 @@ impl IndexFormat {
         }
         if k > 22 || bits >= 1 << (23 - k) {
             return std::array::from_fn(|l| self.index_cube([c[0][l], c[1][l], c[2][l]]) as u16);
+        }
+        if let Some(index) = crate::simd::cube_indices(level, c, k) {
+            return index;
         }
         let top = (1i32 << k) - 1;
         let (mut m, mut face, mut num, mut den) =
@@ -633,7 +637,7 @@ mod tests {
                             (c[0][3], c[1][4], c[2][5]) = (i32::MIN, 1 << 28, i32::MAX);
                         }
                         for level in crate::simd::CpuLevel::available() {
-                            let index = crate::simd::vectorised(level, || f.index_lanes(&c));
+                            let index = crate::simd::vectorised(level, || f.index_lanes(level, &c));
                             for l in 0..16 {
                                 let g = [c[0][l], c[1][l], c[2][l]];
                                 if chunk == 1

@@ -241,6 +241,21 @@ pub fn keep_candidates_scalar(
     n
 }
 
+/// The cube-map table indices of 16 gradients (three components' lanes)
+/// whose magnitudes are all below 2^(23 − k), k the ratios' bits (1..=22):
+/// on AVX2 in 256-bit lanes, else `None` and the caller's portable lanes
+/// (`IndexFormat::index_cube_lanes`, the reference the tests hold it to).
+#[inline(always)]
+pub fn cube_indices(level: CpuLevel, c: &[[i32; 16]; 3], k: u32) -> Option<[u16; 16]> {
+    #[cfg(target_arch = "x86_64")]
+    if level.min(CpuLevel::detect()) >= CpuLevel::Avx2 && (1..=22).contains(&k) {
+        // SAFETY: AVX2 was detected (AVX-512 CPUs have it too).
+        return Some(unsafe { x86::cube_indices_avx2(c, k) });
+    }
+    let _ = (level, c, k);
+    None
+}
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::opaque_mask_scalar;
@@ -374,6 +389,66 @@ mod x86 {
             *kept = keep_word;
         }
         n
+    }
+
+    /// [`super::cube_indices`] on AVX2: eight gradients a register, the
+    /// face by blends, each ratio a truncated f32 quotient (exact for the
+    /// magnitudes the caller admits), packed to u16.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn cube_indices_avx2(c: &[[i32; 16]; 3], k: u32) -> [u16; 16] {
+        let shift_k = _mm_cvtsi32_si128(k as i32);
+        let shift_2k = _mm_cvtsi32_si128(2 * k as i32);
+        let top = _mm256_set1_epi32((1 << k) - 1);
+        let (zero, one) = (_mm256_setzero_si256(), _mm256_set1_epi32(1));
+        let mut halves = [_mm256_setzero_si256(); 2];
+        for (h, half) in halves.iter_mut().enumerate() {
+            // SAFETY: each lane array holds 16 i32s; 8h..8h+8 are in it.
+            let [x, y, z] =
+                c.map(|lanes| unsafe { _mm256_loadu_si256(lanes.as_ptr().add(8 * h) as *const _) });
+            let (ax, ay, az) = (
+                _mm256_abs_epi32(x),
+                _mm256_abs_epi32(y),
+                _mm256_abs_epi32(z),
+            );
+            // The largest component's axis, ties to the lower one.
+            let on_x = _mm256_andnot_si256(
+                _mm256_or_si256(_mm256_cmpgt_epi32(ay, ax), _mm256_cmpgt_epi32(az, ax)),
+                _mm256_set1_epi32(-1),
+            );
+            let on_y = _mm256_andnot_si256(
+                on_x,
+                _mm256_andnot_si256(_mm256_cmpgt_epi32(az, ay), _mm256_set1_epi32(-1)),
+            );
+            let pick = |a: __m256i, b: __m256i, c: __m256i| {
+                _mm256_blendv_epi8(_mm256_blendv_epi8(c, b, on_y), a, on_x)
+            };
+            let m = pick(ax, ay, az);
+            let negative = _mm256_srli_epi32::<31>(pick(x, y, z));
+            let face = _mm256_add_epi32(
+                pick(zero, _mm256_set1_epi32(2), _mm256_set1_epi32(4)),
+                negative,
+            );
+            let den = _mm256_cvtepi32_ps(_mm256_max_epi32(_mm256_add_epi32(m, m), one));
+            let code = |v: __m256i| {
+                let num = _mm256_cvtepi32_ps(_mm256_sll_epi32(_mm256_add_epi32(v, m), shift_k));
+                _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_div_ps(num, den)), top)
+            };
+            let (first, second) = (code(pick(y, z, x)), code(pick(z, x, y)));
+            let index = _mm256_or_si256(
+                _mm256_or_si256(
+                    _mm256_sll_epi32(face, shift_2k),
+                    _mm256_sll_epi32(first, shift_k),
+                ),
+                second,
+            );
+            *half = _mm256_andnot_si256(_mm256_cmpeq_epi32(m, zero), index);
+        }
+        // Sixteen u16s in order: the packing interleaves 128-bit lanes.
+        let packed = _mm256_permute4x64_epi64::<0xD8>(_mm256_packus_epi32(halves[0], halves[1]));
+        let mut out = [0u16; 16];
+        // SAFETY: `out` holds 32 bytes.
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr() as *mut _, packed) };
+        out
     }
 
     /// Fewer candidates than this in a byte of the mask are kept one at a

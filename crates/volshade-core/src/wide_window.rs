@@ -261,7 +261,7 @@ impl FilteredPlanes {
         crate::simd::vectorised(
             level,
             #[inline(always)]
-            || self.sums::<true>(window, y, xs, out),
+            || self.sums::<true>(level, window, y, xs, out),
         )
     }
 
@@ -280,7 +280,7 @@ impl FilteredPlanes {
         crate::simd::vectorised(
             level,
             #[inline(always)]
-            || self.sums::<false>(window, y, xs, &mut []),
+            || self.sums::<false>(level, window, y, xs, &mut []),
         )
     }
 
@@ -290,6 +290,7 @@ impl FilteredPlanes {
     #[inline(always)]
     fn sums<const GRADIENTS: bool>(
         &mut self,
+        level: CpuLevel,
         window: &WideWindow<'_>,
         y: usize,
         xs: Range<usize>,
@@ -399,7 +400,7 @@ impl FilteredPlanes {
             }
             // The table indices of the chunk's gradients, while in registers.
             if let Some(format) = &self.index {
-                let index = format.index_lanes(&r);
+                let index = format.index_lanes(level, &r);
                 self.indices[o..o + LANES].copy_from_slice(&index);
             }
         }
