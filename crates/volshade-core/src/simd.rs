@@ -15,6 +15,9 @@
 //! store sixteen voxels at a time (the 256³ phantom's streaming
 //! preparation 68 → 60 ms on one thread); on AVX2 a gather and a
 //! table-driven permutation eight at a time; elsewhere its scalar reference.
+//! And a third: the cube-map table index of 16 gradients
+//! ([`cube_indices`]) in AVX2 registers, beside the portable lanes of
+//! `IndexFormat::index_cube_lanes`.
 //!
 //! `VOLSHADE_CPU=scalar|sse2|avx2|avx512` caps the level (for tests and
 //! benchmarks); the default is the best the CPU has.
