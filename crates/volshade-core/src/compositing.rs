@@ -1556,11 +1556,8 @@ fn composite_band<'r, const C: usize>(
         let alpha = tables.correction[v.base as usize];
         let lit = alpha * tables.shades[v.normal as usize];
         let rgb = &colour[v.grey as usize];
-        let mut p = [alpha; C];
-        for (p, &rgb) in p[..opacity].iter_mut().zip(rgb) {
-            *p = lit * rgb;
-        }
-        p
+        // Grey (or red, green, blue), then opacity: C − 1 is a constant.
+        std::array::from_fn(|ch| if ch < C - 1 { lit * rgb[ch] } else { alpha })
     };
     let mut resample =
         |plane: Option<PlaneRows<'r>>, b: isize, ia: isize, fa: f32, out: &mut Resampled<'r, C>| {
