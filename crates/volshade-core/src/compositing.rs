@@ -1778,17 +1778,18 @@ impl<'r, const C: usize> Resampled<'r, C> {
             // product, with two w1·before + w0·own — the pass's sums below.
             clear(&mut self.values, old, old_sparse, 0..0);
             self.sparse = Some((run, ia));
+            // `carry`: w1 of the voxel before, at pixel `next` (0 + x is
+            // exactly x, so a pixel with no voxel before takes w0·own).
             let values = &mut self.values;
-            let mut before: Option<(usize, [f32; C])> = None;
+            let (mut next, mut carry) = (usize::MAX, [0f32; C]);
             for v in run {
                 let p = sample(v);
                 let u = v.a as usize + ia;
-                values[u] = match before {
-                    Some((b, q)) if b + 1 == u => std::array::from_fn(|ch| w1 * q[ch] + w0 * p[ch]),
-                    _ => p.map(|x| w0 * x),
-                };
-                values[u + 1] = p.map(|x| w1 * x);
-                before = Some((u, p));
+                let before = if u == next { carry } else { [0.0; C] };
+                values[u] = std::array::from_fn(|ch| before[ch] + w0 * p[ch]);
+                carry = p.map(|x| w1 * x);
+                values[u + 1] = carry;
+                next = u + 1;
             }
             return;
         }
