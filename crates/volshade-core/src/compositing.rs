@@ -1556,7 +1556,6 @@ fn composite_band<'r, const C: usize>(
         let alpha = tables.correction[v.base as usize];
         let lit = alpha * tables.shades[v.normal as usize];
         let rgb = &colour[v.grey as usize];
-        // Grey (or red, green, blue), then opacity: C − 1 is a constant.
         std::array::from_fn(|ch| if ch < C - 1 { lit * rgb[ch] } else { alpha })
     };
     let mut resample =

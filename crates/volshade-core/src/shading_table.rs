@@ -144,9 +144,9 @@ impl IndexFormat {
     }
 
     /// The indices of 16 gradients given as their three components' lanes,
-    /// each as [`IndexFormat::index_of`] gives it (the most significant
-    /// bits and block floating point in vector lanes, when inlined into a
-    /// vector level's build; the cube map one at a time).
+    /// each as [`IndexFormat::index_of`] gives it: in vector lanes when
+    /// inlined into a vector level's build (`level`, at most what the CPU
+    /// runs; the cube map by [`crate::simd::cube_indices`] on AVX2 and up).
     #[inline(always)]
     pub fn index_lanes(&self, level: CpuLevel, c: &[[i32; 16]; 3]) -> [u16; 16] {
         let mut index = [0u16; 16];
@@ -183,7 +183,8 @@ impl IndexFormat {
     /// whole number lies at least 1/2m below the next one, farther than
     /// its rounding can move it. A chunk with a larger component (beyond
     /// the register widths translucent frames index) takes the scalar
-    /// division instead.
+    /// division instead; on AVX2 and up, the same arithmetic is
+    /// [`crate::simd::cube_indices`], held to these lanes by the tests.
     #[inline(always)]
     fn index_cube_lanes(&self, level: CpuLevel, c: &[[i32; 16]; 3]) -> [u16; 16] {
         let k = self.cube_bits();
@@ -474,7 +475,7 @@ mod tests {
     use crate::lighting::LightingModel;
 
     #[test]
-    fn the_float_bit_length_is_the_leading_zero_count_s() {
+    fn the_float_bit_length_is_the_leading_zero_counts() {
         // Every power of two and its neighbours, runs of ones (which round
         // up when converted whole), and random values below 2^31.
         let mut xs: Vec<u32> = vec![0, 1, 2, 3, 0x7FFF_FFFF, 0x5555_5555, 0x2AAA_AAAA];
