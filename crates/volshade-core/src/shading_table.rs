@@ -188,18 +188,11 @@ impl IndexFormat {
     #[inline(always)]
     fn index_cube_lanes(&self, level: CpuLevel, c: &[[i32; 16]; 3]) -> [u16; 16] {
         let k = self.cube_bits();
-        // Every magnitude or-ed: at least a power of two when one is.
-        let mut bits = 0u32;
-        for lanes in c {
-            for &v in lanes {
-                bits |= v.unsigned_abs();
-            }
-        }
-        if k > 22 || bits >= 1 << (23 - k) {
-            return std::array::from_fn(|l| self.index_cube([c[0][l], c[1][l], c[2][l]]) as u16);
-        }
         if let Some(index) = crate::simd::cube_indices(level, c, k) {
             return index;
+        }
+        if k > 22 || crate::simd::magnitude_bits(c) >= 1 << (23 - k) {
+            return std::array::from_fn(|l| self.index_cube([c[0][l], c[1][l], c[2][l]]) as u16);
         }
         let top = (1i32 << k) - 1;
         let (mut m, mut face, mut num, mut den) =

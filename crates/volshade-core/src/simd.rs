@@ -244,14 +244,31 @@ pub fn keep_candidates_scalar(
     n
 }
 
-/// The cube-map table indices of 16 gradients (three components' lanes)
-/// whose magnitudes are all below 2^(23 − k), k the ratios' bits (1..=22):
-/// on AVX2 in 256-bit lanes, else `None` and the caller's portable lanes
-/// (`IndexFormat::index_cube_lanes`, the reference the tests hold it to).
+/// Every component's magnitude or-ed: at least a power of two exactly
+/// when one of them is (a vector of ors, where a maximum would not be).
+#[inline(always)]
+pub fn magnitude_bits(c: &[[i32; 16]; 3]) -> u32 {
+    let mut bits = 0u32;
+    for lanes in c {
+        for &v in lanes {
+            bits |= v.unsigned_abs();
+        }
+    }
+    bits
+}
+
+/// The cube-map table indices of 16 gradients (three components' lanes),
+/// k the ratios' bits: on AVX2 in 256-bit lanes when every magnitude is
+/// below 2^(23 − k) (where its f32 quotients are exact); else `None`, for
+/// the caller's portable lanes (`IndexFormat::index_cube_lanes`, the
+/// reference the tests hold it to) or its scalar division.
 #[inline(always)]
 pub fn cube_indices(level: CpuLevel, c: &[[i32; 16]; 3], k: u32) -> Option<[u16; 16]> {
     #[cfg(target_arch = "x86_64")]
     if level.min(CpuLevel::detect()) >= CpuLevel::Avx2 && (1..=22).contains(&k) {
+        if magnitude_bits(c) >= 1 << (23 - k) {
+            return None;
+        }
         // SAFETY: AVX2 was detected (AVX-512 CPUs have it too).
         return Some(unsafe { x86::cube_indices_avx2(c, k) });
     }
