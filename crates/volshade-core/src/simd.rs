@@ -225,23 +225,40 @@ pub fn keep_candidates_scalar(
 ) -> usize {
     let mut n = 0;
     for (w, (&word, kept)) in masks.iter().zip(kept.iter_mut()).enumerate() {
-        let (mut bits, mut keep) = (word, 0u64);
-        while bits != 0 {
-            let bit = bits.trailing_zeros();
-            bits &= bits - 1;
-            let x = w * 64 + bit as usize;
-            let Some(&grey) = row.get(x) else { break };
-            let b = base[grey as usize];
-            if b == 0 {
-                continue;
-            }
-            out[n] = pack_voxel(x as u16, b as u16, normals[x], grey);
-            n += 1;
-            keep |= 1 << bit;
-        }
-        *kept = keep;
+        *kept = keep_bits(row, w * 64, word, base, normals, out, &mut n);
     }
     n
+}
+
+/// The reference's step, shared with the vector kernels' sparse bytes:
+/// of the candidates `bits` of voxels from `x0` (bit i voxel x0 + i; those
+/// past the row ignored), those with a base opacity packed into `out[n..]`
+/// (advancing n); their bits.
+#[inline(always)]
+fn keep_bits(
+    row: &[u8],
+    x0: usize,
+    mut bits: u64,
+    base: &[u32; 256],
+    normals: &[u16],
+    out: &mut [u64],
+    n: &mut usize,
+) -> u64 {
+    let mut keep = 0u64;
+    while bits != 0 {
+        let bit = bits.trailing_zeros();
+        bits &= bits - 1;
+        let x = x0 + bit as usize;
+        let Some(&grey) = row.get(x) else { break };
+        let b = base[grey as usize];
+        if b == 0 {
+            continue;
+        }
+        out[*n] = pack_voxel(x as u16, b as u16, normals[x], grey);
+        *n += 1;
+        keep |= 1 << bit;
+    }
+    keep
 }
 
 /// Every component's magnitude or-ed: at least a power of two exactly
@@ -531,22 +548,8 @@ mod x86 {
                 if x0 + 8 > nx || m.count_ones() < SPARSE_BYTE {
                     // The row's last few voxels, or a byte of only one or
                     // two candidates (a CT's bone edge), one at a time.
-                    let (mut bits, mut keep) = (m, 0u8);
-                    while bits != 0 {
-                        let bit = bits.trailing_zeros() as usize;
-                        bits &= bits - 1;
-                        let x = x0 + bit;
-                        if x >= nx {
-                            break;
-                        }
-                        let b = base[row[x] as usize];
-                        if b != 0 {
-                            out[n] = super::pack_voxel(x as u16, b as u16, normals[x], row[x]);
-                            n += 1;
-                            keep |= 1 << bit;
-                        }
-                    }
-                    keep_word |= (keep as u64) << (8 * j);
+                    let keep = super::keep_bits(row, x0, m as u64, base, normals, out, &mut n);
+                    keep_word |= keep << (8 * j);
                     continue;
                 }
                 // SAFETY: x0 + 8 ≤ nx: the loads read the row's 8 voxels
