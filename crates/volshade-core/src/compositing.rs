@@ -52,7 +52,7 @@
 use crate::buffer_pool::BufferPool;
 use crate::frame_plan::ShadingStage;
 use crate::frame_plan::{Blend, BlendStage, FramePlan};
-use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SIDES};
+use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SIDES, SPAN_LANES};
 use crate::image_resampling::CoveredImage;
 use crate::plane_buffer::stream_slab_cut;
 use crate::processing_elements::{self, slab_ranges};
@@ -958,6 +958,14 @@ impl Normals {
         }
     }
 
+    /// The table format a voxel's index is in; none when it stores its shade.
+    fn format(&self) -> Option<IndexFormat> {
+        match self {
+            Normals::Table(format) => Some(*format),
+            Normals::Double => None,
+        }
+    }
+
     /// The value a voxel with gradient `g` stores.
     #[inline(always)]
     fn index(&self, plan: &FramePlan, g: [i32; 3]) -> u16 {
@@ -1057,7 +1065,8 @@ pub(crate) fn classify_planes(
 }
 
 /// One processing element's slab of the classification pass, through the
-/// plane buffer and cubic window (`E`: central, cubic or weighted sides).
+/// plane buffer and cubic window (`E`: central, cubic or weighted sides);
+/// the gradients of a scanline's clusters in vector lanes.
 fn classify_slab<const E: u8>(
     plan: &FramePlan,
     c: &CompositePlan,
@@ -1066,17 +1075,24 @@ fn classify_slab<const E: u8>(
     planes: std::ops::Range<usize>,
     slab: &mut SlabClassification,
 ) {
-    let [nx, ny, _] = plan.dims;
-    let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
-    let mut scratch = RowScratch::new(nx);
+    let mut scratch = RowScratch::new(c, plan.dims[0]);
+    let level = CpuLevel::current();
+    let format = normals.format();
     stream_slab_cut(volume, planes, plan.cut(), |_, window| {
-        for y in 0..ny {
-            let gradient = |x: usize| window.gradient::<E>(window.padded_index(x, y), &plan.kernel);
+        for y in 0..plan.dims[1] {
             let row = window.centre_row(y);
-            if scratch.candidates(c, row) {
-                let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
-                classify_candidates(c, gradients, row, gradient, normal, &mut scratch, slab);
-            }
+            classify_scanline(
+                plan,
+                c,
+                normals,
+                row,
+                &mut scratch,
+                slab,
+                |xs, grads, indices| {
+                    let indices = format.as_ref().zip(indices);
+                    window.gradient_span::<E>(level, y, xs, &plan.kernel, grads, indices);
+                },
+            );
             slab.end_scanline();
         }
     });
@@ -1093,64 +1109,103 @@ fn classify_wide_slab(
     planes: std::ops::Range<usize>,
     slab: &mut SlabClassification,
 ) {
-    let [nx, ny, _] = plan.dims;
-    let gradients = needs_gradient(plan, c) || matches!(normals, Normals::Table(_));
-    if !gradients {
+    if !reads_gradients(plan, c, normals) {
         // No gradient read: the cubic window's stream gives the same bytes.
         return classify_slab::<CENTRAL>(plan, c, volume, normals, planes, slab);
     }
-    let mut scratch = RowScratch::new(nx);
+    let mut scratch = RowScratch::new(c, plan.dims[0]);
     let level = CpuLevel::current();
-    let format = match normals {
-        Normals::Table(format) => Some(*format),
-        Normals::Double => None,
-    };
-    // A table's index is all a voxel keeps of its gradient, unless the
-    // transfer function reads its magnitude.
-    let read_gradients = format.is_none() || c.gradient.is_some();
-    let base: [u32; 256] = c.base.map(u32::from);
+    let (volume_planes, cut, kernel) = (planes, plan.cut(), plan.kernel);
+    let format = normals.format();
     stream_slab_filtered(
         volume,
-        planes,
-        plan.cut(),
-        plan.kernel,
+        volume_planes,
+        cut,
+        kernel,
         format,
         |_, window, filtered| {
-            for y in 0..ny {
+            for y in 0..plan.dims[1] {
                 let row = window.centre_row(y);
-                if scratch.candidates(c, row) {
-                    // The gradients of the candidates' clusters a vector at
-                    // a time (not of the gaps between them), with their
-                    // table indices, then the candidates.
-                    let mut grads = std::mem::take(&mut scratch.gradients);
-                    let mut indices = std::mem::take(&mut scratch.indices);
-                    for_each_cluster(&scratch.masks, |xs| {
-                        if read_gradients {
-                            let out = &mut grads[xs.clone()];
-                            filtered.gradient_row(level, window, y, xs.clone(), out);
-                        } else {
-                            filtered.index_row(level, window, y, xs.clone());
+                classify_scanline(
+                    plan,
+                    c,
+                    normals,
+                    row,
+                    &mut scratch,
+                    slab,
+                    |xs, grads, indices| {
+                        match grads {
+                            Some(out) => filtered.gradient_row(
+                                level,
+                                window,
+                                y,
+                                xs.clone(),
+                                &mut out[xs.clone()],
+                            ),
+                            None => filtered.index_row(level, window, y, xs.clone()),
                         }
-                        if format.is_some() {
+                        if let Some(indices) = indices {
                             indices[xs.clone()].copy_from_slice(filtered.indices(xs.len()));
                         }
-                    });
-                    if read_gradients {
-                        let gradient = |x: usize| grads[x];
-                        let normal = |x: usize, g: [i32; 3]| match format {
-                            Some(_) => indices[x],
-                            None => normals.index(plan, g),
-                        };
-                        classify_candidates(c, true, row, gradient, normal, &mut scratch, slab);
-                    } else {
-                        keep_indexed_candidates(level, row, &base, &indices, &mut scratch, slab);
-                    }
-                    (scratch.gradients, scratch.indices) = (grads, indices);
-                }
+                    },
+                );
                 slab.end_scanline();
             }
         },
     );
+}
+
+/// Whether a frame's classification reads any gradient: for the transfer
+/// function, for shading, or for a table's index.
+fn reads_gradients(plan: &FramePlan, c: &CompositePlan, normals: &Normals) -> bool {
+    needs_gradient(plan, c) || matches!(normals, Normals::Table(_))
+}
+
+/// One scanline of a slab's classification: its candidates marked; when
+/// the frame reads gradients, `span` gives those of each cluster of
+/// candidates a vector at a time (not of the gaps between them) into the
+/// scanline's gradients, when a voxel keeps more of its gradient than a
+/// table index, and their table indices, when it keeps one; then the
+/// candidates kept and appended to the slab.
+#[inline(always)]
+fn classify_scanline(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    normals: &Normals,
+    row: &[u8],
+    scratch: &mut RowScratch,
+    slab: &mut SlabClassification,
+    mut span: impl FnMut(std::ops::Range<usize>, Option<&mut [[i32; 3]]>, Option<&mut [u16]>),
+) {
+    if !scratch.candidates(c, row) {
+        return;
+    }
+    if !reads_gradients(plan, c, normals) {
+        let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
+        return classify_candidates(c, false, row, |_| [0; 3], normal, scratch, slab);
+    }
+    let format = normals.format();
+    // A table's index is all a voxel keeps of its gradient, unless the
+    // transfer function reads its magnitude.
+    let read_gradients = format.is_none() || c.gradient.is_some();
+    let mut grads = std::mem::take(&mut scratch.gradients);
+    let mut indices = std::mem::take(&mut scratch.indices);
+    for_each_cluster(&scratch.masks, |xs| {
+        let indices = format.is_some().then_some(&mut indices[..]);
+        span(xs, read_gradients.then_some(&mut grads[..]), indices);
+    });
+    if read_gradients {
+        let gradient = |x: usize| grads[x];
+        let normal = |x: usize, g: [i32; 3]| match format {
+            Some(_) => indices[x],
+            None => normals.index(plan, g),
+        };
+        classify_candidates(c, true, row, gradient, normal, scratch, slab);
+    } else {
+        let level = CpuLevel::current();
+        keep_indexed_candidates(level, row, &indices, scratch, slab);
+    }
+    (scratch.gradients, scratch.indices) = (grads, indices);
 }
 
 /// [`classify_candidates`] where a voxel keeps a table index and its
@@ -1161,7 +1216,6 @@ fn classify_wide_slab(
 fn keep_indexed_candidates(
     level: CpuLevel,
     row: &[u8],
-    base: &[u32; 256],
     indices: &[u16],
     scratch: &mut RowScratch,
     slab: &mut SlabClassification,
@@ -1169,9 +1223,13 @@ fn keep_indexed_candidates(
     let r = slab.runs.starts.len() - 1;
     let (nx, words) = (row.len(), scratch.masks.len());
     let occupancy = &mut slab.runs.bits[r * words..][..words];
-    let packed = &mut scratch.packed;
-    let n =
-        crate::simd::keep_candidates(level, row, &scratch.masks, base, indices, packed, occupancy);
+    let RowScratch {
+        masks,
+        packed,
+        base,
+        ..
+    } = scratch;
+    let n = crate::simd::keep_candidates(level, row, masks, base, indices, packed, occupancy);
     slab.runs
         .voxels
         .extend(packed[..n].iter().map(|&p| RunVoxel::unpack(p)));
@@ -1269,9 +1327,10 @@ fn classify_candidates(
 }
 
 /// A processing element's scratch for one scanline: its words of
-/// candidate voxels, the candidates' gradients (the 5×5×5 estimators'
-/// scanline sums) and their table indices, and its voxels with any opacity
-/// before they are appended.
+/// candidate voxels, the candidates' gradients and their table indices
+/// (written a chunk of lanes at a time, so a chunk's worth longer than the
+/// scanline), and its voxels with any opacity before they are appended;
+/// the base opacities in the keep kernel's lanes.
 struct RowScratch {
     masks: Vec<u64>,
     gradients: Vec<[i32; 3]>,
@@ -1279,16 +1338,18 @@ struct RowScratch {
     line: Vec<RunVoxel>,
     /// [`keep_indexed_candidates`]' voxels, packed.
     packed: Vec<u64>,
+    base: [u32; 256],
 }
 
 impl RowScratch {
-    fn new(nx: usize) -> Self {
+    fn new(c: &CompositePlan, nx: usize) -> Self {
         RowScratch {
             masks: vec![0; mask_words(nx)],
-            gradients: vec![[0; 3]; nx],
-            indices: vec![0; nx],
+            gradients: vec![[0; 3]; nx + SPAN_LANES],
+            indices: vec![0; nx + SPAN_LANES],
             line: vec![RunVoxel::default(); nx],
             packed: vec![0; nx],
+            base: c.base.map(u32::from),
         }
     }
 

@@ -56,6 +56,8 @@
 use crate::cubic_window::CubicWindow;
 use crate::cut_away::CutAway;
 use crate::error::{out_of_range, Error};
+use crate::shading_table::IndexFormat;
+use crate::simd::CpuLevel;
 use crate::volume::Volume;
 use crate::wide_window::{stream_slab_wide, WideWindow};
 
@@ -478,7 +480,122 @@ impl CubicWindow<'_> {
             _ => kernel.round(self.weighted(i, &kernel.side)),
         }
     }
+
+    /// [`CubicWindow::gradient`] of voxels `xs` of scanline y, [`SPAN_LANES`]
+    /// at a time along x in the vector lanes of `level` (at most what the
+    /// CPU runs; the same integers at every level, the sums being exact):
+    /// into `gradients[x]` when given, and each one's index in a format's
+    /// table into `indices[x]` when given. Both hold at least
+    /// `xs.end + SPAN_LANES − 1` entries: the last chunk's entries past the
+    /// span are written with the gradients of voxels beyond it (the zero
+    /// border, or the next scanline's), which callers do not read.
+    pub(crate) fn gradient_span<const E: u8>(
+        &self,
+        level: CpuLevel,
+        y: usize,
+        xs: std::ops::Range<usize>,
+        kernel: &Kernel,
+        mut gradients: Option<&mut [[i32; 3]]>,
+        mut indices: Option<(&IndexFormat, &mut [u16])>,
+    ) {
+        crate::simd::vectorised(
+            level,
+            #[inline(always)]
+            || {
+                for x in xs.step_by(SPAN_LANES) {
+                    let g = self.gradient_lanes::<E>(x, y, kernel);
+                    if let Some(out) = gradients.as_deref_mut() {
+                        for (l, out) in out[x..x + SPAN_LANES].iter_mut().enumerate() {
+                            *out = [g[0][l], g[1][l], g[2][l]];
+                        }
+                    }
+                    if let Some((format, out)) = indices.as_mut() {
+                        out[x..x + SPAN_LANES].copy_from_slice(&format.index_lanes(level, &g));
+                    }
+                }
+            },
+        )
+    }
+
+    /// The gradients of voxels x .. x + [`SPAN_LANES`] of scanline y, as
+    /// component lanes: from the window's nine bordered scanlines (three
+    /// rows of three planes) around them, copied out a segment at a time.
+    #[inline(always)]
+    fn gradient_lanes<const E: u8>(
+        &self,
+        x: usize,
+        y: usize,
+        kernel: &Kernel,
+    ) -> [[i32; SPAN_LANES]; 3] {
+        const N: usize = SPAN_LANES;
+        let w = self.dims[0] + 2;
+        // Bordered columns x .. x + N + 2 (voxels x − 1 ..= x + N) of
+        // bordered row y + r (scanline y − 1 + r); past the plane's end, zeros.
+        let segment = |plane: &[u8], r: usize| -> [i32; N + 2] {
+            let at = (y + r) * w + x;
+            match plane.get(at..at + N + 2) {
+                Some(bytes) => {
+                    let bytes: &[u8; N + 2] = bytes.try_into().expect("a segment");
+                    bytes.map(i32::from)
+                }
+                None => {
+                    let mut v = [0i32; N + 2];
+                    for (v, &b) in v.iter_mut().zip(&plane[at.min(plane.len())..]) {
+                        *v = b as i32;
+                    }
+                    v
+                }
+            }
+        };
+        let mut g = [[0i32; N]; 3];
+        if E == CENTRAL {
+            let (c0, c1, c2) = (
+                segment(self.centre, 0),
+                segment(self.centre, 1),
+                segment(self.centre, 2),
+            );
+            let (below, above) = (segment(self.below, 1), segment(self.above, 1));
+            for l in 0..N {
+                g[0][l] = c1[l + 2] - c1[l];
+                g[1][l] = c2[l + 1] - c0[l + 1];
+                g[2][l] = above[l + 1] - below[l + 1];
+            }
+            return g;
+        }
+        let planes = [self.below, self.centre, self.above];
+        // s[p][r]: plane z − 1 + p, scanline y − 1 + r.
+        let s: [[[i32; N + 2]; 3]; 3] =
+            std::array::from_fn(|p| std::array::from_fn(|r| segment(planes[p], r)));
+        // The side weights, indexed by the other two axes' offsets in x, y,
+        // z order (as `weighted`); the cubic operator's are all one.
+        let weight = if E == CUBIC { [[1; 3]; 3] } else { kernel.side };
+        for a in 0..3 {
+            for b in 0..3 {
+                let k = weight[a][b];
+                for l in 0..N {
+                    // G_x: rows a, planes b; G_y: columns a, planes b;
+                    // G_z: columns a, rows b.
+                    g[0][l] += k * (s[b][a][l + 2] - s[b][a][l]);
+                    g[1][l] += k * (s[b][2][l + a] - s[b][0][l + a]);
+                    g[2][l] += k * (s[2][b][l + a] - s[0][b][l + a]);
+                }
+            }
+        }
+        if E == SIDES && kernel.shift > 0 {
+            let (shift, half) = (kernel.shift, 1i32 << (kernel.shift - 1));
+            for c in &mut g {
+                for v in c.iter_mut() {
+                    let m = (v.abs() + half) >> shift;
+                    *v = if *v < 0 { -m } else { m };
+                }
+            }
+        }
+        g
+    }
 }
+
+/// Voxels per chunk of [`CubicWindow::gradient_span`].
+pub(crate) const SPAN_LANES: usize = 16;
 
 impl WideWindow<'_> {
     /// A separable 5×5×5 estimator at padded index i: along each scanline
@@ -923,6 +1040,79 @@ mod tests {
                             }
                         }
                     }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_cubic_windows_spans_of_lanes_equal_the_direct_definition_at_every_level() {
+        use crate::shading_table::TableIndex;
+        let three: Vec<GradientEstimator> = every_estimator()
+            .into_iter()
+            .filter(|e| e.radius() == 1)
+            .collect();
+        assert_eq!(three.len(), 7, "central, cubic, four weighted, weights:…");
+        // A row shorter than a chunk, one a chunk and a voxel long, and
+        // widths whose last chunk runs past the plane's end.
+        for (seed, dims) in [(11, [5, 4, 3]), (12, [17, 3, 4]), (13, [40, 6, 2])] {
+            let v = random_volume(dims, seed);
+            for &e in &three {
+                let kernel = e.kernel();
+                let formats = [
+                    TableIndex::MostSignificantBits,
+                    TableIndex::BlockFloatingPoint,
+                    TableIndex::CubeMap,
+                ]
+                .map(|index| IndexFormat::new(5, e, index).unwrap());
+                for level in CpuLevel::available() {
+                    crate::plane_buffer::stream_slab(&v, 0..dims[2], |z, window| {
+                        for y in 0..dims[1] {
+                            // The whole scanline, then spans starting inside it.
+                            for xs in [0..dims[0], dims[0] / 3..dims[0], 1..2.min(dims[0])] {
+                                for format in &formats {
+                                    let n = dims[0] + SPAN_LANES;
+                                    let (mut g, mut i) = (vec![[0; 3]; n], vec![0u16; n]);
+                                    let span = |g, i| match e.id() {
+                                        CENTRAL => window.gradient_span::<CENTRAL>(
+                                            level,
+                                            y,
+                                            xs.clone(),
+                                            &kernel,
+                                            g,
+                                            i,
+                                        ),
+                                        CUBIC => window.gradient_span::<CUBIC>(
+                                            level,
+                                            y,
+                                            xs.clone(),
+                                            &kernel,
+                                            g,
+                                            i,
+                                        ),
+                                        _ => window.gradient_span::<SIDES>(
+                                            level,
+                                            y,
+                                            xs.clone(),
+                                            &kernel,
+                                            g,
+                                            i,
+                                        ),
+                                    };
+                                    span(Some(&mut g), Some((format, &mut i)));
+                                    let mut only = vec![0u16; n];
+                                    span(None, Some((format, &mut only)));
+                                    for x in xs.clone() {
+                                        let want = direct(&v, e, x, y, z);
+                                        let at = format!("{e} {level:?} {dims:?} ({x},{y},{z})");
+                                        assert_eq!(g[x], want, "{at}");
+                                        assert_eq!(i[x] as usize, format.index_of(want), "{at}");
+                                        assert_eq!(only[x], i[x], "{at} indices only");
+                                    }
+                                }
+                            }
+                        }
+                    });
                 }
             }
         }
