@@ -529,17 +529,19 @@ impl CubicWindow<'_> {
     ) -> [[i32; SPAN_LANES]; 3] {
         const N: usize = SPAN_LANES;
         let w = self.dims[0] + 2;
-        // Bordered columns x .. x + N + 2 (voxels x − 1 ..= x + N) of
-        // bordered row y + r (scanline y − 1 + r); past the plane's end, zeros.
-        let segment = |plane: &[u8], r: usize| -> [i32; N + 2] {
-            let at = (y + r) * w + x;
-            match plane.get(at..at + N + 2) {
+        // Voxels x − 1 + d .. of scanline y − 1 + r (bordered column x + d
+        // of bordered row y + r), widened straight from the plane's bytes;
+        // past the plane's end, zeros. (Read from memory, not from a wider
+        // copy on the stack: a load straddling two fresh stores stalls.)
+        let view = |plane: &[u8], r: usize, d: usize| -> [i32; N] {
+            let at = (y + r) * w + x + d;
+            match plane.get(at..at + N) {
                 Some(bytes) => {
-                    let bytes: &[u8; N + 2] = bytes.try_into().expect("a segment");
+                    let bytes: &[u8; N] = bytes.try_into().expect("a view");
                     bytes.map(i32::from)
                 }
                 None => {
-                    let mut v = [0i32; N + 2];
+                    let mut v = [0i32; N];
                     for (v, &b) in v.iter_mut().zip(&plane[at.min(plane.len())..]) {
                         *v = b as i32;
                     }
@@ -549,35 +551,33 @@ impl CubicWindow<'_> {
         };
         let mut g = [[0i32; N]; 3];
         if E == CENTRAL {
-            let (c0, c1, c2) = (
-                segment(self.centre, 0),
-                segment(self.centre, 1),
-                segment(self.centre, 2),
-            );
-            let (below, above) = (segment(self.below, 1), segment(self.above, 1));
+            let (right, left) = (view(self.centre, 1, 2), view(self.centre, 1, 0));
+            let (next, last) = (view(self.centre, 2, 1), view(self.centre, 0, 1));
+            let (above, below) = (view(self.above, 1, 1), view(self.below, 1, 1));
             for l in 0..N {
-                g[0][l] = c1[l + 2] - c1[l];
-                g[1][l] = c2[l + 1] - c0[l + 1];
-                g[2][l] = above[l + 1] - below[l + 1];
+                g[0][l] = right[l] - left[l];
+                g[1][l] = next[l] - last[l];
+                g[2][l] = above[l] - below[l];
             }
             return g;
         }
+        // Plane z − 1 + p.
         let planes = [self.below, self.centre, self.above];
-        // s[p][r]: plane z − 1 + p, scanline y − 1 + r.
-        let s: [[[i32; N + 2]; 3]; 3] =
-            std::array::from_fn(|p| std::array::from_fn(|r| segment(planes[p], r)));
         // The side weights, indexed by the other two axes' offsets in x, y,
         // z order (as `weighted`); the cubic operator's are all one.
         let weight = if E == CUBIC { [[1; 3]; 3] } else { kernel.side };
         for a in 0..3 {
             for b in 0..3 {
                 let k = weight[a][b];
+                // G_x: rows a, planes b; G_y: columns a, planes b;
+                // G_z: columns a, rows b.
+                let (x1, x0) = (view(planes[b], a, 2), view(planes[b], a, 0));
+                let (y1, y0) = (view(planes[b], 2, a), view(planes[b], 0, a));
+                let (z1, z0) = (view(planes[2], b, a), view(planes[0], b, a));
                 for l in 0..N {
-                    // G_x: rows a, planes b; G_y: columns a, planes b;
-                    // G_z: columns a, rows b.
-                    g[0][l] += k * (s[b][a][l + 2] - s[b][a][l]);
-                    g[1][l] += k * (s[b][2][l + a] - s[b][0][l + a]);
-                    g[2][l] += k * (s[2][b][l + a] - s[0][b][l + a]);
+                    g[0][l] += k * (x1[l] - x0[l]);
+                    g[1][l] += k * (y1[l] - y0[l]);
+                    g[2][l] += k * (z1[l] - z0[l]);
                 }
             }
         }
