@@ -1065,8 +1065,12 @@ pub(crate) fn classify_planes(
 }
 
 /// One processing element's slab of the classification pass, through the
-/// plane buffer and cubic window (`E`: central, cubic or weighted sides);
-/// the gradients of a scanline's clusters in vector lanes.
+/// plane buffer and cubic window (`E`: central, cubic or weighted sides).
+/// The side operators' gradients are taken for a scanline's clusters in
+/// vector lanes; the central difference's, six bytes a voxel, one
+/// candidate at a time (in lanes, the clusters' gaps and a chunk's unused
+/// lanes cost more than the scalar arithmetic saves: the CT head's
+/// preparation took 11–18% longer, paired runs).
 fn classify_slab<const E: u8>(
     plan: &FramePlan,
     c: &CompositePlan,
@@ -1081,6 +1085,16 @@ fn classify_slab<const E: u8>(
     stream_slab_cut(volume, planes, plan.cut(), |_, window| {
         for y in 0..plan.dims[1] {
             let row = window.centre_row(y);
+            if E == CENTRAL {
+                if scratch.candidates(c, row) {
+                    let gradient = |x: usize| window.central(window.padded_index(x, y));
+                    let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
+                    let gradients = reads_gradients(plan, c, normals);
+                    classify_candidates(c, gradients, row, gradient, normal, &mut scratch, slab);
+                }
+                slab.end_scanline();
+                continue;
+            }
             classify_scanline(
                 plan,
                 c,
