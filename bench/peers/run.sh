@@ -85,8 +85,10 @@ printf '%s\n' "${SUMMARY[@]}"
 # Translucent: volshade's composite (static: classified once, TranslucentVolume;
 # streaming: everything every frame) against VolPack's vpRenderClassifiedVolume
 # with the same opacity ramp (0 up to LO, linear to A at HI, held), and
-# volshade's MIP beside its streaming composite. Classification times are
-# printed beside each other once.
+# volshade's MIP beside its streaming composite. Streaming runs twice: with
+# volshade's default estimator (Farid's 5×5×5) and with VolPack's own, the
+# central difference (vpClassifyScalars' normals), column strmC. Classification times
+# are printed beside each other once.
 # name, file, extra convert flags, image size, LO, HI, A
 TCASES=(
   "ct-head|$DATA/ct-head/ct-head.nhdr|--window bone|512x512|10|255|0.3"
@@ -94,7 +96,7 @@ TCASES=(
 )
 echo
 echo "translucent (ms per frame; vs_static/vs_stream: volshade composite at 2 threads; mip: volshade MIP streaming, 2 threads)"
-printf '%-14s %6s %10s %10s %10s %10s %9s %9s %9s\n' case round vs_static vs_stream mip volpack "vp/stat" "vp/strm" "strm/mip"
+printf '%-14s %6s %10s %10s %10s %10s %10s %9s %9s %9s %9s\n' case round vs_static vs_stream vs_strmC mip volpack "vp/stat" "vp/strm" "vp/strmC" "strm/mip"
 TSUMMARY=()
 for c in "${TCASES[@]}"; do
   IFS='|' read -r name file flags size lo hi a <<<"$c"
@@ -104,7 +106,7 @@ for c in "${TCASES[@]}"; do
   dims=$($VOLSHADE info "$file" $flags --json | sed -n 's/.*"dims": *\[\([0-9]*\), *\([0-9]*\), *\([0-9]*\).*/\1,\2,\3/p')
   IFS=',' read -r nx ny nz <<<"$dims"
   w=${size%x*}; h=${size#*x}
-  st=(); sm=(); mp=(); vp=()
+  st=(); sm=(); sc=(); mp=(); vp=()
   for r in $(seq "$ROUNDS"); do
     json=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode both --frames "$FRAMES" \
       --blend composite --opacity "$lo:0,$hi:$a" --json)
@@ -114,17 +116,21 @@ for c in "${TCASES[@]}"; do
     prep=$(echo "$json" | sed -n 's/.*"prepare_ms": *\([0-9.e-]*\).*/\1/p' | head -1)
     m2=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode streaming --frames "$FRAMES" --blend mip --json \
       | sed 's/{"blend"/\n{"blend"/g; s/{"cpu"/\n{"cpu"/g' | grep '"mode":"streaming"' | grep '"threads":2,' | field ms_per_frame)
+    c2=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode streaming --frames "$FRAMES" \
+      --blend composite --opacity "$lo:0,$hi:$a" --estimator central --json \
+      | sed 's/{"blend"/\n{"blend"/g; s/{"cpu"/\n{"cpu"/g' | grep '"mode":"streaming"' | grep '"threads":2,' | field ms_per_frame)
     pj=$("$OUT/volpack_peer" "$raw" "$nx" "$ny" "$nz" "$w" "$h" "$FRAMES" "ramp:$lo:$hi:$a")
     p=$(echo "$pj" | field ms_per_frame)
     pprep=$(echo "$pj" | field prepare_ms)
-    st+=("${s2:-nan}"); sm+=("${t2:-nan}"); mp+=("${m2:-nan}"); vp+=("$p")
-    printf '%-14s %6s %10.3f %10.3f %10.3f %10.3f %9.2f %9.2f %9.2f\n' "$name" "$r" "${s2:-nan}" "${t2:-nan}" "${m2:-nan}" "$p" \
-      "$(ratio "$p" "${s2:-nan}")" "$(ratio "$p" "${t2:-nan}")" "$(ratio "${t2:-nan}" "${m2:-nan}")"
+    st+=("${s2:-nan}"); sm+=("${t2:-nan}"); sc+=("${c2:-nan}"); mp+=("${m2:-nan}"); vp+=("$p")
+    printf '%-14s %6s %10.3f %10.3f %10.3f %10.3f %10.3f %9.2f %9.2f %9.2f %9.2f\n' "$name" "$r" "${s2:-nan}" "${t2:-nan}" "${c2:-nan}" "${m2:-nan}" "$p" \
+      "$(ratio "$p" "${s2:-nan}")" "$(ratio "$p" "${t2:-nan}")" "$(ratio "$p" "${c2:-nan}")" "$(ratio "${t2:-nan}" "${m2:-nan}")"
   done
   a1=$(printf '%s\n' "${st[@]}" | median); a2=$(printf '%s\n' "${sm[@]}" | median)
   a3=$(printf '%s\n' "${mp[@]}" | median); a4=$(printf '%s\n' "${vp[@]}" | median)
-  TSUMMARY+=("$(printf '%-14s %-6s %10.3f %10.3f %10.3f %10.3f %9.2f %9.2f %9.2f   classify: volshade %s ms, volpack %s ms' "$name" median "$a1" "$a2" "$a3" "$a4" \
-    "$(ratio "$a4" "$a1")" "$(ratio "$a4" "$a2")" "$(ratio "$a2" "$a3")" "${prep:-nan}" "${pprep:-nan}")")
+  a5=$(printf '%s\n' "${sc[@]}" | median)
+  TSUMMARY+=("$(printf '%-14s %-6s %10.3f %10.3f %10.3f %10.3f %10.3f %9.2f %9.2f %9.2f %9.2f   classify: volshade %s ms, volpack %s ms' "$name" median "$a1" "$a2" "$a5" "$a3" "$a4" \
+    "$(ratio "$a4" "$a1")" "$(ratio "$a4" "$a2")" "$(ratio "$a4" "$a5")" "$(ratio "$a2" "$a3")" "${prep:-nan}" "${pprep:-nan}")")
 done
 echo
 echo "translucent medians of $ROUNDS rounds, $FRAMES frames each (vp/…: > 1 means volshade faster)"
