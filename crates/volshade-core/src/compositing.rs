@@ -1067,10 +1067,12 @@ pub(crate) fn classify_planes(
 /// One processing element's slab of the classification pass, through the
 /// plane buffer and cubic window (`E`: central, cubic or weighted sides).
 /// The side operators' gradients are taken for a scanline's clusters in
-/// vector lanes; the central difference's, six bytes a voxel, one
-/// candidate at a time (in lanes, the clusters' gaps and a chunk's unused
-/// lanes cost more than the scalar arithmetic saves: the CT head's
-/// preparation took 11–18% longer, paired runs).
+/// vector lanes; the central difference's, six bytes a voxel, so too on a
+/// scanline dense with candidates, but one candidate at a time on a sparse
+/// one ([`RowScratch::sparse`]: there a cluster's gaps and a chunk's
+/// unused lanes cost more than the lanes save — in lanes throughout, the
+/// CT head's preparation took 11–18% longer, paired runs; one at a time
+/// throughout, the noisy phantom's took longer than Farid's 5×5×5).
 fn classify_slab<const E: u8>(
     plan: &FramePlan,
     c: &CompositePlan,
@@ -1085,28 +1087,19 @@ fn classify_slab<const E: u8>(
     stream_slab_cut(volume, planes, plan.cut(), |_, window| {
         for y in 0..plan.dims[1] {
             let row = window.centre_row(y);
-            if E == CENTRAL {
-                if scratch.candidates(c, row) {
-                    let gradient = |x: usize| window.central(window.padded_index(x, y));
-                    let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
-                    let gradients = reads_gradients(plan, c, normals);
-                    classify_candidates(c, gradients, row, gradient, normal, &mut scratch, slab);
-                }
-                slab.end_scanline();
-                continue;
-            }
-            classify_scanline(
-                plan,
-                c,
-                normals,
-                row,
-                &mut scratch,
-                slab,
-                |xs, grads, indices| {
+            let candidates = scratch.candidates(c, row);
+            if candidates && E == CENTRAL && scratch.sparse() {
+                let gradient = |x: usize| window.central(window.padded_index(x, y));
+                let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
+                let gradients = reads_gradients(plan, c, normals);
+                classify_candidates(c, gradients, row, gradient, normal, &mut scratch, slab);
+            } else if candidates {
+                let span = |xs, g: Option<&mut [[i32; 3]]>, indices: Option<&mut [u16]>| {
                     let indices = format.as_ref().zip(indices);
-                    window.gradient_span::<E>(level, y, xs, &plan.kernel, grads, indices);
-                },
-            );
+                    window.gradient_span::<E>(level, y, xs, &plan.kernel, g, indices);
+                };
+                classify_scanline(plan, c, normals, row, &mut scratch, slab, span);
+            }
             slab.end_scanline();
         }
     });
@@ -1140,29 +1133,23 @@ fn classify_wide_slab(
         |_, window, filtered| {
             for y in 0..plan.dims[1] {
                 let row = window.centre_row(y);
-                classify_scanline(
-                    plan,
-                    c,
-                    normals,
-                    row,
-                    &mut scratch,
-                    slab,
-                    |xs, grads, indices| {
+                if scratch.candidates(c, row) {
+                    let span = |xs: std::ops::Range<usize>,
+                                grads: Option<&mut [[i32; 3]]>,
+                                indices: Option<&mut [u16]>| {
                         match grads {
-                            Some(out) => filtered.gradient_row(
-                                level,
-                                window,
-                                y,
-                                xs.clone(),
-                                &mut out[xs.clone()],
-                            ),
+                            Some(out) => {
+                                let out = &mut out[xs.clone()];
+                                filtered.gradient_row(level, window, y, xs.clone(), out)
+                            }
                             None => filtered.index_row(level, window, y, xs.clone()),
                         }
                         if let Some(indices) = indices {
                             indices[xs.clone()].copy_from_slice(filtered.indices(xs.len()));
                         }
-                    },
-                );
+                    };
+                    classify_scanline(plan, c, normals, row, &mut scratch, slab, span);
+                }
                 slab.end_scanline();
             }
         },
@@ -1175,7 +1162,8 @@ fn reads_gradients(plan: &FramePlan, c: &CompositePlan, normals: &Normals) -> bo
     needs_gradient(plan, c) || matches!(normals, Normals::Table(_))
 }
 
-/// One scanline of a slab's classification: its candidates marked; when
+/// One scanline of a slab's classification, its candidates marked
+/// ([`RowScratch::candidates`], some): when
 /// the frame reads gradients, `span` gives those of each cluster of
 /// candidates a vector at a time (not of the gaps between them) into the
 /// scanline's gradients, when a voxel keeps more of its gradient than a
@@ -1191,9 +1179,6 @@ fn classify_scanline(
     slab: &mut SlabClassification,
     mut span: impl FnMut(std::ops::Range<usize>, Option<&mut [[i32; 3]]>, Option<&mut [u16]>),
 ) {
-    if !scratch.candidates(c, row) {
-        return;
-    }
     if !reads_gradients(plan, c, normals) {
         let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
         return classify_candidates(c, false, row, |_| [0; 3], normal, scratch, slab);
@@ -1340,6 +1325,10 @@ fn classify_candidates(
     slab.runs.voxels.extend_from_slice(&line[..n]);
 }
 
+/// A scanline with fewer candidates than one voxel in this many is sparse:
+/// the central difference takes its gradients one candidate at a time.
+const SPARSE_CANDIDATES: usize = 4;
+
 /// A processing element's scratch for one scanline: its words of
 /// candidate voxels, the candidates' gradients and their table indices
 /// (written a chunk of lanes at a time, so a chunk's worth longer than the
@@ -1365,6 +1354,13 @@ impl RowScratch {
             packed: vec![0; nx],
             base: c.base.map(u32::from),
         }
+    }
+
+    /// Whether the last marked scanline has fewer candidates than one
+    /// voxel in [`SPARSE_CANDIDATES`].
+    fn sparse(&self) -> bool {
+        let n: u32 = self.masks.iter().map(|w| w.count_ones()).sum();
+        (n as usize) * SPARSE_CANDIDATES < self.masks.len() * 64
     }
 
     /// Mark the scanline's voxels at least the least translucent grey (the

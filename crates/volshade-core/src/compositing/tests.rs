@@ -888,6 +888,81 @@ fn clusters_cover_every_marked_voxel_and_skip_only_wide_gaps() {
 }
 
 #[test]
+fn every_estimators_classified_voxels_carry_their_one_voxel_gradients_index() {
+    use crate::gradient_calculator::{gradient_at, SEPARABLE};
+    // Scanlines dense with candidates (even y) and sparse ones (odd y:
+    // one voxel in eleven), so both of the central difference's routes run.
+    let dims = [75, 8, 6];
+    let mut rng = SplitMix64(31);
+    let v = Volume::from_fn(dims, [1.0; 3], |x, y, _| {
+        let r = rng.next_u64();
+        if y % 2 == 0 || x % 11 == 3 {
+            40 + (r % 216) as u8
+        } else {
+            (r % 20) as u8
+        }
+    })
+    .unwrap();
+    for (estimator, gradient_opacity) in [
+        (crate::GradientEstimator::Central, false),
+        (crate::GradientEstimator::Central, true),
+        (crate::GradientEstimator::Cubic, false),
+        (crate::GradientEstimator::Sobel, true),
+        (crate::GradientEstimator::Scharr, false),
+        (crate::GradientEstimator::Farid5, false),
+    ] {
+        let mut tf = ramp("30:0,255:0.6");
+        if gradient_opacity {
+            tf.gradient = Some(TransferFunction::parse_gradient("0:0.1,40:1").unwrap());
+        }
+        let s = RenderSettings {
+            estimator,
+            lighting: LightingModel::default(),
+            ..composite_settings(tf, 0.99)
+        };
+        let plan = crate::frame_plan::plan(&v, &s).unwrap();
+        let BlendStage::Composite(c) = &plan.blend else {
+            panic!("a composite plan")
+        };
+        let normals = Normals::of(&plan);
+        let Normals::Table(format) = normals else {
+            panic!("a table's index")
+        };
+        let classified = classify(&plan, c, &v, &normals);
+        let mut count = 0;
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                let mut want = Vec::new();
+                for x in 0..dims[0] {
+                    let g = match estimator.id() {
+                        CENTRAL => gradient_at::<CENTRAL>(&v, &plan.kernel, [x, y, z]),
+                        CUBIC => gradient_at::<CUBIC>(&v, &plan.kernel, [x, y, z]),
+                        SIDES => gradient_at::<SIDES>(&v, &plan.kernel, [x, y, z]),
+                        _ => gradient_at::<SEPARABLE>(&v, &plan.kernel, [x, y, z]),
+                    };
+                    let grey = v.get(x, y, z).expect("inside");
+                    let base = base_alpha(c, grey, Some(g));
+                    if base > 0 {
+                        let normal = format.index_of(g) as u16;
+                        want.push((x as u16, base, normal, grey));
+                    }
+                }
+                let got: Vec<_> = scanline(classified.plane(z), y)
+                    .iter()
+                    .map(|v| (v.a, v.base, v.normal, v.grey))
+                    .collect();
+                assert_eq!(
+                    got, want,
+                    "{estimator} {gradient_opacity} scanline {y} of plane {z}"
+                );
+                count += got.len();
+            }
+        }
+        assert!(count > 1000, "{estimator}: {count} voxels kept");
+    }
+}
+
+#[test]
 fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
     // A shaded frame (gradients and normal indices), a cut, 1–3 elements,
     // and a processing element's slab of planes (classify_planes).
