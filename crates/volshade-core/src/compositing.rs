@@ -1094,7 +1094,7 @@ fn classify_slab<const E: u8>(
                 let gradients = reads_gradients(plan, c, normals);
                 classify_candidates(c, gradients, row, gradient, normal, &mut scratch, slab);
             } else if candidates {
-                let span = |xs, g: Option<&mut [[i32; 3]]>, indices: Option<&mut [u16]>| {
+                let span = |xs: &[_], g: Option<&mut [[i32; 3]]>, indices: Option<&mut [u16]>| {
                     let indices = format.as_ref().zip(indices);
                     window.gradient_span::<E>(level, y, xs, &plan.kernel, g, indices);
                 };
@@ -1134,21 +1134,10 @@ fn classify_wide_slab(
             for y in 0..plan.dims[1] {
                 let row = window.centre_row(y);
                 if scratch.candidates(c, row) {
-                    let span = |xs: std::ops::Range<usize>,
-                                grads: Option<&mut [[i32; 3]]>,
-                                indices: Option<&mut [u16]>| {
-                        match grads {
-                            Some(out) => {
-                                let out = &mut out[xs.clone()];
-                                filtered.gradient_row(level, window, y, xs.clone(), out)
-                            }
-                            None => filtered.index_row(level, window, y, xs.clone()),
-                        }
-                        if let Some(indices) = indices {
-                            indices[xs.clone()].copy_from_slice(filtered.indices(xs.len()));
-                        }
+                    let spans = |xs: &[_], g: Option<&mut [[i32; 3]]>, i: Option<&mut [u16]>| {
+                        filtered.spans(level, window, y, xs, g, i)
                     };
-                    classify_scanline(plan, c, normals, row, &mut scratch, slab, span);
+                    classify_scanline(plan, c, normals, row, &mut scratch, slab, spans);
                 }
                 slab.end_scanline();
             }
@@ -1177,7 +1166,7 @@ fn classify_scanline(
     row: &[u8],
     scratch: &mut RowScratch,
     slab: &mut SlabClassification,
-    mut span: impl FnMut(std::ops::Range<usize>, Option<&mut [[i32; 3]]>, Option<&mut [u16]>),
+    mut spans: impl FnMut(&[std::ops::Range<usize>], Option<&mut [[i32; 3]]>, Option<&mut [u16]>),
 ) {
     if !reads_gradients(plan, c, normals) {
         let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
@@ -1189,10 +1178,11 @@ fn classify_scanline(
     let read_gradients = format.is_none() || c.gradient.is_some();
     let mut grads = std::mem::take(&mut scratch.gradients);
     let mut indices = std::mem::take(&mut scratch.indices);
-    for_each_cluster(&scratch.masks, |xs| {
-        let indices = format.is_some().then_some(&mut indices[..]);
-        span(xs, read_gradients.then_some(&mut grads[..]), indices);
-    });
+    let clusters = &mut scratch.clusters;
+    clusters.clear();
+    for_each_cluster(&scratch.masks, |xs| clusters.push(xs));
+    let wanted = format.is_some().then_some(&mut indices[..]);
+    spans(clusters, read_gradients.then_some(&mut grads[..]), wanted);
     if read_gradients {
         let gradient = |x: usize| grads[x];
         let normal = |x: usize, g: [i32; 3]| match format {
@@ -1342,6 +1332,8 @@ struct RowScratch {
     /// [`keep_indexed_candidates`]' voxels, packed.
     packed: Vec<u64>,
     base: [u32; 256],
+    /// The scanline's clusters of candidates ([`for_each_cluster`]).
+    clusters: Vec<std::ops::Range<usize>>,
 }
 
 impl RowScratch {
@@ -1353,6 +1345,7 @@ impl RowScratch {
             line: vec![RunVoxel::default(); nx],
             packed: vec![0; nx],
             base: c.base.map(u32::from),
+            clusters: Vec::with_capacity(nx / 2 + 1),
         }
     }
 

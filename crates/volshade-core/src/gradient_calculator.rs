@@ -481,19 +481,21 @@ impl CubicWindow<'_> {
         }
     }
 
-    /// [`CubicWindow::gradient`] of voxels `xs` of scanline y, [`SPAN_LANES`]
-    /// at a time along x in the vector lanes of `level` (at most what the
-    /// CPU runs; the same integers at every level, the sums being exact):
+    /// [`CubicWindow::gradient`] of the voxels of each of `spans` of
+    /// scanline y (in increasing order), [`SPAN_LANES`] at a time along x
+    /// in the vector lanes of `level` (at most what the CPU runs; the same
+    /// integers at every level, the sums being exact), in one dispatch:
     /// into `gradients[x]` when given, and each one's index in a format's
     /// table into `indices[x]` when given. Both hold at least
-    /// `xs.end + SPAN_LANES − 1` entries: the last chunk's entries past the
-    /// span are written with the gradients of voxels beyond it (the zero
-    /// border, or the next scanline's), which callers do not read.
+    /// `SPAN_LANES − 1` entries past the last span's end: a chunk's lanes
+    /// past its span are written with the gradients of voxels beyond it
+    /// (the zero border, or the next scanline's), which a later span
+    /// overwrites where they are its own, and callers do not read.
     pub(crate) fn gradient_span<const E: u8>(
         &self,
         level: CpuLevel,
         y: usize,
-        xs: std::ops::Range<usize>,
+        spans: &[std::ops::Range<usize>],
         kernel: &Kernel,
         mut gradients: Option<&mut [[i32; 3]]>,
         mut indices: Option<(&IndexFormat, &mut [u16])>,
@@ -502,15 +504,19 @@ impl CubicWindow<'_> {
             level,
             #[inline(always)]
             || {
-                for x in xs.step_by(SPAN_LANES) {
-                    let g = self.gradient_lanes::<E>(x, y, kernel);
-                    if let Some(out) = gradients.as_deref_mut() {
-                        for (l, out) in out[x..x + SPAN_LANES].iter_mut().enumerate() {
-                            *out = [g[0][l], g[1][l], g[2][l]];
+                for xs in spans {
+                    let mut x = xs.start;
+                    while x < xs.end {
+                        let g = self.gradient_lanes::<E>(x, y, kernel);
+                        if let Some(out) = gradients.as_deref_mut() {
+                            for (l, out) in out[x..x + SPAN_LANES].iter_mut().enumerate() {
+                                *out = [g[0][l], g[1][l], g[2][l]];
+                            }
                         }
-                    }
-                    if let Some((format, out)) = indices.as_mut() {
-                        out[x..x + SPAN_LANES].copy_from_slice(&format.index_lanes(level, &g));
+                        if let Some((format, out)) = indices.as_mut() {
+                            out[x..x + SPAN_LANES].copy_from_slice(&format.index_lanes(level, &g));
+                        }
+                        x += SPAN_LANES;
                     }
                 }
             },
@@ -529,31 +535,42 @@ impl CubicWindow<'_> {
     ) -> [[i32; SPAN_LANES]; 3] {
         const N: usize = SPAN_LANES;
         let w = self.dims[0] + 2;
-        // Voxels x − 1 + d .. of scanline y − 1 + r (bordered column x + d
-        // of bordered row y + r), widened straight from the plane's bytes;
-        // past the plane's end, zeros. (Read from memory, not from a wider
-        // copy on the stack: a load straddling two fresh stores stalls.)
-        let view = |plane: &[u8], r: usize, d: usize| -> [i32; N] {
-            let at = (y + r) * w + x + d;
-            match plane.get(at..at + N) {
-                Some(bytes) => {
-                    let bytes: &[u8; N] = bytes.try_into().expect("a view");
-                    bytes.map(i32::from)
-                }
-                None => {
-                    let mut v = [0i32; N];
-                    for (v, &b) in v.iter_mut().zip(&plane[at.min(plane.len())..]) {
-                        *v = b as i32;
+        // Plane z − 1 + p.
+        let planes = [self.below, self.centre, self.above];
+        // Bordered columns x .. x + N + 2 (voxels x − 1 ..= x + N) of
+        // bordered row y + r (scanline y − 1 + r) of plane p, read where
+        // they lie; the last scanline's last chunk, which runs past the
+        // plane's end, from a copy with zeros beyond it.
+        let mut spill = [[[0u8; N + 2]; 3]; 3];
+        let segments: [[&[u8; N + 2]; 3]; 3] = if (y + 2) * w + x + N + 2 <= self.centre.len() {
+            std::array::from_fn(|p| {
+                std::array::from_fn(|r| {
+                    let at = (y + r) * w + x;
+                    planes[p][at..at + N + 2].try_into().expect("a segment")
+                })
+            })
+        } else {
+            for (spill, plane) in spill.iter_mut().zip(planes) {
+                for (r, spill) in spill.iter_mut().enumerate() {
+                    let at = ((y + r) * w + x).min(plane.len());
+                    for (v, &b) in spill.iter_mut().zip(&plane[at..]) {
+                        *v = b;
                     }
-                    v
                 }
             }
+            std::array::from_fn(|p| std::array::from_fn(|r| &spill[p][r]))
+        };
+        // Voxels x − 1 + d .. x − 1 + d + N of scanline y − 1 + r of plane
+        // p, widened straight from the bytes. (Not read shifted from a
+        // wider copy on the stack: a load straddling two fresh stores stalls.)
+        let view = |p: usize, r: usize, d: usize| -> [i32; N] {
+            std::array::from_fn(|l| segments[p][r][l + d] as i32)
         };
         let mut g = [[0i32; N]; 3];
         if E == CENTRAL {
-            let (right, left) = (view(self.centre, 1, 2), view(self.centre, 1, 0));
-            let (next, last) = (view(self.centre, 2, 1), view(self.centre, 0, 1));
-            let (above, below) = (view(self.above, 1, 1), view(self.below, 1, 1));
+            let (right, left) = (view(1, 1, 2), view(1, 1, 0));
+            let (next, last) = (view(1, 2, 1), view(1, 0, 1));
+            let (above, below) = (view(2, 1, 1), view(0, 1, 1));
             for l in 0..N {
                 g[0][l] = right[l] - left[l];
                 g[1][l] = next[l] - last[l];
@@ -561,8 +578,6 @@ impl CubicWindow<'_> {
             }
             return g;
         }
-        // Plane z − 1 + p.
-        let planes = [self.below, self.centre, self.above];
         // The side weights, indexed by the other two axes' offsets in x, y,
         // z order (as `weighted`); the cubic operator's are all one.
         let weight = if E == CUBIC { [[1; 3]; 3] } else { kernel.side };
@@ -571,9 +586,9 @@ impl CubicWindow<'_> {
                 let k = weight[a][b];
                 // G_x: rows a, planes b; G_y: columns a, planes b;
                 // G_z: columns a, rows b.
-                let (x1, x0) = (view(planes[b], a, 2), view(planes[b], a, 0));
-                let (y1, y0) = (view(planes[b], 2, a), view(planes[b], 0, a));
-                let (z1, z0) = (view(planes[2], b, a), view(planes[0], b, a));
+                let (x1, x0) = (view(b, a, 2), view(b, a, 0));
+                let (y1, y0) = (view(b, 2, a), view(b, 0, a));
+                let (z1, z0) = (view(2, b, a), view(0, b, a));
                 for l in 0..N {
                     g[0][l] += k * (x1[l] - x0[l]);
                     g[1][l] += k * (y1[l] - y0[l]);
@@ -1077,7 +1092,7 @@ mod tests {
                                         CENTRAL => window.gradient_span::<CENTRAL>(
                                             level,
                                             y,
-                                            xs.clone(),
+                                            std::slice::from_ref(&xs),
                                             &kernel,
                                             g,
                                             i,
@@ -1085,7 +1100,7 @@ mod tests {
                                         CUBIC => window.gradient_span::<CUBIC>(
                                             level,
                                             y,
-                                            xs.clone(),
+                                            std::slice::from_ref(&xs),
                                             &kernel,
                                             g,
                                             i,
@@ -1093,7 +1108,7 @@ mod tests {
                                         _ => window.gradient_span::<SIDES>(
                                             level,
                                             y,
-                                            xs.clone(),
+                                            std::slice::from_ref(&xs),
                                             &kernel,
                                             g,
                                             i,

@@ -52,8 +52,15 @@ impl CpuLevel {
         }
     }
 
-    /// The best level this CPU runs.
+    /// The best level this CPU runs (found once; every kernel's dispatch
+    /// asks, several times a scanline).
+    #[inline]
     pub fn detect() -> CpuLevel {
+        static BEST: OnceLock<CpuLevel> = OnceLock::new();
+        *BEST.get_or_init(CpuLevel::probe)
+    }
+
+    fn probe() -> CpuLevel {
         #[cfg(target_arch = "x86_64")]
         {
             if is_x86_feature_detected!("avx512f")

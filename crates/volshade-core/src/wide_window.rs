@@ -284,6 +284,44 @@ impl FilteredPlanes {
         )
     }
 
+    /// [`FilteredPlanes::gradient_row`] (gradients given) or
+    /// [`FilteredPlanes::index_row`] of each of a scanline's `spans`, in
+    /// one dispatch: the gradients into `gradients[x]`, and with a table
+    /// format the indices into `indices[x]`, x along the whole scanline.
+    pub fn spans(
+        &mut self,
+        level: CpuLevel,
+        window: &WideWindow<'_>,
+        y: usize,
+        spans: &[Range<usize>],
+        mut gradients: Option<&mut [[i32; 3]]>,
+        mut indices: Option<&mut [u16]>,
+    ) {
+        debug_assert_eq!(window.dims(), [self.nx, self.ny], "window of another grid");
+        debug_assert!(
+            indices.is_none() || self.index.is_some(),
+            "planes without a table format"
+        );
+        crate::simd::vectorised(
+            level,
+            #[inline(always)]
+            || {
+                for xs in spans {
+                    match gradients.as_deref_mut() {
+                        Some(out) => {
+                            let out = &mut out[xs.clone()];
+                            self.sums::<true>(level, window, y, xs.clone(), out)
+                        }
+                        None => self.sums::<false>(level, window, y, xs.clone(), &mut []),
+                    }
+                    if let Some(out) = indices.as_deref_mut() {
+                        out[xs.clone()].copy_from_slice(&self.indices[..xs.len()]);
+                    }
+                }
+            },
+        )
+    }
+
     /// The three passes for one scanline's span, written over fixed chunks
     /// of [`LANES`] with their inputs copied out, so that each target
     /// feature's build vectorises them over x.
