@@ -1096,7 +1096,7 @@ fn classify_slab<const E: u8>(
             } else if candidates {
                 let span = |xs: &[_], g: Option<&mut [[i32; 3]]>, indices: Option<&mut [u16]>| {
                     let indices = format.as_ref().zip(indices);
-                    window.gradient_span::<E>(level, y, xs, &plan.kernel, g, indices);
+                    window.gradient_spans::<E>(level, y, xs, &plan.kernel, g, indices);
                 };
                 classify_scanline(plan, c, normals, row, &mut scratch, slab, span);
             }
@@ -1122,13 +1122,12 @@ fn classify_wide_slab(
     }
     let mut scratch = RowScratch::new(c, plan.dims[0]);
     let level = CpuLevel::current();
-    let (volume_planes, cut, kernel) = (planes, plan.cut(), plan.kernel);
     let format = normals.format();
     stream_slab_filtered(
         volume,
-        volume_planes,
-        cut,
-        kernel,
+        planes,
+        plan.cut(),
+        plan.kernel,
         format,
         |_, window, filtered| {
             for y in 0..plan.dims[1] {
@@ -1152,12 +1151,12 @@ fn reads_gradients(plan: &FramePlan, c: &CompositePlan, normals: &Normals) -> bo
 }
 
 /// One scanline of a slab's classification, its candidates marked
-/// ([`RowScratch::candidates`], some): when
-/// the frame reads gradients, `span` gives those of each cluster of
-/// candidates a vector at a time (not of the gaps between them) into the
-/// scanline's gradients, when a voxel keeps more of its gradient than a
-/// table index, and their table indices, when it keeps one; then the
-/// candidates kept and appended to the slab.
+/// ([`RowScratch::candidates`], some). When the frame reads gradients,
+/// `spans` computes them for the scanline's clusters of candidates (not
+/// for the gaps between them), a vector at a time and in one dispatch:
+/// into the scanline's gradients, where a voxel keeps more of its gradient
+/// than a table index, and into its table indices, where it keeps one.
+/// Then the candidates are kept and appended to the slab.
 #[inline(always)]
 fn classify_scanline(
     plan: &FramePlan,
@@ -1350,7 +1349,7 @@ impl RowScratch {
     }
 
     /// Whether the last marked scanline has fewer candidates than one
-    /// voxel in [`SPARSE_CANDIDATES`].
+    /// voxel in [`SPARSE_CANDIDATES`] (of its words' 64 voxels each).
     fn sparse(&self) -> bool {
         let n: u32 = self.masks.iter().map(|w| w.count_ones()).sum();
         (n as usize) * SPARSE_CANDIDATES < self.masks.len() * 64

@@ -491,7 +491,7 @@ impl CubicWindow<'_> {
     /// past its span are written with the gradients of voxels beyond it
     /// (the zero border, or the next scanline's), which a later span
     /// overwrites where they are its own, and callers do not read.
-    pub(crate) fn gradient_span<const E: u8>(
+    pub(crate) fn gradient_spans<const E: u8>(
         &self,
         level: CpuLevel,
         y: usize,
@@ -609,7 +609,7 @@ impl CubicWindow<'_> {
     }
 }
 
-/// Voxels per chunk of [`CubicWindow::gradient_span`].
+/// Voxels per chunk of [`CubicWindow::gradient_spans`].
 pub(crate) const SPAN_LANES: usize = 16;
 
 impl WideWindow<'_> {
@@ -1089,7 +1089,7 @@ mod tests {
                                     let n = dims[0] + SPAN_LANES;
                                     let (mut g, mut i) = (vec![[0; 3]; n], vec![0u16; n]);
                                     let span = |g, i| match e.id() {
-                                        CENTRAL => window.gradient_span::<CENTRAL>(
+                                        CENTRAL => window.gradient_spans::<CENTRAL>(
                                             level,
                                             y,
                                             std::slice::from_ref(&xs),
@@ -1097,7 +1097,7 @@ mod tests {
                                             g,
                                             i,
                                         ),
-                                        CUBIC => window.gradient_span::<CUBIC>(
+                                        CUBIC => window.gradient_spans::<CUBIC>(
                                             level,
                                             y,
                                             std::slice::from_ref(&xs),
@@ -1105,7 +1105,7 @@ mod tests {
                                             g,
                                             i,
                                         ),
-                                        _ => window.gradient_span::<SIDES>(
+                                        _ => window.gradient_spans::<SIDES>(
                                             level,
                                             y,
                                             std::slice::from_ref(&xs),

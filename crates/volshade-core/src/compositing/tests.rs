@@ -890,13 +890,20 @@ fn clusters_cover_every_marked_voxel_and_skip_only_wide_gaps() {
 #[test]
 fn every_estimators_classified_voxels_carry_their_one_voxel_gradients_index() {
     use crate::gradient_calculator::{gradient_at, SEPARABLE};
-    // Scanlines dense with candidates (even y) and sparse ones (odd y:
-    // one voxel in eleven), so both of the central difference's routes run.
-    let dims = [75, 8, 6];
+    // Scanlines dense with candidates (one cluster, or two 30 voxels
+    // apart) and sparse ones (one voxel in 37: a cluster each), so both of
+    // the central difference's routes run, and every route's clusters
+    // several to a scanline.
+    let dims = [120, 8, 6];
     let mut rng = SplitMix64(31);
     let v = Volume::from_fn(dims, [1.0; 3], |x, y, _| {
         let r = rng.next_u64();
-        if y % 2 == 0 || x % 11 == 3 {
+        let candidate = match y % 4 {
+            0 => true,
+            2 => !(40..70).contains(&x),
+            _ => x % 37 == 3,
+        };
+        if candidate {
             40 + (r % 216) as u8
         } else {
             (r % 20) as u8
