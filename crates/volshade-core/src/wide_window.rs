@@ -200,7 +200,7 @@ pub struct FilteredPlanes {
     /// One span's gradients, in whole chunks of [`LANES`].
     gradients: Vec<[i32; 3]>,
     /// With a table format, the last span's gradients' indices into it
-    /// ([`FilteredPlanes::indices`]).
+    /// (copied out by [`FilteredPlanes::spans`]).
     index: Option<IndexFormat>,
     indices: Vec<u16>,
 }
@@ -233,12 +233,6 @@ impl FilteredPlanes {
         self
     }
 
-    /// The table indices of the last [`FilteredPlanes::gradient_row`]'s
-    /// gradients, one per voxel of its span (empty without a format).
-    pub fn indices(&self, n: usize) -> &[u16] {
-        &self.indices[..n.min(self.indices.len())]
-    }
-
     /// A new centre plane: forget the last one's sums.
     pub fn next_plane(&mut self) {
         self.ring = [usize::MAX; RING];
@@ -265,29 +259,11 @@ impl FilteredPlanes {
         )
     }
 
-    /// [`FilteredPlanes::gradient_row`]'s table indices only (planes made
-    /// [`FilteredPlanes::with_index`]), read by [`FilteredPlanes::indices`]:
-    /// the gradients stay in registers.
-    pub fn index_row(
-        &mut self,
-        level: CpuLevel,
-        window: &WideWindow<'_>,
-        y: usize,
-        xs: Range<usize>,
-    ) {
-        debug_assert_eq!(window.dims(), [self.nx, self.ny], "window of another grid");
-        debug_assert!(self.index.is_some(), "planes without a table format");
-        crate::simd::vectorised(
-            level,
-            #[inline(always)]
-            || self.sums::<false>(level, window, y, xs, &mut []),
-        )
-    }
-
-    /// [`FilteredPlanes::gradient_row`] (gradients given) or
-    /// [`FilteredPlanes::index_row`] of each of a scanline's `spans`, in
-    /// one dispatch: the gradients into `gradients[x]`, and with a table
-    /// format the indices into `indices[x]`, x along the whole scanline.
+    /// [`FilteredPlanes::gradient_row`] of each of a scanline's `spans`,
+    /// in one dispatch: the gradients into `gradients[x]` when given, and
+    /// with a table format ([`FilteredPlanes::with_index`]) the indices
+    /// into `indices[x]` when given, x along the whole scanline. Asked for
+    /// indices alone, the gradients never leave the registers.
     pub fn spans(
         &mut self,
         level: CpuLevel,
@@ -547,19 +523,20 @@ mod tests {
                             for xs in spans {
                                 // The indices alone first (the z sums then
                                 // computed by it), then with the gradients.
-                                filtered.index_row(level, w, y, xs.clone());
-                                let alone = filtered.indices(xs.len()).to_vec();
-                                filtered.gradient_row(level, w, y, xs.clone(), &mut out);
-                                let indices = filtered.indices(xs.len());
-                                assert_eq!(indices.len(), xs.len());
+                                let one = std::slice::from_ref(&xs);
+                                let mut alone = vec![0u16; dims[0]];
+                                filtered.spans(level, w, y, one, None, Some(&mut alone));
+                                let mut indices = vec![0u16; dims[0]];
+                                let (g, i) = (Some(&mut out[..]), Some(&mut indices[..]));
+                                filtered.spans(level, w, y, one, g, i);
                                 assert_eq!(alone, indices, "{level:?} {e} {dims:?} {xs:?}");
-                                for (i, x) in xs.clone().enumerate() {
+                                for x in xs.clone() {
                                     let want = w.separable(w.padded_index(x, y), &k);
                                     assert_eq!(
-                                        out[i], want,
+                                        out[x], want,
                                         "{level:?} {e} {dims:?} ({x}, {y}, {z}) of {xs:?}"
                                     );
-                                    assert_eq!(indices[i] as usize, format.index_of(want));
+                                    assert_eq!(indices[x] as usize, format.index_of(want));
                                 }
                             }
                         }
