@@ -1081,7 +1081,7 @@ fn classify_slab<const E: u8>(
     planes: std::ops::Range<usize>,
     slab: &mut SlabClassification,
 ) {
-    let mut scratch = RowScratch::new(c, plan.dims[0]);
+    let mut scratch = RowScratch::new(plan, c, normals);
     let level = CpuLevel::current();
     let format = normals.format();
     stream_slab_cut(volume, planes, plan.cut(), |_, window| {
@@ -1091,7 +1091,7 @@ fn classify_slab<const E: u8>(
             if candidates && E == CENTRAL && scratch.sparse() {
                 let gradient = |x: usize| window.central(window.padded_index(x, y));
                 let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
-                let gradients = reads_gradients(plan, c, normals);
+                let gradients = scratch.reads != Reads::Nothing;
                 classify_candidates(c, gradients, row, gradient, normal, &mut scratch, slab);
             } else if candidates {
                 let span = |xs: &[_], g: Option<&mut [[i32; 3]]>, indices: Option<&mut [u16]>| {
@@ -1116,11 +1116,11 @@ fn classify_wide_slab(
     planes: std::ops::Range<usize>,
     slab: &mut SlabClassification,
 ) {
-    if !reads_gradients(plan, c, normals) {
+    if Reads::of(plan, c, normals) == Reads::Nothing {
         // No gradient read: the cubic window's stream gives the same bytes.
         return classify_slab::<CENTRAL>(plan, c, volume, normals, planes, slab);
     }
-    let mut scratch = RowScratch::new(c, plan.dims[0]);
+    let mut scratch = RowScratch::new(plan, c, normals);
     let level = CpuLevel::current();
     let format = normals.format();
     stream_slab_filtered(
@@ -1144,10 +1144,30 @@ fn classify_wide_slab(
     );
 }
 
-/// Whether a frame's classification reads any gradient: for the transfer
-/// function, for shading, or for a table's index.
-fn reads_gradients(plan: &FramePlan, c: &CompositePlan, normals: &Normals) -> bool {
-    needs_gradient(plan, c) || matches!(normals, Normals::Table(_))
+/// What a frame's classification reads of each candidate's gradient,
+/// decided once a slab.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Reads {
+    /// Nothing: no shading, no gradient opacity, no table.
+    Nothing,
+    /// Its table index alone (the gradients stay in registers).
+    Index,
+    /// The gradient itself, for the transfer function's magnitude or the
+    /// double-precision shade (and its index, with a table).
+    Gradient,
+}
+
+impl Reads {
+    fn of(plan: &FramePlan, c: &CompositePlan, normals: &Normals) -> Reads {
+        let table = matches!(normals, Normals::Table(_));
+        if !(needs_gradient(plan, c) || table) {
+            Reads::Nothing
+        } else if table && c.gradient.is_none() {
+            Reads::Index
+        } else {
+            Reads::Gradient
+        }
+    }
 }
 
 /// One scanline of a slab's classification, its candidates marked
@@ -1167,14 +1187,12 @@ fn classify_scanline(
     slab: &mut SlabClassification,
     mut spans: impl FnMut(&[std::ops::Range<usize>], Option<&mut [[i32; 3]]>, Option<&mut [u16]>),
 ) {
-    if !reads_gradients(plan, c, normals) {
+    if scratch.reads == Reads::Nothing {
         let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
         return classify_candidates(c, false, row, |_| [0; 3], normal, scratch, slab);
     }
-    let format = normals.format();
-    // A table's index is all a voxel keeps of its gradient, unless the
-    // transfer function reads its magnitude.
-    let read_gradients = format.is_none() || c.gradient.is_some();
+    let format = scratch.format;
+    let read_gradients = scratch.reads == Reads::Gradient;
     let mut grads = std::mem::take(&mut scratch.gradients);
     let mut indices = std::mem::take(&mut scratch.indices);
     let clusters = &mut scratch.clusters;
@@ -1333,11 +1351,18 @@ struct RowScratch {
     base: [u32; 256],
     /// The scanline's clusters of candidates ([`for_each_cluster`]).
     clusters: Vec<std::ops::Range<usize>>,
+    /// The frame's: what a candidate's gradient is read for, and the
+    /// format of the index a voxel stores.
+    reads: Reads,
+    format: Option<IndexFormat>,
 }
 
 impl RowScratch {
-    fn new(c: &CompositePlan, nx: usize) -> Self {
+    fn new(plan: &FramePlan, c: &CompositePlan, normals: &Normals) -> Self {
+        let nx = plan.dims[0];
         RowScratch {
+            reads: Reads::of(plan, c, normals),
+            format: normals.format(),
             masks: vec![0; mask_words(nx)],
             gradients: vec![[0; 3]; nx + SPAN_LANES],
             indices: vec![0; nx + SPAN_LANES],
