@@ -1026,10 +1026,7 @@ pub(crate) fn classify_planes(
     planes: std::ops::Range<usize>,
     order: RowOrder,
 ) -> Classified {
-    let slabs: Vec<std::ops::Range<usize>> = slab_ranges(planes.len(), plan.threads)
-        .into_iter()
-        .map(|r| planes.start + r.start..planes.start + r.end)
-        .collect();
+    let slabs = slab_cuts(plan, c, volume, planes);
     // One dispatch on the estimator per slab; the voxel loop is specialised.
     let words = plan.dims[0].div_ceil(64);
     let slabs = processing_elements::map(plan.threads, &slabs, |planes| {
@@ -1062,6 +1059,63 @@ pub(crate) fn classify_planes(
         parts: slabs.into_iter().map(|s| s.runs).collect(),
         order,
     }
+}
+
+/// A plane's scanlines [`slab_cuts`] samples: one in this many.
+const WEIGHT_SAMPLING: usize = 8;
+
+/// What a plane costs the classification before any gradient, in voxels
+/// of candidates' clusters: one for this many of its voxels (streaming
+/// it through the plane buffer and marking its scanlines; on the CT head
+/// 15 µs a plane of 65 536 voxels, where a cluster's voxel costs 10 ns).
+const PLANE_VOXELS_A_CLUSTER_VOXEL: usize = 512;
+
+/// The classification's slabs of `planes`, one a processing element, cut
+/// where their expected work balances rather than by plane count: a
+/// plane's weight is its voxels in clusters of candidates
+/// ([`for_each_cluster`], the voxels whose gradients are computed), counted
+/// on one scanline in [`WEIGHT_SAMPLING`], and its fixed cost
+/// ([`PLANE_VOXELS_A_CLUSTER_VOXEL`]). Cut by plane count, the CT head's
+/// two slabs took 3.5 and 2.3 ms (its lower half holds 58% of the
+/// clusters' voxels). Where the cuts fall changes only who classifies a
+/// plane, never its bytes; one processing element reads nothing.
+fn slab_cuts(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    planes: std::ops::Range<usize>,
+) -> Vec<std::ops::Range<usize>> {
+    let offset = |r: std::ops::Range<usize>| planes.start + r.start..planes.start + r.end;
+    let Some(least) = c
+        .least_translucent
+        .filter(|_| plan.threads > 1 && planes.len() > 1)
+    else {
+        return slab_ranges(planes.len(), plan.threads)
+            .into_iter()
+            .map(offset)
+            .collect();
+    };
+    let [nx, ny, _] = plan.dims;
+    let level = CpuLevel::current();
+    let fixed = (nx * ny / PLANE_VOXELS_A_CLUSTER_VOXEL) as u64;
+    let mut masks = vec![0u64; mask_words(nx)];
+    let weights: Vec<u64> = planes
+        .clone()
+        .map(|z| {
+            let plane = volume.plane(z);
+            let mut clustered = 0;
+            for y in (0..ny).step_by(WEIGHT_SAMPLING) {
+                opaque_mask(level, &plane[y * nx..][..nx], least, &mut masks);
+                for_each_cluster(&masks, |xs| clustered += xs.len());
+            }
+            fixed + (clustered * WEIGHT_SAMPLING) as u64
+        })
+        .collect();
+    processing_elements::weighted_bands(plan.threads, planes.len(), &weights)
+        .into_iter()
+        .filter(|r| !r.is_empty())
+        .map(offset)
+        .collect()
 }
 
 /// One processing element's slab of the classification pass, through the

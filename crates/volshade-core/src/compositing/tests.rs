@@ -888,6 +888,62 @@ fn clusters_cover_every_marked_voxel_and_skip_only_wide_gaps() {
 }
 
 #[test]
+fn the_classifications_slabs_are_cut_where_their_clusters_balance() {
+    // Candidates (grey 200, the ramp's opacity from 31) fill the first
+    // eight of 32 planes and one voxel a scanline after them: cut by plane
+    // count, the first of two slabs would hold nearly all the work.
+    let dims = [64, 32, 32];
+    let v = Volume::from_fn(
+        dims,
+        [1.0; 3],
+        |x, _, z| {
+            if z < 8 || x == 5 {
+                200
+            } else {
+                0
+            }
+        },
+    )
+    .unwrap();
+    let s = composite_settings(ramp("30:0,255:0.6"), 0.99);
+    for threads in [1, 2, 3, 7, 40] {
+        let plan = crate::frame_plan::plan(&v, &RenderSettings { threads, ..s }).unwrap();
+        let BlendStage::Composite(c) = &plan.blend else {
+            panic!("a composite plan")
+        };
+        for planes in [0..32, 3..20] {
+            let slabs = slab_cuts(&plan, c, &v, planes.clone());
+            assert_eq!(slabs.first().unwrap().start, planes.start, "{threads}");
+            assert_eq!(slabs.last().unwrap().end, planes.end, "{threads}");
+            assert!(
+                slabs.windows(2).all(|w| w[0].end == w[1].start),
+                "{slabs:?}"
+            );
+            assert!(slabs.iter().all(|r| !r.is_empty()), "{slabs:?}");
+            assert!(slabs.len() <= threads, "{threads}: {slabs:?}");
+            if threads == 2 && planes == (0..32) {
+                // Half the clusters' voxels lie in the first four planes.
+                assert!((4..=6).contains(&slabs[0].end), "{slabs:?}");
+            }
+        }
+    }
+    // Nothing translucent: plane count alone.
+    let clear = composite_settings(ramp("254:0,255:0"), 0.99);
+    let plan = crate::frame_plan::plan(
+        &v,
+        &RenderSettings {
+            threads: 2,
+            ..clear
+        },
+    )
+    .unwrap();
+    let BlendStage::Composite(c) = &plan.blend else {
+        panic!("a composite plan")
+    };
+    assert_eq!(slab_cuts(&plan, c, &v, 0..32), vec![0..16, 16..32]);
+}
+
+#[test]
 fn every_estimators_classified_voxels_carry_their_one_voxel_gradients_index() {
     use crate::gradient_calculator::{gradient_at, SEPARABLE};
     // Scanlines dense with candidates (one cluster, or two 30 voxels
