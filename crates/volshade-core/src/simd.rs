@@ -408,10 +408,12 @@ mod x86 {
                 let b = unsafe {
                     _mm512_mask_i32gather_epi32::<4>(zero, m, greys, base.as_ptr() as *const i32)
                 };
+                // No branch on the gathered opacities: the next chunk's
+                // loads and gather issue while this one's are in flight
+                // (a `keep == 0` test waited on each gather, a fifth of
+                // the kernel's time on the CT head). Nothing kept stores
+                // nothing.
                 let keep = _mm512_mask_cmpneq_epi32_mask(m, b, zero);
-                if keep == 0 {
-                    continue;
-                }
                 let a = _mm512_add_epi32(_mm512_set1_epi32(x0 as i32), iota);
                 let low = _mm512_or_si512(a, _mm512_slli_epi32::<16>(b));
                 let high = _mm512_or_si512(shades, _mm512_slli_epi32::<16>(greys));
