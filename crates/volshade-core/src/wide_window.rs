@@ -197,12 +197,8 @@ pub struct FilteredPlanes {
     ring: [usize; RING],
     /// One scanline's row sums `SySz`, `DySz`, `SyDz` over bordered columns.
     rows: [Vec<i32>; 3],
-    /// One span's gradients, in whole chunks of [`LANES`].
-    gradients: Vec<[i32; 3]>,
-    /// With a table format, the last span's gradients' indices into it
-    /// (copied out by [`FilteredPlanes::spans`]).
+    /// With a table format, the one the gradients' indices are into.
     index: Option<IndexFormat>,
-    indices: Vec<u16>,
 }
 
 impl FilteredPlanes {
@@ -219,16 +215,13 @@ impl FilteredPlanes {
             summed: vec![false; RING * w.div_ceil(LANES)],
             ring: [usize::MAX; RING],
             rows: std::array::from_fn(|_| vec![0; w + 2 * LANES]),
-            gradients: vec![[0; 3]; nx + LANES],
             index: None,
-            indices: Vec::new(),
         }
     }
 
     /// Planes that also give each gradient's index in `format`'s table
     /// ([`IndexFormat::index_of`]), computed in the same vector lanes.
     pub fn with_index(mut self, format: IndexFormat) -> Self {
-        self.indices = vec![0; self.nx + LANES];
         self.index = Some(format);
         self
     }
@@ -255,7 +248,7 @@ impl FilteredPlanes {
         crate::simd::vectorised(
             level,
             #[inline(always)]
-            || self.sums::<true>(level, window, y, xs, out),
+            || self.sums::<true>(level, window, y, xs, Some(out), None),
         )
     }
 
@@ -263,7 +256,11 @@ impl FilteredPlanes {
     /// in one dispatch: the gradients into `gradients[x]` when given, and
     /// with a table format ([`FilteredPlanes::with_index`]) the indices
     /// into `indices[x]` when given, x along the whole scanline. Asked for
-    /// indices alone, the gradients never leave the registers.
+    /// indices alone, the gradients never leave the registers. Each span is
+    /// written a whole chunk of [`LANES`] at a time where the output has
+    /// room (a scanline's scratch, [`LANES`] longer than it): the entries
+    /// past a span's end up to its last chunk's are then scratch too (the
+    /// gap to the next span, which overwrites them when it is reached).
     pub fn spans(
         &mut self,
         level: CpuLevel,
@@ -283,15 +280,13 @@ impl FilteredPlanes {
             #[inline(always)]
             || {
                 for xs in spans {
+                    let i = indices.as_deref_mut().map(|i| &mut i[xs.start..]);
                     match gradients.as_deref_mut() {
                         Some(out) => {
-                            let out = &mut out[xs.clone()];
-                            self.sums::<true>(level, window, y, xs.clone(), out)
+                            let g = Some(&mut out[xs.start..]);
+                            self.sums::<true>(level, window, y, xs.clone(), g, i)
                         }
-                        None => self.sums::<false>(level, window, y, xs.clone(), &mut []),
-                    }
-                    if let Some(out) = indices.as_deref_mut() {
-                        out[xs.clone()].copy_from_slice(&self.indices[..xs.len()]);
+                        None => self.sums::<false>(level, window, y, xs.clone(), None, i),
                     }
                 }
             },
@@ -300,7 +295,9 @@ impl FilteredPlanes {
 
     /// The three passes for one scanline's span, written over fixed chunks
     /// of [`LANES`] with their inputs copied out, so that each target
-    /// feature's build vectorises them over x.
+    /// feature's build vectorises them over x: the span's gradients into
+    /// `gradients` and their table indices into `indices`, each from the
+    /// span's first voxel on (whole chunks where they have room).
     #[inline(always)]
     fn sums<const GRADIENTS: bool>(
         &mut self,
@@ -308,7 +305,8 @@ impl FilteredPlanes {
         window: &WideWindow<'_>,
         y: usize,
         xs: Range<usize>,
-        out: &mut [[i32; 3]],
+        mut gradients: Option<&mut [[i32; 3]]>,
+        mut indices: Option<&mut [u16]>,
     ) {
         let w = self.nx + 2 * BORDER;
         let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
@@ -395,13 +393,18 @@ impl FilteredPlanes {
                 m
             }
         };
+        // A chunk's outputs: whole where `out` has room, else its first n.
+        fn put<T: Copy>(out: &mut [T], o: usize, n: usize, chunk: &[T; LANES]) {
+            match out.get_mut(o..o + LANES) {
+                Some(whole) => whole.copy_from_slice(chunk),
+                None => out[o..o + n].copy_from_slice(&chunk[..n]),
+            }
+        }
         for o in (0..chunks * LANES).step_by(LANES) {
             let a: [&[i32; LANES]; 5] = std::array::from_fn(|k| lanes(sy_sz, o + k));
             let b: [&[i32; LANES]; 5] = std::array::from_fn(|k| lanes(dy_sz, o + k));
             let c: [&[i32; LANES]; 5] = std::array::from_fn(|k| lanes(sy_dz, o + k));
-            let g: &mut [[i32; 3]; LANES] = (&mut self.gradients[o..o + LANES])
-                .try_into()
-                .expect("a chunk");
+            let mut g = [[0i32; 3]; LANES];
             let mut r = [[0i32; LANES]; 3];
             for l in 0..LANES {
                 let gx = d[3] * (a[3][l] - a[1][l]) + d[4] * (a[4][l] - a[0][l]);
@@ -412,14 +415,14 @@ impl FilteredPlanes {
                     g[l] = [r[0][l], r[1][l], r[2][l]];
                 }
             }
-            // The table indices of the chunk's gradients, while in registers.
-            if let Some(format) = &self.index {
-                let index = format.index_lanes(level, &r);
-                self.indices[o..o + LANES].copy_from_slice(&index);
+            let n = (xs.len() - o).min(LANES);
+            if let Some(out) = gradients.as_deref_mut().filter(|_| GRADIENTS) {
+                put(out, o, n, &g);
             }
-        }
-        if GRADIENTS {
-            out[..xs.len()].copy_from_slice(&self.gradients[..xs.len()]);
+            // The table indices of the chunk's gradients, while in registers.
+            if let Some((format, out)) = self.index.as_ref().zip(indices.as_deref_mut()) {
+                put(out, o, n, &format.index_lanes(level, &r));
+            }
         }
     }
 }
