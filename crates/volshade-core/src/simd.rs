@@ -378,7 +378,14 @@ mod x86 {
         let mut n = 0usize;
         for (w, (&word, kept)) in masks.iter().zip(kept.iter_mut()).enumerate() {
             let mut keep_word = 0u64;
-            for j in 0..4 {
+            // The word's chunks of 16 with a candidate, walked by their bits
+            // (no branch a chunk on whether it has any).
+            let mut chunks = (0..4).fold(0u32, |c, j| {
+                c | ((((word >> (16 * j)) as u16 != 0) as u32) << j)
+            });
+            while chunks != 0 {
+                let j = chunks.trailing_zeros() as usize;
+                chunks &= chunks - 1;
                 let x0 = w * 64 + 16 * j;
                 if x0 >= nx {
                     break;
@@ -387,9 +394,6 @@ mod x86 {
                 let inside: __mmask16 = if len == 16 { 0xFFFF } else { (1u16 << len) - 1 };
                 // Only candidates within the row.
                 let m = (word >> (16 * j)) as u16 & inside;
-                if m == 0 {
-                    continue;
-                }
                 // SAFETY: the masked loads read only the row's `len`
                 // voxels from x0 (and `normals` holds at least nx).
                 let (greys, shades) = unsafe {
