@@ -735,20 +735,26 @@ impl Runs {
         let segments = processing_elements::map(threads, &jobs, |ks| {
             let rows = ks.len() * per_plane;
             let planes: Vec<PlaneRows<'_>> = ks.clone().map(source).collect();
-            let row = |r: usize| planes[r / per_plane].nth(r % per_plane);
+            // Plane by plane, row by row (no division a row).
             let mut starts = ROW_STARTS.take(rows + 1);
-            starts.push(0);
-            for r in 0..rows {
-                starts.push(starts[r] + row(r).0.len());
+            let mut at = 0;
+            starts.push(at);
+            for p in &planes {
+                for r in 0..per_plane {
+                    at += p.nth(r).0.len();
+                    starts.push(at);
+                }
             }
-            let mut voxels = RUN_VOXELS.take(starts[rows]);
+            let mut voxels = RUN_VOXELS.take(at);
             let mut bits = OCCUPANCY.take(rows * words);
-            for r in 0..rows {
-                let (run, occupancy) = row(r);
-                voxels.extend_from_slice(run);
-                match occupancy.len() {
-                    0 => bits.resize(bits.len() + words, 0),
-                    _ => bits.extend_from_slice(occupancy),
+            for p in &planes {
+                for r in 0..per_plane {
+                    let (run, occupancy) = p.nth(r);
+                    voxels.extend_from_slice(run);
+                    match occupancy.len() {
+                        0 => bits.resize(bits.len() + words, 0),
+                        _ => bits.extend_from_slice(occupancy),
+                    }
                 }
             }
             Segment {
