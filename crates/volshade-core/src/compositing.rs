@@ -661,18 +661,22 @@ impl ColumnOrder {
             at += n as usize;
         }
         debug_assert_eq!(at, end, "the columns' counts are the plane's voxels");
-        self.sorted.clear();
-        self.sorted.resize(end - base, RunVoxel::default());
+        // Grown to the largest plane, never cleared: the sort writes every
+        // entry it copies back.
+        if self.sorted.len() < end - base {
+            self.sorted.resize(end - base, RunVoxel::default());
+        }
+        let sorted = &mut self.sorted[..end - base];
         let bits = &mut self.bits[z * nx * words..(z + 1) * nx * words];
         for (y, pair) in scanlines.windows(2).enumerate() {
             for v in &voxels[pair[0]..pair[1]] {
                 let x = v.a as usize;
-                self.sorted[self.cursor[x]] = RunVoxel { a: y as u16, ..*v };
+                sorted[self.cursor[x]] = RunVoxel { a: y as u16, ..*v };
                 self.cursor[x] += 1;
                 bits[x * words + y / 64] |= 1 << (y % 64);
             }
         }
-        voxels[base..end].copy_from_slice(&self.sorted);
+        voxels[base..end].copy_from_slice(sorted);
     }
 }
 
