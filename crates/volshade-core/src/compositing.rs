@@ -1074,10 +1074,14 @@ pub(crate) fn classify_planes(
 /// A plane's scanlines [`slab_cuts`] samples: one in this many.
 const WEIGHT_SAMPLING: usize = 8;
 
-/// What a plane costs the classification before any gradient, in voxels
-/// of candidates' clusters: one for this many of its voxels (streaming
-/// it through the plane buffer and marking its scanlines; on the CT head
-/// 15 µs a plane of 65 536 voxels, where a cluster's voxel costs 10 ns).
+/// A plane's fixed weight in [`slab_cuts`], in voxels of candidates'
+/// clusters: one for this many of its voxels. Streaming a plane and
+/// marking its scanlines costs something (15 µs a 65 536-voxel plane of
+/// the CT head, where a cluster's voxel costs 10 ns: one in 44), but the
+/// slabs' times followed the clusters' voxels alone (with one in 48 the
+/// CT's two slabs took 3.07 and 2.67 ms, with none 2.85 and 2.85), so the
+/// share is small: it keeps a plane without candidates from weighing
+/// nothing.
 const PLANE_VOXELS_A_CLUSTER_VOXEL: usize = 512;
 
 /// The classification's slabs of `planes`, one a processing element, cut
