@@ -1427,6 +1427,9 @@ struct RowScratch {
 
 impl RowScratch {
     fn new(plan: &FramePlan, c: &CompositePlan, normals: &Normals) -> Self {
+        // The 5×5×5 spans write whole chunks only where a chunk's room is
+        // left past the scanline (else a part a chunk, slower).
+        const { assert!(crate::wide_window::LANES <= SPAN_LANES) };
         let nx = plan.dims[0];
         RowScratch {
             reads: Reads::of(plan, c, normals),

@@ -27,7 +27,7 @@ pub const BORDER: usize = 2;
 /// one AVX-512 vector or two AVX2 ones. A row's z sums are computed a block
 /// of these bordered columns at a time, the first time a span needs one of
 /// them, so a short span costs little more than its own columns.
-const LANES: usize = 16;
+pub(crate) const LANES: usize = 16;
 
 /// Bordered rows of z sums [`FilteredPlanes`] keeps: the five a scanline
 /// reads, rounded up to a power of two.
