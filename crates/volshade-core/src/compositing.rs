@@ -1162,7 +1162,10 @@ fn classify_slab<const E: u8>(
                 let gradients = scratch.reads != Reads::Nothing;
                 classify_candidates(c, gradients, row, gradient, normal, &mut scratch, slab);
             } else if candidates {
-                let span = |xs: &[_], g: Option<&mut [[i32; 3]]>, indices: Option<&mut [u16]>| {
+                let span = |_: &[u64],
+                            xs: &[_],
+                            g: Option<&mut [[i32; 3]]>,
+                            indices: Option<&mut [u16]>| {
                     let indices = format.as_ref().zip(indices);
                     window.gradient_spans::<E>(level, y, xs, &plan.kernel, g, indices);
                 };
@@ -1201,8 +1204,9 @@ fn classify_wide_slab(
             for y in 0..plan.dims[1] {
                 let row = window.centre_row(y);
                 if scratch.candidates(c, row) {
-                    let spans = |xs: &[_], g: Option<&mut [[i32; 3]]>, i: Option<&mut [u16]>| {
-                        filtered.spans(level, window, y, xs, g, i)
+                    type Out<'a, T> = Option<&'a mut [T]>;
+                    let spans = |masks: &[u64], xs: &[_], g: Out<[i32; 3]>, i: Out<u16>| {
+                        filtered.marked(level, window, y, masks, xs, g, i)
                     };
                     classify_scanline(plan, c, normals, row, &mut scratch, slab, spans);
                 }
@@ -1253,7 +1257,12 @@ fn classify_scanline(
     row: &[u8],
     scratch: &mut RowScratch,
     slab: &mut SlabClassification,
-    mut spans: impl FnMut(&[std::ops::Range<usize>], Option<&mut [[i32; 3]]>, Option<&mut [u16]>),
+    mut spans: impl FnMut(
+        &[u64],
+        &[std::ops::Range<usize>],
+        Option<&mut [[i32; 3]]>,
+        Option<&mut [u16]>,
+    ),
 ) {
     if scratch.reads == Reads::Nothing {
         let normal = |_: usize, g: [i32; 3]| normals.index(plan, g);
@@ -1267,7 +1276,12 @@ fn classify_scanline(
     clusters.clear();
     for_each_cluster(&scratch.masks, |xs| clusters.push(xs));
     let wanted = format.is_some().then_some(&mut indices[..]);
-    spans(clusters, read_gradients.then_some(&mut grads[..]), wanted);
+    spans(
+        &scratch.masks,
+        clusters,
+        read_gradients.then_some(&mut grads[..]),
+        wanted,
+    );
     if read_gradients {
         let gradient = |x: usize| grads[x];
         let normal = |x: usize, g: [i32; 3]| match format {

@@ -300,6 +300,67 @@ pub fn cube_indices(level: CpuLevel, c: &[[i32; 16]; 3], k: u32) -> Option<[u16;
     None
 }
 
+/// The separable 5×5×5 estimators' weights as the passes along y and x
+/// apply them: the smoothing's centre and two symmetric taps, the
+/// derivative's two antisymmetric ones (taps 3 and 4), and the right shift
+/// (rounding half away from zero) to the output register.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SeparableWeights {
+    pub smoothing: [i32; 3],
+    pub derivative: [i32; 2],
+    pub shift: u32,
+}
+
+/// Whether [`separable_chunks`] runs at `level` (AVX-512; elsewhere the
+/// caller takes its portable route).
+#[inline(always)]
+pub fn separable_chunks_run(level: CpuLevel) -> bool {
+    cfg!(target_arch = "x86_64") && level.min(CpuLevel::detect()) >= CpuLevel::Avx512
+}
+
+/// The 5×5×5 separable gradients' passes along y and x for a scanline's
+/// `chunks` of 16 voxels (chunk j: voxels 16j .. 16j + 16, in increasing
+/// order), from the z sums of its five bordered rows: `sz[i]` and `dz[i]`
+/// are bordered row y + i's smoothed and differentiated sums over z, at
+/// least 16·(j + 2) columns for every chunk j. Each chunk's gradients,
+/// rounded, go to `out(j, [gx, gy, gz] lanes)`. In AVX-512 registers: a
+/// chunk's two blocks of row sums (the second kept for a next chunk that
+/// follows on) and the taps along x by lane alignments, so no vector is
+/// read back across stores just made. The same integers as
+/// `wide_window::FilteredPlanes::spans` (the portable route, which the
+/// tests hold it to): sums of products, exact, in any order. Returns
+/// false, having done nothing, where [`separable_chunks_run`] is false.
+#[inline]
+pub fn separable_chunks(
+    level: CpuLevel,
+    sz: [&[i32]; 5],
+    dz: [&[i32]; 5],
+    chunks: &[u32],
+    weights: SeparableWeights,
+    out: impl FnMut(usize, &[[i32; 16]; 3]),
+) -> bool {
+    if !separable_chunks_run(level) {
+        return false;
+    }
+    let Some(&last) = chunks.last() else {
+        return true;
+    };
+    let columns = 16 * (last as usize + 2);
+    assert!(
+        sz.iter().chain(&dz).all(|row| row.len() >= columns),
+        "z sums shorter than the chunks' two blocks"
+    );
+    debug_assert!(chunks.windows(2).all(|w| w[0] < w[1]), "chunks in order");
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: AVX-512 was detected; every row holds the columns read.
+    unsafe {
+        x86::separable_chunks_avx512(sz, dz, chunks, weights, out)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (sz, dz, weights, out);
+    true
+}
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::opaque_mask_scalar;
@@ -439,6 +500,99 @@ mod x86 {
             *kept = keep_word;
         }
         n
+    }
+
+    /// [`super::separable_chunks`] on AVX-512. The caller has checked that
+    /// every row holds 16·(j + 2) columns for each chunk j.
+    #[target_feature(enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
+    pub unsafe fn separable_chunks_avx512(
+        sz: [&[i32]; 5],
+        dz: [&[i32]; 5],
+        chunks: &[u32],
+        weights: super::SeparableWeights,
+        mut out: impl FnMut(usize, &[[i32; 16]; 3]),
+    ) {
+        let [s0, s1, s2] = weights.smoothing.map(|w| _mm512_set1_epi32(w));
+        let [d3, d4] = weights.derivative.map(|w| _mm512_set1_epi32(w));
+        let half = _mm512_set1_epi32((1i32 << weights.shift) >> 1);
+        let count = _mm_cvtsi32_si128(weights.shift as i32);
+        let zero = _mm512_setzero_si512();
+        // s2·v2 + s1·(v1 + v3) + s0·(v0 + v4), and d3·(v3 − v1) + d4·(v4 − v0).
+        macro_rules! smooth {
+            ($v:expr) => {{
+                let v = $v;
+                _mm512_add_epi32(
+                    _mm512_mullo_epi32(s2, v[2]),
+                    _mm512_add_epi32(
+                        _mm512_mullo_epi32(s1, _mm512_add_epi32(v[1], v[3])),
+                        _mm512_mullo_epi32(s0, _mm512_add_epi32(v[0], v[4])),
+                    ),
+                )
+            }};
+        }
+        macro_rules! derive {
+            ($v:expr) => {{
+                let v = $v;
+                _mm512_add_epi32(
+                    _mm512_mullo_epi32(d3, _mm512_sub_epi32(v[3], v[1])),
+                    _mm512_mullo_epi32(d4, _mm512_sub_epi32(v[4], v[0])),
+                )
+            }};
+        }
+        // Block b's row sums SySz, DySz, SyDz (bordered columns 16b ..).
+        macro_rules! row_sums {
+            ($b:expr) => {{
+                let at = 16 * $b;
+                // SAFETY: the caller checked every row holds 16·(j + 2)
+                // columns, and b ≤ j + 1.
+                let t =
+                    sz.map(|row| unsafe { _mm512_loadu_si512(row.as_ptr().add(at) as *const _) });
+                let u =
+                    dz.map(|row| unsafe { _mm512_loadu_si512(row.as_ptr().add(at) as *const _) });
+                [smooth!(t), derive!(t), smooth!(u)]
+            }};
+        }
+        // The five taps along x of voxels 16j ..: columns 16j + k .. of
+        // the two blocks, k = 0..=4.
+        macro_rules! taps {
+            ($lo:expr, $hi:expr) => {{
+                let (lo, hi) = ($lo, $hi);
+                [
+                    lo,
+                    _mm512_alignr_epi32::<1>(hi, lo),
+                    _mm512_alignr_epi32::<2>(hi, lo),
+                    _mm512_alignr_epi32::<3>(hi, lo),
+                    _mm512_alignr_epi32::<4>(hi, lo),
+                ]
+            }};
+        }
+        // Half away from zero: the magnitude rounded, the sign kept.
+        macro_rules! round {
+            ($v:expr) => {{
+                let v = $v;
+                let m = _mm512_sra_epi32(_mm512_add_epi32(_mm512_abs_epi32(v), half), count);
+                _mm512_mask_sub_epi32(m, _mm512_cmplt_epi32_mask(v, zero), zero, m)
+            }};
+        }
+        let mut carried: Option<(usize, [__m512i; 3])> = None;
+        for &j in chunks {
+            let j = j as usize;
+            let lo = match carried {
+                Some((b, sums)) if b == j => sums,
+                _ => row_sums!(j),
+            };
+            let hi = row_sums!(j + 1);
+            carried = Some((j + 1, hi));
+            let gx = derive!(taps!(lo[0], hi[0]));
+            let gy = smooth!(taps!(lo[1], hi[1]));
+            let gz = smooth!(taps!(lo[2], hi[2]));
+            let mut g = [[0i32; 16]; 3];
+            for (lanes, v) in g.iter_mut().zip([round!(gx), round!(gy), round!(gz)]) {
+                // SAFETY: each lane array holds 16 i32s.
+                unsafe { _mm512_storeu_si512(lanes.as_mut_ptr() as *mut _, v) };
+            }
+            out(j, &g);
+        }
     }
 
     /// [`super::cube_indices`] on AVX2: eight gradients a register, the

@@ -197,6 +197,8 @@ pub struct FilteredPlanes {
     ring: [usize; RING],
     /// One scanline's row sums `SySz`, `DySz`, `SyDz` over bordered columns.
     rows: [Vec<i32>; 3],
+    /// [`FilteredPlanes::chunks`]' chunks of a scanline with a voxel asked for.
+    chunks: Vec<u32>,
     /// With a table format, the one the gradients' indices are into.
     index: Option<IndexFormat>,
 }
@@ -204,17 +206,23 @@ pub struct FilteredPlanes {
 impl FilteredPlanes {
     pub fn new(nx: usize, ny: usize, kernel: Kernel) -> Self {
         let w = nx + 2 * BORDER;
+        // The blocks of a bordered row: those of its nx + 4 columns, and
+        // the two each chunk of LANES voxels from x = 16j reads, j and
+        // j + 1 (one block past the columns' where nx % 16 is 1..=12).
+        let stride = (nx.div_ceil(LANES) + 1) * LANES;
+        debug_assert!(stride >= w);
         FilteredPlanes {
             nx,
             ny,
             kernel,
             // Each padded by two chunks: a span's last chunk reads past its row.
-            stride: w.next_multiple_of(LANES),
-            sz: vec![0; w.next_multiple_of(LANES) * RING + 2 * LANES],
-            dz: vec![0; w.next_multiple_of(LANES) * RING + 2 * LANES],
-            summed: vec![false; RING * w.div_ceil(LANES)],
+            stride,
+            sz: vec![0; stride * RING + 2 * LANES],
+            dz: vec![0; stride * RING + 2 * LANES],
+            summed: vec![false; RING * (stride / LANES)],
             ring: [usize::MAX; RING],
             rows: std::array::from_fn(|_| vec![0; w + 2 * LANES]),
+            chunks: Vec::with_capacity(nx.div_ceil(LANES)),
             index: None,
         }
     }
@@ -293,28 +301,91 @@ impl FilteredPlanes {
         )
     }
 
-    /// The three passes for one scanline's span, written over fixed chunks
-    /// of [`LANES`] with their inputs copied out, so that each target
-    /// feature's build vectorises them over x: the span's gradients into
-    /// `gradients` and their table indices into `indices`, each from the
-    /// span's first voxel on (whole chunks where they have room).
-    #[inline(always)]
-    fn sums<const GRADIENTS: bool>(
+    /// [`FilteredPlanes::spans`] for every voxel marked in `masks` (a bit
+    /// a voxel of scanline y, [`crate::simd::mask_words`] words): on
+    /// AVX-512 ([`crate::simd::separable_chunks`]) a whole aligned chunk
+    /// of [`LANES`] voxels at a time, each chunk with a marked voxel, the
+    /// gradients into `gradients[x]` and indices into `indices[x]` for x
+    /// over the chunk (both must hold the scanline's voxels rounded up to
+    /// a whole chunk); elsewhere [`FilteredPlanes::spans`] of `spans`,
+    /// which must cover the marked voxels. A chunk's unmarked voxels get
+    /// their gradients too: what is asked of a marked one is the same.
+    #[allow(clippy::too_many_arguments)]
+    pub fn marked(
         &mut self,
         level: CpuLevel,
         window: &WideWindow<'_>,
         y: usize,
-        xs: Range<usize>,
+        masks: &[u64],
+        spans: &[Range<usize>],
         mut gradients: Option<&mut [[i32; 3]]>,
         mut indices: Option<&mut [u16]>,
     ) {
+        if !crate::simd::separable_chunks_run(level) {
+            return self.spans(level, window, y, spans, gradients, indices);
+        }
+        debug_assert_eq!(window.dims(), [self.nx, self.ny], "window of another grid");
+        let mut chunks = std::mem::take(&mut self.chunks);
+        chunks.clear();
+        let last = self.nx.div_ceil(LANES);
+        for (w, &word) in masks.iter().enumerate() {
+            let mut quads = (0..4).fold(0u32, |c, j| {
+                c | ((((word >> (16 * j)) as u16 != 0) as u32) << j)
+            });
+            while quads != 0 {
+                let j = 4 * w + quads.trailing_zeros() as usize;
+                quads &= quads - 1;
+                if j < last {
+                    chunks.push(j as u32);
+                }
+            }
+        }
+        let wanted = chunks.iter().flat_map(|&j| [j as usize, j as usize + 1]);
+        crate::simd::vectorised(
+            level,
+            #[inline(always)]
+            || self.sum_blocks(window, y, wanted),
+        );
+        let ws = self.stride;
+        let at = |i: usize| (y + i) % RING * ws..((y + i) % RING + 1) * ws;
+        let sz: [&[i32]; 5] = std::array::from_fn(|i| &self.sz[at(i)]);
+        let dz: [&[i32]; 5] = std::array::from_fn(|i| &self.dz[at(i)]);
+        let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
+        let weights = crate::simd::SeparableWeights {
+            smoothing: [s[0], s[1], s[2]],
+            derivative: [d[3], d[4]],
+            shift: self.kernel.shift,
+        };
+        let index = self.index;
+        let nx = self.nx;
+        crate::simd::separable_chunks(level, sz, dz, &chunks, weights, |j, r| {
+            let o = j * LANES;
+            let n = (nx - o).min(LANES);
+            if let Some(out) = gradients.as_deref_mut() {
+                let g: [[i32; 3]; LANES] = std::array::from_fn(|l| [r[0][l], r[1][l], r[2][l]]);
+                put(out, o, n, &g);
+            }
+            if let Some((format, out)) = index.as_ref().zip(indices.as_deref_mut()) {
+                put(out, o, n, &format.index_lanes(level, r));
+            }
+        });
+        self.chunks = chunks;
+    }
+
+    /// Across the planes: bordered rows y .. y + 4 (scanlines y − 2 ..=
+    /// y + 2), the z sums of each of their blocks `wanted` not yet summed
+    /// (a block of LANES bordered columns from 16b: the five planes'
+    /// bytes there, past the plane's end zeros), into its ring slot.
+    #[inline(always)]
+    fn sum_blocks(
+        &mut self,
+        window: &WideWindow<'_>,
+        y: usize,
+        wanted: impl Iterator<Item = usize> + Clone,
+    ) {
         let w = self.nx + 2 * BORDER;
         let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
-        // Across the planes: bordered rows y .. y + 4 (scanlines y − 2 ..=
-        // y + 2), each block of the span's bordered columns not yet summed.
-        let cols = xs.start..xs.end + 2 * BORDER;
-        let (blocks, ws) = (w.div_ceil(LANES), self.stride);
-        let wanted = cols.start / LANES..cols.end.div_ceil(LANES);
+        let (blocks, ws) = (self.stride / LANES, self.stride);
         for r in y..y + 5 {
             let slot = r % RING;
             let summed = &mut self.summed[slot * blocks..][..blocks];
@@ -325,8 +396,6 @@ impl FilteredPlanes {
                 if std::mem::replace(&mut summed[b], true) {
                     continue;
                 }
-                // A block's bytes of the five planes (past the last row's
-                // end, zeros), then its sums into the row's padded stride.
                 let at = r * w + b * LANES;
                 let load = |k: usize| -> [i32; LANES] {
                     let plane = window.planes[k];
@@ -337,7 +406,7 @@ impl FilteredPlanes {
                         }
                         None => {
                             let mut v = [0i32; LANES];
-                            for (v, &b) in v.iter_mut().zip(&plane[at..]) {
+                            for (v, &b) in v.iter_mut().zip(plane.get(at..).unwrap_or(&[])) {
                                 *v = b as i32;
                             }
                             v
@@ -354,6 +423,28 @@ impl FilteredPlanes {
                 *lanes_mut(&mut self.dz, slot * ws + b * LANES) = zd;
             }
         }
+    }
+
+    /// The three passes for one scanline's span, written over fixed chunks
+    /// of [`LANES`] with their inputs copied out, so that each target
+    /// feature's build vectorises them over x: the span's gradients into
+    /// `gradients` and their table indices into `indices`, each from the
+    /// span's first voxel on (whole chunks where they have room).
+    #[inline(always)]
+    fn sums<const GRADIENTS: bool>(
+        &mut self,
+        level: CpuLevel,
+        window: &WideWindow<'_>,
+        y: usize,
+        xs: Range<usize>,
+        mut gradients: Option<&mut [[i32; 3]]>,
+        mut indices: Option<&mut [u16]>,
+    ) {
+        let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
+        // Across the planes: the blocks of the span's bordered columns.
+        let cols = xs.start..xs.end + 2 * BORDER;
+        let ws = self.stride;
+        self.sum_blocks(window, y, cols.start / LANES..cols.end.div_ceil(LANES));
         // Across the rows, over the span's bordered columns, and along the
         // scanline: both in whole chunks of LANES (a short span is then
         // still a vector at a time, not the compiler's scalar remainder).
@@ -393,13 +484,6 @@ impl FilteredPlanes {
                 m
             }
         };
-        // A chunk's outputs: whole where `out` has room, else its first n.
-        fn put<T: Copy>(out: &mut [T], o: usize, n: usize, chunk: &[T; LANES]) {
-            match out.get_mut(o..o + LANES) {
-                Some(whole) => whole.copy_from_slice(chunk),
-                None => out[o..o + n].copy_from_slice(&chunk[..n]),
-            }
-        }
         for o in (0..chunks * LANES).step_by(LANES) {
             let a: [&[i32; LANES]; 5] = std::array::from_fn(|k| lanes(sy_sz, o + k));
             let b: [&[i32; LANES]; 5] = std::array::from_fn(|k| lanes(dy_sz, o + k));
@@ -424,6 +508,15 @@ impl FilteredPlanes {
                 put(out, o, n, &format.index_lanes(level, &r));
             }
         }
+    }
+}
+
+/// A chunk's outputs from `o`: whole where `out` has room, else its first n.
+#[inline(always)]
+fn put<T: Copy>(out: &mut [T], o: usize, n: usize, chunk: &[T; LANES]) {
+    match out.get_mut(o..o + LANES) {
+        Some(whole) => whole.copy_from_slice(chunk),
+        None => out[o..o + n].copy_from_slice(&chunk[..n]),
     }
 }
 
@@ -540,6 +633,78 @@ mod tests {
                                         "{level:?} {e} {dims:?} ({x}, {y}, {z}) of {xs:?}"
                                     );
                                     assert_eq!(indices[x] as usize, format.index_of(want));
+                                }
+                            }
+                        }
+                    }
+                });
+            }
+        }
+    }
+
+    #[test]
+    fn every_level_gives_the_marked_voxels_the_windows_gradients() {
+        use crate::shading_table::TableIndex;
+        use crate::GradientEstimator;
+        // Widths on both sides of the chunks of 16 (nx % 16 of 1..=12 reads
+        // a block past the bordered columns), marks sparse, dense and whole.
+        let mut rng = crate::test_support::SplitMix64(11);
+        for (seed, dims) in [
+            (1, [1, 1, 1]),
+            (2, [12, 3, 4]),
+            (3, [16, 5, 5]),
+            (4, [29, 4, 3]),
+            (5, [45, 6, 4]),
+            (6, [64, 3, 3]),
+            (7, [70, 4, 6]),
+        ] {
+            let v = crate::test_support::random_volume(dims, seed);
+            for (e, table) in [
+                (GradientEstimator::Farid5, TableIndex::CubeMap),
+                (GradientEstimator::Binomial5, TableIndex::BlockFloatingPoint),
+            ] {
+                let k = e.kernel();
+                let format = crate::IndexFormat::new(5, e, table).unwrap();
+                let mut filtered = FilteredPlanes::new(dims[0], dims[1], k).with_index(format);
+                let room = dims[0].next_multiple_of(LANES);
+                stream_slab_wide(&v, 0..dims[2], None, |z, w| {
+                    for level in CpuLevel::available() {
+                        filtered.next_plane();
+                        for y in 0..dims[1] {
+                            for density in [0u64, 1, 4, 8] {
+                                let mut masks = vec![0u64; crate::simd::mask_words(dims[0])];
+                                for x in 0..dims[0] {
+                                    let marked = density == 8 || rng.next_u64() % 8 < density;
+                                    masks[x / 64] |= (marked as u64) << (x % 64);
+                                }
+                                // The runs of marks, as the clusters cover them.
+                                let mut spans: Vec<Range<usize>> = Vec::new();
+                                for x in (0..dims[0]).filter(|x| masks[x / 64] >> (x % 64) & 1 == 1)
+                                {
+                                    match spans.last_mut() {
+                                        Some(r) if r.end == x => r.end = x + 1,
+                                        _ => spans.push(x..x + 1),
+                                    }
+                                }
+                                let mut alone = vec![0u16; room];
+                                filtered.marked(
+                                    level,
+                                    w,
+                                    y,
+                                    &masks,
+                                    &spans,
+                                    None,
+                                    Some(&mut alone),
+                                );
+                                let (mut g, mut i) = (vec![[0; 3]; room], vec![0u16; room]);
+                                let both = (Some(&mut g[..]), Some(&mut i[..]));
+                                filtered.marked(level, w, y, &masks, &spans, both.0, both.1);
+                                for x in spans.iter().flat_map(|r| r.clone()) {
+                                    let want = w.separable(w.padded_index(x, y), &k);
+                                    let at = format!("{level:?} {e} {dims:?} ({x}, {y}, {z})");
+                                    assert_eq!(g[x], want, "{at}");
+                                    assert_eq!(i[x] as usize, format.index_of(want), "{at}");
+                                    assert_eq!(alone[x], i[x], "{at} indices alone");
                                 }
                             }
                         }
