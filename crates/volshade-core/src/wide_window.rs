@@ -186,14 +186,18 @@ pub struct FilteredPlanes {
     /// The centre plane's z sums `Sz` and `Dz` of the last [`RING`]
     /// bordered rows a span needed, bordered row r in slot `r % RING` of
     /// `stride` (the `nx + 4` bordered columns in whole blocks of
-    /// [`LANES`]), its blocks valid where marked in `summed`; `ring` the row
+    /// [`LANES`]), its blocks valid where their bits are set in `summed`
+    /// (`block_words` words a slot, a bit a block); `ring` the row
     /// each slot holds. A scanline's span reads five consecutive rows, so
     /// scanlines in order keep the z sums a few kilobytes in cache, not a
     /// whole plane's.
     stride: usize,
     sz: Vec<i32>,
     dz: Vec<i32>,
-    summed: Vec<bool>,
+    summed: Vec<u64>,
+    block_words: usize,
+    /// A scanline's blocks asked for, a bit each.
+    wanted: Vec<u64>,
     ring: [usize; RING],
     /// One scanline's row sums `SySz`, `DySz`, `SyDz` over bordered columns.
     rows: [Vec<i32>; 3],
@@ -219,7 +223,9 @@ impl FilteredPlanes {
             stride,
             sz: vec![0; stride * RING + 2 * LANES],
             dz: vec![0; stride * RING + 2 * LANES],
-            summed: vec![false; RING * (stride / LANES)],
+            summed: vec![0; RING * (stride / LANES).div_ceil(64)],
+            block_words: (stride / LANES).div_ceil(64),
+            wanted: vec![0; (stride / LANES).div_ceil(64)],
             ring: [usize::MAX; RING],
             rows: std::array::from_fn(|_| vec![0; w + 2 * LANES]),
             chunks: Vec::with_capacity(nx.div_ceil(LANES)),
@@ -340,11 +346,17 @@ impl FilteredPlanes {
                 }
             }
         }
-        let wanted = chunks.iter().flat_map(|&j| [j as usize, j as usize + 1]);
+        // Each chunk j's blocks j and j + 1.
+        self.wanted.fill(0);
+        for &j in &chunks {
+            let j = j as usize;
+            self.wanted[j / 64] |= 1 << (j % 64);
+            self.wanted[(j + 1) / 64] |= 1 << ((j + 1) % 64);
+        }
         crate::simd::vectorised(
             level,
             #[inline(always)]
-            || self.sum_blocks(window, y, wanted),
+            || self.sum_blocks(window, y),
         );
         let ws = self.stride;
         let at = |i: usize| (y + i) % RING * ws..((y + i) % RING + 1) * ws;
@@ -373,55 +385,62 @@ impl FilteredPlanes {
     }
 
     /// Across the planes: bordered rows y .. y + 4 (scanlines y − 2 ..=
-    /// y + 2), the z sums of each of their blocks `wanted` not yet summed
-    /// (a block of LANES bordered columns from 16b: the five planes'
-    /// bytes there, past the plane's end zeros), into its ring slot.
+    /// y + 2), the z sums of each of their blocks set in `self.wanted` not
+    /// yet summed (a block of LANES bordered columns from 16b: the five
+    /// planes' bytes there, past the plane's end zeros), into its ring slot.
     #[inline(always)]
-    fn sum_blocks(
-        &mut self,
-        window: &WideWindow<'_>,
-        y: usize,
-        wanted: impl Iterator<Item = usize> + Clone,
-    ) {
+    fn sum_blocks(&mut self, window: &WideWindow<'_>, y: usize) {
         let w = self.nx + 2 * BORDER;
         let (d, s) = (self.kernel.derivative, self.kernel.smoothing);
-        let (blocks, ws) = (self.stride / LANES, self.stride);
+        let (words, ws) = (self.block_words, self.stride);
         for r in y..y + 5 {
             let slot = r % RING;
-            let summed = &mut self.summed[slot * blocks..][..blocks];
+            let summed = &mut self.summed[slot * words..][..words];
             if std::mem::replace(&mut self.ring[slot], r) != r {
-                summed.fill(false);
+                summed.fill(0);
             }
-            for b in wanted.clone() {
-                if std::mem::replace(&mut summed[b], true) {
-                    continue;
-                }
-                let at = r * w + b * LANES;
-                let load = |k: usize| -> [i32; LANES] {
-                    let plane = window.planes[k];
-                    match plane.get(at..at + LANES) {
-                        Some(bytes) => {
-                            let bytes: &[u8; LANES] = bytes.try_into().expect("a block");
-                            bytes.map(i32::from)
-                        }
-                        None => {
-                            let mut v = [0i32; LANES];
-                            for (v, &b) in v.iter_mut().zip(plane.get(at..).unwrap_or(&[])) {
-                                *v = b as i32;
+            for (i, (summed, &wanted)) in summed.iter_mut().zip(&self.wanted).enumerate() {
+                let mut todo = wanted & !*summed;
+                *summed |= wanted;
+                while todo != 0 {
+                    let b = 64 * i + todo.trailing_zeros() as usize;
+                    todo &= todo - 1;
+                    let at = r * w + b * LANES;
+                    let load = |k: usize| -> [i32; LANES] {
+                        let plane = window.planes[k];
+                        match plane.get(at..at + LANES) {
+                            Some(bytes) => {
+                                let bytes: &[u8; LANES] = bytes.try_into().expect("a block");
+                                bytes.map(i32::from)
                             }
-                            v
+                            None => {
+                                let mut v = [0i32; LANES];
+                                for (v, &b) in v.iter_mut().zip(plane.get(at..).unwrap_or(&[])) {
+                                    *v = b as i32;
+                                }
+                                v
+                            }
                         }
+                    };
+                    let (v0, v1, v2, v3, v4) = (load(0), load(1), load(2), load(3), load(4));
+                    let (mut zs, mut zd) = ([0i32; LANES], [0i32; LANES]);
+                    for l in 0..LANES {
+                        zs[l] = s[2] * v2[l] + s[1] * (v1[l] + v3[l]) + s[0] * (v0[l] + v4[l]);
+                        zd[l] = d[3] * (v3[l] - v1[l]) + d[4] * (v4[l] - v0[l]);
                     }
-                };
-                let (v0, v1, v2, v3, v4) = (load(0), load(1), load(2), load(3), load(4));
-                let (mut zs, mut zd) = ([0i32; LANES], [0i32; LANES]);
-                for l in 0..LANES {
-                    zs[l] = s[2] * v2[l] + s[1] * (v1[l] + v3[l]) + s[0] * (v0[l] + v4[l]);
-                    zd[l] = d[3] * (v3[l] - v1[l]) + d[4] * (v4[l] - v0[l]);
+                    *lanes_mut(&mut self.sz, slot * ws + b * LANES) = zs;
+                    *lanes_mut(&mut self.dz, slot * ws + b * LANES) = zd;
                 }
-                *lanes_mut(&mut self.sz, slot * ws + b * LANES) = zs;
-                *lanes_mut(&mut self.dz, slot * ws + b * LANES) = zd;
             }
+        }
+    }
+
+    /// Ask for blocks `blocks` alone.
+    #[inline(always)]
+    fn want_blocks(&mut self, blocks: Range<usize>) {
+        self.wanted.fill(0);
+        for b in blocks {
+            self.wanted[b / 64] |= 1 << (b % 64);
         }
     }
 
@@ -444,7 +463,8 @@ impl FilteredPlanes {
         // Across the planes: the blocks of the span's bordered columns.
         let cols = xs.start..xs.end + 2 * BORDER;
         let ws = self.stride;
-        self.sum_blocks(window, y, cols.start / LANES..cols.end.div_ceil(LANES));
+        self.want_blocks(cols.start / LANES..cols.end.div_ceil(LANES));
+        self.sum_blocks(window, y);
         // Across the rows, over the span's bordered columns, and along the
         // scanline: both in whole chunks of LANES (a short span is then
         // still a vector at a time, not the compiler's scalar remainder).
