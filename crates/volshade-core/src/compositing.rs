@@ -1193,6 +1193,7 @@ fn classify_wide_slab(
     }
     let mut scratch = RowScratch::new(plan, c, normals);
     let level = CpuLevel::current();
+    scratch.clustered = !crate::simd::separable_chunks_run(level);
     let format = normals.format();
     stream_slab_filtered(
         volume,
@@ -1274,7 +1275,9 @@ fn classify_scanline(
     let mut indices = std::mem::take(&mut scratch.indices);
     let clusters = &mut scratch.clusters;
     clusters.clear();
-    for_each_cluster(&scratch.masks, |xs| clusters.push(xs));
+    if scratch.clustered {
+        for_each_cluster(&scratch.masks, |xs| clusters.push(xs));
+    }
     let wanted = format.is_some().then_some(&mut indices[..]);
     spans(
         &scratch.masks,
@@ -1431,8 +1434,11 @@ struct RowScratch {
     /// [`keep_indexed_candidates`]' voxels, packed.
     packed: Vec<u64>,
     base: [u32; 256],
-    /// The scanline's clusters of candidates ([`for_each_cluster`]).
+    /// The scanline's clusters of candidates ([`for_each_cluster`]), found
+    /// where the gradients are taken by them (`clustered`; the 5×5×5 sums
+    /// on AVX-512 take the candidates' chunks instead).
     clusters: Vec<std::ops::Range<usize>>,
+    clustered: bool,
     /// The frame's: what a candidate's gradient is read for, and the
     /// format of the index a voxel stores.
     reads: Reads,
@@ -1455,6 +1461,7 @@ impl RowScratch {
             packed: vec![0; nx],
             base: c.base.map(u32::from),
             clusters: Vec::with_capacity(nx / 2 + 1),
+            clustered: true,
         }
     }
 
