@@ -5,11 +5,14 @@
 //! and drops them when the frame is done. Freed, buffers that size go back
 //! to the kernel, and the next frame's first touch of every page faults
 //! again: on the 256³ phantom that was 5 000 page faults a frame and a
-//! sixth of the frame's time. So a dropped buffer is kept here, emptied,
-//! and the next frame's stage takes it instead of allocating. What a pool
-//! holds is bounded ([`KEPT`] buffers, [`KEPT_BYTES`] in all); contents are
-//! never carried over (every buffer is taken empty), so the bytes of a
-//! frame do not depend on what ran before it.
+//! sixth of the frame's time. So a dropped buffer is kept here and the
+//! next frame's stage takes it instead of allocating. What a pool holds is
+//! bounded ([`KEPT`] buffers, [`KEPT_BYTES`] in all). Contents are never
+//! carried over into what a frame reads — a buffer is taken empty, or, by
+//! a stage that writes every entry before it reads any, taken filled with
+//! stale values ([`BufferPool::take_filled`], so the stage need not zero
+//! megabytes first) — so the bytes of a frame do not depend on what ran
+//! before it.
 
 use std::sync::Mutex;
 
@@ -18,12 +21,13 @@ pub const KEPT: usize = 8;
 /// Bytes a pool keeps at most.
 pub const KEPT_BYTES: usize = 1 << 29;
 
-/// Emptied vectors of `T`, to be filled again.
-pub struct BufferPool<T> {
+/// Vectors of `T` given back, to be filled again (plain values: a kept
+/// vector keeps its last length until it is taken).
+pub struct BufferPool<T: Copy> {
     free: Mutex<Vec<Vec<T>>>,
 }
 
-impl<T> BufferPool<T> {
+impl<T: Copy> BufferPool<T> {
     pub const fn new() -> Self {
         BufferPool {
             free: Mutex::new(Vec::new()),
@@ -45,9 +49,32 @@ impl<T> BufferPool<T> {
             .filter(|&i| free[i].capacity() >= capacity)
             .min_by_key(|&i| free[i].capacity());
         match fits {
-            Some(i) => free.swap_remove(i),
+            Some(i) => {
+                let mut buffer = free.swap_remove(i);
+                buffer.clear();
+                buffer
+            }
             None => Vec::with_capacity(capacity),
         }
+    }
+
+    /// A vector of exactly `len` entries whose values are unspecified
+    /// (what a kept buffer last held, or `fill`): for a stage that writes
+    /// every entry before it reads any, without a pass that clears them.
+    pub fn take_filled(&self, len: usize, fill: T) -> Vec<T> {
+        let mut buffer = {
+            let mut free = self.lock();
+            let fits = (0..free.len())
+                .filter(|&i| free[i].capacity() >= len)
+                .min_by_key(|&i| free[i].capacity());
+            match fits {
+                Some(i) => free.swap_remove(i),
+                None => Vec::with_capacity(len),
+            }
+        };
+        // Only entries past the buffer's last length are written here.
+        buffer.resize(len, fill);
+        buffer
     }
 
     /// The largest kept vector, empty (a new one if none is kept): for a
@@ -55,16 +82,18 @@ impl<T> BufferPool<T> {
     pub fn take_largest(&self) -> Vec<T> {
         let mut free = self.lock();
         let largest = (0..free.len()).max_by_key(|&i| free[i].capacity());
-        largest.map_or_else(Vec::new, |i| free.swap_remove(i))
+        let mut buffer = largest.map_or_else(Vec::new, |i| free.swap_remove(i));
+        buffer.clear();
+        buffer
     }
 
-    /// Keep `buffer` for a later [`BufferPool::take`], emptied, if it is
-    /// among the largest within the bounds.
-    pub fn give(&self, mut buffer: Vec<T>) {
+    /// Keep `buffer` for a later [`BufferPool::take`] (its values kept for
+    /// [`BufferPool::take_filled`]), if it is among the largest within the
+    /// bounds.
+    pub fn give(&self, buffer: Vec<T>) {
         if buffer.capacity() == 0 {
             return;
         }
-        buffer.clear();
         let mut free = self.lock();
         free.push(buffer);
         free.sort_by_key(|v| std::cmp::Reverse(v.capacity()));
@@ -81,7 +110,7 @@ impl<T> BufferPool<T> {
     }
 }
 
-impl<T> Default for BufferPool<T> {
+impl<T: Copy> Default for BufferPool<T> {
     fn default() -> Self {
         Self::new()
     }
@@ -121,6 +150,28 @@ mod tests {
         .collect();
         assert_eq!(kept.len(), KEPT);
         assert!(kept.iter().all(|&c| c >= 50), "{kept:?}");
+    }
+
+    #[test]
+    fn a_buffer_taken_filled_has_exactly_its_length_and_new_entries_are_the_fill() {
+        let pool = BufferPool::<u32>::new();
+        // None kept: a new buffer, every entry the fill.
+        let mut v = pool.take_filled(300, 7);
+        assert_eq!(v, vec![7; 300]);
+        v[..100].fill(1);
+        v.truncate(100);
+        let at = v.as_ptr();
+        pool.give(v);
+        // The same allocation: its 100 entries as they were, 150 more filled.
+        let again = pool.take_filled(250, 9);
+        assert_eq!(again.as_ptr(), at);
+        assert_eq!(again.len(), 250);
+        assert!(again[100..].iter().all(|&x| x == 9));
+        pool.give(again);
+        // Shorter than it was: cut to the length asked; taken empty by `take`.
+        assert_eq!(pool.take_filled(40, 0).len(), 40);
+        pool.give(vec![5; 60]);
+        assert!(pool.take(10).is_empty());
     }
 
     #[test]

@@ -182,13 +182,12 @@ impl TranslucentVolume {
         let crate::frame_plan::BlendStage::Composite(c) = &plan.blend else {
             unreachable!("key_of took a composite plan")
         };
-        // Classified twice: in columns for the runs along x, in scanlines
-        // for those along y and z.
+        // Classified twice: with each slab regrouped into columns for the
+        // runs along x, in scanlines for those along y and z.
         use crate::compositing::{classify_planes, RowOrder, Runs};
         let planes = 0..plan.dims[2];
-        let columns = classify_planes(&plan, c, &grid, &key.normals, planes, RowOrder::Columns);
-        let along_x = Runs::of(&columns, 0, plan.threads);
-        drop(columns);
+        let columns = classify_planes(&plan, c, &grid, &key.normals, planes, RowOrder::Planes(0));
+        let along_x = columns.into_runs(0, plan.threads);
         let classified = crate::compositing::classify(&plan, c, &grid, &key.normals);
         let along_y = Runs::of(&classified, 1, plan.threads);
         let runs = [along_x, along_y, classified.into_runs(2, plan.threads)];

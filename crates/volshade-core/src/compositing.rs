@@ -249,9 +249,9 @@ pub(crate) fn run(plan: &FramePlan, volume: &Volume) -> Frame {
         BlendStage::Composite(c) => {
             let started = Instant::now();
             let normals = Normals::of(plan);
-            // The frame's own axis only: along x each plane's voxels sorted
-            // into its columns as it is classified, in cache, and the rows
-            // of x and y read where the classification left them.
+            // The frame's own axis only: along x or y each slab's voxels
+            // regrouped into its plane order as the slab finishes, and the
+            // rows read where the slabs left them.
             let principal = c.shear_warp.principal;
             let order = RowOrder::of(principal);
             let classified = classify_planes(plan, c, volume, &normals, 0..plan.dims[2], order);
@@ -312,21 +312,22 @@ pub(crate) struct Classified {
     order: RowOrder,
 }
 
-/// The order of each classified plane's voxels in its part: by scanline
-/// (rows of z, and of y), or by column x in order of y (rows of x, the
-/// voxel's `a` its y).
+/// The order of each slab's voxels in its part: by scanline (rows of z),
+/// or regrouped as the slab finishes into the plane order of principal
+/// axis x (0: its columns, in order of y, a voxel's `a` its y) or y (1:
+/// its scanlines), each slab's rows plane by plane along that axis.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum RowOrder {
     Scanlines,
-    Columns,
+    Planes(usize),
 }
 
 impl RowOrder {
-    /// The order the runs of principal axis `principal` are regrouped from.
+    /// The order a frame along `principal` classifies in: its own rows.
     pub(crate) fn of(principal: usize) -> RowOrder {
         match principal {
-            0 => RowOrder::Columns,
-            _ => RowOrder::Scanlines,
+            2 => RowOrder::Scanlines,
+            axis => RowOrder::Planes(axis),
         }
     }
 }
@@ -336,6 +337,11 @@ impl Classified {
     /// was not classified (in [`RowOrder::Scanlines`]; for tests).
     #[cfg(test)]
     fn plane(&self, z: usize) -> Option<ClassifiedPlane<'_>> {
+        assert_eq!(
+            self.order,
+            RowOrder::Scanlines,
+            "scanlines of regrouped slabs"
+        );
         let ny = self.dims[1];
         let words = self.dims[0].div_ceil(64);
         let part = self.parts.iter().find(|p| p.planes.contains(&z))?;
@@ -347,14 +353,23 @@ impl Classified {
         ))
     }
 
-    /// The runs of `principal`: along z the classification's own segments
-    /// (nothing copied), along x or y the voxels regrouped into plane order.
+    /// The runs of `principal`, nothing copied: along z the scanlines' own
+    /// segments, along x or y the slabs as they regrouped themselves
+    /// ([`RowOrder::Planes`]); along y from scanlines, the rows copied
+    /// into plane order ([`Runs::of`]).
     pub(crate) fn into_runs(self, principal: usize, threads: usize) -> Runs {
-        if principal == 2 {
-            debug_assert_eq!(self.order, RowOrder::Scanlines);
-            Runs::assemble(2, self.dims, self.held, self.parts)
-        } else {
-            Runs::of(&self, principal, threads)
+        match self.order {
+            RowOrder::Scanlines if principal == 2 => {
+                Runs::assemble(2, self.dims, self.held, self.parts, Layout::Planes)
+            }
+            RowOrder::Scanlines => Runs::of(&self, principal, threads),
+            RowOrder::Planes(axis) => {
+                assert_eq!(
+                    axis, principal,
+                    "runs along {principal} from another axis's"
+                );
+                Runs::assemble(axis, self.dims, self.held, self.parts, Layout::Slabs)
+            }
         }
     }
 }
@@ -411,6 +426,10 @@ impl RunVoxel {
 #[derive(Clone, Debug)]
 pub(crate) struct Runs {
     principal: usize,
+    /// How the segments divide the rows.
+    layout: Layout,
+    /// Planes along the principal axis.
+    planes: usize,
     /// The held z planes (a processing element's slab, or all).
     held: std::ops::Range<usize>,
     /// Rows per plane along the principal axis: dims[b] for z, else the
@@ -419,7 +438,8 @@ pub(crate) struct Runs {
     /// 64-bit words of occupancy a row.
     words: usize,
     segments: Vec<Segment>,
-    /// Per plane along the principal axis, its segment (`NO_SEGMENT`: none).
+    /// In [`Layout::Planes`], per plane along the principal axis, its
+    /// segment; in [`Layout::Slabs`], per held z plane (`NO_SEGMENT`: none).
     segment_of: Vec<usize>,
     /// Per plane along the principal axis, the box of its voxels: first
     /// and last slice rows (b) and first and last voxels along a; none if
@@ -428,6 +448,19 @@ pub(crate) struct Runs {
 }
 
 const NO_SEGMENT: usize = usize::MAX;
+
+/// How a [`Runs`]' segments divide its rows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Layout {
+    /// Each segment a range of planes along the principal axis, with all
+    /// their rows, plane by plane (along z: each slab's scanlines; along y
+    /// from scanlines: [`Runs::of`]'s).
+    Planes,
+    /// Each segment a slab of z planes, with every plane along x or y but
+    /// only the slab's rows of each (b its z planes), plane by plane:
+    /// plane k's row b is the segment's row k·(slab planes) + b − slab start.
+    Slabs,
+}
 
 /// One plane's slice rows, as [`Runs::plane`] finds them once for all the
 /// rows a frame takes from it.
@@ -451,6 +484,13 @@ enum RowsOf<'a> {
         starts: &'a [usize],
         voxels: &'a [RunVoxel],
         bits: &'a [u64],
+    },
+    /// Row r is row `k·(slab planes) + first_b + r − slab start` of its
+    /// slab `segment_of[r]` ([`Layout::Slabs`]).
+    Slabs {
+        segments: &'a [Segment],
+        segment_of: &'a [usize],
+        k: usize,
     },
     /// Row r is row `(first_b + r − part start)·stride + k` of its z
     /// plane's part `segment_of[r]`.
@@ -479,6 +519,20 @@ impl<'a> PlaneRows<'a> {
                 voxels,
                 bits,
             } => (&voxels[starts[r]..starts[r + 1]], &bits[r * w..(r + 1) * w]),
+            RowsOf::Slabs {
+                segments,
+                segment_of,
+                k,
+            } => match segments.get(segment_of[r]) {
+                Some(s) => {
+                    let i = k * s.planes.len() + self.first_b + r - s.planes.start;
+                    (
+                        &s.voxels[s.starts[i]..s.starts[i + 1]],
+                        &s.bits[i * w..(i + 1) * w],
+                    )
+                }
+                None => (&[], &[]),
+            },
             RowsOf::InPlace {
                 segments,
                 segment_of,
@@ -497,29 +551,12 @@ impl<'a> PlaneRows<'a> {
         }
     }
 
-    /// Slice row b: its voxels with any opacity, in order along it.
+    /// Slice row b's voxels and occupancy words (none if not held).
     #[inline(always)]
-    fn row(&self, b: usize) -> &'a [RunVoxel] {
+    fn slice_row(&self, b: usize) -> (&'a [RunVoxel], &'a [u64]) {
         match self.index(b) {
-            Some(r) => self.nth(r).0,
-            None => &[],
-        }
-    }
-
-    /// The span of slice row b along a: (first, last + 1) of its voxels
-    /// with any opacity; none if it has none.
-    #[inline(always)]
-    fn span(&self, b: usize) -> Option<(usize, usize)> {
-        let row = self.row(b);
-        Some((row.first()?.a as usize, row.last()?.a as usize + 1))
-    }
-
-    /// Slice row b's occupancy words (none if the row is not held).
-    #[inline(always)]
-    fn bits(&self, b: usize) -> &'a [u64] {
-        match self.index(b) {
-            Some(r) => self.nth(r).1,
-            None => &[],
+            Some(r) => self.nth(r),
+            None => (&[], &[]),
         }
     }
 }
@@ -543,19 +580,56 @@ fn bits_from(words: &[u64], start: isize) -> u64 {
     }
 }
 
-/// The runs of a range of planes along a principal axis, as one processing
-/// element built them. Its buffers go back to the pools when it is dropped,
-/// for the next frame's segments ([`crate::buffer_pool`]).
+/// The runs one processing element built: of a range of planes along a
+/// principal axis ([`Layout::Planes`]), or of a slab of z planes
+/// ([`Layout::Slabs`]). Its buffers go back to the pools when it is
+/// dropped, for the next frame's segments ([`crate::buffer_pool`]).
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Segment {
-    /// The planes along the principal axis.
+    /// The planes along the principal axis, or the slab's z planes.
     planes: std::ops::Range<usize>,
-    /// Row r (plane `planes.start + r / per_plane`, its (r % per_plane)-th
-    /// slice row) is `voxels[starts[r]..starts[r + 1]]`.
+    /// Row r (of plane `planes.start + r / per_plane`, its (r % per_plane)-th
+    /// slice row; in a slab, of plane r / planes.len(), its slice row
+    /// planes.start + r % planes.len()) is `voxels[starts[r]..starts[r + 1]]`.
     starts: Vec<usize>,
     voxels: Vec<RunVoxel>,
     /// `words` words of occupancy a row.
     bits: Vec<u64>,
+    /// Each of its planes' box of voxels ([`Segment::plane_boxes`]).
+    boxes: Vec<Option<PlaneBox>>,
+}
+
+impl Segment {
+    /// The box of each plane of the segment's rows, `rows` rows a plane,
+    /// its first row slice row `first_b`: computed by the processing
+    /// element that built the segment, so no element waits on a serial pass.
+    fn plane_boxes(&self, rows: usize, first_b: usize) -> Vec<Option<PlaneBox>> {
+        let planes = (self.starts.len() - 1).checked_div(rows).unwrap_or(0);
+        (0..planes)
+            .map(|p| {
+                let mut planebox: Option<PlaneBox> = None;
+                for r in 0..rows {
+                    let run =
+                        &self.voxels[self.starts[p * rows + r]..self.starts[p * rows + r + 1]];
+                    let (Some(first), Some(last)) = (run.first(), run.last()) else {
+                        continue;
+                    };
+                    let (b, lo, hi) = (first_b + r, first.a as usize, last.a as usize);
+                    planebox = Some(match planebox {
+                        None => PlaneBox {
+                            rows: (b, b),
+                            along: (lo, hi),
+                        },
+                        Some(pb) => PlaneBox {
+                            rows: (pb.rows.0, b),
+                            along: (pb.along.0.min(lo), pb.along.1.max(hi)),
+                        },
+                    });
+                }
+                planebox
+            })
+            .collect()
+    }
 }
 
 static RUN_VOXELS: BufferPool<RunVoxel> = BufferPool::new();
@@ -580,7 +654,7 @@ impl Drop for Segment {
 /// One processing element's slab of a classification: its scanlines' runs
 /// (a segment of runs along z) and, per plane, how many of its voxels lie
 /// in each column x — the lengths of the rows along x, counted as the
-/// voxels are appended, so sorting a plane into its columns needs no
+/// voxels are appended, so regrouping the slab into columns needs no
 /// counting pass.
 struct SlabClassification {
     runs: Segment,
@@ -588,95 +662,136 @@ struct SlabClassification {
     columns: Vec<u32>,
     /// Scanlines a plane (ny).
     ny: usize,
-    /// In [`RowOrder::Columns`], the columns' starts and occupancy as each
-    /// plane's voxels are sorted into them.
-    along_x: Option<ColumnOrder>,
+    /// In [`RowOrder::Planes`], the axis whose plane order the slab's rows
+    /// take when it finishes.
+    regroup: Option<usize>,
 }
 
 impl SlabClassification {
-    /// Close the scanline just classified: the next one's voxels start
-    /// here. In column order, a plane's last scanline sorts the plane.
+    /// Close the scanline just classified: the next one's voxels start here.
     fn end_scanline(&mut self) {
         self.runs.starts.push(self.runs.voxels.len());
-        let scanlines = self.runs.starts.len() - 1;
-        if let Some(order) = &mut self.along_x {
-            if scanlines.is_multiple_of(self.ny) {
-                let z = scanlines / self.ny - 1;
-                order.sort_plane(z, &self.runs.starts, &mut self.runs.voxels, &self.columns);
+    }
+
+    /// The slab classified (of a grid of `dims`): in [`RowOrder::Planes`]
+    /// its rows regrouped into that axis's plane order, by the processing
+    /// element that classified them while they are in its cache; and each
+    /// plane's box.
+    fn finish(&mut self, [nx, ny, _]: [usize; 3]) {
+        let slab = self.runs.planes.len();
+        match self.regroup {
+            None => self.runs.boxes = self.runs.plane_boxes(ny, 0),
+            Some(axis) => {
+                if axis == 0 {
+                    self.regroup_columns(nx, ny, slab);
+                } else {
+                    self.regroup_rows_of_y(nx, ny, slab);
+                }
+                self.runs.boxes = self.runs.plane_boxes(slab, self.runs.planes.start);
             }
         }
     }
 
-    /// The slab classified: in column order, its rows are the columns.
-    fn finish(&mut self) {
-        if let Some(mut order) = self.along_x.take() {
-            order.starts.push(self.runs.voxels.len());
-            ROW_STARTS.give(std::mem::replace(&mut self.runs.starts, order.starts));
-            OCCUPANCY.give(std::mem::replace(&mut self.runs.bits, order.bits));
-        }
-    }
-}
-
-/// A slab's planes in column order ([`RowOrder::Columns`]): each plane's
-/// voxels, as its last scanline is classified, sorted by column x (a
-/// counting sort in cache, the counts the classification kept; within a
-/// column in order of y, a voxel's `a` its y) and copied back over the
-/// plane's scanlines, each column's occupancy words over y set as it goes.
-struct ColumnOrder {
-    nx: usize,
-    ny: usize,
-    /// Column x of the slab's plane z is row `z·nx + x`.
-    starts: Vec<usize>,
-    /// `words` words of occupancy a column.
-    bits: Vec<u64>,
-    words: usize,
-    cursor: Vec<usize>,
-    sorted: Vec<RunVoxel>,
-}
-
-impl ColumnOrder {
-    fn new([nx, ny, _]: [usize; 3], planes: usize) -> Self {
+    /// Rows along x: row x·slab + z − slab start is column x of plane z,
+    /// in order of y. Each plane is sorted by column in cache (a counting
+    /// sort, the counts the classification kept, each column's occupancy
+    /// words set as it goes), then each column copied whole to its row.
+    /// Scattered straight to the rows, each voxel would land in another
+    /// column's pages: on the 256³ phantom (38 MB of voxels) that made the
+    /// 1-thread frame 1.8× slower.
+    fn regroup_columns(&mut self, nx: usize, ny: usize, slab: usize) {
         let words = ny.div_ceil(64);
-        ColumnOrder {
-            nx,
-            ny,
-            starts: ROW_STARTS.take(planes * nx + 1),
-            bits: occupancy_words(planes * nx * words),
-            words,
-            cursor: vec![0; nx],
-            sorted: Vec::new(),
-        }
-    }
-
-    /// Sort the slab's plane z (its scanline `starts`, the `voxels`,
-    /// its `columns`' counts) into its columns.
-    fn sort_plane(&mut self, z: usize, starts: &[usize], voxels: &mut [RunVoxel], columns: &[u32]) {
-        let (nx, ny, words) = (self.nx, self.ny, self.words);
-        let scanlines = &starts[z * ny..=(z + 1) * ny];
-        let (base, end) = (scanlines[0], scanlines[ny]);
-        let mut at = base;
-        for (x, &n) in columns[z * nx..(z + 1) * nx].iter().enumerate() {
-            self.starts.push(at);
-            self.cursor[x] = at - base;
-            at += n as usize;
-        }
-        debug_assert_eq!(at, end, "the columns' counts are the plane's voxels");
-        // Grown to the largest plane, never cleared: the sort writes every
-        // entry it copies back.
-        if self.sorted.len() < end - base {
-            self.sorted.resize(end - base, RunVoxel::default());
-        }
-        let sorted = &mut self.sorted[..end - base];
-        let bits = &mut self.bits[z * nx * words..(z + 1) * nx * words];
-        for (y, pair) in scanlines.windows(2).enumerate() {
-            for v in &voxels[pair[0]..pair[1]] {
-                let x = v.a as usize;
-                sorted[self.cursor[x]] = RunVoxel { a: y as u16, ..*v };
-                self.cursor[x] += 1;
-                bits[x * words + y / 64] |= 1 << (y % 64);
+        let rows = nx * slab;
+        let mut starts = ROW_STARTS.take(rows + 1);
+        let mut at = 0;
+        for x in 0..nx {
+            for z in 0..slab {
+                starts.push(at);
+                at += self.columns[z * nx + x] as usize;
             }
         }
-        voxels[base..end].copy_from_slice(sorted);
+        starts.push(at);
+        debug_assert_eq!(
+            at,
+            self.runs.voxels.len(),
+            "the columns' counts are the slab's voxels"
+        );
+        // Every entry is copied to once below: what the buffer held is overwritten.
+        let mut voxels = RUN_VOXELS.take_filled(at, RunVoxel::default());
+        let mut bits = occupancy_words(rows * words);
+        let source = &self.runs;
+        let (mut sorted, mut column_bits) = (Vec::new(), vec![0u64; nx * words]);
+        let mut cursor = vec![0usize; nx];
+        for z in 0..slab {
+            let counts = &self.columns[z * nx..(z + 1) * nx];
+            let plane = source.starts[z * ny]..source.starts[(z + 1) * ny];
+            // Grown to the largest plane, never cleared: the sort writes
+            // every entry it copies out.
+            if sorted.len() < plane.len() {
+                sorted.resize(plane.len(), RunVoxel::default());
+            }
+            let mut local = 0;
+            for (x, &n) in counts.iter().enumerate() {
+                cursor[x] = local;
+                local += n as usize;
+            }
+            column_bits.fill(0);
+            for y in 0..ny {
+                let r = z * ny + y;
+                let (word, bit) = (y / 64, 1u64 << (y % 64));
+                for v in &source.voxels[source.starts[r]..source.starts[r + 1]] {
+                    let x = v.a as usize;
+                    sorted[cursor[x]] = RunVoxel { a: y as u16, ..*v };
+                    cursor[x] += 1;
+                    column_bits[x * words + word] |= bit;
+                }
+            }
+            let mut local = 0;
+            for (x, &n) in counts.iter().enumerate() {
+                let (n, i) = (n as usize, x * slab + z);
+                voxels[starts[i]..starts[i] + n].copy_from_slice(&sorted[local..local + n]);
+                bits[i * words..(i + 1) * words]
+                    .copy_from_slice(&column_bits[x * words..(x + 1) * words]);
+                local += n;
+            }
+        }
+        self.replace_rows(starts, voxels, bits);
+    }
+
+    /// Rows along y: row y·slab + z − slab start is scanline y of plane z,
+    /// copied whole with its occupancy words.
+    fn regroup_rows_of_y(&mut self, nx: usize, ny: usize, slab: usize) {
+        let words = nx.div_ceil(64);
+        let rows = ny * slab;
+        let source = &self.runs;
+        let mut starts = ROW_STARTS.take(rows + 1);
+        let mut at = 0;
+        starts.push(at);
+        for y in 0..ny {
+            for z in 0..slab {
+                let r = z * ny + y;
+                at += source.starts[r + 1] - source.starts[r];
+                starts.push(at);
+            }
+        }
+        let mut voxels = RUN_VOXELS.take(at);
+        let mut bits = OCCUPANCY.take(rows * words);
+        for y in 0..ny {
+            for z in 0..slab {
+                let r = z * ny + y;
+                voxels.extend_from_slice(&source.voxels[source.starts[r]..source.starts[r + 1]]);
+                bits.extend_from_slice(&source.bits[r * words..(r + 1) * words]);
+            }
+        }
+        self.replace_rows(starts, voxels, bits);
+    }
+
+    /// The slab's rows now `starts`, `voxels` and `bits`; the old ones
+    /// back to their pools.
+    fn replace_rows(&mut self, starts: Vec<usize>, voxels: Vec<RunVoxel>, bits: Vec<u64>) {
+        ROW_STARTS.give(std::mem::replace(&mut self.runs.starts, starts));
+        RUN_VOXELS.give(std::mem::replace(&mut self.runs.voxels, voxels));
+        OCCUPANCY.give(std::mem::replace(&mut self.runs.bits, bits));
     }
 }
 
@@ -697,18 +812,19 @@ fn in_plane(principal: usize) -> (usize, usize) {
 }
 
 impl Runs {
-    /// Regroup `classified` into the slice rows of principal axis x or y,
-    /// in plane order, on the processing elements (each a range of planes
-    /// along it): row z of plane k is scanline k of z plane z (along y,
-    /// the classification in [`RowOrder::Scanlines`]) or its column k
-    /// (along x, in [`RowOrder::Columns`]), copied in turn. Each row is
-    /// whole where the classification left it, so the copies append.
+    /// Regroup `classified`'s scanlines into the slice rows of principal
+    /// axis y, in plane order, on the processing elements (each a range of
+    /// planes along it): row z of plane k is scanline k of z plane z,
+    /// copied in turn. Each row is whole where the classification left it,
+    /// so the copies append. (Static mode, whose one classification in
+    /// scanlines serves y and z; a frame's own axis regroups its slabs as
+    /// they finish, [`RowOrder::Planes`].)
     pub(crate) fn of(classified: &Classified, principal: usize, threads: usize) -> Runs {
-        debug_assert!(principal < 2, "runs along z are the classification's");
-        let want = [RowOrder::Columns, RowOrder::Scanlines][principal];
+        assert_eq!(principal, 1, "only the rows of y are copied from scanlines");
         assert_eq!(
-            classified.order, want,
-            "runs along {principal} from the wrong order"
+            classified.order,
+            RowOrder::Scanlines,
+            "runs along y from regrouped slabs"
         );
         let dims = classified.dims;
         let held = classified.held.clone();
@@ -761,23 +877,28 @@ impl Runs {
                     }
                 }
             }
-            Segment {
+            let mut segment = Segment {
                 planes: ks,
                 starts,
                 voxels,
                 bits,
-            }
+                boxes: Vec::new(),
+            };
+            segment.boxes = segment.plane_boxes(per_plane, held.start);
+            segment
         });
-        Runs::assemble(principal, dims, held, segments)
+        Runs::assemble(principal, dims, held, segments, Layout::Planes)
     }
 
     /// The runs of `principal` from its segments (of the grid of `dims`,
-    /// holding z planes `held`): each plane's segment and box.
+    /// holding z planes `held`, laid out as `layout`): each plane's
+    /// segment, and its box from the segments' own.
     fn assemble(
         principal: usize,
         dims: [usize; 3],
         held: std::ops::Range<usize>,
         segments: Vec<Segment>,
+        layout: Layout,
     ) -> Runs {
         let (a_axis, b_axis) = in_plane(principal);
         let per_plane = if principal == 2 {
@@ -785,35 +906,76 @@ impl Runs {
         } else {
             held.len()
         };
-        let mut segment_of = vec![NO_SEGMENT; dims[principal]];
+        let planes = dims[principal];
+        let (mut segment_of, mut occupied) = match layout {
+            Layout::Planes => (vec![NO_SEGMENT; planes], vec![None; planes]),
+            Layout::Slabs => (vec![NO_SEGMENT; held.len()], vec![None; planes]),
+        };
         for (i, s) in segments.iter().enumerate() {
-            segment_of[s.planes.clone()].fill(i);
+            match layout {
+                Layout::Planes => {
+                    segment_of[s.planes.clone()].fill(i);
+                    occupied[s.planes.clone()].copy_from_slice(&s.boxes);
+                }
+                Layout::Slabs => {
+                    segment_of[s.planes.start - held.start..s.planes.end - held.start].fill(i);
+                    for (planebox, own) in occupied.iter_mut().zip(&s.boxes) {
+                        *planebox = match (*planebox, *own) {
+                            (Some(pb), Some(o)) => Some(PlaneBox {
+                                rows: (pb.rows.0.min(o.rows.0), pb.rows.1.max(o.rows.1)),
+                                along: (pb.along.0.min(o.along.0), pb.along.1.max(o.along.1)),
+                            }),
+                            (pb, o) => pb.or(o),
+                        };
+                    }
+                }
+            }
         }
-        let mut runs = Runs {
+        Runs {
             principal,
+            layout,
+            planes,
             held,
             per_plane,
             words: dims[a_axis].div_ceil(64),
             segments,
             segment_of,
-            occupied: Vec::new(),
+            occupied,
+        }
+    }
+
+    /// `each(b, voxels)` for each slice row b of plane k (b below the
+    /// plane's rows), straight from the segments' row starts.
+    fn for_each_row_length(&self, k: usize, mut each: impl FnMut(usize, usize)) {
+        let starts_of = |s: &Segment,
+                         r0: usize,
+                         n: usize,
+                         first_b: usize,
+                         each: &mut dyn FnMut(usize, usize)| {
+            for (i, pair) in s.starts[r0..=r0 + n].windows(2).enumerate() {
+                each(first_b + i, pair[1] - pair[0]);
+            }
         };
-        runs.occupied = (0..dims[principal])
-            .map(|k| {
-                let plane = runs.plane(k)?;
-                let run = |i: usize| plane.nth(i).0;
-                let first = (0..per_plane).find(|&i| !run(i).is_empty())?;
-                let last = (0..per_plane).rev().find(|&i| !run(i).is_empty())?;
-                let along = (first..=last)
-                    .filter_map(|i| Some((run(i).first()?.a as usize, run(i).last()?.a as usize)));
-                let along = along.fold((usize::MAX, 0), |(lo, hi), (f, l)| (lo.min(f), hi.max(l)));
-                Some(PlaneBox {
-                    rows: (plane.first_b + first, plane.first_b + last),
-                    along,
-                })
-            })
-            .collect();
-        runs
+        match self.layout {
+            Layout::Slabs if k < self.planes => {
+                for s in &self.segments {
+                    let n = s.planes.len();
+                    starts_of(s, k * n, n, s.planes.start, &mut each);
+                }
+            }
+            Layout::Slabs => {}
+            Layout::Planes => {
+                let first_b = if self.principal == 2 {
+                    0
+                } else {
+                    self.held.start
+                };
+                if let Some(s) = self.segment_of.get(k).and_then(|&i| self.segments.get(i)) {
+                    let r0 = (k - s.planes.start) * self.per_plane;
+                    starts_of(s, r0, self.per_plane, first_b, &mut each);
+                }
+            }
+        }
     }
 
     /// Plane k's first and last slice rows with any voxel.
@@ -852,6 +1014,18 @@ impl Runs {
         } else {
             self.held.start
         };
+        if self.layout == Layout::Slabs {
+            return (k < self.planes).then_some(PlaneRows {
+                first_b,
+                rows: self.per_plane,
+                words: self.words,
+                rows_of: RowsOf::Slabs {
+                    segments: &self.segments,
+                    segment_of: &self.segment_of,
+                    k,
+                },
+            });
+        }
         let s = self.segments.get(*self.segment_of.get(k)?)?;
         let r0 = (k - s.planes.start) * self.per_plane;
         let rows_of = RowsOf::Packed {
@@ -870,14 +1044,14 @@ impl Runs {
     /// Slice row b of plane k: its voxels with any opacity, in order along it.
     #[cfg(test)]
     pub(crate) fn row(&self, k: usize, b: usize) -> &[RunVoxel] {
-        self.plane(k).map_or(&[], |p| p.row(b))
+        self.plane(k).map_or(&[], |p| p.slice_row(b).0)
     }
 
     /// 64 occupancy bits of slice row b of plane k from voxel `start` on
     /// (bit j: voxel start + j), zero beyond the row's ends.
     #[cfg(test)]
     fn bits_from(&self, k: usize, b: usize, start: isize) -> u64 {
-        bits_from(self.plane(k).map_or(&[], |p| p.bits(b)), start)
+        bits_from(self.plane(k).map_or(&[], |p| p.slice_row(b).1), start)
     }
 
     /// Voxels with any opacity.
@@ -1047,11 +1221,14 @@ pub(crate) fn classify_planes(
                 voxels: RUN_VOXELS.take_largest(),
                 bits: occupancy_words(scanlines * words),
                 planes: planes.clone(),
+                boxes: Vec::new(),
             },
             columns: vec![0; planes.len() * plan.dims[0]],
             ny: plan.dims[1],
-            along_x: (order == RowOrder::Columns)
-                .then(|| ColumnOrder::new(plan.dims, planes.len())),
+            regroup: match order {
+                RowOrder::Scanlines => None,
+                RowOrder::Planes(axis) => Some(axis),
+            },
         };
         slab.runs.starts.push(0);
         match plan.estimator.id() {
@@ -1060,7 +1237,7 @@ pub(crate) fn classify_planes(
             SIDES => classify_slab::<SIDES>(plan, c, volume, normals, planes, &mut slab),
             _ => classify_wide_slab(plan, c, volume, normals, planes, &mut slab),
         }
-        slab.finish();
+        slab.finish(plan.dims);
         slab
     });
     Classified {
@@ -1324,7 +1501,7 @@ fn keep_indexed_candidates(
     slab.runs
         .voxels
         .extend(packed[..n].iter().map(|&p| RunVoxel::unpack(p)));
-    if slab.along_x.is_some() {
+    if slab.regroup == Some(0) {
         let columns = &mut slab.columns[r / slab.ny * nx..][..nx];
         for v in &slab.runs.voxels[slab.runs.voxels.len() - n..] {
             columns[v.a as usize] += 1;
@@ -1673,18 +1850,15 @@ fn row_weights(
     own: &std::ops::Range<usize>,
 ) -> Vec<u64> {
     let sw = &c.shear_warp;
-    let (np, nb) = (plan.dims[sw.principal], plan.dims[sw.b]);
+    let np = plan.dims[sw.principal];
     let mut weights = vec![np as u64; rows];
     for k in 0..np {
         if sw.principal == 2 && !own.contains(&k) {
             continue;
         }
-        let Some(plane) = runs.plane(k) else {
-            continue;
-        };
         let [_, (ib, _)] = sw.plane_offset(k);
-        for (b, r) in (plane.first_b..nb).zip(0..plane.rows) {
-            let n = plane.nth(r).0.len() as u64;
+        runs.for_each_row_length(k, |b, n| {
+            let n = n as u64;
             // Slice row b is row b1 of v = b + ib and row b0 of v + 1.
             let r = b as isize + ib - first_row as isize;
             if (0..rows as isize).contains(&r) {
@@ -1693,7 +1867,7 @@ fn row_weights(
             if (-1..rows as isize - 1).contains(&r) {
                 weights[(r + 1) as usize] += n;
             }
-        }
+        });
     }
     weights
 }
@@ -1739,14 +1913,16 @@ fn composite_band<'r, const C: usize>(
         std::array::from_fn(|ch| if ch < C - 1 { lit * rgb[ch] } else { alpha })
     };
     let mut resample =
-        |plane: Option<PlaneRows<'r>>, b: isize, ia: isize, fa: f32, out: &mut Resampled<'r, C>| {
+        |run: &'r [RunVoxel], b: isize, ia: isize, fa: f32, out: &mut Resampled<'r, C>| {
             out.row = b;
-            let run = plane.map_or(&[][..], |p| p.row(b as usize));
             let by_voxel = Resampled::<C>::by_voxel(run);
             out.write(run, (ia, fa), by_voxel, &mut dense, level, sample);
         };
     let mut upper = Resampled::new(width);
     let mut lower = Resampled::new(width);
+    // A plane's slice rows the band samples, each found once (not at each
+    // of its several reads), from slice row `sliced` on.
+    let mut slices: Vec<(&'r [RunVoxel], &'r [u64])> = Vec::new();
     for k in sw.planes(np) {
         if sw.principal == 2 && !own.contains(&k) {
             continue;
@@ -1776,10 +1952,22 @@ fn composite_band<'r, const C: usize>(
         let Some((b_first, b_last)) = runs.occupied_rows(k) else {
             continue;
         };
-        let plane = runs.plane(k);
         let r_first = (b_first as isize + ib - first_row as isize).max(0) as usize;
         let r_end =
             (b_last as isize + ib + 2 - first_row as isize).clamp(0, rows as isize) as usize;
+        // Slice rows b0 of the first row to b1 of the last, within the occupied.
+        let sliced = ((first_row + r_first) as isize - ib - 1).max(b_first as isize);
+        let last = ((first_row + r_end) as isize - ib - 1).min(b_last as isize);
+        slices.clear();
+        if let Some(plane) = runs.plane(k) {
+            slices.extend((sliced..=last).map(|b| plane.slice_row(b as usize)));
+        }
+        let slice = |b: isize| -> (&'r [RunVoxel], &'r [u64]) {
+            match slices.get(b.wrapping_sub(sliced) as usize) {
+                Some(&found) => found,
+                None => (&[], &[]),
+            }
+        };
         for r in r_first..r_end {
             let v = (first_row + r) as isize;
             // Slice rows b1 = v − ib (weight 1 − fb) and b0 = b1 − 1 (weight fb).
@@ -1797,8 +1985,9 @@ fn composite_band<'r, const C: usize>(
             let mut span: Option<(isize, isize)> = None;
             for (ok, b) in [(ok0, b0), (ok1, b1)] {
                 if ok {
-                    if let Some((first, end)) = plane.and_then(|p| p.span(b as usize)) {
-                        let s = (first as isize + ia, end as isize + ia + 1);
+                    let run = slice(b).0;
+                    if let (Some(first), Some(last)) = (run.first(), run.last()) {
+                        let s = (first.a as isize + ia, last.a as isize + 1 + ia + 1);
                         span = Some(match span {
                             None => s,
                             Some((x, y)) => (x.min(s.0), y.max(s.1)),
@@ -1819,19 +2008,16 @@ fn composite_band<'r, const C: usize>(
                 if lower.row == b0 {
                     std::mem::swap(&mut upper, &mut lower);
                 } else {
-                    resample(plane, b0, ia, fa, &mut upper);
+                    resample(slice(b0).0, b0, ia, fa, &mut upper);
                 }
             }
             if ok1 && lower.row != b1 {
-                resample(plane, b1, ia, fa, &mut lower);
+                resample(slice(b1).0, b1, ia, fa, &mut lower);
             }
             let row = &mut band[r * width..(r + 1) * width];
             let row_done = &mut done[r * words..(r + 1) * words];
             // The two slice rows' occupancy (none where a tap is not taken).
-            let occupancy = |ok: bool, b: isize| match (ok, plane) {
-                (true, Some(p)) => p.bits(b as usize),
-                _ => &[],
-            };
+            let occupancy = |ok: bool, b: isize| if ok { slice(b).1 } else { &[] };
             let (bits0, bits1) = (occupancy(ok0, b0), occupancy(ok1, b1));
             let gb = 1.0 - fb;
             for block in u0 / 64..=(u1 - 1) / 64 {

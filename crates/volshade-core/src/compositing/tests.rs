@@ -1062,20 +1062,32 @@ fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
                 }
             }
             assert!(dense.len() > 100, "{} voxels with opacity", dense.len());
-            // Along x from the classification in columns, along y and z in scanlines.
-            let columns =
-                classify_planes(&plan, c, &v, &normals, planes.clone(), RowOrder::Columns);
+            // Along x and y from slabs regrouped as they finish, along y
+            // copied from the scanlines (static mode), along z the scanlines.
+            let regrouped = |axis| {
+                classify_planes(
+                    &plan,
+                    c,
+                    &v,
+                    &normals,
+                    planes.clone(),
+                    RowOrder::Planes(axis),
+                )
+            };
             let mut runs = vec![
-                Runs::of(&columns, 0, threads),
-                Runs::of(&classified, 1, threads),
+                (0, regrouped(0).into_runs(0, threads)),
+                (1, regrouped(1).into_runs(1, threads)),
+                (1, Runs::of(&classified, 1, threads)),
             ];
-            runs.push(classified.into_runs(2, threads));
-            for (principal, runs) in runs.iter().enumerate() {
+            runs.push((2, classified.into_runs(2, threads)));
+            for (principal, runs) in &runs {
+                let principal = *principal;
                 assert_eq!(runs.len(), dense.len(), "principal {principal}");
                 let (a, b) = in_plane(principal);
                 let dims = [70, 9, 7];
                 for k in 0..dims[principal] {
                     let mut rows = None::<(usize, usize)>;
+                    let mut along = None::<(usize, usize)>;
                     for row in 0..dims[b] {
                         let run = runs.row(k, row);
                         let mut p = [0; 3];
@@ -1110,13 +1122,21 @@ fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
                                 );
                             }
                         }
-                        if !want.is_empty() {
+                        if let (Some(first), Some(last)) = (want.first(), want.last()) {
                             rows = Some(rows.map_or((row, row), |(f, _)| (f, row)));
+                            along = Some(along.map_or((first.0, last.0), |(lo, hi)| {
+                                (lo.min(first.0), hi.max(last.0))
+                            }));
                         }
                     }
                     assert_eq!(
                         runs.occupied_rows(k),
                         rows,
+                        "principal {principal}, plane {k}"
+                    );
+                    assert_eq!(
+                        runs.occupied[k].map(|b| b.along),
+                        along,
                         "principal {principal}, plane {k}"
                     );
                 }
