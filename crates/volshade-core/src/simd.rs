@@ -282,12 +282,18 @@ pub fn magnitude_bits(c: &[[i32; 16]; 3]) -> u32 {
 }
 
 /// The cube-map table indices of 16 gradients (three components' lanes),
-/// k the ratios' bits: on AVX2 in 256-bit lanes when every magnitude is
-/// below 2^(23 − k) (where its f32 quotients are exact); else `None`, for
-/// the caller's portable lanes (`IndexFormat::index_cube_lanes`, the
-/// reference the tests hold it to) or its scalar division.
+/// k the ratios' bits: on AVX2 in 256-bit lanes, on AVX-512 in one
+/// register a component, when every magnitude is below 2^(23 − k) (where
+/// its f32 quotients are exact); else `None`, for the caller's portable
+/// lanes (`IndexFormat::index_cube_lanes`, the reference the tests hold it
+/// to) or its scalar division.
 #[inline(always)]
 pub fn cube_indices(level: CpuLevel, c: &[[i32; 16]; 3], k: u32) -> Option<[u16; 16]> {
+    #[cfg(target_arch = "x86_64")]
+    if level.min(CpuLevel::detect()) >= CpuLevel::Avx512 && (1..=22).contains(&k) {
+        // SAFETY: AVX-512 was detected.
+        return unsafe { x86::cube_indices_of_lanes_avx512(c, k) };
+    }
     #[cfg(target_arch = "x86_64")]
     if level.min(CpuLevel::detect()) >= CpuLevel::Avx2 && (1..=22).contains(&k) {
         if magnitude_bits(c) >= 1 << (23 - k) {
@@ -323,7 +329,11 @@ pub fn separable_chunks_run(level: CpuLevel) -> bool {
 /// order), from the z sums of its five bordered rows: `sz[i]` and `dz[i]`
 /// are bordered row y + i's smoothed and differentiated sums over z, at
 /// least 16·(j + 2) columns for every chunk j. Each chunk's gradients,
-/// rounded, go to `out(j, [gx, gy, gz] lanes)`. In AVX-512 registers: a
+/// rounded, go to `out(j, [gx, gy, gz] lanes, index)`; with `cube_bits`
+/// k, `index` is their cube-map table indices, computed in the same
+/// registers as [`cube_indices`] computes them, wherever its quotients
+/// are exact (every magnitude below 2^(23 − k); elsewhere none, for the
+/// caller's own). In AVX-512 registers: a
 /// chunk's two blocks of row sums (the second kept for a next chunk that
 /// follows on) and the taps along x by lane alignments, so no vector is
 /// read back across stores just made. The same integers as
@@ -337,7 +347,8 @@ pub fn separable_chunks(
     dz: [&[i32]; 5],
     chunks: &[u32],
     weights: SeparableWeights,
-    out: impl FnMut(usize, &[[i32; 16]; 3]),
+    cube_bits: Option<u32>,
+    out: impl FnMut(usize, &[[i32; 16]; 3], Option<&[u16; 16]>),
 ) -> bool {
     if !separable_chunks_run(level) {
         return false;
@@ -354,10 +365,17 @@ pub fn separable_chunks(
     #[cfg(target_arch = "x86_64")]
     // SAFETY: AVX-512 was detected; every row holds the columns read.
     unsafe {
-        x86::separable_chunks_avx512(sz, dz, chunks, weights, out)
+        x86::separable_chunks_avx512(
+            sz,
+            dz,
+            chunks,
+            weights,
+            cube_bits.filter(|k| (1..=22).contains(k)),
+            out,
+        )
     };
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (sz, dz, weights, out);
+    let _ = (sz, dz, weights, cube_bits, out);
     true
 }
 
@@ -510,7 +528,8 @@ mod x86 {
         dz: [&[i32]; 5],
         chunks: &[u32],
         weights: super::SeparableWeights,
-        mut out: impl FnMut(usize, &[[i32; 16]; 3]),
+        cube_bits: Option<u32>,
+        mut out: impl FnMut(usize, &[[i32; 16]; 3], Option<&[u16; 16]>),
     ) {
         let [s0, s1, s2] = weights.smoothing.map(|w| _mm512_set1_epi32(w));
         let [d3, d4] = weights.derivative.map(|w| _mm512_set1_epi32(w));
@@ -586,13 +605,72 @@ mod x86 {
             let gx = derive!(taps!(lo[0], hi[0]));
             let gy = smooth!(taps!(lo[1], hi[1]));
             let gz = smooth!(taps!(lo[2], hi[2]));
+            let (gx, gy, gz) = (round!(gx), round!(gy), round!(gz));
             let mut g = [[0i32; 16]; 3];
-            for (lanes, v) in g.iter_mut().zip([round!(gx), round!(gy), round!(gz)]) {
+            for (lanes, v) in g.iter_mut().zip([gx, gy, gz]) {
                 // SAFETY: each lane array holds 16 i32s.
                 unsafe { _mm512_storeu_si512(lanes.as_mut_ptr() as *mut _, v) };
             }
-            out(j, &g);
+            let index = cube_bits.and_then(|k| cube_indices_avx512(gx, gy, gz, k));
+            out(j, &g, index.as_ref());
         }
+    }
+
+    /// [`super::cube_indices`] on AVX-512, from the components' lanes.
+    #[target_feature(enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
+    pub unsafe fn cube_indices_of_lanes_avx512(c: &[[i32; 16]; 3], k: u32) -> Option<[u16; 16]> {
+        // SAFETY: each lane array holds 16 i32s.
+        let [x, y, z] = c.map(|lanes| unsafe { _mm512_loadu_si512(lanes.as_ptr() as *const _) });
+        cube_indices_avx512(x, y, z, k)
+    }
+
+    /// [`super::cube_indices`]' arithmetic on one AVX-512 register of each
+    /// component (k in 1..=22): none where a magnitude reaches 2^(23 − k).
+    #[target_feature(enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
+    fn cube_indices_avx512(x: __m512i, y: __m512i, z: __m512i, k: u32) -> Option<[u16; 16]> {
+        let (ax, ay, az) = (
+            _mm512_abs_epi32(x),
+            _mm512_abs_epi32(y),
+            _mm512_abs_epi32(z),
+        );
+        let large = _mm512_set1_epi32(!((1i32 << (23 - k)) - 1));
+        if _mm512_test_epi32_mask(_mm512_or_si512(ax, _mm512_or_si512(ay, az)), large) != 0 {
+            return None;
+        }
+        let shift_k = _mm_cvtsi32_si128(k as i32);
+        let shift_2k = _mm_cvtsi32_si128(2 * k as i32);
+        let top = _mm512_set1_epi32((1 << k) - 1);
+        let (zero, one) = (_mm512_setzero_si512(), _mm512_set1_epi32(1));
+        // The largest component's axis, ties to the lower one.
+        let on_x = !(_mm512_cmpgt_epi32_mask(ay, ax) | _mm512_cmpgt_epi32_mask(az, ax));
+        let on_y = !on_x & !_mm512_cmpgt_epi32_mask(az, ay);
+        let pick = |a: __m512i, b: __m512i, c: __m512i| {
+            _mm512_mask_blend_epi32(on_x, _mm512_mask_blend_epi32(on_y, c, b), a)
+        };
+        let m = pick(ax, ay, az);
+        let negative = _mm512_srli_epi32::<31>(pick(x, y, z));
+        let face = _mm512_add_epi32(
+            pick(zero, _mm512_set1_epi32(2), _mm512_set1_epi32(4)),
+            negative,
+        );
+        let den = _mm512_cvtepi32_ps(_mm512_max_epi32(_mm512_add_epi32(m, m), one));
+        let code = |v: __m512i| {
+            let num = _mm512_cvtepi32_ps(_mm512_sll_epi32(_mm512_add_epi32(v, m), shift_k));
+            _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_div_ps(num, den)), top)
+        };
+        let (first, second) = (code(pick(y, z, x)), code(pick(z, x, y)));
+        let index = _mm512_or_si512(
+            _mm512_or_si512(
+                _mm512_sll_epi32(face, shift_2k),
+                _mm512_sll_epi32(first, shift_k),
+            ),
+            second,
+        );
+        let index = _mm512_maskz_mov_epi32(_mm512_cmpneq_epi32_mask(m, zero), index);
+        let mut out = [0u16; 16];
+        // SAFETY: `out` holds 32 bytes.
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr() as *mut _, _mm512_cvtepi32_epi16(index)) };
+        Some(out)
     }
 
     /// [`super::cube_indices`] on AVX2: eight gradients a register, the

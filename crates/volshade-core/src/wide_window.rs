@@ -368,19 +368,27 @@ impl FilteredPlanes {
             derivative: [d[3], d[4]],
             shift: self.kernel.shift,
         };
-        let index = self.index;
+        let format = self.index.filter(|_| indices.is_some());
+        // The cube map's indices in the kernel's own registers.
+        let cube_bits = format
+            .filter(|f| f.index == crate::shading_table::TableIndex::CubeMap)
+            .map(|f| f.cube_bits());
         let nx = self.nx;
-        crate::simd::separable_chunks(level, sz, dz, &chunks, weights, |j, r| {
+        let out = |j: usize, r: &[[i32; LANES]; 3], index: Option<&[u16; LANES]>| {
             let o = j * LANES;
             let n = (nx - o).min(LANES);
             if let Some(out) = gradients.as_deref_mut() {
                 let g: [[i32; 3]; LANES] = std::array::from_fn(|l| [r[0][l], r[1][l], r[2][l]]);
                 put(out, o, n, &g);
             }
-            if let Some((format, out)) = index.as_ref().zip(indices.as_deref_mut()) {
-                put(out, o, n, &format.index_lanes(level, r));
+            if let Some((format, out)) = format.as_ref().zip(indices.as_deref_mut()) {
+                match index {
+                    Some(index) => put(out, o, n, index),
+                    None => put(out, o, n, &format.index_lanes(level, r)),
+                }
             }
-        });
+        };
+        crate::simd::separable_chunks(level, sz, dz, &chunks, weights, cube_bits, out);
         self.chunks = chunks;
     }
 
