@@ -1210,10 +1210,9 @@ pub(crate) fn classify_planes(
     planes: std::ops::Range<usize>,
     order: RowOrder,
 ) -> Classified {
-    let slabs = slab_cuts(plan, c, volume, planes);
     // One dispatch on the estimator per slab; the voxel loop is specialised.
     let words = plan.dims[0].div_ceil(64);
-    let slabs = processing_elements::map(plan.threads, &slabs, |planes| {
+    let element = |planes: std::ops::Range<usize>| {
         let scanlines = planes.len() * plan.dims[1];
         let mut slab = SlabClassification {
             runs: Segment {
@@ -1239,7 +1238,22 @@ pub(crate) fn classify_planes(
         }
         slab.finish(plan.dims);
         slab
-    });
+    };
+    let slabs = match plane_weights(plan, c, volume, planes.clone()) {
+        Some(weights) => {
+            processing_elements::map_balanced(plan.threads, &SLAB_SPEEDS, &weights, |r| {
+                element(planes.start + r.start..planes.start + r.end)
+            })
+        }
+        None => processing_elements::map(
+            plan.threads,
+            &slab_ranges(planes.len(), plan.threads)
+                .into_iter()
+                .map(|r| planes.start + r.start..planes.start + r.end)
+                .collect::<Vec<_>>(),
+            element,
+        ),
+    };
     Classified {
         dims: plan.dims,
         held: volume.held_planes(),
@@ -1261,37 +1275,30 @@ const WEIGHT_SAMPLING: usize = 8;
 /// nothing.
 const PLANE_VOXELS_A_CLUSTER_VOXEL: usize = 512;
 
-/// The classification's slabs of `planes`, one a processing element, cut
-/// where their expected work balances rather than by plane count: a
+/// The expected work of classifying each of `planes`, by which the
+/// classification's slabs are cut (one a processing element,
+/// [`processing_elements::map_balanced`]), rather than by plane count: a
 /// plane's weight is its voxels in clusters of candidates
 /// ([`for_each_cluster`], the voxels whose gradients are computed), counted
 /// on one scanline in [`WEIGHT_SAMPLING`], and its fixed cost
 /// ([`PLANE_VOXELS_A_CLUSTER_VOXEL`]). Cut by plane count, the CT head's
 /// two slabs took 3.5 and 2.3 ms (its lower half holds 58% of the
-/// clusters' voxels). Where the cuts fall changes only who classifies a
-/// plane, never its bytes; one processing element reads nothing.
-fn slab_cuts(
+/// clusters' voxels). None on one processing element (nothing is read),
+/// or with nothing translucent.
+fn plane_weights(
     plan: &FramePlan,
     c: &CompositePlan,
     volume: &Volume,
     planes: std::ops::Range<usize>,
-) -> Vec<std::ops::Range<usize>> {
-    let offset = |r: std::ops::Range<usize>| planes.start + r.start..planes.start + r.end;
-    let Some(least) = c
+) -> Option<Vec<u64>> {
+    let least = c
         .least_translucent
-        .filter(|_| plan.threads > 1 && planes.len() > 1)
-    else {
-        return slab_ranges(planes.len(), plan.threads)
-            .into_iter()
-            .map(offset)
-            .collect();
-    };
+        .filter(|_| plan.threads > 1 && planes.len() > 1)?;
     let [nx, ny, _] = plan.dims;
     let level = CpuLevel::current();
     let fixed = (nx * ny / PLANE_VOXELS_A_CLUSTER_VOXEL) as u64;
     let mut masks = vec![0u64; mask_words(nx)];
-    let weights: Vec<u64> = planes
-        .clone()
+    let weights = planes
         .map(|z| {
             let plane = volume.plane(z);
             let mut clustered = 0;
@@ -1302,12 +1309,12 @@ fn slab_cuts(
             fixed + (clustered * WEIGHT_SAMPLING) as u64
         })
         .collect();
-    processing_elements::weighted_bands(plan.threads, planes.len(), &weights)
-        .into_iter()
-        .filter(|r| !r.is_empty())
-        .map(offset)
-        .collect()
+    Some(weights)
 }
+
+/// The processing elements' speeds at classifying slabs, for the next
+/// frame's cuts ([`plane_weights`]).
+static SLAB_SPEEDS: processing_elements::ElementSpeeds = processing_elements::ElementSpeeds::new();
 
 /// One processing element's slab of the classification pass, through the
 /// plane buffer and cubic window (`E`: central, cubic or weighted sides).
@@ -1824,8 +1831,9 @@ fn composite<const C: usize>(
         Vec::new()
     };
     let own = &own;
-    processing_elements::for_each_weighted_band(
+    processing_elements::for_each_balanced_band(
         threads,
+        &BAND_SPEEDS,
         image,
         width,
         &weights,
@@ -1835,6 +1843,10 @@ fn composite<const C: usize>(
         },
     );
 }
+
+/// The processing elements' speeds at compositing bands of rows, for the
+/// next frame's bands.
+static BAND_SPEEDS: processing_elements::ElementSpeeds = processing_elements::ElementSpeeds::new();
 
 /// The work each intermediate row of `rows` from `first_row` takes: the
 /// voxels with opacity of the slice rows it samples, over the planes

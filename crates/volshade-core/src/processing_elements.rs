@@ -290,6 +290,80 @@ pub fn for_each_band<T: Send>(
     for_each(threads, bands, |(first, band)| job(first, band));
 }
 
+/// [`map`] over contiguous ranges of `weights.len()` items (planes, rows),
+/// one range an element, cut where the items' `weights` (the work each is
+/// expected to take) balance at the elements' measured `speeds`; each
+/// element's time and work are recorded into `speeds` for the next
+/// fan-out. Empty ranges are left out. Where the cuts fall changes only
+/// who computes an item, never its bytes.
+pub fn map_balanced<R: Send>(
+    threads: usize,
+    speeds: &ElementSpeeds,
+    weights: &[u64],
+    element: impl Fn(Range<usize>) -> R + Sync,
+) -> Vec<R> {
+    let cuts: Vec<Range<usize>> = shared_bands(weights.len(), weights, &speeds.shares(threads))
+        .into_iter()
+        .filter(|r| !r.is_empty())
+        .collect();
+    let timed = map(threads, &cuts, |range| {
+        let started = std::time::Instant::now();
+        let result = element(range);
+        (result, started.elapsed().as_secs_f64())
+    });
+    if timed.len() > 1 {
+        let work: Vec<u64> = cuts
+            .iter()
+            .map(|r| weights[r.clone()].iter().sum())
+            .collect();
+        let seconds: Vec<f64> = timed.iter().map(|&(_, s)| s).collect();
+        speeds.record(&work, &seconds);
+    }
+    timed.into_iter().map(|(result, _)| result).collect()
+}
+
+/// [`for_each_weighted_band`] with each band's share of the weight set
+/// by the elements' measured `speeds` ([`map_balanced`]'s cuts), its time
+/// recorded into them.
+pub fn for_each_balanced_band<T: Send>(
+    threads: usize,
+    speeds: &ElementSpeeds,
+    out: &mut [T],
+    width: usize,
+    weights: &[u64],
+    job: impl Fn(usize, &mut [T]) + Sync,
+) {
+    let rows = out.len() / width.max(1);
+    let cuts = shared_bands(rows, weights, &speeds.shares(threads));
+    let mut bands = Vec::with_capacity(cuts.len());
+    let mut rest = out;
+    for band_rows in &cuts {
+        let (band, tail) = rest.split_at_mut(band_rows.len() * width.max(1));
+        if !band.is_empty() {
+            bands.push((band_rows.clone(), band));
+        }
+        rest = tail;
+    }
+    let work: Vec<u64> = bands
+        .iter()
+        .map(|(r, _)| {
+            weights[r.start.min(weights.len())..r.end.min(weights.len())]
+                .iter()
+                .sum()
+        })
+        .collect();
+    let mut seconds = vec![0f64; bands.len()];
+    let jobs: Vec<_> = bands.into_iter().zip(seconds.iter_mut()).collect();
+    for_each(threads, jobs, |((rows, band), seconds)| {
+        let started = std::time::Instant::now();
+        job(rows.start, band);
+        *seconds = started.elapsed().as_secs_f64();
+    });
+    if seconds.len() > 1 {
+        speeds.record(&work, &seconds);
+    }
+}
+
 /// `for_each_band` with the bands cut where the rows' `weights` (the work
 /// each row is expected to take) balance: up to `threads` contiguous bands
 /// of near-equal total weight. Where the cuts fall changes only who
@@ -319,16 +393,26 @@ pub fn for_each_weighted_band<T: Send>(
 /// ranges of `rows` of near-equal total weight (for a [`map`] whose jobs
 /// build their band's rows themselves).
 pub fn weighted_bands(threads: usize, rows: usize, weights: &[u64]) -> Vec<Range<usize>> {
-    let threads = threads.clamp(1, rows.max(1));
+    shared_bands(rows, weights, &vec![1; threads.max(1)])
+}
+
+/// [`weighted_bands`] with band t's share of the total weight
+/// `shares[t] / Σ shares` (one band a share; at most `rows` bands): for
+/// processing elements that do not all run at one speed
+/// ([`ElementSpeeds`]).
+pub fn shared_bands(rows: usize, weights: &[u64], shares: &[u64]) -> Vec<Range<usize>> {
+    let threads = shares.len().clamp(1, rows.max(1));
+    let shares = &shares[..threads.min(shares.len())];
     let total: u64 = weights.iter().take(rows).sum();
+    let all: u64 = shares.iter().sum::<u64>().max(1);
     // Row cuts: band t ends at the first row where the running weight
-    // reaches t/threads of the total.
+    // reaches the first t shares of the total.
     let mut cuts = Vec::with_capacity(threads + 1);
     cuts.push(0);
-    let mut running = 0u64;
-    let mut row = 0;
+    let (mut running, mut row, mut before) = (0u64, 0, 0u64);
     for t in 1..threads {
-        let goal = (total as u128 * t as u128 / threads as u128) as u64;
+        before += shares.get(t - 1).copied().unwrap_or(1);
+        let goal = (total as u128 * before as u128 / all as u128) as u64;
         while row < rows && running < goal {
             running += weights.get(row).copied().unwrap_or(0);
             row += 1;
@@ -337,6 +421,84 @@ pub fn weighted_bands(threads: usize, rows: usize, weights: &[u64]) -> Vec<Range
     }
     cuts.push(rows);
     cuts.windows(2).map(|pair| pair[0]..pair[1]).collect()
+}
+
+/// Each processing element's speed at one kind of work, measured over the
+/// last fan-outs, so the next one's cuts give a slower element less.
+/// Elements do not all run at one speed: on a shared host one core may
+/// share its physical core with another guest for minutes at a time (on
+/// the CT head, the element on that core took 68 µs a plane where the
+/// other took 47), and hybrid CPUs mix fast and slow cores. Element t is
+/// the fan-out's group t ([`for_each`]: group 0 is the calling thread).
+/// Where the cuts fall changes only who computes what, never the bytes.
+pub struct ElementSpeeds {
+    /// Work done per second by each element, smoothed.
+    speeds: std::sync::Mutex<Vec<f64>>,
+}
+
+/// An element's share of a fan-out is at least the fastest one's over
+/// this: one slow measure (a preempted thread) moves the cuts only so far.
+const SPEED_RANGE: f64 = 2.0;
+
+impl ElementSpeeds {
+    pub const fn new() -> Self {
+        ElementSpeeds {
+            speeds: std::sync::Mutex::new(Vec::new()),
+        }
+    }
+
+    /// The shares of `threads` elements in the next fan-out ([`shared_bands`]):
+    /// in proportion to their measured speeds, equal until each is measured.
+    pub fn shares(&self, threads: usize) -> Vec<u64> {
+        let speeds = self.speeds.lock().unwrap_or_else(|p| p.into_inner());
+        let measured = &speeds[..threads.min(speeds.len())];
+        if threads < 2 || measured.len() < threads || !measured.iter().all(|&s| positive(s)) {
+            return vec![1; threads.max(1)];
+        }
+        let fastest = measured.iter().fold(0f64, |a, &s| a.max(s));
+        measured
+            .iter()
+            .map(|&s| (1024.0 * (s / fastest).max(1.0 / SPEED_RANGE)) as u64)
+            .collect()
+    }
+
+    /// What each element did in a fan-out: `work[t]` (in the shares'
+    /// weights) in `seconds[t]`. Each speed moves halfway to the new one.
+    pub fn record(&self, work: &[u64], seconds: &[f64]) {
+        let mut speeds = self.speeds.lock().unwrap_or_else(|p| p.into_inner());
+        if speeds.len() < work.len() {
+            speeds.resize(work.len(), 0.0);
+        }
+        for (speed, (&w, &t)) in speeds.iter_mut().zip(work.iter().zip(seconds)) {
+            if w == 0 || !positive(t) {
+                continue;
+            }
+            let now = w as f64 / t;
+            *speed = if *speed > 0.0 {
+                0.5 * (*speed + now)
+            } else {
+                now
+            };
+        }
+    }
+
+    /// Forget every measure (the next fan-out cuts equal shares).
+    pub fn forget(&self) {
+        self.speeds
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clear();
+    }
+}
+
+fn positive(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+impl Default for ElementSpeeds {
+    fn default() -> Self {
+        Self::new()
+    }
 }
 
 #[cfg(test)]
@@ -394,6 +556,86 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn shared_bands_give_each_element_its_share_of_the_weight() {
+        let weights: Vec<u64> = (0..100).map(|i| 1 + i % 7).collect();
+        let total: u64 = weights.iter().sum();
+        for shares in [vec![1, 1], vec![3, 1], vec![1, 3], vec![2, 1, 1], vec![5]] {
+            let bands = shared_bands(100, &weights, &shares);
+            assert_eq!(bands.len(), shares.len());
+            assert_eq!((bands[0].start, bands.last().unwrap().end), (0, 100));
+            assert!(bands.windows(2).all(|w| w[0].end == w[1].start));
+            let all: u64 = shares.iter().sum();
+            for (band, &share) in bands.iter().zip(&shares) {
+                let got: u64 = weights[band.clone()].iter().sum();
+                let want = total * share / all;
+                // Within one row's weight of its share.
+                assert!(
+                    got.abs_diff(want) <= 7,
+                    "{shares:?}: {band:?} {got} vs {want}"
+                );
+            }
+        }
+        // Equal shares are `weighted_bands`.
+        assert_eq!(
+            shared_bands(100, &weights, &[1; 3]),
+            weighted_bands(3, 100, &weights)
+        );
+    }
+
+    #[test]
+    fn element_speeds_share_work_by_measured_speed_within_bounds() {
+        let speeds = ElementSpeeds::new();
+        assert_eq!(speeds.shares(2), vec![1, 1], "unmeasured: equal");
+        assert_eq!(speeds.shares(1), vec![1]);
+        // Element 1 did the same work in 1.5× the time.
+        speeds.record(&[600, 600], &[1.0, 1.5]);
+        let shares = speeds.shares(2);
+        let ratio = shares[0] as f64 / shares[1] as f64;
+        assert!((ratio - 1.5).abs() < 0.01, "{shares:?}");
+        // Halfway to a new measure: equal again gives 1.25.
+        speeds.record(&[600, 600], &[1.0, 1.0]);
+        let shares = speeds.shares(2);
+        let ratio = shares[0] as f64 / shares[1] as f64;
+        assert!(ratio > 1.1 && ratio < 1.3, "{shares:?}");
+        // A stalled element keeps at least half the fastest one's share.
+        speeds.forget();
+        speeds.record(&[600, 600], &[1.0, 100.0]);
+        assert_eq!(speeds.shares(2), vec![1024, 512]);
+        // More elements than measured: equal.
+        assert_eq!(speeds.shares(3), vec![1, 1, 1]);
+        speeds.forget();
+        assert_eq!(speeds.shares(2), vec![1, 1]);
+    }
+
+    #[test]
+    fn balanced_maps_cover_every_item_once_in_order_and_measure_the_elements() {
+        let speeds = ElementSpeeds::new();
+        let weights: Vec<u64> = (0..50).map(|i| (i % 5) as u64 + 1).collect();
+        for threads in [1, 2, 3, 7] {
+            for round in 0..3 {
+                let ranges = map_balanced(threads, &speeds, &weights, |r| r);
+                assert_eq!(ranges.first().unwrap().start, 0);
+                assert_eq!(ranges.last().unwrap().end, 50);
+                assert!(
+                    ranges.windows(2).all(|w| w[0].end == w[1].start),
+                    "{threads}/{round}"
+                );
+                assert!(ranges.len() <= threads && ranges.iter().all(|r| !r.is_empty()));
+            }
+        }
+        assert!(speeds.shares(2).iter().all(|&s| s > 0));
+        // Bands: every row once, whatever the speeds.
+        let mut out = vec![0u32; 40 * 3];
+        speeds.record(&[10, 10], &[1.0, 3.0]);
+        for_each_balanced_band(2, &speeds, &mut out, 3, &[1; 40], |first, band| {
+            for (i, v) in band.iter_mut().enumerate() {
+                *v += (first * 3 + i) as u32 + 1;
+            }
+        });
+        assert_eq!(out, (1..=120).collect::<Vec<u32>>());
     }
 
     #[test]

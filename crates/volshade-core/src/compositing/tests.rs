@@ -430,6 +430,28 @@ fn the_warp_maps_each_voxel_centre_to_its_projected_pixel() {
 }
 
 #[test]
+fn a_composite_is_the_same_bytes_whatever_speeds_the_elements_were_measured_at() {
+    // Speeds skewed either way move the slabs' and the bands' cuts (the
+    // test below checks where); the bytes stay those of one thread.
+    let volume = smooth_volume([40, 36, 30], [1.0, 1.0, 1.2], 5);
+    let s = RenderSettings {
+        rotation_degrees: [70.0, 20.0, 0.0],
+        image_size: [80, 60],
+        lighting: LightingModel::default(),
+        ..composite_settings(ramp("30:0,255:0.6"), 0.99)
+    };
+    let one = render(&volume, &RenderSettings { threads: 1, ..s }).unwrap();
+    for seconds in [[1.0, 4.0], [4.0, 1.0], [1.0, 1.0]] {
+        for speeds in [&SLAB_SPEEDS, &BAND_SPEEDS] {
+            speeds.forget();
+            speeds.record(&[1000, 1000], &seconds);
+        }
+        let two = render(&volume, &RenderSettings { threads: 2, ..s }).unwrap();
+        assert_eq!(one.image, two.image, "speeds {seconds:?}");
+    }
+}
+
+#[test]
 fn composite_and_projections_are_the_same_bytes_on_any_thread_count() {
     let volume = smooth_volume([48, 40, 36], [1.0, 1.0, 1.3], 21);
     let tf = TransferFunction {
@@ -884,6 +906,28 @@ fn clusters_cover_every_marked_voxel_and_skip_only_wide_gaps() {
                 }
             }
         }
+    }
+}
+
+/// The classification's slabs of `planes` at equal element speeds: cut by
+/// [`plane_weights`] where there are any, else by plane count.
+fn slab_cuts(
+    plan: &crate::frame_plan::FramePlan,
+    c: &CompositePlan,
+    v: &Volume,
+    planes: std::ops::Range<usize>,
+) -> Vec<std::ops::Range<usize>> {
+    let offset = |r: std::ops::Range<usize>| planes.start + r.start..planes.start + r.end;
+    match plane_weights(plan, c, v, planes.clone()) {
+        Some(w) => processing_elements::weighted_bands(plan.threads, planes.len(), &w)
+            .into_iter()
+            .filter(|r| !r.is_empty())
+            .map(offset)
+            .collect(),
+        None => slab_ranges(planes.len(), plan.threads)
+            .into_iter()
+            .map(offset)
+            .collect(),
     }
 }
 
