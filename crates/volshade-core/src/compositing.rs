@@ -1239,21 +1239,16 @@ pub(crate) fn classify_planes(
         slab.finish(plan.dims);
         slab
     };
-    let slabs = match plane_weights(plan, c, volume, planes.clone()) {
-        Some(weights) => {
-            processing_elements::map_balanced(plan.threads, &SLAB_SPEEDS, &weights, |r| {
-                element(planes.start + r.start..planes.start + r.end)
-            })
-        }
-        None => processing_elements::map(
-            plan.threads,
-            &slab_ranges(planes.len(), plan.threads)
-                .into_iter()
-                .map(|r| planes.start + r.start..planes.start + r.end)
-                .collect::<Vec<_>>(),
-            element,
-        ),
+    // Without weights (one element, or nothing translucent), by plane count.
+    let weights = plane_weights(plan, c, volume, planes.clone());
+    let unmeasured = processing_elements::ElementSpeeds::new();
+    let (weights, speeds) = match &weights {
+        Some(w) => (&w[..], &SLAB_SPEEDS),
+        None => (&vec![1; planes.len()][..], &unmeasured),
     };
+    let slabs = processing_elements::map_balanced(plan.threads, speeds, weights, |r| {
+        element(planes.start + r.start..planes.start + r.end)
+    });
     Classified {
         dims: plan.dims,
         held: volume.held_planes(),

@@ -563,8 +563,15 @@ impl CubicWindow<'_> {
         // Voxels x − 1 + d .. x − 1 + d + N of scanline y − 1 + r of plane
         // p, widened straight from the bytes. (Not read shifted from a
         // wider copy on the stack: a load straddling two fresh stores stalls.)
+        // A loop, not `array::from_fn`: the compiler once left that call
+        // out of line here, and the central difference's preparation on
+        // the phantom took 1.7× as long.
         let view = |p: usize, r: usize, d: usize| -> [i32; N] {
-            std::array::from_fn(|l| segments[p][r][l + d] as i32)
+            let (segment, mut v) = (segments[p][r], [0i32; N]);
+            for (l, v) in v.iter_mut().enumerate() {
+                *v = segment[l + d] as i32;
+            }
+            v
         };
         let mut g = [[0i32; N]; 3];
         if E == CENTRAL {
