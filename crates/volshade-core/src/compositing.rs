@@ -1257,29 +1257,28 @@ pub(crate) fn classify_planes(
     }
 }
 
-/// A plane's scanlines [`slab_cuts`] samples: one in this many.
+/// A plane's scanlines [`plane_weights`] samples: one in this many.
 const WEIGHT_SAMPLING: usize = 8;
 
-/// A plane's fixed weight in [`slab_cuts`], in voxels of candidates'
-/// clusters: one for this many of its voxels. Streaming a plane and
-/// marking its scanlines costs something (15 µs a 65 536-voxel plane of
-/// the CT head, where a cluster's voxel costs 10 ns: one in 44), but the
-/// slabs' times followed the clusters' voxels alone (with one in 48 the
-/// CT's two slabs took 3.07 and 2.67 ms, with none 2.85 and 2.85), so the
-/// share is small: it keeps a plane without candidates from weighing
-/// nothing.
-const PLANE_VOXELS_A_CLUSTER_VOXEL: usize = 512;
+/// A plane's fixed weight in [`plane_weights`], in chunks of 16 voxels
+/// holding candidates: one for this many of its chunks. On the CT head a
+/// plane took 10.7 µs and 0.059 µs more for each chunk with a candidate
+/// (a least-squares fit over its 108 planes on one thread; that fit's
+/// error, 4.0 µs a plane, was half the one by the candidates' clusters'
+/// voxels), so a plane's streaming and marking weigh as much as 181 of
+/// its 4096 chunks.
+const PLANE_CHUNKS_A_FIXED_CHUNK: usize = 22;
 
 /// The expected work of classifying each of `planes`, by which the
 /// classification's slabs are cut (one a processing element,
 /// [`processing_elements::map_balanced`]), rather than by plane count: a
-/// plane's weight is its voxels in clusters of candidates
-/// ([`for_each_cluster`], the voxels whose gradients are computed), counted
-/// on one scanline in [`WEIGHT_SAMPLING`], and its fixed cost
-/// ([`PLANE_VOXELS_A_CLUSTER_VOXEL`]). Cut by plane count, the CT head's
-/// two slabs took 3.5 and 2.3 ms (its lower half holds 58% of the
-/// clusters' voxels). None on one processing element (nothing is read),
-/// or with nothing translucent.
+/// plane's weight is its chunks of 16 voxels holding a candidate (the
+/// 5×5×5 gradients are computed a chunk at a time; the others' clusters
+/// follow them), counted on one scanline in [`WEIGHT_SAMPLING`], and its
+/// fixed cost ([`PLANE_CHUNKS_A_FIXED_CHUNK`]). Cut by plane count, the CT
+/// head's two slabs took 3.5 and 2.3 ms (its lower half holds 58% of the
+/// candidates' clusters). None on one processing element (nothing is
+/// read), or with nothing translucent.
 fn plane_weights(
     plan: &FramePlan,
     c: &CompositePlan,
@@ -1291,17 +1290,21 @@ fn plane_weights(
         .filter(|_| plan.threads > 1 && planes.len() > 1)?;
     let [nx, ny, _] = plan.dims;
     let level = CpuLevel::current();
-    let fixed = (nx * ny / PLANE_VOXELS_A_CLUSTER_VOXEL) as u64;
+    let fixed = (nx.div_ceil(16) * ny / PLANE_CHUNKS_A_FIXED_CHUNK) as u64;
     let mut masks = vec![0u64; mask_words(nx)];
     let weights = planes
         .map(|z| {
             let plane = volume.plane(z);
-            let mut clustered = 0;
+            let mut chunks = 0u32;
             for y in (0..ny).step_by(WEIGHT_SAMPLING) {
                 opaque_mask(level, &plane[y * nx..][..nx], least, &mut masks);
-                for_each_cluster(&masks, |xs| clustered += xs.len());
+                for &w in &masks {
+                    chunks += (0..4)
+                        .map(|j| ((w >> (16 * j)) as u16 != 0) as u32)
+                        .sum::<u32>();
+                }
             }
-            fixed + (clustered * WEIGHT_SAMPLING) as u64
+            fixed + chunks as u64 * WEIGHT_SAMPLING as u64
         })
         .collect();
     Some(weights)

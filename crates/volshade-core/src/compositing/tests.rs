@@ -932,10 +932,11 @@ fn slab_cuts(
 }
 
 #[test]
-fn the_classifications_slabs_are_cut_where_their_clusters_balance() {
+fn the_classifications_slabs_are_cut_where_their_chunks_balance() {
     // Candidates (grey 200, the ramp's opacity from 31) fill the first
-    // eight of 32 planes and one voxel a scanline after them: cut by plane
-    // count, the first of two slabs would hold nearly all the work.
+    // eight of 32 planes (four chunks of 16 a scanline) and one voxel a
+    // scanline after them (one chunk): cut by plane count, the first of
+    // two slabs would hold 8·4 + 8 of the 8·4 + 24 chunks' scanlines.
     let dims = [64, 32, 32];
     let v = Volume::from_fn(
         dims,
@@ -966,8 +967,9 @@ fn the_classifications_slabs_are_cut_where_their_clusters_balance() {
             assert!(slabs.iter().all(|r| !r.is_empty()), "{slabs:?}");
             assert!(slabs.len() <= threads, "{threads}: {slabs:?}");
             if threads == 2 && planes == (0..32) {
-                // Half the clusters' voxels lie in the first four planes.
-                assert!((4..=6).contains(&slabs[0].end), "{slabs:?}");
+                // Half the weight (chunks and each plane's fixed share)
+                // lies in the first seven or eight planes.
+                assert!((7..=8).contains(&slabs[0].end), "{slabs:?}");
             }
         }
     }
