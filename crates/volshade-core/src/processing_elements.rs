@@ -24,6 +24,11 @@
 //!   [`for_each_band`] cuts an image into bands of equal rows,
 //!   [`for_each_weighted_band`] into bands of equal expected work.
 //!
+//! Where work is cut by weight, [`map_balanced`] and
+//! [`for_each_balanced_band`] also give each element a share by its
+//! measured speed ([`ElementSpeeds`]): elements on one host need not run
+//! at one speed.
+//!
 //! No other module starts a thread. Whatever the thread count, every job
 //! computes the same bytes: the split changes only who computes them. A
 //! panic in any group is raised again on the caller, with its own message,
