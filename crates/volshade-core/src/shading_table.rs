@@ -149,6 +149,9 @@ impl IndexFormat {
     /// runs; the cube map by [`crate::simd::cube_indices`] on AVX2 and up).
     #[inline(always)]
     pub fn index_lanes(&self, level: CpuLevel, c: &[[i32; 16]; 3]) -> [u16; 16] {
+        if let Some(index) = crate::simd::table_indices(level, c, *self) {
+            return index;
+        }
         let mut index = [0u16; 16];
         if self.index == TableIndex::CubeMap {
             return self.index_cube_lanes(level, c);

@@ -24,6 +24,7 @@
 
 #![allow(unsafe_code)]
 
+use crate::shading_table::IndexFormat;
 use std::sync::OnceLock;
 
 /// Vector instruction sets, in increasing order of width.
@@ -306,6 +307,26 @@ pub fn cube_indices(level: CpuLevel, c: &[[i32; 16]; 3], k: u32) -> Option<[u16;
     None
 }
 
+/// `format`'s table indices of 16 gradients (three components' lanes) on
+/// AVX-512, in one register a component; `None` below that level, or for
+/// a cube map that is not exact there ([`cube_indices`]), for the
+/// caller's portable lanes (`IndexFormat::index_lanes`, the reference the
+/// tests hold it to).
+#[inline(always)]
+pub fn table_indices(
+    level: CpuLevel,
+    c: &[[i32; 16]; 3],
+    format: IndexFormat,
+) -> Option<[u16; 16]> {
+    #[cfg(target_arch = "x86_64")]
+    if level.min(CpuLevel::detect()) >= CpuLevel::Avx512 {
+        // SAFETY: AVX-512 was detected.
+        return unsafe { x86::table_indices_of_lanes_avx512(c, format) };
+    }
+    let _ = (level, c, format);
+    None
+}
+
 /// The separable 5×5×5 estimators' weights as the passes along y and x
 /// apply them: the smoothing's centre and two symmetric taps, the
 /// derivative's two antisymmetric ones (taps 3 and 4), and the right shift
@@ -329,11 +350,10 @@ pub fn separable_chunks_run(level: CpuLevel) -> bool {
 /// order), from the z sums of its five bordered rows: `sz[i]` and `dz[i]`
 /// are bordered row y + i's smoothed and differentiated sums over z, at
 /// least 16·(j + 2) columns for every chunk j. Each chunk's gradients,
-/// rounded, go to `out(j, [gx, gy, gz] lanes, index)`; with `cube_bits`
-/// k, `index` is their cube-map table indices, computed in the same
-/// registers as [`cube_indices`] computes them, wherever its quotients
-/// are exact (every magnitude below 2^(23 − k); elsewhere none, for the
-/// caller's own). In AVX-512 registers: a
+/// rounded, go to `out(j, [gx, gy, gz] lanes, index)`; with a table
+/// `format`, `index` is their indices in it, computed in the same
+/// registers ([`table_indices`]; the cube map wherever its quotients are
+/// exact, elsewhere none, for the caller's own). In AVX-512 registers: a
 /// chunk's two blocks of row sums (the second kept for a next chunk that
 /// follows on) and the taps along x by lane alignments, so no vector is
 /// read back across stores just made. The same integers as
@@ -347,7 +367,7 @@ pub fn separable_chunks(
     dz: [&[i32]; 5],
     chunks: &[u32],
     weights: SeparableWeights,
-    cube_bits: Option<u32>,
+    format: Option<IndexFormat>,
     out: impl FnMut(usize, &[[i32; 16]; 3], Option<&[u16; 16]>),
 ) -> bool {
     if !separable_chunks_run(level) {
@@ -365,23 +385,17 @@ pub fn separable_chunks(
     #[cfg(target_arch = "x86_64")]
     // SAFETY: AVX-512 was detected; every row holds the columns read.
     unsafe {
-        x86::separable_chunks_avx512(
-            sz,
-            dz,
-            chunks,
-            weights,
-            cube_bits.filter(|k| (1..=22).contains(k)),
-            out,
-        )
+        x86::separable_chunks_avx512(sz, dz, chunks, weights, format, out)
     };
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (sz, dz, weights, cube_bits, out);
+    let _ = (sz, dz, weights, format, out);
     true
 }
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::opaque_mask_scalar;
+    use crate::shading_table::{IndexFormat, TableIndex};
     use std::arch::x86_64::*;
 
     /// A row's tail shorter than a word, copied into a zeroed 64-byte block.
@@ -528,7 +542,7 @@ mod x86 {
         dz: [&[i32]; 5],
         chunks: &[u32],
         weights: super::SeparableWeights,
-        cube_bits: Option<u32>,
+        format: Option<IndexFormat>,
         mut out: impl FnMut(usize, &[[i32; 16]; 3], Option<&[u16; 16]>),
     ) {
         let [s0, s1, s2] = weights.smoothing.map(|w| _mm512_set1_epi32(w));
@@ -611,9 +625,71 @@ mod x86 {
                 // SAFETY: each lane array holds 16 i32s.
                 unsafe { _mm512_storeu_si512(lanes.as_mut_ptr() as *mut _, v) };
             }
-            let index = cube_bits.and_then(|k| cube_indices_avx512(gx, gy, gz, k));
+            let index = format.and_then(|f| table_indices_avx512(gx, gy, gz, f));
             out(j, &g, index.as_ref());
         }
+    }
+
+    /// [`super::table_indices`] on AVX-512, from the components' lanes.
+    #[target_feature(enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
+    pub unsafe fn table_indices_of_lanes_avx512(
+        c: &[[i32; 16]; 3],
+        format: IndexFormat,
+    ) -> Option<[u16; 16]> {
+        // SAFETY: each lane array holds 16 i32s.
+        let [x, y, z] = c.map(|lanes| unsafe { _mm512_loadu_si512(lanes.as_ptr() as *const _) });
+        table_indices_avx512(x, y, z, format)
+    }
+
+    /// `format`'s indices of the gradients in one AVX-512 register of each
+    /// component: `IndexFormat::index_lanes`' arithmetic (the
+    /// block-float shift from a lane-wise leading-zero count), or the cube
+    /// map's ([`cube_indices_avx512`], none where it is not exact).
+    #[target_feature(enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
+    fn table_indices_avx512(
+        x: __m512i,
+        y: __m512i,
+        z: __m512i,
+        format: IndexFormat,
+    ) -> Option<[u16; 16]> {
+        let index = match format.index {
+            TableIndex::CubeMap => {
+                let k = format.cube_bits();
+                return if (1..=22).contains(&k) {
+                    cube_indices_avx512(x, y, z, k)
+                } else {
+                    None
+                };
+            }
+            TableIndex::MostSignificantBits => _mm512_setzero_si512(),
+            TableIndex::BlockFloatingPoint => {
+                // W − 1 − bit length of the or of the magnitudes (v ^ v >> 31), at least 0.
+                let magnitude = |v: __m512i| _mm512_xor_si512(v, _mm512_srai_epi32::<31>(v));
+                let combined =
+                    _mm512_or_si512(magnitude(x), _mm512_or_si512(magnitude(y), magnitude(z)));
+                let length = _mm512_sub_epi32(_mm512_set1_epi32(32), _mm512_lzcnt_epi32(combined));
+                let top = _mm512_set1_epi32(format.register_bits as i32 - 1);
+                _mm512_max_epi32(_mm512_sub_epi32(top, length), _mm512_setzero_si512())
+            }
+        };
+        let shift = index;
+        let b = format.bits;
+        let drop = _mm_cvtsi32_si128((format.register_bits - b) as i32);
+        let mask = _mm512_set1_epi32((1i32 << b) - 1);
+        let code = |v: __m512i| {
+            _mm512_and_si512(_mm512_sra_epi32(_mm512_sllv_epi32(v, shift), drop), mask)
+        };
+        let index = _mm512_or_si512(
+            _mm512_or_si512(
+                _mm512_sll_epi32(code(x), _mm_cvtsi32_si128(2 * b as i32)),
+                _mm512_sll_epi32(code(y), _mm_cvtsi32_si128(b as i32)),
+            ),
+            code(z),
+        );
+        let mut out = [0u16; 16];
+        // SAFETY: `out` holds 32 bytes.
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr() as *mut _, _mm512_cvtepi32_epi16(index)) };
+        Some(out)
     }
 
     /// [`super::cube_indices`] on AVX-512, from the components' lanes.

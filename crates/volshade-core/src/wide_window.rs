@@ -368,11 +368,8 @@ impl FilteredPlanes {
             derivative: [d[3], d[4]],
             shift: self.kernel.shift,
         };
+        // The indices in the kernel's own registers.
         let format = self.index.filter(|_| indices.is_some());
-        // The cube map's indices in the kernel's own registers.
-        let cube_bits = format
-            .filter(|f| f.index == crate::shading_table::TableIndex::CubeMap)
-            .map(|f| f.cube_bits());
         let nx = self.nx;
         let out = |j: usize, r: &[[i32; LANES]; 3], index: Option<&[u16; LANES]>| {
             let o = j * LANES;
@@ -388,7 +385,7 @@ impl FilteredPlanes {
                 }
             }
         };
-        crate::simd::separable_chunks(level, sz, dz, &chunks, weights, cube_bits, out);
+        crate::simd::separable_chunks(level, sz, dz, &chunks, weights, format, out);
         self.chunks = chunks;
     }
 
