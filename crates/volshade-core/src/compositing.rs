@@ -1615,7 +1615,7 @@ struct RowScratch {
     line: Vec<RunVoxel>,
     /// [`keep_indexed_candidates`]' voxels, packed.
     packed: Vec<u64>,
-    base: [u32; 256],
+    base: crate::simd::BaseOpacities,
     /// The scanline's clusters of candidates ([`for_each_cluster`]), found
     /// where the gradients are taken by them (`clustered`; the 5×5×5 sums
     /// on AVX-512 take the candidates' chunks instead).
@@ -1641,7 +1641,7 @@ impl RowScratch {
             indices: vec![0; nx + SPAN_LANES],
             line: vec![RunVoxel::default(); nx],
             packed: vec![0; nx],
-            base: c.base.map(u32::from),
+            base: crate::simd::BaseOpacities::new(&c.base),
             clusters: Vec::with_capacity(nx / 2 + 1),
             clustered: true,
         }

@@ -11,13 +11,16 @@
 //!
 //! The translucent classification has a second: of a scanline's
 //! candidates, the voxels with a base opacity, packed with their shade
-//! indices ([`keep_candidates`]): on AVX-512 a gather and a compressing
-//! store sixteen voxels at a time (the 256³ phantom's streaming
-//! preparation 68 → 60 ms on one thread); on AVX2 a gather and a
-//! table-driven permutation eight at a time; elsewhere its scalar reference.
-//! And a third: the cube-map table index of 16 gradients
-//! ([`cube_indices`]) in AVX2 registers, beside the portable lanes of
-//! `IndexFormat::index_cube_lanes`.
+//! indices ([`keep_candidates`]): on AVX-512 a lookup by permutations of
+//! the 16-bit opacity table held in registers and a compressing store
+//! sixteen voxels at a time (the 256³ phantom's streaming preparation
+//! 68 → 60 ms on one thread with a gather, 0.93× that by the lookup); on
+//! AVX2 a gather and a table-driven permutation eight at a time; elsewhere
+//! its scalar reference. And a third: the table index of 16 gradients
+//! ([`table_indices`] on AVX-512, [`cube_indices`] for the cube map on
+//! AVX2 too), beside the portable lanes of `IndexFormat::index_lanes`. The
+//! 5×5×5 estimators' last two passes by chunks of candidates
+//! ([`separable_chunks`], AVX-512) are the fourth.
 //!
 //! `VOLSHADE_CPU=scalar|sse2|avx2|avx512` caps the level (for tests and
 //! benchmarks); the default is the best the CPU has.
@@ -170,20 +173,39 @@ pub fn pack_voxel(a: u16, base: u16, normal: u16, grey: u8) -> u64 {
     a as u64 | (base as u64) << 16 | (normal as u64) << 32 | (grey as u64) << 48
 }
 
+/// A frame's base opacity by grey value, in the two widths the keep
+/// kernels read it in: 32 bits for the gathers, 16 for AVX-512's lookups
+/// by permutation.
+#[derive(Clone, Debug)]
+pub struct BaseOpacities {
+    pub wide: [u32; 256],
+    pub narrow: [u16; 256],
+}
+
+impl BaseOpacities {
+    pub fn new(base: &[u16; 256]) -> Self {
+        BaseOpacities {
+            wide: base.map(u32::from),
+            narrow: *base,
+        }
+    }
+}
+
 /// The classification's second kernel: of a scanline's candidates (the
 /// bits of `masks`, [`mask_words`]`(row.len())` words), the voxels whose
 /// grey value has a base opacity (`base[grey] > 0`) packed into `out` in
 /// order of x ([`pack_voxel`], with shade index `normals[x]`), their bits
 /// into `kept`; how many. `out` and `normals` hold at least `row.len()`;
 /// bits past the row's end are ignored.
-/// On AVX-512 sixteen candidates at a time: their greys, a gather of their
-/// base opacities, and a compressing store of the kept ones.
+/// On AVX-512 sixteen candidates at a time: their greys, their base
+/// opacities looked up by permutations of the 16-bit table in registers,
+/// and a compressing store of the kept ones.
 #[inline]
 pub fn keep_candidates(
     level: CpuLevel,
     row: &[u8],
     masks: &[u64],
-    base: &[u32; 256],
+    base: &BaseOpacities,
     normals: &[u16],
     out: &mut [u64],
     kept: &mut [u64],
@@ -204,7 +226,7 @@ pub fn keep_candidates(
             x86::keep_candidates_avx512(
                 row,
                 &masks[..words],
-                base,
+                &base.narrow,
                 normals,
                 out,
                 &mut kept[..words],
@@ -215,11 +237,25 @@ pub fn keep_candidates(
     if level.min(CpuLevel::detect()) == CpuLevel::Avx2 {
         // SAFETY: AVX2 was detected; the lengths are as asserted above.
         return unsafe {
-            x86::keep_candidates_avx2(row, &masks[..words], base, normals, out, &mut kept[..words])
+            x86::keep_candidates_avx2(
+                row,
+                &masks[..words],
+                &base.wide,
+                normals,
+                out,
+                &mut kept[..words],
+            )
         };
     }
     let _ = level;
-    keep_candidates_scalar(row, &masks[..words], base, normals, out, &mut kept[..words])
+    keep_candidates_scalar(
+        row,
+        &masks[..words],
+        &base.wide,
+        normals,
+        out,
+        &mut kept[..words],
+    )
 }
 
 /// The reference: one candidate at a time.
@@ -451,13 +487,16 @@ mod x86 {
 
     /// [`super::keep_candidates`] on AVX-512: per 16 voxels with any
     /// candidate, masked loads of greys and shade indices (nothing read
-    /// past the row), a masked gather of base opacities, and two
-    /// compressing stores of the kept voxels, packed.
+    /// past the row), their base opacities looked up in the 256-entry
+    /// 16-bit table held in eight registers (four two-register
+    /// permutations, 64 entries each, and two selects by the grey's top
+    /// bits: a gather's cost, without its latency), and two compressing
+    /// stores of the kept voxels, packed.
     #[target_feature(enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
     pub unsafe fn keep_candidates_avx512(
         row: &[u8],
         masks: &[u64],
-        base: &[u32; 256],
+        base: &[u16; 256],
         normals: &[u16],
         out: &mut [u64],
         kept: &mut [u64],
@@ -468,6 +507,11 @@ mod x86 {
         // Lanes of (low, high) 32-bit halves interleaved: voxels 0..8, 8..16.
         let first = _mm512_set_epi32(23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
         let second = _mm512_set_epi32(31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8);
+        // SAFETY: the table holds 256 u16s, eight registers of 32.
+        let table: [__m512i; 8] = std::array::from_fn(|i| unsafe {
+            _mm512_loadu_si512(base.as_ptr().add(32 * i) as *const _)
+        });
+        let (bit6, bit7) = (_mm512_set1_epi16(64), _mm512_set1_epi16(128));
         let mut n = 0usize;
         for (w, (&word, kept)) in masks.iter().zip(kept.iter_mut()).enumerate() {
             let mut keep_word = 0u64;
@@ -489,27 +533,33 @@ mod x86 {
                 let m = (word >> (16 * j)) as u16 & inside;
                 // SAFETY: the masked loads read only the row's `len`
                 // voxels from x0 (and `normals` holds at least nx).
-                let (greys, shades) = unsafe {
+                let (bytes, shades) = unsafe {
                     (
-                        _mm512_cvtepu8_epi32(_mm_maskz_loadu_epi8(
-                            inside,
-                            row.as_ptr().add(x0) as *const i8,
-                        )),
+                        _mm_maskz_loadu_epi8(inside, row.as_ptr().add(x0) as *const i8),
                         _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi16(
                             inside,
                             normals.as_ptr().add(x0) as *const i16,
                         )),
                     )
                 };
-                // SAFETY: greys are 0..=255, each an index into `base`.
-                let b = unsafe {
-                    _mm512_mask_i32gather_epi32::<4>(zero, m, greys, base.as_ptr() as *const i32)
-                };
-                // No branch on the gathered opacities: the next chunk's
-                // loads and gather issue while this one's are in flight
-                // (a `keep == 0` test waited on each gather, a fifth of
-                // the kernel's time on the CT head). Nothing kept stores
-                // nothing.
+                let greys = _mm512_cvtepu8_epi32(bytes);
+                // Each grey's entry: of 0..64, 64..128, 128..192, 192..256
+                // by its low six bits, then chosen by bits 6 and 7.
+                let index = _mm512_zextsi256_si512(_mm256_cvtepu8_epi16(bytes));
+                let quarter =
+                    |q: usize| _mm512_permutex2var_epi16(table[2 * q], index, table[2 * q + 1]);
+                let (high6, high7) = (
+                    _mm512_test_epi16_mask(index, bit6),
+                    _mm512_test_epi16_mask(index, bit7),
+                );
+                let low = _mm512_mask_blend_epi16(high6, quarter(0), quarter(1));
+                let high = _mm512_mask_blend_epi16(high6, quarter(2), quarter(3));
+                let entry = _mm512_mask_blend_epi16(high7, low, high);
+                let b =
+                    _mm512_maskz_mov_epi32(m, _mm512_cvtepu16_epi32(_mm512_castsi512_si256(entry)));
+                // No branch on the looked-up opacities (a `keep == 0` test
+                // had waited on each gather, a fifth of the kernel's time
+                // on the CT head). Nothing kept stores nothing.
                 let keep = _mm512_mask_cmpneq_epi32_mask(m, b, zero);
                 let a = _mm512_add_epi32(_mm512_set1_epi32(x0 as i32), iota);
                 let low = _mm512_or_si512(a, _mm512_slli_epi32::<16>(b));
@@ -1015,10 +1065,13 @@ mod tests {
     #[test]
     fn every_level_keeps_the_candidates_the_reference_keeps() {
         let mut rng = SplitMix64(11);
-        let base: [u32; 256] = std::array::from_fn(|g| match g % 5 {
+        // Every grey its own opacity (or none), so each table entry is checked.
+        let narrow: [u16; 256] = std::array::from_fn(|g| match g % 5 {
             0 => 0,
-            _ => (rng.next_u64() % 4097) as u32,
+            _ => (rng.next_u64() % 4097) as u16,
         });
+        let opacities = BaseOpacities::new(&narrow);
+        let base = opacities.wide;
         for len in [1usize, 15, 16, 17, 47, 63, 64, 65, 100, 128, 200, 257] {
             for density in [1u64, 2, 8] {
                 let row: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();
@@ -1055,7 +1108,7 @@ mod tests {
                         level,
                         &row,
                         &masks,
-                        &base,
+                        &opacities,
                         &normals,
                         &mut got,
                         &mut got_kept,
