@@ -428,8 +428,6 @@ pub(crate) struct Runs {
     principal: usize,
     /// How the segments divide the rows.
     layout: Layout,
-    /// Planes along the principal axis.
-    planes: usize,
     /// The held z planes (a processing element's slab, or all).
     held: std::ops::Range<usize>,
     /// Rows per plane along the principal axis: dims[b] for z, else the
@@ -441,8 +439,8 @@ pub(crate) struct Runs {
     /// In [`Layout::Planes`], per plane along the principal axis, its
     /// segment; in [`Layout::Slabs`], per held z plane (`NO_SEGMENT`: none).
     segment_of: Vec<usize>,
-    /// Per plane along the principal axis, the box of its voxels: first
-    /// and last slice rows (b) and first and last voxels along a; none if
+    /// Per plane along the principal axis (one entry a plane), the box of
+    /// its voxels: first and last slice rows (b) and first and last voxels along a; none if
     /// it has none.
     occupied: Vec<Option<PlaneBox>>,
 }
@@ -934,7 +932,6 @@ impl Runs {
         Runs {
             principal,
             layout,
-            planes,
             held,
             per_plane,
             words: dims[a_axis].div_ceil(64),
@@ -957,7 +954,7 @@ impl Runs {
             }
         };
         match self.layout {
-            Layout::Slabs if k < self.planes => {
+            Layout::Slabs if k < self.occupied.len() => {
                 for s in &self.segments {
                     let n = s.planes.len();
                     starts_of(s, k * n, n, s.planes.start, &mut each);
@@ -1015,7 +1012,7 @@ impl Runs {
             self.held.start
         };
         if self.layout == Layout::Slabs {
-            return (k < self.planes).then_some(PlaneRows {
+            return (k < self.occupied.len()).then_some(PlaneRows {
                 first_b,
                 rows: self.per_plane,
                 words: self.words,
