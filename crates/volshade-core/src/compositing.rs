@@ -1296,9 +1296,7 @@ fn plane_weights(
             for y in (0..ny).step_by(WEIGHT_SAMPLING) {
                 opaque_mask(level, &plane[y * nx..][..nx], least, &mut masks);
                 for &w in &masks {
-                    chunks += (0..4)
-                        .map(|j| ((w >> (16 * j)) as u16 != 0) as u32)
-                        .sum::<u32>();
+                    chunks += crate::simd::chunk_bits(w).count_ones();
                 }
             }
             fixed + chunks as u64 * WEIGHT_SAMPLING as u64

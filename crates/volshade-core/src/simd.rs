@@ -165,6 +165,15 @@ pub fn opaque_mask_scalar(row: &[u8], threshold: u8, masks: &mut [u64]) {
     }
 }
 
+/// Which of a mask word's four chunks of 16 voxels hold a set bit: bit j
+/// for voxels 16j .. 16j + 16 (the chunks the AVX-512 kernels take).
+#[inline(always)]
+pub fn chunk_bits(word: u64) -> u32 {
+    (0..4).fold(0u32, |c, j| {
+        c | ((((word >> (16 * j)) as u16 != 0) as u32) << j)
+    })
+}
+
 /// A classified voxel packed in 64 bits, as [`keep_candidates`] writes it:
 /// bits 0–15 its position `a` along the scanline, 16–31 its base opacity,
 /// 32–47 its shade index, 48–55 its grey value.
@@ -517,9 +526,7 @@ mod x86 {
             let mut keep_word = 0u64;
             // The word's chunks of 16 with a candidate, walked by their bits
             // (no branch a chunk on whether it has any).
-            let mut chunks = (0..4).fold(0u32, |c, j| {
-                c | ((((word >> (16 * j)) as u16 != 0) as u32) << j)
-            });
+            let mut chunks = super::chunk_bits(word);
             while chunks != 0 {
                 let j = chunks.trailing_zeros() as usize;
                 chunks &= chunks - 1;

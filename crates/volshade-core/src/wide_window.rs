@@ -201,7 +201,7 @@ pub struct FilteredPlanes {
     ring: [usize; RING],
     /// One scanline's row sums `SySz`, `DySz`, `SyDz` over bordered columns.
     rows: [Vec<i32>; 3],
-    /// [`FilteredPlanes::chunks`]' chunks of a scanline with a voxel asked for.
+    /// [`FilteredPlanes::marked`]'s chunks of a scanline with a voxel asked for.
     chunks: Vec<u32>,
     /// With a table format, the one the gradients' indices are into.
     index: Option<IndexFormat>,
@@ -335,9 +335,7 @@ impl FilteredPlanes {
         chunks.clear();
         let last = self.nx.div_ceil(LANES);
         for (w, &word) in masks.iter().enumerate() {
-            let mut quads = (0..4).fold(0u32, |c, j| {
-                c | ((((word >> (16 * j)) as u16 != 0) as u32) << j)
-            });
+            let mut quads = crate::simd::chunk_bits(word);
             while quads != 0 {
                 let j = 4 * w + quads.trailing_zeros() as usize;
                 quads &= quads - 1;
