@@ -380,18 +380,8 @@ pub fn for_each_weighted_band<T: Send>(
     weights: &[u64],
     job: impl Fn(usize, &mut [T]) + Sync,
 ) {
-    let rows = out.len() / width.max(1);
-    let cuts = weighted_bands(threads, rows, weights);
-    let mut bands = Vec::with_capacity(cuts.len());
-    let mut rest = out;
-    for band_rows in cuts {
-        let (band, tail) = rest.split_at_mut(band_rows.len() * width.max(1));
-        if !band.is_empty() {
-            bands.push((band_rows.start, band));
-        }
-        rest = tail;
-    }
-    for_each(threads, bands, |(first, band)| job(first, band));
+    // Speeds never measured give equal shares.
+    for_each_balanced_band(threads, &ElementSpeeds::new(), out, width, weights, job);
 }
 
 /// The bands of [`for_each_weighted_band`]: up to `threads` contiguous
