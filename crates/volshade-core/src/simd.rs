@@ -328,18 +328,13 @@ pub fn magnitude_bits(c: &[[i32; 16]; 3]) -> u32 {
 }
 
 /// The cube-map table indices of 16 gradients (three components' lanes),
-/// k the ratios' bits: on AVX2 in 256-bit lanes, on AVX-512 in one
-/// register a component, when every magnitude is below 2^(23 − k) (where
-/// its f32 quotients are exact); else `None`, for the caller's portable
-/// lanes (`IndexFormat::index_cube_lanes`, the reference the tests hold it
-/// to) or its scalar division.
+/// k the ratios' bits: on AVX2 in 256-bit lanes when every magnitude is
+/// below 2^(23 − k) (where its f32 quotients are exact); else `None`, for
+/// the caller's portable lanes (`IndexFormat::index_cube_lanes`, the
+/// reference the tests hold it to) or its scalar division. (On AVX-512,
+/// [`table_indices`] computes them first.)
 #[inline(always)]
 pub fn cube_indices(level: CpuLevel, c: &[[i32; 16]; 3], k: u32) -> Option<[u16; 16]> {
-    #[cfg(target_arch = "x86_64")]
-    if level.min(CpuLevel::detect()) >= CpuLevel::Avx512 && (1..=22).contains(&k) {
-        // SAFETY: AVX-512 was detected.
-        return unsafe { x86::cube_indices_of_lanes_avx512(c, k) };
-    }
     #[cfg(target_arch = "x86_64")]
     if level.min(CpuLevel::detect()) >= CpuLevel::Avx2 && (1..=22).contains(&k) {
         if magnitude_bits(c) >= 1 << (23 - k) {
@@ -747,14 +742,6 @@ mod x86 {
         // SAFETY: `out` holds 32 bytes.
         unsafe { _mm256_storeu_si256(out.as_mut_ptr() as *mut _, _mm512_cvtepi32_epi16(index)) };
         Some(out)
-    }
-
-    /// [`super::cube_indices`] on AVX-512, from the components' lanes.
-    #[target_feature(enable = "avx512f,avx512bw,avx512cd,avx512dq,avx512vl")]
-    pub unsafe fn cube_indices_of_lanes_avx512(c: &[[i32; 16]; 3], k: u32) -> Option<[u16; 16]> {
-        // SAFETY: each lane array holds 16 i32s.
-        let [x, y, z] = c.map(|lanes| unsafe { _mm512_loadu_si512(lanes.as_ptr() as *const _) });
-        cube_indices_avx512(x, y, z, k)
     }
 
     /// [`super::cube_indices`]' arithmetic on one AVX-512 register of each
