@@ -293,13 +293,14 @@ fn strides(plan: &FramePlan, sw: &ShearWarp) -> [usize; 3] {
 /// classified z plane's scanlines, only their voxels with any opacity
 /// (opacity before the view, in 4096ths, a 1 mm layer's, gradient factor
 /// in; the shade's index into the frame's [`FrameShades`]; the grey
-/// value), with their occupancy bits — or, in [`RowOrder::Columns`], each
-/// plane's columns. Each processing element's slab is one part, in plane
-/// order. The scanlines are the slice rows of principal axis z already,
-/// so a frame along z takes them as they are; the other axes' rows are
-/// the scanlines or columns copied into plane order ([`Runs::of`]). Nothing dense is
-/// allocated: a frame touches memory in proportion to its translucent
-/// voxels, not to the volume.
+/// value), with their occupancy bits — or, in [`RowOrder::Planes`], each
+/// slab's rows regrouped into the plane order of x or y. Each processing
+/// element's slab is one part, in plane order. The scanlines are the
+/// slice rows of principal axis z already, so a frame along z takes them
+/// as they are; along x or y the slabs' regrouped rows are read in place
+/// (static mode's rows of y are copied from scanlines, [`Runs::of`]).
+/// Nothing dense is allocated: a frame touches memory in proportion to its
+/// translucent voxels, not to the volume.
 pub(crate) struct Classified {
     /// The volume's or slab's dims (all z planes of the grid).
     dims: [usize; 3],
