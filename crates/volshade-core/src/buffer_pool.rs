@@ -44,16 +44,20 @@ impl<T: Copy> BufferPool<T> {
     /// An empty vector with room for at least `capacity` elements: the
     /// smallest kept one that has it, else a new one.
     pub fn take(&self, capacity: usize) -> Vec<T> {
+        let mut buffer = self.smallest_fitting(capacity);
+        buffer.clear();
+        buffer
+    }
+
+    /// The smallest kept vector with room for `capacity` elements, as it
+    /// was given back; else a new one.
+    fn smallest_fitting(&self, capacity: usize) -> Vec<T> {
         let mut free = self.lock();
         let fits = (0..free.len())
             .filter(|&i| free[i].capacity() >= capacity)
             .min_by_key(|&i| free[i].capacity());
         match fits {
-            Some(i) => {
-                let mut buffer = free.swap_remove(i);
-                buffer.clear();
-                buffer
-            }
+            Some(i) => free.swap_remove(i),
             None => Vec::with_capacity(capacity),
         }
     }
@@ -62,16 +66,7 @@ impl<T: Copy> BufferPool<T> {
     /// (what a kept buffer last held, or `fill`): for a stage that writes
     /// every entry before it reads any, without a pass that clears them.
     pub fn take_filled(&self, len: usize, fill: T) -> Vec<T> {
-        let mut buffer = {
-            let mut free = self.lock();
-            let fits = (0..free.len())
-                .filter(|&i| free[i].capacity() >= len)
-                .min_by_key(|&i| free[i].capacity());
-            match fits {
-                Some(i) => free.swap_remove(i),
-                None => Vec::with_capacity(len),
-            }
-        };
+        let mut buffer = self.smallest_fitting(len);
         // Only entries past the buffer's last length are written here.
         buffer.resize(len, fill);
         buffer
