@@ -15,6 +15,9 @@ use volshade_formats::OutputPolicy;
 /// Frames of a turntable when --frames is not given.
 const DEFAULT_TURNTABLE_FRAMES: u32 = 36;
 
+/// The most frames an animation has (the range of --frames).
+const MAX_FRAMES: u32 = 3600;
+
 pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
     let started = Instant::now();
     let threads = args.input.threads();
@@ -25,6 +28,7 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
         AnimationFormat::from_path(&args.output).map_err(|e| anyhow::anyhow!("-o: {e}"))?
     };
     check_flags(&args.flags)?;
+    crate::render::check_json_output(args.json, &args.output)?;
     if format == AnimationFormat::Mp4 && !volshade_formats::animation::ffmpeg_available() {
         bail!(
             "-o {}: MP4 output needs ffmpeg on PATH; write .png (APNG) or .gif instead",
@@ -37,7 +41,15 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
     let frames = match (args.turntable, args.frames, time_points) {
         (_, Some(n), _) => n,
         (Some(_), None, _) => DEFAULT_TURNTABLE_FRAMES,
-        (None, None, t) if t > 1 => (t - first_time) as u32,
+        (None, None, t) if t > 1 => {
+            let remaining = t - first_time;
+            if remaining > MAX_FRAMES as usize {
+                bail!(
+                    "--frames: INPUT has {remaining} time points from --time {first_time}; an animation has at most {MAX_FRAMES} frames (give --frames N, or a later --time)"
+                );
+            }
+            remaining as u32
+        }
         (None, None, _) => bail!(
             "--turntable: nothing to animate: INPUT has one time point; give --turntable DEGREES (and --frames N)"
         ),

@@ -812,16 +812,8 @@ fn parse_termination(s: &str) -> Result<f32, String> {
 fn parse_background(s: &str) -> Result<[u8; 3], String> {
     const WHAT: &str = "#RRGGBB or a grey value 0..=255";
     if let Some(hex) = s.strip_prefix('#') {
-        if hex.len() == 6 {
-            let c: Option<Vec<u8>> = [0, 2, 4]
-                .iter()
-                .map(|&k| u8::from_str_radix(&hex[k..k + 2], 16).ok())
-                .collect();
-            if let Some(c) = c {
-                return Ok([c[0], c[1], c[2]]);
-            }
-        }
-        return Err(format!("expected {WHAT}"));
+        return volshade_core::transfer_function::hex_rgb(hex)
+            .ok_or_else(|| format!("expected {WHAT}"));
     }
     s.trim()
         .parse::<u8>()

@@ -8,12 +8,23 @@ use volshade_cli::args::{self, Cli, Command};
 use volshade_cli::{animate, bench, convert, experiment, gradient, hwsim, info, render, view};
 use volshade_formats::OutputPolicy;
 
-/// On SIGINT, SIGTERM or SIGHUP: remove every output still being written
-/// (their temporaries), then exit as the signal would (128 + its number).
-/// Outputs already renamed into place are complete and stay.
+/// On SIGINT, SIGTERM, SIGHUP, SIGUSR1, SIGUSR2 or SIGALRM (each of which
+/// would end the process): remove every output still being written (their
+/// temporaries), then exit as the signal would (128 + its number). Outputs
+/// already renamed into place are complete and stay.
+///
+/// SIGXFSZ (a file-size limit: `ulimit -f`, a quota) is caught and
+/// dropped, so the write that crossed the limit fails with EFBIG instead,
+/// and that error reaches the user as one line while the temporary goes.
 fn remove_partial_outputs_on_signals() {
-    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
-    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+    use signal_hook::consts::{SIGALRM, SIGHUP, SIGINT, SIGTERM, SIGUSR1, SIGUSR2, SIGXFSZ};
+    let _ = signal_hook::flag::register(
+        SIGXFSZ,
+        std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+    );
+    let Ok(mut signals) =
+        signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP, SIGUSR1, SIGUSR2, SIGALRM])
+    else {
         return;
     };
     std::thread::spawn(move || {

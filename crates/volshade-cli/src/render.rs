@@ -33,12 +33,22 @@ pub fn open_png_output(path: &std::path::Path, policy: &OutputPolicy) -> Result<
     PendingOutput::create_or_stdout(path, policy).map_err(|e| anyhow::anyhow!("-o: {e}"))
 }
 
+/// `--json` prints to standard output, so it cannot share it with the
+/// image (`-o -`): the JSON line would end up inside the PNG stream.
+pub fn check_json_output(json: bool, output: &std::path::Path) -> Result<()> {
+    if json && output == std::path::Path::new("-") {
+        bail!("--json: standard output carries the image (-o -); write the image to a file, or leave out --json");
+    }
+    Ok(())
+}
+
 pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
     let started = Instant::now();
     let threads = args.input.threads();
     // Flags first, then the output, then the input: nothing is read before
     // every flag is known to be good.
     check_flags(&args.flags)?;
+    check_json_output(args.json, &args.output)?;
     let mut output = open_png_output(&args.output, policy)?;
 
     let loaded_at = Instant::now();

@@ -1347,3 +1347,107 @@ fn bad_blend_flags_get_one_line_errors_and_write_nothing() {
         assert!(!out.exists(), "{flags:?} left an output");
     }
 }
+
+/// A NIfTI-1 file of `dims` (x, y, z, t) in 8-bit samples, all `value`.
+fn nifti_4d(path: &Path, dims: [u16; 4], value: u8) {
+    let mut h = vec![0u8; 352];
+    h[0..4].copy_from_slice(&348i32.to_le_bytes());
+    let dim = [
+        4i16,
+        dims[0] as i16,
+        dims[1] as i16,
+        dims[2] as i16,
+        dims[3] as i16,
+        1,
+        1,
+        1,
+    ];
+    for (k, d) in dim.iter().enumerate() {
+        h[40 + 2 * k..42 + 2 * k].copy_from_slice(&d.to_le_bytes());
+    }
+    h[70..72].copy_from_slice(&2i16.to_le_bytes()); // uint8
+    h[72..74].copy_from_slice(&8i16.to_le_bytes());
+    for k in 0..8 {
+        h[76 + 4 * k..80 + 4 * k].copy_from_slice(&1f32.to_le_bytes());
+    }
+    h[108..112].copy_from_slice(&352f32.to_le_bytes());
+    h[344..348].copy_from_slice(b"n+1\0");
+    let n: usize = dims.iter().map(|&d| d as usize).product();
+    h.extend(std::iter::repeat_n(value, n));
+    std::fs::write(path, h).unwrap();
+}
+
+/// Issue 37 (7, 11, 15): a non-ASCII colour is refused (it panicked), as is
+/// `#+f+f+f`; a 4-D file's time points obey the frame cap; a framing box
+/// outside the volume is refused (it gave a negative zoom and an empty
+/// picture).
+#[test]
+fn issue37_7_11_15_colours_time_points_and_framing_are_checked() {
+    let out = scratch("never-37.png");
+    let cases: &[(&[&str], &str)] = &[
+        (&["--blend", "mip", "--colour", "0:#aéaaa"], "--colour"),
+        (&["--blend", "mip", "--colour", "0:#+f+f+f"], "--colour"),
+        (
+            &["--blend", "composite", "--background", "#aéaaa"],
+            "--background",
+        ),
+        (
+            &["--blend", "composite", "--background", "#+f+f+f"],
+            "--background",
+        ),
+        (&["--framing", "100,100,100,200,200,200"], "holds no voxel"),
+        (&["--framing", "-9,0,0,-1,5,5"], "0..=15"),
+    ];
+    for (flags, needle) in cases {
+        let mut args = vec!["render", "sphere:size=16", "-o", out.to_str().unwrap()];
+        args.extend_from_slice(flags);
+        let o = volshade(&args);
+        let message = stderr(&o);
+        assert!(
+            matches!(o.status.code(), Some(1 | 2)),
+            "{flags:?}: {:?} {message}",
+            o.status
+        );
+        assert!(
+            message.trim().lines().count() == 1 && message.contains(needle),
+            "{flags:?}: {message}"
+        );
+        assert!(!out.exists(), "{flags:?} left an output");
+    }
+    // A framing box that overlaps the volume is still clamped to it.
+    let o = volshade(&[
+        "render",
+        "sphere:size=16",
+        "--framing",
+        "8,8,8,40,40,40",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::remove_file(&out).unwrap();
+
+    let series = scratch("many-time-points.nii");
+    nifti_4d(&series, [2, 2, 2, 3700], 200);
+    let gif = scratch("never-37.gif");
+    let o = volshade(&[
+        "animate",
+        series.to_str().unwrap(),
+        "-o",
+        gif.to_str().unwrap(),
+    ]);
+    let message = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{message}");
+    assert!(message.contains("at most 3600 frames"), "{message}");
+    assert!(!gif.exists());
+    // From a later --time, the rest fits.
+    let o = volshade(&[
+        "animate",
+        series.to_str().unwrap(),
+        "--time",
+        "3698",
+        "-o",
+        gif.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::remove_file(&gif).unwrap();
+}

@@ -661,3 +661,221 @@ fn issue13_7_and_12_nothing_is_read_before_the_flags_and_the_input_are_known_goo
     );
     assert!(!dir.join("x.png").exists());
 }
+
+/// A small tmpfs at `disk` (needs root); false where it cannot be mounted.
+fn mount_tmpfs(disk: &Path, size: &str) -> bool {
+    Command::new("mount")
+        .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+        .arg(disk)
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// Issue 37 (1): a `.nhdr` and its data file are committed together. On
+/// a disk with room for the data file but not the header, neither a new
+/// pair nor a replaced pair may change: the header used to sit in a
+/// buffer until after the data file had been renamed into place.
+#[test]
+fn issue37_1_a_header_and_its_data_file_are_committed_together_on_a_full_disk() {
+    let dir = scratch("pair-full");
+    let disk = dir.join("disk");
+    std::fs::create_dir(&disk).unwrap();
+    // Three pages: one for the 16³ samples' temporary, two filled below.
+    if !mount_tmpfs(&disk, "12k") {
+        eprintln!("skipped: a small tmpfs cannot be mounted here (needs root), so a full disk cannot be made");
+        return;
+    }
+    let unmount = || {
+        let _ = Command::new("umount").arg(&disk).status();
+    };
+    // The replaced pair: a cube's header and samples, then the filler.
+    ok(
+        &volshade_in(&disk, &["convert", "box:size=16", "-o", "old.nhdr"]),
+        "convert the pair to be replaced",
+    );
+    let used: u64 = std::fs::read_dir(&disk)
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len().div_ceil(4096) * 4096)
+        .sum();
+    std::fs::write(disk.join("filler"), vec![7u8; (8192 - used) as usize]).unwrap();
+    let before = snapshot(&disk);
+    let mut failures = Vec::new();
+    for (what, output) in [
+        ("new pair", "v.nhdr"),
+        ("replaced pair", "old.nhdr"),
+        ("mhd", "v.mhd"),
+    ] {
+        let o = volshade_in(&disk, &["convert", "sphere:size=16", "-o", output]);
+        if o.status.success() {
+            failures.push(format!("{what}: succeeded on a full disk"));
+        } else {
+            let e = String::from_utf8_lossy(&o.stderr);
+            if e.trim_end().lines().count() != 1 || !e.contains("space") {
+                failures.push(format!("{what}: {e}"));
+            }
+        }
+        if snapshot(&disk) != before {
+            failures.push(format!("{what}: the folder changed"));
+        }
+    }
+    unmount();
+    assert!(failures.is_empty(), "{failures:?}");
+}
+
+/// Issue 37 (3): under a file-size limit the write fails with EFBIG and a
+/// one-line message; SIGXFSZ no longer kills the process with the
+/// temporary left behind.
+#[test]
+fn issue37_3_a_file_size_limit_is_a_one_line_error_and_leaves_nothing() {
+    let dir = scratch("ulimit");
+    for (args, what) in [
+        ("render sphere --size 1024x1024 -o big.png", "render"),
+        ("convert sphere:size=64 -o v.nhdr", "convert .nhdr"),
+        ("animate sphere:size=64 --frames 40 -o a.gif", "animate"),
+    ] {
+        let o = Command::new("sh")
+            .arg("-c")
+            .arg(format!(
+                "ulimit -f 8 && exec '{}' {args}",
+                env!("CARGO_BIN_EXE_volshade")
+            ))
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{what}: {:?} {e}", o.status);
+        assert_eq!(e.trim_end().lines().count(), 1, "{what}: {e}");
+        assert!(e.contains("File too large"), "{what}: {e}");
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+        assert!(left.is_empty(), "{what} left {left:?}");
+    }
+}
+
+/// Issue 37 (3): SIGUSR1, SIGUSR2 and SIGALRM, which end the process by
+/// default, remove the output being written as SIGTERM does.
+#[test]
+fn issue37_3_every_fatal_signal_removes_the_output_being_written() {
+    for (name, number) in [
+        ("USR1", libc::SIGUSR1),
+        ("USR2", libc::SIGUSR2),
+        ("ALRM", libc::SIGALRM),
+        ("HUP", libc::SIGHUP),
+    ] {
+        let dir = scratch(&format!("signal37-{name}"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_volshade"))
+            .args([
+                "animate",
+                "sphere:size=64",
+                "--turntable",
+                "360",
+                "--frames",
+                "3600",
+                "-o",
+                "spin.gif",
+            ])
+            .current_dir(&dir)
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let started = Instant::now();
+        while !std::fs::read_dir(&dir).unwrap().any(|e| {
+            e.unwrap()
+                .file_name()
+                .to_string_lossy()
+                .ends_with(".partial")
+        }) {
+            assert!(child.try_wait().unwrap().is_none(), "animate ended early");
+            assert!(
+                started.elapsed() < Duration::from_secs(60),
+                "no temporary appeared"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        std::thread::sleep(Duration::from_millis(200));
+        // SAFETY: kill(2) with the pid of a child this test spawned and has
+        // not yet waited for, so the pid cannot have been reused.
+        assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, number) }, 0);
+        let status = child.wait().unwrap();
+        assert_eq!(status.code(), Some(128 + number), "SIG{name}: {status:?}");
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+        assert!(left.is_empty(), "SIG{name} left {left:?}");
+    }
+}
+
+/// Issue 37 (4, 5): `--json` cannot share standard output with the image,
+/// and a closed standard output is refused rather than written to nowhere.
+#[test]
+fn issue37_4_and_5_standard_output_carries_one_thing_and_must_be_open() {
+    let dir = scratch("stdout37");
+    for args in [
+        vec!["render", "sphere:size=32", "--json", "-o", "-"],
+        vec![
+            "animate",
+            "sphere:size=32",
+            "--frames",
+            "2",
+            "--json",
+            "-o",
+            "-",
+        ],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_volshade"))
+            .args(&args)
+            .current_dir(&dir)
+            .stdout(Stdio::piped())
+            .output()
+            .unwrap();
+        refused(&o, &format!("{args:?}"), "--json");
+        assert!(o.stdout.is_empty(), "{args:?} wrote to standard output");
+    }
+    // Closed (the runtime puts /dev/null read-write in its place).
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "exec '{}' render sphere:size=32 -o - >&-",
+            env!("CARGO_BIN_EXE_volshade")
+        ))
+        .output()
+        .unwrap();
+    refused(
+        &o,
+        "-o - with standard output closed",
+        "standard output is closed",
+    );
+    // A redirect to /dev/null is the user's choice and still works.
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "exec '{}' render sphere:size=32 -o - >/dev/null",
+            env!("CARGO_BIN_EXE_volshade")
+        ))
+        .output()
+        .unwrap();
+    ok(&o, "-o - > /dev/null");
+}
+
+/// Issue 37 (6): any name the file system takes (up to 255 bytes) can be
+/// written; the temporary's name is shortened, not the output's.
+#[test]
+fn issue37_6_output_names_up_to_255_bytes_are_written() {
+    let dir = scratch("long-names");
+    for length in [230, 250, 255] {
+        let name = format!(
+            "{}.png",
+            "é".repeat((length - 4) / 2) + &"x".repeat((length - 4) % 2)
+        );
+        assert_eq!(name.len(), length);
+        let o = volshade_in(&dir, &["render", "sphere:size=32", "-o", &name]);
+        ok(&o, &format!("a {length}-byte name"));
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        assert_eq!(names, vec![name.clone()], "{length} bytes");
+        std::fs::remove_file(dir.join(&name)).unwrap();
+    }
+    let name = format!("{}.png", "x".repeat(252));
+    let o = volshade_in(&dir, &["render", "sphere:size=32", "-o", &name]);
+    refused(&o, "a 256-byte name", "too long");
+}

@@ -32,6 +32,13 @@ pub enum Error {
         value: String,
         range: &'static str,
     },
+    /// A framing box (stored voxel indices, inclusive) that misses every
+    /// voxel of a volume of `dims`.
+    FramingOutside {
+        low: [f64; 3],
+        high: [f64; 3],
+        dims: [usize; 3],
+    },
     /// A generated-volume specification such as `sphere:radius=20` was malformed.
     ShapeSpec { spec: String, reason: String },
     /// A name that is not one of the valid ones.
@@ -67,6 +74,18 @@ impl fmt::Display for Error {
             ),
             Error::OutOfRange { name, value, range } => {
                 write!(f, "{name} is {value}; valid range {range}")
+            }
+            Error::FramingOutside { low, high, dims } => {
+                let v = |p: &[f64; 3]| format!("{},{},{}", p[0], p[1], p[2]);
+                write!(
+                    f,
+                    "framing box {}..{} holds no voxel of the volume; its indices run 0..={},0..={},0..={}",
+                    v(low),
+                    v(high),
+                    dims[0] - 1,
+                    dims[1] - 1,
+                    dims[2] - 1
+                )
             }
             Error::ShapeSpec { spec, reason } => write!(f, "volume '{spec}': {reason}"),
             Error::UnknownName { what, value, valid } => {

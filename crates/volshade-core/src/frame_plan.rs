@@ -491,6 +491,12 @@ impl FramePlan {
 /// Check the settings and plan a frame of `volume`.
 pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Error> {
     settings.check()?;
+    if let Some([low, high]) = settings.framing.region {
+        let dims = volume.dims();
+        if (0..3).any(|k| high[k] < 0.0 || low[k] > (dims[k] - 1) as f64) {
+            return Err(Error::FramingOutside { low, high, dims });
+        }
+    }
     // Exact normals are the solid's at the stored voxel centres: no planes
     // are inserted for them.
     let interpolation = match settings.shading {

@@ -169,10 +169,7 @@ impl ColourMap {
                 .filter(|v: &f32| (0.0..=255.0).contains(v))
                 .ok_or_else(|| fail(format!("'{v}' is not a grey value 0..=255")))?;
             let hex = hex.trim().strip_prefix('#').unwrap_or(hex.trim());
-            let rgb = (hex.len() == 6)
-                .then(|| [0, 2, 4].map(|k| u8::from_str_radix(&hex[k..k + 2], 16).ok()))
-                .and_then(|c| Some([c[0]?, c[1]?, c[2]?]))
-                .ok_or_else(|| fail(format!("'{hex}' is not #RRGGBB")))?;
+            let rgb = hex_rgb(hex).ok_or_else(|| fail("a stop's colour is not #RRGGBB".into()))?;
             if len == MAX_POINTS {
                 return Err(fail(format!("at most {MAX_POINTS} stops")));
             }
@@ -369,6 +366,17 @@ impl TransferFunction {
     }
 }
 
+/// `RRGGBB`: exactly six hexadecimal digits (no sign, no other
+/// character), as three bytes.
+pub fn hex_rgb(hex: &str) -> Option<[u8; 3]> {
+    let digits = hex.as_bytes();
+    if digits.len() != 6 || !digits.iter().all(u8::is_ascii_hexdigit) {
+        return None;
+    }
+    let byte = |k: usize| u8::from_str_radix(&hex[k..k + 2], 16).ok();
+    Some([byte(0)?, byte(2)?, byte(4)?])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -411,6 +419,21 @@ mod tests {
         assert_eq!(ColourMap::parse(&custom.describe()).unwrap(), custom);
         assert!(ColourMap::parse("0:#00000g").is_err() && ColourMap::parse("purple").is_err());
         assert!(ColourMap::parse("0:#101010,255:#fefefe").unwrap().is_grey());
+    }
+
+    /// Issue 37 (7): a multi-byte character inside a colour used to slice
+    /// a `&str` off a character boundary (a panic), and `+f+f+f` parsed.
+    #[test]
+    fn issue37_7_colours_are_six_ascii_hex_digits() {
+        assert_eq!(hex_rgb("ff8000"), Some([255, 128, 0]));
+        for bad in [
+            "aéaaa", "+f+f+f", "ff80", "ff80000", "-1-1-1", "é", "", "ﬀ00",
+        ] {
+            assert_eq!(hex_rgb(bad), None, "{bad}");
+        }
+        for spec in ["0:#aéaaa", "0:#+f+f+f", "0:#ﬀﬀ"] {
+            assert!(ColourMap::parse(spec).is_err(), "{spec}");
+        }
     }
 
     #[test]

@@ -156,6 +156,52 @@ fn random_u64() -> u64 {
 }
 
 /// What kind of thing a file is, for messages.
+/// The longest file name most file systems take (`NAME_MAX`).
+const NAME_MAX: usize = 255;
+
+/// A name beside `path` for one of its temporaries:
+/// `.NAME.<64 random bits>.SUFFIX`, with NAME shortened (never the random
+/// part) so that the whole stays within [`NAME_MAX`] bytes and a target
+/// whose own name is up to 255 bytes long can still be written.
+fn temporary_named(path: &Path, name: &std::ffi::OsStr, suffix: &str) -> PathBuf {
+    let tail = format!(".{:016x}.{suffix}", random_u64());
+    let room = NAME_MAX - 1 - tail.len();
+    let mut temporary_name = std::ffi::OsString::from(".");
+    let bytes = name.as_encoded_bytes();
+    if bytes.len() <= room {
+        temporary_name.push(name);
+    } else {
+        // Cut at a character boundary, so a UTF-8 name stays UTF-8.
+        let text = name.to_string_lossy();
+        let mut end = room.min(text.len());
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        temporary_name.push(&text[..end]);
+    }
+    temporary_name.push(tail);
+    path.with_file_name(temporary_name)
+}
+
+/// [`temporary_named`] for `path`'s own file name.
+fn temporary_beside(path: &Path, suffix: &str) -> PathBuf {
+    temporary_named(path, path.file_name().unwrap_or_default(), suffix)
+}
+
+/// Whether standard output was closed when the process started. Rust's
+/// runtime then opens `/dev/null` read-write on it, so every write would
+/// vanish and the command would report success; a redirect to `/dev/null`
+/// (`> /dev/null`) is opened write-only and is still honoured.
+fn stdout_was_closed() -> bool {
+    let stdout = std::io::stdout();
+    let (Ok(out), Ok(null)) = (rustix::fs::fstat(&stdout), rustix::fs::stat("/dev/null")) else {
+        return false;
+    };
+    let same = out.st_dev == null.st_dev && out.st_ino == null.st_ino;
+    same && rustix::fs::fcntl_getfl(&stdout)
+        .is_ok_and(|flags| flags & rustix::fs::OFlags::RWMODE == rustix::fs::OFlags::RDWR)
+}
+
 fn kind_of(file_type: &fs::FileType) -> &'static str {
     #[cfg(unix)]
     {
@@ -284,10 +330,7 @@ impl PendingOutput {
         let permissions = fs::metadata(&final_path).ok().map(|m| m.permissions());
         let mut attempts = 0;
         let (temporary, file) = loop {
-            let mut temporary_name = std::ffi::OsString::from(".");
-            temporary_name.push(&name);
-            temporary_name.push(format!(".{:016x}.partial", random_u64()));
-            let temporary = final_path.with_file_name(temporary_name);
+            let temporary = temporary_named(&final_path, &name, "partial");
             match OpenOptions::new()
                 .write(true)
                 .create_new(true)
@@ -334,6 +377,12 @@ impl PendingOutput {
                 "standard output is a terminal; redirect it to a file or a pipe",
             ));
         }
+        if stdout_was_closed() {
+            return Err(refused(
+                path,
+                "standard output is closed; redirect it to a file or a pipe",
+            ));
+        }
         Ok(PendingOutput {
             path: path.to_path_buf(),
             target: Target::Stdout,
@@ -375,8 +424,23 @@ impl PendingOutput {
         }
     }
 
+    /// Flush the buffered bytes and sync the temporary, so that what is
+    /// left to do is the rename (standard output's bytes stay in memory).
+    fn seal(&mut self) -> Result<(), FormatError> {
+        let writer = self.writer.as_mut().expect("sealed before commit");
+        writer.flush().map_err(|e| FormatError::Write {
+            path: self.path.clone(),
+            source: e,
+        })?;
+        if let Sink::File(file) = writer.get_ref() {
+            file.sync_all().map_err(|e| self.error(e))?;
+        }
+        Ok(())
+    }
+
     /// Flush, sync and rename into place (or write standard output).
     pub fn commit(mut self) -> Result<(), FormatError> {
+        self.seal()?;
         let writer = self.writer.take().expect("commit runs once");
         let sink = writer
             .into_inner()
@@ -396,7 +460,6 @@ impl PendingOutput {
                 },
                 Sink::File(file),
             ) => {
-                file.sync_all().map_err(|e| self.error(e))?;
                 drop(file);
                 // The target may have changed kind since it was checked.
                 let policy = OutputPolicy {
@@ -461,10 +524,7 @@ impl ScratchDir {
         let name = output.file_name().unwrap_or_default();
         let mut attempts = 0;
         loop {
-            let mut dir_name = std::ffi::OsString::from(".");
-            dir_name.push(name);
-            dir_name.push(format!(".{:016x}.scratch", random_u64()));
-            let path = output.with_file_name(dir_name);
+            let path = temporary_named(output, name, "scratch");
             let mut builder = fs::DirBuilder::new();
             #[cfg(unix)]
             {
@@ -634,8 +694,65 @@ pub fn write_header_and_samples(
         .writer()
         .write_all(header.as_bytes())
         .map_err(|e| header_out.error(e))?;
-    raw_out.commit()?;
-    header_out.commit()
+    commit_pair(raw_out, header_out)
+}
+
+/// Commit a detached data file and its header together: both are flushed
+/// and synced before either is renamed, and if the header's rename fails
+/// after the data file's, the data file is put back as it was (the old one
+/// restored from a hard link taken before, a new one removed). A full disk
+/// or any write error therefore leaves both files as they were.
+fn commit_pair(mut data: PendingOutput, mut header: PendingOutput) -> Result<(), FormatError> {
+    data.seal()?;
+    header.seal()?;
+    let data_path = match &data.target {
+        Target::File { final_path, .. } => final_path.clone(),
+        Target::Stdout => return Err(refused(&data.path, "a data file cannot be standard output")),
+    };
+    // The data file being replaced, kept under a private name until the
+    // header is in place.
+    let previous = match fs::symlink_metadata(&data_path) {
+        Ok(_) => {
+            let backup = temporary_beside(&data_path, "previous");
+            match fs::hard_link(&data_path, &backup) {
+                Ok(()) => {
+                    register(&backup);
+                    Some(backup)
+                }
+                Err(source) => {
+                    return Err(FormatError::Write {
+                        path: data.path.clone(),
+                        source,
+                    })
+                }
+            }
+        }
+        Err(_) => None,
+    };
+    if let Err(e) = data.commit() {
+        if let Some(backup) = &previous {
+            let _ = fs::remove_file(backup);
+            unregister(backup);
+        }
+        return Err(e);
+    }
+    let result = header.commit();
+    match (&result, &previous) {
+        (Ok(()), Some(backup)) => {
+            let _ = fs::remove_file(backup);
+        }
+        (Err(_), Some(backup)) => {
+            let _ = fs::rename(backup, &data_path);
+        }
+        (Err(_), None) => {
+            let _ = fs::remove_file(&data_path);
+        }
+        (Ok(()), None) => {}
+    }
+    if let Some(backup) = &previous {
+        unregister(backup);
+    }
+    result
 }
 
 #[cfg(test)]
@@ -723,6 +840,64 @@ mod tests {
             .file_type()
             .is_symlink());
         fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Issue 37 (1): when the header cannot be put in place after its data
+    /// file was, the data file goes back to what it was — the old samples
+    /// of a replaced pair, nothing for a new one.
+    #[test]
+    fn issue37_1_a_pair_whose_header_fails_leaves_its_data_file_as_it_was() {
+        for replaced in [true, false] {
+            let dir = scratch(if replaced {
+                "pair-replaced"
+            } else {
+                "pair-new"
+            });
+            let header = dir.join("v.nhdr");
+            let data = detached_data_path(&header);
+            if replaced {
+                fs::write(&header, b"old header").unwrap();
+                fs::write(&data, b"old samples").unwrap();
+            }
+            let policy = OutputPolicy::default();
+            let mut header_out = PendingOutput::create(&header, &policy).unwrap();
+            let mut data_out = PendingOutput::create(&data, &policy).unwrap();
+            data_out.writer().write_all(b"new samples").unwrap();
+            header_out.writer().write_all(b"new header").unwrap();
+            // The header's target turns into a folder: its rename is refused
+            // after the data file's has been made.
+            let _ = fs::remove_file(&header);
+            fs::create_dir(&header).unwrap();
+            assert!(commit_pair(data_out, header_out).is_err());
+            if replaced {
+                assert_eq!(fs::read(&data).unwrap(), b"old samples");
+                assert_eq!(names(&dir), vec!["v.nhdr", "v.nhdr.raw"]);
+            } else {
+                assert_eq!(names(&dir), vec!["v.nhdr"]);
+            }
+            assert!(header.is_dir());
+            assert!(PENDING.lock().unwrap().iter().all(|p| !p.starts_with(&dir)));
+            fs::remove_dir_all(&dir).unwrap();
+        }
+    }
+
+    /// Issue 37 (6): a temporary's name stays within NAME_MAX, cut at a
+    /// character boundary, and keeps its random part and suffix.
+    #[test]
+    fn issue37_6_temporary_names_fit_the_file_system() {
+        for name in [
+            "x.png".to_string(),
+            "é".repeat(125) + "x.png",
+            "y".repeat(255),
+        ] {
+            let t = temporary_beside(&Path::new("/d").join(&name), "partial");
+            let t = t.file_name().unwrap().to_str().unwrap().to_string();
+            assert!(t.len() <= NAME_MAX, "{} bytes", t.len());
+            assert!(t.starts_with('.') && t.ends_with(".partial"), "{t}");
+            if name.len() < 200 {
+                assert!(t.starts_with(&format!(".{name}.")), "{t}");
+            }
+        }
     }
 
     #[test]

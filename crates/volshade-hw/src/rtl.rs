@@ -123,12 +123,130 @@ fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> HwError {
     move |source| HwError::Io { what, source }
 }
 
-/// Where simulators are cached: `VOLSHADE_RTL_CACHE`, else a folder in the
-/// system's temporary directory.
-fn cache_root() -> PathBuf {
-    std::env::var_os("VOLSHADE_RTL_CACHE")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| std::env::temp_dir().join("volshade-rtl-cache"))
+/// Where simulators are cached: `VOLSHADE_RTL_CACHE`, else
+/// `$XDG_CACHE_HOME/volshade/rtl`, else `~/.cache/volshade/rtl` — a folder
+/// of the user's own, never one in the shared temporary directory, since a
+/// cached simulator is executed. The folder is made with mode 0700 and
+/// checked by [`private_folder`] before anything in it is trusted.
+fn cache_root() -> Result<PathBuf, HwError> {
+    let root = cache_location(|name| std::env::var_os(name)).ok_or_else(|| HwError::Rtl {
+        stage: "simulator cache",
+        reason: "neither VOLSHADE_RTL_CACHE, XDG_CACHE_HOME nor HOME names a folder for the simulator cache".into(),
+    })?;
+    let mut builder = std::fs::DirBuilder::new();
+    builder.recursive(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::DirBuilderExt;
+        builder.mode(0o700);
+    }
+    builder
+        .create(&root)
+        .map_err(io(format!("creating {}", root.display())))?;
+    private_folder(&root)?;
+    Ok(root)
+}
+
+/// The cache folder the environment names (see [`cache_root`]), looked up
+/// through `var`; relative XDG_CACHE_HOME and HOME are ignored, as the XDG
+/// specification says.
+fn cache_location(var: impl Fn(&str) -> Option<std::ffi::OsString>) -> Option<PathBuf> {
+    let absolute = |v: std::ffi::OsString| {
+        let p = PathBuf::from(v);
+        p.is_absolute().then_some(p)
+    };
+    if let Some(p) = var("VOLSHADE_RTL_CACHE").filter(|v| !v.is_empty()) {
+        Some(PathBuf::from(p))
+    } else if let Some(p) = var("XDG_CACHE_HOME").and_then(absolute) {
+        Some(p.join("volshade").join("rtl"))
+    } else {
+        var("HOME")
+            .and_then(absolute)
+            .map(|p| p.join(".cache").join("volshade").join("rtl"))
+    }
+}
+
+/// The simulator cached in `dir`, if there is one — and only if it and
+/// the folders it sits in pass [`private_entry`].
+fn cached_simulator(dir: &Path, binary_name: &str) -> Result<Option<PathBuf>, HwError> {
+    let obj = dir.join("obj");
+    let binary = obj.join(binary_name);
+    if std::fs::symlink_metadata(&binary).is_err() {
+        return Ok(None);
+    }
+    private_folder(dir)?;
+    private_folder(&obj)?;
+    private_entry(&binary, false)?;
+    Ok(Some(binary))
+}
+
+/// Refuse `path` unless it is the user's own: not a symbolic link, owned
+/// by the effective user, and writable by nobody else. Everything the RTL
+/// flow executes or writes lies under folders that pass this check.
+fn private_entry(path: &Path, want_dir: bool) -> Result<(), HwError> {
+    let meta =
+        std::fs::symlink_metadata(path).map_err(io(format!("checking {}", path.display())))?;
+    let refuse = |why: &str| {
+        HwError::Rtl {
+        stage: "simulator cache",
+        reason: format!(
+            "{} {why}; volshade runs and writes only what the user owns (remove it or set VOLSHADE_RTL_CACHE)",
+            path.display()
+        ),
+    }
+    };
+    let kind = meta.file_type();
+    if kind.is_symlink() {
+        return Err(refuse("is a symbolic link"));
+    }
+    if want_dir && !kind.is_dir() {
+        return Err(refuse("is not a folder"));
+    }
+    if !want_dir && !kind.is_file() {
+        return Err(refuse("is not a regular file"));
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        if meta.uid() != rustix::process::geteuid().as_raw() {
+            return Err(refuse("belongs to another user"));
+        }
+        if meta.mode() & 0o022 != 0 {
+            return Err(refuse("is writable by other users"));
+        }
+    }
+    Ok(())
+}
+
+/// [`private_entry`] for a folder.
+fn private_folder(path: &Path) -> Result<(), HwError> {
+    private_entry(path, true)
+}
+
+/// A fresh folder under `parent` named `PREFIX.<random>`, made by
+/// `create_dir` with mode 0700 (so it cannot be one planted before).
+fn fresh_folder(parent: &Path, prefix: &str) -> Result<PathBuf, HwError> {
+    use std::hash::{BuildHasher, Hasher};
+    let mut attempts = 0;
+    loop {
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u32(std::process::id());
+        h.write_u32(attempts);
+        let path = parent.join(format!("{prefix}.{:016x}", h.finish()));
+        let mut builder = std::fs::DirBuilder::new();
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::DirBuilderExt;
+            builder.mode(0o700);
+        }
+        match builder.create(&path) {
+            Ok(()) => return Ok(path),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && attempts < 16 => {
+                attempts += 1
+            }
+            Err(e) => return Err(io(format!("creating {}", path.display()))(e)),
+        }
+    }
 }
 
 /// FNV-1a, for the cache key.
@@ -176,19 +294,15 @@ fn build_top(
     for p in parameters {
         h = fnv(p.as_bytes(), h);
     }
-    let root = cache_root();
+    let root = cache_root()?;
     let dir = root.join(format!("{h:016x}"));
-    let binary = dir.join("obj").join(binary_name);
-    if binary.is_file() {
+    if let Some(binary) = cached_simulator(&dir, binary_name)? {
         return Ok((binary, 0.0));
     }
     let started = std::time::Instant::now();
     // Build in a private folder, then rename it into place: concurrent
     // builds of one configuration cannot see each other's half-built files.
-    std::fs::create_dir_all(&root).map_err(io(format!("creating {}", root.display())))?;
-    let work = root.join(format!("{h:016x}.{}.building", std::process::id()));
-    let _ = std::fs::remove_dir_all(&work);
-    std::fs::create_dir_all(&work).map_err(io(format!("creating {}", work.display())))?;
+    let work = fresh_folder(&root, &format!("{h:016x}.building"))?;
     for (name, text) in sources {
         std::fs::write(work.join(name), text).map_err(io(format!("writing {name}")))?;
     }
@@ -238,11 +352,15 @@ fn build_top(
     match std::fs::rename(&work, &dir) {
         Ok(()) => {}
         // Another process finished the same build first.
-        Err(_) if binary.is_file() => {
+        Err(_) if dir.join("obj").join(binary_name).is_file() => {
             let _ = std::fs::remove_dir_all(&work);
+            if let Some(binary) = cached_simulator(&dir, binary_name)? {
+                return Ok((binary, started.elapsed().as_secs_f64()));
+            }
         }
         Err(e) => return Err(io(format!("moving the build to {}", dir.display()))(e)),
     }
+    let binary = dir.join("obj").join(binary_name);
     Ok((binary, started.elapsed().as_secs_f64()))
 }
 
@@ -424,10 +542,7 @@ pub fn cosimulate_sources(
 /// Run `f` in a fresh private folder under the cache (its inputs for the
 /// simulator), removed afterwards whatever `f` returned.
 fn in_work_dir<T>(f: impl FnOnce(&Path) -> Result<T, HwError>) -> Result<T, HwError> {
-    static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let run = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let work = cache_root().join(format!("run-{}-{run}", std::process::id()));
-    std::fs::create_dir_all(&work).map_err(io(format!("creating {}", work.display())))?;
+    let work = fresh_folder(&cache_root()?, "run")?;
     let result = f(&work);
     let _ = std::fs::remove_dir_all(&work);
     result
@@ -646,4 +761,127 @@ pub fn cosimulate_wide_sources(
             run_seconds: started.elapsed().as_secs_f64(),
         })
     })
+}
+
+#[cfg(test)]
+mod cache_tests {
+    //! Issue 37 (2): the simulator cache is the user's own.
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("volshade-hw-cache-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir(&dir).unwrap();
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).unwrap();
+        dir
+    }
+
+    fn plant(dir: &Path) -> PathBuf {
+        let obj = dir.join("obj");
+        std::fs::create_dir_all(&obj).unwrap();
+        for d in [dir, &obj] {
+            std::fs::set_permissions(d, std::fs::Permissions::from_mode(0o700)).unwrap();
+        }
+        let binary = obj.join("sim");
+        std::fs::write(&binary, b"#!/bin/sh\n").unwrap();
+        std::fs::set_permissions(&binary, std::fs::Permissions::from_mode(0o700)).unwrap();
+        binary
+    }
+
+    #[test]
+    fn issue37_2_the_cache_is_never_in_the_shared_temporary_folder() {
+        let env = |pairs: &'static [(&'static str, &'static str)]| {
+            move |name: &str| {
+                pairs
+                    .iter()
+                    .find(|(k, _)| *k == name)
+                    .map(|(_, v)| std::ffi::OsString::from(v))
+            }
+        };
+        assert_eq!(
+            cache_location(env(&[("HOME", "/home/u")])),
+            Some(PathBuf::from("/home/u/.cache/volshade/rtl"))
+        );
+        assert_eq!(
+            cache_location(env(&[("HOME", "/home/u"), ("XDG_CACHE_HOME", "/c")])),
+            Some(PathBuf::from("/c/volshade/rtl"))
+        );
+        // A relative XDG_CACHE_HOME is ignored, as the specification says.
+        assert_eq!(
+            cache_location(env(&[("HOME", "/home/u"), ("XDG_CACHE_HOME", "c")])),
+            Some(PathBuf::from("/home/u/.cache/volshade/rtl"))
+        );
+        assert_eq!(
+            cache_location(env(&[("VOLSHADE_RTL_CACHE", "/x"), ("HOME", "/home/u")])),
+            Some(PathBuf::from("/x"))
+        );
+        assert_eq!(cache_location(env(&[])), None);
+    }
+
+    #[test]
+    fn issue37_2_a_planted_simulator_is_never_run() {
+        let root = scratch("planted");
+        // The user's own entry is used.
+        let own = root.join("own");
+        let binary = plant(&own);
+        assert_eq!(cached_simulator(&own, "sim").unwrap(), Some(binary));
+        assert_eq!(cached_simulator(&root.join("absent"), "sim").unwrap(), None);
+        // Writable by others, at any level.
+        for (level, path) in [
+            ("entry", "open"),
+            ("obj", "open-obj"),
+            ("binary", "open-bin"),
+        ] {
+            let dir = root.join(path);
+            let binary = plant(&dir);
+            let loose = match level {
+                "entry" => dir.clone(),
+                "obj" => dir.join("obj"),
+                _ => binary,
+            };
+            std::fs::set_permissions(&loose, std::fs::Permissions::from_mode(0o777)).unwrap();
+            let e = cached_simulator(&dir, "sim").unwrap_err().to_string();
+            assert!(e.contains("writable by other users"), "{level}: {e}");
+        }
+        // A symbolic link in place of the binary or of a folder.
+        let linked = root.join("linked");
+        let binary = plant(&linked);
+        std::fs::remove_file(&binary).unwrap();
+        std::os::unix::fs::symlink("/bin/true", &binary).unwrap();
+        let e = cached_simulator(&linked, "sim").unwrap_err().to_string();
+        assert!(e.contains("symbolic link"), "{e}");
+        let elsewhere = root.join("elsewhere");
+        plant(&elsewhere);
+        std::os::unix::fs::symlink(&elsewhere, root.join("via-link")).unwrap();
+        let e = cached_simulator(&root.join("via-link"), "sim")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("symbolic link"), "{e}");
+        // Another user's entry (chown needs root; as anyone else the
+        // ownership check is reached through the mode checks above).
+        let theirs = root.join("theirs");
+        plant(&theirs);
+        if rustix::process::geteuid().is_root() {
+            std::os::unix::fs::chown(&theirs, Some(65534), Some(65534)).unwrap();
+            let e = cached_simulator(&theirs, "sim").unwrap_err().to_string();
+            assert!(e.contains("another user"), "{e}");
+        }
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    #[test]
+    fn issue37_2_work_folders_are_fresh_private_and_unpredictable() {
+        let root = scratch("fresh");
+        let a = fresh_folder(&root, "run").unwrap();
+        let b = fresh_folder(&root, "run").unwrap();
+        assert_ne!(a, b);
+        for d in [&a, &b] {
+            let mode = std::fs::metadata(d).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode, 0o700, "{}", d.display());
+            private_folder(d).unwrap();
+        }
+        let _ = std::fs::remove_dir_all(&root);
+    }
 }

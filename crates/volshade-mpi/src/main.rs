@@ -21,7 +21,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 use volshade_cli::args::{InputArgs, RenderArgs, RenderFlags};
-use volshade_cli::render::{check_flags, open_png_output};
+use volshade_cli::render::{check_flags, check_json_output, open_png_output};
 use volshade_formats::animation::{AnimationFormat, AnimationWriter};
 use volshade_formats::output::PendingOutput;
 use volshade_formats::OutputPolicy;
@@ -214,6 +214,7 @@ fn render(ranks: &Ranks, args: MpiRender, policy: &OutputPolicy) -> Result<(), F
     let limit = args.distribution.memory_limit;
     let threads = a.input.threads();
     ranks.agree(check_flags(&a.flags))?;
+    ranks.agree(check_json_output(a.json, &a.output))?;
     let mut output = open_on_rank0(ranks, || open_png_output(&a.output, policy))?;
     let loaded_at = Instant::now();
     let element = element::load(ranks, &a.input, &a.flags, limit)?;
