@@ -50,13 +50,13 @@
 //! along the ray (no classification, no shading), through the colour map.
 
 use crate::buffer_pool::BufferPool;
+use crate::frame::{Frame, StageTimings};
 use crate::frame_plan::ShadingStage;
 use crate::frame_plan::{Blend, BlendStage, FramePlan};
 use crate::gradient_calculator::{GradientEstimator, CENTRAL, CUBIC, SIDES, SPAN_LANES};
 use crate::image_resampling::CoveredImage;
 use crate::plane_buffer::stream_slab_cut;
 use crate::processing_elements::{self, slab_ranges};
-use crate::render::{Frame, StageTimings};
 use crate::shading_table::{IndexFormat, ShadingTable};
 use crate::simd::{mask_words, opaque_mask, CpuLevel};
 use crate::transfer_function::Ramp;

@@ -56,8 +56,8 @@
 use crate::cubic_window::CubicWindow;
 use crate::cut_away::CutAway;
 use crate::error::{out_of_range, Error};
-use crate::shading_table::IndexFormat;
 use crate::simd::CpuLevel;
+use crate::table_index::IndexFormat;
 use crate::volume::Volume;
 use crate::wide_window::{stream_slab_wide, WideWindow};
 
@@ -142,38 +142,7 @@ pub const GAUSSIAN_DEFAULT_SIGMA: u16 = 100;
 /// The widest output register: every estimator's components fit i16.
 pub const OUTPUT_BITS: u32 = 16;
 
-/// An estimator's arithmetic, decided once per frame: the weights the
-/// voxel loop multiplies by and the output shift.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Kernel {
-    /// The 3×3 side weights (`SIDES`).
-    pub side: [[i32; 3]; 3],
-    /// The 5-tap derivative, antisymmetric (`SEPARABLE`).
-    pub derivative: [i32; 5],
-    /// The 5-tap smoothing, symmetric (`SEPARABLE`).
-    pub smoothing: [i32; 5],
-    /// Right shift, rounding half away from zero, to the output register.
-    pub shift: u32,
-}
-
-impl Kernel {
-    /// The exact sum rounded to the output register.
-    #[inline(always)]
-    pub fn round(&self, g: [i32; 3]) -> [i32; 3] {
-        if self.shift == 0 {
-            return g;
-        }
-        let half = 1 << (self.shift - 1);
-        g.map(|v| {
-            let m = (v.abs() + half) >> self.shift;
-            if v < 0 {
-                -m
-            } else {
-                m
-            }
-        })
-    }
-}
+pub use crate::kernel::Kernel;
 
 impl GradientEstimator {
     /// The named estimators, for sweeps and help text.

@@ -50,6 +50,7 @@ pub mod plane_interpolator;
 pub mod wide_window;
 
 pub mod gradient_calculator;
+pub mod kernel;
 
 pub mod classification;
 pub mod simd;
@@ -63,12 +64,14 @@ pub mod lighting;
 pub mod lights_and_shadows;
 pub mod shading;
 pub mod shading_table;
+pub mod table_index;
 pub mod transfer_function;
 
 pub mod compositing;
 pub mod image_resampling;
 
 pub mod classified_volume;
+pub mod frame;
 pub mod render;
 
 pub mod buffer_pool;

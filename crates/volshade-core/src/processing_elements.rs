@@ -496,6 +496,24 @@ impl Default for ElementSpeeds {
     }
 }
 
+/// The planes element `rank` of `elements` owns, and the planes it must
+/// hold (its own with their ghosts, clamped to the volume), for a volume
+/// of `nz` planes rendered with `ghosts` ghost planes. Contiguous, in
+/// plane order, near-equal.
+pub fn element_planes(
+    nz: usize,
+    elements: usize,
+    rank: usize,
+    ghosts: usize,
+) -> (Range<usize>, Range<usize>) {
+    let own = slab_ranges(nz, elements)
+        .get(rank)
+        .cloned()
+        .unwrap_or(nz..nz);
+    let held = own.start.saturating_sub(ghosts)..(own.end + ghosts).min(nz);
+    (own, held)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

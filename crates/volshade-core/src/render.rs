@@ -25,7 +25,6 @@ use crate::classification::SurfaceList;
 use crate::control_unit::merge_keys;
 use crate::error::Error;
 use crate::frame_plan::{BlendStage, Lights};
-use crate::image_resampling::{magnify_on, CoveredImage};
 use crate::lights_and_shadows::{ColumnExtents, PlaneExtents};
 use crate::processing_elements;
 use crate::shading::{shading_pass, Winners};
@@ -38,42 +37,7 @@ pub use crate::frame_plan::{
     DEFAULT_VIEW_LIGHT, MAX_IMAGE_EDGE, MAX_THREADS, MAX_ZOOM, MIN_ZOOM,
 };
 
-/// Wall-clock milliseconds spent in each stage of one frame.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct StageTimings {
-    /// The plane interpolator: planes inserted along a coarse axis.
-    pub interpolation_ms: f64,
-    /// Before the voxels flow: the ±z shadow extents of a lit frame.
-    pub preparation_ms: f64,
-    /// The visibility pass, all processing elements.
-    pub visibility_ms: f64,
-    /// Merging the processing elements' key images.
-    pub merge_ms: f64,
-    /// Gradient and shade of each pixel's winner.
-    pub shading_ms: f64,
-    /// The final 2-D magnification.
-    pub resampling_ms: f64,
-}
-
-/// One rendered frame.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Frame {
-    /// The grey image (a colour frame's luminance) and which pixels some
-    /// voxel reached.
-    pub image: CoveredImage,
-    /// A colour frame's RGB (composite, MIP or MinIP through a colour map
-    /// that is not grey), row by row, the background already under it.
-    pub colour: Option<Vec<[u8; 3]>>,
-    pub plan: FramePlan,
-    pub timings: StageTimings,
-}
-
-impl Frame {
-    /// Pixels some voxel reached.
-    pub fn covered_pixels(&self) -> usize {
-        self.image.covered.iter().filter(|&&c| c).count()
-    }
-}
+pub use crate::frame::{finish, Frame, StageTimings};
 
 /// Render one frame of `volume`, streaming it (with the planes the plan
 /// inserts, if any).
@@ -116,7 +80,7 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
 
     let started = Instant::now();
     let (key_images, extents): (Vec<Vec<u64>>, Vec<PlaneExtents>) = match source {
-        Source::Stream(volume) => crate::sort_last::stream_keys(volume, plan, 0..plan.dims[2]),
+        Source::Stream(volume) => crate::visibility::stream_keys(volume, plan, 0..plan.dims[2]),
         Source::List(list) => {
             // One key image shared by rows: each element keys its band.
             let mut keys = vec![crate::control_unit::EMPTY; plan.base_size[0] * plan.base_size[1]];
@@ -155,16 +119,6 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
         colour: None,
         plan: plan.clone(),
         timings,
-    }
-}
-
-/// The final 2-D step: the base image magnified to the image size, if it differs.
-pub fn finish(plan: &FramePlan, base: CoveredImage) -> CoveredImage {
-    let [width, height] = plan.image_size;
-    if plan.base_size == plan.image_size {
-        base
-    } else {
-        magnify_on(&base, width, height, plan.magnification, plan.threads)
     }
 }
 

@@ -27,7 +27,7 @@
 
 #![allow(unsafe_code)]
 
-use crate::shading_table::IndexFormat;
+use crate::table_index::{bit_length, IndexFormat, TableIndex};
 use std::sync::OnceLock;
 
 /// Vector instruction sets, in increasing order of width.
@@ -435,7 +435,7 @@ pub fn separable_chunks(
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::opaque_mask_scalar;
-    use crate::shading_table::{IndexFormat, TableIndex};
+    use crate::table_index::{IndexFormat, TableIndex};
     use std::arch::x86_64::*;
 
     /// A row's tail shorter than a word, copied into a zeroed 64-byte block.
@@ -1027,6 +1027,109 @@ mod x86 {
             }
             *word = bits & keep(chunk.len());
         }
+    }
+}
+
+/// The portable lanes of the table index, the reference every vector
+/// level is held to, beside the kernels that replace them.
+impl IndexFormat {
+    /// The indices of 16 gradients given as their three components' lanes,
+    /// each as [`IndexFormat::index_of`] gives it: in vector lanes when
+    /// inlined into a vector level's build (`level`, at most what the CPU
+    /// runs; the cube map by [`cube_indices`] on AVX2 and up).
+    #[inline(always)]
+    pub fn index_lanes(&self, level: CpuLevel, c: &[[i32; 16]; 3]) -> [u16; 16] {
+        if let Some(index) = table_indices(level, c, *self) {
+            return index;
+        }
+        let mut index = [0u16; 16];
+        if self.index == TableIndex::CubeMap {
+            return self.index_cube_lanes(level, c);
+        }
+        let (b, drop, top) = (
+            self.bits,
+            self.register_bits - self.bits,
+            self.register_bits - 1,
+        );
+        let mask = (1i32 << b) - 1;
+        let mut shift = [0u32; 16];
+        if self.index == TableIndex::BlockFloatingPoint {
+            // `block_shift`, lane by lane, the bit length from a float's
+            // exponent (no vector leading-zero count before AVX-512 CD).
+            for l in 0..16 {
+                let magnitude = |v: i32| (v ^ (v >> 31)) as u32;
+                let combined = magnitude(c[0][l]) | magnitude(c[1][l]) | magnitude(c[2][l]);
+                shift[l] = (top as i32 - bit_length(combined) as i32).max(0) as u32;
+            }
+        }
+        for l in 0..16 {
+            let code = |k: usize| ((c[k][l] << shift[l]) >> drop) & mask;
+            index[l] = ((code(0) << (2 * b)) | (code(1) << b) | code(2)) as u16;
+        }
+        index
+    }
+
+    /// [`IndexFormat::index_cube`] of 16 gradients in vector lanes: the
+    /// face by lane selects, each ratio ⌊(c + m)·2^k / 2m⌋ as an f32
+    /// quotient truncated. That is exact while the numerator stays below
+    /// 2²⁴: both operands are then exact, and a quotient that is not a
+    /// whole number lies at least 1/2m below the next one, farther than
+    /// its rounding can move it. A chunk with a larger component (beyond
+    /// the register widths translucent frames index) takes the scalar
+    /// division instead; on AVX2 and up, the same arithmetic is
+    /// [`cube_indices`], held to these lanes by the tests.
+    #[inline(always)]
+    fn index_cube_lanes(&self, level: CpuLevel, c: &[[i32; 16]; 3]) -> [u16; 16] {
+        let k = self.cube_bits();
+        if let Some(index) = cube_indices(level, c, k) {
+            return index;
+        }
+        if k > 22 || magnitude_bits(c) >= 1 << (23 - k) {
+            return std::array::from_fn(|l| self.index_cube([c[0][l], c[1][l], c[2][l]]) as u16);
+        }
+        let top = (1i32 << k) - 1;
+        let (mut m, mut face, mut num, mut den) =
+            ([0i32; 16], [0i32; 16], [[0f32; 16]; 2], [0f32; 16]);
+        for l in 0..16 {
+            let (x, y, z) = (c[0][l], c[1][l], c[2][l]);
+            let (ax, ay, az) = (x.abs(), y.abs(), z.abs());
+            // The largest component's axis, ties to the lower one.
+            let on_x = ax >= ay && ax >= az;
+            let on_y = !on_x && ay >= az;
+            let pick = |a: i32, b: i32, c: i32| {
+                if on_x {
+                    a
+                } else if on_y {
+                    b
+                } else {
+                    c
+                }
+            };
+            m[l] = pick(ax, ay, az);
+            face[l] = pick(0, 2, 4) + (pick(x, y, z) < 0) as i32;
+            // The other two in axis order after it, cyclically (a zero
+            // gradient divides by 1, its index set below).
+            num[0][l] = ((pick(y, z, x) + m[l]) << k) as f32;
+            num[1][l] = ((pick(z, x, y) + m[l]) << k) as f32;
+            den[l] = (2 * m[l]).max(1) as f32;
+        }
+        // The whole quotient (below 2^23) read from the mantissa of 2^23
+        // plus it: a float-to-integer conversion without the saturating
+        // checks that keep `as` out of vector lanes.
+        const TWO_23: f32 = 8_388_608.0;
+        let mut code = [[0i32; 16]; 2];
+        for (code, num) in code.iter_mut().zip(&num) {
+            for l in 0..16 {
+                let whole = (num[l] / den[l]).floor() + TWO_23;
+                code[l] = (whole.to_bits() as i32 - TWO_23.to_bits() as i32).min(top);
+            }
+        }
+        let mut index = [0i32; 16];
+        for l in 0..16 {
+            let i = (face[l] << (2 * k)) | (code[0][l] << k) | code[1][l];
+            index[l] = if m[l] == 0 { 0 } else { i };
+        }
+        index.map(|i| i as u16)
     }
 }
 

@@ -43,13 +43,12 @@
 
 use crate::control_unit::{merge_keys, EMPTY};
 use crate::error::Error;
+use crate::frame::{finish, Frame, StageTimings};
 use crate::frame_plan::{BlendStage, FramePlan, Lights};
 use crate::image_resampling::CoveredImage;
 use crate::lights_and_shadows::{ColumnExtents, PlaneExtents};
-use crate::processing_elements::{self, slab_ranges};
-use crate::render::{finish, Frame, StageTimings};
 use crate::shading::{shading_pass, Winners};
-use crate::visibility::stream_pass;
+use crate::visibility::stream_keys;
 use crate::volume::Volume;
 use std::ops::Range;
 use std::time::Instant;
@@ -118,23 +117,7 @@ pub fn prepare_element(
     Ok((grid, grid_own))
 }
 
-/// The planes element `rank` of `elements` owns, and the planes it must
-/// hold (its own with their ghosts, clamped to the volume), for a volume
-/// of `nz` planes rendered with `ghosts` ghost planes. Contiguous, in
-/// plane order, near-equal.
-pub fn element_planes(
-    nz: usize,
-    elements: usize,
-    rank: usize,
-    ghosts: usize,
-) -> (Range<usize>, Range<usize>) {
-    let own = slab_ranges(nz, elements)
-        .get(rank)
-        .cloned()
-        .unwrap_or(nz..nz);
-    let held = own.start.saturating_sub(ghosts)..(own.end + ghosts).min(nz);
-    (own, held)
-}
+pub use crate::processing_elements::element_planes;
 
 /// What an element may render: a surface frame of planes of the frame's
 /// grid (after [`prepare_element`]) it holds with their ghosts.
@@ -384,33 +367,6 @@ pub fn shade_won(
         columns,
     };
     Ok(shading_pass(plan, &winners, &keys).pixels)
-}
-
-/// The visibility pass over `planes` of a streamed volume, a slab of them
-/// per thread: each slab's key image, and the planes' shadow extents in
-/// plane order (empty for a frame without x or y shadows).
-pub(crate) fn stream_keys(
-    volume: &Volume,
-    plan: &FramePlan,
-    planes: Range<usize>,
-) -> (Vec<Vec<u64>>, Vec<PlaneExtents>) {
-    let slabs: Vec<Range<usize>> = slab_ranges(planes.len(), plan.threads)
-        .into_iter()
-        .map(|r| planes.start + r.start..planes.start + r.end)
-        .collect();
-    let slabs = processing_elements::map(plan.threads, &slabs, |planes| {
-        stream_pass(volume, plan, planes)
-    });
-    let mut extents = Vec::new();
-    let keys = slabs
-        .into_iter()
-        .map(|s| {
-            // Slabs are contiguous: their extents concatenate, one per plane.
-            extents.extend(s.extents);
-            s.keys
-        })
-        .collect();
-    (keys, extents)
 }
 
 /// A projection frame's (MIP's or MinIP's) intermediate image of the

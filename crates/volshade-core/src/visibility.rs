@@ -221,6 +221,34 @@ fn band_interval(start: i64, step: i64, low: i64, high: i64) -> Option<(i64, i64
     Some((lo - 1, hi + 1))
 }
 
+/// The visibility pass over `planes` of a streamed volume, a slab of them
+/// per thread: each slab's key image, and the planes' shadow extents in
+/// plane order (empty for a frame without x or y shadows).
+pub(crate) fn stream_keys(
+    volume: &Volume,
+    plan: &FramePlan,
+    planes: Range<usize>,
+) -> (Vec<Vec<u64>>, Vec<PlaneExtents>) {
+    let slabs: Vec<Range<usize>> =
+        crate::processing_elements::slab_ranges(planes.len(), plan.threads)
+            .into_iter()
+            .map(|r| planes.start + r.start..planes.start + r.end)
+            .collect();
+    let slabs = crate::processing_elements::map(plan.threads, &slabs, |planes| {
+        stream_pass(volume, plan, planes)
+    });
+    let mut extents = Vec::new();
+    let keys = slabs
+        .into_iter()
+        .map(|s| {
+            // Slabs are contiguous: their extents concatenate, one per plane.
+            extents.extend(s.extents);
+            s.keys
+        })
+        .collect();
+    (keys, extents)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -11,10 +11,10 @@
 //! first and after the last).
 
 use crate::cut_away::CutAway;
-use crate::gradient_calculator::Kernel;
+use crate::kernel::Kernel;
 use crate::plane_buffer::streamed_plane;
-use crate::shading_table::IndexFormat;
 use crate::simd::CpuLevel;
+use crate::table_index::IndexFormat;
 use crate::volume::Volume;
 use std::ops::Range;
 

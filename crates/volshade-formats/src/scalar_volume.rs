@@ -12,6 +12,7 @@
 //! and back on write.
 
 use crate::error::FormatError;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 /// A stored sample type.
@@ -160,7 +161,7 @@ pub struct ScalarVolume {
     pub nifti_codes: Option<[i16; 2]>,
     /// Set when only a slab of the planes was read
     /// ([`ReadOptions::slab`](crate::ReadOptions)): which, of what.
-    pub part: Option<crate::slab::Part>,
+    pub part: Option<Part>,
 }
 
 /// The identity direction matrix.
@@ -410,4 +411,15 @@ impl ScalarVolume {
         }
         Ok(())
     }
+}
+/// What a slab read (`crate::slab`) holds: planes `held` (its own, `own`, and the ghosts)
+/// of a volume of `dims` voxels. The `ScalarVolume` read is those planes
+/// alone (its `dims[2]` is `held.len()`, one time point: the chosen one), with
+/// the whole volume's spacing, direction and origin (voxel (0, 0, 0) of
+/// the whole).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Part {
+    pub dims: [usize; 3],
+    pub held: Range<usize>,
+    pub own: Range<usize>,
 }

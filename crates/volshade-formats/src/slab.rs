@@ -12,7 +12,6 @@
 use crate::error::FormatError;
 use crate::samples::Compression;
 use crate::scalar_volume::{Limits, ScalarVolume, VoxelType};
-use std::ops::Range;
 use std::path::Path;
 
 /// The formats a slab can be read from, for messages.
@@ -21,7 +20,7 @@ pub const STREAMED: &str = "raw, .nii, and .nrrd/.nhdr/.mha/.mhd with raw (uncom
 /// Which slab to read: processing element `rank` of `elements`, with
 /// `ghosts` planes beyond its own on each side (clamped to the volume),
 /// of time point `time`. The planes are
-/// `volshade_core::sort_last::element_planes`'.
+/// `volshade_core::processing_elements::element_planes`'.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SlabChoice {
     pub elements: usize,
@@ -30,17 +29,7 @@ pub struct SlabChoice {
     pub time: usize,
 }
 
-/// What a slab read holds: planes `held` (its own, `own`, and the ghosts)
-/// of a volume of `dims` voxels. The `ScalarVolume` read is those planes
-/// alone (its `dims[2]` is `held.len()`, one time point: the chosen one), with
-/// the whole volume's spacing, direction and origin (voxel (0, 0, 0) of
-/// the whole).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Part {
-    pub dims: [usize; 3],
-    pub held: Range<usize>,
-    pub own: Range<usize>,
-}
+pub use crate::scalar_volume::Part;
 
 /// The samples a reader reads of samples of `sizes` (its header's
 /// dimensions, time last): `(bytes to skip from the samples' start, bytes
@@ -101,8 +90,12 @@ pub(crate) fn samples_to_read(
             ),
         ));
     }
-    let (own, held) =
-        volshade_core::sort_last::element_planes(nz, choice.elements, choice.rank, choice.ghosts);
+    let (own, held) = volshade_core::processing_elements::element_planes(
+        nz,
+        choice.elements,
+        choice.rank,
+        choice.ghosts,
+    );
     let bytes = limits.check(path, &[dims[0], dims[1], held.len()], voxel_type)?;
     let plane = dims[0] * dims[1] * voxel_type.bytes();
     let skip = (choice.time * plane * nz + held.start * plane) as u64;

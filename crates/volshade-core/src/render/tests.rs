@@ -3,6 +3,7 @@ use crate::axonometric_projection::rotation_from_degrees;
 use crate::classified_volume::ClassifiedVolume;
 use crate::control_unit::DepthImage;
 use crate::gradient_calculator::GradientEstimator;
+use crate::image_resampling::CoveredImage;
 use crate::lighting::LightingModel;
 use crate::shading_table::TableIndex;
 use crate::test_support::SplitMix64;

@@ -1,0 +1,55 @@
+//! What a frame pipeline hands back: the image, its colour, the plan that
+//! made it and the wall-clock time of each stage; and the pipeline's last
+//! step, the base image magnified to the image size. A leaf below every
+//! stage, so that the one-process driver ([`crate::render`]) and the
+//! separate processing elements ([`crate::sort_last`]) make frames alike.
+
+use crate::frame_plan::FramePlan;
+use crate::image_resampling::{magnify_on, CoveredImage};
+
+/// Wall-clock milliseconds spent in each stage of one frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimings {
+    /// The plane interpolator: planes inserted along a coarse axis.
+    pub interpolation_ms: f64,
+    /// Before the voxels flow: the ±z shadow extents of a lit frame.
+    pub preparation_ms: f64,
+    /// The visibility pass, all processing elements.
+    pub visibility_ms: f64,
+    /// Merging the processing elements' key images.
+    pub merge_ms: f64,
+    /// Gradient and shade of each pixel's winner.
+    pub shading_ms: f64,
+    /// The final 2-D magnification.
+    pub resampling_ms: f64,
+}
+
+/// One rendered frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// The grey image (a colour frame's luminance) and which pixels some
+    /// voxel reached.
+    pub image: CoveredImage,
+    /// A colour frame's RGB (composite, MIP or MinIP through a colour map
+    /// that is not grey), row by row, the background already under it.
+    pub colour: Option<Vec<[u8; 3]>>,
+    pub plan: FramePlan,
+    pub timings: StageTimings,
+}
+
+impl Frame {
+    /// Pixels some voxel reached.
+    pub fn covered_pixels(&self) -> usize {
+        self.image.covered.iter().filter(|&&c| c).count()
+    }
+}
+
+/// The final 2-D step: the base image magnified to the image size, if it differs.
+pub fn finish(plan: &FramePlan, base: CoveredImage) -> CoveredImage {
+    let [width, height] = plan.image_size;
+    if plan.base_size == plan.image_size {
+        base
+    } else {
+        magnify_on(&base, width, height, plan.magnification, plan.threads)
+    }
+}
