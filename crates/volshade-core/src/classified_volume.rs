@@ -138,7 +138,7 @@ pub struct TranslucentVolume {
     grid_dims: [usize; 3],
     key: TranslucentKey,
     /// The voxels with any opacity in the slice rows of each principal axis.
-    runs: [crate::compositing::Runs; 3],
+    runs: [crate::runs::Runs; 3],
 }
 
 impl std::fmt::Debug for TranslucentVolume {
@@ -159,7 +159,7 @@ struct TranslucentKey {
     estimator: GradientEstimator,
     resample: Option<Resample>,
     cuts: crate::frame_plan::Cuts,
-    normals: crate::compositing::Normals,
+    normals: crate::translucent_shading::Normals,
 }
 
 impl TranslucentVolume {
@@ -184,11 +184,12 @@ impl TranslucentVolume {
         };
         // Classified twice: with each slab regrouped into columns for the
         // runs along x, in scanlines for those along y and z.
-        use crate::compositing::{classify_planes, RowOrder, Runs};
+        use crate::runs::{RowOrder, Runs};
+        use crate::translucent_classification::classify_planes;
         let planes = 0..plan.dims[2];
         let columns = classify_planes(&plan, c, &grid, &key.normals, planes, RowOrder::Planes(0));
         let along_x = columns.into_runs(0, plan.threads);
-        let classified = crate::compositing::classify(&plan, c, &grid, &key.normals);
+        let classified = crate::translucent_classification::classify(&plan, c, &grid, &key.normals);
         let along_y = Runs::of(&classified, 1, plan.threads);
         let runs = [along_x, along_y, classified.into_runs(2, plan.threads)];
         Ok(TranslucentVolume {
@@ -200,18 +201,19 @@ impl TranslucentVolume {
     }
 
     fn key_of(plan: &FramePlan, settings: &RenderSettings) -> Option<TranslucentKey> {
-        let normals = crate::compositing::Normals::of(plan);
+        let normals = crate::translucent_shading::Normals::of(plan);
         match (&settings.blend, &normals) {
-            (crate::frame_plan::Blend::Composite(c), crate::compositing::Normals::Table(_)) => {
-                Some(TranslucentKey {
-                    opacity: c.transfer.opacity,
-                    gradient: c.transfer.gradient,
-                    estimator: plan.estimator,
-                    resample: plan.resample,
-                    cuts: plan.cuts,
-                    normals,
-                })
-            }
+            (
+                crate::frame_plan::Blend::Composite(c),
+                crate::translucent_shading::Normals::Table(_),
+            ) => Some(TranslucentKey {
+                opacity: c.transfer.opacity,
+                gradient: c.transfer.gradient,
+                estimator: plan.estimator,
+                resample: plan.resample,
+                cuts: plan.cuts,
+                normals,
+            }),
             _ => None,
         }
     }

@@ -53,3 +53,8 @@ pub fn finish(plan: &FramePlan, base: CoveredImage) -> CoveredImage {
         magnify_on(&base, width, height, plan.magnification, plan.threads)
     }
 }
+
+/// Milliseconds since `since`, for the stage timings.
+pub(crate) fn ms(since: std::time::Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}

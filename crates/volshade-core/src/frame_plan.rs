@@ -20,6 +20,7 @@ use crate::lights_and_shadows::{AxisLight, AxisLights};
 use crate::occlusion::Occlusion;
 use crate::plane_interpolator::{Interpolation, Resample};
 use crate::shading_table::{IndexFormat, TableIndex};
+use crate::shear_warp::{round_base, CompositePlan, ProjectionPlan, ShearWarp, CORRECTION_STEPS};
 use crate::simd::CpuLevel;
 use crate::transfer_function::{ColourMap, TransferFunction};
 use crate::volume::Volume;
@@ -467,9 +468,9 @@ pub struct FramePlan {
 #[derive(Clone, Debug, PartialEq)]
 pub enum BlendStage {
     Surface,
-    Composite(Box<crate::compositing::CompositePlan>),
-    Maximum(Box<crate::compositing::ProjectionPlan>),
-    Minimum(Box<crate::compositing::ProjectionPlan>),
+    Composite(Box<CompositePlan>),
+    Maximum(Box<ProjectionPlan>),
+    Minimum(Box<ProjectionPlan>),
 }
 
 impl FramePlan {
@@ -633,18 +634,9 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         cuts,
         cpu: settings.cpu.unwrap_or_else(CpuLevel::current),
         threads: settings.threads,
-        blend: crate::compositing::plan_blend(
+        blend: plan_blend(
             &settings.blend,
-            || {
-                crate::compositing::ShearWarp::new(
-                    &rotation,
-                    dims,
-                    spacing,
-                    scale,
-                    pivot,
-                    image_centre,
-                )
-            },
+            || ShearWarp::new(&rotation, dims, spacing, scale, pivot, image_centre),
             spacing,
             settings.estimator,
             settings.depth_cue,
@@ -652,6 +644,49 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         pivot,
         image_centre,
     })
+}
+
+/// The blend stage for a frame's settings; `geometry` makes the frame's
+/// shear-warp factorisation (only a translucent or projection blend asks).
+fn plan_blend(
+    blend: &Blend,
+    geometry: impl Fn() -> ShearWarp,
+    spacing: [f64; 3],
+    estimator: GradientEstimator,
+    depth_cue: f32,
+) -> BlendStage {
+    let projection =
+        |colour: &crate::transfer_function::ColourMap, depth_cue: f32| ProjectionPlan {
+            shear_warp: geometry(),
+            colour: colour.table(),
+            grey: colour.is_grey(),
+            depth_cue,
+        };
+    match blend {
+        Blend::Surface => BlendStage::Surface,
+        Blend::Maximum(c) => BlendStage::Maximum(Box::new(projection(c, depth_cue))),
+        Blend::Minimum(c) => BlendStage::Minimum(Box::new(projection(c, 0.0))),
+        Blend::Composite(c) => {
+            let shear_warp = geometry();
+            let opacity = c.transfer.opacity_table();
+            let gain = 2.0 * estimator.max_magnitude() as f64 / 255.0;
+            BlendStage::Composite(Box::new(CompositePlan {
+                shear_warp,
+                opacity,
+                least_translucent: (0..=255u8).find(|&g| opacity[g as usize] > 0.0),
+                base: std::array::from_fn(|g| {
+                    round_base(opacity[g].clamp(0.0, 1.0) * CORRECTION_STEPS as f32)
+                }),
+                correction: shear_warp.sample_mm as f32,
+                colour: c.transfer.colour.table(),
+                grey: c.transfer.colour.is_grey(),
+                gradient: c.transfer.gradient,
+                gradient_scale: spacing.map(|s| gain * s),
+                termination: c.termination,
+                background: c.background,
+            }))
+        }
+    }
 }
 
 fn axis_lighting(

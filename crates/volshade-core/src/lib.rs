@@ -69,6 +69,12 @@ pub mod transfer_function;
 
 pub mod compositing;
 pub mod image_resampling;
+pub mod projection;
+pub mod runs;
+pub mod shear_warp;
+pub mod translucent_classification;
+pub mod translucent_shading;
+pub mod warp;
 
 pub mod classified_volume;
 pub mod frame;

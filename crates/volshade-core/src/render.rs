@@ -22,14 +22,20 @@
 //! computes it.
 
 use crate::classification::SurfaceList;
+use crate::compositing::finish_composite;
 use crate::control_unit::merge_keys;
 use crate::error::Error;
 use crate::frame_plan::{BlendStage, Lights};
 use crate::lights_and_shadows::{ColumnExtents, PlaneExtents};
 use crate::processing_elements;
+use crate::projection::project;
+use crate::runs::RowOrder;
 use crate::shading::{shading_pass, Winners};
+use crate::translucent_classification::classify_planes;
+use crate::translucent_shading::Normals;
 use crate::visibility::list_pass;
 use crate::volume::Volume;
+use crate::warp::warp_projection;
 use std::time::Instant;
 
 pub use crate::frame_plan::{
@@ -46,7 +52,7 @@ pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error
     let started = Instant::now();
     let stages = |grid: &Volume| match plan.blend {
         BlendStage::Surface => run(&plan, Source::Stream(grid)),
-        _ => crate::compositing::run(&plan, grid),
+        _ => run_shear_warp(&plan, grid),
     };
     let Some(resample) = plan.resample else {
         return Ok(stages(volume));
@@ -117,6 +123,43 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
     Frame {
         image,
         colour: None,
+        plan: plan.clone(),
+        timings,
+    }
+}
+
+/// Run a translucent or projection frame on `volume` (the streamed grid).
+pub(crate) fn run_shear_warp(plan: &FramePlan, volume: &Volume) -> Frame {
+    let mut timings = StageTimings::default();
+    let (image, colour) = match &plan.blend {
+        BlendStage::Surface => unreachable!("surface frames run the visibility pipeline"),
+        BlendStage::Composite(c) => {
+            let started = Instant::now();
+            let normals = Normals::of(plan);
+            // The frame's own axis only: along x or y each slab's voxels
+            // regrouped into its plane order as the slab finishes, and the
+            // rows read where the slabs left them.
+            let principal = c.shear_warp.principal;
+            let order = RowOrder::of(principal);
+            let classified = classify_planes(plan, c, volume, &normals, 0..plan.dims[2], order);
+            let runs = classified.into_runs(principal, plan.threads);
+            timings.preparation_ms = ms(started);
+            return finish_composite(plan, &runs, &normals, timings);
+        }
+        BlendStage::Maximum(p) | BlendStage::Minimum(p) => {
+            let maximum = matches!(plan.blend, BlendStage::Maximum(_));
+            let started = Instant::now();
+            let intermediate = project(plan, p, volume, maximum, 0..plan.dims[2]);
+            timings.visibility_ms = ms(started);
+            let started = Instant::now();
+            let out = warp_projection(plan, p, &intermediate);
+            timings.resampling_ms = ms(started);
+            out
+        }
+    };
+    Frame {
+        image,
+        colour,
         plan: plan.clone(),
         timings,
     }

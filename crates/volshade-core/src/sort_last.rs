@@ -384,7 +384,7 @@ pub fn project_element(
         _ => return Err(blend_refused(plan)),
     };
     check_planes(volume, plan, &own)?;
-    Ok(crate::compositing::project(plan, p, volume, maximum, own))
+    Ok(crate::projection::project(plan, p, volume, maximum, own))
 }
 
 /// Merge another element's projection image into `into`: the larger
@@ -406,7 +406,7 @@ pub fn finish_projection(plan: &FramePlan, intermediate: &[(f32, bool)]) -> Resu
         _ => return Err(blend_refused(plan)),
     };
     let started = Instant::now();
-    let warped = crate::compositing::warp_projection(plan, p, intermediate);
+    let warped = crate::warp::warp_projection(plan, p, intermediate);
     Ok(warped_frame(plan, warped, started))
 }
 
@@ -477,7 +477,7 @@ pub fn composite_turn(
     element: &crate::compositing::ElementClassification,
     own: Range<usize>,
     rows: Range<usize>,
-    accumulators: &mut [crate::compositing::Accumulator],
+    accumulators: &mut [crate::shear_warp::Accumulator],
 ) -> Result<(), Error> {
     let BlendStage::Composite(c) = &plan.blend else {
         return Err(blend_refused(plan));
@@ -505,7 +505,7 @@ pub fn composite_size(plan: &FramePlan) -> Result<[usize; 2], Error> {
 /// The frame of the last element's accumulators: the pipeline's warp.
 pub fn finish_composite_frame(
     plan: &FramePlan,
-    accumulators: &[crate::compositing::Accumulator],
+    accumulators: &[crate::shear_warp::Accumulator],
 ) -> Result<Frame, Error> {
     let BlendStage::Composite(c) = &plan.blend else {
         return Err(blend_refused(plan));

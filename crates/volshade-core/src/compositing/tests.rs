@@ -1,10 +1,18 @@
 use super::*;
 use crate::frame_plan::{Blend, Compositing, RenderSettings, Shading};
+use crate::gradient_calculator::{CENTRAL, CUBIC, SIDES};
 use crate::lighting::LightingModel;
 use crate::plane_interpolator::Interpolation;
+use crate::processing_elements::slab_ranges;
+use crate::projection::*;
 use crate::render::render;
+use crate::runs::*;
+use crate::shear_warp::*;
 use crate::test_support::SplitMix64;
 use crate::transfer_function::{ColourMap, TransferFunction};
+use crate::translucent_classification::*;
+use crate::translucent_shading::*;
+use crate::warp::*;
 
 /// Smooth random values: a few random blobs summed, 0..=255.
 fn smooth_volume(dims: [usize; 3], spacing: [f64; 3], seed: u64) -> Volume {
