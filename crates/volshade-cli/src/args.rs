@@ -3,6 +3,7 @@
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
+use volshade_core::render::Reduction;
 use volshade_core::GradientEstimator;
 
 #[derive(Parser, Debug)]
@@ -522,10 +523,10 @@ pub struct RenderFlags {
 pub struct BlendFlags {
     /// How the voxels along a ray become a pixel: `surface` (the first
     /// voxel at or above the threshold, shaded: the paper's), `composite`
-    /// (front-to-back "over" through --opacity and --colour, shaded),
-    /// `mip` or `minip` (largest or smallest grey value, through --colour).
-    /// Default: surface, or composite with --preset.
-    #[arg(long, value_enum)]
+    /// (front-to-back "over" through --opacity and --colour, shaded), or a
+    /// projection through --colour: `mip` or `minip` (largest or smallest
+    /// grey value). Default: surface, or composite with --preset.
+    #[arg(long, value_name = "BLEND", value_parser = parse_blend)]
     pub blend: Option<BlendArg>,
     /// Opacity by windowed grey value for composite: V:A,... (V 0..=255, A
     /// 0..=1, the opacity of a 1 mm layer), piecewise linear. Default
@@ -558,12 +559,39 @@ pub struct BlendFlags {
     pub background: [u8; 3],
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+/// A `--blend` name: surface, composite, or an intensity projection by
+/// its reduction's name (the list is the core's, [`Reduction::ALL`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BlendArg {
     Surface,
     Composite,
-    Mip,
-    Minip,
+    Projection(Reduction),
+}
+
+impl BlendArg {
+    pub fn name(self) -> &'static str {
+        match self {
+            BlendArg::Surface => "surface",
+            BlendArg::Composite => "composite",
+            BlendArg::Projection(r) => r.name(),
+        }
+    }
+}
+
+fn parse_blend(s: &str) -> Result<BlendArg, String> {
+    match s {
+        "surface" => Ok(BlendArg::Surface),
+        "composite" => Ok(BlendArg::Composite),
+        _ => Reduction::from_name(s)
+            .map(BlendArg::Projection)
+            .ok_or_else(|| {
+                let names: Vec<&str> = ["surface", "composite"]
+                    .into_iter()
+                    .chain(Reduction::ALL.iter().map(|r| r.name()))
+                    .collect();
+                format!("expected one of {}", names.join(", "))
+            }),
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -29,7 +29,7 @@ use anyhow::Result;
 use std::time::Instant;
 use volshade_core::cut_away::{Cut, CutAway, CutShows};
 use volshade_core::lights_and_shadows::AxisLights;
-use volshade_core::render::{render, Blend, RenderSettings, Shading, StageTimings};
+use volshade_core::render::{render, Blend, RenderSettings, Shading};
 use volshade_core::{ClassifiedVolume, TableIndex, TranslucentVolume, Volume};
 
 /// The view of frame k, in degrees about x, y, z.
@@ -67,7 +67,8 @@ struct Row {
     voxels: usize,
     threads: usize,
     frames_ms: Vec<f64>,
-    stages: Vec<StageTimings>,
+    /// Each timed frame's stages, by name (`StageTimings::by_stage`).
+    stages: Vec<Vec<(&'static str, f64)>>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -80,8 +81,16 @@ impl Row {
         median(self.frames_ms.clone())
     }
 
-    fn stage(&self, f: impl Fn(&StageTimings) -> f64) -> f64 {
-        median(self.stages.iter().map(f).collect())
+    /// The median of each stage the frames ran, by name.
+    fn stages(&self) -> Vec<(&'static str, f64)> {
+        let Some(first) = self.stages.first() else {
+            return Vec::new();
+        };
+        first
+            .iter()
+            .enumerate()
+            .map(|(k, &(name, _))| (name, median(self.stages.iter().map(|s| s[k].1).collect())))
+            .collect()
     }
 }
 
@@ -198,22 +207,23 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     settings.cut_away = CutAway::new(&[corner], CutShows::Grey)?;
                 }
                 let started = Instant::now();
+                let by_stage = |f: volshade_core::Frame| f.timings.by_stage(&f.plan.blend);
                 let timings = match (row.mode, &classified) {
                     (Mode::ReadPass, _) => {
                         std::hint::black_box(volume.read_pass(row.threads));
-                        StageTimings::default()
+                        Vec::new()
                     }
-                    (Mode::Static, Some(c)) => c.render(&settings)?.timings,
+                    (Mode::Static, Some(c)) => by_stage(c.render(&settings)?),
                     (Mode::Static, None) if translucent.is_some() => translucent
                         .as_ref()
                         .map(|t| t.render(&settings))
                         .transpose()?
-                        .map(|f| f.timings)
+                        .map(by_stage)
                         .unwrap_or_default(),
                     (Mode::PaperOrder, _) => {
-                        volshade_core::reference::render(volume, &settings)?.timings
+                        by_stage(volshade_core::reference::render(volume, &settings)?)
                     }
-                    _ => render(volume, &settings)?.timings,
+                    _ => by_stage(render(volume, &settings)?),
                 };
                 let elapsed = started.elapsed().as_secs_f64() * 1e3;
                 if frame > 0 {
@@ -247,13 +257,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     "fps": 1e3 / ms,
                     "ns_per_voxel": ms * 1e6 / r.voxels as f64,
                     "read_pass_ratio": ms / read_ms(r),
-                    "stages_ms": {
-                        "preparation": r.stage(|t| t.preparation_ms),
-                        "visibility": r.stage(|t| t.visibility_ms),
-                        "merge": r.stage(|t| t.merge_ms),
-                        "shading": r.stage(|t| t.shading_ms),
-                        "resampling": r.stage(|t| t.resampling_ms),
-                    },
+                    "stages_ms": r
+                        .stages()
+                        .into_iter()
+                        .map(|(name, t)| (name.to_string(), serde_json::Value::from(t)))
+                        .collect::<serde_json::Map<_, _>>(),
                     "cpu": volshade_core::simd::CpuLevel::current().name(),
                     "blend": blend_name,
                 })
@@ -271,7 +279,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         volshade_core::simd::CpuLevel::current().name()
     );
     out!(
-        "{:<32} {:<11} {:>10} {:>3} {:>9} {:>7} {:>7} {:>6}  {:>6} {:>6} {:>6} {:>6} {:>6}",
+        "{:<32} {:<11} {:>10} {:>3} {:>9} {:>7} {:>7} {:>6}  stages, ms",
         "volume",
         "mode",
         "voxels",
@@ -280,16 +288,17 @@ pub fn run(args: BenchArgs) -> Result<()> {
         "fps",
         "ns/vox",
         "×read",
-        "prep",
-        "visib",
-        "merge",
-        "shade",
-        "resmp"
     );
     for r in &rows {
         let ms = r.ms();
+        let stages: Vec<String> = r
+            .stages()
+            .into_iter()
+            .filter(|&(name, _)| name != "interpolation")
+            .map(|(name, t)| format!("{name} {t:.2}"))
+            .collect();
         out!(
-            "{:<32} {:<11} {:>10} {:>3} {:>9.2} {:>7.1} {:>7.3} {:>6.2}  {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2}",
+            "{:<32} {:<11} {:>10} {:>3} {:>9.2} {:>7.1} {:>7.3} {:>6.2}  {}",
             r.input,
             r.mode.name(),
             r.voxels,
@@ -298,11 +307,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             1e3 / ms,
             ms * 1e6 / r.voxels as f64,
             ms / read_ms(r),
-            r.stage(|t| t.preparation_ms),
-            r.stage(|t| t.visibility_ms),
-            r.stage(|t| t.merge_ms),
-            r.stage(|t| t.shading_ms),
-            r.stage(|t| t.resampling_ms),
+            stages.join(", "),
         );
     }
     for p in &prepared {

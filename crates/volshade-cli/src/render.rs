@@ -11,7 +11,7 @@ use volshade_core::cut_away::{Cut, CutAway, CutShows, MAX_CUTS};
 use volshade_core::lights_and_shadows::AxisLights;
 use volshade_core::plane_interpolator::Interpolation;
 use volshade_core::render::{
-    render, Blend, Compositing, Fit, Framing, Light, RenderSettings, Shading,
+    render, Blend, Compositing, Fit, Framing, Light, Reduction, RenderSettings, Shading,
 };
 use volshade_core::transfer_function::{ColourMap, TransferFunction};
 use volshade_core::{LightingModel, SpecularModel, TableIndex};
@@ -110,18 +110,21 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "interpolated": frame.plan.resample.map(|r| serde_json::json!({
                 "axis": (["x", "y", "z"][r.axis]), "planes_per_slice": r.factor, "grid": frame.plan.dims,
             })),
-            "ms": {
-                "volume": volume_ms,
-                "interpolation": t.interpolation_ms,
-                "preparation": t.preparation_ms,
-                "visibility": t.visibility_ms,
-                "merge": t.merge_ms,
-                "shading": t.shading_ms,
-                "resampling": t.resampling_ms,
-                "encode": encode_ms,
-                "total": started.elapsed().as_secs_f64() * 1e3,
-            },
+            "ms": serde_json::Value::Null,
         });
+        // The stages this blend ran, each under its own name.
+        let mut ms = serde_json::Map::new();
+        ms.insert("volume".into(), volume_ms.into());
+        for (stage, t) in t.by_stage(&frame.plan.blend) {
+            ms.insert(stage.into(), t.into());
+        }
+        ms.insert("encode".into(), encode_ms.into());
+        ms.insert(
+            "total".into(),
+            (started.elapsed().as_secs_f64() * 1e3).into(),
+        );
+        let mut line = line;
+        line["ms"] = serde_json::Value::Object(ms);
         out!("{line}");
     }
     Ok(())
@@ -244,29 +247,28 @@ pub fn blend(flags: &BlendFlags) -> Result<Blend> {
         ("--opacity-gradient", flags.opacity_gradient.is_some()),
         ("--preset", flags.preset.is_some()),
     ];
-    if flags.depth_cue != 0.0 && chosen != BlendArg::Mip {
+    if flags.depth_cue != 0.0 && chosen != BlendArg::Projection(Reduction::Maximum) {
         bail!(
             "--depth-cue: only with --blend mip (the blend is {})",
-            blend_name(chosen)
+            chosen.name()
         );
     }
     if chosen != BlendArg::Composite {
         if let Some((flag, _)) = composite_only.iter().find(|(_, given)| *given) {
             bail!(
                 "{flag}: only with --blend composite (the blend is {})",
-                blend_name(chosen)
+                chosen.name()
             );
         }
     }
     Ok(match chosen {
         BlendArg::Surface => {
             if flags.colour.is_some() {
-                bail!("--colour: only with --blend composite, mip or minip");
+                bail!("--colour: only with --blend composite or a projection");
             }
             Blend::Surface
         }
-        BlendArg::Mip => Blend::Maximum(colour()?.unwrap_or_default()),
-        BlendArg::Minip => Blend::Minimum(colour()?.unwrap_or_default()),
+        BlendArg::Projection(r) => Blend::Projection(r, colour()?.unwrap_or_default()),
         BlendArg::Composite => {
             let mut transfer = match &flags.preset {
                 Some(name) => {
@@ -305,16 +307,7 @@ fn framed_from(blend: &Blend, threshold: u8) -> u8 {
         Blend::Composite(c) => (1..=255u8)
             .find(|&v| c.transfer.opacity.at(v as f32) > 0.0)
             .unwrap_or(255),
-        Blend::Maximum(_) | Blend::Minimum(_) => 1,
-    }
-}
-
-fn blend_name(b: BlendArg) -> &'static str {
-    match b {
-        BlendArg::Surface => "surface",
-        BlendArg::Composite => "composite",
-        BlendArg::Mip => "mip",
-        BlendArg::Minip => "minip",
+        Blend::Projection(..) => 1,
     }
 }
 

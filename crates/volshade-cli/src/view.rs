@@ -6,7 +6,7 @@ use crate::render::settings;
 use anyhow::Result;
 use std::sync::Arc;
 use volshade_core::cut_away::CutShows;
-use volshade_core::render::{Blend, Fit, Light, Shading};
+use volshade_core::render::{Blend, Fit, Light, Reduction, Shading};
 use volshade_viewer::{script, ViewerConfig};
 
 pub fn run(args: ViewArgs, policy: &volshade_formats::OutputPolicy) -> Result<()> {
@@ -174,12 +174,12 @@ fn render_args(frame: &volshade_viewer::Rendered) -> Vec<String> {
     }
     match &s.blend {
         Blend::Surface => {}
-        Blend::Maximum(colour) | Blend::Minimum(colour) => {
+        Blend::Projection(reduction, colour) => {
             args.push("--blend".into());
             args.push(s.blend.name().into());
             args.push("--colour".into());
             args.push(colour.describe());
-            if s.depth_cue != 0.0 && matches!(s.blend, Blend::Maximum(_)) {
+            if s.depth_cue != 0.0 && *reduction == Reduction::Maximum {
                 args.push("--depth-cue".into());
                 args.push(s.depth_cue.to_string());
             }

@@ -632,7 +632,16 @@ fn bench_reports_rows_for_one_thread_and_all() {
         for key in ["ms_per_frame", "fps", "ns_per_voxel"] {
             assert!(r[key].as_f64().unwrap() > 0.0, "{key}");
         }
-        assert!(r["stages_ms"]["visibility"].as_f64().is_some());
+        // Each row reports the stages its frames ran, by name: a surface
+        // frame's; a read pass has none.
+        let stages = r["stages_ms"].as_object().unwrap();
+        if r["mode"] == "read-pass" {
+            assert!(stages.is_empty(), "{stages:?}");
+        } else {
+            for stage in ["visibility", "merge", "shading", "resampling"] {
+                assert!(stages[stage].as_f64().is_some(), "{stage}: {stages:?}");
+            }
+        }
     }
     let prepared = &v["prepared"][0];
     assert!(

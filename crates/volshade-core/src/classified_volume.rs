@@ -242,11 +242,9 @@ impl TranslucentVolume {
                 unreachable!("key_of took a composite plan")
             };
             let principal = c.shear_warp.principal;
-            Ok(crate::compositing::finish_composite(
+            Ok(run(
                 &plan,
-                &self.runs[principal],
-                &self.key.normals,
-                Default::default(),
+                Source::Runs(&self.runs[principal], &self.key.normals),
             ))
         } else {
             crate::render::render(&self.volume, settings)

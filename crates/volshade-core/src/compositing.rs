@@ -88,7 +88,7 @@ pub(crate) fn finish_composite(
         let started = Instant::now();
         let mut intermediate = vec![[0f32; C]; c.shear_warp.size[0] * c.shear_warp.size[1]];
         composite(plan, c, runs, tables, &mut intermediate, 0, 0..plan.dims[2]);
-        timings.visibility_ms = ms(started);
+        timings.compositing_ms = ms(started);
         let started = Instant::now();
         let out = warp_composite(plan, c, &intermediate, runs.reach(&c.shear_warp));
         timings.resampling_ms = ms(started);
@@ -265,7 +265,7 @@ pub(crate) fn composite_band<'r, const C: usize>(
     // colour / 255 per channel, premultiplied by the sample's α·I below.
     let colour: [[f32; 3]; 256] = c.colour.map(|rgb| rgb.map(|v| v as f32 / 255.0));
     let termination = c.termination;
-    let level = CpuLevel::current();
+    let level = plan.cpu;
     // Per row, a bit for each pixel whose opacity reached the termination.
     let words = width.div_ceil(64);
     let mut done = vec![0u64; rows * words];

@@ -14,14 +14,50 @@ pub struct StageTimings {
     pub interpolation_ms: f64,
     /// Before the voxels flow: the ±z shadow extents of a lit frame.
     pub preparation_ms: f64,
+    /// Compositing's classification: every voxel's opacity and shade
+    /// index, as runs along the principal axis.
+    pub classification_ms: f64,
     /// The visibility pass, all processing elements.
     pub visibility_ms: f64,
     /// Merging the processing elements' key images.
     pub merge_ms: f64,
-    /// Gradient and shade of each pixel's winner.
+    /// Gradient and shade of each pixel's winner; compositing's tables for
+    /// the frame's light and sample distance.
     pub shading_ms: f64,
-    /// The final 2-D magnification.
+    /// The pass along the rays of a translucent or projection frame:
+    /// "over", or the reduction.
+    pub compositing_ms: f64,
+    /// The final 2-D step: the magnification, or the shear-warp's warp.
     pub resampling_ms: f64,
+}
+
+impl StageTimings {
+    /// The stages a frame of `blend` runs, named as `--json` and `bench`
+    /// report them, in the order the data flows.
+    pub fn by_stage(&self, blend: &crate::frame_plan::BlendStage) -> Vec<(&'static str, f64)> {
+        use crate::frame_plan::BlendStage;
+        let mut stages = vec![("interpolation", self.interpolation_ms)];
+        stages.extend(match blend {
+            BlendStage::Surface => vec![
+                ("preparation", self.preparation_ms),
+                ("visibility", self.visibility_ms),
+                ("merge", self.merge_ms),
+                ("shading", self.shading_ms),
+                ("resampling", self.resampling_ms),
+            ],
+            BlendStage::Composite(_) => vec![
+                ("classification", self.classification_ms),
+                ("shading", self.shading_ms),
+                ("compositing", self.compositing_ms),
+                ("warp", self.resampling_ms),
+            ],
+            BlendStage::Projection(_) => vec![
+                ("projection", self.compositing_ms),
+                ("warp", self.resampling_ms),
+            ],
+        });
+        stages
+    }
 }
 
 /// One rendered frame.

@@ -20,6 +20,7 @@ use crate::lights_and_shadows::{AxisLight, AxisLights};
 use crate::occlusion::Occlusion;
 use crate::plane_interpolator::{Interpolation, Resample};
 use crate::shading_table::{IndexFormat, TableIndex};
+pub use crate::shear_warp::Reduction;
 use crate::shear_warp::{round_base, CompositePlan, ProjectionPlan, ShearWarp, CORRECTION_STEPS};
 use crate::simd::CpuLevel;
 use crate::transfer_function::{ColourMap, TransferFunction};
@@ -106,10 +107,9 @@ pub enum Blend {
     Surface,
     /// Front-to-back "over" of classified, shaded samples (see `compositing`).
     Composite(Compositing),
-    /// The largest grey value along the ray, through a colour map.
-    Maximum(ColourMap),
-    /// The smallest grey value along the ray, through a colour map.
-    Minimum(ColourMap),
+    /// An intensity projection: the samples along the ray reduced to one
+    /// value (the largest, the smallest, …), through a colour map.
+    Projection(Reduction, ColourMap),
 }
 
 /// A composited frame's settings.
@@ -139,8 +139,7 @@ impl Blend {
         match self {
             Blend::Surface => "surface",
             Blend::Composite(_) => "composite",
-            Blend::Maximum(_) => "mip",
-            Blend::Minimum(_) => "minip",
+            Blend::Projection(r, _) => r.name(),
         }
     }
 
@@ -149,7 +148,7 @@ impl Blend {
         match self {
             Blend::Surface => None,
             Blend::Composite(c) => Some(&c.transfer.colour),
-            Blend::Maximum(c) | Blend::Minimum(c) => Some(c),
+            Blend::Projection(_, c) => Some(c),
         }
     }
 }
@@ -469,8 +468,7 @@ pub struct FramePlan {
 pub enum BlendStage {
     Surface,
     Composite(Box<CompositePlan>),
-    Maximum(Box<ProjectionPlan>),
-    Minimum(Box<ProjectionPlan>),
+    Projection(Box<ProjectionPlan>),
 }
 
 impl FramePlan {
@@ -656,16 +654,21 @@ fn plan_blend(
     depth_cue: f32,
 ) -> BlendStage {
     let projection =
-        |colour: &crate::transfer_function::ColourMap, depth_cue: f32| ProjectionPlan {
+        |reduction: Reduction, colour: &crate::transfer_function::ColourMap| ProjectionPlan {
             shear_warp: geometry(),
+            reduction,
             colour: colour.table(),
             grey: colour.is_grey(),
-            depth_cue,
+            // The depth cue is MIP's alone.
+            depth_cue: if reduction == Reduction::Maximum {
+                depth_cue
+            } else {
+                0.0
+            },
         };
     match blend {
         Blend::Surface => BlendStage::Surface,
-        Blend::Maximum(c) => BlendStage::Maximum(Box::new(projection(c, depth_cue))),
-        Blend::Minimum(c) => BlendStage::Minimum(Box::new(projection(c, 0.0))),
+        Blend::Projection(r, c) => BlendStage::Projection(Box::new(projection(*r, c))),
         Blend::Composite(c) => {
             let shear_warp = geometry();
             let opacity = c.transfer.opacity_table();

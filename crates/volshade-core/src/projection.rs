@@ -1,12 +1,12 @@
-//! Maximum and minimum intensity projection: along each ray of the
-//! shear-warp's intermediate image, the largest or smallest resampled grey
-//! value (no classification, no shading); the reduction is the plan's data.
+//! Intensity projections: along each ray of the shear-warp's intermediate
+//! image, the resampled grey values reduced to one (the largest for MIP,
+//! the smallest for MinIP; no classification, no shading). The reduction is
+//! the plan's data ([`Reduction`]), one loop for all of them.
 //! The warp and the colour map are [`crate::warp`]'s.
 
 use crate::frame_plan::FramePlan;
 use crate::processing_elements;
-use crate::shear_warp::ProjectionPlan;
-use crate::simd::CpuLevel;
+use crate::shear_warp::{ProjectionPlan, Reduction};
 use crate::volume::Volume;
 
 /// The projection pass: the largest (or smallest) resampled grey value of
@@ -22,17 +22,16 @@ pub(crate) fn project(
     plan: &FramePlan,
     p: &ProjectionPlan,
     volume: &Volume,
-    maximum: bool,
     own: std::ops::Range<usize>,
 ) -> Vec<(f32, bool)> {
     let sw = &p.shear_warp;
     let [width, height] = sw.size;
+    let reduction = p.reduction;
     // No sample yet: below (above) every sample, which is finite, so the
     // passes keep the largest (smallest) by `max` (`min`) alone.
-    let start = if maximum {
-        f32::NEG_INFINITY
-    } else {
-        f32::INFINITY
+    let start = match reduction {
+        Reduction::Maximum => f32::NEG_INFINITY,
+        Reduction::Minimum => f32::INFINITY,
     };
     let mut image = vec![start; width * height];
     let (np, na, nb) = (plan.dims[sw.principal], plan.dims[sw.a], plan.dims[sw.b]);
@@ -42,7 +41,7 @@ pub(crate) fn project(
     let far = (np.max(2) - 1) as f32;
     let nz = plan.dims[2] as isize;
     let owns = |z1: isize| own.contains(&(z1.clamp(0, nz - 1) as usize));
-    let level = CpuLevel::current();
+    let level = plan.cpu;
     // Each plane's place along the rays, offset and fixed weights.
     let planes: Vec<ProjectedPlane> = sw
         .planes(np)
@@ -86,7 +85,7 @@ pub(crate) fn project(
             crate::simd::vectorised(
                 level,
                 #[inline(always)]
-                || project_row(row, u0 as isize - pp.ia, pp, source, na, maximum),
+                || project_row(row, u0 as isize - pp.ia, pp, source, na, reduction),
             );
         };
         if sw.principal == 0 {
@@ -158,6 +157,22 @@ pub(crate) fn project(
     image.into_iter().map(|v| (v, v != start)).collect()
 }
 
+/// Merge another processing element's projection image into `into` by the
+/// reduction (of two taken samples the one it keeps; a pixel either took):
+/// the same in any order, for the reductions that
+/// [merge across elements](Reduction::merges_across_elements).
+pub(crate) fn merge(reduction: Reduction, into: &mut [(f32, bool)], other: &[(f32, bool)]) {
+    for (a, &b) in into.iter_mut().zip(other) {
+        let kept = match reduction {
+            Reduction::Maximum => b.0 > a.0,
+            Reduction::Minimum => b.0 < a.0,
+        };
+        if b.1 && (!a.1 || kept) {
+            *a = b;
+        }
+    }
+}
+
 /// One plane of a projection: the plane along the principal axis, its
 /// whole offsets on the intermediate image, its bilinear weights (taps a0
 /// b0, a1 b0, a0 b1, a1 b1) and its depth cue.
@@ -183,7 +198,7 @@ pub(crate) fn project_row(
     pp: &ProjectedPlane,
     source: [Option<&[u8]>; 2],
     na: usize,
-    maximum: bool,
+    reduction: Reduction,
 ) {
     let [w00, w10, w01, w11] = pp.weights;
     let full = pp
@@ -197,10 +212,9 @@ pub(crate) fn project_row(
             return;
         }
         let value = pp.cue * if weight == 1.0 { sum } else { sum / weight };
-        *out = if maximum {
-            out.max(value)
-        } else {
-            out.min(value)
+        *out = match reduction {
+            Reduction::Maximum => out.max(value),
+            Reduction::Minimum => out.min(value),
         };
     };
     // The pixels all four taps of which are inside (a0 ≥ 0, a1 < na), in

@@ -25,11 +25,12 @@ use crate::classification::SurfaceList;
 use crate::compositing::finish_composite;
 use crate::control_unit::merge_keys;
 use crate::error::Error;
+use crate::frame::ms;
 use crate::frame_plan::{BlendStage, Lights};
 use crate::lights_and_shadows::{ColumnExtents, PlaneExtents};
 use crate::processing_elements;
 use crate::projection::project;
-use crate::runs::RowOrder;
+use crate::runs::{RowOrder, Runs};
 use crate::shading::{shading_pass, Winners};
 use crate::translucent_classification::classify_planes;
 use crate::translucent_shading::Normals;
@@ -39,7 +40,7 @@ use crate::warp::warp_projection;
 use std::time::Instant;
 
 pub use crate::frame_plan::{
-    plan, Blend, Compositing, Fit, FramePlan, Framing, Light, RenderSettings, Shading,
+    plan, Blend, Compositing, Fit, FramePlan, Framing, Light, Reduction, RenderSettings, Shading,
     DEFAULT_VIEW_LIGHT, MAX_IMAGE_EDGE, MAX_THREADS, MAX_ZOOM, MIN_ZOOM,
 };
 
@@ -50,37 +51,93 @@ pub use crate::frame::{finish, Frame, StageTimings};
 pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error> {
     let plan = plan(volume, settings)?;
     let started = Instant::now();
-    let stages = |grid: &Volume| match plan.blend {
-        BlendStage::Surface => run(&plan, Source::Stream(grid)),
-        _ => run_shear_warp(&plan, grid),
-    };
     let Some(resample) = plan.resample else {
-        return Ok(stages(volume));
+        return Ok(run(&plan, Source::Stream(volume)));
     };
     let grid = resample.apply(volume, plan.threads)?;
     let interpolation_ms = ms(started);
-    let mut frame = stages(&grid);
+    let mut frame = run(&plan, Source::Stream(&grid));
     frame.timings.interpolation_ms = interpolation_ms;
     Ok(frame)
 }
 
-/// Where the visibility pass reads the frame's voxels.
+/// Where a frame's voxels come from.
 pub(crate) enum Source<'a> {
-    /// The volume, plane by plane: slabs of planes are the processing elements' work.
+    /// The volume (the frame's grid), plane by plane: slabs of planes are
+    /// the processing elements' work. Every blend streams.
     Stream(&'a Volume),
-    /// Static mode's surface list: runs of the list are.
+    /// Static mode's surface list (a surface frame): runs of the list are.
     List(&'a SurfaceList),
+    /// Static translucent mode's classified runs along the frame's
+    /// principal axis, with the normals they were classified with (a
+    /// composite frame).
+    Runs(&'a Runs, &'a Normals),
 }
 
-/// The pipeline for one planned frame.
+/// The one frame driver: any plan, from any source its blend reads. The
+/// blend's stages, in the order the data flows:
+///
+/// - surface: (shadow extents) → visibility → merge of the keys → shading
+///   of each pixel's winner → magnification;
+/// - composite: classification into runs → the frame's tables → "over"
+///   along the rays → warp;
+/// - projection: the reduction along the rays → warp.
 pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
+    match &plan.blend {
+        BlendStage::Surface => surface(plan, source),
+        BlendStage::Composite(c) => {
+            let mut timings = StageTimings::default();
+            let started = Instant::now();
+            let (runs, normals) = match source {
+                Source::Runs(runs, normals) => {
+                    return finish_composite(plan, runs, normals, timings);
+                }
+                Source::Stream(volume) => {
+                    let normals = Normals::of(plan);
+                    // The frame's own axis only: along x or y each slab's
+                    // voxels regrouped into its plane order as the slab
+                    // finishes, and the rows read where the slabs left them.
+                    let principal = c.shear_warp.principal;
+                    let order = RowOrder::of(principal);
+                    let classified =
+                        classify_planes(plan, c, volume, &normals, 0..plan.dims[2], order);
+                    (classified.into_runs(principal, plan.threads), normals)
+                }
+                Source::List(_) => unreachable!("the surface list serves surface frames only"),
+            };
+            timings.classification_ms = ms(started);
+            finish_composite(plan, &runs, &normals, timings)
+        }
+        BlendStage::Projection(p) => {
+            let Source::Stream(volume) = source else {
+                unreachable!("projections stream")
+            };
+            let mut timings = StageTimings::default();
+            let started = Instant::now();
+            let intermediate = project(plan, p, volume, 0..plan.dims[2]);
+            timings.compositing_ms = ms(started);
+            let started = Instant::now();
+            let (image, colour) = warp_projection(plan, p, &intermediate);
+            timings.resampling_ms = ms(started);
+            Frame {
+                image,
+                colour,
+                plan: plan.clone(),
+                timings,
+            }
+        }
+    }
+}
+
+/// A surface frame's stages.
+fn surface(plan: &FramePlan, source: Source<'_>) -> Frame {
     let mut timings = StageTimings::default();
     let threads = plan.threads;
 
     let started = Instant::now();
     let columns = match source {
         Source::Stream(volume) => column_extents(volume, plan),
-        Source::List(_) => None,
+        _ => None,
     };
     timings.preparation_ms = ms(started);
 
@@ -98,6 +155,7 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
             );
             (vec![keys], Vec::new())
         }
+        Source::Runs(..) => unreachable!("classified runs serve composite frames only"),
     };
     timings.visibility_ms = ms(started);
 
@@ -113,6 +171,7 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
             columns: columns.as_ref(),
         },
         Source::List(list) => Winners::List(list),
+        Source::Runs(..) => unreachable!("classified runs serve composite frames only"),
     };
     let base = shading_pass(plan, &winners, &keys);
     timings.shading_ms = ms(started);
@@ -123,43 +182,6 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
     Frame {
         image,
         colour: None,
-        plan: plan.clone(),
-        timings,
-    }
-}
-
-/// Run a translucent or projection frame on `volume` (the streamed grid).
-pub(crate) fn run_shear_warp(plan: &FramePlan, volume: &Volume) -> Frame {
-    let mut timings = StageTimings::default();
-    let (image, colour) = match &plan.blend {
-        BlendStage::Surface => unreachable!("surface frames run the visibility pipeline"),
-        BlendStage::Composite(c) => {
-            let started = Instant::now();
-            let normals = Normals::of(plan);
-            // The frame's own axis only: along x or y each slab's voxels
-            // regrouped into its plane order as the slab finishes, and the
-            // rows read where the slabs left them.
-            let principal = c.shear_warp.principal;
-            let order = RowOrder::of(principal);
-            let classified = classify_planes(plan, c, volume, &normals, 0..plan.dims[2], order);
-            let runs = classified.into_runs(principal, plan.threads);
-            timings.preparation_ms = ms(started);
-            return finish_composite(plan, &runs, &normals, timings);
-        }
-        BlendStage::Maximum(p) | BlendStage::Minimum(p) => {
-            let maximum = matches!(plan.blend, BlendStage::Maximum(_));
-            let started = Instant::now();
-            let intermediate = project(plan, p, volume, maximum, 0..plan.dims[2]);
-            timings.visibility_ms = ms(started);
-            let started = Instant::now();
-            let out = warp_projection(plan, p, &intermediate);
-            timings.resampling_ms = ms(started);
-            out
-        }
-    };
-    Frame {
-        image,
-        colour,
         plan: plan.clone(),
         timings,
     }
@@ -187,10 +209,6 @@ fn column_extents(volume: &Volume, plan: &FramePlan) -> Option<ColumnExtents> {
             }
         },
     ))
-}
-
-fn ms(since: Instant) -> f64 {
-    since.elapsed().as_secs_f64() * 1e3
 }
 
 #[cfg(test)]

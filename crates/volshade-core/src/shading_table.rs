@@ -77,11 +77,27 @@ impl ShadingTable {
         spacing: [f64; 3],
         threads: usize,
     ) -> Self {
+        Self::build_at(
+            crate::simd::CpuLevel::current(),
+            format,
+            lighting,
+            spacing,
+            threads,
+        )
+    }
+
+    /// [`ShadingTable::build`] at the CPU level `level` (a frame's plan's).
+    pub fn build_at(
+        level: crate::simd::CpuLevel,
+        format: IndexFormat,
+        lighting: &Lighting,
+        spacing: [f64; 3],
+        threads: usize,
+    ) -> Self {
         let entries = format.entries();
         let mut shades = vec![0u8; entries];
         let chunk = entries.div_ceil(threads.clamp(1, 64)).max(4096);
         let parts: Vec<(usize, &mut [u8])> = shades.chunks_mut(chunk).enumerate().collect();
-        let level = crate::simd::CpuLevel::current();
         crate::processing_elements::for_each(threads, parts, |(n, part)| {
             // The representatives a block at a time, in the cache (and no
             // allocation): then the block's shades in vector lanes.

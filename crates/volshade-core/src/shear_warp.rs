@@ -153,10 +153,48 @@ pub struct CompositePlan {
     pub background: [u8; 3],
 }
 
-/// A maximum or minimum intensity projection's stage.
+/// How an intensity projection reduces the resampled samples along a ray
+/// to one value: its data, so that the projection stage is one loop for
+/// every reduction ([`crate::projection`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Reduction {
+    /// The largest sample: maximum intensity projection (MIP).
+    Maximum,
+    /// The smallest sample: minimum intensity projection (MinIP).
+    Minimum,
+}
+
+impl Reduction {
+    /// Every reduction, in the order the command line lists them.
+    pub const ALL: &'static [Reduction] = &[Reduction::Maximum, Reduction::Minimum];
+
+    /// The name the command line and the bindings use (`--blend NAME`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Reduction::Maximum => "mip",
+            Reduction::Minimum => "minip",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.iter().copied().find(|r| r.name() == name)
+    }
+
+    /// Whether separate processing elements' projection images merge into
+    /// the whole frame's by this reduction alone, in any order
+    /// (`sort_last::merge_projection`).
+    pub fn merges_across_elements(self) -> bool {
+        match self {
+            Reduction::Maximum | Reduction::Minimum => true,
+        }
+    }
+}
+
+/// An intensity projection's stage.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ProjectionPlan {
     pub shear_warp: ShearWarp,
+    pub reduction: Reduction,
     pub colour: [[u8; 3]; 256],
     pub grey: bool,
     /// MIP's depth cue (0: none): sample values scaled by 1 − cue · t.

@@ -132,10 +132,9 @@ fn check(volume: &Volume, plan: &FramePlan, own: &Range<usize>) -> Result<(), Er
 fn blend_refused(plan: &FramePlan) -> Error {
     Error::OutOfRange {
         name: "blend",
-        value: match plan.blend {
+        value: match &plan.blend {
             BlendStage::Composite(_) => "composite",
-            BlendStage::Maximum(_) => "mip",
-            BlendStage::Minimum(_) => "minip",
+            BlendStage::Projection(p) => p.reduction.name(),
             BlendStage::Surface => "surface",
         }
         .into(),
@@ -378,31 +377,27 @@ pub fn project_element(
     plan: &FramePlan,
     own: Range<usize>,
 ) -> Result<Vec<(f32, bool)>, Error> {
-    let (p, maximum) = match &plan.blend {
-        BlendStage::Maximum(p) => (p, true),
-        BlendStage::Minimum(p) => (p, false),
+    let p = match &plan.blend {
+        BlendStage::Projection(p) if p.reduction.merges_across_elements() => p,
         _ => return Err(blend_refused(plan)),
     };
     check_planes(volume, plan, &own)?;
-    Ok(crate::projection::project(plan, p, volume, maximum, own))
+    Ok(crate::projection::project(plan, p, volume, own))
 }
 
 /// Merge another element's projection image into `into`: the larger
 /// (smaller, for MinIP) of two taken samples; a pixel either took. The
 /// order of merging does not matter.
 pub fn merge_projection(plan: &FramePlan, into: &mut [(f32, bool)], other: &[(f32, bool)]) {
-    let maximum = matches!(plan.blend, BlendStage::Maximum(_));
-    for (a, &b) in into.iter_mut().zip(other) {
-        if b.1 && (!a.1 || if maximum { b.0 > a.0 } else { b.0 < a.0 }) {
-            *a = b;
-        }
+    if let BlendStage::Projection(p) = &plan.blend {
+        crate::projection::merge(p.reduction, into, other);
     }
 }
 
 /// The frame of a merged projection image: the pipeline's warp, and colour.
 pub fn finish_projection(plan: &FramePlan, intermediate: &[(f32, bool)]) -> Result<Frame, Error> {
     let p = match &plan.blend {
-        BlendStage::Maximum(p) | BlendStage::Minimum(p) => p,
+        BlendStage::Projection(p) => p,
         _ => return Err(blend_refused(plan)),
     };
     let started = Instant::now();

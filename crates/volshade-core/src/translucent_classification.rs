@@ -155,7 +155,7 @@ pub(crate) fn plane_weights(
         .least_translucent
         .filter(|_| plan.threads > 1 && planes.len() > 1)?;
     let [nx, ny, _] = plan.dims;
-    let level = CpuLevel::current();
+    let level = plan.cpu;
     let fixed = (nx.div_ceil(16) * ny / PLANE_CHUNKS_A_FIXED_CHUNK) as u64;
     let mut masks = vec![0u64; mask_words(nx)];
     let weights = planes
@@ -197,7 +197,7 @@ pub(crate) fn classify_slab<const E: u8>(
     slab: &mut SlabClassification,
 ) {
     let mut scratch = RowScratch::new(plan, c, normals);
-    let level = CpuLevel::current();
+    let level = plan.cpu;
     let format = normals.format();
     stream_slab_cut(volume, planes, plan.cut(), |_, window| {
         for y in 0..plan.dims[1] {
@@ -239,7 +239,7 @@ pub(crate) fn classify_wide_slab(
         return classify_slab::<CENTRAL>(plan, c, volume, normals, planes, slab);
     }
     let mut scratch = RowScratch::new(plan, c, normals);
-    let level = CpuLevel::current();
+    let level = plan.cpu;
     scratch.clustered = !crate::simd::separable_chunks_run(level);
     let format = normals.format();
     stream_slab_filtered(
@@ -340,7 +340,7 @@ pub(crate) fn classify_scanline(
         };
         classify_candidates(c, true, row, gradient, normal, scratch, slab);
     } else {
-        let level = CpuLevel::current();
+        let level = plan.cpu;
         keep_indexed_candidates(level, row, &indices, scratch, slab);
     }
     (scratch.gradients, scratch.indices) = (grads, indices);
@@ -474,6 +474,8 @@ pub(crate) const SPARSE_CANDIDATES: usize = 4;
 /// scanline), and its voxels with any opacity before they are appended;
 /// the base opacities in the keep kernel's lanes.
 pub(crate) struct RowScratch {
+    /// The plan's CPU level, for the candidates' masks.
+    pub(crate) level: CpuLevel,
     pub(crate) masks: Vec<u64>,
     pub(crate) gradients: Vec<[i32; 3]>,
     pub(crate) indices: Vec<u16>,
@@ -499,6 +501,7 @@ impl RowScratch {
         const { assert!(crate::wide_window::LANES <= SPAN_LANES) };
         let nx = plan.dims[0];
         RowScratch {
+            level: plan.cpu,
             reads: Reads::of(plan, c, normals),
             format: normals.format(),
             masks: vec![0; mask_words(nx)],
@@ -526,7 +529,7 @@ impl RowScratch {
         let Some(least) = c.least_translucent else {
             return false;
         };
-        opaque_mask(CpuLevel::current(), row, least, &mut self.masks);
+        opaque_mask(self.level, row, least, &mut self.masks);
         self.masks.iter().any(|&w| w != 0)
     }
 }

@@ -83,11 +83,15 @@ pub(crate) fn frame_shades(plan: &FramePlan, normals: &Normals) -> Vec<u8> {
         Normals::Table(format) if flat => {
             vec![plan.lighting.shade_gradient([1.0, 0.0, 0.0], plan.spacing); format.entries()]
         }
-        Normals::Table(format) => {
-            ShadingTable::build(*format, &plan.lighting, plan.spacing, plan.threads)
-                .shades()
-                .to_vec()
-        }
+        Normals::Table(format) => ShadingTable::build_at(
+            plan.cpu,
+            *format,
+            &plan.lighting,
+            plan.spacing,
+            plan.threads,
+        )
+        .shades()
+        .to_vec(),
         Normals::Double => (0..=255).collect(),
     }
 }

@@ -8,7 +8,6 @@ use crate::frame_plan::FramePlan;
 use crate::image_resampling::CoveredImage;
 use crate::processing_elements;
 use crate::shear_warp::{CompositePlan, ProjectionPlan, ShearWarp};
-use crate::simd::CpuLevel;
 
 /// `x.floor()` for |x| < 2⁶³, inline: the baseline x86-64 target has no
 /// rounding instruction, and `floor` there is a call into libm.
@@ -109,7 +108,7 @@ pub(crate) fn warp_composite<const C: usize>(
         let mut covered = vec![false; n];
         let mut colour = (!c.grey).then(|| vec![empty.0; n]);
         let (mut accs, mut inside) = (vec![[0f32; C]; width], vec![false; width]);
-        let level = CpuLevel::current();
+        let level = plan.cpu;
         for (r, y) in rows.enumerate() {
             let xs = spans[y].clone();
             let (accs, inside) = (&mut accs[..xs.len()], &mut inside[..xs.len()]);

@@ -422,13 +422,14 @@ pub fn frame(
     if let BlendStage::Composite(_) = plan.blend {
         return composite_frame(ranks, &plan, &grid, grid_own, started);
     }
-    if let BlendStage::Maximum(_) | BlendStage::Minimum(_) = plan.blend {
-        // Projections: each rank's samples, merged by maximum (minimum).
+    if let BlendStage::Projection(p) = &plan.blend {
+        // Projections: each rank's samples, merged by maximum (minimum);
+        // `project_element` refuses a reduction that does not merge so.
         let image =
             ranks.agree(project_element(&grid, &plan, grid_own).map_err(anyhow::Error::from))?;
         times.element_ms = ms(started);
         times.visibility_ms = times.element_ms;
-        let maximum = matches!(plan.blend, BlendStage::Maximum(_));
+        let maximum = p.reduction == volshade_core::render::Reduction::Maximum;
         let (merged, reduce_ms) = ranks.reduce_projection(&image, maximum);
         times.composite.exchange_ms = reduce_ms;
         let started = Instant::now();

@@ -10,7 +10,7 @@
 use volshade_core::cut_away::{Cut, CutAway, CutShows};
 use volshade_core::lights_and_shadows::AxisLight;
 use volshade_core::render::{
-    Blend, Compositing, Light, RenderSettings, Shading, DEFAULT_VIEW_LIGHT,
+    Blend, Compositing, Light, Reduction, RenderSettings, Shading, DEFAULT_VIEW_LIGHT,
 };
 use volshade_core::transfer_function::{Ramp, TransferFunction, PRESETS};
 use volshade_core::{GradientEstimator, TableIndex};
@@ -481,11 +481,18 @@ impl ViewState {
             }
             Command::NextBlend => {
                 let colour = s.blend.colour().copied().unwrap_or_default();
+                // Surface, composite, then every projection in turn.
+                let first = Reduction::ALL[0];
                 s.blend = match s.blend {
                     Blend::Surface => Blend::Composite(self.compositing),
-                    Blend::Composite(c) => Blend::Maximum(c.transfer.colour),
-                    Blend::Maximum(_) => Blend::Minimum(colour),
-                    Blend::Minimum(_) => Blend::Surface,
+                    Blend::Composite(c) => Blend::Projection(first, c.transfer.colour),
+                    Blend::Projection(r, _) => {
+                        let next = Reduction::ALL.iter().position(|&q| q == r).map(|k| k + 1);
+                        match next.and_then(|k| Reduction::ALL.get(k)) {
+                            Some(&n) => Blend::Projection(n, colour),
+                            None => Blend::Surface,
+                        }
+                    }
                 };
             }
             Command::NextPreset => {

@@ -105,8 +105,14 @@ fn at_rotation_zero_mip_is_the_column_maximum_and_minip_the_minimum() {
     let dims = [36, 30, 20];
     let volume = smooth_volume(dims, [1.0; 3], 11);
     for (blend, pick) in [
-        (Blend::Maximum(ColourMap::default()), true),
-        (Blend::Minimum(ColourMap::default()), false),
+        (
+            Blend::Projection(Reduction::Maximum, ColourMap::default()),
+            true,
+        ),
+        (
+            Blend::Projection(Reduction::Minimum, ColourMap::default()),
+            false,
+        ),
     ] {
         let s = RenderSettings {
             image_size: [36, 30],
@@ -256,7 +262,7 @@ fn rotated_composites_equal_a_double_precision_reading_of_the_same_samples() {
 /// bilinear mean of the intermediate samples met, under the same rule.
 fn reference_projection(volume: &Volume, s: &RenderSettings, maximum: bool) -> Vec<Option<u8>> {
     let plan = crate::frame_plan::plan(volume, s).unwrap();
-    let (BlendStage::Maximum(p) | BlendStage::Minimum(p)) = &plan.blend else {
+    let BlendStage::Projection(p) = &plan.blend else {
         panic!("a projection plan")
     };
     let sw = p.shear_warp;
@@ -345,8 +351,14 @@ fn rotated_projections_equal_a_double_precision_reading_of_the_same_samples() {
         [10.0, -15.0, 5.0],
     ] {
         for (blend, maximum) in [
-            (Blend::Maximum(ColourMap::default()), true),
-            (Blend::Minimum(ColourMap::default()), false),
+            (
+                Blend::Projection(Reduction::Maximum, ColourMap::default()),
+                true,
+            ),
+            (
+                Blend::Projection(Reduction::Minimum, ColourMap::default()),
+                false,
+            ),
         ] {
             for threads in [1, 2] {
                 let s = RenderSettings {
@@ -357,7 +369,7 @@ fn rotated_projections_equal_a_double_precision_reading_of_the_same_samples() {
                     ..RenderSettings::default()
                 };
                 let plan = crate::frame_plan::plan(&volume, &s).unwrap();
-                let (BlendStage::Maximum(p) | BlendStage::Minimum(p)) = &plan.blend else {
+                let BlendStage::Projection(p) = &plan.blend else {
                     panic!("a projection plan")
                 };
                 principals.insert(p.shear_warp.principal);
@@ -480,7 +492,7 @@ fn composite_and_projections_are_the_same_bytes_on_any_thread_count() {
         ..composite_settings(tf, 0.99)
     };
     let mip = RenderSettings {
-        blend: Blend::Maximum(ColourMap::parse("hot").unwrap()),
+        blend: Blend::Projection(Reduction::Maximum, ColourMap::parse("hot").unwrap()),
         ..shaded
     };
     // The 5×5×5 window's slabs need two border planes each side.
@@ -624,7 +636,7 @@ fn in_a_mip_of_the_vessel_phantom_the_vessels_are_the_brightest_pixels() {
         let s = RenderSettings {
             rotation_degrees: rotation,
             image_size: [128, 128],
-            blend: Blend::Maximum(ColourMap::default()),
+            blend: Blend::Projection(Reduction::Maximum, ColourMap::default()),
             threads: 2,
             ..RenderSettings::default()
         };
@@ -796,7 +808,7 @@ fn the_depth_cue_dims_far_samples_and_zero_is_plain_mip() {
             &RenderSettings {
                 image_size: [8, 4],
                 zoom: Some(1.0),
-                blend: Blend::Maximum(ColourMap::default()),
+                blend: Blend::Projection(Reduction::Maximum, ColourMap::default()),
                 depth_cue: cue,
                 ..RenderSettings::default()
             },
@@ -1355,7 +1367,18 @@ fn a_projection_row_is_each_pixels_own_taps_at_every_vector_level() {
                 .map(|&(v, met)| if met { v } else { none })
                 .collect();
             crate::simd::vectorised(level, || {
-                project_row(&mut got, a_first, &pp, source, na, maximum)
+                project_row(
+                    &mut got,
+                    a_first,
+                    &pp,
+                    source,
+                    na,
+                    if maximum {
+                        Reduction::Maximum
+                    } else {
+                        Reduction::Minimum
+                    },
+                )
             });
             let got: Vec<(f32, bool)> = got.iter().map(|&v| (v, v != none)).collect();
             assert_eq!(

@@ -4,6 +4,7 @@ use crate::gradient_calculator::GradientEstimator;
 use crate::lights_and_shadows::AxisLights;
 use crate::plane_interpolator::Interpolation;
 use crate::render::{plan, render, RenderSettings};
+use crate::shear_warp::Reduction;
 use crate::test_support::{random_volume, SplitMix64};
 use crate::voxeliser::GeneratedVolume;
 
@@ -254,7 +255,10 @@ fn an_element_without_its_ghost_planes_or_with_another_blend_is_refused() {
     let e = element_keys(&bare, &p, 4..8).unwrap_err();
     assert!(e.to_string().contains("slab planes 2..10"), "{e}");
     let mip = RenderSettings {
-        blend: crate::render::Blend::Maximum(Default::default()),
+        blend: crate::render::Blend::Projection(
+            crate::render::Reduction::Maximum,
+            Default::default(),
+        ),
         ..s
     };
     let p = plan(&volume, &mip).unwrap();
@@ -313,9 +317,18 @@ fn projections_of_separate_elements_merged_equal_one_process() {
     ] {
         for (v, rotation) in views.iter().enumerate() {
             for (blend, depth_cue) in [
-                (Blend::Maximum(ColourMap::default()), 0.0),
-                (Blend::Maximum(ColourMap::parse("hot").unwrap()), 0.4),
-                (Blend::Minimum(ColourMap::default()), 0.0),
+                (
+                    Blend::Projection(Reduction::Maximum, ColourMap::default()),
+                    0.0,
+                ),
+                (
+                    Blend::Projection(Reduction::Maximum, ColourMap::parse("hot").unwrap()),
+                    0.4,
+                ),
+                (
+                    Blend::Projection(Reduction::Minimum, ColourMap::default()),
+                    0.0,
+                ),
             ] {
                 let s = RenderSettings {
                     rotation_degrees: *rotation,
