@@ -747,10 +747,12 @@ mod tests {
         );
         v.apply(Action::Key(Command::RampNarrower));
         assert!(v.summary().contains("composite"), "{}", v.summary());
-        v.apply(Action::Key(Command::NextBlend));
-        assert_eq!(v.settings.blend.name(), "mip");
-        v.apply(Action::Key(Command::NextBlend));
-        assert_eq!(v.settings.blend.name(), "minip");
+        // Every projection in the core's order, then surface.
+        for reduction in Reduction::ALL {
+            v.apply(Action::Key(Command::NextBlend));
+            assert_eq!(v.settings.blend.name(), reduction.name());
+        }
+        assert_eq!(Reduction::ALL[0].name(), "mip");
         v.apply(Action::Key(Command::NextBlend));
         assert_eq!(v.settings.blend, Blend::Surface);
         // Back to composite: the moved ramp is kept.
