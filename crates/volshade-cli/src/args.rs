@@ -524,8 +524,9 @@ pub struct BlendFlags {
     /// How the voxels along a ray become a pixel: `surface` (the first
     /// voxel at or above the threshold, shaded: the paper's), `composite`
     /// (front-to-back "over" through --opacity and --colour, shaded), or a
-    /// projection through --colour: `mip` or `minip` (largest or smallest
-    /// grey value). Default: surface, or composite with --preset.
+    /// projection through --colour: `mip`, `minip` or `average` (largest,
+    /// smallest or mean grey value). Default: surface, or composite with
+    /// --preset.
     #[arg(long, value_name = "BLEND", value_parser = parse_blend)]
     pub blend: Option<BlendArg>,
     /// Opacity by windowed grey value for composite: V:A,... (V 0..=255, A

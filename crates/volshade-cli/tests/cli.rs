@@ -1460,3 +1460,65 @@ fn issue37_7_11_15_colours_time_points_and_framing_are_checked() {
     assert!(o.status.success(), "{}", stderr(&o));
     std::fs::remove_file(&gif).unwrap();
 }
+
+/// Issue 35 (9): `--blend average` is each ray's mean — at rotation 0 on a
+/// raw file, each column's mean grey value, computed here.
+#[test]
+fn the_average_blend_is_each_columns_mean() {
+    let [nx, ny, nz] = [24usize, 20, 12];
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let voxels: Vec<u8> = (0..nx * ny * nz)
+        .map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 24) as u8
+        })
+        .collect();
+    let raw = scratch("average.raw");
+    std::fs::write(&raw, &voxels).unwrap();
+    let out = scratch("average.png");
+    let o = volshade(&[
+        "render",
+        raw.to_str().unwrap(),
+        "--raw-dims",
+        "24,20,12",
+        "--orient",
+        "none",
+        "--blend",
+        "average",
+        "--size",
+        "24x20",
+        "--zoom",
+        "1",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (w, h, pixels) = volshade_formats::png::read_grey(&out).unwrap();
+    assert_eq!((w, h), (24, 20));
+    for y in 0..ny {
+        for x in 0..nx {
+            let sum: u32 = (0..nz).map(|z| voxels[x + nx * (y + ny * z)] as u32).sum();
+            let want = (sum as f64 / nz as f64).round() as u8;
+            assert_eq!(pixels[x + nx * y], want, "({x}, {y})");
+        }
+    }
+    // A projection that does not merge across separate processing
+    // elements names itself.
+    let o = volshade(&[
+        "render",
+        "phantom:size=32",
+        "--blend",
+        "average",
+        "--depth-cue",
+        "0.5",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        stderr(&o).contains("--depth-cue: only with --blend mip (the blend is average)"),
+        "{}",
+        stderr(&o)
+    );
+}

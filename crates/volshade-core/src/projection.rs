@@ -1,6 +1,7 @@
 //! Intensity projections: along each ray of the shear-warp's intermediate
 //! image, the resampled grey values reduced to one (the largest for MIP,
-//! the smallest for MinIP; no classification, no shading). The reduction is
+//! the smallest for MinIP, the mean for the average intensity projection;
+//! no classification, no shading). The reduction is
 //! the plan's data ([`Reduction`]), one loop for all of them.
 //! The warp and the colour map are [`crate::warp`]'s.
 
@@ -28,12 +29,20 @@ pub(crate) fn project(
     let [width, height] = sw.size;
     let reduction = p.reduction;
     // No sample yet: below (above) every sample, which is finite, so the
-    // passes keep the largest (smallest) by `max` (`min`) alone.
+    // passes keep the largest (smallest) by `max` (`min`) alone; an
+    // average's sum starts at zero.
     let start = match reduction {
         Reduction::Maximum => f32::NEG_INFINITY,
         Reduction::Minimum => f32::INFINITY,
+        Reduction::Average => 0.0,
     };
-    let mut image = vec![start; width * height];
+    // An average's rows hold its sums, then its counts of samples: each
+    // pixel's sum and count stay with one processing element.
+    let stride = match reduction {
+        Reduction::Average => 2 * width,
+        _ => width,
+    };
+    let mut image = vec![start; stride * height];
     let (np, na, nb) = (plan.dims[sw.principal], plan.dims[sw.a], plan.dims[sw.b]);
     let [sa, sb, sp] = sw.strides(plan.dims);
     // A slab's voxels start at its first held plane.
@@ -63,13 +72,13 @@ pub(crate) fn project(
             }
         })
         .collect();
-    processing_elements::for_each_band(plan.threads, &mut image, width, |first_row, band| {
-        let rows = band.len() / width;
+    processing_elements::for_each_band(plan.threads, &mut image, stride, |first_row, band| {
+        let rows = band.len() / stride;
         // The pixels of intermediate row `r` of the band that plane `pp`'s
         // slice rows b0 and b1 = b0 + 1 (`source`: their voxels along a,
         // none outside the plane) can sample.
         let mut take = |pp: &ProjectedPlane, r: usize, source: [Option<&[u8]>; 2]| {
-            let row = &mut band[r * width..(r + 1) * width];
+            let (row, counts) = band[r * stride..(r + 1) * stride].split_at_mut(width);
             let (mut u0, mut u1) = (pp.ia, pp.ia + na as isize + 1);
             if sw.a == 2 {
                 // The pixels whose upper tap a1 = u − ia is owned.
@@ -82,17 +91,20 @@ pub(crate) fn project(
             }
             let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
             let row = &mut row[u0..u1];
+            let counts = counts.get_mut(u0..u1).unwrap_or_default();
             crate::simd::vectorised(
                 level,
                 #[inline(always)]
-                || project_row(row, u0 as isize - pp.ia, pp, source, na, reduction),
+                || project_row(row, counts, u0 as isize - pp.ia, pp, source, na, reduction),
             );
         };
         if sw.principal == 0 {
             // Along x a slice row (x, ·, z) runs across the stream with a
             // stride of a scanline. A projection takes its planes in any
             // order (the largest or smallest sample is the same whichever
-            // comes first), so this takes the z planes in turn — each is
+            // comes first; an average's sum is taken in this loop's order,
+            // the same for every split into bands), so this takes the z
+            // planes in turn — each is
             // in the cache while every x plane's column of it is gathered.
             let (mut c0, mut c1) = (vec![0u8; na], vec![0u8; na]);
             let gather = |column: &mut [u8], k: usize, b: isize| -> bool {
@@ -154,6 +166,17 @@ pub(crate) fn project(
             }
         }
     });
+    if reduction == Reduction::Average {
+        return image
+            .chunks_exact(stride)
+            .flat_map(|row| {
+                let (sums, counts) = row.split_at(width);
+                sums.iter()
+                    .zip(counts)
+                    .map(|(&sum, &n)| (if n > 0.0 { sum / n } else { 0.0 }, n > 0.0))
+            })
+            .collect();
+    }
     image.into_iter().map(|v| (v, v != start)).collect()
 }
 
@@ -166,6 +189,8 @@ pub(crate) fn merge(reduction: Reduction, into: &mut [(f32, bool)], other: &[(f3
         let kept = match reduction {
             Reduction::Maximum => b.0 > a.0,
             Reduction::Minimum => b.0 < a.0,
+            // Not merged (see `Reduction::merges_across_elements`).
+            Reduction::Average => false,
         };
         if b.1 && (!a.1 || kept) {
             *a = b;
@@ -190,10 +215,13 @@ pub(crate) struct ProjectedPlane {
 /// summed only where it lies inside. Where all four taps are inside, the
 /// sums need no test (a tap of weight 0 adds 0 to a non-negative sum: the
 /// same bytes as skipping it). A pixel with no sample yet holds −∞ (MIP)
-/// or +∞ (MinIP); every sample is finite.
+/// or +∞ (MinIP); every sample is finite. An average adds each sample to
+/// its pixel's sum in `row` and counts it in `counts` (empty for the other
+/// reductions).
 #[inline(always)]
 pub(crate) fn project_row(
     row: &mut [f32],
+    counts: &mut [f32],
     a_first: isize,
     pp: &ProjectedPlane,
     source: [Option<&[u8]>; 2],
@@ -215,6 +243,7 @@ pub(crate) fn project_row(
         *out = match reduction {
             Reduction::Maximum => out.max(value),
             Reduction::Minimum => out.min(value),
+            Reduction::Average => *out + value,
         };
     };
     // The pixels all four taps of which are inside (a0 ≥ 0, a1 < na), in
@@ -237,6 +266,12 @@ pub(crate) fn project_row(
                     + w11 * r1b[i] as f32;
                 put(out, sum, full);
             }
+            // Every interior pixel's sample has the plane's whole weight.
+            if full >= 0.5 {
+                for n in counts.get_mut(lo..hi).unwrap_or_default() {
+                    *n += 1.0;
+                }
+            }
             lo..hi
         }
         _ => 0..0,
@@ -258,6 +293,9 @@ pub(crate) fn project_row(
                 sum += w * r[a as usize] as f32;
                 weight += w;
             }
+        }
+        if let (true, Some(n)) = (weight >= 0.5, counts.get_mut(i)) {
+            *n += 1.0;
         }
         put(out, sum, weight);
     }

@@ -162,17 +162,22 @@ pub enum Reduction {
     Maximum,
     /// The smallest sample: minimum intensity projection (MinIP).
     Minimum,
+    /// The mean of the samples: average intensity projection, the
+    /// radiograph's look.
+    Average,
 }
 
 impl Reduction {
     /// Every reduction, in the order the command line lists them.
-    pub const ALL: &'static [Reduction] = &[Reduction::Maximum, Reduction::Minimum];
+    pub const ALL: &'static [Reduction] =
+        &[Reduction::Maximum, Reduction::Minimum, Reduction::Average];
 
     /// The name the command line and the bindings use (`--blend NAME`).
     pub fn name(self) -> &'static str {
         match self {
             Reduction::Maximum => "mip",
             Reduction::Minimum => "minip",
+            Reduction::Average => "average",
         }
     }
 
@@ -186,6 +191,9 @@ impl Reduction {
     pub fn merges_across_elements(self) -> bool {
         match self {
             Reduction::Maximum | Reduction::Minimum => true,
+            // A mean needs every element's sum and count, which the
+            // projection image of (value, met) does not carry.
+            Reduction::Average => false,
         }
     }
 }

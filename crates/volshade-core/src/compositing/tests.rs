@@ -132,6 +132,42 @@ fn at_rotation_zero_mip_is_the_column_maximum_and_minip_the_minimum() {
     }
 }
 
+/// Issue 35 (9): the average intensity projection at rotation 0 is each
+/// column's mean, computed here in double precision, on every thread count
+/// and CPU level.
+#[test]
+fn at_rotation_zero_the_average_is_the_column_mean() {
+    let dims = [36, 30, 20];
+    let mut rng = SplitMix64(5);
+    let volume = Volume::from_fn(dims, [1.0; 3], |_, _, _| (rng.next_u64() % 256) as u8).unwrap();
+    let mut frames = Vec::new();
+    for (threads, cpu) in [
+        (1, None),
+        (3, None),
+        (2, Some(crate::simd::CpuLevel::Scalar)),
+    ] {
+        let s = RenderSettings {
+            image_size: [36, 30],
+            zoom: Some(1.0),
+            blend: Blend::Projection(Reduction::Average, ColourMap::default()),
+            threads,
+            cpu,
+            ..RenderSettings::default()
+        };
+        let frame = render(&volume, &s).unwrap();
+        for y in 0..30 {
+            for x in 0..36 {
+                let sum: f64 = (0..20).map(|z| volume.get(x, y, z).unwrap() as f64).sum();
+                let want = (sum / 20.0).round() as u8;
+                assert_eq!(frame.image.pixels[y * 36 + x], want, "({x}, {y})");
+                assert!(frame.image.covered[y * 36 + x]);
+            }
+        }
+        frames.push(frame.image);
+    }
+    assert!(frames.windows(2).all(|w| w[0] == w[1]));
+}
+
 /// An independent reading of the module's definitions in double
 /// precision: each intermediate ray takes plane k at in-plane position
 /// (u − offset_a(k), v − offset_b(k)), four taps, front to back, from the
@@ -1369,6 +1405,7 @@ fn a_projection_row_is_each_pixels_own_taps_at_every_vector_level() {
             crate::simd::vectorised(level, || {
                 project_row(
                     &mut got,
+                    &mut [],
                     a_first,
                     &pp,
                     source,
