@@ -803,14 +803,13 @@ fn animate_rejects_what_it_cannot_animate_and_leaves_no_file() {
     );
 }
 
+#[ignore = "needs ffmpeg on PATH; run with --run-ignored all"]
 #[test]
 fn animate_mp4_through_ffmpeg_when_it_is_installed() {
-    if !volshade_formats::animation::ffmpeg_available() {
-        eprintln!(
-            "skipped: ffmpeg is not on PATH (MP4 output needs it; APNG and GIF are tested above)"
-        );
-        return;
-    }
+    assert!(
+        volshade_formats::animation::ffmpeg_available(),
+        "this test needs ffmpeg on PATH (MP4 output needs it; APNG and GIF are tested above)"
+    );
     let out = scratch("turntable.mp4");
     let o = volshade(&[
         "animate",
@@ -829,15 +828,12 @@ fn animate_mp4_through_ffmpeg_when_it_is_installed() {
     assert_eq!(&bytes[4..8], b"ftyp", "an MP4 file");
 }
 
-/// The X display for viewer tests: None (skipped) when there is none, a
-/// failure when VOLSHADE_REQUIRE_DISPLAY says CI provides one.
-fn display() -> Option<String> {
+/// The X display for the viewer tests, which are `#[ignore]`d with that
+/// need: asked to run without one, they fail here.
+fn display() -> String {
     match std::env::var("DISPLAY") {
-        Ok(d) if !d.is_empty() => Some(d),
-        _ if std::env::var_os("VOLSHADE_REQUIRE_DISPLAY").is_some() => {
-            panic!("VOLSHADE_REQUIRE_DISPLAY is set but DISPLAY is not: start Xvfb first")
-        }
-        _ => None,
+        Ok(d) if !d.is_empty() => d,
+        _ => panic!("this test needs an X display: start Xvfb and set DISPLAY"),
     }
 }
 
@@ -874,12 +870,10 @@ fn view_rejects_a_bad_script_line_before_opening_a_window() {
     );
 }
 
+#[ignore = "needs an X display (DISPLAY; CI runs it under Xvfb); run with --run-ignored all"]
 #[test]
 fn view_takes_a_scripted_drag_keys_and_wheel_and_its_screenshots_equal_render() {
-    let Some(display) = display() else {
-        eprintln!("skipped: no DISPLAY (CI runs this under Xvfb)");
-        return;
-    };
+    let display = display();
     let (before, after, zoomed) = (
         scratch("view-0.png"),
         scratch("view-1.png"),
@@ -1195,12 +1189,10 @@ fn named_views_are_the_documented_rotations() {
     );
 }
 
+#[ignore = "needs an X display (DISPLAY; CI runs it under Xvfb); run with --run-ignored all"]
 #[test]
 fn the_viewer_composites_and_its_screenshots_name_the_transfer_function() {
-    let Some(display) = display() else {
-        eprintln!("skipped: no DISPLAY (CI runs this under Xvfb)");
-        return;
-    };
+    let display = display();
     let shots: Vec<PathBuf> = (0..3).map(|k| scratch(&format!("blend-{k}.png"))).collect();
     let script = scratch("blend.script");
     std::fs::write(

@@ -438,6 +438,7 @@ fn issue13_4_detached_outputs_never_overwrite_an_input_or_each_other() {
 }
 
 /// Item 5: a failure late in writing leaves nothing: a full disk.
+#[ignore = "needs root, to mount a small tmpfs as a full disk; run with --run-ignored all"]
 #[test]
 fn issue13_5_a_full_disk_leaves_no_partial_file() {
     let dir = scratch("full");
@@ -449,10 +450,10 @@ fn issue13_5_a_full_disk_leaves_no_partial_file() {
         .stderr(Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
-    if !mounted {
-        eprintln!("skipped: a small tmpfs cannot be mounted here (needs root), so a full disk cannot be made");
-        return;
-    }
+    assert!(
+        mounted,
+        "this test needs root, to mount a small tmpfs as a full disk"
+    );
     let keep = disk.join("kept.png");
     std::fs::write(&keep, b"old image").unwrap();
     // Fill it to within a page.
@@ -676,16 +677,17 @@ fn mount_tmpfs(disk: &Path, size: &str) -> bool {
 /// a disk with room for the data file but not the header, neither a new
 /// pair nor a replaced pair may change: the header used to sit in a
 /// buffer until after the data file had been renamed into place.
+#[ignore = "needs root, to mount a small tmpfs as a full disk; run with --run-ignored all"]
 #[test]
 fn issue37_1_a_header_and_its_data_file_are_committed_together_on_a_full_disk() {
     let dir = scratch("pair-full");
     let disk = dir.join("disk");
     std::fs::create_dir(&disk).unwrap();
     // Three pages: one for the 16³ samples' temporary, two filled below.
-    if !mount_tmpfs(&disk, "12k") {
-        eprintln!("skipped: a small tmpfs cannot be mounted here (needs root), so a full disk cannot be made");
-        return;
-    }
+    assert!(
+        mount_tmpfs(&disk, "12k"),
+        "this test needs root, to mount a small tmpfs as a full disk"
+    );
     let unmount = || {
         let _ = Command::new("umount").arg(&disk).status();
     };

@@ -1,10 +1,12 @@
 //! The real program on the real scans in ../shared/data (through
-//! VOLSHADE_DATA, set by .ci/run; without it these tests say they skipped).
+//! VOLSHADE_DATA, set by .ci/run). Each test is `#[ignore]`d with what it
+//! needs (the data, a display, Verilator), so a run without them reports
+//! them as not run; `--run-ignored all` runs them and fails on a missing need.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn data() -> Option<PathBuf> {
+fn data() -> PathBuf {
     volshade_formats::test_data_dir()
 }
 
@@ -61,9 +63,10 @@ const FILES: &[(&str, [f64; 2])] = &[
     ("cardiac-cine/explicit_little.dcm", [256.0, 256.0]),
 ];
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn every_scan_renders_non_empty_at_its_physical_proportions() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     for (file, [ex, ey]) in FILES {
         let input = dir.join(file);
         let input = input.to_str().unwrap();
@@ -107,9 +110,10 @@ fn every_scan_renders_non_empty_at_its_physical_proportions() {
     }
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn a_side_view_of_the_ct_shows_its_thick_slices() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     let input = dir.join("ct-head/ct-head.nhdr");
     let out = scratch("ct-side.png");
     volshade(&[
@@ -141,9 +145,10 @@ fn width_at(w: usize, h: usize, c: &[bool], fraction: f64) -> usize {
     row.last().unwrap() - row.first().unwrap() + 1
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn the_mri_and_ct_heads_stand_upright_in_a_frontal_view() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     // Colin27 states its orientation: rotation 0 is frontal and upright.
     // The CT's NRRD header states none: it is taken as RAS, which shows its
     // broad side, the face, upright with no flags.
@@ -174,9 +179,10 @@ fn the_mri_and_ct_heads_stand_upright_in_a_frontal_view() {
     }
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn convert_round_trips_real_scans_through_every_format() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     for file in [
         "ct-head/ct-head.nhdr",
         "fmri-4d/example4d.nii.gz",
@@ -229,9 +235,10 @@ fn convert_round_trips_real_scans_through_every_format() {
     assert_eq!(v["time_points"], 1);
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn the_hardware_model_is_bit_exact_on_the_real_scans() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     for (file, extra) in [
         ("mrbrain-small/mrbrain-small.mhd", vec![]),
         (
@@ -251,17 +258,14 @@ fn the_hardware_model_is_bit_exact_on_the_real_scans() {
 
 /// The Verilog on a real scan: the MRI head through the RTL under Verilator,
 /// every output compared with the model on every clock.
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data) and Verilator (apt-get install verilator); run with --run-ignored all"]
 #[test]
 fn the_rtl_equals_the_model_on_a_real_scan() {
-    let Some(dir) = data() else { return };
-    if Command::new("verilator").arg("--version").output().is_err() {
-        assert!(
-            std::env::var_os("VOLSHADE_REQUIRE_RTL").is_none(),
-            "VOLSHADE_REQUIRE_RTL is set but verilator is not installed"
-        );
-        eprintln!("skipped: verilator is not installed");
-        return;
-    }
+    let dir = data();
+    assert!(
+        Command::new("verilator").arg("--version").output().is_ok(),
+        "this test needs Verilator (apt-get install verilator)"
+    );
     for (file, extra) in [
         (
             "mrbrain-small/mrbrain-small.mhd",
@@ -307,9 +311,10 @@ fn roughness(path: &Path) -> f64 {
     sum / n as f64
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn figures_7_and_8_cubic_shading_is_smoother_on_the_mri_head() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     let input = dir.join("mrbrain-small/mrbrain-small.mhd");
     let mut r = Vec::new();
     for (estimator, name) in [("central", "figure7.png"), ("cubic", "figure8.png")] {
@@ -340,9 +345,10 @@ fn figures_7_and_8_cubic_shading_is_smoother_on_the_mri_head() {
     );
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn figure_9_a_cut_away_shows_the_original_scan() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     let input = dir.join("mrbrain-small/mrbrain-small.mhd");
     let out = scratch("figure9.png");
     let volume = volshade_formats::open(&input, &Default::default()).unwrap();
@@ -375,16 +381,10 @@ fn figure_9_a_cut_away_shows_the_original_scan() {
 }
 
 /// The X display for viewer tests (see the same helper in tests/cli.rs).
-fn display() -> Option<String> {
+fn display() -> String {
     match std::env::var("DISPLAY") {
-        Ok(d) if !d.is_empty() => Some(d),
-        _ if std::env::var_os("VOLSHADE_REQUIRE_DISPLAY").is_some() => {
-            panic!("VOLSHADE_REQUIRE_DISPLAY is set but DISPLAY is not: start Xvfb first")
-        }
-        _ => {
-            eprintln!("skipped: no DISPLAY (CI runs this under Xvfb)");
-            None
-        }
+        Ok(d) if !d.is_empty() => d,
+        _ => panic!("this test needs an X display: start Xvfb and set DISPLAY"),
     }
 }
 
@@ -443,11 +443,10 @@ fn render_like(
     volshade_formats::png::read_grey(&out).unwrap()
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data) and an X display (DISPLAY, Xvfb in CI); run with --run-ignored all"]
 #[test]
 fn the_viewer_on_the_largest_scan_follows_a_scripted_drag_and_keys_like_render() {
-    let (Some(dir), Some(display)) = (data(), display()) else {
-        return;
-    };
+    let (dir, display) = (data(), display());
     let input = dir.join("ct-head/ct-head.nhdr");
     let input = input.to_str().unwrap();
     let (start, turned) = (scratch("ct-view-0.png"), scratch("ct-view-1.png"));
@@ -505,11 +504,10 @@ fn the_viewer_on_the_largest_scan_follows_a_scripted_drag_and_keys_like_render()
     assert_eq!(a, grey(&out0));
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data) and an X display (DISPLAY, Xvfb in CI); run with --run-ignored all"]
 #[test]
 fn the_viewer_plays_a_4d_series_each_time_point_through_the_pipeline() {
-    let (Some(dir), Some(display)) = (data(), display()) else {
-        return;
-    };
+    let (dir, display) = (data(), display());
     let input = dir.join("fmri-4d/example4d.nii.gz");
     let input = input.to_str().unwrap();
     let (t1, played) = (scratch("fmri-t1.png"), scratch("fmri-played.png"));
@@ -547,9 +545,10 @@ fn the_viewer_plays_a_4d_series_each_time_point_through_the_pipeline() {
     assert_ne!(grey(&t1).2, t0.2, "time points 0 and 1 differ");
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn animate_writes_the_time_points_of_a_4d_series() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     let input = dir.join("fmri-4d/example4d.nii.gz");
     let input = input.to_str().unwrap();
     let out = scratch("fmri.png");
@@ -628,9 +627,10 @@ fn v_threshold(input: &str) -> String {
 /// The thick-slice DICOM series (0.86 × 0.86 × 7 mm) is drawn at its
 /// in-plane resolution: planes are inserted along z (8 a slice), so the
 /// base image is more than four times as wide as the stored grid allows.
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn the_thick_slice_dicom_series_renders_at_its_in_plane_resolution() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     let input = dir.join("mr-dicom-series");
     let frame = |interpolate: &str| -> serde_json::Value {
         let out = scratch(&format!("dicom-{interpolate}.png"));
@@ -713,9 +713,10 @@ fn sform(path: &Path) -> ([f32; 12], i16) {
 /// `gradient` and `convert` of an oriented scan overlay the scan: the sform
 /// is the scan's, with its code (colin27's own header; the DICOM series'
 /// as `convert` writes it).
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn the_gradient_of_an_oriented_scan_keeps_its_geometry() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     let close = |a: [f32; 12], b: [f32; 12]| a.iter().zip(&b).all(|(p, q)| (p - q).abs() <= 1e-4);
     let colin = dir.join("colin27/ch2.nii.gz");
     let g = scratch("colin-gradient.nii");
@@ -773,9 +774,10 @@ fn mean_shade(path: &Path) -> f64 {
     lit.iter().sum::<f64>() / lit.len() as f64
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn axis_lights_named_in_patient_terms_light_the_face_not_the_back() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     // colin27 is stored RAS (anterior is +y); the DICOM series is stored
     // LPS with a tilt (anterior is nearest -y); the CT states nothing and
     // is taken as RAS. Lit from the front, the face is bright and the back
@@ -812,9 +814,10 @@ fn axis_lights_named_in_patient_terms_light_the_face_not_the_back() {
     }
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn a_cut_in_mm_equals_the_same_cut_in_voxels() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     let render = |input: &Path, cut: &str, units: &str, name: &str| {
         let out = scratch(name);
         volshade(&[
@@ -896,9 +899,10 @@ fn a_cut_in_mm_equals_the_same_cut_in_voxels() {
     assert!(!scratch("refused.png").exists(), "no partial output");
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn named_views_on_an_oriented_scan_are_the_documented_rotations() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     let input = dir.join("colin27/ch2.nii.gz");
     let frame = |flag: &str, value: &str, name: &str| {
         let out = scratch(&format!("colin-{name}.png"));
@@ -986,9 +990,10 @@ fn named_views_on_an_oriented_scan_are_the_documented_rotations() {
     );
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn the_skull_shows_through_the_skin_in_a_composite_of_the_ct() {
-    let Some(dir) = data() else { return };
+    let dir = data();
     let input = dir.join("ct-head/ct-head.nhdr");
     let render = |extra: &[&str], name: &str| {
         let out = scratch(name);

@@ -33,26 +33,30 @@ pub mod window;
 
 pub use error::FormatError;
 
-/// The real scans for tests: `VOLSHADE_DATA` if set (it must then hold the
-/// data README, or this panics), else `None` after printing that the
-/// caller skipped. For test binaries only.
+/// The real scans for tests: `VOLSHADE_DATA`, absolute or relative to the
+/// current folder or to the workspace's root (tests run from their crate's
+/// folder). The tests that read it are `#[ignore]`d with the reason, so
+/// they run only when asked (`--run-ignored all`, as .ci/run does): asked
+/// without the data, they fail here, naming what is missing. For test
+/// binaries only.
 #[doc(hidden)]
-pub fn test_data_dir() -> Option<std::path::PathBuf> {
-    match std::env::var_os("VOLSHADE_DATA") {
-        None => {
-            eprintln!("skipped: VOLSHADE_DATA is not set");
-            None
-        }
-        Some(dir) => {
-            let dir = std::path::PathBuf::from(dir);
-            assert!(
-                dir.join("README.md").is_file(),
-                "VOLSHADE_DATA={} holds no data README",
-                dir.display()
-            );
-            Some(dir)
-        }
-    }
+pub fn test_data_dir() -> std::path::PathBuf {
+    let Some(dir) = std::env::var_os("VOLSHADE_DATA").filter(|d| !d.is_empty()) else {
+        panic!("this test needs VOLSHADE_DATA: the folder of the real scans (../shared/data from the workspace root)");
+    };
+    let dir = std::path::PathBuf::from(dir);
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir = if dir.is_relative() && !dir.join("README.md").is_file() {
+        root.join(dir)
+    } else {
+        dir
+    };
+    assert!(
+        dir.join("README.md").is_file(),
+        "VOLSHADE_DATA={} holds no data README",
+        dir.display()
+    );
+    dir
 }
 pub use dicom::SeriesChoice;
 pub use output::OutputPolicy;

@@ -1,12 +1,12 @@
 //! Every file in ../shared/data, read as its README describes it. Found
-//! through VOLSHADE_DATA (set by .ci/run); without it these tests say they
-//! skipped, and with it set but the data missing they fail.
+//! through VOLSHADE_DATA (set by .ci/run); without it these tests are
+//! reported as ignored, with the reason, and `--run-ignored all` runs them.
 
 use std::path::PathBuf;
 use volshade_formats::{open, Format, ReadOptions, ScalarVolume, VoxelType};
 
 fn data() -> Option<PathBuf> {
-    volshade_formats::test_data_dir()
+    Some(volshade_formats::test_data_dir())
 }
 
 fn read(relative: &str) -> Option<ScalarVolume> {
@@ -20,6 +20,7 @@ fn close(a: [f64; 3], b: [f64; 3], tolerance: f64) -> bool {
     a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tolerance)
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn mrbrain_small_den_and_metaimage_hold_the_same_voxels() {
     let (Some(den), Some(mhd)) = (
@@ -44,6 +45,7 @@ fn mrbrain_small_den_and_metaimage_hold_the_same_voxels() {
     assert_eq!(mhd.value_range(), Some([0.0, 202.0]));
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn ct_head_nrrd_is_signed_hounsfield_with_anisotropic_voxels() {
     let Some(v) = read("ct-head/ct-head.nhdr") else {
@@ -54,6 +56,7 @@ fn ct_head_nrrd_is_signed_hounsfield_with_anisotropic_voxels() {
     assert_eq!(v.value_range(), Some([-1024.0, 2986.0]));
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn colin27_nifti_is_oriented_ras() {
     let Some(v) = read("colin27/ch2.nii.gz") else {
@@ -66,6 +69,7 @@ fn colin27_nifti_is_oriented_ras() {
     assert!(lo == 0.0 && hi > 200.0);
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn dicom_series_has_twenty_sorted_slices_seven_millimetres_apart() {
     let Some(v) = read("mr-dicom-series") else {
@@ -85,6 +89,7 @@ fn dicom_series_has_twenty_sorted_slices_seven_millimetres_apart() {
     assert_eq!(one.dims, [256, 256, 1]);
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn fmri_nifti_has_two_time_points() {
     let Some(v) = read("fmri-4d/example4d.nii.gz") else {
@@ -99,6 +104,7 @@ fn fmri_nifti_has_two_time_points() {
     assert_ne!(v.time_point_bytes(0), v.time_point_bytes(1));
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn aniso_brain_has_four_by_four_by_five_millimetre_voxels() {
     let Some(v) = read("aniso-brain/aniso_vox.nii.gz") else {
@@ -108,6 +114,7 @@ fn aniso_brain_has_four_by_four_by_five_millimetre_voxels() {
     assert!(close(v.spacing, [4.0, 4.0, 5.0], 1e-5), "{:?}", v.spacing);
 }
 
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
 #[test]
 fn cardiac_cine_is_sixteen_time_points_of_one_slice() {
     let Some(v) = read("cardiac-cine/explicit_little.dcm") else {

@@ -1,6 +1,7 @@
-//! The Verilog against the model, clock by clock (Verilator). Without
-//! Verilator these tests say they skipped; with VOLSHADE_REQUIRE_RTL set
-//! (as .ci/run sets it, after installing Verilator) a missing tool fails.
+//! The Verilog against the model, clock by clock (Verilator). The tests
+//! are `#[ignore]`d with that need, so a run without Verilator reports them
+//! as not run; `--run-ignored all` (as .ci/run, after installing it) runs
+//! them, and a missing tool fails.
 
 use volshade_core::{GeneratedVolume, GradientEstimator, TableIndex, Volume};
 use volshade_hw::rtl::cosimulate;
@@ -11,13 +12,7 @@ fn verilator() -> bool {
         .arg("--version")
         .output()
         .is_ok();
-    if !found {
-        assert!(
-            std::env::var_os("VOLSHADE_REQUIRE_RTL").is_none(),
-            "VOLSHADE_REQUIRE_RTL is set but verilator is not installed"
-        );
-        eprintln!("skipped: verilator is not installed (apt-get install verilator)");
-    }
+    assert!(found, "this test needs Verilator (apt-get install verilator)");
     found
 }
 
@@ -43,6 +38,7 @@ fn check(
     (c.cycles, c.depth_writes, c.outputs)
 }
 
+#[ignore = "needs Verilator (apt-get install verilator); run with --run-ignored all"]
 #[test]
 fn the_rtl_equals_the_model_on_every_clock_for_many_shapes_estimators_and_tables() {
     if !verilator() {
@@ -76,6 +72,7 @@ fn the_rtl_equals_the_model_on_every_clock_for_many_shapes_estimators_and_tables
     );
 }
 
+#[ignore = "needs Verilator (apt-get install verilator); run with --run-ignored all"]
 #[test]
 fn one_bit_of_one_adder_changed_is_caught_at_its_clock_and_signal() {
     if !verilator() {
@@ -141,6 +138,7 @@ fn one_bit_of_one_adder_changed_is_caught_at_its_clock_and_signal() {
     assert!(matches!(e, HwError::UnsupportedEstimator(_)), "{e}");
 }
 
+#[ignore = "needs Verilator (apt-get install verilator); run with --run-ignored all"]
 #[test]
 fn the_wide_rtl_equals_the_model_on_every_clock_for_many_shapes_and_kernels() {
     if !verilator() {
