@@ -4,8 +4,9 @@
 //!
 //! Needs `mpirun` (Debian's openmpi-bin) and the `volshade` binary of the
 //! main workspace (`VOLSHADE_BIN`, or `target/debug/volshade` beside this
-//! crate). Without mpirun the tests say they skipped, unless
-//! `VOLSHADE_REQUIRE_MPI` is set (as `.ci/run` sets it): then they fail.
+//! crate). The tests are `#[ignore]`d with those needs, so a run without
+//! them reports them as not run; `--run-ignored all` (as `.ci/run`) runs
+//! them, and a missing mpirun fails.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -18,13 +19,10 @@ fn mpi_available() -> bool {
         .stderr(Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
-    if !found {
-        assert!(
-            std::env::var_os("VOLSHADE_REQUIRE_MPI").is_none(),
-            "VOLSHADE_REQUIRE_MPI is set but mpirun is not on PATH"
-        );
-        eprintln!("skipped: mpirun is not installed (apt-get install openmpi-bin)");
-    }
+    assert!(
+        found,
+        "this test needs mpirun (apt-get install openmpi-bin)"
+    );
     found
 }
 
@@ -133,6 +131,7 @@ fn same_bytes(dir: &Path, input: &str, flags: &[&str], rank_counts: &[usize]) {
     }
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin); run with --run-ignored all"]
 #[test]
 fn generated_volumes_give_one_process_bytes_on_one_to_four_ranks() {
     if !mpi_available() {
@@ -223,14 +222,14 @@ fn generated_volumes_give_one_process_bytes_on_one_to_four_ranks() {
     }
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin) and VOLSHADE_DATA; run with --run-ignored all"]
 #[test]
 fn real_scans_give_one_process_bytes_on_several_ranks() {
     if !mpi_available() {
         return;
     }
     let Some(data) = std::env::var_os("VOLSHADE_DATA").map(PathBuf::from) else {
-        eprintln!("skipped: VOLSHADE_DATA is not set");
-        return;
+        panic!("this test needs VOLSHADE_DATA: the folder of the real scans");
     };
     let ct = data.join("ct-head/ct-head.nhdr");
     let colin = data.join("colin27/ch2.nii.gz");
@@ -311,6 +310,7 @@ fn real_scans_give_one_process_bytes_on_several_ranks() {
     );
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin); run with --run-ignored all"]
 #[test]
 fn a_volume_over_one_ranks_memory_limit_renders_on_four() {
     if !mpi_available() {
@@ -373,6 +373,7 @@ fn a_volume_over_one_ranks_memory_limit_renders_on_four() {
     }
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin); run with --run-ignored all"]
 #[test]
 fn a_compressed_file_over_the_limit_says_how_to_stream_it() {
     if !mpi_available() {
@@ -409,6 +410,7 @@ fn a_compressed_file_over_the_limit_says_how_to_stream_it() {
     same_bytes(&dir, gz.to_str().unwrap(), &["--rotate", "10,20,0"], &[3]);
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin); run with --run-ignored all"]
 #[test]
 fn a_file_only_one_rank_cannot_hold_ends_every_rank_naming_it() {
     if !mpi_available() {
@@ -452,6 +454,7 @@ fn a_file_only_one_rank_cannot_hold_ends_every_rank_naming_it() {
     assert!(!out.exists());
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin); run with --run-ignored all"]
 #[test]
 fn a_rank_that_dies_ends_the_run_without_a_hang() {
     if !mpi_available() {
@@ -475,6 +478,7 @@ fn a_rank_that_dies_ends_the_run_without_a_hang() {
     );
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin); run with --run-ignored all"]
 #[test]
 fn bad_flags_give_one_line_and_no_output() {
     if !mpi_available() {
@@ -524,6 +528,7 @@ fn bad_flags_give_one_line_and_no_output() {
     assert!(e.contains("2 planes cannot be split among 3 ranks"), "{e}");
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin); run with --run-ignored all"]
 #[test]
 fn a_turntable_on_ranks_is_volshade_animates() {
     if !mpi_available() {
@@ -552,6 +557,7 @@ fn a_turntable_on_ranks_is_volshade_animates() {
     assert!(std::fs::read(&one).unwrap() == std::fs::read(&three).unwrap());
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin); run with --run-ignored all"]
 #[test]
 fn bench_reports_each_stage() {
     if !mpi_available() {
@@ -584,6 +590,7 @@ fn bench_reports_each_stage() {
     assert!(v["bytes_sent_per_frame"].as_u64().unwrap() > 0);
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin); run with --run-ignored all"]
 #[test]
 fn a_1024_cubed_sphere_made_per_rank_renders_under_a_quarter_of_its_size_a_rank() {
     if !mpi_available() {
@@ -619,6 +626,7 @@ fn a_1024_cubed_sphere_made_per_rank_renders_under_a_quarter_of_its_size_a_rank(
     assert!(std::fs::read(&four).unwrap() == std::fs::read(&one).unwrap());
 }
 
+#[ignore = "needs mpirun (apt-get install openmpi-bin); run with --run-ignored all"]
 #[test]
 fn a_run_past_its_timeout_ends_with_one_line() {
     if !mpi_available() {
