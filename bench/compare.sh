@@ -9,6 +9,9 @@
 # its bone window), and prints the median ms per frame of each mode and
 # thread count with old/new (> 1: this build is faster). Machines of this
 # kind vary by 2× from minute to minute; only ratios from one run mean much.
+# BENCH_FLAGS replaces `--paper-order --lit` for another blend, e.g.
+#   BENCH_FLAGS="--blend composite --preset ct-bone" bash bench/compare.sh OLD
+#   BENCH_FLAGS="--blend mip" bash bench/compare.sh OLD
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OLD="${1:?usage: bash bench/compare.sh OLD_VOLSHADE [ROUNDS] [FRAMES]}"
@@ -16,6 +19,7 @@ ROUNDS="${2:-5}"
 FRAMES="${3:-9}"
 DATA="${VOLSHADE_DATA:-$PWD/../shared/data}"
 OUT="target/compare"
+read -r -a FLAGS <<<"${BENCH_FLAGS:---paper-order --lit}"
 mkdir -p "$OUT"
 cargo build --release --locked -p volshade-cli >/dev/null 2>&1
 NEW=target/release/volshade
@@ -37,7 +41,7 @@ for r in $(seq "$ROUNDS"); do
     IFS='|' read -r name file dims threshold <<<"$c"
     for build in new old; do
       bin=$NEW; [ "$build" = old ] && bin=$OLD
-      "$bin" bench "$file" --raw-dims "$dims" --threshold "$threshold" --frames "$FRAMES" --paper-order --lit --json \
+      "$bin" bench "$file" --raw-dims "$dims" --threshold "$threshold" --frames "$FRAMES" "${FLAGS[@]}" --json \
         | sed 's/{"cpu"/\n{"cpu"/g' | grep '"mode"' \
         | sed -n 's/.*"mode":"\([a-z-]*\)".*"ms_per_frame":\([0-9.e-]*\).*"threads":\([0-9]*\).*/\1 \3 \2/p' \
         | sed "s/^/$name $build /" >>"$rows"

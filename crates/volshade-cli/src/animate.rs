@@ -79,29 +79,14 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
     let progress = std::io::stderr().is_terminal();
     let mut render_ms = 0.0;
     // A turntable of one volume is static mode's case: the volume is
-    // classified once and every frame drawn from its surface list (the
+    // classified once and every frame drawn from its classification (the
     // same bytes as streaming it). Other time points stream.
     let first_frames = (0..frames)
         .filter(|&k| (first_time + k as usize) % time_points == first_time)
         .count();
-    let classified = match (first_frames > 1, base.blend) {
-        (true, volshade_core::render::Blend::Surface) => {
-            Some(volshade_core::ClassifiedVolume::prepare(
-                &series.first.volume,
-                base.threshold,
-                base.estimator,
-                base.interpolation,
-                threads,
-            )?)
-        }
-        _ => None,
-    };
-    // A composited turntable: classified once too (double precision streams).
-    let translucent = match (first_frames > 1, base.blend) {
-        (true, volshade_core::render::Blend::Composite(_)) => {
-            volshade_core::TranslucentVolume::prepare(&series.first.volume, &base).ok()
-        }
-        _ => None,
+    let prepared = match first_frames > 1 {
+        true => volshade_core::StaticVolume::prepare(&series.first.volume, &base)?,
+        false => None,
     };
     for k in 0..frames {
         let mut frame_settings = base;
@@ -110,9 +95,7 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
         }
         let t = (first_time + k as usize) % time_points;
         let rendered_at = Instant::now();
-        let frame = if let (true, Some(c)) = (t == first_time, &classified) {
-            c.render(&frame_settings)?
-        } else if let (true, Some(c)) = (t == first_time, &translucent) {
+        let frame = if let (true, Some(c)) = (t == first_time, &prepared) {
             c.render(&frame_settings)?
         } else if t == first_time {
             volshade_core::render::render(&series.first.volume, &frame_settings)?

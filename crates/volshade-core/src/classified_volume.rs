@@ -154,12 +154,13 @@ impl std::fmt::Debug for TranslucentVolume {
 /// What the classification depends on.
 #[derive(Clone, Debug, PartialEq)]
 struct TranslucentKey {
-    opacity: crate::transfer_function::Ramp,
+    /// The base opacity by grey value (of a 1 mm layer).
+    opacity: [f32; 256],
     gradient: Option<crate::transfer_function::Ramp>,
     estimator: GradientEstimator,
     resample: Option<Resample>,
     cuts: crate::frame_plan::Cuts,
-    normals: crate::translucent_shading::Normals,
+    normals: crate::shear_warp::Normals,
 }
 
 impl TranslucentVolume {
@@ -168,10 +169,10 @@ impl TranslucentVolume {
     /// voxel and its gradient's table index.
     pub fn prepare(volume: &Volume, settings: &RenderSettings) -> Result<Self, Error> {
         let plan = plan(volume, settings)?;
-        let key = Self::key_of(&plan, settings).ok_or_else(|| {
+        let key = Self::key_of(&plan).ok_or_else(|| {
             crate::error::out_of_range(
                 "blend",
-                settings.blend.name(),
+                plan.blend.name(),
                 "composite through a shading table (static translucent mode)",
             )
         })?;
@@ -200,20 +201,20 @@ impl TranslucentVolume {
         })
     }
 
-    fn key_of(plan: &FramePlan, settings: &RenderSettings) -> Option<TranslucentKey> {
-        let normals = crate::translucent_shading::Normals::of(plan);
-        match (&settings.blend, &normals) {
-            (
-                crate::frame_plan::Blend::Composite(c),
-                crate::translucent_shading::Normals::Table(_),
-            ) => Some(TranslucentKey {
-                opacity: c.transfer.opacity,
-                gradient: c.transfer.gradient,
-                estimator: plan.estimator,
-                resample: plan.resample,
-                cuts: plan.cuts,
-                normals,
-            }),
+    fn key_of(plan: &FramePlan) -> Option<TranslucentKey> {
+        match &plan.blend {
+            crate::frame_plan::BlendStage::Composite(c)
+                if matches!(c.normals, crate::shear_warp::Normals::Table(_)) =>
+            {
+                Some(TranslucentKey {
+                    opacity: c.opacity,
+                    gradient: c.gradient,
+                    estimator: plan.estimator,
+                    resample: plan.resample,
+                    cuts: plan.cuts,
+                    normals: c.normals.clone(),
+                })
+            }
             _ => None,
         }
     }
@@ -231,13 +232,13 @@ impl TranslucentVolume {
     /// Whether `settings` can be drawn from this classification (else a frame streams).
     pub fn serves(&self, settings: &RenderSettings) -> Result<bool, Error> {
         let plan = plan(&self.volume, settings)?;
-        Ok(Self::key_of(&plan, settings).as_ref() == Some(&self.key))
+        Ok(Self::key_of(&plan).as_ref() == Some(&self.key))
     }
 
     /// Render one frame: the same bytes as [`crate::render::render`] of the volume.
     pub fn render(&self, settings: &RenderSettings) -> Result<Frame, Error> {
         let plan = plan(&self.volume, settings)?;
-        if Self::key_of(&plan, settings).as_ref() == Some(&self.key) {
+        if Self::key_of(&plan).as_ref() == Some(&self.key) {
             let crate::frame_plan::BlendStage::Composite(c) = &plan.blend else {
                 unreachable!("key_of took a composite plan")
             };
@@ -248,6 +249,71 @@ impl TranslucentVolume {
             ))
         } else {
             crate::render::render(&self.volume, settings)
+        }
+    }
+}
+
+/// Static mode, chosen in one place: a volume classified once for frames
+/// like the settings it was prepared for — the surface list of a surface
+/// frame, or the translucent classification of a composite frame shaded
+/// through a table. Every front end (animate, bench, the viewer, the Python
+/// binding) asks [`StaticVolume::prepare`]; a frame it cannot serve streams,
+/// so the bytes are streaming's either way.
+#[derive(Debug)]
+pub enum StaticVolume {
+    Surface(ClassifiedVolume),
+    Translucent(Box<TranslucentVolume>),
+}
+
+impl StaticVolume {
+    /// The static mode for frames like `settings`, or `None` when such
+    /// frames stream: projections (a pass over the volume is all they
+    /// cost), and composites lit in double precision (the classification
+    /// stores table indices).
+    pub fn prepare(volume: &Volume, settings: &RenderSettings) -> Result<Option<Self>, Error> {
+        let frame_plan = plan(volume, settings)?;
+        Ok(match &frame_plan.blend {
+            crate::frame_plan::BlendStage::Surface => {
+                Some(StaticVolume::Surface(ClassifiedVolume::prepare(
+                    volume,
+                    settings.threshold,
+                    settings.estimator,
+                    settings.interpolation,
+                    settings.threads,
+                )?))
+            }
+            crate::frame_plan::BlendStage::Composite(_)
+                if TranslucentVolume::key_of(&frame_plan).is_some() =>
+            {
+                Some(StaticVolume::Translucent(Box::new(
+                    TranslucentVolume::prepare(volume, settings)?,
+                )))
+            }
+            _ => None,
+        })
+    }
+
+    /// Whether `settings` is drawn from this classification (else it streams).
+    pub fn serves(&self, settings: &RenderSettings) -> Result<bool, Error> {
+        match self {
+            StaticVolume::Surface(c) => c.serves(settings),
+            StaticVolume::Translucent(t) => t.serves(settings),
+        }
+    }
+
+    /// One frame: the bytes of [`crate::render::render`] of the volume.
+    pub fn render(&self, settings: &RenderSettings) -> Result<Frame, Error> {
+        match self {
+            StaticVolume::Surface(c) => c.render(settings),
+            StaticVolume::Translucent(t) => t.render(settings),
+        }
+    }
+
+    /// The volume it classified.
+    pub fn volume(&self) -> &Volume {
+        match self {
+            StaticVolume::Surface(c) => c.volume(),
+            StaticVolume::Translucent(t) => t.volume(),
         }
     }
 }

@@ -123,7 +123,7 @@ pub(crate) fn classify_element(
     volume: &Volume,
     own: std::ops::Range<usize>,
 ) -> ElementClassification {
-    let normals = Normals::of(plan);
+    let normals = c.normals.clone();
     let nz = plan.dims[2];
     let planes = own.start.saturating_sub(1)..(own.end + 1).min(nz);
     let principal = c.shear_warp.principal;

@@ -21,7 +21,10 @@ use crate::occlusion::Occlusion;
 use crate::plane_interpolator::{Interpolation, Resample};
 use crate::shading_table::{IndexFormat, TableIndex};
 pub use crate::shear_warp::Reduction;
-use crate::shear_warp::{round_base, CompositePlan, ProjectionPlan, ShearWarp, CORRECTION_STEPS};
+use crate::shear_warp::{
+    round_base, CompositePlan, Normals, ProjectionPlan, ShearWarp, CORRECTION_STEPS,
+    TRANSLUCENT_TABLE_BITS,
+};
 use crate::simd::CpuLevel;
 use crate::transfer_function::{ColourMap, TransferFunction};
 use crate::volume::Volume;
@@ -471,6 +474,17 @@ pub enum BlendStage {
     Projection(Box<ProjectionPlan>),
 }
 
+impl BlendStage {
+    /// The blend's name, as `--blend` takes it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            BlendStage::Surface => "surface",
+            BlendStage::Composite(_) => "composite",
+            BlendStage::Projection(p) => p.reduction.name(),
+        }
+    }
+}
+
 impl FramePlan {
     /// Whether the frame changes opacity or shading per voxel beyond the
     /// threshold and one light: axis lights, shadows or cut-aways.
@@ -637,6 +651,7 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
             || ShearWarp::new(&rotation, dims, spacing, scale, pivot, image_centre),
             spacing,
             settings.estimator,
+            &shading,
             settings.depth_cue,
         ),
         pivot,
@@ -651,6 +666,7 @@ fn plan_blend(
     geometry: impl Fn() -> ShearWarp,
     spacing: [f64; 3],
     estimator: GradientEstimator,
+    shading: &ShadingStage,
     depth_cue: f32,
 ) -> BlendStage {
     let projection =
@@ -673,8 +689,24 @@ fn plan_blend(
             let shear_warp = geometry();
             let opacity = c.transfer.opacity_table();
             let gain = 2.0 * estimator.max_magnitude() as f64 / 255.0;
+            // The voxels' shades: through a table of at most
+            // TRANSLUCENT_TABLE_BITS a component (a composite frame shades
+            // every voxel, so its table is built whole), else in double
+            // precision.
+            let normals = match shading {
+                ShadingStage::Table(format) => Normals::Table(
+                    IndexFormat::new(
+                        format.bits.min(TRANSLUCENT_TABLE_BITS),
+                        estimator,
+                        format.index,
+                    )
+                    .unwrap_or(*format),
+                ),
+                _ => Normals::Double,
+            };
             BlendStage::Composite(Box::new(CompositePlan {
                 shear_warp,
+                normals,
                 opacity,
                 least_translucent: (0..=255u8).find(|&g| opacity[g as usize] > 0.0),
                 base: std::array::from_fn(|g| {

@@ -92,7 +92,7 @@ pub mod quantitative_analysis;
 #[doc(hidden)]
 pub mod test_support;
 
-pub use classified_volume::{ClassifiedVolume, TranslucentVolume};
+pub use classified_volume::{ClassifiedVolume, StaticVolume, TranslucentVolume};
 pub use error::Error;
 pub use frame_plan::{Fit, FramePlan, Framing, Light, RenderSettings, Shading};
 pub use gradient_calculator::{GradientEstimator, GradientField};

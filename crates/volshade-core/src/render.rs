@@ -93,7 +93,7 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
                     return finish_composite(plan, runs, normals, timings);
                 }
                 Source::Stream(volume) => {
-                    let normals = Normals::of(plan);
+                    let normals = c.normals.clone();
                     // The frame's own axis only: along x or y each slab's
                     // voxels regrouped into its plane order as the slab
                     // finishes, and the rows read where the slabs left them.

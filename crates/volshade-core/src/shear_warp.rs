@@ -20,6 +20,7 @@
 //! the final one. At rotation 0 the principal axis is z, the shear is zero
 //! and ray (x, y) takes exactly the voxels of column (x, y).
 
+use crate::table_index::IndexFormat;
 use crate::transfer_function::Ramp;
 
 /// The shear-warp geometry of one frame.
@@ -131,6 +132,8 @@ impl ShearWarp {
 #[derive(Clone, Debug, PartialEq)]
 pub struct CompositePlan {
     pub shear_warp: ShearWarp,
+    /// How the voxels get their shade (decided from the frame's shading).
+    pub normals: Normals,
     /// Opacity by grey value, of a 1 mm layer.
     pub opacity: [f32; 256],
     /// The least grey value with any opacity (none: every voxel is
@@ -196,6 +199,24 @@ impl Reduction {
             Reduction::Average => false,
         }
     }
+}
+
+/// Most bits per gradient component a translucent frame's table takes:
+/// 15-bit indices, the paper's table. A composited frame shades millions of
+/// voxels, not one a pixel, so its table is built whole every frame (32768
+/// entries, under a millisecond) rather than filled on demand; a 21-bit
+/// table would cost 64 times that.
+pub const TRANSLUCENT_TABLE_BITS: u32 = 5;
+
+/// How a translucent frame's voxels get their shade, decided once a frame:
+/// the index each voxel stores, and the shades it indexes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Normals {
+    /// A gradient index of this format (the shades: the frame's table, or
+    /// the ambient shade in every entry when there is no diffuse or specular term).
+    Table(IndexFormat),
+    /// The shade itself, lit in double precision (streaming only).
+    Double,
 }
 
 /// An intensity projection's stage.

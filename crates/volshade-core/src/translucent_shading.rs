@@ -4,7 +4,7 @@
 //! correction `α' = 1 − (1 − α)^Δ` by base opacity and the shade by stored
 //! index — made once per frame from the plan's light.
 
-use crate::frame_plan::{FramePlan, ShadingStage};
+use crate::frame_plan::FramePlan;
 use crate::shading_table::{IndexFormat, ShadingTable};
 use crate::shear_warp::{CompositePlan, CORRECTION_STEPS};
 
@@ -23,37 +23,9 @@ pub(crate) fn correction_table(correction: f32) -> Vec<f32> {
         .collect()
 }
 
-/// Most bits per gradient component a translucent frame's table takes:
-/// 15-bit indices, the paper's table. A composited frame shades millions of
-/// voxels, not one a pixel, so its table is built whole every frame (32768
-/// entries, under a millisecond) rather than filled on demand; a 21-bit
-/// table would cost 64 times that.
-pub const TRANSLUCENT_TABLE_BITS: u32 = 5;
-
-/// How a translucent frame's voxels get their shade, decided once a frame:
-/// the index each voxel stores, and the shades it indexes.
-#[derive(Clone, Debug, PartialEq)]
-pub(crate) enum Normals {
-    /// A gradient index of this format (the shades: the frame's table, or
-    /// the ambient shade in every entry when there is no diffuse or specular term).
-    Table(IndexFormat),
-    /// The shade itself, lit in double precision (streaming only).
-    Double,
-}
+pub use crate::shear_warp::{Normals, TRANSLUCENT_TABLE_BITS};
 
 impl Normals {
-    pub(crate) fn of(plan: &FramePlan) -> Self {
-        match plan.shading {
-            ShadingStage::Table(format) => {
-                let bits = format.bits.min(TRANSLUCENT_TABLE_BITS);
-                Normals::Table(
-                    IndexFormat::new(bits, plan.estimator, format.index).unwrap_or(format),
-                )
-            }
-            _ => Normals::Double,
-        }
-    }
-
     /// The table format a voxel's index is in; none when it stores its shade.
     pub(crate) fn format(&self) -> Option<IndexFormat> {
         match self {

@@ -12,7 +12,10 @@ fn verilator() -> bool {
         .arg("--version")
         .output()
         .is_ok();
-    assert!(found, "this test needs Verilator (apt-get install verilator)");
+    assert!(
+        found,
+        "this test needs Verilator (apt-get install verilator)"
+    );
     found
 }
 

@@ -21,9 +21,7 @@ use volshade_cli::args::{one_line, FileArgs, RenderFlags};
 use volshade_cli::input::{self, Input, Samples};
 use volshade_core::render::{render as render_frame, Frame, RenderSettings};
 use volshade_core::volume::SharedVoxels;
-use volshade_core::{
-    ClassifiedVolume, GradientEstimator, GradientField, TranslucentVolume, Volume,
-};
+use volshade_core::{GradientEstimator, GradientField, StaticVolume, Volume};
 use volshade_formats::VoxelType;
 
 /// The flags a binding call takes: the input's (`--window`, `--orient`,
@@ -247,21 +245,14 @@ fn render<'py>(
     image(py, frame)
 }
 
-/// What a `Renderer` prepared once: the surface list, or the classified
-/// translucent volume, or nothing (frames that stream).
-enum Prepared {
-    Surface(ClassifiedVolume),
-    Translucent(Box<TranslucentVolume>),
-    Streaming,
-}
-
 /// A volume prepared once (static mode) for many views.
 #[pyclass(module = "volshade._volshade", frozen)]
 struct Renderer {
     input: Input,
     flags: Vec<String>,
     settings: RenderSettings,
-    prepared: Prepared,
+    /// Static mode, as the core chooses it (`None`: frames stream).
+    prepared: Option<StaticVolume>,
     /// The last frame's milliseconds inside the library (f64 bits), so a
     /// benchmark can tell the binding's own time from the frame's.
     last_ms: std::sync::atomic::AtomicU64,
@@ -282,28 +273,13 @@ impl Renderer {
         let input = load(py, source, dims, spacing, &parsed)?;
         let threads = parsed.threads();
         let (settings, prepared) = py
-            .detach(|| -> anyhow::Result<(RenderSettings, Prepared)> {
-                let s = volshade_cli::render::settings(&parsed.render, &input, threads)?;
-                let prepared = match s.blend {
-                    volshade_core::render::Blend::Surface => {
-                        Prepared::Surface(ClassifiedVolume::prepare(
-                            &input.volume,
-                            s.threshold,
-                            s.estimator,
-                            s.interpolation,
-                            threads,
-                        )?)
-                    }
-                    volshade_core::render::Blend::Composite(_) => {
-                        match TranslucentVolume::prepare(&input.volume, &s) {
-                            Ok(t) => Prepared::Translucent(Box::new(t)),
-                            Err(_) => Prepared::Streaming,
-                        }
-                    }
-                    _ => Prepared::Streaming,
-                };
-                Ok((s, prepared))
-            })
+            .detach(
+                || -> anyhow::Result<(RenderSettings, Option<StaticVolume>)> {
+                    let s = volshade_cli::render::settings(&parsed.render, &input, threads)?;
+                    let prepared = StaticVolume::prepare(&input.volume, &s)?;
+                    Ok((s, prepared))
+                },
+            )
             .map_err(error)?;
         Ok(Renderer {
             input,
@@ -349,9 +325,8 @@ impl Renderer {
         let started = std::time::Instant::now();
         let frame = py
             .detach(|| match &self.prepared {
-                Prepared::Surface(c) => c.render(&settings),
-                Prepared::Translucent(t) => t.render(&settings),
-                Prepared::Streaming => render_frame(&self.input.volume, &settings),
+                Some(prepared) => prepared.render(&settings),
+                None => render_frame(&self.input.volume, &settings),
             })
             .map_err(core_error)?;
         let ms = started.elapsed().as_secs_f64() * 1e3;
@@ -370,9 +345,9 @@ impl Renderer {
     #[getter]
     fn prepared(&self) -> &'static str {
         match self.prepared {
-            Prepared::Surface(_) => "surface",
-            Prepared::Translucent(_) => "translucent",
-            Prepared::Streaming => "streaming",
+            Some(StaticVolume::Surface(_)) => "surface",
+            Some(StaticVolume::Translucent(_)) => "translucent",
+            None => "streaming",
         }
     }
 

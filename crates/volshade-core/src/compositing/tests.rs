@@ -11,7 +11,6 @@ use crate::shear_warp::*;
 use crate::test_support::SplitMix64;
 use crate::transfer_function::{ColourMap, TransferFunction};
 use crate::translucent_classification::*;
-use crate::translucent_shading::*;
 use crate::warp::*;
 
 /// Smooth random values: a few random blobs summed, 0..=255.
@@ -1089,7 +1088,7 @@ fn every_estimators_classified_voxels_carry_their_one_voxel_gradients_index() {
         let BlendStage::Composite(c) = &plan.blend else {
             panic!("a composite plan")
         };
-        let normals = Normals::of(&plan);
+        let normals = c.normals.clone();
         let Normals::Table(format) = normals else {
             panic!("a table's index")
         };
@@ -1148,7 +1147,7 @@ fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
         let BlendStage::Composite(c) = &plan.blend else {
             panic!("a composite plan")
         };
-        let normals = Normals::of(&plan);
+        let normals = c.normals.clone();
         for planes in [0..7, 2..5] {
             // Dense, from the classification's own scanlines: (x, y, z) → voxel.
             let mut dense = std::collections::HashMap::new();
