@@ -42,8 +42,9 @@ for r in $(seq "$ROUNDS"); do
     for build in new old; do
       bin=$NEW; [ "$build" = old ] && bin=$OLD
       "$bin" bench "$file" --raw-dims "$dims" --threshold "$threshold" --frames "$FRAMES" "${FLAGS[@]}" --json \
-        | sed 's/{"cpu"/\n{"cpu"/g' | grep '"mode"' \
-        | sed -n 's/.*"mode":"\([a-z-]*\)".*"ms_per_frame":\([0-9.e-]*\).*"threads":\([0-9]*\).*/\1 \3 \2/p' \
+        | python3 -c 'import json, sys
+for r in json.load(sys.stdin)["rows"]:
+    print(r["mode"], r["threads"], r["ms_per_frame"])' \
         | sed "s/^/$name $build /" >>"$rows"
     done
   done

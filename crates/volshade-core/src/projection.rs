@@ -95,7 +95,21 @@ pub(crate) fn project(
             crate::simd::vectorised(
                 level,
                 #[inline(always)]
-                || project_row(row, counts, u0 as isize - pp.ia, pp, source, na, reduction),
+                || {
+                    let a_first = u0 as isize - pp.ia;
+                    // The reduction picks the specialised row loop, once a row.
+                    match reduction {
+                        Reduction::Maximum => {
+                            project_row::<MAXIMUM>(row, counts, a_first, pp, source, na)
+                        }
+                        Reduction::Minimum => {
+                            project_row::<MINIMUM>(row, counts, a_first, pp, source, na)
+                        }
+                        Reduction::Average => {
+                            project_row::<AVERAGE>(row, counts, a_first, pp, source, na)
+                        }
+                    }
+                },
             );
         };
         if sw.principal == 0 {
@@ -198,6 +212,12 @@ pub(crate) fn merge(reduction: Reduction, into: &mut [(f32, bool)], other: &[(f3
     }
 }
 
+/// The reductions as the const parameter of [`project_row`], so each has
+/// its own loop with no decision in it.
+pub(crate) const MAXIMUM: u8 = 0;
+pub(crate) const MINIMUM: u8 = 1;
+pub(crate) const AVERAGE: u8 = 2;
+
 /// One plane of a projection: the plane along the principal axis, its
 /// whole offsets on the intermediate image, its bilinear weights (taps a0
 /// b0, a1 b0, a0 b1, a1 b1) and its depth cue.
@@ -219,15 +239,19 @@ pub(crate) struct ProjectedPlane {
 /// its pixel's sum in `row` and counts it in `counts` (empty for the other
 /// reductions).
 #[inline(always)]
-pub(crate) fn project_row(
+pub(crate) fn project_row<const R: u8>(
     row: &mut [f32],
     counts: &mut [f32],
     a_first: isize,
     pp: &ProjectedPlane,
     source: [Option<&[u8]>; 2],
     na: usize,
-    reduction: Reduction,
 ) {
+    let reduction = match R {
+        MAXIMUM => Reduction::Maximum,
+        MINIMUM => Reduction::Minimum,
+        _ => Reduction::Average,
+    };
     let [w00, w10, w01, w11] = pp.weights;
     let full = pp
         .weights
@@ -267,7 +291,7 @@ pub(crate) fn project_row(
                 put(out, sum, full);
             }
             // Every interior pixel's sample has the plane's whole weight.
-            if full >= 0.5 {
+            if R == AVERAGE && full >= 0.5 {
                 for n in counts.get_mut(lo..hi).unwrap_or_default() {
                     *n += 1.0;
                 }
@@ -294,7 +318,7 @@ pub(crate) fn project_row(
                 weight += w;
             }
         }
-        if let (true, Some(n)) = (weight >= 0.5, counts.get_mut(i)) {
+        if let (true, Some(n)) = (R == AVERAGE && weight >= 0.5, counts.get_mut(i)) {
             *n += 1.0;
         }
         put(out, sum, weight);

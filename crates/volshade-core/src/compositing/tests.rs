@@ -1402,19 +1402,11 @@ fn a_projection_row_is_each_pixels_own_taps_at_every_vector_level() {
                 .map(|&(v, met)| if met { v } else { none })
                 .collect();
             crate::simd::vectorised(level, || {
-                project_row(
-                    &mut got,
-                    &mut [],
-                    a_first,
-                    &pp,
-                    source,
-                    na,
-                    if maximum {
-                        Reduction::Maximum
-                    } else {
-                        Reduction::Minimum
-                    },
-                )
+                if maximum {
+                    project_row::<MAXIMUM>(&mut got, &mut [], a_first, &pp, source, na)
+                } else {
+                    project_row::<MINIMUM>(&mut got, &mut [], a_first, &pp, source, na)
+                }
             });
             let got: Vec<(f32, bool)> = got.iter().map(|&v| (v, v != none)).collect();
             assert_eq!(
