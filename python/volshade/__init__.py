@@ -13,8 +13,8 @@ Arrays:
 * ``axes="xyz"`` is nibabel's: ``volume[x, y, z]``, ``spacing=(dx, dy, dz)``.
 
 Any of uint8, int8, uint16, int16, uint32, int32, float32 and float64, in any
-memory order. A C-contiguous uint8 ``zyx`` array with the automatic window
-is rendered in place, without a copy. Other arrays are windowed as a file's
+memory order. An array is copied once while the call holds the GIL, so
+writing into it from another thread never races with a render. Other arrays are windowed as a file's
 samples are: the 0.5–99.5th percentiles, or ``window=(lo, hi)``.
 
 An array states no orientation. Like an unoriented file, it is taken as

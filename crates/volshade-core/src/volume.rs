@@ -66,27 +66,14 @@ pub struct Volume {
     first_plane: usize,
 }
 
-/// Voxel bytes owned by a holder outside the library and shared read-only
-/// for as long as any volume refers to them (the Python binding's numpy
-/// array, rendered without a copy). The bytes must not change meanwhile.
-pub trait SharedVoxels: Send + Sync {
-    fn bytes(&self) -> &[u8];
-}
-
-/// Where a volume's bytes live.
+/// Where a volume's bytes live: owned, shared between clones.
 #[derive(Clone)]
-enum Voxels {
-    Owned(std::sync::Arc<Vec<u8>>),
-    Shared(std::sync::Arc<dyn SharedVoxels>),
-}
+struct Voxels(std::sync::Arc<Vec<u8>>);
 
 impl Voxels {
     #[inline(always)]
     fn bytes(&self) -> &[u8] {
-        match self {
-            Voxels::Owned(v) => v,
-            Voxels::Shared(s) => s.bytes(),
-        }
+        &self.0
     }
 }
 
@@ -147,7 +134,7 @@ impl Volume {
         Ok(Volume {
             dims,
             spacing,
-            voxels: Voxels::Owned(std::sync::Arc::new(voxels)),
+            voxels: Voxels(std::sync::Arc::new(voxels)),
             first_plane: planes.start,
         })
     }
@@ -161,29 +148,6 @@ impl Volume {
     /// Whether every plane is held (not a [`Volume::slab`] of part of them).
     pub fn is_whole(&self) -> bool {
         self.held_planes() == (0..self.dims[2])
-    }
-
-    /// A volume over bytes held elsewhere (see [`SharedVoxels`]), checked
-    /// as [`Volume::new`] checks an owned buffer; nothing is copied.
-    pub fn shared(
-        dims: [usize; 3],
-        spacing: [f64; 3],
-        voxels: std::sync::Arc<dyn SharedVoxels>,
-    ) -> Result<Self, Error> {
-        let count = check_dimensions(dims)?;
-        check_spacing(spacing)?;
-        if voxels.bytes().len() != count {
-            return Err(Error::DataLength {
-                expected: count,
-                actual: voxels.bytes().len(),
-            });
-        }
-        Ok(Volume {
-            dims,
-            spacing,
-            voxels: Voxels::Shared(voxels),
-            first_plane: 0,
-        })
     }
 
     /// A volume whose voxel (x, y, z) is `f(x, y, z)`, filled in stream order.
@@ -205,7 +169,7 @@ impl Volume {
         Ok(Volume {
             dims,
             spacing,
-            voxels: Voxels::Owned(std::sync::Arc::new(voxels)),
+            voxels: Voxels(std::sync::Arc::new(voxels)),
             first_plane: 0,
         })
     }
@@ -396,34 +360,6 @@ pub fn otsu_threshold(h: &[u64; 256]) -> u8 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    struct Held(Vec<u8>);
-    impl SharedVoxels for Held {
-        fn bytes(&self) -> &[u8] {
-            &self.0
-        }
-    }
-
-    #[test]
-    fn a_shared_volume_is_the_owned_volume_of_the_same_bytes() {
-        let owned = crate::test_support::random_volume([9, 7, 5], 3);
-        let held = std::sync::Arc::new(Held(owned.voxels().to_vec()));
-        let shared = Volume::shared(owned.dims(), owned.spacing(), held.clone()).unwrap();
-        assert_eq!(shared, owned);
-        assert_eq!(shared.voxels().as_ptr(), held.0.as_ptr(), "no copy");
-        let s = crate::render::RenderSettings {
-            image_size: [64, 48],
-            threshold: 100,
-            ..Default::default()
-        };
-        let (a, b) = (
-            crate::render::render(&owned, &s).unwrap(),
-            crate::render::render(&shared, &s).unwrap(),
-        );
-        assert_eq!(a.image, b.image);
-        let short = std::sync::Arc::new(Held(vec![0; 10]));
-        assert!(Volume::shared([3, 3, 3], [1.0; 3], short).is_err());
-    }
 
     #[test]
     fn the_read_pass_sums_every_voxel_for_any_thread_count() {

@@ -7,20 +7,21 @@
 //! settings, so a Python frame is the CLI's PNG byte for byte and its
 //! errors are the CLI's one-line messages. Arrays arrive C-contiguous in
 //! stream order (x fastest) from the Python side, which does the axis and
-//! order handling with numpy; a C-contiguous uint8 array is rendered in
-//! place (no copy), every other dtype is windowed like a file. The GIL is
-//! released while a frame renders.
+//! order handling with numpy; a uint8 array is copied once (with the GIL
+//! held, so no Rust slice points into memory Python may write while a frame
+//! renders), every other dtype is windowed like a file. The GIL is released
+//! while a frame renders. No `unsafe` code.
+
+#![forbid(unsafe_code)]
 
 use clap::Parser;
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use std::sync::Arc;
 use volshade_cli::args::{one_line, FileArgs, RenderFlags};
 use volshade_cli::input::{self, Input, Samples};
 use volshade_core::render::{render as render_frame, Frame, RenderSettings};
-use volshade_core::volume::SharedVoxels;
 use volshade_core::{GradientEstimator, GradientField, StaticVolume, Volume};
 use volshade_formats::VoxelType;
 
@@ -75,30 +76,6 @@ fn error(e: anyhow::Error) -> PyErr {
 
 fn core_error(e: volshade_core::Error) -> PyErr {
     PyValueError::new_err(e.to_string())
-}
-
-/// A numpy array's bytes, kept alive by a reference to the array while any
-/// volume renders from them.
-struct NumpyVoxels {
-    _array: Py<PyAny>,
-    data: *const u8,
-    len: usize,
-}
-
-// SAFETY: the array object is kept alive by `_array` (dropping a `Py`
-// without the GIL defers the decrement), its buffer neither moves nor frees
-// while it lives, and the binding only reads it. Python code writing into
-// the array while it renders changes the picture, never memory safety of
-// the reads of plain bytes.
-unsafe impl Send for NumpyVoxels {}
-unsafe impl Sync for NumpyVoxels {}
-
-impl SharedVoxels for NumpyVoxels {
-    fn bytes(&self) -> &[u8] {
-        // SAFETY: see the `Send` impl; `data` points at `len` bytes of a
-        // C-contiguous uint8 array, checked when this was made.
-        unsafe { std::slice::from_raw_parts(self.data, self.len) }
-    }
 }
 
 /// numpy's name of each sample type the readers take.
@@ -190,13 +167,17 @@ fn load(
     let t = voxel_type(&array.dtype().to_string())?;
     let automatic = matches!(flags.file.window, volshade_formats::Window::Auto);
     let samples = if t == VoxelType::U8 && automatic {
+        volshade_core::volume::check_dimensions(dims).map_err(core_error)?;
+        // Copied, with the GIL held: Python may write into the array (or
+        // another view of its buffer) at any time, so no `&[u8]` may point
+        // into it while the GIL is released for the frame.
         let typed = array.cast::<numpy::PyArrayDyn<u8>>()?;
-        let held = NumpyVoxels {
-            _array: array.clone().into_any().unbind(),
-            data: typed.data() as *const u8,
-            len: array.len(),
-        };
-        let volume = Volume::shared(dims, spacing, Arc::new(held)).map_err(core_error)?;
+        let read = typed.readonly();
+        let bytes = read
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("volume: the array must be C-contiguous"))?
+            .to_vec();
+        let volume = Volume::new(dims, spacing, bytes).map_err(core_error)?;
         Samples::Grey(volume)
     } else {
         Samples::Typed {
