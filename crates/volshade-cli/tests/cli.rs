@@ -1514,3 +1514,91 @@ fn the_average_blend_is_each_columns_mean() {
         stderr(&o)
     );
 }
+
+/// A stand-in for ffmpeg on PATH: answers `-version`, then runs `body`
+/// (its last argument, the output file, is `$out`).
+fn fake_ffmpeg(name: &str, body: &str) -> PathBuf {
+    let dir = scratch(&format!("ffmpeg-{name}"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let script = dir.join("ffmpeg");
+    std::fs::write(
+        &script,
+        format!("#!/bin/sh\n[ \"$1\" = -version ] && exit 0\nfor out; do :; done\n{body}\n"),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+    dir
+}
+
+/// `volshade animate … -o OUT.mp4` with `ffmpeg` from `dir`, given at most
+/// `limit` to finish (a hang is a failure, not a wait forever).
+fn animate_mp4_with(dir: &Path, out: &Path, limit: std::time::Duration) -> Output {
+    let path = format!(
+        "{}:{}",
+        dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let mut child = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args([
+            "animate",
+            "sphere:size=32",
+            "--size",
+            "64x64",
+            "--frames",
+            "40",
+            "-o",
+        ])
+        .arg(out)
+        .env("PATH", path)
+        .env("VOLSHADE_FFMPEG_STALL_SECONDS", "1")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if started.elapsed() > limit {
+            let _ = child.kill();
+            panic!("animate to MP4 hung for {limit:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+/// Issue 37 (8): ffmpeg's standard error is drained while it works (it
+/// used to be read only at the end, so more than 64 KB of it deadlocked
+/// both programs); an ffmpeg that fails is reported by its own first line,
+/// not "Broken pipe"; one that never reads is ended, not waited on forever.
+#[test]
+fn issue37_8_mp4_output_through_a_chatty_a_failing_and_a_hung_ffmpeg() {
+    let limit = std::time::Duration::from_secs(30);
+    let out = scratch("fake.mp4");
+    let chatty = fake_ffmpeg(
+        "chatty",
+        "head -c 300000 /dev/zero | tr '\\0' x >&2\ncat > /dev/null\nprintf 'fake mp4' > \"$out\"",
+    );
+    let o = animate_mp4_with(&chatty, &out, limit);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&out).unwrap(), b"fake mp4");
+    std::fs::remove_file(&out).unwrap();
+
+    let failing = fake_ffmpeg("failing", "echo \"Unknown encoder 'libx264'\" >&2\nexit 1");
+    let o = animate_mp4_with(&failing, &out, limit);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    assert!(
+        e.contains("Unknown encoder 'libx264'") && !e.contains("Broken pipe"),
+        "{e}"
+    );
+    assert!(!out.exists());
+
+    let hung = fake_ffmpeg("hung", "exec sleep 600");
+    let o = animate_mp4_with(&hung, &out, limit);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains("ffmpeg read no frame for 1 s"), "{e}");
+    assert!(!out.exists());
+}

@@ -68,20 +68,169 @@ enum Encoder<'a> {
 
 /// A running ffmpeg and the scratch file it writes; an abandoned one is
 /// killed and its scratch file removed.
+///
+/// Its standard error is drained by a thread from the start (ffmpeg blocks
+/// once a pipe's 64 KB are unread), keeping the first [`STDERR_KEPT`]
+/// bytes for the message. Frames reach its standard input through a
+/// writer thread and a queue of two: a frame that cannot be queued for
+/// [`stall_limit`] (ffmpeg alive but not reading) kills it, which ends the
+/// blocked write, and the error names the stall. Any failure is reported
+/// with ffmpeg's own first line of standard error, not the broken pipe it
+/// left behind.
 struct Ffmpeg {
     child: Option<Child>,
+    frames: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
+    writer: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+    stderr: Option<std::thread::JoinHandle<Vec<u8>>>,
     /// ffmpeg writes here, inside a private folder; the bytes are copied
     /// into the pending output at the end.
     scratch: PathBuf,
     _folder: ScratchDir,
 }
 
+/// The bytes of ffmpeg's standard error kept for the message.
+const STDERR_KEPT: usize = 64 << 10;
+
+/// How long ffmpeg may leave a frame unread before it is taken as hung:
+/// `VOLSHADE_FFMPEG_STALL_SECONDS` (1..=3600), else 60 s.
+fn stall_limit() -> std::time::Duration {
+    let seconds = std::env::var("VOLSHADE_FFMPEG_STALL_SECONDS")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+        .filter(|s| (1..=3600).contains(s))
+        .unwrap_or(60);
+    std::time::Duration::from_secs(seconds)
+}
+
+impl Ffmpeg {
+    fn start(mut child: Child, scratch: PathBuf, folder: ScratchDir) -> Self {
+        let stderr = child.stderr.take().map(|mut pipe| {
+            std::thread::spawn(move || {
+                let mut kept = Vec::new();
+                let mut buf = [0u8; 8192];
+                while let Ok(n) = pipe.read(&mut buf) {
+                    if n == 0 {
+                        break;
+                    }
+                    let room = STDERR_KEPT.saturating_sub(kept.len());
+                    kept.extend_from_slice(&buf[..n.min(room)]);
+                }
+                kept
+            })
+        });
+        let (frames, queue) = std::sync::mpsc::sync_channel::<Vec<u8>>(2);
+        let writer = child.stdin.take().map(|mut stdin| {
+            std::thread::spawn(move || {
+                for frame in queue {
+                    stdin.write_all(&frame)?;
+                }
+                stdin.flush()
+            })
+        });
+        Ffmpeg {
+            child: Some(child),
+            frames: Some(frames),
+            writer,
+            stderr,
+            scratch,
+            _folder: folder,
+        }
+    }
+
+    /// Queue one frame, or fail if ffmpeg has gone or stopped reading.
+    fn send(&mut self, frame: &[u8]) -> Result<(), String> {
+        let Some(frames) = &self.frames else {
+            return Err("ffmpeg's input is closed".into());
+        };
+        let started = std::time::Instant::now();
+        let mut frame = frame.to_vec();
+        loop {
+            match frames.try_send(frame) {
+                Ok(()) => return Ok(()),
+                Err(std::sync::mpsc::TrySendError::Full(back)) => {
+                    if started.elapsed() > stall_limit() {
+                        return Err(self.fail(Some(format!(
+                            "ffmpeg read no frame for {} s",
+                            stall_limit().as_secs()
+                        ))));
+                    }
+                    frame = back;
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                }
+                // The writer ended: ffmpeg closed its input (it failed).
+                Err(std::sync::mpsc::TrySendError::Disconnected(_)) => {
+                    return Err(self.fail(None));
+                }
+            }
+        }
+    }
+
+    /// Stop ffmpeg after a failure and name it: `why`, else ffmpeg's own
+    /// first line of standard error, else its exit status.
+    fn fail(&mut self, why: Option<String>) -> String {
+        self.frames = None;
+        if let Some(child) = self.child.as_mut() {
+            if why.is_some() {
+                let _ = child.kill();
+            }
+        }
+        let status = self.child.take().and_then(|mut c| c.wait().ok());
+        let _ = self.writer.take().map(|w| w.join());
+        let stderr = self
+            .stderr
+            .take()
+            .and_then(|e| e.join().ok())
+            .unwrap_or_default();
+        if let Some(why) = why {
+            return why;
+        }
+        let text = String::from_utf8_lossy(&stderr);
+        match (text.lines().find(|l| !l.trim().is_empty()), status) {
+            (Some(line), _) => format!("ffmpeg: {}", line.trim()),
+            (None, Some(status)) => format!("ffmpeg failed ({status})"),
+            (None, None) => "ffmpeg failed".into(),
+        }
+    }
+
+    /// Close the input, wait for ffmpeg, and fail with its message.
+    fn finish(&mut self) -> Result<(), String> {
+        self.frames = None;
+        let written = self.writer.take().map(|w| w.join());
+        let status = self
+            .child
+            .take()
+            .map(|mut c| c.wait())
+            .transpose()
+            .map_err(|e| format!("ffmpeg: {e}"))?;
+        let stderr = self
+            .stderr
+            .take()
+            .and_then(|e| e.join().ok())
+            .unwrap_or_default();
+        let ok = status.is_some_and(|s| s.success()) && matches!(written, Some(Ok(Ok(()))) | None);
+        if ok {
+            return Ok(());
+        }
+        let text = String::from_utf8_lossy(&stderr);
+        Err(
+            match (text.lines().find(|l| !l.trim().is_empty()), status) {
+                (Some(line), _) => format!("ffmpeg: {}", line.trim()),
+                (None, Some(status)) => format!("ffmpeg failed ({status})"),
+                (None, None) => "ffmpeg failed".into(),
+            },
+        )
+    }
+}
+
 impl Drop for Ffmpeg {
     fn drop(&mut self) {
+        self.frames = None;
         if let Some(mut child) = self.child.take() {
             let _ = child.kill();
             let _ = child.wait();
         }
+        let _ = self.writer.take().map(|w| w.join());
+        let _ = self.stderr.take().map(|e| e.join());
     }
 }
 
@@ -184,11 +333,7 @@ impl<'a> AnimationWriter<'a> {
                         ))
                     })?;
                 Encoder::Mp4 {
-                    ffmpeg: Ffmpeg {
-                        child: Some(ffmpeg),
-                        scratch,
-                        _folder: folder,
-                    },
+                    ffmpeg: Ffmpeg::start(ffmpeg, scratch, folder),
                     out: out.writer(),
                 }
             }
@@ -243,12 +388,7 @@ impl<'a> AnimationWriter<'a> {
                 frame.delay = self.gif_delay;
                 e.write_frame(&frame).map_err(|e| e.to_string())
             }
-            Encoder::Mp4 { ffmpeg, .. } => {
-                match ffmpeg.child.as_mut().and_then(|c| c.stdin.as_mut()) {
-                    Some(stdin) => stdin.write_all(pixels).map_err(|e| format!("ffmpeg: {e}")),
-                    None => Err("ffmpeg's input is closed".into()),
-                }
-            }
+            Encoder::Mp4 { ffmpeg, .. } => ffmpeg.send(pixels),
         };
         result.map_err(|r| self.error(r))?;
         self.pushed += 1;
@@ -272,19 +412,7 @@ impl<'a> AnimationWriter<'a> {
             Encoder::Apng(w) => w.finish().map_err(|e| fail(e.to_string())),
             Encoder::Gif(e) => e.into_inner().map(|_| ()).map_err(|e| fail(e.to_string())),
             Encoder::Mp4 { mut ffmpeg, out } => {
-                let Some(mut child) = ffmpeg.child.take() else {
-                    return Err(fail("ffmpeg is gone".into()));
-                };
-                drop(child.stdin.take());
-                let mut stderr = String::new();
-                if let Some(mut s) = child.stderr.take() {
-                    let _ = s.read_to_string(&mut stderr);
-                }
-                let status = child.wait().map_err(|e| fail(format!("ffmpeg: {e}")))?;
-                if !status.success() {
-                    let first = stderr.lines().next().unwrap_or("no message");
-                    return Err(fail(format!("ffmpeg failed ({status}): {first}")));
-                }
+                ffmpeg.finish().map_err(fail)?;
                 File::open(&ffmpeg.scratch)
                     .and_then(|mut f| std::io::copy(&mut f, out))
                     .map(|_| ())
