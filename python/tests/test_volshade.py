@@ -155,12 +155,27 @@ def test_every_dtype_the_readers_take_renders_and_equal_values_give_equal_images
     assert np.array_equal(volshade.render(big_endian, size=(64, 64)), volshade.render(big_endian.astype("<u2"), size=(64, 64)))
 
 
-def test_a_window_in_the_arrays_units_and_a_uint8_array_without_copy():
+def test_a_window_in_the_arrays_units_and_a_uint8_array():
     v = ball()
     # The automatic window of uint8 is the identity, so (0, 255) is the same frame.
     assert np.array_equal(volshade.render(v, size=(64, 64)), volshade.render(v, window=(0, 255), size=(64, 64)))
     narrow = volshade.render(v, window=(0, 128), size=(64, 64), threshold=200)
     assert not np.array_equal(narrow, volshade.render(v, size=(64, 64), threshold=200))
+
+
+def test_issue37_16_a_preset_takes_the_composite_blend_and_a_renderer_refuses_read_options(tmp_path):
+    v = ball(40)
+    # The wrapper used to send --blend surface always, so a preset was refused.
+    image = volshade.render(v, preset="ct-bone", size=(64, 64))
+    assert np.array_equal(image, cli_render(tmp_path, v, (1, 1, 1), ["--preset", "ct-bone", "--size", "64x64"]))
+    assert np.array_equal(volshade.render(v, blend="average", size=(48, 48)),
+                          cli_render(tmp_path, v, (1, 1, 1), ["--blend", "average", "--size", "48x48"]))
+    # A Renderer read its volume once: overriding how it is read is refused, not ignored.
+    r = volshade.Renderer(v, size=(64, 64))
+    for name, value in [("window", (0, 100)), ("orient", "none"), ("time", 1)]:
+        with pytest.raises(ValueError, match=name) as e:
+            r.render(**{name: value})
+        assert "\n" not in str(e.value)
 
 
 def test_renderer_frames_equal_render_frames():

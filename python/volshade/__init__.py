@@ -163,7 +163,7 @@ def render(
     lights: Union[None, str, Sequence[str]] = None,
     shadows: bool = False,
     cut: Union[None, str, Sequence[str]] = None,
-    blend: str = "surface",
+    blend: Optional[str] = None,
     opacity: Union[None, str, Sequence[Tuple[float, float]]] = None,
     colour: Union[None, str, Sequence[Tuple[float, str]]] = None,
     threads: Optional[int] = None,
@@ -180,6 +180,8 @@ def render(
     ``lights`` the axis lights (``["+x", "-y"]`` or patient names);
     ``cut`` one or several ``box:…``/``halfspace:…`` specs; ``opacity``
     ``[(grey, alpha), …]``; ``colour`` a map name or ``[(grey, "#rrggbb"), …]``.
+    ``blend`` is ``"surface"`` unless given (``"composite"`` with a
+    ``preset``), or ``"composite"``, ``"mip"``, ``"minip"``, ``"average"``.
     Any other ``volshade render`` flag is a keyword too: ``zoom=2``,
     ``lut=15``, ``index="msb"``, ``preset="ct-bone"``, ``orient="none"``, …
     """
@@ -191,6 +193,14 @@ def render(
     )
     options.update(flags)
     return _volshade.render(source, read_flags + _flags(options), dims, xyz)
+
+
+# The options that decide how a volume is read and windowed: a Renderer's
+# volume is read once, so a frame cannot change them.
+_READ_OPTIONS = (
+    "window", "orient", "time", "series", "raw_dims", "raw_type", "raw_endian",
+    "raw_skip", "raw_spacing", "max_input_bytes", "follow_symlinks",
+)
 
 
 class Renderer:
@@ -231,6 +241,12 @@ class Renderer:
         if set(options) <= {"threads"} and fast_threads:
             rotation = None if rotate is None else [float(r) for r in rotate]
             return self._native.render([], rotation, threads)
+        for name in _READ_OPTIONS:
+            if name in options:
+                raise ValueError(
+                    f"{name}: a Renderer reads its volume once, with the {name} it was made with; "
+                    f"make a new Renderer for another {name}"
+                )
         if rotate is not None:
             options["rotate"] = rotate
         return self._native.render(_flags(options), None)

@@ -184,10 +184,21 @@ fn watchdog(rank: usize, seconds: u64) {
 }
 
 /// Rank 0's output, opened before anything is read (a collective).
+/// mpirun forwards a rank's standard output through a terminal of its own,
+/// which would rewrite an image's bytes: `-o -` is refused, naming why.
+fn refuse_standard_output(path: &std::path::Path) -> Result<()> {
+    if path == std::path::Path::new("-") {
+        bail!("-o -: standard output is not available under mpirun (it forwards the ranks' output through a terminal); name a file");
+    }
+    Ok(())
+}
+
 fn open_on_rank0(
     ranks: &Ranks,
+    path: &std::path::Path,
     open: impl FnOnce() -> Result<PendingOutput>,
 ) -> Result<Option<PendingOutput>, Failed> {
+    ranks.agree(refuse_standard_output(path))?;
     ranks.agree(if ranks.rank == 0 {
         open().map(Some)
     } else {
@@ -215,7 +226,7 @@ fn render(ranks: &Ranks, args: MpiRender, policy: &OutputPolicy) -> Result<(), F
     let threads = a.input.threads();
     ranks.agree(check_flags(&a.flags))?;
     ranks.agree(check_json_output(a.json, &a.output))?;
-    let mut output = open_on_rank0(ranks, || open_png_output(&a.output, policy))?;
+    let mut output = open_on_rank0(ranks, &a.output, || open_png_output(&a.output, policy))?;
     let loaded_at = Instant::now();
     let element = element::load(ranks, &a.input, &a.flags, limit)?;
     refuse_inputs(ranks, &mut output, &element)?;
@@ -285,6 +296,7 @@ fn animate(ranks: &Ranks, args: MpiAnimate, policy: &OutputPolicy) -> Result<(),
     let limit = args.distribution.memory_limit;
     let threads = args.input.threads();
     let format = ranks.agree((|| {
+        refuse_standard_output(&args.output)?;
         let format = AnimationFormat::from_path(&args.output).map_err(|e| anyhow!("-o: {e}"))?;
         if format == AnimationFormat::Mp4 {
             bail!(
@@ -295,7 +307,7 @@ fn animate(ranks: &Ranks, args: MpiAnimate, policy: &OutputPolicy) -> Result<(),
         check_flags(&args.flags)?;
         Ok(format)
     })())?;
-    let mut output = open_on_rank0(ranks, || {
+    let mut output = open_on_rank0(ranks, &args.output, || {
         PendingOutput::create(&args.output, policy).map_err(|e| anyhow!("-o: {e}"))
     })?;
     let element = element::load(ranks, &args.input, &args.flags, limit)?;

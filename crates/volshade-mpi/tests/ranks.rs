@@ -522,6 +522,32 @@ fn bad_flags_give_one_line_and_no_output() {
         failure_line(&mpi(2, &args), &format!("{args:?}"));
         assert!(!out.exists());
     }
+    // Issue 37 (13): standard output under mpirun is a terminal of
+    // mpirun's, so `-o -` says that, for render and animate alike; an
+    // average does not merge across ranks and says so.
+    for args in [
+        vec!["render", "sphere:size=16", "-o", "-"],
+        vec!["animate", "sphere:size=16", "--frames", "2", "-o", "-"],
+    ] {
+        let run = mpi(2, &args);
+        let e = failure_line(&run, &format!("{args:?}"));
+        assert!(e.contains("not available under mpirun"), "{e}");
+        assert!(run.stdout.is_empty(), "{args:?} wrote to standard output");
+    }
+    let run = mpi(
+        2,
+        &[
+            "render",
+            "sphere:size=16",
+            "--blend",
+            "average",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+    );
+    let e = failure_line(&run, "--blend average");
+    assert!(e.contains("average"), "{e}");
+    assert!(!out.exists());
     // More ranks than planes.
     let run = mpi(3, &["render", "sphere:size=2", "-o", out.to_str().unwrap()]);
     let e = String::from_utf8_lossy(&run.stderr);
