@@ -390,71 +390,71 @@ impl InputArgs {
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
-    #[command(flatten)]
-    pub input: InputArgs,
     /// Output PNG file, or - for standard output.
-    #[arg(short, long, value_name = "FILE.png")]
+    #[arg(short, long, value_name = "FILE.png", help_heading = "Output")]
     pub output: PathBuf,
+    /// Print one line of JSON: image size, pixels covered, milliseconds per stage.
+    #[arg(long, help_heading = "Output")]
+    pub json: bool,
+    #[command(flatten, next_help_heading = "Input")]
+    pub input: InputArgs,
     #[command(flatten)]
     pub flags: RenderFlags,
-    /// Print one line of JSON: image size, pixels covered, milliseconds per stage.
-    #[arg(long)]
-    pub json: bool,
 }
 
 /// Every flag that shapes a rendering: shared by `render`, `animate` and `view`.
 #[derive(Args, Debug, Clone)]
 pub struct RenderFlags {
     /// Gradient estimator: central, cubic (prewitt), sobel, scharr, zucker-hummel, weights:A,E,C (3×3×3 side weights on the axis, edges and corners, each 0..=255), binomial5, farid5 or gaussian5[:SIGMA] (5×5×5, SIGMA 0.5..=2).
-    #[arg(long, value_name = "NAME", value_parser = parse_estimator, default_value = "farid5")]
+    #[arg(help_heading = "Shading", long, value_name = "NAME", value_parser = parse_estimator, default_value = "farid5")]
     pub estimator: GradientEstimator,
     /// Shading table size in index bits (9, 12, 15, 18, 21, 24), or `off` for
     /// double precision with no table.
-    #[arg(long, value_parser = parse_lut, default_value = "21", conflicts_with = "lut_bits")]
+    #[arg(help_heading = "Shading", long, value_parser = parse_lut, default_value = "21", conflicts_with = "lut_bits")]
     pub lut: Option<u32>,
     /// Shading table bits per gradient component, 3..=8 (instead of --lut).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(3..=8))]
+    #[arg(help_heading = "Shading", long, value_parser = clap::value_parser!(u32).range(3..=8))]
     pub lut_bits: Option<u32>,
     /// Table index: the paper's most significant bits, block floating point (both as the hardware builds them), or the cube map (the default: the finest at any size).
-    #[arg(long, value_enum, default_value = "cube")]
+    #[arg(help_heading = "Shading", long, value_enum, default_value = "cube")]
     pub index: Index,
     /// Shade with the generated solid's exact normals (the paper's Figure 10) instead of gradients.
-    #[arg(long)]
+    #[arg(help_heading = "Shading", long)]
     pub exact_normals: bool,
     /// Voxels with grey value >= T are opaque, 0..=255, or `auto`: 128 for
     /// generated volumes, Otsu's threshold of the windowed grey values for files.
-    #[arg(long, value_name = "T|auto", value_parser = parse_threshold, allow_negative_numbers = true, default_value = "auto")]
+    #[arg(help_heading = "Shading", long, value_name = "T|auto", value_parser = parse_threshold, allow_negative_numbers = true, default_value = "auto")]
     pub threshold: Threshold,
     /// Degrees about the volume's x, then y, then z axis (+X: the top toward
     /// the viewer; +Y: the right side toward the viewer; +Z: clockwise).
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_triple, allow_hyphen_values = true, default_value = "0,0,0")]
+    #[arg(help_heading = "View", long, value_name = "X,Y,Z", value_parser = parse_triple, allow_hyphen_values = true, default_value = "0,0,0")]
     pub rotate: [f64; 3],
     /// A named view instead of --rotate: anterior, posterior, left, right,
     /// superior, inferior, anterior-left, anterior-right, posterior-left,
     /// posterior-right, superior-anterior, inferior-anterior (in the
     /// patient's terms for an oriented scan; see the README for the angles).
-    #[arg(long, value_name = "NAME", value_parser = parse_view, conflicts_with = "rotate")]
+    #[arg(help_heading = "View", long, value_name = "NAME", value_parser = parse_view, conflicts_with = "rotate")]
     pub view: Option<[f64; 3]>,
     /// Pixels per voxel (of the finest spacing), 0.01..=64. Default: fit
     /// the framed region (--framing) into 90 % of the image.
-    #[arg(long, value_name = "F", allow_negative_numbers = true, value_parser = parse_zoom)]
+    #[arg(help_heading = "View", long, value_name = "F", allow_negative_numbers = true, value_parser = parse_zoom)]
     pub zoom: Option<f64>,
     /// What the view centres on and fits: `opaque`, the box of the opaque
     /// voxels; `volume`, the whole grid; or X0,Y0,Z0,X1,Y1,Z1, a box of
     /// stored voxel indices (as the viewer's screenshots name it).
-    #[arg(long, value_name = "opaque|volume|X0,Y0,Z0,X1,Y1,Z1", value_parser = parse_framing, allow_hyphen_values = true, default_value = "opaque")]
+    #[arg(help_heading = "View", long, value_name = "opaque|volume|X0,Y0,Z0,X1,Y1,Z1", value_parser = parse_framing, allow_hyphen_values = true, default_value = "opaque")]
     pub framing: FramingArg,
     /// How the framed box sets the scale without --zoom: `this-view`, its
     /// projection at this view into 90 % of the image (render's default),
     /// or `every-view`, its diagonal into 90 % of the smaller edge, the same
     /// at any rotation (animate's and view's default: no pulsing as it turns).
-    #[arg(long, value_enum)]
+    #[arg(help_heading = "View", long, value_enum)]
     pub fit: Option<FitArg>,
     /// Move the picture X pixels right and Y pixels down, each within ±65536.
-    #[arg(long, value_name = "X,Y", value_parser = parse_pan, allow_hyphen_values = true, default_value = "0,0")]
+    #[arg(help_heading = "View", long, value_name = "X,Y", value_parser = parse_pan, allow_hyphen_values = true, default_value = "0,0")]
     pub pan: [f64; 2],
     /// Image size in pixels, each edge 1..=16384.
-    #[arg(long, value_name = "WxH", value_parser = parse_size, default_value = "512x512")]
+    #[arg(help_heading = "View", long, value_name = "WxH", value_parser = parse_size, default_value = "512x512")]
     pub size: [usize; 2],
     /// Direction toward the light: X,Y,Z in the patient's RAS frame (x
     /// toward the patient's right, y anterior, z superior; a file without
@@ -462,59 +462,84 @@ pub struct RenderFlags {
     /// (anterior, left, superior-left, …), or view:X,Y,Z in the picture's
     /// terms (x right, y up, z toward the viewer), which turns with the
     /// view. Default: from the viewer's upper left, view:-0.4,0.5,1.
-    #[arg(long, value_name = "X,Y,Z|NAME|view:X,Y,Z", value_parser = parse_light, allow_hyphen_values = true)]
+    #[arg(help_heading = "Shading", long, value_name = "X,Y,Z|NAME|view:X,Y,Z", value_parser = parse_light, allow_hyphen_values = true)]
     pub light: Option<LightArg>,
     /// Ambient term ka·Ia, 0..=1.
-    #[arg(long, value_name = "A", allow_negative_numbers = true, value_parser = parse_unit, default_value_t = 0.1)]
+    #[arg(help_heading = "Shading", long, value_name = "A", allow_negative_numbers = true, value_parser = parse_unit, default_value_t = 0.1)]
     pub ambient: f64,
     /// Diffuse term kd·Ip, 0..=1.
-    #[arg(long, value_name = "D", allow_negative_numbers = true, value_parser = parse_unit, default_value_t = 0.75)]
+    #[arg(help_heading = "Shading", long, value_name = "D", allow_negative_numbers = true, value_parser = parse_unit, default_value_t = 0.75)]
     pub diffuse: f64,
     /// Specular term ks·Ip, 0..=1.
-    #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = parse_unit, default_value_t = 0.25)]
+    #[arg(help_heading = "Shading", long, value_name = "S", allow_negative_numbers = true, value_parser = parse_unit, default_value_t = 0.25)]
     pub specular: f64,
     /// Specular exponent n, 1..=1000.
-    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = parse_shininess, default_value_t = 24.0)]
+    #[arg(help_heading = "Shading", long, value_name = "N", allow_negative_numbers = true, value_parser = parse_shininess, default_value_t = 24.0)]
     pub shininess: f64,
     /// Specular model.
-    #[arg(long, value_enum, default_value = "blinn")]
+    #[arg(help_heading = "Shading", long, value_enum, default_value = "blinn")]
     pub specular_model: Specular,
     /// Lights at infinity on the stored axes, instead of --light: any of
     /// +x,-x,+y,-y,+z,-z, or anterior, posterior, left, right, superior,
     /// inferior (each on the stored axis nearest that direction). Diffuse
     /// only; several are normalised so that their sum never saturates
     /// (each gives diffuse/√m, m the number of axes lit).
-    #[arg(long, value_name = "LIST", allow_hyphen_values = true)]
+    #[arg(
+        help_heading = "Lights and cut-aways",
+        long,
+        value_name = "LIST",
+        allow_hyphen_values = true
+    )]
     pub axis_lights: Option<String>,
     /// Axis lights cast shadows, computed as the volume streams.
-    #[arg(long, requires = "axis_lights")]
+    #[arg(help_heading = "Lights and cut-aways", long, requires = "axis_lights")]
     pub shadows: bool,
     /// Make a region transparent: box:X0,Y0,Z0,X1,Y1,Z1 or halfspace:A,B,C,D (removes A·x+B·y+C·z > D), in --cut-units; up to 4.
-    #[arg(long, value_name = "SPEC", allow_hyphen_values = true)]
+    #[arg(
+        help_heading = "Lights and cut-aways",
+        long,
+        value_name = "SPEC",
+        allow_hyphen_values = true
+    )]
     pub cut: Vec<String>,
     /// Units of --cut: `voxels` (stored voxel indices) or `mm` (the
     /// patient's RAS frame, as `info` prints the extent; a box needs a scan
     /// whose axes lie along the patient's).
-    #[arg(long, value_enum, default_value = "voxels")]
+    #[arg(
+        help_heading = "Lights and cut-aways",
+        long,
+        value_enum,
+        default_value = "voxels"
+    )]
     pub cut_units: CutUnits,
     /// What cut faces show: the original grey data, or the shaded surface.
-    #[arg(long, value_enum, default_value = "grey")]
+    #[arg(
+        help_heading = "Lights and cut-aways",
+        long,
+        value_enum,
+        default_value = "grey"
+    )]
     pub cut_shows: CutShowsArg,
     /// Cut-face voxels below this grey value stay transparent, 0..=255.
-    #[arg(long, value_name = "G", default_value_t = 1)]
+    #[arg(
+        help_heading = "Lights and cut-aways",
+        long,
+        value_name = "G",
+        default_value_t = 1
+    )]
     pub cut_floor: u8,
     /// Vector instructions for this frame: scalar, sse2, avx2, avx512 (at
     /// most what this CPU runs); default: the best it runs, capped by
     /// VOLSHADE_CPU. The image does not depend on it.
-    #[arg(long, value_enum)]
+    #[arg(help_heading = "Shading", long, value_enum)]
     pub cpu: Option<CpuArg>,
     /// Planes inserted along the coarsest axis of a thick-slice scan (when
     /// its spacing is over 1.5 × the finest: the scan is then drawn at its
     /// in-plane resolution): `linear`, `cubic` (Catmull–Rom over four
     /// slices) or `none` (the stored grid).
-    #[arg(long, value_enum, default_value = "linear")]
+    #[arg(help_heading = "View", long, value_enum, default_value = "linear")]
     pub interpolate: InterpolateArg,
-    #[command(flatten)]
+    #[command(flatten, next_help_heading = "Blend")]
     pub blend: BlendFlags,
 }
 
