@@ -1,23 +1,27 @@
 //! The one test matrix: every decision of the frame plan crossed pairwise
-//! with every other — volume, estimator, shading stage (table sizes, msb
-//! and block-float index, double precision, exact normals), footprint and
-//! zoom, lights (the view's, a fixed one, axis lights), shadows, cuts,
-//! lighting model, threads, CPU level and plane interpolation — and for
-//! each frame of it: the
-//! pipeline equals the paper's order ([`crate::reference`]) byte for byte,
-//! static mode equals streaming, and the frame equals itself on one
-//! thread at the scalar CPU level.
+//! with every other — volume, estimator, shading stage (table sizes, msb,
+//! block-float and cube index, double precision, exact normals), footprint
+//! and zoom, lights (the view's, a fixed one, axis lights), shadows, cuts,
+//! lighting model, threads, CPU level (pinned per frame), plane
+//! interpolation, framing and blend (surface three times as often as each
+//! of composite, MIP, MinIP and average) — and for each frame of it: a
+//! surface frame equals the paper's order ([`crate::reference`]) byte for
+//! byte, static mode ([`StaticVolume`]) equals streaming, and every frame
+//! equals itself on one thread at the scalar CPU level. Its size is what
+//! `pairwise` makes of these factors (the tests print it and bound it).
 
 use super::*;
-use crate::classified_volume::ClassifiedVolume;
+use crate::classified_volume::StaticVolume;
 use crate::cut_away::{Cut, CutAway, CutShows};
 use crate::gradient_calculator::GradientEstimator;
 use crate::lighting::{LightingModel, SpecularModel};
 use crate::lights_and_shadows::AxisLights;
 use crate::plane_interpolator::Interpolation;
 use crate::shading_table::TableIndex;
+use crate::shear_warp::Reduction;
 use crate::simd::CpuLevel;
 use crate::test_support::{pairwise, SplitMix64};
+use crate::transfer_function::{ColourMap, TransferFunction};
 use crate::voxeliser::{GeneratedVolume, Shape};
 
 /// One frame of the matrix, and the volume it is of.
@@ -91,6 +95,7 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
         levels.len(),
         3, // interpolation: linear (planes inserted into the anisotropic volume), none, cubic
         3, // framing: the volume; the opaque bounds at this view; the bounds at every view, panned
+        7, // blend: surface three times, composite, MIP, MinIP, average
     ];
     let mut rng = SplitMix64(2026);
     pairwise(&factors, 12)
@@ -168,11 +173,36 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
                     [7.5, -11.0],
                 ),
             };
+            let blend = match row[12] {
+                0..=2 => Blend::Surface,
+                3 => Blend::Composite(Compositing {
+                    transfer: TransferFunction {
+                        opacity: TransferFunction::parse_opacity("60:0,200:0.4").unwrap(),
+                        colour: ColourMap::parse("bone").unwrap(),
+                        ..TransferFunction::default()
+                    },
+                    ..Compositing::default()
+                }),
+                4 => Blend::Projection(Reduction::Maximum, ColourMap::default()),
+                5 => Blend::Projection(Reduction::Minimum, ColourMap::parse("hot").unwrap()),
+                _ => Blend::Projection(Reduction::Average, ColourMap::default()),
+            };
+            // The translucent blends take one light and their own shading:
+            // axis lights and exact normals are the surface's.
+            let surface = blend == Blend::Surface;
+            let (shading, axis_lights) = match (surface, shadings(*shape)[row[2]]) {
+                (true, shading) => (shading, axis_lights),
+                (false, Shading::ExactNormals(_)) => {
+                    (Shading::DoublePrecision, AxisLights::default())
+                }
+                (false, shading) => (shading, AxisLights::default()),
+            };
             Case {
                 volume: row[0],
                 settings: RenderSettings {
+                    blend,
                     estimator: GradientEstimator::ALL[row[1]],
-                    shading: shadings(*shape)[row[2]],
+                    shading,
                     threshold: *threshold,
                     rotation_degrees,
                     zoom: zooms[row[3]],
@@ -198,15 +228,26 @@ pub(crate) fn cases(volumes: &[(Volume, Shape, u8)]) -> Vec<Case> {
 }
 
 fn same(a: &Frame, b: &Frame) -> bool {
-    a.image == b.image
+    a.image == b.image && a.colour == b.colour
 }
 
 #[test]
 fn the_pipeline_equals_the_papers_order_on_every_frame_of_the_matrix() {
     let volumes = volumes();
     let cases = cases(&volumes);
-    assert!(cases.len() >= 30, "{} frames", cases.len());
+    let surfaces: Vec<&Case> = cases
+        .iter()
+        .filter(|c| c.settings.blend == Blend::Surface)
+        .collect();
+    eprintln!(
+        "{} frames, {} of them surface frames",
+        cases.len(),
+        surfaces.len()
+    );
+    assert!((60..=120).contains(&cases.len()), "{} frames", cases.len());
+    assert!(surfaces.len() >= 30, "{} surface frames", surfaces.len());
     let (mut lit, mut covered, mut interpolated) = (0, 0, 0);
+    let cases = surfaces;
     for (k, case) in cases.iter().enumerate() {
         let volume = &volumes[case.volume].0;
         let s = &case.settings;
@@ -238,39 +279,42 @@ fn the_pipeline_equals_the_papers_order_on_every_frame_of_the_matrix() {
 fn static_mode_equals_streaming_on_every_frame_of_the_matrix() {
     let volumes = volumes();
     let cases = cases(&volumes);
-    let (mut served, mut plain) = (0, 0);
+    let (mut served, mut plain, mut translucent) = (0, 0, 0);
     for (k, case) in cases.iter().enumerate() {
         let volume = &volumes[case.volume].0;
-        let classified = ClassifiedVolume::prepare(
-            volume,
-            case.settings.threshold,
-            case.settings.estimator,
-            case.settings.interpolation,
-            case.settings.threads,
-        )
-        .unwrap();
+        let Some(prepared) = StaticVolume::prepare(volume, &case.settings).unwrap() else {
+            // A projection, or a composite lit in double precision: streams.
+            assert!(
+                !matches!(case.settings.blend, Blend::Surface),
+                "frame {k}: every surface frame has a static mode"
+            );
+            continue;
+        };
+        translucent += matches!(prepared, StaticVolume::Translucent(_)) as usize;
         // The frame itself (lit frames stream back), and the same frame
-        // without axis lights and cuts, which the list can serve.
+        // without axis lights and cuts, which the classification can serve.
         let without = RenderSettings {
             axis_lights: AxisLights::default(),
             cut_away: CutAway::default(),
             ..case.settings
         };
         for s in [&case.settings, &without] {
-            let serves = classified.serves(s).unwrap();
+            let serves = prepared.serves(s).unwrap();
             served += serves as usize;
             plain += (!render(volume, s).unwrap().plan.is_lit()) as usize;
             assert!(
-                same(&classified.render(s).unwrap(), &render(volume, s).unwrap()),
-                "frame {k} (served from the list: {serves}): {s:?}"
+                same(&prepared.render(s).unwrap(), &render(volume, s).unwrap()),
+                "frame {k} (served from the classification: {serves}): {s:?}"
             );
         }
     }
-    // Static mode drew most plain frames from its list, not by streaming.
+    // Static mode drew most plain frames from its classification, not by
+    // streaming; composite frames were among them.
     assert!(
         served * 3 >= plain * 2,
         "{served} of {plain} plain frames served"
     );
+    assert!(translucent >= 3, "{translucent} translucent static frames");
 }
 
 #[test]
