@@ -1,7 +1,8 @@
-//! The volshade command line as a library: its flags, its reading of
-//! INPUT and its settings, shared by the `volshade` binary and the Python
-//! binding (`volshade-py`), so that both make the same frame of the same
-//! flags. The viewer is behind the `viewer` feature (on by default).
+//! The `volshade` program: one module per command, glue between the flags
+//! (`volshade_settings`, shared with the Python binding and `volshade-mpi`)
+//! and the libraries. The viewer is behind the `viewer` feature (on by
+//! default). A library only so that its integration tests and benches can
+//! call the commands.
 
 #![forbid(unsafe_code)]
 
@@ -22,7 +23,7 @@ pub mod experiment;
 pub mod gradient;
 pub mod hwsim;
 pub mod info;
-pub mod input;
 pub mod render;
+pub use volshade_settings::input;
 #[cfg(feature = "viewer")]
 pub mod view;

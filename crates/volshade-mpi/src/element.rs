@@ -18,9 +18,6 @@ use anyhow::{bail, Result};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use volshade_cli::args::{FileArgs, InputArgs, Orient, RenderFlags};
-use volshade_cli::input::{read_options, Generator};
-use volshade_cli::render::{settings_from, Placement};
 use volshade_core::axonometric_projection::{Rotation, IDENTITY};
 use volshade_core::frame_plan::BlendStage;
 use volshade_core::processing_elements::slab_ranges;
@@ -35,6 +32,9 @@ use volshade_formats::patient_frame::PatientFrame;
 use volshade_formats::slab::SlabChoice;
 use volshade_formats::window::{auto_window_of, auto_window_stride, is_identity_u8, to_grey};
 use volshade_formats::{FormatError, ScalarVolume, Window};
+use volshade_settings::flags::{FileArgs, InputArgs, Orient, RenderFlags};
+use volshade_settings::input::{read_options, Generator};
+use volshade_settings::settings::{settings_from, Placement};
 
 /// One rank's share of the input.
 pub struct Element {
@@ -272,7 +272,7 @@ fn scattered(
                 max_input_bytes: file.max_input_bytes.min(memory_limit),
                 ..file.clone()
             };
-            let input = volshade_cli::input::load(Some(spec), &capped, threads).map_err(|e| {
+            let input = volshade_settings::input::load(Some(spec), &capped, threads).map_err(|e| {
                 if memory_limit < file.max_input_bytes {
                     e.context(format!(
                         "--memory-limit {memory_limit} (rank 0 reads {} whole); convert it to .nii or .nrrd (volshade convert) to stream it",

@@ -20,11 +20,11 @@ use ranks::{Failed, Ranks};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-use volshade_cli::args::{InputArgs, RenderArgs, RenderFlags};
-use volshade_cli::render::{check_flags, check_json_output, open_png_output};
 use volshade_formats::animation::{AnimationFormat, AnimationWriter};
 use volshade_formats::output::PendingOutput;
 use volshade_formats::OutputPolicy;
+use volshade_settings::flags::{InputArgs, RenderArgs, RenderFlags};
+use volshade_settings::settings::{check_flags, check_json_output, open_png_output};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -130,7 +130,7 @@ fn main() -> ExitCode {
             if rank0 {
                 eprintln!(
                     "volshade-mpi: {}",
-                    volshade_cli::args::one_line(&e.render().to_string())
+                    volshade_settings::flags::one_line(&e.render().to_string())
                 );
             }
             return ExitCode::from(2);

@@ -1,6 +1,6 @@
 //! `volshade._volshade`: the Python binding's native module.
 //!
-//! A thin layer over the command line's own code (`volshade_cli`): the
+//! A thin layer over the front ends' shared schema (`volshade_settings`): the
 //! Python package turns keyword arguments into the `render` flags of the
 //! same names, and this module parses them with the same parser, reads and
 //! windows the input with the same code and makes the frame with the same
@@ -19,11 +19,11 @@ use numpy::{PyArray1, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use volshade_cli::args::{one_line, FileArgs, RenderFlags};
-use volshade_cli::input::{self, Input, Samples};
 use volshade_core::render::{render as render_frame, Frame, RenderSettings};
 use volshade_core::{GradientEstimator, GradientField, StaticVolume, Volume};
 use volshade_formats::VoxelType;
+use volshade_settings::flags::{one_line, FileArgs, RenderFlags};
+use volshade_settings::input::{self, Input, Samples};
 
 /// The flags a binding call takes: the input's (`--window`, `--orient`,
 /// `--time`, the raw layout), `--threads` and every `render` flag. A flag
@@ -44,7 +44,7 @@ impl BindingFlags {
     fn parse(flags: &[String]) -> PyResult<Self> {
         let parsed = BindingFlags::try_parse_from(flags)
             .map_err(|e| PyValueError::new_err(one_line(&e.render().to_string())))?;
-        volshade_cli::render::check_flags(&parsed.render).map_err(error)?;
+        volshade_settings::settings::check_flags(&parsed.render).map_err(error)?;
         Ok(parsed)
     }
 
@@ -219,7 +219,7 @@ fn render<'py>(
     let threads = parsed.threads();
     let frame = py
         .detach(|| -> anyhow::Result<Frame> {
-            let settings = volshade_cli::render::settings(&parsed.render, &input, threads)?;
+            let settings = volshade_settings::settings::settings(&parsed.render, &input, threads)?;
             Ok(render_frame(&input.volume, &settings)?)
         })
         .map_err(error)?;
@@ -256,7 +256,7 @@ impl Renderer {
         let (settings, prepared) = py
             .detach(
                 || -> anyhow::Result<(RenderSettings, Option<StaticVolume>)> {
-                    let s = volshade_cli::render::settings(&parsed.render, &input, threads)?;
+                    let s = volshade_settings::settings::settings(&parsed.render, &input, threads)?;
                     let prepared = StaticVolume::prepare(&input.volume, &s)?;
                     Ok((s, prepared))
                 },
@@ -301,7 +301,8 @@ impl Renderer {
             let all: Vec<String> = self.flags.iter().chain(&flags).cloned().collect();
             let parsed = BindingFlags::parse(&all)?;
             let threads = parsed.threads();
-            volshade_cli::render::settings(&parsed.render, &self.input, threads).map_err(error)?
+            volshade_settings::settings::settings(&parsed.render, &self.input, threads)
+                .map_err(error)?
         };
         let started = std::time::Instant::now();
         let frame = py

@@ -1,6 +1,6 @@
 //! Turning the INPUT argument into a volume.
 
-use crate::args::{Endian, FileArgs, Orient, RawType};
+use crate::flags::{Endian, FileArgs, Orient, RawType};
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 use volshade_core::axonometric_projection::{Rotation, IDENTITY};
