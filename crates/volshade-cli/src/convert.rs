@@ -14,6 +14,11 @@ pub fn run(args: ConvertArgs, policy: &volshade_formats::OutputPolicy) -> Result
             "--window: convert writes the stored samples unless --grey is given; add --grey to write the windowed 8-bit values"
         );
     }
+    if !args.grey && args.file.time != 0 {
+        anyhow::bail!(
+            "--time: convert writes every time point unless --grey is given; add --grey to write the windowed 8-bit values of one"
+        );
+    }
     let v = input::load_scalar(&args.input, &args.file, 1)?;
     let policy = policy.with_inputs(&v.sources);
     let out = if args.grey {

@@ -52,6 +52,17 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // A cap on the SIMD level that names no level would be ignored.
+    if let Some(cap) = std::env::var_os("VOLSHADE_CPU") {
+        let cap = cap.to_string_lossy();
+        if !volshade_core::simd::CpuLevel::ALL
+            .iter()
+            .any(|l| l.name() == cap)
+        {
+            eprintln!("error: VOLSHADE_CPU is not a SIMD level; valid: scalar, sse2, avx2, avx512");
+            return ExitCode::from(2);
+        }
+    }
     remove_partial_outputs_on_signals();
     let policy = OutputPolicy {
         follow_symlinks: cli.follow_symlinks,

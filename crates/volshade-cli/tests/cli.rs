@@ -1602,3 +1602,83 @@ fn issue37_8_mp4_output_through_a_chatty_a_failing_and_a_hung_ffmpeg() {
     assert!(e.contains("ffmpeg read no frame for 1 s"), "{e}");
     assert!(!out.exists());
 }
+
+/// Issue 37 (14 and the messages): flags that would be ignored are refused
+/// by name; a spec's error quotes at most 80 characters of it and no longer
+/// calls every spec a volume; a garbage VOLSHADE_CPU is refused.
+#[test]
+fn issue37_14_ignored_flags_are_refused_and_messages_quote_little() {
+    let out = scratch("never-14.png");
+    let o = out.to_str().unwrap();
+    let long = format!("300:1{}", ",1:0".repeat(25_000));
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["render", "sphere:size=16", "--termination", "0.7", "-o", o],
+            "--termination: only with --blend composite",
+        ),
+        (
+            vec![
+                "render",
+                "sphere:size=16",
+                "--blend",
+                "mip",
+                "--background",
+                "20",
+                "-o",
+                o,
+            ],
+            "--background: only with --blend composite",
+        ),
+        (
+            vec!["render", "sphere:size=16", "--time", "2", "-o", o],
+            "--time: INPUT sphere:size=16 is a generated volume",
+        ),
+        (
+            vec!["render", "sphere:size=16", "--window", "bone", "-o", o],
+            "--window: INPUT sphere:size=16 is a generated volume",
+        ),
+        (
+            vec!["convert", "sphere:size=16", "--time", "1", "-o", "x.nii"],
+            "--time: convert writes every time point",
+        ),
+        (
+            vec!["render", "sphere:size=16", "--preset", "mr-brian", "-o", o],
+            "--preset: 'mr-brian': not a preset",
+        ),
+        (
+            vec![
+                "render",
+                "sphere:size=16",
+                "--blend",
+                "composite",
+                "--opacity",
+                &long,
+                "-o",
+                o,
+            ],
+            "--opacity: '300:1,1:0",
+        ),
+    ];
+    for (args, needle) in &cases {
+        let r = volshade(args);
+        let e = stderr(&r);
+        assert!(!r.status.success(), "{args:?} succeeded");
+        assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+        assert!(e.contains(needle), "{args:?}: {e}");
+        assert!(!e.contains("volume '"), "{e}");
+        assert!(e.len() < 400, "{} bytes: {}", e.len(), &e[..200]);
+        assert!(!out.exists());
+    }
+    let r = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args(["render", "sphere:size=16", "-o", o])
+        .env("VOLSHADE_CPU", "fastest")
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(2));
+    assert!(
+        stderr(&r).contains("VOLSHADE_CPU is not a SIMD level"),
+        "{}",
+        stderr(&r)
+    );
+    assert!(!out.exists());
+}

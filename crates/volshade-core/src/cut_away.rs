@@ -106,7 +106,7 @@ impl Cut {
 
     /// Parse `box:X0,Y0,Z0,X1,Y1,Z1` or `halfspace:A,B,C,D`.
     pub fn parse(text: &str) -> Result<Self, Error> {
-        let fail = |reason: &str| Error::ShapeSpec {
+        let fail = |reason: &str| Error::Spec {
             spec: text.to_string(),
             reason: reason.to_string(),
         };

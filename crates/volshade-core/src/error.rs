@@ -41,6 +41,9 @@ pub enum Error {
     },
     /// A generated-volume specification such as `sphere:radius=20` was malformed.
     ShapeSpec { spec: String, reason: String },
+    /// A setting's text (a transfer function, a colour map, a cut, axis
+    /// lights) was malformed; the caller names the flag.
+    Spec { spec: String, reason: String },
     /// A name that is not one of the valid ones.
     UnknownName {
         what: &'static str,
@@ -87,7 +90,8 @@ impl fmt::Display for Error {
                     dims[2] - 1
                 )
             }
-            Error::ShapeSpec { spec, reason } => write!(f, "volume '{spec}': {reason}"),
+            Error::ShapeSpec { spec, reason } => write!(f, "volume '{}': {reason}", shown(spec)),
+            Error::Spec { spec, reason } => write!(f, "'{}': {reason}", shown(spec)),
             Error::UnknownName { what, value, valid } => {
                 write!(f, "{what} '{value}' is not known; valid: {valid}")
             }
@@ -96,6 +100,16 @@ impl fmt::Display for Error {
 }
 
 impl std::error::Error for Error {}
+
+/// A user's text as a message quotes it: at most 80 characters, so a long
+/// argument is not echoed whole.
+pub(crate) fn shown(text: &str) -> String {
+    const MAX: usize = 80;
+    match text.char_indices().nth(MAX) {
+        None => text.to_string(),
+        Some((at, _)) => format!("{}…", &text[..at]),
+    }
+}
 
 /// Shorthand for an [`Error::OutOfRange`].
 pub(crate) fn out_of_range(

@@ -133,12 +133,12 @@ impl AxisLights {
             let k = AxisLight::ALL
                 .iter()
                 .position(|l| l.name() == name)
-                .ok_or_else(|| Error::ShapeSpec {
+                .ok_or_else(|| Error::Spec {
                     spec: text.to_string(),
                     reason: format!("'{name}' is not an axis light; use +x, -x, +y, -y, +z or -z"),
                 })?;
             if mask & (1 << k) != 0 {
-                return Err(Error::ShapeSpec {
+                return Err(Error::Spec {
                     spec: text.to_string(),
                     reason: format!("{name} is named twice"),
                 });

@@ -149,7 +149,7 @@ impl Default for ColourMap {
 impl ColourMap {
     /// Parse a name or `V:#RRGGBB,...`.
     pub fn parse(text: &str) -> Result<Self, Error> {
-        let fail = |reason: String| Error::ShapeSpec {
+        let fail = |reason: String| Error::Spec {
             spec: text.to_string(),
             reason,
         };
@@ -292,7 +292,7 @@ impl Default for TransferFunction {
 impl TransferFunction {
     /// Parse `--opacity V:A,...` (V in 0..=255, A in 0..=1).
     pub fn parse_opacity(text: &str) -> Result<Ramp, Error> {
-        Ramp::parse(text, (0.0, 255.0), (0.0, 1.0)).map_err(|reason| Error::ShapeSpec {
+        Ramp::parse(text, (0.0, 255.0), (0.0, 1.0)).map_err(|reason| Error::Spec {
             spec: text.to_string(),
             reason: format!("expected V:A,... with V in 0..=255 and A in 0..=1: {reason}"),
         })
@@ -300,7 +300,7 @@ impl TransferFunction {
 
     /// Parse `--opacity-gradient G:F,...` (G ≥ 0 grey levels per mm, F in 0..=1).
     pub fn parse_gradient(text: &str) -> Result<Ramp, Error> {
-        Ramp::parse(text, (0.0, 1e6), (0.0, 1.0)).map_err(|reason| Error::ShapeSpec {
+        Ramp::parse(text, (0.0, 1e6), (0.0, 1.0)).map_err(|reason| Error::Spec {
             spec: text.to_string(),
             reason: format!(
                 "expected G:F,... with G in 0..=1e6 grey levels per mm and F in 0..=1: {reason}"
@@ -354,7 +354,7 @@ impl TransferFunction {
             PRESETS
                 .iter()
                 .find(|p| p.0 == name)
-                .ok_or_else(|| Error::ShapeSpec {
+                .ok_or_else(|| Error::Spec {
                     spec: name.to_string(),
                     reason: format!("not a preset; one of {}", PRESETS.map(|p| p.0).join(", ")),
                 })?;

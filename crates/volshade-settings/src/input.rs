@@ -238,6 +238,15 @@ impl Series {
     pub fn load(input: Option<&str>, file: &FileArgs, threads: usize) -> Result<Series> {
         let spec = input.unwrap_or("sphere");
         if let Some((volume, generated)) = generated(spec, threads)? {
+            if file.time != 0 {
+                bail!("--time: INPUT {spec} is a generated volume, of one time point");
+            }
+            if !matches!(file.window, volshade_formats::Window::Auto) {
+                bail!("--window: INPUT {spec} is a generated volume, already 8-bit grey values");
+            }
+            if file.series.is_some() {
+                bail!("--series: INPUT {spec} is a generated volume, not a DICOM folder");
+            }
             if file.raw_dims.is_some() {
                 bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
             }

@@ -160,6 +160,9 @@ pub fn blend(flags: &BlendFlags) -> Result<Blend> {
         ("--opacity", flags.opacity.is_some()),
         ("--opacity-gradient", flags.opacity_gradient.is_some()),
         ("--preset", flags.preset.is_some()),
+        // Given other than their defaults (a default cannot be told apart).
+        ("--termination", flags.termination != 0.99),
+        ("--background", flags.background != [0; 3]),
     ];
     if flags.depth_cue != 0.0 && chosen != BlendArg::Projection(Reduction::Maximum) {
         bail!(
