@@ -521,66 +521,67 @@ fn issue13_1_experiment_figures_are_never_written_through_links_or_fifos() {
     }
 }
 
+/// Start a long animation, wait until its temporary appears, send it
+/// `number`, and check that it exits as the signal would (128 + number)
+/// leaving nothing behind.
+fn signal_removes_the_output_being_written(name: &str, number: i32) {
+    let dir = scratch(&format!("signal-{name}"));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args([
+            "animate",
+            "sphere:size=64",
+            "--turntable",
+            "360",
+            "--frames",
+            "3600",
+            "-o",
+            "spin.gif",
+        ])
+        .current_dir(&dir)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    let partial = loop {
+        let found = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .find(|n| n.ends_with(".partial"));
+        if let Some(n) = found {
+            break n;
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "animate ended before writing"
+        );
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "no temporary appeared"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: kill(2) with the pid of a child this test spawned and has
+    // not yet waited for, so the pid cannot have been reused.
+    let sent = unsafe { libc::kill(child.id() as libc::pid_t, number) };
+    assert_eq!(sent, 0);
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(128 + number), "SIG{name}: {status:?}");
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert!(
+        left.is_empty(),
+        "SIG{name} left {left:?} (the temporary was {partial})"
+    );
+}
+
 /// Item 5: SIGTERM and SIGINT while an output is being written remove it.
 #[test]
 fn issue13_5_a_signal_removes_the_output_being_written() {
-    for (signal, code) in [("TERM", 143), ("INT", 130)] {
-        let dir = scratch(&format!("signal-{signal}"));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_volshade"))
-            .args([
-                "animate",
-                "sphere:size=64",
-                "--turntable",
-                "360",
-                "--frames",
-                "3600",
-                "-o",
-                "spin.gif",
-            ])
-            .current_dir(&dir)
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let started = Instant::now();
-        let partial = loop {
-            let found = std::fs::read_dir(&dir)
-                .unwrap()
-                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-                .find(|n| n.ends_with(".partial"));
-            if let Some(n) = found {
-                break n;
-            }
-            assert!(
-                child.try_wait().unwrap().is_none(),
-                "animate ended before writing"
-            );
-            assert!(
-                started.elapsed() < Duration::from_secs(60),
-                "no temporary appeared"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        };
-        std::thread::sleep(Duration::from_millis(300));
-        let number = if signal == "TERM" {
-            libc::SIGTERM
-        } else {
-            libc::SIGINT
-        };
-        // SAFETY: kill(2) with the pid of a child this test spawned and has
-        // not yet waited for, so the pid cannot have been reused.
-        let sent = unsafe { libc::kill(child.id() as libc::pid_t, number) };
-        assert_eq!(sent, 0);
-        let status = child.wait().unwrap();
-        assert_eq!(status.code(), Some(code), "SIG{signal}: {status:?}");
-        let left: Vec<_> = std::fs::read_dir(&dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
-        assert!(
-            left.is_empty(),
-            "SIG{signal} left {left:?} (the temporary was {partial})"
-        );
-    }
+    signal_removes_the_output_being_written("TERM", libc::SIGTERM);
+    signal_removes_the_output_being_written("INT", libc::SIGINT);
 }
 
 /// Items 7 and 12: inputs that are not regular files are refused at once,
@@ -764,44 +765,7 @@ fn issue37_3_every_fatal_signal_removes_the_output_being_written() {
         ("ALRM", libc::SIGALRM),
         ("HUP", libc::SIGHUP),
     ] {
-        let dir = scratch(&format!("signal37-{name}"));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_volshade"))
-            .args([
-                "animate",
-                "sphere:size=64",
-                "--turntable",
-                "360",
-                "--frames",
-                "3600",
-                "-o",
-                "spin.gif",
-            ])
-            .current_dir(&dir)
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let started = Instant::now();
-        while !std::fs::read_dir(&dir).unwrap().any(|e| {
-            e.unwrap()
-                .file_name()
-                .to_string_lossy()
-                .ends_with(".partial")
-        }) {
-            assert!(child.try_wait().unwrap().is_none(), "animate ended early");
-            assert!(
-                started.elapsed() < Duration::from_secs(60),
-                "no temporary appeared"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        std::thread::sleep(Duration::from_millis(200));
-        // SAFETY: kill(2) with the pid of a child this test spawned and has
-        // not yet waited for, so the pid cannot have been reused.
-        assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, number) }, 0);
-        let status = child.wait().unwrap();
-        assert_eq!(status.code(), Some(128 + number), "SIG{name}: {status:?}");
-        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
-        assert!(left.is_empty(), "SIG{name} left {left:?}");
+        signal_removes_the_output_being_written(name, number);
     }
 }
 

@@ -181,15 +181,7 @@ impl Ffmpeg {
             .take()
             .and_then(|e| e.join().ok())
             .unwrap_or_default();
-        if let Some(why) = why {
-            return why;
-        }
-        let text = String::from_utf8_lossy(&stderr);
-        match (text.lines().find(|l| !l.trim().is_empty()), status) {
-            (Some(line), _) => format!("ffmpeg: {}", line.trim()),
-            (None, Some(status)) => format!("ffmpeg failed ({status})"),
-            (None, None) => "ffmpeg failed".into(),
-        }
+        why.unwrap_or_else(|| failure(&stderr, status))
     }
 
     /// Close the input, wait for ffmpeg, and fail with its message.
@@ -211,14 +203,18 @@ impl Ffmpeg {
         if ok {
             return Ok(());
         }
-        let text = String::from_utf8_lossy(&stderr);
-        Err(
-            match (text.lines().find(|l| !l.trim().is_empty()), status) {
-                (Some(line), _) => format!("ffmpeg: {}", line.trim()),
-                (None, Some(status)) => format!("ffmpeg failed ({status})"),
-                (None, None) => "ffmpeg failed".into(),
-            },
-        )
+        Err(failure(&stderr, status))
+    }
+}
+
+/// ffmpeg's failure in its own words: the first line of its standard
+/// error, else its exit status.
+fn failure(stderr: &[u8], status: Option<std::process::ExitStatus>) -> String {
+    let text = String::from_utf8_lossy(stderr);
+    match (text.lines().find(|l| !l.trim().is_empty()), status) {
+        (Some(line), _) => format!("ffmpeg: {}", line.trim()),
+        (None, Some(status)) => format!("ffmpeg failed ({status})"),
+        (None, None) => "ffmpeg failed".into(),
     }
 }
 
