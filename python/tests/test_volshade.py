@@ -178,6 +178,23 @@ def test_issue37_16_a_preset_takes_the_composite_blend_and_a_renderer_refuses_re
         assert "\n" not in str(e.value)
 
 
+def test_issue37_10_an_arrays_size_is_checked_before_anything_is_copied():
+    # Broadcast views hold one sample but stand for gigabytes: refused at
+    # once, by the limits a file meets, before any copy.
+    started = time.monotonic()
+    too_many_bytes = np.broadcast_to(np.float64(1), (1500, 1024, 1024))  # 12.6 GB
+    with pytest.raises(ValueError, match="bytes; at most") as e:
+        volshade.render(too_many_bytes)
+    assert "\n" not in str(e.value)
+    too_many_voxels = np.broadcast_to(np.uint8(1), (1300, 1300, 1300))
+    with pytest.raises(ValueError, match="voxels; at most 2147483648"):
+        volshade.render(too_many_voxels)
+    gradient_too_big = np.broadcast_to(np.uint8(1), (1400, 1024, 1024))  # its gradient: 8.8 GB
+    with pytest.raises(ValueError, match="gradient would be"):
+        volshade.gradient(gradient_too_big)
+    assert time.monotonic() - started < 5, "refused without copying"
+
+
 def test_renderer_frames_equal_render_frames():
     v = ball(56)
     for options in [dict(size=(128, 96)), dict(size=(96, 96), estimator="sobel", lut=15),

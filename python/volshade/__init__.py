@@ -113,7 +113,7 @@ def _flags(options: Dict[str, Any]) -> List[str]:
 Source = Union[np.ndarray, str, os.PathLike, ScanVolume]
 
 
-def _source(volume: Source, spacing: Optional[Sequence[float]], axes: str):
+def _source(volume: Source, spacing: Optional[Sequence[float]], axes: str, max_bytes: Optional[int] = None):
     """(source, dims, spacing, flags) for the native module: a path or
     name, or a C-contiguous array in stream order with its dims and spacing
     in x, y, z order; and the reading flags a ScanVolume carries."""
@@ -133,6 +133,16 @@ def _source(volume: Source, spacing: Optional[Sequence[float]], axes: str):
         raise ValueError(f"volume: the array is empty (shape {volume.shape}); each dimension must be at least 1")
     if volume.dtype.name not in _DTYPES:
         raise ValueError(f"volume: dtype {volume.dtype} is not supported; valid: {', '.join(_DTYPES)}")
+    # The limits a file meets, checked before anything is copied (a strided
+    # or broadcast view may stand for far more bytes than it holds).
+    if volume.size > _volshade.MAX_VOXELS:
+        raise ValueError(f"volume: the array has {volume.size} voxels; at most {_volshade.MAX_VOXELS}")
+    limit = _volshade.MAX_BYTES if max_bytes is None else int(max_bytes)
+    if volume.size * volume.dtype.itemsize > limit:
+        raise ValueError(
+            f"volume: the array's samples are {volume.size * volume.dtype.itemsize} bytes; "
+            f"at most {limit} (max_input_bytes=)"
+        )
     if spacing is None:
         spacing = (1.0, 1.0, 1.0)
     spacing = tuple(float(s) for s in spacing)
@@ -185,7 +195,7 @@ def render(
     Any other ``volshade render`` flag is a keyword too: ``zoom=2``,
     ``lut=15``, ``index="msb"``, ``preset="ct-bone"``, ``orient="none"``, …
     """
-    source, dims, xyz, read_flags = _source(volume, spacing, axes)
+    source, dims, xyz, read_flags = _source(volume, spacing, axes, flags.get("max_input_bytes"))
     options = dict(
         rotate=rotate, view=view, size=size, estimator=estimator, threshold=threshold,
         window=window, light=light, lights=lights, shadows=shadows, cut=cut, blend=blend,
@@ -218,7 +228,7 @@ class Renderer:
         axes: str = "zyx",
         **options: Any,
     ) -> None:
-        source, dims, xyz, read_flags = _source(volume, spacing, axes)
+        source, dims, xyz, read_flags = _source(volume, spacing, axes, options.get("max_input_bytes"))
         if "lights" in options:
             options["axis_lights"] = options.pop("lights")
         self._native = _volshade.Renderer(source, read_flags + _flags(options), dims, xyz)
@@ -266,6 +276,11 @@ def gradient(
     the array's own axes in its order (``zyx``: ``[..., 0]`` is G_z; ``xyz``:
     ``[..., 0]`` is G_x). The gradient points toward brighter voxels."""
     source, dims, xyz, read_flags = _source(volume, spacing, axes)
+    if dims is not None and 6 * int(np.prod(dims)) > _volshade.MAX_BYTES:
+        raise ValueError(
+            f"volume: its gradient would be {6 * int(np.prod(dims))} bytes (three int16 a voxel); "
+            f"at most {_volshade.MAX_BYTES}"
+        )
     flags = read_flags + _flags(dict(window=window, threads=threads))
     g = _volshade.gradient(source, estimator, flags, dims, xyz)
     # Native: (nz, ny, nx, 3) with components (G_x, G_y, G_z).

@@ -165,6 +165,11 @@ fn load(
         ));
     }
     let t = voxel_type(&array.dtype().to_string())?;
+    // The limits a file's declared size meets, before any byte is copied.
+    volshade_settings::input::read_options(&flags.file)
+        .limits
+        .check(std::path::Path::new("the array"), &dims, t)
+        .map_err(|e| PyValueError::new_err(format!("volume: {e}")))?;
     let automatic = matches!(flags.file.window, volshade_formats::Window::Auto);
     let samples = if t == VoxelType::U8 && automatic {
         volshade_core::volume::check_dimensions(dims).map_err(core_error)?;
@@ -462,6 +467,9 @@ fn _volshade(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read, m)?)?;
     m.add_function(wrap_pyfunction!(experiment_sphere, m)?)?;
     m.add_class::<Renderer>()?;
+    let limits = volshade_formats::Limits::default();
+    m.add("MAX_VOXELS", limits.max_voxels)?;
+    m.add("MAX_BYTES", limits.max_bytes)?;
     m.add(
         "ESTIMATORS",
         GradientEstimator::ALL.map(|e| e.name()).to_vec(),
