@@ -6,7 +6,7 @@ use crate::dicom::SeriesChoice;
 use crate::error::FormatError;
 use crate::output::OutputPolicy;
 use crate::raw::RawLayout;
-use crate::scalar_volume::{Limits, ScalarVolume};
+use crate::scalar_volume::{Format, Limits, ScalarVolume};
 use crate::slab::{SlabChoice, STREAMED};
 use crate::source::Store;
 use std::path::{Path, PathBuf};
@@ -24,14 +24,86 @@ pub struct ReadOptions {
     pub slab: Option<SlabChoice>,
 }
 
-/// The formats `open` recognises by file name, for messages.
-pub const FORMAT_NAMES: &str = ".nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha, .den, a DICOM file or directory, or raw with --raw-dims";
+/// A file format by the endings of its names: the one table `open`,
+/// `save`, `convert`, `info` and the README's list of formats follow.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FileFormat {
+    pub format: Format,
+    /// Lower-case endings of its file names, with the dot.
+    pub endings: &'static [&'static str],
+    /// Whether its samples can be read a slab of planes at a time (`slab`).
+    pub streams: bool,
+    /// Whether `save` writes it.
+    pub writes: bool,
+    /// What a volume written in it keeps, for the docs.
+    pub keeps: &'static str,
+}
 
-/// File names whose format carries its own header (so `--raw-dims` on them
-/// is a mistake).
-const HEADED: [&str; 8] = [
-    ".nii", ".nii.gz", ".nrrd", ".nhdr", ".mhd", ".mha", ".den", ".dcm",
+/// Every format with a name of its own; a DICOM directory or a file with
+/// the DICOM preamble is known by content, raw samples by `--raw-dims`.
+pub const FILE_FORMATS: [FileFormat; 6] = [
+    FileFormat {
+        format: Format::Nifti,
+        endings: &[".nii", ".nii.gz"],
+        streams: true,
+        writes: true,
+        keeps: "samples of every type, spacing, the sform, time points",
+    },
+    FileFormat {
+        format: Format::Nrrd,
+        endings: &[".nrrd", ".nhdr"],
+        streams: true,
+        writes: true,
+        keeps: "samples of every type, spacing or space directions, time points",
+    },
+    FileFormat {
+        format: Format::MetaImage,
+        endings: &[".mhd", ".mha"],
+        streams: true,
+        writes: true,
+        keeps: "samples of every type, spacing, TransformMatrix and Offset, time points",
+    },
+    FileFormat {
+        format: Format::VolPackDen,
+        endings: &[".den"],
+        streams: false,
+        writes: true,
+        keeps: "8-bit samples (no spacing)",
+    },
+    FileFormat {
+        format: Format::Dicom,
+        endings: &[".dcm"],
+        streams: false,
+        writes: false,
+        keeps: "",
+    },
+    FileFormat {
+        format: Format::Raw,
+        endings: &[".raw"],
+        streams: true,
+        writes: true,
+        keeps: "the samples alone",
+    },
 ];
+
+impl FileFormat {
+    /// The format a (lower-case) file name names by its ending.
+    pub fn of_name(name: &str) -> Option<&'static FileFormat> {
+        FILE_FORMATS
+            .iter()
+            .find(|f| f.endings.iter().any(|e| name.ends_with(e)))
+    }
+
+    /// Whether a volume of this format states its own dimensions (so
+    /// `--raw-dims` on it is a mistake).
+    pub fn has_header(&self) -> bool {
+        self.format != Format::Raw
+    }
+}
+
+/// The formats `open` recognises by file name, for messages (held to
+/// [`FILE_FORMATS`] by a test).
+pub const FORMAT_NAMES: &str = ".nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha, .den, a DICOM file or directory, or raw with --raw-dims";
 
 /// Read any supported volume file from the file system.
 pub fn open(path: &Path, options: &ReadOptions) -> Result<ScalarVolume, FormatError> {
@@ -59,8 +131,10 @@ pub fn open_in(
     let name = crate::output::lower_file_name(path);
     let limits = &options.limits;
     let slab = options.slab.as_ref();
+    let format = FileFormat::of_name(&name);
     let volume = if let Some(layout) = &options.raw {
-        if let Some(ext) = HEADED.iter().find(|e| name.ends_with(*e)) {
+        if let Some(f) = format.filter(|f| f.has_header()) {
+            let ext = f.endings.iter().find(|e| name.ends_with(*e)).unwrap_or(&"");
             return Err(FormatError::Refused {
                 path: path.to_path_buf(),
                 reason: format!(
@@ -69,12 +143,7 @@ pub fn open_in(
             });
         }
         crate::raw::read(store, path, layout, limits, slab)?
-    } else if let (Some(_), false) = (
-        slab,
-        [".nii", ".nrrd", ".nhdr", ".mhd", ".mha"]
-            .iter()
-            .any(|e| name.ends_with(e)),
-    ) {
+    } else if slab.is_some() && !format.is_some_and(|f| f.streams && f.has_header()) {
         return Err(FormatError::NotStreamed {
             path: path.to_path_buf(),
             reason: format!(
@@ -83,21 +152,25 @@ pub fn open_in(
         });
     } else if store.is_dir(path) {
         crate::dicom::read(store, path, limits, options.series.as_ref())?
-    } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
-        crate::nifti::read(store, path, limits, slab)?
-    } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
-        crate::nrrd::read(store, path, limits, slab)?
-    } else if name.ends_with(".mhd") || name.ends_with(".mha") {
-        crate::metaimage::read(store, path, limits, slab)?
-    } else if name.ends_with(".den") {
-        crate::den::read(store, path, limits)?
-    } else if name.ends_with(".dcm") || crate::dicom::is_dicom(&store.open(path)?) {
-        crate::dicom::read(store, path, limits, options.series.as_ref())?
     } else {
-        return Err(FormatError::unsupported(
-            path,
-            format!("file type; volshade reads {FORMAT_NAMES}"),
-        ));
+        match format.map(|f| f.format) {
+            Some(Format::Nifti) => crate::nifti::read(store, path, limits, slab)?,
+            Some(Format::Nrrd) => crate::nrrd::read(store, path, limits, slab)?,
+            Some(Format::MetaImage) => crate::metaimage::read(store, path, limits, slab)?,
+            Some(Format::VolPackDen) => crate::den::read(store, path, limits)?,
+            Some(Format::Dicom) => {
+                crate::dicom::read(store, path, limits, options.series.as_ref())?
+            }
+            _ if crate::dicom::is_dicom(&store.open(path)?) => {
+                crate::dicom::read(store, path, limits, options.series.as_ref())?
+            }
+            _ => {
+                return Err(FormatError::unsupported(
+                    path,
+                    format!("file type; volshade reads {FORMAT_NAMES}"),
+                ))
+            }
+        }
     };
     volume.check_geometry(path)?;
     Ok(volume)
@@ -111,13 +184,21 @@ pub fn check_save_name(path: &Path) -> Result<(), FormatError> {
     if path == Path::new("-") {
         return Ok(());
     }
-    crate::output::check_extension(
-        path,
-        &[
-            ".nii", ".nii.gz", ".nrrd", ".nhdr", ".mhd", ".mha", ".den", ".raw",
-        ],
-        SAVE_NAMES,
-    )
+    let name = crate::output::lower_file_name(path);
+    match FileFormat::of_name(&name) {
+        Some(f)
+            if f.writes
+                && f.endings
+                    .iter()
+                    .any(|e| name.ends_with(e) && name.len() > e.len()) =>
+        {
+            Ok(())
+        }
+        _ => Err(FormatError::Extension {
+            path: path.to_path_buf(),
+            expected: SAVE_NAMES,
+        }),
+    }
 }
 
 /// Write a volume in the format its name says: .nii(.gz), .nrrd/.nhdr,
@@ -125,15 +206,44 @@ pub fn check_save_name(path: &Path) -> Result<(), FormatError> {
 pub fn save(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Result<(), FormatError> {
     check_save_name(path)?;
     let name = crate::output::lower_file_name(path);
-    if path == Path::new("-") || name.ends_with(".raw") {
-        crate::raw::write(path, volume, policy)
-    } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
-        crate::nifti::write(path, volume, policy)
-    } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
-        crate::nrrd::write(path, volume, policy)
-    } else if name.ends_with(".mhd") || name.ends_with(".mha") {
-        crate::metaimage::write(path, volume, policy)
-    } else {
-        crate::den::write(path, volume, policy)
+    let format = FileFormat::of_name(&name).map(|f| f.format);
+    match format {
+        _ if path == Path::new("-") => crate::raw::write(path, volume, policy),
+        Some(Format::Nifti) => crate::nifti::write(path, volume, policy),
+        Some(Format::Nrrd) => crate::nrrd::write(path, volume, policy),
+        Some(Format::MetaImage) => crate::metaimage::write(path, volume, policy),
+        Some(Format::VolPackDen) => crate::den::write(path, volume, policy),
+        _ => crate::raw::write(path, volume, policy),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The messages' lists of names are the table's.
+    #[test]
+    fn the_names_in_messages_are_the_tables() {
+        for f in &FILE_FORMATS {
+            for e in f.endings {
+                if f.format != Format::Dicom && f.format != Format::Raw {
+                    assert!(FORMAT_NAMES.contains(e), "{e} in FORMAT_NAMES");
+                }
+                assert_eq!(f.writes, SAVE_NAMES.contains(e), "{e} in SAVE_NAMES");
+                assert_eq!(FileFormat::of_name(&format!("x{e}")), Some(f));
+            }
+        }
+        assert_eq!(FileFormat::of_name("x.png"), None);
+        // The README's reference lists every format by its endings.
+        let reference = include_str!("../../../docs/REFERENCE.md");
+        for f in &FILE_FORMATS {
+            if f.format != Format::Raw && f.format != Format::Dicom {
+                assert!(
+                    f.endings.iter().all(|e| reference.contains(e)),
+                    "{:?}",
+                    f.endings
+                );
+            }
+        }
     }
 }
