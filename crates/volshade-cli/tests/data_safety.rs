@@ -444,14 +444,8 @@ fn issue13_5_a_full_disk_leaves_no_partial_file() {
     let dir = scratch("full");
     let disk = dir.join("disk");
     std::fs::create_dir(&disk).unwrap();
-    let mounted = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=16k", "tmpfs"])
-        .arg(&disk)
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
     assert!(
-        mounted,
+        mount_tmpfs(&disk, "16k"),
         "this test needs root, to mount a small tmpfs as a full disk"
     );
     let keep = disk.join("kept.png");
