@@ -25,7 +25,7 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Render a volume to a greyscale PNG.
+    /// Render a volume to a PNG (grey, or RGB through a colour map).
     Render(RenderArgs),
     /// Write the integer gradient of every voxel as a NIfTI-1 vector image.
     Gradient(GradientArgs),
