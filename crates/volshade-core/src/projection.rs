@@ -25,9 +25,24 @@ pub(crate) fn project(
     volume: &Volume,
     own: std::ops::Range<usize>,
 ) -> Vec<(f32, bool)> {
+    // The reduction picks the specialised pass, once a frame.
+    match p.reduction {
+        Reduction::Maximum => project_by::<MAXIMUM>(plan, p, volume, own),
+        Reduction::Minimum => project_by::<MINIMUM>(plan, p, volume, own),
+        Reduction::Average => project_by::<AVERAGE>(plan, p, volume, own),
+    }
+}
+
+/// [`project`] for the reduction `R`.
+fn project_by<const R: u8>(
+    plan: &FramePlan,
+    p: &ProjectionPlan,
+    volume: &Volume,
+    own: std::ops::Range<usize>,
+) -> Vec<(f32, bool)> {
     let sw = &p.shear_warp;
     let [width, height] = sw.size;
-    let reduction = p.reduction;
+    let reduction = reduction_of::<R>();
     // No sample yet: below (above) every sample, which is finite, so the
     // passes keep the largest (smallest) by `max` (`min`) alone; an
     // average's sum starts at zero.
@@ -95,21 +110,7 @@ pub(crate) fn project(
             crate::simd::vectorised(
                 level,
                 #[inline(always)]
-                || {
-                    let a_first = u0 as isize - pp.ia;
-                    // The reduction picks the specialised row loop, once a row.
-                    match reduction {
-                        Reduction::Maximum => {
-                            project_row::<MAXIMUM>(row, counts, a_first, pp, source, na)
-                        }
-                        Reduction::Minimum => {
-                            project_row::<MINIMUM>(row, counts, a_first, pp, source, na)
-                        }
-                        Reduction::Average => {
-                            project_row::<AVERAGE>(row, counts, a_first, pp, source, na)
-                        }
-                    }
-                },
+                || project_row::<R>(row, counts, u0 as isize - pp.ia, pp, source, na),
             );
         };
         if sw.principal == 0 {
@@ -218,6 +219,15 @@ pub(crate) const MAXIMUM: u8 = 0;
 pub(crate) const MINIMUM: u8 = 1;
 pub(crate) const AVERAGE: u8 = 2;
 
+/// The reduction a const parameter stands for.
+const fn reduction_of<const R: u8>() -> Reduction {
+    match R {
+        MAXIMUM => Reduction::Maximum,
+        MINIMUM => Reduction::Minimum,
+        _ => Reduction::Average,
+    }
+}
+
 /// One plane of a projection: the plane along the principal axis, its
 /// whole offsets on the intermediate image, its bilinear weights (taps a0
 /// b0, a1 b0, a0 b1, a1 b1) and its depth cue.
@@ -247,11 +257,7 @@ pub(crate) fn project_row<const R: u8>(
     source: [Option<&[u8]>; 2],
     na: usize,
 ) {
-    let reduction = match R {
-        MAXIMUM => Reduction::Maximum,
-        MINIMUM => Reduction::Minimum,
-        _ => Reduction::Average,
-    };
+    let reduction = reduction_of::<R>();
     let [w00, w10, w01, w11] = pp.weights;
     let full = pp
         .weights
