@@ -167,6 +167,24 @@ pub struct ScalarVolume {
 /// The identity direction matrix.
 pub const IDENTITY_DIRECTION: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
+/// Where a header puts the samples in the patient frame (LPS): the index
+/// axes' unit directions, the first sample's position, and whether the
+/// header stated them at all.
+pub(crate) struct Placement {
+    pub direction: [[f64; 3]; 3],
+    pub origin: [f64; 3],
+    pub oriented: bool,
+}
+
+impl Placement {
+    /// A header that states no orientation.
+    pub const UNSTATED: Placement = Placement {
+        direction: IDENTITY_DIRECTION,
+        origin: [0.0; 3],
+        oriented: false,
+    };
+}
+
 /// Caps a reader checks before it allocates: a hostile header cannot ask
 /// for more than this.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -523,156 +523,24 @@ pub fn read(
     limits: &Limits,
     series: Option<&SeriesChoice>,
 ) -> Result<ScalarVolume, FormatError> {
-    let mut slices = if store.is_dir(path) {
-        let mut files = Vec::new();
-        for file in store.list_dir(path)? {
-            if store.open(&file).is_ok_and(|s| is_dicom(&s)) {
-                files.push(file);
-            }
-        }
-        if files.is_empty() {
-            return Err(FormatError::header(
-                path,
-                "directory",
-                "holds no DICOM files (none starts with the DICM preamble)",
-            ));
-        }
-        let mut slices = Vec::with_capacity(files.len());
-        let mut total = 0u64;
-        for file in &files {
-            let slice = read_slice(store, file, limits)?;
-            total += slice.pixels.len() as u64;
-            if total > limits.max_bytes {
-                return Err(FormatError::header(
-                    path,
-                    "directory",
-                    format!("the series holds more than {} bytes", limits.max_bytes),
-                ));
-            }
-            slices.push(slice);
-        }
-        pick_series(path, slices, series)?
-    } else {
-        vec![read_slice(store, path, limits)?]
-    };
-    let (rows, columns, voxel_type) = (slices[0].rows, slices[0].columns, slices[0].voxel_type);
-    for s in &slices {
-        if (s.rows, s.columns, s.voxel_type) != (rows, columns, voxel_type) {
-            return Err(FormatError::header(
-                &s.path,
-                "Rows/Columns/BitsAllocated",
-                format!(
-                    "{}×{} {} differs from the series' {columns}×{rows} {}",
-                    s.columns,
-                    s.rows,
-                    s.voxel_type.name(),
-                    voxel_type.name()
-                ),
-            ));
-        }
-        if s.frames > 1 && slices.len() > 1 {
-            return Err(FormatError::unsupported(
-                &s.path,
-                "a series of multi-frame files",
-            ));
-        }
-    }
+    let mut slices = read_slices(store, path, limits, series)?;
+    let (rows, columns, voxel_type) = check_series(&slices)?;
     let row_column = slices[0]
         .orientation
         .map(|o| ([o[0], o[1], o[2]], [o[3], o[4], o[5]]));
     let normal = row_column.map(|(r, c)| cross(r, c));
-
-    // Sort slices along the normal, else by instance number.
-    if slices.len() > 1 {
-        let key = |s: &Slice| -> Option<f64> {
-            Some(s.position?.iter().zip(normal?).map(|(p, n)| p * n).sum())
-        };
-        if slices.iter().all(|s| key(s).is_some()) {
-            slices.sort_by(|a, b| {
-                key(a)
-                    .expect("checked")
-                    .total_cmp(&key(b).expect("checked"))
-            });
-            for w in slices.windows(2) {
-                if (key(&w[1]).expect("checked") - key(&w[0]).expect("checked")).abs() < 1e-6 {
-                    return Err(FormatError::header(
-                        &w[1].path,
-                        "ImagePositionPatient",
-                        format!("is the same as {}'s", w[0].path.display()),
-                    ));
-                }
-            }
-        } else {
-            slices.sort_by_key(|s| s.instance.unwrap_or(i64::MAX));
-        }
-    }
+    sort_slices(&mut slices, normal)?;
     let first = &slices[0];
     let [sx, sy] = first
         .pixel_spacing
         .map(|[row, column]| [column, row])
         .unwrap_or([1.0, 1.0]);
-    let gaps: Vec<f64> = match normal {
-        Some(n) if slices.len() > 1 && slices.iter().all(|s| s.position.is_some()) => slices
-            .windows(2)
-            .map(|w| {
-                let (a, b) = (
-                    w[0].position.expect("checked"),
-                    w[1].position.expect("checked"),
-                );
-                (0..3).map(|k| (b[k] - a[k]) * n[k]).sum::<f64>().abs()
-            })
-            .collect(),
-        _ => Vec::new(),
-    };
-    let sz = if !gaps.is_empty() {
-        let mut g = gaps.clone();
-        g.sort_by(f64::total_cmp);
-        let median = g[g.len() / 2];
-        // Positions are often stored rounded to 0.1 mm: jitter of that
-        // order is not a gap.
-        let tolerance = (0.05 * median).max(0.2);
-        if let Some(k) = gaps.iter().position(|gap| (gap - median).abs() > tolerance) {
-            return Err(FormatError::header(
-                &slices[k + 1].path,
-                "ImagePositionPatient",
-                format!(
-                    "the gap from {} is {:.4} mm, the series' others {:.4} mm: the slices are not evenly spaced (a missing slice?); volshade reads regular grids only",
-                    slices[k].path.display(),
-                    gaps[k],
-                    median
-                ),
-            ));
-        }
-        median
-    } else {
-        first
-            .spacing_between
-            .or(first.slice_thickness)
-            .unwrap_or(1.0)
-    };
+    let sz = slice_gap(&slices, normal)?;
     let cine = slices.len() == 1 && first.frames > 1 && first.frame_time.is_some();
     let depth = if cine { 1 } else { slices.len() * first.frames };
     let time_points = if cine { first.frames } else { 1 };
     limits.check(path, &[columns, rows, depth, time_points], voxel_type)?;
-
-    let common = slices.iter().all(|s| s.rescale == first.rescale);
-    let (data, voxel_type, rescale) = if common {
-        let mut data = Vec::with_capacity(slices.iter().map(|s| s.pixels.len()).sum());
-        for s in &slices {
-            data.extend_from_slice(&s.pixels);
-        }
-        (data, voxel_type, first.rescale)
-    } else {
-        // Slices rescaled differently: store physical values as f32.
-        let mut data = Vec::new();
-        for s in &slices {
-            for b in s.pixels.chunks_exact(voxel_type.bytes()) {
-                let v = s.rescale.slope * voxel_type.decode_le(b) + s.rescale.intercept;
-                data.extend_from_slice(&(v as f32).to_le_bytes());
-            }
-        }
-        (data, VoxelType::F32, Rescale::IDENTITY)
-    };
+    let (data, voxel_type, rescale) = stack(&slices, voxel_type);
     let (direction, oriented) = match (row_column, normal) {
         (Some((r, c)), Some(n)) => (
             [[r[0], c[0], n[0]], [r[1], c[1], n[1]], [r[2], c[2], n[2]]],
@@ -695,4 +563,168 @@ pub fn read(
         nifti_codes: None,
         part: None,
     })
+}
+
+/// The file's one slice, or a folder's slices of the chosen series, the
+/// folder's pixel bytes bounded by the limit as they are read.
+fn read_slices(
+    store: &Store<'_>,
+    path: &Path,
+    limits: &Limits,
+    series: Option<&SeriesChoice>,
+) -> Result<Vec<Slice>, FormatError> {
+    if !store.is_dir(path) {
+        return Ok(vec![read_slice(store, path, limits)?]);
+    }
+    let mut files = Vec::new();
+    for file in store.list_dir(path)? {
+        if store.open(&file).is_ok_and(|s| is_dicom(&s)) {
+            files.push(file);
+        }
+    }
+    if files.is_empty() {
+        return Err(FormatError::header(
+            path,
+            "directory",
+            "holds no DICOM files (none starts with the DICM preamble)",
+        ));
+    }
+    let mut slices = Vec::with_capacity(files.len());
+    let mut total = 0u64;
+    for file in &files {
+        let slice = read_slice(store, file, limits)?;
+        total += slice.pixels.len() as u64;
+        if total > limits.max_bytes {
+            return Err(FormatError::header(
+                path,
+                "directory",
+                format!("the series holds more than {} bytes", limits.max_bytes),
+            ));
+        }
+        slices.push(slice);
+    }
+    pick_series(path, slices, series)
+}
+
+/// The rows, columns and sample type every slice shares; a series of
+/// multi-frame files is refused.
+fn check_series(slices: &[Slice]) -> Result<(usize, usize, VoxelType), FormatError> {
+    let (rows, columns, voxel_type) = (slices[0].rows, slices[0].columns, slices[0].voxel_type);
+    for s in slices {
+        if (s.rows, s.columns, s.voxel_type) != (rows, columns, voxel_type) {
+            return Err(FormatError::header(
+                &s.path,
+                "Rows/Columns/BitsAllocated",
+                format!(
+                    "{}×{} {} differs from the series' {columns}×{rows} {}",
+                    s.columns,
+                    s.rows,
+                    s.voxel_type.name(),
+                    voxel_type.name()
+                ),
+            ));
+        }
+        if s.frames > 1 && slices.len() > 1 {
+            return Err(FormatError::unsupported(
+                &s.path,
+                "a series of multi-frame files",
+            ));
+        }
+    }
+    Ok((rows, columns, voxel_type))
+}
+
+/// Sort slices along the normal, else by instance number; two slices at
+/// one position are refused.
+fn sort_slices(slices: &mut [Slice], normal: Option<[f64; 3]>) -> Result<(), FormatError> {
+    if slices.len() < 2 {
+        return Ok(());
+    }
+    let key = |s: &Slice| -> Option<f64> {
+        Some(s.position?.iter().zip(normal?).map(|(p, n)| p * n).sum())
+    };
+    if !slices.iter().all(|s| key(s).is_some()) {
+        slices.sort_by_key(|s| s.instance.unwrap_or(i64::MAX));
+        return Ok(());
+    }
+    slices.sort_by(|a, b| {
+        key(a)
+            .expect("checked")
+            .total_cmp(&key(b).expect("checked"))
+    });
+    for w in slices.windows(2) {
+        if (key(&w[1]).expect("checked") - key(&w[0]).expect("checked")).abs() < 1e-6 {
+            return Err(FormatError::header(
+                &w[1].path,
+                "ImagePositionPatient",
+                format!("is the same as {}'s", w[0].path.display()),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The distance between slices: the median gap along the normal, which
+/// every gap must match; else the header's spacing or thickness.
+fn slice_gap(slices: &[Slice], normal: Option<[f64; 3]>) -> Result<f64, FormatError> {
+    let gaps: Vec<f64> = match normal {
+        Some(n) if slices.len() > 1 && slices.iter().all(|s| s.position.is_some()) => slices
+            .windows(2)
+            .map(|w| {
+                let (a, b) = (
+                    w[0].position.expect("checked"),
+                    w[1].position.expect("checked"),
+                );
+                (0..3).map(|k| (b[k] - a[k]) * n[k]).sum::<f64>().abs()
+            })
+            .collect(),
+        _ => Vec::new(),
+    };
+    if gaps.is_empty() {
+        let first = &slices[0];
+        return Ok(first
+            .spacing_between
+            .or(first.slice_thickness)
+            .unwrap_or(1.0));
+    }
+    let mut g = gaps.clone();
+    g.sort_by(f64::total_cmp);
+    let median = g[g.len() / 2];
+    // Positions are often stored rounded to 0.1 mm: jitter of that order is
+    // not a gap.
+    let tolerance = (0.05 * median).max(0.2);
+    if let Some(k) = gaps.iter().position(|gap| (gap - median).abs() > tolerance) {
+        return Err(FormatError::header(
+            &slices[k + 1].path,
+            "ImagePositionPatient",
+            format!(
+                "the gap from {} is {:.4} mm, the series' others {:.4} mm: the slices are not evenly spaced (a missing slice?); volshade reads regular grids only",
+                slices[k].path.display(),
+                gaps[k],
+                median
+            ),
+        ));
+    }
+    Ok(median)
+}
+
+/// The slices' samples one after another; slices rescaled differently are
+/// stored as physical values in f32.
+fn stack(slices: &[Slice], voxel_type: VoxelType) -> (Vec<u8>, VoxelType, Rescale) {
+    let first = &slices[0];
+    if slices.iter().all(|s| s.rescale == first.rescale) {
+        let mut data = Vec::with_capacity(slices.iter().map(|s| s.pixels.len()).sum());
+        for s in slices {
+            data.extend_from_slice(&s.pixels);
+        }
+        return (data, voxel_type, first.rescale);
+    }
+    let mut data = Vec::new();
+    for s in slices {
+        for b in s.pixels.chunks_exact(voxel_type.bytes()) {
+            let v = s.rescale.slope * voxel_type.decode_le(b) + s.rescale.intercept;
+            data.extend_from_slice(&(v as f32).to_le_bytes());
+        }
+    }
+    (data, VoxelType::F32, Rescale::IDENTITY)
 }

@@ -15,7 +15,7 @@ use crate::error::FormatError;
 use crate::output::OutputPolicy;
 use crate::samples::{check_whole, numbers, read_block, sizes, to_little_endian, Compression};
 use crate::scalar_volume::{
-    check_spacing, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
+    check_spacing, split_direction, Format, Limits, Placement, Rescale, ScalarVolume, VoxelType,
     IDENTITY_DIRECTION,
 };
 use crate::slab::{as_part, samples_to_read, SlabChoice};
@@ -52,7 +52,8 @@ fn type_name(t: VoxelType) -> &'static str {
     }
 }
 
-/// Read a MetaImage file.
+/// Read a MetaImage file: the header's fields, then the layout and
+/// geometry they state, checked, then the samples.
 pub fn read(
     store: &Store<'_>,
     path: &Path,
@@ -60,108 +61,232 @@ pub fn read(
     slab: Option<&SlabChoice>,
 ) -> Result<ScalarVolume, FormatError> {
     let source = store.open(path)?;
-    let mut reader = BufReader::new(source.reader_at(0)?.take(MAX_HEADER_BYTES));
-    let mut fields: Vec<(String, String)> = Vec::new();
-    let mut header_bytes = 0u64;
-    let mut line = String::new();
-    loop {
-        line.clear();
-        let n = reader
-            .read_line(&mut line)
-            .map_err(|e| FormatError::header(path, "header", e.to_string()))?;
-        if n == 0 {
-            break;
-        }
-        header_bytes += n as u64;
-        let text = line.trim();
-        if text.is_empty() {
-            continue;
-        }
-        let (key, value) = text.split_once('=').ok_or_else(|| {
-            FormatError::header(
-                path,
-                "header",
-                format!("line '{text}' is not 'Key = Value'"),
-            )
-        })?;
-        let key = key.trim().to_string();
-        let last = key == "ElementDataFile";
-        fields.push((key, value.trim().to_string()));
-        if last {
-            break;
-        }
+    let header = Header::parse(&source, path)?;
+    let layout = Layout::of(&header, path)?;
+    let (skip, bytes, whole, part) = samples_to_read(
+        path,
+        limits,
+        slab,
+        &layout.sizes,
+        layout.voxel_type,
+        layout.compression,
+    )?;
+    let placement = placement(&header, path, layout.sizes.len())?;
+
+    let data_file = header.require(path, "ElementDataFile")?;
+    let local = data_file == "LOCAL";
+    let detached_source;
+    let samples_file = if local {
+        &source
+    } else if data_file.starts_with("LIST") || data_file.contains('%') {
+        return Err(FormatError::unsupported(
+            path,
+            format!("ElementDataFile '{data_file}' (one file or LOCAL)"),
+        ));
+    } else {
+        let p = PathBuf::from(data_file);
+        let p = if p.is_absolute() {
+            p
+        } else {
+            path.parent().unwrap_or(Path::new(".")).join(p)
+        };
+        detached_source = crate::samples::open_data_file(store, path, "ElementDataFile", &p)?;
+        &detached_source
+    };
+    let header_size: i64 = header
+        .get("HeaderSize")
+        .unwrap_or("0")
+        .parse()
+        .map_err(|_| FormatError::header(path, "HeaderSize", "is not a whole number"))?;
+    let offset = if local {
+        header.bytes
+    } else if header_size == -1 {
+        samples_file.offset_of_last(whole)?
+    } else if header_size >= 0 {
+        header_size as u64
+    } else {
+        return Err(FormatError::header(
+            path,
+            "HeaderSize",
+            format!("is {header_size}; −1 or ≥ 0"),
+        ));
+    };
+    if part.is_some() {
+        check_whole(samples_file, offset, whole)?;
     }
-    let get = |key: &str| {
-        fields
+    let mut data = read_block(samples_file, offset + skip, bytes, layout.compression)?;
+    let sources = if local {
+        vec![path.to_path_buf()]
+    } else {
+        vec![path.to_path_buf(), samples_file.path().to_path_buf()]
+    };
+    to_little_endian(&mut data, layout.voxel_type.bytes(), layout.big_endian);
+    Ok(as_part(
+        ScalarVolume {
+            dims: layout.dims,
+            time_points: layout.time_points,
+            spacing: layout.spacing,
+            voxel_type: layout.voxel_type,
+            data,
+            rescale: Rescale::IDENTITY,
+            direction: placement.direction,
+            origin: placement.origin,
+            oriented: placement.oriented,
+            format: Format::MetaImage,
+            sources,
+            nifti_codes: None,
+            part: None,
+        },
+        part,
+    ))
+}
+
+/// The header's `Key = Value` lines, up to and including `ElementDataFile`.
+struct Header {
+    fields: Vec<(String, String)>,
+    /// Bytes up to the end of the `ElementDataFile` line.
+    bytes: u64,
+}
+
+impl Header {
+    fn parse(source: &crate::source::Source, path: &Path) -> Result<Self, FormatError> {
+        let mut reader = BufReader::new(source.reader_at(0)?.take(MAX_HEADER_BYTES));
+        let mut fields: Vec<(String, String)> = Vec::new();
+        let mut bytes = 0u64;
+        let mut line = String::new();
+        loop {
+            line.clear();
+            let n = reader
+                .read_line(&mut line)
+                .map_err(|e| FormatError::header(path, "header", e.to_string()))?;
+            if n == 0 {
+                break;
+            }
+            bytes += n as u64;
+            let text = line.trim();
+            if text.is_empty() {
+                continue;
+            }
+            let (key, value) = text.split_once('=').ok_or_else(|| {
+                FormatError::header(
+                    path,
+                    "header",
+                    format!("line '{text}' is not 'Key = Value'"),
+                )
+            })?;
+            let key = key.trim().to_string();
+            let last = key == "ElementDataFile";
+            fields.push((key, value.trim().to_string()));
+            if last {
+                break;
+            }
+        }
+        if !fields
+            .iter()
+            .any(|(k, _)| k == "NDims" || k == "ObjectType")
+        {
+            return Err(FormatError::header(
+                path,
+                "NDims",
+                "is missing: not a MetaImage header",
+            ));
+        }
+        Ok(Header { fields, bytes })
+    }
+
+    fn get(&self, key: &str) -> Option<&str> {
+        self.fields
             .iter()
             .rev()
             .find(|(k, _)| k == key)
             .map(|(_, v)| v.as_str())
-    };
-    let require =
-        |key: &'static str| get(key).ok_or_else(|| FormatError::header(path, key, "is missing"));
-    if fields.is_empty()
-        || !fields
-            .iter()
-            .any(|(k, _)| k == "NDims" || k == "ObjectType")
-    {
-        return Err(FormatError::header(
-            path,
-            "NDims",
-            "is missing: not a MetaImage header",
-        ));
     }
-    let ndims: usize = require("NDims")?
-        .parse()
-        .map_err(|_| FormatError::header(path, "NDims", "is not a whole number"))?;
-    if !(2..=4).contains(&ndims) {
-        return Err(FormatError::unsupported(
-            path,
-            format!("NDims {ndims} (2, 3 or 4 are read)"),
-        ));
+
+    fn require(&self, path: &Path, key: &'static str) -> Result<&str, FormatError> {
+        self.get(key)
+            .ok_or_else(|| FormatError::header(path, key, "is missing"))
     }
-    let sz = sizes(require("DimSize")?)
-        .filter(|s| s.len() == ndims)
-        .ok_or_else(|| {
-            FormatError::header(path, "DimSize", format!("needs {ndims} whole numbers"))
-        })?;
-    let type_text = require("ElementType")?;
-    let voxel_type = voxel_type_of(type_text)
-        .ok_or_else(|| FormatError::unsupported(path, format!("ElementType {type_text}")))?;
-    if let Some(c) = get("ElementNumberOfChannels") {
-        if c != "1" {
+
+    fn truthy(&self, key: &str) -> bool {
+        matches!(self.get(key), Some("True") | Some("true") | Some("1"))
+    }
+}
+
+/// The sample layout the header states.
+struct Layout {
+    voxel_type: VoxelType,
+    sizes: Vec<usize>,
+    dims: [usize; 3],
+    time_points: usize,
+    spacing: [f64; 3],
+    compression: Compression,
+    big_endian: bool,
+}
+
+impl Layout {
+    fn of(header: &Header, path: &Path) -> Result<Self, FormatError> {
+        let ndims: usize = header
+            .require(path, "NDims")?
+            .parse()
+            .map_err(|_| FormatError::header(path, "NDims", "is not a whole number"))?;
+        if !(2..=4).contains(&ndims) {
             return Err(FormatError::unsupported(
                 path,
-                format!("ElementNumberOfChannels {c} (one channel is read)"),
+                format!("NDims {ndims} (2, 3 or 4 are read)"),
             ));
         }
-    }
-    let dims = [sz[0], sz[1], if ndims > 2 { sz[2] } else { 1 }];
-    let time_points = if ndims == 4 { sz[3] } else { 1 };
-    let spacing = match get("ElementSpacing").or(get("ElementSize")) {
-        Some(text) => {
-            let v = numbers(text)
-                .filter(|v| v.len() >= ndims.min(3))
-                .ok_or_else(|| {
-                    FormatError::header(path, "ElementSpacing", format!("needs {ndims} numbers"))
-                })?;
-            [v[0], v[1], if ndims > 2 { v[2] } else { 1.0 }]
+        let sz = sizes(header.require(path, "DimSize")?)
+            .filter(|s| s.len() == ndims)
+            .ok_or_else(|| {
+                FormatError::header(path, "DimSize", format!("needs {ndims} whole numbers"))
+            })?;
+        let type_text = header.require(path, "ElementType")?;
+        let voxel_type = voxel_type_of(type_text)
+            .ok_or_else(|| FormatError::unsupported(path, format!("ElementType {type_text}")))?;
+        if let Some(c) = header.get("ElementNumberOfChannels") {
+            if c != "1" {
+                return Err(FormatError::unsupported(
+                    path,
+                    format!("ElementNumberOfChannels {c} (one channel is read)"),
+                ));
+            }
         }
-        None => [1.0; 3],
-    };
-    let spacing = check_spacing(path, "ElementSpacing", spacing)?;
-    let truthy = |v: Option<&str>| matches!(v, Some("True") | Some("true") | Some("1"));
-    let big_endian = truthy(get("BinaryDataByteOrderMSB")) || truthy(get("ElementByteOrderMSB"));
-    let compression = if truthy(get("CompressedData")) {
-        Compression::Zlib
-    } else {
-        Compression::None
-    };
-    let (skip, bytes, whole, part) =
-        samples_to_read(path, limits, slab, &sz, voxel_type, compression)?;
+        let spacing = match header.get("ElementSpacing").or(header.get("ElementSize")) {
+            Some(text) => {
+                let v = numbers(text)
+                    .filter(|v| v.len() >= ndims.min(3))
+                    .ok_or_else(|| {
+                        FormatError::header(
+                            path,
+                            "ElementSpacing",
+                            format!("needs {ndims} numbers"),
+                        )
+                    })?;
+                [v[0], v[1], if ndims > 2 { v[2] } else { 1.0 }]
+            }
+            None => [1.0; 3],
+        };
+        Ok(Layout {
+            voxel_type,
+            dims: [sz[0], sz[1], if ndims > 2 { sz[2] } else { 1 }],
+            time_points: if ndims == 4 { sz[3] } else { 1 },
+            sizes: sz,
+            spacing: check_spacing(path, "ElementSpacing", spacing)?,
+            compression: if header.truthy("CompressedData") {
+                Compression::Zlib
+            } else {
+                Compression::None
+            },
+            big_endian: header.truthy("BinaryDataByteOrderMSB")
+                || header.truthy("ElementByteOrderMSB"),
+        })
+    }
+}
 
+/// Direction, whether it was stated, and origin.
+fn placement(header: &Header, path: &Path, ndims: usize) -> Result<Placement, FormatError> {
     let (mut direction, mut oriented) = (IDENTITY_DIRECTION, false);
-    if let Some(text) = get("TransformMatrix") {
+    if let Some(text) = header.get("TransformMatrix") {
         let v = numbers(text)
             .filter(|v| v.len() == ndims * ndims)
             .ok_or_else(|| {
@@ -179,82 +304,23 @@ pub fn read(
                 }
             }
             direction = split_direction(path, "TransformMatrix", m)?.0;
-            oriented = direction != IDENTITY_DIRECTION || get("AnatomicalOrientation").is_some();
+            oriented =
+                direction != IDENTITY_DIRECTION || header.get("AnatomicalOrientation").is_some();
         }
     }
     let mut origin = [0.0; 3];
-    if let Some(text) = get("Offset").or(get("Position")).or(get("Origin")) {
+    let stated = header.get("Offset").or(header.get("Position"));
+    if let Some(text) = stated.or(header.get("Origin")) {
         let v = numbers(text)
             .filter(|v| v.len() >= ndims.min(3))
             .ok_or_else(|| FormatError::header(path, "Offset", format!("needs {ndims} numbers")))?;
         origin = [v[0], v[1], if ndims > 2 { v[2] } else { 0.0 }];
     }
-
-    let data_file = require("ElementDataFile")?;
-    let detached_source;
-    let samples_file = if data_file == "LOCAL" {
-        &source
-    } else if data_file.starts_with("LIST") || data_file.contains('%') {
-        return Err(FormatError::unsupported(
-            path,
-            format!("ElementDataFile '{data_file}' (one file or LOCAL)"),
-        ));
-    } else {
-        let p = PathBuf::from(data_file);
-        let p = if p.is_absolute() {
-            p
-        } else {
-            path.parent().unwrap_or(Path::new(".")).join(p)
-        };
-        detached_source = crate::samples::open_data_file(store, path, "ElementDataFile", &p)?;
-        &detached_source
-    };
-    let local = data_file == "LOCAL";
-    let header_size: i64 = get("HeaderSize")
-        .unwrap_or("0")
-        .parse()
-        .map_err(|_| FormatError::header(path, "HeaderSize", "is not a whole number"))?;
-    let offset = if local {
-        header_bytes
-    } else if header_size == -1 {
-        samples_file.offset_of_last(whole)?
-    } else if header_size >= 0 {
-        header_size as u64
-    } else {
-        return Err(FormatError::header(
-            path,
-            "HeaderSize",
-            format!("is {header_size}; −1 or ≥ 0"),
-        ));
-    };
-    if part.is_some() {
-        check_whole(samples_file, offset, whole)?;
-    }
-    let mut data = read_block(samples_file, offset + skip, bytes, compression)?;
-    let sources = if local {
-        vec![path.to_path_buf()]
-    } else {
-        vec![path.to_path_buf(), samples_file.path().to_path_buf()]
-    };
-    to_little_endian(&mut data, voxel_type.bytes(), big_endian);
-    Ok(as_part(
-        ScalarVolume {
-            dims,
-            time_points,
-            spacing,
-            voxel_type,
-            data,
-            rescale: Rescale::IDENTITY,
-            direction,
-            origin,
-            oriented,
-            format: Format::MetaImage,
-            sources,
-            nifti_codes: None,
-            part: None,
-        },
-        part,
-    ))
+    Ok(Placement {
+        direction,
+        origin,
+        oriented,
+    })
 }
 
 /// Write `.mhd` + `.raw`, or `.mha`.

@@ -25,8 +25,8 @@ use crate::output::OutputPolicy;
 use crate::output::PendingOutput;
 use crate::samples::{check_whole, read_block, to_little_endian, Compression};
 use crate::scalar_volume::{
-    check_spacing, flip_ras_lps, split_direction, Format, Limits, Rescale, ScalarVolume, VoxelType,
-    IDENTITY_DIRECTION,
+    check_spacing, flip_ras_lps, split_direction, Format, Limits, Placement, Rescale, ScalarVolume,
+    VoxelType,
 };
 use crate::slab::{as_part, samples_to_read, SlabChoice};
 use crate::source::Store;
@@ -102,7 +102,8 @@ impl Fields<'_> {
     }
 }
 
-/// Read a NIfTI-1 file.
+/// Read a NIfTI-1 file: the header, then the layout and orientation it
+/// states, checked, then the samples.
 pub fn read(
     store: &Store<'_>,
     path: &Path,
@@ -111,7 +112,68 @@ pub fn read(
 ) -> Result<ScalarVolume, FormatError> {
     let compressed = compression_of(path).unwrap_or(false);
     let source = store.open(path)?;
-    // The header, decompressed if need be (348 bytes at most are inflated).
+    let header = header_of(&source, path, compressed)?;
+    let f = Fields::of(&header, path)?;
+    let layout = Layout::of(&f, path)?;
+    let compression = if compressed {
+        Compression::Gzip
+    } else {
+        Compression::None
+    };
+    let (skip, bytes, whole, part) = samples_to_read(
+        path,
+        limits,
+        slab,
+        &layout.dims[..4],
+        layout.voxel_type,
+        compression,
+    )?;
+    let placement = placement(&f, path)?;
+    let offset = layout.vox_offset;
+    let mut data = if compressed {
+        // Inflate from the start, skip to the samples (extensions at most
+        // the file's length: vox_offset is a float, not a licence to inflate
+        // gigabytes of padding), read them and check the stream's end.
+        if offset > MAX_EXTENSION_BYTES {
+            return Err(FormatError::header(
+                path,
+                "vox_offset",
+                format!("is {offset}; at most {MAX_EXTENSION_BYTES} bytes of header and extensions are read"),
+            ));
+        }
+        crate::samples::read_decompressed_block(&source, 0, offset, bytes, Compression::Gzip)?
+    } else {
+        check_whole(&source, offset, whole)?;
+        read_block(&source, offset + skip, bytes, Compression::None)?
+    };
+    to_little_endian(&mut data, layout.voxel_type.bytes(), f.big);
+    let dims = layout.dims;
+    Ok(as_part(
+        ScalarVolume {
+            dims: [dims[0], dims[1], dims[2]],
+            time_points: dims[3],
+            spacing: layout.spacing,
+            voxel_type: layout.voxel_type,
+            data,
+            rescale: layout.rescale,
+            direction: placement.direction,
+            origin: placement.origin,
+            oriented: placement.oriented,
+            format: Format::Nifti,
+            sources: vec![path.to_path_buf()],
+            nifti_codes: Some([f.i16(252), f.i16(254)]),
+            part: None,
+        },
+        part,
+    ))
+}
+
+/// The 348 header bytes, decompressed if need be (no more are inflated).
+fn header_of(
+    source: &crate::source::Source,
+    path: &Path,
+    compressed: bool,
+) -> Result<Vec<u8>, FormatError> {
     let mut header = Vec::with_capacity(HEADER_BYTES);
     let result = if compressed {
         MultiGzDecoder::new(source.reader_at(0)?)
@@ -134,117 +196,134 @@ pub fn read(
             ),
         ));
     }
-    let big = match (
-        i32::from_le_bytes(header[0..4].try_into().unwrap()),
-        i32::from_be_bytes(header[0..4].try_into().unwrap()),
-    ) {
-        (348, _) => false,
-        (_, 348) => true,
-        (v, _) => {
-            return Err(FormatError::header(
-                path,
-                "sizeof_hdr",
-                format!("is {v}; NIfTI-1 needs 348"),
-            ))
-        }
-    };
-    let f = Fields { h: &header, big };
-    match &header[344..348] {
-        b"n+1\0" => {}
-        b"ni1\0" => {
-            return Err(FormatError::unsupported(
+    Ok(header)
+}
+
+impl<'a> Fields<'a> {
+    /// The header's fields in the byte order `sizeof_hdr` shows, once the
+    /// magic says this is a single-file NIfTI-1.
+    fn of(header: &'a [u8], path: &Path) -> Result<Self, FormatError> {
+        let big = match (
+            i32::from_le_bytes(header[0..4].try_into().unwrap()),
+            i32::from_be_bytes(header[0..4].try_into().unwrap()),
+        ) {
+            (348, _) => false,
+            (_, 348) => true,
+            (v, _) => {
+                return Err(FormatError::header(
+                    path,
+                    "sizeof_hdr",
+                    format!("is {v}; NIfTI-1 needs 348"),
+                ))
+            }
+        };
+        match &header[344..348] {
+            b"n+1\0" => Ok(Fields { h: header, big }),
+            b"ni1\0" => Err(FormatError::unsupported(
                 path,
                 "two-file NIfTI (.hdr/.img); convert it to a single .nii",
-            ))
-        }
-        m => {
-            return Err(FormatError::header(
+            )),
+            m => Err(FormatError::header(
                 path,
                 "magic",
                 format!("is {m:?}; expected \"n+1\\0\""),
-            ))
+            )),
         }
     }
-    let ndim = f.i16(40);
-    if !(1..=7).contains(&ndim) {
-        return Err(FormatError::header(
-            path,
-            "dim[0]",
-            format!("is {ndim}; valid range 1..=7"),
-        ));
-    }
-    let mut dims = [1usize; 7];
-    for (k, d) in dims.iter_mut().enumerate().take(ndim as usize) {
-        let v = f.i16(42 + 2 * k);
-        if v < 1 {
+}
+
+/// The sample layout the header states.
+struct Layout {
+    /// `dim[1..=7]`; only the first four may exceed 1.
+    dims: [usize; 7],
+    voxel_type: VoxelType,
+    spacing: [f64; 3],
+    vox_offset: u64,
+    rescale: Rescale,
+}
+
+impl Layout {
+    fn of(f: &Fields<'_>, path: &Path) -> Result<Self, FormatError> {
+        let ndim = f.i16(40);
+        if !(1..=7).contains(&ndim) {
             return Err(FormatError::header(
                 path,
-                "dim",
-                format!("dim[{}] is {v}; each must be at least 1", k + 1),
+                "dim[0]",
+                format!("is {ndim}; valid range 1..=7"),
             ));
         }
-        *d = v as usize;
-    }
-    if dims[4..].iter().any(|&d| d != 1) {
-        return Err(FormatError::unsupported(
+        let mut dims = [1usize; 7];
+        for (k, d) in dims.iter_mut().enumerate().take(ndim as usize) {
+            let v = f.i16(42 + 2 * k);
+            if v < 1 {
+                return Err(FormatError::header(
+                    path,
+                    "dim",
+                    format!("dim[{}] is {v}; each must be at least 1", k + 1),
+                ));
+            }
+            *d = v as usize;
+        }
+        if dims[4..].iter().any(|&d| d != 1) {
+            return Err(FormatError::unsupported(
+                path,
+                format!("{ndim}-D data with dims {dims:?}: at most 4-D (x, y, z, t)"),
+            ));
+        }
+        let code = f.i16(70);
+        let voxel_type = voxel_type_of(code).ok_or_else(|| {
+            FormatError::unsupported(
+                path,
+                format!("datatype {code} (u8, i8, u16, i16, u32, i32, f32, f64 are read)"),
+            )
+        })?;
+        let bitpix = f.i16(72);
+        if bitpix as usize != 8 * voxel_type.bytes() {
+            return Err(FormatError::header(
+                path,
+                "bitpix",
+                format!(
+                    "is {bitpix}; datatype {code} needs {}",
+                    8 * voxel_type.bytes()
+                ),
+            ));
+        }
+        let spacing = check_spacing(
             path,
-            format!("{ndim}-D data with dims {dims:?}: at most 4-D (x, y, z, t)"),
-        ));
-    }
-    let code = f.i16(70);
-    let voxel_type = voxel_type_of(code).ok_or_else(|| {
-        FormatError::unsupported(
-            path,
-            format!("datatype {code} (u8, i8, u16, i16, u32, i32, f32, f64 are read)"),
-        )
-    })?;
-    let bitpix = f.i16(72);
-    if bitpix as usize != 8 * voxel_type.bytes() {
-        return Err(FormatError::header(
-            path,
-            "bitpix",
-            format!(
-                "is {bitpix}; datatype {code} needs {}",
-                8 * voxel_type.bytes()
-            ),
-        ));
-    }
-    let (skip, bytes, whole, part) = samples_to_read(
-        path,
-        limits,
-        slab,
-        &dims[..4],
-        voxel_type,
-        if compressed {
-            Compression::Gzip
+            "pixdim",
+            [f.f32(80).abs(), f.f32(84).abs(), f.f32(88).abs()],
+        )?;
+        let vox_offset = f.f32(108);
+        if !(vox_offset.is_finite()
+            && vox_offset >= HEADER_BYTES as f64
+            && vox_offset.fract() == 0.0)
+        {
+            return Err(FormatError::header(
+                path,
+                "vox_offset",
+                format!("is {vox_offset}; a whole number ≥ 348"),
+            ));
+        }
+        let (slope, intercept) = (f.f32(112), f.f32(116));
+        let rescale = if slope == 0.0 || !slope.is_finite() || !intercept.is_finite() {
+            Rescale::IDENTITY
         } else {
-            Compression::None
-        },
-    )?;
-    let pixdim: Vec<f64> = (0..8).map(|k| f.f32(76 + 4 * k)).collect();
-    let spacing = check_spacing(
-        path,
-        "pixdim",
-        [pixdim[1].abs(), pixdim[2].abs(), pixdim[3].abs()],
-    )?;
-    let vox_offset = f.f32(108);
-    if !(vox_offset.is_finite() && vox_offset >= HEADER_BYTES as f64 && vox_offset.fract() == 0.0) {
-        return Err(FormatError::header(
-            path,
-            "vox_offset",
-            format!("is {vox_offset}; a whole number ≥ 348"),
-        ));
+            Rescale { slope, intercept }
+        };
+        Ok(Layout {
+            dims,
+            voxel_type,
+            spacing,
+            vox_offset: vox_offset as u64,
+            rescale,
+        })
     }
-    let (slope, intercept) = (f.f32(112), f.f32(116));
-    let rescale = if slope == 0.0 || !slope.is_finite() || !intercept.is_finite() {
-        Rescale::IDENTITY
-    } else {
-        Rescale { slope, intercept }
-    };
+}
 
-    // Orientation: sform, else qform, else none.
+/// Direction and origin in LPS from the sform, else the qform, and whether
+/// either was stated.
+fn placement(f: &Fields<'_>, path: &Path) -> Result<Placement, FormatError> {
     let (qform_code, sform_code) = (f.i16(252), f.i16(254));
-    let mut oriented = true;
     let (mut direction, mut origin) = if sform_code > 0 {
         let mut scaled = [[0.0; 3]; 3];
         let mut origin = [0.0; 3];
@@ -258,7 +337,7 @@ pub fn read(
     } else if qform_code > 0 {
         let (b, c, d) = (f.f32(256), f.f32(260), f.f32(264));
         let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
-        let qfac = if pixdim[0] < 0.0 { -1.0 } else { 1.0 };
+        let qfac = if f.f32(76) < 0.0 { -1.0 } else { 1.0 };
         let r = [
             [
                 a * a + b * b - c * c - d * d,
@@ -281,49 +360,14 @@ pub fn read(
             [f.f32(268), f.f32(272), f.f32(276)],
         )
     } else {
-        oriented = false;
-        (IDENTITY_DIRECTION, [0.0; 3])
+        return Ok(Placement::UNSTATED);
     };
-    if oriented {
-        flip_ras_lps(&mut direction, &mut origin);
-    }
-
-    let offset = vox_offset as u64;
-    let mut data = if compressed {
-        // Inflate from the start, skip to the samples (extensions at most
-        // the file's length: vox_offset is a float, not a licence to inflate
-        // gigabytes of padding), read them and check the stream's end.
-        if offset > MAX_EXTENSION_BYTES {
-            return Err(FormatError::header(
-                path,
-                "vox_offset",
-                format!("is {offset}; at most {MAX_EXTENSION_BYTES} bytes of header and extensions are read"),
-            ));
-        }
-        crate::samples::read_decompressed_block(&source, 0, offset, bytes, Compression::Gzip)?
-    } else {
-        check_whole(&source, offset, whole)?;
-        read_block(&source, offset + skip, bytes, Compression::None)?
-    };
-    to_little_endian(&mut data, voxel_type.bytes(), big);
-    Ok(as_part(
-        ScalarVolume {
-            dims: [dims[0], dims[1], dims[2]],
-            time_points: dims[3],
-            spacing,
-            voxel_type,
-            data,
-            rescale,
-            direction,
-            origin,
-            oriented,
-            format: Format::Nifti,
-            sources: vec![path.to_path_buf()],
-            nifti_codes: Some([qform_code, sform_code]),
-            part: None,
-        },
-        part,
-    ))
+    flip_ras_lps(&mut direction, &mut origin);
+    Ok(Placement {
+        direction,
+        origin,
+        oriented: true,
+    })
 }
 
 /// A little-endian NIfTI-1 header.
