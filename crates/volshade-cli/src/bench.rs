@@ -6,8 +6,8 @@
 //!   projection and visibility all from raw voxels, nothing kept between
 //!   frames but the code.
 //! - **static**: the same volume from a new view every frame; the volume is
-//!   classified once (`ClassifiedVolume::prepare`, timed on its own) and
-//!   each frame draws from its surface list.
+//!   classified once (`StaticVolume::prepare`, timed on its own) and
+//!   each frame draws from its surface list (or, composited, its runs).
 //! - **paper order** (`--paper-order`): `volshade_core::reference`, every
 //!   opaque voxel shaded as it streams, the order of the paper's hardware:
 //!   the baseline the pipeline's visibility-first order is measured against.
@@ -29,8 +29,8 @@ use anyhow::Result;
 use std::time::Instant;
 use volshade_core::cut_away::{Cut, CutAway, CutShows};
 use volshade_core::lights_and_shadows::AxisLights;
-use volshade_core::render::{render, Blend, RenderSettings, Shading};
-use volshade_core::{ClassifiedVolume, TableIndex, TranslucentVolume, Volume};
+use volshade_core::render::{render, RenderSettings, Shading};
+use volshade_core::{StaticVolume, TableIndex, Volume};
 
 /// The view of frame k, in degrees about x, y, z.
 pub fn view(k: u32) -> [f64; 3] {
@@ -150,31 +150,26 @@ pub fn run(args: BenchArgs) -> Result<()> {
             blend,
             ..RenderSettings::default()
         };
-        let translucent = match (blend, modes.contains(&Mode::Static)) {
-            (Blend::Composite(_), true) => {
+        // Static mode as every front end chooses it; projections stream.
+        let prepared_volume = match modes.contains(&Mode::Static) {
+            true => {
                 let started = Instant::now();
-                let t = TranslucentVolume::prepare(volume, &plain)?;
+                let p = StaticVolume::prepare(volume, &plain)?;
                 let prepare_ms = started.elapsed().as_secs_f64() * 1e3;
-                prepared.push(serde_json::json!({
-                    "volume": spec, "blend": "composite", "prepare_ms": prepare_ms,
-                    "translucent_voxels": t.translucent_voxels(),
-                }));
-                Some(t)
+                match &p {
+                    Some(StaticVolume::Surface(c)) => prepared.push(serde_json::json!({
+                        "volume": spec, "threshold": threshold, "prepare_ms": prepare_ms,
+                        "surface_voxels": c.surface_voxels(), "opaque_voxels": c.opaque_voxels(),
+                    })),
+                    Some(StaticVolume::Translucent(t)) => prepared.push(serde_json::json!({
+                        "volume": spec, "blend": "composite", "prepare_ms": prepare_ms,
+                        "translucent_voxels": t.translucent_voxels(),
+                    })),
+                    None => {}
+                }
+                p
             }
-            _ => None,
-        };
-        let classified = if modes.contains(&Mode::Static) && blend == Blend::Surface {
-            let started = Instant::now();
-            let c =
-                ClassifiedVolume::prepare(volume, threshold, estimator, Default::default(), all)?;
-            let prepare_ms = started.elapsed().as_secs_f64() * 1e3;
-            prepared.push(serde_json::json!({
-                "volume": spec, "threshold": threshold, "prepare_ms": prepare_ms,
-                "surface_voxels": c.surface_voxels(), "opaque_voxels": c.opaque_voxels(),
-            }));
-            Some(c)
-        } else {
-            None
+            false => None,
         };
         let first = rows.len();
         for &mode in &modes {
@@ -208,18 +203,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 }
                 let started = Instant::now();
                 let by_stage = |f: volshade_core::Frame| f.timings.by_stage(&f.plan.blend);
-                let timings = match (row.mode, &classified) {
+                let timings = match (row.mode, &prepared_volume) {
                     (Mode::ReadPass, _) => {
                         std::hint::black_box(volume.read_pass(row.threads));
                         Vec::new()
                     }
-                    (Mode::Static, Some(c)) => by_stage(c.render(&settings)?),
-                    (Mode::Static, None) if translucent.is_some() => translucent
-                        .as_ref()
-                        .map(|t| t.render(&settings))
-                        .transpose()?
-                        .map(by_stage)
-                        .unwrap_or_default(),
+                    (Mode::Static, Some(p)) => by_stage(p.render(&settings)?),
                     (Mode::PaperOrder, _) => {
                         by_stage(volshade_core::reference::render(volume, &settings)?)
                     }

@@ -14,7 +14,7 @@ use volshade_core::plane_interpolator::Interpolation;
 use volshade_core::render::Blend;
 use volshade_core::render::{plan, RenderSettings};
 use volshade_core::transfer_function::Ramp;
-use volshade_core::{ClassifiedVolume, GradientEstimator, TranslucentVolume, Volume};
+use volshade_core::{GradientEstimator, StaticVolume, Volume};
 
 /// Loads time point t of the input, windowed to grey values with the
 /// window LO:HI in the file's units (`None`: the input's own window).
@@ -156,7 +156,7 @@ pub fn spawn(
 
 /// Static mode for the viewer: while the volume, threshold and estimator
 /// stay the same from one frame to the next (turning, zooming, lights),
-/// frames come from a `ClassifiedVolume`, prepared on the second frame of
+/// frames come from a `StaticVolume`, prepared on the second frame of
 /// an unchanged volume (a single frame at a new threshold, or a time point
 /// played past, streams: preparing would cost more than it saves). The
 /// bytes are those of streaming either way.
@@ -173,16 +173,10 @@ pub struct StillVolume {
     /// Volume (time point, window), threshold, estimator of the last
     /// frame, and how many frames in a row had them.
     last: Option<(StillKey, u32)>,
-    classified: Option<ClassifiedVolume>,
-    /// A composited frame's classification (rebuilt when its transfer
-    /// function, estimator or planes change).
-    translucent: Option<TranslucentVolume>,
-}
-
-/// The classification a frame is drawn from in static mode.
-pub enum Classification<'a> {
-    Surface(&'a ClassifiedVolume),
-    Translucent(&'a TranslucentVolume),
+    /// The classification frames are drawn from, as
+    /// [`StaticVolume::prepare`] chooses it for every front end (rebuilt
+    /// when it no longer serves the frame).
+    prepared: Option<StaticVolume>,
 }
 
 impl StillVolume {
@@ -209,61 +203,32 @@ impl StillVolume {
             _ => 1,
         };
         self.last = Some((key, run));
-        if ramps.is_some() {
-            self.classified = None;
-            let fresh = match &self.translucent {
-                Some(t) => run > 1 && t.serves(s)?,
-                None => false,
-            };
-            if !fresh {
-                // Double-precision frames stream: static mode indexes a table.
-                self.translucent = match run > 1 {
-                    true => TranslucentVolume::prepare(volume, s).ok(),
-                    false => None,
-                };
-            }
-            let still = self.translucent.as_ref().map(Classification::Translucent);
-            return render_request(volume, request, still);
-        }
-        self.translucent = None;
-        let fresh = self.classified.as_ref().is_some_and(|c| {
-            c.threshold() == s.threshold
-                && c.estimator() == s.estimator
-                && c.interpolation() == s.interpolation
-                && run > 1
-        });
+        let fresh = match &self.prepared {
+            Some(p) => run > 1 && p.serves(s)?,
+            None => false,
+        };
         if !fresh {
-            self.classified = match run > 1 {
-                true => Some(ClassifiedVolume::prepare(
-                    volume,
-                    s.threshold,
-                    s.estimator,
-                    s.interpolation,
-                    s.threads,
-                )?),
+            self.prepared = match run > 1 {
+                true => StaticVolume::prepare(volume, s)?,
                 false => None,
             };
         }
-        render_request(
-            volume,
-            request,
-            self.classified.as_ref().map(Classification::Surface),
-        )
+        render_request(volume, request, self.prepared.as_ref())
     }
 
     /// Whether the last frame came from a classified volume.
     pub fn is_static(&self) -> bool {
-        self.classified.is_some() || self.translucent.is_some()
+        self.prepared.is_some()
     }
 }
 
 /// Render one request: resolve the zoom factor against the fitted (or
-/// given) zoom, then run the pipeline (static mode when `classified`, a
+/// given) zoom, then run the pipeline (static mode when `prepared`, a
 /// classification of `volume`, is given).
 pub fn render_request(
     volume: &Volume,
     request: &Request,
-    classified: Option<Classification<'_>>,
+    prepared: Option<&StaticVolume>,
 ) -> Result<Rendered, volshade_core::Error> {
     let started = Instant::now();
     let mut settings = request.settings;
@@ -280,9 +245,8 @@ pub fn render_request(
     if request.zoom_factor != 1.0 {
         settings.zoom = Some(zoom);
     }
-    let frame = match classified {
-        Some(Classification::Surface(c)) => c.render(&settings)?,
-        Some(Classification::Translucent(t)) => t.render(&settings)?,
+    let frame = match prepared {
+        Some(p) => p.render(&settings)?,
         None => volshade_core::render(volume, &settings)?,
     };
     Ok(Rendered {
