@@ -29,7 +29,7 @@ use anyhow::Result;
 use std::time::Instant;
 use volshade_core::cut_away::{Cut, CutAway, CutShows};
 use volshade_core::lights_and_shadows::AxisLights;
-use volshade_core::render::{render, RenderSettings, Shading};
+use volshade_core::render::{render, RenderSettings, Shading, SurfaceDetail};
 use volshade_core::{StaticVolume, TableIndex, Volume};
 
 /// The view of frame k, in degrees about x, y, z.
@@ -47,6 +47,10 @@ enum Mode {
     PaperOrder,
     /// Streaming with shadowed axis lights and a cut-away (the lit path).
     Lit,
+    /// Streaming and static surface frames with sub-voxel surfaces (the
+    /// front ends' default; the rows above draw the paper's voxels).
+    SubVoxelStreaming,
+    SubVoxelStatic,
 }
 
 impl Mode {
@@ -57,6 +61,8 @@ impl Mode {
             Mode::Static => "static",
             Mode::PaperOrder => "paper-order",
             Mode::Lit => "lit",
+            Mode::SubVoxelStreaming => "sub-voxel streaming",
+            Mode::SubVoxelStatic => "sub-voxel static",
         }
     }
 }
@@ -114,6 +120,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
     modes.insert(0, Mode::ReadPass);
     if args.lit {
         modes.push(Mode::Lit);
+    }
+    if crate::render::blend(&args.blend)? == volshade_core::render::Blend::Surface {
+        if modes.contains(&Mode::Streaming) {
+            modes.push(Mode::SubVoxelStreaming);
+        }
+        if modes.contains(&Mode::Static) {
+            modes.push(Mode::SubVoxelStatic);
+        }
     }
     let mut thread_counts = vec![1];
     if all > 1 {
@@ -192,6 +206,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
                     threads: row.threads,
                     ..plain
                 };
+                if matches!(row.mode, Mode::SubVoxelStreaming | Mode::SubVoxelStatic) {
+                    settings.surface = SurfaceDetail::SubVoxel;
+                }
                 if row.mode == Mode::Lit {
                     let [nx, ny, nz] = volume.dims().map(|d| d as f64);
                     settings.axis_lights = AxisLights::parse("+x,-y,-z", true)?;
@@ -208,7 +225,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
                         std::hint::black_box(volume.read_pass(row.threads));
                         Vec::new()
                     }
-                    (Mode::Static, Some(p)) => by_stage(p.render(&settings)?),
+                    (Mode::Static | Mode::SubVoxelStatic, Some(p)) => {
+                        by_stage(p.render(&settings)?)
+                    }
                     (Mode::PaperOrder, _) => {
                         by_stage(volshade_core::reference::render(volume, &settings)?)
                     }

@@ -72,6 +72,12 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "footprint": frame.plan.footprint.pixels(),
             "interpolation": settings.interpolation.name(),
             "blend": settings.blend.name(),
+            // The surface the frame drew (cut-aways, axis lights and exact
+            // normals draw voxel surfaces whatever was asked).
+            "surface": match &frame.plan.blend {
+                volshade_core::frame_plan::BlendStage::Surface(s) => Some(s.detail().name()),
+                _ => None,
+            },
             "colour": settings.blend.colour().map(|c| c.describe()),
             "interpolated": frame.plan.resample.map(|r| serde_json::json!({
                 "axis": (["x", "y", "z"][r.axis]), "planes_per_slice": r.factor, "grid": frame.plan.dims,

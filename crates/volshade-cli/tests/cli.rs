@@ -28,14 +28,21 @@ fn golden_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden")
 }
 
-/// (name, arguments) of each golden view. Small images keep the repository light.
+/// (name, arguments) of each golden view. Small images keep the repository
+/// light. The paper's voxel surfaces (what hwsim and the RTL compute), then
+/// the default sub-voxel surfaces; their quality is measured against
+/// analytic solids in volshade-core's `sub_voxel_surface` tests, these
+/// only hold the bytes still.
 const GOLDEN: &[(&str, &str)] = &[
-    ("sphere_default", "sphere --size 160x160"),
-    ("sphere_central_lut15_msb", "sphere --estimator central --lut 15 --index msb --size 160x160"),
-    ("sphere_cubic_lut15_msb", "sphere --estimator cubic --lut 15 --index msb --size 160x160"),
-    ("torus_rotated", "torus:size=48,supersample=8 --rotate 60,20,0 --size 160x120"),
-    ("box_double_precision", "box:size=40,supersample=8 --rotate 30,-40,15 --lut off --specular 0.5 --specular-model phong --size 128x128"),
-    ("ellipsoid_zoom_quarter", "ellipsoid --rotate 0,45,0 --zoom 0.25 --size 40x40"),
+    ("sphere_default", "sphere --size 160x160 --surface voxel"),
+    ("sphere_central_lut15_msb", "sphere --estimator central --lut 15 --index msb --size 160x160 --surface voxel"),
+    ("sphere_cubic_lut15_msb", "sphere --estimator cubic --lut 15 --index msb --size 160x160 --surface voxel"),
+    ("torus_rotated", "torus:size=48,supersample=8 --rotate 60,20,0 --size 160x120 --surface voxel"),
+    ("box_double_precision", "box:size=40,supersample=8 --rotate 30,-40,15 --lut off --specular 0.5 --specular-model phong --size 128x128 --surface voxel"),
+    ("ellipsoid_zoom_quarter", "ellipsoid --rotate 0,45,0 --zoom 0.25 --size 40x40 --surface voxel"),
+    ("sphere_sub_voxel", "sphere --size 160x160"),
+    ("torus_sub_voxel", "torus:size=48,supersample=8 --rotate 60,20,0 --size 160x120"),
+    ("box_sub_voxel_double_precision", "box:size=40,supersample=8 --rotate 30,-40,15 --lut off --specular 0.5 --specular-model phong --size 128x128"),
 ];
 
 #[test]
@@ -96,12 +103,12 @@ fn default_command_renders_the_paper_sphere_and_reports_json() {
         (0.98..1.08).contains(&(covered / disc)),
         "{covered} vs {disc}"
     );
+    assert_eq!(v["surface"], "sub-voxel");
     for stage in [
         "preparation",
         "visibility",
         "merge",
-        "shading",
-        "resampling",
+        "sub-voxel surface",
         "encode",
         "total",
     ] {
@@ -621,7 +628,13 @@ fn bench_reports_rows_for_one_thread_and_all() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rows = v["rows"].as_array().unwrap();
     let modes: Vec<&str> = rows.iter().map(|r| r["mode"].as_str().unwrap()).collect();
-    for mode in ["paper-order", "streaming", "static"] {
+    for mode in [
+        "paper-order",
+        "streaming",
+        "static",
+        "sub-voxel streaming",
+        "sub-voxel static",
+    ] {
         assert!(modes.contains(&mode), "{modes:?}");
     }
     assert_eq!(rows[0]["threads"], 1);
@@ -637,6 +650,10 @@ fn bench_reports_rows_for_one_thread_and_all() {
         let stages = r["stages_ms"].as_object().unwrap();
         if r["mode"] == "read-pass" {
             assert!(stages.is_empty(), "{stages:?}");
+        } else if r["mode"].as_str().unwrap().starts_with("sub-voxel") {
+            for stage in ["visibility", "merge", "sub-voxel surface"] {
+                assert!(stages[stage].as_f64().is_some(), "{stage}: {stages:?}");
+            }
         } else {
             for stage in ["visibility", "merge", "shading", "resampling"] {
                 assert!(stages[stage].as_f64().is_some(), "{stage}: {stages:?}");

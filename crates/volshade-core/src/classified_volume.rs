@@ -40,6 +40,8 @@ pub struct ClassifiedVolume {
     interpolation: Interpolation,
     /// The planes inserted before classifying (a thick-slice scan's).
     resample: Option<Resample>,
+    /// The grid with those planes, which sub-voxel surfaces sample.
+    grid: Option<Volume>,
     list: SurfaceList,
 }
 
@@ -75,6 +77,7 @@ impl ClassifiedVolume {
                 level,
                 threads,
             ),
+            grid,
         })
     }
 
@@ -117,14 +120,15 @@ impl ClassifiedVolume {
             && plan.resample == self.resample
             && !plan.is_lit()
             && plan.occlusion.is_some()
-            && plan.blend == crate::frame_plan::BlendStage::Surface
+            && matches!(plan.blend, crate::frame_plan::BlendStage::Surface(_))
     }
 
     /// Render one frame: the same bytes as [`crate::render::render`] of the volume.
     pub fn render(&self, settings: &RenderSettings) -> Result<Frame, Error> {
         let plan = plan(&self.volume, settings)?;
         if self.serves_plan(&plan) {
-            Ok(run(&plan, Source::List(&self.list)))
+            let grid = self.grid.as_ref().unwrap_or(&self.volume);
+            Ok(run(&plan, Source::List(&self.list, grid)))
         } else {
             crate::render::render(&self.volume, settings)
         }
@@ -261,7 +265,7 @@ impl TranslucentVolume {
 /// so the bytes are streaming's either way.
 #[derive(Debug)]
 pub enum StaticVolume {
-    Surface(ClassifiedVolume),
+    Surface(Box<ClassifiedVolume>),
     Translucent(Box<TranslucentVolume>),
 }
 
@@ -273,14 +277,14 @@ impl StaticVolume {
     pub fn prepare(volume: &Volume, settings: &RenderSettings) -> Result<Option<Self>, Error> {
         let frame_plan = plan(volume, settings)?;
         Ok(match &frame_plan.blend {
-            crate::frame_plan::BlendStage::Surface => {
-                Some(StaticVolume::Surface(ClassifiedVolume::prepare(
+            crate::frame_plan::BlendStage::Surface(_) => {
+                Some(StaticVolume::Surface(Box::new(ClassifiedVolume::prepare(
                     volume,
                     settings.threshold,
                     settings.estimator,
                     settings.interpolation,
                     settings.threads,
-                )?))
+                )?)))
             }
             crate::frame_plan::BlendStage::Composite(_)
                 if TranslucentVolume::key_of(&frame_plan).is_some() =>

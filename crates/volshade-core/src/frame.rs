@@ -35,15 +35,21 @@ impl StageTimings {
     /// The stages a frame of `blend` runs, named as `--json` and `bench`
     /// report them, in the order the data flows.
     pub fn by_stage(&self, blend: &crate::frame_plan::BlendStage) -> Vec<(&'static str, f64)> {
-        use crate::frame_plan::BlendStage;
+        use crate::frame_plan::{BlendStage, SurfaceStage};
         let mut stages = vec![("interpolation", self.interpolation_ms)];
         stages.extend(match blend {
-            BlendStage::Surface => vec![
+            BlendStage::Surface(SurfaceStage::Voxel) => vec![
                 ("preparation", self.preparation_ms),
                 ("visibility", self.visibility_ms),
                 ("merge", self.merge_ms),
                 ("shading", self.shading_ms),
                 ("resampling", self.resampling_ms),
+            ],
+            BlendStage::Surface(SurfaceStage::SubVoxel(_)) => vec![
+                ("preparation", self.preparation_ms),
+                ("visibility", self.visibility_ms),
+                ("merge", self.merge_ms),
+                ("sub-voxel surface", self.shading_ms),
             ],
             BlendStage::Composite(_) => vec![
                 ("classification", self.classification_ms),

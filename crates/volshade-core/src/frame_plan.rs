@@ -11,6 +11,7 @@
 
 use crate::axonometric_projection::{
     multiply, rotation_from_degrees, to_volume_frame, AxonometricProjection, Rotation, IDENTITY,
+    ONE,
 };
 use crate::cut_away::{CutAway, CutShows};
 use crate::error::{out_of_range, Error};
@@ -97,6 +98,41 @@ pub struct RenderSettings {
     /// t from 0 at the nearest plane to 1 at the farthest, so nearer
     /// structures win and read brighter; 0..=1, 0 is plain MIP.
     pub depth_cue: f32,
+    /// With `Blend::Surface`: the paper's voxel surfaces (the default of
+    /// the library, what the hardware computes) or surfaces found between
+    /// the voxels at the output's resolution (the front ends' default).
+    pub surface: SurfaceDetail,
+}
+
+/// How a surface frame finds and shades its surface.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum SurfaceDetail {
+    /// The paper's: the nearest opaque voxel of each base-image pixel,
+    /// shaded with its own gradient, the base image magnified. What
+    /// `hwsim` and the RTL compute.
+    #[default]
+    Voxel,
+    /// Each output pixel's ray meets the trilinearly interpolated field at
+    /// the threshold near the voxel the paper's pipeline found there, is
+    /// shaded with the gradient interpolated at that point, and silhouette
+    /// pixels are covered by the fraction the surface covers.
+    SubVoxel,
+}
+
+impl SurfaceDetail {
+    pub const ALL: [SurfaceDetail; 2] = [SurfaceDetail::Voxel, SurfaceDetail::SubVoxel];
+
+    /// The name `--surface` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            SurfaceDetail::Voxel => "voxel",
+            SurfaceDetail::SubVoxel => "sub-voxel",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
 }
 
 /// How the voxels along each ray become a pixel. One per frame, part of
@@ -180,6 +216,7 @@ impl Default for RenderSettings {
             interpolation: Interpolation::Linear,
             blend: Blend::Surface,
             depth_cue: 0.0,
+            surface: SurfaceDetail::Voxel,
         }
     }
 }
@@ -469,7 +506,7 @@ pub struct FramePlan {
 /// The blend of a frame, with everything its stage needs decided.
 #[derive(Clone, Debug, PartialEq)]
 pub enum BlendStage {
-    Surface,
+    Surface(SurfaceStage),
     Composite(Box<CompositePlan>),
     Projection(Box<ProjectionPlan>),
 }
@@ -478,10 +515,98 @@ impl BlendStage {
     /// The blend's name, as `--blend` takes it.
     pub fn name(&self) -> &'static str {
         match self {
-            BlendStage::Surface => "surface",
+            BlendStage::Surface(_) => "surface",
             BlendStage::Composite(_) => "composite",
             BlendStage::Projection(p) => p.reduction.name(),
         }
+    }
+}
+
+/// A surface frame's last stages, decided once for the frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SurfaceStage {
+    /// Shading of each base pixel's winner, then magnification.
+    Voxel,
+    /// The output pixels' rays refined between the voxels
+    /// (`sub_voxel_surface`).
+    SubVoxel(SurfaceRays),
+}
+
+impl SurfaceStage {
+    pub fn detail(&self) -> SurfaceDetail {
+        match self {
+            SurfaceStage::Voxel => SurfaceDetail::Voxel,
+            SurfaceStage::SubVoxel(_) => SurfaceDetail::SubVoxel,
+        }
+    }
+}
+
+/// The rays of a sub-voxel surface frame, from the frame's projection
+/// inverted: the grid point (voxel index units) at base-image position
+/// (X, Y) and depth D (base pixels, as the projection's registers hold
+/// them) is `origin + X·per_x + Y·per_y + D·per_depth`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfaceRays {
+    pub origin: [f64; 3],
+    pub per_x: [f64; 3],
+    pub per_y: [f64; 3],
+    pub per_depth: [f64; 3],
+    /// How far in depth a point of a cell can lie from the cell's nearest
+    /// corner: Σ |∂D/∂axis|. No point where the interpolated field reaches
+    /// the threshold is nearer than the front voxel of some pixel within
+    /// `reach` pixels, less this.
+    pub margin: f64,
+    /// Base pixels around a pixel whose front voxels bound its ray's
+    /// search: ⌈Σ |∂X/∂axis|, Σ |∂Y/∂axis|⌉ (a cell's corner projects that
+    /// near its points, and every footprint holds the corner's own pixel).
+    pub reach: usize,
+    /// The depth step of the march: half a voxel along every axis.
+    pub step: f64,
+    /// The iso-level: a voxel is opaque at value ≥ threshold, so the
+    /// continuous surface is where the field crosses threshold − ½.
+    pub level: f32,
+}
+
+impl SurfaceRays {
+    /// The rays of `projection` (None if it cannot be inverted, which a
+    /// rotation of positive spacings never is).
+    pub fn of(projection: &AxonometricProjection, threshold: u8) -> Option<Self> {
+        let one = ONE as f64;
+        // m[out][axis] = ∂out/∂axis.
+        let m: [[f64; 3]; 3] = std::array::from_fn(|out| {
+            std::array::from_fn(|axis| projection.step[axis][out] as f64 / one)
+        });
+        let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+        if !det.is_normal() {
+            return None;
+        }
+        // inverse[axis][out] = ∂axis/∂out.
+        let c = |r: usize, k: usize| {
+            let (r1, r2) = ((r + 1) % 3, (r + 2) % 3);
+            let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
+            m[r1][k1] * m[r2][k2] - m[r1][k2] * m[r2][k1]
+        };
+        let inverse: [[f64; 3]; 3] =
+            std::array::from_fn(|axis| std::array::from_fn(|out| c(out, axis) / det));
+        let o = projection.origin.map(|v| v as f64 / one);
+        let column = |out: usize| std::array::from_fn(|axis| inverse[axis][out]);
+        let origin =
+            std::array::from_fn(|axis| -(0..3).map(|out| inverse[axis][out] * o[out]).sum::<f64>());
+        let per_depth: [f64; 3] = column(2);
+        let sum_abs = |out: usize| (0..3).map(|axis| m[out][axis].abs()).sum::<f64>();
+        let largest = per_depth.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        Some(SurfaceRays {
+            origin,
+            per_x: column(0),
+            per_y: column(1),
+            per_depth,
+            margin: sum_abs(2) + 1.0 / 128.0,
+            reach: sum_abs(0).max(sum_abs(1)).ceil() as usize,
+            step: 0.5 / largest,
+            level: (threshold as f32 - 0.5).max(0.5),
+        })
     }
 }
 
@@ -624,6 +749,20 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
     } else {
         Cuts::None
     };
+    // Sub-voxel surfaces where their stage shades what the frame asks: one
+    // light, no cut-away, normals from the gradient. Other frames keep the
+    // voxel surface.
+    let surface = match settings.surface {
+        SurfaceDetail::SubVoxel
+            if matches!(lights, Lights::One(_))
+                && cuts == Cuts::None
+                && !matches!(shading, ShadingStage::ExactNormals(_)) =>
+        {
+            SurfaceRays::of(&projection, settings.threshold)
+                .map_or(SurfaceStage::Voxel, SurfaceStage::SubVoxel)
+        }
+        _ => SurfaceStage::Voxel,
+    };
     Ok(FramePlan {
         resample,
         dims,
@@ -648,6 +787,7 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         threads: settings.threads,
         blend: plan_blend(
             &settings.blend,
+            surface,
             || ShearWarp::new(&rotation, dims, spacing, scale, pivot, image_centre),
             spacing,
             settings.estimator,
@@ -663,6 +803,7 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
 /// shear-warp factorisation (only a translucent or projection blend asks).
 fn plan_blend(
     blend: &Blend,
+    surface: SurfaceStage,
     geometry: impl Fn() -> ShearWarp,
     spacing: [f64; 3],
     estimator: GradientEstimator,
@@ -683,7 +824,7 @@ fn plan_blend(
             },
         };
     match blend {
-        Blend::Surface => BlendStage::Surface,
+        Blend::Surface => BlendStage::Surface(surface),
         Blend::Projection(r, c) => BlendStage::Projection(Box::new(projection(*r, c))),
         Blend::Composite(c) => {
             let shear_warp = geometry();

@@ -64,6 +64,7 @@ pub mod lighting;
 pub mod lights_and_shadows;
 pub mod shading;
 pub mod shading_table;
+pub mod sub_voxel_surface;
 pub mod table_index;
 pub mod transfer_function;
 

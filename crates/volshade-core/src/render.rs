@@ -26,7 +26,7 @@ use crate::compositing::finish_composite;
 use crate::control_unit::merge_keys;
 use crate::error::Error;
 use crate::frame::ms;
-use crate::frame_plan::{BlendStage, Lights};
+use crate::frame_plan::{BlendStage, Lights, SurfaceStage};
 use crate::lights_and_shadows::{ColumnExtents, PlaneExtents};
 use crate::processing_elements;
 use crate::projection::project;
@@ -41,7 +41,7 @@ use std::time::Instant;
 
 pub use crate::frame_plan::{
     plan, Blend, Compositing, Fit, FramePlan, Framing, Light, Reduction, RenderSettings, Shading,
-    DEFAULT_VIEW_LIGHT, MAX_IMAGE_EDGE, MAX_THREADS, MAX_ZOOM, MIN_ZOOM,
+    SurfaceDetail, DEFAULT_VIEW_LIGHT, MAX_IMAGE_EDGE, MAX_THREADS, MAX_ZOOM, MIN_ZOOM,
 };
 
 pub use crate::frame::{finish, Frame, StageTimings};
@@ -66,8 +66,9 @@ pub(crate) enum Source<'a> {
     /// The volume (the frame's grid), plane by plane: slabs of planes are
     /// the processing elements' work. Every blend streams.
     Stream(&'a Volume),
-    /// Static mode's surface list (a surface frame): runs of the list are.
-    List(&'a SurfaceList),
+    /// Static mode's surface list (a surface frame): runs of the list are;
+    /// with the frame's grid, which sub-voxel surfaces sample.
+    List(&'a SurfaceList, &'a Volume),
     /// Static translucent mode's classified runs along the frame's
     /// principal axis, with the normals they were classified with (a
     /// composite frame).
@@ -84,7 +85,7 @@ pub(crate) enum Source<'a> {
 /// - projection: the reduction along the rays → warp.
 pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
     match &plan.blend {
-        BlendStage::Surface => surface(plan, source),
+        BlendStage::Surface(stage) => surface(plan, stage, source),
         BlendStage::Composite(c) => {
             let mut timings = StageTimings::default();
             let started = Instant::now();
@@ -103,7 +104,7 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
                         classify_planes(plan, c, volume, &normals, 0..plan.dims[2], order);
                     (classified.into_runs(principal, plan.threads), normals)
                 }
-                Source::List(_) => unreachable!("the surface list serves surface frames only"),
+                Source::List(..) => unreachable!("the surface list serves surface frames only"),
             };
             timings.classification_ms = ms(started);
             finish_composite(plan, &runs, &normals, timings)
@@ -130,7 +131,7 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
 }
 
 /// A surface frame's stages.
-fn surface(plan: &FramePlan, source: Source<'_>) -> Frame {
+fn surface(plan: &FramePlan, stage: &SurfaceStage, source: Source<'_>) -> Frame {
     let mut timings = StageTimings::default();
     let threads = plan.threads;
 
@@ -144,7 +145,7 @@ fn surface(plan: &FramePlan, source: Source<'_>) -> Frame {
     let started = Instant::now();
     let (key_images, extents): (Vec<Vec<u64>>, Vec<PlaneExtents>) = match source {
         Source::Stream(volume) => crate::visibility::stream_keys(volume, plan, 0..plan.dims[2]),
-        Source::List(list) => {
+        Source::List(list, _) => {
             // One key image shared by rows: each element keys its band.
             let mut keys = vec![crate::control_unit::EMPTY; plan.base_size[0] * plan.base_size[1]];
             processing_elements::for_each_band(
@@ -164,13 +165,27 @@ fn surface(plan: &FramePlan, source: Source<'_>) -> Frame {
     timings.merge_ms = ms(started);
 
     let started = Instant::now();
+    if let SurfaceStage::SubVoxel(rays) = stage {
+        let grid = match source {
+            Source::Stream(volume) | Source::List(_, volume) => volume,
+            Source::Runs(..) => unreachable!("classified runs serve composite frames only"),
+        };
+        let image = crate::sub_voxel_surface::surface_pass(plan, rays, grid, &keys);
+        timings.shading_ms = ms(started);
+        return Frame {
+            image,
+            colour: None,
+            plan: plan.clone(),
+            timings,
+        };
+    }
     let winners = match source {
         Source::Stream(volume) => Winners::Stream {
             volume,
             extents: &extents,
             columns: columns.as_ref(),
         },
-        Source::List(list) => Winners::List(list),
+        Source::List(list, _) => Winners::List(list),
         Source::Runs(..) => unreachable!("classified runs serve composite frames only"),
     };
     let base = shading_pass(plan, &winners, &keys);

@@ -44,7 +44,7 @@
 use crate::control_unit::{merge_keys, EMPTY};
 use crate::error::Error;
 use crate::frame::{finish, Frame, StageTimings};
-use crate::frame_plan::{BlendStage, FramePlan, Lights};
+use crate::frame_plan::{BlendStage, FramePlan, Lights, SurfaceStage};
 use crate::image_resampling::CoveredImage;
 use crate::lights_and_shadows::{ColumnExtents, PlaneExtents};
 use crate::shading::{shading_pass, Winners};
@@ -122,7 +122,7 @@ pub use crate::processing_elements::element_planes;
 /// What an element may render: a surface frame of planes of the frame's
 /// grid (after [`prepare_element`]) it holds with their ghosts.
 fn check(volume: &Volume, plan: &FramePlan, own: &Range<usize>) -> Result<(), Error> {
-    if plan.blend != BlendStage::Surface {
+    if plan.blend != BlendStage::Surface(SurfaceStage::Voxel) {
         return Err(blend_refused(plan));
     }
     check_planes(volume, plan, own)
@@ -135,10 +135,11 @@ fn blend_refused(plan: &FramePlan) -> Error {
         value: match &plan.blend {
             BlendStage::Composite(_) => "composite",
             BlendStage::Projection(p) => p.reduction.name(),
-            BlendStage::Surface => "surface",
+            BlendStage::Surface(SurfaceStage::Voxel) => "surface",
+            BlendStage::Surface(SurfaceStage::SubVoxel(_)) => "surface with sub-voxel surfaces",
         }
         .into(),
-        range: "surface, mip or minip (separate processing elements do not composite)",
+        range: "surface (voxel surfaces), mip or minip (separate processing elements do not composite or refine surfaces between voxels)",
     }
 }
 

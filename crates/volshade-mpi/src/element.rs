@@ -357,7 +357,9 @@ fn volume_kind(spec: &str) -> &'static str {
 
 /// The frame settings of the flags for this element's input: Otsu's
 /// threshold from the ranks' summed histograms, the opaque bounds reduced
-/// over their own planes (a collective).
+/// over their own planes (a collective). Surfaces are the paper's voxel
+/// surfaces: each element shades the winners of its own planes, and a
+/// sub-voxel ray would cross into its neighbours' planes.
 pub fn settings(
     ranks: &Ranks,
     element: &Element,
@@ -394,7 +396,10 @@ pub fn settings(
             })
         },
     );
-    ranks.agree(result)
+    ranks.agree(result.map(|s| RenderSettings {
+        surface: volshade_core::render::SurfaceDetail::Voxel,
+        ..s
+    }))
 }
 
 /// Render one frame on every rank; rank 0 gets it (a collective).

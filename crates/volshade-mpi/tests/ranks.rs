@@ -80,9 +80,14 @@ fn mpi(ranks: usize, args: &[&str]) -> Output {
     run_within(c, Duration::from_secs(300)).0
 }
 
+/// `volshade` with `args`; a render draws the paper's voxel surfaces, as
+/// separate processing elements do.
 fn single(args: &[&str]) -> Output {
     let mut c = Command::new(volshade());
     c.args(args);
+    if args.first() == Some(&"render") {
+        c.args(["--surface", "voxel"]);
+    }
     run_within(c, Duration::from_secs(300)).0
 }
 

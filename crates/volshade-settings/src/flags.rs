@@ -76,6 +76,23 @@ pub fn parse_estimator(s: &str) -> Result<GradientEstimator, String> {
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SurfaceArg {
+    /// Surfaces between the voxels at the output's resolution.
+    SubVoxel,
+    /// The paper's voxel surfaces.
+    Voxel,
+}
+
+impl From<SurfaceArg> for volshade_core::render::SurfaceDetail {
+    fn from(s: SurfaceArg) -> Self {
+        match s {
+            SurfaceArg::SubVoxel => Self::SubVoxel,
+            SurfaceArg::Voxel => Self::Voxel,
+        }
+    }
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Index {
     /// The paper's index: the most significant bits of each component.
     Msb,
@@ -143,6 +160,14 @@ pub struct RenderFlags {
     /// Shading table bits per gradient component, 3..=8 (instead of --lut).
     #[arg(help_heading = "Shading", long, value_parser = clap::value_parser!(u32).range(3..=8))]
     pub lut_bits: Option<u32>,
+    /// Surfaces: sub-voxel (each output pixel's ray meets the interpolated surface; anti-aliased silhouettes) or voxel (the paper's: each visible voxel's shade, magnified; what hwsim and the RTL compute). Cut-aways, axis lights and exact normals draw voxel surfaces.
+    #[arg(
+        help_heading = "Shading",
+        long,
+        value_enum,
+        default_value = "sub-voxel"
+    )]
+    pub surface: SurfaceArg,
     /// Table index: the paper's most significant bits, block floating point (both as the hardware builds them), or the cube map (the default: the finest at any size).
     #[arg(help_heading = "Shading", long, value_enum, default_value = "cube")]
     pub index: Index,

@@ -352,6 +352,7 @@ pub fn settings_from(
         },
         blend,
         depth_cue: flags.blend.depth_cue,
+        surface: flags.surface.into(),
     };
     Ok(settings)
 }
