@@ -388,3 +388,6 @@ fn fronts([width, height]: [usize; 2], reach: usize, keys: &[u64]) -> Vec<[f64; 
     }
     out
 }
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,231 @@
+//! Sub-voxel surfaces against references computed here, not by the
+//! pipeline: the analytic sphere's exact silhouette (each pixel's covered
+//! fraction of the exact disc, 16 × 16 points) and its shade from the exact
+//! normal through the frame's lighting model; and the equivalences every
+//! stage keeps (threads, CPU levels, static = streaming).
+
+use crate::classified_volume::ClassifiedVolume;
+use crate::frame_plan::{
+    plan, BlendStage, Light, Lights, RenderSettings, SurfaceDetail, SurfaceStage,
+};
+use crate::lighting::LightingModel;
+use crate::render::render;
+use crate::simd::CpuLevel;
+use crate::voxeliser::GeneratedVolume;
+
+/// The light: `--light view:-0.4,0.5,1 --ambient 0.1 --diffuse 0.75
+/// --specular 0.25 --shininess 24`.
+fn lit(surface: SurfaceDetail) -> RenderSettings {
+    RenderSettings {
+        light: Light::View([-0.4, 0.5, 1.0]),
+        lighting: LightingModel {
+            ambient: 0.1,
+            diffuse: 0.75,
+            specular: 0.25,
+            shininess: 24.0,
+            ..LightingModel::default()
+        },
+        image_size: [512, 512],
+        threads: 2,
+        surface,
+        ..RenderSettings::default()
+    }
+}
+
+/// (mean silhouette error in voxels, mean shading error in grey levels
+/// inside the silhouette) of a sphere of `radius` voxels centred in a
+/// `size`³ grid, rendered at `zoom` from the front.
+fn sphere_errors(size: usize, radius: f64, zoom: f64, surface: SurfaceDetail) -> (f64, f64) {
+    let volume = GeneratedVolume::parse(&format!("sphere:size={size},radius={radius}"))
+        .unwrap()
+        .voxelise(2)
+        .unwrap();
+    let settings = RenderSettings {
+        zoom: Some(zoom),
+        ..lit(surface)
+    };
+    let frame = render(&volume, &settings).unwrap();
+    // Coverage alone: every hit shaded 255.
+    let flat = RenderSettings {
+        lighting: LightingModel {
+            ambient: 1.0,
+            diffuse: 0.0,
+            specular: 0.0,
+            ..settings.lighting
+        },
+        ..settings
+    };
+    let coverage = render(&volume, &flat).unwrap();
+    let p = plan(&volume, &settings).unwrap();
+    let Lights::One(lighting) = &p.lights else {
+        panic!("one light")
+    };
+    // Where the centre lands in the output image, and pixels per voxel.
+    let centre = [(size as f64 - 1.0) / 2.0; 3];
+    let one = crate::axonometric_projection::ONE as f64;
+    let base: Vec<f64> = (0..2)
+        .map(|out| {
+            (p.projection.origin[out] as f64
+                + (0..3)
+                    .map(|a| p.projection.step[a][out] as f64 * centre[a])
+                    .sum::<f64>())
+                / one
+        })
+        .collect();
+    let [w, h] = p.image_size;
+    let cx = w as f64 / 2.0 + (base[0] - p.base_size[0] as f64 / 2.0) * p.magnification;
+    let cy = h as f64 / 2.0 + (base[1] - p.base_size[1] as f64 / 2.0) * p.magnification;
+    assert!((p.scale - zoom).abs() < 1e-9);
+    let r = radius * zoom;
+    let (mut area_error, mut shade_error, mut inside) = (0.0, 0.0, 0usize);
+    for y in 0..h {
+        for x in 0..w {
+            let i = x + w * y;
+            let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
+            let exact = {
+                let n = 16;
+                let mut hits = 0;
+                for sy in 0..n {
+                    for sx in 0..n {
+                        let ox = dx - 0.5 + (sx as f64 + 0.5) / n as f64;
+                        let oy = dy - 0.5 + (sy as f64 + 0.5) / n as f64;
+                        hits += (ox * ox + oy * oy < r * r) as usize;
+                    }
+                }
+                hits as f64 / (n * n) as f64
+            };
+            area_error += (coverage.image.pixels[i] as f64 / 255.0 - exact).abs();
+            // Shading, two pixels or more inside the silhouette.
+            let d = (dx * dx + dy * dy).sqrt();
+            if d + 2.0 < r {
+                let (u, v) = (dx / zoom, dy / zoom);
+                let normal = [
+                    u / radius,
+                    v / radius,
+                    -(radius * radius - u * u - v * v).sqrt() / radius,
+                ];
+                let want = lighting.shade_normal(normal) as f64;
+                shade_error += (frame.image.pixels[i] as f64 - want).abs();
+                inside += 1;
+            }
+        }
+    }
+    let perimeter = 2.0 * std::f64::consts::PI * r;
+    (area_error / perimeter / zoom, shade_error / inside as f64)
+}
+
+#[test]
+fn the_sphere_at_zoom_9_6_has_its_exact_silhouette_and_shading() {
+    let (silhouette, shading) = sphere_errors(64, 24.0, 9.6, SurfaceDetail::SubVoxel);
+    assert!(silhouette <= 0.15, "silhouette error {silhouette:.3} voxel");
+    assert!(shading <= 1.5, "shading error {shading:.2} grey levels");
+    // The paper's voxel surface, for contrast: facets a voxel wide.
+    let (voxel_silhouette, voxel_shading) = sphere_errors(64, 24.0, 9.6, SurfaceDetail::Voxel);
+    assert!(
+        voxel_silhouette > 2.0 * silhouette,
+        "{voxel_silhouette} vs {silhouette}"
+    );
+    assert!(voxel_shading > shading, "{voxel_shading} vs {shading}");
+}
+
+#[test]
+fn the_sphere_at_zoom_4_6_has_its_exact_silhouette_and_shading() {
+    let (silhouette, shading) = sphere_errors(128, 50.0, 4.6, SurfaceDetail::SubVoxel);
+    assert!(silhouette <= 0.15, "silhouette error {silhouette:.3} voxel");
+    assert!(shading <= 1.5, "shading error {shading:.2} grey levels");
+}
+
+#[test]
+fn sub_voxel_frames_are_the_same_bytes_on_any_thread_count_cpu_level_and_mode() {
+    let volume = GeneratedVolume::parse("torus:size=40,supersample=4")
+        .unwrap()
+        .voxelise(2)
+        .unwrap();
+    for rotation in [[0.0, 0.0, 0.0], [60.0, 20.0, 0.0], [-35.0, 140.0, 75.0]] {
+        for zoom in [None, Some(1.0), Some(7.5)] {
+            let settings = RenderSettings {
+                rotation_degrees: rotation,
+                zoom,
+                image_size: [160, 120],
+                surface: SurfaceDetail::SubVoxel,
+                ..RenderSettings::default()
+            };
+            let p = plan(&volume, &settings).unwrap();
+            assert!(matches!(
+                p.blend,
+                BlendStage::Surface(SurfaceStage::SubVoxel(_))
+            ));
+            let one = render(
+                &volume,
+                &RenderSettings {
+                    threads: 1,
+                    ..settings
+                },
+            )
+            .unwrap();
+            assert!(one.covered_pixels() > 0);
+            for threads in [2, 3, 7] {
+                let many = render(
+                    &volume,
+                    &RenderSettings {
+                        threads,
+                        ..settings
+                    },
+                )
+                .unwrap();
+                assert_eq!(
+                    one.image, many.image,
+                    "{threads} threads, {rotation:?} {zoom:?}"
+                );
+            }
+            for level in CpuLevel::available() {
+                let at = render(
+                    &volume,
+                    &RenderSettings {
+                        cpu: Some(level),
+                        ..settings
+                    },
+                )
+                .unwrap();
+                assert_eq!(one.image, at.image, "{level:?}");
+            }
+            let classified = ClassifiedVolume::prepare(
+                &volume,
+                settings.threshold,
+                settings.estimator,
+                settings.interpolation,
+                2,
+            )
+            .unwrap();
+            assert_eq!(
+                one.image,
+                classified.render(&settings).unwrap().image,
+                "static"
+            );
+        }
+    }
+}
+
+#[test]
+fn frames_the_stage_cannot_shade_keep_the_voxel_surface() {
+    let volume = GeneratedVolume::parse("sphere:size=32")
+        .unwrap()
+        .voxelise(1)
+        .unwrap();
+    let lit = RenderSettings {
+        axis_lights: crate::lights_and_shadows::AxisLights::parse("+x", true).unwrap(),
+        surface: SurfaceDetail::SubVoxel,
+        ..RenderSettings::default()
+    };
+    let p = plan(&volume, &lit).unwrap();
+    assert_eq!(p.blend, BlendStage::Surface(SurfaceStage::Voxel));
+    let voxel = render(
+        &volume,
+        &RenderSettings {
+            surface: SurfaceDetail::Voxel,
+            ..lit
+        },
+    )
+    .unwrap();
+    assert_eq!(render(&volume, &lit).unwrap().image, voxel.image);
+}
