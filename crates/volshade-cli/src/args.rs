@@ -58,6 +58,9 @@ pub struct BenchArgs {
     /// Image size in pixels.
     #[arg(long, value_name = "WxH", value_parser = parse_size, default_value = "512x512")]
     pub size: [usize; 2],
+    /// Pixels per voxel of the finest spacing (default: each view fitted).
+    #[arg(long, value_name = "Z", value_parser = parse_zoom)]
+    pub zoom: Option<f64>,
     /// Shading table index bits (9..24 by 3) or off.
     #[arg(long, value_parser = parse_lut, default_value = "15")]
     pub lut: u32,

@@ -160,6 +160,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             threshold,
             orientation: loaded.orientation,
             image_size: args.size,
+            zoom: args.zoom,
             threads: all,
             blend,
             ..RenderSettings::default()

@@ -25,7 +25,7 @@
 //! precision), so the light, the table and the estimator are the frame's.
 //!
 //! Silhouettes: a pixel whose centre ray's hit or miss differs from a
-//! neighbour's is covered by the fraction of a 4 × 4 grid of sub-pixel
+//! neighbour's is covered by the fraction of a 3 × 3 grid of sub-pixel
 //! rays that hit, its shade their mean over the black background, so edges
 //! are anti-aliased curves rather than voxel steps.
 //!
@@ -42,8 +42,9 @@ use crate::processing_elements;
 use crate::shading::{Shade, Shader};
 use crate::volume::Volume;
 
-/// Sub-pixel rays per axis of a silhouette pixel.
-const EDGE_SAMPLES: usize = 4;
+/// Sub-pixel rays per axis of a silhouette pixel (odd: the middle one is
+/// the centre ray pass 1 traced).
+const EDGE_SAMPLES: usize = 3;
 /// Bisection steps once the march brackets the crossing (to half a voxel
 /// / 2³), before the last step interpolates the field linearly.
 const REFINEMENTS: u32 = 3;
@@ -79,7 +80,7 @@ pub(crate) fn surface_pass(
     processing_elements::for_each_band(plan.threads, &mut centres, width, |first, band| {
         by_shader!(plan, |s| tracer.centres(&mut s, first, band))
     });
-    // Pass 2: silhouette pixels sampled 4 × 4, the others as their centre.
+    // Pass 2: silhouette pixels sampled 3 × 3, the others as their centre.
     let mut pixels = vec![[0u8; 2]; width * height];
     processing_elements::for_each_band(plan.threads, &mut pixels, width, |first, band| {
         by_shader!(plan, |s| tracer.finals(&mut s, &centres, first, band))
@@ -123,8 +124,9 @@ struct Tracer<'a> {
     rays: &'a SurfaceRays,
     grid: &'a Volume,
     /// Per base pixel, the shallowest and deepest front depth within
-    /// reach (base pixels), or NaN where no voxel is within reach.
-    fronts: Vec<[f64; 2]>,
+    /// reach (base pixels), or NaN where no voxel is within reach; and
+    /// the pixel's own front's.
+    fronts: Vec<[f64; 3]>,
     gradient: fn(&Volume, &Kernel, [usize; 3]) -> [i32; 3],
 }
 
@@ -159,7 +161,8 @@ impl<'a> Tracer<'a> {
     }
 
     /// Pass 2: each pixel's shade and whether it is covered; a pixel whose
-    /// centre's hit differs from a neighbour's is sampled 4 × 4.
+    /// centre's hit differs from a neighbour's is sampled 3 × 3 (its centre
+    /// ray among them).
     fn finals<S: Shade>(
         &self,
         shader: &mut S,
@@ -179,10 +182,15 @@ impl<'a> Tracer<'a> {
                 || (fy > 0 && differs(i - width))
                 || (fy + 1 < height && differs(i + width));
             *out = if edge {
-                let mut sum = 0u32;
-                let mut hits = 0u32;
+                let (mut sum, mut hits) = match hit {
+                    true => (centres[i] as u32, 1u32),
+                    false => (0, 0),
+                };
                 for sy in 0..EDGE_SAMPLES {
                     for sx in 0..EDGE_SAMPLES {
+                        if 2 * sx + 1 == EDGE_SAMPLES && 2 * sy + 1 == EDGE_SAMPLES {
+                            continue;
+                        }
                         let at =
                             |f: usize, s: usize| f as f64 + (s as f64 + 0.5) / EDGE_SAMPLES as f64;
                         if let Some(shade) = self.trace(shader, &mut cache, at(fx, sx), at(fy, sy))
@@ -223,17 +231,29 @@ impl<'a> Tracer<'a> {
         if !(bx >= 0.0 && by >= 0.0 && bx < bw as f64 && by < bh as f64) {
             return None;
         }
-        let [near, far] = self.fronts[bx as usize + bw * by as usize];
+        let [near, far, own] = self.fronts[bx as usize + bw * by as usize];
         if near.is_nan() {
             return None;
         }
         let start: [f64; 3] =
             std::array::from_fn(|a| rays.origin[a] + bx * rays.per_x[a] + by * rays.per_y[a]);
         let at = |d: f64| -> [f64; 3] { std::array::from_fn(|a| start[a] + d * rays.per_depth[a]) };
-        let (first, last) = (near - rays.margin, far + rays.margin);
+        let (bound, last) = (near - rays.margin, far + rays.margin);
         let level = rays.level;
+        // From a cell's depth before the pixel's own front; from the bound
+        // when it has none, or when the ray is already inside there.
+        let mut first = if own.is_nan() {
+            bound
+        } else {
+            (own - rays.margin).max(bound)
+        };
+        let mut high = self.field(at(first));
+        if high >= level && first > bound {
+            first = bound;
+            high = self.field(at(first));
+        }
         let (mut below, mut above) = (first, first);
-        let (mut low, mut high) = (0.0f32, self.field(at(first)));
+        let mut low = 0.0f32;
         while high < level {
             if above > last {
                 return None;
@@ -354,8 +374,9 @@ impl<'a> Tracer<'a> {
 }
 
 /// Per base pixel, the shallowest and deepest front depth (base pixels)
-/// among the covered pixels within `reach` on each axis, NaN if none.
-fn fronts([width, height]: [usize; 2], reach: usize, keys: &[u64]) -> Vec<[f64; 2]> {
+/// among the covered pixels within `reach` on each axis (NaN if none), and
+/// its own front's (NaN if uncovered).
+fn fronts([width, height]: [usize; 2], reach: usize, keys: &[u64]) -> Vec<[f64; 3]> {
     let depth = |key: u64| ((key >> 32) as i64 - (1i64 << 31)) as f64 / 256.0;
     let none = [f64::INFINITY, f64::NEG_INFINITY];
     let widen = |a: [f64; 2], b: [f64; 2]| [a[0].min(b[0]), a[1].max(b[1])];
@@ -374,15 +395,17 @@ fn fronts([width, height]: [usize; 2], reach: usize, keys: &[u64]) -> Vec<[f64; 
             rows[y * width + x] = bound;
         }
     }
-    let mut out = vec![[f64::NAN; 2]; width * height];
+    let mut out = vec![[f64::NAN; 3]; width * height];
     for y in 0..height {
         for x in 0..width {
             let mut bound = none;
             for yy in y.saturating_sub(reach)..=(y + reach).min(height - 1) {
                 bound = widen(bound, rows[yy * width + x]);
             }
+            let key = keys[y * width + x];
+            let own = if key == EMPTY { f64::NAN } else { depth(key) };
             if bound[0] <= bound[1] {
-                out[y * width + x] = bound;
+                out[y * width + x] = [bound[0], bound[1], own];
             }
         }
     }
