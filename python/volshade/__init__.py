@@ -193,7 +193,8 @@ def render(
     ``blend`` is ``"surface"`` unless given (``"composite"`` with a
     ``preset``), or ``"composite"``, ``"mip"``, ``"minip"``, ``"average"``.
     Any other ``volshade render`` flag is a keyword too: ``zoom=2``,
-    ``lut=15``, ``index="msb"``, ``preset="ct-bone"``, ``orient="none"``, …
+    ``lut=15``, ``index="msb"``, ``preset="ct-bone"``, ``orient="none"``,
+    ``surface="voxel"`` (the paper's voxel surfaces; sub-voxel is the default), …
     """
     source, dims, xyz, read_flags = _source(volume, spacing, axes, flags.get("max_input_bytes"))
     options = dict(
