@@ -605,7 +605,7 @@ impl SurfaceRays {
             margin: sum_abs(2) + 1.0 / 128.0,
             reach: sum_abs(0).max(sum_abs(1)).ceil() as usize,
             step: 0.5 / largest,
-            level: (threshold as f32 - 0.5).max(0.5),
+            level: threshold as f32 - 0.5,
         })
     }
 }
@@ -750,11 +750,14 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         Cuts::None
     };
     // Sub-voxel surfaces where their stage shades what the frame asks: one
-    // light, no cut-away, normals from the gradient. Other frames keep the
-    // voxel surface.
+    // light, no cut-away, normals from the gradient, and a threshold above
+    // 0 (at 0 every voxel is opaque, zeros too, which no level of the
+    // interpolated field separates from the zeros outside the grid). Other
+    // frames keep the voxel surface.
     let surface = match settings.surface {
         SurfaceDetail::SubVoxel
-            if matches!(lights, Lights::One(_))
+            if settings.threshold > 0
+                && matches!(lights, Lights::One(_))
                 && cuts == Cuts::None
                 && !matches!(shading, ShadingStage::ExactNormals(_)) =>
         {

@@ -407,12 +407,16 @@ fn dicom_series_sorts_by_position_then_instance_and_takes_spacing_from_positions
         .unwrap_err()
         .to_string()
         .contains("ImagePositionPatient"));
-    // A compressed transfer syntax is named.
+    // A compressed transfer syntax whose pixel data is not encapsulated
+    // is refused, the codec named; an unknown syntax is named.
     let path = scratch("dicom-jpeg").join("j.dcm");
     std::fs::write(&path, dicom(None, None, 1, "1.2.840.10008.1.2.4.50")).unwrap();
     let e = read(&path).unwrap_err().to_string();
+    assert!(e.contains("not encapsulated") && e.contains("Jpeg"), "{e}");
+    std::fs::write(&path, dicom(None, None, 1, "1.2.840.10008.1.2.4.100")).unwrap();
+    let e = read(&path).unwrap_err().to_string();
     assert!(
-        e.contains("1.2.840.10008.1.2.4.50") && e.contains("JPEG baseline"),
+        e.contains("1.2.840.10008.1.2.4.100") && e.contains("JPEG 2000"),
         "{e}"
     );
     // Truncated pixel data.
@@ -586,4 +590,48 @@ fn issue3_fuzz_findings_are_refused_without_allocating() {
         let e = read(&path).unwrap_err().to_string();
         assert!(e.contains(needle), "{name}: {e}");
     }
+}
+
+/// A data set with neither preamble nor meta group (dcmtk and pydicom read
+/// such files) is read when its first element is a group 0x0008 element:
+/// here explicit VR little endian (the builder's); anything else is still
+/// refused.
+#[test]
+fn dicom_without_the_preamble_is_read_when_it_opens_with_group_0008() {
+    let dir = scratch("bare-dicom");
+    {
+        let syntax = "1.2.840.10008.1.2.1";
+        let whole = dicom(Some([1.0, 2.0, 3.0]), Some(4), 2, syntax);
+        let meta_end = 144 + u32::from_le_bytes(whole[140..144].try_into().unwrap()) as usize;
+        let bare = &whole[meta_end..];
+        assert_eq!(
+            u16::from_le_bytes([bare[0], bare[1]]),
+            0x0008,
+            "the data set opens with 0008"
+        );
+        let (full_path, bare_path) = (dir.join("full.dcm"), dir.join("bare.dcm"));
+        std::fs::write(&full_path, &whole).unwrap();
+        std::fs::write(&bare_path, bare).unwrap();
+        let full = open(&full_path, &ReadOptions::default()).unwrap();
+        let read =
+            open(&bare_path, &ReadOptions::default()).unwrap_or_else(|e| panic!("{syntax}: {e}"));
+        assert_eq!(
+            (read.dims, read.voxel_type),
+            (full.dims, full.voxel_type),
+            "{syntax}"
+        );
+        assert_eq!(read.data, full.data, "{syntax}");
+        assert_eq!(read.origin, full.origin, "{syntax}");
+    }
+    // Not group 0008 at byte 0: refused as before, by name.
+    let path = dir.join("other.dcm");
+    std::fs::write(
+        &path,
+        [0x10u8, 0x00, 0x10, 0x00, b'P', b'N', 2, 0, b'A', b' '],
+    )
+    .unwrap();
+    let e = open(&path, &ReadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("other.dcm"), "{e}");
 }

@@ -160,7 +160,7 @@ pub struct RenderFlags {
     /// Shading table bits per gradient component, 3..=8 (instead of --lut).
     #[arg(help_heading = "Shading", long, value_parser = clap::value_parser!(u32).range(3..=8))]
     pub lut_bits: Option<u32>,
-    /// Surfaces: sub-voxel (each output pixel's ray meets the interpolated surface; anti-aliased silhouettes) or voxel (the paper's: each visible voxel's shade, magnified; what hwsim and the RTL compute). Cut-aways, axis lights and exact normals draw voxel surfaces.
+    /// Surfaces: sub-voxel (each output pixel's ray meets the interpolated surface; anti-aliased silhouettes) or voxel (the paper's: each visible voxel's shade, magnified; what hwsim and the RTL compute). Cut-aways, axis lights, exact normals and threshold 0 draw voxel surfaces.
     #[arg(
         help_heading = "Shading",
         long,

@@ -263,10 +263,35 @@ impl<'a> Reader<'a> {
     }
 }
 
-/// The transfer syntax UID of the file meta group, and where the data set starts.
+/// The transfer syntax of a data set that starts the file with no
+/// preamble and no meta group (older files and some exports, which dcmtk
+/// and pydicom read): its first element must be in group 0x0008, with a
+/// DICOM value representation (explicit VR, little or big endian) or a
+/// length that fits the bytes (implicit VR little endian).
+pub fn bare_data_set(bytes: &[u8]) -> Option<&'static str> {
+    let head = bytes.get(..8)?;
+    let vr = KNOWN_VRS.iter().any(|v| &head[4..6] == *v);
+    if u16::from_le_bytes([head[0], head[1]]) == 0x0008 {
+        if vr {
+            return Some("1.2.840.10008.1.2.1");
+        }
+        let length = u32::from_le_bytes([head[4], head[5], head[6], head[7]]) as usize;
+        return (length.is_multiple_of(2) && length <= bytes.len() - 8)
+            .then_some("1.2.840.10008.1.2");
+    }
+    (u16::from_be_bytes([head[0], head[1]]) == 0x0008 && vr).then_some("1.2.840.10008.1.2.2")
+}
+
+/// The transfer syntax UID of the file meta group, and where the data set
+/// starts (a data set without preamble and meta group starts at 0).
 pub fn meta_group(bytes: &[u8]) -> Result<(String, usize), String> {
     if bytes.len() < 132 || &bytes[128..132] != b"DICM" {
-        return Err("no DICM preamble at byte 128".into());
+        return match bare_data_set(bytes) {
+            Some(syntax) => Ok((syntax.to_string(), 0)),
+            None => {
+                Err("no DICM preamble at byte 128, and no data set (group 0008) at byte 0".into())
+            }
+        };
     }
     let meta = Reader {
         b: bytes,

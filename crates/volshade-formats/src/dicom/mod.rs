@@ -21,9 +21,10 @@
 //! at the metadata bound or at the image's size.
 //!
 //! Transfer syntaxes read: implicit VR little endian, explicit VR little
-//! endian, deflated explicit VR little endian and explicit VR big endian.
-//! Compressed pixel data (JPEG, JPEG-LS, JPEG 2000, RLE) is refused with the
-//! syntax named.
+//! endian, deflated explicit VR little endian and explicit VR big endian;
+//! and compressed pixel data (`encapsulated`): JPEG baseline, extended and
+//! lossless, JPEG 2000, RLE lossless, and JPEG-LS with the `jpeg-ls`
+//! feature.
 //!
 //! **Series.** A directory may hold several series (SeriesInstanceUID): one
 //! is read per volume. With several and no choice, the error lists them
@@ -41,6 +42,7 @@
 //! (a cine); without one its frames are slices.
 
 mod data_set;
+mod encapsulated;
 
 use crate::error::FormatError;
 use crate::scalar_volume::{Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION};
@@ -48,6 +50,7 @@ use crate::source::{Source, SourceReader, Store};
 use data_set::{
     meta_group, numbers, text_values, top_level, unsigned_short, Element, PIXEL_DATA, READ_SYNTAXES,
 };
+use encapsulated::ENCAPSULATED_SYNTAXES;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
@@ -67,11 +70,14 @@ fn syntax_name(uid: &str) -> &'static str {
 /// elements before the pixel data.
 pub const MAX_METADATA_BYTES: u64 = 64 << 20;
 
-/// Whether a file starts like DICOM Part 10 (128-byte preamble, then "DICM").
+/// Whether a file starts like DICOM Part 10 (128-byte preamble, then
+/// "DICM"), or like a data set with neither (its first element in group
+/// 0x0008).
 pub fn is_dicom(source: &Source<'_>) -> bool {
-    source
-        .prefix(132)
-        .is_ok_and(|head| head.len() == 132 && &head[128..132] == b"DICM")
+    source.prefix(132).is_ok_and(|head| {
+        (head.len() == 132 && &head[128..132] == b"DICM")
+            || data_set::bare_data_set(&head).is_some()
+    })
 }
 
 /// Which series of a directory to read.
@@ -130,8 +136,11 @@ struct SliceHeader {
     slice: Slice,
     /// Bytes of samples the image needs.
     bytes: usize,
-    /// Where the pixel data's value starts in the data set.
+    /// Where the pixel data's value starts in the data set (encapsulated:
+    /// its first item).
     pixel_offset: usize,
+    /// BitsStored (0 if absent).
+    bits_stored: u32,
 }
 
 /// A deflated data set, inflated only as far as it is needed.
@@ -167,15 +176,25 @@ fn read_slice(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<Slice, 
     let prefix = source.prefix(MAX_METADATA_BYTES)?;
     let cut = (prefix.len() as u64) < source.len();
     let (syntax, start) = meta_group(&prefix).map_err(data_set_error)?;
-    let Some(&(_, _, encoding)) = READ_SYNTAXES.iter().find(|(uid, _, _)| *uid == syntax) else {
-        return Err(FormatError::unsupported(
-            path,
-            format!(
-                "transfer syntax {syntax} ({}); volshade reads {}",
-                syntax_name(&syntax),
-                READ_SYNTAXES.map(|(_, name, _)| name).join(", ")
-            ),
-        ));
+    let codec = ENCAPSULATED_SYNTAXES
+        .iter()
+        .find(|(uid, _, _)| *uid == syntax)
+        .map(|&(_, _, codec)| codec);
+    let encoding = match READ_SYNTAXES.iter().find(|(uid, _, _)| *uid == syntax) {
+        Some(&(_, _, encoding)) => encoding,
+        // Encapsulated pixel data comes in an explicit VR little endian data set.
+        None if codec.is_some() => READ_SYNTAXES[1].2,
+        None => {
+            return Err(FormatError::unsupported(
+                path,
+                format!(
+                    "transfer syntax {syntax} ({}); volshade reads {}, and {}",
+                    syntax_name(&syntax),
+                    READ_SYNTAXES.map(|(_, name, _)| name).join(", "),
+                    ENCAPSULATED_SYNTAXES.map(|(_, name, _)| name).join(", ")
+                ),
+            ))
+        }
     };
     let metadata_error = |e: String, cut: bool| {
         if cut {
@@ -189,10 +208,28 @@ fn read_slice(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<Slice, 
     if !encoding.deflated {
         let data_set = &prefix[start..];
         let elements = top_level(data_set, encoding).map_err(|e| metadata_error(e, cut))?;
-        let header = slice_header(path, &elements, encoding, limits)?;
+        let header = slice_header(path, &elements, encoding, codec, limits)?;
         drop(elements);
         let at = header.pixel_offset;
         let mut slice = header.slice;
+        if let Some(codec) = codec {
+            let shape = encapsulated::FrameShape {
+                rows: slice.rows,
+                columns: slice.columns,
+                voxel_type: slice.voxel_type,
+                bits_stored: header.bits_stored,
+            };
+            slice.pixels = encapsulated::read_frames(
+                &source,
+                path,
+                (start + at) as u64,
+                codec,
+                slice.frames,
+                shape,
+                limits.max_bytes,
+            )?;
+            return Ok(slice);
+        }
         slice.pixels = if at + header.bytes <= data_set.len() {
             data_set[at..at + header.bytes].to_vec()
         } else {
@@ -217,7 +254,7 @@ fn read_slice(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<Slice, 
         inflating.fill_to(path, step)?;
         match top_level(&inflating.bytes, encoding) {
             Ok(elements) if elements.iter().any(|e| e.tag == PIXEL_DATA) => {
-                break slice_header(path, &elements, encoding, limits)?
+                break slice_header(path, &elements, encoding, None, limits)?
             }
             result => {
                 if inflating.ended || step as u64 >= MAX_METADATA_BYTES {
@@ -256,6 +293,7 @@ fn slice_header(
     path: &Path,
     elements: &[Element<'_>],
     encoding: data_set::Encoding,
+    codec: Option<encapsulated::Codec>,
     limits: &Limits,
 ) -> Result<SliceHeader, FormatError> {
     let find = |group: u16, element: u16| -> Option<&Element<'_>> {
@@ -341,13 +379,25 @@ fn slice_header(
         .iter()
         .find(|e| e.tag == PIXEL_DATA)
         .ok_or_else(|| FormatError::header(path, "PixelData", "is missing"))?;
-    if pixel_data.undefined_length {
-        return Err(FormatError::unsupported(
-            path,
-            "encapsulated (compressed) pixel data",
-        ));
+    match (pixel_data.undefined_length, codec) {
+        (true, None) => {
+            return Err(FormatError::unsupported(
+                path,
+                "encapsulated (compressed) pixel data under an uncompressed transfer syntax",
+            ))
+        }
+        (false, Some(codec)) => {
+            return Err(FormatError::header(
+                path,
+                "PixelData",
+                format!(
+                    "is not encapsulated, though the transfer syntax compresses it ({codec:?})"
+                ),
+            ))
+        }
+        _ => {}
     }
-    if (pixel_data.length as usize) < bytes {
+    if codec.is_none() && (pixel_data.length as usize) < bytes {
         return Err(FormatError::Truncated {
             path: path.to_path_buf(),
             expected: bytes as u64,
@@ -397,6 +447,7 @@ fn slice_header(
         },
         bytes,
         pixel_offset: pixel_data.offset,
+        bits_stored: us(0x0028, 0x0101, "BitsStored")?.map_or(0, u32::from),
     })
 }
 
