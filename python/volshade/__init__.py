@@ -75,6 +75,9 @@ class ScanVolume:
     #: The reading flags :func:`read` was given (a raw file's layout), which
     #: rendering the file again needs.
     read_flags: Tuple[str, ...] = ()
+    #: For a file that states no orientation, the one assumed (``"LPS"`` for
+    #: NRRD, MetaImage and DICOM, ``"RAS"`` for NIfTI and raw), else None.
+    assumed_orientation: Optional[str] = None
 
 
 def _flag(name: str, value: Any) -> List[str]:
@@ -209,7 +212,7 @@ def render(
 # The options that decide how a volume is read and windowed: a Renderer's
 # volume is read once, so a frame cannot change them.
 _READ_OPTIONS = (
-    "window", "orient", "time", "series", "raw_dims", "raw_type", "raw_endian",
+    "window", "orient", "assume_orientation", "time", "series", "raw_dims", "raw_type", "raw_endian",
     "raw_skip", "raw_spacing", "max_input_bytes", "follow_symlinks",
 )
 
@@ -314,6 +317,7 @@ def read(path: Union[str, os.PathLike], **options: Any) -> ScanVolume:
         intercept=d["intercept"],
         format=d["format"],
         read_flags=tuple(read_flags),
+        assumed_orientation=d["assumed_orientation"],
     )
 
 

@@ -26,7 +26,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
     // Where the voxel centres lie in the patient's RAS frame, as --cut
     // --cut-units mm and --light take positions and directions.
     let frame = match args.file.orient {
-        crate::args::Orient::Auto => PatientFrame::of(&v),
+        crate::args::Orient::Auto => PatientFrame::of_assuming(&v, args.file.assume_orientation),
         crate::args::Orient::None => PatientFrame::stored(v.dims, v.spacing),
     };
     let extent = ras_extent(&frame, v.dims);
@@ -47,6 +47,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
             "origin": v.origin,
             "patient_frame": {
                 "stated": frame.stated,
+                "assumed": frame.assumed_code().map(|c| c.name()),
                 "axes": frame.axes,
                 "origin": frame.origin,
                 "extent": extent,
@@ -85,7 +86,16 @@ pub fn run(args: InfoArgs) -> Result<()> {
                 v.orientation_code()
             );
         } else {
-            out!("orientation  none stated: taken as RAS (x right, y anterior, z superior)");
+            let code = frame
+                .assumed_code()
+                .map_or("the stored axes".into(), |c| c.name());
+            let by = match args.file.assume_orientation {
+                Some(_) => "--assume-orientation",
+                None => "the format's convention; --assume-orientation CODE states another",
+            };
+            out!(
+                "orientation  none stated: assumed {code} (each index axis increases toward; {by})"
+            );
         }
         let [low, high] = extent;
         out!(

@@ -58,6 +58,12 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "window": input.window,
             "threshold": threshold,
             "threads": threads,
+            // A file that states no orientation: what was assumed (null
+            // when the file states one, or for a generated volume).
+            "assumed_orientation": match input.generated {
+                Some(_) => None,
+                None => input.frame.assumed_code().map(|c| c.name()),
+            },
             "zoom": frame.plan.scale * input.volume.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
             "base_image": [bw, bh],
             "base_pixel_mm": 1.0 / frame.plan.base_scale,

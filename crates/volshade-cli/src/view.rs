@@ -39,7 +39,12 @@ pub fn run(args: ViewArgs, policy: &volshade_formats::OutputPolicy) -> Result<()
                 .map_err(|e| format!("{e:#}"))
         })
     };
-    let title = args.input.input.clone().unwrap_or_else(|| "sphere".into());
+    let mut title = args.input.input.clone().unwrap_or_else(|| "sphere".into());
+    if series.first.generated.is_none() {
+        if let Some(code) = series.first.frame.assumed_code() {
+            title = format!("{title} (orientation assumed {})", code.name());
+        }
+    }
     let config = ViewerConfig {
         title,
         first: series.first.volume.clone(),

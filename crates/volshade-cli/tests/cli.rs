@@ -1184,7 +1184,7 @@ fn named_views_are_the_documented_rotations() {
     };
     for (view, rotate) in [
         ("left", "0,90,0"),
-        ("superior", "90,0,0"),
+        ("superior", "90,0,180"),
         ("posterior-right", "0,-135,0"),
     ] {
         assert_eq!(
@@ -1698,4 +1698,129 @@ fn issue37_14_ignored_flags_are_refused_and_messages_quote_little() {
         stderr(&r)
     );
     assert!(!out.exists());
+}
+
+/// An axial stack in DICOM row order (rows run toward posterior, columns
+/// toward the patient's left), written as NRRD with no orientation: the
+/// default reading takes it as LPS, as ITK and 3D Slicer do, so the
+/// frontal view shows its anterior side; `--assume-orientation RAS` shows
+/// the other; `info` and `--json` say what was assumed.
+#[test]
+fn an_unoriented_nrrd_stack_in_dicom_row_order_is_shown_from_the_front() {
+    let n = 64usize;
+    // A small sphere at low rows (anterior in DICOM order) in front of a
+    // large one at high rows (posterior), both on the stack's axis.
+    let inside = |x: f64, y: f64, z: f64, c: [f64; 3], r: f64| {
+        (x - c[0]).powi(2) + (y - c[1]).powi(2) + (z - c[2]).powi(2) < r * r
+    };
+    let mut voxels = vec![0u8; n * n * n];
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let (fx, fy, fz) = (x as f64, y as f64, z as f64);
+                if inside(fx, fy, fz, [32.0, 14.0, 32.0], 8.0)
+                    || inside(fx, fy, fz, [32.0, 42.0, 32.0], 18.0)
+                {
+                    voxels[x + n * (y + n * z)] = 200;
+                }
+            }
+        }
+    }
+    let path = scratch("dicom-order.nrrd");
+    let mut file = format!(
+        "NRRD0004\ntype: uint8\ndimension: 3\nsizes: {n} {n} {n}\nspacings: 1 1 1\nencoding: raw\n\n"
+    )
+    .into_bytes();
+    file.extend_from_slice(&voxels);
+    std::fs::write(&path, &file).unwrap();
+    let input = path.to_str().unwrap();
+    // The mean grey on a ring just inside the small sphere's silhouette:
+    // dark where the small sphere is in front (its rim grazes the view),
+    // bright where the large sphere's face hides it.
+    let ring = |extra: &[&str]| -> (f64, serde_json::Value) {
+        let out = scratch("dicom-order.png");
+        let mut args = vec![
+            "render",
+            input,
+            "--size",
+            "160x160",
+            "--threshold",
+            "100",
+            "--json",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = volshade(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let zoom = json["zoom"].as_f64().unwrap();
+        let (w, h, pixels) = volshade_formats::png::read_grey(&out).unwrap();
+        let radius = 0.92 * 8.0 * zoom;
+        let (mut sum, mut count) = (0.0, 0.0);
+        for k in 0..360 {
+            let a = (k as f64).to_radians();
+            let (x, y) = (
+                w as f64 / 2.0 + radius * a.cos(),
+                h as f64 / 2.0 + radius * a.sin(),
+            );
+            sum += pixels[x as usize + w * y as usize] as f64;
+            count += 1.0;
+        }
+        (sum / count, json)
+    };
+    let (front, json) = ring(&[]);
+    assert_eq!(json["assumed_orientation"], "LPS");
+    let (back, json) = ring(&["--assume-orientation", "RAS"]);
+    assert_eq!(json["assumed_orientation"], "RAS");
+    assert!(
+        front + 40.0 < back,
+        "the small anterior sphere's rim: {front:.0} from the front, {back:.0} hidden"
+    );
+    let o = volshade(&["info", input]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("assumed LPS"), "{text}");
+    // Seen from above, as clinical viewers show it: anterior (the small
+    // sphere) up, posterior (the large one) down.
+    let out = scratch("superior.png");
+    let o = volshade(&[
+        "render",
+        input,
+        "--view",
+        "superior",
+        "--threshold",
+        "100",
+        "--size",
+        "160x160",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (w, h, pixels) = volshade_formats::png::read_grey(&out).unwrap();
+    let half = (w * h / 2) as usize;
+    let (top, bottom) = (
+        pixels[..half].iter().filter(|&&p| p > 0).count(),
+        pixels[half..].iter().filter(|&&p| p > 0).count(),
+    );
+    assert!(
+        3 * top < bottom,
+        "covered above {top}, below {bottom}: anterior must be up"
+    );
+    // A file that states its orientation is not overridden.
+    let stated = scratch("stated.nrrd");
+    let mut file = b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nspace: left-posterior-superior\nspace directions: (1,0,0) (0,1,0) (0,0,1)\nencoding: raw\n\n".to_vec();
+    file.extend_from_slice(&[0; 8]);
+    std::fs::write(&stated, &file).unwrap();
+    let o = volshade(&[
+        "info",
+        stated.to_str().unwrap(),
+        "--assume-orientation",
+        "RAS",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("states its orientation"),
+        "{}",
+        stderr(&o)
+    );
 }

@@ -926,7 +926,7 @@ fn named_views_on_an_oriented_scan_are_the_documented_rotations() {
         ("posterior", "0,180,0"),
         ("left", "0,90,0"),
         ("right", "0,-90,0"),
-        ("superior", "90,0,0"),
+        ("superior", "90,0,180"),
         ("inferior", "-90,0,0"),
         ("anterior-left", "0,45,0"),
         ("posterior-right", "0,-135,0"),
@@ -997,9 +997,13 @@ fn the_skull_shows_through_the_skin_in_a_composite_of_the_ct() {
     let input = dir.join("ct-head/ct-head.nhdr");
     let render = |extra: &[&str], name: &str| {
         let out = scratch(name);
+        // The bundled CT stores its face at high rows: RAS, not the LPS an
+        // unoriented NRRD is taken as.
         let mut args = vec![
             "render",
             input.to_str().unwrap(),
+            "--assume-orientation",
+            "RAS",
             "--size",
             "200x200",
             "--framing",

@@ -6,10 +6,14 @@
 //! one frame: **RAS**, millimetres, x toward the patient's right, y toward
 //! anterior, z toward superior — the frame of NIfTI, 3D Slicer and FSL.
 //! A file that states an orientation places its voxels by its direction
-//! matrix and origin; a file that states none is taken as RAS with its
-//! voxel (0, 0, 0) at the origin (what NIfTI means by a file without a
-//! transform, and the layout of the axial CT here), as is a generated
-//! volume and any file read with `--orient none`.
+//! matrix and origin. A file that states none is placed as its format's
+//! ecosystem reads it, voxel (0, 0, 0) at the origin: NRRD, MetaImage and
+//! DICOM as LPS (DICOM's patient frame, which ITK and 3D Slicer assume for
+//! them: an axial stack in DICOM row order shows its anterior side in
+//! front), NIfTI (qform and sform codes 0), raw and `.den` in their stored
+//! axes taken as RAS; `--assume-orientation CODE` states any other
+//! ([`AxisCode`]), and `info`, `--json` and the viewer say what was
+//! assumed. Generated volumes and `--orient none` use the stored axes.
 //!
 //! [`PatientFrame::display`] is the renderer's orientation: rotation 0 is
 //! an upright frontal view (the viewer facing the patient, the patient's
@@ -38,6 +42,87 @@ pub const DIRECTION_NAMES: [(&str, [f64; 3]); 6] = [
     ("inferior", [0.0, 0.0, -1.0]),
 ];
 
+/// Which way each stored axis runs in the patient: three letters, one per
+/// axis, naming the direction it increases toward (`RAS`: x toward the
+/// right, y anterior, z superior; `LPS`: DICOM's; any of the 48 with one
+/// of R/L, A/P, S/I each).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct AxisCode([u8; 3]);
+
+impl AxisCode {
+    pub const RAS: AxisCode = AxisCode(*b"RAS");
+    pub const LPS: AxisCode = AxisCode(*b"LPS");
+
+    /// Parse a code such as `RAS`, `lps`, `LAS`.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let upper = text.trim().to_ascii_uppercase();
+        let bytes: [u8; 3] = upper.as_bytes().try_into().map_err(|_| {
+            format!("'{text}' is not three letters, one of R/L, A/P, S/I for each stored axis (RAS, LPS, LAS, …)")
+        })?;
+        let mut seen = [false; 3];
+        for b in bytes {
+            let Some(axis) = Self::patient_axis(b) else {
+                return Err(format!(
+                    "'{text}': '{}' is not one of R, L, A, P, S, I",
+                    b as char
+                ));
+            };
+            if std::mem::replace(&mut seen[axis], true) {
+                return Err(format!(
+                    "'{text}' names one patient axis twice; each of R/L, A/P, S/I once"
+                ));
+            }
+        }
+        Ok(AxisCode(bytes))
+    }
+
+    fn patient_axis(letter: u8) -> Option<usize> {
+        match letter {
+            b'R' | b'L' => Some(0),
+            b'A' | b'P' => Some(1),
+            b'S' | b'I' => Some(2),
+            _ => None,
+        }
+    }
+
+    /// The RAS unit vector each stored axis increases toward.
+    pub fn axes(self) -> [[f64; 3]; 3] {
+        self.0.map(|b| {
+            let mut v = [0.0; 3];
+            let axis = Self::patient_axis(b).expect("checked when made");
+            v[axis] = if matches!(b, b'R' | b'A' | b'S') {
+                1.0
+            } else {
+                -1.0
+            };
+            v
+        })
+    }
+
+    /// The code of axes that each lie along a RAS axis, if they do.
+    pub fn of_axes(axes: &[[f64; 3]; 3]) -> Option<Self> {
+        let mut code = [0u8; 3];
+        for (c, a) in axes.iter().enumerate() {
+            let k = (0..3).find(|&k| a[k].abs() > 1.0 - 1e-9)?;
+            code[c] = [[b'R', b'L'], [b'A', b'P'], [b'S', b'I']][k][(a[k] < 0.0) as usize];
+        }
+        Self::parse(std::str::from_utf8(&code).ok()?).ok()
+    }
+
+    pub fn name(self) -> String {
+        String::from_utf8_lossy(&self.0).into_owned()
+    }
+
+    /// What a file of `format` that states no orientation is taken as.
+    pub fn assumed_for(format: crate::scalar_volume::Format) -> Self {
+        use crate::scalar_volume::Format;
+        match format {
+            Format::Nrrd | Format::MetaImage | Format::Dicom => AxisCode::LPS,
+            _ => AxisCode::RAS,
+        }
+    }
+}
+
 /// A scan's voxel grid placed in the patient's RAS frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PatientFrame {
@@ -48,7 +133,8 @@ pub struct PatientFrame {
     pub origin: [f64; 3],
     /// mm per voxel along each stored axis.
     pub spacing: [f64; 3],
-    /// Whether the file stated the orientation (else RAS is assumed).
+    /// Whether the file stated the orientation (else `axes` is what was
+    /// assumed: [`PatientFrame::assumed_code`]).
     pub stated: bool,
     /// Whether an unoriented volume is a slab shown face-on (see the module docs).
     slab_axis: Option<usize>,
@@ -92,12 +178,36 @@ impl PatientFrame {
         }
     }
 
-    /// The frame a file states, or RAS if it states none (or if its
-    /// direction matrix is degenerate).
+    /// Stored axes running as `code` says, voxel (0, 0, 0) at the origin.
+    pub fn assumed(dims: [usize; 3], spacing: [f64; 3], code: AxisCode) -> Self {
+        PatientFrame {
+            axes: code.axes(),
+            ..Self::stored(dims, spacing)
+        }
+    }
+
+    /// What was assumed of a file that stated no orientation (None when it
+    /// stated one).
+    pub fn assumed_code(&self) -> Option<AxisCode> {
+        match self.stated {
+            true => None,
+            false => AxisCode::of_axes(&self.axes),
+        }
+    }
+
+    /// The frame a file states, or, if it states none (or its direction
+    /// matrix is degenerate), its format's assumption.
     pub fn of(volume: &ScalarVolume) -> Self {
+        Self::of_assuming(volume, None)
+    }
+
+    /// [`PatientFrame::of`], with `assume` instead of the format's
+    /// assumption for a file that states no orientation.
+    pub fn of_assuming(volume: &ScalarVolume, assume: Option<AxisCode>) -> Self {
         // A slab read (`part`) is placed by the whole volume it is part of.
         let dims = volume.part.as_ref().map_or(volume.dims, |p| p.dims);
-        let stored = Self::stored(dims, volume.spacing);
+        let code = assume.unwrap_or_else(|| AxisCode::assumed_for(volume.format));
+        let stored = Self::assumed(dims, volume.spacing, code);
         if !volume.oriented {
             return stored;
         }

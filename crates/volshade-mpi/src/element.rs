@@ -227,7 +227,10 @@ fn streamed(
             part.held.clone(),
             grey.voxels().to_vec(),
         )?;
-        let (frame, orientation) = placed(&scalar, file.orient);
+        if scalar.oriented && file.assume_orientation.is_some() {
+            anyhow::bail!("--assume-orientation: {} states its orientation; --orient none reads its stored axes instead", path.display());
+        }
+        let (frame, orientation) = placed(&scalar, file.orient, file.assume_orientation);
         Ok(Element {
             slab,
             own: part.own.clone(),
@@ -241,10 +244,14 @@ fn streamed(
     })())
 }
 
-fn placed(scalar: &ScalarVolume, orient: Orient) -> (PatientFrame, Rotation) {
+fn placed(
+    scalar: &ScalarVolume,
+    orient: Orient,
+    assume: Option<volshade_formats::patient_frame::AxisCode>,
+) -> (PatientFrame, Rotation) {
     match orient {
         Orient::Auto => {
-            let frame = PatientFrame::of(scalar);
+            let frame = PatientFrame::of_assuming(scalar, assume);
             (frame, frame.display())
         }
         Orient::None => {

@@ -391,7 +391,15 @@ fn read<'py>(py: Python<'py>, path: &str, flags: Vec<String>) -> PyResult<Bound<
     let scalar = py
         .detach(|| volshade_formats::open(&p, &options))
         .map_err(|e| error(e.into()))?;
-    let frame = volshade_formats::patient_frame::PatientFrame::of(&scalar);
+    if scalar.oriented && parsed.file.assume_orientation.is_some() {
+        return Err(PyValueError::new_err(format!(
+            "assume_orientation: {path} states its orientation; orient=\"none\" reads its stored axes instead"
+        )));
+    }
+    let frame = volshade_formats::patient_frame::PatientFrame::of_assuming(
+        &scalar,
+        parsed.file.assume_orientation,
+    );
     let mut affine = [[0.0f64; 4]; 4];
     for r in 0..3 {
         for c in 0..3 {
@@ -408,6 +416,10 @@ fn read<'py>(py: Python<'py>, path: &str, flags: Vec<String>) -> PyResult<Bound<
     out.set_item("spacing", scalar.spacing)?;
     out.set_item("affine", affine.to_vec())?;
     out.set_item("oriented", scalar.oriented)?;
+    out.set_item(
+        "assumed_orientation",
+        frame.assumed_code().map(|c| c.name()),
+    )?;
     out.set_item("auto_window", window)?;
     out.set_item("slope", scalar.rescale.slope)?;
     out.set_item("intercept", scalar.rescale.intercept)?;

@@ -46,6 +46,9 @@ pub struct FileArgs {
     /// Orientation of scans that state one.
     #[arg(long, value_enum, default_value = "auto")]
     pub orient: Orient,
+    /// The orientation of a file that states none, as the three directions its stored axes increase toward: RAS, LPS, LAS, … (default: NRRD, MetaImage and DICOM as LPS, as ITK and 3D Slicer read them; NIfTI, raw and .den as RAS).
+    #[arg(long, value_name = "CODE", value_parser = parse_axis_code, conflicts_with = "orient")]
+    pub assume_orientation: Option<volshade_formats::patient_frame::AxisCode>,
     /// Read INPUT as raw samples of these dimensions.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_dims)]
     pub raw_dims: Option<[usize; 3]>,
@@ -448,6 +451,10 @@ pub fn one_line(rendered: &str) -> String {
     parts.join("; ")
 }
 
+pub fn parse_axis_code(s: &str) -> Result<volshade_formats::patient_frame::AxisCode, String> {
+    volshade_formats::patient_frame::AxisCode::parse(s)
+}
+
 pub fn parse_window(s: &str) -> Result<volshade_formats::Window, String> {
     volshade_formats::Window::parse(s)
 }
@@ -500,7 +507,7 @@ pub const VIEWS: [(&str, [f64; 3]); 12] = [
     ("posterior", [0.0, 180.0, 0.0]),
     ("left", [0.0, 90.0, 0.0]),
     ("right", [0.0, -90.0, 0.0]),
-    ("superior", [90.0, 0.0, 0.0]),
+    ("superior", [90.0, 0.0, 180.0]),
     ("inferior", [-90.0, 0.0, 0.0]),
     ("anterior-left", [0.0, 45.0, 0.0]),
     ("anterior-right", [0.0, -45.0, 0.0]),

@@ -194,6 +194,9 @@ fn generated(spec: &str, threads: usize) -> Result<Option<(Volume, Option<Genera
 pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<ScalarVolume> {
     let generated = generated(spec, threads)?.map(|(volume, _)| volume);
     if let Some(v) = generated {
+        if file.assume_orientation.is_some() {
+            bail!("--assume-orientation: INPUT {spec} is a generated volume, in its stored axes");
+        }
         return Ok(ScalarVolume {
             dims: v.dims(),
             time_points: 1,
@@ -214,7 +217,22 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
     if !path.exists() {
         return Err(not_found(spec));
     }
-    Ok(volshade_formats::open(path, &read_options(file))?)
+    let scalar = volshade_formats::open(path, &read_options(file))?;
+    check_assumption(path, &scalar, file)?;
+    Ok(scalar)
+}
+
+/// `--assume-orientation` states what a file does not: one that states its
+/// own is refused rather than silently overridden.
+fn check_assumption(path: &Path, scalar: &ScalarVolume, file: &FileArgs) -> Result<()> {
+    if scalar.oriented && file.assume_orientation.is_some() {
+        bail!(
+            "--assume-orientation: {} states its orientation ({}); --orient none reads its stored axes instead",
+            path.display(),
+            scalar.orientation_code()
+        );
+    }
+    Ok(())
 }
 
 /// Resolve INPUT: nothing is the paper's sphere; a solid's name (with
@@ -250,6 +268,11 @@ impl Series {
             if file.raw_dims.is_some() {
                 bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
             }
+            if file.assume_orientation.is_some() {
+                bail!(
+                    "--assume-orientation: INPUT {spec} is a generated volume, in its stored axes"
+                );
+            }
             let first = Input {
                 frame: PatientFrame::stored(volume.dims(), volume.spacing()),
                 volume,
@@ -270,9 +293,10 @@ impl Series {
         let scalar = volshade_formats::open(path, &read_options(file))?;
         let (volume, window) =
             volshade_formats::window::to_grey(path, &scalar, file.time, file.window)?;
+        check_assumption(path, &scalar, file)?;
         let (frame, orientation) = match file.orient {
             Orient::Auto => {
-                let frame = PatientFrame::of(&scalar);
+                let frame = PatientFrame::of_assuming(&scalar, file.assume_orientation);
                 (frame, frame.display())
             }
             Orient::None => (PatientFrame::stored(scalar.dims, scalar.spacing), IDENTITY),
