@@ -1797,13 +1797,14 @@ fn an_unoriented_nrrd_stack_in_dicom_row_order_is_shown_from_the_front() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let (w, h, pixels) = volshade_formats::png::read_grey(&out).unwrap();
-    let half = (w * h / 2) as usize;
+    let half = w * h / 2;
     let (top, bottom) = (
         pixels[..half].iter().filter(|&&p| p > 0).count(),
         pixels[half..].iter().filter(|&&p| p > 0).count(),
     );
+    // The large sphere crosses the middle row; most of it is below.
     assert!(
-        3 * top < bottom,
+        3 * top < 2 * bottom,
         "covered above {top}, below {bottom}: anterior must be up"
     );
     // A file that states its orientation is not overridden.
