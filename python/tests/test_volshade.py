@@ -333,3 +333,8 @@ def test_a_scan_read_and_rendered_as_the_cli_renders_it(tmp_path):
     by_array = volshade.render(scan.array, spacing=scan.spacing, window="bone", orient="none", size=(160, 160))
     by_file = volshade.render(scan, window="bone", orient="none", size=(160, 160))
     assert np.array_equal(by_array, by_file)
+    # The NRRD states no orientation: taken as LPS unless told otherwise.
+    assert scan.assumed_orientation == "LPS" and not scan.oriented
+    ras = volshade.read(path, assume_orientation="RAS")
+    assert ras.assumed_orientation == "RAS"
+    assert not np.array_equal(ras.affine, scan.affine)
