@@ -35,7 +35,8 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
             args.output.display()
         );
     }
-    let series = Series::load(args.input.input.as_deref(), &args.input.file, threads)?;
+    let file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
+    let series = Series::load(args.input.input.as_deref(), &file, threads)?;
     let time_points = series.time_points();
     let first_time = args.input.file.time;
     let frames = match (args.turntable, args.frames, time_points) {

@@ -18,7 +18,8 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
     let mut output = open_png_output(&args.output, policy)?;
 
     let loaded_at = Instant::now();
-    let input = input::load(args.input.input.as_deref(), &args.input.file, threads)?;
+    let file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
+    let input = input::load(args.input.input.as_deref(), &file, threads)?;
     output
         .refuse_inputs(&input.sources)
         .map_err(|e| anyhow::anyhow!("-o: {e}"))?;

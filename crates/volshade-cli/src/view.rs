@@ -21,11 +21,8 @@ pub fn run(args: ViewArgs, policy: &volshade_formats::OutputPolicy) -> Result<()
         Some(path) => Some(script::read(path)?),
         None => None,
     };
-    let series = Arc::new(Series::load(
-        args.input.input.as_deref(),
-        &args.input.file,
-        threads,
-    )?);
+    let file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
+    let series = Arc::new(Series::load(args.input.input.as_deref(), &file, threads)?);
     let mut settings = settings(&args.flags, &series.first, threads)?;
     // One scale as the view turns: the framed region's diagonal.
     if args.flags.fit.is_none() {

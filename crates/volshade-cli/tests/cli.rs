@@ -1492,6 +1492,8 @@ fn the_average_blend_is_each_columns_mean() {
         raw.to_str().unwrap(),
         "--raw-dims",
         "24,20,12",
+        "--window",
+        "0:255",
         "--orient",
         "none",
         "--blend",
@@ -1823,5 +1825,84 @@ fn an_unoriented_nrrd_stack_in_dicom_row_order_is_shown_from_the_front() {
         stderr(&o).contains("states its orientation"),
         "{}",
         stderr(&o)
+    );
+}
+
+/// The automatic window stretches 8-bit scans to their percentiles like
+/// every other type, so `mr-brain` on a brain whose values end at 130 is
+/// not drawn dim; a window that leaves everything black says so in one
+/// line naming the window and the data's range.
+#[test]
+fn eight_bit_scans_are_windowed_to_their_range_and_a_black_window_is_named() {
+    let n = 64usize;
+    let mut voxels = vec![0u8; n * n * n];
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let r = ((x as f64 - 31.5).powi(2)
+                    + (y as f64 - 31.5).powi(2)
+                    + (z as f64 - 31.5).powi(2))
+                .sqrt();
+                let v = if r < 20.0 {
+                    100.0 + 30.0 * (x as f64 / 3.0).sin()
+                } else {
+                    130.0 * (1.0 - (r - 20.0) / 4.0)
+                };
+                voxels[x + n * (y + n * z)] = v.clamp(0.0, 130.0) as u8;
+            }
+        }
+    }
+    let path = scratch("brain8.nrrd");
+    let mut file = format!("NRRD0004\ntype: uint8\ndimension: 3\nsizes: {n} {n} {n}\nspacings: 1 1 1\nencoding: raw\n\n").into_bytes();
+    file.extend_from_slice(&voxels);
+    std::fs::write(&path, &file).unwrap();
+    let input = path.to_str().unwrap();
+    let brightest = |extra: &[&str]| -> (u8, serde_json::Value) {
+        let out = scratch("brain8.png");
+        let mut args = vec![
+            "render",
+            input,
+            "--preset",
+            "mr-brain",
+            "--size",
+            "128x128",
+            "--json",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = volshade(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let (_, _, grey) = volshade_formats::png::read_grey(&out).unwrap();
+        (grey.into_iter().max().unwrap(), json)
+    };
+    let (stretched, json) = brightest(&[]);
+    assert_eq!(
+        json["window"][1].as_f64().unwrap(),
+        129.0,
+        "{}",
+        json["window"]
+    );
+    let (as_stored, _) = brightest(&["--window", "0:255"]);
+    assert!(
+        stretched >= 150 && stretched as u32 >= 2 * as_stored as u32,
+        "{stretched} against {as_stored} as stored"
+    );
+    let o = volshade(&[
+        "render",
+        input,
+        "--window",
+        "bone",
+        "-o",
+        scratch("black.png").to_str().unwrap(),
+    ]);
+    let e = stderr(&o);
+    assert!(
+        e.contains("warning:")
+            && e.contains("300:1500")
+            && e.contains("0..129")
+            && e.lines().count() == 1,
+        "{e}"
     );
 }

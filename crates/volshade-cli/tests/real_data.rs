@@ -1085,3 +1085,40 @@ fn the_skull_shows_through_the_skin_in_a_composite_of_the_ct() {
         "mean {m_veil:.1} against {m_opaque:.1}"
     );
 }
+
+/// A CT preset windows a CT file in the Hounsfield units its grey values
+/// assume; an explicit window wins; a preset for MRI keeps the scan's own
+/// percentiles.
+#[ignore = "needs VOLSHADE_DATA (the scans of ../shared/data); run with --run-ignored all"]
+#[test]
+fn ct_presets_carry_their_hounsfield_window() {
+    let dir = data();
+    let input = dir.join("ct-head/ct-head.nhdr");
+    let window = |extra: &[&str]| -> serde_json::Value {
+        let out = scratch("preset-window.png");
+        let mut args = vec![
+            "render",
+            input.to_str().unwrap(),
+            "--size",
+            "64x64",
+            "--json",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        serde_json::from_str::<serde_json::Value>(&volshade(&args)).unwrap()["window"].clone()
+    };
+    assert_eq!(
+        window(&["--preset", "ct-skin-over-bone"]),
+        serde_json::json!([-400.0, 1200.0])
+    );
+    assert_eq!(
+        window(&["--preset", "ct-bone"]),
+        serde_json::json!([300.0, 1500.0])
+    );
+    assert_eq!(
+        window(&["--preset", "ct-bone", "--window", "skin"]),
+        serde_json::json!([-200.0, 200.0])
+    );
+    assert_eq!(window(&["--preset", "mr-brain"]), window(&[]));
+}

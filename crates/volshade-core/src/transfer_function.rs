@@ -347,6 +347,24 @@ pub const PRESETS: [(&str, &str, &str, Option<&str>, &str); 4] = [
     ),
 ];
 
+/// The window, in Hounsfield units, whose grey values a CT preset's points
+/// assume; a CT file rendered through the preset with `--window auto` is
+/// windowed so. Presets not listed (`mr-brain`) take the scan's own
+/// percentile window.
+pub const PRESET_WINDOWS: [(&str, [f64; 2]); 3] = [
+    ("ct-bone", [300.0, 1500.0]),
+    ("ct-skin-over-bone", [-400.0, 1200.0]),
+    ("ct-angio", [-100.0, 600.0]),
+];
+
+/// The Hounsfield window a preset assumes, if it is a CT preset.
+pub fn preset_window(name: &str) -> Option<[f64; 2]> {
+    PRESET_WINDOWS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, w)| *w)
+}
+
 impl TransferFunction {
     /// A named preset.
     pub fn preset(name: &str) -> Result<Self, Error> {

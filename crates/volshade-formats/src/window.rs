@@ -79,19 +79,13 @@ impl Window {
     }
 }
 
-/// The window `Auto` resolves to for time point t.
+/// The window `Auto` resolves to for time point t: the 0.5th and 99.5th
+/// percentiles of the physical values, for every sample type (an 8-bit
+/// scan whose values end at 130 is stretched to the full grey range, as
+/// any other).
 pub fn auto_window(volume: &ScalarVolume, t: usize) -> [f64; 2] {
-    if is_identity_u8(volume) {
-        return [0.0, 255.0];
-    }
     let stride = auto_window_stride(volume.voxels_per_time_point());
     auto_window_of(volume.physical_values(t).step_by(stride).collect())
-}
-
-/// Whether the automatic window maps each value to itself (8-bit samples
-/// with no rescale).
-pub fn is_identity_u8(volume: &ScalarVolume) -> bool {
-    volume.voxel_type == VoxelType::U8 && volume.rescale.is_identity()
 }
 
 /// The automatic window samples every `stride`-th value (by stream index)
@@ -324,11 +318,18 @@ mod tests {
     }
 
     #[test]
-    fn auto_window_takes_percentiles_for_wide_types() {
+    fn auto_window_takes_percentiles_for_every_type() {
         let values: Vec<f64> = (0..1000).map(|i| i as f64).collect();
         let v = volume(VoxelType::I16, &values);
         let [low, high] = auto_window(&v, 0);
         assert_eq!((low, high), (5.0, 994.0));
+        // An 8-bit scan whose values end at 130 is stretched, not shown dim.
+        let values: Vec<f64> = (0..1000).map(|i| (i % 131) as f64).collect();
+        let [low, high] = auto_window(&volume(VoxelType::U8, &values), 0);
+        assert!(
+            low <= 1.0 && (128.0..=130.0).contains(&high),
+            "{low}:{high}"
+        );
     }
 
     #[test]

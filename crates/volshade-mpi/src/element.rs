@@ -30,7 +30,7 @@ use volshade_core::sort_last::{
 use volshade_core::{GeneratedVolume, Volume};
 use volshade_formats::patient_frame::PatientFrame;
 use volshade_formats::slab::SlabChoice;
-use volshade_formats::window::{auto_window_of, auto_window_stride, is_identity_u8, to_grey};
+use volshade_formats::window::{auto_window_of, auto_window_stride, to_grey};
 use volshade_formats::{FormatError, ScalarVolume, Window};
 use volshade_settings::flags::{FileArgs, InputArgs, Orient, RenderFlags};
 use volshade_settings::input::{read_options, Generator};
@@ -187,7 +187,6 @@ fn streamed(
     let [nx, ny, _] = part.dims;
     let window = match file.window {
         Window::Range { low, high } => [low, high],
-        Window::Auto if is_identity_u8(&scalar) => [0.0, 255.0],
         Window::Auto => {
             // The whole volume's samples at its stride, from this rank's own planes.
             let stride = auto_window_stride(nx * ny * part.dims[2]);

@@ -146,7 +146,7 @@ fn load(
 ) -> PyResult<Input> {
     let threads = flags.threads();
     if let Ok(spec) = source.extract::<String>() {
-        let file = flags.file.clone();
+        let file = volshade_settings::settings::file_args_for(&flags.render.blend, &flags.file);
         return py
             .detach(move || input::load(Some(&spec), &file, threads))
             .map_err(error);

@@ -39,13 +39,18 @@ pub struct FileArgs {
     #[arg(long, value_name = "T", default_value_t = 0)]
     pub time: usize,
     /// Window mapped onto grey values 0..=255: LO:HI in the file's physical
-    /// units, `auto` (u8 as is, others the 0.5-99.5th percentiles), or a CT
+    /// units, `auto` (the 0.5-99.5th percentiles, 8-bit scans too), or a CT
     /// preset: bone (300:1500), skin (-200:200), soft (-160:240).
     #[arg(long, value_name = "LO:HI|PRESET", value_parser = parse_window, allow_hyphen_values = true, default_value = "auto")]
     pub window: volshade_formats::Window,
     /// Orientation of scans that state one.
     #[arg(long, value_enum, default_value = "auto")]
     pub orient: Orient,
+    /// The window a CT preset assumes (`--preset`), set by the front end
+    /// from the rendering flags: used instead of `auto` for a file in
+    /// Hounsfield units.
+    #[arg(skip)]
+    pub preset_window: Option<[f64; 2]>,
     /// The orientation of a file that states none, as the three directions its stored axes increase toward: RAS, LPS, LAS, … (default: NRRD, MetaImage and DICOM as LPS, as ITK and 3D Slicer read them; NIfTI, raw and .den as RAS).
     #[arg(long, value_name = "CODE", value_parser = parse_axis_code, conflicts_with = "orient")]
     pub assume_orientation: Option<volshade_formats::patient_frame::AxisCode>,

@@ -222,6 +222,39 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
     Ok(scalar)
 }
 
+/// The window a file is read with: `--window`, else for a file in
+/// Hounsfield units (values below −500 and above 500) the window its CT
+/// preset assumes, else `auto`.
+fn window_for(file: &FileArgs, scalar: &ScalarVolume) -> volshade_formats::Window {
+    use volshade_formats::Window;
+    match (file.window, file.preset_window) {
+        (Window::Auto, Some([low, high])) => match scalar.value_range() {
+            Some([min, max]) if min < -500.0 && max > 500.0 => Window::Range { low, high },
+            _ => Window::Auto,
+        },
+        (window, _) => window,
+    }
+}
+
+/// One line on standard error when the window leaves every voxel black:
+/// the window and the data's range, so the fix is in sight.
+fn warn_if_black(path: &Path, volume: &Volume, window: [f64; 2], scalar: &ScalarVolume) {
+    if volume.histogram()[0] != volume.voxel_count() as u64 {
+        return;
+    }
+    let range = scalar
+        .value_range()
+        .map_or("no finite values".to_string(), |[lo, hi]| {
+            format!("values {lo}..{hi}")
+        });
+    eprintln!(
+        "warning: {}: the window {}:{} leaves every voxel at grey 0 (the file's {range}); nothing is opaque",
+        path.display(),
+        window[0],
+        window[1]
+    );
+}
+
 /// `--assume-orientation` states what a file does not: one that states its
 /// own is refused rather than silently overridden.
 fn check_assumption(path: &Path, scalar: &ScalarVolume, file: &FileArgs) -> Result<()> {
@@ -291,8 +324,9 @@ impl Series {
             return Err(not_found(spec));
         }
         let scalar = volshade_formats::open(path, &read_options(file))?;
-        let (volume, window) =
-            volshade_formats::window::to_grey(path, &scalar, file.time, file.window)?;
+        let chosen = window_for(file, &scalar);
+        let (volume, window) = volshade_formats::window::to_grey(path, &scalar, file.time, chosen)?;
+        warn_if_black(path, &volume, window, &scalar);
         check_assumption(path, &scalar, file)?;
         let (frame, orientation) = match file.orient {
             Orient::Auto => {

@@ -356,3 +356,16 @@ pub fn settings_from(
     };
     Ok(settings)
 }
+
+/// The reading flags with the window `--preset` assumes (a CT preset's
+/// Hounsfield window, used for a CT file read with `--window auto`): what
+/// every front end passes to [`crate::input::load`] for a rendering.
+pub fn file_args_for(blend: &BlendFlags, file: &crate::flags::FileArgs) -> crate::flags::FileArgs {
+    crate::flags::FileArgs {
+        preset_window: blend
+            .preset
+            .as_deref()
+            .and_then(volshade_core::transfer_function::preset_window),
+        ..file.clone()
+    }
+}
