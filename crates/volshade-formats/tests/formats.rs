@@ -184,6 +184,19 @@ fn big_endian_samples_are_swapped() {
         raw.physical_values(0).collect::<Vec<_>>(),
         vec![-2.0, 300.0, 7.0, -1024.0]
     );
+    // A raw file longer than its layout is refused, the header size named.
+    let long = dir.join("long.raw");
+    let mut bytes = vec![0u8; 6];
+    bytes.extend_from_slice(&std::fs::read(dir.join("be.raw")).unwrap());
+    std::fs::write(&long, &bytes).unwrap();
+    let options = |skip| ReadOptions {
+        raw: Some(RawLayout { skip, ..layout }),
+        ..ReadOptions::default()
+    };
+    let e = open(&long, &options(0)).unwrap_err().to_string();
+    assert!(e.contains("long.raw") && e.contains("--raw-skip 6"), "{e}");
+    let skipped = open(&long, &options(6)).unwrap();
+    assert_eq!(skipped.data, raw.data);
 }
 
 /// A broken file, and what its error must say.

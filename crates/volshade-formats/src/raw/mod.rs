@@ -42,6 +42,24 @@ pub fn read(
     let spacing = check_spacing(path, "--raw-spacing", layout.spacing)?;
     let source = store.open(path)?;
     check_whole(&source, layout.skip, whole)?;
+    // A file longer than its layout is another layout, not a volume with
+    // a tail: refused rather than rendered as garbage.
+    let needed = layout.skip + whole as u64;
+    if source.len() > needed {
+        let [x, y, z] = layout.dims;
+        return Err(FormatError::header(
+            path,
+            "--raw-dims",
+            format!(
+                "{x},{y},{z} of {} with --raw-skip {} need {needed} bytes; the file holds {} (a header of {} bytes is --raw-skip {})",
+                layout.voxel_type.name(),
+                layout.skip,
+                source.len(),
+                source.len() - whole as u64,
+                source.len() - whole as u64
+            ),
+        ));
+    }
     let mut data = read_block(&source, layout.skip + skip, bytes, Compression::None)?;
     to_little_endian(&mut data, layout.voxel_type.bytes(), layout.big_endian);
     Ok(as_part(
