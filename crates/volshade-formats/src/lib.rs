@@ -29,6 +29,7 @@ pub mod samples;
 pub mod scalar_volume;
 pub mod slab;
 pub mod source;
+mod text_header;
 pub mod window;
 
 pub use error::FormatError;

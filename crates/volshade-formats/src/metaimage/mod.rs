@@ -20,6 +20,7 @@ use crate::scalar_volume::{
 };
 use crate::slab::{as_part, samples_to_read, SlabChoice};
 use crate::source::Store;
+use crate::text_header::TextFields;
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
@@ -143,7 +144,7 @@ pub fn read(
 
 /// The header's `Key = Value` lines, up to and including `ElementDataFile`.
 struct Header {
-    fields: Vec<(String, String)>,
+    fields: TextFields,
     /// Bytes up to the end of the `ElementDataFile` line.
     bytes: u64,
 }
@@ -191,20 +192,18 @@ impl Header {
                 "is missing: not a MetaImage header",
             ));
         }
-        Ok(Header { fields, bytes })
+        Ok(Header {
+            fields: TextFields(fields),
+            bytes,
+        })
     }
 
     fn get(&self, key: &str) -> Option<&str> {
-        self.fields
-            .iter()
-            .rev()
-            .find(|(k, _)| k == key)
-            .map(|(_, v)| v.as_str())
+        self.fields.get(key)
     }
 
     fn require(&self, path: &Path, key: &'static str) -> Result<&str, FormatError> {
-        self.get(key)
-            .ok_or_else(|| FormatError::header(path, key, "is missing"))
+        self.fields.require(path, key)
     }
 
     fn truthy(&self, key: &str) -> bool {

@@ -28,6 +28,7 @@ use crate::scalar_volume::{
 };
 use crate::slab::{as_part, samples_to_read, SlabChoice};
 use crate::source::{SourceReader, Store};
+use crate::text_header::TextFields;
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
@@ -175,7 +176,7 @@ pub fn read(
 /// The header's `field: value` lines, as read up to the blank line.
 struct Header {
     /// Lower-case field names with their trimmed values, in file order.
-    fields: Vec<(String, String)>,
+    fields: TextFields,
     /// Bytes up to and including the blank line (or the header's end).
     bytes: u64,
     /// Whether the blank line that ends an attached header was seen.
@@ -225,24 +226,18 @@ impl Header {
             fields.push((key.trim().to_ascii_lowercase(), value.trim().to_string()));
         }
         Ok(Header {
-            fields,
+            fields: TextFields(fields),
             bytes,
             ended,
         })
     }
 
-    /// The last value given for `key`, as NRRD readers take it.
     fn get(&self, key: &str) -> Option<&str> {
-        self.fields
-            .iter()
-            .rev()
-            .find(|(k, _)| k == key)
-            .map(|(_, v)| v.as_str())
+        self.fields.get(key)
     }
 
     fn require(&self, path: &Path, key: &'static str) -> Result<&str, FormatError> {
-        self.get(key)
-            .ok_or_else(|| FormatError::header(path, key, "is missing"))
+        self.fields.require(path, key)
     }
 
     /// The detached data file, relative to the header's folder; `None` when
