@@ -1702,6 +1702,25 @@ fn issue37_14_ignored_flags_are_refused_and_messages_quote_little() {
     assert!(!out.exists());
 }
 
+/// An unoriented 8-bit NRRD of `n`³ voxels, voxel (x, y, z) = `value`,
+/// x fastest: how a test states a scan with no orientation.
+fn unoriented_nrrd(name: &str, n: usize, value: impl Fn(f64, f64, f64) -> u8) -> PathBuf {
+    let mut file = format!(
+        "NRRD0004\ntype: uint8\ndimension: 3\nsizes: {n} {n} {n}\nspacings: 1 1 1\nencoding: raw\n\n"
+    )
+    .into_bytes();
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                file.push(value(x as f64, y as f64, z as f64));
+            }
+        }
+    }
+    let path = scratch(name);
+    std::fs::write(&path, &file).unwrap();
+    path
+}
+
 /// An axial stack in DICOM row order (rows run toward posterior, columns
 /// toward the patient's left), written as NRRD with no orientation: the
 /// default reading takes it as LPS, as ITK and 3D Slicer do, so the
@@ -1709,32 +1728,20 @@ fn issue37_14_ignored_flags_are_refused_and_messages_quote_little() {
 /// the other; `info` and `--json` say what was assumed.
 #[test]
 fn an_unoriented_nrrd_stack_in_dicom_row_order_is_shown_from_the_front() {
-    let n = 64usize;
     // A small sphere at low rows (anterior in DICOM order) in front of a
     // large one at high rows (posterior), both on the stack's axis.
     let inside = |x: f64, y: f64, z: f64, c: [f64; 3], r: f64| {
         (x - c[0]).powi(2) + (y - c[1]).powi(2) + (z - c[2]).powi(2) < r * r
     };
-    let mut voxels = vec![0u8; n * n * n];
-    for z in 0..n {
-        for y in 0..n {
-            for x in 0..n {
-                let (fx, fy, fz) = (x as f64, y as f64, z as f64);
-                if inside(fx, fy, fz, [32.0, 14.0, 32.0], 8.0)
-                    || inside(fx, fy, fz, [32.0, 42.0, 32.0], 18.0)
-                {
-                    voxels[x + n * (y + n * z)] = 200;
-                }
-            }
+    let path = unoriented_nrrd("dicom-order.nrrd", 64, |x, y, z| {
+        let small = inside(x, y, z, [32.0, 14.0, 32.0], 8.0);
+        let large = inside(x, y, z, [32.0, 42.0, 32.0], 18.0);
+        if small || large {
+            200
+        } else {
+            0
         }
-    }
-    let path = scratch("dicom-order.nrrd");
-    let mut file = format!(
-        "NRRD0004\ntype: uint8\ndimension: 3\nsizes: {n} {n} {n}\nspacings: 1 1 1\nencoding: raw\n\n"
-    )
-    .into_bytes();
-    file.extend_from_slice(&voxels);
-    std::fs::write(&path, &file).unwrap();
+    });
     let input = path.to_str().unwrap();
     // The mean grey on a ring just inside the small sphere's silhouette:
     // dark where the small sphere is in front (its rim grazes the view),
@@ -1834,28 +1841,15 @@ fn an_unoriented_nrrd_stack_in_dicom_row_order_is_shown_from_the_front() {
 /// line naming the window and the data's range.
 #[test]
 fn eight_bit_scans_are_windowed_to_their_range_and_a_black_window_is_named() {
-    let n = 64usize;
-    let mut voxels = vec![0u8; n * n * n];
-    for z in 0..n {
-        for y in 0..n {
-            for x in 0..n {
-                let r = ((x as f64 - 31.5).powi(2)
-                    + (y as f64 - 31.5).powi(2)
-                    + (z as f64 - 31.5).powi(2))
-                .sqrt();
-                let v = if r < 20.0 {
-                    100.0 + 30.0 * (x as f64 / 3.0).sin()
-                } else {
-                    130.0 * (1.0 - (r - 20.0) / 4.0)
-                };
-                voxels[x + n * (y + n * z)] = v.clamp(0.0, 130.0) as u8;
-            }
-        }
-    }
-    let path = scratch("brain8.nrrd");
-    let mut file = format!("NRRD0004\ntype: uint8\ndimension: 3\nsizes: {n} {n} {n}\nspacings: 1 1 1\nencoding: raw\n\n").into_bytes();
-    file.extend_from_slice(&voxels);
-    std::fs::write(&path, &file).unwrap();
+    let path = unoriented_nrrd("brain8.nrrd", 64, |x, y, z| {
+        let r = ((x - 31.5).powi(2) + (y - 31.5).powi(2) + (z - 31.5).powi(2)).sqrt();
+        let v = if r < 20.0 {
+            100.0 + 30.0 * (x / 3.0).sin()
+        } else {
+            130.0 * (1.0 - (r - 20.0) / 4.0)
+        };
+        v.clamp(0.0, 130.0) as u8
+    });
     let input = path.to_str().unwrap();
     let brightest = |extra: &[&str]| -> (u8, serde_json::Value) {
         let out = scratch("brain8.png");
