@@ -18,6 +18,22 @@ impl TextFields {
             .map(|(_, v)| v.as_str())
     }
 
+    /// The number of axes `key` states: 2, 3 or 4 (the spatial axes, then
+    /// time points).
+    pub(crate) fn dimension(&self, path: &Path, key: &'static str) -> Result<usize, FormatError> {
+        let n: usize = self
+            .require(path, key)?
+            .parse()
+            .map_err(|_| FormatError::header(path, key, "is not a whole number"))?;
+        if !(2..=4).contains(&n) {
+            return Err(FormatError::unsupported(
+                path,
+                format!("{key} {n} (2, 3 or 4 are read)"),
+            ));
+        }
+        Ok(n)
+    }
+
     /// [`TextFields::get`], or the error that `key` is missing.
     pub(crate) fn require(&self, path: &Path, key: &'static str) -> Result<&str, FormatError> {
         self.get(key)

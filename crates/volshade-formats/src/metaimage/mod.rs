@@ -224,16 +224,7 @@ struct Layout {
 
 impl Layout {
     fn of(header: &Header, path: &Path) -> Result<Self, FormatError> {
-        let ndims: usize = header
-            .require(path, "NDims")?
-            .parse()
-            .map_err(|_| FormatError::header(path, "NDims", "is not a whole number"))?;
-        if !(2..=4).contains(&ndims) {
-            return Err(FormatError::unsupported(
-                path,
-                format!("NDims {ndims} (2, 3 or 4 are read)"),
-            ));
-        }
+        let ndims = header.fields.dimension(path, "NDims")?;
         let sz = sizes(header.require(path, "DimSize")?)
             .filter(|s| s.len() == ndims)
             .ok_or_else(|| {

@@ -336,16 +336,7 @@ impl Layout {
         let type_text = header.require(path, "type")?;
         let voxel_type = voxel_type_of(type_text)
             .ok_or_else(|| FormatError::unsupported(path, format!("type '{type_text}'")))?;
-        let dimension: usize = header
-            .require(path, "dimension")?
-            .parse()
-            .map_err(|_| FormatError::header(path, "dimension", "is not a whole number"))?;
-        if !(2..=4).contains(&dimension) {
-            return Err(FormatError::unsupported(
-                path,
-                format!("dimension {dimension} (2, 3 or 4 are read)"),
-            ));
-        }
+        let dimension = header.fields.dimension(path, "dimension")?;
         let sz = sizes(header.require(path, "sizes")?)
             .ok_or_else(|| FormatError::header(path, "sizes", "is not a list of whole numbers"))?;
         if sz.len() != dimension {
