@@ -88,6 +88,17 @@ pub fn auto_window(volume: &ScalarVolume, t: usize) -> [f64; 2] {
     auto_window_of(volume.physical_values(t).step_by(stride).collect())
 }
 
+/// The window a CT preset assumes, for data whose automatic window says
+/// Hounsfield units (below −500 and above 500), else the automatic window:
+/// one rule for every front end, on the window every process computes
+/// alike.
+pub fn preset_or_auto(auto: [f64; 2], preset: Option<[f64; 2]>) -> [f64; 2] {
+    match preset {
+        Some(window) if auto[0] < -500.0 && auto[1] > 500.0 => window,
+        _ => auto,
+    }
+}
+
 /// The automatic window samples every `stride`-th value (by stream index)
 /// of a time point of `voxels` values: about two million of them.
 pub fn auto_window_stride(voxels: usize) -> usize {

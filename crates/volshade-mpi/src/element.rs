@@ -30,7 +30,7 @@ use volshade_core::sort_last::{
 use volshade_core::{GeneratedVolume, Volume};
 use volshade_formats::patient_frame::PatientFrame;
 use volshade_formats::slab::SlabChoice;
-use volshade_formats::window::{auto_window_of, auto_window_stride, to_grey};
+use volshade_formats::window::{auto_window_of, auto_window_stride, preset_or_auto, to_grey};
 use volshade_formats::{FormatError, ScalarVolume, Window};
 use volshade_settings::flags::{FileArgs, InputArgs, Orient, RenderFlags};
 use volshade_settings::input::{read_options, Generator};
@@ -85,7 +85,8 @@ pub fn load(
     flags: &RenderFlags,
     memory_limit: u64,
 ) -> Result<Element, Failed> {
-    let (file, threads) = (&input.file, input.threads());
+    let file = &volshade_settings::settings::file_args_for(&flags.blend, &input.file);
+    let threads = input.threads();
     let spec = input.input.as_deref().unwrap_or("sphere").to_string();
     let ghosts = ghosts_to_read(&flags.estimator);
     let generator = ranks.agree(Generator::of(&spec))?;
@@ -201,7 +202,7 @@ fn streamed(
                 .filter(|(i, _)| (first + i - skip).is_multiple_of(stride))
                 .map(|(_, v)| v)
                 .collect();
-            auto_window_of(ranks.gather_all(&mine))
+            preset_or_auto(auto_window_of(ranks.gather_all(&mine)), file.preset_window)
         }
     };
     ranks.agree((|| {

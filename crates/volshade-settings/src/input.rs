@@ -223,15 +223,16 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
 }
 
 /// The window a file is read with: `--window`, else for a file in
-/// Hounsfield units (values below −500 and above 500) the window its CT
-/// preset assumes, else `auto`.
+/// Hounsfield units the window its CT preset assumes
+/// (`window::preset_or_auto`), else `auto`.
 fn window_for(file: &FileArgs, scalar: &ScalarVolume) -> volshade_formats::Window {
+    use volshade_formats::window::{auto_window, preset_or_auto};
     use volshade_formats::Window;
     match (file.window, file.preset_window) {
-        (Window::Auto, Some([low, high])) => match scalar.value_range() {
-            Some([min, max]) if min < -500.0 && max > 500.0 => Window::Range { low, high },
-            _ => Window::Auto,
-        },
+        (Window::Auto, Some(preset)) => {
+            let [low, high] = preset_or_auto(auto_window(scalar, file.time), Some(preset));
+            Window::Range { low, high }
+        }
         (window, _) => window,
     }
 }
