@@ -97,6 +97,11 @@ pub fn run(args: InfoArgs) -> Result<()> {
                 "orientation  none stated: assumed {code} (each index axis increases toward; {by})"
             );
         }
+        if let Err(sheared) = volshade_formats::patient_frame::check_orthogonal(&v) {
+            let text = sheared.to_string();
+            let why = text.split("orientation: ").nth(1).unwrap_or(&text);
+            out!("geometry     {why}");
+        }
         let [low, high] = extent;
         out!(
             "extent       x {}..{}, y {}..{}, z {}..{} mm (RAS, voxel centres)",

@@ -1900,3 +1900,35 @@ fn eight_bit_scans_are_windowed_to_their_range_and_a_black_window_is_named() {
         "{e}"
     );
 }
+
+/// A sheared grid (axes not at right angles, as a tilted gantry writes)
+/// is not silently orthogonalised: rendering refuses it naming the angle,
+/// `info` prints it, `--orient none` reads the stored axes.
+#[test]
+fn a_sheared_grid_is_named_not_orthogonalised() {
+    let path = scratch("sheared.nrrd");
+    let mut file = b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 8 8 8\nspace: left-posterior-superior\nspace directions: (1,0,0) (0.2,1,0) (0,0,1)\nencoding: raw\n\n".to_vec();
+    file.extend((0..512).map(|i| if i % 64 > 20 { 200u8 } else { 0 }));
+    std::fs::write(&path, &file).unwrap();
+    let input = path.to_str().unwrap();
+    let out = scratch("sheared.png");
+    let o = volshade(&["render", input, "-o", out.to_str().unwrap()]);
+    assert!(!o.status.success() && !out.exists());
+    let e = stderr(&o);
+    assert!(
+        e.contains("sheared.nrrd") && e.contains("78.69°") && e.lines().count() == 1,
+        "{e}"
+    );
+    let o = volshade(&["info", input]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("78.69°"));
+    let o = volshade(&[
+        "render",
+        input,
+        "--orient",
+        "none",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

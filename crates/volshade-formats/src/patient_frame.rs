@@ -299,6 +299,36 @@ impl PatientFrame {
     }
 }
 
+/// Most |cos| between two stated axes taken as orthogonal (0.06°).
+const MAX_SHEAR_COSINE: f64 = 1e-3;
+
+/// A file whose stated axes are not at right angles (a sheared grid, such
+/// as a tilted CT gantry's) is refused where it would be placed: the
+/// renderer draws orthogonal grids, and orthogonalising silently would
+/// print and render another geometry than the file's.
+pub fn check_orthogonal(volume: &ScalarVolume) -> Result<(), crate::error::FormatError> {
+    if !volume.oriented {
+        return Ok(());
+    }
+    let d = volume.direction;
+    let column = |c: usize| [d[0][c], d[1][c], d[2][c]];
+    for (a, b) in [(0, 1), (0, 2), (1, 2)] {
+        let cos = dot(column(a), column(b)).clamp(-1.0, 1.0);
+        if cos.abs() > MAX_SHEAR_COSINE {
+            let path = volume.sources.first().cloned().unwrap_or_default();
+            return Err(crate::error::FormatError::header(
+                &path,
+                "orientation",
+                format!(
+                    "stored axes {a} and {b} meet at {:.2}° (a sheared grid, e.g. a tilted gantry); volshade draws orthogonal grids: resample it, or --orient none reads the stored axes",
+                    cos.acos().to_degrees()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The axis of a grid much thinner than both others, if any.
 fn slab_axis(dims: [usize; 3], spacing: [f64; 3]) -> Option<usize> {
     let e = [0, 1, 2].map(|k| dims[k] as f64 * spacing[k]);

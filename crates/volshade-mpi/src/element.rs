@@ -230,6 +230,9 @@ fn streamed(
         if scalar.oriented && file.assume_orientation.is_some() {
             anyhow::bail!("--assume-orientation: {} states its orientation; --orient none reads its stored axes instead", path.display());
         }
+        if file.orient == Orient::Auto {
+            volshade_formats::patient_frame::check_orthogonal(&scalar)?;
+        }
         let (frame, orientation) = placed(&scalar, file.orient, file.assume_orientation);
         Ok(Element {
             slab,

@@ -400,12 +400,21 @@ fn read<'py>(py: Python<'py>, path: &str, flags: Vec<String>) -> PyResult<Bound<
         &scalar,
         parsed.file.assume_orientation,
     );
+    // The file's own affine (LPS → RAS), sheared or not; the frame's
+    // (orthogonal) for a file that states none.
     let mut affine = [[0.0f64; 4]; 4];
     for r in 0..3 {
+        let flip = if r < 2 { -1.0 } else { 1.0 };
         for c in 0..3 {
-            affine[r][c] = frame.axes[c][r] * frame.spacing[c];
+            affine[r][c] = match scalar.oriented {
+                true => flip * scalar.direction[r][c] * scalar.spacing[c],
+                false => frame.axes[c][r] * frame.spacing[c],
+            };
         }
-        affine[r][3] = frame.origin[r];
+        affine[r][3] = match scalar.oriented {
+            true => flip * scalar.origin[r],
+            false => frame.origin[r],
+        };
     }
     affine[3][3] = 1.0;
     let window = volshade_formats::window::auto_window(&scalar, 0);

@@ -329,6 +329,9 @@ impl Series {
         let (volume, window) = volshade_formats::window::to_grey(path, &scalar, file.time, chosen)?;
         warn_if_black(path, &volume, window, &scalar);
         check_assumption(path, &scalar, file)?;
+        if file.orient == Orient::Auto {
+            volshade_formats::patient_frame::check_orthogonal(&scalar)?;
+        }
         let (frame, orientation) = match file.orient {
             Orient::Auto => {
                 let frame = PatientFrame::of_assuming(&scalar, file.assume_orientation);
