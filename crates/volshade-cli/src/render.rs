@@ -28,6 +28,10 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
     let settings = settings(&args.flags, &input, threads)?;
     let threshold = settings.threshold;
     let frame = render(&input.volume, &settings)?;
+    if let Some(note) = volshade_settings::settings::interpolation_note(&frame.plan, &input.volume)
+    {
+        eprintln!("{note}");
+    }
 
     let encoded_at = Instant::now();
     let image = &frame.image;
@@ -88,6 +92,10 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "colour": settings.blend.colour().map(|c| c.describe()),
             "interpolated": frame.plan.resample.map(|r| serde_json::json!({
                 "axis": (["x", "y", "z"][r.axis]), "planes_per_slice": r.factor, "grid": frame.plan.dims,
+                "planes_asked": volshade_core::plane_interpolator::Resample::asked(
+                    input.volume.dims(),
+                    input.volume.spacing(),
+                ),
             })),
             "ms": serde_json::Value::Null,
         });

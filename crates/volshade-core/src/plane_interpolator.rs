@@ -73,10 +73,28 @@ pub struct Resample {
     pub kernel: Kernel,
 }
 
+/// Most voxels a grid with inserted planes may hold (2²⁸: 256 MB of
+/// samples, and what the stages keep per voxel on top).
+pub const MAX_GRID_VOXELS: u64 = 1 << 28;
+
 impl Resample {
+    /// The planes per slice the spacing asks (the coarsest axis's ratio to
+    /// the finest, whole, at most `MAX_FACTOR`), if it asks for any; the
+    /// plan may insert fewer ([`Resample::decide`]).
+    pub fn asked(dims: [usize; 3], spacing: [f64; 3]) -> Option<usize> {
+        let finest = spacing.iter().cloned().fold(f64::INFINITY, f64::min);
+        let axis = (0..3).max_by(|&a, &b| spacing[a].total_cmp(&spacing[b]))?;
+        let ratio = spacing[axis] / finest;
+        (ratio > MIN_RATIO && dims[axis] >= 2)
+            .then(|| (ratio.round() as usize).clamp(2, MAX_FACTOR))
+    }
+
     /// The resampling `interpolation` asks of a grid of `dims` and
     /// `spacing`, if any: the coarsest axis, a whole factor near its ratio
-    /// to the finest spacing, cut so the grid stays within the volume limits.
+    /// to the finest spacing, cut so the grid stays within the volume limits
+    /// and within [`MAX_GRID_VOXELS`] (the stages' buffers grow with the
+    /// grid: a small file declaring thin planes and thick slices must not
+    /// ask for gigabytes).
     pub fn decide(
         interpolation: Interpolation,
         dims: [usize; 3],
@@ -94,17 +112,17 @@ impl Resample {
             return None;
         }
         let mut factor = (ratio.round() as usize).clamp(2, MAX_FACTOR);
-        while factor > 1
-            && check_dimensions(
-                Resample {
-                    axis,
-                    factor,
-                    kernel,
-                }
-                .dims(dims),
-            )
-            .is_err()
-        {
+        let too_big = |factor: usize| {
+            let grid = Resample {
+                axis,
+                factor,
+                kernel,
+            }
+            .dims(dims);
+            check_dimensions(grid).is_err()
+                || grid.iter().map(|&d| d as u64).product::<u64>() > MAX_GRID_VOXELS
+        };
+        while factor > 1 && too_big(factor) {
             factor -= 1;
         }
         (factor > 1).then_some(Resample {
@@ -327,6 +345,24 @@ fn numbered_planes(out: &mut [u8], plane: usize, first: usize) -> Vec<(usize, &m
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_grid_that_would_pass_the_budget_gets_fewer_planes_and_says_what_was_asked() {
+        // A small file may declare 1024 × 1024 × 64 with 16 mm slices:
+        // sixteen planes a slice would make a 1 G voxel grid.
+        let (dims, spacing) = ([1024, 1024, 64], [1.0, 1.0, 16.0]);
+        assert_eq!(Resample::asked(dims, spacing), Some(16));
+        let r = Resample::decide(Interpolation::Linear, dims, spacing).unwrap();
+        let grid: u64 = r.dims(dims).iter().map(|&d| d as u64).product();
+        assert!(grid <= MAX_GRID_VOXELS, "{grid}");
+        assert_eq!(r.factor, 4, "the largest factor within the budget");
+        // Within the budget the spacing's factor stands.
+        let r = Resample::decide(Interpolation::Linear, [256, 256, 20], [1.0, 1.0, 8.0]).unwrap();
+        assert_eq!(
+            (r.factor, Resample::asked([256, 256, 20], [1.0, 1.0, 8.0])),
+            (8, Some(8))
+        );
+    }
 
     #[test]
     fn only_a_coarse_axis_is_resampled_and_by_a_whole_factor() {

@@ -431,11 +431,64 @@ impl GeneratedVolume {
                 }
             }
         };
-        Ok(GeneratedVolume {
+        let generated = GeneratedVolume {
             shape,
             dims,
             supersample,
-        })
+        };
+        generated.check_cost().map_err(fail)?;
+        Ok(generated)
+    }
+
+    /// The sub-points voxelising tests, about: the voxels within a
+    /// half-diagonal of the surface (its area times √3, at most the grid)
+    /// times supersample³.
+    pub fn sub_points(&self) -> f64 {
+        let area = match self.shape {
+            Shape::Sphere { radius, .. } => 4.0 * std::f64::consts::PI * radius * radius,
+            Shape::Ellipsoid { radii, .. } => {
+                let r = radii.iter().cloned().fold(0.0, f64::max);
+                4.0 * std::f64::consts::PI * r * r
+            }
+            Shape::Box {
+                half_extents: h, ..
+            } => 8.0 * (h[0] * h[1] + h[1] * h[2] + h[0] * h[2]),
+            Shape::Cylinder {
+                radius,
+                half_length,
+                ..
+            } => 2.0 * std::f64::consts::PI * radius * (2.0 * half_length + radius),
+            Shape::Torus {
+                major_radius,
+                minor_radius,
+                ..
+            } => 4.0 * std::f64::consts::PI.powi(2) * major_radius * minor_radius,
+        };
+        let voxels = self.dims.iter().map(|&d| d as f64).product::<f64>();
+        (area * 3f64.sqrt()).min(voxels) * (self.supersample as f64).powi(3)
+    }
+
+    /// Refuse parameters that combine into minutes of voxelising.
+    fn check_cost(&self) -> Result<(), String> {
+        let cost = self.sub_points();
+        if cost <= MAX_SUB_POINTS {
+            return Ok(());
+        }
+        let most = (1..self.supersample)
+            .rev()
+            .find(|&s| {
+                GeneratedVolume {
+                    supersample: s,
+                    ..*self
+                }
+                .sub_points()
+                    <= MAX_SUB_POINTS
+            })
+            .unwrap_or(1);
+        Err(format!(
+            "supersample {} at this size tests about {cost:.1e} sub-points, minutes of work (at most {MAX_SUB_POINTS:.1e}); supersample {most} or less here",
+            self.supersample
+        ))
     }
 
     /// Voxelise with up to `threads` threads (the result does not depend on it).
@@ -451,6 +504,10 @@ impl GeneratedVolume {
         voxelise_planes(&self.shape, self.dims, self.supersample, planes, threads)
     }
 }
+
+/// Most sub-points a generated volume may cost (about ten seconds on two
+/// cores).
+pub const MAX_SUB_POINTS: f64 = (1u64 << 34) as f64;
 
 /// Voxelise `shape` into a grid of `dims` voxels with `supersample`³
 /// sub-points per voxel, on up to `threads` threads (each owns a slab of
@@ -734,6 +791,35 @@ fn voxelise_plane(shape: &Shape, [nx, ny]: [usize; 2], z: usize, supersample: u3
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn generated_volumes_that_would_take_minutes_are_refused_naming_what_fits() {
+        let e = GeneratedVolume::parse("sphere:size=1024,supersample=64")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("supersample 64") && e.contains("supersample 17 or less"),
+            "{e}"
+        );
+        let ok = GeneratedVolume::parse("sphere:size=1024,supersample=17").unwrap();
+        assert!(ok.sub_points() <= MAX_SUB_POINTS);
+        // The paper's sphere, and every default, stays well inside.
+        for spec in [
+            "sphere",
+            "sphere:size=64,supersample=16",
+            "torus",
+            "box",
+            "cylinder",
+            "ellipsoid",
+        ] {
+            let g = GeneratedVolume::parse(spec).unwrap();
+            assert!(
+                g.sub_points() < MAX_SUB_POINTS / 10.0,
+                "{spec}: {}",
+                g.sub_points()
+            );
+        }
+    }
 
     fn brute_force(shape: &Shape, dims: [usize; 3], s: u32) -> Vec<u8> {
         let total = (s * s * s) as u64;

@@ -369,3 +369,21 @@ pub fn file_args_for(blend: &BlendFlags, file: &crate::flags::FileArgs) -> crate
         ..file.clone()
     }
 }
+
+/// One line when the plan inserted fewer planes per slice than the spacing
+/// asks (the grid would have passed `MAX_GRID_VOXELS`), for the front end
+/// to print.
+pub fn interpolation_note(
+    plan: &volshade_core::render::FramePlan,
+    volume: &volshade_core::Volume,
+) -> Option<String> {
+    use volshade_core::plane_interpolator::{Resample, MAX_GRID_VOXELS};
+    let inserted = plan.resample?;
+    let asked = Resample::asked(volume.dims(), volume.spacing())?;
+    (asked > inserted.factor).then(|| {
+        format!(
+            "note: the slices ask for {asked} planes per slice; {} are inserted, keeping the grid ({:?}) within {MAX_GRID_VOXELS} voxels (--interpolate none draws the stored slices)",
+            inserted.factor, plan.dims
+        )
+    })
+}
