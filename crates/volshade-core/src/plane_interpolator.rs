@@ -391,7 +391,7 @@ mod tests {
                 kernel: Kernel::Linear
             })
         );
-        // Never more than 16 planes a step, and never past the voxel limit.
+        // Never more than 16 planes a step, and never past the grid budget.
         assert_eq!(
             Resample::decide(Interpolation::Linear, d, [1.0, 1.0, 100.0])
                 .unwrap()
@@ -399,10 +399,11 @@ mod tests {
             16
         );
         let huge =
-            Resample::decide(Interpolation::Linear, [2048, 2048, 200], [1.0, 1.0, 8.0]).unwrap();
-        assert!(check_dimensions(huge.dims([2048, 2048, 200])).is_ok());
+            Resample::decide(Interpolation::Linear, [1024, 1024, 60], [1.0, 1.0, 8.0]).unwrap();
+        assert!(check_dimensions(huge.dims([1024, 1024, 60])).is_ok());
         assert!((2..8).contains(&huge.factor), "{huge:?}");
-        // No factor fits: the stored grid.
+        // No factor fits (the stored grid alone is past the budget): the
+        // stored grid.
         assert_eq!(
             Resample::decide(Interpolation::Linear, [4096, 4096, 200], [1.0, 1.0, 8.0]),
             None
