@@ -648,3 +648,136 @@ fn dicom_without_the_preamble_is_read_when_it_opens_with_group_0008() {
         .to_string();
     assert!(e.contains("other.dcm"), "{e}");
 }
+
+/// A lossless JPEG (process 14, first-order prediction, selection value 1)
+/// of 16-bit samples, encoded here by the book (ITU-T T.81 annex H) with a
+/// Huffman table of our own: the reference the decoder is held to.
+fn lossless_jpeg(width: usize, height: usize, samples: &[u16]) -> Vec<u8> {
+    // Code lengths for difference categories 0..=16 (Kraft sum < 1, so no
+    // code is all ones), and the canonical codes they give.
+    let lengths: [u8; 17] = [2, 3, 3, 3, 3, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14];
+    let mut codes = [(0u32, 0u8); 17];
+    let (mut code, mut length) = (0u32, 1u8);
+    let mut order: Vec<usize> = (0..17).collect();
+    order.sort_by_key(|&s| (lengths[s], s));
+    for &s in &order {
+        while length < lengths[s] {
+            code <<= 1;
+            length += 1;
+        }
+        codes[s] = (code, length);
+        code += 1;
+    }
+    let mut out = vec![0xFF, 0xD8];
+    // SOF3: precision 16, one component.
+    out.extend_from_slice(&[0xFF, 0xC3, 0, 11, 16]);
+    out.extend_from_slice(&(height as u16).to_be_bytes());
+    out.extend_from_slice(&(width as u16).to_be_bytes());
+    out.extend_from_slice(&[1, 1, 0x11, 0]);
+    // DHT: table 0, DC class.
+    let mut counts = [0u8; 16];
+    for &l in &lengths {
+        counts[l as usize - 1] += 1;
+    }
+    out.extend_from_slice(&[0xFF, 0xC4]);
+    out.extend_from_slice(&((2 + 1 + 16 + 17) as u16).to_be_bytes());
+    out.push(0x00);
+    out.extend_from_slice(&counts);
+    out.extend(order.iter().map(|&s| s as u8));
+    // SOS: predictor 1, no point transform.
+    out.extend_from_slice(&[0xFF, 0xDA, 0, 8, 1, 1, 0x00, 1, 0, 0]);
+    let (mut bits, mut held) = (0u64, 0u32);
+    let mut put = |out: &mut Vec<u8>, value: u32, n: u8| {
+        bits = (bits << n) | (value as u64 & ((1u64 << n) - 1));
+        held += n as u32;
+        while held >= 8 {
+            let byte = (bits >> (held - 8)) as u8;
+            out.push(byte);
+            if byte == 0xFF {
+                out.push(0);
+            }
+            held -= 8;
+        }
+    };
+    for y in 0..height {
+        for x in 0..width {
+            let prediction = match (x, y) {
+                (0, 0) => 1 << 15,
+                (0, _) => samples[(y - 1) * width] as i32,
+                _ => samples[y * width + x - 1] as i32,
+            };
+            let d = (samples[y * width + x] as i32 - prediction).rem_euclid(1 << 16);
+            let d = if d >= 1 << 15 { d - (1 << 16) } else { d };
+            let category = if d == 0 {
+                0
+            } else {
+                32 - d.unsigned_abs().leading_zeros()
+            } as usize;
+            let (code, n) = codes[category];
+            put(&mut out, code, n);
+            if category > 0 && category < 16 {
+                let extra = if d >= 0 { d } else { d + (1 << category) - 1 };
+                put(&mut out, extra as u32, category as u8);
+            }
+        }
+    }
+    // Pad the last byte with ones.
+    put(&mut out, 0x7F, 7);
+    out.extend_from_slice(&[0xFF, 0xD9]);
+    out
+}
+
+/// The same slice under JPEG lossless and native: equal samples, signed
+/// values included.
+#[test]
+fn jpeg_lossless_dicom_holds_its_samples() {
+    let dir = scratch("jpeg-lossless");
+    let (columns, rows) = (13usize, 7usize);
+    let pixels: Vec<i16> = (0..rows * columns)
+        .map(|i| ((i as i32 * 977) % 3001 - 1200) as i16)
+        .collect();
+    let native = dicom_bytes(&DicomSlice {
+        rows: rows as u16,
+        columns: columns as u16,
+        pixels: pixels.clone(),
+        ..DicomSlice::default()
+    });
+    let mut compressed = dicom_bytes(&DicomSlice {
+        rows: rows as u16,
+        columns: columns as u16,
+        pixels: pixels.clone(),
+        transfer_syntax: "1.2.840.10008.1.2.4.70",
+        ..DicomSlice::default()
+    });
+    // Replace the native pixel data element (the last) by encapsulated
+    // fragments: an empty offset table, the codestream, the delimiter.
+    let tag = [0xE0, 0x7F, 0x10, 0x00, b'O', b'W'];
+    let at = compressed.windows(6).rposition(|w| w == tag).unwrap();
+    compressed.truncate(at);
+    let mut jpeg = lossless_jpeg(
+        columns,
+        rows,
+        &pixels.iter().map(|&p| p as u16).collect::<Vec<_>>(),
+    );
+    if jpeg.len() % 2 == 1 {
+        jpeg.push(0);
+    }
+    compressed.extend_from_slice(&[
+        0xE0, 0x7F, 0x10, 0x00, b'O', b'B', 0, 0, 0xFF, 0xFF, 0xFF, 0xFF,
+    ]);
+    compressed.extend_from_slice(&[0xFE, 0xFF, 0x00, 0xE0, 0, 0, 0, 0]);
+    compressed.extend_from_slice(&[0xFE, 0xFF, 0x00, 0xE0]);
+    compressed.extend_from_slice(&(jpeg.len() as u32).to_le_bytes());
+    compressed.extend_from_slice(&jpeg);
+    compressed.extend_from_slice(&[0xFE, 0xFF, 0xDD, 0xE0, 0, 0, 0, 0]);
+    let (a, b) = (dir.join("native.dcm"), dir.join("lossless.dcm"));
+    std::fs::write(&a, &native).unwrap();
+    std::fs::write(&b, &compressed).unwrap();
+    let want = open(&a, &ReadOptions::default()).unwrap();
+    let got = open(&b, &ReadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((got.dims, got.voxel_type), (want.dims, want.voxel_type));
+    assert_eq!(
+        got.data, want.data,
+        "JPEG lossless decodes to the native samples"
+    );
+}
