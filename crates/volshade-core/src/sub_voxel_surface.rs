@@ -17,9 +17,14 @@
 //! ray, and the front voxel of its pixel is at most as deep as it, so the
 //! first crossing is no nearer than the shallowest front within reach less
 //! the cell's depth `margin`, and no deeper than the deepest front plus
-//! it. The ray marches that interval in half-voxel steps and the crossing
-//! is bisected to 1/512 of a voxel; the field's crossing at threshold − ½
-//! is the continuous form of "value ≥ threshold". The point is shaded with
+//! it. The ray marches that interval in half-voxel steps, starting a
+//! cell's depth before the pixel's own front (from the interval's start
+//! when the pixel has no front, or when the ray is already inside there:
+//! a thin structure nearer than the own front, within reach, can be
+//! missed; the sphere tests bound what that costs at silhouettes). The
+//! crossing is bisected three times and the field taken as linear over
+//! the last 1/16 voxel; the field's crossing at threshold − ½ is the
+//! continuous form of "value ≥ threshold". The point is shaded with
 //! the estimator's gradients of the cell's eight voxels interpolated
 //! trilinearly, through the frame's own shading stage (table or double
 //! precision), so the light, the table and the estimator are the frame's.

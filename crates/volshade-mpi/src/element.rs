@@ -227,9 +227,7 @@ fn streamed(
             part.held.clone(),
             grey.voxels().to_vec(),
         )?;
-        if scalar.oriented && file.assume_orientation.is_some() {
-            anyhow::bail!("--assume-orientation: {} states its orientation; --orient none reads its stored axes instead", path.display());
-        }
+        volshade_settings::input::check_assumption(path, &scalar, file)?;
         if file.orient == Orient::Auto {
             volshade_formats::patient_frame::check_orthogonal(&scalar)?;
         }

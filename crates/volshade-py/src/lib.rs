@@ -391,11 +391,7 @@ fn read<'py>(py: Python<'py>, path: &str, flags: Vec<String>) -> PyResult<Bound<
     let scalar = py
         .detach(|| volshade_formats::open(&p, &options))
         .map_err(|e| error(e.into()))?;
-    if scalar.oriented && parsed.file.assume_orientation.is_some() {
-        return Err(PyValueError::new_err(format!(
-            "assume_orientation: {path} states its orientation; orient=\"none\" reads its stored axes instead"
-        )));
-    }
+    volshade_settings::input::check_assumption(&p, &scalar, &parsed.file).map_err(error)?;
     let frame = volshade_formats::patient_frame::PatientFrame::of_assuming(
         &scalar,
         parsed.file.assume_orientation,

@@ -258,7 +258,7 @@ fn warn_if_black(path: &Path, volume: &Volume, window: [f64; 2], scalar: &Scalar
 
 /// `--assume-orientation` states what a file does not: one that states its
 /// own is refused rather than silently overridden.
-fn check_assumption(path: &Path, scalar: &ScalarVolume, file: &FileArgs) -> Result<()> {
+pub fn check_assumption(path: &Path, scalar: &ScalarVolume, file: &FileArgs) -> Result<()> {
     if scalar.oriented && file.assume_orientation.is_some() {
         bail!(
             "--assume-orientation: {} states its orientation ({}); --orient none reads its stored axes instead",
