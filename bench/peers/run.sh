@@ -5,6 +5,8 @@
 #   bash bench/peers/run.sh [ROUNDS] [FRAMES]
 #   PEER_SURFACE=0 bash bench/peers/run.sh ...   # only the translucent cases
 #   VOLSHADE_BASELINE=/path/to/older/volshade bash bench/peers/run.sh ...
+#   PEER_INTEGRATION=pre-integrated bash bench/peers/run.sh ...   # volshade's default composite
+#                                   # (default here: pre-classified, VolPack's own order)
 #
 # With VOLSHADE_BASELINE set, an older build's static mode (2 threads) runs
 # in the same rounds too (column base2), so a change is measured against
@@ -40,6 +42,7 @@ CASES=(
   "sphere-256|sphere:size=256,supersample=1||512x512|128"
 )
 BASELINE="${VOLSHADE_BASELINE:-}"
+INTEGRATION="${PEER_INTEGRATION:-pre-classified}"
 
 field() { sed -n "s/.*\"$1\": *\([0-9.e-]*\).*/\1/p" | head -1; }
 ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.3f", a / b }'; }
@@ -109,7 +112,7 @@ for c in "${TCASES[@]}"; do
   st=(); sm=(); sc=(); mp=(); vp=()
   for r in $(seq "$ROUNDS"); do
     json=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode both --frames "$FRAMES" \
-      --blend composite --opacity "$lo:0,$hi:$a" --json)
+      --blend composite --opacity "$lo:0,$hi:$a" --integration "$INTEGRATION" --json)
     rows=$(echo "$json" | sed 's/{"blend"/\n{"blend"/g; s/{"cpu"/\n{"cpu"/g')
     s2=$(echo "$rows" | grep '"mode":"static"' | grep '"threads":2,' | field ms_per_frame)
     t2=$(echo "$rows" | grep '"mode":"streaming"' | grep '"threads":2,' | field ms_per_frame)
@@ -117,7 +120,7 @@ for c in "${TCASES[@]}"; do
     m2=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode streaming --frames "$FRAMES" --blend mip --json \
       | sed 's/{"blend"/\n{"blend"/g; s/{"cpu"/\n{"cpu"/g' | grep '"mode":"streaming"' | grep '"threads":2,' | field ms_per_frame)
     c2=$($VOLSHADE bench "$raw" --raw-dims "$dims" --size "$size" --mode streaming --frames "$FRAMES" \
-      --blend composite --opacity "$lo:0,$hi:$a" --estimator central --json \
+      --blend composite --opacity "$lo:0,$hi:$a" --integration "$INTEGRATION" --estimator central --json \
       | sed 's/{"blend"/\n{"blend"/g; s/{"cpu"/\n{"cpu"/g' | grep '"mode":"streaming"' | grep '"threads":2,' | field ms_per_frame)
     pj=$("$OUT/volpack_peer" "$raw" "$nx" "$ny" "$nz" "$w" "$h" "$FRAMES" "ramp:$lo:$hi:$a")
     p=$(echo "$pj" | field ms_per_frame)

@@ -89,6 +89,16 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
                 volshade_core::frame_plan::BlendStage::Surface(s) => Some(s.detail().name()),
                 _ => None,
             },
+            // How the composite applied its transfer function (cut-aways
+            // composite pre-classified whatever was asked).
+            "integration": match &frame.plan.blend {
+                volshade_core::frame_plan::BlendStage::Composite(c) => Some(if c.pre_integration.is_some() {
+                    "pre-integrated"
+                } else {
+                    "pre-classified"
+                }),
+                _ => None,
+            },
             "colour": settings.blend.colour().map(|c| c.describe()),
             "interpolated": frame.plan.resample.map(|r| serde_json::json!({
                 "axis": (["x", "y", "z"][r.axis]), "planes_per_slice": r.factor, "grid": frame.plan.dims,

@@ -202,6 +202,8 @@ fn render_args(frame: &volshade_viewer::Rendered) -> Vec<String> {
             let [r, g, b] = c.background;
             args.push("--background".into());
             args.push(format!("#{r:02x}{g:02x}{b:02x}"));
+            args.push("--integration".into());
+            args.push(c.integration.name().into());
         }
     }
     let cuts: Vec<String> = s

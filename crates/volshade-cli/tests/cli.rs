@@ -1932,3 +1932,45 @@ fn a_sheared_grid_is_named_not_orthogonalised() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+#[test]
+fn composite_is_pre_integrated_unless_asked_or_cut() {
+    let json = |extra: &[&str]| {
+        let out = scratch("integration.png");
+        let mut args = vec!["render", "phantom:size=40", "--preset", "ct-bone", "--json"];
+        args.extend(extra);
+        args.extend(["-o", out.to_str().unwrap()]);
+        let o = volshade(&args);
+        assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+        let line: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        (
+            line["integration"].as_str().unwrap().to_string(),
+            std::fs::read(&out).unwrap(),
+        )
+    };
+    let (default, integrated) = json(&[]);
+    assert_eq!(default, "pre-integrated");
+    let (asked, classified) = json(&["--integration", "pre-classified"]);
+    assert_eq!(asked, "pre-classified");
+    assert_ne!(
+        integrated, classified,
+        "the two orders draw different pictures"
+    );
+    let (cut, _) = json(&["--cut", "box:0,0,0,20,20,20"]);
+    assert_eq!(cut, "pre-classified", "cut-aways composite pre-classified");
+    // Only composite takes it.
+    let o = volshade(&[
+        "render",
+        "phantom:size=40",
+        "--integration",
+        "pre-classified",
+        "-o",
+        "x.png",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("--integration: only with --blend composite"),
+        "{}",
+        stderr(&o)
+    );
+}

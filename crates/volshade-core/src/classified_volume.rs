@@ -138,6 +138,9 @@ impl ClassifiedVolume {
 /// A volume classified once for composited frames (see the module docs).
 pub struct TranslucentVolume {
     volume: Volume,
+    /// The streamed grid when planes are inserted (else the volume is),
+    /// which pre-integrated frames resample.
+    grid: Option<Volume>,
     /// The streamed grid's dims (the volume's, or with planes inserted).
     grid_dims: [usize; 3],
     key: TranslucentKey,
@@ -165,6 +168,9 @@ struct TranslucentKey {
     resample: Option<Resample>,
     cuts: crate::frame_plan::Cuts,
     normals: crate::shear_warp::Normals,
+    /// Pre-integrated frames keep every candidate, their gradient factor as
+    /// the base opacity.
+    pre_integrated: bool,
 }
 
 impl TranslucentVolume {
@@ -200,6 +206,7 @@ impl TranslucentVolume {
         Ok(TranslucentVolume {
             volume: volume.clone(),
             grid_dims: grid.dims(),
+            grid: plan.resample.is_some().then_some(grid),
             key,
             runs,
         })
@@ -217,6 +224,7 @@ impl TranslucentVolume {
                     resample: plan.resample,
                     cuts: plan.cuts,
                     normals: c.normals.clone(),
+                    pre_integrated: c.pre_integration.is_some(),
                 })
             }
             _ => None,
@@ -247,9 +255,10 @@ impl TranslucentVolume {
                 unreachable!("key_of took a composite plan")
             };
             let principal = c.shear_warp.principal;
+            let grid = self.grid.as_ref().unwrap_or(&self.volume);
             Ok(run(
                 &plan,
-                Source::Runs(&self.runs[principal], &self.key.normals),
+                Source::Runs(&self.runs[principal], &self.key.normals, grid),
             ))
         } else {
             crate::render::render(&self.volume, settings)

@@ -68,6 +68,7 @@ pub(crate) fn finish_composite(
     plan: &FramePlan,
     runs: &Runs,
     normals: &Normals,
+    grid: &Volume,
     mut timings: StageTimings,
 ) -> Frame {
     let BlendStage::Composite(c) = &plan.blend else {
@@ -82,12 +83,18 @@ pub(crate) fn finish_composite(
         plan: &FramePlan,
         c: &CompositePlan,
         runs: &Runs,
+        grid: &Volume,
         tables: &FrameShades,
         timings: &mut StageTimings,
     ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
         let started = Instant::now();
         let mut intermediate = vec![[0f32; C]; c.shear_warp.size[0] * c.shear_warp.size[1]];
-        composite(plan, c, runs, tables, &mut intermediate, 0, 0..plan.dims[2]);
+        match &c.pre_integration {
+            Some(pre) => {
+                pre_integrated::composite(plan, c, pre, runs, grid, tables, &mut intermediate)
+            }
+            None => composite(plan, c, runs, tables, &mut intermediate, 0, 0..plan.dims[2]),
+        }
         timings.compositing_ms = ms(started);
         let started = Instant::now();
         let out = warp_composite(plan, c, &intermediate, runs.reach(&c.shear_warp));
@@ -95,9 +102,9 @@ pub(crate) fn finish_composite(
         out
     }
     let (image, colour) = if c.grey {
-        passes::<2>(plan, c, runs, &tables, &mut timings)
+        passes::<2>(plan, c, runs, grid, &tables, &mut timings)
     } else {
-        passes::<4>(plan, c, runs, &tables, &mut timings)
+        passes::<4>(plan, c, runs, grid, &tables, &mut timings)
     };
     Frame {
         image,
@@ -650,6 +657,8 @@ pub(crate) fn over_span<const C: usize>(
     }
     stopped
 }
+
+pub(crate) mod pre_integrated;
 
 #[cfg(test)]
 mod tests;

@@ -27,7 +27,7 @@ use crate::shear_warp::{
     TRANSLUCENT_TABLE_BITS,
 };
 use crate::simd::CpuLevel;
-use crate::transfer_function::{ColourMap, TransferFunction};
+use crate::transfer_function::{ColourMap, PreIntegration, TransferFunction};
 use crate::volume::Volume;
 use crate::voxeliser::Shape;
 
@@ -161,6 +161,10 @@ pub struct Compositing {
     pub termination: f32,
     /// What shows through where the rays are not opaque, sRGB.
     pub background: [u8; 3],
+    /// Where the transfer function is applied: to the voxels before
+    /// resampling (VolPack's, the library's default), or to the segment
+    /// between successive resampled samples (the front ends' default).
+    pub integration: Integration,
 }
 
 impl Default for Compositing {
@@ -169,7 +173,40 @@ impl Default for Compositing {
             transfer: TransferFunction::default(),
             termination: 0.99,
             background: [0; 3],
+            integration: Integration::PreClassified,
         }
+    }
+}
+
+/// How a composited frame applies its transfer function.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Integration {
+    /// Each voxel classified and shaded, then the colours resampled onto
+    /// the rays (VolPack's order): a steep transfer function aliases into
+    /// slice-parallel bands ("wood grain").
+    #[default]
+    PreClassified,
+    /// The grey values resampled onto the rays, and each segment between
+    /// two successive samples classified whole, as if the value varied
+    /// linearly along it (pre-integration: Engel, Kraus and Ertl 2001), so
+    /// a steep ramp is right at one sample per plane (see
+    /// [`crate::pre_integration`]).
+    PreIntegrated,
+}
+
+impl Integration {
+    pub const ALL: [Integration; 2] = [Integration::PreClassified, Integration::PreIntegrated];
+
+    /// The name `--integration` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Integration::PreClassified => "pre-classified",
+            Integration::PreIntegrated => "pre-integrated",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
     }
 }
 
@@ -790,6 +827,7 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         threads: settings.threads,
         blend: plan_blend(
             &settings.blend,
+            cuts != Cuts::None,
             surface,
             || ShearWarp::new(&rotation, dims, spacing, scale, pivot, image_centre),
             spacing,
@@ -804,8 +842,10 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
 
 /// The blend stage for a frame's settings; `geometry` makes the frame's
 /// shear-warp factorisation (only a translucent or projection blend asks).
+#[allow(clippy::too_many_arguments)]
 fn plan_blend(
     blend: &Blend,
+    cut: bool,
     surface: SurfaceStage,
     geometry: impl Fn() -> ShearWarp,
     spacing: [f64; 3],
@@ -848,21 +888,43 @@ fn plan_blend(
                 ),
                 _ => Normals::Double,
             };
+            let least = (0..=255u8).find(|&g| opacity[g as usize] > 0.0);
+            let colour = c.transfer.colour.table();
+            // Pre-integrated where the grid is what the frame shows: a
+            // cut-away's removed voxels are known to the classification only.
+            let pre_integration = (c.integration == Integration::PreIntegrated && !cut)
+                .then(|| Box::new(PreIntegration::new(&opacity, &colour)));
+            let (least_translucent, base) = match (&pre_integration, least) {
+                // Every voxel a segment with opacity can touch, factor 1.
+                (Some(_), Some(least)) => {
+                    let least = least.saturating_sub(1);
+                    let full = CORRECTION_STEPS as u16;
+                    (
+                        Some(least),
+                        std::array::from_fn(|g| if g >= least as usize { full } else { 0 }),
+                    )
+                }
+                _ => (
+                    least,
+                    std::array::from_fn(|g| {
+                        round_base(opacity[g].clamp(0.0, 1.0) * CORRECTION_STEPS as f32)
+                    }),
+                ),
+            };
             BlendStage::Composite(Box::new(CompositePlan {
                 shear_warp,
                 normals,
                 opacity,
-                least_translucent: (0..=255u8).find(|&g| opacity[g as usize] > 0.0),
-                base: std::array::from_fn(|g| {
-                    round_base(opacity[g].clamp(0.0, 1.0) * CORRECTION_STEPS as f32)
-                }),
+                least_translucent,
+                base,
                 correction: shear_warp.sample_mm as f32,
-                colour: c.transfer.colour.table(),
+                colour,
                 grey: c.transfer.colour.is_grey(),
                 gradient: c.transfer.gradient,
                 gradient_scale: spacing.map(|s| gain * s),
                 termination: c.termination,
                 background: c.background,
+                pre_integration,
             }))
         }
     }

@@ -40,8 +40,9 @@ use crate::warp::warp_projection;
 use std::time::Instant;
 
 pub use crate::frame_plan::{
-    plan, Blend, Compositing, Fit, FramePlan, Framing, Light, Reduction, RenderSettings, Shading,
-    SurfaceDetail, DEFAULT_VIEW_LIGHT, MAX_IMAGE_EDGE, MAX_THREADS, MAX_ZOOM, MIN_ZOOM,
+    plan, Blend, Compositing, Fit, FramePlan, Framing, Integration, Light, Reduction,
+    RenderSettings, Shading, SurfaceDetail, DEFAULT_VIEW_LIGHT, MAX_IMAGE_EDGE, MAX_THREADS,
+    MAX_ZOOM, MIN_ZOOM,
 };
 
 pub use crate::frame::{finish, Frame, StageTimings};
@@ -71,8 +72,9 @@ pub(crate) enum Source<'a> {
     List(&'a SurfaceList, &'a Volume),
     /// Static translucent mode's classified runs along the frame's
     /// principal axis, with the normals they were classified with (a
-    /// composite frame).
-    Runs(&'a Runs, &'a Normals),
+    /// composite frame); with the frame's grid, which pre-integrated
+    /// frames resample.
+    Runs(&'a Runs, &'a Normals, &'a Volume),
 }
 
 /// The one frame driver: any plan, from any source its blend reads. The
@@ -90,8 +92,8 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
             let mut timings = StageTimings::default();
             let started = Instant::now();
             let (runs, normals) = match source {
-                Source::Runs(runs, normals) => {
-                    return finish_composite(plan, runs, normals, timings);
+                Source::Runs(runs, normals, grid) => {
+                    return finish_composite(plan, runs, normals, grid, timings);
                 }
                 Source::Stream(volume) => {
                     let normals = c.normals.clone();
@@ -107,7 +109,10 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
                 Source::List(..) => unreachable!("the surface list serves surface frames only"),
             };
             timings.classification_ms = ms(started);
-            finish_composite(plan, &runs, &normals, timings)
+            let Source::Stream(grid) = source else {
+                unreachable!("classified runs returned above")
+            };
+            finish_composite(plan, &runs, &normals, grid, timings)
         }
         BlendStage::Projection(p) => {
             let Source::Stream(volume) = source else {

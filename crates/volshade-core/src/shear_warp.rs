@@ -154,6 +154,11 @@ pub struct CompositePlan {
     pub gradient_scale: [f64; 3],
     pub termination: f32,
     pub background: [u8; 3],
+    /// The segment tables of a pre-integrated frame (none: the voxels are
+    /// classified before resampling). A pre-integrated frame classifies
+    /// every voxel at least `least_translucent` (one grey level below the
+    /// least with opacity) with its gradient factor as `base`.
+    pub pre_integration: Option<Box<crate::transfer_function::PreIntegration>>,
 }
 
 /// How an intensity projection reduces the resampled samples along a ray

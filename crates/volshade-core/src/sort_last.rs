@@ -143,6 +143,16 @@ fn blend_refused(plan: &FramePlan) -> Error {
     }
 }
 
+/// A pre-integrated composite, which separate elements do not draw: a
+/// segment crosses their boundary.
+fn pre_integration_refused() -> Error {
+    Error::OutOfRange {
+        name: "integration",
+        value: "pre-integrated".into(),
+        range: "pre-classified (separate processing elements composite the voxels classified before resampling)",
+    }
+}
+
 /// An element holds the planes it renders with their ghosts, of the plan's grid.
 fn check_planes(volume: &Volume, plan: &FramePlan, own: &Range<usize>) -> Result<(), Error> {
     let held = volume.held_planes();
@@ -457,6 +467,9 @@ pub fn classify_composite(
     let BlendStage::Composite(c) = &plan.blend else {
         return Err(blend_refused(plan));
     };
+    if c.pre_integration.is_some() {
+        return Err(pre_integration_refused());
+    }
     check_planes(volume, plan, &own)?;
     Ok(crate::compositing::classify_element(plan, c, volume, own))
 }
@@ -478,6 +491,9 @@ pub fn composite_turn(
     let BlendStage::Composite(c) = &plan.blend else {
         return Err(blend_refused(plan));
     };
+    if c.pre_integration.is_some() {
+        return Err(pre_integration_refused());
+    }
     let [w, h] = c.shear_warp.size;
     if rows.end > h || accumulators.len() != w * rows.len() {
         return Err(Error::DataLength {

@@ -395,6 +395,132 @@ pub fn hex_rgb(hex: &str) -> Option<[u8; 3]> {
     Some([byte(0)?, byte(2)?, byte(4)?])
 }
 
+/// The largest 1 mm opacity a grey level's extinction stands for (an
+/// opacity of 1 is infinite extinction): 1 − 10⁻⁶.
+const MOST_OPAQUE: f64 = 1.0 - 1e-6;
+
+/// A transfer function's pre-integration tables, made once in a frame's
+/// plan: the extinction τ = −ln(1 − α) of a 1 mm layer by grey level and
+/// its integrals T(s) = ∫₀ˢ τ and K(s) = ∫₀ˢ c·τ at each level, τ and c·τ
+/// linear between levels; the segment between two samples looked up from
+/// them (`compositing::pre_integrated` says how).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PreIntegration {
+    /// τ at grey level j (per mm).
+    extinction: Vec<f64>,
+    /// T(j).
+    extinction_integral: Vec<f64>,
+    /// c·τ at grey level j, per channel (grey frames: the first).
+    emission: Vec<[f64; 3]>,
+    /// K(j), per channel.
+    emission_integral: Vec<[f64; 3]>,
+}
+
+impl PreIntegration {
+    /// The tables for a transfer function's opacity (of a 1 mm layer) and
+    /// colour by grey level.
+    pub fn new(opacity: &[f32; 256], colour: &[[u8; 3]; 256]) -> Self {
+        let extinction: Vec<f64> = opacity
+            .iter()
+            .map(|&a| -(1.0 - (a as f64).clamp(0.0, MOST_OPAQUE)).ln())
+            .collect();
+        let emission: Vec<[f64; 3]> = (0..256)
+            .map(|j| colour[j].map(|c| c as f64 / 255.0 * extinction[j]))
+            .collect();
+        let mut extinction_integral = vec![0.0; 256];
+        let mut emission_integral = vec![[0.0; 3]; 256];
+        for j in 1..256 {
+            extinction_integral[j] =
+                extinction_integral[j - 1] + 0.5 * (extinction[j - 1] + extinction[j]);
+            emission_integral[j] = std::array::from_fn(|ch| {
+                emission_integral[j - 1][ch] + 0.5 * (emission[j - 1][ch] + emission[j][ch])
+            });
+        }
+        PreIntegration {
+            extinction,
+            extinction_integral,
+            emission,
+            emission_integral,
+        }
+    }
+
+    /// Level j and the fraction d past it of a grey value in 0..=255.
+    #[inline(always)]
+    fn level(s: f64) -> (usize, f64) {
+        let s = s.clamp(0.0, 255.0);
+        let j = (s as usize).min(254);
+        (j, s - j as f64)
+    }
+
+    /// T(s): the integral of τ, linear between levels.
+    #[inline(always)]
+    fn t(&self, s: f64) -> f64 {
+        let (j, d) = Self::level(s);
+        let (a, b) = (self.extinction[j], self.extinction[j + 1]);
+        self.extinction_integral[j] + d * (a + 0.5 * d * (b - a))
+    }
+
+    /// K(s) in channel `ch`.
+    #[inline(always)]
+    fn k(&self, s: f64, ch: usize) -> f64 {
+        let (j, d) = Self::level(s);
+        let (a, b) = (self.emission[j][ch], self.emission[j + 1][ch]);
+        self.emission_integral[j][ch] + d * (a + 0.5 * d * (b - a))
+    }
+
+    /// τ and c·τ in channel `ch` at s, linear between levels.
+    #[inline(always)]
+    fn at(&self, s: f64, ch: usize) -> (f64, f64) {
+        let (j, d) = Self::level(s);
+        let lerp = |a: f64, b: f64| a + d * (b - a);
+        (
+            lerp(self.extinction[j], self.extinction[j + 1]),
+            lerp(self.emission[j][ch], self.emission[j + 1][ch]),
+        )
+    }
+
+    /// The segment from grey value `front` to `back`, `length` mm (times
+    /// the gradient factor): its opacity and its colour (`channels` of
+    /// them), not yet shaded.
+    #[inline(always)]
+    pub(crate) fn segment(
+        &self,
+        front: f32,
+        back: f32,
+        length: f32,
+        channels: usize,
+    ) -> ([f32; 3], f32) {
+        let (sf, sb) = (front as f64, back as f64);
+        let span = sb - sf;
+        let mut colour = [0f32; 3];
+        let short = span.abs() < 1e-3;
+        let mid = 0.5 * (sf + sb);
+        let dt = if short { 0.0 } else { self.t(sb) - self.t(sf) };
+        let tau = if short { self.at(mid, 0).0 } else { dt / span };
+        if tau <= 0.0 || length <= 0.0 {
+            return (colour, 0.0);
+        }
+        let mut weighted = [0.0; 3];
+        for (ch, w) in weighted.iter_mut().enumerate().take(channels) {
+            *w = if short || dt.abs() <= 1e-12 {
+                let (t, e) = self.at(mid, ch);
+                if t > 0.0 {
+                    e / t
+                } else {
+                    0.0
+                }
+            } else {
+                (self.k(sb, ch) - self.k(sf, ch)) / dt
+            };
+        }
+        let alpha = -(-(length as f64) * tau).exp_m1();
+        for ch in 0..channels {
+            colour[ch] = (alpha * weighted[ch].clamp(0.0, 1.0)) as f32;
+        }
+        (colour, alpha as f32)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

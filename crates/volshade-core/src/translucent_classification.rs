@@ -22,10 +22,17 @@ use crate::volume::Volume;
 use crate::wide_window::stream_slab_filtered;
 
 /// A voxel's opacity before the view (in 4096ths): the grey value's, times
-/// the gradient factor when the transfer function has one.
+/// the gradient factor when the transfer function has one. A
+/// pre-integrated frame's voxel keeps its gradient factor alone (the
+/// segment's opacity is the tables'), and is kept when it is 0.
 #[inline(always)]
 pub(crate) fn base_alpha(c: &CompositePlan, grey: u8, gradient: Option<[i32; 3]>) -> u16 {
-    let a0 = c.opacity[grey as usize];
+    let pre_integrated = c.pre_integration.is_some();
+    let a0 = if pre_integrated {
+        1.0
+    } else {
+        c.opacity[grey as usize]
+    };
     let factor = match (&c.gradient, gradient) {
         (Some(ramp), Some(g)) => {
             let m: f64 = (0..3)
@@ -445,7 +452,9 @@ pub(crate) fn classify_candidates(
             let g = if gradients { gradient(x) } else { [0; 3] };
             if c.gradient.is_some() {
                 base = base_alpha(c, grey, gradients.then_some(g));
-                if base == 0 {
+                // A pre-integrated frame keeps every candidate: its weight
+                // counts where its factor is 0.
+                if base == 0 && c.pre_integration.is_none() {
                     continue;
                 }
             }

@@ -21,7 +21,7 @@ use std::time::Instant;
 use volshade_core::axonometric_projection::{Rotation, IDENTITY};
 use volshade_core::frame_plan::BlendStage;
 use volshade_core::processing_elements::slab_ranges;
-use volshade_core::render::{plan, Frame, RenderSettings};
+use volshade_core::render::{plan, Blend, Compositing, Frame, Integration, RenderSettings};
 use volshade_core::sort_last::{
     classify_composite, column_segment, composite_order, composite_size, composite_turn,
     element_keys, element_planes, finish_composite_frame, finish_frame, finish_projection,
@@ -367,7 +367,8 @@ fn volume_kind(spec: &str) -> &'static str {
 /// threshold from the ranks' summed histograms, the opaque bounds reduced
 /// over their own planes (a collective). Surfaces are the paper's voxel
 /// surfaces: each element shades the winners of its own planes, and a
-/// sub-voxel ray would cross into its neighbours' planes.
+/// sub-voxel ray would cross into its neighbours' planes. Composites are
+/// pre-classified: a pre-integrated segment would cross them too.
 pub fn settings(
     ranks: &Ranks,
     element: &Element,
@@ -406,6 +407,13 @@ pub fn settings(
     );
     ranks.agree(result.map(|s| RenderSettings {
         surface: volshade_core::render::SurfaceDetail::Voxel,
+        blend: match s.blend {
+            Blend::Composite(c) => Blend::Composite(Compositing {
+                integration: Integration::PreClassified,
+                ..c
+            }),
+            other => other,
+        },
         ..s
     }))
 }

@@ -84,6 +84,23 @@ pub fn parse_estimator(s: &str) -> Result<GradientEstimator, String> {
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IntegrationArg {
+    /// Segments between resampled grey values, through pre-integrated tables.
+    PreIntegrated,
+    /// Voxels classified before resampling (VolPack's).
+    PreClassified,
+}
+
+impl From<IntegrationArg> for volshade_core::render::Integration {
+    fn from(s: IntegrationArg) -> Self {
+        match s {
+            IntegrationArg::PreIntegrated => Self::PreIntegrated,
+            IntegrationArg::PreClassified => Self::PreClassified,
+        }
+    }
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SurfaceArg {
     /// Surfaces between the voxels at the output's resolution.
     SubVoxel,
@@ -337,6 +354,13 @@ pub struct BlendFlags {
     /// this, 0.5..=1 (1: never).
     #[arg(long, value_name = "A", value_parser = parse_termination, default_value_t = 0.99)]
     pub termination: f32,
+    /// Where composite applies the transfer function: pre-integrated (the
+    /// grey values resampled onto the rays and each segment between two
+    /// samples classified whole: no slice bands on steep ramps) or
+    /// pre-classified (each voxel classified, then its colour resampled:
+    /// VolPack's). Cut-aways composite pre-classified.
+    #[arg(long, value_enum, default_value = "pre-integrated")]
+    pub integration: IntegrationArg,
     /// MIP's depth cue, 0..=1: each sample's value scaled by 1 − D·t, t from
     /// 0 at the nearest plane to 1 at the farthest (0: plain MIP).
     #[arg(long, value_name = "D", value_parser = parse_depth_cue, default_value_t = 0.0)]

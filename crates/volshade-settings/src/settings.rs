@@ -163,6 +163,10 @@ pub fn blend(flags: &BlendFlags) -> Result<Blend> {
         // Given other than their defaults (a default cannot be told apart).
         ("--termination", flags.termination != 0.99),
         ("--background", flags.background != [0; 3]),
+        (
+            "--integration",
+            flags.integration != crate::flags::IntegrationArg::PreIntegrated,
+        ),
     ];
     if flags.depth_cue != 0.0 && chosen != BlendArg::Projection(Reduction::Maximum) {
         bail!(
@@ -210,6 +214,7 @@ pub fn blend(flags: &BlendFlags) -> Result<Blend> {
                 transfer,
                 termination: flags.termination,
                 background: flags.background,
+                integration: flags.integration.into(),
             })
         }
     })

@@ -10,7 +10,7 @@
 use volshade_core::cut_away::{Cut, CutAway, CutShows};
 use volshade_core::lights_and_shadows::AxisLight;
 use volshade_core::render::{
-    Blend, Compositing, Light, Reduction, RenderSettings, Shading, DEFAULT_VIEW_LIGHT,
+    Blend, Compositing, Integration, Light, Reduction, RenderSettings, Shading, DEFAULT_VIEW_LIGHT,
 };
 use volshade_core::transfer_function::{Ramp, TransferFunction, PRESETS};
 use volshade_core::{GradientEstimator, TableIndex};
@@ -336,7 +336,11 @@ impl ViewState {
             light_angles: None,
             compositing: match initial.blend {
                 Blend::Composite(c) => c,
-                _ => Compositing::default(),
+                // The front ends' composite: pre-integrated, as `--integration`'s default.
+                _ => Compositing {
+                    integration: Integration::PreIntegrated,
+                    ..Compositing::default()
+                },
             },
             preset: None,
             dims,

@@ -51,6 +51,7 @@ fn composite_settings(transfer: TransferFunction, termination: f32) -> RenderSet
             transfer,
             termination,
             background: [0; 3],
+            ..Compositing::default()
         }),
         lighting: unshaded(),
         interpolation: Interpolation::None,
@@ -574,6 +575,7 @@ fn early_termination_changes_no_pixel_by_more_than_its_bound() {
                     transfer: tf,
                     termination: 0.99,
                     background: [0; 3],
+                    ..Compositing::default()
                 }),
                 ..full
             },
@@ -598,6 +600,7 @@ fn early_termination_changes_no_pixel_by_more_than_its_bound() {
                     transfer: tf,
                     termination: 0.5,
                     background: [0; 3],
+                    ..Compositing::default()
                 }),
                 ..full
             },
