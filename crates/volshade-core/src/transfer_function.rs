@@ -406,120 +406,166 @@ const MOST_OPAQUE: f64 = 1.0 - 1e-6;
 /// them (`compositing::pre_integrated` says how).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PreIntegration {
-    /// τ at grey level j (per mm).
-    extinction: Vec<f64>,
-    /// T(j).
-    extinction_integral: Vec<f64>,
-    /// c·τ at grey level j, per channel (grey frames: the first).
-    emission: Vec<[f64; 3]>,
-    /// K(j), per channel.
-    emission_integral: Vec<[f64; 3]>,
+    /// Grey level j's node: what an endpoint in j..j + 1 reads, in one place.
+    nodes: Vec<Node>,
+}
+
+/// Grey level j of [`PreIntegration`]: T(j), τ(j) and τ(j + 1) − τ(j); K(j),
+/// c·τ(j) and its step, per channel (grey frames: the first).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Node {
+    t: f64,
+    tau: f64,
+    tau_step: f64,
+    k: [f64; 3],
+    e: [f64; 3],
+    e_step: [f64; 3],
+}
+
+/// An endpoint of a segment: its level's node and the fraction d past it.
+#[derive(Clone, Copy)]
+struct Endpoint<'a> {
+    node: &'a Node,
+    level: usize,
+    d: f64,
+}
+
+impl Endpoint<'_> {
+    /// T(s): the integral of τ, linear between levels.
+    #[inline(always)]
+    fn t(&self) -> f64 {
+        let n = self.node;
+        n.t + self.d * (n.tau + 0.5 * self.d * n.tau_step)
+    }
+
+    /// K(s) in channel `ch`.
+    #[inline(always)]
+    fn k(&self, ch: usize) -> f64 {
+        let n = self.node;
+        n.k[ch] + self.d * (n.e[ch] + 0.5 * self.d * n.e_step[ch])
+    }
 }
 
 impl PreIntegration {
     /// The tables for a transfer function's opacity (of a 1 mm layer) and
     /// colour by grey level.
     pub fn new(opacity: &[f32; 256], colour: &[[u8; 3]; 256]) -> Self {
-        let extinction: Vec<f64> = opacity
+        let tau: Vec<f64> = opacity
             .iter()
             .map(|&a| -(1.0 - (a as f64).clamp(0.0, MOST_OPAQUE)).ln())
             .collect();
-        let emission: Vec<[f64; 3]> = (0..256)
-            .map(|j| colour[j].map(|c| c as f64 / 255.0 * extinction[j]))
+        let e: Vec<[f64; 3]> = (0..256)
+            .map(|j| colour[j].map(|c| c as f64 / 255.0 * tau[j]))
             .collect();
-        let mut extinction_integral = vec![0.0; 256];
-        let mut emission_integral = vec![[0.0; 3]; 256];
-        for j in 1..256 {
-            extinction_integral[j] =
-                extinction_integral[j - 1] + 0.5 * (extinction[j - 1] + extinction[j]);
-            emission_integral[j] = std::array::from_fn(|ch| {
-                emission_integral[j - 1][ch] + 0.5 * (emission[j - 1][ch] + emission[j][ch])
-            });
-        }
-        PreIntegration {
-            extinction,
-            extinction_integral,
-            emission,
-            emission_integral,
-        }
-    }
-
-    /// Level j and the fraction d past it of a grey value in 0..=255.
-    #[inline(always)]
-    fn level(s: f64) -> (usize, f64) {
-        let s = s.clamp(0.0, 255.0);
-        let j = (s as usize).min(254);
-        (j, s - j as f64)
-    }
-
-    /// T(s): the integral of τ, linear between levels.
-    #[inline(always)]
-    fn t(&self, s: f64) -> f64 {
-        let (j, d) = Self::level(s);
-        let (a, b) = (self.extinction[j], self.extinction[j + 1]);
-        self.extinction_integral[j] + d * (a + 0.5 * d * (b - a))
-    }
-
-    /// K(s) in channel `ch`.
-    #[inline(always)]
-    fn k(&self, s: f64, ch: usize) -> f64 {
-        let (j, d) = Self::level(s);
-        let (a, b) = (self.emission[j][ch], self.emission[j + 1][ch]);
-        self.emission_integral[j][ch] + d * (a + 0.5 * d * (b - a))
-    }
-
-    /// τ and c·τ in channel `ch` at s, linear between levels.
-    #[inline(always)]
-    fn at(&self, s: f64, ch: usize) -> (f64, f64) {
-        let (j, d) = Self::level(s);
-        let lerp = |a: f64, b: f64| a + d * (b - a);
-        (
-            lerp(self.extinction[j], self.extinction[j + 1]),
-            lerp(self.emission[j][ch], self.emission[j + 1][ch]),
-        )
-    }
-
-    /// The segment from grey value `front` to `back`, `length` mm (times
-    /// the gradient factor): its opacity and its colour (`channels` of
-    /// them), not yet shaded.
-    #[inline(always)]
-    pub(crate) fn segment(
-        &self,
-        front: f32,
-        back: f32,
-        length: f32,
-        channels: usize,
-    ) -> ([f32; 3], f32) {
-        let (sf, sb) = (front as f64, back as f64);
-        let span = sb - sf;
-        let mut colour = [0f32; 3];
-        let short = span.abs() < 1e-3;
-        let mid = 0.5 * (sf + sb);
-        let dt = if short { 0.0 } else { self.t(sb) - self.t(sf) };
-        let tau = if short { self.at(mid, 0).0 } else { dt / span };
-        if tau <= 0.0 || length <= 0.0 {
-            return (colour, 0.0);
-        }
-        let mut weighted = [0.0; 3];
-        for (ch, w) in weighted.iter_mut().enumerate().take(channels) {
-            *w = if short || dt.abs() <= 1e-12 {
-                let (t, e) = self.at(mid, ch);
-                if t > 0.0 {
-                    e / t
-                } else {
-                    0.0
+        let mut nodes = vec![Node::default(); 256];
+        for j in 0..256 {
+            let next = (j + 1).min(255);
+            let (t, k) = match j {
+                0 => (0.0, [0.0; 3]),
+                _ => {
+                    let before = nodes[j - 1];
+                    (
+                        before.t + 0.5 * (tau[j - 1] + tau[j]),
+                        std::array::from_fn(|ch| before.k[ch] + 0.5 * (e[j - 1][ch] + e[j][ch])),
+                    )
                 }
-            } else {
-                (self.k(sb, ch) - self.k(sf, ch)) / dt
+            };
+            nodes[j] = Node {
+                t,
+                tau: tau[j],
+                tau_step: tau[next] - tau[j],
+                k,
+                e: e[j],
+                e_step: std::array::from_fn(|ch| e[next][ch] - e[j][ch]),
             };
         }
-        let alpha = -(-(length as f64) * tau).exp_m1();
-        for ch in 0..channels {
-            colour[ch] = (alpha * weighted[ch].clamp(0.0, 1.0)) as f32;
+        PreIntegration { nodes }
+    }
+
+    /// The endpoint at grey value s in 0..=255.
+    #[inline(always)]
+    fn endpoint(&self, s: f64) -> Endpoint<'_> {
+        let s = s.clamp(0.0, 255.0);
+        let level = (s as usize).min(254);
+        Endpoint {
+            node: &self.nodes[level],
+            level,
+            d: s - level as f64,
         }
-        (colour, alpha as f32)
+    }
+
+    /// The segment from grey value `front` to `back`: its mean extinction
+    /// τ̄ (per mm; its opacity over L mm is 1 − e^(−L·τ̄)) and its mean
+    /// colour weighted by extinction (`channels` of them). Within one
+    /// level's interval τ and c·τ are linear, so their means are their
+    /// values at the middle; across levels, the integrals' differences
+    /// over the span.
+    #[inline(always)]
+    pub(crate) fn segment(&self, front: f32, back: f32, channels: usize) -> (f64, [f32; 3]) {
+        let (f, b) = (self.endpoint(front as f64), self.endpoint(back as f64));
+        let mut colour = [0f32; 3];
+        if f.level == b.level {
+            let n = f.node;
+            let d = 0.5 * (f.d + b.d);
+            let tau = n.tau + d * n.tau_step;
+            if tau > 0.0 {
+                for (ch, c) in colour.iter_mut().enumerate().take(channels) {
+                    *c = ((n.e[ch] + d * n.e_step[ch]) / tau).clamp(0.0, 1.0) as f32;
+                }
+            }
+            (tau, colour)
+        } else {
+            // τ̄ = ΔT / Δs and colour ΔK / ΔT, by one division.
+            let (dt, span) = (b.t() - f.t(), back as f64 - front as f64);
+            if dt == 0.0 {
+                // No extinction over the span (and never 0 / 0).
+                return (0.0, colour);
+            }
+            let inverse = 1.0 / (dt * span);
+            let tau = dt * dt * inverse;
+            // (NaN, were dt · span to underflow, is no extinction either.)
+            if tau.is_nan() || tau <= 0.0 {
+                return (0.0, colour);
+            }
+            for (ch, c) in colour.iter_mut().enumerate().take(channels) {
+                *c = ((b.k(ch) - f.k(ch)) * span * inverse).clamp(0.0, 1.0) as f32;
+            }
+            (tau, colour)
+        }
     }
 }
+
+/// e^(−x) for x ≥ 0 (to 10⁻⁹ relative), in plain arithmetic so that a loop
+/// of it vectorises and every CPU level computes the same bits: x = n·ln 2 +
+/// r with |r| ≤ ln 2 / 2, e^(−r) by its Taylor series to r⁹, times 2^(−n).
+#[inline(always)]
+pub(crate) fn exp_negative(x: f64) -> f64 {
+    const LN2_HIGH: f64 = 0.693_147_180_369_123_8;
+    const LN2_LOW: f64 = 1.908_214_929_270_587_7e-10;
+    let x = x.clamp(0.0, 700.0);
+    let n = (x * std::f64::consts::LOG2_E + 0.5).floor();
+    let r = (x - n * LN2_HIGH) - n * LN2_LOW;
+    let mut p = 1.0 / 362_880.0;
+    for k in (1..9).rev() {
+        // Horner on Σ (−r)^k / k!: p ← 1/k! − r·p.
+        p = INVERSE_FACTORIALS[k] - r * p;
+    }
+    let p = 1.0 - r * p;
+    p * f64::from_bits(((1023 - n as i64) as u64) << 52)
+}
+
+/// 1/k! for k in 0..9.
+const INVERSE_FACTORIALS: [f64; 9] = [
+    1.0,
+    1.0,
+    1.0 / 2.0,
+    1.0 / 6.0,
+    1.0 / 24.0,
+    1.0 / 120.0,
+    1.0 / 720.0,
+    1.0 / 5040.0,
+    1.0 / 40320.0,
+];
 
 #[cfg(test)]
 mod tests {
@@ -586,5 +632,65 @@ mod tests {
             TransferFunction::preset(p.0).unwrap();
         }
         assert!(TransferFunction::preset("ct-lungs").is_err());
+    }
+
+    #[test]
+    fn the_vectorisable_exponential_matches_the_library_one() {
+        let mut x = 0.0;
+        while x < 60.0 {
+            let (ours, libm) = (exp_negative(x), (-x).exp());
+            assert!(
+                (ours - libm).abs() <= 1e-9 * libm,
+                "e^-{x}: {ours} against {libm}"
+            );
+            x += 0.0137;
+        }
+        assert_eq!(exp_negative(0.0), 1.0);
+        assert!(exp_negative(1e9) < 1e-300 && exp_negative(-1.0) == 1.0);
+    }
+
+    #[test]
+    fn a_segment_within_one_level_and_across_levels_takes_the_exact_mean() {
+        // Opacity linear from 0 at grey 10 to 0.5 at 20: τ is not linear,
+        // but it is between levels, which the segment integrates exactly.
+        let mut opacity = [0f32; 256];
+        for (g, a) in opacity.iter_mut().enumerate() {
+            *a = (0.05 * (g as f32 - 10.0)).clamp(0.0, 0.5);
+        }
+        let colour: [[u8; 3]; 256] = std::array::from_fn(|g| [g as u8; 3]);
+        let pre = PreIntegration::new(&opacity, &colour);
+        // τ and c·τ linear between levels, as the tables state them.
+        let linear = |g: f64, f: &dyn Fn(usize) -> f64| -> f64 {
+            let (j, d) = ((g as usize).min(254), g - (g as usize).min(254) as f64);
+            f(j) + d * (f(j + 1) - f(j))
+        };
+        let level_tau = |j: usize| -(1.0 - opacity[j] as f64).ln();
+        let tau = |g: f64| linear(g, &level_tau);
+        let emission = |g: f64| linear(g, &|j| level_tau(j) * j as f64 / 255.0);
+        for (front, back) in [(12.2f32, 12.7f32), (11.5, 17.25), (30.0, 5.0), (14.0, 14.0)] {
+            let (f, b) = (front as f64, back as f64);
+            // The mean of τ over the span, by the midpoint rule at 10⁴ points.
+            let n = 10_000;
+            let (mut sum, mut weighted) = (0.0, 0.0);
+            for i in 0..n {
+                let g = f + (b - f) * (i as f64 + 0.5) / n as f64;
+                sum += tau(g);
+                weighted += emission(g);
+            }
+            let (mean, colour) = pre.segment(front, back, 1);
+            let want = sum / n as f64;
+            assert!(
+                (mean - want).abs() < 1e-6 * want.max(1.0),
+                "{front}..{back}: {mean} against {want}"
+            );
+            if want > 0.0 {
+                let want = weighted / sum;
+                assert!(
+                    (colour[0] as f64 - want).abs() < 1e-6,
+                    "{front}..{back}: colour {} against {want}",
+                    colour[0]
+                );
+            }
+        }
     }
 }

@@ -80,13 +80,16 @@ fn mpi(ranks: usize, args: &[&str]) -> Output {
     run_within(c, Duration::from_secs(300)).0
 }
 
-/// `volshade` with `args`; a render draws the paper's voxel surfaces, as
-/// separate processing elements do.
+/// `volshade` with `args`; a render draws the paper's voxel surfaces and
+/// composites pre-classified, as separate processing elements do.
 fn single(args: &[&str]) -> Output {
     let mut c = Command::new(volshade());
     c.args(args);
     if args.first() == Some(&"render") {
         c.args(["--surface", "voxel"]);
+        if args.iter().any(|a| *a == "composite" || *a == "--preset") {
+            c.args(["--integration", "pre-classified"]);
+        }
     }
     run_within(c, Duration::from_secs(300)).0
 }

@@ -53,7 +53,7 @@ use crate::frame_plan::FramePlan;
 use crate::processing_elements;
 use crate::runs::{bits_from, RunVoxel, Runs};
 use crate::shear_warp::CompositePlan;
-use crate::transfer_function::PreIntegration;
+use crate::transfer_function::{exp_negative, PreIntegration};
 use crate::translucent_shading::FrameShades;
 use crate::volume::Volume;
 
@@ -73,6 +73,15 @@ fn grey_at(
 ) -> f32 {
     let (a1, b1) = (u as isize - ia, v as isize - ib);
     let plane = k * strides[2];
+    // Inside the grid, the four taps directly (the sums below, with every tap).
+    if a1 >= 1 && b1 >= 1 && (a1 as usize) < extent[0] && (b1 as usize) < extent[1] {
+        let own = plane + a1 as usize * strides[0] + b1 as usize * strides[1];
+        let (before_a, before_b) = (own - strides[0], own - strides[1]);
+        let at = |i: usize| voxels[i] as f32;
+        let lower = (1.0 - fa) * at(own) + fa * at(before_a);
+        let upper = (1.0 - fa) * at(before_b) + fa * at(before_b - strides[0]);
+        return (1.0 - fb) * lower + fb * upper;
+    }
     let tap = |a: isize, b: isize| -> f32 {
         if a < 0 || b < 0 || a as usize >= extent[0] || b as usize >= extent[1] {
             0.0
@@ -80,20 +89,8 @@ fn grey_at(
             voxels[plane + a as usize * strides[0] + b as usize * strides[1]] as f32
         }
     };
-    let row = |b: isize| {
-        let own = (1.0 - fa) * tap(a1, b);
-        if fa > 0.0 {
-            own + fa * tap(a1 - 1, b)
-        } else {
-            own
-        }
-    };
-    let lower = (1.0 - fb) * row(b1);
-    if fb > 0.0 {
-        lower + fb * row(b1 - 1)
-    } else {
-        lower
-    }
+    let row = |b: isize| (1.0 - fa) * tap(a1, b) + fa * tap(a1 - 1, b);
+    (1.0 - fb) * row(b1) + fb * row(b1 - 1)
 }
 
 /// The pre-integrated compositing pass over the whole intermediate image
@@ -131,6 +128,15 @@ pub(crate) fn composite<const C: usize>(
 /// rows b0 and b1 (runs and occupancy), and whether each is taken.
 type PlaneTaps<'r> = (isize, [(&'r [RunVoxel], &'r [u64]); 2], [bool; 2]);
 
+/// A block of 64 pixels' segments with opacity: the pixel's bit, its
+/// optical depth L·f·τ̄, its opacity, and its colour times shade.
+struct Batch {
+    pixel: [u8; 64],
+    depth: [f64; 64],
+    opacity: [f64; 64],
+    tint: [[f32; 3]; 64],
+}
+
 /// A band's per-pixel memory of the sample it took at the step before.
 struct Taken {
     /// The step (plane order, from 1) of its last sample; 0: none yet.
@@ -165,6 +171,7 @@ fn composite_band<const C: usize>(
     let termination = c.termination;
     let level = plan.cpu;
     let length = sw.sample_mm as f32;
+    let graded = c.gradient.is_some();
     let words = width.div_ceil(64);
     let mut done = vec![0u64; rows * words];
     let mut taken = Taken {
@@ -173,6 +180,12 @@ fn composite_band<const C: usize>(
         sums: vec![[0.0; 3]; band.len()],
     };
     let mut dense = vec![[0f32; 3]; width + 1];
+    let mut batch = Batch {
+        pixel: [0; 64],
+        depth: [0.0; 64],
+        opacity: [0.0; 64],
+        tint: [[0.0; 3]; 64],
+    };
     // A classified voxel's factor times shade, factor, and weight 1.
     let sample = |v: &RunVoxel| {
         let f = v.base as f32 / crate::shear_warp::CORRECTION_STEPS as f32;
@@ -290,7 +303,8 @@ fn composite_band<const C: usize>(
                 if u1 - lo < 64 {
                     wanted &= (1u64 << (u1 - lo)) - 1;
                 }
-                let mut stopped = 0u64;
+                // The block's segments with opacity: pixel, optical depth, tint.
+                let mut n = 0;
                 while wanted != 0 {
                     let bit = wanted.trailing_zeros();
                     wanted &= wanted - 1;
@@ -326,13 +340,37 @@ fn composite_band<const C: usize>(
                     if total[1] <= 0.0 || total[2] <= 0.0 {
                         continue;
                     }
-                    let factor = total[1] / total[2];
+                    // Without a gradient factor every voxel's is 1 (and the sums equal).
+                    let factor = if graded { total[1] / total[2] } else { 1.0 };
                     let shade = total[0] / total[1];
-                    let (colour, alpha) = pre.segment(front, back, length * factor, C - 1);
-                    let acc = &mut row[u];
+                    let (tau, colour) = pre.segment(front, back, C - 1);
+                    if tau <= 0.0 {
+                        continue;
+                    }
+                    batch.pixel[n] = bit as u8;
+                    batch.depth[n] = (length * factor) as f64 * tau;
+                    batch.tint[n] = colour.map(|c| c * shade);
+                    n += 1;
+                }
+                // Their opacities in one pass that vectorises.
+                let (depth, opacities) = (&batch.depth[..n], &mut batch.opacity[..n]);
+                crate::simd::vectorised(
+                    level,
+                    #[inline(always)]
+                    || {
+                        for (a, &x) in opacities.iter_mut().zip(depth) {
+                            *a = 1.0 - exp_negative(x);
+                        }
+                    },
+                );
+                let mut stopped = 0u64;
+                for i in 0..n {
+                    let bit = batch.pixel[i];
+                    let alpha = batch.opacity[i] as f32;
+                    let acc = &mut row[lo + bit as usize];
                     let t = 1.0 - acc[opacity];
                     for ch in 0..C - 1 {
-                        acc[ch] += t * colour[ch] * shade;
+                        acc[ch] += t * alpha * batch.tint[i][ch];
                     }
                     acc[opacity] += t * alpha;
                     if acc[opacity] >= termination {
