@@ -338,3 +338,16 @@ def test_a_scan_read_and_rendered_as_the_cli_renders_it(tmp_path):
     ras = volshade.read(path, assume_orientation="RAS")
     assert ras.assumed_orientation == "RAS"
     assert not np.array_equal(ras.affine, scan.affine)
+
+
+def test_an_array_refuses_the_options_only_files_take():
+    array = np.zeros((8, 8, 8), np.uint8)
+    array[2:6, 2:6, 2:6] = 200
+    for name, value in [("time", 1), ("raw_dims", (8, 8, 8)), ("series", "1.2.3"),
+                        ("assume_orientation", "LPS")]:
+        with pytest.raises(ValueError, match=f"^{name}: only for a volume file"):
+            volshade.render(array, **{name: value})
+        with pytest.raises(ValueError, match=f"^{name}: only for a volume file"):
+            volshade.Renderer(array, **{name: value})
+    # The defaults pass.
+    assert volshade.render(array, size=(16, 16)).shape == (16, 16)

@@ -200,6 +200,7 @@ def render(
     ``surface="voxel"`` (the paper's voxel surfaces; sub-voxel is the default), …
     """
     source, dims, xyz, read_flags = _source(volume, spacing, axes, flags.get("max_input_bytes"))
+    _refuse_file_options(dims, flags)
     options = dict(
         rotate=rotate, view=view, size=size, estimator=estimator, threshold=threshold,
         window=window, light=light, lights=lights, shadows=shadows, cut=cut, blend=blend,
@@ -215,6 +216,26 @@ _READ_OPTIONS = (
     "window", "orient", "assume_orientation", "time", "series", "raw_dims", "raw_type", "raw_endian",
     "raw_skip", "raw_spacing", "max_input_bytes", "follow_symlinks",
 )
+
+
+# The options that say how a file is read: an array has none of them.
+_FILE_OPTIONS = (
+    "time", "series", "raw_dims", "raw_type", "raw_endian", "raw_skip", "raw_spacing",
+    "assume_orientation", "follow_symlinks",
+)
+
+
+def _refuse_file_options(dims: Optional[Sequence[int]], options: Dict[str, Any]) -> None:
+    """An array (``dims`` known) refuses the options only files take,
+    rather than ignore them."""
+    if dims is None:
+        return
+    for name in _FILE_OPTIONS:
+        if options.get(name) is not None:
+            raise ValueError(
+                f"{name}: only for a volume file; an array is read as it is "
+                f"(spacing= and axes= say how)"
+            )
 
 
 class Renderer:
@@ -233,6 +254,7 @@ class Renderer:
         **options: Any,
     ) -> None:
         source, dims, xyz, read_flags = _source(volume, spacing, axes, options.get("max_input_bytes"))
+        _refuse_file_options(dims, options)
         if "lights" in options:
             options["axis_lights"] = options.pop("lights")
         self._native = _volshade.Renderer(source, read_flags + _flags(options), dims, xyz)

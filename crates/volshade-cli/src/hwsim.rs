@@ -86,8 +86,12 @@ pub fn run(args: HwsimArgs, policy: &volshade_formats::OutputPolicy) -> Result<(
     }
 
     let started = Instant::now();
-    let verification = try_verify(volume, estimator, &table, &projection, threads)
-        .map_err(|e| anyhow::anyhow!("--estimator: {e}"))?;
+    // Each refusal names the flag it is about.
+    let verification =
+        try_verify(volume, estimator, &table, &projection, threads).map_err(|e| match e {
+            volshade_hw::HwError::UnsupportedIndex(_) => anyhow::anyhow!("--index: {e}"),
+            _ => anyhow::anyhow!("--estimator: {e}"),
+        })?;
     let seconds = started.elapsed().as_secs_f64();
     let stats = &verification.stats;
     let opaque = volume.voxels().iter().filter(|&&g| g >= threshold).count();

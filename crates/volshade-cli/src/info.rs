@@ -6,6 +6,9 @@ use anyhow::Result;
 use volshade_formats::patient_frame::PatientFrame;
 
 pub fn run(args: InfoArgs) -> Result<()> {
+    if let Some(vector) = vector_image(&args.input) {
+        return describe_vector(&args, &vector);
+    }
     let v = input::load_scalar(&args.input, &args.file, 1)?;
     let range = v.value_range();
     let stored_range = {
@@ -158,4 +161,47 @@ mod tests {
         assert_eq!(super::mm(2.5), "2.5");
         assert_eq!(super::mm(1e-7), "0");
     }
+}
+
+/// A NIfTI vector image's header (`volshade gradient`'s output), which the
+/// scalar readers refuse; none for every other input.
+fn vector_image(spec: &str) -> Option<volshade_formats::nifti::VectorImage> {
+    let path = std::path::Path::new(spec);
+    volshade_formats::nifti::compression_of(path)?;
+    let store = volshade_formats::source::Store::Disk;
+    volshade_formats::nifti::vector_image(&store, path)
+        .ok()
+        .flatten()
+}
+
+fn describe_vector(args: &InfoArgs, v: &volshade_formats::nifti::VectorImage) -> Result<()> {
+    let [nx, ny, nz] = v.dims;
+    let [sx, sy, sz] = v.spacing;
+    let kind = v.voxel_type.map_or("unknown", |t| t.name());
+    if args.json {
+        let line = serde_json::json!({
+            "input": args.input,
+            "format": "nifti vector image",
+            "dims": v.dims,
+            "components": v.components,
+            "type": kind,
+            "spacing": v.spacing,
+            "description": v.description,
+        });
+        println!("{line}");
+        return Ok(());
+    }
+    println!("input        {}", args.input);
+    println!(
+        "format       NIfTI-1 vector image (5-D): {} components per voxel",
+        v.components
+    );
+    println!("dimensions   {nx} x {ny} x {nz}");
+    println!("type         {kind}");
+    println!("spacing      {sx} x {sy} x {sz} mm");
+    if !v.description.is_empty() {
+        println!("description  {}", v.description);
+    }
+    println!("note         render, view and convert read scalar volumes, not vectors");
+    Ok(())
 }

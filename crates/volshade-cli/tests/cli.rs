@@ -1974,3 +1974,72 @@ fn composite_is_pre_integrated_unless_asked_or_cut() {
         stderr(&o)
     );
 }
+
+#[test]
+fn issue37_messages_name_the_flag_once_in_one_line() {
+    let line = |args: &[&str]| {
+        let o = volshade(args);
+        assert!(!o.status.success(), "{args:?}");
+        let e = stderr(&o);
+        assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
+        e
+    };
+    let e = line(&["render", "sphere"]);
+    assert!(e.contains("not provided: --output"), "{e}");
+    let e = line(&["render", "phantom", "--exact-normals", "-o", "x.png"]);
+    assert!(
+        e.contains("--exact-normals: only the generated solids"),
+        "{e}"
+    );
+    let e = line(&["hwsim", "sphere:size=16", "--index", "cube"]);
+    assert!(e.starts_with("error: --index:"), "{e}");
+    let e = line(&["render", "sphere:size=1290", "-o", "x.png"]);
+    assert!(
+        e.contains("size 1290 is outside 1..=1024") && !e.contains("volume '"),
+        "{e}"
+    );
+    let e = line(&[
+        "render",
+        "sphere:size=16",
+        "--orient",
+        "none",
+        "-o",
+        "x.png",
+    ]);
+    assert!(
+        e.contains("--orient: INPUT sphere:size=16 is a generated volume"),
+        "{e}"
+    );
+    // A write error names the OS error once.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_volshade"))
+        .args(["render", "sphere:size=16", "-o", "-"])
+        .stdout(full)
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert!(!o.status.success());
+    assert_eq!(e.matches("os error 28").count(), 1, "{e}");
+}
+
+#[test]
+fn issue37_17_info_describes_the_gradient_vector_image() {
+    let g = scratch("vector-info.nii.gz");
+    let o = volshade(&["gradient", "sphere:size=16", "-o", g.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = volshade(&["info", g.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(line["components"], 3);
+    assert_eq!(line["dims"], serde_json::json!([16, 16, 16]));
+    assert_eq!(line["type"], "i16");
+    let o = volshade(&["info", g.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("vector image") && text.contains("3 components"),
+        "{text}"
+    );
+}

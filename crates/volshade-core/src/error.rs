@@ -90,7 +90,7 @@ impl fmt::Display for Error {
                     dims[2] - 1
                 )
             }
-            Error::ShapeSpec { spec, reason } => write!(f, "volume '{}': {reason}", shown(spec)),
+            Error::ShapeSpec { spec, reason } => write!(f, "'{}': {reason}", shown(spec)),
             Error::Spec { spec, reason } => write!(f, "'{}': {reason}", shown(spec)),
             Error::UnknownName { what, value, valid } => {
                 write!(f, "{what} '{value}' is not known; valid: {valid}")

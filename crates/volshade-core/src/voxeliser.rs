@@ -337,7 +337,7 @@ impl GeneratedVolume {
                 for (d, s) in dims.iter_mut().zip(t) {
                     if s.fract() != 0.0 || !(1.0..=MAX_GENERATED_DIMENSION as f64).contains(&s) {
                         return Err(fail(format!(
-                            "size {s} is not a whole number in 1..={MAX_GENERATED_DIMENSION}"
+                            "size {s} is outside 1..={MAX_GENERATED_DIMENSION} or not a whole number"
                         )));
                     }
                     *d = s as usize;
@@ -352,7 +352,7 @@ impl GeneratedVolume {
                 let s = scalar("supersample", v)?;
                 if s.fract() != 0.0 || !(1.0..=MAX_SUPERSAMPLE as f64).contains(&s) {
                     return Err(fail(format!(
-                        "supersample {s} is not a whole number in 1..={MAX_SUPERSAMPLE}"
+                        "supersample {s} is outside 1..={MAX_SUPERSAMPLE} or not a whole number"
                     )));
                 }
                 s as u32

@@ -93,10 +93,14 @@ impl fmt::Display for FormatError {
 }
 
 impl std::error::Error for FormatError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            FormatError::Read { source, .. } | FormatError::Write { source, .. } => Some(source),
-            _ => None,
-        }
-    }
+    // No `source`: the read and write messages carry the OS error already,
+    // and a chain of causes would print it twice.
+}
+
+/// Dimensions as a message prints them: `256 × 256 × 108`.
+pub fn dims_text(dims: &[usize]) -> String {
+    dims.iter()
+        .map(|d| d.to_string())
+        .collect::<Vec<_>>()
+        .join(" × ")
 }

@@ -360,6 +360,7 @@ mod tests {
 
     fn scan(direction: [[f64; 3]; 3], origin: [f64; 3], oriented: bool) -> ScalarVolume {
         ScalarVolume {
+            notes: Vec::new(),
             dims: [10, 12, 8],
             time_points: 1,
             spacing: [2.0, 2.0, 3.0],

@@ -162,6 +162,10 @@ pub struct ScalarVolume {
     /// Set when only a slab of the planes was read
     /// ([`ReadOptions::slab`](crate::ReadOptions)): which, of what.
     pub part: Option<Part>,
+    /// What the reader assumed where the file is silent, one line each (e.g.
+    /// 1 mm pixels where a DICOM file states no PixelSpacing); the front
+    /// ends print them as notes.
+    pub notes: Vec<String>,
 }
 
 /// The identity direction matrix.
@@ -241,7 +245,8 @@ impl Limits {
                     path,
                     "dimensions",
                     format!(
-                        "{dims:?} is more than the limit of {} voxels",
+                        "{} is more than the limit of {} voxels",
+                        crate::error::dims_text(dims),
                         self.max_voxels
                     ),
                 ))
@@ -424,7 +429,10 @@ impl ScalarVolume {
             return Err(FormatError::header(
                 path,
                 "origin",
-                format!("{:?} is not finite", self.origin),
+                format!(
+                    "{} is not finite",
+                    self.origin.map(|x| x.to_string()).join(", ")
+                ),
             ));
         }
         Ok(())

@@ -246,6 +246,7 @@ mod tests {
             })
             .collect();
         ScalarVolume {
+            notes: Vec::new(),
             dims: [values.len(), 1, 1],
             time_points: 1,
             spacing: [1.0; 3],

@@ -781,3 +781,24 @@ fn jpeg_lossless_dicom_holds_its_samples() {
         "JPEG lossless decodes to the native samples"
     );
 }
+
+#[test]
+fn issue37_17_a_dicom_without_pixel_spacing_says_it_took_1_mm() {
+    let dir = scratch("dicom-no-spacing");
+    let path = dir.join("one.dcm");
+    let bytes = |spacing| {
+        dicom_bytes(&DicomSlice {
+            pixel_spacing: spacing,
+            ..DicomSlice::default()
+        })
+    };
+    std::fs::write(&path, bytes(None)).unwrap();
+    let v = read(&path).unwrap();
+    assert_eq!(&v.spacing[..2], &[1.0, 1.0]);
+    assert_eq!(v.notes.len(), 1, "{:?}", v.notes);
+    assert!(v.notes[0].contains("PixelSpacing"), "{:?}", v.notes);
+    std::fs::write(&path, bytes(Some([0.5, 0.25]))).unwrap();
+    let v = read(&path).unwrap();
+    assert_eq!(&v.spacing[..2], &[0.25, 0.5]);
+    assert!(v.notes.is_empty(), "{:?}", v.notes);
+}

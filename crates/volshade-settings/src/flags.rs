@@ -477,7 +477,15 @@ pub fn one_line(rendered: &str) -> String {
             !l.is_empty() && !l.starts_with("For more information") && !l.starts_with("Usage:")
         })
         .collect();
-    parts.join("; ")
+    // A line ending in ':' introduces the next ("not provided: --output").
+    let mut line = String::new();
+    for part in parts {
+        if !line.is_empty() {
+            line.push_str(if line.ends_with(':') { " " } else { "; " });
+        }
+        line.push_str(part);
+    }
+    line
 }
 
 pub fn parse_axis_code(s: &str) -> Result<volshade_formats::patient_frame::AxisCode, String> {

@@ -198,6 +198,7 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
             bail!("--assume-orientation: INPUT {spec} is a generated volume, in its stored axes");
         }
         return Ok(ScalarVolume {
+            notes: Vec::new(),
             dims: v.dims(),
             time_points: 1,
             spacing: v.spacing(),
@@ -219,7 +220,16 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
     }
     let scalar = volshade_formats::open(path, &read_options(file))?;
     check_assumption(path, &scalar, file)?;
+    print_notes(path, &scalar);
     Ok(scalar)
+}
+
+/// What the reader assumed where the file is silent, a line each on
+/// standard error.
+fn print_notes(path: &Path, scalar: &ScalarVolume) {
+    for note in &scalar.notes {
+        eprintln!("note: {}: {note}", path.display());
+    }
 }
 
 /// The window a file is read with: `--window`, else for a file in
@@ -307,6 +317,9 @@ impl Series {
                     "--assume-orientation: INPUT {spec} is a generated volume, in its stored axes"
                 );
             }
+            if file.orient != crate::flags::Orient::Auto {
+                bail!("--orient: INPUT {spec} is a generated volume, in its stored axes");
+            }
             let first = Input {
                 frame: PatientFrame::stored(volume.dims(), volume.spacing()),
                 volume,
@@ -325,6 +338,7 @@ impl Series {
             return Err(not_found(spec));
         }
         let scalar = volshade_formats::open(path, &read_options(file))?;
+        print_notes(path, &scalar);
         let chosen = window_for(file, &scalar);
         let (volume, window) = volshade_formats::window::to_grey(path, &scalar, file.time, chosen)?;
         warn_if_black(path, &volume, window, &scalar);
@@ -423,6 +437,7 @@ pub fn from_memory(
         Samples::Grey(volume) => (volume, [0.0, 255.0]),
         Samples::Typed { voxel_type, data } => {
             let scalar = ScalarVolume {
+                notes: Vec::new(),
                 dims,
                 time_points: 1,
                 spacing,

@@ -280,7 +280,9 @@ pub fn settings_from(
     let shading = if flags.exact_normals {
         match input.generated {
             Some(g) => Shading::ExactNormals(g.shape),
-            None => bail!("--exact-normals: only a generated volume has exact normals"),
+            None => bail!(
+                "--exact-normals: only the generated solids (sphere, ellipsoid, box, cylinder, torus) have exact normals"
+            ),
         }
     } else {
         match (flags.lut_bits, flags.lut) {
@@ -387,8 +389,9 @@ pub fn interpolation_note(
     let asked = Resample::asked(volume.dims(), volume.spacing())?;
     (asked > inserted.factor).then(|| {
         format!(
-            "note: the slices ask for {asked} planes per slice; {} are inserted, keeping the grid ({:?}) within {MAX_GRID_VOXELS} voxels (--interpolate none draws the stored slices)",
-            inserted.factor, plan.dims
+            "note: the slices ask for {asked} planes per slice; {} are inserted, keeping the grid ({}) within {MAX_GRID_VOXELS} voxels (--interpolate none draws the stored slices)",
+            inserted.factor,
+            volshade_formats::error::dims_text(&plan.dims)
         )
     })
 }

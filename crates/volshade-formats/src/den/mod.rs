@@ -49,11 +49,15 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
         return Err(FormatError::header(
             path,
             "map_length",
-            format!("is {length}; map_len {dims:?} needs {bytes}"),
+            format!(
+                "is {length}; map_len {} needs {bytes}",
+                crate::error::dims_text(&dims)
+            ),
         ));
     }
     let data = read_block(&source, HEADER_BYTES as u64, bytes, Compression::None)?;
     Ok(ScalarVolume {
+        notes: Vec::new(),
         dims,
         time_points: 1,
         spacing: [1.0; 3],

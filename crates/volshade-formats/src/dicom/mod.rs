@@ -586,6 +586,10 @@ pub fn read(
         .pixel_spacing
         .map(|[row, column]| [column, row])
         .unwrap_or([1.0, 1.0]);
+    let mut notes = Vec::new();
+    if first.pixel_spacing.is_none() {
+        notes.push("states no PixelSpacing (0028,0030): its pixels are taken as 1 mm".to_string());
+    }
     let sz = slice_gap(&slices, normal)?;
     let cine = slices.len() == 1 && first.frames > 1 && first.frame_time.is_some();
     let depth = if cine { 1 } else { slices.len() * first.frames };
@@ -600,6 +604,7 @@ pub fn read(
         _ => (IDENTITY_DIRECTION, false),
     };
     Ok(ScalarVolume {
+        notes,
         dims: [columns, rows, depth],
         time_points,
         spacing: [sx, sy, sz],

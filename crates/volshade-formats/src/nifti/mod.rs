@@ -102,6 +102,46 @@ impl Fields<'_> {
     }
 }
 
+/// A NIfTI-1 vector image (5-D, one time point, a vector of `components`
+/// per voxel — what `volshade gradient` writes), which the scalar readers
+/// refuse: what `info` says of it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VectorImage {
+    pub dims: [usize; 3],
+    pub components: usize,
+    pub voxel_type: Option<VoxelType>,
+    pub spacing: [f64; 3],
+    pub description: String,
+}
+
+/// The file's header, when it is a vector image (else `None`).
+pub fn vector_image(store: &Store<'_>, path: &Path) -> Result<Option<VectorImage>, FormatError> {
+    let compressed = compression_of(path).unwrap_or(false);
+    let source = store.open(path)?;
+    let header = header_of(&source, path, compressed)?;
+    let f = Fields::of(&header, path)?;
+    let dim = |k: usize| f.i16(40 + 2 * k);
+    if dim(0) != 5 || dim(4) != 1 || !(2..=16).contains(&dim(5)) {
+        return Ok(None);
+    }
+    if (1..=3).any(|k| dim(k) < 1) {
+        return Ok(None);
+    }
+    let text = &header[148..228];
+    let end = text.iter().position(|&b| b == 0).unwrap_or(text.len());
+    Ok(Some(VectorImage {
+        dims: [1, 2, 3].map(|k| dim(k) as usize),
+        components: dim(5) as usize,
+        voxel_type: voxel_type_of(f.i16(70)),
+        spacing: [1, 2, 3].map(|k| f.f32(76 + 4 * k).abs()),
+        description: String::from_utf8_lossy(&text[..end])
+            .chars()
+            .filter(|c| !c.is_control())
+            .take(80)
+            .collect(),
+    }))
+}
+
 /// Read a NIfTI-1 file: the header, then the layout and orientation it
 /// states, checked, then the samples.
 pub fn read(
@@ -150,6 +190,7 @@ pub fn read(
     let dims = layout.dims;
     Ok(as_part(
         ScalarVolume {
+            notes: Vec::new(),
             dims: [dims[0], dims[1], dims[2]],
             time_points: dims[3],
             spacing: layout.spacing,
@@ -267,7 +308,10 @@ impl Layout {
         if dims[4..].iter().any(|&d| d != 1) {
             return Err(FormatError::unsupported(
                 path,
-                format!("{ndim}-D data with dims {dims:?}: at most 4-D (x, y, z, t)"),
+                format!(
+                    "{ndim}-D data of {}: at most 4-D (x, y, z, t)",
+                    crate::error::dims_text(&dims[..ndim as usize])
+                ),
             ));
         }
         let code = f.i16(70);

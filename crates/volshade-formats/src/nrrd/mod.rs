@@ -155,6 +155,7 @@ pub fn read(
     to_little_endian(&mut data, layout.voxel_type.bytes(), layout.big_endian);
     Ok(as_part(
         ScalarVolume {
+            notes: Vec::new(),
             dims: layout.dims,
             time_points: layout.time_points,
             spacing: geometry.spacing,

@@ -40,6 +40,7 @@ pub fn sample_volume(
     // A rotation about z by 30°, then a flip of k: an oblique, left-handed frame.
     let (s, c) = (30f64.to_radians().sin(), 30f64.to_radians().cos());
     ScalarVolume {
+        notes: Vec::new(),
         dims,
         time_points,
         spacing: [0.75, 1.25, 2.5],
@@ -77,6 +78,8 @@ pub struct DicomSlice {
     pub orientation: [f64; 6],
     /// Zero bytes of a private OB element just before the pixel data.
     pub private_padding: usize,
+    /// PixelSpacing (row, column), if stated.
+    pub pixel_spacing: Option<[f64; 2]>,
 }
 
 impl Default for DicomSlice {
@@ -93,6 +96,7 @@ impl Default for DicomSlice {
             series_uid: "1.2.3.4",
             orientation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0],
             private_padding: 0,
+            pixel_spacing: Some([0.5, 0.25]),
         }
     }
 }
@@ -189,7 +193,9 @@ pub fn dicom_bytes(s: &DicomSlice) -> Vec<u8> {
     element(&mut out, 0x0028, 0x0004, b"CS", b"MONOCHROME2");
     element(&mut out, 0x0028, 0x0010, b"US", &s.rows.to_le_bytes());
     element(&mut out, 0x0028, 0x0011, b"US", &s.columns.to_le_bytes());
-    element(&mut out, 0x0028, 0x0030, b"DS", &ds(&[0.5, 0.25]));
+    if let Some(spacing) = s.pixel_spacing {
+        element(&mut out, 0x0028, 0x0030, b"DS", &ds(&spacing));
+    }
     element(&mut out, 0x0028, 0x0100, b"US", &16u16.to_le_bytes());
     element(&mut out, 0x0028, 0x0101, b"US", &16u16.to_le_bytes());
     element(&mut out, 0x0028, 0x0102, b"US", &15u16.to_le_bytes());
