@@ -151,18 +151,6 @@ fn mm(v: f64) -> String {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn spacings_print_rounded_without_trailing_zeros() {
-        assert_eq!(super::mm(6.971781999999998), "6.971782");
-        assert_eq!(super::mm(1.0), "1");
-        assert_eq!(super::mm(0.859375), "0.859375");
-        assert_eq!(super::mm(2.5), "2.5");
-        assert_eq!(super::mm(1e-7), "0");
-    }
-}
-
 /// A NIfTI vector image's header (`volshade gradient`'s output), which the
 /// scalar readers refuse; none for every other input.
 fn vector_image(spec: &str) -> Option<volshade_formats::nifti::VectorImage> {
@@ -204,4 +192,16 @@ fn describe_vector(args: &InfoArgs, v: &volshade_formats::nifti::VectorImage) ->
     }
     println!("note         render, view and convert read scalar volumes, not vectors");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn spacings_print_rounded_without_trailing_zeros() {
+        assert_eq!(super::mm(6.971781999999998), "6.971782");
+        assert_eq!(super::mm(1.0), "1");
+        assert_eq!(super::mm(0.859375), "0.859375");
+        assert_eq!(super::mm(2.5), "2.5");
+        assert_eq!(super::mm(1e-7), "0");
+    }
 }
