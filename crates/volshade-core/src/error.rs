@@ -76,10 +76,10 @@ impl fmt::Display for Error {
                 "voxel spacing {axis} is {value:e} mm; valid range 1e-6..=1e6 mm"
             ),
             Error::OutOfRange { name, value, range } => {
-                write!(f, "{name} is {value}; valid range {range}")
+                write!(f, "{name} is {}; valid range {range}", shown(value))
             }
             Error::FramingOutside { low, high, dims } => {
-                let v = |p: &[f64; 3]| format!("{},{},{}", p[0], p[1], p[2]);
+                let v = |p: &[f64; 3]| p.map(number).join(",");
                 write!(
                     f,
                     "framing box {}..{} holds no voxel of the volume; its indices run 0..={},0..={},0..={}",
@@ -93,7 +93,7 @@ impl fmt::Display for Error {
             Error::ShapeSpec { spec, reason } => write!(f, "'{}': {reason}", shown(spec)),
             Error::Spec { spec, reason } => write!(f, "'{}': {reason}", shown(spec)),
             Error::UnknownName { what, value, valid } => {
-                write!(f, "{what} '{value}' is not known; valid: {valid}")
+                write!(f, "{what} '{}' is not known; valid: {valid}", shown(value))
             }
         }
     }
@@ -108,6 +108,17 @@ pub(crate) fn shown(text: &str) -> String {
     match text.char_indices().nth(MAX) {
         None => text.to_string(),
         Some((at, _)) => format!("{}…", &text[..at]),
+    }
+}
+
+/// A number as a message prints it: in scientific notation when its
+/// decimal form would be long (`1e300`, not 301 digits).
+pub fn number(x: f64) -> String {
+    let a = x.abs();
+    if x.is_finite() && a != 0.0 && !(1e-4..1e9).contains(&a) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
     }
 }
 

@@ -67,20 +67,30 @@ impl Ramp {
         for part in text.split(',') {
             let (x, y) = part
                 .split_once(':')
-                .ok_or_else(|| format!("'{part}' is not X:Y"))?;
+                .ok_or_else(|| format!("'{}' is not X:Y", crate::error::shown(part)))?;
             let (x, y) = (
                 x.trim()
                     .parse::<f32>()
-                    .map_err(|_| format!("'{x}' is not a number"))?,
+                    .map_err(|_| format!("'{}' is not a number", crate::error::shown(x)))?,
                 y.trim()
                     .parse::<f32>()
-                    .map_err(|_| format!("'{y}' is not a number"))?,
+                    .map_err(|_| format!("'{}' is not a number", crate::error::shown(y)))?,
             );
             if !(x >= x_range.0 && x <= x_range.1) {
-                return Err(format!("{x} is outside {}..={}", x_range.0, x_range.1));
+                return Err(format!(
+                    "{} is outside {}..={}",
+                    crate::error::number(x as f64),
+                    x_range.0,
+                    x_range.1
+                ));
             }
             if !(y >= y_range.0 && y <= y_range.1) {
-                return Err(format!("{y} is outside {}..={}", y_range.0, y_range.1));
+                return Err(format!(
+                    "{} is outside {}..={}",
+                    crate::error::number(y as f64),
+                    y_range.0,
+                    y_range.1
+                ));
             }
             points.push((x, y));
         }
@@ -167,7 +177,12 @@ impl ColourMap {
                 .parse()
                 .ok()
                 .filter(|v: &f32| (0.0..=255.0).contains(v))
-                .ok_or_else(|| fail(format!("'{v}' is not a grey value 0..=255")))?;
+                .ok_or_else(|| {
+                    fail(format!(
+                        "'{}' is not a grey value 0..=255",
+                        crate::error::shown(v)
+                    ))
+                })?;
             let hex = hex.trim().strip_prefix('#').unwrap_or(hex.trim());
             let rgb = hex_rgb(hex).ok_or_else(|| fail("a stop's colour is not #RRGGBB".into()))?;
             if len == MAX_POINTS {

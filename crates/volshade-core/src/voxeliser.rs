@@ -284,12 +284,22 @@ impl GeneratedVolume {
                 .parse()
                 .ok()
                 .filter(|v: &f64| v.is_finite())
-                .ok_or_else(|| fail(format!("'{value}' is not a finite number")))?;
+                .ok_or_else(|| {
+                    fail(format!(
+                        "'{}' is not a finite number",
+                        crate::error::shown(value)
+                    ))
+                })?;
             match key {
                 Some(k) => pairs.push((k.to_string(), vec![number])),
                 None => match pairs.last_mut() {
                     Some(last) => last.1.push(number),
-                    None => return Err(fail(format!("'{token}' has no key; write key=value"))),
+                    None => {
+                        return Err(fail(format!(
+                            "'{}' has no key; write key=value",
+                            crate::error::shown(token)
+                        )))
+                    }
                 },
             }
         }
@@ -337,7 +347,8 @@ impl GeneratedVolume {
                 for (d, s) in dims.iter_mut().zip(t) {
                     if s.fract() != 0.0 || !(1.0..=MAX_GENERATED_DIMENSION as f64).contains(&s) {
                         return Err(fail(format!(
-                            "size {s} is outside 1..={MAX_GENERATED_DIMENSION} or not a whole number"
+                            "size {} is outside 1..={MAX_GENERATED_DIMENSION} or not a whole number",
+                            crate::error::number(s)
                         )));
                     }
                     *d = s as usize;
@@ -352,7 +363,8 @@ impl GeneratedVolume {
                 let s = scalar("supersample", v)?;
                 if s.fract() != 0.0 || !(1.0..=MAX_SUPERSAMPLE as f64).contains(&s) {
                     return Err(fail(format!(
-                        "supersample {s} is outside 1..={MAX_SUPERSAMPLE} or not a whole number"
+                        "supersample {} is outside 1..={MAX_SUPERSAMPLE} or not a whole number",
+                        crate::error::number(s)
                     )));
                 }
                 s as u32
@@ -367,7 +379,10 @@ impl GeneratedVolume {
             if v > 0.0 {
                 Ok(v)
             } else {
-                Err(fail(format!("{key} is {v}; it must be greater than 0")))
+                Err(fail(format!(
+                    "{key} is {}; it must be greater than 0",
+                    crate::error::number(v)
+                )))
             }
         };
         let positive3 = |key: &str, v: [f64; 3]| -> Result<[f64; 3], Error> {
@@ -421,7 +436,9 @@ impl GeneratedVolume {
                 )?;
                 if minor >= major {
                     return Err(fail(format!(
-                        "minor radius {minor} must be smaller than major radius {major}"
+                        "minor radius {} must be smaller than major radius {}",
+                        crate::error::number(minor),
+                        crate::error::number(major)
                     )));
                 }
                 Shape::Torus {

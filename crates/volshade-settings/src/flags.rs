@@ -479,13 +479,35 @@ pub fn one_line(rendered: &str) -> String {
         .collect();
     // A line ending in ':' introduces the next ("not provided: --output").
     let mut line = String::new();
-    for part in parts {
+    for part in parts.iter().map(|p| quote_shortened(p)) {
         if !line.is_empty() {
             line.push_str(if line.ends_with(':') { " " } else { "; " });
         }
-        line.push_str(part);
+        line.push_str(&part);
     }
     line
+}
+
+/// clap's "invalid value 'VALUE' for '--flag'" with VALUE cut to 80
+/// characters: a refusal never echoes a long argument whole.
+fn quote_shortened(line: &str) -> String {
+    const OPEN: &str = "invalid value '";
+    let Some(start) = line.find(OPEN).map(|i| i + OPEN.len()) else {
+        return line.to_string();
+    };
+    let Some(length) = line[start..].rfind("' for '") else {
+        return line.to_string();
+    };
+    let value = &line[start..start + length];
+    match value.char_indices().nth(80) {
+        None => line.to_string(),
+        Some((cut, _)) => format!(
+            "{}{}…{}",
+            &line[..start],
+            &value[..cut],
+            &line[start + length..]
+        ),
+    }
 }
 
 pub fn parse_axis_code(s: &str) -> Result<volshade_formats::patient_frame::AxisCode, String> {

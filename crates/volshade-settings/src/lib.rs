@@ -12,6 +12,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod flag_grammar;
 pub mod flags;
 pub mod input;
 pub mod settings;
