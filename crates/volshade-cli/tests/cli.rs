@@ -1837,7 +1837,7 @@ fn an_unoriented_nrrd_stack_in_dicom_row_order_is_shown_from_the_front() {
 
 /// The automatic window stretches 8-bit scans to their percentiles like
 /// every other type, so `mr-brain` on a brain whose values end at 130 is
-/// not drawn dim; a window that leaves everything black says so in one
+/// not drawn dim (its lit boundary reaches grey 200); a window that leaves everything black says so in one
 /// line naming the window and the data's range.
 #[test]
 fn eight_bit_scans_are_windowed_to_their_range_and_a_black_window_is_named() {
@@ -1880,7 +1880,7 @@ fn eight_bit_scans_are_windowed_to_their_range_and_a_black_window_is_named() {
     );
     let (as_stored, _) = brightest(&["--window", "0:255"]);
     assert!(
-        stretched >= 150 && stretched as u32 >= 2 * as_stored as u32,
+        stretched >= 200 && stretched as u32 >= as_stored as u32 + 80,
         "{stretched} against {as_stored} as stored"
     );
     let o = volshade(&[

@@ -356,7 +356,8 @@ pub const PRESETS: [(&str, &str, &str, Option<&str>, &str); 4] = [
     (
         "mr-brain",
         "0:0,40:0,70:0.1,150:0.4,255:0.6",
-        "grey",
+        // White from grey 160: a veil's lit boundary reaches the top greys.
+        "0:#000000,160:#ffffff,255:#ffffff",
         Some("0:0,3:0,15:1"),
         "T1 MRI: the scalp a veil, the brain's boundaries by their gradient",
     ),
