@@ -678,7 +678,12 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         Shading::ExactNormals(_) => Interpolation::None,
         _ => settings.interpolation,
     };
-    let resample = Resample::decide(interpolation, volume.dims(), volume.spacing());
+    let resample = Resample::decide_within(
+        interpolation,
+        volume.dims(),
+        volume.spacing(),
+        composite_grid_budget(&settings.blend, volume)?,
+    );
     let stored_spacing = volume.spacing();
     let (dims, spacing) = match resample {
         Some(r) => (r.dims(volume.dims()), r.spacing(stored_spacing)),
@@ -838,6 +843,47 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         pivot,
         image_centre,
     })
+}
+
+/// Bytes a composite frame's classified runs may take: 2 GiB (8 bytes a
+/// kept voxel in [`crate::runs`], and as much again while a slab's are
+/// regrouped into the frame's rows).
+pub const MAX_RUN_BYTES: u64 = 1 << 31;
+
+/// The most grid voxels a composite frame may stream so that its runs stay
+/// within [`MAX_RUN_BYTES`]: the runs keep the voxels at least the least
+/// grey with opacity (less one, pre-integrated), a fraction of the stored
+/// volume's the inserted planes keep too. Counted only when the whole grid
+/// could pass the budget; a stored volume already past it is refused.
+fn composite_grid_budget(blend: &Blend, volume: &Volume) -> Result<u64, Error> {
+    const RUN_VOXEL_BYTES: u64 = 16;
+    let Blend::Composite(c) = blend else {
+        return Ok(u64::MAX);
+    };
+    let stored = volume.voxel_count() as u64;
+    let most = MAX_RUN_BYTES / RUN_VOXEL_BYTES;
+    if stored.saturating_mul(crate::plane_interpolator::MAX_FACTOR as u64) <= most {
+        return Ok(u64::MAX);
+    }
+    let opacity = c.transfer.opacity_table();
+    let Some(least) = (0..256).find(|&g| opacity[g] > 0.0) else {
+        return Ok(u64::MAX);
+    };
+    let least = match c.integration {
+        Integration::PreIntegrated => least.saturating_sub(1),
+        Integration::PreClassified => least,
+    };
+    let kept: u64 = volume.histogram()[least..].iter().sum();
+    if kept > most {
+        return Err(Error::OutOfRange {
+            name: "composite",
+            value: format!("{kept} voxels with opacity (16 bytes each as runs)"),
+            range:
+                "at most 2^27 voxels with opacity (2 GiB of runs): raise the opacity ramp's start",
+        });
+    }
+    // The grid's voxels scale as the kept ones do.
+    Ok(((most as f64) * stored as f64 / kept.max(1) as f64) as u64)
 }
 
 /// The blend stage for a frame's settings; `geometry` makes the frame's

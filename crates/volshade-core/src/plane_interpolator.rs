@@ -100,6 +100,17 @@ impl Resample {
         dims: [usize; 3],
         spacing: [f64; 3],
     ) -> Option<Resample> {
+        Self::decide_within(interpolation, dims, spacing, MAX_GRID_VOXELS)
+    }
+
+    /// [`Resample::decide`] with the grid held within `max_voxels` (a
+    /// composite frame's runs bound it further: `frame_plan`).
+    pub fn decide_within(
+        interpolation: Interpolation,
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        max_voxels: u64,
+    ) -> Option<Resample> {
         let kernel = match interpolation {
             Interpolation::None => return None,
             Interpolation::Linear => Kernel::Linear,
@@ -120,7 +131,7 @@ impl Resample {
             }
             .dims(dims);
             check_dimensions(grid).is_err()
-                || grid.iter().map(|&d| d as u64).product::<u64>() > MAX_GRID_VOXELS
+                || grid.iter().map(|&d| d as u64).product::<u64>() > max_voxels.min(MAX_GRID_VOXELS)
         };
         while factor > 1 && too_big(factor) {
             factor -= 1;

@@ -389,7 +389,7 @@ pub fn interpolation_note(
     let asked = Resample::asked(volume.dims(), volume.spacing())?;
     (asked > inserted.factor).then(|| {
         format!(
-            "note: the slices ask for {asked} planes per slice; {} are inserted, keeping the grid ({}) within {MAX_GRID_VOXELS} voxels (--interpolate none draws the stored slices)",
+            "note: the slices ask for {asked} planes per slice; {} are inserted, keeping the grid ({}) and its buffers within budget ({MAX_GRID_VOXELS} voxels; a composite's runs 2 GiB) (--interpolate none draws the stored slices)",
             inserted.factor,
             volshade_formats::error::dims_text(&plan.dims)
         )

@@ -1250,3 +1250,48 @@ fn six_axis_lights_never_saturate() {
         );
     }
 }
+
+/// Issue 37, item 9: a composite frame's runs stay within their budget. A
+/// thin-slice volume whose every voxel has opacity gets fewer planes than
+/// the grid budget alone allows, and one whose transfer function keeps few
+/// voxels gets them all.
+#[test]
+fn a_composite_frames_runs_bound_the_planes_it_inserts() {
+    use crate::frame_plan::{Blend, Compositing, MAX_RUN_BYTES};
+    use crate::transfer_function::TransferFunction;
+    let mut voxels = vec![0u8; 512 * 512 * 64];
+    voxels[..512 * 512 * 8].fill(200);
+    let volume = Volume::new([512, 512, 64], [1.0, 1.0, 16.0], voxels).unwrap();
+    let composite = |opacity: &str| RenderSettings {
+        blend: Blend::Composite(Compositing {
+            transfer: TransferFunction {
+                opacity: TransferFunction::parse_opacity(opacity).unwrap(),
+                ..TransferFunction::default()
+            },
+            ..Compositing::default()
+        }),
+        image_size: [16, 16],
+        ..RenderSettings::default()
+    };
+    let factor = |s: &RenderSettings| plan(&volume, s).unwrap().resample.unwrap().factor;
+    // Only the 2 M voxels at 200 have opacity: the grid budget alone.
+    assert_eq!(factor(&composite("100:0,255:0.5")), 16);
+    // Every voxel: 16 bytes each as runs, within 2 GiB.
+    let all = composite("0:0.1,255:0.5");
+    let f = factor(&all);
+    let grid: u64 = plan(&volume, &all)
+        .unwrap()
+        .dims
+        .iter()
+        .map(|&d| d as u64)
+        .product();
+    assert!(
+        f < 16 && grid * 16 <= MAX_RUN_BYTES,
+        "factor {f}, grid {grid}"
+    );
+    // One more plane a slice would not fit.
+    assert!(
+        (grid + 512 * 512 * 63) * 16 > MAX_RUN_BYTES,
+        "the most planes that fit: {f}"
+    );
+}
