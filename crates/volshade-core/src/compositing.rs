@@ -88,16 +88,33 @@ pub(crate) fn finish_composite(
         timings: &mut StageTimings,
     ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
         let started = Instant::now();
-        let mut intermediate = vec![[0f32; C]; c.shear_warp.size[0] * c.shear_warp.size[1]];
-        match &c.pre_integration {
+        // A pre-integrated frame's intermediate image is at its density.
+        let sw = pre_integrated::fine(&c.shear_warp, c.density);
+        let mut intermediate = vec![[0f32; C]; sw.size[0] * sw.size[1]];
+        let reach = runs.reach(&c.shear_warp);
+        let reach = match &c.pre_integration {
             Some(pre) => {
-                pre_integrated::composite(plan, c, pre, runs, grid, tables, &mut intermediate)
+                let reach = pre_integrated::fine_reach(plan, &sw, reach, c.density);
+                pre_integrated::composite(
+                    plan,
+                    c,
+                    pre,
+                    runs,
+                    grid,
+                    tables,
+                    &mut intermediate,
+                    reach,
+                );
+                reach
             }
-            None => composite(plan, c, runs, tables, &mut intermediate, 0, 0..plan.dims[2]),
-        }
+            None => {
+                composite(plan, c, runs, tables, &mut intermediate, 0, 0..plan.dims[2]);
+                reach
+            }
+        };
         timings.compositing_ms = ms(started);
         let started = Instant::now();
-        let out = warp_composite(plan, c, &intermediate, runs.reach(&c.shear_warp));
+        let out = warp_composite(plan, c, &sw, &intermediate, reach);
         timings.resampling_ms = ms(started);
         out
     }
@@ -170,7 +187,13 @@ pub(crate) fn warp_accumulators(
     intermediate: &[Accumulator],
 ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
     // Every element's samples are in them: the whole intermediate image.
-    warp_composite(plan, c, intermediate, ([0, 0], c.shear_warp.size))
+    warp_composite(
+        plan,
+        c,
+        &c.shear_warp,
+        intermediate,
+        ([0, 0], c.shear_warp.size),
+    )
 }
 
 /// The compositing pass: bands of intermediate rows, every plane front to

@@ -23,7 +23,7 @@ use crate::plane_interpolator::{Interpolation, Resample};
 use crate::shading_table::{IndexFormat, TableIndex};
 pub use crate::shear_warp::Reduction;
 use crate::shear_warp::{
-    round_base, CompositePlan, Normals, ProjectionPlan, ShearWarp, CORRECTION_STEPS,
+    round_base, CompositePlan, Normals, ProjectionPlan, ShearWarp, CORRECTION_STEPS, MAX_DENSITY,
     TRANSLUCENT_TABLE_BITS,
 };
 use crate::simd::CpuLevel;
@@ -970,6 +970,18 @@ fn plan_blend(
                 gradient_scale: spacing.map(|s| gain * s),
                 termination: c.termination,
                 background: c.background,
+                density: match &pre_integration {
+                    // The warp's pixels per intermediate pixel, whole.
+                    Some(_) => {
+                        let m = &shear_warp.to_intermediate;
+                        let det = (m[0][0] * m[1][1] - m[0][1] * m[1][0]).abs();
+                        let magnification = (1.0 / det).sqrt();
+                        (magnification + 1e-6)
+                            .floor()
+                            .clamp(1.0, MAX_DENSITY as f64) as usize
+                    }
+                    None => 1,
+                },
                 pre_integration,
             }))
         }

@@ -159,7 +159,15 @@ pub struct CompositePlan {
     /// every voxel at least `least_translucent` (one grey level below the
     /// least with opacity) with its gradient factor as `base`.
     pub pre_integration: Option<Box<crate::transfer_function::PreIntegration>>,
+    /// Intermediate pixels per voxel along each in-plane axis: 1, or for a
+    /// pre-integrated frame the whole part of the warp's magnification
+    /// (at most [`MAX_DENSITY`]).
+    pub density: usize,
 }
+
+/// The most intermediate pixels per voxel (along each axis) a
+/// pre-integrated frame takes: its work grows with their square.
+pub const MAX_DENSITY: usize = 4;
 
 /// How an intensity projection reduces the resampled samples along a ray
 /// to one value: its data, so that the projection stage is one loop for

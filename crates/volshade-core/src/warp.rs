@@ -66,6 +66,7 @@ pub(crate) fn taps(sw: &ShearWarp, x: usize, y: usize) -> [(isize, isize, f32); 
 pub(crate) fn warp_composite<const C: usize>(
     plan: &FramePlan,
     c: &CompositePlan,
+    sw: &ShearWarp,
     intermediate: &[[f32; C]],
     reach: ([usize; 2], [usize; 2]),
 ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
@@ -73,7 +74,6 @@ pub(crate) fn warp_composite<const C: usize>(
         c.grey || C == 4,
         "a colour frame's accumulators hold colour"
     );
-    let sw = &c.shear_warp;
     let [width, height] = plan.image_size;
     let background = c.background.map(|v| v as f32 / 255.0);
     // A pixel no tap of which is inside: nothing over the background.

@@ -44,43 +44,107 @@
 //! none there, its value computed then — a pure function of the grid, so
 //! the bytes do not depend on the bands or threads.
 //!
+//! **At the output's density.** Magnified, the intermediate image has m
+//! pixels per voxel along each in-plane axis (m the whole part of the
+//! warp's magnification, at most [`MAX_DENSITY`]; the plan's
+//! `CompositePlan::density`), so zoom shows the field between the voxels
+//! rather than a voxel-sized image blurred: pixel (U, V) meets plane k at
+//! in-plane voxel coordinates (U / m − offset_a(k), V / m − offset_b(k)),
+//! its four taps and weights its own. Only the pixels the output's warp
+//! reads are composited.
+//!
 //! One process draws the whole frame: processing elements that own slabs
 //! of planes composite pre-classified (a segment crosses their boundary),
 //! and so do cut-aways (the grid does not know what a cut removed).
 
-use super::{row_weights, Resampled, BAND_SPEEDS};
+use super::BAND_SPEEDS;
 use crate::frame_plan::FramePlan;
 use crate::processing_elements;
-use crate::runs::{bits_from, RunVoxel, Runs};
-use crate::shear_warp::CompositePlan;
+use crate::runs::{RunVoxel, Runs};
+#[cfg(doc)]
+use crate::shear_warp::MAX_DENSITY;
+use crate::shear_warp::{CompositePlan, ShearWarp};
 use crate::transfer_function::{exp_negative, PreIntegration};
 use crate::translucent_shading::FrameShades;
 use crate::volume::Volume;
 
-/// The grey value of plane k at intermediate pixel (u, v), bilinear from
-/// the grid (`strides` of axes a, b, p), planes offset by
-/// `[(ia, fa), (ib, fb)]`: voxel a1 = u − ia takes 1 − fa and a1 − 1 takes
-/// fa, likewise along b; taps outside the grid are 0.
+/// The intermediate image of a pre-integrated frame at density m: the
+/// shear-warp's, with m pixels a voxel (what the warp reads).
+pub(crate) fn fine(sw: &ShearWarp, m: usize) -> ShearWarp {
+    let scale = m as f64;
+    ShearWarp {
+        size: [(sw.size[0] - 1) * m + 1, (sw.size[1] - 1) * m + 1],
+        to_intermediate: sw.to_intermediate.map(|row| row.map(|x| x * scale)),
+        ..*sw
+    }
+}
+
+/// The fine pixels a pre-integrated frame composites: those a sample can
+/// reach (`coarse`, the runs' reach at one pixel a voxel, scaled) that the
+/// output's warp reads (the output's corners mapped onto the fine image,
+/// and a pixel for the bilinear taps).
+pub(crate) fn fine_reach(
+    plan: &FramePlan,
+    sw: &ShearWarp,
+    (low, high): ([usize; 2], [usize; 2]),
+    m: usize,
+) -> ([usize; 2], [usize; 2]) {
+    let [w, h] = plan.image_size.map(|d| d as f64);
+    let t = &sw.to_intermediate;
+    let corners = [[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]]
+        .map(|[x, y]| [0, 1].map(|i| t[i][0] * x + t[i][1] * y + t[i][2]));
+    let read = |i: usize| {
+        let lo = corners.iter().map(|c| c[i]).fold(f64::INFINITY, f64::min);
+        let hi = corners
+            .iter()
+            .map(|c| c[i])
+            .fold(f64::NEG_INFINITY, f64::max);
+        (
+            (lo.floor() - 1.0).clamp(0.0, sw.size[i] as f64) as usize,
+            (hi.ceil() + 2.0).clamp(0.0, sw.size[i] as f64) as usize,
+        )
+    };
+    let (read_a, read_b) = (read(0), read(1));
+    let low = [(low[0] * m).max(read_a.0), (low[1] * m).max(read_b.0)];
+    let high = [
+        (high[0] * m + 1).min(sw.size[0]).min(read_a.1),
+        (high[1] * m + 1).min(sw.size[1]).min(read_b.1),
+    ];
+    (low, [high[0].max(low[0]), high[1].max(low[1])])
+}
+
+/// Where fine pixel (U, V) meets a plane offset by `offset` (voxels, the
+/// plane's `offset(k)`): its taps' lower corner (a0, b0) and the weights
+/// (wa, wb) of a0 + 1 and b0 + 1.
+#[inline(always)]
+fn taps(offset: [f64; 2], m: f64, u: usize, v: usize) -> ([isize; 2], [f32; 2]) {
+    let x = u as f64 / m - offset[0];
+    let y = v as f64 / m - offset[1];
+    let (a0, b0) = (x.floor(), y.floor());
+    (
+        [a0 as isize, b0 as isize],
+        [(x - a0) as f32, (y - b0) as f32],
+    )
+}
+
+/// The grey value of plane k at taps `(corner, weights)`, bilinear from the
+/// grid (`strides` of axes a, b, p); taps outside the grid are 0.
 #[inline(always)]
 fn grey_at(
     voxels: &[u8],
     extent: [usize; 2],
     strides: [usize; 3],
     k: usize,
-    [(ia, fa), (ib, fb)]: [(isize, f32); 2],
-    u: usize,
-    v: usize,
+    ([a0, b0], [wa, wb]): ([isize; 2], [f32; 2]),
 ) -> f32 {
-    let (a1, b1) = (u as isize - ia, v as isize - ib);
     let plane = k * strides[2];
     // Inside the grid, the four taps directly (the sums below, with every tap).
-    if a1 >= 1 && b1 >= 1 && (a1 as usize) < extent[0] && (b1 as usize) < extent[1] {
-        let own = plane + a1 as usize * strides[0] + b1 as usize * strides[1];
-        let (before_a, before_b) = (own - strides[0], own - strides[1]);
-        let at = |i: usize| voxels[i] as f32;
-        let lower = (1.0 - fa) * at(own) + fa * at(before_a);
-        let upper = (1.0 - fa) * at(before_b) + fa * at(before_b - strides[0]);
-        return (1.0 - fb) * lower + fb * upper;
+    if a0 >= 0 && b0 >= 0 && ((a0 + 1) as usize) < extent[0] && ((b0 + 1) as usize) < extent[1] {
+        let at = plane + a0 as usize * strides[0] + b0 as usize * strides[1];
+        let g = |i: usize| voxels[i] as f32;
+        let lower = (1.0 - wa) * g(at) + wa * g(at + strides[0]);
+        let upper = (1.0 - wa) * g(at + strides[1]) + wa * g(at + strides[0] + strides[1]);
+        return (1.0 - wb) * lower + wb * upper;
     }
     let tap = |a: isize, b: isize| -> f32 {
         if a < 0 || b < 0 || a as usize >= extent[0] || b as usize >= extent[1] {
@@ -89,14 +153,16 @@ fn grey_at(
             voxels[plane + a as usize * strides[0] + b as usize * strides[1]] as f32
         }
     };
-    let row = |b: isize| (1.0 - fa) * tap(a1, b) + fa * tap(a1 - 1, b);
-    (1.0 - fb) * row(b1) + fb * row(b1 - 1)
+    let row = |b: isize| (1.0 - wa) * tap(a0, b) + wa * tap(a0 + 1, b);
+    (1.0 - wb) * row(b0) + wb * row(b0 + 1)
 }
 
-/// The pre-integrated compositing pass over the whole intermediate image
-/// (`image`, accumulators of `C` channels: grey and opacity, or colour and
-/// opacity): bands of rows on the processing elements, every plane front
-/// to back for each.
+/// The pre-integrated compositing pass over the fine intermediate image
+/// (`image`, [`fine`]'s size, accumulators of `C` channels: grey and
+/// opacity, or colour and opacity): bands of rows on the processing
+/// elements, every plane front to back for each, within `reach` (the
+/// pixels the warp reads that a sample can reach).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn composite<const C: usize>(
     plan: &FramePlan,
     c: &CompositePlan,
@@ -105,28 +171,38 @@ pub(crate) fn composite<const C: usize>(
     grid: &Volume,
     tables: &FrameShades,
     image: &mut [[f32; C]],
+    reach: ([usize; 2], [usize; 2]),
 ) {
-    let width = c.shear_warp.size[0];
-    let threads = plan.threads;
+    let width = fine(&c.shear_warp, c.density).size[0];
     let rows = image.len() / width.max(1);
-    let weights = if threads > 1 {
-        row_weights(plan, c, runs, 0, rows, &(0..plan.dims[2]))
-    } else {
-        Vec::new()
-    };
+    // Each row's work: its reach's width, the same for every row inside.
+    let weights: Vec<u64> = (0..rows)
+        .map(|v| {
+            if (reach.0[1]..reach.1[1]).contains(&v) {
+                (reach.1[0] - reach.0[0]) as u64 + 1
+            } else {
+                1
+            }
+        })
+        .collect();
     processing_elements::for_each_balanced_band(
-        threads,
+        plan.threads,
         &BAND_SPEEDS,
         image,
         width,
         &weights,
-        |band_row, band| composite_band(plan, c, pre, runs, grid, tables, band_row, band),
+        |band_row, band| composite_band(plan, c, pre, runs, grid, tables, band_row, band, reach),
     );
 }
 
-/// A plane's taps of one intermediate row: its whole pixels ia, its slice
-/// rows b0 and b1 (runs and occupancy), and whether each is taken.
-type PlaneTaps<'r> = (isize, [(&'r [RunVoxel], &'r [u64]); 2], [bool; 2]);
+/// A band's per-pixel memory of the sample it took at the step before.
+struct Taken {
+    /// The step (plane order, from 1) of its last sample; 0: none yet.
+    step: Vec<u32>,
+    grey: Vec<f32>,
+    /// Its taps' sums: Σ w·f·I, Σ w·f, Σ w over its classified taps.
+    sums: Vec<[f32; 3]>,
+}
 
 /// A block of 64 pixels' segments with opacity: the pixel's bit, its
 /// optical depth L·f·τ̄, its opacity, and its colour times shade.
@@ -137,13 +213,54 @@ struct Batch {
     tint: [[f32; 3]; 64],
 }
 
-/// A band's per-pixel memory of the sample it took at the step before.
-struct Taken {
-    /// The step (plane order, from 1) of its last sample; 0: none yet.
-    step: Vec<u32>,
-    grey: Vec<f32>,
-    /// Its taps' sums: Σ w·f·I, Σ w·f, Σ w over its classified taps.
-    sums: Vec<[f32; 3]>,
+/// A slice row of a plane with its classified voxels spread along a: each
+/// voxel's (f·I, f, 1), zero elsewhere (`written`: the span to clear).
+struct DenseRow {
+    row: isize,
+    values: Vec<[f32; 3]>,
+    written: std::ops::Range<usize>,
+}
+
+impl DenseRow {
+    fn new(n: usize) -> Self {
+        DenseRow {
+            row: isize::MIN,
+            values: vec![[0.0; 3]; n],
+            written: 0..0,
+        }
+    }
+
+    fn fill(&mut self, b: isize, run: &[RunVoxel], sample: impl Fn(&RunVoxel) -> [f32; 3]) {
+        self.values[self.written.clone()].fill([0.0; 3]);
+        self.row = b;
+        self.written = match (run.first(), run.last()) {
+            (Some(first), Some(last)) => first.a as usize..last.a as usize + 1,
+            _ => 0..0,
+        };
+        for v in run {
+            self.values[v.a as usize] = sample(v);
+        }
+    }
+
+    #[inline(always)]
+    fn at(&self, a: isize) -> [f32; 3] {
+        if a < 0 {
+            return [0.0; 3];
+        }
+        self.values.get(a as usize).copied().unwrap_or([0.0; 3])
+    }
+}
+
+/// Whether voxel a or a + 1 of a slice row's occupancy `bits` is set.
+#[inline(always)]
+fn occupied(bits: &[u64], a: isize) -> bool {
+    let bit = |a: isize| {
+        a >= 0
+            && bits
+                .get(a as usize / 64)
+                .is_some_and(|w| w >> (a as usize % 64) & 1 == 1)
+    };
+    bit(a) || bit(a + 1)
 }
 
 /// [`composite`]'s work on the band of rows from `first_row`.
@@ -157,11 +274,14 @@ fn composite_band<const C: usize>(
     tables: &FrameShades,
     first_row: usize,
     band: &mut [[f32; C]],
+    reach: ([usize; 2], [usize; 2]),
 ) {
     const { assert!(C == 2 || C == 4) };
     let opacity = C - 1;
     let sw = &c.shear_warp;
-    let width = sw.size[0];
+    let m = c.density;
+    let scale = m as f64;
+    let width = fine(sw, m).size[0];
     let rows = band.len() / width;
     let dims = plan.dims;
     let (np, na, nb) = (dims[sw.principal], dims[sw.a], dims[sw.b]);
@@ -179,7 +299,6 @@ fn composite_band<const C: usize>(
         grey: vec![0.0; band.len()],
         sums: vec![[0.0; 3]; band.len()],
     };
-    let mut dense = vec![[0f32; 3]; width + 1];
     let mut batch = Batch {
         pixel: [0; 64],
         depth: [0.0; 64],
@@ -191,145 +310,130 @@ fn composite_band<const C: usize>(
         let f = v.base as f32 / crate::shear_warp::CORRECTION_STEPS as f32;
         [f * tables.shades[v.normal as usize], f, 1.0]
     };
-    let mut upper = Resampled::<3>::new(width);
-    let mut lower = Resampled::<3>::new(width);
+    let mut dense = [DenseRow::new(na + 1), DenseRow::new(na + 1)];
     let order: Vec<usize> = sw.planes(np).collect();
+    let offset = |k: usize| [0, 1].map(|i| sw.offset[i] - sw.shear[i] * k as f64);
     let row_ok = |b: isize| (0..nb as isize).contains(&b);
+    let (v_reach, u_reach) = (
+        reach.0[1].max(first_row)..reach.1[1].min(first_row + rows),
+        reach.0[0]..reach.1[0].min(width),
+    );
+    // The fine pixels along one axis whose taps touch voxels first..=last
+    // of a plane offset by o: U / m − o in [first − 1, last + 1).
+    let pixels = |first: usize, last: usize, o: f64| -> (usize, usize) {
+        let low = (scale * (first as f64 - 1.0 + o)).ceil().max(0.0) as usize;
+        let high = (scale * (last as f64 + 1.0 + o)).ceil().max(0.0) as usize;
+        (low, high)
+    };
     for (i, &k) in order.iter().enumerate() {
         let step = i as u32 + 1;
         let before = i.checked_sub(1).map(|j| order[j]);
-        let here = sw.plane_offset(k);
-        let there = before.map(|kp| sw.plane_offset(kp));
-        let [(ia, fa), (ib, fb)] = here;
-        upper.row = isize::MIN;
-        lower.row = isize::MIN;
-        // The rows sampling an occupied slice row of this plane or the one before.
+        let here = offset(k);
+        let there = before.map(offset);
+        // This plane and the one before (its segments close here).
+        let planes: Vec<(usize, [f64; 2])> = std::iter::once((k, here))
+            .chain(before.zip(there))
+            .collect();
         let mut range: Option<(usize, usize)> = None;
-        let planes = [Some((k, here)), before.zip(there)];
-        for (plane, [_, (ib, _)]) in planes.iter().flatten() {
-            if let Some((b_first, b_last)) = runs.occupied_rows(*plane) {
-                let r0 = (b_first as isize + ib - first_row as isize).max(0) as usize;
-                let r1 = (b_last as isize + ib + 2 - first_row as isize).clamp(0, rows as isize)
-                    as usize;
+        for &(plane, o) in &planes {
+            if let Some((b_first, b_last)) = runs.occupied_rows(plane) {
+                let (v0, v1) = pixels(b_first, b_last, o[1]);
                 range = Some(match range {
-                    None => (r0, r1),
-                    Some((x, y)) => (x.min(r0), y.max(r1)),
+                    None => (v0, v1),
+                    Some((x, y)) => (x.min(v0), y.max(v1)),
                 });
             }
         }
-        let Some((r_first, r_end)) = range else {
-            continue;
-        };
-        let rows_here = runs.plane(k);
-        let rows_there = before.and_then(|kp| runs.plane(kp));
-        for r in r_first..r_end {
-            let v = (first_row + r) as isize;
-            // Each plane's two slice rows (b0 weight fb, b1 weight 1 − fb),
-            // their runs and occupancy, and the whole pixels ia.
-            let mut taps: [Option<PlaneTaps>; 2] = [None; 2];
-            for (n, (plane_rows, offsets)) in [(rows_here, Some(here)), (rows_there, there)]
-                .into_iter()
-                .enumerate()
-            {
-                let (Some(plane_rows), Some([(ia, _), (ib, fb)])) = (plane_rows, offsets) else {
-                    continue;
-                };
-                let b1 = v - ib;
-                let b0 = b1 - 1;
-                let ok = [row_ok(b0) && fb > 0.0, row_ok(b1)];
-                let row_of = |ok: bool, b: isize| {
-                    if ok {
-                        plane_rows.slice_row(b as usize)
-                    } else {
-                        (&[][..], &[][..])
+        let Some((v0, v1)) = range else { continue };
+        let (v0, v1) = (v0.max(v_reach.start), v1.min(v_reach.end));
+        let slices: Vec<_> = planes.iter().map(|&(plane, _)| runs.plane(plane)).collect();
+        dense[0].row = isize::MIN;
+        dense[1].row = isize::MIN;
+        for v in v0..v1 {
+            let r = v - first_row;
+            // Each plane's slice rows b0 and b0 + 1 at this row.
+            let mut rows_of: [[(&[RunVoxel], &[u64]); 2]; 2] = [[(&[], &[]); 2]; 2];
+            let mut b0s = [0isize; 2];
+            for (n, &(_, o)) in planes.iter().enumerate() {
+                let b0 = (v as f64 / scale - o[1]).floor() as isize;
+                b0s[n] = b0;
+                if let Some(plane_rows) = &slices[n] {
+                    for (j, b) in [b0, b0 + 1].into_iter().enumerate() {
+                        if row_ok(b) {
+                            rows_of[n][j] = plane_rows.slice_row(b as usize);
+                        }
                     }
-                };
-                taps[n] = Some((ia, [row_of(ok[0], b0), row_of(ok[1], b1)], ok));
+                }
             }
-            // The span of u where a tap of either plane is classified.
-            let mut span: Option<(isize, isize)> = None;
-            for (ia, rows_of, _) in taps.iter().flatten() {
-                for (run, _) in rows_of {
+            // The span of U where a tap of either plane is classified.
+            let mut span: Option<(usize, usize)> = None;
+            for (n, &(_, o)) in planes.iter().enumerate() {
+                for (run, _) in rows_of[n] {
                     if let (Some(first), Some(last)) = (run.first(), run.last()) {
-                        let s = (first.a as isize + ia, last.a as isize + ia + 2);
+                        let (u0, u1) = pixels(first.a as usize, last.a as usize, o[0]);
                         span = Some(match span {
-                            None => s,
-                            Some((x, y)) => (x.min(s.0), y.max(s.1)),
+                            None => (u0, u1),
+                            Some((x, y)) => (x.min(u0), y.max(u1)),
                         });
                     }
                 }
             }
             let Some((u0, u1)) = span else { continue };
-            let (u0, u1) = (u0.max(0) as usize, (u1.max(0) as usize).min(width));
+            let (u0, u1) = (u0.max(u_reach.start), u1.min(u_reach.end));
             let row_done = &done[r * words..(r + 1) * words];
             if u0 >= u1 || (u0 / 64..=(u1 - 1) / 64).all(|w| row_done[w] == u64::MAX) {
                 continue;
             }
-            // This plane's rows resampled (the last row's lower is this one's upper).
-            let (b1, b0) = (v - ib, v - ib - 1);
-            let ok_here = taps[0].map_or([false; 2], |t| t.2);
-            if let Some((_, [(run0, _), (run1, _)], [ok0, ok1])) = taps[0] {
-                if ok0 && upper.row != b0 {
-                    if lower.row == b0 {
-                        std::mem::swap(&mut upper, &mut lower);
+            // This plane's two slice rows spread along a.
+            let b0 = b0s[0];
+            for (j, b) in [b0, b0 + 1].into_iter().enumerate() {
+                if dense[j].row != b {
+                    if dense[1 - j].row == b {
+                        dense.swap(0, 1);
                     } else {
-                        upper.row = b0;
-                        let by_voxel = Resampled::<3>::by_voxel(run0);
-                        upper.write(run0, (ia, fa), by_voxel, &mut dense, level, sample);
+                        let run = if row_ok(b) { rows_of[0][j].0 } else { &[] };
+                        dense[j].fill(b, run, sample);
                     }
                 }
-                if ok1 && lower.row != b1 {
-                    lower.row = b1;
-                    let by_voxel = Resampled::<3>::by_voxel(run1);
-                    lower.write(run1, (ia, fa), by_voxel, &mut dense, level, sample);
-                }
             }
-            let gb = 1.0 - fb;
             let row = &mut band[r * width..(r + 1) * width];
             let row_done = &mut done[r * words..(r + 1) * words];
             for block in u0 / 64..=(u1 - 1) / 64 {
                 let lo = block * 64;
-                let mut wanted = 0u64;
-                for (ia, rows_of, _) in taps.iter().flatten() {
-                    let first_a = lo as isize - ia;
-                    for (_, bits) in rows_of {
-                        wanted |= bits_from(bits, first_a) | bits_from(bits, first_a - 1);
-                    }
-                }
-                wanted &= !row_done[block];
-                if lo < u0 {
-                    wanted &= u64::MAX << (u0 - lo);
-                }
-                if u1 - lo < 64 {
-                    wanted &= (1u64 << (u1 - lo)) - 1;
-                }
-                // The block's segments with opacity: pixel, optical depth, tint.
                 let mut n = 0;
-                while wanted != 0 {
-                    let bit = wanted.trailing_zeros();
-                    wanted &= wanted - 1;
-                    let u = lo + bit as usize;
+                for u in lo.max(u0)..(lo + 64).min(u1) {
+                    let bit = u - lo;
+                    if row_done[block] >> bit & 1 == 1 {
+                        continue;
+                    }
+                    let at_here = taps(here, scale, u, v);
+                    let mut wanted = rows_of[0]
+                        .iter()
+                        .any(|(_, bits)| occupied(bits, at_here.0[0]));
+                    let at_there = there.map(|o| taps(o, scale, u, v));
+                    if let (false, Some(at)) = (wanted, at_there) {
+                        wanted = rows_of[1].iter().any(|(_, bits)| occupied(bits, at.0[0]));
+                    }
+                    if !wanted {
+                        continue;
+                    }
                     let p = r * width + u;
-                    let back = grey_at(voxels, extent, strides, k, here, u, v as usize);
-                    let h0 = if ok_here[0] {
-                        upper.values[u]
-                    } else {
-                        [0.0; 3]
+                    let back = grey_at(voxels, extent, strides, k, at_here);
+                    let ([a0, _], [wa, wb]) = at_here;
+                    let lerp = |d: &DenseRow| {
+                        let (x, y) = (d.at(a0), d.at(a0 + 1));
+                        [0, 1, 2].map(|n| (1.0 - wa) * x[n] + wa * y[n])
                     };
-                    let h1 = if ok_here[1] {
-                        lower.values[u]
-                    } else {
-                        [0.0; 3]
-                    };
-                    let sums: [f32; 3] = std::array::from_fn(|n| fb * h0[n] + gb * h1[n]);
+                    let (lower, upper) = (lerp(&dense[0]), lerp(&dense[1]));
+                    let sums: [f32; 3] =
+                        std::array::from_fn(|n| (1.0 - wb) * lower[n] + wb * upper[n]);
                     let (front, front_sums) = if taken.step[p] == step - 1 && step > 1 {
                         (taken.grey[p], taken.sums[p])
                     } else {
-                        match (before, there) {
-                            (Some(kp), Some(offsets)) => (
-                                grey_at(voxels, extent, strides, kp, offsets, u, v as usize),
-                                [0.0; 3],
-                            ),
+                        match (before, at_there) {
+                            (Some(kp), Some(at)) => {
+                                (grey_at(voxels, extent, strides, kp, at), [0.0; 3])
+                            }
                             _ => (0.0, [0.0; 3]),
                         }
                     };

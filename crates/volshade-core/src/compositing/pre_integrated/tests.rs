@@ -112,11 +112,9 @@ fn psnr(integration: Integration, zoom: f64, degrees: [f64; 3]) -> f64 {
     10.0 * (255.0f64 * 255.0 / mse).log10()
 }
 
-/// At zoom 1 the frame is within 38 dB of the integral from every view;
-/// pre-classification misses the thin shell's crossings. Magnified 3×, the
-/// intermediate image at one pixel per voxel blurs the shell's sharp
-/// silhouette in the warp (about 33 dB here; a smooth ramp keeps 58 dB at
-/// zoom 3): still nearer the integral than pre-classified.
+/// From every view, at zoom 1 and magnified 3× (an intermediate image of
+/// 3 × 3 pixels a voxel), the frame is within 38 dB of the integral;
+/// pre-classification misses the thin shell's crossings.
 #[test]
 fn a_steep_ramp_matches_the_integral_at_every_view() {
     for degrees in [[0.0, 0.0, 0.0], [0.0, 30.0, 0.0], [45.0, 45.0, 0.0]] {
@@ -126,17 +124,10 @@ fn a_steep_ramp_matches_the_integral_at_every_view() {
             eprintln!(
                 "zoom {zoom} view {degrees:?}: pre-integrated {pre_integrated:.1} dB, pre-classified {pre_classified:.1} dB"
             );
-            if zoom == 1.0 {
-                assert!(
-                    pre_integrated >= 38.0 && pre_integrated > pre_classified + 3.0,
-                    "zoom 1 view {degrees:?}: {pre_integrated:.1} dB (pre-classified {pre_classified:.1})"
-                );
-            } else {
-                assert!(
-                    pre_integrated > pre_classified + 1.0,
-                    "zoom {zoom} view {degrees:?}: {pre_integrated:.1} dB (pre-classified {pre_classified:.1})"
-                );
-            }
+            assert!(
+                pre_integrated >= 38.0 && pre_integrated > pre_classified + 3.0,
+                "zoom {zoom} view {degrees:?}: {pre_integrated:.1} dB (pre-classified {pre_classified:.1})"
+            );
         }
     }
 }
