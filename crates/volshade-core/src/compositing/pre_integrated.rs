@@ -60,7 +60,7 @@
 use super::BAND_SPEEDS;
 use crate::frame_plan::FramePlan;
 use crate::processing_elements;
-use crate::runs::{RunVoxel, Runs};
+use crate::runs::{bits_from, RunVoxel, Runs};
 #[cfg(doc)]
 use crate::shear_warp::MAX_DENSITY;
 use crate::shear_warp::{CompositePlan, ShearWarp};
@@ -113,18 +113,40 @@ pub(crate) fn fine_reach(
     (low, [high[0].max(low[0]), high[1].max(low[1])])
 }
 
-/// Where fine pixel (U, V) meets a plane offset by `offset` (voxels, the
-/// plane's `offset(k)`): its taps' lower corner (a0, b0) and the weights
-/// (wa, wb) of a0 + 1 and b0 + 1.
-#[inline(always)]
-fn taps(offset: [f64; 2], m: f64, u: usize, v: usize) -> ([isize; 2], [f32; 2]) {
-    let x = u as f64 / m - offset[0];
-    let y = v as f64 / m - offset[1];
-    let (a0, b0) = (x.floor(), y.floor());
-    (
-        [a0 as isize, b0 as isize],
-        [(x - a0) as f32, (y - b0) as f32],
-    )
+/// Where the fine pixels along one axis meet a plane offset by `o`
+/// voxels (its `offset(k)`): pixel U's lower tap U / m − o, floored, and
+/// the weight of the tap after it. At density 1 the plane's whole shift and
+/// fraction serve every pixel (the occupancy masks then shift whole words).
+#[derive(Clone, Copy)]
+struct Along {
+    m: usize,
+    inverse: f64,
+    o: f64,
+    whole: isize,
+    fraction: f32,
+}
+
+impl Along {
+    fn new(o: f64, m: usize) -> Self {
+        let whole = (-o).floor();
+        Along {
+            m,
+            inverse: 1.0 / m as f64,
+            o,
+            whole: whole as isize,
+            fraction: (-o - whole) as f32,
+        }
+    }
+
+    #[inline(always)]
+    fn at(&self, u: usize) -> (isize, f32) {
+        if self.m == 1 {
+            return (u as isize + self.whole, self.fraction);
+        }
+        let x = u as f64 * self.inverse - self.o;
+        let low = x.floor();
+        (low as isize, (x - low) as f32)
+    }
 }
 
 /// The grey value of plane k at taps `(corner, weights)`, bilinear from the
@@ -349,14 +371,16 @@ fn composite_band<const C: usize>(
         let slices: Vec<_> = planes.iter().map(|&(plane, _)| runs.plane(plane)).collect();
         dense[0].row = isize::MIN;
         dense[1].row = isize::MIN;
+        let along_a: Vec<Along> = planes.iter().map(|&(_, o)| Along::new(o[0], m)).collect();
+        let along_b: Vec<Along> = planes.iter().map(|&(_, o)| Along::new(o[1], m)).collect();
         for v in v0..v1 {
             let r = v - first_row;
             // Each plane's slice rows b0 and b0 + 1 at this row.
             let mut rows_of: [[(&[RunVoxel], &[u64]); 2]; 2] = [[(&[], &[]); 2]; 2];
-            let mut b0s = [0isize; 2];
-            for (n, &(_, o)) in planes.iter().enumerate() {
-                let b0 = (v as f64 / scale - o[1]).floor() as isize;
-                b0s[n] = b0;
+            let mut b0s = [(0isize, 0f32); 2];
+            for n in 0..planes.len() {
+                let (b0, wb) = along_b[n].at(v);
+                b0s[n] = (b0, wb);
                 if let Some(plane_rows) = &slices[n] {
                     for (j, b) in [b0, b0 + 1].into_iter().enumerate() {
                         if row_ok(b) {
@@ -385,7 +409,7 @@ fn composite_band<const C: usize>(
                 continue;
             }
             // This plane's two slice rows spread along a.
-            let b0 = b0s[0];
+            let b0 = b0s[0].0;
             for (j, b) in [b0, b0 + 1].into_iter().enumerate() {
                 if dense[j].row != b {
                     if dense[1 - j].row == b {
@@ -400,23 +424,42 @@ fn composite_band<const C: usize>(
             let row_done = &mut done[r * words..(r + 1) * words];
             for block in u0 / 64..=(u1 - 1) / 64 {
                 let lo = block * 64;
+                // The block's pixels a tap of either plane's rows holds.
+                let mut wanted = 0u64;
+                if m == 1 {
+                    for (n, along) in along_a.iter().enumerate() {
+                        for (_, bits) in rows_of[n] {
+                            let first = lo as isize + along.whole;
+                            wanted |= bits_from(bits, first) | bits_from(bits, first + 1);
+                        }
+                    }
+                } else {
+                    for u in lo.max(u0)..(lo + 64).min(u1) {
+                        let hit = (0..planes.len()).any(|n| {
+                            let a0 = along_a[n].at(u).0;
+                            rows_of[n].iter().any(|(_, bits)| occupied(bits, a0))
+                        });
+                        wanted |= (hit as u64) << (u - lo);
+                    }
+                }
+                wanted &= !row_done[block];
+                if lo < u0 {
+                    wanted &= u64::MAX << (u0 - lo);
+                }
+                if u1 - lo < 64 {
+                    wanted &= (1u64 << (u1 - lo)) - 1;
+                }
                 let mut n = 0;
-                for u in lo.max(u0)..(lo + 64).min(u1) {
-                    let bit = u - lo;
-                    if row_done[block] >> bit & 1 == 1 {
-                        continue;
-                    }
-                    let at_here = taps(here, scale, u, v);
-                    let mut wanted = rows_of[0]
-                        .iter()
-                        .any(|(_, bits)| occupied(bits, at_here.0[0]));
-                    let at_there = there.map(|o| taps(o, scale, u, v));
-                    if let (false, Some(at)) = (wanted, at_there) {
-                        wanted = rows_of[1].iter().any(|(_, bits)| occupied(bits, at.0[0]));
-                    }
-                    if !wanted {
-                        continue;
-                    }
+                while wanted != 0 {
+                    let bit = wanted.trailing_zeros() as usize;
+                    wanted &= wanted - 1;
+                    let u = lo + bit;
+                    let (a0, wa) = along_a[0].at(u);
+                    let at_here = ([a0, b0s[0].0], [wa, b0s[0].1]);
+                    let at_there = (planes.len() > 1).then(|| {
+                        let (a0, wa) = along_a[1].at(u);
+                        ([a0, b0s[1].0], [wa, b0s[1].1])
+                    });
                     let p = r * width + u;
                     let back = grey_at(voxels, extent, strides, k, at_here);
                     let ([a0, _], [wa, wb]) = at_here;
