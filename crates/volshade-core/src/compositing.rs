@@ -95,16 +95,15 @@ pub(crate) fn finish_composite(
         let reach = match &c.pre_integration {
             Some(pre) => {
                 let reach = pre_integrated::fine_reach(plan, &sw, reach, c.density);
-                pre_integrated::composite(
+                let inputs = pre_integrated::Inputs {
                     plan,
                     c,
                     pre,
                     runs,
                     grid,
                     tables,
-                    &mut intermediate,
-                    reach,
-                );
+                };
+                pre_integrated::composite(&inputs, &mut intermediate, reach);
                 reach
             }
             None => {

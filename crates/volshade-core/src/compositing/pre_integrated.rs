@@ -179,22 +179,30 @@ fn grey_at(
     (1.0 - wb) * row(b0) + wb * row(b0 + 1)
 }
 
+/// What a pre-integrated frame's segments read: the plan and its composite
+/// stage, the segment tables, the classified runs, the frame's grid and the
+/// shades.
+#[derive(Clone, Copy)]
+pub(crate) struct Inputs<'a> {
+    pub(crate) plan: &'a FramePlan,
+    pub(crate) c: &'a CompositePlan,
+    pub(crate) pre: &'a PreIntegration,
+    pub(crate) runs: &'a Runs,
+    pub(crate) grid: &'a Volume,
+    pub(crate) tables: &'a FrameShades,
+}
+
 /// The pre-integrated compositing pass over the fine intermediate image
 /// (`image`, [`fine`]'s size, accumulators of `C` channels: grey and
 /// opacity, or colour and opacity): bands of rows on the processing
 /// elements, every plane front to back for each, within `reach` (the
 /// pixels the warp reads that a sample can reach).
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn composite<const C: usize>(
-    plan: &FramePlan,
-    c: &CompositePlan,
-    pre: &PreIntegration,
-    runs: &Runs,
-    grid: &Volume,
-    tables: &FrameShades,
+    inputs: &Inputs<'_>,
     image: &mut [[f32; C]],
     reach: ([usize; 2], [usize; 2]),
 ) {
+    let Inputs { plan, c, .. } = *inputs;
     let width = fine(&c.shear_warp, c.density).size[0];
     let rows = image.len() / width.max(1);
     // Each row's work: its reach's width, the same for every row inside.
@@ -213,7 +221,7 @@ pub(crate) fn composite<const C: usize>(
         image,
         width,
         &weights,
-        |band_row, band| composite_band(plan, c, pre, runs, grid, tables, band_row, band, reach),
+        |band_row, band| composite_band(inputs, band_row, band, reach),
     );
 }
 
@@ -286,18 +294,20 @@ fn occupied(bits: &[u64], a: isize) -> bool {
 }
 
 /// [`composite`]'s work on the band of rows from `first_row`.
-#[allow(clippy::too_many_arguments)]
 fn composite_band<const C: usize>(
-    plan: &FramePlan,
-    c: &CompositePlan,
-    pre: &PreIntegration,
-    runs: &Runs,
-    grid: &Volume,
-    tables: &FrameShades,
+    inputs: &Inputs<'_>,
     first_row: usize,
     band: &mut [[f32; C]],
     reach: ([usize; 2], [usize; 2]),
 ) {
+    let Inputs {
+        plan,
+        c,
+        pre,
+        runs,
+        grid,
+        tables,
+    } = *inputs;
     const { assert!(C == 2 || C == 4) };
     let opacity = C - 1;
     let sw = &c.shear_warp;
