@@ -466,10 +466,6 @@ fn composite_band<const C: usize>(
                     let u = lo + bit;
                     let (a0, wa) = along_a[0].at(u);
                     let at_here = ([a0, b0s[0].0], [wa, b0s[0].1]);
-                    let at_there = (planes.len() > 1).then(|| {
-                        let (a0, wa) = along_a[1].at(u);
-                        ([a0, b0s[1].0], [wa, b0s[1].1])
-                    });
                     let p = r * width + u;
                     let back = grey_at(voxels, extent, strides, k, at_here);
                     let ([a0, _], [wa, wb]) = at_here;
@@ -483,11 +479,15 @@ fn composite_band<const C: usize>(
                     let (front, front_sums) = if taken.step[p] == step - 1 && step > 1 {
                         (taken.grey[p], taken.sums[p])
                     } else {
-                        match (before, at_there) {
-                            (Some(kp), Some(at)) => {
+                        // Not taken at the plane before: its value there
+                        // (none before the first plane), its taps unclassified.
+                        match before {
+                            Some(kp) => {
+                                let (a0, wa) = along_a[1].at(u);
+                                let at = ([a0, b0s[1].0], [wa, b0s[1].1]);
                                 (grey_at(voxels, extent, strides, kp, at), [0.0; 3])
                             }
-                            _ => (0.0, [0.0; 3]),
+                            None => (0.0, [0.0; 3]),
                         }
                     };
                     taken.step[p] = step;
