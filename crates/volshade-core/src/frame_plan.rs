@@ -678,12 +678,12 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         Shading::ExactNormals(_) => Interpolation::None,
         _ => settings.interpolation,
     };
-    let resample = Resample::decide_within(
-        interpolation,
-        volume.dims(),
-        volume.spacing(),
-        composite_grid_budget(&settings.blend, volume)?,
-    );
+    // The grid the slices ask for; a composite frame's runs may bound it.
+    let asked = Resample::decide(interpolation, volume.dims(), volume.spacing());
+    let resample = match composite_grid_budget(&settings.blend, volume, asked)? {
+        u64::MAX => asked,
+        budget => Resample::decide_within(interpolation, volume.dims(), volume.spacing(), budget),
+    };
     let stored_spacing = volume.spacing();
     let (dims, spacing) = match resample {
         Some(r) => (r.dims(volume.dims()), r.spacing(stored_spacing)),
@@ -853,16 +853,26 @@ pub const MAX_RUN_BYTES: u64 = 1 << 31;
 /// The most grid voxels a composite frame may stream so that its runs stay
 /// within [`MAX_RUN_BYTES`]: the runs keep the voxels at least the least
 /// grey with opacity (less one, pre-integrated), a fraction of the stored
-/// volume's the inserted planes keep too. Counted only when the whole grid
-/// could pass the budget; a stored volume already past it is refused.
-fn composite_grid_budget(blend: &Blend, volume: &Volume) -> Result<u64, Error> {
+/// volume's the inserted planes keep too. Counted (a histogram pass) only
+/// when the grid the slices ask for (`asked`, else the stored one) could
+/// pass the budget; a stored volume already past it is refused. `u64::MAX`:
+/// no bound.
+fn composite_grid_budget(
+    blend: &Blend,
+    volume: &Volume,
+    asked: Option<Resample>,
+) -> Result<u64, Error> {
     const RUN_VOXEL_BYTES: u64 = 16;
     let Blend::Composite(c) = blend else {
         return Ok(u64::MAX);
     };
     let stored = volume.voxel_count() as u64;
     let most = MAX_RUN_BYTES / RUN_VOXEL_BYTES;
-    if stored.saturating_mul(crate::plane_interpolator::MAX_FACTOR as u64) <= most {
+    let grid = match asked {
+        Some(r) => r.dims(volume.dims()).iter().map(|&d| d as u64).product(),
+        None => stored,
+    };
+    if grid <= most {
         return Ok(u64::MAX);
     }
     let opacity = c.transfer.opacity_table();
