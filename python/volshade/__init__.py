@@ -78,6 +78,11 @@ class ScanVolume:
     #: For a file that states no orientation, the one assumed (``"LPS"`` for
     #: NRRD, MetaImage and DICOM, ``"RAS"`` for NIfTI and raw), else None.
     assumed_orientation: Optional[str] = None
+    #: A colour file's RGB (``array``'s shape and a last axis of 3, its
+    #: type), of which ``array`` holds the luminance (ITU-R BT.601); else None.
+    colour: Optional[np.ndarray] = None
+    #: What the reader assumed where the file is silent, one line each.
+    notes: Tuple[str, ...] = ()
 
 
 def _flag(name: str, value: Any) -> List[str]:
@@ -326,7 +331,11 @@ def read(path: Union[str, os.PathLike], **options: Any) -> ScanVolume:
     d = _volshade.read(path, read_flags)
     nx, ny, nz = d["dims"]
     shape = (d["time_points"], nz, ny, nx) if d["time_points"] > 1 else (nz, ny, nx)
-    array = np.frombuffer(d["data"], dtype=np.dtype(d["dtype"]).newbyteorder("<")).reshape(shape)
+    dtype = np.dtype(d["dtype"]).newbyteorder("<")
+    array = np.frombuffer(d["data"], dtype=dtype).reshape(shape)
+    colour = None
+    if d["colour"] is not None:
+        colour = np.frombuffer(d["colour"], dtype=dtype).reshape(shape + (3,))
     sx, sy, sz = d["spacing"]
     return ScanVolume(
         array=array,
@@ -340,6 +349,8 @@ def read(path: Union[str, os.PathLike], **options: Any) -> ScanVolume:
         format=d["format"],
         read_flags=tuple(read_flags),
         assumed_orientation=d["assumed_orientation"],
+        colour=colour,
+        notes=tuple(d["notes"]),
     )
 
 

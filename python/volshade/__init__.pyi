@@ -19,6 +19,9 @@ class ScanVolume:
     intercept: float
     format: str
     read_flags: Tuple[str, ...]
+    assumed_orientation: Optional[str]
+    colour: Optional[np.ndarray]
+    notes: Tuple[str, ...]
 
 Source = Union[np.ndarray, str, os.PathLike[str], ScanVolume]
 

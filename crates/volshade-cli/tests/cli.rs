@@ -328,7 +328,7 @@ fn bad_file_flags_get_one_line_errors() {
         (&["info", "/no/such/file.nii"], "/no/such/file.nii"),
         (
             &["convert", nii, "-o", "/tmp/x.png"],
-            ".nii, .nii.gz, .nrrd",
+            ".nii, .nii.gz, .hdr, .img",
         ),
     ];
     for (args, needle) in cases {

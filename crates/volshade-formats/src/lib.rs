@@ -62,5 +62,7 @@ pub fn test_data_dir() -> std::path::PathBuf {
 pub use dicom::SeriesChoice;
 pub use output::OutputPolicy;
 pub use read::{open, open_bytes, save, ReadOptions};
-pub use scalar_volume::{Format, Limits, Rescale, ScalarVolume, VoxelType};
+pub use scalar_volume::{
+    Format, Limits, NiftiSource, NiftiVersion, Rescale, ScalarVolume, VoxelType,
+};
 pub use window::Window;

@@ -702,7 +702,10 @@ pub fn write_header_and_samples(
 /// after the data file's, the data file is put back as it was (the old one
 /// restored from a hard link taken before, a new one removed). A full disk
 /// or any write error therefore leaves both files as they were.
-fn commit_pair(mut data: PendingOutput, mut header: PendingOutput) -> Result<(), FormatError> {
+pub(crate) fn commit_pair(
+    mut data: PendingOutput,
+    mut header: PendingOutput,
+) -> Result<(), FormatError> {
     data.seal()?;
     header.seal()?;
     let data_path = match &data.target {

@@ -372,7 +372,8 @@ mod tests {
             oriented,
             format: Format::Nifti,
             sources: Vec::new(),
-            nifti_codes: None,
+            nifti: None,
+            colour: None,
             part: None,
         }
     }

@@ -44,10 +44,10 @@ pub struct FileFormat {
 pub const FILE_FORMATS: [FileFormat; 6] = [
     FileFormat {
         format: Format::Nifti,
-        endings: &[".nii", ".nii.gz"],
+        endings: &[".nii", ".nii.gz", ".hdr", ".hdr.gz", ".img", ".img.gz"],
         streams: true,
         writes: true,
-        keeps: "samples of every type, spacing, the sform, time points",
+        keeps: "samples of every type, spacing, the sform, time points (NIfTI-1, or NIfTI-2 for a NIfTI-2 source or a dimension over 32767; .hdr/.img a pair, Analyze 7.5 read)",
     },
     FileFormat {
         format: Format::Nrrd,
@@ -103,7 +103,7 @@ impl FileFormat {
 
 /// The formats `open` recognises by file name, for messages (held to
 /// [`FILE_FORMATS`] by a test).
-pub const FORMAT_NAMES: &str = ".nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha, .den, a DICOM file or directory, or raw with --raw-dims";
+pub const FORMAT_NAMES: &str = ".nii, .nii.gz, .hdr/.img pairs (.hdr.gz, .img.gz), .nrrd, .nhdr, .mhd, .mha, .den, a DICOM file or directory, or raw with --raw-dims";
 
 /// Read any supported volume file from the file system.
 pub fn open(path: &Path, options: &ReadOptions) -> Result<ScalarVolume, FormatError> {
@@ -177,7 +177,7 @@ pub fn open_in(
 }
 
 /// The file names `save` writes, for messages.
-pub const SAVE_NAMES: &str = ".nii, .nii.gz, .nrrd, .nhdr, .mhd, .mha, .den or .raw (or - for raw samples on standard output)";
+pub const SAVE_NAMES: &str = ".nii, .nii.gz, .hdr, .img, .hdr.gz, .img.gz, .nrrd, .nhdr, .mhd, .mha, .den or .raw (or - for raw samples on standard output)";
 
 /// Check that `save` can write a file of this name, before any work.
 pub fn check_save_name(path: &Path) -> Result<(), FormatError> {

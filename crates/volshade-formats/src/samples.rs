@@ -255,3 +255,19 @@ pub fn check_whole(source: &Source<'_>, offset: u64, whole: usize) -> Result<(),
     }
     Ok(())
 }
+
+/// ITU-R BT.601 luminance of interleaved RGB, in the samples' type.
+pub fn luminance(rgb: &[u8], voxel_type: crate::scalar_volume::VoxelType) -> Vec<u8> {
+    let b = voxel_type.bytes();
+    let mut out = Vec::with_capacity(rgb.len() / 3);
+    for px in rgb.chunks_exact(3 * b) {
+        let c = |k: usize| voxel_type.decode_le(&px[k * b..(k + 1) * b]);
+        let y = (0.299 * c(0) + 0.587 * c(1) + 0.114 * c(2)).round();
+        match b {
+            1 => out.push(y as u8),
+            2 => out.extend_from_slice(&(y as u16).to_le_bytes()),
+            _ => out.extend_from_slice(&(y as u32).to_le_bytes()),
+        }
+    }
+    out
+}

@@ -155,10 +155,12 @@ pub struct ScalarVolume {
     /// The files it was read from (header, detached data file, DICOM
     /// slices), which no output may replace; empty if generated.
     pub sources: Vec<PathBuf>,
-    /// A NIfTI source's (qform_code, sform_code): what its coordinates
-    /// meant (1 scanner, 2 aligned, 3 Talairach, 4 MNI-152), kept by a
-    /// NIfTI writer. `None` for other formats.
-    pub nifti_codes: Option<[i16; 2]>,
+    /// A NIfTI or Analyze source's header version and codes, which a NIfTI
+    /// writer keeps. `None` for other formats.
+    pub nifti: Option<NiftiSource>,
+    /// A colour file's RGB, interleaved per voxel in `voxel_type` (all time
+    /// points), when `data` holds its luminance (ITU-R BT.601).
+    pub colour: Option<Vec<u8>>,
     /// Set when only a slab of the planes was read
     /// ([`ReadOptions::slab`](crate::ReadOptions)): which, of what.
     pub part: Option<Part>,
@@ -166,6 +168,42 @@ pub struct ScalarVolume {
     /// 1 mm pixels where a DICOM file states no PixelSpacing); the front
     /// ends print them as notes.
     pub notes: Vec<String>,
+}
+
+/// Which header of the NIfTI family a file holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NiftiVersion {
+    Analyze,
+    One,
+    Two,
+}
+
+impl NiftiVersion {
+    /// Bytes of the header.
+    pub fn header_bytes(self) -> usize {
+        match self {
+            NiftiVersion::Analyze | NiftiVersion::One => 348,
+            NiftiVersion::Two => 540,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            NiftiVersion::Analyze => "Analyze 7.5",
+            NiftiVersion::One => "NIfTI-1",
+            NiftiVersion::Two => "NIfTI-2",
+        }
+    }
+}
+
+/// What a NIfTI-family header said that a NIfTI writer keeps: its version
+/// and (qform_code, sform_code), what its coordinates meant (1 scanner, 2
+/// aligned, 3 Talairach, 4 MNI-152).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct NiftiSource {
+    pub version: NiftiVersion,
+    pub qform_code: i16,
+    pub sform_code: i16,
 }
 
 /// The identity direction matrix.

@@ -258,7 +258,8 @@ mod tests {
             oriented: false,
             format: Format::Raw,
             sources: Vec::new(),
-            nifti_codes: None,
+            nifti: None,
+            colour: None,
             part: None,
         }
     }

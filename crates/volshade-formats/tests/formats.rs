@@ -59,6 +59,8 @@ fn every_format_round_trips_every_type_exactly() {
             for (name, tolerance) in [
                 ("v.nii", 1e-6),
                 ("v.nii.gz", 1e-6),
+                ("v.hdr", 1e-6),
+                ("p.img.gz", 1e-6),
                 ("v.nrrd", 1e-14),
                 ("v.nhdr", 1e-14),
                 ("v.mhd", 1e-14),
@@ -70,6 +72,22 @@ fn every_format_round_trips_every_type_exactly() {
                 let what = format!("{name} {voxel_type:?} t={time_points}");
                 assert_eq!(back.data, original.data, "{what}: samples differ");
                 assert_geometry(&original, &back, tolerance, &what);
+            }
+            // A NIfTI-2 source is written as NIfTI-2: geometry in f64.
+            let mut two = original.clone();
+            two.nifti = Some(volshade_formats::NiftiSource {
+                version: volshade_formats::NiftiVersion::Two,
+                qform_code: 0,
+                sform_code: 1,
+            });
+            for name in ["two.nii", "two-pair.hdr"] {
+                let path = dir.join(name);
+                save(&path, &two, &OutputPolicy::default()).unwrap();
+                let back = read(&path).unwrap();
+                let what = format!("{name} {voxel_type:?} t={time_points}");
+                assert_eq!(back.nifti.map(|n| n.version), two.nifti.map(|n| n.version));
+                assert_eq!(back.data, original.data, "{what}: samples differ");
+                assert_geometry(&original, &back, 1e-14, &what);
             }
             // Unoriented volumes stay unoriented.
             let plain = unoriented(original.clone());
@@ -221,6 +239,14 @@ fn broken_files_get_errors_that_name_the_file_and_the_field() {
     let dir = scratch("broken");
     let v = unoriented(sample_volume(VoxelType::I16, [8, 6, 4], 1, 11));
     let nii = valid_bytes(&dir, "ok.nii", &v);
+    let mut v2 = v.clone();
+    v2.nifti = Some(volshade_formats::NiftiSource {
+        version: volshade_formats::NiftiVersion::Two,
+        qform_code: 0,
+        sform_code: 0,
+    });
+    let nii2 = valid_bytes(&dir, "ok2.nii", &v2);
+    let set_i64 = |b: &mut Vec<u8>, at: usize, v: i64| b[at..at + 8].copy_from_slice(&v.to_le_bytes());
     let nrrd = valid_bytes(&dir, "ok.nrrd", &v);
     let mha = valid_bytes(&dir, "ok.mha", &v);
     let den = valid_bytes(
@@ -238,7 +264,12 @@ fn broken_files_get_errors_that_name_the_file_and_the_field() {
         Broken { name: "truncated.nii", bytes: nii[..nii.len() - 10].to_vec(), expect: "truncated" },
         Broken { name: "short-header.nii", bytes: nii[..100].to_vec(), expect: "sizeof_hdr" },
         Broken { name: "magic.nii", bytes: with(&nii, &|b| b[344..348].copy_from_slice(b"xyz\0")), expect: "magic" },
-        Broken { name: "pair.nii", bytes: with(&nii, &|b| b[344..348].copy_from_slice(b"ni1\0")), expect: "two-file" },
+        Broken { name: "pair.nii", bytes: with(&nii, &|b| b[344..348].copy_from_slice(b"ni1\0")), expect: ".hdr/.img pair" },
+        Broken { name: "huge2.nii", bytes: with(&nii2, &|b| { set_i64(b, 24, 1 << 40); set_i64(b, 32, 1 << 40) }), expect: "at most 65535" },
+        Broken { name: "negative2.nii", bytes: with(&nii2, &|b| set_i64(b, 32, -5)), expect: "dim[2] is -5" },
+        Broken { name: "text-mode2.nii", bytes: with(&nii2, &|b| b[8..12].copy_from_slice(b"\n\n\n\n")), expect: "transferred as text" },
+        Broken { name: "offset2.nii", bytes: with(&nii2, &|b| set_i64(b, 168, 100)), expect: "vox_offset" },
+        Broken { name: "cut2.nii", bytes: nii2[..400].to_vec(), expect: "540" },
         Broken { name: "sizeof.nii", bytes: with(&nii, &|b| b[0..4].copy_from_slice(&999i32.to_le_bytes())), expect: "sizeof_hdr" },
         Broken { name: "huge.nii", bytes: with(&nii, &|b| { set_i16(b, 42, 32767); set_i16(b, 44, 32767); set_i16(b, 46, 32767) }), expect: "limit" },
         Broken { name: "zero-dim.nii", bytes: with(&nii, &|b| set_i16(b, 44, 0)), expect: "dim" },
@@ -801,4 +832,27 @@ fn issue37_17_a_dicom_without_pixel_spacing_says_it_took_1_mm() {
     let v = read(&path).unwrap();
     assert_eq!(&v.spacing[..2], &[0.25, 0.5]);
     assert!(v.notes.is_empty(), "{:?}", v.notes);
+}
+
+/// A pair's image replaces only the image of the header being replaced:
+/// a lone `.img` (someone else's file) is kept and the write refused; an
+/// existing pair is replaced whole.
+#[test]
+fn a_pairs_image_never_replaces_a_file_that_is_not_its_own() {
+    let dir = scratch("pair-replace");
+    let v = unoriented(sample_volume(VoxelType::U16, [4, 3, 2], 1, 5));
+    let lone = dir.join("scan.img");
+    std::fs::write(&lone, b"not ours").unwrap();
+    let e = save(&dir.join("scan.hdr"), &v, &OutputPolicy::default()).unwrap_err();
+    assert!(e.to_string().contains("scan.img"), "{e}");
+    assert_eq!(std::fs::read(&lone).unwrap(), b"not ours");
+    assert!(!dir.join("scan.hdr").exists());
+    // A pair written, then replaced by another volume: both files new.
+    let pair = dir.join("pair.hdr");
+    save(&pair, &v, &OutputPolicy::default()).unwrap();
+    let w = unoriented(sample_volume(VoxelType::U16, [4, 3, 2], 1, 6));
+    save(&dir.join("pair.img"), &w, &OutputPolicy::default()).unwrap();
+    let back = read(&pair).unwrap();
+    assert_eq!(back.data, w.data);
+    assert_eq!(back.sources.len(), 2, "both files are the volume's sources");
 }

@@ -430,6 +430,14 @@ fn read<'py>(py: Python<'py>, path: &str, flags: Vec<String>) -> PyResult<Bound<
     out.set_item("intercept", scalar.rescale.intercept)?;
     out.set_item("format", scalar.format.name())?;
     out.set_item("data", pyo3::types::PyBytes::new(py, &scalar.data))?;
+    out.set_item(
+        "colour",
+        scalar
+            .colour
+            .as_deref()
+            .map(|rgb| pyo3::types::PyBytes::new(py, rgb)),
+    )?;
+    out.set_item("notes", scalar.notes.clone())?;
     Ok(out)
 }
 

@@ -210,7 +210,8 @@ pub fn load_scalar(spec: &str, file: &FileArgs, threads: usize) -> Result<Scalar
             oriented: false,
             format: volshade_formats::Format::Generated,
             sources: Vec::new(),
-            nifti_codes: None,
+            nifti: None,
+            colour: None,
             part: None,
         });
     }
@@ -449,7 +450,8 @@ pub fn from_memory(
                 oriented: false,
                 format: volshade_formats::Format::Raw,
                 sources: Vec::new(),
-                nifti_codes: None,
+                nifti: None,
+                colour: None,
                 part: None,
             };
             volshade_formats::window::to_grey(Path::new(name), &scalar, 0, window)?

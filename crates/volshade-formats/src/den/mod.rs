@@ -69,7 +69,8 @@ pub fn read(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<ScalarVol
         oriented: false,
         format: Format::VolPackDen,
         sources: vec![path.to_path_buf()],
-        nifti_codes: None,
+        nifti: None,
+        colour: None,
         part: None,
     })
 }

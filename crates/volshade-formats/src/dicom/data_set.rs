@@ -97,6 +97,9 @@ pub struct Element<'a> {
     pub offset: usize,
     /// The value's declared length (0 if undefined).
     pub length: u32,
+    /// Explicit VR OW (16-bit words: in a big-endian data set, 8- and 1-bit
+    /// samples come byte-swapped in pairs).
+    pub words: bool,
 }
 
 /// The pixel data tag.
@@ -169,6 +172,7 @@ impl<'a> Reader<'a> {
                 }
                 continue;
             }
+            let mut words = false;
             let (length, header, may_be_undefined) = if self.explicit {
                 let vr = self
                     .b
@@ -177,6 +181,7 @@ impl<'a> Reader<'a> {
                 if !KNOWN_VRS.iter().any(|k| &k[..] == vr) {
                     return Err(bad(&format!("unknown value representation {vr:?}")));
                 }
+                words = vr == b"OW";
                 if long_header(vr) {
                     (
                         self.u32(pos + 8).ok_or_else(|| bad("cut short"))?,
@@ -209,6 +214,7 @@ impl<'a> Reader<'a> {
                             undefined_length: true,
                             offset: pos,
                             length: 0,
+                            words,
                         });
                     }
                     return Ok(pos);
@@ -230,6 +236,7 @@ impl<'a> Reader<'a> {
                         undefined_length: false,
                         offset: pos,
                         length,
+                        words,
                     });
                     return Ok(end);
                 }
@@ -249,6 +256,7 @@ impl<'a> Reader<'a> {
                     undefined_length: false,
                     offset: pos,
                     length,
+                    words,
                 });
                 if (group, element) >= PIXEL_DATA {
                     return Ok(value_end);

@@ -68,11 +68,17 @@ pub struct FrameShape {
     /// BitsStored: signed samples narrower than their type are sign-extended
     /// from this many bits.
     pub bits_stored: u32,
+    /// SamplesPerPixel: 1, or 3 for colour (decoded to interleaved RGB).
+    pub samples: usize,
+    /// PhotometricInterpretation YBR_FULL or YBR_FULL_422: a JPEG's
+    /// components are Y, Cb, Cr (not R, G, B) unless its own markers say
+    /// otherwise.
+    pub ybr: bool,
 }
 
 impl FrameShape {
     fn bytes(&self) -> usize {
-        self.rows * self.columns * self.voxel_type.bytes()
+        self.rows * self.columns * self.samples * self.voxel_type.bytes()
     }
 }
 
@@ -259,14 +265,16 @@ fn rle(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
     };
     let segments = word(0).ok_or("the RLE header is cut short")?;
     let bytes = shape.voxel_type.bytes();
-    if segments != bytes {
+    let samples = shape.samples;
+    if segments != bytes * samples {
         return Err(format!(
-            "the RLE header has {segments} segments; {}-bit greyscale samples need {bytes}",
-            8 * bytes
+            "the RLE header has {segments} segments; {samples} sample(s) of {} bits need {}",
+            8 * bytes,
+            bytes * samples
         ));
     }
     let pixels = shape.rows * shape.columns;
-    let mut out = vec![0u8; pixels * bytes];
+    let mut out = vec![0u8; pixels * bytes * samples];
     for s in 0..segments {
         let start = word(1 + s).ok_or("the RLE header is cut short")?;
         let end = match s + 1 < segments {
@@ -276,8 +284,10 @@ fn rle(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
         if start < 64 || start > end || end > data.len() {
             return Err(format!("RLE segment {} lies outside the fragment", s + 1));
         }
-        // Segment s holds byte (bytes − 1 − s) of each little-endian sample.
-        let lane = bytes - 1 - s;
+        // Segment s holds byte (bytes − 1 − s % bytes) of sample s / bytes
+        // of each pixel, little-endian and interleaved in the output.
+        let lane = (s / bytes) * bytes + bytes - 1 - s % bytes;
+        let stride = bytes * samples;
         let segment = &data[start..end];
         let (mut i, mut n) = (0usize, 0usize);
         while n < pixels && i < segment.len() {
@@ -289,7 +299,7 @@ fn rle(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
                     .get(i..i + run)
                     .ok_or_else(|| format!("RLE segment {} is cut short", s + 1))?;
                 for &b in literal.iter().take(pixels - n) {
-                    out[n * bytes + lane] = b;
+                    out[n * stride + lane] = b;
                     n += 1;
                 }
                 i += run;
@@ -300,7 +310,7 @@ fn rle(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
                     .ok_or_else(|| format!("RLE segment {} is cut short", s + 1))?;
                 i += 1;
                 for _ in 0..(run as usize).min(pixels - n) {
-                    out[n * bytes + lane] = b;
+                    out[n * stride + lane] = b;
                     n += 1;
                 }
             }
@@ -322,11 +332,22 @@ fn jpeg(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
     decoder.read_info().map_err(|e| format!("JPEG: {e}"))?;
     let info = decoder.info().ok_or("JPEG: no frame header")?;
     check_size(info.width as usize, info.height as usize, shape)?;
-    let bytes = match info.pixel_format {
-        PixelFormat::L8 => 1,
-        PixelFormat::L16 => 2,
-        other => return Err(format!("JPEG: {other:?} samples; greyscale is read")),
+    let (bytes, samples) = match info.pixel_format {
+        PixelFormat::L8 => (1, 1),
+        PixelFormat::L16 => (2, 1),
+        PixelFormat::RGB24 => (1, 3),
+        other => {
+            return Err(format!(
+                "JPEG: {other:?} samples; greyscale and RGB are read"
+            ))
+        }
     };
+    if samples != shape.samples {
+        return Err(format!(
+            "JPEG: {samples} component(s); the header's SamplesPerPixel is {}",
+            shape.samples
+        ));
+    }
     if bytes != shape.voxel_type.bytes() {
         return Err(format!(
             "JPEG: {}-bit samples; the header says {}",
@@ -334,8 +355,29 @@ fn jpeg(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
             8 * shape.voxel_type.bytes()
         ));
     }
+    // Colour as pydicom decodes it: the components as stored (transformed
+    // only where an Adobe marker says how), then YBR_FULL to RGB when the
+    // header, conformed to the codestream's component ids (R, G, B) and
+    // JFIF marker (YCbCr), says YBR.
+    let markers = jpeg_colour_markers(data);
+    let ybr = if markers.rgb_ids && shape.ybr {
+        false
+    } else {
+        markers.jfif || shape.ybr
+    };
+    if samples == 3 && markers.adobe_transform.is_none() {
+        // The decoder's `RGB` interleaves the components as they are
+        // (its `None` does not interleave).
+        decoder.set_color_transform(jpeg_decoder::ColorTransform::RGB);
+    }
     decoder.set_max_decoding_buffer_size(shape.bytes().max(1 << 16));
     let mut samples = decoder.decode().map_err(|e| format!("JPEG: {e}"))?;
+    if shape.samples == 3 && ybr && markers.adobe_transform.is_none() {
+        for px in samples.chunks_exact_mut(3) {
+            let rgb = super::pixels::ybr_full_to_rgb([px[0], px[1], px[2]]);
+            px.copy_from_slice(&rgb);
+        }
+    }
     if bytes == 2 {
         // The decoder's 16-bit output is in the machine's order.
         for pair in samples.chunks_exact_mut(2) {
@@ -344,6 +386,45 @@ fn jpeg(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
         }
     }
     Ok(samples)
+}
+
+/// What a JPEG's markers before its first scan say of its colour space.
+struct ColourMarkers {
+    /// The frame header names its components R, G, B (ASCII, either case).
+    rgb_ids: bool,
+    /// A JFIF APP0 marker (its components are Y, Cb, Cr).
+    jfif: bool,
+    /// An Adobe APP14 marker's transform (0 none, 1 YCbCr).
+    adobe_transform: Option<u8>,
+}
+
+/// The markers before the first scan, walked by their lengths.
+fn jpeg_colour_markers(data: &[u8]) -> ColourMarkers {
+    let mut m = ColourMarkers {
+        rgb_ids: false,
+        jfif: false,
+        adobe_transform: None,
+    };
+    let mut pos = 2;
+    while pos + 4 <= data.len() && data[pos] == 0xFF {
+        let marker = data[pos + 1];
+        let length = u16::from_be_bytes([data[pos + 2], data[pos + 3]]) as usize;
+        let segment = data.get(pos + 4..pos + 2 + length).unwrap_or_default();
+        match marker {
+            0xE0 if segment.starts_with(b"JFIF\0") => m.jfif = true,
+            0xEE if segment.starts_with(b"Adobe") && segment.len() >= 12 => {
+                m.adobe_transform = Some(segment[11])
+            }
+            0xC0..=0xC3 if segment.len() >= 6 + 9 && segment[5] == 3 => {
+                let ids = [segment[6], segment[9], segment[12]];
+                m.rgb_ids = ids == *b"RGB" || ids == *b"rgb";
+            }
+            0xDA => break,
+            _ => {}
+        }
+        pos += 2 + length;
+    }
+    m
 }
 
 /// The image size a JPEG 2000 codestream's SIZ marker states, read before
@@ -375,26 +456,40 @@ fn j2k_size(data: &[u8]) -> Result<(usize, usize, usize), String> {
 fn jpeg_2000(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
     let (width, height, components) = j2k_size(data)?;
     check_size(width, height, shape)?;
-    if components != 1 {
+    if components != shape.samples {
         return Err(format!(
-            "JPEG 2000: {components} components; greyscale is read"
+            "JPEG 2000: {components} components; the header's SamplesPerPixel is {}",
+            shape.samples
         ));
     }
     let image = jpeg2k::Image::from_bytes(data).map_err(|e| format!("JPEG 2000: {e}"))?;
-    let [component] = image.components() else {
-        return Err("JPEG 2000: the decoder returned other than one component".into());
-    };
-    check_size(
-        component.width() as usize,
-        component.height() as usize,
-        shape,
-    )?;
+    let planes = image.components();
+    if planes.len() != shape.samples {
+        return Err(format!(
+            "JPEG 2000: the decoder returned {} components for {}",
+            planes.len(),
+            shape.samples
+        ));
+    }
+    for component in planes {
+        check_size(
+            component.width() as usize,
+            component.height() as usize,
+            shape,
+        )?;
+    }
+    // Components interleaved per pixel (OpenJPEG has undone the codestream's
+    // colour transform, if any).
     let mut out = Vec::with_capacity(shape.bytes());
-    for &v in component.data() {
-        match shape.voxel_type.bytes() {
-            1 => out.push(v as u8),
-            2 => out.extend_from_slice(&(v as u16).to_le_bytes()),
-            _ => out.extend_from_slice(&(v as u32).to_le_bytes()),
+    let pixels = shape.rows * shape.columns;
+    for i in 0..pixels {
+        for component in planes {
+            let v = component.data()[i];
+            match shape.voxel_type.bytes() {
+                1 => out.push(v as u8),
+                2 => out.extend_from_slice(&(v as u16).to_le_bytes()),
+                _ => out.extend_from_slice(&(v as u32).to_le_bytes()),
+            }
         }
     }
     Ok(out)
@@ -407,7 +502,7 @@ fn jpeg_ls(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
         .get_frame_info(data)
         .map_err(|e| format!("JPEG-LS: {e}"))?;
     check_size(info.width as usize, info.height as usize, shape)?;
-    if info.component_count != 1 {
+    if info.component_count != 1 || shape.samples != 1 {
         return Err(format!(
             "JPEG-LS: {} components; greyscale is read",
             info.component_count
@@ -460,6 +555,8 @@ mod tests {
             columns,
             voxel_type,
             bits_stored: 8 * voxel_type.bytes() as u32,
+            samples: 1,
+            ybr: false,
         }
     }
 
@@ -510,6 +607,8 @@ mod tests {
         let mut samples = 0x0FFFu16.to_le_bytes().to_vec();
         let s = FrameShape {
             bits_stored: 12,
+            samples: 1,
+            ybr: false,
             ..shape(VoxelType::I16, 1, 1)
         };
         sign_extend(&mut samples, s);

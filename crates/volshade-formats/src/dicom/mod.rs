@@ -43,6 +43,7 @@
 
 mod data_set;
 mod encapsulated;
+mod pixels;
 
 use crate::error::FormatError;
 use crate::scalar_volume::{Format, Limits, Rescale, ScalarVolume, VoxelType, IDENTITY_DIRECTION};
@@ -51,6 +52,7 @@ use data_set::{
     meta_group, numbers, text_values, top_level, unsigned_short, Element, PIXEL_DATA, READ_SYNTAXES,
 };
 use encapsulated::ENCAPSULATED_SYNTAXES;
+use pixels::{Photometric, PixelLayout};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
@@ -127,8 +129,10 @@ struct Slice {
     series_uid: String,
     series_number: Option<i64>,
     series_description: String,
-    /// Little-endian samples, all frames.
+    /// Little-endian samples, all frames (a colour image's luminance).
     pixels: Vec<u8>,
+    /// A colour image's RGB, interleaved per pixel, in `voxel_type`.
+    colour: Option<Vec<u8>>,
 }
 
 /// The header fields of one file, and where its pixel data is.
@@ -141,6 +145,21 @@ struct SliceHeader {
     pixel_offset: usize,
     /// BitsStored (0 if absent).
     bits_stored: u32,
+    layout: PixelLayout,
+    /// The pixel data is OW.
+    words: bool,
+}
+
+impl SliceHeader {
+    /// The slice with its stored samples (little-endian, or a decoder's
+    /// output) turned into the volume's.
+    fn finish(self, stored: Vec<u8>, decoded: bool) -> Slice {
+        let mut slice = self.slice;
+        let (pixels, colour) = self.layout.unpack(stored, decoded);
+        slice.pixels = pixels;
+        slice.colour = colour;
+        slice
+    }
 }
 
 /// A deflated data set, inflated only as far as it is needed.
@@ -207,40 +226,59 @@ fn read_slice(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<Slice, 
     };
     if !encoding.deflated {
         let data_set = &prefix[start..];
+        // A data set written in implicit VR under a meta group that says
+        // explicit (as some writers do, and pydicom reads): its first
+        // element shows it.
+        let implicit = READ_SYNTAXES[0].2;
+        let encoding = match top_level(data_set, encoding) {
+            Err(_)
+                if encoding.explicit_vr
+                    && !encoding.big_endian
+                    && top_level(data_set, implicit).is_ok() =>
+            {
+                implicit
+            }
+            _ => encoding,
+        };
         let elements = top_level(data_set, encoding).map_err(|e| metadata_error(e, cut))?;
         let header = slice_header(path, &elements, encoding, codec, limits)?;
         drop(elements);
         let at = header.pixel_offset;
-        let mut slice = header.slice;
         if let Some(codec) = codec {
             let shape = encapsulated::FrameShape {
-                rows: slice.rows,
-                columns: slice.columns,
-                voxel_type: slice.voxel_type,
+                rows: header.slice.rows,
+                columns: header.slice.columns,
+                voxel_type: header.slice.voxel_type,
                 bits_stored: header.bits_stored,
+                samples: header.layout.samples,
+                ybr: matches!(
+                    header.layout.photometric,
+                    Photometric::YbrFull | Photometric::YbrFull422
+                ),
             };
-            slice.pixels = encapsulated::read_frames(
+            let decoded = encapsulated::read_frames(
                 &source,
                 path,
                 (start + at) as u64,
                 codec,
-                slice.frames,
+                header.slice.frames,
                 shape,
                 limits.max_bytes,
             )?;
-            return Ok(slice);
+            return Ok(header.finish(decoded, true));
         }
-        slice.pixels = if at + header.bytes <= data_set.len() {
+        let mut stored = if at + header.bytes <= data_set.len() {
             data_set[at..at + header.bytes].to_vec()
         } else {
             source.read_exact_at((start + at) as u64, header.bytes)?
         };
-        crate::samples::to_little_endian(
-            &mut slice.pixels,
-            slice.voxel_type.bytes(),
+        to_little_endian(
+            &mut stored,
+            &header.layout,
             encoding.big_endian,
+            header.words,
         );
-        return Ok(slice);
+        return Ok(header.finish(stored, false));
     }
     // Deflated: inflate in doubling steps until the elements up to the
     // pixel data parse, then just the samples.
@@ -277,14 +315,28 @@ fn read_slice(store: &Store<'_>, path: &Path, limits: &Limits) -> Result<Slice, 
             found: inflating.bytes.len().saturating_sub(header.pixel_offset) as u64,
         });
     }
-    let mut slice = header.slice;
-    slice.pixels = inflating.bytes[header.pixel_offset..end].to_vec();
-    crate::samples::to_little_endian(
-        &mut slice.pixels,
-        slice.voxel_type.bytes(),
+    let mut stored = inflating.bytes[header.pixel_offset..end].to_vec();
+    to_little_endian(
+        &mut stored,
+        &header.layout,
         encoding.big_endian,
+        header.words,
     );
-    Ok(slice)
+    Ok(header.finish(stored, false))
+}
+
+/// Stored samples in little-endian order: 1- and 8-bit data in a
+/// big-endian data set as OW come with their bytes swapped in 16-bit words.
+fn to_little_endian(stored: &mut [u8], layout: &PixelLayout, big_endian: bool, words: bool) {
+    if layout.bits_allocated <= 8 {
+        if big_endian && words {
+            for pair in stored.chunks_exact_mut(2) {
+                pair.swap(0, 1);
+            }
+        }
+        return;
+    }
+    crate::samples::to_little_endian(stored, layout.voxel_type.bytes(), big_endian);
 }
 
 /// The fields volshade takes from a file's elements; the pixels are read
@@ -343,28 +395,53 @@ fn slice_header(
     }
     let frames = frames as usize;
     let samples = us(0x0028, 0x0002, "SamplesPerPixel")?.unwrap_or(1);
-    if samples != 1 {
+    if samples != 1 && samples != 3 {
         return Err(FormatError::unsupported(
             path,
-            format!("SamplesPerPixel {samples} (greyscale images only)"),
+            format!("SamplesPerPixel {samples} (1, or 3 for colour, are read)"),
         ));
     }
+    let samples = samples as usize;
+    let photometric = Photometric::parse(&text(0x0028, 0x0004), samples)
+        .map_err(|what| FormatError::unsupported(path, what))?;
+    let planar = us(0x0028, 0x0006, "PlanarConfiguration")?.unwrap_or(0) == 1;
     let bits = require(us(0x0028, 0x0100, "BitsAllocated")?, "BitsAllocated")?;
     let signed = us(0x0028, 0x0103, "PixelRepresentation")?.unwrap_or(0) == 1;
     let voxel_type = match (bits, signed) {
+        (1, false) if samples == 1 && codec.is_none() => VoxelType::U8,
         (8, false) => VoxelType::U8,
-        (8, true) => VoxelType::I8,
+        (8, true) if samples == 1 => VoxelType::I8,
         (16, false) => VoxelType::U16,
-        (16, true) => VoxelType::I16,
+        (16, true) if samples == 1 => VoxelType::I16,
         (32, false) => VoxelType::U32,
-        (32, true) => VoxelType::I32,
+        (32, true) if samples == 1 => VoxelType::I32,
         _ => {
             return Err(FormatError::unsupported(
                 path,
-                format!("BitsAllocated {bits}"),
+                format!(
+                    "BitsAllocated {bits}{}{} (8, 16 and 32 are read; 1 uncompressed, greyscale)",
+                    if signed { " signed" } else { "" },
+                    if samples == 3 { " colour" } else { "" }
+                ),
             ))
         }
     };
+    if codec.is_none()
+        && bits != 8
+        && matches!(photometric, Photometric::YbrFull | Photometric::YbrFull422)
+    {
+        return Err(FormatError::unsupported(
+            path,
+            format!("{photometric:?} with BitsAllocated {bits} (8 bits are read)"),
+        ));
+    }
+    if codec.is_none() && photometric == Photometric::YbrReversibleOrIrreversible {
+        return Err(FormatError::header(
+            path,
+            "PhotometricInterpretation",
+            "YBR_RCT/YBR_ICT belong to JPEG 2000, not to uncompressed pixel data",
+        ));
+    }
     for (v, field) in [(rows, "Rows"), (columns, "Columns")] {
         if v < 1 {
             return Err(FormatError::header(
@@ -374,11 +451,26 @@ fn slice_header(
             ));
         }
     }
-    let bytes = limits.check(path, &[columns, rows, frames], voxel_type)?;
+    limits.check(path, &[columns, rows, frames, samples], voxel_type)?;
+    let layout = PixelLayout {
+        rows,
+        columns,
+        frames,
+        samples,
+        photometric,
+        planar,
+        bits_allocated: bits,
+        voxel_type,
+    };
     let pixel_data = elements
         .iter()
         .find(|e| e.tag == PIXEL_DATA)
         .ok_or_else(|| FormatError::header(path, "PixelData", "is missing"))?;
+    let mut bytes = layout.stored_bytes();
+    if big && pixel_data.words && bits <= 8 {
+        // Swapped in 16-bit words: the last sample's partner is the padding.
+        bytes = bytes.div_ceil(2) * 2;
+    }
     match (pixel_data.undefined_length, codec) {
         (true, None) => {
             return Err(FormatError::unsupported(
@@ -406,11 +498,15 @@ fn slice_header(
     }
     let slope = num(0x0028, 0x1053, 1, "RescaleSlope")?.map_or(1.0, |v| v[0]);
     let intercept = num(0x0028, 0x1052, 1, "RescaleIntercept")?.map_or(0.0, |v| v[0]);
-    let rescale = if slope == 0.0 {
+    let mut rescale = if slope == 0.0 {
         Rescale::IDENTITY
     } else {
         Rescale { slope, intercept }
     };
+    if bits == 1 {
+        // Unpacked to 0 and 255: physical values stay the stored 0 and 1.
+        rescale.slope /= 255.0;
+    }
     let positive = |v: Option<Vec<f64>>| v.map(|v| v[0]).filter(|x| *x > 0.0);
     let instance = num(0x0020, 0x0013, 1, "InstanceNumber")?.map(|v| v[0] as i64);
     let orientation = match num(0x0020, 0x0037, 6, "ImageOrientationPatient")? {
@@ -444,10 +540,13 @@ fn slice_header(
                 .map(|v| v[0] as i64),
             series_description: text(0x0008, 0x103E),
             pixels: Vec::new(),
+            colour: None,
         },
         bytes,
         pixel_offset: pixel_data.offset,
         bits_stored: us(0x0028, 0x0101, "BitsStored")?.map_or(0, u32::from),
+        layout,
+        words: pixel_data.words,
     })
 }
 
@@ -596,6 +695,19 @@ pub fn read(
     let time_points = if cine { first.frames } else { 1 };
     limits.check(path, &[columns, rows, depth, time_points], voxel_type)?;
     let (data, voxel_type, rescale) = stack(&slices, voxel_type);
+    let colour = slices[0].colour.is_some().then(|| {
+        let mut rgb = Vec::with_capacity(3 * data.len());
+        for s in &slices {
+            rgb.extend_from_slice(s.colour.as_deref().unwrap_or_default());
+        }
+        rgb
+    });
+    if colour.is_some() {
+        notes.push(
+            "a colour image: its luminance (ITU-R BT.601) is what surfaces, MIP and the gradient use"
+                .to_string(),
+        );
+    }
     let (direction, oriented) = match (row_column, normal) {
         (Some((r, c)), Some(n)) => (
             [[r[0], c[0], n[0]], [r[1], c[1], n[1]], [r[2], c[2], n[2]]],
@@ -616,7 +728,8 @@ pub fn read(
         oriented,
         format: Format::Dicom,
         sources: slices.iter().map(|s| s.path.clone()).collect(),
-        nifti_codes: None,
+        nifti: None,
+        colour,
         part: None,
     })
 }

@@ -1,49 +1,60 @@
-//! NIfTI-1, single file: `.nii` or gzip-compressed `.nii.gz`.
+//! The NIfTI family: NIfTI-1 and NIfTI-2 as one `.nii` (or `.nii.gz`), or
+//! as a `.hdr`/`.img` pair (each optionally gzipped), and Analyze 7.5 pairs.
 //!
-//! Layout: a 348-byte header, 4 bytes of extension flag, the samples at
-//! `vox_offset` (352 when written here), x fastest, then y, z, t, and the
-//! fifth dimension. Byte order is detected from `sizeof_hdr`.
+//! Layout: the header (348 bytes; NIfTI-2's 540, [`header`]), in a single
+//! file 4 bytes of extension flag and any extensions, then the samples at
+//! `vox_offset` (352 or 544 when written here; in a pair's `.img`, at
+//! `vox_offset` of the `.img`, 0 when written here), x fastest, then y, z,
+//! t.
 //!
 //! Read: types u8, i8, u16, i16, u32, i32, f32, f64; `scl_slope` and
 //! `scl_inter` (a slope of 0 means none); voxel sizes from `pixdim`; the
 //! orientation from the sform when `sform_code > 0`, else from the qform
-//! quaternion when `qform_code > 0` (with `qfac` = pixdim[0]), else none. Up
-//! to 4-D; higher dimensions must be 1. NIfTI's world frame is RAS; it is
-//! turned into volshade's LPS on read and back on write. The two-file
-//! `.hdr`/`.img` form is refused with a message.
+//! quaternion when `qform_code > 0` (with `qfac` = pixdim[0]), else none;
+//! Analyze as nibabel reads it (see [`header`]). Up to 4-D; higher
+//! dimensions must be 1. NIfTI's world frame is RAS; it is turned into
+//! volshade's LPS on read and back on write.
 //!
-//! Write: any [`ScalarVolume`], with sform and qform codes 1 when oriented,
-//! and the gradient field as a 5-D int16 vector image (intent 1007).
+//! Write: any [`ScalarVolume`], with sform code 1 when oriented (a NIfTI
+//! source's own code kept), as NIfTI-2 when the source was NIfTI-2 or a
+//! dimension exceeds NIfTI-1's 32767, else NIfTI-1; a pair's two files are
+//! written completely and renamed into place together. The gradient field
+//! is a 5-D int16 vector image (intent 1007).
 //!
-//! Written by hand rather than with the `nifti` crate: the header is 348
+//! Written by hand rather than with the `nifti` crate: the headers are
 //! fixed bytes, the crate brings ndarray and nalgebra, and a reader of our
 //! own checks declared sizes against [`Limits`] and the file before it
 //! allocates, which the fuzz tests hold it to.
+
+mod header;
+
+pub use header::NiftiVersion;
+use header::{header_bytes, voxel_type_of, Header, HeaderSpec};
 
 use crate::error::FormatError;
 use crate::output::OutputPolicy;
 use crate::output::PendingOutput;
 use crate::samples::{check_whole, read_block, to_little_endian, Compression};
 use crate::scalar_volume::{
-    check_spacing, flip_ras_lps, split_direction, Format, Limits, Placement, Rescale, ScalarVolume,
-    VoxelType,
+    check_spacing, flip_ras_lps, split_direction, Format, Limits, NiftiSource, Placement, Rescale,
+    ScalarVolume, VoxelType,
 };
 use crate::slab::{as_part, samples_to_read, SlabChoice};
 use crate::source::Store;
 use flate2::read::MultiGzDecoder;
 use flate2::write::GzEncoder;
 use std::io::{Read, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use volshade_core::GradientField;
 
 /// NIfTI datatype code for signed 16-bit integers.
 pub const DT_INT16: i16 = 4;
 /// NIfTI intent code for a vector per voxel.
 pub const NIFTI_INTENT_VECTOR: i16 = 1007;
-const HEADER_BYTES: usize = 348;
-const VOX_OFFSET: usize = 352;
 /// Most bytes of header and extensions before the samples of a `.nii.gz`.
 const MAX_EXTENSION_BYTES: u64 = 64 << 20;
+/// The largest dimension NIfTI-1 holds.
+const NIFTI1_MAX_DIMENSION: usize = i16::MAX as usize;
 
 /// Whether a path ends in `.nii.gz` (compressed) or `.nii`; `None` otherwise.
 pub fn compression_of(path: &Path) -> Option<bool> {
@@ -57,52 +68,73 @@ pub fn compression_of(path: &Path) -> Option<bool> {
     }
 }
 
-fn datatype_of(t: VoxelType) -> i16 {
-    match t {
-        VoxelType::U8 => 2,
-        VoxelType::I16 => 4,
-        VoxelType::I32 => 8,
-        VoxelType::F32 => 16,
-        VoxelType::F64 => 64,
-        VoxelType::I8 => 256,
-        VoxelType::U16 => 512,
-        VoxelType::U32 => 768,
-    }
+/// The files of a NIfTI-family volume and whether each is gzipped.
+#[derive(Clone, Debug, PartialEq)]
+struct Files {
+    header: PathBuf,
+    header_gz: bool,
+    /// A pair's image file (`None` for a single `.nii`).
+    image: Option<(PathBuf, bool)>,
 }
 
-fn voxel_type_of(code: i16) -> Option<VoxelType> {
-    VoxelType::ALL.into_iter().find(|&t| datatype_of(t) == code)
-}
-
-/// A field reader over the header bytes in the file's byte order.
-struct Fields<'a> {
-    h: &'a [u8],
-    big: bool,
-}
-
-impl Fields<'_> {
-    fn i16(&self, at: usize) -> i16 {
-        let b = [self.h[at], self.h[at + 1]];
-        if self.big {
-            i16::from_be_bytes(b)
-        } else {
-            i16::from_le_bytes(b)
+impl Files {
+    /// By the name: `.nii(.gz)`, or a pair named by either of its files,
+    /// `.hdr(.gz)` or `.img(.gz)`. `image_exists` says whether a candidate
+    /// image file exists (for a `.hdr`, `.img` is tried before `.img.gz`).
+    fn of(path: &Path, image_exists: impl Fn(&Path) -> bool) -> Option<Files> {
+        let name = path.file_name()?.to_string_lossy().into_owned();
+        let lower = name.to_ascii_lowercase();
+        let with_name = |n: String| path.with_file_name(n);
+        let stem = |ending: &str| name[..name.len() - ending.len()].to_string();
+        if let Some(gz) = compression_of(path) {
+            return Some(Files {
+                header: path.to_path_buf(),
+                header_gz: gz,
+                image: None,
+            });
         }
-    }
-    fn i32(&self, at: usize) -> i32 {
-        let b = [self.h[at], self.h[at + 1], self.h[at + 2], self.h[at + 3]];
-        if self.big {
-            i32::from_be_bytes(b)
-        } else {
-            i32::from_le_bytes(b)
+        for (ending, gz) in [(".hdr.gz", true), (".hdr", false)] {
+            if lower.ends_with(ending) && lower.len() > ending.len() {
+                let base = stem(ending);
+                let plain = with_name(format!("{base}.img"));
+                let zipped = with_name(format!("{base}.img.gz"));
+                let image = if gz || (!image_exists(&plain) && image_exists(&zipped)) {
+                    (zipped, true)
+                } else {
+                    (plain, false)
+                };
+                return Some(Files {
+                    header: path.to_path_buf(),
+                    header_gz: gz,
+                    image: Some(image),
+                });
+            }
         }
-    }
-    fn f32(&self, at: usize) -> f64 {
-        f32::from_bits(self.i32(at) as u32) as f64
+        for (ending, gz) in [(".img.gz", true), (".img", false)] {
+            if lower.ends_with(ending) && lower.len() > ending.len() {
+                let base = stem(ending);
+                let zipped = with_name(format!("{base}.hdr.gz"));
+                let (header, header_gz) = if gz && image_exists(&zipped) {
+                    (zipped, true)
+                } else {
+                    (with_name(format!("{base}.hdr")), false)
+                };
+                return Some(Files {
+                    header,
+                    header_gz,
+                    image: Some((path.to_path_buf(), gz)),
+                });
+            }
+        }
+        None
     }
 }
 
-/// A NIfTI-1 vector image (5-D, one time point, a vector of `components`
+fn exists_in<'s>(store: &'s Store<'_>) -> impl Fn(&Path) -> bool + 's {
+    move |p: &Path| store.open(p).is_ok()
+}
+
+/// A NIfTI vector image (5-D, one time point, a vector of `components`
 /// per voxel — what `volshade gradient` writes), which the scalar readers
 /// refuse: what `info` says of it.
 #[derive(Clone, Debug, PartialEq)]
@@ -116,64 +148,112 @@ pub struct VectorImage {
 
 /// The file's header, when it is a vector image (else `None`).
 pub fn vector_image(store: &Store<'_>, path: &Path) -> Result<Option<VectorImage>, FormatError> {
-    let compressed = compression_of(path).unwrap_or(false);
-    let source = store.open(path)?;
-    let header = header_of(&source, path, compressed)?;
-    let f = Fields::of(&header, path)?;
-    let dim = |k: usize| f.i16(40 + 2 * k);
-    if dim(0) != 5 || dim(4) != 1 || !(2..=16).contains(&dim(5)) {
+    let Some(files) = Files::of(path, exists_in(store)) else {
+        return Ok(None);
+    };
+    let h = read_header(store, &files)?;
+    let dim = h.dim;
+    if dim[0] != 5 || dim[4] != 1 || !(2..=16).contains(&dim[5]) {
         return Ok(None);
     }
-    if (1..=3).any(|k| dim(k) < 1) {
+    if (1..=3).any(|k| !(1..=i32::MAX as i64).contains(&dim[k])) {
         return Ok(None);
     }
-    let text = &header[148..228];
-    let end = text.iter().position(|&b| b == 0).unwrap_or(text.len());
     Ok(Some(VectorImage {
-        dims: [1, 2, 3].map(|k| dim(k) as usize),
-        components: dim(5) as usize,
-        voxel_type: voxel_type_of(f.i16(70)),
-        spacing: [1, 2, 3].map(|k| f.f32(76 + 4 * k).abs()),
-        description: String::from_utf8_lossy(&text[..end])
-            .chars()
-            .filter(|c| !c.is_control())
-            .take(80)
-            .collect(),
+        dims: [1, 2, 3].map(|k| dim[k] as usize),
+        components: dim[5] as usize,
+        voxel_type: voxel_type_of(h.datatype),
+        spacing: [1, 2, 3].map(|k| h.pixdim[k].abs()),
+        description: h.description.clone(),
     }))
 }
 
-/// Read a NIfTI-1 file: the header, then the layout and orientation it
-/// states, checked, then the samples.
+/// The header of `files`, decompressed if need be (no more than its
+/// 540 bytes are inflated).
+fn read_header(store: &Store<'_>, files: &Files) -> Result<Header, FormatError> {
+    let path = &files.header;
+    let source = store.open(path)?;
+    let mut bytes = Vec::with_capacity(540);
+    let result = if files.header_gz {
+        MultiGzDecoder::new(source.reader_at(0)?)
+            .take(540)
+            .read_to_end(&mut bytes)
+    } else {
+        source.reader_at(0)?.take(540).read_to_end(&mut bytes)
+    };
+    result.map_err(|e| FormatError::header(path, "gzip stream", e.to_string()))?;
+    if bytes.len() < 4 {
+        return Err(FormatError::header(
+            path,
+            "sizeof_hdr",
+            format!(
+                "file holds {} bytes; a header needs 348 (NIfTI-2: 540)",
+                bytes.len()
+            ),
+        ));
+    }
+    let (size, _) = header::sizeof_hdr(&bytes, path)?;
+    if bytes.len() < size {
+        return Err(FormatError::header(
+            path,
+            "sizeof_hdr",
+            format!("is {size}, but the file holds {} bytes", bytes.len()),
+        ));
+    }
+    Header::parse(&bytes, path, files.image.is_some())
+}
+
+/// Read a NIfTI-family volume: the header, then the layout and
+/// orientation it states, checked, then the samples.
 pub fn read(
     store: &Store<'_>,
     path: &Path,
     limits: &Limits,
     slab: Option<&SlabChoice>,
 ) -> Result<ScalarVolume, FormatError> {
-    let compressed = compression_of(path).unwrap_or(false);
-    let source = store.open(path)?;
-    let header = header_of(&source, path, compressed)?;
-    let f = Fields::of(&header, path)?;
-    let layout = Layout::of(&f, path)?;
+    let files = Files::of(path, exists_in(store)).ok_or_else(|| FormatError::Extension {
+        path: path.to_path_buf(),
+        expected: ".nii, .nii.gz, .hdr or .img (optionally gzipped)",
+    })?;
+    let h = read_header(store, &files)?;
+    let layout = Layout::of(&h, &files.header)?;
+    let (data_path, compressed) = match &files.image {
+        Some((image, gz)) => (image.clone(), *gz),
+        None => (files.header.clone(), files.header_gz),
+    };
+    let source = store.open(&data_path)?;
     let compression = if compressed {
         Compression::Gzip
     } else {
         Compression::None
     };
-    let (skip, bytes, whole, part) = samples_to_read(
-        path,
-        limits,
-        slab,
-        &layout.dims[..4],
-        layout.voxel_type,
-        compression,
-    )?;
-    let placement = placement(&f, path)?;
+    let components = layout.colour_components;
+    let (skip, bytes, whole, part) = if components == 1 {
+        samples_to_read(
+            path,
+            limits,
+            slab,
+            &layout.dims[..4],
+            layout.voxel_type,
+            compression,
+        )?
+    } else if slab.is_some() {
+        return Err(FormatError::NotStreamed {
+            path: path.to_path_buf(),
+            reason: "a colour (RGB) NIfTI cannot be read a slab at a time".into(),
+        });
+    } else {
+        let mut sizes = vec![components];
+        sizes.extend_from_slice(&layout.dims[..4]);
+        let bytes = limits.check(path, &sizes, VoxelType::U8)?;
+        (0, bytes, bytes, None)
+    };
+    let placement = placement(&h, &files.header, &layout)?;
     let offset = layout.vox_offset;
     let mut data = if compressed {
         // Inflate from the start, skip to the samples (extensions at most
-        // the file's length: vox_offset is a float, not a licence to inflate
-        // gigabytes of padding), read them and check the stream's end.
+        // MAX_EXTENSION_BYTES: vox_offset is a number, not a licence to
+        // inflate gigabytes of padding), read them and check the stream's end.
         if offset > MAX_EXTENSION_BYTES {
             return Err(FormatError::header(
                 path,
@@ -186,91 +266,61 @@ pub fn read(
         check_whole(&source, offset, whole)?;
         read_block(&source, offset + skip, bytes, Compression::None)?
     };
-    to_little_endian(&mut data, layout.voxel_type.bytes(), f.big);
+    to_little_endian(&mut data, layout.voxel_type.bytes(), h.big_endian);
     let dims = layout.dims;
+    let mut notes = Vec::new();
+    let mut colour = None;
+    if components > 1 {
+        let rgb: Vec<u8> = data
+            .chunks_exact(components)
+            .flat_map(|px| [px[0], px[1], px[2]])
+            .collect();
+        data = crate::samples::luminance(&rgb, VoxelType::U8);
+        colour = Some(rgb);
+        notes.push(
+            "a colour image: its luminance (ITU-R BT.601) is what surfaces, MIP and the gradient use"
+                .to_string(),
+        );
+    }
+    if h.version == NiftiVersion::Analyze {
+        notes.push(format!(
+            "an Analyze 7.5 header states no orientation; read as nibabel and SPM read it (x flipped, origin {})",
+            if layout.spm_origin_used { "from SPM's origin field" } else { "at the centre" }
+        ));
+        let mat = files.header.with_extension("mat");
+        if store.open(&mat).is_ok() {
+            notes.push(format!(
+                "{} beside it (SPM's orientation) is not read; the header's geometry is used",
+                mat.display()
+            ));
+        }
+    }
+    let mut sources = vec![files.header.clone()];
+    sources.extend(files.image.iter().map(|(p, _)| p.clone()));
     Ok(as_part(
         ScalarVolume {
-            notes: Vec::new(),
+            notes,
             dims: [dims[0], dims[1], dims[2]],
             time_points: dims[3],
             spacing: layout.spacing,
             voxel_type: layout.voxel_type,
             data,
-            rescale: layout.rescale,
+            rescale: h.rescale(),
             direction: placement.direction,
             origin: placement.origin,
             oriented: placement.oriented,
             format: Format::Nifti,
-            sources: vec![path.to_path_buf()],
-            nifti_codes: Some([f.i16(252), f.i16(254)]),
+            sources,
+            nifti: Some(NiftiSource {
+                version: h.version,
+                qform_code: h.qform_code,
+                sform_code: h.sform_code,
+            }),
+            colour,
             part: None,
         },
         part,
     ))
-}
-
-/// The 348 header bytes, decompressed if need be (no more are inflated).
-fn header_of(
-    source: &crate::source::Source,
-    path: &Path,
-    compressed: bool,
-) -> Result<Vec<u8>, FormatError> {
-    let mut header = Vec::with_capacity(HEADER_BYTES);
-    let result = if compressed {
-        MultiGzDecoder::new(source.reader_at(0)?)
-            .take(HEADER_BYTES as u64)
-            .read_to_end(&mut header)
-    } else {
-        source
-            .reader_at(0)?
-            .take(HEADER_BYTES as u64)
-            .read_to_end(&mut header)
-    };
-    result.map_err(|e| FormatError::header(path, "gzip stream", e.to_string()))?;
-    if header.len() < HEADER_BYTES {
-        return Err(FormatError::header(
-            path,
-            "sizeof_hdr",
-            format!(
-                "file holds {} bytes; a NIfTI-1 header needs 348",
-                header.len()
-            ),
-        ));
-    }
-    Ok(header)
-}
-
-impl<'a> Fields<'a> {
-    /// The header's fields in the byte order `sizeof_hdr` shows, once the
-    /// magic says this is a single-file NIfTI-1.
-    fn of(header: &'a [u8], path: &Path) -> Result<Self, FormatError> {
-        let big = match (
-            i32::from_le_bytes(header[0..4].try_into().unwrap()),
-            i32::from_be_bytes(header[0..4].try_into().unwrap()),
-        ) {
-            (348, _) => false,
-            (_, 348) => true,
-            (v, _) => {
-                return Err(FormatError::header(
-                    path,
-                    "sizeof_hdr",
-                    format!("is {v}; NIfTI-1 needs 348"),
-                ))
-            }
-        };
-        match &header[344..348] {
-            b"n+1\0" => Ok(Fields { h: header, big }),
-            b"ni1\0" => Err(FormatError::unsupported(
-                path,
-                "two-file NIfTI (.hdr/.img); convert it to a single .nii",
-            )),
-            m => Err(FormatError::header(
-                path,
-                "magic",
-                format!("is {m:?}; expected \"n+1\\0\""),
-            )),
-        }
-    }
 }
 
 /// The sample layout the header states.
@@ -278,14 +328,17 @@ struct Layout {
     /// `dim[1..=7]`; only the first four may exceed 1.
     dims: [usize; 7],
     voxel_type: VoxelType,
+    /// 3 for RGB24, 4 for RGBA32 (u8 each), else 1.
+    colour_components: usize,
     spacing: [f64; 3],
     vox_offset: u64,
-    rescale: Rescale,
+    /// Analyze: whether SPM's origin field placed the volume.
+    spm_origin_used: bool,
 }
 
 impl Layout {
-    fn of(f: &Fields<'_>, path: &Path) -> Result<Self, FormatError> {
-        let ndim = f.i16(40);
+    fn of(h: &Header, path: &Path) -> Result<Self, FormatError> {
+        let ndim = h.dim[0];
         if !(1..=7).contains(&ndim) {
             return Err(FormatError::header(
                 path,
@@ -295,7 +348,7 @@ impl Layout {
         }
         let mut dims = [1usize; 7];
         for (k, d) in dims.iter_mut().enumerate().take(ndim as usize) {
-            let v = f.i16(42 + 2 * k);
+            let v = h.dim[k + 1];
             if v < 1 {
                 return Err(FormatError::header(
                     path,
@@ -303,7 +356,7 @@ impl Layout {
                     format!("dim[{}] is {v}; each must be at least 1", k + 1),
                 ));
             }
-            *d = v as usize;
+            *d = usize::try_from(v).unwrap_or(usize::MAX);
         }
         if dims[4..].iter().any(|&d| d != 1) {
             return Err(FormatError::unsupported(
@@ -314,74 +367,89 @@ impl Layout {
                 ),
             ));
         }
-        let code = f.i16(70);
-        let voxel_type = voxel_type_of(code).ok_or_else(|| {
-            FormatError::unsupported(
-                path,
-                format!("datatype {code} (u8, i8, u16, i16, u32, i32, f32, f64 are read)"),
-            )
-        })?;
-        let bitpix = f.i16(72);
-        if bitpix as usize != 8 * voxel_type.bytes() {
+        let code = h.datatype;
+        let colour_components = match code {
+            header::DT_RGB24 => 3,
+            header::DT_RGBA32 => 4,
+            _ => 1,
+        };
+        let voxel_type = match colour_components {
+            1 => voxel_type_of(code).ok_or_else(|| {
+                FormatError::unsupported(
+                    path,
+                    format!("datatype {code} (u8, i8, u16, i16, u32, i32, f32, f64, RGB24 and RGBA32 are read)"),
+                )
+            })?,
+            _ => VoxelType::U8,
+        };
+        let bits = 8 * voxel_type.bytes() * colour_components;
+        if h.bitpix as usize != bits {
             return Err(FormatError::header(
                 path,
                 "bitpix",
-                format!(
-                    "is {bitpix}; datatype {code} needs {}",
-                    8 * voxel_type.bytes()
-                ),
+                format!("is {}; datatype {code} needs {bits}", h.bitpix),
             ));
         }
         let spacing = check_spacing(
             path,
             "pixdim",
-            [f.f32(80).abs(), f.f32(84).abs(), f.f32(88).abs()],
+            [h.pixdim[1].abs(), h.pixdim[2].abs(), h.pixdim[3].abs()],
         )?;
-        let vox_offset = f.f32(108);
-        if !(vox_offset.is_finite()
-            && vox_offset >= HEADER_BYTES as f64
-            && vox_offset.fract() == 0.0)
-        {
+        let least = if h.pair { 0 } else { h.version.header_bytes() };
+        let vox_offset = h.vox_offset;
+        if !(vox_offset.is_finite() && vox_offset >= least as f64 && vox_offset.fract() == 0.0) {
             return Err(FormatError::header(
                 path,
                 "vox_offset",
-                format!("is {vox_offset}; a whole number ≥ 348"),
+                format!("is {vox_offset}; a whole number ≥ {least}"),
             ));
         }
-        let (slope, intercept) = (f.f32(112), f.f32(116));
-        let rescale = if slope == 0.0 || !slope.is_finite() || !intercept.is_finite() {
-            Rescale::IDENTITY
-        } else {
-            Rescale { slope, intercept }
-        };
+        let o = h.spm_origin.map(|v| v as i64);
+        let d = [dims[0], dims[1], dims[2]].map(|v| v as i64);
+        let spm_origin_used = h.version == NiftiVersion::Analyze
+            && o.iter().any(|&v| v != 0)
+            && (0..3).all(|k| o[k] > -d[k] && o[k] < 2 * d[k]);
         Ok(Layout {
             dims,
             voxel_type,
+            colour_components,
             spacing,
             vox_offset: vox_offset as u64,
-            rescale,
+            spm_origin_used,
         })
     }
 }
 
 /// Direction and origin in LPS from the sform, else the qform, and whether
-/// either was stated.
-fn placement(f: &Fields<'_>, path: &Path) -> Result<Placement, FormatError> {
-    let (qform_code, sform_code) = (f.i16(252), f.i16(254));
-    let (mut direction, mut origin) = if sform_code > 0 {
+/// either was stated; an Analyze header's as nibabel reads it.
+fn placement(h: &Header, path: &Path, layout: &Layout) -> Result<Placement, FormatError> {
+    let (mut direction, mut origin) = if h.version == NiftiVersion::Analyze {
+        // nibabel's Spm99AnalyzeHeader.get_origin_affine: x flipped, the
+        // world origin at SPM's 1-based origin voxel, else at the centre.
+        let centre = |k: usize| {
+            if layout.spm_origin_used {
+                h.spm_origin[k] as f64 - 1.0
+            } else {
+                (layout.dims[k] as f64 - 1.0) / 2.0
+            }
+        };
+        let s = layout.spacing;
+        (
+            [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            [centre(0) * s[0], -centre(1) * s[1], -centre(2) * s[2]],
+        )
+    } else if h.sform_code > 0 {
         let mut scaled = [[0.0; 3]; 3];
         let mut origin = [0.0; 3];
         for (r, row) in scaled.iter_mut().enumerate() {
-            for (c, v) in row.iter_mut().enumerate() {
-                *v = f.f32(280 + 16 * r + 4 * c);
-            }
-            origin[r] = f.f32(280 + 16 * r + 12);
+            row.copy_from_slice(&h.srow[r][..3]);
+            origin[r] = h.srow[r][3];
         }
         (split_direction(path, "srow", scaled)?.0, origin)
-    } else if qform_code > 0 {
-        let (b, c, d) = (f.f32(256), f.f32(260), f.f32(264));
+    } else if h.qform_code > 0 {
+        let [b, c, d] = h.quatern;
         let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
-        let qfac = if f.f32(76) < 0.0 { -1.0 } else { 1.0 };
+        let qfac = if h.pixdim[0] < 0.0 { -1.0 } else { 1.0 };
         let r = [
             [
                 a * a + b * b - c * c - d * d,
@@ -399,10 +467,7 @@ fn placement(f: &Fields<'_>, path: &Path) -> Result<Placement, FormatError> {
                 (a * a + d * d - b * b - c * c) * qfac,
             ],
         ];
-        (
-            split_direction(path, "quatern", r)?.0,
-            [f.f32(268), f.f32(272), f.f32(276)],
-        )
+        (split_direction(path, "quatern", r)?.0, h.qoffset)
     } else {
         return Ok(Placement::UNSTATED);
     };
@@ -414,114 +479,101 @@ fn placement(f: &Fields<'_>, path: &Path) -> Result<Placement, FormatError> {
     })
 }
 
-/// A little-endian NIfTI-1 header.
-struct HeaderSpec<'a> {
-    dims: &'a [usize],
-    voxel_type: VoxelType,
-    spacing: [f64; 3],
-    intent: i16,
-    rescale: Rescale,
-    /// RAS affine rows (spacing-scaled directions and origin), if
-    /// oriented, and the sform_code to write with them.
-    affine: Option<([[f64; 4]; 3], i16)>,
-    description: &'a str,
+/// The files a volume is written to, by the output's name.
+fn output_files(path: &Path) -> Result<Files, FormatError> {
+    Files::of(path, |p| p.exists()).ok_or_else(|| FormatError::Extension {
+        path: path.to_path_buf(),
+        expected: ".nii, .nii.gz, .hdr or .img (optionally gzipped)",
+    })
 }
 
-fn header_bytes(spec: &HeaderSpec<'_>) -> Vec<u8> {
-    let mut h = vec![0u8; HEADER_BYTES];
-    let put_i16 =
-        |h: &mut Vec<u8>, at: usize, v: i16| h[at..at + 2].copy_from_slice(&v.to_le_bytes());
-    let put_f32 = |h: &mut Vec<u8>, at: usize, v: f64| {
-        h[at..at + 4].copy_from_slice(&(v as f32).to_le_bytes())
+fn gzip_into(
+    out: &mut PendingOutput,
+    gz: bool,
+    body: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), FormatError> {
+    let result = if gz {
+        let mut encoder = GzEncoder::new(out.writer(), flate2::Compression::fast());
+        body(&mut encoder).and_then(|()| encoder.finish().map(|_| ()))
+    } else {
+        body(out.writer())
     };
-    h[0..4].copy_from_slice(&(HEADER_BYTES as i32).to_le_bytes());
-    put_i16(&mut h, 40, spec.dims.len() as i16);
-    for k in 0..7 {
-        put_i16(
-            &mut h,
-            42 + 2 * k,
-            spec.dims.get(k).copied().unwrap_or(1) as i16,
-        );
-    }
-    put_i16(&mut h, 68, spec.intent);
-    put_i16(&mut h, 70, datatype_of(spec.voxel_type));
-    put_i16(&mut h, 72, 8 * spec.voxel_type.bytes() as i16);
-    put_f32(&mut h, 76, 1.0);
-    for k in 0..3 {
-        put_f32(&mut h, 80 + 4 * k, spec.spacing[k]);
-    }
-    for k in 3..7 {
-        put_f32(&mut h, 80 + 4 * k, 1.0);
-    }
-    put_f32(&mut h, 108, VOX_OFFSET as f64);
-    if !spec.rescale.is_identity() {
-        put_f32(&mut h, 112, spec.rescale.slope);
-        put_f32(&mut h, 116, spec.rescale.intercept);
-    }
-    h[123] = 2; // xyzt_units: millimetres
-    let text = spec.description.as_bytes();
-    let n = text.len().min(79);
-    h[148..148 + n].copy_from_slice(&text[..n]);
-    if let Some((affine, code)) = spec.affine {
-        put_i16(&mut h, 254, code);
-        for (r, row) in affine.iter().enumerate() {
-            for (c, v) in row.iter().enumerate() {
-                put_f32(&mut h, 280 + 16 * r + 4 * c, *v);
-            }
-        }
-    }
-    h[344..348].copy_from_slice(b"n+1\0");
-    h
+    result.map_err(|e| out.error(e))
 }
 
-fn write_file(
-    path: &Path,
+/// Write a header (and the four bytes of extension flag after it) and the
+/// samples `body` writes: one file, or a pair's two, committed together.
+/// A pair's image may replace only a file of that name beside the header
+/// it belongs to.
+fn write_files(
+    files: &Files,
     policy: &OutputPolicy,
     header: &[u8],
     body: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), FormatError> {
-    let compressed = compression_of(path).ok_or_else(|| FormatError::Extension {
-        path: path.to_path_buf(),
-        expected: ".nii or .nii.gz",
-    })?;
-    let mut out = PendingOutput::create(path, policy)?;
-    let result = (|| -> std::io::Result<()> {
-        let mut all = |w: &mut dyn Write| -> std::io::Result<()> {
+    let mut header_out = PendingOutput::create(&files.header, policy)?;
+    let Some((image, image_gz)) = &files.image else {
+        gzip_into(&mut header_out, files.header_gz, &mut |w| {
             w.write_all(header)?;
-            w.write_all(&[0u8; VOX_OFFSET - HEADER_BYTES])?;
+            w.write_all(&[0u8; 4])?;
             body(w)
-        };
-        if compressed {
-            let mut gz = GzEncoder::new(out.writer(), flate2::Compression::fast());
-            all(&mut gz)?;
-            gz.finish()?;
-            Ok(())
-        } else {
-            all(out.writer())
-        }
-    })();
-    result.map_err(|e| out.error(e))?;
-    out.commit()
+        })?;
+        return header_out.commit();
+    };
+    if std::fs::symlink_metadata(image).is_ok() && !files.header.is_file() {
+        return Err(FormatError::Refused {
+            path: image.clone(),
+            reason: format!(
+                "exists and {} does not: it is not that header's image; volshade does not replace it (remove it or name another output)",
+                files.header.display()
+            ),
+        });
+    }
+    let mut image_out = PendingOutput::create(image, policy)?;
+    gzip_into(&mut image_out, *image_gz, body)?;
+    gzip_into(&mut header_out, files.header_gz, &mut |w| {
+        w.write_all(header)?;
+        w.write_all(&[0u8; 4])
+    })?;
+    crate::output::commit_pair(image_out, header_out)
 }
 
-fn check_nifti_dims(path: &Path, dims: &[usize]) -> Result<(), FormatError> {
-    for (axis, &n) in dims.iter().enumerate() {
-        if n > i16::MAX as usize {
-            return Err(FormatError::Unrepresentable {
-                path: path.to_path_buf(),
-                reason: format!("dimension {axis} is {n}; NIfTI-1 holds at most 32767"),
-            });
-        }
+/// The header version to write: NIfTI-2 for a NIfTI-2 source or when a
+/// dimension exceeds NIfTI-1's; every dimension within NIfTI-2's.
+fn version_for(
+    path: &Path,
+    dims: &[usize],
+    source: Option<NiftiSource>,
+) -> Result<NiftiVersion, FormatError> {
+    if let Some(n) = dims.iter().find(|&&n| n > i64::MAX as usize) {
+        return Err(FormatError::Unrepresentable {
+            path: path.to_path_buf(),
+            reason: format!("a dimension is {n}; NIfTI-2 holds at most {}", i64::MAX),
+        });
     }
-    Ok(())
+    let two = source.is_some_and(|s| s.version == NiftiVersion::Two)
+        || dims.iter().any(|&n| n > NIFTI1_MAX_DIMENSION);
+    Ok(if two {
+        NiftiVersion::Two
+    } else {
+        NiftiVersion::One
+    })
+}
+
+fn offset_for(version: NiftiVersion, pair: bool) -> usize {
+    if pair {
+        0
+    } else {
+        version.header_bytes() + 4
+    }
 }
 
 /// The sform_code to write for an oriented volume: a NIfTI source's own
 /// (its sform's, else its qform's), else 1 (scanner anatomical).
 pub fn sform_code_of(volume: &ScalarVolume) -> i16 {
-    match volume.nifti_codes {
-        Some([_, sform]) if sform > 0 => sform,
-        Some([qform, _]) if qform > 0 => qform,
+    match volume.nifti {
+        Some(n) if n.sform_code > 0 => n.sform_code,
+        Some(n) if n.qform_code > 0 => n.qform_code,
         _ => 1,
     }
 }
@@ -546,16 +598,20 @@ fn ras_affine(
 
 /// Write any scalar volume (all its time points).
 pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Result<(), FormatError> {
+    let files = output_files(path)?;
     let mut dims = volume.dims.to_vec();
     if volume.time_points > 1 {
         dims.push(volume.time_points);
     }
-    check_nifti_dims(path, &dims)?;
+    let version = version_for(path, &dims, volume.nifti)?;
     let affine = volume.oriented.then(|| {
         let affine = ras_affine(volume.direction, volume.origin, volume.spacing);
         (affine, sform_code_of(volume))
     });
+    let pair = files.image.is_some();
     let header = header_bytes(&HeaderSpec {
+        version,
+        pair,
         dims: &dims,
         voxel_type: volume.voxel_type,
         spacing: volume.spacing,
@@ -563,8 +619,9 @@ pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Resul
         rescale: volume.rescale,
         affine,
         description: "volshade convert",
+        vox_offset: offset_for(version, pair),
     });
-    write_file(path, policy, &header, &mut |w| w.write_all(&volume.data))
+    write_files(&files, policy, &header, &mut |w| w.write_all(&volume.data))
 }
 
 /// Write the integer gradient field as a 5-D int16 NIfTI-1 vector image:
@@ -577,8 +634,18 @@ pub fn write_gradient(
 ) -> Result<(), FormatError> {
     let [nx, ny, nz] = field.dims;
     let dims = [nx, ny, nz, 1, 3];
-    check_nifti_dims(path, &dims)?;
+    let files = output_files(path)?;
+    if files.image.is_some() {
+        return Err(FormatError::Extension {
+            path: path.to_path_buf(),
+            expected: ".nii or .nii.gz",
+        });
+    }
+    let version = version_for(path, &dims, None)?;
     let header = header_bytes(&HeaderSpec {
+        version,
+        pair: false,
+        vox_offset: offset_for(version, false),
         dims: &dims,
         voxel_type: VoxelType::I16,
         spacing: field.spacing,
@@ -588,7 +655,7 @@ pub fn write_gradient(
             .map(|(direction, origin, code)| (ras_affine(direction, origin, field.spacing), code)),
         description: &format!("volshade {} gradient (Gx,Gy,Gz)", field.estimator.name()),
     });
-    write_file(path, policy, &header, &mut |w| {
+    write_files(&files, policy, &header, &mut |w| {
         let mut bytes = Vec::with_capacity(field.components[0].len() * 2);
         for component in &field.components {
             bytes.clear();

@@ -52,7 +52,8 @@ pub fn sample_volume(
         oriented: true,
         format: Format::Raw,
         sources: Vec::new(),
-        nifti_codes: None,
+        nifti: None,
+        colour: None,
         part: None,
     }
 }
