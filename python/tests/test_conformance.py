@@ -55,7 +55,7 @@ def _refuses(path):
         volshade.read(path)
     message = str(e.value)
     assert "\n" not in message.strip(), message
-    return message
+    return message.replace(str(path), Path(path).name)[:70]
 
 
 def _zyx(array):
@@ -114,13 +114,13 @@ def test_every_nibabel_image_is_read_with_its_samples_and_affine_or_refused_by_r
         return
     kind = img.__class__.__name__
     if kind == "Cifti2Image":
-        _record("nibabel", path.name, "refused: " + RULES["cifti"], _refuses(path)[:60])
+        _record("nibabel", path.name, "refused: " + RULES["cifti"], _refuses(path))
         return
     if kind not in NIFTI_FAMILY:
-        _record("nibabel", path.name, "refused: " + RULES["other format"] + f" ({kind})", _refuses(path)[:60])
+        _record("nibabel", path.name, "refused: " + RULES["other format"] + f" ({kind})", _refuses(path))
         return
     if len(img.shape) > 4 and any(n > 1 for n in img.shape[4:]):
-        _record("nibabel", path.name, "refused: " + RULES["not 3-D"], _refuses(path)[:60])
+        _record("nibabel", path.name, "refused: " + RULES["not 3-D"], _refuses(path))
         return
     _record("nibabel", path.name, _compare_nibabel(str(path), img), kind)
 
@@ -145,14 +145,16 @@ def test_pairs_and_nifti2_files_nibabel_writes_read_as_nibabel_reads_them(tmp_pa
     if writer == "AnalyzeImage" and data.ndim > 3:
         data = data[..., 0]
     header = None
+    label = writer
     if ending.startswith("-big"):
+        label = writer + " (big-endian)"
         header = cls.header_class().as_byteswapped(">")
         ending = ending[len("-big"):]
     out = cls(data, img.affine, header)
     path = tmp_path / (Path(source).name.split(".")[0] + ending)
     nib.save(out, str(path))
     back = nib.load(str(path))
-    _record("nibabel-written", f"{source} as {writer} {path.name}", _compare_nibabel(str(path), back),
+    _record("nibabel-written", f"{source} as {label} {path.name}", _compare_nibabel(str(path), back),
             back.__class__.__name__)
 
 
@@ -271,7 +273,9 @@ def test_zz_every_file_pydicom_decodes_is_read_and_most_with_equal_samples():
             "",
             f"Written by `python/tests/test_conformance.py` (nibabel {nib.__version__}, pydicom {pydicom.__version__}).",
             f"Of the {DICOM_COUNTS['decoded']} pydicom test files pydicom decodes, volshade reads "
-            f"{DICOM_COUNTS['equal']} with equal samples; the rest as the rules say.",
+            f"{DICOM_COUNTS['equal']} with equal samples; the rest as the rules say. Every NIfTI-family",
+            "file nibabel reads as an image, and every pair, NIfTI-2, Analyze and RGB24 file it writes",
+            "in the test, is read with nibabel's samples, scale and affine.",
             "",
             "| suite | file | outcome | detail |",
             "|---|---|---|---|",

@@ -166,6 +166,15 @@ fn compressed_readers_never_panic_on_mutated_files() {
         ("MR_small_RLE.dcm", 600),
         ("MR_small_jp2klossless.dcm", 200),
         ("rtdose_rle.dcm", 300),
+        // Colour: JPEG with and without chroma subsampling, RLE, JPEG 2000,
+        // uncompressed YBR_FULL_422 and planar RGB; and 1-bit.
+        ("SC_rgb_dcmtk_+eb+cy+np.dcm", 200),
+        ("SC_rgb_jpeg_dcmtk.dcm", 200),
+        ("SC_rgb_rle_16bit_2frame.dcm", 200),
+        ("SC_rgb_gdcm_KY.dcm", 100),
+        ("SC_ybr_full_422_uncompressed.dcm", 200),
+        ("SC_rgb_small_odd_big_endian.dcm", 200),
+        ("liver_1frame.dcm", 200),
     ] {
         let seed = std::fs::read(dir.join(name)).unwrap();
         let path = scratch.join(name);

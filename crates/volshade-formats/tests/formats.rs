@@ -246,7 +246,8 @@ fn broken_files_get_errors_that_name_the_file_and_the_field() {
         sform_code: 0,
     });
     let nii2 = valid_bytes(&dir, "ok2.nii", &v2);
-    let set_i64 = |b: &mut Vec<u8>, at: usize, v: i64| b[at..at + 8].copy_from_slice(&v.to_le_bytes());
+    let set_i64 =
+        |b: &mut Vec<u8>, at: usize, v: i64| b[at..at + 8].copy_from_slice(&v.to_le_bytes());
     let nrrd = valid_bytes(&dir, "ok.nrrd", &v);
     let mha = valid_bytes(&dir, "ok.mha", &v);
     let den = valid_bytes(

@@ -435,6 +435,13 @@ fn slice_header(
             format!("{photometric:?} with BitsAllocated {bits} (8 bits are read)"),
         ));
     }
+    if codec.is_none() && photometric == Photometric::YbrFull422 && columns % 2 == 1 {
+        return Err(FormatError::header(
+            path,
+            "Columns",
+            format!("is {columns}; YBR_FULL_422 pairs pixels, so its rows have an even width"),
+        ));
+    }
     if codec.is_none() && photometric == Photometric::YbrReversibleOrIrreversible {
         return Err(FormatError::header(
             path,
