@@ -39,11 +39,28 @@ pub enum Command {
     Animate(AnimateArgs),
     /// Open a window on a volume: drag to rotate, wheel to zoom, keys for everything else (h: help).
     View(ViewArgs),
+    /// Serve a page for the browser (token in the printed URL): drag to rotate, wheel to zoom, shift-drag to pan, a transfer-function editor; frames rendered here.
+    Serve(ServeArgs),
     /// Time the pipeline: ms per frame, frames per second and ns per voxel, with 1 thread and with all.
     Bench(BenchArgs),
     /// Reproduce the paper's results: `sphere` (Table 1, Figures 6 and 10) or `normals` (angular accuracy).
     #[command(subcommand)]
     Experiment(Experiment),
+}
+
+/// `volshade serve [INPUT] [render's flags] [--port P] [--bind ADDR] [--threads N]`.
+#[derive(Args, Debug)]
+pub struct ServeArgs {
+    /// INPUT (a file or a generated volume; default: a sphere), render's flags
+    /// (the page's frames start from them), and: `--port P` (default 8765;
+    /// 0: any free port), `--bind ADDR` (default 127.0.0.1: this machine
+    /// only), `--threads N`.
+    #[arg(
+        trailing_var_arg = true,
+        allow_hyphen_values = true,
+        value_name = "ARGS"
+    )]
+    pub words: Vec<String>,
 }
 
 #[derive(Args, Debug)]

@@ -77,6 +77,9 @@ fn main() -> ExitCode {
         Command::Animate(a) => animate::run(a, &policy),
         Command::View(a) => view::run(a, &policy),
         Command::Bench(a) => bench::run(a),
+        Command::Serve(a) => {
+            volshade_server::ServeOptions::parse(&a.words).and_then(volshade_server::serve)
+        }
         Command::Experiment(args::Experiment::Sphere(a)) => experiment::sphere(a, &policy),
         Command::Experiment(args::Experiment::Normals(a)) => experiment::normals(a),
     };

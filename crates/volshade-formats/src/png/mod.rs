@@ -32,31 +32,56 @@ fn encode(
     pixels: &[u8],
     colour: png::ColorType,
 ) -> Result<(), FormatError> {
+    let path = out.path().to_path_buf();
+    encode_into(out.writer(), width, height, pixels, colour).map_err(|reason| {
+        FormatError::Unrepresentable {
+            path: path.clone(),
+            reason,
+        }
+    })
+}
+
+/// A frame's PNG file in memory: the bytes `render` writes for it
+/// (`rgb`: three bytes a pixel, else grey).
+pub fn encode_to_vec(
+    width: usize,
+    height: usize,
+    pixels: &[u8],
+    rgb: bool,
+) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    let colour = match rgb {
+        true => png::ColorType::Rgb,
+        false => png::ColorType::Grayscale,
+    };
+    encode_into(&mut out, width, height, pixels, colour)?;
+    Ok(out)
+}
+
+/// The one encoder every PNG goes through.
+fn encode_into(
+    out: &mut dyn std::io::Write,
+    width: usize,
+    height: usize,
+    pixels: &[u8],
+    colour: png::ColorType,
+) -> Result<(), String> {
     let channels = match colour {
         png::ColorType::Rgb => 3,
         _ => 1,
     };
-    let path = out.path().to_path_buf();
-    let unrepresentable = |reason: String| FormatError::Unrepresentable {
-        path: path.clone(),
-        reason,
-    };
     if pixels.len() != width * height * channels || width == 0 || height == 0 {
-        return Err(unrepresentable(format!(
+        return Err(format!(
             "{width}×{height} image with {} samples",
             pixels.len()
-        )));
+        ));
     }
-    let mut encoder = png::Encoder::new(out.writer(), width as u32, height as u32);
+    let mut encoder = png::Encoder::new(out, width as u32, height as u32);
     encoder.set_color(colour);
     encoder.set_depth(png::BitDepth::Eight);
-    let mut writer = encoder
-        .write_header()
-        .map_err(|e| unrepresentable(e.to_string()))?;
-    writer
-        .write_image_data(pixels)
-        .map_err(|e| unrepresentable(e.to_string()))?;
-    writer.finish().map_err(|e| unrepresentable(e.to_string()))
+    let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+    writer.write_image_data(pixels).map_err(|e| e.to_string())?;
+    writer.finish().map_err(|e| e.to_string())
 }
 
 /// Write a greyscale PNG file atomically.
