@@ -59,7 +59,7 @@ impl FrameFlags {
     pub fn parse(flags: &[String]) -> Result<Self> {
         let parsed = FrameFlags::try_parse_from(flags).map_err(|e| {
             let line = one_line(&e.render().to_string());
-            anyhow::anyhow!("{}", line.trim_start_matches("error: ").to_string())
+            anyhow::anyhow!("{}", line.trim_start_matches("error: "))
         })?;
         volshade_settings::settings::check_flags(&parsed.render)?;
         let [w, h] = parsed.render.size;
