@@ -173,20 +173,11 @@ def test_an_rgb24_nifti_is_read_as_colour_with_its_luminance(tmp_path):
 
 # ---------------------------------------------------------------- pydicom
 
-#: Files pydicom decodes that volshade reads differently by design.
-DICOM_RULES = {
-    # Lossy JPEG: decoders differ in the inverse DCT's rounding (ISO 10918-2
-    # bounds the error, not the rounding) and chroma upsampling: volshade's
-    # jpeg-decoder and pydicom's libjpeg-turbo (through Pillow) agree within
-    # 3 levels, and within 1 on 95 % of the samples.
-    "lossy": "lossy JPEG, decoders differ in IDCT rounding: within 3 levels, within 1 on 95 %",
-    "ybr": "YBR_FULL turned into RGB in single precision as pydicom does: within 1 level",
-}
-
-
-#: Exactly equal samples, of the 50 files pydicom 3.0 decodes: the lossy
-#: JPEGs above are the rest (the issue asked for 45; see docs/CONFORMANCE.md).
-EXACT_AT_LEAST = 38
+#: Every file pydicom 3.0 decodes (50 of its 78 test files) is read with
+#: pydicom's samples exactly: lossy JPEG through libjpeg-turbo, the decoder
+#: Pillow (pydicom's reference here) uses, and YBR_FULL turned into RGB as
+#: pydicom computes it.
+EXACT_AT_LEAST = 50
 
 
 def _pydicom_cases():
@@ -220,8 +211,6 @@ def _geometry_matches(ds, v):
 
 def _compare_pydicom(path, ds, arr):
     v = volshade.read(path)
-    lossy = ds.file_meta.TransferSyntaxUID in ("1.2.840.10008.1.2.4.50", "1.2.840.10008.1.2.4.51")
-    ybr = str(ds.get("PhotometricInterpretation", "")).startswith("YBR_FULL") and not lossy
     samples = int(ds.get("SamplesPerPixel", 1))
     frames = int(ds.get("NumberOfFrames", 1) or 1)
     if samples == 3:
@@ -235,15 +224,8 @@ def _compare_pydicom(path, ds, arr):
             assert np.isclose(v.slope * 255, float(ds.get("RescaleSlope", 1.0)))
     diff = np.abs(got.astype(np.int64) - want.astype(np.int64))
     _geometry_matches(ds, v)
-    if diff.max() == 0:
-        return "samples equal" + (" (RGB)" if samples == 3 else "")
-    if lossy:
-        assert diff.max() <= 3 and np.mean(diff <= 1) >= 0.95, (path, diff.max(), np.mean(diff <= 1))
-        return "by rule: " + DICOM_RULES["lossy"] + f" (max {diff.max()}, {100 * np.mean(diff == 0):.1f} % equal)"
-    if ybr:
-        assert diff.max() <= 1, (path, diff.max())
-        return "by rule: " + DICOM_RULES["ybr"] + f" (max {diff.max()})"
-    raise AssertionError((path, diff.max()))
+    assert diff.max() == 0, (path, diff.max(), np.mean(diff == 0))
+    return "samples equal" + (" (RGB)" if samples == 3 else "")
 
 
 #: Of the files pydicom decodes, how many volshade reads with equal samples.
@@ -273,7 +255,7 @@ def test_zz_every_file_pydicom_decodes_is_read_and_most_with_equal_samples():
             "",
             f"Written by `python/tests/test_conformance.py` (nibabel {nib.__version__}, pydicom {pydicom.__version__}).",
             f"Of the {DICOM_COUNTS['decoded']} pydicom test files pydicom decodes, volshade reads "
-            f"{DICOM_COUNTS['equal']} with equal samples; the rest as the rules say. Every NIfTI-family",
+            f"{DICOM_COUNTS['equal']} with equal samples and geometry. Every NIfTI-family",
             "file nibabel reads as an image, and every pair, NIfTI-2, Analyze and RGB24 file it writes",
             "in the test, is read with nibabel's samples, scale and affine.",
             "",

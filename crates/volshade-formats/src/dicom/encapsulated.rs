@@ -328,6 +328,10 @@ fn rle(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
 /// JPEG (baseline, extended, lossless), greyscale, 8 or 16-bit samples.
 fn jpeg(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
     use jpeg_decoder::{Decoder, PixelFormat};
+    let markers = jpeg_colour_markers(data);
+    if markers.lossy_8_bit {
+        return jpeg_lossy(data, shape, &markers);
+    }
     let mut decoder = Decoder::new(data);
     decoder.read_info().map_err(|e| format!("JPEG: {e}"))?;
     let info = decoder.info().ok_or("JPEG: no frame header")?;
@@ -355,16 +359,7 @@ fn jpeg(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
             8 * shape.voxel_type.bytes()
         ));
     }
-    // Colour as pydicom decodes it: the components as stored (transformed
-    // only where an Adobe marker says how), then YBR_FULL to RGB when the
-    // header, conformed to the codestream's component ids (R, G, B) and
-    // JFIF marker (YCbCr), says YBR.
-    let markers = jpeg_colour_markers(data);
-    let ybr = if markers.rgb_ids && shape.ybr {
-        false
-    } else {
-        markers.jfif || shape.ybr
-    };
+    let ybr = markers.ybr(shape);
     if samples == 3 && markers.adobe_transform.is_none() {
         // The decoder's `RGB` interleaves the components as they are
         // (its `None` does not interleave).
@@ -373,10 +368,7 @@ fn jpeg(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
     decoder.set_max_decoding_buffer_size(shape.bytes().max(1 << 16));
     let mut samples = decoder.decode().map_err(|e| format!("JPEG: {e}"))?;
     if shape.samples == 3 && ybr && markers.adobe_transform.is_none() {
-        for px in samples.chunks_exact_mut(3) {
-            let rgb = super::pixels::ybr_full_to_rgb([px[0], px[1], px[2]]);
-            px.copy_from_slice(&rgb);
-        }
+        ybr_to_rgb(&mut samples);
     }
     if bytes == 2 {
         // The decoder's 16-bit output is in the machine's order.
@@ -384,6 +376,62 @@ fn jpeg(data: &[u8], shape: FrameShape) -> Result<Vec<u8>, String> {
             let v = u16::from_ne_bytes([pair[0], pair[1]]);
             pair.copy_from_slice(&v.to_le_bytes());
         }
+    }
+    Ok(samples)
+}
+
+fn ybr_to_rgb(samples: &mut [u8]) {
+    for px in samples.chunks_exact_mut(3) {
+        let rgb = super::pixels::ybr_full_to_rgb([px[0], px[1], px[2]]);
+        px.copy_from_slice(&rgb);
+    }
+}
+
+/// 8-bit lossy JPEG (baseline, extended, progressive) through libjpeg-turbo,
+/// as pydicom's Pillow decodes it: the components as stored unless an Adobe
+/// marker says how to transform them, then YBR_FULL to RGB as pydicom does.
+/// libjpeg's errors unwind out of the decoder; they are caught here and
+/// become the frame's error.
+fn jpeg_lossy(data: &[u8], shape: FrameShape, markers: &ColourMarkers) -> Result<Vec<u8>, String> {
+    use mozjpeg::ColorSpace;
+    let decode = || -> Result<Vec<u8>, String> {
+        let io = |e: std::io::Error| format!("JPEG: {e}");
+        let d = mozjpeg::Decompress::new_mem(data).map_err(io)?;
+        check_size(d.width(), d.height(), shape)?;
+        if d.components().len() != shape.samples {
+            return Err(format!(
+                "JPEG: {} component(s); the header's SamplesPerPixel is {}",
+                d.components().len(),
+                shape.samples
+            ));
+        }
+        let mut started = if shape.samples == 1 {
+            d.grayscale().map_err(io)?
+        } else if markers.adobe_transform.is_some() {
+            d.rgb().map_err(io)?
+        } else {
+            // No conversion: out in the space the codestream is in.
+            let space = match d.color_space() {
+                ColorSpace::JCS_RGB => ColorSpace::JCS_RGB,
+                _ => ColorSpace::JCS_YCbCr,
+            };
+            d.to_colorspace(space).map_err(io)?
+        };
+        let samples = started.read_scanlines::<u8>().map_err(io)?;
+        started.finish().map_err(io)?;
+        Ok(samples)
+    };
+    let mut samples =
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(decode)).map_err(|e| {
+            let why = e
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "the codestream is corrupt".into());
+            format!("JPEG: {why}")
+        })??;
+    if shape.samples == 3 && markers.ybr(shape) && markers.adobe_transform.is_none() {
+        ybr_to_rgb(&mut samples);
     }
     Ok(samples)
 }
@@ -396,6 +444,21 @@ struct ColourMarkers {
     jfif: bool,
     /// An Adobe APP14 marker's transform (0 none, 1 YCbCr).
     adobe_transform: Option<u8>,
+    /// The frame is 8-bit lossy (SOF0, SOF1 or SOF2 with precision 8).
+    lossy_8_bit: bool,
+}
+
+impl ColourMarkers {
+    /// Whether the components are Y, Cb, Cr, as pydicom conforms the
+    /// header's colour space to the codestream: component ids R, G, B mean
+    /// RGB, a JFIF marker YCbCr, else what the header says.
+    fn ybr(&self, shape: FrameShape) -> bool {
+        if self.rgb_ids && shape.ybr {
+            false
+        } else {
+            self.jfif || shape.ybr
+        }
+    }
 }
 
 /// The markers before the first scan, walked by their lengths.
@@ -404,6 +467,7 @@ fn jpeg_colour_markers(data: &[u8]) -> ColourMarkers {
         rgb_ids: false,
         jfif: false,
         adobe_transform: None,
+        lossy_8_bit: false,
     };
     let mut pos = 2;
     while pos + 4 <= data.len() && data[pos] == 0xFF {
@@ -415,9 +479,12 @@ fn jpeg_colour_markers(data: &[u8]) -> ColourMarkers {
             0xEE if segment.starts_with(b"Adobe") && segment.len() >= 12 => {
                 m.adobe_transform = Some(segment[11])
             }
-            0xC0..=0xC3 if segment.len() >= 6 + 9 && segment[5] == 3 => {
-                let ids = [segment[6], segment[9], segment[12]];
-                m.rgb_ids = ids == *b"RGB" || ids == *b"rgb";
+            0xC0..=0xC3 => {
+                m.lossy_8_bit = marker != 0xC3 && segment.first() == Some(&8);
+                if segment.len() >= 6 + 9 && segment[5] == 3 {
+                    let ids = [segment[6], segment[9], segment[12]];
+                    m.rgb_ids = ids == *b"RGB" || ids == *b"rgb";
+                }
             }
             0xDA => break,
             _ => {}
