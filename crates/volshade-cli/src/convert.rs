@@ -33,11 +33,21 @@ pub fn run(args: ConvertArgs, policy: &volshade_formats::OutputPolicy) -> Result
             voxel_type: VoxelType::U8,
             data: grey.voxels().to_vec(),
             rescale: volshade_formats::Rescale::IDENTITY,
+            colour: None,
             ..v
         }
     } else {
         v
     };
+    let nifti = volshade_formats::nifti::compression_of(&args.output).is_some()
+        || volshade_formats::output::lower_file_name(&args.output).contains(".hdr")
+        || volshade_formats::output::lower_file_name(&args.output).contains(".img");
+    if out.colour.is_some() && !(nifti && out.voxel_type == VoxelType::U8) {
+        eprintln!(
+            "note: {}: one sample a voxel is written, the colour image's luminance (8-bit colour is kept in NIfTI as RGB24)",
+            args.output.display()
+        );
+    }
     volshade_formats::save(&args.output, &out, &policy).map_err(|e| anyhow::anyhow!("-o: {e}"))?;
     Ok(())
 }

@@ -857,3 +857,27 @@ fn a_pairs_image_never_replaces_a_file_that_is_not_its_own() {
     assert_eq!(back.data, w.data);
     assert_eq!(back.sources.len(), 2, "both files are the volume's sources");
 }
+
+/// An 8-bit colour volume keeps its colour in NIfTI (RGB24) and reads back
+/// as colour with its luminance (ITU-R BT.601) as the samples.
+#[test]
+fn a_colour_volume_round_trips_through_nifti_rgb24() {
+    let dir = scratch("rgb24");
+    let mut v = unoriented(sample_volume(VoxelType::U8, [4, 3, 2], 1, 9));
+    let rgb: Vec<u8> = (0..v.data.len() * 3)
+        .map(|k| (k * 37 % 251) as u8)
+        .collect();
+    v.data = rgb
+        .chunks_exact(3)
+        .map(|c| (0.299 * c[0] as f64 + 0.587 * c[1] as f64 + 0.114 * c[2] as f64).round() as u8)
+        .collect();
+    v.colour = Some(rgb.clone());
+    for name in ["rgb.nii", "rgb.hdr"] {
+        let path = dir.join(name);
+        save(&path, &v, &OutputPolicy::default()).unwrap();
+        let back = read(&path).unwrap();
+        assert_eq!(back.colour.as_deref(), Some(&rgb[..]), "{name}");
+        assert_eq!(back.data, v.data, "{name}: luminance");
+        assert!(back.notes.iter().any(|n| n.contains("colour")), "{name}");
+    }
+}

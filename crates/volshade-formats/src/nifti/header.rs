@@ -333,6 +333,20 @@ pub struct HeaderSpec<'a> {
     pub description: &'a str,
     /// Where the samples start (0 in a pair's `.img`).
     pub vox_offset: usize,
+    /// RGB24 (three u8 a voxel) rather than `voxel_type`.
+    pub rgb: bool,
+}
+
+impl HeaderSpec<'_> {
+    fn datatype_and_bits(&self) -> (i16, i16) {
+        match self.rgb {
+            true => (DT_RGB24, 24),
+            false => (
+                datatype_of(self.voxel_type),
+                8 * self.voxel_type.bytes() as i16,
+            ),
+        }
+    }
 }
 
 /// The header's bytes (NIfTI-1 or NIfTI-2; volshade writes no Analyze).
@@ -360,8 +374,9 @@ fn nifti1_bytes(spec: &HeaderSpec<'_>) -> Vec<u8> {
         );
     }
     put_i16(&mut h, 68, spec.intent);
-    put_i16(&mut h, 70, datatype_of(spec.voxel_type));
-    put_i16(&mut h, 72, 8 * spec.voxel_type.bytes() as i16);
+    let (datatype, bits) = spec.datatype_and_bits();
+    put_i16(&mut h, 70, datatype);
+    put_i16(&mut h, 72, bits);
     put_f32(&mut h, 76, 1.0);
     for k in 0..3 {
         put_f32(&mut h, 80 + 4 * k, spec.spacing[k]);

@@ -15,7 +15,8 @@
 //! dimensions must be 1. NIfTI's world frame is RAS; it is turned into
 //! volshade's LPS on read and back on write.
 //!
-//! Write: any [`ScalarVolume`], with sform code 1 when oriented (a NIfTI
+//! Write: any [`ScalarVolume`] (an 8-bit colour one as RGB24), with sform
+//! code 1 when oriented (a NIfTI
 //! source's own code kept), as NIfTI-2 when the source was NIfTI-2 or a
 //! dimension exceeds NIfTI-1's 32767, else NIfTI-1; a pair's two files are
 //! written completely and renamed into place together. The gradient field
@@ -609,6 +610,11 @@ pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Resul
         (affine, sform_code_of(volume))
     });
     let pair = files.image.is_some();
+    // A colour volume of 8-bit samples keeps its colour (RGB24).
+    let rgb = volume
+        .colour
+        .as_deref()
+        .filter(|_| volume.voxel_type == VoxelType::U8);
     let header = header_bytes(&HeaderSpec {
         version,
         pair,
@@ -620,8 +626,10 @@ pub fn write(path: &Path, volume: &ScalarVolume, policy: &OutputPolicy) -> Resul
         affine,
         description: "volshade convert",
         vox_offset: offset_for(version, pair),
+        rgb: rgb.is_some(),
     });
-    write_files(&files, policy, &header, &mut |w| w.write_all(&volume.data))
+    let samples = rgb.unwrap_or(&volume.data);
+    write_files(&files, policy, &header, &mut |w| w.write_all(samples))
 }
 
 /// Write the integer gradient field as a 5-D int16 NIfTI-1 vector image:
@@ -646,6 +654,7 @@ pub fn write_gradient(
         version,
         pair: false,
         vox_offset: offset_for(version, false),
+        rgb: false,
         dims: &dims,
         voxel_type: VoxelType::I16,
         spacing: field.spacing,
