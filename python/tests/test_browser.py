@@ -110,7 +110,10 @@ def test_the_page_rotates_edits_the_transfer_function_and_its_screenshot_is_rend
     try:
         driver.get(url)
         _rest_frame(driver)
-        # Drag to rotate: half-size frames while dragging, the exact one after.
+        # Drag to rotate; the exact frame after. The drag's frames are full
+        # size here (the page's default is half), so that the latency is
+        # that of 512 x 512 frames.
+        driver.execute_script("window.volshadeState.dragScale = 1;")
         img = driver.find_element(By.ID, "frame")
         chain = ActionChains(driver).click_and_hold(img)
         for _ in range(12):
@@ -123,6 +126,7 @@ def test_the_page_rotates_edits_the_transfer_function_and_its_screenshot_is_rend
         # (latency from the request to the frame shown, the frame's ms on
         # the server) of the frames while dragging.
         timed = [(t, ms) for t, ms, rest in driver.execute_script("return window.volshadeStats.timed;") if not rest]
+        driver.execute_script("window.volshadeState.dragScale = 0.5;")
         # The transfer-function editor: composite, then drag the point at
         # grey 150 (opacity 0.4) upward. Offsets are from the canvas's centre.
         driver.find_element(By.ID, "blend").send_keys("composite")
