@@ -184,6 +184,18 @@ def test_tokens_and_oversized_messages_are_refused_and_four_tabs_get_their_own_f
             ws.onopen = () => ws.send('x'.repeat(10 * 1000 * 1000));
             ws.onclose = (e) => done('closed ' + e.code);""")
         assert closed.startswith("closed"), closed
+        # So do a message that is not the page's JSON, and a flag the page does not set.
+        for message in ["not json", '{"id": 1, "flags": [["raw-dims", "1,1,1"]]}']:
+            closed = driver.execute_async_script("""
+                const done = arguments[arguments.length - 1];
+                const token = new URLSearchParams(location.search).get('token');
+                const ws = new WebSocket(`ws://${location.host}/ws?token=${token}`);
+                ws.onopen = () => ws.send(arguments[0]);
+                ws.onmessage = () => done('answered');
+                ws.onclose = () => done('closed');""", message)
+            assert closed == "closed", message
+        driver.execute_script("window.volshadeState.rotate = [3, 4, 0]; window.volshadeRequest(true);")
+        _rest_frame(driver, "--rotate=3,4,0")
         # Four tabs, each its own view.
         frames = []
         handles = [driver.current_window_handle]
