@@ -194,6 +194,15 @@ def test_tokens_and_oversized_messages_are_refused_and_four_tabs_get_their_own_f
                 ws.onmessage = () => done('answered');
                 ws.onclose = () => done('closed');""", message)
             assert closed == "closed", message
+        # More than 250 requests in a second close the connection too.
+        closed = driver.execute_async_script("""
+            const done = arguments[arguments.length - 1];
+            const token = new URLSearchParams(location.search).get('token');
+            const ws = new WebSocket(`ws://${location.host}/ws?token=${token}`);
+            ws.onopen = () => { for (let i = 0; i < 400; i++) ws.send(JSON.stringify({id: i, flags: [['size', '16x16']]})); };
+            ws.onclose = () => done('closed');
+            setTimeout(() => done('open'), 20000);""")
+        assert closed == "closed"
         driver.execute_script("window.volshadeState.rotate = [3, 4, 0]; window.volshadeRequest(true);")
         _rest_frame(driver, "--rotate=3,4,0")
         # Four tabs, each its own view.
