@@ -198,7 +198,15 @@ impl TranslucentVolume {
         use crate::runs::{RowOrder, Runs};
         use crate::translucent_classification::classify_planes;
         let planes = 0..plan.dims[2];
-        let columns = classify_planes(&plan, c, &grid, &key.normals, planes, RowOrder::Planes(0));
+        let columns = classify_planes(
+            &plan,
+            c,
+            &grid,
+            None,
+            &key.normals,
+            planes,
+            RowOrder::Planes(0),
+        );
         let along_x = columns.into_runs(0, plan.threads);
         let classified = crate::translucent_classification::classify(&plan, c, &grid, &key.normals);
         let along_y = Runs::of(&classified, 1, plan.threads);
@@ -295,8 +303,10 @@ impl StaticVolume {
                     settings.threads,
                 )?)))
             }
+            // A colour volume's composite classifies each channel: it streams.
             crate::frame_plan::BlendStage::Composite(_)
-                if TranslucentVolume::key_of(&frame_plan).is_some() =>
+                if TranslucentVolume::key_of(&frame_plan).is_some()
+                    && volume.colour().is_none() =>
             {
                 Some(StaticVolume::Translucent(Box::new(
                     TranslucentVolume::prepare(volume, settings)?,

@@ -151,7 +151,7 @@ pub(crate) fn classify_element(
     let planes = own.start.saturating_sub(1)..(own.end + 1).min(nz);
     let principal = c.shear_warp.principal;
     let order = RowOrder::of(principal);
-    let classified = classify_planes(plan, c, volume, &normals, planes, order);
+    let classified = classify_planes(plan, c, volume, None, &normals, planes, order);
     let runs = classified.into_runs(principal, plan.threads);
     let tables = FrameShades::of(plan, c, &normals);
     ElementClassification { runs, tables }

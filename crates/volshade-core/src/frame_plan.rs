@@ -832,7 +832,9 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         threads: settings.threads,
         blend: plan_blend(
             &settings.blend,
-            cuts != Cuts::None,
+            // Pre-classified where the classification alone knows the
+            // voxels: a cut-away's removed ones, a colour volume's colours.
+            cuts != Cuts::None || volume.colour().is_some(),
             surface,
             || ShearWarp::new(&rotation, dims, spacing, scale, pivot, image_centre),
             spacing,
@@ -901,7 +903,7 @@ fn composite_grid_budget(
 #[allow(clippy::too_many_arguments)]
 fn plan_blend(
     blend: &Blend,
-    cut: bool,
+    pre_classified: bool,
     surface: SurfaceStage,
     geometry: impl Fn() -> ShearWarp,
     spacing: [f64; 3],
@@ -946,9 +948,8 @@ fn plan_blend(
             };
             let least = (0..=255u8).find(|&g| opacity[g as usize] > 0.0);
             let colour = c.transfer.colour.table();
-            // Pre-integrated where the grid is what the frame shows: a
-            // cut-away's removed voxels are known to the classification only.
-            let pre_integration = (c.integration == Integration::PreIntegrated && !cut)
+            // Pre-integrated where the grid is what the frame shows.
+            let pre_integration = (c.integration == Integration::PreIntegrated && !pre_classified)
                 .then(|| Box::new(PreIntegration::new(&opacity, &colour)));
             let (least_translucent, base) = match (&pre_integration, least) {
                 // Every voxel a segment with opacity can touch, factor 1.

@@ -32,6 +32,7 @@ use crate::processing_elements;
 use crate::projection::project;
 use crate::runs::{RowOrder, Runs};
 use crate::shading::{shading_pass, Winners};
+use crate::shear_warp::CompositePlan;
 use crate::translucent_classification::classify_planes;
 use crate::translucent_shading::Normals;
 use crate::visibility::list_pass;
@@ -51,6 +52,9 @@ pub use crate::frame::{finish, Frame, StageTimings};
 /// inserts, if any).
 pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error> {
     let plan = plan(volume, settings)?;
+    if let (BlendStage::Composite(c), Some(channels)) = (&plan.blend, volume.colour()) {
+        return colour_composite(&plan, c, volume, channels);
+    }
     let started = Instant::now();
     let Some(resample) = plan.resample else {
         return Ok(run(&plan, Source::Stream(volume)));
@@ -60,6 +64,79 @@ pub fn render(volume: &Volume, settings: &RenderSettings) -> Result<Frame, Error
     let mut frame = run(&plan, Source::Stream(&grid));
     frame.timings.interpolation_ms = interpolation_ms;
     Ok(frame)
+}
+
+/// A colour volume's composite: each voxel's opacity (and shade) from the
+/// luminance through the transfer function, as for a grey volume, and its
+/// colour its own. One pass a channel: the classification of the luminance
+/// with each kept voxel's grey replaced by the channel's, composited
+/// through a grey colour map over the background's channel; the three
+/// images are the frame's red, green and blue.
+fn colour_composite(
+    plan: &FramePlan,
+    c: &CompositePlan,
+    volume: &Volume,
+    channels: &[Volume; 3],
+) -> Result<Frame, Error> {
+    let started = Instant::now();
+    let grid = |v: &Volume| -> Result<Volume, Error> {
+        match plan.resample {
+            Some(r) => r.apply(v, plan.threads),
+            None => Ok(v.clone()),
+        }
+    };
+    let luminance = grid(volume)?;
+    let mut timings = StageTimings {
+        interpolation_ms: ms(started),
+        ..StageTimings::default()
+    };
+    let mut passes = Vec::with_capacity(3);
+    for (k, channel) in channels.iter().enumerate() {
+        let channel = grid(channel)?;
+        let mut pass = plan.clone();
+        let BlendStage::Composite(pc) = &mut pass.blend else {
+            unreachable!("a composite plan")
+        };
+        pc.colour = std::array::from_fn(|g| [g as u8; 3]);
+        pc.grey = true;
+        pc.background = [c.background[k]; 3];
+        let BlendStage::Composite(pc) = &pass.blend else {
+            unreachable!("a composite plan")
+        };
+        let started = Instant::now();
+        let principal = pc.shear_warp.principal;
+        let normals = pc.normals.clone();
+        let classified = classify_planes(
+            &pass,
+            pc,
+            &luminance,
+            Some(&channel),
+            &normals,
+            0..pass.dims[2],
+            RowOrder::of(principal),
+        );
+        let runs = classified.into_runs(principal, pass.threads);
+        timings.classification_ms += ms(started);
+        let frame = finish_composite(&pass, &runs, &normals, &luminance, StageTimings::default());
+        timings.compositing_ms += frame.timings.compositing_ms;
+        timings.resampling_ms += frame.timings.resampling_ms;
+        passes.push(frame.image);
+    }
+    let [r, g, b] = [&passes[0], &passes[1], &passes[2]];
+    let rgb: Vec<[u8; 3]> = (0..r.pixels.len())
+        .map(|i| [r.pixels[i], g.pixels[i], b.pixels[i]])
+        .collect();
+    let mut image = passes[0].clone();
+    image.pixels = rgb
+        .iter()
+        .map(|p| (0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64).round() as u8)
+        .collect();
+    Ok(Frame {
+        image,
+        colour: Some(rgb),
+        plan: plan.clone(),
+        timings,
+    })
 }
 
 /// Where a frame's voxels come from.
@@ -103,7 +180,7 @@ pub(crate) fn run(plan: &FramePlan, source: Source<'_>) -> Frame {
                     let principal = c.shear_warp.principal;
                     let order = RowOrder::of(principal);
                     let classified =
-                        classify_planes(plan, c, volume, &normals, 0..plan.dims[2], order);
+                        classify_planes(plan, c, volume, None, &normals, 0..plan.dims[2], order);
                     (classified.into_runs(principal, plan.threads), normals)
                 }
                 Source::List(..) => unreachable!("the surface list serves surface frames only"),

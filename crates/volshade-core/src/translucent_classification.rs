@@ -66,6 +66,7 @@ pub(crate) fn classify(
         plan,
         c,
         volume,
+        None,
         normals,
         0..plan.dims[2],
         RowOrder::Scanlines,
@@ -75,10 +76,14 @@ pub(crate) fn classify(
 /// [`classify`] of planes `planes` of a volume or slab, its other held
 /// planes left transparent: a processing element's own planes and the one
 /// plane either side its samples blend with; each plane's voxels in `order`.
+/// With `recolour` (a volume of the same grid), each kept voxel's grey is
+/// replaced by that volume's at its place after its opacity is taken: a
+/// colour volume's channel, composited through a grey colour map.
 pub(crate) fn classify_planes(
     plan: &FramePlan,
     c: &CompositePlan,
     volume: &Volume,
+    recolour: Option<&Volume>,
     normals: &Normals,
     planes: std::ops::Range<usize>,
     order: RowOrder,
@@ -103,11 +108,12 @@ pub(crate) fn classify_planes(
             },
         };
         slab.runs.starts.push(0);
+        let (v, n, p, r) = (volume, normals, planes, recolour);
         match plan.estimator.id() {
-            CENTRAL => classify_slab::<CENTRAL>(plan, c, volume, normals, planes, &mut slab),
-            CUBIC => classify_slab::<CUBIC>(plan, c, volume, normals, planes, &mut slab),
-            SIDES => classify_slab::<SIDES>(plan, c, volume, normals, planes, &mut slab),
-            _ => classify_wide_slab(plan, c, volume, normals, planes, &mut slab),
+            CENTRAL => classify_slab::<CENTRAL>(plan, c, v, r, n, p, &mut slab),
+            CUBIC => classify_slab::<CUBIC>(plan, c, v, r, n, p, &mut slab),
+            SIDES => classify_slab::<SIDES>(plan, c, v, r, n, p, &mut slab),
+            _ => classify_wide_slab(plan, c, v, r, n, p, &mut slab),
         }
         slab.finish(plan.dims);
         slab
@@ -199,6 +205,7 @@ pub(crate) fn classify_slab<const E: u8>(
     plan: &FramePlan,
     c: &CompositePlan,
     volume: &Volume,
+    recolour: Option<&Volume>,
     normals: &Normals,
     planes: std::ops::Range<usize>,
     slab: &mut SlabClassification,
@@ -206,8 +213,9 @@ pub(crate) fn classify_slab<const E: u8>(
     let mut scratch = RowScratch::new(plan, c, normals);
     let level = plan.cpu;
     let format = normals.format();
-    stream_slab_cut(volume, planes, plan.cut(), |_, window| {
+    stream_slab_cut(volume, planes, plan.cut(), |z, window| {
         for y in 0..plan.dims[1] {
+            let kept = slab.runs.voxels.len();
             let row = window.centre_row(y);
             let candidates = scratch.candidates(c, row);
             if candidates && E == CENTRAL && scratch.sparse() {
@@ -225,9 +233,23 @@ pub(crate) fn classify_slab<const E: u8>(
                 };
                 classify_scanline(plan, c, normals, row, &mut scratch, slab, span);
             }
+            recolour_scanline(recolour, z, y, &mut slab.runs.voxels[kept..]);
             slab.end_scanline();
         }
     });
+}
+
+/// The grey of a scanline's kept voxels from `recolour`'s row at (y, z)
+/// (see [`classify_planes`]); nothing without one.
+#[inline(always)]
+fn recolour_scanline(recolour: Option<&Volume>, z: usize, y: usize, voxels: &mut [RunVoxel]) {
+    if let Some(channel) = recolour {
+        let nx = channel.dims()[0];
+        let row = &channel.plane(z)[y * nx..(y + 1) * nx];
+        for v in voxels {
+            v.grey = row[v.a as usize];
+        }
+    }
 }
 
 /// [`classify_slab`] through the wide plane buffer and the 5×5×5 window;
@@ -237,13 +259,14 @@ pub(crate) fn classify_wide_slab(
     plan: &FramePlan,
     c: &CompositePlan,
     volume: &Volume,
+    recolour: Option<&Volume>,
     normals: &Normals,
     planes: std::ops::Range<usize>,
     slab: &mut SlabClassification,
 ) {
     if Reads::of(plan, c, normals) == Reads::Nothing {
         // No gradient read: the cubic window's stream gives the same bytes.
-        return classify_slab::<CENTRAL>(plan, c, volume, normals, planes, slab);
+        return classify_slab::<CENTRAL>(plan, c, volume, recolour, normals, planes, slab);
     }
     let mut scratch = RowScratch::new(plan, c, normals);
     let level = plan.cpu;
@@ -255,8 +278,9 @@ pub(crate) fn classify_wide_slab(
         plan.cut(),
         plan.kernel,
         format,
-        |_, window, filtered| {
+        |z, window, filtered| {
             for y in 0..plan.dims[1] {
+                let kept = slab.runs.voxels.len();
                 let row = window.centre_row(y);
                 if scratch.candidates(c, row) {
                     type Out<'a, T> = Option<&'a mut [T]>;
@@ -265,6 +289,7 @@ pub(crate) fn classify_wide_slab(
                     };
                     classify_scanline(plan, c, normals, row, &mut scratch, slab, spans);
                 }
+                recolour_scanline(recolour, z, y, &mut slab.runs.voxels[kept..]);
                 slab.end_scanline();
             }
         },

@@ -64,6 +64,9 @@ pub struct Volume {
     /// The first plane held: 0 for a whole volume; a slab's first plane
     /// (see [`Volume::slab`]).
     first_plane: usize,
+    /// A colour volume's red, green and blue, each a volume of the same
+    /// grid, of which the voxels are the luminance ([`Volume::with_colour`]).
+    colour: Option<std::sync::Arc<[Volume; 3]>>,
 }
 
 /// Where a volume's bytes live: owned, shared between clones.
@@ -83,6 +86,7 @@ impl PartialEq for Volume {
             && self.spacing == other.spacing
             && self.first_plane == other.first_plane
             && self.voxels() == other.voxels()
+            && self.colour == other.colour
     }
 }
 
@@ -136,7 +140,24 @@ impl Volume {
             spacing,
             voxels: Voxels(std::sync::Arc::new(voxels)),
             first_plane: planes.start,
+            colour: None,
         })
+    }
+
+    /// The volume with a colour per voxel: `channels` (red, green, blue)
+    /// in stream order, each as many voxels as it holds. Surfaces, MIP and
+    /// the gradient keep reading the voxels (the luminance); a composite
+    /// takes each voxel's opacity from them and its colour from these.
+    pub fn with_colour(mut self, channels: [Vec<u8>; 3]) -> Result<Self, Error> {
+        let planes = self.held_planes();
+        let [r, g, b] = channels.map(|c| Volume::slab(self.dims, self.spacing, planes.clone(), c));
+        self.colour = Some(std::sync::Arc::new([r?, g?, b?]));
+        Ok(self)
+    }
+
+    /// A colour volume's red, green and blue volumes.
+    pub fn colour(&self) -> Option<&[Volume; 3]> {
+        self.colour.as_deref()
     }
 
     /// The planes this volume holds: all of them, or a slab's.
@@ -171,6 +192,7 @@ impl Volume {
             spacing,
             voxels: Voxels(std::sync::Arc::new(voxels)),
             first_plane: 0,
+            colour: None,
         })
     }
 
@@ -188,6 +210,10 @@ impl Volume {
     pub fn with_spacing(mut self, spacing: [f64; 3]) -> Result<Self, Error> {
         check_spacing(spacing)?;
         self.spacing = spacing;
+        if let Some(c) = self.colour.take() {
+            let [r, g, b] = (*c).clone().map(|v| v.with_spacing(spacing));
+            self.colour = Some(std::sync::Arc::new([r?, g?, b?]));
+        }
         Ok(self)
     }
 

@@ -306,6 +306,19 @@ impl Limits {
 }
 
 impl ScalarVolume {
+    /// The volume's header alone (no samples, no colour), to build another
+    /// on: `ScalarVolume { data, ..v.clone_header() }`.
+    pub fn clone_header(&self) -> ScalarVolume {
+        ScalarVolume {
+            data: Vec::new(),
+            colour: None,
+            notes: self.notes.clone(),
+            sources: self.sources.clone(),
+            part: self.part.clone(),
+            ..*self
+        }
+    }
+
     /// Voxels in one time point.
     pub fn voxels_per_time_point(&self) -> usize {
         self.dims[0] * self.dims[1] * self.dims[2]

@@ -159,8 +159,34 @@ pub fn to_grey(
         ));
     }
     let grey = grey_values(volume, t, low, width);
-    let v = Volume::new(volume.dims, volume.spacing, grey)
-        .map_err(|e| FormatError::header(path, "dimensions", e.to_string()))?;
+    let dimensions =
+        |e: volshade_core::Error| FormatError::header(path, "dimensions", e.to_string());
+    let mut v = Volume::new(volume.dims, volume.spacing, grey).map_err(dimensions)?;
+    if let Some(rgb) = &volume.colour {
+        // Each channel through the same window: a grey voxel's channels
+        // are its grey value.
+        let b = volume.voxel_type.bytes();
+        let per_point = volume.dims.iter().product::<usize>() * 3 * b;
+        let point = &rgb[t * per_point..(t + 1) * per_point];
+        let channel = |k: usize| {
+            let data: Vec<u8> = point
+                .chunks_exact(3 * b)
+                .flat_map(|px| px[k * b..(k + 1) * b].iter().copied())
+                .collect();
+            let one = ScalarVolume {
+                data,
+                time_points: 1,
+                colour: None,
+                notes: Vec::new(),
+                sources: Vec::new(),
+                ..volume.clone_header()
+            };
+            grey_values(&one, 0, low, width)
+        };
+        v = v
+            .with_colour([channel(0), channel(1), channel(2)])
+            .map_err(dimensions)?;
+    }
     Ok((v, [low, high]))
 }
 

@@ -1154,8 +1154,15 @@ fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
         for planes in [0..7, 2..5] {
             // Dense, from the classification's own scanlines: (x, y, z) → voxel.
             let mut dense = std::collections::HashMap::new();
-            let classified =
-                classify_planes(&plan, c, &v, &normals, planes.clone(), RowOrder::Scanlines);
+            let classified = classify_planes(
+                &plan,
+                c,
+                &v,
+                None,
+                &normals,
+                planes.clone(),
+                RowOrder::Scanlines,
+            );
             for z in 0..7 {
                 for y in 0..9 {
                     for voxel in scanline(classified.plane(z), y) {
@@ -1173,6 +1180,7 @@ fn every_axis_runs_hold_the_classified_voxels_in_their_rows_and_bits() {
                     &plan,
                     c,
                     &v,
+                    None,
                     &normals,
                     planes.clone(),
                     RowOrder::Planes(axis),
@@ -1585,5 +1593,73 @@ fn a_row_resampled_voxel_by_voxel_is_the_same_as_along_its_span() {
     assert!(
         voxel_rows > 10 && span_rows > 10,
         "{voxel_rows} rows by voxel, {span_rows} along"
+    );
+}
+
+/// A colour volume composites its own colours: opacity and shade from the
+/// luminance, colour from the voxel. The reference is the grey volume
+/// composited through a colour map (the path without per-voxel colour):
+/// when each channel is the map's channel of the luminance, the frames are
+/// one, shaded, magnified and at an oblique view, on any thread count.
+#[test]
+fn a_colour_volume_composites_its_own_colours_as_a_colour_map_would() {
+    let dims = [40, 34, 30];
+    let volume = smooth_volume(dims, [1.0, 1.0, 1.2], 33);
+    let map = ColourMap::parse("viridis").unwrap();
+    let table = map.table();
+    let channel = |k: usize| -> Vec<u8> {
+        volume
+            .voxels()
+            .iter()
+            .map(|&g| table[g as usize][k])
+            .collect()
+    };
+    let coloured = volume
+        .clone()
+        .with_colour([channel(0), channel(1), channel(2)])
+        .unwrap();
+    let transfer = |colour: ColourMap| TransferFunction {
+        opacity: TransferFunction::parse_opacity("30:0,140:0.3,255:0.8").unwrap(),
+        colour,
+        gradient: Some(TransferFunction::parse_gradient("0:0.3,12:1").unwrap()),
+    };
+    for (rotation, zoom) in [([0.0, 0.0, 0.0], 1.0), ([20.0, -35.0, 5.0], 2.5)] {
+        let settings = |colour: ColourMap, threads: usize| RenderSettings {
+            rotation_degrees: rotation,
+            zoom: Some(zoom),
+            image_size: [96, 80],
+            lighting: LightingModel::default(),
+            threads,
+            ..composite_settings(transfer(colour), 0.99)
+        };
+        let want = render(&volume, &settings(map, 1)).unwrap();
+        let grey = ColourMap::parse("grey").unwrap();
+        for threads in [1, 3] {
+            let got = render(&coloured, &settings(grey, threads)).unwrap();
+            let (w, g) = (want.colour.as_ref().unwrap(), got.colour.as_ref().unwrap());
+            let most = w
+                .iter()
+                .zip(g)
+                .flat_map(|(a, b)| (0..3).map(move |k| (a[k] as i32 - b[k] as i32).abs()))
+                .max()
+                .unwrap();
+            assert!(
+                most == 0,
+                "{rotation:?} zoom {zoom}, {threads} threads: {most} levels apart"
+            );
+            assert!(
+                w.iter().any(|p| p != &[0, 0, 0]),
+                "the frame shows the volume"
+            );
+        }
+    }
+    // Surfaces and projections read the luminance alone.
+    let mip = RenderSettings {
+        blend: Blend::Projection(Reduction::Maximum, ColourMap::default()),
+        ..RenderSettings::default()
+    };
+    assert_eq!(
+        render(&volume, &mip).unwrap().image,
+        render(&coloured, &mip).unwrap().image
     );
 }

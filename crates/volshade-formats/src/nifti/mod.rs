@@ -279,7 +279,7 @@ pub fn read(
         data = crate::samples::luminance(&rgb, VoxelType::U8);
         colour = Some(rgb);
         notes.push(
-            "a colour image: its luminance (ITU-R BT.601) is what surfaces, MIP and the gradient use"
+            "a colour image: surfaces, MIP and the gradient use its luminance (ITU-R BT.601); a composite shows its colours, opaque as the transfer function makes its luminance"
                 .to_string(),
         );
     }
