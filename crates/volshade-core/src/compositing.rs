@@ -89,7 +89,7 @@ pub(crate) fn finish_composite(
     ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
         let started = Instant::now();
         // A pre-integrated frame's intermediate image is at its density.
-        let sw = pre_integrated::fine(&c.shear_warp, c.density);
+        let sw = c.shear_warp.at_density(c.density);
         let mut intermediate = vec![[0f32; C]; sw.size[0] * sw.size[1]];
         let reach = runs.reach(&c.shear_warp);
         let reach = match &c.pre_integration {

@@ -23,7 +23,7 @@ use crate::plane_interpolator::{Interpolation, Resample};
 use crate::shading_table::{IndexFormat, TableIndex};
 pub use crate::shear_warp::Reduction;
 use crate::shear_warp::{
-    round_base, CompositePlan, Normals, ProjectionPlan, ShearWarp, CORRECTION_STEPS, MAX_DENSITY,
+    round_base, CompositePlan, Normals, ProjectionPlan, ShearWarp, CORRECTION_STEPS,
     TRANSLUCENT_TABLE_BITS,
 };
 use crate::simd::CpuLevel;
@@ -911,9 +911,11 @@ fn plan_blend(
     shading: &ShadingStage,
     depth_cue: f32,
 ) -> BlendStage {
-    let projection =
-        |reduction: Reduction, colour: &crate::transfer_function::ColourMap| ProjectionPlan {
-            shear_warp: geometry(),
+    let projection = |reduction: Reduction, colour: &crate::transfer_function::ColourMap| {
+        let shear_warp = geometry();
+        ProjectionPlan {
+            shear_warp,
+            density: shear_warp.output_density(),
             reduction,
             colour: colour.table(),
             grey: colour.is_grey(),
@@ -923,7 +925,8 @@ fn plan_blend(
             } else {
                 0.0
             },
-        };
+        }
+    };
     match blend {
         Blend::Surface => BlendStage::Surface(surface),
         Blend::Projection(r, c) => BlendStage::Projection(Box::new(projection(*r, c))),
@@ -983,14 +986,7 @@ fn plan_blend(
                 background: c.background,
                 density: match &pre_integration {
                     // The warp's pixels per intermediate pixel, whole.
-                    Some(_) => {
-                        let m = &shear_warp.to_intermediate;
-                        let det = (m[0][0] * m[1][1] - m[0][1] * m[1][0]).abs();
-                        let magnification = (1.0 / det).sqrt();
-                        (magnification + 1e-6)
-                            .floor()
-                            .clamp(1.0, MAX_DENSITY as f64) as usize
-                    }
+                    Some(_) => shear_warp.output_density(),
                     None => 1,
                 },
                 pre_integration,

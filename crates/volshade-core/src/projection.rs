@@ -4,10 +4,18 @@
 //! no classification, no shading). The reduction is
 //! the plan's data ([`Reduction`]), one loop for all of them.
 //! The warp and the colour map are [`crate::warp`]'s.
+//!
+//! **At the output's density.** Magnified, a projection's intermediate
+//! image has m pixels a voxel along each in-plane axis (the plan's
+//! `ProjectionPlan::density`, [`ShearWarp::output_density`]), each pixel's
+//! ray sampling every plane at its own place: the maxima of the field
+//! between the voxels, rather than a voxel-sized image of maxima the warp
+//! blurs into blocks and diamonds. Only the pixels the output's warp reads
+//! are sampled.
 
 use crate::frame_plan::FramePlan;
 use crate::processing_elements;
-use crate::shear_warp::{ProjectionPlan, Reduction};
+use crate::shear_warp::{Along, ProjectionPlan, Reduction, ShearWarp};
 use crate::volume::Volume;
 
 /// The projection pass: the largest (or smallest) resampled grey value of
@@ -25,12 +33,259 @@ pub(crate) fn project(
     volume: &Volume,
     own: std::ops::Range<usize>,
 ) -> Vec<(f32, bool)> {
-    // The reduction picks the specialised pass, once a frame.
-    match p.reduction {
-        Reduction::Maximum => project_by::<MAXIMUM>(plan, p, volume, own),
-        Reduction::Minimum => project_by::<MINIMUM>(plan, p, volume, own),
-        Reduction::Average => project_by::<AVERAGE>(plan, p, volume, own),
+    // The reduction and the density pick the specialised pass, once a frame.
+    match (p.reduction, p.density > 1) {
+        (Reduction::Maximum, false) => project_by::<MAXIMUM>(plan, p, volume, own),
+        (Reduction::Minimum, false) => project_by::<MINIMUM>(plan, p, volume, own),
+        (Reduction::Average, false) => project_by::<AVERAGE>(plan, p, volume, own),
+        (Reduction::Maximum, true) => project_dense::<MAXIMUM>(plan, p, volume, own),
+        (Reduction::Minimum, true) => project_dense::<MINIMUM>(plan, p, volume, own),
+        (Reduction::Average, true) => project_dense::<AVERAGE>(plan, p, volume, own),
     }
+}
+
+/// The value a pass starts each pixel with (no sample yet): below (above)
+/// every sample, which is finite, so the passes keep the largest
+/// (smallest) by `max` (`min`) alone; an average's sum starts at zero.
+fn no_sample(reduction: Reduction) -> f32 {
+    match reduction {
+        Reduction::Maximum => f32::NEG_INFINITY,
+        Reduction::Minimum => f32::INFINITY,
+        Reduction::Average => 0.0,
+    }
+}
+
+/// The passes' images as (value, met): an average's rows hold its sums,
+/// then its counts of samples.
+fn finish(reduction: Reduction, image: Vec<f32>, width: usize) -> Vec<(f32, bool)> {
+    let start = no_sample(reduction);
+    if reduction == Reduction::Average {
+        return image
+            .chunks_exact(2 * width)
+            .flat_map(|row| {
+                let (sums, counts) = row.split_at(width);
+                sums.iter()
+                    .zip(counts)
+                    .map(|(&sum, &n)| (if n > 0.0 { sum / n } else { 0.0 }, n > 0.0))
+            })
+            .collect();
+    }
+    image.into_iter().map(|v| (v, v != start)).collect()
+}
+
+/// One plane of a projection at density m: its place along each in-plane
+/// axis, its depth cue, and the fine columns U of the intermediate image
+/// that take one of its samples (some tap inside the plane, and the upper
+/// z tap owned when the a axis is z) with each one's lower tap a0 and the
+/// weight of a0 + 1.
+struct DensePlane {
+    k: usize,
+    along_b: Along,
+    cue: f32,
+    first: usize,
+    taps: Vec<(isize, f32)>,
+}
+
+/// [`project_by`] at density m > 1: fine pixel (U, V) meets plane k at
+/// in-plane voxel coordinates (U / m − offset_a(k), V / m − offset_b(k)),
+/// its four taps and weights its own; the same rule of taps inside, of
+/// ownership and of the reduction as at one pixel a voxel.
+fn project_dense<const R: u8>(
+    plan: &FramePlan,
+    p: &ProjectionPlan,
+    volume: &Volume,
+    own: std::ops::Range<usize>,
+) -> Vec<(f32, bool)> {
+    let coarse: &ShearWarp = &p.shear_warp;
+    let m = p.density;
+    let sw = coarse.at_density(m);
+    let [width, height] = sw.size;
+    let reduction = reduction_of::<R>();
+    let start = no_sample(reduction);
+    let stride = match reduction {
+        Reduction::Average => 2 * width,
+        _ => width,
+    };
+    let mut image = vec![start; stride * height];
+    let (read_low, read_high) = sw.read_by(plan.image_size);
+    let (np, na, nb) = (
+        plan.dims[coarse.principal],
+        plan.dims[coarse.a],
+        plan.dims[coarse.b],
+    );
+    let [sa, sb, sp] = coarse.strides(plan.dims);
+    let (voxels, held) = (volume.voxels(), volume.held_offset());
+    let far = (np.max(2) - 1) as f32;
+    let nz = plan.dims[2] as isize;
+    let owns = |z1: isize| own.contains(&(z1.clamp(0, nz - 1) as usize));
+    let planes: Vec<DensePlane> = coarse
+        .planes(np)
+        .enumerate()
+        .filter(|&(_, k)| coarse.principal != 2 || own.contains(&k))
+        .map(|(order, k)| {
+            let o = [0, 1].map(|i| coarse.offset[i] - coarse.shear[i] * k as f64);
+            let along_a = Along::new(o[0], m);
+            let mut first = read_low[0];
+            let mut taps = Vec::new();
+            for u in read_low[0]..read_high[0] {
+                let (a0, wa) = along_a.at(u);
+                let inside = (-1..na as isize).contains(&a0);
+                if inside && (coarse.a != 2 || owns(a0 + 1)) {
+                    if taps.is_empty() {
+                        first = u;
+                    }
+                    taps.push((a0, wa));
+                } else if !taps.is_empty() {
+                    // a0 grows with U: no column after this one takes a sample.
+                    break;
+                }
+            }
+            DensePlane {
+                k,
+                along_b: Along::new(o[1], m),
+                cue: 1.0 - p.depth_cue * order as f32 / far,
+                first,
+                taps,
+            }
+        })
+        .collect();
+    let rows = &mut image[read_low[1] * stride..read_high[1] * stride];
+    processing_elements::for_each_band(plan.threads, rows, stride, |first_row, band| {
+        let first_row = first_row + read_low[1];
+        let band_rows = band.len() / stride;
+        // A fine row's sums and weights along a from its two slice rows,
+        // tap a at a + 1 (zero beyond both ends).
+        let (mut sums, mut weights) = (vec![0f32; na + 2], vec![0f32; na + 2]);
+        // Fine row r of the band from plane pp's slice rows b0 and b0 + 1
+        // (`source`: their voxels along a, none outside the plane).
+        let mut take = |pp: &DensePlane, r: usize, wb: f32, source: [Option<&[u8]>; 2]| {
+            let full = match source {
+                [Some(r0), Some(r1)] => {
+                    for ((s, &v0), &v1) in sums[1..=na].iter_mut().zip(r0).zip(r1) {
+                        *s = v0 as f32 + wb * (v1 as f32 - v0 as f32);
+                    }
+                    weights[1..=na].fill(1.0);
+                    true
+                }
+                [Some(r), None] | [None, Some(r)] => {
+                    let w = if source[0].is_some() { 1.0 - wb } else { wb };
+                    for (s, &v) in sums[1..=na].iter_mut().zip(r) {
+                        *s = w * v as f32;
+                    }
+                    weights[1..=na].fill(w);
+                    false
+                }
+                [None, None] => return,
+            };
+            let line = &mut band[r * stride..(r + 1) * stride];
+            let (row, counts) = line.split_at_mut(width);
+            let row = &mut row[pp.first..pp.first + pp.taps.len()];
+            let mut counts = counts.get_mut(pp.first..pp.first + pp.taps.len());
+            for (i, (out, &(a0, wa))) in row.iter_mut().zip(&pp.taps).enumerate() {
+                let t = (a0 + 1) as usize;
+                let sum = (1.0 - wa) * sums[t] + wa * sums[t + 1];
+                let value = if full && a0 >= 0 && (a0 as usize) + 1 < na {
+                    sum
+                } else {
+                    let weight = (1.0 - wa) * weights[t] + wa * weights[t + 1];
+                    // A sample more than half outside the plane is no sample.
+                    if weight < 0.5 {
+                        continue;
+                    }
+                    sum / weight
+                };
+                let value = pp.cue * value;
+                *out = match reduction {
+                    Reduction::Maximum => out.max(value),
+                    Reduction::Minimum => out.min(value),
+                    Reduction::Average => *out + value,
+                };
+                if let Some(n) = counts.as_mut().and_then(|c| c.get_mut(i)) {
+                    *n += 1.0;
+                }
+            }
+        };
+        // The slice rows fine row V of plane pp samples, if it samples the
+        // plane: its lower tap b0 and the weight of b0 + 1.
+        let rows_of = |pp: &DensePlane, v: usize| -> Option<(isize, f32)> {
+            let (b0, wb) = pp.along_b.at(v);
+            ((-1..nb as isize).contains(&b0) && (coarse.b != 2 || owns(b0 + 1))).then_some((b0, wb))
+        };
+        if coarse.principal == 0 {
+            // Along x a slice row (x, ·, z) runs across the stream with a
+            // stride of a scanline: the z planes in turn (as at one pixel a
+            // voxel), each plane's columns b0 and b0 + 1 gathered once a
+            // band, and every fine row of the band between them taken.
+            let gather = |column: &mut [u8], k: usize, b: isize| -> bool {
+                if !(0..nb as isize).contains(&b) {
+                    return false;
+                }
+                let base = k * sp + b as usize * sb - held;
+                for (a, out) in column.iter_mut().enumerate() {
+                    *out = voxels[base + a * sa];
+                }
+                true
+            };
+            // Per plane: its next fine row, and its two gathered columns
+            // (b of the lower, whether each is inside).
+            let mut state: Vec<(usize, isize, [bool; 2], [Vec<u8>; 2])> = planes
+                .iter()
+                .map(|_| (0, isize::MIN, [false; 2], [vec![0u8; na], vec![0u8; na]]))
+                .collect();
+            for b1 in 0..=nb as isize {
+                for (pp, (next, lower, has, columns)) in planes.iter().zip(&mut state) {
+                    while *next < band_rows {
+                        let v = first_row + *next;
+                        let Some((b0, wb)) = rows_of(pp, v) else {
+                            if pp.along_b.at(v).0 >= b1 {
+                                break;
+                            }
+                            *next += 1;
+                            continue;
+                        };
+                        if b0 >= b1 {
+                            break;
+                        }
+                        if b0 == b1 - 1 {
+                            if *lower != b0 {
+                                if *lower == b0 - 1 {
+                                    columns.swap(0, 1);
+                                    has[0] = has[1];
+                                } else {
+                                    has[0] = gather(&mut columns[0], pp.k, b0);
+                                }
+                                has[1] = gather(&mut columns[1], pp.k, b1);
+                                *lower = b0;
+                            }
+                            let source = [
+                                has[0].then_some(&columns[0][..]),
+                                has[1].then_some(&columns[1][..]),
+                            ];
+                            take(pp, *next, wb, source);
+                        }
+                        *next += 1;
+                    }
+                }
+            }
+            return;
+        }
+        for pp in &planes {
+            for r in 0..band_rows {
+                let Some((b0, wb)) = rows_of(pp, first_row + r) else {
+                    continue;
+                };
+                // Along z or y a slice row is contiguous in the stream.
+                let slice = |b: isize| {
+                    (0..nb as isize).contains(&b).then(|| {
+                        let base = pp.k * sp + b as usize * sb - held;
+                        &voxels[base..base + na]
+                    })
+                };
+                take(pp, r, wb, [slice(b0), slice(b0 + 1)]);
+            }
+        }
+    });
+    finish(reduction, image, width)
 }
 
 /// [`project`] for the reduction `R`.
@@ -43,14 +298,7 @@ fn project_by<const R: u8>(
     let sw = &p.shear_warp;
     let [width, height] = sw.size;
     let reduction = reduction_of::<R>();
-    // No sample yet: below (above) every sample, which is finite, so the
-    // passes keep the largest (smallest) by `max` (`min`) alone; an
-    // average's sum starts at zero.
-    let start = match reduction {
-        Reduction::Maximum => f32::NEG_INFINITY,
-        Reduction::Minimum => f32::INFINITY,
-        Reduction::Average => 0.0,
-    };
+    let start = no_sample(reduction);
     // An average's rows hold its sums, then its counts of samples: each
     // pixel's sum and count stay with one processing element.
     let stride = match reduction {
@@ -181,18 +429,7 @@ fn project_by<const R: u8>(
             }
         }
     });
-    if reduction == Reduction::Average {
-        return image
-            .chunks_exact(stride)
-            .flat_map(|row| {
-                let (sums, counts) = row.split_at(width);
-                sums.iter()
-                    .zip(counts)
-                    .map(|(&sum, &n)| (if n > 0.0 { sum / n } else { 0.0 }, n > 0.0))
-            })
-            .collect();
-    }
-    image.into_iter().map(|v| (v, v != start)).collect()
+    finish(reduction, image, width)
 }
 
 /// Merge another processing element's projection image into `into` by the
@@ -330,3 +567,6 @@ pub(crate) fn project_row<const R: u8>(
         put(out, sum, weight);
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -118,6 +118,52 @@ impl ShearWarp {
         [stride[self.a], stride[self.b], stride[self.principal]]
     }
 
+    /// The intermediate image at density m: m pixels a voxel along each
+    /// in-plane axis (what a magnified frame's warp reads), the same rays.
+    pub fn at_density(&self, m: usize) -> ShearWarp {
+        let scale = m as f64;
+        ShearWarp {
+            size: [(self.size[0] - 1) * m + 1, (self.size[1] - 1) * m + 1],
+            to_intermediate: self.to_intermediate.map(|row| row.map(|x| x * scale)),
+            ..*self
+        }
+    }
+
+    /// The density a magnified frame's intermediate image takes: the
+    /// warp's output pixels per intermediate pixel (along each axis),
+    /// whole, from 1 to [`MAX_DENSITY`].
+    pub fn output_density(&self) -> usize {
+        let m = &self.to_intermediate;
+        let det = (m[0][0] * m[1][1] - m[0][1] * m[1][0]).abs();
+        let magnification = (1.0 / det).sqrt();
+        (magnification + 1e-6)
+            .floor()
+            .clamp(1.0, MAX_DENSITY as f64) as usize
+    }
+
+    /// The intermediate pixels the warp of an `image_size` output reads
+    /// (its corners mapped onto this image, and a pixel either side for the
+    /// bilinear taps): the low and high (exclusive) corner.
+    pub(crate) fn read_by(&self, image_size: [usize; 2]) -> ([usize; 2], [usize; 2]) {
+        let [w, h] = image_size.map(|d| d as f64);
+        let t = &self.to_intermediate;
+        let corners = [[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]]
+            .map(|[x, y]| [0, 1].map(|i| t[i][0] * x + t[i][1] * y + t[i][2]));
+        let read = |i: usize| {
+            let lo = corners.iter().map(|c| c[i]).fold(f64::INFINITY, f64::min);
+            let hi = corners
+                .iter()
+                .map(|c| c[i])
+                .fold(f64::NEG_INFINITY, f64::max);
+            (
+                (lo.floor() - 1.0).clamp(0.0, self.size[i] as f64) as usize,
+                (hi.ceil() + 2.0).clamp(0.0, self.size[i] as f64) as usize,
+            )
+        };
+        let (a, b) = (read(0), read(1));
+        ([a.0, b.0], [a.1.max(a.0), b.1.max(b.0)])
+    }
+
     /// Plane k's offset on the intermediate image: (whole pixels, fraction).
     pub fn plane_offset(&self, k: usize) -> [(isize, f32); 2] {
         [0, 1].map(|i| {
@@ -125,6 +171,42 @@ impl ShearWarp {
             let whole = o.floor();
             (whole as isize, (o - whole) as f32)
         })
+    }
+}
+
+/// Where the fine pixels along one axis meet a plane offset by `o`
+/// voxels (its `offset(k)`): pixel U's lower tap U / m − o, floored, and
+/// the weight of the tap after it. At density 1 the plane's whole shift and
+/// fraction serve every pixel (the occupancy masks then shift whole words).
+#[derive(Clone, Copy)]
+pub(crate) struct Along {
+    m: usize,
+    inverse: f64,
+    o: f64,
+    pub(crate) whole: isize,
+    fraction: f32,
+}
+
+impl Along {
+    pub(crate) fn new(o: f64, m: usize) -> Self {
+        let whole = (-o).floor();
+        Along {
+            m,
+            inverse: 1.0 / m as f64,
+            o,
+            whole: whole as isize,
+            fraction: (-o - whole) as f32,
+        }
+    }
+
+    #[inline(always)]
+    pub(crate) fn at(&self, u: usize) -> (isize, f32) {
+        if self.m == 1 {
+            return (u as isize + self.whole, self.fraction);
+        }
+        let x = u as f64 * self.inverse - self.o;
+        let low = x.floor();
+        (low as isize, (x - low) as f32)
     }
 }
 
@@ -160,13 +242,13 @@ pub struct CompositePlan {
     /// least with opacity) with its gradient factor as `base`.
     pub pre_integration: Option<Box<crate::transfer_function::PreIntegration>>,
     /// Intermediate pixels per voxel along each in-plane axis: 1, or for a
-    /// pre-integrated frame the whole part of the warp's magnification
-    /// (at most [`MAX_DENSITY`]).
+    /// pre-integrated frame [`ShearWarp::output_density`].
     pub density: usize,
 }
 
 /// The most intermediate pixels per voxel (along each axis) a
-/// pre-integrated frame takes: its work grows with their square.
+/// pre-integrated frame or a projection takes: its work grows with their
+/// square.
 pub const MAX_DENSITY: usize = 4;
 
 /// How an intensity projection reduces the resampled samples along a ray
@@ -241,6 +323,11 @@ pub struct ProjectionPlan {
     pub grey: bool,
     /// MIP's depth cue (0: none): sample values scaled by 1 − cue · t.
     pub depth_cue: f32,
+    /// Intermediate pixels per voxel along each in-plane axis
+    /// ([`ShearWarp::output_density`]): a magnified projection reduces
+    /// samples interpolated at the output's density, not a voxel-sized
+    /// image blurred by the warp.
+    pub density: usize,
 }
 
 /// One intermediate pixel: premultiplied colour (grey in [0]) and opacity.

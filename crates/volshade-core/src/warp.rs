@@ -292,7 +292,7 @@ pub(crate) fn warp_projection(
     p: &ProjectionPlan,
     intermediate: &[(f32, bool)],
 ) -> (CoveredImage, Option<Vec<[u8; 3]>>) {
-    let sw = &p.shear_warp;
+    let sw = &p.shear_warp.at_density(p.density);
     let [width, height] = plan.image_size;
     let [iw, ih] = sw.size;
     let mut out = vec![([0u8; 3], false); width * height];

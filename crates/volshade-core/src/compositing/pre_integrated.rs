@@ -63,90 +63,27 @@ use crate::processing_elements;
 use crate::runs::{bits_from, RunVoxel, Runs};
 #[cfg(doc)]
 use crate::shear_warp::MAX_DENSITY;
-use crate::shear_warp::{CompositePlan, ShearWarp};
+use crate::shear_warp::{Along, CompositePlan, ShearWarp};
 use crate::transfer_function::{exp_negative, PreIntegration};
 use crate::translucent_shading::FrameShades;
 use crate::volume::Volume;
 
-/// The intermediate image of a pre-integrated frame at density m: the
-/// shear-warp's, with m pixels a voxel (what the warp reads).
-pub(crate) fn fine(sw: &ShearWarp, m: usize) -> ShearWarp {
-    let scale = m as f64;
-    ShearWarp {
-        size: [(sw.size[0] - 1) * m + 1, (sw.size[1] - 1) * m + 1],
-        to_intermediate: sw.to_intermediate.map(|row| row.map(|x| x * scale)),
-        ..*sw
-    }
-}
-
 /// The fine pixels a pre-integrated frame composites: those a sample can
 /// reach (`coarse`, the runs' reach at one pixel a voxel, scaled) that the
-/// output's warp reads (the output's corners mapped onto the fine image,
-/// and a pixel for the bilinear taps).
+/// output's warp reads.
 pub(crate) fn fine_reach(
     plan: &FramePlan,
     sw: &ShearWarp,
     (low, high): ([usize; 2], [usize; 2]),
     m: usize,
 ) -> ([usize; 2], [usize; 2]) {
-    let [w, h] = plan.image_size.map(|d| d as f64);
-    let t = &sw.to_intermediate;
-    let corners = [[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]]
-        .map(|[x, y]| [0, 1].map(|i| t[i][0] * x + t[i][1] * y + t[i][2]));
-    let read = |i: usize| {
-        let lo = corners.iter().map(|c| c[i]).fold(f64::INFINITY, f64::min);
-        let hi = corners
-            .iter()
-            .map(|c| c[i])
-            .fold(f64::NEG_INFINITY, f64::max);
-        (
-            (lo.floor() - 1.0).clamp(0.0, sw.size[i] as f64) as usize,
-            (hi.ceil() + 2.0).clamp(0.0, sw.size[i] as f64) as usize,
-        )
-    };
-    let (read_a, read_b) = (read(0), read(1));
-    let low = [(low[0] * m).max(read_a.0), (low[1] * m).max(read_b.0)];
+    let (read_low, read_high) = sw.read_by(plan.image_size);
+    let low = [(low[0] * m).max(read_low[0]), (low[1] * m).max(read_low[1])];
     let high = [
-        (high[0] * m + 1).min(sw.size[0]).min(read_a.1),
-        (high[1] * m + 1).min(sw.size[1]).min(read_b.1),
+        (high[0] * m + 1).min(sw.size[0]).min(read_high[0]),
+        (high[1] * m + 1).min(sw.size[1]).min(read_high[1]),
     ];
     (low, [high[0].max(low[0]), high[1].max(low[1])])
-}
-
-/// Where the fine pixels along one axis meet a plane offset by `o`
-/// voxels (its `offset(k)`): pixel U's lower tap U / m − o, floored, and
-/// the weight of the tap after it. At density 1 the plane's whole shift and
-/// fraction serve every pixel (the occupancy masks then shift whole words).
-#[derive(Clone, Copy)]
-struct Along {
-    m: usize,
-    inverse: f64,
-    o: f64,
-    whole: isize,
-    fraction: f32,
-}
-
-impl Along {
-    fn new(o: f64, m: usize) -> Self {
-        let whole = (-o).floor();
-        Along {
-            m,
-            inverse: 1.0 / m as f64,
-            o,
-            whole: whole as isize,
-            fraction: (-o - whole) as f32,
-        }
-    }
-
-    #[inline(always)]
-    fn at(&self, u: usize) -> (isize, f32) {
-        if self.m == 1 {
-            return (u as isize + self.whole, self.fraction);
-        }
-        let x = u as f64 * self.inverse - self.o;
-        let low = x.floor();
-        (low as isize, (x - low) as f32)
-    }
 }
 
 /// The grey value of plane k at taps `(corner, weights)`, bilinear from the
@@ -203,7 +140,7 @@ pub(crate) fn composite<const C: usize>(
     reach: ([usize; 2], [usize; 2]),
 ) {
     let Inputs { plan, c, .. } = *inputs;
-    let width = fine(&c.shear_warp, c.density).size[0];
+    let width = c.shear_warp.at_density(c.density).size[0];
     let rows = image.len() / width.max(1);
     // Each row's work: its reach's width, the same for every row inside.
     let weights: Vec<u64> = (0..rows)
@@ -313,7 +250,7 @@ fn composite_band<const C: usize>(
     let sw = &c.shear_warp;
     let m = c.density;
     let scale = m as f64;
-    let width = fine(sw, m).size[0];
+    let width = sw.at_density(m).size[0];
     let rows = band.len() / width;
     let dims = plan.dims;
     let (np, na, nb) = (dims[sw.principal], dims[sw.a], dims[sw.b]);

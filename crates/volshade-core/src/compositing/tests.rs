@@ -302,9 +302,11 @@ fn reference_projection(volume: &Volume, s: &RenderSettings, maximum: bool) -> V
         panic!("a projection plan")
     };
     let sw = p.shear_warp;
+    // A magnified frame's intermediate image has m pixels a voxel.
+    let m = p.density as f64;
     let dims = volume.dims();
     let (np, na, nb) = (dims[sw.principal], dims[sw.a], dims[sw.b]);
-    let [iw, ih] = sw.size;
+    let [iw, ih] = [0, 1].map(|i| (sw.size[i] - 1) * p.density + 1);
     // The weighted mean of the taps inside, if they weigh at least a half.
     let mean = |taps: &mut dyn Iterator<Item = (Option<f64>, f64)>| -> Option<f64> {
         let (mut sum, mut weight) = (0.0, 0.0);
@@ -342,8 +344,8 @@ fn reference_projection(volume: &Volume, s: &RenderSettings, maximum: bool) -> V
                     (q[sw.a], q[sw.b], q[sw.principal]) = (a as usize, b as usize, k);
                     Some(volume.get(q[0], q[1], q[2]).unwrap() as f64)
                 };
-                let pa = u as f64 - (sw.offset[0] - sw.shear[0] * k as f64);
-                let pb = v as f64 - (sw.offset[1] - sw.shear[1] * k as f64);
+                let pa = u as f64 / m - (sw.offset[0] - sw.shear[0] * k as f64);
+                let pb = v as f64 / m - (sw.offset[1] - sw.shear[1] * k as f64);
                 if let Some(sample) = bilinear(pa, pb, &voxel) {
                     let best = &mut intermediate[v * iw + u];
                     let better = best.is_none_or(|b| if maximum { sample > b } else { sample < b });
@@ -355,13 +357,13 @@ fn reference_projection(volume: &Volume, s: &RenderSettings, maximum: bool) -> V
         }
     }
     let [w, h] = s.image_size;
-    let m = sw.to_intermediate;
+    let t = sw.to_intermediate.map(|row| row.map(|x| x * m));
     let mut out = vec![None; w * h];
     for y in 0..h {
         for x in 0..w {
             let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-            let u = m[0][0] * px + m[0][1] * py + m[0][2];
-            let v = m[1][0] * px + m[1][1] * py + m[1][2];
+            let u = t[0][0] * px + t[0][1] * py + t[0][2];
+            let v = t[1][0] * px + t[1][1] * py + t[1][2];
             let at = |u: isize, v: isize| -> Option<f64> {
                 if u < 0 || v < 0 || u >= iw as isize || v >= ih as isize {
                     return None;
@@ -378,6 +380,7 @@ fn reference_projection(volume: &Volume, s: &RenderSettings, maximum: bool) -> V
 fn rotated_projections_equal_a_double_precision_reading_of_the_same_samples() {
     let volume = smooth_volume([30, 26, 22], [1.0, 1.2, 1.5], 8);
     let mut principals = std::collections::BTreeSet::new();
+    let mut densities = std::collections::BTreeSet::new();
     for rotation in [
         [20.0, 35.0, 0.0],
         [-60.0, 10.0, 30.0],
@@ -396,10 +399,13 @@ fn rotated_projections_equal_a_double_precision_reading_of_the_same_samples() {
                 false,
             ),
         ] {
-            for threads in [1, 2] {
+            // Fitted (one intermediate pixel a voxel) and magnified (the
+            // intermediate image at 2 and 3 pixels a voxel).
+            for (threads, zoom) in [(1, None), (2, None), (2, Some(2.2)), (1, Some(3.4))] {
                 let s = RenderSettings {
                     rotation_degrees: rotation,
                     image_size: [64, 56],
+                    zoom,
                     blend,
                     threads,
                     ..RenderSettings::default()
@@ -409,6 +415,7 @@ fn rotated_projections_equal_a_double_precision_reading_of_the_same_samples() {
                     panic!("a projection plan")
                 };
                 principals.insert(p.shear_warp.principal);
+                densities.insert(p.density);
                 let frame = render(&volume, &s).unwrap();
                 let want = reference_projection(&volume, &s, maximum);
                 // f32 against f64: a grey level apart at most, but where a
@@ -433,6 +440,7 @@ fn rotated_projections_equal_a_double_precision_reading_of_the_same_samples() {
         3,
         "views along every axis: {principals:?}"
     );
+    assert!(densities.len() >= 3, "densities {densities:?}");
 }
 
 /// A composite frame's plan of a 12×9×7 anisotropic grid at a random

@@ -330,40 +330,47 @@ fn projections_of_separate_elements_merged_equal_one_process() {
                     0.0,
                 ),
             ] {
-                let s = RenderSettings {
-                    rotation_degrees: *rotation,
-                    blend,
-                    depth_cue,
-                    interpolation,
-                    image_size: [70, 60],
-                    threads: 1 + v % 2,
-                    ..RenderSettings::default()
-                };
-                let one = render(volume, &s).unwrap();
-                let p = plan(volume, &s).unwrap();
-                for elements in [1, 2, 3, 5] {
-                    let mut merged: Option<Vec<(f32, bool)>> = None;
-                    for r in (0..elements).rev() {
-                        let (own, slab) = slab_of(volume, &p, elements, r);
-                        let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
-                        let image = project_element(&grid, &p, grid_own).unwrap();
-                        match merged.as_mut() {
-                            None => merged = Some(image),
-                            Some(m) => merge_projection(&p, m, &image),
-                        }
+                // Fitted, and magnified: the intermediate image at 2 or more pixels a voxel.
+                for zoom in [None, Some(3.0)] {
+                    let s = RenderSettings {
+                        rotation_degrees: *rotation,
+                        blend,
+                        depth_cue,
+                        interpolation,
+                        image_size: [70, 60],
+                        zoom,
+                        threads: 1 + v % 2,
+                        ..RenderSettings::default()
+                    };
+                    let one = render(volume, &s).unwrap();
+                    let p = plan(volume, &s).unwrap();
+                    if let (Some(_), BlendStage::Projection(pp)) = (zoom, &p.blend) {
+                        assert!(pp.density >= 2, "view {rotation:?}: density {}", pp.density);
                     }
-                    let frame = finish_projection(&p, &merged.unwrap()).unwrap();
-                    assert_eq!(
+                    for elements in [1, 2, 3, 5] {
+                        let mut merged: Option<Vec<(f32, bool)>> = None;
+                        for r in (0..elements).rev() {
+                            let (own, slab) = slab_of(volume, &p, elements, r);
+                            let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
+                            let image = project_element(&grid, &p, grid_own).unwrap();
+                            match merged.as_mut() {
+                                None => merged = Some(image),
+                                Some(m) => merge_projection(&p, m, &image),
+                            }
+                        }
+                        let frame = finish_projection(&p, &merged.unwrap()).unwrap();
+                        assert_eq!(
                         (frame.image, frame.colour),
                         (one.image.clone(), one.colour.clone()),
-                        "view {rotation:?}, {elements} elements, cue {depth_cue}"
+                        "view {rotation:?}, {elements} elements, cue {depth_cue}, zoom {zoom:?}"
                     );
-                    checked += 1;
+                        checked += 1;
+                    }
                 }
             }
         }
     }
-    assert_eq!(checked, 2 * 4 * 3 * 4);
+    assert_eq!(checked, 2 * 4 * 3 * 2 * 4);
     let composite = RenderSettings {
         blend: Blend::Composite(Default::default()),
         ..RenderSettings::default()
