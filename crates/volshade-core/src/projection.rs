@@ -75,21 +75,106 @@ fn finish(reduction: Reduction, image: Vec<f32>, width: usize) -> Vec<(f32, bool
 
 /// One plane of a projection at density m: its place along each in-plane
 /// axis, its depth cue, and the fine columns U of the intermediate image
-/// that take one of its samples (some tap inside the plane, and the upper
-/// z tap owned when the a axis is z) with each one's lower tap a0 and the
-/// weight of a0 + 1.
+/// that take one of its samples: those with some tap inside the plane (and
+/// the upper z tap owned, when the a axis is z), from `first` on.
 struct DensePlane {
     k: usize,
+    along_a: Along,
     along_b: Along,
     cue: f32,
     first: usize,
-    taps: Vec<(isize, f32)>,
+    columns: usize,
+}
+
+/// A plane's taps along a for its fine columns: each column's two voxels
+/// (clamped into the row) and their weights (0 for a tap outside), and the
+/// weights' sum (exactly 1 where both taps are inside).
+#[derive(Default)]
+struct ColumnTaps {
+    at: Vec<[u32; 2]>,
+    weights: Vec<[f32; 2]>,
+    total: Vec<f32>,
+}
+
+impl ColumnTaps {
+    fn of(&mut self, pp: &DensePlane, na: usize) {
+        let (at, weights, total) = (&mut self.at, &mut self.weights, &mut self.total);
+        (at.clear(), weights.clear(), total.clear());
+        for u in pp.first..pp.first + pp.columns {
+            let (a0, wa) = pp.along_a.at(u);
+            let inside = |a: isize| (0..na as isize).contains(&a);
+            let w = [
+                if inside(a0) { 1.0 - wa } else { 0.0 },
+                if inside(a0 + 1) { wa } else { 0.0 },
+            ];
+            let clamp = |a: isize| a.clamp(0, na as isize - 1) as u32;
+            at.push([clamp(a0), clamp(a0 + 1)]);
+            weights.push(w);
+            total.push(if inside(a0) && inside(a0 + 1) {
+                1.0
+            } else {
+                w[0] + w[1]
+            });
+        }
+    }
+
+    /// Slice row `source` resampled at the plane's fine columns (its taps'
+    /// weighted sum; zeros for a row outside the plane).
+    fn resample(&self, source: Option<&[u8]>, out: &mut Vec<f32>) {
+        out.clear();
+        match source {
+            Some(row) => out.extend(self.at.iter().zip(&self.weights).map(
+                |(&[i0, i1], &[w0, w1])| {
+                    w0 * row[i0 as usize] as f32 + w1 * row[i1 as usize] as f32
+                },
+            )),
+            None => out.resize(self.at.len(), 0.0),
+        }
+    }
+}
+
+/// A plane's two slice rows b0 and b0 + 1, resampled at its fine columns,
+/// kept while the fine rows between them are taken.
+struct SliceRows {
+    lower_b: isize,
+    has: [bool; 2],
+    rows: [Vec<f32>; 2],
+}
+
+impl SliceRows {
+    fn new() -> Self {
+        SliceRows {
+            lower_b: isize::MIN,
+            has: [false; 2],
+            rows: [Vec::new(), Vec::new()],
+        }
+    }
+
+    /// Hold rows b0 and b0 + 1 (`fill(b, row)`: slice row b resampled
+    /// into `row`, false if the plane has no row b): moving on by one row
+    /// resamples only the new one.
+    fn hold(&mut self, b0: isize, mut fill: impl FnMut(isize, &mut Vec<f32>) -> bool) {
+        if self.lower_b == b0 {
+            return;
+        }
+        if self.lower_b == b0 - 1 {
+            self.rows.swap(0, 1);
+            self.has[0] = self.has[1];
+        } else {
+            self.has[0] = fill(b0, &mut self.rows[0]);
+        }
+        self.has[1] = fill(b0 + 1, &mut self.rows[1]);
+        self.lower_b = b0;
+    }
 }
 
 /// [`project_by`] at density m > 1: fine pixel (U, V) meets plane k at
 /// in-plane voxel coordinates (U / m − offset_a(k), V / m − offset_b(k)),
 /// its four taps and weights its own; the same rule of taps inside, of
-/// ownership and of the reduction as at one pixel a voxel.
+/// ownership and of the reduction as at one pixel a voxel. Bilinear is
+/// separable: each slice row is resampled once at the plane's fine columns
+/// and each fine row blends two of those, with one weight for the row, in
+/// a pass that vectorises.
 fn project_dense<const R: u8>(
     plan: &FramePlan,
     p: &ProjectionPlan,
@@ -118,6 +203,7 @@ fn project_dense<const R: u8>(
     let far = (np.max(2) - 1) as f32;
     let nz = plan.dims[2] as isize;
     let owns = |z1: isize| own.contains(&(z1.clamp(0, nz - 1) as usize));
+    let level = plan.cpu;
     let planes: Vec<DensePlane> = coarse
         .planes(np)
         .enumerate()
@@ -125,27 +211,22 @@ fn project_dense<const R: u8>(
         .map(|(order, k)| {
             let o = [0, 1].map(|i| coarse.offset[i] - coarse.shear[i] * k as f64);
             let along_a = Along::new(o[0], m);
-            let mut first = read_low[0];
-            let mut taps = Vec::new();
-            for u in read_low[0]..read_high[0] {
-                let (a0, wa) = along_a.at(u);
-                let inside = (-1..na as isize).contains(&a0);
-                if inside && (coarse.a != 2 || owns(a0 + 1)) {
-                    if taps.is_empty() {
-                        first = u;
-                    }
-                    taps.push((a0, wa));
-                } else if !taps.is_empty() {
-                    // a0 grows with U: no column after this one takes a sample.
-                    break;
-                }
-            }
+            // a0 grows with U: the columns that take a sample are a run.
+            let takes = |u: usize| {
+                let (a0, _) = along_a.at(u);
+                (-1..na as isize).contains(&a0) && (coarse.a != 2 || owns(a0 + 1))
+            };
+            let first = (read_low[0]..read_high[0])
+                .find(|&u| takes(u))
+                .unwrap_or(read_high[0]);
+            let columns = (first..read_high[0]).take_while(|&u| takes(u)).count();
             DensePlane {
                 k,
+                along_a,
                 along_b: Along::new(o[1], m),
                 cue: 1.0 - p.depth_cue * order as f32 / far,
                 first,
-                taps,
+                columns,
             }
         })
         .collect();
@@ -153,115 +234,84 @@ fn project_dense<const R: u8>(
     processing_elements::for_each_band(plan.threads, rows, stride, |first_row, band| {
         let first_row = first_row + read_low[1];
         let band_rows = band.len() / stride;
-        // A fine row's sums and weights along a from its two slice rows,
-        // tap a at a + 1 (zero beyond both ends).
-        let (mut sums, mut weights) = (vec![0f32; na + 2], vec![0f32; na + 2]);
-        // Fine row r of the band from plane pp's slice rows b0 and b0 + 1
-        // (`source`: their voxels along a, none outside the plane).
-        let mut take = |pp: &DensePlane, r: usize, wb: f32, source: [Option<&[u8]>; 2]| {
-            let full = match source {
-                [Some(r0), Some(r1)] => {
-                    for ((s, &v0), &v1) in sums[1..=na].iter_mut().zip(r0).zip(r1) {
-                        *s = v0 as f32 + wb * (v1 as f32 - v0 as f32);
-                    }
-                    weights[1..=na].fill(1.0);
-                    true
-                }
-                [Some(r), None] | [None, Some(r)] => {
-                    let w = if source[0].is_some() { 1.0 - wb } else { wb };
-                    for (s, &v) in sums[1..=na].iter_mut().zip(r) {
-                        *s = w * v as f32;
-                    }
-                    weights[1..=na].fill(w);
-                    false
-                }
-                [None, None] => return,
-            };
-            let line = &mut band[r * stride..(r + 1) * stride];
-            let (row, counts) = line.split_at_mut(width);
-            let row = &mut row[pp.first..pp.first + pp.taps.len()];
-            let mut counts = counts.get_mut(pp.first..pp.first + pp.taps.len());
-            for (i, (out, &(a0, wa))) in row.iter_mut().zip(&pp.taps).enumerate() {
-                let t = (a0 + 1) as usize;
-                let sum = (1.0 - wa) * sums[t] + wa * sums[t + 1];
-                let value = if full && a0 >= 0 && (a0 as usize) + 1 < na {
-                    sum
-                } else {
-                    let weight = (1.0 - wa) * weights[t] + wa * weights[t + 1];
-                    // A sample more than half outside the plane is no sample.
-                    if weight < 0.5 {
-                        continue;
-                    }
-                    sum / weight
-                };
-                let value = pp.cue * value;
-                *out = match reduction {
-                    Reduction::Maximum => out.max(value),
-                    Reduction::Minimum => out.min(value),
-                    Reduction::Average => *out + value,
-                };
-                if let Some(n) = counts.as_mut().and_then(|c| c.get_mut(i)) {
-                    *n += 1.0;
-                }
-            }
-        };
         // The slice rows fine row V of plane pp samples, if it samples the
         // plane: its lower tap b0 and the weight of b0 + 1.
         let rows_of = |pp: &DensePlane, v: usize| -> Option<(isize, f32)> {
             let (b0, wb) = pp.along_b.at(v);
             ((-1..nb as isize).contains(&b0) && (coarse.b != 2 || owns(b0 + 1))).then_some((b0, wb))
         };
+        // Fine row r of the band from plane pp's two held slice rows.
+        let mut take = |pp: &DensePlane, r: usize, wb: f32, held: &SliceRows, taps: &ColumnTaps| {
+            let c = [
+                if held.has[0] { 1.0 - wb } else { 0.0 },
+                if held.has[1] { wb } else { 0.0 },
+            ];
+            let row_weight = if held.has == [true; 2] {
+                1.0
+            } else {
+                c[0] + c[1]
+            };
+            let line = &mut band[r * stride..(r + 1) * stride];
+            let (row, counts) = line.split_at_mut(width);
+            let span = pp.first..pp.first + pp.columns;
+            let counts = counts.get_mut(span.clone()).unwrap_or_default();
+            crate::simd::vectorised(
+                level,
+                #[inline(always)]
+                || {
+                    reduce_row::<R>(
+                        &mut row[span],
+                        counts,
+                        [&held.rows[0], &held.rows[1]],
+                        c,
+                        &taps.total,
+                        row_weight,
+                        pp.cue,
+                    )
+                },
+            );
+        };
+        let mut taps = ColumnTaps::default();
         if coarse.principal == 0 {
             // Along x a slice row (x, ·, z) runs across the stream with a
             // stride of a scanline: the z planes in turn (as at one pixel a
-            // voxel), each plane's columns b0 and b0 + 1 gathered once a
-            // band, and every fine row of the band between them taken.
-            let gather = |column: &mut [u8], k: usize, b: isize| -> bool {
+            // voxel), each plane's rows b1 − 1 and b1 held while its fine
+            // rows between them are taken.
+            let gather = |column: &mut Vec<u8>, k: usize, b: isize| -> bool {
                 if !(0..nb as isize).contains(&b) {
                     return false;
                 }
                 let base = k * sp + b as usize * sb - held;
-                for (a, out) in column.iter_mut().enumerate() {
-                    *out = voxels[base + a * sa];
-                }
+                column.clear();
+                column.extend((0..na).map(|a| voxels[base + a * sa]));
                 true
             };
-            // Per plane: its next fine row, and its two gathered columns
-            // (b of the lower, whether each is inside).
-            let mut state: Vec<(usize, isize, [bool; 2], [Vec<u8>; 2])> = planes
+            let all_taps: Vec<ColumnTaps> = planes
                 .iter()
-                .map(|_| (0, isize::MIN, [false; 2], [vec![0u8; na], vec![0u8; na]]))
+                .map(|pp| {
+                    let mut t = ColumnTaps::default();
+                    t.of(pp, na);
+                    t
+                })
                 .collect();
+            let mut state: Vec<(usize, SliceRows)> =
+                planes.iter().map(|_| (0, SliceRows::new())).collect();
+            let mut column = Vec::with_capacity(na);
             for b1 in 0..=nb as isize {
-                for (pp, (next, lower, has, columns)) in planes.iter().zip(&mut state) {
+                for ((pp, taps), (next, held)) in planes.iter().zip(&all_taps).zip(&mut state) {
                     while *next < band_rows {
                         let v = first_row + *next;
-                        let Some((b0, wb)) = rows_of(pp, v) else {
-                            if pp.along_b.at(v).0 >= b1 {
-                                break;
-                            }
-                            *next += 1;
-                            continue;
-                        };
+                        let (b0, wb) = pp.along_b.at(v);
                         if b0 >= b1 {
                             break;
                         }
-                        if b0 == b1 - 1 {
-                            if *lower != b0 {
-                                if *lower == b0 - 1 {
-                                    columns.swap(0, 1);
-                                    has[0] = has[1];
-                                } else {
-                                    has[0] = gather(&mut columns[0], pp.k, b0);
-                                }
-                                has[1] = gather(&mut columns[1], pp.k, b1);
-                                *lower = b0;
-                            }
-                            let source = [
-                                has[0].then_some(&columns[0][..]),
-                                has[1].then_some(&columns[1][..]),
-                            ];
-                            take(pp, *next, wb, source);
+                        if b0 == b1 - 1 && rows_of(pp, v).is_some() {
+                            held.hold(b0, |b, row| {
+                                let has = gather(&mut column, pp.k, b);
+                                taps.resample(has.then_some(&column[..]), row);
+                                has
+                            });
+                            take(pp, *next, wb, held, taps);
                         }
                         *next += 1;
                     }
@@ -269,23 +319,77 @@ fn project_dense<const R: u8>(
             }
             return;
         }
+        let mut kept = SliceRows::new();
         for pp in &planes {
+            taps.of(pp, na);
+            kept.lower_b = isize::MIN;
+            // Along z or y a slice row is contiguous in the stream.
+            let fill = |b: isize, row: &mut Vec<f32>| {
+                let source = (0..nb as isize).contains(&b).then(|| {
+                    let base = pp.k * sp + b as usize * sb - held;
+                    &voxels[base..base + na]
+                });
+                taps.resample(source, row);
+                source.is_some()
+            };
             for r in 0..band_rows {
                 let Some((b0, wb)) = rows_of(pp, first_row + r) else {
                     continue;
                 };
-                // Along z or y a slice row is contiguous in the stream.
-                let slice = |b: isize| {
-                    (0..nb as isize).contains(&b).then(|| {
-                        let base = pp.k * sp + b as usize * sb - held;
-                        &voxels[base..base + na]
-                    })
-                };
-                take(pp, r, wb, [slice(b0), slice(b0 + 1)]);
+                kept.hold(b0, fill);
+                take(pp, r, wb, &kept, &taps);
             }
         }
     });
     finish(reduction, image, width)
+}
+
+/// One fine row's samples of a plane (`rows`: its two slice rows resampled
+/// at the row's columns, blended by `c`; `total`: each column's weight
+/// along a, `row_weight` the row's along b) reduced into `row` (and an
+/// average's `counts`): a sample whose taps inside weigh less than a half
+/// is none; one whose taps are all inside is the blend itself.
+#[inline(always)]
+fn reduce_row<const R: u8>(
+    row: &mut [f32],
+    counts: &mut [f32],
+    rows: [&[f32]; 2],
+    c: [f32; 2],
+    total: &[f32],
+    row_weight: f32,
+    cue: f32,
+) {
+    let reduction = reduction_of::<R>();
+    let n = row.len();
+    let (lower, upper, total) = (&rows[0][..n], &rows[1][..n], &total[..n]);
+    for i in 0..n {
+        let sum = c[0] * lower[i] + c[1] * upper[i];
+        let weight = total[i] * row_weight;
+        let value = cue * if weight == 1.0 { sum } else { sum / weight };
+        if weight >= 0.5 {
+            let out = &mut row[i];
+            match reduction {
+                Reduction::Maximum => {
+                    if value > *out {
+                        *out = value
+                    }
+                }
+                Reduction::Minimum => {
+                    if value < *out {
+                        *out = value
+                    }
+                }
+                Reduction::Average => *out += value,
+            }
+        }
+    }
+    if R == AVERAGE {
+        for ((n, &t), _) in counts.iter_mut().zip(total).zip(0..n) {
+            if t * row_weight >= 0.5 {
+                *n += 1.0;
+            }
+        }
+    }
 }
 
 /// [`project`] for the reduction `R`.

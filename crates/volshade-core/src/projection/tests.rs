@@ -8,6 +8,7 @@ use crate::frame_plan::{plan, Blend, BlendStage, RenderSettings};
 use crate::image_resampling::CoveredImage;
 use crate::render::{render, run, Source};
 use crate::shear_warp::Reduction;
+use crate::simd::CpuLevel;
 use crate::transfer_function::ColourMap;
 use crate::volume::Volume;
 
@@ -183,25 +184,33 @@ fn magnified_projections_take_the_fields_extremes_between_the_voxels() {
     }
 }
 
-/// The dense pass gives the same bytes on any thread count, for every
-/// reduction and every principal axis.
+/// The dense pass gives the scalar build's bytes on any thread count and
+/// at every CPU level, for every reduction and every principal axis.
 #[test]
-fn dense_projections_are_the_same_bytes_on_any_thread_count() {
+fn dense_projections_are_the_same_bytes_on_any_thread_count_and_cpu_level() {
     let volume = ring(false);
     for reduction in Reduction::ALL {
         for degrees in [[10.0, 5.0, 0.0], [0.0, 80.0, 10.0], [75.0, 0.0, 20.0]] {
             let s = RenderSettings {
                 image_size: [90, 70],
                 threads: 1,
+                cpu: Some(CpuLevel::Scalar),
                 ..settings(*reduction, 3.5, degrees)
             };
             let one = render(&volume, &s).unwrap();
-            for threads in [2, 3, 7] {
-                let many = render(&volume, &RenderSettings { threads, ..s }).unwrap();
-                assert_eq!(
-                    one.image, many.image,
-                    "{reduction:?} {degrees:?} {threads} threads"
-                );
+            for threads in [1, 2, 3, 7] {
+                for cpu in CpuLevel::available() {
+                    let s = RenderSettings {
+                        threads,
+                        cpu: Some(cpu),
+                        ..s
+                    };
+                    let many = render(&volume, &s).unwrap();
+                    assert_eq!(
+                        one.image, many.image,
+                        "{reduction:?} {degrees:?} {threads} threads at {cpu:?}"
+                    );
+                }
             }
         }
     }
