@@ -99,7 +99,9 @@ struct ColumnTaps {
 impl ColumnTaps {
     fn of(&mut self, pp: &DensePlane, na: usize) {
         let (at, weights, total) = (&mut self.at, &mut self.weights, &mut self.total);
-        (at.clear(), weights.clear(), total.clear());
+        at.clear();
+        weights.clear();
+        total.clear();
         for u in pp.first..pp.first + pp.columns {
             let (a0, wa) = pp.along_a.at(u);
             let inside = |a: isize| (0..na as isize).contains(&a);

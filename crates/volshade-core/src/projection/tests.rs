@@ -23,9 +23,9 @@ const SIGMA: f64 = 1.1;
 fn ring_at(q: [f64; 3]) -> f64 {
     // The ring's plane has normal (0.3, 0.2, 1) normalised.
     let n = {
-        let v = [0.3, 0.2, 1.0];
-        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) as f64;
-        v.map(|x: f64| x / l.sqrt())
+        let v: [f64; 3] = [0.3, 0.2, 1.0];
+        let l = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        v.map(|x| x / l.sqrt())
     };
     let d: [f64; 3] = std::array::from_fn(|c| q[c] - CENTRE[c]);
     let along = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
