@@ -781,6 +781,52 @@ pub(crate) fn gradient_at<const E: u8>(
     }
 }
 
+/// [`gradient_at`] on the stored grid of a thick-slice volume: the
+/// neighbours along `axis` `step` voxels away (the stored planes either
+/// side of a stored voxel of the resampled grid, `step` its planes per
+/// slice), the others adjacent; zero outside the grid. The component along
+/// the axis is per `step` voxels of the resampled grid.
+pub(crate) fn gradient_at_spaced<const E: u8>(
+    volume: &Volume,
+    kernel: &Kernel,
+    voxel: [usize; 3],
+    axis: usize,
+    step: usize,
+) -> [i32; 3] {
+    let dims = volume.dims();
+    let (voxels, o) = (volume.voxels(), volume.held_offset());
+    let mut spacing = [1isize; 3];
+    spacing[axis] = step as isize;
+    let fetch = |d: [isize; 3]| -> u8 {
+        let c: [isize; 3] = std::array::from_fn(|a| voxel[a] as isize + d[a] * spacing[a]);
+        if (0..3).all(|a| (0..dims[a] as isize).contains(&c[a])) {
+            let [x, y, z] = c.map(|v| v as usize);
+            voxels[x + dims[0] * (y + dims[1] * z) - o]
+        } else {
+            0
+        }
+    };
+    if E == SEPARABLE {
+        let n: [u8; 125] = std::array::from_fn(|i| {
+            fetch([
+                (i % 5) as isize - 2,
+                (i / 5 % 5) as isize - 2,
+                (i / 25) as isize - 2,
+            ])
+        });
+        separable_of(&n, kernel)
+    } else {
+        let n: [u8; 27] = std::array::from_fn(|i| {
+            fetch([
+                (i % 3) as isize - 1,
+                (i / 3 % 3) as isize - 1,
+                (i / 9) as isize - 1,
+            ])
+        });
+        gradient_of::<E>(&n, kernel)
+    }
+}
+
 #[inline(always)]
 pub(crate) fn gradient_of<const E: u8>(n: &[u8; 27], kernel: &Kernel) -> [i32; 3] {
     let window = CubicWindow::new(&n[0..9], &n[9..18], &n[18..27], [1, 1]);

@@ -28,6 +28,9 @@
 //! the estimator's gradients of the cell's eight voxels interpolated
 //! trilinearly, through the frame's own shading stage (table or double
 //! precision), so the light, the table and the estimator are the frame's.
+//! On a thick-slice grid the gradients are the stored grid's, interpolated
+//! across the slices (the inserted planes' own differences step at every
+//! slice: terraces).
 //!
 //! Silhouettes: a pixel whose centre ray's hit or miss differs from a
 //! neighbour's is covered by the fraction of a 3 × 3 grid of sub-pixel
@@ -41,7 +44,9 @@
 
 use crate::control_unit::EMPTY;
 use crate::frame_plan::{FramePlan, SurfaceRays};
-use crate::gradient_calculator::{gradient_at, Kernel, CENTRAL, CUBIC, SEPARABLE, SIDES};
+use crate::gradient_calculator::{
+    gradient_at, gradient_at_spaced, Kernel, CENTRAL, CUBIC, SEPARABLE, SIDES,
+};
 use crate::image_resampling::CoveredImage;
 use crate::processing_elements;
 use crate::shading::{Shade, Shader};
@@ -133,15 +138,22 @@ struct Tracer<'a> {
     /// the pixel's own front's.
     fronts: Vec<[f64; 3]>,
     gradient: fn(&Volume, &Kernel, [usize; 3]) -> [i32; 3],
+    /// A thick-slice grid's inserted planes: the axis, the planes per
+    /// stored slice, and the estimator on the stored grid.
+    thick: Option<(usize, usize, SpacedGradient)>,
 }
+
+/// The estimator's gradient on the stored grid of a resampled one.
+type SpacedGradient = fn(&Volume, &Kernel, [usize; 3], usize, usize) -> [i32; 3];
 
 impl<'a> Tracer<'a> {
     fn new(plan: &'a FramePlan, rays: &'a SurfaceRays, grid: &'a Volume, keys: &[u64]) -> Self {
-        let gradient = match plan.estimator.id() {
-            CENTRAL => gradient_at::<CENTRAL>,
-            CUBIC => gradient_at::<CUBIC>,
-            SIDES => gradient_at::<SIDES>,
-            _ => gradient_at::<SEPARABLE>,
+        type Gradient = fn(&Volume, &Kernel, [usize; 3]) -> [i32; 3];
+        let (gradient, spaced): (Gradient, SpacedGradient) = match plan.estimator.id() {
+            CENTRAL => (gradient_at::<CENTRAL>, gradient_at_spaced::<CENTRAL>),
+            CUBIC => (gradient_at::<CUBIC>, gradient_at_spaced::<CUBIC>),
+            SIDES => (gradient_at::<SIDES>, gradient_at_spaced::<SIDES>),
+            _ => (gradient_at::<SEPARABLE>, gradient_at_spaced::<SEPARABLE>),
         };
         Tracer {
             plan,
@@ -149,6 +161,7 @@ impl<'a> Tracer<'a> {
             grid,
             fronts: fronts(plan.base_size, rays.reach, keys),
             gradient,
+            thick: plan.resample.map(|r| (r.axis, r.factor, spaced)),
         }
     }
 
@@ -335,19 +348,31 @@ impl<'a> Tracer<'a> {
     }
 
     /// The shade at surface point `p`: the cell's eight gradients
-    /// interpolated trilinearly, through the frame's shader.
+    /// interpolated trilinearly, through the frame's shader. On a grid with
+    /// inserted planes the cell is the stored grid's (its corners on the
+    /// stored slices either side, the estimator's gradients there on the
+    /// stored grid), so the shade varies smoothly across the slices rather
+    /// than stepping at each: the estimator on the inserted planes would
+    /// difference linear blends, a gradient constant between two slices
+    /// that jumps at every slice.
     fn shade<S: Shade>(&self, shader: &mut S, cache: &mut GradientCache, p: [f64; 3]) -> u8 {
         let dims = self.grid.dims();
-        let base = p.map(f64::floor);
-        let t = [0, 1, 2].map(|a| p[a] - base[a]);
+        let mut base = p.map(f64::floor);
+        // The corners' distance along each axis (the gradient's scale).
+        let mut side = [1usize; 3];
+        if let Some((axis, k, _)) = self.thick {
+            let slices = (dims[axis] - 1) / k;
+            let j = (p[axis] / k as f64)
+                .floor()
+                .clamp(0.0, slices.saturating_sub(1) as f64);
+            base[axis] = j * k as f64;
+            side[axis] = k;
+        }
+        let t = [0, 1, 2].map(|a| (p[a] - base[a]) / side[a] as f64);
         let b = base.map(|v| v as i64);
         let mut g = [0.0f64; 3];
         for corner in 0..8 {
-            let c = [
-                b[0] + (corner & 1),
-                b[1] + ((corner >> 1) & 1),
-                b[2] + ((corner >> 2) & 1),
-            ];
+            let c: [i64; 3] = std::array::from_fn(|a| b[a] + ((corner >> a) & 1) * side[a] as i64);
             let weight: f64 = (0..3)
                 .map(|a| {
                     if (corner >> a) & 1 == 1 {
@@ -365,10 +390,13 @@ impl<'a> Tracer<'a> {
             let slot = GradientCache::slot(index);
             if cache.tags[slot] != index {
                 cache.tags[slot] = index;
-                cache.gradients[slot] = (self.gradient)(self.grid, &self.plan.kernel, voxel);
+                cache.gradients[slot] = match self.thick {
+                    Some((axis, k, spaced)) => spaced(self.grid, &self.plan.kernel, voxel, axis, k),
+                    None => (self.gradient)(self.grid, &self.plan.kernel, voxel),
+                };
             }
             for a in 0..3 {
-                g[a] += weight * cache.gradients[slot][a] as f64;
+                g[a] += weight * cache.gradients[slot][a] as f64 / side[a] as f64;
             }
         }
         let nearest: [usize; 3] = std::array::from_fn(|a| {

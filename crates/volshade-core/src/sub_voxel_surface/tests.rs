@@ -11,6 +11,7 @@ use crate::frame_plan::{
 use crate::lighting::LightingModel;
 use crate::render::render;
 use crate::simd::CpuLevel;
+use crate::volume::Volume;
 use crate::voxeliser::GeneratedVolume;
 
 /// The light: `--light view:-0.4,0.5,1 --ambient 0.1 --diffuse 0.75
@@ -44,7 +45,23 @@ fn sphere_errors(size: usize, radius: f64, zoom: f64, surface: SurfaceDetail) ->
         zoom: Some(zoom),
         ..lit(surface)
     };
-    let frame = render(&volume, &settings).unwrap();
+    let centre = [(size as f64 - 1.0) / 2.0; 3];
+    let (silhouette, shading, _) = errors(&volume, centre, radius, &settings);
+    (silhouette, shading)
+}
+
+/// (mean silhouette error in mm, mean shading error in grey levels inside
+/// the silhouette, and its banding: the RMS over the image's rows of each
+/// row's mean signed error) of `settings`' frame of a sphere of `radius`
+/// mm whose centre is voxel `centre` (indices of `volume`'s stored grid).
+fn errors(
+    volume: &Volume,
+    centre: [f64; 3],
+    radius: f64,
+    settings: &RenderSettings,
+) -> (f64, f64, f64) {
+    let zoom = settings.zoom.unwrap();
+    let frame = render(volume, settings).unwrap();
     // Coverage alone: every hit shaded 255.
     let flat = RenderSettings {
         lighting: LightingModel {
@@ -53,15 +70,16 @@ fn sphere_errors(size: usize, radius: f64, zoom: f64, surface: SurfaceDetail) ->
             specular: 0.0,
             ..settings.lighting
         },
-        ..settings
+        ..*settings
     };
-    let coverage = render(&volume, &flat).unwrap();
-    let p = plan(&volume, &settings).unwrap();
+    let coverage = render(volume, &flat).unwrap();
+    let p = plan(volume, settings).unwrap();
     let Lights::One(lighting) = &p.lights else {
         panic!("one light")
     };
-    // Where the centre lands in the output image, and pixels per voxel.
-    let centre = [(size as f64 - 1.0) / 2.0; 3];
+    // Where the centre lands in the output image (the plan's grid may hold
+    // inserted planes), and pixels per mm.
+    let centre = p.resample.map_or(centre, |r| r.scale(centre));
     let one = crate::axonometric_projection::ONE as f64;
     let base: Vec<f64> = (0..2)
         .map(|out| {
@@ -78,6 +96,7 @@ fn sphere_errors(size: usize, radius: f64, zoom: f64, surface: SurfaceDetail) ->
     assert!((p.scale - zoom).abs() < 1e-9);
     let r = radius * zoom;
     let (mut area_error, mut shade_error, mut inside) = (0.0, 0.0, 0usize);
+    let mut rows = vec![(0.0, 0usize); h];
     for y in 0..h {
         for x in 0..w {
             let i = x + w * y;
@@ -99,19 +118,36 @@ fn sphere_errors(size: usize, radius: f64, zoom: f64, surface: SurfaceDetail) ->
             let d = (dx * dx + dy * dy).sqrt();
             if d + 2.0 < r {
                 let (u, v) = (dx / zoom, dy / zoom);
-                let normal = [
+                // The normal in view coordinates, then in the volume's
+                // (view = R · physical), where the frame's lighting is.
+                let view = [
                     u / radius,
                     v / radius,
                     -(radius * radius - u * u - v * v).sqrt() / radius,
                 ];
+                let r = p.rotation;
+                let normal: [f64; 3] =
+                    std::array::from_fn(|c| (0..3).map(|k| r[k][c] * view[k]).sum());
                 let want = lighting.shade_normal(normal) as f64;
                 shade_error += (frame.image.pixels[i] as f64 - want).abs();
+                rows[y].0 += frame.image.pixels[i] as f64 - want;
+                rows[y].1 += 1;
                 inside += 1;
             }
         }
     }
     let perimeter = 2.0 * std::f64::consts::PI * r;
-    (area_error / perimeter / zoom, shade_error / inside as f64)
+    let rows: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.1 >= 20)
+        .map(|r| r.0 / r.1 as f64)
+        .collect();
+    let banding = (rows.iter().map(|m| m * m).sum::<f64>() / rows.len() as f64).sqrt();
+    (
+        area_error / perimeter / zoom,
+        shade_error / inside as f64,
+        banding,
+    )
 }
 
 #[test]
@@ -133,6 +169,76 @@ fn the_sphere_at_zoom_4_6_has_its_exact_silhouette_and_shading() {
     let (silhouette, shading) = sphere_errors(128, 50.0, 4.6, SurfaceDetail::SubVoxel);
     assert!(silhouette <= 0.15, "silhouette error {silhouette:.3} voxel");
     assert!(shading <= 1.5, "shading error {shading:.2} grey levels");
+}
+
+/// A sphere of radius 20 mm as a scanner with 1 × 1 × `slice` mm voxels
+/// records it: each voxel's grey the fraction of its box inside the sphere
+/// (4 × 4 × 8 points), its centre off the grid.
+fn thick_sphere(slice: f64) -> (Volume, [f64; 3]) {
+    let n = 56;
+    let nz = (n as f64 / slice).ceil() as usize;
+    let centre_mm = [27.3, 27.6, 27.9];
+    let volume = Volume::from_fn([n, n, nz], [1.0, 1.0, slice], |x, y, z| {
+        let mut inside = 0;
+        for i in 0..4 * 4 * 8 {
+            let offset = [
+                (i % 4) as f64 / 4.0,
+                (i / 4 % 4) as f64 / 4.0,
+                (i / 16) as f64 / 8.0,
+            ];
+            let q = [
+                x as f64 - 0.375 + offset[0],
+                y as f64 - 0.375 + offset[1],
+                (z as f64 - 0.4375 + offset[2]) * slice,
+            ];
+            let r2: f64 = (0..3).map(|a| (q[a] - centre_mm[a]).powi(2)).sum();
+            inside += (r2 < 400.0) as u32;
+        }
+        (255.0 * inside as f64 / 128.0).round() as u8
+    })
+    .unwrap();
+    let centre = [centre_mm[0], centre_mm[1], centre_mm[2] / slice];
+    (volume, centre)
+}
+
+/// Thick slices, seen from the side with the slices along the image's rows
+/// (and turned 35° in the image): the planes the interpolator inserts are
+/// shaded from the stored grid's gradients interpolated across the slices,
+/// so the shade keeps no terraces. Measured: mean errors 0.29–0.72 grey
+/// levels and banding (the RMS of each row's mean error) 1.3 and 2.5 at 3
+/// and 5 mm slices; the estimator on the inserted planes, which stepped at
+/// every slice, gave 0.85–3.0 and 3.9.
+#[test]
+fn thick_slices_shade_without_terraces_at_every_slice() {
+    let settings = |rotation: [f64; 3]| RenderSettings {
+        zoom: Some(6.0),
+        threshold: 128,
+        rotation_degrees: rotation,
+        ..lit(SurfaceDetail::SubVoxel)
+    };
+    for slice in [1.0, 3.0, 5.0] {
+        let (volume, centre) = thick_sphere(slice);
+        for rotation in [[90.0, 0.0, 0.0], [90.0, 0.0, 35.0]] {
+            let s = settings(rotation);
+            let p = plan(&volume, &s).unwrap();
+            let asked = (slice > 1.0).then_some((2, slice as usize));
+            assert_eq!(p.resample.map(|r| (r.axis, r.factor)), asked);
+            let (silhouette, shading, banding) = errors(&volume, centre, 20.0, &s);
+            eprintln!(
+                "{slice} mm slices, {rotation:?}: silhouette {silhouette:.3} mm, shading {shading:.2}, banding {banding:.2}"
+            );
+            assert!(
+                silhouette <= 0.05 * slice.max(3.0),
+                "{slice} mm: silhouette {silhouette:.3} mm"
+            );
+            // Banding where the rows run along the slices.
+            let rows_along_slices = rotation[2] == 0.0;
+            assert!(
+                shading <= 0.16 * slice && (!rows_along_slices || banding <= 0.6 * slice),
+                "{slice} mm slices, {rotation:?}: shading error {shading:.2}, banding {banding:.2}"
+            );
+        }
+    }
 }
 
 #[test]
