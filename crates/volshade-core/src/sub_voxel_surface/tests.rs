@@ -335,3 +335,161 @@ fn frames_the_stage_cannot_shade_keep_the_voxel_surface() {
     .unwrap();
     assert_eq!(render(&volume, &lit).unwrap().image, voxel.image);
 }
+
+/// (mean silhouette error in voxels, mean shading error in grey levels two
+/// pixels or more inside the silhouette) of a frame of the generated
+/// `solid` (spacing 1) against the solid itself: each output pixel's ray
+/// (the plan's projection inverted here) meets the exact surface by sphere
+/// tracing its exact distance; a pixel's exact coverage is the fraction of
+/// 4 × 4 sub-pixel rays that meet it (traced only near the silhouette), and
+/// its shade the lighting of the exact normal there. The silhouette's length
+/// is the sub-pixel hit grids' transitions × π/4 (its mean over
+/// orientations) / 3 (the gaps within a pixel's row of four): on the sphere
+/// this gives the analytic disc's errors to 2 %.
+fn solid_errors(spec: &str, settings: &RenderSettings) -> (f64, f64) {
+    let generated = GeneratedVolume::parse(spec).unwrap();
+    let volume = generated.voxelise(2).unwrap();
+    let frame = render(&volume, settings).unwrap();
+    let flat = RenderSettings {
+        lighting: LightingModel {
+            ambient: 1.0,
+            diffuse: 0.0,
+            specular: 0.0,
+            ..settings.lighting
+        },
+        ..*settings
+    };
+    let coverage = render(&volume, &flat).unwrap();
+    let p = plan(&volume, settings).unwrap();
+    let Lights::One(lighting) = &p.lights else {
+        panic!("one light")
+    };
+    let one = crate::axonometric_projection::ONE as f64;
+    // (X, Y, D) = o + M·q: the projection of voxel q, inverted.
+    let m: [[f64; 3]; 3] =
+        std::array::from_fn(|out| std::array::from_fn(|a| p.projection.step[a][out] as f64 / one));
+    let o = p.projection.origin.map(|v| v as f64 / one);
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    let inverse: [[f64; 3]; 3] = std::array::from_fn(|a| {
+        std::array::from_fn(|out| {
+            let (r1, r2) = ((out + 1) % 3, (out + 2) % 3);
+            let (k1, k2) = ((a + 1) % 3, (a + 2) % 3);
+            (m[r1][k1] * m[r2][k2] - m[r1][k2] * m[r2][k1]) / det
+        })
+    });
+    let [w, h] = p.image_size;
+    let [bw, bh] = p.base_size.map(|v| v as f64);
+    let mag = p.magnification;
+    let shape = generated.shape;
+    let dims = volume.dims();
+    // The first point where the ray through output position (x, y) meets
+    // the solid, if it does.
+    let hit = |x: f64, y: f64| -> Option<[f64; 3]> {
+        let out = [
+            bw / 2.0 + (x - w as f64 / 2.0) / mag,
+            bh / 2.0 + (y - h as f64 / 2.0) / mag,
+        ];
+        let at = |d: f64| -> [f64; 3] {
+            let v = [out[0] - o[0], out[1] - o[1], d - o[2]];
+            std::array::from_fn(|a| (0..3).map(|k| inverse[a][k] * v[k]).sum())
+        };
+        // One unit of depth moves the point this far (voxels).
+        let per_depth = (0..3).map(|a| inverse[a][2].powi(2)).sum::<f64>().sqrt();
+        let span = dims.iter().map(|&n| n as f64).sum::<f64>() / per_depth;
+        let mut d = -span;
+        while d < span {
+            let q = at(d);
+            let distance = shape.distance_bound(q);
+            if distance < 1e-7 {
+                return Some(q);
+            }
+            d += distance / per_depth;
+        }
+        None
+    };
+    let (mut shade_error, mut inside) = (0.0, 0usize);
+    let centres: Vec<Option<[f64; 3]>> = (0..w * h)
+        .map(|i| hit((i % w) as f64 + 0.5, (i / w) as f64 + 0.5))
+        .collect();
+    let (mut area_error, mut transitions) = (0.0, 0usize);
+    let near_edge = |x: usize, y: usize, reach: usize| {
+        let here = centres[x + w * y].is_some();
+        (y.saturating_sub(reach)..(y + reach + 1).min(h)).any(|yy| {
+            (x.saturating_sub(reach)..(x + reach + 1).min(w))
+                .any(|xx| centres[xx + w * yy].is_some() != here)
+        })
+    };
+    for y in 0..h {
+        for x in 0..w {
+            let i = x + w * y;
+            let exact = if near_edge(x, y, 1) {
+                let n = 4;
+                let grid: Vec<bool> = (0..n * n)
+                    .map(|s| {
+                        let sx = x as f64 + ((s % n) as f64 + 0.5) / n as f64;
+                        let sy = y as f64 + ((s / n) as f64 + 0.5) / n as f64;
+                        hit(sx, sy).is_some()
+                    })
+                    .collect();
+                for s in 0..n * n {
+                    if s % n + 1 < n && grid[s] != grid[s + 1] {
+                        transitions += 1;
+                    }
+                    if s + n < n * n && grid[s] != grid[s + n] {
+                        transitions += 1;
+                    }
+                }
+                grid.iter().filter(|&&g| g).count() as f64 / (n * n) as f64
+            } else if centres[i].is_some() {
+                1.0
+            } else {
+                0.0
+            };
+            area_error += (coverage.image.pixels[i] as f64 / 255.0 - exact).abs();
+            if let (Some(q), false) = (centres[i], near_edge(x, y, 2)) {
+                let want = lighting.shade_normal(shape.normal(q)) as f64;
+                shade_error += (frame.image.pixels[i] as f64 - want).abs();
+                inside += 1;
+            }
+        }
+    }
+    assert!(inside > 1000, "{inside} pixels inside");
+    // A row of 4 sub-pixel rays has 3 of the 4 gaps a curve can cross.
+    let length = transitions as f64 * std::f64::consts::FRAC_PI_4 / 3.0;
+    (area_error / length / p.scale, shade_error / inside as f64)
+}
+
+/// The analytic torus at two zooms and three views (face on, turned, edge
+/// on), against its exact silhouette and shading: within the sphere's goal
+/// of 0.15 voxel and 1.5 grey levels, where the paper's voxel surfaces are
+/// voxel facets.
+#[test]
+fn the_torus_has_its_exact_silhouette_and_shading_at_every_zoom_and_view() {
+    let spec = "torus:size=64,major=20,minor=8";
+    for zoom in [4.0, 8.5] {
+        for rotation in [[0.0, 0.0, 0.0], [55.0, 25.0, 0.0], [90.0, 0.0, 10.0]] {
+            let settings = RenderSettings {
+                zoom: Some(zoom),
+                rotation_degrees: rotation,
+                image_size: [256, 256],
+                ..lit(SurfaceDetail::SubVoxel)
+            };
+            let (silhouette, shading) = solid_errors(spec, &settings);
+            let voxel = RenderSettings {
+                surface: SurfaceDetail::Voxel,
+                ..settings
+            };
+            let (voxel_silhouette, voxel_shading) = solid_errors(spec, &voxel);
+            eprintln!(
+                "zoom {zoom}, {rotation:?}: silhouette {silhouette:.3} voxel, shading {shading:.2} (voxel surfaces {voxel_silhouette:.3}, {voxel_shading:.2})"
+            );
+            assert!(
+                silhouette <= 0.15 && shading <= 1.5,
+                "zoom {zoom}, {rotation:?}: silhouette {silhouette:.3} voxel, shading {shading:.2}"
+            );
+            assert!(voxel_silhouette > silhouette && voxel_shading > shading);
+        }
+    }
+}
