@@ -793,37 +793,69 @@ pub(crate) fn gradient_at_spaced<const E: u8>(
     axis: usize,
     step: usize,
 ) -> [i32; 3] {
-    let dims = volume.dims();
-    let (voxels, o) = (volume.voxels(), volume.held_offset());
-    let mut spacing = [1isize; 3];
-    spacing[axis] = step as isize;
-    let fetch = |d: [isize; 3]| -> u8 {
-        let c: [isize; 3] = std::array::from_fn(|a| voxel[a] as isize + d[a] * spacing[a]);
-        if (0..3).all(|a| (0..dims[a] as isize).contains(&c[a])) {
-            let [x, y, z] = c.map(|v| v as usize);
-            voxels[x + dims[0] * (y + dims[1] * z) - o]
-        } else {
-            0
-        }
-    };
     if E == SEPARABLE {
-        let n: [u8; 125] = std::array::from_fn(|i| {
-            fetch([
-                (i % 5) as isize - 2,
-                (i / 5 % 5) as isize - 2,
-                (i / 25) as isize - 2,
-            ])
-        });
+        let mut n = [0u8; 125];
+        spaced_neighbourhood(volume, voxel, axis, step, &mut n);
         separable_of(&n, kernel)
     } else {
-        let n: [u8; 27] = std::array::from_fn(|i| {
-            fetch([
-                (i % 3) as isize - 1,
-                (i / 3 % 3) as isize - 1,
-                (i / 9) as isize - 1,
-            ])
-        });
+        let mut n = [0u8; 27];
+        spaced_neighbourhood(volume, voxel, axis, step, &mut n);
         gradient_of::<E>(&n, kernel)
+    }
+}
+
+/// The (2r + 1)³ voxels around `voxel` (`out`'s length says r), x fastest,
+/// with neighbours `step` voxels apart along `axis`; zero outside the grid.
+#[inline]
+fn spaced_neighbourhood(
+    volume: &Volume,
+    voxel: [usize; 3],
+    axis: usize,
+    step: usize,
+    out: &mut [u8],
+) {
+    let dims = volume.dims();
+    let (voxels, o) = (volume.voxels(), volume.held_offset());
+    let side = if out.len() == 125 { 5 } else { 3 };
+    let r = (side / 2) as isize;
+    let mut spacing = [1isize; 3];
+    spacing[axis] = step as isize;
+    let inside = (0..3).all(|a| {
+        let reach = (r * spacing[a]) as usize;
+        voxel[a] >= reach && voxel[a] + reach < dims[a]
+    });
+    if inside {
+        // By strides from the voxel, no check a neighbour.
+        let stride = [1, dims[0] as isize, (dims[0] * dims[1]) as isize];
+        let s: [isize; 3] = std::array::from_fn(|a| stride[a] * spacing[a]);
+        let centre = (voxel[0] + dims[0] * (voxel[1] + dims[1] * voxel[2]) - o) as isize;
+        let mut i = 0;
+        for dz in -r..=r {
+            for dy in -r..=r {
+                let row = centre + dz * s[2] + dy * s[1];
+                for dx in -r..=r {
+                    out[i] = voxels[(row + dx * s[0]) as usize];
+                    i += 1;
+                }
+            }
+        }
+        return;
+    }
+    let mut i = 0;
+    for dz in -r..=r {
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let d = [dx, dy, dz];
+                let c: [isize; 3] = std::array::from_fn(|a| voxel[a] as isize + d[a] * spacing[a]);
+                out[i] = if (0..3).all(|a| (0..dims[a] as isize).contains(&c[a])) {
+                    let [x, y, z] = c.map(|v| v as usize);
+                    voxels[x + dims[0] * (y + dims[1] * z) - o]
+                } else {
+                    0
+                };
+                i += 1;
+            }
+        }
     }
 }
 
