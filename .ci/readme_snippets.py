@@ -1,8 +1,8 @@
 """Run the README's optional snippets as written (CI, from the repository root).
 
     python3 .ci/readme_snippets.py mpi              # README.md's MPI lines, by bash
-    python3 .ci/readme_snippets.py python PYTHON    # every ```python block of README.md
-                                                    # and python/README.md, by PYTHON
+    python3 .ci/readme_snippets.py python PYTHON    # every ```python block of README.md,
+                                                    # python/README.md and docs/REFERENCE.md, by PYTHON
 
 The MPI lines' frame is compared with `volshade render --surface voxel`
 (target/debug/volshade), as their comment says. Standard library only.
@@ -37,7 +37,7 @@ def run_mpi() -> None:
 
 
 def run_python(python: str) -> None:
-    for path in ("README.md", "python/README.md"):
+    for path in ("README.md", "python/README.md", "docs/REFERENCE.md"):
         for code in blocks(path, "python"):
             print(f"{path}'s Python block:\n{code}", flush=True)
             subprocess.run([python, "-c", code], check=True)
