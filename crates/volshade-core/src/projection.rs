@@ -79,58 +79,95 @@ fn finish(reduction: Reduction, image: Vec<f32>, width: usize) -> Vec<(f32, bool
 /// the upper z tap owned, when the a axis is z), from `first` on.
 struct DensePlane {
     k: usize,
-    along_a: Along,
+    along_a: Periodic,
     along_b: Along,
     cue: f32,
     first: usize,
     columns: usize,
 }
 
-/// A plane's taps along a for its fine columns: each column's two voxels
-/// (clamped into the row) and their weights (0 for a tap outside), and the
-/// weights' sum (exactly 1 where both taps are inside).
+/// A plane's taps along a at density m, periodic by construction: column
+/// U = `low` + r + m·t has lower tap a0(r) + t and the weight of r, where
+/// (a0(r), weight) is [`Along`]'s for the first m columns. So every m-th
+/// column reads the next voxel of the same pair of weights.
+struct Periodic {
+    low: usize,
+    residues: Vec<(isize, f32)>,
+}
+
+impl Periodic {
+    fn new(along: Along, low: usize, m: usize) -> Self {
+        Periodic {
+            low,
+            residues: (low..low + m).map(|u| along.at(u)).collect(),
+        }
+    }
+
+    #[inline]
+    fn at(&self, u: usize) -> (isize, f32) {
+        let m = self.residues.len();
+        let (t, r) = ((u - self.low) / m, (u - self.low) % m);
+        let (a0, w) = self.residues[r];
+        (a0 + t as isize, w)
+    }
+}
+
+/// A plane's taps along a for its fine columns, from its first: per
+/// residue of the density, the first column's lower tap (in a row padded
+/// by a zero either end) and the two weights; per column, the weights of
+/// its taps inside the plane (exactly 1 where both are).
 #[derive(Default)]
 struct ColumnTaps {
-    at: Vec<[u32; 2]>,
-    weights: Vec<[f32; 2]>,
+    residues: Vec<(usize, [f32; 2])>,
     total: Vec<f32>,
 }
 
 impl ColumnTaps {
     fn of(&mut self, pp: &DensePlane, na: usize) {
-        let (at, weights, total) = (&mut self.at, &mut self.weights, &mut self.total);
-        at.clear();
-        weights.clear();
-        total.clear();
-        for u in pp.first..pp.first + pp.columns {
+        let m = pp.along_a.residues.len();
+        let span = pp.first..pp.first + pp.columns;
+        self.residues.clear();
+        self.total.clear();
+        for u in span.clone().take(m) {
             let (a0, wa) = pp.along_a.at(u);
-            let inside = |a: isize| (0..na as isize).contains(&a);
-            let w = [
-                if inside(a0) { 1.0 - wa } else { 0.0 },
-                if inside(a0 + 1) { wa } else { 0.0 },
-            ];
-            let clamp = |a: isize| a.clamp(0, na as isize - 1) as u32;
-            at.push([clamp(a0), clamp(a0 + 1)]);
-            weights.push(w);
-            total.push(if inside(a0) && inside(a0 + 1) {
-                1.0
-            } else {
-                w[0] + w[1]
-            });
+            // a0 ≥ −1 in the span: a0 + 1 is its place in the padded row.
+            self.residues.push(((a0 + 1) as usize, [1.0 - wa, wa]));
         }
+        let inside = |a: isize| (0..na as isize).contains(&a);
+        self.total.extend(span.map(|u| {
+            let (a0, wa) = pp.along_a.at(u);
+            match (inside(a0), inside(a0 + 1)) {
+                (true, true) => 1.0,
+                (true, false) => 1.0 - wa,
+                (false, true) => wa,
+                (false, false) => 0.0,
+            }
+        }));
     }
 
     /// Slice row `source` resampled at the plane's fine columns (its taps'
-    /// weighted sum; zeros for a row outside the plane).
-    fn resample(&self, source: Option<&[u8]>, out: &mut Vec<f32>) {
+    /// weighted sum, a tap outside the plane 0; zeros for a row outside
+    /// it): per residue, contiguous voxels into every m-th column
+    /// (`padded`: scratch for the row padded by a zero either end).
+    fn resample(&self, source: Option<&[u8]>, out: &mut Vec<f32>, padded: &mut Vec<f32>) {
+        let n = self.total.len();
         out.clear();
-        match source {
-            Some(row) => out.extend(self.at.iter().zip(&self.weights).map(
-                |(&[i0, i1], &[w0, w1])| {
-                    w0 * row[i0 as usize] as f32 + w1 * row[i1 as usize] as f32
-                },
-            )),
-            None => out.resize(self.at.len(), 0.0),
+        out.resize(n, 0.0);
+        let Some(row) = source else { return };
+        padded.clear();
+        padded.push(0.0);
+        padded.extend(row.iter().map(|&v| v as f32));
+        padded.push(0.0);
+        let m = self.residues.len();
+        for (r, &(base, [w0, w1])) in self.residues.iter().enumerate() {
+            let count = (n - r).div_ceil(m);
+            let (lower, upper) = (
+                &padded[base..base + count],
+                &padded[base + 1..base + 1 + count],
+            );
+            for (t, (&a, &b)) in lower.iter().zip(upper).enumerate() {
+                out[r + m * t] = w0 * a + w1 * b;
+            }
         }
     }
 }
@@ -212,7 +249,7 @@ fn project_dense<const R: u8>(
         .filter(|&(_, k)| coarse.principal != 2 || own.contains(&k))
         .map(|(order, k)| {
             let o = [0, 1].map(|i| coarse.offset[i] - coarse.shear[i] * k as f64);
-            let along_a = Along::new(o[0], m);
+            let along_a = Periodic::new(Along::new(o[0], m), read_low[0], m);
             // a0 grows with U: the columns that take a sample are a run.
             let takes = |u: usize| {
                 let (a0, _) = along_a.at(u);
@@ -274,6 +311,7 @@ fn project_dense<const R: u8>(
             );
         };
         let mut taps = ColumnTaps::default();
+        let mut padded = Vec::with_capacity(na + 2);
         if coarse.principal == 0 {
             // Along x a slice row (x, ·, z) runs across the stream with a
             // stride of a scanline: the z planes in turn (as at one pixel a
@@ -310,7 +348,7 @@ fn project_dense<const R: u8>(
                         if b0 == b1 - 1 && rows_of(pp, v).is_some() {
                             held.hold(b0, |b, row| {
                                 let has = gather(&mut column, pp.k, b);
-                                taps.resample(has.then_some(&column[..]), row);
+                                taps.resample(has.then_some(&column[..]), row, &mut padded);
                                 has
                             });
                             take(pp, *next, wb, held, taps);
@@ -326,19 +364,19 @@ fn project_dense<const R: u8>(
             taps.of(pp, na);
             kept.lower_b = isize::MIN;
             // Along z or y a slice row is contiguous in the stream.
-            let fill = |b: isize, row: &mut Vec<f32>| {
+            let mut fill = |b: isize, row: &mut Vec<f32>| {
                 let source = (0..nb as isize).contains(&b).then(|| {
                     let base = pp.k * sp + b as usize * sb - held;
                     &voxels[base..base + na]
                 });
-                taps.resample(source, row);
+                taps.resample(source, row, &mut padded);
                 source.is_some()
             };
             for r in 0..band_rows {
                 let Some((b0, wb)) = rows_of(pp, first_row + r) else {
                     continue;
                 };
-                kept.hold(b0, fill);
+                kept.hold(b0, &mut fill);
                 take(pp, r, wb, &kept, &taps);
             }
         }
