@@ -12,6 +12,15 @@
 //! the view alone: it does not depend on the order in which voxels arrive, on
 //! how the volume is cut into slabs, or on the number of threads.
 //!
+//! # Volumes of more than 2³² voxels
+//! The key keeps the stream index's low 32 bits (the hardware's register).
+//! Voxels that tie at a pixel lie within a few planes of each other, far
+//! fewer than 2³² stream positions apart, so their low bits still differ
+//! and the key stays unique where it matters. The shading stage recovers
+//! the whole index from where the voxel projects ([`WideIndex`]): the
+//! pixel and depth place its plane within a known reach, and one index of
+//! those planes has the key's low bits.
+//!
 //! # Slabs
 //! The paper's parallel processing elements each render a subvolume (a slab
 //! of planes) into their own depth image; [`DepthImage::merge`] combines two
@@ -36,6 +45,79 @@ pub fn visibility_key(depth: i64, index: usize) -> u64 {
     let coarse = (depth >> (FRACTION_BITS - 8)) + (1i64 << 31);
     let coarse = coarse.clamp(0, u32::MAX as i64) as u64;
     (coarse << 32) | (index as u64 & 0xFFFF_FFFF)
+}
+
+/// How a frame of a volume past 2³² voxels recovers a winner's stream
+/// index from its key's low 32 bits, its pixel and its depth.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WideIndex {
+    /// ∂z/∂(X, Y, D) of the projection inverted, and z at X = Y = D = 0.
+    per: [f64; 3],
+    at_origin: f64,
+    /// How many planes the voxel's can lie from the estimate: its centre
+    /// within a pixel of the pixel's centre, its depth within 1/256 pixel.
+    reach: f64,
+    /// Voxels a plane.
+    plane: u64,
+}
+
+impl WideIndex {
+    /// The recovery for a frame of `projection` over a grid of `dims`: none
+    /// when every stream index fits 32 bits; refused when a plane times the
+    /// planes the estimate spans could reach 2³² stream positions.
+    pub fn of(
+        projection: &crate::axonometric_projection::AxonometricProjection,
+        dims: [usize; 3],
+    ) -> Result<Option<Self>, crate::Error> {
+        let voxels = dims.iter().map(|&d| d as u128).product::<u128>();
+        if voxels <= 1 << 32 {
+            return Ok(None);
+        }
+        let one = crate::axonometric_projection::ONE as f64;
+        // m[out][axis] = ∂out/∂axis, and its inverse's row for z.
+        let m: [[f64; 3]; 3] = std::array::from_fn(|out| {
+            std::array::from_fn(|axis| projection.step[axis][out] as f64 / one)
+        });
+        let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+        let per = [
+            (m[1][0] * m[2][1] - m[1][1] * m[2][0]) / det,
+            (m[0][1] * m[2][0] - m[0][0] * m[2][1]) / det,
+            (m[0][0] * m[1][1] - m[0][1] * m[1][0]) / det,
+        ];
+        let o = projection.origin.map(|v| v as f64 / one);
+        let at_origin = -(per[0] * o[0] + per[1] * o[1] + per[2] * o[2]);
+        let reach = per[0].abs() + per[1].abs() + per[2].abs() / 256.0 + 1e-3;
+        let plane = (dims[0] * dims[1]) as u64;
+        let span = plane as f64 * (2.0 * reach + 2.0);
+        if !det.is_normal() || span > (1u64 << 32) as f64 {
+            return Err(crate::Error::OutOfRange {
+                name: "a plane of a volume past 2^32 voxels",
+                value: format!("{} x {} voxels at this view", dims[0], dims[1]),
+                range: "planes x (2 x planes a pixel spans + 2) under 2^32 voxels",
+            });
+        }
+        Ok(Some(WideIndex {
+            per,
+            at_origin,
+            reach,
+            plane,
+        }))
+    }
+
+    /// The stream index of the voxel whose key won base pixel (x, y).
+    #[inline]
+    pub fn index(&self, key: u64, x: usize, y: usize) -> u64 {
+        let depth = ((key >> 32) as f64 - (1u64 << 31) as f64) / 256.0;
+        let z = self.at_origin
+            + self.per[0] * (x as f64 + 0.5)
+            + self.per[1] * (y as f64 + 0.5)
+            + self.per[2] * depth;
+        let first = (z - self.reach).floor().max(0.0) as u64 * self.plane;
+        // The one index from `first` on whose low 32 bits are the key's.
+        first + ((key & 0xFFFF_FFFF).wrapping_sub(first) & 0xFFFF_FFFF)
+    }
 }
 
 /// The pixels a voxel projected at fixed-point (X, Y) offers itself to,
@@ -223,6 +305,70 @@ impl DepthImage {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Past 2³² voxels: for voxels anywhere in a 2048 × 2048 × 1100 grid
+    /// (and a 4095 × 4095 × 300 one), at random views, scales and
+    /// footprints, every pixel a voxel's footprint offers its key to
+    /// recovers its whole stream index from the key's low 32 bits, the
+    /// pixel and the depth; a grid whose planes are too large for that is
+    /// refused, and a grid of at most 2³² voxels needs no recovery.
+    #[test]
+    fn past_2_32_voxels_every_footprint_pixel_recovers_the_whole_stream_index() {
+        use crate::axonometric_projection::{rotation_from_degrees, AxonometricProjection};
+        let mut rng = crate::test_support::SplitMix64(29);
+        let mut checked = 0;
+        for dims in [[2048, 2048, 1100], [4095, 4095, 300]] {
+            let [nx, ny, nz] = dims;
+            assert!((nx * ny * nz) as u64 > 1 << 32);
+            for _ in 0..40 {
+                let degrees = [0, 1, 2].map(|_| 360.0 * rng.next_f64() - 180.0);
+                let spacing = [1.0, 1.0, 0.5 + 2.0 * rng.next_f64()];
+                let scale = 0.2 + rng.next_f64();
+                let pivot = dims.map(|d| d as f64 / 2.0);
+                let projection = AxonometricProjection::new(
+                    &rotation_from_degrees(degrees),
+                    spacing,
+                    scale,
+                    pivot,
+                    [1000.0, 1000.0],
+                );
+                let wide = WideIndex::of(&projection, dims).unwrap().unwrap();
+                for _ in 0..200 {
+                    let q = dims.map(|d| (rng.next_u64() % d as u64) as usize);
+                    let at: [i64; 3] = std::array::from_fn(|out| {
+                        projection.origin[out]
+                            + (0..3)
+                                .map(|a| projection.step[a][out] * q[a] as i64)
+                                .sum::<i64>()
+                    });
+                    let index = q[0] + nx * (q[1] + ny * q[2]);
+                    let key = visibility_key(at[2], index);
+                    let mut check = |i: usize| {
+                        let (x, y) = (i % 4000, i / 4000);
+                        assert_eq!(
+                            wide.index(key, x, y),
+                            index as u64,
+                            "{q:?} at ({x}, {y}), {degrees:?}"
+                        );
+                        checked += 1;
+                    };
+                    footprint::<1>(at[0], at[1], 4000, 4000, &mut check);
+                    footprint::<2>(at[0], at[1], 4000, 4000, &mut check);
+                }
+            }
+        }
+        assert!(checked > 30_000, "{checked} pixels checked");
+        let flat = AxonometricProjection::new(
+            &rotation_from_degrees([0.0; 3]),
+            [1.0; 3],
+            1.0,
+            [0.0; 3],
+            [0.0; 2],
+        );
+        assert_eq!(WideIndex::of(&flat, [2048, 2048, 1024]).unwrap(), None);
+        let e = WideIndex::of(&flat, [65535, 65535, 2]).unwrap_err();
+        assert!(e.to_string().contains("65535 x 65535"), "{e}");
+    }
 
     #[test]
     fn nearer_voxel_wins_and_ties_go_to_the_earlier_stream_index() {

@@ -517,6 +517,9 @@ pub struct FramePlan {
     /// Base-to-final magnification (1 when the base image is the final one).
     pub magnification: f64,
     pub projection: AxonometricProjection,
+    /// How a winner's stream index is recovered from its key, for a grid
+    /// past 2³² voxels (`control_unit`).
+    pub wide_index: Option<crate::control_unit::WideIndex>,
     /// The view's light (with `Lights::One`, the light that shades).
     pub lighting: Lighting,
     pub threshold: u8,
@@ -820,6 +823,7 @@ pub fn plan(volume: &Volume, settings: &RenderSettings) -> Result<FramePlan, Err
         footprint,
         magnification,
         occlusion: Occlusion::of(&projection, footprint.pixels()),
+        wide_index: crate::control_unit::WideIndex::of(&projection, dims)?,
         projection,
         lighting,
         threshold: settings.threshold,

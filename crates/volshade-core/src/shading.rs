@@ -334,15 +334,27 @@ pub(crate) fn shading_pass(plan: &FramePlan, winners: &Winners<'_>, keys: &[u64]
     processing_elements::for_each_band(plan.threads, &mut pixels, width, |first_row, shades| {
         let keys = &keys[first_row * width..][..shades.len()];
         match Shader::new(plan) {
-            Shader::OneTableMsb(mut s) => by_winners(&mut s, plan, winners, keys, shades),
-            Shader::OneTableBlockFloat(mut s) => by_winners(&mut s, plan, winners, keys, shades),
-            Shader::OneTableCube(mut s) => by_winners(&mut s, plan, winners, keys, shades),
-            Shader::OneDouble(mut s) => by_winners(&mut s, plan, winners, keys, shades),
-            Shader::OneExact(mut s) => by_winners(&mut s, plan, winners, keys, shades),
-            Shader::AxisTableMsb(mut s) => by_winners(&mut s, plan, winners, keys, shades),
-            Shader::AxisTableBlockFloat(mut s) => by_winners(&mut s, plan, winners, keys, shades),
-            Shader::AxisTableCube(mut s) => by_winners(&mut s, plan, winners, keys, shades),
-            Shader::AxisDouble(mut s) => by_winners(&mut s, plan, winners, keys, shades),
+            Shader::OneTableMsb(mut s) => {
+                by_winners(&mut s, plan, winners, first_row, keys, shades)
+            }
+            Shader::OneTableBlockFloat(mut s) => {
+                by_winners(&mut s, plan, winners, first_row, keys, shades)
+            }
+            Shader::OneTableCube(mut s) => {
+                by_winners(&mut s, plan, winners, first_row, keys, shades)
+            }
+            Shader::OneDouble(mut s) => by_winners(&mut s, plan, winners, first_row, keys, shades),
+            Shader::OneExact(mut s) => by_winners(&mut s, plan, winners, first_row, keys, shades),
+            Shader::AxisTableMsb(mut s) => {
+                by_winners(&mut s, plan, winners, first_row, keys, shades)
+            }
+            Shader::AxisTableBlockFloat(mut s) => {
+                by_winners(&mut s, plan, winners, first_row, keys, shades)
+            }
+            Shader::AxisTableCube(mut s) => {
+                by_winners(&mut s, plan, winners, first_row, keys, shades)
+            }
+            Shader::AxisDouble(mut s) => by_winners(&mut s, plan, winners, first_row, keys, shades),
         }
     });
     CoveredImage {
@@ -357,12 +369,18 @@ fn by_winners<S: Shade>(
     shader: &mut S,
     plan: &FramePlan,
     winners: &Winners<'_>,
+    first_row: usize,
     keys: &[u64],
     shades: &mut [u8],
 ) {
     let width = plan.base_size[0];
     let (volume, extents, columns) = match winners {
-        Winners::List(list) => return band(shader, *list, keys, shades, width),
+        // A list's keys hold the entry's place in the list.
+        Winners::List(list) => {
+            return band(shader, *list, keys, shades, width, |key, _| {
+                key & 0xFFFF_FFFF
+            })
+        }
         Winners::Stream {
             volume,
             extents,
@@ -370,6 +388,12 @@ fn by_winners<S: Shade>(
         } => (*volume, *extents, *columns),
     };
     let empty = ColumnExtents::default();
+    // A streamed winner's key holds its stream index's low 32 bits.
+    let wide = plan.wide_index;
+    let stream_index = |key: u64, i: usize| match &wide {
+        None => key & 0xFFFF_FFFF,
+        Some(w) => w.index(key, i % width, first_row + i / width),
+    };
     let (lights, shadows): (&[AxisLight], bool) = match &plan.lights {
         Lights::Axis(a) => (&a.lights, a.shadows),
         Lights::One(_) => (&[], false),
@@ -397,6 +421,7 @@ fn by_winners<S: Shade>(
                 keys,
                 shades,
                 width,
+                stream_index,
             )
         };
     }
@@ -420,14 +445,17 @@ fn band<S: Shade, R: Resolve>(
     keys: &[u64],
     shades: &mut [u8],
     width: usize,
+    index: impl Fn(u64, usize) -> u64,
 ) {
-    shade_winners(keys, shades, width, |index| match winners.resolve(index) {
-        Winner::Grey(grey) => grey,
-        Winner::Shaded {
-            gradient,
-            voxel,
-            shadowed,
-        } => shader.shade(gradient, voxel, shadowed),
+    shade_winners(keys, shades, width, index, |index| {
+        match winners.resolve(index) {
+            Winner::Grey(grey) => grey,
+            Winner::Shaded {
+                gradient,
+                voxel,
+                shadowed,
+            } => shader.shade(gradient, voxel, shadowed),
+        }
     });
 }
 
@@ -435,8 +463,15 @@ fn band<S: Shade, R: Resolve>(
 /// whole image rows `width` wide, computing each winner once per run of
 /// equal neighbours: a voxel's footprint covers up to 2×2 pixels, so the
 /// pixel to the left or above usually holds the same winner.
+/// `index(key, i)` is the winner of key `key` at pixel i of the band.
 #[inline]
-fn shade_winners(keys: &[u64], shades: &mut [u8], width: usize, mut shade: impl FnMut(u64) -> u8) {
+fn shade_winners(
+    keys: &[u64],
+    shades: &mut [u8],
+    width: usize,
+    index: impl Fn(u64, usize) -> u64,
+    mut shade: impl FnMut(u64) -> u8,
+) {
     let mut last: Option<(u64, u8)> = None;
     for i in 0..keys.len() {
         let key = keys[i];
@@ -444,7 +479,7 @@ fn shade_winners(keys: &[u64], shades: &mut [u8], width: usize, mut shade: impl 
             shades[i] = 0;
             continue;
         }
-        let index = key & 0xFFFF_FFFF;
+        let index = index(key, i);
         let s = match last {
             Some((j, s)) if j == index => s,
             _ if i >= width && keys[i - width] == key => shades[i - width],

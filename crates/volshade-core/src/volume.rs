@@ -14,8 +14,11 @@ use crate::error::Error;
 
 /// The largest extent along any axis: 16-bit dimension registers.
 pub const MAX_DIMENSION: usize = 65_535;
-/// The largest voxel count: the stream index is a 32-bit register.
-pub const MAX_VOXELS: u64 = 1 << 32;
+/// The largest voxel count (a TiB of 8-bit voxels; memory and the
+/// readers' byte limits bound it first). The hardware's stream index is a
+/// 32-bit register; past 2³² voxels the library recovers a winner's index
+/// from its key's low bits (`control_unit::WideIndex`).
+pub const MAX_VOXELS: u64 = 1 << 40;
 
 /// A checked triple of dimensions, in voxels.
 pub fn check_dimensions(dims: [usize; 3]) -> Result<usize, Error> {
@@ -469,8 +472,13 @@ mod tests {
                 ..
             })
         ));
-        assert!(matches!(
+        // Past 2³² voxels is a volume; past 2⁴⁰ is not.
+        assert_eq!(
             check_dimensions([65_535, 65_535, 2]),
+            Ok(65_535 * 65_535 * 2)
+        );
+        assert!(matches!(
+            check_dimensions([65_535, 65_535, 65_535]),
             Err(Error::TooManyVoxels { .. })
         ));
         assert!(matches!(

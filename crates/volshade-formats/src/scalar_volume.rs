@@ -240,7 +240,8 @@ pub struct Limits {
 impl Default for Limits {
     fn default() -> Self {
         Limits {
-            max_voxels: 1 << 31,
+            // The bytes bound a file first: a voxel is at least one.
+            max_voxels: volshade_core::volume::MAX_VOXELS,
             max_bytes: 8 << 30,
         }
     }

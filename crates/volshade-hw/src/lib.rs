@@ -52,6 +52,9 @@ pub enum HwError {
     UnsupportedEstimator(GradientEstimator),
     /// A table index the model (and the RTL) does not implement.
     UnsupportedIndex(TableIndex),
+    /// A volume of more voxels than the element's 32-bit stream index
+    /// counts (the library recovers the rest; the hardware does not).
+    TooManyVoxels(u64),
     /// A tool the RTL flow needs is not installed.
     MissingTool {
         tool: &'static str,
@@ -73,6 +76,10 @@ impl std::fmt::Display for HwError {
                 f,
                 "the hardware model implements the paper's central and cubic estimators, not {}",
                 e.name()
+            ),
+            HwError::TooManyVoxels(n) => write!(
+                f,
+                "{n} voxels: the element's stream index register is 32 bits, at most 4294967296 voxels"
             ),
             HwError::UnsupportedIndex(i) => write!(
                 f,
@@ -136,6 +143,10 @@ impl<'a> Pipeline<'a> {
         }
         if table.format().index == TableIndex::CubeMap {
             return Err(HwError::UnsupportedIndex(TableIndex::CubeMap));
+        }
+        let voxels = dims.iter().map(|&d| d as u64).product::<u64>();
+        if voxels > 1 << 32 {
+            return Err(HwError::TooManyVoxels(voxels));
         }
         Ok(Pipeline {
             dims,

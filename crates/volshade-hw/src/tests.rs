@@ -47,6 +47,19 @@ fn estimators_beyond_the_paper_are_refused_not_modelled_wrongly() {
 }
 
 #[test]
+fn a_volume_past_the_32_bit_stream_index_is_refused_by_name() {
+    let volume = random_volume([3, 3, 3], 1);
+    let estimator = GradientEstimator::Central;
+    let (table, projection) = setup(&volume, estimator, 5, TableIndex::MostSignificantBits);
+    let e = Pipeline::new([2048, 2048, 1025], estimator, &table, &projection)
+        .err()
+        .unwrap();
+    assert!(matches!(e, HwError::TooManyVoxels(n) if n == 2048 * 2048 * 1025));
+    assert!(e.to_string().contains("32 bits"), "{e}");
+    assert!(Pipeline::new([2048, 2048, 1024], estimator, &table, &projection).is_ok());
+}
+
+#[test]
 fn latency_is_the_cycle_the_first_gradient_leaves_and_the_pipeline_never_stalls() {
     for dims in [[1, 1, 1], [5, 4, 3], [32, 16, 8]] {
         let volume = random_volume(dims, 9);

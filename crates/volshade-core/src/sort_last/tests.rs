@@ -462,3 +462,128 @@ fn composites_of_elements_in_turn_along_the_rays_equal_one_process() {
     }
     assert_eq!(checked, 2 * 7 * 2 * 4);
 }
+
+/// Past 2³² voxels (2048 × 2048 × 1100, 4.6 GB; planes 1024 on past
+/// 2³²): one process renders the surface, MIP and composite, each equal
+/// byte for byte to the same volume as separate elements (slabs with their
+/// ghost planes, merged sort-last: the MPI ranks' path). Winners past 2³²
+/// show, and each recovered winner is an opaque voxel whose footprint holds
+/// its pixel. Needs about 10 GB of memory and a few minutes: run with
+/// VOLSHADE_BIG=1; without it the test says it did not run.
+#[test]
+#[ignore = "needs 10 GB of memory: VOLSHADE_BIG=1"]
+fn past_2_32_voxels_one_process_equals_separate_elements() {
+    use crate::render::{Blend, Compositing};
+    use crate::transfer_function::{ColourMap, TransferFunction};
+    if std::env::var_os("VOLSHADE_BIG").is_none() {
+        eprintln!("not run: set VOLSHADE_BIG=1 (10 GB of memory)");
+        return;
+    }
+    let dims = [2048, 2048, 1100];
+    assert!(dims.iter().product::<usize>() as u64 > 1 << 32);
+    // Spheres whose grey falls off from the centre, in planes across the stream.
+    let volume = Volume::from_fn(dims, [1.0; 3], |x, y, z| {
+        let r2 = |c: [f64; 3]| {
+            (x as f64 - c[0]).powi(2) + (y as f64 - c[1]).powi(2) + (z as f64 - c[2]).powi(2)
+        };
+        let near = r2([700.0, 900.0, 300.0]).min(r2([1400.0, 1200.0, 1000.0]));
+        (255.0 - near.sqrt() * 0.4).clamp(0.0, 255.0) as u8
+    })
+    .unwrap();
+    // Seen from the far planes' side and from across them.
+    let views = [[160.0, 30.0, 0.0], [-70.0, 15.0, 40.0]];
+    for rotation in views {
+        let base = RenderSettings {
+            rotation_degrees: rotation,
+            image_size: [256, 256],
+            threshold: 128,
+            threads: 2,
+            surface: crate::render::SurfaceDetail::Voxel,
+            ..RenderSettings::default()
+        };
+        let p = plan(&volume, &base).unwrap();
+        let wide = p.wide_index.unwrap();
+        // Every winner recovered: opaque, its footprint holding its pixel.
+        let keys = element_keys(&volume, &p, 0..dims[2]).unwrap();
+        let (mut past, mut won) = (0, 0);
+        for (i, &key) in keys.keys.iter().enumerate() {
+            if key == EMPTY {
+                continue;
+            }
+            let (x, y) = (i % keys.width, i / keys.width);
+            let index = wide.index(key, x, y) as usize;
+            let q = [index % 2048, index / 2048 % 2048, index / (2048 * 2048)];
+            assert!(q[2] < dims[2] && volume.get(q[0], q[1], q[2]).unwrap() >= 128);
+            let at: [i64; 3] = std::array::from_fn(|out| {
+                p.projection.origin[out]
+                    + (0..3)
+                        .map(|a| p.projection.step[a][out] * q[a] as i64)
+                        .sum::<i64>()
+            });
+            assert_eq!(crate::control_unit::visibility_key(at[2], index), key);
+            let mut holds = false;
+            let [w, h] = p.base_size;
+            match p.footprint.pixels() {
+                1 => crate::control_unit::footprint::<1>(at[0], at[1], w, h, |j| holds |= j == i),
+                _ => crate::control_unit::footprint::<2>(at[0], at[1], w, h, |j| holds |= j == i),
+            }
+            assert!(holds, "pixel ({x}, {y}): voxel {q:?}");
+            past += (index as u64 >= 1 << 32) as usize;
+            won += 1;
+        }
+        eprintln!("{rotation:?}: {won} pixels won, {past} by voxels past 2^32");
+        assert!(past > 100, "{rotation:?}: {past} winners past 2^32");
+        let one = render(&volume, &base).unwrap();
+        assert!(
+            one.covered_pixels() > 1000,
+            "{rotation:?}: the spheres show"
+        );
+        let elements = deferred_frame(&volume, &base, 2);
+        assert_eq!(one.image, elements.image, "surface, {rotation:?}");
+        eprintln!("surface {rotation:?}: equal");
+
+        let mip = RenderSettings {
+            blend: Blend::Projection(Reduction::Maximum, ColourMap::default()),
+            ..base
+        };
+        let one = render(&volume, &mip).unwrap();
+        let p = plan(&volume, &mip).unwrap();
+        let mut merged: Option<Vec<(f32, bool)>> = None;
+        for r in 0..2 {
+            let (own, slab) = slab_of(&volume, &p, 2, r);
+            let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
+            let image = project_element(&grid, &p, grid_own).unwrap();
+            match merged.as_mut() {
+                None => merged = Some(image),
+                Some(m) => merge_projection(&p, m, &image),
+            }
+        }
+        let frame = finish_projection(&p, &merged.unwrap()).unwrap();
+        assert_eq!(one.image, frame.image, "MIP, {rotation:?}");
+        eprintln!("MIP {rotation:?}: equal");
+
+        let composite = RenderSettings {
+            blend: Blend::Composite(Compositing {
+                transfer: TransferFunction {
+                    opacity: TransferFunction::parse_opacity("200:0,255:0.6").unwrap(),
+                    ..TransferFunction::default()
+                },
+                ..Compositing::default()
+            }),
+            ..base
+        };
+        let one = render(&volume, &composite).unwrap();
+        let p = plan(&volume, &composite).unwrap();
+        let [w, h] = composite_size(&p).unwrap();
+        let mut acc = vec![[0f32; 4]; w * h];
+        for &r in &composite_order(&p, 2).unwrap() {
+            let (own, slab) = slab_of(&volume, &p, 2, r);
+            let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
+            let element = classify_composite(&grid, &p, grid_own.clone()).unwrap();
+            composite_turn(&p, &element, grid_own, 0..h, &mut acc).unwrap();
+        }
+        let frame = finish_composite_frame(&p, &acc).unwrap();
+        assert_eq!(one.image, frame.image, "composite, {rotation:?}");
+        eprintln!("composite {rotation:?}: equal");
+    }
+}
