@@ -186,8 +186,8 @@ def test_issue37_10_an_arrays_size_is_checked_before_anything_is_copied():
     with pytest.raises(ValueError, match="bytes; at most") as e:
         volshade.render(too_many_bytes)
     assert "\n" not in str(e.value)
-    too_many_voxels = np.broadcast_to(np.uint8(1), (1300, 1300, 1300))
-    with pytest.raises(ValueError, match="voxels; at most 2147483648"):
+    too_many_voxels = np.broadcast_to(np.uint8(1), (10500, 10500, 10500))  # past 2^40
+    with pytest.raises(ValueError, match="voxels; at most 1099511627776"):
         volshade.render(too_many_voxels)
     gradient_too_big = np.broadcast_to(np.uint8(1), (1400, 1024, 1024))  # its gradient: 8.8 GB
     with pytest.raises(ValueError, match="gradient would be"):
