@@ -468,17 +468,18 @@ fn composites_of_elements_in_turn_along_the_rays_equal_one_process() {
 /// byte for byte to the same volume as separate elements (slabs with their
 /// ghost planes, merged sort-last: the MPI ranks' path). Winners past 2³²
 /// show, and each recovered winner is an opaque voxel whose footprint holds
-/// its pixel. Needs about 10 GB of memory and a few minutes: run with
-/// VOLSHADE_BIG=1; without it the test says it did not run.
+/// its pixel. Four elements, one slab held at a time: about 7 GB of
+/// memory and two minutes.
 #[test]
-#[ignore = "needs 10 GB of memory: VOLSHADE_BIG=1"]
+#[ignore = "needs 7 GB of memory and VOLSHADE_BIG=1; run with --run-ignored all"]
 fn past_2_32_voxels_one_process_equals_separate_elements() {
     use crate::render::{Blend, Compositing};
     use crate::transfer_function::{ColourMap, TransferFunction};
-    if std::env::var_os("VOLSHADE_BIG").is_none() {
-        eprintln!("not run: set VOLSHADE_BIG=1 (10 GB of memory)");
-        return;
-    }
+    assert!(
+        std::env::var_os("VOLSHADE_BIG").is_some(),
+        "needs 7 GB of memory: set VOLSHADE_BIG=1"
+    );
+    const ELEMENTS: usize = 4;
     let dims = [2048, 2048, 1100];
     assert!(dims.iter().product::<usize>() as u64 > 1 << 32);
     // Spheres whose grey falls off from the centre, in planes across the stream.
@@ -538,7 +539,35 @@ fn past_2_32_voxels_one_process_equals_separate_elements() {
             one.covered_pixels() > 1000,
             "{rotation:?}: the spheres show"
         );
-        let elements = deferred_frame(&volume, &base, 2);
+        // The elements' keys merged, then each shades the pixels it won:
+        // one slab in memory at a time.
+        let keys: Vec<ElementKeys> = (0..ELEMENTS)
+            .map(|r| {
+                let (own, slab) = slab_of(&volume, &p, ELEMENTS, r);
+                let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
+                element_keys(&grid, &p, grid_own).unwrap()
+            })
+            .collect();
+        let n = keys[0].keys.len();
+        let winner: Vec<Option<usize>> = (0..n)
+            .map(|i| {
+                (0..ELEMENTS)
+                    .min_by_key(|&r| keys[r].keys[i])
+                    .filter(|&r| keys[r].keys[i] != EMPTY)
+            })
+            .collect();
+        let mut shades = vec![0u8; n];
+        for (r, element) in keys.iter().enumerate() {
+            let (own, slab) = slab_of(&volume, &p, ELEMENTS, r);
+            let (grid, _) = prepare_element(&slab, &p, own).unwrap();
+            let won: Vec<bool> = winner.iter().map(|&w| w == Some(r)).collect();
+            let mine = shade_won(&grid, &p, element, &won, None).unwrap();
+            for i in (0..n).filter(|&i| won[i]) {
+                shades[i] = mine[i];
+            }
+        }
+        let is_won = winner.iter().map(Option::is_some).collect();
+        let elements = finish_frame(&p, is_won, shades, StageTimings::default());
         assert_eq!(one.image, elements.image, "surface, {rotation:?}");
         eprintln!("surface {rotation:?}: equal");
 
@@ -549,8 +578,8 @@ fn past_2_32_voxels_one_process_equals_separate_elements() {
         let one = render(&volume, &mip).unwrap();
         let p = plan(&volume, &mip).unwrap();
         let mut merged: Option<Vec<(f32, bool)>> = None;
-        for r in 0..2 {
-            let (own, slab) = slab_of(&volume, &p, 2, r);
+        for r in 0..ELEMENTS {
+            let (own, slab) = slab_of(&volume, &p, ELEMENTS, r);
             let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
             let image = project_element(&grid, &p, grid_own).unwrap();
             match merged.as_mut() {
@@ -576,8 +605,8 @@ fn past_2_32_voxels_one_process_equals_separate_elements() {
         let p = plan(&volume, &composite).unwrap();
         let [w, h] = composite_size(&p).unwrap();
         let mut acc = vec![[0f32; 4]; w * h];
-        for &r in &composite_order(&p, 2).unwrap() {
-            let (own, slab) = slab_of(&volume, &p, 2, r);
+        for &r in &composite_order(&p, ELEMENTS).unwrap() {
+            let (own, slab) = slab_of(&volume, &p, ELEMENTS, r);
             let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
             let element = classify_composite(&grid, &p, grid_own.clone()).unwrap();
             composite_turn(&p, &element, grid_own, 0..h, &mut acc).unwrap();
