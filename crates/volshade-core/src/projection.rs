@@ -55,6 +55,17 @@ fn no_sample(reduction: Reduction) -> f32 {
     }
 }
 
+/// A pass's image before any sample, and its row stride: an average's
+/// rows hold its sums, then its counts of samples (each pixel's sum and
+/// count stay with one processing element).
+fn no_samples(reduction: Reduction, [width, height]: [usize; 2]) -> (usize, Vec<f32>) {
+    let stride = match reduction {
+        Reduction::Average => 2 * width,
+        _ => width,
+    };
+    (stride, vec![no_sample(reduction); stride * height])
+}
+
 /// The passes' images as (value, met): an average's rows hold its sums,
 /// then its counts of samples.
 fn finish(reduction: Reduction, image: Vec<f32>, width: usize) -> Vec<(f32, bool)> {
@@ -71,6 +82,68 @@ fn finish(reduction: Reduction, image: Vec<f32>, width: usize) -> Vec<(f32, bool
             .collect();
     }
     image.into_iter().map(|v| (v, v != start)).collect()
+}
+
+/// What both passes read of the frame's grid: its voxels (a slab's from
+/// its first held plane), the strides and extents of axes a, b and p, and
+/// the z planes the processing element owns.
+struct Planes<'v> {
+    voxels: &'v [u8],
+    held: usize,
+    strides: [usize; 3],
+    extents: [usize; 3],
+    nz: isize,
+    own: std::ops::Range<usize>,
+}
+
+impl<'v> Planes<'v> {
+    fn of(
+        plan: &FramePlan,
+        sw: &ShearWarp,
+        volume: &'v Volume,
+        own: std::ops::Range<usize>,
+    ) -> Self {
+        Planes {
+            voxels: volume.voxels(),
+            held: volume.held_offset(),
+            strides: sw.strides(plan.dims),
+            extents: [plan.dims[sw.a], plan.dims[sw.b], plan.dims[sw.principal]],
+            nz: plan.dims[2] as isize,
+            own,
+        }
+    }
+
+    /// Whether the element owns the samples whose upper z tap is `z1`
+    /// (clamped to the volume).
+    fn owns(&self, z1: isize) -> bool {
+        self.own.contains(&(z1.clamp(0, self.nz - 1) as usize))
+    }
+
+    /// Plane k's slice row b along a, if the plane has it: contiguous in
+    /// the stream when a is x.
+    fn row(&self, k: usize, b: isize) -> Option<&'v [u8]> {
+        let [sa, sb, sp] = self.strides;
+        debug_assert_eq!(sa, 1);
+        (0..self.extents[1] as isize).contains(&b).then(|| {
+            let base = k * sp + b as usize * sb - self.held;
+            &self.voxels[base..base + self.extents[0]]
+        })
+    }
+
+    /// Plane k's slice row b gathered into `column` (along x a slice row
+    /// runs across the stream with a scanline's stride): false if the
+    /// plane has no row b.
+    fn gather(&self, column: &mut [u8], k: usize, b: isize) -> bool {
+        let [sa, sb, sp] = self.strides;
+        if !(0..self.extents[1] as isize).contains(&b) {
+            return false;
+        }
+        let base = k * sp + b as usize * sb - self.held;
+        for (a, out) in column.iter_mut().enumerate() {
+            *out = self.voxels[base + a * sa];
+        }
+        true
+    }
 }
 
 /// One plane of a projection at density m: its place along each in-plane
@@ -225,23 +298,12 @@ fn project_dense<const R: u8>(
     let sw = coarse.at_density(m);
     let [width, height] = sw.size;
     let reduction = reduction_of::<R>();
-    let start = no_sample(reduction);
-    let stride = match reduction {
-        Reduction::Average => 2 * width,
-        _ => width,
-    };
-    let mut image = vec![start; stride * height];
+    let (stride, mut image) = no_samples(reduction, [width, height]);
     let (read_low, read_high) = sw.read_by(plan.image_size);
-    let (np, na, nb) = (
-        plan.dims[coarse.principal],
-        plan.dims[coarse.a],
-        plan.dims[coarse.b],
-    );
-    let [sa, sb, sp] = coarse.strides(plan.dims);
-    let (voxels, held) = (volume.voxels(), volume.held_offset());
+    let grid = Planes::of(plan, coarse, volume, own.clone());
+    let [na, nb, np] = grid.extents;
     let far = (np.max(2) - 1) as f32;
-    let nz = plan.dims[2] as isize;
-    let owns = |z1: isize| own.contains(&(z1.clamp(0, nz - 1) as usize));
+    let owns = |z1: isize| grid.owns(z1);
     let level = plan.cpu;
     let planes: Vec<DensePlane> = coarse
         .planes(np)
@@ -317,15 +379,6 @@ fn project_dense<const R: u8>(
             // stride of a scanline: the z planes in turn (as at one pixel a
             // voxel), each plane's rows b1 − 1 and b1 held while its fine
             // rows between them are taken.
-            let gather = |column: &mut Vec<u8>, k: usize, b: isize| -> bool {
-                if !(0..nb as isize).contains(&b) {
-                    return false;
-                }
-                let base = k * sp + b as usize * sb - held;
-                column.clear();
-                column.extend((0..na).map(|a| voxels[base + a * sa]));
-                true
-            };
             let all_taps: Vec<ColumnTaps> = planes
                 .iter()
                 .map(|pp| {
@@ -336,7 +389,7 @@ fn project_dense<const R: u8>(
                 .collect();
             let mut state: Vec<(usize, SliceRows)> =
                 planes.iter().map(|_| (0, SliceRows::new())).collect();
-            let mut column = Vec::with_capacity(na);
+            let mut column = vec![0u8; na];
             for b1 in 0..=nb as isize {
                 for ((pp, taps), (next, held)) in planes.iter().zip(&all_taps).zip(&mut state) {
                     while *next < band_rows {
@@ -347,7 +400,7 @@ fn project_dense<const R: u8>(
                         }
                         if b0 == b1 - 1 && rows_of(pp, v).is_some() {
                             held.hold(b0, |b, row| {
-                                let has = gather(&mut column, pp.k, b);
+                                let has = grid.gather(&mut column, pp.k, b);
                                 taps.resample(has.then_some(&column[..]), row, &mut padded);
                                 has
                             });
@@ -365,10 +418,7 @@ fn project_dense<const R: u8>(
             kept.lower_b = isize::MIN;
             // Along z or y a slice row is contiguous in the stream.
             let mut fill = |b: isize, row: &mut Vec<f32>| {
-                let source = (0..nb as isize).contains(&b).then(|| {
-                    let base = pp.k * sp + b as usize * sb - held;
-                    &voxels[base..base + na]
-                });
+                let source = grid.row(pp.k, b);
                 taps.resample(source, row, &mut padded);
                 source.is_some()
             };
@@ -442,21 +492,12 @@ fn project_by<const R: u8>(
     let sw = &p.shear_warp;
     let [width, height] = sw.size;
     let reduction = reduction_of::<R>();
-    let start = no_sample(reduction);
-    // An average's rows hold its sums, then its counts of samples: each
-    // pixel's sum and count stay with one processing element.
-    let stride = match reduction {
-        Reduction::Average => 2 * width,
-        _ => width,
-    };
-    let mut image = vec![start; stride * height];
-    let (np, na, nb) = (plan.dims[sw.principal], plan.dims[sw.a], plan.dims[sw.b]);
-    let [sa, sb, sp] = sw.strides(plan.dims);
-    // A slab's voxels start at its first held plane.
-    let (voxels, held) = (volume.voxels(), volume.held_offset());
+    let (stride, mut image) = no_samples(reduction, [width, height]);
+    let grid = Planes::of(plan, sw, volume, own.clone());
+    let [na, nb, np] = grid.extents;
     let far = (np.max(2) - 1) as f32;
-    let nz = plan.dims[2] as isize;
-    let owns = |z1: isize| own.contains(&(z1.clamp(0, nz - 1) as usize));
+    let nz = grid.nz;
+    let owns = |z1: isize| grid.owns(z1);
     let level = plan.cpu;
     // Each plane's place along the rays, offset and fixed weights.
     let planes: Vec<ProjectedPlane> = sw
@@ -514,16 +555,7 @@ fn project_by<const R: u8>(
             // planes in turn — each is
             // in the cache while every x plane's column of it is gathered.
             let (mut c0, mut c1) = (vec![0u8; na], vec![0u8; na]);
-            let gather = |column: &mut [u8], k: usize, b: isize| -> bool {
-                if !(0..nb as isize).contains(&b) {
-                    return false;
-                }
-                let base = k * sp + b as usize * sb - held;
-                for (a, out) in column.iter_mut().enumerate() {
-                    *out = voxels[base + a * sa];
-                }
-                true
-            };
+            let gather = |column: &mut [u8], k: usize, b: isize| grid.gather(column, k, b);
             // Each plane's last column, kept for the next row's other tap:
             // every column gathered once.
             let mut last: Vec<(isize, bool, Vec<u8>)> = planes
@@ -563,13 +595,7 @@ fn project_by<const R: u8>(
                     continue;
                 }
                 // Along z or y a slice row is contiguous in the stream.
-                let slice = |b: isize| {
-                    (0..nb as isize).contains(&b).then(|| {
-                        let base = pp.k * sp + b as usize * sb - held;
-                        &voxels[base..base + na]
-                    })
-                };
-                take(pp, r, [slice(b0), slice(b1)]);
+                take(pp, r, [grid.row(pp.k, b0), grid.row(pp.k, b1)]);
             }
         }
     });

@@ -83,6 +83,19 @@ pub fn pairwise(levels: &[usize], seed: u64) -> Vec<Vec<usize>> {
     rows
 }
 
+/// The ray of output pixel (x, y)'s centre in a frame of `plan` (the
+/// shear-warp's geometry: physical offset Rᵀ·(X, Y, t) from the pivot), in
+/// voxel index units: its point at depth t = 0 mm and its step per mm.
+pub fn pixel_ray(plan: &crate::FramePlan, x: usize, y: usize) -> ([f64; 3], [f64; 3]) {
+    let r = plan.rotation;
+    let ox = (x as f64 + 0.5 - plan.image_centre[0]) / plan.scale;
+    let oy = (y as f64 + 0.5 - plan.image_centre[1]) / plan.scale;
+    let start =
+        std::array::from_fn(|c| plan.pivot[c] + (r[0][c] * ox + r[1][c] * oy) / plan.spacing[c]);
+    let step = std::array::from_fn(|c| r[2][c] / plan.spacing[c]);
+    (start, step)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

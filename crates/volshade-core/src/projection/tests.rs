@@ -88,18 +88,12 @@ fn trilinear(volume: &Volume, q: [f64; 3]) -> Option<f64> {
 fn psnr(volume: &Volume, s: &RenderSettings, frame: &CoveredImage) -> f64 {
     let p = plan(volume, s).unwrap();
     let dark = matches!(s.blend, Blend::Projection(Reduction::Minimum, _));
-    let r = p.rotation;
     let [w, h] = p.image_size;
     let (mut squared, mut met) = (0.0, 0);
     for y in 0..h {
         for x in 0..w {
-            let ox = (x as f64 + 0.5 - p.image_centre[0]) / p.scale;
-            let oy = (y as f64 + 0.5 - p.image_centre[1]) / p.scale;
-            let at = |t: f64| -> [f64; 3] {
-                std::array::from_fn(|c| {
-                    p.pivot[c] + (r[0][c] * ox + r[1][c] * oy + r[2][c] * t) / p.spacing[c]
-                })
-            };
+            let (origin, per_mm) = crate::test_support::pixel_ray(&p, x, y);
+            let at = |t: f64| -> [f64; 3] { std::array::from_fn(|c| origin[c] + t * per_mm[c]) };
             let (start, end) = (at(0.0), at(1.0));
             let d: [f64; 3] = std::array::from_fn(|c| end[c] - start[c]);
             let dd: f64 = d.iter().map(|x| x * x).sum();

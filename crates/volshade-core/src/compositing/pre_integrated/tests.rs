@@ -70,20 +70,13 @@ fn psnr(integration: Integration, zoom: f64, degrees: [f64; 3]) -> f64 {
     let s = settings(integration, zoom, degrees);
     let frame = render(&volume, &s).unwrap();
     let p = plan(&volume, &s).unwrap();
-    let r = p.rotation;
     let [w, h] = p.image_size;
     let step = 0.02;
     let mut squared = 0.0;
     for y in 0..h {
         for x in 0..w {
-            // The ray: physical offset Rᵀ·(X, Y, t) from the pivot.
-            let ox = (x as f64 + 0.5 - p.image_centre[0]) / p.scale;
-            let oy = (y as f64 + 0.5 - p.image_centre[1]) / p.scale;
-            let at = |t: f64| -> [f64; 3] {
-                std::array::from_fn(|c| {
-                    p.pivot[c] + (r[0][c] * ox + r[1][c] * oy + r[2][c] * t) / p.spacing[c]
-                })
-            };
+            let (origin, per_mm) = crate::test_support::pixel_ray(&p, x, y);
+            let at = |t: f64| -> [f64; 3] { std::array::from_fn(|c| origin[c] + t * per_mm[c]) };
             // Only where the ray passes within 8.5 voxels of the centre
             // (grey ≥ 120 lies within 7.8): the chord about its nearest point.
             let (start, end) = (at(0.0), at(1.0));
