@@ -53,9 +53,24 @@ fn elements_of(
 /// slab: keys merged first, then each element shades only the pixels it won.
 fn deferred_frame(volume: &Volume, settings: &RenderSettings, elements: usize) -> Frame {
     let (plan, slabs, columns) = elements_of(volume, settings, elements);
-    let keys: Vec<ElementKeys> = slabs
-        .iter()
-        .map(|(own, slab)| element_keys(slab, &plan, own.clone()).unwrap())
+    deferred(&plan, elements, |r| &slabs[r], columns.as_ref())
+}
+
+/// The deferred frame of `elements` elements, element r's own grid planes
+/// and prepared slab `slab(r)` (asked for once to key, once to shade, so a
+/// caller may hold one slab at a time).
+fn deferred<S: std::borrow::Borrow<(Range<usize>, Volume)>>(
+    plan: &FramePlan,
+    elements: usize,
+    slab: impl Fn(usize) -> S,
+    columns: Option<&ColumnExtents>,
+) -> Frame {
+    let keys: Vec<ElementKeys> = (0..elements)
+        .map(|r| {
+            let s = slab(r);
+            let (own, grid) = s.borrow();
+            element_keys(grid, plan, own.clone()).unwrap()
+        })
         .collect();
     let n = keys[0].keys.len();
     let winner: Vec<Option<usize>> = (0..n)
@@ -66,9 +81,10 @@ fn deferred_frame(volume: &Volume, settings: &RenderSettings, elements: usize) -
         })
         .collect();
     let mut shades = vec![0u8; n];
-    for (r, (_, slab)) in slabs.iter().enumerate() {
+    for r in 0..elements {
+        let s = slab(r);
         let won: Vec<bool> = winner.iter().map(|&w| w == Some(r)).collect();
-        let mine = shade_won(slab, &plan, &keys[r], &won, columns.as_ref()).unwrap();
+        let mine = shade_won(&s.borrow().1, plan, &keys[r], &won, columns).unwrap();
         for i in 0..n {
             if won[i] {
                 shades[i] = mine[i];
@@ -76,7 +92,7 @@ fn deferred_frame(volume: &Volume, settings: &RenderSettings, elements: usize) -
         }
     }
     finish_frame(
-        &plan,
+        plan,
         winner.iter().map(Option::is_some).collect(),
         shades,
         StageTimings::default(),
@@ -541,33 +557,12 @@ fn past_2_32_voxels_one_process_equals_separate_elements() {
         );
         // The elements' keys merged, then each shades the pixels it won:
         // one slab in memory at a time.
-        let keys: Vec<ElementKeys> = (0..ELEMENTS)
-            .map(|r| {
-                let (own, slab) = slab_of(&volume, &p, ELEMENTS, r);
-                let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
-                element_keys(&grid, &p, grid_own).unwrap()
-            })
-            .collect();
-        let n = keys[0].keys.len();
-        let winner: Vec<Option<usize>> = (0..n)
-            .map(|i| {
-                (0..ELEMENTS)
-                    .min_by_key(|&r| keys[r].keys[i])
-                    .filter(|&r| keys[r].keys[i] != EMPTY)
-            })
-            .collect();
-        let mut shades = vec![0u8; n];
-        for (r, element) in keys.iter().enumerate() {
+        let slab = |r: usize| {
             let (own, slab) = slab_of(&volume, &p, ELEMENTS, r);
-            let (grid, _) = prepare_element(&slab, &p, own).unwrap();
-            let won: Vec<bool> = winner.iter().map(|&w| w == Some(r)).collect();
-            let mine = shade_won(&grid, &p, element, &won, None).unwrap();
-            for i in (0..n).filter(|&i| won[i]) {
-                shades[i] = mine[i];
-            }
-        }
-        let is_won = winner.iter().map(Option::is_some).collect();
-        let elements = finish_frame(&p, is_won, shades, StageTimings::default());
+            let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
+            (grid_own, grid)
+        };
+        let elements = deferred(&p, ELEMENTS, slab, None);
         assert_eq!(one.image, elements.image, "surface, {rotation:?}");
         eprintln!("surface {rotation:?}: equal");
 

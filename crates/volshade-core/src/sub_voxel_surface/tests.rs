@@ -50,6 +50,19 @@ fn sphere_errors(size: usize, radius: f64, zoom: f64, surface: SurfaceDetail) ->
     (silhouette, shading)
 }
 
+/// `settings` with every hit shaded 255: its coverage alone.
+fn unlit(settings: &RenderSettings) -> RenderSettings {
+    RenderSettings {
+        lighting: LightingModel {
+            ambient: 1.0,
+            diffuse: 0.0,
+            specular: 0.0,
+            ..settings.lighting
+        },
+        ..*settings
+    }
+}
+
 /// (mean silhouette error in mm, mean shading error in grey levels inside
 /// the silhouette, and its banding: the RMS over the image's rows of each
 /// row's mean signed error) of `settings`' frame of a sphere of `radius`
@@ -62,16 +75,7 @@ fn errors(
 ) -> (f64, f64, f64) {
     let zoom = settings.zoom.unwrap();
     let frame = render(volume, settings).unwrap();
-    // Coverage alone: every hit shaded 255.
-    let flat = RenderSettings {
-        lighting: LightingModel {
-            ambient: 1.0,
-            diffuse: 0.0,
-            specular: 0.0,
-            ..settings.lighting
-        },
-        ..*settings
-    };
+    let flat = unlit(settings);
     let coverage = render(volume, &flat).unwrap();
     let p = plan(volume, settings).unwrap();
     let Lights::One(lighting) = &p.lights else {
@@ -350,15 +354,7 @@ fn solid_errors(spec: &str, settings: &RenderSettings) -> (f64, f64) {
     let generated = GeneratedVolume::parse(spec).unwrap();
     let volume = generated.voxelise(2).unwrap();
     let frame = render(&volume, settings).unwrap();
-    let flat = RenderSettings {
-        lighting: LightingModel {
-            ambient: 1.0,
-            diffuse: 0.0,
-            specular: 0.0,
-            ..settings.lighting
-        },
-        ..*settings
-    };
+    let flat = unlit(settings);
     let coverage = render(&volume, &flat).unwrap();
     let p = plan(&volume, settings).unwrap();
     let Lights::One(lighting) = &p.lights else {
