@@ -311,6 +311,22 @@ fn generated_planes_equal_those_planes_of_the_whole_volume() {
     assert_eq!(part.voxels(), &vessels.voxels()[..4 * 360]);
 }
 
+/// A projection frame of `elements` elements, each projecting its slab
+/// (one held at a time), merged last element first.
+fn projection_of_elements(volume: &Volume, p: &FramePlan, elements: usize) -> Frame {
+    let mut merged: Option<Vec<(f32, bool)>> = None;
+    for r in (0..elements).rev() {
+        let (own, slab) = slab_of(volume, p, elements, r);
+        let (grid, grid_own) = prepare_element(&slab, p, own).unwrap();
+        let image = project_element(&grid, p, grid_own).unwrap();
+        match merged.as_mut() {
+            None => merged = Some(image),
+            Some(m) => merge_projection(p, m, &image),
+        }
+    }
+    finish_projection(p, &merged.unwrap()).unwrap()
+}
+
 #[test]
 fn projections_of_separate_elements_merged_equal_one_process() {
     use crate::render::Blend;
@@ -364,17 +380,7 @@ fn projections_of_separate_elements_merged_equal_one_process() {
                         assert!(pp.density >= 2, "view {rotation:?}: density {}", pp.density);
                     }
                     for elements in [1, 2, 3, 5] {
-                        let mut merged: Option<Vec<(f32, bool)>> = None;
-                        for r in (0..elements).rev() {
-                            let (own, slab) = slab_of(volume, &p, elements, r);
-                            let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
-                            let image = project_element(&grid, &p, grid_own).unwrap();
-                            match merged.as_mut() {
-                                None => merged = Some(image),
-                                Some(m) => merge_projection(&p, m, &image),
-                            }
-                        }
-                        let frame = finish_projection(&p, &merged.unwrap()).unwrap();
+                        let frame = projection_of_elements(volume, &p, elements);
                         assert_eq!(
                         (frame.image, frame.colour),
                         (one.image.clone(), one.colour.clone()),
@@ -572,17 +578,7 @@ fn past_2_32_voxels_one_process_equals_separate_elements() {
         };
         let one = render(&volume, &mip).unwrap();
         let p = plan(&volume, &mip).unwrap();
-        let mut merged: Option<Vec<(f32, bool)>> = None;
-        for r in 0..ELEMENTS {
-            let (own, slab) = slab_of(&volume, &p, ELEMENTS, r);
-            let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
-            let image = project_element(&grid, &p, grid_own).unwrap();
-            match merged.as_mut() {
-                None => merged = Some(image),
-                Some(m) => merge_projection(&p, m, &image),
-            }
-        }
-        let frame = finish_projection(&p, &merged.unwrap()).unwrap();
+        let frame = projection_of_elements(&volume, &p, ELEMENTS);
         assert_eq!(one.image, frame.image, "MIP, {rotation:?}");
         eprintln!("MIP {rotation:?}: equal");
 
