@@ -560,6 +560,119 @@ pub fn finish_frame(
     }
 }
 
+/// A frame of `elements` separate elements in one process, with one
+/// element's slab in memory at a time: a volume larger than the memory
+/// renders from its file. `slab(r)` gives element r's stored planes
+/// (`element_planes(nz, elements, r, ghosts_to_read(estimator))` of the
+/// stored grid), as a [`Volume::slab`]; the plan is the frame's, planned
+/// on any of the slabs.
+///
+/// - Surfaces (voxel surfaces): the slabs nearest the viewer first; each
+///   slab's keys are merged into the frame's as they come, and the pixels
+///   its voxels won so far are shaded at once, while its planes are held.
+///   A later slab that wins a pixel shades it again, so the image is the
+///   merge by key of [`element_keys`] and [`shade_won`] — the one-process
+///   frame. A frame with ±z shadows reads every slab once more before, for
+///   its column extents.
+/// - MIP and MinIP: each slab's projection merged (`merge_projection`).
+/// - Composites (pre-classified): the slabs in [`composite_order`], each
+///   compositing its turn over the whole intermediate image.
+///
+/// Each slab is asked for once (twice with ±z shadows) and dropped before
+/// the next.
+pub fn render_in_slabs<E: From<Error>>(
+    plan: &FramePlan,
+    elements: usize,
+    mut slab: impl FnMut(usize) -> Result<Volume, E>,
+) -> Result<Frame, E> {
+    let stored_nz = match plan.resample {
+        Some(r) if r.axis == 2 => (plan.dims[2] - 1) / r.factor + 1,
+        _ => plan.dims[2],
+    };
+    if elements == 0 || elements > stored_nz {
+        return Err(Error::OutOfRange {
+            name: "slabs",
+            value: elements.to_string(),
+            range: "1 to the volume's planes along z",
+        }
+        .into());
+    }
+    let own = |r: usize| element_planes(stored_nz, elements, r, 0).0;
+    let mut grid_of = |r: usize| -> Result<(Volume, Range<usize>), E> {
+        let stored = slab(r)?;
+        let (grid, grid_own) = prepare_element(&stored, plan, own(r))?;
+        Ok((grid, grid_own))
+    };
+    match &plan.blend {
+        BlendStage::Surface(SurfaceStage::Voxel) => {
+            let columns = if needs_columns(plan) {
+                let mut segments = Vec::with_capacity(elements);
+                for r in 0..elements {
+                    let (grid, grid_own) = grid_of(r)?;
+                    segments.extend(column_segment(&grid, plan, grid_own));
+                }
+                Some(ColumnSegment::combine(&segments, plan.dims[2])?)
+            } else {
+                None
+            };
+            // Nearest first: a later slab then rarely wins a pixel again.
+            let ascending = plan.projection.step[2][2] >= 0;
+            let order: Vec<usize> = if ascending {
+                (0..elements).collect()
+            } else {
+                (0..elements).rev().collect()
+            };
+            let [width, height] = plan.base_size;
+            let mut best = vec![EMPTY; width * height];
+            let mut shades = vec![0u8; width * height];
+            let mut timings = StageTimings::default();
+            for r in order {
+                let (grid, grid_own) = grid_of(r)?;
+                let keys = element_keys(&grid, plan, grid_own)?;
+                timings.visibility_ms += keys.timings.visibility_ms;
+                timings.merge_ms += keys.timings.merge_ms;
+                let won: Vec<bool> = keys.keys.iter().zip(&best).map(|(k, b)| k < b).collect();
+                if won.contains(&true) {
+                    let started = Instant::now();
+                    let mine = shade_won(&grid, plan, &keys, &won, columns.as_ref())?;
+                    timings.shading_ms += ms(started);
+                    for (i, _) in won.iter().enumerate().filter(|(_, &w)| w) {
+                        best[i] = keys.keys[i];
+                        shades[i] = mine[i];
+                    }
+                }
+            }
+            Ok(finish_frame(plan, coverage(&best), shades, timings))
+        }
+        BlendStage::Projection(_) => {
+            let mut merged: Option<Vec<(f32, bool)>> = None;
+            for r in 0..elements {
+                let (grid, grid_own) = grid_of(r)?;
+                let image = project_element(&grid, plan, grid_own)?;
+                match &mut merged {
+                    Some(m) => merge_projection(plan, m, &image),
+                    None => merged = Some(image),
+                }
+            }
+            Ok(finish_projection(
+                plan,
+                &merged.expect("at least one element"),
+            )?)
+        }
+        BlendStage::Composite(_) => {
+            let [width, height] = composite_size(plan)?;
+            let mut accumulators = vec![[0f32; 4]; width * height];
+            for r in composite_order(plan, elements)? {
+                let (grid, grid_own) = grid_of(r)?;
+                let classified = classify_composite(&grid, plan, grid_own.clone())?;
+                composite_turn(plan, &classified, grid_own, 0..height, &mut accumulators)?;
+            }
+            Ok(finish_composite_frame(plan, &accumulators)?)
+        }
+        BlendStage::Surface(SurfaceStage::SubVoxel(_)) => Err(blend_refused(plan).into()),
+    }
+}
+
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }

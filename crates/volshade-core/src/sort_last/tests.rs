@@ -50,27 +50,13 @@ fn elements_of(
 }
 
 /// Render `volume` as `elements` separate elements, each holding only its
-/// slab: keys merged first, then each element shades only the pixels it won.
+/// slab: keys merged first, then each element shades only the pixels it
+/// won (the MPI ranks' order).
 fn deferred_frame(volume: &Volume, settings: &RenderSettings, elements: usize) -> Frame {
     let (plan, slabs, columns) = elements_of(volume, settings, elements);
-    deferred(&plan, elements, |r| &slabs[r], columns.as_ref())
-}
-
-/// The deferred frame of `elements` elements, element r's own grid planes
-/// and prepared slab `slab(r)` (asked for once to key, once to shade, so a
-/// caller may hold one slab at a time).
-fn deferred<S: std::borrow::Borrow<(Range<usize>, Volume)>>(
-    plan: &FramePlan,
-    elements: usize,
-    slab: impl Fn(usize) -> S,
-    columns: Option<&ColumnExtents>,
-) -> Frame {
-    let keys: Vec<ElementKeys> = (0..elements)
-        .map(|r| {
-            let s = slab(r);
-            let (own, grid) = s.borrow();
-            element_keys(grid, plan, own.clone()).unwrap()
-        })
+    let keys: Vec<ElementKeys> = slabs
+        .iter()
+        .map(|(own, grid)| element_keys(grid, &plan, own.clone()).unwrap())
         .collect();
     let n = keys[0].keys.len();
     let winner: Vec<Option<usize>> = (0..n)
@@ -81,22 +67,34 @@ fn deferred<S: std::borrow::Borrow<(Range<usize>, Volume)>>(
         })
         .collect();
     let mut shades = vec![0u8; n];
-    for r in 0..elements {
-        let s = slab(r);
+    for (r, (_, grid)) in slabs.iter().enumerate() {
         let won: Vec<bool> = winner.iter().map(|&w| w == Some(r)).collect();
-        let mine = shade_won(&s.borrow().1, plan, &keys[r], &won, columns).unwrap();
-        for i in 0..n {
-            if won[i] {
-                shades[i] = mine[i];
-            }
+        let mine = shade_won(grid, &plan, &keys[r], &won, columns.as_ref()).unwrap();
+        for i in (0..n).filter(|&i| won[i]) {
+            shades[i] = mine[i];
         }
     }
     finish_frame(
-        plan,
+        &plan,
         winner.iter().map(Option::is_some).collect(),
         shades,
         StageTimings::default(),
     )
+}
+
+/// Render `volume` by [`render_in_slabs`], one slab of `elements` made at
+/// a time; each slab is asked for once (twice with ±z shadows).
+fn in_slabs(volume: &Volume, settings: &RenderSettings, elements: usize) -> Frame {
+    let p = plan(volume, settings).unwrap();
+    let mut asked = vec![0; elements];
+    let frame = render_in_slabs::<Error>(&p, elements, |r| {
+        asked[r] += 1;
+        Ok(slab_of(volume, &p, elements, r).1)
+    })
+    .unwrap();
+    let reads = if needs_columns(&p) { 2 } else { 1 };
+    assert_eq!(asked, vec![reads; elements], "each slab asked for {reads}×");
+    frame
 }
 
 #[test]
@@ -256,6 +254,12 @@ fn separate_elements_merged_sort_last_equal_one_process() {
                 "{name}, {:?}, {elements} elements, deferred shading",
                 s.estimator
             );
+            assert_eq!(
+                in_slabs(volume, s, elements).image,
+                one.image,
+                "{name}, {:?}, {elements} elements, one slab at a time",
+                s.estimator
+            );
         }
     }
 }
@@ -313,20 +317,6 @@ fn generated_planes_equal_those_planes_of_the_whole_volume() {
 
 /// A projection frame of `elements` elements, each projecting its slab
 /// (one held at a time), merged last element first.
-fn projection_of_elements(volume: &Volume, p: &FramePlan, elements: usize) -> Frame {
-    let mut merged: Option<Vec<(f32, bool)>> = None;
-    for r in (0..elements).rev() {
-        let (own, slab) = slab_of(volume, p, elements, r);
-        let (grid, grid_own) = prepare_element(&slab, p, own).unwrap();
-        let image = project_element(&grid, p, grid_own).unwrap();
-        match merged.as_mut() {
-            None => merged = Some(image),
-            Some(m) => merge_projection(p, m, &image),
-        }
-    }
-    finish_projection(p, &merged.unwrap()).unwrap()
-}
-
 #[test]
 fn projections_of_separate_elements_merged_equal_one_process() {
     use crate::render::Blend;
@@ -380,7 +370,7 @@ fn projections_of_separate_elements_merged_equal_one_process() {
                         assert!(pp.density >= 2, "view {rotation:?}: density {}", pp.density);
                     }
                     for elements in [1, 2, 3, 5] {
-                        let frame = projection_of_elements(volume, &p, elements);
+                        let frame = in_slabs(volume, &s, elements);
                         assert_eq!(
                         (frame.image, frame.colour),
                         (one.image.clone(), one.colour.clone()),
@@ -561,14 +551,8 @@ fn past_2_32_voxels_one_process_equals_separate_elements() {
             one.covered_pixels() > 1000,
             "{rotation:?}: the spheres show"
         );
-        // The elements' keys merged, then each shades the pixels it won:
-        // one slab in memory at a time.
-        let slab = |r: usize| {
-            let (own, slab) = slab_of(&volume, &p, ELEMENTS, r);
-            let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
-            (grid_own, grid)
-        };
-        let elements = deferred(&p, ELEMENTS, slab, None);
+        // One slab in memory at a time.
+        let elements = in_slabs(&volume, &base, ELEMENTS);
         assert_eq!(one.image, elements.image, "surface, {rotation:?}");
         eprintln!("surface {rotation:?}: equal");
 
@@ -577,8 +561,7 @@ fn past_2_32_voxels_one_process_equals_separate_elements() {
             ..base
         };
         let one = render(&volume, &mip).unwrap();
-        let p = plan(&volume, &mip).unwrap();
-        let frame = projection_of_elements(&volume, &p, ELEMENTS);
+        let frame = in_slabs(&volume, &mip, ELEMENTS);
         assert_eq!(one.image, frame.image, "MIP, {rotation:?}");
         eprintln!("MIP {rotation:?}: equal");
 
@@ -593,16 +576,7 @@ fn past_2_32_voxels_one_process_equals_separate_elements() {
             ..base
         };
         let one = render(&volume, &composite).unwrap();
-        let p = plan(&volume, &composite).unwrap();
-        let [w, h] = composite_size(&p).unwrap();
-        let mut acc = vec![[0f32; 4]; w * h];
-        for &r in &composite_order(&p, ELEMENTS).unwrap() {
-            let (own, slab) = slab_of(&volume, &p, ELEMENTS, r);
-            let (grid, grid_own) = prepare_element(&slab, &p, own).unwrap();
-            let element = classify_composite(&grid, &p, grid_own.clone()).unwrap();
-            composite_turn(&p, &element, grid_own, 0..h, &mut acc).unwrap();
-        }
-        let frame = finish_composite_frame(&p, &acc).unwrap();
+        let frame = in_slabs(&volume, &composite, ELEMENTS);
         assert_eq!(one.image, frame.image, "composite, {rotation:?}");
         eprintln!("composite {rotation:?}: equal");
     }
