@@ -26,7 +26,7 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Render a volume to a PNG (grey, or RGB through a colour map).
-    Render(RenderArgs),
+    Render(RenderCommand),
     /// Write the integer gradient of every voxel as a NIfTI-1 vector image.
     Gradient(GradientArgs),
     /// Describe a volume: dimensions, type, spacing, value range, orientation, time points.
@@ -46,6 +46,15 @@ pub enum Command {
     /// Reproduce the paper's results: `sphere` (Table 1, Figures 6 and 10) or `normals` (angular accuracy).
     #[command(subcommand)]
     Experiment(Experiment),
+}
+
+/// `volshade render`: render's flags, and how much of the volume to hold.
+#[derive(Args, Debug)]
+pub struct RenderCommand {
+    #[command(flatten)]
+    pub render: RenderArgs,
+    #[command(flatten)]
+    pub memory: MemoryArgs,
 }
 
 /// `volshade serve [INPUT] [render's flags] [--port P] [--bind ADDR] [--threads N]`.

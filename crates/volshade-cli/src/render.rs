@@ -1,14 +1,19 @@
 //! `volshade render`.
 
-use crate::args::RenderArgs;
+use crate::args::RenderCommand;
 use crate::input;
 use anyhow::Result;
 use std::time::Instant;
 use volshade_core::render::render;
 use volshade_formats::OutputPolicy;
 pub use volshade_settings::settings::*;
+use volshade_settings::slab_input::SlabInput;
 
-pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
+pub fn run(command: RenderCommand, policy: &OutputPolicy) -> Result<()> {
+    let RenderCommand {
+        render: args,
+        memory,
+    } = command;
     let started = Instant::now();
     let threads = args.input.threads();
     // Flags first, then the output, then the input: nothing is read before
@@ -19,17 +24,40 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
 
     let loaded_at = Instant::now();
     let file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
-    let input = input::load(args.input.input.as_deref(), &file, threads)?;
-    output
-        .refuse_inputs(&input.sources)
-        .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
-    let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
-
-    let settings = settings(&args.flags, &input, threads)?;
+    let spec = args.input.input.as_deref();
+    let (frame, settings, input, volume_ms) =
+        match SlabInput::open(spec, &file, &memory, &args.flags, threads)? {
+            Some(slabs) => {
+                output
+                    .refuse_inputs(&slabs.sources)
+                    .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+                let settings = slabs.settings(&args.flags, threads)?;
+                let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
+                let frame = render_slabs(&slabs, &settings)?;
+                let described = Described::of_slabs(&slabs);
+                (frame, settings, described, volume_ms)
+            }
+            None => {
+                // The memory limit caps what is read whole, before it is allocated.
+                let file = match memory.memory_limit {
+                    Some(limit) => volshade_settings::flags::FileArgs {
+                        max_input_bytes: file.max_input_bytes.min(limit),
+                        ..file
+                    },
+                    None => file,
+                };
+                let input = input::load(spec, &file, threads)?;
+                output
+                    .refuse_inputs(&input.sources)
+                    .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+                let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
+                let settings = settings(&args.flags, &input, threads)?;
+                let frame = render(&input.volume, &settings)?;
+                (frame, settings, Described::of_input(&input), volume_ms)
+            }
+        };
     let threshold = settings.threshold;
-    let frame = render(&input.volume, &settings)?;
-    if let Some(note) = volshade_settings::settings::interpolation_note(&frame.plan, &input.volume)
-    {
+    if let Some(note) = volshade_settings::settings::interpolation_note(&frame.plan, &input.grid) {
         eprintln!("{note}");
     }
 
@@ -58,18 +86,17 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "width": image.width,
             "height": image.height,
             "pixels_covered": frame.covered_pixels(),
-            "volume": input.volume.dims(),
-            "spacing": input.volume.spacing(),
+            "volume": input.grid.dims(),
+            "spacing": input.grid.spacing(),
+            // Rendered one slab of planes at a time: how many.
+            "slabs": input.slabs,
             "window": input.window,
             "threshold": threshold,
             "threads": threads,
             // A file that states no orientation: what was assumed (null
             // when the file states one, or for a generated volume).
-            "assumed_orientation": match input.generated {
-                Some(_) => None,
-                None => input.frame.assumed_code().map(|c| c.name()),
-            },
-            "zoom": frame.plan.scale * input.volume.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
+            "assumed_orientation": input.assumed_orientation,
+            "zoom": frame.plan.scale * input.grid.spacing().iter().cloned().fold(f64::INFINITY, f64::min),
             "base_image": [bw, bh],
             "base_pixel_mm": 1.0 / frame.plan.base_scale,
             "framing": {
@@ -103,8 +130,8 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
             "interpolated": frame.plan.resample.map(|r| serde_json::json!({
                 "axis": (["x", "y", "z"][r.axis]), "planes_per_slice": r.factor, "grid": frame.plan.dims,
                 "planes_asked": volshade_core::plane_interpolator::Resample::asked(
-                    input.volume.dims(),
-                    input.volume.spacing(),
+                    input.grid.dims(),
+                    input.grid.spacing(),
                 ),
             })),
             "ms": serde_json::Value::Null,
@@ -125,4 +152,65 @@ pub fn run(args: RenderArgs, policy: &OutputPolicy) -> Result<()> {
         out!("{line}");
     }
     Ok(())
+}
+
+/// What `--json` says of the input besides the frame.
+struct Described {
+    /// The stored grid (a whole volume, or the slabs' first plane).
+    grid: volshade_core::Volume,
+    window: Option<[f64; 2]>,
+    assumed_orientation: Option<String>,
+    slabs: Option<usize>,
+}
+
+impl Described {
+    fn of_input(input: &input::Input) -> Self {
+        Described {
+            grid: input.volume.clone(),
+            window: input.window,
+            assumed_orientation: match input.generated {
+                Some(_) => None,
+                None => input.frame.assumed_code().map(|c| c.name()),
+            },
+            slabs: None,
+        }
+    }
+
+    fn of_slabs(slabs: &SlabInput) -> Self {
+        Described {
+            grid: slabs.head.clone(),
+            window: slabs.window,
+            assumed_orientation: match slabs.generated {
+                Some(_) => None,
+                None if slabs.sources.is_empty() => None,
+                None => slabs.frame.assumed_code().map(|c| c.name()),
+            },
+            slabs: Some(slabs.elements),
+        }
+    }
+}
+
+/// A frame of `slabs` with `settings`: planned on its grid, rendered one
+/// slab at a time (`sort_last::render_in_slabs`), with a progress line on
+/// a terminal.
+pub fn render_slabs(
+    slabs: &SlabInput,
+    settings: &volshade_core::render::RenderSettings,
+) -> Result<volshade_core::render::Frame> {
+    use std::io::IsTerminal;
+    let plan = volshade_core::render::plan(&slabs.head, settings)?;
+    let progress = std::io::stderr().is_terminal() && slabs.elements > 1;
+    let mut asked = 0;
+    let frame =
+        volshade_core::sort_last::render_in_slabs::<anyhow::Error>(&plan, slabs.elements, |r| {
+            asked += 1;
+            if progress {
+                eprint!("\rslab {asked} of {}", slabs.elements);
+            }
+            slabs.slab(r)
+        });
+    if progress {
+        eprint!("\r\x1b[K");
+    }
+    frame
 }

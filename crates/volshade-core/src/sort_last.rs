@@ -139,7 +139,7 @@ fn blend_refused(plan: &FramePlan) -> Error {
             BlendStage::Surface(SurfaceStage::SubVoxel(_)) => "surface with sub-voxel surfaces",
         }
         .into(),
-        range: "surface (voxel surfaces), mip or minip (separate processing elements do not composite or refine surfaces between voxels)",
+        range: "surface (voxel surfaces), mip, minip or composite (separate processing elements do not refine surfaces between voxels or average along rays)",
     }
 }
 

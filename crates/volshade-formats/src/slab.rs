@@ -27,6 +27,10 @@ pub struct SlabChoice {
     pub rank: usize,
     pub ghosts: usize,
     pub time: usize,
+    /// Read the header and the first plane alone (`elements`, `rank` and
+    /// `ghosts` unused): what a caller needs to know of a volume before it
+    /// chooses its slabs.
+    pub first_plane_only: bool,
 }
 
 pub use crate::scalar_volume::Part;
@@ -68,7 +72,9 @@ pub(crate) fn samples_to_read(
         sizes.get(2).copied().unwrap_or(1),
     ];
     let nz = dims[2];
-    if choice.elements == 0 || choice.elements > nz || choice.rank >= choice.elements {
+    if !choice.first_plane_only
+        && (choice.elements == 0 || choice.elements > nz || choice.rank >= choice.elements)
+    {
         return Err(FormatError::header(
             path,
             "dimensions",
@@ -90,12 +96,16 @@ pub(crate) fn samples_to_read(
             ),
         ));
     }
-    let (own, held) = volshade_core::processing_elements::element_planes(
-        nz,
-        choice.elements,
-        choice.rank,
-        choice.ghosts,
-    );
+    let (own, held) = if choice.first_plane_only {
+        (0..1, 0..1)
+    } else {
+        volshade_core::processing_elements::element_planes(
+            nz,
+            choice.elements,
+            choice.rank,
+            choice.ghosts,
+        )
+    };
     let bytes = limits.check(path, &[dims[0], dims[1], held.len()], voxel_type)?;
     let plane = dims[0] * dims[1] * voxel_type.bytes();
     let skip = (choice.time * plane * nz + held.start * plane) as u64;

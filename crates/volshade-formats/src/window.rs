@@ -84,8 +84,30 @@ impl Window {
 /// scan whose values end at 130 is stretched to the full grey range, as
 /// any other).
 pub fn auto_window(volume: &ScalarVolume, t: usize) -> [f64; 2] {
-    let stride = auto_window_stride(volume.voxels_per_time_point());
-    auto_window_of(volume.physical_values(t).step_by(stride).collect())
+    auto_window_of(auto_window_samples(volume, t))
+}
+
+/// The values of time point t the automatic window samples: every
+/// `auto_window_stride`-th of the whole volume's, by stream index. Of a
+/// slab (`volume.part`), those of its own planes alone, so that the
+/// samples of slabs that tile the volume, pooled, are the whole volume's.
+pub fn auto_window_samples(volume: &ScalarVolume, t: usize) -> Vec<f64> {
+    let Some(part) = &volume.part else {
+        let stride = auto_window_stride(volume.voxels_per_time_point());
+        return volume.physical_values(t).step_by(stride).collect();
+    };
+    let plane = part.dims[0] * part.dims[1];
+    let stride = auto_window_stride(plane * part.dims[2]);
+    let first = part.own.start * plane;
+    let skip = (part.own.start - part.held.start) * plane;
+    volume
+        .physical_values(0)
+        .skip(skip)
+        .take(part.own.len() * plane)
+        .enumerate()
+        .filter(|(i, _)| (first + i).is_multiple_of(stride))
+        .map(|(_, v)| v)
+        .collect()
 }
 
 /// The window a CT preset assumes, for data whose automatic window says
@@ -161,7 +183,12 @@ pub fn to_grey(
     let grey = grey_values(volume, t, low, width);
     let dimensions =
         |e: volshade_core::Error| FormatError::header(path, "dimensions", e.to_string());
-    let mut v = Volume::new(volume.dims, volume.spacing, grey).map_err(dimensions)?;
+    // A slab's planes keep their places in the whole grid.
+    let mut v = match &volume.part {
+        Some(p) => Volume::slab(p.dims, volume.spacing, p.held.clone(), grey),
+        None => Volume::new(volume.dims, volume.spacing, grey),
+    }
+    .map_err(dimensions)?;
     if let Some(rgb) = &volume.colour {
         // Each channel through the same window: a grey voxel's channels
         // are its grey value.

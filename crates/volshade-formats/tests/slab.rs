@@ -15,6 +15,7 @@ fn with_slab(base: &ReadOptions, elements: usize, rank: usize, ghosts: usize) ->
             rank,
             ghosts,
             time: 0,
+            ..SlabChoice::default()
         }),
         ..base.clone()
     }
@@ -65,6 +66,18 @@ fn every_streamed_format_reads_exactly_its_planes() {
                     }
                 }
             }
+            // The header and the first plane alone.
+            let first = ReadOptions {
+                slab: Some(SlabChoice {
+                    first_plane_only: true,
+                    ..SlabChoice::default()
+                }),
+                ..base.clone()
+            };
+            let head = open(&path, &first).unwrap();
+            let part = head.part.clone().unwrap();
+            assert_eq!((part.dims, part.held, part.own), (dims, 0..1, 0..1));
+            assert_eq!(head.data, whole.data[..plane], "{name}");
         }
     }
 }
@@ -149,6 +162,7 @@ fn a_slab_of_a_later_time_point_is_that_time_points_planes() {
                 rank: 1,
                 ghosts: 1,
                 time,
+                ..SlabChoice::default()
             }),
             ..ReadOptions::default()
         };
@@ -166,6 +180,7 @@ fn a_slab_of_a_later_time_point_is_that_time_points_planes() {
                 rank: 0,
                 ghosts: 1,
                 time: 3,
+                ..SlabChoice::default()
             }),
             ..ReadOptions::default()
         },

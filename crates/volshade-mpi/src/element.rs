@@ -30,7 +30,7 @@ use volshade_core::sort_last::{
 use volshade_core::{GeneratedVolume, Volume};
 use volshade_formats::patient_frame::PatientFrame;
 use volshade_formats::slab::SlabChoice;
-use volshade_formats::window::{auto_window_of, auto_window_stride, preset_or_auto, to_grey};
+use volshade_formats::window::{auto_window_of, auto_window_samples, preset_or_auto, to_grey};
 use volshade_formats::{FormatError, ScalarVolume, Window};
 use volshade_settings::flags::{FileArgs, InputArgs, Orient, RenderFlags};
 use volshade_settings::input::{read_options, Generator};
@@ -121,6 +121,7 @@ pub fn load(
         rank: ranks.rank,
         ghosts,
         time: file.time,
+        first_plane_only: false,
     });
     // 0: read; 1: not streamed (every rank alike); an error otherwise.
     let read = ranks.agree(match existing(&path, &spec) {
@@ -190,18 +191,7 @@ fn streamed(
         Window::Range { low, high } => [low, high],
         Window::Auto => {
             // The whole volume's samples at its stride, from this rank's own planes.
-            let stride = auto_window_stride(nx * ny * part.dims[2]);
-            let plane = nx * ny;
-            let first = part.own.start * plane;
-            let skip = (part.own.start - part.held.start) * plane;
-            let mine: Vec<f64> = scalar
-                .physical_values(0)
-                .enumerate()
-                .skip(skip)
-                .take(part.own.len() * plane)
-                .filter(|(i, _)| (first + i - skip).is_multiple_of(stride))
-                .map(|(_, v)| v)
-                .collect();
+            let mine = auto_window_samples(&scalar, 0);
             preset_or_auto(auto_window_of(ranks.gather_all(&mine)), file.preset_window)
         }
     };
@@ -212,7 +202,7 @@ fn streamed(
             memory_limit,
             &part.held,
         )?;
-        let (grey, window) = to_grey(
+        let (slab, window) = to_grey(
             path,
             &scalar,
             0,
@@ -220,12 +210,6 @@ fn streamed(
                 low: window[0],
                 high: window[1],
             },
-        )?;
-        let slab = Volume::slab(
-            part.dims,
-            scalar.spacing,
-            part.held.clone(),
-            grey.voxels().to_vec(),
         )?;
         volshade_settings::input::check_assumption(path, &scalar, file)?;
         if file.orient == Orient::Auto {

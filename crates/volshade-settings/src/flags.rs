@@ -773,3 +773,19 @@ mod tests {
         );
     }
 }
+
+/// How much of a volume is held at once: `render`, `animate` and `bench`.
+#[derive(Args, Debug, Clone, Copy, Default)]
+pub struct MemoryArgs {
+    /// Most bytes of a volume's voxels to hold at once (its samples, grey
+    /// values, inserted planes and a composite's runs), 2^20..=2^44. A volume
+    /// over it renders straight from its file, one slab of planes at a time
+    /// (raw, .nii, NRRD/MetaImage with raw samples, or a generated volume):
+    /// voxel surfaces, MIP, MinIP and pre-classified composites.
+    #[arg(long, value_name = "BYTES", help_heading = "Memory", value_parser = clap::value_parser!(u64).range(1 << 20..=1 << 44))]
+    pub memory_limit: Option<u64>,
+    /// Render from the file one slab of planes at a time, in N slabs
+    /// (1..=65535, at most one per plane), whatever its size.
+    #[arg(long, value_name = "N", help_heading = "Memory", value_parser = clap::value_parser!(u32).range(1..=65535))]
+    pub slabs: Option<u32>,
+}

@@ -54,7 +54,7 @@ pub fn read_options(file: &FileArgs) -> ReadOptions {
     }
 }
 
-fn not_found(spec: &str) -> anyhow::Error {
+pub(crate) fn not_found(spec: &str) -> anyhow::Error {
     anyhow::anyhow!(
         "INPUT {spec}: no such file or directory, and not a generated volume (one of {}, phantom, vessels, e.g. sphere:size=64,radius=24)",
         SHAPE_NAMES.join(", ")
@@ -301,26 +301,7 @@ impl Series {
     pub fn load(input: Option<&str>, file: &FileArgs, threads: usize) -> Result<Series> {
         let spec = input.unwrap_or("sphere");
         if let Some((volume, generated)) = generated(spec, threads)? {
-            if file.time != 0 {
-                bail!("--time: INPUT {spec} is a generated volume, of one time point");
-            }
-            if !matches!(file.window, volshade_formats::Window::Auto) {
-                bail!("--window: INPUT {spec} is a generated volume, already 8-bit grey values");
-            }
-            if file.series.is_some() {
-                bail!("--series: INPUT {spec} is a generated volume, not a DICOM folder");
-            }
-            if file.raw_dims.is_some() {
-                bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
-            }
-            if file.assume_orientation.is_some() {
-                bail!(
-                    "--assume-orientation: INPUT {spec} is a generated volume, in its stored axes"
-                );
-            }
-            if file.orient != crate::flags::Orient::Auto {
-                bail!("--orient: INPUT {spec} is a generated volume, in its stored axes");
-            }
+            check_generated(spec, file)?;
             let first = Input {
                 frame: PatientFrame::stored(volume.dims(), volume.spacing()),
                 volume,
@@ -343,17 +324,8 @@ impl Series {
         let chosen = window_for(file, &scalar);
         let (volume, window) = volshade_formats::window::to_grey(path, &scalar, file.time, chosen)?;
         warn_if_black(path, &volume, window, &scalar);
-        check_assumption(path, &scalar, file)?;
-        if file.orient == Orient::Auto {
-            volshade_formats::patient_frame::check_orthogonal(&scalar)?;
-        }
-        let (frame, orientation) = match file.orient {
-            Orient::Auto => {
-                let frame = PatientFrame::of_assuming(&scalar, file.assume_orientation);
-                (frame, frame.display())
-            }
-            Orient::None => (PatientFrame::stored(scalar.dims, scalar.spacing), IDENTITY),
-        };
+        check_placement(path, &scalar, file)?;
+        let (frame, orientation) = placed(&scalar, file);
         Ok(Series {
             first: Input {
                 volume,
@@ -399,6 +371,56 @@ impl Series {
                 Ok(volshade_formats::window::to_grey(path, scalar, t, window)?.0)
             }
             _ => Ok(self.first.volume.clone()),
+        }
+    }
+}
+
+/// The flags a generated volume refuses: it is 8-bit grey values, of one
+/// time point, in its stored axes.
+pub fn check_generated(spec: &str, file: &FileArgs) -> Result<()> {
+    if file.time != 0 {
+        bail!("--time: INPUT {spec} is a generated volume, of one time point");
+    }
+    if !matches!(file.window, volshade_formats::Window::Auto) {
+        bail!("--window: INPUT {spec} is a generated volume, already 8-bit grey values");
+    }
+    if file.series.is_some() {
+        bail!("--series: INPUT {spec} is a generated volume, not a DICOM folder");
+    }
+    if file.raw_dims.is_some() {
+        bail!("--raw-dims: INPUT {spec} is a generated volume, not a raw file");
+    }
+    if file.assume_orientation.is_some() {
+        bail!("--assume-orientation: INPUT {spec} is a generated volume, in its stored axes");
+    }
+    if file.orient != crate::flags::Orient::Auto {
+        bail!("--orient: INPUT {spec} is a generated volume, in its stored axes");
+    }
+    Ok(())
+}
+
+/// What the flags ask of a file's placement, checked: `--assume-orientation`
+/// only for a file that states none, and a placed file's axes orthogonal.
+pub fn check_placement(path: &Path, scalar: &ScalarVolume, file: &FileArgs) -> Result<()> {
+    check_assumption(path, scalar, file)?;
+    if file.orient == Orient::Auto {
+        volshade_formats::patient_frame::check_orthogonal(scalar)?;
+    }
+    Ok(())
+}
+
+/// Where a file's voxels lie in the patient's frame, and the renderer's
+/// orientation: its upright frontal view, or stored axes (`--orient none`).
+/// A slab's placement is its whole volume's.
+pub fn placed(scalar: &ScalarVolume, file: &FileArgs) -> (PatientFrame, Rotation) {
+    match file.orient {
+        Orient::Auto => {
+            let frame = PatientFrame::of_assuming(scalar, file.assume_orientation);
+            (frame, frame.display())
+        }
+        Orient::None => {
+            let dims = scalar.part.as_ref().map_or(scalar.dims, |p| p.dims);
+            (PatientFrame::stored(dims, scalar.spacing), IDENTITY)
         }
     }
 }

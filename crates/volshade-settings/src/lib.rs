@@ -16,3 +16,4 @@ pub mod flag_grammar;
 pub mod flags;
 pub mod input;
 pub mod settings;
+pub mod slab_input;
