@@ -25,37 +25,47 @@ pub fn run(command: RenderCommand, policy: &OutputPolicy) -> Result<()> {
     let loaded_at = Instant::now();
     let file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
     let spec = args.input.input.as_deref();
-    let (frame, settings, input, volume_ms) =
-        match SlabInput::open(spec, &file, &memory, &args.flags, threads)? {
-            Some(slabs) => {
-                output
-                    .refuse_inputs(&slabs.sources)
-                    .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
-                let settings = slabs.settings(&args.flags, threads)?;
-                let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
-                let frame = render_slabs(&slabs, &settings)?;
-                let described = Described::of_slabs(&slabs);
-                (frame, settings, described, volume_ms)
-            }
-            None => {
-                // The memory limit caps what is read whole, before it is allocated.
-                let file = match memory.memory_limit {
-                    Some(limit) => volshade_settings::flags::FileArgs {
-                        max_input_bytes: file.max_input_bytes.min(limit),
-                        ..file
-                    },
-                    None => file,
-                };
-                let input = input::load(spec, &file, threads)?;
-                output
-                    .refuse_inputs(&input.sources)
-                    .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
-                let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
-                let settings = settings(&args.flags, &input, threads)?;
-                let frame = render(&input.volume, &settings)?;
-                (frame, settings, Described::of_input(&input), volume_ms)
-            }
-        };
+    let (frame, settings, input, volume_ms) = match SlabInput::open(
+        spec,
+        &file,
+        &memory,
+        &args.flags,
+        threads,
+    )? {
+        Some(slabs) => {
+            output
+                .refuse_inputs(&slabs.sources)
+                .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+            let settings = slabs.settings(&args.flags, threads)?;
+            let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
+            let frame = render_slabs(&slabs, &settings)?;
+            let described = Described::of_slabs(&slabs);
+            (frame, settings, described, volume_ms)
+        }
+        None => {
+            // The memory limit caps what is read whole, before it is allocated.
+            let file = match memory.memory_limit {
+                Some(limit) => volshade_settings::flags::FileArgs {
+                    max_input_bytes: file.max_input_bytes.min(limit),
+                    ..file
+                },
+                None => file,
+            };
+            let input = input::load(spec, &file, threads).map_err(|e| match memory.memory_limit {
+                    Some(limit) if limit < args.input.file.max_input_bytes => e.context(format!(
+                        "--memory-limit {limit} (a compressed file is read whole; convert it to .nii to render it a slab at a time)"
+                    )),
+                    _ => e,
+                })?;
+            output
+                .refuse_inputs(&input.sources)
+                .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
+            let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
+            let settings = settings(&args.flags, &input, threads)?;
+            let frame = render(&input.volume, &settings)?;
+            (frame, settings, Described::of_input(&input), volume_ms)
+        }
+    };
     let threshold = settings.threshold;
     if let Some(note) = volshade_settings::settings::interpolation_note(&frame.plan, &input.grid) {
         eprintln!("{note}");
@@ -182,7 +192,6 @@ impl Described {
             window: slabs.window,
             assumed_orientation: match slabs.generated {
                 Some(_) => None,
-                None if slabs.sources.is_empty() => None,
                 None => slabs.frame.assumed_code().map(|c| c.name()),
             },
             slabs: Some(slabs.elements),
