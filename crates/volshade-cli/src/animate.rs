@@ -11,6 +11,15 @@ use std::time::Instant;
 use volshade_formats::animation::{AnimationFormat, AnimationWriter};
 use volshade_formats::output::PendingOutput;
 use volshade_formats::OutputPolicy;
+use volshade_settings::slab_input::SlabInput;
+
+/// What an animation's frames are rendered from.
+enum Loaded {
+    /// A volume read a slab at a time for every frame (one time point).
+    Slabs(SlabInput),
+    /// A volume loaded once, with its time points.
+    Series(Series),
+}
 
 /// Frames of a turntable when --frames is not given.
 const DEFAULT_TURNTABLE_FRAMES: u32 = 36;
@@ -36,8 +45,22 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
         );
     }
     let file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
-    let series = Series::load(args.input.input.as_deref(), &file, threads)?;
-    let time_points = series.time_points();
+    let spec = args.input.input.as_deref();
+    let frames_of = (
+        &args.flags.estimator,
+        &crate::render::blend(&args.flags.blend)?,
+        args.flags.size,
+    );
+    // A volume over --memory-limit (or with --slabs) is read a slab at a
+    // time for every frame; any other is loaded once.
+    let loaded = match SlabInput::open(spec, &file, &args.memory, frames_of, threads)? {
+        Some(slabs) => Loaded::Slabs(slabs),
+        None => Loaded::Series(Series::load(spec, &file, threads)?),
+    };
+    let time_points = match &loaded {
+        Loaded::Slabs(_) => 1,
+        Loaded::Series(series) => series.time_points(),
+    };
     let first_time = args.input.file.time;
     let frames = match (args.turntable, args.frames, time_points) {
         (_, Some(n), _) => n,
@@ -55,7 +78,13 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
             "--turntable: nothing to animate: INPUT has one time point; give --turntable DEGREES (and --frames N)"
         ),
     };
-    let mut base = settings(&args.flags, &series.first, threads)?;
+    let (mut base, sources) = match &loaded {
+        Loaded::Slabs(s) => (s.settings(&args.flags, threads)?, &s.sources),
+        Loaded::Series(series) => (
+            settings(&args.flags, &series.first, threads)?,
+            &series.first.sources,
+        ),
+    };
     // One scale for every frame: the framed region's diagonal.
     if args.flags.fit.is_none() {
         base.framing.fit = volshade_core::render::Fit::EveryView;
@@ -66,7 +95,7 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
     let mut output = PendingOutput::create_or_stdout(&args.output, policy)
         .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
     output
-        .refuse_inputs(&series.first.sources)
+        .refuse_inputs(sources)
         .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
     let colour = base.blend.colour().is_some_and(|c| !c.is_grey());
     let mut writer = AnimationWriter::new(
@@ -85,9 +114,11 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
     let first_frames = (0..frames)
         .filter(|&k| (first_time + k as usize) % time_points == first_time)
         .count();
-    let prepared = match first_frames > 1 {
-        true => volshade_core::StaticVolume::prepare(&series.first.volume, &base)?,
-        false => None,
+    let prepared = match (first_frames > 1, &loaded) {
+        (true, Loaded::Series(series)) => {
+            volshade_core::StaticVolume::prepare(&series.first.volume, &base)?
+        }
+        _ => None,
     };
     for k in 0..frames {
         let mut frame_settings = base;
@@ -96,12 +127,17 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
         }
         let t = (first_time + k as usize) % time_points;
         let rendered_at = Instant::now();
-        let frame = if let (true, Some(c)) = (t == first_time, &prepared) {
-            c.render(&frame_settings)?
-        } else if t == first_time {
-            volshade_core::render::render(&series.first.volume, &frame_settings)?
-        } else {
-            volshade_core::render::render(&series.volume_at(t)?, &frame_settings)?
+        let frame = match &loaded {
+            Loaded::Slabs(s) => crate::render::render_slabs(s, &frame_settings)?,
+            Loaded::Series(series) => {
+                if let (true, Some(c)) = (t == first_time, &prepared) {
+                    c.render(&frame_settings)?
+                } else if t == first_time {
+                    volshade_core::render::render(&series.first.volume, &frame_settings)?
+                } else {
+                    volshade_core::render::render(&series.volume_at(t)?, &frame_settings)?
+                }
+            }
         };
         render_ms += rendered_at.elapsed().as_secs_f64() * 1e3;
         match &frame.colour {

@@ -109,6 +109,10 @@ pub struct BenchArgs {
     /// (static: `TranslucentVolume` for composite; projections stream).
     #[command(flatten)]
     pub blend: BlendFlags,
+    /// Render straight from the file, one slab at a time: rows of a
+    /// sequential read of the file, of the slabs read, and of frames.
+    #[command(flatten)]
+    pub memory: MemoryArgs,
     /// Print a JSON array of rows.
     #[arg(long)]
     pub json: bool,
@@ -138,6 +142,8 @@ pub struct AnimateArgs {
     /// Frames per second of the animation, 1..=100.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=100), default_value_t = 25)]
     pub fps: u32,
+    #[command(flatten)]
+    pub memory: MemoryArgs,
     #[command(flatten)]
     pub flags: RenderFlags,
     /// Print one line of JSON: frames, size, milliseconds per frame.

@@ -31,6 +31,7 @@ use volshade_core::cut_away::{Cut, CutAway, CutShows};
 use volshade_core::lights_and_shadows::AxisLights;
 use volshade_core::render::{render, RenderSettings, Shading, SurfaceDetail};
 use volshade_core::{StaticVolume, TableIndex, Volume};
+use volshade_settings::slab_input::{for_separate_elements, SlabInput};
 
 /// The view of frame k, in degrees about x, y, z.
 pub fn view(k: u32) -> [f64; 3] {
@@ -51,6 +52,13 @@ enum Mode {
     /// front ends' default; the rows above draw the paper's voxels).
     SubVoxelStreaming,
     SubVoxelStatic,
+    /// From the file (`--slabs`, `--memory-limit`): one sequential read of
+    /// the file's bytes, the baseline of the rows below.
+    FileRead,
+    /// Every slab read and windowed to grey values, nothing rendered.
+    SlabRead,
+    /// A frame rendered one slab at a time (`sort_last::render_in_slabs`).
+    FromFile,
 }
 
 impl Mode {
@@ -63,6 +71,9 @@ impl Mode {
             Mode::Lit => "lit",
             Mode::SubVoxelStreaming => "sub-voxel streaming",
             Mode::SubVoxelStatic => "sub-voxel static",
+            Mode::FileRead => "file-read",
+            Mode::SlabRead => "slab-read",
+            Mode::FromFile => "from-file",
         }
     }
 }
@@ -145,6 +156,86 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let mut rows: Vec<Row> = Vec::new();
     let mut prepared: Vec<serde_json::Value> = Vec::new();
     for spec in &inputs {
+        let frames_of = (
+            &args.estimator,
+            &crate::render::blend(&args.blend)?,
+            args.size,
+        );
+        if let Some(slabs) = SlabInput::open(Some(spec), &args.file, &args.memory, frames_of, all)?
+        {
+            let threshold = match (args.threshold.0, slabs.generated) {
+                (Some(t), _) => t,
+                (None, Some(_)) => 128,
+                (None, None) => slabs.otsu_threshold()?,
+            };
+            let plain = for_separate_elements(RenderSettings {
+                estimator: args.estimator,
+                shading,
+                threshold,
+                orientation: slabs.orientation,
+                image_size: args.size,
+                zoom: args.zoom,
+                threads: all,
+                blend: crate::render::blend(&args.blend)?,
+                ..RenderSettings::default()
+            });
+            let first = rows.len();
+            // A generated volume has no file: its slabs made are the baseline.
+            let modes = match slabs.sources.is_empty() {
+                true => &[Mode::SlabRead, Mode::FromFile][..],
+                false => &[Mode::FileRead, Mode::SlabRead, Mode::FromFile][..],
+            };
+            for &mode in modes {
+                rows.push(Row {
+                    input: spec.clone(),
+                    mode,
+                    voxels: slabs.head.dims().iter().product(),
+                    threads: all,
+                    frames_ms: Vec::new(),
+                    stages: Vec::new(),
+                });
+            }
+            for frame in 0..=args.frames {
+                for row in &mut rows[first..] {
+                    let settings = RenderSettings {
+                        rotation_degrees: view(frame.saturating_sub(1)),
+                        ..plain
+                    };
+                    let started = Instant::now();
+                    let timings = match row.mode {
+                        Mode::FileRead => {
+                            for source in &slabs.sources {
+                                std::hint::black_box(read_file(source)?);
+                            }
+                            Vec::new()
+                        }
+                        Mode::SlabRead => {
+                            let mut previous = None;
+                            for r in 0..slabs.elements {
+                                let slab = slabs.slab(r, previous.take())?;
+                                std::hint::black_box(slab.voxels()[0]);
+                                previous = Some(slab);
+                            }
+                            Vec::new()
+                        }
+                        _ => {
+                            let f = crate::render::render_slabs(&slabs, &settings)?;
+                            f.timings.by_stage(&f.plan.blend)
+                        }
+                    };
+                    if frame > 0 {
+                        row.frames_ms.push(started.elapsed().as_secs_f64() * 1e3);
+                        row.stages.push(timings);
+                    }
+                }
+            }
+            prepared.push(serde_json::json!({
+                "volume": spec, "slabs": slabs.elements, "threshold": threshold,
+                "memory_limit": args.memory.memory_limit,
+                "file_bytes": slabs.sources.iter().map(|s| std::fs::metadata(s).map_or(0, |m| m.len())).sum::<u64>(),
+            }));
+            continue;
+        }
         let loaded = input::load(Some(spec), &args.file, all)?;
         let volume: &Volume = &loaded.volume;
         let threshold = match (args.threshold.0, loaded.generated) {
@@ -245,10 +336,23 @@ pub fn run(args: BenchArgs) -> Result<()> {
 
     let blend_name = crate::render::blend(&args.blend)?.name();
     let read_ms = |r: &Row| {
-        rows.iter()
-            .find(|q| q.input == r.input && q.threads == r.threads && q.mode == Mode::ReadPass)
+        let baseline = match r.mode {
+            Mode::FileRead | Mode::SlabRead | Mode::FromFile => Mode::FileRead,
+            _ => Mode::ReadPass,
+        };
+        let row = |mode| {
+            rows.iter()
+                .find(|q| q.input == r.input && q.threads == r.threads && q.mode == mode)
+        };
+        row(baseline)
+            .or_else(|| {
+                (baseline == Mode::FileRead)
+                    .then(|| row(Mode::SlabRead))
+                    .flatten()
+            })
             .map_or(f64::NAN, Row::ms)
     };
+    let peak_rss = peak_resident_bytes();
     let [w, h] = args.size;
     if args.json {
         let out: Vec<serde_json::Value> = rows
@@ -278,7 +382,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             .collect();
         out!(
             "{}",
-            serde_json::json!({ "rows": out, "prepared": prepared })
+            serde_json::json!({ "rows": out, "prepared": prepared, "peak_rss_bytes": peak_rss })
         );
         return Ok(());
     }
@@ -319,7 +423,24 @@ pub fn run(args: BenchArgs) -> Result<()> {
             stages.join(", "),
         );
     }
+    if let Some(peak) = peak_rss {
+        out!(
+            "peak resident memory: {:.1} MiB",
+            peak as f64 / (1 << 20) as f64
+        );
+    }
     for p in &prepared {
+        if p.get("slabs").is_some() {
+            out!(
+                "from the file, {}: {} slabs (--memory-limit {}), threshold {}, {} bytes read",
+                p["volume"].as_str().unwrap_or(""),
+                p["slabs"],
+                p["memory_limit"],
+                p["threshold"],
+                p["file_bytes"]
+            );
+            continue;
+        }
         if p["blend"] == "composite" {
             out!(
                 "static composite, {}: classified in {:.1} ms; {} translucent voxels",
@@ -338,4 +459,33 @@ pub fn run(args: BenchArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// One sequential read of a file's bytes, 8 MiB at a time: the rate the
+/// file can be delivered (from the page cache, when it is warm). Returns
+/// the sum of one byte in each 4 KiB, so the reads are not optimised away.
+fn read_file(path: &std::path::Path) -> Result<u64> {
+    use std::io::Read;
+    let mut file = std::fs::File::open(path)?;
+    let mut buffer = vec![0u8; 8 << 20];
+    let mut sum = 0u64;
+    loop {
+        let n = file.read(&mut buffer)?;
+        if n == 0 {
+            return Ok(sum);
+        }
+        sum += buffer[..n]
+            .iter()
+            .step_by(4096)
+            .map(|&b| b as u64)
+            .sum::<u64>();
+    }
+}
+
+/// This process's peak resident memory so far (Linux: `VmHWM`), in bytes.
+fn peak_resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib << 10)
 }

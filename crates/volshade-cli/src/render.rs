@@ -25,12 +25,13 @@ pub fn run(command: RenderCommand, policy: &OutputPolicy) -> Result<()> {
     let loaded_at = Instant::now();
     let file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
     let spec = args.input.input.as_deref();
+    let frames_of = (
+        &args.flags.estimator,
+        &blend(&args.flags.blend)?,
+        args.flags.size,
+    );
     let (frame, settings, input, volume_ms) = match SlabInput::open(
-        spec,
-        &file,
-        &memory,
-        &args.flags,
-        threads,
+        spec, &file, &memory, frames_of, threads,
     )? {
         Some(slabs) => {
             output
@@ -210,14 +211,17 @@ pub fn render_slabs(
     let plan = volshade_core::render::plan(&slabs.head, settings)?;
     let progress = std::io::stderr().is_terminal() && slabs.elements > 1;
     let mut asked = 0;
-    let frame =
-        volshade_core::sort_last::render_in_slabs::<anyhow::Error>(&plan, slabs.elements, |r| {
+    let frame = volshade_core::sort_last::render_in_slabs::<anyhow::Error>(
+        &plan,
+        slabs.elements,
+        |r, previous| {
             asked += 1;
             if progress {
                 eprint!("\rslab {asked} of {}", slabs.elements);
             }
-            slabs.slab(r)
-        });
+            slabs.slab(r, previous)
+        },
+    );
     if progress {
         eprint!("\r\x1b[K");
     }

@@ -562,10 +562,11 @@ pub fn finish_frame(
 
 /// A frame of `elements` separate elements in one process, with one
 /// element's slab in memory at a time: a volume larger than the memory
-/// renders from its file. `slab(r)` gives element r's stored planes
-/// (`element_planes(nz, elements, r, ghosts_to_read(estimator))` of the
-/// stored grid), as a [`Volume::slab`]; the plan is the frame's, planned
-/// on any of the slabs.
+/// renders from its file. `slab(r, previous)` gives element r's stored
+/// planes (`element_planes(nz, elements, r, ghosts_to_read(estimator))` of
+/// the stored grid), as a [`Volume::slab`]; `previous` is the slab it gave
+/// last, done with, whose memory it may read the next into. The plan is
+/// the frame's, planned on any of the slabs.
 ///
 /// - Surfaces (voxel surfaces): the slabs nearest the viewer first; each
 ///   slab's keys are merged into the frame's as they come, and the pixels
@@ -583,7 +584,7 @@ pub fn finish_frame(
 pub fn render_in_slabs<E: From<Error>>(
     plan: &FramePlan,
     elements: usize,
-    mut slab: impl FnMut(usize) -> Result<Volume, E>,
+    mut slab: impl FnMut(usize, Option<Volume>) -> Result<Volume, E>,
 ) -> Result<Frame, E> {
     let stored_nz = match plan.resample {
         Some(r) if r.axis == 2 => (plan.dims[2] - 1) / r.factor + 1,
@@ -598,9 +599,12 @@ pub fn render_in_slabs<E: From<Error>>(
         .into());
     }
     let own = |r: usize| element_planes(stored_nz, elements, r, 0).0;
+    // The stored slab last given, kept until the next is asked for.
+    let mut previous: Option<Volume> = None;
     let mut grid_of = |r: usize| -> Result<(Volume, Range<usize>), E> {
-        let stored = slab(r)?;
+        let stored = slab(r, previous.take())?;
         let (grid, grid_own) = prepare_element(&stored, plan, own(r))?;
+        previous = Some(stored);
         Ok((grid, grid_own))
     };
     match &plan.blend {

@@ -163,6 +163,12 @@ impl Volume {
         self.colour.as_deref()
     }
 
+    /// The voxels' buffer, if no clone of the volume shares it (a colour
+    /// volume's channels are dropped): for the next slab read into it.
+    pub fn into_voxels(self) -> Option<Vec<u8>> {
+        std::sync::Arc::try_unwrap(self.voxels.0).ok()
+    }
+
     /// The planes this volume holds: all of them, or a slab's.
     pub fn held_planes(&self) -> std::ops::Range<usize> {
         let n = (self.dims[0] * self.dims[1]).max(1);

@@ -217,10 +217,76 @@ impl<'a> Source<'a> {
                 found: available,
             });
         }
-        let mut out = vec![0u8; n];
-        self.reader_at(offset)?
-            .read_exact(&mut out)
+        let Some(mut out) = spare(n) else {
+            let mut out = vec![0u8; n];
+            self.reader_at(offset)?
+                .read_exact(&mut out)
+                .map_err(|e| FormatError::read(&self.path, e))?;
+            return Ok(out);
+        };
+        // Into the recycled buffer's capacity, without zeroing it first.
+        let read = (self.reader_at(offset)?.take(n as u64))
+            .read_to_end(&mut out)
             .map_err(|e| FormatError::read(&self.path, e))?;
+        if read != n {
+            return Err(FormatError::Truncated {
+                path: self.path.clone(),
+                expected: n as u64,
+                found: read as u64,
+            });
+        }
         Ok(out)
+    }
+}
+
+/// Buffers at least this large are recycled (see [`recycle`]).
+const RECYCLED: usize = 1 << 20;
+
+thread_local! {
+    /// The largest buffer given back on this thread, for the next large read.
+    static SPARE: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Give a buffer no longer needed to the next large read on this thread:
+/// a volume read a slab at a time reads each slab into the last one's
+/// memory, whose pages are already mapped, instead of faulting in fresh
+/// pages for every slab (which cost more than the copy). Only the largest
+/// buffer is kept.
+pub fn recycle(buffer: Vec<u8>) {
+    if buffer.capacity() >= RECYCLED {
+        SPARE.with(|spare| {
+            let mut spare = spare.borrow_mut();
+            if buffer.capacity() > spare.capacity() {
+                *spare = buffer;
+            }
+        });
+    }
+}
+
+/// The recycled buffer, emptied and grown to hold `n` bytes (its mapped
+/// pages kept), unless it is much larger than `n` (then a small read
+/// does not hold a large buffer) or `n` is small.
+fn spare(n: usize) -> Option<Vec<u8>> {
+    if n < RECYCLED {
+        return None;
+    }
+    let mut out = SPARE.with(|spare| std::mem::take(&mut *spare.borrow_mut()));
+    if out.capacity() / 2 > n {
+        SPARE.with(|spare| *spare.borrow_mut() = out);
+        return None;
+    }
+    out.clear();
+    out.reserve_exact(n);
+    Some(out)
+}
+
+/// `n` zero bytes, in the recycled buffer when it fits.
+pub(crate) fn buffer(n: usize) -> Vec<u8> {
+    match spare(n) {
+        Some(mut out) => {
+            out.resize(n, 0);
+            out
+        }
+        None => vec![0u8; n],
     }
 }

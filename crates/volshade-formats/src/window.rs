@@ -98,15 +98,18 @@ pub fn auto_window_samples(volume: &ScalarVolume, t: usize) -> Vec<f64> {
     };
     let plane = part.dims[0] * part.dims[1];
     let stride = auto_window_stride(plane * part.dims[2]);
-    let first = part.own.start * plane;
-    let skip = (part.own.start - part.held.start) * plane;
-    volume
-        .physical_values(0)
-        .skip(skip)
-        .take(part.own.len() * plane)
-        .enumerate()
-        .filter(|(i, _)| (first + i).is_multiple_of(stride))
-        .map(|(_, v)| v)
+    // The own planes' stream indices that are multiples of the stride,
+    // each decoded where it lies in the slab's samples.
+    let [first, end] = [part.own.start, part.own.end].map(|z| z * plane);
+    let held_start = part.held.start * plane;
+    let Rescale { slope, intercept } = volume.rescale;
+    let size = volume.voxel_type.bytes();
+    (first.next_multiple_of(stride)..end)
+        .step_by(stride)
+        .map(|i| {
+            let at = (i - held_start) * size;
+            slope * volume.voxel_type.decode_le(&volume.data[at..at + size]) + intercept
+        })
         .collect()
 }
 
@@ -170,25 +173,9 @@ pub fn to_grey(
         Window::Auto => auto_window(volume, t),
         Window::Range { low, high } => [low, high],
     };
-    let width = high - low;
-    if !(width > 0.0 && width.is_finite() && (255.0 / width).is_finite()) {
-        return Err(FormatError::header(
-            path,
-            "window",
-            format!(
-                "{low:e}:{high:e} has no usable width; give --window LO:HI with a finite HI-LO > 0"
-            ),
-        ));
-    }
+    let width = usable_width(path, low, high)?;
     let grey = grey_values(volume, t, low, width);
-    let dimensions =
-        |e: volshade_core::Error| FormatError::header(path, "dimensions", e.to_string());
-    // A slab's planes keep their places in the whole grid.
-    let mut v = match &volume.part {
-        Some(p) => Volume::slab(p.dims, volume.spacing, p.held.clone(), grey),
-        None => Volume::new(volume.dims, volume.spacing, grey),
-    }
-    .map_err(dimensions)?;
+    let mut v = grey_volume(path, volume, grey)?;
     if let Some(rgb) = &volume.colour {
         // Each channel through the same window: a grey voxel's channels
         // are its grey value.
@@ -212,9 +199,101 @@ pub fn to_grey(
         };
         v = v
             .with_colour([channel(0), channel(1), channel(2)])
-            .map_err(dimensions)?;
+            .map_err(|e| FormatError::header(path, "dimensions", e.to_string()))?;
     }
     Ok((v, [low, high]))
+}
+
+/// The width of the window `low:high`, if it can map values to grey.
+fn usable_width(path: &Path, low: f64, high: f64) -> Result<f64, FormatError> {
+    let width = high - low;
+    if !(width > 0.0 && width.is_finite() && (255.0 / width).is_finite()) {
+        return Err(FormatError::header(
+            path,
+            "window",
+            format!(
+                "{low:e}:{high:e} has no usable width; give --window LO:HI with a finite HI-LO > 0"
+            ),
+        ));
+    }
+    Ok(width)
+}
+
+/// The grey values of `volume`'s samples as a volume of its grid (a
+/// slab's planes keep their places in the whole grid).
+fn grey_volume(path: &Path, volume: &ScalarVolume, grey: Vec<u8>) -> Result<Volume, FormatError> {
+    match &volume.part {
+        Some(p) => Volume::slab(p.dims, volume.spacing, p.held.clone(), grey),
+        None => Volume::new(volume.dims, volume.spacing, grey),
+    }
+    .map_err(|e| FormatError::header(path, "dimensions", e.to_string()))
+}
+
+/// [`to_grey`] with the window `[low, high]` of a volume no longer needed
+/// as stored: one time point of 8- or 16-bit grey samples is windowed in
+/// its own buffer (no second copy of 8-bit voxels, none at all when the
+/// window maps each value to itself), on up to `threads` threads. The same
+/// bytes as `to_grey`.
+pub fn into_grey(
+    path: &Path,
+    mut volume: ScalarVolume,
+    [low, high]: [f64; 2],
+    threads: usize,
+) -> Result<Volume, FormatError> {
+    use volshade_core::processing_elements::for_each;
+    const CHUNK: usize = 1 << 20;
+    let bytes = volume.voxel_type.bytes();
+    if volume.time_points != 1 || volume.colour.is_some() || bytes > 2 {
+        return Ok(to_grey(path, &volume, 0, Window::Range { low, high })?.0);
+    }
+    let width = usable_width(path, low, high)?;
+    let table = grey_table(&volume, low, width);
+    let mut data = std::mem::take(&mut volume.data);
+    let n = volume.voxels_per_time_point();
+    data.truncate(n * bytes);
+    if bytes == 1 {
+        if !table.iter().enumerate().all(|(i, &g)| g as usize == i) {
+            let table: &[u8; 256] = table[..256].try_into().expect("a table of 256");
+            for_each(threads, data.chunks_mut(CHUNK).collect(), |chunk| {
+                for b in chunk {
+                    *b = table[*b as usize];
+                }
+            });
+        }
+        grey_volume(path, &volume, data)
+    } else {
+        let table: &[u8; 1 << 16] = table[..].try_into().expect("a table of 65536");
+        let mut grey = crate::source::buffer(n);
+        let jobs: Vec<_> = grey.chunks_mut(CHUNK).zip(data.chunks(2 * CHUNK)).collect();
+        for_each(threads, jobs, |(out, samples)| {
+            for (g, b) in out.iter_mut().zip(samples.chunks_exact(2)) {
+                *g = table[u16::from_le_bytes([b[0], b[1]]) as usize];
+            }
+        });
+        crate::source::recycle(data);
+        grey_volume(path, &volume, grey)
+    }
+}
+
+/// The grey value of every stored value of an 8- or 16-bit volume, by the
+/// arithmetic of [`grey_values`].
+fn grey_table(volume: &ScalarVolume, low: f64, width: f64) -> Vec<u8> {
+    let Rescale { slope, intercept } = volume.rescale;
+    let vt = volume.voxel_type;
+    let grey = |stored: &[u8]| grey_of(slope * vt.decode_le(stored) + intercept, low, width);
+    match vt.bytes() {
+        1 => (0..=255u8).map(|b| grey(&[b])).collect(),
+        _ => (0..=u16::MAX).map(|w| grey(&w.to_le_bytes())).collect(),
+    }
+}
+
+/// A physical value's grey value in the window from `low`, `width` wide.
+fn grey_of(v: f64, low: f64, width: f64) -> u8 {
+    if v.is_nan() {
+        0
+    } else {
+        ((v - low) * 255.0 / width).round().clamp(0.0, 255.0) as u8
+    }
 }
 
 /// The grey value of each sample of time point t, the window from `low`
@@ -222,32 +301,23 @@ pub fn to_grey(
 /// value's grey value, made by the same arithmetic (so the same bytes),
 /// instead of converting each voxel through f64.
 fn grey_values(volume: &ScalarVolume, t: usize, low: f64, width: f64) -> Vec<u8> {
-    let grey = |v: f64| {
-        if v.is_nan() {
-            0
-        } else {
-            ((v - low) * 255.0 / width).round().clamp(0.0, 255.0) as u8
-        }
-    };
-    let Rescale { slope, intercept } = volume.rescale;
-    let vt = volume.voxel_type;
-    let physical = |stored: &[u8]| slope * vt.decode_le(stored) + intercept;
     let bytes = volume.time_point_bytes(t);
-    match vt.bytes() {
+    match volume.voxel_type.bytes() {
         1 if bytes.len() > 256 => {
-            let table: Vec<u8> = (0..=255u8).map(|b| grey(physical(&[b]))).collect();
+            let table = grey_table(volume, low, width);
             bytes.iter().map(|&b| table[b as usize]).collect()
         }
         2 if bytes.len() > 2 << 16 => {
-            let table: Vec<u8> = (0..=u16::MAX)
-                .map(|w| grey(physical(&w.to_le_bytes())))
-                .collect();
+            let table = grey_table(volume, low, width);
             bytes
                 .chunks_exact(2)
                 .map(|b| table[u16::from_le_bytes([b[0], b[1]]) as usize])
                 .collect()
         }
-        _ => volume.physical_values(t).map(grey).collect(),
+        _ => volume
+            .physical_values(t)
+            .map(|v| grey_of(v, low, width))
+            .collect(),
     }
 }
 
@@ -412,5 +482,52 @@ mod tests {
         assert_eq!([m[0][0], m[1][0], m[2][0]], [-1.0, 0.0, 0.0]);
         // Index axis j (anterior) comes toward the viewer: −depth.
         assert_eq!([m[0][1], m[1][1], m[2][1]], [0.0, 0.0, -1.0]);
+    }
+
+    #[test]
+    fn into_grey_gives_to_greys_bytes() {
+        // Enough samples for the tables (and several chunks of threads).
+        let n: usize = 3 << 20;
+        let values: Vec<f64> = (0..n)
+            .map(|i| ((i * 7919) % 4001) as f64 - 1000.0)
+            .collect();
+        let small: Vec<f64> = values[..300].to_vec();
+        for (voxel_type, values) in [
+            (VoxelType::I16, &values),
+            (VoxelType::U8, &values),
+            (VoxelType::F32, &small),
+            (VoxelType::I16, &small),
+        ] {
+            for window in [[0.0, 255.0], [-200.0, 1500.0], [37.5, 90.0]] {
+                for rescale in [
+                    Rescale::IDENTITY,
+                    Rescale {
+                        slope: -0.5,
+                        intercept: 20.0,
+                    },
+                ] {
+                    let mut v = volume(voxel_type, values);
+                    v.rescale = rescale;
+                    v.dims = [100, values.len() / 100, 1];
+                    let range = Window::Range {
+                        low: window[0],
+                        high: window[1],
+                    };
+                    let (expected, _) = to_grey(Path::new("v"), &v, 0, range).unwrap();
+                    for threads in [1, 3] {
+                        let got = into_grey(Path::new("v"), v.clone(), window, threads).unwrap();
+                        assert_eq!(got, expected, "{voxel_type:?} {window:?} {rescale:?}");
+                    }
+                }
+            }
+        }
+        let e = into_grey(
+            Path::new("v.nii"),
+            volume(VoxelType::U8, &small),
+            [5.0, 5.0],
+            1,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("no usable width"), "{e}");
     }
 }

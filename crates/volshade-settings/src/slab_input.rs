@@ -23,12 +23,13 @@ use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use volshade_core::axonometric_projection::{Rotation, IDENTITY};
 use volshade_core::plane_interpolator::Resample;
+use volshade_core::processing_elements::{map, slab_ranges};
 use volshade_core::render::{Blend, Compositing, Integration, RenderSettings, SurfaceDetail};
 use volshade_core::sort_last::{element_planes, ghosts_to_read};
-use volshade_core::{GeneratedVolume, Volume};
+use volshade_core::{GeneratedVolume, GradientEstimator, Volume};
 use volshade_formats::patient_frame::PatientFrame;
 use volshade_formats::slab::SlabChoice;
-use volshade_formats::window::{auto_window_of, auto_window_samples, preset_or_auto, to_grey};
+use volshade_formats::window::{auto_window_of, auto_window_samples, into_grey, preset_or_auto};
 use volshade_formats::{FormatError, ReadOptions, Window};
 
 /// A volume read (or generated) one slab of planes at a time.
@@ -69,13 +70,14 @@ fn image_bytes(size: [usize; 2], threads: usize) -> u64 {
 
 /// Bytes a slab takes for each stored voxel it holds: the samples read,
 /// their grey values, the planes inserted between thick slices, and for a
-/// composite the classified runs (16 bytes a voxel of the grid at most).
+/// composite the classified runs (8 bytes a voxel of the grid with
+/// opacity; counted as if every voxel had some).
 fn bytes_per_voxel(sample_bytes: usize, inserted: usize, composite: bool) -> u64 {
     let grid = inserted.max(1) as u64;
     sample_bytes as u64
         + 1
         + if inserted > 1 { grid } else { 0 }
-        + if composite { 16 * grid } else { 0 }
+        + if composite { 8 * grid } else { 0 }
 }
 
 impl SlabInput {
@@ -83,18 +85,20 @@ impl SlabInput {
     /// or a volume whose voxels exceed `--memory-limit`. `None`: read it
     /// whole (no flag, a volume within the limit, or a compressed file,
     /// which is read whole if it fits the limit).
+    /// The slabs are chosen for frames of `blend` with `estimator` (its
+    /// window sets the ghost planes) at `size` pixels.
     pub fn open(
         spec: Option<&str>,
         file: &FileArgs,
         memory: &MemoryArgs,
-        flags: &RenderFlags,
+        (estimator, blend, size): (&GradientEstimator, &Blend, [usize; 2]),
         threads: usize,
     ) -> Result<Option<SlabInput>> {
         if memory.slabs.is_none() && memory.memory_limit.is_none() {
             return Ok(None);
         }
         let spec = spec.unwrap_or("sphere");
-        let ghosts = ghosts_to_read(&flags.estimator);
+        let ghosts = ghosts_to_read(estimator);
         let generator = Generator::of(spec)?;
         let (source, head, sample_bytes, scalar) = match generator {
             Some(g) => {
@@ -149,9 +153,9 @@ impl SlabInput {
         let nz = dims[2];
         let plane = (dims[0] * dims[1]) as u64;
         let inserted = Resample::asked(dims, head.spacing()).unwrap_or(1);
-        let composite = matches!(crate::settings::blend(&flags.blend)?, Blend::Composite(_));
+        let composite = matches!(blend, Blend::Composite(_));
         let per_plane = plane * bytes_per_voxel(sample_bytes, inserted, composite);
-        let fixed = image_bytes(flags.size, threads);
+        let fixed = image_bytes(size, threads);
         let elements = match (memory.slabs, memory.memory_limit) {
             (Some(n), _) if n as usize > nz => {
                 bail!("--slabs {n}: INPUT {spec} has {nz} planes along z (at most one slab per plane)")
@@ -205,7 +209,9 @@ impl SlabInput {
                 Window::Auto => {
                     let mut samples = Vec::new();
                     for r in 0..elements {
-                        samples.extend(auto_window_samples(&input.read(r, 0)?, 0));
+                        let scalar = input.read(r, 0)?;
+                        samples.extend(auto_window_samples(&scalar, 0));
+                        volshade_formats::source::recycle(scalar.data);
                     }
                     preset_or_auto(auto_window_of(samples), file.preset_window)
                 }
@@ -240,8 +246,12 @@ impl SlabInput {
     }
 
     /// Element `r`'s stored planes with its ghost planes, as grey values:
-    /// what `sort_last::render_in_slabs` asks for.
-    pub fn slab(&self, r: usize) -> Result<Volume> {
+    /// what `sort_last::render_in_slabs` asks for. `previous`, a slab done
+    /// with, gives its memory to the read.
+    pub fn slab(&self, r: usize, previous: Option<Volume>) -> Result<Volume> {
+        if let Some(buffer) = previous.and_then(Volume::into_voxels) {
+            volshade_formats::source::recycle(buffer);
+        }
         self.slab_with(r, self.ghosts)
     }
 
@@ -253,8 +263,12 @@ impl SlabInput {
             }
             Source::File { path, .. } => {
                 let [low, high] = self.window.expect("a file has its window");
-                let scalar = self.read(r, ghosts)?;
-                Ok(to_grey(path, &scalar, 0, Window::Range { low, high })?.0)
+                Ok(into_grey(
+                    path,
+                    self.read(r, ghosts)?,
+                    [low, high],
+                    self.threads,
+                )?)
             }
         }
     }
@@ -296,6 +310,13 @@ impl SlabInput {
         Ok(for_separate_elements(settings))
     }
 
+    /// Otsu's threshold of the whole volume (one pass over the slabs).
+    pub fn otsu_threshold(&self) -> Result<u8> {
+        Ok(volshade_core::volume::otsu_threshold(
+            &self.summary()?.histogram,
+        ))
+    }
+
     /// One pass over the slabs' own planes: the grey histogram and, along
     /// each axis, the largest grey value at each index.
     fn summary(&self) -> Result<Summary> {
@@ -306,18 +327,45 @@ impl SlabInput {
         };
         for r in 0..self.elements {
             let slab = self.slab_with(r, 0)?;
-            for z in slab.held_planes() {
-                let plane = slab.plane(z);
-                for (y, row) in plane.chunks_exact(nx).enumerate() {
-                    let mut row_largest = 0;
-                    for (x, &g) in row.iter().enumerate() {
-                        s.histogram[g as usize] += 1;
-                        s.largest[0][x] = s.largest[0][x].max(g);
-                        row_largest = row_largest.max(g);
+            // The slab's planes in bands, one a thread, each summarised on its own.
+            let bands = slab_ranges(slab.held_planes().len(), self.threads);
+            let parts = map(self.threads, &bands, |band| {
+                let mut part = Summary {
+                    histogram: [0; 256],
+                    largest: [vec![0; nx], vec![0; ny], Vec::new()],
+                };
+                let planes =
+                    (slab.held_planes().start + band.start)..(slab.held_planes().start + band.end);
+                for z in planes.clone() {
+                    let mut plane_largest = 0;
+                    for (y, row) in slab.plane(z).chunks_exact(nx).enumerate() {
+                        for &g in row {
+                            part.histogram[g as usize] += 1;
+                        }
+                        for (m, &g) in part.largest[0].iter_mut().zip(row) {
+                            *m = (*m).max(g);
+                        }
+                        let row_largest = row.iter().copied().max().unwrap_or(0);
+                        part.largest[1][y] = part.largest[1][y].max(row_largest);
+                        plane_largest = plane_largest.max(row_largest);
                     }
-                    s.largest[1][y] = s.largest[1][y].max(row_largest);
-                    s.largest[2][z] = s.largest[2][z].max(row_largest);
+                    part.largest[2].push(plane_largest);
                 }
+                (planes, part)
+            });
+            for (planes, part) in parts {
+                for (total, count) in s.histogram.iter_mut().zip(part.histogram) {
+                    *total += count;
+                }
+                for axis in 0..2 {
+                    for (m, g) in s.largest[axis].iter_mut().zip(&part.largest[axis]) {
+                        *m = (*m).max(*g);
+                    }
+                }
+                s.largest[2][planes].copy_from_slice(&part.largest[2]);
+            }
+            if let Some(buffer) = slab.into_voxels() {
+                volshade_formats::source::recycle(buffer);
             }
         }
         Ok(s)
@@ -398,7 +446,7 @@ mod tests {
                 );
             }
             for r in 0..elements {
-                let slab = input.slab(r).unwrap();
+                let slab = input.slab(r, None).unwrap();
                 let held = slab.held_planes();
                 assert_eq!(held, element_planes(dims[2], elements, r, 3).1);
                 for z in held {

@@ -87,9 +87,14 @@ fn deferred_frame(volume: &Volume, settings: &RenderSettings, elements: usize) -
 fn in_slabs(volume: &Volume, settings: &RenderSettings, elements: usize) -> Frame {
     let p = plan(volume, settings).unwrap();
     let mut asked = vec![0; elements];
-    let frame = render_in_slabs::<Error>(&p, elements, |r| {
+    let mut last: Option<Range<usize>> = None;
+    let frame = render_in_slabs::<Error>(&p, elements, |r, previous| {
         asked[r] += 1;
-        Ok(slab_of(volume, &p, elements, r).1)
+        // The slab given last comes back, done with.
+        assert_eq!(previous.map(|v| v.held_planes()), last.take());
+        let slab = slab_of(volume, &p, elements, r).1;
+        last = Some(slab.held_planes());
+        Ok(slab)
     })
     .unwrap();
     let reads = if needs_columns(&p) { 2 } else { 1 };
