@@ -217,27 +217,39 @@ impl<'a> Source<'a> {
                 found: available,
             });
         }
-        let Some(mut out) = spare(n) else {
-            let mut out = vec![0u8; n];
-            self.reader_at(offset)?
+        let mut out = buffer(n);
+        match &self.kind {
+            // A large read on several threads, each its own part of the
+            // file by position: the copy from the page cache is the cost.
+            Kind::File(file) if n >= PARALLEL_READ => {
+                use std::os::unix::fs::FileExt;
+                let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(8));
+                let parts: Vec<(usize, &mut [u8])> = out
+                    .chunks_mut(n.div_ceil(threads).next_multiple_of(4096))
+                    .enumerate()
+                    .collect();
+                let chunk = parts.first().map_or(0, |(_, c)| c.len());
+                let failed = std::sync::Mutex::new(None);
+                volshade_core::processing_elements::for_each(threads, parts, |(k, part)| {
+                    if let Err(e) = file.read_exact_at(part, offset + (k * chunk) as u64) {
+                        *failed.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                    }
+                });
+                if let Some(e) = failed.into_inner().unwrap_or_else(|p| p.into_inner()) {
+                    return Err(FormatError::read(&self.path, e));
+                }
+            }
+            _ => self
+                .reader_at(offset)?
                 .read_exact(&mut out)
-                .map_err(|e| FormatError::read(&self.path, e))?;
-            return Ok(out);
-        };
-        // Into the recycled buffer's capacity, without zeroing it first.
-        let read = (self.reader_at(offset)?.take(n as u64))
-            .read_to_end(&mut out)
-            .map_err(|e| FormatError::read(&self.path, e))?;
-        if read != n {
-            return Err(FormatError::Truncated {
-                path: self.path.clone(),
-                expected: n as u64,
-                found: read as u64,
-            });
+                .map_err(|e| FormatError::read(&self.path, e))?,
         }
         Ok(out)
     }
 }
+
+/// Reads at least this large are split among threads.
+const PARALLEL_READ: usize = 32 << 20;
 
 /// Buffers at least this large are recycled (see [`recycle`]).
 const RECYCLED: usize = 1 << 20;
@@ -263,30 +275,24 @@ pub fn recycle(buffer: Vec<u8>) {
     }
 }
 
-/// The recycled buffer, emptied and grown to hold `n` bytes (its mapped
-/// pages kept), unless it is much larger than `n` (then a small read
-/// does not hold a large buffer) or `n` is small.
-fn spare(n: usize) -> Option<Vec<u8>> {
+/// A buffer of `n` bytes to be overwritten: the recycled buffer (its
+/// mapped pages kept, its old bytes left where they are, only the growth
+/// zeroed) unless it is much larger than `n` (a small read does not hold
+/// a large buffer) or `n` is small; else `n` zero bytes.
+pub(crate) fn buffer(n: usize) -> Vec<u8> {
     if n < RECYCLED {
-        return None;
+        return vec![0u8; n];
     }
     let mut out = SPARE.with(|spare| std::mem::take(&mut *spare.borrow_mut()));
     if out.capacity() / 2 > n {
         SPARE.with(|spare| *spare.borrow_mut() = out);
-        return None;
+        return vec![0u8; n];
     }
-    out.clear();
-    out.reserve_exact(n);
-    Some(out)
-}
-
-/// `n` zero bytes, in the recycled buffer when it fits.
-pub(crate) fn buffer(n: usize) -> Vec<u8> {
-    match spare(n) {
-        Some(mut out) => {
-            out.resize(n, 0);
-            out
-        }
-        None => vec![0u8; n],
+    if out.len() >= n {
+        out.truncate(n);
+    } else {
+        out.reserve_exact(n - out.len());
+        out.resize(n, 0);
     }
+    out
 }

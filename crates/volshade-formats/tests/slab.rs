@@ -189,3 +189,34 @@ fn a_slab_of_a_later_time_point_is_that_time_points_planes() {
     .to_string();
     assert!(e.contains("--time 3 is out of range"), "{e}");
 }
+
+#[test]
+fn large_reads_on_threads_into_recycled_buffers_give_the_files_bytes() {
+    // Over the size read on several threads (32 MiB), with a recycled
+    // buffer of other bytes, larger and smaller than the read.
+    let dims = [1024, 1024, 41];
+    let bytes: Vec<u8> = (0..dims.iter().product::<usize>())
+        .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+        .collect();
+    let path = support::scratch("slab-large").join("v.raw");
+    std::fs::write(&path, &bytes).unwrap();
+    let base = ReadOptions {
+        raw: Some(RawLayout {
+            dims,
+            voxel_type: VoxelType::U8,
+            big_endian: false,
+            skip: 0,
+            spacing: [1.0; 3],
+        }),
+        ..ReadOptions::default()
+    };
+    for spare in [vec![7u8; 50 << 20], vec![9u8; 30 << 20], Vec::new()] {
+        volshade_formats::source::recycle(spare);
+        let whole = open(&path, &base).unwrap();
+        assert!(whole.data == bytes, "the whole file");
+        volshade_formats::source::recycle(whole.data);
+        let slab = open(&path, &with_slab(&base, 3, 1, 2)).unwrap();
+        let held = slab.part.clone().unwrap().held;
+        assert!(slab.data == bytes[held.start << 20..held.end << 20], "planes {held:?}");
+    }
+}

@@ -21,7 +21,7 @@ use std::time::Instant;
 use volshade_core::axonometric_projection::{Rotation, IDENTITY};
 use volshade_core::frame_plan::BlendStage;
 use volshade_core::processing_elements::slab_ranges;
-use volshade_core::render::{plan, Blend, Compositing, Frame, Integration, RenderSettings};
+use volshade_core::render::{plan, Frame, RenderSettings};
 use volshade_core::sort_last::{
     classify_composite, column_segment, composite_order, composite_size, composite_turn,
     element_keys, element_planes, finish_composite_frame, finish_frame, finish_projection,
@@ -32,8 +32,9 @@ use volshade_formats::patient_frame::PatientFrame;
 use volshade_formats::slab::SlabChoice;
 use volshade_formats::window::{auto_window_of, auto_window_samples, preset_or_auto, to_grey};
 use volshade_formats::{FormatError, ScalarVolume, Window};
-use volshade_settings::flags::{FileArgs, InputArgs, Orient, RenderFlags};
-use volshade_settings::input::{read_options, Generator};
+use volshade_settings::flags::{FileArgs, InputArgs, RenderFlags};
+use volshade_settings::input::{check_placement, placed, read_options, Generator};
+use volshade_settings::slab_input::for_separate_elements;
 use volshade_settings::settings::{settings_from, Placement};
 
 /// One rank's share of the input.
@@ -211,11 +212,8 @@ fn streamed(
                 high: window[1],
             },
         )?;
-        volshade_settings::input::check_assumption(path, &scalar, file)?;
-        if file.orient == Orient::Auto {
-            volshade_formats::patient_frame::check_orthogonal(&scalar)?;
-        }
-        let (frame, orientation) = placed(&scalar, file.orient, file.assume_orientation);
+        check_placement(path, &scalar, file)?;
+        let (frame, orientation) = placed(&scalar, file);
         Ok(Element {
             slab,
             own: part.own.clone(),
@@ -227,23 +225,6 @@ fn streamed(
             delivery: "slab read",
         })
     })())
-}
-
-fn placed(
-    scalar: &ScalarVolume,
-    orient: Orient,
-    assume: Option<volshade_formats::patient_frame::AxisCode>,
-) -> (PatientFrame, Rotation) {
-    match orient {
-        Orient::Auto => {
-            let frame = PatientFrame::of_assuming(scalar, assume);
-            (frame, frame.display())
-        }
-        Orient::None => {
-            let dims = scalar.part.as_ref().map_or(scalar.dims, |p| p.dims);
-            (PatientFrame::stored(dims, scalar.spacing), IDENTITY)
-        }
-    }
 }
 
 /// A file that does not stream: rank 0 reads and windows it as `volshade
@@ -389,17 +370,7 @@ pub fn settings(
             })
         },
     );
-    ranks.agree(result.map(|s| RenderSettings {
-        surface: volshade_core::render::SurfaceDetail::Voxel,
-        blend: match s.blend {
-            Blend::Composite(c) => Blend::Composite(Compositing {
-                integration: Integration::PreClassified,
-                ..c
-            }),
-            other => other,
-        },
-        ..s
-    }))
+    ranks.agree(result.map(for_separate_elements))
 }
 
 /// Render one frame on every rank; rank 0 gets it (a collective).
