@@ -650,28 +650,38 @@ pub fn render_in_slabs<E: From<Error>>(
         }
         BlendStage::Projection(_) => {
             let mut merged: Option<Vec<(f32, bool)>> = None;
+            let mut projection_ms = 0.0;
             for r in 0..elements {
                 let (grid, grid_own) = grid_of(r)?;
+                let started = Instant::now();
                 let image = project_element(&grid, plan, grid_own)?;
                 match &mut merged {
                     Some(m) => merge_projection(plan, m, &image),
                     None => merged = Some(image),
                 }
+                projection_ms += ms(started);
             }
-            Ok(finish_projection(
-                plan,
-                &merged.expect("at least one element"),
-            )?)
+            let mut frame = finish_projection(plan, &merged.expect("at least one element"))?;
+            frame.timings.compositing_ms = projection_ms;
+            Ok(frame)
         }
         BlendStage::Composite(_) => {
             let [width, height] = composite_size(plan)?;
             let mut accumulators = vec![[0f32; 4]; width * height];
+            let (mut classification_ms, mut compositing_ms) = (0.0, 0.0);
             for r in composite_order(plan, elements)? {
                 let (grid, grid_own) = grid_of(r)?;
+                let started = Instant::now();
                 let classified = classify_composite(&grid, plan, grid_own.clone())?;
+                classification_ms += ms(started);
+                let started = Instant::now();
                 composite_turn(plan, &classified, grid_own, 0..height, &mut accumulators)?;
+                compositing_ms += ms(started);
             }
-            Ok(finish_composite_frame(plan, &accumulators)?)
+            let mut frame = finish_composite_frame(plan, &accumulators)?;
+            frame.timings.classification_ms = classification_ms;
+            frame.timings.compositing_ms = compositing_ms;
+            Ok(frame)
         }
         BlendStage::Surface(SurfaceStage::SubVoxel(_)) => Err(blend_refused(plan).into()),
     }

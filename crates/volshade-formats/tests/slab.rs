@@ -217,6 +217,9 @@ fn large_reads_on_threads_into_recycled_buffers_give_the_files_bytes() {
         volshade_formats::source::recycle(whole.data);
         let slab = open(&path, &with_slab(&base, 3, 1, 2)).unwrap();
         let held = slab.part.clone().unwrap().held;
-        assert!(slab.data == bytes[held.start << 20..held.end << 20], "planes {held:?}");
+        assert!(
+            slab.data == bytes[held.start << 20..held.end << 20],
+            "planes {held:?}"
+        );
     }
 }
