@@ -23,13 +23,12 @@ pub fn run(command: RenderCommand, policy: &OutputPolicy) -> Result<()> {
     let mut output = open_png_output(&args.output, policy)?;
 
     let loaded_at = Instant::now();
-    let file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
+    let mut file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
+    let mut flags = args.flags.clone();
     let spec = args.input.input.as_deref();
-    let frames_of = (
-        &args.flags.estimator,
-        &blend(&args.flags.blend)?,
-        args.flags.size,
-    );
+    // An OME-Zarr pyramid: the level the zoom asks for.
+    let level = volshade_settings::input::choose_level(spec, &mut file, &mut flags)?;
+    let frames_of = (&flags.estimator, &blend(&flags.blend)?, flags.size);
     let (frame, settings, input, volume_ms) = match SlabInput::open(
         spec, &file, &memory, frames_of, threads,
     )? {
@@ -37,7 +36,7 @@ pub fn run(command: RenderCommand, policy: &OutputPolicy) -> Result<()> {
             output
                 .refuse_inputs(&slabs.sources)
                 .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
-            let settings = slabs.settings(&args.flags, threads)?;
+            let settings = slabs.settings(&flags, threads)?;
             let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
             let frame = render_slabs(&slabs, &settings)?;
             let described = Described::of_slabs(&slabs);
@@ -62,7 +61,7 @@ pub fn run(command: RenderCommand, policy: &OutputPolicy) -> Result<()> {
                 .refuse_inputs(&input.sources)
                 .map_err(|e| anyhow::anyhow!("-o: {e}"))?;
             let volume_ms = loaded_at.elapsed().as_secs_f64() * 1e3;
-            let settings = settings(&args.flags, &input, threads)?;
+            let settings = settings(&flags, &input, threads)?;
             let frame = render(&input.volume, &settings)?;
             (frame, settings, Described::of_input(&input), volume_ms)
         }
@@ -101,6 +100,8 @@ pub fn run(command: RenderCommand, policy: &OutputPolicy) -> Result<()> {
             "spacing": input.grid.spacing(),
             // Rendered one slab of planes at a time: how many.
             "slabs": input.slabs,
+            // An OME-Zarr pyramid's level read, of how many.
+            "level": level.map(|(chosen, levels)| serde_json::json!({"chosen": chosen, "levels": levels})),
             "window": input.window,
             "threshold": threshold,
             "threads": threads,

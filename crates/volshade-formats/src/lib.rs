@@ -1,7 +1,8 @@
 //! # volshade-formats
 //!
 //! Files in and out of volshade, one folder per format: NIfTI-1, NRRD,
-//! MetaImage, DICOM, VolPack `.den`, raw; PNG images. Readers produce a
+//! MetaImage, DICOM, VolPack `.den`, raw, Zarr and OME-Zarr (read); PNG
+//! images. Readers produce a
 //! [`ScalarVolume`] (typed samples and geometry), checked against
 //! [`Limits`] before anything large is allocated; [`window`] turns it into
 //! the 8-bit volume the pipeline shades. Readers take their bytes from a
@@ -31,6 +32,7 @@ pub mod slab;
 pub mod source;
 mod text_header;
 pub mod window;
+pub mod zarr;
 
 pub use error::FormatError;
 

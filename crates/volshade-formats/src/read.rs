@@ -22,6 +22,8 @@ pub struct ReadOptions {
     pub series: Option<SeriesChoice>,
     /// Read one slab of the planes, not the whole volume (see `slab`).
     pub slab: Option<SlabChoice>,
+    /// Which level of an OME-Zarr pyramid (0, the finest, when `None`).
+    pub level: Option<usize>,
 }
 
 /// A file format by the endings of its names: the one table `open`,
@@ -41,7 +43,7 @@ pub struct FileFormat {
 
 /// Every format with a name of its own; a DICOM directory or a file with
 /// the DICOM preamble is known by content, raw samples by `--raw-dims`.
-pub const FILE_FORMATS: [FileFormat; 6] = [
+pub const FILE_FORMATS: [FileFormat; 7] = [
     FileFormat {
         format: Format::Nifti,
         endings: &[".nii", ".nii.gz", ".hdr", ".hdr.gz", ".img", ".img.gz"],
@@ -78,6 +80,13 @@ pub const FILE_FORMATS: [FileFormat; 6] = [
         keeps: "",
     },
     FileFormat {
+        format: Format::Zarr,
+        endings: &[".zarr", ".ome.zarr"],
+        streams: true,
+        writes: false,
+        keeps: "",
+    },
+    FileFormat {
         format: Format::Raw,
         endings: &[".raw"],
         streams: true,
@@ -103,7 +112,7 @@ impl FileFormat {
 
 /// The formats `open` recognises by file name, for messages (held to
 /// [`FILE_FORMATS`] by a test).
-pub const FORMAT_NAMES: &str = ".nii, .nii.gz, .hdr/.img pairs (.hdr.gz, .img.gz), .nrrd, .nhdr, .mhd, .mha, .den, a DICOM file or directory, or raw with --raw-dims";
+pub const FORMAT_NAMES: &str = ".nii, .nii.gz, .hdr/.img pairs (.hdr.gz, .img.gz), .nrrd, .nhdr, .mhd, .mha, .den, a DICOM file or directory, an OME-Zarr or Zarr folder (.zarr, .ome.zarr), or raw with --raw-dims";
 
 /// Read any supported volume file from the file system.
 pub fn open(path: &Path, options: &ReadOptions) -> Result<ScalarVolume, FormatError> {
@@ -143,6 +152,8 @@ pub fn open_in(
             });
         }
         crate::raw::read(store, path, layout, limits, slab)?
+    } else if crate::zarr::is_zarr(path) && matches!(store, Store::Disk) {
+        crate::zarr::read(path, options.level, limits, slab)?
     } else if slab.is_some() && !format.is_some_and(|f| f.streams && f.has_header()) {
         return Err(FormatError::NotStreamed {
             path: path.to_path_buf(),

@@ -116,6 +116,8 @@ pub enum Format {
     Dicom,
     Raw,
     VolPackDen,
+    /// A Zarr array or OME-Zarr pyramid (a folder).
+    Zarr,
     /// Made by volshade's voxeliser, not read from a file.
     Generated,
 }
@@ -129,6 +131,7 @@ impl Format {
             Format::Dicom => "dicom",
             Format::Raw => "raw",
             Format::VolPackDen => "volpack-den",
+            Format::Zarr => "zarr",
             Format::Generated => "generated",
         }
     }

@@ -356,6 +356,7 @@ fn broken_files_get_errors_that_name_the_file_and_the_field() {
         },
         series: None,
         slab: None,
+        level: None,
     };
     assert!(open(&raw, &tight)
         .unwrap_err()

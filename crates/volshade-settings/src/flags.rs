@@ -77,6 +77,10 @@ pub struct FileArgs {
     /// listed (1, 2, ...) or its SeriesInstanceUID.
     #[arg(long, value_name = "N|UID", value_parser = parse_series)]
     pub series: Option<volshade_formats::SeriesChoice>,
+    /// Level of an OME-Zarr pyramid, 0 (the finest) and up. Default: the
+    /// coarsest whose voxels are no larger than an output pixel.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(0..=64))]
+    pub level: Option<u32>,
 }
 
 pub fn parse_estimator(s: &str) -> Result<GradientEstimator, String> {

@@ -45,6 +45,7 @@ pub fn read_options(file: &FileArgs) -> ReadOptions {
     let defaults = volshade_formats::Limits::default();
     ReadOptions {
         slab: None,
+        level: file.level.map(|l| l as usize),
         raw,
         series: file.series.clone(),
         limits: volshade_formats::Limits {
@@ -373,6 +374,60 @@ impl Series {
             _ => Ok(self.first.volume.clone()),
         }
     }
+}
+
+/// An OME-Zarr pyramid's level for a frame of `flags`: `--level`, or the
+/// coarsest whose voxels are no larger than an output pixel (of `--zoom`,
+/// or of the whole volume fitted into 90 % of the image). `--zoom` is in
+/// pixels per voxel of the finest spacing of the level read, so it is
+/// rescaled to keep the picture's size. Sets `file.level`; returns (the
+/// level, the levels) for `--json`, `None` for any other INPUT.
+pub fn choose_level(
+    spec: Option<&str>,
+    file: &mut FileArgs,
+    flags: &mut crate::flags::RenderFlags,
+) -> Result<Option<(usize, usize)>> {
+    let Some(path) = spec
+        .map(Path::new)
+        .filter(|p| volshade_formats::zarr::is_zarr(p))
+    else {
+        return Ok(None);
+    };
+    let pyramid = volshade_formats::zarr::pyramid(path)?;
+    let finest = |k: usize| {
+        pyramid.levels[k]
+            .spacing
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min)
+    };
+    let level = match file.level {
+        Some(k) if k as usize >= pyramid.levels.len() => bail!(
+            "--level {k}: {} has levels 0..={}",
+            path.display(),
+            pyramid.levels.len() - 1
+        ),
+        Some(k) => k as usize,
+        None => {
+            let pixel_mm = match flags.zoom {
+                Some(zoom) => finest(0) / zoom,
+                None => {
+                    let l = &pyramid.levels[0];
+                    let extent = (0..3)
+                        .map(|a| (l.dims[a] as f64 * l.spacing[a]).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    extent / (0.9 * flags.size[0].min(flags.size[1]) as f64)
+                }
+            };
+            volshade_formats::zarr::level_for(&pyramid, pixel_mm)
+        }
+    };
+    if let Some(zoom) = flags.zoom {
+        flags.zoom = Some(zoom * finest(level) / finest(0));
+    }
+    file.level = Some(level as u32);
+    Ok(Some((level, pyramid.levels.len())))
 }
 
 /// The flags a generated volume refuses: it is 8-bit grey values, of one
