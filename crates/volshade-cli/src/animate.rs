@@ -44,12 +44,15 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
             args.output.display()
         );
     }
-    let file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
+    let mut file = volshade_settings::settings::file_args_for(&args.flags.blend, &args.input.file);
+    let mut flags = args.flags.clone();
+    // An OME-Zarr pyramid: the level the zoom asks for.
+    volshade_settings::input::choose_level(args.input.input.as_deref(), &mut file, &mut flags)?;
     let spec = args.input.input.as_deref();
     let frames_of = (
-        &args.flags.estimator,
-        &crate::render::blend(&args.flags.blend)?,
-        args.flags.size,
+        &flags.estimator,
+        &crate::render::blend(&flags.blend)?,
+        flags.size,
     );
     // A volume over --memory-limit (or with --slabs) is read a slab at a
     // time for every frame; any other is loaded once.
@@ -79,14 +82,14 @@ pub fn run(args: AnimateArgs, policy: &OutputPolicy) -> Result<()> {
         ),
     };
     let (mut base, sources) = match &loaded {
-        Loaded::Slabs(s) => (s.settings(&args.flags, threads)?, &s.sources),
+        Loaded::Slabs(s) => (s.settings(&flags, threads)?, &s.sources),
         Loaded::Series(series) => (
-            settings(&args.flags, &series.first, threads)?,
+            settings(&flags, &series.first, threads)?,
             &series.first.sources,
         ),
     };
     // One scale for every frame: the framed region's diagonal.
-    if args.flags.fit.is_none() {
+    if flags.fit.is_none() {
         base.framing.fit = volshade_core::render::Fit::EveryView;
     }
     base.check()?;

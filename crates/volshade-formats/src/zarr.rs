@@ -14,7 +14,7 @@
 //! line.
 
 use crate::error::FormatError;
-use crate::scalar_volume::{Limits, Part, ScalarVolume};
+use crate::scalar_volume::{Limits, ScalarVolume};
 use crate::slab::SlabChoice;
 use std::path::Path;
 
@@ -96,7 +96,7 @@ mod reader {
 #[cfg(feature = "zarr")]
 mod reader {
     use super::*;
-    use crate::scalar_volume::{Format, Rescale, VoxelType, IDENTITY_DIRECTION};
+    use crate::scalar_volume::{Format, Part, Rescale, VoxelType, IDENTITY_DIRECTION};
     use serde_json::Value;
     use std::sync::Arc;
     use zarrs::array::data_type::{

@@ -34,8 +34,8 @@ use volshade_formats::window::{auto_window_of, auto_window_samples, preset_or_au
 use volshade_formats::{FormatError, ScalarVolume, Window};
 use volshade_settings::flags::{FileArgs, InputArgs, RenderFlags};
 use volshade_settings::input::{check_placement, placed, read_options, Generator};
-use volshade_settings::slab_input::for_separate_elements;
 use volshade_settings::settings::{settings_from, Placement};
+use volshade_settings::slab_input::for_separate_elements;
 
 /// One rank's share of the input.
 pub struct Element {
