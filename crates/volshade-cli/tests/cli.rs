@@ -7,18 +7,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn volshade(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_volshade"))
-        .args(args)
-        .output()
-        .expect("the volshade binary runs")
-}
+mod support;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("volshade-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+use support::{scratch, volshade};
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()

@@ -3,21 +3,11 @@
 //! and rendered as separate elements draw (voxel surfaces, pre-classified
 //! composites), for every blend, format and slab count.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn volshade(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_volshade"))
-        .args(args)
-        .output()
-        .expect("the volshade binary runs")
-}
+mod support;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("volshade-slabs-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+use support::{scratch, volshade};
 
 fn ok(args: &[&str]) -> Output {
     let o = volshade(args);
