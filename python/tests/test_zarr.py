@@ -128,6 +128,13 @@ def test_broken_metadata_and_a_truncated_chunk_are_refused_in_one_line(tmp_path)
     subprocess.run(["cp", "-r", str(tmp_path / "a.zarr"), str(bad_array)], check=True)
     (bad_array / ".zarray").write_text('{"zarr_format": 2, "shape": [16, 20], "chunks": "no"}')
     cases.append(bad_array)
+    # Chunks declared far larger than any memory (decoded whole if read).
+    huge = tmp_path / "huge.zarr"
+    subprocess.run(["cp", "-r", str(tmp_path / "a.zarr"), str(huge)], check=True)
+    meta = json.loads((huge / ".zarray").read_text())
+    meta["chunks"] = [1 << 20, 1 << 20, 1 << 20]
+    (huge / ".zarray").write_text(json.dumps(meta))
+    cases.append(huge)
     # A chunk of level 0 truncated to half its bytes.
     truncated = tmp_path / "short.ome.zarr"
     subprocess.run(["cp", "-r", str(tmp_path / "p.ome.zarr"), str(truncated)], check=True)

@@ -372,6 +372,26 @@ mod reader {
         } else {
             return Err(FormatError::header(path, "data_type", format!("{data_type:?} is not one of uint8, int8, uint16, int16, uint32, int32, float32, float64")));
         };
+        // A chunk (a shard, sharded) is decoded whole: its size is checked
+        // before any is read, as the volume's is.
+        let origin_chunk = vec![0u64; array.shape().len()];
+        let chunk_voxels = array
+            .chunk_shape(&origin_chunk)
+            .map_err(|e| refused(path, format!("level {k}: {e}")))?
+            .iter()
+            .try_fold(1u64, |a, d| a.checked_mul(d.get()));
+        if chunk_voxels
+            .is_none_or(|v| v.saturating_mul(voxel_type.bytes() as u64) > limits.max_bytes)
+        {
+            return Err(FormatError::header(
+                path,
+                "chunks",
+                format!(
+                    "level {k}'s chunks are over the limit of {} bytes (--max-input-bytes)",
+                    limits.max_bytes
+                ),
+            ));
+        }
         let [nx, ny, nz] = chosen.dims;
         let time = slab.map_or(0, |s| s.time);
         let time_points = if slab.is_some() {
