@@ -7,6 +7,7 @@ they skipped without it, and fail if it is set and the data is missing).
 """
 
 import os
+import resource
 import struct
 import subprocess
 import threading
@@ -181,7 +182,7 @@ def test_issue37_16_a_preset_takes_the_composite_blend_and_a_renderer_refuses_re
 def test_issue37_10_an_arrays_size_is_checked_before_anything_is_copied():
     # Broadcast views hold one sample but stand for gigabytes: refused at
     # once, by the limits a file meets, before any copy.
-    started = time.monotonic()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB
     too_many_bytes = np.broadcast_to(np.float64(1), (1500, 1024, 1024))  # 12.6 GB
     with pytest.raises(ValueError, match="bytes; at most") as e:
         volshade.render(too_many_bytes)
@@ -192,7 +193,9 @@ def test_issue37_10_an_arrays_size_is_checked_before_anything_is_copied():
     gradient_too_big = np.broadcast_to(np.uint8(1), (1400, 1024, 1024))  # its gradient: 8.8 GB
     with pytest.raises(ValueError, match="gradient would be"):
         volshade.gradient(gradient_too_big)
-    assert time.monotonic() - started < 5, "refused without copying"
+    # A copy of any of them would raise the peak by 1.4 GB and more.
+    grown = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - peak
+    assert grown < 200 << 10, f"refused without copying (the peak grew {grown} KiB)"
 
 
 def test_renderer_frames_equal_render_frames():

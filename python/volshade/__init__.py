@@ -306,12 +306,13 @@ def gradient(
     array of the array's shape plus a last axis of 3, the components along
     the array's own axes in its order (``zyx``: ``[..., 0]`` is G_z; ``xyz``:
     ``[..., 0]`` is G_x). The gradient points toward brighter voxels."""
-    source, dims, xyz, read_flags = _source(volume, spacing, axes)
-    if dims is not None and 6 * int(np.prod(dims)) > _volshade.MAX_BYTES:
+    # The gradient's size, checked before the array is copied.
+    if isinstance(volume, np.ndarray) and 6 * volume.size > _volshade.MAX_BYTES:
         raise ValueError(
-            f"volume: its gradient would be {6 * int(np.prod(dims))} bytes (three int16 a voxel); "
+            f"volume: its gradient would be {6 * volume.size} bytes (three int16 a voxel); "
             f"at most {_volshade.MAX_BYTES}"
         )
+    source, dims, xyz, read_flags = _source(volume, spacing, axes)
     flags = read_flags + _flags(dict(window=window, threads=threads))
     g = _volshade.gradient(source, estimator, flags, dims, xyz)
     # Native: (nz, ny, nx, 3) with components (G_x, G_y, G_z).
